@@ -1,0 +1,81 @@
+"""Command line: ``python -m adcpkit {demo,simulate,check}`` (also installed as ``adcpkit``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+def _demo(args) -> int:
+    """Open the sample, validate it, re-simulate it from its recorded seed and compare."""
+    from . import open_sample, simulate
+    from .summary import cruise_summary, truth_summary
+
+    name = args.sample
+    ds = open_sample(name)
+    truth = open_sample(name, truth=True)
+    print(cruise_summary(ds))
+    print(truth_summary(truth))
+    t0 = time.perf_counter()
+    sim, _ = simulate.cruise(truth.attrs["preset"], int(truth.attrs["seed"]))
+    elapsed = time.perf_counter() - t0
+    du = np.nanmax(np.abs(sim["u"].values - ds["u"].values))
+    same_mask = bool((np.isnan(sim["u"].values) == np.isnan(ds["u"].values)).all())
+    print(f"re-simulated {name} (preset {truth.attrs['preset']!r}, seed {truth.attrs['seed']}) "
+          f"in {elapsed:.1f} s: max |u difference| {du * 1000:.2f} mm/s (storage resolution 1 mm/s), "
+          f"same bad-value mask: {same_mask}")
+    ok = same_mask and du <= 0.0006
+    print("sample check: OK" if ok else "sample check: FAILED (the sample differs from the simulator)")
+    return 0 if ok else 1
+
+
+def _simulate(args) -> int:
+    from .simulate import write_sample
+
+    paths = write_sample(args.preset, args.seed, args.out, name=args.name, overwrite=args.overwrite)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _check(args) -> int:
+    from . import open_cruise
+    from .summary import cruise_summary
+
+    ds = open_cruise(args.path)
+    print(cruise_summary(ds))
+    print("check_cruise: OK")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="adcpkit", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("demo", help="validate a sample cruise and print its summary")
+    p.add_argument("--sample", default="p10", choices=("p10", "modern"))
+    p.set_defaults(func=_demo)
+    p = sub.add_parser("simulate", help="simulate a cruise and write <name>.nc and <name>_truth.nc")
+    p.add_argument("--preset", default="p10", choices=("p10", "modern"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=".", help="output folder")
+    p.add_argument("--name", default=None, help="file stem (default: the preset name)")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_simulate)
+    p = sub.add_parser("check", help="open a cruise netCDF file and run check_cruise")
+    p.add_argument("path")
+    p.set_defaults(func=_check)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError, FileExistsError) as err:
+        print(f"adcpkit {args.command}: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""The sample cruises shipped with adcpkit (``data/sample``; see its README.md)."""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+import xarray as xr
+
+from .io import open_cruise
+
+__all__ = ["open_sample", "sample_path", "SAMPLES"]
+
+SAMPLES = ("p10", "modern")
+
+
+def _sample_dir() -> Path:
+    env = os.environ.get("ADCPKIT_SAMPLE_DIR")
+    if env:
+        return Path(env)
+    checkout = Path(__file__).resolve().parent.parent / "data" / "sample"
+    if checkout.is_dir():
+        return checkout
+    return Path(str(resources.files("adcpkit._sample")))
+
+
+def sample_path(name: str, *, truth: bool = False) -> Path:
+    """Path of a sample cruise file (or of its truth file).
+
+    Parameters
+    ----------
+    name : {"p10", "modern"}
+        Sample name.
+    truth : bool, keyword-only
+        Return the truth file instead.
+    """
+    if name not in SAMPLES:
+        raise ValueError(f"unknown sample {name!r}; choose one of {SAMPLES}")
+    path = _sample_dir() / (f"{name}_truth.nc" if truth else f"{name}.nc")
+    if not path.exists():
+        raise FileNotFoundError(
+            f"sample file {path} is missing; regenerate it with the command in "
+            "data/sample/README.md")
+    return path
+
+
+def open_sample(name: str, *, truth: bool = False) -> xr.Dataset:
+    """Open a sample cruise, or its truth Dataset.
+
+    Parameters
+    ----------
+    name : {"p10", "modern"}
+        ``p10``: 30-day P10-like NB150 cruise; ``modern``: 2.5-day OS75 cruise.
+    truth : bool, keyword-only
+        Return the truth Dataset (true A, φ, β, gyro error, dh, ...) instead of the cruise.
+    """
+    path = sample_path(name, truth=truth)
+    return open_cruise(path, check=not truth)

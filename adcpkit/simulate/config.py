@@ -1,0 +1,222 @@
+"""Configuration of the cruise simulator and its presets.
+
+Every default follows ``method-notes.md`` §9 ("Simulator design"); the field comments give the
+section. :data:`PRESETS` holds the overrides of each named preset relative to the ``p10``
+defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+__all__ = ["SimConfig", "PRESETS", "config_from_preset", "SCHULER_PERIOD_S", "OMEGA_R"]
+
+# Standard constants (method notes §9.3): R = 6.371e6 m, g = 9.81 m/s2, Omega = 7.2921e-5 1/s.
+EARTH_RADIUS_M = 6.371e6
+GRAVITY = 9.81
+OMEGA_EARTH = 7.2921e-5
+SCHULER_PERIOD_S = 2 * 3.141592653589793 * (EARTH_RADIUS_M / GRAVITY) ** 0.5  # 5063 s = 84.4 min
+OMEGA_R = 464.6  # m/s, Earth's rotation speed at the equator, as in the steaming-error formula
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """All parameters of a simulated cruise (defaults: the ``p10`` preset).
+
+    Angles are degrees, lengths metres, times seconds unless the name says otherwise.
+    Headings and courses are clockwise from true north; the misalignment ``transducer_phase_deg``
+    and the antenna offset ``antenna_offset_deg`` follow method notes §2.2 (φ counter-clockwise
+    from the gyro forward axis to the transducer forward axis; β = h_accurate − h_true).
+    """
+
+    # --- identity and clock (§9.2)
+    cruise_id: str = "p10sim"
+    yearbase: int = 1993
+    start_dday: float = 283.0
+    duration_days: float = 30.0
+    dt: float = 1.0  # kinematic grid step, s (§9.2: 1 s; 5 s adequate)
+    ensemble_seconds: float = 300.0
+    # BT runs: (start dday, number of ensembles, ensemble length s), [P10] Table 3
+    bt_runs: tuple[tuple[float, int, float], ...] = (
+        (284.556308, 21, 300.0),
+        (284.865752, 48, 60.0),
+        (312.11056, 71, 60.0),
+        (312.196563, 163, 60.0),
+    )
+    bt_run_depth_m: tuple[float, float] = (150.0, 350.0)
+    deep_depth_m: tuple[float, float] = (4000.0, 6000.0)
+    bt_course_change_deg: float = 40.0
+    bt_course_change_rate_deg_s: float = 0.05
+
+    # --- track and schedule (§9.2)
+    start_lon: float = 149.0
+    start_lat: float = -5.0
+    course_deg: float = 355.0
+    course_spread_deg: float = 10.0
+    fold_lat: float = 40.0
+    transit_speed: float = 6.0
+    ramp_seconds: float = 300.0
+    leg_km: tuple[float, float] = (45.0, 65.0)
+    # [ASSUMPTION, tuned] the notes give U(2, 4) h; with it a month holds ~270 events, above the
+    # 200-260 band of the notes' own estimate ("~250 events/month"); U(2.5, 4.5) h gives ~250.
+    station_hours: tuple[float, float] = (2.5, 4.5)
+    initial_transit_days: float = 1.5
+    dp_jitter_sigma: float = 0.05
+    dp_jitter_tau_s: float = 600.0
+    station_heading_slew_deg: float = 90.0
+    slew_rate_deg_s: float = 0.5
+    turn_probability: float = 0.25
+    turn_angle_deg: tuple[float, float] = (70.0, 120.0)
+    turn_rate_deg_s: float = 0.5
+
+    # --- gyro error (§9.3)
+    gyro_offset_deg: float = 0.7
+    gyro_wander_sigma_deg: float = 0.3
+    gyro_wander_tau_hours: float = 12.0
+    gyro_harmonics_deg: tuple[float, float, float, float] = (0.3, -0.2, 0.1, 0.05)  # a1, b1, a2, b2
+    steaming_error_factor: float = 0.3  # k_s
+    schuler_gain: float = 1.0  # K
+    schuler_period_s: float = SCHULER_PERIOD_S
+    schuler_damping_hours: float = 1.5
+    schuler_design_lat: float | None = None  # set (e.g. 40) for T_S(lat) = T_S sqrt(cos lat_d / cos lat)
+    gyro_noise_deg: float = 0.02
+
+    # --- accurate (GPS-attitude) heading (§9.4)
+    attitude_kind: str = "ashtech"  # "ashtech" (mrms/brms/reacq) or "posmv" (acc_heading/gams)
+    antenna_offset_deg: float = 0.30  # beta
+    attitude_noise_deg: float = 0.05
+    attitude_rate_hz: float = 2.0
+    attitude_online_dday: float | None = 285.0
+    short_gaps_per_day: float = 2.0
+    short_gap_mean_minutes: float = 30.0
+    n_long_gaps: int = 5
+    long_gap_hours: tuple[float, float] = (8.0, 16.0)
+    forced_gaps_dday: tuple[tuple[float, float], ...] = ((312.100, 312.133), (312.190, 312.264))
+    qc_outlier_fraction: float = 0.005
+    qc_outlier_deg: tuple[float, float] = (1.0, 5.0)
+    qc_outlier_unflagged_fraction: float = 0.2  # share of outliers the QC fields miss (despiker)
+    reacquisition_seconds: float = 10.0  # samples flagged (and biased) after each gap
+    attitude_valid_fraction: float = 0.5  # ensemble mean needs this share of samples valid
+    attitude_output_interval_s: float | None = 10.0  # stored raw stream interval; None: not stored
+
+    # --- GPS fixes (§9.5)
+    fix_interval_s: float | None = None  # None: one fix per ensemble end (SA era)
+    gps_sigma_m: float = 30.0
+    gps_tau_s: float = 180.0
+    gps_outlier_probability: float = 0.0
+    gps_outlier_sigma_m: float = 150.0
+    clock_offset_s: float = 0.0  # fix stamped t was taken at t + clock_offset_s
+    clock_jitter_s: float = 0.0
+    lever_arm_m: tuple[float, float] = (0.0, 0.0)  # ADCP relative to GPS antenna: starboard, forward
+
+    # --- ADCP (§9.6)
+    instrument: str = "nb150"
+    n_bins: int = 60
+    bin_m: float = 8.0
+    blank_m: float = 4.0
+    transducer_depth_m: float = 5.0
+    ping_interval_s: float = 1.3
+    ping_noise: float = 0.30  # m/s per horizontal component per bin, single ping
+    bin_noise_ma: float = 0.28  # MA(1) coefficient between adjacent bins: 16-bin independence 0.67
+    pg_full_bins: int = 25
+    pg_range_m: float = 350.0
+    pg_underway_drop: float = 10.0
+    sidelobe_fraction: float = 0.85
+    bt_ping_noise: float = 0.05
+    bt_range_m: tuple[float, float] = (40.0, 450.0)
+    reference_bins: tuple[int, int] = (5, 20)  # 1-based, for the truth's ocean reference velocity
+
+    # --- truth calibration (§9.6)
+    amplitude: float = 0.9922
+    transducer_phase_deg: float = 2.184
+    amplitude_bt_ratio: float = 1.003
+
+    # --- ocean (§9.6)
+    band_amplitude: float = 0.15
+    band_wavelength_deg: float = 10.0
+    n_eddy_waves: int = 40
+    eddy_wavelength_km: tuple[float, float] = (80.0, 300.0)
+    eddy_drift_west: float = 0.05
+    eddy_rms: float = 0.15
+    tide_m2_barotropic: float = 0.02
+    tide_k1_barotropic: float = 0.01
+    tide_m2_internal: float = 0.05
+    internal_tide_scale_km: float = 150.0
+    inertial_amplitude: float = 0.05
+    inertial_min_lat: float = 5.0
+    small_scale_sigma: float = 0.02
+    small_scale_tau_s: float = 1800.0
+    shear_sigma: float = 1e-3  # 1/s, random per leg
+
+    def replace(self, **changes) -> "SimConfig":
+        """Return a copy with `changes` applied; unknown names raise ``TypeError``."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise TypeError(f"unknown simulator parameter(s) {sorted(unknown)}; "
+                            "see adcpkit.simulate.SimConfig for the names")
+        return dataclasses.replace(self, **changes)
+
+
+PRESETS: dict[str, dict] = {
+    # P10-like month: NB150, 5-min ensembles (1-min in BT runs 2-4), SA-era GPS at ensemble ends,
+    # Ashtech online from dday 285 with gaps. The defaults of SimConfig.
+    "p10": {},
+    # Modern cruise: OS75 narrowband, 1-s GPS, POSMV-like attitude, modern noise (§9.5-9.7).
+    "modern": dict(
+        cruise_id="modernsim",
+        yearbase=2024,
+        start_dday=150.0,
+        duration_days=2.5,
+        bt_runs=((150.05, 40, 300.0),),
+        bt_run_depth_m=(200.0, 600.0),
+        start_lon=-158.0,
+        start_lat=21.0,
+        course_deg=5.0,
+        initial_transit_days=0.0,
+        gyro_wander_sigma_deg=0.2,
+        attitude_kind="posmv",
+        antenna_offset_deg=-0.45,
+        attitude_noise_deg=0.02,
+        attitude_rate_hz=1.0,
+        attitude_online_dday=None,
+        short_gaps_per_day=1.0,
+        short_gap_mean_minutes=10.0,
+        n_long_gaps=0,
+        forced_gaps_dday=(),
+        qc_outlier_fraction=0.002,
+        reacquisition_seconds=5.0,
+        attitude_output_interval_s=1.0,
+        fix_interval_s=1.0,
+        gps_sigma_m=3.0,
+        gps_tau_s=60.0,
+        instrument="os75nb",
+        n_bins=70,
+        bin_m=16.0,
+        blank_m=8.0,
+        transducer_depth_m=6.0,
+        ping_interval_s=2.8,
+        ping_noise=0.30,
+        pg_full_bins=30,
+        pg_range_m=800.0,
+        bt_range_m=(40.0, 1000.0),
+        amplitude=1.0061,
+        transducer_phase_deg=-1.35,
+        small_scale_sigma=0.035,
+    ),
+}
+
+
+def config_from_preset(preset: str = "p10", **overrides) -> SimConfig:
+    """Build a :class:`SimConfig` from a named preset and keyword overrides.
+
+    Parameters
+    ----------
+    preset : {"p10", "modern"}
+        Named preset.
+    **overrides
+        Any :class:`SimConfig` field.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
+    return SimConfig().replace(**PRESETS[preset]).replace(**overrides)

@@ -1,0 +1,70 @@
+"""Plain-text summaries of cruise and truth Datasets (for the command line and notebooks)."""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+__all__ = ["cruise_summary", "truth_summary"]
+
+
+def _fraction(mask) -> str:
+    return f"{100.0 * float(np.mean(mask)):.1f} %"
+
+
+def cruise_summary(ds: xr.Dataset) -> str:
+    """Text summary of a cruise Dataset: span, ensembles, bins, BT, attitude and fix coverage.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A cruise Dataset (docs/data-model.md).
+    """
+    length = (ds["time"] - ds["time_start"]).values.astype("timedelta64[ms]").astype(float) / 1e3
+    lens, counts = np.unique(np.round(length), return_counts=True)
+    common = ", ".join(f"{int(c)} x {lv:g} s" for lv, c in sorted(zip(lens, counts), key=lambda x: -x[1])[:3])
+    u = ds["u"].values
+    lines = [
+        f"cruise {ds.attrs.get('cruise_id', '?')} ({ds.attrs.get('instrument', '?')}), "
+        f"yearbase {ds.attrs['yearbase']}",
+        f"  time      {str(ds['time'].values[0])[:19]} to {str(ds['time'].values[-1])[:19]} UTC "
+        f"(dday {float(ds['dday'][0]):.4f} to {float(ds['dday'][-1]):.4f})",
+        f"  ensembles {ds.sizes['time']} ({common}{', ...' if lens.size > 3 else ''})",
+        f"  bins      {ds.sizes['depth_cell']}, centres {float(ds['depth'][0]):.1f} to "
+        f"{float(ds['depth'][-1]):.1f} m; good velocities {_fraction(np.isfinite(u))}",
+        f"  position  lat {float(ds['lat'].min()):.3f} to {float(ds['lat'].max()):.3f} N, "
+        f"lon {float(ds['lon'].min()):.3f} to {float(ds['lon'].max()):.3f} E",
+    ]
+    if "bt_u" in ds:
+        lines.append(f"  bottom track in {int(np.isfinite(ds['bt_u']).sum())} ensembles "
+                     f"({_fraction(np.isfinite(ds['bt_u']))})")
+    if "heading_attitude" in ds:
+        lines.append(f"  attitude heading in {_fraction(np.isfinite(ds['heading_attitude']))} of ensembles")
+    if "attitude_time" in ds.dims:
+        lines.append(f"  attitude stream: {ds.sizes['attitude_time']} samples")
+    if "fix_time" in ds.dims:
+        lines.append(f"  GPS fixes: {ds.sizes['fix_time']} on fix_time")
+    return "\n".join(lines)
+
+
+def truth_summary(truth: xr.Dataset) -> str:
+    """Text summary of a simulator truth Dataset.
+
+    Parameters
+    ----------
+    truth : xarray.Dataset
+        Truth Dataset from :func:`adcpkit.simulate.cruise`.
+    """
+    a = truth.attrs
+    kinds = truth["event_kind"].values
+    return "\n".join([
+        f"truth of {a.get('cruise_id', '?')} (preset {a.get('preset')!r}, seed {a.get('seed')})",
+        f"  amplitude A = {a['amplitude']:.4f}, A_bt = {a['amplitude_bt']:.4f}",
+        f"  phase phi + beta = {a['phase_deg']:.3f} deg (phi = {a['transducer_phase_deg']:.3f}, "
+        f"beta = {a['antenna_offset_deg']:.3f})",
+        f"  gyro error: mean {float(truth['gyro_error'].mean()):.3f} deg, "
+        f"std {float(truth['gyro_error'].std()):.3f} deg",
+        f"  events: {kinds.size} ({int((np.abs(kinds) == 1).sum())} speed changes, "
+        f"{int((np.abs(kinds) == 2).sum())} turns); stations {truth.sizes.get('station', 0)}; "
+        f"attitude outages {truth.sizes.get('attitude_gap', 0)}",
+    ])

@@ -1,0 +1,25 @@
+# Thin conda-forge environment for adcpkit. pyproject.toml is the source of truth for the
+# dependencies; tests/test_packaging.py checks that this file names the same packages.
+name: adcpkit
+channels:
+  - conda-forge
+dependencies:
+  - python>=3.11
+  - numpy>=1.24
+  - scipy>=1.10
+  - pandas>=2.0
+  - xarray>=2023.6
+  - netcdf4>=1.6
+  - matplotlib>=3.7
+  - pyyaml>=6.0
+  # notebook extra
+  - jupyterlab>=4.0
+  - ipywidgets>=8.0
+  - papermill>=2.4
+  - ipykernel>=6.0
+  # test extra
+  - pytest>=7.4
+  - nbval>=0.10
+  - hypothesis>=6.80
+  - pip
+  - pip: ["-e .[notebook,test]"]

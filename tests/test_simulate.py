@@ -1,0 +1,353 @@
+"""The simulator checked against its own specification (method notes §9).
+
+Tolerances come from the sampling error of each statistic; each test says how.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import adcpkit
+from adcpkit.simulate import config_from_preset
+from adcpkit.simulate.config import SCHULER_PERIOD_S
+from adcpkit.simulate.gyro import schuler_response_deg, steaming_error_deg
+from adcpkit.simulate.track import metres_per_degree
+
+
+def _seconds(td):
+    return td.astype("timedelta64[ns]").astype("int64") / 1e9
+
+
+# ---------------------------------------------------------------------------------- basics
+
+def test_returns_cruise_and_separate_truth(p10_sim):
+    ds, truth = p10_sim
+    adcpkit.check_cruise(ds)
+    for name in ("gyro_error", "dh", "u_ocean_ref", "amplitude", "phase_deg"):
+        assert name not in ds.variables and name not in ds.attrs
+    for name in ("amplitude", "amplitude_bt", "phase_deg", "transducer_phase_deg",
+                 "antenna_offset_deg", "clock_offset_s"):
+        assert name in truth.attrs
+    assert truth.attrs["phase_deg"] == pytest.approx(2.184 + 0.30)
+    assert truth.attrs["amplitude_bt"] == pytest.approx(1.003 * 0.9922)
+    np.testing.assert_array_equal(truth["time"].values, ds["time"].values)
+    np.testing.assert_allclose(truth["dh"], truth["gyro_error"] - 0.30)
+
+
+def test_determinism_by_seed():
+    a, ta = adcpkit.simulate.cruise("modern", seed=5, duration_days=0.5)
+    b, tb = adcpkit.simulate.cruise("modern", seed=5, duration_days=0.5)
+    c, _ = adcpkit.simulate.cruise("modern", seed=6, duration_days=0.5)
+    for name in ("u", "v", "heading", "lon", "bt_u", "attitude_heading", "fix_lat"):
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    np.testing.assert_array_equal(ta["gyro_error"].values, tb["gyro_error"].values)
+    assert not np.allclose(a["u"].values, c["u"].values, equal_nan=True)
+
+
+def test_unknown_override_is_an_error():
+    with pytest.raises(TypeError, match="unknown simulator parameter"):
+        adcpkit.simulate.cruise("modern", seed=0, gps_sigma=3)
+    with pytest.raises(ValueError, match="preset"):
+        adcpkit.simulate.cruise("p11")
+
+
+# ----------------------------------------------------------------------- schedule and track
+
+def test_p10_schedule(p10_sim):
+    """30 days from dday 283, ~4 stations a day, 200-260 acceleration/turn events (§9.2)."""
+    ds, truth = p10_sim
+    assert float(ds["dday"][0]) == pytest.approx(283.0 + 300 / 86400)
+    assert float(ds["dday"][-1]) == pytest.approx(313.0)
+    assert 200 <= truth.sizes["event"] <= 260
+    assert 3.2 <= truth.sizes["station"] / 28.5 <= 4.5
+    hold = _seconds(truth["station_departure"].values - truth["station_arrival"].values) / 3600
+    assert hold.min() >= 2.5 - 1e-9 and hold.max() <= 4.5 + 1e-9
+    # the line runs north from 5 S and folds at 40 N
+    assert float(ds["lat"][0]) == pytest.approx(-5.0, abs=0.1)
+    assert 40.0 <= float(ds["lat"].max()) < 41.5
+    assert float(ds["lat"][-1]) < float(ds["lat"].max()) - 3
+
+
+def test_events_visible_in_ship_velocity(p10_sim):
+    """A speed-change and turn detector on the true ship velocity (9-ensemble windows, before
+    1:3, after 6:8) finds the scheduled events: speed changes > 3 m/s and turns > 60 deg at
+    >= 2 m/s, the same thresholds as water tracking."""
+    ds, truth = p10_sim
+    length = _seconds(ds["time"].values - ds["time_start"].values)
+    U = truth["u_ship"].values + 1j * truth["v_ship"].values
+    five = length == 300
+    n, k, found = U.size, 1, 0
+    while k < n - 9:
+        if not five[k : k + 9].all():
+            k += 1
+            continue
+        b, a = U[k : k + 3].mean(), U[k + 5 : k + 8].mean()
+        turn = abs((np.angle(a / b, deg=True))) > 60 if min(abs(a), abs(b)) >= 2 else False
+        if abs(abs(a) - abs(b)) > 3 or turn:
+            found += 1
+            k += 9
+        else:
+            k += 1
+    assert 200 <= found <= 260
+    assert abs(found - truth.sizes["event"]) <= 15
+
+
+def test_bt_runs_match_table3(p10_sim):
+    """Bottom-track runs at the [P10] Table 3 times, with their ensemble counts and lengths."""
+    ds, truth = p10_sim
+    valid = np.isfinite(ds["bt_u"].values)
+    length = _seconds(ds["time"].values - ds["time_start"].values)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(int), [0]])))
+    runs = edges.reshape(-1, 2)
+    assert len(runs) == 4
+    expected = [(284.556308, 21, 300), (284.865752, 48, 60), (312.11056, 71, 60), (312.196563, 163, 60)]
+    tstart = ds["time_start"].values
+    for (i0, i1), (d0, n, ens) in zip(runs, expected):
+        assert i1 - i0 == n
+        np.testing.assert_allclose(length[i0:i1], ens)
+        start = adcpkit.timeutil.dday_from_time(tstart[i0], 1993)
+        assert start == pytest.approx(d0, abs=1.0 / 86400)
+    # the ship is underway (>= 2 m/s) during bottom tracking
+    speed = np.hypot(truth["u_ship"], truth["v_ship"]).values
+    assert speed[valid].min() > 2.0
+
+
+def test_bt_only_within_range(p10_sim):
+    ds, truth = p10_sim
+    valid = np.isfinite(ds["bt_u"].values)
+    depth = truth["bottom_depth"].values
+    assert (depth[valid] >= 40).all() and (depth[valid] <= 450).all()
+    assert np.isnan(ds["bt_depth"].values[~valid]).all()
+    # outside the runs the ocean is deep
+    assert np.median(depth[~valid]) > 3000
+
+
+def test_bt_measurement_model(p10_sim):
+    """BT = (1/A_bt) e^{-i(phi + eps)} U_ship + noise (eq. 2.1); noise per ensemble
+    sigma_bt/sqrt(N_ping) per component = 0.05/sqrt(46) = 0.0074 m/s for 1-min ensembles."""
+    ds, truth = p10_sim
+    valid = np.isfinite(ds["bt_u"].values)
+    phi = truth.attrs["transducer_phase_deg"]
+    pred = (np.exp(-1j * np.deg2rad(phi + truth["gyro_error"].values)) / truth.attrs["amplitude_bt"]
+            * (truth["u_ship"].values + 1j * truth["v_ship"].values))
+    r = (ds["bt_u"].values + 1j * ds["bt_v"].values - pred)[valid]
+    length = _seconds(ds["time"].values - ds["time_start"].values)[valid]
+    z = r / (0.05 / np.sqrt(length / 1.3))
+    # std of z per component: chi-square sampling error for 2*303 values is ~3 %
+    assert np.std(np.concatenate([z.real, z.imag])) == pytest.approx(1.0, abs=0.12)
+
+
+# ---------------------------------------------------------------------------------- ADCP
+
+def test_ensemble_noise_is_ping_noise_over_sqrt_n():
+    """With shear off the measured profile minus the model (2.1) is the ensemble noise, whose
+    std per bin and component is 0.30/sqrt(N_good); with N = 230 pings x pg/100 the standardised
+    residual has unit variance (sampling error ~1 % for ~10^5 values)."""
+    ds, truth = adcpkit.simulate.cruise("p10", seed=3, duration_days=3.0, shear_sigma=0.0,
+                                        bt_runs=(), start_dday=283.0)
+    phi = truth.attrs["transducer_phase_deg"]
+    R = np.exp(-1j * np.deg2rad(phi + truth["gyro_error"].values)) / truth.attrs["amplitude"]
+    rel = (truth["u_ocean_ref"].values - truth["u_ship"].values
+           + 1j * (truth["v_ocean_ref"].values - truth["v_ship"].values))
+    pred = (R * rel)[:, None]
+    U = ds["u"].values + 1j * ds["v"].values
+    length = _seconds(ds["time"].values - ds["time_start"].values)
+    n_good = (length / 1.3)[:, None] * ds["pg"].values / 100.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (U - pred) / (0.30 / np.sqrt(n_good))
+    zz = z[:, :25][np.isfinite(z[:, :25])]
+    assert np.std(np.concatenate([zz.real, zz.imag])) == pytest.approx(1.0, abs=0.05)
+    # reference layer (bins 5-20): effective independence 0.67 -> sigma_R ~ 0.006 m/s at 5 min
+    S = np.nanmean(U[:, 4:20] - pred, axis=1)
+    underway = np.hypot(truth["u_ship"], truth["v_ship"]).values > 4
+    assert np.std(S[underway].real) == pytest.approx(0.30 / np.sqrt(230 * 0.9 * 16 * 0.67), rel=0.15)
+
+
+def test_percent_good_falls_with_range(p10_sim):
+    ds, _ = p10_sim
+    pg = ds["pg"].values.astype(float)
+    profile = np.median(pg, axis=0)
+    assert profile[:20].min() >= 85
+    assert np.all(np.diff(profile[25:]) <= 1)
+    rng_m = ds["depth"].values - 5.0
+    assert (profile[rng_m >= 350] == 0).all()
+    assert np.isnan(ds["u"].values[:, rng_m >= 350]).all()
+
+
+# ---------------------------------------------------------------------------------- gyro
+
+def test_schuler_period_in_gyro_error_spectrum():
+    """With the other gyro terms off and light damping (e-folding 6 h, so that the resonance
+    is sharp: the peak of |H|^2 sits at T_S/sqrt(1 - 2 zeta^2), 0.1 % above T_S), the Welch
+    spectrum of the gyro error (2-day segments of a 20-day record, peak refined by a parabola
+    through three bins) peaks at the Schuler period 84.4 min to within 3 %."""
+    from scipy.signal import welch
+
+    ds, truth = adcpkit.simulate.cruise(
+        "p10", seed=4, duration_days=20.0, bt_runs=(), gyro_wander_sigma_deg=0.0,
+        gyro_harmonics_deg=(0, 0, 0, 0), steaming_error_factor=0.0, gyro_noise_deg=0.0,
+        gyro_offset_deg=0.0, schuler_gain=3.0, schuler_damping_hours=6.0)
+    eps = truth["gyro_error"].values
+    f, p = welch(eps - eps.mean(), fs=1 / 300.0, nperseg=576)
+    i = int(np.argmax(p[1:])) + 1
+    a, b, c = np.log(p[i - 1 : i + 2])
+    df = f[1] - f[0]
+    peak = f[i] + 0.5 * (a - c) / (a - 2 * b + c) * df
+    assert SCHULER_PERIOD_S == pytest.approx(84.4 * 60, abs=5)
+    assert 1 / peak == pytest.approx(SCHULER_PERIOD_S, rel=0.03)
+
+
+def test_schuler_step_response():
+    """A step of north speed dv excites eps(t) = (gamma dv / omega_d) e^{-zeta omega t}
+    sin(omega_d t): period T_S / sqrt(1 - zeta^2), e-folding 1.5 h, and a peak of
+    K dv/(Omega R cos lat) x e^{-zeta omega t_p} (omega/omega_d) sin(omega_d t_p)."""
+    dt = 1.0
+    t = np.arange(0, 8 * 3600.0, dt)
+    t0 = 600.0
+    v = np.where(t > t0, 6.0, 0.0)
+    a = np.gradient(v, dt)
+    eps = schuler_response_deg(a, np.zeros_like(t), dt, gain=1.0)
+    omega = 2 * np.pi / SCHULER_PERIOD_S
+    zeta = 1 / (omega * 5400.0)
+    omega_d = omega * np.sqrt(1 - zeta**2)
+    tp = np.arctan(omega_d / (zeta * omega)) / omega_d
+    expected = (np.rad2deg(6.0 / 464.6) * np.exp(-zeta * omega * tp) * omega / omega_d
+                * np.sin(omega_d * tp))
+    assert np.max(eps) == pytest.approx(expected, rel=0.01)
+    zc = t[1:][np.diff(np.sign(eps)) != 0]
+    zc = zc[zc > t0 + 10]
+    np.testing.assert_allclose(np.diff(zc[:4]), np.pi / omega_d, rtol=0.01)
+    i1 = (t > t0) & (t < t0 + SCHULER_PERIOD_S)
+    i2 = (t > t0 + SCHULER_PERIOD_S) & (t < t0 + 2 * SCHULER_PERIOD_S)
+    ratio = np.abs(eps[i2]).max() / np.abs(eps[i1]).max()
+    assert ratio == pytest.approx(np.exp(-zeta * omega * 2 * np.pi / omega_d), rel=0.05)
+
+
+def test_steaming_error_values():
+    """6 m/s north: 0.74 deg at the equator, 0.85 deg at 30 N (method notes §9.3)."""
+    assert steaming_error_deg(np.array([6j]), np.array([0.0]))[0] == pytest.approx(0.74, abs=0.005)
+    assert steaming_error_deg(np.array([6j]), np.array([30.0]))[0] == pytest.approx(0.85, abs=0.005)
+
+
+def test_gyro_error_size(p10_sim):
+    """Constant 0.7 deg plus wander (0.3), harmonics, steaming and Schuler: mean ~0.7 deg, std
+    a few tenths of a degree."""
+    _, truth = p10_sim
+    assert float(truth["gyro_error"].mean()) == pytest.approx(0.7, abs=0.35)
+    assert 0.2 < float(truth["gyro_error"].std()) < 1.0
+
+
+# ------------------------------------------------------------------------------- attitude
+
+def test_attitude_online_and_gap_fraction(p10_sim):
+    """No attitude before dday 285; afterwards the missing fraction of ensembles matches the
+    union of the scheduled outages (within 3 % of ensembles: partial ensembles count either
+    way, and QC outliers/reacquisitions remove a few more)."""
+    ds, truth = p10_sim
+    dday = ds["dday"].values
+    ha = ds["heading_attitude"].values
+    assert np.isnan(ha[dday < 285.0]).all()
+    after = dday >= 285.0 + 1 / 24
+    t = ds["time"].values
+    in_gap = np.zeros(t.size, bool)
+    for g0, g1 in zip(truth["gap_start"].values, truth["gap_end"].values):
+        in_gap |= (t > g0) & (t <= g1 + np.timedelta64(300, "s"))
+    expected = in_gap[after].mean()
+    assert np.isnan(ha[after]).mean() == pytest.approx(expected, abs=0.03)
+    # the notes' design: 5 long gaps of 8-16 h, ~2 short gaps a day, 2 forced gaps
+    long_ = _seconds(truth["gap_end"].values - truth["gap_start"].values) > 8 * 3600 - 1
+    assert long_.sum() >= 5
+    assert 0.05 < np.isnan(ha[after]).mean() < 0.35
+
+
+def test_attitude_heading_accuracy(p10_sim):
+    """Where present, gyro - attitude heading equals the true dh to within the attitude noise
+    averaged over an ensemble (0.05 deg/sqrt(n)), except ensembles where the heading slews
+    while samples are missing (the averaging-window mismatch the heading stage must handle)."""
+    ds, truth = p10_sim
+    dh = ((ds["heading"] - ds["heading_attitude"] + 180) % 360 - 180).values
+    err = (dh - truth["dh"].values)[np.isfinite(dh)]
+    assert np.median(np.abs(err)) < 0.01
+    assert np.mean(np.abs(err) < 0.05) > 0.97
+
+
+def test_attitude_stream_and_qc_fields(p10_sim):
+    ds, _ = p10_sim
+    for name in ("attitude_heading", "attitude_gyro_heading", "attitude_mrms", "attitude_brms",
+                 "attitude_reacq"):
+        assert ds[name].dims == ("attitude_time",)
+    flagged = (ds["attitude_mrms"] > 0.015) | (ds["attitude_brms"] > 0.2)
+    # 0.5 % outliers, 80 % of them flagged by mrms/brms
+    assert 0.002 < float(flagged.mean()) < 0.007
+    d = ((ds["attitude_gyro_heading"] - ds["attitude_heading"] + 180) % 360 - 180)
+    good = ~flagged & (ds["attitude_reacq"] == 0)
+    bad = d[flagged] - float(d[good].median())
+    assert float(np.abs(bad).median()) > 0.9  # flagged samples carry 1-5 deg errors
+
+
+def test_modern_attitude_posmv(modern_sim):
+    ds, _ = modern_sim
+    assert "attitude_acc_heading" in ds and "attitude_gams" in ds
+    assert float(np.isfinite(ds["heading_attitude"]).mean()) > 0.9
+
+
+# ---------------------------------------------------------------------------------- GPS
+
+def _fix_errors(ds, truth):
+    hx, hy = metres_per_degree(truth["lat_true"].values)
+    ex = (ds["lon"].values - truth["lon_true"].values) * hx
+    ey = (ds["lat"].values - truth["lat_true"].values) * hy
+    return ex, ey
+
+
+def test_gps_error_sigma_and_correlation(p10_sim):
+    """AR(1) fix error, sigma 30 m and tau 180 s per component: at 5-min fix spacing the lag-1
+    correlation is exp(-300/180) = 0.19. With ~8600 fixes the std is known to ~2 % and the
+    correlation to ~0.02."""
+    ds, truth = p10_sim
+    ex, ey = _fix_errors(ds, truth)
+    five = _seconds(ds["time"].values - ds["time_start"].values) == 300
+    for e in (ex, ey):
+        assert np.std(e) == pytest.approx(30.0, rel=0.06)
+        r = np.corrcoef(e[:-1][five[1:]], e[1:][five[1:]])[0, 1]
+        assert r == pytest.approx(np.exp(-300 / 180), abs=0.05)
+
+
+def test_modern_gps(modern_sim):
+    """1-s fixes, sigma 3 m, tau 60 s: lag-1 correlation exp(-1/60) = 0.983."""
+    ds, truth = modern_sim
+    assert np.all(np.diff(ds["fix_time"].values).astype("timedelta64[ms]").astype(int) == 1000)
+    ex, ey = _fix_errors(ds, truth)
+    assert np.std(ex) == pytest.approx(3.0, rel=0.25)  # 2.5 days = 3600 tau: ~5 % sampling, x
+    fx = (ds["fix_lon"].values - ds["fix_lon"].values.mean())
+    d = np.diff(fx) * metres_per_degree(float(ds["lat"].mean()))[0]
+    # first differences of an AR(1): var = 2 sigma^2 (1 - rho) on top of the ship's motion
+    d = d - np.convolve(d, np.ones(61) / 61, mode="same")
+    assert np.std(d[100:-100]) == pytest.approx(3.0 * np.sqrt(2 * (1 - np.exp(-1 / 60))), rel=0.25)
+
+
+def test_clock_offset_and_lever_arm():
+    """A fix stamped t is taken at t + clock_offset_s; the antenna sits at -lever_arm from the
+    transducer (starboard, forward), rotated by the heading."""
+    kw = dict(duration_days=0.3, gps_sigma_m=1e-6, bt_runs=())
+    base, truth = adcpkit.simulate.cruise("modern", seed=9, **kw)
+    shifted, t2 = adcpkit.simulate.cruise("modern", seed=9, clock_offset_s=30.0, **kw)
+    assert t2.attrs["clock_offset_s"] == 30.0
+    hx, hy = metres_per_degree(base["lat"].values)
+    disp = np.hypot((shifted["lon"] - base["lon"]).values * hx, (shifted["lat"] - base["lat"]).values * hy)
+    speed = np.hypot(truth["u_ship"], truth["v_ship"]).values
+    steady = speed > 5.99  # whole ensemble at transit speed, so 30 s of track is 180 m
+    assert steady.sum() > 20
+    np.testing.assert_allclose(disp[steady], 30.0 * speed[steady], rtol=0.01)
+    arm, _ = adcpkit.simulate.cruise("modern", seed=9, lever_arm_m=(1.0, -30.0), **kw)
+    off = np.hypot((arm["lon"] - base["lon"]).values * hx, (arm["lat"] - base["lat"]).values * hy)
+    np.testing.assert_allclose(off, np.hypot(1.0, 30.0), rtol=1e-3)
+
+
+def test_presets_differ_as_documented():
+    p10 = config_from_preset("p10")
+    modern = config_from_preset("modern")
+    assert (p10.instrument, p10.bin_m, p10.gps_sigma_m, p10.fix_interval_s) == ("nb150", 8.0, 30.0, None)
+    assert (modern.instrument, modern.bin_m, modern.gps_sigma_m, modern.fix_interval_s) == ("os75nb", 16.0, 3.0, 1.0)
+    assert modern.small_scale_sigma == 0.035
