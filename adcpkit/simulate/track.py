@@ -12,31 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..navigation import metres_per_degree
 from ._noise import ou_process
 from .config import SimConfig
 
 __all__ = ["Kinematics", "ensemble_edges", "kinematics", "metres_per_degree"]
 
 DAY = 86400.0
-
-
-def metres_per_degree(lat_deg):
-    """Metres per degree of longitude and latitude (American Practical Navigator, 1975).
-
-    Parameters
-    ----------
-    lat_deg : array-like
-        Latitude, degrees north.
-
-    Returns
-    -------
-    (h_x, h_y) : tuple of arrays
-        m per degree longitude, m per degree latitude.
-    """
-    lat = np.deg2rad(lat_deg)
-    h_x = 111415.13 * np.cos(lat) - 94.55 * np.cos(3 * lat)
-    h_y = 111132.09 - 566.05 * np.cos(2 * lat) + 1.2 * np.cos(4 * lat)
-    return h_x, h_y
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,301 @@
+"""Navigation: fixes in local metres, ship velocity over ground per ensemble, lever arm.
+
+Stage 1 of the calibration chain (method notes §1 "Local metres", §2.3, §7). Entry points:
+
+- :func:`local_metres_from_lonlat`: unwrapped longitude and latitude to local x (east), y (north)
+  metres with the American Practical Navigator (1975) metric factors at a reference latitude.
+- :func:`fixes_from_cruise`: the GPS fixes of a cruise, as a small Dataset on ``fix_time``
+  (high-rate fixes when present, else the ensemble start and end positions).
+- :func:`positions_at`: fix positions interpolated to arbitrary times, NaN across fix gaps.
+- :func:`ship_velocity_from_fixes`: ship velocity over ground per ensemble, the CODAS
+  ``grid: ensemble`` velocity ``V_k = (P(t_k) − P(t_start,k)) / T_k``.
+- :func:`translate_fixes`: move the fixes from the GPS antenna to the transducer by a lever arm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from .exceptions import InsufficientDataError
+from .schema import append_history
+
+__all__ = [
+    "metres_per_degree",
+    "local_metres_from_lonlat",
+    "lonlat_from_local_metres",
+    "fixes_from_cruise",
+    "positions_at",
+    "displacement_m",
+    "ship_velocity_from_fixes",
+    "translate_fixes",
+]
+
+
+def metres_per_degree(lat_deg):
+    """Metres per degree of longitude and of latitude at `lat_deg`.
+
+    American Practical Navigator (1975), as pycurrents ``navcalc.lonlat_metrics``:
+    ``h_x = 111415.13 cos φ − 94.55 cos 3φ``, ``h_y = 111132.09 − 566.05 cos 2φ + 1.2 cos 4φ``.
+
+    Parameters
+    ----------
+    lat_deg : float or array
+        Latitude, degrees north.
+
+    Returns
+    -------
+    (h_x, h_y) : m per degree longitude, m per degree latitude
+    """
+    lat = np.deg2rad(lat_deg)
+    h_x = 111415.13 * np.cos(lat) - 94.55 * np.cos(3 * lat)
+    h_y = 111132.09 - 566.05 * np.cos(2 * lat) + 1.2 * np.cos(4 * lat)
+    return h_x, h_y
+
+
+def local_metres_from_lonlat(lon, lat, *, lon0: float | None = None, lat0: float | None = None,
+                             lat_ref: float | None = None):
+    """Local Cartesian metres from longitude and latitude.
+
+    Longitude is unwrapped first (the data model already asks for it; this makes the function
+    safe on raw fixes). ``x = (lon − lon0)·h_x(lat_ref)``, ``y = (lat − lat0)·h_y(lat_ref)``.
+
+    Parameters
+    ----------
+    lon, lat : array
+        Longitude, degrees east; latitude, degrees north.
+    lon0, lat0 : float, keyword-only
+        Origin, degrees (default: the first finite position).
+    lat_ref : float, keyword-only
+        Latitude of the metric factors, degrees north (default: the mean latitude).
+
+    Returns
+    -------
+    (x, y) : arrays, m east and m north of the origin
+    """
+    lon = np.asarray(lon, dtype=float)
+    lat = np.asarray(lat, dtype=float)
+    ok = np.isfinite(lon)
+    lon_u = lon.copy()
+    if ok.any():
+        lon_u[ok] = np.unwrap(lon[ok], period=360.0)
+    finite = np.flatnonzero(np.isfinite(lon_u) & np.isfinite(lat))
+    if finite.size == 0:
+        raise InsufficientDataError("no finite positions to convert to local metres")
+    lon0 = lon_u[finite[0]] if lon0 is None else lon0
+    lat0 = lat[finite[0]] if lat0 is None else lat0
+    lat_ref = float(np.nanmean(lat)) if lat_ref is None else lat_ref
+    h_x, h_y = metres_per_degree(lat_ref)
+    return (lon_u - lon0) * h_x, (lat - lat0) * h_y
+
+
+def lonlat_from_local_metres(x, y, lon0: float, lat0: float, lat_ref: float):
+    """Inverse of :func:`local_metres_from_lonlat` for the same origin and reference latitude.
+
+    Parameters
+    ----------
+    x, y : array
+        m east and m north of the origin.
+    lon0, lat0 : float
+        Origin, degrees.
+    lat_ref : float
+        Latitude of the metric factors, degrees north.
+    """
+    h_x, h_y = metres_per_degree(lat_ref)
+    return lon0 + np.asarray(x) / h_x, lat0 + np.asarray(y) / h_y
+
+
+def fixes_from_cruise(cruise: xr.Dataset) -> xr.Dataset:
+    """The GPS fixes of a cruise on a ``fix_time`` dimension, with local metres.
+
+    High-rate fixes (``fix_lon``, ``fix_lat`` on ``fix_time``) when the cruise has them;
+    otherwise the positions at the ensemble ends (``lon``, ``lat``) together with the ensemble
+    starts (``lon_start``, ``lat_start``) where those are not already an earlier ensemble's end.
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset (docs/data-model.md).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``lon`` (unwrapped), ``lat`` (degrees) on ``fix_time``. Convert to metres locally
+        (:func:`displacement_m`, or :func:`local_metres_from_lonlat` over a short segment): one
+        metric for a whole cruise distorts east distances by cos(lat)/cos(lat_ref).
+    """
+    if "fix_time" in cruise.dims and "fix_lon" in cruise:
+        t = cruise["fix_time"].values
+        lon, lat = cruise["fix_lon"].values.astype(float), cruise["fix_lat"].values.astype(float)
+    else:
+        t = cruise["time"].values
+        lon, lat = cruise["lon"].values.astype(float), cruise["lat"].values.astype(float)
+        if "lon_start" in cruise and "lat_start" in cruise:
+            ts = cruise["time_start"].values
+            extra = ~np.isin(ts, t)
+            t = np.concatenate([t, ts[extra]])
+            lon = np.concatenate([lon, cruise["lon_start"].values[extra]])
+            lat = np.concatenate([lat, cruise["lat_start"].values[extra]])
+            order = np.argsort(t, kind="stable")
+            t, lon, lat = t[order], lon[order], lat[order]
+    ok = np.isfinite(lon) & np.isfinite(lat)
+    t, lon, lat = t[ok], lon[ok], lat[ok]
+    if t.size < 2:
+        raise InsufficientDataError(f"the cruise has {t.size} valid fix(es); at least 2 are needed")
+    lon = np.unwrap(lon, period=360.0)
+    out = xr.Dataset(
+        {
+            "lon": ("fix_time", lon, {"units": "degrees_east", "long_name": "fix longitude (unwrapped)", "standard_name": "longitude"}),
+            "lat": ("fix_time", lat, {"units": "degrees_north", "long_name": "fix latitude", "standard_name": "latitude"}),
+        },
+        coords={"fix_time": t},
+    )
+    return out
+
+
+def positions_at(fixes: xr.Dataset, times, *, max_gap_s: float = 360.0):
+    """Fix positions linearly interpolated (in longitude and latitude) to `times`.
+
+    A time that falls in an interval between fixes longer than `max_gap_s`, or outside the fixes
+    by more than one second, gives NaN: positions are never extrapolated across a fix gap.
+
+    Parameters
+    ----------
+    fixes : xarray.Dataset
+        From :func:`fixes_from_cruise`.
+    times : array of datetime64
+        Times to interpolate to (UTC).
+    max_gap_s : float, keyword-only
+        Longest fix interval to interpolate across, s (default 360, one 5-min ensemble plus
+        tolerance).
+
+    Returns
+    -------
+    (lon, lat) : arrays, degrees (longitude unwrapped)
+    """
+    tf = fixes["fix_time"].values.astype("datetime64[ns]").astype("int64") / 1e9
+    tq = np.asarray(times).astype("datetime64[ns]").astype("int64") / 1e9
+    lon = np.interp(tq, tf, fixes["lon"].values)
+    lat = np.interp(tq, tf, fixes["lat"].values)
+    i = np.clip(np.searchsorted(tf, tq), 1, tf.size - 1)
+    gap = tf[i] - tf[i - 1]
+    exact = np.isin(tq, tf)
+    bad = ((gap > max_gap_s) & ~exact) | (tq < tf[0] - 1.0) | (tq > tf[-1] + 1.0)
+    lon[bad] = np.nan
+    lat[bad] = np.nan
+    return lon, lat
+
+
+def displacement_m(lon1, lat1, lon2, lat2):
+    """East and north displacement from point 1 to point 2, m, with the metric factors at the
+    mid latitude (exact enough for fixes minutes apart).
+
+    Parameters
+    ----------
+    lon1, lat1, lon2, lat2 : array
+        Unwrapped longitudes (degrees east) and latitudes (degrees north).
+
+    Returns
+    -------
+    (dx, dy) : arrays, m east and m north
+    """
+    h_x, h_y = metres_per_degree(0.5 * (np.asarray(lat1) + np.asarray(lat2)))
+    return (np.asarray(lon2) - lon1) * h_x, (np.asarray(lat2) - lat1) * h_y
+
+
+def ship_velocity_from_fixes(cruise: xr.Dataset, *, max_gap_s: float = 360.0) -> xr.Dataset:
+    """Ship velocity over ground per ensemble from the fixes (CODAS ``grid: ensemble``).
+
+    ``V_k = (P(t_k) − P(t_start,k)) / (t_k − t_start,k)``: the mean velocity over exactly the
+    ensemble interval, so it matches the ensemble-mean ADCP velocity (pitfall 5).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset.
+    max_gap_s : float, keyword-only
+        Longest fix interval to interpolate across, s.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``u_ship``, ``v_ship`` (time), m/s; NaN where a fix is missing.
+    """
+    fixes = fixes_from_cruise(cruise)
+    lon_e, lat_e = positions_at(fixes, cruise["time"].values, max_gap_s=max_gap_s)
+    lon_s, lat_s = positions_at(fixes, cruise["time_start"].values, max_gap_s=max_gap_s)
+    dx, dy = displacement_m(lon_s, lat_s, lon_e, lat_e)
+    length = (cruise["time"].values - cruise["time_start"].values).astype("timedelta64[ns]").astype("int64") / 1e9
+    out = xr.Dataset(
+        {
+            "u_ship": ("time", dx / length, {"units": "m s-1", "long_name": "eastward ship velocity over ground from fixes"}),
+            "v_ship": ("time", dy / length, {"units": "m s-1", "long_name": "northward ship velocity over ground from fixes"}),
+        },
+        coords={"time": cruise["time"].values},
+    )
+    out.attrs = {"method": "grid: ensemble (end minus start position over the ensemble length)",
+                 "max_gap_s": float(max_gap_s)}
+    return out
+
+
+def translate_fixes(cruise: xr.Dataset, starboard_m: float, forward_m: float, *,
+                    heading: str = "heading") -> xr.Dataset:
+    """Move the fixes from the GPS antenna to the transducer by a lever arm.
+
+    The ADCP sits `starboard_m`, `forward_m` from the antenna (ship frame); its east/north offset
+    is ``(dx + i·dy)·e^{−i h}``, i.e. ``E = dx cos h + dy sin h``, ``N = −dx sin h + dy cos h``
+    (method notes §7). Ensemble positions use the ensemble heading; high-rate fixes use the
+    heading interpolated (circularly) to the fix times.
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset; not modified.
+    starboard_m, forward_m : float
+        Transducer position relative to the GPS antenna, m (starboard, forward).
+    heading : str, keyword-only
+        Heading variable to use, degrees clockwise from north (default the gyro ``heading``;
+        pass a corrected heading variable name if the cruise has one).
+
+    Returns
+    -------
+    xarray.Dataset
+        A copy with ``lon``/``lat`` (and ``lon_start``/``lat_start``, ``fix_lon``/``fix_lat``)
+        translated; attrs ``lever_arm_starboard_m`` and ``lever_arm_forward_m`` accumulate.
+    """
+    out = cruise.copy()
+    h_mean = np.deg2rad(cruise[heading].values)
+    t_end = cruise["time"].values.astype("datetime64[ns]").astype("int64")
+    t_mid = (t_end + cruise["time_start"].values.astype("datetime64[ns]").astype("int64")) // 2
+
+    def shift(lon, lat, h):
+        e = starboard_m * np.cos(h) + forward_m * np.sin(h)
+        n = -starboard_m * np.sin(h) + forward_m * np.cos(h)
+        h_x, h_y = metres_per_degree(lat)
+        return lon + e / h_x, lat + n / h_y
+
+    def heading_at(tq):
+        z = np.exp(1j * h_mean)
+        tq = tq.astype("datetime64[ns]").astype("int64")
+        zr = np.interp(tq, t_mid, z.real)
+        zi = np.interp(tq, t_mid, z.imag)
+        return np.arctan2(zi, zr)
+
+    lon, lat = shift(cruise["lon"].values, cruise["lat"].values, heading_at(cruise["time"].values))
+    out["lon"] = cruise["lon"].copy(data=lon)
+    out["lat"] = cruise["lat"].copy(data=lat)
+    if "lon_start" in cruise and "lat_start" in cruise:
+        hs = heading_at(cruise["time_start"].values)
+        lon, lat = shift(cruise["lon_start"].values, cruise["lat_start"].values, hs)
+        out["lon_start"] = cruise["lon_start"].copy(data=lon)
+        out["lat_start"] = cruise["lat_start"].copy(data=lat)
+    if "fix_lon" in cruise and "fix_lat" in cruise:
+        hf = heading_at(cruise["fix_time"].values)
+        lon, lat = shift(cruise["fix_lon"].values, cruise["fix_lat"].values, hf)
+        out["fix_lon"] = cruise["fix_lon"].copy(data=lon)
+        out["fix_lat"] = cruise["fix_lat"].copy(data=lat)
+    out.attrs = dict(cruise.attrs)
+    out.attrs["lever_arm_starboard_m"] = float(cruise.attrs.get("lever_arm_starboard_m", 0.0)) + starboard_m
+    out.attrs["lever_arm_forward_m"] = float(cruise.attrs.get("lever_arm_forward_m", 0.0)) + forward_m
+    return append_history(out, f"adcpkit.navigation.translate_fixes(starboard_m={starboard_m}, "
+                               f"forward_m={forward_m}, heading={heading!r})")
