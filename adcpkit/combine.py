@@ -1,0 +1,198 @@
+"""Combination of bottom-track and water-track estimates (method notes §6.1, §6.2, §6.5).
+
+Phases are combined by inverse-variance weighting with a systematic floor per estimate, with a
+chi-square consistency test; the plain (equal-weight) mean that [P10] used is reported too.
+The amplitude comes from water tracking by default (bottom-track and water-track scale factors
+differ by ~0.3-1 %, pitfall 14).
+
+Entry points: :func:`combine_phases`, :func:`acquisition_settings`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+from scipy import stats
+
+from .exceptions import InsufficientDataError
+
+__all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "acquisition_settings"]
+
+
+@dataclass(frozen=True, slots=True)
+class PhaseEstimate:
+    """One phase estimate to combine.
+
+    Attributes
+    ----------
+    label : str
+        What it is, e.g. ``"WT no attitude gaps"`` or ``"BT segment 4 (attitude)"``.
+    phase_deg : float
+        Estimate, degrees counter-clockwise.
+    se_deg : float
+        Its statistical standard error, degrees.
+    systematic_deg : float
+        Systematic floor added in quadrature, degrees (e.g. unmodelled heading error of a BT
+        segment: ~0.2-0.3 deg for model-based dh, ~0.05-0.1 deg with clean attitude,
+        method notes §6.2 [ASSUMPTION]).
+    """
+
+    label: str
+    phase_deg: float
+    se_deg: float
+    systematic_deg: float = 0.0
+
+    @property
+    def total_se_deg(self) -> float:
+        """``sqrt(se² + systematic²)``, degrees."""
+        return float(np.hypot(self.se_deg, self.systematic_deg))
+
+
+@dataclass(frozen=True)
+class PhaseCombination:
+    """Inverse-variance combination of phase estimates with a consistency test.
+
+    Attributes
+    ----------
+    phase_deg, phase_se_deg : float
+        Weighted mean ``Σ w φ / Σ w`` with ``w = 1/(SE² + σ_sys²)`` and its SE ``(Σ w)^{-1/2}``,
+        degrees.
+    plain_mean_deg : float
+        Unweighted mean of the inputs, degrees ([P10]'s choice).
+    chi2 : float
+        ``Σ w (φ − φ̂)²``.
+    dof : int
+        Degrees of freedom, n − 1.
+    p_value : float
+        Chi-square probability of a value at least as large; NaN for a single input.
+    consistent : bool
+        ``p_value >= alpha`` (True for a single input).
+    alpha : float
+        Threshold of the consistency test.
+    weights : tuple of float
+        Normalised weights, in input order.
+    estimates : tuple of PhaseEstimate
+        The inputs.
+    """
+
+    phase_deg: float
+    phase_se_deg: float
+    plain_mean_deg: float
+    chi2: float
+    dof: int
+    p_value: float
+    consistent: bool
+    alpha: float
+    weights: tuple[float, ...]
+    estimates: tuple[PhaseEstimate, ...] = field(repr=False)
+
+    def summary(self) -> str:
+        """Text summary: inputs, weights, combined value and the consistency test."""
+        lines = ["phase combination (inverse-variance with systematic floor)"]
+        for e, w in zip(self.estimates, self.weights):
+            lines.append(f"  {e.label:<32s} {e.phase_deg:8.3f} +/- {e.se_deg:6.3f} (sys {e.systematic_deg:5.3f})"
+                         f"  weight {w:5.3f}")
+        lines.append(f"  combined {self.phase_deg:.3f} +/- {self.phase_se_deg:.3f} deg; plain mean "
+                     f"{self.plain_mean_deg:.4f} deg")
+        if self.dof > 0:
+            verdict = "consistent" if self.consistent else "INCONSISTENT"
+            lines.append(f"  chi2 = {self.chi2:.3f} on {self.dof} dof, p = {self.p_value:.3f}: {verdict} "
+                         f"at alpha = {self.alpha}")
+        return "\n".join(lines)
+
+    def to_xarray(self) -> xr.Dataset:
+        """Inputs on an ``estimate`` dimension, the combination in attrs."""
+        ds = xr.Dataset(
+            {
+                "phase": ("estimate", [e.phase_deg for e in self.estimates], {"units": "degree", "long_name": "phase estimate, counter-clockwise"}),
+                "phase_se": ("estimate", [e.se_deg for e in self.estimates], {"units": "degree", "long_name": "standard error"}),
+                "phase_systematic": ("estimate", [e.systematic_deg for e in self.estimates], {"units": "degree", "long_name": "systematic floor"}),
+                "weight": ("estimate", list(self.weights), {"units": "1", "long_name": "normalised weight"}),
+            },
+            coords={"estimate": [e.label for e in self.estimates]},
+        )
+        ds.attrs = {"phase_deg": self.phase_deg, "phase_se_deg": self.phase_se_deg,
+                    "plain_mean_deg": self.plain_mean_deg, "chi2": self.chi2, "dof": self.dof,
+                    "p_value": self.p_value, "consistent": int(self.consistent), "alpha": self.alpha}
+        return ds
+
+
+def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
+    """Combine phase estimates by inverse-variance weighting with systematic floors (6.1).
+
+    Parameters
+    ----------
+    estimates : sequence of PhaseEstimate or (label, phase_deg, se_deg[, systematic_deg])
+        The estimates, degrees counter-clockwise.
+    alpha : float, keyword-only
+        Significance of the chi-square consistency test (default 0.01).
+
+    Returns
+    -------
+    PhaseCombination
+
+    Examples
+    --------
+    The [P10] case: WT no-gap mean 2.504 ± 0.048°, BT segment 4 (Ashtech part) 2.463 ± 0.078°
+    with a 0.1° systematic floor:
+
+    >>> c = combine_phases([("WT", 2.504, 0.048), ("BT 4", 2.463, 0.078, 0.1)])
+    >>> round(c.phase_deg, 3), round(c.phase_se_deg, 3), round(c.plain_mean_deg, 4)
+    (2.499, 0.045, 2.4835)
+    """
+    est = tuple(e if isinstance(e, PhaseEstimate) else PhaseEstimate(*e) for e in estimates)
+    est = tuple(e for e in est if np.isfinite(e.phase_deg) and np.isfinite(e.total_se_deg))
+    if not est:
+        raise InsufficientDataError("no finite phase estimate to combine")
+    for e in est:
+        if e.total_se_deg <= 0:
+            raise ValueError(f"estimate {e.label!r} has a zero standard error; give it an SE or a "
+                             "systematic floor")
+    phi = np.array([e.phase_deg for e in est])
+    w = 1.0 / np.array([e.total_se_deg for e in est]) ** 2
+    mean = float(np.sum(w * phi) / np.sum(w))
+    se = float(np.sum(w) ** -0.5)
+    chi2 = float(np.sum(w * (phi - mean) ** 2))
+    dof = len(est) - 1
+    p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan")
+    return PhaseCombination(
+        phase_deg=mean, phase_se_deg=se, plain_mean_deg=float(np.mean(phi)), chi2=chi2, dof=dof,
+        p_value=p, consistent=bool(dof == 0 or p >= alpha), alpha=alpha,
+        weights=tuple(float(x) for x in w / w.sum()), estimates=est)
+
+
+def acquisition_settings(phase_deg: float, amplitude: float, *, transducer_angle_deg: float | None = None,
+                         scale: float = 1.0) -> dict:
+    """The numbers to put into the acquisition configuration after a calibration (§6.5).
+
+    UHDAS/VmDas transducer alignment is **clockwise** from ship forward to beam 3, so the new
+    angle is ``old − φ``; the velocity scale multiplies: ``new = old × A`` [INFERRED].
+
+    Parameters
+    ----------
+    phase_deg : float
+        Calibrated phase φ, degrees counter-clockwise.
+    amplitude : float
+        Calibrated scale factor A (multiplier).
+    transducer_angle_deg : float, keyword-only
+        Current transducer alignment (``hd_offset``/``EA``), degrees clockwise; None if unknown.
+    scale : float, keyword-only
+        Current velocity scale factor (default 1).
+
+    Returns
+    -------
+    dict
+        ``transducer_angle_deg`` (or the correction to subtract when the old angle is unknown),
+        ``scale``, and a one-line ``text`` to paste.
+    """
+    new_scale = scale * amplitude
+    if transducer_angle_deg is None:
+        text = (f"transducer angle: subtract {phase_deg:.2f} deg from the current alignment "
+                f"(clockwise convention); velocity scale: multiply by {amplitude:.4f}")
+        return {"transducer_angle_change_deg": -phase_deg, "scale": new_scale, "text": text}
+    new_angle = transducer_angle_deg - phase_deg
+    text = (f"transducer angle {transducer_angle_deg:.2f} - ({phase_deg:.2f}) = {new_angle:.2f} deg; "
+            f"scale {scale:.4f} x {amplitude:.4f} = {new_scale:.4f}")
+    return {"transducer_angle_deg": new_angle, "scale": new_scale, "text": text}

@@ -1,0 +1,52 @@
+"""Combination of BT and WT phases: the [P10] closed forms (method notes §6.1, §6.2, §10.3)."""
+
+import numpy as np
+import pytest
+
+from adcpkit.combine import PhaseEstimate, acquisition_settings, combine_phases
+from adcpkit.exceptions import InsufficientDataError
+
+
+def test_p10_plain_mean():
+    """[P10]: phi = (2.463 + 2.504)/2 = 2.4835 (BT segment 4 Ashtech part and WT no-gap mean)."""
+    c = combine_phases([("BT 4 Ashtech", 2.463, 0.078), ("WT no gaps", 2.504, 0.048)])
+    assert c.plain_mean_deg == pytest.approx(2.4835, abs=1e-12)
+
+
+def test_p10_inverse_variance():
+    """WT 2.504 +/- 0.048, BT 2.463 +/- sqrt(0.078^2 + 0.1^2): 2.499 +/- 0.045, chi2 0.09 on 1
+    dof (consistent)."""
+    c = combine_phases([PhaseEstimate("WT", 2.504, 0.048), PhaseEstimate("BT", 2.463, 0.078, 0.1)])
+    assert c.phase_deg == pytest.approx(2.499, abs=5e-4)
+    assert c.phase_se_deg == pytest.approx(0.045, abs=5e-4)
+    assert c.chi2 == pytest.approx(0.09, abs=0.005)
+    assert c.dof == 1 and c.consistent
+    assert sum(c.weights) == pytest.approx(1.0)
+    ds = c.to_xarray()
+    assert ds.attrs["phase_deg"] == c.phase_deg and ds["phase"].attrs["units"] == "degree"
+    assert "consistent" in c.summary()
+
+
+def test_inconsistent_flagged():
+    c = combine_phases([("a", 2.0, 0.05), ("b", 3.0, 0.05)])
+    assert not c.consistent and c.p_value < 0.01
+    assert "INCONSISTENT" in c.summary()
+
+
+def test_single_and_empty():
+    c = combine_phases([("WT", 1.0, 0.1)])
+    assert c.phase_deg == 1.0 and c.consistent and np.isnan(c.p_value)
+    with pytest.raises(InsufficientDataError):
+        combine_phases([("WT", np.nan, 0.1)])
+    with pytest.raises(ValueError, match="zero standard error"):
+        combine_phases([("WT", 1.0, 0.0)])
+
+
+def test_acquisition_settings():
+    """UH practice: new transducer angle = old - phase (clockwise convention), e.g.
+    xxx - (-3.0); new scale = old x A."""
+    s = acquisition_settings(-3.0, 1.008, transducer_angle_deg=45.0)
+    assert s["transducer_angle_deg"] == pytest.approx(48.0)
+    assert s["scale"] == pytest.approx(1.008)
+    s = acquisition_settings(2.484, 0.9922)
+    assert s["transducer_angle_change_deg"] == pytest.approx(-2.484)
