@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # adcpkit quick start: ./adcpkit.sh demo | ./adcpkit.sh test
 # Sets up a virtual environment in .venv (Python >= 3.11, pip from PyPI), installs adcpkit with
-# its notebook and test extras, then runs the main job (demo) or the whole test suite (test).
+# its notebook, test and dask extras, then runs the main job (demo) or the whole test suite (test).
 set -euo pipefail
 cd "$(dirname "$0")"
 PY="${PYTHON:-python3}"
@@ -16,7 +16,7 @@ setup() {
     if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
         "$PY" -m venv "$VENV"
         "$VENV/bin/python" -m pip install --quiet --upgrade pip
-        "$VENV/bin/python" -m pip install --quiet -e ".[notebook,test]"
+        "$VENV/bin/python" -m pip install --quiet -e ".[notebook,test,dask]"
         touch "$stamp"
     fi
     export MPLBACKEND=Agg

@@ -1,4 +1,4 @@
-"""Command line: ``python -m adcpkit {demo,simulate,check}`` (also installed as ``adcpkit``)."""
+"""Command line: ``python -m adcpkit {demo,run,batch,simulate,check}`` (also installed as ``adcpkit``)."""
 
 from __future__ import annotations
 
@@ -53,12 +53,47 @@ def _check(args) -> int:
     return 0
 
 
+def _run(args) -> int:
+    from .runner import run_chain
+
+    summary = run_chain(args.config, progress=not args.no_progress)
+    keys = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
+            "check_amplitude", "check_phase_deg")
+    print(f"{summary['cruise_id']}: " + ", ".join(f"{k} {summary.get(k)}" for k in keys))
+    print(f"run folder {summary['run_dir']} (summary.json, tables, figures); "
+          f"wall time {summary['wall_time_s']:.1f} s")
+    return 0
+
+
+def _batch(args) -> int:
+    from .runner import run_batch
+
+    table = run_batch(args.configs, workers=args.workers, scheduler=args.scheduler,
+                      summary_csv=args.summary)
+    with __import__("pandas").option_context("display.width", 160, "display.max_columns", 20):
+        print(table.drop(columns=["run_dir"]).to_string(index=False))
+    n_bad = int((~table["ok"].astype(bool)).sum())
+    if n_bad:
+        print(f"{n_bad} of {len(table)} cruise(s) failed", file=sys.stderr)
+    return 1 if n_bad else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="adcpkit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help="validate a sample cruise and print its summary")
     p.add_argument("--sample", default="p10", choices=("p10", "modern"))
     p.set_defaults(func=_demo)
+    p = sub.add_parser("run", help="run the notebook chain for one cruise (papermill)")
+    p.add_argument("config", help="YAML run configuration")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+    p = sub.add_parser("batch", help="run the chain for many cruises in parallel")
+    p.add_argument("configs", nargs="+", help="YAML run configurations, one per cruise")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPUs)")
+    p.add_argument("--scheduler", default=None, help="dask.distributed scheduler address")
+    p.add_argument("--summary", default=None, help="CSV of the cross-cruise summary")
+    p.set_defaults(func=_batch)
     p = sub.add_parser("simulate", help="simulate a cruise and write <name>.nc and <name>_truth.nc")
     p.add_argument("--preset", default="p10", choices=("p10", "modern"))
     p.add_argument("--seed", type=int, default=0)
@@ -72,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as err:
+    except (ValueError, FileNotFoundError, FileExistsError, RuntimeError) as err:
         print(f"adcpkit {args.command}: {err}", file=sys.stderr)
         return 2
 

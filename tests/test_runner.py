@@ -1,0 +1,125 @@
+"""Batch runs of a notebook chain with papermill: good run, bad parameter, failing stage,
+process-pool batch and a dask.distributed batch (tiny notebooks made in the test)."""
+
+from __future__ import annotations
+
+import json
+
+import nbformat
+import pytest
+import yaml
+
+from adcpkit.__main__ import main
+from adcpkit.runner import SUMMARY_KEYS, RunError, load_config, run_batch, run_chain
+
+
+def _notebook(path, params_src, body_src):
+    nb = nbformat.v4.new_notebook()
+    p = nbformat.v4.new_code_cell(params_src)
+    p.metadata["tags"] = ["parameters"]
+    nb.cells = [p, nbformat.v4.new_code_cell(body_src)]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, str(path))
+
+
+@pytest.fixture()
+def chain(tmp_path):
+    d = tmp_path / "nbs"
+    d.mkdir()
+    _notebook(d / "first.ipynb", 'cruise = ""\nrun_dir = ""\nscale = 1.0',
+              "import json, pathlib\n"
+              "if scale <= 0:\n    raise ValueError(f'scale must be positive; found {scale}')\n"
+              "pathlib.Path(run_dir, 'first.json').write_text(json.dumps({'scale': scale, 'cruise': cruise}))")
+    keys = ", ".join(f"'{k}': 1.0" for k in SUMMARY_KEYS)
+    _notebook(d / "second.ipynb", 'run_dir = ""',
+              "import json, pathlib\n"
+              "first = json.loads(pathlib.Path(run_dir, 'first.json').read_text())\n"
+              f"s = {{{keys}}}\ns['amplitude'] = first['scale']\n"
+              "pathlib.Path(run_dir, 'summary.json').write_text(json.dumps(s))")
+    _notebook(d / "broken.ipynb", 'run_dir = ""', "raise RuntimeError('stage exploded')")
+    return d
+
+
+def _config(tmp_path, chain, name="c1", **extra):
+    cfg = {"cruise": "sample:modern", "cruise_id": name, "runs_dir": str(tmp_path / "runs"),
+           "notebook_dir": str(chain), "notebooks": ["first", "second"], "cell_timeout_s": 120}
+    cfg.update(extra)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_good_run(tmp_path, chain):
+    path = _config(tmp_path, chain, notebook_parameters={"first": {"scale": 2.5}})
+    summary = run_chain(path)
+    assert summary["amplitude"] == 2.5
+    run_dir = tmp_path / "runs" / "c1"
+    assert json.loads((run_dir / "summary.json").read_text())["amplitude"] == 2.5
+    assert (run_dir / "notebooks" / "first.ipynb").exists()
+    assert (run_dir / "notebooks" / "second.ipynb").exists()
+    assert set(SUMMARY_KEYS) <= set(summary)
+
+
+def test_unknown_parameter_rejected_before_running(tmp_path, chain):
+    path = _config(tmp_path, chain, parameters={"scal": 2.0})
+    with pytest.raises(RunError, match="scal"):
+        load_config(path)
+    assert not (tmp_path / "runs").exists()
+    assert main(["run", str(path)]) == 2
+
+
+def test_bad_parameter_value_fails_clearly(tmp_path, chain, capsys):
+    path = _config(tmp_path, chain, notebook_parameters={"first": {"scale": -1.0}})
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "scale must be positive" in err and len(err.strip().splitlines()) == 1
+
+
+def test_failing_stage_keeps_notebook(tmp_path, chain):
+    path = _config(tmp_path, chain, notebooks=["first", "broken"])
+    with pytest.raises(RunError, match="broken failed") as info:
+        run_chain(path)
+    assert "stage exploded" in str(info.value)
+    kept = nbformat.read(str(tmp_path / "runs" / "c1" / "notebooks" / "broken.ipynb"), 4)
+    outputs = [o for c in kept.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert any(o.get("output_type") == "error" for o in outputs)
+
+
+def test_config_errors(tmp_path, chain):
+    with pytest.raises(RunError, match="not found"):
+        load_config(tmp_path / "nope.yaml")
+    with pytest.raises(RunError, match="unknown configuration key"):
+        load_config({"cruise": "sample:p10", "crusie_id": "x"})
+    with pytest.raises(RunError, match="needs 'cruise'"):
+        load_config({"cruise_id": "x"})
+    with pytest.raises(RunError, match="not found"):
+        load_config({"cruise": str(tmp_path / "missing.nc")})
+
+
+def test_process_pool_batch(tmp_path, chain):
+    paths = [_config(tmp_path, chain, name=f"c{i}", notebook_parameters={"first": {"scale": 1.0 + i}})
+             for i in range(3)]
+    table = run_batch(paths, workers=2)
+    assert list(table["cruise_id"]) == ["c0", "c1", "c2"]
+    assert table["ok"].all()
+    assert list(table["amplitude"]) == [1.0, 2.0, 3.0]
+    assert (tmp_path / "runs" / "batch_summary.csv").exists()
+
+
+def test_batch_reports_failures(tmp_path, chain, capsys):
+    good = _config(tmp_path, chain, name="good")
+    bad = _config(tmp_path, chain, name="bad", notebooks=["first", "broken"])
+    assert main(["batch", str(good), str(bad), "--workers", "2"]) == 1
+    out = capsys.readouterr()
+    assert "1 of 2 cruise(s) failed" in out.err
+
+
+def test_dask_batch(tmp_path, chain):
+    """The same batch on a dask.distributed cluster (a local one with two worker processes)."""
+    import distributed  # the dask extra; ./adcpkit.sh installs it
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        paths = [_config(tmp_path, chain, name=f"d{i}") for i in range(2)]
+        table = run_batch(paths, scheduler=cluster.scheduler_address)
+    assert table["ok"].all() and len(table) == 2
