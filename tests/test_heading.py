@@ -1,0 +1,551 @@
+"""Tests of adcpkit.heading (method notes §3; pitfalls 3, 7, 12, 13).
+
+Noise model used for the tolerances (method notes §9.3-9.4, simulator ``adcpkit.simulate``):
+per-sample attitude noise σ_a (0.05° p10, 0.02° modern), white gyro noise 0.02° per 1-s grid
+point. The truth ``dh`` is the ensemble mean over every 1-s grid point; the estimate is the
+mean of the n accepted stream samples.
+
+- p10 stores the stream every 10 s, so the estimate samples the gyro noise at n of the ~300
+  grid points: σ(error) ≈ sqrt(0.05² + 0.02²)/√n = 0.054°/√n.
+- modern stores the 1-Hz stream at the grid points themselves, so the gyro noise is common to
+  truth and estimate: σ(error) ≈ 0.02°/√n.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import adcpkit
+from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
+from adcpkit.heading import (MODEL_SETS, HeadingCorrection, heading_correction, segment_label,
+                             wrap_deg)
+
+SIGMA_P10 = float(np.hypot(0.05, 0.02))  # degrees per sample, see the module docstring
+SIGMA_MODERN = 0.02
+
+
+# ------------------------------------------------------------------------------------------
+# fixtures and helpers
+# ------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def p10_hc(p10_sim):
+    cruise, _ = p10_sim
+    return heading_correction(cruise)
+
+
+@pytest.fixture(scope="module")
+def p10_hc_ensemble(p10_sim):
+    cruise, _ = p10_sim
+    return heading_correction(cruise, source="ensemble")
+
+
+@pytest.fixture(scope="module")
+def harmonic_sim():
+    """8-day p10 cruise whose gyro error is purely harmonic in heading (+ 0.02° white noise)."""
+    return adcpkit.simulate.cruise("p10", seed=3, duration_days=8.0, gyro_wander_sigma_deg=0.0,
+                                   steaming_error_factor=0.0, schuler_gain=0.0,
+                                   gyro_harmonics_deg=(0.8, -0.5, 0.3, 0.2), bt_runs=())
+
+
+def _tiny_cruise(gyro, acc, *, n_ens=24, ens_s=300.0, rate_s=10.0, stream=True, ensemble=True):
+    """Hand-made cruise: `gyro(t)`, `acc(t)` give headings (degrees) at times t (s)."""
+    t0 = np.datetime64("1993-10-20T00:00:00", "ns")
+    edges = np.arange(n_ens + 1) * ens_s
+    ts = np.arange(rate_s, edges[-1] + 0.5 * rate_s, rate_s)
+    tg = np.arange(1.0, edges[-1] + 0.5, 1.0)
+    k = (np.ceil(tg / ens_s) - 1).astype(int)
+
+    def ens_circmean(h):
+        z = np.exp(1j * np.deg2rad(h))
+        m = np.bincount(k, z.real, n_ens) + 1j * np.bincount(k, z.imag, n_ens)
+        return np.rad2deg(np.angle(m)) % 360
+
+    def to_time(s):
+        return t0 + (np.asarray(s) * 1e9).astype("int64").astype("timedelta64[ns]")
+
+    ds = xr.Dataset(
+        {"time_start": ("time", to_time(edges[:-1])),
+         "heading": ("time", ens_circmean(gyro(tg))),
+         "lon": ("time", np.full(n_ens, 150.0)),
+         "lat": ("time", 10.0 + 1e-4 * np.arange(n_ens))},
+        coords={"time": to_time(edges[1:])},
+        attrs={"yearbase": 1993})
+    if ensemble:
+        ds["heading_attitude"] = ("time", ens_circmean(acc(tg)))
+    if stream:
+        ds = ds.assign_coords(attitude_time=to_time(ts))
+        ds["attitude_heading"] = ("attitude_time", np.asarray(acc(ts), float))
+        ds["attitude_gyro_heading"] = ("attitude_time", np.asarray(gyro(ts), float))
+    return ds
+
+
+def _merged_gaps(truth):
+    g0 = truth["gap_start"].values.astype("int64")
+    g1 = truth["gap_end"].values.astype("int64")
+    o = np.argsort(g0)
+    m0, m1 = [g0[o][0]], [g1[o][0]]
+    for a, b in zip(g0[o][1:], g1[o][1:]):
+        if a <= m1[-1]:
+            m1[-1] = max(m1[-1], b)
+        else:
+            m0.append(a)
+            m1.append(b)
+    return np.array(m0), np.array(m1)
+
+
+def _drop_samples(cruise, mask):
+    return cruise.isel(attitude_time=np.flatnonzero(~mask))
+
+
+# ------------------------------------------------------------------------------------------
+# sign convention and wrapping (pitfalls 3 and 7)
+# ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("source", ["stream", "ensemble"])
+def test_sign_gyro_reading_high(source):
+    """A gyro reading high by ε = 0.7° with attitude offset β = 0.3° gives dh = ε − β = +0.4°.
+
+    Noise-free input: exact to rounding (1e-9°).
+    """
+    eps, beta = 0.7, 0.3
+
+    def h_true(t):
+        return 40.0 + 20.0 * np.sin(2 * np.pi * t / 7200.0)
+
+    ds = _tiny_cruise(lambda t: h_true(t) + eps, lambda t: h_true(t) + beta)
+    hc = heading_correction(ds, source=source, ens_max_turn_deg=None)
+    assert np.all(hc.source.values == 0)
+    np.testing.assert_allclose(hc.dh.values, eps - beta, atol=1e-9)
+
+
+@pytest.mark.parametrize("source", ["stream", "ensemble"])
+def test_wrap_across_north(source):
+    """Gyro 359.9°, attitude 0.1° → dh = −0.2°, not 359.8° (wrap per sample; 1e-6°: float)."""
+    ds = _tiny_cruise(lambda t: np.full(np.shape(t), 359.9), lambda t: np.full(np.shape(t), 0.1))
+    hc = heading_correction(ds, source=source)
+    np.testing.assert_allclose(hc.dh.values, -0.2, atol=1e-6)
+
+
+def test_wrap_per_sample_before_averaging():
+    """Headings wandering across north in the ensemble: per-sample wrap keeps dh = 0.5°.
+
+    Averaging raw degrees would give a mean near 180°; exact to 1e-6°.
+    """
+    def h(t):
+        return (2.0 * np.sin(2 * np.pi * t / 600.0)) % 360.0
+
+    ds = _tiny_cruise(lambda t: (h(t) + 0.5) % 360.0, h)
+    hc = heading_correction(ds, source="stream")
+    np.testing.assert_allclose(hc.dh.values, 0.5, atol=1e-6)
+
+
+@pytest.mark.parametrize("source", ["stream", "ensemble"])
+def test_heading_plus_360_changes_nothing(source):
+    """Adding 360° to every heading (gyro and attitude) leaves dh unchanged (1e-9°)."""
+    def g(t):
+        return 100.0 + 30.0 * np.sin(2 * np.pi * t / 5000.0) + 0.8
+
+    def a(t):
+        return 100.0 + 30.0 * np.sin(2 * np.pi * t / 5000.0) - 0.2
+
+    ds = _tiny_cruise(g, a)
+    ds360 = ds.copy(deep=True)
+    for v in ("heading", "heading_attitude", "attitude_heading", "attitude_gyro_heading"):
+        ds360[v] = ds360[v] + 360.0
+    h1 = heading_correction(ds, source=source)
+    h2 = heading_correction(ds360, source=source)
+    np.testing.assert_allclose(h2.dh.values, h1.dh.values, atol=1e-9)
+    np.testing.assert_allclose(h1.dh.values, 1.0, atol=1e-9)
+
+
+def test_wrap_deg_range():
+    """wrap_deg maps to (−180, 180]: 180 stays 180, −180 becomes 180, 359.8 becomes −0.2."""
+    np.testing.assert_allclose(wrap_deg([180.0, -180.0, 359.8, -359.8, 540.0, 0.0]),
+                               [180.0, 180.0, -0.2, 0.2, 180.0, 0.0], atol=1e-12)
+
+
+def test_segment_label():
+    """All 0 → attitude; all 2 → model; anything else → mix (method notes §3.5)."""
+    assert segment_label([0, 0, 0]) == "attitude"
+    assert segment_label(np.array([2, 2], np.int8)) == "model"
+    assert segment_label([0, 1, 0]) == "mix"
+    assert segment_label([0, 2]) == "mix"
+    assert segment_label([1, 1]) == "mix"
+    with pytest.raises(ValueError):
+        segment_label([])
+
+
+# ------------------------------------------------------------------------------------------
+# p10 simulation: accuracy by source and the flags
+# ------------------------------------------------------------------------------------------
+
+def test_p10_attitude_within_noise(p10_sim, p10_hc):
+    """Where the source is attitude, dh − truth is the ensemble-averaged sample noise.
+
+    z = (dh − truth)/(0.054°/√n) (module docstring): its rms must be 1 within ±0.15 (6995
+    ensembles; the 10-s stream makes the gyro noise count). A few ensembles that are partly
+    covered while the heading slews on station carry an extra sampling error (the heading
+    harmonics of the gyro error vary inside the ensemble; measured up to 0.11°): at most 0.1 %
+    of ensembles may exceed |z| = 4, and none may exceed 0.15°.
+    """
+    cruise, truth = p10_sim
+    hc = p10_hc
+    sel = hc.source.values == 0
+    n = hc.n_samples.values[sel]
+    err = wrap_deg(hc.dh.values[sel] - truth["dh"].values[sel])
+    z = err / (SIGMA_P10 / np.sqrt(n))
+    assert 0.85 < np.sqrt(np.mean(z**2)) < 1.15
+    assert np.mean(np.abs(z) > 4) < 1e-3
+    assert np.abs(err).max() < 0.15
+    length_s = (cruise["time"] - cruise["time_start"]).values[sel] / np.timedelta64(1, "s")
+    assert np.all(n >= 0.5 * length_s / 10.0)  # ≥ 50 % of the expected 10-s samples
+
+
+def test_p10_interpolated_and_model_rms(p10_sim, p10_hc):
+    """Rms error of interpolated and modelled dh, bounded by what gap length and model allow.
+
+    Measured on seed 0: interpolated 0.045°, model 0.19° (0.22° over the 2 offline days,
+    0.17° inside long gaps). Bounds [DERIVED]: after the model (Schuler, steaming, harmonics) the
+    residual is the gyro wander, an OU process σ_w = 0.3°, τ = 12 h. Linear interpolation across
+    a gap of L ≤ 1 h has a mid-gap error variance σ_w²·L/(2τ) → ≤ 0.06°, so the interpolated rms
+    must stay below 0.08°; an OU bridge across 8-16 h gaps has mid-gap error σ_w·sqrt(tanh(L/2τ))
+    ≈ 0.2° and the one-sided extrapolation over the first 2 days up to σ_w·√2 ≈ 0.4°, so the
+    model rms must stay below 0.3° — and well below the constant-model rms (the dh std, 0.47°).
+    """
+    _, truth = p10_sim
+    rms = p10_hc.rms_by_source(truth["dh"])
+    assert rms["attitude"] < 0.02
+    assert rms["interpolated"] < 0.08
+    assert rms["model"] < 0.30
+    assert rms["model"] < 0.6 * p10_hc.model.cv_rms["constant"]
+
+
+def test_p10_flags_match_gap_structure(p10_sim, p10_hc):
+    """Source flags follow the attitude outages of the truth (gap_start, gap_end).
+
+    Ensembles untouched by any outage are attitude (all but 0.1 %: QC/despike may reject a few);
+    ensembles at least half inside an outage are never attitude; ensembles inside an outage of
+    ≤ 0.8 h are interpolated, inside one longer than 1.3 h modelled (the 1-h threshold is
+    measured between accepted ensembles, so gaps within ±2 ensembles of it are not asserted).
+    """
+    cruise, truth = p10_sim
+    s = p10_hc.source.values
+    te = cruise["time"].values.astype("int64")
+    ts = cruise["time_start"].values.astype("int64")
+    m0, m1 = _merged_gaps(truth)
+    cover = np.zeros(te.size)
+    for a, b in zip(m0, m1):
+        cover += np.clip(np.minimum(te, b) - np.maximum(ts, a), 0, None) / (te - ts)
+    assert np.mean(s[cover == 0] != 0) < 1e-3
+    assert not np.any(s[cover >= 0.5] == 0)
+    for a, b in zip(m0, m1):
+        inside = (ts >= a) & (te <= b)
+        hours = (b - a) / 3.6e12
+        if not inside.any():
+            continue
+        if hours <= 0.8:
+            assert np.all(s[inside] == 1), hours
+        elif hours > 1.3:
+            assert np.all(s[inside] == 2), hours
+    counts = np.bincount(s.astype(int), minlength=3)
+    assert (counts[0], counts[1], counts[2]) == (p10_hc.n_attitude, p10_hc.n_interpolated,
+                                                 p10_hc.n_model)
+
+
+def test_p10_model_before_attitude_online(p10_sim, p10_hc):
+    """The attitude comes online at dday 285 in p10: every earlier ensemble is flagged 2."""
+    cruise, _ = p10_sim
+    before = cruise["dday"].values < 285.0
+    assert before.sum() > 500
+    assert np.all(p10_hc.source.values[before] == 2)
+    assert segment_label(p10_hc.source.values[before]) == "model"
+
+
+def test_p10_ensemble_level_despike(p10_sim, p10_hc_ensemble):
+    """Ensemble-level input: the slew/partial-coverage mismatches (several degrees) are caught.
+
+    The simulator makes a few ensembles where ``heading − heading_attitude`` is off the truth by
+    0.3-16° (the heading slews while attitude samples are missing); none may stay flagged 0,
+    and the remaining attitude ensembles agree with the truth within 0.15°.
+    """
+    cruise, truth = p10_sim
+    hc = p10_hc_ensemble
+    assert hc.input == "ensemble"
+    raw = wrap_deg(cruise["heading"].values - cruise["heading_attitude"].values - truth["dh"].values)
+    bad = np.abs(raw) > 0.3
+    assert bad.sum() >= 3
+    assert not np.any(hc.source.values[bad] == 0)
+    err = wrap_deg(hc.dh.values - truth["dh"].values)[hc.source.values == 0]
+    assert np.abs(err).max() < 0.15
+
+
+def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
+    """The chosen model recovers the simulator's gyro terms within 3 (inflated) SE.
+
+    Truth (method notes §9.3): Schuler gain K = 1, harmonics (a₁, b₁) = (0.3, −0.2)°; CV must
+    prefer a Schuler-aware set (it explains the 84-min oscillation).
+    """
+    m = p10_hc.model
+    assert "schuler" in m.regressors
+    coef = m.coefficients()
+    for name, true in (("schuler", 1.0), ("sin_h", 0.3), ("cos_h", -0.2)):
+        c, se = coef[name]
+        assert abs(c - true) < 3 * se, (name, c, se)
+    chosen = (m.cv_rms_anchored if m.anchored else m.cv_rms)[m.name]
+    assert chosen == min(min(m.cv_rms.values()), min(m.cv_rms_anchored.values()))
+
+
+# ------------------------------------------------------------------------------------------
+# model choice
+# ------------------------------------------------------------------------------------------
+
+def test_model_choice_purely_harmonic(harmonic_sim):
+    """Gyro error purely harmonic in heading: CV picks a harmonic set, which predicts within noise.
+
+    Truth dh = 0.7 − 0.3 + 0.8 sin h − 0.5 cos h + 0.3 sin 2h + 0.2 cos 2h (degrees). The
+    blocked-CV rms of the chosen set must be below a tenth of the constant model's (measured
+    0.028° vs 0.59°); the held-out error is the ensemble noise (0.054°/√30 ≈ 0.01°) plus the
+    10-s sampling of ensembles in which the heading slews. Modelled ensembles (2 offline days
+    and long gaps) must match the truth within 0.03° rms (3× the ensemble noise).
+    """
+    cruise, truth = harmonic_sim
+    hc = heading_correction(cruise)
+    m = hc.model
+    assert {"sin_h", "cos_h", "sin_2h", "cos_2h"} <= set(m.regressors)
+    assert m.cv_rms[m.name] < 0.1 * m.cv_rms["constant"]
+    assert m.cv_rms["harmonic"] < 0.05
+    coef = m.coefficients()
+    for name, true in (("sin_h", 0.8), ("cos_h", -0.5), ("sin_2h", 0.3), ("cos_2h", 0.2)):
+        assert abs(coef[name][0] - true) < 0.02
+    assert hc.rms_by_source(truth["dh"])["model"] < 0.03
+    forced = heading_correction(cruise, model="constant")
+    assert forced.model.name == "constant" and forced.model.chosen_by == "user"
+    assert forced.rms_by_source(truth["dh"])["model"] > 0.3
+
+
+# ------------------------------------------------------------------------------------------
+# QC, zeros, missing attitude, immutability
+# ------------------------------------------------------------------------------------------
+
+def _pick_samples(cruise, dday0=290.0, hours=2.0):
+    """Every third stream sample of the first gap-free `hours` window after `dday0`."""
+    t = cruise["attitude_time"].values
+    step = np.median(np.diff(t))
+    expected = np.timedelta64(int(hours * 3600), "s") / step
+    for k in range(200):
+        start = adcpkit.timeutil.time_from_dday(dday0 + 0.1 * k, int(cruise.attrs["yearbase"]))
+        win = (t > start) & (t < start + np.timedelta64(int(hours * 3600), "s"))
+        if win.sum() >= expected - 1:
+            return win & (np.arange(t.size) % 3 == 0)
+    raise AssertionError("no gap-free window found")  # pragma: no cover
+
+
+@pytest.mark.parametrize("field,value", [("attitude_mrms", 0.02), ("attitude_brms", 0.3),
+                                         ("attitude_reacq", 1)])
+def test_qc_ashtech_flags_excluded(p10_sim, field, value):
+    """Ashtech samples with mrms > 0.015, brms > 0.2 or reacq = 1 are excluded.
+
+    Corrupted (+0.6°) and flagged samples must give exactly the dh of the cruise without them
+    (despike disabled so that only the QC acts); with qc="none" they must change dh.
+    """
+    cruise, _ = p10_sim
+    sel = _pick_samples(cruise)
+    bad = cruise.copy(deep=True)
+    bad["attitude_heading"].values[sel] += np.float32(0.6)
+    bad[field].values[sel] = value
+    kw = dict(despike_tol_deg=np.inf)
+    h_bad = heading_correction(bad, **kw)
+    h_ref = heading_correction(_drop_samples(cruise, sel), **kw)
+    np.testing.assert_allclose(h_bad.dh.values, h_ref.dh.values, atol=1e-9)
+    h_none = heading_correction(bad, qc="none", **kw)
+    assert np.abs(h_none.dh.values - h_ref.dh.values).max() > 0.05
+
+
+@pytest.mark.parametrize("field,value", [("attitude_acc_heading", 0.05), ("attitude_gams", 0)])
+def test_qc_posmv_flags_excluded(modern_sim, field, value):
+    """POSMV samples with acc_heading > 0.02 or gams = 0 are excluded (as the Ashtech test)."""
+    cruise, _ = modern_sim
+    t = cruise["attitude_time"].values
+    sel = (t > t[0] + np.timedelta64(20, "h")) & (t < t[0] + np.timedelta64(21, "h"))
+    sel &= np.arange(t.size) % 2 == 0
+    bad = cruise.copy(deep=True)
+    bad["attitude_heading"].values[sel] += np.float32(0.6)
+    bad[field].values[sel] = value
+    kw = dict(despike_tol_deg=np.inf)
+    h_bad = heading_correction(bad, **kw)
+    assert h_bad.qc == "posmv"
+    h_ref = heading_correction(_drop_samples(cruise, sel), **kw)
+    np.testing.assert_allclose(h_bad.dh.values, h_ref.dh.values, atol=1e-9)
+    h_none = heading_correction(bad, qc="none", **kw)
+    assert np.abs(h_none.dh.values - h_ref.dh.values).max() > 0.05
+
+
+def test_stream_zeros_are_missing(p10_sim):
+    """Accurate heading written as exactly 0.0 in a stream gap is missing data (pitfall 12)."""
+    cruise, _ = p10_sim
+    sel = _pick_samples(cruise, dday0=295.3, hours=0.5)
+    z = cruise.copy(deep=True)
+    z["attitude_heading"].values[sel] = 0.0
+    kw = dict(despike_tol_deg=np.inf)
+    with pytest.warns(CalibrationQualityWarning, match="zero"):
+        h_z = heading_correction(z, **kw)
+    h_ref = heading_correction(_drop_samples(cruise, sel), **kw)
+    np.testing.assert_allclose(h_z.dh.values, h_ref.dh.values, atol=1e-9)
+
+
+def test_ensemble_zeros_are_missing(p10_sim):
+    """heading_attitude exactly 0, or dh exactly 0.0 over a run of ensembles, is missing data.
+
+    Those ensembles must not be flagged attitude, and their dh must stay a gyro-error-sized
+    value (|dh − truth| < 0.3°), not the gyro heading or zero.
+    """
+    cruise, truth = p10_sim
+    d = cruise["dday"].values
+    z = cruise.copy(deep=True)
+    run1 = (d > 296.0) & (d <= 296.05)  # 0.05 d = 1.2 h: heading_attitude = 0
+    run2 = (d > 298.0) & (d <= 298.03)  # dh = 0: heading_attitude = heading
+    assert np.isfinite(cruise["heading_attitude"].values[run1 | run2]).all()
+    z["heading_attitude"].values[run1] = 0.0
+    z["heading_attitude"].values[run2] = z["heading"].values[run2]
+    with pytest.warns(CalibrationQualityWarning, match="zero"):
+        hc = heading_correction(z, source="ensemble")
+    s = hc.source.values
+    assert not np.any(s[run1 | run2] == 0)
+    err = wrap_deg(hc.dh.values - truth["dh"].values)[run1 | run2]
+    assert np.abs(err).max() < 0.3
+
+
+def test_no_attitude_raises(p10_sim):
+    """No stream and heading_attitude absent or all NaN → InsufficientDataError (no invention)."""
+    cruise, _ = p10_sim
+    bare = cruise.drop_vars([v for v in cruise.variables if str(v).startswith("attitude_")]
+                            + ["heading_attitude"])
+    with pytest.raises(InsufficientDataError, match="no accurate heading"):
+        heading_correction(bare)
+    nan = bare.assign(heading_attitude=("time", np.full(bare.sizes["time"], np.nan)))
+    with pytest.raises(InsufficientDataError, match="no accurate heading"):
+        heading_correction(nan)
+    with pytest.raises(InsufficientDataError):
+        heading_correction(nan, source="stream")
+    assert issubclass(InsufficientDataError, ValueError)
+
+
+def test_input_not_mutated(p10_sim):
+    """The input Dataset is identical after the call (deep-copy comparison)."""
+    cruise, _ = p10_sim
+    before = cruise.copy(deep=True)
+    heading_correction(cruise)
+    heading_correction(cruise, source="ensemble")
+    xr.testing.assert_identical(cruise, before)
+
+
+def test_invalid_options(p10_sim):
+    cruise, _ = p10_sim
+    with pytest.raises(ValueError, match="model"):
+        heading_correction(cruise, model="spline")
+    with pytest.raises(ValueError, match="source"):
+        heading_correction(cruise, source="gyro")
+
+
+def test_low_coverage_warns():
+    """Attitude on fewer than 20 % of the ensembles warns CalibrationQualityWarning."""
+    def g(t):
+        return 50.0 + 0.5 + 0 * t
+
+    def a(t):
+        return np.where(t < 1800.0, 50.0, np.nan)
+
+    ds = _tiny_cruise(g, a, n_ens=48)
+    with pytest.warns(CalibrationQualityWarning, match="covers only"):
+        hc = heading_correction(ds)
+    assert hc.n_attitude < 10 and hc.n_model > 30
+
+
+# ------------------------------------------------------------------------------------------
+# modern preset
+# ------------------------------------------------------------------------------------------
+
+def test_modern_posmv_within_noise(modern_sim):
+    """dh from the 1-Hz POSMV stream matches the truth within 0.02°/√n (module docstring).
+
+    rms z within 1 ± 0.2 (721 ensembles), no |z| above 5.
+    """
+    cruise, truth = modern_sim
+    hc = heading_correction(cruise)
+    assert hc.input == "stream" and hc.qc == "posmv"
+    sel = hc.source.values == 0
+    assert sel.mean() > 0.95
+    err = wrap_deg(hc.dh.values[sel] - truth["dh"].values[sel])
+    z = err / (SIGMA_MODERN / np.sqrt(hc.n_samples.values[sel]))
+    assert 0.8 < np.sqrt(np.mean(z**2)) < 1.2
+    assert np.abs(z).max() < 5
+
+
+# ------------------------------------------------------------------------------------------
+# result object and text formats
+# ------------------------------------------------------------------------------------------
+
+def test_result_object_and_xarray(p10_hc, tmp_path):
+    """Frozen result with CF attributes; to_xarray() carries the parameters and writes netCDF."""
+    hc = p10_hc
+    assert isinstance(hc, HeadingCorrection)
+    with pytest.raises(AttributeError):
+        hc.n_model = 0
+    assert hc.dh.attrs["units"] == "degree"
+    assert "counter-clockwise" in hc.dh.attrs["comment"]
+    assert list(hc.source.attrs["flag_values"]) == [-1, 0, 1, 2]
+    assert hc.source.dtype == np.int8
+    ds = hc.to_xarray()
+    for v in ("dh", "dh_source", "dh_std", "dh_n", "dh_measured", "dh_model", "heading"):
+        assert v in ds and ds[v].dims == ("time",)
+    assert ds.attrs["hcorr_interp_max_hours"] == 1.0
+    assert ds.attrs["hcorr_model"] == hc.model.name
+    assert f"hcorr_model_cv_rms_{hc.model.name}" in ds.attrs
+    ds.to_netcdf(tmp_path / "hcorr.nc")
+    text = hc.summary()
+    assert "attitude" in text and hc.model.name in text
+    assert set(hc.model.regressors) <= set(MODEL_SETS["full+schuler"])
+
+
+def test_ens_hcorr_and_ang_text(p10_hc):
+    """ens_hcorr.asc: '#' header then 7 CODAS columns + source; .ang: '%11.7f %7.2f'."""
+    hc = p10_hc
+    text = hc.ens_hcorr_text()
+    lines = text.splitlines()
+    assert lines[0].startswith("#")
+    body = [ln for ln in lines if not ln.startswith("#")]
+    assert len(body) == hc.dh.size
+    arr = np.loadtxt(body)
+    assert arr.shape == (hc.dh.size, 8)
+    np.testing.assert_allclose(arr[:, 0], hc.dh["dday"].values, atol=1e-7)
+    np.testing.assert_allclose(arr[:, 3], hc.dh.values, atol=0.006)
+    np.testing.assert_array_equal(arr[:, 7], hc.source.values)
+    np.testing.assert_array_equal(arr[:, 6], (hc.source.values != 0).astype(int))
+    np.testing.assert_array_equal(arr[:, 5], hc.n_samples.values)
+    ang = hc.ang_text().splitlines()
+    assert len(ang) == hc.dh.size
+    assert re.fullmatch(r"[ \d]{2}\d\.\d{7} [ \-\d]{3}\d\.\d{2}", ang[0]), ang[0]
+    assert float(ang[5].split()[1]) == pytest.approx(hc.dh.values[5], abs=0.006)
+
+
+# ------------------------------------------------------------------------------------------
+# speed
+# ------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_speed_one_minute_month():
+    """30 days of 1-min ensembles (43,200) must take well under 1 s (best of 3 runs)."""
+    cruise, _ = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0, bt_runs=())
+    assert cruise.sizes["time"] == 43200
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        heading_correction(cruise)
+        best = min(best, time.perf_counter() - t0)
+    assert best < 1.0
