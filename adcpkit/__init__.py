@@ -5,14 +5,15 @@ Entry points
 - :func:`open_cruise`, :func:`save_cruise`, :func:`check_cruise`: the cruise data model
   (docs/data-model.md) on disk and in memory.
 - :func:`open_sample`: the sample cruises shipped in ``data/sample``.
+- :func:`read_pd0`, :func:`read_nmea`: instrument files (TRDI PD0, NMEA logs).
 - :mod:`adcpkit.simulate`: ``simulate.cruise(preset, seed, **overrides) -> (cruise, truth)``.
 """
 
 from . import simulate
 from ._version import __version__
-from .io import open_cruise, save_cruise
+from .io import open_cruise, read_nmea, read_pd0, save_cruise
 from .sample import open_sample, sample_path
 from .schema import check_cruise
 
 __all__ = ["__version__", "open_cruise", "save_cruise", "check_cruise", "open_sample",
-           "sample_path", "simulate"]
+           "sample_path", "simulate", "read_pd0", "read_nmea"]

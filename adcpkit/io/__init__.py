@@ -1,5 +1,16 @@
-"""Input and output: netCDF cruise files (instrument readers arrive with the readers issue)."""
+"""Input and output: netCDF cruise files, RDI PD0 (reader and writer), NMEA logs.
+
+- :func:`open_cruise`, :func:`save_cruise`: the cruise data model on disk.
+- :func:`read_pd0`, :func:`read_pd0_profiles`, :func:`scan_pd0`: TRDI PD0 binary files
+  (WinRiver, VmDas ENR/ENS/ENX/STA/LTA, self-contained Workhorse files).
+- :func:`read_nmea`: NMEA logs, one Dataset per sentence family.
+- :func:`earth_from_beam`: beam to earth coordinates.
+"""
 
 from .netcdf import open_cruise, save_cruise
+from .nmea import read_nmea
+from .pd0 import PD0FormatError, PD0Report, read_pd0, read_pd0_profiles, scan_pd0
+from .transform import earth_from_beam
 
-__all__ = ["open_cruise", "save_cruise"]
+__all__ = ["open_cruise", "save_cruise", "read_pd0", "read_pd0_profiles", "scan_pd0", "PD0Report",
+           "PD0FormatError", "read_nmea", "earth_from_beam"]

@@ -1,0 +1,1157 @@
+"""Read Teledyne RD Instruments PD0 ensemble files (VmDas .ENR/.ENS/.ENX/.STA/.LTA, WinRiver II, moorings).
+
+Entry points: :func:`read_pd0` (one profile as a Dataset), :func:`read_pd0_profiles` (every
+profile of a dual-profile file), :func:`scan_pd0` (the header walk and its :class:`PD0Report`
+without decoding), and the errors :class:`PD0FormatError`, :class:`PD0ProfileError`.
+
+How a file is read
+------------------
+1. **Header walk** (vectorised). Every ``0x7F7F`` (ensemble) and ``0x7F79`` (TRDI auxiliary
+   record) pair of bytes is a candidate; a candidate is valid when its byte count fits in the file
+   and the checksum (sum of the ensemble's bytes modulo 65536, stored in the two bytes after it)
+   matches. Checksums come from one chunked cumulative sum over the file, not a loop over
+   ensembles. Valid ``0x7F7F`` ensembles whose data-type offsets are inconsistent are rejected
+   (``bad_header``). Overlaps are resolved in file order. Bytes not covered by a valid record are
+   classified: a plausible header whose ensemble does not fit before the next valid record is
+   ``truncated``, one that fits but fails its checksum is ``bad_checksum``, anything else is
+   ``junk`` (for example an ensemble whose header was zeroed). The scan therefore resynchronises
+   at the next valid header and only the damaged ensemble is lost. ``0x7F79`` records are
+   counted and skipped.
+2. **Block decode** (vectorised). Each data type is decoded for all ensembles at once through
+   structured dtypes laid over the file buffer (zero-copy strided views for regularly spaced
+   ensembles). Unknown data-type IDs are skipped by their offsets.
+
+Data types decoded: fixed leader ``0x0000``, variable leader ``0x0080``, velocity ``0x0100``,
+correlation ``0x0200``, echo intensity ``0x0300``, percent good ``0x0400``, bottom track
+``0x0600``, VmDas navigation ``0x2000``, WinRiver II NMEA ``0x2022`` (GGA, VTG, HDT, DBT).
+
+Clocks
+------
+``time`` is the instrument's clock from the variable leader: the Y2K real-time clock (bytes
+58-65) when the leader has it, else the older two-digit-year RTC (bytes 5-11). The RTC field is
+also given as ``rtc_time``. **Neither is UTC in general.** VmDas overwrites the RTC field with the
+PC clock, so for VmDas files ``rtc_time`` is the PC time; the navigation block gives the PC clock's
+offset from UTC (``nav_pc_clock_offset`` = PC - UTC) and ``time_utc = rtc_time -
+nav_pc_clock_offset`` is the UTC time of the ensemble (chosen over the fix times because it
+exists even when the fixes are stale). The fix times themselves are ``nav_time_first`` and
+``nav_time_last`` (UTC).
+
+Profiles
+--------
+A file whose ensembles carry more than one configuration (dual-profile narrowband/broadband
+files, or a configuration change mid-file) is split into profiles, numbered 0, 1, ... in order of
+first appearance. Profiles are distinguished by the fixed-leader fields that define the profile
+(system configuration, beams, cells, cell size, blank, mode, coordinate transform, first-cell
+distance, bandwidth) and by the block-ID set: blocks ``0x0001``, ``0x0081``, ``0x0101``, ...
+(the second profile carried inside Ocean Surveyor NB/BB interleaved ensembles) form their own
+profile. :func:`read_pd0_profiles` returns all of them; :func:`read_pd0` returns one.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Literal, overload
+
+import numpy as np
+import xarray as xr
+
+from ..exceptions import AdcpkitError, CruiseQualityWarning
+
+__all__ = [
+    "PD0FormatError",
+    "PD0ProfileError",
+    "PD0Report",
+    "read_pd0",
+    "read_pd0_profiles",
+    "scan_pd0",
+]
+
+# ---------------------------------------------------------------------------------------------
+# errors and the report
+
+
+class PD0FormatError(AdcpkitError):
+    """The file holds no valid PD0 ensemble at all (no header with a matching checksum)."""
+
+
+class PD0ProfileError(AdcpkitError):
+    """A profile was requested that the file does not hold, or a choice among several is needed."""
+
+
+#: Kinds of anomaly reported by the header walk and the decoder.
+ANOMALY_KINDS = ("bad_checksum", "truncated", "bad_header", "junk", "no_leader", "short_block")
+
+
+@dataclass(frozen=True, slots=True)
+class PD0Report:
+    """What the header walk and the decoder found in a PD0 file.
+
+    Attributes
+    ----------
+    path : str
+        The file read.
+    file_size : int
+        Size of the file, bytes.
+    n_ensembles : int
+        Ensembles decoded (all profiles).
+    n_profiles : int
+        Number of distinct profile configurations found.
+    n_bad_checksum : int
+        Plausible ensemble headers whose checksum did not match (ensemble skipped).
+    n_truncated : int
+        Ensembles cut short by the end of the file or by the next valid header (skipped).
+    n_bad_header : int
+        Ensembles with a valid checksum but inconsistent data-type offsets (skipped).
+    n_skipped : int
+        Valid ensembles not decoded because they lack a fixed or variable leader.
+    n_junk_regions : int
+        Stretches of bytes that belong to no recognisable record (for example an ensemble whose
+        header was zeroed, or padding).
+    n_junk_bytes : int
+        Total length of those stretches, bytes.
+    n_short_blocks : int
+        Data blocks shorter than the configuration requires (that block is NaN in its ensemble;
+        the ensemble is kept).
+    n_7f79_records : int
+        Valid ``0x7F79`` auxiliary records, skipped (not anomalies).
+    anomalies : tuple of (int, str)
+        ``(byte_offset, kind)`` for every anomaly, in file order; kinds are ``bad_checksum``,
+        ``truncated``, ``bad_header``, ``junk``, ``no_leader``, ``short_block``.
+    """
+
+    path: str
+    file_size: int
+    n_ensembles: int
+    n_profiles: int
+    n_bad_checksum: int
+    n_truncated: int
+    n_bad_header: int
+    n_skipped: int
+    n_junk_regions: int
+    n_junk_bytes: int
+    n_short_blocks: int
+    n_7f79_records: int
+    anomalies: tuple[tuple[int, str], ...] = field(default=())
+
+    @property
+    def n_bad_ensembles(self) -> int:
+        """Damaged ensembles lost: bad checksum + truncated + bad header."""
+        return self.n_bad_checksum + self.n_truncated + self.n_bad_header
+
+    @property
+    def clean(self) -> bool:
+        """True when nothing at all was skipped or damaged."""
+        return not self.anomalies
+
+    def summary(self) -> str:
+        """One-paragraph text summary (the ``pd0_report`` attribute of the Datasets)."""
+        text = (f"{self.n_ensembles} ensembles decoded in {self.n_profiles} profile(s) from "
+                f"{self.file_size} bytes; {self.n_bad_checksum} bad checksum, {self.n_truncated} "
+                f"truncated, {self.n_bad_header} bad header, {self.n_skipped} without leaders, "
+                f"{self.n_junk_regions} junk regions ({self.n_junk_bytes} bytes), "
+                f"{self.n_short_blocks} short blocks, {self.n_7f79_records} 0x7F79 records skipped")
+        if self.anomalies:
+            shown = ", ".join(f"{kind}@{off}" for off, kind in self.anomalies[:20])
+            more = f" (+{len(self.anomalies) - 20} more)" if len(self.anomalies) > 20 else ""
+            text += f". Anomalies (kind@byte offset): {shown}{more}"
+        return text
+
+    def to_attrs(self) -> dict[str, int | str]:
+        """Counts as netCDF-safe Dataset attributes."""
+        return {
+            "n_bad_ensembles": self.n_bad_ensembles,
+            "n_skipped_ensembles": self.n_skipped,
+            "n_bad_checksum": self.n_bad_checksum,
+            "n_truncated_ensembles": self.n_truncated,
+            "n_bad_header": self.n_bad_header,
+            "n_junk_regions": self.n_junk_regions,
+            "n_junk_bytes": self.n_junk_bytes,
+            "n_short_blocks": self.n_short_blocks,
+            "n_7f79_records": self.n_7f79_records,
+            "pd0_report": self.summary(),
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# low-level helpers
+
+_CHUNK = 1 << 22  # bytes per chunk of the candidate search and the checksum prefix sums
+_PIECE = 8192  # records per piece in the block decoders (bounds temporaries)
+
+
+def _u16(b: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    return b[pos].astype(np.int64) | (b[pos + 1].astype(np.int64) << 8)
+
+
+def _find_candidates(b: np.ndarray) -> np.ndarray:
+    """Positions of ``7F 7F`` and ``7F 79`` byte pairs, int64, sorted."""
+    out = []
+    n = b.size
+    for c0 in range(0, n - 1, _CHUNK):
+        c1 = min(n, c0 + _CHUNK + 1)
+        chunk = b[c0:c1]
+        p = np.flatnonzero(chunk[:-1] == 0x7F)
+        second = chunk[p + 1]
+        p = p[(second == 0x7F) | (second == 0x79)]
+        out.append(p.astype(np.int64) + c0)
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+def _prefix_sums_at(b: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """``sum(b[:p]) mod 65536`` for every p in `pos` (int64, 0 <= p < len(b)), as uint16.
+
+    One pass over the buffer: ``np.add.reduceat`` in uint16 (which wraps modulo 65536, exactly
+    the PD0 checksum arithmetic) over the sorted distinct positions, then a short cumulative sum.
+    """
+    marks = np.arange(0, b.size, _CHUNK, dtype=np.int64)  # chunking bounds the uint16 cast
+    uniq, inv = np.unique(np.concatenate([marks, pos]), return_inverse=True)
+    inv = inv.reshape(-1)[marks.size:]
+    seg = np.empty(uniq.size, np.uint16)
+    cut = np.searchsorted(uniq, marks)
+    for k, c0 in enumerate(marks):
+        i0 = int(cut[k])
+        i1 = int(cut[k + 1]) if k + 1 < marks.size else uniq.size
+        c1 = min(b.size, int(c0) + _CHUNK)
+        seg[i0:i1] = np.add.reduceat(b[c0:c1], uniq[i0:i1] - c0, dtype=np.uint16)
+    at = np.zeros(uniq.size, np.uint16)
+    np.cumsum(seg[:-1], dtype=np.uint16, out=at[1:])
+    return at[inv]
+
+
+def _record_views(raw: bytes, b: np.ndarray, addr: np.ndarray,
+                  dtype: np.dtype) -> Iterator[tuple[int, int, np.ndarray]]:
+    """Yield ``(i0, i1, records)`` with `records` the structured records at ``addr[i0:i1]``.
+
+    Evenly spaced addresses become zero-copy strided views of the buffer; irregular ones are
+    gathered in pieces. Addresses must be increasing and every record must lie in the buffer.
+    """
+    n = addr.size
+    if n == 0:
+        return
+    size = dtype.itemsize
+    d = np.diff(addr)
+    breaks = np.flatnonzero(d[1:] != d[:-1]) + 1 if n > 2 else np.zeros(0, np.int64)
+    if breaks.size > max(16, n // 32):  # irregular spacing: gather
+        ar = np.arange(size, dtype=np.int64)
+        for i0 in range(0, n, _PIECE):
+            i1 = min(n, i0 + _PIECE)
+            rows = b[addr[i0:i1, None] + ar]
+            yield i0, i1, rows.view(dtype)[:, 0]
+        return
+    bnd = np.concatenate([breaks, [max(n - 1, 0)]])
+    i = 0
+    while i < n:
+        if i == n - 1:
+            j = n
+            step = size
+        else:
+            k = int(bnd[np.searchsorted(bnd, i, side="right")])
+            j = k + 1  # d[i:k] constant, so addr[i:k+1] is evenly spaced
+            step = int(d[i])
+        for p0 in range(i, j, _PIECE):
+            p1 = min(j, p0 + _PIECE)
+            rec = np.ndarray((p1 - p0,), dtype=dtype, buffer=raw, offset=int(addr[p0]),
+                             strides=(step,))
+            yield p0, p1, rec
+        i = j
+
+
+def _datetime64(year, month, day, hour, minute, second, hundredth) -> np.ndarray:
+    """Vectorised calendar fields to ``datetime64[ns]``; invalid fields give NaT."""
+    year = np.asarray(year, np.int64)
+    month = np.asarray(month, np.int64)
+    day = np.asarray(day, np.int64)
+    hour = np.asarray(hour, np.int64)
+    minute = np.asarray(minute, np.int64)
+    second = np.asarray(second, np.int64)
+    hundredth = np.asarray(hundredth, np.int64)
+    ok = ((year >= 1970) & (year <= 2200) & (month >= 1) & (month <= 12) & (day >= 1)
+          & (day <= 31) & (hour <= 23) & (minute <= 59) & (second <= 60) & (hundredth <= 99)
+          & (hour >= 0) & (minute >= 0) & (second >= 0) & (hundredth >= 0))
+    months = np.where(ok, (year - 1970) * 12 + month - 1, 0)
+    first = months.astype("datetime64[M]").astype("datetime64[D]")
+    days = first + np.where(ok, day - 1, 0).astype("timedelta64[D]")
+    ok &= days.astype("datetime64[M]") == first.astype("datetime64[M]")  # e.g. 31 June
+    ns = (((hour * 60 + minute) * 60 + second) * 100 + hundredth) * 10_000_000
+    t = days.astype("datetime64[ns]") + np.where(ok, ns, 0).astype("timedelta64[ns]")
+    t[~ok] = np.datetime64("NaT")
+    return t
+
+
+def _attrs(units: str, long_name: str, standard_name: str | None = None, **extra) -> dict:
+    a = {"units": units, "long_name": long_name}
+    if standard_name:
+        a["standard_name"] = standard_name
+    a.update(extra)
+    return a
+
+
+# ---------------------------------------------------------------------------------------------
+# the header walk
+
+
+@dataclass(frozen=True, slots=True)
+class _Walk:
+    starts: np.ndarray  # int64, valid 0x7F7F ensembles
+    nbytes: np.ndarray
+    blk_ens: np.ndarray  # block table: ensemble index, absolute address, id, length
+    blk_addr: np.ndarray
+    blk_id: np.ndarray
+    blk_len: np.ndarray
+    anomalies: list
+    n_7f79: int
+    record_starts: np.ndarray  # every accepted record (ensembles, bad headers, 0x7F79)
+
+
+def _block_table(b: np.ndarray, starts: np.ndarray, nbytes: np.ndarray):
+    ndt = b[starts + 5].astype(np.int64)
+    tot = int(ndt.sum())
+    ens = np.repeat(np.arange(starts.size, dtype=np.int64), ndt)
+    first = np.cumsum(ndt) - ndt
+    j = np.arange(tot, dtype=np.int64) - np.repeat(first, ndt)
+    off = _u16(b, starts[ens] + 6 + 2 * j)
+    last = j == ndt[ens] - 1
+    nxt = np.empty(tot, np.int64)
+    nxt[:-1] = off[1:]
+    nxt[last] = nbytes[ens[last]]
+    return ens, j, off, nxt - off, ndt
+
+
+def _walk(b: np.ndarray) -> _Walk:
+    n = b.size
+    cand = _find_candidates(b)
+    # a 0x7F7F too close to the end of the file to hold its header is a truncated ensemble
+    tail = cand[(cand + 6 > n) & (b[np.minimum(cand + 1, n - 1)] == 0x7F)]
+    cand = cand[cand + 4 <= n]
+    is7f = b[cand + 1] == 0x7F
+    nb = _u16(b, cand + 2)
+    ndt = np.where(cand + 6 <= n, b[np.minimum(cand + 5, n - 1)], 0).astype(np.int64)
+    plausible = np.where(is7f, (nb >= 8) & (ndt >= 1) & (6 + 2 * ndt + 2 <= nb), nb >= 4)
+    fits = cand + nb + 2 <= n
+    test = plausible & fits
+    tc, tnb = cand[test], nb[test]
+    if tc.size:
+        sums = _prefix_sums_at(b, np.concatenate([tc, tc + tnb]))
+        got = (sums[tc.size:] - sums[:tc.size]).astype(np.uint16)
+        stored = _u16(b, tc + tnb).astype(np.uint16)
+        good = got == stored
+    else:
+        good = np.zeros(0, bool)
+    vc, vnb, v7f = tc[good], tnb[good], is7f[test][good]
+    # structure of the checksum-valid 0x7F7F ensembles
+    kind = np.where(v7f, 0, 2)  # 0 ensemble, 1 bad header, 2 0x7F79
+    e7 = np.flatnonzero(v7f)
+    if e7.size:
+        ens, j, off, length, nd = _block_table(b, vc[e7], vnb[e7])
+        bad = (length < 2)
+        bad |= (j == 0) & (off < 6 + 2 * nd[ens])
+        badens = np.zeros(e7.size, bool)
+        np.logical_or.at(badens, ens[bad], True)
+        kind[e7[badens]] = 1
+    # resolve overlaps in file order (spurious in-data candidates lose to the enclosing record)
+    ends = vc + vnb + 2
+    keep = np.ones(vc.size, bool)
+    if vc.size > 1 and np.any(vc[1:] < ends[:-1]):
+        last_end = -1
+        for i in range(vc.size):
+            if vc[i] < last_end:
+                keep[i] = False
+            else:
+                last_end = ends[i]
+    vc, vnb, kind, ends = vc[keep], vnb[keep], kind[keep], ends[keep]
+    anomalies: list[tuple[int, str]] = [(int(p), "bad_header") for p in vc[kind == 1]]
+    # classify the gaps
+    gap_lo = np.concatenate([[0], ends])
+    gap_hi = np.concatenate([vc, [n]])
+    gaps = np.flatnonzero(gap_hi > gap_lo)
+    hdr = cand[is7f & plausible]
+    hdr_nb = nb[is7f & plausible]
+    if tail.size:
+        hdr = np.concatenate([hdr, tail[:1]])
+        hdr_nb = np.concatenate([hdr_nb, [n]])
+        order = np.argsort(hdr, kind="stable")
+        hdr, hdr_nb = hdr[order], hdr_nb[order]
+    for g in gaps:
+        g0, g1 = int(gap_lo[g]), int(gap_hi[g])
+        cursor = g0
+        i0 = int(np.searchsorted(hdr, g0, side="left"))
+        i1 = int(np.searchsorted(hdr, g1, side="left"))
+        for c, cnb in zip(hdr[i0:i1].tolist(), hdr_nb[i0:i1].tolist()):
+            if c < cursor:
+                continue
+            if c > cursor:
+                anomalies.append((cursor, "junk"))
+            if c + cnb + 2 <= g1:
+                anomalies.append((c, "bad_checksum"))
+                cursor = c + cnb + 2
+            else:
+                anomalies.append((c, "truncated"))
+                cursor = g1
+        if cursor < g1:
+            anomalies.append((cursor, "junk"))
+    anomalies.sort()
+    ens_sel = kind == 0
+    starts, nbytes = vc[ens_sel], vnb[ens_sel]
+    if starts.size:
+        ens, j, off, length, _ = _block_table(b, starts, nbytes)
+        addr = starts[ens] + off
+        bid = _u16(b, addr).astype(np.int32)
+        ens, length = ens.astype(np.int32), length.astype(np.int32)
+        del j, off
+    else:
+        ens = addr = bid = length = np.zeros(0, np.int64)
+    return _Walk(starts, nbytes, ens, addr, bid, length, anomalies, int(np.sum(kind == 2)), vc)
+
+
+# ---------------------------------------------------------------------------------------------
+# structured dtypes of the blocks
+
+
+def _dtype(fields: list[tuple[str, str, int]], itemsize: int) -> np.dtype:
+    fields = [f for f in fields if f[2] + np.dtype(f[1]).itemsize <= itemsize]
+    return np.dtype({"names": [f[0] for f in fields], "formats": [f[1] for f in fields],
+                     "offsets": [f[2] for f in fields], "itemsize": itemsize})
+
+
+_VL_FIELDS = [
+    ("ens", "<u2", 2), ("rtc", "u1,u1,u1,u1,u1,u1,u1", 4), ("ens_msb", "u1", 11),
+    ("bit", "<u2", 12), ("c", "<u2", 14), ("xdcr_depth", "<u2", 16), ("heading", "<u2", 18),
+    ("pitch", "<i2", 20), ("roll", "<i2", 22), ("salinity", "<u2", 24), ("temp", "<i2", 26),
+    ("hdg_std", "u1", 31), ("pitch_std", "u1", 32), ("roll_std", "u1", 33),
+    ("status", "<u4", 42), ("pressure", "<i4", 48), ("pressure_var", "<u4", 52),
+    ("y2k", "u1,u1,u1,u1,u1,u1,u1,u1", 57),
+]
+_BT_FIELDS = [
+    ("pings", "<u2", 2), ("mode", "u1", 9), ("range", "<u2", 16, 4), ("vel", "<i2", 24, 4),
+    ("corr", "u1", 32, 4), ("amp", "u1", 36, 4), ("pg", "u1", 40, 4), ("max_depth", "<u2", 70),
+    ("range_msb", "u1", 77, 4),
+]
+_NAV_FIELDS = [
+    ("day", "u1", 2), ("month", "u1", 3), ("year", "<u2", 4), ("t_first", "<u4", 6),
+    ("offset", "<i4", 10), ("lat_first", "<i4", 14), ("lon_first", "<i4", 18),
+    ("t_last", "<u4", 22), ("lat_last", "<i4", 26), ("lon_last", "<i4", 30),
+    ("avg_speed", "<i2", 34), ("avg_track", "<u2", 36), ("avg_mag_track", "<u2", 38),
+    ("smg", "<i2", 40), ("dmg", "<u2", 42), ("flags", "<u2", 46), ("adcp_ens", "<u4", 50),
+    ("adcp_year", "<u2", 54), ("adcp_day", "u1", 56), ("adcp_month", "u1", 57),
+    ("adcp_t", "<u4", 58), ("pitch", "<i2", 62), ("roll", "<i2", 64), ("heading", "<u2", 66),
+]
+_NAV_LEN = 78
+_NAV_FLAG_BITS = {
+    "nav_updated": (0, "navigation data updated since the previous ensemble"),
+    "nav_position_valid": (1, "position valid"),
+    "nav_datetime_valid": (5, "UTC date and time valid"),
+    "nav_heading_valid": (8, "navigation heading valid"),
+    "nav_adcp_time_valid": (9, "ADCP (PC) time valid"),
+    "nav_clock_offset_valid": (10, "PC clock offset from UTC valid"),
+}
+_BAM32 = 180.0 / 2**31
+_BAM16 = 180.0 / 2**15
+
+
+def _with_counts(fields):
+    out = []
+    for f in fields:
+        if len(f) == 4:
+            out.append((f[0], f"({f[3]},){f[1]}", f[2]))
+        else:
+            out.append(f)
+    return out
+
+
+_BT_FIELDS = _with_counts(_BT_FIELDS)
+
+_FAMILIES = {
+    8: "Workhorse", 9: "Workhorse", 16: "Workhorse", 50: "Workhorse", 51: "Workhorse",
+    52: "Workhorse", 10: "Rio Grande", 11: "H-ADCP", 14: "Ocean Surveyor", 23: "Ocean Surveyor",
+    31: "StreamPro", 44: "RiverRay", 56: "RiverPro", 47: "Sentinel V", 66: "Sentinel V",
+}
+_FREQ_KHZ = (75, 150, 300, 600, 1200, 2400, 38)
+_COORDS = ("beam", "instrument", "ship", "earth")
+
+
+def _fixed_leader_attrs(fl: bytes) -> dict:
+    """Configuration attributes from one fixed leader (bytes of the block)."""
+    g = lambda o: fl[o] if o < len(fl) else None  # noqa: E731
+    h = lambda o: int.from_bytes(fl[o:o + 2], "little") if o + 2 <= len(fl) else None  # noqa: E731
+    s = lambda o: int.from_bytes(fl[o:o + 2], "little", signed=True)  # noqa: E731
+    fw, rev = fl[2], fl[3]
+    cfg = fl[4] | fl[5] << 8
+    fcode = cfg & 7
+    ex = fl[25]
+    angle_code = (cfg >> 8) & 3
+    beam_angle = float((15, 20, 30, 0)[angle_code])
+    if len(fl) >= 59 and 0 < fl[58] < 90:
+        beam_angle = float(fl[58])
+    attrs = {
+        "instrument_family": _FAMILIES.get(fw, f"unknown (firmware {fw}.{rev:02d})"),
+        "firmware_version": f"{fw}.{rev:02d}",
+        "system_configuration": cfg,
+        "frequency": _FREQ_KHZ[fcode] if fcode < len(_FREQ_KHZ) else 0,
+        "beam_angle": beam_angle,
+        "beam_pattern": "convex" if cfg & 0x08 else "concave",
+        "orientation": "up" if cfg & 0x80 else "down",
+        "n_beams": fl[8],
+        "n_cells": fl[9],
+        "pings_per_ensemble": h(10),
+        "cell_size": h(12) / 100.0,
+        "blank": h(14) / 100.0,
+        "profiling_mode": fl[16],
+        "correlation_threshold": fl[17],
+        "percent_good_minimum": fl[19],
+        "error_velocity_maximum": h(20) / 1000.0,
+        "time_between_pings": fl[22] * 60 + fl[23] + fl[24] / 100.0,
+        "coordinate_transform": ex,
+        "coordinate_system": _COORDS[(ex >> 3) & 3],
+        "tilts_used": int(bool(ex & 4)),
+        "three_beam_solutions": int(bool(ex & 2)),
+        "bin_mapping": int(bool(ex & 1)),
+        "heading_alignment": s(26) / 100.0,
+        "heading_bias": s(28) / 100.0,
+        "sensor_source": fl[30],
+        "sensors_available": fl[31],
+        "bin1_distance": h(32) / 100.0,
+        "transmit_pulse_length": h(34) / 100.0,
+        "simulated": int(fl[6] != 0),
+    }
+    if len(fl) >= 52:
+        attrs["bandwidth"] = h(50)
+    if len(fl) >= 58:
+        attrs["serial_number"] = int.from_bytes(fl[54:58], "little")
+    units = {"frequency": "kHz", "beam_angle": "degree", "cell_size": "m", "blank": "m",
+             "bin1_distance": "m", "transmit_pulse_length": "m", "heading_alignment": "degree",
+             "heading_bias": "degree", "error_velocity_maximum": "m s-1",
+             "time_between_pings": "s"}
+    attrs["config_units"] = "; ".join(f"{k}: {v}" for k, v in units.items())
+    return attrs
+
+
+_KEY_BYTES = np.array([4, 5, 8, 9, 12, 13, 14, 15, 16, 25, 32, 33], np.int64)
+
+
+# ---------------------------------------------------------------------------------------------
+# decoding
+
+
+class _Decoder:
+    """Decodes the blocks of one set of ensembles (a profile) into arrays."""
+
+    def __init__(self, raw: bytes, b: np.ndarray, walk: _Walk, anomalies: list):
+        self.raw, self.b, self.w, self.anomalies = raw, b, walk, anomalies
+
+    def first_block(self, bid: int) -> tuple[np.ndarray, np.ndarray]:
+        """Address and length of the first block `bid` of every ensemble (-1 / 0 where absent)."""
+        n = self.w.starts.size
+        sel = np.flatnonzero(self.w.blk_id == bid)
+        addr = np.full(n, -1, np.int64)
+        length = np.zeros(n, np.int64)
+        e = self.w.blk_ens[sel]  # sorted: the block table is in file order
+        first = np.flatnonzero(np.concatenate([[True], e[1:] != e[:-1]])) if e.size else e
+        addr[e[first]] = self.w.blk_addr[sel[first]]
+        length[e[first]] = self.w.blk_len[sel[first]]
+        return addr, length
+
+    def records(self, addr: np.ndarray, dtype: np.dtype):
+        """Yield ``(rows, records)`` for the present (addr >= 0) entries of `addr`."""
+        pres = np.flatnonzero(addr >= 0)
+        full = pres.size == addr.size
+        for i0, i1, rec in _record_views(self.raw, self.b, addr[pres], dtype):
+            yield (slice(i0, i1) if full else pres[i0:i1]), rec
+
+    def block(self, ens: np.ndarray, bid: int, need: int, cap: int | None = None):
+        """Addresses (-1 absent) and common record size of block `bid` for ensembles `ens`."""
+        addr, length = self.first_block(bid)
+        addr, length = addr[ens].copy(), length[ens]
+        short = (addr >= 0) & (length < need)
+        for a in addr[short]:
+            self.anomalies.append((int(a), "short_block"))
+        addr[short] = -1
+        ok = addr >= 0
+        size = int(length[ok].min()) if ok.any() else need
+        if cap is not None:
+            size = min(size, cap)
+        return addr, max(size, need)
+
+
+def _array_block(dec: _Decoder, ens: np.ndarray, bid: int, nc: int, nb: int, kind: str):
+    """Decode a cells x beams block (velocity int16, or uint8 kinds) for ensembles `ens`."""
+    n = ens.size
+    itemtype = "<i2" if kind == "velocity" else "u1"
+    isz = np.dtype(itemtype).itemsize
+    addr, _ = dec.block(ens, bid, 2 + isz * nc * nb)
+    if not (addr >= 0).any():
+        return None
+    dt = np.dtype({"names": ["v"], "formats": [(itemtype, (nc, nb))], "offsets": [2],
+                   "itemsize": 2 + isz * nc * nb})
+    all_present = bool((addr >= 0).all())
+    if all_present:
+        out = np.empty((n, nc, nb), np.float32 if kind == "velocity" else np.uint8)
+    else:
+        out = np.full((n, nc, nb), np.nan, np.float32)
+    for rows, rec in dec.records(addr, dt):
+        v = rec["v"]
+        if kind == "velocity":
+            if isinstance(rows, slice):  # write in place
+                o = out[rows]
+                np.multiply(v, np.float32(1e-3), out=o, dtype=np.float32)
+                o[v == -32768] = np.nan
+            else:
+                tmp = np.multiply(v, np.float32(1e-3), dtype=np.float32)
+                tmp[v == -32768] = np.nan
+                out[rows] = tmp
+        else:
+            out[rows] = v
+    return out
+
+
+def _nmea_2022(dec: _Decoder, ens: np.ndarray, day0: np.ndarray) -> dict:
+    """WinRiver II NMEA blocks (0x2022) attached to the ensembles they came with."""
+    w, b = dec.w, dec.b
+    sel = np.flatnonzero(w.blk_id == 0x2022)
+    out: dict = {}
+    if not sel.size:
+        return out
+    pos_of = np.full(w.starts.size, -1, np.int64)
+    pos_of[ens] = np.arange(ens.size)
+    row = pos_of[w.blk_ens[sel]]
+    keep = row >= 0
+    sel, row = sel[keep], row[keep]
+    addr, length = w.blk_addr[sel], w.blk_len[sel]
+    okhdr = length >= 14
+    sel, row, addr, length = sel[okhdr], row[okhdr], addr[okhdr], length[okhdr]
+    spid = _u16(b, addr + 2)
+    n = ens.size
+
+    def last_per_row(mask):
+        idx = np.flatnonzero(mask)
+        r = row[idx]
+        # the last sentence of each type in an ensemble wins
+        rr, last = np.unique(r[::-1], return_index=True)
+        return rr, idx[::-1][last]
+
+    def tod(a, start):  # "hhmmss.ss" ASCII at a+start .. (10 bytes incl. NUL) -> seconds
+        d = b[a[:, None] + start + np.arange(9)].astype(np.int64) - 48
+        ok = np.all((d[:, [0, 1, 2, 3, 4, 5, 7, 8]] >= 0) & (d[:, [0, 1, 2, 3, 4, 5, 7, 8]] <= 9),
+                    axis=1)
+        sec = ((d[:, 0] * 10 + d[:, 1]) * 3600 + (d[:, 2] * 10 + d[:, 3]) * 60
+               + d[:, 4] * 10 + d[:, 5] + d[:, 7] / 10 + d[:, 8] / 100)
+        return np.where(ok, sec, np.nan)
+
+    # GGA: 57-byte payload after the 14-byte block header
+    rr, ii = last_per_row(np.isin(spid, (4, 104)) & (length >= 14 + 57))
+    if rr.size:
+        a = addr[ii] + 14
+        dt = np.dtype({"names": ["lat", "ns", "lon", "ew", "q", "nsat", "hdop", "alt"],
+                       "formats": ["<f8", "S1", "<f8", "S1", "u1", "u1", "<f4", "<f4"],
+                       "offsets": [17, 25, 26, 34, 35, 36, 37, 41], "itemsize": 57})
+        rec = b[a[:, None] + np.arange(57)].view(dt)[:, 0]
+        lat = np.where(rec["ns"] == b"S", -rec["lat"], rec["lat"])
+        lon = np.where(rec["ew"] == b"W", -rec["lon"], rec["lon"])
+        bad = ~np.isfinite(lat) | (np.abs(lat) > 90) | ~np.isfinite(lon) | (np.abs(lon) > 360)
+        lat, lon = np.where(bad, np.nan, lat), np.where(bad, np.nan, lon)
+        sec = tod(a, 7)
+        t = np.full(n, np.datetime64("NaT"), "datetime64[ns]")
+        tt = day0[rr] + np.where(np.isfinite(sec), sec * 1e9, 0).astype("timedelta64[ns]")
+        tt[~np.isfinite(sec) | np.isnat(day0[rr])] = np.datetime64("NaT")
+        t[rr] = tt
+        for name, vals, attrs in [
+            ("gga_lat", lat, _attrs("degrees_north", "GGA latitude (WinRiver II NMEA block)",
+                                    "latitude")),
+            ("gga_lon", lon, _attrs("degrees_east", "GGA longitude (WinRiver II NMEA block)",
+                                    "longitude")),
+            ("gga_quality", rec["q"].astype(float), _attrs("1", "GGA fix quality indicator")),
+            ("gga_n_satellites", rec["nsat"].astype(float), _attrs("1", "GGA satellites in use")),
+            ("gga_hdop", rec["hdop"].astype(float), _attrs("1", "GGA horizontal dilution of precision")),
+            ("gga_altitude", rec["alt"].astype(float), _attrs("m", "GGA antenna altitude above geoid")),
+        ]:
+            full = np.full(n, np.nan)
+            full[rr] = vals
+            out[name] = (("time",), full, attrs)
+        out["gga_time"] = (("time",), t, _attrs(
+            "", "GGA fix time (UTC time of day on the instrument-clock date)", "time"))
+    # VTG
+    rr, ii = last_per_row(np.isin(spid, (5, 105)) & (length >= 14 + 28))
+    if rr.size:
+        a = addr[ii] + 14
+        dt = np.dtype({"names": ["track", "knots"], "formats": ["<f4", "<f4"],
+                       "offsets": [7, 17], "itemsize": 28})
+        rec = b[a[:, None] + np.arange(28)].view(dt)[:, 0]
+        for name, vals, attrs in [
+            ("vtg_course", rec["track"].astype(float), _attrs(
+                "degree", "VTG course over ground, clockwise from true north")),
+            ("vtg_speed", rec["knots"].astype(float) * (1852.0 / 3600.0), _attrs(
+                "m s-1", "VTG speed over ground")),
+        ]:
+            full = np.full(n, np.nan)
+            full[rr] = vals
+            out[name] = (("time",), full, attrs)
+    # DBT
+    rr, ii = last_per_row(np.isin(spid, (6, 106)) & (length >= 14 + 22))
+    if rr.size:
+        a = addr[ii] + 14
+        dt = np.dtype({"names": ["m"], "formats": ["<f4"], "offsets": [12], "itemsize": 22})
+        rec = b[a[:, None] + np.arange(22)].view(dt)[:, 0]
+        full = np.full(n, np.nan)
+        full[rr] = rec["m"]
+        out["dbt_depth"] = (("time",), full, _attrs("m", "DBT depth below transducer (echo sounder)"))
+    # HDT
+    rr, ii = last_per_row(np.isin(spid, (7, 107)) & (length >= 14 + 16))
+    if rr.size:
+        a = addr[ii] + 14
+        dt = np.dtype({"names": ["h"], "formats": ["<f8"], "offsets": [7], "itemsize": 16})
+        rec = b[a[:, None] + np.arange(16)].view(dt)[:, 0]
+        full = np.full(n, np.nan)
+        full[rr] = rec["h"]
+        out["hdt_heading"] = (("time",), full, _attrs(
+            "degree", "HDT heading, clockwise from true north", "platform_orientation"))
+    return out
+
+
+def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr: np.ndarray,
+                    vl_len: np.ndarray, id_add: int, path: str) -> xr.Dataset:
+    b, raw = dec.b, dec.raw
+    n = ens.size
+    fl_len = int(dec.first_block(0x0000 + id_add)[1][ens[0]])
+    fl0 = bytes(b[fl_addr[0]:fl_addr[0] + min(fl_len, 59)])
+    cfg = _fixed_leader_attrs(fl0)
+    nc, nb = int(cfg["n_cells"]), int(cfg["n_beams"])
+
+    # variable leader
+    size = int(min(vl_len.min(), 65))
+    vdt = _dtype(_VL_FIELDS, max(size, 34))
+    vl = np.zeros(n, vdt)
+    for rows, rec in dec.records(vl_addr, vdt):
+        vl[rows] = rec
+    rtc = vl["rtc"]
+    yy = rtc["f0"].astype(np.int64)
+    rtc_time = _datetime64(np.where(yy < 80, 2000 + yy, 1900 + yy), rtc["f1"], rtc["f2"],
+                           rtc["f3"], rtc["f4"], rtc["f5"], rtc["f6"])
+    if "y2k" in vdt.names:
+        y = vl["y2k"]
+        y2k_time = _datetime64(y["f0"].astype(np.int64) * 100 + y["f1"], y["f2"], y["f3"],
+                               y["f4"], y["f5"], y["f6"], y["f7"])
+        time = np.where(np.isnat(y2k_time), rtc_time, y2k_time)
+        clock = "Y2K real-time clock of the instrument (variable leader bytes 58-65)"
+    else:
+        time = rtc_time
+        clock = "real-time clock of the variable leader (bytes 5-11, two-digit year)"
+
+    data: dict = {}
+    del rtc
+
+    def put(name, dims, values, attrs):
+        data[name] = (dims, values, attrs)
+
+    put("ensemble_number", ("time",), vl["ens"].astype(np.int64) + 65536 * vl["ens_msb"].astype(np.int64),
+        _attrs("1", "ensemble number (with the high byte counting 65536s)"))
+    put("rtc_time", ("time",), rtc_time, _attrs(
+        "", "variable-leader RTC field (the PC clock in VmDas files; not UTC)"))
+    put("heading", ("time",), vl["heading"] / 100.0, _attrs(
+        "degree", "instrument heading, clockwise from north (as recorded, EB applied by the instrument)",
+        "platform_orientation"))
+    put("pitch", ("time",), vl["pitch"] / 100.0, _attrs("degree", "instrument pitch (tilt 1)",
+                                                        "platform_pitch"))
+    put("roll", ("time",), vl["roll"] / 100.0, _attrs("degree", "instrument roll (tilt 2)",
+                                                      "platform_roll"))
+    put("temperature", ("time",), vl["temp"] / 100.0, _attrs(
+        "degree_Celsius", "transducer temperature", "sea_water_temperature"))
+    put("sound_speed", ("time",), vl["c"].astype(float), _attrs(
+        "m s-1", "speed of sound used by the instrument", "speed_of_sound_in_sea_water"))
+    put("salinity", ("time",), vl["salinity"].astype(float), _attrs(
+        "1e-3", "salinity used by the instrument", "sea_water_salinity"))
+    put("transducer_depth", ("time",), vl["xdcr_depth"] / 10.0, _attrs(
+        "m", "depth of transducer used by the instrument"))
+    put("bit_result", ("time",), vl["bit"].copy(), _attrs("1", "built-in test result word"))
+    if "pitch_std" in vdt.names:
+        put("heading_std", ("time",), vl["hdg_std"].astype(float), _attrs(
+            "degree", "standard deviation of heading within the ensemble"))
+        put("pitch_std", ("time",), vl["pitch_std"] / 10.0, _attrs(
+            "degree", "standard deviation of pitch within the ensemble"))
+        put("roll_std", ("time",), vl["roll_std"] / 10.0, _attrs(
+            "degree", "standard deviation of roll within the ensemble"))
+    if "pressure" in vdt.names:
+        put("pressure", ("time",), vl["pressure"] / 1000.0, _attrs(
+            "dbar", "pressure at transducer", "sea_water_pressure"))
+    if "status" in vdt.names:
+        put("error_status", ("time",), vl["status"].copy(), _attrs("1", "error status word"))
+    del vl
+
+    # profile blocks
+    names = {0x0100: ("velocity", "m s-1", "velocity in the file's coordinate system (beam "
+                      "velocities positive toward the transducer; earth: east, north, up, error)"),
+             0x0200: ("correlation", "1", "correlation magnitude (0-255)"),
+             0x0300: ("echo_intensity", "1", "echo intensity, counts (about 0.45 dB per count)"),
+             0x0400: ("percent_good", "percent", "percent good")}
+    for bid, (name, units, long_name) in names.items():
+        kind = "velocity" if bid == 0x0100 else "u1"
+        arr = _array_block(dec, ens, bid + id_add, nc, nb, kind)
+        if arr is not None:
+            put(name, ("time", "depth_cell", "beam"), arr, _attrs(units, long_name))
+
+    # bottom track
+    bt_addr, bt_size = dec.block(ens, 0x0600, 44, cap=81)
+    if (bt_addr >= 0).any():
+        bdt = _dtype(_BT_FIELDS, bt_size)
+        btv = np.full((n, 4), np.nan)
+        btr = np.full((n, 4), np.nan)
+        btc = np.full((n, 4), np.nan)
+        bta = np.full((n, 4), np.nan)
+        btp = np.full((n, 4), np.nan)
+        btd = np.full(n, np.nan)
+        for rows, rec in dec.records(bt_addr, bdt):
+            v = rec["vel"].astype(float)
+            v[rec["vel"] == -32768] = np.nan
+            btv[rows] = v / 1000.0
+            r = rec["range"].astype(np.int64)
+            if "range_msb" in bdt.names:
+                r = r + 65536 * rec["range_msb"].astype(np.int64)
+            rr = r / 100.0
+            rr[r == 0] = np.nan
+            btr[rows] = rr
+            btc[rows], bta[rows], btp[rows] = rec["corr"], rec["amp"], rec["pg"]
+            if "max_depth" in bdt.names:
+                btd[rows] = rec["max_depth"] / 10.0
+        put("bt_velocity", ("time", "beam"), btv[:, :nb] if nb < 4 else btv, _attrs(
+            "m s-1", "bottom-track velocity in the file's coordinate system (NaN: no detection)"))
+        put("bt_range", ("time", "beam"), btr[:, :nb] if nb < 4 else btr, _attrs(
+            "m", "bottom-track range along the vertical, per beam (NaN: no detection)"))
+        put("bt_correlation", ("time", "beam"), btc[:, :nb] if nb < 4 else btc, _attrs(
+            "1", "bottom-track correlation magnitude"))
+        put("bt_amplitude", ("time", "beam"), bta[:, :nb] if nb < 4 else bta, _attrs(
+            "1", "bottom-track evaluation amplitude, counts"))
+        put("bt_percent_good", ("time", "beam"), btp[:, :nb] if nb < 4 else btp, _attrs(
+            "percent", "bottom-track percent good"))
+
+    # VmDas navigation
+    nav_addr, _ = dec.block(ens, 0x2000, _NAV_LEN)
+    source = "unknown"
+    if (nav_addr >= 0).any():
+        source = "VmDas"
+        ndt = _dtype(_NAV_FIELDS, _NAV_LEN)
+        nav = np.zeros(n, ndt)
+        present = nav_addr >= 0
+        for rows, rec in dec.records(nav_addr, ndt):
+            nav[rows] = rec
+        day = _datetime64(nav["year"], nav["month"], nav["day"], 0, 0, 0, 0)
+        day[~present] = np.datetime64("NaT")
+        offset = np.where(present, nav["offset"] / 1000.0, np.nan)
+        pc = _datetime64(nav["adcp_year"], nav["adcp_month"], nav["adcp_day"], 0, 0, 0, 0) + \
+            (nav["adcp_t"].astype(np.int64) * 10_000_000).astype("timedelta64[ns]")
+        pc[~present] = np.datetime64("NaT")
+        time_utc = rtc_time - np.where(np.isfinite(offset), offset * 1e9, 0).astype("timedelta64[ns]")
+        time_utc[~np.isfinite(offset)] = np.datetime64("NaT")
+
+        def fix_time(t):
+            ft = day + (t.astype(np.int64) * 100_000).astype("timedelta64[ns]")
+            # the block has one date; move fix times across midnight to the day nearest time_utc
+            diff = (ft - time_utc).astype("timedelta64[s]").astype(np.int64)
+            ok = ~np.isnat(ft) & ~np.isnat(time_utc)
+            shift = np.where(ok & (diff > 43200), -1, np.where(ok & (diff < -43200), 1, 0))
+            return ft + shift.astype("timedelta64[D]")
+
+        def nanp(x):
+            return np.where(present, x, np.nan)
+
+        put("time_utc", ("time",), time_utc, _attrs(
+            "", "UTC time of the ensemble: RTC (PC clock) minus nav_pc_clock_offset", "time"))
+        put("nav_time_first", ("time",), fix_time(nav["t_first"]), _attrs(
+            "", "UTC time of the first navigation fix after the previous ensemble", "time"))
+        put("nav_time_last", ("time",), fix_time(nav["t_last"]), _attrs(
+            "", "UTC time of the last navigation fix before this ensemble", "time"))
+        put("nav_pc_time", ("time",), pc, _attrs(
+            "", "ADCP (PC clock) time recorded in the navigation block; not UTC"))
+        put("nav_pc_clock_offset", ("time",), offset, _attrs(
+            "s", "PC clock offset from UTC (PC minus UTC)"))
+        put("nav_lat_first", ("time",), nanp(nav["lat_first"] * _BAM32), _attrs(
+            "degrees_north", "latitude of the first fix", "latitude"))
+        put("nav_lon_first", ("time",), nanp(nav["lon_first"] * _BAM32), _attrs(
+            "degrees_east", "longitude of the first fix", "longitude"))
+        put("nav_lat_last", ("time",), nanp(nav["lat_last"] * _BAM32), _attrs(
+            "degrees_north", "latitude of the last fix", "latitude"))
+        put("nav_lon_last", ("time",), nanp(nav["lon_last"] * _BAM32), _attrs(
+            "degrees_east", "longitude of the last fix", "longitude"))
+        put("nav_avg_speed", ("time",), nanp(nav["avg_speed"] / 1000.0), _attrs(
+            "m s-1", "average ship speed over the ensemble"))
+        put("nav_avg_track", ("time",), nanp(nav["avg_track"] * _BAM16), _attrs(
+            "degree", "average true track, clockwise from true north"))
+        put("nav_speed_made_good", ("time",), nanp(nav["smg"] / 1000.0), _attrs(
+            "m s-1", "speed made good between first and last fix"))
+        put("nav_direction_made_good", ("time",), nanp(nav["dmg"] * _BAM16), _attrs(
+            "degree", "direction made good, clockwise from true north"))
+        put("nav_heading", ("time",), nanp(nav["heading"] * _BAM16), _attrs(
+            "degree", "navigation heading, clockwise from true north (see nav_heading_valid)",
+            "platform_orientation"))
+        put("nav_pitch", ("time",), nanp(nav["pitch"] * _BAM16), _attrs(
+            "degree", "navigation pitch (signed)", "platform_pitch"))
+        put("nav_roll", ("time",), nanp(nav["roll"] * _BAM16), _attrs(
+            "degree", "navigation roll (signed)", "platform_roll"))
+        flags = np.where(present, nav["flags"], 0).astype(np.uint16)
+        put("nav_flags", ("time",), flags, _attrs(
+            "1", "VmDas navigation flags bit field (0 where no navigation block)",
+            flag_masks=[1 << bit for bit, _ in _NAV_FLAG_BITS.values()],
+            flag_meanings=" ".join(_NAV_FLAG_BITS)))
+        for name, (bit, meaning) in _NAV_FLAG_BITS.items():
+            put(name, ("time",), (flags & (1 << bit)) != 0, _attrs(
+                "1", f"navigation flag bit {bit}: {meaning}"))
+        put("nav_ensemble_number", ("time",), np.where(present, nav["adcp_ens"].astype(np.int64), -1),
+            _attrs("1", "ADCP ensemble number recorded in the navigation block (-1: absent)"))
+        del nav
+
+    # WinRiver II NMEA blocks
+    if id_add == 0:
+        day0 = time.astype("datetime64[D]").astype("datetime64[ns]")
+        nmea = _nmea_2022(dec, ens, day0)
+        if nmea:
+            source = "WinRiver II"
+            data.update(nmea)
+
+    dist = cfg["bin1_distance"] + cfg["cell_size"] * np.arange(nc)
+    coords = {
+        "time": ("time", time, _attrs("", f"ensemble time: {clock}; not necessarily UTC", "time")),
+        "depth_cell": ("depth_cell", np.arange(1, nc + 1), _attrs("1", "depth cell (bin) number, 1-based")),
+        "beam": ("beam", np.arange(1, nb + 1), _attrs("1", "beam number (or velocity component)")),
+        "cell_distance": ("depth_cell", dist, _attrs(
+            "m", "distance from the transducer to the cell centre along the instrument axis")),
+    }
+    ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
+                    coords={k: xr.Variable(*v) for k, v in coords.items()})
+    attrs = dict(cfg)
+    attrs.update({
+        "source_file": path,
+        "source_program": source,
+        "time_clock": clock,
+        "block_id_set": f"0x{id_add:04X}",
+        "n_ensembles": n,
+    })
+    ds.attrs = attrs
+    return ds
+
+
+# ---------------------------------------------------------------------------------------------
+# public functions
+
+
+def _read_bytes(path) -> tuple[str, bytes]:
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise FileNotFoundError(f"no PD0 file at {p}")
+    return str(p), p.read_bytes()
+
+
+def _profiles(path) -> tuple[list[xr.Dataset], PD0Report]:
+    name, raw = _read_bytes(path)
+    b = np.frombuffer(raw, np.uint8)
+    walk = _walk(b)
+    anomalies = list(walk.anomalies)
+    dec = _Decoder(raw, b, walk, anomalies)
+    n = walk.starts.size
+    # items: (ensemble, id set) with a fixed and a variable leader
+    items = []
+    has_any = np.zeros(n, bool)
+    for id_add in (0, 1):
+        fl, fl_len = dec.first_block(0x0000 + id_add)
+        vl, vl_len = dec.first_block(0x0080 + id_add)
+        if id_add:
+            vl0, vl0_len = dec.first_block(0x0080)
+            vl = np.where(vl >= 0, vl, vl0)
+            vl_len = np.where(vl >= 0, vl_len, vl0_len)
+            if not (fl >= 0).any():
+                continue
+        ok = (fl >= 0) & (fl_len >= 50) & (vl >= 0) & (vl_len >= 34)
+        has_any |= ok
+        e = np.flatnonzero(ok)
+        if e.size:
+            items.append((id_add, e, fl[e], vl[e], vl_len[e]))
+    for e in np.flatnonzero(~has_any):
+        anomalies.append((int(walk.starts[e]), "no_leader"))
+    groups = []
+    for id_add, e, fla, vla, vll in items:
+        bw = np.where(dec.first_block(0x0000 + id_add)[1][e] >= 52,
+                      _u16(b, np.minimum(fla + 50, b.size - 2)), -1).astype(np.int32)
+        keys = np.concatenate([b[fla[:, None] + _KEY_BYTES].astype(np.int32), bw[:, None]],
+                              axis=1)
+        del bw
+        if np.all(keys == keys[0]):  # the common case: one configuration
+            inv = np.zeros(e.size, np.int64)
+        else:
+            _, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+            inv = np.argsort(np.argsort(first))[inv.reshape(-1)]  # number by first appearance
+        for g in range(int(inv.max()) + 1):
+            sel = np.flatnonzero(inv == g)
+            groups.append((int(e[sel[0]]), id_add, e[sel], fla[sel], vla[sel], vll[sel]))
+        del keys, inv
+    del items
+    groups.sort(key=lambda g: (g[0], g[1]))
+    n_dec = sum(g[2].size for g in groups)
+    # decode (short blocks are added to the anomaly list while decoding)
+    decoded = [_decode_profile(dec, e, fla, vla, vll, id_add, name)
+               for _, id_add, e, fla, vla, vll in groups]
+    anomalies.sort()
+    kinds = [k for _, k in anomalies]
+    junk_bytes = 0
+    if "junk" in kinds:
+        # a junk region ends at the next anomaly or valid record after it
+        marks = np.array(sorted({o for o, _ in anomalies} | set(walk.record_starts.tolist())
+                                | {b.size}))
+        for o, k in anomalies:
+            if k == "junk":
+                junk_bytes += int(marks[np.searchsorted(marks, o, side="right")] - o)
+    report = PD0Report(
+        path=name, file_size=b.size, n_ensembles=int(n_dec), n_profiles=len(decoded),
+        n_bad_checksum=kinds.count("bad_checksum"), n_truncated=kinds.count("truncated"),
+        n_bad_header=kinds.count("bad_header"), n_skipped=kinds.count("no_leader"),
+        n_junk_regions=kinds.count("junk"), n_junk_bytes=junk_bytes,
+        n_short_blocks=kinds.count("short_block"), n_7f79_records=walk.n_7f79,
+        anomalies=tuple(anomalies))
+    if not decoded:
+        raise PD0FormatError(
+            f"{name}: no valid PD0 ensemble with fixed and variable leaders found in {b.size} "
+            f"bytes ({report.summary()}); is this a TRDI PD0 file?")
+    ra = report.to_attrs()
+    for k, ds in enumerate(decoded):
+        ds.attrs.update(ra)
+        ds.attrs["profile"] = k
+        ds.attrs["n_profiles"] = len(decoded)
+    if not report.clean:
+        warnings.warn(f"{name}: {report.summary()}", CruiseQualityWarning, stacklevel=3)
+    return decoded, report
+
+
+@overload
+def read_pd0_profiles(path, *, return_report: Literal[False] = False) -> dict[int, xr.Dataset]: ...
+@overload
+def read_pd0_profiles(path, *, return_report: Literal[True]) -> tuple[dict[int, xr.Dataset], PD0Report]: ...
+
+
+def read_pd0_profiles(path: str | os.PathLike, *, return_report: bool = False):
+    """Read every profile of a PD0 file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        PD0 file (never modified).
+    return_report : bool, keyword-only
+        Also return the :class:`PD0Report` (default False).
+
+    Returns
+    -------
+    dict of int to xarray.Dataset
+        One Dataset per profile configuration, keyed 0, 1, ... in order of first appearance
+        (see :func:`read_pd0` for the Dataset layout). ``(profiles, report)`` with
+        `return_report`.
+
+    Raises
+    ------
+    FileNotFoundError
+        `path` is not a file.
+    PD0FormatError
+        No valid ensemble at all.
+
+    Warns
+    -----
+    CruiseQualityWarning
+        Anything was skipped or damaged (the report lists kind and byte offset of each).
+    """
+    decoded, report = _profiles(path)
+    profiles = dict(enumerate(decoded))
+    return (profiles, report) if return_report else profiles
+
+
+def read_pd0(path: str | os.PathLike, *, profile: int | None = None,
+             return_report: bool = False):
+    """Read a TRDI PD0 file (VmDas, WinRiver II, self-contained) into a Dataset, as recorded.
+
+    Parameters
+    ----------
+    path : str or path-like
+        PD0 file (never modified).
+    profile : int or None, keyword-only
+        Which profile of a multi-profile file to return (0-based, in order of first appearance).
+        None (default) requires the file to hold a single profile; see :func:`read_pd0_profiles`
+        to get all of them.
+    return_report : bool, keyword-only
+        Also return the :class:`PD0Report` (default False).
+
+    Returns
+    -------
+    xarray.Dataset
+        Dims ``time`` (ensembles), ``depth_cell`` (1-based), ``beam``. Variables include
+        ``velocity`` (time, depth_cell, beam), m/s, in the file's coordinate system
+        (attribute ``coordinate_system``: beam / instrument / ship / earth; missing = NaN,
+        float32); ``correlation``, ``echo_intensity`` (counts), ``percent_good`` (percent)
+        as uint8 (float32 with NaN when some ensembles lack the block); ``heading``, ``pitch``,
+        ``roll`` (degrees; heading clockwise from north), ``temperature`` (degC),
+        ``sound_speed`` (m/s), ``ensemble_number``, ``rtc_time``; bottom track
+        ``bt_velocity`` (m/s) and ``bt_range`` (m) per beam (NaN where no detection); for VmDas
+        files ``time_utc``, ``nav_time_first``/``_last`` (UTC), ``nav_lat_first``/``_last``
+        (degrees north), ``nav_lon_first``/``_last`` (degrees east), ``nav_pc_clock_offset``
+        (s, PC - UTC), speed and direction made good, ``nav_heading``, signed ``nav_pitch``
+        and ``nav_roll`` (degrees), ``nav_flags`` and one boolean per documented bit; for
+        WinRiver II files the GGA/VTG/HDT/DBT values of the ensemble's NMEA blocks (NaN where
+        absent). ``time`` is the instrument clock (Y2K RTC when present; see the module
+        docstring), not necessarily UTC. Attributes give the configuration (``instrument_family``,
+        ``firmware_version``, ``frequency`` kHz, ``beam_angle`` degrees, ``beam_pattern``,
+        ``orientation``, ``cell_size``/``blank``/``bin1_distance`` m, ``n_cells``,
+        ``heading_alignment`` EA degrees, ...) and the report counts (``n_bad_ensembles``,
+        ``n_skipped_ensembles``, ``pd0_report``). ``(ds, report)`` with `return_report`.
+
+    Raises
+    ------
+    FileNotFoundError
+        `path` is not a file.
+    PD0FormatError
+        No valid ensemble at all.
+    PD0ProfileError
+        `profile` is out of range, or None while the file holds several profiles.
+
+    Warns
+    -----
+    CruiseQualityWarning
+        Anything was skipped or damaged (bad checksums, truncation, junk, missing leaders,
+        short blocks); the report lists kind and byte offset of each.
+    """
+    decoded, report = _profiles(path)
+    if profile is None:
+        if len(decoded) > 1:
+            desc = "; ".join(
+                f"profile {k}: {ds.attrs['n_ensembles']} ensembles, {ds.attrs['n_cells']} cells "
+                f"of {ds.attrs['cell_size']} m, mode {ds.attrs['profiling_mode']}, blocks "
+                f"{ds.attrs['block_id_set']}" for k, ds in enumerate(decoded))
+            raise PD0ProfileError(
+                f"{report.path} holds {len(decoded)} profiles ({desc}); pass profile=k to "
+                f"read_pd0 or use read_pd0_profiles")
+        profile = 0
+    if not 0 <= profile < len(decoded):
+        raise PD0ProfileError(
+            f"profile={profile} requested but {report.path} holds {len(decoded)} profile(s)")
+    ds = decoded[profile]
+    return (ds, report) if return_report else ds
+
+
+def scan_pd0(path: str | os.PathLike) -> PD0Report:
+    """Walk the headers of a PD0 file and report what is there, without decoding the blocks.
+
+    Parameters
+    ----------
+    path : str or path-like
+        PD0 file (never modified).
+
+    Returns
+    -------
+    PD0Report
+        Counts and anomalies of the header walk (``n_ensembles`` counts valid ensembles;
+        ``n_profiles`` is 0 because profiles are not resolved; no ``no_leader`` or
+        ``short_block`` checks). Never warns; never raises for content.
+    """
+    name, raw = _read_bytes(path)
+    b = np.frombuffer(raw, np.uint8)
+    walk = _walk(b)
+    kinds = [k for _, k in walk.anomalies]
+    return PD0Report(
+        path=name, file_size=b.size, n_ensembles=int(walk.starts.size), n_profiles=0,
+        n_bad_checksum=kinds.count("bad_checksum"), n_truncated=kinds.count("truncated"),
+        n_bad_header=kinds.count("bad_header"), n_skipped=0, n_junk_regions=kinds.count("junk"),
+        n_junk_bytes=0, n_short_blocks=0, n_7f79_records=walk.n_7f79,
+        anomalies=tuple(walk.anomalies))

@@ -1,0 +1,179 @@
+"""Benchmark of adcpkit.io.pd0.read_pd0: throughput and peak memory on a ~30 MB PD0 file.
+
+The file is made of the complete ensembles of ../shared/data/vmdas01_wh.ENX repeated (or, when
+that folder is absent, of ensembles from adcpkit's PD0 writer with the same layout). Targets:
+>= 150 MB/s and peak traced memory <= 3x the file size on a 2-core machine.
+
+Usage::
+
+    python benchmarks/bench_pd0.py [--size-mb 30] [--repeat 3] [--fuzz N] [--dolfyn]
+
+``--fuzz N`` runs N random mutations of a small file through the reader (no exception other
+than PD0FormatError allowed). ``--dolfyn`` installs dolfyn (or mhkit) into a throwaway virtual
+environment under /tmp (never a project dependency), times its reader on the same file and
+prints the speed ratio; it is skipped with a message when the install fails or takes too long.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from adcpkit.exceptions import CruiseQualityWarning
+from adcpkit.io.pd0 import PD0FormatError, read_pd0, read_pd0_profiles, scan_pd0
+
+SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
+                             Path(__file__).resolve().parents[2] / "shared" / "data"))
+
+
+def ensemble_block() -> tuple[bytes, str]:
+    """Bytes of whole ensembles to repeat, and where they came from."""
+    real = SHARED / "vmdas01_wh.ENX"
+    if real.is_file():
+        rep = scan_pd0(real)
+        raw = real.read_bytes()
+        end = rep.anomalies[0][0] if rep.anomalies else len(raw)  # stop before the truncated tail
+        return raw[:end], f"{real.name} ({rep.n_ensembles} ensembles)"
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_io_pd0 import make_ensembles  # noqa: E402
+
+    from adcpkit.io.pd0_write import encode_pd0
+    return encode_pd0(make_ensembles(n=3713, nc=28, seed=0)), "adcpkit writer (shared data absent)"
+
+
+def build_file(size_mb: float, directory: Path) -> tuple[Path, str]:
+    block, source = ensemble_block()
+    reps = max(1, int(round(size_mb * 1e6 / len(block))))
+    path = directory / "bench.ENX"
+    with open(path, "wb") as fh:
+        for _ in range(reps):
+            fh.write(block)
+    return path, source
+
+
+def time_read(path: Path, repeat: int) -> tuple[float, int]:
+    best = np.inf
+    n = 0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        ds = read_pd0(path)
+        best = min(best, time.perf_counter() - t0)
+        n = ds.sizes["time"]
+        del ds
+    return best, n
+
+
+def peak_memory(path: Path) -> int:
+    tracemalloc.start()
+    ds = read_pd0(path)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    del ds
+    return peak
+
+
+def fuzz(n: int, seed: int = 0) -> None:
+    block, _ = ensemble_block()
+    base = block[: 10 * 808] if len(block) > 8080 else block
+    rng = np.random.default_rng(seed)
+    counts = {"ok": 0, "PD0FormatError": 0}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "fuzz.pd0"
+        for _ in range(n):
+            data = bytearray(base)
+            for _ in range(rng.integers(1, 8)):
+                i = int(rng.integers(0, max(1, len(data))))
+                op = rng.integers(0, 5)
+                if op == 0 and data:
+                    data[i % len(data)] ^= int(rng.integers(1, 256))
+                elif op == 1:
+                    k = int(rng.integers(1, 64))
+                    data[i:i + k] = bytes(len(data[i:i + k]))
+                elif op == 2:
+                    data[i:i] = rng.integers(0, 256, int(rng.integers(1, 100)), dtype=np.uint8).tobytes()
+                elif op == 3:
+                    del data[i:i + int(rng.integers(1, 200))]
+                else:
+                    del data[i:]
+            path.write_bytes(bytes(data))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", CruiseQualityWarning)
+                try:
+                    read_pd0_profiles(path)
+                    counts["ok"] += 1
+                except PD0FormatError:
+                    counts["PD0FormatError"] += 1
+    print(f"fuzz: {n} mutated files, outcomes {counts}, no other exception")
+
+
+_IMPORT = "try:\n    from mhkit import dolfyn\nexcept ImportError:\n    import dolfyn\n"
+_DOLFYN_SCRIPT = _IMPORT + """
+import sys, time
+t0 = time.perf_counter()
+ds = dolfyn.read(sys.argv[1])
+print(time.perf_counter() - t0)
+"""
+
+
+def run_dolfyn(path: Path, ours: float, timeout: float = 300.0) -> None:
+    venv = Path(tempfile.gettempdir()) / "adcpkit-dolfyn-venv"
+    py = venv / "bin" / "python"
+    try:
+        if not py.exists():
+            subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+        ok = subprocess.run([str(py), "-c", _IMPORT], capture_output=True).returncode == 0
+        for pkg in ("mhkit", "dolfyn"):
+            if ok:
+                break
+            subprocess.run([str(py), "-m", "pip", "install", "-q", pkg], check=False,
+                           timeout=timeout, capture_output=True)
+            ok = subprocess.run([str(py), "-c", _IMPORT], capture_output=True).returncode == 0
+        if not ok:
+            print("dolfyn: could not be installed into the throwaway venv; comparison skipped")
+            return
+        res = subprocess.run([str(py), "-c", _DOLFYN_SCRIPT, str(path)], capture_output=True,
+                             text=True, timeout=1800)
+        if res.returncode != 0:
+            print(f"dolfyn: its reader failed on the file; comparison skipped ({res.stderr[-300:]})")
+            return
+        theirs = float(res.stdout.strip().splitlines()[-1])
+        print(f"dolfyn.read: {theirs:.2f} s; adcpkit is {theirs / ours:.1f}x faster")
+    except (subprocess.TimeoutExpired, OSError, subprocess.CalledProcessError) as exc:
+        print(f"dolfyn: comparison skipped ({type(exc).__name__}: {exc})")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size-mb", type=float, default=30.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--fuzz", type=int, default=0)
+    ap.add_argument("--dolfyn", action="store_true")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        path, source = build_file(args.size_mb, Path(tmp))
+        size = path.stat().st_size
+        read_pd0(path)  # warm the page cache
+        best, n = time_read(path, args.repeat)
+        peak = peak_memory(path)
+        rate = size / 1e6 / best
+        print(f"file: {size / 1e6:.1f} MB, {n} ensembles, from {source}")
+        print(f"read_pd0: best of {args.repeat} {best:.3f} s = {rate:.0f} MB/s (target >= 150)")
+        print(f"peak traced memory: {peak / 1e6:.1f} MB = {peak / size:.2f} x file size (target <= 3)")
+        if args.dolfyn:
+            run_dolfyn(path, best)
+    if args.fuzz:
+        fuzz(args.fuzz)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""Tests of adcpkit.io.nmea (reader) and adcpkit.io.nmea_write (N2R writer).
+
+Sentences are written with their checksums from :func:`format_sentence`; values are compared to
+the text they came from (exact decimal parsing, so tolerances are 1e-9 degree / 1e-6 s).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adcpkit.exceptions import CruiseQualityWarning
+from adcpkit.io.nmea import FAMILIES, NMEAChecksumError, read_nmea
+from adcpkit.io.nmea_write import format_sentence, nmea_checksum, write_n2r
+from adcpkit.io.pd0 import read_pd0
+
+SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
+                             Path(__file__).resolve().parents[2] / "shared" / "data"))
+
+
+def shared(name: str) -> Path:
+    path = SHARED / name
+    if not path.is_file():
+        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
+                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
+    return path
+
+
+F = format_sentence
+
+
+def write_lines(path: Path, lines: list[str], eol: str = "\r\n") -> Path:
+    path.write_text(eol.join(lines) + eol, encoding="latin-1")
+    return path
+
+
+def test_checksum_known_value():
+    # the checksum of a published example sentence
+    assert F("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,") == \
+        "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47"
+    assert nmea_checksum("") == 0
+
+
+def test_every_family(tmp_path):
+    lines = [
+        F("GPZDA,235959.50,18,08,2020,00,00"),
+        F("GPGGA,235959.00,4804.712400,N,12302.675100,W,2,9,0.9,12.3,M,-18.0,M,3.0,0133"),
+        F("GNRMC,000002.00,A,4804.7124,S,12302.6751,E,10.0,123.4,190820,15.8,E,A"),
+        F("GPVTG,123.4,T,110.2,M,10.0,N,18.5,K,A"),
+        F("HEHDT,123.45,T"),
+        F("HCHDG,101.1,1.5,E,15.8,W"),
+        F("PASHR,ATT,345600.5,123.4,-1.2,0.5,0.0012,0.0345,1"),
+        F("PASHR,PAT,000001.00,4804.7124,N,12302.6751,W,12.3,123.4,-1.2,0.5,0.0012,0.0345,0"),
+        F("GPPAT,000001.00,4804.7124,N,12302.6751,W,12.3,223.4,-1.2,0.5,0.0012,0.0345,1"),
+        F("PASHR,000001.000,224.19,T,+00.83,-00.82,+00.01,0.101,0.113,0.267,1,2"),
+        F("PSXN,20,0,0,1,0"),
+        F("PSXN,23,0.5,-1.2,123.4,0.1"),
+        "$PADCP,17,20200819,065706.01,-25200.00",
+        "not nmea at all",
+    ]
+    out = read_nmea(write_lines(tmp_path / "all.txt", lines))
+    assert set(out) == set(FAMILIES)
+    gga = out["GGA"]
+    np.testing.assert_allclose(gga.lat, 48 + 4.7124 / 60, atol=1e-12)
+    np.testing.assert_allclose(gga.lon, -(123 + 2.6751 / 60), atol=1e-12)
+    assert gga.quality.item() == 2 and gga.n_satellites.item() == 9
+    assert str(gga.time.values[0]) == "2020-08-18T23:59:59.000000000"
+    rmc = out["RMC"]
+    assert rmc.lat.item() < 0 and rmc.lon.item() > 0
+    np.testing.assert_allclose(rmc.speed_over_ground, 10.0 * 1852 / 3600)
+    assert str(rmc.time.values[0]) == "2020-08-19T00:00:02.000000000"
+    assert str(out["ZDA"].time.values[0]) == "2020-08-18T23:59:59.500000000"
+    np.testing.assert_allclose(out["VTG"].speed_over_ground, 10.0 * 1852 / 3600)
+    assert out["HDT"].heading.item() == 123.45
+    assert out["HDG"]["deviation"].item() == 1.5 and out["HDG"]["variation"].item() == -15.8
+    att = out["ATT"]
+    assert (att.seconds_of_week.item(), att.heading.item(), att.reacquisition.item()) == (345600.5, 123.4, 1)
+    pat = out["PAT"]
+    assert pat.sizes["record"] == 2 and pat.heading.values.tolist() == [123.4, 223.4]
+    assert pat.reacquisition.values.tolist() == [0, 1] and pat.mrms.values[0] == 0.0012
+    assert str(pat.time.values[1]) == "2020-08-19T00:00:01.000000000"  # across midnight
+    posmv = out["POSMV"]
+    assert (posmv.pitch.item(), posmv.heading_accuracy.item(), posmv.gams_flag.item()) == (-0.82, 0.267, 2)
+    assert out["PSXN20"].heading_quality.item() == 1
+    assert out["PSXN23"].heading.item() == 123.4 and out["PSXN23"]["roll"].item() == 0.5
+    padcp = out["PADCP"]
+    assert padcp.ensemble_number.item() == 17
+    assert str(padcp.time.values[0]) == "2020-08-19T13:57:06.010000000"
+    assert out["GGA"].attrs["n_unrecognised"] == 1 and out["GGA"].attrs["n_lines"] == len(lines)
+    for ds in out.values():
+        for name, var in ds.variables.items():
+            assert "units" in var.attrs and "long_name" in var.attrs, (ds.attrs["family"], name)
+
+
+def test_checksum_policies(tmp_path):
+    good = F("HEHDT,10.00,T")
+    bad = good[:-2] + ("00" if good[-2:] != "00" else "11")
+    path = write_lines(tmp_path / "cs.txt", [good, bad, F("HEHDT,11.00,T"), "$HEHDT,12.00,T"])
+    drop = read_nmea(path)["HDT"]
+    assert drop.heading.values.tolist() == [10.0, 11.0, 12.0]  # no checksum: accepted
+    assert drop.attrs["n_bad_checksum"] == 1 and drop.line.values.tolist() == [1, 3, 4]
+    keep = read_nmea(path, checksum="keep")["HDT"]
+    assert keep.sizes["record"] == 4 and keep.checksum_ok.values.tolist() == [True, False, True, True]
+    with pytest.raises(NMEAChecksumError, match="line 2"):
+        read_nmea(path, checksum="raise")
+
+
+def test_malformed_lines_are_dropped_and_counted(tmp_path):
+    lines = [F("HEHDT,10.00,T"), "$HEHDT,\x01\x02garbage", F("GPGGA,1200"), "$GPGGA", "",
+             F("HEHDT,abc,T")]
+    out = read_nmea(write_lines(tmp_path / "bad.txt", lines))
+    assert out["HDT"].heading.values[0] == 10.0 and np.isnan(out["HDT"].heading.values[1])
+    assert out["HDT"].attrs["n_malformed"] == 1  # the control bytes
+    assert "GGA" not in out  # too few fields / no field separator: nothing to return
+    assert out["HDT"].attrs["n_unrecognised"] == 1  # "$GPGGA" without a comma
+
+
+def test_date_from_rmc_and_fallback(tmp_path):
+    lines = [F("GPGGA,235958.00,4804.7124,N,12302.6751,W,1,9,0.9,1,M,0,M,,"),
+             F("GPRMC,235959.00,A,4804.7124,N,12302.6751,W,0.0,0.0,311220,,"),
+             F("GPGGA,000000.50,4804.7124,N,12302.6751,W,1,9,0.9,1,M,0,M,,")]
+    gga = read_nmea(write_lines(tmp_path / "rmc.txt", lines))["GGA"]
+    # the first GGA precedes the RMC: dated from the following one; the second crosses New Year
+    assert [str(t)[:22] for t in gga.time.values] == ["2020-12-31T23:59:58.00", "2021-01-01T00:00:00.50"]
+    only = read_nmea(write_lines(tmp_path / "gga.txt", [lines[0]]), date="2019-05-01")["GGA"]
+    assert str(only.time.values[0])[:19] == "2019-05-01T23:59:58"
+    none = read_nmea(write_lines(tmp_path / "gga2.txt", [lines[0]]))["GGA"]
+    assert np.isnat(none.time.values[0]) and none.time_of_day.values[0] == 86398.0
+
+
+def test_uhdas_time_tags(tmp_path):
+    lines = ["$UNIXD,1597881599.5,1597881599.5", F("HEHDT,1.00,T"),
+             "$UNIXD,1597881600.5,1597881600.5", F("HEHDT,2.00,T"),
+             "1597881601.25 " + F("GPGGA,000001.00,4804.7124,N,12302.6751,W,1,9,0.9,1,M,0,M,,")]
+    out = read_nmea(write_lines(tmp_path / "uhdas.txt", lines, eol="\n"))
+    hdt = out["HDT"]
+    assert [str(t)[:22] for t in hdt.tag_time.values] == ["2020-08-19T23:59:59.50", "2020-08-20T00:00:00.50"]
+    gga = out["GGA"]
+    assert str(gga.tag_time.values[0])[:22] == "2020-08-20T00:00:01.25"
+    assert str(gga.time.values[0])[:19] == "2020-08-20T00:00:01"  # dated from the unix tags
+    # decimal-day tags need a yearbase
+    dd = ["231.5 " + F("HEHDT,3.00,T")]
+    raw = read_nmea(write_lines(tmp_path / "dd.txt", dd))["HDT"]
+    assert raw.tag_dday.values[0] == 231.5
+    based = read_nmea(tmp_path / "dd.txt", yearbase=2020)["HDT"]
+    assert str(based.tag_time.values[0])[:19] == "2020-08-19T12:00:00"
+
+
+def test_n2r_round_trip_from_vmdas_nav(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ds = read_pd0(shared("vmdas01_wh.ENX"))
+    path = write_n2r(tmp_path / "x.N2R", ds.ensemble_number.values, ds.rtc_time.values,
+                     ds.nav_pc_clock_offset.values, ds.nav_time_last.values,
+                     ds.nav_lon_last.values, ds.nav_lat_last.values, heading=ds.heading.values)
+    out = read_nmea(path)
+    gga = out["GGA"]
+    assert gga.sizes["record"] == ds.sizes["time"] == 3713
+    np.testing.assert_allclose(gga.lat, ds.nav_lat_last, atol=1e-7)
+    np.testing.assert_allclose(gga.lon, ds.nav_lon_last, atol=1e-7)
+    np.testing.assert_array_equal(gga.time.values, ds.nav_time_last.values)
+    np.testing.assert_array_equal(gga.adcp_ensemble.values, ds.ensemble_number.values)
+    np.testing.assert_array_equal(out["PADCP"].time.values, ds.time_utc.values)
+    np.testing.assert_allclose(out["HDT"].heading, ds.heading, atol=0.005)
+    assert gga.attrs["n_bad_checksum_total"] == 0
+
+
+def test_synthetic_n2r_round_trip(tmp_path):
+    n = 50
+    t = np.datetime64("2021-03-01T23:59:30", "ns") + (np.arange(n) * 1_500_000_000).astype("timedelta64[ns]")
+    lon = np.linspace(179.99, 180.01, n)  # crosses the dateline: written as -180..180
+    lat = np.linspace(-10, -9.9, n)
+    path = write_n2r(tmp_path / "s.N2R", np.arange(1, n + 1), t + np.timedelta64(3, "h"), 10800.0,
+                     t, lon, lat)
+    out = read_nmea(path)
+    np.testing.assert_array_equal(out["GGA"].time.values, t)
+    np.testing.assert_allclose(out["GGA"].lat, lat, atol=1e-7)
+    np.testing.assert_allclose(np.mod(out["GGA"].lon, 360), np.mod(lon, 360), atol=1e-7)
+    np.testing.assert_array_equal(out["PADCP"].time.values, t)
+    assert "HDT" not in out
+
+
+def test_speed_of_bulk_read(tmp_path):
+    # 2e5 lines must read at well over 2e5 lines/s (the 1e7-line target is ~20 s)
+    block = [F("GPGGA,120000.00,4804.7124,N,12302.6751,W,2,9,0.9,12.3,M,-18.0,M,3.0,0133"),
+             F("HEHDT,123.45,T"), F("PASHR,ATT,345600.5,123.4,-1.2,0.5,0.0012,0.0345,0"),
+             F("GPZDA,120000.00,18,08,2020,00,00")]
+    path = write_lines(tmp_path / "big.txt", block * 50_000)
+    t0 = time.perf_counter()
+    out = read_nmea(path)
+    dt = time.perf_counter() - t0
+    assert out["GGA"].sizes["record"] == 50_000 and out["ATT"].sizes["record"] == 50_000
+    assert dt < 1.0, f"{2e5 / dt:.0f} lines/s"
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        read_nmea(tmp_path / "absent.txt")
+    path = write_lines(tmp_path / "x.txt", [F("HEHDT,1,T")])
+    with pytest.raises(ValueError, match="checksum"):
+        read_nmea(path, checksum="ignore")  # type: ignore[arg-type]
+    empty = tmp_path / "empty.txt"
+    empty.write_bytes(b"")
+    assert read_nmea(empty) == {}

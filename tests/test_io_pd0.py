@@ -1,0 +1,475 @@
+"""Tests of adcpkit.io.pd0 (reader) and adcpkit.io.pd0_write (writer).
+
+Synthetic files come from the writer (round trips, corruption cases, fuzzing); the real files in
+../shared/data (see its SOURCES.md) check the reader against instruments. Tolerances are the
+resolution of the PD0 fields: 1 mm/s, 0.01 degree, 0.01 s, 1 cm, 180/2**31 degree.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from adcpkit.exceptions import CruiseQualityWarning
+from adcpkit.io.pd0 import (PD0FormatError, PD0ProfileError, PD0Report, read_pd0,
+                            read_pd0_profiles, scan_pd0)
+from adcpkit.io.pd0_write import PD0EncodeError, encode_pd0, encode_pd0_ensembles, write_pd0
+
+SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
+                             Path(__file__).resolve().parents[2] / "shared" / "data"))
+
+
+def shared(name: str) -> Path:
+    path = SHARED / name
+    if not path.is_file():
+        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
+                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
+    return path
+
+
+def make_ensembles(n: int = 12, nc: int = 6, *, seed: int = 0, nav: bool = True,
+                   bt: bool = True, first_ensemble: int = 1) -> xr.Dataset:
+    """A seeded read_pd0-style Dataset with values on the PD0 grid (exact round trips)."""
+    rng = np.random.default_rng(seed)
+    t0 = np.datetime64("2020-08-19T23:59:50", "ns")
+    time = t0 + (np.arange(n) * 2_010_000_000).astype("timedelta64[ns]")
+    vel = np.round(rng.normal(0, 0.5, (n, nc, 4)), 3)
+    vel[0, 0, 0] = np.nan
+    data = {
+        "velocity": (("time", "depth_cell", "beam"), vel),
+        "correlation": (("time", "depth_cell", "beam"), rng.integers(0, 256, (n, nc, 4)).astype(np.uint8)),
+        "echo_intensity": (("time", "depth_cell", "beam"), rng.integers(0, 256, (n, nc, 4)).astype(np.uint8)),
+        "percent_good": (("time", "depth_cell", "beam"), rng.integers(0, 101, (n, nc, 4)).astype(np.uint8)),
+        "heading": ("time", np.round(rng.uniform(0, 360, n), 2) % 360),
+        "pitch": ("time", np.round(rng.normal(0, 3, n), 2)),
+        "roll": ("time", np.round(rng.normal(0, 3, n), 2)),
+        "temperature": ("time", np.round(rng.normal(12, 2, n), 2)),
+        "sound_speed": ("time", np.full(n, 1500.0)),
+        "ensemble_number": ("time", np.arange(first_ensemble, first_ensemble + n)),
+        "rtc_time": ("time", time - np.timedelta64(7, "h") + np.timedelta64(70, "s")),
+    }
+    if bt:
+        btv = np.round(rng.normal(0, 2, (n, 4)), 3)
+        btr = np.round(rng.uniform(10, 900, (n, 4)), 2)
+        btv[1, 2] = np.nan
+        btr[1, 3] = np.nan
+        data["bt_velocity"] = (("time", "beam"), btv)
+        data["bt_range"] = (("time", "beam"), btr)
+    if nav:
+        lat = 48.08 + rng.normal(0, 1e-3, n)
+        lon = -123.04 + rng.normal(0, 1e-3, n)
+        data.update({
+            "nav_time_first": ("time", time - np.timedelta64(3, "s")),
+            "nav_time_last": ("time", time - np.timedelta64(1, "s")),
+            "nav_lat_first": ("time", np.round(lat * 2**31 / 180) * 180 / 2**31),
+            "nav_lon_first": ("time", np.round(lon * 2**31 / 180) * 180 / 2**31),
+            "nav_lat_last": ("time", np.round((lat + 1e-5) * 2**31 / 180) * 180 / 2**31),
+            "nav_lon_last": ("time", np.round((lon + 1e-5) * 2**31 / 180) * 180 / 2**31),
+            "nav_pc_clock_offset": ("time", np.full(n, -25200.0 + 70.0)),
+            "nav_speed_made_good": ("time", np.round(rng.uniform(0, 5, n), 3)),
+            "nav_direction_made_good": ("time", np.round(rng.uniform(0, 360, n) * 2**15 / 180) * 180 / 2**15),
+            "nav_heading": ("time", np.round(rng.uniform(0, 360, n) * 2**15 / 180) * 180 / 2**15),
+            "nav_pitch": ("time", np.round(rng.normal(0, 3, n) * 2**15 / 180) * 180 / 2**15),
+            "nav_roll": ("time", np.round(rng.normal(0, 3, n) * 2**15 / 180) * 180 / 2**15),
+            "nav_flags": ("time", np.full(n, 1571)),
+        })
+    ds = xr.Dataset(data, coords={"time": time, "depth_cell": np.arange(1, nc + 1),
+                                  "beam": np.arange(1, 5)})
+    ds.attrs = {"frequency": 300, "beam_angle": 20.0, "beam_pattern": "convex",
+                "orientation": "down", "cell_size": 0.5, "blank": 1.76, "bin1_distance": 2.42,
+                "coordinate_system": "earth", "heading_alignment": 45.0, "heading_bias": 15.8,
+                "firmware_version": "51.42", "serial_number": 18414}
+    return ds
+
+
+def read_quiet(path, **kw):
+    """read_pd0 that must not warn (clean files)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        return read_pd0(path, **kw)
+
+
+def assert_same(ds: xr.Dataset, back: xr.Dataset) -> None:
+    for name in ds.data_vars:
+        a, b = ds[name].values, back[name].values
+        if a.dtype.kind == "M":
+            np.testing.assert_array_equal(a, b, err_msg=name)
+        else:
+            np.testing.assert_allclose(b.astype(float), a.astype(float), atol=1e-6, rtol=0,
+                                       err_msg=name)
+    np.testing.assert_array_equal(ds.time.values, back.time.values)
+
+
+# ---------------------------------------------------------------------------------------------
+# round trips
+
+
+def test_round_trip_all_blocks(tmp_path):
+    ds = make_ensembles()
+    path = write_pd0(tmp_path / "a.ENX", ds)
+    back = read_quiet(path)
+    assert_same(ds, back)
+    assert back.attrs["coordinate_system"] == "earth"
+    assert back.attrs["instrument_family"] == "Workhorse"
+    assert back.attrs["n_cells"] == 6 and back.attrs["cell_size"] == 0.5
+    assert back.attrs["heading_alignment"] == 45.0
+    assert back.attrs["source_program"] == "VmDas"
+    np.testing.assert_allclose(back.cell_distance, 2.42 + 0.5 * np.arange(6))
+    assert back.depth_cell.values.tolist() == [1, 2, 3, 4, 5, 6]
+
+
+def test_round_trip_minimal(tmp_path):
+    ds = make_ensembles(nav=False, bt=False)[["velocity", "heading", "pitch", "roll"]]
+    ds.attrs = {"coordinate_system": "beam", "orientation": "up", "frequency": 600}
+    back = read_quiet(write_pd0(tmp_path / "b.000", ds))
+    assert_same(ds, back)
+    assert back.attrs["coordinate_system"] == "beam"
+    assert back.attrs["orientation"] == "up"
+    assert back.attrs["frequency"] == 600
+    assert "bt_velocity" not in back and "nav_lat_last" not in back
+
+
+def test_time_utc_and_nav_midnight(tmp_path):
+    ds = make_ensembles()
+    back = read_quiet(write_pd0(tmp_path / "c.ENX", ds))
+    expect = ds.rtc_time.values - (ds.nav_pc_clock_offset.values * 1e9).astype("timedelta64[ns]")
+    np.testing.assert_array_equal(back.time_utc.values, expect)
+    # the ensembles straddle midnight UTC; fix times keep their own day
+    days = back.nav_time_last.values.astype("datetime64[D]")
+    assert np.unique(days).size == 2
+    np.testing.assert_array_equal(back.nav_time_first.values, ds.nav_time_first.values)
+
+
+def test_ensemble_number_msb_and_signed_nav(tmp_path):
+    ds = make_ensembles(first_ensemble=65530)
+    bam = 180 / 2**15
+    ds["nav_pitch"][:] = -12.5
+    ds["nav_roll"][:] = -3.25
+    back = read_quiet(write_pd0(tmp_path / "d.ENX", ds))
+    assert back.ensemble_number.values.tolist() == list(range(65530, 65542))
+    np.testing.assert_allclose(back.nav_pitch.values, -12.5, atol=bam / 2)
+    np.testing.assert_allclose(back.nav_roll.values, -3.25, atol=bam / 2)
+    for name in ("nav_updated", "nav_position_valid", "nav_datetime_valid",
+                 "nav_adcp_time_valid", "nav_clock_offset_valid"):
+        assert back[name].values.all(), name
+    assert not back.nav_heading_valid.values.any()
+
+
+def test_bottom_track_missing_values(tmp_path):
+    ds = make_ensembles()
+    back = read_quiet(write_pd0(tmp_path / "e.ENX", ds))
+    assert np.isnan(back.bt_velocity.values[1, 2]) and np.isnan(back.bt_range.values[1, 3])
+    assert np.isfinite(back.bt_velocity.values[0]).all()
+    # range beyond 655.35 m needs the MSB byte
+    assert np.nanmax(back.bt_range.values) > 655.35
+    np.testing.assert_allclose(back.bt_range.values, ds.bt_range.values, atol=1e-9)
+
+
+def test_writer_refuses_wrong_units():
+    ds = make_ensembles()
+    ds["velocity"] = ds.velocity * 100  # cm/s
+    with pytest.raises(PD0EncodeError, match="velocity"):
+        encode_pd0(ds)
+
+
+def test_writer_does_not_overwrite(tmp_path):
+    path = write_pd0(tmp_path / "f.ENX", make_ensembles())
+    with pytest.raises(FileExistsError):
+        write_pd0(path, make_ensembles())
+
+
+# ---------------------------------------------------------------------------------------------
+# robustness
+
+
+@pytest.fixture()
+def ensembles():
+    return encode_pd0_ensembles(make_ensembles(n=10))
+
+
+def _read_damaged(path):
+    with pytest.warns(CruiseQualityWarning):
+        return read_pd0(path, return_report=True)
+
+
+def test_clean_file_keeps_last_ensemble(tmp_path, ensembles):
+    path = tmp_path / "clean.ENX"
+    path.write_bytes(b"".join(ensembles))
+    ds, rep = read_quiet(path, return_report=True)
+    assert ds.sizes["time"] == 10 and rep.clean and rep.n_ensembles == 10
+    assert ds.ensemble_number.values[-1] == 10
+
+
+def test_junk_between_ensembles(tmp_path, ensembles):
+    junk = bytes(range(256)) * 3 + b"\x7f\x7f\x10"
+    data = b"".join(ensembles[:4]) + junk + b"".join(ensembles[4:])
+    path = tmp_path / "junk.ENX"
+    path.write_bytes(data)
+    ds, rep = _read_damaged(path)
+    assert ds.sizes["time"] == 10
+    assert rep.n_junk_regions >= 1 and rep.n_bad_ensembles + rep.n_skipped <= 1
+    assert rep.anomalies[0][0] == sum(len(e) for e in ensembles[:4])
+
+
+def test_truncated_last_ensemble(tmp_path, ensembles):
+    path = tmp_path / "trunc.ENX"
+    path.write_bytes(b"".join(ensembles)[:-100])
+    ds, rep = _read_damaged(path)
+    assert ds.sizes["time"] == 9 and rep.n_truncated == 1
+    assert rep.anomalies == ((sum(len(e) for e in ensembles[:9]), "truncated"),)
+    assert ds.attrs["n_bad_ensembles"] == 1
+
+
+@pytest.mark.parametrize("cut", [1, 2, 3, 5])
+def test_file_ending_inside_a_header(tmp_path, ensembles, cut):
+    path = tmp_path / "hdr.ENX"
+    path.write_bytes(b"".join(ensembles) + ensembles[0][:cut])
+    ds, rep = _read_damaged(path)
+    assert ds.sizes["time"] == 10 and len(rep.anomalies) == 1
+
+
+def test_bad_checksum_loses_one_ensemble(tmp_path, ensembles):
+    bad = bytearray(ensembles[3])
+    bad[200] ^= 0x55
+    path = tmp_path / "cs.ENX"
+    path.write_bytes(b"".join(ensembles[:3]) + bytes(bad) + b"".join(ensembles[4:]))
+    ds, rep = _read_damaged(path)
+    assert ds.sizes["time"] == 9 and rep.n_bad_checksum == 1
+    assert 4 not in ds.ensemble_number.values
+    assert rep.anomalies == ((sum(len(e) for e in ensembles[:3]), "bad_checksum"),)
+
+
+def test_zeroed_header_loses_one_ensemble(tmp_path, ensembles):
+    bad = bytearray(ensembles[5])
+    bad[:40] = bytes(40)
+    path = tmp_path / "zero.ENX"
+    path.write_bytes(b"".join(ensembles[:5]) + bytes(bad) + b"".join(ensembles[6:]))
+    ds, rep = _read_damaged(path)
+    assert ds.sizes["time"] == 9
+    assert ds.ensemble_number.values.tolist() == [1, 2, 3, 4, 5, 7, 8, 9, 10]
+    assert rep.n_junk_regions == 1 and rep.n_junk_bytes == len(ensembles[5])
+
+
+def test_7f79_records_are_skipped(tmp_path, ensembles):
+    body = bytes([0x7F, 0x79, 12, 0, 1, 2, 3, 4, 5, 6, 7, 8])
+    rec = body + (sum(body) % 65536).to_bytes(2, "little")
+    path = tmp_path / "7f79.000"
+    path.write_bytes(rec + b"".join(e + rec for e in ensembles))
+    ds, rep = read_quiet(path, return_report=True)
+    assert ds.sizes["time"] == 10 and rep.n_7f79_records == 11 and rep.clean
+
+
+def test_unknown_block_id_is_skipped(tmp_path, ensembles):
+    out = []
+    for e in ensembles:
+        b = bytearray(e)
+        ndt = b[5]
+        last = int.from_bytes(b[6 + 2 * (ndt - 1):8 + 2 * (ndt - 1)], "little")
+        assert b[last:last + 2] == b"\x00\x20"  # the nav block is last
+        b[last:last + 2] = (0x30E8).to_bytes(2, "little")
+        n = int.from_bytes(b[2:4], "little")
+        b[n:n + 2] = (sum(b[:n]) % 65536).to_bytes(2, "little")
+        out.append(bytes(b))
+    path = tmp_path / "unknown.STA"
+    path.write_bytes(b"".join(out))
+    ds = read_quiet(path)
+    assert ds.sizes["time"] == 10 and "nav_lat_last" not in ds and "velocity" in ds
+
+
+def test_garbage_raises_format_error(tmp_path):
+    path = tmp_path / "garbage.bin"
+    path.write_bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    with pytest.raises(PD0FormatError):
+        read_pd0(path)
+    empty = tmp_path / "empty.bin"
+    empty.write_bytes(b"")
+    with pytest.raises(PD0FormatError):
+        read_pd0(empty)
+    with pytest.raises(FileNotFoundError):
+        read_pd0(tmp_path / "absent.pd0")
+
+
+def test_dual_profile_split(tmp_path):
+    a = encode_pd0_ensembles(make_ensembles(n=6, nc=5, seed=1))
+    bds = make_ensembles(n=6, nc=9, seed=2, first_ensemble=101)
+    bds.attrs["cell_size"] = 2.0
+    b = encode_pd0_ensembles(bds)
+    path = tmp_path / "dual.ENR"
+    path.write_bytes(b"".join(x + y for x, y in zip(a, b)))
+    with pytest.raises(PD0ProfileError, match="2 profiles"):
+        read_pd0(path)
+    profiles = read_pd0_profiles(path)
+    assert sorted(profiles) == [0, 1]
+    assert profiles[0].sizes["depth_cell"] == 5 and profiles[1].sizes["depth_cell"] == 9
+    assert profiles[1].attrs["cell_size"] == 2.0
+    assert profiles[1].ensemble_number.values.tolist() == list(range(101, 107))
+    assert_same(bds, read_quiet(path, profile=1))
+    with pytest.raises(PD0ProfileError):
+        read_pd0(path, profile=2)
+
+
+def test_input_file_not_modified(tmp_path, ensembles):
+    path = tmp_path / "ro.ENX"
+    path.write_bytes(b"".join(ensembles))
+    before = hashlib.sha256(path.read_bytes()).hexdigest()
+    read_quiet(path)
+    scan_pd0(path)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == before
+
+
+def test_report_is_frozen_and_summarised(tmp_path, ensembles):
+    path = tmp_path / "r.ENX"
+    path.write_bytes(b"".join(ensembles)[:-10])
+    rep = scan_pd0(path)
+    assert isinstance(rep, PD0Report) and rep.n_ensembles == 9 and rep.n_truncated == 1
+    with pytest.raises(AttributeError):
+        rep.n_ensembles = 3  # type: ignore[misc]
+    assert "truncated@" in rep.summary()
+
+
+# ---------------------------------------------------------------------------------------------
+# fuzzing: no exception other than the documented ones, and damage loses only what it touches
+
+_BASE = encode_pd0_ensembles(make_ensembles(n=5, nc=4, seed=3))
+_FILE = b"".join(_BASE)
+
+
+@st.composite
+def mutated(draw):
+    data = bytearray(_FILE)
+    for _ in range(draw(st.integers(1, 6))):
+        op = draw(st.sampled_from(["flip", "zero", "insert", "delete", "truncate", "dup", "7f"]))
+        if not data:
+            break
+        i = draw(st.integers(0, len(data) - 1))
+        if op == "flip":
+            data[i] ^= draw(st.integers(1, 255))
+        elif op == "zero":
+            k = draw(st.integers(1, 64))
+            data[i:i + k] = bytes(len(data[i:i + k]))
+        elif op == "insert":
+            data[i:i] = draw(st.binary(min_size=1, max_size=80))
+        elif op == "delete":
+            del data[i:i + draw(st.integers(1, 80))]
+        elif op == "truncate":
+            del data[i:]
+        elif op == "dup":
+            data[i:i] = data[max(0, i - 300):i]
+        else:
+            data[i:i] = b"\x7f\x7f" + draw(st.binary(min_size=0, max_size=8))
+    return bytes(data)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=mutated())
+def test_fuzz_mutated_files(tmp_path, data):
+    path = tmp_path / "fuzz.pd0"
+    path.write_bytes(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        try:
+            profiles, rep = read_pd0_profiles(path, return_report=True)
+        except PD0FormatError:
+            return
+    assert rep.n_ensembles == sum(p.sizes["time"] for p in profiles.values())
+    for p in profiles.values():
+        assert p.velocity.dims == ("time", "depth_cell", "beam")
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(k=st.integers(0, len(_BASE) - 1), start=st.integers(0, 10_000), length=st.integers(1, 200))
+def test_fuzz_local_damage_loses_only_touched_ensembles(tmp_path, k, start, length):
+    ens = bytearray(_BASE[k])
+    s = start % len(ens)
+    ens[s:s + length] = bytes(len(ens[s:s + length]))
+    path = tmp_path / "local.pd0"
+    path.write_bytes(b"".join(_BASE[:k]) + bytes(ens) + b"".join(_BASE[k + 1:]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ds = read_pd0(path)
+    kept = set(ds.ensemble_number.values.tolist())
+    assert set(range(1, 6)) - {k + 1} <= kept
+
+
+# ---------------------------------------------------------------------------------------------
+# the real files
+
+
+def test_vmdas01_enx():
+    with pytest.warns(CruiseQualityWarning, match="1 truncated"):
+        ds, rep = read_pd0(shared("vmdas01_wh.ENX"), return_report=True)
+    assert ds.sizes == {"time": 3713, "depth_cell": 28, "beam": 4}
+    assert rep.n_truncated == 1 and rep.n_bad_checksum == 0 and rep.n_ensembles == 3713
+    a = ds.attrs
+    assert (a["instrument_family"], a["firmware_version"], a["frequency"]) == ("Workhorse", "51.42", 300)
+    assert (a["beam_angle"], a["beam_pattern"], a["orientation"]) == (20.0, "convex", "down")
+    assert a["coordinate_system"] == "earth" and a["cell_size"] == 0.5
+    assert a["source_program"] == "VmDas" and "bt_velocity" not in ds
+    assert ds.ensemble_number.values[[0, -1]].tolist() == [1, 3713]
+    for name in ("nav_lat_first", "nav_lat_last"):
+        assert 48.0785 <= float(ds[name].min()) and float(ds[name].max()) <= 48.0810
+    for name in ("nav_lon_first", "nav_lon_last"):
+        assert -123.0446 <= float(ds[name].min()) and float(ds[name].max()) <= -123.0426
+    assert np.all(ds.nav_pc_clock_offset.values == -7 * 3600.0)
+    assert ds.nav_flags.values[0] == 1571
+    # two clocks: Y2K (time) and the PC clock in the RTC field, about 70 s apart
+    lag = (ds.rtc_time - ds.time).values.astype("timedelta64[ms]").astype(float) / 1e3
+    assert np.all(np.abs(lag - 70) < 5)
+    # UTC from the PC clock agrees with the fix times within a few seconds
+    dt = (ds.time_utc - ds.nav_time_last).values.astype("timedelta64[ms]").astype(float) / 1e3
+    assert np.all((dt >= -1) & (dt < 10))
+    assert str(ds.time_utc.values[0])[:19] == "2020-08-19T13:57:06"
+    span = (ds.time.values[-1] - ds.time.values[0]).astype("timedelta64[s]").astype(int)
+    assert 61 * 60 < span < 63 * 60
+    np.testing.assert_allclose(ds.velocity.values[0, 0], [0.205, 0.178, -0.126, -0.369], atol=1e-6)
+    assert float(ds.heading[0]) == 234.05
+
+
+def test_winriver01():
+    ds = read_quiet(shared("winriver01.PD0"))
+    assert ds.sizes == {"time": 262, "depth_cell": 132, "beam": 4}
+    assert ds.attrs["coordinate_system"] == "ship" and ds.attrs["firmware_version"] == "51.40"
+    assert ds.attrs["cell_size"] == 1.0 and ds.attrs["source_program"] == "WinRiver II"
+    assert np.isfinite(ds.bt_range).mean() > 0.9
+    assert np.isfinite(ds.gga_lat).sum() == 34
+    np.testing.assert_allclose(ds.gga_lat.mean(), 44.92, atol=0.01)
+    np.testing.assert_allclose(ds.gga_lon.mean(), -66.99, atol=0.01)
+    assert set(np.unique(ds.gga_quality.values[np.isfinite(ds.gga_quality.values)])) <= {1.0, 2.0, 4.0, 5.0}
+    span = (ds.time.values[-1] - ds.time.values[0]).astype("timedelta64[s]").astype(int)
+    assert 5 * 60 < span < 6.5 * 60
+    assert str(ds.time.values[0])[:10] == "2017-04-05"
+
+
+def test_rdi_7f79():
+    with pytest.warns(CruiseQualityWarning):
+        ds, rep = read_pd0(shared("RDI_7f79.000"), return_report=True)
+    assert ds.sizes == {"time": 60, "depth_cell": 32, "beam": 4}
+    assert rep.n_7f79_records > 0 and ds.attrs["coordinate_system"] == "beam"
+    assert ds.attrs["orientation"] == "up" and ds.attrs["frequency"] == 600
+    np.testing.assert_allclose(ds.attrs["cell_size"], 1.7)
+
+
+def test_rdi_test01():
+    with pytest.warns(CruiseQualityWarning):
+        ds, rep = read_pd0(shared("RDI_test01.000"), return_report=True)
+    assert ds.sizes == {"time": 22, "depth_cell": 36, "beam": 4}
+    assert rep.n_truncated == 1 and rep.anomalies[-1][1] == "truncated"
+    assert ds.attrs["coordinate_system"] == "beam" and ds.attrs["orientation"] == "up"
+    assert ds.attrs["cell_size"] == 0.5 and ds.attrs["frequency"] == 600
+
+
+@pytest.mark.parametrize("name", ["vmdas01_wh.ENX", "winriver01.PD0", "RDI_test01.000"])
+def test_real_file_round_trip(tmp_path, name):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ds = read_pd0(shared(name))
+    back = read_quiet(write_pd0(tmp_path / name, ds))
+    assert_same(ds[[v for v in ds.data_vars if not v.startswith("gga_")]], back)
