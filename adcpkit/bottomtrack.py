@@ -1,0 +1,1416 @@
+"""Bottom-track calibration: segments, the [P10] displacement fit, the CODAS Btplot estimator.
+
+Stage 4 of the calibration chain (method notes §4, §8.2–8.3, §10.2). Entry points:
+
+- :func:`bt_segments`: contiguous bottom-track segments after depth and speed editing (§4.1).
+- :func:`fit_displacement`: the [P10] displacement (integrated) complex least-squares fit with
+  intercept, eq. (4.3)–(4.5), with white, AR(1)-inflated or block-bootstrap standard errors; the
+  velocity form (4.1)–(4.2) as an option.
+- :func:`fit_btplot`: the CODAS ``Btplot`` compatibility estimator (§4.4): per-interval speed
+  ratio and angle difference, two fixed passes of 2.5-σ editing, median/mean/std.
+- :func:`bottomtrack_calibration`: all segments (and the attitude-only sub-periods of "mix"
+  segments), rotated and unrotated, in a :class:`BottomTrackResult` whose ``table3()`` is the
+  [P10] Table 3 and whose ``btcaluv_text()`` / ``edited_text()`` are the CODAS files.
+
+Conventions, written once
+-------------------------
+``bt_u + i·bt_v`` is the **ship velocity over the ground** (earth coordinates, gyro heading, plus
+whatever heading correction the cruise records). The fit returns ``z = A·e^{iφ}`` with
+**navigation = z · bottom track** (truth over measured, the multiplier; pitfall 2); φ is in
+degrees **counter-clockwise** from the gyro (keel) forward axis to the transducer forward axis
+(pitfall 1). After an attitude heading correction φ is φ_transducer + β, relative to the antenna
+array (pitfall 13). A BT sign error (RDI "bottom relative to ship") gives φ ≈ ±180° and is
+reported with a :class:`~adcpkit.exceptions.CalibrationQualityWarning` (pitfall 4).
+
+Design choices
+--------------
+- [DERIVED] BT integration: ensemble k covers ``(time_start[k], time[k]]``; short gaps between
+  consecutive ensembles (≤ ``max_gap_s``) are split between the neighbours, so the integrated
+  displacement D(t) is continuous and piecewise linear (constant velocity within an ensemble),
+  and D at a fix time is interpolated inside the ensemble that contains it (§4.3).
+- Fixes: the high-rate fixes when the cruise has them, else the ensemble start/end positions
+  (:func:`adcpkit.navigation.fixes_from_cruise`). Local metres with the metric factors at the
+  mean latitude of the segment's fixes (§1).
+- [ASSUMPTION] The AR(1) factor ``√((1+ρ)/(1−ρ))`` uses ρ, the lag-1 autocorrelation of the
+  complex residual series. Displacement form: ρ̂ is biased low by about (2 + 4ρ)/M after the
+  intercept-and-slope fit (a 16-seed check gave 0.03 for a true 0.19 at M = 22, 0.68 for 0.72
+  at M = 164), so ``ρ = (M·ρ̂ + 2)/(M − 4)`` is used, floored at 0 (never deflate below the
+  white-noise SE) and capped at 0.99. The velocity form keeps negative ρ, clipped to
+  [−0.95, 0.99] (adjacent fix velocities share a fix, ρ ≈ −½ for white position noise, §4.2
+  caveat). Pitfall 19.
+- Velocity-form SEs (4.2) are conservative when position noise dominates: adjacent fix
+  velocities share a fix, so the errors telescope (a 32-seed Monte Carlo,
+  ``benchmarks/mc_bottomtrack.py``, gave a reported SE 2.6–6.7 times the true scatter). Use the
+  displacement form for SEs.
+- The fixes are used as given (GPS antenna). With a known lever arm, move them to the
+  transducer first (:func:`adcpkit.navigation.translate_fixes`, pitfall 17): ``ω × r`` in turns
+  otherwise enters the residuals. A is the BT scale factor; it is not forced to the water-track
+  one (pitfall 14).
+- SEs contain GPS and BT noise only. Residual heading error over a segment (a "model" heading
+  correction) is not in them (method notes §10.2): add σ_hdg before comparing segments.
+- [ASSUMPTION] Bootstrap SE: moving-block bootstrap of the residuals (rescaled by
+  ``√(2M/(2M−4))`` for the 4 fitted parameters), block length ``3/(−ln ρ)`` fixes, 500 draws.
+- Segments end at a BT gap, a time gap between ensembles longer than ``max_gap_s`` (default 6 s
+  = Btplot's ``max_gap`` of 0.1 min), a depth outside the per-sonar range (§4.1 table,
+  ``cruise.attrs["instrument"]``) or a nav speed below ``min_speed``. Segments shorter than
+  ``min_ensembles`` are dropped with one :class:`CalibrationQualityWarning` naming them.
+- Heading-correction label of a segment from ``heading_correction_source`` (0 attitude,
+  1 interpolated, 2 model): all 0 → "attitude", all 2 → "model", else "mix"; "none" when the
+  cruise records no heading correction, "unknown" when it records one without source flags.
+  The attitude-only sub-period of a "mix" segment is its longest run of flag 0.
+- "Unrotated" = the recorded heading correction undone (``X·e^{−i·dh}``); a constant
+  calibration rotation recorded in attrs is kept. Pass ``unrotated=`` to override (for example
+  ``adcpkit.rotation.unrotate(cruise)`` to undo everything).
+- Btplot (compatibility) reproduces pycurrents ``quick_mpl.Btplot`` (§4.4), fed by
+  ``.btm``/``.ref``-equivalent rows built from the cruise: one row per ensemble, the fix
+  displacement over the ensemble, the BT displacement ``X·T``, and the gap (minutes) of missing
+  BT. Its quirks are kept: ddof 0 in the editing, N−1 in the reported std, and the ``tol_dt``
+  mask relative to the median interval (over a run mixing 5-min and 1-min ensembles the 5-min
+  intervals are all masked, as in CODAS; :class:`BottomTrackResult` therefore also runs it per
+  segment).
+"""
+
+from __future__ import annotations
+
+import re
+import time as _time
+import warnings
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
+from .navigation import displacement_m, fixes_from_cruise, local_metres_from_lonlat, positions_at
+from .timeutil import dday_from_time
+
+__all__ = [
+    "BT_DEPTH_RANGE",
+    "DEFAULT_BT_DEPTH_RANGE",
+    "bt_depth_range",
+    "bt_segments",
+    "DisplacementFit",
+    "fit_displacement",
+    "BtplotResult",
+    "fit_btplot",
+    "SegmentFit",
+    "BottomTrackResult",
+    "bottomtrack_calibration",
+]
+
+#: UHDAS per-sonar BT depth limits (min, max), m (pycurrents ``uhdas_defaults``; method notes §4.1).
+BT_DEPTH_RANGE: dict[str, tuple[float, float]] = {
+    "wh1200": (2.0, 50.0),
+    "wh600": (5.0, 80.0), "bb600": (5.0, 80.0),
+    "wh300": (10.0, 300.0), "bb300": (10.0, 300.0), "nb300": (10.0, 300.0),
+    "wh150": (20.0, 800.0), "nb150": (20.0, 800.0), "os150": (20.0, 800.0), "ec150": (20.0, 800.0),
+    "bb150": (10.0, 800.0),
+    "os75": (40.0, 1000.0), "wh75": (40.0, 1000.0), "bb75": (40.0, 1000.0), "ec75": (40.0, 1000.0),
+    "os38": (80.0, 1800.0), "pn45": (80.0, 1800.0), "ec38": (80.0, 1800.0),
+    "sv300": (10.0, 120.0), "sv500": (5.0, 60.0), "sv1000": (2.0, 25.0),
+}
+#: [P10] "about 40 to 450 meters" for a 150 kHz transducer: the fallback for unknown sonars, m.
+DEFAULT_BT_DEPTH_RANGE: tuple[float, float] = (40.0, 450.0)
+
+_NS = 1_000_000_000
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+def bt_depth_range(instrument: str | None) -> tuple[float, float, str]:
+    """BT depth limits for a sonar name as CODAS spells it.
+
+    Mixed-ping names (``os75nb``, ``os38bb``) use their base entry (pycurrents ``quick_run``).
+    An unknown or missing name gives a :class:`CalibrationQualityWarning` and the [P10] band.
+
+    Parameters
+    ----------
+    instrument : str or None
+        Sonar name, e.g. ``"nb150"``, ``"os75nb"`` (``cruise.attrs["instrument"]``).
+
+    Returns
+    -------
+    (min_depth, max_depth, source) : float, float, str
+        Limits in m and where they came from (the table key or "[P10] default").
+    """
+    name = str(instrument or "").strip().lower()
+    if name in BT_DEPTH_RANGE:
+        return (*BT_DEPTH_RANGE[name], name)
+    m = re.match(r"^([a-z]+\d+)", name)
+    if m and m.group(1) in BT_DEPTH_RANGE:
+        return (*BT_DEPTH_RANGE[m.group(1)], m.group(1))
+    warnings.warn(
+        f"unknown sonar {instrument!r} (cruise.attrs['instrument']): no UHDAS BT depth range; "
+        f"using the [P10] 150-kHz band {DEFAULT_BT_DEPTH_RANGE[0]:g}-{DEFAULT_BT_DEPTH_RANGE[1]:g} m "
+        "(pass min_depth=, max_depth= to choose)", CalibrationQualityWarning, stacklevel=3)
+    return (*DEFAULT_BT_DEPTH_RANGE, "[P10] default")
+
+
+def _ns(t) -> np.ndarray:
+    return np.asarray(t).astype("datetime64[ns]").astype("int64")
+
+
+def _source_label(flags) -> str:
+    f = np.asarray(flags)
+    if f.size and np.all(f == 0):
+        return "attitude"
+    if f.size and np.all(f == 2):
+        return "model"
+    return "mix"
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """(start, stop) of the longest run of True in `mask` (stop exclusive); (0, 0) if none."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    if starts.size == 0:
+        return 0, 0
+    k = int(np.argmax(stops - starts))
+    return int(starts[k]), int(stops[k])
+
+
+def _ensemble_length_label(seconds: float) -> str:
+    if np.isfinite(seconds) and abs(seconds / 60 - round(seconds / 60)) < 0.02 and seconds >= 60:
+        return f"{round(seconds / 60):d} min"
+    return f"{seconds:.0f} s"
+
+
+class _Prepared:
+    """Per-cruise arrays shared by every segment (computed once, vectorised)."""
+
+    def __init__(self, cruise: xr.Dataset, *, max_fix_gap_s: float):
+        for name in ("time", "time_start", "bt_u", "bt_v", "lon", "lat"):
+            if name not in cruise.variables:
+                raise MissingVariableError(
+                    f"bottom-track calibration needs {name!r}; the cruise has none "
+                    "(docs/data-model.md)", variable=name)
+        if cruise.sizes.get("time", 0) < 2:
+            raise InsufficientDataError(
+                f"the cruise has {cruise.sizes.get('time', 0)} ensemble(s); bottom-track "
+                "calibration needs a contiguous run of them")
+        self.yearbase = int(cruise.attrs.get("yearbase", 1970))
+        self.time = cruise["time"].values.astype("datetime64[ns]")
+        self.time_start = cruise["time_start"].values.astype("datetime64[ns]")
+        self.t0 = int(_ns(self.time_start[:1])[0])
+        self.ts = (_ns(self.time_start) - self.t0) / 1e9
+        self.te = (_ns(self.time) - self.t0) / 1e9
+        self.T = self.te - self.ts
+        self.X = cruise["bt_u"].values.astype(float) + 1j * cruise["bt_v"].values.astype(float)
+        self.depth = cruise["bt_depth"].values.astype(float) if "bt_depth" in cruise else None
+        self.fixes = fixes_from_cruise(cruise)
+        self.tf = (_ns(self.fixes["fix_time"].values) - self.t0) / 1e9
+        self.flon = self.fixes["lon"].values
+        self.flat = self.fixes["lat"].values
+        lon_e, lat_e = positions_at(self.fixes, self.time, max_gap_s=max_fix_gap_s)
+        lon_s, lat_s = positions_at(self.fixes, self.time_start, max_gap_s=max_fix_gap_s)
+        dx, dy = displacement_m(lon_s, lat_s, lon_e, lat_e)
+        self.nav_disp = dx + 1j * dy  # fix displacement over each ensemble, m
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self.speed_nav = np.abs(self.nav_disp) / self.T
+        self.dday_start = dday_from_time(self.time_start, self.yearbase)
+        self.dday_end = dday_from_time(self.time, self.yearbase)
+        self.max_fix_gap_s = float(max_fix_gap_s)
+        # heading correction recorded on the cruise
+        targets = cruise.attrs.get("rotation_targets", "water and bottom")
+        self.has_hc = "heading_correction" in cruise
+        if self.has_hc and "bottom" in targets:
+            self.dh_bt = cruise["heading_correction"].values.astype(float)
+        else:
+            self.dh_bt = np.zeros(self.time.size)
+        self.flags = (cruise["heading_correction_source"].values
+                      if "heading_correction_source" in cruise else None)
+
+
+# --------------------------------------------------------------------------------------------
+# segments
+# --------------------------------------------------------------------------------------------
+
+def _depth_limits(cruise, min_depth, max_depth):
+    if min_depth is not None and max_depth is not None:
+        return float(min_depth), float(max_depth), "user"
+    lo, hi, src = bt_depth_range(cruise.attrs.get("instrument"))
+    return (lo if min_depth is None else float(min_depth),
+            hi if max_depth is None else float(max_depth), src)
+
+
+def _segments(prep: _Prepared, *, min_depth, max_depth, min_speed, max_gap_s, min_ensembles,
+              depth_source) -> pd.DataFrame:
+    finite = np.isfinite(prep.X)
+    if not finite.any():
+        raise InsufficientDataError(
+            "no bottom track: bt_u/bt_v are NaN in every ensemble (the water was too deep for "
+            "the sonar, or BT was off); use the water-track calibration")
+    if prep.depth is None:
+        depth_ok = np.ones(finite.size, bool)
+    else:
+        with np.errstate(invalid="ignore"):
+            depth_ok = (prep.depth >= min_depth) & (prep.depth <= max_depth)
+    with np.errstate(invalid="ignore"):
+        speed_ok = prep.speed_nav >= min_speed
+    valid = finite & depth_ok & speed_ok
+    idx = np.flatnonzero(valid)
+    if idx.size == 0:
+        raise InsufficientDataError(
+            f"no usable bottom track: {int(finite.sum())} ensemble(s) with BT, "
+            f"{int((finite & depth_ok).sum())} of them with bt_depth in [{min_depth:g}, "
+            f"{max_depth:g}] m, {int(valid.sum())} also with nav speed >= {min_speed:g} m/s; "
+            "relax min_depth/max_depth/min_speed if that is wrong")
+    gap = np.abs(prep.ts[idx[1:]] - prep.te[idx[:-1]])
+    brk = (np.diff(idx) > 1) | (gap > max_gap_s)
+    first = idx[np.concatenate([[True], brk])]
+    last = idx[np.concatenate([brk, [True]])]
+    n = last - first + 1
+    short = n < min_ensembles
+    if short.any():
+        desc = ", ".join(f"dday {prep.dday_start[f]:.4f} ({k} ensemble{'s' if k > 1 else ''})"
+                         for f, k in list(zip(first[short], n[short]))[:8])
+        more = f" and {int(short.sum()) - 8} more" if short.sum() > 8 else ""
+        warnings.warn(
+            f"{int(short.sum())} bottom-track segment(s) shorter than min_ensembles="
+            f"{min_ensembles} skipped: {desc}{more}", CalibrationQualityWarning, stacklevel=3)
+    first, last, n = first[~short], last[~short], n[~short]
+    T = prep.T
+    rows = {
+        "start_time": prep.time_start[first],
+        "end_time": prep.time[last],
+        "start_dday": prep.dday_start[first],
+        "end_dday": prep.dday_end[last],
+        "n_ensembles": n.astype(int),
+        "ensemble_seconds": np.array([float(np.median(T[a:b + 1])) for a, b in zip(first, last)]),
+        "duration_s": prep.te[last] - prep.ts[first],
+        "first": first.astype(int),
+        "last": last.astype(int),
+    }
+    df = pd.DataFrame(rows, index=pd.RangeIndex(1, first.size + 1, name="segment"))
+    df.attrs["thresholds"] = {
+        "min_depth_m": float(min_depth), "max_depth_m": float(max_depth),
+        "depth_range_source": depth_source, "min_speed_m_s": float(min_speed),
+        "max_gap_s": float(max_gap_s), "min_ensembles": int(min_ensembles)}
+    return df
+
+
+def bt_segments(cruise: xr.Dataset, *, min_depth: float | None = None,
+                max_depth: float | None = None, min_speed: float = 2.0, max_gap_s: float = 6.0,
+                min_ensembles: int = 10, max_fix_gap_s: float = 360.0) -> pd.DataFrame:
+    """Contiguous bottom-track segments after depth and speed editing (method notes §4.1).
+
+    An ensemble is usable when ``bt_u``, ``bt_v`` are finite, ``bt_depth`` is within
+    [`min_depth`, `max_depth`] and the nav (fix) speed over the ensemble is at least
+    `min_speed`. A segment is a run of usable ensembles with no time gap longer than
+    `max_gap_s` between one's end and the next one's start ([P10]: "the time during which bottom
+    tracking was contiguous").
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset (docs/data-model.md) with ``bt_u``, ``bt_v`` (m/s, ship over ground).
+    min_depth, max_depth : float, keyword-only
+        BT depth range, m (default: the UHDAS per-sonar table keyed by
+        ``cruise.attrs["instrument"]``, e.g. nb150 20–800 m; an unknown sonar warns and uses the
+        [P10] 40–450 m band).
+    min_speed : float, keyword-only
+        Minimum ship speed over ground from the fixes, m/s (default 2, CODAS).
+    max_gap_s : float, keyword-only
+        Longest time gap between consecutive ensembles inside a segment, s (default 6 = the
+        Btplot ``max_gap`` of 0.1 min).
+    min_ensembles : int, keyword-only
+        Shorter segments are skipped with a :class:`CalibrationQualityWarning` (default 10).
+    max_fix_gap_s : float, keyword-only
+        Longest fix interval to interpolate positions across, s (default 360).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per segment, index ``segment`` (1, 2, …): ``start_time``, ``end_time``
+        (datetime64, UTC; start of the first and end of the last ensemble), ``start_dday``,
+        ``end_dday`` (days), ``n_ensembles``, ``ensemble_seconds`` (median ensemble length, s),
+        ``duration_s`` (s), ``first``, ``last`` (0-based ensemble positions, inclusive).
+        ``attrs["thresholds"]`` holds the editing thresholds. Possibly empty (with the warning)
+        when every segment is too short.
+
+    Raises
+    ------
+    InsufficientDataError
+        No bottom track at all, or none that passes the depth and speed editing.
+    """
+    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
+    lo, hi, src = _depth_limits(cruise, min_depth, max_depth)
+    return _segments(prep, min_depth=lo, max_depth=hi, min_speed=min_speed, max_gap_s=max_gap_s,
+                     min_ensembles=min_ensembles, depth_source=src)
+
+
+# --------------------------------------------------------------------------------------------
+# displacement / velocity least squares
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class DisplacementFit:
+    """A complex least-squares bottom-track fit ``navigation = A·e^{iφ}·BT`` over one period.
+
+    Attributes
+    ----------
+    method : {"displacement", "velocity"}
+        Displacement (integrated, [P10]) form (4.3)–(4.5) or velocity form (4.1)–(4.2).
+    amplitude : float
+        Scale factor A that multiplies the BT velocity (dimensionless).
+    phase_deg : float
+        φ, degrees counter-clockwise (gyro forward axis to transducer forward axis, plus the
+        heading correction's reference: φ + β after an attitude correction).
+    se_amplitude, se_phase_deg : float
+        Standard errors of A (dimensionless) and φ (degrees) by `se_method`.
+    se_method : {"white", "ar1", "bootstrap"}
+        How `se_amplitude` and `se_phase_deg` were computed.
+    se_amplitude_white, se_phase_deg_white : float
+        White-noise SEs, eq. (4.5) (or (4.2)).
+    se_amplitude_ar1, se_phase_deg_ar1 : float
+        The white SEs times `ar1_inflation`.
+    rho : float
+        Lag-1 autocorrelation of the complex residual series (as estimated, dimensionless).
+    rho_used : float
+        ρ used in the inflation: bias-corrected and clipped (module docstring).
+    ar1_inflation : float
+        ``√((1+ρ)/(1−ρ))`` with ρ = `rho_used`, dimensionless.
+    s : float
+        Per-component residual standard deviation, m (displacement form, ``√(Σ|r|²/(2M−4))``)
+        or m/s (velocity form, ``√(Σ|r|²/(2N−2))``).
+    rms_2d_m : float
+        2-D rms fit residual ``√(mean |r|²)``, m (velocity form: of the per-interval
+        displacement misfit ``r·Δt``).
+    intercept_m : complex
+        Fitted start position c (east + i·north, m, in the local frame of `residuals`); 0 for
+        the velocity form.
+    n_used, n_total : int
+        Fixes (displacement form) or fix intervals (velocity form) used / available.
+    n_ensembles : int
+        Ensembles in the period.
+    reject_sigma : float or None
+        Threshold of the iterative rejection, in units of the 2-D rms (None: off).
+    start_time, end_time : numpy.datetime64
+        Start of the first and end of the last ensemble (UTC).
+    radius_of_gyration_m : float
+        R_g of the BT-integrated track about its centroid, m (SE(φ) = s/(A·√M·R_g)).
+    lat_ref : float
+        Latitude of the metric factors, degrees north.
+    residuals : xarray.Dataset
+        ``east_m``, ``north_m`` (fit residual, m) and ``used`` on ``fix_time`` (interval
+        mid-times for the velocity form), for plotting.
+    """
+
+    method: str
+    amplitude: float
+    phase_deg: float
+    se_amplitude: float
+    se_phase_deg: float
+    se_method: str
+    se_amplitude_white: float
+    se_phase_deg_white: float
+    se_amplitude_ar1: float
+    se_phase_deg_ar1: float
+    rho: float
+    rho_used: float
+    ar1_inflation: float
+    s: float
+    rms_2d_m: float
+    intercept_m: complex
+    n_used: int
+    n_total: int
+    n_ensembles: int
+    reject_sigma: float | None
+    start_time: np.datetime64
+    end_time: np.datetime64
+    radius_of_gyration_m: float
+    lat_ref: float
+    residuals: xr.Dataset = field(repr=False)
+
+    @property
+    def z(self) -> complex:
+        """The complex factor ``A·e^{iφ}`` (dimensionless)."""
+        return self.amplitude * np.exp(1j * np.deg2rad(self.phase_deg))
+
+
+def _ls_intercept(D, P):
+    Dm, Pm = D.mean(), P.mean()
+    dD = D - Dm
+    Sdd = float(np.sum(np.abs(dD) ** 2))
+    z = np.sum(np.conj(dD) * (P - Pm)) / Sdd
+    c = Pm - z * Dm
+    return z, c, Sdd
+
+
+def _rho(r: np.ndarray) -> float:
+    den = float(np.sum(np.abs(r) ** 2))
+    if r.size < 3 or den == 0:
+        return 0.0
+    return float(np.real(np.sum(np.conj(r[:-1]) * r[1:])) / den)
+
+
+def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fixes, t0,
+              n_ensembles, lat_ref):
+    """The fit on arrays: fix times `tf` (s), positions `P` (complex m), ensemble edges (s),
+    BT velocities `X` (complex m/s, one per ensemble between consecutive edges)."""
+    Dcum = np.concatenate([[0.0 + 0.0j], np.cumsum(X * np.diff(edges))])
+    D = np.interp(tf, edges, Dcum.real) + 1j * np.interp(tf, edges, Dcum.imag)
+    if method == "velocity":
+        dt = np.diff(tf)
+        ok = dt > 0
+        W_all = np.diff(P)[ok] / dt[ok]
+        Xv_all = np.diff(D)[ok] / dt[ok]
+        t_res = 0.5 * (tf[1:] + tf[:-1])[ok]
+        dt = dt[ok]
+        n_total = W_all.size
+        min_n = max(min_fixes - 1, 2)
+    else:
+        n_total = P.size
+        min_n = max(min_fixes, 3)
+    if n_total < min_n:
+        raise InsufficientDataError(
+            f"{n_total} {'fix interval' if method == 'velocity' else 'fix'}(es) in the period; "
+            f"the {method} fit needs at least {min_n}")
+    used = np.ones(n_total, bool)
+    for _ in range(20):
+        if method == "velocity":
+            W, Xv = W_all[used], Xv_all[used]
+            Sxx = float(np.sum(np.abs(Xv) ** 2))
+            z = np.sum(np.conj(Xv) * W) / Sxx
+            c = 0.0 + 0.0j
+            r_all = (W_all - z * Xv_all) * dt  # metres per interval
+            r_vel = (W - z * Xv)
+        else:
+            z, c, Sdd = _ls_intercept(D[used], P[used])
+            r_all = P - c - z * D
+        if reject_sigma is None:
+            break
+        rms = np.sqrt(np.mean(np.abs(r_all[used]) ** 2))
+        new = np.abs(r_all) <= reject_sigma * rms
+        if np.array_equal(new, used):
+            break
+        if new.sum() < min_n:
+            raise InsufficientDataError(
+                f"the {reject_sigma:g}-sigma rejection left {int(new.sum())} point(s); "
+                f"at least {min_n} are needed")
+        used = new
+    A = float(np.abs(z))
+    if not np.isfinite(A) or A == 0:
+        raise InsufficientDataError("the bottom-track displacement is zero or not finite over "
+                                    "the period; the ship did not move over the ground")
+    phi = float(np.angle(z))
+    M = int(used.sum())
+    r = r_all[used]
+    if method == "velocity":
+        s = float(np.sqrt(np.sum(np.abs(r_vel) ** 2) / (2 * M - 2)))
+        se_A = s / np.sqrt(Sxx)
+        rho = _rho(r_vel)
+        rho_c = float(np.clip(rho, -0.95, 0.99))
+        Rg = float(np.sqrt(np.mean(np.abs(D - D.mean()) ** 2)))
+    else:
+        s = float(np.sqrt(np.sum(np.abs(r) ** 2) / (2 * M - 4)))
+        se_A = s / np.sqrt(Sdd)
+        rho = _rho(r)
+        # small-sample bias of the residual autocorrelation after an intercept-and-trend-like
+        # fit, E[rho_hat] ~ rho - (2 + 4 rho)/M, undone before the inflation [ASSUMPTION]
+        rho_c = float(np.clip((M * rho + 2.0) / (M - 4.0), 0.0, 0.99))
+        Rg = float(np.sqrt(Sdd / M))
+    infl = float(np.sqrt((1 + rho_c) / (1 - rho_c)))  # pitfall 19
+    se_A_white = float(se_A)
+    se_phi_white = float(np.rad2deg(se_A / A))
+    if se == "white":
+        se_A_out, se_phi_out = se_A_white, se_phi_white
+    elif se == "ar1":
+        se_A_out, se_phi_out = se_A_white * infl, se_phi_white * infl
+    else:  # moving-block bootstrap of the residuals
+        ell = -1.0 / np.log(rho_c) if rho_c > 0 else 0.3
+        b = int(np.clip(np.ceil(3 * ell), 1, max(1, M // 3)))
+        nblk = int(np.ceil(M / b))
+        starts = rng.integers(0, M - b + 1, size=(n_boot, nblk))
+        ii = (starts[:, :, None] + np.arange(b)).reshape(n_boot, -1)[:, :M]
+        if method == "velocity":
+            rb = r_vel[ii] * np.sqrt(2 * M / (2 * M - 2))
+            Wb = z * Xv[None, :] + rb
+            zb = (Wb @ np.conj(Xv)) / Sxx
+        else:
+            rb = r[ii] * np.sqrt(2 * M / (2 * M - 4))
+            Du = D[used]
+            dD = Du - Du.mean()
+            Pb = c + z * Du[None, :] + rb
+            zb = ((Pb - Pb.mean(axis=1, keepdims=True)) @ np.conj(dD)) / Sdd
+        se_A_out = float(np.std(np.abs(zb), ddof=1))
+        se_phi_out = float(np.rad2deg(np.std(np.angle(zb / z), ddof=1)))
+    t_res_s = t_res if method == "velocity" else tf
+    res_time = (np.int64(t0) + np.round(t_res_s * 1e9).astype("int64")).astype("datetime64[ns]")
+    residuals = xr.Dataset(
+        {
+            "east_m": ("fix_time", r_all.real, {"units": "m", "long_name": "eastward fit residual"}),
+            "north_m": ("fix_time", r_all.imag, {"units": "m", "long_name": "northward fit residual"}),
+            "used": ("fix_time", used, {"long_name": "point used in the fit"}),
+        },
+        coords={"fix_time": res_time},
+        attrs={"method": method,
+               "comment": "navigation minus fitted (c + z * integrated BT); velocity form: "
+                          "per-interval displacement misfit (W - z X) dt"},
+    )
+    return dict(method=method, amplitude=A, phase_deg=float(np.rad2deg(phi)),
+                se_amplitude=float(se_A_out), se_phase_deg=float(se_phi_out), se_method=se,
+                se_amplitude_white=se_A_white, se_phase_deg_white=se_phi_white,
+                se_amplitude_ar1=se_A_white * infl, se_phase_deg_ar1=se_phi_white * infl,
+                rho=float(rho), rho_used=rho_c, ar1_inflation=infl, s=s,
+                rms_2d_m=float(np.sqrt(np.mean(np.abs(r) ** 2))), intercept_m=complex(c),
+                n_used=M, n_total=int(n_total), n_ensembles=int(n_ensembles),
+                reject_sigma=None if reject_sigma is None else float(reject_sigma),
+                radius_of_gyration_m=Rg, lat_ref=float(lat_ref), residuals=residuals)
+
+
+def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
+               n_boot, random_state, min_fixes) -> DisplacementFit:
+    sl = slice(first, last + 1)
+    Xs = X[sl]
+    if not np.isfinite(Xs).all():
+        bad = int((~np.isfinite(Xs)).sum())
+        raise InsufficientDataError(
+            f"{bad} ensemble(s) without bottom track inside the period "
+            f"dday {prep.dday_start[first]:.4f}-{prep.dday_end[last]:.4f}; the integrated "
+            "displacement needs contiguous BT (split the period with bt_segments)")
+    ts, te = prep.ts[sl], prep.te[sl]
+    edges = np.concatenate([[ts[0]], 0.5 * (te[:-1] + ts[1:]), [te[-1]]])
+    if np.any(np.diff(edges) <= 0):
+        raise InsufficientDataError("ensemble times are not increasing inside the period")
+    sel = (prep.tf >= edges[0] - 0.5) & (prep.tf <= edges[-1] + 0.5)
+    tf = np.clip(prep.tf[sel], edges[0], edges[-1])
+    if tf.size < 2:
+        raise InsufficientDataError(
+            f"{tf.size} fix(es) during dday {prep.dday_start[first]:.4f}-"
+            f"{prep.dday_end[last]:.4f}; the fit needs at least {min_fixes}")
+    lat_ref = float(np.mean(prep.flat[sel]))
+    x, y = local_metres_from_lonlat(prep.flon[sel], prep.flat[sel], lat_ref=lat_ref)
+    rng = np.random.default_rng(random_state)
+    out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
+                    n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
+                    n_ensembles=last - first + 1, lat_ref=lat_ref)
+    return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last], **out)
+
+
+def _check_fit(fit: DisplacementFit, where: str) -> None:
+    if abs(fit.phase_deg) > 90.0:
+        warnings.warn(
+            f"bottom-track phase {fit.phase_deg:.2f} deg for {where} is more than 90 deg from "
+            "zero: bt_u/bt_v are probably the bottom's velocity relative to the ship (RDI "
+            "sign) rather than the ship's velocity over ground; flip their sign (pitfall 4)",
+            CalibrationQualityWarning, stacklevel=3)
+    elif not 0.8 <= fit.amplitude <= 1.25:
+        warnings.warn(
+            f"bottom-track amplitude {fit.amplitude:.4f} for {where} is far from 1: check the "
+            "units of bt_u/bt_v (m/s) and of the positions", CalibrationQualityWarning,
+            stacklevel=3)
+
+
+def _resolve_period(prep: _Prepared, cruise, segment) -> tuple[int, int]:
+    finite = np.isfinite(prep.X)
+    if segment is None:
+        idx = np.flatnonzero(finite)
+        if idx.size == 0:
+            raise InsufficientDataError("no bottom track: bt_u/bt_v are NaN in every ensemble")
+        return int(idx[0]), int(idx[-1])
+    if isinstance(segment, (int, np.integer)):
+        segs = bt_segments(cruise)
+        if int(segment) not in segs.index:
+            raise ValueError(f"segment {segment} not found; the cruise has segments "
+                             f"{list(segs.index)}")
+        segment = segs.loc[int(segment)]
+    if isinstance(segment, (pd.Series, dict)) and "first" in segment:
+        first, last = int(segment["first"]), int(segment["last"])
+        if "start_time" in segment and _ns(segment["start_time"]) != _ns(prep.time_start[first]):
+            raise ValueError("the segment row does not belong to this cruise (start_time differs "
+                             "from time_start of its first ensemble)")
+        return first, last
+    start, end = segment
+    if isinstance(start, (float, int, np.floating, np.integer)):
+        inside = (prep.dday_start >= start - 1e-5) & (prep.dday_end <= end + 1e-5)
+    else:
+        s_ns, e_ns = _ns(start), _ns(end)
+        inside = (_ns(prep.time_start) >= s_ns - _NS // 2) & (_ns(prep.time) <= e_ns + _NS // 2)
+    idx = np.flatnonzero(inside & finite)
+    if idx.size == 0:
+        raise InsufficientDataError(f"no bottom track between {start} and {end}")
+    return int(idx[0]), int(idx[-1])
+
+
+def fit_displacement(cruise: xr.Dataset, segment=None, *,
+                     method: Literal["displacement", "velocity"] = "displacement",
+                     se: Literal["white", "ar1", "bootstrap"] = "ar1",
+                     reject_sigma: float | None = None, min_fixes: int = 5,
+                     max_fix_gap_s: float = 360.0, n_boot: int = 500,
+                     random_state: int | None = 0) -> DisplacementFit:
+    """Complex least-squares fit ``navigation = A·e^{iφ}·BT`` over one bottom-track period.
+
+    Displacement form ([P10], adcpkit default; method notes §4.3): ``P_j = c + z·D_j + e_j``
+    with ``D_j`` the BT displacement integrated from the period start to fix time ``t_j``
+    (cumulative sum of ``X_k·T_k``, interpolated inside the ensemble containing ``t_j``),
+    ``P_j`` the fix positions in local metres, ``c`` a free start position, ẑ from (4.4), SEs
+    from (4.5). Velocity form (§4.2): ``W_j = z·X_j`` per fix interval, (4.1)–(4.2).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset with ``bt_u``, ``bt_v`` (m/s, ship over ground) and positions.
+    segment : int, row of :func:`bt_segments`, (start, end) or None
+        The period: a segment number of ``bt_segments(cruise)``, a row of that table, a pair of
+        datetime64 (UTC) or decimal days (days), or None for the span of all BT (which must be
+        contiguous).
+    method : {"displacement", "velocity"}, keyword-only
+        Estimator (default "displacement").
+    se : {"white", "ar1", "bootstrap"}, keyword-only
+        SE reported in ``se_amplitude``/``se_phase_deg`` (default "ar1"; white and AR(1) are
+        always also stored).
+    reject_sigma : float or None, keyword-only
+        Iterative rejection of points with ``|r| > reject_sigma·rms₂D``, refitting each time
+        (dimensionless; default None = off; 2.5 is the CODAS-style choice).
+    min_fixes : int, keyword-only
+        Fewest fixes for a fit (default 5).
+    max_fix_gap_s : float, keyword-only
+        Longest fix interval to interpolate across for the nav speed, s (default 360).
+    n_boot : int, keyword-only
+        Bootstrap draws for ``se="bootstrap"`` (default 500).
+    random_state : int or None, keyword-only
+        Seed of the bootstrap (default 0).
+
+    Returns
+    -------
+    DisplacementFit
+
+    Raises
+    ------
+    InsufficientDataError
+        No BT in the period, a BT gap inside it, or fewer than `min_fixes` fixes.
+    """
+    if method not in ("displacement", "velocity"):
+        raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
+    if se not in ("white", "ar1", "bootstrap"):
+        raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
+    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
+    first, last = _resolve_period(prep, cruise, segment)
+    fit = _fit_range(prep, first, last, prep.X, method=method, se=se, reject_sigma=reject_sigma,
+                     n_boot=n_boot, random_state=random_state, min_fixes=min_fixes)
+    _check_fit(fit, f"dday {prep.dday_start[first]:.4f}")
+    return fit
+
+
+# --------------------------------------------------------------------------------------------
+# CODAS Btplot
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class BtplotResult:
+    """The CODAS ``Btplot`` estimate (pycurrents ``quick_mpl.Btplot``; method notes §4.4).
+
+    Attributes
+    ----------
+    amplitude_median, amplitude_mean, amplitude_std : float
+        Statistics of the edited per-interval speed ratios ``|V_nav|/|V_bt|`` (dimensionless;
+        std with N−1).
+    phase_median_deg, phase_mean_deg, phase_std_deg : float
+        Statistics of the edited per-interval angle differences, degrees counter-clockwise.
+    n_unedited, n_edited : int
+        Intervals after ``edit_points`` / surviving the speed, dt and sigma masks.
+    ddrange : (float, float)
+        First and last BT decimal day of the run, days.
+    step, min_depth, max_depth, min_speed, max_sig, max_gap, tol_dt : float
+        Parameters: fix intervals, m, m, m/s, std devs, minutes, fraction.
+    dayuv : numpy.ndarray
+        Interval mid-times, decimal days.
+    amplitude, phase_deg : numpy.ndarray
+        Per-interval ratio (dimensionless) and angle (degrees CCW, [−180, 180)).
+    edited : numpy.ndarray of bool
+        True for the intervals kept.
+    speed_nav : numpy.ndarray
+        Nav speed per interval, m/s.
+    dt : numpy.ndarray
+        Interval lengths, s.
+    """
+
+    amplitude_median: float
+    amplitude_mean: float
+    amplitude_std: float
+    phase_median_deg: float
+    phase_mean_deg: float
+    phase_std_deg: float
+    n_unedited: int
+    n_edited: int
+    ddrange: tuple[float, float]
+    step: int
+    min_depth: float
+    max_depth: float
+    min_speed: float
+    max_sig: float
+    max_gap: float
+    tol_dt: float
+    dayuv: np.ndarray = field(repr=False)
+    amplitude: np.ndarray = field(repr=False)
+    phase_deg: np.ndarray = field(repr=False)
+    edited: np.ndarray = field(repr=False)
+    speed_nav: np.ndarray = field(repr=False)
+    dt: np.ndarray = field(repr=False)
+
+    def btcaluv_text(self, title: str = "ADCP bottomtrack calibration", *,
+                     asctime: str | None = None) -> str:
+        """The block Btplot appends to ``btcaluv.out`` (method notes §8.2), exact strings.
+
+        Parameters
+        ----------
+        title : str
+            Title line (CODAS: "<cruiseid> bottomtrack calibration"; the default keeps the
+            literal ``scripts/catbt.py`` splits on).
+        asctime : str, keyword-only
+            The "Calculation done at" stamp (default ``time.asctime()`` now).
+        """
+        stamp = _time.asctime() if asctime is None else asctime
+        return "".join([
+            "%s\n" % (title,),
+            "\nTime range %6.2f to %6.2f" % tuple(self.ddrange),
+            "\n   Calculation done at %s" % (stamp,),
+            "\n    step: %d" % (self.step,),
+            "\n    min_depth: %3.0f   max_depth: %3.0f" % (self.min_depth, self.max_depth),
+            "\n    min_speed: %4.1f m/s   max_sig: %4.1f std devs" % (self.min_speed, self.max_sig),
+            "\n    max_gap: %5.2f minutes   tol_dt: %4.2f (fraction)" % (self.max_gap, self.tol_dt),
+            "\nunedited: %d points" % (self.n_unedited,),
+            "\nedited:   %d points, %3.1f min speed, %3.1f max dev" % (
+                self.n_edited, self.min_speed, self.max_sig),
+            "\n            median     mean      std",
+            "\namplitude  %7.4f  %7.4f  %7.4f" % (
+                self.amplitude_median, self.amplitude_mean, self.amplitude_std),
+            "\nphase      %7.4f  %7.4f  %7.4f" % (
+                self.phase_median_deg, self.phase_mean_deg, self.phase_std_deg),
+            "\n\n",
+        ])
+
+    def edited_text(self) -> str:
+        """``btcal_edited.txt``: header and ``'%10.4f  %10.3f   %10.3f'`` (dayuv, amplitude,
+        phase) per interval, edited-out intervals as NaN (method notes §8.3)."""
+        a = np.where(self.edited, self.amplitude, np.nan)
+        p = np.where(self.edited, self.phase_deg, np.nan)
+        lines = ["#decimal_day   amplitude     phase\n"]
+        lines += ["%10.4f  %10.3f   %10.3f\n" % tup for tup in zip(self.dayuv, a, p)]
+        return "".join(lines)
+
+
+def _btplot_core(day_ref, nav_disp, bt_disp, gap_min, day_bt, depth_bt, *, step, min_speed,
+                 max_sig, max_gap, tol_dt, min_depth, max_depth) -> BtplotResult:
+    """Btplot on ``.ref``-like rows (day, fix displacement, BT displacement, gap minutes) and
+    ``.btm``-like rows (day, depth); all arrays in days, m, minutes."""
+    if day_bt.size < 2 or day_ref.size < 2:
+        raise InsufficientDataError(f"Btplot needs at least 2 BT rows; found {day_bt.size}")
+    ddrange = (float(day_bt[0]), float(day_bt[-1]))
+    keep = (gap_min <= max_gap) & (day_ref >= ddrange[0]) & (day_ref <= ddrange[1])
+    cal_depth = np.interp(day_ref, day_bt, depth_bt)
+    with np.errstate(invalid="ignore"):
+        good_depth = (cal_depth >= min_depth) & (cal_depth <= max_depth)
+        xx = np.abs(nav_disp.real) + np.abs(nav_disp.imag) + np.abs(bt_disp.real) + np.abs(bt_disp.imag)
+        bad_speed = np.isnan(xx) | (xx >= 10000)
+    ok = keep & good_depth & ~bad_speed
+    if ok.sum() <= 1:
+        raise InsufficientDataError(
+            f"Btplot: {int(ok.sum())} row(s) survive the gap, depth and bad-value editing; "
+            "more than 1 is needed")
+    day = day_ref[ok]
+    nav_c = np.cumsum(nav_disp[ok])
+    bt_c = np.cumsum(bt_disp[ok])
+    i0 = np.arange(day.size - step)
+    i1 = i0 + step
+    dayuv = 0.5 * (day[i0] + day[i1])
+    dt = (day[i1] - day[i0]) * 86400.0
+    Vn = (nav_c[i1] - nav_c[i0]) / dt
+    Vb = (bt_c[i1] - bt_c[i0]) / dt
+    speed_nav = np.abs(Vn)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = speed_nav / np.abs(Vb)
+    ph = np.rad2deg(np.arctan2(Vn.imag, Vn.real) - np.arctan2(Vb.imag, Vb.real))
+    ph = (ph + 180.0) % 360.0 - 180.0
+    med_dt = np.median(dt)
+    with np.errstate(invalid="ignore"):
+        bad = (speed_nav < min_speed) | (np.abs(dt - med_dt) / med_dt >= tol_dt)
+    am, pm = ~bad, ~bad
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for _ in range(2):  # two fixed passes, std with ddof = 0 (pycurrents)
+            a_dev = np.abs(a - np.mean(a[am])) / np.std(a[am]) if am.any() else np.zeros_like(a)
+            am = am & ~(a_dev > max_sig)
+            ph_dev = np.abs(ph - np.mean(ph[pm])) / np.std(ph[pm]) if pm.any() else np.zeros_like(ph)
+            badmask = (a_dev > max_sig) | (ph_dev > max_sig)
+            am = am & ~badmask
+            pm = pm & ~badmask
+    kept = am & pm
+    n = int(kept.sum())
+
+    def stats(x):
+        if n == 0:
+            return np.nan, np.nan, np.nan
+        v = x[kept]
+        return (float(np.median(v)), float(np.mean(v)),
+                float(np.std(v, ddof=1)) if n > 1 else np.nan)
+
+    (amed, amean, astd), (pmed, pmean, pstd) = stats(a), stats(ph)
+    if n == 0:
+        warnings.warn(f"Btplot: no interval survives the editing in dday {ddrange[0]:.4f}-"
+                      f"{ddrange[1]:.4f}; its statistics are NaN", CalibrationQualityWarning,
+                      stacklevel=3)
+    return BtplotResult(
+        amplitude_median=amed, amplitude_mean=amean, amplitude_std=astd,
+        phase_median_deg=pmed, phase_mean_deg=pmean, phase_std_deg=pstd,
+        n_unedited=int(a.size), n_edited=n, ddrange=ddrange, step=int(step),
+        min_depth=float(min_depth), max_depth=float(max_depth), min_speed=float(min_speed),
+        max_sig=float(max_sig), max_gap=float(max_gap), tol_dt=float(tol_dt),
+        dayuv=dayuv, amplitude=a, phase_deg=ph, edited=kept, speed_nav=speed_nav, dt=dt)
+
+
+def _btplot_prepared(prep: _Prepared, X: np.ndarray, dday_range, **kw) -> BtplotResult:
+    finite = np.isfinite(X)
+    depth = prep.depth if prep.depth is not None else np.zeros(X.size)
+    lo, hi = dday_range if dday_range is not None else (-np.inf, np.inf)
+    sel = (prep.dday_end >= lo - 1e-6) & (prep.dday_end <= hi + 1e-6)
+    btm = sel & finite & np.isfinite(depth)
+    # .ref rows: one per ensemble; the gap is the time without BT, minutes
+    gap_before = np.concatenate([[0.0], np.maximum(prep.ts[1:] - prep.te[:-1], 0.0)])
+    gap_min = (gap_before + np.where(finite, 0.0, prep.T)) / 60.0
+    return _btplot_core(prep.dday_end[sel], prep.nav_disp[sel], (X * prep.T)[sel], gap_min[sel],
+                        prep.dday_end[btm], depth[btm], **kw)
+
+
+def fit_btplot(cruise: xr.Dataset, ddrange: tuple[float, float] | None = None, *, step: int = 1,
+               min_speed: float = 2.0, max_sig: float = 2.5, max_gap: float = 0.1,
+               tol_dt: float = 0.02, min_depth: float | None = None,
+               max_depth: float | None = None, max_fix_gap_s: float = 360.0) -> BtplotResult:
+    """The CODAS ``Btplot`` bottom-track estimator (compatibility mode, method notes §4.4).
+
+    Per fix interval (one ensemble in UHDAS): ``a = |V_nav|/|V_bt|`` and ``φ = arg V_nav −
+    arg V_bt`` (degrees CCW, wrapped to [−180, 180)); initial masks on nav speed and on interval
+    length; two fixed passes of ``max_sig`` editing (ddof 0); median, mean, std (N−1). Not a
+    least-squares fit: no SEs, no weighting.
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset with ``bt_u``, ``bt_v`` (m/s, ship over ground), ``bt_depth`` and positions.
+    ddrange : (float, float) or None
+        Decimal-day range, days (default None = all, the CODAS ``'all'``).
+    step : int, keyword-only
+        Fix intervals per estimate (default 1).
+    min_speed : float, keyword-only
+        Minimum nav speed, m/s (default 2).
+    max_sig : float, keyword-only
+        Editing threshold, standard deviations (default 2.5).
+    max_gap : float, keyword-only
+        Longest BT gap in a row, minutes (default 0.1).
+    tol_dt : float, keyword-only
+        Allowed relative deviation of an interval from the median interval (default 0.02).
+    min_depth, max_depth : float, keyword-only
+        BT depth range, m (default: per sonar, as :func:`bt_segments`).
+    max_fix_gap_s : float, keyword-only
+        Longest fix interval to interpolate across, s (default 360).
+
+    Returns
+    -------
+    BtplotResult
+
+    Raises
+    ------
+    InsufficientDataError
+        Fewer than two rows survive the editing (Btplot writes nothing then).
+    """
+    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
+    lo, hi, _ = _depth_limits(cruise, min_depth, max_depth)
+    if not np.isfinite(prep.X).any():
+        raise InsufficientDataError("no bottom track: bt_u/bt_v are NaN in every ensemble")
+    return _btplot_prepared(prep, prep.X, ddrange, step=step, min_speed=min_speed,
+                            max_sig=max_sig, max_gap=max_gap, tol_dt=tol_dt, min_depth=lo,
+                            max_depth=hi)
+
+
+# --------------------------------------------------------------------------------------------
+# the calibration over all segments
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class SegmentFit:
+    """One row of the bottom-track table: a segment or the attitude-only part of one.
+
+    Attributes
+    ----------
+    segment : int
+        Segment number (1, 2, … as in :func:`bt_segments`).
+    kind : {"segment", "attitude"}
+        The whole segment, or its longest attitude-only sub-period.
+    first, last : int
+        0-based positions of the first and last ensemble (inclusive).
+    start_time, end_time : numpy.datetime64
+        Start of the first and end of the last ensemble (UTC).
+    start_dday, end_dday : float
+        The same in decimal days, days.
+    n_ensembles : int
+        Ensembles in the period.
+    ensemble_seconds : float
+        Median ensemble length, s.
+    heading_source : {"model", "mix", "attitude", "none", "unknown"}
+        Source of the heading correction applied over the period (module docstring).
+    fit : DisplacementFit
+        The fit on the (heading-corrected) cruise.
+    fit_unrotated : DisplacementFit
+        The same fit with the heading correction undone ([P10] Table 3 brackets).
+    btplot : BtplotResult or None
+        The CODAS Btplot estimate over the period (None if it could not be computed).
+    """
+
+    segment: int
+    kind: str
+    first: int
+    last: int
+    start_time: np.datetime64
+    end_time: np.datetime64
+    start_dday: float
+    end_dday: float
+    n_ensembles: int
+    ensemble_seconds: float
+    heading_source: str
+    fit: DisplacementFit
+    fit_unrotated: DisplacementFit
+    btplot: BtplotResult | None
+
+
+_T3_FORMATS = {
+    "start dday": "{:.6f}", "amplitude": "{:.4f}", "phase (deg)": "{:.3f}",
+    "SE amplitude": "{:.4f}", "SE phase (deg)": "{:.3f}", "SE amplitude (white)": "{:.4f}",
+    "SE phase (white, deg)": "{:.3f}", "residual (m)": "{:.1f}", "amplitude (unrotated)": "{:.4f}",
+    "phase (unrotated, deg)": "{:.3f}", "residual (unrotated, m)": "{:.1f}",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class BottomTrackResult:
+    """Bottom-track calibration of a cruise: one row per segment and attitude-only sub-period.
+
+    Attributes
+    ----------
+    segments : pandas.DataFrame
+        The segments (:func:`bt_segments` table).
+    fits : tuple of SegmentFit
+        The rows, in time order (each segment followed by its sub-period).
+    btplot : BtplotResult or None
+        CODAS Btplot over the whole span of the segments (``ddrange`` of the first to the last
+        segment), as CODAS runs it with ``ddrange='all'``.
+    thresholds : dict
+        Every threshold and option used (depth range m, min speed m/s, max gap s, min ensembles,
+        max fix gap s, method, se, reject_sigma, Btplot parameters).
+    cruise_id : str
+        ``cruise.attrs["cruise_id"]`` (or "ADCP").
+    """
+
+    segments: pd.DataFrame
+    fits: tuple[SegmentFit, ...]
+    btplot: BtplotResult | None
+    thresholds: dict
+    cruise_id: str = "ADCP"
+
+    def table3(self, *, attitude_label: str = "attitude") -> pd.DataFrame:
+        """The [P10] Table 3: one row per segment and sub-period.
+
+        Parameters
+        ----------
+        attitude_label : str, keyword-only
+            Label printed for attitude-only rows ([P10] prints "Ashtech").
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``segment``, ``start dday`` (days), ``n ensembles``, ``ensemble length``
+            ("5 min"), ``amplitude``, ``phase (deg)`` (CCW), ``SE amplitude``, ``SE phase (deg)``
+            (by ``thresholds["se"]``, default AR(1)-inflated), ``SE amplitude (white)``,
+            ``SE phase (white, deg)``, ``residual (m)`` (2-D rms), ``heading correction``,
+            ``amplitude (unrotated)``, ``phase (unrotated, deg)``, ``residual (unrotated, m)``.
+        """
+        rows = []
+        for f in self.fits:
+            src = attitude_label if f.heading_source == "attitude" else f.heading_source
+            rows.append({
+                "segment": f.segment, "start dday": f.start_dday, "n ensembles": f.n_ensembles,
+                "ensemble length": _ensemble_length_label(f.ensemble_seconds),
+                "amplitude": f.fit.amplitude, "phase (deg)": f.fit.phase_deg,
+                "SE amplitude": f.fit.se_amplitude, "SE phase (deg)": f.fit.se_phase_deg,
+                "SE amplitude (white)": f.fit.se_amplitude_white,
+                "SE phase (white, deg)": f.fit.se_phase_deg_white,
+                "residual (m)": f.fit.rms_2d_m, "heading correction": src,
+                "amplitude (unrotated)": f.fit_unrotated.amplitude,
+                "phase (unrotated, deg)": f.fit_unrotated.phase_deg,
+                "residual (unrotated, m)": f.fit_unrotated.rms_2d_m,
+            })
+        df = pd.DataFrame(rows)
+        df.attrs["se"] = self.thresholds.get("se")
+        df.attrs["method"] = self.thresholds.get("method")
+        return df
+
+    def table3_markdown(self, *, attitude_label: str = "attitude") -> str:
+        """Table 3 as a GitHub-flavoured markdown pipe table (no ``tabulate`` needed).
+
+        Parameters
+        ----------
+        attitude_label : str, keyword-only
+            Label printed for attitude-only rows.
+        """
+        df = self.table3(attitude_label=attitude_label)
+        cols = list(df.columns)
+        cells = [[_T3_FORMATS.get(c, "{}").format(v) for c, v in zip(cols, row)]
+                 for row in df.itertuples(index=False)]
+        right = [c not in ("ensemble length", "heading correction") for c in cols]
+        lines = ["| " + " | ".join(cols) + " |",
+                 "|" + "|".join("---:" if r else ":---" for r in right) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in cells]
+        return "\n".join(lines) + "\n"
+
+    def to_latex(self, *, attitude_label: str = "attitude") -> str:
+        """Table 3 as a LaTeX ``tabular`` (pandas ``DataFrame.to_latex``, needs jinja2).
+
+        Parameters
+        ----------
+        attitude_label : str, keyword-only
+            Label printed for attitude-only rows.
+        """
+        df = self.table3(attitude_label=attitude_label)
+        fmt = {c: (lambda f: (lambda v: f.format(v)))(f) for c, f in _T3_FORMATS.items()}
+        return df.to_latex(index=False, formatters=fmt)
+
+    def to_csv(self, path_or_buf=None, *, attitude_label: str = "attitude"):
+        """Table 3 as CSV (full precision); returns the text when `path_or_buf` is None.
+
+        Parameters
+        ----------
+        path_or_buf : str, path or file-like, optional
+            Destination (default: return a string).
+        attitude_label : str, keyword-only
+            Label printed for attitude-only rows.
+        """
+        return self.table3(attitude_label=attitude_label).to_csv(path_or_buf, index=False)
+
+    def to_xarray(self) -> xr.Dataset:
+        """The table and the residuals as a Dataset (dimension ``row``; residuals on
+        ``residual_point`` with ``residual_row``), thresholds in attrs, CF units."""
+        se = self.thresholds.get("se")
+        # name: (getter, units, long_name)
+        spec = {
+            "segment": (lambda f: f.segment, "1", "segment number"),
+            "kind": (lambda f: f.kind, None, "segment or attitude-only sub-period"),
+            "start_time": (lambda f: f.start_time, None, "start of the first ensemble (UTC)"),
+            "end_time": (lambda f: f.end_time, None, "end of the last ensemble (UTC)"),
+            "start_dday": (lambda f: f.start_dday, "days", "decimal day of the start"),
+            "n_ensembles": (lambda f: f.n_ensembles, "1", "ensembles"),
+            "ensemble_seconds": (lambda f: f.ensemble_seconds, "s", "median ensemble length"),
+            "heading_source": (lambda f: f.heading_source, None, "heading-correction source"),
+            "amplitude": (lambda f: f.fit.amplitude, "1", "BT scale factor A (multiplies BT)"),
+            "phase": (lambda f: f.fit.phase_deg, "degree", "BT phase, counter-clockwise"),
+            "se_amplitude": (lambda f: f.fit.se_amplitude, "1", f"SE of A ({se})"),
+            "se_phase": (lambda f: f.fit.se_phase_deg, "degree", f"SE of phase ({se})"),
+            "se_amplitude_white": (lambda f: f.fit.se_amplitude_white, "1", "SE of A, white noise"),
+            "se_phase_white": (lambda f: f.fit.se_phase_deg_white, "degree", "SE of phase, white noise"),
+            "se_amplitude_ar1": (lambda f: f.fit.se_amplitude_ar1, "1", "SE of A, AR(1)-inflated"),
+            "se_phase_ar1": (lambda f: f.fit.se_phase_deg_ar1, "degree", "SE of phase, AR(1)-inflated"),
+            "rho": (lambda f: f.fit.rho, "1", "lag-1 autocorrelation of the residuals"),
+            "rms_2d": (lambda f: f.fit.rms_2d_m, "m", "2-D rms fit residual"),
+            "n_used": (lambda f: f.fit.n_used, "1", "points used"),
+            "n_total": (lambda f: f.fit.n_total, "1", "points available"),
+            "amplitude_unrotated": (lambda f: f.fit_unrotated.amplitude, "1",
+                                    "A without heading correction"),
+            "phase_unrotated": (lambda f: f.fit_unrotated.phase_deg, "degree",
+                                "phase without heading correction, counter-clockwise"),
+            "rms_2d_unrotated": (lambda f: f.fit_unrotated.rms_2d_m, "m",
+                                 "2-D rms residual without heading correction"),
+        }
+        data = {}
+        for name, (get, units, long_name) in spec.items():
+            values = np.array([get(f) for f in self.fits])
+            if values.dtype.kind == "M":
+                values = values.astype("datetime64[ns]")
+            elif values.dtype.kind in "OU":
+                values = values.astype(str)
+            attrs = {"long_name": long_name, **({"units": units} if units else {})}
+            data[name] = ("row", values, attrs)
+        ds = xr.Dataset(data, coords={"row": np.arange(len(self.fits))})
+        res = [f.fit.residuals.assign(
+                   residual_row=("fix_time", np.full(f.fit.residuals.sizes["fix_time"], i)))
+               for i, f in enumerate(self.fits)]
+        if res:
+            r = xr.concat(res, dim="fix_time")
+            ds["residual_time"] = ("residual_point", r["fix_time"].values,
+                                   {"long_name": "fix time of the residual (UTC)"})
+            for name, new in (("east_m", "residual_east"), ("north_m", "residual_north"),
+                              ("used", "residual_used"), ("residual_row", "residual_row")):
+                ds[new] = ("residual_point", r[name].values, dict(r[name].attrs))
+        ds.attrs = {k: (str(v) if v is None or isinstance(v, (tuple, list, dict)) else v)
+                    for k, v in self.thresholds.items()}
+        ds.attrs["cruise_id"] = self.cruise_id
+        ds.attrs["title"] = "bottom-track calibration (adcpkit.bottomtrack)"
+        return ds
+
+    def summary(self) -> str:
+        """CODAS-like text summary: thresholds, then one line per row (view of the result)."""
+        th = self.thresholds
+        lines = [
+            f"{self.cruise_id} bottomtrack calibration (adcpkit, {th['method']} least squares, "
+            f"SE: {th['se']})",
+            f"    depth: {th['min_depth_m']:g} to {th['max_depth_m']:g} m ({th['depth_range_source']})"
+            f"   min_speed: {th['min_speed_m_s']:.1f} m/s   max_gap: {th['max_gap_s']:g} s"
+            f"   min_ensembles: {th['min_ensembles']}",
+            f"    reject_sigma: {th['reject_sigma']}   unrotated: {th['unrotated']}",
+            "seg  start dday    n   ens     amplitude (unrot)           phase deg (unrot)"
+            "          resid m (unrot)  heading",
+        ]
+        for f in self.fits:
+            a, u = f.fit, f.fit_unrotated
+            lines.append(
+                f"{f.segment:3d}  {f.start_dday:10.6f} {f.n_ensembles:4d} "
+                f"{_ensemble_length_label(f.ensemble_seconds):>6s}  "
+                f"{a.amplitude:.4f}±{a.se_amplitude:.4f} ({u.amplitude:.4f})  "
+                f"{a.phase_deg:7.3f}±{a.se_phase_deg:.3f} ({u.phase_deg:7.3f})  "
+                f"{a.rms_2d_m:5.1f} ({u.rms_2d_m:5.1f})  {f.heading_source}")
+        if self.btplot is not None:
+            b = self.btplot
+            lines.append(f"Btplot (all): edited {b.n_edited} of {b.n_unedited}; amplitude median "
+                         f"{b.amplitude_median:.4f} mean {b.amplitude_mean:.4f}; phase median "
+                         f"{b.phase_median_deg:.4f} mean {b.phase_mean_deg:.4f}")
+        return "\n".join(lines) + "\n"
+
+    def _btplot_for(self, segment):
+        if segment is None:
+            b = self.btplot
+        else:
+            rows = [f for f in self.fits if f.segment == segment and f.kind == "segment"]
+            if not rows:
+                raise ValueError(f"segment {segment} is not in the result "
+                                 f"({sorted({f.segment for f in self.fits})})")
+            b = rows[0].btplot
+        if b is None:
+            raise InsufficientDataError("the Btplot estimate could not be computed for "
+                                        f"{'the cruise' if segment is None else f'segment {segment}'}")
+        return b
+
+    def btcaluv_text(self, title: str | None = None, *, segment: int | None = None,
+                     asctime: str | None = None) -> str:
+        """The ``btcaluv.out`` block of the CODAS Btplot estimator (method notes §8.2).
+
+        Parameters
+        ----------
+        title : str, optional
+            Title line (default "ADCP bottomtrack calibration", the literal ``catbt`` splits on).
+        segment : int, keyword-only
+            A segment number for a block over that segment only (default: the whole span).
+        asctime : str, keyword-only
+            The "Calculation done at" stamp (default now).
+        """
+        title = "ADCP bottomtrack calibration" if title is None else title
+        return self._btplot_for(segment).btcaluv_text(title, asctime=asctime)
+
+    def edited_text(self, *, segment: int | None = None) -> str:
+        """``btcal_edited.txt`` lines (``'%10.4f  %10.3f   %10.3f'``; method notes §8.3).
+
+        Parameters
+        ----------
+        segment : int, keyword-only
+            A segment number (default: the whole span).
+        """
+        return self._btplot_for(segment).edited_text()
+
+
+def bottomtrack_calibration(
+    cruise: xr.Dataset,
+    *,
+    segments: pd.DataFrame | list | None = None,
+    subperiods: Literal["attitude"] | None = "attitude",
+    unrotated: xr.Dataset | None = None,
+    method: Literal["displacement", "velocity"] = "displacement",
+    se: Literal["white", "ar1", "bootstrap"] = "ar1",
+    reject_sigma: float | None = None,
+    min_depth: float | None = None,
+    max_depth: float | None = None,
+    min_speed: float = 2.0,
+    max_gap_s: float = 6.0,
+    min_ensembles: int = 10,
+    min_fixes: int = 5,
+    max_fix_gap_s: float = 360.0,
+    btplot: bool = True,
+    btplot_step: int = 1,
+    btplot_max_sig: float = 2.5,
+    btplot_max_gap_min: float = 0.1,
+    btplot_tol_dt: float = 0.02,
+    n_boot: int = 500,
+    random_state: int | None = 0,
+) -> BottomTrackResult:
+    """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
+
+    For each segment (and, when it is "mix", its attitude-only sub-period): the displacement
+    fit on the cruise as given (heading-corrected if it was rotated) and on the unrotated BT,
+    the heading-correction source label, and the CODAS Btplot estimate.
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset, normally heading-corrected with :func:`adcpkit.rotation.rotate`
+        (``heading_correction``, degrees, and ``heading_correction_source`` flags on ``time``).
+    segments : DataFrame or list of (start, end), keyword-only
+        Segments to fit (default: :func:`bt_segments` with the thresholds below). A list holds
+        datetime64 pairs (UTC) or decimal-day pairs (days).
+    subperiods : {"attitude"} or None, keyword-only
+        Add a row for the longest attitude-only run (flag 0) of each "mix" segment (default).
+    unrotated : xarray.Dataset, keyword-only
+        The cruise without heading correction (same ensembles). Default: undo the recorded
+        ``heading_correction`` on the BT velocities.
+    method : {"displacement", "velocity"}, keyword-only
+        Least-squares form (default "displacement", [P10]).
+    se : {"white", "ar1", "bootstrap"}, keyword-only
+        SE reported in the table (default "ar1").
+    reject_sigma : float or None, keyword-only
+        Iterative rejection threshold in units of the 2-D rms (default None = off).
+    min_depth, max_depth : float, keyword-only
+        BT depth range, m (default per sonar, §4.1).
+    min_speed : float, keyword-only
+        Minimum nav speed, m/s (default 2).
+    max_gap_s : float, keyword-only
+        Longest time gap inside a segment, s (default 6).
+    min_ensembles : int, keyword-only
+        Shortest usable segment or sub-period, ensembles (default 10).
+    min_fixes : int, keyword-only
+        Fewest fixes for a fit (default 5).
+    max_fix_gap_s : float, keyword-only
+        Longest fix interval to interpolate across, s (default 360).
+    btplot : bool, keyword-only
+        Also run the CODAS Btplot estimator (default True).
+    btplot_step, btplot_max_sig, btplot_max_gap_min, btplot_tol_dt : keyword-only
+        Btplot ``step`` (fix intervals, 1), ``max_sig`` (std devs, 2.5), ``max_gap``
+        (minutes, 0.1), ``tol_dt`` (fraction, 0.02).
+    n_boot : int, keyword-only
+        Bootstrap draws for ``se="bootstrap"`` (default 500).
+    random_state : int or None, keyword-only
+        Bootstrap seed (default 0).
+
+    Returns
+    -------
+    BottomTrackResult
+
+    Raises
+    ------
+    InsufficientDataError
+        No bottom track, or no segment long enough to fit (segments that are too short are
+        skipped with a :class:`CalibrationQualityWarning` naming them).
+    """
+    if subperiods not in ("attitude", None):
+        raise ValueError(f"subperiods must be 'attitude' or None; found {subperiods!r}")
+    if method not in ("displacement", "velocity"):
+        raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
+    if se not in ("white", "ar1", "bootstrap"):
+        raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
+    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
+    lo, hi, src = _depth_limits(cruise, min_depth, max_depth)
+    if segments is None:
+        segs = _segments(prep, min_depth=lo, max_depth=hi, min_speed=min_speed,
+                         max_gap_s=max_gap_s, min_ensembles=min_ensembles, depth_source=src)
+    elif isinstance(segments, pd.DataFrame):
+        missing = {"first", "last", "start_dday", "end_dday"} - set(segments.columns)
+        if missing:
+            raise ValueError(f"segments= needs the columns of bt_segments(); missing {sorted(missing)}")
+        segs = segments
+    else:
+        rows = [_resolve_period(prep, cruise, tuple(p)) for p in segments]
+        segs = pd.DataFrame({
+            "start_time": [prep.time_start[a] for a, _ in rows],
+            "end_time": [prep.time[b] for _, b in rows],
+            "start_dday": [prep.dday_start[a] for a, _ in rows],
+            "end_dday": [prep.dday_end[b] for _, b in rows],
+            "n_ensembles": [b - a + 1 for a, b in rows],
+            "ensemble_seconds": [float(np.median(prep.T[a:b + 1])) for a, b in rows],
+            "duration_s": [prep.te[b] - prep.ts[a] for a, b in rows],
+            "first": [a for a, _ in rows], "last": [b for _, b in rows],
+        }, index=pd.RangeIndex(1, len(rows) + 1, name="segment"))
+    if len(segs) == 0:
+        raise InsufficientDataError(
+            f"no bottom-track segment with at least {min_ensembles} ensembles; nothing to fit "
+            "(lower min_ensembles if short segments are acceptable)")
+
+    # the BT without heading correction
+    if unrotated is not None:
+        if not np.array_equal(unrotated["time"].values, cruise["time"].values):
+            raise ValueError("unrotated= must have the same ensembles (time) as the cruise")
+        X_unrot = unrotated["bt_u"].values.astype(float) + 1j * unrotated["bt_v"].values.astype(float)
+        unrot_desc = "given (unrotated=)"
+    elif prep.has_hc:
+        X_unrot = prep.X * np.exp(-1j * np.deg2rad(prep.dh_bt))
+        unrot_desc = "recorded heading_correction undone"
+    else:
+        X_unrot = None
+        unrot_desc = "none (the cruise records no heading correction)"
+
+    fit_kw = dict(method=method, se=se, reject_sigma=reject_sigma, n_boot=n_boot,
+                  random_state=random_state, min_fixes=min_fixes)
+    bp_kw = dict(step=btplot_step, min_speed=min_speed, max_sig=btplot_max_sig,
+                 max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt, min_depth=lo, max_depth=hi)
+    out: list[SegmentFit] = []
+    skipped: list[str] = []
+    for seg_no, row in segs.iterrows():
+        a0, a1 = int(row["first"]), int(row["last"])
+        if prep.flags is not None:
+            label = _source_label(prep.flags[a0:a1 + 1])
+        else:
+            label = "unknown" if prep.has_hc else "none"
+        periods = [("segment", a0, a1, label)]
+        if subperiods == "attitude" and label == "mix":
+            s0, s1 = _longest_run(prep.flags[a0:a1 + 1] == 0)
+            if s1 - s0 >= min_ensembles:
+                periods.append(("attitude", a0 + s0, a0 + s1 - 1, "attitude"))
+            else:
+                skipped.append(f"attitude-only part of segment {seg_no} ({s1 - s0} ensembles, "
+                               f"fewer than min_ensembles={min_ensembles})")
+        for kind, b0, b1, lab in periods:
+            where = f"segment {seg_no}" + (" (attitude-only)" if kind == "attitude" else "") + \
+                f" at dday {prep.dday_start[b0]:.4f}"
+            try:
+                fit = _fit_range(prep, b0, b1, prep.X, **fit_kw)
+                fit_u = fit if X_unrot is None else _fit_range(prep, b0, b1, X_unrot, **fit_kw)
+            except InsufficientDataError as err:
+                skipped.append(f"{where}: {err}")
+                continue
+            _check_fit(fit, where)
+            bp = None
+            if btplot:
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", CalibrationQualityWarning)
+                        bp = _btplot_prepared(prep, prep.X, (prep.dday_end[b0], prep.dday_end[b1]),
+                                              **bp_kw)
+                except InsufficientDataError:
+                    bp = None
+            out.append(SegmentFit(
+                segment=int(seg_no), kind=kind, first=b0, last=b1,
+                start_time=prep.time_start[b0], end_time=prep.time[b1],
+                start_dday=float(prep.dday_start[b0]), end_dday=float(prep.dday_end[b1]),
+                n_ensembles=b1 - b0 + 1, ensemble_seconds=float(np.median(prep.T[b0:b1 + 1])),
+                heading_source=lab, fit=fit, fit_unrotated=fit_u, btplot=bp))
+    if skipped:
+        warnings.warn("bottom-track rows skipped: " + "; ".join(skipped), CalibrationQualityWarning,
+                      stacklevel=2)
+    if not out:
+        raise InsufficientDataError("no bottom-track segment could be fitted: " + "; ".join(skipped))
+    bp_all = None
+    if btplot:
+        try:
+            bp_all = _btplot_prepared(prep, prep.X, (float(segs["start_dday"].min()),
+                                                     float(segs["end_dday"].max())), **bp_kw)
+        except InsufficientDataError as err:
+            warnings.warn(f"Btplot over all segments failed: {err}", CalibrationQualityWarning,
+                          stacklevel=2)
+    thresholds = {
+        "min_depth_m": lo, "max_depth_m": hi, "depth_range_source": src,
+        "min_speed_m_s": float(min_speed), "max_gap_s": float(max_gap_s),
+        "min_ensembles": int(min_ensembles), "min_fixes": int(min_fixes),
+        "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
+        "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
+        "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
+        "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
+    }
+    return BottomTrackResult(segments=segs, fits=tuple(out), btplot=bp_all, thresholds=thresholds,
+                             cruise_id=str(cruise.attrs.get("cruise_id", "ADCP")))

@@ -1,0 +1,498 @@
+"""Bottom-track calibration (method notes §4, §8.2-8.3, §10.2-10.3; pitfalls 1, 2, 4, 13, 19).
+
+Tolerances are k = 3 standard errors (§10.3 item 2) with the SE stated in each docstring; the
+simulator tests use a perfect heading correction (truth dh), so the heading term of §10.2 is
+zero and only GPS and BT noise remain.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+import adcpkit
+from adcpkit.bottomtrack import (BT_DEPTH_RANGE, BottomTrackResult, bottomtrack_calibration,
+                                 bt_depth_range, bt_segments, fit_btplot, fit_displacement)
+from adcpkit.exceptions import (CalibrationQualityWarning, InsufficientDataError,
+                                MissingVariableError)
+from adcpkit.navigation import lonlat_from_local_metres
+from adcpkit.rotation import rotate
+
+P10_STARTS = (284.556308, 284.865752, 312.11056, 312.196563)  # [P10] Table 3
+P10_COUNTS = (21, 48, 71, 163)
+ONE_MINUTE_DAYS = 1 / 1440
+
+
+# ---------------------------------------------------------------------------- synthetic cruises
+
+def _synthetic(*, A=0.99, phi_deg=2.0, sigma_m=10.0, n=120, seed=1, ens_s=60.0, sign=1.0,
+               speed=6.0, lat0=10.0, lon0=150.0, instrument="nb150", depth=200.0,
+               outliers=()):
+    """A cruise where nav = A e^{i phi} BT + white position noise (method notes §10.3 item 6).
+
+    The true ship velocity turns from course 30 to 80 degrees at `speed` m/s; the measured BT is
+    ``U_true / z`` (times `sign`); fixes at the ensemble ends (and the first start) carry white
+    noise of `sigma_m` per component; `outliers` adds (index, metres) east offsets. Positions are
+    converted to lon/lat with the metric at their own mean latitude (the fit's metric).
+    """
+    rng = np.random.default_rng(seed)
+    z = A * np.exp(1j * np.deg2rad(phi_deg))
+    course = np.deg2rad(np.linspace(30.0, 80.0, n))
+    U = speed * (np.sin(course) + 1j * np.cos(course))
+    X = sign * U / z
+    P = np.concatenate([[0.0], np.cumsum(U * ens_s)])
+    P = P + sigma_m * (rng.standard_normal(n + 1) + 1j * rng.standard_normal(n + 1))
+    for i, off in outliers:
+        P[i] += off
+    lat_ref = lat0
+    for _ in range(4):
+        lon, lat = lonlat_from_local_metres(P.real, P.imag, lon0, lat0, lat_ref)
+        lat_ref = float(np.mean(lat))
+    t0 = np.datetime64("2020-03-01T00:00:00", "ns")
+    edges = t0 + (np.arange(n + 1) * ens_s * 1e9).astype("int64").astype("timedelta64[ns]")
+    ds = xr.Dataset(
+        {
+            "time_start": ("time", edges[:-1]),
+            "bt_u": ("time", X.real), "bt_v": ("time", X.imag),
+            "bt_depth": ("time", np.full(n, depth)),
+            "lon": ("time", lon[1:]), "lat": ("time", lat[1:]),
+            "lon_start": ("time", lon[:-1]), "lat_start": ("time", lat[:-1]),
+        },
+        coords={"time": edges[1:]},
+        attrs={"yearbase": 2020, "instrument": instrument, "cruise_id": "synth"},
+    )
+    return ds
+
+
+def _white_se_phase_deg(sigma_m, n, ens_s, speed):
+    """Eq. (4.6) for a straight run, degrees: (s/L) sqrt(12/M)."""
+    L = speed * n * ens_s
+    return np.rad2deg(sigma_m / L * np.sqrt(12 / (n + 1)))
+
+
+# ---------------------------------------------------------------------------- p10 sample
+
+@pytest.fixture(scope="module")
+def p10():
+    """The p10 sample (seed 0) rotated with the true dh (a perfect heading correction), with
+    source flags built from the truth: 2 (model) before dday 285, 0 (attitude) where
+    ``heading_attitude`` is finite, 2 elsewhere."""
+    ds = adcpkit.open_sample("p10")
+    truth = adcpkit.open_sample("p10", truth=True)
+    rot = rotate(ds, dh=truth["dh"])
+    flags = np.where(np.isfinite(ds["heading_attitude"].values), 0, 2).astype(np.int8)
+    flags[ds["dday"].values < 285.0] = 2
+    rot["heading_correction_source"] = ("time", flags)
+    return ds, truth, rot, bottomtrack_calibration(rot)
+
+
+def test_synthetic_recovers_amplitude_and_phase():
+    """nav = 0.99 e^{+2 deg i} BT + 10 m white noise, 121 fixes over a 43-km turning run:
+    SE(phi) = s/(A sqrt(S_DD)) ~ 0.004 deg by (4.5), ~(4.6) within a factor 1.5 (the track is
+    curved). Phase positive CCW (pitfall 1), amplitude multiplies (pitfall 2): the estimate is
+    3 SE from 0.99 and thousands of SE from 1/0.99."""
+    fit = fit_displacement(_synthetic(A=0.99, phi_deg=2.0))
+    assert fit.method == "displacement" and fit.n_used == fit.n_total == 121
+    se_46 = _white_se_phase_deg(10.0, 120, 60.0, 6.0)
+    assert 0.67 < fit.se_phase_deg_white / se_46 < 1.5
+    assert abs(fit.phase_deg - 2.0) < 3 * fit.se_phase_deg_white
+    assert abs(fit.amplitude - 0.99) < 3 * fit.se_amplitude_white
+    assert abs(fit.amplitude - 1 / 0.99) > 100 * fit.se_amplitude_white
+    assert fit.phase_deg > 0
+    # residual: 2-D rms of white 10-m noise is 10 sqrt(2) (4 of 242 dof used)
+    assert 10 * np.sqrt(2) * 0.8 < fit.rms_2d_m < 10 * np.sqrt(2) * 1.2
+    assert fit.s == pytest.approx(fit.rms_2d_m * np.sqrt(2 * 121 / (2 * 121 - 4)) / np.sqrt(2))
+    assert fit.residuals.sizes["fix_time"] == 121 and bool(fit.residuals["used"].all())
+    assert fit.z == pytest.approx(fit.amplitude * np.exp(1j * np.deg2rad(fit.phase_deg)))
+
+
+def test_synthetic_negative_phase_and_velocity_form():
+    """phi = -1.5 deg gives -1.5 (sign); the velocity form (4.1) estimates the same z. Its white
+    SE (4.2) ignores the shared end points of adjacent fix velocities and is conservative here
+    (white position noise telescopes, §4.2 caveat), so 3 of its SEs bound the error."""
+    ds = _synthetic(A=1.004, phi_deg=-1.5, seed=2)
+    disp = fit_displacement(ds)
+    vel = fit_displacement(ds, method="velocity")
+    assert abs(disp.phase_deg + 1.5) < 3 * disp.se_phase_deg_white
+    assert abs(vel.phase_deg + 1.5) < 3 * vel.se_phase_deg_white
+    assert abs(vel.amplitude - 1.004) < 3 * vel.se_amplitude_white
+    assert vel.n_total == 120 and vel.method == "velocity"
+    assert vel.rho < -0.3  # adjacent fix velocities share a fix: rho ~ -1/2
+
+
+def test_reversed_bt_sign_is_flagged():
+    """BT reported as the bottom's velocity relative to the ship (RDI sign) gives phi near
+    -180 + 2 deg: the fit warns (pitfall 4) instead of returning it silently."""
+    with pytest.warns(CalibrationQualityWarning, match="sign"):
+        fit = fit_displacement(_synthetic(phi_deg=2.0, sign=-1.0))
+    assert abs(((fit.phase_deg - (2.0 - 180.0)) + 180) % 360 - 180) < 3 * fit.se_phase_deg_white
+
+
+def test_white_noise_se_is_honest_on_synthetic():
+    """Over 40 seeds of white position noise, z = (phi - truth)/SE_white has std 1 (sampling
+    sd of a 40-sample std ~ 1/sqrt(80) = 0.11: band ±3 of that) and mean 0 (sd 0.16: band
+    0.5); the AR(1) factor stays near 1 for white noise (rho floored at 0)."""
+    z_w, infl = [], []
+    for seed in range(40):
+        fit = fit_displacement(_synthetic(seed=100 + seed, n=60))
+        z_w.append((fit.phase_deg - 2.0) / fit.se_phase_deg_white)
+        infl.append(fit.ar1_inflation)
+    z_w = np.array(z_w)
+    assert abs(z_w.mean()) < 0.5
+    assert 0.67 < z_w.std(ddof=1) < 1.33
+    assert 1.0 <= np.median(infl) < 1.25
+
+
+def test_bootstrap_se_and_rejection():
+    """The block bootstrap (white noise: block length 1) reproduces the white SE within ±30 %
+    (500 draws: sd of the SE ~3 %, plus the sd of the s estimate); three 400-m fix outliers
+    (28 sigma of the 2-D rms) are rejected by the 2.5-sigma iteration and the estimate returns
+    to within 3 SE of truth."""
+    ds = _synthetic(seed=5)
+    w = fit_displacement(ds, se="white")
+    b = fit_displacement(ds, se="bootstrap", random_state=1)
+    assert b.se_method == "bootstrap" and w.se_method == "white"
+    assert 0.7 < b.se_phase_deg / w.se_phase_deg < 1.3
+    assert 0.7 < b.se_amplitude / w.se_amplitude < 1.3
+    bad = _synthetic(seed=5, outliers=((10, 400.0), (50, -400.0), (90, 400.0)))
+    raw = fit_displacement(bad)
+    cleaned = fit_displacement(bad, reject_sigma=2.5)
+    assert raw.rms_2d_m > 3 * w.rms_2d_m
+    assert cleaned.n_used == 118 and cleaned.n_total == 121
+    assert not cleaned.residuals["used"].values[[10, 50, 90]].any()
+    assert abs(cleaned.phase_deg - 2.0) < 3 * cleaned.se_phase_deg_white
+
+
+# ---------------------------------------------------------------------------- simulator
+
+def test_p10_table3_segments_and_labels(p10):
+    """The four [P10] segments at their start times (± 1 min) with 21/48/71/163 ensembles, the
+    labels model/model/mix/mix, and the attitude-only sub-periods of the mix segments from
+    the end of the forced attitude gaps (312.133, 312.264; [P10]: 38 and 65 ensembles)."""
+    _, _, _, res = p10
+    assert isinstance(res, BottomTrackResult)
+    segs = res.segments
+    assert list(segs.index) == [1, 2, 3, 4]
+    np.testing.assert_allclose(segs["start_dday"], P10_STARTS, atol=ONE_MINUTE_DAYS)
+    assert list(segs["n_ensembles"]) == list(P10_COUNTS)
+    t3 = res.table3()
+    assert list(t3["segment"]) == [1, 2, 3, 3, 4, 4]
+    assert list(t3["heading correction"]) == ["model", "model", "mix", "attitude", "mix", "attitude"]
+    assert list(t3["ensemble length"]) == ["5 min", "1 min", "1 min", "1 min", "1 min", "1 min"]
+    np.testing.assert_allclose(t3["start dday"].iloc[[3, 5]], [312.133, 312.264], atol=ONE_MINUTE_DAYS)
+    assert abs(t3["n ensembles"].iloc[3] - 38) <= 2 and abs(t3["n ensembles"].iloc[5] - 65) <= 2
+    assert list(res.table3(attitude_label="Ashtech")["heading correction"])[3] == "Ashtech"
+
+
+def test_p10_perfect_heading_correction_recovers_truth(p10):
+    """Rotated with the true dh, each row recovers phi + beta within 3 SE_eff and A_bt within
+    3 SE_eff, SE_eff = the AR(1)-inflated (4.5) (§10.2: 0.02-0.08 deg here; the sub-periods up
+    to 0.16 deg). The 2-D rms residual is in the §10.3 item 4 band [30, 70] m (SA GPS, sigma_p =
+    30 m per component: 42 m 2-D)."""
+    _, truth, _, res = p10
+    phi, amp = truth.attrs["phase_deg"], truth.attrs["amplitude_bt"]
+    for row in res.fits:
+        f = row.fit
+        assert abs(f.phase_deg - phi) < 3 * f.se_phase_deg_ar1, (row.segment, row.kind)
+        assert abs(f.amplitude - amp) < 3 * f.se_amplitude_ar1, (row.segment, row.kind)
+        assert 30.0 <= f.rms_2d_m <= 70.0
+        assert f.se_phase_deg == f.se_phase_deg_ar1  # the default SE is the AR(1) one
+    seg4 = res.fits[4]
+    assert seg4.segment == 4 and seg4.kind == "segment"
+    assert 0.01 < seg4.fit.se_phase_deg_ar1 < 0.04  # §10.2 worked example: 0.021 deg
+    assert seg4.fit.ar1_inflation > 1.8  # 1-min fixes, tau_p = 180 s: rho = 0.72, factor 2.46
+
+
+def test_p10_unrotated_is_phase_plus_mean_gyro_error(p10):
+    """Without heading correction BT recovers phi + mean gyro error over the segment
+    (pitfall 13, Table 3 brackets): tolerance 3 SE_eff plus the std of the gyro error within
+    the segment (the LS weighting of a time-varying error differs from the plain mean by at
+    most about its spread). The rotated-minus-unrotated difference is the mean applied dh."""
+    _, truth, _, res = p10
+    eps = truth["gyro_error"].values
+    dh = truth["dh"].values
+    for row in res.fits:
+        sl = slice(row.first, row.last + 1)
+        u = row.fit_unrotated
+        expected = truth.attrs["transducer_phase_deg"] + eps[sl].mean()
+        assert abs(u.phase_deg - expected) < 3 * u.se_phase_deg_ar1 + eps[sl].std()
+        assert abs((u.phase_deg - row.fit.phase_deg) - dh[sl].mean()) < 0.5 * dh[sl].std() + 0.02
+    # amplitude is untouched by heading errors (§10.2): same within 3 SE
+    for row in res.fits:
+        assert abs(row.fit_unrotated.amplitude - row.fit.amplitude) < 3 * row.fit.se_amplitude_ar1
+
+
+def test_explicit_unrotated_matches_undo(p10):
+    """unrotated= the cruise as recorded gives the same bracketed numbers as undoing the
+    recorded heading correction (same BT to rounding)."""
+    ds, _, rot, res = p10
+    again = bottomtrack_calibration(rot, unrotated=ds, btplot=False)
+    for a, b in zip(res.fits, again.fits):
+        assert a.fit_unrotated.phase_deg == pytest.approx(b.fit_unrotated.phase_deg, abs=1e-9)
+        assert a.fit_unrotated.amplitude == pytest.approx(b.fit_unrotated.amplitude, abs=1e-12)
+    assert "given" in again.thresholds["unrotated"]
+
+
+def test_no_heading_correction_gives_label_none(p10):
+    """A cruise with no recorded heading correction: label "none", no sub-periods, bracketed
+    values equal to the main ones."""
+    ds, _, _, _ = p10
+    res = bottomtrack_calibration(ds, btplot=False)
+    assert [f.heading_source for f in res.fits] == ["none"] * 4
+    for f in res.fits:
+        assert f.fit_unrotated.phase_deg == f.fit.phase_deg
+
+
+def test_rotated_heading_correction_without_flags_is_unknown(p10):
+    ds, truth, _, _ = p10
+    res = bottomtrack_calibration(rotate(ds, dh=truth["dh"]), btplot=False)
+    assert {f.heading_source for f in res.fits} == {"unknown"}
+
+
+def test_honest_standard_errors_over_seeds():
+    """16 seeds of a 2-day p10 cruise with two BT runs after the initial transit (21 x 5 min:
+    rho = e^{-300/180} = 0.19; 163 x 1 min: rho = 0.72), perfect heading correction: the phase
+    z-scores (phi - (phi+beta))/SE_ar1 of the 32 attitude-corrected runs have |mean| < 0.6 and
+    std in [0.6, 1.6] (§10.3 item 3), while the white-noise SE of the 1-min runs is too small
+    by ~2.5 (z std > 1.6: pitfall 19, which the AR(1) factor fixes)."""
+    z_ar1, z_white_1min, z_ar1_amp = [], [], []
+    for seed in range(16):
+        ds, truth = adcpkit.simulate.cruise("p10", seed=seed, duration_days=2.0,
+                                            bt_runs=((284.6, 21, 300.0), (284.8, 163, 60.0)))
+        res = bottomtrack_calibration(rotate(ds, dh=truth["dh"]), btplot=False)
+        assert [f.n_ensembles for f in res.fits] == [21, 163]
+        for f in res.fits:
+            z_ar1.append((f.fit.phase_deg - truth.attrs["phase_deg"]) / f.fit.se_phase_deg_ar1)
+            z_ar1_amp.append((f.fit.amplitude - truth.attrs["amplitude_bt"]) / f.fit.se_amplitude_ar1)
+            if f.n_ensembles == 163:
+                z_white_1min.append((f.fit.phase_deg - truth.attrs["phase_deg"])
+                                    / f.fit.se_phase_deg_white)
+    z_ar1, z_ar1_amp = np.array(z_ar1), np.array(z_ar1_amp)
+    assert abs(z_ar1.mean()) < 0.6 and 0.6 <= z_ar1.std(ddof=1) <= 1.6
+    assert abs(z_ar1_amp.mean()) < 0.6 and 0.6 <= z_ar1_amp.std(ddof=1) <= 1.6
+    assert np.std(z_white_1min, ddof=1) > 1.6
+
+
+def test_one_minute_month_is_fast():
+    """The whole BT stage on a 30-day cruise of 1-min ensembles (~43,000) takes well under the
+    1-s budget (measured ~0.15 s; asserted < 2 s so a loaded machine does not fail it)."""
+    ds, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0)
+    assert ds.sizes["time"] > 43_000
+    rot = rotate(ds, dh=truth["dh"])
+    t0 = time.perf_counter()
+    res = bottomtrack_calibration(rot)
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 2.0
+    assert list(res.segments["n_ensembles"]) == list(P10_COUNTS)
+
+
+# ---------------------------------------------------------------------------- Btplot and formats
+
+def _btplot_cruise():
+    """12 one-minute ensembles, BT 6 m/s east (1.5 m/s in ensemble 6), nav displacement =
+    a_k e^{i ph_k} x BT per ensemble with the values of the hand case."""
+    a = [np.nan, 1.00, 1.01, 0.99, 1.00, 1.02, 1.00, 0.98, 1.00, 1.01, 0.99, 1.06]
+    ph = [0.0, 2.0, 2.5, 1.5, 2.0, 3.0, 2.0, 1.0, 2.0, 2.2, 1.8, 2.0]
+    X = np.full(12, 6.0 + 0j)
+    X[6] = 1.5
+    ratio = np.nan_to_num(np.array(a), nan=1.0) * np.exp(1j * np.deg2rad(ph))
+    disp = ratio * X * 60.0
+    P = np.concatenate([[0.0], np.cumsum(disp)])
+    lon, lat = lonlat_from_local_metres(P.real, P.imag, 150.0, 0.0, 0.0)
+    t0 = np.datetime64("2020-03-01T00:00:00", "ns")
+    edges = t0 + (np.arange(13) * 60 * 10**9).astype("timedelta64[ns]")
+    return xr.Dataset(
+        {"time_start": ("time", edges[:-1]), "bt_u": ("time", X.real), "bt_v": ("time", X.imag),
+         "bt_depth": ("time", np.full(12, 200.0)), "lon": ("time", lon[1:]), "lat": ("time", lat[1:]),
+         "lon_start": ("time", lon[:-1]), "lat_start": ("time", lat[:-1])},
+        coords={"time": edges[1:]}, attrs={"yearbase": 2020, "instrument": "nb150"})
+
+
+def test_btplot_hand_computed_case():
+    """11 intervals (12 rows; the first row only opens the cumulative sums). Interval 6 has nav
+    speed 1.5 m/s < 2: masked. Of the other 10, the ratio 1.06 is 2.56 std devs (ddof 0) from
+    the mean 1.006 and is rejected (with ddof 1 it would be 2.43 and kept); nothing else
+    exceeds 2.5. Survivors: ratios 1, 1.01, .99, 1, 1.02, .98, 1, 1.01, .99 -> median 1, mean 1,
+    std (N-1) sqrt(12e-4/8) = 0.012247; phases 2, 2.5, 1.5, 2, 3, 1, 2, 2.2, 1.8 -> median 2,
+    mean 2, std sqrt(2.58/8) = 0.567891."""
+    b = fit_btplot(_btplot_cruise())
+    assert b.n_unedited == 11 and b.n_edited == 9
+    assert not b.edited[5] and not b.edited[10]
+    assert b.amplitude_median == pytest.approx(1.0, abs=1e-7)
+    assert b.amplitude_mean == pytest.approx(1.0, abs=1e-7)
+    assert b.amplitude_std == pytest.approx(np.sqrt(12e-4 / 8), abs=1e-7)
+    assert b.phase_median_deg == pytest.approx(2.0, abs=1e-6)
+    assert b.phase_mean_deg == pytest.approx(2.0, abs=1e-6)
+    assert b.phase_std_deg == pytest.approx(np.sqrt(2.58 / 8), abs=1e-6)
+    np.testing.assert_allclose(np.diff(b.dayuv), ONE_MINUTE_DAYS, rtol=1e-6)
+    assert (b.min_depth, b.max_depth) == BT_DEPTH_RANGE["nb150"]
+
+
+def test_btcaluv_block_parses_with_catbt_rule(p10):
+    """The btcaluv.out block (§8.2): exact line formats; two appended runs split on the literal
+    'ADCP bottomtrack calibration' (scripts/catbt.py) and the 5 lines from 'unedited' of the
+    last chunk carry the counts and the median/mean/std of the result."""
+    _, _, _, res = p10
+    block = res.btcaluv_text(asctime="Mon Nov 15 12:00:00 1993")
+    lines = block.split("\n")
+    assert lines[0] == "ADCP bottomtrack calibration" and lines[1] == ""
+    assert lines[2].startswith("Time range ")
+    assert lines[3] == "   Calculation done at Mon Nov 15 12:00:00 1993"
+    assert lines[4] == "    step: 1"
+    assert lines[5] == "    min_depth:  20   max_depth: 800"
+    assert lines[6] == "    min_speed:  2.0 m/s   max_sig:  2.5 std devs"
+    assert lines[7] == "    max_gap:  0.10 minutes   tol_dt: 0.02 (fraction)"
+    assert lines[10] == "            median     mean      std"
+    assert block.endswith("\n\n") and len(lines) == 15
+    seg4 = res.btcaluv_text(segment=4, asctime="x")
+    text = block + seg4  # btcaluv.out is appended per run
+    chunk = text.split("ADCP bottomtrack calibration")[-1].split("\n")
+    k = next(i for i, line in enumerate(chunk) if "unedited" in line)
+    five = chunk[k:k + 5]
+    b = res.fits[4].btplot
+    assert five[0] == f"unedited: {b.n_unedited} points"
+    assert five[1] == f"edited:   {b.n_edited} points, 2.0 min speed, 2.5 max dev"
+    amp = [float(v) for v in five[3].split()[1:]]
+    pha = [float(v) for v in five[4].split()[1:]]
+    np.testing.assert_allclose(amp, [b.amplitude_median, b.amplitude_mean, b.amplitude_std], atol=5e-5)
+    np.testing.assert_allclose(pha, [b.phase_median_deg, b.phase_mean_deg, b.phase_std_deg], atol=5e-5)
+    assert five[3].startswith("amplitude  ") and five[4].startswith("phase      ")
+
+
+def test_btplot_agrees_with_least_squares_on_long_segment(p10):
+    """Btplot's mean phase over segment 4 (159 one-minute intervals, per-interval scatter ~3.5
+    deg from 30-m GPS noise with rho = 0.72: SE of the mean ~0.3 deg) agrees with the LS phase
+    within 3 x 0.3 deg; the whole-cruise run keeps CODAS's tol_dt quirk (the 5-min intervals
+    of segment 1 differ from the 1-min median interval and are masked)."""
+    _, _, _, res = p10
+    b4 = res.fits[4].btplot
+    assert b4.n_unedited == 162
+    assert abs(b4.phase_mean_deg - res.fits[4].fit.phase_deg) < 0.9
+    all_ = res.btplot
+    seg1 = (all_.dayuv > res.fits[0].start_dday) & (all_.dayuv < res.fits[0].end_dday)
+    assert seg1.sum() == 20 and not all_.edited[seg1].any()
+    assert res.fits[0].btplot.n_edited >= 18  # run alone, segment 1 is fine
+
+
+def test_edited_text_format(p10):
+    """btcal_edited.txt (§8.3): a header, then '%10.4f  %10.3f   %10.3f' per interval, NaN for
+    the masked ones."""
+    _, _, _, res = p10
+    b = res.fits[4].btplot
+    text = res.edited_text(segment=4)
+    lines = text.splitlines()
+    assert lines[0] == "#decimal_day   amplitude     phase"
+    assert len(lines) == 1 + b.n_unedited
+    for line, d, a, p, ok in zip(lines[1:], b.dayuv, b.amplitude, b.phase_deg, b.edited):
+        assert line == "%10.4f  %10.3f   %10.3f" % (d, a if ok else np.nan, p if ok else np.nan)
+    assert sum("nan" in line for line in lines[1:]) == b.n_unedited - b.n_edited
+
+
+def test_table3_renderings(p10):
+    """Table 3 as DataFrame (seed columns), markdown (no tabulate), LaTeX (jinja2), CSV, netCDF
+    Dataset and the CODAS-like summary."""
+    _, _, _, res = p10
+    t3 = res.table3()
+    for col in ("segment", "start dday", "n ensembles", "ensemble length", "amplitude",
+                "phase (deg)", "SE amplitude", "SE phase (deg)", "SE amplitude (white)",
+                "SE phase (white, deg)", "residual (m)", "heading correction",
+                "amplitude (unrotated)", "phase (unrotated, deg)"):
+        assert col in t3.columns
+    md = res.table3_markdown(attitude_label="Ashtech")
+    rows = md.strip().split("\n")
+    assert len(rows) == 2 + 6 and rows[0].startswith("| segment | start dday")
+    assert "| 284.556308 |" in rows[2] and "Ashtech" in rows[5]
+    tex = res.to_latex()
+    assert "\\begin{tabular}" in tex and "284.556308" in tex
+    back = pd.read_csv(io.StringIO(res.to_csv()))
+    np.testing.assert_allclose(back["phase (deg)"], t3["phase (deg)"])
+    ds = res.to_xarray()
+    assert ds.sizes["row"] == 6 and ds["phase"].attrs["units"] == "degree"
+    assert ds["residual_east"].sizes["residual_point"] == sum(f.fit.n_total for f in res.fits)
+    assert ds.attrs["method"] == "displacement"
+    summary = res.summary()
+    assert "bottomtrack calibration" in summary and summary.count("\n") >= 10
+
+
+def test_input_not_modified(p10):
+    _, _, rot, _ = p10
+    before = rot.copy(deep=True)
+    bottomtrack_calibration(rot, btplot=False)
+    xr.testing.assert_identical(rot, before)
+
+
+# ---------------------------------------------------------------------------- degenerate inputs
+
+def test_no_bottom_track_raises():
+    ds = _synthetic()
+    ds["bt_u"][:] = np.nan
+    ds["bt_v"][:] = np.nan
+    with pytest.raises(InsufficientDataError, match="no bottom track"):
+        bt_segments(ds)
+    with pytest.raises(InsufficientDataError, match="no bottom track"):
+        bottomtrack_calibration(ds)
+    with pytest.raises(InsufficientDataError):
+        fit_displacement(ds)
+    with pytest.raises(InsufficientDataError):
+        fit_btplot(ds)
+
+
+def test_missing_bt_variable_raises():
+    with pytest.raises(MissingVariableError, match="bt_u"):
+        bottomtrack_calibration(_synthetic().drop_vars("bt_u"))
+
+
+def test_bottom_out_of_range_or_ship_too_slow_raises():
+    with pytest.raises(InsufficientDataError, match="bt_depth"):
+        bt_segments(_synthetic(depth=2000.0))  # nb150: 20-800 m
+    with pytest.raises(InsufficientDataError, match="speed"):
+        bt_segments(_synthetic(speed=1.0))
+
+
+def test_short_segment_skipped_with_warning():
+    """A 5-ensemble BT piece is skipped with a warning naming it; the 100-ensemble segment is
+    fitted. When every piece is short, the calibration raises."""
+    ds = _synthetic()
+    ds["bt_u"][5:15] = np.nan
+    with pytest.warns(CalibrationQualityWarning, match=r"dday 60\.0000 \(5 ensembles\)"):
+        res = bottomtrack_calibration(ds)
+    assert [f.n_ensembles for f in res.fits] == [105]
+    short = _synthetic(n=8)
+    with pytest.warns(CalibrationQualityWarning, match="shorter than min_ensembles"):
+        with pytest.raises(InsufficientDataError, match="no bottom-track segment"):
+            bottomtrack_calibration(short)
+
+
+def test_too_few_fixes_or_gap_inside_period_raises():
+    ds = _synthetic()
+    with pytest.raises(InsufficientDataError, match="fix"):
+        fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[2]), min_fixes=5)
+    gappy = ds.copy(deep=True)
+    gappy["bt_v"][50] = np.nan
+    with pytest.raises(InsufficientDataError, match="contiguous"):
+        fit_displacement(gappy)
+
+
+def test_unknown_instrument_warns_and_uses_p10_band():
+    with pytest.warns(CalibrationQualityWarning, match="unknown sonar"):
+        lo, hi, src = bt_depth_range("xyz99")
+    assert (lo, hi) == (40.0, 450.0)
+    assert bt_depth_range("os75nb")[:2] == (40.0, 1000.0)
+    with pytest.warns(CalibrationQualityWarning, match="unknown sonar"):
+        segs = bt_segments(_synthetic(instrument="mystery", depth=300.0))
+    assert segs.attrs["thresholds"]["max_depth_m"] == 450.0
+
+
+def test_bad_options_raise():
+    ds = _synthetic()
+    with pytest.raises(ValueError, match="method"):
+        fit_displacement(ds, method="ratio")
+    with pytest.raises(ValueError, match="se must"):
+        bottomtrack_calibration(ds, se="gls")
+    with pytest.raises(InsufficientDataError, match="Btplot"):
+        fit_btplot(ds, (60.0, 60.0005))
