@@ -361,13 +361,13 @@ class DisplacementFit:
     phase_deg : float
         φ, degrees counter-clockwise (gyro forward axis to transducer forward axis, plus the
         heading correction's reference: φ + β after an attitude correction).
-    se_amplitude, se_phase_deg : float
+    amplitude_se, phase_se_deg : float
         Standard errors of A (dimensionless) and φ (degrees) by `se_method`.
     se_method : {"white", "ar1", "bootstrap"}
-        How `se_amplitude` and `se_phase_deg` were computed.
-    se_amplitude_white, se_phase_deg_white : float
+        How `amplitude_se` and `phase_se_deg` were computed.
+    amplitude_se_white, phase_se_deg_white : float
         White-noise SEs, eq. (4.5) (or (4.2)).
-    se_amplitude_ar1, se_phase_deg_ar1 : float
+    amplitude_se_ar1, phase_se_deg_ar1 : float
         The white SEs times `ar1_inflation`.
     rho : float
         Lag-1 autocorrelation of the complex residual series (as estimated, dimensionless).
@@ -404,13 +404,13 @@ class DisplacementFit:
     method: str
     amplitude: float
     phase_deg: float
-    se_amplitude: float
-    se_phase_deg: float
+    amplitude_se: float
+    phase_se_deg: float
     se_method: str
-    se_amplitude_white: float
-    se_phase_deg_white: float
-    se_amplitude_ar1: float
-    se_phase_deg_ar1: float
+    amplitude_se_white: float
+    phase_se_deg_white: float
+    amplitude_se_ar1: float
+    phase_se_deg_ar1: float
     rho: float
     rho_used: float
     ar1_inflation: float
@@ -554,9 +554,9 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
                           "per-interval displacement misfit (W - z X) dt"},
     )
     return dict(method=method, amplitude=A, phase_deg=float(np.rad2deg(phi)),
-                se_amplitude=float(se_A_out), se_phase_deg=float(se_phi_out), se_method=se,
-                se_amplitude_white=se_A_white, se_phase_deg_white=se_phi_white,
-                se_amplitude_ar1=se_A_white * infl, se_phase_deg_ar1=se_phi_white * infl,
+                amplitude_se=float(se_A_out), phase_se_deg=float(se_phi_out), se_method=se,
+                amplitude_se_white=se_A_white, phase_se_deg_white=se_phi_white,
+                amplitude_se_ar1=se_A_white * infl, phase_se_deg_ar1=se_phi_white * infl,
                 rho=float(rho), rho_used=rho_c, ar1_inflation=infl, s=s,
                 rms_2d_m=float(np.sqrt(np.mean(np.abs(r) ** 2))), intercept_m=complex(c),
                 n_used=M, n_total=int(n_total), n_ensembles=int(n_ensembles),
@@ -663,7 +663,7 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     method : {"displacement", "velocity"}, keyword-only
         Estimator (default "displacement").
     se : {"white", "ar1", "bootstrap"}, keyword-only
-        SE reported in ``se_amplitude``/``se_phase_deg`` (default "ar1"; white and AR(1) are
+        SE reported in ``amplitude_se``/``phase_se_deg`` (default "ar1"; white and AR(1) are
         always also stored).
     reject_sigma : float or None, keyword-only
         Iterative rejection of points with ``|r| > reject_sigma·rms₂D``, refitting each time
@@ -1035,9 +1035,9 @@ class BottomTrackResult:
                 "segment": f.segment, "start dday": f.start_dday, "n ensembles": f.n_ensembles,
                 "ensemble length": _ensemble_length_label(f.ensemble_seconds),
                 "amplitude": f.fit.amplitude, "phase (deg)": f.fit.phase_deg,
-                "SE amplitude": f.fit.se_amplitude, "SE phase (deg)": f.fit.se_phase_deg,
-                "SE amplitude (white)": f.fit.se_amplitude_white,
-                "SE phase (white, deg)": f.fit.se_phase_deg_white,
+                "SE amplitude": f.fit.amplitude_se, "SE phase (deg)": f.fit.phase_se_deg,
+                "SE amplitude (white)": f.fit.amplitude_se_white,
+                "SE phase (white, deg)": f.fit.phase_se_deg_white,
                 "residual (m)": f.fit.rms_2d_m, "heading correction": src,
                 "amplitude (unrotated)": f.fit_unrotated.amplitude,
                 "phase (unrotated, deg)": f.fit_unrotated.phase_deg,
@@ -1106,12 +1106,12 @@ class BottomTrackResult:
             "heading_source": (lambda f: f.heading_source, None, "heading-correction source"),
             "amplitude": (lambda f: f.fit.amplitude, "1", "BT scale factor A (multiplies BT)"),
             "phase": (lambda f: f.fit.phase_deg, "degree", "BT phase, counter-clockwise"),
-            "se_amplitude": (lambda f: f.fit.se_amplitude, "1", f"SE of A ({se})"),
-            "se_phase": (lambda f: f.fit.se_phase_deg, "degree", f"SE of phase ({se})"),
-            "se_amplitude_white": (lambda f: f.fit.se_amplitude_white, "1", "SE of A, white noise"),
-            "se_phase_white": (lambda f: f.fit.se_phase_deg_white, "degree", "SE of phase, white noise"),
-            "se_amplitude_ar1": (lambda f: f.fit.se_amplitude_ar1, "1", "SE of A, AR(1)-inflated"),
-            "se_phase_ar1": (lambda f: f.fit.se_phase_deg_ar1, "degree", "SE of phase, AR(1)-inflated"),
+            "amplitude_se": (lambda f: f.fit.amplitude_se, "1", f"SE of A ({se})"),
+            "phase_se": (lambda f: f.fit.phase_se_deg, "degree", f"SE of phase ({se})"),
+            "amplitude_se_white": (lambda f: f.fit.amplitude_se_white, "1", "SE of A, white noise"),
+            "phase_se_white": (lambda f: f.fit.phase_se_deg_white, "degree", "SE of phase, white noise"),
+            "amplitude_se_ar1": (lambda f: f.fit.amplitude_se_ar1, "1", "SE of A, AR(1)-inflated"),
+            "phase_se_ar1": (lambda f: f.fit.phase_se_deg_ar1, "degree", "SE of phase, AR(1)-inflated"),
             "rho": (lambda f: f.fit.rho, "1", "lag-1 autocorrelation of the residuals"),
             "rms_2d": (lambda f: f.fit.rms_2d_m, "m", "2-D rms fit residual"),
             "n_used": (lambda f: f.fit.n_used, "1", "points used"),
@@ -1167,8 +1167,8 @@ class BottomTrackResult:
             lines.append(
                 f"{f.segment:3d}  {f.start_dday:10.6f} {f.n_ensembles:4d} "
                 f"{_ensemble_length_label(f.ensemble_seconds):>6s}  "
-                f"{a.amplitude:.4f}±{a.se_amplitude:.4f} ({u.amplitude:.4f})  "
-                f"{a.phase_deg:7.3f}±{a.se_phase_deg:.3f} ({u.phase_deg:7.3f})  "
+                f"{a.amplitude:.4f}±{a.amplitude_se:.4f} ({u.amplitude:.4f})  "
+                f"{a.phase_deg:7.3f}±{a.phase_se_deg:.3f} ({u.phase_deg:7.3f})  "
                 f"{a.rms_2d_m:5.1f} ({u.rms_2d_m:5.1f})  {f.heading_source}")
         if self.btplot is not None:
             b = self.btplot

@@ -44,8 +44,8 @@ def main() -> None:
             run = f"{d.n_ensembles} x {d.ensemble_seconds / 60:.0f} min"
             b = d.btplot
             rows = {
-                "LS displacement": (d.fit.phase_deg, d.fit.amplitude, d.fit.se_phase_deg, d.fit.se_amplitude),
-                "LS velocity": (v.fit.phase_deg, v.fit.amplitude, v.fit.se_phase_deg, v.fit.se_amplitude),
+                "LS displacement": (d.fit.phase_deg, d.fit.amplitude, d.fit.phase_se_deg, d.fit.amplitude_se),
+                "LS velocity": (v.fit.phase_deg, v.fit.amplitude, v.fit.phase_se_deg, v.fit.amplitude_se),
                 "Btplot mean": (b.phase_mean_deg, b.amplitude_mean, np.nan, np.nan),
                 "Btplot median": (b.phase_median_deg, b.amplitude_median, np.nan, np.nan),
             }

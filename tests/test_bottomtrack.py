@@ -99,10 +99,10 @@ def test_synthetic_recovers_amplitude_and_phase():
     fit = fit_displacement(_synthetic(A=0.99, phi_deg=2.0))
     assert fit.method == "displacement" and fit.n_used == fit.n_total == 121
     se_46 = _white_se_phase_deg(10.0, 120, 60.0, 6.0)
-    assert 0.67 < fit.se_phase_deg_white / se_46 < 1.5
-    assert abs(fit.phase_deg - 2.0) < 3 * fit.se_phase_deg_white
-    assert abs(fit.amplitude - 0.99) < 3 * fit.se_amplitude_white
-    assert abs(fit.amplitude - 1 / 0.99) > 100 * fit.se_amplitude_white
+    assert 0.67 < fit.phase_se_deg_white / se_46 < 1.5
+    assert abs(fit.phase_deg - 2.0) < 3 * fit.phase_se_deg_white
+    assert abs(fit.amplitude - 0.99) < 3 * fit.amplitude_se_white
+    assert abs(fit.amplitude - 1 / 0.99) > 100 * fit.amplitude_se_white
     assert fit.phase_deg > 0
     # residual: 2-D rms of white 10-m noise is 10 sqrt(2) (4 of 242 dof used)
     assert 10 * np.sqrt(2) * 0.8 < fit.rms_2d_m < 10 * np.sqrt(2) * 1.2
@@ -118,9 +118,9 @@ def test_synthetic_negative_phase_and_velocity_form():
     ds = _synthetic(A=1.004, phi_deg=-1.5, seed=2)
     disp = fit_displacement(ds)
     vel = fit_displacement(ds, method="velocity")
-    assert abs(disp.phase_deg + 1.5) < 3 * disp.se_phase_deg_white
-    assert abs(vel.phase_deg + 1.5) < 3 * vel.se_phase_deg_white
-    assert abs(vel.amplitude - 1.004) < 3 * vel.se_amplitude_white
+    assert abs(disp.phase_deg + 1.5) < 3 * disp.phase_se_deg_white
+    assert abs(vel.phase_deg + 1.5) < 3 * vel.phase_se_deg_white
+    assert abs(vel.amplitude - 1.004) < 3 * vel.amplitude_se_white
     assert vel.n_total == 120 and vel.method == "velocity"
     assert vel.rho < -0.3  # adjacent fix velocities share a fix: rho ~ -1/2
 
@@ -130,7 +130,7 @@ def test_reversed_bt_sign_is_flagged():
     -180 + 2 deg: the fit warns (pitfall 4) instead of returning it silently."""
     with pytest.warns(CalibrationQualityWarning, match="sign"):
         fit = fit_displacement(_synthetic(phi_deg=2.0, sign=-1.0))
-    assert abs(((fit.phase_deg - (2.0 - 180.0)) + 180) % 360 - 180) < 3 * fit.se_phase_deg_white
+    assert abs(((fit.phase_deg - (2.0 - 180.0)) + 180) % 360 - 180) < 3 * fit.phase_se_deg_white
 
 
 def test_white_noise_se_is_honest_on_synthetic():
@@ -140,7 +140,7 @@ def test_white_noise_se_is_honest_on_synthetic():
     z_w, infl = [], []
     for seed in range(40):
         fit = fit_displacement(_synthetic(seed=100 + seed, n=60))
-        z_w.append((fit.phase_deg - 2.0) / fit.se_phase_deg_white)
+        z_w.append((fit.phase_deg - 2.0) / fit.phase_se_deg_white)
         infl.append(fit.ar1_inflation)
     z_w = np.array(z_w)
     assert abs(z_w.mean()) < 0.5
@@ -157,15 +157,15 @@ def test_bootstrap_se_and_rejection():
     w = fit_displacement(ds, se="white")
     b = fit_displacement(ds, se="bootstrap", random_state=1)
     assert b.se_method == "bootstrap" and w.se_method == "white"
-    assert 0.7 < b.se_phase_deg / w.se_phase_deg < 1.3
-    assert 0.7 < b.se_amplitude / w.se_amplitude < 1.3
+    assert 0.7 < b.phase_se_deg / w.phase_se_deg < 1.3
+    assert 0.7 < b.amplitude_se / w.amplitude_se < 1.3
     bad = _synthetic(seed=5, outliers=((10, 400.0), (50, -400.0), (90, 400.0)))
     raw = fit_displacement(bad)
     cleaned = fit_displacement(bad, reject_sigma=2.5)
     assert raw.rms_2d_m > 3 * w.rms_2d_m
     assert cleaned.n_used == 118 and cleaned.n_total == 121
     assert not cleaned.residuals["used"].values[[10, 50, 90]].any()
-    assert abs(cleaned.phase_deg - 2.0) < 3 * cleaned.se_phase_deg_white
+    assert abs(cleaned.phase_deg - 2.0) < 3 * cleaned.phase_se_deg_white
 
 
 # ---------------------------------------------------------------------------- simulator
@@ -198,13 +198,13 @@ def test_p10_perfect_heading_correction_recovers_truth(p10):
     phi, amp = truth.attrs["phase_deg"], truth.attrs["amplitude_bt"]
     for row in res.fits:
         f = row.fit
-        assert abs(f.phase_deg - phi) < 3 * f.se_phase_deg_ar1, (row.segment, row.kind)
-        assert abs(f.amplitude - amp) < 3 * f.se_amplitude_ar1, (row.segment, row.kind)
+        assert abs(f.phase_deg - phi) < 3 * f.phase_se_deg_ar1, (row.segment, row.kind)
+        assert abs(f.amplitude - amp) < 3 * f.amplitude_se_ar1, (row.segment, row.kind)
         assert 30.0 <= f.rms_2d_m <= 70.0
-        assert f.se_phase_deg == f.se_phase_deg_ar1  # the default SE is the AR(1) one
+        assert f.phase_se_deg == f.phase_se_deg_ar1  # the default SE is the AR(1) one
     seg4 = res.fits[4]
     assert seg4.segment == 4 and seg4.kind == "segment"
-    assert 0.01 < seg4.fit.se_phase_deg_ar1 < 0.04  # §10.2 worked example: 0.021 deg
+    assert 0.01 < seg4.fit.phase_se_deg_ar1 < 0.04  # §10.2 worked example: 0.021 deg
     assert seg4.fit.ar1_inflation > 1.8  # 1-min fixes, tau_p = 180 s: rho = 0.72, factor 2.46
 
 
@@ -220,11 +220,11 @@ def test_p10_unrotated_is_phase_plus_mean_gyro_error(p10):
         sl = slice(row.first, row.last + 1)
         u = row.fit_unrotated
         expected = truth.attrs["transducer_phase_deg"] + eps[sl].mean()
-        assert abs(u.phase_deg - expected) < 3 * u.se_phase_deg_ar1 + eps[sl].std()
+        assert abs(u.phase_deg - expected) < 3 * u.phase_se_deg_ar1 + eps[sl].std()
         assert abs((u.phase_deg - row.fit.phase_deg) - dh[sl].mean()) < 0.5 * dh[sl].std() + 0.02
     # amplitude is untouched by heading errors (§10.2): same within 3 SE
     for row in res.fits:
-        assert abs(row.fit_unrotated.amplitude - row.fit.amplitude) < 3 * row.fit.se_amplitude_ar1
+        assert abs(row.fit_unrotated.amplitude - row.fit.amplitude) < 3 * row.fit.amplitude_se_ar1
 
 
 def test_explicit_unrotated_matches_undo(p10):
@@ -267,11 +267,11 @@ def test_honest_standard_errors_over_seeds():
         res = bottomtrack_calibration(rotate(ds, dh=truth["dh"]), btplot=False)
         assert [f.n_ensembles for f in res.fits] == [21, 163]
         for f in res.fits:
-            z_ar1.append((f.fit.phase_deg - truth.attrs["phase_deg"]) / f.fit.se_phase_deg_ar1)
-            z_ar1_amp.append((f.fit.amplitude - truth.attrs["amplitude_bt"]) / f.fit.se_amplitude_ar1)
+            z_ar1.append((f.fit.phase_deg - truth.attrs["phase_deg"]) / f.fit.phase_se_deg_ar1)
+            z_ar1_amp.append((f.fit.amplitude - truth.attrs["amplitude_bt"]) / f.fit.amplitude_se_ar1)
             if f.n_ensembles == 163:
                 z_white_1min.append((f.fit.phase_deg - truth.attrs["phase_deg"])
-                                    / f.fit.se_phase_deg_white)
+                                    / f.fit.phase_se_deg_white)
     z_ar1, z_ar1_amp = np.array(z_ar1), np.array(z_ar1_amp)
     assert abs(z_ar1.mean()) < 0.6 and 0.6 <= z_ar1.std(ddof=1) <= 1.6
     assert abs(z_ar1_amp.mean()) < 0.6 and 0.6 <= z_ar1_amp.std(ddof=1) <= 1.6
