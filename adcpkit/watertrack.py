@@ -1,0 +1,1266 @@
+"""Water-track calibration: CODAS ``timslip`` + ``adcpcal`` / pycurrents ``Wtplot`` (method notes §5).
+
+Across a ship acceleration or turn the reference-layer ocean velocity is assumed unchanged, so
+the jump of the ship velocity over ground from GPS equals the calibrated jump of the ship
+velocity relative to the water: ``ΔU_GPS = A·e^{iφ}·ΔU_R`` (complex east + i·north, φ in
+degrees **counter-clockwise** from the gyro (keel) forward axis to the transducer forward axis,
+A **multiplies** the measured velocity; [P10] eq. (2)). With a heading-corrected cruise the
+phase recovered is φ + β (transducer relative to the attitude antenna array, pitfall 13).
+
+Entry points
+------------
+- :func:`watertrack_events`: event search (§5.4) and per-event estimates (§5.5, §5.6): the
+  11-column CODAS ``.cal`` table (``updn t nabs nfix du dv var mvar dt amp ph``) as an
+  :class:`xarray.Dataset` on an ``event`` dimension, plus the event's heading-correction
+  source and diagnostics.
+- :func:`edit_points`: the single-pass, median-based ``adcpcal``/``Wtplot`` editing (§5.7).
+- :func:`watertrack_calibration`: re-averaging to 5-min ensembles (pitfall 15), events,
+  editing and statistics (§5.8, §5.9) in one call; returns a :class:`WaterTrackResult` with
+  ``.table4()``, ``.cal_text()``, ``.adcpcal_text()``, ``.edited_text()``, ``.to_xarray()``,
+  ``.summary()`` and ``.subset()``.
+- :func:`table4`, :func:`markdown_table`: the [P10] Table 4 as a pandas DataFrame, and a
+  dependency-free markdown renderer.
+
+Conventions, written once
+-------------------------
+- ``U_R = −S``: ship velocity relative to the reference layer (:func:`adcpkit.reflayer.
+  reference_layer`), where ``S`` is the layer mean of the measured water velocity relative to
+  the ship. Using the absolute velocity ``V + S`` instead would be circular (pitfall 4).
+- ``z = ΔU_GPS / ΔU_R`` (truth over measured) is the factor to **multiply** by (pitfall 2):
+  ``amp = |z|``, ``ph = arg z`` in degrees counter-clockwise, kept within ±180° of a prior
+  (``phase_prior_deg``, default 0) and then of the median (pitfall 9).
+- ``dt`` (s) is "fix − PC": fix positions are evaluated at ``t_ADCP + dt``; GPS stamps that
+  read ``off`` seconds early give ``dt = −off`` (§5.6; the simulator's ``clock_offset_s = +30``
+  gives dt ≈ −30 s).
+- Window indices are 0-based inside a window of ``n_refs`` contiguous ensembles; ensemble 0
+  supplies only its end time and fix (the start of ensemble 1) (§5.3).
+
+Window choice
+-------------
+Default ``n_refs = 9``, ``i_ref = (1, 3, 6, 8)``: [P10] "9 ensembles, 1:3, 6:8": the before set
+is ensembles 1–3, the after set 6–8, each separated by one ensemble from the jump between
+ensembles 4 and 5. The quick_adcp default is ``wtrk_step = 7`` with ``(1, 2, 5, 6)``; the UH
+"more points" variant ``n_refs = 5``, ``(1, 1, 4, 4)``. All assume 5-min ensembles (``dtmax``
+360 s).
+
+[INFERRED] choices (the C source of ``timslip`` was not available; method notes §5.4–5.6)
+------------------------------------------------------------------------------------------
+- Classification uses the **window-set means** of ``U_R`` (before = ``i_ref[0]..i_ref[1]``,
+  after = ``i_ref[2]..i_ref[3]``, means weighted by ensemble length): +1 if the speed rises by
+  more than ``up_thresh``; −1 if it falls by more than ``down_thresh``; otherwise ±2 if both
+  speeds are at least ``turn_speed`` and the course changes by more than ``turn_thresh``
+  (+2 right = clockwise, −2 left). Speed changes take precedence over turns.
+- Jump centring: the largest single-step change ``|U_R[j+1] − U_R[j]|`` over j = 1..n−2 (the
+  steps among the ensembles that carry data, 1..n−1) must be the step j = (n−1)/2.
+- The window is rejected if any ensemble spacing exceeds ``dtmax``, if fewer than
+  ``min_n_fixes`` of its n ensemble-end positions exist, if a position needed by (5.1) is
+  missing, or if an ensemble of either set has no reference-layer velocity. After an accepted
+  event the search jumps ahead ``n_refs`` ensembles (no overlapping events); this greedy step
+  is the only loop.
+- ``t`` is the decimal day of the middle fix, window index (n−1)/2; ``nabs`` the number of
+  ensembles of the window with a reference-layer velocity; ``nfix`` the number of ensemble-end
+  positions in the window.
+- ``du``, ``dv`` are the components of ``ΔU_R`` (ADCP, ship relative to the water); the GPS
+  jump is stored as ``du_gps``, ``dv_gps``.
+- ``ΔU_GPS`` is the telescoped form ``(P(t_r1) − P(t_{r0−1}))/(t_r1 − t_{r0−1}) −
+  (P(t_l1) − P(t_{l0−1}))/(t_l1 − t_{l0−1})`` from positions interpolated to the ensemble ends
+  (high-rate fixes when the cruise has them), i.e. the length-weighted set mean of the
+  grid-ensemble ship velocity ``V_k``.
+- Time-shift search (§5.6): ``Q_k(δ) = V_k(δ) − z_v·U_R,k`` (k = 1..n−1) with ``V_k(δ)`` from
+  positions interpolated at ``t + δ``; ``var(δ) = mean_k |Q_k − Q̄|²`` ((m/s)², u and v summed).
+  ``z_v = 1`` is the timslip definition (``var_scale="none"``; ``Q = V + S``).
+  ``var = var(0)``; ``mvar`` and ``dt`` are the minimum and its argument from a grid of
+  ``±shift_range_s`` in ``shift_step_s`` steps (all events and shifts evaluated at once),
+  refined by a parabola through the three grid values around the minimum (kept only if it
+  lowers the variance). ``grid: fix`` of timslip is not implemented.
+- The heading-correction source of an event is the maximum flag over its n ensembles (0
+  attitude, 1 interpolated, 2 model); −1 when the cruise carries no
+  ``heading_correction_source``.
+
+adcpkit deviation: ``var_scale="median"`` (default)
+---------------------------------------------------
+With ``z_v = 1`` the window variance contains the step ``(z_i − 1)·ΔU_R`` of the uncalibrated
+absolute velocity across the jump (0.26 m/s for A = 0.992, φ = 2.5°, |ΔU| = 6 m/s), so the
+``mvar < clip_var`` edit preferentially keeps the points whose noisy ratio z_i lies closer to
+1: a selection bias of φ (and A) towards (1, 0°). A 16-seed Monte Carlo of the p10 preset
+(``benchmarks/mc_watertrack.py``) gave a phase bias of −0.05° with ``clip_var`` 0.07 and −0.19°
+(≈ 4 SE) with 0.05, and keep-rates of 92% and 65%. adcpkit therefore computes ``var`` and
+``mvar`` with ``U_R`` scaled by ``z_v`` = the median amplitude and phase of the unshifted ratios
+of all events found (the first pass of a two-pass estimate), so that they measure noise and
+misalignment only — what the §5.7 derivation of ``clip_var`` ≈ 2σ_V² assumes. Bias −0.01°,
+keep-rate 95–99%. ``var_scale="none"`` reproduces the timslip columns; a complex number fixes
+``z_v``. ``z_v`` is recorded in the attrs (``var_scale_amplitude``, ``var_scale_phase_deg``).
+
+Editing (§5.7) and statistics (§5.8, §5.9)
+-------------------------------------------
+Single pass, median-based, strict inequalities, combined with AND, event types pooled: rows
+with NaN in du, dv, amp or ph dropped first; at least 2 rows required; then
+``|amp − med| < clip_amp``, ``|ph − med| < clip_ph``, ``mvar < clip_var``,
+``|dt − med| < clip_dt``, ``clip_u[0] < du < clip_u[1]``, ``clip_v[0] < dv < clip_v[1]``.
+``clip_var`` defaults to the pycurrents value 0.05 (m/s)²; [P10] used 0.07. Statistics of the
+kept ("edited") points: mean, median, std (N−1), SE of the mean ``s/√N`` and of the median
+``1.2533·s/√N``; the linear trend ``np.polyfit`` on ``t − t̄`` reported per day (as
+``adcpcal.out``) and per 30 days (``30·a₁``, [P10] Table 4); the pooled least-squares
+``ẑ = Σ conj(ΔU_R)·ΔU_GPS / Σ|ΔU_R|²`` with ``SE = σ_v/√Σ|ΔU_R|²``; the lag-1 autocorrelation
+``N_eff = N(1−ρ)/(1+ρ)``; per-event-type statistics as a diagnostic.
+
+Degenerate inputs
+-----------------
+No event at all raises :class:`~adcpkit.exceptions.InsufficientDataError`; a reference layer
+without data raises it too (from :func:`~adcpkit.reflayer.reference_layer`). When fewer than
+2 valid rows remain, or editing removes every point, the result is returned with
+``n_used = 0``, NaN estimates and a :class:`~adcpkit.exceptions.CalibrationQualityWarning`
+(never ``None``).
+"""
+
+from __future__ import annotations
+
+import time as _time
+import warnings
+from dataclasses import dataclass, field
+from typing import Literal, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from .averaging import average_ensembles
+from .exceptions import CalibrationQualityWarning, InsufficientDataError
+from .navigation import fixes_from_cruise, metres_per_degree
+from .reflayer import reference_layer
+from .schema import CONVENTIONS
+from .timeutil import dday_from_time
+
+__all__ = [
+    "CAL_COLUMNS",
+    "WTPLOT_DTYPE",
+    "TABLE4_COLUMNS",
+    "watertrack_events",
+    "edit_points",
+    "watertrack_calibration",
+    "watertrack_statistics",
+    "events_from_cal",
+    "WaterTrackResult",
+    "table4",
+    "markdown_table",
+]
+
+#: The 11 columns of the CODAS ``.cal`` file, in order (method notes §8.1).
+CAL_COLUMNS = ("updn", "t", "nabs", "nfix", "du", "dv", "var", "mvar", "dt", "amp", "ph")
+#: The numpy dtype with which pycurrents ``Wtplot.get_data`` reads a ``.cal`` file.
+WTPLOT_DTYPE = np.dtype({"names": list(CAL_COLUMNS),
+                         "formats": [np.int8, np.float64, np.int64, np.int64] + [np.float64] * 7})
+_CAL_FORMAT = "%3d %12.6f %3d %3d %8.3f %8.3f %10.6f %10.6f %7.1f %9.5f %9.4f"
+
+_EVENT_ATTRS = {
+    "updn": {"units": "1", "long_name": "event type: +1 acceleration, -1 deceleration, +2 right turn, -2 left turn",
+             "flag_values": np.array([-2, -1, 1, 2], np.int8),
+             "flag_meanings": "turn_left deceleration acceleration turn_right"},
+    "t": {"units": "days", "long_name": "decimal day of the middle fix of the window"},
+    "nabs": {"units": "1", "long_name": "ensembles of the window with a reference-layer velocity"},
+    "nfix": {"units": "1", "long_name": "ensemble-end positions (fixes) in the window"},
+    "du": {"units": "m s-1", "long_name": "jump of eastward ship velocity relative to the reference layer (after - before)"},
+    "dv": {"units": "m s-1", "long_name": "jump of northward ship velocity relative to the reference layer (after - before)"},
+    "var": {"units": "m2 s-2", "long_name": "variance of the absolute reference-layer velocity over the window, unshifted fixes"},
+    "mvar": {"units": "m2 s-2", "long_name": "minimised variance of the absolute reference-layer velocity over fix time shifts"},
+    "dt": {"units": "s", "long_name": "time shift minimising the variance, fix minus PC (fixes read at t + dt)"},
+    "amp": {"units": "1", "long_name": "amplitude (scale factor multiplying the measured velocity)"},
+    "ph": {"units": "degree", "long_name": "phase, counter-clockwise from the gyro forward axis to the transducer forward axis"},
+    "du_gps": {"units": "m s-1", "long_name": "jump of eastward ship velocity over ground from fixes (after - before)"},
+    "dv_gps": {"units": "m s-1", "long_name": "jump of northward ship velocity over ground from fixes (after - before)"},
+    "speed_before": {"units": "m s-1", "long_name": "ship speed relative to the reference layer, before set"},
+    "speed_after": {"units": "m s-1", "long_name": "ship speed relative to the reference layer, after set"},
+    "course_change": {"units": "degree", "long_name": "course change relative to the water, clockwise positive"},
+    "source_max": {"units": "1", "long_name": "worst heading-correction source in the window (0 attitude, 1 interpolated, 2 model, -1 unknown)"},
+    "i_start": {"units": "1", "long_name": "index of the window's first ensemble in the (averaged) cruise"},
+    "time_start_window": {"long_name": "end time of the window's ensemble 0 (UTC)"},
+    "time_end_window": {"long_name": "end time of the window's last ensemble (UTC)"},
+    "edited": {"units": "1", "long_name": "point kept by the adcpcal editing (CODAS 'edited points')"},
+}
+
+#: Columns of :func:`table4`.
+TABLE4_COLUMNS = ("n", "N", "n of N", "mean A", "SE A", "mean φ", "SE φ", "std A", "std φ",
+                  "slope A (30 d)", "SE slope A (30 d)", "slope φ (30 d)", "SE slope φ (30 d)")
+_TABLE4_FORMATS = {"mean A": "{:.4f}", "SE A": "{:.5f}", "mean φ": "{:.3f}", "SE φ": "{:.3f}",
+                   "std A": "{:.4f}", "std φ": "{:.3f}", "slope A (30 d)": "{:.4f}",
+                   "SE slope A (30 d)": "{:.4f}", "slope φ (30 d)": "{:.3f}",
+                   "SE slope φ (30 d)": "{:.3f}"}
+
+
+def _wrap(deg):
+    """Wrap degrees to (−180, 180]."""
+    return 180.0 - np.mod(180.0 - np.asarray(deg, dtype=float), 360.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Positions
+# --------------------------------------------------------------------------------------------
+
+class _Positions:
+    """Fix positions as a function of time (float seconds), vectorised over any shape.
+
+    Linear interpolation in longitude and latitude; NaN inside a fix interval longer than
+    `max_gap_s` or more than one second outside the fixes (the rule of
+    :func:`adcpkit.navigation.positions_at`).
+    """
+
+    def __init__(self, fixes: xr.Dataset, t0_ns: int, max_gap_s: float):
+        tf = (fixes["fix_time"].values.astype("datetime64[ns]").astype("int64") - t0_ns) / 1e9
+        self.tf = tf
+        self.lon = fixes["lon"].values.astype(float)
+        self.lat = fixes["lat"].values.astype(float)
+        self.max_gap_s = float(max_gap_s)
+
+    def __call__(self, tq):
+        tq = np.asarray(tq, dtype=float)
+        tf = self.tf
+        i = np.clip(np.searchsorted(tf, tq, side="right"), 1, tf.size - 1)
+        t_lo, t_hi = tf[i - 1], tf[i]
+        f = (tq - t_lo) / (t_hi - t_lo)
+        lon = self.lon[i - 1] + f * (self.lon[i] - self.lon[i - 1])
+        lat = self.lat[i - 1] + f * (self.lat[i] - self.lat[i - 1])
+        exact = (tq == t_lo) | (tq == t_hi)
+        bad = (((t_hi - t_lo) > self.max_gap_s) & ~exact) | (tq < tf[0] - 1.0) | (tq > tf[-1] + 1.0)
+        lon = np.where(bad, np.nan, lon)
+        lat = np.where(bad, np.nan, lat)
+        return lon, lat
+
+
+def _velocity(lon1, lat1, lon2, lat2, dt_s):
+    """Complex mean velocity (m/s) between two positions, metric at the mid latitude."""
+    h_x, h_y = metres_per_degree(0.5 * (lat1 + lat2))
+    return ((lon2 - lon1) * h_x + 1j * (lat2 - lat1) * h_y) / dt_s
+
+
+# --------------------------------------------------------------------------------------------
+# Events
+# --------------------------------------------------------------------------------------------
+
+def _check_window(n_refs: int, i_ref: Sequence[int]) -> tuple[int, int, int, int]:
+    if int(n_refs) != n_refs or n_refs < 5 or n_refs % 2 == 0:
+        raise ValueError(f"n_refs must be an odd integer >= 5 (the jump lies between (n-1)/2 and "
+                         f"(n-1)/2 + 1); found {n_refs!r}")
+    if len(i_ref) != 4:
+        raise ValueError(f"i_ref must be (l0, l1, r0, r1); found {i_ref!r}")
+    l0, l1, r0, r1 = (int(i) for i in i_ref)
+    jc = (n_refs - 1) // 2
+    if not (1 <= l0 <= l1 <= jc < jc + 1 <= r0 <= r1 <= n_refs - 1):
+        raise ValueError(f"i_ref {tuple(i_ref)} must satisfy 1 <= l0 <= l1 <= {jc} < r0 <= r1 <= "
+                         f"{n_refs - 1} for n_refs = {n_refs} (0-based; ensemble 0 supplies only a fix)")
+    return l0, l1, r0, r1
+
+
+def _empty_events(attrs: dict) -> xr.Dataset:
+    ds = xr.Dataset(coords={"event": np.arange(0)})
+    for name in CAL_COLUMNS + ("du_gps", "dv_gps", "speed_before", "speed_after", "course_change"):
+        dtype = np.int8 if name == "updn" else (np.int64 if name in ("nabs", "nfix") else float)
+        ds[name] = ("event", np.zeros(0, dtype), dict(_EVENT_ATTRS[name]))
+    ds["source_max"] = ("event", np.zeros(0, np.int8), dict(_EVENT_ATTRS["source_max"]))
+    ds["i_start"] = ("event", np.zeros(0, np.int64), dict(_EVENT_ATTRS["i_start"]))
+    ds = ds.assign_coords(time=("event", np.zeros(0, "datetime64[ns]")))
+    ds.attrs = attrs
+    return ds
+
+
+def watertrack_events(
+    cruise: xr.Dataset,
+    *,
+    n_refs: int = 9,
+    i_ref: tuple[int, int, int, int] = (1, 3, 6, 8),
+    up_thresh: float = 3.0,
+    down_thresh: float = 3.0,
+    turn_speed: float = 2.0,
+    turn_thresh: float = 60.0,
+    dtmax: float = 360.0,
+    min_n_fixes: int | None = None,
+    steady_thresh: float | None = None,
+    reference_bins: tuple[int, int] = (5, 20),
+    pg_min: float = 30.0,
+    shift_range_s: float = 120.0,
+    shift_step_s: float = 2.5,
+    use_shifted_times: Literal["no", "yes"] | float = "no",
+    phase_prior_deg: float = 0.0,
+    var_scale: Literal["none", "median"] | complex = "median",
+    max_fix_gap_s: float | None = None,
+) -> xr.Dataset:
+    """Find water-track calibration events and estimate A and φ for each (CODAS ``timslip``).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset (docs/data-model.md), heading-corrected with
+        :func:`adcpkit.rotation.rotate` if wanted, with ~5-min ensembles (average shorter ones
+        with :func:`adcpkit.averaging.average_ensembles` first, pitfall 15). Not modified.
+    n_refs : int, keyword-only
+        Ensembles in the window, odd (default 9 as [P10]; quick_adcp uses 7).
+    i_ref : (l0, l1, r0, r1), keyword-only
+        0-based first/last ensemble of the before and after sets (default (1, 3, 6, 8), [P10]).
+    up_thresh, down_thresh : float, keyword-only
+        Speed increase (acceleration) and decrease (deceleration) across the jump that make an
+        event, m/s (default 3, "about 1/2 underway speed").
+    turn_speed : float, keyword-only
+        Minimum before and after speed for a turn, m/s (default 2).
+    turn_thresh : float, keyword-only
+        Course change (relative to the water) that makes a turn, degrees (default 60).
+    dtmax : float, keyword-only
+        Largest spacing of ensemble ends inside a window, s (default 360).
+    min_n_fixes : int, keyword-only
+        Fewest ensemble-end positions in a window (default `n_refs`).
+    steady_thresh : float or None, keyword-only
+        Optional (not in CODAS): reject an event if the rms deviation of ``U_R`` about its set
+        mean exceeds this in either set, m/s (pitfall 16: ramps spilling into the sets).
+        Default None (off).
+    reference_bins : (int, int), keyword-only
+        Reference layer, 1-based inclusive bins (default 5–20 as [P10]).
+    pg_min : float, keyword-only
+        Percent-good threshold of the reference layer, percent (default 30).
+    shift_range_s, shift_step_s : float, keyword-only
+        Time-shift search grid ``−range..+range`` in ``step`` steps, s (default ±120 in 2.5).
+    use_shifted_times : {"no", "yes"} or float, keyword-only
+        Positions used in (5.1): "no" (default, as quick_adcp) at the ensemble ends; "yes" at
+        the ends shifted by each event's ``dt`` (NaN estimates where no ``dt`` was found); a
+        number: shifted by that many seconds.
+    phase_prior_deg : float, keyword-only
+        Prior phase, degrees counter-clockwise (e.g. the previous cruise's value): phases are
+        kept within ±180° of it, then of their median (pitfall 9). Default 0.
+    var_scale : {"median", "none"} or complex, keyword-only
+        Factor z_v applied to ``U_R`` in the window variance (module docstring): "median"
+        (default, adcpkit) the median ratio of the events; "none" the timslip definition
+        ``Q = V + S``; or a given complex factor ``A·e^{iφ}``.
+    max_fix_gap_s : float, keyword-only
+        Longest fix interval to interpolate positions across, s (default `dtmax`).
+
+    Returns
+    -------
+    xarray.Dataset
+        On ``event`` (time order): the 11 ``.cal`` columns (:data:`CAL_COLUMNS`: ``updn``,
+        ``t`` (dday), ``nabs``, ``nfix``, ``du``, ``dv`` (m/s), ``var``, ``mvar`` ((m/s)²),
+        ``dt`` (s), ``amp``, ``ph`` (degrees counter-clockwise)), ``du_gps``, ``dv_gps``,
+        ``speed_before``, ``speed_after``, ``course_change``, ``source_max``, ``i_start``,
+        window times, and a ``time`` coordinate (the middle fix). The parameters are in attrs.
+        Empty (length 0) when no event is found.
+    """
+    l0, l1, r0, r1 = _check_window(n_refs, i_ref)
+    n = int(n_refs)
+    jc = (n - 1) // 2
+    min_n_fixes = n if min_n_fixes is None else int(min_n_fixes)
+    max_fix_gap_s = float(dtmax if max_fix_gap_s is None else max_fix_gap_s)
+    if isinstance(use_shifted_times, str):
+        if use_shifted_times not in ("no", "yes"):
+            raise ValueError(f"use_shifted_times must be 'no', 'yes' or seconds; found {use_shifted_times!r}")
+    elif not np.isfinite(float(use_shifted_times)):
+        raise ValueError(f"use_shifted_times must be finite seconds; found {use_shifted_times!r}")
+    if shift_step_s <= 0 or shift_range_s < 0:
+        raise ValueError(f"shift grid needs step > 0 and range >= 0 s; found step {shift_step_s!r}, "
+                         f"range {shift_range_s!r}")
+
+    attrs = {
+        "title": "water-track calibration points (CODAS timslip .cal columns)",
+        "Conventions": CONVENTIONS,
+        "cruise_id": str(cruise.attrs.get("cruise_id", "")),
+        "yearbase": int(cruise.attrs["yearbase"]),
+        "n_refs": n, "i_ref": np.array([l0, l1, r0, r1], np.int64),
+        "up_thresh": float(up_thresh), "down_thresh": float(down_thresh),
+        "turn_speed": float(turn_speed), "turn_thresh": float(turn_thresh),
+        "dtmax": float(dtmax), "min_n_fixes": int(min_n_fixes),
+        "steady_thresh": float("nan") if steady_thresh is None else float(steady_thresh),
+        "reference_bins": f"{reference_bins[0]}-{reference_bins[1]}", "pg_min": float(pg_min),
+        "shift_range_s": float(shift_range_s), "shift_step_s": float(shift_step_s),
+        "use_shifted_times": str(use_shifted_times), "phase_prior_deg": float(phase_prior_deg),
+        "max_fix_gap_s": max_fix_gap_s,
+        "dt_sign": "fix minus PC: fix positions evaluated at t_ADCP + dt",
+    }
+
+    ref = reference_layer(cruise, bins=tuple(reference_bins), pg_min=pg_min)
+    UR = ref["u_ship_water"].values + 1j * ref["v_ship_water"].values
+    t_ns = cruise["time"].values.astype("datetime64[ns]").astype("int64")
+    t0_ns = int(t_ns[0]) if t_ns.size else 0
+    t = (t_ns - t0_ns) / 1e9
+    length = (t_ns - cruise["time_start"].values.astype("datetime64[ns]").astype("int64")) / 1e9
+    N = t.size
+    W = N - n + 1
+    if W <= 0:
+        return _empty_events(attrs)
+    if np.nanmedian(length) < 0.8 * (dtmax - 60.0):
+        warnings.warn(f"median ensemble length {np.nanmedian(length):.0f} s is short for the water-track "
+                      f"window (dtmax {dtmax:g} s assumes 5-min ensembles); average first with "
+                      "adcpkit.averaging.average_ensembles(cruise, 300) (pitfall 15)",
+                      CalibrationQualityWarning, stacklevel=2)
+
+    pos = _Positions(fixes_from_cruise(cruise), t0_ns, max_fix_gap_s)
+    lon_e, lat_e = pos(t)
+    fix_ok = np.isfinite(lon_e) & np.isfinite(lat_e)
+    ur_ok = np.isfinite(UR)
+
+    # ---- window statistics, all windows at once (cumulative sums and sliding windows)
+    sw = np.lib.stride_tricks.sliding_window_view
+    spacing = np.diff(t)
+    gap_ok = sw(spacing, n - 1).max(axis=1) <= dtmax
+    nfix = sw(fix_ok, n).sum(axis=1)
+    nabs = sw(ur_ok, n).sum(axis=1)
+    k0 = np.arange(W)
+    need_fix = fix_ok[k0 + l0 - 1] & fix_ok[k0 + l1] & fix_ok[k0 + r0 - 1] & fix_ok[k0 + r1]
+    w = np.where(ur_ok, length, 0.0)
+    cw = np.r_[0.0, np.cumsum(w)]
+    cu = np.r_[0.0, np.cumsum(np.where(ur_ok, UR * length, 0.0))]
+    cn = np.r_[0, np.cumsum(ur_ok)]
+
+    def set_mean(a, b):
+        s = cu[k0 + b + 1] - cu[k0 + a]
+        ws = cw[k0 + b + 1] - cw[k0 + a]
+        full = (cn[k0 + b + 1] - cn[k0 + a]) == (b - a + 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(full & (ws > 0), s / ws, np.nan)
+
+    Ub, Ua = set_mean(l0, l1), set_mean(r0, r1)
+    sb, sa = np.abs(Ub), np.abs(Ua)
+    cb = 90.0 - np.rad2deg(np.angle(Ub))
+    ca = 90.0 - np.rad2deg(np.angle(Ua))
+    dcourse = _wrap(ca - cb)
+    with np.errstate(invalid="ignore"):
+        updn = np.where(sa - sb > up_thresh, 1,
+                        np.where(sb - sa > down_thresh, -1,
+                                 np.where((sb >= turn_speed) & (sa >= turn_speed)
+                                          & (np.abs(dcourse) > turn_thresh),
+                                          np.where(dcourse > 0, 2, -2), 0))).astype(np.int8)
+    step = np.abs(np.diff(UR))
+    step = np.where(np.isfinite(step), step, -np.inf)
+    jmax = sw(step, n - 2)[1:W + 1].argmax(axis=1) + 1  # steps j = 1..n-2 of each window
+    centred = jmax == jc
+    candidate = gap_ok & (nfix >= min_n_fixes) & need_fix & np.isfinite(Ub) & np.isfinite(Ua) \
+        & (updn != 0) & centred
+    if steady_thresh is not None:
+        dev2 = np.where(ur_ok, np.abs(UR) ** 2, 0.0) * length
+        c2 = np.r_[0.0, np.cumsum(dev2)]
+
+        def set_rms(a, b, mean):
+            ws = cw[k0 + b + 1] - cw[k0 + a]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                m2 = (c2[k0 + b + 1] - c2[k0 + a]) / ws
+            return np.sqrt(np.maximum(m2 - np.abs(mean) ** 2, 0.0))
+
+        candidate &= (set_rms(l0, l1, Ub) <= steady_thresh) & (set_rms(r0, r1, Ua) <= steady_thresh)
+
+    # ---- no overlapping events: greedy, the only loop
+    accepted = []
+    next_free = -1
+    for k in np.flatnonzero(candidate):
+        if k >= next_free:
+            accepted.append(k)
+            next_free = k + n
+    K = np.asarray(accepted, dtype=np.int64)
+    if K.size == 0:
+        return _empty_events(attrs)
+
+    # ---- per-event estimates
+    idx = K[:, None] + np.arange(n)                     # (n_ev, n)
+    tw = t[idx]
+    dU_R = Ua[K] - Ub[K]
+    UR_w = UR[idx]
+    grid = np.arange(-shift_range_s, shift_range_s + 0.5 * shift_step_s, shift_step_s)
+    n_ev = K.size
+
+    def gps_set(a, b, d):
+        lon1, lat1 = pos(tw[:, a - 1] + d)
+        lon2, lat2 = pos(tw[:, b] + d)
+        return _velocity(lon1, lat1, lon2, lat2, tw[:, b] - tw[:, a - 1])
+
+    if isinstance(var_scale, str):
+        if var_scale == "none":
+            z_var = 1.0 + 0j
+        elif var_scale == "median":
+            with np.errstate(invalid="ignore", divide="ignore"):
+                z0 = (gps_set(r0, r1, 0.0) - gps_set(l0, l1, 0.0)) / dU_R
+            z0 = z0[np.isfinite(z0)]
+            if z0.size:
+                arg0 = np.deg2rad(phase_prior_deg) + np.angle(z0 * np.exp(-1j * np.deg2rad(phase_prior_deg)))
+                z_var = np.median(np.abs(z0)) * np.exp(1j * np.median(arg0))
+            else:
+                z_var = 1.0 + 0j
+        else:
+            raise ValueError(f"var_scale must be 'none', 'median' or a complex factor; found {var_scale!r}")
+    else:
+        z_var = complex(var_scale)
+    attrs["var_scale_amplitude"] = float(abs(z_var))
+    attrs["var_scale_phase_deg"] = float(np.rad2deg(np.angle(z_var)))
+    URs_w = z_var * UR_w
+
+    def window_var(delta):
+        """var(δ) of every event; `delta` broadcasts against (n_ev, m)."""
+        d = np.asarray(delta, dtype=float)
+        d = d.reshape(d.shape[0], -1) if d.ndim else d.reshape(1, 1)
+        lon, lat = pos(tw[:, :, None] + d[:, None, :])          # (n_ev, n, m)
+        dtk = (tw[:, 1:] - tw[:, :-1])[:, :, None]
+        V = _velocity(lon[:, :-1], lat[:, :-1], lon[:, 1:], lat[:, 1:], dtk)
+        Q = V - URs_w[:, 1:, None]
+        ok = np.isfinite(Q)
+        cnt = ok.sum(axis=1)
+        Qz = np.where(ok, Q, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            Qm = Qz.sum(axis=1) / cnt
+            v = np.where(ok, np.abs(Q - Qm[:, None, :]) ** 2, 0.0).sum(axis=1) / cnt
+        return np.where(cnt >= 2, v, np.nan)
+
+    var0 = window_var(np.zeros((n_ev, 1)))[:, 0]
+    vg = window_var(np.broadcast_to(grid, (n_ev, grid.size)))
+    vg_search = np.where(np.isfinite(vg), vg, np.inf)
+    ig = vg_search.argmin(axis=1)
+    found = np.isfinite(vg_search[np.arange(n_ev), ig])
+    vmin = np.where(found, vg[np.arange(n_ev), ig], np.nan)
+    dt_best = np.where(found, grid[ig], np.nan)
+    inner = found & (ig > 0) & (ig < grid.size - 1)
+    il, ir = np.clip(ig - 1, 0, grid.size - 1), np.clip(ig + 1, 0, grid.size - 1)
+    vl, vr, vc = vg[np.arange(n_ev), il], vg[np.arange(n_ev), ir], vmin
+    denom = vl - 2 * vc + vr
+    with np.errstate(invalid="ignore", divide="ignore"):
+        off = np.where(inner & (denom > 0), 0.5 * (vl - vr) / denom, 0.0)
+    off = np.clip(np.nan_to_num(off), -1.0, 1.0) * shift_step_s
+    if np.any(off != 0):
+        v_ref = window_var(np.where(found, dt_best + off, 0.0)[:, None])[:, 0]
+        better = (off != 0) & np.isfinite(v_ref) & (v_ref < vmin)
+        dt_best = np.where(better, dt_best + off, dt_best)
+        vmin = np.where(better, v_ref, vmin)
+
+    if use_shifted_times == "no":
+        d_est = np.zeros(n_ev)
+    elif use_shifted_times == "yes":
+        d_est = dt_best
+    else:
+        d_est = np.full(n_ev, float(use_shifted_times))
+
+    dU_G = gps_set(r0, r1, d_est) - gps_set(l0, l1, d_est)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = dU_G / dU_R
+    amp = np.abs(z)
+    ph = phase_prior_deg + _wrap(np.rad2deg(np.angle(z)) - phase_prior_deg)
+    if np.isfinite(ph).any():
+        med = np.nanmedian(ph)
+        ph = med + _wrap(ph - med)
+
+    if "heading_correction_source" in cruise:
+        src = cruise["heading_correction_source"].values.astype(np.int64)
+        source_max = src[idx].max(axis=1).astype(np.int8)
+    else:
+        source_max = np.full(n_ev, -1, np.int8)
+
+    mid = idx[:, jc]
+    times = cruise["time"].values
+    yearbase = int(cruise.attrs["yearbase"])
+    ev = xr.Dataset(
+        {
+            "updn": ("event", updn[K]),
+            "t": ("event", dday_from_time(times[mid], yearbase)),
+            "nabs": ("event", nabs[K].astype(np.int64)),
+            "nfix": ("event", nfix[K].astype(np.int64)),
+            "du": ("event", dU_R.real),
+            "dv": ("event", dU_R.imag),
+            "var": ("event", var0),
+            "mvar": ("event", vmin),
+            "dt": ("event", dt_best),
+            "amp": ("event", amp),
+            "ph": ("event", ph),
+            "du_gps": ("event", dU_G.real),
+            "dv_gps": ("event", dU_G.imag),
+            "speed_before": ("event", sb[K]),
+            "speed_after": ("event", sa[K]),
+            "course_change": ("event", dcourse[K]),
+            "source_max": ("event", source_max),
+            "i_start": ("event", K),
+            "time_start_window": ("event", times[idx[:, 0]]),
+            "time_end_window": ("event", times[idx[:, -1]]),
+        },
+        coords={"event": np.arange(n_ev), "time": ("event", times[mid])},
+    )
+    for name in ev.data_vars:
+        ev[name].attrs = dict(_EVENT_ATTRS[name])
+    ev["time"].attrs = {"long_name": "end time of the middle ensemble of the window (UTC)"}
+    ev.attrs = attrs
+    return ev
+
+
+# --------------------------------------------------------------------------------------------
+# Editing and statistics
+# --------------------------------------------------------------------------------------------
+
+def edit_points(events: xr.Dataset, *, clip_amp: float = 0.04, clip_ph: float = 3.0,
+                clip_var: float = 0.05, clip_dt: float = 60.0,
+                clip_u: tuple[float, float] = (-100.0, 100.0),
+                clip_v: tuple[float, float] = (-100.0, 100.0)) -> np.ndarray:
+    """The ``adcpcal``/``Wtplot`` editing mask: True for the points kept (method notes §5.7).
+
+    Single pass, medians over the NaN-free rows, strict inequalities combined with AND, event
+    types pooled. Fewer than 2 NaN-free rows keep nothing.
+
+    Parameters
+    ----------
+    events : xarray.Dataset
+        From :func:`watertrack_events`.
+    clip_amp : float, keyword-only
+        Half-width about the median amplitude (default 0.04).
+    clip_ph : float, keyword-only
+        Half-width about the median phase, degrees (default 3).
+    clip_var : float, keyword-only
+        Upper bound of ``mvar``, (m/s)² (default 0.05 as pycurrents; [P10] used 0.07).
+    clip_dt : float, keyword-only
+        Half-width about the median ``dt``, s (default 60).
+    clip_u, clip_v : (float, float), keyword-only
+        Open bounds of ``du`` and ``dv``, m/s (default ±100: a no-op).
+
+    Returns
+    -------
+    numpy.ndarray of bool, one per event
+    """
+    du, dv = events["du"].values, events["dv"].values
+    amp, ph = events["amp"].values, events["ph"].values
+    dt, mvar = events["dt"].values, events["mvar"].values
+    valid = np.isfinite(du) & np.isfinite(dv) & np.isfinite(amp) & np.isfinite(ph)
+    keep = np.zeros(valid.size, bool)
+    if valid.sum() < 2:
+        return keep
+    med_amp, med_ph, med_dt = (np.median(x[valid]) for x in (amp, ph, dt))
+    with np.errstate(invalid="ignore"):
+        keep = (valid & (np.abs(amp - med_amp) < clip_amp) & (np.abs(ph - med_ph) < clip_ph)
+                & (mvar < clip_var) & (np.abs(dt - med_dt) < clip_dt)
+                & (du > clip_u[0]) & (du < clip_u[1]) & (dv > clip_v[0]) & (dv < clip_v[1]))
+    return keep
+
+
+def _trend(t, y):
+    """(intercept at t̄, slope per day, SE of the slope per day, t̄) as Wtplot ``get_stats``."""
+    n = t.size
+    if n == 0:
+        return np.nan, np.nan, np.nan, np.nan
+    tm = float(np.mean(t))
+    if n == 1:
+        return float(y[0]), 0.0, np.nan, tm
+    x = t - tm
+    a1, a0 = np.polyfit(x, y, 1)
+    sxx = float(np.sum(x * x))
+    if n < 3 or sxx == 0:
+        return float(a0), float(a1), np.nan, tm
+    res = y - (a0 + a1 * x)
+    s = np.sqrt(np.sum(res ** 2) / (n - 2))
+    return float(a0), float(a1), float(s / np.sqrt(sxx)), tm
+
+
+def _n_eff(t, y):
+    """N(1−ρ)/(1+ρ) with ρ the lag-1 autocorrelation of the time-ordered deviations (ρ ≤ 0 → N)."""
+    n = y.size
+    if n < 3:
+        return float(n)
+    r = y[np.argsort(t)] - np.mean(y)
+    den = np.sum(r * r)
+    rho = float(np.sum(r[1:] * r[:-1]) / den) if den > 0 else 0.0
+    return float(n * (1 - rho) / (1 + rho)) if rho > 0 else float(n)
+
+
+def _describe(x):
+    n = x.size
+    if n == 0:
+        return np.nan, np.nan, np.nan
+    return float(np.median(x)), float(np.mean(x)), float(np.std(x, ddof=1)) if n > 1 else np.nan
+
+
+@dataclass(frozen=True)
+class WaterTrackResult:
+    """Result of :func:`watertrack_calibration` (method notes §5.7–5.9).
+
+    Angles are degrees counter-clockwise (gyro forward axis to transducer forward axis); the
+    amplitude multiplies the measured velocity. "Edited points" are the points kept by the
+    editing (CODAS wording).
+
+    Attributes
+    ----------
+    events : xarray.Dataset
+        Every calibration point of the selection (:func:`watertrack_events` columns) with the
+        boolean ``edited`` mask (True = kept).
+    parameters : Mapping
+        Event-search and estimate parameters (the events' attrs).
+    clip_amp, clip_ph, clip_var, clip_dt : float
+        Editing thresholds: amplitude (1), phase (degrees), ``mvar`` ((m/s)²), dt (s).
+    clip_u, clip_v : (float, float)
+        Open bounds of ``du``, ``dv`` (m/s).
+    selection : str
+        Which points entered the editing ("all points", or the subset description).
+    n_used, n_total : int
+        Points kept by the editing, of points in the selection.
+    amplitude, amplitude_se : float
+        Mean of the edited amplitudes and its SE ``s/√N`` (default estimate).
+    phase_deg, phase_se_deg : float
+        Mean of the edited phases and its SE, degrees.
+    amplitude_std, phase_std_deg : float
+        Standard deviations (N − 1) of the edited points.
+    amplitude_median, amplitude_median_se, phase_median_deg, phase_median_se_deg : float
+        Medians and their SE ``1.2533·s/√N`` (Gaussian).
+    amplitude_ls, amplitude_ls_se, phase_ls_deg, phase_ls_se_deg : float
+        Pooled least squares ``ẑ = Σ conj(ΔU_R)·ΔU_GPS / Σ|ΔU_R|²`` over the edited points and
+        SE ``σ_v/√Σ|ΔU_R|²`` (σ_v the per-component residual rms, 2N − 2 degrees of freedom).
+    t_mean : float
+        Mean decimal day of the edited points (the trend origin t̄).
+    amplitude_intercept, phase_intercept_deg : float
+        Trend values at t̄.
+    amplitude_slope_per_day, amplitude_slope_per_day_se : float
+        Linear trend of the amplitude, 1/day, and its SE (residual-based).
+    phase_slope_per_day, phase_slope_per_day_se : float
+        Linear trend of the phase, degrees/day, and its SE.
+    amplitude_n_eff, phase_n_eff : float
+        Effective numbers of independent points from the lag-1 autocorrelation.
+    dt_median_s : float
+        Median time shift of the edited points, s ("fix − PC").
+    stats : pandas.DataFrame
+        median, mean, std of amp, ph, dt, var, mvar, du, dv over the edited points (the
+        ``adcpcal.out`` table).
+    by_type : pandas.DataFrame
+        Per event type (updn): n of N, mean and std of amp and ph (diagnostic).
+    """
+
+    events: xr.Dataset
+    parameters: Mapping
+    clip_amp: float
+    clip_ph: float
+    clip_var: float
+    clip_dt: float
+    clip_u: tuple[float, float]
+    clip_v: tuple[float, float]
+    selection: str
+    n_used: int
+    n_total: int
+    amplitude: float
+    amplitude_se: float
+    phase_deg: float
+    phase_se_deg: float
+    amplitude_std: float
+    phase_std_deg: float
+    amplitude_median: float
+    amplitude_median_se: float
+    phase_median_deg: float
+    phase_median_se_deg: float
+    amplitude_ls: float
+    amplitude_ls_se: float
+    phase_ls_deg: float
+    phase_ls_se_deg: float
+    t_mean: float
+    amplitude_intercept: float
+    phase_intercept_deg: float
+    amplitude_slope_per_day: float
+    amplitude_slope_per_day_se: float
+    phase_slope_per_day: float
+    phase_slope_per_day_se: float
+    amplitude_n_eff: float
+    phase_n_eff: float
+    dt_median_s: float
+    stats: pd.DataFrame = field(repr=False)
+    by_type: pd.DataFrame = field(repr=False)
+
+    # ---- derived quantities
+    @property
+    def amplitude_slope_30d(self) -> float:
+        """Amplitude trend over 30 days, ``30·a₁`` ([P10] Table 4 "slope")."""
+        return 30.0 * self.amplitude_slope_per_day
+
+    @property
+    def amplitude_slope_30d_se(self) -> float:
+        """SE of the 30-day amplitude trend (10.1)."""
+        return 30.0 * self.amplitude_slope_per_day_se
+
+    @property
+    def phase_slope_30d_deg(self) -> float:
+        """Phase trend over 30 days, degrees."""
+        return 30.0 * self.phase_slope_per_day
+
+    @property
+    def phase_slope_30d_se_deg(self) -> float:
+        """SE of the 30-day phase trend, degrees."""
+        return 30.0 * self.phase_slope_per_day_se
+
+    @property
+    def amplitude_se_eff(self) -> float:
+        """SE of the mean amplitude with N_eff (correlated points, §5.9)."""
+        return self.amplitude_std / np.sqrt(self.amplitude_n_eff) if self.amplitude_n_eff > 0 else np.nan
+
+    @property
+    def phase_se_eff_deg(self) -> float:
+        """SE of the mean phase with N_eff, degrees."""
+        return self.phase_std_deg / np.sqrt(self.phase_n_eff) if self.phase_n_eff > 0 else np.nan
+
+    @property
+    def keep_rate(self) -> float:
+        """n_used / n_total."""
+        return self.n_used / self.n_total if self.n_total else np.nan
+
+    @property
+    def edited(self) -> xr.Dataset:
+        """The edited (kept) points."""
+        return self.events.isel(event=np.flatnonzero(self.events["edited"].values))
+
+    # ---- subsets
+    def subset(self, *, source_max: int | None = None, updn: int | Sequence[int] | None = None,
+               time_range: tuple[float, float] | None = None, label: str | None = None,
+               warn: bool = True) -> "WaterTrackResult":
+        """Re-edit and re-summarise a subset of the points (as [P10] did: select, then edit).
+
+        Parameters
+        ----------
+        source_max : int, keyword-only
+            Keep events whose worst heading-correction source is at most this (1: "no
+            attitude gaps", i.e. no ensemble of the window filled by the model).
+        updn : int or sequence of int, keyword-only
+            Keep these event types (+1, −1, +2, −2).
+        time_range : (float, float), keyword-only
+            Keep ``t0 <= t <= t1`` (decimal days).
+        label : str, keyword-only
+            Description of the selection (default: built from the criteria).
+        warn : bool, keyword-only
+            Warn when no point survives (default True).
+        """
+        ev = self.events
+        keep = np.ones(ev.sizes["event"], bool)
+        desc = []
+        if source_max is not None:
+            keep &= ev["source_max"].values <= source_max
+            desc.append(f"source <= {source_max}")
+        if updn is not None:
+            keep &= np.isin(ev["updn"].values, np.atleast_1d(updn))
+            desc.append(f"updn in {list(np.atleast_1d(updn))}")
+        if time_range is not None:
+            keep &= (ev["t"].values >= time_range[0]) & (ev["t"].values <= time_range[1])
+            desc.append(f"t in [{time_range[0]}, {time_range[1]}]")
+        label = label or (", ".join(desc) if desc else self.selection)
+        sub = ev.isel(event=np.flatnonzero(keep)).drop_vars("edited", errors="ignore")
+        return _summarise(sub, self.thresholds, label, warn=warn)
+
+    @property
+    def thresholds(self) -> dict:
+        """The editing thresholds as keyword arguments of :func:`edit_points`."""
+        return dict(clip_amp=self.clip_amp, clip_ph=self.clip_ph, clip_var=self.clip_var,
+                    clip_dt=self.clip_dt, clip_u=self.clip_u, clip_v=self.clip_v)
+
+    # ---- views
+    def table4(self, rotated: "WaterTrackResult | None" = None,
+               unrotated: "WaterTrackResult | None" = None) -> pd.DataFrame:
+        """[P10] Table 4: rows "all points", "no attitude gaps", "all, no rotation".
+
+        Parameters
+        ----------
+        rotated : WaterTrackResult, optional
+            Result on the heading-corrected cruise (default: this result).
+        unrotated : WaterTrackResult, optional
+            Result on the cruise without heading correction (row omitted when None).
+        """
+        return table4(self if rotated is None else rotated, unrotated)
+
+    def cal_text(self) -> str:
+        """The CODAS ``.cal`` file: a ``#`` header and one line of the 11 columns per point,
+        readable with ``np.loadtxt(..., dtype=WTPLOT_DTYPE, comments="#")`` (pycurrents
+        ``Wtplot.get_data``)."""
+        ev = self.events
+        lines = ["# adcpkit water-track calibration points (timslip .cal columns)",
+                 "# updn t nabs nfix du dv var mvar dt amp ph"]
+        cols = [ev[c].values for c in CAL_COLUMNS]
+        for row in zip(*cols):
+            lines.append(_CAL_FORMAT % row)
+        return "\n".join(lines) + "\n"
+
+    def adcpcal_text(self, title: str = " ADCP watertrack calibration", *, comment: str = "#",
+                     when: str | None = None) -> str:
+        """The 20-line ``adcpcal.out`` block of pycurrents ``Wtplot`` (method notes §8.4).
+
+        Parameters
+        ----------
+        title : str
+            First line, written verbatim (default " ADCP watertrack calibration", with the
+            leading space that parsers expect).
+        comment : str, keyword-only
+            Comment character of the second line (``'#' + comment``; default "#").
+        when : str, keyword-only
+            Text after "Calculation done at" (default ``time.asctime()``).
+
+        Returns
+        -------
+        str
+            Exactly 20 lines (the last empty), amplitude at line index 12, phase at 13.
+        """
+        ev = self.events
+        kept = self.edited
+        t_all = ev["t"].values
+        trange = (t_all[0], t_all[-1]) if t_all.size else (np.nan, np.nan)
+        when = _time.asctime() if when is None else when
+        out = [title,
+               "#" + comment,
+               " Time range %6.2f to %6.2f" % trange,
+               "   Calculation done at %s" % when,
+               "   delta-u min = %6.2f, max = %6.2f" % tuple(self.clip_u),
+               "   delta-v min = %6.2f, max = %6.2f" % tuple(self.clip_v),
+               "   clip_amp = %4.2f,  clip_ph = %4.1f" % (self.clip_amp, self.clip_ph),
+               "   clip_dt = %4.0f,  clip_var = %5.3f" % (self.clip_dt, self.clip_var),
+               "Number of edited points: %3.0f out of %3.0f" % (self.n_used, self.n_total),
+               "   amp   = %6.4f  + %6.4f (t - %5.1f)" % (self.amplitude_intercept,
+                                                          self.amplitude_slope_per_day, self.t_mean),
+               "   phase = %6.2f  + %6.4f (t - %5.1f)" % (self.phase_intercept_deg,
+                                                          self.phase_slope_per_day, self.t_mean),
+               "            median     mean      std"]
+        labels = {"amp": "amplitude", "ph": "phase", "dt": "nav - pc", "var": "var",
+                  "mvar": "min var", "du": "delta-u", "dv": "delta-v"}
+        for name, lab in labels.items():
+            med, mean, std = _describe(kept[name].values)
+            out.append("%-10s %7.4f  %7.4f  %7.4f" % (lab, med, mean, std))
+        out.append("")
+        return "\n".join(out) + "\n"
+
+    def edited_text(self) -> str:
+        """The edited (kept) points, ``'%10.4f  %10.3f   %10.3f'`` (t, amp, ph), with a header.
+
+        Unlike pycurrents' ``wtcal_edited.txt`` (which holds all unedited points), this holds
+        only the points kept by the editing; write it as e.g. ``wtcal_kept_points.txt``.
+        """
+        kept = self.edited
+        lines = ["#decimal_day   amplitude     phase   (points kept by the editing)"]
+        for row in zip(kept["t"].values, kept["amp"].values, kept["ph"].values):
+            lines.append("%10.4f  %10.3f   %10.3f" % row)
+        return "\n".join(lines) + "\n"
+
+    def scalars(self) -> dict:
+        """The scalar results as a dict (names as the fields and properties)."""
+        names = ["n_used", "n_total", "amplitude", "amplitude_se", "phase_deg", "phase_se_deg",
+                 "amplitude_std", "phase_std_deg", "amplitude_median", "amplitude_median_se",
+                 "phase_median_deg", "phase_median_se_deg", "amplitude_ls", "amplitude_ls_se",
+                 "phase_ls_deg", "phase_ls_se_deg", "t_mean", "amplitude_intercept",
+                 "phase_intercept_deg", "amplitude_slope_per_day", "amplitude_slope_per_day_se",
+                 "phase_slope_per_day", "phase_slope_per_day_se", "amplitude_slope_30d",
+                 "amplitude_slope_30d_se", "phase_slope_30d_deg", "phase_slope_30d_se_deg",
+                 "amplitude_n_eff", "phase_n_eff", "amplitude_se_eff", "phase_se_eff_deg",
+                 "dt_median_s", "clip_amp", "clip_ph", "clip_var", "clip_dt"]
+        return {k: getattr(self, k) for k in names}
+
+    def to_xarray(self) -> xr.Dataset:
+        """The points as a netCDF-ready Dataset (``edited`` as int8 0/1), scalar results and
+        thresholds in attrs: ``result.to_xarray().to_netcdf(path)``."""
+        ds = self.events.copy()
+        ds["edited"] = ("event", ds["edited"].values.astype(np.int8),
+                        dict(_EVENT_ATTRS["edited"], flag_values=np.array([0, 1], np.int8),
+                             flag_meanings="rejected kept"))
+        attrs = dict(ds.attrs)
+        for k, v in self.scalars().items():
+            attrs[k] = int(v) if isinstance(v, (int, np.integer)) else float(v)
+        attrs["clip_u"] = np.asarray(self.clip_u, float)
+        attrs["clip_v"] = np.asarray(self.clip_v, float)
+        attrs["selection"] = self.selection
+        ds.attrs = attrs
+        return ds
+
+    def summary(self) -> str:
+        """A short text report: counts, the three estimators, scatter, trends, dt, per type."""
+        s = self
+        lines = [
+            f"water-track calibration ({s.selection}): {s.n_used} of {s.n_total} points kept "
+            f"(clip_amp {s.clip_amp:g}, clip_ph {s.clip_ph:g} deg, clip_var {s.clip_var:g} (m/s)^2, "
+            f"clip_dt {s.clip_dt:g} s)",
+            f"  amplitude  mean {s.amplitude:.4f} +- {s.amplitude_se:.4f}   median "
+            f"{s.amplitude_median:.4f} +- {s.amplitude_median_se:.4f}   pooled LS "
+            f"{s.amplitude_ls:.4f} +- {s.amplitude_ls_se:.4f}   std {s.amplitude_std:.4f}",
+            f"  phase      mean {s.phase_deg:.3f} +- {s.phase_se_deg:.3f}   median "
+            f"{s.phase_median_deg:.3f} +- {s.phase_median_se_deg:.3f}   pooled LS "
+            f"{s.phase_ls_deg:.3f} +- {s.phase_ls_se_deg:.3f}   std {s.phase_std_deg:.3f}  "
+            "(degrees counter-clockwise)",
+            f"  trend over 30 days: amplitude {s.amplitude_slope_30d:+.4f} +- "
+            f"{s.amplitude_slope_30d_se:.4f}, phase {s.phase_slope_30d_deg:+.3f} +- "
+            f"{s.phase_slope_30d_se_deg:.3f} deg (t - {s.t_mean:.1f})",
+            f"  N_eff: amplitude {s.amplitude_n_eff:.1f}, phase {s.phase_n_eff:.1f}; "
+            f"median dt (fix - PC) {s.dt_median_s:.1f} s",
+            "  by event type:",
+        ]
+        lines += ["    " + ln for ln in s.by_type.to_string().splitlines()]
+        return "\n".join(lines)
+
+
+def _pooled_ls(ev: xr.Dataset, prior: float):
+    n = ev.sizes["event"]
+    if n == 0 or "du_gps" not in ev:
+        return (np.nan,) * 4
+    dR = ev["du"].values + 1j * ev["dv"].values
+    dG = ev["du_gps"].values + 1j * ev["dv_gps"].values
+    if n == 0:
+        return (np.nan,) * 4
+    sxx = np.sum(np.abs(dR) ** 2)
+    z = np.sum(np.conj(dR) * dG) / sxx
+    ph = prior + float(_wrap(np.rad2deg(np.angle(z)) - prior))
+    if n < 2:
+        return float(abs(z)), np.nan, ph, np.nan
+    sv = np.sqrt(np.sum(np.abs(dG - z * dR) ** 2) / (2 * n - 2))
+    se = float(sv / np.sqrt(sxx))
+    return float(abs(z)), se, ph, float(np.rad2deg(se / abs(z)))
+
+
+def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
+               warn: bool = True) -> WaterTrackResult:
+    keep = edit_points(events, **thresholds)
+    ev = events.assign(edited=("event", keep, dict(_EVENT_ATTRS["edited"])))
+    kept = ev.isel(event=np.flatnonzero(keep))
+    n_used, n_total = int(keep.sum()), int(ev.sizes["event"])
+    if n_used == 0 and warn:
+        valid = int(np.sum(np.isfinite(ev["amp"].values) & np.isfinite(ev["ph"].values)))
+        why = (f"only {valid} valid point(s); editing needs at least 2" if valid < 2 else
+               "every point was edited out; check the thresholds (clip_var applies to mvar, "
+               "(m/s)^2) and the heading correction")
+        warnings.warn(f"water-track calibration ({selection}): {why}; the result has n_used = 0 "
+                      f"and NaN estimates ({n_total} points in the selection)",
+                      CalibrationQualityWarning, stacklevel=3)
+    t = kept["t"].values
+    amp, ph = kept["amp"].values, kept["ph"].values
+    a_med, a_mean, a_std = _describe(amp)
+    p_med, p_mean, p_std = _describe(ph)
+    root_n = np.sqrt(n_used) if n_used else np.nan
+    a0, a1, a1_se, tm = _trend(t, amp)
+    p0, p1, p1_se, _ = _trend(t, ph)
+    prior = float(ev.attrs.get("phase_prior_deg", 0.0))
+    als, als_se, pls, pls_se = _pooled_ls(kept, prior)
+    stats = pd.DataFrame({name: _describe(kept[name].values)
+                          for name in ("amp", "ph", "dt", "var", "mvar", "du", "dv")},
+                         index=["median", "mean", "std"]).T
+    rows = []
+    for kind in (1, -1, 2, -2):
+        sel = ev["updn"].values == kind
+        k = sel & keep
+        rows.append({"updn": kind, "n": int(k.sum()), "N": int(sel.sum()),
+                     "mean A": float(np.mean(ev["amp"].values[k])) if k.any() else np.nan,
+                     "std A": float(np.std(ev["amp"].values[k], ddof=1)) if k.sum() > 1 else np.nan,
+                     "mean φ": float(np.mean(ev["ph"].values[k])) if k.any() else np.nan,
+                     "std φ": float(np.std(ev["ph"].values[k], ddof=1)) if k.sum() > 1 else np.nan})
+    by_type = pd.DataFrame(rows).set_index("updn")
+    return WaterTrackResult(
+        events=ev, parameters=dict(events.attrs), selection=selection,
+        clip_amp=float(thresholds["clip_amp"]), clip_ph=float(thresholds["clip_ph"]),
+        clip_var=float(thresholds["clip_var"]), clip_dt=float(thresholds["clip_dt"]),
+        clip_u=tuple(float(x) for x in thresholds["clip_u"]),
+        clip_v=tuple(float(x) for x in thresholds["clip_v"]),
+        n_used=n_used, n_total=n_total,
+        amplitude=a_mean, amplitude_se=a_std / root_n if n_used > 1 else np.nan,
+        phase_deg=p_mean, phase_se_deg=p_std / root_n if n_used > 1 else np.nan,
+        amplitude_std=a_std, phase_std_deg=p_std,
+        amplitude_median=a_med, amplitude_median_se=1.2533 * a_std / root_n if n_used > 1 else np.nan,
+        phase_median_deg=p_med, phase_median_se_deg=1.2533 * p_std / root_n if n_used > 1 else np.nan,
+        amplitude_ls=als, amplitude_ls_se=als_se, phase_ls_deg=pls, phase_ls_se_deg=pls_se,
+        t_mean=tm, amplitude_intercept=a0, phase_intercept_deg=p0,
+        amplitude_slope_per_day=a1, amplitude_slope_per_day_se=a1_se,
+        phase_slope_per_day=p1, phase_slope_per_day_se=p1_se,
+        amplitude_n_eff=_n_eff(t, amp), phase_n_eff=_n_eff(t, ph),
+        dt_median_s=float(np.median(kept["dt"].values)) if n_used else np.nan,
+        stats=stats, by_type=by_type,
+    )
+
+
+def watertrack_calibration(
+    cruise: xr.Dataset,
+    *,
+    average_seconds: float | None = 300.0,
+    n_refs: int = 9,
+    i_ref: tuple[int, int, int, int] = (1, 3, 6, 8),
+    up_thresh: float = 3.0,
+    down_thresh: float = 3.0,
+    turn_speed: float = 2.0,
+    turn_thresh: float = 60.0,
+    dtmax: float = 360.0,
+    min_n_fixes: int | None = None,
+    steady_thresh: float | None = None,
+    reference_bins: tuple[int, int] = (5, 20),
+    pg_min: float = 30.0,
+    shift_range_s: float = 120.0,
+    shift_step_s: float = 2.5,
+    use_shifted_times: Literal["no", "yes"] | float = "no",
+    phase_prior_deg: float = 0.0,
+    var_scale: Literal["none", "median"] | complex = "median",
+    clip_amp: float = 0.04,
+    clip_ph: float = 3.0,
+    clip_var: float = 0.05,
+    clip_dt: float = 60.0,
+    clip_u: tuple[float, float] = (-100.0, 100.0),
+    clip_v: tuple[float, float] = (-100.0, 100.0),
+    source_max: int | None = None,
+    time_range: tuple[float, float] | None = None,
+) -> WaterTrackResult:
+    """Water-track calibration of a cruise: events, editing and statistics (method notes §5).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset, normally heading-corrected (:func:`adcpkit.rotation.rotate` with a
+        heading correction; its ``heading_correction_source`` gives the "no attitude gaps"
+        subset). Not modified.
+    average_seconds : float or None, keyword-only
+        Average shorter ensembles to this length first (default 300 s, pitfall 15; ensembles
+        already that long are kept as they are). None: use the ensembles as given.
+    n_refs, i_ref, up_thresh, down_thresh, turn_speed, turn_thresh, dtmax, min_n_fixes, \
+steady_thresh, reference_bins, pg_min, shift_range_s, shift_step_s, use_shifted_times, \
+phase_prior_deg, var_scale
+        Event search and estimate, keyword-only: see :func:`watertrack_events` (defaults:
+        [P10] window 9, (1, 3, 6, 8); thresholds 3 m/s, 3 m/s, 2 m/s, 60°; dtmax 360 s).
+    clip_amp, clip_ph, clip_var, clip_dt, clip_u, clip_v
+        Editing, keyword-only: see :func:`edit_points` (defaults 0.04, 3°, 0.05 (m/s)² —
+        pycurrents; [P10] used 0.07 —, 60 s, ±100 m/s).
+    source_max : int, keyword-only
+        Keep only events whose worst heading-correction source is at most this before editing
+        (1 = "no attitude gaps"). Default: all events.
+    time_range : (float, float), keyword-only
+        Keep only events with ``t0 <= t <= t1`` (decimal days) before editing.
+
+    Returns
+    -------
+    WaterTrackResult
+        Estimates (edited mean by default; median and pooled LS as fields), SEs, scatter,
+        trends, the points with their ``edited`` mask and the CODAS text views.
+
+    Raises
+    ------
+    InsufficientDataError
+        When no water-track event is found, or the reference layer has no data.
+    """
+    if average_seconds is not None:
+        cruise = average_ensembles(cruise, average_seconds)
+    events = watertrack_events(
+        cruise, n_refs=n_refs, i_ref=i_ref, up_thresh=up_thresh, down_thresh=down_thresh,
+        turn_speed=turn_speed, turn_thresh=turn_thresh, dtmax=dtmax, min_n_fixes=min_n_fixes,
+        steady_thresh=steady_thresh, reference_bins=reference_bins, pg_min=pg_min,
+        shift_range_s=shift_range_s, shift_step_s=shift_step_s,
+        use_shifted_times=use_shifted_times, phase_prior_deg=phase_prior_deg,
+        var_scale=var_scale)
+    if events.sizes["event"] == 0:
+        raise InsufficientDataError(
+            f"no water-track events in the cruise ({cruise.sizes['time']} ensembles): no window of "
+            f"{n_refs} contiguous ensembles (spacing <= {dtmax:g} s) with a centred speed change > "
+            f"{up_thresh:g}/{down_thresh:g} m/s or a turn > {turn_thresh:g} deg at >= {turn_speed:g} m/s; "
+            "lower the thresholds or check the reference layer and fixes")
+    events.attrs["average_seconds"] = float("nan") if average_seconds is None else float(average_seconds)
+    thresholds = dict(clip_amp=clip_amp, clip_ph=clip_ph, clip_var=clip_var, clip_dt=clip_dt,
+                      clip_u=tuple(clip_u), clip_v=tuple(clip_v))
+    result = _summarise(events, thresholds, "all points", warn=source_max is None and time_range is None)
+    if source_max is not None or time_range is not None:
+        result = result.subset(source_max=source_max, time_range=time_range)
+    return result
+
+
+def watertrack_statistics(events: xr.Dataset, *, clip_amp: float = 0.04, clip_ph: float = 3.0,
+                          clip_var: float = 0.05, clip_dt: float = 60.0,
+                          clip_u: tuple[float, float] = (-100.0, 100.0),
+                          clip_v: tuple[float, float] = (-100.0, 100.0),
+                          selection: str = "all points") -> WaterTrackResult:
+    """Edit and summarise calibration points that already exist (e.g. read from a CODAS
+    ``.cal`` file with :func:`events_from_cal`); the second half of :func:`watertrack_calibration`.
+
+    Parameters
+    ----------
+    events : xarray.Dataset
+        Points on ``event`` with at least the 11 ``.cal`` columns; the pooled least-squares
+        estimate also needs ``du_gps``, ``dv_gps`` (NaN otherwise).
+    clip_amp, clip_ph, clip_var, clip_dt, clip_u, clip_v : keyword-only
+        Editing thresholds, see :func:`edit_points`.
+    selection : str, keyword-only
+        Description of the points (default "all points").
+    """
+    missing = [c for c in CAL_COLUMNS if c not in events]
+    if missing:
+        raise InsufficientDataError(f"events lack the .cal column(s) {missing}; expected {list(CAL_COLUMNS)}")
+    if "source_max" not in events:
+        events = events.assign(source_max=("event", np.full(events.sizes["event"], -1, np.int8),
+                                           dict(_EVENT_ATTRS["source_max"])))
+    thresholds = dict(clip_amp=clip_amp, clip_ph=clip_ph, clip_var=clip_var, clip_dt=clip_dt,
+                      clip_u=tuple(clip_u), clip_v=tuple(clip_v))
+    return _summarise(events.drop_vars("edited", errors="ignore"), thresholds, selection)
+
+
+def events_from_cal(text: str) -> xr.Dataset:
+    """Read the text of a CODAS ``.cal`` file (11 columns; ``%`` or ``#`` comments) into an
+    events Dataset (the pycurrents ``Wtplot`` dtype :data:`WTPLOT_DTYPE`).
+
+    Parameters
+    ----------
+    text : str
+        File contents (not a path: ``events_from_cal(Path(p).read_text())``).
+    """
+    import io
+
+    comment = "%" if any(ln.lstrip().startswith("%") for ln in text.splitlines()) else "#"
+    rec = np.loadtxt(io.StringIO(text), dtype=WTPLOT_DTYPE, comments=comment, ndmin=1)
+    ds = xr.Dataset({name: ("event", rec[name], dict(_EVENT_ATTRS[name])) for name in CAL_COLUMNS},
+                    coords={"event": np.arange(rec.size)})
+    ds.attrs = {"title": "water-track calibration points read from a .cal file",
+                "Conventions": CONVENTIONS, "phase_prior_deg": 0.0}
+    return ds
+
+
+# --------------------------------------------------------------------------------------------
+# Table 4
+# --------------------------------------------------------------------------------------------
+
+def _table4_row(r: WaterTrackResult) -> dict:
+    return {"n": r.n_used, "N": r.n_total, "n of N": f"{r.n_used} of {r.n_total}",
+            "mean A": r.amplitude, "SE A": r.amplitude_se, "mean φ": r.phase_deg,
+            "SE φ": r.phase_se_deg, "std A": r.amplitude_std, "std φ": r.phase_std_deg,
+            "slope A (30 d)": r.amplitude_slope_30d, "SE slope A (30 d)": r.amplitude_slope_30d_se,
+            "slope φ (30 d)": r.phase_slope_30d_deg, "SE slope φ (30 d)": r.phase_slope_30d_se_deg}
+
+
+def table4(rotated: WaterTrackResult, unrotated: WaterTrackResult | None = None, *,
+           source_max: int = 1) -> pd.DataFrame:
+    """[P10] Table 4 as a DataFrame (method notes §5.8).
+
+    Rows: "all points" (`rotated`), "no attitude gaps" (`rotated` restricted to events whose
+    window has no ensemble with a heading-correction source above `source_max`, then edited
+    afresh, as [P10]: 155 of 172), "all, no rotation" (`unrotated`, when given). Columns
+    :data:`TABLE4_COLUMNS`: counts, means and their SE, std (N − 1), 30-day slopes (30 × the
+    per-day ``np.polyfit`` slope) and their SE; A dimensionless, φ degrees counter-clockwise.
+    Render with ``to_csv``, ``to_latex`` or :func:`markdown_table`.
+
+    Parameters
+    ----------
+    rotated : WaterTrackResult
+        Result on the heading-corrected cruise (all points).
+    unrotated : WaterTrackResult, optional
+        Result on the cruise without heading correction.
+    source_max : int, keyword-only
+        Worst source flag allowed in the "no attitude gaps" row (default 1: attitude or
+        interpolated).
+    """
+    rows = {"all points": _table4_row(rotated),
+            "no attitude gaps": _table4_row(rotated.subset(source_max=source_max,
+                                                           label="no attitude gaps"))}
+    if unrotated is not None:
+        rows["all, no rotation"] = _table4_row(unrotated)
+    df = pd.DataFrame.from_dict(rows, orient="index")[list(TABLE4_COLUMNS)]
+    df.index.name = "description"
+    df.attrs["units"] = {"A": "1 (multiplies the measured velocity)",
+                         "φ": "degrees counter-clockwise, gyro to transducer",
+                         "slope": "change over 30 days (30 x per-day linear trend)"}
+    return df
+
+
+def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *,
+                   index: bool = True) -> str:
+    """Render a DataFrame as a GitHub-flavoured markdown table (no ``tabulate`` needed).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Table to render.
+    formats : mapping of column name to format string, optional
+        e.g. ``{"mean A": "{:.4f}"}`` (default: the Table 4 formats for their columns,
+        ``str`` for the rest; NaN as "nan").
+    index : bool, keyword-only
+        Include the index as the first column (default True).
+    """
+    fmts = dict(_TABLE4_FORMATS)
+    fmts.update(formats or {})
+
+    def cell(col, v):
+        if isinstance(v, (float, np.floating)):
+            if not np.isfinite(v):
+                return "nan"
+            return fmts.get(col, "{:g}").format(v)
+        return str(v).replace("|", "\\|")
+
+    head = ([str(df.index.name or "")] if index else []) + [str(c) for c in df.columns]
+    lines = ["| " + " | ".join(head) + " |",
+             "|" + "|".join(["---"] * len(head)) + "|"]
+    for key, row in df.iterrows():
+        cells = ([str(key)] if index else []) + [cell(c, row[c]) for c in df.columns]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

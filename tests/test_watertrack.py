@@ -1,0 +1,556 @@
+"""Water-track calibration (method notes §5, §8.1, §8.4, §10.1, §10.3).
+
+Heading-corrected data in these tests never use ``adcpkit.heading``: the p10 data are corrected
+with the ensemble-level attitude ``dh = wrap(heading − heading_attitude)`` where it exists
+(source 0) and the simulator's true dh elsewhere (source 2), or with the true dh throughout.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import adcpkit
+from adcpkit.averaging import average_ensembles
+from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
+from adcpkit.navigation import metres_per_degree
+from adcpkit.rotation import rotate
+from adcpkit.watertrack import (CAL_COLUMNS, TABLE4_COLUMNS, WTPLOT_DTYPE, WaterTrackResult,
+                                edit_points, events_from_cal, markdown_table, table4,
+                                watertrack_calibration, watertrack_events, watertrack_statistics)
+
+T_ENS = 300.0
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+def synthetic_cruise(amplitude=0.98, phase_deg=2.0, clock_offset_s=30.0, current=0.3 + 0.4j,
+                     n_cycles=10, fix_interval_s=10.0, pattern=None, tail=True):
+    """Noise-free cruise: steady ocean current, ship velocity piecewise constant per 5-min
+    ensemble (jumps on ensemble boundaries), measured water velocity relative to the ship
+    ``S = e^{−iφ}/A·(U_ocean − U_ship)`` in every bin, and 10-s fixes whose stamps read
+    `clock_offset_s` early (a fix stamped t shows the position at t + clock_offset_s, as the
+    simulator's ``clock_offset_s``). One cycle: 12 ensembles on station, accelerate to 6 m/s
+    north (+1), 14 ensembles, turn right to east (+2), 14 ensembles, stop (−1)."""
+    if pattern is None:
+        pattern = [0j] * 12 + [6j] * 14 + [6 + 0j] * 14
+    ship = np.array(pattern * n_cycles + ([0j] * 12 if tail else []))
+    n = ship.size
+    t_end = T_ENS * np.arange(1, n + 1)
+    lat0, lon0 = 0.5, 160.0
+    # true positions on a 10-s grid, integrated with the metric at each step's mid latitude
+    # (north legs keep the longitude, east legs the latitude, exactly)
+    g = np.arange(-1000.0, t_end[-1] + 1000.0 + 1e-9, 10.0)
+    k = np.clip(np.searchsorted(t_end, g[:-1] + 5.0), 0, n)   # ensemble of each 10-s step
+    vel = np.where((k < n) & (g[:-1] >= 0), ship[np.minimum(k, n - 1)], 0j) * 10.0
+    lat = np.empty(g.size)
+    lon = np.empty(g.size)
+    lat[0], lon[0] = lat0, lon0
+    for i in range(g.size - 1):
+        h_y = metres_per_degree(lat[i])[1]
+        la = lat[i] + vel[i].imag / h_y
+        h_x, h_y = metres_per_degree(0.5 * (lat[i] + la))
+        lat[i + 1] = lat[i] + vel[i].imag / h_y
+        lon[i + 1] = lon[i] + vel[i].real / h_x
+
+    def true_pos(ts):
+        return np.interp(ts, g, lon), np.interp(ts, g, lat)
+
+    stamps = np.arange(-600.0, t_end[-1] + 600.0 + 1e-9, fix_interval_s)  # multiples of 10 s
+    flon, flat = true_pos(stamps + clock_offset_s)
+    elon, elat = true_pos(t_end + clock_offset_s)
+    slon, slat = true_pos(t_end - T_ENS + clock_offset_s)
+    S = np.exp(-1j * np.deg2rad(phase_deg)) / amplitude * (current - ship)
+    n_bins = 25
+    U = np.repeat(S[:, None], n_bins, axis=1)
+    t0 = np.datetime64("2001-06-01T00:00:00", "ns")
+    to_t = lambda s: t0 + np.round(np.asarray(s) * 1e9).astype("int64").astype("timedelta64[ns]")
+    course = (90.0 - np.rad2deg(np.angle(np.where(ship == 0, 1j, ship)))) % 360
+    ds = xr.Dataset(
+        {
+            "time_start": ("time", to_t(t_end - T_ENS)),
+            "depth": ("depth_cell", 10.0 + 8.0 * np.arange(n_bins)),
+            "u": (("time", "depth_cell"), U.real),
+            "v": (("time", "depth_cell"), U.imag),
+            "pg": (("time", "depth_cell"), np.full((n, n_bins), 100, np.int8)),
+            "heading": ("time", course),
+            "lon": ("time", elon), "lat": ("time", elat),
+            "lon_start": ("time", slon), "lat_start": ("time", slat),
+            "fix_lon": ("fix_time", flon), "fix_lat": ("fix_time", flat),
+        },
+        coords={"time": to_t(t_end), "depth_cell": np.arange(1, n_bins + 1),
+                "fix_time": to_t(stamps)},
+        attrs={"yearbase": 2001, "cruise_id": "synthetic", "ensemble_seconds": T_ENS},
+    )
+    return adcpkit.schema.with_dday(ds)
+
+
+def attitude_corrected(ds, truth):
+    """Heading correction from the ensemble attitude where it exists (source 0), the true dh
+    elsewhere (source 2); returns the rotated cruise."""
+
+    class _HC:  # duck-typed like adcpkit.heading.HeadingCorrection (dh, source)
+        pass
+
+    dh_att = ((ds["heading"] - ds["heading_attitude"] + 180.0) % 360.0 - 180.0).values
+    ok = np.isfinite(dh_att)
+    hc = _HC()
+    hc.dh = np.where(ok, dh_att, truth["dh"].values)
+    hc.source = np.where(ok, 0, 2).astype(np.int8)
+    return rotate(ds, dh=hc)
+
+
+def p10_events_like(n=155, std_a=0.0117, std_ph=0.601, span_days=30.0):
+    """A points Dataset with exactly the [P10] 'no Ash. gaps' std (normal quantiles scaled to
+    sample std 1, so nothing is edited: max |z| = 2.7 -> 0.032 < 0.04 and 1.6 deg < 3 deg)."""
+    from scipy.stats import norm
+
+    q = norm.ppf((np.arange(n) + 0.5) / n)
+    rng = np.random.default_rng(1)
+    za, zp = rng.permutation(q), rng.permutation(q)
+    za, zp = (za - za.mean()) / za.std(ddof=1), (zp - zp.mean()) / zp.std(ddof=1)
+    t = 283.0 + span_days * (np.arange(n) + 0.5) / n
+    amp = 0.9922 + std_a * za
+    ph = 2.504 + std_ph * zp
+    cols = {"updn": np.where(np.arange(n) % 2, 1, -1).astype(np.int8), "t": t,
+            "nabs": np.full(n, 9), "nfix": np.full(n, 9), "du": np.full(n, 0.1),
+            "dv": np.full(n, 6.0), "var": np.full(n, 0.03), "mvar": np.full(n, 0.02),
+            "dt": np.zeros(n), "amp": amp, "ph": ph}
+    return xr.Dataset({k: ("event", v) for k, v in cols.items()},
+                      attrs={"phase_prior_deg": 0.0})
+
+
+# --------------------------------------------------------------------------------------------
+# synthetic unit case and sign tests
+# --------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def synthetic():
+    return synthetic_cruise()
+
+
+def test_synthetic_recovers_amplitude_phase_and_time_slip(synthetic):
+    """Noise-free: every event gives z = A e^{iφ} up to the metric approximation (positions
+    built with one metric at 0.5°N, differenced with the mid-latitude metric: < 1e-5), so A and
+    φ within 1e-4 and 0.005°. The time-shift search recovers dt = −30 s (stamps 30 s early, fix
+    minus PC): with var_scale="median" the absolute velocity Q is exactly the steady current at
+    the true shift (mvar = 0), and −30 is on the 2.5-s grid."""
+    ev = watertrack_events(synthetic)
+    assert ev.sizes["event"] == 30
+    assert ev["updn"].values.tolist() == [1, 2, -1] * 10
+    np.testing.assert_allclose(ev["amp"].values, 0.98, atol=1e-4)
+    np.testing.assert_allclose(ev["ph"].values, 2.0, atol=0.005)
+    np.testing.assert_allclose(ev["dt"].values, -30.0, atol=0.01)
+    assert (ev["mvar"].values <= ev["var"].values).all()
+    assert ev["mvar"].values.max() < 1e-9
+    assert (ev["nabs"].values == 9).all() and (ev["nfix"].values == 9).all()
+    # t is the decimal day of the middle fix (window index 4)
+    times = synthetic["dday"].values
+    np.testing.assert_allclose(ev["t"].values, times[ev["i_start"].values + 4])
+    r = watertrack_calibration(synthetic)
+    assert r.n_used == r.n_total == 30
+    assert r.amplitude == pytest.approx(0.98, abs=1e-4)
+    assert r.phase_deg == pytest.approx(2.0, abs=0.005)
+    assert r.amplitude_ls == pytest.approx(0.98, abs=1e-4)
+    assert r.phase_ls_deg == pytest.approx(2.0, abs=0.005)
+    assert r.dt_median_s == pytest.approx(-30.0, abs=0.01)
+
+
+def test_timslip_variance_contains_the_calibration_step(synthetic):
+    """var_scale="none" is the timslip Q = V + S: for an acceleration 0 -> 6 m/s north the
+    uncalibrated Q steps by ΔV·(1 − e^{−iφ}/A) between the 4 ensembles before and the 4 after
+    the jump, so mvar = |ΔV|²·|1 − e^{−iφ}/A|²/4 (noise-free; the kink argument of the
+    variance puts the minimum at the true shift since Re(1 − e^{−iφ}/A) < 0 for A = 0.98).
+    With var_scale="median" that step is removed and mvar = 0."""
+    raw = watertrack_events(synthetic, var_scale="none")
+    acc = raw["updn"].values == 1
+    step = abs(6j * (1 - np.exp(-1j * np.deg2rad(2.0)) / 0.98)) ** 2 / 4
+    np.testing.assert_allclose(raw["mvar"].values[acc], step, rtol=1e-3)
+    np.testing.assert_allclose(raw["dt"].values, -30.0, atol=0.01)
+    np.testing.assert_allclose(raw["amp"].values, 0.98, atol=1e-4)  # estimates do not change
+    fixed = watertrack_events(synthetic, var_scale=0.98 * np.exp(2j * np.pi / 180))
+    assert fixed["mvar"].values.max() < 1e-9
+    assert fixed.attrs["var_scale_amplitude"] == pytest.approx(0.98)
+    with pytest.raises(ValueError, match="var_scale"):
+        watertrack_events(synthetic, var_scale="mean")
+
+
+def test_shifted_times_options(synthetic):
+    """With the sets one ensemble away from the jump a 30-s slip does not bias this noise-free
+    case, so "yes", a fixed −30 s and "no" agree; a wrong fixed shift of +400 s (370 s after the true one) moves the set
+    boundaries across the jump and biases A by more than 1e-3."""
+    no = watertrack_events(synthetic)
+    yes = watertrack_events(synthetic, use_shifted_times="yes")
+    fixed = watertrack_events(synthetic, use_shifted_times=-30.0)
+    np.testing.assert_allclose(yes["amp"].values, no["amp"].values, atol=1e-5)
+    np.testing.assert_allclose(fixed["amp"].values, yes["amp"].values, atol=1e-9)
+    wrong = watertrack_events(synthetic, use_shifted_times=400.0)
+    assert np.abs(wrong["amp"].values - 0.98).max() > 1e-3
+    with pytest.raises(ValueError, match="use_shifted_times"):
+        watertrack_events(synthetic, use_shifted_times="maybe")
+
+
+def test_phase_sign_ccw_and_multiply_not_divide():
+    """Pitfalls 1, 2: a transducer rotated +3° CCW and speeds 2% low (A = 1.02) give ph = +3
+    and amp = 1.02 (not −3, not 1/1.02); applying them with rotate leaves (1, 0)."""
+    ds = synthetic_cruise(amplitude=1.02, phase_deg=3.0, n_cycles=4)
+    r = watertrack_calibration(ds)
+    assert r.phase_deg == pytest.approx(3.0, abs=0.005)
+    assert r.amplitude == pytest.approx(1.02, abs=1e-4)
+    check = watertrack_calibration(rotate(ds, amplitude=r.amplitude, phase_deg=r.phase_deg))
+    assert check.amplitude == pytest.approx(1.0, abs=1e-5)
+    assert check.phase_deg == pytest.approx(0.0, abs=1e-3)
+
+
+def test_uses_ship_velocity_relative_to_water():
+    """Pitfall 4: the ADCP side is U_R = −S. (a) du, dv are ΔU_R: accelerating north from rest
+    gives dv ≈ +6/A (ship speeds up northward relative to the water), not −6/A. (b) Feeding
+    −S (a sign error upstream) turns the phase by 180°. (c) A strong steady current changes
+    nothing (the absolute velocity V + S would carry it; using it would be circular)."""
+    ds = synthetic_cruise(n_cycles=3)
+    ev = watertrack_events(ds)
+    acc = ev.isel(event=np.flatnonzero(ev["updn"].values == 1))
+    rot = np.exp(-1j * np.deg2rad(2.0)) / 0.98 * 6j
+    np.testing.assert_allclose(acc["dv"].values, rot.imag, atol=1e-6)
+    np.testing.assert_allclose(acc["du"].values, rot.real, atol=1e-6)
+    flipped = ds.assign(u=-ds["u"], v=-ds["v"])
+    evf = watertrack_events(flipped, min_n_fixes=9)
+    assert np.all(np.abs(np.abs(evf["ph"].values) - 178.0) < 0.01)
+    strong = watertrack_events(synthetic_cruise(n_cycles=3, current=-1.0 - 1.0j))
+    np.testing.assert_allclose(strong["amp"].values, ev["amp"].values, atol=1e-5)
+    np.testing.assert_allclose(strong["ph"].values, ev["ph"].values, atol=1e-3)
+
+
+def test_phase_prior_unwraps_near_180():
+    """Pitfall 9: a transducer mounted backwards (φ = 179°) gives phases straddling ±180; they
+    are kept near the prior and the median instead of splitting into +179/−179."""
+    ds = synthetic_cruise(phase_deg=179.0, n_cycles=3, clock_offset_s=0.0)
+    ev = watertrack_events(ds, phase_prior_deg=180.0)
+    np.testing.assert_allclose(ev["ph"].values, 179.0, atol=0.01)
+    ev0 = watertrack_events(ds)  # prior 0: still unwrapped about the median
+    assert np.ptp(ev0["ph"].values) < 0.1
+
+
+def test_window_rejects_gaps_and_bad_parameters(synthetic):
+    """dtmax: a 10-min hole inside every window removes the events it touches; n_refs must be
+    odd and i_ref consistent."""
+    drop = np.ones(synthetic.sizes["time"], bool)
+    ev = watertrack_events(synthetic)
+    drop[ev["i_start"].values[0] + 2] = False   # inside the first event's window
+    holed = synthetic.isel(time=np.flatnonzero(drop))
+    ev2 = watertrack_events(holed)
+    assert ev2.sizes["event"] == ev.sizes["event"] - 1
+    with pytest.raises(ValueError, match="odd"):
+        watertrack_events(synthetic, n_refs=8)
+    with pytest.raises(ValueError, match="i_ref"):
+        watertrack_events(synthetic, i_ref=(0, 3, 6, 8))
+    ev7 = watertrack_events(synthetic, n_refs=7, i_ref=(1, 2, 5, 6))
+    assert ev7.sizes["event"] == 30
+    np.testing.assert_allclose(ev7["amp"].values, 0.98, atol=1e-4)
+
+
+def test_steady_threshold_rejects_ramps_spilling_into_the_sets():
+    """Pitfall 16: a 3-ensemble ramp (0 -> 2 -> 4 -> 6 m/s) puts 4 m/s into the after set; CODAS
+    accepts the event (biased sets), steady_thresh = 0.5 m/s (rms about the set mean, here
+    0.94 m/s) rejects it, and leaves clean jumps alone."""
+    ramp = [0j] * 12 + [2j, 4j] + [6j] * 14 + [0j] * 12
+    ds = synthetic_cruise(pattern=ramp, n_cycles=2, tail=False)
+    ev = watertrack_events(ds)
+    assert (ev["updn"].values == 1).sum() == 2
+    ev_s = watertrack_events(ds, steady_thresh=0.5)
+    assert (ev_s["updn"].values == 1).sum() == 0
+    clean = synthetic_cruise(n_cycles=2)
+    assert watertrack_events(clean, steady_thresh=0.5).sizes["event"] == watertrack_events(clean).sizes["event"]
+
+
+# --------------------------------------------------------------------------------------------
+# the p10 sample
+# --------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def p10_sample():
+    ds = adcpkit.open_sample("p10")
+    truth = adcpkit.open_sample("p10", truth=True)
+    return ds, attitude_corrected(ds, truth), truth
+
+
+@pytest.fixture(scope="module")
+def p10_results(p10_sample):
+    ds, corrected, truth = p10_sample
+    return watertrack_calibration(corrected), watertrack_calibration(ds), truth
+
+
+def test_p10_no_gap_scatter_keep_rate_and_truth(p10_results):
+    """Method notes §10.3 item 4 (P10 preset, 16-seed ±3 sd bands): no-gap std A in
+    [0.0095, 0.0135], std φ in [0.55°, 0.76°], keep-rate in [0.82, 1.0], here with the adcpkit
+    defaults (clip_var 0.05 on the scaled variance). Mean A and φ within 3 SE of truth
+    (A, φ + β): SE = s/√N ≈ 0.011/√198 = 0.0008 and 0.66°/√198 = 0.047°; the attitude
+    correction leaves no excess phase noise (§5.8), and events are hours apart (SE not
+    inflated)."""
+    rotated, _, truth = p10_results
+    nog = rotated.subset(source_max=1)
+    assert 0.0095 <= nog.amplitude_std <= 0.0135
+    assert 0.55 <= nog.phase_std_deg <= 0.76
+    assert 0.82 <= nog.keep_rate <= 1.0
+    assert 150 <= nog.n_total <= 260
+    assert abs(nog.amplitude - truth.attrs["amplitude"]) < 3 * nog.amplitude_se
+    assert abs(nog.phase_deg - truth.attrs["phase_deg"]) < 3 * nog.phase_se_deg
+    assert abs(rotated.amplitude - truth.attrs["amplitude"]) < 3 * rotated.amplitude_se
+    assert abs(rotated.phase_deg - truth.attrs["phase_deg"]) < 3 * rotated.phase_se_deg
+    # the pooled LS and the median agree with the mean within their SEs
+    assert abs(nog.phase_ls_deg - nog.phase_deg) < 3 * nog.phase_ls_se_deg
+    assert abs(nog.amplitude_median - nog.amplitude) < 3 * nog.amplitude_median_se
+
+
+def test_p10_codas_variance_settings_meet_the_same_bands(p10_sample):
+    """The timslip variance with [P10]'s clip_var 0.07 (the §9.8 configuration behind the
+    bands) meets them too; with the pycurrents 0.05 it keeps far fewer points (selection on
+    the uncalibrated step, module docstring), which is why var_scale="median" is the default."""
+    _, corrected, truth = p10_sample
+    nog = watertrack_calibration(corrected, clip_var=0.07, var_scale="none").subset(source_max=1)
+    assert 0.0095 <= nog.amplitude_std <= 0.0135
+    assert 0.55 <= nog.phase_std_deg <= 0.76
+    assert 0.82 <= nog.keep_rate <= 1.0
+    assert abs(nog.phase_deg - truth.attrs["phase_deg"]) < 3 * nog.phase_se_deg
+    tight = watertrack_calibration(corrected, var_scale="none").subset(source_max=1)
+    assert tight.keep_rate < 0.8 < nog.keep_rate
+
+
+def test_p10_table4_rows_and_counts(p10_results):
+    """Table 4 rows exist with sensible counts: N(all) > N(no gaps) > n(no gaps); the
+    unrotated phase carries the mean gyro error (φ + ε̄, ε₀ = 0.7°): above the rotated one."""
+    rotated, unrotated, truth = p10_results
+    df = rotated.table4(unrotated=unrotated)
+    assert list(df.index) == ["all points", "no attitude gaps", "all, no rotation"]
+    assert tuple(df.columns) == TABLE4_COLUMNS
+    assert df.loc["all points", "N"] > df.loc["no attitude gaps", "N"] > df.loc["no attitude gaps", "n"]
+    assert df.loc["all points", "n"] > df.loc["no attitude gaps", "n"]
+    assert df.loc["all points", "n of N"] == f"{rotated.n_used} of {rotated.n_total}"
+    assert df.loc["all, no rotation", "N"] == df.loc["all points", "N"]
+    assert df.loc["all, no rotation", "mean φ"] > df.loc["all points", "mean φ"] + 0.2
+    md = markdown_table(df)
+    lines = md.strip().splitlines()
+    assert len(lines) == 5 and lines[0].startswith("| description | n | N | n of N | mean A")
+    assert all(ln.count("|") == len(TABLE4_COLUMNS) + 2 for ln in lines)
+    assert "mean φ" in df.to_csv()
+    assert "\\begin{tabular}" in df.to_latex()
+    assert table4(rotated).shape[0] == 2
+    # the per-type diagnostic and the summary text
+    assert set(rotated.by_type.index) == {1, -1, 2, -2}
+    assert rotated.by_type["N"].sum() == rotated.n_total
+    assert "pooled LS" in rotated.summary()
+
+
+def test_p10_output_formats(p10_results, tmp_path):
+    """§8.1/§8.4: the .cal text parses with the Wtplot dtype (11 columns), the adcpcal.out
+    block is 20 lines with amplitude at index 12 and phase at 13 (pycurrents
+    test_quick_tools), catwt's split string is present, the edited file holds kept points."""
+    rotated, _, _ = p10_results
+    cal = rotated.cal_text()
+    rec = np.loadtxt(io.StringIO(cal), dtype=WTPLOT_DTYPE, comments="#", ndmin=1)
+    assert rec.size == rotated.n_total and rec.dtype.names == CAL_COLUMNS and len(CAL_COLUMNS) == 11
+    assert all(len(ln.split()) == 11 for ln in cal.splitlines() if not ln.startswith("#"))
+    np.testing.assert_allclose(rec["amp"], rotated.events["amp"].values, atol=1e-5)
+    np.testing.assert_array_equal(rec["updn"], rotated.events["updn"].values)
+    back = watertrack_statistics(events_from_cal(cal))
+    assert back.n_used == rotated.n_used
+    assert back.amplitude == pytest.approx(rotated.amplitude, abs=1e-5)
+    block = rotated.adcpcal_text(when="Mon Jan  1 00:00:00 2024")
+    lines = block.split("\n")[:-1]
+    assert len(lines) == 20 and lines[-1] == ""
+    assert lines[0] == " ADCP watertrack calibration" and lines[1] == "##"
+    assert "ADCP watertrack calibration" in block
+    assert lines[8] == "Number of edited points: %3.0f out of %3.0f" % (rotated.n_used, rotated.n_total)
+    assert lines[12].startswith("amplitude ") and lines[13].startswith("phase ")
+    med, mean, std = (float(x) for x in lines[12].split()[1:])
+    assert mean == pytest.approx(rotated.amplitude, abs=1e-4)
+    assert float(lines[13].split()[2]) == pytest.approx(rotated.phase_deg, abs=1e-4)
+    assert [ln.split()[0] for ln in lines[14:19]] == ["nav", "var", "min", "delta-u", "delta-v"]
+    assert lines[7] == "   clip_dt =   60,  clip_var = 0.050"
+    kept = rotated.edited_text().splitlines()
+    assert len(kept) == rotated.n_used + 1 and kept[0].startswith("#decimal_day")
+    ds = rotated.to_xarray()
+    assert ds.attrs["n_used"] == rotated.n_used and ds["edited"].dtype == np.int8
+    assert int(ds["edited"].sum()) == rotated.n_used
+    ds.to_netcdf(tmp_path / "wt.nc")
+    with xr.open_dataset(tmp_path / "wt.nc") as back_nc:
+        assert back_nc.attrs["amplitude"] == pytest.approx(rotated.amplitude)
+    assert ds["amp"].attrs["units"] == "1" and ds["ph"].attrs["units"] == "degree"
+
+
+def test_one_minute_cruise_speed():
+    """Speed: a 30-day cruise of 1-min ensembles averaged to 5 min; events, estimates, editing
+    and statistics must take well under 1.5 s (measured ~0.15 s)."""
+    ds, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0)
+    avg = average_ensembles(rotate(ds, dh=truth["dh"]), 300)
+    t0 = time.perf_counter()
+    r = watertrack_calibration(avg, average_seconds=None)
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 1.5
+    assert r.n_total > 200
+    assert abs(r.phase_deg - truth.attrs["phase_deg"]) < 3 * r.phase_se_deg
+
+
+# --------------------------------------------------------------------------------------------
+# clock offset (pitfall 6)
+# --------------------------------------------------------------------------------------------
+
+def test_clock_offset_recovered_by_dt():
+    """Modern preset, 1-s fixes, σ_p = 3 m, GPS stamps 30 s early (clock_offset_s = +30): the
+    median dt is −30 s within 3 s (method notes §5.6: −30.0 ± 1.8 s per event; the median of
+    ~19 events has an SE ~0.5 s); without the offset the median is within 3 s of 0."""
+    ds, truth = adcpkit.simulate.cruise("modern", seed=0, clock_offset_s=30.0)
+    r = watertrack_calibration(rotate(ds, dh=truth["dh"]))
+    assert r.n_total >= 10
+    assert abs(np.median(r.events["dt"].values) + 30.0) < 3.0
+    assert abs(r.dt_median_s + 30.0) < 3.0
+    ds0, truth0 = adcpkit.simulate.cruise("modern", seed=0)
+    r0 = watertrack_calibration(rotate(ds0, dh=truth0["dh"]))
+    assert abs(r0.dt_median_s) < 3.0
+
+
+# --------------------------------------------------------------------------------------------
+# honest standard errors
+# --------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_standard_errors_are_honest():
+    """§10.3 item 3: 16 seeds of an 8-day P10-like cruise (attitude from the start, no long
+    gaps; true dh applied, so the target is φ + β exactly), z = (est − truth)/SE for the edited
+    mean of A and φ: |mean z| < 0.6 and std z in [0.6, 1.6] (16-seed sampling limits; the
+    notes' simulation gave z-std 1.12 and 1.15)."""
+    za, zp = [], []
+    for seed in range(16):
+        ds, truth = adcpkit.simulate.cruise("p10", seed=100 + seed, duration_days=8.0,
+                                            attitude_online_dday=None, n_long_gaps=0,
+                                            forced_gaps_dday=())
+        r = watertrack_calibration(rotate(ds, dh=truth["dh"]))
+        za.append((r.amplitude - truth.attrs["amplitude"]) / r.amplitude_se)
+        zp.append((r.phase_deg - truth.attrs["phase_deg"]) / r.phase_se_deg)
+    for z in (np.array(za), np.array(zp)):
+        assert abs(z.mean()) < 0.6
+        assert 0.6 <= z.std(ddof=1) <= 1.6
+
+
+# --------------------------------------------------------------------------------------------
+# closed forms
+# --------------------------------------------------------------------------------------------
+
+def test_table4_standard_errors_and_30_day_slope_closed_form():
+    """[P10] 'no Ash. gaps': std A 0.0117, std φ 0.601°, N = 155: SE(φ̄) = 0.601/√155 =
+    0.048°, SE(Ā) = 0.0117/√155 = 0.00094 (§10.1); the 30-day slope is 30 × the per-day
+    np.polyfit slope, and its SE ≈ 30·s/(T·√(N/12)) = 30·0.601/(30·√(155/12)) = 0.167° for
+    uniform sampling over T = 30 days."""
+    ev = p10_events_like()
+    r = watertrack_statistics(ev)
+    assert r.n_used == r.n_total == 155
+    assert r.amplitude_std == pytest.approx(0.0117, rel=1e-9)
+    assert r.phase_se_deg == pytest.approx(0.601 / np.sqrt(155), rel=1e-6)
+    assert round(r.phase_se_deg, 3) == 0.048
+    assert round(r.amplitude_se, 5) == 0.00094
+    assert r.amplitude_median_se == pytest.approx(1.2533 * 0.0117 / np.sqrt(155))
+    t, ph = ev["t"].values, ev["ph"].values
+    per_day = np.polyfit(t - t.mean(), ph, 1)[0]
+    assert r.phase_slope_per_day == pytest.approx(per_day)
+    assert r.phase_slope_30d_deg == pytest.approx(30 * per_day)
+    assert r.phase_slope_30d_se_deg == pytest.approx(30 * 0.601 / (30 * np.sqrt(155 / 12)), rel=0.05)
+    df = table4(r)
+    assert df.loc["all points", "SE φ"] == pytest.approx(0.048, abs=5e-4)
+    assert df.loc["all points", "slope φ (30 d)"] == pytest.approx(30 * per_day)
+    assert df.loc["no attitude gaps", "n of N"] == "155 of 155"  # no source flags: all kept
+
+
+def test_edit_points_rules():
+    """§5.7: medians of the NaN-free rows, strict inequalities, AND, one pass; clip_var on
+    mvar, not var."""
+    ev = p10_events_like(n=11, std_a=0.001, std_ph=0.1)
+    amp = np.ones(11)                                     # median of the valid rows: 1.0
+    amp[0] = 1.0400001                                    # just outside the +-0.04 window
+    amp[4] = 0.9600001                                    # just inside
+    mvar = ev["mvar"].values.copy()
+    mvar[1] = 0.06                                        # above clip_var 0.05
+    var = ev["var"].values.copy()
+    var[2] = 1.0                                          # var is not edited on
+    ph = ev["ph"].values.copy()
+    ph[3] = np.nan                                        # NaN row dropped first
+    ev = ev.assign(amp=("event", amp), mvar=("event", mvar), var=("event", var), ph=("event", ph))
+    keep = edit_points(ev)
+    assert keep.tolist() == [False, False, True, False] + [True] * 7
+    assert edit_points(ev, clip_var=0.07)[1]
+    assert not edit_points(ev.isel(event=[0])).any()      # fewer than 2 rows: nothing kept
+
+
+# --------------------------------------------------------------------------------------------
+# degenerate inputs
+# --------------------------------------------------------------------------------------------
+
+def test_no_events_raises():
+    """Steady steaming: no window passes the thresholds."""
+    ds = synthetic_cruise(pattern=[6j] * 40, n_cycles=2, tail=False)
+    assert watertrack_events(ds).sizes["event"] == 0
+    with pytest.raises(InsufficientDataError, match="no water-track events"):
+        watertrack_calibration(ds)
+
+
+def test_everything_edited_out_warns_and_returns_n_used_zero(synthetic):
+    """Chosen behaviour: n_used = 0, NaN estimates and a CalibrationQualityWarning (not None,
+    not an exception); the text views still work."""
+    with pytest.warns(CalibrationQualityWarning, match="edited out"):
+        r = watertrack_calibration(synthetic, clip_var=0.0)
+    assert isinstance(r, WaterTrackResult)
+    assert r.n_used == 0 and r.n_total == 30
+    assert np.isnan(r.amplitude) and np.isnan(r.phase_deg) and np.isnan(r.amplitude_se)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        lines = r.adcpcal_text(when="x").split("\n")[:-1]
+    assert len(lines) == 20 and lines[8].endswith("0 out of  30")
+
+
+def test_single_event_warns():
+    """One event cannot be edited (at least 2 rows): n_used = 0 with a warning."""
+    ds = synthetic_cruise(pattern=[0j] * 12 + [6j] * 14, n_cycles=1)
+    ds = ds.isel(time=slice(0, 24))
+    assert watertrack_events(ds).sizes["event"] == 1
+    with pytest.warns(CalibrationQualityWarning, match="at least 2"):
+        r = watertrack_calibration(ds)
+    assert r.n_used == 0 and r.n_total == 1
+
+
+def test_nan_reference_layer_raises(synthetic):
+    bad = synthetic.assign(u=synthetic["u"] * np.nan)
+    with pytest.raises(InsufficientDataError, match="reference layer"):
+        watertrack_calibration(bad)
+
+
+def test_short_ensembles_warn():
+    """Pitfall 15: 1-min ensembles used without averaging give a warning."""
+    ds = synthetic_cruise(n_cycles=1)
+    one_min = ds.assign_coords(time=ds["time_start"].values + np.timedelta64(60, "s"))
+    with pytest.warns(CalibrationQualityWarning, match="average first"):
+        watertrack_events(one_min)
+
+
+def test_subsets_by_source_type_and_time(synthetic):
+    """subset re-edits the selected rows: by heading-correction source (window maximum), by
+    event type and by time range."""
+    src = np.zeros(synthetic.sizes["time"], np.int8)
+    src[100:140] = 2
+    ds = synthetic.assign(heading_correction_source=("time", src))
+    r = watertrack_calibration(ds)
+    ev = r.events
+    bad = (ev["i_start"].values + 8 >= 100) & (ev["i_start"].values <= 139)
+    assert (ev["source_max"].values[bad] == 2).all() and (ev["source_max"].values[~bad] == 0).all()
+    nog = r.subset(source_max=1)
+    assert nog.n_total == int((~bad).sum())
+    assert r.subset(updn=[2, -2]).n_total == 10
+    t = ev["t"].values
+    assert r.subset(time_range=(t[0], t[5])).n_total == 6
+    direct = watertrack_calibration(ds, source_max=1)
+    assert direct.n_total == nog.n_total
