@@ -7,13 +7,16 @@ Entry points
 - :func:`open_sample`: the sample cruises shipped in ``data/sample``.
 - :func:`read_pd0`, :func:`read_nmea`: instrument files (TRDI PD0, NMEA logs).
 - :mod:`adcpkit.simulate`: ``simulate.cruise(preset, seed, **overrides) -> (cruise, truth)``.
+- :func:`calibrate`: the whole calibration chain (heading correction, bottom track, water
+  track, combination, rotation, check) -> :class:`~adcpkit.calibration.CalibrationResult`.
 """
 
 from . import simulate
+from .calibration import CalibrationResult, calibrate
 from ._version import __version__
 from .io import open_cruise, read_nmea, read_pd0, save_cruise
 from .sample import open_sample, sample_path
 from .schema import check_cruise
 
 __all__ = ["__version__", "open_cruise", "save_cruise", "check_cruise", "open_sample",
-           "sample_path", "simulate", "read_pd0", "read_nmea"]
+           "sample_path", "simulate", "read_pd0", "read_nmea", "calibrate", "CalibrationResult"]

@@ -84,6 +84,7 @@ import xarray as xr
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
 from .navigation import displacement_m, fixes_from_cruise, local_metres_from_lonlat, positions_at
+from .tables import markdown_table
 from .timeutil import dday_from_time
 
 __all__ = [
@@ -1057,14 +1058,8 @@ class BottomTrackResult:
             Label printed for attitude-only rows.
         """
         df = self.table3(attitude_label=attitude_label)
-        cols = list(df.columns)
-        cells = [[_T3_FORMATS.get(c, "{}").format(v) for c, v in zip(cols, row)]
-                 for row in df.itertuples(index=False)]
-        right = [c not in ("ensemble length", "heading correction") for c in cols]
-        lines = ["| " + " | ".join(cols) + " |",
-                 "|" + "|".join("---:" if r else ":---" for r in right) + "|"]
-        lines += ["| " + " | ".join(r) + " |" for r in cells]
-        return "\n".join(lines) + "\n"
+        align = {c: "left" if c in ("ensemble length", "heading correction") else "right" for c in df.columns}
+        return markdown_table(df, _T3_FORMATS, index=False, default_format="{}", align=align)
 
     def to_latex(self, *, attitude_label: str = "attitude") -> str:
         """Table 3 as a LaTeX ``tabular`` (pandas ``DataFrame.to_latex``, needs jinja2).

@@ -129,6 +129,7 @@ from .exceptions import CalibrationQualityWarning, InsufficientDataError
 from .navigation import fixes_from_cruise, metres_per_degree
 from .reflayer import reference_layer
 from .schema import CONVENTIONS
+from .tables import markdown_table as _markdown_table
 from .timeutil import dday_from_time
 
 __all__ = [
@@ -1235,32 +1236,18 @@ def table4(rotated: WaterTrackResult, unrotated: WaterTrackResult | None = None,
 
 def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *,
                    index: bool = True) -> str:
-    """Render a DataFrame as a GitHub-flavoured markdown table (no ``tabulate`` needed).
+    """Render a DataFrame (Table 4 by default formats) as a Markdown pipe table.
+
+    :func:`adcpkit.tables.markdown_table` with the Table 4 number formats.
 
     Parameters
     ----------
     df : pandas.DataFrame
         Table to render.
     formats : mapping of column name to format string, optional
-        e.g. ``{"mean A": "{:.4f}"}`` (default: the Table 4 formats for their columns,
-        ``str`` for the rest; NaN as "nan").
+        Overrides of the Table 4 formats.
     index : bool, keyword-only
         Include the index as the first column (default True).
     """
-    fmts = dict(_TABLE4_FORMATS)
-    fmts.update(formats or {})
+    return _markdown_table(df, {**_TABLE4_FORMATS, **(formats or {})}, index=index)
 
-    def cell(col, v):
-        if isinstance(v, (float, np.floating)):
-            if not np.isfinite(v):
-                return "nan"
-            return fmts.get(col, "{:g}").format(v)
-        return str(v).replace("|", "\\|")
-
-    head = ([str(df.index.name or "")] if index else []) + [str(c) for c in df.columns]
-    lines = ["| " + " | ".join(head) + " |",
-             "|" + "|".join(["---"] * len(head)) + "|"]
-    for key, row in df.iterrows():
-        cells = ([str(key)] if index else []) + [cell(c, row[c]) for c in df.columns]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"

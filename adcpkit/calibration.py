@@ -1,0 +1,321 @@
+"""The whole calibration chain in one call: ``adcpkit.calibrate(cruise, **params)``
+(:func:`adcpkit.calibration.calibrate`).
+
+Stages (one module each): heading correction (:mod:`adcpkit.heading`), bottom track
+(:mod:`adcpkit.bottomtrack`), water track (:mod:`adcpkit.watertrack`, which averages shorter
+ensembles to 5 minutes first), combination (:mod:`adcpkit.combine`), non-destructive rotation
+(:mod:`adcpkit.rotation`) and the check: water track on the rotated cruise.
+
+Which estimates are combined (method notes §6.1-6.2): the water-track mean of the events with
+no attitude gap in their window (all events when there is no heading correction) and the
+bottom-track fits made wholly on attitude heading (attitude-only segments and the attitude
+sub-periods of mixed segments; every segment when there are none), each BT phase with a
+systematic floor by heading source (:data:`SYSTEMATIC_FLOOR_DEG`). The amplitude is the
+water-track one by default.
+
+Parameters reach the stages in two ways: a dict per stage (``heading={...}``,
+``bottomtrack={...}``, ``watertrack={...}``, ``combine={...}``), or flat keywords that exactly
+one stage accepts (``clip_var=0.07`` goes to the water track). An unknown or ambiguous name is an
+error, never silently dropped.
+
+When a method cannot be used (no attitude heading, no bottom track, no water-track events) the
+chain goes on with what there is, says so in a :class:`~adcpkit.exceptions.CalibrationQualityWarning`
+and in ``result.notes``, and raises :class:`~adcpkit.exceptions.InsufficientDataError` only
+when neither method yields a usable estimate.
+"""
+
+from __future__ import annotations
+
+import inspect
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+
+from . import bottomtrack, heading, watertrack
+from .combine import PhaseCombination, PhaseEstimate, combine_phases
+from .exceptions import CalibrationQualityWarning, InsufficientDataError
+from .rotation import rotate
+from .schema import append_history, check_cruise
+
+__all__ = ["calibrate", "CalibrationResult", "SYSTEMATIC_FLOOR_DEG"]
+
+# Systematic floors of BT phases by heading-correction source (method notes §6.2 [ASSUMPTION]):
+# model-based dh leaves ~0.2-0.3 deg of unmodelled heading error in a segment; a clean attitude
+# record ~0.05-0.1 deg.
+SYSTEMATIC_FLOOR_DEG = {"attitude": 0.1, "mix": 0.2, "model": 0.3, "none": 0.3}
+
+_STAGES = {
+    "heading": heading.heading_correction,
+    "bottomtrack": bottomtrack.bottomtrack_calibration,
+    "watertrack": watertrack.watertrack_calibration,
+}
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Everything :func:`calibrate` computed.
+
+    Attributes
+    ----------
+    amplitude, amplitude_se : float
+        Final scale factor A (multiplier; water track unless only bottom track was usable) and
+        its standard error.
+    phase_deg, phase_se_deg : float
+        Final misalignment φ, degrees counter-clockwise (combination of BT and WT), and its SE.
+    heading : HeadingCorrection or None
+        The heading correction applied (None: gyro only).
+    bottomtrack : BottomTrackResult or None
+        Bottom-track calibration on the heading-corrected cruise (unrotated values inside).
+    watertrack : WaterTrackResult or None
+        Water-track calibration on the heading-corrected, 5-minute cruise.
+    watertrack_unrotated : WaterTrackResult or None
+        The same on the cruise without heading correction (Table 4 row 3).
+    combination : PhaseCombination or None
+        How the phase was combined (None when a single estimate was used as is).
+    rotated : xarray.Dataset
+        The whole cruise rotated by ``A·e^{iφ}·e^{i·dh}`` (non-destructively; the applied
+        factors are recorded in its attrs and ``heading_correction`` variable).
+    check : WaterTrackResult or None
+        Water track on the rotated cruise: A ≈ 1, φ ≈ 0 within their SEs.
+    amplitude_source, phase_sources : str, tuple of str
+        Which estimates the final values came from.
+    notes : tuple of str
+        What could not be used and why (also given as warnings).
+    params : dict
+        The parameters passed to each stage.
+    """
+
+    amplitude: float
+    amplitude_se: float
+    phase_deg: float
+    phase_se_deg: float
+    heading: object | None
+    bottomtrack: object | None
+    watertrack: object | None
+    watertrack_unrotated: object | None
+    combination: PhaseCombination | None
+    rotated: xr.Dataset = field(repr=False)
+    check: object | None = None
+    amplitude_source: str = ""
+    phase_sources: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    params: dict = field(default_factory=dict)
+
+    def table3(self):
+        """Table 3 (bottom track per segment), or raise if bottom track was not usable."""
+        if self.bottomtrack is None:
+            raise InsufficientDataError("no bottom-track calibration in this result: " + "; ".join(self.notes))
+        return self.bottomtrack.table3()
+
+    def table4(self):
+        """Table 4 (water track: all points, no attitude gaps, no rotation)."""
+        if self.watertrack is None:
+            raise InsufficientDataError("no water-track calibration in this result: " + "; ".join(self.notes))
+        return self.watertrack.table4(unrotated=self.watertrack_unrotated)
+
+    def summary(self) -> str:
+        """Text summary of the final values, their sources and the check."""
+        lines = [
+            "adcpkit calibration",
+            f"  amplitude A = {self.amplitude:.4f} +/- {self.amplitude_se:.4f}  ({self.amplitude_source})",
+            f"  phase phi   = {self.phase_deg:.3f} +/- {self.phase_se_deg:.3f} deg counter-clockwise "
+            f"({', '.join(self.phase_sources)})",
+        ]
+        if self.combination is not None:
+            lines += ["  " + s for s in self.combination.summary().splitlines()]
+        if self.check is not None:
+            lines.append(f"  check on the rotated cruise: A = {self.check.amplitude:.4f} +/- "
+                         f"{self.check.amplitude_se:.4f}, phi = {self.check.phase_deg:.3f} +/- "
+                         f"{self.check.phase_se_deg:.3f} deg")
+        for n in self.notes:
+            lines.append(f"  note: {n}")
+        return "\n".join(lines)
+
+    def to_xarray(self) -> xr.Dataset:
+        """The final numbers and their provenance as a small Dataset (attrs)."""
+        ds = xr.Dataset()
+        ds.attrs = {
+            "amplitude": self.amplitude, "amplitude_se": self.amplitude_se,
+            "phase_deg": self.phase_deg, "phase_se_deg": self.phase_se_deg,
+            "amplitude_source": self.amplitude_source, "phase_sources": "; ".join(self.phase_sources),
+            "notes": "; ".join(self.notes),
+        }
+        if self.check is not None:
+            ds.attrs.update(check_amplitude=self.check.amplitude, check_amplitude_se=self.check.amplitude_se,
+                            check_phase_deg=self.check.phase_deg, check_phase_se_deg=self.check.phase_se_deg)
+        return ds
+
+
+def _accepted_parameters() -> dict[str, set]:
+    """Parameter names each stage accepts (``cruise`` and ``unrotated`` are set by the chain)."""
+    accepted = {name: set(inspect.signature(f).parameters) - {"cruise", "unrotated"}
+                for name, f in _STAGES.items()}
+    accepted["combine"] = {"alpha", "bt_rows", "systematic_floor_deg", "amplitude_from"}
+    return accepted
+
+
+def _route_params(params: dict, accepted: dict[str, set] | None = None) -> dict[str, dict]:
+    """Split `params` into one dict per stage (module docstring); TypeError on a bad name."""
+    accepted = accepted or _accepted_parameters()
+    routed = {name: {} for name in accepted}
+    for key, value in params.items():
+        if key in routed:
+            if not isinstance(value, dict):
+                raise TypeError(f"stage parameters {key}= must be a dict; found {type(value).__name__}")
+            bad = set(value) - accepted[key]
+            if bad:
+                raise TypeError(f"{key} has no parameter(s) {sorted(bad)}; it accepts {sorted(accepted[key])}")
+            routed[key].update(value)
+            continue
+        owners = [name for name, names in accepted.items() if key in names]
+        if not owners:
+            raise TypeError(f"no calibration stage has a parameter {key!r}")
+        if len(owners) > 1:
+            raise TypeError(f"parameter {key!r} is ambiguous (stages {owners}); pass it as "
+                            f"{owners[0]}={{{key!r}: ...}}")
+        routed[owners[0]][key] = value
+    return routed
+
+
+def _note(notes: list, message: str) -> None:
+    notes.append(message)
+    warnings.warn(message, CalibrationQualityWarning, stacklevel=3)
+
+
+def _bt_rows(bt, which: str) -> list:
+    """BT fits that enter the combination: the attitude-only rows (segments wholly on attitude
+    heading and attitude sub-periods of mixed segments) by default, or every segment when there
+    are none or ``which="all"``."""
+    if which not in ("attitude", "all"):
+        raise ValueError(f"combine bt_rows must be 'attitude' or 'all'; found {which!r}")
+    usable = [r for r in bt.fits if r.fit is not None and np.isfinite(r.fit.phase_deg)]
+    if which == "attitude":
+        att = [r for r in usable if r.heading_source == "attitude"]
+        if att:
+            return att
+    return [r for r in usable if r.kind == "segment"]
+
+
+def _wt_for_estimate(wt, corrected: bool):
+    """The water-track selection used for the final values: no attitude gaps when the cruise
+    was heading-corrected with source flags and that leaves >= 2 points, else all points."""
+    if corrected and (wt.events["source_max"].values >= 0).any():
+        sub = wt.subset(source_max=1, label="no attitude gaps", warn=False)
+        if sub.n_used >= 2:
+            return sub
+    return wt
+
+
+def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
+    """Run the calibration chain on a cruise with the CODAS defaults.
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset (docs/data-model.md); not modified.
+    **params
+        Stage parameters: ``heading={...}``, ``bottomtrack={...}``, ``watertrack={...}``,
+        ``combine={...}`` (``alpha`` of the consistency test, ``bt_rows`` = "attitude" (default:
+        the attitude-only BT fits, or all segments when there are none) or "all",
+        ``systematic_floor_deg`` = dict by heading source, ``amplitude_from`` = "watertrack"
+        (default) or "bottomtrack"), or flat names that exactly one stage accepts.
+
+    Returns
+    -------
+    CalibrationResult
+    """
+    check_cruise(cruise)
+    routed = _route_params(params)
+    notes: list[str] = []
+
+    # 1. heading correction
+    hc = None
+    try:
+        hc = heading.heading_correction(cruise, **routed["heading"])
+    except InsufficientDataError as err:
+        _note(notes, f"no accurate heading ({err}); calibrating with the gyro heading only")
+    corrected = rotate(cruise, dh=hc) if hc is not None else cruise
+
+    # 2. bottom track
+    bt = None
+    if "bt_u" not in cruise or "bt_v" not in cruise:
+        _note(notes, "bottom track not usable (the cruise has no bottom-track variables)")
+    else:
+        try:
+            bt = bottomtrack.bottomtrack_calibration(corrected, unrotated=cruise, **routed["bottomtrack"])
+        except InsufficientDataError as err:
+            _note(notes, f"bottom track not usable ({err})")
+
+    # 3. water track (5-minute ensembles), with and without heading correction
+    wt = wt_raw = None
+    try:
+        wt = watertrack.watertrack_calibration(corrected, **routed["watertrack"])
+        if hc is not None:
+            wt_raw = watertrack.watertrack_calibration(cruise, **routed["watertrack"])
+    except InsufficientDataError as err:
+        _note(notes, f"water track not usable ({err})")
+    if bt is None and wt is None:
+        raise InsufficientDataError("neither bottom track nor water track gives a usable estimate: "
+                                    + "; ".join(notes))
+
+    # 4. combination
+    cp = routed["combine"]
+    floors = {**SYSTEMATIC_FLOOR_DEG, **cp.get("systematic_floor_deg", {})}
+    estimates, sources = [], []
+    wt_phase = None
+    if wt is not None:
+        wt_phase = _wt_for_estimate(wt, hc is not None)
+        if wt_phase.n_used >= 2:
+            estimates.append(PhaseEstimate(f"WT {wt_phase.selection}", wt_phase.phase_deg, wt_phase.phase_se_deg))
+            sources.append(f"water track {wt_phase.selection} ({wt_phase.n_used} of {wt_phase.n_total} points)")
+        else:
+            _note(notes, f"water track kept {wt_phase.n_used} point(s); not used")
+            wt_phase = None
+    bt_rows = _bt_rows(bt, cp.get("bt_rows", "attitude")) if bt is not None else []
+    for r in bt_rows:
+        label = f"segment {r.segment}" + (" (attitude part)" if r.kind == "attitude" else "")
+        estimates.append(PhaseEstimate(f"BT {label}", r.fit.phase_deg, r.fit.phase_se_deg,
+                                       floors.get(r.heading_source, floors["none"])))
+        sources.append(f"bottom track {label} ({r.heading_source})")
+    if not estimates:
+        raise InsufficientDataError("neither bottom track nor water track gives a usable phase: "
+                                    + "; ".join(notes))
+    comb = combine_phases(estimates, alpha=cp.get("alpha", 0.01))
+    if not comb.consistent:
+        _note(notes, f"bottom-track and water-track phases are inconsistent (chi2 {comb.chi2:.2f} on "
+                     f"{comb.dof} dof, p = {comb.p_value:.3g}); inspect Table 3 and Table 4")
+    phase, phase_se = comb.phase_deg, comb.phase_se_deg
+
+    amp_from = cp.get("amplitude_from", "watertrack")
+    if amp_from == "watertrack" and wt_phase is not None:
+        amplitude, amplitude_se = wt_phase.amplitude, wt_phase.amplitude_se
+        amp_src = f"water track {wt_phase.selection}"
+    else:
+        if not bt_rows:
+            raise InsufficientDataError("amplitude_from='bottomtrack' but bottom track is not usable")
+        a = np.array([r.fit.amplitude for r in bt_rows])
+        w = 1.0 / np.array([r.fit.amplitude_se for r in bt_rows]) ** 2
+        amplitude, amplitude_se = float(np.sum(w * a) / np.sum(w)), float(np.sum(w) ** -0.5)
+        amp_src = "bottom track (inverse-variance mean of the segments used for the phase)"
+        if amp_from == "watertrack":
+            _note(notes, "amplitude from bottom track (no water track); BT and WT scale factors can "
+                         "differ by ~0.5 %")
+
+    # 5. rotation of the whole cruise and the check
+    rotated = rotate(cruise, amplitude=amplitude, phase_deg=phase, dh=hc)
+    rotated = append_history(rotated, f"adcpkit.calibrate: A = {amplitude:.5f}, phi = {phase:.4f} deg")
+    check = None
+    if wt is not None:
+        try:
+            check = _wt_for_estimate(watertrack.watertrack_calibration(rotated, **routed["watertrack"]),
+                                     hc is not None)
+        except InsufficientDataError as err:
+            _note(notes, f"check on the rotated cruise failed ({err})")
+    return CalibrationResult(
+        amplitude=float(amplitude), amplitude_se=float(amplitude_se), phase_deg=float(phase),
+        phase_se_deg=float(phase_se), heading=hc, bottomtrack=bt, watertrack=wt,
+        watertrack_unrotated=wt_raw, combination=comb if len(estimates) > 1 else None,
+        rotated=rotated, check=check, amplitude_source=amp_src, phase_sources=tuple(sources),
+        notes=tuple(notes), params=routed)

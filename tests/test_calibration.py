@@ -1,0 +1,155 @@
+"""The whole chain, adcpkit.calibrate, on the p10 sample and on degenerate cruises."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import adcpkit
+from adcpkit.calibration import calibrate
+from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
+
+
+@pytest.fixture(scope="module")
+def p10():
+    return adcpkit.open_sample("p10"), adcpkit.open_sample("p10", truth=True)
+
+
+@pytest.fixture(scope="module")
+def result(p10):
+    return calibrate(p10[0])
+
+
+def test_final_values_recover_truth(result, p10):
+    """Combined phase within 3 SE of phi + beta and WT amplitude within 3 SE of A (method
+    notes §10.3 item 2; SE from the no-gap water-track scatter over sqrt(N), ~0.047 deg and
+    0.0008, combined with the attitude-only BT fits)."""
+    _, truth = p10
+    assert abs(result.phase_deg - truth.attrs["phase_deg"]) < 3 * result.phase_se_deg
+    assert abs(result.amplitude - truth.attrs["amplitude"]) < 3 * result.amplitude_se
+    assert 0.02 < result.phase_se_deg < 0.08 and 0.0004 < result.amplitude_se < 0.0015
+    assert result.combination is not None and result.combination.consistent
+    assert "water track" in result.amplitude_source
+
+
+def test_check_after_rotation(result):
+    """Water track on the rotated cruise gives A = 1 and phi = 0 within 3 SE (§6.4: re-editing
+    about new medians changes the retained set, so not exactly)."""
+    c = result.check
+    assert abs(c.amplitude - 1.0) < 3 * c.amplitude_se
+    assert abs(c.phase_deg) < 3 * c.phase_se_deg
+
+
+def test_p10_scatter_bands(result):
+    """Method notes §10.3 item 4 (±3 sd of the 16-seed spread of the §9.7 simulation)."""
+    wt = result.watertrack.subset(source_max=1, warn=False)
+    assert 0.0095 <= wt.amplitude_std <= 0.0135
+    assert 0.55 <= wt.phase_std_deg <= 0.76
+    assert 0.82 <= wt.n_used / wt.n_total <= 1.0
+    rms = [f.fit.rms_2d_m for f in result.bottomtrack.fits if f.kind == "segment"]
+    assert all(30.0 <= r <= 70.0 for r in rms)
+
+
+def test_tables(result):
+    t3 = result.table3()
+    assert list(t3["segment"]) == [1, 2, 3, 3, 4, 4]
+    assert list(t3["heading correction"])[:3] == ["model", "model", "mix"]
+    t4 = result.table4()
+    assert list(t4.index) == ["all points", "no attitude gaps", "all, no rotation"]
+    assert (t4["n"] <= t4["N"]).all()
+
+
+def test_rotated_cruise_records_what_was_applied(result, p10):
+    ds, _ = p10
+    rot = result.rotated
+    assert rot.attrs["rotation_amplitude"] == pytest.approx(result.amplitude)
+    assert rot.attrs["rotation_phase_deg"] == pytest.approx(result.phase_deg)
+    np.testing.assert_allclose(rot["heading_correction"], result.heading.dh)
+    back = adcpkit.rotation.unrotate(rot)
+    np.testing.assert_allclose(back["u"].values, ds["u"].values, atol=1e-5, equal_nan=True)
+    assert "calibrate" in rot.attrs["history"]
+    assert "rotation_amplitude" not in ds.attrs  # input untouched
+
+
+def test_summary_and_xarray(result):
+    text = result.summary()
+    assert "amplitude A" in text and "check on the rotated cruise" in text
+    attrs = result.to_xarray().attrs
+    for k in ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "check_amplitude", "check_phase_deg"):
+        assert np.isfinite(attrs[k])
+
+
+def test_parameter_routing(p10):
+    ds, _ = p10
+    r = calibrate(ds, clip_var=0.07, bottomtrack={"se": "white"})
+    assert r.params["watertrack"] == {"clip_var": 0.07}
+    assert r.params["bottomtrack"] == {"se": "white"}
+    with pytest.raises(TypeError, match="no calibration stage"):
+        calibrate(ds, clip_vra=0.07)
+    from adcpkit.calibration import _route_params
+
+    with pytest.raises(TypeError, match="ambiguous"):
+        _route_params({"min_speed": 2.0}, {"bottomtrack": {"min_speed"}, "watertrack": {"min_speed"}})
+    assert _route_params({"watertrack": {"min_speed": 1.0}},
+                         {"bottomtrack": {"min_speed"}, "watertrack": {"min_speed"}})["watertrack"] == {"min_speed": 1.0}
+    with pytest.raises(TypeError, match="must be a dict"):
+        calibrate(ds, watertrack=0.07)
+    with pytest.raises(TypeError, match="watertrack has no parameter"):
+        calibrate(ds, watertrack={"se": "white"})
+
+
+@pytest.fixture(scope="module")
+def short_modern():
+    ds, truth = adcpkit.simulate.cruise("modern", seed=11, duration_days=1.5)
+    return ds, truth
+
+
+def test_no_bottom_track(short_modern):
+    """Water track alone: a warning, a note, and the phase from WT only."""
+    ds, truth = short_modern
+    ds = ds.drop_vars(["bt_u", "bt_v", "bt_depth"])
+    with pytest.warns(CalibrationQualityWarning, match="bottom track not usable"):
+        r = calibrate(ds)
+    assert r.bottomtrack is None and any("bottom track" in n for n in r.notes)
+    assert abs(r.phase_deg - truth.attrs["phase_deg"]) < 3.5 * r.phase_se_deg
+    with pytest.raises(InsufficientDataError):
+        r.table3()
+
+
+def test_no_attitude_is_gyro_only(short_modern):
+    """Without an accurate heading the calibration recovers phi + mean gyro error (pitfall 13)
+    and says so."""
+    ds, truth = short_modern
+    gyro_only = ds.drop_dims("attitude_time").drop_vars("heading_attitude")
+    with pytest.warns(CalibrationQualityWarning, match="gyro heading only"):
+        r = calibrate(gyro_only)
+    assert r.heading is None and r.watertrack_unrotated is None
+    expected = truth.attrs["transducer_phase_deg"] + float(truth["gyro_error"].mean())
+    assert abs(r.phase_deg - expected) < 0.5
+
+
+def test_no_water_track(short_modern):
+    """Bottom track alone (reference layer all NaN): amplitude from BT, with a warning."""
+    ds, truth = short_modern
+    no_wt = ds.assign(u=ds["u"] * np.nan, v=ds["v"] * np.nan)
+    with pytest.warns(CalibrationQualityWarning):
+        r = calibrate(no_wt)
+    assert r.watertrack is None and r.check is None
+    assert "bottom track" in r.amplitude_source
+    assert abs(r.amplitude - truth.attrs["amplitude_bt"]) < 0.01
+
+
+def test_neither_method(short_modern):
+    ds, _ = short_modern
+    nothing = ds.drop_vars(["bt_u", "bt_v", "bt_depth"]).assign(u=ds["u"] * np.nan, v=ds["v"] * np.nan)
+    with pytest.warns(CalibrationQualityWarning):
+        with pytest.raises(InsufficientDataError, match="neither"):
+            calibrate(nothing)
+
+
+def test_input_not_modified(short_modern):
+    ds, _ = short_modern
+    before = ds.copy(deep=True)
+    calibrate(ds)
+    xr.testing.assert_identical(ds, before)
