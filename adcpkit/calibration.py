@@ -39,7 +39,8 @@ from .exceptions import CalibrationQualityWarning, InsufficientDataError
 from .rotation import rotate
 from .schema import append_history, check_cruise
 
-__all__ = ["calibrate", "CalibrationResult", "SYSTEMATIC_FLOOR_DEG"]
+__all__ = ["calibrate", "CalibrationResult", "SYSTEMATIC_FLOOR_DEG", "FinalValues", "final_values",
+           "bt_estimate_records", "wt_estimate_record"]
 
 # Systematic floors of BT phases by heading-correction source (method notes §6.2 [ASSUMPTION]):
 # model-based dh leaves ~0.2-0.3 deg of unmodelled heading error in a segment; a clean attitude
@@ -152,7 +153,7 @@ def _accepted_parameters() -> dict[str, set]:
     """Parameter names each stage accepts (``cruise`` and ``unrotated`` are set by the chain)."""
     accepted = {name: set(inspect.signature(f).parameters) - {"cruise", "unrotated"}
                 for name, f in _STAGES.items()}
-    accepted["combine"] = {"alpha", "bt_rows", "systematic_floor_deg", "amplitude_from"}
+    accepted["combine"] = set(inspect.signature(final_values).parameters) - {"wt_record", "bt_records"}
     return accepted
 
 
@@ -184,28 +185,124 @@ def _note(notes: list, message: str) -> None:
     warnings.warn(message, CalibrationQualityWarning, stacklevel=3)
 
 
-def _bt_rows(bt, which: str) -> list:
-    """BT fits that enter the combination: the attitude-only rows (segments wholly on attitude
-    heading and attitude sub-periods of mixed segments) by default, or every segment when there
-    are none or ``which="all"``."""
-    if which not in ("attitude", "all"):
-        raise ValueError(f"combine bt_rows must be 'attitude' or 'all'; found {which!r}")
-    usable = [r for r in bt.fits if r.fit is not None and np.isfinite(r.fit.phase_deg)]
-    if which == "attitude":
-        att = [r for r in usable if r.heading_source == "attitude"]
-        if att:
-            return att
-    return [r for r in usable if r.kind == "segment"]
+def bt_estimate_records(bt) -> list[dict]:
+    """Every usable bottom-track fit of `bt` as a plain record (for the combination, and for
+    JSON between notebook stages): label, segment, kind ("segment" or "attitude" sub-period),
+    heading_source, phase_deg, phase_se_deg, amplitude, amplitude_se, start_dday."""
+    rows = []
+    for r in bt.fits:
+        if r.fit is None or not np.isfinite(r.fit.phase_deg):
+            continue
+        rows.append({
+            "label": f"segment {r.segment}" + (" (attitude part)" if r.kind == "attitude" else ""),
+            "segment": int(r.segment), "kind": r.kind, "heading_source": r.heading_source,
+            "phase_deg": float(r.fit.phase_deg), "phase_se_deg": float(r.fit.phase_se_deg),
+            "amplitude": float(r.fit.amplitude), "amplitude_se": float(r.fit.amplitude_se),
+            "start_dday": float(r.start_dday)})
+    return rows
 
 
-def _wt_for_estimate(wt, corrected: bool):
-    """The water-track selection used for the final values: no attitude gaps when the cruise
-    was heading-corrected with source flags and that leaves >= 2 points, else all points."""
+def wt_estimate_record(wt, corrected: bool) -> dict:
+    """The water-track selection used for the final values, as a plain record: the events with
+    no attitude gap in their window when the cruise was heading-corrected with source flags and
+    that leaves >= 2 points, else all points."""
+    sel = wt
     if corrected and (wt.events["source_max"].values >= 0).any():
         sub = wt.subset(source_max=1, label="no attitude gaps", warn=False)
         if sub.n_used >= 2:
-            return sub
-    return wt
+            sel = sub
+    return {"selection": sel.selection, "amplitude": float(sel.amplitude),
+            "amplitude_se": float(sel.amplitude_se), "phase_deg": float(sel.phase_deg),
+            "phase_se_deg": float(sel.phase_se_deg), "n_used": int(sel.n_used),
+            "n_total": int(sel.n_total), "result": sel}
+
+
+def _select_bt(records: list[dict], which: str) -> list[dict]:
+    if which not in ("attitude", "all"):
+        raise ValueError(f"combine bt_rows must be 'attitude' or 'all'; found {which!r}")
+    if which == "attitude":
+        att = [r for r in records if r["heading_source"] == "attitude"]
+        if att:
+            return att
+    return [r for r in records if r["kind"] == "segment"]
+
+
+@dataclass(frozen=True)
+class FinalValues:
+    """The final amplitude and phase and where they came from (see :func:`final_values`)."""
+
+    amplitude: float
+    amplitude_se: float
+    amplitude_source: str
+    phase_deg: float
+    phase_se_deg: float
+    phase_sources: tuple[str, ...]
+    combination: PhaseCombination
+    notes: tuple[str, ...]
+
+
+def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str = "attitude",
+                 systematic_floor_deg: dict | None = None, alpha: float = 0.01,
+                 amplitude_from: str = "watertrack") -> FinalValues:
+    """Combine the water-track and bottom-track estimates into the final A and φ (§6.2).
+
+    Parameters
+    ----------
+    wt_record : dict or None
+        From :func:`wt_estimate_record` (None: no water track).
+    bt_records : list of dict
+        From :func:`bt_estimate_records` (empty: no bottom track).
+    bt_rows : {"attitude", "all"}, keyword-only
+        BT fits that enter the phase: attitude-only ones (default; all segments when there are
+        none) or all segments.
+    systematic_floor_deg : dict, keyword-only
+        Systematic floor by heading source, degrees (default :data:`SYSTEMATIC_FLOOR_DEG`).
+    alpha : float, keyword-only
+        Significance of the chi-square consistency test.
+    amplitude_from : {"watertrack", "bottomtrack"}, keyword-only
+        Source of the amplitude (default water track; bottom track when WT is missing).
+    """
+    if amplitude_from not in ("watertrack", "bottomtrack"):
+        raise ValueError(f"amplitude_from must be 'watertrack' or 'bottomtrack'; found {amplitude_from!r}")
+    floors = {**SYSTEMATIC_FLOOR_DEG, **(systematic_floor_deg or {})}
+    notes: list[str] = []
+    estimates, sources = [], []
+    if wt_record is not None and wt_record["n_used"] < 2:
+        _note(notes, f"water track kept {wt_record['n_used']} point(s); not used")
+        wt_record = None
+    if wt_record is not None:
+        estimates.append(PhaseEstimate(f"WT {wt_record['selection']}", wt_record["phase_deg"],
+                                       wt_record["phase_se_deg"]))
+        sources.append(f"water track {wt_record['selection']} ({wt_record['n_used']} of "
+                       f"{wt_record['n_total']} points)")
+    rows = _select_bt(bt_records, bt_rows) if bt_records else []
+    for r in rows:
+        estimates.append(PhaseEstimate(f"BT {r['label']}", r["phase_deg"], r["phase_se_deg"],
+                                       floors.get(r["heading_source"], floors["none"])))
+        sources.append(f"bottom track {r['label']} ({r['heading_source']})")
+    if not estimates:
+        raise InsufficientDataError("neither bottom track nor water track gives a usable phase")
+    comb = combine_phases(estimates, alpha=alpha)
+    if not comb.consistent:
+        _note(notes, f"bottom-track and water-track phases are inconsistent (chi2 {comb.chi2:.2f} on "
+                     f"{comb.dof} dof, p = {comb.p_value:.3g}); inspect Table 3 and Table 4")
+    if amplitude_from == "watertrack" and wt_record is not None:
+        amplitude, amplitude_se = wt_record["amplitude"], wt_record["amplitude_se"]
+        amp_src = f"water track {wt_record['selection']}"
+    else:
+        if not rows:
+            raise InsufficientDataError("no amplitude: water track is not usable and neither is bottom track")
+        a = np.array([r["amplitude"] for r in rows])
+        w = 1.0 / np.array([r["amplitude_se"] for r in rows]) ** 2
+        amplitude, amplitude_se = float(np.sum(w * a) / np.sum(w)), float(np.sum(w) ** -0.5)
+        amp_src = "bottom track (inverse-variance mean of the fits used for the phase)"
+        if amplitude_from == "watertrack":
+            _note(notes, "amplitude from bottom track (no water track); BT and WT scale factors can "
+                         "differ by ~0.5 %")
+    return FinalValues(amplitude=float(amplitude), amplitude_se=float(amplitude_se),
+                       amplitude_source=amp_src, phase_deg=comb.phase_deg,
+                       phase_se_deg=comb.phase_se_deg, phase_sources=tuple(sources),
+                       combination=comb, notes=tuple(notes))
 
 
 def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
@@ -261,47 +358,10 @@ def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
                                     + "; ".join(notes))
 
     # 4. combination
-    cp = routed["combine"]
-    floors = {**SYSTEMATIC_FLOOR_DEG, **cp.get("systematic_floor_deg", {})}
-    estimates, sources = [], []
-    wt_phase = None
-    if wt is not None:
-        wt_phase = _wt_for_estimate(wt, hc is not None)
-        if wt_phase.n_used >= 2:
-            estimates.append(PhaseEstimate(f"WT {wt_phase.selection}", wt_phase.phase_deg, wt_phase.phase_se_deg))
-            sources.append(f"water track {wt_phase.selection} ({wt_phase.n_used} of {wt_phase.n_total} points)")
-        else:
-            _note(notes, f"water track kept {wt_phase.n_used} point(s); not used")
-            wt_phase = None
-    bt_rows = _bt_rows(bt, cp.get("bt_rows", "attitude")) if bt is not None else []
-    for r in bt_rows:
-        label = f"segment {r.segment}" + (" (attitude part)" if r.kind == "attitude" else "")
-        estimates.append(PhaseEstimate(f"BT {label}", r.fit.phase_deg, r.fit.phase_se_deg,
-                                       floors.get(r.heading_source, floors["none"])))
-        sources.append(f"bottom track {label} ({r.heading_source})")
-    if not estimates:
-        raise InsufficientDataError("neither bottom track nor water track gives a usable phase: "
-                                    + "; ".join(notes))
-    comb = combine_phases(estimates, alpha=cp.get("alpha", 0.01))
-    if not comb.consistent:
-        _note(notes, f"bottom-track and water-track phases are inconsistent (chi2 {comb.chi2:.2f} on "
-                     f"{comb.dof} dof, p = {comb.p_value:.3g}); inspect Table 3 and Table 4")
-    phase, phase_se = comb.phase_deg, comb.phase_se_deg
-
-    amp_from = cp.get("amplitude_from", "watertrack")
-    if amp_from == "watertrack" and wt_phase is not None:
-        amplitude, amplitude_se = wt_phase.amplitude, wt_phase.amplitude_se
-        amp_src = f"water track {wt_phase.selection}"
-    else:
-        if not bt_rows:
-            raise InsufficientDataError("amplitude_from='bottomtrack' but bottom track is not usable")
-        a = np.array([r.fit.amplitude for r in bt_rows])
-        w = 1.0 / np.array([r.fit.amplitude_se for r in bt_rows]) ** 2
-        amplitude, amplitude_se = float(np.sum(w * a) / np.sum(w)), float(np.sum(w) ** -0.5)
-        amp_src = "bottom track (inverse-variance mean of the segments used for the phase)"
-        if amp_from == "watertrack":
-            _note(notes, "amplitude from bottom track (no water track); BT and WT scale factors can "
-                         "differ by ~0.5 %")
+    wt_rec = wt_estimate_record(wt, hc is not None) if wt is not None else None
+    fv = final_values(wt_rec, bt_estimate_records(bt) if bt is not None else [], **routed["combine"])
+    notes.extend(fv.notes)
+    amplitude, amplitude_se, phase = fv.amplitude, fv.amplitude_se, fv.phase_deg
 
     # 5. rotation of the whole cruise and the check
     rotated = rotate(cruise, amplitude=amplitude, phase_deg=phase, dh=hc)
@@ -309,13 +369,14 @@ def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
     check = None
     if wt is not None:
         try:
-            check = _wt_for_estimate(watertrack.watertrack_calibration(rotated, **routed["watertrack"]),
-                                     hc is not None)
+            check = wt_estimate_record(watertrack.watertrack_calibration(rotated, **routed["watertrack"]),
+                                       hc is not None)["result"]
         except InsufficientDataError as err:
             _note(notes, f"check on the rotated cruise failed ({err})")
+    comb = fv.combination
     return CalibrationResult(
-        amplitude=float(amplitude), amplitude_se=float(amplitude_se), phase_deg=float(phase),
-        phase_se_deg=float(phase_se), heading=hc, bottomtrack=bt, watertrack=wt,
-        watertrack_unrotated=wt_raw, combination=comb if len(estimates) > 1 else None,
-        rotated=rotated, check=check, amplitude_source=amp_src, phase_sources=tuple(sources),
-        notes=tuple(notes), params=routed)
+        amplitude=amplitude, amplitude_se=amplitude_se, phase_deg=phase,
+        phase_se_deg=fv.phase_se_deg, heading=hc, bottomtrack=bt, watertrack=wt,
+        watertrack_unrotated=wt_raw, combination=comb if len(comb.estimates) > 1 else None,
+        rotated=rotated, check=check, amplitude_source=fv.amplitude_source,
+        phase_sources=fv.phase_sources, notes=tuple(notes), params=routed)

@@ -153,3 +153,20 @@ def test_input_not_modified(short_modern):
     before = ds.copy(deep=True)
     calibrate(ds)
     xr.testing.assert_identical(ds, before)
+
+
+def test_rotation_closed_form_on_water_track(p10):
+    """Rotating by amplitude 1.008 and 0.25 deg divides the water-track amplitude by 1.008 and
+    lowers its phase by 0.25 deg (pycurrents HLY regression, method notes §6.4). The per-event
+    ratios scale exactly; the edited set is re-chosen about the new medians, so the means agree
+    to far better than their SEs (0.0008, 0.047 deg) rather than exactly."""
+    from adcpkit.rotation import rotate
+    from adcpkit.watertrack import watertrack_calibration
+
+    ds, _ = p10
+    before = watertrack_calibration(ds)
+    after = watertrack_calibration(rotate(ds, amplitude=1.008, phase_deg=0.25))
+    np.testing.assert_allclose(after.events["amp"].values, before.events["amp"].values / 1.008, rtol=1e-5)
+    np.testing.assert_allclose(after.events["ph"].values, before.events["ph"].values - 0.25, atol=1e-4)
+    assert after.amplitude == pytest.approx(before.amplitude / 1.008, abs=2e-4)
+    assert after.phase_deg == pytest.approx(before.phase_deg - 0.25, abs=0.01)
