@@ -5,7 +5,8 @@ Entry points
 - :func:`open_cruise`, :func:`save_cruise`, :func:`check_cruise`: the cruise data model
   (docs/data-model.md) on disk and in memory.
 - :func:`open_sample`: the sample cruises shipped in ``data/sample``.
-- :func:`read_pd0`, :func:`read_nmea`: instrument files (TRDI PD0, NMEA logs).
+- :func:`read_pd0`, :func:`read_nmea`: instrument files (TRDI PD0, NMEA logs);
+  :func:`read_vmdas`, :func:`read_winriver`: instrument files to a cruise Dataset.
 - :mod:`adcpkit.simulate`: ``simulate.cruise(preset, seed, **overrides) -> (cruise, truth)``.
 - :func:`calibrate`: the whole calibration chain (heading correction, bottom track, water
   track, combination, rotation, check) -> :class:`~adcpkit.calibration.CalibrationResult`.
@@ -14,9 +15,9 @@ Entry points
 from . import simulate
 from .calibration import CalibrationResult, calibrate
 from ._version import __version__
-from .io import open_cruise, read_nmea, read_pd0, save_cruise
+from .io import open_cruise, read_nmea, read_pd0, read_vmdas, read_winriver, save_cruise
 from .sample import open_sample, sample_path
 from .schema import check_cruise
 
 __all__ = ["__version__", "open_cruise", "save_cruise", "check_cruise", "open_sample",
-           "sample_path", "simulate", "read_pd0", "read_nmea", "calibrate", "CalibrationResult"]
+           "sample_path", "simulate", "read_pd0", "read_nmea", "read_vmdas", "read_winriver", "calibrate", "CalibrationResult"]

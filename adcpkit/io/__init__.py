@@ -5,12 +5,19 @@
   (WinRiver, VmDas ENR/ENS/ENX/STA/LTA, self-contained Workhorse files).
 - :func:`read_nmea`: NMEA logs, one Dataset per sentence family.
 - :func:`earth_from_beam`: beam to earth coordinates.
+- :func:`read_vmdas`, :func:`read_winriver`: instrument files to a cruise Dataset.
+- :func:`read_codas_nav`, :func:`read_codas_btm`, :func:`read_fix_file`, :func:`read_ens_hcorr`,
+  :func:`read_codas_shortform`: an existing CODAS/UHDAS processing directory.
 """
 
+from .codas import read_codas_btm, read_codas_nav, read_codas_shortform, read_ens_hcorr, read_fix_file
 from .netcdf import open_cruise, save_cruise
 from .nmea import read_nmea
 from .pd0 import PD0FormatError, PD0Report, read_pd0, read_pd0_profiles, scan_pd0
 from .transform import earth_from_beam
+from .vmdas import read_vmdas
+from .winriver import read_winriver
 
 __all__ = ["open_cruise", "save_cruise", "read_pd0", "read_pd0_profiles", "scan_pd0", "PD0Report",
-           "PD0FormatError", "read_nmea", "earth_from_beam"]
+           "PD0FormatError", "read_nmea", "earth_from_beam", "read_vmdas", "read_winriver",
+           "read_codas_nav", "read_codas_btm", "read_fix_file", "read_ens_hcorr", "read_codas_shortform"]

@@ -1,0 +1,250 @@
+"""TRDI WinRiver II PD0 files (boat surveys) to the cruise Dataset.
+
+Entry point: :func:`read_winriver`; errors :class:`WinRiverError`.
+
+What the reader does, and why
+-----------------------------
+**Coordinates.** WinRiver files are often recorded in ship coordinates (starboard, forward, up,
+error), as ``winriver01.PD0`` is: the instrument has applied its alignment EA and (with EX tilt
+bit) the tilts, so the velocities are rotated to earth by the heading alone plus an optional
+extra `alignment` (degrees clockwise; default 0 for ship coordinates). Instrument- and
+beam-coordinate files go through :func:`adcpkit.io.transform.earth_from_beam` (heading +
+EA, tilts); earth-coordinate files are used as recorded. Water velocities are water relative to
+the instrument (= relative to the boat): the data model's ``u``, ``v``. RDI bottom track is the
+bottom's velocity relative to the instrument; ``bt_u``, ``bt_v`` are its negative, the boat's
+velocity over ground. ``bt_depth`` is the mean of the beam ranges (at least three), below the
+transducer.
+
+**Heading.** ``heading`` is the heading the rotation used: the ``HDT`` heading of the WinRiver
+NMEA blocks (``0x2022``) when present (`heading_source` "auto" or "hdt"), else the variable
+leader's (the instrument compass plus its heading bias EB; add a magnetic `declination` when EB
+does not already hold it).
+
+**Clock.** The ADCP clock of a WinRiver file is the laptop's local time, not UTC. With
+``clock_offset="auto"`` (default) the offset is the median of ``GGA time − ADCP time`` over the
+ensembles that carry a GGA sentence (wrapped to ±12 h; in ``winriver01.PD0`` +4 h 00 min 25 s:
+local EDT plus a 25-s clock error). The GGA sentence precedes the ensemble by its latency
+(< 1 s), which is the accuracy of the UTC times. A number gives ``UTC − ADCP clock`` in seconds;
+without GGA and without a number the ADCP clock is taken as UTC with a
+:class:`~adcpkit.exceptions.CruiseQualityWarning`.
+
+**Times.** Each ensemble is stamped at its end (the data model's convention; WinRiver records
+the ensemble when it is complete); ``time_start`` is the previous ensemble's end when the
+ensembles are contiguous (spacing up to 1.5 times the median), else one median spacing earlier.
+
+**Positions.** GGA fixes (quality > 0) from the NMEA blocks go on ``fix_time`` (UTC fix times);
+``lon``, ``lat`` (and ``lon_start``, ``lat_start``) are those fixes interpolated linearly to
+``time`` (``time_start``), held within `max_fix_gap_s` of the first and last fix and NaN across
+longer gaps. The ``userdata.json`` sidecar files WinRiver writes are **not** read: their
+latitude and longitude can belong to another site (``winriver01.userdata.json`` does).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+
+from .._version import __version__
+from ..exceptions import AdcpkitError, CruiseQualityWarning
+from ..schema import CONVENTIONS
+from .pd0 import read_pd0
+from .vmdas import (_attrs, _circ_interp, _depth, _finish, _horizontal, _interp_positions, _ns,
+                    _profile_variables, _sorted_unique, _unwrap_lon, instrument_name)
+
+__all__ = ["WinRiverError", "read_winriver"]
+
+
+class WinRiverError(AdcpkitError):
+    """A WinRiver file that cannot make a cruise (for example HDT requested but absent)."""
+
+
+def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "leader", "hdt"] = "auto",
+                  alignment: float | None = None, declination: float = 0.0,
+                  clock_offset: float | Literal["auto"] = "auto",
+                  transducer_depth: float | None = None, use_tilts: bool = True,
+                  max_fix_gap_s: float = 30.0, mask_below_bottom: bool = True, cruise_id: str | None = None,
+                  instrument: str | None = None) -> xr.Dataset:
+    """Read a WinRiver II PD0 file into a cruise Dataset, positions from its GGA blocks.
+
+    Parameters
+    ----------
+    path : str or path-like
+        WinRiver II PD0 file (never modified; sidecar json files are ignored).
+    heading_source : {"auto", "leader", "hdt"}, keyword-only
+        Heading for ``heading`` and the rotation to earth: "hdt" the NMEA-block HDT (error when
+        absent), "leader" the variable leader, "auto" (default) HDT where present else leader.
+    alignment : float, optional, keyword-only
+        Extra transducer alignment, degrees clockwise, added to the heading in the rotation
+        (default 0 for ship coordinates, the file's EA for beam/instrument coordinates).
+    declination : float, keyword-only
+        Degrees (east positive) added to a variable-leader (compass) heading (default 0).
+    clock_offset : float or "auto", keyword-only
+        UTC minus ADCP clock, s; "auto" (default) from the GGA sentences.
+    transducer_depth : float, optional, keyword-only
+        Transducer depth, m (default: median of the variable leader's).
+    use_tilts : bool, keyword-only
+        Use pitch and roll when rotating beam or instrument coordinates (default True).
+    max_fix_gap_s : float, keyword-only
+        Longest gap between GGA fixes, s, across which positions are interpolated, and how far
+        beyond the first and last fix they are held (default 30).
+    mask_below_bottom : bool, keyword-only
+        Mask (NaN) the cells that reach deeper than the shallowest beam's bottom-track range
+        times cos(beam angle), the side-lobe contaminated cells at and below the river bed
+        (default True; RDI does not mask them).
+    cruise_id : str, optional, keyword-only
+        Survey name (default: file name without extension).
+    instrument : str, optional, keyword-only
+        Sonar name as CODAS spells it (default from the fixed leader, e.g. ``wh300``).
+
+    Returns
+    -------
+    xarray.Dataset
+        A cruise Dataset (docs/data-model.md, passes :func:`adcpkit.check_cruise`): ``u``,
+        ``v`` (m/s), ``pg`` (percent), ``heading`` (degrees), ``bt_u``, ``bt_v`` (m/s), ``bt_depth``
+        (m), ``time``/``time_start`` (UTC), ``lon``/``lat`` and ``lon_start``/``lat_start``
+        (degrees), ``depth`` (m), fixes on ``fix_time``; attributes ``yearbase``,
+        ``instrument``, ``ensemble_seconds`` (s), ``clock_offset_s``, ``heading_source``,
+        ``transform``, ``source``, ``history``.
+
+    Raises
+    ------
+    WinRiverError
+        ``heading_source="hdt"`` without HDT blocks.
+    FileNotFoundError
+        `path` is not a file.
+
+    Warns
+    -----
+    CruiseQualityWarning
+        No GGA to set the clock, damaged ensembles (from the PD0 reader).
+    """
+    if heading_source not in ("auto", "leader", "hdt"):
+        raise ValueError(f"heading_source must be 'auto', 'leader' or 'hdt'; found {heading_source!r}")
+    path = Path(os.fspath(path))
+    raw = read_pd0(path)
+    n = raw.sizes["time"]
+    clock = _ns(raw["time"].values)
+    has_gga = "gga_time" in raw and (~np.isnat(raw["gga_time"].values)).any()
+    if clock_offset == "auto":
+        if has_gga:
+            gt = raw["gga_time"].values
+            ok = ~np.isnat(gt)
+            d = (_ns(gt[ok]) - clock[ok]) / 1e9
+            d = (d + 43200.0) % 86400.0 - 43200.0
+            offset = float(np.median(d))
+            how = f"median GGA time - ADCP clock over {int(ok.sum())} GGA sentences"
+        else:
+            warnings.warn(f"{path}: no GGA sentences to set the clock; the ADCP clock is taken as "
+                          "UTC", CruiseQualityWarning, stacklevel=2)
+            offset, how = 0.0, "none: ADCP clock taken as UTC"
+    else:
+        offset, how = float(clock_offset), "given"
+    utc = clock + int(round(offset * 1e9))
+    order = np.argsort(utc, kind="stable")
+    keep = np.ones(n, bool)
+    keep[1:] = np.diff(utc[order]) > 0
+    if not keep.all():
+        warnings.warn(f"{path}: {int((~keep).sum())} ensembles with duplicate times dropped",
+                      CruiseQualityWarning, stacklevel=2)
+    order = order[keep]
+    raw = raw.isel(time=order)
+    utc = utc[order]
+    n = utc.size
+    spacing = float(np.median(np.diff(utc)) / 1e9) if n > 1 else 1.0
+    start = utc - int(round(spacing * 1e9))
+    if n > 1:
+        d = np.diff(utc)
+        start[1:] = np.where(d <= 1.5 * spacing * 1e9, utc[:-1], start[1:])
+
+    # heading
+    lead = (raw["heading"].values.astype(float) + float(declination)) % 360.0
+    hdt = raw["hdt_heading"].values.astype(float) if "hdt_heading" in raw else np.full(n, np.nan)
+    if heading_source == "hdt" and not np.isfinite(hdt).any():
+        raise WinRiverError(f"{path} has no HDT sentences in its NMEA blocks; use "
+                            "heading_source='leader'")
+    if heading_source == "leader":
+        hdg, desc = lead, "variable leader heading" + (f" + declination {declination:g}" if declination else "")
+    elif np.isfinite(hdt).any():
+        hdg = _circ_interp(utc, utc[np.isfinite(hdt)], hdt[np.isfinite(hdt)], 5.0)
+        miss = ~np.isfinite(hdg)
+        hdg[miss] = lead[miss]
+        desc = "NMEA-block HDT heading (variable leader where none within 5 s)"
+    else:
+        hdg, desc = lead, "variable leader heading (no HDT blocks)" + (
+            f" + declination {declination:g}" if declination else "")
+    raw2 = raw.copy()
+    raw2.attrs = dict(raw.attrs)
+    raw2.attrs["_original_coordinates"] = raw.attrs.get("coordinate_system")
+    earth, transform = _horizontal(raw2, hdg, alignment, use_tilts)
+    data = _profile_variables(earth, mask_below_bottom)
+    depth, td = _depth(raw, transducer_depth)
+    data["time_start"] = ("time", start.astype("datetime64[ns]"), _attrs(None, "start time of ensemble (UTC)"))
+    data["depth"] = ("depth_cell", depth, _attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
+    data["heading"] = ("time", hdg % 360.0, _attrs(
+        "degree", "heading used for the rotation to earth, clockwise from north",
+        "platform_orientation", comment=desc))
+
+    coords = {
+        "time": ("time", utc.astype("datetime64[ns]"), _attrs(None, "end time of ensemble (UTC)", "time")),
+        "depth_cell": ("depth_cell", np.arange(1, raw.sizes["depth_cell"] + 1, dtype=np.int32),
+                       _attrs("1", "depth cell (bin) number, 1-based")),
+    }
+    # fixes and positions
+    lon = lat = lon_s = lat_s = np.full(n, np.nan)
+    if has_gga:
+        gt = raw["gga_time"].values
+        q = raw["gga_quality"].values.astype(float)
+        ok = ~np.isnat(gt) & np.isfinite(raw["gga_lat"].values) & (np.nan_to_num(q, nan=1.0) > 0)
+        # the GGA date is the ADCP clock's date: move each fix to within 12 h of its ensemble
+        ft = _ns(gt)
+        shift = np.rint((ft - utc) / (86400e9)).astype(np.int64) * 86_400 * 10**9
+        ft = ft - shift
+        t, (flon, flat, fq, fh) = _sorted_unique(
+            ft[ok], raw["gga_lon"].values[ok].astype(float), raw["gga_lat"].values[ok].astype(float),
+            q[ok], raw["gga_hdop"].values[ok].astype(float))
+        flon = _unwrap_lon(flon)
+        coords["fix_time"] = ("fix_time", t.astype("datetime64[ns]"), _attrs(None, "time of GPS fix (UTC)", "time"))
+        data["fix_lon"] = ("fix_time", flon, _attrs("degrees_east", "longitude of GPS fix (unwrapped)", "longitude"))
+        data["fix_lat"] = ("fix_time", flat, _attrs("degrees_north", "latitude of GPS fix", "latitude"))
+        data["fix_quality"] = ("fix_time", fq, _attrs("1", "GPS fix quality indicator (GGA convention)"))
+        data["fix_hdop"] = ("fix_time", fh, _attrs("1", "horizontal dilution of precision"))
+        lon, lat = _interp_positions(utc, t, flon, flat, max_fix_gap_s)
+        lon_s, lat_s = _interp_positions(start, t, flon, flat, max_fix_gap_s)
+    for name, vals, long in (("lon", lon, "longitude at ensemble end (unwrapped)"),
+                             ("lat", lat, "latitude at ensemble end"),
+                             ("lon_start", lon_s, "longitude at ensemble start (unwrapped)"),
+                             ("lat_start", lat_s, "latitude at ensemble start")):
+        unit = "degrees_east" if name.startswith("lon") else "degrees_north"
+        data[name] = ("time", vals, _attrs(unit, long, "longitude" if name.startswith("lon") else "latitude",
+                                           comment="GGA fixes of the WinRiver NMEA blocks, "
+                                                   "interpolated linearly in time"))
+    year = int(utc[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
+    attrs = {
+        "title": f"WinRiver survey {cruise_id or path.stem}",
+        "cruise_id": cruise_id or path.stem,
+        "instrument": instrument or instrument_name(raw.attrs),
+        "yearbase": year,
+        "ensemble_seconds": float(np.median((utc - start) / 1e9)),
+        "transducer_depth_m": td,
+        "source": str(path),
+        "source_program": "WinRiver II",
+        "time_stamp_rule": "ensemble end; time_start the previous ensemble's end when contiguous",
+        "clock_offset_s": offset,
+        "clock_offset_source": how,
+        "heading_source": desc,
+        "transform": transform,
+        "masked_below_bottom": int(bool(mask_below_bottom)),
+        "instrument_coordinate_system": str(raw.attrs.get("coordinate_system")),
+        "heading_alignment_ea": float(raw.attrs.get("heading_alignment", 0.0)),
+        "heading_bias_eb": float(raw.attrs.get("heading_bias", 0.0)),
+        "firmware_version": str(raw.attrs.get("firmware_version", "")),
+        "n_bad_ensembles": int(raw.attrs.get("n_bad_ensembles", 0)),
+        "Conventions": CONVENTIONS,
+        "adcpkit_version": __version__,
+    }
+    return _finish(data, coords, attrs, f"adcpkit.io.winriver.read_winriver({path.name!r})")

@@ -1,0 +1,292 @@
+"""Tests of adcpkit.io.vmdas (read_vmdas) and adcpkit.io.raw_sample (write_raw_cruise).
+
+Round trip: a simulated cruise -> VmDas-style LTA + N2R files -> read_vmdas gives back the cruise
+to the PD0/NMEA resolution (1 mm/s, 0.01 degree heading, 1 cm range, 180/2**31 degree positions,
+1e-4 s nav times, 0.001 degree attitude headings) and the same reference layer, bottom-track fit
+and calibration. The real file vmdas01_wh.ENX (../shared/data, see its SOURCES.md) checks the
+clock, positions and configuration; tests needing it skip with a reason when it is absent.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import adcpkit
+from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
+from adcpkit.io.nmea_write import format_sentence
+from adcpkit.io.raw_sample import RawSampleError, write_raw_cruise
+from adcpkit.io.vmdas import VmDasError, instrument_name, read_vmdas
+from adcpkit.navigation import ship_velocity_from_fixes
+
+SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
+                             Path(__file__).resolve().parents[2] / "shared" / "data"))
+SAMPLE_RAW = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw"
+
+
+def shared(name: str) -> Path:
+    path = SHARED / name
+    if not path.is_file():
+        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
+                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
+    return path
+
+
+def circ(a, b):
+    return (np.asarray(a, float) - np.asarray(b, float) + 180.0) % 360.0 - 180.0
+
+
+@pytest.fixture(scope="module")
+def sim12():
+    """The first 12 hours of the modern preset (the cruise of the shipped raw sample)."""
+    return adcpkit.simulate.cruise("modern", seed=0, duration_days=0.5)
+
+
+@pytest.fixture(scope="module")
+def raw12(sim12, tmp_path_factory):
+    cruise, _ = sim12
+    d = tmp_path_factory.mktemp("raw12")
+    files = write_raw_cruise(cruise, d, stem="modern_raw", compress=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        back = read_vmdas(files["pd0"], files["nmea"])
+    return files, back
+
+
+def test_round_trip_ensembles(sim12, raw12):
+    cruise, _ = sim12
+    _, back = raw12
+    assert back.sizes["time"] == cruise.sizes["time"]
+    np.testing.assert_array_equal(back["time"].values, cruise["time"].values)
+    np.testing.assert_array_equal(back["time_start"].values, cruise["time_start"].values)
+    for name in ("u", "v", "bt_u", "bt_v"):
+        a, b = cruise[name].values.astype(float), back[name].values
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        assert np.nanmax(np.abs(a - b)) <= 0.0005 + 1e-6, name
+    assert np.nanmax(np.abs(circ(cruise["heading"], back["heading"]))) <= 0.005 + 1e-6
+    assert np.nanmax(np.abs(cruise["bt_depth"].values - back["bt_depth"].values)) <= 0.005 + 1e-6
+    for name in ("lon", "lat", "lon_start", "lat_start"):
+        assert np.nanmax(np.abs(cruise[name].values - back[name].values)) < 1e-7, name
+    np.testing.assert_array_equal(back["pg"].values, cruise["pg"].values)
+    np.testing.assert_allclose(back["depth"].values, cruise["depth"].values, atol=0.006)
+    assert back.attrs["instrument"] == "os75nb"
+    assert back.attrs["yearbase"] == 2024
+    assert back.attrs["ensemble_seconds"] == pytest.approx(300.0)
+    assert "end" in back.attrs["time_stamp_rule"]
+    assert back.attrs["pc_clock_offset_s"] == pytest.approx(2.5)
+    # BT sign: read back as ship over ground, in the direction of the GPS track
+    ok = np.isfinite(back["bt_u"].values)
+    assert ok.sum() > 10
+    gps = ship_velocity_from_fixes(back)
+    ratio = ((back["bt_u"].values + 1j * back["bt_v"].values)
+             / (gps["u_ship"].values + 1j * gps["v_ship"].values))[ok]
+    assert abs(np.nanmedian(np.abs(ratio)) - 1) < 0.05
+    assert abs(np.rad2deg(np.nanmedian(np.angle(ratio)))) < 5.0
+
+
+def test_round_trip_streams(sim12, raw12):
+    cruise, _ = sim12
+    _, back = raw12
+    np.testing.assert_array_equal(back["fix_time"].values, cruise["fix_time"].values)
+    assert np.max(np.abs(back["fix_lon"].values - cruise["fix_lon"].values)) < 1e-7
+    assert np.max(np.abs(back["fix_lat"].values - cruise["fix_lat"].values)) < 1e-7
+    np.testing.assert_array_equal(back["attitude_time"].values, cruise["attitude_time"].values)
+    assert np.max(np.abs(circ(back["attitude_heading"], cruise["attitude_heading"]))) <= 0.0005 + 1e-5
+    assert np.max(np.abs(circ(back["attitude_gyro_heading"], cruise["attitude_gyro_heading"]))) <= 0.005 + 1e-5
+    assert np.max(np.abs(back["attitude_acc_heading"].values - cruise["attitude_acc_heading"].values)) < 1e-5
+    np.testing.assert_array_equal(back["attitude_gams"].values, cruise["attitude_gams"].values)
+    a, b = cruise["heading_attitude"].values, back["heading_attitude"].values
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    assert np.nanmax(np.abs(circ(a, b))) < 1e-3
+
+
+def test_reference_layer_and_bt_fit_agree(sim12, raw12):
+    from adcpkit.bottomtrack import fit_displacement
+    from adcpkit.reflayer import reference_layer
+
+    cruise, _ = sim12
+    _, back = raw12
+    r0, r1 = reference_layer(cruise), reference_layer(back)
+    for name in ("u_ship_water", "v_ship_water"):
+        assert np.nanmax(np.abs(r0[name].values - r1[name].values)) < 5e-4
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f0, f1 = fit_displacement(cruise), fit_displacement(back)
+    # the BT fit is so precise (SE ~1e-4) that the PD0 resolution itself shows: 1 mm/s of ~6 m/s
+    # and 0.01 degree of heading bound the difference
+    assert abs(f0.amplitude - f1.amplitude) < max(0.1 * f0.amplitude_se, 2e-4)
+    assert abs(f0.phase_deg - f1.phase_deg) < max(0.1 * f0.phase_se_deg, 0.01)
+
+
+def test_calibration_agrees(sim12, raw12):
+    """The raw cruise read back calibrates to the same A and phi as its Dataset (0.1 SE)."""
+    cruise, truth = sim12
+    _, back = raw12
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r0, r1 = adcpkit.calibrate(cruise), adcpkit.calibrate(back)
+    a0, a1, sa = r0.amplitude, r1.amplitude, r0.amplitude_se
+    p0, p1, sp = r0.phase_deg, r1.phase_deg, r0.phase_se_deg
+    assert abs(a0 - a1) < 0.1 * sa
+    assert abs(p0 - p1) < 0.1 * sp
+    assert abs(a1 - truth.attrs["amplitude"]) < 4 * sa + 0.003
+
+
+def test_start_stamped_sta_and_pc_clock(tmp_path):
+    cruise, _ = adcpkit.simulate.cruise("modern", seed=1, duration_days=0.15)
+    files = write_raw_cruise(cruise, tmp_path, stem="s", kind="STA", stamp="start",
+                             pc_clock_offset_s=-25200.0, nmea=False)
+    assert set(files) == {"pd0"} and files["pd0"].suffix == ".STA"
+    back = read_vmdas(files["pd0"])
+    assert "start" in back.attrs["time_stamp_rule"]
+    np.testing.assert_array_equal(back["time"].values, cruise["time"].values)
+    np.testing.assert_array_equal(back["time_start"].values, cruise["time_start"].values)
+    assert back.attrs["pc_clock_offset_s"] == -25200.0
+    # forcing the wrong rule shifts every ensemble by one averaging interval
+    wrong = read_vmdas(files["pd0"], stamp="end")
+    assert (wrong["time"].values < cruise["time"].values).all()
+
+
+def test_ashtech_stream_and_att_sentences(tmp_path):
+    cruise, _ = adcpkit.simulate.cruise("modern", seed=2, duration_days=0.1, attitude_kind="ashtech")
+    files = write_raw_cruise(cruise, tmp_path, stem="a")
+    back = read_vmdas(*files.values())
+    for name in ("attitude_mrms", "attitude_brms"):
+        assert np.max(np.abs(back[name].values - cruise[name].values)) < 1e-4
+    np.testing.assert_array_equal(back["attitude_reacq"].values, cruise["attitude_reacq"].values)
+    assert np.max(np.abs(circ(back["attitude_heading"], cruise["attitude_heading"]))) < 1e-3
+    # an Ashtech $PASHR,ATT log (GPS seconds of week; 18 leap seconds in 2024) is dated from GGA
+    t0 = cruise["time"].values[0]
+    day = np.datetime64(t0, "D")
+    sec = (t0 - day.astype("datetime64[ns]")).astype(np.int64) // 10**9
+    gps_epoch = np.datetime64("1980-01-06", "s")
+    lines = []
+    for k in range(5):
+        s = int(sec) + k
+        hh, mm, ss = s // 3600, s // 60 % 60, s % 60
+        lines.append(format_sentence(f"GPGGA,{hh:02d}{mm:02d}{ss:02d}.00,2100.000000,N,15800.000000,W,2,10,0.9,1.0,M,0.0,M,,"))
+        lines.append(format_sentence(f"GPZDA,{hh:02d}{mm:02d}{ss:02d}.00,{str(day)[8:10]},{str(day)[5:7]},{str(day)[:4]},00,00"))
+        utc = np.datetime64(day, "s") + np.timedelta64(s, "s")
+        sow = ((utc - gps_epoch).astype(np.int64) + 18) % 604800
+        lines.append(format_sentence(f"PASHR,ATT,{sow:.3f},{10 + k:.3f},0.1,0.2,0.0010,0.0100,0"))
+    log = tmp_path / "att.N1R"
+    log.write_text("\r\n".join(lines) + "\r\n")
+    back2 = read_vmdas(files["pd0"], log)
+    expect = day.astype("datetime64[ns]") + (sec + np.arange(5)).astype("timedelta64[s]")
+    np.testing.assert_array_equal(back2["attitude_time"].values, expect)
+    np.testing.assert_allclose(back2["attitude_heading"].values, 10 + np.arange(5))
+
+
+def test_gzip_log_equals_plain(tmp_path, sim12):
+    cruise, _ = sim12
+    small = cruise.isel(time=slice(0, 12))
+    small = small.sel(fix_time=slice(None, small["time"].values[-1]),
+                      attitude_time=slice(None, small["time"].values[-1]))
+    plain = write_raw_cruise(small, tmp_path, stem="p")
+    gz = write_raw_cruise(small, tmp_path, stem="g", compress=True)
+    assert gzip.decompress(gz["nmea"].read_bytes()) == plain["nmea"].read_bytes()
+    assert plain["pd0"].read_bytes() == gz["pd0"].read_bytes()
+    a = read_vmdas(*plain.values())
+    b = read_vmdas(*gz.values())
+    for name in ("u", "v", "lon", "heading_attitude", "attitude_heading", "fix_lat"):
+        np.testing.assert_array_equal(a[name].values, b[name].values)
+    np.testing.assert_array_equal(a["time"].values, b["time"].values)
+
+
+def test_writer_refuses_overwrite_and_keeps_input(tmp_path, sim12):
+    cruise, _ = sim12
+    small = cruise.isel(time=slice(0, 6)).drop_dims(["fix_time", "attitude_time"])
+    before = small.copy(deep=True)
+    files = write_raw_cruise(small, tmp_path, stem="x")
+    xr.testing.assert_identical(small, before)
+    with pytest.raises(FileExistsError):
+        write_raw_cruise(small, tmp_path, stem="x")
+    stat = files["pd0"].stat().st_mtime_ns
+    write_raw_cruise(small, tmp_path, stem="x", overwrite=True)
+    assert files["pd0"].stat().st_mtime_ns >= stat
+    # no 1-s fixes: the log carries GGA at ensemble starts and ends, HDT at the ensembles
+    back = read_vmdas(*files.values())
+    assert back.sizes["fix_time"] == 7
+    np.testing.assert_allclose(back["lat"].values, small["lat"].values, atol=1e-7)
+    with pytest.raises(RawSampleError):
+        write_raw_cruise(small.assign_attrs(instrument="adcp"), tmp_path, stem="y")
+
+
+def test_errors_are_value_errors(tmp_path, raw12):
+    files, _ = raw12
+    with pytest.raises(VmDasError):
+        read_vmdas()
+    with pytest.raises(VmDasError):
+        read_vmdas(files["nmea"])
+    with pytest.raises(FileNotFoundError):
+        read_vmdas(tmp_path / "missing.LTA")
+    assert issubclass(VmDasError, ValueError) and issubclass(VmDasError, AdcpkitError)
+    assert issubclass(RawSampleError, ValueError)
+    with pytest.raises(ValueError):
+        read_vmdas(files["pd0"], stamp="middle")
+
+
+def test_instrument_names():
+    assert instrument_name({"firmware_version": "51.42", "frequency": 300}) == "wh300"
+    assert instrument_name({"firmware_version": "23.17", "frequency": 75, "profiling_mode": 10}) == "os75nb"
+    assert instrument_name({"firmware_version": "23.17", "frequency": 75, "profiling_mode": 1}) == "os75bb"
+    assert instrument_name({"firmware_version": "5.59", "frequency": 150}) == "bb150"
+
+
+def test_real_enx_alone():
+    path = shared("vmdas01_wh.ENX")
+    with pytest.warns(CruiseQualityWarning, match="truncated"):
+        ds = read_vmdas(path)
+    assert ds.sizes["time"] == 3713 and ds.sizes["depth_cell"] == 28
+    assert ds.attrs["instrument"] == "wh300" and ds.attrs["yearbase"] == 2020
+    assert ds.attrs["pc_clock_offset_s"] == -25200.0  # PC clock at UTC - 7 h
+    assert "single-ping" in ds.attrs["time_stamp_rule"]
+    t = ds["time"].values
+    assert np.datetime64("2020-08-19T13:57") <= t[0] < np.datetime64("2020-08-19T13:58")
+    assert (t[-1] - t[0]) / np.timedelta64(1, "m") == pytest.approx(61.9, abs=0.5)
+    assert 48.0785 - 1e-4 <= np.nanmin(ds["lat"].values) and np.nanmax(ds["lat"].values) <= 48.0809 + 1e-4
+    assert -123.0446 - 1e-4 <= np.nanmin(ds["lon"].values) and np.nanmax(ds["lon"].values) <= -123.0426 + 1e-4
+    assert np.all(ds["time_start"].values < t)
+    assert "bt_u" not in ds  # no bottom track in this file
+    np.testing.assert_allclose(ds["depth"].values[:2] - ds.attrs["transducer_depth_m"], [2.42, 2.92])
+    assert ds["pg"].max() <= 100
+    adcpkit.check_cruise(ds)
+
+
+def test_shipped_raw_sample_matches_the_simulator(sim12):
+    """data/sample/raw was made by the command in its README and is up to date."""
+    pd0, log = SAMPLE_RAW / "modern_raw.LTA", SAMPLE_RAW / "modern_raw.N2R.gz"
+    assert pd0.is_file() and log.is_file(), f"raw sample files missing from {SAMPLE_RAW}"
+    assert pd0.stat().st_size + log.stat().st_size < 3_000_000
+    cruise, _ = sim12
+    back = read_vmdas(pd0, log)
+    np.testing.assert_array_equal(back["time"].values, cruise["time"].values)
+    assert np.nanmax(np.abs(back["u"].values - cruise["u"].values)) <= 0.0005 + 1e-6
+    assert np.nanmax(np.abs(back["lat"].values - cruise["lat"].values)) < 1e-7
+    assert back.sizes["fix_time"] == cruise.sizes["fix_time"]
+    assert back.sizes["attitude_time"] == cruise.sizes["attitude_time"]
+
+
+def test_several_lta_files_and_logs(tmp_path, sim12):
+    cruise, _ = sim12
+    t_mid = cruise["time"].values[20]
+    a = cruise.isel(time=slice(0, 21)).sel(fix_time=slice(None, t_mid), attitude_time=slice(None, t_mid))
+    b = cruise.isel(time=slice(21, 40)).sel(fix_time=slice(t_mid + np.timedelta64(1, "s"), cruise["time"].values[39]),
+                                            attitude_time=slice(t_mid + np.timedelta64(1, "s"), cruise["time"].values[39]))
+    fa = write_raw_cruise(a, tmp_path, stem="cruise_001")
+    fb = write_raw_cruise(b, tmp_path, stem="cruise_002")
+    back = read_vmdas(fb["pd0"], fa["pd0"], fa["nmea"], fb["nmea"])  # any order
+    np.testing.assert_array_equal(back["time"].values, cruise["time"].values[:40])
+    np.testing.assert_array_equal(back["time_start"].values, cruise["time_start"].values[:40])
+    assert np.nanmax(np.abs(back["u"].values - cruise["u"].values[:40])) <= 0.0005 + 1e-6
+    assert back.sizes["fix_time"] == a.sizes["fix_time"] + b.sizes["fix_time"]
+    other = cruise.isel(time=slice(0, 5), depth_cell=slice(0, 40)).drop_dims(["fix_time", "attitude_time"])
+    fo = write_raw_cruise(other, tmp_path, stem="other", nmea=False)
+    with pytest.raises(VmDasError, match="n_cells"):
+        read_vmdas(fa["pd0"], fo["pd0"])

@@ -1,0 +1,135 @@
+"""Tests of adcpkit.io.winriver (read_winriver).
+
+The real file winriver01.PD0 (../shared/data, see its SOURCES.md: ship coordinates, bottom track,
+GGA in 34 ensembles, 44.92 N 66.99 W; its userdata.json sidecar belongs to another site) checks
+clock, positions and signs; synthetic PD0 files from adcpkit.io.pd0_write check the ship-to-earth
+rotation. Tests needing the real file skip with a reason when it is absent.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import adcpkit
+from adcpkit.exceptions import CruiseQualityWarning, PositionError
+from adcpkit.io.pd0_write import write_pd0
+from adcpkit.io.winriver import WinRiverError, read_winriver
+from adcpkit.navigation import displacement_m
+
+SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
+                             Path(__file__).resolve().parents[2] / "shared" / "data"))
+
+
+def shared(name: str) -> Path:
+    path = SHARED / name
+    if not path.is_file():
+        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
+                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def winriver():
+    return read_winriver(shared("winriver01.PD0"))
+
+
+def test_real_file_positions_from_gga(winriver):
+    ds = winriver
+    assert ds.sizes["time"] == 262 and ds.sizes["depth_cell"] == 132
+    assert ds.sizes["fix_time"] == 34
+    assert np.all(np.abs(ds["fix_lat"].values - 44.92) < 0.01)
+    assert np.all(np.abs(ds["fix_lon"].values + 66.99) < 0.01)
+    assert np.all(np.isfinite(ds["lat"].values))  # held within 30 s of the first and last fix
+    assert np.all(np.abs(ds["lat"].values - 44.92) < 0.01)
+    assert np.all(np.abs(ds["lon"].values + 66.99) < 0.01)
+    # the sidecar json says another site: it must not have been used
+    side = json.loads(shared("winriver01.userdata.json").read_text())
+    assert abs(ds["lat"].values[0] - side["latlon"][0]) > 1.0
+    assert ds.attrs["instrument"] == "wh300" and ds.attrs["yearbase"] == 2017
+    assert ds.attrs["instrument_coordinate_system"] == "ship"
+    adcpkit.check_cruise(ds)
+
+
+def test_real_file_clock_is_utc_from_gga(winriver):
+    ds = winriver
+    # the ADCP clock is local time (UTC-4 h) with a 25-s error; GGA sets it
+    assert ds.attrs["clock_offset_s"] == pytest.approx(4 * 3600 + 25.9, abs=1.0)
+    t = ds["time"].values
+    assert np.datetime64("2017-04-05T12:09") <= t[0] < np.datetime64("2017-04-05T12:10")
+    assert (t[-1] - t[0]) / np.timedelta64(1, "s") == pytest.approx(5.7 * 60, abs=15)
+    # each fix precedes (or coincides with) the ensemble it came with by less than 1.5 s
+    fix_t = ds["fix_time"].values
+    lag = [(t[np.searchsorted(t, f)] - f) / np.timedelta64(1, "s") for f in fix_t if f <= t[-1]]
+    assert np.median(np.abs(lag)) < 1.5
+    assert np.all(ds["time_start"].values < t)
+
+
+def test_real_file_bottom_track_is_boat_over_ground(winriver):
+    """BT (sign flipped from RDI) integrates to the GPS displacement, within the compass's
+    magnetic declination (the file's heading is a magnetic compass with EB = 0)."""
+    ds = winriver
+    t = ds["time"].values
+    ft, flon, flat = ds["fix_time"].values, ds["fix_lon"].values, ds["fix_lat"].values
+    dx, dy = displacement_m(flon[0], flat[0], flon[-1], flat[-1])
+    gps = complex(dx, dy)
+    sel = (t > ft[0]) & (t <= ft[-1])
+    dt = ((t - ds["time_start"].values) / np.timedelta64(1, "s"))[sel]
+    bt = np.nan_to_num(ds["bt_u"].values[sel] + 1j * ds["bt_v"].values[sel])
+    disp = np.sum(bt * dt) / np.mean(np.isfinite(ds["bt_u"].values[sel]))
+    ratio = disp / gps
+    assert 0.85 < abs(ratio) < 1.15
+    angle = np.rad2deg(np.angle(ratio))
+    assert abs(angle) < 30  # the local declination is about -17 degrees
+    # the magnetic declination brings BT onto the GPS track
+    decl = read_winriver(shared("winriver01.PD0"), declination=-17.0)
+    bt2 = np.nan_to_num(decl["bt_u"].values[sel] + 1j * decl["bt_v"].values[sel])
+    disp2 = np.sum(bt2 * dt) / np.mean(np.isfinite(decl["bt_u"].values[sel]))
+    assert abs(np.rad2deg(np.angle(disp2 / gps))) < abs(angle)
+    assert 30 < np.nanmedian(ds["bt_depth"].values) < 90  # ranges of 30-60 m in the file
+    with pytest.raises(WinRiverError):
+        read_winriver(shared("winriver01.PD0"), heading_source="hdt")
+
+
+def _ship_file(path, heading):
+    n, nc = 5, 4
+    vel = np.zeros((n, nc, 4))
+    vel[..., 1] = 1.0  # water moving forward relative to the boat... in ship coordinates
+    bt = np.zeros((n, 4))
+    bt[:, 1] = -2.0  # the bottom moves aft: the boat goes forward at 2 m/s
+    t = np.datetime64("2021-06-01T10:00:00", "ns") + (np.arange(n) * 10**9).astype("timedelta64[ns]")
+    ds = xr.Dataset(
+        {"velocity": (("time", "depth_cell", "beam"), vel),
+         "heading": ("time", np.full(n, heading)),
+         "bt_velocity": (("time", "beam"), bt),
+         "bt_range": (("time", "beam"), np.full((n, 4), 12.0)),
+         "transducer_depth": ("time", np.full(n, 0.5))},
+        coords={"time": t})
+    ds.attrs = {"coordinate_system": "ship", "cell_size": 0.5, "bin1_distance": 1.0}
+    write_pd0(path, ds)
+
+
+def test_ship_coordinates_rotate_with_heading(tmp_path):
+    path = tmp_path / "ship.PD0"
+    _ship_file(path, 90.0)
+    # no GGA: no positions (check_cruise refuses), and a warning that the clock is taken as UTC
+    with pytest.warns(CruiseQualityWarning, match="clock"):
+        with pytest.raises(PositionError):
+            read_winriver(path)
+    from adcpkit.io.vmdas import _horizontal
+    from adcpkit.io.pd0 import read_pd0
+
+    raw = read_pd0(path)
+    earth, how = _horizontal(raw, raw["heading"].values, None, True)
+    v = earth["velocity"].values
+    np.testing.assert_allclose(v[..., 0], 1.0, atol=1e-9)  # forward = east at heading 90
+    np.testing.assert_allclose(v[..., 1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(earth["bt_velocity"].values[:, 0], -2.0, atol=1e-9)
+    assert "heading + 0" in how
+    earth2, _ = _horizontal(raw, raw["heading"].values, 90.0, True)
+    np.testing.assert_allclose(earth2["velocity"].values[..., 1], -1.0, atol=1e-9)  # heading 180
