@@ -1,4 +1,5 @@
-"""Command line: ``python -m adcpkit {demo,run,batch,simulate,check}`` (also installed as ``adcpkit``)."""
+"""Command line: ``python -m adcpkit {demo,run,batch,verify-sample,simulate,check}`` (also
+installed as ``adcpkit``)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,32 @@ __all__ = ["main"]
 
 
 def _demo(args) -> int:
+    """The main job: the notebook chain on a sample cruise, with the report outputs listed."""
+    from .runner import run_chain
+    from .workbench import default_runs_dir
+
+    runs = args.runs_dir or str(default_runs_dir())
+    config = {"cruise": f"sample:{args.sample}", "runs_dir": runs, "cell_timeout_s": 1800}
+    summary = run_chain(config, progress=not args.no_progress)
+    run_dir = summary["run_dir"]
+    print(f"calibration of sample {args.sample!r} ({summary['cruise_id']}):")
+    print(f"  amplitude A = {summary['amplitude']:.4f} +/- {summary['amplitude_se']:.4f}")
+    print(f"  phase phi   = {summary['phase_deg']:.3f} +/- {summary['phase_se_deg']:.3f} deg "
+          f"(counter-clockwise), water track {summary['n_wt_used']} of {summary['n_wt_total']} points")
+    print(f"  check on the rotated cruise: A = {summary['check_amplitude']:.4f}, "
+          f"phi = {summary['check_phase_deg']:.3f} deg")
+    print(f"  acquisition: {summary['acquisition']['text']}")
+    print(f"report outputs in {run_dir}/:")
+    print("  tables/   table3 and table4 (.csv, .md, .tex)")
+    print("  figures/  heading_correction, bottomtrack_residuals, watertrack_points, "
+          "watertrack_histograms, calibration_check (.png, .pdf)")
+    print("  data/     cruise_rotated.nc (the rotated cruise) and the stage results")
+    print("  codas/    ens_hcorr.asc/.ang, btcaluv.out, *.cal, adcpcal.out")
+    print(f"  notebooks/ the executed notebooks; summary.json (wall time {summary['wall_time_s']:.1f} s)")
+    return 0
+
+
+def _verify_sample(args) -> int:
     """Open the sample, validate it, re-simulate it from its recorded seed and compare."""
     from . import open_sample, simulate
     from .summary import cruise_summary, truth_summary
@@ -81,9 +108,14 @@ def _batch(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="adcpkit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("demo", help="validate a sample cruise and print its summary")
+    p = sub.add_parser("demo", help="the main job: the notebook chain on a sample cruise")
     p.add_argument("--sample", default="p10", choices=("p10", "modern"))
+    p.add_argument("--runs-dir", default=None, help="parent of the run folder (default: runs/)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
+    p = sub.add_parser("verify-sample", help="validate a sample cruise against the simulator")
+    p.add_argument("--sample", default="p10", choices=("p10", "modern"))
+    p.set_defaults(func=_verify_sample)
     p = sub.add_parser("run", help="run the notebook chain for one cruise (papermill)")
     p.add_argument("config", help="YAML run configuration")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -7,7 +7,7 @@ pinned to 1) or on a dask.distributed cluster given a scheduler address.
 Configuration (YAML)::
 
     cruise: sample:p10          # a cruise netCDF path, or sample:<name>
-    cruise_id: p10sim           # optional; default: the file stem or sample name
+    cruise_id: p10sim           # optional; default: the cruise's cruise_id attribute
     runs_dir: runs              # parent of the run folder runs/<cruise_id>/
     cell_timeout_s: 900         # per-cell timeout
     notebooks: [01_load_and_heading, 02_bottom_track, 03_water_track, 04_final_rotation]
@@ -110,8 +110,15 @@ def load_config(path_or_dict) -> RunConfig:
         cruise = str(p if p.is_absolute() else (base / p).resolve())
         if not Path(cruise).exists():
             raise RunError(f"cruise file {cruise} not found")
-    cruise_id = str(raw.get("cruise_id") or (cruise.split(":", 1)[1] if cruise.startswith("sample:")
-                                               else Path(cruise).stem))
+    if raw.get("cruise_id"):
+        cruise_id = str(raw["cruise_id"])
+    else:
+        from .workbench import cruise_id_of
+
+        try:
+            cruise_id = cruise_id_of(cruise)
+        except (OSError, ValueError) as err:
+            raise RunError(f"cannot read the cruise {cruise}: {err}") from None
     runs_dir = Path(raw.get("runs_dir", "runs"))
     runs_dir = runs_dir if runs_dir.is_absolute() else (base / runs_dir)
     nb_dir = Path(raw["notebook_dir"]) if "notebook_dir" in raw else notebook_dir()

@@ -144,6 +144,7 @@ __all__ = [
     "WaterTrackResult",
     "table4",
     "markdown_table",
+    "window_indices",
 ]
 
 #: The 11 columns of the CODAS ``.cal`` file, in order (method notes §8.1).
@@ -236,6 +237,24 @@ def _velocity(lon1, lat1, lon2, lat2, dt_s):
 # --------------------------------------------------------------------------------------------
 # Events
 # --------------------------------------------------------------------------------------------
+
+def window_indices(n_refs: int) -> tuple[int, int, int, int]:
+    """Default before/after set indices for a window of `n_refs` ensembles (quick_adcp rule).
+
+    ``l0 = 1``, ``l1 = (n − 3)//2``, ``r0 = l1 + 3``, ``r1 = n − 1``: 9 → (1, 3, 6, 8) as [P10]
+    ("9 ensembles, 1:3, 6:8"), 7 → (1, 2, 5, 6), 5 → (1, 1, 4, 4) (method notes §5.2).
+
+    Parameters
+    ----------
+    n_refs : int
+        Ensembles in the window, odd, >= 5.
+    """
+    if int(n_refs) != n_refs or n_refs < 5 or n_refs % 2 == 0:
+        raise ValueError(f"n_refs must be an odd integer >= 5; found {n_refs!r}")
+    n = int(n_refs)
+    l1 = (n - 3) // 2
+    return (1, l1, l1 + 3, n - 1)
+
 
 def _check_window(n_refs: int, i_ref: Sequence[int]) -> tuple[int, int, int, int]:
     if int(n_refs) != n_refs or n_refs < 5 or n_refs % 2 == 0:

@@ -6,8 +6,8 @@ import adcpkit
 from adcpkit.__main__ import main
 
 
-def test_demo_on_modern(capsys):
-    assert main(["demo", "--sample", "modern"]) == 0
+def test_verify_sample_modern(capsys):
+    assert main(["verify-sample", "--sample", "modern"]) == 0
     out = capsys.readouterr().out
     assert "sample check: OK" in out
     assert "modernsim" in out and "amplitude A = 1.0061" in out

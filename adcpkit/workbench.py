@@ -1,0 +1,434 @@
+"""The run folder that the notebooks share: ``runs/<cruise_id>/``.
+
+Each notebook stage writes its results here and the next stage reads them back, so any stage
+can be rerun alone. Layout::
+
+    runs/<cruise_id>/
+        data/       netCDF: the cruise as loaded, the heading-corrected and rotated cruises,
+                    stage results (heading.nc, bottomtrack.nc, watertrack.nc, ...)
+        tables/     table3.csv/.md/.tex, table4.csv/.md/.tex
+        figures/    *.png and *.pdf
+        codas/      CODAS-compatible text files (ens_hcorr.asc, .cal, adcpcal.out, btcaluv.out)
+        notebooks/  executed notebooks (batch runs)
+        summary.json
+
+Also :func:`resolve_cruise` (a path or ``sample:<name>``) and :func:`check_parameters`, which a
+notebook calls on its parameters cell so that a bad value fails with a clear message.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+
+import xarray as xr
+
+from .bottomtrack import bottomtrack_calibration
+from .calibration import CalibrationResult, bt_estimate_records, final_values, wt_estimate_record
+from .combine import acquisition_settings
+from .exceptions import InsufficientDataError
+from .heading import heading_correction
+from .io import open_cruise, save_cruise
+from .rotation import rotate
+from .sample import open_sample, sample_path
+from .schema import append_history
+from .tables import markdown_table
+from .watertrack import watertrack_calibration, window_indices
+
+__all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "run_folder",
+           "default_runs_dir", "run_folder_for", "cruise_id_of", "stage_load_and_heading", "stage_bottom_track", "stage_water_track",
+           "stage_final_rotation"]
+
+
+def resolve_cruise(cruise: str | Path) -> xr.Dataset:
+    """Open a cruise given as a netCDF path or as ``sample:<name>``.
+
+    Parameters
+    ----------
+    cruise : str or path-like
+        ``sample:p10``, ``sample:modern`` or the path of a cruise netCDF file.
+    """
+    text = str(cruise)
+    if text.startswith("sample:"):
+        return open_sample(text.split(":", 1)[1])
+    return open_cruise(text)
+
+
+def check_parameters(values: dict, spec: dict) -> dict:
+    """Validate notebook parameters; raise ``ValueError`` naming the first bad one.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter name to value (the notebook's parameters cell).
+    spec : dict
+        Parameter name to a rule: a type (or tuple of types), a tuple ``(type, low, high)`` with
+        numbers (or None) as bounds for an inclusive numeric range, or a set/list of allowed
+        values.
+
+    Returns
+    -------
+    dict
+        `values`, unchanged.
+    """
+    for name, rule in spec.items():
+        if name not in values:
+            raise ValueError(f"parameter {name!r} is missing")
+        v = values[name]
+        if isinstance(rule, (set, frozenset, list)):
+            if v not in rule:
+                raise ValueError(f"parameter {name!r} = {v!r}; allowed: {sorted(map(str, rule))}")
+        elif (isinstance(rule, tuple) and len(rule) == 3 and isinstance(rule[0], type)
+              and not isinstance(rule[1], type) and not isinstance(rule[2], type)):
+            typ, lo, hi = rule
+            if not isinstance(v, typ) or isinstance(v, bool) or (isinstance(v, numbers.Real) and not math.isfinite(v)):
+                raise ValueError(f"parameter {name!r} must be {typ.__name__}; found {v!r}")
+            if (lo is not None and v < lo) or (hi is not None and v > hi):
+                raise ValueError(f"parameter {name!r} = {v!r} is outside [{lo}, {hi}]")
+        elif not isinstance(v, rule):
+            want = rule.__name__ if isinstance(rule, type) else " or ".join(t.__name__ for t in rule)
+            raise ValueError(f"parameter {name!r} must be {want}; found {v!r} ({type(v).__name__})")
+    return values
+
+
+class RunFolder:
+    """Files of one cruise's run (see the module docstring).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        The folder, created with its subfolders if missing.
+    """
+
+    def __init__(self, run_dir: str | Path):
+        self.path = Path(run_dir)
+        for sub in ("data", "tables", "figures", "codas"):
+            (self.path / sub).mkdir(parents=True, exist_ok=True)
+
+    def __repr__(self) -> str:
+        return f"RunFolder({str(self.path)!r})"
+
+    def dataset_path(self, name: str) -> Path:
+        return self.path / "data" / f"{name}.nc"
+
+    def save_dataset(self, name: str, ds: xr.Dataset) -> Path:
+        """Write ``data/<name>.nc`` (replacing an earlier run's file)."""
+        return save_cruise(ds, self.dataset_path(name), overwrite=True)
+
+    def open_dataset(self, name: str, *, cruise: bool = False) -> xr.Dataset:
+        """Read ``data/<name>.nc``; `cruise=True` checks it against the data model."""
+        path = self.dataset_path(name)
+        if not path.exists():
+            raise FileNotFoundError(f"{path} is missing: run the stage that writes {name!r} first")
+        if cruise:
+            return open_cruise(path)
+        with xr.open_dataset(path) as f:
+            return f.load()
+
+    def save_table(self, name: str, df, *, markdown: str | None = None) -> list[Path]:
+        """Write ``tables/<name>.csv``, ``.md`` and ``.tex`` (`markdown`: a ready rendering)."""
+        base = self.path / "tables" / name
+        df.to_csv(base.with_suffix(".csv"))
+        base.with_suffix(".md").write_text(markdown if markdown is not None else markdown_table(df, default_format="{:.4f}"))
+        base.with_suffix(".tex").write_text(df.to_latex(float_format="%.4f"))
+        return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
+
+    def save_figure(self, name: str, fig) -> list[Path]:
+        """Write ``figures/<name>.png`` (200 dpi) and ``.pdf``."""
+        base = self.path / "figures" / name
+        fig.savefig(base.with_suffix(".png"), dpi=200, bbox_inches="tight")
+        fig.savefig(base.with_suffix(".pdf"), bbox_inches="tight")
+        return [base.with_suffix(".png"), base.with_suffix(".pdf")]
+
+    def save_text(self, name: str, text: str) -> Path:
+        """Write ``codas/<name>`` (a CODAS-compatible text file)."""
+        p = self.path / "codas" / name
+        p.write_text(text)
+        return p
+
+    def save_json(self, name: str, obj: dict) -> Path:
+        """Write ``<name>.json`` at the top of the run folder."""
+        p = self.path / f"{name}.json"
+        p.write_text(json.dumps(obj, indent=2, sort_keys=True, default=float))
+        return p
+
+    def load_json(self, name: str) -> dict:
+        p = self.path / f"{name}.json"
+        if not p.exists():
+            raise FileNotFoundError(f"{p} is missing: run the stage that writes it first")
+        return json.loads(p.read_text())
+
+
+# ---------------------------------------------------------------------------------------------
+# The four notebook stages. Each reads what the previous stage wrote into the run folder and
+# writes its own results, so any stage can be rerun alone.
+# ---------------------------------------------------------------------------------------------
+
+def default_runs_dir() -> Path:
+    """``$ADCPKIT_RUNS_DIR``, else ``runs/`` of the checkout (when adcpkit runs from one), else
+    ``./runs``."""
+    env = os.environ.get("ADCPKIT_RUNS_DIR")
+    if env:
+        return Path(env)
+    root = Path(__file__).resolve().parent.parent
+    if (root / "pyproject.toml").exists():
+        return root / "runs"
+    return Path.cwd() / "runs"
+
+
+def run_folder(run_dir: str | Path | None, cruise_id: str) -> RunFolder:
+    """The run folder: `run_dir` if given (non-empty), else ``default_runs_dir()/<cruise_id>``."""
+    return RunFolder(Path(run_dir) if run_dir else default_runs_dir() / cruise_id)
+
+
+def cruise_id_of(cruise: str | Path) -> str:
+    """The ``cruise_id`` attribute of a cruise (path or ``sample:<name>``), read without loading
+    the data; the file stem when the attribute is absent."""
+    text = str(cruise)
+    path = sample_path(text.split(":", 1)[1]) if text.startswith("sample:") else Path(text)
+    with xr.open_dataset(path) as f:
+        return str(f.attrs.get("cruise_id", path.stem))
+
+
+def run_folder_for(cruise: str | Path, run_dir: str | Path | None = None) -> RunFolder:
+    """The run folder of a cruise: `run_dir`, or ``default_runs_dir()/<cruise_id>``."""
+    return RunFolder(Path(run_dir)) if run_dir else run_folder(None, cruise_id_of(cruise))
+
+
+@dataclass
+class StageOutput:
+    """What a stage computed (for plotting in the notebook) and where it wrote it."""
+
+    run: RunFolder
+    results: dict
+    notes: list
+    written: list
+
+    def __getitem__(self, key):
+        return self.results[key]
+
+    def report(self) -> str:
+        """Notes and the files written, as text."""
+        lines = [f"note: {n}" for n in self.notes]
+        lines += [f"wrote {p.relative_to(self.run.path)}" for p in self.written]
+        return "\n".join(lines)
+
+
+def _catch_notes(func, notes: list):
+    """Run func(); return (value or None, error text or None) on InsufficientDataError."""
+    try:
+        return func(), None
+    except InsufficientDataError as err:
+        notes.append(str(err))
+        return None, str(err)
+
+
+def stage_load_and_heading(cruise: str | Path, run_dir: str | Path | None = None,
+                           **heading_params) -> StageOutput:
+    """Stage 1: load and check the cruise, heading correction, write the corrected cruise.
+
+    Writes ``data/cruise.nc`` (as loaded), ``data/heading.nc``, ``data/cruise_corrected.nc``
+    (rotated by dh; equal to the cruise when there is no accurate heading),
+    ``codas/ens_hcorr.asc``, ``codas/ens_hcorr.ang`` and ``heading.json``.
+
+    Parameters
+    ----------
+    cruise : str or path-like
+        Cruise netCDF path or ``sample:<name>``.
+    run_dir : str or path-like, optional
+        Run folder (default: ``runs/<cruise_id>``).
+    **heading_params
+        Parameters of :func:`adcpkit.heading.heading_correction`.
+    """
+    ds = resolve_cruise(cruise)
+    run = run_folder_for(cruise, run_dir)
+    notes: list = []
+    hc, err = _catch_notes(lambda: heading_correction(ds, **heading_params), notes)
+    if hc is None:
+        notes[-1] = f"no accurate heading ({err}); later stages use the gyro heading only"
+    written = [run.save_dataset("cruise", ds)]
+    corrected = rotate(ds, dh=hc) if hc is not None else ds
+    written.append(run.save_dataset("cruise_corrected", corrected))
+    if hc is not None:
+        written += [run.save_dataset("heading", hc.to_xarray()),
+                    run.save_text("ens_hcorr.asc", hc.ens_hcorr_text()),
+                    run.save_text("ens_hcorr.ang", hc.ang_text())]
+    elif run.dataset_path("heading").exists():
+        run.dataset_path("heading").unlink()
+    written.append(run.save_json("heading", {
+        "cruise": str(cruise), "cruise_id": ds.attrs.get("cruise_id"), "parameters": heading_params,
+        "heading_corrected": hc is not None, "notes": notes,
+        "counts": None if hc is None else {"attitude": hc.n_attitude, "interpolated": hc.n_interpolated,
+                                           "model": hc.n_model, "none": hc.n_none}}))
+    return StageOutput(run, {"cruise": ds, "heading": hc, "corrected": corrected}, notes, written)
+
+
+def _stage_inputs(run: RunFolder):
+    info = run.load_json("heading")
+    return info, run.open_dataset("cruise_corrected", cruise=True), run.open_dataset("cruise", cruise=True)
+
+
+def stage_bottom_track(run_dir: str | Path, **bt_params) -> StageOutput:
+    """Stage 2: bottom-track calibration with and without heading correction (Table 3).
+
+    Writes ``data/bottomtrack.nc``, ``tables/table3.*``, ``codas/btcaluv.out``,
+    ``codas/btcal_edited.txt`` and ``bottomtrack.json`` (the fits as records, for stage 4).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        Run folder written by stage 1.
+    **bt_params
+        Parameters of :func:`adcpkit.bottomtrack.bottomtrack_calibration`.
+    """
+    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    info, corrected, raw = _stage_inputs(run)
+    notes: list = []
+    bt = None
+    if "bt_u" not in corrected:
+        notes.append("the cruise has no bottom-track variables")
+    else:
+        bt, _ = _catch_notes(lambda: bottomtrack_calibration(corrected, unrotated=raw, **bt_params), notes)
+    written = []
+    if bt is not None:
+        written += [run.save_dataset("bottomtrack", bt.to_xarray()),
+                    *run.save_table("table3", bt.table3(), markdown=bt.table3_markdown()),
+                    run.save_text("btcaluv.out", bt.btcaluv_text()),
+                    run.save_text("btcal_edited.txt", bt.edited_text())]
+    written.append(run.save_json("bottomtrack", {
+        "parameters": bt_params, "notes": notes,
+        "estimates": bt_estimate_records(bt) if bt is not None else []}))
+    return StageOutput(run, {"bottomtrack": bt, "cruise": corrected}, notes, written)
+
+
+def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
+    """Stage 3: water-track calibration with and without heading correction (Table 4).
+
+    Writes ``data/watertrack.nc``, ``data/watertrack_unrotated.nc``, ``tables/table4.*``,
+    ``codas/<cruise_id>.cal``, ``codas/adcpcal.out``, ``codas/wtcal_edited.txt`` and
+    ``watertrack.json`` (the estimate used, for stage 4).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        Run folder written by stage 1.
+    **wt_params
+        Parameters of :func:`adcpkit.watertrack.watertrack_calibration`; given `n_refs` without
+        `i_ref`, the sets follow :func:`adcpkit.watertrack.window_indices`; ``updn`` (event
+        types) selects before editing (:meth:`WaterTrackResult.subset`).
+    """
+    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    if "n_refs" in wt_params and "i_ref" not in wt_params:
+        wt_params = {**wt_params, "i_ref": window_indices(wt_params["n_refs"])}
+    wt_params = {k: (tuple(v) if isinstance(v, list) and k in ("i_ref", "time_range") else v)
+                 for k, v in wt_params.items()}
+    updn = wt_params.pop("updn", None)
+    info, corrected, raw = _stage_inputs(run)
+    notes: list = []
+
+    def one(cruise):
+        res = watertrack_calibration(cruise, **wt_params)
+        return res.subset(updn=updn, warn=False) if updn is not None else res
+
+    wt, _ = _catch_notes(lambda: one(corrected), notes)
+    wt_raw = None
+    if wt is not None and info["heading_corrected"]:
+        wt_raw, _ = _catch_notes(lambda: one(raw), notes)
+    written = []
+    record = None
+    if wt is not None:
+        cid = str(corrected.attrs.get("cruise_id", "cruise"))
+        written += [run.save_dataset("watertrack", wt.to_xarray()),
+                    *run.save_table("table4", wt.table4(unrotated=wt_raw)),
+                    run.save_text(f"{cid}.cal", wt.cal_text()),
+                    run.save_text("adcpcal.out", wt.adcpcal_text()),
+                    run.save_text("wtcal_edited.txt", wt.edited_text())]
+        if wt_raw is not None:
+            written.append(run.save_dataset("watertrack_unrotated", wt_raw.to_xarray()))
+        record = {k: v for k, v in wt_estimate_record(wt, info["heading_corrected"]).items() if k != "result"}
+    written.append(run.save_json("watertrack", {"parameters": wt_params, "updn": updn, "notes": notes,
+                                                "estimate": record}))
+    return StageOutput(run, {"watertrack": wt, "watertrack_unrotated": wt_raw}, notes, written)
+
+
+def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | None = None,
+                         scale: float = 1.0, **combine_params) -> StageOutput:
+    """Stage 4: combine BT and WT, rotate the whole cruise non-destructively, check it.
+
+    Reads the estimates of stages 2 and 3, combines them (:func:`adcpkit.calibration.final_values`),
+    rotates ``data/cruise.nc`` by ``A·e^{iφ}·e^{i·dh}`` (dh from ``data/heading.nc``), reruns the
+    water track on the result (with the stage-3 parameters) and writes ``data/cruise_rotated.nc``,
+    ``data/combination.nc``, ``data/check.nc``, ``codas/adcpcal_check.out`` and
+    ``summary.json``.
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        Run folder written by stages 1-3.
+    transducer_angle_deg : float, keyword-only
+        Current acquisition transducer alignment, degrees clockwise (for the new setting).
+    scale : float, keyword-only
+        Current acquisition velocity scale factor.
+    **combine_params
+        Parameters of :func:`adcpkit.calibration.final_values` (``bt_rows``,
+        ``systematic_floor_deg``, ``alpha``, ``amplitude_from``).
+    """
+    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    info = run.load_json("heading")
+    bt_info = run.load_json("bottomtrack")
+    wt_info = run.load_json("watertrack")
+    notes = list(info["notes"]) + list(bt_info["notes"]) + list(wt_info["notes"])
+    fv = final_values(wt_info["estimate"], bt_info["estimates"], **combine_params)
+    notes += list(fv.notes)
+    cruise = run.open_dataset("cruise", cruise=True)
+    dh = None
+    if info["heading_corrected"]:
+        h = run.open_dataset("heading")
+        dh = SimpleNamespace(dh=h["dh"], source=h["dh_source"])
+    rotated = rotate(cruise, amplitude=fv.amplitude, phase_deg=fv.phase_deg, dh=dh)
+    rotated = append_history(rotated, f"adcpkit stage_final_rotation: A = {fv.amplitude:.5f}, "
+                                      f"phi = {fv.phase_deg:.4f} deg")
+    written = [run.save_dataset("cruise_rotated", rotated), run.save_dataset("combination", fv.combination.to_xarray())]
+    wt_params = {k: (tuple(v) if isinstance(v, list) and k in ("i_ref", "time_range") else v)
+                 for k, v in wt_info["parameters"].items()}
+
+    def run_check():
+        res = watertrack_calibration(rotated, **wt_params)
+        return res.subset(updn=wt_info["updn"], warn=False) if wt_info.get("updn") is not None else res
+
+    check, _ = _catch_notes(run_check, notes)
+    check_sel = wt_estimate_record(check, info["heading_corrected"]) if check is not None else None
+    if check is not None:
+        written += [run.save_dataset("check", check_sel["result"].to_xarray()),
+                    run.save_text("adcpcal_check.out", check_sel["result"].adcpcal_text(
+                        title=" ADCP watertrack calibration (rotated cruise check)"))]
+    settings = acquisition_settings(fv.phase_deg, fv.amplitude, transducer_angle_deg=transducer_angle_deg,
+                                    scale=scale)
+    wt_est = wt_info["estimate"] or {}
+    summary = {
+        "cruise_id": info.get("cruise_id"), "cruise": info.get("cruise"),
+        "amplitude": fv.amplitude, "amplitude_se": fv.amplitude_se, "amplitude_source": fv.amplitude_source,
+        "phase_deg": fv.phase_deg, "phase_se_deg": fv.phase_se_deg, "phase_sources": list(fv.phase_sources),
+        "n_wt_used": wt_est.get("n_used", 0), "n_wt_total": wt_est.get("n_total", 0),
+        "check_amplitude": check_sel["amplitude"] if check_sel else float("nan"),
+        "check_amplitude_se": check_sel["amplitude_se"] if check_sel else float("nan"),
+        "check_phase_deg": check_sel["phase_deg"] if check_sel else float("nan"),
+        "check_phase_se_deg": check_sel["phase_se_deg"] if check_sel else float("nan"),
+        "combination_consistent": bool(fv.combination.consistent), "combination_p_value": fv.combination.p_value,
+        "acquisition": settings, "notes": notes,
+    }
+    written.append(run.save_json("summary", summary))
+    calibration = CalibrationResult(
+        amplitude=fv.amplitude, amplitude_se=fv.amplitude_se, phase_deg=fv.phase_deg,
+        phase_se_deg=fv.phase_se_deg, heading=None, bottomtrack=None, watertrack=None,
+        watertrack_unrotated=None, combination=fv.combination, rotated=rotated,
+        check=check_sel["result"] if check_sel else None, amplitude_source=fv.amplitude_source,
+        phase_sources=fv.phase_sources, notes=tuple(notes), params={"combine": combine_params})
+    return StageOutput(run, {"final": fv, "calibration": calibration, "rotated": rotated,
+                             "check": calibration.check, "summary": summary,
+                             "acquisition": settings}, notes, written)

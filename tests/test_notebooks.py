@@ -1,0 +1,105 @@
+"""The notebook chain: clean committed notebooks, papermill runs on the samples, nbval, the CLI.
+
+Executes the real notebooks (a kernel per notebook), so this file takes a minute or so.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import numpy as np
+import pytest
+import yaml
+
+import adcpkit
+from adcpkit.__main__ import main
+from adcpkit.runner import NOTEBOOKS, SUMMARY_KEYS, load_config, run_chain
+
+ROOT = Path(__file__).resolve().parents[1]
+NB_DIR = ROOT / "notebooks"
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_committed_notebooks_are_clean(name):
+    """No outputs, no execution counts, a tagged parameters cell of literals first among code
+    cells, no function definitions (notebooks only call the package)."""
+    nb = nbformat.read(str(NB_DIR / f"{name}.ipynb"), 4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(not c.get("outputs") and c.get("execution_count") is None for c in code)
+    assert "parameters" in code[0].metadata.get("tags", [])
+    for line in code[0].source.splitlines():
+        name_, _, value = line.partition("=")
+        compile(value.split("#")[0].strip(), "<param>", "eval")  # a literal expression
+    assert not any("def " in c.source or "class " in c.source for c in code)
+
+
+def test_papermill_chain_on_modern(tmp_path):
+    """Every notebook runs headless on the short modern sample; the run folder holds the tables,
+    figures, rotated cruise and a summary with the agreed keys; the check is ~(1, 0)."""
+    summary = run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path), "cell_timeout_s": 600})
+    run = Path(summary["run_dir"])
+    assert set(SUMMARY_KEYS) <= set(summary)
+    for rel in ("tables/table3.csv", "tables/table3.md", "tables/table3.tex", "tables/table4.csv",
+                "tables/table4.md", "tables/table4.tex", "data/cruise_rotated.nc", "codas/adcpcal.out",
+                "codas/btcaluv.out", "codas/ens_hcorr.asc", "figures/heading_correction.png",
+                "figures/bottomtrack_residuals.pdf", "figures/watertrack_points.png",
+                "figures/watertrack_histograms.png", "figures/calibration_check.pdf"):
+        assert (run / rel).exists(), rel
+    for name in NOTEBOOKS:
+        assert (run / "notebooks" / f"{name}.ipynb").exists()
+    assert abs(summary["check_amplitude"] - 1) < 3 * summary["check_amplitude_se"]
+    assert abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"]
+    rotated = adcpkit.open_cruise(run / "data" / "cruise_rotated.nc")
+    assert rotated.attrs["rotation_amplitude"] == pytest.approx(summary["amplitude"])
+
+
+def test_report_run_on_p10(tmp_path, capsys):
+    """``adcpkit run`` on p10 (the main job's chain): Tables 3 and 4, figures, the rotated
+    cruise, and its water track gives A = 1 and phi = 0 within 3 SE."""
+    cfg = tmp_path / "p10.yaml"
+    cfg.write_text(yaml.safe_dump({"cruise": "sample:p10", "runs_dir": str(tmp_path / "runs")}))
+    assert main(["run", str(cfg), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "p10sim" in out and "run folder" in out
+    run = tmp_path / "runs" / "p10sim"
+    summary = json.loads((run / "summary.json").read_text())
+    t3 = (run / "tables" / "table3.md").read_text()
+    assert t3.count("\n") >= 8 and "mix" in t3
+    assert "no attitude gaps" in (run / "tables" / "table4.md").read_text()
+    assert abs(summary["check_amplitude"] - 1) < 3 * summary["check_amplitude_se"]
+    assert abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"]
+    truth = adcpkit.open_sample("p10", truth=True)
+    assert abs(summary["phase_deg"] - truth.attrs["phase_deg"]) < 3 * summary["phase_se_deg"]
+
+
+def test_bad_parameter_value_is_a_clear_failure(tmp_path, capsys):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump({"cruise": "sample:modern", "runs_dir": str(tmp_path),
+                                   "notebook_parameters": {"03_water_track": {"clip_amp": -0.04}}}))
+    assert main(["run", str(cfg), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "clip_amp" in err and "03_water_track" in err
+    kept = tmp_path / "modernsim" / "notebooks" / "03_water_track.ipynb"
+    assert kept.exists()
+
+
+def test_unknown_parameter_name(tmp_path):
+    with pytest.raises(adcpkit.runner.RunError, match="clip_ampp"):
+        load_config({"cruise": "sample:modern", "runs_dir": str(tmp_path),
+                     "notebook_parameters": {"03_water_track": {"clip_ampp": 0.04}}})
+
+
+def test_nbval_over_notebooks(tmp_path):
+    """nbval (--nbval-lax: cells must run without error; outputs are not compared) over the
+    notebooks with their default parameters (the p10 sample), writing into a scratch runs dir."""
+    env = dict(os.environ, ADCPKIT_RUNS_DIR=str(tmp_path), MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, "-m", "pytest", "--nbval-lax", "-q", "-p", "no:cacheprovider",
+                           "-o", "addopts=", "-o", "filterwarnings=", str(NB_DIR)],
+                          cwd=str(tmp_path), env=env, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    assert (tmp_path / "p10sim" / "summary.json").exists()

@@ -1,0 +1,289 @@
+"""Cruise-report figures (adcpkit.plot), tested by inspecting what was drawn: axes, line and
+patch data against the result's values, units in the labels, legends. One calibration of the
+p10 sample (≈1 s) serves the module."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.collections import PolyCollection
+from matplotlib.patches import Rectangle
+from numpy.testing import assert_allclose
+
+import adcpkit
+from adcpkit import plot
+from adcpkit.rotation import rotate
+from adcpkit.timeutil import dday_from_time
+
+
+@pytest.fixture(scope="module")
+def p10():
+    ds = adcpkit.open_sample("p10")
+    return ds, adcpkit.calibrate(ds)
+
+
+def _lines(ax, label):
+    return [ln for ln in ax.lines if ln.get_label() == label]
+
+
+def _legend_texts(ax):
+    leg = ax.get_legend()
+    assert leg is not None, f"no legend on {ax}"
+    return [t.get_text() for t in leg.get_texts()]
+
+
+def _span_y(ax):
+    """(y0, y1) of the axhspan patches of an axes."""
+    out = []
+    for p in ax.patches:
+        xy = np.asarray(p.get_xy()) if hasattr(p, "get_xy") and not isinstance(p, Rectangle) else None
+        if isinstance(p, Rectangle):
+            out.append((p.get_y(), p.get_y() + p.get_height()))
+        elif xy is not None and xy.ndim == 2:
+            out.append((xy[:, 1].min(), xy[:, 1].max()))
+    return out
+
+
+def _span_x(ax):
+    out = []
+    for p in ax.patches:
+        if isinstance(p, Rectangle):
+            out.append((p.get_x(), p.get_x() + p.get_width()))
+        else:
+            xy = np.asarray(p.get_xy())
+            out.append((xy[:, 0].min(), xy[:, 0].max()))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# date axis
+# --------------------------------------------------------------------------------------------
+
+def test_midnight_locator_and_formatter():
+    loc = plot._MidnightLocator(6)
+    long = loc.tick_values(283.3, 313.0)
+    assert np.all(long == np.round(long)) and long.size >= 3  # midnights
+    short = loc.tick_values(312.11, 312.16)
+    assert short.size >= 2 and np.all((short >= 312.11) & (short <= 312.16))
+    assert_allclose(short * 1440, np.round(short * 1440), atol=1e-6)  # round minutes
+    fmt = plot._date_formatter(1993)
+    assert fmt(284.0) == "10-12"  # 1993-10-12 00:00 UTC
+    assert fmt(284.5) == "12:00"
+
+
+def test_heading_correction_figure(p10):
+    ds, r = p10
+    fig = plot.heading_correction(r.heading)
+    ax, ax2 = fig.axes
+    hc = r.heading.to_xarray()
+    att = hc["dh_source"].values == 0
+    (ln,) = _lines(ax, "dh: attitude")
+    assert_allclose(ln.get_ydata(), hc["dh"].values[att])
+    assert "[degree]" in ax.get_ylabel()
+    assert "days since 1993-01-01" in ax2.get_xlabel()
+    assert ax.child_axes, "no UTC date axis"
+    fig.canvas.draw()
+    labels = [t.get_text() for t in ax.child_axes[0].get_xticklabels()]
+    assert any(lab.startswith("10-") for lab in labels)
+
+
+# --------------------------------------------------------------------------------------------
+# bottom track
+# --------------------------------------------------------------------------------------------
+
+def test_bottomtrack_residuals_data_and_labels(p10):
+    _, r = p10
+    bt = r.bottomtrack
+    numbers = sorted({f.segment for f in bt.fits})
+    fig = plot.bottomtrack_residuals(bt)
+    assert isinstance(fig, matplotlib.figure.Figure)
+    n = len(numbers)
+    assert len(fig.axes) == 2 * n
+    yearbase = 1993
+    for c, number in enumerate(numbers):
+        top, bottom = fig.axes[2 * c], fig.axes[2 * c + 1]
+        seg = next(f for f in bt.fits if f.segment == number and f.kind == "segment")
+        for ax, fit in ((top, seg.fit), (bottom, seg.fit_unrotated)):
+            (east,) = _lines(ax, "east")
+            (north,) = _lines(ax, "north")
+            assert_allclose(east.get_xdata(), dday_from_time(fit.residuals["fix_time"].values, yearbase))
+            assert_allclose(east.get_ydata(), fit.residuals["east_m"].values)
+            assert_allclose(north.get_ydata(), fit.residuals["north_m"].values)
+            assert f"rms {fit.rms_2d_m:.1f} m" in _legend_texts(ax)
+        att = [f for f in bt.fits if f.segment == number and f.kind == "attitude"]
+        for a in att:
+            (ae,) = _lines(top, "attitude part east")
+            assert_allclose(ae.get_ydata(), a.fit.residuals["east_m"].values)
+            assert f"att. {a.fit.rms_2d_m:.1f} m" in _legend_texts(top)
+            assert f"att. {a.fit_unrotated.rms_2d_m:.1f} m" in _legend_texts(bottom)
+            assert (a.start_dday, a.end_dday) in [tuple(np.round(s, 9)) for s in _span_x(top)] or any(
+                np.allclose(s, (a.start_dday, a.end_dday)) for s in _span_x(top))
+        assert f"segment {number}" in top.get_title()
+    assert "[m]" in fig.axes[0].get_ylabel() and "heading-corrected" in fig.axes[0].get_ylabel()
+    assert "unrotated" in fig.axes[1].get_ylabel()
+    # rotated and unrotated rows share the y scale
+    assert fig.axes[0].get_ylim() == fig.axes[1].get_ylim()
+    texts = [t.get_text() for t in fig.texts]
+    assert any("days since 1993-01-01" in t for t in texts)
+    assert fig.legends, "no figure legend"
+
+
+def test_bottomtrack_residuals_subset_track_and_errors(p10):
+    ds, r = p10
+    bt = r.bottomtrack
+    fig = plot.bottomtrack_residuals(bt, segments=[4], cruise=rotate(ds, dh=r.heading))
+    assert len(fig.axes) == 3
+    track = fig.axes[2]
+    assert "[km]" in track.get_xlabel() and "[km]" in track.get_ylabel()
+    (ln,) = _lines(track, "segment")
+    assert ln.get_xdata()[0] == 0 and ln.get_ydata()[0] == 0
+    fig.canvas.draw()
+    with pytest.raises(ValueError, match="no bottom-track fit"):
+        plot.bottomtrack_residuals(bt, segments=[99])
+
+
+def test_fit_residuals_into_given_axes(p10):
+    _, r = p10
+    fit = r.bottomtrack.fits[0].fit
+    fig, ax = plt.subplots()
+    out = plot.fit_residuals(fit, yearbase=1993, ax=ax, label="x")
+    assert out is fig
+    assert [ln.get_label() for ln in ax.lines][:2] == ["x east", "x north"]
+
+
+# --------------------------------------------------------------------------------------------
+# water track
+# --------------------------------------------------------------------------------------------
+
+def test_watertrack_points_data(p10):
+    _, r = p10
+    wt, wtu = r.watertrack, r.watertrack_unrotated
+    fig = plot.watertrack_points(wt, unrotated=wtu)
+    assert len(fig.axes) == 4
+    for (ax_a, ax_p), res in ((fig.axes[:2], wt), (fig.axes[2:], wtu)):
+        ev = res.events
+        keep = ev["edited"].values
+        for ax, var, clip, mean in ((ax_a, "amp", res.clip_amp, res.amplitude),
+                                    (ax_p, "ph", res.clip_ph, res.phase_deg)):
+            (edited,) = _lines(ax, f"edited (n = {res.n_used})")
+            assert_allclose(edited.get_xdata(), ev["t"].values[keep])
+            assert_allclose(edited.get_ydata(), ev[var].values[keep])
+            (all_,) = [ln for ln in ax.lines if ln.get_label().startswith("all points")]
+            assert all_.get_ydata().size == np.isfinite(ev[var].values).sum()
+            assert all_.get_markerfacecolor() == "none"  # open symbols
+            med = np.median(ev[var].values[np.isfinite(ev[var].values)])
+            (y0, y1), = _span_y(ax)
+            assert_allclose((y0, y1), (med - clip, med + clip))
+            (mean_line,) = [ln for ln in ax.lines if ln.get_label().startswith("edited mean")]
+            assert_allclose(mean_line.get_ydata(), [mean, mean])
+            assert len(_legend_texts(ax)) >= 4
+        assert "[1]" in ax_a.get_ylabel() and "[degree]" in ax_p.get_ylabel()
+        assert f"{res.n_used} of {res.n_total}" in ax_a.get_title(loc="left")
+    assert "unrotated" in fig.axes[2].get_title(loc="left")
+    assert "days since 1993-01-01" in fig.axes[-1].get_xlabel()
+    fig.canvas.draw()
+
+
+def test_watertrack_points_single_result_does_not_mutate(p10):
+    _, r = p10
+    wt = r.watertrack.subset(source_max=1)
+    before = wt.events.copy(deep=True)
+    fig = plot.watertrack_points(wt)
+    assert len(fig.axes) == 2
+    assert wt.events.identical(before)
+
+
+def test_watertrack_histograms(p10):
+    _, r = p10
+    wt = r.watertrack
+    fig = plot.watertrack_histograms(wt)
+    ax_p, ax_a, ax_d, ax_t = fig.axes[:4]
+    kept = wt.edited
+    for ax in (ax_p, ax_a, ax_d):
+        heights = [p.get_height() for p in ax.patches]
+        assert sum(heights) == wt.n_used
+        assert f"edited (n = {wt.n_used})" in _legend_texts(ax)
+    sf = 100 * (kept["amp"].values - 1)
+    left = min(p.get_x() for p in ax_a.patches)
+    right = max(p.get_x() + p.get_width() for p in ax_a.patches)
+    assert left <= sf.min() and right >= sf.max()
+    assert "scale factor" in ax_a.get_xlabel() and "[%]" in ax_a.get_xlabel()
+    assert "[degree]" in ax_p.get_xlabel() and "[s]" in ax_d.get_xlabel()
+    (mean_line,) = [ln for ln in ax_a.lines if ln.get_label().startswith("mean")]
+    assert_allclose(mean_line.get_xdata(), [100 * (wt.amplitude - 1)] * 2)
+    (edited,) = _lines(ax_t, f"edited (n = {wt.n_used})")
+    assert_allclose(edited.get_xdata(), kept["t"].values)
+    assert_allclose(edited.get_ydata(), kept["dt"].values)
+    assert "[s]" in ax_t.get_ylabel() and "days since" in ax_t.get_xlabel()
+    fig.canvas.draw()
+
+
+# --------------------------------------------------------------------------------------------
+# calibration check
+# --------------------------------------------------------------------------------------------
+
+def test_calibration_check(p10, tmp_path):
+    _, r = p10
+    fig = plot.calibration_check(r)
+    ax_p, ax_a, ax_c = fig.axes[:3]
+    comb = r.combination
+    labels = [t.get_text() for t in ax_p.get_yticklabels()]
+    assert labels == [e.label for e in comb.estimates]
+    # the estimate markers: one errorbar point per estimate, in label order (top to bottom)
+    pts = [ln for ln in ax_p.lines if ln.get_marker() == "o"]
+    assert_allclose([ln.get_xdata()[0] for ln in pts], [e.phase_deg for e in comb.estimates])
+    # error bars: thick statistical and thin total (with the systematic floor)
+    widths = []
+    for coll in ax_p.collections:
+        segs = coll.get_segments()
+        widths += [abs(s[1][0] - s[0][0]) / 2 for s in segs]
+    for e in comb.estimates:
+        assert np.any(np.isclose(widths, e.se_deg))
+        if e.systematic_deg > 0:
+            assert np.any(np.isclose(widths, e.total_se_deg))
+    (band,) = _span_x(ax_p)
+    assert_allclose(band, (r.phase_deg - r.phase_se_deg, r.phase_deg + r.phase_se_deg))
+    (plain,) = [ln for ln in ax_p.lines if ln.get_label().startswith("plain mean")]
+    assert_allclose(plain.get_xdata(), [comb.plain_mean_deg] * 2)
+    assert "[degree]" in ax_p.get_xlabel()
+    texts = _legend_texts(ax_p)
+    assert any("combined" in t for t in texts) and "statistical SE" in texts
+    # amplitudes: WT all, WT unrotated, every BT row
+    a_labels = [t.get_text() for t in ax_a.get_yticklabels()]
+    assert len(a_labels) == 2 + len(r.bottomtrack.fits)
+    a_pts = [ln for ln in ax_a.lines if ln.get_marker() == "o"]
+    expect = [r.watertrack.amplitude, r.watertrack_unrotated.amplitude] + [f.fit.amplitude for f in r.bottomtrack.fits]
+    assert_allclose([ln.get_xdata()[0] for ln in a_pts], expect)
+    assert "[1]" in ax_a.get_xlabel()
+    # check: the point and the target
+    (target,) = [ln for ln in ax_c.lines if ln.get_label().startswith("target")]
+    assert (target.get_xdata()[0], target.get_ydata()[0]) == (0, 1)
+    (chk,) = [ln for ln in ax_c.lines if ln.get_marker() == "o"]
+    assert_allclose((chk.get_xdata()[0], chk.get_ydata()[0]), (r.check.phase_deg, r.check.amplitude))
+    assert "[degree]" in ax_c.get_xlabel() and "[1]" in ax_c.get_ylabel()
+    fig.savefig(tmp_path / "check.png", dpi=60)
+    assert (tmp_path / "check.png").stat().st_size > 1000
+
+
+def test_calibration_check_modern(modern_result):
+    r = modern_result
+    fig = plot.calibration_check(r)
+    assert len(fig.axes) >= 3
+    fig.canvas.draw()
+
+
+@pytest.fixture(scope="module")
+def modern_result():
+    return adcpkit.calibrate(adcpkit.open_sample("modern"))
+
+
+def test_figures_are_report_width(p10):
+    _, r = p10
+    for fig in (plot.watertrack_points(r.watertrack), plot.watertrack_histograms(r.watertrack),
+                plot.calibration_check(r), plot.bottomtrack_residuals(r.bottomtrack)):
+        assert fig.get_figwidth() == pytest.approx(plot.REPORT_WIDTH_IN)

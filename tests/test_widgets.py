@@ -1,0 +1,180 @@
+"""Interactive editors (adcpkit.widgets), driven headless by setting ``.value`` on the controls:
+``.parameters`` and ``.statistics`` must follow what ``edit_points`` / ``subset`` /
+``fit_displacement`` give for the same choices, and the inputs must stay untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from numpy.testing import assert_allclose
+
+ipywidgets = pytest.importorskip("ipywidgets")
+
+import adcpkit
+from adcpkit import widgets
+from adcpkit.bottomtrack import fit_displacement
+from adcpkit.rotation import rotate
+from adcpkit.watertrack import edit_points
+
+
+@pytest.fixture(scope="module")
+def p10():
+    ds = adcpkit.open_sample("p10")
+    return ds, adcpkit.calibrate(ds)
+
+
+@pytest.fixture
+def wt_editor(p10):
+    _, r = p10
+    return widgets.watertrack_editor(r.watertrack, unrotated=r.watertrack_unrotated, render=False)
+
+
+# --------------------------------------------------------------------------------------------
+# water track
+# --------------------------------------------------------------------------------------------
+
+def test_watertrack_editor_starts_at_the_result(p10, wt_editor):
+    _, r = p10
+    wt = r.watertrack
+    ed = wt_editor
+    assert isinstance(ed.widget, ipywidgets.VBox)
+    s = ed.statistics
+    assert (s["n_used"], s["n_total"]) == (wt.n_used, wt.n_total)
+    assert_allclose([s["amplitude"], s["amplitude_se"], s["phase_deg"], s["phase_se_deg"]],
+                    [wt.amplitude, wt.amplitude_se, wt.phase_deg, wt.phase_se_deg])
+    assert s["unrotated"]["n_used"] == r.watertrack_unrotated.n_used
+    p = ed.parameters
+    assert p == {"clip_amp": wt.clip_amp, "clip_ph": wt.clip_ph, "clip_var": wt.clip_var,
+                 "clip_dt": wt.clip_dt, "time_range": None, "source_max": None, "updn": None}
+    snippet = yaml.safe_load(ed.yaml)["notebook_parameters"]["03_water_track"]
+    assert snippet == {"clip_amp": wt.clip_amp, "clip_ph": wt.clip_ph, "clip_var": wt.clip_var,
+                       "clip_dt": wt.clip_dt}
+
+
+def test_watertrack_editor_thresholds_follow_edit_points(p10, wt_editor):
+    _, r = p10
+    wt, ed = r.watertrack, wt_editor
+    events = wt.events.copy(deep=True)
+    ed.controls["clip_var"].value = 0.03
+    ed.controls["clip_amp"].value = 0.02
+    keep = edit_points(wt.events, clip_amp=0.02, clip_ph=wt.clip_ph, clip_var=0.03, clip_dt=wt.clip_dt)
+    s = ed.statistics
+    assert s["n_used"] == keep.sum() < wt.n_used
+    assert_allclose(s["amplitude"], wt.events["amp"].values[keep].mean())
+    assert_allclose(s["phase_deg"], wt.events["ph"].values[keep].mean())
+    assert_allclose(s["phase_se_deg"], wt.events["ph"].values[keep].std(ddof=1) / np.sqrt(keep.sum()))
+    assert ed.parameters["clip_var"] == 0.03 and ed.parameters["clip_amp"] == 0.02
+    assert yaml.safe_load(ed.yaml)["notebook_parameters"]["03_water_track"]["clip_var"] == 0.03
+    # the given results are not modified
+    assert wt.events.identical(events) and wt.n_used == int(events["edited"].sum())
+    assert ed.n_updates == 3
+
+
+def test_watertrack_editor_source_and_time_selection(p10, wt_editor):
+    _, r = p10
+    wt, ed = r.watertrack, wt_editor
+    ed.controls["source_2"].value = False
+    sub = wt.subset(source_max=1, warn=False)
+    s = ed.statistics
+    assert (s["n_used"], s["n_total"]) == (sub.n_used, sub.n_total)
+    assert_allclose(s["phase_deg"], sub.phase_deg)
+    assert ed.parameters["source_max"] == 1
+    # unrotated points carry no heading source: the source boxes do not apply to them
+    assert s["unrotated"]["n_total"] == r.watertrack_unrotated.n_total
+    ed.controls["time_range"].value = (290.0, 300.0)
+    t = wt.events["t"].values
+    in_range = (t >= 290) & (t <= 300) & (wt.events["source_max"].values <= 1)
+    assert ed.statistics["n_total"] == in_range.sum()
+    assert ed.parameters["time_range"] == (290.0, 300.0)
+    snippet = yaml.safe_load(ed.yaml)["notebook_parameters"]["03_water_track"]
+    assert snippet["time_range"] == [290.0, 300.0] and snippet["source_max"] == 1
+    # a source choice that is not "at most k"
+    ed.controls["source_2"].value = True
+    ed.controls["source_0"].value = False
+    assert ed.parameters["source_max"] is None
+    assert ed.parameters["heading_sources"] == [1, 2]
+
+
+def test_watertrack_editor_event_types_and_empty_selection(p10, wt_editor):
+    _, r = p10
+    wt, ed = r.watertrack, wt_editor
+    ed.controls["updn_2"].value = False
+    ed.controls["updn_-2"].value = False
+    sub = wt.subset(updn=[1, -1], warn=False)
+    assert (ed.statistics["n_used"], ed.statistics["n_total"]) == (sub.n_used, sub.n_total)
+    assert ed.parameters["updn"] == [1, -1]
+    # nothing selected: no exception, no escaped warning, n_used = 0 with NaN estimates
+    ed.controls["updn_1"].value = False
+    ed.controls["updn_-1"].value = False
+    s = ed.statistics
+    assert s["n_used"] == 0 and np.isnan(s["amplitude"])
+    assert "warning" in ed._stats_html.value
+
+
+def test_watertrack_editor_renders_the_figure(p10):
+    _, r = p10
+    ed = widgets.watertrack_editor(r.watertrack, unrotated=r.watertrack_unrotated)
+    assert ed._image.value[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(ed.figure.axes) == 4
+    ed.controls["clip_ph"].value = 1.0
+    (edited,) = [ln for ln in ed.figure.axes[1].lines if ln.get_label().startswith("edited (n")]
+    assert edited.get_ydata().size == ed.statistics["n_used"]
+
+
+# --------------------------------------------------------------------------------------------
+# bottom track
+# --------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def corrected(p10):
+    ds, r = p10
+    return rotate(ds, dh=r.heading)
+
+
+def test_bottomtrack_editor_segments_and_ranges(p10, corrected):
+    _, r = p10
+    bt = r.bottomtrack
+    seg = {f.segment: f for f in bt.fits if f.kind == "segment"}
+    att = {f.segment: f for f in bt.fits if f.kind == "attitude"}
+    ed = widgets.bottomtrack_editor(corrected, bt, render=False)
+    first = min(seg)
+    s = ed.statistics
+    assert_allclose([s["amplitude"], s["phase_deg"], s["rms_2d_m"]],
+                    [seg[first].fit.amplitude, seg[first].fit.phase_deg, seg[first].fit.rms_2d_m])
+    assert ed.parameters["segment"] == first
+    # pick segment 4: the slider moves to its bounds and the fit is the Table 3 row
+    ed.controls["segment"].value = 4
+    sl = ed.controls["time_range"]
+    assert_allclose((sl.min, sl.max), (seg[4].start_dday, seg[4].end_dday), atol=1e-6)
+    assert_allclose(ed.statistics["phase_deg"], seg[4].fit.phase_deg)
+    # narrow to the attitude-only sub-period: the fit is the attitude row
+    sl.value = (att[4].start_dday, att[4].end_dday)
+    s = ed.statistics
+    assert_allclose([s["amplitude"], s["amplitude_se"], s["phase_deg"], s["phase_se_deg"]],
+                    [att[4].fit.amplitude, att[4].fit.amplitude_se, att[4].fit.phase_deg,
+                     att[4].fit.phase_se_deg])
+    assert s["n_ensembles"] == att[4].n_ensembles
+    direct = fit_displacement(corrected, sl.value)
+    assert_allclose(s["phase_deg"], direct.phase_deg)
+    p = ed.parameters
+    assert p["segment"] == 4 and p["segments"][list(seg).index(4)] == p["time_range"]
+    snippet = yaml.safe_load(ed.yaml)["notebook_parameters"]["02_bottom_track"]["segments"]
+    assert len(snippet) == len(seg)
+    assert_allclose(snippet[list(seg).index(4)], (att[4].start_dday, att[4].end_dday), atol=1e-6)
+    # another segment keeps its own period, and returning keeps the narrowed one
+    ed.controls["segment"].value = first
+    assert_allclose(ed.statistics["phase_deg"], seg[first].fit.phase_deg)
+    ed.controls["segment"].value = 4
+    assert_allclose(ed.statistics["phase_deg"], att[4].fit.phase_deg)
+
+
+def test_bottomtrack_editor_unfittable_period(p10, corrected):
+    _, r = p10
+    ed = widgets.bottomtrack_editor(corrected, r.bottomtrack)
+    assert ed._image.value[:4] == b"\x89PNG"
+    t0 = ed.controls["time_range"].min
+    ed.controls["time_range"].value = (t0, t0 + 1e-4)
+    assert ed.fit is None and ed.message
+    assert np.isnan(ed.statistics["phase_deg"]) and ed.statistics["n_used"] == 0
+    assert "note:" in ed._stats_html.value
