@@ -71,7 +71,6 @@ Design choices
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 from dataclasses import dataclass, field
 from typing import Literal

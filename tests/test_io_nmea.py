@@ -6,7 +6,6 @@ the text they came from (exact decimal parsing, so tolerances are 1e-9 degree / 
 
 from __future__ import annotations
 
-import os
 import time
 import warnings
 from pathlib import Path
@@ -18,17 +17,7 @@ from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.nmea import FAMILIES, NMEAChecksumError, read_nmea
 from adcpkit.io.nmea_write import format_sentence, nmea_checksum, write_n2r
 from adcpkit.io.pd0 import read_pd0
-
-SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
-                             Path(__file__).resolve().parents[2] / "shared" / "data"))
-
-
-def shared(name: str) -> Path:
-    path = SHARED / name
-    if not path.is_file():
-        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
-                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
-    return path
+from _shared_data import shared
 
 
 F = format_sentence

@@ -8,9 +8,7 @@ resolution of the PD0 fields: 1 mm/s, 0.01 degree, 0.01 s, 1 cm, 180/2**31 degre
 from __future__ import annotations
 
 import hashlib
-import os
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,17 +20,7 @@ from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.pd0 import (PD0FormatError, PD0ProfileError, PD0Report, read_pd0,
                             read_pd0_profiles, scan_pd0)
 from adcpkit.io.pd0_write import PD0EncodeError, encode_pd0, encode_pd0_ensembles, write_pd0
-
-SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
-                             Path(__file__).resolve().parents[2] / "shared" / "data"))
-
-
-def shared(name: str) -> Path:
-    path = SHARED / name
-    if not path.is_file():
-        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
-                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
-    return path
+from _shared_data import shared
 
 
 def make_ensembles(n: int = 12, nc: int = 6, *, seed: int = 0, nav: bool = True,

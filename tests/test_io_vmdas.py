@@ -10,7 +10,6 @@ clock, positions and configuration; tests needing it skip with a reason when it 
 from __future__ import annotations
 
 import gzip
-import os
 import warnings
 from pathlib import Path
 
@@ -24,18 +23,9 @@ from adcpkit.io.nmea_write import format_sentence
 from adcpkit.io.raw_sample import RawSampleError, write_raw_cruise
 from adcpkit.io.vmdas import VmDasError, instrument_name, read_vmdas
 from adcpkit.navigation import ship_velocity_from_fixes
+from _shared_data import shared
 
-SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
-                             Path(__file__).resolve().parents[2] / "shared" / "data"))
 SAMPLE_RAW = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw"
-
-
-def shared(name: str) -> Path:
-    path = SHARED / name
-    if not path.is_file():
-        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
-                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
-    return path
 
 
 def circ(a, b):

@@ -9,8 +9,6 @@ rotation. Tests needing the real file skip with a reason when it is absent.
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,17 +19,7 @@ from adcpkit.exceptions import CruiseQualityWarning, PositionError
 from adcpkit.io.pd0_write import write_pd0
 from adcpkit.io.winriver import WinRiverError, read_winriver
 from adcpkit.navigation import displacement_m
-
-SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA",
-                             Path(__file__).resolve().parents[2] / "shared" / "data"))
-
-
-def shared(name: str) -> Path:
-    path = SHARED / name
-    if not path.is_file():
-        pytest.skip(f"real instrument file {name} not found in {SHARED} (../shared/data beside "
-                    f"the checkout, or set ADCPKIT_SHARED_DATA)")
-    return path
+from _shared_data import shared
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from matplotlib.collections import PolyCollection
+
 from matplotlib.patches import Rectangle
 from numpy.testing import assert_allclose
 

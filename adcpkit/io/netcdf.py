@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from ..schema import append_history, check_cruise, with_cf_attrs, with_dday
+from ._files import check_writable, write_atomically
 
 __all__ = ["open_cruise", "save_cruise"]
 
@@ -68,9 +68,7 @@ def save_cruise(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = Fa
     pathlib.Path
         The path written.
     """
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    path = check_writable(path, overwrite)
     out = ds.drop_vars("dday", errors="ignore")
     out = with_cf_attrs(out)
     out = append_history(out, f"saved by adcpkit.save_cruise to {path.name}")
@@ -89,16 +87,5 @@ def save_cruise(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = Fa
     for name in list(out.attrs):
         if isinstance(out.attrs[name], bool):
             out.attrs[name] = int(out.attrs[name])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".nc.part", dir=path.parent)
-    os.close(fd)
-    try:
-        out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return write_atomically(path, lambda tmp: out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4",
+                                                              encoding=encoding), overwrite=True)

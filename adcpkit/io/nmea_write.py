@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._files import check_writable, write_atomically
+
 __all__ = ["format_sentence", "nmea_checksum", "write_n2r"]
 
 
@@ -99,9 +101,7 @@ def write_n2r(path: str | os.PathLike, ensemble_number, pc_time, pc_clock_offset
     pathlib.Path
         The path written.
     """
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    path = check_writable(path, overwrite)
     ens = np.asarray(ensemble_number)
     n = ens.size
     pc = np.asarray(pc_time).astype("datetime64[ns]")
@@ -123,7 +123,6 @@ def write_n2r(path: str | os.PathLike, ensemble_number, pc_time, pc_clock_offset
         out.append(format_sentence(f"GPZDA,{ftod},{d},{m},{y},00,00"))
         if hdg is not None and np.isfinite(hdg[i]):
             out.append(format_sentence(f"HEHDT,{hdg[i] % 360.0:.2f},T"))
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text("\r\n".join(out) + "\r\n", encoding="ascii")
-    os.replace(tmp, path)
+    text = "\r\n".join(out) + "\r\n"
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="ascii"), overwrite=overwrite)
     return path

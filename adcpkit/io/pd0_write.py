@@ -26,6 +26,7 @@ import numpy as np
 import xarray as xr
 
 from ..exceptions import AdcpkitError, MissingVariableError
+from ._files import check_writable, write_atomically
 
 __all__ = ["PD0EncodeError", "encode_pd0", "encode_pd0_ensembles", "write_pd0"]
 
@@ -333,11 +334,6 @@ def write_pd0(path: str | os.PathLike, ds: xr.Dataset, *, overwrite: bool = Fals
     pathlib.Path
         The path written.
     """
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    path = check_writable(path, overwrite)
     data = encode_pd0(ds)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-    return path
+    return write_atomically(path, lambda tmp: tmp.write_bytes(data), overwrite=overwrite)

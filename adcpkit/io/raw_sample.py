@@ -51,6 +51,7 @@ import xarray as xr
 
 from ..exceptions import AdcpkitError, MissingVariableError
 from ..navigation import displacement_m
+from ._files import check_writable, write_atomically
 from .pd0_write import encode_pd0
 
 __all__ = ["RawSampleError", "write_raw_cruise"]
@@ -375,27 +376,24 @@ def write_raw_cruise(cruise: xr.Dataset, directory: str | os.PathLike, *, stem: 
     nmea_path = out_dir / (f"{stem}.N2R.gz" if compress else f"{stem}.N2R")
     targets = [pd0_path] + ([nmea_path] if nmea else [])
     for p in targets:
-        if p.exists() and not overwrite:
-            raise FileExistsError(f"{p} exists; pass overwrite=True to replace it")
+        check_writable(p, overwrite)
     td = float(cruise.attrs.get("transducer_depth_m", 0.0)) if transducer_depth is None else float(transducer_depth)
     ds = _pd0_dataset(cruise, stamp, float(pc_clock_offset_s), float(instrument_clock_offset_s), td,
                       alignment)
     blob = encode_pd0(ds)
     written = {}
-    tmp = pd0_path.with_name(pd0_path.name + ".part")
-    tmp.write_bytes(blob)
-    os.replace(tmp, pd0_path)
-    written["pd0"] = pd0_path
+    written["pd0"] = write_atomically(pd0_path, lambda tmp: tmp.write_bytes(blob), overwrite=overwrite)
     if nmea:
         text = ("\r\n".join(_nmea_lines(cruise, stamp, float(pc_clock_offset_s))) + "\r\n").encode("ascii")
-        tmp = nmea_path.with_name(nmea_path.name + ".part")
-        if compress:
+
+        def write_log(tmp):
+            if not compress:
+                tmp.write_bytes(text)
+                return
             with open(tmp, "wb") as raw_fh:
                 with gzip.GzipFile(filename=nmea_path.with_suffix("").name, mode="wb", fileobj=raw_fh,
                                    mtime=0, compresslevel=9) as gz:
                     gz.write(text)
-        else:
-            tmp.write_bytes(text)
-        os.replace(tmp, nmea_path)
-        written["nmea"] = nmea_path
+
+        written["nmea"] = write_atomically(nmea_path, write_log, overwrite=overwrite)
     return written
