@@ -42,6 +42,7 @@ __all__ = [
     "CONVENTIONS",
     "check_cruise",
     "with_cf_attrs",
+    "cf_attrs",
     "with_dday",
     "append_history",
 ]
@@ -128,6 +129,28 @@ REQUIRED_ATTRS = ("yearbase",)
 _VELOCITY_PAIRS = (("u", "v"), ("bt_u", "bt_v"))
 _HEADING_VARS = ("heading", "heading_attitude", "attitude_heading", "attitude_gyro_heading")
 _TIME_VARS = ("time", "time_start", "fix_time", "attitude_time")
+
+
+def cf_attrs(units: str | None, long_name: str, standard_name: str | None = None, **extra) -> dict:
+    """CF attribute dict: ``long_name``, ``units`` (unless None) and ``standard_name`` (when
+    given), plus any `extra` attributes.
+
+    Parameters
+    ----------
+    units : str or None
+        UDUNITS string (None for times and strings).
+    long_name : str
+        CF long name.
+    standard_name : str, optional
+        CF standard name.
+    """
+    a = {"long_name": long_name}
+    if units is not None:
+        a["units"] = units
+    if standard_name:
+        a["standard_name"] = standard_name
+    a.update(extra)
+    return a
 
 
 def with_cf_attrs(ds: xr.Dataset) -> xr.Dataset:

@@ -52,7 +52,7 @@ import xarray as xr
 
 from .._version import __version__
 from ..exceptions import AdcpkitError, CruiseQualityWarning
-from ..schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
+from ..schema import CONVENTIONS, append_history, cf_attrs as _attrs, check_cruise, with_cf_attrs, with_dday
 from ..timeutil import time_from_dday
 
 __all__ = ["CodasFormatError", "read_codas_nav", "read_codas_btm", "read_fix_file",
@@ -110,14 +110,6 @@ def _table(p: Path, lines: list[str], ncols: int, what: str, gap_marker: bool = 
     return arr, np.array(seg, np.int32), header
 
 
-def _attrs(units: str | None, long_name: str, standard_name: str | None = None, **extra) -> dict:
-    a = {"long_name": long_name}
-    if units is not None:
-        a["units"] = units
-    if standard_name:
-        a["standard_name"] = standard_name
-    a.update(extra)
-    return a
 
 
 def _coords(dday: np.ndarray, dim: str, yearbase: int | None) -> dict:

@@ -72,7 +72,7 @@ import xarray as xr
 
 from .._version import __version__
 from ..exceptions import AdcpkitError, CruiseQualityWarning
-from ..schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
+from ..schema import CONVENTIONS, append_history, cf_attrs as _attrs, check_cruise, with_cf_attrs, with_dday
 from .nmea import read_nmea
 from .pd0 import PD0ProfileError, read_pd0_profiles
 from .transform import earth_from_beam, earth_from_instrument
@@ -93,14 +93,6 @@ class VmDasError(AdcpkitError):
 # small helpers shared with adcpkit.io.winriver
 
 
-def _attrs(units: str | None, long_name: str, standard_name: str | None = None, **extra) -> dict:
-    a = {"long_name": long_name}
-    if units is not None:
-        a["units"] = units
-    if standard_name:
-        a["standard_name"] = standard_name
-    a.update(extra)
-    return a
 
 
 def _ns(t) -> np.ndarray:
