@@ -38,6 +38,7 @@ from .rotation import rotate
 from .sample import open_sample, sample_path
 from .schema import append_history
 from .tables import markdown_table
+from .watertrack import markdown_table as wt_markdown
 from .watertrack import watertrack_calibration, window_indices
 
 __all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "run_folder",
@@ -344,7 +345,7 @@ def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
     if wt is not None:
         cid = str(corrected.attrs.get("cruise_id", "cruise"))
         written += [run.save_dataset("watertrack", wt.to_xarray()),
-                    *run.save_table("table4", wt.table4(unrotated=wt_raw)),
+                    *run.save_table("table4", t4 := wt.table4(unrotated=wt_raw), markdown=wt_markdown(t4)),
                     run.save_text(f"{cid}.cal", wt.cal_text()),
                     run.save_text("adcpcal.out", wt.adcpcal_text()),
                     run.save_text("wtcal_edited.txt", wt.edited_text())]
