@@ -46,11 +46,17 @@ class RunError(RuntimeError):
 
 
 def notebook_dir() -> Path:
-    """Folder of the packaged notebooks (the checkout's ``notebooks/``)."""
+    """Folder of the notebooks: ``$ADCPKIT_NOTEBOOK_DIR``, the checkout's ``notebooks/``, or the
+    copy installed with the package."""
     env = os.environ.get("ADCPKIT_NOTEBOOK_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parent.parent / "notebooks"
+    checkout = Path(__file__).resolve().parent.parent / "notebooks"
+    if checkout.is_dir():
+        return checkout
+    from .sample import installed_data_dir
+
+    return installed_data_dir("adcpkit._notebooks")
 
 
 @dataclass(frozen=True)

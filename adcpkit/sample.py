@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from importlib import resources
+import importlib.util
 from pathlib import Path
 
 import xarray as xr
@@ -22,7 +22,16 @@ def _sample_dir() -> Path:
     checkout = Path(__file__).resolve().parent.parent / "data" / "sample"
     if checkout.is_dir():
         return checkout
-    return Path(str(resources.files("adcpkit._sample")))
+    return installed_data_dir("adcpkit._sample")
+
+
+def installed_data_dir(package: str) -> Path:
+    """Folder of a data-only package installed with adcpkit (``adcpkit._sample``,
+    ``adcpkit._notebooks``; namespace packages without ``__init__.py``)."""
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        raise FileNotFoundError(f"{package} is not installed; run from a checkout or reinstall adcpkit")
+    return Path(list(spec.submodule_search_locations)[0])
 
 
 def sample_path(name: str, *, truth: bool = False) -> Path:

@@ -58,3 +58,29 @@ def test_unknown_and_missing_sample(tmp_path, monkeypatch):
     monkeypatch.setenv("ADCPKIT_SAMPLE_DIR", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="README"):
         adcpkit.open_sample("p10")
+
+
+def test_installed_layout_finds_samples_and_notebooks(tmp_path):
+    """As in the wheel: data/sample and notebooks inside the package (adcpkit._sample,
+    adcpkit._notebooks), no checkout around it."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    site = tmp_path / "site"
+    shutil.copytree(root / "adcpkit", site / "adcpkit", ignore=shutil.ignore_patterns("__pycache__"))
+    (site / "adcpkit" / "_sample").mkdir()
+    for name in ("modern.nc", "modern_truth.nc"):
+        os.symlink(SAMPLE_DIR / name, site / "adcpkit" / "_sample" / name)
+    shutil.copytree(root / "notebooks", site / "adcpkit" / "_notebooks")
+    code = ("import adcpkit, adcpkit.runner as r; ds = adcpkit.open_sample('modern'); "
+            "print(adcpkit.__file__); print(ds.sizes['time']); print(r.notebook_dir())")
+    env = dict(os.environ, PYTHONPATH=str(site), ADCPKIT_SAMPLE_DIR="", ADCPKIT_NOTEBOOK_DIR="")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split()
+    assert lines[0].startswith(str(site)) and lines[1] == "721"
+    assert lines[2] == str(site / "adcpkit" / "_notebooks")
