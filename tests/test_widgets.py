@@ -9,7 +9,7 @@ import pytest
 import yaml
 from numpy.testing import assert_allclose
 
-ipywidgets = pytest.importorskip("ipywidgets")
+import ipywidgets  # the notebook extra, installed by ./adcpkit.sh
 
 import adcpkit
 from adcpkit import widgets
