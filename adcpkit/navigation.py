@@ -26,6 +26,7 @@ __all__ = [
     "lonlat_from_local_metres",
     "fixes_from_cruise",
     "positions_at",
+    "interpolation_gaps",
     "displacement_m",
     "ship_velocity_from_fixes",
     "translate_fixes",
@@ -153,6 +154,36 @@ def fixes_from_cruise(cruise: xr.Dataset) -> xr.Dataset:
     return out
 
 
+def interpolation_gaps(tq_ns: np.ndarray, t_ns: np.ndarray, max_gap_s: float, *,
+                       outside_s: float) -> np.ndarray:
+    """Where interpolating samples at `t_ns` to `tq_ns` would be wrong.
+
+    True for a query time inside an interval between samples longer than `max_gap_s` (unless
+    it falls exactly on a sample) or more than `outside_s` before the first or after the last
+    sample.
+
+    Parameters
+    ----------
+    tq_ns, t_ns : array of int64
+        Query and sample times, ns (sample times increasing).
+    max_gap_s : float
+        Longest sample interval to interpolate across, s.
+    outside_s : float, keyword-only
+        Tolerance outside the sampled span, s.
+    """
+    tq_ns = np.asarray(tq_ns, np.int64)
+    t_ns = np.asarray(t_ns, np.int64)
+    if t_ns.size == 0:
+        return np.ones(tq_ns.size, bool)
+    tq, tf = tq_ns / 1e9, t_ns / 1e9
+    if tf.size == 1:
+        return np.abs(tq - tf[0]) > outside_s
+    i = np.clip(np.searchsorted(tf, tq), 1, tf.size - 1)
+    gap = tf[i] - tf[i - 1]
+    exact = np.isin(tq_ns, t_ns)
+    return ((gap > max_gap_s) & ~exact) | (tq < tf[0] - outside_s) | (tq > tf[-1] + outside_s)
+
+
 def positions_at(fixes: xr.Dataset, times, *, max_gap_s: float = 360.0):
     """Fix positions linearly interpolated (in longitude and latitude) to `times`.
 
@@ -173,14 +204,11 @@ def positions_at(fixes: xr.Dataset, times, *, max_gap_s: float = 360.0):
     -------
     (lon, lat) : arrays, degrees (longitude unwrapped)
     """
-    tf = fixes["fix_time"].values.astype("datetime64[ns]").astype("int64") / 1e9
-    tq = np.asarray(times).astype("datetime64[ns]").astype("int64") / 1e9
-    lon = np.interp(tq, tf, fixes["lon"].values)
-    lat = np.interp(tq, tf, fixes["lat"].values)
-    i = np.clip(np.searchsorted(tf, tq), 1, tf.size - 1)
-    gap = tf[i] - tf[i - 1]
-    exact = np.isin(tq, tf)
-    bad = ((gap > max_gap_s) & ~exact) | (tq < tf[0] - 1.0) | (tq > tf[-1] + 1.0)
+    tf_ns = fixes["fix_time"].values.astype("datetime64[ns]").astype("int64")
+    tq_ns = np.asarray(times).astype("datetime64[ns]").astype("int64")
+    lon = np.interp(tq_ns / 1e9, tf_ns / 1e9, fixes["lon"].values)
+    lat = np.interp(tq_ns / 1e9, tf_ns / 1e9, fixes["lat"].values)
+    bad = interpolation_gaps(tq_ns, tf_ns, max_gap_s, outside_s=1.0)
     lon[bad] = np.nan
     lat[bad] = np.nan
     return lon, lat

@@ -631,6 +631,11 @@ def _nmea_2022(dec: _Decoder, ens: np.ndarray, day0: np.ndarray) -> dict:
         rr, last = np.unique(r[::-1], return_index=True)
         return rr, idx[::-1][last]
 
+    def per_ensemble(rr, vals):  # NaN where the ensemble had no such sentence
+        full = np.full(n, np.nan)
+        full[rr] = vals
+        return full
+
     def tod(a, start):  # "hhmmss.ss" ASCII at a+start .. (10 bytes incl. NUL) -> seconds
         d = b[a[:, None] + start + np.arange(9)].astype(np.int64) - 48
         ok = np.all((d[:, [0, 1, 2, 3, 4, 5, 7, 8]] >= 0) & (d[:, [0, 1, 2, 3, 4, 5, 7, 8]] <= 9),
@@ -666,9 +671,7 @@ def _nmea_2022(dec: _Decoder, ens: np.ndarray, day0: np.ndarray) -> dict:
             ("gga_hdop", rec["hdop"].astype(float), _attrs("1", "GGA horizontal dilution of precision")),
             ("gga_altitude", rec["alt"].astype(float), _attrs("m", "GGA antenna altitude above geoid")),
         ]:
-            full = np.full(n, np.nan)
-            full[rr] = vals
-            out[name] = (("time",), full, attrs)
+            out[name] = (("time",), per_ensemble(rr, vals), attrs)
         out["gga_time"] = (("time",), t, _attrs(
             "", "GGA fix time (UTC time of day on the instrument-clock date)", "time"))
     # VTG
@@ -684,27 +687,21 @@ def _nmea_2022(dec: _Decoder, ens: np.ndarray, day0: np.ndarray) -> dict:
             ("vtg_speed", rec["knots"].astype(float) * (1852.0 / 3600.0), _attrs(
                 "m s-1", "VTG speed over ground")),
         ]:
-            full = np.full(n, np.nan)
-            full[rr] = vals
-            out[name] = (("time",), full, attrs)
+            out[name] = (("time",), per_ensemble(rr, vals), attrs)
     # DBT
     rr, ii = last_per_row(np.isin(spid, (6, 106)) & (length >= 14 + 22))
     if rr.size:
         a = addr[ii] + 14
         dt = np.dtype({"names": ["m"], "formats": ["<f4"], "offsets": [12], "itemsize": 22})
         rec = b[a[:, None] + np.arange(22)].view(dt)[:, 0]
-        full = np.full(n, np.nan)
-        full[rr] = rec["m"]
-        out["dbt_depth"] = (("time",), full, _attrs("m", "DBT depth below transducer (echo sounder)"))
+        out["dbt_depth"] = (("time",), per_ensemble(rr, rec["m"]), _attrs("m", "DBT depth below transducer (echo sounder)"))
     # HDT
     rr, ii = last_per_row(np.isin(spid, (7, 107)) & (length >= 14 + 16))
     if rr.size:
         a = addr[ii] + 14
         dt = np.dtype({"names": ["h"], "formats": ["<f8"], "offsets": [7], "itemsize": 16})
         rec = b[a[:, None] + np.arange(16)].view(dt)[:, 0]
-        full = np.full(n, np.nan)
-        full[rr] = rec["h"]
-        out["hdt_heading"] = (("time",), full, _attrs(
+        out["hdt_heading"] = (("time",), per_ensemble(rr, rec["h"]), _attrs(
             "degree", "HDT heading, clockwise from true north", "platform_orientation"))
     return out
 

@@ -73,6 +73,7 @@ import xarray as xr
 from .._version import __version__
 from ..exceptions import AdcpkitError, CruiseQualityWarning
 from ..schema import CONVENTIONS, append_history, cf_attrs as _attrs, check_cruise, with_cf_attrs, with_dday
+from ..navigation import interpolation_gaps
 from .nmea import read_nmea
 from .pd0 import PD0ProfileError, read_pd0_profiles
 from .transform import earth_from_beam, earth_from_instrument
@@ -111,14 +112,7 @@ def _circ_interp(tq_ns: np.ndarray, t_ns: np.ndarray, deg: np.ndarray, max_gap_s
     c = np.interp(tq, tf, np.cos(r))
     s = np.interp(tq, tf, np.sin(r))
     out = np.rad2deg(np.arctan2(s, c)) % 360.0
-    if tf.size > 1:
-        i = np.clip(np.searchsorted(tf, tq), 1, tf.size - 1)
-        gap = tf[i] - tf[i - 1]
-        exact = np.isin(tq_ns, t_ns)
-        bad = ((gap > max_gap_s) & ~exact) | (tq < tf[0] - max_gap_s) | (tq > tf[-1] + max_gap_s)
-    else:
-        bad = np.abs(tq - tf[0]) > max_gap_s
-    out[bad] = np.nan
+    out[interpolation_gaps(tq_ns, t_ns, max_gap_s, outside_s=max_gap_s)] = np.nan
     return out
 
 
@@ -133,13 +127,7 @@ def _interp_positions(tq_ns: np.ndarray, t_ns: np.ndarray, lon: np.ndarray, lat:
     tq, tf = tq_ns / 1e9, t_ns / 1e9
     lo = np.interp(tq, tf, lon)
     la = np.interp(tq, tf, lat)
-    if tf.size > 1:
-        i = np.clip(np.searchsorted(tf, tq), 1, tf.size - 1)
-        gap = tf[i] - tf[i - 1]
-        exact = np.isin(tq_ns, t_ns)
-        bad = ((gap > max_gap_s) & ~exact) | (tq < tf[0] - max_gap_s) | (tq > tf[-1] + max_gap_s)
-    else:
-        bad = np.abs(tq - tf[0]) > max_gap_s
+    bad = interpolation_gaps(tq_ns, t_ns, max_gap_s, outside_s=max_gap_s)
     lo[bad] = np.nan
     la[bad] = np.nan
     return lo, la
