@@ -474,7 +474,6 @@ _COORDS = ("beam", "instrument", "ship", "earth")
 
 def _fixed_leader_attrs(fl: bytes) -> dict:
     """Configuration attributes from one fixed leader (bytes of the block)."""
-    g = lambda o: fl[o] if o < len(fl) else None  # noqa: E731
     h = lambda o: int.from_bytes(fl[o:o + 2], "little") if o + 2 <= len(fl) else None  # noqa: E731
     s = lambda o: int.from_bytes(fl[o:o + 2], "little", signed=True)  # noqa: E731
     fw, rev = fl[2], fl[3]
@@ -708,7 +707,7 @@ def _nmea_2022(dec: _Decoder, ens: np.ndarray, day0: np.ndarray) -> dict:
 
 def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr: np.ndarray,
                     vl_len: np.ndarray, id_add: int, path: str) -> xr.Dataset:
-    b, raw = dec.b, dec.raw
+    b = dec.b
     n = ens.size
     fl_len = int(dec.first_block(0x0000 + id_add)[1][ens[0]])
     fl0 = bytes(b[fl_addr[0]:fl_addr[0] + min(fl_len, 59)])
