@@ -29,8 +29,10 @@ Design choices
   displacement D(t) is continuous and piecewise linear (constant velocity within an ensemble),
   and D at a fix time is interpolated inside the ensemble that contains it (§4.3).
 - Fixes: the high-rate fixes when the cruise has them, else the ensemble start/end positions
-  (:func:`adcpkit.navigation.fixes_from_cruise`). Local metres with the metric factors at the
-  mean latitude of the segment's fixes (§1).
+  (:func:`adcpkit.navigation.fixes_from_cruise`). Local metres are path metres on WGS84: the
+  running sum of the fix-to-fix displacements with the radii of curvature at each interval
+  (:func:`adcpkit.geodesy.path_metres_from_lonlat`), what the integrated BT velocity measures.
+  One metric factor at the mean latitude would err by tan(lat)·Δlat (issue 13).
 - [ASSUMPTION] The AR(1) factor ``√((1+ρ)/(1−ρ))`` uses ρ, the lag-1 autocorrelation of the
   complex residual series. Displacement form: ρ̂ is biased low by about (2 + 4ρ)/M after the
   intercept-and-slope fit (a 16-seed check gave 0.03 for a true 0.19 at M = 22, 0.68 for 0.72
@@ -83,7 +85,8 @@ import pandas as pd
 import xarray as xr
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
-from .navigation import displacement_m, fixes_from_cruise, local_metres_from_lonlat, positions_at
+from .geodesy import path_metres_from_lonlat
+from .navigation import displacement_m, fixes_from_cruise, positions_at
 from .tables import markdown_table
 from .timeutil import dday_from_time
 
@@ -396,7 +399,8 @@ class DisplacementFit:
     radius_of_gyration_m : float
         R_g of the BT-integrated track about its centroid, m (SE(φ) = s/(A·√M·R_g)).
     lat_ref : float
-        Latitude of the metric factors, degrees north.
+        Mean latitude of the fixes, degrees north (for reference: the positions are path
+        metres on WGS84 with the radii at each fix interval, not one metric factor).
     residuals : xarray.Dataset
         ``east_m``, ``north_m`` (fit residual, m) and ``used`` on ``fix_time`` (interval
         mid-times for the velocity form), for plotting.
@@ -586,7 +590,7 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
             f"{tf.size} fix(es) during dday {prep.dday_start[first]:.4f}-"
             f"{prep.dday_end[last]:.4f}; the fit needs at least {min_fixes}")
     lat_ref = float(np.mean(prep.flat[sel]))
-    x, y = local_metres_from_lonlat(prep.flon[sel], prep.flat[sel], lat_ref=lat_ref)
+    x, y = path_metres_from_lonlat(prep.flon[sel], prep.flat[sel])
     rng = np.random.default_rng(random_state)
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,

@@ -3,7 +3,11 @@
 Stage 1 of the calibration chain (method notes §1 "Local metres", §2.3, §7). Entry points:
 
 - :func:`local_metres_from_lonlat`: unwrapped longitude and latitude to local x (east), y (north)
-  metres with the American Practical Navigator (1975) metric factors at a reference latitude.
+  metres with the exact WGS84 metric factors at one reference latitude (an equirectangular
+  projection: for maps and short segments; calibrations use :func:`displacement_m` and
+  :func:`adcpkit.geodesy.path_metres_from_lonlat`, which are exact).
+- :func:`displacement_m`: exact east/north metres between positions (WGS84 radii at each
+  interval, :mod:`adcpkit.geodesy`).
 - :func:`fixes_from_cruise`: the GPS fixes of a cruise, as a small Dataset on ``fix_time``
   (high-rate fixes when present, else the ensemble start and end positions).
 - :func:`positions_at`: fix positions interpolated to arbitrary times, NaN across fix gaps.
@@ -18,6 +22,7 @@ import numpy as np
 import xarray as xr
 
 from .exceptions import InsufficientDataError
+from .geodesy import interval_displacement_m, metres_per_degree_wgs84, offset_lonlat
 from .schema import append_history
 
 __all__ = [
@@ -34,9 +39,11 @@ __all__ = [
 
 
 def metres_per_degree(lat_deg):
-    """Metres per degree of longitude and of latitude at `lat_deg`.
+    """Metres per degree of longitude and of latitude at `lat_deg` (CODAS approximation).
 
-    American Practical Navigator (1975), as pycurrents ``navcalc.lonlat_metrics``:
+    Kept for CODAS compatibility and the simulator; the calibration chain uses the exact WGS84
+    factors (:func:`adcpkit.geodesy.metres_per_degree_wgs84`), from which these differ by up
+    to 6·10⁻⁵. American Practical Navigator (1975), as pycurrents ``navcalc.lonlat_metrics``:
     ``h_x = 111415.13 cos φ − 94.55 cos 3φ``, ``h_y = 111132.09 − 566.05 cos 2φ + 1.2 cos 4φ``.
 
     Parameters
@@ -59,7 +66,10 @@ def local_metres_from_lonlat(lon, lat, *, lon0: float | None = None, lat0: float
     """Local Cartesian metres from longitude and latitude.
 
     Longitude is unwrapped first (the data model already asks for it; this makes the function
-    safe on raw fixes). ``x = (lon − lon0)·h_x(lat_ref)``, ``y = (lat − lat0)·h_y(lat_ref)``.
+    safe on raw fixes). ``x = (lon − lon0)·h_x(lat_ref)``, ``y = (lat − lat0)·h_y(lat_ref)``
+    with the WGS84 factors (:func:`adcpkit.geodesy.metres_per_degree_wgs84`). One metric factor
+    errs by ``tan(lat_ref)·Δlat`` in the east scale over a latitude span Δlat (radians); the
+    calibrations use the exact :func:`adcpkit.geodesy.path_metres_from_lonlat` instead.
 
     Parameters
     ----------
@@ -86,7 +96,7 @@ def local_metres_from_lonlat(lon, lat, *, lon0: float | None = None, lat0: float
     lon0 = lon_u[finite[0]] if lon0 is None else lon0
     lat0 = lat[finite[0]] if lat0 is None else lat0
     lat_ref = float(np.nanmean(lat)) if lat_ref is None else lat_ref
-    h_x, h_y = metres_per_degree(lat_ref)
+    h_x, h_y = metres_per_degree_wgs84(lat_ref)
     return (lon_u - lon0) * h_x, (lat - lat0) * h_y
 
 
@@ -102,7 +112,7 @@ def lonlat_from_local_metres(x, y, lon0: float, lat0: float, lat_ref: float):
     lat_ref : float
         Latitude of the metric factors, degrees north.
     """
-    h_x, h_y = metres_per_degree(lat_ref)
+    h_x, h_y = metres_per_degree_wgs84(lat_ref)
     return lon0 + np.asarray(x) / h_x, lat0 + np.asarray(y) / h_y
 
 
@@ -215,8 +225,11 @@ def positions_at(fixes: xr.Dataset, times, *, max_gap_s: float = 360.0):
 
 
 def displacement_m(lon1, lat1, lon2, lat2):
-    """East and north displacement from point 1 to point 2, m, with the metric factors at the
-    mid latitude (exact enough for fixes minutes apart).
+    """East and north displacement from point 1 to point 2, m, exact on WGS84.
+
+    ``Δx = Δλ·⟨N cos φ⟩``, ``Δy = Δφ·⟨M⟩`` with the radii averaged over the interval
+    (:func:`adcpkit.geodesy.interval_displacement_m`): the displacement in the local frame that
+    an integrated ship velocity measures, for a constant course between the points.
 
     Parameters
     ----------
@@ -227,8 +240,7 @@ def displacement_m(lon1, lat1, lon2, lat2):
     -------
     (dx, dy) : arrays, m east and m north
     """
-    h_x, h_y = metres_per_degree(0.5 * (np.asarray(lat1) + np.asarray(lat2)))
-    return (np.asarray(lon2) - lon1) * h_x, (np.asarray(lat2) - lat1) * h_y
+    return interval_displacement_m(lon1, lat1, lon2, lat2)
 
 
 def ship_velocity_from_fixes(cruise: xr.Dataset, *, max_gap_s: float = 360.0) -> xr.Dataset:
@@ -272,8 +284,9 @@ def translate_fixes(cruise: xr.Dataset, starboard_m: float, forward_m: float, *,
 
     The ADCP sits `starboard_m`, `forward_m` from the antenna (ship frame); its east/north offset
     is ``(dx + i·dy)·e^{−i h}``, i.e. ``E = dx cos h + dy sin h``, ``N = −dx sin h + dy cos h``
-    (method notes §7). Ensemble positions use the ensemble heading; high-rate fixes use the
-    heading interpolated (circularly) to the fix times.
+    (method notes §7), added to the positions with the WGS84 radii
+    (:func:`adcpkit.geodesy.offset_lonlat`). Ensemble positions use the ensemble heading;
+    high-rate fixes use the heading interpolated (circularly) to the fix times.
 
     Parameters
     ----------
@@ -299,8 +312,7 @@ def translate_fixes(cruise: xr.Dataset, starboard_m: float, forward_m: float, *,
     def shift(lon, lat, h):
         e = starboard_m * np.cos(h) + forward_m * np.sin(h)
         n = -starboard_m * np.sin(h) + forward_m * np.cos(h)
-        h_x, h_y = metres_per_degree(lat)
-        return lon + e / h_x, lat + n / h_y
+        return offset_lonlat(lon, lat, e, n)
 
     def heading_at(tq):
         z = np.exp(1j * h_mean)

@@ -126,7 +126,7 @@ import xarray as xr
 
 from .averaging import average_ensembles
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
-from .navigation import fixes_from_cruise, metres_per_degree
+from .navigation import displacement_m, fixes_from_cruise
 from .reflayer import reference_layer
 from .schema import CONVENTIONS
 from .tables import markdown_table as _markdown_table
@@ -229,9 +229,10 @@ class _Positions:
 
 
 def _velocity(lon1, lat1, lon2, lat2, dt_s):
-    """Complex mean velocity (m/s) between two positions, metric at the mid latitude."""
-    h_x, h_y = metres_per_degree(0.5 * (lat1 + lat2))
-    return ((lon2 - lon1) * h_x + 1j * (lat2 - lat1) * h_y) / dt_s
+    """Complex mean velocity (m/s) between two positions, exact WGS84 metres
+    (:func:`adcpkit.navigation.displacement_m`)."""
+    dx, dy = displacement_m(lon1, lat1, lon2, lat2)
+    return (dx + 1j * dy) / dt_s
 
 
 # --------------------------------------------------------------------------------------------

@@ -23,9 +23,11 @@ def test_metric_factors():
 
 
 def test_local_metres_unwraps_dateline():
+    """The equirectangular local metres use the WGS84 factors (a·π/180 per degree of longitude
+    at the equator)."""
     lon = np.array([179.9, 179.95, -179.95, -179.9])
     x, y = local_metres_from_lonlat(lon, np.zeros(4))
-    np.testing.assert_allclose(np.diff(x), np.array([0.05, 0.1, 0.05]) * metres_per_degree(0.0)[0], rtol=1e-9)
+    np.testing.assert_allclose(np.diff(x), np.array([0.05, 0.1, 0.05]) * 6378137.0 * np.pi / 180, rtol=1e-9)
     lon2, lat2 = lonlat_from_local_metres(x, y, 179.9, 0.0, 0.0)
     np.testing.assert_allclose(((lon2 + 180) % 360) - 180, lon, atol=1e-9)
 
