@@ -18,7 +18,7 @@ import xarray as xr
 import adcpkit
 from adcpkit.averaging import average_ensembles
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
-from adcpkit.navigation import metres_per_degree
+from adcpkit.geodesy import metres_per_degree_wgs84
 from adcpkit.rotation import rotate
 from adcpkit.watertrack import (CAL_COLUMNS, TABLE4_COLUMNS, WTPLOT_DTYPE, WaterTrackResult,
                                 edit_points, events_from_cal, markdown_table, table4,
@@ -45,7 +45,7 @@ def synthetic_cruise(amplitude=0.98, phase_deg=2.0, clock_offset_s=30.0, current
     n = ship.size
     t_end = T_ENS * np.arange(1, n + 1)
     lat0, lon0 = 0.5, 160.0
-    # true positions on a 10-s grid, integrated with the metric at each step's mid latitude
+    # true positions on a 10-s grid, integrated with the WGS84 metric at each step's mid latitude
     # (north legs keep the longitude, east legs the latitude, exactly)
     g = np.arange(-1000.0, t_end[-1] + 1000.0 + 1e-9, 10.0)
     k = np.clip(np.searchsorted(t_end, g[:-1] + 5.0), 0, n)   # ensemble of each 10-s step
@@ -54,9 +54,9 @@ def synthetic_cruise(amplitude=0.98, phase_deg=2.0, clock_offset_s=30.0, current
     lon = np.empty(g.size)
     lat[0], lon[0] = lat0, lon0
     for i in range(g.size - 1):
-        h_y = metres_per_degree(lat[i])[1]
+        h_y = metres_per_degree_wgs84(lat[i])[1]
         la = lat[i] + vel[i].imag / h_y
-        h_x, h_y = metres_per_degree(0.5 * (lat[i] + la))
+        h_x, h_y = metres_per_degree_wgs84(0.5 * (lat[i] + la))
         lat[i + 1] = lat[i] + vel[i].imag / h_y
         lon[i + 1] = lon[i] + vel[i].real / h_x
 
