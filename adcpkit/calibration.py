@@ -22,6 +22,14 @@ When a method cannot be used (no attitude heading, no bottom track, no water-tra
 chain goes on with what there is, says so in a :class:`~adcpkit.exceptions.CalibrationQualityWarning`
 and in ``result.notes``, and raises :class:`~adcpkit.exceptions.InsufficientDataError` only
 when neither method yields a usable estimate.
+
+Degenerate inputs (issue 13 part 4) give a result with stated limits or an
+``InsufficientDataError``, never an internal error: zero scatter (noise-free data) gives
+estimates with a zero SE, taken as exact by the combination (:mod:`adcpkit.combine`) with a
+note that the SE of 0 is a lower limit; a single water-track event, a constant heading, a
+cruise that is all bottom track or all gaps, or a single BT segment give whatever estimates
+remain, with notes; nothing usable at all is an ``InsufficientDataError``. A hypothesis test
+(``tests/test_calibration_degenerate.py``) checks this over random small cruises.
 """
 
 from __future__ import annotations
@@ -268,7 +276,8 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
     notes: list[str] = []
     estimates, sources = [], []
     if wt_record is not None and wt_record["n_used"] < 2:
-        _note(notes, f"water track kept {wt_record['n_used']} point(s); not used")
+        _note(notes, f"water track kept {wt_record['n_used']} of {wt_record['n_total']} point(s) "
+                     "(the editing needs at least 2); not used")
         wt_record = None
     if wt_record is not None:
         estimates.append(PhaseEstimate(f"WT {wt_record['selection']}", wt_record["phase_deg"],
@@ -281,8 +290,13 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
                                        floors.get(r["heading_source"], floors["none"])))
         sources.append(f"bottom track {r['label']} ({r['heading_source']})")
     if not estimates:
-        raise InsufficientDataError("neither bottom track nor water track gives a usable phase")
+        raise InsufficientDataError("neither bottom track nor water track gives a usable phase"
+                                    + (": " + "; ".join(notes) if notes else ""))
     comb = combine_phases(estimates, alpha=alpha)
+    if comb.exact_labels:
+        _note(notes, f"zero standard error (zero scatter, e.g. noise-free data) in "
+                     f"{', '.join(comb.exact_labels)}: taken as exact; the phase SE of 0 is a lower "
+                     "limit, not a measured uncertainty")
     if not comb.consistent:
         _note(notes, f"bottom-track and water-track phases are inconsistent (chi2 {comb.chi2:.2f} on "
                      f"{comb.dof} dof, p = {comb.p_value:.3g}); inspect Table 3 and Table 4")
@@ -292,9 +306,20 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
     else:
         if not rows:
             raise InsufficientDataError("no amplitude: water track is not usable and neither is bottom track")
-        a = np.array([r["amplitude"] for r in rows])
-        w = 1.0 / np.array([r["amplitude_se"] for r in rows]) ** 2
-        amplitude, amplitude_se = float(np.sum(w * a) / np.sum(w)), float(np.sum(w) ** -0.5)
+        a = np.array([r["amplitude"] for r in rows], dtype=float)
+        se_a = np.array([r["amplitude_se"] for r in rows], dtype=float)
+        ok = np.isfinite(a) & np.isfinite(se_a) & (se_a >= 0)
+        if not ok.any():
+            raise InsufficientDataError("no amplitude: water track is not usable and no bottom-track "
+                                        "fit has a finite amplitude and SE")
+        a, se_a = a[ok], se_a[ok]
+        if (se_a == 0).any():  # zero scatter: the exact fits carry all the weight (combine.py)
+            amplitude, amplitude_se = float(np.mean(a[se_a == 0])), 0.0
+            _note(notes, "bottom-track amplitude with zero standard error (zero scatter): taken as "
+                         "exact; its SE of 0 is a lower limit")
+        else:
+            w = 1.0 / se_a ** 2
+            amplitude, amplitude_se = float(np.sum(w * a) / np.sum(w)), float(np.sum(w) ** -0.5)
         amp_src = "bottom track (inverse-variance mean of the fits used for the phase)"
         if amplitude_from == "watertrack":
             _note(notes, "amplitude from bottom track (no water track); BT and WT scale factors can "
@@ -322,6 +347,16 @@ def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
     Returns
     -------
     CalibrationResult
+
+    Raises
+    ------
+    CruiseFormatError
+        (or a subclass: MissingVariableError, TimeOrderError, UnitsError, PositionError) when
+        the cruise does not follow the data model (:func:`adcpkit.schema.check_cruise`).
+    InsufficientDataError
+        When neither bottom track nor water track yields a usable estimate.
+    TypeError
+        For an unknown or ambiguous stage parameter.
     """
     check_cruise(cruise)
     routed = _route_params(params)

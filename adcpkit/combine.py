@@ -2,6 +2,13 @@
 
 Phases are combined by inverse-variance weighting with a systematic floor per estimate, with a
 chi-square consistency test; the plain (equal-weight) mean that [P10] used is reported too.
+
+Zero standard errors (issue 13 part 4). An estimate whose total SE is exactly zero (zero
+scatter: noise-free data, or points that agree to the last bit) is a legitimate limit, not an
+error: it is *exact*, so it takes all the weight. The combination is the mean of the exact
+estimates with SE 0, stated as a lower limit in ``summary()`` and ``exact_labels``; the
+chi-square measures the other estimates against it and is infinite (inconsistent) when exact
+estimates disagree by more than 10⁻⁹ degrees. Only a negative or NaN SE is refused.
 The amplitude comes from water tracking by default (bottom-track and water-track scale factors
 differ by ~0.3-1 %, pitfall 14).
 
@@ -18,7 +25,12 @@ from scipy import stats
 
 from .exceptions import InsufficientDataError
 
-__all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "acquisition_settings"]
+__all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "acquisition_settings",
+           "EXACT_TOLERANCE_DEG"]
+
+#: Largest disagreement between zero-SE (exact) estimates still called consistent, degrees
+#: (float round-off of a phase, ~1e-12 deg, with margin).
+EXACT_TOLERANCE_DEG = 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +87,10 @@ class PhaseCombination:
         Normalised weights, in input order.
     estimates : tuple of PhaseEstimate
         The inputs.
+    exact_labels : tuple of str
+        Labels of the inputs with a zero total SE (module docstring): when not empty they carry
+        all the weight and ``phase_se_deg`` = 0 is a lower limit (zero scatter), not a
+        measured uncertainty.
     """
 
     phase_deg: float
@@ -87,6 +103,7 @@ class PhaseCombination:
     alpha: float
     weights: tuple[float, ...]
     estimates: tuple[PhaseEstimate, ...] = field(repr=False)
+    exact_labels: tuple[str, ...] = ()
 
     def summary(self) -> str:
         """Text summary: inputs, weights, combined value and the consistency test."""
@@ -96,6 +113,9 @@ class PhaseCombination:
                          f"  weight {w:5.3f}")
         lines.append(f"  combined {self.phase_deg:.3f} +/- {self.phase_se_deg:.3f} deg; plain mean "
                      f"{self.plain_mean_deg:.4f} deg")
+        if self.exact_labels:
+            lines.append(f"  zero standard error (zero scatter) in {', '.join(self.exact_labels)}: taken "
+                         "as exact; the combined SE of 0 is a lower limit, not a measured uncertainty")
         if self.dof > 0:
             verdict = "consistent" if self.consistent else "INCONSISTENT"
             lines.append(f"  chi2 = {self.chi2:.3f} on {self.dof} dof, p = {self.p_value:.3f}: {verdict} "
@@ -115,7 +135,8 @@ class PhaseCombination:
         )
         ds.attrs = {"phase_deg": self.phase_deg, "phase_se_deg": self.phase_se_deg,
                     "plain_mean_deg": self.plain_mean_deg, "chi2": self.chi2, "dof": self.dof,
-                    "p_value": self.p_value, "consistent": int(self.consistent), "alpha": self.alpha}
+                    "p_value": self.p_value, "consistent": int(self.consistent), "alpha": self.alpha,
+                    "exact_estimates": "; ".join(self.exact_labels)}
         return ds
 
 
@@ -133,6 +154,13 @@ def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
     -------
     PhaseCombination
 
+    Raises
+    ------
+    InsufficientDataError
+        No estimate with a finite phase and SE.
+    ValueError
+        A negative standard error or systematic floor.
+
     Examples
     --------
     The [P10] case: WT no-gap mean 2.504 ± 0.048°, BT segment 4 (Ashtech part) 2.463 ± 0.078°
@@ -147,20 +175,33 @@ def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
     if not est:
         raise InsufficientDataError("no finite phase estimate to combine")
     for e in est:
-        if e.total_se_deg <= 0:
-            raise ValueError(f"estimate {e.label!r} has a zero standard error; give it an SE or a "
-                             "systematic floor")
+        if e.se_deg < 0 or e.systematic_deg < 0:
+            raise ValueError(f"estimate {e.label!r} has a negative standard error or systematic "
+                             f"floor ({e.se_deg}, {e.systematic_deg} deg); give SEs >= 0")
     phi = np.array([e.phase_deg for e in est])
-    w = 1.0 / np.array([e.total_se_deg for e in est]) ** 2
-    mean = float(np.sum(w * phi) / np.sum(w))
-    se = float(np.sum(w) ** -0.5)
-    chi2 = float(np.sum(w * (phi - mean) ** 2))
+    total = np.array([e.total_se_deg for e in est])
+    exact = total == 0.0
+    if exact.any():
+        mean = float(np.mean(phi[exact]))
+        se = 0.0
+        w_norm = exact / exact.sum()
+        spread = float(np.max(np.abs(phi[exact] - mean)))
+        chi2 = float(np.sum((phi[~exact] - mean) ** 2 / total[~exact] ** 2))
+        if spread > EXACT_TOLERANCE_DEG:
+            chi2 = float("inf")
+    else:
+        w = 1.0 / total ** 2
+        mean = float(np.sum(w * phi) / np.sum(w))
+        se = float(np.sum(w) ** -0.5)
+        chi2 = float(np.sum(w * (phi - mean) ** 2))
+        w_norm = w / w.sum()
     dof = len(est) - 1
     p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan")
     return PhaseCombination(
         phase_deg=mean, phase_se_deg=se, plain_mean_deg=float(np.mean(phi)), chi2=chi2, dof=dof,
         p_value=p, consistent=bool(dof == 0 or p >= alpha), alpha=alpha,
-        weights=tuple(float(x) for x in w / w.sum()), estimates=est)
+        weights=tuple(float(x) for x in w_norm), estimates=est,
+        exact_labels=tuple(e.label for e, x in zip(est, exact) if x))
 
 
 def acquisition_settings(phase_deg: float, amplitude: float, *, transducer_angle_deg: float | None = None,
