@@ -38,8 +38,12 @@ def test_single_and_empty():
     assert c.phase_deg == 1.0 and c.consistent and np.isnan(c.p_value)
     with pytest.raises(InsufficientDataError):
         combine_phases([("WT", np.nan, 0.1)])
-    with pytest.raises(ValueError, match="zero standard error"):
-        combine_phases([("WT", 1.0, 0.0)])
+    # a zero SE (zero scatter) is a legitimate limit: the estimate is exact (issue 13 part 4)
+    c = combine_phases([("WT", 1.0, 0.0), ("BT", 1.2, 0.1)])
+    assert c.phase_deg == 1.0 and c.phase_se_deg == 0.0 and c.exact_labels == ("WT",)
+    assert c.chi2 == pytest.approx(4.0) and c.consistent
+    with pytest.raises(ValueError, match="negative"):
+        combine_phases([("WT", 1.0, -0.1)])
 
 
 def test_acquisition_settings():

@@ -310,3 +310,13 @@ def test_lever_arm_translation_is_exact_at_high_latitude():
     dy = np.deg2rad(moved["lat"].values - ds["lat"].values) * m
     np.testing.assert_allclose(dx[straight], e[straight], atol=2e-4)
     np.testing.assert_allclose(dy[straight], n[straight], atol=2e-4)
+
+
+def test_docstring_examples():
+    """The examples in adcpkit.geodesy run (tests/test_docstrings.py practice)."""
+    import doctest
+
+    import adcpkit.geodesy
+
+    result = doctest.testmod(adcpkit.geodesy, optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 2 and result.failed == 0
