@@ -570,7 +570,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
 
 
 def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
-               n_boot, random_state, min_fixes) -> DisplacementFit:
+               n_boot, random_state, min_fixes, positions="fixes") -> DisplacementFit:
     sl = slice(first, last + 1)
     Xs = X[sl]
     if not np.isfinite(Xs).all():
@@ -591,11 +591,30 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
             f"{prep.dday_end[last]:.4f}; the fit needs at least {min_fixes}")
     lat_ref = float(np.mean(prep.flat[sel]))
     x, y = path_metres_from_lonlat(prep.flon[sel], prep.flat[sel])
+    if positions == "edges":
+        tf, x, y = _positions_at_edges(tf, x, y, edges, prep.max_fix_gap_s)
     rng = np.random.default_rng(random_state)
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
                     n_ensembles=last - first + 1, lat_ref=lat_ref)
     return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last], **out)
+
+
+def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
+    """Path metres interpolated (in time) to the ensemble edges, where the integrated BT
+    displacement is exact; edges inside a fix interval longer than `max_fix_gap_s` are dropped
+    (``positions="edges"``, docs/calibration.md "Remaining accuracy limits")."""
+    i = np.clip(np.searchsorted(tf, edges), 1, tf.size - 1)
+    exact = np.isin(edges, tf)
+    ok = exact | ((tf[i] - tf[i - 1]) <= max_fix_gap_s)
+    ok &= (edges >= tf[0]) & (edges <= tf[-1])
+    e = edges[ok]
+    return e, np.interp(e, tf, x), np.interp(e, tf, y)
+
+
+def _check_positions_option(positions) -> None:
+    if positions not in ("fixes", "edges"):
+        raise ValueError(f"positions must be 'fixes' or 'edges'; found {positions!r}")
 
 
 def _check_fit(fit: DisplacementFit, where: str) -> None:
@@ -648,7 +667,8 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      se: Literal["white", "ar1", "bootstrap"] = "ar1",
                      reject_sigma: float | None = None, min_fixes: int = 5,
                      max_fix_gap_s: float = 360.0, n_boot: int = 500,
-                     random_state: int | None = 0) -> DisplacementFit:
+                     random_state: int | None = 0,
+                     positions: Literal["fixes", "edges"] = "fixes") -> DisplacementFit:
     """Complex least-squares fit ``navigation = A·e^{iφ}·BT`` over one bottom-track period.
 
     Displacement form ([P10], adcpkit default; method notes §4.3): ``P_j = c + z·D_j + e_j``
@@ -681,6 +701,14 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Seed of the bootstrap (default 0).
+    positions : {"fixes", "edges"}, keyword-only
+        Positions the fit compares with the integrated BT: every fix (default, today's
+        behaviour), or the fix positions interpolated to the ensemble edges, where the
+        integrated ensemble-mean BT is exact. With high-rate fixes and turns inside BT
+        ensembles "fixes" is biased (fixes in mid-ensemble lie off the linearly interpolated
+        BT displacement by up to the sagitta of the turn: A − 1 = +9·10⁻³, φ = −0.15° on a
+        noise-free survey grid with 5-min ensembles and 10-s fixes); "edges" is exact there
+        but uses fewer points (docs/calibration.md, "Remaining accuracy limits").
 
     Returns
     -------
@@ -695,10 +723,12 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
     if se not in ("white", "ar1", "bootstrap"):
         raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
+    _check_positions_option(positions)
     prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
     first, last = _resolve_period(prep, cruise, segment)
     fit = _fit_range(prep, first, last, prep.X, method=method, se=se, reject_sigma=reject_sigma,
-                     n_boot=n_boot, random_state=random_state, min_fixes=min_fixes)
+                     n_boot=n_boot, random_state=random_state, min_fixes=min_fixes,
+                     positions=positions)
     _check_fit(fit, f"dday {prep.dday_start[first]:.4f}")
     return fit
 
@@ -1240,6 +1270,7 @@ def bottomtrack_calibration(
     btplot_tol_dt: float = 0.02,
     n_boot: int = 500,
     random_state: int | None = 0,
+    positions: Literal["fixes", "edges"] = "fixes",
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
 
@@ -1287,6 +1318,9 @@ def bottomtrack_calibration(
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Bootstrap seed (default 0).
+    positions : {"fixes", "edges"}, keyword-only
+        Every fix (default) or the positions at the ensemble edges in the fits
+        (:func:`fit_displacement`).
 
     Returns
     -------
@@ -1344,8 +1378,9 @@ def bottomtrack_calibration(
         X_unrot = None
         unrot_desc = "none (the cruise records no heading correction)"
 
+    _check_positions_option(positions)
     fit_kw = dict(method=method, se=se, reject_sigma=reject_sigma, n_boot=n_boot,
-                  random_state=random_state, min_fixes=min_fixes)
+                  random_state=random_state, min_fixes=min_fixes, positions=positions)
     bp_kw = dict(step=btplot_step, min_speed=min_speed, max_sig=btplot_max_sig,
                  max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt, min_depth=lo, max_depth=hi)
     out: list[SegmentFit] = []
@@ -1408,6 +1443,7 @@ def bottomtrack_calibration(
         "min_ensembles": int(min_ensembles), "min_fixes": int(min_fixes),
         "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
         "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
+        "positions": positions,
         "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }
