@@ -212,6 +212,10 @@ def _truth(cfg, preset, seed, kin, gy, oc, ens, att, time, to_time) -> xr.Datase
         "clock_offset_s": float(cfg.clock_offset_s),
         "lever_arm_starboard_m": float(cfg.lever_arm_m[0]),
         "lever_arm_forward_m": float(cfg.lever_arm_m[1]),
+        "transducer_offset_starboard_m": float(cfg.lever_arm_m[0]),
+        "transducer_offset_forward_m": float(cfg.lever_arm_m[1]),
+        "amplitude_slope_per_100m": float(cfg.amplitude_slope_per_100m),
+        "amplitude_reference_depth_m": float(_reference_depth(cfg)),
         "gps_sigma_m": float(cfg.gps_sigma_m),
         "gps_tau_s": float(cfg.gps_tau_s),
         "config_json": json.dumps(dataclasses.asdict(cfg)),
@@ -219,6 +223,12 @@ def _truth(cfg, preset, seed, kin, gy, oc, ens, att, time, to_time) -> xr.Datase
         "adcpkit_version": __version__,
     }
     return with_dday(truth)
+
+
+def _reference_depth(cfg) -> float:
+    """Centre depth of the reference bins, m (the depth where A(z) = `amplitude`)."""
+    r0, r1 = cfg.reference_bins
+    return float(bin_depths(cfg)[r0 - 1 : r1].mean())
 
 
 def write_sample(preset: str, seed: int, directory: str | Path, *, name: str | None = None,

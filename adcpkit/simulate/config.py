@@ -131,6 +131,10 @@ class SimConfig:
     amplitude: float = 0.9922
     transducer_phase_deg: float = 2.184
     amplitude_bt_ratio: float = 1.003
+    # Optional depth-dependent water-track scale (off by default): A(z) = A·(1 + s·(z − z_ref)/100 m),
+    # s = amplitude_slope_per_100m (e.g. 0.003 for 0.3 %/100 m), z_ref the reference-layer centre
+    # (reference_bins), so the reference-layer A stays `amplitude`.
+    amplitude_slope_per_100m: float = 0.0
 
     # --- ocean (§9.6)
     band_amplitude: float = 0.15

@@ -65,6 +65,8 @@ def adcp_profiles(cfg: SimConfig, kin: Kinematics, ocean, eps_deg: np.ndarray, e
     m1 = block_mean(R * (ocean.reference - kin.u_ship), ens.start, ens.count)
     m3 = block_mean(R * ocean.shear, ens.start, ens.count)
     U = m1[:, None] + m3[:, None] * (z - z_ref)[None, :]
+    if cfg.amplitude_slope_per_100m:  # optional depth-dependent scale; off by default
+        U = U / (1.0 + cfg.amplitude_slope_per_100m * (z - z_ref)[None, :] / 100.0)
 
     # percent good: 100 % down to bin pg_full_bins, linear to 0 at pg_range_m; -10 % underway;
     # side-lobe contamination below sidelobe_fraction of the water depth
