@@ -86,6 +86,10 @@ class CalibrationResult:
         What could not be used and why (also given as warnings).
     params : dict
         The parameters passed to each stage.
+    transducer_offset : dict or None
+        The transducer offset applied to the fixes before the BT and WT fits (``starboard_m``,
+        ``forward_m``, ``source`` "given" or "estimated", and for an estimate its SEs, signal,
+        strength and turns; see :mod:`adcpkit.offset`); None when none was applied.
     """
 
     amplitude: float
@@ -103,6 +107,7 @@ class CalibrationResult:
     phase_sources: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     params: dict = field(default_factory=dict)
+    transducer_offset: object | None = None
 
     def table3(self):
         """Table 3 (bottom track per segment), or raise if bottom track was not usable."""
@@ -130,6 +135,12 @@ class CalibrationResult:
             lines.append(f"  check on the rotated cruise: A = {self.check.amplitude:.4f} +/- "
                          f"{self.check.amplitude_se:.4f}, phi = {self.check.phase_deg:.3f} +/- "
                          f"{self.check.phase_se_deg:.3f} deg")
+        if self.transducer_offset is not None:
+            o = self.transducer_offset
+            se = (f" +/- {o['starboard_se_m']:.2f}" if "starboard_se_m" in o else "",
+                  f" +/- {o['forward_se_m']:.2f}" if "forward_se_m" in o else "")
+            lines.append(f"  transducer offset applied ({o['source']}): starboard {o['starboard_m']:.2f}{se[0]} m, "
+                         f"forward {o['forward_m']:.2f}{se[1]} m")
         for n in self.notes:
             lines.append(f"  note: {n}")
         return "\n".join(lines)
@@ -143,6 +154,9 @@ class CalibrationResult:
             "amplitude_source": self.amplitude_source, "phase_sources": "; ".join(self.phase_sources),
             "notes": "; ".join(self.notes),
         }
+        if self.transducer_offset is not None:
+            ds.attrs.update({f"transducer_offset_{k}": v for k, v in self.transducer_offset.items()
+                             if isinstance(v, (int, float, str))})
         if self.check is not None:
             ds.attrs.update(check_amplitude=self.check.amplitude, check_amplitude_se=self.check.amplitude_se,
                             check_phase_deg=self.check.phase_deg, check_phase_se_deg=self.check.phase_se_deg)
@@ -305,7 +319,7 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
                        combination=comb, notes=tuple(notes))
 
 
-def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
+def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> CalibrationResult:
     """Run the calibration chain on a cruise with the CODAS defaults.
 
     Parameters
@@ -318,6 +332,13 @@ def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
         the attitude-only BT fits, or all segments when there are none) or "all",
         ``systematic_floor_deg`` = dict by heading source, ``amplitude_from`` = "watertrack"
         (default) or "bottomtrack"), or flat names that exactly one stage accepts.
+    transducer_offset : (float, float), "estimate", dict or None, keyword-only
+        Move the fixes from the GPS antenna to the transducer before the bottom-track and
+        water-track fits (:func:`adcpkit.offset.apply_transducer_offset`): ``(starboard_m,
+        forward_m)`` in metres, or ``"estimate"`` to estimate it first with
+        :func:`adcpkit.offset.transducer_offset` (heading-corrected; a dict gives that
+        function's options and means "estimate"). A weak-signal estimate (NaN) is not applied
+        (a note says so). Default None: fixes used as they are.
 
     Returns
     -------
@@ -333,6 +354,9 @@ def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
         hc = heading.heading_correction(cruise, **routed["heading"])
     except InsufficientDataError as err:
         _note(notes, f"no accurate heading ({err}); calibrating with the gyro heading only")
+    offset_record = None
+    if transducer_offset is not None:
+        cruise, offset_record = _apply_offset(cruise, transducer_offset, hc, notes)
     corrected = rotate(cruise, dh=hc) if hc is not None else cruise
 
     # 2. bottom track
@@ -379,4 +403,31 @@ def calibrate(cruise: xr.Dataset, **params) -> CalibrationResult:
         phase_se_deg=fv.phase_se_deg, heading=hc, bottomtrack=bt, watertrack=wt,
         watertrack_unrotated=wt_raw, combination=comb if len(comb.estimates) > 1 else None,
         rotated=rotated, check=check, amplitude_source=fv.amplitude_source,
-        phase_sources=fv.phase_sources, notes=tuple(notes), params=routed)
+        phase_sources=fv.phase_sources, notes=tuple(notes), params=routed,
+        transducer_offset=offset_record)
+
+
+def _apply_offset(cruise: xr.Dataset, spec, hc, notes: list):
+    """The cruise with its fixes moved to the transducer, and the record of what was applied."""
+    from . import offset as _offset
+
+    if isinstance(spec, str) or isinstance(spec, dict):
+        if isinstance(spec, str) and spec != "estimate":
+            raise ValueError(f"transducer_offset must be (starboard_m, forward_m), 'estimate' or a dict of "
+                             f"options; found {spec!r}")
+        options = spec if isinstance(spec, dict) else {}
+        est = _offset.transducer_offset(cruise, heading_correction=hc, **options)
+        record = {"source": "estimated", **est.scalars()}
+        if not est.usable:
+            _note(notes, f"transducer offset not applied: {est.strength} signal ({est.n_turns} turns)")
+            return cruise, record
+        dx, dy = est.starboard_m, est.forward_m
+    else:
+        try:
+            dx, dy = (float(v) for v in spec)
+        except (TypeError, ValueError):
+            raise ValueError(f"transducer_offset must be (starboard_m, forward_m) in metres, 'estimate' or a "
+                             f"dict of options; found {spec!r}") from None
+        record = {"source": "given", "starboard_m": dx, "forward_m": dy}
+    moved = _offset.apply_transducer_offset(cruise, dx, dy, heading_correction=hc)
+    return moved, record
