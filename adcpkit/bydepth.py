@@ -123,7 +123,7 @@ def huber_location(x: np.ndarray, k: float = 1.5, *, max_iter: int = 50) -> tupl
         s = float(np.std(x, ddof=1)) or 1e-12
     for _ in range(max_iter):
         r = (x - mu) / s
-        w = np.where(np.abs(r) <= k, 1.0, k / np.abs(r))
+        w = k / np.maximum(np.abs(r), k)
         mu_new = float(np.sum(w * x) / np.sum(w))
         if abs(mu_new - mu) < 1e-10 * (1 + abs(mu)):
             mu = mu_new
