@@ -105,6 +105,16 @@ def _batch(args) -> int:
     return 1 if n_bad else 0
 
 
+def _history(args) -> int:
+    from .history import calibration_history
+
+    hist = calibration_history(args.paths, yearbase=args.yearbase, alpha=args.alpha)
+    print(hist.summary())
+    for p in hist.write(args.out):
+        print(p)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="adcpkit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -136,6 +146,13 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("check", help="open a cruise netCDF file and run check_cruise")
     p.add_argument("path")
     p.set_defaults(func=_check)
+    p = sub.add_parser("history", help="calibration history across cruises (CSV, Markdown, netCDF, trend figures)")
+    p.add_argument("paths", nargs="+", metavar="RUN_DIR_OR_FILE",
+                   help="run folders (summary.json), summary.json, CODAS adcpcal.out/btcaluv.out")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--yearbase", type=int, default=None, help="year base of the CODAS files' decimal days")
+    p.add_argument("--alpha", type=float, default=0.01, help="false-alarm rate of the jump test (per test)")
+    p.set_defaults(func=_history)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

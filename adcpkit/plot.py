@@ -673,3 +673,132 @@ def calibration_check(result, *, fig=None) -> matplotlib.figure.Figure:
     _style(ax_c)
     fig.subplots_adjust(left=0.26, right=0.88, top=0.95, bottom=0.08)
     return fig
+
+
+# --------------------------------------------------------------------------------------------
+# beyond CODAS (issue 10): calibration by depth, transducer offset, calibration history.
+# Appended here; their names join __all__ below.
+# --------------------------------------------------------------------------------------------
+
+def calibration_by_depth(by_depth: xr.Dataset, *, fig=None) -> matplotlib.figure.Figure:
+    """A and φ against depth with ±1 SE bars, the reference layer shaded, the slope test in the
+    title (the Dataset of :func:`adcpkit.bydepth.calibrate_by_depth`).
+
+    Parameters
+    ----------
+    by_depth : xarray.Dataset
+        On ``depth`` with ``amplitude``, ``amplitude_se``, ``phase_deg``, ``phase_se_deg``.
+    fig : matplotlib.figure.Figure, keyword-only
+        Figure to draw into (default a new report-width one).
+    """
+    fig = _new_figure(fig, 3.6)
+    ax_a, ax_p = fig.subplots(1, 2, sharey=True)
+    z = by_depth["depth"].values
+    a = by_depth.attrs
+    for ax, var, se, xl in ((ax_a, "amplitude", "amplitude_se", "amplitude A [1]"),
+                            (ax_p, "phase_deg", "phase_se_deg", "phase φ [degree]")):
+        ax.axhspan(a.get("reference_depth_top", np.nan), a.get("reference_depth_bottom", np.nan),
+                   color=WINDOW_COLOR, zorder=0, label="reference layer")
+        ax.errorbar(by_depth[var].values, z, xerr=by_depth[se].values, fmt="o", ms=3, lw=0.8,
+                    color=EDITED_COLOR, capsize=2, label="layer ± 1 SE")
+        ax.set_xlabel(xl, fontsize=FONT["label"])
+        _style(ax)
+    ax_a.invert_yaxis()
+    ax_a.set_ylabel(label(by_depth["depth"], "depth [m]"), fontsize=FONT["label"])
+    ax_a.xaxis.set_major_formatter(mticker.FormatStrFormatter("%.4f"))
+    ax_a.xaxis.set_major_locator(mticker.MaxNLocator(4))
+    ax_a.legend(fontsize=FONT["legend"], loc="lower left", framealpha=0.8)
+    s, sse = a.get("amplitude_slope_per_100m", np.nan), a.get("amplitude_slope_per_100m_se", np.nan)
+    ps, pse = a.get("phase_slope_deg_per_100m", np.nan), a.get("phase_slope_deg_per_100m_se", np.nan)
+    ax_a.set_title(f"slope {100 * s:+.3f} ± {100 * sse:.3f} %/100 m; χ² p = {a.get('p_amplitude', np.nan):.2g}",
+                   fontsize=FONT["title"], loc="left", pad=3)
+    ax_p.set_title(f"slope {ps:+.3f} ± {pse:.3f}°/100 m; χ² p = {a.get('p_phase', np.nan):.2g}",
+                   fontsize=FONT["title"], loc="left", pad=3)
+    fig.subplots_adjust(left=0.11, right=0.97, top=0.9, bottom=0.14, wspace=0.08)
+    return fig
+
+
+def transducer_offset(offset, *, ax=None) -> matplotlib.figure.Figure:
+    """The transducer offset (starboard, forward) with its 1- and 2-SE ellipses and the antenna
+    at the origin (a :class:`~adcpkit.offset.TransducerOffset`).
+
+    Parameters
+    ----------
+    offset : TransducerOffset
+        Result of :func:`adcpkit.offset.transducer_offset`.
+    ax : matplotlib.axes.Axes, keyword-only
+        Axes to draw into (default a new figure).
+    """
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(3.4, 3.4))
+    else:
+        fig = ax.figure
+    ax.plot([0], [0], marker="^", color="k", ls="none", label="GPS antenna")
+    if offset.usable:
+        sx, sy, r = offset.starboard_se_m, offset.forward_se_m, offset.correlation
+        cov = np.array([[sx * sx, r * sx * sy], [r * sx * sy, sy * sy]])
+        vals, vecs = np.linalg.eigh(cov)
+        t = np.linspace(0, 2 * np.pi, 100)
+        circle = np.stack([np.cos(t), np.sin(t)])
+        for k, ls in ((1, "-"), (2, "--")):
+            e = vecs @ (k * np.sqrt(np.maximum(vals, 0))[:, None] * circle)
+            ax.plot(offset.starboard_m + e[0], offset.forward_m + e[1], ls=ls, lw=0.8, color=EDITED_COLOR)
+        ax.plot([offset.starboard_m], [offset.forward_m], "o", color=EDITED_COLOR,
+                label=f"transducer ({offset.starboard_m:.1f} ± {sx:.1f}, {offset.forward_m:.1f} ± {sy:.1f}) m")
+        span = max(abs(offset.starboard_m), abs(offset.forward_m)) + 3 * max(sx, sy) + 2
+    else:
+        ax.text(0.5, 0.5, "weak signal: no estimate", transform=ax.transAxes, ha="center", fontsize=FONT["label"])
+        span = 10.0
+    ax.set_xlim(-span, span)
+    ax.set_ylim(-span, span)
+    ax.set_aspect("equal")
+    ax.set_xlabel("starboard [m]", fontsize=FONT["label"])
+    ax.set_ylabel("forward [m]", fontsize=FONT["label"])
+    ax.set_title(f"{offset.method} fit: {offset.n_turns} turns, {offset.strength}", fontsize=FONT["title"],
+                 loc="left", pad=3)
+    ax.legend(fontsize=FONT["legend"], loc="lower right", framealpha=0.8)
+    _style(ax)
+    return fig
+
+
+def calibration_history(history, *, platform: str | None = None, instrument: str | None = None,
+                        fig=None) -> matplotlib.figure.Figure:
+    """φ and A of one instrument against cruise start time with ±1 SE bars; flagged jumps drawn
+    as vertical lines between the cruises (a :class:`~adcpkit.history.CalibrationHistory`).
+
+    Parameters
+    ----------
+    history : CalibrationHistory
+        From :func:`adcpkit.history.calibration_history`.
+    platform, instrument : str, keyword-only
+        Which series (default the first in the table).
+    fig : matplotlib.figure.Figure, keyword-only
+        Figure to draw into.
+    """
+    t = history.table
+    if platform is None or instrument is None:
+        platform, instrument = history.instruments()[0]
+    g = t[(t["platform"] == platform) & (t["instrument"] == instrument)]
+    fig = _new_figure(fig, 4.0)
+    ax_p, ax_a = fig.subplots(2, 1, sharex=True)
+    x = g["start_utc"].values
+    for ax, col, se, yl, flag in ((ax_p, "phase_deg", "phase_se_deg", "phase φ [degree]", "phase_jump"),
+                                  (ax_a, "amplitude", "amplitude_se", "amplitude A [1]", "amplitude_jump")):
+        ax.errorbar(x, g[col].values, yerr=g[se].values, fmt="o", ms=3, lw=0.8, capsize=2, color=EDITED_COLOR)
+        xs = g["start_utc"].values
+        for i in np.flatnonzero(g[flag].values):
+            if i > 0:
+                mid = xs[i - 1] + (xs[i] - xs[i - 1]) / 2
+                ax.axvline(mid, color="tab:red", lw=1.0, ls="--")
+        ax.set_ylabel(yl, fontsize=FONT["label"])
+        _style(ax)
+    ax_a.yaxis.set_major_formatter(mticker.FormatStrFormatter("%.4f"))
+    ax_a.set_xlabel("cruise start (UTC)", fontsize=FONT["label"])
+    fig.autofmt_xdate()
+    ax_p.set_title(f"{platform or 'ship'} {instrument}: {len(g)} cruises; dashed = jump (false-alarm rate "
+                   f"{history.alpha:g} per test)", fontsize=FONT["title"], loc="left", pad=3)
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.92, bottom=0.16, hspace=0.1)
+    return fig
+
+
+__all__ += ["calibration_by_depth", "transducer_offset", "calibration_history"]

@@ -1,0 +1,106 @@
+"""Calibration history across cruises (adcpkit.history) and the ``history`` CLI.
+
+Eight short simulated cruises of one ship (modern preset, 1 day each, 30 days apart), each
+calibrated by the real ``calibrate()``; the transducer is turned by 1° after the fourth cruise.
+The summary.json of each is built from its result (:func:`summary_from_result`). The
+change-point test has a false-alarm rate of 0.01 per test, so "nothing else flagged" fails by
+chance with probability ~0.02 at most (two series); the step (1°) is ~20 SEs.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+import adcpkit
+from adcpkit.__main__ import main
+from adcpkit.exceptions import CalibrationQualityWarning
+from adcpkit.history import calibration_history, change_points, read_adcpcal_out, summary_from_result
+from adcpkit.watertrack import watertrack_calibration
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("history")
+    dirs = []
+    for k in range(8):
+        phase = -1.35 + (1.0 if k >= 4 else 0.0)
+        ds, _ = adcpkit.simulate.cruise("modern", seed=10 + k, duration_days=1.0, start_dday=20.0 + 30 * k,
+                                        cruise_id=f"ship{k:02d}", transducer_phase_deg=phase, bt_runs=())
+        ds.attrs["platform"] = "R/V Simulated"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", CalibrationQualityWarning)
+            res = adcpkit.calibrate(ds)
+        d = root / f"ship{k:02d}"
+        d.mkdir()
+        (d / "summary.json").write_text(json.dumps(summary_from_result(res, ds), default=float))
+        dirs.append(d)
+    return root, dirs
+
+
+def test_step_after_the_fourth_cruise_is_found_and_nothing_else(runs):
+    root, dirs = runs
+    hist = calibration_history(dirs)
+    t = hist.table
+    assert list(t["cruise_id"]) == [f"ship{k:02d}" for k in range(8)]
+    assert (t["platform"] == "R/V Simulated").all() and (t["instrument"] == "os75nb").all()
+    assert t["start_utc"].is_monotonic_increasing
+    assert list(t["phase_jump"]) == [False] * 4 + [True] + [False] * 3
+    assert not t["amplitude_jump"].any()
+    assert len(hist.jumps) == 1
+    j = hist.jumps.iloc[0]
+    assert (j["before"], j["after"], j["quantity"]) == ("ship03", "ship04", "phase_deg")
+    assert j["step"] == pytest.approx(1.0, abs=0.2)
+    assert "A' = " in t["check"].iloc[0] and "water track" in t["methods"].iloc[0]
+
+
+def test_outputs_and_cli(runs, tmp_path, capsys):
+    root, dirs = runs
+    out = tmp_path / "hist"
+    assert main(["history", *map(str, dirs), "--out", str(out)]) == 0
+    assert "1 jump(s) flagged" in capsys.readouterr().out
+    csv = pd.read_csv(out / "calibration_history.csv")
+    assert len(csv) == 8
+    md = (out / "calibration_history.md").read_text()
+    assert md.startswith("| cruise |") and "ship04" in md
+    with xr.open_dataset(out / "calibration_history.nc") as nc:
+        assert nc.sizes["cruise"] == 8 and nc["phase_deg"].attrs["units"] == "degree"
+        assert int(nc["phase_jump"].sum()) == 1
+    assert list(out.glob("calibration_history_R_V_Simulated_os75nb.png"))
+    assert main(["history", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+
+
+def test_codas_file_from_our_writer(tmp_path, modern_sim):
+    """An adcpcal.out block written by WaterTrackResult.adcpcal_text() joins the history."""
+    ds, _ = modern_sim
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        wt = watertrack_calibration(ds)
+    f = tmp_path / "KM2401" / "proc" / "os75nb" / "cal" / "watertrk" / "adcpcal.out"
+    f.parent.mkdir(parents=True)
+    f.write_text("old block\n ADCP watertrack calibration\nNumber of edited points:   1 out of   1\n"
+                 + wt.adcpcal_text())
+    row = read_adcpcal_out(f, yearbase=2024)
+    assert row["cruise_id"] == "KM2401" and row["instrument"] == "os75nb"
+    assert row["amplitude"] == pytest.approx(wt.amplitude, abs=1e-4)
+    assert row["phase_deg"] == pytest.approx(wt.phase_deg, abs=1e-4)
+    assert row["amplitude_se"] == pytest.approx(wt.amplitude_se, rel=0.02)  # std printed to 4 decimals
+    assert row["start_utc"].year == 2024
+    hist = calibration_history([tmp_path], yearbase=2024)
+    assert len(hist.table) == 1 and hist.jumps.empty
+
+
+def test_change_points_false_alarm_rate():
+    """No step: the max-T test flags in about alpha of random series (Monte Carlo null)."""
+    rng = np.random.default_rng(1)
+    se = np.full(10, 0.05)
+    flagged = sum(bool(change_points(rng.normal(0, 0.05, 10), se, alpha=0.05, n_mc=2000, seed=s))
+                  for s in range(200))
+    assert 2 <= flagged <= 22  # 10 expected; binomial(200, 0.05) 99.9 % range
+    steps = change_points(np.r_[np.zeros(5), np.ones(5)], se)
+    assert [s["after_index"] for s in steps] == [4]
