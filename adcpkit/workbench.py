@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import xarray as xr
 
 from .bottomtrack import bottomtrack_calibration
@@ -433,3 +434,77 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
     return StageOutput(run, {"final": fv, "calibration": calibration, "rotated": rotated,
                              "check": calibration.check, "summary": summary,
                              "acquisition": settings}, notes, written)
+
+
+# ---------------------------------------------------------------------------------------------
+# Beyond CODAS (issue 10): an additive stage after stage 4. It reads the heading-corrected
+# cruise of stage 1 and adds the transducer offset and the calibration by depth to the run
+# folder and to summary.json. Not yet wired into the notebook chain (see docs/calibration.md).
+# ---------------------------------------------------------------------------------------------
+
+def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth: bool = True,
+                           offset_params: dict | None = None, by_depth_params: dict | None = None) -> StageOutput:
+    """Transducer offset and calibration by depth of a run; figures, files and summary.json keys.
+
+    Reads ``data/cruise_corrected.nc`` (stage 1). Writes ``data/transducer_offset.nc``,
+    ``codas/guess_xducerxy.out`` (the CODAS lines plus SEs), ``figures/transducer_offset.*``;
+    ``data/calibration_by_depth.nc``, ``tables/calibration_by_depth.*``,
+    ``figures/calibration_by_depth.*``; and adds ``transducer_offset`` (numbers, SEs, strength)
+    and ``by_depth`` (slope test) to ``summary.json``, with ``acquisition.xducer_dx``/``xducer_dy``
+    when the estimate is usable (the values to give the acquisition/processing, metres).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        Run folder written by stages 1-4.
+    offset, by_depth : bool, keyword-only
+        Which of the two to compute (default both).
+    offset_params, by_depth_params : dict, keyword-only
+        Options of :func:`adcpkit.offset.transducer_offset` and
+        :func:`adcpkit.bydepth.calibrate_by_depth`.
+    """
+    from . import plot
+    from .bydepth import calibrate_by_depth
+    from .offset import transducer_offset
+
+    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    corrected = run.open_dataset("cruise_corrected", cruise=True)
+    notes: list = []
+    written: list = []
+    results: dict = {}
+    extra: dict = {}
+    if offset:
+        off, _ = _catch_notes(lambda: transducer_offset(corrected, **(offset_params or {})), notes)
+        if off is not None:
+            results["transducer_offset"] = off
+            written += [run.save_dataset("transducer_offset", off.to_xarray()),
+                        run.save_text("guess_xducerxy.out", off.summary() + "\n"),
+                        *run.save_figure("transducer_offset", plot.transducer_offset(off))]
+            extra["transducer_offset"] = {"source": "estimated", **off.scalars()}
+    if by_depth:
+        bd, _ = _catch_notes(lambda: calibrate_by_depth(corrected, **(by_depth_params or {})), notes)
+        if bd is not None:
+            results["by_depth"] = bd
+            df = bd[["amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_points"]].to_dataframe()
+            written += [run.save_dataset("calibration_by_depth", bd),
+                        *run.save_table("calibration_by_depth", df),
+                        *run.save_figure("calibration_by_depth", plot.calibration_by_depth(bd))]
+            extra["by_depth"] = {k: bd.attrs[k] for k in (
+                "amplitude_slope_per_100m", "amplitude_slope_per_100m_se", "phase_slope_deg_per_100m",
+                "phase_slope_deg_per_100m_se", "chi2_amplitude", "chi2_phase", "chi2_dof", "p_amplitude",
+                "p_phase", "n_events_test")}
+    summary_path = run.path / "summary.json"
+    if summary_path.exists():
+        summary = run.load_json("summary")
+        summary.update(extra)
+        if "transducer_offset" in extra and np.isfinite(extra["transducer_offset"]["starboard_m"]):
+            acq = dict(summary.get("acquisition") or {})
+            acq.update(xducer_dx=extra["transducer_offset"]["starboard_m"],
+                       xducer_dy=extra["transducer_offset"]["forward_m"])
+            acq["text"] = (acq.get("text", "") + f"; transducer offset from the GPS antenna: starboard "
+                           f"{acq['xducer_dx']:.1f} m, forward {acq['xducer_dy']:.1f} m").lstrip("; ")
+            summary["acquisition"] = acq
+        summary["notes"] = list(summary.get("notes", [])) + notes
+        written.append(run.save_json("summary", summary))
+        results["summary"] = summary
+    return StageOutput(run, results, notes, written)

@@ -82,3 +82,30 @@ def test_default_layers(modern_sim):
     ds, _ = modern_sim
     layers = default_layers(ds, bins_per_layer=5)
     assert layers[0] == (1, 5) and all(b - a == 4 for a, b in layers)
+
+
+def test_figure(constant):
+    from adcpkit import plot
+
+    r, _ = constant
+    fig = plot.calibration_by_depth(r)
+    ax_a, ax_p = fig.axes[:2]
+    assert ax_a.get_ylim()[0] > ax_a.get_ylim()[1]  # depth down
+    assert "amplitude" in ax_a.get_xlabel() and "phase" in ax_p.get_xlabel()
+    assert "%/100 m" in ax_a.get_title(loc="left")
+
+
+def test_stage_writes_run_folder_files(tmp_path):
+    """stage_offset_and_depth after stage 1 on the modern sample: figures, data and summary keys."""
+    from adcpkit import workbench
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        workbench.stage_load_and_heading("sample:modern", tmp_path)
+        (tmp_path / "summary.json").write_text('{"acquisition": {"text": "x"}, "notes": []}')
+        out = workbench.stage_offset_and_depth(tmp_path)
+    for rel in ("figures/calibration_by_depth.png", "figures/transducer_offset.png",
+                "data/calibration_by_depth.nc", "codas/guess_xducerxy.out", "tables/calibration_by_depth.csv"):
+        assert (tmp_path / rel).exists(), rel
+    s = out["summary"]
+    assert "by_depth" in s and "transducer_offset" in s

@@ -167,3 +167,12 @@ def test_calibrate_applies_and_records_the_offset(offset_sim, short_sim):
     assert abs(est.phase_deg - truth.attrs["phase_deg"]) < 3 * est.phase_se_deg + 0.05
     with pytest.raises(ValueError, match="transducer_offset"):
         adcpkit.calibrate(short, transducer_offset="guess")
+
+
+def test_figure(joint_fit):
+    from adcpkit import plot
+
+    fig = plot.transducer_offset(joint_fit)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "starboard [m]" and ax.get_ylabel() == "forward [m]"
+    assert len(ax.lines) == 4  # antenna, two ellipses, estimate
