@@ -446,7 +446,9 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
                            offset_params: dict | None = None, by_depth_params: dict | None = None) -> StageOutput:
     """Transducer offset and calibration by depth of a run; figures, files and summary.json keys.
 
-    Reads ``data/cruise_corrected.nc`` (stage 1). Writes ``data/transducer_offset.nc``,
+    Reads ``data/cruise_corrected.nc`` (stage 1) and the water-track parameters of stage 3
+    (``watertrack.json``, when present: the by-depth calibration uses the same events and
+    editing). Writes ``data/transducer_offset.nc``,
     ``codas/guess_xducerxy.out`` (the CODAS lines plus SEs), ``figures/transducer_offset.*``;
     ``data/calibration_by_depth.nc``, ``tables/calibration_by_depth.*``,
     ``figures/calibration_by_depth.*``; and adds ``transducer_offset`` (numbers, SEs, strength)
@@ -482,7 +484,12 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
                         *run.save_figure("transducer_offset", plot.transducer_offset(off))]
             extra["transducer_offset"] = {"source": "estimated", **off.scalars()}
     if by_depth:
-        bd, _ = _catch_notes(lambda: calibrate_by_depth(corrected, **(by_depth_params or {})), notes)
+        params = {}
+        if (run.path / "watertrack.json").exists():  # the same events and editing as stage 3
+            params = {k: (tuple(v) if isinstance(v, list) else v)
+                      for k, v in run.load_json("watertrack")["parameters"].items()}
+        params.update(by_depth_params or {})
+        bd, _ = _catch_notes(lambda: calibrate_by_depth(corrected, **params), notes)
         if bd is not None:
             results["by_depth"] = bd
             df = bd[["amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_points"]].to_dataframe()

@@ -95,17 +95,26 @@ def test_figure(constant):
     assert "%/100 m" in ax_a.get_title(loc="left")
 
 
-def test_stage_writes_run_folder_files(tmp_path):
-    """stage_offset_and_depth after stage 1 on the modern sample: figures, data and summary keys."""
-    from adcpkit import workbench
+def test_batch_path_with_notebook_05(tmp_path):
+    """A run configuration can chain notebook 05_offset_and_depth after stage 1 (papermill); it
+    calls workbench.stage_offset_and_depth, whose figures and files land in the run folder and
+    whose numbers join summary.json."""
+    import json
 
+    from adcpkit import workbench
+    from adcpkit.runner import run_chain
+
+    run = tmp_path / "modernsim"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationQualityWarning)
-        workbench.stage_load_and_heading("sample:modern", tmp_path)
-        (tmp_path / "summary.json").write_text('{"acquisition": {"text": "x"}, "notes": []}')
-        out = workbench.stage_offset_and_depth(tmp_path)
-    for rel in ("figures/calibration_by_depth.png", "figures/transducer_offset.png",
-                "data/calibration_by_depth.nc", "codas/guess_xducerxy.out", "tables/calibration_by_depth.csv"):
-        assert (tmp_path / rel).exists(), rel
-    s = out["summary"]
+        workbench.stage_load_and_heading("sample:modern", run)
+    (run / "summary.json").write_text('{"acquisition": {"text": "x"}, "notes": []}')
+    run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path), "cell_timeout_s": 600,
+               "notebooks": ["05_offset_and_depth"]})
+    for rel in ("figures/calibration_by_depth.png", "figures/transducer_offset.pdf",
+                "notebooks/05_offset_and_depth.ipynb", "data/calibration_by_depth.nc",
+                "codas/guess_xducerxy.out", "tables/calibration_by_depth.csv"):
+        assert (run / rel).exists(), rel
+    s = json.loads((run / "summary.json").read_text())
     assert "by_depth" in s and "transducer_offset" in s
+    assert s["by_depth"]["n_events_test"] > 0

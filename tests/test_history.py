@@ -104,3 +104,19 @@ def test_change_points_false_alarm_rate():
     assert 2 <= flagged <= 22  # 10 expected; binomial(200, 0.05) 99.9 % range
     steps = change_points(np.r_[np.zeros(5), np.ones(5)], se)
     assert [s["after_index"] for s in steps] == [4]
+
+
+def test_notebook_05_calibration_history(runs, tmp_path):
+    """The history notebook runs headless (papermill) with the folders as its parameter."""
+    import papermill as pm
+
+    from adcpkit.runner import notebook_dir
+
+    root, dirs = runs
+    out = tmp_path / "nb_out"
+    pm.execute_notebook(str(notebook_dir() / "05_calibration_history.ipynb"), str(tmp_path / "hist.ipynb"),
+                        parameters={"folders": [str(d) for d in dirs], "out_dir": str(out)},
+                        kernel_name="python3", progress_bar=False, cwd=str(tmp_path))
+    assert (out / "calibration_history.csv").exists()
+    assert len(pd.read_csv(out / "calibration_history.csv")) == 8
+    assert list(out.glob("calibration_history_*.png"))
