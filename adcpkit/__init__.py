@@ -10,6 +10,9 @@ Entry points
 - :mod:`adcpkit.simulate`: ``simulate.cruise(preset, seed, **overrides) -> (cruise, truth)``.
 - :func:`calibrate`: the whole calibration chain (heading correction, bottom track, water
   track, combination, rotation, check) -> :class:`~adcpkit.calibration.CalibrationResult`.
+- Beyond CODAS: :func:`transducer_offset` (transducer position relative to the GPS antenna,
+  with SEs), :func:`calibrate_by_depth` (A and φ per depth layer, constant-with-depth test),
+  :func:`calibration_history` (one row per cruise, jumps between cruises).
 """
 
 from . import simulate
@@ -18,6 +21,10 @@ from ._version import __version__
 from .io import open_cruise, read_nmea, read_pd0, read_vmdas, read_winriver, save_cruise
 from .sample import open_sample, sample_path
 from .schema import check_cruise
+from .offset import transducer_offset
+from .bydepth import calibrate_by_depth
+from .history import calibration_history
 
 __all__ = ["__version__", "open_cruise", "save_cruise", "check_cruise", "open_sample",
-           "sample_path", "simulate", "read_pd0", "read_nmea", "read_vmdas", "read_winriver", "calibrate", "CalibrationResult"]
+           "sample_path", "simulate", "read_pd0", "read_nmea", "read_vmdas", "read_winriver", "calibrate", "CalibrationResult",
+           "transducer_offset", "calibrate_by_depth", "calibration_history"]

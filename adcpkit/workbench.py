@@ -44,7 +44,7 @@ from .watertrack import watertrack_calibration, window_indices
 
 __all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "run_folder",
            "default_runs_dir", "run_folder_for", "cruise_id_of", "stage_load_and_heading", "stage_bottom_track", "stage_water_track",
-           "stage_final_rotation"]
+           "stage_final_rotation", "stage_offset_and_depth", "stage_apply_transducer_offset"]
 
 
 def resolve_cruise(cruise: str | Path) -> xr.Dataset:
@@ -511,7 +511,58 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
             acq["text"] = (acq.get("text", "") + f"; transducer offset from the GPS antenna: starboard "
                            f"{acq['xducer_dx']:.1f} m, forward {acq['xducer_dy']:.1f} m").lstrip("; ")
             summary["acquisition"] = acq
+        if (run.path / "transducer_offset.json").exists():
+            summary["transducer_offset_applied"] = run.load_json("transducer_offset")
         summary["notes"] = list(summary.get("notes", [])) + notes
         written.append(run.save_json("summary", summary))
         results["summary"] = summary
     return StageOutput(run, results, notes, written)
+
+
+def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0.0), *,
+                                  offset_params: dict | None = None) -> StageOutput:
+    """Move the fixes of a run's cruise from the GPS antenna to the transducer (after stage 1,
+    before stages 2-4, so that the bottom and water track use the translated fixes).
+
+    Rewrites ``data/cruise.nc`` and ``data/cruise_corrected.nc`` with the fixes translated
+    (:func:`adcpkit.offset.apply_transducer_offset`, heading-corrected heading) and writes
+    ``transducer_offset.json`` (what was applied); :func:`stage_offset_and_depth` copies it into
+    ``summary.json`` as ``transducer_offset_applied``. Running it twice adds the offsets (the
+    cruise attrs ``transducer_offset_*`` say what is applied in total).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        Run folder written by stage 1.
+    transducer_offset : (float, float) or "estimate", optional
+        Starboard and forward offset of the transducer from the antenna, m, or "estimate"
+        (:func:`adcpkit.offset.transducer_offset` on the corrected cruise; a weak-signal
+        estimate is not applied).
+    offset_params : dict, keyword-only
+        Options of :func:`adcpkit.offset.transducer_offset` for "estimate".
+    """
+    from .offset import apply_transducer_offset, transducer_offset as estimate_offset
+
+    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    cruise = run.open_dataset("cruise", cruise=True)
+    corrected = run.open_dataset("cruise_corrected", cruise=True)
+    notes: list = []
+    if isinstance(transducer_offset, str):
+        if transducer_offset != "estimate":
+            raise ValueError(f"transducer_offset must be (starboard_m, forward_m) or 'estimate'; found {transducer_offset!r}")
+        est = estimate_offset(corrected, **(offset_params or {}))
+        record = {"source": "estimated", **est.scalars()}
+        dx, dy = est.starboard_m, est.forward_m
+        if not est.usable:
+            notes.append(f"transducer offset not applied: {est.strength} signal ({est.n_turns} turns)")
+    else:
+        dx, dy = (float(v) for v in transducer_offset)
+        record = {"source": "given", "starboard_m": dx, "forward_m": dy}
+    written = []
+    if np.isfinite(dx) and np.isfinite(dy):
+        dh = corrected["heading_correction"] if "heading_correction" in corrected else None
+        written += [run.save_dataset("cruise", apply_transducer_offset(cruise, dx, dy, heading_correction=dh)),
+                    run.save_dataset("cruise_corrected", apply_transducer_offset(corrected, dx, dy))]
+    record["notes"] = notes
+    written.append(run.save_json("transducer_offset", record))
+    return StageOutput(run, {"transducer_offset": record}, notes, written)

@@ -176,3 +176,24 @@ def test_figure(joint_fit):
     ax = fig.axes[0]
     assert ax.get_xlabel() == "starboard [m]" and ax.get_ylabel() == "forward [m]"
     assert len(ax.lines) == 4  # antenna, two ellipses, estimate
+
+
+def test_stage_apply_transducer_offset(tmp_path):
+    """The run-folder stage rewrites cruise.nc and cruise_corrected.nc with translated fixes."""
+    from adcpkit import workbench
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        first = workbench.stage_load_and_heading("sample:modern", tmp_path)
+        out = workbench.stage_apply_transducer_offset(tmp_path, (8.0, -35.0))
+    run = out.run
+    moved = run.open_dataset("cruise", cruise=True)
+    corr = run.open_dataset("cruise_corrected", cruise=True)
+    assert moved.attrs["transducer_offset_forward_m"] == -35.0
+    assert corr.attrs["transducer_offset_starboard_m"] == 8.0
+    d = np.hypot((moved["lat"].values - first["cruise"]["lat"].values) * 111e3,
+                 (moved["lon"].values - first["cruise"]["lon"].values) * 111e3 * np.cos(np.deg2rad(moved["lat"].values)))
+    assert np.nanmedian(d) == pytest.approx(np.hypot(8.0, 35.0), rel=0.02)
+    assert run.load_json("transducer_offset")["source"] == "given"
+    with pytest.raises(ValueError, match="estimate"):
+        workbench.stage_apply_transducer_offset(tmp_path, "guess")
