@@ -211,8 +211,7 @@ class TransducerOffset:
     n_turns : int
         Turns in the data used.
     n_used, n_total : int
-        Differenced samples with full weight... used in the fit, and ensembles (after
-        averaging).
+        Differenced samples in the fit, and ensembles (after averaging).
     method : str
         "joint" or "codas".
     thresholds : dict
@@ -290,14 +289,13 @@ def _hac(X: np.ndarray, e: np.ndarray, w: np.ndarray, lags: int) -> np.ndarray:
     """Newey–West covariance of the weighted LS estimate; X (T, 2, p), e (T, 2), w (T,)."""
     sw = np.sqrt(w)[:, None, None]
     Xw = X * sw
-    p = X.shape[2]
     bread = np.linalg.pinv(np.einsum("tip,tiq->pq", Xw, Xw))
     s = np.einsum("tip,ti->tp", Xw, e * np.sqrt(w)[:, None])  # score per time step
     meat = s.T @ s
     for lag in range(1, lags + 1):
         g = s[lag:].T @ s[:-lag]
         meat += (1.0 - lag / (lags + 1.0)) * (g + g.T)
-    return bread @ meat @ bread if p else bread
+    return bread @ meat @ bread
 
 
 def _count_turns(dturn_deg: np.ndarray, used: np.ndarray, turn_min_deg: float) -> int:
@@ -379,25 +377,23 @@ def transducer_offset(
     if int(ndiff) < 1:
         raise ValueError(f"ndiff must be >= 1 (differences that remove the ocean); found {ndiff!r}")
     ndiff = int(ndiff)
-    dh = _dh_values(cruise, heading_correction)
     base = cruise
     if heading_correction is not None:
         from .rotation import rotate
-        base = rotate(cruise, dh=np.asarray(dh))
-        dh_arg = None  # the rotated cruise carries the accumulated heading_correction
-    else:
-        dh_arg = None
+
+        # the rotated cruise carries the accumulated heading_correction, which heading_at uses
+        base = rotate(cruise, dh=_dh_values(cruise, heading_correction))
     ens = average_ensembles(base, average_seconds) if average_seconds is not None else base
     ref = reference_layer(ens, bins=tuple(reference_bins), pg_min=pg_min)
     UR = ref["u_ship_water"].values + 1j * ref["v_ship_water"].values
     V = ship_velocity_from_fixes(ens, max_gap_s=dtmax)
     Vc = V["u_ship"].values + 1j * V["v_ship"].values
     t_end, t_start = ens["time"].values, ens["time_start"].values
-    h_end = np.deg2rad(heading_at(ens, t_end, heading_correction=dh_arg))
-    h_start = np.deg2rad(heading_at(ens, t_start, heading_correction=dh_arg))
+    h_end = np.deg2rad(heading_at(ens, t_end))
+    h_start = np.deg2rad(heading_at(ens, t_start))
     T = (_ns(t_end) - _ns(t_start)) / 1e9
     g = (np.exp(-1j * h_end) - np.exp(-1j * h_start)) / T
-    dturn = np.rad2deg(np.angle(np.exp(-1j * (h_end - h_start)))) * -1.0
+    dturn = np.rad2deg(np.angle(np.exp(1j * (h_end - h_start))))  # heading change per ensemble
 
     # rows per ensemble: y = V; columns z_re, z_im, dx, dy (real and imaginary equations)
     X = np.empty((T.size, 2, 4))
@@ -407,7 +403,8 @@ def transducer_offset(
     ok = np.isfinite(y).all(axis=1) & np.isfinite(X).all(axis=(1, 2))
     contiguous = np.r_[True, (_ns(t_start[1:]) - _ns(t_end[:-1])) / 1e9 <= 1.0] & \
         np.r_[True, np.diff(_ns(t_end)) / 1e9 <= dtmax]
-    # a difference across a gap is invalid: break validity where the previous ensemble is not adjacent
+    # a difference across a gap is invalid: differenced sample j spans ensembles j..j+ndiff,
+    # which must follow each other without a gap
     Xd, okx = _diff(np.where(ok[:, None, None], X, 0.0), ok, ndiff)
     yd, _ = _diff(np.where(ok[:, None], y, 0.0), ok, ndiff)
     brk = np.ones(okx.size, bool)
@@ -430,7 +427,7 @@ def transducer_offset(
     n_turns = _count_turns(dturn, used_ens, turn_min_deg)
     Xu, yu = Xd[okd], yd[okd]
     if method == "codas":
-        yu = yu - (Xu[:, :, 0] * 1.0)  # z fixed at 1: y − U_R
+        yu = yu - Xu[:, :, 0]  # z fixed at 1: the raw absolute velocity V − U_R = V + S
         Xu = Xu[:, :, 2:]
     p = Xu.shape[2]
     signal = float(np.sum(np.abs(_diff(np.where(ok, g, 0), ok, ndiff)[0][okd]) ** 2) * np.median(T) ** 2)
@@ -442,11 +439,12 @@ def transducer_offset(
                                 method, thresholds, None)
     w = np.ones(yu.shape[0])
     A2 = Xu.reshape(-1, p)
-    for _ in range(20 if (robust and method == "joint") else 1):
+    reweight = robust and method == "joint"
+    for _ in range(20 if reweight else 1):
         sw = np.repeat(np.sqrt(w), 2)
         beta, *_ = np.linalg.lstsq(A2 * sw[:, None], yu.reshape(-1) * sw, rcond=None)
         e = yu - np.einsum("tip,p->ti", Xu, beta)
-        if not (robust and method == "joint"):
+        if not reweight:
             break
         r = np.hypot(e[:, 0], e[:, 1])
         scale = 1.4826 * np.median(r) / np.sqrt(np.log(4.0))  # Rayleigh median → per-component sigma
