@@ -139,7 +139,8 @@ class CalibrationResult:
             o = self.transducer_offset
             se = (f" +/- {o['starboard_se_m']:.2f}" if "starboard_se_m" in o else "",
                   f" +/- {o['forward_se_m']:.2f}" if "forward_se_m" in o else "")
-            lines.append(f"  transducer offset applied ({o['source']}): starboard {o['starboard_m']:.2f}{se[0]} m, "
+            verb = "applied" if o.get("applied", True) else "NOT applied (weak signal)"
+            lines.append(f"  transducer offset {verb} ({o['source']}): starboard {o['starboard_m']:.2f}{se[0]} m, "
                          f"forward {o['forward_m']:.2f}{se[1]} m")
         for n in self.notes:
             lines.append(f"  note: {n}")
@@ -337,8 +338,9 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> Calibr
         water-track fits (:func:`adcpkit.offset.apply_transducer_offset`): ``(starboard_m,
         forward_m)`` in metres, or ``"estimate"`` to estimate it first with
         :func:`adcpkit.offset.transducer_offset` (heading-corrected; a dict gives that
-        function's options and means "estimate"). A weak-signal estimate (NaN) is not applied
-        (a note says so). Default None: fixes used as they are.
+        function's options and means "estimate"). A "weak" estimate (NaN without turns, or an
+        SE above 3 m) is not applied (a note says so; ``applied`` in the record). Default None:
+        fixes used as they are.
 
     Returns
     -------
@@ -418,9 +420,13 @@ def _apply_offset(cruise: xr.Dataset, spec, hc, notes: list):
         options = spec if isinstance(spec, dict) else {}
         est = _offset.transducer_offset(cruise, heading_correction=hc, **options)
         record = {"source": "estimated", **est.scalars()}
-        if not est.usable:
-            _note(notes, f"transducer offset not applied: {est.strength} signal ({est.n_turns} turns)")
+        if not est.usable or est.strength == "weak":
+            se = max(est.starboard_se_m, est.forward_se_m)
+            _note(notes, f"transducer offset not applied: weak signal ({est.n_turns} turns"
+                         + (f", SE {se:.1f} m" if np.isfinite(se) else "") + "); give it as (starboard_m, forward_m)")
+            record["applied"] = False
             return cruise, record
+        record["applied"] = True
         dx, dy = est.starboard_m, est.forward_m
     else:
         try:

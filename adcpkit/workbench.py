@@ -536,8 +536,8 @@ def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0
         Run folder written by stage 1.
     transducer_offset : (float, float) or "estimate", optional
         Starboard and forward offset of the transducer from the antenna, m, or "estimate"
-        (:func:`adcpkit.offset.transducer_offset` on the corrected cruise; a weak-signal
-        estimate is not applied).
+        (:func:`adcpkit.offset.transducer_offset` on the corrected cruise; a "weak" estimate
+        is not applied).
     offset_params : dict, keyword-only
         Options of :func:`adcpkit.offset.transducer_offset` for "estimate".
     """
@@ -553,8 +553,9 @@ def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0
         est = estimate_offset(corrected, **(offset_params or {}))
         record = {"source": "estimated", **est.scalars()}
         dx, dy = est.starboard_m, est.forward_m
-        if not est.usable:
-            notes.append(f"transducer offset not applied: {est.strength} signal ({est.n_turns} turns)")
+        if not est.usable or est.strength == "weak":
+            notes.append(f"transducer offset not applied: weak signal ({est.n_turns} turns)")
+            dx = dy = float("nan")
     else:
         dx, dy = (float(v) for v in transducer_offset)
         record = {"source": "given", "starboard_m": dx, "forward_m": dy}

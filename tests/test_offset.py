@@ -160,7 +160,7 @@ def test_calibrate_applies_and_records_the_offset(offset_sim, short_sim):
         est = adcpkit.calibrate(ds, transducer_offset="estimate")
     assert given.transducer_offset == {"source": "given", "starboard_m": 8.0, "forward_m": -35.0}
     assert given.rotated.attrs["transducer_offset_forward_m"] == -35.0
-    assert est.transducer_offset["source"] == "estimated"
+    assert est.transducer_offset["source"] == "estimated" and est.transducer_offset["applied"]
     assert abs(est.transducer_offset["forward_m"] - TRUE[1]) < 3 * est.transducer_offset["forward_se_m"]
     assert "transducer offset applied (estimated)" in est.summary()
     assert est.to_xarray().attrs["transducer_offset_source"] == "estimated"
@@ -197,3 +197,17 @@ def test_stage_apply_transducer_offset(tmp_path):
     assert run.load_json("transducer_offset")["source"] == "given"
     with pytest.raises(ValueError, match="estimate"):
         workbench.stage_apply_transducer_offset(tmp_path, "guess")
+
+
+def test_calibrate_does_not_apply_a_weak_estimate():
+    """No turns: calibrate(transducer_offset="estimate") leaves the fixes alone and says why."""
+    ds, _ = adcpkit.simulate.cruise("modern", seed=2, duration_days=1.0, turn_probability=0.0,
+                                    station_heading_slew_deg=0.0, course_spread_deg=0.0, course_deg=45.0,
+                                    bt_course_change_deg=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        res = adcpkit.calibrate(ds, transducer_offset="estimate")
+    assert res.transducer_offset["applied"] is False and res.transducer_offset["strength"] == "weak"
+    assert any("not applied: weak signal" in n for n in res.notes)
+    assert "transducer_offset_starboard_m" not in res.rotated.attrs
+    assert "NOT applied" in res.summary()
