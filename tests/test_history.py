@@ -120,3 +120,60 @@ def test_notebook_05_calibration_history(runs, tmp_path):
     assert (out / "calibration_history.csv").exists()
     assert len(pd.read_csv(out / "calibration_history.csv")) == 8
     assert list(out.glob("calibration_history_*.png"))
+
+
+def test_btcaluv_file_from_our_writer(tmp_path, modern_sim):
+    """A btcaluv.out block written by BottomTrackResult.btcaluv_text() joins the history."""
+    from adcpkit.bottomtrack import bottomtrack_calibration
+    from adcpkit.history import read_btcaluv_out
+
+    ds, _ = modern_sim
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        bt = bottomtrack_calibration(ds)
+    b = bt.btplot
+    f = tmp_path / "HLY18" / "proc" / "os75nb" / "cal" / "botmtrk" / "btcaluv.out"
+    f.parent.mkdir(parents=True)
+    f.write_text(bt.btcaluv_text(asctime="Mon Jan  1 00:00:00 2024") * 2)
+    row = read_btcaluv_out(f, yearbase=2024)
+    assert (row["cruise_id"], row["instrument"]) == ("HLY18", "os75nb")
+    assert row["amplitude"] == pytest.approx(b.amplitude_mean, abs=1e-4)
+    assert row["phase_deg"] == pytest.approx(b.phase_mean_deg, abs=1e-4)
+    assert row["phase_se_deg"] == pytest.approx(b.phase_std_deg / np.sqrt(b.n_edited), rel=0.02)
+    assert "bottom track" in row["methods"]
+
+
+@pytest.mark.parametrize("name", ["05_calibration_history", "05_offset_and_depth"])
+def test_committed_notebooks_are_clean(name):
+    """As tests/test_notebooks.py asks of 01-04: no outputs, a tagged parameters cell of
+    literals first among the code cells, no function or class definitions."""
+    import nbformat
+
+    from adcpkit.runner import notebook_dir
+
+    nb = nbformat.read(str(notebook_dir() / f"{name}.ipynb"), 4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(not c.get("outputs") and c.get("execution_count") is None for c in code)
+    assert "parameters" in code[0].metadata.get("tags", [])
+    for line in code[0].source.splitlines():
+        compile(line.partition("=")[2].split("#")[0].strip(), "<param>", "eval")
+    assert not any("def " in c.source or "class " in c.source for c in code)
+
+
+def test_stage4_summary_takes_metadata_from_the_run_cruise(tmp_path):
+    """A summary.json as stage 4 writes it (no platform, instrument or times) gets them from the
+    run folder's data/cruise.nc."""
+    ds, _ = adcpkit.simulate.cruise("modern", seed=3, duration_days=0.5, bt_runs=())
+    ds.attrs["platform"] = "R/V Test"
+    (tmp_path / "data").mkdir()
+    adcpkit.save_cruise(ds, tmp_path / "data" / "cruise.nc")
+    (tmp_path / "summary.json").write_text(json.dumps({
+        "cruise_id": "modernsim", "amplitude": 1.006, "amplitude_se": 0.001, "phase_deg": -1.8,
+        "phase_se_deg": 0.05, "phase_sources": ["water track no attitude gaps (20 of 21 points)"],
+        "amplitude_source": "water track", "check_amplitude": 1.0001, "check_amplitude_se": 0.001,
+        "check_phase_deg": 0.01, "check_phase_se_deg": 0.05, "acquisition": {}, "notes": []}))
+    row = calibration_history([tmp_path]).table.iloc[0]
+    assert (row["platform"], row["instrument"]) == ("R/V Test", "os75nb")
+    assert row["start_utc"] == pd.Timestamp(ds["time_start"].values[0])
+    assert row["end_utc"] == pd.Timestamp(ds["time"].values[-1])
+    assert row["check"].endswith("; ok")
