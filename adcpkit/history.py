@@ -216,8 +216,14 @@ def summary_from_result(result, cruise: xr.Dataset) -> dict:
            "check_phase_deg": chk.phase_deg if chk is not None else float("nan"),
            "check_phase_se_deg": chk.phase_se_deg if chk is not None else float("nan"),
            "notes": list(result.notes)}
-    if getattr(result, "transducer_offset", None) is not None:
-        out["transducer_offset"] = dict(result.transducer_offset)
+    from .combine import acquisition_settings
+
+    out["acquisition"] = acquisition_settings(result.phase_deg, result.amplitude)
+    off = getattr(result, "transducer_offset", None)
+    if off is not None:
+        out["transducer_offset"] = dict(off)
+        if off.get("applied", True):
+            out["acquisition"].update(xducer_dx=off["starboard_m"], xducer_dy=off["forward_m"])
     return out
 
 

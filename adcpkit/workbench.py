@@ -453,7 +453,7 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     ``data/calibration_by_depth.nc``, ``tables/calibration_by_depth.*``,
     ``figures/calibration_by_depth.*``; and adds ``transducer_offset`` (numbers, SEs, strength)
     and ``by_depth`` (slope test) to ``summary.json``, with ``acquisition.xducer_dx``/``xducer_dy``
-    when the estimate is usable (the values to give the acquisition/processing, metres).
+    unless the estimate is "weak" (the values to give the acquisition/processing, metres).
 
     Parameters
     ----------
@@ -504,7 +504,7 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     if summary_path.exists():
         summary = run.load_json("summary")
         summary.update(extra)
-        if "transducer_offset" in extra and np.isfinite(extra["transducer_offset"]["starboard_m"]):
+        if "transducer_offset" in extra and extra["transducer_offset"]["strength"] != "weak":
             acq = dict(summary.get("acquisition") or {})
             acq.update(xducer_dx=extra["transducer_offset"]["starboard_m"],
                        xducer_dy=extra["transducer_offset"]["forward_m"])

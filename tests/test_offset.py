@@ -165,6 +165,11 @@ def test_calibrate_applies_and_records_the_offset(offset_sim, short_sim):
     assert "transducer offset applied (estimated)" in est.summary()
     assert est.to_xarray().attrs["transducer_offset_source"] == "estimated"
     assert abs(est.phase_deg - truth.attrs["phase_deg"]) < 3 * est.phase_se_deg + 0.05
+    from adcpkit.history import summary_from_result
+
+    s = summary_from_result(given, short)
+    assert (s["acquisition"]["xducer_dx"], s["acquisition"]["xducer_dy"]) == (8.0, -35.0)
+    assert s["transducer_offset"]["source"] == "given"
     with pytest.raises(ValueError, match="transducer_offset"):
         adcpkit.calibrate(short, transducer_offset="guess")
 
