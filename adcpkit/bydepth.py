@@ -29,12 +29,16 @@ squares; the reported slope is a robust (Huber, :func:`huber_location`) mean ove
 its SE the sandwich standard error (events are independent). The robust mean matters: an event
 across which the ocean shear changes (a station arrival, where the after set is in a different
 water column) carries a velocity jump linear in depth — exactly a slope — that the GPS does
-not see; a plain mean lets those events dominate the SE. ``chi2_*`` is the Hotelling-type statistic ``mᵀ(C/N)⁻¹m`` of the
-per-event deviations from each event's depth mean (m their mean over events, C their sample
-covariance, last layer dropped), on L − 1 degrees of freedom, with its p-value: small p means
-"not constant". The slopes are per 100 m: ``amplitude_slope_per_100m`` is relative (0.003 =
-0.3 % per 100 m, the simulator's ``amplitude_slope_per_100m`` truth), ``phase_slope_deg_per_100m``
-in degrees.
+not see; a plain mean lets those events dominate the SE.
+
+``chi2_*`` is Hotelling's T² ``mᵀ(C/N)⁻¹m`` of the per-event deviations from each event's
+depth mean (m their mean over events, C their sample covariance, last layer dropped; χ² on
+k = L − 1 degrees of freedom for many events), with its exact p-value from
+``T²·(N − k)/(k·(N − 1)) ~ F(k, N − k)``: small p means "not constant". It needs more events
+than layers, and it is not robust: shear-change events count fully.
+
+The slopes are per 100 m: ``amplitude_slope_per_100m`` is relative (0.003 = 0.3 % per 100 m,
+the simulator's ``amplitude_slope_per_100m`` truth), ``phase_slope_deg_per_100m`` in degrees.
 
 Limits: vertical shear that changes between the before and after sets of an event (a front, a
 new station) enters deep layers as a velocity jump the GPS does not see; it adds scatter, not
@@ -137,15 +141,16 @@ def huber_location(x: np.ndarray, k: float = 1.5, *, max_iter: int = 50) -> tupl
 
 
 def _hotelling(dev: np.ndarray):
-    """chi2 = m'(C/N)^-1 m of per-event deviations (N, L) with the last column dropped."""
+    """Hotelling T² = m'(C/N)^-1 m of per-event deviations (N, L), last column dropped, and its
+    exact p-value: T²·(N − k)/(k·(N − 1)) ~ F(k, N − k) (χ²(k) only for large N)."""
     d = dev[:, :-1]
     n, k = d.shape
     if n <= k + 1 or k < 1:
         return float("nan"), k, float("nan")
     m = d.mean(axis=0)
     C = np.cov(d, rowvar=False).reshape(k, k) / n
-    chi2 = float(m @ np.linalg.pinv(C) @ m)
-    return chi2, k, float(_stats.chi2.sf(chi2, k))
+    t2 = float(m @ np.linalg.pinv(C) @ m)
+    return t2, k, float(_stats.f.sf(t2 * (n - k) / (k * (n - 1)), k, n - k))
 
 
 def calibrate_by_depth(cruise: xr.Dataset, *, layers: list[tuple[int, int]] | None = None,
@@ -299,8 +304,8 @@ def calibrate_by_depth(cruise: xr.Dataset, *, layers: list[tuple[int, int]] | No
         "reference_amplitude": float(wt.amplitude), "reference_phase_deg": float(wt.phase_deg),
         "n_events": int(E), "pg_min": float(pg_min), "min_points": int(min_points),
         "test_fraction": float(test_fraction),
-        "test_method": "per-event slopes against depth (GPS noise cancels); Hotelling chi2 of per-event "
-                       "deviations from the event's depth mean",
+        "test_method": "robust mean of per-event slopes against depth (GPS noise cancels); Hotelling T2 "
+                       "of per-event deviations from the event's depth mean with its exact F p-value",
         **{k: (float(v) if k != "chi2_dof" and k != "n_events_test" else int(v)) for k, v in test.items()},
     }
     return ds

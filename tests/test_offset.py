@@ -178,9 +178,12 @@ def test_figure(joint_fit):
     from adcpkit import plot
 
     fig = plot.transducer_offset(joint_fit)
-    ax = fig.axes[0]
+    ax, zoom = fig.axes
     assert ax.get_xlabel() == "starboard [m]" and ax.get_ylabel() == "forward [m]"
-    assert len(ax.lines) == 4  # antenna, two ellipses, estimate
+    assert len(ax.lines) == 2 and len(zoom.lines) == 3  # antenna, estimate; estimate, two ellipses
+    lo, hi = zoom.get_xlim()
+    assert lo < joint_fit.starboard_m < hi and hi - lo == pytest.approx(6 * max(joint_fit.starboard_se_m,
+                                                                                 joint_fit.forward_se_m))
 
 
 def test_stage_apply_transducer_offset(tmp_path):
