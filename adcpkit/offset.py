@@ -68,7 +68,8 @@ import xarray as xr
 
 from .averaging import average_ensembles
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
-from .navigation import interpolation_gaps, metres_per_degree, ship_velocity_from_fixes
+from .geodesy import offset_lonlat
+from .navigation import interpolation_gaps, ship_velocity_from_fixes
 from .reflayer import reference_layer
 from .schema import CONVENTIONS, append_history
 
@@ -175,10 +176,9 @@ def apply_transducer_offset(cruise: xr.Dataset, starboard_m: float, forward_m: f
         h = np.deg2rad(heading_at(cruise, cruise[t_name].values, heading_correction=heading_correction))
         e = dx * np.cos(h) + dy * np.sin(h)
         n = -dx * np.sin(h) + dy * np.cos(h)
-        lat = cruise[lat_name].values.astype(float)
-        h_x, h_y = metres_per_degree(lat)
-        out[lon_name] = cruise[lon_name].copy(data=cruise[lon_name].values + e / h_x)
-        out[lat_name] = cruise[lat_name].copy(data=lat + n / h_y)
+        lon_new, lat_new = offset_lonlat(cruise[lon_name].values, cruise[lat_name].values, e, n)
+        out[lon_name] = cruise[lon_name].copy(data=lon_new)
+        out[lat_name] = cruise[lat_name].copy(data=lat_new)
         out[lon_name].encoding = {}
         out[lat_name].encoding = {}
     out.attrs = dict(cruise.attrs)
