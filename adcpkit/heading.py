@@ -95,6 +95,8 @@ __all__ = [
     "ship_velocity_from_positions",
     "schuler_regressor_deg",
     "MODEL_SETS",
+    "PHYSICS_SET",
+    "SCHULER_DAMPING_GRID_HOURS",
     "SOURCE_ATTITUDE",
     "SOURCE_INTERPOLATED",
     "SOURCE_MODEL",
@@ -127,6 +129,16 @@ MODEL_SETS: dict[str, tuple[str, ...]] = {
                      "tau2", "schuler"),
 }
 _ALL_REGRESSORS = MODEL_SETS["full+schuler"]
+
+#: Regressors of the "physics" model (:func:`heading_correction`, ``model="physics"``): the
+#: heading harmonics, the steaming error from the GPS velocity and latitude, and the Schuler
+#: response to the GPS north acceleration with its damping fitted; the constant and the slow
+#: wander are the residual, anchored at the gap edges. Fitted on first differences of dh.
+PHYSICS_SET: tuple[str, ...] = ("1", "sin_h", "cos_h", "sin_2h", "cos_2h", "steaming", "schuler")
+
+#: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
+SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 0.9, 1.05, 1.25, 1.5, 1.75, 2.0, 2.4, 2.8,
+                                                  3.3, 4.0, 5.0, 6.5, 8.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -356,6 +368,13 @@ class GyroErrorModel:
         Lag-1 autocorrelation of the fit residuals between consecutive covered ensembles.
     chosen_by : str
         "cross-validation" (``model="auto"``) or "user".
+    schuler_damping_hours : float
+        Damping e-folding time of the ``schuler`` regressor, hours: fitted (the grid value
+        with the lowest blocked CV rms) for the "physics" model, the ``schuler_damping_hours``
+        keyword otherwise (NaN without a Schuler regressor).
+    cv_rms_physics : dict of float to float
+        Blocked CV rms of the "physics" model for each damping time tried, degrees (empty if
+        it was not a candidate).
     """
 
     name: str
@@ -371,6 +390,8 @@ class GyroErrorModel:
     cv_block_hours: float
     autocorrelation: float
     chosen_by: str
+    schuler_damping_hours: float = float("nan")
+    cv_rms_physics: dict = field(default_factory=dict)
 
     def coefficients(self) -> dict[str, tuple[float, float]]:
         """Return ``{regressor: (coefficient, standard error)}``, units as in `coef`."""
@@ -428,6 +449,12 @@ class HeadingCorrection:
         ensemble despike.
     yearbase : int
         Year base of ``dday``.
+    dh_se : xarray.DataArray or None
+        Standard uncertainty of `dh` per ensemble, degrees (:func:`dh_uncertainty`): the
+        sampling error of the ensemble mean for attitude ensembles; for interpolated and
+        model-filled ones the expected error of the fill, from the empirical variogram of the
+        model residual (the wander left after the model) across the gap and the coefficient
+        covariance of the model. NaN where `dh` is NaN.
     """
 
     dh: xr.DataArray
@@ -448,13 +475,14 @@ class HeadingCorrection:
     n_none: int = 0
     qc_counts: dict = field(default_factory=dict)
     yearbase: int = 1970
+    dh_se: xr.DataArray | None = None
 
     # ----------------------------------------------------------------------------------------
     def to_xarray(self) -> xr.Dataset:
         """Return a Dataset with every per-ensemble variable and the parameters in attrs.
 
         Variables: ``dh``, ``dh_source``, ``dh_std``, ``dh_n``, ``dh_measured``, ``dh_model``,
-        ``heading``, ``heading_last`` (units and meanings in their attributes). Attributes:
+        ``heading``, ``heading_last``, ``dh_se`` (units and meanings in their attributes). Attributes:
         ``hcorr_<threshold>`` for every threshold, ``hcorr_input``, ``hcorr_qc``, counts, and the
         model (``hcorr_model``, ``hcorr_model_coef_<regressor>``,
         ``hcorr_model_coef_se_<regressor>``, ``hcorr_model_cv_rms_<set>``).
@@ -469,6 +497,8 @@ class HeadingCorrection:
             "heading": self.heading_mean,
             "heading_last": self.heading_last,
         })
+        if self.dh_se is not None:
+            ds["dh_se"] = self.dh_se
         attrs = {
             "title": "adcpkit heading correction (gyro minus accurate heading)",
             "Conventions": CONVENTIONS,
@@ -501,6 +531,9 @@ class HeadingCorrection:
             attrs["hcorr_model_n_fit"] = int(m.n_fit)
             attrs["hcorr_model_cv_blocks"] = int(m.cv_blocks)
             attrs["hcorr_model_cv_block_hours"] = float(m.cv_block_hours)
+            attrs["hcorr_model_schuler_damping_hours"] = float(m.schuler_damping_hours)
+            for k, v in m.cv_rms_physics.items():
+                attrs[f"hcorr_model_cv_rms_physics_damping_{k:g}h"] = float(v)
         else:
             attrs["hcorr_model"] = "none"
         ds.attrs = attrs
@@ -780,7 +813,188 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     fit_rms = float(np.sqrt(np.sum(w * r**2) / np.sum(w)))
     return dict(name=name, chosen_by=chosen_by, coef=coef, se=se, cv=cv, cv_anch=cv_anch,
-                fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored)
+                fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
+
+
+def _fit_physics(X, y, w, t, fold, max_step_s):
+    """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
+
+    X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
+    The constant and the slow wander cancel in the differences of consecutive covered rows (at
+    most `max_step_s` apart), so the heading, steaming and Schuler coefficients are fitted on
+    what changes fast (turns, accelerations, slews) and are not biased by the wander; the
+    constant is the weighted mean residual. The CV prediction of a blanked fold is the model
+    plus the training residuals at the two bracketing rows interpolated linearly in time (the
+    anchoring), as for the anchored variant of the other sets.
+    """
+    m, p = X.shape
+    Xd = X[:, 1:]
+    step = np.r_[np.inf, np.diff(t)]
+    use = step <= max_step_s
+    use[0] = False
+    j = np.flatnonzero(use)
+    D = Xd[j] - Xd[j - 1]
+    dy = y[j] - y[j - 1]
+    nan = dict(cv=float("nan"))
+    if j.size < p + 2:
+        return nan
+    f_hi, f_lo = fold[j], fold[j - 1]
+    n_folds = int(fold.max()) + 1
+    outer = D[:, :, None] * D[:, None, :]
+    A = outer.sum(0)
+    b = (D * dy[:, None]).sum(0)
+    A_f = np.zeros((n_folds, p - 1, p - 1))
+    b_f = np.zeros((n_folds, p - 1))
+    np.add.at(A_f, f_hi, outer)
+    np.add.at(b_f, f_hi, D * dy[:, None])
+    cross = f_lo != f_hi
+    np.add.at(A_f, f_lo[cross], outer[cross])
+    np.add.at(b_f, f_lo[cross], (D * dy[:, None])[cross])
+    new = np.r_[True, fold[1:] != fold[:-1]]
+    starts = np.flatnonzero(new)
+    ends = np.r_[starts[1:], m]
+    if starts.size >= 2:
+        present = fold[starts]
+        coef_f = _solve(A[None] - A_f[present], b[None] - b_f[present])  # (folds, p-1)
+        fold_of_row = np.cumsum(new) - 1
+        pred = np.einsum("ij,ij->i", Xd, coef_f[fold_of_row])
+        r = y - pred
+        left, right = starts - 1, ends
+        has_l, has_r = left >= 0, right < m
+        li, ri = np.maximum(left, 0), np.minimum(right, m - 1)
+        rl = np.where(has_l, y[li] - np.einsum("ij,ij->i", Xd[li], coef_f), np.nan)
+        rr = np.where(has_r, y[ri] - np.einsum("ij,ij->i", Xd[ri], coef_f), np.nan)
+        fr = fold_of_row
+        ra = r - _anchored(t, t[li][fr], rl[fr], t[ri][fr], rr[fr])
+        cv = float(np.sqrt(np.sum(w * ra**2) / np.sum(w)))
+    else:
+        cv = float("nan")
+    beta = _solve(A, b)
+    rd = dy - D @ beta
+    dof = max(j.size - (p - 1), 1)
+    sigma2 = float(np.sum(rd**2) / dof)
+    rho = 0.0
+    if rd.size > 2:
+        r0 = rd - rd.mean()
+        den = np.sum(r0**2)
+        rho = float(np.sum(r0[1:] * r0[:-1]) / den) if den > 0 else 0.0
+    rho_c = min(max(rho, 0.0), 0.999)
+    cov_d = np.linalg.pinv(A) * sigma2 * (1 + rho_c) / (1 - rho_c)
+    resid = y - Xd @ beta
+    c0 = float(np.sum(w * resid) / np.sum(w))
+    r_all = resid - c0
+    fit_rms = float(np.sqrt(np.sum(w * r_all**2) / np.sum(w)))
+    r0 = r_all - r_all.mean()
+    den = np.sum(r0**2)
+    rho_r = float(np.sum(r0[1:] * r0[:-1]) / den) if den > 0 and m > 2 else 0.0
+    rc = min(max(rho_r, 0.0), 0.999)
+    n_eff = max(m * (1 - rc) / (1 + rc), 1.0)
+    cov = np.zeros((p, p))
+    cov[0, 0] = float(np.sum(w * r_all**2) / np.sum(w)) / n_eff
+    cov[1:, 1:] = cov_d
+    return dict(cv=cv, coef=np.r_[c0, beta], cov=cov, se=np.sqrt(np.clip(np.diag(cov), 0, None)),
+                rho=rho_r, fit_rms=fit_rms, rss=float(np.sum(rd**2)))
+
+
+def _semivariogram(t, r, step_s):
+    """Empirical semivariogram of residuals `r` at times `t` (s): (lags s, γ deg²)."""
+    if r.size < 3 or not np.isfinite(step_s) or step_s <= 0:
+        return np.array([0.0, 1.0]), np.zeros(2) + (np.var(r) if r.size else 0.0)
+    k = np.floor((t - t[0]) / step_s).astype(np.int64)
+    nb = int(k[-1]) + 1
+    cnt = np.bincount(k, minlength=nb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = np.bincount(k, weights=r, minlength=nb) / cnt
+    lags = np.unique(np.round(np.geomspace(1, max(nb // 2, 2), 40)).astype(np.int64))
+    lag_s, gam = [], []
+    for L in lags:
+        d = v[L:] - v[:-L]
+        d = d[np.isfinite(d)]
+        if d.size >= 10:
+            lag_s.append(L * step_s)
+            gam.append(0.5 * float(np.mean(d**2)))
+    sill = float(np.mean((r - r.mean()) ** 2))
+    if not lag_s:
+        return np.array([0.0, step_s]), np.array([sill, sill])
+    gam = np.maximum.accumulate(np.asarray(gam))  # non-decreasing: never less error further away
+    return np.asarray(lag_s), gam
+
+
+def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se, *,
+                   step_s):
+    """Standard uncertainty of a heading correction per ensemble, degrees.
+
+    Parameters
+    ----------
+    tmid_s : array
+        Ensemble mid times, s.
+    source : array of int
+        Source flags (0 attitude, 1 interpolated, 2 model, −1 none), dimensionless.
+    ok : array of bool
+        Ensembles whose own attitude value is used (the covered rows).
+    resid : array
+        ``dh − model`` on the covered rows (in time order), degrees.
+    X_rows : array (n_ens, p) or None
+        The model's regressors at every ensemble (None: no model), units of the regressors.
+    cov : array (p, p) or None
+        Covariance of the model coefficients, degrees² per unit².
+    anchored : bool
+        Whether model-filled ensembles add the edge residuals interpolated in time (source 2);
+        interpolated ensembles (source 1) always do.
+    attitude_se : array
+        Uncertainty of the attitude ensembles' own value, degrees (NaN where unknown).
+    step_s : float, keyword-only
+        Grid step for the semivariogram (the typical ensemble length), s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Per-ensemble uncertainty, degrees. [DERIVED] For a fill ``model + (1−f)·r_L + f·r_R``
+        between covered edges at distances d_L, d_R (f = d_L/(d_L + d_R)) the error variance is
+        the kriging variance of linear interpolation ``2(1−f)γ(d_L) + 2fγ(d_R) −
+        2f(1−f)γ(d_L + d_R)`` with γ the empirical semivariogram of the residual, plus
+        ``Δxᵀ C Δx`` with ``Δx = x − (1−f)x_L − f·x_R`` (the part of the model not cancelled by
+        the anchoring); held at one edge (cruise ends) it is ``2γ(d) + Δxᵀ C Δx`` with
+        ``Δx = x − x_edge``; without anchoring ``mean(r²) + xᵀ C x``.
+    """
+    n = tmid_s.size
+    out = np.where(ok, attitude_se, np.nan)
+    fill = (source == SOURCE_INTERPOLATED) | (source == SOURCE_MODEL)
+    if not fill.any() or not ok.any():
+        return out
+    tc = tmid_s[ok]
+    lag_s, gam = _semivariogram(tc, resid, step_s)
+
+    def g(d):
+        return np.interp(d, np.r_[0.0, lag_s], np.r_[gam[0], gam])
+
+    idx = np.arange(n)
+    cov_idx = np.flatnonzero(ok)
+    pos = np.searchsorted(tc, tmid_s)  # first covered row at or after each ensemble
+    li = np.clip(pos - 1, 0, cov_idx.size - 1)
+    ri = np.clip(pos, 0, cov_idx.size - 1)
+    has_l = pos - 1 >= 0
+    has_r = pos < cov_idx.size
+    dl = np.where(has_l, tmid_s - tc[li], np.inf)
+    dr = np.where(has_r, tc[ri] - tmid_s, np.inf)
+    both = has_l & has_r
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(both, dl / (dl + dr), np.where(has_l, 0.0, 1.0))
+    var = np.where(both, 2 * (1 - f) * g(np.where(both, dl, 0.0)) + 2 * f * g(np.where(both, dr, 0.0))
+                   - 2 * f * (1 - f) * g(np.where(both, dl + dr, 0.0)),
+                   2 * g(np.where(has_l, dl, np.where(has_r, dr, 0.0))))
+    anch = (source == SOURCE_INTERPOLATED) | ((source == SOURCE_MODEL) & bool(anchored))
+    plain = (source == SOURCE_MODEL) & ~bool(anchored)
+    var = np.where(plain, float(np.mean(resid**2)), var)
+    if X_rows is not None and cov is not None:
+        xl = X_rows[cov_idx[li]]
+        xr_ = X_rows[cov_idx[ri]]
+        dx = X_rows - ((1 - f)[:, None] * xl + f[:, None] * xr_)
+        dx = np.where(anch[:, None], dx, X_rows)
+        var = var + np.einsum("ij,jk,ik->i", dx, cov, dx)
+    out = np.where(fill, np.sqrt(np.clip(var, 0, None)), out)
+    del idx
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -806,11 +1020,12 @@ def heading_correction(
     interp_max_hours: float = 1.0,
     interp_residual: bool = True,
     model: Literal["auto", "none", "constant", "harmonic", "harmonic+steaming", "full",
-                   "harmonic+steaming+schuler", "full+schuler"] = "auto",
+                   "harmonic+steaming+schuler", "full+schuler", "physics"] = "auto",
     anchor: bool | Literal["auto"] = "auto",
     cv_block_hours: float = 24.0,
     schuler_period_s: float = 5063.0,
     schuler_damping_hours: float = 1.5,
+    schuler_damping_grid_hours: tuple[float, ...] = SCHULER_DAMPING_GRID_HOURS,
     min_attitude_fraction: float = 0.2,
 ) -> HeadingCorrection:
     """Heading correction ``dh = gyro − accurate heading`` per ensemble (method notes §3).
@@ -912,7 +1127,7 @@ def heading_correction(
     """
     if source not in ("auto", "stream", "ensemble"):
         raise ValueError(f"source must be 'auto', 'stream' or 'ensemble'; found {source!r}")
-    if model not in ("auto", "none", *MODEL_SETS):
+    if model not in ("auto", "none", "physics", *MODEL_SETS):
         raise ValueError(f"model must be 'auto', 'none' or one of {list(MODEL_SETS)}; found {model!r}")
     if anchor not in ("auto", True, False):
         raise ValueError(f"anchor must be True, False or 'auto'; found {anchor!r}")
@@ -932,6 +1147,7 @@ def heading_correction(
         anchor=str(anchor), model=model, cv_block_hours=float(cv_block_hours),
         min_attitude_fraction=float(min_attitude_fraction),
         schuler_period_s=float(schuler_period_s), schuler_damping_hours=float(schuler_damping_hours),
+        schuler_damping_grid_hours=" ".join(f"{float(d):g}" for d in schuler_damping_grid_hours),
     )
 
     t_end = cruise["time"].values.astype("datetime64[ns]").astype(np.int64)
@@ -1098,16 +1314,44 @@ def heading_correction(
         fold = np.floor((tmid[ok] - tmid[ok][0]) / (block_h * 3600.0)).astype(np.int64)
         w = w_all[ok] / np.mean(w_all[ok])
         force = None if model == "auto" else model
-        fit = _fit_models(X[ok], rel[ok], w, tmid[ok], fold, list(MODEL_SETS), force, anchor)
-        pred_rel = X[:, fit["cols"]] @ fit["coef"]
+        fit = _fit_models(X[ok], rel[ok], w, tmid[ok], fold, list(MODEL_SETS),
+                          None if model == "physics" else force, anchor)
+        X_used = X[:, fit["cols"]]
+        names = MODEL_SETS[fit["name"]]
+        damping_used = float(schuler_damping_hours) if "schuler" in names else float("nan")
+        # the "physics" model: damping of the Schuler regressor fitted over a grid by blocked CV
+        cv_phys: dict[float, float] = {}
+        if model == "physics" or (model == "auto" and anchor is not False):
+            lengths = (t_end - t_start)[ok] / 1e9
+            max_step = max(900.0, 3.0 * float(np.median(lengths)))
+            best = None
+            for d in schuler_damping_grid_hours:
+                sch_d = (sch if float(d) == float(schuler_damping_hours) else
+                         schuler_regressor_deg(cruise, period_s=schuler_period_s, damping_hours=float(d)))
+                Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
+                fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step)
+                cv_phys[float(d)] = fp["cv"]
+                # the damping is a fitted parameter: least squares of the differenced fit
+                if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):
+                    best = (fp["cv"], float(d), fp, Xp)
+            chosen_cv = (fit["cv_anch"] if fit["anchored"] else fit["cv"]).get(fit["name"], np.inf)
+            if best is not None and (model == "physics" or best[0] < chosen_cv):
+                _, damping_used, fp, Xp = best
+                fit = dict(fit, name="physics", coef=fp["coef"], se=fp["se"], cov=fp["cov"],
+                           anchored=True, fit_rms=fp["fit_rms"], rho=fp["rho"],
+                           chosen_by="user" if model == "physics" else "cross-validation")
+                X_used = Xp
+                names = PHYSICS_SET
+        pred_rel = X_used @ fit["coef"]
         coef_abs = np.asarray(fit["coef"], float).copy()
         coef_abs[0] = wrap_deg(coef_abs[0] + ref)  # the constant is fitted relative to ref
         out_model = GyroErrorModel(
-            name=fit["name"], regressors=MODEL_SETS[fit["name"]], coef=coef_abs,
+            name=fit["name"], regressors=names, coef=coef_abs,
             coef_se=np.asarray(fit["se"], float), cv_rms=fit["cv"],
             cv_rms_anchored=fit["cv_anch"], anchored=fit["anchored"], fit_rms=fit["fit_rms"],
             n_fit=int(ok.sum()), cv_blocks=int(np.unique(fold).size), cv_block_hours=block_h,
-            autocorrelation=fit["rho"], chosen_by=fit["chosen_by"])
+            autocorrelation=fit["rho"], chosen_by=fit["chosen_by"],
+            schuler_damping_hours=damping_used, cv_rms_physics=cv_phys)
         resid_interp = np.interp(tmid, tmid[ok], rel[ok] - pred_rel[ok])  # held at the ends
         if interp.any():
             base = pred_rel + resid_interp if interp_residual else np.interp(tmid, tmid[ok], rel[ok])
@@ -1120,6 +1364,23 @@ def heading_correction(
     elif interp.any():
         rel[interp] = np.interp(tmid[interp], tmid[ok], rel[ok])
         src[interp] = SOURCE_INTERPOLATED
+
+    # ---------------------------------------------------------------- uncertainty
+    if use_stream:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            att_se = np.where(nacc > 1, std / np.sqrt(np.maximum(nacc, 1)), np.nan)
+    else:
+        dd = np.diff(rel[ok]) if ok.sum() > 2 else np.zeros(1)
+        att_se = np.full(n_ens, 1.4826 * float(np.median(np.abs(dd))) / np.sqrt(2.0))
+    fin = np.isfinite(att_se) & ok
+    att_se = np.where(np.isfinite(att_se), att_se, float(np.median(att_se[fin])) if fin.any() else np.nan)
+    lengths_all = (t_end - t_start) / 1e9
+    if out_model is not None:
+        dh_se = dh_uncertainty(tmid, src, ok, rel[ok] - pred_rel[ok], X_used, fit["cov"],
+                               out_model.anchored, att_se, step_s=float(np.median(lengths_all[ok])))
+    else:
+        dh_se = dh_uncertainty(tmid, src, ok, rel[ok] - np.mean(rel[ok]), None, None, True, att_se,
+                               step_s=float(np.median(lengths_all[ok])))
 
     # ---------------------------------------------------------------- outputs
     dh = wrap_deg(rel + ref)
@@ -1166,5 +1427,10 @@ def heading_correction(
         n_none=int(np.sum(src == SOURCE_NONE)),
         qc_counts=counts,
         yearbase=yearbase,
+        dh_se=da(dh_se, "dh_se", {"units": "degree",
+                                  "long_name": "standard uncertainty of the heading correction",
+                                  "comment": "attitude: sampling error of the ensemble mean; "
+                                             "interpolated/model: expected fill error (residual "
+                                             "variogram across the gap + model coefficient covariance)"}),
     )
     return out

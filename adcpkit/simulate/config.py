@@ -48,6 +48,11 @@ class SimConfig:
     deep_depth_m: tuple[float, float] = (4000.0, 6000.0)
     bt_course_change_deg: float = 40.0
     bt_course_change_rate_deg_s: float = 0.05
+    # survey patterns: (start dday, duration h, number of turns) at transit speed, the turns of
+    # `survey_turn_deg` (positive: clockwise) at `turn_rate_deg_s`, equally spaced; stations keep
+    # clear. Off by default. Combine with `forced_gaps_dday` to put an attitude gap over one.
+    survey_patterns: tuple[tuple[float, float, int], ...] = ()
+    survey_turn_deg: float = 90.0
 
     # --- track and schedule (§9.2)
     start_lon: float = 149.0

@@ -67,6 +67,15 @@ def ensemble_edges(cfg: SimConfig) -> np.ndarray:
     return edges
 
 
+def _survey_windows(cfg: SimConfig) -> list[tuple[float, float, int]]:
+    """Survey patterns as (start, end, number of turns), s since the cruise start."""
+    out = []
+    for start_dday, hours, n_turns in cfg.survey_patterns:
+        s = round((start_dday - cfg.start_dday) * DAY / cfg.dt) * cfg.dt
+        out.append((s, s + hours * 3600.0, int(n_turns)))
+    return out
+
+
 def _overlaps(a0, a1, intervals) -> float | None:
     """End of the first interval overlapping [a0, a1], or None."""
     for b0, b1 in intervals:
@@ -91,6 +100,8 @@ def kinematics(cfg: SimConfig, rng: np.random.Generator) -> Kinematics:
     bt = _bt_windows(cfg)
     # stations must keep clear of the BT runs (with ramps and a 10-min margin)
     blocked = [(s - ramp - 600.0, e + 600.0) for s, e, _ in bt]
+    surveys = _survey_windows(cfg)
+    blocked += [(s - ramp - 600.0, e + 600.0) for s, e, _ in surveys]
 
     main = cfg.course_deg
     folded = False
@@ -162,6 +173,28 @@ def kinematics(cfg: SimConfig, rng: np.random.Generator) -> Kinematics:
         t_next = nxt[0] if nxt else total + 1
         crs_k = [(tk, ck + delta) if t0 + dur < tk < t_next else (tk, ck) for tk, ck in crs_k]
         hdg_k = [(tk, hk + delta) if t0 + dur < tk < t_next else (tk, hk) for tk, hk in hdg_k]
+
+    # survey patterns (lawnmower): equally spaced turns of +δ, +δ, −δ, −δ, ... at transit speed
+    # about the line course (stations were kept clear); an odd count turns back after the window
+    for s, e, n_turns in surveys:
+        if e <= 0 or s >= total or n_turns < 1:
+            continue
+        delta = cfg.survey_turn_deg
+        dur = abs(delta) / cfg.turn_rate_deg_s
+        base = float(np.interp(s, *np.array(sorted(crs_k)).T))
+        cum = 0.0
+        times = [s + j * (e - s) / (n_turns + 1) - dur / 2 for j in range(1, n_turns + 1)]
+        signs = [1.0 if (j // 2) % 2 == 0 else -1.0 for j in range(n_turns)]
+        if n_turns % 2:
+            times.append(e)
+            signs.append(None)
+        for t0, sign in zip(times, signs):
+            step = -cum if sign is None else sign * delta
+            d = abs(step) / cfg.turn_rate_deg_s
+            crs_k += [(t0, base + cum), (t0 + d, base + cum + step)]
+            hdg_k += [(t0, base + cum), (t0 + d, base + cum + step)]
+            events.append((t0 + d / 2, 2 if step > 0 else -2))
+            cum += step
 
     n = int(round(total / cfg.dt)) + 1
     t = np.arange(n) * cfg.dt
