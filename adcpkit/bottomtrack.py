@@ -72,6 +72,7 @@ Design choices
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time as _time
 import warnings
@@ -225,6 +226,28 @@ class _Prepared:
             self.dh_bt = np.zeros(self.time.size)
         self.flags = (cruise["heading_correction_source"].values
                       if "heading_correction_source" in cruise else None)
+        self.hdg_se = (cruise["heading_correction_se"].values.astype(float)
+                       if "heading_correction_se" in cruise and "bottom" in targets else None)
+
+
+def _with_heading_se(fit, prep, b0, b1):
+    """The fit with the heading-correction uncertainty of the period added to its phase SE.
+
+    [DERIVED] The dh error is strongly correlated over a segment (a fill error varies over
+    hours, a segment lasts 1-3 h), so the segment phase carries the mean of the per-ensemble
+    ``heading_correction_se`` over the period as one common error, added in quadrature to the
+    GPS/BT term (method notes §10.2: ``⊕ σ_hdg,segment``). The amplitude is not affected.
+    Unchanged when the cruise records no ``heading_correction_se``.
+    """
+    if prep.hdg_se is None:
+        return fit
+    h = prep.hdg_se[b0:b1 + 1]
+    h = h[np.isfinite(h)]
+    if h.size == 0:
+        return fit
+    s_h = float(np.mean(h))
+    return dataclasses.replace(fit, phase_se_deg=float(np.hypot(fit.phase_se_deg, s_h)),
+                               se_method=f"{fit.se_method} + heading ({s_h:.3f} deg)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -1370,6 +1393,7 @@ def bottomtrack_calibration(
                 skipped.append(f"{where}: {err}")
                 continue
             _check_fit(fit, where)
+            fit = _with_heading_se(fit, prep, b0, b1)
             bp = None
             if btplot:
                 try:

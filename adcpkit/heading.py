@@ -78,7 +78,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 from scipy.ndimage import median_filter
-from scipy.signal import cont2discrete, lfilter
+from scipy.signal import lfilter
 
 from .navigation import metres_per_degree
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
@@ -136,9 +136,14 @@ _ALL_REGRESSORS = MODEL_SETS["full+schuler"]
 #: wander are the residual, anchored at the gap edges. Fitted on first differences of dh.
 PHYSICS_SET: tuple[str, ...] = ("1", "sin_h", "cos_h", "sin_2h", "cos_2h", "steaming", "schuler")
 
+#: [ASSUMPTION] "auto" takes the physics model unless another set's blocked CV rms is lower by
+#: more than this factor: with ~5 CV blocks the CV rms is noisy (Monte Carlo: the physics model
+#: filled 10-h survey gaps better on seeds where a statistical set won the CV by up to 20 %).
+PHYSICS_PREFERENCE = 1.25
+
 #: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
-SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 0.9, 1.05, 1.25, 1.5, 1.75, 2.0, 2.4, 2.8,
-                                                  3.3, 4.0, 5.0, 6.5, 8.0)
+SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
+                                                  6.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -292,24 +297,40 @@ def schuler_regressor_deg(cruise: xr.Dataset, *, period_s: float = 5063.0,
         Schuler error for K = 1 at each ensemble, degrees (positive: gyro reads clockwise of
         true); zeros if positions are unusable.
     """
+    forcing = _schuler_forcing(cruise, grid_s)
+    if forcing is None:
+        return np.zeros(cruise.sizes["time"])
+    return _schuler_filtered(forcing, period_s, damping_hours)
+
+
+def _schuler_forcing(cruise: xr.Dataset, grid_s: float):
+    """(grid step s, forcing ω-free γ·v_N / ω on the grid, grid mid times, ensemble mid times)."""
     te = cruise["time"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
     ts = cruise["time_start"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
     tm = 0.5 * (te + ts)
     lat = cruise["lat"].values.astype(float)
     ok = np.isfinite(lat)
     if ok.sum() < 3 or te[-1] - te[0] < 2 * grid_s:
-        return np.zeros(te.size)
+        return None
     g = np.arange(te[ok][0], te[ok][-1], grid_s)
     latg = np.interp(g, te[ok], lat[ok])
     lat_m = 0.5 * (latg[1:] + latg[:-1])
     vn = np.diff(latg) * metres_per_degree(lat_m)[1] / grid_s
+    u1 = vn / (OMEGA_R * np.cos(np.deg2rad(lat_m)))
+    return grid_s, u1, 0.5 * (g[1:] + g[:-1]), tm
+
+
+def _schuler_filtered(forcing, period_s, damping_hours):
+    """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), at the ensemble mid times."""
+    grid_s, u1, gm, tm = forcing
     omega = 2 * np.pi / period_s
     zeta = 1.0 / (omega * damping_hours * 3600.0)
-    u = omega * vn / (OMEGA_R * np.cos(np.deg2rad(lat_m)))
-    num, den, _ = cont2discrete(([1.0, 0.0], [1.0, 2 * zeta * omega, omega**2]), grid_s,
-                                method="bilinear")
-    y = lfilter(np.ravel(num), np.ravel(den), u)
-    return np.rad2deg(np.interp(tm, 0.5 * (g[1:] + g[:-1]), y))
+    k = 2.0 / grid_s
+    a0 = k**2 + 2 * zeta * omega * k + omega**2
+    num = np.array([k, 0.0, -k]) / a0
+    den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
+    y = lfilter(num, den, omega * u1)
+    return np.rad2deg(np.interp(tm, gm, y))
 
 
 def _zero_runs(x: np.ndarray) -> np.ndarray:
@@ -532,6 +553,8 @@ class HeadingCorrection:
             attrs["hcorr_model_cv_blocks"] = int(m.cv_blocks)
             attrs["hcorr_model_cv_block_hours"] = float(m.cv_block_hours)
             attrs["hcorr_model_schuler_damping_hours"] = float(m.schuler_damping_hours)
+            if m.cv_rms_physics:
+                attrs["hcorr_model_cv_rms_physics"] = float(np.nanmin(list(m.cv_rms_physics.values())))
             for k, v in m.cv_rms_physics.items():
                 attrs[f"hcorr_model_cv_rms_physics_damping_{k:g}h"] = float(v)
         else:
@@ -840,16 +863,19 @@ def _fit_physics(X, y, w, t, fold, max_step_s):
         return nan
     f_hi, f_lo = fold[j], fold[j - 1]
     n_folds = int(fold.max()) + 1
-    outer = D[:, :, None] * D[:, None, :]
-    A = outer.sum(0)
-    b = (D * dy[:, None]).sum(0)
+    A = D.T @ D
+    b = D.T @ dy
     A_f = np.zeros((n_folds, p - 1, p - 1))
     b_f = np.zeros((n_folds, p - 1))
-    np.add.at(A_f, f_hi, outer)
-    np.add.at(b_f, f_hi, D * dy[:, None])
-    cross = f_lo != f_hi
-    np.add.at(A_f, f_lo[cross], outer[cross])
-    np.add.at(b_f, f_lo[cross], (D * dy[:, None])[cross])
+    # a difference row is left out with the fold of either of its two ends
+    bounds = np.searchsorted(f_hi, np.arange(n_folds + 1))  # f_hi is non-decreasing
+    for f in np.flatnonzero(np.diff(bounds) > 0):
+        Df, dyf = D[bounds[f]:bounds[f + 1]], dy[bounds[f]:bounds[f + 1]]
+        A_f[f] = Df.T @ Df
+        b_f[f] = Df.T @ dyf
+    for r in np.flatnonzero(f_lo != f_hi):
+        A_f[f_lo[r]] += np.outer(D[r], D[r])
+        b_f[f_lo[r]] += D[r] * dy[r]
     new = np.r_[True, fold[1:] != fold[:-1]]
     starts = np.flatnonzero(new)
     ends = np.r_[starts[1:], m]
@@ -920,6 +946,24 @@ def _semivariogram(t, r, step_s):
     return np.asarray(lag_s), gam
 
 
+def _fill_variance(t, tl, tr, x, xl, xr, g, cov, anch, plain_var):
+    """Error variance of fills at times `t` between covered edges `tl`, `tr` (NaN: none), deg²."""
+    has_l, has_r = np.isfinite(tl), np.isfinite(tr)
+    dl = np.where(has_l, t - tl, 0.0)
+    dr = np.where(has_r, tr - t, 0.0)
+    both = has_l & has_r
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(both, dl / np.where(both, dl + dr, 1.0), np.where(has_l, 0.0, 1.0))
+    var = np.where(both, 2 * (1 - f) * g(dl) + 2 * f * g(dr) - 2 * f * (1 - f) * g(dl + dr),
+                   2 * g(np.where(has_l, dl, dr)))
+    var = np.where(anch, var, plain_var)
+    if x is not None and cov is not None:
+        dx = x - ((1 - f)[:, None] * np.nan_to_num(xl) + f[:, None] * np.nan_to_num(xr))
+        dx = np.where(np.asarray(anch)[..., None], dx, x)
+        var = var + np.einsum("ij,jk,ik->i", dx, cov, dx)
+    return np.clip(var, 0, None)
+
+
 def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se, *,
                    step_s):
     """Standard uncertainty of a heading correction per ensemble, degrees.
@@ -968,32 +1012,17 @@ def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se
     def g(d):
         return np.interp(d, np.r_[0.0, lag_s], np.r_[gam[0], gam])
 
-    idx = np.arange(n)
     cov_idx = np.flatnonzero(ok)
     pos = np.searchsorted(tc, tmid_s)  # first covered row at or after each ensemble
     li = np.clip(pos - 1, 0, cov_idx.size - 1)
     ri = np.clip(pos, 0, cov_idx.size - 1)
-    has_l = pos - 1 >= 0
-    has_r = pos < cov_idx.size
-    dl = np.where(has_l, tmid_s - tc[li], np.inf)
-    dr = np.where(has_r, tc[ri] - tmid_s, np.inf)
-    both = has_l & has_r
-    with np.errstate(invalid="ignore", divide="ignore"):
-        f = np.where(both, dl / (dl + dr), np.where(has_l, 0.0, 1.0))
-    var = np.where(both, 2 * (1 - f) * g(np.where(both, dl, 0.0)) + 2 * f * g(np.where(both, dr, 0.0))
-                   - 2 * f * (1 - f) * g(np.where(both, dl + dr, 0.0)),
-                   2 * g(np.where(has_l, dl, np.where(has_r, dr, 0.0))))
+    tl = np.where(pos - 1 >= 0, tc[li], np.nan)
+    tr = np.where(pos < cov_idx.size, tc[ri], np.nan)
     anch = (source == SOURCE_INTERPOLATED) | ((source == SOURCE_MODEL) & bool(anchored))
-    plain = (source == SOURCE_MODEL) & ~bool(anchored)
-    var = np.where(plain, float(np.mean(resid**2)), var)
-    if X_rows is not None and cov is not None:
-        xl = X_rows[cov_idx[li]]
-        xr_ = X_rows[cov_idx[ri]]
-        dx = X_rows - ((1 - f)[:, None] * xl + f[:, None] * xr_)
-        dx = np.where(anch[:, None], dx, X_rows)
-        var = var + np.einsum("ij,jk,ik->i", dx, cov, dx)
+    xl = X_rows[cov_idx[li]] if X_rows is not None else None
+    xr_ = X_rows[cov_idx[ri]] if X_rows is not None else None
+    var = _fill_variance(tmid_s, tl, tr, X_rows, xl, xr_, g, cov, anch, float(np.mean(resid**2)))
     out = np.where(fill, np.sqrt(np.clip(var, 0, None)), out)
-    del idx
     return out
 
 
@@ -1325,9 +1354,10 @@ def heading_correction(
             lengths = (t_end - t_start)[ok] / 1e9
             max_step = max(900.0, 3.0 * float(np.median(lengths)))
             best = None
+            forcing = _schuler_forcing(cruise, 60.0)
             for d in schuler_damping_grid_hours:
-                sch_d = (sch if float(d) == float(schuler_damping_hours) else
-                         schuler_regressor_deg(cruise, period_s=schuler_period_s, damping_hours=float(d)))
+                sch_d = (np.zeros(n_ens) if forcing is None else
+                         _schuler_filtered(forcing, schuler_period_s, float(d)))
                 Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
                 fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step)
                 cv_phys[float(d)] = fp["cv"]
@@ -1335,7 +1365,7 @@ def heading_correction(
                 if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):
                     best = (fp["cv"], float(d), fp, Xp)
             chosen_cv = (fit["cv_anch"] if fit["anchored"] else fit["cv"]).get(fit["name"], np.inf)
-            if best is not None and (model == "physics" or best[0] < chosen_cv):
+            if best is not None and (model == "physics" or best[0] < PHYSICS_PREFERENCE * chosen_cv):
                 _, damping_used, fp, Xp = best
                 fit = dict(fit, name="physics", coef=fp["coef"], se=fp["se"], cov=fp["cov"],
                            anchored=True, fit_rms=fp["fit_rms"], rho=fp["rho"],

@@ -82,7 +82,9 @@ def rotate(cruise: xr.Dataset, *, amplitude: float = 1.0, phase_deg: float = 0.0
     dh : HeadingCorrection, DataArray or array, keyword-only
         Time-varying heading correction dh = gyro − accurate heading, degrees, one per ensemble,
         applied as the counter-clockwise rotation e^{+i·dh}. A
-        :class:`~adcpkit.heading.HeadingCorrection` also carries its source flags.
+        :class:`~adcpkit.heading.HeadingCorrection` also carries its source flags and its
+        per-ensemble uncertainty ``dh_se`` (recorded as ``heading_correction_se``, degrees,
+        root-sum-square with any earlier one).
     water, bottom : bool, keyword-only
         Rotate the water-track (``u``, ``v``) and bottom-track (``bt_u``, ``bt_v``) velocities.
 
@@ -103,6 +105,9 @@ def rotate(cruise: xr.Dataset, *, amplitude: float = 1.0, phase_deg: float = 0.0
     if cruise.attrs.get("rotation_targets", targets) != targets:
         raise ValueError(f"the cruise was rotated for {cruise.attrs['rotation_targets']!r}; a rotation "
                          f"of {targets!r} would not compose with it (unrotate first)")
+    dh_se = None
+    if dh is not None and getattr(dh, "dh_se", None) is not None:
+        dh_se = np.asarray(dh.dh_se.values if hasattr(dh.dh_se, "values") else dh.dh_se, float)
     factor = amplitude * np.exp(1j * np.deg2rad(phase_deg + dh_vals))
     out = cruise.copy()
     pairs = ([("u", "v")] if water else []) + ([("bt_u", "bt_v")] if bottom and "bt_u" in cruise else [])
@@ -126,6 +131,11 @@ def rotate(cruise: xr.Dataset, *, amplitude: float = 1.0, phase_deg: float = 0.0
                          "counter-clockwise rotation e^{+i dh}"})
     if source is not None:
         out["heading_correction_source"] = ("time", source.astype(np.int8), dict(_SOURCE_ATTRS))
+    if dh_se is not None:
+        se0 = cruise["heading_correction_se"].values if "heading_correction_se" in cruise else 0.0
+        out["heading_correction_se"] = ("time", np.hypot(se0, dh_se), {
+            "units": "degree",
+            "long_name": "standard uncertainty of the accumulated heading correction"})
     desc = f"amplitude={amplitude!r}, phase_deg={phase_deg!r}"
     if dh is not None:
         desc += f", dh=<{dh_vals.size} values, mean {np.mean(dh_vals):.3f} deg>"

@@ -173,6 +173,8 @@ _EVENT_ATTRS = {
     "speed_before": {"units": "m s-1", "long_name": "ship speed relative to the reference layer, before set"},
     "speed_after": {"units": "m s-1", "long_name": "ship speed relative to the reference layer, after set"},
     "course_change": {"units": "degree", "long_name": "course change relative to the water, clockwise positive"},
+    "ph_hdg_se": {"units": "degree", "long_name": "heading-correction uncertainty of the event phase (mean of heading_correction_se over the window)"},
+    "hdg_gap": {"units": "1", "long_name": "id of the filled heading-correction run the window touches (-1: none); events sharing one have correlated heading errors"},
     "source_max": {"units": "1", "long_name": "worst heading-correction source in the window (0 attitude, 1 interpolated, 2 model, -1 unknown)"},
     "i_start": {"units": "1", "long_name": "index of the window's first ensemble in the (averaged) cruise"},
     "time_start_window": {"long_name": "end time of the window's ensemble 0 (UTC)"},
@@ -562,6 +564,15 @@ def watertrack_events(
         source_max = src[idx].max(axis=1).astype(np.int8)
     else:
         source_max = np.full(n_ev, -1, np.int8)
+    ph_hdg_se = np.zeros(n_ev)
+    hdg_gap = np.full(n_ev, -1, np.int64)
+    if "heading_correction_se" in cruise:
+        hse = cruise["heading_correction_se"].values.astype(float)
+        ph_hdg_se = np.nanmean(hse[idx], axis=1) if n_ev else ph_hdg_se
+    if "heading_correction_source" in cruise:
+        filled = src > 0
+        run_id = np.where(filled, np.cumsum(filled & ~np.r_[False, filled[:-1]]) - 1, -1)
+        hdg_gap = run_id[idx].max(axis=1) if n_ev else hdg_gap
 
     mid = idx[:, jc]
     times = cruise["time"].values
@@ -585,6 +596,8 @@ def watertrack_events(
             "speed_after": ("event", sa[K]),
             "course_change": ("event", dcourse[K]),
             "source_max": ("event", source_max),
+            "ph_hdg_se": ("event", ph_hdg_se),
+            "hdg_gap": ("event", hdg_gap.astype(np.int64)),
             "i_start": ("event", K),
             "time_start_window": ("event", times[idx[:, 0]]),
             "time_end_window": ("event", times[idx[:, -1]]),
@@ -771,6 +784,7 @@ class WaterTrackResult:
     dt_median_s: float
     stats: pd.DataFrame = field(repr=False)
     by_type: pd.DataFrame = field(repr=False)
+    phase_se_heading_deg: float = 0.0
 
     # ---- derived quantities
     @property
@@ -1011,6 +1025,25 @@ def _pooled_ls(ev: xr.Dataset, prior: float):
     return float(abs(z)), se, ph, float(np.rad2deg(se / abs(z)))
 
 
+def _heading_se_of_mean(kept: xr.Dataset) -> float:
+    """Heading-correction part of the SE of the mean phase, degrees.
+
+    [DERIVED] Events whose windows touch the same filled run of the heading correction share
+    its error (fully correlated); other events' heading errors are independent:
+    ``var = (Σ_gaps (Σ_{i∈gap} h_i)² + Σ_{i∉gap} h_i²)/N²`` with ``h_i`` = ``ph_hdg_se``. The
+    scatter term ``s/√N`` already holds the independent part once; adding it again is
+    conservative by at most the attitude sampling error (≈ 0.01°).
+    """
+    if "ph_hdg_se" not in kept or kept.sizes["event"] == 0:
+        return 0.0
+    h = np.nan_to_num(kept["ph_hdg_se"].values.astype(float))
+    g = kept["hdg_gap"].values if "hdg_gap" in kept else np.full(h.size, -1)
+    var = float(np.sum(h[g < 0] ** 2))
+    for gid in np.unique(g[g >= 0]):
+        var += float(np.sum(h[g == gid])) ** 2
+    return float(np.sqrt(var) / h.size)
+
+
 def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
                warn: bool = True) -> WaterTrackResult:
     keep = edit_points(events, **thresholds)
@@ -1030,6 +1063,7 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
     a_med, a_mean, a_std = _describe(amp)
     p_med, p_mean, p_std = _describe(ph)
     root_n = np.sqrt(n_used) if n_used else np.nan
+    p_hdg = _heading_se_of_mean(kept)
     a0, a1, a1_se, tm = _trend(t, amp)
     p0, p1, p1_se, _ = _trend(t, ph)
     prior = float(ev.attrs.get("phase_prior_deg", 0.0))
@@ -1055,7 +1089,7 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
         clip_v=tuple(float(x) for x in thresholds["clip_v"]),
         n_used=n_used, n_total=n_total,
         amplitude=a_mean, amplitude_se=a_std / root_n if n_used > 1 else np.nan,
-        phase_deg=p_mean, phase_se_deg=p_std / root_n if n_used > 1 else np.nan,
+        phase_deg=p_mean, phase_se_deg=np.hypot(p_std / root_n, p_hdg) if n_used > 1 else np.nan,
         amplitude_std=a_std, phase_std_deg=p_std,
         amplitude_median=a_med, amplitude_median_se=1.2533 * a_std / root_n if n_used > 1 else np.nan,
         phase_median_deg=p_med, phase_median_se_deg=1.2533 * p_std / root_n if n_used > 1 else np.nan,
@@ -1065,7 +1099,7 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
         phase_slope_per_day=p1, phase_slope_per_day_se=p1_se,
         amplitude_n_eff=_n_eff(t, amp), phase_n_eff=_n_eff(t, ph),
         dt_median_s=float(np.median(kept["dt"].values)) if n_used else np.nan,
-        stats=stats, by_type=by_type,
+        stats=stats, by_type=by_type, phase_se_heading_deg=p_hdg,
     )
 
 
