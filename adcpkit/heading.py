@@ -141,6 +141,12 @@ PHYSICS_SET: tuple[str, ...] = ("1", "sin_h", "cos_h", "sin_2h", "cos_2h", "stea
 #: filled 10-h survey gaps better on seeds where a statistical set won the CV by up to 20 %).
 PHYSICS_PREFERENCE = 1.25
 
+#: [ASSUMPTION] Prior sd of each heading-harmonic coefficient of the physics model, degrees:
+#: heading-dependent gyro errors of 1.4-3.4° peak have been reported on poor gyros (method
+#: notes §9.3); 1° per coefficient bounds the extrapolation to headings never steamed with
+#: attitude and does not bias well-covered fits.
+HARMONIC_PRIOR_DEG = 1.0
+
 #: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
 SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
                                                   6.0)
@@ -839,7 +845,7 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
                 fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
 
 
-def _fit_physics(X, y, w, t, fold, max_step_s):
+def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
 
     X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
@@ -849,6 +855,12 @@ def _fit_physics(X, y, w, t, fold, max_step_s):
     constant is the weighted mean residual. The CV prediction of a blanked fold is the model
     plus the training residuals at the two bracketing rows interpolated linearly in time (the
     anchoring), as for the anchored variant of the other sets.
+
+    `prior_deg` (one value per non-constant column, NaN: none) is the sd of a zero-mean
+    Gaussian prior on the coefficient (ridge ``σ²/prior²``, σ² the differenced residual
+    variance of an unpenalised first pass): the heading harmonics are identified only at the
+    headings steamed with attitude, and the prior keeps their extrapolation to unseen headings
+    within the size of real heading-dependent errors instead of letting it run away.
     """
     m, p = X.shape
     Xd = X[:, 1:]
@@ -865,6 +877,11 @@ def _fit_physics(X, y, w, t, fold, max_step_s):
     n_folds = int(fold.max()) + 1
     A = D.T @ D
     b = D.T @ dy
+    if prior_deg is not None:
+        pr = np.asarray(prior_deg, float)
+        beta0 = _solve(A, b)
+        s2 = float(np.sum((dy - D @ beta0) ** 2) / max(j.size - (p - 1), 1))
+        A = A + np.diag(np.where(np.isfinite(pr), s2 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
     A_f = np.zeros((n_folds, p - 1, p - 1))
     b_f = np.zeros((n_folds, p - 1))
     # a difference row is left out with the fold of either of its two ends
@@ -938,7 +955,8 @@ def _semivariogram(t, r, step_s):
         d = d[np.isfinite(d)]
         if d.size >= 10:
             lag_s.append(L * step_s)
-            gam.append(0.5 * float(np.mean(d**2)))
+            # robust: median of d² over its Gaussian value 0.455 σ² (turn/slew outliers)
+            gam.append(0.5 * float(np.median(d**2)) / 0.4549)
     sill = float(np.mean((r - r.mean()) ** 2))
     if not lag_s:
         return np.array([0.0, step_s]), np.array([sill, sill])
@@ -1359,7 +1377,8 @@ def heading_correction(
                 sch_d = (np.zeros(n_ens) if forcing is None else
                          _schuler_filtered(forcing, schuler_period_s, float(d)))
                 Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
-                fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step)
+                fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step,
+                                  prior_deg=(HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan))
                 cv_phys[float(d)] = fp["cv"]
                 # the damping is a fitted parameter: least squares of the differenced fit
                 if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):

@@ -5,7 +5,9 @@ short gaps as the preset), with one forced attitude gap of ``L`` hours starting 
 day 1.2, placed over a survey pattern of ``n`` 90° turns at transit speed (lawnmower:
 +90, +90, −90, −90, ...; ``n = 0``: a straight course, stations kept clear). The gyro is not
 the default one: Schuler gain K, damping e-folding time and wander time scale are set by
-``--gyro`` (default ``K=2, damping 2.5 h, wander 24 h``). The heading correction runs with its
+``--gyro`` (default ``K=2, damping 2.5 h, wander 24 h``). ``--slew 180`` lets the ship head
+anywhere on station (preset ±90° about the line), so that every heading of the survey has been
+seen with attitude: heading harmonics are identifiable only there. The heading correction runs with its
 defaults (:func:`adcpkit.heading.heading_correction`); the fill error is ``dh − dh_true`` on
 the model-filled ensembles inside the forced gap, pooled over seeds: rms and mean, degrees, and
 the ratio of that rms to the mean reported per-ensemble uncertainty ``dh_se`` of the same
@@ -30,7 +32,7 @@ START_DDAY = 283.0
 GAP_START_DAY = 1.2
 
 
-def one(seed: int, hours: float, turns: int, gyro: tuple[float, float, float]):
+def one(seed: int, hours: float, turns: int, gyro: tuple[float, float, float], slew: float = 90.0):
     """Fill errors and reported dh_se on the model-filled ensembles of the forced gap."""
     d0 = START_DDAY + GAP_START_DAY
     d1 = d0 + hours / 24.0
@@ -41,7 +43,8 @@ def one(seed: int, hours: float, turns: int, gyro: tuple[float, float, float]):
             "p10", seed=seed, duration_days=3.0, dt=5.0, attitude_online_dday=None,
             initial_transit_days=0.1, bt_runs=(), n_long_gaps=0,
             forced_gaps_dday=((d0, d1),), survey_patterns=((d0, hours, turns),),
-            schuler_gain=K, schuler_damping_hours=damp, gyro_wander_tau_hours=wander)
+            schuler_gain=K, schuler_damping_hours=damp, gyro_wander_tau_hours=wander,
+            station_heading_slew_deg=slew)
         hc = heading_correction(ds)
     dday = ds["dday"].values
     inside = (dday > d0) & (dday <= d1) & (hc.source.values == SOURCE_MODEL)
@@ -55,19 +58,22 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--first-seed", type=int, default=500)
     parser.add_argument("--gyro", default="2,2.5,24", help="K,damping_hours,wander_tau_hours")
+    parser.add_argument("--slew", type=float, default=90.0,
+                        help="station heading slew range, degrees (preset 90; 180: every heading is "
+                             "steamed with attitude somewhere)")
     parser.add_argument("--cases", default="2:0,2:2,5:0,5:2,10:0,10:2,10:4,10:6,16:4")
     args = parser.parse_args()
     gyro = tuple(float(x) for x in args.gyro.split(","))
     cases = [(float(a), int(b)) for a, b in (c.split(":") for c in args.cases.split(","))]
     print(f"gyro: Schuler gain K = {gyro[0]:g}, damping {gyro[1]:g} h, wander tau {gyro[2]:g} h; "
-          f"{args.seeds} seeds from {args.first_seed}")
+          f"{args.seeds} seeds from {args.first_seed}; station slews ±{args.slew:g}°")
     print(f"{'gap h':>6} {'turns':>5} {'n':>6} {'rms':>7} {'mean':>7} {'p95|e|':>7} "
           f"{'rms/se':>7} {'>2se':>6}  models")
     t0 = time.perf_counter()
     for hours, turns in cases:
         errs, ses, names = [], [], {}
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            e, s, name, anch = one(seed, hours, turns, gyro)
+            e, s, name, anch = one(seed, hours, turns, gyro, args.slew)
             errs.append(e)
             ses.append(s)
             key = name + ("+anchor" if anch else "")
