@@ -185,7 +185,7 @@ def _ensemble_length_label(seconds: float) -> str:
 class _Prepared:
     """Per-cruise arrays shared by every segment (computed once, vectorised)."""
 
-    def __init__(self, cruise: xr.Dataset, *, max_fix_gap_s: float):
+    def __init__(self, cruise: xr.Dataset, *, max_fix_gap_s: float, fix_time_offset_s: float = 0.0):
         for name in ("time", "time_start", "bt_u", "bt_v", "lon", "lat"):
             if name not in cruise.variables:
                 raise MissingVariableError(
@@ -205,6 +205,9 @@ class _Prepared:
         self.X = cruise["bt_u"].values.astype(float) + 1j * cruise["bt_v"].values.astype(float)
         self.depth = cruise["bt_depth"].values.astype(float) if "bt_depth" in cruise else None
         self.fixes = fixes_from_cruise(cruise)
+        if fix_time_offset_s:
+            shift = np.timedelta64(int(round(float(fix_time_offset_s) * 1e9)), "ns")
+            self.fixes = self.fixes.assign_coords(fix_time=self.fixes["fix_time"].values - shift)
         self.tf = (_ns(self.fixes["fix_time"].values) - self.t0) / 1e9
         self.flon = self.fixes["lon"].values
         self.flat = self.fixes["lat"].values
@@ -1259,6 +1262,7 @@ def bottomtrack_calibration(
     btplot_tol_dt: float = 0.02,
     n_boot: int = 500,
     random_state: int | None = 0,
+    fix_time_offset_s: float = 0.0,
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
 
@@ -1306,6 +1310,10 @@ def bottomtrack_calibration(
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Bootstrap seed (default 0).
+    fix_time_offset_s : float, keyword-only
+        Evaluate the fix positions at the ensemble times plus this, s (default 0): the
+        water-track ``dt`` ("fix − PC", :attr:`~adcpkit.watertrack.WaterTrackResult.dt_median_s`)
+        when the GPS clock is off (pitfall 5; fixes stamped 30 s early give dt ≈ −30 s).
 
     Returns
     -------
@@ -1323,7 +1331,7 @@ def bottomtrack_calibration(
         raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
     if se not in ("white", "ar1", "bootstrap"):
         raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
-    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
+    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s, fix_time_offset_s=fix_time_offset_s)
     lo, hi, src = _depth_limits(cruise, min_depth, max_depth)
     if segments is None:
         segs = _segments(prep, min_depth=lo, max_depth=hi, min_speed=min_speed,

@@ -1,0 +1,99 @@
+"""Monte Carlo of the standard errors: z-scores of A and φ, water track and bottom track.
+
+z = (estimate − truth)/SE over seeds for four scenarios on short p10-preset cruises (see
+:func:`scenario`): ``corrected`` (attitude heading with the preset's short gaps),
+``gyro`` (no heading correction: the truth is φ + the mean gyro error, pitfall 13),
+``model`` (the attitude comes online after 60 % of the cruise, so most dh is model-filled) and
+``clock`` (GPS stamps 30 s early, pitfall 5; the water-track median ``dt`` is estimated and
+given to the bottom track as ``fix_time_offset_s``). In ``gyro`` the
+water-track truth is φ plus the mean gyro error of the ensembles underway (≥ 2 m/s: an event's
+velocity jump is dominated by its underway side), the bottom-track truth φ plus the mean
+gyro error over the segment. An honest SE gives z-std ≈ 1 (sampling limits
+over 32 seeds: ±0.13 at one sd).
+
+Usage: python benchmarks/mc_se_honesty.py [--seeds 32] [--first-seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+
+import adcpkit
+from adcpkit.bottomtrack import bottomtrack_calibration
+from adcpkit.heading import heading_correction
+from adcpkit.rotation import rotate
+from adcpkit.watertrack import watertrack_calibration
+
+SCENARIOS = ("corrected", "gyro", "model", "clock")
+BASE = dict(duration_days=2.0, dt=5.0, initial_transit_days=0.05, attitude_online_dday=None,
+            n_long_gaps=0, forced_gaps_dday=(), leg_km=(25.0, 35.0), station_hours=(0.9, 1.3),
+            bt_runs=((283.62, 21, 300.0), (284.55, 100, 60.0)))
+
+
+def scenario(name: str, seed: int) -> dict[str, list[float]]:
+    """z-scores of one cruise: keys "WT A", "WT phi", "BT A", "BT phi" (BT: one per run)."""
+    over = dict(BASE)
+    if name == "model":
+        over["attitude_online_dday"] = 283.0 + 1.2
+    if name == "clock":
+        over["clock_offset_s"] = 30.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, truth = adcpkit.simulate.cruise("p10", seed=seed, **over)
+        if name == "gyro":
+            cor = ds
+        else:
+            cor = rotate(ds, dh=heading_correction(ds))
+        wt = watertrack_calibration(cor)
+        # pitfall 5: the water track estimates the GPS clock offset (its median dt); the bottom
+        # track then evaluates the fixes at the corrected times. The water track itself stays
+        # unshifted: with fixes only at the ensemble ends a shift interpolates positions across
+        # the speed ramps and biases A low (z mean −2.1 over 8 seeds, against −0.2 unshifted).
+        dt = wt.dt_median_s if name == "clock" else 0.0
+        bt = bottomtrack_calibration(cor, btplot=False, fix_time_offset_s=dt)
+    phi = truth.attrs["phase_deg"]  # φ + β
+    eps = truth["gyro_error"].values
+    if name == "gyro":  # WT sees the gyro error of the ship underway (the after/before set)
+        underway = np.hypot(truth["u_ship"].values, truth["v_ship"].values) >= 2.0
+        phi_wt = truth.attrs["transducer_phase_deg"] + float(np.mean(eps[underway]))
+    else:
+        phi_wt = phi
+    out = {"WT A": [(wt.amplitude - truth.attrs["amplitude"]) / wt.amplitude_se],
+           "WT phi": [(wt.phase_deg - phi_wt) / wt.phase_se_deg], "BT A": [], "BT phi": []}
+    for f in bt.fits:
+        if f.kind != "segment":
+            continue
+        if name == "gyro":
+            truth_phi = truth.attrs["transducer_phase_deg"] + float(np.mean(eps[f.first:f.last + 1]))
+        else:
+            truth_phi = phi
+        out["BT A"].append((f.fit.amplitude - truth.attrs["amplitude_bt"]) / f.fit.amplitude_se)
+        out["BT phi"].append((f.fit.phase_deg - truth_phi) / f.fit.phase_se_deg)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seeds", type=int, default=32)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--scenarios", default=",".join(SCENARIOS))
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    print(f"{'scenario':10s} {'estimate':7s} {'n':>4s} {'z mean':>7s} {'z std':>6s}")
+    for name in args.scenarios.split(","):
+        z: dict[str, list[float]] = {}
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            for k, v in scenario(name, seed).items():
+                z.setdefault(k, []).extend(v)
+        for k, v in z.items():
+            v = np.asarray(v)
+            print(f"{name:10s} {k:7s} {v.size:4d} {v.mean():+7.2f} {v.std(ddof=1):6.2f}", flush=True)
+    print(f"elapsed {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""Honest standard errors (issue 13 part 3): z-scores over 32 seeds, four scenarios.
+
+The scenarios and the truth of each are those of ``benchmarks/mc_se_honesty.py`` (loaded from
+the checkout, so test and benchmark cannot drift apart): 2-day p10-preset cruises on a 5-s
+grid with dense stations (~30 water-track events) and two bottom-track runs (21 × 5 min,
+100 × 1 min), SA-era GPS at the ensemble ends. Scenarios: heading-corrected (attitude with the
+preset's short gaps), gyro-only, mostly model-filled (attitude online after 60 % of the cruise;
+both BT runs and most events use model-filled dh, whose ``dh_se`` enters the SEs), and a 30-s
+GPS clock offset (pitfall 5, handled by the water-track dt given to the bottom track).
+
+Assertions, for A and φ of the water track (32 values) and the bottom track (64 values) in each
+scenario: the z-std lies in [0.85, 1.15] (the sampling sd of a z-std from 32 values is 0.13,
+so an honest SE fails this one time in four; the seeds are fixed, so the test is a regression
+guard on the measured values, quoted in docs/calibration.md) and |mean z| < 0.75 (≥ 5 sampling
+sd of the mean: catches a pitfall-sized bias such as an uncorrected clock offset in BT, z-std
+2.0 and A z-std 0.5 before the fix). Known bias kept out of the mean test: the gyro-only
+water-track phase, +1.26 SE, from the Schuler transient after accelerations that every
+acceleration event carries (a limit of gyro-only calibration, documented).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "mc_se_honesty.py"
+_spec = importlib.util.spec_from_file_location("mc_se_honesty", _PATH)
+mc = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(mc)
+
+N_SEEDS = 32
+
+
+@pytest.fixture(scope="module")
+def zscores():
+    out = {}
+    for name in mc.SCENARIOS:
+        z: dict[str, list[float]] = {}
+        for seed in range(N_SEEDS):
+            for k, v in mc.scenario(name, seed).items():
+                z.setdefault(k, []).extend(v)
+        out[name] = {k: np.asarray(v) for k, v in z.items()}
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", mc.SCENARIOS)
+def test_z_std_in_band(zscores, name):
+    for key, z in zscores[name].items():
+        assert z.size == (N_SEEDS if key.startswith("WT") else 2 * N_SEEDS), (name, key)
+        assert np.all(np.isfinite(z)), (name, key)
+        assert 0.85 <= z.std(ddof=1) <= 1.15, (name, key, z.std(ddof=1))
+        if (name, key) != ("gyro", "WT phi"):
+            assert abs(z.mean()) < 0.75, (name, key, z.mean())
+    if name == "gyro":
+        assert 0.0 < zscores[name]["WT phi"].mean() < 2.0
