@@ -496,3 +496,45 @@ def test_bad_options_raise():
         bottomtrack_calibration(ds, se="gls")
     with pytest.raises(InsufficientDataError, match="Btplot"):
         fit_btplot(ds, (60.0, 60.0005))
+
+
+def test_heading_uncertainty_adds_to_the_segment_phase_se(p10):
+    """A cruise that records ``heading_correction_se`` (from ``rotate(..., dh=hc)``) gets, per
+    segment, ``SE(φ) = hypot(SE_GPS/BT, mean heading_correction_se over the period)`` (§10.2
+    ``⊕ σ_hdg,segment``); SE(A) is unchanged, and the SE method says so."""
+    _, _, cruise, _ = p10
+    base = bottomtrack_calibration(cruise, btplot=False)
+    n = cruise.sizes["time"]
+    se = np.where(cruise["dday"].values < 300.0, 0.25, 0.02)
+
+    class _HC:
+        dh = np.zeros(n)
+        source = cruise["heading_correction_source"].values
+        dh_se = se
+
+    with_se = bottomtrack_calibration(rotate(cruise, dh=_HC()), btplot=False)
+    for a, b in zip(base.fits, with_se.fits):
+        h = se[b.first:b.last + 1].mean()
+        assert b.fit.phase_se_deg == pytest.approx(np.hypot(a.fit.phase_se_deg, h))
+        assert b.fit.amplitude_se == pytest.approx(a.fit.amplitude_se)
+        assert b.fit.phase_deg == pytest.approx(a.fit.phase_deg)
+        assert "heading" in b.fit.se_method
+
+
+def test_fix_time_offset_corrects_a_gps_clock_offset():
+    """GPS stamps 30 s early (simulator ``clock_offset_s = 30``; water-track dt ≈ −30 s):
+    with ``fix_time_offset_s = −30`` the two BT runs of a 2-day cruise (true dh applied) agree
+    with the truth within 3 SE, without it the 1-min run's phase is off by more than 3 SE (the
+    track turns 40° mid-run while the fixes lag by 180 m)."""
+    ds, truth = adcpkit.simulate.cruise("p10", seed=2, duration_days=2.0, dt=5.0,
+                                        bt_runs=((284.6, 21, 300.0), (284.8, 100, 60.0)),
+                                        clock_offset_s=30.0)
+    rot = rotate(ds, dh=truth["dh"])
+    phi = truth.attrs["phase_deg"]
+    fixed = bottomtrack_calibration(rot, btplot=False, fix_time_offset_s=-30.0)
+    for f in fixed.fits:
+        assert abs(f.fit.phase_deg - phi) < 3 * f.fit.phase_se_deg
+        assert abs(f.fit.amplitude - truth.attrs["amplitude_bt"]) < 3 * f.fit.amplitude_se
+    off = bottomtrack_calibration(rot, btplot=False)
+    z = [abs(f.fit.phase_deg - phi) / f.fit.phase_se_deg for f in off.fits]
+    assert max(z) > 3

@@ -563,3 +563,74 @@ def test_speed_one_minute_month():
         heading_correction(cruise)
         best = min(best, time.perf_counter() - t0)
     assert best < 1.0
+
+
+# ------------------------------------------------------------------------------------------
+# long gaps with turns: the physics model and the per-ensemble uncertainty (issue 13)
+# ------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def survey_gap():
+    """3-day p10 cruise, a non-default gyro (K = 2, damping 2.5 h, wander τ 24 h), station
+    slews ±180° (every heading steamed with attitude), and a forced 10-h attitude gap over a
+    survey with four 90° turns at relative day 1.2 (as ``benchmarks/mc_heading_gaps.py``)."""
+    d0 = 284.2
+    ds, truth = adcpkit.simulate.cruise(
+        "p10", seed=501, duration_days=3.0, dt=5.0, attitude_online_dday=None,
+        initial_transit_days=0.1, bt_runs=(), n_long_gaps=0, forced_gaps_dday=((d0, d0 + 10 / 24),),
+        survey_patterns=((d0, 10.0, 4),), schuler_gain=2.0, schuler_damping_hours=2.5,
+        gyro_wander_tau_hours=24.0, station_heading_slew_deg=180.0)
+    inside = (ds["dday"].values > d0 + 300 / 86400) & (ds["dday"].values <= d0 + 10 / 24)
+    return ds, truth, inside
+
+
+def test_physics_model_fills_a_survey_gap(survey_gap):
+    """The physics model fits the Schuler damping and fills the 10-h/4-turn gap.
+
+    Monte Carlo (16 seeds, docs/calibration.md): rms 0.127°, the target ≤ 0.15°; this seed
+    0.12°. Bound 0.15° rms and 0.1° mean, against 0.45° rms of the regression sets before.
+    The fitted damping is within a grid step or two of the true 2.5 h, the gain within 0.3 of 2.
+    """
+    ds, truth, inside = survey_gap
+    hc = heading_correction(ds)
+    m = hc.model
+    assert m.name == "physics" and m.anchored and m.chosen_by == "cross-validation"
+    assert 1.8 <= m.schuler_damping_hours <= 3.5
+    assert abs(m.coefficients()["schuler"][0] - 2.0) < 0.3
+    src = hc.source.values
+    assert np.all(src[inside] == 2)
+    err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
+    assert np.sqrt(np.mean(err**2)) < 0.15
+    assert abs(err.mean()) < 0.1
+    forced = heading_correction(ds, model="physics")
+    assert forced.model.name == "physics" and forced.model.chosen_by == "user"
+    with pytest.raises(ValueError):
+        heading_correction(ds, model="kalman")
+
+
+def test_dh_uncertainty_is_not_too_small(survey_gap):
+    """``dh_se``: attitude ensembles carry the sampling error of their mean (0.054°/√n, the
+    module docstring); filled ones an uncertainty that grows into the gap and that the fill
+    error does not exceed: rms(error)/rms(dh_se) ≤ 1.1 (Monte Carlo 0.70-0.76: conservative) and
+    at most 5 % of the gap ensembles off by more than 2·dh_se. ``rotate`` records it."""
+    ds, truth, inside = survey_gap
+    hc = heading_correction(ds)
+    se = hc.dh_se.values
+    src = hc.source.values
+    assert np.all(np.isfinite(se)) and np.all(se >= 0)
+    att = src == 0
+    n = hc.n_samples.values[att]
+    assert np.allclose(np.median(se[att] * np.sqrt(n)), SIGMA_P10, rtol=0.3)
+    err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
+    s = se[inside]
+    assert np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(s**2)) <= 1.1
+    assert np.mean(np.abs(err) > 2 * s) <= 0.05
+    mid = s[s.size // 2]
+    assert mid > s[0] and mid > s[-1]  # largest far from the gap edges
+    assert mid > 5 * np.median(se[att])
+    assert "dh_se" in hc.to_xarray()
+    rot = adcpkit.rotation.rotate(ds, dh=hc)
+    assert np.allclose(rot["heading_correction_se"].values, se)
+    assert rot["heading_correction_se"].attrs["units"] == "degree"
+    twice = adcpkit.rotation.rotate(rot, dh=hc)
+    assert np.allclose(twice["heading_correction_se"].values, np.hypot(se, se))

@@ -351,3 +351,27 @@ def test_presets_differ_as_documented():
     assert (p10.instrument, p10.bin_m, p10.gps_sigma_m, p10.fix_interval_s) == ("nb150", 8.0, 30.0, None)
     assert (modern.instrument, modern.bin_m, modern.gps_sigma_m, modern.fix_interval_s) == ("os75nb", 16.0, 3.0, 1.0)
     assert modern.small_scale_sigma == 0.035
+
+
+def test_survey_pattern_turns_at_transit_speed():
+    """``survey_patterns=((dday, hours, n),)``: n equally spaced 90° lawnmower turns at transit
+    speed (+90, +90, −90, −90: headings 0 → 90 → 180 → 90 → 0 about the line course), no station
+    inside the window, and the same cruise as before outside it when the option is off."""
+    kw = dict(duration_days=1.5, dt=5.0, bt_runs=(), initial_transit_days=0.05,
+              attitude_online_dday=None, n_long_gaps=0, forced_gaps_dday=())
+    ds, truth = adcpkit.simulate.cruise("p10", seed=4, survey_patterns=((283.5, 10.0, 4),), **kw)
+    dday = truth["dday"].values
+    win = (dday > 283.5 + 0.3 / 24) & (dday < 283.5 + 9.7 / 24)
+    speed = np.hypot(truth["u_ship"].values, truth["v_ship"].values)[win]
+    assert speed.min() > 5.0
+    h = truth["heading_true"].values[win]
+    legs = [h[(dday[win] > 283.5 + (2 * k + 0.5) / 24) & (dday[win] < 283.5 + (2 * k + 1.5) / 24)].mean()
+            for k in range(5)]
+    steps = np.diff(legs)
+    assert np.allclose(steps, [90, 90, -90, -90], atol=1.0), steps
+    st = truth["station_arrival"].values.astype("datetime64[ns]")
+    t0 = ds["time"].values[0] + np.timedelta64(int((283.5 - 283.0) * 86400e9), "ns")
+    assert not np.any((st > t0 - np.timedelta64(600, "s")) & (st < t0 + np.timedelta64(10 * 3600, "s")))
+    plain, _ = adcpkit.simulate.cruise("p10", seed=4, **kw)
+    default, _ = adcpkit.simulate.cruise("p10", seed=4, survey_patterns=(), **kw)
+    assert np.array_equal(plain["heading"].values, default["heading"].values)

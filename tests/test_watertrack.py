@@ -554,3 +554,47 @@ def test_subsets_by_source_type_and_time(synthetic):
     assert r.subset(time_range=(t[0], t[5])).n_total == 6
     direct = watertrack_calibration(ds, source_max=1)
     assert direct.n_total == nog.n_total
+
+
+def test_heading_uncertainty_enters_the_phase_se_correlated_by_gap():
+    """Per-event heading uncertainty ``ph_hdg_se`` (from ``heading_correction_se``) adds to the
+    SE of the mean phase with the events of one filled run fully correlated:
+    ``SE² = s²/N + (Σ_gaps (Σ h)² + Σ_others h²)/N²`` (closed form on the [P10]-like points:
+    4 events of gap 0 at 0.3°, 3 of gap 1 at 0.2°, the rest attitude at 0.01°); the amplitude
+    SE is unchanged, and without the columns the SE is s/√N exactly."""
+    from adcpkit.watertrack import watertrack_statistics
+
+    ev = p10_events_like()
+    n = ev.sizes["event"]
+    plain = watertrack_statistics(ev)
+    assert plain.phase_se_deg == pytest.approx(plain.phase_std_deg / np.sqrt(n))
+    h = np.full(n, 0.01)
+    g = np.full(n, -1)
+    h[:4], g[:4] = 0.3, 0
+    h[10:13], g[10:13] = 0.2, 1
+    r = watertrack_statistics(ev.assign(ph_hdg_se=("event", h), hdg_gap=("event", g)))
+    hdg = np.sqrt((4 * 0.3) ** 2 + (3 * 0.2) ** 2 + (n - 7) * 0.01**2) / n
+    assert r.phase_se_heading_deg == pytest.approx(hdg)
+    assert r.phase_se_deg == pytest.approx(np.hypot(plain.phase_std_deg / np.sqrt(n), hdg))
+    assert r.amplitude_se == pytest.approx(plain.amplitude_se)
+
+
+def test_events_carry_the_heading_uncertainty(synthetic):
+    """``watertrack_events`` on a cruise with ``heading_correction_se``: each event's
+    ``ph_hdg_se`` is the window mean, and ``hdg_gap`` names the filled run it touches."""
+    cruise = synthetic[0] if isinstance(synthetic, tuple) else synthetic
+    n = cruise.sizes["time"]
+    se = np.full(n, 0.01)
+    src = np.zeros(n, np.int8)
+    se[n // 2:] = 0.4
+    src[n // 2:] = 2
+    c = cruise.assign(heading_correction_se=("time", se),
+                      heading_correction_source=("time", src))
+    ev = watertrack_calibration(c).events
+    assert {"ph_hdg_se", "hdg_gap"} <= set(ev.data_vars)
+    late = ev["i_start"].values >= n // 2
+    assert np.allclose(ev["ph_hdg_se"].values[late], 0.4)
+    assert np.all(ev["hdg_gap"].values[late] == 0)
+    early = ev["i_start"].values + 9 <= n // 2
+    assert np.allclose(ev["ph_hdg_se"].values[early], 0.01)
+    assert np.all(ev["hdg_gap"].values[early] == -1)

@@ -136,6 +136,20 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
     return ds, truth
 
 
+# options added after the shipped samples were made: recorded only when not at their default, so
+# that the samples' recorded configuration stays the one a default run gives
+_OPTIONAL_FIELDS = ("survey_patterns", "survey_turn_deg")
+
+
+def _config_record(cfg: SimConfig) -> dict:
+    rec = dataclasses.asdict(cfg)
+    default = SimConfig()
+    for name in _OPTIONAL_FIELDS:
+        if getattr(cfg, name) == getattr(default, name):
+            rec.pop(name)
+    return rec
+
+
 def _with_attitude_stream(ds, cfg, att, to_time):
     m = max(1, int(round(cfg.attitude_output_interval_s * cfg.attitude_rate_hz)))
     idx = np.arange(0, att["time"].size, m)
@@ -214,7 +228,7 @@ def _truth(cfg, preset, seed, kin, gy, oc, ens, att, time, to_time) -> xr.Datase
         "lever_arm_forward_m": float(cfg.lever_arm_m[1]),
         "gps_sigma_m": float(cfg.gps_sigma_m),
         "gps_tau_s": float(cfg.gps_tau_s),
-        "config_json": json.dumps(dataclasses.asdict(cfg)),
+        "config_json": json.dumps(_config_record(cfg)),
         "Conventions": CONVENTIONS,
         "adcpkit_version": __version__,
     }
