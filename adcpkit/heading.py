@@ -8,6 +8,7 @@ Entry points
   cross-validation. Returns a :class:`HeadingCorrection`.
 - :func:`segment_label`: "attitude" / "mix" / "model" label of a set of ensembles from their
   source flags (method notes §3.5; [P10] Table 3 prints "attitude" as "Ashtech").
+- :func:`dh_uncertainty`: the per-ensemble uncertainty of a (filled) heading correction.
 - :func:`wrap_deg`, :func:`steaming_error_deg`, :func:`ship_velocity_from_positions`: helpers.
 
 Conventions, written once
@@ -64,6 +65,17 @@ Design choices
   two accepted ensembles bracketing the gap, interpolated linearly in time (held at the cruise
   ends) — what is left after the model is mostly slow gyro wander, which the gap edges
   constrain. Whether to anchor is decided by the same blocked CV (``anchor="auto"``).
+- [DERIVED] "physics" model (issue 13): the heading harmonics, the steaming error and the
+  Schuler response (gain a coefficient, damping fitted on a grid by least squares) are fitted
+  on **first differences** of consecutive covered ensembles, so the slow wander (an integrated
+  process) does not leak into them; the constant and the wander are the residual, anchored
+  linearly between the gap edges. A Gaussian prior (sd :data:`HARMONIC_PRIOR_DEG`) on the
+  harmonics bounds their extrapolation to headings never steamed with attitude. Offered to the
+  blocked CV with the other sets.
+- [DERIVED] Per-ensemble uncertainty ``dh_se`` (:func:`dh_uncertainty`): kriging variance of
+  the linear interpolation of the model residual across the gap, from its robust empirical
+  semivariogram, plus the coefficient covariance of the part of the model the anchoring does
+  not cancel. Measured conservative (rms error 0.7–0.8 × rms dh_se, Monte Carlo).
 - [ASSUMPTION] Short gaps interpolate the residual ``dh − model`` and add the model back
   (``interp_residual=True``): with a constant model this *is* linear interpolation of dh; with
   the Schuler term it avoids smearing an 84-min oscillation across a 1-h gap.
@@ -96,6 +108,9 @@ __all__ = [
     "schuler_regressor_deg",
     "MODEL_SETS",
     "PHYSICS_SET",
+    "PHYSICS_PREFERENCE",
+    "HARMONIC_PRIOR_DEG",
+    "dh_uncertainty",
     "SCHULER_DAMPING_GRID_HOURS",
     "SOURCE_ATTITUDE",
     "SOURCE_INTERPOLATED",
@@ -1133,10 +1148,13 @@ def heading_correction(
         back, so that what the model explains (Schuler oscillation, heading harmonics) is not
         smeared by the interpolation; with a constant model this is plain linear interpolation.
         False interpolates dh itself (UHDAS ``patch_hcorr``).
-    model : {"auto", "none", "constant", "harmonic", "harmonic+steaming", "full"}, keyword-only
-        Gyro-error model for longer gaps and for the ends: "auto" picks the set of
-        :data:`MODEL_SETS` with the lowest blocked cross-validation rms; a set name forces it;
-        "none" leaves those ensembles without a correction (dh NaN, source −1).
+    model : {"auto", "none", "physics", or a key of MODEL_SETS}, keyword-only
+        Gyro-error model for longer gaps and for the ends: "auto" picks, by blocked
+        cross-validation, between the sets of :data:`MODEL_SETS` and the "physics" model
+        (:data:`PHYSICS_SET`: heading harmonics, steaming error, Schuler response with fitted
+        damping, fitted on first differences, wander anchored at the gap edges; preferred
+        unless another set's CV rms is lower by more than :data:`PHYSICS_PREFERENCE`); a name
+        forces it; "none" leaves those ensembles without a correction (dh NaN, source −1).
     anchor : bool or "auto", keyword-only
         Fill long gaps with the model plus the fit residuals at the gap edges interpolated
         linearly in time (True), with the model alone (False), or whichever has the lower
@@ -1147,7 +1165,11 @@ def heading_correction(
     schuler_period_s : float, keyword-only
         Schuler period of the ``schuler`` regressor, s (5063 s = 84.4 min).
     schuler_damping_hours : float, keyword-only
-        e-folding damping time of the ``schuler`` regressor, hours (1.5).
+        e-folding damping time of the ``schuler`` regressor of the :data:`MODEL_SETS`, hours
+        (1.5).
+    schuler_damping_grid_hours : tuple of float, keyword-only
+        Damping times tried for the "physics" model, hours (:data:`SCHULER_DAMPING_GRID_HOURS`);
+        the one with the least-squares best differenced fit is used.
     min_attitude_fraction : float, keyword-only
         Warn (:class:`~adcpkit.exceptions.CalibrationQualityWarning`) when fewer than this
         fraction of the ensembles have an attitude value, dimensionless.
@@ -1155,7 +1177,8 @@ def heading_correction(
     Returns
     -------
     HeadingCorrection
-        Per-ensemble dh, source flag, std, sample count, the model and the thresholds.
+        Per-ensemble dh, source flag, std, sample count, uncertainty ``dh_se``
+        (:func:`dh_uncertainty`), the model and the thresholds.
 
     Raises
     ------
