@@ -720,7 +720,7 @@ class WaterTrackResult:
     amplitude, amplitude_se : float
         Mean of the edited amplitudes and its SE ``s/√N`` (default estimate).
     phase_deg, phase_se_deg : float
-        Mean of the edited phases and its SE, degrees.
+        Mean of the edited phases and its SE, degrees: ``hypot(s/√N, phase_se_heading_deg)``.
     amplitude_std, phase_std_deg : float
         Standard deviations (N − 1) of the edited points.
     amplitude_median, amplitude_median_se, phase_median_deg, phase_median_se_deg : float
@@ -745,6 +745,11 @@ class WaterTrackResult:
         ``adcpcal.out`` table).
     by_type : pandas.DataFrame
         Per event type (updn): n of N, mean and std of amp and ph (diagnostic).
+    phase_se_heading_deg : float
+        Heading-correction part of `phase_se_deg`, degrees: from the events' ``ph_hdg_se``
+        (the cruise's ``heading_correction_se``), fully correlated within one filled run of the
+        heading correction (``hdg_gap``), independent otherwise; 0 when the cruise records no
+        heading uncertainty.
     """
 
     events: xr.Dataset
@@ -963,7 +968,7 @@ class WaterTrackResult:
                  "phase_slope_per_day", "phase_slope_per_day_se", "amplitude_slope_30d",
                  "amplitude_slope_30d_se", "phase_slope_30d_deg", "phase_slope_30d_se_deg",
                  "amplitude_n_eff", "phase_n_eff", "amplitude_se_eff", "phase_se_eff_deg",
-                 "dt_median_s", "clip_amp", "clip_ph", "clip_var", "clip_dt"]
+                 "dt_median_s", "clip_amp", "clip_ph", "clip_var", "clip_dt", "phase_se_heading_deg"]
         return {k: getattr(self, k) for k in names}
 
     def to_xarray(self) -> xr.Dataset:
