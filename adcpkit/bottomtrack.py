@@ -74,6 +74,7 @@ Design choices
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time as _time
 import warnings
@@ -187,7 +188,7 @@ def _ensemble_length_label(seconds: float) -> str:
 class _Prepared:
     """Per-cruise arrays shared by every segment (computed once, vectorised)."""
 
-    def __init__(self, cruise: xr.Dataset, *, max_fix_gap_s: float):
+    def __init__(self, cruise: xr.Dataset, *, max_fix_gap_s: float, fix_time_offset_s: float = 0.0):
         for name in ("time", "time_start", "bt_u", "bt_v", "lon", "lat"):
             if name not in cruise.variables:
                 raise MissingVariableError(
@@ -207,6 +208,9 @@ class _Prepared:
         self.X = cruise["bt_u"].values.astype(float) + 1j * cruise["bt_v"].values.astype(float)
         self.depth = cruise["bt_depth"].values.astype(float) if "bt_depth" in cruise else None
         self.fixes = fixes_from_cruise(cruise)
+        if fix_time_offset_s:
+            shift = np.timedelta64(int(round(float(fix_time_offset_s) * 1e9)), "ns")
+            self.fixes = self.fixes.assign_coords(fix_time=self.fixes["fix_time"].values - shift)
         self.tf = (_ns(self.fixes["fix_time"].values) - self.t0) / 1e9
         self.flon = self.fixes["lon"].values
         self.flat = self.fixes["lat"].values
@@ -228,6 +232,28 @@ class _Prepared:
             self.dh_bt = np.zeros(self.time.size)
         self.flags = (cruise["heading_correction_source"].values
                       if "heading_correction_source" in cruise else None)
+        self.hdg_se = (cruise["heading_correction_se"].values.astype(float)
+                       if "heading_correction_se" in cruise and "bottom" in targets else None)
+
+
+def _with_heading_se(fit, prep, b0, b1):
+    """The fit with the heading-correction uncertainty of the period added to its phase SE.
+
+    [DERIVED] The dh error is strongly correlated over a segment (a fill error varies over
+    hours, a segment lasts 1-3 h), so the segment phase carries the mean of the per-ensemble
+    ``heading_correction_se`` over the period as one common error, added in quadrature to the
+    GPS/BT term (method notes §10.2: ``⊕ σ_hdg,segment``). The amplitude is not affected.
+    Unchanged when the cruise records no ``heading_correction_se``.
+    """
+    if prep.hdg_se is None:
+        return fit
+    h = prep.hdg_se[b0:b1 + 1]
+    h = h[np.isfinite(h)]
+    if h.size == 0:
+        return fit
+    s_h = float(np.mean(h))
+    return dataclasses.replace(fit, phase_se_deg=float(np.hypot(fit.phase_se_deg, s_h)),
+                               se_method=f"{fit.se_method} + heading ({s_h:.3f} deg)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -1271,6 +1297,7 @@ def bottomtrack_calibration(
     n_boot: int = 500,
     random_state: int | None = 0,
     positions: Literal["fixes", "edges"] = "fixes",
+    fix_time_offset_s: float = 0.0,
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
 
@@ -1321,6 +1348,10 @@ def bottomtrack_calibration(
     positions : {"fixes", "edges"}, keyword-only
         Every fix (default) or the positions at the ensemble edges in the fits
         (:func:`fit_displacement`).
+    fix_time_offset_s : float, keyword-only
+        Evaluate the fix positions at the ensemble times plus this, s (default 0): the
+        water-track ``dt`` ("fix − PC", :attr:`~adcpkit.watertrack.WaterTrackResult.dt_median_s`)
+        when the GPS clock is off (pitfall 5; fixes stamped 30 s early give dt ≈ −30 s).
 
     Returns
     -------
@@ -1338,7 +1369,7 @@ def bottomtrack_calibration(
         raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
     if se not in ("white", "ar1", "bootstrap"):
         raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
-    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
+    prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s, fix_time_offset_s=fix_time_offset_s)
     lo, hi, src = _depth_limits(cruise, min_depth, max_depth)
     if segments is None:
         segs = _segments(prep, min_depth=lo, max_depth=hi, min_speed=min_speed,
@@ -1409,6 +1440,7 @@ def bottomtrack_calibration(
                 skipped.append(f"{where}: {err}")
                 continue
             _check_fit(fit, where)
+            fit = _with_heading_se(fit, prep, b0, b1)
             bp = None
             if btplot:
                 try:

@@ -8,6 +8,7 @@ Entry points
   cross-validation. Returns a :class:`HeadingCorrection`.
 - :func:`segment_label`: "attitude" / "mix" / "model" label of a set of ensembles from their
   source flags (method notes §3.5; [P10] Table 3 prints "attitude" as "Ashtech").
+- :func:`dh_uncertainty`: the per-ensemble uncertainty of a (filled) heading correction.
 - :func:`wrap_deg`, :func:`steaming_error_deg`, :func:`ship_velocity_from_positions`: helpers.
 
 Conventions, written once
@@ -64,6 +65,17 @@ Design choices
   two accepted ensembles bracketing the gap, interpolated linearly in time (held at the cruise
   ends) — what is left after the model is mostly slow gyro wander, which the gap edges
   constrain. Whether to anchor is decided by the same blocked CV (``anchor="auto"``).
+- [DERIVED] "physics" model (issue 13): the heading harmonics, the steaming error and the
+  Schuler response (gain a coefficient, damping fitted on a grid by least squares) are fitted
+  on **first differences** of consecutive covered ensembles, so the slow wander (an integrated
+  process) does not leak into them; the constant and the wander are the residual, anchored
+  linearly between the gap edges. A Gaussian prior (sd :data:`HARMONIC_PRIOR_DEG`) on the
+  harmonics bounds their extrapolation to headings never steamed with attitude. Offered to the
+  blocked CV with the other sets.
+- [DERIVED] Per-ensemble uncertainty ``dh_se`` (:func:`dh_uncertainty`): kriging variance of
+  the linear interpolation of the model residual across the gap, from its robust empirical
+  semivariogram, plus the coefficient covariance of the part of the model the anchoring does
+  not cancel. Measured conservative (rms error 0.7–0.8 × rms dh_se, Monte Carlo).
 - [ASSUMPTION] Short gaps interpolate the residual ``dh − model`` and add the model back
   (``interp_residual=True``): with a constant model this *is* linear interpolation of dh; with
   the Schuler term it avoids smearing an 84-min oscillation across a 1-h gap.
@@ -78,7 +90,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 from scipy.ndimage import median_filter
-from scipy.signal import cont2discrete, lfilter
+from scipy.signal import lfilter
 
 from .navigation import metres_per_degree
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
@@ -95,6 +107,11 @@ __all__ = [
     "ship_velocity_from_positions",
     "schuler_regressor_deg",
     "MODEL_SETS",
+    "PHYSICS_SET",
+    "PHYSICS_PREFERENCE",
+    "HARMONIC_PRIOR_DEG",
+    "dh_uncertainty",
+    "SCHULER_DAMPING_GRID_HOURS",
     "SOURCE_ATTITUDE",
     "SOURCE_INTERPOLATED",
     "SOURCE_MODEL",
@@ -127,6 +144,27 @@ MODEL_SETS: dict[str, tuple[str, ...]] = {
                      "tau2", "schuler"),
 }
 _ALL_REGRESSORS = MODEL_SETS["full+schuler"]
+
+#: Regressors of the "physics" model (:func:`heading_correction`, ``model="physics"``): the
+#: heading harmonics, the steaming error from the GPS velocity and latitude, and the Schuler
+#: response to the GPS north acceleration with its damping fitted; the constant and the slow
+#: wander are the residual, anchored at the gap edges. Fitted on first differences of dh.
+PHYSICS_SET: tuple[str, ...] = ("1", "sin_h", "cos_h", "sin_2h", "cos_2h", "steaming", "schuler")
+
+#: [ASSUMPTION] "auto" takes the physics model unless another set's blocked CV rms is lower by
+#: more than this factor: with ~5 CV blocks the CV rms is noisy (Monte Carlo: the physics model
+#: filled 10-h survey gaps better on seeds where a statistical set won the CV by up to 20 %).
+PHYSICS_PREFERENCE = 1.25
+
+#: [ASSUMPTION] Prior sd of each heading-harmonic coefficient of the physics model, degrees:
+#: heading-dependent gyro errors of 1.4-3.4° peak have been reported on poor gyros (method
+#: notes §9.3); 1° per coefficient bounds the extrapolation to headings never steamed with
+#: attitude and does not bias well-covered fits.
+HARMONIC_PRIOR_DEG = 1.0
+
+#: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
+SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
+                                                  6.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -280,24 +318,40 @@ def schuler_regressor_deg(cruise: xr.Dataset, *, period_s: float = 5063.0,
         Schuler error for K = 1 at each ensemble, degrees (positive: gyro reads clockwise of
         true); zeros if positions are unusable.
     """
+    forcing = _schuler_forcing(cruise, grid_s)
+    if forcing is None:
+        return np.zeros(cruise.sizes["time"])
+    return _schuler_filtered(forcing, period_s, damping_hours)
+
+
+def _schuler_forcing(cruise: xr.Dataset, grid_s: float):
+    """(grid step s, forcing ω-free γ·v_N / ω on the grid, grid mid times, ensemble mid times)."""
     te = cruise["time"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
     ts = cruise["time_start"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
     tm = 0.5 * (te + ts)
     lat = cruise["lat"].values.astype(float)
     ok = np.isfinite(lat)
     if ok.sum() < 3 or te[-1] - te[0] < 2 * grid_s:
-        return np.zeros(te.size)
+        return None
     g = np.arange(te[ok][0], te[ok][-1], grid_s)
     latg = np.interp(g, te[ok], lat[ok])
     lat_m = 0.5 * (latg[1:] + latg[:-1])
     vn = np.diff(latg) * metres_per_degree(lat_m)[1] / grid_s
+    u1 = vn / (OMEGA_R * np.cos(np.deg2rad(lat_m)))
+    return grid_s, u1, 0.5 * (g[1:] + g[:-1]), tm
+
+
+def _schuler_filtered(forcing, period_s, damping_hours):
+    """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), at the ensemble mid times."""
+    grid_s, u1, gm, tm = forcing
     omega = 2 * np.pi / period_s
     zeta = 1.0 / (omega * damping_hours * 3600.0)
-    u = omega * vn / (OMEGA_R * np.cos(np.deg2rad(lat_m)))
-    num, den, _ = cont2discrete(([1.0, 0.0], [1.0, 2 * zeta * omega, omega**2]), grid_s,
-                                method="bilinear")
-    y = lfilter(np.ravel(num), np.ravel(den), u)
-    return np.rad2deg(np.interp(tm, 0.5 * (g[1:] + g[:-1]), y))
+    k = 2.0 / grid_s
+    a0 = k**2 + 2 * zeta * omega * k + omega**2
+    num = np.array([k, 0.0, -k]) / a0
+    den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
+    y = lfilter(num, den, omega * u1)
+    return np.rad2deg(np.interp(tm, gm, y))
 
 
 def _zero_runs(x: np.ndarray) -> np.ndarray:
@@ -356,6 +410,13 @@ class GyroErrorModel:
         Lag-1 autocorrelation of the fit residuals between consecutive covered ensembles.
     chosen_by : str
         "cross-validation" (``model="auto"``) or "user".
+    schuler_damping_hours : float
+        Damping e-folding time of the ``schuler`` regressor, hours: fitted (the grid value
+        with the lowest blocked CV rms) for the "physics" model, the ``schuler_damping_hours``
+        keyword otherwise (NaN without a Schuler regressor).
+    cv_rms_physics : dict of float to float
+        Blocked CV rms of the "physics" model for each damping time tried, degrees (empty if
+        it was not a candidate).
     """
 
     name: str
@@ -371,6 +432,8 @@ class GyroErrorModel:
     cv_block_hours: float
     autocorrelation: float
     chosen_by: str
+    schuler_damping_hours: float = float("nan")
+    cv_rms_physics: dict = field(default_factory=dict)
 
     def coefficients(self) -> dict[str, tuple[float, float]]:
         """Return ``{regressor: (coefficient, standard error)}``, units as in `coef`."""
@@ -428,6 +491,12 @@ class HeadingCorrection:
         ensemble despike.
     yearbase : int
         Year base of ``dday``.
+    dh_se : xarray.DataArray or None
+        Standard uncertainty of `dh` per ensemble, degrees (:func:`dh_uncertainty`): the
+        sampling error of the ensemble mean for attitude ensembles; for interpolated and
+        model-filled ones the expected error of the fill, from the empirical variogram of the
+        model residual (the wander left after the model) across the gap and the coefficient
+        covariance of the model. NaN where `dh` is NaN.
     """
 
     dh: xr.DataArray
@@ -448,13 +517,14 @@ class HeadingCorrection:
     n_none: int = 0
     qc_counts: dict = field(default_factory=dict)
     yearbase: int = 1970
+    dh_se: xr.DataArray | None = None
 
     # ----------------------------------------------------------------------------------------
     def to_xarray(self) -> xr.Dataset:
         """Return a Dataset with every per-ensemble variable and the parameters in attrs.
 
         Variables: ``dh``, ``dh_source``, ``dh_std``, ``dh_n``, ``dh_measured``, ``dh_model``,
-        ``heading``, ``heading_last`` (units and meanings in their attributes). Attributes:
+        ``heading``, ``heading_last``, ``dh_se`` (units and meanings in their attributes). Attributes:
         ``hcorr_<threshold>`` for every threshold, ``hcorr_input``, ``hcorr_qc``, counts, and the
         model (``hcorr_model``, ``hcorr_model_coef_<regressor>``,
         ``hcorr_model_coef_se_<regressor>``, ``hcorr_model_cv_rms_<set>``).
@@ -469,6 +539,8 @@ class HeadingCorrection:
             "heading": self.heading_mean,
             "heading_last": self.heading_last,
         })
+        if self.dh_se is not None:
+            ds["dh_se"] = self.dh_se
         attrs = {
             "title": "adcpkit heading correction (gyro minus accurate heading)",
             "Conventions": CONVENTIONS,
@@ -501,6 +573,11 @@ class HeadingCorrection:
             attrs["hcorr_model_n_fit"] = int(m.n_fit)
             attrs["hcorr_model_cv_blocks"] = int(m.cv_blocks)
             attrs["hcorr_model_cv_block_hours"] = float(m.cv_block_hours)
+            attrs["hcorr_model_schuler_damping_hours"] = float(m.schuler_damping_hours)
+            if m.cv_rms_physics:
+                attrs["hcorr_model_cv_rms_physics"] = float(np.nanmin(list(m.cv_rms_physics.values())))
+            for k, v in m.cv_rms_physics.items():
+                attrs[f"hcorr_model_cv_rms_physics_damping_{k:g}h"] = float(v)
         else:
             attrs["hcorr_model"] = "none"
         ds.attrs = attrs
@@ -780,7 +857,206 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     fit_rms = float(np.sqrt(np.sum(w * r**2) / np.sum(w)))
     return dict(name=name, chosen_by=chosen_by, coef=coef, se=se, cv=cv, cv_anch=cv_anch,
-                fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored)
+                fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
+
+
+def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
+    """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
+
+    X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
+    The constant and the slow wander cancel in the differences of consecutive covered rows (at
+    most `max_step_s` apart), so the heading, steaming and Schuler coefficients are fitted on
+    what changes fast (turns, accelerations, slews) and are not biased by the wander; the
+    constant is the weighted mean residual. The CV prediction of a blanked fold is the model
+    plus the training residuals at the two bracketing rows interpolated linearly in time (the
+    anchoring), as for the anchored variant of the other sets.
+
+    `prior_deg` (one value per non-constant column, NaN: none) is the sd of a zero-mean
+    Gaussian prior on the coefficient (ridge ``σ²/prior²``, σ² the differenced residual
+    variance of an unpenalised first pass): the heading harmonics are identified only at the
+    headings steamed with attitude, and the prior keeps their extrapolation to unseen headings
+    within the size of real heading-dependent errors instead of letting it run away.
+    """
+    m, p = X.shape
+    Xd = X[:, 1:]
+    step = np.r_[np.inf, np.diff(t)]
+    use = step <= max_step_s
+    use[0] = False
+    j = np.flatnonzero(use)
+    D = Xd[j] - Xd[j - 1]
+    dy = y[j] - y[j - 1]
+    nan = dict(cv=float("nan"))
+    if j.size < p + 2:
+        return nan
+    f_hi, f_lo = fold[j], fold[j - 1]
+    n_folds = int(fold.max()) + 1
+    A = D.T @ D
+    b = D.T @ dy
+    if prior_deg is not None:
+        pr = np.asarray(prior_deg, float)
+        beta0 = _solve(A, b)
+        s2 = float(np.sum((dy - D @ beta0) ** 2) / max(j.size - (p - 1), 1))
+        A = A + np.diag(np.where(np.isfinite(pr), s2 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
+    A_f = np.zeros((n_folds, p - 1, p - 1))
+    b_f = np.zeros((n_folds, p - 1))
+    # a difference row is left out with the fold of either of its two ends
+    bounds = np.searchsorted(f_hi, np.arange(n_folds + 1))  # f_hi is non-decreasing
+    for f in np.flatnonzero(np.diff(bounds) > 0):
+        Df, dyf = D[bounds[f]:bounds[f + 1]], dy[bounds[f]:bounds[f + 1]]
+        A_f[f] = Df.T @ Df
+        b_f[f] = Df.T @ dyf
+    for r in np.flatnonzero(f_lo != f_hi):
+        A_f[f_lo[r]] += np.outer(D[r], D[r])
+        b_f[f_lo[r]] += D[r] * dy[r]
+    new = np.r_[True, fold[1:] != fold[:-1]]
+    starts = np.flatnonzero(new)
+    ends = np.r_[starts[1:], m]
+    if starts.size >= 2:
+        present = fold[starts]
+        coef_f = _solve(A[None] - A_f[present], b[None] - b_f[present])  # (folds, p-1)
+        fold_of_row = np.cumsum(new) - 1
+        pred = np.einsum("ij,ij->i", Xd, coef_f[fold_of_row])
+        r = y - pred
+        left, right = starts - 1, ends
+        has_l, has_r = left >= 0, right < m
+        li, ri = np.maximum(left, 0), np.minimum(right, m - 1)
+        rl = np.where(has_l, y[li] - np.einsum("ij,ij->i", Xd[li], coef_f), np.nan)
+        rr = np.where(has_r, y[ri] - np.einsum("ij,ij->i", Xd[ri], coef_f), np.nan)
+        fr = fold_of_row
+        ra = r - _anchored(t, t[li][fr], rl[fr], t[ri][fr], rr[fr])
+        cv = float(np.sqrt(np.sum(w * ra**2) / np.sum(w)))
+    else:
+        cv = float("nan")
+    beta = _solve(A, b)
+    rd = dy - D @ beta
+    dof = max(j.size - (p - 1), 1)
+    sigma2 = float(np.sum(rd**2) / dof)
+    rho = 0.0
+    if rd.size > 2:
+        r0 = rd - rd.mean()
+        den = np.sum(r0**2)
+        rho = float(np.sum(r0[1:] * r0[:-1]) / den) if den > 0 else 0.0
+    rho_c = min(max(rho, 0.0), 0.999)
+    cov_d = np.linalg.pinv(A) * sigma2 * (1 + rho_c) / (1 - rho_c)
+    resid = y - Xd @ beta
+    c0 = float(np.sum(w * resid) / np.sum(w))
+    r_all = resid - c0
+    fit_rms = float(np.sqrt(np.sum(w * r_all**2) / np.sum(w)))
+    r0 = r_all - r_all.mean()
+    den = np.sum(r0**2)
+    rho_r = float(np.sum(r0[1:] * r0[:-1]) / den) if den > 0 and m > 2 else 0.0
+    rc = min(max(rho_r, 0.0), 0.999)
+    n_eff = max(m * (1 - rc) / (1 + rc), 1.0)
+    cov = np.zeros((p, p))
+    cov[0, 0] = float(np.sum(w * r_all**2) / np.sum(w)) / n_eff
+    cov[1:, 1:] = cov_d
+    return dict(cv=cv, coef=np.r_[c0, beta], cov=cov, se=np.sqrt(np.clip(np.diag(cov), 0, None)),
+                rho=rho_r, fit_rms=fit_rms, rss=float(np.sum(rd**2)))
+
+
+def _semivariogram(t, r, step_s):
+    """Empirical semivariogram of residuals `r` at times `t` (s): (lags s, γ deg²)."""
+    if r.size < 3 or not np.isfinite(step_s) or step_s <= 0:
+        return np.array([0.0, 1.0]), np.zeros(2) + (np.var(r) if r.size else 0.0)
+    k = np.floor((t - t[0]) / step_s).astype(np.int64)
+    nb = int(k[-1]) + 1
+    cnt = np.bincount(k, minlength=nb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = np.bincount(k, weights=r, minlength=nb) / cnt
+    lags = np.unique(np.round(np.geomspace(1, max(nb // 2, 2), 40)).astype(np.int64))
+    lag_s, gam = [], []
+    for L in lags:
+        d = v[L:] - v[:-L]
+        d = d[np.isfinite(d)]
+        if d.size >= 10:
+            lag_s.append(L * step_s)
+            # robust: median of d² over its Gaussian value 0.455 σ² (turn/slew outliers)
+            gam.append(0.5 * float(np.median(d**2)) / 0.4549)
+    sill = float(np.mean((r - r.mean()) ** 2))
+    if not lag_s:
+        return np.array([0.0, step_s]), np.array([sill, sill])
+    gam = np.maximum.accumulate(np.asarray(gam))  # non-decreasing: never less error further away
+    return np.asarray(lag_s), gam
+
+
+def _fill_variance(t, tl, tr, x, xl, xr, g, cov, anch, plain_var):
+    """Error variance of fills at times `t` between covered edges `tl`, `tr` (NaN: none), deg²."""
+    has_l, has_r = np.isfinite(tl), np.isfinite(tr)
+    dl = np.where(has_l, t - tl, 0.0)
+    dr = np.where(has_r, tr - t, 0.0)
+    both = has_l & has_r
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(both, dl / np.where(both, dl + dr, 1.0), np.where(has_l, 0.0, 1.0))
+    var = np.where(both, 2 * (1 - f) * g(dl) + 2 * f * g(dr) - 2 * f * (1 - f) * g(dl + dr),
+                   2 * g(np.where(has_l, dl, dr)))
+    var = np.where(anch, var, plain_var)
+    if x is not None and cov is not None:
+        dx = x - ((1 - f)[:, None] * np.nan_to_num(xl) + f[:, None] * np.nan_to_num(xr))
+        dx = np.where(np.asarray(anch)[..., None], dx, x)
+        var = var + np.einsum("ij,jk,ik->i", dx, cov, dx)
+    return np.clip(var, 0, None)
+
+
+def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se, *,
+                   step_s):
+    """Standard uncertainty of a heading correction per ensemble, degrees.
+
+    Parameters
+    ----------
+    tmid_s : array
+        Ensemble mid times, s.
+    source : array of int
+        Source flags (0 attitude, 1 interpolated, 2 model, −1 none), dimensionless.
+    ok : array of bool
+        Ensembles whose own attitude value is used (the covered rows).
+    resid : array
+        ``dh − model`` on the covered rows (in time order), degrees.
+    X_rows : array (n_ens, p) or None
+        The model's regressors at every ensemble (None: no model), units of the regressors.
+    cov : array (p, p) or None
+        Covariance of the model coefficients, degrees² per unit².
+    anchored : bool
+        Whether model-filled ensembles add the edge residuals interpolated in time (source 2);
+        interpolated ensembles (source 1) always do.
+    attitude_se : array
+        Uncertainty of the attitude ensembles' own value, degrees (NaN where unknown).
+    step_s : float, keyword-only
+        Grid step for the semivariogram (the typical ensemble length), s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Per-ensemble uncertainty, degrees. [DERIVED] For a fill ``model + (1−f)·r_L + f·r_R``
+        between covered edges at distances d_L, d_R (f = d_L/(d_L + d_R)) the error variance is
+        the kriging variance of linear interpolation ``2(1−f)γ(d_L) + 2fγ(d_R) −
+        2f(1−f)γ(d_L + d_R)`` with γ the empirical semivariogram of the residual, plus
+        ``Δxᵀ C Δx`` with ``Δx = x − (1−f)x_L − f·x_R`` (the part of the model not cancelled by
+        the anchoring); held at one edge (cruise ends) it is ``2γ(d) + Δxᵀ C Δx`` with
+        ``Δx = x − x_edge``; without anchoring ``mean(r²) + xᵀ C x``.
+    """
+    n = tmid_s.size
+    out = np.where(ok, attitude_se, np.nan)
+    fill = (source == SOURCE_INTERPOLATED) | (source == SOURCE_MODEL)
+    if not fill.any() or not ok.any():
+        return out
+    tc = tmid_s[ok]
+    lag_s, gam = _semivariogram(tc, resid, step_s)
+
+    def g(d):
+        return np.interp(d, np.r_[0.0, lag_s], np.r_[gam[0], gam])
+
+    cov_idx = np.flatnonzero(ok)
+    pos = np.searchsorted(tc, tmid_s)  # first covered row at or after each ensemble
+    li = np.clip(pos - 1, 0, cov_idx.size - 1)
+    ri = np.clip(pos, 0, cov_idx.size - 1)
+    tl = np.where(pos - 1 >= 0, tc[li], np.nan)
+    tr = np.where(pos < cov_idx.size, tc[ri], np.nan)
+    anch = (source == SOURCE_INTERPOLATED) | ((source == SOURCE_MODEL) & bool(anchored))
+    xl = X_rows[cov_idx[li]] if X_rows is not None else None
+    xr_ = X_rows[cov_idx[ri]] if X_rows is not None else None
+    var = _fill_variance(tmid_s, tl, tr, X_rows, xl, xr_, g, cov, anch, float(np.mean(resid**2)))
+    out = np.where(fill, np.sqrt(np.clip(var, 0, None)), out)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -806,11 +1082,12 @@ def heading_correction(
     interp_max_hours: float = 1.0,
     interp_residual: bool = True,
     model: Literal["auto", "none", "constant", "harmonic", "harmonic+steaming", "full",
-                   "harmonic+steaming+schuler", "full+schuler"] = "auto",
+                   "harmonic+steaming+schuler", "full+schuler", "physics"] = "auto",
     anchor: bool | Literal["auto"] = "auto",
     cv_block_hours: float = 24.0,
     schuler_period_s: float = 5063.0,
     schuler_damping_hours: float = 1.5,
+    schuler_damping_grid_hours: tuple[float, ...] = SCHULER_DAMPING_GRID_HOURS,
     min_attitude_fraction: float = 0.2,
 ) -> HeadingCorrection:
     """Heading correction ``dh = gyro − accurate heading`` per ensemble (method notes §3).
@@ -871,10 +1148,13 @@ def heading_correction(
         back, so that what the model explains (Schuler oscillation, heading harmonics) is not
         smeared by the interpolation; with a constant model this is plain linear interpolation.
         False interpolates dh itself (UHDAS ``patch_hcorr``).
-    model : {"auto", "none", "constant", "harmonic", "harmonic+steaming", "full"}, keyword-only
-        Gyro-error model for longer gaps and for the ends: "auto" picks the set of
-        :data:`MODEL_SETS` with the lowest blocked cross-validation rms; a set name forces it;
-        "none" leaves those ensembles without a correction (dh NaN, source −1).
+    model : {"auto", "none", "physics", or a key of MODEL_SETS}, keyword-only
+        Gyro-error model for longer gaps and for the ends: "auto" picks, by blocked
+        cross-validation, between the sets of :data:`MODEL_SETS` and the "physics" model
+        (:data:`PHYSICS_SET`: heading harmonics, steaming error, Schuler response with fitted
+        damping, fitted on first differences, wander anchored at the gap edges; preferred
+        unless another set's CV rms is lower by more than :data:`PHYSICS_PREFERENCE`); a name
+        forces it; "none" leaves those ensembles without a correction (dh NaN, source −1).
     anchor : bool or "auto", keyword-only
         Fill long gaps with the model plus the fit residuals at the gap edges interpolated
         linearly in time (True), with the model alone (False), or whichever has the lower
@@ -885,7 +1165,11 @@ def heading_correction(
     schuler_period_s : float, keyword-only
         Schuler period of the ``schuler`` regressor, s (5063 s = 84.4 min).
     schuler_damping_hours : float, keyword-only
-        e-folding damping time of the ``schuler`` regressor, hours (1.5).
+        e-folding damping time of the ``schuler`` regressor of the :data:`MODEL_SETS`, hours
+        (1.5).
+    schuler_damping_grid_hours : tuple of float, keyword-only
+        Damping times tried for the "physics" model, hours (:data:`SCHULER_DAMPING_GRID_HOURS`);
+        the one with the least-squares best differenced fit is used.
     min_attitude_fraction : float, keyword-only
         Warn (:class:`~adcpkit.exceptions.CalibrationQualityWarning`) when fewer than this
         fraction of the ensembles have an attitude value, dimensionless.
@@ -893,7 +1177,8 @@ def heading_correction(
     Returns
     -------
     HeadingCorrection
-        Per-ensemble dh, source flag, std, sample count, the model and the thresholds.
+        Per-ensemble dh, source flag, std, sample count, uncertainty ``dh_se``
+        (:func:`dh_uncertainty`), the model and the thresholds.
 
     Raises
     ------
@@ -912,7 +1197,7 @@ def heading_correction(
     """
     if source not in ("auto", "stream", "ensemble"):
         raise ValueError(f"source must be 'auto', 'stream' or 'ensemble'; found {source!r}")
-    if model not in ("auto", "none", *MODEL_SETS):
+    if model not in ("auto", "none", "physics", *MODEL_SETS):
         raise ValueError(f"model must be 'auto', 'none' or one of {list(MODEL_SETS)}; found {model!r}")
     if anchor not in ("auto", True, False):
         raise ValueError(f"anchor must be True, False or 'auto'; found {anchor!r}")
@@ -932,6 +1217,7 @@ def heading_correction(
         anchor=str(anchor), model=model, cv_block_hours=float(cv_block_hours),
         min_attitude_fraction=float(min_attitude_fraction),
         schuler_period_s=float(schuler_period_s), schuler_damping_hours=float(schuler_damping_hours),
+        schuler_damping_grid_hours=" ".join(f"{float(d):g}" for d in schuler_damping_grid_hours),
     )
 
     t_end = cruise["time"].values.astype("datetime64[ns]").astype(np.int64)
@@ -1098,16 +1384,46 @@ def heading_correction(
         fold = np.floor((tmid[ok] - tmid[ok][0]) / (block_h * 3600.0)).astype(np.int64)
         w = w_all[ok] / np.mean(w_all[ok])
         force = None if model == "auto" else model
-        fit = _fit_models(X[ok], rel[ok], w, tmid[ok], fold, list(MODEL_SETS), force, anchor)
-        pred_rel = X[:, fit["cols"]] @ fit["coef"]
+        fit = _fit_models(X[ok], rel[ok], w, tmid[ok], fold, list(MODEL_SETS),
+                          None if model == "physics" else force, anchor)
+        X_used = X[:, fit["cols"]]
+        names = MODEL_SETS[fit["name"]]
+        damping_used = float(schuler_damping_hours) if "schuler" in names else float("nan")
+        # the "physics" model: damping of the Schuler regressor fitted over a grid by blocked CV
+        cv_phys: dict[float, float] = {}
+        if model == "physics" or (model == "auto" and anchor is not False):
+            lengths = (t_end - t_start)[ok] / 1e9
+            max_step = max(900.0, 3.0 * float(np.median(lengths)))
+            best = None
+            forcing = _schuler_forcing(cruise, 60.0)
+            for d in schuler_damping_grid_hours:
+                sch_d = (np.zeros(n_ens) if forcing is None else
+                         _schuler_filtered(forcing, schuler_period_s, float(d)))
+                Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
+                fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step,
+                                  prior_deg=(HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan))
+                cv_phys[float(d)] = fp["cv"]
+                # the damping is a fitted parameter: least squares of the differenced fit
+                if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):
+                    best = (fp["cv"], float(d), fp, Xp)
+            chosen_cv = (fit["cv_anch"] if fit["anchored"] else fit["cv"]).get(fit["name"], np.inf)
+            if best is not None and (model == "physics" or best[0] < PHYSICS_PREFERENCE * chosen_cv):
+                _, damping_used, fp, Xp = best
+                fit = dict(fit, name="physics", coef=fp["coef"], se=fp["se"], cov=fp["cov"],
+                           anchored=True, fit_rms=fp["fit_rms"], rho=fp["rho"],
+                           chosen_by="user" if model == "physics" else "cross-validation")
+                X_used = Xp
+                names = PHYSICS_SET
+        pred_rel = X_used @ fit["coef"]
         coef_abs = np.asarray(fit["coef"], float).copy()
         coef_abs[0] = wrap_deg(coef_abs[0] + ref)  # the constant is fitted relative to ref
         out_model = GyroErrorModel(
-            name=fit["name"], regressors=MODEL_SETS[fit["name"]], coef=coef_abs,
+            name=fit["name"], regressors=names, coef=coef_abs,
             coef_se=np.asarray(fit["se"], float), cv_rms=fit["cv"],
             cv_rms_anchored=fit["cv_anch"], anchored=fit["anchored"], fit_rms=fit["fit_rms"],
             n_fit=int(ok.sum()), cv_blocks=int(np.unique(fold).size), cv_block_hours=block_h,
-            autocorrelation=fit["rho"], chosen_by=fit["chosen_by"])
+            autocorrelation=fit["rho"], chosen_by=fit["chosen_by"],
+            schuler_damping_hours=damping_used, cv_rms_physics=cv_phys)
         resid_interp = np.interp(tmid, tmid[ok], rel[ok] - pred_rel[ok])  # held at the ends
         if interp.any():
             base = pred_rel + resid_interp if interp_residual else np.interp(tmid, tmid[ok], rel[ok])
@@ -1120,6 +1436,23 @@ def heading_correction(
     elif interp.any():
         rel[interp] = np.interp(tmid[interp], tmid[ok], rel[ok])
         src[interp] = SOURCE_INTERPOLATED
+
+    # ---------------------------------------------------------------- uncertainty
+    if use_stream:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            att_se = np.where(nacc > 1, std / np.sqrt(np.maximum(nacc, 1)), np.nan)
+    else:
+        dd = np.diff(rel[ok]) if ok.sum() > 2 else np.zeros(1)
+        att_se = np.full(n_ens, 1.4826 * float(np.median(np.abs(dd))) / np.sqrt(2.0))
+    fin = np.isfinite(att_se) & ok
+    att_se = np.where(np.isfinite(att_se), att_se, float(np.median(att_se[fin])) if fin.any() else np.nan)
+    lengths_all = (t_end - t_start) / 1e9
+    if out_model is not None:
+        dh_se = dh_uncertainty(tmid, src, ok, rel[ok] - pred_rel[ok], X_used, fit["cov"],
+                               out_model.anchored, att_se, step_s=float(np.median(lengths_all[ok])))
+    else:
+        dh_se = dh_uncertainty(tmid, src, ok, rel[ok] - np.mean(rel[ok]), None, None, True, att_se,
+                               step_s=float(np.median(lengths_all[ok])))
 
     # ---------------------------------------------------------------- outputs
     dh = wrap_deg(rel + ref)
@@ -1166,5 +1499,10 @@ def heading_correction(
         n_none=int(np.sum(src == SOURCE_NONE)),
         qc_counts=counts,
         yearbase=yearbase,
+        dh_se=da(dh_se, "dh_se", {"units": "degree",
+                                  "long_name": "standard uncertainty of the heading correction",
+                                  "comment": "attitude: sampling error of the ensemble mean; "
+                                             "interpolated/model: expected fill error (residual "
+                                             "variogram across the gap + model coefficient covariance)"}),
     )
     return out
