@@ -400,6 +400,11 @@ def _check_positions(ds: xr.Dataset, lon_name: str, lat_name: str, dim: str) -> 
     lat = np.asarray(ds[lat_name].values, dtype=float)
     ok = np.isfinite(lon) & np.isfinite(lat)
     if not ok.any():
+        if dim == "time" and ds.attrs.get("position_source") == "none":
+            # a reader found no navigation at all (e.g. a VmDas ENR without its NMEA logs) and
+            # said so in a warning: a cruise without positions, which the stages that need
+            # positions refuse
+            return
         if dim == "time":
             raise PositionError(f"{lon_name!r}/{lat_name!r} are all missing; a cruise needs "
                                 "positions at the ensemble ends", lon_name)

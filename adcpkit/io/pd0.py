@@ -38,13 +38,31 @@ exists even when the fixes are stale). The fix times themselves are ``nav_time_f
 
 Profiles
 --------
-A file whose ensembles carry more than one configuration (dual-profile narrowband/broadband
-files, or a configuration change mid-file) is split into profiles, numbered 0, 1, ... in order of
-first appearance. Profiles are distinguished by the fixed-leader fields that define the profile
-(system configuration, beams, cells, cell size, blank, mode, coordinate transform, first-cell
-distance, bandwidth) and by the block-ID set: blocks ``0x0001``, ``0x0081``, ``0x0101``, ...
-(the second profile carried inside Ocean Surveyor NB/BB interleaved ensembles) form their own
-profile. :func:`read_pd0_profiles` returns all of them; :func:`read_pd0` returns one.
+A profile is a real second ping type, nothing else: the interleaved Ocean Surveyor
+narrowband/broadband pings (blocks ``0x0001``, ``0x0081``, ``0x0101``, ... inside one ensemble
+form their own profile, as do alternating ensembles of different profiling mode), or a genuine
+mid-file reconfiguration. The fields that split are the system configuration word without its
+beam-facing bit (frequency, beam pattern and angle, sensor and beam configuration), the beam
+count, the beam-angle byte, the profiling mode, the coordinate transform, the bandwidth, and the
+cell geometry (cell count, cell size) unless it is *adaptive*: river instruments (Rio Grande,
+StreamPro, RiverRay, RiverPro) and any file whose geometry changes at least 10 times among at
+least 3 geometries follow the depth with their cells, and are read as one series. Profiles are
+numbered 0, 1, ... in order of first appearance; the ``profile_description`` attribute names the
+fields that differ, their values, and where the file changes ("cell_size 4.0 m → 8.0 m at
+ensemble 1987, byte 1 908 000"). :func:`read_pd0_profiles` returns all of them;
+:func:`read_pd0` returns one (the longest, with a warning, when none is asked for).
+
+Per-ensemble fixed-leader fields
+--------------------------------
+Fields that drift without a change of configuration never split a file; they are variables on
+``time``: ``orientation`` ("up"/"down", the beam-facing bit the tilt sensor sets; each ensemble
+is transformed with its own), ``cell_size`` and ``bin1_distance`` (m; the bin-1 distance moves
+by a centimetre with the sound speed), and, when the cell geometry varies, ``blank`` (m),
+``n_cells_used`` and the cell-centre ``distance`` (time, depth_cell), m. With adaptive cells the
+file is one series on ``depth_cell`` = the largest cell count; each ensemble's cells sit at
+their recorded index, NaN beyond its own count (never re-binned). The ``cell_distance``
+coordinate is that of the first ensemble (with adaptive cells, of the first ensemble with the
+largest count); ``per_ensemble_fields`` lists the fields that vary.
 """
 
 from __future__ import annotations
@@ -527,7 +545,27 @@ def _fixed_leader_attrs(fl: bytes) -> dict:
     return attrs
 
 
-_KEY_BYTES = np.array([4, 5, 8, 9, 12, 13, 14, 15, 16, 25, 32, 33], np.int64)
+# What splits a file into profiles (a real second ping type or a reconfiguration): the system
+# configuration word without its beam-facing bit (frequency, beam pattern, sensor configuration,
+# beam angle, beam configuration), the beam count, the profiling mode and the coordinate
+# transform (fixed-leader bytes below), the bandwidth (bytes 50-51) and the beam-angle byte (58),
+# and the cell geometry (cells, cell size) unless it is adaptive. The beam-facing bit, the bin-1
+# distance and the blank drift from ping to ping and become per-ensemble variables.
+_HARD_BYTES = np.array([4, 5, 8, 16, 25], np.int64)
+_GEOM_BYTES = np.array([9, 12, 13], np.int64)
+_UP_BIT = 0x80
+#: Instrument families that adapt the number of cells and the cell size to the depth.
+_RIVER_FAMILIES = frozenset({"Rio Grande", "StreamPro", "RiverRay", "RiverPro"})
+#: Other instruments count as adaptive when the geometry changes this often, among at least
+#: three distinct geometries (a reconfiguration changes it once or twice; an interleave of two
+#: ping types alternates between two).
+_ADAPTIVE_MIN_CHANGES = 10
+_ADAPTIVE_MIN_GEOMETRIES = 3
+#: Configuration fields compared when naming what differs between profiles.
+_SPLIT_FIELDS = ("frequency", "beam_pattern", "beam_angle", "n_beams", "profiling_mode",
+                 "coordinate_system", "coordinate_transform", "bandwidth", "n_cells", "cell_size",
+                 "sensor_configuration")
+_FIELD_UNITS = {"frequency": " kHz", "beam_angle": " degrees", "cell_size": " m"}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -574,8 +612,25 @@ class _Decoder:
         return addr, max(size, need)
 
 
-def _array_block(dec: _Decoder, ens: np.ndarray, bid: int, nc: int, nb: int, kind: str):
-    """Decode a cells x beams block (velocity int16, or uint8 kinds) for ensembles `ens`."""
+def _array_block(dec: _Decoder, ens: np.ndarray, bid: int, ncs: np.ndarray, nb: int, kind: str):
+    """Decode a cells x beams block (velocity int16, or uint8 kinds) for ensembles `ens`.
+
+    `ncs` is the cell count of each ensemble. With one count for all ensembles the block is
+    decoded in one pass (uint8 kinds stay uint8 when every ensemble has the block); with
+    adaptive cells each count is decoded separately into float32 on the largest count, NaN
+    beyond an ensemble's own count.
+    """
+    nc = int(ncs[0])
+    if ncs.size and not np.all(ncs == nc):
+        out = np.full((ens.size, int(ncs.max()), nb), np.nan, np.float32)
+        found = False
+        for k in np.unique(ncs).tolist():
+            sel = np.flatnonzero(ncs == k)
+            part = _array_block(dec, ens[sel], bid, ncs[sel], nb, kind)
+            if part is not None:
+                out[sel, :k] = part
+                found = True
+        return out if found else None
     n = ens.size
     itemtype = "<i2" if kind == "velocity" else "u1"
     isz = np.dtype(itemtype).itemsize
@@ -712,7 +767,23 @@ def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr
     fl_len = int(dec.first_block(0x0000 + id_add)[1][ens[0]])
     fl0 = bytes(b[fl_addr[0]:fl_addr[0] + min(fl_len, 59)])
     cfg = _fixed_leader_attrs(fl0)
-    nc, nb = int(cfg["n_cells"]), int(cfg["n_beams"])
+    nb = int(cfg["n_beams"])
+    # per-ensemble fixed-leader fields that drift without a change of configuration
+    ncs = b[fl_addr + 9].astype(np.int64)
+    cell = _u16(b, fl_addr + 12) / 100.0
+    bin1 = _u16(b, fl_addr + 32) / 100.0
+    blank = _u16(b, fl_addr + 14) / 100.0
+    up = (b[fl_addr + 4] & _UP_BIT) != 0
+    nc = int(ncs.max())
+    varying = [name for name, x in (("n_cells", ncs), ("cell_size", cell), ("bin1_distance", bin1),
+                                    ("blank", blank), ("orientation", up)) if np.any(x != x[0])]
+    if "n_cells" in varying:  # describe the profile by its largest cell count
+        k0 = int(np.argmax(ncs))
+        cfg = _fixed_leader_attrs(bytes(b[fl_addr[k0]:fl_addr[k0] + min(fl_len, 59)]))
+    else:
+        k0 = 0
+    if "orientation" in varying:
+        cfg["orientation"] = "mixed"
 
     # variable leader
     size = int(min(vl_len.min(), 65))
@@ -782,7 +853,7 @@ def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr
              0x0400: ("percent_good", "percent", "percent good")}
     for bid, (name, units, long_name) in names.items():
         kind = "velocity" if bid == 0x0100 else "u1"
-        arr = _array_block(dec, ens, bid + id_add, nc, nb, kind)
+        arr = _array_block(dec, ens, bid + id_add, ncs, nb, kind)
         if arr is not None:
             put(name, ("time", "depth_cell", "beam"), arr, _attrs(units, long_name))
 
@@ -903,13 +974,36 @@ def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr
             source = "WinRiver II"
             data.update(nmea)
 
-    dist = cfg["bin1_distance"] + cfg["cell_size"] * np.arange(nc)
+    put("orientation", ("time",), np.where(up, "up", "down"), _attrs(
+        "", "beam facing of the ensemble (system configuration bit 7, set by the tilt sensor)",
+        comment="velocities of each ensemble are transformed with its own orientation"))
+    put("cell_size", ("time",), cell.astype(np.float32), _attrs(
+        "m", "depth cell size of the ensemble (fixed leader)"))
+    put("bin1_distance", ("time",), bin1.astype(np.float32), _attrs(
+        "m", "distance from the transducer to the centre of cell 1 (fixed leader; moves with the "
+        "sound speed)"))
+    if {"n_cells", "cell_size", "blank"} & set(varying):
+        put("blank", ("time",), blank.astype(np.float32), _attrs(
+            "m", "blank after transmit of the ensemble (fixed leader)"))
+    if {"n_cells", "cell_size", "bin1_distance"} & set(varying):
+        put("n_cells_used", ("time",), ncs.astype(np.int16), _attrs(
+            "1", "number of depth cells recorded in the ensemble (cells beyond it are NaN)"))
+        k = np.arange(nc, dtype=np.float32)
+        d = bin1.astype(np.float32)[:, None] + cell.astype(np.float32)[:, None] * k
+        d[k[None, :] >= ncs[:, None]] = np.nan
+        put("distance", ("time", "depth_cell"), d, _attrs(
+            "m", "distance from the transducer to the cell centre along the instrument axis, per "
+            "ensemble (NaN beyond the ensemble's cell count)"))
+    dist = bin1[k0] + cell[k0] * np.arange(nc)
+    dist_desc = "distance from the transducer to the cell centre along the instrument axis"
+    if varying:
+        dist_desc += (f" (ensemble {k0 + 1} of the profile; {', '.join(varying)} vary: see the "
+                      f"per-ensemble variables)")
     coords = {
         "time": ("time", time, _attrs("", f"ensemble time: {clock}; not necessarily UTC", "time")),
         "depth_cell": ("depth_cell", np.arange(1, nc + 1), _attrs("1", "depth cell (bin) number, 1-based")),
         "beam": ("beam", np.arange(1, nb + 1), _attrs("1", "beam number (or velocity component)")),
-        "cell_distance": ("depth_cell", dist, _attrs(
-            "m", "distance from the transducer to the cell centre along the instrument axis")),
+        "cell_distance": ("depth_cell", dist, _attrs("m", dist_desc)),
     }
     ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
                     coords={k: xr.Variable(*v) for k, v in coords.items()})
@@ -920,9 +1014,100 @@ def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr
         "time_clock": clock,
         "block_id_set": f"0x{id_add:04X}",
         "n_ensembles": n,
+        "per_ensemble_fields": ", ".join(varying) if varying else "none",
     })
     ds.attrs = attrs
     return ds
+
+
+# ---------------------------------------------------------------------------------------------
+# profiles
+
+
+def _group_ids(keys: np.ndarray) -> np.ndarray:
+    """Group number of each row of `keys` (n, k), numbered by first appearance."""
+    if keys.shape[0] == 0 or np.all(keys == keys[0]):
+        return np.zeros(keys.shape[0], np.int64)
+    _, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[inv.reshape(-1)]
+
+
+def _split_fields(fl: bytes) -> dict:
+    """The configuration fields that define a profile, from one fixed leader."""
+    a = _fixed_leader_attrs(fl)
+    out = {k: a[k] for k in _SPLIT_FIELDS if k in a}
+    out["sensor_configuration"] = f"0x{a['system_configuration'] & 0xFC70:04X}"
+    out["coordinate_transform"] = f"0x{a['coordinate_transform']:02X}"
+    return out
+
+
+def _fmt_bytes(x: int) -> str:
+    return f"{int(x):,}".replace(",", " ")
+
+
+def _split(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.ndarray, fll: np.ndarray,
+           vla: np.ndarray, id_add: int) -> tuple[np.ndarray, list[str]]:
+    """Profile number (by first appearance) of each ensemble of one block-ID set, and the text
+    naming what changes where ("cell_size 4.0 m -> 8.0 m at ensemble 1987, byte 1 908 000")."""
+    hard = b[fla[:, None] + _HARD_BYTES].astype(np.int32)
+    hard[:, 0] &= 0xFF ^ _UP_BIT
+    bw = np.where(fll >= 52, _u16(b, np.minimum(fla + 50, b.size - 2)), -1).astype(np.int32)
+    ang = np.where(fll >= 59, b[np.minimum(fla + 58, b.size - 1)], -1).astype(np.int32)
+    geom = b[fla[:, None] + _GEOM_BYTES].astype(np.int32)
+    keys = np.concatenate([hard, bw[:, None], ang[:, None], geom], axis=1)
+    if np.all(keys == keys[0]):  # the common case: one configuration
+        return np.zeros(e.size, np.int64), []
+    hid = _group_ids(keys[:, :-geom.shape[1]])
+    family = _FAMILIES.get(int(b[fla[0] + 2]), "")
+    for h in range(int(hid.max()) + 1):
+        sel = np.flatnonzero(hid == h)
+        g = geom[sel]
+        if np.all(g == g[0]):
+            continue
+        n_changes = int(np.count_nonzero(np.any(g[1:] != g[:-1], axis=1)))
+        n_geom = np.unique(g, axis=0).shape[0]
+        if family in _RIVER_FAMILIES or (n_changes >= _ADAPTIVE_MIN_CHANGES
+                                         and n_geom >= _ADAPTIVE_MIN_GEOMETRIES):
+            keys[sel, -geom.shape[1]:] = -1  # adaptive cells: per-ensemble variables
+    gid = _group_ids(keys)
+    at = np.flatnonzero(gid[1:] != gid[:-1]) + 1
+    text = []
+    seen: set = set()
+    for i in at.tolist():
+        pair = (int(gid[i - 1]), int(gid[i]))
+        if pair in seen:
+            continue
+        seen.add(pair)
+        a = _split_fields(bytes(b[fla[i - 1]:fla[i - 1] + min(int(fll[i - 1]), 59)]))
+        c = _split_fields(bytes(b[fla[i]:fla[i] + min(int(fll[i]), 59)]))
+        diff = ", ".join(f"{k} {a[k]}{_FIELD_UNITS.get(k, '')} → {c[k]}{_FIELD_UNITS.get(k, '')}"
+                         for k in a if a[k] != c.get(k))
+        ens_no = int(_u16(b, vla[i:i + 1] + 2)[0]) + 65536 * int(b[vla[i] + 11])
+        text.append(f"{diff} at ensemble {ens_no}, byte {_fmt_bytes(starts[e[i]])}"
+                    + (f" (blocks 0x{id_add:04X})" if id_add else ""))
+        if len(text) == 4:
+            break
+    if at.size > len(text):
+        text.append(f"{at.size} changes in all")
+    return gid, text
+
+
+def _describe_profiles(decoded: list[xr.Dataset], changes: list[str]) -> str:
+    """Which fields tell the profiles apart, with their values, and where the file changes."""
+    fields = [k for k in _SPLIT_FIELDS if k != "sensor_configuration"
+              and len({str(ds.attrs.get(k)) for ds in decoded}) > 1]
+    parts = []
+    for k, ds in enumerate(decoded):
+        what = [f"{f} {ds.attrs.get(f)}{_FIELD_UNITS.get(f, '')}" for f in fields]
+        if ds.attrs["block_id_set"] != "0x0000":
+            what.append(f"blocks {ds.attrs['block_id_set']} family (second ping type of "
+                        "interleaved Ocean Surveyor ensembles)")
+        parts.append(f"profile {k}: {ds.attrs['n_ensembles']} ensembles"
+                     + (f", {', '.join(what)}" if what else ""))
+    text = "; ".join(parts)
+    if changes:
+        text += "; changes: " + "; ".join(changes)
+    return text
 
 
 # ---------------------------------------------------------------------------------------------
@@ -963,21 +1148,15 @@ def _profiles(path) -> tuple[list[xr.Dataset], PD0Report]:
     for e in np.flatnonzero(~has_any):
         anomalies.append((int(walk.starts[e]), "no_leader"))
     groups = []
+    changes: list[str] = []
     for id_add, e, fla, vla, vll in items:
-        bw = np.where(dec.first_block(0x0000 + id_add)[1][e] >= 52,
-                      _u16(b, np.minimum(fla + 50, b.size - 2)), -1).astype(np.int32)
-        keys = np.concatenate([b[fla[:, None] + _KEY_BYTES].astype(np.int32), bw[:, None]],
-                              axis=1)
-        del bw
-        if np.all(keys == keys[0]):  # the common case: one configuration
-            inv = np.zeros(e.size, np.int64)
-        else:
-            _, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-            inv = np.argsort(np.argsort(first))[inv.reshape(-1)]  # number by first appearance
-        for g in range(int(inv.max()) + 1):
-            sel = np.flatnonzero(inv == g)
+        fll = dec.first_block(0x0000 + id_add)[1][e]
+        gid, text = _split(b, walk.starts, e, fla, fll, vla, id_add)
+        changes += text
+        for g in range(int(gid.max()) + 1):
+            sel = np.flatnonzero(gid == g)
             groups.append((int(e[sel[0]]), id_add, e[sel], fla[sel], vla[sel], vll[sel]))
-        del keys, inv
+        del gid
     del items
     groups.sort(key=lambda g: (g[0], g[1]))
     n_dec = sum(g[2].size for g in groups)
@@ -1006,10 +1185,13 @@ def _profiles(path) -> tuple[list[xr.Dataset], PD0Report]:
             f"{name}: no valid PD0 ensemble with fixed and variable leaders found in {b.size} "
             f"bytes ({report.summary()}); is this a TRDI PD0 file?")
     ra = report.to_attrs()
+    descs = _describe_profiles(decoded, changes)
     for k, ds in enumerate(decoded):
         ds.attrs.update(ra)
         ds.attrs["profile"] = k
         ds.attrs["n_profiles"] = len(decoded)
+        if len(decoded) > 1:
+            ds.attrs["profile_description"] = descs
     if not report.clean:
         warnings.warn(f"{name}: {report.summary()}", CruiseQualityWarning, stacklevel=3)
     return decoded, report
@@ -1065,8 +1247,9 @@ def read_pd0(path: str | os.PathLike, *, profile: int | None = None,
         PD0 file (never modified).
     profile : int or None, keyword-only
         Which profile of a multi-profile file to return (0-based, in order of first appearance).
-        None (default) requires the file to hold a single profile; see :func:`read_pd0_profiles`
-        to get all of them.
+        None (default): the only profile, or of several the longest, with a
+        :class:`~adcpkit.exceptions.CruiseQualityWarning` naming what differs; see
+        :func:`read_pd0_profiles` to get all of them.
     return_report : bool, keyword-only
         Also return the :class:`PD0Report` (default False).
 
@@ -1086,7 +1269,9 @@ def read_pd0(path: str | os.PathLike, *, profile: int | None = None,
         (s, PC - UTC), speed and direction made good, ``nav_heading``, signed ``nav_pitch``
         and ``nav_roll`` (degrees), ``nav_flags`` and one boolean per documented bit; for
         WinRiver II files the GGA/VTG/HDT/DBT values of the ensemble's NMEA blocks (NaN where
-        absent). ``time`` is the instrument clock (Y2K RTC when present; see the module
+        absent). Per-ensemble fixed-leader fields on ``time``: ``orientation``, ``cell_size``,
+        ``bin1_distance`` and, for varying cells, ``blank``, ``n_cells_used`` and ``distance``
+        (time, depth_cell) (see the module docstring). ``time`` is the instrument clock (Y2K RTC when present; see the module
         docstring), not necessarily UTC. Attributes give the configuration (``instrument_family``,
         ``firmware_version``, ``frequency`` kHz, ``beam_angle`` degrees, ``beam_pattern``,
         ``orientation``, ``cell_size``/``blank``/``bin1_distance`` m, ``n_cells``,
@@ -1100,25 +1285,24 @@ def read_pd0(path: str | os.PathLike, *, profile: int | None = None,
     PD0FormatError
         No valid ensemble at all.
     PD0ProfileError
-        `profile` is out of range, or None while the file holds several profiles.
+        `profile` is out of range.
 
     Warns
     -----
     CruiseQualityWarning
         Anything was skipped or damaged (bad checksums, truncation, junk, missing leaders,
-        short blocks); the report lists kind and byte offset of each.
+        short blocks); the report lists kind and byte offset of each. Several profiles and no
+        `profile`: which fields differ, where, and which profile is returned.
     """
     decoded, report = _profiles(path)
     if profile is None:
-        if len(decoded) > 1:
-            desc = "; ".join(
-                f"profile {k}: {ds.attrs['n_ensembles']} ensembles, {ds.attrs['n_cells']} cells "
-                f"of {ds.attrs['cell_size']} m, mode {ds.attrs['profiling_mode']}, blocks "
-                f"{ds.attrs['block_id_set']}" for k, ds in enumerate(decoded))
-            raise PD0ProfileError(
-                f"{report.path} holds {len(decoded)} profiles ({desc}); pass profile=k to "
-                f"read_pd0 or use read_pd0_profiles")
         profile = 0
+        if len(decoded) > 1:
+            profile = int(np.argmax([ds.sizes["time"] for ds in decoded]))
+            warnings.warn(
+                f"{report.path} holds {len(decoded)} profiles ({decoded[0].attrs['profile_description']}"
+                f"); returning profile {profile}, the longest; pass profile=k to read_pd0 or use "
+                f"read_pd0_profiles for the others", CruiseQualityWarning, stacklevel=2)
     if not 0 <= profile < len(decoded):
         raise PD0ProfileError(
             f"profile={profile} requested but {report.path} holds {len(decoded)} profile(s)")

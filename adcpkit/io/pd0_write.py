@@ -120,7 +120,10 @@ def encode_pd0_ensembles(ds: xr.Dataset) -> list[bytes]:
         goes to the RTC field instead). Optional: ``correlation``, ``echo_intensity``,
         ``percent_good`` (counts/percent, 0-255), ``heading``, ``pitch``, ``roll`` (degrees),
         ``temperature`` (degC), ``sound_speed`` (m/s), ``salinity`` (PSU),
-        ``transducer_depth`` (m), ``ensemble_number``, ``bt_velocity`` (m/s) and ``bt_range``
+        ``transducer_depth`` (m), ``ensemble_number``, the per-ensemble fixed-leader fields
+        ``orientation`` ("up"/"down"), ``cell_size``, ``blank``, ``bin1_distance`` (m) and
+        ``n_cells_used`` (adaptive cells: each ensemble written with its own cell count, the
+        velocities beyond it dropped), ``bt_velocity`` (m/s) and ``bt_range``
         (m) per beam (writes a bottom-track block), ``nav_lat_last`` with the other ``nav_*``
         variables of :func:`~adcpkit.io.pd0.read_pd0` (writes a VmDas navigation block;
         ``nav_pc_clock_offset`` in s, PC - UTC). Configuration from attributes with Workhorse
@@ -145,6 +148,17 @@ def encode_pd0_ensembles(ds: xr.Dataset) -> list[bytes]:
     if "velocity" not in ds:
         raise MissingVariableError("encode_pd0 needs a 'velocity' (time, depth_cell, beam) "
                                    "variable in m/s", "velocity")
+    if "n_cells_used" in ds and ds.sizes["time"]:
+        used = np.asarray(ds["n_cells_used"].values, np.int64)
+        if np.any(used != ds.sizes["depth_cell"]):  # adaptive cells: one run per cell count
+            out: list[bytes] = [b""] * used.size
+            for k in np.unique(used).tolist():
+                sel = np.flatnonzero(used == k)
+                part = ds.isel(time=sel, depth_cell=slice(0, k)).drop_vars(
+                    ["n_cells_used", "distance"], errors="ignore")
+                for i, e in zip(sel.tolist(), encode_pd0_ensembles(part)):
+                    out[i] = e
+            return out
     vel = ds["velocity"].transpose("time", "depth_cell", "beam").values
     n, nc, nb = vel.shape
     if nc > 255 or nb > 255:
@@ -165,7 +179,11 @@ def encode_pd0_ensembles(ds: xr.Dataset) -> list[bytes]:
     cfg = (_FREQ_CODE[freq] | (8 if a.get("beam_pattern", "convex") == "convex" else 0)
            | (0x80 if a.get("orientation", "down") == "up" else 0) | 0x40
            | (_ANGLE_CODE.get(angle, 3) << 8) | (4 << 12))
-    fl["cfg"] = cfg
+    if "orientation" in ds:  # per-ensemble beam facing
+        up = np.asarray(ds["orientation"].values).astype(str) == "up"
+        fl["cfg"] = (cfg & ~0x80) | np.where(up, 0x80, 0)
+    else:
+        fl["cfg"] = cfg
     fl["lag"] = 7
     fl["nbeams"], fl["ncells"] = nb, nc
     fl["pings"] = int(a.get("pings_per_ensemble", 1))
@@ -176,8 +194,8 @@ def encode_pd0_ensembles(ds: xr.Dataset) -> list[bytes]:
     else:
         cell = float(a.get("cell_size", 1.0))
         bin1 = float(a.get("bin1_distance", float(a.get("blank", 1.0)) + cell))
-    fl["cell"] = _int(cell * 100, 1, 65535, "cell_size")
-    fl["blank"] = _int(float(a.get("blank", 1.0)) * 100, 0, 65535, "blank")
+    fl["cell"] = _int(_get(ds, "cell_size", cell, n) * 100, 1, 65535, "cell_size")
+    fl["blank"] = _int(_get(ds, "blank", float(a.get("blank", 1.0)), n) * 100, 0, 65535, "blank")
     fl["mode"] = int(a.get("profiling_mode", 1))
     fl["corr_thr"] = int(a.get("correlation_threshold", 64))
     fl["err_max"] = _int(float(a.get("error_velocity_maximum", 2.0)) * 1000, 0, 65535,
@@ -189,7 +207,7 @@ def encode_pd0_ensembles(ds: xr.Dataset) -> list[bytes]:
     fl["ea"] = _int(float(a.get("heading_alignment", 0.0)) * 100, -18000, 18000, "heading_alignment")
     fl["eb"] = _int(float(a.get("heading_bias", 0.0)) * 100, -18000, 18000, "heading_bias")
     fl["ez"], fl["sensors"] = 0x7D, 0x3D
-    fl["bin1"] = _int(bin1 * 100, 0, 65535, "bin1_distance")
+    fl["bin1"] = _int(_get(ds, "bin1_distance", bin1, n) * 100, 0, 65535, "bin1_distance")
     fl["xmit"] = _int(float(a.get("transmit_pulse_length", cell)) * 100, 0, 65535,
                       "transmit_pulse_length")
     fl["serial"] = int(a.get("serial_number", 0))

@@ -157,8 +157,9 @@ def rotation_matrix(heading, pitch, roll, *, orientation: Literal["down", "up"] 
         Pitch (tilt 1), degrees, as the tilt sensor reports it.
     roll : array-like
         Roll (tilt 2), degrees, as the tilt sensor reports it.
-    orientation : {"down", "up"}, keyword-only
-        Instrument orientation; up-looking adds 180 degrees to the roll.
+    orientation : {"down", "up"} or array-like of them, keyword-only
+        Instrument orientation; up-looking adds 180 degrees to the roll. An array (for example
+        the per-ensemble ``orientation`` of a PD0 Dataset) broadcasts with the angles.
     gimbal_pitch : bool, keyword-only
         Replace pitch by ``atan(tan(pitch) cos(roll))`` (default True, TRDI's correction for the
         internal tilt sensor; use False for pitch from an external attitude sensor).
@@ -168,13 +169,15 @@ def rotation_matrix(heading, pitch, roll, *, orientation: Literal["down", "up"] 
     numpy.ndarray, shape (..., 3, 3)
         ``earth = M @ instrument`` for the broadcast shape of the inputs.
     """
-    if orientation not in ("down", "up"):
-        raise TransformError(f"orientation must be 'down' or 'up'; found {orientation!r}")
-    h, p, r = np.broadcast_arrays(*(np.deg2rad(np.asarray(x, dtype=float)) for x in (heading, pitch, roll)))
+    orient = np.asarray(orientation).astype(str)
+    if not np.isin(orient, ("down", "up")).all():
+        bad = sorted(set(orient[~np.isin(orient, ("down", "up"))].ravel().tolist()))
+        raise TransformError(f"orientation must be 'down' or 'up'; found {bad!r}")
+    h, p, r, up = np.broadcast_arrays(*(np.deg2rad(np.asarray(x, dtype=float)) for x in (heading, pitch, roll)),
+                                      orient == "up")
     if gimbal_pitch:
         p = np.arctan(np.tan(p) * np.cos(r))
-    if orientation == "up":
-        r = r + np.pi
+    r = np.where(up, r + np.pi, r)
     ch, sh, cp, sp, cr, sr = np.cos(h), np.sin(h), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
     m = np.empty(h.shape + (3, 3))
     m[..., 0, 0] = ch * cr + sh * sp * sr
@@ -286,7 +289,8 @@ def earth_from_beam(ds: xr.Dataset, *, heading: xr.DataArray | np.ndarray | None
     ds : xarray.Dataset
         A PD0 Dataset with attribute ``coordinate_system`` "beam" or "instrument" and the
         attributes ``beam_angle`` (degrees), ``beam_pattern``, ``orientation``,
-        ``heading_alignment`` (EA, degrees); not modified.
+        ``heading_alignment`` (EA, degrees); not modified. A per-ensemble ``orientation``
+        variable (time), when present, takes precedence over the attribute.
     heading : xarray.DataArray or array-like, shape (time,), optional, keyword-only
         Heading of choice, degrees clockwise from north (for example the ship's gyro). Default:
         the instrument's own ``heading`` variable.
@@ -314,7 +318,8 @@ def earth_from_beam(ds: xr.Dataset, *, heading: xr.DataArray | np.ndarray | None
         raise TransformError(f"earth_from_beam needs 4 beams; found {ds.sizes.get('beam')}")
     angle = float(ds.attrs.get("beam_angle", 20.0))
     pattern = ds.attrs.get("beam_pattern", "convex")
-    orient = ds.attrs.get("orientation", "down")
+    # each ensemble with its own beam facing (the per-ensemble variable of read_pd0)
+    orient = ds["orientation"].values if "orientation" in ds else ds.attrs.get("orientation", "down")
     if heading is None:
         hdg = ds["heading"].values
         align = 0.0 if alignment is None else float(alignment)

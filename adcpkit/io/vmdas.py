@@ -491,23 +491,42 @@ def _classify(paths) -> tuple[list[Path], list[Path]]:
 
 
 def _select_profile(path: Path, ping: str | None) -> xr.Dataset:
+    """The profile of `path` to read: Ocean Surveyor NB/BB by `ping` (default broadband, with a
+    warning), and of a reconfigured file the longest (with a warning naming what differs)."""
     profiles = read_pd0_profiles(path)
     if len(profiles) == 1:
-        return profiles[0]
-    if ping is None:
-        desc = ", ".join(f"{k}: {instrument_name(ds.attrs)} ({ds.attrs['n_ensembles']} ensembles)"
-                         for k, ds in profiles.items())
-        raise PD0ProfileError(f"{path} holds {len(profiles)} profiles ({desc}); pass ping='nb' or "
-                              "ping='bb' (Ocean Surveyor) to choose one")
-    for ds in profiles.values():
-        if instrument_name(ds.attrs).endswith(ping):
-            return ds
-    raise PD0ProfileError(f"{path} has no {ping!r} profile (found "
-                          f"{[instrument_name(d.attrs) for d in profiles.values()]})")
+        only = profiles[0]
+        if ping is not None and not instrument_name(only.attrs).endswith(ping) \
+                and instrument_name(only.attrs)[:2] in ("os", "pn"):
+            raise PD0ProfileError(f"{path} has no {ping!r} profile (found "
+                                  f"{instrument_name(only.attrs)})")
+        return only
+    names = {k: instrument_name(ds.attrs) for k, ds in profiles.items()}
+    desc = profiles[0].attrs.get("profile_description", "")
+    kinds = {nm[-2:] for nm in names.values() if nm[:2] in ("os", "pn")}
+    chosen = list(profiles)
+    if ping is not None:
+        chosen = [k for k in chosen if names[k].endswith(ping)]
+        if not chosen:
+            raise PD0ProfileError(f"{path} has no {ping!r} profile (found "
+                                  f"{sorted(set(names.values()))}; {desc})")
+    elif len(kinds) > 1:
+        chosen = [k for k in chosen if names[k].endswith("bb")]
+        warnings.warn(f"{path} holds narrowband and broadband Ocean Surveyor pings ({desc}); "
+                      "reading broadband: pass ping='nb' for the narrowband profile",
+                      CruiseQualityWarning, stacklevel=3)
+    if len(chosen) > 1:
+        best = max(chosen, key=lambda k: profiles[k].sizes["time"])
+        warnings.warn(f"{path} was reconfigured mid-file ({desc}); reading profile {best}, the "
+                      f"longest of {chosen} ({profiles[best].sizes['time']} ensembles); use "
+                      "read_pd0_profiles for the others", CruiseQualityWarning, stacklevel=3)
+        chosen = [best]
+    return profiles[chosen[0]]
 
 
-_CONFIG_KEYS = ("n_cells", "cell_size", "bin1_distance", "n_beams", "coordinate_system", "frequency",
-                "beam_angle")
+# (the bin-1 distance is not among them: it moves by a centimetre with the sound speed)
+_CONFIG_KEYS = ("n_cells", "cell_size", "n_beams", "coordinate_system", "frequency",
+                "beam_angle", "profiling_mode")
 
 
 def _concat_pd0(dss: list[xr.Dataset]) -> xr.Dataset:
@@ -620,8 +639,18 @@ def _depth(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np.ndarray, 
         else:
             transducer_depth = 0.0
     dist = ds["cell_distance"].values.astype(float)
-    if ds.attrs.get("orientation", "down") == "up":
-        raise VmDasError("an up-looking instrument is not a shipboard ADCP; depth is undefined here")
+    up = (ds["orientation"].values.astype(str) == "up").any() if "orientation" in ds else \
+        ds.attrs.get("orientation", "down") == "up"
+    if up:
+        raise VmDasError("an up-looking instrument is not a shipboard ADCP (the orientation "
+                         "variable says 'up'); depth is undefined here")
+    if any(k in ds and ds.sizes["time"] and np.ptp(ds[k].values) > 0
+           for k in ("n_cells_used", "cell_size")):
+        raise VmDasError(
+            f"{ds.attrs.get('source_file')}: the cell size or count changes from ensemble to "
+            "ensemble (adaptive cells); the cruise Dataset needs fixed depth cells and adcpkit "
+            "does not re-bin silently: use adcpkit.io.read_pd0, whose per-ensemble 'distance' "
+            "(time, depth_cell) says where each cell is")
     return float(transducer_depth) + dist, float(transducer_depth)
 
 
@@ -652,7 +681,9 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         time) and optionally NMEA logs (``.N1R``, ``.N2R``, plain NMEA; ``.gz`` allowed). Kind is
         decided by extension, else by the first bytes (``7F 7F``: PD0). Never modified.
     ping : {"nb", "bb"}, optional, keyword-only
-        Profile of a dual-profile Ocean Surveyor file (required when there are two).
+        Ping type of an Ocean Surveyor file holding narrowband and broadband pings (default:
+        broadband, with a warning). A file reconfigured mid-file is read as its longest
+        profile, with a warning naming what changed.
     stamp : {"auto", "start", "end"}, keyword-only
         Where the records are stamped within their ensemble (see the module docstring): decided
         from the navigation block by default.
@@ -702,9 +733,9 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     Raises
     ------
     VmDasError
-        No PD0 file, files of different configurations, up-looking instrument.
+        No PD0 file, files of different configurations, up-looking instrument, adaptive cells.
     PD0ProfileError
-        A dual-profile file without `ping`.
+        `ping` names a ping type the file does not hold.
     FileNotFoundError
         A path is not a file.
 
@@ -712,7 +743,8 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     -----
     CruiseQualityWarning
         Damaged ensembles (from the PD0 reader), a PC clock without a known UTC offset,
-        duplicate ensemble times (dropped).
+        duplicate ensemble times (dropped), no positions at all (an ENR without its NMEA logs),
+        NB/BB or reconfigured files read as one profile.
     """
     if not paths:
         raise VmDasError("read_vmdas needs at least one PD0 file (STA, LTA, ENX, ENS or ENR)")
@@ -840,6 +872,11 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     else:
         hdg = hdg_leader
         heading_desc = "variable leader heading (the heading VmDas recorded)"
+        if cs != "earth" and n and np.all(hdg_leader == 0):
+            warnings.warn(f"{raw.attrs.get('source_file')}: the variable-leader heading is 0 in "
+                          "every ensemble (no heading input to the ADCP) and no HDT sentences were "
+                          "given; the beam velocities are rotated to earth with heading 0: give "
+                          "the .N1R/.N2R logs", CruiseQualityWarning, stacklevel=2)
     raw2 = raw.copy()
     raw2.attrs = dict(raw.attrs)
     raw2.attrs["_original_coordinates"] = cs
@@ -880,6 +917,9 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     else:
         pos = {k: np.full(n, np.nan) for k in ("lon", "lat", "lon_start", "lat_start")}
         pos_desc = "none"
+        warnings.warn(f"{', '.join(str(p) for p in pd0_paths)}: no navigation block and no GGA/RMC "
+                      "fixes in the NMEA logs given (an ENR needs its .N1R/.N2R logs); the cruise "
+                      "has no positions (lon, lat are NaN)", CruiseQualityWarning, stacklevel=2)
     for name, long in (("lon", "longitude at ensemble end (unwrapped)"),
                        ("lat", "latitude at ensemble end"),
                        ("lon_start", "longitude at ensemble start (unwrapped)"),
