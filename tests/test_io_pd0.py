@@ -88,7 +88,7 @@ def read_quiet(path, **kw):
 def assert_same(ds: xr.Dataset, back: xr.Dataset) -> None:
     for name in ds.data_vars:
         a, b = ds[name].values, back[name].values
-        if a.dtype.kind == "M":
+        if a.dtype.kind in "MUSO":
             np.testing.assert_array_equal(a, b, err_msg=name)
         else:
             np.testing.assert_allclose(b.astype(float), a.astype(float), atol=1e-6, rtol=0,
@@ -286,22 +286,123 @@ def test_garbage_raises_format_error(tmp_path):
 
 
 def test_dual_profile_split(tmp_path):
+    """Two ping types alternating ensemble by ensemble (two geometries, not adaptive)."""
     a = encode_pd0_ensembles(make_ensembles(n=6, nc=5, seed=1))
-    bds = make_ensembles(n=6, nc=9, seed=2, first_ensemble=101)
+    bds = make_ensembles(n=7, nc=9, seed=2, first_ensemble=101)
     bds.attrs["cell_size"] = 2.0
     b = encode_pd0_ensembles(bds)
     path = tmp_path / "dual.ENR"
-    path.write_bytes(b"".join(x + y for x, y in zip(a, b)))
-    with pytest.raises(PD0ProfileError, match="2 profiles"):
-        read_pd0(path)
+    path.write_bytes(b"".join(x + y for x, y in zip(a, b)) + b[-1])
+    with pytest.warns(CruiseQualityWarning, match=r"2 profiles.*cell_size 0.5 m → 2.0 m.*returning profile 1, the longest"):
+        longest = read_pd0(path)
+    assert longest.sizes["time"] == 7 and longest.attrs["cell_size"] == 2.0
     profiles = read_pd0_profiles(path)
     assert sorted(profiles) == [0, 1]
     assert profiles[0].sizes["depth_cell"] == 5 and profiles[1].sizes["depth_cell"] == 9
     assert profiles[1].attrs["cell_size"] == 2.0
-    assert profiles[1].ensemble_number.values.tolist() == list(range(101, 107))
+    assert profiles[1].ensemble_number.values.tolist() == list(range(101, 108))
     assert_same(bds, read_quiet(path, profile=1))
     with pytest.raises(PD0ProfileError):
         read_pd0(path, profile=2)
+
+
+def _runs(*parts: xr.Dataset) -> bytes:
+    """Ensembles of several configurations, one after the other."""
+    return b"".join(encode_pd0(p) for p in parts)
+
+
+def test_bin1_drift_does_not_split(tmp_path):
+    """The bin-1 distance moving by 1 cm with the sound speed is one series (as in real OS and
+    Workhorse files), with a per-ensemble bin1_distance."""
+    ds = make_ensembles(n=9, seed=4)
+    ds["bin1_distance"] = ("time", np.array([2.42, 2.42, 2.43, 2.43, 2.41, 2.42, 2.43, 2.42, 2.41]))
+    back = read_quiet(write_pd0(tmp_path / "b1.ENX", ds))
+    assert back.attrs["n_profiles"] == 1 and back.sizes["time"] == 9
+    np.testing.assert_allclose(back.bin1_distance, ds.bin1_distance, atol=1e-6)
+    np.testing.assert_allclose(back.distance.values[:, 1], ds.bin1_distance.values + 0.5, atol=1e-5)
+    assert back.attrs["per_ensemble_fields"] == "bin1_distance"
+
+
+def test_orientation_flip_is_one_series(tmp_path):
+    """The beam-facing bit flipping (instrument turned over) is a per-ensemble orientation, and
+    each ensemble is rotated with its own orientation."""
+    from adcpkit.io.transform import beam_from_instrument, earth_from_beam, instrument_from_earth
+    n = 10
+    ds = make_ensembles(n=n, nc=4, seed=5, nav=False, bt=False)
+    orient = np.array(["down"] * 4 + ["up"] * 3 + ["down"] * 3)
+    truth = np.zeros((n, 4, 4))
+    truth[..., 0], truth[..., 1] = 0.3, -0.2  # the same earth current in every ensemble
+    inst = np.stack([instrument_from_earth(truth[i], ds["heading"].values[i], ds["pitch"].values[i],
+                                           ds["roll"].values[i], orientation=orient[i])
+                     for i in range(n)])
+    beam = np.round(beam_from_instrument(inst, 20.0), 3)
+    ds["velocity"] = (("time", "depth_cell", "beam"), beam)
+    ds["orientation"] = ("time", orient)
+    ds.attrs["coordinate_system"] = "beam"
+    back = read_quiet(write_pd0(tmp_path / "flip.000", ds))
+    assert back.attrs["n_profiles"] == 1 and back.sizes["time"] == n
+    assert back.orientation.values.tolist() == orient.tolist()
+    assert back.attrs["orientation"] == "mixed"
+    earth = earth_from_beam(back)
+    np.testing.assert_allclose(earth.velocity.values[..., :2], truth[..., :2], atol=3e-3)
+
+
+def test_adaptive_river_cells_are_one_series(tmp_path):
+    """A river instrument changing its cell count and size on every ensemble: one series on the
+    largest cell count, cells at their recorded index, NaN beyond each ensemble's own count."""
+    n, ncmax = 14, 12
+    rng = np.random.default_rng(6)
+    used = rng.integers(4, ncmax + 1, n)
+    used[3] = ncmax
+    cell = np.round(rng.choice([0.1, 0.25, 0.5], n), 2)
+    ds = make_ensembles(n=n, nc=ncmax, seed=6, nav=False)
+    vel = ds.velocity.values.copy()
+    for i in range(n):
+        vel[i, used[i]:] = np.nan
+    ds["velocity"] = (("time", "depth_cell", "beam"), vel)
+    ds = ds.drop_vars(["correlation", "echo_intensity", "percent_good"])
+    ds["n_cells_used"] = ("time", used)
+    ds["cell_size"] = ("time", cell)
+    ds["bin1_distance"] = ("time", np.round(0.25 + cell, 2))
+    ds["blank"] = ("time", np.full(n, 0.25))
+    ds.attrs["firmware_version"] = "56.02"  # RiverPro
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        back = read_pd0(write_pd0(tmp_path / "river.PD0", ds))
+    assert back.attrs["n_profiles"] == 1 and back.attrs["instrument_family"] == "RiverPro"
+    assert back.sizes == {"time": n, "depth_cell": ncmax, "beam": 4}
+    assert back.n_cells_used.values.tolist() == used.tolist()
+    np.testing.assert_allclose(back.cell_size, cell, atol=1e-6)
+    np.testing.assert_array_equal(np.isnan(back.velocity.values), np.isnan(vel))
+    np.testing.assert_allclose(back.velocity.values, vel, atol=1e-6)
+    k = np.arange(ncmax)
+    expect = np.where(k[None, :] < used[:, None], (0.25 + cell)[:, None] + cell[:, None] * k, np.nan)
+    np.testing.assert_allclose(back.distance.values, expect, atol=1e-5)
+    assert set(back.attrs["per_ensemble_fields"].split(", ")) >= {"n_cells", "cell_size", "bin1_distance"}
+    assert_same(ds, back)
+
+
+def test_true_cell_size_change_splits_and_names_it(tmp_path):
+    """A mid-file change of cell size on a ship instrument is a real reconfiguration: two
+    profiles, and the message names cell_size, its values, the ensemble and the byte offset."""
+    a = make_ensembles(n=8, nc=6, seed=7)
+    b = make_ensembles(n=5, nc=6, seed=8, first_ensemble=9)
+    a.attrs["cell_size"], b.attrs["cell_size"] = 4.0, 8.0
+    a.attrs["bin1_distance"], b.attrs["bin1_distance"] = 8.0, 12.0
+    data = _runs(a, b)
+    path = tmp_path / "reconf.ENX"
+    path.write_bytes(data)
+    at = len(encode_pd0(a))
+    with pytest.warns(CruiseQualityWarning) as rec:
+        ds = read_pd0(path)
+    msg = str(rec[0].message)
+    byte = f"{at:,}".replace(",", " ")
+    assert f"cell_size 4.0 m → 8.0 m at ensemble 9, byte {byte}" in msg
+    assert "bin1" not in msg.split("changes:")[1]  # the drifting field is not named
+    assert ds.sizes["time"] == 8 and ds.attrs["cell_size"] == 4.0
+    profiles = read_pd0_profiles(path)
+    assert [p.sizes["time"] for p in profiles.values()] == [8, 5]
+    assert "cell_size" in profiles[1].attrs["profile_description"]
 
 
 def test_input_file_not_modified(tmp_path, ensembles):
@@ -461,3 +562,34 @@ def test_real_file_round_trip(tmp_path, name):
         ds = read_pd0(shared(name))
     back = read_quiet(write_pd0(tmp_path / name, ds))
     assert_same(ds[[v for v in ds.data_vars if not v.startswith("gga_")]], back)
+
+
+def test_vmdas02_os_enr_one_series_and_earth_velocities():
+    """The only real Ocean Surveyor ENR: one series of 690 pings although the bin-1 distance
+    moves by 1 cm; beam -> earth (30 degrees convex, EA, per-ping heading, pitch, roll) agrees
+    with the TRDI formulas written out in tests/_rdi_reference.py to float rounding (1e-9 m/s
+    on velocities stored to 1 mm/s). The file's own heading, pitch and roll are 0 (VmDas takes
+    the heading from NMEA), so the rotation is also checked with a varying heading and tilts."""
+    from _rdi_reference import earth_from_beam_rdi
+    from adcpkit.io.transform import earth_from_beam
+    ds, rep = read_quiet(shared("vmdas02_os.ENR"), return_report=True)
+    assert rep.clean and rep.n_profiles == 1
+    assert ds.sizes == {"time": 690, "depth_cell": 80, "beam": 4}
+    a = ds.attrs
+    assert (a["instrument_family"], a["firmware_version"], a["frequency"]) == ("Ocean Surveyor", "23.17", 75)
+    assert (a["beam_angle"], a["beam_pattern"], a["coordinate_system"]) == (30.0, "convex", "beam")
+    assert (a["cell_size"], a["blank"], a["n_cells"]) == (5.0, 8.0, 80)
+    assert sorted(np.unique(np.round(ds.bin1_distance.values, 2)).tolist()) == [13.69, 13.7, 13.71]
+    assert set(ds.orientation.values.tolist()) == {"down"}
+    assert np.isfinite(ds.bt_velocity.values).all(axis=1).mean() > 0.99
+    rng = np.random.default_rng(0)
+    moved = ds.assign(heading=("time", rng.uniform(0, 360, 690)),
+                      pitch=("time", rng.normal(0, 2, 690)), roll=("time", rng.normal(0, 3, 690)))
+    for src in (ds, moved):
+        earth = earth_from_beam(src)
+        for name in ("velocity", "bt_velocity"):
+            ref = earth_from_beam_rdi(src[name].values, src["heading"].values, src["pitch"].values,
+                                      src["roll"].values, 30.0, ea=a["heading_alignment"])
+            got = earth[name].values.astype(float)
+            np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+            np.testing.assert_allclose(got, ref, atol=1e-6, rtol=0, equal_nan=True, err_msg=name)

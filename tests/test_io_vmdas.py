@@ -280,3 +280,94 @@ def test_several_lta_files_and_logs(tmp_path, sim12):
     fo = write_raw_cruise(other, tmp_path, stem="other", nmea=False)
     with pytest.raises(VmDasError, match="n_cells"):
         read_vmdas(fa["pd0"], fo["pd0"])
+
+
+# ---------------------------------------------------------------------------------------------
+# Ocean Surveyor ENR (beam coordinates, single pings)
+
+
+def test_real_os_enr_without_logs_is_a_cruise_without_positions():
+    """vmdas02_os.ENR alone: 690 pings in one series, earth velocities from the beam velocities
+    with the TRDI formulas (tests/_rdi_reference.py; heading 0 as recorded), a warning that
+    there are no positions, and NaN positions."""
+    from _rdi_reference import earth_from_beam_rdi
+    from adcpkit.io.pd0 import read_pd0
+    path = shared("vmdas02_os.ENR")
+    with pytest.warns(CruiseQualityWarning) as rec:
+        ds = read_vmdas(path)
+    text = " ".join(str(w.message) for w in rec)
+    assert "no positions" in text and "heading is 0" in text
+    assert ds.sizes == {"time": 690, "depth_cell": 80} and ds.attrs["instrument"] == "os75bb"
+    assert np.isnan(ds["lon"].values).all() and ds.attrs["position_source"] == "none"
+    raw = read_pd0(path)
+    ref = earth_from_beam_rdi(raw.velocity.values, raw["heading"].values, raw["pitch"].values,
+                              raw["roll"].values, 30.0)
+    order = np.argsort(raw.rtc_time.values, kind="stable")
+    np.testing.assert_allclose(ds["u"].values, ref[order, :, 0], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["v"].values, ref[order, :, 1], atol=1e-6, equal_nan=True)
+    bt = earth_from_beam_rdi(raw.bt_velocity.values[:, None, :], raw["heading"].values,
+                             raw["pitch"].values, raw["roll"].values, 30.0)[:, 0]
+    np.testing.assert_allclose(ds["bt_u"].values, -bt[order, 0], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["bt_v"].values, -bt[order, 1], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["depth"].values[:2], 4.5 + np.array([13.70, 18.70]), atol=1e-9)
+
+
+def test_real_os_enr_with_n1r_n2r_logs(tmp_path):
+    """vmdas02_os.ENR with N1R (GGA, ZDA) and N2R (HDT) logs written for its ensembles: the
+    positions come from the fixes, the PC clock offset from the $PADCP tags, and the rotation
+    uses the gyro heading (checked against the TRDI formulas with that heading)."""
+    from _rdi_reference import earth_from_beam_rdi
+    from adcpkit.io.nmea_write import write_n2r
+    from adcpkit.io.pd0 import read_pd0
+    path = shared("vmdas02_os.ENR")
+    raw = read_pd0(path)
+    n = raw.sizes["time"]
+    offset = 2.5  # PC clock 2.5 s ahead of UTC
+    pc = raw.rtc_time.values
+    utc = pc - np.timedelta64(2500, "ms")
+    hdg = (40.0 + 0.05 * np.arange(n)) % 360.0
+    lat = 21.3 + 1e-5 * np.arange(n)
+    lon = -158.0 + 2e-5 * np.arange(n)
+    ens = raw.ensemble_number.values
+    n1r = write_n2r(tmp_path / "os.N1R", ens, pc, offset, utc, lon, lat, sentences=("GGA", "ZDA"))
+    n2r = write_n2r(tmp_path / "os.N2R", ens, pc, offset, utc, lon, lat, heading=hdg,
+                    sentences=("HDT",))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        ds = read_vmdas(path, n1r, n2r)
+    assert ds.sizes["time"] == 690
+    np.testing.assert_array_equal(ds["time"].values, np.sort(utc))
+    assert "$PADCP" in ds.attrs["pc_clock_offset_source"] and ds.attrs["pc_clock_offset_s"] == 2.5
+    np.testing.assert_allclose(ds["lat"].values, lat, atol=1e-6)
+    np.testing.assert_allclose(ds["lon"].values, lon, atol=1e-6)
+    np.testing.assert_allclose(circ(ds["heading"].values, hdg), 0, atol=0.006)
+    ref = earth_from_beam_rdi(raw.velocity.values, np.round(hdg, 2), raw["pitch"].values,
+                              raw["roll"].values, 30.0)
+    np.testing.assert_allclose(ds["u"].values, ref[..., 0], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["v"].values, ref[..., 1], atol=1e-6, equal_nan=True)
+
+
+def test_os_nb_bb_interleave_defaults_to_broadband(tmp_path):
+    """Alternating narrowband (mode 10) and broadband (mode 1) Ocean Surveyor pings are two
+    ping types: ping= chooses, the default is broadband with a warning."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_io_pd0 import make_ensembles
+    from adcpkit.io.pd0_write import encode_pd0_ensembles
+    parts = []
+    for mode, cell, first in ((10, 8.0, 1), (1, 4.0, 1001)):
+        ds = make_ensembles(n=6, nc=5, seed=mode, first_ensemble=first)
+        for name in ("nav_lat_first", "nav_lat_last", "nav_lon_first", "nav_lon_last"):
+            ds[name] = ds[name] * 0 + (48.0 if "lat" in name else -123.0)  # a ship at rest
+        ds.attrs.update(firmware_version="23.17", frequency=75, beam_angle=30.0,
+                        profiling_mode=mode, cell_size=cell, bin1_distance=2 * cell)
+        parts.append(encode_pd0_ensembles(ds))
+    path = tmp_path / "os.ENX"
+    path.write_bytes(b"".join(a + b for a, b in zip(*parts)))
+    with pytest.warns(CruiseQualityWarning, match="narrowband and broadband.*ping='nb'"):
+        bb = read_vmdas(path)
+    assert bb.attrs["instrument"] == "os75bb" and bb.sizes["depth_cell"] == 5
+    np.testing.assert_allclose(np.diff(bb["depth"].values), 4.0)
+    nb = read_vmdas(path, ping="nb")
+    assert nb.attrs["instrument"] == "os75nb"
+    np.testing.assert_allclose(np.diff(nb["depth"].values), 8.0)

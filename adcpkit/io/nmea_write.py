@@ -70,7 +70,8 @@ def _hms(t: np.datetime64) -> tuple[str, str]:
 
 
 def write_n2r(path: str | os.PathLike, ensemble_number, pc_time, pc_clock_offset, fix_time,
-              lon, lat, *, heading=None, quality: int = 2, overwrite: bool = False) -> Path:
+              lon, lat, *, heading=None, quality: int = 2,
+              sentences: tuple[str, ...] = ("GGA", "ZDA", "HDT"), overwrite: bool = False) -> Path:
     """Write a VmDas N2R-style NMEA log: one ``$PADCP`` tag and its sentences per ensemble.
 
     Parameters
@@ -93,6 +94,10 @@ def write_n2r(path: str | os.PathLike, ensemble_number, pc_time, pc_clock_offset
         Gyro heading, degrees clockwise from true north (writes ``$HEHDT``).
     quality : int, keyword-only
         GGA fix quality (default 2, DGPS).
+    sentences : tuple of str, keyword-only
+        Which sentences follow each tag, of ``"GGA"``, ``"ZDA"``, ``"HDT"`` (default all three;
+        HDT only when `heading` is given). VmDas writes the navigation port (GGA, ZDA) to the
+        N1R and the heading port (HDT) to the N2R: ``("GGA", "ZDA")`` and ``("HDT",)``.
     overwrite : bool, keyword-only
         Replace an existing file (default False: raise ``FileExistsError``).
 
@@ -116,12 +121,14 @@ def write_n2r(path: str | os.PathLike, ensemble_number, pc_time, pc_clock_offset
         out.append(f"$PADCP,{int(ens[i])},{pday.replace('-', '')},{ptod},{off[i]:.2f}")
         fday, ftod = _hms(ft[i])
         lo = ((lon[i] + 180.0) % 360.0) - 180.0
-        out.append(format_sentence(
-            f"GPGGA,{ftod},{_ddmm(lat[i], 2)},{'N' if lat[i] >= 0 else 'S'},"
-            f"{_ddmm(lo, 3)},{'E' if lo >= 0 else 'W'},{quality},9,0.9,10.0,M,-18.0,M,,"))
+        if "GGA" in sentences:
+            out.append(format_sentence(
+                f"GPGGA,{ftod},{_ddmm(lat[i], 2)},{'N' if lat[i] >= 0 else 'S'},"
+                f"{_ddmm(lo, 3)},{'E' if lo >= 0 else 'W'},{quality},9,0.9,10.0,M,-18.0,M,,"))
         y, m, d = fday.split("-")
-        out.append(format_sentence(f"GPZDA,{ftod},{d},{m},{y},00,00"))
-        if hdg is not None and np.isfinite(hdg[i]):
+        if "ZDA" in sentences:
+            out.append(format_sentence(f"GPZDA,{ftod},{d},{m},{y},00,00"))
+        if "HDT" in sentences and hdg is not None and np.isfinite(hdg[i]):
             out.append(format_sentence(f"HEHDT,{hdg[i] % 360.0:.2f},T"))
     text = "\r\n".join(out) + "\r\n"
     write_atomically(path, lambda tmp: tmp.write_text(text, encoding="ascii"), overwrite=overwrite)

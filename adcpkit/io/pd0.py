@@ -977,13 +977,13 @@ def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr
     put("orientation", ("time",), np.where(up, "up", "down"), _attrs(
         "", "beam facing of the ensemble (system configuration bit 7, set by the tilt sensor)",
         comment="velocities of each ensemble are transformed with its own orientation"))
-    put("cell_size", ("time",), cell.astype(np.float32), _attrs(
+    put("cell_size", ("time",), cell, _attrs(
         "m", "depth cell size of the ensemble (fixed leader)"))
-    put("bin1_distance", ("time",), bin1.astype(np.float32), _attrs(
+    put("bin1_distance", ("time",), bin1, _attrs(
         "m", "distance from the transducer to the centre of cell 1 (fixed leader; moves with the "
         "sound speed)"))
     if {"n_cells", "cell_size", "blank"} & set(varying):
-        put("blank", ("time",), blank.astype(np.float32), _attrs(
+        put("blank", ("time",), blank, _attrs(
             "m", "blank after transmit of the ensemble (fixed leader)"))
     if {"n_cells", "cell_size", "bin1_distance"} & set(varying):
         put("n_cells_used", ("time",), ncs.astype(np.int16), _attrs(
