@@ -6,17 +6,19 @@ the text they came from (exact decimal parsing, so tolerances are 1e-9 degree / 
 
 from __future__ import annotations
 
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.nmea import FAMILIES, NMEAChecksumError, read_nmea
 from adcpkit.io.nmea_write import format_sentence, nmea_checksum, write_n2r
 from adcpkit.io.pd0 import read_pd0
+from _damage import KINDS, SENTENCES, damage_bytes
 from _shared_data import shared
 
 
@@ -174,17 +176,15 @@ def test_synthetic_n2r_round_trip(tmp_path):
     assert "HDT" not in out
 
 
-def test_speed_of_bulk_read(tmp_path):
-    # 2e5 lines must read at well over 2e5 lines/s (the 1e7-line target is ~20 s)
+def test_bulk_read(tmp_path):
+    """A large log of four families reads completely (its speed is benchmarks/bench_nmea.py's)."""
     block = [F("GPGGA,120000.00,4804.7124,N,12302.6751,W,2,9,0.9,12.3,M,-18.0,M,3.0,0133"),
              F("HEHDT,123.45,T"), F("PASHR,ATT,345600.5,123.4,-1.2,0.5,0.0012,0.0345,0"),
              F("GPZDA,120000.00,18,08,2020,00,00")]
-    path = write_lines(tmp_path / "big.txt", block * 50_000)
-    t0 = time.perf_counter()
+    path = write_lines(tmp_path / "big.txt", block * 20_000)
     out = read_nmea(path)
-    dt = time.perf_counter() - t0
-    assert out["GGA"].sizes["record"] == 50_000 and out["ATT"].sizes["record"] == 50_000
-    assert dt < 1.0, f"{2e5 / dt:.0f} lines/s"
+    assert out["GGA"].sizes["record"] == 20_000 and out["ATT"].sizes["record"] == 20_000
+    assert out["GGA"].attrs["n_lines"] == 80_000 and out["GGA"].attrs["n_malformed"] == 0
 
 
 def test_bad_arguments(tmp_path):
@@ -196,3 +196,67 @@ def test_bad_arguments(tmp_path):
     empty = tmp_path / "empty.txt"
     empty.write_bytes(b"")
     assert read_nmea(empty) == {}
+
+
+# ---------------------------------------------------------------------------------------------
+# robustness: no content makes read_nmea raise
+
+
+def test_seven_byte_hdt_and_cut_lines(tmp_path):
+    """The crash of issue 8 ("$HEHDT," alone) and lines cut right after the talker/sentence ID
+    or the first comma: dropped, counted, listed by line number."""
+    p = tmp_path / "seven.txt"
+    p.write_bytes(b"$HEHDT,")
+    assert read_nmea(p) == {}
+    lower = f"$HEHDT,17.25,T*{nmea_checksum('HEHDT,17.25,T'):02x}"
+    assert any(c in "abcdef" for c in lower[-2:])
+    lines = ["$HEHDT,", F("HEHDT,12.50,T"), "$HEHDT", "$HE", "$", F("HEHDT,13.50,T")[:-1],
+             lower, "$HEHDT,,", "$HEHDT,1\x005.5,T", F("HEHDT,16.50,T") + "7",
+             "$HEHDT,18.5\xe9,T", "junk\x00 " + F("HEHDT,19.50,T")]
+    out = read_nmea(write_lines(tmp_path / "cut.txt", lines))["HDT"]
+    assert out.heading.values.tolist() == [12.5, 17.25, 19.5]  # junk before a '$' is not the sentence
+    assert out.line.values.tolist() == [2, 7, 12]
+    assert out.attrs["dropped_lines"].tolist() == [1, 6, 8, 9, 10, 11]
+    assert out.attrs["unrecognised_lines"].tolist() == [3, 4, 5]
+    assert out.attrs["n_bad_checksum"] == 2 and out.attrs["n_malformed"] == 4
+
+
+def test_cr_only_and_mixed_line_endings(tmp_path):
+    """CR LF, LF and a lone CR all end a line; the lines are numbered the same way."""
+    body = [F("HEHDT,1.00,T"), F("HEHDT,2.00,T"), F("HEHDT,3.00,T"), F("HEHDT,4.00,T")]
+    for eols in (["\r"] * 4, ["\r\n", "\n", "\r", "\r\n"], ["\n", "\r", "\r", ""]):
+        p = tmp_path / "eol.txt"
+        p.write_bytes("".join(b + e for b, e in zip(body, eols)).encode())
+        out = read_nmea(p)["HDT"]
+        assert out.heading.values.tolist() == [1.0, 2.0, 3.0, 4.0], eols
+        assert out.line.values.tolist() == [1, 2, 3, 4] and out.attrs["n_lines"] == 4
+
+
+@st.composite
+def damaged_logs(draw):
+    """Up to 25 real sentences (one byte each picks the sentence and its line ending: mostly
+    CR LF, some LF or CR alone), then up to 6 damage operations at arbitrary positions."""
+    idx = draw(st.binary(max_size=25))
+    eols = draw(st.binary(min_size=len(idx), max_size=len(idx)))
+    ops = draw(st.lists(st.tuples(st.sampled_from(KINDS), st.integers(0, 1000), st.integers(0, 255)),
+                        max_size=6))
+    return damage_bytes([i % len(SENTENCES) for i in idx], [0 if e < 200 else e % 3 for e in eols],
+                        [(k, f / 1000, a) for k, f, a in ops])
+
+
+@settings(max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                   HealthCheck.too_slow])
+@given(data=damaged_logs())
+def test_fuzz_damaged_logs_never_raise(tmp_path, data):
+    """Mixed real sentences with random truncation, insertion and byte flips: read_nmea never
+    raises (none of its documented errors apply to content with checksum="drop"), and every
+    line is either a record, dropped and counted, or unrecognised."""
+    p = tmp_path / "fuzz.nmea"
+    p.write_bytes(data)
+    out = read_nmea(p)
+    for name, ds in out.items():
+        a = ds.attrs
+        assert name in FAMILIES and ds.sizes["record"] >= 1
+        assert ds.sizes["record"] + a["n_bad_checksum"] + a["n_malformed"] <= a["n_lines"]
+        assert np.all(np.diff(ds.line.values) > 0) and ds.line.values[-1] <= a["n_lines"]
+        assert a["dropped_lines"].size == min(1000, a["n_bad_checksum"] + a["n_malformed"])

@@ -35,10 +35,15 @@ smaller is a CODAS decimal day (needs `yearbase`). Every family then gets ``tag_
 (or ``tag_dday`` when no `yearbase` is given). In N1R/N2R files every family gets
 ``adcp_ensemble``, the ensemble number of the preceding ``$PADCP`` line (-1 before the first).
 
-Checksums (``*hh``) are verified; lines with a bad checksum are dropped and counted
-(``checksum="drop"``), kept with ``checksum_ok`` False (``"keep"``), or raise
-:class:`NMEAChecksumError` (``"raise"``). Lines without a checksum are accepted. Lines that
-cannot be parsed (control bytes, too few fields for their family) are dropped and counted.
+Checksums (``*hh``: exactly two hex digits, either case) are verified; lines with a bad
+checksum are dropped and counted (``checksum="drop"``), kept with ``checksum_ok`` False
+(``"keep"``), or raise :class:`NMEAChecksumError` (``"raise"``). Lines without a checksum are
+accepted. Lines that cannot be parsed (control, NUL or non-ASCII bytes, too few fields for their
+family, a line cut after its sentence ID) are dropped and counted; empty fields are NaN. The
+dropped lines' numbers are listed (the first 1000) in the ``dropped_lines`` attribute of their
+family, lines of no known family in ``unrecognised_lines``. CR LF, LF and a lone CR all end a
+line. No content makes the reader raise: only a missing file (``FileNotFoundError``), a bad
+argument (``ValueError``) or ``checksum="raise"`` (:class:`NMEAChecksumError`) do.
 
 The reader is vectorised: the file is read in chunks of bytes, lines and fields are located
 with numpy, checksums are XOR-reduced with ``np.bitwise_xor.reduceat``, and each family's
@@ -136,11 +141,56 @@ def _gather(b: np.ndarray, start: np.ndarray, end: np.ndarray) -> bytes:
     return out.tobytes()
 
 
-def _csv(text: bytes, nfields: int) -> pd.DataFrame:
-    return pd.read_csv(io.BytesIO(text), header=None, names=list(range(nfields)), sep=",",
-                       engine="c", lineterminator="\n", quoting=csv.QUOTE_NONE,
-                       encoding="latin-1", skip_blank_lines=False, low_memory=False,
-                       na_filter=True, keep_default_na=False, na_values=[""])
+class _Frame:
+    """The fields of one family's lines: column number -> numpy array (float for numeric
+    columns, else object strings with NaN for empty fields), as pandas' CSV parser gives them."""
+
+    __slots__ = ("cols", "n")
+
+    def __init__(self, cols: dict, n: int):
+        self.cols, self.n = cols, n
+
+    @property
+    def columns(self):
+        return self.cols.keys()
+
+    def __getitem__(self, k):
+        return self.cols[k]
+
+    def __len__(self) -> int:
+        return self.n
+
+
+_SMALL = 200  # lines below which a family's fields are split in Python (pandas' fixed cost is higher)
+
+
+def _column(values: list[str]) -> np.ndarray:
+    """One field column: float when every non-empty value is a number, else object strings."""
+    try:
+        if any("_" in v for v in values):  # Python's float() accepts "1_0"; the C parser does not
+            raise ValueError
+        return np.array([float(v) if v.strip() else np.nan for v in values], dtype=float)
+    except ValueError:
+        return np.array([v if v != "" else np.nan for v in values], dtype=object)
+
+
+def _csv(text: bytes, nfields: int) -> _Frame:
+    """Split newline-terminated field text into `nfields` columns.
+
+    Many lines go through pandas' C CSV parser in one call; a few lines are split in Python,
+    with Python's correctly rounded float() (the same values as the C parser's precise
+    converter for NMEA numbers: at most 17 significant digits).
+    """
+    if text.count(b"\n") < _SMALL:
+        rows = text.decode("latin-1").split("\n")[:-1]
+        fields = [r.split(",") for r in rows]
+        cols = {k: _column([f[k] if k < len(f) else "" for f in fields]) for k in range(nfields)}
+        return _Frame(cols, len(rows))
+    df = pd.read_csv(io.BytesIO(text), header=None, names=list(range(nfields)), sep=",",
+                     engine="c", lineterminator="\n", quoting=csv.QUOTE_NONE,
+                     encoding="latin-1", skip_blank_lines=False, low_memory=False,
+                     na_filter=True, keep_default_na=False, na_values=[""])
+    return _Frame({k: df[k].to_numpy() for k in df.columns}, len(df))
 
 
 @dataclass
@@ -154,24 +204,25 @@ class _Chunk:
     tag_lines: np.ndarray
     tag_values: np.ndarray
     n_unrecognised: int
+    unrecognised_lines: np.ndarray
 
 
-def _num(df: pd.DataFrame, k: int) -> np.ndarray:
+def _num(df: _Frame, k: int) -> np.ndarray:
     if k not in df.columns:
         return np.full(len(df), np.nan)
     col = df[k]
     if col.dtype.kind in "fiu":
-        return col.to_numpy(dtype=float)
-    return pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
+        return col.astype(float)
+    return np.asarray(pd.to_numeric(col, errors="coerce"), dtype=float)
 
 
-def _char(df: pd.DataFrame, k: int) -> np.ndarray:
+def _char(df: _Frame, k: int) -> np.ndarray:
     if k not in df.columns:
         return np.full(len(df), "", dtype=object)
     col = df[k]
     if col.dtype.kind in "fiu":
         return np.full(len(df), "", dtype=object)
-    return col.to_numpy(dtype=object)
+    return col.astype(object)
 
 
 def _tod(x: np.ndarray) -> np.ndarray:
@@ -208,6 +259,7 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
     has &= dpos < ends
     sel = np.flatnonzero(has)
     n_nodollar = int(np.sum(~has & (ends > starts)))
+    nodollar_lines = lines[~has & (ends > starts)]
     starts, ends, lines, dpos = starts[sel], ends[sel], lines[sel], dpos[sel]
     # family
     win_idx = np.minimum(dpos[:, None] + np.arange(1, 11), n - 1)
@@ -225,7 +277,10 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
     if st.size:
         h1 = _HEX[b[np.minimum(spos[st] + 1, n - 1)]]
         h2 = _HEX[b[np.minimum(spos[st] + 2, n - 1)]]
-        valid_hex = (spos[st] + 2 < ends[st] + 1) & (h1 >= 0) & (h2 >= 0)
+        after = b[np.minimum(spos[st] + 3, n - 1)]
+        # exactly two hex digits (either case), then the end of the line or white space
+        valid_hex = ((spos[st] + 2 < ends[st]) & (h1 >= 0) & (h2 >= 0)
+                     & ((spos[st] + 3 == ends[st]) | (after == 32) | (after == 9)))
         stored = h1 * 16 + h2
         nonempty = spos[st] > dpos[st] + 1
         idx = np.empty(2 * st.size, np.int64)
@@ -238,9 +293,16 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
     nbad = np.searchsorted(badb, seg_end) - np.searchsorted(badb, dpos)
     clean = nbad == 0
     commas = np.flatnonzero(b == ord(","))
-    nf = np.searchsorted(commas, seg_end) - np.searchsorted(commas, dpos) + 1
+    ci = np.searchsorted(commas, dpos)
+    nf = np.searchsorted(commas, seg_end) - ci + 1
+    # a sentence whose data fields are all empty ("$HEHDT,", a line cut after its first comma)
+    # says nothing: drop it as malformed
+    first_comma = commas[np.minimum(ci, commas.size - 1)] if commas.size else seg_end
+    clean &= ~((nf >= 2) & (seg_end - first_comma - 1 == nf - 2))
     n_unrec = int(np.sum(code == _NONE)) + n_nodollar
-    chunk = _Chunk(lines, code, ok, {}, {}, {}, np.zeros(0, np.int64), np.zeros(0), n_unrec)
+    unrec_lines = np.sort(np.concatenate([lines[code == _NONE], nodollar_lines]))
+    chunk = _Chunk(lines, code, ok, {}, {}, {}, np.zeros(0, np.int64), np.zeros(0), n_unrec,
+                   unrec_lines)
     # numeric prefix tags ("<t> $GPGGA,...")
     pre = np.flatnonzero(clean & (dpos > starts))
     tag_lines = [np.zeros(0, np.int64)]
@@ -280,7 +342,7 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
     return chunk
 
 
-def _family_vars(name: str, df: pd.DataFrame) -> dict:
+def _family_vars(name: str, df: _Frame) -> dict:
     """Decoded variables of one family: name -> (values, attrs); '_tod' and '_date' private."""
     v: dict = {}
     if name == "GGA":
@@ -396,6 +458,16 @@ def _family_vars(name: str, df: pd.DataFrame) -> dict:
     return v
 
 
+_MAX_LISTED = 1000  # line numbers listed per attribute
+
+
+def _listed(parts: list) -> np.ndarray:
+    """1-based line numbers (at most the first _MAX_LISTED) as an int64 array attribute."""
+    if not parts:
+        return np.zeros(0, np.int64)
+    return (np.concatenate(parts)[:_MAX_LISTED] + 1).astype(np.int64)
+
+
 def _seconds(s: np.ndarray) -> np.ndarray:
     """Seconds (float) to timedelta64[ns], exact for large values such as unix times."""
     s = np.asarray(s, float)
@@ -462,8 +534,9 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
         Keyed by family (:data:`FAMILIES`), only families present. Each Dataset has dim
         ``record`` and coordinate ``line``; attributes ``n_lines`` (all lines of the file),
         ``n_bad_checksum`` and ``n_malformed`` (dropped lines of this family),
-        ``n_bad_checksum_total``, ``n_unrecognised`` (non-empty lines of no known family) and
-        ``source_file``.
+        ``dropped_lines`` (their 1-based line numbers, the first 1000),
+        ``n_bad_checksum_total``, ``n_unrecognised`` (non-empty lines of no known family),
+        ``unrecognised_lines`` and ``source_file``.
 
     Raises
     ------
@@ -471,6 +544,9 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
         `path` is not a file.
     NMEAChecksumError
         A bad checksum with ``checksum="raise"`` (the message gives the line number).
+    ValueError
+        An unknown `checksum` policy. No file content raises: damaged lines are dropped and
+        counted.
     """
     if checksum not in ("drop", "keep", "raise"):
         raise ValueError(f"checksum must be 'drop', 'keep' or 'raise'; found {checksum!r}")
@@ -482,6 +558,8 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
     fok: dict[str, list] = {f: [] for f in FAMILIES}
     n_bad = {f: 0 for f in FAMILIES}
     n_malformed = {f: 0 for f in FAMILIES}
+    dropped: dict[str, list] = {f: [] for f in FAMILIES}
+    unrec_lines = []
     tag_l, tag_v = [], []
     n_lines = 0
     n_unrec = 0
@@ -491,6 +569,12 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
         while True:
             block = fh.read(_CHUNK)
             data = rest + block
+            if block and data.endswith(b"\r"):  # a CR LF pair may straddle the read
+                data, hold = data[:-1], b"\r"
+            else:
+                hold = b""
+            # CR LF, LF and a lone CR all end a line (mixed and CR-only logs)
+            data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
             if not block:
                 if not data:
                     break
@@ -498,12 +582,14 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
             else:
                 cut = data.rfind(b"\n") + 1
                 if cut == 0:
-                    rest = data
+                    rest = data + hold
                     continue
-            piece, rest = data[:cut], data[cut:]
+            piece, rest = data[:cut], data[cut:] + hold
+            n_lines += piece.count(b"\n") + (0 if piece.endswith(b"\n") else 1)
+            if not piece.endswith(b"\n"):  # the last line of a file without a final newline
+                piece += b"\n"
             b = np.frombuffer(piece, np.uint8)
-            ch = _split_chunk(b, n_lines, checksum)
-            n_lines += int(np.count_nonzero(b == 10)) + (0 if piece.endswith(b"\n") else 1)
+            ch = _split_chunk(b, n_lines - piece.count(b"\n"), checksum)
             bad = ~ch.ok
             if checksum == "raise" and bad.any():
                 first = int(ch.lines[np.flatnonzero(bad)[0]]) + 1
@@ -511,13 +597,21 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
                                         f"checksum='drop' or 'keep' to read past it")
             n_bad_total += int(bad.sum())
             n_unrec += ch.n_unrecognised
+            if sum(x.size for x in unrec_lines) < _MAX_LISTED:
+                unrec_lines.append(ch.unrecognised_lines)
             for k, name in enumerate(FAMILIES):
                 is_k = ch.code == k
+                if not is_k.any():
+                    continue
                 if checksum == "drop":
                     n_bad[name] += int(np.sum(is_k & bad))
                 got = ch.frame_lines.get(name)
                 considered = is_k & (ch.ok | (checksum == "keep"))
                 n_malformed[name] += int(considered.sum()) - (0 if got is None else got.size)
+                lost = np.setdiff1d(ch.lines[is_k], np.zeros(0, np.int64) if got is None else got,
+                                    assume_unique=True)
+                if lost.size and sum(x.size for x in dropped[name]) < _MAX_LISTED:
+                    dropped[name].append(lost)
                 if got is not None:
                     frames[name].append(_family_vars(name, ch.frames[name]))
                     flines[name].append(got)
@@ -631,6 +725,8 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
             "n_malformed": n_malformed[name],
             "n_bad_checksum_total": n_bad_total if checksum == "drop" else 0,
             "n_unrecognised": n_unrec,
+            "dropped_lines": _listed(dropped[name]),
+            "unrecognised_lines": _listed(unrec_lines),
             "checksum_policy": checksum,
         }
         out[name] = ds
