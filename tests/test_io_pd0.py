@@ -561,7 +561,7 @@ def test_real_file_round_trip(tmp_path, name):
         warnings.simplefilter("ignore", CruiseQualityWarning)
         ds = read_pd0(shared(name))
     back = read_quiet(write_pd0(tmp_path / name, ds))
-    assert_same(ds[[v for v in ds.data_vars if not v.startswith("gga_")]], back)
+    assert_same(ds[[v for v in ds.data_vars if not v.startswith(("gga_", "nmea_"))]], back)
 
 
 def test_vmdas02_os_enr_one_series_and_earth_velocities():

@@ -15,7 +15,7 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.exceptions import CruiseQualityWarning, PositionError
+from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.pd0_write import write_pd0
 from adcpkit.io.winriver import WinRiverError, read_winriver
 from adcpkit.navigation import displacement_m
@@ -105,10 +105,12 @@ def _ship_file(path, heading):
 def test_ship_coordinates_rotate_with_heading(tmp_path):
     path = tmp_path / "ship.PD0"
     _ship_file(path, 90.0)
-    # no GGA: no positions (check_cruise refuses), and a warning that the clock is taken as UTC
-    with pytest.warns(CruiseQualityWarning, match="clock"):
-        with pytest.raises(PositionError):
-            read_winriver(path)
+    # no GGA: a survey without positions, with warnings (clock taken as UTC, no positions)
+    with pytest.warns(CruiseQualityWarning) as rec:
+        cruise = read_winriver(path)
+    text = " ".join(str(w.message) for w in rec)
+    assert "clock" in text and "no positions" in text
+    assert np.isnan(cruise["lon"].values).all() and cruise.attrs["position_source"] == "none"
     from adcpkit.io.vmdas import _horizontal
     from adcpkit.io.pd0 import read_pd0
 
@@ -121,3 +123,46 @@ def test_ship_coordinates_rotate_with_heading(tmp_path):
     assert "heading + 0" in how
     earth2, _ = _horizontal(raw, raw["heading"].values, 90.0, True)
     np.testing.assert_allclose(earth2["velocity"].values[..., 1], -1.0, atol=1e-9)  # heading 180
+
+
+def test_raw_nmea_blocks_agree_with_binary_gga():
+    """winriver01.PD0 carries each GGA twice: in the binary 0x2022 block and as text in the raw
+    0x2101 block. The two agree to the text's resolution (1e-6 minute = 1.7e-8 degree; time
+    exactly; quality, satellites; HDOP and altitude to their printed 0.1)."""
+    from adcpkit.io.pd0 import read_pd0
+    raw = read_pd0(shared("winriver01.PD0"))
+    ok = np.isfinite(raw.gga_lat.values)
+    np.testing.assert_array_equal(ok, np.isfinite(raw.nmea_gga_lat.values))
+    assert ok.sum() == 34
+    for k, tol in (("lat", 2e-8), ("lon", 2e-8), ("quality", 0), ("n_satellites", 0),
+                   ("hdop", 0.05 + 1e-6), ("altitude", 0.05 + 1e-6)):
+        np.testing.assert_allclose(raw["nmea_gga_" + k].values[ok], raw["gga_" + k].values[ok],
+                                   atol=tol, rtol=0, err_msg=k)
+    np.testing.assert_array_equal(raw.nmea_gga_time.values[ok], raw.gga_time.values[ok])
+
+
+def test_file_with_only_raw_nmea_blocks_has_positions(tmp_path, winriver):
+    """The same file with its binary 0x2022 blocks renamed to an unknown ID (skipped by the
+    reader): the positions come from the raw text blocks and equal those of the original read
+    to the text's resolution."""
+    import numpy as _np
+    from adcpkit.io.pd0 import _walk
+    data = bytearray(shared("winriver01.PD0").read_bytes())
+    w = _walk(_np.frombuffer(bytes(data), _np.uint8))
+    touched = set()
+    for addr, e in zip(w.blk_addr[w.blk_id == 0x2022], w.blk_ens[w.blk_id == 0x2022]):
+        data[addr:addr + 2] = (0x2F22).to_bytes(2, "little")
+        touched.add(int(e))
+    for e in touched:
+        s0, nb = int(w.starts[e]), int(w.nbytes[e])
+        data[s0 + nb:s0 + nb + 2] = (sum(data[s0:s0 + nb]) % 65536).to_bytes(2, "little")
+    path = tmp_path / "raw_only.PD0"
+    path.write_bytes(bytes(data))
+    from adcpkit.io.pd0 import read_pd0
+    assert "gga_lat" not in read_pd0(path)
+    back = read_winriver(path)
+    assert "raw text blocks" in back.attrs["nmea_source"]
+    assert back.sizes["fix_time"] == winriver.sizes["fix_time"] == 34
+    np.testing.assert_allclose(back["lat"].values, winriver["lat"].values, atol=2e-8, equal_nan=True)
+    np.testing.assert_allclose(back["lon"].values, winriver["lon"].values, atol=2e-8, equal_nan=True)
+    np.testing.assert_array_equal(back["time"].values, winriver["time"].values)

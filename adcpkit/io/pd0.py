@@ -23,7 +23,10 @@ How a file is read
 
 Data types decoded: fixed leader ``0x0000``, variable leader ``0x0080``, velocity ``0x0100``,
 correlation ``0x0200``, echo intensity ``0x0300``, percent good ``0x0400``, bottom track
-``0x0600``, VmDas navigation ``0x2000``, WinRiver II NMEA ``0x2022`` (GGA, VTG, HDT, DBT).
+``0x0600``, VmDas navigation ``0x2000``, WinRiver II NMEA ``0x2022`` (GGA, VTG, HDT, DBT, binary:
+``gga_*``, ``vtg_*``, ``hdt_heading``, ``dbt_depth``) and the WinRiver II raw NMEA text blocks
+``0x2101``-``0x2104`` (the same sentences as received: ``nmea_gga_*``, ``nmea_vtg_*``,
+``nmea_hdt_heading``, ``nmea_dbt_depth``; damaged sentences skipped).
 
 Clocks
 ------
@@ -760,6 +763,113 @@ def _nmea_2022(dec: _Decoder, ens: np.ndarray, day0: np.ndarray) -> dict:
     return out
 
 
+_RAW_NMEA_IDS = (0x2101, 0x2102, 0x2103, 0x2104)
+
+
+def _nmea_text_fields(text: bytes) -> list[str] | None:
+    """Fields of one NMEA sentence in a raw text block (None when damaged: no '$', control or
+    non-ASCII bytes, or a checksum that does not match)."""
+    start = text.find(b"$")
+    if start < 0:
+        return None
+    line = text[start + 1:].split(b"\r")[0].split(b"\n")[0].split(b"\x00")[0]
+    if not line or any(c < 32 or c > 126 for c in line):
+        return None
+    body, star, cs = line.partition(b"*")
+    if star:
+        want = 0
+        for c in body:
+            want ^= c
+        if len(cs) != 2 or cs.upper() != f"{want:02X}".encode():
+            return None
+    return body.decode("ascii").split(",")
+
+
+def _nmea_float(fields: list[str], k: int) -> float:
+    try:
+        return float(fields[k]) if k < len(fields) and fields[k].strip() and "_" not in fields[k] else np.nan
+    except ValueError:
+        return np.nan
+
+
+def _nmea_raw_21xx(dec: _Decoder, ens: np.ndarray, day0: np.ndarray) -> dict:
+    """WinRiver II raw NMEA text blocks (0x2101-0x2104: the GGA, VTG, DBT and HDT sentences as
+    received, after a 2-byte ID and a 2-byte text length) attached to their ensembles. A damaged
+    sentence is skipped; the last sentence of each kind in an ensemble wins."""
+    w, b = dec.w, dec.b
+    sel = np.flatnonzero(np.isin(w.blk_id, _RAW_NMEA_IDS))
+    if not sel.size:
+        return {}
+    pos_of = np.full(w.starts.size, -1, np.int64)
+    pos_of[ens] = np.arange(ens.size)
+    n = ens.size
+    vals = {k: np.full(n, np.nan) for k in (
+        "lat", "lon", "tod", "q", "nsat", "hdop", "alt", "course", "knots", "depth", "heading")}
+    found = set()
+    for s_ in sel.tolist():
+        row = int(pos_of[w.blk_ens[s_]])
+        length = int(w.blk_len[s_])
+        if row < 0 or length < 5:
+            continue
+        a = int(w.blk_addr[s_])
+        text_len = min(int(_u16(b, np.array([a + 2]))[0]), length - 4)
+        f = _nmea_text_fields(bytes(b[a + 4:a + 4 + text_len]))
+        if not f or len(f[0]) < 5:
+            continue
+        kind = f[0][-3:]
+        if kind == "GGA" and len(f) >= 10:
+            tod = _nmea_float(f, 1)
+            hh, mm = np.floor(tod / 10000), np.floor(tod / 100) % 100
+            ss = tod - hh * 10000 - mm * 100
+            tod = hh * 3600 + mm * 60 + ss if (0 <= hh < 24 and mm < 60 and 0 <= ss < 61) else np.nan
+            lat, lon = _nmea_float(f, 2), _nmea_float(f, 4)
+            lat = (np.floor(lat / 100) + (lat % 100) / 60) * (-1 if f[3] == "S" else 1)
+            lon = (np.floor(lon / 100) + (lon % 100) / 60) * (-1 if f[5] == "W" else 1)
+            if not (abs(lat) <= 90 and abs(lon) <= 360):
+                lat = lon = np.nan
+            for k, v in (("lat", lat), ("lon", lon), ("tod", tod), ("q", _nmea_float(f, 6)),
+                         ("nsat", _nmea_float(f, 7)), ("hdop", _nmea_float(f, 8)),
+                         ("alt", _nmea_float(f, 9))):
+                vals[k][row] = v
+            found.add("GGA")
+        elif kind == "VTG" and len(f) >= 6:
+            vals["course"][row], vals["knots"][row] = _nmea_float(f, 1), _nmea_float(f, 5)
+            found.add("VTG")
+        elif kind == "DBT" and len(f) >= 4:
+            vals["depth"][row] = _nmea_float(f, 3)
+            found.add("DBT")
+        elif kind == "HDT" and len(f) >= 2:
+            vals["heading"][row] = _nmea_float(f, 1)
+            found.add("HDT")
+    out: dict = {}
+    src = " (WinRiver II raw NMEA block 0x2101-0x2104)"
+    if "GGA" in found:
+        t = day0 + np.where(np.isfinite(vals["tod"]), vals["tod"] * 1e9, 0).astype("timedelta64[ns]")
+        t[~np.isfinite(vals["tod"]) | np.isnat(day0)] = np.datetime64("NaT")
+        out["nmea_gga_time"] = (("time",), t, _attrs(
+            "", "GGA fix time (UTC time of day on the instrument-clock date)" + src, "time"))
+        for name, k, attrs in (
+                ("nmea_gga_lat", "lat", _attrs("degrees_north", "GGA latitude" + src, "latitude")),
+                ("nmea_gga_lon", "lon", _attrs("degrees_east", "GGA longitude" + src, "longitude")),
+                ("nmea_gga_quality", "q", _attrs("1", "GGA fix quality indicator" + src)),
+                ("nmea_gga_n_satellites", "nsat", _attrs("1", "GGA satellites in use" + src)),
+                ("nmea_gga_hdop", "hdop", _attrs("1", "GGA horizontal dilution of precision" + src)),
+                ("nmea_gga_altitude", "alt", _attrs("m", "GGA antenna altitude above geoid" + src))):
+            out[name] = (("time",), vals[k], attrs)
+    if "VTG" in found:
+        out["nmea_vtg_course"] = (("time",), vals["course"], _attrs(
+            "degree", "VTG course over ground, clockwise from true north" + src))
+        out["nmea_vtg_speed"] = (("time",), vals["knots"] * (1852.0 / 3600.0), _attrs(
+            "m s-1", "VTG speed over ground" + src))
+    if "DBT" in found:
+        out["nmea_dbt_depth"] = (("time",), vals["depth"], _attrs(
+            "m", "DBT depth below transducer (echo sounder)" + src))
+    if "HDT" in found:
+        out["nmea_hdt_heading"] = (("time",), vals["heading"], _attrs(
+            "degree", "HDT heading, clockwise from true north" + src, "platform_orientation"))
+    return out
+
+
 def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr: np.ndarray,
                     vl_len: np.ndarray, id_add: int, path: str) -> xr.Dataset:
     b = dec.b
@@ -970,6 +1080,7 @@ def _decode_profile(dec: _Decoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr
     if id_add == 0:
         day0 = time.astype("datetime64[D]").astype("datetime64[ns]")
         nmea = _nmea_2022(dec, ens, day0)
+        nmea.update(_nmea_raw_21xx(dec, ens, day0))
         if nmea:
             source = "WinRiver II"
             data.update(nmea)

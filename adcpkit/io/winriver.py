@@ -32,6 +32,11 @@ without GGA and without a number the ADCP clock is taken as UTC with a
 the ensemble when it is complete); ``time_start`` is the previous ensemble's end when the
 ensembles are contiguous (spacing up to 1.5 times the median), else one median spacing earlier.
 
+**NMEA blocks.** The binary WinRiver II NMEA blocks (``0x2022``) are used where an ensemble has
+them; otherwise the raw NMEA text blocks (``0x2101``-``0x2104``, the sentences as received), so
+that a file without binary blocks still has positions and HDT headings (``nmea_source``
+attribute). A file with no GGA at all is a survey without positions, with a warning.
+
 **Positions.** GGA fixes (quality > 0) from the NMEA blocks go on ``fix_time`` (UTC fix times);
 ``lon``, ``lat`` (and ``lon_start``, ``lat_start``) are those fixes interpolated linearly to
 ``time`` (``time_start``), held within `max_fix_gap_s` of the first and last fix and NaN across
@@ -61,6 +66,40 @@ __all__ = ["WinRiverError", "read_winriver"]
 
 class WinRiverError(AdcpkitError):
     """A WinRiver file that cannot make a cruise (for example HDT requested but absent)."""
+
+
+def _with_raw_nmea(raw: xr.Dataset) -> xr.Dataset:
+    """`raw` with its binary WinRiver NMEA values (0x2022: ``gga_*``, ``hdt_heading``) filled,
+    ensemble by ensemble, from the raw NMEA text blocks (0x2101-0x2104: ``nmea_gga_*``,
+    ``nmea_hdt_heading``) where an ensemble has no binary sentence. A file with binary blocks
+    everywhere reads as before; a file with only raw blocks still has positions and headings."""
+    pairs = [("gga_" + k, "nmea_gga_" + k) for k in
+             ("time", "lat", "lon", "quality", "n_satellites", "hdop", "altitude")]
+    pairs.append(("hdt_heading", "nmea_hdt_heading"))
+    out = raw.copy()
+    used = []
+    for binary, text in pairs:
+        if text not in raw:
+            continue
+        t = raw[text].values
+        if binary not in raw:
+            out[binary] = raw[text]
+            used.append(binary)
+            continue
+        b = raw[binary].values
+        miss = np.isnat(b) if b.dtype.kind == "M" else ~np.isfinite(b)
+        if binary.startswith("gga_"):  # a fix is taken whole from one source
+            miss = ~np.isfinite(raw["gga_lat"].values)
+        take = miss & (~np.isnat(t) if t.dtype.kind == "M" else np.isfinite(t))
+        if take.any():
+            out[binary] = (raw[binary].dims, np.where(take, t, b), dict(raw[binary].attrs))
+            used.append(binary)
+    if used:
+        out.attrs["nmea_source"] = ("binary 0x2022 blocks, raw text blocks 0x2101-0x2104 where an "
+                                    "ensemble has none (" + ", ".join(used) + ")")
+    elif "gga_lat" in raw or "hdt_heading" in raw:
+        out.attrs["nmea_source"] = "binary 0x2022 blocks"
+    return out
 
 
 def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "leader", "hdt"] = "auto",
@@ -121,12 +160,12 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     Warns
     -----
     CruiseQualityWarning
-        No GGA to set the clock, damaged ensembles (from the PD0 reader).
+        No GGA to set the clock, no positions at all, damaged ensembles (from the PD0 reader).
     """
     if heading_source not in ("auto", "leader", "hdt"):
         raise ValueError(f"heading_source must be 'auto', 'leader' or 'hdt'; found {heading_source!r}")
     path = Path(os.fspath(path))
-    raw = read_pd0(path)
+    raw = _with_raw_nmea(read_pd0(path))
     n = raw.sizes["time"]
     clock = _ns(raw["time"].values)
     has_gga = "gga_time" in raw and (~np.isnat(raw["gga_time"].values)).any()
@@ -215,14 +254,19 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         data["fix_hdop"] = ("fix_time", fh, _attrs("1", "horizontal dilution of precision"))
         lon, lat = _interp_positions(utc, t, flon, flat, max_fix_gap_s)
         lon_s, lat_s = _interp_positions(start, t, flon, flat, max_fix_gap_s)
+    pos_desc = "GGA fixes of the WinRiver NMEA blocks, interpolated linearly in time"
+    if not (np.isfinite(lon) & np.isfinite(lat)).any():
+        pos_desc = "none"
+        warnings.warn(f"{path}: no GGA fixes in the NMEA blocks (0x2022 or raw 0x2101-0x2104); "
+                      "the survey has no positions (lon, lat are NaN)", CruiseQualityWarning,
+                      stacklevel=2)
     for name, vals, long in (("lon", lon, "longitude at ensemble end (unwrapped)"),
                              ("lat", lat, "latitude at ensemble end"),
                              ("lon_start", lon_s, "longitude at ensemble start (unwrapped)"),
                              ("lat_start", lat_s, "latitude at ensemble start")):
         unit = "degrees_east" if name.startswith("lon") else "degrees_north"
         data[name] = ("time", vals, _attrs(unit, long, "longitude" if name.startswith("lon") else "latitude",
-                                           comment="GGA fixes of the WinRiver NMEA blocks, "
-                                                   "interpolated linearly in time"))
+                                           comment=pos_desc))
     year = int(utc[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
     attrs = {
         "title": f"WinRiver survey {cruise_id or path.stem}",
@@ -237,6 +281,8 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         "clock_offset_s": offset,
         "clock_offset_source": how,
         "heading_source": desc,
+        "position_source": pos_desc,
+        "nmea_source": raw.attrs.get("nmea_source", "none"),
         "transform": transform,
         "masked_below_bottom": int(bool(mask_below_bottom)),
         "instrument_coordinate_system": str(raw.attrs.get("coordinate_system")),
