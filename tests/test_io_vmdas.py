@@ -371,3 +371,77 @@ def test_os_nb_bb_interleave_defaults_to_broadband(tmp_path):
     nb = read_vmdas(path, ping="nb")
     assert nb.attrs["instrument"] == "os75nb"
     np.testing.assert_allclose(np.diff(nb["depth"].values), 8.0)
+
+
+def _simulated_enr_set(tmp_path, n=120, nc=20, offset=3.2, ea=45.0, seed=11):
+    """A synthetic VmDas ENR + N1R + N2R set from adcpkit's writers: 1-s Ocean Surveyor pings in
+    beam coordinates (no navigation block, leader heading 0 as VmDas ENR files have it), the
+    PC clock `offset` s ahead of UTC, GGA + ZDA in the N1R and HDT in the N2R, each ensemble
+    tagged with $PADCP. Returns the paths and the truth (earth velocities, positions)."""
+    from adcpkit.io.nmea_write import write_n2r
+    from adcpkit.io.pd0_write import write_pd0
+    from adcpkit.io.transform import beam_from_instrument, instrument_from_earth
+    rng = np.random.default_rng(seed)
+    utc = np.datetime64("2021-06-01T23:59:00", "ns") + np.arange(n) * np.timedelta64(1, "s")
+    gyro = (350.0 + 0.2 * np.arange(n) + rng.normal(0, 0.3, n)) % 360.0  # crosses north
+    gyro = np.round(gyro, 2) % 360.0
+    pitch, roll = np.round(rng.normal(0, 1.5, n), 2), np.round(rng.normal(0, 2.5, n), 2)
+    ship = np.stack([4.0 * np.sin(np.deg2rad(gyro)), 4.0 * np.cos(np.deg2rad(gyro))], axis=1)
+    lat0, lon0 = 21.3, -158.05
+    north = np.concatenate([[0.0], np.cumsum(ship[1:, 1])])
+    east = np.concatenate([[0.0], np.cumsum(ship[1:, 0])])
+    lat = lat0 + north / 111_132.0
+    lon = lon0 + east / (111_320.0 * np.cos(np.deg2rad(lat0)))
+    current = np.stack([0.3 + 0.02 * np.arange(nc), -0.1 + 0.01 * np.arange(nc)], axis=1)
+    earth = np.zeros((n, nc, 4))
+    earth[..., :2] = current[None] - ship[:, None, :]  # water relative to the ship
+    bt_earth = np.zeros((n, 4))
+    bt_earth[:, :2] = -ship  # RDI bottom track: the bottom relative to the instrument
+    def to_beam(e):
+        inst = instrument_from_earth(e, gyro, pitch, roll, alignment=ea)
+        inst[..., 3] = 0.0
+        return np.round(beam_from_instrument(inst, 30.0), 3)
+    pc = utc + np.timedelta64(int(offset * 1e9), "ns")
+    ds = xr.Dataset(
+        {"velocity": (("time", "depth_cell", "beam"), to_beam(earth)),
+         "bt_velocity": (("time", "beam"), to_beam(bt_earth)),
+         "bt_range": (("time", "beam"), np.full((n, 4), 800.0)),
+         "heading": ("time", np.zeros(n)), "pitch": ("time", pitch), "roll": ("time", roll),
+         "rtc_time": ("time", pc), "ensemble_number": ("time", np.arange(501, 501 + n)),
+         "transducer_depth": ("time", np.full(n, 5.0))},
+        coords={"time": pc, "depth_cell": np.arange(1, nc + 1), "beam": np.arange(1, 5)})
+    ds.attrs = {"firmware_version": "23.17", "frequency": 75, "beam_angle": 30.0,
+                "coordinate_system": "beam", "cell_size": 8.0, "blank": 8.0,
+                "bin1_distance": 16.0, "heading_alignment": ea, "profiling_mode": 1}
+    enr = write_pd0(tmp_path / "sim001_000000.ENR", ds)
+    ens = ds.ensemble_number.values
+    n1r = write_n2r(tmp_path / "sim001_000000.N1R", ens, pc, offset, utc, lon, lat,
+                    sentences=("GGA", "ZDA"))
+    n2r = write_n2r(tmp_path / "sim001_000000.N2R", ens, pc, offset, utc, lon, lat, heading=gyro,
+                    sentences=("HDT",))
+    truth = {"time": utc, "u": earth[..., 0], "v": earth[..., 1], "bt_u": ship[:, 0],
+             "bt_v": ship[:, 1], "lon": lon, "lat": lat, "heading": gyro}
+    return (enr, n1r, n2r), truth
+
+
+def test_synthetic_enr_n1r_n2r_round_trip(tmp_path):
+    """read_vmdas on the synthetic ENR + N1R + N2R set recovers the simulated earth velocities,
+    ship velocity over ground and positions. Tolerance from the format: beam velocities to
+    1 mm/s (rounding 0.5 mm/s per beam gives at most 1 mm/s on X or Y for a 30-degree head,
+    sqrt(2) mm/s after rotation, plus < 0.6 mm/s of Z through the tilts), HDT to 0.01 degree
+    (0.005 degree x 4.3 m/s = 0.4 mm/s): 2.5 mm/s; positions to the GGA's 1e-6 minute."""
+    paths, truth = _simulated_enr_set(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        ds = read_vmdas(*paths)
+    assert ds.sizes == {"time": 120, "depth_cell": 20, "fix_time": 120, "attitude_time": 120}
+    np.testing.assert_array_equal(ds["time"].values, truth["time"])
+    assert ds.attrs["pc_clock_offset_s"] == pytest.approx(3.2)
+    assert "$PADCP" in ds.attrs["pc_clock_offset_source"] and "HDT" in ds.attrs["heading_source"]
+    for name in ("u", "v", "bt_u", "bt_v"):
+        np.testing.assert_allclose(ds[name].values, truth[name], atol=2.5e-3, rtol=0, err_msg=name)
+    np.testing.assert_allclose(ds["lat"].values, truth["lat"], atol=2e-8, rtol=0)
+    np.testing.assert_allclose(ds["lon"].values, truth["lon"], atol=2e-8, rtol=0)
+    np.testing.assert_allclose(circ(ds["heading"].values, truth["heading"]), 0, atol=1e-9)
+    np.testing.assert_allclose(ds["depth"].values[:2], [21.0, 29.0])
+    adcpkit.check_cruise(ds)
