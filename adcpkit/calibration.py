@@ -34,7 +34,7 @@ import numpy as np
 import xarray as xr
 
 from . import bottomtrack, heading, watertrack
-from .combine import PhaseCombination, PhaseEstimate, combine_phases
+from .combine import PhaseCombination, PhaseEstimate, combine_phases, inconsistency_note
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
 from .rotation import rotate
 from .schema import append_history, check_cruise
@@ -284,8 +284,7 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
         raise InsufficientDataError("neither bottom track nor water track gives a usable phase")
     comb = combine_phases(estimates, alpha=alpha)
     if not comb.consistent:
-        _note(notes, f"bottom-track and water-track phases are inconsistent (chi2 {comb.chi2:.2f} on "
-                     f"{comb.dof} dof, p = {comb.p_value:.3g}); inspect Table 3 and Table 4")
+        _note(notes, inconsistency_note(comb))
     if amplitude_from == "watertrack" and wt_record is not None:
         amplitude, amplitude_se = wt_record["amplitude"], wt_record["amplitude_se"]
         amp_src = f"water track {wt_record['selection']}"

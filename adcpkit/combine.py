@@ -18,7 +18,8 @@ from scipy import stats
 
 from .exceptions import InsufficientDataError
 
-__all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "acquisition_settings"]
+__all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "acquisition_settings",
+           "inconsistency_note"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,3 +197,31 @@ def acquisition_settings(phase_deg: float, amplitude: float, *, transducer_angle
     text = (f"transducer angle {transducer_angle_deg:.2f} - ({phase_deg:.2f}) = {new_angle:.2f} deg; "
             f"scale {scale:.4f} x {amplitude:.4f} = {new_scale:.4f}")
     return {"transducer_angle_deg": new_angle, "scale": new_scale, "text": text}
+
+
+def inconsistency_note(combination: PhaseCombination) -> str:
+    """What a failed consistency test compared, in words, for the calibration notes.
+
+    Parameters
+    ----------
+    combination : PhaseCombination
+        A combination whose ``consistent`` is False; its estimate labels start with ``"BT"``
+        (bottom-track segments or fits) or ``"WT"`` (water track).
+
+    Returns
+    -------
+    str
+        "the bottom-track segments disagree (χ² ...)" when only bottom-track estimates were
+        combined, "the water-track estimates disagree (χ² ...)" for water track alone, else
+        "bottom-track and water-track phases are inconsistent (χ² ...)"; with the χ² on its
+        degrees of freedom, the p-value, the labels compared and which tables to inspect.
+    """
+    labels = [e.label for e in combination.estimates]
+    kinds = {lab.split(" ", 1)[0] for lab in labels}
+    stat = (f"χ² {combination.chi2:.2f} on {combination.dof} dof, p = {combination.p_value:.3g}; "
+            f"compared: {', '.join(labels)}")
+    if kinds == {"BT"}:
+        return f"the bottom-track segments disagree ({stat}); inspect Table 3"
+    if kinds == {"WT"}:
+        return f"the water-track estimates disagree ({stat}); inspect Table 4"
+    return f"bottom-track and water-track phases are inconsistent ({stat}); inspect Table 3 and Table 4"

@@ -50,3 +50,25 @@ def test_acquisition_settings():
     assert s["scale"] == pytest.approx(1.008)
     s = acquisition_settings(2.484, 0.9922)
     assert s["transducer_angle_change_deg"] == pytest.approx(-2.484)
+
+
+def test_note_says_what_was_compared():
+    """With only bottom-track segments the note says the segments disagree (issue 8); with both
+    kinds it says BT and WT are inconsistent; the chi-square and labels are in the text."""
+    import warnings
+
+    from adcpkit.calibration import final_values
+    from adcpkit.combine import inconsistency_note
+    from adcpkit.exceptions import CalibrationQualityWarning
+    bt = [{"label": f"segment {k}", "segment": k, "kind": "segment", "heading_source": "attitude",
+           "phase_deg": ph, "phase_se_deg": 0.02, "amplitude": 1.0, "amplitude_se": 0.001,
+           "start_dday": float(k)} for k, ph in ((1, 1.0), (2, 2.0))]
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always", CalibrationQualityWarning)
+        fv = final_values(None, bt, amplitude_from="bottomtrack")
+    note = [n for n in fv.notes if "disagree" in n]
+    assert note and note[0].startswith("the bottom-track segments disagree (χ² ")
+    assert "compared: BT segment 1, BT segment 2" in note[0] and "water-track" not in note[0]
+    assert any("disagree" in str(w.message) for w in rec)
+    both = combine_phases([("WT all", 2.0, 0.01), ("BT segment 1", 3.0, 0.01)])
+    assert inconsistency_note(both).startswith("bottom-track and water-track phases are inconsistent (χ² ")
