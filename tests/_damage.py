@@ -33,11 +33,23 @@ TOKENS = [b"$", b",", b"*", b"\x00", b"\r", b"\n", b"*zz", b"*4", b"*4a", b"$HEH
           b"\xc3\xa9", b"$GP", b"$GPGGA,", b",,,,", b"\t", b"*00"]
 
 
+def damage_text(data: bytes, ops) -> bytes:
+    """Apply the text damage `ops` of :func:`damage_bytes` to existing bytes."""
+    data = bytearray(data)
+    _apply(data, ops)
+    return bytes(data)
+
+
 def damage_bytes(lines_idx, eols, ops) -> bytes:
     """Join SENTENCES[i] with EOLS[e], then apply `ops`: tuples (kind, position fraction, arg)
     with kind "flip" (xor arg), "cut" (truncate), "insert" (TOKENS[arg]), "junk" (arg random-ish
     bytes), "delete" (arg bytes) or "dup" (repeat the 40 bytes before)."""
     data = bytearray(b"".join(SENTENCES[i].encode("latin-1") + EOLS[e] for i, e in zip(lines_idx, eols)))
+    _apply(data, ops)
+    return bytes(data)
+
+
+def _apply(data: bytearray, ops) -> None:
     for kind, frac, arg in ops:
         i = int(frac * len(data)) if data else 0
         if kind == "flip" and data:
@@ -52,7 +64,6 @@ def damage_bytes(lines_idx, eols, ops) -> bytes:
             del data[i:i + 1 + arg % 20]
         elif kind == "dup":
             data[i:i] = data[max(0, i - 40):i]
-    return bytes(data)
 
 
 KINDS = ("flip", "cut", "insert", "junk", "delete", "dup")
@@ -66,3 +77,30 @@ def random_damage(rng: np.random.Generator) -> bytes:
     ops = [(KINDS[int(rng.integers(0, len(KINDS)))], float(rng.random()), int(rng.integers(0, 256)))
            for _ in range(int(rng.integers(0, 7)))]
     return damage_bytes(idx, eols, ops)
+
+
+def damage_binary(data: bytes, ops) -> bytes:
+    """Apply `ops` (kind, position fraction, arg) to a binary file: "flip" (xor arg), "zero"
+    (arg bytes), "insert" (arg pseudo-random bytes), "delete" (arg bytes), "cut" (truncate),
+    "dup" (repeat the 300 bytes before)."""
+    data = bytearray(data)
+    for kind, frac, arg in ops:
+        if not data:
+            break
+        i = min(int(frac * len(data)), len(data) - 1)
+        if kind == "flip":
+            data[i] ^= (arg % 255) + 1
+        elif kind == "zero":
+            data[i:i + 1 + arg % 64] = bytes(len(data[i:i + 1 + arg % 64]))
+        elif kind == "insert":
+            data[i:i] = bytes((arg * 53 + k * 29) % 256 for k in range(1 + arg % 80))
+        elif kind == "delete":
+            del data[i:i + 1 + arg]
+        elif kind == "cut":
+            del data[i:]
+        elif kind == "dup":
+            data[i:i] = data[max(0, i - 300):i]
+    return bytes(data)
+
+
+BINARY_KINDS = ("flip", "zero", "insert", "delete", "cut", "dup")

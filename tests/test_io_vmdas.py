@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import adcpkit
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
@@ -23,6 +25,7 @@ from adcpkit.io.nmea_write import format_sentence
 from adcpkit.io.raw_sample import RawSampleError, write_raw_cruise
 from adcpkit.io.vmdas import VmDasError, instrument_name, read_vmdas
 from adcpkit.navigation import ship_velocity_from_fixes
+from _damage import BINARY_KINDS, KINDS, damage_binary, damage_text
 from _shared_data import shared
 
 SAMPLE_RAW = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw"
@@ -445,3 +448,33 @@ def test_synthetic_enr_n1r_n2r_round_trip(tmp_path):
     np.testing.assert_allclose(circ(ds["heading"].values, truth["heading"]), 0, atol=1e-9)
     np.testing.assert_allclose(ds["depth"].values[:2], [21.0, 29.0])
     adcpkit.check_cruise(ds)
+
+
+@pytest.fixture(scope="module")
+def small_enr_set(tmp_path_factory):
+    d = tmp_path_factory.mktemp("enr_set")
+    paths, _ = _simulated_enr_set(d, n=20, nc=6)
+    return [p.read_bytes() for p in paths]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(pd0_ops=st.lists(st.tuples(st.sampled_from(BINARY_KINDS), st.integers(0, 1000), st.integers(0, 255)),
+                        max_size=5),
+       log_ops=st.lists(st.tuples(st.sampled_from(KINDS), st.integers(0, 1000), st.integers(0, 255)),
+                        max_size=5))
+def test_fuzz_damaged_enr_set(tmp_path, small_enr_set, pd0_ops, log_ops):
+    """A damaged ENR with damaged N1R/N2R logs: read_vmdas returns a checked cruise or raises
+    one of adcpkit's documented ValueError subclasses, never anything else (40 examples here;
+    benchmarks/bench_nmea.py --readers runs thousands)."""
+    enr, n1r, n2r = small_enr_set
+    (tmp_path / "x.ENR").write_bytes(damage_binary(enr, [(k, f / 1000, a) for k, f, a in pd0_ops]))
+    (tmp_path / "x.N1R").write_bytes(damage_text(n1r, [(k, f / 1000, a) for k, f, a in log_ops]))
+    (tmp_path / "x.N2R").write_bytes(damage_text(n2r, [(k, f / 1000, a) for k, f, a in log_ops[::-1]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ds = read_vmdas(tmp_path / "x.ENR", tmp_path / "x.N1R", tmp_path / "x.N2R")
+        except AdcpkitError:
+            return
+        adcpkit.check_cruise(ds)
+    assert ds.sizes["time"] <= 20

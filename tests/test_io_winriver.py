@@ -10,15 +10,21 @@ from __future__ import annotations
 
 import json
 
+import warnings
+
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import adcpkit
 from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.pd0_write import write_pd0
 from adcpkit.io.winriver import WinRiverError, read_winriver
 from adcpkit.navigation import displacement_m
+from adcpkit.exceptions import AdcpkitError
+from _damage import BINARY_KINDS, damage_binary
 from _shared_data import shared
 
 
@@ -166,3 +172,32 @@ def test_file_with_only_raw_nmea_blocks_has_positions(tmp_path, winriver):
     np.testing.assert_allclose(back["lat"].values, winriver["lat"].values, atol=2e-8, equal_nan=True)
     np.testing.assert_allclose(back["lon"].values, winriver["lon"].values, atol=2e-8, equal_nan=True)
     np.testing.assert_array_equal(back["time"].values, winriver["time"].values)
+
+
+@pytest.fixture(scope="module")
+def winriver_head():
+    """The first 40 ensembles of winriver01.PD0 (binary and raw NMEA blocks in 6 of them)."""
+    from adcpkit.io.pd0 import _walk
+    data = shared("winriver01.PD0").read_bytes()
+    w = _walk(np.frombuffer(data, np.uint8))
+    return data[:int(w.starts[40])]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(ops=st.lists(st.tuples(st.sampled_from(BINARY_KINDS), st.integers(0, 1000), st.integers(0, 255)),
+                    max_size=6))
+def test_fuzz_damaged_winriver_file(tmp_path, winriver_head, ops):
+    """A damaged WinRiver file (bytes flipped, zeroed, inserted, deleted, duplicated, cut):
+    read_winriver returns a checked survey or raises one of adcpkit's documented ValueError
+    subclasses, never anything else (40 examples here; benchmarks/bench_nmea.py --readers
+    runs thousands)."""
+    path = tmp_path / "x.PD0"
+    path.write_bytes(damage_binary(winriver_head, [(k, f / 1000, a) for k, f, a in ops]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ds = read_winriver(path)
+        except AdcpkitError:
+            return
+        adcpkit.check_cruise(ds)
+    assert ds.sizes["time"] <= 40

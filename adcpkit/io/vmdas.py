@@ -736,8 +736,17 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         No PD0 file, files of different configurations, up-looking instrument, adaptive cells.
     PD0ProfileError
         `ping` names a ping type the file does not hold.
+    PD0FormatError
+        A PD0 file holds no valid ensemble at all.
+    CruiseFormatError
+        (its subclasses) The records make no valid cruise, for example no ensemble with a valid
+        clock (:func:`adcpkit.check_cruise`).
     FileNotFoundError
         A path is not a file.
+
+    Damaged files and logs never raise anything else: damaged ensembles and NMEA lines are
+    dropped and counted (every error above is a ``ValueError`` subclass from
+    :mod:`adcpkit.exceptions` or :mod:`adcpkit.io`).
 
     Warns
     -----

@@ -154,8 +154,17 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     ------
     WinRiverError
         ``heading_source="hdt"`` without HDT blocks.
+    PD0FormatError
+        The file holds no valid PD0 ensemble.
+    VmDasError
+        Adaptive cells (the cruise Dataset needs fixed depth cells) or an up-looking instrument.
+    CruiseFormatError
+        (its subclasses) The ensembles make no valid survey (:func:`adcpkit.check_cruise`).
     FileNotFoundError
         `path` is not a file.
+
+    A damaged file never raises anything else (every error above is a ``ValueError``
+    subclass).
 
     Warns
     -----
