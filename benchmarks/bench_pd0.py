@@ -2,11 +2,16 @@
 
 The file is made of the complete ensembles of ../shared/data/vmdas01_wh.ENX repeated (or, when
 that folder is absent, of ensembles from adcpkit's PD0 writer with the same layout). Targets:
->= 150 MB/s and peak traced memory <= 3x the file size on a 2-core machine.
+>= 200 MB/s and peak traced memory <= 3x the file size on a 2-core machine.
 
 Usage::
 
     python benchmarks/bench_pd0.py [--size-mb 30] [--repeat 3] [--fuzz N] [--dolfyn]
+                                   [--baseline REV]
+
+``--baseline REV`` also loads ``adcpkit/io/pd0.py`` as it was at git revision REV (for example
+the commit before a change) and times both readers on the same file in the same run,
+alternating, with their peak memory: the before/after comparison of a change.
 
 ``--fuzz N`` runs N random mutations of a small file through the reader (no exception other
 than PD0FormatError allowed). ``--dolfyn`` installs dolfyn (or mhkit) into a throwaway virtual
@@ -60,25 +65,58 @@ def build_file(size_mb: float, directory: Path) -> tuple[Path, str]:
     return path, source
 
 
-def time_read(path: Path, repeat: int) -> tuple[float, int]:
+def time_read(path: Path, repeat: int, reader=read_pd0) -> tuple[float, int]:
     best = np.inf
     n = 0
     for _ in range(repeat):
         t0 = time.perf_counter()
-        ds = read_pd0(path)
+        ds = reader(path)
         best = min(best, time.perf_counter() - t0)
         n = ds.sizes["time"]
         del ds
     return best, n
 
 
-def peak_memory(path: Path) -> int:
+def peak_memory(path: Path, reader=read_pd0) -> int:
     tracemalloc.start()
-    ds = read_pd0(path)
+    ds = reader(path)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     del ds
     return peak
+
+
+def baseline_reader(rev: str):
+    """``read_pd0`` of adcpkit/io/pd0.py at git revision `rev`, loaded beside the current one."""
+    import importlib.util
+    root = Path(__file__).resolve().parents[1]
+    src = subprocess.run(["git", "-C", str(root), "show", f"{rev}:adcpkit/io/pd0.py"],
+                         capture_output=True, text=True, check=True).stdout
+    name = "adcpkit.io._pd0_baseline"
+    spec = importlib.util.spec_from_loader(name, loader=None)
+    mod = importlib.util.module_from_spec(spec)
+    mod.__package__ = "adcpkit.io"
+    sys.modules[name] = mod
+    exec(compile(src, f"{rev}:adcpkit/io/pd0.py", "exec"), mod.__dict__)
+    return mod.read_pd0
+
+
+def compare(path: Path, rev: str, repeat: int) -> None:
+    """Time the reader at `rev` and the current one alternately on the same file."""
+    old = baseline_reader(rev)
+    size = path.stat().st_size
+    best = {"before": np.inf, "after": np.inf}
+    for _ in range(repeat):
+        for label, reader in (("before", old), ("after", read_pd0)):
+            t, _ = time_read(path, 1, reader)
+            best[label] = min(best[label], t)
+    peaks = {"before": peak_memory(path, old), "after": peak_memory(path, read_pd0)}
+    for label in ("before", "after"):
+        print(f"{label:6s} ({rev if label == 'before' else 'working tree'}): best of {repeat} "
+              f"{best[label]:.3f} s = {size / 1e6 / best[label]:.0f} MB/s, peak "
+              f"{peaks[label] / 1e6:.1f} MB = {peaks[label] / size:.2f} x file size")
+    print(f"cost of the change: {100 * (best['after'] / best['before'] - 1):+.1f} % time, "
+          f"{100 * (peaks['after'] / peaks['before'] - 1):+.1f} % peak memory")
 
 
 def fuzz(n: int, seed: int = 0) -> None:
@@ -157,6 +195,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--fuzz", type=int, default=0)
     ap.add_argument("--dolfyn", action="store_true")
+    ap.add_argument("--baseline", default=None, help="git revision to compare against")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         path, source = build_file(args.size_mb, Path(tmp))
@@ -166,8 +205,10 @@ def main(argv=None) -> int:
         peak = peak_memory(path)
         rate = size / 1e6 / best
         print(f"file: {size / 1e6:.1f} MB, {n} ensembles, from {source}")
-        print(f"read_pd0: best of {args.repeat} {best:.3f} s = {rate:.0f} MB/s (target >= 150)")
+        print(f"read_pd0: best of {args.repeat} {best:.3f} s = {rate:.0f} MB/s (target >= 200)")
         print(f"peak traced memory: {peak / 1e6:.1f} MB = {peak / size:.2f} x file size (target <= 3)")
+        if args.baseline:
+            compare(path, args.baseline, args.repeat)
         if args.dolfyn:
             run_dolfyn(path, best)
     if args.fuzz:

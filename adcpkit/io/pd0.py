@@ -1327,9 +1327,11 @@ def read_pd0_profiles(path: str | os.PathLike, *, return_report: bool = False):
     Returns
     -------
     dict of int to xarray.Dataset
-        One Dataset per profile configuration, keyed 0, 1, ... in order of first appearance
-        (see :func:`read_pd0` for the Dataset layout). ``(profiles, report)`` with
-        `return_report`.
+        One Dataset per profile (a real second ping type or a reconfiguration; see the module
+        docstring), keyed 0, 1, ... in order of first appearance (see :func:`read_pd0` for the
+        Dataset layout). With several, each has the attribute ``profile_description``: the
+        fields that differ, their values, and where the file changes. ``(profiles, report)``
+        with `return_report`.
 
     Raises
     ------
