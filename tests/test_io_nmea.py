@@ -260,3 +260,22 @@ def test_fuzz_damaged_logs_never_raise(tmp_path, data):
         assert ds.sizes["record"] + a["n_bad_checksum"] + a["n_malformed"] <= a["n_lines"]
         assert np.all(np.diff(ds.line.values) > 0) and ds.line.values[-1] <= a["n_lines"]
         assert a["dropped_lines"].size == min(1000, a["n_bad_checksum"] + a["n_malformed"])
+
+
+def test_small_and_large_logs_parse_the_same(tmp_path):
+    """A family with few lines is split in Python, with many by pandas' C parser: the same
+    sentences give the same values either way (exactly, NaN where empty)."""
+    import adcpkit.io.nmea as nmea
+    small = write_lines(tmp_path / "small.txt", SENTENCES)
+    big = write_lines(tmp_path / "big.txt", SENTENCES * (nmea._SMALL + 1))
+    a, b = read_nmea(small), read_nmea(big)
+    assert sorted(a) == sorted(b)
+    for name, ds in a.items():
+        part = b[name].isel(record=slice(0, ds.sizes["record"]))
+        assert b[name].sizes["record"] > nmea._SMALL  # the pandas path
+        for v in ds.data_vars:
+            x, y = ds[v].values, part[v].values
+            if x.dtype.kind == "M":
+                np.testing.assert_array_equal(x, y, err_msg=f"{name}.{v}")
+            else:
+                np.testing.assert_array_equal(np.asarray(x, float), np.asarray(y, float), err_msg=f"{name}.{v}")
