@@ -1373,8 +1373,9 @@ def read_pd0(path: str | os.PathLike, *, profile: int | None = None,
         ``velocity`` (time, depth_cell, beam), m/s, in the file's coordinate system
         (attribute ``coordinate_system``: beam / instrument / ship / earth; missing = NaN,
         float32); ``correlation``, ``echo_intensity`` (counts), ``percent_good`` (percent)
-        as uint8 (float32 with NaN when some ensembles lack the block or the cell count varies); ``heading``, ``pitch``,
-        ``roll`` (degrees; heading clockwise from north), ``temperature`` (degC),
+        as uint8 (float32 with NaN when some ensembles lack the block or the cell count
+        varies); ``heading``, ``pitch``, ``roll`` (degrees; heading clockwise from north),
+        ``temperature`` (degC),
         ``sound_speed`` (m/s), ``ensemble_number``, ``rtc_time``; bottom track
         ``bt_velocity`` (m/s) and ``bt_range`` (m) per beam (NaN where no detection); for VmDas
         files ``time_utc``, ``nav_time_first``/``_last`` (UTC), ``nav_lat_first``/``_last``
