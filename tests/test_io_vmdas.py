@@ -353,8 +353,6 @@ def test_real_os_enr_with_n1r_n2r_logs(tmp_path):
 def test_os_nb_bb_interleave_defaults_to_broadband(tmp_path):
     """Alternating narrowband (mode 10) and broadband (mode 1) Ocean Surveyor pings are two
     ping types: ping= chooses, the default is broadband with a warning."""
-    import sys
-    sys.path.insert(0, str(Path(__file__).parent))
     from test_io_pd0 import make_ensembles
     from adcpkit.io.pd0_write import encode_pd0_ensembles
     parts = []

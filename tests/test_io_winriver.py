@@ -151,10 +151,9 @@ def test_file_with_only_raw_nmea_blocks_has_positions(tmp_path, winriver):
     """The same file with its binary 0x2022 blocks renamed to an unknown ID (skipped by the
     reader): the positions come from the raw text blocks and equal those of the original read
     to the text's resolution."""
-    import numpy as _np
     from adcpkit.io.pd0 import _walk
     data = bytearray(shared("winriver01.PD0").read_bytes())
-    w = _walk(_np.frombuffer(bytes(data), _np.uint8))
+    w = _walk(np.frombuffer(bytes(data), np.uint8))
     touched = set()
     for addr, e in zip(w.blk_addr[w.blk_id == 0x2022], w.blk_ens[w.blk_id == 0x2022]):
         data[addr:addr + 2] = (0x2F22).to_bytes(2, "little")
