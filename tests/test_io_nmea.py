@@ -249,11 +249,13 @@ def damaged_logs(draw):
 @given(data=damaged_logs())
 def test_fuzz_damaged_logs_never_raise(tmp_path, data):
     """Mixed real sentences with random truncation, insertion and byte flips: read_nmea never
-    raises (none of its documented errors apply to content with checksum="drop"), and every
-    line is either a record, dropped and counted, or unrecognised."""
+    raises or warns (none of its documented errors apply to content with checksum="drop"), and
+    the records, dropped and unrecognised lines add up."""
     p = tmp_path / "fuzz.nmea"
     p.write_bytes(data)
-    out = read_nmea(p)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not even a numpy RuntimeWarning from damaged text
+        out = read_nmea(p)
     for name, ds in out.items():
         a = ds.attrs
         assert name in FAMILIES and ds.sizes["record"] >= 1

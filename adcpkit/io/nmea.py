@@ -471,9 +471,13 @@ def _listed(parts: list) -> np.ndarray:
 def _seconds(s: np.ndarray) -> np.ndarray:
     """Seconds (float) to timedelta64[ns], exact for large values such as unix times."""
     s = np.asarray(s, float)
-    whole = np.floor(s)
-    frac = np.rint((s - whole) * 1e9).astype(np.int64)
-    return (whole.astype(np.int64) * 1_000_000_000 + frac).astype("timedelta64[ns]")
+    ok = np.isfinite(s) & (np.abs(s) < 9.0e9)  # beyond ~2255 (or NaN, inf: damaged text): NaT
+    z = np.where(ok, s, 0.0)
+    whole = np.floor(z)
+    frac = np.rint((z - whole) * 1e9).astype(np.int64)
+    out = (whole.astype(np.int64) * 1_000_000_000 + frac).astype("timedelta64[ns]")
+    out[~ok] = np.timedelta64("NaT")
+    return out
 
 
 def _dates(y, mo, d, ok) -> np.ndarray:
