@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import adcpkit
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
@@ -23,6 +25,7 @@ from adcpkit.io.nmea_write import format_sentence
 from adcpkit.io.raw_sample import RawSampleError, write_raw_cruise
 from adcpkit.io.vmdas import VmDasError, instrument_name, read_vmdas
 from adcpkit.navigation import ship_velocity_from_fixes
+from _damage import BINARY_KINDS, KINDS, damage_binary, damage_text
 from _shared_data import shared
 
 SAMPLE_RAW = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw"
@@ -280,3 +283,196 @@ def test_several_lta_files_and_logs(tmp_path, sim12):
     fo = write_raw_cruise(other, tmp_path, stem="other", nmea=False)
     with pytest.raises(VmDasError, match="n_cells"):
         read_vmdas(fa["pd0"], fo["pd0"])
+
+
+# ---------------------------------------------------------------------------------------------
+# Ocean Surveyor ENR (beam coordinates, single pings)
+
+
+def test_real_os_enr_without_logs_is_a_cruise_without_positions():
+    """vmdas02_os.ENR alone: 690 pings in one series, earth velocities from the beam velocities
+    with the TRDI formulas (tests/_rdi_reference.py; heading 0 as recorded), a warning that
+    there are no positions, and NaN positions."""
+    from _rdi_reference import earth_from_beam_rdi
+    from adcpkit.io.pd0 import read_pd0
+    path = shared("vmdas02_os.ENR")
+    with pytest.warns(CruiseQualityWarning) as rec:
+        ds = read_vmdas(path)
+    text = " ".join(str(w.message) for w in rec)
+    assert "no positions" in text and "heading is 0" in text
+    assert ds.sizes == {"time": 690, "depth_cell": 80} and ds.attrs["instrument"] == "os75bb"
+    assert np.isnan(ds["lon"].values).all() and ds.attrs["position_source"] == "none"
+    raw = read_pd0(path)
+    ref = earth_from_beam_rdi(raw.velocity.values, raw["heading"].values, raw["pitch"].values,
+                              raw["roll"].values, 30.0)
+    order = np.argsort(raw.rtc_time.values, kind="stable")
+    np.testing.assert_allclose(ds["u"].values, ref[order, :, 0], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["v"].values, ref[order, :, 1], atol=1e-6, equal_nan=True)
+    bt = earth_from_beam_rdi(raw.bt_velocity.values[:, None, :], raw["heading"].values,
+                             raw["pitch"].values, raw["roll"].values, 30.0)[:, 0]
+    np.testing.assert_allclose(ds["bt_u"].values, -bt[order, 0], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["bt_v"].values, -bt[order, 1], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["depth"].values[:2], 4.5 + np.array([13.70, 18.70]), atol=1e-9)
+
+
+def test_real_os_enr_with_n1r_n2r_logs(tmp_path):
+    """vmdas02_os.ENR with N1R (GGA, ZDA) and N2R (HDT) logs written for its ensembles: the
+    positions come from the fixes, the PC clock offset from the $PADCP tags, and the rotation
+    uses the gyro heading (checked against the TRDI formulas with that heading)."""
+    from _rdi_reference import earth_from_beam_rdi
+    from adcpkit.io.nmea_write import write_n2r
+    from adcpkit.io.pd0 import read_pd0
+    path = shared("vmdas02_os.ENR")
+    raw = read_pd0(path)
+    n = raw.sizes["time"]
+    offset = 2.5  # PC clock 2.5 s ahead of UTC
+    pc = raw.rtc_time.values
+    utc = pc - np.timedelta64(2500, "ms")
+    hdg = (40.0 + 0.05 * np.arange(n)) % 360.0
+    lat = 21.3 + 1e-5 * np.arange(n)
+    lon = -158.0 + 2e-5 * np.arange(n)
+    ens = raw.ensemble_number.values
+    n1r = write_n2r(tmp_path / "os.N1R", ens, pc, offset, utc, lon, lat, sentences=("GGA", "ZDA"))
+    n2r = write_n2r(tmp_path / "os.N2R", ens, pc, offset, utc, lon, lat, heading=hdg,
+                    sentences=("HDT",))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        ds = read_vmdas(path, n1r, n2r)
+    assert ds.sizes["time"] == 690
+    np.testing.assert_array_equal(ds["time"].values, np.sort(utc))
+    assert "$PADCP" in ds.attrs["pc_clock_offset_source"] and ds.attrs["pc_clock_offset_s"] == 2.5
+    np.testing.assert_allclose(ds["lat"].values, lat, atol=1e-6)
+    np.testing.assert_allclose(ds["lon"].values, lon, atol=1e-6)
+    np.testing.assert_allclose(circ(ds["heading"].values, hdg), 0, atol=0.006)
+    ref = earth_from_beam_rdi(raw.velocity.values, np.round(hdg, 2), raw["pitch"].values,
+                              raw["roll"].values, 30.0)
+    np.testing.assert_allclose(ds["u"].values, ref[..., 0], atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(ds["v"].values, ref[..., 1], atol=1e-6, equal_nan=True)
+
+
+def test_os_nb_bb_interleave_defaults_to_broadband(tmp_path):
+    """Alternating narrowband (mode 10) and broadband (mode 1) Ocean Surveyor pings are two
+    ping types: ping= chooses, the default is broadband with a warning."""
+    from test_io_pd0 import make_ensembles
+    from adcpkit.io.pd0_write import encode_pd0_ensembles
+    parts = []
+    for mode, cell, first in ((10, 8.0, 1), (1, 4.0, 1001)):
+        ds = make_ensembles(n=6, nc=5, seed=mode, first_ensemble=first)
+        for name in ("nav_lat_first", "nav_lat_last", "nav_lon_first", "nav_lon_last"):
+            ds[name] = ds[name] * 0 + (48.0 if "lat" in name else -123.0)  # a ship at rest
+        ds.attrs.update(firmware_version="23.17", frequency=75, beam_angle=30.0,
+                        profiling_mode=mode, cell_size=cell, bin1_distance=2 * cell)
+        parts.append(encode_pd0_ensembles(ds))
+    path = tmp_path / "os.ENX"
+    path.write_bytes(b"".join(a + b for a, b in zip(*parts)))
+    with pytest.warns(CruiseQualityWarning, match="narrowband and broadband.*ping='nb'"):
+        bb = read_vmdas(path)
+    assert bb.attrs["instrument"] == "os75bb" and bb.sizes["depth_cell"] == 5
+    np.testing.assert_allclose(np.diff(bb["depth"].values), 4.0)
+    nb = read_vmdas(path, ping="nb")
+    assert nb.attrs["instrument"] == "os75nb"
+    np.testing.assert_allclose(np.diff(nb["depth"].values), 8.0)
+
+
+def _simulated_enr_set(tmp_path, n=120, nc=20, offset=3.2, ea=45.0, seed=11):
+    """A synthetic VmDas ENR + N1R + N2R set from adcpkit's writers: 1-s Ocean Surveyor pings in
+    beam coordinates (no navigation block, leader heading 0 as VmDas ENR files have it), the
+    PC clock `offset` s ahead of UTC, GGA + ZDA in the N1R and HDT in the N2R, each ensemble
+    tagged with $PADCP. Returns the paths and the truth (earth velocities, positions)."""
+    from adcpkit.io.nmea_write import write_n2r
+    from adcpkit.io.pd0_write import write_pd0
+    from adcpkit.io.transform import beam_from_instrument, instrument_from_earth
+    rng = np.random.default_rng(seed)
+    utc = np.datetime64("2021-06-01T23:59:00", "ns") + np.arange(n) * np.timedelta64(1, "s")
+    gyro = (350.0 + 0.2 * np.arange(n) + rng.normal(0, 0.3, n)) % 360.0  # crosses north
+    gyro = np.round(gyro, 2) % 360.0
+    pitch, roll = np.round(rng.normal(0, 1.5, n), 2), np.round(rng.normal(0, 2.5, n), 2)
+    ship = np.stack([4.0 * np.sin(np.deg2rad(gyro)), 4.0 * np.cos(np.deg2rad(gyro))], axis=1)
+    lat0, lon0 = 21.3, -158.05
+    north = np.concatenate([[0.0], np.cumsum(ship[1:, 1])])
+    east = np.concatenate([[0.0], np.cumsum(ship[1:, 0])])
+    lat = lat0 + north / 111_132.0
+    lon = lon0 + east / (111_320.0 * np.cos(np.deg2rad(lat0)))
+    current = np.stack([0.3 + 0.02 * np.arange(nc), -0.1 + 0.01 * np.arange(nc)], axis=1)
+    earth = np.zeros((n, nc, 4))
+    earth[..., :2] = current[None] - ship[:, None, :]  # water relative to the ship
+    bt_earth = np.zeros((n, 4))
+    bt_earth[:, :2] = -ship  # RDI bottom track: the bottom relative to the instrument
+    def to_beam(e):
+        inst = instrument_from_earth(e, gyro, pitch, roll, alignment=ea)
+        inst[..., 3] = 0.0
+        return np.round(beam_from_instrument(inst, 30.0), 3)
+    pc = utc + np.timedelta64(int(offset * 1e9), "ns")
+    ds = xr.Dataset(
+        {"velocity": (("time", "depth_cell", "beam"), to_beam(earth)),
+         "bt_velocity": (("time", "beam"), to_beam(bt_earth)),
+         "bt_range": (("time", "beam"), np.full((n, 4), 800.0)),
+         "heading": ("time", np.zeros(n)), "pitch": ("time", pitch), "roll": ("time", roll),
+         "rtc_time": ("time", pc), "ensemble_number": ("time", np.arange(501, 501 + n)),
+         "transducer_depth": ("time", np.full(n, 5.0))},
+        coords={"time": pc, "depth_cell": np.arange(1, nc + 1), "beam": np.arange(1, 5)})
+    ds.attrs = {"firmware_version": "23.17", "frequency": 75, "beam_angle": 30.0,
+                "coordinate_system": "beam", "cell_size": 8.0, "blank": 8.0,
+                "bin1_distance": 16.0, "heading_alignment": ea, "profiling_mode": 1}
+    enr = write_pd0(tmp_path / "sim001_000000.ENR", ds)
+    ens = ds.ensemble_number.values
+    n1r = write_n2r(tmp_path / "sim001_000000.N1R", ens, pc, offset, utc, lon, lat,
+                    sentences=("GGA", "ZDA"))
+    n2r = write_n2r(tmp_path / "sim001_000000.N2R", ens, pc, offset, utc, lon, lat, heading=gyro,
+                    sentences=("HDT",))
+    truth = {"time": utc, "u": earth[..., 0], "v": earth[..., 1], "bt_u": ship[:, 0],
+             "bt_v": ship[:, 1], "lon": lon, "lat": lat, "heading": gyro}
+    return (enr, n1r, n2r), truth
+
+
+def test_synthetic_enr_n1r_n2r_round_trip(tmp_path):
+    """read_vmdas on the synthetic ENR + N1R + N2R set recovers the simulated earth velocities,
+    ship velocity over ground and positions. Tolerance from the format: beam velocities to
+    1 mm/s (rounding 0.5 mm/s per beam gives at most 1 mm/s on X or Y for a 30-degree head,
+    sqrt(2) mm/s after rotation, plus < 0.6 mm/s of Z through the tilts), HDT to 0.01 degree
+    (0.005 degree x 4.3 m/s = 0.4 mm/s): 2.5 mm/s; positions to the GGA's 1e-6 minute."""
+    paths, truth = _simulated_enr_set(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        ds = read_vmdas(*paths)
+    assert ds.sizes == {"time": 120, "depth_cell": 20, "fix_time": 120, "attitude_time": 120}
+    np.testing.assert_array_equal(ds["time"].values, truth["time"])
+    assert ds.attrs["pc_clock_offset_s"] == pytest.approx(3.2)
+    assert "$PADCP" in ds.attrs["pc_clock_offset_source"] and "HDT" in ds.attrs["heading_source"]
+    for name in ("u", "v", "bt_u", "bt_v"):
+        np.testing.assert_allclose(ds[name].values, truth[name], atol=2.5e-3, rtol=0, err_msg=name)
+    np.testing.assert_allclose(ds["lat"].values, truth["lat"], atol=2e-8, rtol=0)
+    np.testing.assert_allclose(ds["lon"].values, truth["lon"], atol=2e-8, rtol=0)
+    np.testing.assert_allclose(circ(ds["heading"].values, truth["heading"]), 0, atol=1e-9)
+    np.testing.assert_allclose(ds["depth"].values[:2], [21.0, 29.0])
+    adcpkit.check_cruise(ds)
+
+
+@pytest.fixture(scope="module")
+def small_enr_set(tmp_path_factory):
+    d = tmp_path_factory.mktemp("enr_set")
+    paths, _ = _simulated_enr_set(d, n=20, nc=6)
+    return [p.read_bytes() for p in paths]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(pd0_ops=st.lists(st.tuples(st.sampled_from(BINARY_KINDS), st.integers(0, 1000), st.integers(0, 255)),
+                        max_size=5),
+       log_ops=st.lists(st.tuples(st.sampled_from(KINDS), st.integers(0, 1000), st.integers(0, 255)),
+                        max_size=5))
+def test_fuzz_damaged_enr_set(tmp_path, small_enr_set, pd0_ops, log_ops):
+    """A damaged ENR with damaged N1R/N2R logs: read_vmdas returns a checked cruise or raises
+    one of adcpkit's documented ValueError subclasses, never anything else (40 examples here;
+    benchmarks/bench_nmea.py --readers runs thousands)."""
+    enr, n1r, n2r = small_enr_set
+    (tmp_path / "x.ENR").write_bytes(damage_binary(enr, [(k, f / 1000, a) for k, f, a in pd0_ops]))
+    (tmp_path / "x.N1R").write_bytes(damage_text(n1r, [(k, f / 1000, a) for k, f, a in log_ops]))
+    (tmp_path / "x.N2R").write_bytes(damage_text(n2r, [(k, f / 1000, a) for k, f, a in log_ops[::-1]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ds = read_vmdas(tmp_path / "x.ENR", tmp_path / "x.N1R", tmp_path / "x.N2R")
+        except AdcpkitError:
+            return
+        adcpkit.check_cruise(ds)
+    assert ds.sizes["time"] <= 20
