@@ -138,7 +138,7 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
 
 # options added after the shipped samples were made: recorded only when not at their default, so
 # that the samples' recorded configuration stays the one a default run gives
-_OPTIONAL_FIELDS = ("survey_patterns", "survey_turn_deg")
+_OPTIONAL_FIELDS = ("survey_patterns", "survey_turn_deg", "amplitude_slope_per_100m")
 
 
 def _config_record(cfg: SimConfig) -> dict:
