@@ -19,7 +19,11 @@ drive it by setting ``.value`` on its ``.controls``.
 
 Figures are drawn on a :class:`matplotlib.figure.Figure` that is not registered with pyplot
 and shown as a PNG in an :class:`ipywidgets.Image`, so the editors work with any matplotlib
-backend (inline, ipympl, Agg) and leave no pyplot figures behind.
+backend (inline, ipympl, Agg) and leave no pyplot figures behind. The PNG is rendered at
+``pixel_ratio`` (default 2) times the displayed size, so it stays sharp on high-density screens.
+
+Every part of an editor carries a CSS class (``adcpkit-wt-*``, ``adcpkit-bt-*``) so that a
+browser test can find it.
 """
 
 from __future__ import annotations
@@ -47,7 +51,10 @@ __all__ = ["watertrack_editor", "bottomtrack_editor", "WaterTrackEditor", "Botto
 
 EVENT_TYPES = {1: "acceleration (+1)", -1: "deceleration (−1)", 2: "right turn (+2)", -2: "left turn (−2)"}
 SOURCES = {0: "attitude (0)", 1: "interpolated (1)", 2: "model (2)", -1: "unknown (−1)"}
-_DPI = 80
+_DPI = 80  # displayed pixels per figure inch
+PIXEL_RATIO = 2.0  # rendered pixels per displayed pixel (device pixel ratio of a HiDPI screen)
+_BOX = ("white-space: pre; font-family: var(--jp-code-font-family, monospace); "
+        "font-size: 11px; line-height: 1.3; margin: 0")
 
 
 def _require_widgets():
@@ -56,10 +63,31 @@ def _require_widgets():
                           f"or pip install ipywidgets); import failed: {_IMPORT_ERROR}")
 
 
-def _png(fig: Figure) -> bytes:
+def _png(fig: Figure, pixel_ratio: float = PIXEL_RATIO) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=_DPI)
+    fig.savefig(buf, format="png", dpi=_DPI * pixel_ratio)
     return buf.getvalue()
+
+
+def _image(fig: Figure, css: str):
+    """An Image shown at the figure's size in CSS pixels (the PNG holds pixel_ratio times more)."""
+    w = int(round(fig.get_figwidth() * _DPI))
+    img = _w.Image(format="png", layout=_w.Layout(width=f"{w}px", max_width="100%", height="auto"))
+    img.add_class(css)
+    return img
+
+
+def _box(css: str, *, max_height: str | None = None, border: bool = False):
+    """An HTML readout that never wraps or clips: long lines scroll sideways, tall text scrolls."""
+    lay = dict(overflow="auto", width="100%")
+    if max_height:
+        lay["max_height"] = max_height
+    if border:
+        lay["border"] = "1px solid var(--jp-border-color2, #ccc)"
+        lay["padding"] = "2px 4px"
+    h = _w.HTML(layout=_w.Layout(**lay))
+    h.add_class(css)
+    return h
 
 
 def _r(x: float, nd: int = 6) -> float:
@@ -73,10 +101,11 @@ def _yaml_snippet(notebook: str, params: dict, comments: list[str] = ()) -> str:
     return "".join(f"# {c}\n" for c in comments) + text
 
 
-def _pre(text: str) -> str:
+def _pre(text: str, color: str | None = None) -> str:
     import html
 
-    return f"<pre style='font-size: 11px; line-height: 1.25; margin: 0'>{html.escape(text)}</pre>"
+    style = _BOX + (f"; color: {color}" if color else "")
+    return f"<pre style='{style}'>{html.escape(text)}</pre>"
 
 
 # --------------------------------------------------------------------------------------------
@@ -91,7 +120,8 @@ class WaterTrackEditor:
     widget : ipywidgets.VBox
         The editor; display it (it is also the cell's rich repr).
     controls : dict of str to ipywidgets.Widget
-        ``clip_amp``, ``clip_ph``, ``clip_var``, ``clip_dt`` (FloatSlider), ``time_range``
+        ``clip_amp``, ``clip_ph``, ``clip_dt`` (FloatSlider), ``clip_var`` (FloatLogSlider,
+        three decades with the start value mid-travel), ``time_range``
         (FloatRangeSlider, decimal days), ``updn_<type>`` and ``source_<flag>`` (Checkbox).
     result : WaterTrackResult
         The current edit of the given points (a new result; the input is not modified).
@@ -103,35 +133,38 @@ class WaterTrackEditor:
         Number of re-edits so far (1 after construction).
     """
 
-    def __init__(self, wt, *, unrotated=None, render: bool = True):
+    def __init__(self, wt, *, unrotated=None, render: bool = True,
+                 pixel_ratio: float = PIXEL_RATIO):
         _require_widgets()
         self._wt, self._wt_u = wt, unrotated
         self._events = wt.events.drop_vars("edited", errors="ignore")
         self._events_u = (unrotated.events.drop_vars("edited", errors="ignore")
                           if unrotated is not None else None)
         self._clip_uv = dict(clip_u=tuple(wt.clip_u), clip_v=tuple(wt.clip_v))
-        self._render = render
+        self._render, self._pixel_ratio = render, pixel_ratio
         self.n_updates = 0
+        self._warnings: list[str] = []
         self.figure = Figure(figsize=(plot.REPORT_WIDTH_IN, 6.3 if unrotated is not None else 3.6))
-        style = {"description_width": "150px"}
-        layout = _w.Layout(width="480px")
-        common = dict(continuous_update=False, style=style, layout=layout)
+        style = {"description_width": "120px"}
+        common = dict(continuous_update=False, style=style, layout=_w.Layout(width="auto"))
         t = self._events["t"].values
         t_all = np.concatenate([t, self._events_u["t"].values]) if self._events_u is not None else t
         t_lo = float(np.floor(np.nanmin(t_all) * 100) / 100) if t_all.size else 0.0
         t_hi = float(np.ceil(np.nanmax(t_all) * 100) / 100) if t_all.size else 1.0
         t_hi = max(t_hi, t_lo + 0.01)
         self._t_bounds = (t_lo, t_hi)
+        # clip_var spans 1.5 decades either side of the start value: the default sits mid-travel
+        var_exp = float(np.log10(wt.clip_var)) if wt.clip_var > 0 else -1.3
         c = {
             "clip_amp": _w.FloatSlider(value=wt.clip_amp, min=0.002, max=max(0.2, wt.clip_amp),
                                        step=0.001, readout_format=".3f",
                                        description="clip_amp [1]", **common),
             "clip_ph": _w.FloatSlider(value=wt.clip_ph, min=0.1, max=max(15.0, wt.clip_ph),
                                       step=0.1, readout_format=".1f",
-                                      description="clip_ph [degree]", **common),
-            "clip_var": _w.FloatSlider(value=wt.clip_var, min=0.001, max=max(0.5, wt.clip_var),
-                                       step=0.001, readout_format=".3f",
-                                       description="clip_var [(m/s)²]", **common),
+                                      description="clip_ph [°]", **common),
+            "clip_var": _w.FloatLogSlider(value=wt.clip_var, base=10, min=var_exp - 1.5,
+                                          max=var_exp + 1.5, step=0.05, readout_format=".3g",
+                                          description="clip_var [(m/s)²]", **common),
             "clip_dt": _w.FloatSlider(value=wt.clip_dt, min=1.0, max=max(300.0, wt.clip_dt),
                                       step=1.0, readout_format=".0f",
                                       description="clip_dt [s]", **common),
@@ -139,26 +172,39 @@ class WaterTrackEditor:
                                               readout_format=".2f",
                                               description="time range [dday]", **common),
         }
+        box = _w.Layout(width="auto")
         for k, name in EVENT_TYPES.items():
-            c[f"updn_{k}"] = _w.Checkbox(value=True, description=name, indent=False,
-                                         layout=_w.Layout(width="150px"))
+            c[f"updn_{k}"] = _w.Checkbox(value=True, description=name, indent=False, layout=box)
         present = sorted(set(int(s) for s in np.unique(self._events["source_max"].values)))
         self._sources = present
         for k in present:
             c[f"source_{k}"] = _w.Checkbox(value=True, description=SOURCES.get(k, str(k)),
-                                           indent=False, layout=_w.Layout(width="150px"))
+                                           indent=False, layout=box)
+        for k, ctl in c.items():
+            ctl.add_class(f"adcpkit-wt-{k.replace('_-', '_m')}")
         self.controls = c
-        self._image = _w.Image(format="png", layout=_w.Layout(width="100%", max_width="900px"))
-        self._stats_html = _w.HTML()
-        self._yaml_html = _w.HTML()
-        types = _w.HBox([_w.Label("event types:", layout=_w.Layout(width="150px"))]
-                        + [c[f"updn_{k}"] for k in EVENT_TYPES])
-        sources = _w.HBox([_w.Label("heading source (worst in window):", layout=_w.Layout(width="230px"))]
-                          + [c[f"source_{k}"] for k in present])
-        sliders = _w.VBox([c[k] for k in ("clip_amp", "clip_ph", "clip_var", "clip_dt", "time_range")])
-        self.widget = _w.VBox([
-            _w.HBox([sliders, _w.VBox([_w.HTML("<b>batch-run parameters</b>"), self._yaml_html])]),
-            types, sources, self._stats_html, self._image])
+        self._image = _image(self.figure, "adcpkit-wt-figure")
+        self._stats_html = _box("adcpkit-wt-stats")
+        self._yaml_html = _box("adcpkit-wt-yaml", max_height="170px", border=True)
+        src_label = ("heading source (worst in window; heading-corrected points only — the "
+                     "unrotated points have none):" if unrotated is not None
+                     else "heading source (worst in window):")
+        types = _w.HBox([c[f"updn_{k}"] for k in EVENT_TYPES],
+                        layout=_w.Layout(flex_flow="row wrap", grid_gap="0 16px"))
+        sources = _w.HBox([c[f"source_{k}"] for k in present],
+                          layout=_w.Layout(flex_flow="row wrap", grid_gap="0 16px"))
+        # the controls in a grid: sliders left, the YAML (own scrolling box) right, boxes below
+        grid = _w.GridspecLayout(7, 12, width="100%", grid_gap="2px 12px")
+        for i, k in enumerate(("clip_amp", "clip_ph", "clip_var", "clip_dt", "time_range")):
+            grid[i, :7] = c[k]
+        grid[:5, 7:] = _w.VBox([_w.HTML("<b>batch-run parameters</b> (YAML)"), self._yaml_html],
+                               layout=_w.Layout(width="auto", overflow="hidden"))
+        grid[5, :] = _w.HBox([_w.HTML("event types:", layout=_w.Layout(width="124px", flex="none")),
+                              types], layout=_w.Layout(width="auto"))
+        grid[6, :] = _w.HBox([_w.HTML(src_label, layout=_w.Layout(width="auto", flex="none")),
+                              sources], layout=_w.Layout(width="auto", flex_flow="row wrap"))
+        self.widget = _w.VBox([grid, self._stats_html, self._image], layout=_w.Layout(width="100%"))
+        self.widget.add_class("adcpkit-wt-editor")
         for ctl in c.values():
             ctl.observe(self._on_change, names="value")
         self.update()
@@ -239,14 +285,15 @@ class WaterTrackEditor:
                 self.result_unrotated = watertrack_statistics(
                     self._events_u.isel(event=self._selection(self._events_u, use_sources=known)),
                     **clips, **self._clip_uv, selection=label)
-        self._warnings = [str(w.message) for w in caught]
+        # each distinct warning once (the two series often raise the same one)
+        self._warnings = list(dict.fromkeys(str(w.message) for w in caught))
         self.n_updates += 1
         self._stats_html.value = _pre(self._stats_text())
         self._yaml_html.value = _pre(self.yaml)
         if self._render:
             self.figure.clear()
             plot.watertrack_points(self.result, unrotated=self.result_unrotated, fig=self.figure)
-            self._image.value = _png(self.figure)
+            self._image.value = _png(self.figure, self._pixel_ratio)
 
     def _label(self) -> str:
         p = self.parameters
@@ -267,10 +314,10 @@ class WaterTrackEditor:
                          self.result), ("unrotated", self.result_unrotated)):
             if r is None:
                 continue
+            lines.append(f"{name}: {r.n_used} of {r.n_total} points kept ({r.selection})")
             lines.append(
-                f"{name:>17s}: {r.n_used} of {r.n_total} points kept ({r.selection}); "
-                f"A = {r.amplitude:.4f} ± {r.amplitude_se:.4f} (std {r.amplitude_std:.4f}), "
-                f"φ = {r.phase_deg:.3f} ± {r.phase_se_deg:.3f}° (std {r.phase_std_deg:.3f}°), "
+                f"    A = {r.amplitude:.4f} ± {r.amplitude_se:.4f} (std {r.amplitude_std:.4f})   "
+                f"φ = {r.phase_deg:.3f} ± {r.phase_se_deg:.3f}° (std {r.phase_std_deg:.3f}°)   "
                 f"median dt {r.dt_median_s:.1f} s")
         lines += [f"warning: {m}" for m in self._warnings]
         return "\n".join(lines)
@@ -285,7 +332,8 @@ def _wt_stats(r) -> dict:
     return {k: getattr(r, k) for k in names}
 
 
-def watertrack_editor(wt, *, unrotated=None, render: bool = True) -> WaterTrackEditor:
+def watertrack_editor(wt, *, unrotated=None, render: bool = True,
+                      pixel_ratio: float = PIXEL_RATIO) -> WaterTrackEditor:
     """An interactive editor of the water-track editing limits and point selection.
 
     On every change the points of `wt` (and `unrotated`) are selected by event type, heading
@@ -299,9 +347,11 @@ def watertrack_editor(wt, *, unrotated=None, render: bool = True) -> WaterTrackE
         thresholds are the sliders' start values. Not modified.
     unrotated : WaterTrackResult, keyword-only
         The result on the cruise without heading correction, edited alike (its points carry no
-        heading source, so the source check boxes do not apply to it).
+        heading source, so the source check boxes do not apply to it; their label says so).
     render : bool, keyword-only
         Draw the figure (default True; False skips the PNG rendering, e.g. in tests).
+    pixel_ratio : float, keyword-only
+        Rendered PNG pixels per displayed pixel (default 2: sharp on HiDPI screens).
 
     Returns
     -------
@@ -315,7 +365,7 @@ def watertrack_editor(wt, *, unrotated=None, render: bool = True) -> WaterTrackE
     >>> ed.controls["clip_var"].value = 0.07  # doctest: +SKIP
     >>> ed.statistics["n_used"], ed.parameters["clip_var"]  # doctest: +SKIP
     """
-    return WaterTrackEditor(wt, unrotated=unrotated, render=render)
+    return WaterTrackEditor(wt, unrotated=unrotated, render=render, pixel_ratio=pixel_ratio)
 
 
 # --------------------------------------------------------------------------------------------
@@ -325,6 +375,12 @@ def watertrack_editor(wt, *, unrotated=None, render: bool = True) -> WaterTrackE
 class BottomTrackEditor:
     """Interactive choice of bottom-track fit periods (returned by :func:`bottomtrack_editor`).
 
+    A period is accepted only when it can be fitted: a range that collapses (both handles
+    together), holds fewer than ``min_ensembles`` ensembles (the threshold of the given result)
+    or cannot be fitted is refused with a visible message, the slider returns to the last
+    accepted period and the YAML keeps it, so the editor never offers a period the batch stage
+    would have to drop.
+
     Attributes
     ----------
     widget : ipywidgets.VBox
@@ -332,25 +388,29 @@ class BottomTrackEditor:
     controls : dict of str to ipywidgets.Widget
         ``segment`` (Dropdown of segment numbers) and ``time_range`` (FloatRangeSlider,
         decimal days, within the segment).
-    fit : DisplacementFit or None
-        The current refit (None when the period cannot be fitted; see ``.message``).
+    fit : DisplacementFit
+        The refit of the current (accepted) period.
     message : str
-        Why the last refit failed, or warnings it raised ("" otherwise).
+        Warnings the last refit raised ("" otherwise).
+    refused : str
+        Why the last period asked for was refused ("" when it was accepted).
     figure : matplotlib.figure.Figure
         Residuals of the current fit.
     n_updates : int
         Number of refits so far.
     """
 
-    def __init__(self, cruise, bt, *, render: bool = True):
+    def __init__(self, cruise, bt, *, render: bool = True, pixel_ratio: float = PIXEL_RATIO):
         _require_widgets()
         self._cruise, self._bt, self._render = cruise, bt, render
+        self._pixel_ratio = pixel_ratio
         self.n_updates = 0
-        self.fit, self.message = None, ""
+        self.fit, self.message, self.refused = None, "", ""
         th = bt.thresholds
         self._fit_kw = dict(method=th.get("method", "displacement"), se=th.get("se", "ar1"),
                             reject_sigma=th.get("reject_sigma"), min_fixes=th.get("min_fixes", 5),
                             max_fix_gap_s=th.get("max_fix_gap_s", 360.0))
+        self._min_ensembles = int(th.get("min_ensembles", 10))
         self._rows = {}
         for f in bt.fits:
             if f.kind == "segment":
@@ -358,28 +418,35 @@ class BottomTrackEditor:
         if not self._rows:
             raise InsufficientDataError("the bottom-track result has no segment rows to edit")
         self._yearbase = plot._fit_yearbase(next(iter(self._rows.values())))
-        # chosen period per segment (default: the whole segment)
+        # chosen period per segment (default: the whole segment) and its fit
         self._periods = {n: (_r(f.start_dday), _r(f.end_dday)) for n, f in self._rows.items()}
+        self._fits = {}
         options = [(f"segment {n}: dday {f.start_dday:.4f}–{f.end_dday:.4f}, "
                     f"{f.n_ensembles} ensembles, dh {f.heading_source}", n) for n, f in self._rows.items()]
         first = next(iter(self._rows))
         f0 = self._rows[first]
-        style = {"description_width": "150px"}
+        style = {"description_width": "120px"}
         self.controls = {
             "segment": _w.Dropdown(options=options, value=first, description="segment",
-                                   style=style, layout=_w.Layout(width="560px")),
+                                   style=style, layout=_w.Layout(width="auto", max_width="640px")),
             "time_range": _w.FloatRangeSlider(
                 value=self._periods[first], min=self._periods[first][0], max=self._periods[first][1],
                 step=self._step(f0), readout_format=".4f", continuous_update=False,
-                description="time range [dday]", style=style, layout=_w.Layout(width="560px")),
+                description="time range [dday]", style=style,
+                layout=_w.Layout(width="auto", max_width="640px")),
         }
-        self._image = _w.Image(format="png", layout=_w.Layout(width="100%", max_width="900px"))
-        self._stats_html = _w.HTML()
-        self._yaml_html = _w.HTML()
+        self.controls["segment"].add_class("adcpkit-bt-segment")
+        self.controls["time_range"].add_class("adcpkit-bt-time_range")
         self.figure = Figure(figsize=(plot.REPORT_WIDTH_IN, 2.8))
+        self._image = _image(self.figure, "adcpkit-bt-figure")
+        self._stats_html = _box("adcpkit-bt-stats")
+        self._refused_html = _box("adcpkit-bt-refused")
+        self._yaml_html = _box("adcpkit-bt-yaml", max_height="170px", border=True)
         self.widget = _w.VBox([self.controls["segment"], self.controls["time_range"],
-                               self._stats_html,
-                               _w.HTML("<b>batch-run parameters</b>"), self._yaml_html, self._image])
+                               self._refused_html, self._stats_html,
+                               _w.HTML("<b>batch-run parameters</b> (YAML)"), self._yaml_html,
+                               self._image], layout=_w.Layout(width="100%"))
+        self.widget.add_class("adcpkit-bt-editor")
         self._updating = False
         self.controls["segment"].observe(self._on_segment, names="value")
         self.controls["time_range"].observe(self._on_range, names="value")
@@ -389,35 +456,67 @@ class BottomTrackEditor:
     def _step(f) -> float:
         return max(_r(f.ensemble_seconds / 86400.0), 1e-5)
 
-    def _on_segment(self, change):
-        n = change["new"]
-        lo, hi = _r(self._rows[n].start_dday), _r(self._rows[n].end_dday)
+    def _set_slider(self, period, lo=None, hi=None, step=None):
         sl = self.controls["time_range"]
         self._updating = True
         try:
             with sl.hold_trait_notifications():
-                # widen first so that the new bounds are always valid, then narrow
-                sl.min, sl.max = min(sl.min, lo), max(sl.max, hi)
-                sl.value = self._periods[n]
-                sl.min, sl.max = lo, hi
-                sl.step = self._step(self._rows[n])
+                if lo is not None:
+                    # widen first so that the new bounds are always valid, then narrow
+                    sl.min, sl.max = min(sl.min, lo), max(sl.max, hi)
+                sl.value = period
+                if lo is not None:
+                    sl.min, sl.max = lo, hi
+                    sl.step = step
         finally:
             self._updating = False
+
+    def _on_segment(self, change):
+        n = change["new"]
+        lo, hi = _r(self._rows[n].start_dday), _r(self._rows[n].end_dday)
+        self._set_slider(self._periods[n], lo, hi, self._step(self._rows[n]))
+        self.refused = ""
         self.update()
 
     def _on_range(self, change):
         if self._updating:
             return
         n = self.controls["segment"].value
-        t0, t1 = change["new"]
-        self._periods[n] = (_r(t0), _r(t1))
+        t0, t1 = (_r(v) for v in change["new"])
+        fit, why, caught = self._try_fit((t0, t1))
+        if why:
+            old = self._periods[n]
+            self.refused = (f"period dday {t0:.4f}–{t1:.4f} refused: {why}; "
+                            f"segment {n} keeps dday {old[0]:.4f}–{old[1]:.4f}")
+            self._set_slider(old)
+            self._show()
+            return
+        self.refused = ""
+        self._periods[n] = (t0, t1)
+        self._fits[n] = (fit, caught)
         self.update()
+
+    def _try_fit(self, period):
+        """(fit, reason for refusing or "", warning texts) for a period (t0, t1)."""
+        t0, t1 = period
+        if not t1 > t0:
+            return None, "the period is empty (both ends at the same time)", []
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                fit = fit_displacement(self._cruise, (t0, t1), **self._fit_kw)
+            except InsufficientDataError as err:
+                return None, f"it cannot be fitted ({err})", []
+        if fit.n_ensembles < self._min_ensembles:
+            return None, (f"{fit.n_ensembles} ensembles, fewer than min_ensembles="
+                          f"{self._min_ensembles}"), []
+        return fit, "", list(dict.fromkeys(str(w.message) for w in caught))
 
     @property
     def parameters(self) -> dict:
         """``segment`` (int), ``time_range`` ((t0, t1) decimal days of the current segment) and
-        ``segments``: every segment's chosen period, a list of (t0, t1) decimal-day pairs for
-        :func:`adcpkit.bottomtrack.bottomtrack_calibration` ``segments=``."""
+        ``segments``: every segment's chosen (accepted) period, a list of (t0, t1) decimal-day
+        pairs for :func:`adcpkit.bottomtrack.bottomtrack_calibration` ``segments=``."""
         n = self.controls["segment"].value
         return {"segment": int(n), "time_range": self._periods[n],
                 "segments": [self._periods[k] for k in self._rows]}
@@ -426,7 +525,7 @@ class BottomTrackEditor:
     def statistics(self) -> dict:
         """The current refit: ``amplitude``, ``amplitude_se`` (1), ``phase_deg``,
         ``phase_se_deg`` (degrees counter-clockwise), ``rms_2d_m`` (m), ``n_used`` (fixes),
-        ``n_ensembles``; NaN and 0 when the period cannot be fitted."""
+        ``n_ensembles``; NaN and 0 when not even the whole segment can be fitted."""
         f = self.fit
         if f is None:
             return {"amplitude": np.nan, "amplitude_se": np.nan, "phase_deg": np.nan,
@@ -442,20 +541,15 @@ class BottomTrackEditor:
         return _yaml_snippet("02_bottom_track", p, ["bottom-track periods, decimal days (start, end)"])
 
     def update(self) -> None:
-        """Refit the current period and redraw."""
-        t0, t1 = self._periods[self.controls["segment"].value]
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                self.fit = fit_displacement(self._cruise, (t0, t1), **self._fit_kw)
-                self.message = ""
-            except InsufficientDataError as err:
-                self.fit, self.message = None, str(err)
-        if caught:
-            self.message = "; ".join([self.message] * bool(self.message) + [str(w.message) for w in caught])
+        """Refit the current period (if not done yet) and redraw."""
+        n = self.controls["segment"].value
+        if n not in self._fits:
+            fit, why, caught = self._try_fit(self._periods[n])
+            self._fits[n] = (fit, [why] * bool(why) + caught)
+        self.fit, notes = self._fits[n]
+        self.message = "; ".join(notes)
         self.n_updates += 1
-        self._stats_html.value = _pre(self._stats_text())
-        self._yaml_html.value = _pre(self.yaml)
+        self._show()
         if self._render:
             self.figure.clear()
             if self.fit is not None:
@@ -463,11 +557,18 @@ class BottomTrackEditor:
                 plot.fit_residuals(self.fit, yearbase=self._yearbase, ax=ax)
                 ax.set_xlabel(plot.dday_label(self._yearbase), fontsize=plot.FONT["label"])
                 ax.set_ylabel("fit residual [m]", fontsize=plot.FONT["label"])
-                ax.legend(fontsize=plot.FONT["legend"], loc="upper left", ncol=2,
-                          title=f"2-D rms {self.fit.rms_2d_m:.1f} m", title_fontsize=plot.FONT["legend"])
+                ax.legend(fontsize=plot.FONT["legend"], loc="lower left", ncol=4,
+                          bbox_to_anchor=(0.0, 1.0), borderaxespad=0.2, frameon=False,
+                          title=f"2-D rms {self.fit.rms_2d_m:.1f} m",
+                          title_fontsize=plot.FONT["legend"], alignment="left")
                 plot._date_axis(ax, self._yearbase, nbins=5)
-                self.figure.subplots_adjust(left=0.1, right=0.98, top=0.8, bottom=0.17)
-            self._image.value = _png(self.figure)
+                self.figure.subplots_adjust(left=0.1, right=0.98, top=0.78, bottom=0.17)
+            self._image.value = _png(self.figure, self._pixel_ratio)
+
+    def _show(self) -> None:
+        self._refused_html.value = _pre(self.refused, color="#b00020") if self.refused else ""
+        self._stats_html.value = _pre(self._stats_text())
+        self._yaml_html.value = _pre(self.yaml)
 
     def _stats_text(self) -> str:
         n = self.controls["segment"].value
@@ -490,10 +591,13 @@ class BottomTrackEditor:
         return self.widget._repr_mimebundle_(**kwargs)
 
 
-def bottomtrack_editor(cruise, bt, *, render: bool = True) -> BottomTrackEditor:
+def bottomtrack_editor(cruise, bt, *, render: bool = True,
+                       pixel_ratio: float = PIXEL_RATIO) -> BottomTrackEditor:
     """An interactive refit of one bottom-track period at a time.
 
-    Pick a segment, narrow its decimal-day range; each change refits with
+    Pick a segment, narrow its decimal-day range; a period that is empty, shorter than
+    ``min_ensembles`` or unfittable is refused with a visible message (and never reaches the
+    YAML). Each accepted change refits with
     :func:`adcpkit.bottomtrack.fit_displacement` (with the method, SE and rejection options of
     `bt`) and shows A, φ, their SEs, the 2-D rms and the residuals, next to the Table 3 values.
 
@@ -507,10 +611,12 @@ def bottomtrack_editor(cruise, bt, *, render: bool = True) -> BottomTrackEditor:
         Its segment rows give the periods to start from. Not modified.
     render : bool, keyword-only
         Draw the residual figure (default True).
+    pixel_ratio : float, keyword-only
+        Rendered PNG pixels per displayed pixel (default 2: sharp on HiDPI screens).
 
     Returns
     -------
     BottomTrackEditor
         ``.widget``, ``.controls``, ``.parameters``, ``.statistics``, ``.yaml``, ``.fit``.
     """
-    return BottomTrackEditor(cruise, bt, render=render)
+    return BottomTrackEditor(cruise, bt, render=render, pixel_ratio=pixel_ratio)

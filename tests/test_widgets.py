@@ -169,12 +169,43 @@ def test_bottomtrack_editor_segments_and_ranges(p10, corrected):
     assert_allclose(ed.statistics["phase_deg"], att[4].fit.phase_deg)
 
 
-def test_bottomtrack_editor_unfittable_period(p10, corrected):
+def test_bottomtrack_editor_refuses_a_collapsed_period(p10, corrected):
+    """Both handles together, or fewer than min_ensembles ensembles: refused with a visible
+    message, the slider returns to the accepted period and the YAML never holds it."""
     _, r = p10
     ed = widgets.bottomtrack_editor(corrected, r.bottomtrack)
     assert ed._image.value[:4] == b"\x89PNG"
-    t0 = ed.controls["time_range"].min
-    ed.controls["time_range"].value = (t0, t0 + 1e-4)
-    assert ed.fit is None and ed.message
-    assert np.isnan(ed.statistics["phase_deg"]) and ed.statistics["n_used"] == 0
-    assert "note:" in ed._stats_html.value
+    sl = ed.controls["time_range"]
+    whole, yaml_before = sl.value, ed.yaml
+    fit_before = ed.fit
+    t0 = sl.min
+    sl.value = (t0, t0)
+    assert "refused" in ed.refused and "empty" in ed.refused
+    assert sl.value == whole and ed.yaml == yaml_before and ed.fit is fit_before
+    assert "refused" in ed._refused_html.value
+    # a few ensembles: fewer than the result's min_ensembles
+    n_min = r.bottomtrack.thresholds["min_ensembles"]
+    sl.value = (t0, t0 + 3 * ed._step(ed._rows[ed.controls["segment"].value]))
+    assert f"min_ensembles={n_min}" in ed.refused or "cannot be fitted" in ed.refused
+    assert sl.value == whole and ed.yaml == yaml_before
+    # an acceptable period clears the message
+    mid = 0.5 * (whole[0] + whole[1])
+    sl.value = (whole[0], mid)
+    assert ed.refused == "" and ed._refused_html.value == ""
+    assert ed.parameters["time_range"][1] == pytest.approx(mid, abs=1e-5)
+    assert ed.statistics["n_ensembles"] >= n_min
+
+
+def test_watertrack_editor_layout_and_log_slider(p10, wt_editor):
+    """clip_var is a log slider with its start value mid-travel; the controls sit in a grid
+    and the YAML in its own scrolling, non-wrapping box."""
+    _, r = p10
+    ed = wt_editor
+    cv = ed.controls["clip_var"]
+    assert isinstance(cv, ipywidgets.FloatLogSlider)
+    assert_allclose(np.log10(cv.value), 0.5 * (cv.min + cv.max))
+    grid = ed.widget.children[0]
+    assert isinstance(grid, ipywidgets.GridspecLayout)
+    assert ed._yaml_html.layout.overflow == "auto" and "white-space: pre" in ed._yaml_html.value
+    assert "heading-corrected points only" in str(
+        [getattr(w, "value", "") for w in grid.children[-1].children])
