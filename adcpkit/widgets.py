@@ -77,9 +77,21 @@ def _image(fig: Figure, css: str):
     return img
 
 
+# readouts take the width their text needs (the default fixed width clips a range readout)
+_CSS = """<style>
+.adcpkit-editor .widget-readout { min-width: max-content; width: auto; overflow: visible; }
+.adcpkit-editor .widget-inline-hbox .widget-readout { flex: 0 0 auto; }
+.adcpkit-editor .widget-slider { min-width: 0; }
+</style>"""
+
+
+def _style_widget():
+    return _w.HTML(_CSS, layout=_w.Layout(height="0px", margin="0", overflow="hidden"))
+
+
 def _box(css: str, *, max_height: str | None = None, border: bool = False):
     """An HTML readout that never wraps or clips: long lines scroll sideways, tall text scrolls."""
-    lay = dict(overflow="auto", width="100%")
+    lay = dict(overflow="auto", width="auto", max_width="100%")
     if max_height:
         lay["max_height"] = max_height
     if border:
@@ -95,9 +107,21 @@ def _r(x: float, nd: int = 6) -> float:
     return float(round(float(x), nd))
 
 
+class _Dumper(yaml.SafeDumper):
+    """Block style, except lists of numbers (``[t0, t1]``), which stay on one line."""
+
+
+def _represent_list(dumper, data):
+    flow = all(isinstance(v, (int, float, str)) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_Dumper.add_representer(list, _represent_list)
+
+
 def _yaml_snippet(notebook: str, params: dict, comments: list[str] = ()) -> str:
-    text = yaml.safe_dump({"notebook_parameters": {notebook: params}}, sort_keys=False,
-                          default_flow_style=None, allow_unicode=True)
+    text = yaml.dump({"notebook_parameters": {notebook: params}}, Dumper=_Dumper, sort_keys=False,
+                     default_flow_style=False, allow_unicode=True, width=1000)
     return "".join(f"# {c}\n" for c in comments) + text
 
 
@@ -146,7 +170,7 @@ class WaterTrackEditor:
         self._warnings: list[str] = []
         self.figure = Figure(figsize=(plot.REPORT_WIDTH_IN, 6.3 if unrotated is not None else 3.6))
         style = {"description_width": "120px"}
-        common = dict(continuous_update=False, style=style, layout=_w.Layout(width="auto"))
+        common = dict(continuous_update=False, style=style)
         t = self._events["t"].values
         t_all = np.concatenate([t, self._events_u["t"].values]) if self._events_u is not None else t
         t_lo = float(np.floor(np.nanmin(t_all) * 100) / 100) if t_all.size else 0.0
@@ -158,28 +182,33 @@ class WaterTrackEditor:
         c = {
             "clip_amp": _w.FloatSlider(value=wt.clip_amp, min=0.002, max=max(0.2, wt.clip_amp),
                                        step=0.001, readout_format=".3f",
-                                       description="clip_amp [1]", **common),
+                                       description="clip_amp [1]", layout=_w.Layout(width="auto"),
+                                       **common),
             "clip_ph": _w.FloatSlider(value=wt.clip_ph, min=0.1, max=max(15.0, wt.clip_ph),
                                       step=0.1, readout_format=".1f",
-                                      description="clip_ph [°]", **common),
+                                      description="clip_ph [°]", layout=_w.Layout(width="auto"),
+                                       **common),
             "clip_var": _w.FloatLogSlider(value=wt.clip_var, base=10, min=var_exp - 1.5,
                                           max=var_exp + 1.5, step=0.05, readout_format=".3g",
-                                          description="clip_var [(m/s)²]", **common),
+                                          description="clip_var [(m/s)²]", layout=_w.Layout(width="auto"),
+                                       **common),
             "clip_dt": _w.FloatSlider(value=wt.clip_dt, min=1.0, max=max(300.0, wt.clip_dt),
                                       step=1.0, readout_format=".0f",
-                                      description="clip_dt [s]", **common),
+                                      description="clip_dt [s]", layout=_w.Layout(width="auto"),
+                                       **common),
             "time_range": _w.FloatRangeSlider(value=(t_lo, t_hi), min=t_lo, max=t_hi, step=0.01,
                                               readout_format=".2f",
-                                              description="time range [dday]", **common),
+                                              description="time range [dday]", layout=_w.Layout(width="auto"),
+                                       **common),
         }
-        box = _w.Layout(width="auto")
         for k, name in EVENT_TYPES.items():
-            c[f"updn_{k}"] = _w.Checkbox(value=True, description=name, indent=False, layout=box)
+            c[f"updn_{k}"] = _w.Checkbox(value=True, description=name, indent=False,
+                                         layout=_w.Layout(width="auto"))
         present = sorted(set(int(s) for s in np.unique(self._events["source_max"].values)))
         self._sources = present
         for k in present:
             c[f"source_{k}"] = _w.Checkbox(value=True, description=SOURCES.get(k, str(k)),
-                                           indent=False, layout=box)
+                                           indent=False, layout=_w.Layout(width="auto"))
         for k, ctl in c.items():
             ctl.add_class(f"adcpkit-wt-{k.replace('_-', '_m')}")
         self.controls = c
@@ -194,7 +223,7 @@ class WaterTrackEditor:
         sources = _w.HBox([c[f"source_{k}"] for k in present],
                           layout=_w.Layout(flex_flow="row wrap", grid_gap="0 16px"))
         # the controls in a grid: sliders left, the YAML (own scrolling box) right, boxes below
-        grid = _w.GridspecLayout(7, 12, width="100%", grid_gap="2px 12px")
+        grid = _w.GridspecLayout(7, 12, width="auto", grid_gap="2px 12px", align_items="center")
         for i, k in enumerate(("clip_amp", "clip_ph", "clip_var", "clip_dt", "time_range")):
             grid[i, :7] = c[k]
         grid[:5, 7:] = _w.VBox([_w.HTML("<b>batch-run parameters</b> (YAML)"), self._yaml_html],
@@ -203,8 +232,11 @@ class WaterTrackEditor:
                               types], layout=_w.Layout(width="auto"))
         grid[6, :] = _w.HBox([_w.HTML(src_label, layout=_w.Layout(width="auto", flex="none")),
                               sources], layout=_w.Layout(width="auto", flex_flow="row wrap"))
-        self.widget = _w.VBox([grid, self._stats_html, self._image], layout=_w.Layout(width="100%"))
+        grid.layout.grid_template_rows = "repeat(7, auto)"  # rows as tall as their content
+        self.widget = _w.VBox([_style_widget(), grid, self._stats_html, self._image],
+                              layout=_w.Layout(width="auto"))
         self.widget.add_class("adcpkit-wt-editor")
+        self.widget.add_class("adcpkit-editor")
         for ctl in c.values():
             ctl.observe(self._on_change, names="value")
         self.update()
@@ -442,11 +474,12 @@ class BottomTrackEditor:
         self._stats_html = _box("adcpkit-bt-stats")
         self._refused_html = _box("adcpkit-bt-refused")
         self._yaml_html = _box("adcpkit-bt-yaml", max_height="170px", border=True)
-        self.widget = _w.VBox([self.controls["segment"], self.controls["time_range"],
+        self.widget = _w.VBox([_style_widget(), self.controls["segment"], self.controls["time_range"],
                                self._refused_html, self._stats_html,
                                _w.HTML("<b>batch-run parameters</b> (YAML)"), self._yaml_html,
-                               self._image], layout=_w.Layout(width="100%"))
+                               self._image], layout=_w.Layout(width="auto"))
         self.widget.add_class("adcpkit-bt-editor")
+        self.widget.add_class("adcpkit-editor")
         self._updating = False
         self.controls["segment"].observe(self._on_segment, names="value")
         self.controls["time_range"].observe(self._on_range, names="value")

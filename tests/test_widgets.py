@@ -204,7 +204,7 @@ def test_watertrack_editor_layout_and_log_slider(p10, wt_editor):
     cv = ed.controls["clip_var"]
     assert isinstance(cv, ipywidgets.FloatLogSlider)
     assert_allclose(np.log10(cv.value), 0.5 * (cv.min + cv.max))
-    grid = ed.widget.children[0]
+    grid = ed.widget.children[1]
     assert isinstance(grid, ipywidgets.GridspecLayout)
     assert ed._yaml_html.layout.overflow == "auto" and "white-space: pre" in ed._yaml_html.value
     assert "heading-corrected points only" in str(
