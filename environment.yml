@@ -21,5 +21,6 @@ dependencies:
   - pytest>=7.4
   - nbval>=0.10
   - hypothesis>=6.80
+  - playwright>=1.40  # drives Debian's chromium (apt-get install chromium), not its own download
   - pip
   - pip: ["-e .[notebook,test]"]
