@@ -1250,7 +1250,9 @@ def bottomtrack_calibration(
         (``heading_correction``, degrees, and ``heading_correction_source`` flags on ``time``).
     segments : DataFrame or list of (start, end), keyword-only
         Segments to fit (default: :func:`bt_segments` with the thresholds below). A list holds
-        datetime64 pairs (UTC) or decimal-day pairs (days).
+        datetime64 pairs (UTC) or decimal-day pairs (days); a pair that is empty or holds fewer
+        than `min_ensembles` ensembles is dropped alone (a :class:`CalibrationQualityWarning`
+        names it) and the others keep their numbers, 1, 2, ... in the order given.
     subperiods : {"attitude"} or None, keyword-only
         Add a row for the longest attitude-only run (flag 0) of each "mix" segment (default).
     unrotated : xarray.Dataset, keyword-only
@@ -1311,7 +1313,24 @@ def bottomtrack_calibration(
             raise ValueError(f"segments= needs the columns of bt_segments(); missing {sorted(missing)}")
         segs = segments
     else:
-        rows = [_resolve_period(prep, cruise, tuple(p)) for p in segments]
+        # a period that is empty or shorter than min_ensembles drops only itself (a warning
+        # names it); the others keep their numbers (1, 2, ... in the order given)
+        rows, numbers, bad = [], [], []
+        for k, p in enumerate(segments, start=1):
+            try:
+                a, b = _resolve_period(prep, cruise, tuple(p))
+            except InsufficientDataError as err:
+                bad.append(f"period {k} {list(p)}: {err}")
+                continue
+            if b - a + 1 < min_ensembles:
+                bad.append(f"period {k} {list(p)}: {b - a + 1} ensembles, fewer than "
+                           f"min_ensembles={min_ensembles}")
+                continue
+            rows.append((a, b))
+            numbers.append(k)
+        if bad:
+            warnings.warn(f"{len(bad)} bottom-track period(s) of segments= dropped: " + "; ".join(bad),
+                          CalibrationQualityWarning, stacklevel=2)
         segs = pd.DataFrame({
             "start_time": [prep.time_start[a] for a, _ in rows],
             "end_time": [prep.time[b] for _, b in rows],
@@ -1321,7 +1340,7 @@ def bottomtrack_calibration(
             "ensemble_seconds": [float(np.median(prep.T[a:b + 1])) for a, b in rows],
             "duration_s": [prep.te[b] - prep.ts[a] for a, b in rows],
             "first": [a for a, _ in rows], "last": [b for _, b in rows],
-        }, index=pd.RangeIndex(1, len(rows) + 1, name="segment"))
+        }, index=pd.Index(numbers, dtype=int, name="segment"))
     if len(segs) == 0:
         raise InsufficientDataError(
             f"no bottom-track segment with at least {min_ensembles} ensembles; nothing to fit "

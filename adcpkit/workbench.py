@@ -22,23 +22,24 @@ import json
 import math
 import numbers
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import xarray as xr
 
 from .bottomtrack import bottomtrack_calibration
 from .calibration import CalibrationResult, bt_estimate_records, final_values, wt_estimate_record
 from .combine import acquisition_settings
-from .exceptions import InsufficientDataError
+from .exceptions import CalibrationQualityWarning, InsufficientDataError
 from .heading import heading_correction
 from .io import open_cruise, save_cruise
 from .rotation import rotate
 from .sample import open_sample, sample_path
 from .schema import append_history
-from .tables import markdown_table
-from .watertrack import markdown_table as wt_markdown
+from .tables import latex_table, markdown_table, table3_report, table4_report
 from .watertrack import watertrack_calibration, window_indices
 
 __all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "run_folder",
@@ -131,12 +132,18 @@ class RunFolder:
         with xr.open_dataset(path) as f:
             return f.load()
 
-    def save_table(self, name: str, df, *, markdown: str | None = None) -> list[Path]:
-        """Write ``tables/<name>.csv``, ``.md`` and ``.tex`` (`markdown`: a ready rendering)."""
+    def save_table(self, name: str, df, *, markdown: str | None = None,
+                   latex: str | None = None) -> list[Path]:
+        """Write ``tables/<name>.csv`` (full precision, no pandas index column: a named index
+        becomes the first column), ``.md`` and ``.tex`` (`markdown`, `latex`: ready renderings;
+        the default LaTeX is a booktabs tabular, see :func:`adcpkit.tables.latex_table`)."""
         base = self.path / "tables" / name
-        df.to_csv(base.with_suffix(".csv"))
+        (df.reset_index() if df.index.name is not None else df).to_csv(base.with_suffix(".csv"), index=False)
         base.with_suffix(".md").write_text(markdown if markdown is not None else markdown_table(df, default_format="{:.4f}"))
-        base.with_suffix(".tex").write_text(df.to_latex(float_format="%.4f"))
+        if latex is None:
+            flat = df.reset_index() if df.index.name is not None else df
+            latex = latex_table(flat.map(lambda v: f"{v:.4f}" if isinstance(v, float) else v))
+        base.with_suffix(".tex").write_text(latex)
         return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
 
     def save_figure(self, name: str, fig) -> list[Path]:
@@ -294,17 +301,32 @@ def stage_bottom_track(run_dir: str | Path, **bt_params) -> StageOutput:
     if "bt_u" not in corrected:
         notes.append("the cruise has no bottom-track variables")
     else:
-        bt, _ = _catch_notes(lambda: bottomtrack_calibration(corrected, unrotated=raw, **bt_params), notes)
+        # quality warnings (e.g. a given period dropped) become notes of the stage
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", CalibrationQualityWarning)
+            bt, _ = _catch_notes(lambda: bottomtrack_calibration(corrected, unrotated=raw, **bt_params), notes)
+        for w in caught:
+            if issubclass(w.category, CalibrationQualityWarning):
+                notes.append(str(w.message))
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     written = []
     if bt is not None:
         written += [run.save_dataset("bottomtrack", bt.to_xarray()),
-                    *run.save_table("table3", bt.table3(), markdown=bt.table3_markdown()),
+                    *run.save_table("table3", bt.table3(), markdown=markdown_table(t3 := table3_report(bt), index=False),
+                                    latex=latex_table(t3)),
                     run.save_text("btcaluv.out", bt.btcaluv_text()),
                     run.save_text("btcal_edited.txt", bt.edited_text())]
     written.append(run.save_json("bottomtrack", {
         "parameters": bt_params, "notes": notes,
         "estimates": bt_estimate_records(bt) if bt is not None else []}))
     return StageOutput(run, {"bottomtrack": bt, "cruise": corrected}, notes, written)
+
+
+def _days(cruise) -> float:
+    """Length of a cruise, days (first to last ensemble time)."""
+    t = cruise["time"].values
+    return float((t[-1] - t[0]) / np.timedelta64(1, "D")) if t.size else 0.0
 
 
 def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
@@ -345,7 +367,10 @@ def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
     if wt is not None:
         cid = str(corrected.attrs.get("cruise_id", "cruise"))
         written += [run.save_dataset("watertrack", wt.to_xarray()),
-                    *run.save_table("table4", t4 := wt.table4(unrotated=wt_raw), markdown=wt_markdown(t4)),
+                    *run.save_table("table4", t4 := wt.table4(unrotated=wt_raw),
+                                    markdown=markdown_table(r4 := table4_report(t4, duration_days=_days(corrected)),
+                                                            index=False),
+                                    latex=latex_table(r4)),
                     run.save_text(f"{cid}.cal", wt.cal_text()),
                     run.save_text("adcpcal.out", wt.adcpcal_text()),
                     run.save_text("wtcal_edited.txt", wt.edited_text())]

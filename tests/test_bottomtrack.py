@@ -496,3 +496,27 @@ def test_bad_options_raise():
         bottomtrack_calibration(ds, se="gls")
     with pytest.raises(InsufficientDataError, match="Btplot"):
         fit_btplot(ds, (60.0, 60.0005))
+
+
+def test_an_empty_given_period_drops_only_itself(tmp_path):
+    """segments= with one empty and one too-short period: the other periods are fitted (and
+    keep their numbers), a warning names the dropped ones; the workbench stage turns it into a
+    note and still writes Table 3 (added with issue 11)."""
+    import adcpkit
+    from adcpkit import workbench
+    from adcpkit.exceptions import CalibrationQualityWarning
+
+    cruise = adcpkit.open_sample("modern")
+    good = adcpkit.bottomtrack.bt_segments(cruise)
+    periods = [[float(r.start_dday), float(r.end_dday)] for _, r in good.iterrows()]
+    t = periods[0][0]
+    given = [periods[0], [t, t], [t, t + 1e-3]] + periods[1:]
+    with pytest.warns(CalibrationQualityWarning, match=r"2 bottom-track period\(s\) of segments= dropped"):
+        bt = adcpkit.bottomtrack.bottomtrack_calibration(cruise, segments=given, subperiods=None)
+    numbers = sorted({f.segment for f in bt.fits})
+    assert numbers == [1] + list(range(4, len(given) + 1))
+    run = tmp_path / "run"
+    workbench.stage_load_and_heading("sample:modern", run)
+    out = workbench.stage_bottom_track(run, segments=given, subperiods=None)
+    assert out["bottomtrack"] is not None and any("dropped" in n for n in out.notes)
+    assert (run / "tables" / "table3.tex").exists()
