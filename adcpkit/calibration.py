@@ -279,7 +279,9 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
     for r in rows:
         estimates.append(PhaseEstimate(f"BT {r['label']}", r["phase_deg"], r["phase_se_deg"],
                                        floors.get(r["heading_source"], floors["none"])))
-        sources.append(f"bottom track {r['label']} ({r['heading_source']})")
+        # an attitude-only row's label already names its heading source
+        src = "" if r.get("kind") == "attitude" else f" ({r['heading_source']})"
+        sources.append(f"bottom track {r['label']}{src}")
     if not estimates:
         raise InsufficientDataError("neither bottom track nor water track gives a usable phase")
     comb = combine_phases(estimates, alpha=alpha)

@@ -320,7 +320,8 @@ def stage_bottom_track(run_dir: str | Path, **bt_params) -> StageOutput:
     written.append(run.save_json("bottomtrack", {
         "parameters": bt_params, "notes": notes,
         "estimates": bt_estimate_records(bt) if bt is not None else []}))
-    return StageOutput(run, {"bottomtrack": bt, "cruise": corrected}, notes, written)
+    return StageOutput(run, {"bottomtrack": bt, "cruise": corrected,
+                             "table3": table3_report(bt) if bt is not None else None}, notes, written)
 
 
 def _days(cruise) -> float:
@@ -379,7 +380,8 @@ def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
         record = {k: v for k, v in wt_estimate_record(wt, info["heading_corrected"]).items() if k != "result"}
     written.append(run.save_json("watertrack", {"parameters": wt_params, "updn": updn, "notes": notes,
                                                 "estimate": record}))
-    return StageOutput(run, {"watertrack": wt, "watertrack_unrotated": wt_raw}, notes, written)
+    table4 = table4_report(wt.table4(unrotated=wt_raw), duration_days=_days(corrected)) if wt is not None else None
+    return StageOutput(run, {"watertrack": wt, "watertrack_unrotated": wt_raw, "table4": table4}, notes, written)
 
 
 def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | None = None,

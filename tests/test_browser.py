@@ -149,6 +149,10 @@ class Notebook:
         self.page.goto(f"{self.url}lab/workspaces/nb{ws}/tree/{name}.ipynb?reset")
         self.page.wait_for_selector(".jp-NotebookPanel .jp-CodeCell")
         self._wait_kernel_idle(60)
+        # the committed metadata is what JupyterLab writes: opening does not modify the notebook
+        self.page.wait_for_timeout(500)
+        dirty = self.page.locator(".lm-DockPanel-tabBar .lm-TabBar-tab.jp-mod-dirty").count()
+        self.check(dirty == 0, "opening the notebook marked it modified (kernelspec/language_info)")
 
     # ---- evidence
     def shot(self, label: str) -> Path:

@@ -106,3 +106,11 @@ def test_latex_tables_compile_with_pdflatex(tmp_path, p10):
         assert (tmp_path / f"{name}.pdf").stat().st_size > 1000
     log = (tmp_path / "report.log").read_text(errors="replace")
     assert "Overfull \\hbox" not in log, "the compact Table 3 or Table 4 is wider than the page"
+
+
+def test_phase_sources_name_attitude_rows_once(p10):
+    """The sources of the final phase (summary text, summary.json) say "(attitude part)" once,
+    not "(attitude part) (attitude)"."""
+    bt_sources = [s for s in p10.phase_sources if s.startswith("bottom track")]
+    assert bt_sources and all(s.count("attitude") == 1 for s in bt_sources), bt_sources
+    assert "(attitude part) (attitude)" not in p10.summary()
