@@ -76,10 +76,16 @@ class _MidnightLocator(mticker.Locator):
         lo, hi = sorted((float(vmin), float(vmax)))
         if hi - lo >= 1.5:
             ticks = mticker.MaxNLocator(self.nbins, integer=True, steps=[1, 2, 5, 7, 10]).tick_values(lo, hi)
-        elif hi - lo >= 2 / 24:
-            ticks = mticker.MaxNLocator(self.nbins, steps=[1, 2, 3, 6, 10]).tick_values(lo * 24, hi * 24) / 24
         else:
-            ticks = mticker.MaxNLocator(self.nbins, steps=[1, 2, 3, 5, 6, 10]).tick_values(lo * 1440, hi * 1440) / 1440
+            # hours or minutes counted from the UTC midnight before the view, so that the
+            # ticks are round clock times (MaxNLocator would otherwise offset large values)
+            day = np.floor(lo)
+            if hi - lo >= 2 / 24:
+                per, steps = 24.0, [1, 2, 3, 6, 10]
+            else:
+                per, steps = 1440.0, [1, 1.5, 2, 3, 6, 10]  # 10, 15, 20, 30, 60 minutes
+            ticks = day + np.round(mticker.MaxNLocator(self.nbins, steps=steps).tick_values(
+                (lo - day) * per, (hi - day) * per), 6) / per
         return ticks[(ticks >= lo - 1e-9) & (ticks <= hi + 1e-9)]
 
 
@@ -103,6 +109,7 @@ class _InnerLocator(mticker.Locator):
 
 def _date_formatter(yearbase: int) -> mticker.FuncFormatter:
     def fmt(d, pos=None):
+        d = round(float(d) * 1440.0) / 1440.0  # the nearest minute (no 02:39 for 02:40 - 1 ns)
         t = time_from_dday(d, yearbase).astype("datetime64[m]")
         s = str(t)
         if abs(d - round(d)) < 1e-6:
@@ -110,6 +117,21 @@ def _date_formatter(yearbase: int) -> mticker.FuncFormatter:
         return s[11:16]  # HH:MM
 
     return mticker.FuncFormatter(fmt)
+
+
+class _DdayFormatter(mticker.Formatter):
+    """Decimal days with as many decimals as the tick spacing needs (150.083, 150.125)."""
+
+    _ticks = ()
+
+    def set_locs(self, locs):
+        self._ticks = tuple(locs)
+
+    def __call__(self, x, pos=None):
+        locs = np.asarray(self._ticks, float)
+        step = np.min(np.diff(np.sort(locs))) if locs.size > 1 else 1.0
+        nd = 0 if step >= 0.999 else int(min(4, max(1, np.ceil(-np.log10(step)) + 1)))
+        return f"{x:.{nd}f}"
 
 
 def _date_axis(ax, yearbase: int, *, nbins: int = 6, show_label: bool = True):
@@ -174,27 +196,56 @@ def heading_correction(hc, *, truth: xr.Dataset | None = None, fig=None) -> matp
     fig = _new_figure(fig, 4.2)
     ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     dday = ds["dday"].values
-    ax.plot(dday, ds["dh_measured"].values, ".", ms=1.5, color="0.6", label="measured (before QC)")
+    dh, meas = ds["dh"].values, ds["dh_measured"].values
     src = ds["dh_source"].values
+    # measured values that the correction does not use (QC, despiking, gaps): the others lie
+    # under the applied dh and would only add an invisible legend entry
+    unused = np.isfinite(meas) & ~(np.abs(meas - dh) <= 1e-9)
+    if unused.any():
+        k = _stride(int(unused.sum()))
+        ax.plot(dday[unused][::k], meas[unused][::k], ".", ms=1.5, color="0.6",
+                label=_thin_label(f"measured, not used (n = {int(unused.sum())})", k))
     for flag, (name, color) in SOURCE_STYLE.items():
         sel = src == flag
         if sel.any():
-            ax.plot(dday[sel], ds["dh"].values[sel], ".", ms=2, color=color, label=f"dh: {name}")
+            k = _stride(int(sel.sum()))
+            ax.plot(dday[sel][::k], dh[sel][::k], ".", ms=2 if k == 1 else 1.5, color=color,
+                    label=_thin_label(f"dh: {name}", k, int(sel.sum())))
     if truth is not None:
         ax.plot(truth["dday"].values, truth["dh"].values, "-", lw=0.6, color="k", label="truth")
     ax.set_ylabel(f"gyro − accurate heading dh [{ds['dh'].attrs.get('units', 'degree')}]",
                   fontsize=FONT["label"])
-    ax.legend(fontsize=FONT["legend"], markerscale=4, ncol=2, loc="best")
     _style(ax)
     ax2.step(dday, src, where="mid", lw=0.8, color="k")
     ax2.set_yticks([0, 1, 2], ["attitude", "interp.", "model"], fontsize=FONT["tick"])
+    ax2.set_ylim(-0.4, 2.4)  # the step line clear of the frame
     ax2.set_ylabel("dh source", fontsize=FONT["label"])
     yearbase = int(ds.attrs.get("yearbase", 1970))
     ax2.set_xlabel(dday_label(yearbase), fontsize=FONT["label"])
     _style(ax2)
+    # the legend above the axes (off the data), only entries with something drawn
+    fig.legend(*ax.get_legend_handles_labels(), loc="upper center", ncol=4, markerscale=4,
+               fontsize=FONT["legend"], frameon=False, bbox_to_anchor=(0.5, 1.0),
+               handletextpad=0.2, columnspacing=1.2)
+    fig.subplots_adjust(top=0.86, bottom=0.1, left=0.11, right=0.98, hspace=0.12)
     _date_axis(ax, yearbase)
     fig.align_ylabels()
     return fig
+
+
+MAX_POINTS = 2500
+"""Most points drawn per series in a time-series panel; longer series are thinned (every k-th
+point, said in the legend)."""
+
+
+def _stride(n: int) -> int:
+    return max(1, int(np.ceil(n / MAX_POINTS)))
+
+
+def _thin_label(label: str, k: int, n: int | None = None) -> str:
+    if k == 1:
+        return label
+    return f"{label} (1 in {k}" + (f" of {n}" if n is not None else "") + " shown)"
 
 
 # --------------------------------------------------------------------------------------------
@@ -304,7 +355,7 @@ def bottomtrack_residuals(bt, *, segments=None, cruise: xr.Dataset | None = None
         for r in range(2):
             axes[r, c] = fig.add_subplot(gs[r, c], sharex=axes[0, c] if r else None,
                                          sharey=axes[0, 0] if (r or c) else None)
-    rows = (("fit", "heading-corrected"), ("fit_unrotated", "unrotated"))
+    rows = (("fit", "heading-corrected"), ("fit_unrotated", "unrotated (gyro only)"))
     with_att = [c for c, n in enumerate(numbers) if any(f.segment == n and f.kind == "attitude" for f in fits)]
     legend_col = with_att[0] if with_att else 0
     for c, number in enumerate(numbers):
@@ -313,24 +364,25 @@ def bottomtrack_residuals(bt, *, segments=None, cruise: xr.Dataset | None = None
         yearbase = _fit_yearbase((seg or att)[0])
         for r, (which, name) in enumerate(rows):
             ax = axes[r, c]
-            handles = []
+            rms = []
             for a in att:
                 ax.axvspan(a.start_dday, a.end_dday, color=WINDOW_COLOR, lw=0, zorder=0)
             for f in seg:
                 fr = getattr(f, which)
                 fit_residuals(fr, yearbase=yearbase, ax=ax, style="-")
-                handles.append(Line2D([], [], color="k", lw=0.8, label=f"rms {fr.rms_2d_m:.1f} m"))
+                rms.append(f"rms {fr.rms_2d_m:.1f} m")
             for a in att:
                 fr = getattr(a, which)
                 fit_residuals(fr, yearbase=yearbase, ax=ax, style="--", east_color="navy",
                               north_color="saddlebrown", label="attitude part")
-                handles.append(Line2D([], [], color="k", lw=0.8, ls="--",
-                                      label=f"att. {fr.rms_2d_m:.1f} m"))
-            ax.legend(handles=handles, fontsize=FONT["legend"], loc="upper left",
-                      handlelength=1.6, borderaxespad=0.3, framealpha=0.85, borderpad=0.3,
-                      labelspacing=0.2)
-            ax.xaxis.set_major_locator(_InnerLocator(mticker.MaxNLocator(3), margin=0.06))
-            ax.xaxis.set_major_formatter(mticker.FormatStrFormatter("%.2f"))
+                rms.append(f"att. {fr.rms_2d_m:.1f} m")
+            # the 2-D rms of each fit as text (a legend would need meaningless line keys)
+            ax.text(0.03, 0.96, "\n".join(rms), transform=ax.transAxes, va="top", ha="left",
+                    fontsize=FONT["legend"], linespacing=1.2, zorder=5,
+                    bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.8", lw=0.5, alpha=0.85))
+            # ticks at round UTC clock times (the same as the top axis), labelled in decimal days
+            ax.xaxis.set_major_locator(_InnerLocator(_MidnightLocator(3), margin=0.06))
+            ax.xaxis.set_major_formatter(_DdayFormatter())
             _style(ax)
             if c == 0:
                 ax.set_ylabel(f"{name}\nfit residual [m]", fontsize=FONT["label"])
@@ -358,10 +410,13 @@ def bottomtrack_residuals(bt, *, segments=None, cruise: xr.Dataset | None = None
             Patch(color=WINDOW_COLOR, label="attitude-only period")]
     if not with_att:
         keys = keys[:2]
+    y_leg = 0.035 if cruise is None else y0 - 0.9 / fig.get_figheight()
     fig.legend(handles=keys, loc="lower center", ncol=5,
                fontsize=FONT["legend"], frameon=False, handlelength=1.6, columnspacing=0.8,
-               bbox_to_anchor=(0.55, (0.0 if cruise is None else y0 - 0.9 / fig.get_figheight())),
-               borderaxespad=0.2)
+               bbox_to_anchor=(0.55, y_leg), borderaxespad=0.2)
+    fig.text(0.55, y_leg, "unrotated: the same fits on the cruise without heading correction "
+             "(gyro heading); rms: 2-D rms of the fit residuals", ha="center", va="top",
+             fontsize=FONT["legend"], color="0.3")
     return fig
 
 
@@ -419,7 +474,22 @@ def _wt_title(wt, name):
     return f"{name}{wt.selection}: {wt.n_used} of {wt.n_total} points kept"
 
 
-def watertrack_points(wt, *, unrotated=None, fig=None) -> matplotlib.figure.Figure:
+def _wt_selection(wt, selection):
+    """The points a figure shows: with ``"auto"``, the selection the final calibration uses
+    (:func:`adcpkit.calibration.wt_estimate_record`: "no attitude gaps" when the points carry
+    heading sources and it leaves two or more, else all points); None: `wt` as given."""
+    if selection is None or wt is None:
+        return wt
+    if selection != "auto":
+        raise ValueError(f"selection must be 'auto' or None; found {selection!r}")
+    if wt.selection != "all points" or not (wt.events["source_max"].values >= 0).any():
+        return wt
+    sub = wt.subset(source_max=1, label="no attitude gaps (as used for the calibration)", warn=False)
+    return sub if sub.n_used >= 2 else wt
+
+
+def watertrack_points(wt, *, unrotated=None, selection: str | None = "auto",
+                      fig=None) -> matplotlib.figure.Figure:
     """Water-track amplitude and phase vs time, all and edited points, [P10] Fig. 12.
 
     Each panel shows all points (open grey circles), the points kept by the editing (filled
@@ -434,14 +504,20 @@ def watertrack_points(wt, *, unrotated=None, fig=None) -> matplotlib.figure.Figu
         cruise): amplitude (1, multiplies the velocity) and phase (degrees counter-clockwise).
     unrotated : WaterTrackResult, keyword-only
         The same on the cruise without heading correction (Table 4 row 3).
+    selection : {"auto"} or None, keyword-only
+        "auto" (default): show the selection the final calibration uses, "no attitude gaps"
+        when the points carry heading sources (the title says which); None: the results as
+        given.
     fig : matplotlib.figure.Figure, keyword-only
         Figure to draw into (default: a new 6.5-in wide figure).
 
     Returns
     -------
     matplotlib.figure.Figure
-        Axes in order amplitude, phase (, amplitude unrotated, phase unrotated), sharing x.
+        Axes in order amplitude, phase (, amplitude unrotated, phase unrotated), sharing x;
+        the legends sit right of the axes, off the data.
     """
+    wt, unrotated = _wt_selection(wt, selection), _wt_selection(unrotated, selection)
     results = [(wt, "heading-corrected, " if unrotated is not None else "")]
     if unrotated is not None:
         results.append((unrotated, "unrotated, "))
@@ -464,19 +540,18 @@ def watertrack_points(wt, *, unrotated=None, fig=None) -> matplotlib.figure.Figu
         ax_p.set_ylabel(f"phase φ [{ev['ph'].attrs.get('units', 'degree')}]", fontsize=FONT["label"])
         ax_a.set_title(_wt_title(res, name), fontsize=FONT["title"], loc="left", pad=3)
         for ax in (ax_a, ax_p):
-            ax.legend(fontsize=FONT["legend"], loc="upper left", ncol=3, markerscale=1.2,
-                      handlelength=1.5, borderaxespad=0.3, framealpha=0.8)
-            lo, hi = ax.get_ylim()
-            ax.set_ylim(lo, hi + 0.35 * (hi - lo))  # room for the legend
+            ax.legend(fontsize=FONT["legend"], loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                      markerscale=1.2, handlelength=1.5, borderaxespad=0.0, frameon=False,
+                      labelspacing=0.35)
     axes[-1].set_xlabel(dday_label(yearbase), fontsize=FONT["label"])
     _date_axis(axes[0], yearbase)
     fig.align_ylabels()
-    fig.subplots_adjust(left=0.11, right=0.98, top=0.82 if unrotated is None else 0.9,
-                        bottom=0.1 if unrotated is None else 0.06, hspace=0.28)
+    fig.subplots_adjust(left=0.1, right=0.7, top=0.86 if unrotated is None else 0.91,
+                        bottom=0.12 if unrotated is None else 0.07, hspace=0.3)
     return fig
 
 
-def watertrack_histograms(wt, *, fig=None) -> matplotlib.figure.Figure:
+def watertrack_histograms(wt, *, selection: str | None = "auto", fig=None) -> matplotlib.figure.Figure:
     """Histograms of the edited water-track points and dt vs time (CODAS ``wtcal2``).
 
     Panels: edited phase (degrees), scale factor ``100·(A − 1)`` (percent), time shift dt
@@ -487,15 +562,20 @@ def watertrack_histograms(wt, *, fig=None) -> matplotlib.figure.Figure:
     ----------
     wt : WaterTrackResult
         From :func:`adcpkit.watertrack.watertrack_calibration`.
+    selection : {"auto"} or None, keyword-only
+        "auto" (default): the selection the final calibration uses ("no attitude gaps" when
+        the points carry heading sources; the title says which); None: `wt` as given.
     fig : matplotlib.figure.Figure, keyword-only
-        Figure to draw into (default: a new 6.5 × 4.8 in figure).
+        Figure to draw into (default: a new 6.5 × 5 in figure).
 
     Returns
     -------
     matplotlib.figure.Figure
-        Four axes: phase histogram, scale-factor histogram, dt histogram, dt vs time.
+        Four axes: phase histogram, scale-factor histogram, dt histogram, dt vs time; each
+        legend sits above its axes, off the data.
     """
-    fig = _new_figure(fig, 4.8)
+    wt = _wt_selection(wt, selection)
+    fig = _new_figure(fig, 5.0)
     (ax_p, ax_a), (ax_d, ax_t) = fig.subplots(2, 2)
     ev = wt.events
     keep = ev["edited"].values.astype(bool)
@@ -519,9 +599,8 @@ def watertrack_histograms(wt, *, fig=None) -> matplotlib.figure.Figure:
         ax.set_xlabel(xlabel, fontsize=FONT["label"])
         ax.set_ylabel("number of points", fontsize=FONT["label"])
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=FONT["legend"], loc="upper left", framealpha=0.8)
-        lo, hi = ax.get_ylim()
-        ax.set_ylim(lo, hi * 1.3)
+            ax.legend(fontsize=FONT["legend"], loc="lower left", bbox_to_anchor=(0.0, 1.0),
+                      ncol=2, frameon=False, borderaxespad=0.2, handlelength=1.5)
         _style(ax)
     ok = np.isfinite(dt)
     ax_t.plot(t[ok], dt[ok], "o", ms=3.2, mfc="none", mec=ALL_COLOR, mew=0.6, ls="none",
@@ -534,13 +613,12 @@ def watertrack_histograms(wt, *, fig=None) -> matplotlib.figure.Figure:
     yearbase = int(ev.attrs.get("yearbase", 1970))
     ax_t.set_xlabel(dday_label(yearbase).replace(" [", "\n["), fontsize=FONT["label"])
     ax_t.set_ylabel(f"dt, fix − PC [{ev['dt'].attrs.get('units', 's')}]", fontsize=FONT["label"])
-    ax_t.legend(fontsize=FONT["legend"], loc="upper left", framealpha=0.8)
-    lo, hi = ax_t.get_ylim()
-    ax_t.set_ylim(lo, hi + 0.4 * (hi - lo))
     _style(ax_t)
-    _date_axis(ax_t, yearbase, nbins=4)
+    sec = _date_axis(ax_t, yearbase, nbins=4)
+    ax_t.legend(fontsize=FONT["legend"], loc="lower left", bbox_to_anchor=(0.0, 1.25), ncol=2,
+                frameon=False, borderaxespad=0.2, handlelength=1.5)
     fig.suptitle(_wt_title(wt, "water track, "), fontsize=FONT["title"])
-    fig.tight_layout(h_pad=0.8, w_pad=1.0)
+    fig.tight_layout(h_pad=1.2, w_pad=1.0)
     return fig
 
 
@@ -551,7 +629,9 @@ def watertrack_histograms(wt, *, fig=None) -> matplotlib.figure.Figure:
 def _errorbar_rows(ax, values, ses, totals, labels, colors, *, extra_rows: float = 0.0):
     y = np.arange(len(values))[::-1]
     for yi, v, s, tot, c in zip(y, values, ses, totals, colors):
-        if tot is not None and np.isfinite(tot) and tot > s:
+        # the total-SE whisker for every estimate (equal to the statistical SE without a floor)
+        tot = s if tot is None or not np.isfinite(tot) else max(tot, s)
+        if np.isfinite(tot):
             ax.errorbar(v, yi, xerr=tot, fmt="none", ecolor=c, elinewidth=0.8, capsize=3, alpha=0.7)
         ax.errorbar(v, yi, xerr=s, fmt="o", color=c, ms=4, elinewidth=2.2, capsize=0)
     ax.set_yticks(y, labels, fontsize=FONT["tick"])
@@ -559,22 +639,53 @@ def _errorbar_rows(ax, values, ses, totals, labels, colors, *, extra_rows: float
     return y
 
 
-def calibration_check(result, *, fig=None) -> matplotlib.figure.Figure:
+def _amplitude_rows(result, amplitude_estimates):
+    """(label, A, SE, colour) rows of the amplitude panel."""
+    if amplitude_estimates is None:
+        amplitude_estimates = (result.params or {}).get("amplitude_estimates")
+    if amplitude_estimates is not None:
+        rows = []
+        for e in amplitude_estimates:
+            lab = e["label"]
+            rows.append((lab, float(e["amplitude"]), float(e["amplitude_se"]),
+                         "tab:blue" if lab.startswith("WT") else "tab:red"))
+        return rows
+    rows = []
+    if result.watertrack is not None:
+        rows.append(("WT " + result.watertrack.selection, result.watertrack.amplitude,
+                     result.watertrack.amplitude_se, "tab:blue"))
+    if result.watertrack_unrotated is not None:
+        u = result.watertrack_unrotated
+        rows.append(("WT " + u.selection + ", unrotated", u.amplitude, u.amplitude_se, "tab:cyan"))
+    if result.bottomtrack is not None:
+        for f in result.bottomtrack.fits:
+            name = (f"BT segment {f.segment} (attitude part)" if f.kind == "attitude"
+                    else f"BT segment {f.segment} (dh {f.heading_source})")
+            rows.append((name, f.fit.amplitude, f.fit.amplitude_se, "tab:red"))
+    return rows
+
+
+def calibration_check(result, *, amplitude_estimates=None, fig=None) -> matplotlib.figure.Figure:
     """The final calibration at a glance: phase estimates and their combination, amplitude
     estimates, and the check on the rotated cruise.
 
     Panels: (top) each phase estimate that entered the combination with its statistical SE
     (thick bar) and total SE including the systematic floor (thin bar with caps), the combined
     value ± SE as a band and the plain mean as a dotted line; (bottom left) amplitude
-    estimates: water track (heading-corrected all points, unrotated) and every bottom-track row,
-    with the final amplitude ± SE as a band; (bottom right) the water-track check on the rotated
-    cruise, amplitude vs phase with their SEs, against the target (φ, A) = (0°, 1).
+    estimates like the phases (statistical SE bar, total-SE whisker): water track
+    (heading-corrected, unrotated) and every bottom-track row, with the final amplitude ± SE as
+    a band; (bottom right) the water-track check on the rotated cruise, amplitude vs phase with
+    their SEs, against the target (φ, A) = (0°, 1).
 
     Parameters
     ----------
     result : CalibrationResult
-        From :func:`adcpkit.calibrate`; amplitudes are dimensionless multipliers, phases degrees
-        counter-clockwise.
+        From :func:`adcpkit.calibrate` or :func:`adcpkit.workbench.stage_final_rotation`;
+        amplitudes are dimensionless multipliers, phases degrees counter-clockwise.
+    amplitude_estimates : sequence of mapping, keyword-only
+        Rows of the amplitude panel, each with ``label``, ``amplitude`` and ``amplitude_se``
+        (1). Default: ``result.params["amplitude_estimates"]`` when present (the workbench
+        stage records them), else from the water- and bottom-track results in `result`.
     fig : matplotlib.figure.Figure, keyword-only
         Figure to draw into (default: a new 6.5-in wide figure).
 
@@ -593,17 +704,7 @@ def calibration_check(result, *, fig=None) -> matplotlib.figure.Figure:
     else:
         p_labels = [", ".join(result.phase_sources) or "phase"]
         p_vals, p_se, p_tot = [result.phase_deg], [result.phase_se_deg], [None]
-    a_rows = []
-    if result.watertrack is not None:
-        a_rows.append(("WT " + result.watertrack.selection, result.watertrack, "tab:blue"))
-    if result.watertrack_unrotated is not None:
-        a_rows.append(("WT " + result.watertrack_unrotated.selection + ", unrotated",
-                       result.watertrack_unrotated, "tab:cyan"))
-    if result.bottomtrack is not None:
-        for f in result.bottomtrack.fits:
-            name = (f"BT segment {f.segment} attitude part" if f.kind == "attitude"
-                    else f"BT segment {f.segment} (dh {f.heading_source})")
-            a_rows.append((name, f.fit, "tab:red"))
+    a_rows = _amplitude_rows(result, amplitude_estimates)
     n = max(len(p_vals), len(a_rows), 2)
     fig = _new_figure(fig, 1.5 + 0.25 * (len(p_vals) + n + 2))
     gs = fig.add_gridspec(2, 2, width_ratios=[1.9, 1], height_ratios=[len(p_vals) + 1.8, n + 1.4],
@@ -639,9 +740,15 @@ def calibration_check(result, *, fig=None) -> matplotlib.figure.Figure:
                  label=f"final A = {result.amplitude:.4f} ± {result.amplitude_se:.4f}")
     ax_a.axvline(result.amplitude, color="tab:green", lw=1)
     if a_rows:
-        _errorbar_rows(ax_a, [r.amplitude for _, r, _ in a_rows], [r.amplitude_se for _, r, _ in a_rows],
-                       [None] * len(a_rows), [lab for lab, _, _ in a_rows], [c for _, _, c in a_rows],
-                       extra_rows=0.8)
+        _errorbar_rows(ax_a, [a for _, a, _, _ in a_rows], [se for _, _, se, _ in a_rows],
+                       [None] * len(a_rows), [lab for lab, _, _, _ in a_rows],
+                       [c for _, _, _, c in a_rows], extra_rows=0.8)
+    else:
+        # no estimates to show: the final value ± 4 SE, not an empty 0-1 axis
+        ax_a.set_yticks([])
+        half = 4 * result.amplitude_se if np.isfinite(result.amplitude_se) and result.amplitude_se > 0 else 0.01
+        ax_a.set_xlim(result.amplitude - half, result.amplitude + half)
+        ax_a.set_ylim(-0.6, 1.2)
     ax_a.set_xlabel("amplitude A [1]", fontsize=FONT["label"])
     ax_a.set_title("amplitude estimates", fontsize=FONT["title"], loc="left", pad=3)
     ax_a.legend(fontsize=FONT["legend"], loc="upper center", borderaxespad=0.3, framealpha=0.85)

@@ -324,7 +324,8 @@ class WaterTrackEditor:
         self._yaml_html.value = _pre(self.yaml)
         if self._render:
             self.figure.clear()
-            plot.watertrack_points(self.result, unrotated=self.result_unrotated, fig=self.figure)
+            plot.watertrack_points(self.result, unrotated=self.result_unrotated, selection=None,
+                                   fig=self.figure)
             self._image.value = _png(self.figure, self._pixel_ratio)
 
     def _label(self) -> str:

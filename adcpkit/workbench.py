@@ -384,6 +384,21 @@ def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
     return StageOutput(run, {"watertrack": wt, "watertrack_unrotated": wt_raw, "table4": table4}, notes, written)
 
 
+def _amplitude_estimates(wt_info: dict, bt_info: dict) -> list[dict]:
+    """The WT and BT amplitude estimates of stages 2-3 (label, amplitude, amplitude_se), for
+    :func:`adcpkit.plot.calibration_check`."""
+    out = []
+    wt = wt_info.get("estimate")
+    if wt:
+        out.append({"label": f"WT {wt['selection']}", "amplitude": wt["amplitude"],
+                    "amplitude_se": wt["amplitude_se"]})
+    for r in bt_info.get("estimates", []):
+        src = "" if r.get("kind") == "attitude" else f" (dh {r['heading_source']})"
+        out.append({"label": f"BT {r['label']}{src}", "amplitude": r["amplitude"],
+                    "amplitude_se": r["amplitude_se"]})
+    return out
+
+
 def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | None = None,
                          scale: float = 1.0, **combine_params) -> StageOutput:
     """Stage 4: combine BT and WT, rotate the whole cruise non-destructively, check it.
@@ -456,7 +471,8 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
         phase_se_deg=fv.phase_se_deg, heading=None, bottomtrack=None, watertrack=None,
         watertrack_unrotated=None, combination=fv.combination, rotated=rotated,
         check=check_sel["result"] if check_sel else None, amplitude_source=fv.amplitude_source,
-        phase_sources=fv.phase_sources, notes=tuple(notes), params={"combine": combine_params})
+        phase_sources=fv.phase_sources, notes=tuple(notes),
+        params={"combine": combine_params, "amplitude_estimates": _amplitude_estimates(wt_info, bt_info)})
     return StageOutput(run, {"final": fv, "calibration": calibration, "rotated": rotated,
                              "check": calibration.check, "summary": summary,
                              "acquisition": settings}, notes, written)

@@ -37,6 +37,10 @@ def _legend_texts(ax):
     return [t.get_text() for t in leg.get_texts()]
 
 
+def _texts(ax):
+    return "\n".join(t.get_text() for t in ax.texts)
+
+
 def _span_y(ax):
     """(y0, y1) of the axhspan patches of an axes."""
     out = []
@@ -82,8 +86,19 @@ def test_heading_correction_figure(p10):
     ax, ax2 = fig.axes
     hc = r.heading.to_xarray()
     att = hc["dh_source"].values == 0
-    (ln,) = _lines(ax, "dh: attitude")
-    assert_allclose(ln.get_ydata(), hc["dh"].values[att])
+    (ln,) = [ln for ln in ax.lines if ln.get_label().startswith("dh: attitude")]
+    # thousands of points are thinned (every k-th, said in the label)
+    k = int(np.ceil(att.sum() / plot.MAX_POINTS))
+    assert att.sum() > plot.MAX_POINTS and f"1 in {k} of {att.sum()} shown" in ln.get_label()
+    assert_allclose(ln.get_ydata(), hc["dh"].values[att][::k])
+    assert all(line.get_xdata().size <= plot.MAX_POINTS for line in ax.lines)
+    # the legend: off the data (a figure legend above the axes), only series that are drawn
+    assert ax.get_legend() is None and fig.legends
+    texts = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert len(texts) == len(ax.lines)
+    fig.canvas.draw()
+    leg_box = fig.legends[0].get_window_extent()
+    assert leg_box.y0 >= ax.get_window_extent().y1
     assert "[degree]" in ax.get_ylabel()
     assert "days since 1993-01-01" in ax2.get_xlabel()
     assert ax.child_axes, "no UTC date axis"
@@ -114,13 +129,15 @@ def test_bottomtrack_residuals_data_and_labels(p10):
             assert_allclose(east.get_xdata(), dday_from_time(fit.residuals["fix_time"].values, yearbase))
             assert_allclose(east.get_ydata(), fit.residuals["east_m"].values)
             assert_allclose(north.get_ydata(), fit.residuals["north_m"].values)
-            assert f"rms {fit.rms_2d_m:.1f} m" in _legend_texts(ax)
+            # the rms as text, no legend with meaningless line keys
+            assert ax.get_legend() is None
+            assert f"rms {fit.rms_2d_m:.1f} m" in _texts(ax)
         att = [f for f in bt.fits if f.segment == number and f.kind == "attitude"]
         for a in att:
             (ae,) = _lines(top, "attitude part east")
             assert_allclose(ae.get_ydata(), a.fit.residuals["east_m"].values)
-            assert f"att. {a.fit.rms_2d_m:.1f} m" in _legend_texts(top)
-            assert f"att. {a.fit_unrotated.rms_2d_m:.1f} m" in _legend_texts(bottom)
+            assert f"att. {a.fit.rms_2d_m:.1f} m" in _texts(top)
+            assert f"att. {a.fit_unrotated.rms_2d_m:.1f} m" in _texts(bottom)
             assert (a.start_dday, a.end_dday) in [tuple(np.round(s, 9)) for s in _span_x(top)] or any(
                 np.allclose(s, (a.start_dday, a.end_dday)) for s in _span_x(top))
         assert f"segment {number}" in top.get_title()
@@ -130,7 +147,19 @@ def test_bottomtrack_residuals_data_and_labels(p10):
     assert fig.axes[0].get_ylim() == fig.axes[1].get_ylim()
     texts = [t.get_text() for t in fig.texts]
     assert any("days since 1993-01-01" in t for t in texts)
+    assert any("unrotated: the same fits on the cruise without heading correction" in t for t in texts)
     assert fig.legends, "no figure legend"
+    # regular UTC ticks: whole 10 minutes of the clock, the same on the top and bottom axes
+    fig.canvas.draw()
+    for c in range(n):
+        top = fig.axes[2 * c]
+        locs = np.asarray(top.get_xticks())
+        assert locs.size >= 1
+        minutes = locs * 1440
+        assert_allclose(minutes, np.round(minutes / 10) * 10, atol=1e-6)
+        for lab in top.child_axes[0].get_xticklabels():
+            if lab.get_text():
+                assert lab.get_text()[-1] == "0", lab.get_text()  # HH:M0, never 02:39
 
 
 def test_bottomtrack_residuals_subset_track_and_errors(p10):
@@ -163,7 +192,7 @@ def test_fit_residuals_into_given_axes(p10):
 def test_watertrack_points_data(p10):
     _, r = p10
     wt, wtu = r.watertrack, r.watertrack_unrotated
-    fig = plot.watertrack_points(wt, unrotated=wtu)
+    fig = plot.watertrack_points(wt, unrotated=wtu, selection=None)
     assert len(fig.axes) == 4
     for (ax_a, ax_p), res in ((fig.axes[:2], wt), (fig.axes[2:], wtu)):
         ev = res.events
@@ -201,7 +230,7 @@ def test_watertrack_points_single_result_does_not_mutate(p10):
 def test_watertrack_histograms(p10):
     _, r = p10
     wt = r.watertrack
-    fig = plot.watertrack_histograms(wt)
+    fig = plot.watertrack_histograms(wt, selection=None)
     ax_p, ax_a, ax_d, ax_t = fig.axes[:4]
     kept = wt.edited
     for ax in (ax_p, ax_a, ax_d):
@@ -221,6 +250,30 @@ def test_watertrack_histograms(p10):
     assert_allclose(edited.get_ydata(), kept["dt"].values)
     assert "[s]" in ax_t.get_ylabel() and "days since" in ax_t.get_xlabel()
     fig.canvas.draw()
+
+
+def test_watertrack_figures_show_the_selection_the_result_uses(p10):
+    """By default the figures show "no attitude gaps" (the points of the final calibration),
+    say so in the title, and keep their legends off the data."""
+    _, r = p10
+    wt, wtu = r.watertrack, r.watertrack_unrotated
+    used = wt.subset(source_max=1, warn=False)
+    fig = plot.watertrack_points(wt, unrotated=wtu)
+    title = fig.axes[0].get_title(loc="left")
+    assert "no attitude gaps" in title and f"{used.n_used} of {used.n_total}" in title
+    assert _lines(fig.axes[0], f"edited (n = {used.n_used})")
+    assert "all points" in fig.axes[2].get_title(loc="left")  # unrotated: no heading sources
+    fig.canvas.draw()
+    for ax in fig.axes:
+        assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1
+    fig = plot.watertrack_histograms(wt)
+    assert "no attitude gaps" in fig._suptitle.get_text()
+    fig.canvas.draw()
+    for ax in fig.axes[:4]:
+        assert sum(p.get_height() for p in ax.patches) in (0, used.n_used)
+        assert ax.get_legend().get_window_extent().y0 >= ax.get_window_extent().y1 - 1
+    with pytest.raises(ValueError, match="selection"):
+        plot.watertrack_points(wt, selection="gaps")
 
 
 # --------------------------------------------------------------------------------------------
@@ -268,6 +321,44 @@ def test_calibration_check(p10, tmp_path):
     assert "[degree]" in ax_c.get_xlabel() and "[1]" in ax_c.get_ylabel()
     fig.savefig(tmp_path / "check.png", dpi=60)
     assert (tmp_path / "check.png").stat().st_size > 1000
+
+
+def test_calibration_check_total_se_for_every_estimate(p10):
+    """A thin capped total-SE whisker for every phase and amplitude estimate (equal to the
+    statistical SE when there is no systematic floor)."""
+    _, r = p10
+    fig = plot.calibration_check(r)
+    ax_p, ax_a = fig.axes[:2]
+    for ax, n in ((ax_p, len(r.combination.estimates)), (ax_a, 2 + len(r.bottomtrack.fits))):
+        capped = [c for c in ax.containers if c.lines[1]]  # errorbars drawn with caps
+        assert len(capped) == n
+
+
+def test_calibration_check_from_the_workbench_stage(tmp_path):
+    """Stage 4's result has no WT/BT objects: the amplitude panel shows the recorded WT and BT
+    estimates with their SEs (no empty 0-1 axis)."""
+    from adcpkit import workbench
+
+    run = tmp_path / "run"
+    workbench.stage_load_and_heading("sample:modern", run)
+    workbench.stage_bottom_track(run)
+    workbench.stage_water_track(run)
+    st = workbench.stage_final_rotation(run)
+    cal = st["calibration"]
+    assert cal.watertrack is None and cal.bottomtrack is None
+    est = cal.params["amplitude_estimates"]
+    fig = plot.calibration_check(cal)
+    ax_a = fig.axes[1]
+    a_pts = [ln for ln in ax_a.lines if ln.get_marker() == "o"]
+    assert_allclose([ln.get_xdata()[0] for ln in a_pts], [e["amplitude"] for e in est])
+    assert [t.get_text() for t in ax_a.get_yticklabels()] == [e["label"] for e in est]
+    assert est[0]["label"].startswith("WT ") and any(e["label"].startswith("BT ") for e in est)
+    lo, hi = ax_a.get_xlim()
+    assert lo > 0.5 and hi - lo < 0.1
+    # nothing to show: still no 0-1 axis
+    fig = plot.calibration_check(cal, amplitude_estimates=[])
+    lo, hi = fig.axes[1].get_xlim()
+    assert abs(0.5 * (lo + hi) - cal.amplitude) < 1e-9 and hi - lo < 0.1
 
 
 def test_calibration_check_modern(modern_result):
