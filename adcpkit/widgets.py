@@ -595,6 +595,9 @@ class BottomTrackEditor:
                           bbox_to_anchor=(0.0, 1.0), borderaxespad=0.2, frameon=False,
                           title=f"2-D rms {self.fit.rms_2d_m:.1f} m",
                           title_fontsize=plot.FONT["legend"], alignment="left")
+                # round UTC clock times, labelled in decimal days (no "+2.848e2" offset)
+                ax.xaxis.set_major_locator(plot._MidnightLocator(5))
+                ax.xaxis.set_major_formatter(plot._DdayFormatter())
                 plot._date_axis(ax, self._yearbase, nbins=5)
                 self.figure.subplots_adjust(left=0.1, right=0.98, top=0.78, bottom=0.17)
             self._image.value = _png(self.figure, self._pixel_ratio)
