@@ -81,7 +81,7 @@ class _MidnightLocator(mticker.Locator):
             # ticks are round clock times (MaxNLocator would otherwise offset large values)
             day = np.floor(lo)
             if hi - lo >= 2 / 24:
-                per, steps = 24.0, [1, 2, 3, 6, 10]
+                per, steps = 24.0, [1, 1.2, 2, 3, 4, 6, 8, 10]  # 1, 2, 3, 4, 6, 8, 12 hours
             else:
                 per, steps = 1440.0, [1, 1.5, 2, 3, 6, 10]  # 10, 15, 20, 30, 60 minutes
             ticks = day + np.round(mticker.MaxNLocator(self.nbins, steps=steps).tick_values(

@@ -272,6 +272,13 @@ def _run(notebooks, browser, lab, name, **kw) -> Notebook:
     return nb
 
 
+def _assert_rendered_table(nb: Notebook, text: str) -> None:
+    """A table shown as a rendered (HTML) DataFrame, not as printed text."""
+    tables = nb.page.locator(".jp-OutputArea-output[data-mime-type='text/html'] table")
+    found = [t for t in tables.all_inner_texts() if text in t.replace("\xa0", " ")]
+    nb.check(len(found) == 1, f"no rendered table with {text!r}", f"{tables.count()} HTML tables")
+
+
 def test_01_runs_clean(notebooks, browser, lab):
     nb = _run(notebooks, browser, lab, "01_load_and_heading")
     nb.check(nb.page.locator(".jp-OutputArea-output img").count() >= 1, "no heading figure shown")
@@ -280,6 +287,7 @@ def test_01_runs_clean(notebooks, browser, lab):
 
 def test_02_runs_and_its_editor_responds(notebooks, browser, lab):
     nb = _run(notebooks, browser, lab, "02_bottom_track")
+    _assert_rendered_table(nb, "φ (deg)")
     ed = ".adcpkit-bt-editor"
     nb.page.locator(ed).scroll_into_view_if_needed()
     stats, yml, img = nb.text(".adcpkit-bt-stats"), nb.text(".adcpkit-bt-yaml"), nb.src("img.adcpkit-bt-figure")
@@ -334,6 +342,7 @@ def test_02_runs_and_its_editor_responds(notebooks, browser, lab):
 
 def test_03_runs_and_its_editor_responds(notebooks, browser, lab):
     nb = _run(notebooks, browser, lab, "03_water_track", width=1100)
+    _assert_rendered_table(nb, "no attitude gaps")
     ed = ".adcpkit-wt-editor"
     nb.page.locator(ed).scroll_into_view_if_needed()
     nb.shot("editor")
@@ -394,6 +403,7 @@ def test_03_runs_and_its_editor_responds(notebooks, browser, lab):
 
 def test_04_runs_clean(notebooks, browser, lab):
     nb = _run(notebooks, browser, lab, "04_final_rotation")
+    _assert_rendered_table(nb, "check: rotated cruise")
     nb.check(nb.page.locator(".jp-OutputArea-output img").count() >= 1, "no calibration_check figure")
     summary = json.loads((Path(lab[1]) / "runs" / "p10sim" / "summary.json").read_text())
     nb.check(abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"], "check phase not ~0")
