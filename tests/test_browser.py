@@ -148,7 +148,7 @@ class Notebook:
         ws = name.split("_")[0]
         self.page.goto(f"{self.url}lab/workspaces/nb{ws}/tree/{name}.ipynb?reset")
         self.page.wait_for_selector(".jp-NotebookPanel .jp-CodeCell")
-        self._wait_kernel_idle(60)
+        self._wait_kernel_idle(120)  # a kernel starts slowly on a loaded CI machine
         # the committed metadata is what JupyterLab writes: opening does not modify the notebook
         self.page.wait_for_timeout(500)
         dirty = self.page.locator(".lm-DockPanel-tabBar .lm-TabBar-tab.jp-mod-dirty").count()

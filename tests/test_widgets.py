@@ -209,3 +209,13 @@ def test_watertrack_editor_layout_and_log_slider(p10, wt_editor):
     assert ed._yaml_html.layout.overflow == "auto" and "white-space: pre" in ed._yaml_html.value
     assert "heading-corrected points only" in str(
         [getattr(w, "value", "") for w in grid.children[-1].children])
+
+
+def test_watertrack_editor_shows_each_warning_once(p10, wt_editor):
+    """Both series raise the same warning when nothing is selected: it is listed once."""
+    ed = wt_editor
+    for k in widgets.EVENT_TYPES:
+        ed.controls[f"updn_{k}"].value = False
+    lines = [ln for ln in ed._stats_text().splitlines() if ln.startswith("warning:")]
+    assert lines and len(lines) == len(set(lines))
+    assert len(ed._warnings) == len(set(ed._warnings))
