@@ -652,8 +652,10 @@ def _amplitude_rows(result, amplitude_estimates):
         return rows
     rows = []
     if result.watertrack is not None:
-        rows.append(("WT " + result.watertrack.selection, result.watertrack.amplitude,
-                     result.watertrack.amplitude_se, "tab:blue"))
+        # the selection the final amplitude uses ("no attitude gaps" when there are sources)
+        wt = _wt_selection(result.watertrack, "auto")
+        name = "no attitude gaps" if wt is not result.watertrack else wt.selection
+        rows.append(("WT " + name, wt.amplitude, wt.amplitude_se, "tab:blue"))
     if result.watertrack_unrotated is not None:
         u = result.watertrack_unrotated
         rows.append(("WT " + u.selection + ", unrotated", u.amplitude, u.amplitude_se, "tab:cyan"))

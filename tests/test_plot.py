@@ -310,7 +310,9 @@ def test_calibration_check(p10, tmp_path):
     a_labels = [t.get_text() for t in ax_a.get_yticklabels()]
     assert len(a_labels) == 2 + len(r.bottomtrack.fits)
     a_pts = [ln for ln in ax_a.lines if ln.get_marker() == "o"]
-    expect = [r.watertrack.amplitude, r.watertrack_unrotated.amplitude] + [f.fit.amplitude for f in r.bottomtrack.fits]
+    used = r.watertrack.subset(source_max=1, warn=False)  # the selection of the final A
+    assert a_labels[0] == "WT no attitude gaps" and used.amplitude == pytest.approx(r.amplitude)
+    expect = [used.amplitude, r.watertrack_unrotated.amplitude] + [f.fit.amplitude for f in r.bottomtrack.fits]
     assert_allclose([ln.get_xdata()[0] for ln in a_pts], expect)
     assert "[1]" in ax_a.get_xlabel()
     # check: the point and the target
