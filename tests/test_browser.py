@@ -272,6 +272,19 @@ def _run(notebooks, browser, lab, name, **kw) -> Notebook:
     return nb
 
 
+def _clipped(nb: Notebook, ed: str) -> list[str]:
+    """Readouts, labels and check-box texts of an editor whose text does not fit, and the
+    editor itself when it is wider than the notebook."""
+    return nb.page.evaluate("""(ed) => {
+        const out = [];
+        for (const e of document.querySelectorAll(ed + ' .widget-readout, ' + ed + ' .widget-label, '
+                                                  + ed + ' .widget-checkbox label'))
+            if (e.scrollWidth > e.clientWidth + 1) out.push(e.innerText);
+        const box = document.querySelector(ed);
+        if (box.scrollWidth > box.clientWidth + 1) out.push('editor wider than the notebook');
+        return out; }""", ed)
+
+
 def _assert_rendered_table(nb: Notebook, text: str) -> None:
     """A table shown as a rendered (HTML) DataFrame, not as printed text."""
     tables = nb.page.locator(".jp-OutputArea-output[data-mime-type='text/html'] table")
@@ -293,6 +306,8 @@ def test_02_runs_and_its_editor_responds(notebooks, browser, lab):
     stats, yml, img = nb.text(".adcpkit-bt-stats"), nb.text(".adcpkit-bt-yaml"), nb.src("img.adcpkit-bt-figure")
     nb.check(stats.startswith("segment ") and img.startswith("blob:"), "editor not rendered", stats)
     segs0 = _yaml(nb, ".adcpkit-bt-yaml")["02_bottom_track"]["segments"]
+    clipped = _clipped(nb, ed)
+    nb.check(not clipped, "clipped readouts or labels", str(clipped))
     # the figure is sharp: the PNG holds at least twice the displayed pixels
     natural, shown = nb.page.locator("img.adcpkit-bt-figure").evaluate(
         "e => [e.naturalWidth, e.getBoundingClientRect().width]")
@@ -351,14 +366,7 @@ def test_03_runs_and_its_editor_responds(notebooks, browser, lab):
     nb.check("points kept" in stats and img.startswith("blob:"), "editor not rendered", stats)
 
     # at 1100 px with the file browser open nothing is clipped
-    clipped = nb.page.evaluate("""(ed) => {
-        const out = [];
-        for (const e of document.querySelectorAll(ed + ' .widget-readout, ' + ed + ' .widget-label, '
-                                                  + ed + ' .widget-checkbox label, .adcpkit-wt-yaml pre'))
-            if (e.scrollWidth > e.clientWidth + 1 && !e.closest('.adcpkit-wt-yaml')) out.push(e.innerText);
-        const box = document.querySelector(ed);
-        if (box.scrollWidth > box.clientWidth + 1) out.push('editor wider than the notebook');
-        return out; }""", ed)
+    clipped = _clipped(nb, ed)
     nb.check(not clipped, "clipped readouts or labels", str(clipped))
     sidebar = nb.page.locator("#jp-left-stack").is_visible()
     nb.check(sidebar, "the file browser is not open (layout not tested with it)")
