@@ -739,6 +739,8 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     Returns
     -------
     DisplacementFit
+        Its ``phase_se_deg`` includes the period's mean ``heading_correction_se`` in quadrature
+        when the cruise records one, as the segment rows of :func:`bottomtrack_calibration` do.
 
     Raises
     ------
@@ -756,7 +758,8 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      n_boot=n_boot, random_state=random_state, min_fixes=min_fixes,
                      positions=positions)
     _check_fit(fit, f"dday {prep.dday_start[first]:.4f}")
-    return fit
+    # the same phase SE as the segment rows of bottomtrack_calibration (heading term included)
+    return _with_heading_se(fit, prep, first, last)
 
 
 # --------------------------------------------------------------------------------------------

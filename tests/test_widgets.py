@@ -63,7 +63,10 @@ def test_watertrack_editor_thresholds_follow_edit_points(p10, wt_editor):
     assert s["n_used"] == keep.sum() < wt.n_used
     assert_allclose(s["amplitude"], wt.events["amp"].values[keep].mean())
     assert_allclose(s["phase_deg"], wt.events["ph"].values[keep].mean())
-    assert_allclose(s["phase_se_deg"], wt.events["ph"].values[keep].std(ddof=1) / np.sqrt(keep.sum()))
+    # the SE of the mean: the scatter term, with the heading-correction term of the stage
+    # (watertrack: hypot(s/sqrt(N), phase_se_heading_deg)) for the points the editor keeps
+    se_scatter = wt.events["ph"].values[keep].std(ddof=1) / np.sqrt(keep.sum())
+    assert_allclose(s["phase_se_deg"], np.hypot(se_scatter, ed.result.phase_se_heading_deg))
     assert ed.parameters["clip_var"] == 0.03 and ed.parameters["clip_amp"] == 0.02
     assert yaml.safe_load(ed.yaml)["notebook_parameters"]["03_water_track"]["clip_var"] == 0.03
     # the given results are not modified
