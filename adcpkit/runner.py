@@ -1,28 +1,29 @@
-"""Batch execution of the notebook chain with papermill: one cruise or many.
+"""Batch execution of the notebook chain: one cruise or many.
 
 ``adcpkit run CONFIG.yaml`` runs the chain of notebooks for one cruise; ``adcpkit batch
-CONFIG...`` runs many cruises in parallel (a process pool, one kernel per worker, BLAS threads
-pinned to 1) or on a dask.distributed cluster given a scheduler address.
+CONFIG...`` runs many cruises in parallel (a process pool, BLAS threads pinned to 1) or on a
+dask.distributed cluster given a scheduler address. The configuration keys are declared in
+:data:`adcpkit.config.RUN_KEYS` and documented in docs/configuration.md; the whole file is
+checked before anything runs, and so are the parameters of every notebook in the chain
+(:func:`adcpkit.config.check_chain_parameters`).
 
-Configuration (YAML)::
+Execution keeps papermill's semantics: each notebook's parameters cell is followed by an
+injected cell with the run's values, the executed notebooks are saved in
+``<run_dir>/notebooks/``, and a failing notebook is kept there with its error (the run stops
+with :class:`RunError`; the CLI prints a one-line reason and exits non-zero). The default
+engine (``engine: kernel``) runs the whole chain in one kernel with the namespace reset between
+notebooks, which saves a kernel start and the imports per notebook; ``engine: papermill`` runs
+one papermill kernel per notebook.
 
-    cruise: sample:p10          # a cruise netCDF path, or sample:<name>
-    cruise_id: p10sim           # optional; default: the cruise's cruise_id attribute
-    runs_dir: runs              # parent of the run folder runs/<cruise_id>/
-    cell_timeout_s: 900         # per-cell timeout
-    notebooks: [01_load_and_heading, 02_bottom_track, 03_water_track, 04_final_rotation]
-    parameters: {}              # passed to every notebook that has them
-    notebook_parameters:        # per-notebook parameters
-      03_water_track: {clip_var: 0.07}
-
-Each notebook receives ``cruise`` and ``run_dir`` plus its parameters; unknown parameter names
-are rejected before anything runs (papermill itself only warns). Executed notebooks are saved
-in ``<run_dir>/notebooks/``; a failing notebook is kept there with its error, and the run stops
-with :class:`RunError` (the CLI prints a one-line reason and exits non-zero).
+The run folder never mixes runs: an existing one is refused unless ``overwrite`` is set, and
+then its contents move to ``previous/<UTC time>/``. While a run is going, the folder holds an
+``INCOMPLETE`` marker and ``manifest.json`` says ``"status": "incomplete"``; a failed run keeps
+the marker and has no ``summary.json`` (see :mod:`adcpkit.manifest`).
 """
 
 from __future__ import annotations
 
+import ast
 import json
 import os
 import time
@@ -30,12 +31,11 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
+from .config import NOTEBOOK_PARAMETERS, NOTEBOOKS, ConfigError, check_chain_parameters, validate_config
 
-__all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "NOTEBOOKS",
-           "notebook_dir", "SUMMARY_KEYS"]
+__all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
+           "notebook_dir", "SUMMARY_KEYS", "declared_parameters"]
 
-NOTEBOOKS = ("01_load_and_heading", "02_bottom_track", "03_water_track", "04_final_rotation")
 SUMMARY_KEYS = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
                 "check_amplitude", "check_phase_deg")
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
@@ -61,7 +61,7 @@ def notebook_dir() -> Path:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """A validated run configuration (see the module docstring for the YAML keys)."""
+    """A validated run configuration (keys: :data:`adcpkit.config.RUN_KEYS`)."""
 
     cruise: str
     cruise_id: str
@@ -72,23 +72,90 @@ class RunConfig:
     notebook_parameters: dict = field(default_factory=dict)
     notebook_dir: Path = field(default_factory=notebook_dir)
     source: Path | None = None
+    overwrite: bool = False
+    figure_formats: tuple[str, ...] = ("png", "pdf")
+    engine: str = "kernel"
+    resolved: dict = field(default_factory=dict)
 
     @property
     def run_dir(self) -> Path:
         return self.runs_dir / self.cruise_id
 
+    def cruise_path(self) -> Path:
+        """The cruise file (the sample's file for ``sample:<name>``)."""
+        if self.cruise.startswith("sample:"):
+            from .sample import sample_path
 
-_KEYS = {"cruise", "cruise_id", "runs_dir", "cell_timeout_s", "notebooks", "parameters",
-         "notebook_parameters", "notebook_dir"}
+            return sample_path(self.cruise.split(":", 1)[1])
+        return Path(self.cruise)
+
+    def to_dict(self) -> dict:
+        """The resolved configuration, as plain JSON-able values."""
+        return {"cruise": self.cruise, "cruise_id": self.cruise_id, "runs_dir": str(self.runs_dir),
+                "cell_timeout_s": self.cell_timeout_s, "notebooks": list(self.notebooks),
+                "parameters": self.parameters, "notebook_parameters": self.notebook_parameters,
+                "notebook_dir": str(self.notebook_dir), "overwrite": self.overwrite,
+                "figure_formats": list(self.figure_formats), "engine": self.engine,
+                "source": str(self.source) if self.source else None}
 
 
-def load_config(path_or_dict) -> RunConfig:
-    """Read and validate a run configuration.
+def declared_parameters(nb_path: Path) -> dict:
+    """Parameter names and default values of a notebook's ``parameters`` cell (its literal
+    assignments), read without a kernel."""
+    nb = json.loads(Path(nb_path).read_text())
+    for cell in nb.get("cells", []):
+        if cell.get("cell_type") == "code" and "parameters" in cell.get("metadata", {}).get("tags", []):
+            src = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
+            out = {}
+            for node in ast.parse(src).body:
+                if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+                    try:
+                        out[node.targets[0].id] = ast.literal_eval(node.value)
+                    except ValueError:
+                        out[node.targets[0].id] = None
+            return out
+    return {}
+
+
+def _read_yaml(source: Path):
+    import yaml
+
+    if not source.exists():
+        raise RunError(f"configuration file {source} not found")
+    if source.is_dir():
+        raise RunError(f"{source} is a folder, not a YAML configuration file")
+    try:
+        text = source.read_bytes()
+    except OSError as err:
+        raise RunError(f"cannot read the configuration file {source}: {err.strerror}") from None
+    if not text.strip():
+        raise RunError(f"{source} is empty: a configuration needs at least 'cruise' "
+                       "(see docs/configuration.md)")
+    if b"\0" in text[:4096]:
+        raise RunError(f"{source} is not a YAML configuration file (binary content)")
+    try:
+        return yaml.safe_load(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise RunError(f"{source} is not a YAML configuration file (not UTF-8 text)") from None
+    except yaml.YAMLError as err:
+        raise RunError(f"{source}: not valid YAML ({' '.join(str(err).split())})") from None
+
+
+def load_config(path_or_dict, **overrides) -> RunConfig:
+    """Read and validate a run configuration as a whole, before anything runs.
 
     Parameters
     ----------
     path_or_dict : str, path-like or dict
         YAML file, or the same content as a dict. Relative paths in a file are relative to it.
+    **overrides
+        Keys that replace the file's (e.g. ``overwrite=True`` from the CLI's ``--overwrite``).
+
+    Raises
+    ------
+    RunError
+        One line naming every problem: unknown keys, the key, expected type and value found of
+        each bad value, missing files, unknown notebooks and parameters, bad parameter values.
     """
     base = Path.cwd()
     source = None
@@ -96,80 +163,67 @@ def load_config(path_or_dict) -> RunConfig:
         raw = dict(path_or_dict)
     else:
         source = Path(path_or_dict)
-        if not source.exists():
-            raise RunError(f"configuration file {source} not found")
-        try:
-            raw = yaml.safe_load(source.read_text()) or {}
-        except yaml.YAMLError as err:
-            raise RunError(f"{source}: not valid YAML ({str(err).splitlines()[0]})") from None
+        raw = _read_yaml(source)
         base = source.resolve().parent
-        if not isinstance(raw, dict):
-            raise RunError(f"{source}: expected a mapping of settings, found {type(raw).__name__}")
-    unknown = set(raw) - _KEYS
-    if unknown:
-        raise RunError(f"unknown configuration key(s) {sorted(unknown)}; allowed: {sorted(_KEYS)}")
-    if "cruise" not in raw:
-        raise RunError("configuration needs 'cruise' (a cruise netCDF path or sample:<name>)")
-    cruise = str(raw["cruise"])
+    if isinstance(raw, dict):
+        raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
+    try:
+        conf = validate_config(raw, source=str(source) if source else None)
+    except ConfigError as err:
+        raise RunError(str(err)) from None
+    where = f"{source}: " if source else ""
+    cruise = conf["cruise"]
     if not cruise.startswith("sample:"):
-        p = Path(cruise)
+        p = Path(cruise).expanduser()
         cruise = str(p if p.is_absolute() else (base / p).resolve())
         if not Path(cruise).exists():
-            raise RunError(f"cruise file {cruise} not found")
-    if raw.get("cruise_id"):
-        cruise_id = str(raw["cruise_id"])
+            raise RunError(f"{where}cruise: file {cruise} not found")
+        if Path(cruise).is_dir():
+            raise RunError(f"{where}cruise: {cruise} is a folder, not a cruise netCDF file")
+    else:
+        from .sample import SAMPLES
+
+        if cruise.split(":", 1)[1] not in SAMPLES:
+            raise RunError(f"{where}cruise: unknown sample {cruise!r}; samples: "
+                           + ", ".join(f"sample:{s}" for s in SAMPLES))
+    if conf.get("cruise_id"):
+        cruise_id = conf["cruise_id"]
     else:
         from .workbench import cruise_id_of
 
         try:
             cruise_id = cruise_id_of(cruise)
         except (OSError, ValueError) as err:
-            raise RunError(f"cannot read the cruise {cruise}: {err}") from None
-    runs_dir = Path(raw.get("runs_dir", "runs"))
+            raise RunError(f"{where}cruise: cannot read {cruise} as a netCDF cruise file "
+                           f"({' '.join(str(err).split())})") from None
+    if "/" in cruise_id or cruise_id in (".", ".."):
+        raise RunError(f"{where}cruise_id: expected a folder name, found {cruise_id!r}")
+    runs_dir = Path(conf["runs_dir"]).expanduser()
     runs_dir = runs_dir if runs_dir.is_absolute() else (base / runs_dir)
-    nb_dir = Path(raw["notebook_dir"]) if "notebook_dir" in raw else notebook_dir()
+    nb_dir = Path(conf["notebook_dir"]).expanduser() if "notebook_dir" in conf else notebook_dir()
     nb_dir = nb_dir if nb_dir.is_absolute() else (base / nb_dir)
-    notebooks = tuple(raw.get("notebooks", NOTEBOOKS))
-    for name in notebooks:
-        if not (nb_dir / f"{name}.ipynb").exists():
-            raise RunError(f"notebook {name!r} not found in {nb_dir}")
-    per_nb = dict(raw.get("notebook_parameters") or {})
-    for name in per_nb:
-        if name not in notebooks:
-            raise RunError(f"notebook_parameters names {name!r}, which is not in the chain {list(notebooks)}")
-    timeout = float(raw.get("cell_timeout_s", 900.0))
-    if timeout <= 0:
-        raise RunError(f"cell_timeout_s must be positive; found {timeout}")
-    cfg = RunConfig(cruise=cruise, cruise_id=cruise_id, runs_dir=runs_dir, cell_timeout_s=timeout,
-                    notebooks=notebooks, parameters=dict(raw.get("parameters") or {}),
-                    notebook_parameters=per_nb, notebook_dir=nb_dir, source=source)
-    _check_parameter_names(cfg)
-    return cfg
-
-
-def _declared_parameters(nb_path: Path) -> dict:
-    import papermill as pm
-
-    return pm.inspect_notebook(str(nb_path))
-
-
-def _check_parameter_names(cfg: RunConfig) -> None:
-    """Reject parameter names that no notebook declares, and notebook-specific unknown names."""
-    declared_any = set()
-    for name in cfg.notebooks:
-        declared = set(_declared_parameters(cfg.notebook_dir / f"{name}.ipynb"))
-        declared_any |= declared
-        extra = set(cfg.notebook_parameters.get(name, {})) - declared
-        if extra:
-            raise RunError(f"notebook {name!r} has no parameter(s) {sorted(extra)}; "
-                           f"it declares {sorted(declared)}")
-    extra = set(cfg.parameters) - declared_any
-    if extra:
-        raise RunError(f"no notebook in the chain declares parameter(s) {sorted(extra)}")
+    notebooks = tuple(conf["notebooks"])
+    missing = [n for n in notebooks if not (nb_dir / f"{n}.ipynb").is_file()]
+    if missing:
+        raise RunError(f"{where}notebooks: {', '.join(map(repr, missing))} not found in {nb_dir} "
+                       f"(it has {', '.join(sorted(p.stem for p in nb_dir.glob('*.ipynb')))})")
+    declared = {n: declared_parameters(nb_dir / f"{n}.ipynb") for n in notebooks}
+    try:
+        resolved = check_chain_parameters(notebooks, conf["parameters"], conf["notebook_parameters"],
+                                          declared)
+    except ConfigError as err:
+        raise RunError(f"{where}{err}") from None
+    return RunConfig(cruise=cruise, cruise_id=cruise_id, runs_dir=runs_dir,
+                     cell_timeout_s=float(conf["cell_timeout_s"]), notebooks=notebooks,
+                     parameters=dict(conf["parameters"]), notebook_parameters=dict(conf["notebook_parameters"]),
+                     notebook_dir=nb_dir, source=source, overwrite=conf["overwrite"],
+                     figure_formats=tuple(conf["figure_formats"]), engine=conf["engine"],
+                     resolved=resolved)
 
 
 def _parameters_for(cfg: RunConfig, name: str) -> dict:
-    declared = _declared_parameters(cfg.notebook_dir / f"{name}.ipynb")
+    """The values injected into a notebook: what the configuration sets, plus cruise and run_dir."""
+    declared = declared_parameters(cfg.notebook_dir / f"{name}.ipynb")
     params = {k: v for k, v in cfg.parameters.items() if k in declared}
     params.update(cfg.notebook_parameters.get(name, {}))
     if "cruise" in declared:
@@ -179,33 +233,146 @@ def _parameters_for(cfg: RunConfig, name: str) -> dict:
     return params
 
 
-def run_chain(config, *, progress: bool = False) -> dict:
-    """Execute the notebook chain for one cruise; return the run summary.
+# ---------------------------------------------------------------------------------------------
+# Engines
+# ---------------------------------------------------------------------------------------------
 
-    Parameters
-    ----------
-    config : RunConfig, dict or path
-        The run configuration.
-    progress : bool, keyword-only
-        Show papermill's progress bar (off in batch runs).
+def _inject(nb, params: dict):
+    """Papermill's parameter injection: a cell tagged ``injected-parameters`` after the
+    ``parameters`` cell (replacing an earlier injected cell)."""
+    import nbformat
 
-    Returns
-    -------
-    dict
-        The run summary (``summary.json`` in the run folder, written by the last notebook),
-        with the wall time and the executed notebooks added.
-    """
+    lines = ["# Parameters"] + [f"{k} = {v!r}" for k, v in params.items()]
+    cell = nbformat.v4.new_code_cell("\n".join(lines) + "\n")
+    cell.metadata["tags"] = ["injected-parameters"]
+    cells = [c for c in nb.cells if "injected-parameters" not in c.metadata.get("tags", [])]
+    idx = next((i + 1 for i, c in enumerate(cells) if "parameters" in c.metadata.get("tags", [])), 0)
+    nb.cells = cells[:idx] + [cell] + cells[idx:]
+    nb.metadata["papermill"] = {"parameters": params, "engine": "adcpkit-kernel"}
+    return nb
+
+
+def _mark_failure(nb, cell_index: int):
+    """Papermill's markers: a note at the top and just before the cell that failed."""
+    import nbformat
+
+    top = nbformat.v4.new_markdown_cell(
+        '<span style="color:red; font-family:Helvetica Neue, Helvetica, Arial, sans-serif; font-size:2em;">'
+        "An Exception was encountered at '<a href=\"#papermill-error-cell\">In [%s]</a>'.</span>"
+        % (nb.cells[cell_index].get("execution_count") or ""))
+    here = nbformat.v4.new_markdown_cell(
+        '<span id="papermill-error-cell" style="color:red; font-family:Helvetica Neue, Helvetica, '
+        'Arial, sans-serif; font-size:2em;">Execution using papermill encountered an exception here '
+        "and stopped:</span>")
+    top.metadata["tags"] = here.metadata["tags"] = ["papermill-error-cell-tag"]
+    nb.cells = [top] + nb.cells[:cell_index] + [here] + nb.cells[cell_index:]
+    return nb
+
+
+_RESET = ("get_ipython().run_line_magic('reset', '-f')\n"
+          "import matplotlib.pyplot as _plt; _plt.close('all'); del _plt\n")
+
+
+class _Kernel:
+    """One kernel for a whole chain (nbclient), quiet on the user's terminal."""
+
+    def __init__(self, cwd: Path, timeout: float, env: dict):
+        self.cwd, self.timeout, self.env = cwd, timeout, env
+        self.first = None
+
+    def run(self, nb, *, reset: bool):
+        import nbformat
+        from nbclient import NotebookClient
+
+        if self.first is not None and reset:
+            self._run_quiet(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(_RESET)]))
+        return self._run_quiet(nb)
+
+    def _run_quiet(self, nb):
+        from nbclient import NotebookClient
+
+        if self.first is None:
+            client = NotebookClient(nb, timeout=self.timeout, kernel_name="python3",
+                                    resources={"metadata": {"path": str(self.cwd)}})
+            self.first = client
+            # the kernel's own stderr (e.g. jupyter_client's "running over TCP without
+            # encryption" warning) goes to a log file in the run folder, not to the terminal
+            log = open(self.cwd / "kernel.log", "ab")
+            try:
+                client.execute(cleanup_kc=False, env=self.env, stdout=log, stderr=log)
+            finally:
+                log.close()
+            return client.nb
+        client = NotebookClient(nb, km=self.first.km, timeout=self.timeout, kernel_name="python3",
+                                resources={"metadata": {"path": str(self.cwd)}})
+        client.kc = self.first.kc
+        client.execute(cleanup_kc=False)
+        return client.nb
+
+    def close(self):
+        if self.first is not None and self.first.km is not None:
+            try:
+                self.first._cleanup_kernel()
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+
+
+def _kernel_env(cfg: RunConfig) -> dict:
+    env = dict(os.environ)
+    env.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    env["ADCPKIT_FIGURE_FORMATS"] = ",".join(cfg.figure_formats)
+    env["PYTHONWARNINGS"] = env.get("PYTHONWARNINGS", "")
+    return env
+
+
+def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
+    import nbformat
+    from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
+
+    timings = {}
+    kernel = _Kernel(run_dir, cfg.cell_timeout_s, _kernel_env(cfg))
+    try:
+        for i, name in enumerate(cfg.notebooks):
+            _note_current(run_dir, name)
+            dst = run_dir / "notebooks" / f"{name}.ipynb"
+            nb = _inject(nbformat.read(str(cfg.notebook_dir / f"{name}.ipynb"), as_version=4),
+                         _parameters_for(cfg, name))
+            t1 = time.perf_counter()
+            try:
+                kernel.run(nb, reset=i > 0)
+            except CellExecutionError as err:
+                idx = next((j for j, c in enumerate(nb.cells) if c.cell_type == "code" and any(
+                    o.get("output_type") == "error" for o in c.get("outputs", []))), None)
+                count = nb.cells[idx].get("execution_count") if idx is not None else "?"
+                if idx is not None:
+                    _mark_failure(nb, idx)
+                nbformat.write(nb, str(dst))
+                first = str(err.evalue).strip().splitlines()[0] if err.evalue else ""
+                raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {count} "
+                               f"({err.ename}: {first}); executed notebook kept at {dst}") from None
+            except (CellTimeoutError, DeadKernelError, RuntimeError, TimeoutError) as err:
+                nbformat.write(nb, str(dst))
+                first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+                raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
+                               f"({type(err).__name__}: {first}); executed notebook kept at {dst}") from None
+            nbformat.write(nb, str(dst))
+            timings[name] = round(time.perf_counter() - t1, 2)
+            if progress:
+                print(f"  {name}: {timings[name]:.1f} s", flush=True)
+    finally:
+        kernel.close()
+    return timings
+
+
+def _execute_papermill(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
     import papermill as pm
 
-    cfg = config if isinstance(config, RunConfig) else load_config(config)
-    run_dir = cfg.run_dir
-    out_nb = run_dir / "notebooks"
-    out_nb.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
     timings = {}
+    os.environ["ADCPKIT_FIGURE_FORMATS"] = ",".join(cfg.figure_formats)
     for name in cfg.notebooks:
+        _note_current(run_dir, name)
         src = cfg.notebook_dir / f"{name}.ipynb"
-        dst = out_nb / f"{name}.ipynb"
+        dst = run_dir / "notebooks" / f"{name}.ipynb"
         t1 = time.perf_counter()
         try:
             pm.execute_notebook(str(src), str(dst), parameters=_parameters_for(cfg, name),
@@ -220,15 +387,139 @@ def run_chain(config, *, progress: bool = False) -> dict:
             raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete ({type(err).__name__}: "
                            f"{first}); executed notebook kept at {dst}") from None
         timings[name] = round(time.perf_counter() - t1, 2)
-    summary_path = run_dir / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    missing = [k for k in SUMMARY_KEYS if k not in summary] if cfg.notebooks == NOTEBOOKS else []
-    if missing:
-        raise RunError(f"{cfg.cruise_id}: the chain finished but summary.json lacks {missing}")
-    summary.update(cruise_id=cfg.cruise_id, run_dir=str(run_dir),
+    return timings
+
+
+def _note_current(run_dir: Path, name: str) -> None:
+    """Record the notebook being run in the incomplete marker (what an interrupted run reached)."""
+    marker = run_dir / "INCOMPLETE"
+    if marker.exists():
+        text = marker.read_text().split("\nrunning notebook ")[0].rstrip("\n")
+        marker.write_text(f"{text}\nrunning notebook {name}\n")
+
+
+def _inputs(cfg: RunConfig) -> list[dict]:
+    from .manifest import file_record
+
+    recs = [file_record(cfg.cruise_path(), role="cruise")]
+    if cfg.source is not None:
+        recs.append(file_record(cfg.source, role="configuration"))
+    recs += [file_record(cfg.notebook_dir / f"{n}.ipynb", role="notebook") for n in cfg.notebooks]
+    return recs
+
+
+def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
+              engine: str | None = None) -> dict:
+    """Execute the notebook chain for one cruise; return the run summary.
+
+    Parameters
+    ----------
+    config : RunConfig, dict or path
+        The run configuration.
+    progress : bool, keyword-only
+        Print each notebook's time (papermill engine: its progress bar).
+    overwrite : bool, keyword-only
+        Override the configuration's ``overwrite``: move an existing run folder's contents to
+        ``previous/<UTC time>/`` instead of refusing.
+    engine : {"kernel", "papermill"}, keyword-only
+        Override the configuration's ``engine``.
+
+    Returns
+    -------
+    dict
+        The run summary (``summary.json`` in the run folder, written by the last notebook),
+        with the run id, wall time and the notebook times added.
+    """
+    from dataclasses import replace
+
+    from .manifest import finish_manifest, prepare_run_dir, run_id_for, start_manifest, utc_now
+
+    cfg = config if isinstance(config, RunConfig) else load_config(config)
+    if overwrite is not None:
+        cfg = replace(cfg, overwrite=overwrite)
+    if engine is not None:
+        cfg = replace(cfg, engine=engine)
+    run_dir = cfg.run_dir
+    try:
+        previous = prepare_run_dir(run_dir, overwrite=cfg.overwrite)
+    except ValueError as err:
+        raise RunError(str(err)) from None
+    started = utc_now()
+    run_id = run_id_for(cfg.cruise_id, started)
+    (run_dir / "notebooks").mkdir(parents=True, exist_ok=True)
+    man = start_manifest(run_dir, run_id=run_id, started=started, inputs=_inputs(cfg),
+                         config=cfg.to_dict(), parameters=cfg.resolved, previous=previous)
+    t0 = time.perf_counter()
+    execute = _execute_kernel if cfg.engine == "kernel" else _execute_papermill
+    try:
+        timings = execute(cfg, run_dir, progress)
+        summary_path = run_dir / "summary.json"
+        summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+        missing = [k for k in SUMMARY_KEYS if k not in summary] if cfg.notebooks == NOTEBOOKS else []
+        if missing:
+            raise RunError(f"{cfg.cruise_id}: the chain finished but summary.json lacks {missing}")
+    except BaseException as err:
+        msg = str(err) if isinstance(err, RunError) else f"{type(err).__name__}: {err}"
+        finish_manifest(run_dir, man, status="interrupted" if isinstance(err, KeyboardInterrupt) else "failed",
+                        error=msg)
+        raise
+    summary.update(cruise_id=cfg.cruise_id, run_dir=str(run_dir), run_id=run_id,
                    wall_time_s=round(time.perf_counter() - t0, 2), notebook_time_s=timings)
     summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
+    finish_manifest(run_dir, man, status="complete", timings=timings)
     return summary
+
+
+def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: bool = False) -> dict:
+    """Recheck a run folder: checksums of its outputs and inputs, then rerun the chain into a
+    temporary folder with the recorded configuration and compare the numbers of ``summary.json``.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        A run folder written by :func:`run_chain` (it has ``manifest.json``).
+    rerun : bool, keyword-only
+        Rerun the chain (False: checksums only).
+    rtol : float, keyword-only
+        Relative tolerance of the number comparison (dimensionless).
+    progress : bool, keyword-only
+        Print the rerun's notebook times.
+
+    Returns
+    -------
+    dict
+        ``ok``, ``problems`` (list of str) and ``compared`` (key to (recorded, rerun) values).
+    """
+    import math
+    import tempfile
+
+    from .manifest import check_manifest, read_manifest
+
+    run_dir = Path(run_dir)
+    try:
+        man = read_manifest(run_dir)
+    except ValueError as err:
+        raise RunError(str(err)) from None
+    problems = check_manifest(run_dir, man)
+    compared = {}
+    if rerun and not problems:
+        recorded = json.loads((run_dir / "summary.json").read_text())
+        conf = dict(man["config"])
+        for k in ("source", "overwrite"):
+            conf.pop(k, None)
+        with tempfile.TemporaryDirectory(prefix="adcpkit-verify-") as tmp:
+            conf["runs_dir"] = tmp
+            again = run_chain(load_config(conf), progress=progress)
+            for k in (*SUMMARY_KEYS, "check_amplitude_se", "check_phase_se_deg", "combination_p_value"):
+                a, b = recorded.get(k), again.get(k)
+                compared[k] = (a, b)
+                if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+                    same = (math.isnan(a) and math.isnan(b)) or math.isclose(a, b, rel_tol=rtol, abs_tol=1e-12)
+                else:
+                    same = a == b
+                if not same:
+                    problems.append(f"{k}: recorded {a!r}, rerun {b!r}")
+    return {"ok": not problems, "problems": problems, "compared": compared, "run_id": man.get("run_id")}
 
 
 def _pin_threads() -> None:
@@ -246,28 +537,49 @@ def _run_one(config) -> dict:
 
 
 def run_batch(configs, *, workers: int | None = None, scheduler: str | None = None,
-              summary_csv: str | os.PathLike | None = None):
+              summary_csv: str | os.PathLike | None = None, overwrite: bool | None = None):
     """Run many cruises; return the cross-cruise summary as a pandas DataFrame.
 
     Parameters
     ----------
     configs : sequence of RunConfig, dict or path
-        One configuration per cruise (validated before anything runs).
+        One configuration per cruise (all validated before anything runs).
     workers : int, keyword-only
-        Worker processes (default: the number of CPUs). Each worker runs one kernel at a time
-        with BLAS threads pinned to 1.
+        Worker processes (default: the number of CPUs), BLAS threads pinned to 1.
     scheduler : str, keyword-only
         Address of a dask.distributed scheduler (``tcp://host:8786``): run there instead of a
         local process pool (needs the ``dask`` extra).
     summary_csv : path, keyword-only
         Where to write the table (default: beside the first run folder, ``batch_summary.csv``).
+    overwrite : bool, keyword-only
+        Override every configuration's ``overwrite``.
     """
+    from dataclasses import replace
+
     import pandas as pd
 
-    cfgs = [c if isinstance(c, RunConfig) else load_config(c) for c in configs]
-    ids = [c.cruise_id for c in cfgs]
+    cfgs, problems = [], []
+    for c in configs:
+        try:
+            cfgs.append(c if isinstance(c, RunConfig) else load_config(c))
+        except RunError as err:
+            problems.append(str(err))
+    if problems:
+        raise RunError(" | ".join(problems))
+    if overwrite is not None:
+        cfgs = [replace(c, overwrite=overwrite) for c in cfgs]
+    ids = [str(c.run_dir) for c in cfgs]
     if len(set(ids)) != len(ids):
-        raise RunError(f"duplicate cruise_id(s) in the batch: {sorted({i for i in ids if ids.count(i) > 1})}")
+        dup = sorted({Path(i).name for i in ids if ids.count(i) > 1})
+        raise RunError(f"duplicate cruise_id(s) in the batch: {dup} (set cruise_id in the configurations)")
+    if not any(c.overwrite for c in cfgs):
+        from .manifest import INCOMPLETE  # noqa: F401 - refuse early, before any cruise runs
+
+        used = [c.run_dir for c in cfgs if c.run_dir.exists() and any(
+            p.name != "previous" for p in c.run_dir.iterdir())]
+        if used:
+            raise RunError(f"run folder(s) {', '.join(map(str, used))} already hold outputs; give "
+                           "--overwrite to move them to previous/<UTC time>/")
     if scheduler:
         try:
             from distributed import Client

@@ -12,15 +12,14 @@ can be rerun alone. Layout::
         notebooks/  executed notebooks (batch runs)
         summary.json
 
-Also :func:`resolve_cruise` (a path or ``sample:<name>``) and :func:`check_parameters`, which a
-notebook calls on its parameters cell so that a bad value fails with a clear message.
+Also :func:`resolve_cruise` (a path or ``sample:<name>``) and :func:`check_notebook_parameters`,
+which a notebook calls after its parameters cell so that a bad value fails with a clear message
+(the rules are :data:`adcpkit.config.NOTEBOOK_PARAMETERS`, the same the runner checks).
 """
 
 from __future__ import annotations
 
 import json
-import math
-import numbers
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +40,8 @@ from .tables import markdown_table
 from .watertrack import markdown_table as wt_markdown
 from .watertrack import watertrack_calibration, window_indices
 
-__all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "run_folder",
+__all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "check_notebook_parameters",
+           "figure_formats", "run_folder",
            "default_runs_dir", "run_folder_for", "cruise_id_of", "stage_load_and_heading", "stage_bottom_track", "stage_water_track",
            "stage_final_rotation"]
 
@@ -61,7 +61,8 @@ def resolve_cruise(cruise: str | Path) -> xr.Dataset:
 
 
 def check_parameters(values: dict, spec: dict) -> dict:
-    """Validate notebook parameters; raise ``ValueError`` naming the first bad one.
+    """Validate notebook parameters; raise :class:`adcpkit.config.ConfigError` (a ValueError)
+    naming every bad one.
 
     Parameters
     ----------
@@ -70,31 +71,47 @@ def check_parameters(values: dict, spec: dict) -> dict:
     spec : dict
         Parameter name to a rule: a type (or tuple of types), a tuple ``(type, low, high)`` with
         numbers (or None) as bounds for an inclusive numeric range, or a set/list of allowed
-        values.
+        values (the rules of :mod:`adcpkit.config`).
 
     Returns
     -------
     dict
         `values`, unchanged.
     """
-    for name, rule in spec.items():
-        if name not in values:
-            raise ValueError(f"parameter {name!r} is missing")
-        v = values[name]
-        if isinstance(rule, (set, frozenset, list)):
-            if v not in rule:
-                raise ValueError(f"parameter {name!r} = {v!r}; allowed: {sorted(map(str, rule))}")
-        elif (isinstance(rule, tuple) and len(rule) == 3 and isinstance(rule[0], type)
-              and not isinstance(rule[1], type) and not isinstance(rule[2], type)):
-            typ, lo, hi = rule
-            if not isinstance(v, typ) or isinstance(v, bool) or (isinstance(v, numbers.Real) and not math.isfinite(v)):
-                raise ValueError(f"parameter {name!r} must be {typ.__name__}; found {v!r}")
-            if (lo is not None and v < lo) or (hi is not None and v > hi):
-                raise ValueError(f"parameter {name!r} = {v!r} is outside [{lo}, {hi}]")
-        elif not isinstance(v, rule):
-            want = rule.__name__ if isinstance(rule, type) else " or ".join(t.__name__ for t in rule)
-            raise ValueError(f"parameter {name!r} must be {want}; found {v!r} ({type(v).__name__})")
-    return values
+    from .config import Range
+    from .config import check_parameters as _check
+
+    def rule_of(rule):
+        if (isinstance(rule, tuple) and len(rule) == 3 and isinstance(rule[0], type)
+                and not isinstance(rule[1], type) and not isinstance(rule[2], type)):
+            return Range(*rule)
+        return rule
+
+    return _check(values, {k: rule_of(r) for k, r in spec.items()})
+
+
+def check_notebook_parameters(notebook: str, namespace: dict) -> dict:
+    """Check a notebook's parameters against :data:`adcpkit.config.NOTEBOOK_PARAMETERS` (the
+    one spec the runner uses too); return them as a dict.
+
+    Parameters
+    ----------
+    notebook : str
+        Notebook name, e.g. ``"03_water_track"``.
+    namespace : dict
+        ``globals()`` of the notebook.
+    """
+    from .config import check_notebook_parameters as _check
+
+    return _check(notebook, namespace)
+
+
+def figure_formats() -> tuple[str, ...]:
+    """Figure files :meth:`RunFolder.save_figure` writes: ``$ADCPKIT_FIGURE_FORMATS`` (set by the
+    runner from the configuration's ``figure_formats``), default png and pdf."""
+    env = os.environ.get("ADCPKIT_FIGURE_FORMATS", "")
+    fmts = tuple(f.strip().lower() for f in env.split(",") if f.strip())
+    return fmts or ("png", "pdf")
 
 
 class RunFolder:
@@ -139,12 +156,24 @@ class RunFolder:
         base.with_suffix(".tex").write_text(df.to_latex(float_format="%.4f"))
         return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
 
-    def save_figure(self, name: str, fig) -> list[Path]:
-        """Write ``figures/<name>.png`` (200 dpi) and ``.pdf``."""
+    def save_figure(self, name: str, fig, *, formats: tuple[str, ...] | None = None) -> list[Path]:
+        """Write ``figures/<name>.png`` (200 dpi) and ``.pdf`` (`formats`: default
+        :func:`figure_formats`)."""
         base = self.path / "figures" / name
-        fig.savefig(base.with_suffix(".png"), dpi=200, bbox_inches="tight")
-        fig.savefig(base.with_suffix(".pdf"), bbox_inches="tight")
-        return [base.with_suffix(".png"), base.with_suffix(".pdf")]
+        out = []
+        for fmt in formats or figure_formats():
+            path = base.with_suffix(f".{fmt}")
+            fig.savefig(path, bbox_inches="tight", **({"dpi": 200} if fmt == "png" else {}))
+            out.append(path)
+        return out
+
+    @property
+    def run_id(self) -> str | None:
+        """The run id of ``manifest.json`` (written by :func:`adcpkit.runner.run_chain`), or None
+        for a folder written interactively."""
+        from .manifest import run_id_of
+
+        return run_id_of(self.path)
 
     def save_text(self, name: str, text: str) -> Path:
         """Write ``codas/<name>`` (a CODAS-compatible text file)."""
@@ -392,7 +421,9 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
         h = run.open_dataset("heading")
         dh = SimpleNamespace(dh=h["dh"], source=h["dh_source"])
     rotated = rotate(cruise, amplitude=fv.amplitude, phase_deg=fv.phase_deg, dh=dh)
-    rotated = append_history(rotated, f"adcpkit stage_final_rotation: A = {fv.amplitude:.5f}, "
+    run_name = f"run {run.run_id}" if run.run_id else "interactive run"
+    rotated = append_history(rotated, f"adcpkit stage_final_rotation ({run_name}, run folder "
+                                      f"{run.path.resolve()}): A = {fv.amplitude:.5f}, "
                                       f"phi = {fv.phase_deg:.4f} deg")
     written = [run.save_dataset("cruise_rotated", rotated), run.save_dataset("combination", fv.combination.to_xarray())]
     wt_params = {k: (tuple(v) if isinstance(v, list) and k in ("i_ref", "time_range") else v)
