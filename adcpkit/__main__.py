@@ -1,45 +1,207 @@
-"""Command line: ``python -m adcpkit {demo,run,batch,verify-sample,simulate,check}`` (also
-installed as ``adcpkit``)."""
+"""Command line of adcpkit (``python -m adcpkit``, also installed as ``adcpkit``).
+
+Subcommands are declared in one place each, with the :func:`subcommand` decorator::
+
+    @subcommand("average", "average raw pings to ensembles",
+                arg("raw", help="raw PD0 file", type=input_path("PD0")),
+                arg("--out", help="output netCDF file"))
+    def _average(args) -> int:
+        ...
+        return 0
+
+Every subcommand gets the same treatment from :func:`main`: a bad argument, a missing, empty,
+unreadable or wrong-format file and every adcpkit error print one line
+(``adcpkit <command>: <reason>``) on stderr and exit 2; Ctrl-C exits 130; an unexpected error
+prints one line and exits 3 (``ADCPKIT_TRACEBACK=1`` shows the traceback). Warnings print as one
+line each.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
-import time
+import textwrap
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
 
-import numpy as np
+__all__ = ["main", "subcommand", "arg", "input_path", "UsageError", "SUBCOMMANDS"]
 
-__all__ = ["main"]
+DOCS_CONFIG = "docs/configuration.md"
 
 
+class UsageError(ValueError):
+    """A user error found by the command line itself (exit 2, one line)."""
+
+
+@dataclass
+class Subcommand:
+    name: str
+    help: str
+    func: object
+    args: tuple = ()
+    description: str | None = None
+    epilog: str | None = None
+
+
+@dataclass(frozen=True)
+class _Arg:
+    flags: tuple
+    kwargs: dict = field(default_factory=dict)
+
+
+#: The subcommands, in the order of ``adcpkit --help``.
+SUBCOMMANDS: dict[str, Subcommand] = {}
+
+
+def arg(*flags, **kwargs) -> _Arg:
+    """One argument of a subcommand (the arguments of ``ArgumentParser.add_argument``; every
+    argument needs ``help``)."""
+    if "help" not in kwargs:
+        raise TypeError(f"argument {flags} needs a help line")
+    return _Arg(flags, kwargs)
+
+
+def subcommand(name: str, help: str, *args: _Arg, description: str | None = None, epilog: str | None = None):
+    """Register a subcommand: ``func(args) -> exit code``, its help line and its arguments."""
+    def register(func):
+        SUBCOMMANDS[name] = Subcommand(name, help, func, args, description, epilog)
+        return func
+    return register
+
+
+# ---------------------------------------------------------------------------------------------
+# Input checks shared by every subcommand
+# ---------------------------------------------------------------------------------------------
+
+_NETCDF_MAGIC = (b"CDF\x01", b"CDF\x02", b"CDF\x05", b"\x89HDF\r\n\x1a\n")
+
+
+def check_input_file(path: str | os.PathLike, kind: str) -> Path:
+    """Raise :class:`UsageError` unless `path` is an existing, readable, non-empty file."""
+    p = Path(path)
+    if not p.exists():
+        raise UsageError(f"{p}: no such file (expected {kind})")
+    if p.is_dir():
+        raise UsageError(f"{p} is a folder, not {kind}")
+    if not os.access(p, os.R_OK):
+        raise UsageError(f"{p}: permission denied (cannot read {kind})")
+    if p.stat().st_size == 0:
+        raise UsageError(f"{p} is empty (expected {kind})")
+    return p
+
+
+def check_netcdf_file(path: str | os.PathLike) -> Path:
+    """Raise :class:`UsageError` unless `path` is a readable file that starts like netCDF."""
+    p = check_input_file(path, "a netCDF cruise file")
+    with open(p, "rb") as f:
+        head = f.read(8)
+    if not any(head.startswith(m) for m in _NETCDF_MAGIC):
+        raise UsageError(f"{p}: not a netCDF cruise file (give a file written by adcpkit.save_cruise "
+                         "or adcpkit simulate; convert instrument files with adcpkit.read_vmdas, "
+                         "read_winriver or read_pd0)")
+    return p
+
+
+def input_path(kind: str):
+    """An argparse ``type`` for an input file (`kind`: what it should be, ``"netCDF"`` checks the
+    format too)."""
+    def check(text: str) -> Path:
+        try:
+            return check_netcdf_file(text) if kind == "netCDF" else check_input_file(text, kind)
+        except UsageError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+    check.__name__ = kind
+    return check
+
+
+def positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, found {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, found {text!r}")
+    return n
+
+
+def _round_se(value, se) -> str:
+    from .summary import format_estimate
+
+    return format_estimate(value, se)
+
+
+def _run_config_epilog() -> str:
+    from .config import RUN_KEYS
+
+    lines = ["configuration keys (YAML; full description and examples in "
+             f"{DOCS_CONFIG}):"]
+    for key, spec in RUN_KEYS.items():
+        text = f"{key}{' (required)' if spec.required else ''}: {spec.help}"
+        lines += textwrap.wrap(text, width=88, initial_indent="  ", subsequent_indent="      ",
+                               break_long_words=False, break_on_hyphens=False)
+    return "\n".join(lines)
+
+
+def _print_calibration(summary: dict, *, title: str) -> None:
+    """The calibration of a run summary, numbers rounded by their standard errors."""
+    print(title)
+    print(f"  amplitude A = {_round_se(summary['amplitude'], summary['amplitude_se'])} "
+          f"(from {summary.get('amplitude_source', 'water track')})")
+    sources = list(summary.get("phase_sources") or [])
+    how = (f"inverse-variance combination of {len(sources)} estimates: " + "; ".join(sources)
+           if len(sources) > 1 else (f"from {sources[0]}" if sources else "")).strip()
+    print(f"  phase phi   = {_round_se(summary['phase_deg'], summary['phase_se_deg'])} deg "
+          f"(counter-clockwise), {how}")
+    if "check_amplitude_se" in summary:
+        print(f"  check on the rotated cruise: A = "
+              f"{_round_se(summary['check_amplitude'], summary['check_amplitude_se'])}, phi = "
+              f"{_round_se(summary['check_phase_deg'], summary['check_phase_se_deg'])} deg")
+    if isinstance(summary.get("acquisition"), dict):
+        print(f"  acquisition: {summary['acquisition']['text']}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Subcommands
+# ---------------------------------------------------------------------------------------------
+
+@subcommand("demo", "the main job: the notebook chain on a sample cruise",
+            arg("--sample", default="p10", choices=("p10", "modern"), help="sample cruise (default p10)"),
+            arg("--runs-dir", default=None, help="parent of the run folder (default: runs/)"),
+            arg("--pdf", action="store_true", help="also write the figures as PDF"),
+            arg("--no-progress", action="store_true", help="do not print each notebook's time"),
+            description="Run the notebook chain (01-04) on a sample cruise and print the calibration. "
+                        "A previous demo run's outputs move to runs/<cruise_id>/previous/<UTC time>/.")
 def _demo(args) -> int:
-    """The main job: the notebook chain on a sample cruise, with the report outputs listed."""
     from .runner import run_chain
     from .workbench import default_runs_dir
 
     runs = args.runs_dir or str(default_runs_dir())
-    config = {"cruise": f"sample:{args.sample}", "runs_dir": runs, "cell_timeout_s": 1800}
+    config = {"cruise": f"sample:{args.sample}", "runs_dir": runs, "cell_timeout_s": 1800,
+              "overwrite": True, "figure_formats": ["png", "pdf"] if args.pdf else ["png"]}
     summary = run_chain(config, progress=not args.no_progress)
     run_dir = summary["run_dir"]
-    print(f"calibration of sample {args.sample!r} ({summary['cruise_id']}):")
-    print(f"  amplitude A = {summary['amplitude']:.4f} +/- {summary['amplitude_se']:.4f}")
-    print(f"  phase phi   = {summary['phase_deg']:.3f} +/- {summary['phase_se_deg']:.3f} deg "
-          f"(counter-clockwise), water track {summary['n_wt_used']} of {summary['n_wt_total']} points")
-    print(f"  check on the rotated cruise: A = {summary['check_amplitude']:.4f}, "
-          f"phi = {summary['check_phase_deg']:.3f} deg")
-    print(f"  acquisition: {summary['acquisition']['text']}")
+    _print_calibration(summary, title=f"calibration of sample {args.sample!r} ({summary['cruise_id']}):")
+    ext = ".png, .pdf" if args.pdf else ".png"
     print(f"report outputs in {run_dir}/:")
     print("  tables/   table3 and table4 (.csv, .md, .tex)")
     print("  figures/  heading_correction, bottomtrack_residuals, watertrack_points, "
-          "watertrack_histograms, calibration_check (.png, .pdf)")
+          f"watertrack_histograms, calibration_check ({ext})")
     print("  data/     cruise_rotated.nc (the rotated cruise) and the stage results")
     print("  codas/    ens_hcorr.asc/.ang, btcaluv.out, *.cal, adcpcal.out")
-    print(f"  notebooks/ the executed notebooks; summary.json (wall time {summary['wall_time_s']:.1f} s)")
+    print(f"  notebooks/ the executed notebooks; summary.json and manifest.json (run {summary['run_id']}, "
+          f"wall time {summary['wall_time_s']:.1f} s)")
     return 0
 
 
+@subcommand("verify-sample", "validate a sample cruise against the simulator",
+            arg("--sample", default="p10", choices=("p10", "modern"), help="sample cruise (default p10)"))
 def _verify_sample(args) -> int:
-    """Open the sample, validate it, re-simulate it from its recorded seed and compare."""
+    import time
+
+    import numpy as np
+
     from . import open_sample, simulate
     from .summary import cruise_summary, truth_summary
 
@@ -61,43 +223,49 @@ def _verify_sample(args) -> int:
     return 0 if ok else 1
 
 
-def _simulate(args) -> int:
-    from .simulate import write_sample
-
-    paths = write_sample(args.preset, args.seed, args.out, name=args.name, overwrite=args.overwrite)
-    for p in paths:
-        print(p)
-    return 0
-
-
-def _check(args) -> int:
-    from . import open_cruise
-    from .summary import cruise_summary
-
-    ds = open_cruise(args.path)
-    print(cruise_summary(ds))
-    print("check_cruise: OK")
-    return 0
-
-
+@subcommand("run", "run the notebook chain for one cruise",
+            arg("config", type=input_path("a YAML run configuration"), help="YAML run configuration file"),
+            arg("--overwrite", action="store_true",
+                help="reuse an existing run folder: its outputs move to previous/<UTC time>/"),
+            arg("--engine", choices=("kernel", "papermill"), default=None,
+                help="kernel: the chain in one kernel (default); papermill: a kernel per notebook"),
+            arg("--no-progress", action="store_true", help="do not print each notebook's time"),
+            description="Run the notebooks 01-04 for one cruise into runs/<cruise_id>/. The whole "
+                        "configuration and every notebook's parameters are checked before the first "
+                        "notebook runs.",
+            epilog="__RUN_KEYS__")
 def _run(args) -> int:
     from .runner import run_chain
 
-    summary = run_chain(args.config, progress=not args.no_progress)
-    keys = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
-            "check_amplitude", "check_phase_deg")
-    print(f"{summary['cruise_id']}: " + ", ".join(f"{k} {summary.get(k)}" for k in keys))
-    print(f"run folder {summary['run_dir']} (summary.json, tables, figures); "
+    summary = run_chain(args.config, progress=not args.no_progress, overwrite=args.overwrite or None,
+                        engine=args.engine)
+    if "amplitude_se" in summary:
+        _print_calibration(summary, title=f"{summary['cruise_id']} (run {summary['run_id']}):")
+    print(f"run folder {summary['run_dir']} (summary.json, manifest.json, tables, figures); "
           f"wall time {summary['wall_time_s']:.1f} s")
     return 0
 
 
+@subcommand("batch", "run the chain for many cruises in parallel",
+            arg("configs", nargs="+", type=input_path("a YAML run configuration"),
+                help="YAML run configuration files, one per cruise"),
+            arg("--workers", type=positive_int, default=None, help="worker processes (default: CPUs)"),
+            arg("--scheduler", default=None, help="dask.distributed scheduler address (tcp://host:8786)"),
+            arg("--summary", default=None, help="CSV file of the cross-cruise summary "
+                                                "(default: <runs_dir>/batch_summary.csv)"),
+            arg("--overwrite", action="store_true",
+                help="reuse existing run folders: their outputs move to previous/<UTC time>/"),
+            description="Run the chain for each configuration (all are checked before any runs) and "
+                        "print the cross-cruise summary.",
+            epilog=f"configuration keys: see adcpkit run --help and {DOCS_CONFIG}")
 def _batch(args) -> int:
+    import pandas as pd
+
     from .runner import run_batch
 
     table = run_batch(args.configs, workers=args.workers, scheduler=args.scheduler,
-                      summary_csv=args.summary)
-    with __import__("pandas").option_context("display.width", 160, "display.max_columns", 20):
+                      summary_csv=args.summary, overwrite=args.overwrite or None)
+    with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(table.drop(columns=["run_dir"]).to_string(index=False))
     n_bad = int((~table["ok"].astype(bool)).sum())
     if n_bad:
@@ -105,43 +273,130 @@ def _batch(args) -> int:
     return 1 if n_bad else 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="adcpkit", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("demo", help="the main job: the notebook chain on a sample cruise")
-    p.add_argument("--sample", default="p10", choices=("p10", "modern"))
-    p.add_argument("--runs-dir", default=None, help="parent of the run folder (default: runs/)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_demo)
-    p = sub.add_parser("verify-sample", help="validate a sample cruise against the simulator")
-    p.add_argument("--sample", default="p10", choices=("p10", "modern"))
-    p.set_defaults(func=_verify_sample)
-    p = sub.add_parser("run", help="run the notebook chain for one cruise (papermill)")
-    p.add_argument("config", help="YAML run configuration")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_run)
-    p = sub.add_parser("batch", help="run the chain for many cruises in parallel")
-    p.add_argument("configs", nargs="+", help="YAML run configurations, one per cruise")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPUs)")
-    p.add_argument("--scheduler", default=None, help="dask.distributed scheduler address")
-    p.add_argument("--summary", default=None, help="CSV of the cross-cruise summary")
-    p.set_defaults(func=_batch)
-    p = sub.add_parser("simulate", help="simulate a cruise and write <name>.nc and <name>_truth.nc")
-    p.add_argument("--preset", default="p10", choices=("p10", "modern"))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=".", help="output folder")
-    p.add_argument("--name", default=None, help="file stem (default: the preset name)")
-    p.add_argument("--overwrite", action="store_true")
-    p.set_defaults(func=_simulate)
-    p = sub.add_parser("check", help="open a cruise netCDF file and run check_cruise")
-    p.add_argument("path")
-    p.set_defaults(func=_check)
-    args = parser.parse_args(argv)
+@subcommand("simulate", "simulate a cruise and write <name>.nc and <name>_truth.nc",
+            arg("--preset", default="p10", choices=("p10", "modern"), help="simulator preset (default p10)"),
+            arg("--seed", type=int, default=0, help="random seed (default 0)"),
+            arg("--out", default=".", help="output folder (default: the current folder)"),
+            arg("--name", default=None, help="file stem (default: <preset>_seed<seed>)"),
+            arg("--cruise-id", default=None, help="cruise_id attribute (default: <preset>sim_seed<seed>; "
+                                                  "it names the run folder)"),
+            arg("--overwrite", action="store_true", help="replace existing files"))
+def _simulate(args) -> int:
+    from .simulate import write_sample
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    cruise_id = args.cruise_id or f"{args.preset}sim_seed{args.seed}"
+    name = args.name or f"{args.preset}_seed{args.seed}"
     try:
-        return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError, RuntimeError) as err:
-        print(f"adcpkit {args.command}: {err}", file=sys.stderr)
-        return 2
+        paths = write_sample(args.preset, args.seed, out, name=name, overwrite=args.overwrite,
+                             cruise_id=cruise_id)
+    except FileExistsError as err:
+        raise UsageError(f"{' '.join(str(err).split())} (give --overwrite to replace it)") from None
+    for p in paths:
+        print(p)
+    return 0
+
+
+@subcommand("check", "open a cruise netCDF file and validate it against the data model",
+            arg("path", type=input_path("netCDF"), help="cruise netCDF file"))
+def _check(args) -> int:
+    from . import open_cruise
+    from .summary import cruise_summary
+
+    try:
+        ds = open_cruise(args.path)
+    except OSError as err:
+        raise UsageError(f"{args.path}: not a netCDF cruise file ({err.strerror or err})") from None
+    print(cruise_summary(ds))
+    print("check_cruise: OK")
+    return 0
+
+
+@subcommand("verify", "recheck a run folder's checksums and rerun its chain to compare the numbers",
+            arg("run_dir", help="run folder written by adcpkit run (it has manifest.json)"),
+            arg("--no-rerun", action="store_true", help="check the checksums only"),
+            arg("--no-progress", action="store_true", help="do not print each notebook's time"))
+def _verify(args) -> int:
+    from .runner import verify_run
+
+    res = verify_run(args.run_dir, rerun=not args.no_rerun, progress=not args.no_progress)
+    for k, (a, b) in res["compared"].items():
+        print(f"  {k}: recorded {a!r}, rerun {b!r}")
+    if res["ok"]:
+        what = "checksums match" + ("" if args.no_rerun else " and the rerun gives the same numbers")
+        print(f"verify {args.run_dir} (run {res['run_id']}): OK, {what}")
+        return 0
+    print(f"verify {args.run_dir} (run {res['run_id']}): FAILED: " + "; ".join(res["problems"]),
+          file=sys.stderr)
+    return 1
+
+
+# ---------------------------------------------------------------------------------------------
+# main
+# ---------------------------------------------------------------------------------------------
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error message."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    return text or type(err).__name__
+
+
+def _show_warning(command):
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"adcpkit {command}: {category.__name__}: {_one_line(message)}", file=sys.stderr)
+    return show
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    parser = _Parser(prog="adcpkit", description="Shipboard ADCP calibration: the notebook chain, "
+                     "batch runs, the simulator and file checks. Run configurations: "
+                     f"{DOCS_CONFIG}.", formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    for cmd in SUBCOMMANDS.values():
+        epilog = _run_config_epilog() if cmd.epilog == "__RUN_KEYS__" else cmd.epilog
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.description or cmd.help[:1].upper() + cmd.help[1:] + ".",
+                           epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+        for a in cmd.args:
+            p.add_argument(*a.flags, **a.kwargs)
+        p.set_defaults(func=cmd.func)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; return the exit code (0 ok, 1 a check or a batch cruise failed,
+    2 a user error, 3 an unexpected error, 130 interrupted)."""
+    from .exceptions import AdcpkitError
+
+    args = build_parser().parse_args(argv)
+    prefix = f"adcpkit {args.command}"
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning(args.command)
+        try:
+            return args.func(args)
+        except KeyboardInterrupt:
+            print(f"{prefix}: interrupted", file=sys.stderr)
+            return 130
+        except (AdcpkitError, UsageError, ValueError, OSError, RuntimeError) as err:
+            if os.environ.get("ADCPKIT_TRACEBACK"):
+                raise
+            print(f"{prefix}: {_one_line(err)}", file=sys.stderr)
+            return 2
+        except Exception as err:  # a bug: still one line, the traceback on request
+            if os.environ.get("ADCPKIT_TRACEBACK"):
+                raise
+            print(f"{prefix}: unexpected error {type(err).__name__}: {_one_line(err)} (a bug; "
+                  "ADCPKIT_TRACEBACK=1 shows the traceback)", file=sys.stderr)
+            return 3
 
 
 if __name__ == "__main__":

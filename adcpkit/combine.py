@@ -189,10 +189,12 @@ def acquisition_settings(phase_deg: float, amplitude: float, *, transducer_angle
     """
     new_scale = scale * amplitude
     if transducer_angle_deg is None:
-        text = (f"transducer angle: subtract {phase_deg:.2f} deg from the current alignment "
-                f"(clockwise convention); velocity scale: multiply by {amplitude:.4f}")
+        verb, size = ("subtract", phase_deg) if phase_deg >= 0 else ("add", -phase_deg)
+        text = (f"transducer angle: {verb} {size:.2f} deg {'from' if verb == 'subtract' else 'to'} the "
+                f"current alignment (clockwise convention); velocity scale: multiply by {amplitude:.4f}")
         return {"transducer_angle_change_deg": -phase_deg, "scale": new_scale, "text": text}
     new_angle = transducer_angle_deg - phase_deg
-    text = (f"transducer angle {transducer_angle_deg:.2f} - ({phase_deg:.2f}) = {new_angle:.2f} deg; "
+    sign = "-" if phase_deg >= 0 else "+"
+    text = (f"transducer angle {transducer_angle_deg:.2f} {sign} {abs(phase_deg):.2f} = {new_angle:.2f} deg; "
             f"scale {scale:.4f} x {amplitude:.4f} = {new_scale:.4f}")
     return {"transducer_angle_deg": new_angle, "scale": new_scale, "text": text}

@@ -55,12 +55,15 @@ def _type_name(t) -> str:
     if t is type(None):
         return "null"
     return {"str": "string", "float": "number", "int": "integer", "list": "list", "dict": "mapping",
-            "tuple": "list", "bool": "true/false"}.get(t.__name__, t.__name__)
+            "tuple": "list", "bool": "boolean"}.get(t.__name__, t.__name__)
 
 
 def _found(v) -> str:
     kind = _type_name(type(v))
-    return f"{v!r} ({kind})"
+    text = repr(v)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({kind})"
 
 
 def describe_rule(rule) -> str:
@@ -81,6 +84,8 @@ def describe_rule(rule) -> str:
         return " or ".join(("a " if n not in ("null", "integer") else ("an " if n == "integer" else "")) + n
                            for n in names)
     n = _type_name(rule)
+    if n == "boolean":
+        return "true or false"
     return ("an " if n[0] in "aeiou" else "a ") + n
 
 
@@ -272,18 +277,18 @@ class ConfigKey:
 #: Keys of a run configuration file. To add one: an entry here, its handling in
 #: :func:`adcpkit.runner.load_config`, and a line in docs/configuration.md.
 RUN_KEYS: dict[str, ConfigKey] = {
-    "cruise": ConfigKey(str, None, "a cruise netCDF path (relative to the configuration file) or "
+    "cruise": ConfigKey(str, None, "a cruise netCDF path, relative to the configuration file, or "
                                    "sample:<name>", required=True),
-    "cruise_id": ConfigKey(str, None, "name of the run folder runs/<cruise_id>/ (default: the "
-                                      "cruise's cruise_id attribute)"),
-    "runs_dir": ConfigKey(str, "runs", "parent of the run folder (relative to the configuration file)"),
+    "cruise_id": ConfigKey(str, None, "name of the run folder runs/<cruise_id>/; default: the "
+                                      "cruise's cruise_id attribute"),
+    "runs_dir": ConfigKey(str, "runs", "parent of the run folder, relative to the configuration file"),
     "cell_timeout_s": ConfigKey(Range(float, 1.0, None), 900.0, "per-cell timeout, seconds"),
-    "notebooks": ConfigKey(list, list(NOTEBOOKS), "the notebooks to run, in order (names without .ipynb)"),
+    "notebooks": ConfigKey(list, list(NOTEBOOKS), "the notebooks to run, in order, as names without .ipynb"),
     "parameters": ConfigKey(dict, {}, "parameters given to every notebook that has them"),
     "notebook_parameters": ConfigKey(dict, {}, "per-notebook parameters: {notebook: {name: value}}"),
-    "notebook_dir": ConfigKey(str, None, "folder of the notebooks (default: the package's)"),
-    "overwrite": ConfigKey(bool, False, "replace an existing run folder; the previous outputs are "
-                                        "moved to previous/<UTC time>/ (CLI: --overwrite)"),
+    "notebook_dir": ConfigKey(str, None, "folder of the notebooks; default: the package's"),
+    "overwrite": ConfigKey(bool, False, "reuse an existing run folder, moving its outputs to "
+                                        "previous/<UTC time>/; CLI: --overwrite"),
     "figure_formats": ConfigKey(list, ["png", "pdf"], "figure files written: png and/or pdf"),
     "engine": ConfigKey(frozenset({"kernel", "papermill"}), "kernel",
                         "kernel: the chain in one kernel (fast); papermill: one kernel per notebook"),
@@ -318,19 +323,20 @@ def validate_config(raw, *, source: str | None = None) -> dict:
     problems = []
     unknown = [k for k in raw if k not in RUN_KEYS]
     if unknown:
-        problems.append(f"unknown key(s) {', '.join(map(repr, map(str, unknown)))}; allowed: "
+        problems.append(f"unknown configuration key(s) {', '.join(map(repr, map(str, unknown)))}; allowed: "
                         f"{', '.join(RUN_KEYS)}")
     out = {}
     for key, spec in RUN_KEYS.items():
         if key not in raw or raw[key] is None and not spec.required:
             if spec.required:
-                problems.append(f"{key}: missing ({spec.help})")
+                problems.append(f"{key}: missing; the configuration needs {key!r} ({spec.help})")
             elif spec.default is not None:
                 out[key] = spec.default
             continue
         msg = check_value(key, raw[key], spec.rule)
         if msg:
-            problems.append(msg)
+            expected, found = msg.split(", found ", 1)
+            problems.append(f"{expected} ({spec.help}), found {found}")
             continue
         out[key] = raw[key]
     for i, nb in enumerate(out.get("notebooks", []) if isinstance(raw.get("notebooks"), list) else []):

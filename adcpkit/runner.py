@@ -38,6 +38,7 @@ __all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "ve
 
 SUMMARY_KEYS = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
                 "check_amplitude", "check_phase_deg")
+_DOCS = "docs/configuration.md"
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 
@@ -138,7 +139,11 @@ def _read_yaml(source: Path):
     except UnicodeDecodeError:
         raise RunError(f"{source} is not a YAML configuration file (not UTF-8 text)") from None
     except yaml.YAMLError as err:
-        raise RunError(f"{source}: not valid YAML ({' '.join(str(err).split())})") from None
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        what = getattr(err, "problem", None) or " ".join(str(err).split())
+        raise RunError(f"{source}: not valid YAML ({what}{where}); a run configuration is "
+                       f"'key: value' lines (see {_DOCS})") from None
 
 
 def load_config(path_or_dict, **overrides) -> RunConfig:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-__all__ = ["cruise_summary", "truth_summary"]
+__all__ = ["cruise_summary", "truth_summary", "format_estimate"]
 
 
 def _fraction(mask) -> str:
@@ -68,3 +68,30 @@ def truth_summary(truth: xr.Dataset) -> str:
         f"{int((np.abs(kinds) == 2).sum())} turns); stations {truth.sizes.get('station', 0)}; "
         f"attitude outages {truth.sizes.get('attitude_gap', 0)}",
     ])
+
+
+def format_estimate(value: float, se: float, *, digits: int = 2) -> str:
+    """An estimate and its standard error, both rounded at the SE's second significant digit.
+
+    Parameters
+    ----------
+    value : float
+        The estimate (any unit).
+    se : float
+        Its standard error (same unit); NaN or 0 prints the value with 4 significant digits.
+    digits : int, keyword-only
+        Significant digits kept of the SE.
+
+    Examples
+    --------
+    >>> format_estimate(1.0063841061437184, 0.000756)
+    '1.00638 +/- 0.00076'
+    >>> format_estimate(-1.7012, 0.0431)
+    '-1.701 +/- 0.043'
+    """
+    import math
+
+    if not (math.isfinite(se) and se > 0) or not math.isfinite(value):
+        return f"{value:.4g}" + ("" if math.isnan(se) else f" +/- {se:.2g}")
+    decimals = max(0, digits - 1 - math.floor(math.log10(se)))
+    return f"{value:.{decimals}f} +/- {se:.{decimals}f}"
