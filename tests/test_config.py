@@ -1,0 +1,114 @@
+"""The configuration schema (adcpkit.config): every bad configuration is one line naming the key,
+the type expected and the value found, all checked before anything runs; the notebooks'
+parameters cells hold the defaults of the one parameter spec."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from adcpkit.__main__ import main
+from adcpkit.config import (NOTEBOOK_PARAMETERS, ConfigError, check_notebook_parameters, notebook_defaults,
+                            validate_config)
+from adcpkit.runner import NOTEBOOKS, RunError, declared_parameters, load_config, notebook_dir
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("extra, expected", [
+    ({"cell_timeout_s": "fifteen minutes"},
+     "cell_timeout_s: expected a number >= 1 (per-cell timeout, seconds), found 'fifteen minutes' (string)"),
+    ({"cell_timeout_s": [1]}, "cell_timeout_s: expected a number >= 1 (per-cell timeout, seconds), found [1] (list)"),
+    ({"parameters": 5}, "parameters: expected a mapping (parameters given to every notebook that has them), "
+                        "found 5 (integer)"),
+    ({"notebook_parameters": {"03_water_track": 0.07}},
+     "notebook_parameters.03_water_track: expected a mapping of parameter names to values, found 0.07 (number)"),
+    ({"notebooks": "01_load_and_heading"}, "notebooks: expected a list (the notebooks to run, in order, as names "
+                                           "without .ipynb), found '01_load_and_heading' (string)"),
+    ({"cruise": ["sample:modern"]}, "cruise: expected a string (a cruise netCDF path, relative to the "
+                                    "configuration file, or sample:<name>), found ['sample:modern'] (list)"),
+    ({"notebook_parameters": {"03_water_track": {"clip_var": "high"}}},
+     "notebook_parameters.03_water_track.clip_var: expected a number in [0, 100], found 'high' (string)"),
+    ({"overwrite": "yes"}, "overwrite: expected true or false"),
+    ({"crusie_id": "x"}, "unknown configuration key(s) 'crusie_id'; allowed: cruise, cruise_id"),
+    ({"cruise": "sample:p11"}, "cruise: unknown sample 'sample:p11'"),
+    ({"figure_formats": ["png", "jpeg"]}, "figure_formats[1]: expected one of 'pdf', 'png', 'svg', found 'jpeg'"),
+])
+def test_bad_configuration_is_one_cli_line(tmp_path, capsys, extra, expected):
+    """``adcpkit run`` on each bad configuration: exit 2, one line on stderr naming the file, the
+    key, what was expected and the value found; no run folder is made."""
+    cfg = {"cruise": "sample:modern", "runs_dir": str(tmp_path / "runs"), **extra}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f"adcpkit run: {path}: ") and expected in err, err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_every_problem_reported_at_once():
+    """All notebooks' parameters are checked before the first runs: a bad value for 03 is found
+    with one for 02, and an unknown key with a bad type."""
+    with pytest.raises(RunError) as info:
+        load_config({"cruise": "sample:modern", "parameters": {"min_speed": -1},
+                     "notebook_parameters": {"03_water_track": {"clip_var": "high", "clip_ampp": 1}}})
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert "parameters.min_speed (for 02_bottom_track): expected a number in [0, 10], found -1" in msg
+    assert "notebook_parameters.03_water_track.clip_var: expected a number in [0, 100]" in msg
+    assert "notebook_parameters.03_water_track: no parameter(s) 'clip_ampp'" in msg
+    with pytest.raises(RunError, match="unknown configuration key.*; cell_timeout_s: expected"):
+        load_config({"cruise": "sample:modern", "x": 1, "cell_timeout_s": "soon"})
+
+
+def test_integers_accepted_for_numbers_and_resolved_parameters_complete():
+    cfg = load_config({"cruise": "sample:modern", "notebook_parameters": {"03_water_track": {"clip_var": 1}}})
+    assert cfg.resolved["03_water_track"]["clip_var"] == 1
+    for name in NOTEBOOKS:  # the full parameters of every notebook, defaults included
+        assert set(cfg.resolved[name]) == set(NOTEBOOK_PARAMETERS[name]) - {"cruise", "run_dir"}
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_parameters_cells_hold_the_spec_defaults(name):
+    """The one spec (adcpkit.config.NOTEBOOK_PARAMETERS) and each notebook's parameters cell have
+    the same names, order and defaults; the notebook checks itself with the spec."""
+    path = notebook_dir() / f"{name}.ipynb"
+    declared = declared_parameters(path)
+    assert list(declared) == list(NOTEBOOK_PARAMETERS[name])
+    assert declared == notebook_defaults(name)
+    check_notebook_parameters(name, declared)  # the defaults are valid
+    sources = ["".join(c["source"]) for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "code"]
+    assert any(f'workbench.check_notebook_parameters("{name}", globals())' in s for s in sources)
+
+
+def test_notebook_check_names_the_notebook():
+    values = {**notebook_defaults("02_bottom_track"), "min_ensembles": 2.5, "se": "robust"}
+    with pytest.raises(ConfigError) as info:
+        check_notebook_parameters("02_bottom_track", values)
+    assert str(info.value) == ("notebook 02_bottom_track: parameter 'se': expected one of 'ar1', 'bootstrap', "
+                               "'white', found 'robust' (string); parameter 'min_ensembles': expected an "
+                               "integer in [2, 10000], found 2.5 (number)")
+
+
+def test_configuration_doc_lists_every_key():
+    from adcpkit.config import RUN_KEYS
+
+    text = (ROOT / "docs" / "configuration.md").read_text()
+    for key in RUN_KEYS:
+        assert f"`{key}`" in text, key
+    for name, params in NOTEBOOK_PARAMETERS.items():
+        for p in params:
+            assert f"`{p}`" in text, (name, p)
+    examples = yaml_blocks(text)
+    assert len(examples) >= 4  # sample, cruise file, raw files, batch
+    for example in examples:
+        validate_config(yaml.safe_load(example))
+
+
+def yaml_blocks(text: str) -> list[str]:
+    parts = text.split("```yaml\n")[1:]
+    return [p.split("```", 1)[0] for p in parts]
