@@ -10,14 +10,45 @@ Entry points
 - :mod:`adcpkit.simulate`: ``simulate.cruise(preset, seed, **overrides) -> (cruise, truth)``.
 - :func:`calibrate`: the whole calibration chain (heading correction, bottom track, water
   track, combination, rotation, check) -> :class:`~adcpkit.calibration.CalibrationResult`.
+
+The names are imported on first use (``adcpkit.calibrate`` imports the calibration modules
+then), so that ``import adcpkit`` and the command line start fast.
 """
 
-from . import simulate
-from .calibration import CalibrationResult, calibrate
+from __future__ import annotations
+
+import importlib
+
 from ._version import __version__
-from .io import open_cruise, read_nmea, read_pd0, read_vmdas, read_winriver, save_cruise
-from .sample import open_sample, sample_path
-from .schema import check_cruise
+
+# public name -> module that defines it (None: the name is a submodule)
+_LAZY = {
+    "simulate": None,
+    "CalibrationResult": ".calibration", "calibrate": ".calibration",
+    "open_cruise": ".io", "read_nmea": ".io", "read_pd0": ".io", "read_vmdas": ".io",
+    "read_winriver": ".io", "save_cruise": ".io",
+    "open_sample": ".sample", "sample_path": ".sample",
+    "check_cruise": ".schema",
+}
 
 __all__ = ["__version__", "open_cruise", "save_cruise", "check_cruise", "open_sample",
            "sample_path", "simulate", "read_pd0", "read_nmea", "read_vmdas", "read_winriver", "calibrate", "CalibrationResult"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        module = _LAZY[name]
+        value = (importlib.import_module(f".{name}", __name__) if module is None
+                 else getattr(importlib.import_module(module, __name__), name))
+        globals()[name] = value
+        return value
+    try:  # submodules used as attributes: adcpkit.watertrack.markdown_table in a notebook
+        return importlib.import_module(f".{name}", __name__)
+    except ModuleNotFoundError as err:
+        if err.name != f"{__name__}.{name}":
+            raise
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

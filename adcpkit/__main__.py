@@ -75,7 +75,7 @@ def subcommand(name: str, help: str, *args: _Arg, description: str | None = None
 # Input checks shared by every subcommand
 # ---------------------------------------------------------------------------------------------
 
-_NETCDF_MAGIC = (b"CDF\x01", b"CDF\x02", b"CDF\x05", b"\x89HDF\r\n\x1a\n")
+from .runner import _NETCDF_MAGIC  # noqa: E402 - one list of netCDF signatures
 
 
 def check_input_file(path: str | os.PathLike, kind: str) -> Path:

@@ -289,7 +289,7 @@ RUN_KEYS: dict[str, ConfigKey] = {
     "notebook_dir": ConfigKey(str, None, "folder of the notebooks; default: the package's"),
     "overwrite": ConfigKey(bool, False, "reuse an existing run folder, moving its outputs to "
                                         "previous/<UTC time>/; CLI: --overwrite"),
-    "figure_formats": ConfigKey(list, ["png", "pdf"], "figure files written: png and/or pdf"),
+    "figure_formats": ConfigKey(list, ["png"], "figure files written: png, pdf and/or svg"),
     "engine": ConfigKey(frozenset({"kernel", "papermill"}), "kernel",
                         "kernel: the chain in one kernel (fast); papermill: one kernel per notebook"),
 }

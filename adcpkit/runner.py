@@ -74,7 +74,7 @@ class RunConfig:
     notebook_dir: Path = field(default_factory=notebook_dir)
     source: Path | None = None
     overwrite: bool = False
-    figure_formats: tuple[str, ...] = ("png", "pdf")
+    figure_formats: tuple[str, ...] = ("png",)
     engine: str = "kernel"
     resolved: dict = field(default_factory=dict)
 
@@ -185,6 +185,9 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
             raise RunError(f"{where}cruise: file {cruise} not found")
         if Path(cruise).is_dir():
             raise RunError(f"{where}cruise: {cruise} is a folder, not a cruise netCDF file")
+        if not _is_netcdf(Path(cruise)):
+            raise RunError(f"{where}cruise: {cruise} is not a netCDF cruise file (convert instrument "
+                           f"files first, see {_DOCS})")
     else:
         from .sample import SAMPLES
 
@@ -194,10 +197,8 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
     if conf.get("cruise_id"):
         cruise_id = conf["cruise_id"]
     else:
-        from .workbench import cruise_id_of
-
         try:
-            cruise_id = cruise_id_of(cruise)
+            cruise_id = _cruise_id_of(cruise)
         except (OSError, ValueError) as err:
             raise RunError(f"{where}cruise: cannot read {cruise} as a netCDF cruise file "
                            f"({' '.join(str(err).split())})") from None
@@ -224,6 +225,33 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
                      notebook_dir=nb_dir, source=source, overwrite=conf["overwrite"],
                      figure_formats=tuple(conf["figure_formats"]), engine=conf["engine"],
                      resolved=resolved)
+
+
+_NETCDF_MAGIC = (b"CDF\x01", b"CDF\x02", b"CDF\x05", b"\x89HDF\r\n\x1a\n")
+
+
+def _is_netcdf(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError:
+        return False
+    return any(head.startswith(m) for m in _NETCDF_MAGIC)
+
+
+def _cruise_id_of(cruise: str) -> str:
+    """The ``cruise_id`` attribute of a cruise file (the file stem when absent), read with
+    netCDF4 alone (no xarray import in the runner's process)."""
+    import netCDF4
+
+    if cruise.startswith("sample:"):
+        from .sample import sample_path
+
+        path = sample_path(cruise.split(":", 1)[1])
+    else:
+        path = Path(cruise)
+    with netCDF4.Dataset(str(path)) as f:
+        return str(f.getncattr("cruise_id")) if "cruise_id" in f.ncattrs() else path.stem
 
 
 def _parameters_for(cfg: RunConfig, name: str) -> dict:
@@ -302,7 +330,7 @@ class _Kernel:
             self.first = client
             # the kernel's own stderr (e.g. jupyter_client's "running over TCP without
             # encryption" warning) goes to a log file in the run folder, not to the terminal
-            log = open(self.cwd / "kernel.log", "ab")
+            log = open(self.cwd / "notebooks" / "kernel.log", "ab")
             try:
                 client.execute(cleanup_kc=False, env=self.env, stdout=log, stderr=log)
             finally:
@@ -373,7 +401,21 @@ def _execute_papermill(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
     import papermill as pm
 
     timings = {}
+    before = os.environ.get("ADCPKIT_FIGURE_FORMATS")
     os.environ["ADCPKIT_FIGURE_FORMATS"] = ",".join(cfg.figure_formats)
+    try:
+        _papermill_chain(cfg, run_dir, progress, timings)
+    finally:
+        if before is None:
+            os.environ.pop("ADCPKIT_FIGURE_FORMATS", None)
+        else:
+            os.environ["ADCPKIT_FIGURE_FORMATS"] = before
+    return timings
+
+
+def _papermill_chain(cfg: RunConfig, run_dir: Path, progress: bool, timings: dict) -> None:
+    import papermill as pm
+
     for name in cfg.notebooks:
         _note_current(run_dir, name)
         src = cfg.notebook_dir / f"{name}.ipynb"
@@ -392,7 +434,6 @@ def _execute_papermill(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
             raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete ({type(err).__name__}: "
                            f"{first}); executed notebook kept at {dst}") from None
         timings[name] = round(time.perf_counter() - t1, 2)
-    return timings
 
 
 def _note_current(run_dir: Path, name: str) -> None:

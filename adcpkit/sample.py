@@ -6,9 +6,10 @@ import os
 import importlib.util
 from pathlib import Path
 
-import xarray as xr
+from typing import TYPE_CHECKING
 
-from .io import open_cruise
+if TYPE_CHECKING:  # xarray is imported when a sample is opened, not for its path
+    import xarray as xr
 
 __all__ = ["open_sample", "sample_path", "SAMPLES"]
 
@@ -64,5 +65,7 @@ def open_sample(name: str, *, truth: bool = False) -> xr.Dataset:
     truth : bool, keyword-only
         Return the truth Dataset (true A, φ, β, gyro error, dh, ...) instead of the cruise.
     """
+    from .io import open_cruise
+
     path = sample_path(name, truth=truth)
     return open_cruise(path, check=not truth)

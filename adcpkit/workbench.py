@@ -7,7 +7,7 @@ can be rerun alone. Layout::
         data/       netCDF: the cruise as loaded, the heading-corrected and rotated cruises,
                     stage results (heading.nc, bottomtrack.nc, watertrack.nc, ...)
         tables/     table3.csv/.md/.tex, table4.csv/.md/.tex
-        figures/    *.png and *.pdf
+        figures/    *.png (and *.pdf when asked for)
         codas/      CODAS-compatible text files (ens_hcorr.asc, .cal, adcpcal.out, btcaluv.out)
         notebooks/  executed notebooks (batch runs)
         summary.json
@@ -108,10 +108,10 @@ def check_notebook_parameters(notebook: str, namespace: dict) -> dict:
 
 def figure_formats() -> tuple[str, ...]:
     """Figure files :meth:`RunFolder.save_figure` writes: ``$ADCPKIT_FIGURE_FORMATS`` (set by the
-    runner from the configuration's ``figure_formats``), default png and pdf."""
+    runner from the configuration's ``figure_formats``, e.g. ``png,pdf``), default PNG only."""
     env = os.environ.get("ADCPKIT_FIGURE_FORMATS", "")
     fmts = tuple(f.strip().lower() for f in env.split(",") if f.strip())
-    return fmts or ("png", "pdf")
+    return fmts or ("png",)
 
 
 class RunFolder:
@@ -157,13 +157,16 @@ class RunFolder:
         return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
 
     def save_figure(self, name: str, fig, *, formats: tuple[str, ...] | None = None) -> list[Path]:
-        """Write ``figures/<name>.png`` (200 dpi) and ``.pdf`` (`formats`: default
-        :func:`figure_formats`)."""
+        """Write ``figures/<name>.png`` (200 dpi) and the other `formats` (default:
+        :func:`figure_formats`, PNG only unless the run asks for PDF)."""
         base = self.path / "figures" / name
+        # the tight bounding box once for every format (bbox_inches="tight" draws the figure
+        # an extra time per file), with savefig's default padding of 0.1 inch
+        bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.1)
         out = []
         for fmt in formats or figure_formats():
             path = base.with_suffix(f".{fmt}")
-            fig.savefig(path, bbox_inches="tight", **({"dpi": 200} if fmt == "png" else {}))
+            fig.savefig(path, bbox_inches=bbox, **({"dpi": 200} if fmt == "png" else {}))
             out.append(path)
         return out
 
