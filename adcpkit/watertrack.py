@@ -80,7 +80,7 @@ ensembles 4 and 5. The quick_adcp default is ``wtrk_step = 7`` with ``(1, 2, 5, 
 adcpkit deviation: ``var_scale="median"`` (default)
 ---------------------------------------------------
 With ``z_v = 1`` the window variance contains the step ``(z_i − 1)·ΔU_R`` of the uncalibrated
-absolute velocity across the jump (0.26 m/s for A = 0.992, φ = 2.5°, |ΔU| = 6 m/s), so the
+absolute velocity across the jump (0.26 m/s for A = 0.992, φ = 2.5°, ``|ΔU|`` = 6 m/s), so the
 ``mvar < clip_var`` edit preferentially keeps the points whose noisy ratio z_i lies closer to
 1: a selection bias of φ (and A) towards (1, 0°). A 16-seed Monte Carlo of the p10 preset
 (``benchmarks/mc_watertrack.py``) gave a phase bias of −0.05° with ``clip_var`` 0.07 and −0.19°
