@@ -16,7 +16,7 @@ setup() {
     if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
         "$PY" -m venv "$VENV"
         "$VENV/bin/python" -m pip install --quiet --upgrade pip
-        "$VENV/bin/python" -m pip install --quiet -e ".[notebook,test,dask]"
+        "$VENV/bin/python" -m pip install --quiet -e ".[notebook,test,dask,docs]"
         touch "$stamp"
     fi
     export MPLBACKEND=Agg

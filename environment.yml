@@ -21,5 +21,10 @@ dependencies:
   - pytest>=7.4
   - nbval>=0.10
   - hypothesis>=6.80
+  # docs extra
+  - sphinx>=7.2
+  - myst-parser>=2.0
+  - myst-nb>=1.0
+  - numpydoc>=1.6
   - pip
-  - pip: ["-e .[notebook,test]"]
+  - pip: ["-e .[notebook,test,docs]"]

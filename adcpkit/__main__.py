@@ -178,6 +178,8 @@ def _demo(args) -> int:
     from .workbench import default_runs_dir
 
     runs = args.runs_dir or str(default_runs_dir())
+    if Path(runs).exists() and not Path(runs).is_dir():
+        raise UsageError(f"--runs-dir {runs} is not a folder")
     config = {"cruise": f"sample:{args.sample}", "runs_dir": runs, "cell_timeout_s": 1800,
               "overwrite": True, "figure_formats": ["png", "pdf"] if args.pdf else ["png"]}
     summary = run_chain(config, progress=not args.no_progress)
@@ -338,6 +340,13 @@ def _verify(args) -> int:
 # main
 # ---------------------------------------------------------------------------------------------
 
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Help lines wrapped between words only (never inside a word or at a hyphen)."""
+
+    def _split_lines(self, text, width):
+        return textwrap.wrap(" ".join(text.split()), width, break_long_words=False, break_on_hyphens=False)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error message."""
 
@@ -360,12 +369,12 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
     parser = _Parser(prog="adcpkit", description="Shipboard ADCP calibration: the notebook chain, "
                      "batch runs, the simulator and file checks. Run configurations: "
-                     f"{DOCS_CONFIG}.", formatter_class=argparse.RawDescriptionHelpFormatter)
+                     f"{DOCS_CONFIG}.", formatter_class=_Formatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for cmd in SUBCOMMANDS.values():
         epilog = _run_config_epilog() if cmd.epilog == "__RUN_KEYS__" else cmd.epilog
         p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.description or cmd.help[:1].upper() + cmd.help[1:] + ".",
-                           epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+                           epilog=epilog, formatter_class=_Formatter)
         for a in cmd.args:
             p.add_argument(*a.flags, **a.kwargs)
         p.set_defaults(func=cmd.func)
@@ -377,7 +386,10 @@ def main(argv: list[str] | None = None) -> int:
     2 a user error, 3 an unexpected error, 130 interrupted)."""
     from .exceptions import AdcpkitError
 
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as done:  # --help (0) or a bad argument (2, one line already printed)
+        return done.code if isinstance(done.code, int) else 2
     prefix = f"adcpkit {args.command}"
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning(args.command)

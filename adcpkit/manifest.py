@@ -95,8 +95,9 @@ def prepare_run_dir(run_dir: Path, *, overwrite: bool) -> Path | None:
     ``previous/<UTC time>/``, so new outputs never sit beside an older run's.
     """
     run_dir = Path(run_dir)
-    if run_dir.exists() and not run_dir.is_dir():
-        raise RunFolderError(f"run folder {run_dir} exists and is not a folder")
+    for p in (run_dir, *run_dir.parents):
+        if p.exists() and not p.is_dir():
+            raise RunFolderError(f"run folder {run_dir}: {p} exists and is not a folder")
     entries = [p for p in run_dir.iterdir() if p.name != "previous"] if run_dir.exists() else []
     if not entries:
         run_dir.mkdir(parents=True, exist_ok=True)

@@ -31,3 +31,136 @@ def test_check_reports_bad_file(tmp_path, capsys):
     adcpkit.save_cruise(ds, tmp_path / "bad.nc")
     assert main(["check", str(tmp_path / "bad.nc")]) == 2
     assert "cm/s" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------
+# Every user error is one line and a non-zero exit, for every subcommand
+# ---------------------------------------------------------------------------------------------
+
+import argparse  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from adcpkit.__main__ import SUBCOMMANDS, build_parser  # noqa: E402
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+LTA = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw" / "modern_raw.LTA"
+
+
+@pytest.fixture()
+def bad_files(tmp_path):
+    (tmp_path / "empty.nc").write_bytes(b"")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "empty.yaml").write_text("")
+    (tmp_path / "list.yaml").write_text("- cruise: sample:p10\n")
+    (tmp_path / "binary.yaml").write_bytes(LTA.read_bytes()[:2000])
+    (tmp_path / "manifest_run").mkdir()
+    (tmp_path / "manifest_run" / "manifest.json").write_text("{not json")
+    return tmp_path
+
+
+def _one_line_error(capsys, argv, code, *fragments):
+    assert main(argv) == code
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    for f in fragments:
+        assert f in err, (f, err)
+    return err
+
+
+@pytest.mark.parametrize("argv, fragments", [
+    (["check", str(README)], ["adcpkit check:", "README.md: not a netCDF cruise file"]),
+    (["check", str(LTA)], ["modern_raw.LTA: not a netCDF cruise file"]),
+    (["check", "{d}/missing.nc"], ["missing.nc: no such file"]),
+    (["check", "{d}/empty.nc"], ["empty.nc is empty"]),
+    (["check", "{d}/folder"], ["folder is a folder, not a netCDF cruise file"]),
+    (["run", str(README)], ["adcpkit run:", "README.md: not valid YAML", "docs/configuration.md"]),
+    (["run", "{d}/binary.yaml"], ["binary.yaml is not a YAML configuration file"]),
+    (["run", "{d}/empty.yaml"], ["empty.yaml is empty"]),
+    (["run", "{d}/list.yaml"], ["list.yaml: expected a mapping of settings"]),
+    (["run", "{d}/missing.yaml"], ["missing.yaml: no such file"]),
+    (["run", "{d}/folder"], ["folder is a folder, not a YAML run configuration"]),
+    (["batch", "{d}/list.yaml", "{d}/binary.yaml"], ["adcpkit batch:", "list.yaml: expected a mapping",
+                                                     "binary.yaml is not a YAML configuration file"]),
+    (["batch", "{d}/empty.yaml"], ["empty.yaml is empty"]),
+    (["batch", "{d}/folder"], ["folder is a folder"]),
+    (["batch", "--workers", "0", "x.yaml"], ["--workers: expected a positive whole number, found '0'"]),
+    (["verify", str(README)], ["adcpkit verify:", "README.md is not a folder"]),
+    (["verify", "{d}/folder"], ["folder has no manifest.json: not a run folder"]),
+    (["verify", "{d}/manifest_run"], ["manifest.json is not valid JSON"]),
+    (["simulate", "--out", str(README)], ["adcpkit simulate: --out", "is a file, not a folder"]),
+    (["simulate", "--seed", "one"], ["--seed: invalid int value: 'one'"]),
+    (["demo", "--runs-dir", str(README)], ["adcpkit demo:", "is not a folder"]),
+    (["verify-sample", "--sample", "p11"], ["invalid choice: 'p11'"]),
+    (["frobnicate"], ["invalid choice: 'frobnicate'"]),
+])
+def test_bad_inputs_are_one_line_exit_2(bad_files, capsys, argv, fragments):
+    argv = [a.format(d=bad_files) for a in argv]
+    _one_line_error(capsys, argv, 2, *fragments)
+
+
+def test_unexpected_errors_are_one_line_too(capsys, monkeypatch):
+    def boom(args):
+        raise TypeError("a bug\nover two lines")
+    monkeypatch.setattr(SUBCOMMANDS["verify-sample"], "func", boom)
+    err = _one_line_error(capsys, ["verify-sample"], 3, "unexpected error TypeError: a bug over two lines")
+    assert "ADCPKIT_TRACEBACK=1" in err
+
+
+def _actions(parser):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from ((name, a) for a in sub._actions)
+
+
+def test_help_is_clean():
+    """Every option of every subcommand has a help line; no reST markup in any help text; the
+    run help lists every configuration key and links docs/configuration.md."""
+    from adcpkit.config import RUN_KEYS
+
+    parser = build_parser()
+    for name, action in _actions(parser):
+        assert action.help, (name, action.dest)
+    texts = [parser.format_help()] + [sub.format_help() for sub in
+                                      next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.values()]
+    for text in texts:
+        for markup in ("``", ":func:", ":class:", ":data:", ":mod:", "`"):
+            assert markup not in text, (markup, text)
+    run_help = build_parser()._subparsers._group_actions[0].choices["run"].format_help()
+    assert "docs/configuration.md" in run_help
+    for key in RUN_KEYS:
+        assert f"  {key}" in run_help, key
+    words = {w.strip(".,;:()") for t in texts for w in t.split()}
+    assert not any(w.endswith("-") and len(w) > 1 and w != "--" for w in words)  # no word broken at a hyphen
+
+
+def test_simulate_gives_each_preset_and_seed_its_cruise_id(tmp_path, capsys):
+    assert main(["simulate", "--preset", "modern", "--seed", "2", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "modern_seed2.nc" in out
+    with adcpkit.open_cruise(tmp_path / "modern_seed2.nc") as ds:
+        assert ds.attrs["cruise_id"] == "modernsim_seed2"
+    _one_line_error(capsys, ["simulate", "--preset", "modern", "--seed", "2", "--out", str(tmp_path)], 2,
+                    "exists", "--overwrite")
+
+
+def test_numbers_rounded_by_their_se():
+    from adcpkit.summary import format_estimate
+
+    assert format_estimate(1.0063841061437184, 0.0007563581236316898) == "1.00638 +/- 0.00076"
+    assert format_estimate(2.507767248378211, 0.04310608405830773) == "2.508 +/- 0.043"
+    assert format_estimate(0.5, float("nan")) == "0.5"
+
+
+def test_acquisition_text_never_subtracts_a_negative():
+    from adcpkit.combine import acquisition_settings
+
+    text = acquisition_settings(-1.7, 1.002)["text"]
+    assert "add 1.70 deg to the current alignment" in text and "-1.70" not in text
+    text = acquisition_settings(-1.7, 1.002, transducer_angle_deg=45.0)["text"]
+    assert "45.00 + 1.70 = 46.70 deg" in text and "- (" not in text
+    assert "subtract 2.51 deg from" in acquisition_settings(2.51, 0.99)["text"]

@@ -18,14 +18,14 @@ def _names(reqs):
 def test_environment_yml_matches_pyproject():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     wanted = _names(project["dependencies"])
-    for extra in ("notebook", "test"):
+    for extra in ("notebook", "test", "docs"):
         wanted |= _names(project["optional-dependencies"][extra])
     env = yaml.safe_load((ROOT / "environment.yml").read_text())
     assert env["channels"] == ["conda-forge"]
     deps = env["dependencies"]
     conda = {d for d in deps if isinstance(d, str)}
     pip = [d for d in deps if isinstance(d, dict)][0]["pip"]
-    assert pip == ["-e .[notebook,test]"]
+    assert pip == ["-e .[notebook,test,docs]"]
     names = _names(conda) - {"python", "pip"}
     assert names == wanted, f"environment.yml {sorted(names ^ wanted)} differ from pyproject"
     assert any(d.startswith("python>=3.11") for d in conda)
