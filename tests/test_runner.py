@@ -75,14 +75,104 @@ def test_bad_parameter_value_fails_clearly(tmp_path, chain, capsys):
     assert "scale must be positive" in err and len(err.strip().splitlines()) == 1
 
 
-def test_failing_stage_keeps_notebook(tmp_path, chain):
-    path = _config(tmp_path, chain, notebooks=["first", "broken"])
-    with pytest.raises(RunError, match="broken failed") as info:
+@pytest.mark.parametrize("engine", ["kernel", "papermill"])
+def test_failing_stage_keeps_notebook(tmp_path, chain, engine):
+    """Both engines keep papermill's semantics: the injected parameters cell after the
+    parameters cell, the failing notebook saved with its error and the cells before it."""
+    path = _config(tmp_path, chain, notebooks=["first", "broken"], engine=engine,
+                   notebook_parameters={"first": {"scale": 3.0}})
+    with pytest.raises(RunError, match="broken failed in cell 3") as info:
         run_chain(path)
     assert "stage exploded" in str(info.value)
     kept = nbformat.read(str(tmp_path / "runs" / "c1" / "notebooks" / "broken.ipynb"), 4)
     outputs = [o for c in kept.cells if c.cell_type == "code" for o in c.get("outputs", [])]
-    assert any(o.get("output_type") == "error" for o in outputs)
+    assert any(o.get("output_type") == "error" and o["evalue"] == "stage exploded" for o in outputs)
+    first = nbformat.read(str(tmp_path / "runs" / "c1" / "notebooks" / "first.ipynb"), 4)
+    tags = [c.metadata.get("tags", []) for c in first.cells]
+    assert tags[:2] == [["parameters"], ["injected-parameters"]]
+    assert "scale = 3.0" in first.cells[1].source
+    assert first.metadata["papermill"]["parameters"]["scale"] == 3.0
+
+
+def test_one_kernel_resets_the_namespace(tmp_path):
+    """The kernel engine runs the chain in one kernel; a name defined by one notebook is gone
+    in the next (each notebook sees only its own parameters), imports stay loaded."""
+    d = tmp_path / "nbs"
+    d.mkdir()
+    _notebook(d / "a.ipynb", 'run_dir = ""', "import os, sys\nleftover = 1\npid = os.getpid()\n"
+              "open(os.path.join(run_dir, 'pid'), 'w').write(str(pid))")
+    _notebook(d / "b.ipynb", 'run_dir = ""',
+              "import os, sys\nassert 'leftover' not in globals()\n"
+              "assert open(os.path.join(run_dir, 'pid')).read() == str(os.getpid())")
+    path = _config(tmp_path, d, notebooks=["a", "b"])
+    run_chain(path)
+
+
+def test_run_folder_never_mixes_runs(tmp_path, chain, capsys):
+    """A second run into the same folder is refused (naming --overwrite); with it, the first
+    run's outputs move to previous/<UTC time>/ and the folder holds only the new run."""
+    path = _config(tmp_path, chain, notebook_parameters={"first": {"scale": 2.0}})
+    first = run_chain(path)
+    run_dir = tmp_path / "runs" / "c1"
+    (run_dir / "stale.txt").write_text("from an earlier run")
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "already holds outputs (a finished run); give --overwrite" in err and len(err.splitlines()) == 1
+    second = run_chain(path, overwrite=True)
+    assert second["run_id"] != first["run_id"]
+    previous = list((run_dir / "previous").iterdir())
+    assert len(previous) == 1
+    assert (previous[0] / "stale.txt").exists() and (previous[0] / "summary.json").exists()
+    assert json.loads((previous[0] / "manifest.json").read_text())["run_id"] == first["run_id"]
+    assert not (run_dir / "stale.txt").exists()
+    assert json.loads((run_dir / "manifest.json").read_text())["run_id"] == second["run_id"]
+
+
+def test_failed_run_is_marked_incomplete_without_summary(tmp_path, chain):
+    """second writes summary.json, then broken fails: the folder keeps the INCOMPLETE marker,
+    the manifest says failed, and no summary.json claims a result."""
+    path = _config(tmp_path, chain, notebooks=["first", "second", "broken"])
+    with pytest.raises(RunError):
+        run_chain(path)
+    run_dir = tmp_path / "runs" / "c1"
+    assert (run_dir / "INCOMPLETE").exists() and not (run_dir / "summary.json").exists()
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert man["status"] == "failed" and "stage exploded" in man["error"]
+    with pytest.raises(RunError, match="an incomplete run"):
+        run_chain(path)
+
+
+def test_manifest_and_verify(tmp_path, chain, capsys):
+    """manifest.json: versions, inputs with size and sha256, full resolved parameters, start/end
+    UTC, every output with its sha256; ``adcpkit verify`` rechecks the checksums and reruns."""
+    import hashlib
+
+    from adcpkit.sample import sample_path
+
+    path = _config(tmp_path, chain, notebook_parameters={"first": {"scale": 2.0}})
+    summary = run_chain(path)
+    run_dir = tmp_path / "runs" / "c1"
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert man["status"] == "complete" and man["run_id"] == summary["run_id"]
+    assert man["run_id"].startswith("c1-") and man["started_utc"] < man["ended_utc"]
+    assert man["versions"]["adcpkit"] and man["versions"]["numpy"] and man["versions"]["nbclient"]
+    roles = {r["role"]: r for r in man["inputs"]}
+    cruise = sample_path("modern")
+    assert roles["cruise"]["path"] == str(cruise)
+    assert roles["cruise"]["size"] == cruise.stat().st_size
+    assert roles["cruise"]["sha256"] == hashlib.sha256(cruise.read_bytes()).hexdigest()
+    assert roles["configuration"]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert man["parameters"] == {"first": {"scale": 2.0}, "second": {}}
+    outputs = {r["path"]: r for r in man["outputs"]}
+    assert {"summary.json", "first.json", "notebooks/first.ipynb"} <= set(outputs)
+    assert outputs["first.json"]["sha256"] == hashlib.sha256((run_dir / "first.json").read_bytes()).hexdigest()
+    assert not (run_dir / "INCOMPLETE").exists()
+
+    assert main(["verify", str(run_dir), "--no-progress"]) == 0
+    assert "OK, checksums match and the rerun gives the same numbers" in capsys.readouterr().out
+    (run_dir / "first.json").write_text("{}")
+    assert main(["verify", str(run_dir), "--no-rerun"]) == 1
+    assert "output first.json changed since the run" in capsys.readouterr().err
 
 
 def test_config_errors(tmp_path, chain):
@@ -90,7 +180,7 @@ def test_config_errors(tmp_path, chain):
         load_config(tmp_path / "nope.yaml")
     with pytest.raises(RunError, match="unknown configuration key"):
         load_config({"cruise": "sample:p10", "crusie_id": "x"})
-    with pytest.raises(RunError, match="needs 'cruise'"):
+    with pytest.raises(RunError, match="cruise: missing; the configuration needs 'cruise'"):
         load_config({"cruise_id": "x"})
     with pytest.raises(RunError, match="not found"):
         load_config({"cruise": str(tmp_path / "missing.nc")})
