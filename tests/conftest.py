@@ -29,3 +29,25 @@ def _close_figures():
     import matplotlib.pyplot as plt
 
     plt.close("all")
+
+
+@pytest.fixture(scope="session")
+def modern_run(tmp_path_factory):
+    """The notebook chain run once on the modern sample (one kernel, PNG and PDF figures, the
+    figures inline in the executed notebooks for the docs): (summary, run folder, input sha256
+    before the run)."""
+    import hashlib
+    from pathlib import Path
+
+    from adcpkit.runner import run_chain
+    from adcpkit.sample import sample_path
+
+    before = hashlib.sha256(sample_path("modern").read_bytes()).hexdigest()
+    saved = os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend keeps the figures
+    try:
+        summary = run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path_factory.mktemp("runs")),
+                             "cell_timeout_s": 600, "figure_formats": ["png", "pdf"]})
+    finally:
+        if saved is not None:
+            os.environ["MPLBACKEND"] = saved
+    return summary, Path(summary["run_dir"]), before

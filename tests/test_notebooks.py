@@ -1,6 +1,6 @@
 """The notebook chain: clean committed notebooks, papermill runs on the samples, nbval, the CLI.
 
-Executes the real notebooks (a kernel per notebook), so this file takes a minute or so.
+Executes the real notebooks (the chain in one kernel), so this file takes a minute or so.
 """
 
 from __future__ import annotations
@@ -37,11 +37,10 @@ def test_committed_notebooks_are_clean(name):
     assert not any("def " in c.source or "class " in c.source for c in code)
 
 
-def test_papermill_chain_on_modern(tmp_path):
-    """Every notebook runs headless on the short modern sample; the run folder holds the tables,
-    figures, rotated cruise and a summary with the agreed keys; the check is ~(1, 0)."""
-    summary = run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path), "cell_timeout_s": 600})
-    run = Path(summary["run_dir"])
+def test_chain_on_modern(modern_run):
+    """Every notebook runs headless on the short modern sample (one kernel); the run folder holds
+    the tables, figures, rotated cruise and a summary with the agreed keys; the check is ~(1, 0)."""
+    summary, run, _ = modern_run
     assert set(SUMMARY_KEYS) <= set(summary)
     for rel in ("tables/table3.csv", "tables/table3.md", "tables/table3.tex", "tables/table4.csv",
                 "tables/table4.md", "tables/table4.tex", "data/cruise_rotated.nc", "codas/adcpcal.out",
@@ -55,6 +54,65 @@ def test_papermill_chain_on_modern(tmp_path):
     assert abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"]
     rotated = adcpkit.open_cruise(run / "data" / "cruise_rotated.nc")
     assert rotated.attrs["rotation_amplitude"] == pytest.approx(summary["amplitude"])
+
+
+def test_provenance_of_the_chain(modern_run):
+    """The input is unchanged by the run (sha256 before = after = the manifest's); the manifest
+    lists every output with its sha256 and each notebook's full parameters; the rotated cruise's
+    history names the run; the executed notebooks show their figures."""
+    import hashlib
+
+    from adcpkit.config import NOTEBOOK_PARAMETERS
+    from adcpkit.sample import sample_path
+
+    summary, run, before = modern_run
+    after = hashlib.sha256(sample_path("modern").read_bytes()).hexdigest()
+    man = json.loads((run / "manifest.json").read_text())
+    cruise = next(r for r in man["inputs"] if r["role"] == "cruise")
+    assert before == after == cruise["sha256"]
+    assert man["status"] == "complete" and not (run / "INCOMPLETE").exists()
+    outputs = {r["path"]: r["sha256"] for r in man["outputs"]}
+    assert outputs["data/cruise_rotated.nc"] == hashlib.sha256(
+        (run / "data" / "cruise_rotated.nc").read_bytes()).hexdigest()
+    for name in NOTEBOOKS:
+        assert set(man["parameters"][name]) == set(NOTEBOOK_PARAMETERS[name]) - {"cruise", "run_dir"}
+    rotated = adcpkit.open_cruise(run / "data" / "cruise_rotated.nc")
+    assert f"run {summary['run_id']}" in rotated.attrs["history"]
+    nb = nbformat.read(str(run / "notebooks" / "02_bottom_track.ipynb"), 4)
+    assert any("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+
+
+def test_interrupted_run_claims_no_result(tmp_path):
+    """``adcpkit run`` killed (SIGKILL, no clean-up possible) while notebook 03 runs: the folder
+    keeps the INCOMPLETE marker naming 03, the manifest says incomplete, there is no
+    summary.json; a new run there is refused until --overwrite."""
+    import signal
+    import time
+
+    cfg = tmp_path / "modern.yaml"
+    cfg.write_text(yaml.safe_dump({"cruise": "sample:modern", "runs_dir": str(tmp_path / "runs")}))
+    run = tmp_path / "runs" / "modernsim"
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "adcpkit", "run", str(cfg), "--no-progress"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            marker = run / "INCOMPLETE"
+            if marker.exists() and "running notebook 03_water_track" in marker.read_text():
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before notebook 03"
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert "running notebook 03_water_track" in (run / "INCOMPLETE").read_text()
+    assert json.loads((run / "manifest.json").read_text())["status"] == "incomplete"
+    assert not (run / "summary.json").exists()
+    assert (run / "notebooks" / "02_bottom_track.ipynb").exists()
+    assert main(["run", str(cfg), "--no-progress"]) == 2
 
 
 def test_report_run_on_p10(tmp_path, capsys):
@@ -77,14 +135,14 @@ def test_report_run_on_p10(tmp_path, capsys):
 
 
 def test_bad_parameter_value_is_a_clear_failure(tmp_path, capsys):
+    """A bad value for notebook 03 is found before notebook 01 runs."""
     cfg = tmp_path / "bad.yaml"
     cfg.write_text(yaml.safe_dump({"cruise": "sample:modern", "runs_dir": str(tmp_path),
                                    "notebook_parameters": {"03_water_track": {"clip_amp": -0.04}}}))
     assert main(["run", str(cfg), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "clip_amp" in err and "03_water_track" in err
-    kept = tmp_path / "modernsim" / "notebooks" / "03_water_track.ipynb"
-    assert kept.exists()
+    assert not (tmp_path / "modernsim").exists()
 
 
 def test_unknown_parameter_name(tmp_path):
