@@ -138,10 +138,24 @@ def _run_config_epilog() -> str:
     lines = ["configuration keys (YAML; full description and examples in "
              f"{DOCS_CONFIG}):"]
     for key, spec in RUN_KEYS.items():
-        text = f"{key}{' (required)' if spec.required else ''}: {spec.help}"
+        default = "" if spec.default is None or spec.default in ({}, []) else f" (default: {_yaml(spec.default)})"
+        text = f"{key}{' (required)' if spec.required else ''}: {spec.help}{default}"
         lines += textwrap.wrap(text, width=88, initial_indent="  ", subsequent_indent="      ",
                                break_long_words=False, break_on_hyphens=False)
     return "\n".join(lines)
+
+
+def _yaml(value) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, list):
+        return "[" + ", ".join(map(str, value)) + "]"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _wrap(text: str | None) -> str | None:
+    return None if text is None else "\n".join(textwrap.wrap(text, 88, break_long_words=False,
+                                                             break_on_hyphens=False))
 
 
 def _print_calibration(summary: dict, *, title: str) -> None:
@@ -295,8 +309,9 @@ def _simulate(args) -> int:
     try:
         paths = write_sample(args.preset, args.seed, out, name=name, overwrite=args.overwrite,
                              cruise_id=cruise_id)
-    except FileExistsError as err:
-        raise UsageError(f"{' '.join(str(err).split())} (give --overwrite to replace it)") from None
+    except FileExistsError as err:  # the library's message names the keyword; name the flag
+        path = str(err).split(" exists", 1)[0]
+        raise UsageError(f"{path} exists; give --overwrite to replace it") from None
     for p in paths:
         print(p)
     return 0
@@ -367,13 +382,14 @@ def _show_warning(command):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
-    parser = _Parser(prog="adcpkit", description="Shipboard ADCP calibration: the notebook chain, "
+    parser = _Parser(prog="adcpkit", description=_wrap("Shipboard ADCP calibration: the notebook chain, "
                      "batch runs, the simulator and file checks. Run configurations: "
-                     f"{DOCS_CONFIG}.", formatter_class=_Formatter)
+                     f"{DOCS_CONFIG}."), formatter_class=_Formatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for cmd in SUBCOMMANDS.values():
-        epilog = _run_config_epilog() if cmd.epilog == "__RUN_KEYS__" else cmd.epilog
-        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.description or cmd.help[:1].upper() + cmd.help[1:] + ".",
+        epilog = _run_config_epilog() if cmd.epilog == "__RUN_KEYS__" else _wrap(cmd.epilog)
+        description = _wrap(cmd.description or cmd.help[:1].upper() + cmd.help[1:] + ".")
+        p = sub.add_parser(cmd.name, help=cmd.help, description=description,
                            epilog=epilog, formatter_class=_Formatter)
         for a in cmd.args:
             p.add_argument(*a.flags, **a.kwargs)

@@ -387,7 +387,8 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
                 nbformat.write(nb, str(dst))
                 first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                 raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
-                               f"({type(err).__name__}: {first}); executed notebook kept at {dst}") from None
+                               f"({type(err).__name__}: {first}); executed notebook kept at {dst}, "
+                               f"kernel log {run_dir / 'notebooks' / 'kernel.log'}") from None
             nbformat.write(nb, str(dst))
             timings[name] = round(time.perf_counter() - t1, 2)
             if progress:

@@ -144,8 +144,9 @@ def test_simulate_gives_each_preset_and_seed_its_cruise_id(tmp_path, capsys):
     assert "modern_seed2.nc" in out
     with adcpkit.open_cruise(tmp_path / "modern_seed2.nc") as ds:
         assert ds.attrs["cruise_id"] == "modernsim_seed2"
-    _one_line_error(capsys, ["simulate", "--preset", "modern", "--seed", "2", "--out", str(tmp_path)], 2,
-                    "exists", "--overwrite")
+    err = _one_line_error(capsys, ["simulate", "--preset", "modern", "--seed", "2", "--out", str(tmp_path)], 2,
+                          "modern_seed2.nc exists; give --overwrite to replace it")
+    assert "overwrite=True" not in err
 
 
 def test_numbers_rounded_by_their_se():

@@ -6,7 +6,7 @@ import importlib
 import pytest
 
 MODULES = ["adcpkit.timeutil", "adcpkit.combine", "adcpkit.watertrack", "adcpkit.heading",
-           "adcpkit.bottomtrack", "adcpkit.navigation", "adcpkit.rotation", "adcpkit.schema"]
+           "adcpkit.bottomtrack", "adcpkit.navigation", "adcpkit.rotation", "adcpkit.schema", "adcpkit.summary"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -213,3 +213,21 @@ def test_dask_batch(tmp_path, chain):
         paths = [_config(tmp_path, chain, name=f"d{i}") for i in range(2)]
         table = run_batch(paths, scheduler=cluster.scheduler_address)
     assert table["ok"].all() and len(table) == 2
+
+
+def test_cli_run_terminal_is_clean(tmp_path, chain):
+    """``adcpkit run`` as a user sees it: nothing on stderr (the kernel's own log, e.g. its
+    "running over TCP without encryption" warning, goes to notebooks/kernel.log)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = _config(tmp_path, chain)
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run([sys.executable, "-m", "adcpkit", "run", str(path), "--no-progress"], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert "run folder" in proc.stdout and "without encryption" not in proc.stdout
+    assert (tmp_path / "runs" / "c1" / "notebooks" / "kernel.log").exists()
