@@ -12,8 +12,8 @@ injected cell with the run's values, the executed notebooks are saved in
 ``<run_dir>/notebooks/``, and a failing notebook is kept there with its error (the run stops
 with :class:`RunError`; the CLI prints a one-line reason and exits non-zero). The default
 engine (``engine: kernel``) runs the whole chain in one kernel with the namespace reset between
-notebooks, which saves a kernel start and the imports per notebook; ``engine: papermill`` runs
-one papermill kernel per notebook.
+notebooks, which saves a kernel start and the imports per notebook (and a batch worker keeps its
+kernel for all its cruises); ``engine: papermill`` runs one papermill kernel per notebook.
 
 The run folder never mixes runs: an existing one is refused unless ``overwrite`` is set, and
 then its contents move to ``previous/<UTC time>/``. While a run is going, the folder holds an
@@ -29,9 +29,10 @@ import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
-from .config import NOTEBOOK_PARAMETERS, NOTEBOOKS, ConfigError, check_chain_parameters, validate_config
+from .config import NOTEBOOKS, ConfigError, check_chain_parameters, validate_config
 
 __all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
            "notebook_dir", "SUMMARY_KEYS", "declared_parameters"]
@@ -303,38 +304,44 @@ def _mark_failure(nb, cell_index: int):
 
 
 _RESET = ("get_ipython().run_line_magic('reset', '-f')\n"
-          "import matplotlib.pyplot as _plt; _plt.close('all'); del _plt\n")
+          "import os as _os, matplotlib.pyplot as _plt\n"
+          "_plt.close('all'); _os.chdir({cwd!r}); _os.environ['ADCPKIT_FIGURE_FORMATS'] = {formats!r}\n"
+          "del _os, _plt\n")
 
 
 class _Kernel:
-    """One kernel for a whole chain (nbclient), quiet on the user's terminal."""
+    """One kernel (nbclient) for a whole chain, or for every chain of a batch worker; the user
+    namespace is reset before each notebook but the first. The kernel's own stderr (e.g.
+    jupyter_client's "running over TCP without encryption" warning) goes to a log file, not to
+    the terminal."""
 
-    def __init__(self, cwd: Path, timeout: float, env: dict):
-        self.cwd, self.timeout, self.env = cwd, timeout, env
+    def __init__(self, log_path: Path, env: dict):
+        self.log_path, self.env = Path(log_path), env
         self.first = None
+        self.cwd, self.timeout, self.formats = Path.cwd(), 900.0, "png"
+
+    def start_run(self, cwd: Path, timeout: float, formats: str) -> None:
+        """Set the run folder (the kernel's working folder), cell timeout and figure formats."""
+        self.cwd, self.timeout, self.formats = Path(cwd), timeout, formats
+        self.env = dict(self.env, ADCPKIT_FIGURE_FORMATS=formats)
 
     def run(self, nb, *, reset: bool):
         import nbformat
-        from nbclient import NotebookClient
 
         if self.first is not None and reset:
-            self._run_quiet(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(_RESET)]))
-        return self._run_quiet(nb)
+            code = _RESET.format(cwd=str(self.cwd), formats=self.formats)
+            self._run(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(code)]))
+        return self._run(nb)
 
-    def _run_quiet(self, nb):
+    def _run(self, nb):
         from nbclient import NotebookClient
 
         if self.first is None:
             client = NotebookClient(nb, timeout=self.timeout, kernel_name="python3",
                                     resources={"metadata": {"path": str(self.cwd)}})
             self.first = client
-            # the kernel's own stderr (e.g. jupyter_client's "running over TCP without
-            # encryption" warning) goes to a log file in the run folder, not to the terminal
-            log = open(self.cwd / "notebooks" / "kernel.log", "ab")
-            try:
+            with open(self.log_path, "ab") as log:
                 client.execute(cleanup_kc=False, env=self.env, stdout=log, stderr=log)
-            finally:
-                log.close()
             return client.nb
         client = NotebookClient(nb, km=self.first.km, timeout=self.timeout, kernel_name="python3",
                                 resources={"metadata": {"path": str(self.cwd)}})
@@ -348,31 +355,51 @@ class _Kernel:
                 self.first._cleanup_kernel()
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
+        self.first = None
 
 
-def _kernel_env(cfg: RunConfig) -> dict:
+_WORKER_KERNEL: _Kernel | None = None
+
+
+def _worker_kernel() -> _Kernel:
+    """The kernel a batch worker process keeps for all its cruises (shut down when the worker
+    exits), with its log in the worker's temporary folder."""
+    global _WORKER_KERNEL
+    if _WORKER_KERNEL is None:
+        import tempfile
+        from multiprocessing import util
+
+        log = Path(tempfile.mkdtemp(prefix="adcpkit-kernel-")) / "kernel.log"
+        _WORKER_KERNEL = _Kernel(log, _base_kernel_env())
+        util.Finalize(_WORKER_KERNEL, _WORKER_KERNEL.close, exitpriority=10)
+    return _WORKER_KERNEL
+
+
+def _base_kernel_env() -> dict:
     env = dict(os.environ)
     env.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
-    env["ADCPKIT_FIGURE_FORMATS"] = ",".join(cfg.figure_formats)
-    env["PYTHONWARNINGS"] = env.get("PYTHONWARNINGS", "")
     return env
 
 
-def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
+def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kernel | None = None) -> dict:
     import nbformat
     from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
 
     timings = {}
-    kernel = _Kernel(run_dir, cfg.cell_timeout_s, _kernel_env(cfg))
+    shared = kernel is not None
+    if not shared:
+        kernel = _Kernel(run_dir / "notebooks" / "kernel.log", _base_kernel_env())
+    kernel.start_run(run_dir, cfg.cell_timeout_s, ",".join(cfg.figure_formats))
+    ok = False
     try:
-        for i, name in enumerate(cfg.notebooks):
+        for name in cfg.notebooks:
             _note_current(run_dir, name)
             dst = run_dir / "notebooks" / f"{name}.ipynb"
             nb = _inject(nbformat.read(str(cfg.notebook_dir / f"{name}.ipynb"), as_version=4),
                          _parameters_for(cfg, name))
             t1 = time.perf_counter()
             try:
-                kernel.run(nb, reset=i > 0)
+                kernel.run(nb, reset=True)
             except CellExecutionError as err:
                 idx = next((j for j, c in enumerate(nb.cells) if c.cell_type == "code" and any(
                     o.get("output_type") == "error" for o in c.get("outputs", []))), None)
@@ -388,13 +415,15 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
                 first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                 raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
                                f"({type(err).__name__}: {first}); executed notebook kept at {dst}, "
-                               f"kernel log {run_dir / 'notebooks' / 'kernel.log'}") from None
+                               f"kernel log {kernel.log_path}") from None
             nbformat.write(nb, str(dst))
             timings[name] = round(time.perf_counter() - t1, 2)
             if progress:
                 print(f"  {name}: {timings[name]:.1f} s", flush=True)
+        ok = True
     finally:
-        kernel.close()
+        if not shared or not ok:  # a failed run never hands its kernel to the next cruise
+            kernel.close()
     return timings
 
 
@@ -456,7 +485,7 @@ def _inputs(cfg: RunConfig) -> list[dict]:
 
 
 def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
-              engine: str | None = None) -> dict:
+              engine: str | None = None, _kernel: _Kernel | None = None) -> dict:
     """Execute the notebook chain for one cruise; return the run summary.
 
     Parameters
@@ -470,6 +499,8 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
         ``previous/<UTC time>/`` instead of refusing.
     engine : {"kernel", "papermill"}, keyword-only
         Override the configuration's ``engine``.
+    _kernel : internal, keyword-only
+        A running kernel to reuse (batch workers keep one for all their cruises).
 
     Returns
     -------
@@ -497,9 +528,11 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
     man = start_manifest(run_dir, run_id=run_id, started=started, inputs=_inputs(cfg),
                          config=cfg.to_dict(), parameters=cfg.resolved, previous=previous)
     t0 = time.perf_counter()
-    execute = _execute_kernel if cfg.engine == "kernel" else _execute_papermill
     try:
-        timings = execute(cfg, run_dir, progress)
+        if cfg.engine == "kernel":
+            timings = _execute_kernel(cfg, run_dir, progress, _kernel)
+        else:
+            timings = _execute_papermill(cfg, run_dir, progress)
         summary_path = run_dir / "summary.json"
         summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
         missing = [k for k in SUMMARY_KEYS if k not in summary] if cfg.notebooks == NOTEBOOKS else []
@@ -574,10 +607,11 @@ def _pin_threads() -> None:
         os.environ[var] = "1"
 
 
-def _run_one(config) -> dict:
+def _run_one(config, reuse_kernel: bool = False) -> dict:
     _pin_threads()
     try:
-        return {"ok": True, **run_chain(config, progress=False)}
+        kernel = _worker_kernel() if reuse_kernel else None
+        return {"ok": True, **run_chain(config, progress=False, _kernel=kernel)}
     except RunError as err:
         cfg_id = config.cruise_id if isinstance(config, RunConfig) else str(config)
         return {"ok": False, "cruise_id": cfg_id, "error": str(err)}
@@ -592,7 +626,8 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
     configs : sequence of RunConfig, dict or path
         One configuration per cruise (all validated before anything runs).
     workers : int, keyword-only
-        Worker processes (default: the number of CPUs), BLAS threads pinned to 1.
+        Worker processes (default: the number of CPUs), BLAS threads pinned to 1; each keeps
+        one kernel for all its cruises (``engine: kernel``).
     scheduler : str, keyword-only
         Address of a dask.distributed scheduler (``tcp://host:8786``): run there instead of a
         local process pool (needs the ``dask`` extra).
@@ -619,14 +654,12 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
     if len(set(ids)) != len(ids):
         dup = sorted({Path(i).name for i in ids if ids.count(i) > 1})
         raise RunError(f"duplicate cruise_id(s) in the batch: {dup} (set cruise_id in the configurations)")
-    if not any(c.overwrite for c in cfgs):
-        from .manifest import INCOMPLETE  # noqa: F401 - refuse early, before any cruise runs
-
-        used = [c.run_dir for c in cfgs if c.run_dir.exists() and any(
-            p.name != "previous" for p in c.run_dir.iterdir())]
-        if used:
-            raise RunError(f"run folder(s) {', '.join(map(str, used))} already hold outputs; give "
-                           "--overwrite to move them to previous/<UTC time>/")
+    # refuse before any cruise runs, rather than cruise by cruise
+    used = [c.run_dir for c in cfgs if not c.overwrite and c.run_dir.is_dir() and any(
+        p.name != "previous" for p in c.run_dir.iterdir())]
+    if used:
+        raise RunError(f"run folder(s) {', '.join(map(str, used))} already hold outputs; give "
+                       "--overwrite to move them to previous/<UTC time>/")
     if scheduler:
         try:
             from distributed import Client
@@ -638,7 +671,9 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
     else:
         n = workers or os.cpu_count() or 1
         with ProcessPoolExecutor(max_workers=n, initializer=_pin_threads) as pool:
-            rows = list(pool.map(_run_one, cfgs))
+            # each worker keeps one kernel for all its cruises (the namespace reset between
+            # notebooks), which saves a kernel start and the imports per cruise
+            rows = list(pool.map(partial(_run_one, reuse_kernel=True), cfgs))
     cols = ["cruise_id", "ok", *SUMMARY_KEYS, "wall_time_s", "error", "run_dir"]
     table = pd.DataFrame(rows)
     for c in cols:

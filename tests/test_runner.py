@@ -231,3 +231,21 @@ def test_cli_run_terminal_is_clean(tmp_path, chain):
     assert proc.stderr == ""
     assert "run folder" in proc.stdout and "without encryption" not in proc.stdout
     assert (tmp_path / "runs" / "c1" / "notebooks" / "kernel.log").exists()
+
+
+def test_batch_workers_reuse_their_kernel(tmp_path):
+    """A process-pool worker keeps one kernel for all its cruises: 3 cruises on 2 workers run
+    in at most 2 kernels, each cruise in its own run folder (the kernel's working folder) with a
+    clean namespace."""
+    d = tmp_path / "nbs"
+    d.mkdir()
+    _notebook(d / "a.ipynb", 'run_dir = ""',
+              "import json, os\nassert 'leftover' not in globals()\nleftover = 1\n"
+              "assert os.path.samefile(os.getcwd(), run_dir)\n"
+              "s = {k: 1.0 for k in %r}\ns['kernel_pid'] = os.getpid()\n"
+              "open(os.path.join(run_dir, 'summary.json'), 'w').write(json.dumps(s))" % (SUMMARY_KEYS,))
+    paths = [_config(tmp_path, d, name=f"k{i}", notebooks=["a"]) for i in range(3)]
+    table = run_batch(paths, workers=2)
+    assert table["ok"].all(), table["error"].tolist()
+    pids = {json.loads((tmp_path / "runs" / f"k{i}" / "summary.json").read_text())["kernel_pid"] for i in range(3)}
+    assert len(pids) < 3
