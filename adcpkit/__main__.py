@@ -407,6 +407,10 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as done:  # --help (0) or a bad argument (2, one line already printed)
         return done.code if isinstance(done.code, int) else 2
     prefix = f"adcpkit {args.command}"
+    if args.command in ("demo", "run", "batch", "verify"):
+        from .runner import quick_notebook_imports
+
+        quick_notebook_imports()
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning(args.command)
         try:

@@ -35,7 +35,7 @@ from pathlib import Path
 from .config import NOTEBOOKS, ConfigError, check_chain_parameters, validate_config
 
 __all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
-           "notebook_dir", "SUMMARY_KEYS", "declared_parameters"]
+           "notebook_dir", "SUMMARY_KEYS", "declared_parameters", "quick_notebook_imports"]
 
 SUMMARY_KEYS = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
                 "check_amplitude", "check_phase_deg")
@@ -600,6 +600,28 @@ def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: boo
                 if not same:
                     problems.append(f"{k}: recorded {a!r}, rerun {b!r}")
     return {"ok": not problems, "problems": problems, "compared": compared, "run_id": man.get("run_id")}
+
+
+def quick_notebook_imports() -> None:
+    """Import jsonschema (nbformat's dependency) without building the RFC 3987 grammars.
+
+    jsonschema builds some forty lark parsers for its "iri" format checks when
+    ``rfc3987_syntax`` is installed (it is, with jupyterlab), which costs about 2 s of CPU at
+    every start of the command line; nbformat's schema has no such formats. The command line
+    calls this before the first notebook import; the "iri" format checks of jsonschema are then
+    off in that process only.
+    """
+    import sys
+
+    if "jsonschema" in sys.modules or "rfc3987_syntax" in sys.modules:
+        return
+    sys.modules["rfc3987_syntax"] = None  # an ImportError for jsonschema's optional import
+    try:
+        import jsonschema  # noqa: F401
+    except ImportError:
+        pass
+    finally:
+        del sys.modules["rfc3987_syntax"]
 
 
 def _pin_threads() -> None:
