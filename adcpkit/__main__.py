@@ -158,6 +158,26 @@ def _wrap(text: str | None) -> str | None:
                                                              break_on_hyphens=False))
 
 
+_SE_OF = {"amplitude": "amplitude_se", "phase_deg": "phase_se_deg", "check_amplitude": "amplitude_se",
+          "check_phase_deg": "phase_se_deg"}
+
+
+def _rounded_table(table):
+    """The batch table with each estimate rounded by its standard error (as the tables are)."""
+    import math
+
+    out = table.copy().astype(object)
+    for i, row in table.iterrows():
+        for col, se_col in _SE_OF.items():
+            v, se = row.get(col), row.get(se_col)
+            if isinstance(v, (int, float)) and isinstance(se, (int, float)) and math.isfinite(se) and se > 0:
+                value, _, err = _round_se(v, se).partition(" +/- ")
+                out.at[i, col] = value
+                if not col.startswith("check_"):  # the check uses the estimate's SE
+                    out.at[i, se_col] = err
+    return out
+
+
 def _print_calibration(summary: dict, *, title: str) -> None:
     """The calibration of a run summary, numbers rounded by their standard errors."""
     print(title)
@@ -282,7 +302,7 @@ def _batch(args) -> int:
     table = run_batch(args.configs, workers=args.workers, scheduler=args.scheduler,
                       summary_csv=args.summary, overwrite=args.overwrite or None)
     with pd.option_context("display.width", 160, "display.max_columns", 20):
-        print(table.drop(columns=["run_dir"]).to_string(index=False))
+        print(_rounded_table(table.drop(columns=["run_dir"])).to_string(index=False))
     n_bad = int((~table["ok"].astype(bool)).sum())
     if n_bad:
         print(f"{n_bad} of {len(table)} cruise(s) failed", file=sys.stderr)

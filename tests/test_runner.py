@@ -202,6 +202,7 @@ def test_batch_reports_failures(tmp_path, chain, capsys):
     assert main(["batch", str(good), str(bad), "--workers", "2"]) == 1
     out = capsys.readouterr()
     assert "1 of 2 cruise(s) failed" in out.err
+    assert "1.0" in out.out and "1.0000000" not in out.out  # estimates rounded by their SE
 
 
 def test_dask_batch(tmp_path, chain):
