@@ -70,8 +70,9 @@ def main() -> None:
                                                "runs_dir": str(tmp / "runs"), **extra}))
                 wall, cpu = _timed([*py, "run", str(cfg), "--no-progress"], env)
                 results[name].append((wall, cpu, os.getloadavg()[0]))
-        print("p10 chain, `adcpkit run` (fresh process; wall s / CPU s / load average):")
-        for name, rows in results.items():
+        if args.repeat:
+            print("p10 chain, `adcpkit run` (fresh process; wall s / CPU s / load average):")
+        for name, rows in ((n, r) for n, r in results.items() if r):
             cells = ", ".join(f"{w:.1f} / {c:.1f} / {ld:.1f}" for w, c, ld in rows)
             print(f"  {name}: best wall {min(r[0] for r in rows):.1f} s, best CPU "
                   f"{min(r[1] for r in rows):.1f} s  [{cells}]")
