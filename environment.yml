@@ -22,5 +22,10 @@ dependencies:
   - nbval>=0.10
   - hypothesis>=6.80
   - playwright>=1.40  # drives Debian's chromium (apt-get install chromium), not its own download
+  # docs extra
+  - sphinx>=7.2
+  - myst-parser>=2.0
+  - myst-nb>=1.0
+  - numpydoc>=1.6
   - pip
-  - pip: ["-e .[notebook,test]"]
+  - pip: ["-e .[notebook,test,docs]"]
