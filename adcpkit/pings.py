@@ -1,0 +1,978 @@
+"""From raw pings to ensembles: per-ping heading correction, ping editing and averaging, streamed.
+
+Entry point: :func:`average_pings` (ENR files and their N1R/N2R or plain NMEA logs → a cruise
+Dataset of ensembles that :func:`adcpkit.calibrate` accepts directly). Defaults:
+:data:`EDIT_DEFAULTS`. The method and where it differs from UHDAS are in
+``docs/calibration.md`` ("The ping-level path").
+
+Per ping
+--------
+1. **Time.** UTC = PC clock (the RTC field VmDas writes) − PC−UTC offset: from the navigation
+   block where the file has one (``time_utc`` of :func:`adcpkit.io.read_pd0`), else from the
+   ``$PADCP`` tag with the ping's ensemble number in the logs, else `pc_clock_offset`, else
+   interpolated between known offsets, else the PC clock is taken as UTC (with a warning).
+2. **Gyro heading**: the N2R ``HDT`` gyro interpolated (circularly, gaps ≤ 5 s) to the ping,
+   else the heading of the variable leader (`gyro` chooses).
+3. **Accurate heading**: the attitude samples of the logs after the heading stage's QC
+   (:func:`adcpkit.heading.heading_correction` defaults: Ashtech mrms ≤ 0.015 m, brms ≤ 0.2 m,
+   no reacquisition; POS MV accuracy ≤ 0.02°, GAMS ok; exact zeros missing; running-median
+   despike of ``dh = gyro − accurate`` over 301 samples at 1°) give ``dh`` per sample, which is
+   interpolated linearly in time to the ping where the bracketing valid samples are at most
+   `attitude_max_gap_s` apart. That is ``dh`` **per ping**.
+4. **Beam → instrument → earth** with the file's beam angle, pattern, orientation, EA
+   (`alignment`), the ping's pitch and roll and the gyro heading (:mod:`adcpkit.io.transform`);
+   earth-coordinate files are taken as recorded (rotated by the acquisition system's heading).
+5. **Editing** (:data:`EDIT_DEFAULTS`, each a keyword): bad values (any beam missing), low
+   correlation, low percent good, error velocity, the side-lobe layer above the bottom from the
+   ping's own BT range (``range·cos θ``), bins near the transducer, weak profiles (too few good
+   bins in the reference layer), and, per ensemble, a spike test of each bin's deviation from
+   the ping's reference-layer mean against the ensemble median of that deviation (robust to the
+   ship's own acceleration and turning within the ensemble). Bottom-track pings need four beams
+   and a small BT error velocity.
+
+Per ensemble (``ensemble_seconds``, boundaries at multiples of it since 00:00 UTC)
+---------------------------------------------------------------------------------
+``time`` is the last ping (CODAS: the end), ``time_start`` the previous ensemble's last ping
+when contiguous (else the first ping minus one ping interval). ``u``, ``v`` are the mean of the
+accepted pings; ``pg`` the percentage of pings accepted per bin; ``bt_u``, ``bt_v``, ``bt_depth``
+the mean of the accepted BT pings (ship over ground, below the transducer). Positions at
+``time`` and ``time_start`` are the N1R GGA fixes interpolated linearly (gaps ≤ `max_fix_gap_s`);
+the fixes themselves go on ``fix_time``.
+
+**No double heading correction, none lost.** The data model's ``u``, ``v`` are in the gyro frame
+and ``calibrate`` rotates each ensemble by its ``dh`` from the heading stage. So the accurate
+headings interpolated to the pings are stored as the attitude stream of the cruise (on
+``attitude_time``: ``attitude_heading`` = gyro − dh, ``attitude_gyro_heading`` = gyro, at each
+ping with a valid dh), the heading stage is run on it (``heading_params``; the defaults of
+:func:`adcpkit.heading.heading_correction`) to get the per-ensemble ``dh_k`` with its gap
+filling, and with ``heading="attitude"`` each ensemble is stored as
+``u + i v = (e^{−i·dh_k}·Σ_valid e^{+i·dh_p}·U_p + Σ_rest U_p) / n``. ``calibrate`` computes the
+same ``dh_k`` from the same stream and applies ``e^{+i·dh_k}``: the result is each ping rotated by
+its own accurate heading where it had one, and by the heading stage's gap-filled ``dh_k`` where
+not. ``ping_dh_reference`` records ``dh_k``; calling ``calibrate`` with other heading parameters
+rotates by the difference only. ``heading="gyro"`` averages the gyro-rotated pings (the
+ensemble-level correction of the existing chain, for comparison). ``heading_attitude_fraction``
+is the fraction of pings with an accurate heading; the heading stage turns it into the source
+flag (attitude where at least ``min_valid_fraction`` = 50 % of the expected samples are there).
+
+Streaming
+---------
+Files are sorted by their first ping's clock and read one at a time with
+:func:`adcpkit.io.read_pd0`; within a file pings are processed in batches of `chunk_pings`, and the
+pings of the last, incomplete ensemble are carried into the next batch (across file boundaries).
+Memory is bounded by one file plus one batch plus the per-ensemble results and the logs' compact
+streams, not by the number of ENR files. Pings at or before the last ping already processed
+(duplicated across file boundaries) are dropped and counted; a time gap longer than `gap_warn_s`
+between pings (a missing file) gives a :class:`~adcpkit.exceptions.CruiseQualityWarning` naming
+it. A progress bar (tqdm) runs when `progress` is True, or by default in a terminal or notebook.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+
+from . import heading as heading_stage
+from ._version import __version__
+from .exceptions import AdcpkitError, CruiseQualityWarning, InsufficientDataError
+from .io.pd0 import PD0ProfileError, read_pd0, read_pd0_profiles
+from .io.transform import earth_from_instrument, instrument_from_beam
+from .io.vmdas import (_circ_interp, _classify, _interp_positions, _nmea_streams, _open_nmea,
+                       _unwrap_lon, instrument_name)
+from .schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
+
+__all__ = ["average_pings", "EDIT_DEFAULTS", "EDIT_TESTS", "PingAverageError", "edit_defaults"]
+
+_NS = 1_000_000_000
+_NAT = np.iinfo(np.int64).min
+
+#: Names of the ping-editing tests, in the order they are applied; a rejected value is counted
+#: under the first test it fails.
+EDIT_TESTS = ("bad_value", "correlation", "percent_good", "error_velocity", "sidelobe",
+              "top_bins", "weak_profile", "spike")
+
+#: CODAS/UHDAS-style single-ping editing defaults (units in :func:`average_pings`).
+#: ``correlation_min`` and ``error_velocity_max`` depend on the instrument family as in UHDAS
+#: (pycurrents ``adcp_specs.ping_editparams``): Ocean Surveyor 120 counts and 0.8 m/s,
+#: Workhorse/BroadBand 70 counts and 0.5 m/s, narrowband 0.5 m/s with no correlation test.
+EDIT_DEFAULTS = {
+    "correlation_min": {"os": 120.0, "wh": 70.0, "bb": 70.0, "nb": 0.0},
+    "pg_min": 30.0,
+    "error_velocity_max": {"os": 0.8, "wh": 0.5, "bb": 0.8, "nb": 0.5},
+    "sidelobe": True,
+    "top_bins": 1,
+    "weak_profile_percent": 30.0,
+    "reference_bins": (2, 20),
+    "spike_max": 1.0,
+    "bt_error_velocity_max": 0.5,
+}
+
+
+class PingAverageError(AdcpkitError):
+    """Raw files that cannot be averaged (no ENR file, mixed configurations, no pings left)."""
+
+
+def _family(attrs: dict) -> str:
+    name = instrument_name(attrs)
+    for fam in ("os", "wh", "bb", "nb"):
+        if name.startswith(fam):
+            return fam
+    return "wh"
+
+
+def edit_defaults(attrs: dict) -> dict:
+    """The editing defaults for the instrument described by PD0 fixed-leader `attrs`.
+
+    Parameters
+    ----------
+    attrs : dict
+        Attributes of a :func:`adcpkit.io.read_pd0` Dataset (instrument family, frequency).
+
+    Returns
+    -------
+    dict
+        :data:`EDIT_DEFAULTS` with the family-dependent values resolved (counts, m/s).
+    """
+    fam = _family(attrs)
+    out = dict(EDIT_DEFAULTS)
+    out["correlation_min"] = EDIT_DEFAULTS["correlation_min"][fam]
+    out["error_velocity_max"] = EDIT_DEFAULTS["error_velocity_max"][fam]
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# file order
+
+
+def _first_clock(path: Path) -> int:
+    """PC clock (RTC field) of the first valid ensemble, ns; read from the file's head."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    b = np.frombuffer(head, np.uint8)
+    for i in np.flatnonzero((b[:-1] == 0x7F) & (b[1:] == 0x7F)):
+        if i + 6 > b.size:
+            break
+        nbytes = int(b[i + 2]) | int(b[i + 3]) << 8
+        if i + nbytes + 2 > b.size or nbytes < 20:
+            continue
+        cs = int(b[i + nbytes]) | int(b[i + nbytes + 1]) << 8
+        if int(b[i:i + nbytes].sum(dtype=np.uint64) % 65536) != cs:
+            continue
+        ndt = int(b[i + 5])
+        for k in range(ndt):
+            off = int(b[i + 6 + 2 * k]) | int(b[i + 7 + 2 * k]) << 8
+            a = i + off
+            if a + 12 <= b.size and b[a] == 0x80 and b[a + 1] == 0x00:
+                yy, mo, dd, hh, mi, ss, cc = (int(x) for x in b[a + 4:a + 11])
+                year = 2000 + yy if yy < 80 else 1900 + yy
+                try:
+                    t = np.datetime64(f"{year:04d}-{mo:02d}-{dd:02d}T{hh:02d}:{mi:02d}:{ss:02d}", "ns")
+                except ValueError:
+                    break
+                return int(t.astype(np.int64)) + cc * 10_000_000
+        break
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ds = read_pd0_profiles(path)[0]
+    pc = ds["rtc_time"].values if "rtc_time" in ds else ds["time"].values
+    return int(pc.astype("datetime64[ns]").astype(np.int64)[0])
+
+
+# ---------------------------------------------------------------------------------------------
+# the attitude stream: per-sample dh after the heading stage's QC
+
+
+def _sample_dh(streams: dict, despike_window: int, despike_tol_deg: float):
+    """Times (ns) and dh (degrees) of the QC-passing, despiked attitude samples, and counts."""
+    att = streams.get("attitude")
+    counts = {"attitude_samples": 0, "attitude_qc_rejected": 0, "attitude_zero": 0,
+              "attitude_despiked": 0, "attitude_no_gyro": 0}
+    if att is None or "hdt" not in streams:
+        return np.zeros(0, np.int64), np.zeros(0), 0.0, counts
+    t, acc = att["t"], att["heading"]
+    th, hv = streams["hdt"]
+    gyr = _circ_interp(t, th, hv, 5.0)
+    dh = heading_stage.wrap_deg(gyr - acc)
+    counts["attitude_samples"] = int(t.size)
+    counts["attitude_qc_rejected"] = int((~att["valid"]).sum())
+    zero = acc == 0.0
+    counts["attitude_zero"] = int(zero.sum())
+    counts["attitude_no_gyro"] = int((~np.isfinite(gyr)).sum())
+    ok = att["valid"] & ~zero & np.isfinite(dh)
+    t, dh = t[ok], dh[ok]
+    ref = 0.0
+    if dh.size:
+        z = np.exp(1j * np.deg2rad(dh))
+        ref = float(np.rad2deg(np.angle(z.mean())))
+        d = heading_stage.wrap_deg(dh - ref)
+        from scipy.ndimage import median_filter
+        med = median_filter(d, size=int(despike_window), mode="nearest")
+        spike = np.abs(d - med) >= despike_tol_deg
+        counts["attitude_despiked"] = int(spike.sum())
+        t, dh = t[~spike], d[~spike]
+    return t, dh, ref, counts
+
+
+def _dh_at(tq: np.ndarray, ts: np.ndarray, dh_rel: np.ndarray, ref: float, max_gap_s: float):
+    """dh (degrees) interpolated to `tq` where the bracketing samples are ≤ max_gap_s apart."""
+    out = np.full(tq.size, np.nan)
+    if ts.size < 2:
+        return out
+    i = np.clip(np.searchsorted(ts, tq), 1, ts.size - 1)
+    gap = ts[i] - ts[i - 1]
+    ok = (gap <= max_gap_s * _NS) & (tq >= ts[0]) & (tq <= ts[-1])
+    out[ok] = heading_stage.wrap_deg(np.interp(tq[ok] / 1e9, ts / 1e9, dh_rel) + ref)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# per-batch processing
+
+
+@dataclass
+class _Batch:
+    """Per-ping products of one batch (arrays on the ping axis)."""
+
+    utc: np.ndarray  # int64 ns
+    gyro: np.ndarray  # degrees
+    dh: np.ndarray  # degrees, NaN where no accurate heading
+    U: np.ndarray  # complex64 (n, nc): earth velocity, gyro heading (water relative to ship)
+    code: np.ndarray  # int8 (n, nc): 0 accepted, k = 1 + index in EDIT_TESTS of the first failure
+    bt: np.ndarray  # complex128 (n,): ship over ground, gyro heading; NaN where rejected
+    bt_depth: np.ndarray  # m
+
+    def take(self, sel) -> "_Batch":
+        return _Batch(*(getattr(self, f)[sel] for f in ("utc", "gyro", "dh", "U", "code", "bt", "bt_depth")))
+
+    @staticmethod
+    def cat(parts: list["_Batch"]) -> "_Batch":
+        if len(parts) == 1:
+            return parts[0]
+        return _Batch(*(np.concatenate([getattr(p, f) for p in parts])
+                        for f in ("utc", "gyro", "dh", "U", "code", "bt", "bt_depth")))
+
+
+def _earth(v: np.ndarray, cs: str, attrs: dict, hdg, pitch, roll, align: float, use_tilts: bool):
+    if cs == "earth":
+        return np.asarray(v, float)
+    if cs == "beam":
+        v = instrument_from_beam(v, float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
+    elif cs != "instrument":
+        raise PingAverageError(f"average_pings reads beam, instrument or earth coordinates; "
+                               f"{attrs.get('source_file')} has {cs!r}")
+    return earth_from_instrument(v, hdg, pitch if use_tilts else 0.0, roll if use_tilts else 0.0,
+                                 alignment=align, orientation=attrs.get("orientation", "down"),
+                                 gimbal_pitch=use_tilts)
+
+
+def _process(raw: dict, attrs: dict, edit: dict, dist: np.ndarray, align: float, use_tilts: bool,
+             gyro_src: np.ndarray, dh: np.ndarray) -> _Batch:
+    cs = attrs["coordinate_system"]
+    vel = raw["velocity"].astype(float)
+    n, nc = vel.shape[:2]
+    e = _earth(vel, cs, attrs, gyro_src, raw["pitch"], raw["roll"], align, use_tilts)
+    code = np.zeros((n, nc), np.int8)
+
+    def flag(mask, name):
+        code[(code == 0) & mask] = 1 + EDIT_TESTS.index(name)
+
+    flag(~np.isfinite(vel).all(axis=-1) | ~np.isfinite(e[..., :2]).all(axis=-1), "bad_value")
+    if raw.get("correlation") is not None and edit["correlation_min"] > 0:
+        flag(raw["correlation"].min(axis=-1) < edit["correlation_min"], "correlation")
+    if raw.get("percent_good") is not None and edit["pg_min"] > 0:
+        pgr = raw["percent_good"]
+        pgv = pgr.min(axis=-1) if cs == "beam" else pgr[..., 0] + pgr[..., 3]
+        flag(pgv < edit["pg_min"], "percent_good")
+    with np.errstate(invalid="ignore"):
+        flag(np.abs(e[..., 3]) > edit["error_velocity_max"], "error_velocity")
+    bt = np.full(n, np.nan + 1j * np.nan)
+    btd = np.full(n, np.nan)
+    if raw.get("bt_range") is not None:
+        r = raw["bt_range"].astype(float)
+        nvalid = np.isfinite(r).sum(axis=1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            rmin = np.nanmin(r, axis=1)
+            btd = np.where(nvalid >= min(3, r.shape[1]), np.nanmean(r, axis=1), np.nan)
+        if edit["sidelobe"]:
+            cut = rmin * np.cos(np.deg2rad(float(attrs.get("beam_angle", 20.0))))
+            reach = dist + 0.5 * float(attrs.get("cell_size", 0.0))
+            flag(np.isfinite(cut)[:, None] & (reach[None, :] > cut[:, None]), "sidelobe")
+    if edit["top_bins"] > 0:
+        top = np.zeros(nc, bool)
+        top[:int(edit["top_bins"])] = True
+        flag(np.broadcast_to(top, (n, nc)), "top_bins")
+    # weak profile: too few good bins in the reference layer
+    r0, r1 = edit["reference_bins"]
+    ref = slice(r0 - 1, min(r1, nc))
+    good_ref = (code[:, ref] == 0).sum(axis=1)
+    nref = max(ref.stop - ref.start, 1)
+    weak = 100.0 * good_ref / nref < edit["weak_profile_percent"]
+    flag(weak[:, None] & np.ones((1, nc), bool), "weak_profile")
+    U = (e[..., 0] + 1j * e[..., 1]).astype(np.complex64)
+    if raw.get("bt_velocity") is not None:
+        bv = raw["bt_velocity"].astype(float)
+        if bv.shape[1] == 4:
+            be = _earth(bv, cs, attrs, gyro_src, raw["pitch"], raw["roll"], align, use_tilts)
+            ok = np.isfinite(bv).all(axis=1) & np.isfinite(be[:, :2]).all(axis=1)
+            with np.errstate(invalid="ignore"):
+                ok &= ~(np.abs(be[:, 3]) > edit["bt_error_velocity_max"])
+            bt = np.where(ok, -(be[:, 0] + 1j * be[:, 1]), np.nan + 1j * np.nan)
+    return _Batch(utc=raw["utc"], gyro=raw["gyro"], dh=dh, U=U, code=code, bt=bt, bt_depth=btd)
+
+
+# ---------------------------------------------------------------------------------------------
+# ensemble aggregation
+
+
+class _Accumulator:
+    """Per-ensemble sums of complete ensembles."""
+
+    def __init__(self, nc: int, ens_ns: int, origin: int, mode: str, edit: dict):
+        self.nc, self.ens_ns, self.origin, self.mode, self.edit = nc, ens_ns, origin, mode, edit
+        self.rows: dict[str, list] = {k: [] for k in (
+            "k", "t_first", "t_last", "n", "S1", "S0", "ngood", "bt1", "bt0", "nbt", "btd", "hsin",
+            "hcos", "asin", "acos", "natt", "dhsum", "codes")}
+        self.att_t: list[np.ndarray] = []
+        self.att_g: list[np.ndarray] = []
+        self.att_dh: list[np.ndarray] = []
+
+    def add(self, b: _Batch, k: np.ndarray) -> None:
+        """Aggregate the pings of `b` (sorted by time) into their ensembles `k`."""
+        if b.utc.size == 0:
+            return
+        nc = self.nc
+        starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+        counts = np.diff(np.r_[starts, k.size])
+        ne = starts.size
+        g = np.repeat(np.arange(ne), counts)
+        pos = np.arange(k.size) - starts[g]
+        m = int(counts.max())
+        # spike test: each bin's deviation from the ping's reference-layer mean, against the
+        # ensemble median of that deviation
+        acc = b.code == 0
+        r0, r1 = self.edit["reference_bins"]
+        ref = slice(r0 - 1, min(r1, nc))
+        Ua = np.where(acc, b.U, np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            uref = np.nanmean(Ua[:, ref].real, axis=1) + 1j * np.nanmean(Ua[:, ref].imag, axis=1)
+            dev = Ua - uref[:, None]
+            P = np.full((ne, m, nc), np.nan, np.float32)
+            P[g, pos] = dev.real
+            med_r = np.nanmedian(P, axis=1)
+            P[g, pos] = dev.imag
+            med_i = np.nanmedian(P, axis=1)
+        del P
+        d = np.abs(dev - (med_r[g] + 1j * med_i[g]))
+        spike = acc & (d > self.edit["spike_max"])
+        code = b.code.copy()
+        code[spike] = 1 + EDIT_TESTS.index("spike")
+        acc = code == 0
+        hasdh = np.isfinite(b.dh)
+        if self.mode == "attitude":
+            rot = np.where(hasdh, np.exp(1j * np.deg2rad(np.nan_to_num(b.dh))), 1.0)
+        else:
+            rot = np.ones(k.size, complex)
+
+        def per_ens(x):
+            return np.add.reduceat(x, starts, axis=0)
+
+        U0 = np.where(acc, b.U, 0).astype(complex)
+        w1 = hasdh[:, None] & acc
+        S1 = per_ens(np.where(w1, U0 * rot[:, None], 0))
+        S0 = per_ens(np.where(w1, 0, U0))
+        ngood = per_ens(acc.astype(np.int32))
+        btok = np.isfinite(b.bt)
+        rb = np.where(btok, b.bt, 0)
+        bd = np.isfinite(b.bt_depth) & btok
+        nbd = per_ens(bd.astype(float))
+        h = np.deg2rad(b.gyro)
+        ha = np.deg2rad(b.gyro - np.nan_to_num(b.dh))
+        R = self.rows
+        R["k"].append(k[starts])
+        R["t_first"].append(b.utc[starts])
+        R["t_last"].append(b.utc[starts + counts - 1])
+        R["n"].append(counts)
+        R["S1"].append(S1)
+        R["S0"].append(S0)
+        R["ngood"].append(ngood)
+        R["bt1"].append(per_ens(np.where(hasdh, rb * rot, 0)))
+        R["bt0"].append(per_ens(np.where(hasdh, 0, rb)))
+        R["nbt"].append(per_ens(btok.astype(float)))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            R["btd"].append(np.where(nbd > 0, per_ens(np.where(bd, b.bt_depth, 0.0)) / nbd, np.nan))
+        R["hsin"].append(per_ens(np.sin(h)))
+        R["hcos"].append(per_ens(np.cos(h)))
+        R["asin"].append(per_ens(np.where(hasdh, np.sin(ha), 0.0)))
+        R["acos"].append(per_ens(np.where(hasdh, np.cos(ha), 0.0)))
+        R["natt"].append(per_ens(hasdh.astype(float)))
+        R["dhsum"].append(per_ens(np.where(hasdh, b.dh, 0.0)))
+        R["codes"].append(np.stack([per_ens((code == j).sum(axis=1)) for j in range(len(EDIT_TESTS) + 1)], axis=1))
+        self.att_t.append(b.utc[hasdh])
+        self.att_g.append(b.gyro[hasdh])
+        self.att_dh.append(b.dh[hasdh])
+
+    def result(self) -> dict:
+        if not self.rows["k"]:
+            raise PingAverageError("no pings left to average (all files empty, duplicated or "
+                                   "without a valid clock)")
+        return {key: np.concatenate(v) for key, v in self.rows.items()}
+
+
+# ---------------------------------------------------------------------------------------------
+# the entry point
+
+
+def _use_progress(progress: bool | None) -> bool:
+    if progress is not None:
+        return bool(progress)
+    if "ipykernel" in sys.modules:
+        return True
+    return bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+
+_CONFIG_KEYS = ("n_cells", "cell_size", "n_beams", "coordinate_system", "frequency", "beam_angle")
+
+
+def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
+                  heading: Literal["attitude", "gyro"] = "attitude",
+                  gyro: Literal["auto", "hdt", "leader"] = "auto",
+                  ping: Literal["nb", "bb"] | None = None,
+                  alignment: float | None = None, use_tilts: bool = True,
+                  transducer_depth: float | None = None, pc_clock_offset: float | None = None,
+                  correlation_min: float | None = None, pg_min: float = EDIT_DEFAULTS["pg_min"],
+                  error_velocity_max: float | None = None,
+                  sidelobe: bool = EDIT_DEFAULTS["sidelobe"], top_bins: int = EDIT_DEFAULTS["top_bins"],
+                  weak_profile_percent: float = EDIT_DEFAULTS["weak_profile_percent"],
+                  reference_bins: tuple[int, int] = EDIT_DEFAULTS["reference_bins"],
+                  spike_max: float = EDIT_DEFAULTS["spike_max"],
+                  bt_error_velocity_max: float = EDIT_DEFAULTS["bt_error_velocity_max"],
+                  attitude_max_gap_s: float = 5.0, attitude_despike_window: int = 301,
+                  attitude_despike_tol_deg: float = 1.0, attitude_min_fraction: float = 0.5,
+                  heading_params: dict | None = None, max_fix_gap_s: float = 360.0,
+                  gap_warn_s: float | None = None, chunk_pings: int = 20000,
+                  progress: bool | None = None, cruise_id: str | None = None,
+                  instrument: str | None = None) -> xr.Dataset:
+    """Average raw pings (VmDas ENR and its N1R/N2R logs) to a cruise Dataset of ensembles.
+
+    Parameters
+    ----------
+    *paths : str or path-like
+        ENR (or other single-ping PD0) files, any number, any order, and NMEA logs (``.N1R``,
+        ``.N2R``, plain NMEA, ``.gz``); kind by extension, else by the first bytes. Never
+        modified.
+    ensemble_seconds : float, keyword-only
+        Ensemble length, s (300; boundaries at multiples of it since 00:00 UTC of the first day).
+    heading : {"attitude", "gyro"}, keyword-only
+        "attitude" (default): each ping rotated by its own accurate heading where it has one
+        (module docstring); "gyro": pings averaged with the gyro heading, the heading correction
+        left to the ensemble level.
+    gyro : {"auto", "hdt", "leader"}, keyword-only
+        Gyro heading of the pings: N2R ``HDT`` interpolated to the ping ("auto" when the logs
+        have HDT) or the variable leader's heading.
+    ping : {"nb", "bb"}, optional, keyword-only
+        Profile of dual-profile Ocean Surveyor files.
+    alignment : float, optional, keyword-only
+        Transducer alignment EA, degrees clockwise from the bow to beam 3 (default: the file's).
+    use_tilts : bool, keyword-only
+        Use each ping's pitch and roll in the rotation (default True).
+    transducer_depth : float, optional, keyword-only
+        Transducer depth, m (default: median of the variable leader's).
+    pc_clock_offset : float, optional, keyword-only
+        PC clock minus UTC, s, where neither a navigation block nor a ``$PADCP`` tag gives it.
+    correlation_min : float, optional, keyword-only
+        Lowest correlation of any beam, counts (default by family, :data:`EDIT_DEFAULTS`;
+        0 disables).
+    pg_min : float, keyword-only
+        Lowest percent good (beam coordinates: of any beam), percent (30; 0 disables).
+    error_velocity_max : float, optional, keyword-only
+        Largest absolute error velocity, m/s (default by family: OS 0.8, WH/NB 0.5).
+    sidelobe : bool, keyword-only
+        Reject bins reaching below ``cos(beam angle)`` times the ping's shallowest BT range
+        (the side-lobe layer above the bottom), default True.
+    top_bins : int, keyword-only
+        Bins next to the transducer rejected (ringing), bins (1).
+    weak_profile_percent : float, keyword-only
+        Reject a whole ping with fewer good bins than this in the reference layer, percent (30;
+        UHDAS ``weakprof_percent``).
+    reference_bins : (int, int), keyword-only
+        1-based first and last bin of the reference layer for the weak-profile and spike tests
+        (2, 20: UHDAS ``rl_startbin``, ``rl_endbin``).
+    spike_max : float, keyword-only
+        Reject a bin whose deviation from its ping's reference-layer mean differs from the
+        ensemble median of that deviation by more than this, m/s (1.0; UHDAS
+        ``refavg_valcutoff``).
+    bt_error_velocity_max : float, keyword-only
+        Largest absolute BT error velocity, m/s (0.5).
+    attitude_max_gap_s : float, keyword-only
+        Longest interval between valid attitude samples across which dh is interpolated to a
+        ping, s (5).
+    attitude_despike_window : int, keyword-only
+        Running-median window of the attitude despike, samples (301, as the heading stage).
+    attitude_despike_tol_deg : float, keyword-only
+        Despike tolerance, degrees (1.0, as the heading stage).
+    attitude_min_fraction : float, keyword-only
+        Fraction of pings with an accurate heading for ``heading_attitude`` (0.5).
+    heading_params : dict, optional, keyword-only
+        Parameters of :func:`adcpkit.heading.heading_correction` for the per-ensemble ``dh_k``
+        (pass the same to ``calibrate(heading=...)``).
+    max_fix_gap_s : float, keyword-only
+        Longest fix gap across which positions are interpolated, s (360).
+    gap_warn_s : float, optional, keyword-only
+        Time gap between pings that gives a warning, s (default max(60, 10 ping intervals)).
+    chunk_pings : int, keyword-only
+        Pings per processing batch (bounds the memory), pings (20000).
+    progress : bool, optional, keyword-only
+        Show a tqdm progress bar (default: in a terminal or notebook, not in batch runs).
+    cruise_id : str, optional, keyword-only
+        Cruise name (default: the first ENR file's stem).
+    instrument : str, optional, keyword-only
+        Sonar name as CODAS spells it (default from the fixed leader, e.g. ``os75nb``).
+
+    Returns
+    -------
+    xarray.Dataset
+        A cruise Dataset (docs/data-model.md) with ``u``, ``v``, ``pg``, ``heading``,
+        ``heading_attitude``, ``bt_u``, ``bt_v``, ``bt_depth``, positions, the fixes and the
+        ping-level attitude stream, plus per ensemble ``n_pings``, ``n_bt_pings``,
+        ``heading_attitude_fraction``, ``ping_dh`` (mean ping dh), ``ping_dh_reference`` and
+        ``ping_dh_source`` (the heading stage's dh_k and source used), and
+        ``n_rejected_<test>`` for each test of :data:`EDIT_TESTS` (ping-bins, counted under the
+        first failing test) and ``n_accepted`` (ping-bins). Attributes record every threshold
+        (``ping_edit_*``), the counts of duplicated, damaged and clock-less pings, the gaps and
+        ``heading_correction_level`` ("ping" or "ensemble").
+
+    Raises
+    ------
+    PingAverageError
+        No PD0 file, files of different configurations, no pings left.
+    FileNotFoundError
+        A path is not a file.
+
+    Warns
+    -----
+    CruiseQualityWarning
+        No navigation (positions NaN: the Dataset then does not pass ``check_cruise``), no
+        accurate heading, no UTC offset for the PC clock, duplicated pings dropped, time gaps
+        (a missing file), damaged pings (from the PD0 reader).
+    """
+    if heading not in ("attitude", "gyro"):
+        raise ValueError(f"heading must be 'attitude' or 'gyro'; found {heading!r}")
+    if gyro not in ("auto", "hdt", "leader"):
+        raise ValueError(f"gyro must be 'auto', 'hdt' or 'leader'; found {gyro!r}")
+    if not ensemble_seconds > 0:
+        raise ValueError(f"ensemble_seconds must be positive; found {ensemble_seconds!r}")
+    if int(chunk_pings) < 100:
+        raise ValueError(f"chunk_pings must be at least 100; found {chunk_pings!r}")
+    if not paths:
+        raise PingAverageError("average_pings needs at least one ENR file (and its N1R/N2R logs)")
+    pd0_paths, nmea_paths = _classify(paths)
+    if not pd0_paths:
+        raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
+
+    # ------------------------------------------------------------------ logs
+    streams = _nmea_streams(_open_nmea(nmea_paths)) if nmea_paths else {}
+    if gyro == "hdt" and "hdt" not in streams:
+        raise PingAverageError("gyro='hdt' but the NMEA logs given have no HDT sentences")
+    use_hdt = "hdt" in streams and gyro in ("auto", "hdt")
+    att_t, att_dh, att_ref, att_counts = _sample_dh(streams, attitude_despike_window,
+                                                    attitude_despike_tol_deg)
+    padcp = None
+    if "padcp" in streams:
+        en, off = streams["padcp"]
+        good = np.isfinite(off)
+        en, off = en[good], off[good]
+        o = np.argsort(en, kind="stable")
+        padcp = (en[o], off[o])
+
+    # ------------------------------------------------------------------ files in time order
+    order = sorted(pd0_paths, key=_first_clock)
+    total_bytes = sum(p.stat().st_size for p in order)
+    bar = None
+    if _use_progress(progress):
+        from tqdm.auto import tqdm
+        bar = tqdm(total=total_bytes, unit="B", unit_scale=True, desc="average_pings")
+
+    ens_ns = int(round(float(ensemble_seconds) * _NS))
+    ref_attrs = None
+    edit = None
+    acc = None
+    carry: list[_Batch] = []
+    carry_k: list[np.ndarray] = []
+    last_utc = _NAT
+    stats = dict(n_pings_read=0, n_duplicate_pings=0, n_no_clock_pings=0, n_damaged_pings=0,
+                 n_leader_heading_pings=0, n_pings_used=0)
+    gaps: list[tuple[int, int]] = []
+    dt_med = None
+    clock_notes: set[str] = set()
+    td_values: list[float] = []
+    dist = None
+    align = 0.0
+    nav_fix: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    has_bt = False
+
+    def flush(final: bool) -> None:
+        nonlocal carry, carry_k
+        if not carry:
+            return
+        b = _Batch.cat(carry)
+        k = np.concatenate(carry_k)
+        carry, carry_k = [], []
+        if final:
+            acc.add(b, k)
+            return
+        done = k < k[-1]
+        if done.any():
+            acc.add(b.take(done), k[done])
+        rest = ~done
+        carry, carry_k = [b.take(rest)], [k[rest]]
+
+    try:
+        for path in order:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", CruiseQualityWarning)
+                profiles = read_pd0_profiles(path)
+            for w in caught:
+                if not issubclass(w.category, CruiseQualityWarning):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            if len(profiles) == 1:
+                ds = profiles[0]
+            else:
+                cands = [d for d in profiles.values() if ping and instrument_name(d.attrs).endswith(ping)]
+                if not cands:
+                    raise PD0ProfileError(f"{path} holds {len(profiles)} profiles; pass ping='nb' or 'bb'")
+                ds = cands[0]
+            stats["n_damaged_pings"] += int(ds.attrs.get("n_bad_ensembles", 0))
+            if ref_attrs is None:
+                ref_attrs = dict(ds.attrs)
+                edit = edit_defaults(ref_attrs)
+                edit.update(pg_min=float(pg_min), sidelobe=bool(sidelobe), top_bins=int(top_bins),
+                            weak_profile_percent=float(weak_profile_percent),
+                            reference_bins=tuple(int(x) for x in reference_bins),
+                            spike_max=float(spike_max), bt_error_velocity_max=float(bt_error_velocity_max))
+                if correlation_min is not None:
+                    edit["correlation_min"] = float(correlation_min)
+                if error_velocity_max is not None:
+                    edit["error_velocity_max"] = float(error_velocity_max)
+                dist = ds["cell_distance"].values.astype(float)
+                align = float(ref_attrs.get("heading_alignment", 0.0)) if alignment is None else float(alignment)
+                acc = _Accumulator(ds.sizes["depth_cell"], ens_ns, 0, heading, edit)
+            else:
+                diff = [k for k in _CONFIG_KEYS if ds.attrs.get(k) != ref_attrs.get(k)]
+                if diff:
+                    raise PingAverageError(
+                        f"{path} differs from {ref_attrs.get('source_file')} in "
+                        + ", ".join(f"{k} ({ds.attrs.get(k)!r} vs {ref_attrs.get(k)!r})" for k in diff)
+                        + "; average files of one configuration together")
+            n = ds.sizes["time"]
+            stats["n_pings_read"] += n
+            if "transducer_depth" in ds:
+                td = ds["transducer_depth"].values.astype(float)
+                td = td[np.isfinite(td)]
+                if td.size:
+                    td_values.append(float(np.median(td)))
+            # UTC of each ping
+            pc = (ds["rtc_time"] if "rtc_time" in ds else ds["time"]).values.astype("datetime64[ns]").astype(np.int64)
+            offset = np.full(n, np.nan)
+            if "nav_pc_clock_offset" in ds:
+                o = ds["nav_pc_clock_offset"].values.astype(float)
+                valid = ds["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in ds else np.isfinite(o)
+                offset = np.where(valid, o, np.nan)
+                if np.isfinite(offset).any():
+                    clock_notes.add("navigation block")
+            if np.isnan(offset).any() and padcp is not None:
+                en = ds["ensemble_number"].values.astype(np.int64)
+                i = np.clip(np.searchsorted(padcp[0], en), 0, padcp[0].size - 1)
+                hit = padcp[0][i] == en
+                fill = np.where(hit, padcp[1][i], np.nan)
+                took = np.isnan(offset) & np.isfinite(fill)
+                if took.any():
+                    offset = np.where(took, fill, offset)
+                    clock_notes.add("$PADCP tags")
+            if np.isnan(offset).any() and pc_clock_offset is not None:
+                offset = np.where(np.isnan(offset), float(pc_clock_offset), offset)
+                clock_notes.add("pc_clock_offset argument")
+            if np.isnan(offset).any():
+                known = np.isfinite(offset)
+                if known.any():
+                    offset = np.interp(np.arange(n), np.flatnonzero(known), offset[known])
+                    clock_notes.add("interpolated between known offsets")
+                else:
+                    offset = np.zeros(n)
+                    clock_notes.add("none known: PC clock taken as UTC")
+            utc = np.where(pc == _NAT, _NAT, pc - np.rint(offset * 1e9).astype(np.int64))
+            if "nav_lat_last" in ds and "fix" not in streams:
+                nl = ds["nav_lat_last"].values.astype(float)
+                no = ds["nav_lon_last"].values.astype(float)
+                tl = ds["nav_time_last"].values.astype("datetime64[ns]").astype(np.int64)
+                okn = np.isfinite(nl) & np.isfinite(no) & (tl != _NAT) & ~((nl == 0) & (no == 0))
+                nav_fix.append((tl[okn], no[okn], nl[okn]))
+            # arrays of the whole file, then batches
+            vel = ds["velocity"].transpose("time", "depth_cell", "beam").values
+            corr = ds["correlation"].transpose("time", "depth_cell", "beam").values if "correlation" in ds else None
+            pgr = ds["percent_good"].transpose("time", "depth_cell", "beam").values if "percent_good" in ds else None
+            has_bt = has_bt or "bt_velocity" in ds
+            btv = ds["bt_velocity"].transpose("time", "beam").values if "bt_velocity" in ds else None
+            btr = ds["bt_range"].transpose("time", "beam").values if "bt_range" in ds else None
+            hdg_leader = ds["heading"].values.astype(float)
+            pitch = ds["pitch"].values.astype(float) if "pitch" in ds else np.zeros(n)
+            roll = ds["roll"].values.astype(float) if "roll" in ds else np.zeros(n)
+            attrs = dict(ds.attrs)
+            del ds, profiles
+            for a in range(0, n, int(chunk_pings)):
+                s = slice(a, min(n, a + int(chunk_pings)))
+                t = utc[s]
+                o = np.argsort(t, kind="stable")
+                t = t[o]
+                keep = t != _NAT
+                stats["n_no_clock_pings"] += int((~keep).sum())
+                newer = t > last_utc
+                dup = np.zeros(t.size, bool)
+                dup[1:] = t[1:] == t[:-1]
+                stats["n_duplicate_pings"] += int((keep & (~newer | dup)).sum())
+                keep &= newer & ~dup
+                idx = np.arange(n)[s][o][keep]
+                t = t[keep]
+                if t.size == 0:
+                    continue
+                if dt_med is None and t.size > 1:
+                    dt_med = int(np.median(np.diff(t)))
+                if last_utc != _NAT:
+                    thr = (gap_warn_s if gap_warn_s is not None
+                           else max(60.0, 10.0 * (dt_med or 0) / 1e9)) * _NS
+                    steps = np.diff(np.r_[last_utc, t])
+                    big = np.flatnonzero(steps > thr)
+                    prev = np.r_[last_utc, t[:-1]]
+                    gaps.extend((int(prev[i]), int(t[i])) for i in big)
+                last_utc = int(t[-1])
+                hl = hdg_leader[idx]
+                if use_hdt:
+                    g = _circ_interp(t, streams["hdt"][0], streams["hdt"][1], 5.0)
+                    miss = ~np.isfinite(g)
+                    stats["n_leader_heading_pings"] += int(miss.sum())
+                    g = np.where(miss, hl, g) % 360.0
+                else:
+                    g = hl % 360.0
+                    stats["n_leader_heading_pings"] += int(t.size)
+                dh = _dh_at(t, att_t, att_dh, att_ref, attitude_max_gap_s)
+                raw = {"velocity": vel[idx], "correlation": None if corr is None else corr[idx],
+                       "percent_good": None if pgr is None else pgr[idx],
+                       "bt_velocity": None if btv is None else btv[idx],
+                       "bt_range": None if btr is None else btr[idx],
+                       "pitch": pitch[idx], "roll": roll[idx], "utc": t, "gyro": g}
+                b = _process(raw, attrs, edit, dist, align, use_tilts, g, dh)
+                stats["n_pings_used"] += int(t.size)
+                carry.append(b)
+                carry_k.append(t // ens_ns)
+                flush(final=False)
+            if bar is not None:
+                bar.update(path.stat().st_size)
+        flush(final=True)
+    finally:
+        if bar is not None:
+            bar.close()
+    if acc is None:
+        raise PingAverageError("no PD0 file could be read")
+    R = acc.result()
+
+    # ------------------------------------------------------------------ warnings on the input
+    if stats["n_damaged_pings"]:
+        warnings.warn(f"{stats['n_damaged_pings']} damaged pings (bad checksum, truncated, bad "
+                      "header) dropped by the PD0 reader", CruiseQualityWarning, stacklevel=2)
+    if stats["n_duplicate_pings"]:
+        warnings.warn(f"{stats['n_duplicate_pings']} pings at or before an earlier ping's time "
+                      "(duplicated across file boundaries) dropped", CruiseQualityWarning, stacklevel=2)
+    if stats["n_no_clock_pings"]:
+        warnings.warn(f"{stats['n_no_clock_pings']} pings without a valid PC clock dropped",
+                      CruiseQualityWarning, stacklevel=2)
+    if "none known: PC clock taken as UTC" in clock_notes:
+        warnings.warn("no PC clock offset from UTC for some pings (no navigation block, no $PADCP "
+                      "tag, no pc_clock_offset): the PC clock is taken as UTC there",
+                      CruiseQualityWarning, stacklevel=2)
+    if gaps:
+        desc = "; ".join(f"{np.datetime64(a, 'ns').astype('datetime64[s]')} to "
+                         f"{np.datetime64(b, 'ns').astype('datetime64[s]')} ({(b - a) / 1e9:.0f} s)"
+                         for a, b in gaps[:5])
+        more = f" and {len(gaps) - 5} more" if len(gaps) > 5 else ""
+        warnings.warn(f"{len(gaps)} time gap(s) between pings (a missing ENR file?): {desc}{more}",
+                      CruiseQualityWarning, stacklevel=2)
+
+    # ------------------------------------------------------------------ ensembles
+    k, n_p = R["k"], R["n"]
+    t_end = R["t_last"]
+    ping_dt = dt_med if dt_med else int(ensemble_seconds * _NS)
+    t_start = R["t_first"] - ping_dt
+    contiguous = np.r_[False, k[1:] == k[:-1] + 1]
+    t_start = np.where(contiguous, np.r_[0, t_end[:-1]], t_start)
+    ne = k.size
+    S1, S0, ngood = R["S1"], R["S0"], R["ngood"]
+    heading_mean = np.rad2deg(np.arctan2(R["hsin"], R["hcos"])) % 360.0
+    natt = R["natt"]
+    frac = natt / n_p
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h_att = np.rad2deg(np.arctan2(R["asin"], R["acos"])) % 360.0
+        ping_dh = np.where(natt > 0, R["dhsum"] / natt, np.nan)
+    h_att = np.where(frac >= attitude_min_fraction, h_att, np.nan)
+
+    # navigation
+    fix = streams.get("fix")
+    pos_desc = "NMEA GGA fixes interpolated to time and time_start"
+    if fix is None and nav_fix:
+        ft = np.concatenate([f[0] for f in nav_fix])
+        fo = np.argsort(ft, kind="stable")
+        ft = ft[fo]
+        u = np.r_[True, ft[1:] != ft[:-1]]
+        lon_ = np.concatenate([f[1] for f in nav_fix])[fo][u]
+        lat_ = np.concatenate([f[2] for f in nav_fix])[fo][u]
+        fix = (ft[u], _unwrap_lon(lon_), lat_, np.full(u.sum(), np.nan), np.full(u.sum(), np.nan))
+        pos_desc = "navigation-block last fixes interpolated to time and time_start"
+    if fix is not None:
+        lon, lat = _interp_positions(t_end, fix[0], fix[1], fix[2], max_fix_gap_s)
+        lon_s, lat_s = _interp_positions(t_start, fix[0], fix[1], fix[2], max_fix_gap_s)
+    else:
+        lon = lat = lon_s = lat_s = np.full(ne, np.nan)
+        pos_desc = "none"
+
+    data = {
+        "time_start": ("time", t_start.astype("datetime64[ns]"), cf_attrs(None, "start time of ensemble (UTC)")),
+        "heading": ("time", heading_mean, cf_attrs(
+            "degree", "gyro heading, ensemble circular mean, clockwise from true north",
+            "platform_orientation", comment="circular mean of the pings' gyro headings")),
+        "heading_attitude": ("time", h_att, cf_attrs(
+            "degree", "GPS-attitude heading, ensemble circular mean, clockwise from true north",
+            "platform_orientation", comment=f"circular mean over the pings with an accurate heading; "
+                                            f"NaN where fewer than {attitude_min_fraction:.0%} have one")),
+        "heading_attitude_fraction": ("time", frac, cf_attrs("1", "fraction of pings with an accurate heading")),
+        "ping_dh": ("time", ping_dh, cf_attrs("degree", "mean per-ping heading correction dh = gyro - accurate heading over the pings that have one")),
+        "n_pings": ("time", n_p.astype(np.int32), cf_attrs("1", "pings in the ensemble")),
+        "n_bt_pings": ("time", R["nbt"].astype(np.int32), cf_attrs("1", "accepted bottom-track pings in the ensemble")),
+        "n_accepted": ("time", R["codes"][:, 0].astype(np.int32), cf_attrs("1", "accepted ping-bins in the ensemble")),
+    }
+    for j, name in enumerate(EDIT_TESTS):
+        data[f"n_rejected_{name}"] = ("time", R["codes"][:, j + 1].astype(np.int32), cf_attrs(
+            "1", f"ping-bins rejected by the {name.replace('_', ' ')} test (first failing test)"))
+    depth_td = float(transducer_depth) if transducer_depth is not None else (
+        float(np.median(td_values)) if td_values else 0.0)
+    coords = {
+        "time": ("time", t_end.astype("datetime64[ns]"), cf_attrs(None, "end time of ensemble (UTC)", "time")),
+        "depth_cell": ("depth_cell", np.arange(1, acc.nc + 1, dtype=np.int32), cf_attrs("1", "depth cell (bin) number, 1-based")),
+    }
+    data["depth"] = ("depth_cell", depth_td + dist, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
+    for name, vals, long in (("lon", lon, "longitude at ensemble end (unwrapped)"),
+                             ("lat", lat, "latitude at ensemble end"),
+                             ("lon_start", lon_s, "longitude at ensemble start (unwrapped)"),
+                             ("lat_start", lat_s, "latitude at ensemble start")):
+        unit, std = ("degrees_east", "longitude") if name.startswith("lon") else ("degrees_north", "latitude")
+        data[name] = ("time", vals, cf_attrs(unit, long, std))
+    if fix is not None:
+        coords["fix_time"] = ("fix_time", fix[0].astype("datetime64[ns]"), cf_attrs(None, "time of GPS fix (UTC)", "time"))
+        data["fix_lon"] = ("fix_time", fix[1], cf_attrs("degrees_east", "longitude of GPS fix (unwrapped)", "longitude"))
+        data["fix_lat"] = ("fix_time", fix[2], cf_attrs("degrees_north", "latitude of GPS fix", "latitude"))
+    at_t = np.concatenate(acc.att_t) if acc.att_t else np.zeros(0, np.int64)
+    if at_t.size:
+        at_g = np.concatenate(acc.att_g)
+        at_dh = np.concatenate(acc.att_dh)
+        coords["attitude_time"] = ("attitude_time", at_t.astype("datetime64[ns]"), cf_attrs(None, "time of heading sample (UTC)", "time"))
+        data["attitude_heading"] = ("attitude_time", (at_g - at_dh) % 360.0, cf_attrs(
+            "degree", "GPS-attitude heading at the ping, clockwise from true north", "platform_orientation",
+            comment="QC-passing, despiked attitude dh interpolated to the ping time, subtracted from the ping's gyro heading"))
+        data["attitude_gyro_heading"] = ("attitude_time", at_g, cf_attrs(
+            "degree", "gyro heading of the ping, clockwise from true north", "platform_orientation"))
+    ens_seconds = float(np.median((t_end - t_start) / 1e9))
+    first_year = int(t_end[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
+    name = instrument or instrument_name(ref_attrs, ping)
+    sources = [str(p) for p in order + list(nmea_paths)]
+    attrs = {
+        "title": f"ping-averaged cruise {cruise_id or order[0].stem}",
+        "cruise_id": cruise_id or order[0].stem,
+        "instrument": name,
+        "yearbase": first_year,
+        "ensemble_seconds": float(ensemble_seconds),
+        "transducer_depth_m": depth_td,
+        "source": ", ".join(sources),
+        "source_program": "VmDas (single pings)",
+        "heading_correction_level": "ping" if heading == "attitude" else "ensemble",
+        "gyro_source": "NMEA HDT interpolated to the pings" if use_hdt else "variable leader heading",
+        "position_source": pos_desc,
+        "pc_clock_offset_source": "; ".join(sorted(clock_notes)),
+        "instrument_coordinate_system": str(ref_attrs.get("coordinate_system")),
+        "heading_alignment_ea": align,
+        "ping_interval_s": float(ping_dt / 1e9),
+        "n_gaps": len(gaps),
+        "Conventions": CONVENTIONS,
+        "adcpkit_version": __version__,
+    }
+    attrs.update({k2: int(v) for k2, v in stats.items()})
+    attrs.update({k2: int(v) for k2, v in att_counts.items()})
+    for k2, v in edit.items():
+        attrs[f"ping_edit_{k2}"] = list(v) if isinstance(v, tuple) else (int(v) if isinstance(v, bool) else v)
+    attrs.update(ping_edit_attitude_max_gap_s=float(attitude_max_gap_s),
+                 ping_edit_attitude_despike_window=int(attitude_despike_window),
+                 ping_edit_attitude_despike_tol_deg=float(attitude_despike_tol_deg))
+
+    # the heading stage on the ping-level attitude stream, then the stored velocities
+    prov = xr.Dataset({kk: xr.Variable(*vv) for kk, vv in data.items()},
+                      coords={kk: xr.Variable(*vv) for kk, vv in coords.items()})
+    prov.attrs = attrs
+    dh_k = np.zeros(ne)
+    src = np.full(ne, heading_stage.SOURCE_NONE, np.int8)
+    if at_t.size:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                hc = heading_stage.heading_correction(with_dday(prov), **(heading_params or {}))
+            dh_k = np.where(np.isfinite(hc.dh.values), hc.dh.values, 0.0)
+            src = hc.source.values.astype(np.int8)
+        except InsufficientDataError:
+            pass
+    else:
+        warnings.warn("no accurate heading at any ping (no attitude sentences with HDT in the logs, or "
+                      "none passed QC): the ensembles are gyro-only", CruiseQualityWarning, stacklevel=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if heading == "attitude":
+            W = np.exp(-1j * np.deg2rad(dh_k))[:, None] * S1 + S0
+            Wb = np.exp(-1j * np.deg2rad(dh_k)) * R["bt1"] + R["bt0"]
+        else:
+            W = S1 + S0
+            Wb = R["bt1"] + R["bt0"]
+        Umean = np.where(ngood > 0, W / ngood, np.nan + 1j * np.nan)
+        bt_mean = np.where(R["nbt"] > 0, Wb / R["nbt"], np.nan + 1j * np.nan)
+    data["u"] = (("time", "depth_cell"), Umean.real.astype(np.float32), cf_attrs(
+        "m s-1", "eastward water velocity relative to the ship (gyro heading)",
+        comment="mean of the accepted pings; with heading_correction_level 'ping' each ping was rotated "
+                "by its own dh and the ensemble by -ping_dh_reference (see adcpkit.pings)"))
+    data["v"] = (("time", "depth_cell"), Umean.imag.astype(np.float32), cf_attrs(
+        "m s-1", "northward water velocity relative to the ship (gyro heading)"))
+    data["pg"] = (("time", "depth_cell"), np.round(100.0 * ngood / n_p[:, None]).astype(np.int8),
+                  cf_attrs("percent", "percent good pings", comment="accepted pings / pings in the ensemble"))
+    if has_bt:
+        data["bt_u"] = ("time", bt_mean.real, cf_attrs("m s-1", "eastward ship velocity over ground from bottom track"))
+        data["bt_v"] = ("time", bt_mean.imag, cf_attrs("m s-1", "northward ship velocity over ground from bottom track"))
+        data["bt_depth"] = ("time", np.where(R["nbt"] > 0, R["btd"], np.nan), cf_attrs(
+            "m", "water depth from bottom track, below transducer", "sea_floor_depth_below_sea_surface"))
+    data["ping_dh_reference"] = ("time", dh_k, cf_attrs(
+        "degree", "heading-stage dh per ensemble that the stored u, v are referred to"))
+    data["ping_dh_source"] = ("time", src, cf_attrs(
+        "1", "source of ping_dh_reference", flag_values=np.array([-1, 0, 1, 2], np.int8),
+        flag_meanings="none attitude interpolated model"))
+    ds = xr.Dataset({kk: xr.Variable(*vv) for kk, vv in data.items()},
+                    coords={kk: xr.Variable(*vv) for kk, vv in coords.items()})
+    ds.attrs = attrs
+    ds = with_dday(with_cf_attrs(ds))
+    ds = append_history(ds, f"adcpkit.pings.average_pings({len(order)} PD0 file(s), {len(nmea_paths)} "
+                            f"log(s), ensemble_seconds={float(ensemble_seconds)!r}, heading={heading!r})")
+    if not np.isfinite(lon).any():
+        warnings.warn("no navigation: no GGA fixes in the logs and no navigation block in the PD0 "
+                      "files, so lon/lat are NaN; water track and bottom track need positions "
+                      "(give the .N1R logs); the Dataset does not pass check_cruise until then",
+                      CruiseQualityWarning, stacklevel=2)
+        return ds
+    return check_cruise(ds)
