@@ -1,5 +1,5 @@
-"""Command line: ``python -m adcpkit {demo,run,batch,verify-sample,simulate,check}`` (also
-installed as ``adcpkit``)."""
+"""Command line: ``python -m adcpkit {demo,run,batch,verify-sample,simulate,check,average}``
+(also installed as ``adcpkit``)."""
 
 from __future__ import annotations
 
@@ -105,6 +105,21 @@ def _batch(args) -> int:
     return 1 if n_bad else 0
 
 
+def _average(args) -> int:
+    """Raw pings (ENR + N1R/N2R) to a cruise netCDF of ensembles (adcpkit.pings.average_pings)."""
+    from .io import save_cruise
+    from .pings import average_pings
+
+    ds = average_pings(*args.paths, ensemble_seconds=args.ensemble_seconds, heading=args.heading,
+                       progress=False if args.no_progress else None, cruise_id=args.cruise_id)
+    path = save_cruise(ds, args.out, overwrite=args.overwrite)
+    print(f"{ds.sizes['time']} ensembles of {args.ensemble_seconds:g} s from {ds.attrs['n_pings_used']} "
+          f"pings ({ds.attrs['n_duplicate_pings']} duplicated, {ds.attrs['n_damaged_pings']} damaged "
+          f"dropped; {ds.attrs['n_gaps']} time gap(s)); heading correction at the "
+          f"{ds.attrs['heading_correction_level']} level -> {path}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="adcpkit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -136,6 +151,16 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("check", help="open a cruise netCDF file and run check_cruise")
     p.add_argument("path")
     p.set_defaults(func=_check)
+    p = sub.add_parser("average", help="average raw pings (ENR with N1R/N2R logs) to ensembles")
+    p.add_argument("paths", nargs="+", help="ENR files and their .N1R/.N2R (or plain NMEA) logs")
+    p.add_argument("--ensemble-seconds", type=float, default=300.0, help="ensemble length, s (300)")
+    p.add_argument("--heading", default="attitude", choices=("attitude", "gyro"),
+                   help="per-ping accurate heading (default) or gyro only (ensemble-level correction)")
+    p.add_argument("--cruise-id", default=None, help="cruise name (default: the first ENR file's stem)")
+    p.add_argument("--out", required=True, help="output cruise netCDF")
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_average)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -83,9 +83,8 @@ from . import heading as heading_stage
 from ._version import __version__
 from .exceptions import AdcpkitError, CruiseQualityWarning, InsufficientDataError
 from .io.pd0 import PD0ProfileError, read_pd0, read_pd0_profiles
-from .io.transform import earth_from_instrument, instrument_from_beam
-from .io.vmdas import (_circ_interp, _classify, _interp_positions, _nmea_streams, _open_nmea,
-                       _unwrap_lon, instrument_name)
+from .io.transform import beam_matrix, rotation_matrix
+from .io.vmdas import _classify, _nmea_streams, _open_nmea, _unwrap_lon, instrument_name
 from .schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 
 __all__ = ["average_pings", "EDIT_DEFAULTS", "EDIT_TESTS", "PingAverageError", "edit_defaults"]
@@ -220,6 +219,39 @@ def _sample_dh(streams: dict, despike_window: int, despike_tol_deg: float):
     return t, dh, ref, counts
 
 
+def _bracket_ok(tq: np.ndarray, ts: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """True where `tq` lies between samples `ts` (sorted, ns) at most `max_gap_s` apart."""
+    if ts.size < 2:
+        return np.zeros(tq.size, bool)
+    i = np.clip(np.searchsorted(ts, tq), 1, ts.size - 1)
+    return ((ts[i] - ts[i - 1]) <= max_gap_s * _NS) & (tq >= ts[0]) & (tq <= ts[-1])
+
+
+def _circ_interp(tq: np.ndarray, ts: np.ndarray, deg: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """Headings (degrees) interpolated circularly to `tq`; NaN across gaps > `max_gap_s`."""
+    ok = np.isfinite(deg)
+    ts, deg = ts[ok], deg[ok]
+    out = np.full(tq.size, np.nan)
+    good = _bracket_ok(tq, ts, max_gap_s)
+    if good.any():
+        r = np.deg2rad(deg)
+        x, xp = tq[good] / 1e9, ts / 1e9
+        out[good] = np.rad2deg(np.arctan2(np.interp(x, xp, np.sin(r)), np.interp(x, xp, np.cos(r)))) % 360.0
+    return out
+
+
+def _interp_positions(tq, ts, lon, lat, max_gap_s):
+    """Fixes (unwrapped lon, lat) interpolated linearly to `tq`; NaN across gaps > max_gap_s."""
+    ok = np.isfinite(lon) & np.isfinite(lat)
+    ts, lon, lat = ts[ok], lon[ok], lat[ok]
+    lo, la = np.full(tq.size, np.nan), np.full(tq.size, np.nan)
+    good = _bracket_ok(tq, ts, max_gap_s)
+    if good.any():
+        lo[good] = np.interp(tq[good] / 1e9, ts / 1e9, lon)
+        la[good] = np.interp(tq[good] / 1e9, ts / 1e9, lat)
+    return lo, la
+
+
 def _dh_at(tq: np.ndarray, ts: np.ndarray, dh_rel: np.ndarray, ref: float, max_gap_s: float):
     """dh (degrees) interpolated to `tq` where the bracketing samples are ≤ max_gap_s apart."""
     out = np.full(tq.size, np.nan)
@@ -260,16 +292,24 @@ class _Batch:
 
 
 def _earth(v: np.ndarray, cs: str, attrs: dict, hdg, pitch, roll, align: float, use_tilts: bool):
+    """(n, [nc,] 4) velocities to earth (east, north, up, error) with per-ping heading and tilts."""
+    v = np.asarray(v, float)
     if cs == "earth":
-        return np.asarray(v, float)
-    if cs == "beam":
-        v = instrument_from_beam(v, float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
-    elif cs != "instrument":
+        return v
+    if cs not in ("beam", "instrument"):
         raise PingAverageError(f"average_pings reads beam, instrument or earth coordinates; "
                                f"{attrs.get('source_file')} has {cs!r}")
-    return earth_from_instrument(v, hdg, pitch if use_tilts else 0.0, roll if use_tilts else 0.0,
-                                 alignment=align, orientation=attrs.get("orientation", "down"),
-                                 gimbal_pitch=use_tilts)
+    if cs == "beam":
+        v = v @ beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex")).T
+    m = rotation_matrix(np.asarray(hdg, float) + align, pitch if use_tilts else 0.0,
+                        roll if use_tilts else 0.0, orientation=attrs.get("orientation", "down"),
+                        gimbal_pitch=use_tilts)
+    out = v.copy()
+    if v.ndim == 2:
+        out[:, :3] = np.matmul(m, v[:, :3, None])[..., 0]
+    else:
+        out[..., :3] = np.matmul(v[..., :3], np.swapaxes(m, -1, -2))
+    return out
 
 
 def _process(raw: dict, attrs: dict, edit: dict, dist: np.ndarray, align: float, use_tilts: bool,
@@ -332,6 +372,18 @@ def _process(raw: dict, attrs: dict, edit: dict, dist: np.ndarray, align: float,
 # ensemble aggregation
 
 
+def _group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int) -> np.ndarray:
+    """Median over the pings of each ensemble, per bin, ignoring NaN: (ne, nc)."""
+    P = np.full((ne, m, x.shape[1]), np.inf, np.float32)
+    P[g, pos] = np.where(np.isnan(x), np.inf, x)
+    P.sort(axis=1)
+    cnt = np.isfinite(P).sum(axis=1)
+    lo = np.take_along_axis(P, np.maximum((cnt - 1) // 2, 0)[:, None, :], axis=1)[:, 0]
+    hi = np.take_along_axis(P, np.maximum(cnt // 2, 0)[:, None, :], axis=1)[:, 0]
+    hi = np.where(cnt % 2 == 1, lo, hi)
+    return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
+
+
 class _Accumulator:
     """Per-ensemble sums of complete ensembles."""
 
@@ -365,12 +417,8 @@ class _Accumulator:
             warnings.simplefilter("ignore", RuntimeWarning)
             uref = np.nanmean(Ua[:, ref].real, axis=1) + 1j * np.nanmean(Ua[:, ref].imag, axis=1)
             dev = Ua - uref[:, None]
-            P = np.full((ne, m, nc), np.nan, np.float32)
-            P[g, pos] = dev.real
-            med_r = np.nanmedian(P, axis=1)
-            P[g, pos] = dev.imag
-            med_i = np.nanmedian(P, axis=1)
-        del P
+            med_r = _group_median(dev.real, g, pos, ne, m)
+            med_i = _group_median(dev.imag, g, pos, ne, m)
         d = np.abs(dev - (med_r[g] + 1j * med_i[g]))
         spike = acc & (d > self.edit["spike_max"])
         code = b.code.copy()

@@ -1,0 +1,188 @@
+"""adcpkit.pings.average_pings: raw ENR pings with N1R/N2R logs → ensembles → calibrate.
+
+The raw cruise comes from the simulator's raw mode (adcpkit.simulate.raw): one day of the
+``modern`` preset (OS75, 40 bins of 16 m, POS MV attitude with gaps, a bottom-track run,
+stations, turns, pitch/roll, bad and weak pings) as ENR files of 10000 pings with their logs,
+the first ping of each file duplicating the last of the previous one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+
+import numpy as np
+import pytest
+
+import adcpkit
+from adcpkit.exceptions import CruiseQualityWarning
+from adcpkit.pings import EDIT_TESTS, PingAverageError, average_pings
+from adcpkit.simulate.raw import write_raw_pings
+
+
+@pytest.fixture(scope="module")
+def raw_day(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rawday")
+    files, truth = write_raw_pings(d, "modern", 2, duration_days=1.0, n_bins=40, pings_per_file=10000,
+                                   duplicate_boundary_pings=True)
+    paths = files["enr"] + files["n1r"] + files["n2r"]
+    with pytest.warns(CruiseQualityWarning, match="duplicated across file boundaries"):
+        ping = average_pings(*paths, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ens = average_pings(*paths, heading="gyro", progress=False)
+    return files, truth, ping, ens
+
+
+def _calibrate(ds):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", adcpkit.exceptions.AdcpkitWarning)
+        return adcpkit.calibrate(ds)
+
+
+def test_average_pings_then_calibrate_recovers_truth(raw_day):
+    """A and φ (+β) within 3 SE of the truth.
+
+    The SE is the chain's own (water track per-point scatter / √n, combined with the bottom-track
+    fit with its AR(1)-inflated error and systematic floor); honest SEs make |error| < 3 SE
+    fail in 0.3 % of seeds. The tolerance is therefore 3 SE, not a hand-picked number.
+    """
+    _, truth, ping, _ = raw_day
+    res = _calibrate(ping)
+    assert abs(res.amplitude - truth.attrs["amplitude"]) < 3 * res.amplitude_se
+    assert abs(res.phase_deg - truth.attrs["phase_deg"]) < 3 * res.phase_se_deg
+    assert res.phase_se_deg < 0.3  # a real calibration, not a trivially wide one
+
+
+def test_heading_correction_applied_once(raw_day):
+    """calibrate recomputes exactly the dh_k the ensembles are referred to: no second rotation,
+    and none lost (ensembles with attitude get source 0 from the ping-level stream)."""
+    _, _, ping, ens = raw_day
+    res = _calibrate(ping)
+    np.testing.assert_allclose(res.heading.dh.values, ping["ping_dh_reference"].values, atol=1e-9)
+    np.testing.assert_array_equal(res.heading.source.values, ping["ping_dh_source"].values)
+    assert ping.attrs["heading_correction_level"] == "ping"
+    assert ens.attrs["heading_correction_level"] == "ensemble"
+    # where every ping has the ensemble's dh (straight steaming, full attitude) the two levels agree
+    rot = adcpkit.rotation.rotate(ping, dh=res.heading)
+    rot_e = adcpkit.rotation.rotate(ens, dh=res.heading)
+    steady = (ping["heading_attitude_fraction"].values == 1.0)
+    dU = np.abs(rot["u"].values - rot_e["u"].values)[steady]
+    assert np.nanmedian(dU) < 0.01
+
+
+def test_heading_source_follows_attitude_fraction(raw_day):
+    """Ensembles inside an attitude outage have few pings with an accurate heading, NaN
+    heading_attitude and a gap-filled (interpolated or model) dh."""
+    _, truth, ping, _ = raw_day
+    t = ping["time"].values
+    inside = np.zeros(t.size, bool)
+    for g0, g1 in zip(truth["gap_start"].values, truth["gap_end"].values):
+        inside |= (ping["time_start"].values >= g0) & (t <= g1)
+    assert inside.any()
+    frac = ping["heading_attitude_fraction"].values
+    assert (frac[inside] < 0.5).all()
+    assert np.isnan(ping["heading_attitude"].values[inside]).all()
+    assert (ping["ping_dh_source"].values[inside] > 0).all()
+    assert (ping["ping_dh_source"].values[frac == 1.0] == 0).all()
+
+
+def test_editing_counts(raw_day):
+    """Every ping-bin is counted once: accepted or under its first failing test; each test fires
+    where the simulator put its fault."""
+    files, truth, ping, _ = raw_day
+    nc = ping.sizes["depth_cell"]
+    total = ping["n_accepted"] + sum(ping[f"n_rejected_{t}"] for t in EDIT_TESTS)
+    np.testing.assert_array_equal(total.values, ping["n_pings"].values * nc)
+    for test in ("bad_value", "correlation", "error_velocity", "sidelobe", "top_bins", "spike"):
+        assert int(ping[f"n_rejected_{test}"].sum()) > 0, test
+    # bin 1 of every ping, unless an earlier test (bad value, correlation) already took it
+    top = ping["n_rejected_top_bins"].values
+    assert (top <= ping["n_pings"].values).all() and top.sum() > 0.95 * ping["n_pings"].values.sum()
+    shallow = np.isfinite(ping["bt_depth"].values)
+    assert (ping["n_rejected_sidelobe"].values[~shallow] == 0).all()
+    assert (ping["n_rejected_sidelobe"].values[shallow] > 0).all()
+    # duplicated boundary pings: one per file after the first
+    assert ping.attrs["n_duplicate_pings"] == len(files["enr"]) - 1
+    assert ping.attrs["n_pings_used"] == truth.attrs["n_pings"]
+    # BT averaged to ship velocity over ground within the BT run
+    assert shallow.sum() >= 30
+    assert np.nanmax(np.hypot(ping["bt_u"], ping["bt_v"])) < 8.0
+
+
+def test_ping_level_not_worse_than_ensemble_level(raw_day):
+    """The light version of the Monte Carlo in benchmarks/bench_pings.py (--mc): on this cruise
+    the ping-level phase error is not larger than the ensemble-level one by more than 0.5 SE
+    (one seed cannot show the improvement; the benchmark quotes the RMSEs over 8 seeds)."""
+    _, truth, ping, ens = raw_day
+    rp, re_ = _calibrate(ping), _calibrate(ens)
+    phi = truth.attrs["phase_deg"]
+    assert abs(rp.phase_deg - phi) <= abs(re_.phase_deg - phi) + 0.5 * rp.phase_se_deg
+
+
+@pytest.fixture(scope="module")
+def raw_short(tmp_path_factory):
+    """72 minutes in files of 300 pings (10 min); file 3 missing."""
+    d = tmp_path_factory.mktemp("rawshort")
+    files, truth = write_raw_pings(d, "modern", 5, duration_days=0.05, n_bins=30, pings_per_file=300, course_deg=60.0,
+                                   drop_files=(3,))
+    return files, truth
+
+
+def test_missing_file_gives_gap_warning(raw_short):
+    files, _ = raw_short
+    paths = files["enr"] + files["n1r"] + files["n2r"]
+    with pytest.warns(CruiseQualityWarning, match=r"1 time gap\(s\).*\(60[0-9] s\)") as rec:
+        ds = average_pings(*paths, progress=False)
+    assert ds.attrs["n_gaps"] == 1
+    assert not any("duplicated" in str(w.message) for w in rec)
+
+
+def test_order_and_chunking_do_not_matter(raw_short):
+    """Files in any order and batches of any size give the same ensembles (batches cross file
+    boundaries; incomplete ensembles are carried over)."""
+    files, _ = raw_short
+    paths = files["enr"] + files["n1r"] + files["n2r"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        a = average_pings(*paths, progress=False, chunk_pings=20000)
+        b = average_pings(*reversed(paths), progress=False, chunk_pings=128)
+    np.testing.assert_array_equal(a["time"].values, b["time"].values)
+    np.testing.assert_allclose(a["u"].values, b["u"].values, atol=1e-6, equal_nan=True)
+    np.testing.assert_array_equal(a["n_rejected_spike"].values, b["n_rejected_spike"].values)
+
+
+def test_input_files_untouched_and_no_navigation_warns(raw_short):
+    """ENR files alone: averaged with clear warnings (no navigation, PC clock taken as UTC); the
+    positions are NaN and the Dataset says so. Inputs are never modified."""
+    files, _ = raw_short
+    digest = [hashlib.sha256(p.read_bytes()).hexdigest() for p in files["enr"]]
+    with pytest.warns(CruiseQualityWarning) as rec:
+        ds = average_pings(*files["enr"][:2], progress=False)
+    text = " ".join(str(w.message) for w in rec)
+    assert "no navigation" in text and "PC clock is taken as UTC" in text
+    assert np.isnan(ds["lon"].values).all()
+    assert ds.attrs["position_source"] == "none"
+    assert [hashlib.sha256(p.read_bytes()).hexdigest() for p in files["enr"]] == digest
+
+
+def test_errors():
+    with pytest.raises(PingAverageError, match="at least one ENR"):
+        average_pings()
+    with pytest.raises(ValueError, match="heading must be"):
+        average_pings("x.ENR", heading="best")
+
+
+def test_cli_average(raw_short, tmp_path, capsys):
+    from adcpkit.__main__ import main
+
+    files, _ = raw_short
+    out = tmp_path / "cruise.nc"
+    args = ["average", *map(str, files["enr"] + files["n1r"] + files["n2r"]), "--ensemble-seconds",
+            "300", "--out", str(out), "--no-progress"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        assert main(args) == 0
+    assert "ensembles of 300 s" in capsys.readouterr().out
+    ds = adcpkit.open_cruise(out)
+    assert ds.attrs["heading_correction_level"] == "ping" and ds.sizes["time"] >= 12
