@@ -87,7 +87,12 @@ from .io.transform import beam_matrix, rotation_matrix
 from .io.vmdas import _classify, _nmea_streams, _open_nmea, _unwrap_lon, instrument_name
 from .schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 
-__all__ = ["average_pings", "EDIT_DEFAULTS", "EDIT_TESTS", "PingAverageError", "edit_defaults"]
+__all__ = ["average_pings", "raw_files", "EDIT_DEFAULTS", "EDIT_TESTS", "PingAverageError",
+           "edit_defaults", "RAW_SAMPLE"]
+
+#: Stem of the raw-ping sample set in ``data/sample/raw`` (``raw_files("sample:raw")``).
+RAW_SAMPLE = "modern_pings"
+_RAW_EXT = (".enr", ".ens", ".enx", ".n1r", ".n2r", ".n1r.gz", ".n2r.gz", ".nmea", ".nmea.gz")
 
 _NS = 1_000_000_000
 _NAT = np.iinfo(np.int64).min
@@ -116,6 +121,36 @@ EDIT_DEFAULTS = {
 
 class PingAverageError(AdcpkitError):
     """Raw files that cannot be averaged (no ENR file, mixed configurations, no pings left)."""
+
+
+def raw_files(source: str | os.PathLike) -> list[Path]:
+    """The raw files of a cruise: ``"sample:raw"`` (the sample set shipped in ``data/sample/raw``),
+    a folder (its ENR/ENS/ENX and N1R/N2R/NMEA files, ``.gz`` allowed), or a glob pattern.
+
+    Parameters
+    ----------
+    source : str or path-like
+        ``"sample:raw"``, a folder or a glob pattern.
+
+    Returns
+    -------
+    list of pathlib.Path
+        Sorted by name (:func:`average_pings` sorts the pings by time anyway).
+    """
+    from .sample import _sample_dir
+
+    text = os.fspath(source)
+    if text == "sample:raw":
+        folder, pattern = _sample_dir() / "raw", f"{RAW_SAMPLE}_*"
+    elif Path(text).is_dir():
+        folder, pattern = Path(text), "*"
+    else:
+        folder, pattern = Path(text).parent, Path(text).name
+    found = sorted(p for p in folder.glob(pattern)
+                   if p.is_file() and any(p.name.lower().endswith(e) for e in _RAW_EXT))
+    if not found:
+        raise FileNotFoundError(f"no raw ENR/N1R/N2R files for {text!r} (looked for {pattern!r} in {folder})")
+    return found
 
 
 def _family(attrs: dict) -> str:

@@ -39,6 +39,7 @@ What is simulated (method notes §9, per ping instead of per ensemble)
 
 from __future__ import annotations
 
+import gzip
 import os
 from pathlib import Path
 from typing import Sequence
@@ -98,7 +99,7 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
                     bad_ping_fraction: float = 0.01, weak_ping_fraction: float = 0.005,
                     pc_clock_offset_s: float = 2.5, fix_interval_s: float = 1.0,
                     duplicate_boundary_pings: bool = False, drop_files: Sequence[int] = (),
-                    overwrite: bool = False, **overrides) -> tuple[dict[str, list[Path]], xr.Dataset]:
+                    compress_logs: bool = False, overwrite: bool = False, **overrides) -> tuple[dict[str, list[Path]], xr.Dataset]:
     """Simulate a cruise as raw VmDas files: ENR pings (beam coordinates) with N1R/N2R logs.
 
     Parameters
@@ -133,6 +134,9 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
         can), default False.
     drop_files : sequence of int, keyword-only
         Indices of files not written (a missing file in the cruise).
+    compress_logs : bool, keyword-only
+        Write the logs gzip-compressed (``.N1R.gz``, ``.N2R.gz``; reproducible, no time stamp in
+        the gzip header), default False.
     overwrite : bool, keyword-only
         Replace existing files (default False: ``FileExistsError``).
     **overrides
@@ -277,7 +281,8 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
                     "cell_distance": ("depth_cell", dist)})
         ds.attrs = attrs
         name = f"{stem}_{k:03d}_000000"
-        paths = [out_dir / f"{name}.{ext}" for ext in ("ENR", "N1R", "N2R")]
+        gz = ".gz" if compress_logs else ""
+        paths = [out_dir / f"{name}.{ext}" for ext in ("ENR", f"N1R{gz}", f"N2R{gz}")]
         for p in paths:
             check_writable(p, overwrite)
         paths[0].write_bytes(encode_pd0(ds))
@@ -324,7 +329,13 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
                 for t, h, y_, yy, w, ww, x, m, bb, r, p in zip(at_t, atod, pla, plat, plo, plon, ah, mr, br, rq, pres) if p]
         for path, lines in ((paths[1], n1), (paths[2], n2)):
             lines.sort(key=lambda r: (r[0], r[1]))
-            path.write_bytes(("\r\n".join(r[2] for r in lines) + "\r\n").encode("ascii"))
+            text = ("\r\n".join(r[2] for r in lines) + "\r\n").encode("ascii")
+            if compress_logs:
+                with open(path, "wb") as raw_fh, gzip.GzipFile(filename=path.with_suffix("").name, mode="wb",
+                                                               fileobj=raw_fh, mtime=0, compresslevel=9) as gzf:
+                    gzf.write(text)
+            else:
+                path.write_bytes(text)
         for key, p in zip(("enr", "n1r", "n2r"), paths):
             files[key].append(p)
     truth = truth.copy()
