@@ -12,6 +12,7 @@ dependencies:
   - netcdf4>=1.6
   - matplotlib>=3.7
   - pyyaml>=6.0
+  - tqdm>=4.60
   # notebook extra
   - jupyterlab>=4.0
   - ipywidgets>=8.0

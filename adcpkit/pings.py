@@ -123,14 +123,15 @@ class PingAverageError(AdcpkitError):
     """Raw files that cannot be averaged (no ENR file, mixed configurations, no pings left)."""
 
 
-def raw_files(source: str | os.PathLike) -> list[Path]:
+def raw_files(source) -> list[Path]:
     """The raw files of a cruise: ``"sample:raw"`` (the sample set shipped in ``data/sample/raw``),
-    a folder (its ENR/ENS/ENX and N1R/N2R/NMEA files, ``.gz`` allowed), or a glob pattern.
+    a folder (its ENR/ENS/ENX and N1R/N2R/NMEA files, ``.gz`` allowed), a glob pattern, or a list
+    of any of these.
 
     Parameters
     ----------
-    source : str or path-like
-        ``"sample:raw"``, a folder or a glob pattern.
+    source : str, path-like or list of them
+        ``"sample:raw"``, a folder, a glob pattern or a file.
 
     Returns
     -------
@@ -139,7 +140,11 @@ def raw_files(source: str | os.PathLike) -> list[Path]:
     """
     from .sample import _sample_dir
 
+    if isinstance(source, (list, tuple)):
+        return sorted({p for s in source for p in raw_files(s)})
     text = os.fspath(source)
+    if Path(text).is_file():
+        return [Path(text)]
     if text == "sample:raw":
         folder, pattern = _sample_dir() / "raw", f"{RAW_SAMPLE}_*"
     elif Path(text).is_dir():

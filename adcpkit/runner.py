@@ -15,6 +15,14 @@ Configuration (YAML)::
     notebook_parameters:        # per-notebook parameters
       03_water_track: {clip_var: 0.07}
 
+Raw-file configurations (the whole chain from raw pings; see :func:`prepare_raw_config`)::
+
+    raw_files: sample:raw       # instead of 'cruise': ENR + N1R/N2R files (a folder, a glob,
+                                # a list of paths, or sample:raw)
+    raw_parameters:             # optional: parameters of notebooks/00_pings_to_ensembles
+      ensemble_seconds: 300.0
+      heading: attitude
+
 Each notebook receives ``cruise`` and ``run_dir`` plus its parameters; unknown parameter names
 are rejected before anything runs (papermill itself only warns). Executed notebooks are saved
 in ``<run_dir>/notebooks/``; a failing notebook is kept there with its error, and the run stops
@@ -197,6 +205,7 @@ def run_chain(config, *, progress: bool = False) -> dict:
     """
     import papermill as pm
 
+    config = prepare_raw_config(config, progress=progress)  # raw-file configurations (issue 9)
     cfg = config if isinstance(config, RunConfig) else load_config(config)
     run_dir = cfg.run_dir
     out_nb = run_dir / "notebooks"
@@ -290,3 +299,103 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
     path.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(path, index=False)
     return table
+
+
+# ---------------------------------------------------------------------------------------------
+# Raw-file configurations (issue 9): kept apart from the validation above on purpose. A
+# configuration with ``raw_files`` (instead of ``cruise``) first runs the notebook
+# 00_pings_to_ensembles into <runs_dir>/<cruise_id>/, which averages the raw pings to
+# <run_dir>/data/cruise_pings.nc; that file then becomes ``cruise`` and the ordinary
+# configuration (all other keys) is validated and run as usual.
+
+#: Configuration keys of the raw-file stage.
+RAW_KEYS = ("raw_files", "raw_parameters")
+#: The notebook of the raw-file stage.
+RAW_NOTEBOOK = "00_pings_to_ensembles"
+
+
+def prepare_raw_config(config, *, progress: bool = False):
+    """Run the raw-file stage of a configuration that has ``raw_files``; return the ordinary
+    configuration (a dict with ``cruise`` set to the averaged cruise file). Other
+    configurations are returned unchanged.
+
+    Parameters
+    ----------
+    config : RunConfig, dict or path
+        The run configuration (YAML file or dict).
+    progress : bool, keyword-only
+        Show papermill's progress bar.
+
+    Returns
+    -------
+    RunConfig, dict or path
+        `config` itself, or the dict without the raw keys and with ``cruise``.
+
+    Raises
+    ------
+    RunError
+        Both ``cruise`` and ``raw_files``; raw files not found; the notebook failed.
+    """
+    import papermill as pm
+
+    if isinstance(config, RunConfig):
+        return config
+    base = Path.cwd()
+    if isinstance(config, dict):
+        raw = dict(config)
+    else:
+        source = Path(config)
+        if not source.exists():
+            return config  # load_config reports it
+        try:
+            raw = yaml.safe_load(source.read_text()) or {}
+        except yaml.YAMLError:
+            return config
+        if not isinstance(raw, dict):
+            return config
+        base = source.resolve().parent
+    if "raw_files" not in raw:
+        return config
+    if "cruise" in raw:
+        raise RunError("give either 'cruise' (a cruise netCDF) or 'raw_files' (ENR + N1R/N2R), not both")
+    from .pings import raw_files
+
+    spec = raw.pop("raw_files")
+    params = dict(raw.pop("raw_parameters", None) or {})
+
+    def absolute(s):
+        s = str(s)
+        return s if s.startswith("sample:") or Path(s).is_absolute() else str(base / s)
+
+    spec = [absolute(s) for s in spec] if isinstance(spec, (list, tuple)) else absolute(spec)
+    try:
+        files = raw_files(spec)
+    except FileNotFoundError as err:
+        raise RunError(str(err)) from None
+    cruise_id = str(raw.get("cruise_id") or files[0].stem.split("_")[0])
+    runs_dir = Path(raw.get("runs_dir", "runs"))
+    runs_dir = runs_dir if runs_dir.is_absolute() else (base / runs_dir)
+    nb_dir = Path(raw["notebook_dir"]) if "notebook_dir" in raw else notebook_dir()
+    nb_dir = nb_dir if nb_dir.is_absolute() else (base / nb_dir)
+    run_dir = runs_dir / cruise_id
+    (run_dir / "notebooks").mkdir(parents=True, exist_ok=True)
+    (run_dir / "data").mkdir(parents=True, exist_ok=True)
+    out = run_dir / "data" / "cruise_pings.nc"
+    declared = set(_declared_parameters(nb_dir / f"{RAW_NOTEBOOK}.ipynb"))
+    extra = set(params) - declared
+    if extra:
+        raise RunError(f"raw_parameters has unknown name(s) {sorted(extra)}; notebook {RAW_NOTEBOOK} "
+                       f"declares {sorted(declared)}")
+    params.update(raw=[str(p) for p in files], out=str(out), overwrite=True, progress=False)
+    params.setdefault("quick_calibration", False)
+    dst = run_dir / "notebooks" / f"{RAW_NOTEBOOK}.ipynb"
+    try:
+        pm.execute_notebook(str(nb_dir / f"{RAW_NOTEBOOK}.ipynb"), str(dst), parameters=params,
+                            execution_timeout=float(raw.get("cell_timeout_s", 900.0)),
+                            progress_bar=progress, cwd=str(run_dir), kernel_name="python3")
+    except pm.PapermillExecutionError as err:
+        reason = f"{err.ename}: {str(err.evalue).splitlines()[0] if err.evalue else ''}".strip()
+        raise RunError(f"{cruise_id}: notebook {RAW_NOTEBOOK} failed in cell {err.exec_count} "
+                       f"({reason}); executed notebook kept at {dst}") from None
+    raw.update(cruise=str(out), cruise_id=cruise_id, runs_dir=str(runs_dir), notebook_dir=str(nb_dir))
+    return raw

@@ -186,3 +186,29 @@ def test_cli_average(raw_short, tmp_path, capsys):
     assert "ensembles of 300 s" in capsys.readouterr().out
     ds = adcpkit.open_cruise(out)
     assert ds.attrs["heading_correction_level"] == "ping" and ds.sizes["time"] >= 12
+
+
+def test_notebook_00_and_raw_file_run_configuration(tmp_path):
+    """`adcpkit run` with a raw-file configuration runs notebooks/00_pings_to_ensembles on the
+    shipped raw sample (papermill) and hands the averaged cruise to the chain; the committed
+    notebook is clean with a parameters cell of literals."""
+    import nbformat
+
+    from adcpkit.runner import RAW_NOTEBOOK, load_config, notebook_dir, run_chain
+
+    nb = nbformat.read(str(notebook_dir() / f"{RAW_NOTEBOOK}.ipynb"), 4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(not c.get("outputs") and c.get("execution_count") is None for c in code)
+    assert "parameters" in code[0].metadata.get("tags", [])
+    assert not any("def " in c.source for c in code)
+    summary = run_chain({"raw_files": "sample:raw", "cruise_id": "rawsample", "runs_dir": str(tmp_path),
+                         "notebooks": [], "raw_parameters": {"ensemble_seconds": 300.0}})
+    out = tmp_path / "rawsample" / "data" / "cruise_pings.nc"
+    assert summary["run_dir"] == str(tmp_path / "rawsample") and out.exists()
+    assert (tmp_path / "rawsample" / "notebooks" / f"{RAW_NOTEBOOK}.ipynb").exists()
+    ds = adcpkit.open_cruise(out)
+    assert ds.sizes["time"] == 72 and ds.attrs["heading_correction_level"] == "ping"
+    cfg = load_config({"cruise": str(out), "runs_dir": str(tmp_path)})
+    assert cfg.cruise == str(out)
+    with pytest.raises(adcpkit.runner.RunError, match="either 'cruise'"):
+        run_chain({"raw_files": "sample:raw", "cruise": str(out), "runs_dir": str(tmp_path)})
