@@ -239,7 +239,7 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
     utc = t0 + np.rint(tp * 1e9).astype(np.int64)
     pc = utc + int(round(pc_clock_offset_s * 1e9))
     inst_clock = utc + 70 * 10**9
-    gyro_p = np.mod(at(h_gyro), 360.0)
+    gyro_p = np.mod(np.round(np.mod(at(h_gyro), 360.0), 2), 360.0)  # 0.01 degree, as the leader
     ens_no = np.arange(1, n + 1)
 
     out_dir = Path(directory)
