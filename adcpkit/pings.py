@@ -333,17 +333,18 @@ class _Batch:
 
 def _earth(v: np.ndarray, cs: str, attrs: dict, hdg, pitch, roll, align: float, use_tilts: bool):
     """(n, [nc,] 4) velocities to earth (east, north, up, error) with per-ping heading and tilts."""
-    v = np.asarray(v, float)
+    v = np.asarray(v, np.float32)
     if cs == "earth":
         return v
     if cs not in ("beam", "instrument"):
         raise PingAverageError(f"average_pings reads beam, instrument or earth coordinates; "
                                f"{attrs.get('source_file')} has {cs!r}")
     if cs == "beam":
-        v = v @ beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex")).T
+        bm = beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
+        v = v @ bm.T.astype(np.float32)
     m = rotation_matrix(np.asarray(hdg, float) + align, pitch if use_tilts else 0.0,
                         roll if use_tilts else 0.0, orientation=attrs.get("orientation", "down"),
-                        gimbal_pitch=use_tilts)
+                        gimbal_pitch=use_tilts).astype(np.float32)
     out = v.copy()
     if v.ndim == 2:
         out[:, :3] = np.matmul(m, v[:, :3, None])[..., 0]
@@ -352,10 +353,18 @@ def _earth(v: np.ndarray, cs: str, attrs: dict, hdg, pitch, roll, align: float, 
     return out
 
 
+def _beam_min(x: np.ndarray) -> np.ndarray:
+    """Minimum over the last (beam) axis, elementwise (much faster than .min(axis=-1) for 4 beams)."""
+    out = x[..., 0]
+    for k in range(1, x.shape[-1]):
+        out = np.minimum(out, x[..., k])
+    return out
+
+
 def _process(raw: dict, attrs: dict, edit: dict, dist: np.ndarray, align: float, use_tilts: bool,
              gyro_src: np.ndarray, dh: np.ndarray) -> _Batch:
     cs = attrs["coordinate_system"]
-    vel = raw["velocity"].astype(float)
+    vel = np.asarray(raw["velocity"], np.float32)
     n, nc = vel.shape[:2]
     e = _earth(vel, cs, attrs, gyro_src, raw["pitch"], raw["roll"], align, use_tilts)
     code = np.zeros((n, nc), np.int8)
@@ -363,12 +372,13 @@ def _process(raw: dict, attrs: dict, edit: dict, dist: np.ndarray, align: float,
     def flag(mask, name):
         code[(code == 0) & mask] = 1 + EDIT_TESTS.index(name)
 
-    flag(~np.isfinite(vel).all(axis=-1) | ~np.isfinite(e[..., :2]).all(axis=-1), "bad_value")
+    flag(~np.isfinite(vel[..., 0] + vel[..., 1] + vel[..., 2] + vel[..., 3] + e[..., 0] + e[..., 1]),
+         "bad_value")
     if raw.get("correlation") is not None and edit["correlation_min"] > 0:
-        flag(raw["correlation"].min(axis=-1) < edit["correlation_min"], "correlation")
+        flag(_beam_min(raw["correlation"]) < edit["correlation_min"], "correlation")
     if raw.get("percent_good") is not None and edit["pg_min"] > 0:
         pgr = raw["percent_good"]
-        pgv = pgr.min(axis=-1) if cs == "beam" else pgr[..., 0] + pgr[..., 3]
+        pgv = _beam_min(pgr) if cs == "beam" else pgr[..., 0].astype(np.int16) + pgr[..., 3]
         flag(pgv < edit["pg_min"], "percent_good")
     with np.errstate(invalid="ignore"):
         flag(np.abs(e[..., 3]) > edit["error_velocity_max"], "error_velocity")

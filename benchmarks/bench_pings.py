@@ -124,8 +124,8 @@ def build_set(work: Path, size_gb: float) -> tuple[Path, int]:
             (out / f"{stem}.ENR").write_bytes(blob)
             total += len(blob)
             for src, ext in ((a, "N1R"), (b, "N2R")):
-                (out / f"{stem}.{ext}").write_text(_shift_log(src.read_text(newline=""), c, c * n_day),
-                                                   newline="")
+                text = _shift_log(src.read_bytes().decode("ascii"), c, c * n_day)
+                (out / f"{stem}.{ext}").write_bytes(text.encode("ascii"))
     (out / "done.json").write_text(json.dumps({"bytes": total, "copies": copies}))
     return out, total
 

@@ -30,8 +30,9 @@ What is simulated (method notes §9, per ping instead of per ensemble)
   ``$PADCP`` tags, one per ping in both logs (``$PADCP,ens,yyyymmdd,hhmmss.ss,PC−UTC``).
 - **Logs** per ENR file, as VmDas writes them: ``.N1R`` with ``$GPGGA`` fixes every
   `fix_interval_s` (the simulator's AR(1) GPS error) and a ``$GPZDA`` per minute; ``.N2R`` with,
-  per attitude sample, ``$GPZDA`` then ``$HEHDT`` (gyro) then the attitude sentence (POS MV
-  ``$PASHR`` or Ashtech ``$GPPAT`` with their QC fields; none in outages). Checksums, CR LF.
+  per attitude sample, the attitude sentence (POS MV ``$PASHR`` or Ashtech ``$GPPAT`` with their
+  QC fields; none in outages, where a ``$GPZDA`` takes its place) then ``$HEHDT`` (gyro, timed by
+  the sentence before it), and a ``$GPZDA`` per minute. Checksums, CR LF.
 - **Files**: `pings_per_file` pings per ENR file (``<stem>_000_000000.ENR``, ...); with
   `duplicate_boundary_pings` the first ping of each file repeats the last of the previous one;
   `drop_files` leaves files out (a missing file: a time gap).
@@ -307,11 +308,13 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
         at_t = ts_att[sa]
         ad, atod = _tod(at_t)
         gy_a = att["gyro_heading"][sa]
-        n2 = list(tags)
-        n2 += [(t, 1, format_sentence(f"GPZDA,{h},{d[8:10]},{d[5:7]},{d[0:4]},00,00"))
-               for t, d, h in zip(at_t, ad, atod)]
-        n2 += [(t, 2, format_sentence(f"HEHDT,{g % 360.0:.2f},T")) for t, g in zip(at_t, gy_a)]
         pres = att["present"][sa]
+        n2 = list(tags)
+        # a dated sentence per minute, and per second where no attitude sentence times the HDT
+        zda = ((at_t - t0) % (60 * 10**9) == 0) | ~pres
+        n2 += [(t, 1, format_sentence(f"GPZDA,{h},{d[8:10]},{d[5:7]},{d[0:4]},00,00"))
+               for t, d, h, z in zip(at_t, ad, atod, zda) if z]
+        n2 += [(t, 4, format_sentence(f"HEHDT,{g % 360.0:.2f},T")) for t, g in zip(at_t, gy_a)]
         ah = att["heading"][sa]
         if cfg.attitude_kind == "posmv":
             acc, gams = att["acc_heading"][sa], att["gams"][sa]
