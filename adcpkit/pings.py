@@ -190,6 +190,20 @@ def edit_defaults(attrs: dict) -> dict:
 # file order
 
 
+def _open_log(path: Path) -> dict:
+    return _open_nmea([path])[0]
+
+
+def _read_logs(paths: list[Path], workers: int) -> list[dict]:
+    """The NMEA families of each log (:func:`adcpkit.io.read_nmea`), in `workers` processes."""
+    if workers <= 1 or len(paths) < 2:
+        return _open_nmea(paths)
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=int(workers)) as pool:
+        return list(pool.map(_open_log, paths))
+
+
 def _first_clock(path: Path) -> int:
     """PC clock (RTC field) of the first valid ensemble, ns; read from the file's head."""
     with open(path, "rb") as fh:
@@ -556,7 +570,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   attitude_max_gap_s: float = 5.0, attitude_despike_window: int = 301,
                   attitude_despike_tol_deg: float = 1.0, attitude_min_fraction: float = 0.5,
                   heading_params: dict | None = None, max_fix_gap_s: float = 360.0,
-                  gap_warn_s: float | None = None, chunk_pings: int = 20000,
+                  gap_warn_s: float | None = None, chunk_pings: int = 20000, log_workers: int = 1,
                   progress: bool | None = None, cruise_id: str | None = None,
                   instrument: str | None = None) -> xr.Dataset:
     """Average raw pings (VmDas ENR and its N1R/N2R logs) to a cruise Dataset of ensembles.
@@ -628,6 +642,8 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         Time gap between pings that gives a warning, s (default max(60, 10 ping intervals)).
     chunk_pings : int, keyword-only
         Pings per processing batch (bounds the memory), pings (20000).
+    log_workers : int, keyword-only
+        Processes reading the NMEA logs in parallel (1: in this process), processes.
     progress : bool, optional, keyword-only
         Show a tqdm progress bar (default: in a terminal or notebook, not in batch runs).
     cruise_id : str, optional, keyword-only
@@ -660,7 +676,8 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     CruiseQualityWarning
         No navigation (positions NaN: the Dataset then does not pass ``check_cruise``), no
         accurate heading, no UTC offset for the PC clock, duplicated pings dropped, time gaps
-        (a missing file), damaged pings (from the PD0 reader).
+        (a missing file), damaged pings (from the PD0 reader) and damaged log lines (bad
+        checksum or malformed, from the NMEA reader), all dropped and counted in the attributes.
     """
     if heading not in ("attitude", "gyro"):
         raise ValueError(f"heading must be 'attitude' or 'gyro'; found {heading!r}")
@@ -677,7 +694,11 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
 
     # ------------------------------------------------------------------ logs
-    streams = _nmea_streams(_open_nmea(nmea_paths)) if nmea_paths else {}
+    logs = _read_logs(nmea_paths, log_workers) if nmea_paths else []
+    n_bad_log = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
+                    for fams in logs for f in fams.values())
+    streams = _nmea_streams(logs) if logs else {}
+    del logs
     if gyro == "hdt" and "hdt" not in streams:
         raise PingAverageError("gyro='hdt' but the NMEA logs given have no HDT sentences")
     use_hdt = "hdt" in streams and gyro in ("auto", "hdt")
@@ -885,6 +906,9 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     if stats["n_damaged_pings"]:
         warnings.warn(f"{stats['n_damaged_pings']} damaged pings (bad checksum, truncated, bad "
                       "header) dropped by the PD0 reader", CruiseQualityWarning, stacklevel=2)
+    if n_bad_log:
+        warnings.warn(f"{n_bad_log} damaged NMEA log line(s) (bad checksum or malformed) dropped",
+                      CruiseQualityWarning, stacklevel=2)
     if stats["n_duplicate_pings"]:
         warnings.warn(f"{stats['n_duplicate_pings']} pings at or before an earlier ping's time "
                       "(duplicated across file boundaries) dropped", CruiseQualityWarning, stacklevel=2)
@@ -1005,6 +1029,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         "heading_alignment_ea": align,
         "ping_interval_s": float(ping_dt / 1e9),
         "n_gaps": len(gaps),
+        "n_bad_log_lines": int(n_bad_log),
         "Conventions": CONVENTIONS,
         "adcpkit_version": __version__,
     }

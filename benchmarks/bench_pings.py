@@ -131,7 +131,7 @@ def build_set(work: Path, size_gb: float) -> tuple[Path, int]:
 
 
 _CHILD = r"""
-import resource, sys, time, warnings, glob
+import sys, time, warnings, glob
 warnings.simplefilter("ignore")
 folder, what = sys.argv[1], sys.argv[2]
 files = sorted(glob.glob(folder + "/*.ENR"))
@@ -148,7 +148,9 @@ else:
     ds = average_pings(*files, *logs, ensemble_seconds=300.0, progress=False)
     extra = f"ensembles {ds.sizes['time']}, pings {ds.attrs['n_pings_used']}"
 dt = time.perf_counter() - t0
-print(f"{dt:.2f} {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} {extra}")
+# VmHWM: the peak RSS of this process image (ru_maxrss would include the forking parent's)
+hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
+print(f"{dt:.2f} {int(hwm) / 1024:.0f} {extra}")
 """
 
 

@@ -166,6 +166,29 @@ def test_input_files_untouched_and_no_navigation_warns(raw_short):
     assert [hashlib.sha256(p.read_bytes()).hexdigest() for p in files["enr"]] == digest
 
 
+def test_damaged_pings_and_log_lines_dropped_and_counted(raw_short, tmp_path):
+    """A corrupted ping (bad checksum) and a corrupted log line are dropped, counted and warned
+    about, as in the readers; the rest averages as before."""
+    import shutil
+
+    files, _ = raw_short
+    enr = tmp_path / files["enr"][0].name
+    blob = bytearray(files["enr"][0].read_bytes())
+    blob[5000] ^= 0xFF  # inside the 4th or so ping: its checksum no longer matches
+    enr.write_bytes(bytes(blob))
+    n2r = tmp_path / files["n2r"][0].name
+    text = files["n2r"][0].read_text().replace("$HEHDT,", "$HEHDT,9", 1)  # checksum now wrong
+    n2r.write_text(text)
+    n1r = tmp_path / files["n1r"][0].name
+    shutil.copy(files["n1r"][0], n1r)
+    with pytest.warns(CruiseQualityWarning) as rec:
+        ds = average_pings(enr, n1r, n2r, progress=False)
+    text = " ".join(str(w.message) for w in rec)
+    assert "1 damaged pings" in text and "1 damaged NMEA log line" in text
+    assert ds.attrs["n_damaged_pings"] == 1 and ds.attrs["n_bad_log_lines"] == 1
+    assert ds.attrs["n_pings_used"] == 299
+
+
 def test_errors():
     with pytest.raises(PingAverageError, match="at least one ENR"):
         average_pings()
