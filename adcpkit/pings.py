@@ -190,18 +190,56 @@ def edit_defaults(attrs: dict) -> dict:
 # file order
 
 
-def _open_log(path: Path) -> dict:
-    return _open_nmea([path])[0]
+def _log_streams(path: Path) -> tuple[dict, int]:
+    """Compact streams of one log (fixes, HDT gyro, attitude with its QC verdict, $PADCP tags)
+    and its count of damaged lines; the reader's Datasets are dropped at once."""
+    fams = _open_nmea([path])[0]
+    bad = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
+              for f in fams.values())
+    st = _nmea_streams([fams])
+    if "attitude" in st:
+        a = st["attitude"]
+        st["attitude"] = {"kind": a["kind"], "t": a["t"], "heading": a["heading"], "valid": a["valid"]}
+    return st, bad
 
 
-def _read_logs(paths: list[Path], workers: int) -> list[dict]:
-    """The NMEA families of each log (:func:`adcpkit.io.read_nmea`), in `workers` processes."""
+def _merge_streams(parts: list[dict]) -> dict:
+    """The streams of all logs in time order, duplicates (same time) dropped."""
+    def sort_unique(t, *arrays):
+        o = np.argsort(t, kind="stable")
+        t = t[o]
+        keep = np.r_[True, t[1:] != t[:-1]] if t.size else np.zeros(0, bool)
+        return (t[keep],) + tuple(x[o][keep] for x in arrays)
+
+    out: dict = {}
+    for key in ("fix", "hdt"):
+        got = [p[key] for p in parts if key in p]
+        if got:
+            cols = sort_unique(*(np.concatenate([g[k] for g in got]) for k in range(len(got[0]))))
+            if key == "fix":
+                cols = (cols[0], _unwrap_lon(cols[1])) + cols[2:]
+            out[key] = cols
+    att = [p["attitude"] for p in parts if "attitude" in p]
+    if att:
+        t, h, v = sort_unique(*(np.concatenate([a[k] for a in att]) for k in ("t", "heading", "valid")))
+        out["attitude"] = {"kind": att[0]["kind"], "t": t, "heading": h, "valid": v}
+    tags = [p["padcp"] for p in parts if "padcp" in p]
+    if tags:
+        out["padcp"] = (np.concatenate([g[0] for g in tags]), np.concatenate([g[1] for g in tags]))
+    return out
+
+
+def _read_logs(paths: list[Path], workers: int) -> tuple[dict, int]:
+    """Streams of all logs (:func:`adcpkit.io.read_nmea` file by file, in `workers` processes)
+    and the number of damaged log lines."""
     if workers <= 1 or len(paths) < 2:
-        return _open_nmea(paths)
-    from concurrent.futures import ProcessPoolExecutor
+        parts = [_log_streams(p) for p in paths]
+    else:
+        from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=int(workers)) as pool:
-        return list(pool.map(_open_log, paths))
+        with ProcessPoolExecutor(max_workers=int(workers)) as pool:
+            parts = list(pool.map(_log_streams, paths))
+    return _merge_streams([p[0] for p in parts]), sum(p[1] for p in parts)
 
 
 def _first_clock(path: Path) -> int:
@@ -694,11 +732,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
 
     # ------------------------------------------------------------------ logs
-    logs = _read_logs(nmea_paths, log_workers) if nmea_paths else []
-    n_bad_log = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
-                    for fams in logs for f in fams.values())
-    streams = _nmea_streams(logs) if logs else {}
-    del logs
+    streams, n_bad_log = _read_logs(nmea_paths, log_workers) if nmea_paths else ({}, 0)
     if gyro == "hdt" and "hdt" not in streams:
         raise PingAverageError("gyro='hdt' but the NMEA logs given have no HDT sentences")
     use_hdt = "hdt" in streams and gyro in ("auto", "hdt")
