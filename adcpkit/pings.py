@@ -197,6 +197,8 @@ def _log_streams(path: Path) -> tuple[dict, int]:
     bad = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
               for f in fams.values())
     st = _nmea_streams([fams])
+    if "fix" in st:
+        st["fix"] = st["fix"][:3]  # time, longitude, latitude (quality and HDOP unused)
     if "attitude" in st:
         a = st["attitude"]
         st["attitude"] = {"kind": a["kind"], "t": a["t"], "heading": a["heading"], "valid": a["valid"]}
@@ -225,7 +227,11 @@ def _merge_streams(parts: list[dict]) -> dict:
         out["attitude"] = {"kind": att[0]["kind"], "t": t, "heading": h, "valid": v}
     tags = [p["padcp"] for p in parts if "padcp" in p]
     if tags:
-        out["padcp"] = (np.concatenate([g[0] for g in tags]), np.concatenate([g[1] for g in tags]))
+        en = np.concatenate([g[0] for g in tags])
+        off = np.concatenate([g[1] for g in tags])
+        ok = np.isfinite(off)
+        en, first = np.unique(en[ok], return_index=True)  # the same tag is in N1R and N2R
+        out["padcp"] = (en, off[ok][first])
     return out
 
 
@@ -535,10 +541,10 @@ class _Accumulator:
         def per_ens(x):
             return np.add.reduceat(x, starts, axis=0)
 
-        U0 = np.where(acc, b.U, 0).astype(complex)
+        U0 = np.where(acc, b.U, np.complex64(0))
         w1 = hasdh[:, None] & acc
-        S1 = per_ens(np.where(w1, U0 * rot[:, None], 0))
-        S0 = per_ens(np.where(w1, 0, U0))
+        S1 = per_ens(np.where(w1, U0 * rot.astype(np.complex64)[:, None], np.complex64(0))).astype(complex)
+        S0 = per_ens(np.where(w1, np.complex64(0), U0)).astype(complex)
         ngood = per_ens(acc.astype(np.int32))
         btok = np.isfinite(b.bt)
         rb = np.where(btok, b.bt, 0)
@@ -935,6 +941,9 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     if acc is None:
         raise PingAverageError("no PD0 file could be read")
     R = acc.result()
+    # what only the per-ping stage needed goes before the cruise-length outputs are built
+    fix = streams.get("fix")
+    del streams, padcp, att_t, att_dh
 
     # ------------------------------------------------------------------ warnings on the input
     if stats["n_damaged_pings"]:
@@ -979,7 +988,6 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     h_att = np.where(frac >= attitude_min_fraction, h_att, np.nan)
 
     # navigation
-    fix = streams.get("fix")
     pos_desc = "NMEA GGA fixes interpolated to time and time_start"
     if fix is None and nav_fix:
         ft = np.concatenate([f[0] for f in nav_fix])
@@ -988,7 +996,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         u = np.r_[True, ft[1:] != ft[:-1]]
         lon_ = np.concatenate([f[1] for f in nav_fix])[fo][u]
         lat_ = np.concatenate([f[2] for f in nav_fix])[fo][u]
-        fix = (ft[u], _unwrap_lon(lon_), lat_, np.full(u.sum(), np.nan), np.full(u.sum(), np.nan))
+        fix = (ft[u], _unwrap_lon(lon_), lat_)
         pos_desc = "navigation-block last fixes interpolated to time and time_start"
     if fix is not None:
         lon, lat = _interp_positions(t_end, fix[0], fix[1], fix[2], max_fix_gap_s)

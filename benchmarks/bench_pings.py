@@ -4,12 +4,14 @@ the Monte Carlo of ping-level against ensemble-level heading correction.
 Throughput (default)::
 
     python benchmarks/bench_pings.py [--sizes-gb 0.5 2] [--workdir /tmp/bench_pings] [--keep]
+                                     [--log-workers 1]
 
 builds an ENR set of each size from one simulated day of OS75 pings (``modern`` preset, 70 bins,
 2 s, files of 7200 pings with their N1R/N2R logs) repeated with the clocks, ensemble numbers,
 ``$PADCP`` tags and ``$GPZDA`` dates advanced by one day per copy (checksums recomputed), then, each
 in a fresh process, times ``read_pd0`` alone on every ENR file and ``average_pings`` end to end
-(logs included) to 5-minute ensembles, and reports MB/s of ENR and the peak RSS of the process.
+(logs included) to 5-minute ensembles, and reports MB/s of ENR and the peak RSS (VmHWM) of the
+process (the pool workers of ``--log-workers`` > 1 not included).
 Targets: >= 50 MB/s end to end; peak RSS <= 2 GB, independent of the input size.
 
 Monte Carlo (``--mc [--seeds 8]``): a turn-rich one-day ``modern`` cruise per seed (a sharp turn on
@@ -133,7 +135,7 @@ def build_set(work: Path, size_gb: float) -> tuple[Path, int]:
 _CHILD = r"""
 import sys, time, warnings, glob
 warnings.simplefilter("ignore")
-folder, what = sys.argv[1], sys.argv[2]
+folder, what, workers = sys.argv[1], sys.argv[2], int(sys.argv[3])
 files = sorted(glob.glob(folder + "/*.ENR"))
 t0 = time.perf_counter()
 if what == "read_pd0":
@@ -145,7 +147,7 @@ if what == "read_pd0":
 else:
     from adcpkit.pings import average_pings
     logs = sorted(glob.glob(folder + "/*.N1R")) + sorted(glob.glob(folder + "/*.N2R"))
-    ds = average_pings(*files, *logs, ensemble_seconds=300.0, progress=False)
+    ds = average_pings(*files, *logs, ensemble_seconds=300.0, progress=False, log_workers=workers)
     extra = f"ensembles {ds.sizes['time']}, pings {ds.attrs['n_pings_used']}"
 dt = time.perf_counter() - t0
 # VmHWM: the peak RSS of this process image (ru_maxrss would include the forking parent's)
@@ -154,8 +156,8 @@ print(f"{dt:.2f} {int(hwm) / 1024:.0f} {extra}")
 """
 
 
-def run_child(folder: Path, what: str) -> tuple[float, float, str]:
-    res = subprocess.run([sys.executable, "-c", _CHILD, str(folder), what], capture_output=True,
+def run_child(folder: Path, what: str, workers: int = 1) -> tuple[float, float, str]:
+    res = subprocess.run([sys.executable, "-c", _CHILD, str(folder), what, str(workers)], capture_output=True,
                          text=True, cwd=str(ROOT), env={**__import__("os").environ,
                                                         "PYTHONPATH": str(ROOT)})
     if res.returncode:
@@ -175,7 +177,7 @@ def throughput(args) -> None:
         logs = sum(p.stat().st_size for p in folder.glob("*.N?R"))
         mb = nbytes / 1e6
         for what in ("read_pd0", "average_pings"):
-            dt, rss, extra = run_child(folder, what)
+            dt, rss, extra = run_child(folder, what, args.log_workers)
             print(f"{size:>7g}G {mb:>8.0f} {what:>14} {dt:>8.1f} {mb / dt:>7.1f} {rss:>12.0f}  {extra}"
                   + (f" (+ {logs / 1e6:.0f} MB of N1R/N2R logs)" if what == "average_pings" else ""),
                   flush=True)
@@ -247,6 +249,7 @@ def main() -> None:
     ap.add_argument("--sizes-gb", type=float, nargs="+", default=[0.5, 2.0])
     ap.add_argument("--workdir", default="/tmp/bench_pings")
     ap.add_argument("--keep", action="store_true", help="keep the built ENR sets")
+    ap.add_argument("--log-workers", type=int, default=1, help="average_pings(log_workers=...)")
     ap.add_argument("--mc", action="store_true", help="run the Monte Carlo instead")
     ap.add_argument("--seeds", type=int, default=8)
     args = ap.parse_args()
