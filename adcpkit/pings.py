@@ -325,8 +325,21 @@ def _bracket_ok(tq: np.ndarray, ts: np.ndarray, max_gap_s: float) -> np.ndarray:
     return ((ts[i] - ts[i - 1]) <= max_gap_s * _NS) & (tq >= ts[0]) & (tq <= ts[-1])
 
 
+def _window(ts: np.ndarray, tq: np.ndarray, pad_s: float) -> slice:
+    """The part of the sorted stream `ts` that interpolation to the sorted `tq` can touch (so
+    that a batch costs its own length, not the cruise's)."""
+    if tq.size == 0 or ts.size == 0:
+        return slice(0, 0)
+    pad = int(pad_s * _NS)
+    i0 = max(int(np.searchsorted(ts, tq[0] - pad)) - 1, 0)
+    i1 = min(int(np.searchsorted(ts, tq[-1] + pad)) + 1, ts.size)
+    return slice(i0, i1)
+
+
 def _circ_interp(tq: np.ndarray, ts: np.ndarray, deg: np.ndarray, max_gap_s: float) -> np.ndarray:
-    """Headings (degrees) interpolated circularly to `tq`; NaN across gaps > `max_gap_s`."""
+    """Headings (degrees) interpolated circularly to `tq` (sorted); NaN across gaps > `max_gap_s`."""
+    w = _window(ts, tq, max_gap_s)
+    ts, deg = ts[w], deg[w]
     ok = np.isfinite(deg)
     ts, deg = ts[ok], deg[ok]
     out = np.full(tq.size, np.nan)
@@ -351,7 +364,10 @@ def _interp_positions(tq, ts, lon, lat, max_gap_s):
 
 
 def _dh_at(tq: np.ndarray, ts: np.ndarray, dh_rel: np.ndarray, ref: float, max_gap_s: float):
-    """dh (degrees) interpolated to `tq` where the bracketing samples are ≤ max_gap_s apart."""
+    """dh (degrees) interpolated to `tq` (sorted) where the bracketing samples are ≤ max_gap_s
+    apart."""
+    w = _window(ts, tq, max_gap_s)
+    ts, dh_rel = ts[w], dh_rel[w]
     out = np.full(tq.size, np.nan)
     if ts.size < 2:
         return out
