@@ -7,6 +7,8 @@ Entry points
 - :func:`open_sample`: the sample cruises shipped in ``data/sample``.
 - :func:`read_pd0`, :func:`read_nmea`: instrument files (TRDI PD0, NMEA logs);
   :func:`read_vmdas`, :func:`read_winriver`: instrument files to a cruise Dataset.
+- :func:`average_pings`: raw pings (ENR with N1R/N2R logs) to a cruise Dataset of ensembles,
+  heading-corrected ping by ping (:mod:`adcpkit.pings`).
 - :mod:`adcpkit.simulate`: ``simulate.cruise(preset, seed, **overrides) -> (cruise, truth)``.
 - :func:`calibrate`: the whole calibration chain (heading correction, bottom track, water
   track, combination, rotation, check) -> :class:`~adcpkit.calibration.CalibrationResult`.
@@ -34,11 +36,12 @@ _LAZY = {
     "check_cruise": ".schema",
     "transducer_offset": ".offset", "calibrate_by_depth": ".bydepth",
     "calibration_history": ".history",
+    "average_pings": ".pings",
 }
 
 __all__ = ["__version__", "open_cruise", "save_cruise", "check_cruise", "open_sample",
            "sample_path", "simulate", "read_pd0", "read_nmea", "read_vmdas", "read_winriver", "calibrate", "CalibrationResult",
-           "transducer_offset", "calibrate_by_depth", "calibration_history"]
+           "transducer_offset", "calibrate_by_depth", "calibration_history", "average_pings"]
 
 
 def __getattr__(name: str):

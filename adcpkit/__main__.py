@@ -330,6 +330,35 @@ def _history(args) -> int:
     return 0
 
 
+@subcommand("average", "average raw pings (VmDas ENR with N1R/N2R logs) to a cruise netCDF of ensembles",
+            arg("paths", nargs="+", type=input_path("an ENR file or an NMEA log"),
+                help="ENR files and their .N1R/.N2R (or plain NMEA) logs, any order"),
+            arg("--ensemble-seconds", type=float, default=300.0, help="ensemble length, s (default 300)"),
+            arg("--heading", default="attitude", choices=("attitude", "gyro"),
+                help="per-ping accurate heading (default attitude) or gyro only (ensemble-level correction)"),
+            arg("--cruise-id", default=None, help="cruise name (default: the first ENR file's stem)"),
+            arg("--out", required=True, help="output cruise netCDF file"),
+            arg("--overwrite", action="store_true", help="replace an existing output file"),
+            arg("--no-progress", action="store_true", help="no progress bar"))
+def _average(args) -> int:
+    from .io import save_cruise
+    from .pings import average_pings
+
+    if args.ensemble_seconds <= 0:
+        raise UsageError(f"--ensemble-seconds must be positive; found {args.ensemble_seconds:g}")
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise UsageError(f"{out} exists; give --overwrite to replace it")
+    ds = average_pings(*args.paths, ensemble_seconds=args.ensemble_seconds, heading=args.heading,
+                       progress=False if args.no_progress else None, cruise_id=args.cruise_id)
+    path = save_cruise(ds, out, overwrite=args.overwrite)
+    print(f"{ds.sizes['time']} ensembles of {args.ensemble_seconds:g} s from {ds.attrs['n_pings_used']} "
+          f"pings ({ds.attrs['n_duplicate_pings']} duplicated, {ds.attrs['n_damaged_pings']} damaged "
+          f"dropped; {ds.attrs['n_gaps']} time gap(s)); heading correction at the "
+          f"{ds.attrs['heading_correction_level']} level -> {path}")
+    return 0
+
+
 @subcommand("simulate", "simulate a cruise and write <name>.nc and <name>_truth.nc",
             arg("--preset", default="p10", choices=("p10", "modern"), help="simulator preset (default p10)"),
             arg("--seed", type=int, default=0, help="random seed (default 0)"),

@@ -19,6 +19,11 @@ The run folder never mixes runs: an existing one is refused unless ``overwrite``
 then its contents move to ``previous/<UTC time>/``. While a run is going, the folder holds an
 ``INCOMPLETE`` marker and ``manifest.json`` says ``"status": "incomplete"``; a failed run keeps
 the marker and has no ``summary.json`` (see :mod:`adcpkit.manifest`).
+
+A raw-file configuration (``raw_files`` instead of ``cruise``, optional ``raw_parameters``)
+starts the chain from raw pings: :func:`prepare_raw_config` first runs the notebook
+``00_pings_to_ensembles`` into ``<runs_dir>/<cruise_id>.pings/`` (the averaged cruise
+``data/cruise_pings.nc`` and the executed notebook), and that file becomes the run's ``cruise``.
 """
 
 from __future__ import annotations
@@ -512,6 +517,7 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
 
     from .manifest import finish_manifest, prepare_run_dir, run_id_for, start_manifest, utc_now
 
+    config = prepare_raw_config(config, progress=progress, overwrite=overwrite)  # raw_files configs
     cfg = config if isinstance(config, RunConfig) else load_config(config)
     if overwrite is not None:
         cfg = replace(cfg, overwrite=overwrite)
@@ -706,3 +712,140 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
     path.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(path, index=False)
     return table
+
+
+# ---------------------------------------------------------------------------------------------
+# Raw-file configurations (issue 9): kept apart from the validation above on purpose. A
+# configuration with ``raw_files`` (instead of ``cruise``) first runs the notebook
+# 00_pings_to_ensembles into <runs_dir>/<cruise_id>/, which averages the raw pings to
+# <run_dir>/data/cruise_pings.nc; that file then becomes ``cruise`` and the ordinary
+# configuration (all other keys) is validated and run as usual.
+
+#: Configuration keys of the raw-file stage.
+RAW_KEYS = ("raw_files", "raw_parameters")
+#: The notebook of the raw-file stage.
+RAW_NOTEBOOK = "00_pings_to_ensembles"
+
+
+def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None = None):
+    """Run the raw-file stage of a configuration that has ``raw_files``; return the ordinary
+    configuration (a dict with ``cruise`` set to the averaged cruise file). Other
+    configurations are returned unchanged.
+
+    The rest of the configuration is validated first (as :func:`load_config` does), and an
+    existing run folder is refused before any raw file is read unless ``overwrite`` is set. The
+    raw stage writes into ``<runs_dir>/<cruise_id>.pings/`` (``data/cruise_pings.nc`` and the
+    executed ``notebooks/00_pings_to_ensembles.ipynb``), beside the run folder, never into it:
+    the run folder's own rule (refuse or move aside, never mix) applies unchanged, and the
+    averaged cruise enters the run's manifest as its input with its sha256.
+
+    Parameters
+    ----------
+    config : RunConfig, dict or path
+        The run configuration (YAML file or dict).
+    progress : bool, keyword-only
+        Show papermill's progress bar.
+    overwrite : bool, keyword-only
+        Override the configuration's ``overwrite``.
+
+    Returns
+    -------
+    RunConfig, dict or path
+        `config` itself, or the dict without the raw keys and with ``cruise``.
+
+    Raises
+    ------
+    RunError
+        Both ``cruise`` and ``raw_files``; a bad configuration; an existing run folder without
+        ``overwrite``; raw files not found; the notebook failed.
+    """
+    import papermill as pm
+
+    from .config import ConfigError, validate_config
+
+    if isinstance(config, RunConfig):
+        return config
+    base = Path.cwd()
+    source = None
+    if isinstance(config, dict):
+        raw = dict(config)
+    else:
+        source = Path(config)
+        if not source.exists():
+            return config  # load_config reports it
+        try:
+            raw = yaml.safe_load(source.read_text()) or {}
+        except yaml.YAMLError:
+            return config
+        if not isinstance(raw, dict):
+            return config
+        base = source.resolve().parent
+    if "raw_files" not in raw:
+        if "raw_parameters" in raw:
+            raise RunError("raw_parameters given without raw_files (the raw ENR + N1R/N2R files)")
+        return config
+    where = f"{source}: " if source else ""
+    if "cruise" in raw:
+        raise RunError(f"{where}give either 'cruise' (a cruise netCDF) or 'raw_files' (ENR + "
+                       "N1R/N2R), not both")
+    from .pings import raw_files
+
+    spec = raw.pop("raw_files")
+    params = raw.pop("raw_parameters", None)
+    if params is None:
+        params = {}
+    if not isinstance(params, dict):
+        raise RunError(f"{where}raw_parameters: expected a mapping of parameter names to values, "
+                       f"found {params!r} ({type(params).__name__})")
+    if not (isinstance(spec, str) or (isinstance(spec, (list, tuple)) and spec
+                                      and all(isinstance(x, str) for x in spec))):
+        raise RunError(f"{where}raw_files: expected a folder, a glob, sample:raw or a list of paths, "
+                       f"found {spec!r} ({type(spec).__name__})")
+    if overwrite is not None:
+        raw["overwrite"] = bool(overwrite)
+    try:  # everything but the cruise, before any raw file is read
+        conf = validate_config({**raw, "cruise": "sample:p10"}, source=str(source) if source else None)
+    except ConfigError as err:
+        raise RunError(str(err)) from None
+
+    def absolute(s):
+        s = str(s)
+        return s if s.startswith("sample:") or Path(s).is_absolute() else str(base / s)
+
+    spec = [absolute(s) for s in spec] if isinstance(spec, (list, tuple)) else absolute(spec)
+    try:
+        files = raw_files(spec)
+    except FileNotFoundError as err:
+        raise RunError(f"{where}raw_files: {err}") from None
+    cruise_id = str(raw.get("cruise_id") or files[0].stem.split("_")[0])
+    runs_dir = Path(conf["runs_dir"]).expanduser()
+    runs_dir = runs_dir if runs_dir.is_absolute() else (base / runs_dir)
+    nb_dir = Path(raw["notebook_dir"]) if "notebook_dir" in raw else notebook_dir()
+    nb_dir = nb_dir if nb_dir.is_absolute() else (base / nb_dir)
+    run_dir = runs_dir / cruise_id
+    if run_dir.exists() and any(run_dir.iterdir()) and not conf.get("overwrite"):
+        raise RunError(f"run folder {run_dir} exists; give --overwrite (overwrite: true) to move its "
+                       "contents to previous/ and run again")
+    stage_dir = runs_dir / f"{cruise_id}.pings"
+    (stage_dir / "notebooks").mkdir(parents=True, exist_ok=True)
+    (stage_dir / "data").mkdir(parents=True, exist_ok=True)
+    out = stage_dir / "data" / "cruise_pings.nc"
+    declared = set(_declared_parameters(nb_dir / f"{RAW_NOTEBOOK}.ipynb"))
+    extra = set(params) - declared
+    if extra:
+        raise RunError(f"{where}raw_parameters has unknown name(s) {sorted(extra)}; notebook "
+                       f"{RAW_NOTEBOOK} declares {sorted(declared)}")
+    params = dict(params)
+    params.update(raw=[str(p) for p in files], out=str(out), overwrite=True, progress=False)
+    params.setdefault("quick_calibration", False)
+    dst = stage_dir / "notebooks" / f"{RAW_NOTEBOOK}.ipynb"
+    try:
+        pm.execute_notebook(str(nb_dir / f"{RAW_NOTEBOOK}.ipynb"), str(dst), parameters=params,
+                            execution_timeout=float(conf.get("cell_timeout_s", 900.0)),
+                            progress_bar=progress, cwd=str(stage_dir), kernel_name="python3")
+    except pm.PapermillExecutionError as err:
+        reason = f"{err.ename}: {str(err.evalue).splitlines()[0] if err.evalue else ''}".strip()
+        raise RunError(f"{cruise_id}: notebook {RAW_NOTEBOOK} failed in cell {err.exec_count} "
+                       f"({reason}); executed notebook kept at {dst}") from None
+    raw.update(cruise=str(out), cruise_id=cruise_id, runs_dir=str(runs_dir), notebook_dir=str(nb_dir))
+    return raw
