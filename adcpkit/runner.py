@@ -771,14 +771,9 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
         raw = dict(config)
     else:
         source = Path(config)
-        if not source.exists():
-            return config  # load_config reports it
-        try:
-            raw = yaml.safe_load(source.read_text()) or {}
-        except yaml.YAMLError:
-            return config
+        raw = _read_yaml(source)  # the same one-line errors as load_config
         if not isinstance(raw, dict):
-            return config
+            return config  # load_config reports it
         base = source.resolve().parent
     if "raw_files" not in raw:
         if "raw_parameters" in raw:
@@ -830,7 +825,7 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     (stage_dir / "notebooks").mkdir(parents=True, exist_ok=True)
     (stage_dir / "data").mkdir(parents=True, exist_ok=True)
     out = stage_dir / "data" / "cruise_pings.nc"
-    declared = set(_declared_parameters(nb_dir / f"{RAW_NOTEBOOK}.ipynb"))
+    declared = set(pm.inspect_notebook(str(nb_dir / f"{RAW_NOTEBOOK}.ipynb")))
     extra = set(params) - declared
     if extra:
         raise RunError(f"{where}raw_parameters has unknown name(s) {sorted(extra)}; notebook "

@@ -244,3 +244,16 @@ def test_notebook_00_and_raw_file_run_configuration(tmp_path):
     assert cfg.cruise == str(out)
     with pytest.raises(adcpkit.runner.RunError, match="either 'cruise'"):
         run_chain({"raw_files": "sample:raw", "cruise": str(out), "runs_dir": str(tmp_path)})
+
+
+def test_vmdas02_without_logs_warns_missing_navigation():
+    """The real Ocean Surveyor ENR (../shared/data/vmdas02_os.ENR: 690 beam-coordinate pings, no
+    navigation block, no N1R/N2R logs) averages to ensembles with a warning that names the
+    missing navigation; positions are NaN, velocities are not."""
+    from _shared_data import shared
+
+    with pytest.warns(CruiseQualityWarning) as rec:
+        ds = adcpkit.average_pings(shared("vmdas02_os.ENR"), progress=False)
+    text = " ".join(str(w.message) for w in rec)
+    assert "no navigation" in text and np.isnan(ds["lon"].values).all()
+    assert ds.attrs["n_pings_used"] >= 600 and np.isfinite(ds["u"].values).any()
