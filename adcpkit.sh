@@ -29,7 +29,7 @@ setup() {
 # Debian packages of the browser and LaTeX tests: checked first, apt-get only for what is missing.
 system_packages() {
     local missing=()
-    [ -x "${ADCPKIT_CHROMIUM:-/usr/bin/chromium}" ] || command -v chromium >/dev/null 2>&1 || missing+=(chromium)
+    [ -x "${ADCPKIT_CHROMIUM:-/usr/bin/chromium}" ] || command -v chromium >/dev/null 2>&1 || missing+=(chromium fonts-liberation)
     if ! command -v pdflatex >/dev/null 2>&1 || ! kpsewhich booktabs.sty >/dev/null 2>&1; then
         missing+=(texlive-latex-base texlive-latex-recommended)
     fi

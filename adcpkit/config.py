@@ -23,7 +23,7 @@ from typing import Any
 
 __all__ = ["ConfigError", "Param", "ConfigKey", "RUN_KEYS", "NOTEBOOK_PARAMETERS", "NOTEBOOKS",
            "check_value", "check_parameters", "check_notebook_parameters", "notebook_defaults",
-           "validate_config", "describe_rule"]
+           "validate_config", "describe_rule", "RAW_CONFIG_KEYS"]
 
 
 class ConfigError(ValueError):
@@ -296,6 +296,46 @@ RUN_KEYS: dict[str, ConfigKey] = {
 
 _FIGURE_FORMATS = frozenset({"png", "pdf", "svg"})
 
+#: Keys of a raw-file configuration, given instead of ``cruise`` (handled first by
+#: :func:`adcpkit.runner.prepare_raw_config`, which runs notebook 00 and sets ``cruise``).
+RAW_CONFIG_KEYS: dict[str, ConfigKey] = {
+    "raw_files": ConfigKey((str, list), None, "raw single pings with their logs instead of cruise: a "
+                                              "folder, a glob, a list of ENR/N1R/N2R paths, or sample:raw"),
+    "raw_parameters": ConfigKey(dict, {}, "parameters of notebooks/00_pings_to_ensembles"),
+}
+
+
+def _validate_raw_config(raw: dict, source: str | None) -> dict:
+    """:func:`validate_config` for a configuration with ``raw_files`` (instead of ``cruise``)."""
+    problems = []
+    spec = raw.get("raw_files")
+    if "raw_files" not in raw:
+        problems.append("raw_parameters: given without raw_files (the raw ENR + N1R/N2R files)")
+    elif not (isinstance(spec, str) and spec or isinstance(spec, list) and spec
+              and all(isinstance(x, str) and x for x in spec)):
+        problems.append(f"raw_files: expected a folder, a glob, sample:raw or a list of paths "
+                        f"({RAW_CONFIG_KEYS['raw_files'].help}), found {_found(spec)}")
+    params = raw.get("raw_parameters")
+    if params is not None and not isinstance(params, dict):
+        problems.append(f"raw_parameters: expected a mapping of parameter names to values, found "
+                        f"{_found(params)}")
+    rest = {k: v for k, v in raw.items() if k not in RAW_CONFIG_KEYS}
+    if "cruise" in rest:
+        problems.append("cruise: give either cruise (a cruise netCDF) or raw_files (ENR + N1R/N2R), "
+                        "not both")
+    rest["cruise"] = "sample:p10"  # a stand-in: the raw stage sets the real one
+    try:
+        out = validate_config(rest)
+    except ConfigError as err:
+        problems += err.problems
+        out = {}
+    if problems:
+        raise ConfigError(problems, source=source)
+    out.pop("cruise")
+    out["raw_files"] = spec
+    out["raw_parameters"] = dict(params or {})
+    return out
+
 
 def validate_config(raw, *, source: str | None = None) -> dict:
     """Check a whole run configuration against :data:`RUN_KEYS`; return it with defaults filled.
@@ -320,6 +360,8 @@ def validate_config(raw, *, source: str | None = None) -> dict:
     if not isinstance(raw, dict):
         raise ConfigError(f"expected a mapping of settings (key: value lines), found {_found(raw)}",
                           source=source)
+    if "raw_files" in raw or "raw_parameters" in raw:
+        return _validate_raw_config(raw, source)
     problems = []
     unknown = [k for k in raw if k not in RUN_KEYS]
     if unknown:

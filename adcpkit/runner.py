@@ -775,33 +775,20 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
         if not isinstance(raw, dict):
             return config  # load_config reports it
         base = source.resolve().parent
-    if "raw_files" not in raw:
-        if "raw_parameters" in raw:
-            raise RunError("raw_parameters given without raw_files (the raw ENR + N1R/N2R files)")
+    if "raw_files" not in raw and "raw_parameters" not in raw:
         return config
     where = f"{source}: " if source else ""
-    if "cruise" in raw:
-        raise RunError(f"{where}give either 'cruise' (a cruise netCDF) or 'raw_files' (ENR + "
-                       "N1R/N2R), not both")
     from .pings import raw_files
 
-    spec = raw.pop("raw_files")
-    params = raw.pop("raw_parameters", None)
-    if params is None:
-        params = {}
-    if not isinstance(params, dict):
-        raise RunError(f"{where}raw_parameters: expected a mapping of parameter names to values, "
-                       f"found {params!r} ({type(params).__name__})")
-    if not (isinstance(spec, str) or (isinstance(spec, (list, tuple)) and spec
-                                      and all(isinstance(x, str) for x in spec))):
-        raise RunError(f"{where}raw_files: expected a folder, a glob, sample:raw or a list of paths, "
-                       f"found {spec!r} ({type(spec).__name__})")
     if overwrite is not None:
         raw["overwrite"] = bool(overwrite)
-    try:  # everything but the cruise, before any raw file is read
-        conf = validate_config({**raw, "cruise": "sample:p10"}, source=str(source) if source else None)
+    try:  # the whole configuration (raw keys included) before any raw file is read
+        conf = validate_config(raw, source=str(source) if source else None)
     except ConfigError as err:
         raise RunError(str(err)) from None
+    raw.pop("raw_files")
+    raw.pop("raw_parameters", None)
+    spec, params = conf["raw_files"], conf["raw_parameters"]
 
     def absolute(s):
         s = str(s)
@@ -825,7 +812,7 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     (stage_dir / "notebooks").mkdir(parents=True, exist_ok=True)
     (stage_dir / "data").mkdir(parents=True, exist_ok=True)
     out = stage_dir / "data" / "cruise_pings.nc"
-    declared = set(pm.inspect_notebook(str(nb_dir / f"{RAW_NOTEBOOK}.ipynb")))
+    declared = set(declared_parameters(nb_dir / f"{RAW_NOTEBOOK}.ipynb"))
     extra = set(params) - declared
     if extra:
         raise RunError(f"{where}raw_parameters has unknown name(s) {sorted(extra)}; notebook "

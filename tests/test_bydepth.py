@@ -96,22 +96,19 @@ def test_figure(constant):
 
 
 def test_batch_path_with_notebook_05(tmp_path):
-    """A run configuration can chain notebook 05_offset_and_depth after stage 1 (papermill); it
-    calls workbench.stage_offset_and_depth, whose figures and files land in the run folder and
-    whose numbers join summary.json."""
+    """A run configuration can chain notebook 05_offset_and_depth after the four chain notebooks
+    (one run, so the run folder never mixes runs); it calls workbench.stage_offset_and_depth,
+    whose figures and files land in the run folder and whose numbers join summary.json."""
     import json
 
-    from adcpkit import workbench
-    from adcpkit.runner import run_chain
+    from adcpkit.runner import NOTEBOOKS, run_chain
 
     run = tmp_path / "modernsim"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationQualityWarning)
-        workbench.stage_load_and_heading("sample:modern", run)
-    (run / "summary.json").write_text('{"acquisition": {"text": "x"}, "notes": []}')
-    run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path), "cell_timeout_s": 600,
-               "notebooks": ["05_offset_and_depth"]})
-    for rel in ("figures/calibration_by_depth.png", "figures/transducer_offset.pdf",
+        run_chain({"cruise": "sample:modern", "cruise_id": "modernsim", "runs_dir": str(tmp_path),
+                   "cell_timeout_s": 600, "notebooks": [*NOTEBOOKS, "05_offset_and_depth"]})
+    for rel in ("figures/calibration_by_depth.png", "figures/transducer_offset.png",
                 "notebooks/05_offset_and_depth.ipynb", "data/calibration_by_depth.nc",
                 "codas/guess_xducerxy.out", "tables/calibration_by_depth.csv"):
         assert (run / rel).exists(), rel

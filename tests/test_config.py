@@ -112,3 +112,22 @@ def test_configuration_doc_lists_every_key():
 def yaml_blocks(text: str) -> list[str]:
     parts = text.split("```yaml\n")[1:]
     return [p.split("```", 1)[0] for p in parts]
+
+
+def test_raw_file_configuration_is_validated_as_a_whole():
+    """raw_files replaces cruise: the rest of the file is checked by the same schema, and each
+    wrong raw key is named with the type expected and the value found."""
+    out = validate_config({"raw_files": "sample:raw", "cruise_id": "x"})
+    assert out["raw_files"] == "sample:raw" and out["raw_parameters"] == {} and "cruise" not in out
+    cases = [
+        ({"raw_files": 5}, "raw_files: expected a folder, a glob, sample:raw or a list of paths"),
+        ({"raw_files": []}, "raw_files: expected"),
+        ({"raw_files": "sample:raw", "raw_parameters": 3}, "raw_parameters: expected a mapping"),
+        ({"raw_parameters": {}}, "raw_parameters: given without raw_files"),
+        ({"raw_files": "sample:raw", "cruise": "sample:p10"}, "give either cruise"),
+        ({"raw_files": "sample:raw", "cell_timeout_s": "soon"}, "cell_timeout_s: expected a number"),
+    ]
+    for raw, fragment in cases:
+        with pytest.raises(ConfigError, match=fragment.replace("(", r"\(")) as err:
+            validate_config(raw)
+        assert "\n" not in str(err.value)

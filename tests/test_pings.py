@@ -242,7 +242,7 @@ def test_notebook_00_and_raw_file_run_configuration(tmp_path):
     assert ds.sizes["time"] == 72 and ds.attrs["heading_correction_level"] == "ping"
     cfg = load_config({"cruise": str(out), "runs_dir": str(tmp_path)})
     assert cfg.cruise == str(out)
-    with pytest.raises(adcpkit.runner.RunError, match="either 'cruise'"):
+    with pytest.raises(adcpkit.runner.RunError, match="give either cruise"):
         run_chain({"raw_files": "sample:raw", "cruise": str(out), "runs_dir": str(tmp_path)})
 
 
