@@ -194,6 +194,46 @@ def _print_calibration(summary: dict, *, title: str) -> None:
               f"{_round_se(summary['check_phase_deg'], summary['check_phase_se_deg'])} deg")
     if isinstance(summary.get("acquisition"), dict):
         print(f"  acquisition: {summary['acquisition']['text']}")
+    line = _offset_line(summary)
+    if line:
+        print(f"  {line}")
+
+
+def _offset_text(o: dict, *, residual: bool = False) -> str:
+    """An estimated offset of summary.json in words: the numbers with SEs, or "weak signal"."""
+    import math
+
+    ses = [o.get("starboard_se_m", float("nan")), o.get("forward_se_m", float("nan"))]
+    if o.get("strength") == "weak" or not all(isinstance(v, (int, float)) and math.isfinite(v)
+                                              for v in (o.get("starboard_m"), o.get("forward_m"))):
+        se = max((v for v in ses if isinstance(v, (int, float)) and math.isfinite(v)), default=None)
+        return (f"weak signal ({o.get('n_turns', 0)} turns" + (f", SE {se:.1f} m" if se is not None else "")
+                + ")")
+    what = "residual " if residual else ""
+    return (f"{what}starboard {_round_se(o['starboard_m'], ses[0])} m, forward {_round_se(o['forward_m'], ses[1])} m "
+            f"({o.get('strength', '')})")
+
+
+def _offset_line(summary: dict) -> str | None:
+    """The transducer-offset line of a run summary: what was applied after stage 1
+    (``transducer_offset_applied``) and the estimate of notebook 05 (``transducer_offset``)."""
+    applied, est = summary.get("transducer_offset_applied"), summary.get("transducer_offset")
+    if isinstance(applied, dict) and applied.get("applied", True):
+        if applied.get("source") == "estimated":
+            numbers = _offset_text(applied)
+        else:
+            numbers = f"starboard {applied['starboard_m']:.2f} m, forward {applied['forward_m']:.2f} m"
+        line = f"transducer offset applied ({applied.get('source', 'given')}): {numbers}"
+        if isinstance(est, dict):
+            line += f"; estimate after it: {_offset_text(est, residual=True)}"
+        return line
+    if isinstance(applied, dict):  # "estimate" asked for, too weak to apply
+        return f"transducer offset not applied: {_offset_text(applied)}"
+    if isinstance(est, dict):
+        text = _offset_text(est)
+        hint = "" if text.startswith("weak") else " (notebook 01 parameter transducer_offset applies it)"
+        return f"transducer offset (estimated, not applied): {text}{hint}"
+    return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -205,7 +245,7 @@ def _print_calibration(summary: dict, *, title: str) -> None:
             arg("--runs-dir", default=None, help="parent of the run folder (default: runs/)"),
             arg("--pdf", action="store_true", help="also write the figures as PDF"),
             arg("--no-progress", action="store_true", help="do not print each notebook's time"),
-            description="Run the notebook chain (01-04) on a sample cruise and print the calibration. "
+            description="Run the notebook chain (01-05) on a sample cruise and print the calibration. "
                         "A previous demo run's outputs move to runs/<cruise_id>/previous/<UTC time>/.")
 def _demo(args) -> int:
     from .runner import run_chain
@@ -223,7 +263,7 @@ def _demo(args) -> int:
     print(f"report outputs in {run_dir}/:")
     print("  tables/   table3 and table4 (.csv, .md, .tex)")
     print("  figures/  heading_correction, bottomtrack_residuals, watertrack_points, "
-          f"watertrack_histograms, calibration_check ({ext})")
+          f"watertrack_histograms, calibration_check, transducer_offset, calibration_by_depth ({ext})")
     print("  data/     cruise_rotated.nc (the rotated cruise) and the stage results")
     print("  codas/    ens_hcorr.asc/.ang, btcaluv.out, *.cal, adcpcal.out")
     print(f"  notebooks/ the executed notebooks; summary.json and manifest.json (run {summary['run_id']}, "
@@ -266,7 +306,7 @@ def _verify_sample(args) -> int:
             arg("--engine", choices=("kernel", "papermill"), default=None,
                 help="kernel: the chain in one kernel (default); papermill: a kernel per notebook"),
             arg("--no-progress", action="store_true", help="do not print each notebook's time"),
-            description="Run the notebooks 01-04 for one cruise into runs/<cruise_id>/. The whole "
+            description="Run the notebooks 01-05 for one cruise into runs/<cruise_id>/. The whole "
                         "configuration and every notebook's parameters are checked before the first "
                         "notebook runs.",
             epilog="__RUN_KEYS__")

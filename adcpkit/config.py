@@ -21,7 +21,7 @@ import numbers
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ConfigError", "Param", "ConfigKey", "RUN_KEYS", "NOTEBOOK_PARAMETERS", "NOTEBOOKS",
+__all__ = ["ConfigError", "Param", "ConfigKey", "Range", "NumberList", "AnyOf", "RUN_KEYS", "NOTEBOOK_PARAMETERS", "NOTEBOOKS",
            "check_value", "check_parameters", "check_notebook_parameters", "notebook_defaults",
            "validate_config", "describe_rule"]
 
@@ -40,6 +40,8 @@ class ConfigError(ValueError):
 #   a type or tuple of types            isinstance check (bool is never a number)
 #   Range(type, low, high)              a finite number of that type within [low, high]
 #   a frozenset of allowed values       membership
+#   NumberList(n)                       a list of n finite numbers
+#   AnyOf((rule, rule, ...))            any one of the rules
 # ---------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -49,6 +51,23 @@ class Range:
     kind: type
     low: float | None = None
     high: float | None = None
+
+
+@dataclass(frozen=True)
+class NumberList:
+    """A list of `length` finite numbers of type `kind` (int values are accepted for float);
+    `what` names them in messages."""
+
+    length: int
+    kind: type = float
+    what: str = ""
+
+
+@dataclass(frozen=True)
+class AnyOf:
+    """Any one of `rules` (each a rule of this module)."""
+
+    rules: tuple
 
 
 def _type_name(t) -> str:
@@ -77,8 +96,18 @@ def describe_rule(rule) -> str:
         if rule.low is None:
             return f"{article} <= {rule.high:g}"
         return f"{article} in [{rule.low:g}, {rule.high:g}]"
+    if isinstance(rule, NumberList):
+        return (f"a list of {rule.length} {'integers' if rule.kind is int else 'numbers'}"
+                + (f" {rule.what}" if rule.what else ""))
+    if isinstance(rule, AnyOf):
+        parts = [describe_rule(r) for r in rule.rules]
+        return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " or " + parts[-1]
     if isinstance(rule, (set, frozenset, list)):
+        if len(rule) == 1:
+            return repr(next(iter(rule)))
         return "one of " + ", ".join(sorted(repr(v) for v in rule))
+    if rule is type(None):
+        return "null"
     if isinstance(rule, tuple):
         names = list(dict.fromkeys(_type_name(t) for t in rule))
         return " or ".join(("a " if n not in ("null", "integer") else ("an " if n == "integer" else "")) + n
@@ -106,10 +135,15 @@ def check_value(name: str, value, rule) -> str | None:
         Name shown in the message (a configuration key or ``notebook: parameter``).
     value : object
         The value found.
-    rule : type, tuple of types, Range or set
+    rule : type, tuple of types, Range, set, NumberList or AnyOf
         What is allowed (see the module source).
     """
-    if isinstance(rule, Range):
+    if isinstance(rule, AnyOf):
+        ok = any(check_value(name, value, r) is None for r in rule.rules)
+    elif isinstance(rule, NumberList):
+        ok = (isinstance(value, (list, tuple)) and len(value) == rule.length
+              and all(_is_number(v, rule.kind) for v in value))
+    elif isinstance(rule, Range):
         ok = _is_number(value, rule.kind) and not (
             (rule.low is not None and value < rule.low) or (rule.high is not None and value > rule.high))
     elif isinstance(rule, (set, frozenset, list)):
@@ -184,6 +218,10 @@ NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
         "despike_tol_deg": Param(1.0, Range(float, 0.01, 20.0), "despiking tolerance, degrees"),
         "min_valid_fraction": Param(0.5, Range(float, 0.0, 1.0),
                                     "least fraction of valid attitude samples per ensemble"),
+        "transducer_offset": Param(None, AnyOf((type(None), frozenset({"estimate"}),
+                                                NumberList(2, float, "[starboard_m, forward_m]"))),
+                                   "transducer offset from the GPS antenna applied to the fixes before "
+                                   "stages 2-4: [starboard_m, forward_m], 'estimate', or null: not applied"),
     },
     "02_bottom_track": {
         **_COMMON,
@@ -216,6 +254,14 @@ NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
         "transducer_angle_deg": Param(None, (int, float, type(None)),
                                       "current acquisition transducer angle, degrees clockwise; null: unknown"),
         "scale": Param(1.0, Range(float, 0.5, 2.0), "current acquisition velocity scale factor"),
+    },
+    "05_offset_and_depth": {
+        **_COMMON,
+        "reference_bins": Param([5, 20], NumberList(2, int, "[first_bin, last_bin]"),
+                                "reference layer, 1-based inclusive bins"),
+        "offset_method": Param("joint", frozenset({"joint", "codas"}),
+                               "transducer-offset fit: joint A, phi and lever arm (robust), or the CODAS regression"),
+        "bins_per_layer": Param(4, Range(int, 1, 20), "bins averaged per depth layer of the by-depth calibration"),
     },
 }
 

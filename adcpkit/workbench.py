@@ -274,7 +274,8 @@ def stage_load_and_heading(cruise: str | Path, run_dir: str | Path | None = None
 
     Writes ``data/cruise.nc`` (as loaded), ``data/heading.nc``, ``data/cruise_corrected.nc``
     (rotated by dh; equal to the cruise when there is no accurate heading),
-    ``codas/ens_hcorr.asc``, ``codas/ens_hcorr.ang`` and ``heading.json``.
+    ``codas/ens_hcorr.asc``, ``codas/ens_hcorr.ang`` and ``heading.json``; removes a
+    ``transducer_offset.json`` of an earlier run (the fixes are at the antenna again).
 
     Parameters
     ----------
@@ -292,6 +293,8 @@ def stage_load_and_heading(cruise: str | Path, run_dir: str | Path | None = None
     if hc is None:
         notes[-1] = f"no accurate heading ({err}); later stages use the gyro heading only"
     written = [run.save_dataset("cruise", ds)]
+    if (run.path / "transducer_offset.json").exists():  # the new cruise.nc has its fixes at the antenna
+        (run.path / "transducer_offset.json").unlink()
     corrected = rotate(ds, dh=hc) if hc is not None else ds
     written.append(run.save_dataset("cruise_corrected", corrected))
     if hc is not None:
@@ -439,7 +442,10 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
     rotates ``data/cruise.nc`` by ``A·e^{iφ}·e^{i·dh}`` (dh from ``data/heading.nc``), reruns the
     water track on the result (with the stage-3 parameters) and writes ``data/cruise_rotated.nc``,
     ``data/combination.nc``, ``data/check.nc``, ``codas/adcpcal_check.out`` and
-    ``summary.json``.
+    ``summary.json``. When :func:`stage_apply_transducer_offset` moved the fixes (its
+    ``transducer_offset.json``), ``summary.json`` has it as ``transducer_offset_applied`` and its
+    acquisition numbers ``xducer_dx``/``xducer_dy`` (m) are the offset used; the result records
+    it too (``CalibrationResult.transducer_offset``).
 
     Parameters
     ----------
@@ -458,6 +464,9 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
     bt_info = run.load_json("bottomtrack")
     wt_info = run.load_json("watertrack")
     notes = list(info["notes"]) + list(bt_info["notes"]) + list(wt_info["notes"])
+    offset_used = run.load_json("transducer_offset") if (run.path / "transducer_offset.json").exists() else None
+    if offset_used is not None:
+        notes += [n for n in offset_used.get("notes", []) if n not in notes]
     fv = final_values(wt_info["estimate"], bt_info["estimates"], **combine_params)
     notes += list(fv.notes)
     cruise = run.open_dataset("cruise", cruise=True)
@@ -486,6 +495,10 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
                         title=" ADCP watertrack calibration (rotated cruise check)"))]
     settings = acquisition_settings(fv.phase_deg, fv.amplitude, transducer_angle_deg=transducer_angle_deg,
                                     scale=scale)
+    if offset_used is not None and offset_used.get("applied", True):
+        settings.update(xducer_dx=offset_used["starboard_m"], xducer_dy=offset_used["forward_m"])
+        settings["text"] += (f"; transducer offset from the GPS antenna ({offset_used['source']}, applied): "
+                             f"starboard {settings['xducer_dx']:.1f} m, forward {settings['xducer_dy']:.1f} m")
     wt_est = wt_info["estimate"] or {}
     summary = {
         "cruise_id": info.get("cruise_id"), "cruise": info.get("cruise"),
@@ -499,6 +512,8 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
         "combination_consistent": bool(fv.combination.consistent), "combination_p_value": fv.combination.p_value,
         "acquisition": settings, "notes": notes,
     }
+    if offset_used is not None:
+        summary["transducer_offset_applied"] = offset_used
     written.append(run.save_json("summary", summary))
     calibration = CalibrationResult(
         amplitude=fv.amplitude, amplitude_se=fv.amplitude_se, phase_deg=fv.phase_deg,
@@ -506,16 +521,20 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
         watertrack_unrotated=None, combination=fv.combination, rotated=rotated,
         check=check_sel["result"] if check_sel else None, amplitude_source=fv.amplitude_source,
         phase_sources=fv.phase_sources, notes=tuple(notes),
-        params={"combine": combine_params, "amplitude_estimates": _amplitude_estimates(wt_info, bt_info)})
+        params={"combine": combine_params, "amplitude_estimates": _amplitude_estimates(wt_info, bt_info)},
+        transducer_offset=({k: v for k, v in offset_used.items() if k != "notes"}
+                           if offset_used is not None else None))
     return StageOutput(run, {"final": fv, "calibration": calibration, "rotated": rotated,
                              "check": calibration.check, "summary": summary,
                              "acquisition": settings}, notes, written)
 
 
 # ---------------------------------------------------------------------------------------------
-# Beyond CODAS (issue 10): an additive stage after stage 4. It reads the heading-corrected
-# cruise of stage 1 and adds the transducer offset and the calibration by depth to the run
-# folder and to summary.json. Not yet wired into the notebook chain (see docs/calibration.md).
+# Beyond CODAS (issue 10): an additive stage after stage 4 (notebook 05_offset_and_depth, in
+# the default chain). It reads the heading-corrected cruise of stage 1 and adds the transducer
+# offset and the calibration by depth to the run folder and to summary.json. The offset is
+# applied, when asked for, by stage_apply_transducer_offset after stage 1 (notebook 01's
+# transducer_offset parameter).
 # ---------------------------------------------------------------------------------------------
 
 def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth: bool = True,
@@ -530,6 +549,10 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     ``figures/calibration_by_depth.*``; and adds ``transducer_offset`` (numbers, SEs, strength)
     and ``by_depth`` (slope test) to ``summary.json``, with ``acquisition.xducer_dx``/``xducer_dy``
     unless the estimate is "weak" (the values to give the acquisition/processing, metres).
+    When an offset was applied after stage 1 (``transducer_offset.json``), the fixes are at the
+    transducer already: the estimate is the residual offset (``relative_to: "applied"``, with
+    ``total_starboard_m``/``total_forward_m`` = applied + residual), and the acquisition numbers
+    stay the applied offset (stage 4), a non-weak residual added to their text.
 
     Parameters
     ----------
@@ -547,6 +570,8 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
 
     run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
     corrected = run.open_dataset("cruise_corrected", cruise=True)
+    applied = run.load_json("transducer_offset") if (run.path / "transducer_offset.json").exists() else None
+    applied = applied if applied is not None and applied.get("applied", True) else None
     notes: list = []
     written: list = []
     results: dict = {}
@@ -559,6 +584,10 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
                         run.save_text("guess_xducerxy.out", off.summary() + "\n"),
                         *run.save_figure("transducer_offset", plot.transducer_offset(off))]
             extra["transducer_offset"] = {"source": "estimated", **off.scalars()}
+            if applied is not None:
+                extra["transducer_offset"].update(
+                    relative_to="applied", total_starboard_m=applied["starboard_m"] + off.starboard_m,
+                    total_forward_m=applied["forward_m"] + off.forward_m)
     if by_depth:
         params = {}
         if (run.path / "watertrack.json").exists():  # the same events and editing as stage 3
@@ -581,11 +610,19 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
         summary = run.load_json("summary")
         summary.update(extra)
         if "transducer_offset" in extra and extra["transducer_offset"]["strength"] != "weak":
+            est = extra["transducer_offset"]
             acq = dict(summary.get("acquisition") or {})
-            acq.update(xducer_dx=extra["transducer_offset"]["starboard_m"],
-                       xducer_dy=extra["transducer_offset"]["forward_m"])
-            acq["text"] = (acq.get("text", "") + f"; transducer offset from the GPS antenna: starboard "
-                           f"{acq['xducer_dx']:.1f} m, forward {acq['xducer_dy']:.1f} m").lstrip("; ")
+            parts = [p for p in acq.get("text", "").split("; ") if p and not (
+                p.startswith("transducer offset from the GPS antenna: ") or p.startswith("residual transducer offset"))]
+            if applied is None:
+                acq.update(xducer_dx=est["starboard_m"], xducer_dy=est["forward_m"])
+                parts.append(f"transducer offset from the GPS antenna: starboard {acq['xducer_dx']:.1f} m, "
+                             f"forward {acq['xducer_dy']:.1f} m")
+            else:
+                parts.append(f"residual transducer offset after the applied one: starboard "
+                             f"{est['starboard_m']:.1f} +/- {est['starboard_se_m']:.1f} m, forward "
+                             f"{est['forward_m']:.1f} +/- {est['forward_se_m']:.1f} m")
+            acq["text"] = "; ".join(parts)
             summary["acquisition"] = acq
         if (run.path / "transducer_offset.json").exists():
             summary["transducer_offset_applied"] = run.load_json("transducer_offset")
@@ -603,14 +640,16 @@ def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0
     Rewrites ``data/cruise.nc`` and ``data/cruise_corrected.nc`` with the fixes translated
     (:func:`adcpkit.offset.apply_transducer_offset`, heading-corrected heading) and writes
     ``transducer_offset.json`` (what was applied); :func:`stage_offset_and_depth` copies it into
-    ``summary.json`` as ``transducer_offset_applied``. Running it twice adds the offsets (the
-    cruise attrs ``transducer_offset_*`` say what is applied in total).
+    ``summary.json`` as ``transducer_offset_applied`` (``applied`` false for a weak estimate).
+    Running it twice adds the offsets (the cruise attrs ``transducer_offset_*`` say what is
+    applied in total; ``transducer_offset.json`` holds the last call). Notebook 01 calls it
+    when its ``transducer_offset`` parameter is not None.
 
     Parameters
     ----------
     run_dir : str or path-like
         Run folder written by stage 1.
-    transducer_offset : (float, float) or "estimate", optional
+    transducer_offset : (float, float), [float, float] or "estimate", optional
         Starboard and forward offset of the transducer from the antenna, m, or "estimate"
         (:func:`adcpkit.offset.transducer_offset` on the corrected cruise; a "weak" estimate
         is not applied).
@@ -636,7 +675,8 @@ def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0
         dx, dy = (float(v) for v in transducer_offset)
         record = {"source": "given", "starboard_m": dx, "forward_m": dy}
     written = []
-    if np.isfinite(dx) and np.isfinite(dy):
+    record["applied"] = bool(np.isfinite(dx) and np.isfinite(dy))
+    if record["applied"]:
         dh = corrected["heading_correction"] if "heading_correction" in corrected else None
         written += [run.save_dataset("cruise", apply_transducer_offset(cruise, dx, dy, heading_correction=dh)),
                     run.save_dataset("cruise_corrected", apply_transducer_offset(corrected, dx, dy))]
