@@ -183,7 +183,9 @@ def _from_summary(path: Path, meta: dict) -> dict:
     methods = "; ".join(methods) if isinstance(methods, list) else str(methods)
     if s.get("amplitude_source"):
         methods = f"A: {s['amplitude_source']}; phi: {methods}"
-    off = s.get("transducer_offset")
+    off = s.get("transducer_offset_applied")  # a run folder: the offset used by the fits
+    if not (isinstance(off, dict) and off.get("applied", True)):
+        off = s.get("transducer_offset")
     if isinstance(off, dict) and off.get("starboard_m") is not None:
         methods += f"; transducer offset {off.get('source', '')} ({_f(off['starboard_m']):.1f}, {_f(off['forward_m']):.1f}) m"
     return {**info, "amplitude": _f(s.get("amplitude")), "amplitude_se": _f(s.get("amplitude_se")),

@@ -165,3 +165,27 @@ def test_acquisition_text_never_subtracts_a_negative():
     text = acquisition_settings(-1.7, 1.002, transducer_angle_deg=45.0)["text"]
     assert "45.00 + 1.70 = 46.70 deg" in text and "- (" not in text
     assert "subtract 2.51 deg from" in acquisition_settings(2.51, 0.99)["text"]
+
+
+def test_offset_line_of_the_printout():
+    """The transducer-offset line of ``adcpkit demo``/``run`` from summary.json: what was applied
+    (given or estimated) and the estimate of notebook 05 with its SEs, or "weak signal"."""
+    from adcpkit.__main__ import _offset_line
+
+    est = {"source": "estimated", "starboard_m": 7.93, "starboard_se_m": 0.41, "forward_m": -35.2,
+           "forward_se_m": 0.52, "strength": "strong", "n_turns": 44}
+    weak = {"source": "estimated", "starboard_m": float("nan"), "starboard_se_m": float("nan"),
+            "forward_m": float("nan"), "forward_se_m": float("nan"), "strength": "weak", "n_turns": 0}
+    assert _offset_line({}) is None
+    assert _offset_line({"transducer_offset": est}) == (
+        "transducer offset (estimated, not applied): starboard 7.93 +/- 0.41 m, forward -35.20 +/- 0.52 m "
+        "(strong) (notebook 01 parameter transducer_offset applies it)")
+    assert _offset_line({"transducer_offset": weak}) == "transducer offset (estimated, not applied): weak signal (0 turns)"
+    given = {"source": "given", "starboard_m": 8.0, "forward_m": -35.0, "applied": True}
+    assert _offset_line({"transducer_offset_applied": given, "transducer_offset": {**weak, "n_turns": 7}}) == (
+        "transducer offset applied (given): starboard 8.00 m, forward -35.00 m; estimate after it: "
+        "weak signal (7 turns)")
+    assert _offset_line({"transducer_offset_applied": {**est, "applied": True}}).startswith(
+        "transducer offset applied (estimated): starboard 7.93 +/- 0.41 m")
+    assert _offset_line({"transducer_offset_applied": {**weak, "applied": False}}) == (
+        "transducer offset not applied: weak signal (0 turns)")

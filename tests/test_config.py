@@ -36,6 +36,15 @@ ROOT = Path(__file__).resolve().parents[1]
     ({"crusie_id": "x"}, "unknown configuration key(s) 'crusie_id'; allowed: cruise, cruise_id"),
     ({"cruise": "sample:p11"}, "cruise: unknown sample 'sample:p11'"),
     ({"figure_formats": ["png", "jpeg"]}, "figure_formats[1]: expected one of 'pdf', 'png', 'svg', found 'jpeg'"),
+    ({"notebook_parameters": {"01_load_and_heading": {"transducer_offset": "guess"}}},
+     "notebook_parameters.01_load_and_heading.transducer_offset: expected null, 'estimate' or a list of 2 "
+     "numbers [starboard_m, forward_m], found 'guess' (string)"),
+    ({"parameters": {"transducer_offset": [8]}},
+     "parameters.transducer_offset (for 01_load_and_heading): expected null, 'estimate' or a list of 2 numbers "
+     "[starboard_m, forward_m], found [8] (list)"),
+    ({"parameters": {"transducer_offset": [8, "-35"]}}, "found [8, '-35'] (list)"),
+    ({"notebook_parameters": {"05_offset_and_depth": {"reference_bins": [5.5, 20]}}},
+     "notebook_parameters.05_offset_and_depth.reference_bins: expected a list of 2 integers [first_bin, last_bin]"),
 ])
 def test_bad_configuration_is_one_cli_line(tmp_path, capsys, extra, expected):
     """``adcpkit run`` on each bad configuration: exit 2, one line on stderr naming the file, the
@@ -85,6 +94,25 @@ def test_parameters_cells_hold_the_spec_defaults(name):
     assert any(f'workbench.check_notebook_parameters("{name}", globals())' in s for s in sources)
 
 
+@pytest.mark.parametrize("value", [None, "estimate", [8, -35], [8.0, -35.5], (0, 0)])
+def test_transducer_offset_values_accepted(value):
+    """Notebook 01's transducer_offset: null (default, not applied), "estimate" or a pair of
+    numbers (integers accepted), in a configuration and in the notebook's own check."""
+    cfg = load_config({"cruise": "sample:modern",
+                       "notebook_parameters": {"01_load_and_heading": {"transducer_offset": value}}})
+    assert cfg.resolved["01_load_and_heading"]["transducer_offset"] == value
+    check_notebook_parameters("01_load_and_heading",
+                              {**notebook_defaults("01_load_and_heading"), "transducer_offset": value})
+
+
+@pytest.mark.parametrize("value", ["guess", [8], [8, -35, 0], [True, 1], [float("nan"), 1.0], 8.0, {"x": 1}])
+def test_transducer_offset_values_rejected(value):
+    with pytest.raises(ConfigError, match="notebook 01_load_and_heading: parameter 'transducer_offset': "
+                                          "expected null, 'estimate' or a list of 2 numbers"):
+        check_notebook_parameters("01_load_and_heading",
+                                  {**notebook_defaults("01_load_and_heading"), "transducer_offset": value})
+
+
 def test_notebook_check_names_the_notebook():
     values = {**notebook_defaults("02_bottom_track"), "min_ensembles": 2.5, "se": "robust"}
     with pytest.raises(ConfigError) as info:
@@ -105,8 +133,13 @@ def test_configuration_doc_lists_every_key():
             assert f"`{p}`" in text, (name, p)
     examples = yaml_blocks(text)
     assert len(examples) >= 4  # sample, cruise file, raw files, batch
+    from adcpkit.runner import RAW_KEYS
+
     for example in examples:
-        validate_config(yaml.safe_load(example))
+        example = yaml.safe_load(example)
+        if "raw_files" in example:  # the runner checks the rest before averaging the pings
+            example = {**{k: v for k, v in example.items() if k not in RAW_KEYS}, "cruise": "sample:p10"}
+        validate_config(example)
 
 
 def yaml_blocks(text: str) -> list[str]:

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
 import yaml
 
@@ -46,7 +47,9 @@ def test_chain_on_modern(modern_run):
                 "tables/table4.md", "tables/table4.tex", "data/cruise_rotated.nc", "codas/adcpcal.out",
                 "codas/btcaluv.out", "codas/ens_hcorr.asc", "figures/heading_correction.png",
                 "figures/bottomtrack_residuals.pdf", "figures/watertrack_points.png",
-                "figures/watertrack_histograms.png", "figures/calibration_check.pdf"):
+                "figures/watertrack_histograms.png", "figures/calibration_check.pdf",
+                "figures/transducer_offset.png", "figures/calibration_by_depth.pdf",
+                "data/transducer_offset.nc", "tables/calibration_by_depth.md"):
         assert (run / rel).exists(), rel
     for name in NOTEBOOKS:
         assert (run / "notebooks" / f"{name}.ipynb").exists()
@@ -54,6 +57,10 @@ def test_chain_on_modern(modern_run):
     assert abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"]
     rotated = adcpkit.open_cruise(run / "data" / "cruise_rotated.nc")
     assert rotated.attrs["rotation_amplitude"] == pytest.approx(summary["amplitude"])
+    # notebook 05 (default chain): the offset estimate and the by-depth test; nothing applied
+    assert {"strength", "starboard_m", "n_turns"} <= set(summary["transducer_offset"])
+    assert "amplitude_slope_per_100m" in summary["by_depth"]
+    assert "transducer_offset_applied" not in summary and not (run / "transducer_offset.json").exists()
 
 
 def test_provenance_of_the_chain(modern_run):
@@ -80,6 +87,43 @@ def test_provenance_of_the_chain(modern_run):
     assert f"run {summary['run_id']}" in rotated.attrs["history"]
     nb = nbformat.read(str(run / "notebooks" / "02_bottom_track.ipynb"), 4)
     assert any("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+
+
+def test_run_with_a_given_transducer_offset(tmp_path, capsys):
+    """``adcpkit run`` with ``transducer_offset: [8, -35]`` for notebook 01 on a simulated cruise
+    whose transducer is 8 m starboard, 35 m aft of the antenna: the fixes of the run's cruise are
+    moved (attrs), stages 2-4 use them, and summary.json, the acquisition numbers, the stage-4
+    result and the printout record the offset used. The calibration stays within 3 SE of the
+    truth (1 day: the SE of phi is ~0.08 deg) and the rotated cruise's check within 3 SE of (1, 0)."""
+    from adcpkit.workbench import stage_final_rotation
+
+    ds, truth = adcpkit.simulate.cruise("modern", seed=5, lever_arm_m=(8.0, -35.0), duration_days=1.0)
+    adcpkit.save_cruise(ds, tmp_path / "lever.nc")
+    cfg = tmp_path / "lever.yaml"
+    cfg.write_text(yaml.safe_dump({"cruise": "lever.nc", "cruise_id": "lever", "runs_dir": "runs",
+                                   "notebook_parameters": {"01_load_and_heading": {"transducer_offset": [8, -35]}}}))
+    assert main(["run", str(cfg), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "transducer offset applied (given): starboard 8.00 m, forward -35.00 m" in out
+    run = tmp_path / "runs" / "lever"
+    summary = json.loads((run / "summary.json").read_text())
+    applied = summary["transducer_offset_applied"]
+    assert (applied["source"], applied["applied"], applied["starboard_m"], applied["forward_m"]) == (
+        "given", True, 8.0, -35.0)
+    assert (summary["acquisition"]["xducer_dx"], summary["acquisition"]["xducer_dy"]) == (8.0, -35.0)
+    assert "transducer offset from the GPS antenna (given, applied)" in summary["acquisition"]["text"]
+    assert summary["transducer_offset"]["relative_to"] == "applied"  # notebook 05: the residual
+    for name in ("cruise", "cruise_corrected", "cruise_rotated"):
+        moved = adcpkit.open_cruise(run / "data" / f"{name}.nc")
+        assert (moved.attrs["transducer_offset_starboard_m"], moved.attrs["transducer_offset_forward_m"]) == (8.0, -35.0)
+    assert not np.allclose(moved["lat"].values, ds["lat"].values)
+    assert abs(summary["phase_deg"] - truth.attrs["phase_deg"]) < 3 * summary["phase_se_deg"]
+    assert abs(summary["amplitude"] - truth.attrs["amplitude"]) < 3 * summary["amplitude_se"]
+    assert abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"]
+    man = json.loads((run / "manifest.json").read_text())
+    assert man["parameters"]["01_load_and_heading"]["transducer_offset"] == [8, -35]
+    result = stage_final_rotation(run)["calibration"]  # the stage-4 result records it too
+    assert result.transducer_offset == {"source": "given", "starboard_m": 8.0, "forward_m": -35.0, "applied": True}
 
 
 def test_interrupted_run_claims_no_result(tmp_path):
@@ -123,6 +167,7 @@ def test_report_run_on_p10(tmp_path, capsys):
     assert main(["run", str(cfg), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "p10sim" in out and "run folder" in out
+    assert "transducer offset (estimated, not applied): weak signal (" in out  # p10: SE > 3 m
     run = tmp_path / "runs" / "p10sim"
     summary = json.loads((run / "summary.json").read_text())
     t3 = (run / "tables" / "table3.md").read_text()
