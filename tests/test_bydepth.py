@@ -12,6 +12,7 @@ import warnings
 
 import numpy as np
 import pytest
+import xarray as xr
 
 import adcpkit
 from adcpkit.bydepth import calibrate_by_depth, default_layers, huber_location
@@ -96,25 +97,18 @@ def test_figure(constant):
 
 
 def test_batch_path_with_notebook_05(tmp_path):
-    """A run configuration can chain notebook 05_offset_and_depth after stage 1 (papermill); it
-    calls workbench.stage_offset_and_depth, whose figures and files land in the run folder and
-    whose numbers join summary.json."""
-    import json
-
-    from adcpkit import workbench
+    """Notebook 05_offset_and_depth alone in a run configuration (``notebooks:
+    [05_offset_and_depth]``; in the default chain it follows 04, see tests/test_notebooks.py):
+    on a fresh run folder it runs stage 1 itself, calls workbench.stage_offset_and_depth, and
+    its figures and files land in the run folder (a run never reuses a finished run's folder)."""
     from adcpkit.runner import run_chain
 
-    run = tmp_path / "modernsim"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", CalibrationQualityWarning)
-        workbench.stage_load_and_heading("sample:modern", run)
-    (run / "summary.json").write_text('{"acquisition": {"text": "x"}, "notes": []}')
     run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path), "cell_timeout_s": 600,
                "notebooks": ["05_offset_and_depth"]})
-    for rel in ("figures/calibration_by_depth.png", "figures/transducer_offset.pdf",
+    run = tmp_path / "modernsim"
+    for rel in ("figures/calibration_by_depth.png", "figures/transducer_offset.png",
                 "notebooks/05_offset_and_depth.ipynb", "data/calibration_by_depth.nc",
-                "codas/guess_xducerxy.out", "tables/calibration_by_depth.csv"):
+                "data/cruise_corrected.nc", "codas/guess_xducerxy.out", "tables/calibration_by_depth.csv"):
         assert (run / rel).exists(), rel
-    s = json.loads((run / "summary.json").read_text())
-    assert "by_depth" in s and "transducer_offset" in s
-    assert s["by_depth"]["n_events_test"] > 0
+    bd = xr.open_dataset(run / "data" / "calibration_by_depth.nc")
+    assert bd.attrs["n_events_test"] > 0 and bd.sizes["depth"] >= 3
