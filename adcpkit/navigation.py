@@ -35,6 +35,7 @@ __all__ = [
     "displacement_m",
     "ship_velocity_from_fixes",
     "translate_fixes",
+    "translated_positions",
 ]
 
 
@@ -309,11 +310,6 @@ def translate_fixes(cruise: xr.Dataset, starboard_m: float, forward_m: float, *,
     t_end = cruise["time"].values.astype("datetime64[ns]").astype("int64")
     t_mid = (t_end + cruise["time_start"].values.astype("datetime64[ns]").astype("int64")) // 2
 
-    def shift(lon, lat, h):
-        e = starboard_m * np.cos(h) + forward_m * np.sin(h)
-        n = -starboard_m * np.sin(h) + forward_m * np.cos(h)
-        return offset_lonlat(lon, lat, e, n)
-
     def heading_at(tq):
         z = np.exp(1j * h_mean)
         tq = tq.astype("datetime64[ns]").astype("int64")
@@ -321,21 +317,52 @@ def translate_fixes(cruise: xr.Dataset, starboard_m: float, forward_m: float, *,
         zi = np.interp(tq, t_mid, z.imag)
         return np.arctan2(zi, zr)
 
-    lon, lat = shift(cruise["lon"].values, cruise["lat"].values, heading_at(cruise["time"].values))
-    out["lon"] = cruise["lon"].copy(data=lon)
-    out["lat"] = cruise["lat"].copy(data=lat)
-    if "lon_start" in cruise and "lat_start" in cruise:
-        hs = heading_at(cruise["time_start"].values)
-        lon, lat = shift(cruise["lon_start"].values, cruise["lat_start"].values, hs)
-        out["lon_start"] = cruise["lon_start"].copy(data=lon)
-        out["lat_start"] = cruise["lat_start"].copy(data=lat)
-    if "fix_lon" in cruise and "fix_lat" in cruise:
-        hf = heading_at(cruise["fix_time"].values)
-        lon, lat = shift(cruise["fix_lon"].values, cruise["fix_lat"].values, hf)
-        out["fix_lon"] = cruise["fix_lon"].copy(data=lon)
-        out["fix_lat"] = cruise["fix_lat"].copy(data=lat)
+    for (lon_name, lat_name), (lon, lat) in translated_positions(cruise, starboard_m, forward_m,
+                                                                 heading_at).items():
+        out[lon_name] = cruise[lon_name].copy(data=lon)
+        out[lat_name] = cruise[lat_name].copy(data=lat)
     out.attrs = dict(cruise.attrs)
     out.attrs["lever_arm_starboard_m"] = float(cruise.attrs.get("lever_arm_starboard_m", 0.0)) + starboard_m
     out.attrs["lever_arm_forward_m"] = float(cruise.attrs.get("lever_arm_forward_m", 0.0)) + forward_m
     return append_history(out, f"adcpkit.navigation.translate_fixes(starboard_m={starboard_m}, "
                                f"forward_m={forward_m}, heading={heading!r})")
+
+
+#: The position pairs of a cruise and the times they belong to: ensemble ends, ensemble starts,
+#: high-rate fixes.
+POSITION_PAIRS = (("lon", "lat", "time"), ("lon_start", "lat_start", "time_start"),
+                  ("fix_lon", "fix_lat", "fix_time"))
+
+
+def translated_positions(cruise: xr.Dataset, starboard_m: float, forward_m: float,
+                         heading_rad_at) -> dict:
+    """Every position pair of `cruise` moved by a ship-frame lever arm (method notes §7).
+
+    The east/north offset is ``(dx + i·dy)·e^{−i h}``: ``E = dx cos h + dy sin h``,
+    ``N = −dx sin h + dy cos h``, added with the WGS84 radii (:func:`adcpkit.geodesy.offset_lonlat`).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset; not modified.
+    starboard_m, forward_m : float
+        Lever arm, m (starboard, forward).
+    heading_rad_at : callable
+        ``heading_rad_at(times)`` → heading at those times (datetime64 array), radians
+        clockwise from north.
+
+    Returns
+    -------
+    dict
+        ``{(lon_name, lat_name): (lon, lat)}`` for each pair of :data:`POSITION_PAIRS` present,
+        degrees.
+    """
+    out = {}
+    for lon_name, lat_name, t_name in POSITION_PAIRS:
+        if lon_name not in cruise or lat_name not in cruise:
+            continue
+        h = heading_rad_at(cruise[t_name].values)
+        e = starboard_m * np.cos(h) + forward_m * np.sin(h)
+        n = -starboard_m * np.sin(h) + forward_m * np.cos(h)
+        out[(lon_name, lat_name)] = offset_lonlat(cruise[lon_name].values, cruise[lat_name].values, e, n)
+    return out

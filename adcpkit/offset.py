@@ -68,8 +68,7 @@ import xarray as xr
 
 from .averaging import average_ensembles
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
-from .geodesy import offset_lonlat
-from .navigation import interpolation_gaps, ship_velocity_from_fixes
+from .navigation import interpolation_gaps, ship_velocity_from_fixes, translated_positions
 from .reflayer import reference_layer
 from .schema import CONVENTIONS, append_history
 
@@ -168,17 +167,12 @@ def apply_transducer_offset(cruise: xr.Dataset, starboard_m: float, forward_m: f
         raise ValueError(f"the transducer offset must be finite metres; found ({starboard_m!r}, "
                          f"{forward_m!r}) (a weak-signal estimate is NaN: give the offset, or none)")
     out = cruise.copy()
-    pairs = [("lon", "lat", "time"), ("lon_start", "lat_start", "time_start"),
-             ("fix_lon", "fix_lat", "fix_time")]
-    for lon_name, lat_name, t_name in pairs:
-        if lon_name not in cruise or lat_name not in cruise:
-            continue
-        h = np.deg2rad(heading_at(cruise, cruise[t_name].values, heading_correction=heading_correction))
-        e = dx * np.cos(h) + dy * np.sin(h)
-        n = -dx * np.sin(h) + dy * np.cos(h)
-        lon_new, lat_new = offset_lonlat(cruise[lon_name].values, cruise[lat_name].values, e, n)
-        out[lon_name] = cruise[lon_name].copy(data=lon_new)
-        out[lat_name] = cruise[lat_name].copy(data=lat_new)
+    moved = translated_positions(
+        cruise, dx, dy,
+        lambda t: np.deg2rad(heading_at(cruise, t, heading_correction=heading_correction)))
+    for (lon_name, lat_name), (lon, lat) in moved.items():
+        out[lon_name] = cruise[lon_name].copy(data=lon)
+        out[lat_name] = cruise[lat_name].copy(data=lat)
         out[lon_name].encoding = {}
         out[lat_name].encoding = {}
     out.attrs = dict(cruise.attrs)
