@@ -634,6 +634,15 @@ def _errorbar_rows(ax, values, ses, totals, labels, colors, *, extra_rows: float
         if np.isfinite(tot):
             ax.errorbar(v, yi, xerr=tot, fmt="none", ecolor=c, elinewidth=0.8, capsize=3, alpha=0.7)
         ax.errorbar(v, yi, xerr=s, fmt="o", color=c, ms=4, elinewidth=2.2, capsize=0)
+    # every whisker inside the axes, with room for its cap
+    ends = [(v - w, v + w) for v, s, tot in zip(values, ses, totals)
+            for w in [s if tot is None or not np.isfinite(tot) else max(tot, s)] if np.isfinite(v)]
+    ends = [e for pair in ends for e in pair if np.isfinite(e)]
+    if ends:
+        lo, hi = min(ends), max(ends)
+        pad = 0.06 * (hi - lo) if hi > lo else max(abs(lo) * 1e-4, 1e-6)
+        x0, x1 = ax.get_xlim()
+        ax.set_xlim(min(x0, lo - pad), max(x1, hi + pad))
     ax.set_yticks(y, labels, fontsize=FONT["tick"])
     ax.set_ylim(-0.6, len(values) - 0.4 + extra_rows)
     return y
