@@ -21,7 +21,8 @@ from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
-NOTEBOOKS = ("01_load_and_heading", "02_bottom_track", "03_water_track", "04_final_rotation")
+sys.path.insert(0, str(ROOT))
+from adcpkit.config import NOTEBOOKS  # noqa: E402  (the default chain, 01-05: one list)
 
 
 def executed_notebooks(sample: str, tmp: Path) -> Path:

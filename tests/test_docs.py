@@ -22,9 +22,11 @@ def test_docs_build_with_warnings_as_errors(modern_run, tmp_path):
     out = _build_docs().build(tmp_path / "html", run_dir=run_dir, quiet=True)
     index = (out / "index.html").read_text()
     for page in ("calibration", "configuration", "data-model", "api/index",
-                 "notebooks/03_water_track"):
-        assert f'href="{page}.html"' in index, page
+                 *(f"notebooks/{name}" for name in _build_docs().NOTEBOOKS)):
+        assert f'href="{page}.html"' in index, page  # every notebook of the default chain
     api = (out / "api" / "adcpkit.watertrack.html").read_text()
     assert "watertrack_calibration" in api and "Parameters" in api
     nb = (out / "notebooks" / "02_bottom_track.html").read_text()
     assert "<img" in nb  # the figures of the executed run
+    nb = (out / "notebooks" / "05_offset_and_depth.html").read_text()
+    assert "<img" in nb and "offset" in nb.lower()
