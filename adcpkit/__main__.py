@@ -453,7 +453,9 @@ def _verify(args) -> int:
     for k, (a, b) in res["compared"].items():
         print(f"  {k}: recorded {a!r}, rerun {b!r}")
     if res["ok"]:
-        what = "checksums match" + ("" if args.no_rerun else " and the rerun gives the same numbers")
+        what = "checksums match" + (" and the rerun gives the same numbers" if res.get("rerun") else "")
+        if res.get("interactive") and not args.no_rerun:
+            what += " (a folder written stage by stage interactively: no configuration to rerun)"
         print(f"verify {args.run_dir} (run {res['run_id']}): OK, {what}")
         return 0
     print(f"verify {args.run_dir} (run {res['run_id']}): FAILED: " + "; ".join(res["problems"]),

@@ -13,6 +13,14 @@ when the chain has finished (``status: "complete"``, the marker removed). The ma
   parameters (defaults included);
 - ``outputs``: every file the run wrote (relative path, size, sha256).
 
+A folder written from JupyterLab, a stage at a time (:func:`record_stage`, called by every
+stage of :mod:`adcpkit.workbench`), gets a manifest too: ``mode: "interactive"``, ``status:
+"interactive"``, and a ``stages`` list (stage, UTC time, parameters, the notebook when
+JupyterLab names it) beside the same ``inputs``, ``versions`` and ``outputs``. A stage rerun by
+hand in a folder of a finished :func:`~adcpkit.runner.run_chain` run is recorded the same way
+and turns its status to ``"modified"``: its numbers are no longer those of the recorded
+configuration.
+
 :func:`check_manifest` rechecks the checksums (``adcpkit verify RUN_DIR`` also reruns the
 chain and compares the numbers). Standard library only.
 """
@@ -30,7 +38,7 @@ from pathlib import Path
 
 __all__ = ["MANIFEST", "INCOMPLETE", "sha256", "file_record", "versions", "utc_now", "run_id_for",
            "prepare_run_dir", "start_manifest", "finish_manifest", "read_manifest", "check_manifest",
-           "output_records", "run_id_of"]
+           "output_records", "run_id_of", "record_stage"]
 
 MANIFEST = "manifest.json"
 INCOMPLETE = "INCOMPLETE"
@@ -192,7 +200,11 @@ def check_manifest(run_dir: str | Path, man: dict | None = None) -> list[str]:
     run_dir = Path(run_dir)
     man = man or read_manifest(run_dir)
     problems = []
-    if man.get("status") != "complete":
+    if man.get("status") == "modified":
+        done = ", ".join(sorted({r["stage"] for r in man.get("stages", [])}))
+        problems.append(f"the run was modified by hand after it finished (stages rerun: {done}); "
+                        "its outputs are not those of its configuration")
+    elif man.get("status") not in ("complete", "interactive"):
         problems.append(f"the run is marked {man.get('status')!r}, not complete")
     for rec in man.get("outputs", []):
         p = run_dir / rec["path"]
@@ -207,3 +219,60 @@ def check_manifest(run_dir: str | Path, man: dict | None = None) -> list[str]:
         elif sha256(p) != rec["sha256"]:
             problems.append(f"input {rec['path']} changed since the run (sha256 differs)")
     return problems
+
+
+def record_stage(run_dir: str | Path, stage: str, *, parameters: dict | None = None,
+                 inputs: list[dict] | None = None, cruise_id: str | None = None) -> dict | None:
+    """Record a stage run outside :func:`adcpkit.runner.run_chain` in ``manifest.json``.
+
+    Without a manifest, one is started (``mode: "interactive"``, run id
+    ``<cruise_id>-<UTC>-interactive``); an interactive one gains the stage; a finished run's
+    becomes ``status: "modified"``. The outputs are rechecksummed every time, so
+    ``adcpkit verify --no-rerun`` checks the folder as it now is. While a run of
+    :func:`~adcpkit.runner.run_chain` is in progress (``status: "incomplete"``) the runner owns
+    the manifest and nothing is written. Returns the manifest written, or None.
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        The run folder.
+    stage : str
+        Stage (notebook) name, e.g. ``"03_water_track"``.
+    parameters : dict, keyword-only
+        The stage's parameters as given.
+    inputs : list of dict, keyword-only
+        :func:`file_record` of the stage's input files (e.g. the cruise of stage 1).
+    cruise_id : str, keyword-only
+        For the run id of a new manifest (default: the folder name).
+    """
+    import os
+
+    run_dir = Path(run_dir)
+    path = run_dir / MANIFEST
+    now = utc_now()
+    if path.is_file():
+        try:
+            man = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            man = None  # a damaged manifest is replaced, not trusted
+        if man is not None and man.get("status") == "incomplete":
+            return None
+    else:
+        man = None
+    if man is None:
+        man = {"run_id": f"{cruise_id or run_dir.name}-{now.strftime('%Y%m%dT%H%M%SZ')}-interactive",
+               "mode": "interactive", "status": "interactive", "started_utc": _iso(now),
+               "ended_utc": None, "versions": versions(), "inputs": [], "stages": [], "outputs": []}
+    elif man.get("mode") != "interactive":
+        man["status"] = "modified"
+    rec = {"stage": stage, "utc": _iso(now), "parameters": parameters or {}}
+    notebook = os.environ.get("JPY_SESSION_NAME")  # set by jupyter-server for a notebook's kernel
+    if notebook:
+        rec["notebook"] = notebook
+    man.setdefault("stages", []).append(rec)
+    known = {r["path"] for r in man.get("inputs", [])}
+    man["inputs"] = man.get("inputs", []) + [r for r in inputs or [] if r["path"] not in known]
+    man["ended_utc"] = _iso(now)
+    man["outputs"] = output_records(run_dir)
+    _write(run_dir, man)
+    return man

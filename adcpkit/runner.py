@@ -574,7 +574,9 @@ def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: boo
     Returns
     -------
     dict
-        ``ok``, ``problems`` (list of str) and ``compared`` (key to (recorded, rerun) values).
+        ``ok``, ``problems`` (list of str), ``compared`` (key to (recorded, rerun) values),
+        ``rerun`` (whether the chain was rerun) and ``interactive`` (a folder written stage by
+        stage in JupyterLab: it has no configuration to rerun, so only its checksums are checked).
     """
     import math
     import tempfile
@@ -588,7 +590,8 @@ def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: boo
         raise RunError(str(err)) from None
     problems = check_manifest(run_dir, man)
     compared = {}
-    if rerun and not problems:
+    interactive = man.get("mode") == "interactive"
+    if rerun and not problems and not interactive:
         recorded = json.loads((run_dir / "summary.json").read_text())
         conf = dict(man["config"])
         for k in ("source", "overwrite"):
@@ -605,7 +608,8 @@ def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: boo
                     same = a == b
                 if not same:
                     problems.append(f"{k}: recorded {a!r}, rerun {b!r}")
-    return {"ok": not problems, "problems": problems, "compared": compared, "run_id": man.get("run_id")}
+    return {"ok": not problems, "problems": problems, "compared": compared, "run_id": man.get("run_id"),
+            "rerun": bool(rerun and not problems and not interactive), "interactive": interactive}
 
 
 def quick_notebook_imports() -> None:

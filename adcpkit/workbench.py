@@ -22,6 +22,8 @@ from __future__ import annotations
 import json
 import os
 import warnings
+import functools
+import inspect
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -259,6 +261,47 @@ class StageOutput:
         return "\n".join(lines)
 
 
+def _jsonable(v):
+    if isinstance(v, RunFolder):
+        return str(v.path)
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return v
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return repr(v)
+
+
+def _recorded(stage: str):
+    """Record each call of a stage in the run folder's ``manifest.json``
+    (:func:`adcpkit.manifest.record_stage`: a folder written interactively gets one too)."""
+    def wrap(func):
+        sig = inspect.signature(func)
+
+        @functools.wraps(func)
+        def inner(*args, **kwargs):
+            out = func(*args, **kwargs)
+            from .manifest import file_record, record_stage
+
+            bound = sig.bind(*args, **kwargs)
+            params = {k: v for k, v in bound.arguments.items() if k not in ("run_dir", "cruise")}
+            for k, p in sig.parameters.items():  # **params flattened
+                if p.kind is inspect.Parameter.VAR_KEYWORD and k in params:
+                    params.update(params.pop(k))
+            inputs = []
+            if "cruise" in bound.arguments:
+                text = str(bound.arguments["cruise"])
+                path = sample_path(text.split(":", 1)[1]) if text.startswith("sample:") else Path(text)
+                if path.is_file():
+                    inputs.append(file_record(path, role="cruise"))
+            record_stage(out.run.path, stage, parameters=_jsonable(params), inputs=inputs,
+                         cruise_id=out.run.path.name)
+            return out
+        return inner
+    return wrap
+
+
 def _catch_notes(func, notes: list):
     """Run func(); return (value or None, error text or None) on InsufficientDataError."""
     try:
@@ -268,6 +311,7 @@ def _catch_notes(func, notes: list):
         return None, str(err)
 
 
+@_recorded("01_load_and_heading")
 def stage_load_and_heading(cruise: str | Path, run_dir: str | Path | None = None,
                            **heading_params) -> StageOutput:
     """Stage 1: load and check the cruise, heading correction, write the corrected cruise.
@@ -316,6 +360,7 @@ def _stage_inputs(run: RunFolder):
     return info, run.open_dataset("cruise_corrected", cruise=True), run.open_dataset("cruise", cruise=True)
 
 
+@_recorded("02_bottom_track")
 def stage_bottom_track(run_dir: str | Path, **bt_params) -> StageOutput:
     """Stage 2: bottom-track calibration with and without heading correction (Table 3).
 
@@ -365,6 +410,7 @@ def _days(cruise) -> float:
     return float((t[-1] - t[0]) / np.timedelta64(1, "D")) if t.size else 0.0
 
 
+@_recorded("03_water_track")
 def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
     """Stage 3: water-track calibration with and without heading correction (Table 4).
 
@@ -434,6 +480,7 @@ def _amplitude_estimates(wt_info: dict, bt_info: dict) -> list[dict]:
     return out
 
 
+@_recorded("04_final_rotation")
 def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | None = None,
                          scale: float = 1.0, **combine_params) -> StageOutput:
     """Stage 4: combine BT and WT, rotate the whole cruise non-destructively, check it.
@@ -537,6 +584,7 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
 # transducer_offset parameter).
 # ---------------------------------------------------------------------------------------------
 
+@_recorded("05_offset_and_depth")
 def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth: bool = True,
                            offset_params: dict | None = None, by_depth_params: dict | None = None) -> StageOutput:
     """Transducer offset and calibration by depth of a run; figures, files and summary.json keys.
@@ -632,6 +680,7 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     return StageOutput(run, results, notes, written)
 
 
+@_recorded("01_load_and_heading:transducer_offset")
 def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0.0), *,
                                   offset_params: dict | None = None) -> StageOutput:
     """Move the fixes of a run's cruise from the GPS antenna to the transducer (after stage 1,
