@@ -46,6 +46,10 @@ def reference_layer(cruise: xr.Dataset, *, bins: tuple[int, int] = (5, 20), pg_m
     first, last = bins
     n_cells = cruise.sizes["depth_cell"]
     if not (1 <= first <= last <= n_cells):
+        if 1 <= first <= last:  # a legal layer the profile is too short for (e.g. 5-20 in 16 bins)
+            raise InsufficientDataError(
+                f"reference bins {tuple(bins)} do not fit the {n_cells} bins of the cruise; give "
+                f"a reference layer inside 1-{n_cells} (reference_bins, 1-based, first <= last)")
         raise ValueError(f"reference bins {bins} do not fit the {n_cells} bins of the cruise; "
                          "give (first, last), 1-based, first <= last")
     sel = slice(first - 1, last)

@@ -386,13 +386,57 @@ def _check_heading(ds: xr.Dataset, name: str) -> None:
                          "clockwise from north in [0, 360)", name)
     if h.size >= 10 and h.max() <= 2 * np.pi + 1e-3 and h.min() >= -np.pi - 1e-3:
         spread = float(np.ptp(h))
-        if spread > 1.0:
+        as_deg, as_rad = _course_misfit(ds, name)
+        if as_rad is not None and as_rad < 30.0 and as_rad < as_deg / 2:
             raise UnitsError(
                 f"{name!r} looks like radians: all {h.size} values lie in [{h.min():.3f}, "
-                f"{h.max():.3f}] yet vary by {spread:.3f}; the data model wants degrees clockwise "
-                "from north (multiply by 180/pi)", name)
-        warnings.warn(f"{name!r}: all values lie within {h.min():.3f}..{h.max():.3f}; if these are "
-                      "radians, convert to degrees", CruiseQualityWarning, stacklevel=4)
+                f"{h.max():.3f}]; read as degrees they differ from the course over ground by "
+                f"{as_deg:.0f}° (median, ship underway), read as radians by {as_rad:.0f}°; the data "
+                "model wants degrees clockwise from north (multiply by 180/pi)", name)
+        if as_deg is not None and as_deg < 30.0 and as_deg < as_rad / 2:
+            return  # a course of 0-6° steered in degrees: the course over ground agrees
+        if spread > 1.0 and as_deg is None:
+            msg = (f"{name!r}: all values lie within {h.min():.3f}..{h.max():.3f} yet vary by "
+                   f"{spread:.3f}, and there is no course over ground (ship underway) to tell "
+                   "radians from a course steered within 6° of north; if these are radians, "
+                   "convert to degrees")
+        else:
+            msg = (f"{name!r}: all values lie within {h.min():.3f}..{h.max():.3f}; if these are "
+                   "radians, convert to degrees")
+        warnings.warn(msg, CruiseQualityWarning, stacklevel=4)
+
+
+def _course_misfit(ds: xr.Dataset, name: str, *, min_speed: float = 2.0):
+    """Median |heading − course over ground| of the ensembles underway, degrees, with the
+    heading read as degrees and as radians; (None, None) without positions or way on.
+
+    The course is from consecutive ensemble positions (``lon``/``lat`` on ``time``); a ship's
+    heading is within its drift angle (rarely 30°) of its course when it makes `min_speed` m/s.
+    """
+    from .geodesy import interval_displacement_m
+
+    if ds[name].dims != ("time",) or "lon" not in ds or "lat" not in ds or ds.sizes["time"] < 3:
+        return None, None
+    lon = np.asarray(ds["lon"].values, dtype=float)
+    lat = np.asarray(ds["lat"].values, dtype=float)
+    t = ds["time"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
+    with np.errstate(invalid="ignore"):
+        dx, dy = interval_displacement_m(lon[:-1], lat[:-1], lon[1:], lat[1:])
+        dt = np.diff(t)
+        speed = np.hypot(dx, dy) / np.where(dt > 0, dt, np.nan)
+        underway = np.isfinite(speed) & (speed >= min_speed) & (speed < 30.0)
+    h = np.asarray(ds[name].values, dtype=float)
+    hm = np.rad2deg(np.angle(np.exp(1j * np.deg2rad(h[:-1])) + np.exp(1j * np.deg2rad(h[1:]))))
+    hr = np.rad2deg(np.angle(np.exp(1j * h[:-1]) + np.exp(1j * h[1:])))
+    ok = underway & np.isfinite(hm) & np.isfinite(hr)
+    if ok.sum() < 5:
+        return None, None
+    cog = np.rad2deg(np.arctan2(dx[ok], dy[ok]))
+
+    def misfit(hh):
+        return float(np.median(np.abs((hh[ok] - cog + 180.0) % 360.0 - 180.0)))
+
+    return misfit(hm), misfit(hr)
 
 
 def _check_positions(ds: xr.Dataset, lon_name: str, lat_name: str, dim: str) -> None:

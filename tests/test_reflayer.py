@@ -35,8 +35,13 @@ def test_pg_threshold_excludes_bins(p10_sim):
 
 def test_bad_bins_and_empty_layer(p10_sim):
     ds, _ = p10_sim
-    with pytest.raises(ValueError, match="reference bins"):
+    with pytest.raises(InsufficientDataError, match="do not fit"):  # a profile too short for it
         reference_layer(ds, bins=(5, 200))
+    short = ds.isel(depth_cell=slice(0, 16))  # a 16-bin profile and the CODAS default bins 5-20
+    with pytest.raises(InsufficientDataError, match=r"inside 1-16"):
+        reference_layer(short, bins=(5, 20))
+    with pytest.raises(ValueError, match="first <= last"):  # not a layer at all
+        reference_layer(ds, bins=(20, 5))
     empty = ds.assign(u=ds["u"] * np.nan)
     with pytest.raises(InsufficientDataError, match="reference layer"):
         reference_layer(empty)

@@ -109,6 +109,31 @@ def test_heading_in_radians(cruise):
         adcpkit.check_cruise(bad)
 
 
+def _northward(cruise, heading, course_deg=0.0):
+    """The cruise on a straight course (`course_deg`, default due north) at 5 m/s, steering
+    `heading`."""
+    t = (cruise["time"].values - cruise["time"].values[0]) / np.timedelta64(1, "s")
+    c = np.deg2rad(course_deg)
+    lat = -10.0 + 5.0 * np.cos(c) * t / 110_600.0
+    lon = 150.0 + 5.0 * np.sin(c) * t / 109_600.0
+    return cruise.assign(lat=("time", lat), lon=("time", lon), heading=("time", heading))
+
+
+def test_course_within_6_degrees_of_north_is_not_radians(cruise):
+    """A ship steering 0.5-5.5° (degrees) has headings inside [0, 2π]: the course over ground
+    shows they are degrees, so no error and no warning."""
+    n = cruise.sizes["time"]
+    h = 3.0 + 2.5 * np.sin(np.arange(n) / 7.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CruiseQualityWarning)
+        adcpkit.check_cruise(_northward(cruise, h))
+    with pytest.raises(UnitsError, match="read as radians"):  # radians steering 84-94°
+        adcpkit.check_cruise(_northward(cruise, np.deg2rad(h + 86.0), course_deg=89.0))
+    still = _northward(cruise, h).assign(lat=("time", np.full(n, -10.0)))  # on station: cannot tell
+    with pytest.warns(CruiseQualityWarning, match="no course over ground"):
+        adcpkit.check_cruise(still)
+
+
 def test_heading_out_of_range(cruise):
     with pytest.raises(UnitsError, match="heading"):
         adcpkit.check_cruise(cruise.assign(heading=cruise["heading"] + 1000.0))
