@@ -375,3 +375,11 @@ def test_survey_pattern_turns_at_transit_speed():
     plain, _ = adcpkit.simulate.cruise("p10", seed=4, **kw)
     default, _ = adcpkit.simulate.cruise("p10", seed=4, survey_patterns=(), **kw)
     assert np.array_equal(plain["heading"].values, default["heading"].values)
+
+
+def test_cruise_ending_before_attitude_comes_online():
+    """The p10 preset's attitude comes online on day 1.5 (pitfall: a late start); a shorter
+    cruise is all gyro, not an error."""
+    ds, truth = adcpkit.simulate.cruise("p10", seed=1, duration_days=0.5)
+    assert ds.sizes["time"] == truth.sizes["time"] > 100
+    assert not np.isfinite(ds["heading_attitude"].values).any()

@@ -164,14 +164,15 @@ def _gap_intervals(cfg: SimConfig, total: float, rng: np.random.Generator) -> np
         online = (cfg.attitude_online_dday - cfg.start_dday) * day
         if online > 0:
             gaps.append((0.0, online))
-    span = total - max(online, 0.0)
+    lo = min(max(online, 0.0), total)  # attitude online after the cruise ended: no gaps after it
+    span = total - lo
     n_short = rng.poisson(cfg.short_gaps_per_day * span / day) if span > 0 else 0
-    starts = rng.uniform(max(online, 0.0), total, n_short)
+    starts = rng.uniform(lo, total, n_short)
     lengths = rng.exponential(cfg.short_gap_mean_minutes * 60.0, n_short)
     gaps += list(zip(starts, starts + lengths))
     for _ in range(cfg.n_long_gaps):
         length = rng.uniform(*cfg.long_gap_hours) * 3600.0
-        s = rng.uniform(max(online, 0.0), max(total - length, online + 1.0))
+        s = rng.uniform(lo, max(total - length, lo + 1.0))
         gaps.append((s, s + length))
     for d0, d1 in cfg.forced_gaps_dday:
         gaps.append(((d0 - cfg.start_dday) * day, (d1 - cfg.start_dday) * day))
