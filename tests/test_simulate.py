@@ -378,7 +378,7 @@ def test_survey_pattern_turns_at_transit_speed():
 
 
 def test_cruise_ending_before_attitude_comes_online():
-    """The p10 preset's attitude comes online on day 1.5 (pitfall: a late start); a shorter
+    """The p10 preset's attitude comes online two days in (dday 285: a late start); a shorter
     cruise is all gyro, not an error."""
     ds, truth = adcpkit.simulate.cruise("p10", seed=1, duration_days=0.5)
     assert ds.sizes["time"] == truth.sizes["time"] > 100
