@@ -145,6 +145,11 @@ __all__ = [
     "table4",
     "markdown_table",
     "window_indices",
+    "SCHULER_GAIN_PRIOR",
+    "SCHULER_DAMPING_HOURS",
+    "MIN_POINTS_FOR_SE",
+    "MIN_POINTS_FOR_TREND",
+    "MIN_DAYS_FOR_TREND",
 ]
 
 #: The 11 columns of the CODAS ``.cal`` file, in order (method notes §8.1).
@@ -176,6 +181,8 @@ _EVENT_ATTRS = {
     "ph_hdg_se": {"units": "degree", "long_name": "heading-correction uncertainty of the event phase (mean of heading_correction_se over the window)"},
     "hdg_gap": {"units": "1", "long_name": "id of the filled heading-correction run the window touches (-1: none); events sharing one have correlated heading errors"},
     "source_max": {"units": "1", "long_name": "worst heading-correction source in the window (0 attitude, 1 interpolated, 2 model, -1 unknown)"},
+    "ph_schuler": {"units": "degree", "long_name": "predicted Schuler deflection of the event phase for unit gain K = 1, relative to its mean underway (gyro-only cruises)"},
+    "n_hdg_se": {"units": "1", "long_name": "ensembles of the window with a finite heading_correction_se"},
     "i_start": {"units": "1", "long_name": "index of the window's first ensemble in the (averaged) cruise"},
     "time_start_window": {"long_name": "end time of the window's ensemble 0 (UTC)"},
     "time_end_window": {"long_name": "end time of the window's last ensemble (UTC)"},
@@ -189,6 +196,26 @@ _TABLE4_FORMATS = {"mean A": "{:.4f}", "SE A": "{:.5f}", "mean φ": "{:.3f}", "S
                    "std A": "{:.4f}", "std φ": "{:.3f}", "slope A (30 d)": "{:.4f}",
                    "SE slope A (30 d)": "{:.4f}", "slope φ (30 d)": "{:.3f}",
                    "SE slope φ (30 d)": "{:.3f}"}
+
+
+#: Prior of the gyro's Schuler gain K for the gyro-only correction (method notes §9.3: K = 1 is a
+#: compass whose transient peak equals the steady-state change of steaming error; badly tuned
+#: gyros reach K ≈ 2.5-3), [ASSUMPTION] mean and sd.
+SCHULER_GAIN_PRIOR = (1.0, 1.0)
+#: Schuler period (s) and damping e-folding time (h) of the predicted deflection (method notes
+#: §9.3: 84.4 min; "two or three hours" to settle, e-folding 1.5 h), [ASSUMPTION] for the damping.
+SCHULER_PERIOD_S = 5063.0
+SCHULER_DAMPING_HOURS = 1.5
+#: Fewest edited points for which an SE of a water-track mean is given: with N points the SE
+#: ``s/√N`` is itself uncertain, z-std ``√((N−1)/(N−3))`` (1.41 at N = 5, 1.15 at N = 8); below
+#: this the SE is NaN and the result says why.
+MIN_POINTS_FOR_SE = 5
+#: Fewest edited points, and shortest span of their times (days), for a trend SE (Table 4).
+MIN_POINTS_FOR_TREND = 5
+MIN_DAYS_FOR_TREND = 1.0
+#: Fewest ensembles of a window with a finite ``heading_correction_se`` for the event's
+#: heading uncertainty ``ph_hdg_se`` (fewer: NaN, and the mean's SE is withheld).
+MIN_HDG_SE_ENSEMBLES = 3
 
 
 def _wrap(deg):
@@ -305,6 +332,8 @@ def watertrack_events(
     phase_prior_deg: float = 0.0,
     var_scale: Literal["none", "median"] | complex = "median",
     max_fix_gap_s: float | None = None,
+    schuler_correction: Literal["auto"] | bool = "auto",
+    schuler_damping_hours: float = SCHULER_DAMPING_HOURS,
 ) -> xr.Dataset:
     """Find water-track calibration events and estimate A and φ for each (CODAS ``timslip``).
 
@@ -352,6 +381,13 @@ def watertrack_events(
         ``Q = V + S``; or a given complex factor ``A·e^{iφ}``.
     max_fix_gap_s : float, keyword-only
         Longest fix interval to interpolate positions across, s (default `dtmax`).
+    schuler_correction : "auto" or bool, keyword-only
+        Predict each event's Schuler deflection of the gyro-only phase (``ph_schuler``, unit
+        gain, module docstring "Gyro-only cruises"): "auto" (default) when the cruise carries
+        no ``heading_correction`` (gyro only), True always, False never (CODAS).
+    schuler_damping_hours : float, keyword-only
+        e-folding time of the predicted Schuler oscillation, hours (default 1.5, method notes
+        §9.3).
 
     Returns
     -------
@@ -360,8 +396,10 @@ def watertrack_events(
         ``t`` (dday), ``nabs``, ``nfix``, ``du``, ``dv`` (m/s), ``var``, ``mvar`` ((m/s)²),
         ``dt`` (s), ``amp``, ``ph`` (degrees counter-clockwise)), ``du_gps``, ``dv_gps``,
         ``speed_before``, ``speed_after``, ``course_change``, ``source_max``, ``i_start``,
-        window times, and a ``time`` coordinate (the middle fix). The parameters are in attrs.
-        Empty (length 0) when no event is found.
+        window times, ``ph_hdg_se`` and ``n_hdg_se`` (heading uncertainty), ``ph_schuler``
+        (degrees; 0 when the correction is off) and a ``time`` coordinate (the middle fix).
+        The parameters are in attrs (``schuler_correction`` 1/0: whether :func:`edit_points`'
+        statistics remove ``K·ph_schuler``). Empty (length 0) when no event is found.
     """
     l0, l1, r0, r1 = _check_window(n_refs, i_ref)
     n = int(n_refs)
@@ -393,6 +431,14 @@ def watertrack_events(
         "max_fix_gap_s": max_fix_gap_s,
         "dt_sign": "fix minus PC: fix positions evaluated at t_ADCP + dt",
     }
+    if schuler_correction not in ("auto", True, False):
+        raise ValueError(f"schuler_correction must be 'auto', True or False; found {schuler_correction!r}")
+    if not (np.isfinite(schuler_damping_hours) and schuler_damping_hours > 0):
+        raise ValueError(f"schuler_damping_hours must be a positive number of hours; found "
+                         f"{schuler_damping_hours!r}")
+    do_schuler = ("heading_correction" not in cruise) if schuler_correction == "auto" else bool(schuler_correction)
+    attrs.update(schuler_correction=int(do_schuler), schuler_damping_hours=float(schuler_damping_hours),
+                 schuler_period_s=SCHULER_PERIOD_S, schuler_gain_prior=np.array(SCHULER_GAIN_PRIOR))
 
     ref = reference_layer(cruise, bins=tuple(reference_bins), pg_min=pg_min)
     UR = ref["u_ship_water"].values + 1j * ref["v_ship_water"].values
@@ -566,10 +612,19 @@ def watertrack_events(
     else:
         source_max = np.full(n_ev, -1, np.int8)
     ph_hdg_se = np.zeros(n_ev)
+    n_hdg_se = np.zeros(n_ev, np.int64)
     hdg_gap = np.full(n_ev, -1, np.int64)
     if "heading_correction_se" in cruise:
-        hse = cruise["heading_correction_se"].values.astype(float)
-        ph_hdg_se = np.nanmean(hse[idx], axis=1) if n_ev else ph_hdg_se
+        hse = cruise["heading_correction_se"].values.astype(float)[idx]
+        n_hdg_se = np.isfinite(hse).sum(axis=1).astype(np.int64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_hse = np.where(n_hdg_se > 0, np.nansum(hse, axis=1) / np.maximum(n_hdg_se, 1), np.nan)
+        # too few ensembles with a heading uncertainty: none is given for the point
+        ph_hdg_se = np.where(n_hdg_se >= min(MIN_HDG_SE_ENSEMBLES, n), mean_hse, np.nan)
+    ph_schuler = np.zeros(n_ev)
+    if do_schuler:
+        ph_schuler = _schuler_phase(cruise, UR, length, ur_ok, K, (l0, l1, r0, r1), dU_R,
+                                    turn_speed, schuler_damping_hours)
     if "heading_correction_source" in cruise:
         filled = src > 0
         run_id = np.where(filled, np.cumsum(filled & ~np.r_[False, filled[:-1]]) - 1, -1)
@@ -598,6 +653,8 @@ def watertrack_events(
             "course_change": ("event", dcourse[K]),
             "source_max": ("event", source_max),
             "ph_hdg_se": ("event", ph_hdg_se),
+            "n_hdg_se": ("event", n_hdg_se),
+            "ph_schuler": ("event", ph_schuler),
             "hdg_gap": ("event", hdg_gap.astype(np.int64)),
             "i_start": ("event", K),
             "time_start_window": ("event", times[idx[:, 0]]),
@@ -610,6 +667,41 @@ def watertrack_events(
     ev["time"].attrs = {"long_name": "end time of the middle ensemble of the window (UTC)"}
     ev.attrs = attrs
     return ev
+
+
+def _schuler_phase(cruise, UR, length, ur_ok, K, sets, dU_R, underway_speed, damping_hours):
+    """Predicted Schuler deflection of each event phase for unit gain, degrees.
+
+    [DERIVED] With a gyro error ε_k (radians, small) the measured ``U_R,k`` is the true one
+    rotated by ``e^{−iε_k}``, so the set difference is ``ΔU_R − i·D`` with ``D = ⟨ε U_R⟩_after −
+    ⟨ε U_R⟩_before`` (length-weighted set means) and the event phase moves by
+    ``Re(D·conj(ΔU_R))/|ΔU_R|²``: the after-set error for an acceleration from rest, the
+    before-set error for a stop, a mixture for turns. ε is the unit-gain Schuler response to
+    the GPS north velocity (:func:`adcpkit.heading.schuler_regressor_deg`); the value returned
+    is relative to its length-weighted mean over the ensembles underway (GPS speed ≥
+    `underway_speed`), the part of the gyro error a constant calibration keeps.
+    """
+    from .heading import schuler_regressor_deg, ship_velocity_from_positions
+
+    l0, l1, r0, r1 = sets
+    eps = schuler_regressor_deg(cruise, period_s=SCHULER_PERIOD_S, damping_hours=damping_hours)
+    eps = np.where(np.isfinite(eps), eps, 0.0)
+    ve, vn = ship_velocity_from_positions(cruise)
+    under = np.hypot(ve, vn) >= underway_speed
+    wu = np.where(under & np.isfinite(length), length, 0.0)
+    m = float(np.sum(wu * eps) / np.sum(wu)) if np.sum(wu) > 0 else 0.0
+    w = np.where(ur_ok, length, 0.0)
+    cw = np.r_[0.0, np.cumsum(w)]
+    ce = np.r_[0.0, np.cumsum(np.where(ur_ok, eps * UR * length, 0.0))]
+
+    def set_mean(a, b):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (ce[K + b + 1] - ce[K + a]) / (cw[K + b + 1] - cw[K + a])
+
+    D = set_mean(r0, r1) - set_mean(l0, l1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ph = (D * np.conj(dU_R)).real / np.abs(dU_R) ** 2
+    return np.where(np.isfinite(ph), ph - m, 0.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -750,7 +842,19 @@ class WaterTrackResult:
         Heading-correction part of `phase_se_deg`, degrees: from the events' ``ph_hdg_se``
         (the cruise's ``heading_correction_se``), fully correlated within one filled run of the
         heading correction (``hdg_gap``), independent otherwise; 0 when the cruise records no
-        heading uncertainty.
+        heading uncertainty; NaN when an edited point has none (``ph_hdg_se`` NaN).
+    schuler_gain, schuler_gain_se : float
+        Gyro-only cruises (``parameters["schuler_correction"]`` 1): the posterior gain K of the
+        predicted Schuler deflection and its sd (dimensionless); the phases entering every
+        phase statistic are ``ph − K·ph_schuler``. NaN when the correction is off.
+    phase_se_schuler_deg : float
+        Part of `phase_se_deg` from the uncertainty of K, ``|mean ph_schuler|·sd(K)``, degrees
+        (0 when the correction is off).
+    notes : tuple of str
+        Why an SE is withheld (NaN): fewer than :data:`MIN_POINTS_FOR_SE` edited points, a
+        point without a heading uncertainty, a trend over fewer than
+        :data:`MIN_POINTS_FOR_TREND` points or :data:`MIN_DAYS_FOR_TREND` day. Also in
+        ``summary()`` and Table 4's ``attrs["notes"]``.
     """
 
     events: xr.Dataset
@@ -791,6 +895,10 @@ class WaterTrackResult:
     stats: pd.DataFrame = field(repr=False)
     by_type: pd.DataFrame = field(repr=False)
     phase_se_heading_deg: float = 0.0
+    schuler_gain: float = float("nan")
+    schuler_gain_se: float = float("nan")
+    phase_se_schuler_deg: float = 0.0
+    notes: tuple[str, ...] = ()
 
     # ---- derived quantities
     @property
@@ -969,7 +1077,8 @@ class WaterTrackResult:
                  "phase_slope_per_day", "phase_slope_per_day_se", "amplitude_slope_30d",
                  "amplitude_slope_30d_se", "phase_slope_30d_deg", "phase_slope_30d_se_deg",
                  "amplitude_n_eff", "phase_n_eff", "amplitude_se_eff", "phase_se_eff_deg",
-                 "dt_median_s", "clip_amp", "clip_ph", "clip_var", "clip_dt", "phase_se_heading_deg"]
+                 "dt_median_s", "clip_amp", "clip_ph", "clip_var", "clip_dt", "phase_se_heading_deg",
+                 "schuler_gain", "schuler_gain_se", "phase_se_schuler_deg"]
         return {k: getattr(self, k) for k in names}
 
     def to_xarray(self) -> xr.Dataset:
@@ -985,6 +1094,7 @@ class WaterTrackResult:
         attrs["clip_u"] = np.asarray(self.clip_u, float)
         attrs["clip_v"] = np.asarray(self.clip_v, float)
         attrs["selection"] = self.selection
+        attrs["notes"] = "; ".join(self.notes)
         ds.attrs = attrs
         return ds
 
@@ -1010,17 +1120,25 @@ class WaterTrackResult:
             "  by event type:",
         ]
         lines += ["    " + ln for ln in s.by_type.to_string().splitlines()]
+        if s.parameters.get("schuler_correction", 0) and np.isfinite(s.schuler_gain):
+            lines.append(f"  gyro only: phases corrected for the predicted Schuler deflection, gain K = "
+                         f"{s.schuler_gain:.2f} +- {s.schuler_gain_se:.2f} (prior "
+                         f"{SCHULER_GAIN_PRIOR[0]:g} +- {SCHULER_GAIN_PRIOR[1]:g}); its uncertainty "
+                         f"adds {s.phase_se_schuler_deg:.3f} deg to the phase SE")
+        lines += [f"  note: {n}" for n in s.notes]
         return "\n".join(lines)
 
 
-def _pooled_ls(ev: xr.Dataset, prior: float):
+def _pooled_ls(ev: xr.Dataset, prior: float, rot_deg=None):
+    """Pooled LS over the points of `ev`; `rot_deg` (per point, degrees) is removed from the
+    GPS jumps first (the Schuler correction)."""
     n = ev.sizes["event"]
     if n == 0 or "du_gps" not in ev:
         return (np.nan,) * 4
     dR = ev["du"].values + 1j * ev["dv"].values
     dG = ev["du_gps"].values + 1j * ev["dv_gps"].values
-    if n == 0:
-        return (np.nan,) * 4
+    if rot_deg is not None:
+        dG = dG * np.exp(-1j * np.deg2rad(rot_deg))
     sxx = np.sum(np.abs(dR) ** 2)
     z = np.sum(np.conj(dR) * dG) / sxx
     ph = prior + float(_wrap(np.rad2deg(np.angle(z)) - prior))
@@ -1038,16 +1156,47 @@ def _heading_se_of_mean(kept: xr.Dataset) -> float:
     its error (fully correlated); other events' heading errors are independent:
     ``var = (Σ_gaps (Σ_{i∈gap} h_i)² + Σ_{i∉gap} h_i²)/N²`` with ``h_i`` = ``ph_hdg_se``. The
     scatter term ``s/√N`` already holds the independent part once; adding it again is
-    conservative by at most the attitude sampling error (≈ 0.01°).
+    conservative by at most the attitude sampling error (≈ 0.01°). NaN when a point has no
+    heading uncertainty (``ph_hdg_se`` NaN: too few ensembles of its window carry one).
     """
     if "ph_hdg_se" not in kept or kept.sizes["event"] == 0:
         return 0.0
-    h = np.nan_to_num(kept["ph_hdg_se"].values.astype(float))
+    h = kept["ph_hdg_se"].values.astype(float)
+    if not np.all(np.isfinite(h)):
+        return float("nan")
     g = kept["hdg_gap"].values if "hdg_gap" in kept else np.full(h.size, -1)
     var = float(np.sum(h[g < 0] ** 2))
     for gid in np.unique(g[g >= 0]):
         var += float(np.sum(h[g == gid])) ** 2
     return float(np.sqrt(var) / h.size)
+
+
+def _schuler_gain(g: np.ndarray, y: np.ndarray):
+    """Posterior mean and sd of the Schuler gain K in ``y_i = a + K·g_i + e_i`` (flat prior on
+    a, :data:`SCHULER_GAIN_PRIOR` on K, e_i white with the residual variance).
+
+    [DERIVED] Conjugate normal regression: ``var(K) = 1/(S_gg/s² + 1/σ_K²)``, ``K =
+    var(K)·(S_gy/s² + K₀/σ_K²)`` with centred sums; ``s²`` is re-estimated from the
+    residuals of the posterior mean twice. Zero residuals (noise-free points): the exact least
+    squares gain when the g_i differ, else the prior.
+    """
+    k0, sk = SCHULER_GAIN_PRIOR
+    gc, yc = g - g.mean(), y - y.mean()
+    sgg, sgy = float(np.sum(gc * gc)), float(np.sum(gc * yc))
+    n = y.size
+    if n < 2:
+        return k0, sk
+    k = k0
+    var_k = sk ** 2
+    for _ in range(3):
+        s2 = float(np.sum((yc - k * gc) ** 2)) / max(n - 1, 1)
+        if s2 == 0.0:
+            if sgg > 0:
+                return sgy / sgg, 0.0
+            return k0, sk
+        var_k = 1.0 / (sgg / s2 + 1.0 / sk ** 2)
+        k = var_k * (sgy / s2 + k0 / sk ** 2)
+    return float(k), float(np.sqrt(var_k))
 
 
 def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
@@ -1056,6 +1205,7 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
     ev = events.assign(edited=("event", keep, dict(_EVENT_ATTRS["edited"])))
     kept = ev.isel(event=np.flatnonzero(keep))
     n_used, n_total = int(keep.sum()), int(ev.sizes["event"])
+    notes: list[str] = []
     if n_used == 0 and warn:
         valid = int(np.sum(np.isfinite(ev["amp"].values) & np.isfinite(ev["ph"].values)))
         why = (f"only {valid} valid point(s); editing needs at least 2" if valid < 2 else
@@ -1065,7 +1215,17 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
                       f"and NaN estimates ({n_total} points in the selection)",
                       CalibrationQualityWarning, stacklevel=3)
     t = kept["t"].values
-    amp, ph = kept["amp"].values, kept["ph"].values
+    amp, ph_raw = kept["amp"].values, kept["ph"].values
+    # gyro-only cruises: remove K·ph_schuler, K fitted against its prior (module docstring)
+    k_sch, k_sch_se, p_sch = np.nan, np.nan, 0.0
+    schuler_on = bool(ev.attrs.get("schuler_correction", 0)) and "ph_schuler" in kept
+    g = kept["ph_schuler"].values.astype(float) if schuler_on else np.zeros(n_used)
+    if schuler_on and n_used >= 2:
+        k_sch, k_sch_se = _schuler_gain(g, ph_raw)
+        p_sch = abs(float(np.mean(g))) * k_sch_se
+    elif schuler_on:
+        k_sch, k_sch_se = SCHULER_GAIN_PRIOR
+    ph = ph_raw - (k_sch * g if schuler_on and n_used else 0.0)
     a_med, a_mean, a_std = _describe(amp)
     p_med, p_mean, p_std = _describe(ph)
     root_n = np.sqrt(n_used) if n_used else np.nan
@@ -1073,10 +1233,30 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
     a0, a1, a1_se, tm = _trend(t, amp)
     p0, p1, p1_se, _ = _trend(t, ph)
     prior = float(ev.attrs.get("phase_prior_deg", 0.0))
-    als, als_se, pls, pls_se = _pooled_ls(kept, prior)
-    stats = pd.DataFrame({name: _describe(kept[name].values)
-                          for name in ("amp", "ph", "dt", "var", "mvar", "du", "dv")},
+    als, als_se, pls, pls_se = _pooled_ls(kept, prior, k_sch * g if schuler_on and n_used else None)
+    # SEs that cannot be honest are withheld (NaN) and the notes say why
+    honest = n_used >= MIN_POINTS_FOR_SE
+    if 2 <= n_used < MIN_POINTS_FOR_SE:
+        notes.append(f"only {n_used} edited point(s): no standard errors (an SE from fewer than "
+                     f"{MIN_POINTS_FOR_SE} points is itself too uncertain: s/sqrt(N) of N points has "
+                     "z-std sqrt((N-1)/(N-3)), infinite at N = 3)")
+        als_se = pls_se = np.nan
+    if n_used >= 2 and not np.isfinite(p_hdg):
+        bad = int(np.sum(~np.isfinite(kept["ph_hdg_se"].values)))
+        notes.append(f"{bad} edited point(s) without a heading-correction uncertainty (fewer than "
+                     f"{MIN_HDG_SE_ENSEMBLES} ensembles of the window carry heading_correction_se): "
+                     "no phase standard error")
+    span = float(np.ptp(t)) if n_used else 0.0
+    if n_used >= 2 and (n_used < MIN_POINTS_FOR_TREND or span < MIN_DAYS_FOR_TREND):
+        notes.append(f"trend over {n_used} point(s) spanning {span:.2f} days: no trend standard errors "
+                     f"(needs >= {MIN_POINTS_FOR_TREND} points over >= {MIN_DAYS_FOR_TREND:g} day: the "
+                     "residuals are correlated over about a day, method notes §5.9)")
+        a1_se = p1_se = np.nan
+    stats = pd.DataFrame({name: _describe(x) for name, x in
+                          [("amp", amp), ("ph", ph)] + [(nm, kept[nm].values)
+                                                        for nm in ("dt", "var", "mvar", "du", "dv")]},
                          index=["median", "mean", "std"]).T
+    ph_all = ev["ph"].values - (k_sch * ev["ph_schuler"].values if schuler_on and n_used else 0.0)
     rows = []
     for kind in (1, -1, 2, -2):
         sel = ev["updn"].values == kind
@@ -1084,9 +1264,10 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
         rows.append({"updn": kind, "n": int(k.sum()), "N": int(sel.sum()),
                      "mean A": float(np.mean(ev["amp"].values[k])) if k.any() else np.nan,
                      "std A": float(np.std(ev["amp"].values[k], ddof=1)) if k.sum() > 1 else np.nan,
-                     "mean φ": float(np.mean(ev["ph"].values[k])) if k.any() else np.nan,
-                     "std φ": float(np.std(ev["ph"].values[k], ddof=1)) if k.sum() > 1 else np.nan})
+                     "mean φ": float(np.mean(ph_all[k])) if k.any() else np.nan,
+                     "std φ": float(np.std(ph_all[k], ddof=1)) if k.sum() > 1 else np.nan})
     by_type = pd.DataFrame(rows).set_index("updn")
+    p_stat = np.sqrt(p_std ** 2 / n_used + p_sch ** 2) if n_used > 1 else np.nan
     return WaterTrackResult(
         events=ev, parameters=dict(events.attrs), selection=selection,
         clip_amp=float(thresholds["clip_amp"]), clip_ph=float(thresholds["clip_ph"]),
@@ -1094,11 +1275,12 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
         clip_u=tuple(float(x) for x in thresholds["clip_u"]),
         clip_v=tuple(float(x) for x in thresholds["clip_v"]),
         n_used=n_used, n_total=n_total,
-        amplitude=a_mean, amplitude_se=a_std / root_n if n_used > 1 else np.nan,
-        phase_deg=p_mean, phase_se_deg=np.hypot(p_std / root_n, p_hdg) if n_used > 1 else np.nan,
+        amplitude=a_mean, amplitude_se=a_std / root_n if honest else np.nan,
+        phase_deg=p_mean, phase_se_deg=np.hypot(p_stat, p_hdg) if honest else np.nan,
         amplitude_std=a_std, phase_std_deg=p_std,
-        amplitude_median=a_med, amplitude_median_se=1.2533 * a_std / root_n if n_used > 1 else np.nan,
-        phase_median_deg=p_med, phase_median_se_deg=1.2533 * p_std / root_n if n_used > 1 else np.nan,
+        amplitude_median=a_med, amplitude_median_se=1.2533 * a_std / root_n if honest else np.nan,
+        phase_median_deg=p_med,
+        phase_median_se_deg=np.hypot(1.2533 * p_std / root_n, p_sch) if honest else np.nan,
         amplitude_ls=als, amplitude_ls_se=als_se, phase_ls_deg=pls, phase_ls_se_deg=pls_se,
         t_mean=tm, amplitude_intercept=a0, phase_intercept_deg=p0,
         amplitude_slope_per_day=a1, amplitude_slope_per_day_se=a1_se,
@@ -1106,6 +1288,8 @@ def _summarise(events: xr.Dataset, thresholds: dict, selection: str, *,
         amplitude_n_eff=_n_eff(t, amp), phase_n_eff=_n_eff(t, ph),
         dt_median_s=float(np.median(kept["dt"].values)) if n_used else np.nan,
         stats=stats, by_type=by_type, phase_se_heading_deg=p_hdg,
+        schuler_gain=float(k_sch), schuler_gain_se=float(k_sch_se), phase_se_schuler_deg=float(p_sch),
+        notes=tuple(notes),
     )
 
 
@@ -1137,6 +1321,8 @@ def watertrack_calibration(
     clip_v: tuple[float, float] = (-100.0, 100.0),
     source_max: int | None = None,
     time_range: tuple[float, float] | None = None,
+    schuler_correction: Literal["auto"] | bool = "auto",
+    schuler_damping_hours: float = SCHULER_DAMPING_HOURS,
 ) -> WaterTrackResult:
     """Water-track calibration of a cruise: events, editing and statistics (method notes §5).
 
@@ -1151,9 +1337,10 @@ def watertrack_calibration(
         already that long are kept as they are). None: use the ensembles as given.
     n_refs, i_ref, up_thresh, down_thresh, turn_speed, turn_thresh, dtmax, min_n_fixes, \
 steady_thresh, reference_bins, pg_min, shift_range_s, shift_step_s, use_shifted_times, \
-phase_prior_deg, var_scale
+phase_prior_deg, var_scale, schuler_correction, schuler_damping_hours
         Event search and estimate, keyword-only: see :func:`watertrack_events` (defaults:
-        [P10] window 9, (1, 3, 6, 8); thresholds 3 m/s, 3 m/s, 2 m/s, 60°; dtmax 360 s).
+        [P10] window 9, (1, 3, 6, 8); thresholds 3 m/s, 3 m/s, 2 m/s, 60°; dtmax 360 s; the
+        Schuler correction on gyro-only cruises, damping 1.5 h).
     clip_amp, clip_ph, clip_var, clip_dt, clip_u, clip_v
         Editing, keyword-only: see :func:`edit_points` (defaults 0.04, 3°, 0.05 (m/s)² —
         pycurrents; [P10] used 0.07 —, 60 s, ±100 m/s).
@@ -1182,7 +1369,8 @@ phase_prior_deg, var_scale
         steady_thresh=steady_thresh, reference_bins=reference_bins, pg_min=pg_min,
         shift_range_s=shift_range_s, shift_step_s=shift_step_s,
         use_shifted_times=use_shifted_times, phase_prior_deg=phase_prior_deg,
-        var_scale=var_scale)
+        var_scale=var_scale, schuler_correction=schuler_correction,
+        schuler_damping_hours=schuler_damping_hours)
     if events.sizes["event"] == 0:
         raise InsufficientDataError(
             f"no water-track events in the cruise ({cruise.sizes['time']} ensembles): no window of "
@@ -1268,7 +1456,9 @@ def table4(rotated: WaterTrackResult, unrotated: WaterTrackResult | None = None,
     afresh, as [P10]: 155 of 172), "all, no rotation" (`unrotated`, when given). Columns
     :data:`TABLE4_COLUMNS`: counts, means and their SE, std (N − 1), 30-day slopes (30 × the
     per-day ``np.polyfit`` slope) and their SE; A dimensionless, φ degrees counter-clockwise.
-    Render with ``to_csv``, ``to_latex`` or :func:`markdown_table`.
+    Render with ``to_csv``, ``to_latex`` or :func:`markdown_table`. An SE that cannot be
+    honest is NaN; ``attrs["notes"]`` (row → text) says why, and :func:`markdown_table`
+    prints those notes under the table.
 
     Parameters
     ----------
@@ -1280,13 +1470,17 @@ def table4(rotated: WaterTrackResult, unrotated: WaterTrackResult | None = None,
         Worst source flag allowed in the "no attitude gaps" row (default 1: attitude or
         interpolated).
     """
-    rows = {"all points": _table4_row(rotated),
-            "no attitude gaps": _table4_row(rotated.subset(source_max=source_max,
-                                                           label="no attitude gaps"))}
+    nog = rotated.subset(source_max=source_max, label="no attitude gaps")
+    rows = {"all points": _table4_row(rotated), "no attitude gaps": _table4_row(nog)}
+    rows_notes = {"no attitude gaps": nog.notes}
     if unrotated is not None:
         rows["all, no rotation"] = _table4_row(unrotated)
+    notes = {"all points": rotated.notes, "no attitude gaps": rows_notes.pop("no attitude gaps")}
+    if unrotated is not None:
+        notes["all, no rotation"] = unrotated.notes
     df = pd.DataFrame.from_dict(rows, orient="index")[list(TABLE4_COLUMNS)]
     df.index.name = "description"
+    df.attrs["notes"] = {k: "; ".join(v) for k, v in notes.items() if v}
     df.attrs["units"] = {"A": "1 (multiplies the measured velocity)",
                          "φ": "degrees counter-clockwise, gyro to transducer",
                          "slope": "change over 30 days (30 x per-day linear trend)"}
@@ -1308,5 +1502,9 @@ def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *
     index : bool, keyword-only
         Include the index as the first column (default True).
     """
-    return _markdown_table(df, {**_TABLE4_FORMATS, **(formats or {})}, index=index)
+    text = _markdown_table(df, {**_TABLE4_FORMATS, **(formats or {})}, index=index)
+    notes = df.attrs.get("notes") or {}
+    if notes:
+        text += "\n" + "".join(f"- {row}: {note}\n" for row, note in notes.items())
+    return text
 
