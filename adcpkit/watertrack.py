@@ -104,6 +104,54 @@ kept ("edited") points: mean, median, std (N−1), SE of the mean ``s/√N`` and
 ``ẑ = Σ conj(ΔU_R)·ΔU_GPS / Σ|ΔU_R|²`` with ``SE = σ_v/√Σ|ΔU_R|²``; the lag-1 autocorrelation
 ``N_eff = N(1−ρ)/(1+ρ)``; per-event-type statistics as a diagnostic.
 
+Gyro-only cruises: the Schuler deflection (``schuler_correction="auto"``)
+------------------------------------------------------------------------
+Without a heading correction an event measures φ plus the gyro error ε of its sets (the after
+set for an acceleration from rest, the before set for a stop, a mixture for turns). A constant
+calibration should remove the time-mean ε underway (a heading error matters in proportion to
+the ship's speed), but every event samples the gyro's Schuler transient at the same phase: a
+north-velocity change excites a damped 84-min oscillation (method notes §9.3), and the after
+set, 25-40 min after the jump, sits near its first extremum. So the edited mean is biased,
+by +1.13 SE (about +0.15°) over 32 simulated 2-day p10 cruises with the default gyro (K = 1,
+damping 1.5 h), +1.6 SE at K = 2 (``benchmarks/mc_se_honesty.py``). No SE can absorb a bias
+common to all events. [DERIVED] adcpkit predicts it instead: the unit-gain Schuler response
+to the GPS north velocity and latitude (:func:`adcpkit.heading.schuler_regressor_deg`,
+damping ``schuler_damping_hours``) gives each event's phase deflection ``ph_schuler``
+(:func:`_schuler_phase`), relative to its time mean over the ensembles underway; the gain K
+is fitted on the edited points (``ph_i = a + K·ph_schuler,i + e_i``) against a weak prior
+:data:`SCHULER_GAIN_PRIOR` (1 ± 2: the design value, wide enough for the data to decide; with
+30 points the data alone give K to ±0.4), and every phase statistic uses ``ph − K·ph_schuler``.
+The SE adds ``|mean ph_schuler|·sd(K)`` in quadrature (``phase_se_schuler_deg``, typically
+0.01-0.03°). Measured (32 seeds, z of the phase against φ + the time-mean ε underway):
+
+============================  ==============  ==============
+gyro (simulator)              uncorrected     corrected
+============================  ==============  ==============
+K = 1, damping 1.5 h          +1.13 / 0.98    +0.30 / 1.01
+K = 2                         +1.61 / 1.02    +0.40 / 1.08
+K = 3                         +1.83 / 1.07    +0.52 / 1.13
+damping 0.75 h / 2.5 h        +0.90 / +1.25   +0.22 / +0.33
+K = 2, damping 2.5 h                          +0.46 / 1.14
+K = 0 (no Schuler response)   +0.18 / 0.94    +0.14 / 0.98
+============================  ==============  ==============
+
+(z mean / z std; +0.1 to +0.3 is the floor of these cruises: +0.14 with the attitude
+correction.) The residual grows with K by ~0.1 SE per unit: the predicted response from
+ensemble-end positions has a mean underway ~8 % above the true one. Heading-corrected cruises
+(a ``heading_correction`` variable) are left alone: the correction already removes the gyro
+error, including its Schuler part. ``schuler_correction=False`` gives the CODAS phases.
+
+SEs that cannot be honest
+-------------------------
+With fewer than :data:`MIN_POINTS_FOR_SE` (5) edited points the mean's SE ``s/√N`` is itself
+too uncertain (z-std ``√((N−1)/(N−3))``: 1.41 at N = 5, infinite at N = 3), so every SE of the
+result is NaN and ``notes`` says why; the estimates are still given. A point whose window has
+fewer than :data:`MIN_HDG_SE_ENSEMBLES` ensembles with a ``heading_correction_se`` gets a NaN
+``ph_hdg_se`` and the phase SE of any mean containing it is NaN; a trend over fewer than
+:data:`MIN_POINTS_FOR_TREND` points or a span under :data:`MIN_DAYS_FOR_TREND` day (residuals
+correlate over about a day, §5.9) has NaN SEs. Table 4 carries these notes in
+``attrs["notes"]`` and :func:`markdown_table` prints them under the table.
+
 Degenerate inputs
 -----------------
 No event at all raises :class:`~adcpkit.exceptions.InsufficientDataError`; a reference layer
@@ -200,8 +248,9 @@ _TABLE4_FORMATS = {"mean A": "{:.4f}", "SE A": "{:.5f}", "mean φ": "{:.3f}", "S
 
 #: Prior of the gyro's Schuler gain K for the gyro-only correction (method notes §9.3: K = 1 is a
 #: compass whose transient peak equals the steady-state change of steaming error; badly tuned
-#: gyros reach K ≈ 2.5-3), [ASSUMPTION] mean and sd.
-SCHULER_GAIN_PRIOR = (1.0, 1.0)
+#: gyros reach K ≈ 2.5-3), [ASSUMPTION] mean and sd: weak, so that the data decide (module
+#: docstring "Gyro-only cruises").
+SCHULER_GAIN_PRIOR = (1.0, 2.0)
 #: Schuler period (s) and damping e-folding time (h) of the predicted deflection (method notes
 #: §9.3: 84.4 min; "two or three hours" to settle, e-folding 1.5 h), [ASSUMPTION] for the damping.
 SCHULER_PERIOD_S = 5063.0

@@ -6,10 +6,15 @@ z = (estimate − truth)/SE over seeds for four scenarios on short p10-preset cr
 ``model`` (the attitude comes online after 60 % of the cruise, so most dh is model-filled) and
 ``clock`` (GPS stamps 30 s early, pitfall 5; the water-track median ``dt`` is estimated and
 given to the bottom track as ``fix_time_offset_s``). In ``gyro`` the
-water-track truth is φ plus the mean gyro error of the ensembles underway (≥ 2 m/s: an event's
-velocity jump is dominated by its underway side), the bottom-track truth φ plus the mean
-gyro error over the segment. An honest SE gives z-std ≈ 1 (sampling limits
-over 32 seeds: ±0.13 at one sd).
+water-track truth is φ plus the time-mean gyro error of the ship underway (≥ 2 m/s): the
+constant that a gyro-only calibration should remove, since a heading error matters in
+proportion to the ship's speed; weighted by ensemble length, because counting ensembles would
+weigh the 1-min bottom-track ensembles five times (a difference of −0.27 ± 0.22 SE on seeds
+0-11). The
+water track recovers it after removing each event's predicted Schuler deflection
+(``adcpkit.watertrack``, "Gyro-only cruises"). The bottom-track truth is φ plus the mean gyro
+error over the segment. An honest SE gives z-std ≈ 1 (sampling limits over 32 seeds: ±0.13 at
+one sd).
 
 Usage: python benchmarks/mc_se_honesty.py [--seeds 32] [--first-seed 0]
 """
@@ -57,9 +62,11 @@ def scenario(name: str, seed: int) -> dict[str, list[float]]:
         bt = bottomtrack_calibration(cor, btplot=False, fix_time_offset_s=dt)
     phi = truth.attrs["phase_deg"]  # φ + β
     eps = truth["gyro_error"].values
-    if name == "gyro":  # WT sees the gyro error of the ship underway (the after/before set)
+    if name == "gyro":  # WT: the time-mean gyro error of the ship underway (module docstring)
         underway = np.hypot(truth["u_ship"].values, truth["v_ship"].values) >= 2.0
-        phi_wt = truth.attrs["transducer_phase_deg"] + float(np.mean(eps[underway]))
+        length = (ds["time"].values - ds["time_start"].values) / np.timedelta64(1, "s")
+        phi_wt = truth.attrs["transducer_phase_deg"] + float(np.average(eps[underway],
+                                                                        weights=length[underway]))
     else:
         phi_wt = phi
     out = {"WT A": [(wt.amplitude - truth.attrs["amplitude"]) / wt.amplitude_se],

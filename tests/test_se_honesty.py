@@ -13,9 +13,11 @@ scenario: the z-std lies in [0.85, 1.15] (the sampling sd of a z-std from 32 val
 so an honest SE fails this one time in four; the seeds are fixed, so the test is a regression
 guard on the measured values, quoted in docs/calibration.md) and |mean z| < 0.75 (≥ 5 sampling
 sd of the mean: catches a pitfall-sized bias such as an uncorrected clock offset in BT, z-std
-2.0 and A z-std 0.5 before the fix). Known bias kept out of the mean test: the gyro-only
-water-track phase, +1.26 SE, from the Schuler transient after accelerations that every
-acceleration event carries (a limit of gyro-only calibration, documented). One band is wider:
+2.0 and A z-std 0.5 before the fix). The gyro-only water-track phase is held to the same
+bands: without its Schuler correction it was biased by +1.13 SE (the Schuler transient after
+each acceleration, which every event samples); with it +0.30 (``watertrack`` module docstring,
+"Gyro-only cruises"), and the test checks that switching the correction off fails the mean
+test. One band is wider:
 the gyro-only bottom-track phase has z-std 1.152 on seeds 0-31 (1.08 on seeds 32-63): the gyro
 error varies inside a segment (Schuler transient of the 40° course change, harmonics) and the
 fit weights it differently from the segment mean that is the truth; asserted ≤ 1.2.
@@ -57,7 +59,17 @@ def test_z_std_in_band(zscores, name):
         assert np.all(np.isfinite(z)), (name, key)
         hi = 1.2 if (name, key) == ("gyro", "BT phi") else 1.15
         assert 0.85 <= z.std(ddof=1) <= hi, (name, key, z.std(ddof=1))
-        if (name, key) != ("gyro", "WT phi"):
-            assert abs(z.mean()) < 0.75, (name, key, z.mean())
-    if name == "gyro":
-        assert 0.0 < zscores[name]["WT phi"].mean() < 2.0
+        assert abs(z.mean()) < 0.75, (name, key, z.mean())
+
+
+@pytest.mark.slow
+def test_gyro_only_phase_needs_the_schuler_correction(monkeypatch):
+    """Without the Schuler correction the gyro-only water-track phase fails the mean test
+    (+1.13 SE over seeds 0-31; 16 seeds here, sampling sd of the mean 0.25): the check that
+    the correction, not the truth definition, removed the bias."""
+    import functools
+
+    monkeypatch.setattr(mc, "watertrack_calibration",
+                        functools.partial(mc.watertrack_calibration, schuler_correction=False))
+    z = np.array([mc.scenario("gyro", seed)["WT phi"][0] for seed in range(16)])
+    assert z.mean() > 0.75, z.mean()
