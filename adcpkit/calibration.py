@@ -42,7 +42,8 @@ import numpy as np
 import xarray as xr
 
 from . import bottomtrack, heading, watertrack
-from .combine import PhaseCombination, PhaseEstimate, combine_phases, inconsistency_note
+from .combine import (PhaseCombination, PhaseEstimate, combine_amplitudes, combine_phases,
+                      inconsistency_note)
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
 from .rotation import rotate
 from .schema import append_history, check_cruise
@@ -228,16 +229,17 @@ def bt_estimate_records(bt) -> list[dict]:
 def wt_estimate_record(wt, corrected: bool) -> dict:
     """The water-track selection used for the final values, as a plain record: the events with
     no attitude gap in their window when the cruise was heading-corrected with source flags and
-    that leaves >= 2 points, else all points."""
+    that leaves enough points for a phase SE (watertrack.MIN_POINTS_FOR_SE), else all points."""
     sel = wt
     if corrected and (wt.events["source_max"].values >= 0).any():
         sub = wt.subset(source_max=1, label="no attitude gaps", warn=False)
-        if sub.n_used >= 2:
+        if sub.n_used >= 2 and (np.isfinite(sub.phase_se_deg) or not np.isfinite(wt.phase_se_deg)):
             sel = sub
     return {"selection": sel.selection, "amplitude": float(sel.amplitude),
             "amplitude_se": float(sel.amplitude_se), "phase_deg": float(sel.phase_deg),
             "phase_se_deg": float(sel.phase_se_deg), "n_used": int(sel.n_used),
-            "n_total": int(sel.n_total), "result": sel}
+            "n_total": int(sel.n_total), "result": sel,
+            "notes": [n for n in sel.notes if not n.startswith("trend")]}
 
 
 def _select_bt(records: list[dict], which: str) -> list[dict]:
@@ -295,6 +297,8 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
                      "(the editing needs at least 2); not used")
         wt_record = None
     if wt_record is not None:
+        for n in wt_record.get("notes", ()):
+            _note(notes, f"water track {wt_record['selection']}: {n}")
         estimates.append(PhaseEstimate(f"WT {wt_record['selection']}", wt_record["phase_deg"],
                                        wt_record["phase_se_deg"]))
         sources.append(f"water track {wt_record['selection']} ({wt_record['n_used']} of "
@@ -309,7 +313,9 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
     if not estimates:
         raise InsufficientDataError("neither bottom track nor water track gives a usable phase"
                                     + (": " + "; ".join(notes) if notes else ""))
-    comb = combine_phases(estimates, alpha=alpha)
+    comb = combine_phases(estimates, alpha=alpha, warn=False)
+    for n in comb.left_out:
+        _note(notes, f"left out of the phase combination: {n}")
     if comb.exact_labels:
         _note(notes, f"zero standard error (zero scatter, e.g. noise-free data) in "
                      f"{', '.join(comb.exact_labels)}: taken as exact; the phase SE of 0 is a lower "
@@ -322,20 +328,18 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
     else:
         if not rows:
             raise InsufficientDataError("no amplitude: water track is not usable and neither is bottom track")
-        a = np.array([r["amplitude"] for r in rows], dtype=float)
-        se_a = np.array([r["amplitude_se"] for r in rows], dtype=float)
-        ok = np.isfinite(a) & np.isfinite(se_a) & (se_a >= 0)
-        if not ok.any():
-            raise InsufficientDataError("no amplitude: water track is not usable and no bottom-track "
-                                        "fit has a finite amplitude and SE")
-        a, se_a = a[ok], se_a[ok]
-        if (se_a == 0).any():  # zero scatter: the exact fits carry all the weight (combine.py)
-            amplitude, amplitude_se = float(np.mean(a[se_a == 0])), 0.0
+        try:
+            ac = combine_amplitudes([(f"BT {r['label']}", r["amplitude"], r["amplitude_se"]) for r in rows],
+                                    warn=False)
+        except InsufficientDataError as err:
+            raise InsufficientDataError(f"no amplitude: water track is not usable and no bottom-track "
+                                        f"fit has a finite amplitude and SE ({err})") from None
+        for n in ac.left_out:
+            _note(notes, f"left out of the amplitude combination: {n}")
+        amplitude, amplitude_se = ac.amplitude, ac.amplitude_se
+        if ac.exact_labels:  # zero scatter: the exact fits carry all the weight (combine.py)
             _note(notes, "bottom-track amplitude with zero standard error (zero scatter): taken as "
                          "exact; its SE of 0 is a lower limit")
-        else:
-            w = 1.0 / se_a ** 2
-            amplitude, amplitude_se = float(np.sum(w * a) / np.sum(w)), float(np.sum(w) ** -0.5)
         amp_src = "bottom track (inverse-variance mean of the fits used for the phase)"
         if amplitude_from == "watertrack":
             _note(notes, "amplitude from bottom track (no water track); BT and WT scale factors can "

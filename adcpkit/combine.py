@@ -10,23 +10,34 @@ estimates with SE 0, stated as a lower limit in ``summary()`` and ``exact_labels
 chi-square measures the other estimates against it and is infinite (inconsistent) when exact
 estimates disagree by more than 10⁻⁹ degrees. Only a negative or NaN SE is refused.
 The amplitude comes from water tracking by default (bottom-track and water-track scale factors
-differ by ~0.3-1 %, pitfall 14).
+differ by ~0.3-1 %, pitfall 14); :func:`combine_amplitudes` combines bottom-track amplitudes
+the same way when it must.
 
-Entry points: :func:`combine_phases`, :func:`acquisition_settings`.
+Estimates without a standard error (issue 13 part 3). A stage withholds an SE it cannot give
+honestly (NaN: e.g. a water-track mean of fewer than 5 points, see :mod:`adcpkit.watertrack`).
+Such an estimate cannot be weighted, so it is left out of the combination, and the result says
+so: ``left_out`` names each estimate and why, ``summary()`` prints it, and a
+:class:`~adcpkit.exceptions.CalibrationQualityWarning` is issued (``warn=False`` when the
+caller reports the notes itself). When no estimate has a usable SE the combination raises
+:class:`~adcpkit.exceptions.InsufficientDataError` naming them, rather than give an SE.
+
+Entry points: :func:`combine_phases`, :func:`combine_amplitudes`, :func:`acquisition_settings`.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
 from scipy import stats
 
-from .exceptions import InsufficientDataError
+from .exceptions import CalibrationQualityWarning, InsufficientDataError
 
-__all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "acquisition_settings",
-           "EXACT_TOLERANCE_DEG", "inconsistency_note"]
+__all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "AmplitudeCombination",
+           "combine_amplitudes", "acquisition_settings", "EXACT_TOLERANCE_DEG",
+           "inconsistency_note"]
 
 #: Largest disagreement between zero-SE (exact) estimates still called consistent, degrees
 #: (float round-off of a phase, ~1e-12 deg, with margin).
@@ -91,6 +102,9 @@ class PhaseCombination:
         Labels of the inputs with a zero total SE (module docstring): when not empty they carry
         all the weight and ``phase_se_deg`` = 0 is a lower limit (zero scatter), not a
         measured uncertainty.
+    left_out : tuple of str
+        One line per input estimate not combined, naming it and why (no standard error, or a
+        non-finite phase): module docstring.
     """
 
     phase_deg: float
@@ -104,6 +118,7 @@ class PhaseCombination:
     weights: tuple[float, ...]
     estimates: tuple[PhaseEstimate, ...] = field(repr=False)
     exact_labels: tuple[str, ...] = ()
+    left_out: tuple[str, ...] = ()
 
     def summary(self) -> str:
         """Text summary: inputs, weights, combined value and the consistency test."""
@@ -120,6 +135,7 @@ class PhaseCombination:
             verdict = "consistent" if self.consistent else "INCONSISTENT"
             lines.append(f"  chi2 = {self.chi2:.3f} on {self.dof} dof, p = {self.p_value:.3f}: {verdict} "
                          f"at alpha = {self.alpha}")
+        lines += [f"  left out: {n}" for n in self.left_out]
         return "\n".join(lines)
 
     def to_xarray(self) -> xr.Dataset:
@@ -136,11 +152,25 @@ class PhaseCombination:
         ds.attrs = {"phase_deg": self.phase_deg, "phase_se_deg": self.phase_se_deg,
                     "plain_mean_deg": self.plain_mean_deg, "chi2": self.chi2, "dof": self.dof,
                     "p_value": self.p_value, "consistent": int(self.consistent), "alpha": self.alpha,
-                    "exact_estimates": "; ".join(self.exact_labels)}
+                    "exact_estimates": "; ".join(self.exact_labels),
+                    "left_out": "; ".join(self.left_out)}
         return ds
 
 
-def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
+def _left_out_reason(value: float, se: float, what: str) -> str:
+    if not np.isfinite(value):
+        return f"no finite {what}"
+    return ("no standard error (the stage withheld it, e.g. too few points for an honest one); "
+            "an estimate without an SE cannot be weighted")
+
+
+def _report_left_out(left_out: list[str], kind: str, warn: bool) -> None:
+    if left_out and warn:
+        warnings.warn(f"{kind} combination: left out " + "; ".join(left_out),
+                      CalibrationQualityWarning, stacklevel=3)
+
+
+def combine_phases(estimates, *, alpha: float = 0.01, warn: bool = True) -> PhaseCombination:
     """Combine phase estimates by inverse-variance weighting with systematic floors (6.1).
 
     Parameters
@@ -149,6 +179,9 @@ def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
         The estimates, degrees counter-clockwise.
     alpha : float, keyword-only
         Significance of the chi-square consistency test (default 0.01).
+    warn : bool, keyword-only
+        Warn (:class:`~adcpkit.exceptions.CalibrationQualityWarning`) when an estimate is left
+        out (default True; the result's ``left_out`` says it either way).
 
     Returns
     -------
@@ -157,7 +190,7 @@ def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
     Raises
     ------
     InsufficientDataError
-        No estimate with a finite phase and SE.
+        No estimate with a finite phase and SE (the message names those left out).
     ValueError
         A negative standard error or systematic floor.
 
@@ -170,10 +203,16 @@ def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
     >>> round(c.phase_deg, 3), round(c.phase_se_deg, 3), round(c.plain_mean_deg, 4)
     (2.499, 0.045, 2.4835)
     """
-    est = tuple(e if isinstance(e, PhaseEstimate) else PhaseEstimate(*e) for e in estimates)
-    est = tuple(e for e in est if np.isfinite(e.phase_deg) and np.isfinite(e.total_se_deg))
+    given = tuple(e if isinstance(e, PhaseEstimate) else PhaseEstimate(*e) for e in estimates)
+    good = [bool(np.isfinite(e.phase_deg) and np.isfinite(e.total_se_deg)) for e in given]
+    est = tuple(e for e, g in zip(given, good) if g)
+    left_out = [f"{e.label!r} ({e.phase_deg:.3f} deg): "
+                + _left_out_reason(e.phase_deg, e.total_se_deg, "phase")
+                for e, g in zip(given, good) if not g]
     if not est:
-        raise InsufficientDataError("no finite phase estimate to combine")
+        raise InsufficientDataError("no phase estimate with a finite value and standard error to "
+                                    "combine" + (": left out " + "; ".join(left_out) if left_out else ""))
+    _report_left_out(left_out, "phase", warn)
     for e in est:
         if e.se_deg < 0 or e.systematic_deg < 0:
             raise ValueError(f"estimate {e.label!r} has a negative standard error or systematic "
@@ -201,7 +240,105 @@ def combine_phases(estimates, *, alpha: float = 0.01) -> PhaseCombination:
         phase_deg=mean, phase_se_deg=se, plain_mean_deg=float(np.mean(phi)), chi2=chi2, dof=dof,
         p_value=p, consistent=bool(dof == 0 or p >= alpha), alpha=alpha,
         weights=tuple(float(x) for x in w_norm), estimates=est,
-        exact_labels=tuple(e.label for e, x in zip(est, exact) if x))
+        exact_labels=tuple(e.label for e, x in zip(est, exact) if x), left_out=tuple(left_out))
+
+
+@dataclass(frozen=True)
+class AmplitudeCombination:
+    """Inverse-variance combination of amplitude (scale factor) estimates.
+
+    Attributes
+    ----------
+    amplitude, amplitude_se : float
+        ``Σ w A / Σ w`` with ``w = 1/SE²`` and ``(Σ w)^{-1/2}`` (dimensionless); with zero-SE
+        (exact) inputs their mean and SE 0, a lower limit.
+    labels : tuple of str
+        The estimates combined, in input order.
+    weights : tuple of float
+        Their normalised weights.
+    exact_labels : tuple of str
+        Inputs with SE 0 (they carry all the weight).
+    left_out : tuple of str
+        One line per input not combined, naming it and why.
+    """
+
+    amplitude: float
+    amplitude_se: float
+    labels: tuple[str, ...]
+    weights: tuple[float, ...]
+    exact_labels: tuple[str, ...] = ()
+    left_out: tuple[str, ...] = ()
+
+    def summary(self) -> str:
+        """Text summary: inputs and weights, the combined value, what was left out."""
+        lines = [f"amplitude combination (inverse-variance): {self.amplitude:.5f} +/- {self.amplitude_se:.5f}"]
+        lines += [f"  {lab:<32s} weight {w:5.3f}" for lab, w in zip(self.labels, self.weights)]
+        if self.exact_labels:
+            lines.append(f"  zero standard error in {', '.join(self.exact_labels)}: taken as exact; "
+                         "the SE of 0 is a lower limit")
+        lines += [f"  left out: {n}" for n in self.left_out]
+        return "\n".join(lines)
+
+    def to_xarray(self) -> xr.Dataset:
+        """Weights on an ``estimate`` dimension, the combination in attrs."""
+        ds = xr.Dataset({"weight": ("estimate", list(self.weights),
+                                    {"units": "1", "long_name": "normalised weight"})},
+                        coords={"estimate": list(self.labels)})
+        ds.attrs = {"amplitude": self.amplitude, "amplitude_se": self.amplitude_se,
+                    "exact_estimates": "; ".join(self.exact_labels),
+                    "left_out": "; ".join(self.left_out)}
+        return ds
+
+
+def combine_amplitudes(estimates, *, warn: bool = True) -> AmplitudeCombination:
+    """Combine amplitude estimates by inverse variance, saying which were left out.
+
+    Parameters
+    ----------
+    estimates : sequence of (label, amplitude, amplitude_se)
+        Scale factors (dimensionless) and their standard errors.
+    warn : bool, keyword-only
+        Warn (:class:`~adcpkit.exceptions.CalibrationQualityWarning`) when an estimate is left
+        out (default True).
+
+    Returns
+    -------
+    AmplitudeCombination
+
+    Raises
+    ------
+    InsufficientDataError
+        No estimate with a finite amplitude and a finite SE >= 0 (the message names them).
+
+    Examples
+    --------
+    >>> c = combine_amplitudes([("BT 1", 1.002, 0.001), ("BT 2", 1.004, 0.002), ("BT 3", 1.01, float("nan"))],
+    ...                        warn=False)
+    >>> round(c.amplitude, 4), c.left_out[0].split(":")[0]
+    (1.0024, "'BT 3' (1.01000)")
+    """
+    rows = [(str(lab), float(a), float(se)) for lab, a, se in estimates]
+    good = [bool(np.isfinite(a) and np.isfinite(se) and se >= 0) for _, a, se in rows]
+    ok = [r for r, g in zip(rows, good) if g]
+    left_out = [f"{lab!r} ({a:.5f}): " + (_left_out_reason(a, se, "amplitude") if not (se < 0)
+                                         else "a negative standard error")
+                for (lab, a, se), g in zip(rows, good) if not g]
+    if not ok:
+        raise InsufficientDataError("no amplitude estimate with a finite value and standard error to "
+                                    "combine" + (": left out " + "; ".join(left_out) if left_out else ""))
+    _report_left_out(left_out, "amplitude", warn)
+    a = np.array([r[1] for r in ok])
+    se = np.array([r[2] for r in ok])
+    exact = se == 0
+    if exact.any():
+        amp, amp_se, w = float(np.mean(a[exact])), 0.0, exact / exact.sum()
+    else:
+        wt = 1.0 / se ** 2
+        amp, amp_se, w = float(np.sum(wt * a) / np.sum(wt)), float(np.sum(wt) ** -0.5), wt / wt.sum()
+    return AmplitudeCombination(amplitude=amp, amplitude_se=amp_se, labels=tuple(r[0] for r in ok),
+                                weights=tuple(float(x) for x in w),
+                                exact_labels=tuple(r[0] for r, x in zip(ok, exact) if x),
+                                left_out=tuple(left_out))
 
 
 def acquisition_settings(phase_deg: float, amplitude: float, *, transducer_angle_deg: float | None = None,

@@ -130,7 +130,9 @@ gyro (simulator)              uncorrected     corrected
 K = 1, damping 1.5 h          +1.13 / 0.98    +0.30 / 1.01
 K = 2                         +1.61 / 1.02    +0.40 / 1.08
 K = 3                         +1.83 / 1.07    +0.52 / 1.13
-damping 0.75 h / 2.5 h        +0.90 / +1.25   +0.22 / +0.33
+damping 0.75 h                +0.90 / 0.93    +0.22 / 0.95
+damping 2.5 h                 +1.25 / 1.01    +0.33 / 1.04
+damping 4 h                                   +0.32 / 1.12
 K = 2, damping 2.5 h                          +0.46 / 1.14
 K = 0 (no Schuler response)   +0.18 / 0.94    +0.14 / 0.98
 ============================  ==============  ==============
@@ -1235,14 +1237,16 @@ def _schuler_gain(g: np.ndarray, y: np.ndarray):
     n = y.size
     if n < 2:
         return k0, sk
+    # exact points (zero scatter to round-off): the least-squares gain, or the prior without
+    # any spread of g
+    k_ls = sgy / sgg if sgg > 0 else 0.0
+    tiny = (1e-12 * max(1.0, float(np.max(np.abs(y))))) ** 2 * n
+    if float(np.sum((yc - k_ls * gc) ** 2)) <= tiny:
+        return (float(k_ls), 0.0) if sgg > 0 else (k0, sk)
     k = k0
     var_k = sk ** 2
     for _ in range(3):
-        s2 = float(np.sum((yc - k * gc) ** 2)) / max(n - 1, 1)
-        if s2 == 0.0:
-            if sgg > 0:
-                return sgy / sgg, 0.0
-            return k0, sk
+        s2 = max(float(np.sum((yc - k * gc) ** 2)) / max(n - 1, 1), tiny / n)
         var_k = 1.0 / (sgg / s2 + 1.0 / sk ** 2)
         k = var_k * (sgy / s2 + k0 / sk ** 2)
     return float(k), float(np.sqrt(var_k))
