@@ -598,3 +598,174 @@ def test_events_carry_the_heading_uncertainty(synthetic):
     early = ev["i_start"].values + 9 <= n // 2
     assert np.allclose(ev["ph_hdg_se"].values[early], 0.01)
     assert np.all(ev["hdg_gap"].values[early] == -1)
+
+
+# --------------------------------------------------------------------------------------------
+# gyro-only cruises: the Schuler deflection (issue 13 part 3)
+# --------------------------------------------------------------------------------------------
+
+GYRO_SIM = dict(duration_days=2.0, dt=5.0, initial_transit_days=0.05, attitude_online_dday=None,
+                n_long_gaps=0, forced_gaps_dday=(), leg_km=(25.0, 35.0), station_hours=(0.9, 1.3),
+                bt_runs=())
+
+
+def _time_mean_underway(ds, truth):
+    """φ + the time-mean gyro error of the ship underway (>= 2 m/s), the gyro-only truth."""
+    under = np.hypot(truth["u_ship"].values, truth["v_ship"].values) >= 2.0
+    length = (ds["time"].values - ds["time_start"].values) / np.timedelta64(1, "s")
+    eps = truth["gyro_error"].values
+    return truth.attrs["transducer_phase_deg"] + np.average(eps[under], weights=length[under])
+
+
+@pytest.fixture(scope="module")
+def gyro_k3():
+    """A 2-day p10-preset cruise (~30 events, 5-min ensembles throughout) with a badly tuned
+    gyro, K = 3 (method notes §9.3), gyro only."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return adcpkit.simulate.cruise("p10", seed=0, schuler_gain=3.0, **GYRO_SIM)
+
+
+def test_predicted_schuler_deflection_matches_the_simulated_gyro(gyro_k3):
+    """``ph_schuler`` (unit gain, from the GPS north velocity) times the true K = 3 against each
+    event's deflection computed here from the simulator's own Schuler error (truth
+    ``schuler_error``) with the first-order formula ``Re(D·conj(ΔU_R))/|ΔU_R|²``,
+    ``D = ⟨ε U_R⟩_after − ⟨ε U_R⟩_before``, relative to its time mean underway: correlated
+    (r > 0.99) and of the same size (regression slope 0.9-1.1, mean offset < 0.05°; the
+    predicted response is driven by 5-min positions with 30-m GPS noise, the simulated one by
+    the 5-s track). The events' mean deflection (+0.33°) is the bias a gyro-only calibration
+    would carry."""
+    from adcpkit.reflayer import reference_layer
+
+    ds, truth = gyro_k3
+    r = watertrack_calibration(ds)
+    ev = r.events
+    ref = reference_layer(ds)
+    U = ref["u_ship_water"].values + 1j * ref["v_ship_water"].values
+    eps = truth["schuler_error"].values
+    length = (ds["time"].values - ds["time_start"].values) / np.timedelta64(1, "s")
+    under = np.hypot(truth["u_ship"].values, truth["v_ship"].values) >= 2.0
+    mean_under = np.average(eps[under], weights=length[under])
+    true_defl = []
+    for k in ev["i_start"].values:
+        before, after = slice(k + 1, k + 4), slice(k + 6, k + 9)
+        dU = np.mean(U[after]) - np.mean(U[before])
+        D = np.mean(eps[after] * U[after]) - np.mean(eps[before] * U[before])
+        true_defl.append((D * np.conj(dU)).real / abs(dU) ** 2 - mean_under)
+    pred = 3.0 * ev["ph_schuler"].values               # the simulator's K
+    true_defl = np.asarray(true_defl)
+    assert np.corrcoef(pred, true_defl)[0, 1] > 0.99    # measured 0.999
+    assert 0.9 < np.polyfit(true_defl, pred, 1)[0] < 1.1  # 0.99
+    assert abs(np.mean(pred - true_defl)) < 0.05          # degrees; -0.03 (the underway mean)
+    assert np.ptp(true_defl) > 1.0 and np.mean(true_defl) > 0.2   # 3.2 deg and +0.33 deg at K = 3
+
+
+def test_gyro_only_phase_is_corrected_for_the_schuler_deflection(gyro_k3):
+    """Gyro only, K = 3: the corrected mean (K fitted against the prior 1 ± 2) is closer to φ +
+    the time-mean gyro error underway than the CODAS mean (seed 0: +1.1 against +1.9 SE), the
+    fitted K is within 3 sd of 3, and the SE carries the K uncertainty. One cruise's noise
+    (SE ≈ 0.2° from ~30 points) cannot show the bias itself; its 32-seed z-scores are in
+    benchmarks/mc_se_honesty.py and tests/test_se_honesty.py."""
+    ds, truth = gyro_k3
+    phi = _time_mean_underway(ds, truth)
+    r = watertrack_calibration(ds)
+    raw = watertrack_calibration(ds, schuler_correction=False)
+    assert r.parameters["schuler_correction"] == 1 and raw.parameters["schuler_correction"] == 0
+    assert np.all(raw.events["ph_schuler"].values == 0) and np.isnan(raw.schuler_gain)
+    assert abs(r.phase_deg - phi) < abs(raw.phase_deg - phi)
+    assert abs(r.phase_deg - phi) < 3 * r.phase_se_deg
+    assert abs(r.schuler_gain - 3.0) < 3 * r.schuler_gain_se
+    assert r.phase_se_schuler_deg > 0
+    assert r.phase_se_deg == pytest.approx(np.sqrt(r.phase_std_deg ** 2 / r.n_used
+                                                   + r.phase_se_schuler_deg ** 2))
+    # the raw timslip column is untouched; the statistics use ph - K·ph_schuler
+    np.testing.assert_array_equal(r.events["ph"].values, raw.events["ph"].values)
+    k = r.events["edited"].values
+    corrected = r.events["ph"].values[k] - r.schuler_gain * r.events["ph_schuler"].values[k]
+    assert r.phase_deg == pytest.approx(corrected.mean())
+    assert r.amplitude == raw.amplitude
+    assert "Schuler" in r.summary() and np.isfinite(r.to_xarray().attrs["schuler_gain"])
+
+
+def test_heading_corrected_cruise_is_not_schuler_corrected(gyro_k3):
+    """A cruise with a heading correction (``heading_correction`` recorded by ``rotate``) keeps
+    its phases as they are: the correction already removed the gyro error."""
+    ds, truth = gyro_k3
+
+    class _HC:
+        pass
+
+    hc = _HC()
+    hc.dh = truth["dh"].values
+    hc.source = np.zeros(ds.sizes["time"], np.int8)
+    r = watertrack_calibration(rotate(ds, dh=hc))
+    assert r.parameters["schuler_correction"] == 0
+    assert np.all(r.events["ph_schuler"].values == 0) and r.phase_se_schuler_deg == 0
+    forced = watertrack_calibration(rotate(ds, dh=hc), schuler_correction=True)
+    assert forced.parameters["schuler_correction"] == 1
+    with pytest.raises(ValueError, match="schuler_correction"):
+        watertrack_events(ds, schuler_correction="yes")
+
+
+# --------------------------------------------------------------------------------------------
+# SEs that cannot be honest are withheld, with a note (issue 13 part 3)
+# --------------------------------------------------------------------------------------------
+
+def test_few_points_give_no_standard_errors():
+    """Fewer than MIN_POINTS_FOR_SE (5) edited points: the estimates are given, every SE is
+    NaN and the notes (result, summary, Table 4 attrs and markdown) say why; 5 points give SEs."""
+    from adcpkit.watertrack import MIN_POINTS_FOR_SE
+
+    rng = np.random.default_rng(3)
+    ev = p10_events_like(n=4)
+    ev["ph"] = ev["ph"] + 0.01 * rng.standard_normal(4)
+    from adcpkit.watertrack import watertrack_statistics
+
+    r = watertrack_statistics(ev)
+    assert r.n_used == 4 < MIN_POINTS_FOR_SE
+    assert np.isfinite(r.amplitude) and np.isfinite(r.phase_deg)
+    for name in ("amplitude_se", "phase_se_deg", "amplitude_median_se", "phase_median_se_deg",
+                 "amplitude_ls_se", "phase_ls_se_deg"):
+        assert np.isnan(getattr(r, name)), name
+    assert any("only 4 edited point(s): no standard errors" in n for n in r.notes)
+    assert "note: only 4 edited point(s)" in r.summary()
+    assert "only 4 edited" in r.to_xarray().attrs["notes"]
+    t4 = table4(r)
+    assert np.isnan(t4.loc["all points", "SE φ"])
+    assert "only 4 edited" in t4.attrs["notes"]["all points"]
+    assert "- all points: only 4 edited" in markdown_table(t4)
+    five = watertrack_statistics(p10_events_like(n=5))
+    assert five.n_used == 5 and np.isfinite(five.phase_se_deg) and not any("only" in n for n in five.notes)
+
+
+def test_short_or_sparse_trend_gives_no_trend_se():
+    """A trend over < MIN_POINTS_FOR_TREND points or < MIN_DAYS_FOR_TREND day has NaN SEs with
+    a note (residuals correlate over about a day); the slope itself is still given."""
+    from adcpkit.watertrack import watertrack_statistics
+
+    short = watertrack_statistics(p10_events_like(n=40, span_days=0.5))
+    assert np.isfinite(short.phase_se_deg) and np.isfinite(short.phase_slope_per_day)
+    assert np.isnan(short.phase_slope_per_day_se) and np.isnan(short.amplitude_slope_30d_se)
+    assert any(n.startswith("trend over 40 point(s) spanning 0.49 days") for n in short.notes)
+    long = watertrack_statistics(p10_events_like(n=40, span_days=3.0))
+    assert np.isfinite(long.phase_slope_per_day_se) and long.notes == ()
+
+
+def test_point_without_heading_uncertainty_gives_no_phase_se(synthetic):
+    """A window with fewer than MIN_HDG_SE_ENSEMBLES (3) ensembles carrying a
+    ``heading_correction_se`` gives the point a NaN ``ph_hdg_se`` (``n_hdg_se`` counts them),
+    and a mean containing it has no phase SE (a note says why); the amplitude SE stays."""
+    n = synthetic.sizes["time"]
+    se = np.full(n, 0.05)
+    first = int(watertrack_events(synthetic)["i_start"].values[0])
+    se[first:first + 8] = np.nan                        # 1 of the 9 ensembles keeps an SE
+    c = synthetic.assign(heading_correction_se=("time", se))
+    r = watertrack_calibration(c, schuler_correction=False)
+    ev = r.events
+    assert ev["n_hdg_se"].values[0] == 1 and np.isnan(ev["ph_hdg_se"].values[0])
+    assert np.all(np.isfinite(ev["ph_hdg_se"].values[1:]))
+    assert np.isnan(r.phase_se_heading_deg) and np.isnan(r.phase_se_deg)
+    assert np.isfinite(r.amplitude_se)
+    assert any("without a heading-correction uncertainty" in n for n in r.notes)
+    rest = r.subset(time_range=(float(ev["t"].values[1]), float(ev["t"].values[-1])))
+    assert np.isfinite(rest.phase_se_deg)
