@@ -105,7 +105,7 @@ kept ("edited") points: mean, median, std (N−1), SE of the mean ``s/√N`` and
 ``N_eff = N(1−ρ)/(1+ρ)``; per-event-type statistics as a diagnostic.
 
 Gyro-only cruises: the Schuler deflection (``schuler_correction="auto"``)
-------------------------------------------------------------------------
+-------------------------------------------------------------------------
 Without a heading correction an event measures φ plus the gyro error ε of its sets (the after
 set for an acceleration from rest, the before set for a stop, a mixture for turns). A constant
 calibration should remove the time-mean ε underway (a heading error matters in proportion to
@@ -117,7 +117,7 @@ damping 1.5 h), +1.6 SE at K = 2 (``benchmarks/mc_se_honesty.py``). No SE can ab
 common to all events. [DERIVED] adcpkit predicts it instead: the unit-gain Schuler response
 to the GPS north velocity and latitude (:func:`adcpkit.heading.schuler_regressor_deg`,
 damping ``schuler_damping_hours``) gives each event's phase deflection ``ph_schuler``
-(:func:`_schuler_phase`), relative to its time mean over the ensembles underway; the gain K
+(``_schuler_phase``), relative to its time mean over the ensembles underway; the gain K
 is fitted on the edited points (``ph_i = a + K·ph_schuler,i + e_i``) against a weak prior
 :data:`SCHULER_GAIN_PRIOR` (1 ± 2: the design value, wide enough for the data to decide; with
 30 points the data alone give K to ±0.4), and every phase statistic uses ``ph − K·ph_schuler``.
