@@ -983,6 +983,26 @@ class WaterTrackResult:
         return self.phase_std_deg / np.sqrt(self.phase_n_eff) if self.phase_n_eff > 0 else np.nan
 
     @property
+    def schuler_corrected(self) -> bool:
+        """Whether the phase statistics remove ``K·ph_schuler`` (gyro-only cruise)."""
+        return bool(self.parameters.get("schuler_correction", 0)) and np.isfinite(self.schuler_gain)
+
+    def phases_used(self, events: xr.Dataset | None = None) -> np.ndarray:
+        """The per-point phases every phase statistic uses, degrees counter-clockwise: ``ph``,
+        minus ``schuler_gain·ph_schuler`` on a Schuler-corrected (gyro-only) result.
+
+        Parameters
+        ----------
+        events : xarray.Dataset, optional
+            Points of this result (default: all of ``events``).
+        """
+        ev = self.events if events is None else events
+        ph = ev["ph"].values.astype(float)
+        if self.schuler_corrected and "ph_schuler" in ev:
+            ph = ph - self.schuler_gain * ev["ph_schuler"].values
+        return ph
+
+    @property
     def keep_rate(self) -> float:
         """n_used / n_total."""
         return self.n_used / self.n_total if self.n_total else np.nan
@@ -1101,7 +1121,7 @@ class WaterTrackResult:
         labels = {"amp": "amplitude", "ph": "phase", "dt": "nav - pc", "var": "var",
                   "mvar": "min var", "du": "delta-u", "dv": "delta-v"}
         for name, lab in labels.items():
-            med, mean, std = _describe(kept[name].values)
+            med, mean, std = _describe(self.phases_used(kept) if name == "ph" else kept[name].values)
             out.append("%-10s %7.4f  %7.4f  %7.4f" % (lab, med, mean, std))
         out.append("")
         return "\n".join(out) + "\n"
@@ -1113,8 +1133,9 @@ class WaterTrackResult:
         only the points kept by the editing; write it as e.g. ``wtcal_kept_points.txt``.
         """
         kept = self.edited
-        lines = ["#decimal_day   amplitude     phase   (points kept by the editing)"]
-        for row in zip(kept["t"].values, kept["amp"].values, kept["ph"].values):
+        lines = ["#decimal_day   amplitude     phase   (points kept by the editing"
+                 + ("; phase Schuler-corrected)" if self.schuler_corrected else ")")]
+        for row in zip(kept["t"].values, kept["amp"].values, self.phases_used(kept)):
             lines.append("%10.4f  %10.3f   %10.3f" % row)
         return "\n".join(lines) + "\n"
 

@@ -683,6 +683,10 @@ def test_gyro_only_phase_is_corrected_for_the_schuler_deflection(gyro_k3):
     k = r.events["edited"].values
     corrected = r.events["ph"].values[k] - r.schuler_gain * r.events["ph_schuler"].values[k]
     assert r.phase_deg == pytest.approx(corrected.mean())
+    np.testing.assert_allclose(r.phases_used(r.edited), corrected)
+    phase_line = [ln for ln in r.adcpcal_text(when="x").splitlines() if ln.startswith("phase ")][0]
+    assert float(phase_line.split()[2]) == pytest.approx(r.phase_deg, abs=1e-4)   # the mean column
+    assert "Schuler-corrected" in r.edited_text()
     assert r.amplitude == raw.amplitude
     assert "Schuler" in r.summary() and np.isfinite(r.to_xarray().attrs["schuler_gain"])
 
