@@ -115,6 +115,7 @@ def _pm(value, se) -> str:
     return f"{v} ± {s}"
 
 
+
 def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
     """Table 3 for a report: estimates as "value ± SE" with the precision of their SE.
 
@@ -173,20 +174,27 @@ def table4_report(t4: pd.DataFrame, *, duration_days: float | None = None) -> pd
     -------
     pandas.DataFrame
         Text cells with the description as the first column; A dimensionless, φ in degrees
-        counter-clockwise.
+        counter-clockwise. An SE the water track withheld reads "(no SE)"; why is in
+        ``attrs["notes"]`` (row → text, from `t4`).
     """
     show_trend = duration_days is None or duration_days >= MIN_TREND_DAYS
+
+    def pm(value, se):  # a withheld SE (NaN, the water track's notes say why) is said, not "± nan"
+        return _pm(value, se) if not (np.isfinite(value) and np.isnan(se)) else f"{value:.4f} (no SE)"
+
     rows = []
     for desc, r in t4.iterrows():
         row = {"selection": str(desc), "n of N": f"{int(r['n'])} of {int(r['N'])}",
-               "A": _pm(r["mean A"], r["SE A"]), "φ (deg)": _pm(r["mean φ"], r["SE φ"]),
+               "A": pm(r["mean A"], r["SE A"]), "φ (deg)": pm(r["mean φ"], r["SE φ"]),
                "std A": f"{r['std A']:.{se_decimals(r['SE A'])}f}",
                "std φ (deg)": f"{r['std φ']:.{se_decimals(r['SE φ'])}f}"}
         if show_trend:
-            row["A trend (30 d)"] = _pm(r["slope A (30 d)"], r["SE slope A (30 d)"])
-            row["φ trend (30 d, deg)"] = _pm(r["slope φ (30 d)"], r["SE slope φ (30 d)"])
+            row["A trend (30 d)"] = pm(r["slope A (30 d)"], r["SE slope A (30 d)"])
+            row["φ trend (30 d, deg)"] = pm(r["slope φ (30 d)"], r["SE slope φ (30 d)"])
         rows.append(row)
-    return pd.DataFrame(rows)
+    out = pd.DataFrame(rows)
+    out.attrs["notes"] = dict(t4.attrs.get("notes") or {})
+    return out
 
 
 _LATEX_TEXT = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",

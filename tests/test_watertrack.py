@@ -738,6 +738,11 @@ def test_few_points_give_no_standard_errors():
     assert np.isnan(t4.loc["all points", "SE φ"])
     assert "only 4 edited" in t4.attrs["notes"]["all points"]
     assert "- all points: only 4 edited" in markdown_table(t4)
+    from adcpkit.tables import table4_report
+
+    rep = table4_report(t4)
+    assert rep.loc[0, "φ (deg)"].endswith("(no SE)") and "± nan" not in rep.to_string()
+    assert "only 4 edited" in rep.attrs["notes"]["all points"]
     five = watertrack_statistics(p10_events_like(n=5))
     assert five.n_used == 5 and np.isfinite(five.phase_se_deg) and not any("only" in n for n in five.notes)
 
