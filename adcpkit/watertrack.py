@@ -138,7 +138,8 @@ K = 0 (no Schuler response)   +0.18 / 0.94    +0.14 / 0.98
 ============================  ==============  ==============
 
 (z mean / z std; +0.1 to +0.3 is the floor of these cruises: +0.14 with the attitude
-correction.) The residual grows with K by ~0.1 SE per unit: the predicted response from
+correction. ``python benchmarks/mc_se_honesty.py --scenarios gyro --sim schuler_gain=2.0
+[--wt schuler_correction=False]``.) The residual grows with K by ~0.1 SE per unit: the predicted response from
 ensemble-end positions has a mean underway ~8 % above the true one. Heading-corrected cruises
 (a ``heading_correction`` variable) are left alone: the correction already removes the gyro
 error, including its Schuler part. ``schuler_correction=False`` gives the CODAS phases.

@@ -16,7 +16,12 @@ water track recovers it after removing each event's predicted Schuler deflection
 error over the segment. An honest SE gives z-std ≈ 1 (sampling limits over 32 seeds: ±0.13 at
 one sd).
 
-Usage: python benchmarks/mc_se_honesty.py [--seeds 32] [--first-seed 0]
+Usage: python benchmarks/mc_se_honesty.py [--seeds 32] [--first-seed 0] [--scenarios gyro]
+[--sim schuler_gain=2.0 ...] [--wt schuler_correction=False ...]
+
+``--sim`` overrides simulator options (e.g. other gyro parameters: ``schuler_gain``,
+``schuler_damping_hours``), ``--wt`` water-track options (``schuler_correction=False`` gives the
+CODAS phase, without the gyro-only Schuler correction).
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ SCENARIOS = ("corrected", "gyro", "model", "clock")
 BASE = dict(duration_days=2.0, dt=5.0, initial_transit_days=0.05, attitude_online_dday=None,
             n_long_gaps=0, forced_gaps_dday=(), leg_km=(25.0, 35.0), station_hours=(0.9, 1.3),
             bt_runs=((283.62, 21, 300.0), (284.55, 100, 60.0)))
+#: Extra water-track options (``--wt``); empty: the defaults.
+WT_OPTIONS: dict = {}
 
 
 def scenario(name: str, seed: int) -> dict[str, list[float]]:
@@ -53,7 +60,7 @@ def scenario(name: str, seed: int) -> dict[str, list[float]]:
             cor = ds
         else:
             cor = rotate(ds, dh=heading_correction(ds))
-        wt = watertrack_calibration(cor)
+        wt = watertrack_calibration(cor, **WT_OPTIONS)
         # pitfall 5: the water track estimates the GPS clock offset (its median dt); the bottom
         # track then evaluates the fixes at the corrected times. The water track itself stays
         # unshifted: with fixes only at the ensemble ends a shift interpolates positions across
@@ -88,7 +95,18 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=32)
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--scenarios", default=",".join(SCENARIOS))
+    parser.add_argument("--sim", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="simulator overrides, e.g. schuler_gain=2.0")
+    parser.add_argument("--wt", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="water-track options, e.g. schuler_correction=False")
     args = parser.parse_args()
+    import ast
+    for target, items in ((BASE, args.sim), (WT_OPTIONS, args.wt)):
+        for item in items:
+            key, value = item.split("=", 1)
+            target[key] = ast.literal_eval(value)
+    if args.sim or args.wt:
+        print(f"simulator overrides {args.sim}, water-track options {args.wt}")
     t0 = time.perf_counter()
     print(f"{'scenario':10s} {'estimate':7s} {'n':>4s} {'z mean':>7s} {'z std':>6s}")
     for name in args.scenarios.split(","):
