@@ -127,20 +127,21 @@ The SE adds ``|mean ph_schuler|·sd(K)`` in quadrature (``phase_se_schuler_deg``
 ============================  ==============  ==============
 gyro (simulator)              uncorrected     corrected
 ============================  ==============  ==============
-K = 1, damping 1.5 h          +1.13 / 0.98    +0.30 / 1.01
-K = 2                         +1.61 / 1.02    +0.40 / 1.08
-K = 3                         +1.83 / 1.07    +0.52 / 1.13
-damping 0.75 h                +0.90 / 0.93    +0.22 / 0.95
-damping 2.5 h                 +1.25 / 1.01    +0.33 / 1.04
-damping 4 h                                   +0.32 / 1.12
-K = 2, damping 2.5 h                          +0.46 / 1.14
-K = 0 (no Schuler response)   +0.18 / 0.94    +0.14 / 0.98
+K = 1, damping 1.5 h          +1.13 / 0.98    +0.24 / 1.01
+K = 2                         +1.61 / 1.02    +0.28 / 1.08
+K = 3                         +1.83 / 1.07    +0.33 / 1.13
+damping 0.75 h                +0.90 / 0.93    +0.17 / 0.95
+damping 2.5 h                 +1.25 / 1.01    +0.25 / 1.04
+damping 4 h                                   +0.24 / 1.13
+K = 2, damping 2.5 h                          +0.32 / 1.14
+K = 0 (no Schuler response)   +0.18 / 0.94    +0.13 / 0.98
 ============================  ==============  ==============
 
 (z mean / z std; +0.1 to +0.3 is the floor of these cruises: +0.14 with the attitude
 correction. ``python benchmarks/mc_se_honesty.py --scenarios gyro --sim schuler_gain=2.0
-[--wt schuler_correction=False]``.) The residual grows with K by ~0.1 SE per unit: the predicted response from
-ensemble-end positions has a mean underway ~8 % above the true one. Heading-corrected cruises
+[--wt schuler_correction=False]``.) The residual grows with K by ~0.05 SE per unit (the prior
+pulls K towards 1); the predicted deflection matches the simulator's own to r = 0.9999, slope
+0.99 (``tests/test_watertrack.py``). Heading-corrected cruises
 (a ``heading_correction`` variable) are left alone: the correction already removes the gyro
 error, including its Schuler part. ``schuler_correction=False`` gives the CODAS phases.
 
@@ -729,14 +730,23 @@ def _schuler_phase(cruise, UR, length, ur_ok, K, sets, dU_R, underway_speed, dam
     ⟨ε U_R⟩_before`` (length-weighted set means) and the event phase moves by
     ``Re(D·conj(ΔU_R))/|ΔU_R|²``: the after-set error for an acceleration from rest, the
     before-set error for a stop, a mixture for turns. ε is the unit-gain Schuler response to
-    the GPS north velocity (:func:`adcpkit.heading.schuler_regressor_deg`); the value returned
+    the GPS north velocity (:func:`adcpkit.heading.schuler_regressor_deg`, started in steady
+    state at the first north velocity); the value returned
     is relative to its length-weighted mean over the ensembles underway (GPS speed ≥
     `underway_speed`), the part of the gyro error a constant calibration keeps.
     """
-    from .heading import schuler_regressor_deg, ship_velocity_from_positions
+    # the heading stage's unit-gain Schuler filter (heading.schuler_regressor_deg), but started
+    # in steady state at the first north velocity: a record that begins underway has no step at
+    # its start (from rest, the filter would see one; on 2-day cruises starting at 6 m/s north
+    # that put the mean underway 9 % high)
+    from .heading import _schuler_filtered, _schuler_forcing, ship_velocity_from_positions
 
     l0, l1, r0, r1 = sets
-    eps = schuler_regressor_deg(cruise, period_s=SCHULER_PERIOD_S, damping_hours=damping_hours)
+    forcing = _schuler_forcing(cruise, 60.0)
+    if forcing is None:
+        return np.zeros(K.size)
+    grid_s, u1, gm, tm = forcing
+    eps = _schuler_filtered((grid_s, u1 - u1[0], gm, tm), SCHULER_PERIOD_S, damping_hours)
     eps = np.where(np.isfinite(eps), eps, 0.0)
     ve, vn = ship_velocity_from_positions(cruise)
     under = np.hypot(ve, vn) >= underway_speed

@@ -15,7 +15,7 @@ guard on the measured values, quoted in docs/calibration.md) and |mean z| < 0.75
 sd of the mean: catches a pitfall-sized bias such as an uncorrected clock offset in BT, z-std
 2.0 and A z-std 0.5 before the fix). The gyro-only water-track phase is held to the same
 bands: without its Schuler correction it was biased by +1.13 SE (the Schuler transient after
-each acceleration, which every event samples); with it +0.30 (``watertrack`` module docstring,
+each acceleration, which every event samples); with it +0.24 (``watertrack`` module docstring,
 "Gyro-only cruises"), and the test checks that switching the correction off fails the mean
 test. One band is wider:
 the gyro-only bottom-track phase has z-std 1.152 on seeds 0-31 (1.08 on seeds 32-63): the gyro

@@ -631,7 +631,7 @@ def test_predicted_schuler_deflection_matches_the_simulated_gyro(gyro_k3):
     event's deflection computed here from the simulator's own Schuler error (truth
     ``schuler_error``) with the first-order formula ``Re(D·conj(ΔU_R))/|ΔU_R|²``,
     ``D = ⟨ε U_R⟩_after − ⟨ε U_R⟩_before``, relative to its time mean underway: correlated
-    (r > 0.99) and of the same size (regression slope 0.9-1.1, mean offset < 0.05°; the
+    (r > 0.999) and of the same size (regression slope 0.97-1.03, mean offset < 0.01°; the
     predicted response is driven by 5-min positions with 30-m GPS noise, the simulated one by
     the 5-s track). The events' mean deflection (+0.33°) is the bias a gyro-only calibration
     would carry."""
@@ -654,15 +654,15 @@ def test_predicted_schuler_deflection_matches_the_simulated_gyro(gyro_k3):
         true_defl.append((D * np.conj(dU)).real / abs(dU) ** 2 - mean_under)
     pred = 3.0 * ev["ph_schuler"].values               # the simulator's K
     true_defl = np.asarray(true_defl)
-    assert np.corrcoef(pred, true_defl)[0, 1] > 0.99    # measured 0.999
-    assert 0.9 < np.polyfit(true_defl, pred, 1)[0] < 1.1  # 0.99
-    assert abs(np.mean(pred - true_defl)) < 0.05          # degrees; -0.03 (the underway mean)
+    assert np.corrcoef(pred, true_defl)[0, 1] > 0.999   # measured 0.99995
+    assert 0.97 < np.polyfit(true_defl, pred, 1)[0] < 1.03  # 0.992
+    assert abs(np.mean(pred - true_defl)) < 0.01          # degrees; -0.004
     assert np.ptp(true_defl) > 1.0 and np.mean(true_defl) > 0.2   # 3.2 deg and +0.33 deg at K = 3
 
 
 def test_gyro_only_phase_is_corrected_for_the_schuler_deflection(gyro_k3):
     """Gyro only, K = 3: the corrected mean (K fitted against the prior 1 ± 2) is closer to φ +
-    the time-mean gyro error underway than the CODAS mean (seed 0: +1.1 against +1.9 SE), the
+    the time-mean gyro error underway than the CODAS mean (seed 0: +1.0 against +1.9 SE), the
     fitted K is within 3 sd of 3, and the SE carries the K uncertainty. One cruise's noise
     (SE ≈ 0.2° from ~30 points) cannot show the bias itself; its 32-seed z-scores are in
     benchmarks/mc_se_honesty.py and tests/test_se_honesty.py."""
