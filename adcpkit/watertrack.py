@@ -141,7 +141,9 @@ K = 0 (no Schuler response)   +0.18 / 0.94    +0.13 / 0.98
 correction. ``python benchmarks/mc_se_honesty.py --scenarios gyro --sim schuler_gain=2.0
 [--wt schuler_correction=False]``.) The residual grows with K by ~0.05 SE per unit (the prior
 pulls K towards 1); the predicted deflection matches the simulator's own to r = 0.9999, slope
-0.99 (``tests/test_watertrack.py``). Heading-corrected cruises
+0.99 (``tests/test_watertrack.py``). On the 30-day p10 sample (251 events) the corrected
+gyro-only mean is 2.949 ± 0.050° against the truth 2.952° (K = 1.20 ± 0.12); the CODAS mean
+3.069 ± 0.057°. Heading-corrected cruises
 (a ``heading_correction`` variable) are left alone: the correction already removes the gyro
 error, including its Schuler part. ``schuler_correction=False`` gives the CODAS phases.
 

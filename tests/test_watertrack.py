@@ -778,3 +778,18 @@ def test_point_without_heading_uncertainty_gives_no_phase_se(synthetic):
     assert any("without a heading-correction uncertainty" in n for n in r.notes)
     rest = r.subset(time_range=(float(ev["t"].values[1]), float(ev["t"].values[-1])))
     assert np.isfinite(rest.phase_se_deg)
+
+
+def test_p10_sample_gyro_only_phase_recovers_the_time_mean_gyro_error(p10_results, p10_sample):
+    """The 30-day p10 sample without heading correction (251 events, default gyro K = 1): the
+    Schuler-corrected mean is 2.949 ± 0.050° against φ + the time-mean gyro error underway
+    2.952° (within 2 SE; fitted K = 1.20 ± 0.12); the CODAS mean, 3.069 ± 0.057°, is 2 SE off,
+    and its scatter 0.88° against 0.75° corrected."""
+    _, unrotated, truth = p10_results
+    ds, _, _ = p10_sample
+    phi = _time_mean_underway(ds, truth)
+    raw = watertrack_calibration(ds, schuler_correction=False)
+    assert abs(unrotated.phase_deg - phi) < 2 * unrotated.phase_se_deg
+    assert (raw.phase_deg - phi) > 1.5 * raw.phase_se_deg
+    assert abs(unrotated.schuler_gain - 1.0) < 3 * unrotated.schuler_gain_se
+    assert unrotated.phase_std_deg < raw.phase_std_deg - 0.05
