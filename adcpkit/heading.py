@@ -90,7 +90,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 from scipy.ndimage import median_filter
-from scipy.signal import lfilter
+from scipy.signal import lfilter, lfilter_zi
 
 from .navigation import metres_per_degree
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
@@ -334,15 +334,55 @@ def _schuler_forcing(cruise: xr.Dataset, grid_s: float):
     if ok.sum() < 3 or te[-1] - te[0] < 2 * grid_s:
         return None
     g = np.arange(te[ok][0], te[ok][-1], grid_s)
+    tk, yk = _north_path(te[ok], lat[ok], steps=_STEPS)
     latg = np.interp(g, te[ok], lat[ok])
     lat_m = 0.5 * (latg[1:] + latg[:-1])
-    vn = np.diff(latg) * metres_per_degree(lat_m)[1] / grid_s
+    vn = np.diff(np.interp(g, tk, yk)) / grid_s
     u1 = vn / (OMEGA_R * np.cos(np.deg2rad(lat_m)))
     return grid_s, u1, 0.5 * (g[1:] + g[:-1]), tm
 
 
-def _schuler_filtered(forcing, period_s, damping_hours):
-    """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), at the ensemble mid times."""
+def _north_path(te, lat, *, steps=True, min_change=1.0):
+    """Northward distance travelled (m) as a piecewise-linear function of time: (knots s, m).
+
+    Between consecutive position times the mean north velocity is known, not its course in
+    time. [DERIVED] A ship changes speed or course in a few minutes (a speed ramp, a turn), so
+    where an interval's mean velocity lies between the means of its two neighbours and differs
+    from each by more than `min_change` (m/s), the change is taken as a **step** inside the
+    interval from the one neighbour's velocity to the other's, placed so that the interval's
+    mean is kept: with
+    a constant velocity per interval (`steps=False`) the Schuler response of the interval that
+    holds a 6 m/s stop is wrong by up to ``ω·T/8`` of the response (0.07° for K = 2 and 5-min
+    ensembles), as large as the heading signal of the station slew that follows the stop.
+    """
+    lat_mid = 0.5 * (lat[1:] + lat[:-1])
+    dy = np.diff(lat) * metres_per_degree(lat_mid)[1]
+    y = np.r_[0.0, np.cumsum(dy)]
+    if not steps or te.size < 3:
+        return te, y
+    dt = np.diff(te)
+    v = np.where(dt > 0, dy / np.where(dt > 0, dt, 1.0), 0.0)
+    left, right = np.r_[v[0], v[:-1]], np.r_[v[1:], v[-1]]
+    step = ((np.abs(v - left) > min_change) & (np.abs(right - v) > min_change)
+            & ((v - left) * (right - v) > 0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(step, (v - right) / np.where(step, left - right, 1.0), 0.0)
+    k = np.flatnonzero(step)
+    kt = np.r_[te, te[k] + frac[k] * dt[k]]
+    ky = np.r_[y, y[k] + left[k] * frac[k] * dt[k]]
+    order = np.argsort(kt, kind="stable")
+    return kt[order], ky[order]
+
+
+def _schuler_filtered(forcing, period_s, damping_hours, samples=None):
+    """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), per ensemble.
+
+    The filter starts in equilibrium with the first forcing value (a ship steaming steadily at
+    the start has no Schuler error; starting "at rest" would inject a spurious step of the
+    whole initial north speed). Without `samples` the response is sampled at the ensemble mid
+    times; with `samples` (see :func:`_sample_means`) it is averaged over the same accepted
+    attitude samples as the ensemble's dh, and over the ensemble interval where it has none.
+    """
     grid_s, u1, gm, tm = forcing
     omega = 2 * np.pi / period_s
     zeta = 1.0 / (omega * damping_hours * 3600.0)
@@ -350,8 +390,43 @@ def _schuler_filtered(forcing, period_s, damping_hours):
     a0 = k**2 + 2 * zeta * omega * k + omega**2
     num = np.array([k, 0.0, -k]) / a0
     den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
-    y = lfilter(num, den, omega * u1)
-    return np.rad2deg(np.interp(tm, gm, y))
+    x = omega * u1
+    y, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
+    y = np.rad2deg(y)
+    if samples is None:
+        return np.interp(tm, gm, y)
+    return _sample_means(gm, y, samples)
+
+
+def _sample_means(t_grid, y, samples):
+    """Per-ensemble mean of a gridded series ``y(t_grid)`` over each ensemble's dh samples.
+
+    `samples` is ``(t_samples, k_samples, t_start, t_end)`` (s): the accepted attitude samples
+    and their ensemble, and the ensemble bounds; ensembles without samples get the mean over
+    their interval ``(t_start, t_end]`` (trapezoidal integral of the linear interpolant).
+    """
+    ts, ks, t0, t1 = samples
+    n = t0.size
+    cnt = np.bincount(ks, minlength=n)
+    tot = np.bincount(ks, weights=np.interp(ts, t_grid, y), minlength=n)
+    # interval means from the running integral of the interpolant
+    ci = np.r_[0.0, np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t_grid))]
+
+    def integral(t):
+        tc = np.clip(t, t_grid[0], t_grid[-1])
+        j = np.clip(np.searchsorted(t_grid, tc, side="right") - 1, 0, t_grid.size - 2)
+        frac = tc - t_grid[j]
+        slope = (y[j + 1] - y[j]) / (t_grid[j + 1] - t_grid[j])
+        inner = ci[j] + frac * (y[j] + 0.5 * slope * frac)
+        # held at the ends: constant extrapolation of the end values
+        return inner + np.where(t < t_grid[0], (t - t_grid[0]) * y[0], 0.0) + \
+            np.where(t > t_grid[-1], (t - t_grid[-1]) * y[-1], 0.0)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        span = t1 - t0
+        interval = np.where(span > 0, (integral(t1) - integral(t0)) / np.where(span > 0, span, 1.0),
+                            np.interp(t1, t_grid, y))
+        return np.where(cnt > 0, tot / np.maximum(cnt, 1), interval)
 
 
 def _zero_runs(x: np.ndarray) -> np.ndarray:
@@ -741,16 +816,41 @@ def _assign(ts, t_start, t_end):
 # the model
 # --------------------------------------------------------------------------------------------
 
-def _design(cruise, heading_deg, tmid_s, lat, lat0, t_mid0, t_half, schuler):
+def _harmonic_means(heading_deg, samples):
+    """Per-ensemble (sin h, cos h, sin 2h, cos 2h): averaged over each ensemble's accepted dh
+    samples (their gyro headings) where `samples` = ``(t, k, gyro_heading_deg, n_ens)`` has
+    any, else of the ensemble-mean heading.
+
+    The dh of an ensemble is the mean over its accepted samples, so its heading-dependent part
+    is the mean of the harmonics over those samples, not the harmonics of the mean heading: in
+    an ensemble that holds a slew the two differ by up to ~10 % of the amplitude, and those
+    ensembles are the ones that identify the harmonics.
+    """
     h = np.deg2rad(heading_deg)
+    out = np.column_stack([np.sin(h), np.cos(h), np.sin(2 * h), np.cos(2 * h)])
+    if samples is None:
+        return out
+    _, k, hs, n = samples
+    cnt = np.bincount(k, minlength=n)
+    if not cnt.any():
+        return out
+    r = np.deg2rad(hs)
+    for j, f in enumerate((np.sin(r), np.cos(r), np.sin(2 * r), np.cos(2 * r))):
+        tot = np.bincount(k, weights=f, minlength=n)
+        out[:, j] = np.where(cnt > 0, tot / np.maximum(cnt, 1), out[:, j])
+    return out
+
+
+def _design(cruise, heading_deg, tmid_s, lat, lat0, t_mid0, t_half, schuler, harmonics=None):
+    hm = _harmonic_means(heading_deg, None) if harmonics is None else harmonics
     ve, vn = ship_velocity_from_positions(cruise)
     S = steaming_error_deg(ve, vn, lat)
     S = np.where(np.isfinite(S), S, 0.0)
     tau = (tmid_s - t_mid0) / t_half
     cols = {
-        "1": np.ones_like(h),
-        "sin_h": np.sin(h), "cos_h": np.cos(h),
-        "sin_2h": np.sin(2 * h), "cos_2h": np.cos(2 * h),
+        "1": np.ones(hm.shape[0]),
+        "sin_h": hm[:, 0], "cos_h": hm[:, 1],
+        "sin_2h": hm[:, 2], "cos_2h": hm[:, 3],
         "steaming": S,
         "lat": np.where(np.isfinite(lat), lat - lat0, 0.0),
         "tau": tau, "tau2": tau**2,
@@ -860,7 +960,7 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
                 fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
 
 
-def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
+def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, dyn_col=4, skip=None):
     """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
 
     X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
@@ -879,35 +979,36 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     """
     m, p = X.shape
     Xd = X[:, 1:]
-    step = np.r_[np.inf, np.diff(t)]
-    use = step <= max_step_s
-    use[0] = False
-    j = np.flatnonzero(use)
-    D = Xd[j] - Xd[j - 1]
-    dy = y[j] - y[j - 1]
+    rows = np.arange(m) if skip is None else np.flatnonzero(~np.asarray(skip, bool))
+    pair = np.diff(t[rows]) <= max_step_s
+    ia, ib = rows[:-1][pair], rows[1:][pair]  # consecutive used rows: (earlier, later)
+    D = Xd[ib] - Xd[ia]
+    dy = y[ib] - y[ia]
     nan = dict(cv=float("nan"))
-    if j.size < p + 2:
+    if ib.size < p + 2:
         return nan
-    f_hi, f_lo = fold[j], fold[j - 1]
+    j = ib
+    f_hi, f_lo = fold[ib], fold[ia]
     n_folds = int(fold.max()) + 1
-    A = D.T @ D
-    b = D.T @ dy
+    wd = _difference_weights(D, dy, dyn_col)
+    Dw = D * wd[:, None]
+    A = Dw.T @ D
+    b = Dw.T @ dy
     if prior_deg is not None:
+        # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
         pr = np.asarray(prior_deg, float)
-        beta0 = _solve(A, b)
-        s2 = float(np.sum((dy - D @ beta0) ** 2) / max(j.size - (p - 1), 1))
-        A = A + np.diag(np.where(np.isfinite(pr), s2 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
+        A = A + np.diag(np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
     A_f = np.zeros((n_folds, p - 1, p - 1))
     b_f = np.zeros((n_folds, p - 1))
     # a difference row is left out with the fold of either of its two ends
     bounds = np.searchsorted(f_hi, np.arange(n_folds + 1))  # f_hi is non-decreasing
     for f in np.flatnonzero(np.diff(bounds) > 0):
-        Df, dyf = D[bounds[f]:bounds[f + 1]], dy[bounds[f]:bounds[f + 1]]
-        A_f[f] = Df.T @ Df
-        b_f[f] = Df.T @ dyf
+        sl = slice(bounds[f], bounds[f + 1])
+        A_f[f] = Dw[sl].T @ D[sl]
+        b_f[f] = Dw[sl].T @ dy[sl]
     for r in np.flatnonzero(f_lo != f_hi):
-        A_f[f_lo[r]] += np.outer(D[r], D[r])
-        b_f[f_lo[r]] += D[r] * dy[r]
+        A_f[f_lo[r]] += np.outer(Dw[r], D[r])
+        b_f[f_lo[r]] += Dw[r] * dy[r]
     new = np.r_[True, fold[1:] != fold[:-1]]
     starts = np.flatnonzero(new)
     ends = np.r_[starts[1:], m]
@@ -930,10 +1031,12 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     beta = _solve(A, b)
     rd = dy - D @ beta
     dof = max(j.size - (p - 1), 1)
-    sigma2 = float(np.sum(rd**2) / dof)
+    # the weights are inverse variances: the standardised residuals should have unit variance
+    sigma2 = max(float(np.sum(wd * rd**2) / dof), 1.0)
     rho = 0.0
     if rd.size > 2:
-        r0 = rd - rd.mean()
+        zd = rd * np.sqrt(wd)
+        r0 = zd - zd.mean()
         den = np.sum(r0**2)
         rho = float(np.sum(r0[1:] * r0[:-1]) / den) if den > 0 else 0.0
     rho_c = min(max(rho, 0.0), 0.999)
@@ -951,7 +1054,75 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     cov[0, 0] = float(np.sum(w * r_all**2) / np.sum(w)) / n_eff
     cov[1:, 1:] = cov_d
     return dict(cv=cv, coef=np.r_[c0, beta], cov=cov, se=np.sqrt(np.clip(np.diag(cov), 0, None)),
-                rho=rho_r, fit_rms=fit_rms, rss=float(np.sum(rd**2)))
+                rho=rho_r, fit_rms=fit_rms,
+                # Gaussian −2 log-likelihood of the differenced rows (their weights are fitted too)
+                rss=float(np.sum(wd * rd**2) - np.sum(np.log(wd))))
+
+
+PHYSICS_WEIGHT_COL = None
+_SKIP = False
+_STEPS = True
+_PRIOR = (1.0,) * 4 + (np.nan, np.nan)
+
+
+def _speed_change_ensembles(cruise: xr.Dataset, min_change: float = 0.5) -> np.ndarray:
+    """Ensembles inside which the ship's velocity changed (ramps, turns): bool per ensemble.
+
+    [DERIVED] With positions at the ensemble ends only, an ensemble's mean velocity is known
+    but not *when* inside it the speed or course changed, so the Schuler regressor (and the
+    steaming one, through the mean of a nonlinear response) is uncertain there by a sizeable
+    part of the response to the whole change: ~0.05° for a 6 m/s stop with K = 2, as large as
+    the heading-harmonic signal of a station slew, which happens right after the stop. Such an
+    ensemble differs from **both** neighbours by more than `min_change` (m/s, vector
+    difference of the mean velocities, and at least 5 robust sd of those differences, so that
+    position noise does not trigger it). The physics fit differences across it instead.
+    """
+    ve, vn = ship_velocity_from_positions(cruise)
+    u = ve + 1j * vn
+    n = u.size
+    if n < 3:
+        return np.zeros(n, bool)
+    du = np.abs(np.diff(u))
+    fin = np.isfinite(du)
+    noise = 1.4826 * float(np.median(du[fin])) if fin.any() else 0.0
+    thr = max(min_change, 5.0 * noise)
+    big = np.where(fin, du > thr, False)
+    out = np.zeros(n, bool)
+    out[1:-1] = big[:-1] & big[1:]
+    return out
+
+
+def _difference_weights(D, dy, dyn_col):
+    """Inverse-variance weights of the differenced rows of the physics fit, deg⁻².
+
+    [DERIVED] A differenced row's error is the wander increment over one step (white for a
+    slow wander: variance ``s0²``) plus the error of the dynamic regressors where the ship's
+    north speed changed between the two ensembles: with positions at the ensemble ends only,
+    where inside the ensemble the speed changed is unknown, so the Schuler response to it is
+    uncertain in proportion to the change. Its variance is modelled as ``s0² + s1²·ΔS²``,
+    ΔS the change of the steaming regressor (degrees, ∝ Δv_N) over the row, with s0², s1²
+    from a least-squares fit of the squared residuals of an unweighted first pass (two passes,
+    robust medians for s0²). Without `dyn_col` every row weighs 1/s0².
+    """
+    m = dy.size
+    beta = _solve(D.T @ D, D.T @ dy)
+    e2 = (dy - D @ beta) ** 2
+    g = D[:, dyn_col] ** 2 if dyn_col is not None else np.zeros(m)
+    quiet = g <= np.quantile(g, 0.5) if m else np.zeros(0, bool)
+    s0 = max(float(np.median(e2[quiet])) / 0.4549 if quiet.any() else float(np.mean(e2)), 1e-8)
+    s1 = 0.0
+    for _ in range(2):
+        var = s0 + s1 * g
+        busy = g > 0
+        if busy.sum() >= 3:
+            # weighted LS of e² − s0 on g (weights 1/var², e² ~ var·χ²₁)
+            num = np.sum((e2 - s0)[busy] * g[busy] / var[busy] ** 2)
+            den = np.sum(g[busy] ** 2 / var[busy] ** 2)
+            s1 = max(num / den, 0.0) if den > 0 else 0.0
+        wd = 1.0 / (s0 + s1 * g)
+        beta = _solve((D * wd[:, None]).T @ D, (D * wd[:, None]).T @ dy)
+        e2 = (dy - D @ beta) ** 2
+    return 1.0 / (s0 + s1 * g)
 
 
 def _semivariogram(t, r, step_s):
@@ -1243,6 +1414,7 @@ def heading_correction(
 
     counts: dict[str, int] = {}
     heading_last = heading.copy()
+    kk = samp_t = samp_h = None  # accepted stream samples: ensemble, time (s), gyro heading
     use_stream = have_stream and source in ("auto", "stream")
     qc_used = "none"
     dh_meas = np.full(n_ens, np.nan)
@@ -1275,6 +1447,8 @@ def heading_correction(
             spike = np.abs(d - med) >= despike_tol_deg
             counts["samples_despiked"] = int(spike.sum())
             d, kk = d[~spike], kk[~spike]
+            samp_t = ts[sel][~spike] / 1e9
+            samp_h = gyr[sel][~spike] % 360.0
             n = np.bincount(kk, minlength=n_ens)
             s1 = np.bincount(kk, weights=d, minlength=n_ens)
             with np.errstate(invalid="ignore", divide="ignore"):
@@ -1373,9 +1547,19 @@ def heading_correction(
         lat0 = float(np.mean(lat[okf])) if okf.any() else 0.0
         t_mid0 = 0.5 * (tmid[0] + tmid[-1])
         t_half = max(0.5 * (tmid[-1] - tmid[0]), 1.0)
-        sch = schuler_regressor_deg(cruise, period_s=schuler_period_s,
-                                    damping_hours=schuler_damping_hours)
-        X = _design(cruise, heading, tmid, lat, lat0, t_mid0, t_half, sch)
+        # regressors averaged over the same accepted samples as each covered ensemble's dh
+        # (the ensemble interval elsewhere)
+        if use_stream and kk is not None and kk.size:
+            keep = ok[kk]
+            s_harm = (samp_t[keep], kk[keep], samp_h[keep], n_ens)
+            s_sch = (samp_t[keep], kk[keep], t_start / 1e9, t_end / 1e9)
+        else:
+            s_harm = s_sch = None
+        forcing = _schuler_forcing(cruise, 60.0)
+        sch = (np.zeros(n_ens) if forcing is None else
+               _schuler_filtered(forcing, schuler_period_s, schuler_damping_hours, s_sch))
+        X = _design(cruise, heading, tmid, lat, lat0, t_mid0, t_half, sch,
+                    _harmonic_means(heading, s_harm))
         w_all = np.maximum((t_end - t_start) / 1e9, 1e-3)
         span_h = (tmid[ok][-1] - tmid[ok][0]) / 3600.0
         block_h = float(cv_block_hours)
@@ -1395,13 +1579,14 @@ def heading_correction(
             lengths = (t_end - t_start)[ok] / 1e9
             max_step = max(900.0, 3.0 * float(np.median(lengths)))
             best = None
-            forcing = _schuler_forcing(cruise, 60.0)
+            busy = _speed_change_ensembles(cruise)[ok]
             for d in schuler_damping_grid_hours:
                 sch_d = (np.zeros(n_ens) if forcing is None else
-                         _schuler_filtered(forcing, schuler_period_s, float(d)))
+                         _schuler_filtered(forcing, schuler_period_s, float(d), s_sch))
                 Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
                 fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step,
-                                  prior_deg=(HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan))
+                                  prior_deg=_PRIOR,
+                                  dyn_col=PHYSICS_WEIGHT_COL, skip=busy if _SKIP else None)
                 cv_phys[float(d)] = fp["cv"]
                 # the damping is a fitted parameter: least squares of the differenced fit
                 if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):

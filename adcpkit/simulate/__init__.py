@@ -138,7 +138,8 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
 
 # options added after the shipped samples were made: recorded only when not at their default, so
 # that the samples' recorded configuration stays the one a default run gives
-_OPTIONAL_FIELDS = ("survey_patterns", "survey_turn_deg", "amplitude_slope_per_100m")
+_OPTIONAL_FIELDS = ("survey_patterns", "survey_turn_deg", "amplitude_slope_per_100m",
+                    "truth_gyro_components")
 
 
 def _config_record(cfg: SimConfig) -> dict:
@@ -212,6 +213,14 @@ def _truth(cfg, preset, seed, kin, gy, oc, ens, att, time, to_time) -> xr.Datase
         },
         coords={"time": time},
     )
+    if cfg.truth_gyro_components:
+        for name, part, what in (("wander_error", gy.wander, "slow (Ornstein-Uhlenbeck) wander"),
+                                 ("harmonic_error", gy.harmonic, "heading-harmonic"),
+                                 ("gyro_noise", gy.noise, "white-noise")):
+            truth[name] = ("time", ens_mean(part),
+                           {"units": "degree", "long_name": f"{what} part of the gyro error, ensemble mean"})
+        truth["gyro_error"].attrs["comment"] = (
+            "gyro_offset_deg + wander_error + harmonic_error + steaming_error + schuler_error + gyro_noise")
     truth.attrs = {
         "title": f"truth of simulated cruise {cfg.cruise_id}",
         "cruise_id": cfg.cruise_id,

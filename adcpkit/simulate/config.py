@@ -86,6 +86,10 @@ class SimConfig:
     schuler_damping_hours: float = 1.5
     schuler_design_lat: float | None = None  # set (e.g. 40) for T_S(lat) = T_S sqrt(cos lat_d / cos lat)
     gyro_noise_deg: float = 0.02
+    # diagnostics (off by default): also store the ensemble means of the gyro error's wander,
+    # heading-harmonic and white-noise parts in the truth (the Schuler and steaming parts are
+    # always there), so a gap fill's error can be decomposed by component
+    truth_gyro_components: bool = False
 
     # --- accurate (GPS-attitude) heading (§9.4)
     attitude_kind: str = "ashtech"  # "ashtech" (mrms/brms/reacq) or "posmv" (acc_heading/gams)

@@ -21,13 +21,18 @@ __all__ = ["GyroError", "gyro_error", "steaming_error_deg", "schuler_response_de
 
 @dataclass(frozen=True)
 class GyroError:
-    """Gyro error and its parts on the simulation grid, degrees."""
+    """Gyro error and its parts on the simulation grid, degrees.
+
+    ``total = offset + wander + harmonic + steaming + schuler + noise`` (the constant offset is
+    ``SimConfig.gyro_offset_deg``).
+    """
 
     total: np.ndarray
     schuler: np.ndarray
     steaming: np.ndarray
     harmonic: np.ndarray
     wander: np.ndarray
+    noise: np.ndarray | None = None
 
 
 def steaming_error_deg(u_ship: np.ndarray, lat_deg: np.ndarray) -> np.ndarray:
@@ -130,4 +135,5 @@ def gyro_error(cfg: SimConfig, t: np.ndarray, heading_true: np.ndarray, u_ship: 
                                    design_lat=cfg.schuler_design_lat)
     noise = rng.standard_normal(n) * cfg.gyro_noise_deg
     total = cfg.gyro_offset_deg + wander + harmonic + steaming + schuler + noise
-    return GyroError(total=total, schuler=schuler, steaming=steaming, harmonic=harmonic, wander=wander)
+    return GyroError(total=total, schuler=schuler, steaming=steaming, harmonic=harmonic, wander=wander,
+                     noise=noise)
