@@ -334,7 +334,7 @@ def _schuler_forcing(cruise: xr.Dataset, grid_s: float):
     if ok.sum() < 3 or te[-1] - te[0] < 2 * grid_s:
         return None
     g = np.arange(te[ok][0], te[ok][-1], grid_s)
-    tk, yk = _north_path(te[ok], lat[ok], steps=_STEPS)
+    tk, yk = _north_path(te[ok], lat[ok])
     latg = np.interp(g, te[ok], lat[ok])
     lat_m = 0.5 * (latg[1:] + latg[:-1])
     vn = np.diff(np.interp(g, tk, yk)) / grid_s
@@ -960,7 +960,7 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
                 fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
 
 
-def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, dyn_col=4, skip=None):
+def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
 
     X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
@@ -979,7 +979,7 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, dyn_col=4, skip=N
     """
     m, p = X.shape
     Xd = X[:, 1:]
-    rows = np.arange(m) if skip is None else np.flatnonzero(~np.asarray(skip, bool))
+    rows = np.arange(m)
     pair = np.diff(t[rows]) <= max_step_s
     ia, ib = rows[:-1][pair], rows[1:][pair]  # consecutive used rows: (earlier, later)
     D = Xd[ib] - Xd[ia]
@@ -990,13 +990,16 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, dyn_col=4, skip=N
     j = ib
     f_hi, f_lo = fold[ib], fold[ia]
     n_folds = int(fold.max()) + 1
-    wd = _difference_weights(D, dy, dyn_col)
+    wd = _difference_weights(D, dy)
     Dw = D * wd[:, None]
     A = Dw.T @ D
     b = Dw.T @ dy
+    prior_sd = None
     if prior_deg is not None:
         # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
         pr = np.asarray(prior_deg, float)
+        pr = _evidence_prior(A, b, wd, D, dy, pr)
+        prior_sd = pr
         A = A + np.diag(np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
     A_f = np.zeros((n_folds, p - 1, p - 1))
     b_f = np.zeros((n_folds, p - 1))
@@ -1059,70 +1062,62 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, dyn_col=4, skip=N
                 rss=float(np.sum(wd * rd**2) - np.sum(np.log(wd))))
 
 
-PHYSICS_WEIGHT_COL = None
-_SKIP = False
-_STEPS = True
-_PRIOR = (1.0,) * 4 + (np.nan, np.nan)
+HARMONIC_PRIOR_GRID_DEG = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
 
 
-def _speed_change_ensembles(cruise: xr.Dataset, min_change: float = 0.5) -> np.ndarray:
-    """Ensembles inside which the ship's velocity changed (ramps, turns): bool per ensemble.
+def _evidence_prior(A, b, wd, D, dy, prior_max):
+    """Prior sd of the first and of the second heading harmonics by type-II maximum likelihood.
 
-    [DERIVED] With positions at the ensemble ends only, an ensemble's mean velocity is known
-    but not *when* inside it the speed or course changed, so the Schuler regressor (and the
-    steaming one, through the mean of a nonlinear response) is uncertain there by a sizeable
-    part of the response to the whole change: ~0.05° for a 6 m/s stop with K = 2, as large as
-    the heading-harmonic signal of a station slew, which happens right after the stop. Such an
-    ensemble differs from **both** neighbours by more than `min_change` (m/s, vector
-    difference of the mean velocities, and at least 5 robust sd of those differences, so that
-    position noise does not trigger it). The physics fit differences across it instead.
+    [DERIVED] ``log p(dy | τ₁, τ₂)`` of the weighted differenced regression with zero-mean
+    Gaussian priors of sd τ₁ on (a₁, b₁) and τ₂ on (a₂, b₂) and flat priors on the rest:
+    ``−½(rᵀWr + βᵀPβ) − ½ log|A + P| + ½ log|P|``, maximised over
+    :data:`HARMONIC_PRIOR_GRID_DEG` (capped at `prior_max`). Over a half circle of headings
+    cos h and cos 2h differ only in curvature, so the data leave one combination of (b₁, b₂)
+    nearly free; a fixed loose prior lets noise set it, and with it the reciprocal heading
+    (``f(h + 180°) − f(h) = −2(a₁ sin h + b₁ cos h)``). The evidence lets the data say how
+    large each harmonic pair is.
     """
-    ve, vn = ship_velocity_from_positions(cruise)
-    u = ve + 1j * vn
-    n = u.size
-    if n < 3:
-        return np.zeros(n, bool)
-    du = np.abs(np.diff(u))
-    fin = np.isfinite(du)
-    noise = 1.4826 * float(np.median(du[fin])) if fin.any() else 0.0
-    thr = max(min_change, 5.0 * noise)
-    big = np.where(fin, du > thr, False)
-    out = np.zeros(n, bool)
-    out[1:-1] = big[:-1] & big[1:]
+    pr = np.asarray(prior_max, float)
+    has = np.isfinite(pr)
+    if has.sum() != 4:
+        return pr
+    idx = np.flatnonzero(has)
+    best, out = -np.inf, pr
+    cap = float(np.nanmax(pr))
+    grid = [g for g in HARMONIC_PRIOR_GRID_DEG if g <= cap + 1e-12] or [cap]
+    for t1 in grid:
+        for t2 in grid:
+            sd = pr.copy()
+            sd[idx[:2]], sd[idx[2:]] = t1, t2
+            P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)
+            Ap = A + np.diag(P)
+            sign, logdet = np.linalg.slogdet(Ap)
+            if sign <= 0:
+                continue
+            beta = np.linalg.solve(Ap, b)
+            r = dy - D @ beta
+            quad = float(np.sum(wd * r**2)) + float(np.sum(P * beta**2))
+            ev = -0.5 * quad - 0.5 * logdet + 0.5 * float(np.sum(np.log(P[has])))
+            if ev > best:
+                best, out = ev, sd
     return out
 
 
-def _difference_weights(D, dy, dyn_col):
+def _difference_weights(D, dy):
     """Inverse-variance weights of the differenced rows of the physics fit, deg⁻².
 
-    [DERIVED] A differenced row's error is the wander increment over one step (white for a
-    slow wander: variance ``s0²``) plus the error of the dynamic regressors where the ship's
-    north speed changed between the two ensembles: with positions at the ensemble ends only,
-    where inside the ensemble the speed changed is unknown, so the Schuler response to it is
-    uncertain in proportion to the change. Its variance is modelled as ``s0² + s1²·ΔS²``,
-    ΔS the change of the steaming regressor (degrees, ∝ Δv_N) over the row, with s0², s1²
-    from a least-squares fit of the squared residuals of an unweighted first pass (two passes,
-    robust medians for s0²). Without `dyn_col` every row weighs 1/s0².
+    One variance for every row: the robust (median-based) variance of the residuals of an
+    unweighted least-squares fit, so that a Gaussian prior in degrees enters the normal
+    equations on the same scale (``1/prior²``) and large transients do not inflate it.
+    [ASSUMPTION] Rows are not weighted by how much the ship accelerated: the rows where the
+    speed changes are the ones that identify the steaming and Schuler coefficients
+    (down-weighting them biased the steaming factor low by ~30 % in the Monte Carlo).
     """
     m = dy.size
     beta = _solve(D.T @ D, D.T @ dy)
     e2 = (dy - D @ beta) ** 2
-    g = D[:, dyn_col] ** 2 if dyn_col is not None else np.zeros(m)
-    quiet = g <= np.quantile(g, 0.5) if m else np.zeros(0, bool)
-    s0 = max(float(np.median(e2[quiet])) / 0.4549 if quiet.any() else float(np.mean(e2)), 1e-8)
-    s1 = 0.0
-    for _ in range(2):
-        var = s0 + s1 * g
-        busy = g > 0
-        if busy.sum() >= 3:
-            # weighted LS of e² − s0 on g (weights 1/var², e² ~ var·χ²₁)
-            num = np.sum((e2 - s0)[busy] * g[busy] / var[busy] ** 2)
-            den = np.sum(g[busy] ** 2 / var[busy] ** 2)
-            s1 = max(num / den, 0.0) if den > 0 else 0.0
-        wd = 1.0 / (s0 + s1 * g)
-        beta = _solve((D * wd[:, None]).T @ D, (D * wd[:, None]).T @ dy)
-        e2 = (dy - D @ beta) ** 2
-    return 1.0 / (s0 + s1 * g)
+    s0 = max(float(np.median(e2)) / 0.4549 if m else 1.0, 1e-8)
+    return np.full(m, 1.0 / s0)
 
 
 def _semivariogram(t, r, step_s):
@@ -1579,14 +1574,12 @@ def heading_correction(
             lengths = (t_end - t_start)[ok] / 1e9
             max_step = max(900.0, 3.0 * float(np.median(lengths)))
             best = None
-            busy = _speed_change_ensembles(cruise)[ok]
             for d in schuler_damping_grid_hours:
                 sch_d = (np.zeros(n_ens) if forcing is None else
                          _schuler_filtered(forcing, schuler_period_s, float(d), s_sch))
                 Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
                 fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step,
-                                  prior_deg=_PRIOR,
-                                  dyn_col=PHYSICS_WEIGHT_COL, skip=busy if _SKIP else None)
+                                  prior_deg=(HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan))
                 cv_phys[float(d)] = fp["cv"]
                 # the damping is a fitted parameter: least squares of the differenced fit
                 if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):
