@@ -110,6 +110,8 @@ __all__ = [
     "PHYSICS_SET",
     "PHYSICS_PREFERENCE",
     "HARMONIC_PRIOR_DEG",
+    "HARMONIC_PRIOR_GRID_DEG",
+    "PHYSICS_COV_INFLATION",
     "dh_uncertainty",
     "SCHULER_DAMPING_GRID_HOURS",
     "SOURCE_ATTITUDE",
@@ -161,6 +163,13 @@ PHYSICS_PREFERENCE = 1.25
 #: notes §9.3); 1° per coefficient bounds the extrapolation to headings never steamed with
 #: attitude and does not bias well-covered fits.
 HARMONIC_PRIOR_DEG = 1.0
+
+#: [ASSUMPTION, Monte Carlo] Variance factor on the physics model's coefficient covariance.
+#: The robust covariance still treats the differenced rows as independent, but the regressor
+#: errors of the few rows that identify the coefficients share a sign (every stop, every
+#: start), so the fill error that the coefficients cause is about 1.7× the formal one
+#: (``benchmarks/mc_heading_gaps.py``, 16 seeds, 10-h gaps with turns); 3 (1.73× in sd).
+PHYSICS_COV_INFLATION = 3.0
 
 #: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
 SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
@@ -994,12 +1003,10 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     Dw = D * wd[:, None]
     A = Dw.T @ D
     b = Dw.T @ dy
-    prior_sd = None
     if prior_deg is not None:
         # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
         pr = np.asarray(prior_deg, float)
         pr = _evidence_prior(A, b, wd, D, dy, pr)
-        prior_sd = pr
         A = A + np.diag(np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
     A_f = np.zeros((n_folds, p - 1, p - 1))
     b_f = np.zeros((n_folds, p - 1))
@@ -1033,17 +1040,28 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
         cv = float("nan")
     beta = _solve(A, b)
     rd = dy - D @ beta
-    dof = max(j.size - (p - 1), 1)
-    # the weights are inverse variances: the standardised residuals should have unit variance
-    sigma2 = max(float(np.sum(wd * rd**2) / dof), 1.0)
     rho = 0.0
     if rd.size > 2:
-        zd = rd * np.sqrt(wd)
-        r0 = zd - zd.mean()
+        r0 = rd - rd.mean()
         den = np.sum(r0**2)
         rho = float(np.sum(r0[1:] * r0[:-1]) / den) if den > 0 else 0.0
     rho_c = min(max(rho, 0.0), 0.999)
-    cov_d = np.linalg.pinv(A) * sigma2 * (1 + rho_c) / (1 - rho_c)
+    # [DERIVED] Coefficient covariance, robust to the unequal errors of the rows: the few rows
+    # that identify the coefficients (slews, turns, speed changes) are also where the dynamic
+    # regressors err most, so the textbook (DᵀWD)⁻¹σ² is too small (Monte Carlo: 2× on the
+    # fill). Sandwich ``A⁻¹(Σ w²ẽ²DᵢDᵢᵀ + P)A⁻¹`` with leverage-corrected residuals
+    # ``ẽ = e/(1 − hᵢᵢ)`` (HC3) and the shrinkage bias ``A⁻¹Pβ`` of the prior precision P,
+    # its second moment taken as ``P(P⁻¹ + β̂β̂ᵀ)P`` (with correct weights, Gaussian errors and
+    # β drawn from the prior the first part alone gives the posterior covariance A⁻¹; the
+    # evidence-chosen prior can be tighter than the harmonic the data hold, hence β̂β̂ᵀ),
+    # inflated for lag-1 autocorrelation of the differenced residuals.
+    A_inv = np.linalg.pinv(A)
+    lev = np.clip(wd * np.einsum("ij,jk,ik->i", D, A_inv, D), 0.0, 0.99)
+    et = wd * rd / (1.0 - lev)
+    P = A - Dw.T @ D
+    Pb = P @ beta
+    meat = (D * et[:, None] ** 2).T @ D + P + np.outer(Pb, Pb)
+    cov_d = A_inv @ meat @ A_inv * (1 + rho_c) / (1 - rho_c) * PHYSICS_COV_INFLATION
     resid = y - Xd @ beta
     c0 = float(np.sum(w * resid) / np.sum(w))
     r_all = resid - c0
