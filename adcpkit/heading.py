@@ -431,11 +431,14 @@ def _sample_means(t_grid, y, samples):
         return inner + np.where(t < t_grid[0], (t - t_grid[0]) * y[0], 0.0) + \
             np.where(t > t_grid[-1], (t - t_grid[-1]) * y[-1], 0.0)
 
-    with np.errstate(invalid="ignore", divide="ignore"):
-        span = t1 - t0
-        interval = np.where(span > 0, (integral(t1) - integral(t0)) / np.where(span > 0, span, 1.0),
-                            np.interp(t1, t_grid, y))
-        return np.where(cnt > 0, tot / np.maximum(cnt, 1), interval)
+    out = tot / np.maximum(cnt, 1)
+    e = cnt == 0
+    if e.any():
+        span = t1[e] - t0[e]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[e] = np.where(span > 0, (integral(t1[e]) - integral(t0[e])) / np.where(span > 0, span, 1.0),
+                              np.interp(t1[e], t_grid, y))
+    return out
 
 
 def _zero_runs(x: np.ndarray) -> np.ndarray:
@@ -1103,6 +1106,7 @@ def _evidence_prior(A, b, wd, D, dy, prior_max):
     best, out = -np.inf, pr
     cap = float(np.nanmax(pr))
     grid = [g for g in HARMONIC_PRIOR_GRID_DEG if g <= cap + 1e-12] or [cap]
+    yy = float(np.sum(wd * dy**2))
     for t1 in grid:
         for t2 in grid:
             sd = pr.copy()
@@ -1113,8 +1117,8 @@ def _evidence_prior(A, b, wd, D, dy, prior_max):
             if sign <= 0:
                 continue
             beta = np.linalg.solve(Ap, b)
-            r = dy - D @ beta
-            quad = float(np.sum(wd * r**2)) + float(np.sum(P * beta**2))
+            # rᵀWr from the normal equations (A is DᵀWD, b is DᵀW dy)
+            quad = yy - 2.0 * float(beta @ b) + float(beta @ A @ beta) + float(np.sum(P * beta**2))
             ev = -0.5 * quad - 0.5 * logdet + 0.5 * float(np.sum(np.log(P[has])))
             if ev > best:
                 best, out = ev, sd
