@@ -111,6 +111,7 @@ __all__ = [
     "PHYSICS_PREFERENCE",
     "HARMONIC_PRIOR_DEG",
     "HARMONIC_PRIOR_GRID_DEG",
+    "HARMONIC_PRIOR_DECAY",
     "PHYSICS_COV_INFLATION",
     "dh_uncertainty",
     "SCHULER_DAMPING_GRID_HOURS",
@@ -1083,7 +1084,18 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
                 rss=float(np.sum(wd * rd**2) - np.sum(np.log(wd))))
 
 
+#: Prior sd values tried for each heading-harmonic pair of the physics model (type-II
+#: maximum likelihood, :func:`_evidence_prior`), degrees; capped at :data:`HARMONIC_PRIOR_DEG`.
 HARMONIC_PRIOR_GRID_DEG = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
+
+#: [ASSUMPTION] The prior sd of the second heading harmonic is at most this fraction of the
+#: first's: a heading-dependent gyro error is a smooth function of heading (a Sobolev-type
+#: prior, coefficient sd falling as 1/m). Over the half circle of headings a ±90° station slew
+#: pattern sees, cos h and cos 2h differ only in curvature and the evidence alone cannot tell
+#: them apart; without this order it put a 10-h survey gap's extrapolation to the reciprocal
+#: course wrong by 0.3-0.7° on 2 of 16 Monte Carlo seeds. A gyro whose second harmonic is
+#: larger than its first is fitted with a prior that is too tight for it (docs/calibration.md).
+HARMONIC_PRIOR_DECAY = 0.5
 
 
 def _evidence_prior(A, b, wd, D, dy, prior_max):
@@ -1092,7 +1104,8 @@ def _evidence_prior(A, b, wd, D, dy, prior_max):
     [DERIVED] ``log p(dy | τ₁, τ₂)`` of the weighted differenced regression with zero-mean
     Gaussian priors of sd τ₁ on (a₁, b₁) and τ₂ on (a₂, b₂) and flat priors on the rest:
     ``−½(rᵀWr + βᵀPβ) − ½ log|A + P| + ½ log|P|``, maximised over
-    :data:`HARMONIC_PRIOR_GRID_DEG` (capped at `prior_max`). Over a half circle of headings
+    :data:`HARMONIC_PRIOR_GRID_DEG` (capped at `prior_max`) with ``τ₂ ≤``
+    :data:`HARMONIC_PRIOR_DECAY` ``·τ₁``. Over a half circle of headings
     cos h and cos 2h differ only in curvature, so the data leave one combination of (b₁, b₂)
     nearly free; a fixed loose prior lets noise set it, and with it the reciprocal heading
     (``f(h + 180°) − f(h) = −2(a₁ sin h + b₁ cos h)``). The evidence lets the data say how
@@ -1107,8 +1120,9 @@ def _evidence_prior(A, b, wd, D, dy, prior_max):
     cap = float(np.nanmax(pr))
     grid = [g for g in HARMONIC_PRIOR_GRID_DEG if g <= cap + 1e-12] or [cap]
     yy = float(np.sum(wd * dy**2))
-    for t1 in grid:
-        for t2 in grid:
+    pairs = [(t1, t2) for t1 in grid for t2 in grid if t2 <= HARMONIC_PRIOR_DECAY * t1 + 1e-12]
+    for t1, t2 in pairs or [(cap, cap)]:
+        if True:
             sd = pr.copy()
             sd[idx[:2]], sd[idx[2:]] = t1, t2
             P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)
