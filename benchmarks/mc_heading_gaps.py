@@ -14,7 +14,15 @@ the ratio of that rms to the mean reported per-ensemble uncertainty ``dh_se`` of
 ensembles (honest: ≈ 1), and the share of ensembles whose |error| exceeds 2·dh_se (honest:
 ≈ 5 %).
 
+``--decompose`` also splits the fill error by the simulator's gyro-error parts (truth option
+``truth_gyro_components``): for each part, its error is what the fill makes of it minus what it
+is, both relative to the straight line between the gap edges (the anchoring), ``(m − L[m]) −
+(q − L[q])``; the wander and the white noise are not modelled (m = 0), the model's harmonic and
+dynamic (steaming + Schuler) parts are rebuilt from its coefficients (harmonics of the
+ensemble-mean heading, so the split is approximate; "total" is exact).
+
 Usage: python benchmarks/mc_heading_gaps.py [--seeds 16] [--gyro K,damping_h,wander_h]
+       [--slew 90] [--cases 10:4,...] [--decompose]
 """
 
 from __future__ import annotations
@@ -26,14 +34,17 @@ import warnings
 import numpy as np
 
 import adcpkit
-from adcpkit.heading import SOURCE_MODEL, heading_correction, wrap_deg
+from adcpkit.heading import (SOURCE_MODEL, heading_correction, schuler_regressor_deg,
+                             ship_velocity_from_positions, steaming_error_deg, wrap_deg)
 
 START_DDAY = 283.0
 GAP_START_DAY = 1.2
 
 
-def one(seed: int, hours: float, turns: int, gyro: tuple[float, float, float], slew: float = 90.0):
-    """Fill errors and reported dh_se on the model-filled ensembles of the forced gap."""
+def one(seed: int, hours: float, turns: int, gyro: tuple[float, float, float], slew: float = 90.0,
+        decompose: bool = False):
+    """Fill errors and reported dh_se on the model-filled ensembles of the forced gap (and the
+    error split by gyro-error part, or None)."""
     d0 = START_DDAY + GAP_START_DAY
     d1 = d0 + hours / 24.0
     K, damp, wander = gyro
@@ -44,13 +55,40 @@ def one(seed: int, hours: float, turns: int, gyro: tuple[float, float, float], s
             initial_transit_days=0.1, bt_runs=(), n_long_gaps=0,
             forced_gaps_dday=((d0, d1),), survey_patterns=((d0, hours, turns),),
             schuler_gain=K, schuler_damping_hours=damp, gyro_wander_tau_hours=wander,
-            station_heading_slew_deg=slew)
+            station_heading_slew_deg=slew, truth_gyro_components=decompose)
         hc = heading_correction(ds)
     dday = ds["dday"].values
     inside = (dday > d0) & (dday <= d1) & (hc.source.values == SOURCE_MODEL)
     err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
     se = hc.dh_se.values[inside] if hasattr(hc, "dh_se") else np.full(err.size, np.nan)
-    return err, se, hc.model.name, hc.model.anchored
+    parts = _decompose(ds, truth, hc, inside) if decompose else None
+    return err, se, hc.model.name, hc.model.anchored, parts
+
+
+def _decompose(ds, truth, hc, inside):
+    """Fill error by gyro-error part on the `inside` ensembles, degrees (see the module doc)."""
+    m = hc.model
+    ok = hc.source.values == 0
+    t = ds["dday"].values
+    coef = dict(zip(m.regressors, m.coef))
+    h = np.deg2rad(ds["heading"].values)
+    harm = sum(coef.get(k, 0.0) * f for k, f in (("sin_h", np.sin(h)), ("cos_h", np.cos(h)),
+                                                 ("sin_2h", np.sin(2 * h)), ("cos_2h", np.cos(2 * h))))
+    ve, vn = ship_velocity_from_positions(ds)
+    dyn = coef.get("steaming", 0.0) * steaming_error_deg(ve, vn, ds["lat"].values)
+    if "schuler" in coef:
+        damp = m.schuler_damping_hours if np.isfinite(m.schuler_damping_hours) else 1.5
+        dyn = dyn + coef["schuler"] * schuler_regressor_deg(ds, damping_hours=damp)
+
+    def bridge(x):
+        return x - np.interp(t, t[ok], x[ok])
+
+    q_dyn = truth["steaming_error"].values + truth["schuler_error"].values
+    out = {"harmonic": bridge(harm) - bridge(truth["harmonic_error"].values),
+           "dynamic": bridge(dyn) - bridge(q_dyn),
+           "wander": -bridge(truth["wander_error"].values),
+           "noise": -bridge(truth["gyro_noise"].values)}
+    return {k: v[inside] for k, v in out.items()}
 
 
 def main() -> None:
@@ -62,6 +100,8 @@ def main() -> None:
                         help="station heading slew range, degrees (preset 90; 180: every heading is "
                              "steamed with attitude somewhere)")
     parser.add_argument("--cases", default="2:0,2:2,5:0,5:2,10:0,10:2,10:4,10:6,16:4")
+    parser.add_argument("--decompose", action="store_true",
+                        help="also print the fill error's rms by gyro-error part")
     args = parser.parse_args()
     gyro = tuple(float(x) for x in args.gyro.split(","))
     cases = [(float(a), int(b)) for a, b in (c.split(":") for c in args.cases.split(","))]
@@ -71,9 +111,11 @@ def main() -> None:
           f"{'rms/se':>7} {'>2se':>6}  models")
     t0 = time.perf_counter()
     for hours, turns in cases:
-        errs, ses, names = [], [], {}
+        errs, ses, names, parts = [], [], {}, {}
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            e, s, name, anch = one(seed, hours, turns, gyro, args.slew)
+            e, s, name, anch, split = one(seed, hours, turns, gyro, args.slew, args.decompose)
+            for k, v in (split or {}).items():
+                parts.setdefault(k, []).append(v)
             errs.append(e)
             ses.append(s)
             key = name + ("+anchor" if anch else "")
@@ -86,6 +128,10 @@ def main() -> None:
         top = ", ".join(f"{k} {v}" for k, v in sorted(names.items(), key=lambda kv: -kv[1])[:3])
         print(f"{hours:6.1f} {turns:5d} {e.size:6d} {rms:7.3f} {e.mean():+7.3f} "
               f"{np.percentile(np.abs(e), 95):7.3f} {ratio:7.2f} {100 * out:5.1f}%  {top}", flush=True)
+        if parts:
+            print("       by part, rms (mean): " + ", ".join(
+                f"{k} {np.sqrt(np.mean(np.concatenate(v) ** 2)):.3f} ({np.mean(np.concatenate(v)):+.3f})"
+                for k, v in parts.items()), flush=True)
     print(f"elapsed {time.perf_counter() - t0:.0f} s")
 
 

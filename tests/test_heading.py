@@ -634,3 +634,82 @@ def test_dh_uncertainty_is_not_too_small(survey_gap):
     assert rot["heading_correction_se"].attrs["units"] == "degree"
     twice = adcpkit.rotation.rotate(rot, dh=hc)
     assert np.allclose(twice["heading_correction_se"].values, np.hypot(se, se))
+
+
+@pytest.fixture(scope="module")
+def survey_gap_preset_slews():
+    """As `survey_gap`, with the preset's ±90° station slews: the survey's southbound leg
+    (175°) is a heading never steamed with attitude (the issue-13 case)."""
+    d0 = 284.2
+    ds, truth = adcpkit.simulate.cruise(
+        "p10", seed=501, duration_days=3.0, dt=5.0, attitude_online_dday=None,
+        initial_transit_days=0.1, bt_runs=(), n_long_gaps=0, forced_gaps_dday=((d0, d0 + 10 / 24),),
+        survey_patterns=((d0, 10.0, 4),), schuler_gain=2.0, schuler_damping_hours=2.5,
+        gyro_wander_tau_hours=24.0, truth_gyro_components=True)
+    inside = (ds["dday"].values > d0 + 300 / 86400) & (ds["dday"].values <= d0 + 10 / 24)
+    return ds, truth, inside
+
+
+def test_physics_fill_with_unseen_headings(survey_gap_preset_slews):
+    """With ±90° slews the heading harmonics are extrapolated to the reciprocal course.
+
+    Monte Carlo (``benchmarks/mc_heading_gaps.py --seeds 16``, docs/calibration.md): 0.149°
+    rms (0.252° before), the target ≤ 0.15°; this seed 0.07°. Bound 0.15° rms, and every
+    gyro-error part recovered: the Schuler gain within 0.1 of 2 (its regressor starts in
+    equilibrium, so the initial steaming does not look like a step), the steaming factor
+    within 0.1 of 0.3, the first harmonics within 0.1 of (0.3, −0.2)° (the grid of the
+    evidence prior is 0.05–1°). The simulator's gyro parts add up to its gyro error.
+    """
+    ds, truth, inside = survey_gap_preset_slews
+    parts = ("wander_error", "harmonic_error", "steaming_error", "schuler_error", "gyro_noise")
+    total = 0.7 + sum(truth[p].values for p in parts)
+    assert np.allclose(total, truth["gyro_error"].values, atol=1e-9)
+    hc = heading_correction(ds, model="physics")
+    coef = hc.model.coefficients()
+    assert abs(coef["schuler"][0] - 2.0) < 0.1
+    assert abs(coef["steaming"][0] - 0.3) < 0.1
+    assert abs(coef["sin_h"][0] - 0.3) < 0.1 and abs(coef["cos_h"][0] + 0.2) < 0.1
+    err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
+    assert np.all(hc.source.values[inside] == 2)
+    assert np.sqrt(np.mean(err**2)) < 0.15
+
+
+def test_truth_gyro_components_off_by_default(survey_gap):
+    """The gyro-part diagnostics are an option: the default truth has none of them."""
+    _, truth, _ = survey_gap
+    assert not {"wander_error", "harmonic_error", "gyro_noise"} & set(truth.data_vars)
+    assert "truth_gyro_components" not in truth.attrs["config_json"]
+
+
+def test_schuler_regressor_starts_in_equilibrium():
+    """A ship steaming north at a steady 6 m/s from the first ensemble has no Schuler error:
+    the regressor starts in equilibrium with the first forcing value (starting at rest would
+    inject a step of the whole north speed, a 0.74° peak for K = 1)."""
+    from adcpkit.heading import schuler_regressor_deg
+
+    t = np.datetime64("2024-01-01T00:00:00") + np.arange(0, 6 * 3600, 300).astype("timedelta64[s]")
+    lat = 6.0 * np.arange(t.size) * 300.0 / 110574.0  # metres per degree of latitude at the equator
+    ds = xr.Dataset({"lat": ("time", lat), "lon": ("time", np.zeros(t.size)),
+                     "time_start": ("time", t - np.timedelta64(300, "s"))}, coords={"time": t})
+    sch = schuler_regressor_deg(ds)
+    assert np.abs(sch).max() < 0.01
+
+
+def test_north_path_places_a_stop_at_its_centroid():
+    """A stop inside a 5-min interval is put back as a step at its centroid; the distance
+    travelled at every position time is kept (positions from a 6 m/s → 0 stop at 130 s into
+    the third interval, on the equator)."""
+    from adcpkit.heading import _north_path
+
+    te = np.arange(7) * 300.0
+    stop = 2 * 300.0 + 130.0
+    y = 6.0 * np.minimum(te, stop)
+    lat = y / 110574.0
+    kt, ky = _north_path(te, lat, min_change=1.0)
+    scale = ky[-1] / y[-1]  # the metric factor used inside
+    assert np.allclose(np.interp(te, kt, ky) / scale, y, atol=1e-6)
+    inner = kt[(kt > te[2]) & (kt < te[3])]
+    assert inner.size == 1 and abs(inner[0] - stop) < 1.0
+    # steady steaming: no step is invented
+    kt2, _ = _north_path(te, 6.0 * te / 110574.0)
+    assert np.array_equal(kt2, te)
