@@ -973,7 +973,7 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
                 fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
 
 
-def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
+def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True):
     """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
 
     X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
@@ -1060,12 +1060,15 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     # evidence-chosen prior can be tighter than the harmonic the data hold, hence β̂β̂ᵀ),
     # inflated for lag-1 autocorrelation of the differenced residuals.
     A_inv = np.linalg.pinv(A)
-    lev = np.clip(wd * np.einsum("ij,jk,ik->i", D, A_inv, D), 0.0, 0.99)
-    et = wd * rd / (1.0 - lev)
-    P = A - Dw.T @ D
-    Pb = P @ beta
-    meat = (D * et[:, None] ** 2).T @ D + P + np.outer(Pb, Pb)
-    cov_d = A_inv @ meat @ A_inv * (1 + rho_c) / (1 - rho_c) * PHYSICS_COV_INFLATION
+    if with_cov:
+        lev = np.clip(wd * np.sum((D @ A_inv) * D, axis=1), 0.0, 0.99)
+        et = wd * rd / (1.0 - lev)
+        P = A - Dw.T @ D
+        Pb = P @ beta
+        meat = (D * et[:, None] ** 2).T @ D + P + np.outer(Pb, Pb)
+        cov_d = A_inv @ meat @ A_inv * (1 + rho_c) / (1 - rho_c) * PHYSICS_COV_INFLATION
+    else:
+        cov_d = np.full((p - 1, p - 1), np.nan)
     resid = y - Xd @ beta
     c0 = float(np.sum(w * resid) / np.sum(w))
     r_all = resid - c0
@@ -1610,16 +1613,20 @@ def heading_correction(
             lengths = (t_end - t_start)[ok] / 1e9
             max_step = max(900.0, 3.0 * float(np.median(lengths)))
             best = None
+            prior = (HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan)
             for d in schuler_damping_grid_hours:
                 sch_d = (np.zeros(n_ens) if forcing is None else
                          _schuler_filtered(forcing, schuler_period_s, float(d), s_sch))
                 Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
                 fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step,
-                                  prior_deg=(HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan))
+                                  prior_deg=prior, with_cov=False)
                 cv_phys[float(d)] = fp["cv"]
                 # the damping is a fitted parameter: least squares of the differenced fit
                 if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):
                     best = (fp["cv"], float(d), fp, Xp)
+            if best is not None:  # the covariance of the chosen damping only
+                best = best[:2] + (_fit_physics(best[3][ok], rel[ok], w, tmid[ok], fold, max_step,
+                                                prior_deg=prior),) + best[3:]
             chosen_cv = (fit["cv_anch"] if fit["anchored"] else fit["cv"]).get(fit["name"], np.inf)
             if best is not None and (model == "physics" or best[0] < PHYSICS_PREFERENCE * chosen_cv):
                 _, damping_used, fp, Xp = best
