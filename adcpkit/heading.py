@@ -69,13 +69,21 @@ Design choices
   Schuler response (gain a coefficient, damping fitted on a grid by least squares) are fitted
   on **first differences** of consecutive covered ensembles, so the slow wander (an integrated
   process) does not leak into them; the constant and the wander are the residual, anchored
-  linearly between the gap edges. A Gaussian prior (sd :data:`HARMONIC_PRIOR_DEG`) on the
-  harmonics bounds their extrapolation to headings never steamed with attitude. Offered to the
-  blocked CV with the other sets.
+  linearly between the gap edges. Gaussian priors on the harmonic pairs, their sds chosen by
+  the evidence (:func:`_evidence_prior`, at most :data:`HARMONIC_PRIOR_DEG`, the second pair's
+  at most :data:`HARMONIC_PRIOR_DECAY` of the first's), bound their extrapolation to headings
+  never steamed with attitude. Offered to the blocked CV with the other sets.
+- [DERIVED] Regressors per ensemble are what its dh averages: means over the ensemble's
+  accepted attitude samples (the harmonics of their gyro headings, the Schuler response at
+  their times), over the ensemble interval where it has none. The Schuler response starts in
+  equilibrium with the first north speed, and a speed or course change inside an ensemble is a
+  step at its centroid (:func:`_north_path`).
 - [DERIVED] Per-ensemble uncertainty ``dh_se`` (:func:`dh_uncertainty`): kriging variance of
   the linear interpolation of the model residual across the gap, from its robust empirical
   semivariogram, plus the coefficient covariance of the part of the model the anchoring does
-  not cancel. Measured conservative (rms error 0.7–0.8 × rms dh_se, Monte Carlo).
+  not cancel (for the physics model a robust sandwich covariance with the prior's shrinkage
+  bias, times :data:`PHYSICS_COV_INFLATION`). Monte Carlo: rms error 0.74–1.08 × rms dh_se
+  (docs/calibration.md).
 - [ASSUMPTION] Short gaps interpolate the residual ``dh − model`` and add the model back
   (``interp_residual=True``): with a constant model this *is* linear interpolation of dh; with
   the Schuler term it avoids smearing an 84-min oscillation across a 1-h gap.
@@ -305,9 +313,10 @@ def schuler_regressor_deg(cruise: xr.Dataset, *, period_s: float = 5063.0,
 
     Solves ``ε̈ + 2ζω ε̇ + ω² ε = γ a_N`` (method notes §3.4 option 3, §9.3) with
     ``ω = 2π/period_s``, ``ζ = 1/(ω τ_d)``, ``γ = ω/(ΩR cos lat)`` (K = 1), driven by the north
-    velocity from the ensemble-end positions resampled to a regular grid; implemented as the
-    band-pass ``ε = s/(s² + 2ζωs + ω²)·γ v_N`` (bilinear discretisation), starting at rest, and
-    sampled at the ensemble mid times. The gyro's actual gain K is then a regression
+    velocity from the ensemble-end positions resampled to a regular grid (changes inside an
+    ensemble as steps at their centroid, :func:`_north_path`); implemented as the band-pass
+    ``ε = s/(s² + 2ζωs + ω²)·γ v_N`` (bilinear discretisation), starting in equilibrium with the
+    first north speed, and sampled at the ensemble mid times. The gyro's actual gain K is then a regression
     coefficient. [DERIVED] This deterministic regressor carries the oscillation phase through
     gaps as the Kalman/RTS smoother of §3.4 would, without its state noise.
 
@@ -984,11 +993,13 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True):
     plus the training residuals at the two bracketing rows interpolated linearly in time (the
     anchoring), as for the anchored variant of the other sets.
 
-    `prior_deg` (one value per non-constant column, NaN: none) is the sd of a zero-mean
-    Gaussian prior on the coefficient (ridge ``σ²/prior²``, σ² the differenced residual
-    variance of an unpenalised first pass): the heading harmonics are identified only at the
-    headings steamed with attitude, and the prior keeps their extrapolation to unseen headings
-    within the size of real heading-dependent errors instead of letting it run away.
+    `prior_deg` (one value per non-constant column, NaN: none) caps the sd of a zero-mean
+    Gaussian prior on the coefficient; for the four harmonics the sds are chosen below it by
+    the evidence (:func:`_evidence_prior`). The rows are weighted by their inverse variance
+    (:func:`_difference_weights`), so the prior enters as ``1/prior²``: the heading harmonics
+    are identified only at the headings steamed with attitude, and the prior keeps their
+    extrapolation to unseen headings within what the data support. `with_cov=False` skips the
+    coefficient covariance (NaN), for the damping grid search.
     """
     m, p = X.shape
     Xd = X[:, 1:]
