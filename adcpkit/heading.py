@@ -176,9 +176,9 @@ HARMONIC_PRIOR_DEG = 1.0
 #: [ASSUMPTION, Monte Carlo] Variance factor on the physics model's coefficient covariance.
 #: The robust covariance still treats the differenced rows as independent, but the regressor
 #: errors of the few rows that identify the coefficients share a sign (every stop, every
-#: start), so the fill error that the coefficients cause is about 1.7× the formal one
-#: (``benchmarks/mc_heading_gaps.py``, 16 seeds, 10-h gaps with turns); 3 (1.73× in sd).
-PHYSICS_COV_INFLATION = 3.0
+#: start), so the fill error that the coefficients cause is about 1.4× the formal one
+#: (``benchmarks/mc_heading_gaps.py``, 16 seeds, 10-h gaps with turns); 2 (1.41× in sd).
+PHYSICS_COV_INFLATION = 2.0
 
 #: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
 SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
@@ -982,7 +982,7 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
                 fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
 
 
-def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True):
+def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, steaming_col=4):
     """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
 
     X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
@@ -999,7 +999,8 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True):
     (:func:`_difference_weights`), so the prior enters as ``1/prior²``: the heading harmonics
     are identified only at the headings steamed with attitude, and the prior keeps their
     extrapolation to unseen headings within what the data support. `with_cov=False` skips the
-    coefficient covariance (NaN), for the damping grid search.
+    coefficient covariance (NaN), for the damping grid search. `steaming_col` (index among the
+    non-constant columns, None: off) is the regressor corrected for its measurement noise.
     """
     m, p = X.shape
     Xd = X[:, 1:]
@@ -1018,11 +1019,24 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True):
     Dw = D * wd[:, None]
     A = Dw.T @ D
     b = Dw.T @ dy
+    if steaming_col is not None:
+        # [DERIVED] errors in variables: the steaming regressor comes from GPS velocities whose
+        # noise (SA: ~0.13 m/s per 5-min ensemble, 0.016° of S) is in every difference row,
+        # while its signal is in the few rows where the north speed changes; least squares is
+        # then diluted by var(signal)/(var(signal) + var(noise)) (0.85–0.9, the factor fitted
+        # 0.22–0.28 for 0.3). Corrected least squares (Fuller 1987, §1.2) removes the noise
+        # variance, estimated robustly from all rows (most are quiet), from the normal matrix.
+        g = D[:, steaming_col] ** 2
+        noise_var = float(np.median(g)) / 0.4549
+        A[steaming_col, steaming_col] -= min(float(np.sum(wd)) * noise_var,
+                                             0.5 * A[steaming_col, steaming_col])
+    prior_prec = np.zeros(p - 1)
     if prior_deg is not None:
         # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
         pr = np.asarray(prior_deg, float)
         pr = _evidence_prior(A, b, wd, D, dy, pr)
-        A = A + np.diag(np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
+        prior_prec = np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0)
+        A = A + np.diag(prior_prec)
     A_f = np.zeros((n_folds, p - 1, p - 1))
     b_f = np.zeros((n_folds, p - 1))
     # a difference row is left out with the fold of either of its two ends
@@ -1074,7 +1088,7 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True):
     if with_cov:
         lev = np.clip(wd * np.sum((D @ A_inv) * D, axis=1), 0.0, 0.99)
         et = wd * rd / (1.0 - lev)
-        P = A - Dw.T @ D
+        P = np.diag(prior_prec)
         Pb = P @ beta
         meat = (D * et[:, None] ** 2).T @ D + P + np.outer(Pb, Pb)
         cov_d = A_inv @ meat @ A_inv * (1 + rho_c) / (1 - rho_c) * PHYSICS_COV_INFLATION
