@@ -291,10 +291,11 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     Truth (method notes §9.3): Schuler gain K = 1 with damping 1.5 h, harmonics (a₁, b₁) =
     (0.3, −0.2)°; CV must prefer a Schuler-aware set (it explains the 84-min oscillation). The
     "physics" model fits the damping on a grid (steps ~15 %), which trades off against the gain:
-    the gain must be within 3 SE or 0.05 of 1 (measured 1.019 ± 0.005, damping 1.5 h), the
-    harmonics too (cos h measured −0.175 ± 0.004: the formal SEs of the differenced fit are too
-    small by a factor of ~2, a known limit written in docs/calibration.md). The choice follows the blocked CV with the physics preference
-    (``PHYSICS_PREFERENCE``): its CV rms is within that factor of the best other set's.
+    the gain must be within 3 SE or 0.05 of 1 (measured 0.993 ± 0.006, damping 1.5 h), the
+    harmonics too (cos h measured −0.203 ± 0.007; −0.175 ± 0.004 before the regressors were
+    averaged over the accepted samples, docs/calibration.md). The choice follows the blocked
+    CV with the physics preference (``PHYSICS_PREFERENCE``): its CV rms is within that factor
+    of the best other set's.
     """
     from adcpkit.heading import PHYSICS_PREFERENCE
 
