@@ -82,7 +82,7 @@ Design choices
   the linear interpolation of the model residual across the gap, from its robust empirical
   semivariogram, plus the coefficient covariance of the part of the model the anchoring does
   not cancel (for the physics model a robust sandwich covariance with the prior's shrinkage
-  bias, times :data:`PHYSICS_COV_INFLATION`). Monte Carlo: rms error 0.74–1.08 × rms dh_se
+  bias, times :data:`PHYSICS_COV_INFLATION`). Monte Carlo: rms error 0.72–1.08 × rms dh_se
   (docs/calibration.md).
 - [ASSUMPTION] Short gaps interpolate the residual ``dh − model`` and add the model back
   (``interp_residual=True``): with a constant model this *is* linear interpolation of dh; with

@@ -588,8 +588,8 @@ def survey_gap():
 def test_physics_model_fills_a_survey_gap(survey_gap):
     """The physics model fits the Schuler damping and fills the 10-h/4-turn gap.
 
-    Monte Carlo (16 seeds, docs/calibration.md): rms 0.109°, the target ≤ 0.15°; this seed
-    0.07°. Bound 0.15° rms and 0.1° mean, against 0.45° rms of the regression sets before.
+    Monte Carlo (16 seeds, docs/calibration.md): rms 0.106°, the target ≤ 0.15°; this seed
+    0.08°. Bound 0.15° rms and 0.1° mean, against 0.45° rms of the regression sets before.
     The fitted damping is within a grid step or two of the true 2.5 h, the gain within 0.3 of 2.
     """
     ds, truth, inside = survey_gap
@@ -612,7 +612,7 @@ def test_physics_model_fills_a_survey_gap(survey_gap):
 def test_dh_uncertainty_is_not_too_small(survey_gap):
     """``dh_se``: attitude ensembles carry the sampling error of their mean (0.054°/√n, the
     module docstring); filled ones an uncertainty that grows into the gap and that the fill
-    error does not exceed: rms(error)/rms(dh_se) ≤ 1.1 (Monte Carlo 0.86-0.89 in 10-h gaps) and
+    error does not exceed: rms(error)/rms(dh_se) ≤ 1.1 (Monte Carlo 0.89-0.91 in 10-h gaps) and
     at most 5 % of the gap ensembles off by more than 2·dh_se. ``rotate`` records it."""
     ds, truth, inside = survey_gap
     hc = heading_correction(ds)
@@ -654,12 +654,12 @@ def survey_gap_preset_slews():
 def test_physics_fill_with_unseen_headings(survey_gap_preset_slews):
     """With ±90° slews the heading harmonics are extrapolated to the reciprocal course.
 
-    Monte Carlo (``benchmarks/mc_heading_gaps.py --seeds 16``, docs/calibration.md): 0.149°
-    rms (0.252° before), the target ≤ 0.15°; this seed 0.07°. Bound 0.15° rms, and every
+    Monte Carlo (``benchmarks/mc_heading_gaps.py --seeds 16``, docs/calibration.md): 0.136°
+    rms (0.252° before), the target ≤ 0.15°; this seed 0.08°. Bound 0.15° rms, and every
     gyro-error part recovered: the Schuler gain within 0.1 of 2 (its regressor starts in
     equilibrium, so the initial steaming does not look like a step), the steaming factor
-    within 0.1 of 0.3 (measured 0.26: identified only where the north speed changes), the
-    first harmonics within 0.1° of (0.3, −0.2)° (measured 0.296, −0.191, formal SEs 0.02–0.03).
+    within 0.1 of 0.3 (measured 0.30 ± 0.03: identified only where the north speed changes),
+    the first harmonics within 0.1° of (0.3, −0.2)° (measured 0.299, −0.195, SEs 0.02).
     The simulator's gyro parts add up to its gyro error.
     """
     ds, truth, inside = survey_gap_preset_slews
