@@ -316,8 +316,8 @@ def schuler_regressor_deg(cruise: xr.Dataset, *, period_s: float = 5063.0,
     velocity from the ensemble-end positions resampled to a regular grid (changes inside an
     ensemble as steps at their centroid, :func:`_north_path`); implemented as the band-pass
     ``ε = s/(s² + 2ζωs + ω²)·γ v_N`` (bilinear discretisation), starting in equilibrium with the
-    first north speed, and sampled at the ensemble mid times. The gyro's actual gain K is then a regression
-    coefficient. [DERIVED] This deterministic regressor carries the oscillation phase through
+    first north speed, and sampled at the ensemble mid times. The gyro's actual gain K is then
+    a regression coefficient. [DERIVED] This deterministic regressor carries the oscillation phase through
     gaps as the Kalman/RTS smoother of §3.4 would, without its state noise.
 
     Parameters
@@ -369,10 +369,10 @@ def _north_path(te, lat, *, steps=True, min_change=1.0):
     where an interval's mean velocity lies between the means of its two neighbours and differs
     from each by more than `min_change` (m/s), the change is taken as a **step** inside the
     interval from the one neighbour's velocity to the other's, placed so that the interval's
-    mean is kept: with
-    a constant velocity per interval (`steps=False`) the Schuler response of the interval that
-    holds a 6 m/s stop is wrong by up to ``ω·T/8`` of the response (0.07° for K = 2 and 5-min
-    ensembles), as large as the heading signal of the station slew that follows the stop.
+    mean is kept. With a constant velocity per interval (`steps=False`) the Schuler response of
+    the interval that holds a 6 m/s stop is wrong by up to ``ω·T/8`` of the response (0.07° for
+    K = 2 and 5-min ensembles), as large as the heading signal of the station slew that follows
+    the stop.
     """
     lat_mid = 0.5 * (lat[1:] + lat[:-1])
     dy = np.diff(lat) * metres_per_degree(lat_mid)[1]
@@ -1004,15 +1004,13 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, st
     """
     m, p = X.shape
     Xd = X[:, 1:]
-    rows = np.arange(m)
-    pair = np.diff(t[rows]) <= max_step_s
-    ia, ib = rows[:-1][pair], rows[1:][pair]  # consecutive used rows: (earlier, later)
+    ia = np.flatnonzero(np.diff(t) <= max_step_s)  # consecutive rows (ia, ia + 1)
+    ib = ia + 1
     D = Xd[ib] - Xd[ia]
     dy = y[ib] - y[ia]
     nan = dict(cv=float("nan"))
     if ib.size < p + 2:
         return nan
-    j = ib
     f_hi, f_lo = fold[ib], fold[ia]
     n_folds = int(fold.max()) + 1
     wd = _difference_weights(D, dy)
@@ -1108,7 +1106,8 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, st
     cov[1:, 1:] = cov_d
     return dict(cv=cv, coef=np.r_[c0, beta], cov=cov, se=np.sqrt(np.clip(np.diag(cov), 0, None)),
                 rho=rho_r, fit_rms=fit_rms,
-                # Gaussian −2 log-likelihood of the differenced rows (their weights are fitted too)
+                # Gaussian −2 log-likelihood of the differenced rows (their variance is estimated
+                # for each damping, so the plain sum of squares would not compare)
                 rss=float(np.sum(wd * rd**2) - np.sum(np.log(wd))))
 
 
@@ -1120,8 +1119,8 @@ HARMONIC_PRIOR_GRID_DEG = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
 #: first's: a heading-dependent gyro error is a smooth function of heading (a Sobolev-type
 #: prior, coefficient sd falling as 1/m). Over the half circle of headings a ±90° station slew
 #: pattern sees, cos h and cos 2h differ only in curvature and the evidence alone cannot tell
-#: them apart; without this order it put a 10-h survey gap's extrapolation to the reciprocal
-#: course wrong by 0.3-0.7° on 2 of 16 Monte Carlo seeds. A gyro whose second harmonic is
+#: them apart: without this order the 10-h/four-turn Monte Carlo gap is 0.151° rms instead of
+#: 0.136° (0.34° instead of 0.21° on its worst-covered seed). A gyro whose second harmonic is
 #: larger than its first is fitted with a prior that is too tight for it (docs/calibration.md).
 HARMONIC_PRIOR_DECAY = 0.5
 
@@ -1150,20 +1149,20 @@ def _evidence_prior(A, b, wd, D, dy, prior_max):
     yy = float(np.sum(wd * dy**2))
     pairs = [(t1, t2) for t1 in grid for t2 in grid if t2 <= HARMONIC_PRIOR_DECAY * t1 + 1e-12]
     for t1, t2 in pairs or [(cap, cap)]:
-        if True:
-            sd = pr.copy()
-            sd[idx[:2]], sd[idx[2:]] = t1, t2
-            P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)
-            Ap = A + np.diag(P)
-            sign, logdet = np.linalg.slogdet(Ap)
-            if sign <= 0:
-                continue
-            beta = np.linalg.solve(Ap, b)
-            # rᵀWr from the normal equations (A is DᵀWD, b is DᵀW dy)
-            quad = yy - 2.0 * float(beta @ b) + float(beta @ A @ beta) + float(np.sum(P * beta**2))
-            ev = -0.5 * quad - 0.5 * logdet + 0.5 * float(np.sum(np.log(P[has])))
-            if ev > best:
-                best, out = ev, sd
+        sd = pr.copy()
+        sd[idx[:2]], sd[idx[2:]] = t1, t2
+        P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)
+        Ap = A + np.diag(P)
+        sign, logdet = np.linalg.slogdet(Ap)
+        if sign <= 0:
+            continue
+        beta = np.linalg.solve(Ap, b)
+        # rᵀWr from the normal equations (A is DᵀWD, with the errors-in-variables correction;
+        # b is DᵀW dy)
+        quad = yy - 2.0 * float(beta @ b) + float(beta @ A @ beta) + float(np.sum(P * beta**2))
+        ev = -0.5 * quad - 0.5 * logdet + 0.5 * float(np.sum(np.log(P[has])))
+        if ev > best:
+            best, out = ev, sd
     return out
 
 
