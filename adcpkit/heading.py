@@ -69,13 +69,21 @@ Design choices
   Schuler response (gain a coefficient, damping fitted on a grid by least squares) are fitted
   on **first differences** of consecutive covered ensembles, so the slow wander (an integrated
   process) does not leak into them; the constant and the wander are the residual, anchored
-  linearly between the gap edges. A Gaussian prior (sd :data:`HARMONIC_PRIOR_DEG`) on the
-  harmonics bounds their extrapolation to headings never steamed with attitude. Offered to the
-  blocked CV with the other sets.
+  linearly between the gap edges. Gaussian priors on the harmonic pairs, their sds chosen by
+  the evidence (:func:`_evidence_prior`, at most :data:`HARMONIC_PRIOR_DEG`, the second pair's
+  at most :data:`HARMONIC_PRIOR_DECAY` of the first's), bound their extrapolation to headings
+  never steamed with attitude. Offered to the blocked CV with the other sets.
+- [DERIVED] Regressors per ensemble are what its dh averages: means over the ensemble's
+  accepted attitude samples (the harmonics of their gyro headings, the Schuler response at
+  their times), over the ensemble interval where it has none. The Schuler response starts in
+  equilibrium with the first north speed, and a speed or course change inside an ensemble is a
+  step at its centroid (:func:`_north_path`).
 - [DERIVED] Per-ensemble uncertainty ``dh_se`` (:func:`dh_uncertainty`): kriging variance of
   the linear interpolation of the model residual across the gap, from its robust empirical
   semivariogram, plus the coefficient covariance of the part of the model the anchoring does
-  not cancel. Measured conservative (rms error 0.7–0.8 × rms dh_se, Monte Carlo).
+  not cancel (for the physics model a robust sandwich covariance with the prior's shrinkage
+  bias, times :data:`PHYSICS_COV_INFLATION`). Monte Carlo: rms error 0.72–1.08 × rms dh_se
+  (docs/calibration.md).
 - [ASSUMPTION] Short gaps interpolate the residual ``dh − model`` and add the model back
   (``interp_residual=True``): with a constant model this *is* linear interpolation of dh; with
   the Schuler term it avoids smearing an 84-min oscillation across a 1-h gap.
@@ -90,7 +98,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 from scipy.ndimage import median_filter
-from scipy.signal import lfilter
+from scipy.signal import lfilter, lfilter_zi
 
 from .navigation import metres_per_degree
 from .exceptions import CalibrationQualityWarning, InsufficientDataError
@@ -110,6 +118,9 @@ __all__ = [
     "PHYSICS_SET",
     "PHYSICS_PREFERENCE",
     "HARMONIC_PRIOR_DEG",
+    "HARMONIC_PRIOR_GRID_DEG",
+    "HARMONIC_PRIOR_DECAY",
+    "PHYSICS_COV_INFLATION",
     "dh_uncertainty",
     "SCHULER_DAMPING_GRID_HOURS",
     "SOURCE_ATTITUDE",
@@ -161,6 +172,13 @@ PHYSICS_PREFERENCE = 1.25
 #: notes §9.3); 1° per coefficient bounds the extrapolation to headings never steamed with
 #: attitude and does not bias well-covered fits.
 HARMONIC_PRIOR_DEG = 1.0
+
+#: [ASSUMPTION, Monte Carlo] Variance factor on the physics model's coefficient covariance.
+#: The robust covariance still treats the differenced rows as independent, but the regressor
+#: errors of the few rows that identify the coefficients share a sign (every stop, every
+#: start), so the fill error that the coefficients cause is about 1.4× the formal one
+#: (``benchmarks/mc_heading_gaps.py``, 16 seeds, 10-h gaps with turns); 2 (1.41× in sd).
+PHYSICS_COV_INFLATION = 2.0
 
 #: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
 SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
@@ -295,10 +313,11 @@ def schuler_regressor_deg(cruise: xr.Dataset, *, period_s: float = 5063.0,
 
     Solves ``ε̈ + 2ζω ε̇ + ω² ε = γ a_N`` (method notes §3.4 option 3, §9.3) with
     ``ω = 2π/period_s``, ``ζ = 1/(ω τ_d)``, ``γ = ω/(ΩR cos lat)`` (K = 1), driven by the north
-    velocity from the ensemble-end positions resampled to a regular grid; implemented as the
-    band-pass ``ε = s/(s² + 2ζωs + ω²)·γ v_N`` (bilinear discretisation), starting at rest, and
-    sampled at the ensemble mid times. The gyro's actual gain K is then a regression
-    coefficient. [DERIVED] This deterministic regressor carries the oscillation phase through
+    velocity from the ensemble-end positions resampled to a regular grid (changes inside an
+    ensemble as steps at their centroid, :func:`_north_path`); implemented as the band-pass
+    ``ε = s/(s² + 2ζωs + ω²)·γ v_N`` (bilinear discretisation), starting in equilibrium with the
+    first north speed, and sampled at the ensemble mid times. The gyro's actual gain K is then
+    a regression coefficient. [DERIVED] This deterministic regressor carries the oscillation phase through
     gaps as the Kalman/RTS smoother of §3.4 would, without its state noise.
 
     Parameters
@@ -334,15 +353,55 @@ def _schuler_forcing(cruise: xr.Dataset, grid_s: float):
     if ok.sum() < 3 or te[-1] - te[0] < 2 * grid_s:
         return None
     g = np.arange(te[ok][0], te[ok][-1], grid_s)
+    tk, yk = _north_path(te[ok], lat[ok])
     latg = np.interp(g, te[ok], lat[ok])
     lat_m = 0.5 * (latg[1:] + latg[:-1])
-    vn = np.diff(latg) * metres_per_degree(lat_m)[1] / grid_s
+    vn = np.diff(np.interp(g, tk, yk)) / grid_s
     u1 = vn / (OMEGA_R * np.cos(np.deg2rad(lat_m)))
     return grid_s, u1, 0.5 * (g[1:] + g[:-1]), tm
 
 
-def _schuler_filtered(forcing, period_s, damping_hours):
-    """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), at the ensemble mid times."""
+def _north_path(te, lat, *, steps=True, min_change=1.0):
+    """Northward distance travelled (m) as a piecewise-linear function of time: (knots s, m).
+
+    Between consecutive position times the mean north velocity is known, not its course in
+    time. [DERIVED] A ship changes speed or course in a few minutes (a speed ramp, a turn), so
+    where an interval's mean velocity lies between the means of its two neighbours and differs
+    from each by more than `min_change` (m/s), the change is taken as a **step** inside the
+    interval from the one neighbour's velocity to the other's, placed so that the interval's
+    mean is kept. With a constant velocity per interval (`steps=False`) the Schuler response of
+    the interval that holds a 6 m/s stop is wrong by up to ``ω·T/8`` of the response (0.07° for
+    K = 2 and 5-min ensembles), as large as the heading signal of the station slew that follows
+    the stop.
+    """
+    lat_mid = 0.5 * (lat[1:] + lat[:-1])
+    dy = np.diff(lat) * metres_per_degree(lat_mid)[1]
+    y = np.r_[0.0, np.cumsum(dy)]
+    if not steps or te.size < 3:
+        return te, y
+    dt = np.diff(te)
+    v = np.where(dt > 0, dy / np.where(dt > 0, dt, 1.0), 0.0)
+    left, right = np.r_[v[0], v[:-1]], np.r_[v[1:], v[-1]]
+    step = ((np.abs(v - left) > min_change) & (np.abs(right - v) > min_change)
+            & ((v - left) * (right - v) > 0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(step, (v - right) / np.where(step, left - right, 1.0), 0.0)
+    k = np.flatnonzero(step)
+    kt = np.r_[te, te[k] + frac[k] * dt[k]]
+    ky = np.r_[y, y[k] + left[k] * frac[k] * dt[k]]
+    order = np.argsort(kt, kind="stable")
+    return kt[order], ky[order]
+
+
+def _schuler_filtered(forcing, period_s, damping_hours, samples=None):
+    """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), per ensemble.
+
+    The filter starts in equilibrium with the first forcing value (a ship steaming steadily at
+    the start has no Schuler error; starting "at rest" would inject a spurious step of the
+    whole initial north speed). Without `samples` the response is sampled at the ensemble mid
+    times; with `samples` (see :func:`_sample_means`) it is averaged over the same accepted
+    attitude samples as the ensemble's dh, and over the ensemble interval where it has none.
+    """
     grid_s, u1, gm, tm = forcing
     omega = 2 * np.pi / period_s
     zeta = 1.0 / (omega * damping_hours * 3600.0)
@@ -350,8 +409,46 @@ def _schuler_filtered(forcing, period_s, damping_hours):
     a0 = k**2 + 2 * zeta * omega * k + omega**2
     num = np.array([k, 0.0, -k]) / a0
     den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
-    y = lfilter(num, den, omega * u1)
-    return np.rad2deg(np.interp(tm, gm, y))
+    x = omega * u1
+    y, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
+    y = np.rad2deg(y)
+    if samples is None:
+        return np.interp(tm, gm, y)
+    return _sample_means(gm, y, samples)
+
+
+def _sample_means(t_grid, y, samples):
+    """Per-ensemble mean of a gridded series ``y(t_grid)`` over each ensemble's dh samples.
+
+    `samples` is ``(t_samples, k_samples, t_start, t_end)`` (s): the accepted attitude samples
+    and their ensemble, and the ensemble bounds; ensembles without samples get the mean over
+    their interval ``(t_start, t_end]`` (trapezoidal integral of the linear interpolant).
+    """
+    ts, ks, t0, t1 = samples
+    n = t0.size
+    cnt = np.bincount(ks, minlength=n)
+    tot = np.bincount(ks, weights=np.interp(ts, t_grid, y), minlength=n)
+    # interval means from the running integral of the interpolant
+    ci = np.r_[0.0, np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t_grid))]
+
+    def integral(t):
+        tc = np.clip(t, t_grid[0], t_grid[-1])
+        j = np.clip(np.searchsorted(t_grid, tc, side="right") - 1, 0, t_grid.size - 2)
+        frac = tc - t_grid[j]
+        slope = (y[j + 1] - y[j]) / (t_grid[j + 1] - t_grid[j])
+        inner = ci[j] + frac * (y[j] + 0.5 * slope * frac)
+        # held at the ends: constant extrapolation of the end values
+        return inner + np.where(t < t_grid[0], (t - t_grid[0]) * y[0], 0.0) + \
+            np.where(t > t_grid[-1], (t - t_grid[-1]) * y[-1], 0.0)
+
+    out = tot / np.maximum(cnt, 1)
+    e = cnt == 0
+    if e.any():
+        span = t1[e] - t0[e]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[e] = np.where(span > 0, (integral(t1[e]) - integral(t0[e])) / np.where(span > 0, span, 1.0),
+                              np.interp(t1[e], t_grid, y))
+    return out
 
 
 def _zero_runs(x: np.ndarray) -> np.ndarray:
@@ -741,16 +838,41 @@ def _assign(ts, t_start, t_end):
 # the model
 # --------------------------------------------------------------------------------------------
 
-def _design(cruise, heading_deg, tmid_s, lat, lat0, t_mid0, t_half, schuler):
+def _harmonic_means(heading_deg, samples):
+    """Per-ensemble (sin h, cos h, sin 2h, cos 2h): averaged over each ensemble's accepted dh
+    samples (their gyro headings) where `samples` = ``(t, k, gyro_heading_deg, n_ens)`` has
+    any, else of the ensemble-mean heading.
+
+    The dh of an ensemble is the mean over its accepted samples, so its heading-dependent part
+    is the mean of the harmonics over those samples, not the harmonics of the mean heading: in
+    an ensemble that holds a slew the two differ by up to ~10 % of the amplitude, and those
+    ensembles are the ones that identify the harmonics.
+    """
     h = np.deg2rad(heading_deg)
+    out = np.column_stack([np.sin(h), np.cos(h), np.sin(2 * h), np.cos(2 * h)])
+    if samples is None:
+        return out
+    _, k, hs, n = samples
+    cnt = np.bincount(k, minlength=n)
+    if not cnt.any():
+        return out
+    r = np.deg2rad(hs)
+    for j, f in enumerate((np.sin(r), np.cos(r), np.sin(2 * r), np.cos(2 * r))):
+        tot = np.bincount(k, weights=f, minlength=n)
+        out[:, j] = np.where(cnt > 0, tot / np.maximum(cnt, 1), out[:, j])
+    return out
+
+
+def _design(cruise, heading_deg, tmid_s, lat, lat0, t_mid0, t_half, schuler, harmonics=None):
+    hm = _harmonic_means(heading_deg, None) if harmonics is None else harmonics
     ve, vn = ship_velocity_from_positions(cruise)
     S = steaming_error_deg(ve, vn, lat)
     S = np.where(np.isfinite(S), S, 0.0)
     tau = (tmid_s - t_mid0) / t_half
     cols = {
-        "1": np.ones_like(h),
-        "sin_h": np.sin(h), "cos_h": np.cos(h),
-        "sin_2h": np.sin(2 * h), "cos_2h": np.cos(2 * h),
+        "1": np.ones(hm.shape[0]),
+        "sin_h": hm[:, 0], "cos_h": hm[:, 1],
+        "sin_2h": hm[:, 2], "cos_2h": hm[:, 3],
         "steaming": S,
         "lat": np.where(np.isfinite(lat), lat - lat0, 0.0),
         "tau": tau, "tau2": tau**2,
@@ -860,7 +982,7 @@ def _fit_models(X, y, w, t, fold, candidates, force, anchor):
                 fit_rms=fit_rms, rho=rho, cols=cols, anchored=anchored, cov=cov)
 
 
-def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
+def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, steaming_col=4):
     """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
 
     X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
@@ -871,43 +993,59 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     plus the training residuals at the two bracketing rows interpolated linearly in time (the
     anchoring), as for the anchored variant of the other sets.
 
-    `prior_deg` (one value per non-constant column, NaN: none) is the sd of a zero-mean
-    Gaussian prior on the coefficient (ridge ``σ²/prior²``, σ² the differenced residual
-    variance of an unpenalised first pass): the heading harmonics are identified only at the
-    headings steamed with attitude, and the prior keeps their extrapolation to unseen headings
-    within the size of real heading-dependent errors instead of letting it run away.
+    `prior_deg` (one value per non-constant column, NaN: none) caps the sd of a zero-mean
+    Gaussian prior on the coefficient; for the four harmonics the sds are chosen below it by
+    the evidence (:func:`_evidence_prior`). The rows are weighted by their inverse variance
+    (:func:`_difference_weights`), so the prior enters as ``1/prior²``: the heading harmonics
+    are identified only at the headings steamed with attitude, and the prior keeps their
+    extrapolation to unseen headings within what the data support. `with_cov=False` skips the
+    coefficient covariance (NaN), for the damping grid search. `steaming_col` (index among the
+    non-constant columns, None: off) is the regressor corrected for its measurement noise.
     """
     m, p = X.shape
     Xd = X[:, 1:]
-    step = np.r_[np.inf, np.diff(t)]
-    use = step <= max_step_s
-    use[0] = False
-    j = np.flatnonzero(use)
-    D = Xd[j] - Xd[j - 1]
-    dy = y[j] - y[j - 1]
+    ia = np.flatnonzero(np.diff(t) <= max_step_s)  # consecutive rows (ia, ia + 1)
+    ib = ia + 1
+    D = Xd[ib] - Xd[ia]
+    dy = y[ib] - y[ia]
     nan = dict(cv=float("nan"))
-    if j.size < p + 2:
+    if ib.size < p + 2:
         return nan
-    f_hi, f_lo = fold[j], fold[j - 1]
+    f_hi, f_lo = fold[ib], fold[ia]
     n_folds = int(fold.max()) + 1
-    A = D.T @ D
-    b = D.T @ dy
+    wd = _difference_weights(D, dy)
+    Dw = D * wd[:, None]
+    A = Dw.T @ D
+    b = Dw.T @ dy
+    if steaming_col is not None:
+        # [DERIVED] errors in variables: the steaming regressor comes from GPS velocities whose
+        # noise (SA: ~0.13 m/s per 5-min ensemble, 0.016° of S) is in every difference row,
+        # while its signal is in the few rows where the north speed changes; least squares is
+        # then diluted by var(signal)/(var(signal) + var(noise)) (0.85–0.9, the factor fitted
+        # 0.22–0.28 for 0.3). Corrected least squares (Fuller 1987, §1.2) removes the noise
+        # variance, estimated robustly from all rows (most are quiet), from the normal matrix.
+        g = D[:, steaming_col] ** 2
+        noise_var = float(np.median(g)) / 0.4549
+        A[steaming_col, steaming_col] -= min(float(np.sum(wd)) * noise_var,
+                                             0.5 * A[steaming_col, steaming_col])
+    prior_prec = np.zeros(p - 1)
     if prior_deg is not None:
+        # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
         pr = np.asarray(prior_deg, float)
-        beta0 = _solve(A, b)
-        s2 = float(np.sum((dy - D @ beta0) ** 2) / max(j.size - (p - 1), 1))
-        A = A + np.diag(np.where(np.isfinite(pr), s2 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0))
+        pr = _evidence_prior(A, b, wd, D, dy, pr)
+        prior_prec = np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0)
+        A = A + np.diag(prior_prec)
     A_f = np.zeros((n_folds, p - 1, p - 1))
     b_f = np.zeros((n_folds, p - 1))
     # a difference row is left out with the fold of either of its two ends
     bounds = np.searchsorted(f_hi, np.arange(n_folds + 1))  # f_hi is non-decreasing
     for f in np.flatnonzero(np.diff(bounds) > 0):
-        Df, dyf = D[bounds[f]:bounds[f + 1]], dy[bounds[f]:bounds[f + 1]]
-        A_f[f] = Df.T @ Df
-        b_f[f] = Df.T @ dyf
+        sl = slice(bounds[f], bounds[f + 1])
+        A_f[f] = Dw[sl].T @ D[sl]
+        b_f[f] = Dw[sl].T @ dy[sl]
     for r in np.flatnonzero(f_lo != f_hi):
-        A_f[f_lo[r]] += np.outer(D[r], D[r])
-        b_f[f_lo[r]] += D[r] * dy[r]
+        A_f[f_lo[r]] += np.outer(Dw[r], D[r])
+        b_f[f_lo[r]] += Dw[r] * dy[r]
     new = np.r_[True, fold[1:] != fold[:-1]]
     starts = np.flatnonzero(new)
     ends = np.r_[starts[1:], m]
@@ -929,15 +1067,31 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
         cv = float("nan")
     beta = _solve(A, b)
     rd = dy - D @ beta
-    dof = max(j.size - (p - 1), 1)
-    sigma2 = float(np.sum(rd**2) / dof)
     rho = 0.0
     if rd.size > 2:
         r0 = rd - rd.mean()
         den = np.sum(r0**2)
         rho = float(np.sum(r0[1:] * r0[:-1]) / den) if den > 0 else 0.0
     rho_c = min(max(rho, 0.0), 0.999)
-    cov_d = np.linalg.pinv(A) * sigma2 * (1 + rho_c) / (1 - rho_c)
+    # [DERIVED] Coefficient covariance, robust to the unequal errors of the rows: the few rows
+    # that identify the coefficients (slews, turns, speed changes) are also where the dynamic
+    # regressors err most, so the textbook (DᵀWD)⁻¹σ² is too small (Monte Carlo: 2× on the
+    # fill). Sandwich ``A⁻¹(Σ w²ẽ²DᵢDᵢᵀ + P)A⁻¹`` with leverage-corrected residuals
+    # ``ẽ = e/(1 − hᵢᵢ)`` (HC3) and the shrinkage bias ``A⁻¹Pβ`` of the prior precision P,
+    # its second moment taken as ``P(P⁻¹ + β̂β̂ᵀ)P`` (with correct weights, Gaussian errors and
+    # β drawn from the prior the first part alone gives the posterior covariance A⁻¹; the
+    # evidence-chosen prior can be tighter than the harmonic the data hold, hence β̂β̂ᵀ),
+    # inflated for lag-1 autocorrelation of the differenced residuals.
+    A_inv = np.linalg.pinv(A)
+    if with_cov:
+        lev = np.clip(wd * np.sum((D @ A_inv) * D, axis=1), 0.0, 0.99)
+        et = wd * rd / (1.0 - lev)
+        P = np.diag(prior_prec)
+        Pb = P @ beta
+        meat = (D * et[:, None] ** 2).T @ D + P + np.outer(Pb, Pb)
+        cov_d = A_inv @ meat @ A_inv * (1 + rho_c) / (1 - rho_c) * PHYSICS_COV_INFLATION
+    else:
+        cov_d = np.full((p - 1, p - 1), np.nan)
     resid = y - Xd @ beta
     c0 = float(np.sum(w * resid) / np.sum(w))
     r_all = resid - c0
@@ -951,7 +1105,82 @@ def _fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None):
     cov[0, 0] = float(np.sum(w * r_all**2) / np.sum(w)) / n_eff
     cov[1:, 1:] = cov_d
     return dict(cv=cv, coef=np.r_[c0, beta], cov=cov, se=np.sqrt(np.clip(np.diag(cov), 0, None)),
-                rho=rho_r, fit_rms=fit_rms, rss=float(np.sum(rd**2)))
+                rho=rho_r, fit_rms=fit_rms,
+                # Gaussian −2 log-likelihood of the differenced rows (their variance is estimated
+                # for each damping, so the plain sum of squares would not compare)
+                rss=float(np.sum(wd * rd**2) - np.sum(np.log(wd))))
+
+
+#: Prior sd values tried for each heading-harmonic pair of the physics model (type-II
+#: maximum likelihood, :func:`_evidence_prior`), degrees; capped at :data:`HARMONIC_PRIOR_DEG`.
+HARMONIC_PRIOR_GRID_DEG = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
+
+#: [ASSUMPTION] The prior sd of the second heading harmonic is at most this fraction of the
+#: first's: a heading-dependent gyro error is a smooth function of heading (a Sobolev-type
+#: prior, coefficient sd falling as 1/m). Over the half circle of headings a ±90° station slew
+#: pattern sees, cos h and cos 2h differ only in curvature and the evidence alone cannot tell
+#: them apart: without this order the 10-h/four-turn Monte Carlo gap is 0.151° rms instead of
+#: 0.136° (0.34° instead of 0.21° on its worst-covered seed). A gyro whose second harmonic is
+#: larger than its first is fitted with a prior that is too tight for it (docs/calibration.md).
+HARMONIC_PRIOR_DECAY = 0.5
+
+
+def _evidence_prior(A, b, wd, D, dy, prior_max):
+    """Prior sd of the first and of the second heading harmonics by type-II maximum likelihood.
+
+    [DERIVED] ``log p(dy | τ₁, τ₂)`` of the weighted differenced regression with zero-mean
+    Gaussian priors of sd τ₁ on (a₁, b₁) and τ₂ on (a₂, b₂) and flat priors on the rest:
+    ``−½(rᵀWr + βᵀPβ) − ½ log|A + P| + ½ log|P|``, maximised over
+    :data:`HARMONIC_PRIOR_GRID_DEG` (capped at `prior_max`) with ``τ₂ ≤``
+    :data:`HARMONIC_PRIOR_DECAY` ``·τ₁``. Over a half circle of headings
+    cos h and cos 2h differ only in curvature, so the data leave one combination of (b₁, b₂)
+    nearly free; a fixed loose prior lets noise set it, and with it the reciprocal heading
+    (``f(h + 180°) − f(h) = −2(a₁ sin h + b₁ cos h)``). The evidence lets the data say how
+    large each harmonic pair is.
+    """
+    pr = np.asarray(prior_max, float)
+    has = np.isfinite(pr)
+    if has.sum() != 4:
+        return pr
+    idx = np.flatnonzero(has)
+    best, out = -np.inf, pr
+    cap = float(np.nanmax(pr))
+    grid = [g for g in HARMONIC_PRIOR_GRID_DEG if g <= cap + 1e-12] or [cap]
+    yy = float(np.sum(wd * dy**2))
+    pairs = [(t1, t2) for t1 in grid for t2 in grid if t2 <= HARMONIC_PRIOR_DECAY * t1 + 1e-12]
+    for t1, t2 in pairs or [(cap, cap)]:
+        sd = pr.copy()
+        sd[idx[:2]], sd[idx[2:]] = t1, t2
+        P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)
+        Ap = A + np.diag(P)
+        sign, logdet = np.linalg.slogdet(Ap)
+        if sign <= 0:
+            continue
+        beta = np.linalg.solve(Ap, b)
+        # rᵀWr from the normal equations (A is DᵀWD, with the errors-in-variables correction;
+        # b is DᵀW dy)
+        quad = yy - 2.0 * float(beta @ b) + float(beta @ A @ beta) + float(np.sum(P * beta**2))
+        ev = -0.5 * quad - 0.5 * logdet + 0.5 * float(np.sum(np.log(P[has])))
+        if ev > best:
+            best, out = ev, sd
+    return out
+
+
+def _difference_weights(D, dy):
+    """Inverse-variance weights of the differenced rows of the physics fit, deg⁻².
+
+    One variance for every row: the robust (median-based) variance of the residuals of an
+    unweighted least-squares fit, so that a Gaussian prior in degrees enters the normal
+    equations on the same scale (``1/prior²``) and large transients do not inflate it.
+    [ASSUMPTION] Rows are not weighted by how much the ship accelerated: the rows where the
+    speed changes are the ones that identify the steaming and Schuler coefficients
+    (down-weighting them biased the steaming factor low by ~30 % in the Monte Carlo).
+    """
+    m = dy.size
+    beta = _solve(D.T @ D, D.T @ dy)
+    e2 = (dy - D @ beta) ** 2
+    s0 = max(float(np.median(e2)) / 0.4549 if m else 1.0, 1e-8)
+    return np.full(m, 1.0 / s0)
 
 
 def _semivariogram(t, r, step_s):
@@ -1243,6 +1472,7 @@ def heading_correction(
 
     counts: dict[str, int] = {}
     heading_last = heading.copy()
+    kk = samp_t = samp_h = None  # accepted stream samples: ensemble, time (s), gyro heading
     use_stream = have_stream and source in ("auto", "stream")
     qc_used = "none"
     dh_meas = np.full(n_ens, np.nan)
@@ -1275,6 +1505,8 @@ def heading_correction(
             spike = np.abs(d - med) >= despike_tol_deg
             counts["samples_despiked"] = int(spike.sum())
             d, kk = d[~spike], kk[~spike]
+            samp_t = ts[sel][~spike] / 1e9
+            samp_h = gyr[sel][~spike] % 360.0
             n = np.bincount(kk, minlength=n_ens)
             s1 = np.bincount(kk, weights=d, minlength=n_ens)
             with np.errstate(invalid="ignore", divide="ignore"):
@@ -1373,9 +1605,19 @@ def heading_correction(
         lat0 = float(np.mean(lat[okf])) if okf.any() else 0.0
         t_mid0 = 0.5 * (tmid[0] + tmid[-1])
         t_half = max(0.5 * (tmid[-1] - tmid[0]), 1.0)
-        sch = schuler_regressor_deg(cruise, period_s=schuler_period_s,
-                                    damping_hours=schuler_damping_hours)
-        X = _design(cruise, heading, tmid, lat, lat0, t_mid0, t_half, sch)
+        # regressors averaged over the same accepted samples as each covered ensemble's dh
+        # (the ensemble interval elsewhere)
+        if use_stream and kk is not None and kk.size:
+            keep = ok[kk]
+            s_harm = (samp_t[keep], kk[keep], samp_h[keep], n_ens)
+            s_sch = (samp_t[keep], kk[keep], t_start / 1e9, t_end / 1e9)
+        else:
+            s_harm = s_sch = None
+        forcing = _schuler_forcing(cruise, 60.0)
+        sch = (np.zeros(n_ens) if forcing is None else
+               _schuler_filtered(forcing, schuler_period_s, schuler_damping_hours, s_sch))
+        X = _design(cruise, heading, tmid, lat, lat0, t_mid0, t_half, sch,
+                    _harmonic_means(heading, s_harm))
         w_all = np.maximum((t_end - t_start) / 1e9, 1e-3)
         span_h = (tmid[ok][-1] - tmid[ok][0]) / 3600.0
         block_h = float(cv_block_hours)
@@ -1395,17 +1637,20 @@ def heading_correction(
             lengths = (t_end - t_start)[ok] / 1e9
             max_step = max(900.0, 3.0 * float(np.median(lengths)))
             best = None
-            forcing = _schuler_forcing(cruise, 60.0)
+            prior = (HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan)
             for d in schuler_damping_grid_hours:
                 sch_d = (np.zeros(n_ens) if forcing is None else
-                         _schuler_filtered(forcing, schuler_period_s, float(d)))
+                         _schuler_filtered(forcing, schuler_period_s, float(d), s_sch))
                 Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
                 fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step,
-                                  prior_deg=(HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan))
+                                  prior_deg=prior, with_cov=False)
                 cv_phys[float(d)] = fp["cv"]
                 # the damping is a fitted parameter: least squares of the differenced fit
                 if np.isfinite(fp["cv"]) and (best is None or fp["rss"] < best[2]["rss"]):
                     best = (fp["cv"], float(d), fp, Xp)
+            if best is not None:  # the covariance of the chosen damping only
+                best = best[:2] + (_fit_physics(best[3][ok], rel[ok], w, tmid[ok], fold, max_step,
+                                                prior_deg=prior),) + best[3:]
             chosen_cv = (fit["cv_anch"] if fit["anchored"] else fit["cv"]).get(fit["name"], np.inf)
             if best is not None and (model == "physics" or best[0] < PHYSICS_PREFERENCE * chosen_cv):
                 _, damping_used, fp, Xp = best
