@@ -14,7 +14,6 @@ mean of the n accepted stream samples.
 from __future__ import annotations
 
 import re
-import time
 
 import numpy as np
 import pytest
@@ -554,16 +553,16 @@ def test_ens_hcorr_and_ang_text(p10_hc):
 # ------------------------------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_speed_one_minute_month():
-    """30 days of 1-min ensembles (43,200) must take well under 1 s (best of 3 runs)."""
-    cruise, _ = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0, bt_runs=())
+def test_one_minute_month():
+    """30 days of 1-min ensembles (43,200): every ensemble gets a correction and a source (the
+    speed budget, < 1 s, is shown by ``python benchmarks/bench_chain.py --stages``, not here)."""
+    cruise, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0, bt_runs=())
     assert cruise.sizes["time"] == 43200
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        heading_correction(cruise)
-        best = min(best, time.perf_counter() - t0)
-    assert best < 1.0
+    hc = heading_correction(cruise)
+    assert hc.dh.size == 43200 and np.isin(hc.source.values, (0, 1, 2, 3)).all()
+    ok = np.isfinite(hc.dh.values)
+    assert ok.mean() > 0.99
+    assert np.sqrt(np.mean(wrap_deg(hc.dh.values - truth["dh"].values)[ok] ** 2)) < 0.2
 
 
 # ------------------------------------------------------------------------------------------

@@ -8,7 +8,6 @@ with the ensemble-level attitude ``dh = wrap(heading − heading_attitude)`` whe
 from __future__ import annotations
 
 import io
-import time
 import warnings
 
 import numpy as np
@@ -385,15 +384,12 @@ def test_p10_output_formats(p10_results, tmp_path):
     assert ds["amp"].attrs["units"] == "1" and ds["ph"].attrs["units"] == "degree"
 
 
-def test_one_minute_cruise_speed():
-    """Speed: a 30-day cruise of 1-min ensembles averaged to 5 min; events, estimates, editing
-    and statistics must take well under 1.5 s (measured ~0.15 s)."""
+def test_one_minute_cruise_averaged():
+    """A 30-day cruise of 1-min ensembles averaged to 5 min recovers φ within 3 SE (the speed
+    budget, < 1.5 s, is shown by ``python benchmarks/bench_chain.py --stages``)."""
     ds, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0)
     avg = average_ensembles(rotate(ds, dh=truth["dh"]), 300)
-    t0 = time.perf_counter()
     r = watertrack_calibration(avg, average_seconds=None)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 1.5
     assert r.n_total > 200
     assert abs(r.phase_deg - truth.attrs["phase_deg"]) < 3 * r.phase_se_deg
 
