@@ -70,6 +70,7 @@ it. A progress bar (tqdm) runs when `progress` is True, or by default in a termi
 from __future__ import annotations
 
 import os
+import re
 import sys
 import warnings
 from dataclasses import dataclass
@@ -82,9 +83,9 @@ import xarray as xr
 from . import heading as heading_stage
 from ._version import __version__
 from .exceptions import AdcpkitError, CruiseQualityWarning, InsufficientDataError
-from .io.pd0 import PD0ProfileError, read_pd0, read_pd0_profiles
+from .io.pd0 import PD0ProfileError, read_pd0_profiles
 from .io.transform import beam_matrix, rotation_matrix
-from .io.vmdas import _classify, _nmea_streams, _open_nmea, _unwrap_lon, instrument_name
+from .io.vmdas import classify_files, instrument_name, nmea_streams, open_nmea, unwrap_lon
 from .schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 
 __all__ = ["average_pings", "raw_files", "EDIT_DEFAULTS", "EDIT_TESTS", "PingAverageError",
@@ -187,16 +188,167 @@ def edit_defaults(attrs: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# file order
+# the plan: where each file lies in time, from its head and tail only
+
+_WIDE = 1 << 62  # an "unbounded" time limit, ns
+_SCAN_BYTES = 1 << 16
+_SPAN_PAD_NS = 120 * _NS  # a log's span from its head and tail is widened by this
+
+
+@dataclass(frozen=True)
+class _LogSpan:
+    """A log file and where it lies: UTC span (ns, None if its head and tail hold no dated
+    sentence) and the range of ``$PADCP`` ensemble numbers (None without tags)."""
+
+    path: Path
+    t0: int | None
+    t1: int | None
+    e0: int | None
+    e1: int | None
+
+
+@dataclass(frozen=True)
+class _PD0Span:
+    """An ENR file: PC clock of its first and last valid ensembles (ns), their ensemble numbers,
+    and the median PC-clock interval of the pings in its head (ns, 0 if unknown)."""
+
+    path: Path
+    pc0: int
+    pc1: int
+    e0: int
+    e1: int
+    dt: int
+
+
+def _ens_clock(b: np.ndarray, i: int):
+    """(PC clock ns, ensemble number) of the ensemble starting at byte `i` of `b`, or None when
+    it is incomplete, fails its checksum or has no valid RTC."""
+    if i + 6 > b.size:
+        return None
+    nbytes = int(b[i + 2]) | int(b[i + 3]) << 8
+    if i + nbytes + 2 > b.size or nbytes < 20:
+        return None
+    cs = int(b[i + nbytes]) | int(b[i + nbytes + 1]) << 8
+    if int(b[i:i + nbytes].sum(dtype=np.uint64) % 65536) != cs:
+        return None
+    ndt = int(b[i + 5])
+    for k in range(ndt):
+        if i + 7 + 2 * k >= b.size:
+            return None
+        off = int(b[i + 6 + 2 * k]) | int(b[i + 7 + 2 * k]) << 8
+        a = i + off
+        if a + 12 <= b.size and b[a] == 0x80 and b[a + 1] == 0x00:
+            yy, mo, dd, hh, mi, ss, cc = (int(x) for x in b[a + 4:a + 11])
+            year = 2000 + yy if yy < 80 else 1900 + yy
+            try:
+                t = np.datetime64(f"{year:04d}-{mo:02d}-{dd:02d}T{hh:02d}:{mi:02d}:{ss:02d}", "ns")
+            except ValueError:
+                return None
+            en = int(b[a + 2]) | int(b[a + 3]) << 8 | int(b[a + 11]) << 16
+            return int(t.astype(np.int64)) + cc * 10_000_000, en
+    return None
+
+
+def _scan_clocks(b: np.ndarray, from_end: bool, want: int) -> list:
+    """Up to `want` valid ensembles of buffer `b`, from its start (or its end)."""
+    cand = np.flatnonzero((b[:-1] == 0x7F) & (b[1:] == 0x7F))
+    out = []
+    for i in (cand[::-1] if from_end else cand):
+        got = _ens_clock(b, int(i))
+        if got is not None:
+            out.append(got)
+            if len(out) >= want:
+                break
+    return out[::-1] if from_end else out
+
+
+def _pd0_span(path: Path) -> _PD0Span:
+    """Where an ENR file lies, from its first and last 64 kB (the whole file when those hold
+    no valid ensemble)."""
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = np.frombuffer(fh.read(_SCAN_BYTES), np.uint8)
+        fh.seek(max(size - _SCAN_BYTES, 0))
+        tail = np.frombuffer(fh.read(_SCAN_BYTES), np.uint8)
+    first = _scan_clocks(head, False, 64)
+    last = _scan_clocks(tail, True, 1)
+    if first and last:
+        pcs = np.array([c for c, _ in first], np.int64)
+        dt = int(np.median(np.diff(pcs))) if pcs.size > 1 else 0
+        return _PD0Span(path, first[0][0], last[-1][0], first[0][1], last[-1][1], max(dt, 0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ds = read_pd0_profiles(path)[0]
+    pc = (ds["rtc_time"] if "rtc_time" in ds else ds["time"]).values.astype("datetime64[ns]").astype(np.int64)
+    en = ds["ensemble_number"].values.astype(np.int64) if "ensemble_number" in ds else np.zeros(pc.size, np.int64)
+    good = pc != _NAT
+    if not good.any():
+        return _PD0Span(path, _WIDE, _WIDE, 0, 0, 0)
+    pc, en = pc[good], en[good]
+    dt = int(np.median(np.diff(pc[:64]))) if pc.size > 1 else 0
+    return _PD0Span(path, int(pc[0]), int(pc[-1]), int(en[0]), int(en[-1]), max(dt, 0))
+
+
+_PADCP_RE = re.compile(rb"\$PADCP,(\d+),(\d{8}),(\d{6}(?:\.\d*)?),(-?\d+(?:\.\d*)?)")
+_ZDA_RE = re.compile(rb"\$..ZDA,(\d{6}(?:\.\d*)?),(\d\d),(\d\d),(\d{4})")
+
+
+def _dated(text: bytes) -> tuple[list[int], list[int]]:
+    """UTC times (ns) of the dated sentences ($PADCP, $--ZDA) of a piece of log, and the
+    ensemble numbers of its $PADCP tags."""
+    times, ens = [], []
+
+    def utc(ymd: str, hms: bytes) -> int | None:
+        try:
+            day = np.datetime64(ymd, "ns")
+        except ValueError:
+            return None
+        s = float(hms[:2]) * 3600 + float(hms[2:4]) * 60 + float(hms[4:])
+        return int(day.astype(np.int64)) + int(round(s * 1e9))
+
+    for m in _PADCP_RE.finditer(text):
+        d = m.group(2).decode()
+        t = utc(f"{d[:4]}-{d[4:6]}-{d[6:]}", m.group(3))
+        if t is not None:
+            times.append(t - int(round(float(m.group(4)) * 1e9)))
+            ens.append(int(m.group(1)))
+    for m in _ZDA_RE.finditer(text):
+        t = utc(f"{m.group(4).decode()}-{m.group(3).decode()}-{m.group(2).decode()}", m.group(1))
+        if t is not None:
+            times.append(t)
+    return times, ens
+
+
+def _log_span(path: Path) -> _LogSpan:
+    """Where a log lies, from the dated sentences of its first and last 64 kB (gzip logs and logs
+    without dated sentences there: unknown, and then read up front)."""
+    if path.suffix.lower() == ".gz":
+        return _LogSpan(path, None, None, None, None)
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = fh.read(_SCAN_BYTES)
+        fh.seek(max(size - _SCAN_BYTES, 0))
+        tail = fh.read(_SCAN_BYTES)
+    th, eh = _dated(head)
+    tt, et = _dated(tail)
+    if not th or not tt:
+        return _LogSpan(path, None, None, None, None)
+    e = eh + et
+    return _LogSpan(path, min(th + tt) - _SPAN_PAD_NS, max(th + tt) + _SPAN_PAD_NS,
+                    min(e) if e else None, max(e) if e else None)
+
+
+# ---------------------------------------------------------------------------------------------
+# the logs, read alongside the pings
 
 
 def _log_streams(path: Path) -> tuple[dict, int]:
     """Compact streams of one log (fixes, HDT gyro, attitude with its QC verdict, $PADCP tags)
     and its count of damaged lines; the reader's Datasets are dropped at once."""
-    fams = _open_nmea([path])[0]
+    fams = open_nmea([path])[0]
     bad = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
               for f in fams.values())
-    st = _nmea_streams([fams])
+    st = nmea_streams([fams])
     if "fix" in st:
         st["fix"] = st["fix"][:3]  # time, longitude, latitude (quality and HDOP unused)
     if "attitude" in st:
@@ -206,7 +358,8 @@ def _log_streams(path: Path) -> tuple[dict, int]:
 
 
 def _merge_streams(parts: list[dict]) -> dict:
-    """The streams of all logs in time order, duplicates (same time) dropped."""
+    """The streams of the logs `parts` (in log order) in time order, duplicates (same time)
+    dropped; longitudes unwrapped within the window."""
     def sort_unique(t, *arrays):
         o = np.argsort(t, kind="stable")
         t = t[o]
@@ -219,7 +372,7 @@ def _merge_streams(parts: list[dict]) -> dict:
         if got:
             cols = sort_unique(*(np.concatenate([g[k] for g in got]) for k in range(len(got[0]))))
             if key == "fix":
-                cols = (cols[0], _unwrap_lon(cols[1])) + cols[2:]
+                cols = (cols[0], unwrap_lon(cols[1])) + cols[2:]
             out[key] = cols
     att = [p["attitude"] for p in parts if "attitude" in p]
     if att:
@@ -235,86 +388,189 @@ def _merge_streams(parts: list[dict]) -> dict:
     return out
 
 
-def _read_logs(paths: list[Path], workers: int) -> tuple[dict, int]:
-    """Streams of all logs (:func:`adcpkit.io.read_nmea` file by file, in `workers` processes)
-    and the number of damaged log lines."""
-    if workers <= 1 or len(paths) < 2:
-        parts = [_log_streams(p) for p in paths]
-    else:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=int(workers)) as pool:
-            parts = list(pool.map(_log_streams, paths))
-    return _merge_streams([p[0] for p in parts]), sum(p[1] for p in parts)
+def _round_ref(deg: float) -> float:
+    """A wrap reference for dh: the circular mean rounded to a multiple of 90° (0 for any
+    ordinary gyro error), so that every window of the stream uses the same one."""
+    return float((np.round(deg / 90.0) * 90.0 + 180.0) % 360.0 - 180.0)
 
 
-def _first_clock(path: Path) -> int:
-    """PC clock (RTC field) of the first valid ensemble, ns; read from the file's head."""
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
-    b = np.frombuffer(head, np.uint8)
-    for i in np.flatnonzero((b[:-1] == 0x7F) & (b[1:] == 0x7F)):
-        if i + 6 > b.size:
-            break
-        nbytes = int(b[i + 2]) | int(b[i + 3]) << 8
-        if i + nbytes + 2 > b.size or nbytes < 20:
-            continue
-        cs = int(b[i + nbytes]) | int(b[i + nbytes + 1]) << 8
-        if int(b[i:i + nbytes].sum(dtype=np.uint64) % 65536) != cs:
-            continue
-        ndt = int(b[i + 5])
-        for k in range(ndt):
-            off = int(b[i + 6 + 2 * k]) | int(b[i + 7 + 2 * k]) << 8
-            a = i + off
-            if a + 12 <= b.size and b[a] == 0x80 and b[a + 1] == 0x00:
-                yy, mo, dd, hh, mi, ss, cc = (int(x) for x in b[a + 4:a + 11])
-                year = 2000 + yy if yy < 80 else 1900 + yy
-                try:
-                    t = np.datetime64(f"{year:04d}-{mo:02d}-{dd:02d}T{hh:02d}:{mi:02d}:{ss:02d}", "ns")
-                except ValueError:
-                    break
-                return int(t.astype(np.int64)) + cc * 10_000_000
-        break
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", CruiseQualityWarning)
-        ds = read_pd0_profiles(path)[0]
-    pc = ds["rtc_time"].values if "rtc_time" in ds else ds["time"].values
-    return int(pc.astype("datetime64[ns]").astype(np.int64)[0])
+def despike_dh(t: np.ndarray, dh: np.ndarray, window: int = 301, tol_deg: float = 1.0, *,
+               ref: float | None = None) -> tuple[np.ndarray, float]:
+    """The heading stage's running-median despike of per-sample ``dh`` (whole stream).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times, sorted (any unit; only the order is used).
+    dh : numpy.ndarray
+        Heading differences gyro − accurate of the QC-passing samples, degrees.
+    window : int
+        Running-median window, samples (301, as :func:`adcpkit.heading.heading_correction`).
+    tol_deg : float
+        Samples with ``|dh − running median| >= tol_deg`` are spikes, degrees (1).
+    ref : float, optional, keyword-only
+        Wrap reference, degrees (default: the circular mean rounded to a multiple of 90°).
+
+    Returns
+    -------
+    (numpy.ndarray, float)
+        The spike mask and the reference the differences were wrapped about, degrees.
+    """
+    if ref is None:
+        ref = _round_ref(float(np.rad2deg(np.angle(np.exp(1j * np.deg2rad(dh)).mean())))) if dh.size else 0.0
+    d = heading_stage.wrap_deg(dh - ref)
+    from scipy.ndimage import median_filter
+    med = median_filter(d, size=int(window), mode="nearest")
+    return np.abs(d - med) >= tol_deg, ref
 
 
-# ---------------------------------------------------------------------------------------------
-# the attitude stream: per-sample dh after the heading stage's QC
+class _LogWindow:
+    """The logs the pings currently need, read file by file in time order and dropped once the
+    pings have passed them; logs of unknown span are read once and kept."""
 
+    def __init__(self, spans: list[_LogSpan], pool=None):
+        self.timed = sorted((s for s in spans if s.t0 is not None), key=lambda s: (s.t0, s.t1, str(s.path)))
+        self.untimed = [s for s in spans if s.t0 is None]
+        self.loaded: dict[int, dict] = {}
+        self.fixed: list[dict] | None = None
+        self.bad: dict[str, int] = {}
+        self.pool = pool
+        self.pending: dict[int, object] = {}
+        self._merged = None
+        self.n_reads = 0
 
-def _sample_dh(streams: dict, despike_window: int, despike_tol_deg: float):
-    """Times (ns) and dh (degrees) of the QC-passing, despiked attitude samples, and counts."""
-    att = streams.get("attitude")
-    counts = {"attitude_samples": 0, "attitude_qc_rejected": 0, "attitude_zero": 0,
-              "attitude_despiked": 0, "attitude_no_gyro": 0}
-    if att is None or "hdt" not in streams:
-        return np.zeros(0, np.int64), np.zeros(0), 0.0, counts
-    t, acc = att["t"], att["heading"]
-    th, hv = streams["hdt"]
-    gyr = _circ_interp(t, th, hv, 5.0)
-    dh = heading_stage.wrap_deg(gyr - acc)
-    counts["attitude_samples"] = int(t.size)
-    counts["attitude_qc_rejected"] = int((~att["valid"]).sum())
-    zero = acc == 0.0
-    counts["attitude_zero"] = int(zero.sum())
-    counts["attitude_no_gyro"] = int((~np.isfinite(gyr)).sum())
-    ok = att["valid"] & ~zero & np.isfinite(dh)
-    t, dh = t[ok], dh[ok]
-    ref = 0.0
-    if dh.size:
-        z = np.exp(1j * np.deg2rad(dh))
-        ref = float(np.rad2deg(np.angle(z.mean())))
-        d = heading_stage.wrap_deg(dh - ref)
-        from scipy.ndimage import median_filter
-        med = median_filter(d, size=int(despike_window), mode="nearest")
-        spike = np.abs(d - med) >= despike_tol_deg
-        counts["attitude_despiked"] = int(spike.sum())
-        t, dh = t[~spike], d[~spike]
-    return t, dh, ref, counts
+    def _read(self, span: _LogSpan, fut=None) -> dict:
+        st, bad = fut.result() if fut is not None else _log_streams(span.path)
+        self.bad[str(span.path)] = int(bad)
+        self.n_reads += 1
+        return st
+
+    def _load(self, idx) -> bool:
+        new = [i for i in sorted(set(idx)) if i not in self.loaded]
+        if self.pool is not None:
+            for i in new:
+                if i not in self.pending:
+                    self.pending[i] = self.pool.submit(_log_streams, self.timed[i].path)
+        for i in new:
+            self.loaded[i] = self._read(self.timed[i], self.pending.pop(i, None))
+        if new:
+            self._merged = None
+        if self.fixed is None:
+            self.fixed = [self._read(s) for s in self.untimed]
+            self._merged = None
+        return bool(new)
+
+    def _overlapping(self, lo: int, hi: int) -> list[int]:
+        return [i for i, s in enumerate(self.timed) if s.t1 >= lo and s.t0 <= hi]
+
+    def ensure_time(self, lo: int, hi: int) -> bool:
+        """Load every log whose span overlaps [lo, hi] (ns)."""
+        return self._load(self._overlapping(lo, hi))
+
+    def ensure_ens(self, e0: int, e1: int) -> bool:
+        """Load every log whose $PADCP tags overlap ensemble numbers [e0, e1]."""
+        return self._load([i for i, s in enumerate(self.timed)
+                           if s.e0 is not None and s.e1 >= e0 and s.e0 <= e1])
+
+    def prefetch(self, lo: int, hi: int, e0: int, e1: int) -> None:
+        """Start reading (in the pool) the logs a coming file will need."""
+        if self.pool is None:
+            return
+        want = set(self._overlapping(lo, hi)) | {i for i, s in enumerate(self.timed)
+                                                 if s.e0 is not None and s.e1 >= e0 and s.e0 <= e1}
+        for i in sorted(want):
+            if i not in self.loaded and i not in self.pending:
+                self.pending[i] = self.pool.submit(_log_streams, self.timed[i].path)
+
+    def release(self, before: int) -> None:
+        """Drop the logs that end before `before` (ns)."""
+        gone = [i for i in self.loaded if self.timed[i].t1 < before]
+        for i in gone:
+            del self.loaded[i]
+        if gone:
+            self._merged = None
+
+    def streams(self) -> dict:
+        if self._merged is None:
+            if self.fixed is None:
+                self._load([])
+            self._merged = _merge_streams([self.loaded[i] for i in sorted(self.loaded)] + list(self.fixed))
+        return self._merged
+
+    def _covers(self, end: bool) -> bool:
+        if not self.timed:
+            return True
+        return (len(self.timed) - 1 if end else 0) in self.loaded
+
+    def _extend(self, end: bool) -> bool:
+        """Load the next log before (or after) the loaded ones, and those overlapping it."""
+        if not self.loaded:
+            return False
+        i = max(self.loaded) + 1 if end else min(self.loaded) - 1
+        if not 0 <= i < len(self.timed):
+            return False
+        s = self.timed[i]
+        self._load([i] + self._overlapping(s.t0, s.t1))
+        return True
+
+    def despiked(self, lo: int, hi: int, own: tuple[int, int], window: int, tol: float,
+                 gap_s: float) -> tuple[np.ndarray, np.ndarray, float, dict]:
+        """Despiked dh of the attitude samples that can reach pings in [lo, hi] (ns): times,
+        dh relative to the reference, the reference (degrees), and the counts of the samples in
+        the owned range ``own`` = [a, b).
+
+        Identical to the despike of the whole stream (:func:`despike_dh`): logs are added on
+        either side until the samples used have ``window // 2`` QC-passing samples beyond them
+        that are at least 5 s (the gyro interpolation) inside the loaded logs, or the loaded
+        logs reach the start (end) of the cruise."""
+        half = int(window) // 2
+        gap = int(gap_s * _NS)
+        counts = {"attitude_samples": 0, "attitude_qc_rejected": 0, "attitude_zero": 0,
+                  "attitude_despiked": 0, "attitude_no_gyro": 0}
+        empty = (np.zeros(0, np.int64), np.zeros(0), 0.0, counts)
+        while True:
+            st = self.streams()
+            att, hdt = st.get("attitude"), st.get("hdt")
+            if att is None or hdt is None or att["t"].size == 0:
+                if (self._covers(False) or not self._extend(False)) and \
+                        (self._covers(True) or not self._extend(True)):
+                    return empty
+                continue
+            t, acc = att["t"], att["heading"]
+            gyr = _circ_interp(t, hdt[0], hdt[1], 5.0)
+            dh = heading_stage.wrap_deg(gyr - acc)
+            ok = att["valid"] & (acc != 0.0) & np.isfinite(dh)
+            to = t[ok]
+            i_lo = int(np.searchsorted(to, lo - gap, "left"))
+            i_hi = int(np.searchsorted(to, hi + gap, "right"))
+            edge_lo = max(int(t[0]), int(hdt[0][0])) + 5 * _NS
+            edge_hi = min(int(t[-1]), int(hdt[0][-1])) - 5 * _NS
+            short_lo = not self._covers(False) and i_lo - int(np.searchsorted(to, edge_lo, "left")) < half
+            short_hi = not self._covers(True) and int(np.searchsorted(to, edge_hi, "right")) - i_hi < half
+            grew = False
+            if short_lo:
+                grew |= self._extend(False)
+            if short_hi:
+                grew |= self._extend(True)
+            if not grew:
+                break
+        a, b = own
+        mine = (t >= a) & (t < b)
+        counts["attitude_samples"] = int(mine.sum())
+        counts["attitude_qc_rejected"] = int((mine & ~att["valid"]).sum())
+        counts["attitude_zero"] = int((mine & (acc == 0.0)).sum())
+        counts["attitude_no_gyro"] = int((mine & ~np.isfinite(gyr)).sum())
+        if i_hi <= i_lo:
+            return empty[:3] + (counts,)
+        s0, s1 = max(i_lo - half, 0), min(i_hi + half, to.size)
+        dho = dh[ok]
+        ref = _round_ref(float(np.rad2deg(np.angle(np.exp(1j * np.deg2rad(dho[i_lo:i_hi])).mean()))))
+        spike, _ = despike_dh(to[s0:s1], dho[s0:s1], window, tol, ref=ref)
+        spike = spike[i_lo - s0:i_hi - s0]
+        tu = to[i_lo:i_hi]
+        counts["attitude_despiked"] = int((spike & (tu >= a) & (tu < b)).sum())
+        d = heading_stage.wrap_deg(dho[i_lo:i_hi] - ref)
+        return tu[~spike], d[~spike], ref, counts
 
 
 def _bracket_ok(tq: np.ndarray, ts: np.ndarray, max_gap_s: float) -> np.ndarray:
@@ -509,19 +765,22 @@ def _group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int
 
 
 class _Accumulator:
-    """Per-ensemble sums of complete ensembles."""
+    """Per-ensemble sums of complete ensembles, their positions and the decimated streams."""
 
-    def __init__(self, nc: int, ens_ns: int, origin: int, mode: str, edit: dict):
-        self.nc, self.ens_ns, self.origin, self.mode, self.edit = nc, ens_ns, origin, mode, edit
+    def __init__(self, nc: int, ens_ns: int, mode: str, edit: dict, stream_ns: int, ping_dt: int,
+                 max_fix_gap_s: float):
+        self.nc, self.ens_ns, self.mode, self.edit = nc, ens_ns, mode, edit
+        self.stream_ns, self.ping_dt, self.max_fix_gap_s = stream_ns, ping_dt, max_fix_gap_s
         self.rows: dict[str, list] = {k: [] for k in (
             "k", "t_first", "t_last", "n", "S1", "S0", "ngood", "bt1", "bt0", "nbt", "btd", "hsin",
-            "hcos", "asin", "acos", "natt", "dhsum", "codes")}
+            "hcos", "asin", "acos", "natt", "dhsum", "codes", "lon", "lat", "lon_first", "lat_first")}
         self.att_t: list[np.ndarray] = []
         self.att_g: list[np.ndarray] = []
         self.att_dh: list[np.ndarray] = []
 
-    def add(self, b: _Batch, k: np.ndarray) -> None:
-        """Aggregate the pings of `b` (sorted by time) into their ensembles `k`."""
+    def add(self, b: _Batch, k: np.ndarray, fix) -> None:
+        """Aggregate the pings of `b` (sorted by time) into their ensembles `k`; `fix` (time,
+        lon, lat) covers their positions."""
         if b.utc.size == 0:
             return
         nc = self.nc
@@ -559,8 +818,8 @@ class _Accumulator:
 
         U0 = np.where(acc, b.U, np.complex64(0))
         w1 = hasdh[:, None] & acc
-        S1 = per_ens(np.where(w1, U0 * rot.astype(np.complex64)[:, None], np.complex64(0))).astype(complex)
-        S0 = per_ens(np.where(w1, np.complex64(0), U0)).astype(complex)
+        S1 = per_ens(np.where(w1, U0 * rot.astype(np.complex64)[:, None], np.complex64(0)))
+        S0 = per_ens(np.where(w1, np.complex64(0), U0))
         ngood = per_ens(acc.astype(np.int32))
         btok = np.isfinite(b.bt)
         rb = np.where(btok, b.bt, 0)
@@ -569,9 +828,10 @@ class _Accumulator:
         h = np.deg2rad(b.gyro)
         ha = np.deg2rad(b.gyro - np.nan_to_num(b.dh))
         R = self.rows
+        t_first, t_last = b.utc[starts], b.utc[starts + counts - 1]
         R["k"].append(k[starts])
-        R["t_first"].append(b.utc[starts])
-        R["t_last"].append(b.utc[starts + counts - 1])
+        R["t_first"].append(t_first)
+        R["t_last"].append(t_last)
         R["n"].append(counts)
         R["S1"].append(S1)
         R["S0"].append(S0)
@@ -588,19 +848,341 @@ class _Accumulator:
         R["natt"].append(per_ens(hasdh.astype(float)))
         R["dhsum"].append(per_ens(np.where(hasdh, b.dh, 0.0)))
         R["codes"].append(np.stack([per_ens((code == j).sum(axis=1)) for j in range(len(EDIT_TESTS) + 1)], axis=1))
-        self.att_t.append(b.utc[hasdh])
-        self.att_g.append(b.gyro[hasdh])
-        self.att_dh.append(b.dh[hasdh])
+        # positions at the last ping, and one ping interval before the first (the start of an
+        # ensemble that does not follow its predecessor)
+        if fix is not None:
+            lo, la = _interp_positions(t_last, fix[0], fix[1], fix[2], self.max_fix_gap_s)
+            lo1, la1 = _interp_positions(t_first - self.ping_dt, fix[0], fix[1], fix[2], self.max_fix_gap_s)
+        else:
+            lo = la = lo1 = la1 = np.full(ne, np.nan)
+        R["lon"].append(lo)
+        R["lat"].append(la)
+        R["lon_first"].append(lo1)
+        R["lat_first"].append(la1)
+        # the attitude stream kept for the heading stage: per ping (stream_seconds 0) or the
+        # means over blocks of stream_seconds within each ensemble with at least half their
+        # pings having an accurate heading
+        if self.stream_ns <= 0:
+            self.att_t.append(b.utc[hasdh])
+            self.att_g.append(b.gyro[hasdh])
+            self.att_dh.append(b.dh[hasdh])
+            return
+        sub = (b.utc - k * self.ens_ns) // self.stream_ns
+        bs = np.flatnonzero(np.r_[True, (k[1:] != k[:-1]) | (sub[1:] != sub[:-1])])
+        nb = np.diff(np.r_[bs, k.size])
+        nd = np.add.reduceat(hasdh.astype(np.int64), bs)
+        keep = (nd > 0) & (2 * nd >= nb)
+        if not keep.any():
+            return
+        t0 = b.utc[bs]
+        dt_sum = np.add.reduceat(np.where(hasdh, b.utc - np.repeat(t0, nb), 0), bs)
+        zg = np.add.reduceat(np.where(hasdh, np.exp(1j * h), 0), bs)
+        zd = np.add.reduceat(np.where(hasdh, np.exp(1j * np.deg2rad(np.nan_to_num(b.dh))), 0), bs)
+        nd, t0, dt_sum, zg, zd = nd[keep], t0[keep], dt_sum[keep], zg[keep], zd[keep]
+        self.att_t.append(t0 + np.rint(dt_sum / nd).astype(np.int64))
+        self.att_g.append(np.rad2deg(np.angle(zg)) % 360.0)
+        self.att_dh.append(np.rad2deg(np.angle(zd)))
 
-    def result(self) -> dict:
+    def result(self) -> dict | None:
         if not self.rows["k"]:
-            raise PingAverageError("no pings left to average (all files empty, duplicated or "
-                                   "without a valid clock)")
-        return {key: np.concatenate(v) for key, v in self.rows.items()}
+            return None
+        out = {key: np.concatenate(v) for key, v in self.rows.items()}
+        for name in ("att_t", "att_g", "att_dh"):
+            got = getattr(self, name)
+            out[name] = np.concatenate(got) if got else np.zeros(0, np.int64 if name == "att_t" else float)
+        return out
 
 
 # ---------------------------------------------------------------------------------------------
-# the entry point
+# one chunk of the cruise: a time range, its ENR files and the logs of that window
+
+
+def _decimated_fixes(fix, own: tuple[int, int], stream_ns: int):
+    """The fixes of the owned range [a, b): all, or the first of each `stream_ns` interval."""
+    t = fix[0]
+    keep = (t >= own[0]) & (t < own[1])
+    if stream_ns > 0 and t.size:
+        bin_ = t // stream_ns
+        keep &= np.r_[True, bin_[1:] != bin_[:-1]]
+    return t[keep], fix[1][keep], fix[2][keep]
+
+
+def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_LogSpan],
+                   lo: int, hi: int, p: dict) -> dict:
+    """Average the pings with UTC in [lo, hi) (ns) of `files` (sorted by clock), reading the logs
+    of that window as the pings advance. Returns the per-ensemble rows and what the whole-cruise
+    step (:func:`_finish`) needs; `own_files` marks the files whose counts this chunk reports (a
+    file read by two chunks is counted once)."""
+    ens_ns = int(round(float(p["ensemble_seconds"]) * _NS))
+    ping_dt = int(p["ping_dt"])
+    stream_ns = int(round(float(p["stream_seconds"]) * _NS))
+    gap_att = float(p["attitude_max_gap_s"])
+    # the logs must reach this far beyond the pings (fix interpolation, the ensemble start one
+    # ping interval before its first ping, HDT and attitude brackets)
+    pad = int((max(float(p["max_fix_gap_s"]), gap_att, 5.0) + 60.0) * _NS) + 2 * ping_dt
+    pool = None
+    if int(p.get("log_workers", 1)) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        pool = ProcessPoolExecutor(max_workers=int(p["log_workers"]) - 1 or 1)
+    win = _LogWindow(logs, pool)
+    bar = p.get("bar")
+    ref_attrs = edit = acc = dist = None
+    align = 0.0
+    carry: list[_Batch] = []
+    carry_k: list[np.ndarray] = []
+    last_utc = lo - 1 if lo > -_WIDE else _NAT
+    stats = dict(n_pings_read=0, n_duplicate_pings=0, n_no_clock_pings=0, n_damaged_pings=0,
+                 n_leader_heading_pings=0, n_pings_used=0)
+    att_counts = {"attitude_samples": 0, "attitude_qc_rejected": 0, "attitude_zero": 0,
+                  "attitude_despiked": 0, "attitude_no_gyro": 0}
+    gaps: list[tuple[int, int]] = []
+    thr = int((p["gap_warn_s"] if p["gap_warn_s"] is not None else max(60.0, 10.0 * ping_dt / 1e9)) * _NS)
+    clock_notes: set[str] = set()
+    pos_notes: set[str] = set()
+    td_values: list[float] = []
+    fixes_out: list[tuple] = []
+    nav_buf: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    has_bt = used_hdt = False
+    first_utc = _NAT
+    own_lo = lo
+    cur_fix = None
+
+    def flush(final: bool) -> None:
+        nonlocal carry, carry_k
+        if not carry:
+            return
+        b = _Batch.cat(carry)
+        k = np.concatenate(carry_k)
+        carry, carry_k = [], []
+        if final:
+            acc.add(b, k, cur_fix)
+            return
+        done = k < k[-1]
+        if done.any():
+            acc.add(b.take(done), k[done], cur_fix)
+        rest = ~done
+        carry, carry_k = [b.take(rest)], [k[rest]]
+
+    try:
+        for j, (span, mine) in enumerate(zip(files, own_files)):
+            path = span.path
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", CruiseQualityWarning)
+                profiles = read_pd0_profiles(path)
+            for w in caught:
+                if not issubclass(w.category, CruiseQualityWarning):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            if len(profiles) == 1:
+                ds = profiles[0]
+            else:
+                ping = p["ping"]
+                cands = [d for d in profiles.values() if ping and instrument_name(d.attrs).endswith(ping)]
+                if not cands:
+                    raise PD0ProfileError(f"{path} holds {len(profiles)} profiles; pass ping='nb' or 'bb'")
+                ds = cands[0]
+            if mine:
+                stats["n_damaged_pings"] += int(ds.attrs.get("n_bad_ensembles", 0))
+            if ref_attrs is None:
+                ref_attrs = dict(ds.attrs)
+                edit = edit_defaults(ref_attrs)
+                edit.update(pg_min=float(p["pg_min"]), sidelobe=bool(p["sidelobe"]), top_bins=int(p["top_bins"]),
+                            weak_profile_percent=float(p["weak_profile_percent"]),
+                            reference_bins=tuple(int(x) for x in p["reference_bins"]),
+                            spike_max=float(p["spike_max"]), bt_error_velocity_max=float(p["bt_error_velocity_max"]))
+                if p["correlation_min"] is not None:
+                    edit["correlation_min"] = float(p["correlation_min"])
+                if p["error_velocity_max"] is not None:
+                    edit["error_velocity_max"] = float(p["error_velocity_max"])
+                dist = ds["cell_distance"].values.astype(float)
+                align = float(ref_attrs.get("heading_alignment", 0.0)) if p["alignment"] is None else float(p["alignment"])
+                acc = _Accumulator(ds.sizes["depth_cell"], ens_ns, p["heading"], edit, stream_ns, ping_dt,
+                                   float(p["max_fix_gap_s"]))
+            else:
+                diff = [k for k in _CONFIG_KEYS if ds.attrs.get(k) != ref_attrs.get(k)]
+                if diff:
+                    raise PingAverageError(
+                        f"{path} differs from {ref_attrs.get('source_file')} in "
+                        + ", ".join(f"{k} ({ds.attrs.get(k)!r} vs {ref_attrs.get(k)!r})" for k in diff)
+                        + "; average files of one configuration together")
+            n = ds.sizes["time"]
+            if mine:
+                stats["n_pings_read"] += n
+                if "transducer_depth" in ds:
+                    td = ds["transducer_depth"].values.astype(float)
+                    td = td[np.isfinite(td)]
+                    if td.size:
+                        td_values.append(float(np.median(td)))
+            # UTC of each ping
+            pc = (ds["rtc_time"] if "rtc_time" in ds else ds["time"]).values.astype("datetime64[ns]").astype(np.int64)
+            en = ds["ensemble_number"].values.astype(np.int64) if "ensemble_number" in ds else np.zeros(n, np.int64)
+            offset = np.full(n, np.nan)
+            if "nav_pc_clock_offset" in ds:
+                o = ds["nav_pc_clock_offset"].values.astype(float)
+                valid = ds["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in ds else np.isfinite(o)
+                offset = np.where(valid, o, np.nan)
+                if np.isfinite(offset).any():
+                    clock_notes.add("navigation block")
+            if np.isnan(offset).any() and n:
+                win.ensure_ens(int(en.min()), int(en.max()))
+                padcp = win.streams().get("padcp")
+                if padcp is not None and padcp[0].size:
+                    i = np.clip(np.searchsorted(padcp[0], en), 0, padcp[0].size - 1)
+                    hit = padcp[0][i] == en
+                    fill = np.where(hit, padcp[1][i], np.nan)
+                    took = np.isnan(offset) & np.isfinite(fill)
+                    if took.any():
+                        offset = np.where(took, fill, offset)
+                        clock_notes.add("$PADCP tags")
+            if np.isnan(offset).any() and p["pc_clock_offset"] is not None:
+                offset = np.where(np.isnan(offset), float(p["pc_clock_offset"]), offset)
+                clock_notes.add("pc_clock_offset argument")
+            if np.isnan(offset).any():
+                known = np.isfinite(offset)
+                if known.any():
+                    offset = np.interp(np.arange(n), np.flatnonzero(known), offset[known])
+                    clock_notes.add("interpolated between known offsets")
+                else:
+                    offset = np.zeros(n)
+                    clock_notes.add("none known: PC clock taken as UTC")
+            utc = np.where(pc == _NAT, _NAT, pc - np.rint(offset * 1e9).astype(np.int64))
+            if mine:
+                stats["n_no_clock_pings"] += int((utc == _NAT).sum())
+            inside = (utc != _NAT) & (utc >= lo) & (utc < hi)
+            t_in = utc[inside]
+            if t_in.size:
+                t_lo, t_hi = int(t_in.min()), int(t_in.max())
+                win.ensure_time(t_lo - pad, t_hi + pad)
+            if j + 1 < len(files):
+                nx = files[j + 1]
+                o_est = float(np.nanmedian(offset)) if n else 0.0
+                win.prefetch(nx.pc0 - int(o_est * _NS) - pad, nx.pc1 - int(o_est * _NS) + pad, nx.e0, nx.e1)
+            if "nav_lat_last" in ds:
+                nl = ds["nav_lat_last"].values.astype(float)
+                no = ds["nav_lon_last"].values.astype(float)
+                tl = ds["nav_time_last"].values.astype("datetime64[ns]").astype(np.int64)
+                okn = np.isfinite(nl) & np.isfinite(no) & (tl != _NAT) & ~((nl == 0) & (no == 0))
+                nav_buf.append((tl[okn], no[okn], nl[okn]))
+            vel = ds["velocity"].transpose("time", "depth_cell", "beam").values
+            corr = ds["correlation"].transpose("time", "depth_cell", "beam").values if "correlation" in ds else None
+            pgr = ds["percent_good"].transpose("time", "depth_cell", "beam").values if "percent_good" in ds else None
+            has_bt = has_bt or "bt_velocity" in ds
+            btv = ds["bt_velocity"].transpose("time", "beam").values if "bt_velocity" in ds else None
+            btr = ds["bt_range"].transpose("time", "beam").values if "bt_range" in ds else None
+            hdg_leader = ds["heading"].values.astype(float)
+            pitch = ds["pitch"].values.astype(float) if "pitch" in ds else np.zeros(n)
+            roll = ds["roll"].values.astype(float) if "roll" in ds else np.zeros(n)
+            attrs = dict(ds.attrs)
+            del ds, profiles
+            # the streams of the window
+            st = win.streams()
+            if p["gyro"] == "hdt" and "hdt" not in st and t_in.size:
+                raise PingAverageError(f"gyro='hdt' but the NMEA logs given have no HDT sentences "
+                                       f"for the pings of {path}")
+            use_hdt = "hdt" in st and p["gyro"] in ("auto", "hdt")
+            used_hdt |= use_hdt and bool(t_in.size)
+            if "fix" in st:
+                cur_fix = st["fix"]
+                pos_notes.add("NMEA GGA fixes interpolated to time and time_start")
+            elif nav_buf:
+                ft = np.concatenate([f[0] for f in nav_buf])
+                fo = np.argsort(ft, kind="stable")
+                ft = ft[fo]
+                u = np.r_[True, ft[1:] != ft[:-1]]
+                cur_fix = (ft[u], unwrap_lon(np.concatenate([f[1] for f in nav_buf])[fo][u]),
+                           np.concatenate([f[2] for f in nav_buf])[fo][u])
+                pos_notes.add("navigation-block last fixes interpolated to time and time_start")
+            else:
+                cur_fix = None
+            own_hi = hi if j == len(files) - 1 else (max(t_in.max() + 1, own_lo) if t_in.size else own_lo)
+            if t_in.size:
+                att_t, att_dh, att_ref, cnt = win.despiked(t_lo, t_hi, (own_lo, own_hi),
+                                                           p["attitude_despike_window"],
+                                                           p["attitude_despike_tol_deg"], gap_att)
+            else:
+                att_t, att_dh, att_ref, cnt = np.zeros(0, np.int64), np.zeros(0), 0.0, {}
+            for key, v in cnt.items():
+                att_counts[key] += v
+            if cur_fix is not None:
+                fixes_out.append(_decimated_fixes(cur_fix, (own_lo, own_hi), stream_ns))
+            own_lo = own_hi
+            for a in range(0, n, int(p["chunk_pings"])):
+                s = slice(a, min(n, a + int(p["chunk_pings"])))
+                t = utc[s]
+                o = np.argsort(t, kind="stable")
+                t = t[o]
+                keep = inside[s][o]
+                newer = t > last_utc
+                dup = np.zeros(t.size, bool)
+                dup[1:] = t[1:] == t[:-1]
+                stats["n_duplicate_pings"] += int((keep & (~newer | dup)).sum())
+                keep &= newer & ~dup
+                idx = np.arange(n)[s][o][keep]
+                t = t[keep]
+                if t.size == 0:
+                    continue
+                if first_utc == _NAT:
+                    first_utc = int(t[0])
+                if last_utc != _NAT and last_utc >= lo:
+                    steps = np.diff(np.r_[last_utc, t])
+                    big = np.flatnonzero(steps > thr)
+                    prev = np.r_[last_utc, t[:-1]]
+                    gaps.extend((int(prev[i]), int(t[i])) for i in big)
+                else:
+                    steps = np.diff(t)
+                    big = np.flatnonzero(steps > thr)
+                    gaps.extend((int(t[i]), int(t[i + 1])) for i in big)
+                last_utc = int(t[-1])
+                hl = hdg_leader[idx]
+                if use_hdt:
+                    g = _circ_interp(t, st["hdt"][0], st["hdt"][1], 5.0)
+                    miss = ~np.isfinite(g)
+                    stats["n_leader_heading_pings"] += int(miss.sum())
+                    g = np.where(miss, hl, g) % 360.0
+                else:
+                    g = hl % 360.0
+                    stats["n_leader_heading_pings"] += int(t.size)
+                dh = _dh_at(t, att_t, att_dh, att_ref, gap_att)
+                raw = {"velocity": vel[idx], "correlation": None if corr is None else corr[idx],
+                       "percent_good": None if pgr is None else pgr[idx],
+                       "bt_velocity": None if btv is None else btv[idx],
+                       "bt_range": None if btr is None else btr[idx],
+                       "pitch": pitch[idx], "roll": roll[idx], "utc": t, "gyro": g}
+                b = _process(raw, attrs, edit, dist, align, bool(p["use_tilts"]), g, dh)
+                stats["n_pings_used"] += int(t.size)
+                carry.append(b)
+                carry_k.append(t // ens_ns)
+                flush(final=False)
+            del vel, corr, pgr, btv, btr
+            # what the pings have passed: keep what the carried ensemble and the next file's
+            # first pings can still reach
+            keep_from = (int(carry[0].utc[0]) if carry else (last_utc if last_utc != _NAT else lo)) - pad
+            win.release(keep_from)
+            if nav_buf:
+                nav_buf = [(f[0][f[0] >= keep_from], f[1][f[0] >= keep_from], f[2][f[0] >= keep_from])
+                           for f in nav_buf]
+            if bar is not None:
+                bar.update(path.stat().st_size)
+        flush(final=True)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+    R = acc.result() if acc is not None else None
+    if fixes_out:
+        fixes = tuple(np.concatenate([f[i] for f in fixes_out]) for i in range(3))
+    else:
+        fixes = None
+    return {"R": R, "ref_attrs": ref_attrs, "edit": edit, "dist": dist, "align": align,
+            "nc": None if acc is None else acc.nc, "stats": stats, "att_counts": att_counts,
+            "gaps": gaps, "first_utc": first_utc, "last_utc": last_utc if last_utc >= lo else _NAT,
+            "clock_notes": clock_notes, "pos_notes": pos_notes, "td_values": td_values,
+            "has_bt": has_bt, "used_hdt": used_hdt, "bad_logs": dict(win.bad), "fixes": fixes,
+            "n_log_reads": win.n_reads}
+
+
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole cruise: chunk plan and the Dataset
 
 
 def _use_progress(progress: bool | None) -> bool:
@@ -612,6 +1194,293 @@ def _use_progress(progress: bool | None) -> bool:
 
 
 _CONFIG_KEYS = ("n_cells", "cell_size", "n_beams", "coordinate_system", "frequency", "beam_angle")
+
+
+def _chunks(spans: list[_PD0Span], n_chunks: int, ens_ns: int, margin_ns: int):
+    """Split the files (sorted by clock) into `n_chunks` runs of consecutive files; each chunk is
+    the UTC range from an ensemble boundary at (or before) its first file's first clock to the
+    next chunk's, with the files whose clock span, widened by `margin_ns` for the PC clock
+    offset, overlaps it (the neighbours' are read but not counted)."""
+    n_chunks = max(1, min(int(n_chunks), len(spans)))
+    edges = np.linspace(0, len(spans), n_chunks + 1).round().astype(int)
+    starts = [int(edges[i]) for i in range(n_chunks)]
+    bounds = [-_WIDE] + [(spans[s].pc0 // ens_ns) * ens_ns for s in starts[1:]] + [_WIDE]
+    out = []
+    for c in range(n_chunks):
+        lo, hi = bounds[c], bounds[c + 1]
+        own = set(range(int(edges[c]), int(edges[c + 1])))
+        sel = [i for i, s in enumerate(spans)
+               if i in own or (s.pc1 + margin_ns >= lo and s.pc0 - margin_ns < hi)]
+        out.append(([spans[i] for i in sel], [i in own for i in sel], lo, hi))
+    return out
+
+
+def _finish(parts: list[dict], *, order: list[Path], nmea_paths: list[Path], ensemble_seconds: float,
+            heading: str, attitude_min_fraction: float, heading_params: dict | None, ping_dt: int,
+            gap_warn_s: float | None, transducer_depth: float | None, cruise_id: str | None,
+            instrument: str | None, ping: str | None, attitude_max_gap_s: float,
+            attitude_despike_window: int, attitude_despike_tol_deg: float, stream_seconds: float,
+            n_chunks: int) -> xr.Dataset:
+    """The cruise Dataset from the chunks' results (in time order)."""
+    got = [q for q in parts if q["ref_attrs"] is not None]
+    if not got:
+        raise PingAverageError("no PD0 file could be read")
+    ref_attrs = got[0]["ref_attrs"]
+    for q in got[1:]:
+        diff = [k for k in _CONFIG_KEYS if q["ref_attrs"].get(k) != ref_attrs.get(k)]
+        if diff:
+            raise PingAverageError(
+                f"{q['ref_attrs'].get('source_file')} differs from {ref_attrs.get('source_file')} in "
+                + ", ".join(f"{k} ({q['ref_attrs'].get(k)!r} vs {ref_attrs.get(k)!r})" for k in diff)
+                + "; average files of one configuration together")
+    edit, dist, align, nc = got[0]["edit"], got[0]["dist"], got[0]["align"], got[0]["nc"]
+    rows = [q["R"] for q in parts if q["R"] is not None]
+    if not rows:
+        raise PingAverageError("no pings left to average (all files empty, duplicated or "
+                               "without a valid clock)")
+    R = {key: np.concatenate([r[key] for r in rows]) for key in rows[0]}
+    stats = {key: sum(q["stats"][key] for q in parts) for key in parts[0]["stats"]}
+    att_counts = {key: sum(q["att_counts"][key] for q in parts) for key in parts[0]["att_counts"]}
+    bad_logs: dict[str, int] = {}
+    for q in parts:
+        bad_logs.update(q["bad_logs"])
+    n_bad_log = int(sum(bad_logs.values()))
+    clock_notes = set().union(*(q["clock_notes"] for q in parts))
+    pos_notes = set().union(*(q["pos_notes"] for q in parts))
+    td_values = [v for q in parts for v in q["td_values"]]
+    has_bt = any(q["has_bt"] for q in parts)
+    used_hdt = any(q["used_hdt"] for q in parts)
+    thr = (gap_warn_s if gap_warn_s is not None else max(60.0, 10.0 * ping_dt / 1e9)) * _NS
+    gaps = []
+    prev_last = _NAT
+    for q in parts:
+        if q["first_utc"] == _NAT:
+            continue
+        if prev_last != _NAT and q["first_utc"] - prev_last > thr:
+            gaps.append((prev_last, q["first_utc"]))
+        gaps.extend(q["gaps"])
+        prev_last = q["last_utc"]
+    # the same ensemble split over two chunks cannot happen: chunk bounds are ensemble bounds
+    if np.any(np.diff(R["k"]) <= 0):
+        raise AssertionError("ensembles out of order across chunks")  # pragma: no cover
+
+    # ------------------------------------------------------------------ warnings on the input
+    if stats["n_damaged_pings"]:
+        warnings.warn(f"{stats['n_damaged_pings']} damaged pings (bad checksum, truncated, bad "
+                      "header) dropped by the PD0 reader", CruiseQualityWarning, stacklevel=3)
+    if n_bad_log:
+        warnings.warn(f"{n_bad_log} damaged NMEA log line(s) (bad checksum or malformed) dropped",
+                      CruiseQualityWarning, stacklevel=3)
+    if stats["n_duplicate_pings"]:
+        warnings.warn(f"{stats['n_duplicate_pings']} pings at or before an earlier ping's time "
+                      "(duplicated across file boundaries) dropped", CruiseQualityWarning, stacklevel=3)
+    if stats["n_no_clock_pings"]:
+        warnings.warn(f"{stats['n_no_clock_pings']} pings without a valid PC clock dropped",
+                      CruiseQualityWarning, stacklevel=3)
+    if "none known: PC clock taken as UTC" in clock_notes:
+        warnings.warn("no PC clock offset from UTC for some pings (no navigation block, no $PADCP "
+                      "tag, no pc_clock_offset): the PC clock is taken as UTC there",
+                      CruiseQualityWarning, stacklevel=3)
+    if gaps:
+        desc = "; ".join(f"{np.datetime64(a, 'ns').astype('datetime64[s]')} to "
+                         f"{np.datetime64(b, 'ns').astype('datetime64[s]')} ({(b - a) / 1e9:.0f} s)"
+                         for a, b in gaps[:5])
+        more = f" and {len(gaps) - 5} more" if len(gaps) > 5 else ""
+        warnings.warn(f"{len(gaps)} time gap(s) between pings (a missing ENR file?): {desc}{more}",
+                      CruiseQualityWarning, stacklevel=3)
+
+    # ------------------------------------------------------------------ ensembles
+    k, n_p = R["k"], R["n"]
+    t_end = R["t_last"]
+    contiguous = np.r_[False, k[1:] == k[:-1] + 1]
+    t_start = np.where(contiguous, np.r_[0, t_end[:-1]], R["t_first"] - ping_dt)
+    ne = k.size
+    S1, S0 = R["S1"].astype(complex), R["S0"].astype(complex)
+    ngood = R["ngood"]
+    heading_mean = np.rad2deg(np.arctan2(R["hsin"], R["hcos"])) % 360.0
+    natt = R["natt"]
+    frac = natt / n_p
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h_att = np.rad2deg(np.arctan2(R["asin"], R["acos"])) % 360.0
+        ping_dh = np.where(natt > 0, R["dhsum"] / natt, np.nan)
+    h_att = np.where(frac >= attitude_min_fraction, h_att, np.nan)
+
+    # navigation: per-ensemble positions (each chunk's window unwraps its own longitudes, so
+    # the cruise is unwrapped again here)
+    lon = unwrap_lon(R["lon"])
+    lat = R["lat"]
+    both = np.isfinite(lon) & np.isfinite(R["lon_first"])
+    lon_first = R["lon_first"] + np.where(both, 360.0 * np.round((np.where(both, lon, 0.0)
+                                                                  - np.where(both, R["lon_first"], 0.0)) / 360.0), 0.0)
+    lon_s = np.where(contiguous, np.r_[np.nan, lon[:-1]], lon_first)
+    lat_s = np.where(contiguous, np.r_[np.nan, lat[:-1]], R["lat_first"])
+    fx = [q["fixes"] for q in parts if q["fixes"] is not None and q["fixes"][0].size]
+    fix = None
+    if fx:
+        ft = np.concatenate([f[0] for f in fx])
+        fo = np.argsort(ft, kind="stable")
+        ft = ft[fo]
+        u = np.r_[True, ft[1:] != ft[:-1]]
+        flon = unwrap_lon(np.concatenate([f[1] for f in fx])[fo][u])
+        flat = np.concatenate([f[2] for f in fx])[fo][u]
+        ft = ft[u]
+        good = np.isfinite(lon)
+        if good.any():  # the same branch of the unwrapping as the ensemble positions
+            i = int(np.flatnonzero(good)[0])
+            ref = np.interp(t_end[i] / 1e9, ft / 1e9, flon)
+            flon = flon + 360.0 * np.round((lon[i] - ref) / 360.0)
+        fix = (ft, flon, flat)
+    pos_desc = "; ".join(sorted(pos_notes)) if pos_notes else "none"
+    if not np.isfinite(lon).any():
+        pos_desc = "none"
+
+    data = {
+        "time_start": ("time", t_start.astype("datetime64[ns]"), cf_attrs(None, "start time of ensemble (UTC)")),
+        "heading": ("time", heading_mean, cf_attrs(
+            "degree", "gyro heading, ensemble circular mean, clockwise from true north",
+            "platform_orientation", comment="circular mean of the pings' gyro headings")),
+        "heading_attitude": ("time", h_att, cf_attrs(
+            "degree", "GPS-attitude heading, ensemble circular mean, clockwise from true north",
+            "platform_orientation", comment=f"circular mean over the pings with an accurate heading; "
+                                            f"NaN where fewer than {attitude_min_fraction:.0%} have one")),
+        "heading_attitude_fraction": ("time", frac, cf_attrs("1", "fraction of pings with an accurate heading")),
+        "ping_dh": ("time", ping_dh, cf_attrs("degree", "mean per-ping heading correction dh = gyro - accurate heading over the pings that have one")),
+        "n_pings": ("time", n_p.astype(np.int32), cf_attrs("1", "pings in the ensemble")),
+        "n_bt_pings": ("time", R["nbt"].astype(np.int32), cf_attrs("1", "accepted bottom-track pings in the ensemble")),
+        "n_accepted": ("time", R["codes"][:, 0].astype(np.int32), cf_attrs("1", "accepted ping-bins in the ensemble")),
+    }
+    for j, name in enumerate(EDIT_TESTS):
+        data[f"n_rejected_{name}"] = ("time", R["codes"][:, j + 1].astype(np.int32), cf_attrs(
+            "1", f"ping-bins rejected by the {name.replace('_', ' ')} test (first failing test)"))
+    depth_td = float(transducer_depth) if transducer_depth is not None else (
+        float(np.median(td_values)) if td_values else 0.0)
+    coords = {
+        "time": ("time", t_end.astype("datetime64[ns]"), cf_attrs(None, "end time of ensemble (UTC)", "time")),
+        "depth_cell": ("depth_cell", np.arange(1, nc + 1, dtype=np.int32), cf_attrs("1", "depth cell (bin) number, 1-based")),
+    }
+    data["depth"] = ("depth_cell", depth_td + dist, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
+    for name, vals, long in (("lon", lon, "longitude at ensemble end (unwrapped)"),
+                             ("lat", lat, "latitude at ensemble end"),
+                             ("lon_start", lon_s, "longitude at ensemble start (unwrapped)"),
+                             ("lat_start", lat_s, "latitude at ensemble start")):
+        unit, std = ("degrees_east", "longitude") if name.startswith("lon") else ("degrees_north", "latitude")
+        data[name] = ("time", vals, cf_attrs(unit, long, std))
+    fix_note = ("every fix" if stream_seconds <= 0 else
+                f"the first fix of every {stream_seconds:g} s (stream_seconds); lon/lat at time and "
+                "time_start are interpolated from all fixes")
+    if fix is not None:
+        coords["fix_time"] = ("fix_time", fix[0].astype("datetime64[ns]"), cf_attrs(
+            None, "time of GPS fix (UTC)", "time", comment=fix_note))
+        data["fix_lon"] = ("fix_time", fix[1], cf_attrs("degrees_east", "longitude of GPS fix (unwrapped)", "longitude"))
+        data["fix_lat"] = ("fix_time", fix[2], cf_attrs("degrees_north", "latitude of GPS fix", "latitude"))
+    at_t = R["att_t"]
+    if at_t.size:
+        at_g, at_dh = R["att_g"], R["att_dh"]
+        level = ("at each ping with a valid dh" if stream_seconds <= 0 else
+                 f"mean over blocks of {stream_seconds:g} s of the pings of an ensemble, where at least "
+                 "half the block's pings have a valid dh (stream_seconds)")
+        coords["attitude_time"] = ("attitude_time", at_t.astype("datetime64[ns]"), cf_attrs(None, "time of heading sample (UTC)", "time"))
+        data["attitude_heading"] = ("attitude_time", (at_g - at_dh) % 360.0, cf_attrs(
+            "degree", "GPS-attitude heading at the ping, clockwise from true north", "platform_orientation",
+            comment="QC-passing, despiked attitude dh interpolated to the ping time, subtracted from "
+                    f"the ping's gyro heading; {level}"))
+        data["attitude_gyro_heading"] = ("attitude_time", at_g, cf_attrs(
+            "degree", "gyro heading of the ping, clockwise from true north", "platform_orientation"))
+    first_year = int(t_end[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
+    name = instrument or instrument_name(ref_attrs, ping)
+    sources = [str(pth) for pth in order + list(nmea_paths)]
+    attrs = {
+        "title": f"ping-averaged cruise {cruise_id or order[0].stem}",
+        "cruise_id": cruise_id or order[0].stem,
+        "instrument": name,
+        "yearbase": first_year,
+        "ensemble_seconds": float(ensemble_seconds),
+        "transducer_depth_m": depth_td,
+        "source": ", ".join(sources),
+        "source_program": "VmDas (single pings)",
+        "heading_correction_level": "ping" if heading == "attitude" else "ensemble",
+        "gyro_source": "NMEA HDT interpolated to the pings" if used_hdt else "variable leader heading",
+        "position_source": pos_desc,
+        "pc_clock_offset_source": "; ".join(sorted(clock_notes)),
+        "instrument_coordinate_system": str(ref_attrs.get("coordinate_system")),
+        "heading_alignment_ea": align,
+        "ping_interval_s": float(ping_dt / 1e9),
+        "n_gaps": len(gaps),
+        "n_bad_log_lines": int(n_bad_log),
+        "stream_seconds": float(stream_seconds),
+        "n_chunks": int(n_chunks),
+        "Conventions": CONVENTIONS,
+        "adcpkit_version": __version__,
+    }
+    attrs.update({k2: int(v) for k2, v in stats.items()})
+    attrs.update({k2: int(v) for k2, v in att_counts.items()})
+    for k2, v in edit.items():
+        attrs[f"ping_edit_{k2}"] = list(v) if isinstance(v, tuple) else (int(v) if isinstance(v, bool) else v)
+    attrs.update(ping_edit_attitude_max_gap_s=float(attitude_max_gap_s),
+                 ping_edit_attitude_despike_window=int(attitude_despike_window),
+                 ping_edit_attitude_despike_tol_deg=float(attitude_despike_tol_deg))
+
+    # the heading stage on the kept attitude stream, then the stored velocities
+    prov = xr.Dataset({kk: xr.Variable(*vv) for kk, vv in data.items()},
+                      coords={kk: xr.Variable(*vv) for kk, vv in coords.items()})
+    prov.attrs = attrs
+    dh_k = np.zeros(ne)
+    src = np.full(ne, heading_stage.SOURCE_NONE, np.int8)
+    if at_t.size:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                hc = heading_stage.heading_correction(with_dday(prov), **(heading_params or {}))
+            dh_k = np.where(np.isfinite(hc.dh.values), hc.dh.values, 0.0)
+            src = hc.source.values.astype(np.int8)
+        except InsufficientDataError:
+            pass
+    else:
+        warnings.warn("no accurate heading at any ping (no attitude sentences with HDT in the logs, or "
+                      "none passed QC): the ensembles are gyro-only", CruiseQualityWarning, stacklevel=3)
+    del prov
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if heading == "attitude":
+            W = np.exp(-1j * np.deg2rad(dh_k))[:, None] * S1 + S0
+            Wb = np.exp(-1j * np.deg2rad(dh_k)) * R["bt1"] + R["bt0"]
+        else:
+            W = S1 + S0
+            Wb = R["bt1"] + R["bt0"]
+        Umean = np.where(ngood > 0, W / ngood, np.nan + 1j * np.nan)
+        bt_mean = np.where(R["nbt"] > 0, Wb / R["nbt"], np.nan + 1j * np.nan)
+    del W, S1, S0
+    data["u"] = (("time", "depth_cell"), Umean.real.astype(np.float32), cf_attrs(
+        "m s-1", "eastward water velocity relative to the ship (gyro heading)",
+        comment="mean of the accepted pings; with heading_correction_level 'ping' each ping was rotated "
+                "by its own dh and the ensemble by -ping_dh_reference (see adcpkit.pings)"))
+    data["v"] = (("time", "depth_cell"), Umean.imag.astype(np.float32), cf_attrs(
+        "m s-1", "northward water velocity relative to the ship (gyro heading)"))
+    data["pg"] = (("time", "depth_cell"), np.round(100.0 * ngood / n_p[:, None]).astype(np.int8),
+                  cf_attrs("percent", "percent good pings", comment="accepted pings / pings in the ensemble"))
+    if has_bt:
+        data["bt_u"] = ("time", bt_mean.real, cf_attrs("m s-1", "eastward ship velocity over ground from bottom track"))
+        data["bt_v"] = ("time", bt_mean.imag, cf_attrs("m s-1", "northward ship velocity over ground from bottom track"))
+        data["bt_depth"] = ("time", np.where(R["nbt"] > 0, R["btd"], np.nan), cf_attrs(
+            "m", "water depth from bottom track, below transducer", "sea_floor_depth_below_sea_surface"))
+    data["ping_dh_reference"] = ("time", dh_k, cf_attrs(
+        "degree", "heading-stage dh per ensemble that the stored u, v are referred to"))
+    data["ping_dh_source"] = ("time", src, cf_attrs(
+        "1", "source of ping_dh_reference", flag_values=np.array([-1, 0, 1, 2], np.int8),
+        flag_meanings="none attitude interpolated model"))
+    ds = xr.Dataset({kk: xr.Variable(*vv) for kk, vv in data.items()},
+                    coords={kk: xr.Variable(*vv) for kk, vv in coords.items()})
+    ds.attrs = attrs
+    ds = with_dday(with_cf_attrs(ds))
+    ds = append_history(ds, f"adcpkit.pings.average_pings({len(order)} PD0 file(s), {len(nmea_paths)} "
+                            f"log(s), ensemble_seconds={float(ensemble_seconds)!r}, heading={heading!r}, "
+                            f"stream_seconds={float(stream_seconds)!r}, chunks={int(n_chunks)})")
+    if not np.isfinite(lon).any():
+        warnings.warn("no navigation: no GGA fixes in the logs and no navigation block in the PD0 "
+                      "files, so lon/lat are NaN; water track and bottom track need positions "
+                      "(give the .N1R logs); the Dataset does not pass check_cruise until then",
+                      CruiseQualityWarning, stacklevel=3)
+        return ds
+    return check_cruise(ds)
 
 
 def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
@@ -630,9 +1499,11 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   attitude_max_gap_s: float = 5.0, attitude_despike_window: int = 301,
                   attitude_despike_tol_deg: float = 1.0, attitude_min_fraction: float = 0.5,
                   heading_params: dict | None = None, max_fix_gap_s: float = 360.0,
-                  gap_warn_s: float | None = None, chunk_pings: int = 20000, log_workers: int = 1,
-                  progress: bool | None = None, cruise_id: str | None = None,
-                  instrument: str | None = None) -> xr.Dataset:
+                  gap_warn_s: float | None = None, chunk_pings: int = 20000,
+                  stream_seconds: float = 10.0, log_workers: int = 1, workers: int = 1,
+                  scheduler: str | None = None, n_chunks: int | None = None,
+                  clock_margin_s: float = 600.0, progress: bool | None = None,
+                  cruise_id: str | None = None, instrument: str | None = None) -> xr.Dataset:
     """Average raw pings (VmDas ENR and its N1R/N2R logs) to a cruise Dataset of ensembles.
 
     Parameters
@@ -701,9 +1572,33 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     gap_warn_s : float, optional, keyword-only
         Time gap between pings that gives a warning, s (default max(60, 10 ping intervals)).
     chunk_pings : int, keyword-only
-        Pings per processing batch (bounds the memory), pings (20000).
+        Pings per processing batch (bounds the memory with the size of one ENR file), pings
+        (20000).
+    stream_seconds : float, keyword-only
+        Decimation of the streams kept for the downstream stages, s (10): the attitude stream
+        (``attitude_time``) holds the mean over each block of this length within an ensemble
+        (blocks where at least half the pings have an accurate heading) instead of one sample
+        per ping, and ``fix_time`` the first fix of each such interval; 0 keeps every ping's
+        sample and every fix (memory then grows with the cruise). The per-ensemble positions
+        are interpolated from all fixes either way.
     log_workers : int, keyword-only
-        Processes reading the NMEA logs in parallel (1: in this process), processes.
+        Processes reading the NMEA logs ahead of the pings (1: read in this process when the
+        pings need them), processes.
+    workers : int, keyword-only
+        Spread the files of the cruise over this many dask workers (1: serial, no dask; needs
+        the ``dask`` extra). The cruise is split into `n_chunks` runs of consecutive files at
+        ensemble boundaries; each worker averages its chunk (the pings with UTC in its range,
+        from its files and the neighbouring files' overlap, and the logs of that window) and
+        the chunks are concatenated: the same result as the serial run.
+    scheduler : str, optional, keyword-only
+        Dask scheduler for the chunks: "processes" (default when `workers` > 1), "threads",
+        "synchronous" (in this process, for debugging and tests) or the address of a
+        dask.distributed scheduler (``tcp://host:8786``).
+    n_chunks : int, optional, keyword-only
+        Number of chunks (default: 1 serial; 2 × `workers` with dask), chunks.
+    clock_margin_s : float, keyword-only
+        Largest PC clock offset from UTC assumed when deciding which files a chunk must read,
+        s (600).
     progress : bool, optional, keyword-only
         Show a tqdm progress bar (default: in a terminal or notebook, not in batch runs).
     cruise_id : str, optional, keyword-only
@@ -715,8 +1610,8 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     -------
     xarray.Dataset
         A cruise Dataset (docs/data-model.md) with ``u``, ``v``, ``pg``, ``heading``,
-        ``heading_attitude``, ``bt_u``, ``bt_v``, ``bt_depth``, positions, the fixes and the
-        ping-level attitude stream, plus per ensemble ``n_pings``, ``n_bt_pings``,
+        ``heading_attitude``, ``bt_u``, ``bt_v``, ``bt_depth``, positions, the (decimated)
+        fixes and attitude stream (`stream_seconds`), plus per ensemble ``n_pings``, ``n_bt_pings``,
         ``heading_attitude_fraction``, ``ping_dh`` (mean ping dh), ``ping_dh_reference`` and
         ``ping_dh_source`` (the heading stage's dh_k and source used), and
         ``n_rejected_<test>`` for each test of :data:`EDIT_TESTS` (ping-bins, counted under the
@@ -747,413 +1642,77 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         raise ValueError(f"ensemble_seconds must be positive; found {ensemble_seconds!r}")
     if int(chunk_pings) < 100:
         raise ValueError(f"chunk_pings must be at least 100; found {chunk_pings!r}")
+    if not float(stream_seconds) >= 0:
+        raise ValueError(f"stream_seconds must be 0 or positive; found {stream_seconds!r}")
+    if int(workers) < 1 or (n_chunks is not None and int(n_chunks) < 1):
+        raise ValueError(f"workers and n_chunks must be at least 1; found {workers!r} and {n_chunks!r}")
     if not paths:
         raise PingAverageError("average_pings needs at least one ENR file (and its N1R/N2R logs)")
-    pd0_paths, nmea_paths = _classify(paths)
+    pd0_paths, nmea_paths = classify_files(paths)
     if not pd0_paths:
         raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
 
-    # ------------------------------------------------------------------ logs
-    streams, n_bad_log = _read_logs(nmea_paths, log_workers) if nmea_paths else ({}, 0)
-    if gyro == "hdt" and "hdt" not in streams:
-        raise PingAverageError("gyro='hdt' but the NMEA logs given have no HDT sentences")
-    use_hdt = "hdt" in streams and gyro in ("auto", "hdt")
-    att_t, att_dh, att_ref, att_counts = _sample_dh(streams, attitude_despike_window,
-                                                    attitude_despike_tol_deg)
-    padcp = None
-    if "padcp" in streams:
-        en, off = streams["padcp"]
-        good = np.isfinite(off)
-        en, off = en[good], off[good]
-        o = np.argsort(en, kind="stable")
-        padcp = (en[o], off[o])
-
-    # ------------------------------------------------------------------ files in time order
-    order = sorted(pd0_paths, key=_first_clock)
-    total_bytes = sum(p.stat().st_size for p in order)
-    bar = None
-    if _use_progress(progress):
-        from tqdm.auto import tqdm
-        bar = tqdm(total=total_bytes, unit="B", unit_scale=True, desc="average_pings")
-
+    # ------------------------------------------------------------------ the plan
+    spans = sorted((_pd0_span(p) for p in pd0_paths), key=lambda s: (s.pc0, str(s.path)))
+    order = [s.path for s in spans]
+    logs = [_log_span(p) for p in nmea_paths]
     ens_ns = int(round(float(ensemble_seconds) * _NS))
-    ref_attrs = None
-    edit = None
-    acc = None
-    carry: list[_Batch] = []
-    carry_k: list[np.ndarray] = []
-    last_utc = _NAT
-    stats = dict(n_pings_read=0, n_duplicate_pings=0, n_no_clock_pings=0, n_damaged_pings=0,
-                 n_leader_heading_pings=0, n_pings_used=0)
-    gaps: list[tuple[int, int]] = []
-    dt_med = None
-    clock_notes: set[str] = set()
-    td_values: list[float] = []
-    dist = None
-    align = 0.0
-    nav_fix: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    has_bt = False
-
-    def flush(final: bool) -> None:
-        nonlocal carry, carry_k
-        if not carry:
-            return
-        b = _Batch.cat(carry)
-        k = np.concatenate(carry_k)
-        carry, carry_k = [], []
-        if final:
-            acc.add(b, k)
-            return
-        done = k < k[-1]
-        if done.any():
-            acc.add(b.take(done), k[done])
-        rest = ~done
-        carry, carry_k = [b.take(rest)], [k[rest]]
-
-    try:
-        for path in order:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", CruiseQualityWarning)
-                profiles = read_pd0_profiles(path)
-            for w in caught:
-                if not issubclass(w.category, CruiseQualityWarning):
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-            if len(profiles) == 1:
-                ds = profiles[0]
-            else:
-                cands = [d for d in profiles.values() if ping and instrument_name(d.attrs).endswith(ping)]
-                if not cands:
-                    raise PD0ProfileError(f"{path} holds {len(profiles)} profiles; pass ping='nb' or 'bb'")
-                ds = cands[0]
-            stats["n_damaged_pings"] += int(ds.attrs.get("n_bad_ensembles", 0))
-            if ref_attrs is None:
-                ref_attrs = dict(ds.attrs)
-                edit = edit_defaults(ref_attrs)
-                edit.update(pg_min=float(pg_min), sidelobe=bool(sidelobe), top_bins=int(top_bins),
-                            weak_profile_percent=float(weak_profile_percent),
-                            reference_bins=tuple(int(x) for x in reference_bins),
-                            spike_max=float(spike_max), bt_error_velocity_max=float(bt_error_velocity_max))
-                if correlation_min is not None:
-                    edit["correlation_min"] = float(correlation_min)
-                if error_velocity_max is not None:
-                    edit["error_velocity_max"] = float(error_velocity_max)
-                dist = ds["cell_distance"].values.astype(float)
-                align = float(ref_attrs.get("heading_alignment", 0.0)) if alignment is None else float(alignment)
-                acc = _Accumulator(ds.sizes["depth_cell"], ens_ns, 0, heading, edit)
-            else:
-                diff = [k for k in _CONFIG_KEYS if ds.attrs.get(k) != ref_attrs.get(k)]
-                if diff:
-                    raise PingAverageError(
-                        f"{path} differs from {ref_attrs.get('source_file')} in "
-                        + ", ".join(f"{k} ({ds.attrs.get(k)!r} vs {ref_attrs.get(k)!r})" for k in diff)
-                        + "; average files of one configuration together")
-            n = ds.sizes["time"]
-            stats["n_pings_read"] += n
-            if "transducer_depth" in ds:
-                td = ds["transducer_depth"].values.astype(float)
-                td = td[np.isfinite(td)]
-                if td.size:
-                    td_values.append(float(np.median(td)))
-            # UTC of each ping
-            pc = (ds["rtc_time"] if "rtc_time" in ds else ds["time"]).values.astype("datetime64[ns]").astype(np.int64)
-            offset = np.full(n, np.nan)
-            if "nav_pc_clock_offset" in ds:
-                o = ds["nav_pc_clock_offset"].values.astype(float)
-                valid = ds["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in ds else np.isfinite(o)
-                offset = np.where(valid, o, np.nan)
-                if np.isfinite(offset).any():
-                    clock_notes.add("navigation block")
-            if np.isnan(offset).any() and padcp is not None:
-                en = ds["ensemble_number"].values.astype(np.int64)
-                i = np.clip(np.searchsorted(padcp[0], en), 0, padcp[0].size - 1)
-                hit = padcp[0][i] == en
-                fill = np.where(hit, padcp[1][i], np.nan)
-                took = np.isnan(offset) & np.isfinite(fill)
-                if took.any():
-                    offset = np.where(took, fill, offset)
-                    clock_notes.add("$PADCP tags")
-            if np.isnan(offset).any() and pc_clock_offset is not None:
-                offset = np.where(np.isnan(offset), float(pc_clock_offset), offset)
-                clock_notes.add("pc_clock_offset argument")
-            if np.isnan(offset).any():
-                known = np.isfinite(offset)
-                if known.any():
-                    offset = np.interp(np.arange(n), np.flatnonzero(known), offset[known])
-                    clock_notes.add("interpolated between known offsets")
-                else:
-                    offset = np.zeros(n)
-                    clock_notes.add("none known: PC clock taken as UTC")
-            utc = np.where(pc == _NAT, _NAT, pc - np.rint(offset * 1e9).astype(np.int64))
-            if "nav_lat_last" in ds and "fix" not in streams:
-                nl = ds["nav_lat_last"].values.astype(float)
-                no = ds["nav_lon_last"].values.astype(float)
-                tl = ds["nav_time_last"].values.astype("datetime64[ns]").astype(np.int64)
-                okn = np.isfinite(nl) & np.isfinite(no) & (tl != _NAT) & ~((nl == 0) & (no == 0))
-                nav_fix.append((tl[okn], no[okn], nl[okn]))
-            # arrays of the whole file, then batches
-            vel = ds["velocity"].transpose("time", "depth_cell", "beam").values
-            corr = ds["correlation"].transpose("time", "depth_cell", "beam").values if "correlation" in ds else None
-            pgr = ds["percent_good"].transpose("time", "depth_cell", "beam").values if "percent_good" in ds else None
-            has_bt = has_bt or "bt_velocity" in ds
-            btv = ds["bt_velocity"].transpose("time", "beam").values if "bt_velocity" in ds else None
-            btr = ds["bt_range"].transpose("time", "beam").values if "bt_range" in ds else None
-            hdg_leader = ds["heading"].values.astype(float)
-            pitch = ds["pitch"].values.astype(float) if "pitch" in ds else np.zeros(n)
-            roll = ds["roll"].values.astype(float) if "roll" in ds else np.zeros(n)
-            attrs = dict(ds.attrs)
-            del ds, profiles
-            for a in range(0, n, int(chunk_pings)):
-                s = slice(a, min(n, a + int(chunk_pings)))
-                t = utc[s]
-                o = np.argsort(t, kind="stable")
-                t = t[o]
-                keep = t != _NAT
-                stats["n_no_clock_pings"] += int((~keep).sum())
-                newer = t > last_utc
-                dup = np.zeros(t.size, bool)
-                dup[1:] = t[1:] == t[:-1]
-                stats["n_duplicate_pings"] += int((keep & (~newer | dup)).sum())
-                keep &= newer & ~dup
-                idx = np.arange(n)[s][o][keep]
-                t = t[keep]
-                if t.size == 0:
-                    continue
-                if dt_med is None and t.size > 1:
-                    dt_med = int(np.median(np.diff(t)))
-                if last_utc != _NAT:
-                    thr = (gap_warn_s if gap_warn_s is not None
-                           else max(60.0, 10.0 * (dt_med or 0) / 1e9)) * _NS
-                    steps = np.diff(np.r_[last_utc, t])
-                    big = np.flatnonzero(steps > thr)
-                    prev = np.r_[last_utc, t[:-1]]
-                    gaps.extend((int(prev[i]), int(t[i])) for i in big)
-                last_utc = int(t[-1])
-                hl = hdg_leader[idx]
-                if use_hdt:
-                    g = _circ_interp(t, streams["hdt"][0], streams["hdt"][1], 5.0)
-                    miss = ~np.isfinite(g)
-                    stats["n_leader_heading_pings"] += int(miss.sum())
-                    g = np.where(miss, hl, g) % 360.0
-                else:
-                    g = hl % 360.0
-                    stats["n_leader_heading_pings"] += int(t.size)
-                dh = _dh_at(t, att_t, att_dh, att_ref, attitude_max_gap_s)
-                raw = {"velocity": vel[idx], "correlation": None if corr is None else corr[idx],
-                       "percent_good": None if pgr is None else pgr[idx],
-                       "bt_velocity": None if btv is None else btv[idx],
-                       "bt_range": None if btr is None else btr[idx],
-                       "pitch": pitch[idx], "roll": roll[idx], "utc": t, "gyro": g}
-                b = _process(raw, attrs, edit, dist, align, use_tilts, g, dh)
-                stats["n_pings_used"] += int(t.size)
-                carry.append(b)
-                carry_k.append(t // ens_ns)
-                flush(final=False)
-            if bar is not None:
-                bar.update(path.stat().st_size)
-        flush(final=True)
-    finally:
-        if bar is not None:
-            bar.close()
-    if acc is None:
-        raise PingAverageError("no PD0 file could be read")
-    R = acc.result()
-    # what only the per-ping stage needed goes before the cruise-length outputs are built
-    fix = streams.get("fix")
-    del streams, padcp, att_t, att_dh
-
-    # ------------------------------------------------------------------ warnings on the input
-    if stats["n_damaged_pings"]:
-        warnings.warn(f"{stats['n_damaged_pings']} damaged pings (bad checksum, truncated, bad "
-                      "header) dropped by the PD0 reader", CruiseQualityWarning, stacklevel=2)
-    if n_bad_log:
-        warnings.warn(f"{n_bad_log} damaged NMEA log line(s) (bad checksum or malformed) dropped",
-                      CruiseQualityWarning, stacklevel=2)
-    if stats["n_duplicate_pings"]:
-        warnings.warn(f"{stats['n_duplicate_pings']} pings at or before an earlier ping's time "
-                      "(duplicated across file boundaries) dropped", CruiseQualityWarning, stacklevel=2)
-    if stats["n_no_clock_pings"]:
-        warnings.warn(f"{stats['n_no_clock_pings']} pings without a valid PC clock dropped",
-                      CruiseQualityWarning, stacklevel=2)
-    if "none known: PC clock taken as UTC" in clock_notes:
-        warnings.warn("no PC clock offset from UTC for some pings (no navigation block, no $PADCP "
-                      "tag, no pc_clock_offset): the PC clock is taken as UTC there",
-                      CruiseQualityWarning, stacklevel=2)
-    if gaps:
-        desc = "; ".join(f"{np.datetime64(a, 'ns').astype('datetime64[s]')} to "
-                         f"{np.datetime64(b, 'ns').astype('datetime64[s]')} ({(b - a) / 1e9:.0f} s)"
-                         for a, b in gaps[:5])
-        more = f" and {len(gaps) - 5} more" if len(gaps) > 5 else ""
-        warnings.warn(f"{len(gaps)} time gap(s) between pings (a missing ENR file?): {desc}{more}",
-                      CruiseQualityWarning, stacklevel=2)
-
-    # ------------------------------------------------------------------ ensembles
-    k, n_p = R["k"], R["n"]
-    t_end = R["t_last"]
-    ping_dt = dt_med if dt_med else int(ensemble_seconds * _NS)
-    t_start = R["t_first"] - ping_dt
-    contiguous = np.r_[False, k[1:] == k[:-1] + 1]
-    t_start = np.where(contiguous, np.r_[0, t_end[:-1]], t_start)
-    ne = k.size
-    S1, S0, ngood = R["S1"], R["S0"], R["ngood"]
-    heading_mean = np.rad2deg(np.arctan2(R["hsin"], R["hcos"])) % 360.0
-    natt = R["natt"]
-    frac = natt / n_p
-    with np.errstate(invalid="ignore", divide="ignore"):
-        h_att = np.rad2deg(np.arctan2(R["asin"], R["acos"])) % 360.0
-        ping_dh = np.where(natt > 0, R["dhsum"] / natt, np.nan)
-    h_att = np.where(frac >= attitude_min_fraction, h_att, np.nan)
-
-    # navigation
-    pos_desc = "NMEA GGA fixes interpolated to time and time_start"
-    if fix is None and nav_fix:
-        ft = np.concatenate([f[0] for f in nav_fix])
-        fo = np.argsort(ft, kind="stable")
-        ft = ft[fo]
-        u = np.r_[True, ft[1:] != ft[:-1]]
-        lon_ = np.concatenate([f[1] for f in nav_fix])[fo][u]
-        lat_ = np.concatenate([f[2] for f in nav_fix])[fo][u]
-        fix = (ft[u], _unwrap_lon(lon_), lat_)
-        pos_desc = "navigation-block last fixes interpolated to time and time_start"
-    if fix is not None:
-        lon, lat = _interp_positions(t_end, fix[0], fix[1], fix[2], max_fix_gap_s)
-        lon_s, lat_s = _interp_positions(t_start, fix[0], fix[1], fix[2], max_fix_gap_s)
-    else:
-        lon = lat = lon_s = lat_s = np.full(ne, np.nan)
-        pos_desc = "none"
-
-    data = {
-        "time_start": ("time", t_start.astype("datetime64[ns]"), cf_attrs(None, "start time of ensemble (UTC)")),
-        "heading": ("time", heading_mean, cf_attrs(
-            "degree", "gyro heading, ensemble circular mean, clockwise from true north",
-            "platform_orientation", comment="circular mean of the pings' gyro headings")),
-        "heading_attitude": ("time", h_att, cf_attrs(
-            "degree", "GPS-attitude heading, ensemble circular mean, clockwise from true north",
-            "platform_orientation", comment=f"circular mean over the pings with an accurate heading; "
-                                            f"NaN where fewer than {attitude_min_fraction:.0%} have one")),
-        "heading_attitude_fraction": ("time", frac, cf_attrs("1", "fraction of pings with an accurate heading")),
-        "ping_dh": ("time", ping_dh, cf_attrs("degree", "mean per-ping heading correction dh = gyro - accurate heading over the pings that have one")),
-        "n_pings": ("time", n_p.astype(np.int32), cf_attrs("1", "pings in the ensemble")),
-        "n_bt_pings": ("time", R["nbt"].astype(np.int32), cf_attrs("1", "accepted bottom-track pings in the ensemble")),
-        "n_accepted": ("time", R["codes"][:, 0].astype(np.int32), cf_attrs("1", "accepted ping-bins in the ensemble")),
-    }
-    for j, name in enumerate(EDIT_TESTS):
-        data[f"n_rejected_{name}"] = ("time", R["codes"][:, j + 1].astype(np.int32), cf_attrs(
-            "1", f"ping-bins rejected by the {name.replace('_', ' ')} test (first failing test)"))
-    depth_td = float(transducer_depth) if transducer_depth is not None else (
-        float(np.median(td_values)) if td_values else 0.0)
-    coords = {
-        "time": ("time", t_end.astype("datetime64[ns]"), cf_attrs(None, "end time of ensemble (UTC)", "time")),
-        "depth_cell": ("depth_cell", np.arange(1, acc.nc + 1, dtype=np.int32), cf_attrs("1", "depth cell (bin) number, 1-based")),
-    }
-    data["depth"] = ("depth_cell", depth_td + dist, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
-    for name, vals, long in (("lon", lon, "longitude at ensemble end (unwrapped)"),
-                             ("lat", lat, "latitude at ensemble end"),
-                             ("lon_start", lon_s, "longitude at ensemble start (unwrapped)"),
-                             ("lat_start", lat_s, "latitude at ensemble start")):
-        unit, std = ("degrees_east", "longitude") if name.startswith("lon") else ("degrees_north", "latitude")
-        data[name] = ("time", vals, cf_attrs(unit, long, std))
-    if fix is not None:
-        coords["fix_time"] = ("fix_time", fix[0].astype("datetime64[ns]"), cf_attrs(None, "time of GPS fix (UTC)", "time"))
-        data["fix_lon"] = ("fix_time", fix[1], cf_attrs("degrees_east", "longitude of GPS fix (unwrapped)", "longitude"))
-        data["fix_lat"] = ("fix_time", fix[2], cf_attrs("degrees_north", "latitude of GPS fix", "latitude"))
-    at_t = np.concatenate(acc.att_t) if acc.att_t else np.zeros(0, np.int64)
-    if at_t.size:
-        at_g = np.concatenate(acc.att_g)
-        at_dh = np.concatenate(acc.att_dh)
-        coords["attitude_time"] = ("attitude_time", at_t.astype("datetime64[ns]"), cf_attrs(None, "time of heading sample (UTC)", "time"))
-        data["attitude_heading"] = ("attitude_time", (at_g - at_dh) % 360.0, cf_attrs(
-            "degree", "GPS-attitude heading at the ping, clockwise from true north", "platform_orientation",
-            comment="QC-passing, despiked attitude dh interpolated to the ping time, subtracted from the ping's gyro heading"))
-        data["attitude_gyro_heading"] = ("attitude_time", at_g, cf_attrs(
-            "degree", "gyro heading of the ping, clockwise from true north", "platform_orientation"))
-    ens_seconds = float(np.median((t_end - t_start) / 1e9))
-    first_year = int(t_end[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
-    name = instrument or instrument_name(ref_attrs, ping)
-    sources = [str(p) for p in order + list(nmea_paths)]
-    attrs = {
-        "title": f"ping-averaged cruise {cruise_id or order[0].stem}",
-        "cruise_id": cruise_id or order[0].stem,
-        "instrument": name,
-        "yearbase": first_year,
-        "ensemble_seconds": float(ensemble_seconds),
-        "transducer_depth_m": depth_td,
-        "source": ", ".join(sources),
-        "source_program": "VmDas (single pings)",
-        "heading_correction_level": "ping" if heading == "attitude" else "ensemble",
-        "gyro_source": "NMEA HDT interpolated to the pings" if use_hdt else "variable leader heading",
-        "position_source": pos_desc,
-        "pc_clock_offset_source": "; ".join(sorted(clock_notes)),
-        "instrument_coordinate_system": str(ref_attrs.get("coordinate_system")),
-        "heading_alignment_ea": align,
-        "ping_interval_s": float(ping_dt / 1e9),
-        "n_gaps": len(gaps),
-        "n_bad_log_lines": int(n_bad_log),
-        "Conventions": CONVENTIONS,
-        "adcpkit_version": __version__,
-    }
-    attrs.update({k2: int(v) for k2, v in stats.items()})
-    attrs.update({k2: int(v) for k2, v in att_counts.items()})
-    for k2, v in edit.items():
-        attrs[f"ping_edit_{k2}"] = list(v) if isinstance(v, tuple) else (int(v) if isinstance(v, bool) else v)
-    attrs.update(ping_edit_attitude_max_gap_s=float(attitude_max_gap_s),
-                 ping_edit_attitude_despike_window=int(attitude_despike_window),
-                 ping_edit_attitude_despike_tol_deg=float(attitude_despike_tol_deg))
-
-    # the heading stage on the ping-level attitude stream, then the stored velocities
-    prov = xr.Dataset({kk: xr.Variable(*vv) for kk, vv in data.items()},
-                      coords={kk: xr.Variable(*vv) for kk, vv in coords.items()})
-    prov.attrs = attrs
-    dh_k = np.zeros(ne)
-    src = np.full(ne, heading_stage.SOURCE_NONE, np.int8)
-    if at_t.size:
+    dts = [s.dt for s in spans if s.dt > 0]
+    ping_dt = int(dts[0]) if dts else ens_ns
+    use_dask = int(workers) > 1 or scheduler is not None
+    nch = int(n_chunks) if n_chunks is not None else (2 * int(workers) if use_dask else 1)
+    jobs = _chunks(spans, nch, ens_ns, int(float(clock_margin_s) * _NS))
+    params = dict(ensemble_seconds=ensemble_seconds, heading=heading, gyro=gyro, ping=ping,
+                  alignment=alignment, use_tilts=use_tilts, pc_clock_offset=pc_clock_offset,
+                  correlation_min=correlation_min, pg_min=pg_min, error_velocity_max=error_velocity_max,
+                  sidelobe=sidelobe, top_bins=top_bins, weak_profile_percent=weak_profile_percent,
+                  reference_bins=reference_bins, spike_max=spike_max,
+                  bt_error_velocity_max=bt_error_velocity_max, attitude_max_gap_s=attitude_max_gap_s,
+                  attitude_despike_window=int(attitude_despike_window),
+                  attitude_despike_tol_deg=float(attitude_despike_tol_deg), max_fix_gap_s=max_fix_gap_s,
+                  gap_warn_s=gap_warn_s, chunk_pings=int(chunk_pings), stream_seconds=float(stream_seconds),
+                  ping_dt=ping_dt, log_workers=1 if use_dask else int(log_workers))
+    if not use_dask:
+        bar = None
+        if _use_progress(progress):
+            from tqdm.auto import tqdm
+            bar = tqdm(total=sum(p.stat().st_size for p in order), unit="B", unit_scale=True,
+                       desc="average_pings")
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                hc = heading_stage.heading_correction(with_dday(prov), **(heading_params or {}))
-            dh_k = np.where(np.isfinite(hc.dh.values), hc.dh.values, 0.0)
-            src = hc.source.values.astype(np.int8)
-        except InsufficientDataError:
-            pass
+            parts = [_average_chunk(f, own, logs, lo, hi, {**params, "bar": bar}) for f, own, lo, hi in jobs]
+        finally:
+            if bar is not None:
+                bar.close()
     else:
-        warnings.warn("no accurate heading at any ping (no attitude sentences with HDT in the logs, or "
-                      "none passed QC): the ensembles are gyro-only", CruiseQualityWarning, stacklevel=2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if heading == "attitude":
-            W = np.exp(-1j * np.deg2rad(dh_k))[:, None] * S1 + S0
-            Wb = np.exp(-1j * np.deg2rad(dh_k)) * R["bt1"] + R["bt0"]
-        else:
-            W = S1 + S0
-            Wb = R["bt1"] + R["bt0"]
-        Umean = np.where(ngood > 0, W / ngood, np.nan + 1j * np.nan)
-        bt_mean = np.where(R["nbt"] > 0, Wb / R["nbt"], np.nan + 1j * np.nan)
-    data["u"] = (("time", "depth_cell"), Umean.real.astype(np.float32), cf_attrs(
-        "m s-1", "eastward water velocity relative to the ship (gyro heading)",
-        comment="mean of the accepted pings; with heading_correction_level 'ping' each ping was rotated "
-                "by its own dh and the ensemble by -ping_dh_reference (see adcpkit.pings)"))
-    data["v"] = (("time", "depth_cell"), Umean.imag.astype(np.float32), cf_attrs(
-        "m s-1", "northward water velocity relative to the ship (gyro heading)"))
-    data["pg"] = (("time", "depth_cell"), np.round(100.0 * ngood / n_p[:, None]).astype(np.int8),
-                  cf_attrs("percent", "percent good pings", comment="accepted pings / pings in the ensemble"))
-    if has_bt:
-        data["bt_u"] = ("time", bt_mean.real, cf_attrs("m s-1", "eastward ship velocity over ground from bottom track"))
-        data["bt_v"] = ("time", bt_mean.imag, cf_attrs("m s-1", "northward ship velocity over ground from bottom track"))
-        data["bt_depth"] = ("time", np.where(R["nbt"] > 0, R["btd"], np.nan), cf_attrs(
-            "m", "water depth from bottom track, below transducer", "sea_floor_depth_below_sea_surface"))
-    data["ping_dh_reference"] = ("time", dh_k, cf_attrs(
-        "degree", "heading-stage dh per ensemble that the stored u, v are referred to"))
-    data["ping_dh_source"] = ("time", src, cf_attrs(
-        "1", "source of ping_dh_reference", flag_values=np.array([-1, 0, 1, 2], np.int8),
-        flag_meanings="none attitude interpolated model"))
-    ds = xr.Dataset({kk: xr.Variable(*vv) for kk, vv in data.items()},
-                    coords={kk: xr.Variable(*vv) for kk, vv in coords.items()})
-    ds.attrs = attrs
-    ds = with_dday(with_cf_attrs(ds))
-    ds = append_history(ds, f"adcpkit.pings.average_pings({len(order)} PD0 file(s), {len(nmea_paths)} "
-                            f"log(s), ensemble_seconds={float(ensemble_seconds)!r}, heading={heading!r})")
-    if not np.isfinite(lon).any():
-        warnings.warn("no navigation: no GGA fixes in the logs and no navigation block in the PD0 "
-                      "files, so lon/lat are NaN; water track and bottom track need positions "
-                      "(give the .N1R logs); the Dataset does not pass check_cruise until then",
-                      CruiseQualityWarning, stacklevel=2)
-        return ds
-    return check_cruise(ds)
+        parts = _run_dask(jobs, logs, params, int(workers), scheduler, _use_progress(progress))
+    return _finish(parts, order=order, nmea_paths=nmea_paths, ensemble_seconds=ensemble_seconds,
+                   heading=heading, attitude_min_fraction=attitude_min_fraction,
+                   heading_params=heading_params, ping_dt=ping_dt, gap_warn_s=gap_warn_s,
+                   transducer_depth=transducer_depth, cruise_id=cruise_id, instrument=instrument,
+                   ping=ping, attitude_max_gap_s=attitude_max_gap_s,
+                   attitude_despike_window=attitude_despike_window,
+                   attitude_despike_tol_deg=attitude_despike_tol_deg, stream_seconds=float(stream_seconds),
+                   n_chunks=len(jobs))
+
+
+def _run_dask(jobs, logs, params, workers: int, scheduler: str | None, progress: bool) -> list[dict]:
+    """The chunks on dask workers (results in chunk order)."""
+    try:
+        import dask
+    except ImportError:
+        raise PingAverageError("workers > 1 or a scheduler needs dask: pip install 'adcpkit[dask]'") from None
+    tasks = [dask.delayed(_average_chunk, pure=False)(f, own, logs, lo, hi, params) for f, own, lo, hi in jobs]
+    if scheduler not in (None, "processes", "threads", "synchronous", "sync", "single-threaded"):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise PingAverageError("a scheduler address needs dask.distributed: pip install 'adcpkit[dask]'") from None
+        with Client(scheduler) as client:
+            return list(dask.compute(*tasks, scheduler=client))
+    sched = scheduler or "processes"
+    kw = {"num_workers": workers} if sched in ("processes", "threads") else {}
+    if progress:
+        from dask.diagnostics import ProgressBar
+        with ProgressBar():
+            return list(dask.compute(*tasks, scheduler=sched, **kw))
+    return list(dask.compute(*tasks, scheduler=sched, **kw))

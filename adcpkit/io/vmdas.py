@@ -78,7 +78,8 @@ from .nmea import read_nmea
 from .pd0 import PD0ProfileError, read_pd0_profiles
 from .transform import earth_from_beam, earth_from_instrument
 
-__all__ = ["VmDasError", "read_vmdas", "instrument_name"]
+__all__ = ["VmDasError", "read_vmdas", "instrument_name", "classify_files", "open_nmea",
+           "nmea_streams", "unwrap_lon"]
 
 _PD0_EXT = {".sta", ".lta", ".enx", ".ens", ".enr", ".pd0", ".000"}
 _NMEA_EXT = {".n1r", ".n2r", ".nmea", ".nms", ".txt", ".log", ".gps"}
@@ -133,7 +134,20 @@ def _interp_positions(tq_ns: np.ndarray, t_ns: np.ndarray, lon: np.ndarray, lat:
     return lo, la
 
 
-def _unwrap_lon(lon: np.ndarray) -> np.ndarray:
+def unwrap_lon(lon: np.ndarray) -> np.ndarray:
+    """Longitudes unwrapped across the dateline (no jump larger than 180° between the finite
+    values), NaN kept.
+
+    Parameters
+    ----------
+    lon : array-like
+        Longitudes in time order, degrees east.
+
+    Returns
+    -------
+    numpy.ndarray
+        A new float array, degrees east; the first finite value is unchanged.
+    """
     lon = np.asarray(lon, float).copy()
     ok = np.isfinite(lon)
     if ok.sum() > 1:
@@ -225,11 +239,22 @@ def _edges(stamp_ns: np.ndarray, kind: str, ens_s: float, nav_first_ns: np.ndarr
 # NMEA
 
 
-def _open_nmea(paths: Sequence[Path]) -> list[dict[str, xr.Dataset]]:
-    """One dict of NMEA families per file (gzip-compressed logs are decompressed to a temporary
-    file first; the input is never modified)."""
+def open_nmea(paths: Sequence[str | os.PathLike]) -> list[dict[str, xr.Dataset]]:
+    """Read NMEA logs, one dict of sentence families per file (:func:`adcpkit.io.read_nmea`).
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+        Plain or gzip-compressed (``.gz``) NMEA logs (VmDas N1R/N2R, UHDAS, plain); gzip logs
+        are decompressed to a temporary file first. The inputs are never modified.
+
+    Returns
+    -------
+    list of dict of str to xarray.Dataset
+        Per file, in the order given, the families found (see :func:`adcpkit.io.read_nmea`).
+    """
     files = []
-    for p in paths:
+    for p in map(Path, map(os.fspath, paths)):
         if p.suffix.lower() == ".gz":
             with tempfile.TemporaryDirectory(prefix="adcpkit_nmea_") as tmp:
                 plain = Path(tmp) / p.with_suffix("").name
@@ -261,8 +286,24 @@ def _sorted_unique(t_ns: np.ndarray, *arrays):
     return t_ns[keep], [a[order][keep] for a in arrays]
 
 
-def _nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
-    """Fixes, gyro (HDT) and attitude streams from NMEA families, as plain arrays."""
+def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
+    """Fixes, gyro (HDT), attitude and ``$PADCP`` streams of NMEA logs, as plain arrays.
+
+    Parameters
+    ----------
+    files : list of dict of str to xarray.Dataset
+        The families of each log (:func:`open_nmea`).
+
+    Returns
+    -------
+    dict
+        Only the streams present, each sorted by time with duplicate times dropped:
+        ``"fix"``: (time ns, unwrapped longitude, latitude (degrees), GGA quality, HDOP) from
+        GGA, else RMC; ``"hdt"``: (time ns, gyro heading degrees), each HDT timed by the nearest
+        preceding timed sentence; ``"attitude"``: dict with ``kind`` ("posmv" or "ashtech"),
+        ``t`` (ns), ``heading`` (degrees), ``valid`` (the UHDAS QC verdict) and the QC fields;
+        ``"padcp"``: (ensemble number, PC clock minus UTC in s).
+    """
     out: dict = {}
     fams: dict[str, list[xr.Dataset]] = {}
     for f in files:
@@ -277,7 +318,7 @@ def _nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
         ok = np.isfinite(lon) & np.isfinite(lat) & (np.nan_to_num(q, nan=1.0) > 0) & ~np.isnat(g["time"].values)
         t, (lon, lat, q, hd) = _sorted_unique(t[ok], lon[ok], lat[ok], q[ok], hd[ok])
         if t.size:
-            out["fix"] = (t, _unwrap_lon(lon), lat, q, hd)
+            out["fix"] = (t, unwrap_lon(lon), lat, q, hd)
     elif "RMC" in fams:
         g = _cat(fams["RMC"])
         t = _ns(g["time"].values)
@@ -285,7 +326,7 @@ def _nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
         ok = np.isfinite(lon) & np.isfinite(lat) & g["status_valid"].values & ~np.isnat(g["time"].values)
         t, (lon, lat) = _sorted_unique(t[ok], lon[ok], lat[ok])
         if t.size:
-            out["fix"] = (t, _unwrap_lon(lon), lat, np.full(t.size, np.nan), np.full(t.size, np.nan))
+            out["fix"] = (t, unwrap_lon(lon), lat, np.full(t.size, np.nan), np.full(t.size, np.nan))
     hdt_time = None
     if "HDT" in fams:
         # HDT carries no time: it is given the time of the nearest preceding timed sentence.
@@ -468,7 +509,26 @@ def _stream_variables(streams: dict, start_ns, end_ns, min_fraction: float) -> t
 # PD0 side
 
 
-def _classify(paths) -> tuple[list[Path], list[Path]]:
+def classify_files(paths) -> tuple[list[Path], list[Path]]:
+    """Split paths into PD0 files and NMEA logs: by extension (``.ENR``, ``.ENS``, ``.ENX``,
+    ``.STA``, ``.LTA``, ``.PD0``, ``.000`` against ``.N1R``, ``.N2R``, ``.NMEA``, ``.gz`` ...),
+    else by the first two bytes (``7F 7F``: PD0).
+
+    Parameters
+    ----------
+    paths : iterable of str or path-like
+        Files.
+
+    Returns
+    -------
+    (list of pathlib.Path, list of pathlib.Path)
+        The PD0 files and the logs, each in the order given.
+
+    Raises
+    ------
+    FileNotFoundError
+        A path is not a file.
+    """
     pd0, nmea = [], []
     for p in paths:
         p = Path(os.fspath(p))
@@ -761,14 +821,14 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         raise ValueError(f"stamp must be 'auto', 'start' or 'end'; found {stamp!r}")
     if heading_source not in ("auto", "leader", "hdt"):
         raise ValueError(f"heading_source must be 'auto', 'leader' or 'hdt'; found {heading_source!r}")
-    pd0_paths, nmea_paths = _classify(paths)
+    pd0_paths, nmea_paths = classify_files(paths)
     if not pd0_paths:
         raise VmDasError(f"no PD0 file among {[str(p) for p in paths]}; give the STA/LTA/ENX/ENS/ENR "
                          "file(s) as well as the NMEA logs")
     exts = {p.suffix.upper() for p in pd0_paths}
     dss = [_select_profile(p, ping) for p in pd0_paths]
     raw = _concat_pd0(dss)
-    streams = _nmea_streams(_open_nmea(nmea_paths)) if nmea_paths else {}
+    streams = nmea_streams(open_nmea(nmea_paths)) if nmea_paths else {}
     n = raw.sizes["time"]
 
     # --- clock: PC time minus the PC - UTC offset
@@ -913,7 +973,7 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         zero = (pos["lon_start"] == 0) & (pos["lat_start"] == 0)
         pos["lon_start"][zero] = pos["lat_start"][zero] = np.nan
         both = np.concatenate([pos["lon_start"][:, None], pos["lon"][:, None]], axis=1).ravel()
-        both = _unwrap_lon(both).reshape(n, 2)
+        both = unwrap_lon(both).reshape(n, 2)
         pos["lon_start"], pos["lon"] = both[:, 0], both[:, 1]
         pos_desc = ("navigation block: last fix (lon, lat) and first fix (lon_start, lat_start) of "
                     "each ensemble")
@@ -974,3 +1034,10 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     }
     history = f"adcpkit.io.vmdas.read_vmdas({', '.join(repr(Path(s).name) for s in sources)})"
     return _finish(data, coords, attrs, history)
+
+
+# the names pings.py and older code used (kept working)
+_classify = classify_files
+_open_nmea = open_nmea
+_nmea_streams = nmea_streams
+_unwrap_lon = unwrap_lon
