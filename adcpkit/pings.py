@@ -513,6 +513,22 @@ class _LogWindow:
         self._load([i] + self._overlapping(s.t0, s.t1))
         return True
 
+    def counts(self, a: int, b: int) -> dict:
+        """Counts of the loaded attitude samples with time in [a, b) (ns): all, failing QC,
+        exact zeros, without a gyro heading within 5 s."""
+        st = self.streams()
+        att, hdt = st.get("attitude"), st.get("hdt")
+        out = {"attitude_samples": 0, "attitude_qc_rejected": 0, "attitude_zero": 0, "attitude_no_gyro": 0}
+        if att is None or att["t"].size == 0 or b <= a:
+            return out
+        t = att["t"]
+        w = slice(int(np.searchsorted(t, a, "left")), int(np.searchsorted(t, b, "left")))
+        t, acc, valid = t[w], att["heading"][w], att["valid"][w]
+        gyr = (_circ_interp(t, hdt[0], hdt[1], 5.0) if hdt is not None else np.full(t.size, np.nan))
+        out.update(attitude_samples=int(t.size), attitude_qc_rejected=int((~valid).sum()),
+                   attitude_zero=int((acc == 0.0).sum()), attitude_no_gyro=int((~np.isfinite(gyr)).sum()))
+        return out
+
     def despiked(self, lo: int, hi: int, own: tuple[int, int], window: int, tol: float,
                  gap_s: float) -> tuple[np.ndarray, np.ndarray, float, dict]:
         """Despiked dh of the attitude samples that can reach pings in [lo, hi] (ns): times,
@@ -555,11 +571,7 @@ class _LogWindow:
             if not grew:
                 break
         a, b = own
-        mine = (t >= a) & (t < b)
-        counts["attitude_samples"] = int(mine.sum())
-        counts["attitude_qc_rejected"] = int((mine & ~att["valid"]).sum())
-        counts["attitude_zero"] = int((mine & (acc == 0.0)).sum())
-        counts["attitude_no_gyro"] = int((mine & ~np.isfinite(gyr)).sum())
+        counts.update(self.counts(a, b))
         if i_hi <= i_lo:
             return empty[:3] + (counts,)
         s0, s1 = max(i_lo - half, 0), min(i_hi + half, to.size)
@@ -1093,7 +1105,7 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
                 pos_notes.add("navigation-block last fixes interpolated to time and time_start")
             else:
                 cur_fix = None
-            own_hi = hi if j == len(files) - 1 else (max(t_in.max() + 1, own_lo) if t_in.size else own_lo)
+            own_hi = max(int(t_in.max()) + 1, own_lo) if t_in.size else own_lo
             if t_in.size:
                 att_t, att_dh, att_ref, cnt = win.despiked(t_lo, t_hi, (own_lo, own_hi),
                                                            p["attitude_despike_window"],
@@ -1163,6 +1175,11 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
             if bar is not None:
                 bar.update(path.stat().st_size)
         flush(final=True)
+        # the attitude samples after the last ping, up to the end of the chunk
+        for key, v in win.counts(own_lo, hi).items():
+            att_counts[key] += v
+        if cur_fix is not None:
+            fixes_out.append(_decimated_fixes(cur_fix, (own_lo, hi), stream_ns))
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
