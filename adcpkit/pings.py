@@ -776,19 +776,57 @@ def _group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int
     return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
 
 
+class _Grow:
+    """A cruise-length result array, allocated once for the planned size (and doubled when that
+    is exceeded), so that what accumulates over the cruise does not sit in small pieces between
+    the per-file temporaries and pin the heap (memory that grows with the cruise)."""
+
+    def __init__(self, capacity: int):
+        self.cap = max(int(capacity), 16)
+        self.buf = None
+        self.n = 0
+
+    def append(self, x) -> None:
+        x = np.asarray(x)
+        if self.buf is None:
+            self.buf = np.empty((max(self.cap, x.shape[0]),) + x.shape[1:], x.dtype)
+        need = self.n + x.shape[0]
+        if need > self.buf.shape[0]:
+            new = np.empty((max(need, 2 * self.buf.shape[0]),) + self.buf.shape[1:], self.buf.dtype)
+            new[:self.n] = self.buf[:self.n]
+            self.buf = new
+        self.buf[self.n:need] = x
+        self.n = need
+
+    def get(self, dtype=None) -> np.ndarray:
+        if self.buf is None:
+            return np.zeros(0, dtype or float)
+        return self.buf[:self.n].copy() if self.n < 0.9 * self.buf.shape[0] else self.buf[:self.n]
+
+
+class _Rows(dict):
+    """Per-ensemble rows: a :class:`_Grow` per key, created at the first append."""
+
+    def __init__(self, capacity: int):
+        super().__init__()
+        self.capacity = capacity
+
+    def __missing__(self, key):
+        g = self[key] = _Grow(self.capacity)
+        return g
+
+
 class _Accumulator:
     """Per-ensemble sums of complete ensembles, their positions and the decimated streams."""
 
     def __init__(self, nc: int, ens_ns: int, mode: str, edit: dict, stream_ns: int, ping_dt: int,
-                 max_fix_gap_s: float):
+                 max_fix_gap_s: float, n_ens_planned: int = 1024, n_stream_planned: int = 4096):
         self.nc, self.ens_ns, self.mode, self.edit = nc, ens_ns, mode, edit
         self.stream_ns, self.ping_dt, self.max_fix_gap_s = stream_ns, ping_dt, max_fix_gap_s
-        self.rows: dict[str, list] = {k: [] for k in (
-            "k", "t_first", "t_last", "n", "S1", "S0", "ngood", "bt1", "bt0", "nbt", "btd", "hsin",
-            "hcos", "asin", "acos", "natt", "dhsum", "codes", "lon", "lat", "lon_first", "lat_first")}
-        self.att_t: list[np.ndarray] = []
-        self.att_g: list[np.ndarray] = []
-        self.att_dh: list[np.ndarray] = []
+        self.rows = _Rows(n_ens_planned)
+        self.att_t = _Grow(n_stream_planned)
+        self.att_g = _Grow(n_stream_planned)
+        self.att_dh = _Grow(n_stream_planned)
 
     def add(self, b: _Batch, k: np.ndarray, fix) -> None:
         """Aggregate the pings of `b` (sorted by time) into their ensembles `k`; `fix` (time,
@@ -896,12 +934,12 @@ class _Accumulator:
         self.att_dh.append(np.rad2deg(np.angle(zd)))
 
     def result(self) -> dict | None:
-        if not self.rows["k"]:
+        if "k" not in self.rows or self.rows["k"].n == 0:
             return None
-        out = {key: np.concatenate(v) for key, v in self.rows.items()}
+        out = {key: g.get() for key, g in self.rows.items()}
         for name in ("att_t", "att_g", "att_dh"):
-            got = getattr(self, name)
-            out[name] = np.concatenate(got) if got else np.zeros(0, np.int64 if name == "att_t" else float)
+            out[name] = getattr(self, name).get(np.int64 if name == "att_t" else float)
+        self.rows = _Rows(0)
         return out
 
 
@@ -935,8 +973,15 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
     pool = None
     if int(p.get("log_workers", 1)) > 1:
         from concurrent.futures import ProcessPoolExecutor
-        pool = ProcessPoolExecutor(max_workers=int(p["log_workers"]) - 1 or 1)
+        pool = ProcessPoolExecutor(max_workers=int(p["log_workers"]))
     win = _LogWindow(logs, pool)
+    # planned sizes of the cruise-length results (allocated once)
+    span_ns = min(max((max(f.pc1 for f in files) - min(f.pc0 for f in files)) if files else 0, 0),
+                  400 * 86400 * _NS)
+    n_ens_planned = int(span_ns // ens_ns) + 2 * len(files) + 8
+    step_ns = stream_ns if stream_ns > 0 else max(ping_dt, _NS)
+    n_stream_planned = int(span_ns // step_ns) + n_ens_planned
+    fixes_out = [_Grow(n_stream_planned) for _ in range(3)]
     bar = p.get("bar")
     ref_attrs = edit = acc = dist = None
     align = 0.0
@@ -952,7 +997,6 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
     clock_notes: set[str] = set()
     pos_notes: set[str] = set()
     td_values: list[float] = []
-    fixes_out: list[tuple] = []
     nav_buf: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     has_bt = used_hdt = False
     first_utc = _NAT
@@ -1008,7 +1052,7 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
                 dist = ds["cell_distance"].values.astype(float)
                 align = float(ref_attrs.get("heading_alignment", 0.0)) if p["alignment"] is None else float(p["alignment"])
                 acc = _Accumulator(ds.sizes["depth_cell"], ens_ns, p["heading"], edit, stream_ns, ping_dt,
-                                   float(p["max_fix_gap_s"]))
+                                   float(p["max_fix_gap_s"]), n_ens_planned, n_stream_planned)
             else:
                 diff = [k for k in _CONFIG_KEYS if ds.attrs.get(k) != ref_attrs.get(k)]
                 if diff:
@@ -1115,7 +1159,8 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
             for key, v in cnt.items():
                 att_counts[key] += v
             if cur_fix is not None:
-                fixes_out.append(_decimated_fixes(cur_fix, (own_lo, own_hi), stream_ns))
+                for g, x in zip(fixes_out, _decimated_fixes(cur_fix, (own_lo, own_hi), stream_ns)):
+                    g.append(x)
             own_lo = own_hi
             for a in range(0, n, int(p["chunk_pings"])):
                 s = slice(a, min(n, a + int(p["chunk_pings"])))
@@ -1179,15 +1224,13 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
         for key, v in win.counts(own_lo, hi).items():
             att_counts[key] += v
         if cur_fix is not None:
-            fixes_out.append(_decimated_fixes(cur_fix, (own_lo, hi), stream_ns))
+            for g, x in zip(fixes_out, _decimated_fixes(cur_fix, (own_lo, hi), stream_ns)):
+                g.append(x)
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
     R = acc.result() if acc is not None else None
-    if fixes_out:
-        fixes = tuple(np.concatenate([f[i] for f in fixes_out]) for i in range(3))
-    else:
-        fixes = None
+    fixes = tuple(g.get(dt) for g, dt in zip(fixes_out, (np.int64, float, float))) if fixes_out[0].n else None
     return {"R": R, "ref_attrs": ref_attrs, "edit": edit, "dist": dist, "align": align,
             "nc": None if acc is None else acc.nc, "stats": stats, "att_counts": att_counts,
             "gaps": gaps, "first_utc": first_utc, "last_utc": last_utc if last_utc >= lo else _NAT,
@@ -1255,7 +1298,15 @@ def _finish(parts: list[dict], *, order: list[Path], nmea_paths: list[Path], ens
     if not rows:
         raise PingAverageError("no pings left to average (all files empty, duplicated or "
                                "without a valid clock)")
-    R = {key: np.concatenate([r[key] for r in rows]) for key in rows[0]}
+    if len(rows) == 1:
+        R = rows[0]
+    else:  # joined key by key, each chunk's copy dropped at once
+        R = {}
+        for key in list(rows[0]):
+            R[key] = np.concatenate([r.pop(key) for r in rows])
+    del rows
+    for q in parts:
+        q["R"] = None
     stats = {key: sum(q["stats"][key] for q in parts) for key in parts[0]["stats"]}
     att_counts = {key: sum(q["att_counts"][key] for q in parts) for key in parts[0]["att_counts"]}
     bad_logs: dict[str, int] = {}
@@ -1312,7 +1363,6 @@ def _finish(parts: list[dict], *, order: list[Path], nmea_paths: list[Path], ens
     contiguous = np.r_[False, k[1:] == k[:-1] + 1]
     t_start = np.where(contiguous, np.r_[0, t_end[:-1]], R["t_first"] - ping_dt)
     ne = k.size
-    S1, S0 = R["S1"].astype(complex), R["S0"].astype(complex)
     ngood = R["ngood"]
     heading_mean = np.rad2deg(np.arctan2(R["hsin"], R["hcos"])) % 360.0
     natt = R["natt"]
@@ -1456,21 +1506,24 @@ def _finish(parts: list[dict], *, order: list[Path], nmea_paths: list[Path], ens
         warnings.warn("no accurate heading at any ping (no attitude sentences with HDT in the logs, or "
                       "none passed QC): the ensembles are gyro-only", CruiseQualityWarning, stacklevel=3)
     del prov
+    # u, v in blocks of ensembles (no cruise-length complex temporaries)
+    u = np.empty((ne, nc), np.float32)
+    v = np.empty((ne, nc), np.float32)
+    rot_k = np.exp(-1j * np.deg2rad(dh_k)) if heading == "attitude" else np.ones(ne, complex)
     with np.errstate(invalid="ignore", divide="ignore"):
-        if heading == "attitude":
-            W = np.exp(-1j * np.deg2rad(dh_k))[:, None] * S1 + S0
-            Wb = np.exp(-1j * np.deg2rad(dh_k)) * R["bt1"] + R["bt0"]
-        else:
-            W = S1 + S0
-            Wb = R["bt1"] + R["bt0"]
-        Umean = np.where(ngood > 0, W / ngood, np.nan + 1j * np.nan)
+        for a in range(0, ne, 2048):
+            s = slice(a, min(ne, a + 2048))
+            W = rot_k[s, None] * R["S1"][s].astype(complex) + R["S0"][s]
+            W = np.where(ngood[s] > 0, W / ngood[s], np.nan + 1j * np.nan)
+            u[s], v[s] = W.real, W.imag
+        Wb = rot_k * R["bt1"] + R["bt0"]
         bt_mean = np.where(R["nbt"] > 0, Wb / R["nbt"], np.nan + 1j * np.nan)
-    del W, S1, S0
-    data["u"] = (("time", "depth_cell"), Umean.real.astype(np.float32), cf_attrs(
+    del R["S1"], R["S0"]
+    data["u"] = (("time", "depth_cell"), u, cf_attrs(
         "m s-1", "eastward water velocity relative to the ship (gyro heading)",
         comment="mean of the accepted pings; with heading_correction_level 'ping' each ping was rotated "
                 "by its own dh and the ensemble by -ping_dh_reference (see adcpkit.pings)"))
-    data["v"] = (("time", "depth_cell"), Umean.imag.astype(np.float32), cf_attrs(
+    data["v"] = (("time", "depth_cell"), v, cf_attrs(
         "m s-1", "northward water velocity relative to the ship (gyro heading)"))
     data["pg"] = (("time", "depth_cell"), np.round(100.0 * ngood / n_p[:, None]).astype(np.int8),
                   cf_attrs("percent", "percent good pings", comment="accepted pings / pings in the ensemble"))
