@@ -293,9 +293,9 @@ _PADCP_RE = re.compile(rb"\$PADCP,(\d+),(\d{8}),(\d{6}(?:\.\d*)?),(-?\d+(?:\.\d*
 _ZDA_RE = re.compile(rb"\$..ZDA,(\d{6}(?:\.\d*)?),(\d\d),(\d\d),(\d{4})")
 
 
-def _dated(text: bytes) -> tuple[list[int], list[int]]:
-    """UTC times (ns) of the dated sentences ($PADCP, $--ZDA) of a piece of log, and the
-    ensemble numbers of its $PADCP tags."""
+def _dated(text: bytes, keep: int = 4) -> tuple[list[int], list[int]]:
+    """UTC times (ns) of the first and last `keep` dated sentences of each kind ($PADCP, $--ZDA)
+    of a piece of log, and the ensemble numbers of those $PADCP tags."""
     times, ens = [], []
 
     def utc(ymd: str, hms: bytes) -> int | None:
@@ -306,13 +306,17 @@ def _dated(text: bytes) -> tuple[list[int], list[int]]:
         s = float(hms[:2]) * 3600 + float(hms[2:4]) * 60 + float(hms[4:])
         return int(day.astype(np.int64)) + int(round(s * 1e9))
 
-    for m in _PADCP_RE.finditer(text):
+    def ends(it):
+        got = list(it)
+        return got if len(got) <= 2 * keep else got[:keep] + got[-keep:]
+
+    for m in ends(_PADCP_RE.finditer(text)):
         d = m.group(2).decode()
         t = utc(f"{d[:4]}-{d[4:6]}-{d[6:]}", m.group(3))
         if t is not None:
             times.append(t - int(round(float(m.group(4)) * 1e9)))
             ens.append(int(m.group(1)))
-    for m in _ZDA_RE.finditer(text):
+    for m in ends(_ZDA_RE.finditer(text)):
         t = utc(f"{m.group(4).decode()}-{m.group(3).decode()}-{m.group(2).decode()}", m.group(1))
         if t is not None:
             times.append(t)
@@ -325,13 +329,16 @@ def _log_span(path: Path) -> _LogSpan:
     if path.suffix.lower() == ".gz":
         return _LogSpan(path, None, None, None, None)
     size = path.stat().st_size
-    with open(path, "rb") as fh:
-        head = fh.read(_SCAN_BYTES)
-        fh.seek(max(size - _SCAN_BYTES, 0))
-        tail = fh.read(_SCAN_BYTES)
-    th, eh = _dated(head)
-    tt, et = _dated(tail)
-    if not th or not tt:
+    for nbytes in (_SCAN_BYTES // 4, _SCAN_BYTES):
+        with open(path, "rb") as fh:
+            head = fh.read(nbytes)
+            fh.seek(max(size - nbytes, 0))
+            tail = fh.read(nbytes)
+        th, eh = _dated(head)
+        tt, et = _dated(tail)
+        if th and tt:
+            break
+    else:
         return _LogSpan(path, None, None, None, None)
     e = eh + et
     return _LogSpan(path, min(th + tt) - _SPAN_PAD_NS, max(th + tt) + _SPAN_PAD_NS,
