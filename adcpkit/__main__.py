@@ -379,6 +379,16 @@ def _history(args) -> int:
             arg("--cruise-id", default=None, help="cruise name (default: the first ENR file's stem)"),
             arg("--out", required=True, help="output cruise netCDF file"),
             arg("--overwrite", action="store_true", help="replace an existing output file"),
+            arg("--stream-seconds", type=float, default=10.0,
+                help="decimation of the kept attitude and fix streams, s (default 10; 0 keeps every ping's)"),
+            arg("--log-workers", type=int, default=1,
+                help="processes reading the NMEA logs ahead of the pings (default 1: none)"),
+            arg("--workers", type=int, default=1,
+                help="spread the files over this many dask workers (default 1: serial)"),
+            arg("--scheduler", default=None,
+                help="dask scheduler: processes, threads, synchronous or a dask.distributed address"),
+            arg("--n-chunks", type=int, default=None,
+                help="time chunks of the cruise for the dask workers (default 2 x workers)"),
             arg("--no-progress", action="store_true", help="no progress bar"))
 def _average(args) -> int:
     from .io import save_cruise
@@ -386,11 +396,19 @@ def _average(args) -> int:
 
     if args.ensemble_seconds <= 0:
         raise UsageError(f"--ensemble-seconds must be positive; found {args.ensemble_seconds:g}")
+    if args.stream_seconds < 0:
+        raise UsageError(f"--stream-seconds must be 0 or positive; found {args.stream_seconds:g}")
+    for name in ("log_workers", "workers", "n_chunks"):
+        val = getattr(args, name)
+        if val is not None and val < 1:
+            raise UsageError(f"--{name.replace('_', '-')} must be at least 1; found {val}")
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; give --overwrite to replace it")
     ds = average_pings(*args.paths, ensemble_seconds=args.ensemble_seconds, heading=args.heading,
-                       progress=False if args.no_progress else None, cruise_id=args.cruise_id)
+                       progress=False if args.no_progress else None, cruise_id=args.cruise_id,
+                       stream_seconds=args.stream_seconds, log_workers=args.log_workers,
+                       workers=args.workers, scheduler=args.scheduler, n_chunks=args.n_chunks)
     path = save_cruise(ds, out, overwrite=args.overwrite)
     print(f"{ds.sizes['time']} ensembles of {args.ensemble_seconds:g} s from {ds.attrs['n_pings_used']} "
           f"pings ({ds.attrs['n_duplicate_pings']} duplicated, {ds.attrs['n_damaged_pings']} damaged "

@@ -9,6 +9,7 @@ the first ping of each file duplicating the last of the previous one.
 from __future__ import annotations
 
 import hashlib
+from pathlib import Path
 import warnings
 
 import json
@@ -257,3 +258,105 @@ def test_vmdas02_without_logs_warns_missing_navigation():
     text = " ".join(str(w.message) for w in rec)
     assert "no navigation" in text and np.isnan(ds["lon"].values).all()
     assert ds.attrs["n_pings_used"] >= 600 and np.isfinite(ds["u"].values).any()
+
+
+# ---------------------------------------------------------------------------------------------
+# bounded memory: logs read alongside the pings, decimated streams, chunks over dask workers
+
+
+def test_windowed_despike_equals_whole_stream(monkeypatch):
+    """The attitude despike run per log window (as the pings advance) flags exactly the samples
+    the despike of the whole stream flags, and gives the same dh: windows of any size, with a
+    long attitude outage that forces the window to reach back over several logs for its context.
+
+    Synthetic streams (1 Hz attitude with spikes, 1 Hz HDT) split into 8 "logs" of 10 min; a
+    small despike window (41 samples) so the context crosses log boundaries."""
+    from adcpkit import pings as P
+
+    rng = np.random.default_rng(3)
+    t0 = np.datetime64("2024-05-30T00:00:00", "ns").astype(np.int64)
+    t = t0 + np.arange(4800, dtype=np.int64) * P._NS
+    gyro = (40.0 + 30.0 * np.sin(np.arange(t.size) / 900.0)) % 360.0
+    dh = 1.2 + 0.6 * np.sin(np.arange(t.size) / 300.0) + rng.normal(0, 0.05, t.size)
+    spikes = rng.choice(t.size, 60, replace=False)
+    dh[spikes] += rng.choice([-1, 1], 60) * rng.uniform(1.5, 5.0, 60)
+    have = np.ones(t.size, bool)
+    have[1300:2150] = False  # an outage longer than a log, across which dh steps by 3°
+    dh[2150:] += 3.0
+    valid = rng.random(t.size) > 0.02  # QC failures
+    dh[2150] += 1.6  # a spike only the context before the outage reveals
+    valid[2150] = True
+    acc = (gyro - dh) % 360.0
+    logs, spans = {}, []
+    for i in range(8):
+        s = slice(600 * i, 600 * (i + 1))
+        a = have[s]
+        name = Path(f"log{i}.N2R")
+        logs[name] = ({"hdt": (t[s], gyro[s]),
+                       "attitude": {"kind": "posmv", "t": t[s][a], "heading": acc[s][a], "valid": valid[s][a]}}, 0)
+        spans.append(P._LogSpan(name, int(t[s][0]), int(t[s][-1]), None, None))
+    monkeypatch.setattr(P, "_log_streams", lambda path: logs[path])
+    # the whole stream
+    whole = P._merge_streams([logs[s.path][0] for s in spans])
+    at = whole["attitude"]
+    g = P._circ_interp(at["t"], whole["hdt"][0], whole["hdt"][1], 5.0)
+    d = adcpkit.heading.wrap_deg(g - at["heading"])
+    ok = at["valid"] & np.isfinite(d)
+    spike, ref = P.despike_dh(at["t"][ok], d[ok], 41, 1.0)
+    assert spike.sum() >= 40 and spike[np.searchsorted(at["t"][ok], t[2150])]
+    t_all, d_all = at["t"][ok][~spike], adcpkit.heading.wrap_deg(d[ok][~spike] - ref)
+    for lo_i, hi_i in ((0, 300), (590, 1250), (2140, 2200), (2300, 3700), (4500, 4799), (1000, 4000)):
+        win = P._LogWindow(spans)
+        lo, hi = int(t[lo_i]), int(t[hi_i])
+        win.ensure_time(lo - 60 * P._NS, hi + 60 * P._NS)
+        tw, dw, rw, _ = win.despiked(lo, hi, (lo, hi), 41, 1.0, 5.0)
+        sel = (t_all >= lo - 5 * P._NS) & (t_all <= hi + 5 * P._NS)
+        np.testing.assert_array_equal(tw, t_all[sel])
+        np.testing.assert_array_equal(adcpkit.heading.wrap_deg(dw + rw - ref), d_all[sel])
+
+
+def test_chunks_on_dask_equal_serial_and_logs_read_once(raw_short):
+    """The cruise split into 3 time chunks at ensemble boundaries (dask, synchronous scheduler)
+    gives the serial result: every variable to 1e-12 and every count. The serial run reads each
+    log once (log prefetch in 2 processes changes nothing either)."""
+    files, _ = raw_short
+    paths = files["enr"] + files["n1r"] + files["n2r"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        a = average_pings(*paths, progress=False)
+        b = average_pings(*paths, progress=False, scheduler="synchronous", n_chunks=3)
+        c = average_pings(*paths, progress=False, log_workers=2)
+    assert b.attrs["n_chunks"] == 3 and a.attrs["n_chunks"] == 1
+    for other in (b, c):
+        assert set(other.variables) == set(a.variables)
+        for name in a.variables:
+            x, y = a[name].values, other[name].values
+            if x.dtype.kind in "fc":
+                np.testing.assert_allclose(y, x, rtol=0, atol=1e-12, equal_nan=True, err_msg=name)
+            else:
+                np.testing.assert_array_equal(y, x, err_msg=name)
+        for key in ("n_pings_read", "n_pings_used", "n_duplicate_pings", "n_gaps", "attitude_samples",
+                    "attitude_despiked", "attitude_qc_rejected", "n_bad_log_lines"):
+            assert other.attrs[key] == a.attrs[key], key
+    assert a.attrs["n_gaps"] == 1  # the missing file, found across the chunks too
+
+
+def test_decimated_streams_calibrate_as_ping_level(raw_day):
+    """The streams kept for calibrate (attitude means over 10-s blocks, a fix per 10 s) are
+    per-ensemble in size, and the calibration from them equals that from the full ping-level
+    attitude stream and every 1-Hz fix (stream_seconds=0) within a quarter of its SE (the
+    difference is the decimation's, far below the noise: 0.05 SE in A, 0.02 SE in φ here)."""
+    files, _, ping, _ = raw_day
+    paths = files["enr"] + files["n1r"] + files["n2r"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        full = average_pings(*paths, progress=False, stream_seconds=0)
+    ne = ping.sizes["time"]
+    assert ping.sizes["attitude_time"] <= 31 * ne < full.sizes["attitude_time"]
+    assert ping.sizes["fix_time"] <= 31 * ne < full.sizes["fix_time"]
+    np.testing.assert_array_equal(ping["u"].isel(time=ping["heading_attitude_fraction"] == 1.0).isnull(),
+                                  full["u"].isel(time=full["heading_attitude_fraction"] == 1.0).isnull())
+    r, rf = _calibrate(ping), _calibrate(full)
+    assert abs(r.amplitude - rf.amplitude) < 0.25 * rf.amplitude_se
+    assert abs(r.phase_deg - rf.phase_deg) < 0.25 * rf.phase_se_deg
+    np.testing.assert_allclose(ping["ping_dh_reference"], full["ping_dh_reference"], atol=0.05)
