@@ -502,6 +502,10 @@ class _LogWindow:
             if self.fixed is None:
                 self._load([])
             self._merged = _merge_streams([self.loaded[i] for i in sorted(self.loaded)] + list(self.fixed))
+            att, hdt = self._merged.get("attitude"), self._merged.get("hdt")
+            if att is not None:  # the gyro at each attitude sample, once per window
+                att["gyro"] = (_circ_interp(att["t"], hdt[0], hdt[1], 5.0) if hdt is not None
+                               else np.full(att["t"].size, np.nan))
         return self._merged
 
     def _covers(self, end: bool) -> bool:
@@ -530,8 +534,7 @@ class _LogWindow:
             return out
         t = att["t"]
         w = slice(int(np.searchsorted(t, a, "left")), int(np.searchsorted(t, b, "left")))
-        t, acc, valid = t[w], att["heading"][w], att["valid"][w]
-        gyr = (_circ_interp(t, hdt[0], hdt[1], 5.0) if hdt is not None else np.full(t.size, np.nan))
+        t, acc, valid, gyr = t[w], att["heading"][w], att["valid"][w], att["gyro"][w]
         out.update(attitude_samples=int(t.size), attitude_qc_rejected=int((~valid).sum()),
                    attitude_zero=int((acc == 0.0).sum()), attitude_no_gyro=int((~np.isfinite(gyr)).sum()))
         return out
@@ -559,8 +562,7 @@ class _LogWindow:
                         (self._covers(True) or not self._extend(True)):
                     return empty
                 continue
-            t, acc = att["t"], att["heading"]
-            gyr = _circ_interp(t, hdt[0], hdt[1], 5.0)
+            t, acc, gyr = att["t"], att["heading"], att["gyro"]
             dh = heading_stage.wrap_deg(gyr - acc)
             ok = att["valid"] & (acc != 0.0) & np.isfinite(dh)
             to = t[ok]
@@ -688,17 +690,20 @@ def _earth(v: np.ndarray, cs: str, attrs: dict, hdg, pitch, roll, align: float, 
     if cs not in ("beam", "instrument"):
         raise PingAverageError(f"average_pings reads beam, instrument or earth coordinates; "
                                f"{attrs.get('source_file')} has {cs!r}")
-    if cs == "beam":
-        bm = beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
-        v = v @ bm.T.astype(np.float32)
+    bm = (beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
+          if cs == "beam" else np.eye(4))
     m = rotation_matrix(np.asarray(hdg, float) + align, pitch if use_tilts else 0.0,
                         roll if use_tilts else 0.0, orientation=attrs.get("orientation", "down"),
-                        gimbal_pitch=use_tilts).astype(np.float32)
-    out = v.copy()
+                        gimbal_pitch=use_tilts)
+    # beam → instrument → earth in one product per ping: (R_p · B[:3]) applied to the 4 beams;
+    # the error velocity is B[3] of the beams (unrotated)
+    M = np.matmul(m, bm[:3]).astype(np.float32)  # (n, 3, 4)
+    out = np.empty(v.shape, np.float32)
     if v.ndim == 2:
-        out[:, :3] = np.matmul(m, v[:, :3, None])[..., 0]
+        out[:, :3] = np.matmul(M, v[:, :, None])[..., 0]
     else:
-        out[..., :3] = np.matmul(v[..., :3], np.swapaxes(m, -1, -2))
+        out[..., :3] = np.matmul(v, np.swapaxes(M, -1, -2))
+    out[..., 3] = v @ bm[3].astype(np.float32)
     return out
 
 
