@@ -41,9 +41,9 @@ the fixes themselves go on ``fix_time``.
 
 **No double heading correction, none lost.** The data model's ``u``, ``v`` are in the gyro frame
 and ``calibrate`` rotates each ensemble by its ``dh`` from the heading stage. So the accurate
-headings interpolated to the pings are stored as the attitude stream of the cruise (on
-``attitude_time``: ``attitude_heading`` = gyro − dh, ``attitude_gyro_heading`` = gyro, at each
-ping with a valid dh), the heading stage is run on it (``heading_params``; the defaults of
+headings interpolated to the pings are kept as the attitude stream of the cruise (on
+``attitude_time``: ``attitude_heading`` = gyro − dh, ``attitude_gyro_heading`` = gyro), the
+heading stage is run on it (``heading_params``; the defaults of
 :func:`adcpkit.heading.heading_correction`) to get the per-ensemble ``dh_k`` with its gap
 filling, and with ``heading="attitude"`` each ensemble is stored as
 ``u + i v = (e^{−i·dh_k}·Σ_valid e^{+i·dh_p}·U_p + Σ_rest U_p) / n``. ``calibrate`` computes the
@@ -52,19 +52,37 @@ its own accurate heading where it had one, and by the heading stage's gap-filled
 not. ``ping_dh_reference`` records ``dh_k``; calling ``calibrate`` with other heading parameters
 rotates by the difference only. ``heading="gyro"`` averages the gyro-rotated pings (the
 ensemble-level correction of the existing chain, for comparison). ``heading_attitude_fraction``
-is the fraction of pings with an accurate heading; the heading stage turns it into the source
-flag (attitude where at least ``min_valid_fraction`` = 50 % of the expected samples are there).
+is the fraction of pings with an accurate heading.
 
-Streaming
----------
-Files are sorted by their first ping's clock and read one at a time with
-:func:`adcpkit.io.read_pd0`; within a file pings are processed in batches of `chunk_pings`, and the
-pings of the last, incomplete ensemble are carried into the next batch (across file boundaries).
-Memory is bounded by one file plus one batch plus the per-ensemble results and the logs' compact
-streams, not by the number of ENR files. Pings at or before the last ping already processed
-(duplicated across file boundaries) are dropped and counted; a time gap longer than `gap_warn_s`
-between pings (a missing file) gives a :class:`~adcpkit.exceptions.CruiseQualityWarning` naming
-it. A progress bar (tqdm) runs when `progress` is True, or by default in a terminal or notebook.
+**Kept streams** (`stream_seconds`, 10 s): the attitude stream holds one sample per block of
+`stream_seconds` of an ensemble (mean time, circular means of gyro and dh over the block's pings
+with a dh, where at least half have one), ``fix_time`` the first fix of every `stream_seconds`;
+both are a fixed multiple of the ensembles, not of the cruise's seconds. ``stream_seconds=0``
+keeps one sample per ping and every fix.
+
+Streaming, memory bounded by the chunk
+--------------------------------------
+A plan from each file's first and last 64 kB: the PC clock and ensemble numbers of every ENR
+file, the UTC span and ``$PADCP`` range of every log. ENR files are read one at a time in clock
+order (:func:`adcpkit.io.read_pd0`); for each, the logs holding its ``$PADCP`` tags and the logs
+covering its pings (plus a pad for the fix, gyro and attitude interpolation) are read as compact
+streams (:class:`_LogWindow`) and dropped once the pings have passed them. The attitude despike
+runs on each window, widened until the samples used have half a despike window of samples on
+both sides (or the window reaches the cruise's ends): identical to the despike of the whole
+stream (:func:`despike_dh`). Within a file pings are processed in batches of `chunk_pings`, and
+the pings of the last, incomplete ensemble are carried into the next batch (across file
+boundaries). The per-ensemble results go into buffers sized once from the plan. Memory is one
+file, one batch and one log window plus the per-ensemble results, not the cruise. Pings at or
+before the last ping already processed (duplicated across file boundaries) are dropped and
+counted; a time gap longer than `gap_warn_s` between pings (a missing file) gives a
+:class:`~adcpkit.exceptions.CruiseQualityWarning` naming it. A progress bar (tqdm) runs when
+`progress` is True, or by default in a terminal or notebook.
+
+Over dask workers (`workers`, `scheduler`, `n_chunks`): the files are split into runs of
+consecutive files at ensemble boundaries; each task averages the pings of its UTC range (reading
+the neighbouring files that may hold some) with the logs of that window, and the chunks' rows are
+joined before the whole-cruise steps (start times and positions, the heading stage): the serial
+result.
 """
 
 from __future__ import annotations

@@ -11,7 +11,10 @@ builds an ENR set of each size from one simulated day of OS75 pings (``modern`` 
 ``$PADCP`` tags and ``$GPZDA`` dates advanced by one day per copy (checksums recomputed), then, each
 in a fresh process, times ``read_pd0`` alone on every ENR file and ``average_pings`` end to end
 (logs included) to 5-minute ensembles, and reports MB/s of ENR and the peak RSS (VmHWM) of the
-process (the pool workers of ``--log-workers`` > 1 not included).
+process (VmHWM), the largest log worker's peak RSS (``--log-workers`` > 1; forked, so it shares
+the parent's pages), the CPU seconds of the process and its workers, the MB per CPU second of the
+main process (the throughput with a free core per process: the machine is shared) and the load
+average after each step. ``--repeat N`` runs each step N times.
 Targets: >= 50 MB/s end to end; peak RSS <= 2 GB, independent of the input size.
 
 Monte Carlo (``--mc [--seeds 8]``): a turn-rich one-day ``modern`` cruise per seed (a sharp turn on
@@ -150,37 +153,51 @@ else:
     ds = average_pings(*files, *logs, ensemble_seconds=300.0, progress=False, log_workers=workers)
     extra = f"ensembles {ds.sizes['time']}, pings {ds.attrs['n_pings_used']}"
 dt = time.perf_counter() - t0
+import resource
+cpu = time.process_time()
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+cpu_kids = kids.ru_utime + kids.ru_stime
 # VmHWM: the peak RSS of this process image (ru_maxrss would include the forking parent's)
 hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
-print(f"{dt:.2f} {int(hwm) / 1024:.0f} {extra}")
+print(f"{dt:.2f} {int(hwm) / 1024:.0f} {cpu:.2f} {cpu_kids:.2f} {kids.ru_maxrss / 1024:.0f} {extra}")
 """
 
 
-def run_child(folder: Path, what: str, workers: int = 1) -> tuple[float, float, str]:
+def run_child(folder: Path, what: str, workers: int = 1) -> tuple[float, float, float, float, float, str]:
     res = subprocess.run([sys.executable, "-c", _CHILD, str(folder), what, str(workers)], capture_output=True,
                          text=True, cwd=str(ROOT), env={**__import__("os").environ,
                                                         "PYTHONPATH": str(ROOT)})
     if res.returncode:
         raise RuntimeError(res.stderr[-2000:])
-    dt, rss, *rest = res.stdout.strip().splitlines()[-1].split(" ", 2)
-    return float(dt), float(rss), rest[0] if rest else ""
+    dt, rss, cpu, cpu_kids, rss_kids, *rest = res.stdout.strip().splitlines()[-1].split(" ", 5)
+    return float(dt), float(rss), float(cpu), float(cpu_kids), float(rss_kids), rest[0] if rest else ""
+
+
+def _load() -> str:
+    return " ".join(open("/proc/loadavg").read().split()[:3])
 
 
 def throughput(args) -> None:
     work = Path(args.workdir)
     work.mkdir(parents=True, exist_ok=True)
-    print(f"{'set':>8} {'ENR MB':>8} {'step':>14} {'time s':>8} {'MB/s':>7} {'peak RSS MB':>12}  detail")
+    print(f"{__import__('os').cpu_count()} CPUs; load average before: {_load()}; --log-workers {args.log_workers}")
+    print(f"{'set':>8} {'ENR MB':>8} {'step':>14} {'time s':>8} {'MB/s':>7} {'CPU s':>7} {'MB/CPU s':>8} "
+          f"{'peak RSS MB':>12} {'workers MB':>10}  detail")
     for size in args.sizes_gb:
         t0 = time.perf_counter()
         folder, nbytes = build_set(work, size)
         build = time.perf_counter() - t0
         logs = sum(p.stat().st_size for p in folder.glob("*.N?R"))
         mb = nbytes / 1e6
-        for what in ("read_pd0", "average_pings"):
-            dt, rss, extra = run_child(folder, what, args.log_workers)
-            print(f"{size:>7g}G {mb:>8.0f} {what:>14} {dt:>8.1f} {mb / dt:>7.1f} {rss:>12.0f}  {extra}"
-                  + (f" (+ {logs / 1e6:.0f} MB of N1R/N2R logs)" if what == "average_pings" else ""),
-                  flush=True)
+        for rep in range(args.repeat):
+            for what in ("read_pd0", "average_pings"):
+                dt, rss, cpu, cpu_kids, rss_kids, extra = run_child(folder, what, args.log_workers)
+                # CPU s: this process and its log workers; MB/CPU s is what a machine with a free
+                # core per process would give
+                print(f"{size:>7g}G {mb:>8.0f} {what:>14} {dt:>8.1f} {mb / dt:>7.1f} {cpu + cpu_kids:>7.1f} "
+                      f"{mb / max(cpu, 1e-9):>8.1f} {rss:>12.0f} {rss_kids:>10.0f}  {extra}"
+                      + (f" (+ {logs / 1e6:.0f} MB of N1R/N2R logs)" if what == "average_pings" else "")
+                      + f" [load {_load()}]", flush=True)
         print(f"{'':>8} (set built in {build:.0f} s)", flush=True)
         if not args.keep:
             shutil.rmtree(folder)
@@ -250,6 +267,7 @@ def main() -> None:
     ap.add_argument("--workdir", default="/tmp/bench_pings")
     ap.add_argument("--keep", action="store_true", help="keep the built ENR sets")
     ap.add_argument("--log-workers", type=int, default=1, help="average_pings(log_workers=...)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each step per size")
     ap.add_argument("--mc", action="store_true", help="run the Monte Carlo instead")
     ap.add_argument("--seeds", type=int, default=8)
     args = ap.parse_args()
