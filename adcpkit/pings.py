@@ -796,12 +796,12 @@ def _process(raw: dict, attrs: dict, edit: dict, dist: np.ndarray, align: float,
 
 def _group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int) -> np.ndarray:
     """Median over the pings of each ensemble, per bin, ignoring NaN: (ne, nc)."""
-    P = np.full((ne, m, x.shape[1]), np.inf, np.float32)
-    P[g, pos] = np.where(np.isnan(x), np.inf, x)
-    P.sort(axis=1)
-    cnt = np.isfinite(P).sum(axis=1)
-    lo = np.take_along_axis(P, np.maximum((cnt - 1) // 2, 0)[:, None, :], axis=1)[:, 0]
-    hi = np.take_along_axis(P, np.maximum(cnt // 2, 0)[:, None, :], axis=1)[:, 0]
+    P = np.full((ne, x.shape[1], m), np.inf, np.float32)  # pings last: the sort runs along memory
+    P[g, :, pos] = np.where(np.isnan(x), np.inf, x)
+    P.sort(axis=-1)
+    cnt = np.isfinite(P).sum(axis=-1)
+    lo = np.take_along_axis(P, np.maximum((cnt - 1) // 2, 0)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(P, np.maximum(cnt // 2, 0)[..., None], axis=-1)[..., 0]
     hi = np.where(cnt % 2 == 1, lo, hi)
     return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
 
