@@ -386,10 +386,15 @@ def _merge_streams(parts: list[dict]) -> dict:
     """The streams of the logs `parts` (in log order) in time order, duplicates (same time)
     dropped; longitudes unwrapped within the window."""
     def sort_unique(t, *arrays):
-        o = np.argsort(t, kind="stable")
-        t = t[o]
-        keep = np.r_[True, t[1:] != t[:-1]] if t.size else np.zeros(0, bool)
-        return (t[keep],) + tuple(x[o][keep] for x in arrays)
+        if t.size > 1 and not (t[1:] >= t[:-1]).all():  # logs in time order: usually sorted already
+            o = np.argsort(t, kind="stable")
+            t = t[o]
+            arrays = tuple(x[o] for x in arrays)
+        keep = t[1:] != t[:-1]
+        if keep.all():
+            return (t,) + tuple(arrays)
+        keep = np.r_[True, keep]
+        return (t[keep],) + tuple(x[keep] for x in arrays)
 
     out: dict = {}
     for key in ("fix", "hdt"):
@@ -492,17 +497,23 @@ class _LogWindow:
         """Load every log whose span overlaps [lo, hi] (ns)."""
         return self._load(self._overlapping(lo, hi))
 
-    def ensure_ens(self, e0: int, e1: int) -> bool:
-        """Load every log whose $PADCP tags overlap ensemble numbers [e0, e1]."""
+    def ensure_ens(self, e0: int, e1: int, pc0: int, pc1: int) -> bool:
+        """Load every log whose $PADCP tags overlap ensemble numbers [e0, e1] and whose span is
+        within a day of the PC clocks [pc0, pc1] (ns; ensemble numbers restart with a new
+        deployment)."""
+        day = 86400 * _NS
         return self._load([i for i, s in enumerate(self.timed)
-                           if s.e0 is not None and s.e1 >= e0 and s.e0 <= e1])
+                           if s.e0 is not None and s.e1 >= e0 and s.e0 <= e1
+                           and s.t1 >= pc0 - day and s.t0 <= pc1 + day])
 
     def prefetch(self, lo: int, hi: int, e0: int, e1: int) -> None:
         """Start reading (in the pool) the logs a coming file will need."""
         if self.pool is None:
             return
+        day = 86400 * _NS
         want = set(self._overlapping(lo, hi)) | {i for i, s in enumerate(self.timed)
-                                                 if s.e0 is not None and s.e1 >= e0 and s.e0 <= e1}
+                                                 if s.e0 is not None and s.e1 >= e0 and s.e0 <= e1
+                                                 and s.t1 >= lo - day and s.t0 <= hi + day}
         for i in sorted(want):
             if i not in self.loaded and i not in self.pending:
                 self.pending[i] = self.pool.submit(_log_streams, self.timed[i].path)
@@ -1109,7 +1120,9 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
                 if np.isfinite(offset).any():
                     clock_notes.add("navigation block")
             if np.isnan(offset).any() and n:
-                win.ensure_ens(int(en.min()), int(en.max()))
+                good_pc = pc[pc != _NAT]
+                win.ensure_ens(int(en.min()), int(en.max()), int(good_pc.min()) if good_pc.size else -_WIDE,
+                               int(good_pc.max()) if good_pc.size else _WIDE)
                 padcp = win.streams().get("padcp")
                 if padcp is not None and padcp[0].size:
                     i = np.clip(np.searchsorted(padcp[0], en), 0, padcp[0].size - 1)
