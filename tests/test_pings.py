@@ -205,13 +205,15 @@ def test_cli_average(raw_short, tmp_path, capsys):
     files, _ = raw_short
     out = tmp_path / "cruise.nc"
     args = ["average", *map(str, files["enr"] + files["n1r"] + files["n2r"]), "--ensemble-seconds",
-            "300", "--out", str(out), "--no-progress"]
+            "300", "--out", str(out), "--no-progress", "--scheduler", "synchronous", "--n-chunks", "2"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CruiseQualityWarning)
         assert main(args) == 0
     assert "ensembles of 300 s" in capsys.readouterr().out
     ds = adcpkit.open_cruise(out)
     assert ds.attrs["heading_correction_level"] == "ping" and ds.sizes["time"] >= 12
+    assert ds.attrs["n_chunks"] == 2 and ds.attrs["stream_seconds"] == 10.0
+    assert main(args[:-4] + ["--workers", "0"]) == 2  # a usage error, one line
 
 
 def test_notebook_00_and_raw_file_run_configuration(tmp_path):
