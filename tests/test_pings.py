@@ -362,3 +362,20 @@ def test_decimated_streams_calibrate_as_ping_level(raw_day):
     assert abs(r.amplitude - rf.amplitude) < 0.25 * rf.amplitude_se
     assert abs(r.phase_deg - rf.phase_deg) < 0.25 * rf.phase_se_deg
     np.testing.assert_allclose(ping["ping_dh_reference"], full["ping_dh_reference"], atol=0.05)
+
+
+def test_vmdas_reader_helpers_are_public_and_old_names_work(raw_short):
+    """The log helpers pings.py uses are public reader functions of adcpkit.io.vmdas; the old
+    private names are the same functions."""
+    from adcpkit.io import vmdas
+
+    for new, old in (("classify_files", "_classify"), ("open_nmea", "_open_nmea"),
+                     ("nmea_streams", "_nmea_streams"), ("unwrap_lon", "_unwrap_lon")):
+        assert getattr(vmdas, old) is getattr(vmdas, new) and new in vmdas.__all__
+        assert getattr(vmdas, new).__doc__
+    files, _ = raw_short
+    pd0, logs = vmdas.classify_files(files["n2r"][:1] + files["enr"][:1])
+    assert pd0 == files["enr"][:1] and logs == files["n2r"][:1]
+    st = vmdas.nmea_streams(vmdas.open_nmea(logs))
+    assert {"hdt", "attitude", "padcp"} <= set(st) and np.all(np.diff(st["hdt"][0]) > 0)
+    np.testing.assert_allclose(vmdas.unwrap_lon([179.5, -179.5, np.nan, -178.0]), [179.5, 180.5, np.nan, 182.0])
