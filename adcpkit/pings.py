@@ -1519,6 +1519,7 @@ def _finish(parts: list[dict], *, order: list[Path], nmea_paths: list[Path], ens
         "n_bad_log_lines": int(n_bad_log),
         "stream_seconds": float(stream_seconds),
         "n_chunks": int(n_chunks),
+        "n_log_reads": int(sum(q["n_log_reads"] for q in parts)),
         "Conventions": CONVENTIONS,
         "adcpkit_version": __version__,
     }

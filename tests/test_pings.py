@@ -329,6 +329,10 @@ def test_chunks_on_dask_equal_serial_and_logs_read_once(raw_short):
         b = average_pings(*paths, progress=False, scheduler="synchronous", n_chunks=3)
         c = average_pings(*paths, progress=False, log_workers=2)
     assert b.attrs["n_chunks"] == 3 and a.attrs["n_chunks"] == 1
+    n_logs = len(files["n1r"] + files["n2r"])
+    assert a.attrs["n_log_reads"] == c.attrs["n_log_reads"] == n_logs  # each log read once
+    # chunks also read the neighbouring files within clock_margin_s (600 s: here whole 10-min files)
+    assert n_logs < b.attrs["n_log_reads"] < 3 * n_logs
     for other in (b, c):
         assert set(other.variables) == set(a.variables)
         for name in a.variables:
