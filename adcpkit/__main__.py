@@ -381,8 +381,9 @@ def _history(args) -> int:
             arg("--overwrite", action="store_true", help="replace an existing output file"),
             arg("--stream-seconds", type=float, default=10.0,
                 help="decimation of the kept attitude and fix streams, s (default 10; 0 keeps every ping's)"),
-            arg("--log-workers", type=int, default=1,
-                help="processes reading the NMEA logs ahead of the pings (default 1: none)"),
+            arg("--log-workers", type=int, default=None,
+                help="processes reading the NMEA logs ahead of the pings (1: none; default: 2 with "
+                     "2 or more CPUs and more than 32 MB of logs, else 1)"),
             arg("--workers", type=int, default=1,
                 help="spread the files over this many dask workers (default 1: serial)"),
             arg("--scheduler", default=None,

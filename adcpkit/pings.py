@@ -1013,8 +1013,11 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
     pad = int((max(float(p["max_fix_gap_s"]), gap_att, 5.0) + 60.0) * _NS) + 2 * ping_dt
     pool = None
     if int(p.get("log_workers", 1)) > 1:
+        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
-        pool = ProcessPoolExecutor(max_workers=int(p["log_workers"]))
+        # forkserver: no fork of a process that may run threads (notebook kernels, tqdm)
+        pool = ProcessPoolExecutor(max_workers=int(p["log_workers"]),
+                                   mp_context=multiprocessing.get_context("forkserver"))
     win = _LogWindow(logs, pool)
     # planned sizes of the cruise-length results (allocated once)
     span_ns = min(max((max(f.pc1 for f in files) - min(f.pc0 for f in files)) if files else 0, 0),
@@ -1614,7 +1617,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   attitude_despike_tol_deg: float = 1.0, attitude_min_fraction: float = 0.5,
                   heading_params: dict | None = None, max_fix_gap_s: float = 360.0,
                   gap_warn_s: float | None = None, chunk_pings: int = 20000,
-                  stream_seconds: float = 10.0, log_workers: int = 1, workers: int = 1,
+                  stream_seconds: float = 10.0, log_workers: int | None = None, workers: int = 1,
                   scheduler: str | None = None, n_chunks: int | None = None,
                   clock_margin_s: float = 600.0, progress: bool | None = None,
                   cruise_id: str | None = None, instrument: str | None = None) -> xr.Dataset:
@@ -1695,9 +1698,10 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         per ping, and ``fix_time`` the first fix of each such interval; 0 keeps every ping's
         sample and every fix (memory then grows with the cruise). The per-ensemble positions
         are interpolated from all fixes either way.
-    log_workers : int, keyword-only
+    log_workers : int, optional, keyword-only
         Processes reading the NMEA logs ahead of the pings (1: read in this process when the
-        pings need them), processes.
+        pings need them), processes. Default: 2 when the machine has at least 2 CPUs and the
+        logs hold more than 32 MB, else 1 (a short run does not pay for the processes' start).
     workers : int, keyword-only
         Spread the files of the cruise over this many dask workers (1: serial, no dask; needs
         the ``dask`` extra). The cruise is split into `n_chunks` runs of consecutive files at
@@ -1774,6 +1778,11 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     dts = [s.dt for s in spans if s.dt > 0]
     ping_dt = int(dts[0]) if dts else ens_ns
     use_dask = int(workers) > 1 or scheduler is not None
+    if log_workers is None:
+        big = sum(p.stat().st_size for p in nmea_paths) > 32_000_000
+        lw = 2 if big and (os.cpu_count() or 1) >= 2 else 1
+    else:
+        lw = max(int(log_workers), 1)
     nch = int(n_chunks) if n_chunks is not None else (2 * int(workers) if use_dask else 1)
     jobs = _chunks(spans, nch, ens_ns, int(float(clock_margin_s) * _NS))
     params = dict(ensemble_seconds=ensemble_seconds, heading=heading, gyro=gyro, ping=ping,
@@ -1785,7 +1794,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   attitude_despike_window=int(attitude_despike_window),
                   attitude_despike_tol_deg=float(attitude_despike_tol_deg), max_fix_gap_s=max_fix_gap_s,
                   gap_warn_s=gap_warn_s, chunk_pings=int(chunk_pings), stream_seconds=float(stream_seconds),
-                  ping_dt=ping_dt, log_workers=1 if use_dask else int(log_workers))
+                  ping_dt=ping_dt, log_workers=1 if use_dask else lw)
     if not use_dask:
         bar = None
         if _use_progress(progress):

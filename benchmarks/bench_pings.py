@@ -138,7 +138,7 @@ def build_set(work: Path, size_gb: float) -> tuple[Path, int]:
 _CHILD = r"""
 import sys, time, warnings, glob
 warnings.simplefilter("ignore")
-folder, what, workers = sys.argv[1], sys.argv[2], int(sys.argv[3])
+folder, what, workers = sys.argv[1], sys.argv[2], (None if sys.argv[3] == "auto" else int(sys.argv[3]))
 files = sorted(glob.glob(folder + "/*.ENR"))
 t0 = time.perf_counter()
 if what == "read_pd0":
@@ -266,7 +266,8 @@ def main() -> None:
     ap.add_argument("--sizes-gb", type=float, nargs="+", default=[0.5, 2.0])
     ap.add_argument("--workdir", default="/tmp/bench_pings")
     ap.add_argument("--keep", action="store_true", help="keep the built ENR sets")
-    ap.add_argument("--log-workers", type=int, default=1, help="average_pings(log_workers=...)")
+    ap.add_argument("--log-workers", default="auto",
+                    help="average_pings(log_workers=...): a number, or auto (the default of average_pings)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each step per size")
     ap.add_argument("--mc", action="store_true", help="run the Monte Carlo instead")
     ap.add_argument("--seeds", type=int, default=8)
