@@ -1014,10 +1014,14 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
     pool = None
     if int(p.get("log_workers", 1)) > 1:
         import multiprocessing
+        import threading
         from concurrent.futures import ProcessPoolExecutor
-        # forkserver: no fork of a process that may run threads (notebook kernels, tqdm)
-        pool = ProcessPoolExecutor(max_workers=int(p["log_workers"]),
-                                   mp_context=multiprocessing.get_context("forkserver"))
+        # fork (cheap: the workers share the imported modules) unless this process runs other
+        # threads (notebook kernels, progress bars), which a fork must not copy mid-operation
+        ctx = "fork" if threading.active_count() == 1 and os.name == "posix" else "forkserver"
+        if ctx not in multiprocessing.get_all_start_methods():
+            ctx = "spawn"
+        pool = ProcessPoolExecutor(max_workers=int(p["log_workers"]), mp_context=multiprocessing.get_context(ctx))
     win = _LogWindow(logs, pool)
     # planned sizes of the cruise-length results (allocated once)
     span_ns = min(max((max(f.pc1 for f in files) - min(f.pc0 for f in files)) if files else 0, 0),

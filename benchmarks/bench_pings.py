@@ -11,8 +11,9 @@ builds an ENR set of each size from one simulated day of OS75 pings (``modern`` 
 ``$PADCP`` tags and ``$GPZDA`` dates advanced by one day per copy (checksums recomputed), then, each
 in a fresh process, times ``read_pd0`` alone on every ENR file and ``average_pings`` end to end
 (logs included) to 5-minute ensembles, and reports MB/s of ENR and the peak RSS (VmHWM) of the
-process (VmHWM), the largest log worker's peak RSS (``--log-workers`` > 1; forked, so it shares
-the parent's pages), the CPU seconds of the process and its workers, the MB per CPU second of the
+process (VmHWM), the peak of the summed RSS of its descendants (the log workers of
+``log_workers`` > 1, sampled every 0.2 s from /proc; forked workers share pages with the
+process, so the sum overstates them), the CPU seconds of the process and its workers, the MB per CPU second of the
 main process (the throughput with a free core per process: the machine is shared) and the load
 average after each step. ``--repeat N`` runs each step N times.
 Targets: >= 50 MB/s end to end; peak RSS <= 2 GB, independent of the input size.
@@ -138,6 +139,7 @@ def build_set(work: Path, size_gb: float) -> tuple[Path, int]:
 _CHILD = r"""
 import sys, time, warnings, glob
 warnings.simplefilter("ignore")
+
 folder, what, workers = sys.argv[1], sys.argv[2], (None if sys.argv[3] == "auto" else int(sys.argv[3]))
 files = sorted(glob.glob(folder + "/*.ENR"))
 t0 = time.perf_counter()
@@ -159,18 +161,60 @@ kids = resource.getrusage(resource.RUSAGE_CHILDREN)
 cpu_kids = kids.ru_utime + kids.ru_stime
 # VmHWM: the peak RSS of this process image (ru_maxrss would include the forking parent's)
 hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
-print(f"{dt:.2f} {int(hwm) / 1024:.0f} {cpu:.2f} {cpu_kids:.2f} {kids.ru_maxrss / 1024:.0f} {extra}")
+print(f"{dt:.2f} {int(hwm) / 1024:.0f} {cpu:.2f} {cpu_kids:.2f} {extra}")
 """
 
 
-def run_child(folder: Path, what: str, workers: int = 1) -> tuple[float, float, float, float, float, str]:
-    res = subprocess.run([sys.executable, "-c", _CHILD, str(folder), what, str(workers)], capture_output=True,
-                         text=True, cwd=str(ROOT), env={**__import__("os").environ,
-                                                        "PYTHONPATH": str(ROOT)})
-    if res.returncode:
-        raise RuntimeError(res.stderr[-2000:])
-    dt, rss, cpu, cpu_kids, rss_kids, *rest = res.stdout.strip().splitlines()[-1].split(" ", 5)
-    return float(dt), float(rss), float(cpu), float(cpu_kids), float(rss_kids), rest[0] if rest else ""
+def _descendants(pid: int) -> dict[int, float]:
+    """CPU seconds of every live descendant of `pid` (from /proc)."""
+    import os
+
+    tick = os.sysconf("SC_CLK_TCK")
+    info = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                f = open(f"/proc/{d}/stat").read().rsplit(")", 1)[1].split()
+                info[int(d)] = (int(f[1]), (int(f[11]) + int(f[12])) / tick)
+            except (OSError, IndexError, ValueError):
+                pass
+    out, todo = {}, [pid]
+    while todo:
+        q = todo.pop()
+        for c, (pp, cpu) in info.items():
+            if pp == q and c not in out:
+                out[c] = cpu
+                todo.append(c)
+    return out
+
+
+def _rss_kb(pid: int) -> int:
+    try:
+        return int([x for x in open(f"/proc/{pid}/status") if x.startswith("VmRSS")][0].split()[1])
+    except (OSError, IndexError):
+        return 0
+
+
+def run_child(folder: Path, what: str, workers="auto") -> tuple[float, float, float, float, float, str]:
+    """Run one step in a fresh process; sample its descendants (the log workers, which may be
+    forkserver processes and so not its children) every 0.2 s for their summed RSS and CPU."""
+    import os
+
+    proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(folder), what, str(workers)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(ROOT),
+                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    peak, cpu_seen = 0, {}
+    while proc.poll() is None:
+        kids = _descendants(proc.pid)
+        cpu_seen.update(kids)
+        peak = max(peak, sum(_rss_kb(k) for k in kids))
+        time.sleep(0.2)
+    out, err = proc.communicate()
+    if proc.returncode:
+        raise RuntimeError(err[-2000:])
+    dt, rss, cpu, cpu_kids, *rest = out.strip().splitlines()[-1].split(" ", 4)
+    cpu_kids = max(float(cpu_kids), sum(cpu_seen.values()))
+    return float(dt), float(rss), float(cpu), cpu_kids, peak / 1024, rest[0] if rest else ""
 
 
 def _load() -> str:
@@ -182,7 +226,7 @@ def throughput(args) -> None:
     work.mkdir(parents=True, exist_ok=True)
     print(f"{__import__('os').cpu_count()} CPUs; load average before: {_load()}; --log-workers {args.log_workers}")
     print(f"{'set':>8} {'ENR MB':>8} {'step':>14} {'time s':>8} {'MB/s':>7} {'CPU s':>7} {'MB/CPU s':>8} "
-          f"{'peak RSS MB':>12} {'workers MB':>10}  detail")
+          f"{'peak RSS MB':>12} {'+ workers':>10}  detail")
     for size in args.sizes_gb:
         t0 = time.perf_counter()
         folder, nbytes = build_set(work, size)
