@@ -103,6 +103,9 @@ __all__ = [
     "SegmentFit",
     "BottomTrackResult",
     "bottomtrack_calibration",
+    "HEADING_DRIFT_TERMS",
+    "TURN_WARNING_DEG",
+    "MIN_SE_DOF",
 ]
 
 #: UHDAS per-sonar BT depth limits (min, max), m (pycurrents ``uhdas_defaults``; method notes §4.1).
@@ -240,18 +243,22 @@ def _with_heading_se(fit, prep, b0, b1):
     """The fit with the heading-correction uncertainty of the period added to its phase SE.
 
     [DERIVED] The dh error is strongly correlated over a segment (a fill error varies over
-    hours, a segment lasts 1-3 h), so the segment phase carries the mean of the per-ensemble
-    ``heading_correction_se`` over the period as one common error, added in quadrature to the
-    GPS/BT term (method notes §10.2: ``⊕ σ_hdg,segment``). The amplitude is not affected.
-    Unchanged when the cruise records no ``heading_correction_se``.
+    hours, a segment lasts 1-3 h), so the segment phase carries the per-ensemble
+    ``heading_correction_se`` averaged with the fit's heading weights (the phase moves by
+    ``Σ g_k·δ_k`` for dh errors δ_k, :attr:`DisplacementFit.heading_weights`) as one common
+    error, added in quadrature to the GPS/BT term (method notes §10.2: ``⊕ σ_hdg,segment``).
+    The amplitude is not affected. Unchanged when the cruise records no
+    ``heading_correction_se``.
     """
     if prep.hdg_se is None:
         return fit
     h = prep.hdg_se[b0:b1 + 1]
-    h = h[np.isfinite(h)]
-    if h.size == 0:
+    ok = np.isfinite(h)
+    if not ok.any():
         return fit
-    s_h = float(np.mean(h))
+    g = fit.heading_weights
+    g_sum = float(np.sum(g[ok]))
+    s_h = abs(float(np.sum(g[ok] * h[ok])) / g_sum) if g_sum > 0 else float(np.mean(h[ok]))
     return dataclasses.replace(fit, phase_se_deg=float(np.hypot(fit.phase_se_deg, s_h)),
                                se_method=f"{fit.se_method} + heading ({s_h:.3f} deg)")
 
@@ -427,6 +434,18 @@ class DisplacementFit:
     lat_ref : float
         Mean latitude of the fixes, degrees north (for reference: the positions are path
         metres on WGS84 with the radii at each fix interval, not one metric factor).
+    se_note : str
+        Empty, or why every SE is NaN: too few effective degrees of freedom
+        (:data:`MIN_SE_DOF`) for an honest SE; the estimate is kept.
+    heading_weights : numpy.ndarray
+        One per ensemble of the period (dimensionless, summing to 1): to first order the fitted
+        phase is ``φ + Σ_k g_k·ε_k`` for a heading error ε_k in ensemble k (a gyro error, or
+        a heading-correction error). The recovered φ carries this weighted mean, not the plain
+        mean over the segment (pitfall 13): the displacement fit with intercept weights a
+        straight run's middle most (``g ∝ t(T − t)``), the velocity form by ``|X|²``.
+    amplitude_heading_weights : numpy.ndarray
+        One per ensemble (summing to 0): ``ln A`` moves by ``Σ_k h_k·ε_k`` (ε in radians); a
+        heading error that varies along a curved track changes A, a constant one does not.
     residuals : xarray.Dataset
         ``east_m``, ``north_m`` (fit residual, m) and ``used`` on ``fix_time`` (interval
         mid-times for the velocity form), for plotting.
@@ -456,6 +475,9 @@ class DisplacementFit:
     end_time: np.datetime64
     radius_of_gyration_m: float
     lat_ref: float
+    se_note: str
+    heading_weights: np.ndarray = field(repr=False)
+    amplitude_heading_weights: np.ndarray = field(repr=False)
     residuals: xr.Dataset = field(repr=False)
 
     @property
@@ -478,6 +500,66 @@ def _rho(r: np.ndarray) -> float:
     if r.size < 3 or den == 0:
         return 0.0
     return float(np.real(np.sum(np.conj(r[:-1]) * r[1:])) / den)
+
+
+#: Fewest residual degrees of freedom for an SE: ``ν = 2M − 4 − HEADING_DRIFT_TERMS`` (M
+#: fixes; velocity form 2M − 2 for M intervals). Below it the SEs are NaN with a note: the SE
+#: is itself estimated from ν dof, so z = error/SE is t-like with std √(ν/(ν − 2)), above 1.15
+#: for ν < 8 (the displacement fit needs at least 9 fixes for an SE).
+MIN_SE_DOF = 8.0
+
+#: Smooth heading-drift terms (Legendre degrees 1..n in time over the period) projected out of
+#: the displacement residuals before the noise level and ρ are estimated (module docstring).
+HEADING_DRIFT_TERMS = 2
+
+
+def _without_heading_drift(r, tf, edges, X, z, D, n_terms):
+    """Displacement residuals `r` (at fix times `tf`) less their least-squares fit by a smooth
+    heading drift: for each Legendre degree m = 1..n_terms in time over the period, the
+    position change ``i·z·∫ L_m(τ)·X dt`` a heading error shaped L_m would make (real
+    coefficients), fitted jointly with the start position and z (which already absorb a
+    constant heading error)."""
+    if n_terms <= 0 or r.size <= 4 + n_terms:
+        return r
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    tau = 2.0 * (mid - edges[0]) / (edges[-1] - edges[0]) - 1.0
+    cols = [np.ones(r.size), 1j * np.ones(r.size), D, 1j * D]
+    for m in range(1, n_terms + 1):
+        v = np.polynomial.legendre.legval(tau, [0.0] * m + [1.0]) * X
+        Vc = np.concatenate([[0j], np.cumsum(v * np.diff(edges))])
+        cols.append(1j * z * (np.interp(tf, edges, Vc.real) + 1j * np.interp(tf, edges, Vc.imag)))
+    B = np.array(cols).T
+    Br = np.vstack([B.real, B.imag])
+    y = np.concatenate([r.real, r.imag])
+    coef, *_ = np.linalg.lstsq(Br, y, rcond=None)
+    e = y - Br @ coef
+    return e[:r.size] + 1j * e[r.size:]
+
+
+def _heading_influence(lam, tf, edges, X):
+    """Influence of a per-ensemble heading error on the fitted factor (first order).
+
+    The estimators are linear in the positions, ``ẑ = Σ_j λ_j P_j``. A heading error ε_k
+    (radians, counter-clockwise) in ensemble k rotates its true ground velocity, so the
+    positions move by ``z·Σ_k a_jk·iε_k·X_k·Δe_k`` (``a_jk`` the part of ensemble k integrated
+    up to fix j) and ``ẑ/z = 1 + i·Σ_k q_k ε_k`` with ``q_k = X_k·Δe_k·Σ_j λ_j a_jk``. The
+    phase moves by ``Σ_k Re(q_k)·ε_k`` and ln A by ``−Σ_k Im(q_k)·ε_k``; ``Σ_k q_k = 1``.
+    Returns (phase weights, amplitude weights), one per ensemble.
+    """
+    K = X.size
+    de = np.diff(edges)
+    k = np.clip(np.searchsorted(edges, tf, side="right") - 1, 0, K - 1)
+    f = np.clip((tf - edges[k]) / de[k], 0.0, 1.0)
+    inside = np.zeros(K, complex)
+    whole = np.zeros(K, complex)
+    for part in (np.real, np.imag):
+        unit = 1.0 if part is np.real else 1j
+        inside += unit * np.bincount(k, weights=part(lam) * f, minlength=K)
+        whole += unit * np.bincount(k, weights=part(lam), minlength=K)
+    # Σ over fixes in later ensembles (a_jk = 1) plus the part inside ensemble k
+    later = np.concatenate([np.cumsum(whole[::-1])[::-1][1:], [0.0]])
+    q = X * de * (later + inside)
+    return np.real(q), -np.imag(q)
 
 
 def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fixes, t0,
@@ -532,6 +614,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     phi = float(np.angle(z))
     M = int(used.sum())
     r = r_all[used]
+    n_drift = 0
     if method == "velocity":
         s = float(np.sqrt(np.sum(np.abs(r_vel) ** 2) / (2 * M - 2)))
         se_A = s / np.sqrt(Sxx)
@@ -539,9 +622,14 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         rho_c = float(np.clip(rho, -0.95, 0.99))
         Rg = float(np.sqrt(np.mean(np.abs(D - D.mean()) ** 2)))
     else:
-        s = float(np.sqrt(np.sum(np.abs(r) ** 2) / (2 * M - 4)))
+        # the noise level from the residuals with a smooth heading drift projected out
+        n_drift = HEADING_DRIFT_TERMS if M > 4 + HEADING_DRIFT_TERMS else 0
+        if 2 * M - 4 - n_drift <= 0:  # 3 fixes: no residual dof at all (the SE is NaN below)
+            n_drift = 0
+        r_noise = _without_heading_drift(r, tf[used], edges, X, z, D[used], n_drift)
+        s = float(np.sqrt(np.sum(np.abs(r_noise) ** 2) / (2 * M - 4 - n_drift)))
+        rho = _rho(r_noise)
         se_A = s / np.sqrt(Sdd)
-        rho = _rho(r)
         # small-sample bias of the residual autocorrelation after an intercept-and-trend-like
         # fit, E[rho_hat] ~ rho - (2 + 4 rho)/M, undone before the inflation [ASSUMPTION]
         rho_c = float(np.clip((M * rho + 2.0) / (M - 4.0), 0.0, 0.99))
@@ -564,14 +652,35 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
             Wb = z * Xv[None, :] + rb
             zb = (Wb @ np.conj(Xv)) / Sxx
         else:
-            rb = r[ii] * np.sqrt(2 * M / (2 * M - 4))
+            rb = r_noise[ii] * np.sqrt(2 * M / (2 * M - 4 - n_drift))
             Du = D[used]
             dD = Du - Du.mean()
             Pb = c + z * Du[None, :] + rb
             zb = ((Pb - Pb.mean(axis=1, keepdims=True)) @ np.conj(dD)) / Sdd
         se_A_out = float(np.std(np.abs(zb), ddof=1))
         se_phi_out = float(np.rad2deg(np.std(np.angle(zb / z), ddof=1)))
+    # the estimator as weights on the positions, ẑ = Σ λ_j P_j, for the heading influence
+    lam = np.zeros(P.size, complex)
+    if method == "velocity":
+        okidx = np.flatnonzero(np.diff(tf) > 0)[used]
+        c_i = np.conj(Xv) / dt[used] / Sxx
+        np.add.at(lam, okidx + 1, c_i)
+        np.add.at(lam, okidx, -c_i)
+    else:
+        Du = D[used]
+        lam[used] = np.conj(Du - Du.mean()) / Sdd
+    g_phase, g_amp = _heading_influence(lam, tf, edges, X)
     t_res_s = t_res if method == "velocity" else tf
+    nu = 2.0 * M - 2.0 if method == "velocity" else 2.0 * M - 4.0 - n_drift
+    se_note = ""
+    if not nu >= MIN_SE_DOF:
+        se_note = (f"no SE: {M} {'fix interval' if method == 'velocity' else 'fix'}(es) leave "
+                   f"{max(nu, 0.0):.0f} residual degrees of freedom, fewer than {MIN_SE_DOF:g}; an "
+                   "SE estimated from so few would be too small too often")
+        se_A_white = se_phi_white = se_A_out = se_phi_out = np.nan
+        infl_se = np.nan
+    else:
+        infl_se = infl
     res_time = (np.int64(t0) + np.round(t_res_s * 1e9).astype("int64")).astype("datetime64[ns]")
     residuals = xr.Dataset(
         {
@@ -587,12 +696,14 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     return dict(method=method, amplitude=A, phase_deg=float(np.rad2deg(phi)),
                 amplitude_se=float(se_A_out), phase_se_deg=float(se_phi_out), se_method=se,
                 amplitude_se_white=se_A_white, phase_se_deg_white=se_phi_white,
-                amplitude_se_ar1=se_A_white * infl, phase_se_deg_ar1=se_phi_white * infl,
+                amplitude_se_ar1=se_A_white * infl_se, phase_se_deg_ar1=se_phi_white * infl_se,
+                se_note=se_note,
                 rho=float(rho), rho_used=rho_c, ar1_inflation=infl, s=s,
                 rms_2d_m=float(np.sqrt(np.mean(np.abs(r) ** 2))), intercept_m=complex(c),
                 n_used=M, n_total=int(n_total), n_ensembles=int(n_ensembles),
                 reject_sigma=None if reject_sigma is None else float(reject_sigma),
-                radius_of_gyration_m=Rg, lat_ref=float(lat_ref), residuals=residuals)
+                radius_of_gyration_m=Rg, lat_ref=float(lat_ref),
+                heading_weights=g_phase, amplitude_heading_weights=g_amp, residuals=residuals)
 
 
 def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
@@ -619,6 +730,8 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
     x, y = path_metres_from_lonlat(prep.flon[sel], prep.flat[sel])
     if positions == "edges":
         tf, x, y = _positions_at_edges(tf, x, y, edges, prep.max_fix_gap_s)
+    else:
+        _warn_fixes_in_turns(tf, edges, Xs, prep.dday_start[first])
     rng = np.random.default_rng(random_state)
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
@@ -636,6 +749,25 @@ def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
     ok &= (edges >= tf[0]) & (edges <= tf[-1])
     e = edges[ok]
     return e, np.interp(e, tf, x), np.interp(e, tf, y)
+
+
+#: Course change between consecutive BT ensembles, degrees, above which ``positions="fixes"``
+#: with fixes inside the ensembles warns of the turn bias.
+TURN_WARNING_DEG = 10.0
+
+
+def _warn_fixes_in_turns(tf, edges, X, dday0) -> None:
+    inner = ~np.isin(tf, edges)
+    if not inner.any() or X.size < 2:
+        return
+    turn = np.abs(np.rad2deg(np.angle(X[1:] / X[:-1])))
+    if np.nanmax(turn, initial=0.0) > TURN_WARNING_DEG:
+        warnings.warn(
+            f"bottom-track period at dday {dday0:.4f}: positions='fixes' with {int(inner.sum())} fix(es) "
+            f"inside the ensembles and course changes of up to {np.nanmax(turn):.0f} deg between "
+            "ensembles; mid-ensemble fixes lie off the linearly interpolated BT displacement in "
+            "turns (A - 1 = +9e-3, phi = -0.15 deg on a noise-free grid with 5-min ensembles and "
+            "10-s fixes); use positions='edges' (the default)", CalibrationQualityWarning, stacklevel=4)
 
 
 def _check_positions_option(positions) -> None:
@@ -694,7 +826,7 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      reject_sigma: float | None = None, min_fixes: int = 5,
                      max_fix_gap_s: float = 360.0, n_boot: int = 500,
                      random_state: int | None = 0,
-                     positions: Literal["fixes", "edges"] = "fixes") -> DisplacementFit:
+                     positions: Literal["fixes", "edges"] = "edges") -> DisplacementFit:
     """Complex least-squares fit ``navigation = A·e^{iφ}·BT`` over one bottom-track period.
 
     Displacement form ([P10], adcpkit default; method notes §4.3): ``P_j = c + z·D_j + e_j``
@@ -727,14 +859,16 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Seed of the bootstrap (default 0).
-    positions : {"fixes", "edges"}, keyword-only
-        Positions the fit compares with the integrated BT: every fix (default, today's
-        behaviour), or the fix positions interpolated to the ensemble edges, where the
-        integrated ensemble-mean BT is exact. With high-rate fixes and turns inside BT
-        ensembles "fixes" is biased (fixes in mid-ensemble lie off the linearly interpolated
-        BT displacement by up to the sagitta of the turn: A − 1 = +9·10⁻³, φ = −0.15° on a
-        noise-free survey grid with 5-min ensembles and 10-s fixes); "edges" is exact there
-        but uses fewer points (docs/calibration.md, "Remaining accuracy limits").
+    positions : {"edges", "fixes"}, keyword-only
+        Positions the fit compares with the integrated BT: the fix positions interpolated to
+        the ensemble edges, where the integrated ensemble-mean BT is exact (default), or every
+        fix. With fixes only at the ensemble ends (SA-era logging) the two are the same. With
+        high-rate fixes and turns inside BT ensembles "fixes" is biased: fixes in mid-ensemble
+        lie off the linearly interpolated BT displacement by up to the sagitta of the turn
+        (A − 1 = +9·10⁻³, φ = −0.15° on a noise-free survey grid with 5-min ensembles and 10-s
+        fixes; "edges" is exact to 2·10⁻⁵), and a :class:`CalibrationQualityWarning` says so
+        when a period's course changes by more than :data:`TURN_WARNING_DEG` between
+        consecutive ensembles (docs/calibration.md, "Remaining accuracy limits").
 
     Returns
     -------
@@ -1299,7 +1433,7 @@ def bottomtrack_calibration(
     btplot_tol_dt: float = 0.02,
     n_boot: int = 500,
     random_state: int | None = 0,
-    positions: Literal["fixes", "edges"] = "fixes",
+    positions: Literal["fixes", "edges"] = "edges",
     fix_time_offset_s: float = 0.0,
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
@@ -1350,9 +1484,9 @@ def bottomtrack_calibration(
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Bootstrap seed (default 0).
-    positions : {"fixes", "edges"}, keyword-only
-        Every fix (default) or the positions at the ensemble edges in the fits
-        (:func:`fit_displacement`).
+    positions : {"edges", "fixes"}, keyword-only
+        The positions at the ensemble edges (default) or every fix in the fits
+        (:func:`fit_displacement`; "fixes" is biased in turns and warns there).
     fix_time_offset_s : float, keyword-only
         Evaluate the fix positions at the ensemble times plus this, s (default 0): the
         water-track ``dt`` ("fix − PC", :attr:`~adcpkit.watertrack.WaterTrackResult.dt_median_s`)
@@ -1438,6 +1572,7 @@ def bottomtrack_calibration(
                  max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt, min_depth=lo, max_depth=hi)
     out: list[SegmentFit] = []
     skipped: list[str] = []
+    no_se: list[str] = []
     for seg_no, row in segs.iterrows():
         a0, a1 = int(row["first"]), int(row["last"])
         if prep.flags is not None:
@@ -1462,6 +1597,8 @@ def bottomtrack_calibration(
                 skipped.append(f"{where}: {err}")
                 continue
             _check_fit(fit, where)
+            if fit.se_note:
+                no_se.append(f"{where}: {fit.se_note}")
             fit = _with_heading_se(fit, prep, b0, b1)
             bp = None
             if btplot:
@@ -1481,6 +1618,9 @@ def bottomtrack_calibration(
     if skipped:
         warnings.warn("bottom-track rows skipped: " + "; ".join(skipped), CalibrationQualityWarning,
                       stacklevel=2)
+    if no_se:
+        warnings.warn("bottom-track rows without a standard error (estimate kept, SE NaN): "
+                      + "; ".join(no_se), CalibrationQualityWarning, stacklevel=2)
     if not out:
         raise InsufficientDataError("no bottom-track segment could be fitted: " + "; ".join(skipped))
     bp_all = None
@@ -1497,7 +1637,7 @@ def bottomtrack_calibration(
         "min_ensembles": int(min_ensembles), "min_fixes": int(min_fixes),
         "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
         "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
-        "positions": positions,
+        "positions": positions, "fix_time_offset_s": float(fix_time_offset_s),
         "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }

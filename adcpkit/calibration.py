@@ -1,10 +1,12 @@
 """The whole calibration chain in one call: ``adcpkit.calibrate(cruise, **params)``
 (:func:`adcpkit.calibration.calibrate`).
 
-Stages (one module each): heading correction (:mod:`adcpkit.heading`), bottom track
-(:mod:`adcpkit.bottomtrack`), water track (:mod:`adcpkit.watertrack`, which averages shorter
-ensembles to 5 minutes first), combination (:mod:`adcpkit.combine`), non-destructive rotation
-(:mod:`adcpkit.rotation`) and the check: water track on the rotated cruise.
+Stages (one module each): heading correction (:mod:`adcpkit.heading`), water track
+(:mod:`adcpkit.watertrack`, which averages shorter ensembles to 5 minutes first), bottom track
+(:mod:`adcpkit.bottomtrack`, its fixes evaluated at the times corrected by the water-track
+clock offset ``dt`` when that is significant: ``bt_clock_offset``, pitfall 5), combination
+(:mod:`adcpkit.combine`), non-destructive rotation (:mod:`adcpkit.rotation`) and the check:
+water track on the rotated cruise.
 
 Which estimates are combined (method notes §6.1-6.2): the water-track mean of the events with
 no attitude gap in their window (all events when there is no heading correction) and the
@@ -47,8 +49,9 @@ from .exceptions import CalibrationQualityWarning, InsufficientDataError
 from .rotation import rotate
 from .schema import append_history, check_cruise
 
-__all__ = ["calibrate", "CalibrationResult", "SYSTEMATIC_FLOOR_DEG", "FinalValues", "final_values",
-           "bt_estimate_records", "wt_estimate_record"]
+__all__ = ["calibrate", "CalibrationResult", "SYSTEMATIC_FLOOR_DEG", "CLOCK_OFFSET_SIGNIFICANCE",
+           "CLOCK_OFFSET_MIN_S",
+           "FinalValues", "final_values", "bt_estimate_records", "wt_estimate_record"]
 
 # Systematic floors of BT phases by heading-correction source (method notes §6.2 [ASSUMPTION]):
 # model-based dh leaves ~0.2-0.3 deg of unmodelled heading error in a segment; a clean attitude
@@ -98,6 +101,10 @@ class CalibrationResult:
         The transducer offset applied to the fixes before the BT and WT fits (``starboard_m``,
         ``forward_m``, ``source`` "given" or "estimated", and for an estimate its SEs, signal,
         strength and turns; see :mod:`adcpkit.offset`); None when none was applied.
+    bt_clock_offset : dict
+        The GPS clock offset given to the bottom track: ``fix_time_offset_s`` (s, "fix − PC";
+        0 when none), ``applied``, ``source`` ("water track", "given", ...), and the water-track
+        ``dt_median_s``, ``dt_se_s`` (s) and ``n_points`` it came from (NaN, 0 otherwise).
     """
 
     amplitude: float
@@ -116,6 +123,7 @@ class CalibrationResult:
     notes: tuple[str, ...] = ()
     params: dict = field(default_factory=dict)
     transducer_offset: object | None = None
+    bt_clock_offset: dict = field(default_factory=dict)
 
     def table3(self):
         """Table 3 (bottom track per segment), or raise if bottom track was not usable."""
@@ -150,6 +158,10 @@ class CalibrationResult:
             verb = "applied" if o.get("applied", True) else "NOT applied (weak signal)"
             lines.append(f"  transducer offset {verb} ({o['source']}): starboard {o['starboard_m']:.2f}{se[0]} m, "
                          f"forward {o['forward_m']:.2f}{se[1]} m")
+        c = self.bt_clock_offset
+        if c.get("applied"):
+            lines.append(f"  bottom-track fixes at time {c['fix_time_offset_s']:+.1f} s (GPS clock offset, "
+                         f"{c['source']})")
         for n in self.notes:
             lines.append(f"  note: {n}")
         return "\n".join(lines)
@@ -166,6 +178,8 @@ class CalibrationResult:
         if self.transducer_offset is not None:
             ds.attrs.update({f"transducer_offset_{k}": v for k, v in self.transducer_offset.items()
                              if isinstance(v, (int, float, str))})
+        for k, v in self.bt_clock_offset.items():
+            ds.attrs[f"bt_clock_{k}"] = int(v) if isinstance(v, bool) else v
         if self.check is not None:
             ds.attrs.update(check_amplitude=self.check.amplitude, check_amplitude_se=self.check.amplitude_se,
                             check_phase_deg=self.check.phase_deg, check_phase_se_deg=self.check.phase_se_deg)
@@ -300,6 +314,11 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
         sources.append(f"water track {wt_record['selection']} ({wt_record['n_used']} of "
                        f"{wt_record['n_total']} points)")
     rows = _select_bt(bt_records, bt_rows) if bt_records else []
+    no_se = [r for r in rows if not np.isfinite(r["phase_se_deg"])]
+    if no_se:
+        _note(notes, "bottom-track fit(s) without an honest standard error left out of the "
+                     "combination (too few effective fixes): " + ", ".join(r["label"] for r in no_se))
+        rows = [r for r in rows if np.isfinite(r["phase_se_deg"])]
     for r in rows:
         estimates.append(PhaseEstimate(f"BT {r['label']}", r["phase_deg"], r["phase_se_deg"],
                                        floors.get(r["heading_source"], floors["none"])))
@@ -346,7 +365,8 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
                        combination=comb, notes=tuple(notes))
 
 
-def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> CalibrationResult:
+def calibrate(cruise: xr.Dataset, *, transducer_offset=None, bt_clock_offset="watertrack",
+              **params) -> CalibrationResult:
     """Run the calibration chain on a cruise with the CODAS defaults.
 
     Parameters
@@ -367,6 +387,14 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> Calibr
         function's options and means "estimate"). A "weak" estimate (NaN without turns, or an
         SE above 3 m) is not applied (a note says so; ``applied`` in the record). Default None:
         fixes used as they are.
+    bt_clock_offset : "watertrack", float or None, keyword-only
+        GPS clock offset for the bottom track (``fix_time_offset_s`` of
+        :func:`adcpkit.bottomtrack.bottomtrack_calibration`, s, "fix − PC"; pitfall 5).
+        Default "watertrack": the water-track median ``dt`` when it differs from 0 by more than
+        :data:`CLOCK_OFFSET_SIGNIFICANCE` (3) of its SEs and by at least
+        :data:`CLOCK_OFFSET_MIN_S` (5 s), else 0; a number: that offset, s;
+        None: no correction. ``bottomtrack={"fix_time_offset_s": ...}`` overrides it. What was
+        used is in ``result.bt_clock_offset``, ``to_xarray()`` attrs and ``summary()``.
 
     Returns
     -------
@@ -397,17 +425,8 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> Calibr
         cruise, offset_record = _apply_offset(cruise, transducer_offset, hc, notes)
     corrected = rotate(cruise, dh=hc) if hc is not None else cruise
 
-    # 2. bottom track
-    bt = None
-    if "bt_u" not in cruise or "bt_v" not in cruise:
-        _note(notes, "bottom track not usable (the cruise has no bottom-track variables)")
-    else:
-        try:
-            bt = bottomtrack.bottomtrack_calibration(corrected, unrotated=cruise, **routed["bottomtrack"])
-        except InsufficientDataError as err:
-            _note(notes, f"bottom track not usable ({err})")
-
-    # 3. water track (5-minute ensembles), with and without heading correction
+    # 2. water track (5-minute ensembles), with and without heading correction; first, because
+    # its median dt (the GPS clock offset, pitfall 5) goes to the bottom track
     wt = wt_raw = None
     try:
         wt = watertrack.watertrack_calibration(corrected, **routed["watertrack"])
@@ -415,6 +434,19 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> Calibr
             wt_raw = watertrack.watertrack_calibration(cruise, **routed["watertrack"])
     except InsufficientDataError as err:
         _note(notes, f"water track not usable ({err})")
+
+    # 3. bottom track, its fixes at the clock-corrected times
+    bt = None
+    bt_params = dict(routed["bottomtrack"])
+    clock = _bt_clock_offset(bt_clock_offset, bt_params, wt, notes)
+    bt_params["fix_time_offset_s"] = clock["fix_time_offset_s"]
+    if "bt_u" not in cruise or "bt_v" not in cruise:
+        _note(notes, "bottom track not usable (the cruise has no bottom-track variables)")
+    else:
+        try:
+            bt = bottomtrack.bottomtrack_calibration(corrected, unrotated=cruise, **bt_params)
+        except InsufficientDataError as err:
+            _note(notes, f"bottom track not usable ({err})")
     if bt is None and wt is None:
         raise InsufficientDataError("neither bottom track nor water track gives a usable estimate: "
                                     + "; ".join(notes))
@@ -427,7 +459,9 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> Calibr
 
     # 5. rotation of the whole cruise and the check
     rotated = rotate(cruise, amplitude=amplitude, phase_deg=phase, dh=hc)
-    rotated = append_history(rotated, f"adcpkit.calibrate: A = {amplitude:.5f}, phi = {phase:.4f} deg")
+    rotated = append_history(rotated, f"adcpkit.calibrate: A = {amplitude:.5f}, phi = {phase:.4f} deg"
+                             + (f"; bottom-track fixes at time + {clock['fix_time_offset_s']:.1f} s "
+                                f"({clock['source']})" if clock["applied"] else ""))
     check = None
     if wt is not None:
         try:
@@ -442,7 +476,68 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, **params) -> Calibr
         watertrack_unrotated=wt_raw, combination=comb if len(comb.estimates) > 1 else None,
         rotated=rotated, check=check, amplitude_source=fv.amplitude_source,
         phase_sources=fv.phase_sources, notes=tuple(notes), params=routed,
-        transducer_offset=offset_record)
+        transducer_offset=offset_record, bt_clock_offset=clock)
+
+
+#: Significance (in SEs of the water-track median dt) above which ``calibrate`` gives the
+#: water-track clock offset to the bottom track (``bt_clock_offset="watertrack"``).
+CLOCK_OFFSET_SIGNIFICANCE = 3.0
+#: Smallest water-track clock offset given to the bottom track, s (with the significance test).
+CLOCK_OFFSET_MIN_S = 5.0
+
+
+def _bt_clock_offset(spec, bt_params: dict, wt, notes: list) -> dict:
+    """The fix-time offset for the bottom track (``bt_clock_offset=`` of :func:`calibrate`).
+
+    [DERIVED] The water-track ``dt`` of an event is the shift that best aligns the GPS and
+    ADCP velocity jumps ("fix − PC", method notes §5.6); its median over the edited points is
+    the GPS clock offset (pitfall 5). Its SE is ``1.2533·std/√N`` (median of N Gaussian
+    points). It is applied when ``|dt| > CLOCK_OFFSET_SIGNIFICANCE·SE`` and ``|dt| ≥
+    CLOCK_OFFSET_MIN_S``: a true offset of tens of seconds is ten SEs (a 30-s offset on the
+    ``p10`` preset: −26 ± 2.5 and −30 ± 2.5 s on two seeds), while without one the median is
+    noise, or a small systematic of the dt estimate itself (−1.8 ± 0.5 s on a 1.5-day ``modern``
+    cruise without an offset), whose shift would only add scatter to the BT fits; below 5 s
+    the along-track shift (30 m at 6 m/s) is under the SA-era fix noise and an order below the
+    30-s case that biases the BT phase by 2–3 SE.
+    """
+    rec = {"fix_time_offset_s": 0.0, "applied": False, "source": "none",
+           "dt_median_s": np.nan, "dt_se_s": np.nan, "n_points": 0}
+    if "fix_time_offset_s" in bt_params:  # given to the bottom track stage: that wins
+        v = float(bt_params["fix_time_offset_s"])
+        rec.update(fix_time_offset_s=v, applied=v != 0.0, source="given (bottomtrack)")
+        return rec
+    if spec is None:
+        return rec
+    if not isinstance(spec, str):
+        try:
+            v = float(spec)
+        except (TypeError, ValueError):
+            raise ValueError(f"bt_clock_offset must be 'watertrack', a number of seconds or None; "
+                             f"found {spec!r}") from None
+        if not np.isfinite(v):
+            raise ValueError(f"bt_clock_offset must be finite; found {spec!r}")
+        rec.update(fix_time_offset_s=v, applied=v != 0.0, source="given")
+        return rec
+    if spec != "watertrack":
+        raise ValueError(f"bt_clock_offset must be 'watertrack', a number of seconds or None; found {spec!r}")
+    rec["source"] = "water track (not significant)"
+    if wt is None or wt.n_used < 3:
+        rec["source"] = "none (no water track with at least 3 points for the clock offset)"
+        return rec
+    dt = np.asarray(wt.edited["dt"].values, float)
+    dt = dt[np.isfinite(dt)]
+    if dt.size < 3:
+        rec["source"] = "none (no water-track dt for the clock offset)"
+        return rec
+    med = float(np.median(dt))
+    se = float(1.2533 * np.std(dt, ddof=1) / np.sqrt(dt.size))
+    rec.update(dt_median_s=med, dt_se_s=se, n_points=int(dt.size))
+    if abs(med) > CLOCK_OFFSET_SIGNIFICANCE * se and abs(med) >= CLOCK_OFFSET_MIN_S:
+        rec.update(fix_time_offset_s=med, applied=True, source="water track")
+        _note(notes, f"GPS clock offset: the water-track median dt is {med:+.1f} +/- {se:.1f} s "
+                     f"({dt.size} points); the bottom-track fixes are evaluated at the ensemble "
+                     "times corrected by it (pitfall 5)")
+    return rec
 
 
 def _apply_offset(cruise: xr.Dataset, spec, hc, notes: list):

@@ -8,8 +8,10 @@ z = (estimate − truth)/SE over seeds for four scenarios on short p10-preset cr
 given to the bottom track as ``fix_time_offset_s``). In ``gyro`` the
 water-track truth is φ plus the mean gyro error of the ensembles underway (≥ 2 m/s: an event's
 velocity jump is dominated by its underway side), the bottom-track truth φ plus the mean
-gyro error over the segment. An honest SE gives z-std ≈ 1 (sampling limits
-over 32 seeds: ±0.13 at one sd).
+gyro error over the segment weighted as the fit weights it (``heading_weights``: the
+displacement fit with intercept weights a straight run's middle most), and its A the truth
+changed by the gyro error's variation along the track (``amplitude_heading_weights``). An honest
+SE gives z-std ≈ 1 (sampling limits over 32 seeds: ±0.13 at one sd).
 
 Usage: python benchmarks/mc_se_honesty.py [--seeds 32] [--first-seed 0]
 """
@@ -67,11 +69,17 @@ def scenario(name: str, seed: int) -> dict[str, list[float]]:
     for f in bt.fits:
         if f.kind != "segment":
             continue
+        truth_amp = truth.attrs["amplitude_bt"]
         if name == "gyro":
-            truth_phi = truth.attrs["transducer_phase_deg"] + float(np.mean(eps[f.first:f.last + 1]))
+            # what the fit measures: φ + the fit-weighted mean gyro error of the segment, and A
+            # changed by the part of the gyro error that varies along the curved track (the
+            # fit's first-order heading weights, DisplacementFit.heading_weights; pitfall 13)
+            e = eps[f.first:f.last + 1]
+            truth_phi = truth.attrs["transducer_phase_deg"] + float(f.fit.heading_weights @ e)
+            truth_amp *= float(np.exp(f.fit.amplitude_heading_weights @ np.deg2rad(e)))
         else:
             truth_phi = phi
-        out["BT A"].append((f.fit.amplitude - truth.attrs["amplitude_bt"]) / f.fit.amplitude_se)
+        out["BT A"].append((f.fit.amplitude - truth_amp) / f.fit.amplitude_se)
         out["BT phi"].append((f.fit.phase_deg - truth_phi) / f.fit.phase_se_deg)
     return out
 

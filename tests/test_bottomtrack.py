@@ -106,7 +106,11 @@ def test_synthetic_recovers_amplitude_and_phase():
     assert fit.phase_deg > 0
     # residual: 2-D rms of white 10-m noise is 10 sqrt(2) (4 of 242 dof used)
     assert 10 * np.sqrt(2) * 0.8 < fit.rms_2d_m < 10 * np.sqrt(2) * 1.2
-    assert fit.s == pytest.approx(fit.rms_2d_m * np.sqrt(2 * 121 / (2 * 121 - 4)) / np.sqrt(2))
+    # s is the noise level with the smooth heading drift (HEADING_DRIFT_TERMS) projected out:
+    # on white noise that removes ~2 of 242 degrees of freedom' worth, so within a few % of
+    # the raw per-component residual
+    raw_s = fit.rms_2d_m * np.sqrt(2 * 121 / (2 * 121 - 4)) / np.sqrt(2)
+    assert 0.95 * raw_s < fit.s <= raw_s * np.sqrt((2 * 121 - 4) / (2 * 121 - 6))
     assert fit.residuals.sizes["fix_time"] == 121 and bool(fit.residuals["used"].all())
     assert fit.z == pytest.approx(fit.amplitude * np.exp(1j * np.deg2rad(fit.phase_deg)))
 

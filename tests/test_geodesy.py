@@ -22,6 +22,7 @@ import pytest
 import xarray as xr
 
 from adcpkit.bottomtrack import bottomtrack_calibration, fit_displacement
+from adcpkit.exceptions import CalibrationQualityWarning
 from adcpkit.geodesy import (lonlat_from_path_metres,
                              metres_per_degree_wgs84, offset_lonlat, path_metres_from_lonlat,
                              radii_of_curvature)
@@ -323,13 +324,16 @@ def test_docstring_examples():
 
 
 def test_bt_positions_at_ensemble_edges_remove_the_mid_ensemble_bias():
-    """5-min BT ensembles with 10-s fixes on the 26° N grid: every fix (default) compares
+    """5-min BT ensembles with 10-s fixes on the 26° N grid: every fix (``positions="fixes"``,
+    which warns) compares
     mid-ensemble positions with the linearly interpolated BT displacement and is off by the
     turn sagitta (A − 1 ≈ +9e-3, φ ≈ −0.15°); ``positions="edges"`` compares positions at the
     ensemble edges only, where the integrated BT is exact: within 2e-5 and 0.002°."""
     ds = _cruise(_grid(), 10.0, 26.0, ens_s=300.0, fix_s=10)
-    every = fit_displacement(ds, se="white")
+    with pytest.warns(CalibrationQualityWarning, match="positions='fixes'"):
+        every = fit_displacement(ds, se="white", positions="fixes")
     assert every.amplitude - 1 > 1e-3 and every.phase_deg < -0.05
+    assert fit_displacement(ds, se="white").n_total == ds.sizes["time"] + 1  # "edges": default
     edges = fit_displacement(ds, se="white", positions="edges")
     _assert_exact(edges.amplitude, edges.phase_deg, "BT grid, positions at the edges")
     assert edges.n_total == ds.sizes["time"] + 1

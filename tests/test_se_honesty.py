@@ -15,10 +15,12 @@ guard on the measured values, quoted in docs/calibration.md) and |mean z| < 0.75
 sd of the mean: catches a pitfall-sized bias such as an uncorrected clock offset in BT, z-std
 2.0 and A z-std 0.5 before the fix). Known bias kept out of the mean test: the gyro-only
 water-track phase, +1.26 SE, from the Schuler transient after accelerations that every
-acceleration event carries (a limit of gyro-only calibration, documented). One band is wider:
-the gyro-only bottom-track phase has z-std 1.152 on seeds 0-31 (1.08 on seeds 32-63): the gyro
-error varies inside a segment (Schuler transient of the 40° course change, harmonics) and the
-fit weights it differently from the segment mean that is the truth; asserted ≤ 1.2.
+acceleration event carries (a limit of gyro-only calibration, documented). The gyro-only
+bottom-track truth is φ plus the gyro error weighted as the fit weights it
+(``DisplacementFit.heading_weights``, not the plain segment mean), and the BT noise level is
+estimated with a smooth heading drift projected out of the residuals
+(``bottomtrack.HEADING_DRIFT_TERMS``); with the plain mean as truth and the raw residuals the
+gyro-only BT φ z-std was 1.152 (outside the band).
 """
 
 from __future__ import annotations
@@ -55,8 +57,7 @@ def test_z_std_in_band(zscores, name):
     for key, z in zscores[name].items():
         assert z.size == (N_SEEDS if key.startswith("WT") else 2 * N_SEEDS), (name, key)
         assert np.all(np.isfinite(z)), (name, key)
-        hi = 1.2 if (name, key) == ("gyro", "BT phi") else 1.15
-        assert 0.85 <= z.std(ddof=1) <= hi, (name, key, z.std(ddof=1))
+        assert 0.85 <= z.std(ddof=1) <= 1.15, (name, key, z.std(ddof=1))
         if (name, key) != ("gyro", "WT phi"):
             assert abs(z.mean()) < 0.75, (name, key, z.mean())
     if name == "gyro":
