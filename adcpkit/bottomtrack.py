@@ -106,6 +106,7 @@ __all__ = [
     "HEADING_DRIFT_TERMS",
     "TURN_WARNING_DEG",
     "MIN_SE_DOF",
+    "DENSE_FIX_FRACTION",
 ]
 
 #: UHDAS per-sonar BT depth limits (min, max), m (pycurrents ``uhdas_defaults``; method notes §4.1).
@@ -437,6 +438,8 @@ class DisplacementFit:
     se_note : str
         Empty, or why every SE is NaN: too few effective degrees of freedom
         (:data:`MIN_SE_DOF`) for an honest SE; the estimate is kept.
+    positions : {"edges", "fixes"}
+        The positions compared with the integrated BT (``positions="auto"`` resolved).
     heading_weights : numpy.ndarray
         One per ensemble of the period (dimensionless, summing to 1): to first order the fitted
         phase is ``φ + Σ_k g_k·ε_k`` for a heading error ε_k in ensemble k (a gyro error, or
@@ -476,6 +479,7 @@ class DisplacementFit:
     radius_of_gyration_m: float
     lat_ref: float
     se_note: str
+    positions: str
     heading_weights: np.ndarray = field(repr=False)
     amplitude_heading_weights: np.ndarray = field(repr=False)
     residuals: xr.Dataset = field(repr=False)
@@ -519,7 +523,7 @@ def _without_heading_drift(r, tf, edges, X, z, D, n_terms):
     position change ``i·z·∫ L_m(τ)·X dt`` a heading error shaped L_m would make (real
     coefficients), fitted jointly with the start position and z (which already absorb a
     constant heading error)."""
-    if n_terms <= 0 or r.size <= 4 + n_terms:
+    if n_terms <= 0 or 2 * r.size <= 4 + n_terms:
         return r
     mid = 0.5 * (edges[1:] + edges[:-1])
     tau = 2.0 * (mid - edges[0]) / (edges[-1] - edges[0]) - 1.0
@@ -623,9 +627,8 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         Rg = float(np.sqrt(np.mean(np.abs(D - D.mean()) ** 2)))
     else:
         # the noise level from the residuals with a smooth heading drift projected out
-        n_drift = HEADING_DRIFT_TERMS if M > 4 + HEADING_DRIFT_TERMS else 0
-        if 2 * M - 4 - n_drift <= 0:  # 3 fixes: no residual dof at all (the SE is NaN below)
-            n_drift = 0
+        # project the drift only where residual dof remain (3 fixes: none; the SE is NaN below)
+        n_drift = HEADING_DRIFT_TERMS if 2 * M - 4 - HEADING_DRIFT_TERMS > 0 else 0
         r_noise = _without_heading_drift(r, tf[used], edges, X, z, D[used], n_drift)
         s = float(np.sqrt(np.sum(np.abs(r_noise) ** 2) / (2 * M - 4 - n_drift)))
         rho = _rho(r_noise)
@@ -707,7 +710,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
 
 
 def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
-               n_boot, random_state, min_fixes, positions="fixes") -> DisplacementFit:
+               n_boot, random_state, min_fixes, positions="auto") -> DisplacementFit:
     sl = slice(first, last + 1)
     Xs = X[sl]
     if not np.isfinite(Xs).all():
@@ -728,6 +731,8 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
             f"{prep.dday_end[last]:.4f}; the fit needs at least {min_fixes}")
     lat_ref = float(np.mean(prep.flat[sel]))
     x, y = path_metres_from_lonlat(prep.flon[sel], prep.flat[sel])
+    if positions == "auto":
+        positions = "edges" if _dense_fixes(tf, edges) else "fixes"
     if positions == "edges":
         tf, x, y = _positions_at_edges(tf, x, y, edges, prep.max_fix_gap_s)
     else:
@@ -736,7 +741,25 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
                     n_ensembles=last - first + 1, lat_ref=lat_ref)
-    return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last], **out)
+    return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last],
+                           positions=positions, **out)
+
+
+#: ``positions="auto"`` compares at the ensemble edges when the median fix interval is at most
+#: this fraction of the median ensemble length (several fixes per ensemble), else at the fixes.
+DENSE_FIX_FRACTION = 0.25
+
+
+def _dense_fixes(tf, edges) -> bool:
+    """Several fixes per ensemble (``positions="auto"``): interpolating them to the edges is then
+    accurate (the error of a linear interpolation over a fix interval is the sagitta over that
+    interval, ≤ 1/16 of the ensemble's) and keeps the fixes' noise nearly as it is; with about
+    one fix per ensemble, interpolating to the edges would only move the sagitta error from the
+    BT to the GPS side and average adjacent fixes' noise, which makes the SE conservative (a
+    30-s clock offset: BT φ z-std 0.82 against 0.99 at the fixes, 32 seeds)."""
+    if tf.size < 2:
+        return False
+    return float(np.median(np.diff(tf))) <= DENSE_FIX_FRACTION * float(np.median(np.diff(edges)))
 
 
 def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
@@ -757,8 +780,10 @@ TURN_WARNING_DEG = 10.0
 
 
 def _warn_fixes_in_turns(tf, edges, X, dday0) -> None:
+    """Warn when dense fixes (``positions="fixes"`` chosen although "edges" would be exact)
+    sit inside turning ensembles; with about one fix per ensemble there is no better choice."""
     inner = ~np.isin(tf, edges)
-    if not inner.any() or X.size < 2:
+    if not inner.any() or X.size < 2 or not _dense_fixes(tf, edges):
         return
     turn = np.abs(np.rad2deg(np.angle(X[1:] / X[:-1])))
     if np.nanmax(turn, initial=0.0) > TURN_WARNING_DEG:
@@ -767,12 +792,13 @@ def _warn_fixes_in_turns(tf, edges, X, dday0) -> None:
             f"inside the ensembles and course changes of up to {np.nanmax(turn):.0f} deg between "
             "ensembles; mid-ensemble fixes lie off the linearly interpolated BT displacement in "
             "turns (A - 1 = +9e-3, phi = -0.15 deg on a noise-free grid with 5-min ensembles and "
-            "10-s fixes); use positions='edges' (the default)", CalibrationQualityWarning, stacklevel=4)
+            "10-s fixes); use positions='edges' or 'auto' (the default)", CalibrationQualityWarning,
+            stacklevel=4)
 
 
 def _check_positions_option(positions) -> None:
-    if positions not in ("fixes", "edges"):
-        raise ValueError(f"positions must be 'fixes' or 'edges'; found {positions!r}")
+    if positions not in ("auto", "fixes", "edges"):
+        raise ValueError(f"positions must be 'auto', 'edges' or 'fixes'; found {positions!r}")
 
 
 def _check_fit(fit: DisplacementFit, where: str) -> None:
@@ -826,7 +852,7 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      reject_sigma: float | None = None, min_fixes: int = 5,
                      max_fix_gap_s: float = 360.0, n_boot: int = 500,
                      random_state: int | None = 0,
-                     positions: Literal["fixes", "edges"] = "edges") -> DisplacementFit:
+                     positions: Literal["auto", "edges", "fixes"] = "auto") -> DisplacementFit:
     """Complex least-squares fit ``navigation = A·e^{iφ}·BT`` over one bottom-track period.
 
     Displacement form ([P10], adcpkit default; method notes §4.3): ``P_j = c + z·D_j + e_j``
@@ -859,16 +885,21 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Seed of the bootstrap (default 0).
-    positions : {"edges", "fixes"}, keyword-only
-        Positions the fit compares with the integrated BT: the fix positions interpolated to
-        the ensemble edges, where the integrated ensemble-mean BT is exact (default), or every
-        fix. With fixes only at the ensemble ends (SA-era logging) the two are the same. With
-        high-rate fixes and turns inside BT ensembles "fixes" is biased: fixes in mid-ensemble
-        lie off the linearly interpolated BT displacement by up to the sagitta of the turn
+    positions : {"auto", "edges", "fixes"}, keyword-only
+        Positions the fit compares with the integrated BT. "edges": the fix positions
+        interpolated to the ensemble edges, where the integrated ensemble-mean BT is exact.
+        "fixes": every fix. "auto" (default): "edges" when the fixes are dense (median fix
+        interval ≤ :data:`DENSE_FIX_FRACTION` of the median ensemble length), else "fixes";
+        with fixes only at the ensemble ends (SA-era logging) all three are the same. With
+        high-rate fixes and turns inside BT ensembles "fixes" is biased: mid-ensemble fixes lie
+        off the linearly interpolated BT displacement by up to the sagitta of the turn
         (A − 1 = +9·10⁻³, φ = −0.15° on a noise-free survey grid with 5-min ensembles and 10-s
         fixes; "edges" is exact to 2·10⁻⁵), and a :class:`CalibrationQualityWarning` says so
-        when a period's course changes by more than :data:`TURN_WARNING_DEG` between
-        consecutive ensembles (docs/calibration.md, "Remaining accuracy limits").
+        when a period with dense fixes inside its ensembles turns by more than
+        :data:`TURN_WARNING_DEG` between consecutive ensembles. With about one fix per ensemble
+        (not at the edges, e.g. after a clock-offset shift) "edges" would average adjacent
+        fixes' noise and make the SE conservative, so "auto" keeps the fixes
+        (docs/calibration.md, "Remaining accuracy limits").
 
     Returns
     -------
@@ -1433,7 +1464,7 @@ def bottomtrack_calibration(
     btplot_tol_dt: float = 0.02,
     n_boot: int = 500,
     random_state: int | None = 0,
-    positions: Literal["fixes", "edges"] = "edges",
+    positions: Literal["auto", "edges", "fixes"] = "auto",
     fix_time_offset_s: float = 0.0,
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
@@ -1484,9 +1515,10 @@ def bottomtrack_calibration(
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Bootstrap seed (default 0).
-    positions : {"edges", "fixes"}, keyword-only
-        The positions at the ensemble edges (default) or every fix in the fits
-        (:func:`fit_displacement`; "fixes" is biased in turns and warns there).
+    positions : {"auto", "edges", "fixes"}, keyword-only
+        The positions at the ensemble edges, every fix, or "auto" (default: the edges when
+        there are several fixes per ensemble, else the fixes) in the fits
+        (:func:`fit_displacement`; "fixes" with high-rate fixes is biased in turns and warns).
     fix_time_offset_s : float, keyword-only
         Evaluate the fix positions at the ensemble times plus this, s (default 0): the
         water-track ``dt`` ("fix − PC", :attr:`~adcpkit.watertrack.WaterTrackResult.dt_median_s`)

@@ -20,6 +20,7 @@ from adcpkit.bottomtrack import (BT_DEPTH_RANGE, BottomTrackResult, bottomtrack_
                                  bt_depth_range, bt_segments, fit_btplot, fit_displacement)
 from adcpkit.exceptions import (CalibrationQualityWarning, InsufficientDataError,
                                 MissingVariableError)
+from adcpkit.geodesy import lonlat_from_path_metres
 from adcpkit.navigation import lonlat_from_local_metres
 from adcpkit.rotation import rotate
 
@@ -566,3 +567,85 @@ def test_an_empty_given_period_drops_only_itself(tmp_path):
     out = workbench.stage_bottom_track(run, segments=given, subperiods=None)
     assert out["bottomtrack"] is not None and any("dropped" in n for n in out.notes)
     assert (run / "tables" / "table3.tex").exists()
+
+
+# ---------------------------------------------------------------------------- issue 13: honest SEs
+
+def _on_track(ds, eps_deg, ens_s, *, sigma_m=0.0, seed=0, speed=6.0):
+    """`ds` (from :func:`_synthetic`, its BT unchanged) with positions on the true track of
+    its turning run whose ground velocity is rotated by `eps_deg` per ensemble (a heading
+    error), plus white noise; exact WGS84 path metres (no metric approximation)."""
+    n = ds.sizes["time"]
+    course = np.deg2rad(np.linspace(30.0, 80.0, n))
+    U = speed * (np.sin(course) + 1j * np.cos(course))
+    P = np.concatenate([[0.0], np.cumsum(U * np.exp(1j * np.deg2rad(eps_deg)) * ens_s)])
+    rng = np.random.default_rng(seed)
+    P = P + sigma_m * (rng.standard_normal(n + 1) + 1j * rng.standard_normal(n + 1))
+    lon, lat = lonlat_from_path_metres(P.real, P.imag, 150.0, 10.0)
+    return ds.assign(lon=("time", lon[1:]), lat=("time", lat[1:]),
+                     lon_start=("time", lon[:-1]), lat_start=("time", lat[:-1]))
+
+
+def test_heading_weights_give_the_first_order_response_to_a_heading_error():
+    """A heading error ε_k (here a 0.5° wave plus 0.3° over a 90° turning run) rotates each
+    ensemble's true ground velocity; the fitted phase moves by Σ g_k ε_k and ln A by Σ h_k ε_k
+    (``heading_weights``, ``amplitude_heading_weights``) to first order: noise-free, the
+    change agrees to 1e-3 deg and 5e-5 (second order: ε² ~ 1e-4). g sums to 1, h to 0; for the
+    displacement fit g is largest mid-run (a straight run's t(T − t)), and the weighted mean
+    differs from the plain mean of ε by far more than the agreement."""
+    n, ens_s = 60, 60.0
+    eps = 0.5 * np.sin(np.linspace(0.0, 5.0, n)) + 0.3  # degrees
+    base = _on_track(_synthetic(A=0.99, phi_deg=2.0, sigma_m=0.0, n=n, seed=3), np.zeros(n), ens_s)
+    bent = _on_track(base, eps, ens_s)
+    for method in ("displacement", "velocity"):
+        f0 = fit_displacement(base, se="white", method=method)
+        f1 = fit_displacement(bent, se="white", method=method)
+        g, h = f0.heading_weights, f0.amplitude_heading_weights
+        assert g.size == h.size == n
+        assert g.sum() == pytest.approx(1.0, abs=1e-9) and h.sum() == pytest.approx(0.0, abs=1e-9)
+        assert f1.phase_deg - f0.phase_deg == pytest.approx(g @ eps, abs=1e-3)
+        assert np.log(f1.amplitude / f0.amplitude) == pytest.approx(h @ np.deg2rad(eps), abs=5e-5)
+    g = fit_displacement(base, se="white").heading_weights
+    assert np.argmax(g) in range(n // 3, 2 * n // 3)
+    assert abs(g @ eps - eps.mean()) > 0.05
+
+
+def test_heading_drift_projection_keeps_white_noise_se_and_removes_a_drift():
+    """The noise level (s, ρ) is estimated with a smooth heading drift (Legendre degrees 1, 2
+    in time) projected out of the residuals. On white 10-m noise the SE barely moves (within
+    the ±30 % band of the white formula's sampling spread, test above), while a 0.3° linear
+    heading drift over the run, which leaves the estimate of φ + Σ g ε unbiased, would inflate
+    the raw residual rms many times: the reported s stays near 10 m."""
+    n, ens_s = 120, 60.0
+    drift = np.linspace(-0.3, 0.3, n)  # degrees
+    base = _on_track(_synthetic(A=1.0, phi_deg=0.0, n=n), np.zeros(n), ens_s, sigma_m=10.0, seed=7)
+    drifting = _on_track(base, drift, ens_s, sigma_m=10.0, seed=7)
+    w = fit_displacement(base, se="white")
+    d = fit_displacement(drifting, se="white")
+    assert 8.0 < w.s < 12.0 and 8.0 < d.s < 12.0
+    assert d.rms_2d_m > 1.5 * w.rms_2d_m  # the raw residuals carry the drift
+    assert abs(d.phase_deg - d.heading_weights @ drift) < 3 * d.phase_se_deg
+
+
+def test_too_few_fixes_give_nan_se_with_a_note():
+    """A period of 6 ensembles with fixes at their ends (7 fixes) leaves 2·7 − 4 − 2 = 8
+    residual degrees of freedom: an SE. Five ensembles (6 fixes, 6 dof) give the estimate with
+    NaN SEs and ``se_note`` (a z from an SE with ν dof has std √(ν/(ν − 2)) > 1.15 for ν < 8),
+    and bottomtrack_calibration says so in a warning; the combination leaves such a row out."""
+    ds = _synthetic(n=40, seed=4)
+    ok = fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[5]), min_fixes=5)
+    assert ok.n_used == 7 and np.isfinite(ok.phase_se_deg) and ok.se_note == ""
+    few = fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[4]), min_fixes=5)
+    assert few.n_used == 6 and np.isfinite(few.phase_deg) and np.isfinite(few.amplitude)
+    for v in (few.phase_se_deg, few.amplitude_se, few.phase_se_deg_white, few.amplitude_se_ar1):
+        assert np.isnan(v)
+    assert "degrees of freedom" in few.se_note
+    with pytest.warns(CalibrationQualityWarning, match="without a standard error"):
+        res = bottomtrack_calibration(ds, segments=[(ds["time_start"].values[0], ds["time"].values[4])],
+                                      min_ensembles=3, btplot=False)
+    assert np.isnan(res.table3()["SE phase (deg)"].iloc[0])
+    from adcpkit.calibration import bt_estimate_records, final_values
+
+    with pytest.warns(CalibrationQualityWarning, match="left out"):
+        with pytest.raises(InsufficientDataError):
+            final_values(None, bt_estimate_records(res))

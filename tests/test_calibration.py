@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -170,3 +172,57 @@ def test_rotation_closed_form_on_water_track(p10):
     np.testing.assert_allclose(after.events["ph"].values, before.events["ph"].values - 0.25, atol=1e-4)
     assert after.amplitude == pytest.approx(before.amplitude / 1.008, abs=2e-4)
     assert after.phase_deg == pytest.approx(before.phase_deg - 0.25, abs=0.01)
+
+
+def test_clock_offset_from_the_water_track_goes_to_the_bottom_track():
+    """GPS fixes stamped 30 s early (pitfall 5; simulator ``clock_offset_s = 30``) on a 2-day
+    p10-preset cruise with a 21 × 5-min and a 100 × 1-min BT run (the scenario of
+    benchmarks/mc_se_honesty.py, seed 3): ``calibrate`` takes the water-track median dt
+    (≈ −30 s, many SEs from 0), evaluates the BT fixes at the corrected times and records it;
+    every BT row's A and φ are then within 3 SE of truth (SE: AR(1) GPS/BT ⊕ heading term).
+    Without it (``bt_clock_offset=None``) the 1-min run, which turns 40° mid-run while the
+    fixes lag by 180 m, is more than 3 SE off in φ. On the p10 sample (no offset) nothing is
+    applied."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "mc_se_honesty", Path(__file__).resolve().parents[1] / "benchmarks" / "mc_se_honesty.py")
+    mc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mc)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, truth = adcpkit.simulate.cruise("p10", seed=3, **{**mc.BASE, "clock_offset_s": 30.0})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = calibrate(ds)
+    assert any(issubclass(w.category, CalibrationQualityWarning) and "GPS clock offset" in str(w.message)
+               for w in caught)
+    c = r.bt_clock_offset
+    assert c["applied"] and c["source"] == "water track"
+    assert abs(c["fix_time_offset_s"] + 30.0) < 3 * c["dt_se_s"] + 1.0
+    assert r.bottomtrack.thresholds["fix_time_offset_s"] == c["fix_time_offset_s"]
+    assert r.to_xarray().attrs["bt_clock_fix_time_offset_s"] == c["fix_time_offset_s"]
+    assert "GPS clock offset" in r.summary() and "bottom-track fixes" in r.rotated.attrs["history"]
+    phi, amp = truth.attrs["phase_deg"], truth.attrs["amplitude_bt"]
+    for f in r.bottomtrack.fits:
+        assert abs(f.fit.phase_deg - phi) < 3 * f.fit.phase_se_deg, (f.segment, f.kind)
+        assert abs(f.fit.amplitude - amp) < 3 * f.fit.amplitude_se, (f.segment, f.kind)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r0 = calibrate(ds, bt_clock_offset=None)
+    assert not r0.bt_clock_offset["applied"] and r0.bottomtrack.thresholds["fix_time_offset_s"] == 0.0
+    z = [abs(f.fit.phase_deg - phi) / f.fit.phase_se_deg for f in r0.bottomtrack.fits]
+    assert max(z) > 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        given = calibrate(ds, bottomtrack={"fix_time_offset_s": -30.0})
+    assert given.bt_clock_offset["source"].startswith("given")
+    with pytest.raises(ValueError, match="bt_clock_offset"):
+        calibrate(ds, bt_clock_offset="gps")
+
+
+def test_no_clock_offset_applied_without_one(result):
+    c = result.bt_clock_offset
+    assert not c["applied"] and c["fix_time_offset_s"] == 0.0 and c["n_points"] > 100
+    assert np.isfinite(c["dt_se_s"])

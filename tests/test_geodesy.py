@@ -333,7 +333,8 @@ def test_bt_positions_at_ensemble_edges_remove_the_mid_ensemble_bias():
     with pytest.warns(CalibrationQualityWarning, match="positions='fixes'"):
         every = fit_displacement(ds, se="white", positions="fixes")
     assert every.amplitude - 1 > 1e-3 and every.phase_deg < -0.05
-    assert fit_displacement(ds, se="white").n_total == ds.sizes["time"] + 1  # "edges": default
+    auto = fit_displacement(ds, se="white")  # the default, "auto": dense fixes -> the edges
+    assert auto.positions == "edges" and auto.n_total == ds.sizes["time"] + 1
     edges = fit_displacement(ds, se="white", positions="edges")
     _assert_exact(edges.amplitude, edges.phase_deg, "BT grid, positions at the edges")
     assert edges.n_total == ds.sizes["time"] + 1
