@@ -84,6 +84,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 import xarray as xr
+from scipy import stats as _stats
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
 from .geodesy import path_metres_from_lonlat
@@ -107,6 +108,7 @@ __all__ = [
     "TURN_WARNING_DEG",
     "MIN_SE_DOF",
     "DENSE_FIX_FRACTION",
+    "HEADING_DRIFT_ALPHA",
 ]
 
 #: UHDAS per-sonar BT depth limits (min, max), m (pycurrents ``uhdas_defaults``; method notes §4.1).
@@ -506,15 +508,35 @@ def _rho(r: np.ndarray) -> float:
     return float(np.real(np.sum(np.conj(r[:-1]) * r[1:])) / den)
 
 
-#: Fewest residual degrees of freedom for an SE: ``ν = 2M − 4 − HEADING_DRIFT_TERMS`` (M
-#: fixes; velocity form 2M − 2 for M intervals). Below it the SEs are NaN with a note: the SE
-#: is itself estimated from ν dof, so z = error/SE is t-like with std √(ν/(ν − 2)), above 1.15
-#: for ν < 8 (the displacement fit needs at least 9 fixes for an SE).
+#: Fewest residual degrees of freedom for an SE: ``ν = 2M − 4 − d`` (M fixes, d the
+#: heading-drift terms projected out; velocity form 2M − 2 for M intervals). Below it the SEs
+#: are NaN with a note: the SE is itself estimated from ν dof, so z = error/SE is t-like with
+#: std √(ν/(ν − 2)), above 1.15 for ν < 8 (the displacement fit needs at least 7 fixes).
+#: Correlated GPS noise leaves fewer effective dof, ``2M(1 − ρ)/(1 + ρ) − 4 − d``; that count
+#: is not used (docs/calibration.md, BT limits: short 1-min segments).
 MIN_SE_DOF = 8.0
 
 #: Smooth heading-drift terms (Legendre degrees 1..n in time over the period) projected out of
 #: the displacement residuals before the noise level and ρ are estimated (module docstring).
 HEADING_DRIFT_TERMS = 2
+
+
+#: Significance level of the test that keeps the heading-drift projection (F test, AR(1)-scaled).
+HEADING_DRIFT_ALPHA = 0.01
+
+
+def _drift_significant(r, r_d, M, p, rho_c) -> bool:
+    """Is the smooth heading drift real? F test of the drop in the residual sum of squares
+    when the p drift terms are projected out, against the noise left, with the AR(1) noise's
+    low-frequency power ``(1+ρ)/(1−ρ)`` (smooth regressors take that much per term from
+    correlated noise) and ``2M(1−ρ)/(1+ρ) − 4 − p`` effective degrees of freedom."""
+    rss0, rss1 = float(np.sum(np.abs(r) ** 2)), float(np.sum(np.abs(r_d) ** 2))
+    k = (1.0 + rho_c) / (1.0 - rho_c)
+    nu = 2.0 * M / k - 4.0 - p
+    if nu < 1.0 or rss1 <= 0.0:
+        return False
+    F = ((rss0 - rss1) / p) / (rss1 / (2 * M - 4 - p)) / k
+    return bool(F > _stats.f.ppf(1.0 - HEADING_DRIFT_ALPHA, p, nu))
 
 
 def _without_heading_drift(r, tf, edges, X, z, D, n_terms):
@@ -627,15 +649,20 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         Rg = float(np.sqrt(np.mean(np.abs(D - D.mean()) ** 2)))
     else:
         # the noise level from the residuals with a smooth heading drift projected out
-        # project the drift only where residual dof remain (3 fixes: none; the SE is NaN below)
-        n_drift = HEADING_DRIFT_TERMS if 2 * M - 4 - HEADING_DRIFT_TERMS > 0 else 0
-        r_noise = _without_heading_drift(r, tf[used], edges, X, z, D[used], n_drift)
+        # small-sample bias of the residual autocorrelation after an intercept-and-trend-like
+        # fit, E[rho_hat] ~ rho - (2 + 4 rho)/M, undone before the inflation [ASSUMPTION]
+        def _rho_corrected(res):
+            return float(np.clip((M * _rho(res) + 2.0) / (M - 4.0), 0.0, 0.99))
+
+        r_noise, n_drift = r, 0
+        if 2 * M - 4 - HEADING_DRIFT_TERMS > 0:  # residual dof remain (3 fixes: none)
+            r_d = _without_heading_drift(r, tf[used], edges, X, z, D[used], HEADING_DRIFT_TERMS)
+            if _drift_significant(r, r_d, M, HEADING_DRIFT_TERMS, _rho_corrected(r_d)):
+                r_noise, n_drift = r_d, HEADING_DRIFT_TERMS
         s = float(np.sqrt(np.sum(np.abs(r_noise) ** 2) / (2 * M - 4 - n_drift)))
         rho = _rho(r_noise)
         se_A = s / np.sqrt(Sdd)
-        # small-sample bias of the residual autocorrelation after an intercept-and-trend-like
-        # fit, E[rho_hat] ~ rho - (2 + 4 rho)/M, undone before the inflation [ASSUMPTION]
-        rho_c = float(np.clip((M * rho + 2.0) / (M - 4.0), 0.0, 0.99))
+        rho_c = _rho_corrected(r_noise)
         Rg = float(np.sqrt(Sdd / M))
     infl = float(np.sqrt((1 + rho_c) / (1 - rho_c)))  # pitfall 19
     se_A_white = float(se_A)
@@ -1232,6 +1259,10 @@ class BottomTrackResult:
         max fix gap s, method, se, reject_sigma, Btplot parameters).
     cruise_id : str
         ``cruise.attrs["cruise_id"]`` (or "ADCP").
+    notes : tuple of str
+        Rows whose SEs are NaN because too few effective degrees of freedom remain for an
+        honest one (:data:`MIN_SE_DOF`; the row's ``fit.se_note`` says why). Shown by
+        ``summary()``.
     """
 
     segments: pd.DataFrame
@@ -1239,6 +1270,7 @@ class BottomTrackResult:
     btplot: BtplotResult | None
     thresholds: dict
     cruise_id: str = "ADCP"
+    notes: tuple[str, ...] = ()
 
     def table3(self, *, attitude_label: str = "attitude") -> pd.DataFrame:
         """The [P10] Table 3: one row per segment and sub-period.
@@ -1393,6 +1425,8 @@ class BottomTrackResult:
                 f"{a.amplitude:.4f}±{a.amplitude_se:.4f} ({u.amplitude:.4f})  "
                 f"{a.phase_deg:7.3f}±{a.phase_se_deg:.3f} ({u.phase_deg:7.3f})  "
                 f"{a.rms_2d_m:5.1f} ({u.rms_2d_m:5.1f})  {f.heading_source}")
+        for n in self.notes:
+            lines.append(f"note: {n}")
         if self.btplot is not None:
             b = self.btplot
             lines.append(f"Btplot (all): edited {b.n_edited} of {b.n_unedited}; amplitude median "
@@ -1650,9 +1684,7 @@ def bottomtrack_calibration(
     if skipped:
         warnings.warn("bottom-track rows skipped: " + "; ".join(skipped), CalibrationQualityWarning,
                       stacklevel=2)
-    if no_se:
-        warnings.warn("bottom-track rows without a standard error (estimate kept, SE NaN): "
-                      + "; ".join(no_se), CalibrationQualityWarning, stacklevel=2)
+    notes = tuple(f"no standard error (estimate kept, SE NaN) for {n}" for n in no_se)
     if not out:
         raise InsufficientDataError("no bottom-track segment could be fitted: " + "; ".join(skipped))
     bp_all = None
@@ -1674,4 +1706,4 @@ def bottomtrack_calibration(
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }
     return BottomTrackResult(segments=segs, fits=tuple(out), btplot=bp_all, thresholds=thresholds,
-                             cruise_id=str(cruise.attrs.get("cruise_id", "ADCP")))
+                             cruise_id=str(cruise.attrs.get("cruise_id", "ADCP")), notes=notes)

@@ -315,9 +315,10 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
                        f"{wt_record['n_total']} points)")
     rows = _select_bt(bt_records, bt_rows) if bt_records else []
     no_se = [r for r in rows if not np.isfinite(r["phase_se_deg"])]
-    if no_se:
-        _note(notes, "bottom-track fit(s) without an honest standard error left out of the "
-                     "combination (too few effective fixes): " + ", ".join(r["label"] for r in no_se))
+    if no_se:  # a note, not a warning: the row is in Table 3 with its estimate and a NaN SE
+        notes.append("bottom-track fit(s) without an honest standard error (too few effective "
+                     "degrees of freedom) left out of the combination: "
+                     + ", ".join(r["label"] for r in no_se))
         rows = [r for r in rows if np.isfinite(r["phase_se_deg"])]
     for r in rows:
         estimates.append(PhaseEstimate(f"BT {r['label']}", r["phase_deg"], r["phase_se_deg"],

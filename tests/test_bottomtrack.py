@@ -629,23 +629,24 @@ def test_heading_drift_projection_keeps_white_noise_se_and_removes_a_drift():
 
 def test_too_few_fixes_give_nan_se_with_a_note():
     """A period of 6 ensembles with fixes at their ends (7 fixes) leaves 2·7 − 4 − 2 = 8
-    residual degrees of freedom: an SE. Five ensembles (6 fixes, 6 dof) give the estimate with
-    NaN SEs and ``se_note`` (a z from an SE with ν dof has std √(ν/(ν − 2)) > 1.15 for ν < 8),
-    and bottomtrack_calibration says so in a warning; the combination leaves such a row out."""
+    residual degrees of freedom (two heading-drift terms, or 10 without them): an SE. Four
+    ensembles (5 fixes, ≤ 6 dof) give the estimate with NaN SEs and ``se_note`` (a z from an
+    SE with ν dof has std √(ν/(ν − 2)) > 1.15 for ν < 8), a note in the BT result and its
+    summary, and the combination leaves such a row out with a note."""
     ds = _synthetic(n=40, seed=4)
     ok = fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[5]), min_fixes=5)
     assert ok.n_used == 7 and np.isfinite(ok.phase_se_deg) and ok.se_note == ""
-    few = fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[4]), min_fixes=5)
-    assert few.n_used == 6 and np.isfinite(few.phase_deg) and np.isfinite(few.amplitude)
+    few = fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[3]), min_fixes=5)
+    assert few.n_used == 5 and np.isfinite(few.phase_deg) and np.isfinite(few.amplitude)
     for v in (few.phase_se_deg, few.amplitude_se, few.phase_se_deg_white, few.amplitude_se_ar1):
         assert np.isnan(v)
     assert "degrees of freedom" in few.se_note
-    with pytest.warns(CalibrationQualityWarning, match="without a standard error"):
-        res = bottomtrack_calibration(ds, segments=[(ds["time_start"].values[0], ds["time"].values[4])],
-                                      min_ensembles=3, btplot=False)
+    res = bottomtrack_calibration(ds, segments=[(ds["time_start"].values[0], ds["time"].values[3])],
+                                  min_ensembles=3, btplot=False)
     assert np.isnan(res.table3()["SE phase (deg)"].iloc[0])
+    assert len(res.notes) == 1 and "no standard error" in res.notes[0]
+    assert "no standard error" in res.summary()
     from adcpkit.calibration import bt_estimate_records, final_values
 
-    with pytest.warns(CalibrationQualityWarning, match="left out"):
-        with pytest.raises(InsufficientDataError):
-            final_values(None, bt_estimate_records(res))
+    with pytest.raises(InsufficientDataError, match="left out"):
+        final_values(None, bt_estimate_records(res))
