@@ -10,7 +10,13 @@ heading correction), so the truth is (A_bt, phi + beta). Estimators on the same 
 
 Prints RMSE, bias and (for LS) the mean reported SE per estimator and run.
 
-Usage: python benchmarks/mc_bottomtrack.py [--seeds N] [--first-seed S]
+``--positions``: instead, the LS displacement fit with ``positions="edges"``, ``"fixes"`` and
+the default ``"auto"`` on cruises with high-rate fixes (issue 13: which positions the fit
+compares with the integrated BT): the ``modern`` preset (1-s fixes, σ 3 m, τ 60 s; one
+40 × 5-min run) and the ``p10`` preset with 10-s fixes (σ 30 m, τ 180 s; 21 × 5-min and
+100 × 1-min runs, a 40° course change in each), true dh applied; z = (estimate − truth)/SE.
+
+Usage: python benchmarks/mc_bottomtrack.py [--seeds N] [--first-seed S] [--positions]
 """
 
 from __future__ import annotations
@@ -27,11 +33,55 @@ from adcpkit.rotation import rotate
 RUNS = ((284.6, 21, 300.0), (284.8, 163, 60.0))
 
 
+POSITION_CASES = {
+    "modern, 1-s fixes": ("modern", dict(duration_days=1.0, dt=5.0)),
+    "p10, 10-s fixes": ("p10", dict(duration_days=2.0, dt=5.0, fix_interval_s=10.0,
+                                    bt_runs=((283.62, 21, 300.0), (284.55, 100, 60.0)),
+                                    initial_transit_days=0.05, leg_km=(25.0, 35.0),
+                                    station_hours=(0.9, 1.3))),
+}
+
+
+def positions_mc(seeds) -> None:
+    import warnings
+
+    print(f"{len(seeds)} seeds ({seeds[0]}..{seeds[-1]}), true dh applied; z = (estimate - truth)/SE")
+    head = (f"{'case':18s} {'positions':9s} {'n':>4s} {'z phi mean/std':>15s} {'z A mean/std':>13s} "
+            f"{'RMSE phi':>9s} {'mean SE':>8s} {'RMSE A':>8s} {'mean SE':>8s}")
+    print(head)
+    print("-" * len(head))
+    for case, (preset, kw) in POSITION_CASES.items():
+        rows: dict[str, list] = {"edges": [], "fixes": [], "auto": []}
+        for seed in seeds:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ds, truth = adcpkit.simulate.cruise(preset, seed=seed, **kw)
+                rot = rotate(ds, dh=truth["dh"])
+                for pos in rows:
+                    for f in bottomtrack_calibration(rot, btplot=False, positions=pos).fits:
+                        if f.kind == "segment":
+                            rows[pos].append((f.fit.phase_deg - truth.attrs["phase_deg"],
+                                              f.fit.amplitude - truth.attrs["amplitude_bt"],
+                                              f.fit.phase_se_deg, f.fit.amplitude_se))
+        for pos, v in rows.items():
+            e = np.array(v)
+            zp, za = e[:, 0] / e[:, 2], e[:, 1] / e[:, 3]
+            print(f"{case:18s} {pos:9s} {len(e):4d} {zp.mean():+6.2f} / {zp.std(ddof=1):5.2f}  "
+                  f"{za.mean():+5.2f} / {za.std(ddof=1):5.2f} {np.sqrt(np.mean(e[:, 0] ** 2)):9.4f} "
+                  f"{np.mean(e[:, 2]):8.4f} {np.sqrt(np.mean(e[:, 1] ** 2)):8.5f} {np.mean(e[:, 3]):8.5f}",
+                  flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=32)
     parser.add_argument("--first-seed", type=int, default=1000)
+    parser.add_argument("--positions", action="store_true",
+                        help="compare positions='edges'/'fixes'/'auto' on cruises with high-rate fixes")
     args = parser.parse_args()
+    if args.positions:
+        positions_mc(list(range(args.first_seed, args.first_seed + args.seeds)))
+        return
     err: dict[tuple[str, str], list[tuple[float, float, float, float]]] = {}
     t0 = time.perf_counter()
     for seed in range(args.first_seed, args.first_seed + args.seeds):

@@ -18,9 +18,9 @@ water-track phase, +1.26 SE, from the Schuler transient after accelerations that
 acceleration event carries (a limit of gyro-only calibration, documented). The gyro-only
 bottom-track truth is φ plus the gyro error weighted as the fit weights it
 (``DisplacementFit.heading_weights``, not the plain segment mean), and the BT noise level is
-estimated with a smooth heading drift projected out of the residuals
-(``bottomtrack.HEADING_DRIFT_TERMS``); with the plain mean as truth and the raw residuals the
-gyro-only BT φ z-std was 1.152 (outside the band).
+estimated with a smooth heading drift projected out of the residuals when an AR(1)-scaled F
+test finds one (``bottomtrack.HEADING_DRIFT_TERMS``, ``HEADING_DRIFT_ALPHA``); with the plain
+mean as truth and the raw residuals the gyro-only BT φ z-std was 1.152 (outside the band).
 """
 
 from __future__ import annotations
