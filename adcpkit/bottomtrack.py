@@ -48,8 +48,24 @@ Design choices
   transducer first (:func:`adcpkit.navigation.translate_fixes`, pitfall 17): ``ω × r`` in turns
   otherwise enters the residuals. A is the BT scale factor; it is not forced to the water-track
   one (pitfall 14).
-- SEs contain GPS and BT noise only. Residual heading error over a segment (a "model" heading
-  correction) is not in them (method notes §10.2): add σ_hdg before comparing segments.
+- SEs contain GPS and BT noise, plus the recorded ``heading_correction_se`` of the period when
+  there is one (averaged with the fit's heading weights). [DERIVED] A heading error ε_k in
+  ensemble k moves the fitted phase by ``Σ g_k ε_k`` (``DisplacementFit.heading_weights``,
+  first order; g ∝ t(T − t) on a straight run for the displacement fit): gyro-only BT recovers
+  φ + that weighted mean gyro error, not the plain segment mean (pitfall 13).
+- [DERIVED] Noise level: a heading error that drifts through a segment bends the track against
+  the integrated BT, a smooth misfit that s and ρ would take for GPS noise. Two drift terms
+  (the position change of a heading error linear and quadratic in time) are projected out of
+  the residuals before s and ρ when an F test scaled for AR(1) noise finds them
+  (``HEADING_DRIFT_TERMS``, ``HEADING_DRIFT_ALPHA``); the estimate itself is unchanged.
+- Fewer than ``MIN_SE_DOF`` residual degrees of freedom: the estimate with NaN SEs and a note
+  (``DisplacementFit.se_note``, ``BottomTrackResult.notes``), never a tiny SE.
+- Positions compared with the integrated BT: ``positions="auto"`` (default) uses the fixes
+  interpolated to the ensemble edges, where the integrated ensemble-mean BT is exact, when
+  there are several fixes per ensemble, and the fixes themselves otherwise
+  (:func:`fit_displacement`).
+- Not in the SEs: the random walk that BT velocity noise integrates to (§4.3 eq. 4.7); with
+  modern GPS it dominates and the SEs are ~3× too small (docs/calibration.md).
 - [ASSUMPTION] Bootstrap SE: moving-block bootstrap of the residuals (rescaled by
   ``√(2M/(2M−4))`` for the 4 fitted parameters), block length ``3/(−ln ρ)`` fixes, 500 draws.
 - Segments end at a BT gap, a time gap between ensembles longer than ``max_gap_s`` (default 6 s
@@ -931,8 +947,9 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     Returns
     -------
     DisplacementFit
-        Its ``phase_se_deg`` includes the period's mean ``heading_correction_se`` in quadrature
-        when the cruise records one, as the segment rows of :func:`bottomtrack_calibration` do.
+        Its ``phase_se_deg`` includes the period's ``heading_correction_se`` (averaged with the
+        fit's heading weights) in quadrature when the cruise records one, as the segment rows of
+        :func:`bottomtrack_calibration` do.
 
     Raises
     ------
