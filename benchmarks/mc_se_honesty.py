@@ -2,7 +2,7 @@
 
 z = (estimate − truth)/SE over seeds for four scenarios on short p10-preset cruises (see
 :func:`scenario`): ``corrected`` (attitude heading with the preset's short gaps),
-``gyro`` (no heading correction: the truth is φ + the mean gyro error, pitfall 13),
+``gyro`` (no heading correction: the truth is φ + a mean gyro error, pitfall 13),
 ``model`` (the attitude comes online after 60 % of the cruise, so most dh is model-filled) and
 ``clock`` (GPS stamps 30 s early, pitfall 5; the water-track median ``dt`` is estimated and
 given to the bottom track as ``fix_time_offset_s``). In ``gyro`` the
