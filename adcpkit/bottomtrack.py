@@ -100,6 +100,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 import xarray as xr
+from scipy import linalg as _linalg
 from scipy import stats as _stats
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
@@ -419,8 +420,10 @@ class DisplacementFit:
         heading correction's reference: φ + β after an attitude correction).
     amplitude_se, phase_se_deg : float
         Standard errors of A (dimensionless) and φ (degrees) by `se_method`.
-    se_method : {"white", "ar1", "bootstrap"}
-        How `amplitude_se` and `phase_se_deg` were computed.
+    se_method : {"model", "white", "ar1", "bootstrap"}
+        How `amplitude_se` and `phase_se_deg` were computed ("model": the fitted GPS + BT
+        random-walk noise model with its small-sample inflation, the default; "ar1" also when
+        that fit failed).
     amplitude_se_white, phase_se_deg_white : float
         White-noise SEs, eq. (4.5) (or (4.2)).
     amplitude_se_ar1, phase_se_deg_ar1 : float
@@ -470,6 +473,20 @@ class DisplacementFit:
     residuals : xarray.Dataset
         ``east_m``, ``north_m`` (fit residual, m) and ``used`` on ``fix_time`` (interval
         mid-times for the velocity form), for plotting.
+    amplitude_se_model, phase_se_deg_model : float
+        SEs of A (dimensionless) and φ (degrees) from the noise model (``se="model"``; NaN
+        otherwise): ``√v·dof_inflation`` with v the variance of the least-squares estimate under
+        the fitted GPS + BT random-walk covariance (:func:`_noise_model_se`).
+    gps_sigma_m, gps_tau_s : float
+        Fitted GPS position noise per component, m, and its correlation time, s.
+    bt_walk_m2_s : float
+        Fitted growth rate of the integrated-BT random walk per component, m² s⁻¹ (a BT
+        velocity noise of √(β/T) m/s per component in an ensemble of T s).
+    effective_dof : float
+        Satterthwaite degrees of freedom of the model variance (dimensionless).
+    dof_inflation : float
+        ``√(ν/(ν − 2))`` with ν = max(`effective_dof`, :data:`MIN_EFFECTIVE_DOF`): the
+        factor that gives a t-distributed z a unit standard deviation (dimensionless).
     """
 
     method: str
@@ -501,6 +518,13 @@ class DisplacementFit:
     heading_weights: np.ndarray = field(repr=False)
     amplitude_heading_weights: np.ndarray = field(repr=False)
     residuals: xr.Dataset = field(repr=False)
+    amplitude_se_model: float = np.nan
+    phase_se_deg_model: float = np.nan
+    gps_sigma_m: float = np.nan
+    gps_tau_s: float = np.nan
+    bt_walk_m2_s: float = np.nan
+    effective_dof: float = np.nan
+    dof_inflation: float = np.nan
 
     @property
     def z(self) -> complex:
@@ -563,19 +587,198 @@ def _without_heading_drift(r, tf, edges, X, z, D, n_terms):
     constant heading error)."""
     if n_terms <= 0 or 2 * r.size <= 4 + n_terms:
         return r
-    mid = 0.5 * (edges[1:] + edges[:-1])
-    tau = 2.0 * (mid - edges[0]) / (edges[-1] - edges[0]) - 1.0
     cols = [np.ones(r.size), 1j * np.ones(r.size), D, 1j * D]
-    for m in range(1, n_terms + 1):
-        v = np.polynomial.legendre.legval(tau, [0.0] * m + [1.0]) * X
-        Vc = np.concatenate([[0j], np.cumsum(v * np.diff(edges))])
-        cols.append(1j * z * (np.interp(tf, edges, Vc.real) + 1j * np.interp(tf, edges, Vc.imag)))
+    cols += _drift_columns(tf, edges, X, z, n_terms)
     B = np.array(cols).T
     Br = np.vstack([B.real, B.imag])
     y = np.concatenate([r.real, r.imag])
     coef, *_ = np.linalg.lstsq(Br, y, rcond=None)
     e = y - Br @ coef
     return e[:r.size] + 1j * e[r.size:]
+
+
+def _drift_columns(tf, edges, X, z, n_terms) -> list:
+    """Position change ``i·z·∫ L_m(τ)·X dt`` at `tf` of a heading error shaped like the Legendre
+    polynomial L_m in time over the period, m = 1..n_terms (complex, m per radian)."""
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    tau = 2.0 * (mid - edges[0]) / (edges[-1] - edges[0]) - 1.0
+    cols = []
+    for m in range(1, n_terms + 1):
+        v = np.polynomial.legendre.legval(tau, [0.0] * m + [1.0]) * X
+        Vc = np.concatenate([[0j], np.cumsum(v * np.diff(edges))])
+        cols.append(1j * z * (np.interp(tf, edges, Vc.real) + 1j * np.interp(tf, edges, Vc.imag)))
+    return cols
+
+
+# --------------------------------------------------------------------------------------------
+# noise model: GPS position noise (exponential correlation in time) + the BT random walk
+# --------------------------------------------------------------------------------------------
+
+#: Most positions the REML fit of the noise model uses (evenly thinned beyond it; the SE itself
+#: uses every position).
+NOISE_MODEL_MAX_POINTS = 240
+
+#: Fewest effective degrees of freedom credited to a model SE (its small-sample inflation
+#: ``√(ν/(ν − 2))`` is at most √3 = 1.73).
+MIN_EFFECTIVE_DOF = 3.0
+
+
+def _walk_matrix(tf, edges) -> np.ndarray:
+    """``a_jk``: the fraction of ensemble k integrated into the BT displacement at time tf_j."""
+    K = edges.size - 1
+    de = np.diff(edges)
+    k = np.clip(np.searchsorted(edges, tf, side="right") - 1, 0, K - 1)
+    f = np.clip((tf - edges[k]) / de[k], 0.0, 1.0)
+    A = (np.arange(K)[None, :] < k[:, None]).astype(float)
+    A[np.arange(tf.size), k] = f
+    return A
+
+
+def _walk_weights(lam, tf, edges) -> np.ndarray:
+    """``w_k = Σ_j λ_j a_jk`` without the M×K matrix (as in :func:`_heading_influence`)."""
+    K = edges.size - 1
+    de = np.diff(edges)
+    k = np.clip(np.searchsorted(edges, tf, side="right") - 1, 0, K - 1)
+    f = np.clip((tf - edges[k]) / de[k], 0.0, 1.0)
+    inside = np.zeros(K, complex)
+    whole = np.zeros(K, complex)
+    for part, unit in ((np.real, 1.0), (np.imag, 1j)):
+        inside += unit * np.bincount(k, weights=part(lam) * f, minlength=K)
+        whole += unit * np.bincount(k, weights=part(lam), minlength=K)
+    later = np.concatenate([np.cumsum(whole[::-1])[::-1][1:], [0.0]])
+    return later + inside
+
+
+def _exp_quadratic(x, t, tau) -> float:
+    """``Σ_ij x_i·conj(x_j)·exp(−|t_i − t_j|/τ)`` for increasing t, in O(M) (real)."""
+    decay = np.exp(-np.diff(t) / tau)
+    f = np.empty_like(x)
+    acc = 0.0 + 0.0j
+    f[0] = acc = x[0]
+    for i in range(1, x.size):
+        acc = x[i] + decay[i - 1] * acc
+        f[i] = acc
+    return float(2.0 * np.real(np.sum(np.conj(x) * f)) - np.sum(np.abs(x) ** 2))
+
+
+def _bt_walk_rate(X, edges) -> tuple[float, float]:
+    """Growth rate β (m² s⁻¹) of the integrated-BT random walk from the BT velocity scatter.
+
+    [DERIVED] White BT velocity noise of variance β/T_k per component in an ensemble of T_k s
+    (inversely proportional to its ping count) makes the second difference
+    ``X_{k+1} − 2X_k + X_{k−1}`` a complex normal of per-component variance
+    ``β·(1/T_{k+1} + 4/T_k + 1/T_{k−1})``; the ship's smooth velocity changes cancel, so the
+    normalised ``|Δ²X|²`` are exponential with mean 2β. A turn or a speed change makes a few of
+    them large: they are dropped (above the exponential's 99.5 % point, 10.6β, with β from the
+    median, twice), and β̂ is half the mean of the rest (truncation bias −2.7 %, ignored).
+    Ship velocity changes within a few ensembles (seas, helm) stay in it, so β̂ errs high (a
+    conservative SE; 20 % of β in the modern preset). Returns (β̂, Var(ln β̂)), the latter
+    ``1.94/n`` (the 1/n of an exponential mean times 1.94 for the overlap of adjacent second
+    differences); (NaN, NaN) with fewer than 5 ensembles.
+    """
+    if X.size < 5:
+        return np.nan, np.nan
+    w = 1.0 / np.diff(edges)
+    d2 = X[2:] - 2.0 * X[1:-1] + X[:-2]
+    u2 = np.abs(d2) ** 2 / (w[2:] + 4.0 * w[1:-1] + w[:-2])
+    keep = np.ones(u2.size, bool)
+    for _ in range(2):
+        beta0 = float(np.median(u2[keep])) / (2.0 * np.log(2.0))
+        keep = u2 <= 2.0 * beta0 * np.log(200.0)
+    return float(np.mean(u2[keep])) / 2.0, 1.94 / max(int(keep.sum()), 1)
+
+
+def _noise_model_se(P, tf, edges, design_cols, lam, s, X, *, max_points=NOISE_MODEL_MAX_POINTS):
+    """Per-component error variance of ``ẑ = Σ λ_j P_j`` under a fitted noise model.
+
+    [DERIVED] Model of the position misfit ``e_j = P_j − c − z·D_j`` (each component, the two
+    independent and alike): GPS noise ``σ_p²·exp(−|t_i − t_j|/τ)`` (AR(1) for evenly spaced
+    fixes) plus the random walk that white BT velocity noise integrates to,
+    ``β·Σ_k a_ik·a_jk·T_k`` (a per-ensemble BT velocity variance β/T_k, i.e. inversely
+    proportional to the ensemble's ping count; method notes §4.3, eq. 4.7 and the GLS
+    covariance there). β from the BT velocity scatter (:func:`_bt_walk_rate`): from the
+    positions alone it is poorly determined when GPS noise is comparable to the walk's steps (a
+    handful of low-frequency modes carry it; REML of all three gave β = 0 in 5 of 24 modern
+    runs). (σ_p², τ) by restricted maximum likelihood with β fixed and the design
+    `design_cols` (start position, z, and the heading-drift terms when they were found), on at
+    most :data:`NOISE_MODEL_MAX_POINTS` positions. The variance of the (unchanged)
+    least-squares estimate is then ``Σ_ij Re(λ_i λ_j*)·V_ij``, the same along and across z.
+    Satterthwaite: ``ν = 2/Var(ln v̂)``, ``Var(ln v̂) = gᵀ I⁻¹ g + g_β²·Var(ln β̂)`` with I
+    the REML information of (ln σ_p², ln τ) and g the gradient of ln v.
+
+    Returns (v, nu, params) with params = (σ_p m, τ s, β m²/s); v NaN when the fit fails.
+    """
+    from scipy import optimize
+
+    M = P.size
+    idx = (np.arange(M) if M <= max_points
+           else np.unique(np.round(np.linspace(0, M - 1, max_points)).astype(int)))
+    t = tf[idx]
+    y = P[idx] - P[idx].mean()
+    B = np.array([c[idx] for c in design_cols]).T
+    Xs = np.vstack([B.real, B.imag])
+    ys = np.concatenate([y.real, y.imag])
+    m = idx.size
+    dt = np.abs(t[:, None] - t[None, :])
+    Q = _walk_matrix(t, edges)
+    Q = (Q * np.diff(edges)[None, :]) @ Q.T
+    span = max(float(edges[-1] - edges[0]), 1.0)
+    step = float(np.median(np.diff(t))) if m > 1 else span
+    s2 = max(s * s, 1e-12)
+    beta, var_ln_beta = _bt_walk_rate(X, edges)
+    if not np.isfinite(beta):
+        return np.nan, np.nan, (np.nan, np.nan, np.nan)
+    lo = np.log([s2 * 1e-6, step / 20.0])
+    hi = np.log([s2 * 1e2, span * 20.0])
+    p = Xs.shape[1]
+    rhs = np.column_stack([Xs[:m], Xs[m:], ys[:m], ys[m:]])  # both components, one solve
+    BQ = beta * Q + 1e-9 * s2 * np.eye(m)
+
+    def whiten(th):
+        sp2, tau = np.exp(th)
+        L = np.linalg.cholesky(sp2 * np.exp(-dt / tau) + BQ)
+        S = _linalg.solve_triangular(L, rhs, lower=True, check_finite=False)
+        return L, np.vstack([S[:, :p], S[:, p:2 * p]]), np.concatenate([S[:, 2 * p], S[:, 2 * p + 1]])
+
+    def nll(th):
+        try:
+            L, WX, Wy = whiten(th)
+        except np.linalg.LinAlgError:
+            return 1e30
+        G = WX.T @ WX
+        r = Wy - WX @ np.linalg.solve(G, WX.T @ Wy)
+        return float(4.0 * np.sum(np.log(np.diag(L))) + np.linalg.slogdet(G)[1] + r @ r)
+
+    best = None
+    for x0 in (np.log([s2, step]), np.log([s2, span / 5.0])):  # short and long correlation
+        res = optimize.minimize(nll, np.clip(x0, lo, hi), method="L-BFGS-B",
+                                bounds=list(zip(lo, hi)))
+        if best is None or res.fun < best.fun:
+            best = res
+    th = best.x
+    sp2, tau = np.exp(th)
+    walk = float(np.sum(np.diff(edges) * np.abs(_walk_weights(lam, tf, edges)) ** 2))
+
+    def var_of(thv, b=beta):
+        return float(np.exp(thv[0]) * _exp_quadratic(lam, tf, float(np.exp(thv[1]))) + b * walk)
+
+    v = var_of(th)
+    if not np.isfinite(v) or v <= 0:
+        return np.nan, np.nan, (float(np.sqrt(sp2)), float(tau), beta)
+    # Satterthwaite dof from the REML information of (ln σ_p², ln τ) and Var(ln β̂)
+    L, WX, _ = whiten(th)
+    Linv = _linalg.solve_triangular(L, np.eye(m), lower=True)
+    H = np.eye(2 * m) - WX @ np.linalg.solve(WX.T @ WX, WX.T)
+    e = np.exp(-dt / tau)
+    Pm = [H @ np.kron(np.eye(2), Linv @ Va @ Linv.T) for Va in (sp2 * e, sp2 * e * dt / tau)]
+    info = np.array([[0.5 * float(np.sum(Pa * Pb.T)) for Pb in Pm] for Pa in Pm])
+    h = 1e-4
+    g = np.array([(np.log(var_of(th + h * u)) - np.log(var_of(th - h * u))) / (2 * h)
+                  for u in np.eye(2)])
+    g_beta = beta * walk / v
+    var_ln = float(g @ np.linalg.pinv(info) @ g) + g_beta ** 2 * var_ln_beta
+    nu = 2.0 / var_ln if var_ln > 0 else np.inf
+    return v, nu, (float(np.sqrt(sp2)), float(tau), beta)
 
 
 def _heading_influence(lam, tf, edges, X):
@@ -685,7 +888,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     se_phi_white = float(np.rad2deg(se_A / A))
     if se == "white":
         se_A_out, se_phi_out = se_A_white, se_phi_white
-    elif se == "ar1":
+    elif se in ("ar1", "model"):  # "model": replaced below once the position weights λ exist
         se_A_out, se_phi_out = se_A_white * infl, se_phi_white * infl
     else:  # moving-block bootstrap of the residuals
         ell = -1.0 / np.log(rho_c) if rho_c > 0 else 0.3
@@ -718,6 +921,30 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     g_phase, g_amp = _heading_influence(lam, tf, edges, X)
     t_res_s = t_res if method == "velocity" else tf
     nu = 2.0 * M - 2.0 if method == "velocity" else 2.0 * M - 4.0 - n_drift
+    model = dict(amplitude_se_model=np.nan, phase_se_deg_model=np.nan, gps_sigma_m=np.nan,
+                 gps_tau_s=np.nan, bt_walk_m2_s=np.nan, effective_dof=np.nan,
+                 dof_inflation=np.nan)
+    if se == "model" and nu >= MIN_SE_DOF:
+        u = used if method == "displacement" else np.ones(P.size, bool)
+        if method == "velocity":  # the λ of the velocity form live on every fix
+            u = np.zeros(P.size, bool)
+            u[okidx] = u[okidx + 1] = True
+        Du = D[u]
+        cols = [np.ones(Du.size) + 0j, 1j * np.ones(Du.size), Du, 1j * Du]
+        if n_drift:
+            cols += _drift_columns(tf[u], edges, X, z, n_drift)
+        s_pos = s if method == "displacement" else float(np.sqrt(np.mean(np.abs(np.diff(P)) ** 2)))
+        v, nu_eff, (sp, tau_p, beta) = _noise_model_se(P[u], tf[u], edges, cols, lam[u], s_pos, X)
+        if np.isfinite(v) and v > 0:
+            nu_used = max(float(nu_eff), MIN_EFFECTIVE_DOF)
+            k_t = float(np.sqrt(nu_used / (nu_used - 2.0)))
+            se_A_out = float(np.sqrt(v) * k_t)
+            se_phi_out = float(np.rad2deg(se_A_out / A))
+            model = dict(amplitude_se_model=se_A_out, phase_se_deg_model=se_phi_out,
+                         gps_sigma_m=sp, gps_tau_s=tau_p, bt_walk_m2_s=beta,
+                         effective_dof=float(nu_eff), dof_inflation=k_t)
+        else:
+            se = "ar1"  # the noise-model fit failed: the AR(1) SE (already in se_*_out)
     se_note = ""
     if not nu >= MIN_SE_DOF:
         se_note = (f"no SE: {M} {'fix interval' if method == 'velocity' else 'fix'}(es) leave "
@@ -741,6 +968,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     )
     return dict(method=method, amplitude=A, phase_deg=float(np.rad2deg(phi)),
                 amplitude_se=float(se_A_out), phase_se_deg=float(se_phi_out), se_method=se,
+                **model,
                 amplitude_se_white=se_A_white, phase_se_deg_white=se_phi_white,
                 amplitude_se_ar1=se_A_white * infl_se, phase_se_deg_ar1=se_phi_white * infl_se,
                 se_note=se_note,
@@ -891,7 +1119,7 @@ def _resolve_period(prep: _Prepared, cruise, segment) -> tuple[int, int]:
 
 def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      method: Literal["displacement", "velocity"] = "displacement",
-                     se: Literal["white", "ar1", "bootstrap"] = "ar1",
+                     se: Literal["model", "white", "ar1", "bootstrap"] = "model",
                      reject_sigma: float | None = None, min_fixes: int = 5,
                      max_fix_gap_s: float = 360.0, n_boot: int = 500,
                      random_state: int | None = 0,
@@ -958,8 +1186,8 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     """
     if method not in ("displacement", "velocity"):
         raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
-    if se not in ("white", "ar1", "bootstrap"):
-        raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
+    if se not in ("model", "white", "ar1", "bootstrap"):
+        raise ValueError(f"se must be 'model', 'white', 'ar1' or 'bootstrap'; found {se!r}")
     _check_positions_option(positions)
     prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
     first, last = _resolve_period(prep, cruise, segment)
@@ -1499,7 +1727,7 @@ def bottomtrack_calibration(
     subperiods: Literal["attitude"] | None = "attitude",
     unrotated: xr.Dataset | None = None,
     method: Literal["displacement", "velocity"] = "displacement",
-    se: Literal["white", "ar1", "bootstrap"] = "ar1",
+    se: Literal["model", "white", "ar1", "bootstrap"] = "model",
     reject_sigma: float | None = None,
     min_depth: float | None = None,
     max_depth: float | None = None,
@@ -1589,8 +1817,8 @@ def bottomtrack_calibration(
         raise ValueError(f"subperiods must be 'attitude' or None; found {subperiods!r}")
     if method not in ("displacement", "velocity"):
         raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
-    if se not in ("white", "ar1", "bootstrap"):
-        raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
+    if se not in ("model", "white", "ar1", "bootstrap"):
+        raise ValueError(f"se must be 'model', 'white', 'ar1' or 'bootstrap'; found {se!r}")
     prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s, fix_time_offset_s=fix_time_offset_s)
     lo, hi, src = _depth_limits(cruise, min_depth, max_depth)
     if segments is None:
