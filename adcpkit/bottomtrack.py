@@ -64,8 +64,21 @@ Design choices
   interpolated to the ensemble edges, where the integrated ensemble-mean BT is exact, when
   there are several fixes per ensemble, and the fixes themselves otherwise
   (:func:`fit_displacement`).
-- Not in the SEs: the random walk that BT velocity noise integrates to (§4.3 eq. 4.7); with
-  modern GPS it dominates and the SEs are ~3× too small (docs/calibration.md).
+- [DERIVED] Noise model (``se="model"``, default): the fit's position misfit is GPS noise
+  (its AR(1) variance: the ``se="ar1"`` SE) plus the random walk that white BT velocity noise
+  integrates to (§4.3 eq. 4.7), which dominates with modern GPS (the GPS-residual SE alone
+  was ~3× too small there). Walk variance of the estimate ``ẑ = Σ λ_j P_j``:
+  ``β·Σ_k T_k·|Σ_j λ_j a_jk|²`` per component (``a_jk`` the part of ensemble k integrated up to
+  position j), β from the BT velocity scatter (second differences of the ensemble BT
+  velocities, per-ensemble variance β/T_k ∝ 1/ping count; :func:`_bt_walk_rate`). The two
+  are added (the residual SE holds a little of the walk too: conservative by ≤ 4 % with
+  modern GPS). Small samples: Satterthwaite ``1/ν = f_p²/ν_p + f_β²/ν_β`` (shares f,
+  ``ν_p = 2M(1−ρ)/(1+ρ) − 4 − d``, ``ν_β`` of β̂), and the SE times ``√(ν/(ν − 2))`` when
+  ν < :data:`INFLATE_BELOW_DOF` (ν floored at :data:`MIN_EFFECTIVE_DOF`), so that short,
+  strongly correlated segments get an SE that a t-distributed z needs. A GLS by REML of
+  (σ_p, τ, β) from the positions was tried: β is poorly determined from one segment's
+  positions (a handful of low-frequency modes carry it; 0 in 5 of 24 modern runs), and with β
+  from the BT scatter it gave the same z-stds as this simpler sum.
 - [ASSUMPTION] Bootstrap SE: moving-block bootstrap of the residuals (rescaled by
   ``√(2M/(2M−4))`` for the 4 fitted parameters), block length ``3/(−ln ρ)`` fixes, 500 draws.
 - Segments end at a BT gap, a time gap between ensembles longer than ``max_gap_s`` (default 6 s
@@ -100,7 +113,6 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 import xarray as xr
-from scipy import linalg as _linalg
 from scipy import stats as _stats
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
@@ -474,19 +486,20 @@ class DisplacementFit:
         ``east_m``, ``north_m`` (fit residual, m) and ``used`` on ``fix_time`` (interval
         mid-times for the velocity form), for plotting.
     amplitude_se_model, phase_se_deg_model : float
-        SEs of A (dimensionless) and φ (degrees) from the noise model (``se="model"``; NaN
-        otherwise): ``√v·dof_inflation`` with v the variance of the least-squares estimate under
-        the fitted GPS + BT random-walk covariance (:func:`_noise_model_se`).
-    gps_sigma_m, gps_tau_s : float
-        Fitted GPS position noise per component, m, and its correlation time, s.
+        SEs of A (dimensionless) and φ (degrees, before the heading term) from the noise model
+        (``se="model"``; NaN otherwise): ``√(v_p + β·W)·dof_inflation``, v_p the AR(1)
+        variance of the GPS-residual SE (`amplitude_se_ar1`²) and ``β·W`` the variance the
+        integrated-BT random walk gives the estimate (module docstring, "Noise model").
     bt_walk_m2_s : float
-        Fitted growth rate of the integrated-BT random walk per component, m² s⁻¹ (a BT
-        velocity noise of √(β/T) m/s per component in an ensemble of T s).
+        β, the growth rate of the integrated-BT random walk per component, m² s⁻¹, from the
+        BT velocity scatter (a BT velocity noise of √(β/T) m/s per component in an ensemble
+        of T s).
     effective_dof : float
         Satterthwaite degrees of freedom of the model variance (dimensionless).
     dof_inflation : float
-        ``√(ν/(ν − 2))`` with ν = max(`effective_dof`, :data:`MIN_EFFECTIVE_DOF`): the
-        factor that gives a t-distributed z a unit standard deviation (dimensionless).
+        ``√(ν/(ν − 2))`` with ν = max(`effective_dof`, :data:`MIN_EFFECTIVE_DOF`) when ν <
+        :data:`INFLATE_BELOW_DOF`, else 1: the factor that gives a t-distributed z a unit
+        standard deviation (dimensionless).
     """
 
     method: str
@@ -520,8 +533,6 @@ class DisplacementFit:
     residuals: xr.Dataset = field(repr=False)
     amplitude_se_model: float = np.nan
     phase_se_deg_model: float = np.nan
-    gps_sigma_m: float = np.nan
-    gps_tau_s: float = np.nan
     bt_walk_m2_s: float = np.nan
     effective_dof: float = np.nan
     dof_inflation: float = np.nan
@@ -611,27 +622,17 @@ def _drift_columns(tf, edges, X, z, n_terms) -> list:
 
 
 # --------------------------------------------------------------------------------------------
-# noise model: GPS position noise (exponential correlation in time) + the BT random walk
+# noise model: GPS position noise (AR(1)) + the random walk of the integrated BT noise
 # --------------------------------------------------------------------------------------------
-
-#: Most positions the REML fit of the noise model uses (evenly thinned beyond it; the SE itself
-#: uses every position).
-NOISE_MODEL_MAX_POINTS = 240
 
 #: Fewest effective degrees of freedom credited to a model SE (its small-sample inflation
 #: ``√(ν/(ν − 2))`` is at most √3 = 1.73).
 MIN_EFFECTIVE_DOF = 3.0
 
-
-def _walk_matrix(tf, edges) -> np.ndarray:
-    """``a_jk``: the fraction of ensemble k integrated into the BT displacement at time tf_j."""
-    K = edges.size - 1
-    de = np.diff(edges)
-    k = np.clip(np.searchsorted(edges, tf, side="right") - 1, 0, K - 1)
-    f = np.clip((tf - edges[k]) / de[k], 0.0, 1.0)
-    A = (np.arange(K)[None, :] < k[:, None]).astype(float)
-    A[np.arange(tf.size), k] = f
-    return A
+#: The small-sample inflation is applied below this effective dof (above it, < 7 %, and the
+#: p10 Monte Carlo showed the uninflated SE of long runs already slightly conservative:
+#: z-std 0.84-0.88 with it, 0.90-0.97 without; docs/calibration.md, "Bottom-track SEs").
+INFLATE_BELOW_DOF = 16.0
 
 
 def _walk_weights(lam, tf, edges) -> np.ndarray:
@@ -647,18 +648,6 @@ def _walk_weights(lam, tf, edges) -> np.ndarray:
         whole += unit * np.bincount(k, weights=part(lam), minlength=K)
     later = np.concatenate([np.cumsum(whole[::-1])[::-1][1:], [0.0]])
     return later + inside
-
-
-def _exp_quadratic(x, t, tau) -> float:
-    """``Σ_ij x_i·conj(x_j)·exp(−|t_i − t_j|/τ)`` for increasing t, in O(M) (real)."""
-    decay = np.exp(-np.diff(t) / tau)
-    f = np.empty_like(x)
-    acc = 0.0 + 0.0j
-    f[0] = acc = x[0]
-    for i in range(1, x.size):
-        acc = x[i] + decay[i - 1] * acc
-        f[i] = acc
-    return float(2.0 * np.real(np.sum(np.conj(x) * f)) - np.sum(np.abs(x) ** 2))
 
 
 def _bt_walk_rate(X, edges) -> tuple[float, float]:
@@ -685,100 +674,9 @@ def _bt_walk_rate(X, edges) -> tuple[float, float]:
     for _ in range(2):
         beta0 = float(np.median(u2[keep])) / (2.0 * np.log(2.0))
         keep = u2 <= 2.0 * beta0 * np.log(200.0)
-    return float(np.mean(u2[keep])) / 2.0, 1.94 / max(int(keep.sum()), 1)
-
-
-def _noise_model_se(P, tf, edges, design_cols, lam, s, X, *, max_points=NOISE_MODEL_MAX_POINTS):
-    """Per-component error variance of ``ẑ = Σ λ_j P_j`` under a fitted noise model.
-
-    [DERIVED] Model of the position misfit ``e_j = P_j − c − z·D_j`` (each component, the two
-    independent and alike): GPS noise ``σ_p²·exp(−|t_i − t_j|/τ)`` (AR(1) for evenly spaced
-    fixes) plus the random walk that white BT velocity noise integrates to,
-    ``β·Σ_k a_ik·a_jk·T_k`` (a per-ensemble BT velocity variance β/T_k, i.e. inversely
-    proportional to the ensemble's ping count; method notes §4.3, eq. 4.7 and the GLS
-    covariance there). β from the BT velocity scatter (:func:`_bt_walk_rate`): from the
-    positions alone it is poorly determined when GPS noise is comparable to the walk's steps (a
-    handful of low-frequency modes carry it; REML of all three gave β = 0 in 5 of 24 modern
-    runs). (σ_p², τ) by restricted maximum likelihood with β fixed and the design
-    `design_cols` (start position, z, and the heading-drift terms when they were found), on at
-    most :data:`NOISE_MODEL_MAX_POINTS` positions. The variance of the (unchanged)
-    least-squares estimate is then ``Σ_ij Re(λ_i λ_j*)·V_ij``, the same along and across z.
-    Satterthwaite: ``ν = 2/Var(ln v̂)``, ``Var(ln v̂) = gᵀ I⁻¹ g + g_β²·Var(ln β̂)`` with I
-    the REML information of (ln σ_p², ln τ) and g the gradient of ln v.
-
-    Returns (v, nu, params) with params = (σ_p m, τ s, β m²/s); v NaN when the fit fails.
-    """
-    from scipy import optimize
-
-    M = P.size
-    idx = (np.arange(M) if M <= max_points
-           else np.unique(np.round(np.linspace(0, M - 1, max_points)).astype(int)))
-    t = tf[idx]
-    y = P[idx] - P[idx].mean()
-    B = np.array([c[idx] for c in design_cols]).T
-    Xs = np.vstack([B.real, B.imag])
-    ys = np.concatenate([y.real, y.imag])
-    m = idx.size
-    dt = np.abs(t[:, None] - t[None, :])
-    Q = _walk_matrix(t, edges)
-    Q = (Q * np.diff(edges)[None, :]) @ Q.T
-    span = max(float(edges[-1] - edges[0]), 1.0)
-    step = float(np.median(np.diff(t))) if m > 1 else span
-    s2 = max(s * s, 1e-12)
-    beta, var_ln_beta = _bt_walk_rate(X, edges)
-    if not np.isfinite(beta):
-        return np.nan, np.nan, (np.nan, np.nan, np.nan)
-    lo = np.log([s2 * 1e-6, step / 20.0])
-    hi = np.log([s2 * 1e2, span * 20.0])
-    p = Xs.shape[1]
-    rhs = np.column_stack([Xs[:m], Xs[m:], ys[:m], ys[m:]])  # both components, one solve
-    BQ = beta * Q + 1e-9 * s2 * np.eye(m)
-
-    def whiten(th):
-        sp2, tau = np.exp(th)
-        L = np.linalg.cholesky(sp2 * np.exp(-dt / tau) + BQ)
-        S = _linalg.solve_triangular(L, rhs, lower=True, check_finite=False)
-        return L, np.vstack([S[:, :p], S[:, p:2 * p]]), np.concatenate([S[:, 2 * p], S[:, 2 * p + 1]])
-
-    def nll(th):
-        try:
-            L, WX, Wy = whiten(th)
-        except np.linalg.LinAlgError:
-            return 1e30
-        G = WX.T @ WX
-        r = Wy - WX @ np.linalg.solve(G, WX.T @ Wy)
-        return float(4.0 * np.sum(np.log(np.diag(L))) + np.linalg.slogdet(G)[1] + r @ r)
-
-    best = None
-    for x0 in (np.log([s2, step]), np.log([s2, span / 5.0])):  # short and long correlation
-        res = optimize.minimize(nll, np.clip(x0, lo, hi), method="L-BFGS-B",
-                                bounds=list(zip(lo, hi)))
-        if best is None or res.fun < best.fun:
-            best = res
-    th = best.x
-    sp2, tau = np.exp(th)
-    walk = float(np.sum(np.diff(edges) * np.abs(_walk_weights(lam, tf, edges)) ** 2))
-
-    def var_of(thv, b=beta):
-        return float(np.exp(thv[0]) * _exp_quadratic(lam, tf, float(np.exp(thv[1]))) + b * walk)
-
-    v = var_of(th)
-    if not np.isfinite(v) or v <= 0:
-        return np.nan, np.nan, (float(np.sqrt(sp2)), float(tau), beta)
-    # Satterthwaite dof from the REML information of (ln σ_p², ln τ) and Var(ln β̂)
-    L, WX, _ = whiten(th)
-    Linv = _linalg.solve_triangular(L, np.eye(m), lower=True)
-    H = np.eye(2 * m) - WX @ np.linalg.solve(WX.T @ WX, WX.T)
-    e = np.exp(-dt / tau)
-    Pm = [H @ np.kron(np.eye(2), Linv @ Va @ Linv.T) for Va in (sp2 * e, sp2 * e * dt / tau)]
-    info = np.array([[0.5 * float(np.sum(Pa * Pb.T)) for Pb in Pm] for Pa in Pm])
-    h = 1e-4
-    g = np.array([(np.log(var_of(th + h * u)) - np.log(var_of(th - h * u))) / (2 * h)
-                  for u in np.eye(2)])
-    g_beta = beta * walk / v
-    var_ln = float(g @ np.linalg.pinv(info) @ g) + g_beta ** 2 * var_ln_beta
-    nu = 2.0 / var_ln if var_ln > 0 else np.inf
-    return v, nu, (float(np.sqrt(sp2)), float(tau), beta)
+        if not keep.any():  # a zero scatter (noise-free BT)
+            return beta0, 1.94 / u2.size
+    return float(np.mean(u2[keep])) / 2.0, 1.94 / int(keep.sum())
 
 
 def _heading_influence(lam, tf, edges, X):
@@ -921,30 +819,30 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     g_phase, g_amp = _heading_influence(lam, tf, edges, X)
     t_res_s = t_res if method == "velocity" else tf
     nu = 2.0 * M - 2.0 if method == "velocity" else 2.0 * M - 4.0 - n_drift
-    model = dict(amplitude_se_model=np.nan, phase_se_deg_model=np.nan, gps_sigma_m=np.nan,
-                 gps_tau_s=np.nan, bt_walk_m2_s=np.nan, effective_dof=np.nan,
-                 dof_inflation=np.nan)
+    model = dict(amplitude_se_model=np.nan, phase_se_deg_model=np.nan, bt_walk_m2_s=np.nan,
+                 effective_dof=np.nan, dof_inflation=np.nan)
     if se == "model" and nu >= MIN_SE_DOF:
-        u = used if method == "displacement" else np.ones(P.size, bool)
-        if method == "velocity":  # the λ of the velocity form live on every fix
-            u = np.zeros(P.size, bool)
+        u = used if method == "displacement" else np.zeros(P.size, bool)
+        if method == "velocity":  # the λ of the velocity form live on the interval ends
             u[okidx] = u[okidx + 1] = True
-        Du = D[u]
-        cols = [np.ones(Du.size) + 0j, 1j * np.ones(Du.size), Du, 1j * Du]
-        if n_drift:
-            cols += _drift_columns(tf[u], edges, X, z, n_drift)
-        s_pos = s if method == "displacement" else float(np.sqrt(np.mean(np.abs(np.diff(P)) ** 2)))
-        v, nu_eff, (sp, tau_p, beta) = _noise_model_se(P[u], tf[u], edges, cols, lam[u], s_pos, X)
+        beta, var_ln_beta = _bt_walk_rate(X, edges)
+        walk = float(np.sum(np.diff(edges) * np.abs(_walk_weights(lam[u], tf[u], edges)) ** 2))
+        v_gps = (se_A_white * infl) ** 2
+        v = v_gps + beta * walk if np.isfinite(beta) else np.nan
+        r_c = max(rho_c, 0.0)
+        nu_gps = 2.0 * M * (1.0 - r_c) / (1.0 + r_c) - (2.0 if method == "velocity" else 4.0 + n_drift)
+        f_walk = beta * walk / v if v > 0 else 0.0
+        den = ((1.0 - f_walk) ** 2 / nu_gps if nu_gps > 0 else np.inf) + f_walk ** 2 * var_ln_beta / 2.0
+        nu_eff = 1.0 / den if den > 0 else np.inf
         if np.isfinite(v) and v > 0:
             nu_used = max(float(nu_eff), MIN_EFFECTIVE_DOF)
-            k_t = float(np.sqrt(nu_used / (nu_used - 2.0)))
+            k_t = float(np.sqrt(nu_used / (nu_used - 2.0))) if nu_used < INFLATE_BELOW_DOF else 1.0
             se_A_out = float(np.sqrt(v) * k_t)
             se_phi_out = float(np.rad2deg(se_A_out / A))
             model = dict(amplitude_se_model=se_A_out, phase_se_deg_model=se_phi_out,
-                         gps_sigma_m=sp, gps_tau_s=tau_p, bt_walk_m2_s=beta,
-                         effective_dof=float(nu_eff), dof_inflation=k_t)
+                         bt_walk_m2_s=beta, effective_dof=float(nu_eff), dof_inflation=k_t)
         else:
-            se = "ar1"  # the noise-model fit failed: the AR(1) SE (already in se_*_out)
+            se = "ar1"  # fewer than 5 ensembles: no BT scatter, the AR(1) SE (in se_*_out)
     se_note = ""
     if not nu >= MIN_SE_DOF:
         se_note = (f"no SE: {M} {'fix interval' if method == 'velocity' else 'fix'}(es) leave "
