@@ -269,6 +269,18 @@ class _Prepared:
                       if "heading_correction_source" in cruise else None)
         self.hdg_se = (cruise["heading_correction_se"].values.astype(float)
                        if "heading_correction_se" in cruise and "bottom" in targets else None)
+        self._bt_walk: list[tuple[np.ndarray, tuple[float, float]]] = []
+
+    def bt_walk(self, X: np.ndarray) -> tuple[float, float]:
+        """(β, Var(ln β)) of the BT velocities `X` (the cruise's or the unrotated ones) over
+        the whole cruise (:func:`_bt_walk_rate`); ensembles closer than 6 s are contiguous."""
+        for arr, val in self._bt_walk:
+            if arr is X:
+                return val
+        contiguous = (self.ts[1:] - self.te[:-1]) <= 6.0
+        val = _bt_walk_rate(X, self.T, contiguous)
+        self._bt_walk.append((X, val))
+        return val
 
 
 def _with_heading_se(fit, prep, b0, b1):
@@ -650,26 +662,39 @@ def _walk_weights(lam, tf, edges) -> np.ndarray:
     return later + inside
 
 
-def _bt_walk_rate(X, edges) -> tuple[float, float]:
+def _bt_walk_rate(X, T, contiguous) -> tuple[float, float]:
     """Growth rate β (m² s⁻¹) of the integrated-BT random walk from the BT velocity scatter.
 
     [DERIVED] White BT velocity noise of variance β/T_k per component in an ensemble of T_k s
     (inversely proportional to its ping count) makes the second difference
     ``X_{k+1} − 2X_k + X_{k−1}`` a complex normal of per-component variance
     ``β·(1/T_{k+1} + 4/T_k + 1/T_{k−1})``; the ship's smooth velocity changes cancel, so the
-    normalised ``|Δ²X|²`` are exponential with mean 2β. A turn or a speed change makes a few of
-    them large: they are dropped (above the exponential's 99.5 % point, 10.6β, with β from the
-    median, twice), and β̂ is half the mean of the rest (truncation bias −2.7 %, ignored).
-    Ship velocity changes within a few ensembles (seas, helm) stay in it, so β̂ errs high (a
-    conservative SE; 20 % of β in the modern preset). Returns (β̂, Var(ln β̂)), the latter
-    ``1.94/n`` (the 1/n of an exponential mean times 1.94 for the overlap of adjacent second
-    differences); (NaN, NaN) with fewer than 5 ensembles.
+    normalised ``|Δ²X|²`` are exponential with mean 2β. Pooled over every contiguous triple of
+    BT ensembles of the cruise (β is a property of the instrument and its setup; a 6-ensemble
+    segment alone gave β̂ several times too large from its speed ramp). Turns, speed changes
+    and ramps make some of them large: they are dropped (above the exponential's 99.5 % point,
+    10.6β, with β from the median, twice), and β̂ is half the mean of the rest (truncation
+    bias −2.7 %, ignored). Ship velocity changes within a few ensembles (seas, helm) stay in
+    it, so β̂ errs high (a conservative SE). Returns (β̂, Var(ln β̂)), the latter ``1.94/n``
+    (the 1/n of an exponential mean times 1.94 for the overlap of adjacent second
+    differences); (NaN, NaN) without 3 contiguous triples.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        BT velocities, complex m/s, one per ensemble (NaN where none).
+    T : numpy.ndarray
+        Ensemble lengths, s.
+    contiguous : numpy.ndarray
+        Bool, one per pair of consecutive ensembles: no time gap between them.
     """
-    if X.size < 5:
+    ok = (np.isfinite(X[2:]) & np.isfinite(X[1:-1]) & np.isfinite(X[:-2])
+          & contiguous[1:] & contiguous[:-1] & (T[2:] > 0) & (T[1:-1] > 0) & (T[:-2] > 0))
+    if ok.sum() < 3:
         return np.nan, np.nan
-    w = 1.0 / np.diff(edges)
-    d2 = X[2:] - 2.0 * X[1:-1] + X[:-2]
-    u2 = np.abs(d2) ** 2 / (w[2:] + 4.0 * w[1:-1] + w[:-2])
+    i = np.flatnonzero(ok) + 1
+    d2 = X[i + 1] - 2.0 * X[i] + X[i - 1]
+    u2 = np.abs(d2) ** 2 / (1.0 / T[i + 1] + 4.0 / T[i] + 1.0 / T[i - 1])
     keep = np.ones(u2.size, bool)
     for _ in range(2):
         beta0 = float(np.median(u2[keep])) / (2.0 * np.log(2.0))
@@ -706,9 +731,10 @@ def _heading_influence(lam, tf, edges, X):
 
 
 def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fixes, t0,
-              n_ensembles, lat_ref):
+              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan)):
     """The fit on arrays: fix times `tf` (s), positions `P` (complex m), ensemble edges (s),
-    BT velocities `X` (complex m/s, one per ensemble between consecutive edges)."""
+    BT velocities `X` (complex m/s, one per ensemble between consecutive edges), `bt_walk`
+    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``."""
     Dcum = np.concatenate([[0.0 + 0.0j], np.cumsum(X * np.diff(edges))])
     D = np.interp(tf, edges, Dcum.real) + 1j * np.interp(tf, edges, Dcum.imag)
     if method == "velocity":
@@ -825,7 +851,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         u = used if method == "displacement" else np.zeros(P.size, bool)
         if method == "velocity":  # the λ of the velocity form live on the interval ends
             u[okidx] = u[okidx + 1] = True
-        beta, var_ln_beta = _bt_walk_rate(X, edges)
+        beta, var_ln_beta = bt_walk
         walk = float(np.sum(np.diff(edges) * np.abs(_walk_weights(lam[u], tf[u], edges)) ** 2))
         v_gps = (se_A_white * infl) ** 2
         v = v_gps + beta * walk if np.isfinite(beta) else np.nan
@@ -842,7 +868,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
             model = dict(amplitude_se_model=se_A_out, phase_se_deg_model=se_phi_out,
                          bt_walk_m2_s=beta, effective_dof=float(nu_eff), dof_inflation=k_t)
         else:
-            se = "ar1"  # fewer than 5 ensembles: no BT scatter, the AR(1) SE (in se_*_out)
+            se = "ar1"  # no BT scatter (fewer than 3 contiguous triples): the AR(1) SE
     se_note = ""
     if not nu >= MIN_SE_DOF:
         se_note = (f"no SE: {M} {'fix interval' if method == 'velocity' else 'fix'}(es) leave "
@@ -909,7 +935,8 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
     rng = np.random.default_rng(random_state)
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
-                    n_ensembles=last - first + 1, lat_ref=lat_ref)
+                    n_ensembles=last - first + 1, lat_ref=lat_ref,
+                    bt_walk=prep.bt_walk(X) if se == "model" else (np.nan, np.nan))
     return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last],
                            positions=positions, **out)
 
