@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import time
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -206,7 +207,9 @@ def test_p10_perfect_heading_correction_recovers_truth(p10):
         assert abs(f.phase_deg - phi) < 3 * f.phase_se_deg_ar1, (row.segment, row.kind)
         assert abs(f.amplitude - amp) < 3 * f.amplitude_se_ar1, (row.segment, row.kind)
         assert 30.0 <= f.rms_2d_m <= 70.0
-        assert f.phase_se_deg == f.phase_se_deg_ar1  # the default SE is the AR(1) one
+        # the default SE is the noise model's: the AR(1) GPS variance plus the BT walk
+        assert f.se_method.startswith("model") and f.phase_se_deg >= f.phase_se_deg_ar1
+        assert f.amplitude_se >= f.amplitude_se_ar1 and f.bt_walk_m2_s > 0
     seg4 = res.fits[4]
     assert seg4.segment == 4 and seg4.kind == "segment"
     assert 0.01 < seg4.fit.phase_se_deg_ar1 < 0.04  # §10.2 worked example: 0.021 deg
@@ -650,3 +653,52 @@ def test_too_few_fixes_give_nan_se_with_a_note():
 
     with pytest.raises(InsufficientDataError, match="left out"):
         final_values(None, bt_estimate_records(res))
+
+
+def test_bt_walk_rate_from_the_bt_velocity_scatter():
+    """β of white BT noise (per-component variance β/T_k, 5-min and 1-min ensembles) on a run
+    with a 40° turn and a speed ramp is recovered from the second differences within
+    4·√Var(ln β̂) + 0.03 (the stated sampling variance, plus the −2.7 % truncation bias)."""
+    from adcpkit.bottomtrack import _bt_walk_rate
+
+    rng = np.random.default_rng(5)
+    T = np.r_[np.full(150, 300.0), np.full(450, 60.0)]
+    course = np.deg2rad(np.where(np.arange(T.size) < 300, 30.0, 70.0))
+    speed = np.clip(np.arange(T.size) / 5.0, 0.0, 5.0)  # a ramp from rest
+    beta = 0.007
+    X = speed * np.exp(1j * course) + np.sqrt(beta / T) * (rng.standard_normal(T.size)
+                                                           + 1j * rng.standard_normal(T.size))
+    contiguous = np.ones(T.size - 1, bool)
+    contiguous[200] = False
+    b, var_ln = _bt_walk_rate(X, T, contiguous)
+    assert abs(np.log(b / beta)) < 4 * np.sqrt(var_ln) + 0.03, (b, var_ln)
+    assert 1.94 / T.size < var_ln < 1.94 / (T.size - 20)
+    assert np.isnan(_bt_walk_rate(X[:4], T[:4], contiguous[:3])[0])
+
+
+def test_modern_gps_bt_se_includes_the_bt_random_walk():
+    """Modern preset (1-s fixes, σ_p = 3 m, τ = 60 s; one 40 × 5-min run), true dh applied,
+    16 seeds. With precise GPS the error of the integrated BT displacement is dominated by the
+    random walk of the BT velocity noise (method notes §4.3, eq. 4.7: ≈ 0.008° here), which the
+    GPS-residual (AR(1)) SE leaves out: its z-std is 2-4. The default noise-model SE must give
+    z-stds in [0.6, 1.45] (the sampling sd of a z-std from 16 values is 0.18; ±2.5 sd) and
+    |mean z| < 0.75 (A carries the simulator's metric-factor bias of ~+0.4 SE, see
+    docs/calibration.md); the AR(1) z-std stays above 1.8, so the test tells them apart."""
+    z, z_ar1 = [], []
+    for seed in range(16):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds, truth = adcpkit.simulate.cruise("modern", seed=seed, duration_days=1.0, dt=5.0)
+            res = bottomtrack_calibration(rotate(ds, dh=truth["dh"]), btplot=False,
+                                          subperiods=None)
+        for row in res.fits:
+            f = row.fit
+            e = (f.phase_deg - truth.attrs["phase_deg"], f.amplitude - truth.attrs["amplitude_bt"])
+            z.append((e[0] / f.phase_se_deg, e[1] / f.amplitude_se))
+            z_ar1.append((e[0] / f.phase_se_deg_ar1, e[1] / f.amplitude_se_ar1))
+    z, z_ar1 = np.array(z), np.array(z_ar1)
+    assert z.shape == (16, 2)
+    for k in range(2):
+        assert 0.6 <= z[:, k].std(ddof=1) <= 1.45, (k, z[:, k].std(ddof=1))
+        assert abs(z[:, k].mean()) < 0.75, (k, z[:, k].mean())
+        assert z_ar1[:, k].std(ddof=1) > 1.8, (k, z_ar1[:, k].std(ddof=1))
