@@ -4,7 +4,8 @@ Per seed: a 2-day p10-preset cruise with two BT runs after the initial transit (
 163 x 1-min ensembles, SA-era GPS at the ensemble ends), rotated with the true dh (a perfect
 heading correction), so the truth is (A_bt, phi + beta). Estimators on the same segments:
 
-- LS displacement: adcpkit default, [P10] eq. (4.3)-(4.5), with the AR(1)-inflated SE;
+- LS displacement: adcpkit default, [P10] eq. (4.3)-(4.5), with the default noise-model SE
+  (AR(1) GPS variance + the integrated-BT random walk, ``se="model"``);
 - LS velocity: eq. (4.1)-(4.2);
 - Btplot mean / median: CODAS ``Btplot`` per-interval ratio and angle, edited (§4.4).
 
@@ -14,7 +15,8 @@ Prints RMSE, bias and (for LS) the mean reported SE per estimator and run.
 the default ``"auto"`` on cruises with high-rate fixes (issue 13: which positions the fit
 compares with the integrated BT): the ``modern`` preset (1-s fixes, σ 3 m, τ 60 s; one
 40 × 5-min run) and the ``p10`` preset with 10-s fixes (σ 30 m, τ 180 s; 21 × 5-min and
-100 × 1-min runs, a 40° course change in each), true dh applied; z = (estimate − truth)/SE.
+100 × 1-min runs, a 40° course change in each), true dh applied; z = (estimate − truth)/SE
+with the default (noise-model) SE.
 
 Usage: python benchmarks/mc_bottomtrack.py [--seeds N] [--first-seed S] [--positions]
 """
@@ -115,8 +117,8 @@ def main() -> None:
         sa = f"{np.mean(e[:, 3]):8.5f}" if np.isfinite(e[:, 3]).all() else f"{'-':>8s}"
         print(f"{run:14s} {name:16s} {rp:9.4f} {np.mean(e[:, 0]):+9.4f} {sp} "
               f"{ra:8.5f} {np.mean(e[:, 1]):+8.5f} {sa}")
-    print("phi in degrees (counter-clockwise); A dimensionless; SE = reported (LS: AR(1)-inflated; "
-          "velocity: white-noise formula with the AR(1) factor of its own residuals)")
+    print("phi in degrees (counter-clockwise); A dimensionless; SE = reported (LS: noise model, "
+          "AR(1) GPS + BT random walk; velocity: the same with its own residuals' AR(1) factor)")
 
 
 if __name__ == "__main__":
