@@ -4,8 +4,8 @@ Stage 4 of the calibration chain (method notes §4, §8.2–8.3, §10.2). Entry 
 
 - :func:`bt_segments`: contiguous bottom-track segments after depth and speed editing (§4.1).
 - :func:`fit_displacement`: the [P10] displacement (integrated) complex least-squares fit with
-  intercept, eq. (4.3)–(4.5), with white, AR(1)-inflated or block-bootstrap standard errors; the
-  velocity form (4.1)–(4.2) as an option.
+  intercept, eq. (4.3)–(4.5), with noise-model (GPS + BT random walk, the default), white,
+  AR(1)-inflated or block-bootstrap standard errors; the velocity form (4.1)–(4.2) as an option.
 - :func:`fit_btplot`: the CODAS ``Btplot`` compatibility estimator (§4.4): per-interval speed
   ratio and angle difference, two fixed passes of 2.5-σ editing, median/mean/std.
 - :func:`bottomtrack_calibration`: all segments (and the attitude-only sub-periods of "mix"
@@ -1067,9 +1067,10 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         contiguous).
     method : {"displacement", "velocity"}, keyword-only
         Estimator (default "displacement").
-    se : {"white", "ar1", "bootstrap"}, keyword-only
-        SE reported in ``amplitude_se``/``phase_se_deg`` (default "ar1"; white and AR(1) are
-        always also stored).
+    se : {"model", "white", "ar1", "bootstrap"}, keyword-only
+        SE reported in ``amplitude_se``/``phase_se_deg`` (default "model": the AR(1) GPS
+        variance plus the integrated-BT random walk, with the small-sample inflation; module
+        docstring "Noise model"; white and AR(1) are always also stored).
     reject_sigma : float or None, keyword-only
         Iterative rejection of points with ``|r| > reject_sigma·rms₂D``, refitting each time
         (dimensionless; default None = off; 2.5 is the CODAS-style choice).
@@ -1694,8 +1695,8 @@ def bottomtrack_calibration(
         ``heading_correction`` on the BT velocities.
     method : {"displacement", "velocity"}, keyword-only
         Least-squares form (default "displacement", [P10]).
-    se : {"white", "ar1", "bootstrap"}, keyword-only
-        SE reported in the table (default "ar1").
+    se : {"model", "white", "ar1", "bootstrap"}, keyword-only
+        SE reported in the table (default "model", as :func:`fit_displacement`).
     reject_sigma : float or None, keyword-only
         Iterative rejection threshold in units of the 2-D rms (default None = off).
     min_depth, max_depth : float, keyword-only

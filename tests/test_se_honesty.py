@@ -20,7 +20,11 @@ bottom-track truth is φ plus the gyro error weighted as the fit weights it
 (``DisplacementFit.heading_weights``, not the plain segment mean), and the BT noise level is
 estimated with a smooth heading drift projected out of the residuals when an AR(1)-scaled F
 test finds one (``bottomtrack.HEADING_DRIFT_TERMS``, ``HEADING_DRIFT_ALPHA``); with the plain
-mean as truth and the raw residuals the gyro-only BT φ z-std was 1.152 (outside the band).
+mean as truth and the raw residuals the gyro-only BT φ z-std was 1.152 (outside the band). The BT
+SE is the default noise-model one (AR(1) GPS variance + the integrated-BT random walk with β
+from the BT velocity scatter, small-sample inflation below 16 effective dof); with the
+inflation at every dof the gyro-only BT z-stds were 0.84 (conservative). The modern-GPS case,
+where the walk dominates, is checked in tests/test_bottomtrack.py (quick, 16 seeds).
 """
 
 from __future__ import annotations
