@@ -138,6 +138,8 @@ __all__ = [
     "MIN_SE_DOF",
     "DENSE_FIX_FRACTION",
     "HEADING_DRIFT_ALPHA",
+    "MIN_EFFECTIVE_DOF",
+    "INFLATE_BELOW_DOF",
 ]
 
 #: UHDAS per-sonar BT depth limits (min, max), m (pycurrents ``uhdas_defaults``; method notes §4.1).
