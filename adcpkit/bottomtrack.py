@@ -4,8 +4,8 @@ Stage 4 of the calibration chain (method notes §4, §8.2–8.3, §10.2). Entry 
 
 - :func:`bt_segments`: contiguous bottom-track segments after depth and speed editing (§4.1).
 - :func:`fit_displacement`: the [P10] displacement (integrated) complex least-squares fit with
-  intercept, eq. (4.3)–(4.5), with white, AR(1)-inflated or block-bootstrap standard errors; the
-  velocity form (4.1)–(4.2) as an option.
+  intercept, eq. (4.3)–(4.5), with noise-model (GPS + BT random walk, the default), white,
+  AR(1)-inflated or block-bootstrap standard errors; the velocity form (4.1)–(4.2) as an option.
 - :func:`fit_btplot`: the CODAS ``Btplot`` compatibility estimator (§4.4): per-interval speed
   ratio and angle difference, two fixed passes of 2.5-σ editing, median/mean/std.
 - :func:`bottomtrack_calibration`: all segments (and the attitude-only sub-periods of "mix"
@@ -48,8 +48,37 @@ Design choices
   transducer first (:func:`adcpkit.navigation.translate_fixes`, pitfall 17): ``ω × r`` in turns
   otherwise enters the residuals. A is the BT scale factor; it is not forced to the water-track
   one (pitfall 14).
-- SEs contain GPS and BT noise only. Residual heading error over a segment (a "model" heading
-  correction) is not in them (method notes §10.2): add σ_hdg before comparing segments.
+- SEs contain GPS and BT noise, plus the recorded ``heading_correction_se`` of the period when
+  there is one (averaged with the fit's heading weights). [DERIVED] A heading error ε_k in
+  ensemble k moves the fitted phase by ``Σ g_k ε_k`` (``DisplacementFit.heading_weights``,
+  first order; g ∝ t(T − t) on a straight run for the displacement fit): gyro-only BT recovers
+  φ + that weighted mean gyro error, not the plain segment mean (pitfall 13).
+- [DERIVED] Noise level: a heading error that drifts through a segment bends the track against
+  the integrated BT, a smooth misfit that s and ρ would take for GPS noise. Two drift terms
+  (the position change of a heading error linear and quadratic in time) are projected out of
+  the residuals before s and ρ when an F test scaled for AR(1) noise finds them
+  (``HEADING_DRIFT_TERMS``, ``HEADING_DRIFT_ALPHA``); the estimate itself is unchanged.
+- Fewer than ``MIN_SE_DOF`` residual degrees of freedom: the estimate with NaN SEs and a note
+  (``DisplacementFit.se_note``, ``BottomTrackResult.notes``), never a tiny SE.
+- Positions compared with the integrated BT: ``positions="auto"`` (default) uses the fixes
+  interpolated to the ensemble edges, where the integrated ensemble-mean BT is exact, when
+  there are several fixes per ensemble, and the fixes themselves otherwise
+  (:func:`fit_displacement`).
+- [DERIVED] Noise model (``se="model"``, default): the fit's position misfit is GPS noise
+  (its AR(1) variance: the ``se="ar1"`` SE) plus the random walk that white BT velocity noise
+  integrates to (§4.3 eq. 4.7), which dominates with modern GPS (the GPS-residual SE alone
+  was ~3× too small there). Walk variance of the estimate ``ẑ = Σ λ_j P_j``:
+  ``β·Σ_k T_k·|Σ_j λ_j a_jk|²`` per component (``a_jk`` the part of ensemble k integrated up to
+  position j), β from the BT velocity scatter (second differences of the ensemble BT
+  velocities, per-ensemble variance β/T_k ∝ 1/ping count; :func:`_bt_walk_rate`). The two
+  are added (the residual SE holds a little of the walk too: conservative by ≤ 4 % with
+  modern GPS). Small samples: Satterthwaite ``1/ν = f_p²/ν_p + f_β²/ν_β`` (shares f,
+  ``ν_p = 2M(1−ρ)/(1+ρ) − 4 − d``, ``ν_β`` of β̂), and the SE times ``√(ν/(ν − 2))`` when
+  ν < :data:`INFLATE_BELOW_DOF` (ν floored at :data:`MIN_EFFECTIVE_DOF`), so that short,
+  strongly correlated segments get an SE that a t-distributed z needs. A GLS by REML of
+  (σ_p, τ, β) from the positions was tried: β is poorly determined from one segment's
+  positions (a handful of low-frequency modes carry it; 0 in 5 of 24 modern runs), and with β
+  from the BT scatter it gave the same z-stds as this simpler sum.
 - [ASSUMPTION] Bootstrap SE: moving-block bootstrap of the residuals (rescaled by
   ``√(2M/(2M−4))`` for the 4 fitted parameters), block length ``3/(−ln ρ)`` fixes, 500 draws.
 - Segments end at a BT gap, a time gap between ensembles longer than ``max_gap_s`` (default 6 s
@@ -84,6 +113,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 import xarray as xr
+from scipy import stats as _stats
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
 from .geodesy import path_metres_from_lonlat
@@ -103,6 +133,13 @@ __all__ = [
     "SegmentFit",
     "BottomTrackResult",
     "bottomtrack_calibration",
+    "HEADING_DRIFT_TERMS",
+    "TURN_WARNING_DEG",
+    "MIN_SE_DOF",
+    "DENSE_FIX_FRACTION",
+    "HEADING_DRIFT_ALPHA",
+    "MIN_EFFECTIVE_DOF",
+    "INFLATE_BELOW_DOF",
 ]
 
 #: UHDAS per-sonar BT depth limits (min, max), m (pycurrents ``uhdas_defaults``; method notes §4.1).
@@ -234,24 +271,40 @@ class _Prepared:
                       if "heading_correction_source" in cruise else None)
         self.hdg_se = (cruise["heading_correction_se"].values.astype(float)
                        if "heading_correction_se" in cruise and "bottom" in targets else None)
+        self._bt_walk: list[tuple[np.ndarray, tuple[float, float]]] = []
+
+    def bt_walk(self, X: np.ndarray) -> tuple[float, float]:
+        """(β, Var(ln β)) of the BT velocities `X` (the cruise's or the unrotated ones) over
+        the whole cruise (:func:`_bt_walk_rate`); ensembles closer than 6 s are contiguous."""
+        for arr, val in self._bt_walk:
+            if arr is X:
+                return val
+        contiguous = (self.ts[1:] - self.te[:-1]) <= 6.0
+        val = _bt_walk_rate(X, self.T, contiguous)
+        self._bt_walk.append((X, val))
+        return val
 
 
 def _with_heading_se(fit, prep, b0, b1):
     """The fit with the heading-correction uncertainty of the period added to its phase SE.
 
     [DERIVED] The dh error is strongly correlated over a segment (a fill error varies over
-    hours, a segment lasts 1-3 h), so the segment phase carries the mean of the per-ensemble
-    ``heading_correction_se`` over the period as one common error, added in quadrature to the
-    GPS/BT term (method notes §10.2: ``⊕ σ_hdg,segment``). The amplitude is not affected.
-    Unchanged when the cruise records no ``heading_correction_se``.
+    hours, a segment lasts 1-3 h), so the segment phase carries the per-ensemble
+    ``heading_correction_se`` averaged with the fit's heading weights (the phase moves by
+    ``Σ g_k·δ_k`` for dh errors δ_k, :attr:`DisplacementFit.heading_weights`) as one common
+    error, added in quadrature to the GPS/BT term (method notes §10.2: ``⊕ σ_hdg,segment``).
+    The amplitude is not affected. Unchanged when the cruise records no
+    ``heading_correction_se``.
     """
     if prep.hdg_se is None:
         return fit
     h = prep.hdg_se[b0:b1 + 1]
-    h = h[np.isfinite(h)]
-    if h.size == 0:
+    ok = np.isfinite(h)
+    if not ok.any():
         return fit
-    s_h = float(np.mean(h))
+    g = fit.heading_weights
+    g_sum = float(np.sum(g[ok]))
+    s_h = abs(float(np.sum(g[ok] * h[ok])) / g_sum) if g_sum > 0 else float(np.mean(h[ok]))
     return dataclasses.replace(fit, phase_se_deg=float(np.hypot(fit.phase_se_deg, s_h)),
                                se_method=f"{fit.se_method} + heading ({s_h:.3f} deg)")
 
@@ -393,8 +446,10 @@ class DisplacementFit:
         heading correction's reference: φ + β after an attitude correction).
     amplitude_se, phase_se_deg : float
         Standard errors of A (dimensionless) and φ (degrees) by `se_method`.
-    se_method : {"white", "ar1", "bootstrap"}
-        How `amplitude_se` and `phase_se_deg` were computed.
+    se_method : {"model", "white", "ar1", "bootstrap"}
+        How `amplitude_se` and `phase_se_deg` were computed ("model": the fitted GPS + BT
+        random-walk noise model with its small-sample inflation, the default; "ar1" also when
+        that fit failed).
     amplitude_se_white, phase_se_deg_white : float
         White-noise SEs, eq. (4.5) (or (4.2)).
     amplitude_se_ar1, phase_se_deg_ar1 : float
@@ -427,9 +482,38 @@ class DisplacementFit:
     lat_ref : float
         Mean latitude of the fixes, degrees north (for reference: the positions are path
         metres on WGS84 with the radii at each fix interval, not one metric factor).
+    se_note : str
+        Empty, or why every SE is NaN: too few effective degrees of freedom
+        (:data:`MIN_SE_DOF`) for an honest SE; the estimate is kept.
+    positions : {"edges", "fixes"}
+        The positions compared with the integrated BT (``positions="auto"`` resolved).
+    heading_weights : numpy.ndarray
+        One per ensemble of the period (dimensionless, summing to 1): to first order the fitted
+        phase is ``φ + Σ_k g_k·ε_k`` for a heading error ε_k in ensemble k (a gyro error, or
+        a heading-correction error). The recovered φ carries this weighted mean, not the plain
+        mean over the segment (pitfall 13): the displacement fit with intercept weights a
+        straight run's middle most (``g ∝ t(T − t)``), the velocity form by ``|X|²``.
+    amplitude_heading_weights : numpy.ndarray
+        One per ensemble (summing to 0): ``ln A`` moves by ``Σ_k h_k·ε_k`` (ε in radians); a
+        heading error that varies along a curved track changes A, a constant one does not.
     residuals : xarray.Dataset
         ``east_m``, ``north_m`` (fit residual, m) and ``used`` on ``fix_time`` (interval
         mid-times for the velocity form), for plotting.
+    amplitude_se_model, phase_se_deg_model : float
+        SEs of A (dimensionless) and φ (degrees, before the heading term) from the noise model
+        (``se="model"``; NaN otherwise): ``√(v_p + β·W)·dof_inflation``, v_p the AR(1)
+        variance of the GPS-residual SE (`amplitude_se_ar1`²) and ``β·W`` the variance the
+        integrated-BT random walk gives the estimate (module docstring, "Noise model").
+    bt_walk_m2_s : float
+        β, the growth rate of the integrated-BT random walk per component, m² s⁻¹, from the
+        BT velocity scatter (a BT velocity noise of √(β/T) m/s per component in an ensemble
+        of T s).
+    effective_dof : float
+        Satterthwaite degrees of freedom of the model variance (dimensionless).
+    dof_inflation : float
+        ``√(ν/(ν − 2))`` with ν = max(`effective_dof`, :data:`MIN_EFFECTIVE_DOF`) when ν <
+        :data:`INFLATE_BELOW_DOF`, else 1: the factor that gives a t-distributed z a unit
+        standard deviation (dimensionless).
     """
 
     method: str
@@ -456,7 +540,16 @@ class DisplacementFit:
     end_time: np.datetime64
     radius_of_gyration_m: float
     lat_ref: float
+    se_note: str
+    positions: str
+    heading_weights: np.ndarray = field(repr=False)
+    amplitude_heading_weights: np.ndarray = field(repr=False)
     residuals: xr.Dataset = field(repr=False)
+    amplitude_se_model: float = np.nan
+    phase_se_deg_model: float = np.nan
+    bt_walk_m2_s: float = np.nan
+    effective_dof: float = np.nan
+    dof_inflation: float = np.nan
 
     @property
     def z(self) -> complex:
@@ -480,10 +573,170 @@ def _rho(r: np.ndarray) -> float:
     return float(np.real(np.sum(np.conj(r[:-1]) * r[1:])) / den)
 
 
+#: Fewest residual degrees of freedom for an SE: ``ν = 2M − 4 − d`` (M fixes, d the
+#: heading-drift terms projected out; velocity form 2M − 2 for M intervals). Below it the SEs
+#: are NaN with a note: the SE is itself estimated from ν dof, so z = error/SE is t-like with
+#: std √(ν/(ν − 2)), above 1.15 for ν < 8 (the displacement fit needs at least 7 fixes).
+#: Correlated GPS noise leaves fewer effective dof, ``2M(1 − ρ)/(1 + ρ) − 4 − d``; that count
+#: is not used (docs/calibration.md, BT limits: short 1-min segments).
+MIN_SE_DOF = 8.0
+
+#: Smooth heading-drift terms (Legendre degrees 1..n in time over the period) projected out of
+#: the displacement residuals before the noise level and ρ are estimated (module docstring).
+HEADING_DRIFT_TERMS = 2
+
+
+#: Significance level of the test that keeps the heading-drift projection (F test, AR(1)-scaled).
+HEADING_DRIFT_ALPHA = 0.01
+
+
+def _drift_significant(r, r_d, M, p, rho_c) -> bool:
+    """Is the smooth heading drift real? F test of the drop in the residual sum of squares
+    when the p drift terms are projected out, against the noise left, with the AR(1) noise's
+    low-frequency power ``(1+ρ)/(1−ρ)`` (smooth regressors take that much per term from
+    correlated noise) and ``2M(1−ρ)/(1+ρ) − 4 − p`` effective degrees of freedom."""
+    rss0, rss1 = float(np.sum(np.abs(r) ** 2)), float(np.sum(np.abs(r_d) ** 2))
+    k = (1.0 + rho_c) / (1.0 - rho_c)
+    nu = 2.0 * M / k - 4.0 - p
+    if nu < 1.0 or rss1 <= 0.0:
+        return False
+    F = ((rss0 - rss1) / p) / (rss1 / (2 * M - 4 - p)) / k
+    return bool(F > _stats.f.ppf(1.0 - HEADING_DRIFT_ALPHA, p, nu))
+
+
+def _without_heading_drift(r, tf, edges, X, z, D, n_terms):
+    """Displacement residuals `r` (at fix times `tf`) less their least-squares fit by a smooth
+    heading drift: for each Legendre degree m = 1..n_terms in time over the period, the
+    position change ``i·z·∫ L_m(τ)·X dt`` a heading error shaped L_m would make (real
+    coefficients), fitted jointly with the start position and z (which already absorb a
+    constant heading error)."""
+    if n_terms <= 0 or 2 * r.size <= 4 + n_terms:
+        return r
+    cols = [np.ones(r.size), 1j * np.ones(r.size), D, 1j * D]
+    cols += _drift_columns(tf, edges, X, z, n_terms)
+    B = np.array(cols).T
+    Br = np.vstack([B.real, B.imag])
+    y = np.concatenate([r.real, r.imag])
+    coef, *_ = np.linalg.lstsq(Br, y, rcond=None)
+    e = y - Br @ coef
+    return e[:r.size] + 1j * e[r.size:]
+
+
+def _drift_columns(tf, edges, X, z, n_terms) -> list:
+    """Position change ``i·z·∫ L_m(τ)·X dt`` at `tf` of a heading error shaped like the Legendre
+    polynomial L_m in time over the period, m = 1..n_terms (complex, m per radian)."""
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    tau = 2.0 * (mid - edges[0]) / (edges[-1] - edges[0]) - 1.0
+    cols = []
+    for m in range(1, n_terms + 1):
+        v = np.polynomial.legendre.legval(tau, [0.0] * m + [1.0]) * X
+        Vc = np.concatenate([[0j], np.cumsum(v * np.diff(edges))])
+        cols.append(1j * z * (np.interp(tf, edges, Vc.real) + 1j * np.interp(tf, edges, Vc.imag)))
+    return cols
+
+
+# --------------------------------------------------------------------------------------------
+# noise model: GPS position noise (AR(1)) + the random walk of the integrated BT noise
+# --------------------------------------------------------------------------------------------
+
+#: Fewest effective degrees of freedom credited to a model SE (its small-sample inflation
+#: ``√(ν/(ν − 2))`` is at most √3 = 1.73).
+MIN_EFFECTIVE_DOF = 3.0
+
+#: The small-sample inflation is applied below this effective dof (above it, < 7 %, and the
+#: p10 Monte Carlo showed the uninflated SE of long runs already slightly conservative:
+#: z-std 0.84-0.88 with it, 0.90-0.97 without; docs/calibration.md, "Bottom-track SEs").
+INFLATE_BELOW_DOF = 16.0
+
+
+def _walk_weights(lam, tf, edges) -> np.ndarray:
+    """``w_k = Σ_j λ_j a_jk`` without the M×K matrix (as in :func:`_heading_influence`)."""
+    K = edges.size - 1
+    de = np.diff(edges)
+    k = np.clip(np.searchsorted(edges, tf, side="right") - 1, 0, K - 1)
+    f = np.clip((tf - edges[k]) / de[k], 0.0, 1.0)
+    inside = np.zeros(K, complex)
+    whole = np.zeros(K, complex)
+    for part, unit in ((np.real, 1.0), (np.imag, 1j)):
+        inside += unit * np.bincount(k, weights=part(lam) * f, minlength=K)
+        whole += unit * np.bincount(k, weights=part(lam), minlength=K)
+    later = np.concatenate([np.cumsum(whole[::-1])[::-1][1:], [0.0]])
+    return later + inside
+
+
+def _bt_walk_rate(X, T, contiguous) -> tuple[float, float]:
+    """Growth rate β (m² s⁻¹) of the integrated-BT random walk from the BT velocity scatter.
+
+    [DERIVED] White BT velocity noise of variance β/T_k per component in an ensemble of T_k s
+    (inversely proportional to its ping count) makes the second difference
+    ``X_{k+1} − 2X_k + X_{k−1}`` a complex normal of per-component variance
+    ``β·(1/T_{k+1} + 4/T_k + 1/T_{k−1})``; the ship's smooth velocity changes cancel, so the
+    normalised ``|Δ²X|²`` are exponential with mean 2β. Pooled over every contiguous triple of
+    BT ensembles of the cruise (β is a property of the instrument and its setup; a 6-ensemble
+    segment alone gave β̂ several times too large from its speed ramp). Turns, speed changes
+    and ramps make some of them large: they are dropped (above the exponential's 99.5 % point,
+    10.6β, with β from the median, twice), and β̂ is half the mean of the rest (truncation
+    bias −2.7 %, ignored). Ship velocity changes within a few ensembles (seas, helm) stay in
+    it, so β̂ errs high (a conservative SE). Returns (β̂, Var(ln β̂)), the latter ``1.94/n``
+    (the 1/n of an exponential mean times 1.94 for the overlap of adjacent second
+    differences); (NaN, NaN) without 3 contiguous triples.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        BT velocities, complex m/s, one per ensemble (NaN where none).
+    T : numpy.ndarray
+        Ensemble lengths, s.
+    contiguous : numpy.ndarray
+        Bool, one per pair of consecutive ensembles: no time gap between them.
+    """
+    ok = (np.isfinite(X[2:]) & np.isfinite(X[1:-1]) & np.isfinite(X[:-2])
+          & contiguous[1:] & contiguous[:-1] & (T[2:] > 0) & (T[1:-1] > 0) & (T[:-2] > 0))
+    if ok.sum() < 3:
+        return np.nan, np.nan
+    i = np.flatnonzero(ok) + 1
+    d2 = X[i + 1] - 2.0 * X[i] + X[i - 1]
+    u2 = np.abs(d2) ** 2 / (1.0 / T[i + 1] + 4.0 / T[i] + 1.0 / T[i - 1])
+    keep = np.ones(u2.size, bool)
+    for _ in range(2):
+        beta0 = float(np.median(u2[keep])) / (2.0 * np.log(2.0))
+        keep = u2 <= 2.0 * beta0 * np.log(200.0)
+        if not keep.any():  # a zero scatter (noise-free BT)
+            return beta0, 1.94 / u2.size
+    return float(np.mean(u2[keep])) / 2.0, 1.94 / int(keep.sum())
+
+
+def _heading_influence(lam, tf, edges, X):
+    """Influence of a per-ensemble heading error on the fitted factor (first order).
+
+    The estimators are linear in the positions, ``ẑ = Σ_j λ_j P_j``. A heading error ε_k
+    (radians, counter-clockwise) in ensemble k rotates its true ground velocity, so the
+    positions move by ``z·Σ_k a_jk·iε_k·X_k·Δe_k`` (``a_jk`` the part of ensemble k integrated
+    up to fix j) and ``ẑ/z = 1 + i·Σ_k q_k ε_k`` with ``q_k = X_k·Δe_k·Σ_j λ_j a_jk``. The
+    phase moves by ``Σ_k Re(q_k)·ε_k`` and ln A by ``−Σ_k Im(q_k)·ε_k``; ``Σ_k q_k = 1``.
+    Returns (phase weights, amplitude weights), one per ensemble.
+    """
+    K = X.size
+    de = np.diff(edges)
+    k = np.clip(np.searchsorted(edges, tf, side="right") - 1, 0, K - 1)
+    f = np.clip((tf - edges[k]) / de[k], 0.0, 1.0)
+    inside = np.zeros(K, complex)
+    whole = np.zeros(K, complex)
+    for part in (np.real, np.imag):
+        unit = 1.0 if part is np.real else 1j
+        inside += unit * np.bincount(k, weights=part(lam) * f, minlength=K)
+        whole += unit * np.bincount(k, weights=part(lam), minlength=K)
+    # Σ over fixes in later ensembles (a_jk = 1) plus the part inside ensemble k
+    later = np.concatenate([np.cumsum(whole[::-1])[::-1][1:], [0.0]])
+    q = X * de * (later + inside)
+    return np.real(q), -np.imag(q)
+
+
 def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fixes, t0,
-              n_ensembles, lat_ref):
+              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan)):
     """The fit on arrays: fix times `tf` (s), positions `P` (complex m), ensemble edges (s),
-    BT velocities `X` (complex m/s, one per ensemble between consecutive edges)."""
+    BT velocities `X` (complex m/s, one per ensemble between consecutive edges), `bt_walk`
+    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``."""
     Dcum = np.concatenate([[0.0 + 0.0j], np.cumsum(X * np.diff(edges))])
     D = np.interp(tf, edges, Dcum.real) + 1j * np.interp(tf, edges, Dcum.imag)
     if method == "velocity":
@@ -532,6 +785,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     phi = float(np.angle(z))
     M = int(used.sum())
     r = r_all[used]
+    n_drift = 0
     if method == "velocity":
         s = float(np.sqrt(np.sum(np.abs(r_vel) ** 2) / (2 * M - 2)))
         se_A = s / np.sqrt(Sxx)
@@ -539,19 +793,28 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         rho_c = float(np.clip(rho, -0.95, 0.99))
         Rg = float(np.sqrt(np.mean(np.abs(D - D.mean()) ** 2)))
     else:
-        s = float(np.sqrt(np.sum(np.abs(r) ** 2) / (2 * M - 4)))
-        se_A = s / np.sqrt(Sdd)
-        rho = _rho(r)
+        # the noise level from the residuals with a smooth heading drift projected out
         # small-sample bias of the residual autocorrelation after an intercept-and-trend-like
         # fit, E[rho_hat] ~ rho - (2 + 4 rho)/M, undone before the inflation [ASSUMPTION]
-        rho_c = float(np.clip((M * rho + 2.0) / (M - 4.0), 0.0, 0.99))
+        def _rho_corrected(res):
+            return float(np.clip((M * _rho(res) + 2.0) / (M - 4.0), 0.0, 0.99))
+
+        r_noise, n_drift = r, 0
+        if 2 * M - 4 - HEADING_DRIFT_TERMS > 0:  # residual dof remain (3 fixes: none)
+            r_d = _without_heading_drift(r, tf[used], edges, X, z, D[used], HEADING_DRIFT_TERMS)
+            if _drift_significant(r, r_d, M, HEADING_DRIFT_TERMS, _rho_corrected(r_d)):
+                r_noise, n_drift = r_d, HEADING_DRIFT_TERMS
+        s = float(np.sqrt(np.sum(np.abs(r_noise) ** 2) / (2 * M - 4 - n_drift)))
+        rho = _rho(r_noise)
+        se_A = s / np.sqrt(Sdd)
+        rho_c = _rho_corrected(r_noise)
         Rg = float(np.sqrt(Sdd / M))
     infl = float(np.sqrt((1 + rho_c) / (1 - rho_c)))  # pitfall 19
     se_A_white = float(se_A)
     se_phi_white = float(np.rad2deg(se_A / A))
     if se == "white":
         se_A_out, se_phi_out = se_A_white, se_phi_white
-    elif se == "ar1":
+    elif se in ("ar1", "model"):  # "model": replaced below once the position weights λ exist
         se_A_out, se_phi_out = se_A_white * infl, se_phi_white * infl
     else:  # moving-block bootstrap of the residuals
         ell = -1.0 / np.log(rho_c) if rho_c > 0 else 0.3
@@ -564,14 +827,59 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
             Wb = z * Xv[None, :] + rb
             zb = (Wb @ np.conj(Xv)) / Sxx
         else:
-            rb = r[ii] * np.sqrt(2 * M / (2 * M - 4))
+            rb = r_noise[ii] * np.sqrt(2 * M / (2 * M - 4 - n_drift))
             Du = D[used]
             dD = Du - Du.mean()
             Pb = c + z * Du[None, :] + rb
             zb = ((Pb - Pb.mean(axis=1, keepdims=True)) @ np.conj(dD)) / Sdd
         se_A_out = float(np.std(np.abs(zb), ddof=1))
         se_phi_out = float(np.rad2deg(np.std(np.angle(zb / z), ddof=1)))
+    # the estimator as weights on the positions, ẑ = Σ λ_j P_j, for the heading influence
+    lam = np.zeros(P.size, complex)
+    if method == "velocity":
+        okidx = np.flatnonzero(np.diff(tf) > 0)[used]
+        c_i = np.conj(Xv) / dt[used] / Sxx
+        np.add.at(lam, okidx + 1, c_i)
+        np.add.at(lam, okidx, -c_i)
+    else:
+        Du = D[used]
+        lam[used] = np.conj(Du - Du.mean()) / Sdd
+    g_phase, g_amp = _heading_influence(lam, tf, edges, X)
     t_res_s = t_res if method == "velocity" else tf
+    nu = 2.0 * M - 2.0 if method == "velocity" else 2.0 * M - 4.0 - n_drift
+    model = dict(amplitude_se_model=np.nan, phase_se_deg_model=np.nan, bt_walk_m2_s=np.nan,
+                 effective_dof=np.nan, dof_inflation=np.nan)
+    if se == "model" and nu >= MIN_SE_DOF:
+        u = used if method == "displacement" else np.zeros(P.size, bool)
+        if method == "velocity":  # the λ of the velocity form live on the interval ends
+            u[okidx] = u[okidx + 1] = True
+        beta, var_ln_beta = bt_walk
+        walk = float(np.sum(np.diff(edges) * np.abs(_walk_weights(lam[u], tf[u], edges)) ** 2))
+        v_gps = (se_A_white * infl) ** 2
+        v = v_gps + beta * walk if np.isfinite(beta) else np.nan
+        r_c = max(rho_c, 0.0)
+        nu_gps = 2.0 * M * (1.0 - r_c) / (1.0 + r_c) - (2.0 if method == "velocity" else 4.0 + n_drift)
+        f_walk = beta * walk / v if v > 0 else 0.0
+        den = ((1.0 - f_walk) ** 2 / nu_gps if nu_gps > 0 else np.inf) + f_walk ** 2 * var_ln_beta / 2.0
+        nu_eff = 1.0 / den if den > 0 else np.inf
+        if np.isfinite(v) and v > 0:
+            nu_used = max(float(nu_eff), MIN_EFFECTIVE_DOF)
+            k_t = float(np.sqrt(nu_used / (nu_used - 2.0))) if nu_used < INFLATE_BELOW_DOF else 1.0
+            se_A_out = float(np.sqrt(v) * k_t)
+            se_phi_out = float(np.rad2deg(se_A_out / A))
+            model = dict(amplitude_se_model=se_A_out, phase_se_deg_model=se_phi_out,
+                         bt_walk_m2_s=beta, effective_dof=float(nu_eff), dof_inflation=k_t)
+        else:
+            se = "ar1"  # no BT scatter (fewer than 3 contiguous triples): the AR(1) SE
+    se_note = ""
+    if not nu >= MIN_SE_DOF:
+        se_note = (f"no SE: {M} {'fix interval' if method == 'velocity' else 'fix'}(es) leave "
+                   f"{max(nu, 0.0):.0f} residual degrees of freedom, fewer than {MIN_SE_DOF:g}; an "
+                   "SE estimated from so few would be too small too often")
+        se_A_white = se_phi_white = se_A_out = se_phi_out = np.nan
+        infl_se = np.nan
+    else:
+        infl_se = infl
     res_time = (np.int64(t0) + np.round(t_res_s * 1e9).astype("int64")).astype("datetime64[ns]")
     residuals = xr.Dataset(
         {
@@ -586,17 +894,20 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     )
     return dict(method=method, amplitude=A, phase_deg=float(np.rad2deg(phi)),
                 amplitude_se=float(se_A_out), phase_se_deg=float(se_phi_out), se_method=se,
+                **model,
                 amplitude_se_white=se_A_white, phase_se_deg_white=se_phi_white,
-                amplitude_se_ar1=se_A_white * infl, phase_se_deg_ar1=se_phi_white * infl,
+                amplitude_se_ar1=se_A_white * infl_se, phase_se_deg_ar1=se_phi_white * infl_se,
+                se_note=se_note,
                 rho=float(rho), rho_used=rho_c, ar1_inflation=infl, s=s,
                 rms_2d_m=float(np.sqrt(np.mean(np.abs(r) ** 2))), intercept_m=complex(c),
                 n_used=M, n_total=int(n_total), n_ensembles=int(n_ensembles),
                 reject_sigma=None if reject_sigma is None else float(reject_sigma),
-                radius_of_gyration_m=Rg, lat_ref=float(lat_ref), residuals=residuals)
+                radius_of_gyration_m=Rg, lat_ref=float(lat_ref),
+                heading_weights=g_phase, amplitude_heading_weights=g_amp, residuals=residuals)
 
 
 def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
-               n_boot, random_state, min_fixes, positions="fixes") -> DisplacementFit:
+               n_boot, random_state, min_fixes, positions="auto") -> DisplacementFit:
     sl = slice(first, last + 1)
     Xs = X[sl]
     if not np.isfinite(Xs).all():
@@ -617,13 +928,36 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
             f"{prep.dday_end[last]:.4f}; the fit needs at least {min_fixes}")
     lat_ref = float(np.mean(prep.flat[sel]))
     x, y = path_metres_from_lonlat(prep.flon[sel], prep.flat[sel])
+    if positions == "auto":
+        positions = "edges" if _dense_fixes(tf, edges) else "fixes"
     if positions == "edges":
         tf, x, y = _positions_at_edges(tf, x, y, edges, prep.max_fix_gap_s)
+    else:
+        _warn_fixes_in_turns(tf, edges, Xs, prep.dday_start[first])
     rng = np.random.default_rng(random_state)
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
-                    n_ensembles=last - first + 1, lat_ref=lat_ref)
-    return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last], **out)
+                    n_ensembles=last - first + 1, lat_ref=lat_ref,
+                    bt_walk=prep.bt_walk(X) if se == "model" else (np.nan, np.nan))
+    return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last],
+                           positions=positions, **out)
+
+
+#: ``positions="auto"`` compares at the ensemble edges when the median fix interval is at most
+#: this fraction of the median ensemble length (several fixes per ensemble), else at the fixes.
+DENSE_FIX_FRACTION = 0.25
+
+
+def _dense_fixes(tf, edges) -> bool:
+    """Several fixes per ensemble (``positions="auto"``): interpolating them to the edges is then
+    accurate (the error of a linear interpolation over a fix interval is the sagitta over that
+    interval, ≤ 1/16 of the ensemble's) and keeps the fixes' noise nearly as it is; with about
+    one fix per ensemble, interpolating to the edges would only move the sagitta error from the
+    BT to the GPS side and average adjacent fixes' noise, which makes the SE conservative (a
+    30-s clock offset: BT φ z-std 0.82 against 0.99 at the fixes, 32 seeds)."""
+    if tf.size < 2:
+        return False
+    return float(np.median(np.diff(tf))) <= DENSE_FIX_FRACTION * float(np.median(np.diff(edges)))
 
 
 def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
@@ -638,9 +972,31 @@ def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
     return e, np.interp(e, tf, x), np.interp(e, tf, y)
 
 
+#: Course change between consecutive BT ensembles, degrees, above which ``positions="fixes"``
+#: with fixes inside the ensembles warns of the turn bias.
+TURN_WARNING_DEG = 10.0
+
+
+def _warn_fixes_in_turns(tf, edges, X, dday0) -> None:
+    """Warn when dense fixes (``positions="fixes"`` chosen although "edges" would be exact)
+    sit inside turning ensembles; with about one fix per ensemble there is no better choice."""
+    inner = ~np.isin(tf, edges)
+    if not inner.any() or X.size < 2 or not _dense_fixes(tf, edges):
+        return
+    turn = np.abs(np.rad2deg(np.angle(X[1:] / X[:-1])))
+    if np.nanmax(turn, initial=0.0) > TURN_WARNING_DEG:
+        warnings.warn(
+            f"bottom-track period at dday {dday0:.4f}: positions='fixes' with {int(inner.sum())} fix(es) "
+            f"inside the ensembles and course changes of up to {np.nanmax(turn):.0f} deg between "
+            "ensembles; mid-ensemble fixes lie off the linearly interpolated BT displacement in "
+            "turns (A - 1 = +9e-3, phi = -0.15 deg on a noise-free grid with 5-min ensembles and "
+            "10-s fixes); use positions='edges' or 'auto' (the default)", CalibrationQualityWarning,
+            stacklevel=4)
+
+
 def _check_positions_option(positions) -> None:
-    if positions not in ("fixes", "edges"):
-        raise ValueError(f"positions must be 'fixes' or 'edges'; found {positions!r}")
+    if positions not in ("auto", "fixes", "edges"):
+        raise ValueError(f"positions must be 'auto', 'edges' or 'fixes'; found {positions!r}")
 
 
 def _check_fit(fit: DisplacementFit, where: str) -> None:
@@ -690,11 +1046,11 @@ def _resolve_period(prep: _Prepared, cruise, segment) -> tuple[int, int]:
 
 def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      method: Literal["displacement", "velocity"] = "displacement",
-                     se: Literal["white", "ar1", "bootstrap"] = "ar1",
+                     se: Literal["model", "white", "ar1", "bootstrap"] = "model",
                      reject_sigma: float | None = None, min_fixes: int = 5,
                      max_fix_gap_s: float = 360.0, n_boot: int = 500,
                      random_state: int | None = 0,
-                     positions: Literal["fixes", "edges"] = "fixes") -> DisplacementFit:
+                     positions: Literal["auto", "edges", "fixes"] = "auto") -> DisplacementFit:
     """Complex least-squares fit ``navigation = A·e^{iφ}·BT`` over one bottom-track period.
 
     Displacement form ([P10], adcpkit default; method notes §4.3): ``P_j = c + z·D_j + e_j``
@@ -713,9 +1069,10 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         contiguous).
     method : {"displacement", "velocity"}, keyword-only
         Estimator (default "displacement").
-    se : {"white", "ar1", "bootstrap"}, keyword-only
-        SE reported in ``amplitude_se``/``phase_se_deg`` (default "ar1"; white and AR(1) are
-        always also stored).
+    se : {"model", "white", "ar1", "bootstrap"}, keyword-only
+        SE reported in ``amplitude_se``/``phase_se_deg`` (default "model": the AR(1) GPS
+        variance plus the integrated-BT random walk, with the small-sample inflation; module
+        docstring "Noise model"; white and AR(1) are always also stored).
     reject_sigma : float or None, keyword-only
         Iterative rejection of points with ``|r| > reject_sigma·rms₂D``, refitting each time
         (dimensionless; default None = off; 2.5 is the CODAS-style choice).
@@ -727,20 +1084,28 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Seed of the bootstrap (default 0).
-    positions : {"fixes", "edges"}, keyword-only
-        Positions the fit compares with the integrated BT: every fix (default, today's
-        behaviour), or the fix positions interpolated to the ensemble edges, where the
-        integrated ensemble-mean BT is exact. With high-rate fixes and turns inside BT
-        ensembles "fixes" is biased (fixes in mid-ensemble lie off the linearly interpolated
-        BT displacement by up to the sagitta of the turn: A − 1 = +9·10⁻³, φ = −0.15° on a
-        noise-free survey grid with 5-min ensembles and 10-s fixes); "edges" is exact there
-        but uses fewer points (docs/calibration.md, "Remaining accuracy limits").
+    positions : {"auto", "edges", "fixes"}, keyword-only
+        Positions the fit compares with the integrated BT. "edges": the fix positions
+        interpolated to the ensemble edges, where the integrated ensemble-mean BT is exact.
+        "fixes": every fix. "auto" (default): "edges" when the fixes are dense (median fix
+        interval ≤ :data:`DENSE_FIX_FRACTION` of the median ensemble length), else "fixes";
+        with fixes only at the ensemble ends (SA-era logging) all three are the same. With
+        high-rate fixes and turns inside BT ensembles "fixes" is biased: mid-ensemble fixes lie
+        off the linearly interpolated BT displacement by up to the sagitta of the turn
+        (A − 1 = +9·10⁻³, φ = −0.15° on a noise-free survey grid with 5-min ensembles and 10-s
+        fixes; "edges" is exact to 2·10⁻⁵), and a :class:`CalibrationQualityWarning` says so
+        when a period with dense fixes inside its ensembles turns by more than
+        :data:`TURN_WARNING_DEG` between consecutive ensembles. With about one fix per ensemble
+        (not at the edges, e.g. after a clock-offset shift) "edges" would average adjacent
+        fixes' noise and make the SE conservative, so "auto" keeps the fixes
+        (docs/calibration.md, "Remaining accuracy limits").
 
     Returns
     -------
     DisplacementFit
-        Its ``phase_se_deg`` includes the period's mean ``heading_correction_se`` in quadrature
-        when the cruise records one, as the segment rows of :func:`bottomtrack_calibration` do.
+        Its ``phase_se_deg`` includes the period's ``heading_correction_se`` (averaged with the
+        fit's heading weights) in quadrature when the cruise records one, as the segment rows of
+        :func:`bottomtrack_calibration` do.
 
     Raises
     ------
@@ -749,8 +1114,8 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     """
     if method not in ("displacement", "velocity"):
         raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
-    if se not in ("white", "ar1", "bootstrap"):
-        raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
+    if se not in ("model", "white", "ar1", "bootstrap"):
+        raise ValueError(f"se must be 'model', 'white', 'ar1' or 'bootstrap'; found {se!r}")
     _check_positions_option(positions)
     prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
     first, last = _resolve_period(prep, cruise, segment)
@@ -1067,6 +1432,10 @@ class BottomTrackResult:
         max fix gap s, method, se, reject_sigma, Btplot parameters).
     cruise_id : str
         ``cruise.attrs["cruise_id"]`` (or "ADCP").
+    notes : tuple of str
+        Rows whose SEs are NaN because too few effective degrees of freedom remain for an
+        honest one (:data:`MIN_SE_DOF`; the row's ``fit.se_note`` says why). Shown by
+        ``summary()``.
     """
 
     segments: pd.DataFrame
@@ -1074,6 +1443,7 @@ class BottomTrackResult:
     btplot: BtplotResult | None
     thresholds: dict
     cruise_id: str = "ADCP"
+    notes: tuple[str, ...] = ()
 
     def table3(self, *, attitude_label: str = "attitude") -> pd.DataFrame:
         """The [P10] Table 3: one row per segment and sub-period.
@@ -1228,6 +1598,8 @@ class BottomTrackResult:
                 f"{a.amplitude:.4f}±{a.amplitude_se:.4f} ({u.amplitude:.4f})  "
                 f"{a.phase_deg:7.3f}±{a.phase_se_deg:.3f} ({u.phase_deg:7.3f})  "
                 f"{a.rms_2d_m:5.1f} ({u.rms_2d_m:5.1f})  {f.heading_source}")
+        for n in self.notes:
+            lines.append(f"note: {n}")
         if self.btplot is not None:
             b = self.btplot
             lines.append(f"Btplot (all): edited {b.n_edited} of {b.n_unedited}; amplitude median "
@@ -1283,7 +1655,7 @@ def bottomtrack_calibration(
     subperiods: Literal["attitude"] | None = "attitude",
     unrotated: xr.Dataset | None = None,
     method: Literal["displacement", "velocity"] = "displacement",
-    se: Literal["white", "ar1", "bootstrap"] = "ar1",
+    se: Literal["model", "white", "ar1", "bootstrap"] = "model",
     reject_sigma: float | None = None,
     min_depth: float | None = None,
     max_depth: float | None = None,
@@ -1299,7 +1671,7 @@ def bottomtrack_calibration(
     btplot_tol_dt: float = 0.02,
     n_boot: int = 500,
     random_state: int | None = 0,
-    positions: Literal["fixes", "edges"] = "fixes",
+    positions: Literal["auto", "edges", "fixes"] = "auto",
     fix_time_offset_s: float = 0.0,
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
@@ -1325,8 +1697,8 @@ def bottomtrack_calibration(
         ``heading_correction`` on the BT velocities.
     method : {"displacement", "velocity"}, keyword-only
         Least-squares form (default "displacement", [P10]).
-    se : {"white", "ar1", "bootstrap"}, keyword-only
-        SE reported in the table (default "ar1").
+    se : {"model", "white", "ar1", "bootstrap"}, keyword-only
+        SE reported in the table (default "model", as :func:`fit_displacement`).
     reject_sigma : float or None, keyword-only
         Iterative rejection threshold in units of the 2-D rms (default None = off).
     min_depth, max_depth : float, keyword-only
@@ -1350,9 +1722,10 @@ def bottomtrack_calibration(
         Bootstrap draws for ``se="bootstrap"`` (default 500).
     random_state : int or None, keyword-only
         Bootstrap seed (default 0).
-    positions : {"fixes", "edges"}, keyword-only
-        Every fix (default) or the positions at the ensemble edges in the fits
-        (:func:`fit_displacement`).
+    positions : {"auto", "edges", "fixes"}, keyword-only
+        The positions at the ensemble edges, every fix, or "auto" (default: the edges when
+        there are several fixes per ensemble, else the fixes) in the fits
+        (:func:`fit_displacement`; "fixes" with high-rate fixes is biased in turns and warns).
     fix_time_offset_s : float, keyword-only
         Evaluate the fix positions at the ensemble times plus this, s (default 0): the
         water-track ``dt`` ("fix − PC", :attr:`~adcpkit.watertrack.WaterTrackResult.dt_median_s`)
@@ -1372,8 +1745,8 @@ def bottomtrack_calibration(
         raise ValueError(f"subperiods must be 'attitude' or None; found {subperiods!r}")
     if method not in ("displacement", "velocity"):
         raise ValueError(f"method must be 'displacement' or 'velocity'; found {method!r}")
-    if se not in ("white", "ar1", "bootstrap"):
-        raise ValueError(f"se must be 'white', 'ar1' or 'bootstrap'; found {se!r}")
+    if se not in ("model", "white", "ar1", "bootstrap"):
+        raise ValueError(f"se must be 'model', 'white', 'ar1' or 'bootstrap'; found {se!r}")
     prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s, fix_time_offset_s=fix_time_offset_s)
     lo, hi, src = _depth_limits(cruise, min_depth, max_depth)
     if segments is None:
@@ -1438,6 +1811,7 @@ def bottomtrack_calibration(
                  max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt, min_depth=lo, max_depth=hi)
     out: list[SegmentFit] = []
     skipped: list[str] = []
+    no_se: list[str] = []
     for seg_no, row in segs.iterrows():
         a0, a1 = int(row["first"]), int(row["last"])
         if prep.flags is not None:
@@ -1462,6 +1836,8 @@ def bottomtrack_calibration(
                 skipped.append(f"{where}: {err}")
                 continue
             _check_fit(fit, where)
+            if fit.se_note:
+                no_se.append(f"{where}: {fit.se_note}")
             fit = _with_heading_se(fit, prep, b0, b1)
             bp = None
             if btplot:
@@ -1481,6 +1857,7 @@ def bottomtrack_calibration(
     if skipped:
         warnings.warn("bottom-track rows skipped: " + "; ".join(skipped), CalibrationQualityWarning,
                       stacklevel=2)
+    notes = tuple(f"no standard error (estimate kept, SE NaN) for {n}" for n in no_se)
     if not out:
         raise InsufficientDataError("no bottom-track segment could be fitted: " + "; ".join(skipped))
     bp_all = None
@@ -1497,9 +1874,9 @@ def bottomtrack_calibration(
         "min_ensembles": int(min_ensembles), "min_fixes": int(min_fixes),
         "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
         "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
-        "positions": positions,
+        "positions": positions, "fix_time_offset_s": float(fix_time_offset_s),
         "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }
     return BottomTrackResult(segments=segs, fits=tuple(out), btplot=bp_all, thresholds=thresholds,
-                             cruise_id=str(cruise.attrs.get("cruise_id", "ADCP")))
+                             cruise_id=str(cruise.attrs.get("cruise_id", "ADCP")), notes=notes)

@@ -2,7 +2,7 @@
 
 z = (estimate − truth)/SE over seeds for four scenarios on short p10-preset cruises (see
 :func:`scenario`): ``corrected`` (attitude heading with the preset's short gaps),
-``gyro`` (no heading correction: the truth is φ + the mean gyro error, pitfall 13),
+``gyro`` (no heading correction: the truth is φ + a mean gyro error, pitfall 13),
 ``model`` (the attitude comes online after 60 % of the cruise, so most dh is model-filled) and
 ``clock`` (GPS stamps 30 s early, pitfall 5; the water-track median ``dt`` is estimated and
 given to the bottom track as ``fix_time_offset_s``). In ``gyro`` the
@@ -13,8 +13,10 @@ weigh the 1-min bottom-track ensembles five times (a difference of −0.27 ± 0.
 0-11). The
 water track recovers it after removing each event's predicted Schuler deflection
 (``adcpkit.watertrack``, "Gyro-only cruises"). The bottom-track truth is φ plus the mean gyro
-error over the segment. An honest SE gives z-std ≈ 1 (sampling limits over 32 seeds: ±0.13 at
-one sd).
+error over the segment weighted as the fit weights it (``heading_weights``: the
+displacement fit with intercept weights a straight run's middle most), and its A the truth
+changed by the gyro error's variation along the track (``amplitude_heading_weights``). An honest
+SE gives z-std ≈ 1 (sampling limits over 32 seeds: ±0.13 at one sd).
 
 Usage: python benchmarks/mc_se_honesty.py [--seeds 32] [--first-seed 0] [--scenarios gyro]
 [--sim schuler_gain=2.0 ...] [--wt schuler_correction=False ...]
@@ -81,11 +83,17 @@ def scenario(name: str, seed: int) -> dict[str, list[float]]:
     for f in bt.fits:
         if f.kind != "segment":
             continue
+        truth_amp = truth.attrs["amplitude_bt"]
         if name == "gyro":
-            truth_phi = truth.attrs["transducer_phase_deg"] + float(np.mean(eps[f.first:f.last + 1]))
+            # what the fit measures: φ + the fit-weighted mean gyro error of the segment, and A
+            # changed by the part of the gyro error that varies along the curved track (the
+            # fit's first-order heading weights, DisplacementFit.heading_weights; pitfall 13)
+            e = eps[f.first:f.last + 1]
+            truth_phi = truth.attrs["transducer_phase_deg"] + float(f.fit.heading_weights @ e)
+            truth_amp *= float(np.exp(f.fit.amplitude_heading_weights @ np.deg2rad(e)))
         else:
             truth_phi = phi
-        out["BT A"].append((f.fit.amplitude - truth.attrs["amplitude_bt"]) / f.fit.amplitude_se)
+        out["BT A"].append((f.fit.amplitude - truth_amp) / f.fit.amplitude_se)
         out["BT phi"].append((f.fit.phase_deg - truth_phi) / f.fit.phase_se_deg)
     return out
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import time
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -20,6 +21,7 @@ from adcpkit.bottomtrack import (BT_DEPTH_RANGE, BottomTrackResult, bottomtrack_
                                  bt_depth_range, bt_segments, fit_btplot, fit_displacement)
 from adcpkit.exceptions import (CalibrationQualityWarning, InsufficientDataError,
                                 MissingVariableError)
+from adcpkit.geodesy import lonlat_from_path_metres
 from adcpkit.navigation import lonlat_from_local_metres
 from adcpkit.rotation import rotate
 
@@ -106,7 +108,11 @@ def test_synthetic_recovers_amplitude_and_phase():
     assert fit.phase_deg > 0
     # residual: 2-D rms of white 10-m noise is 10 sqrt(2) (4 of 242 dof used)
     assert 10 * np.sqrt(2) * 0.8 < fit.rms_2d_m < 10 * np.sqrt(2) * 1.2
-    assert fit.s == pytest.approx(fit.rms_2d_m * np.sqrt(2 * 121 / (2 * 121 - 4)) / np.sqrt(2))
+    # s is the noise level with the smooth heading drift (HEADING_DRIFT_TERMS) projected out:
+    # on white noise that removes ~2 of 242 degrees of freedom' worth, so within a few % of
+    # the raw per-component residual
+    raw_s = fit.rms_2d_m * np.sqrt(2 * 121 / (2 * 121 - 4)) / np.sqrt(2)
+    assert 0.95 * raw_s < fit.s <= raw_s * np.sqrt((2 * 121 - 4) / (2 * 121 - 6))
     assert fit.residuals.sizes["fix_time"] == 121 and bool(fit.residuals["used"].all())
     assert fit.z == pytest.approx(fit.amplitude * np.exp(1j * np.deg2rad(fit.phase_deg)))
 
@@ -201,7 +207,9 @@ def test_p10_perfect_heading_correction_recovers_truth(p10):
         assert abs(f.phase_deg - phi) < 3 * f.phase_se_deg_ar1, (row.segment, row.kind)
         assert abs(f.amplitude - amp) < 3 * f.amplitude_se_ar1, (row.segment, row.kind)
         assert 30.0 <= f.rms_2d_m <= 70.0
-        assert f.phase_se_deg == f.phase_se_deg_ar1  # the default SE is the AR(1) one
+        # the default SE is the noise model's: the AR(1) GPS variance plus the BT walk
+        assert f.se_method.startswith("model") and f.phase_se_deg >= f.phase_se_deg_ar1
+        assert f.amplitude_se >= f.amplitude_se_ar1 and f.bt_walk_m2_s > 0
     seg4 = res.fits[4]
     assert seg4.segment == 4 and seg4.kind == "segment"
     assert 0.01 < seg4.fit.phase_se_deg_ar1 < 0.04  # §10.2 worked example: 0.021 deg
@@ -562,3 +570,135 @@ def test_an_empty_given_period_drops_only_itself(tmp_path):
     out = workbench.stage_bottom_track(run, segments=given, subperiods=None)
     assert out["bottomtrack"] is not None and any("dropped" in n for n in out.notes)
     assert (run / "tables" / "table3.tex").exists()
+
+
+# ---------------------------------------------------------------------------- issue 13: honest SEs
+
+def _on_track(ds, eps_deg, ens_s, *, sigma_m=0.0, seed=0, speed=6.0):
+    """`ds` (from :func:`_synthetic`, its BT unchanged) with positions on the true track of
+    its turning run whose ground velocity is rotated by `eps_deg` per ensemble (a heading
+    error), plus white noise; exact WGS84 path metres (no metric approximation)."""
+    n = ds.sizes["time"]
+    course = np.deg2rad(np.linspace(30.0, 80.0, n))
+    U = speed * (np.sin(course) + 1j * np.cos(course))
+    P = np.concatenate([[0.0], np.cumsum(U * np.exp(1j * np.deg2rad(eps_deg)) * ens_s)])
+    rng = np.random.default_rng(seed)
+    P = P + sigma_m * (rng.standard_normal(n + 1) + 1j * rng.standard_normal(n + 1))
+    lon, lat = lonlat_from_path_metres(P.real, P.imag, 150.0, 10.0)
+    return ds.assign(lon=("time", lon[1:]), lat=("time", lat[1:]),
+                     lon_start=("time", lon[:-1]), lat_start=("time", lat[:-1]))
+
+
+def test_heading_weights_give_the_first_order_response_to_a_heading_error():
+    """A heading error ε_k (here a 0.5° wave plus 0.3° over a 90° turning run) rotates each
+    ensemble's true ground velocity; the fitted phase moves by Σ g_k ε_k and ln A by Σ h_k ε_k
+    (``heading_weights``, ``amplitude_heading_weights``) to first order: noise-free, the
+    change agrees to 1e-3 deg and 5e-5 (second order: ε² ~ 1e-4). g sums to 1, h to 0; for the
+    displacement fit g is largest mid-run (a straight run's t(T − t)), and the weighted mean
+    differs from the plain mean of ε by far more than the agreement."""
+    n, ens_s = 60, 60.0
+    eps = 0.5 * np.sin(np.linspace(0.0, 5.0, n)) + 0.3  # degrees
+    base = _on_track(_synthetic(A=0.99, phi_deg=2.0, sigma_m=0.0, n=n, seed=3), np.zeros(n), ens_s)
+    bent = _on_track(base, eps, ens_s)
+    for method in ("displacement", "velocity"):
+        f0 = fit_displacement(base, se="white", method=method)
+        f1 = fit_displacement(bent, se="white", method=method)
+        g, h = f0.heading_weights, f0.amplitude_heading_weights
+        assert g.size == h.size == n
+        assert g.sum() == pytest.approx(1.0, abs=1e-9) and h.sum() == pytest.approx(0.0, abs=1e-9)
+        assert f1.phase_deg - f0.phase_deg == pytest.approx(g @ eps, abs=1e-3)
+        assert np.log(f1.amplitude / f0.amplitude) == pytest.approx(h @ np.deg2rad(eps), abs=5e-5)
+    g = fit_displacement(base, se="white").heading_weights
+    assert np.argmax(g) in range(n // 3, 2 * n // 3)
+    assert abs(g @ eps - eps.mean()) > 0.05
+
+
+def test_heading_drift_projection_keeps_white_noise_se_and_removes_a_drift():
+    """The noise level (s, ρ) is estimated with a smooth heading drift (Legendre degrees 1, 2
+    in time) projected out of the residuals. On white 10-m noise the SE barely moves (within
+    the ±30 % band of the white formula's sampling spread, test above), while a 0.3° linear
+    heading drift over the run, which leaves the estimate of φ + Σ g ε unbiased, would inflate
+    the raw residual rms many times: the reported s stays near 10 m."""
+    n, ens_s = 120, 60.0
+    drift = np.linspace(-0.3, 0.3, n)  # degrees
+    base = _on_track(_synthetic(A=1.0, phi_deg=0.0, n=n), np.zeros(n), ens_s, sigma_m=10.0, seed=7)
+    drifting = _on_track(base, drift, ens_s, sigma_m=10.0, seed=7)
+    w = fit_displacement(base, se="white")
+    d = fit_displacement(drifting, se="white")
+    assert 8.0 < w.s < 12.0 and 8.0 < d.s < 12.0
+    assert d.rms_2d_m > 1.5 * w.rms_2d_m  # the raw residuals carry the drift
+    assert abs(d.phase_deg - d.heading_weights @ drift) < 3 * d.phase_se_deg
+
+
+def test_too_few_fixes_give_nan_se_with_a_note():
+    """A period of 6 ensembles with fixes at their ends (7 fixes) leaves 2·7 − 4 − 2 = 8
+    residual degrees of freedom (two heading-drift terms, or 10 without them): an SE. Four
+    ensembles (5 fixes, ≤ 6 dof) give the estimate with NaN SEs and ``se_note`` (a z from an
+    SE with ν dof has std √(ν/(ν − 2)) > 1.15 for ν < 8), a note in the BT result and its
+    summary, and the combination leaves such a row out with a note."""
+    ds = _synthetic(n=40, seed=4)
+    ok = fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[5]), min_fixes=5)
+    assert ok.n_used == 7 and np.isfinite(ok.phase_se_deg) and ok.se_note == ""
+    few = fit_displacement(ds, (ds["time_start"].values[0], ds["time"].values[3]), min_fixes=5)
+    assert few.n_used == 5 and np.isfinite(few.phase_deg) and np.isfinite(few.amplitude)
+    for v in (few.phase_se_deg, few.amplitude_se, few.phase_se_deg_white, few.amplitude_se_ar1):
+        assert np.isnan(v)
+    assert "degrees of freedom" in few.se_note
+    res = bottomtrack_calibration(ds, segments=[(ds["time_start"].values[0], ds["time"].values[3])],
+                                  min_ensembles=3, btplot=False)
+    assert np.isnan(res.table3()["SE phase (deg)"].iloc[0])
+    assert len(res.notes) == 1 and "no standard error" in res.notes[0]
+    assert "no standard error" in res.summary()
+    from adcpkit.calibration import bt_estimate_records, final_values
+
+    with pytest.raises(InsufficientDataError, match="left out"):
+        final_values(None, bt_estimate_records(res))
+
+
+def test_bt_walk_rate_from_the_bt_velocity_scatter():
+    """β of white BT noise (per-component variance β/T_k, 5-min and 1-min ensembles) on a run
+    with a 40° turn and a speed ramp is recovered from the second differences within
+    4·√Var(ln β̂) + 0.03 (the stated sampling variance, plus the −2.7 % truncation bias)."""
+    from adcpkit.bottomtrack import _bt_walk_rate
+
+    rng = np.random.default_rng(5)
+    T = np.r_[np.full(150, 300.0), np.full(450, 60.0)]
+    course = np.deg2rad(np.where(np.arange(T.size) < 300, 30.0, 70.0))
+    speed = np.clip(np.arange(T.size) / 5.0, 0.0, 5.0)  # a ramp from rest
+    beta = 0.007
+    X = speed * np.exp(1j * course) + np.sqrt(beta / T) * (rng.standard_normal(T.size)
+                                                           + 1j * rng.standard_normal(T.size))
+    contiguous = np.ones(T.size - 1, bool)
+    contiguous[200] = False
+    b, var_ln = _bt_walk_rate(X, T, contiguous)
+    assert abs(np.log(b / beta)) < 4 * np.sqrt(var_ln) + 0.03, (b, var_ln)
+    assert 1.94 / T.size < var_ln < 1.94 / (T.size - 20)
+    assert np.isnan(_bt_walk_rate(X[:4], T[:4], contiguous[:3])[0])
+
+
+def test_modern_gps_bt_se_includes_the_bt_random_walk():
+    """Modern preset (1-s fixes, σ_p = 3 m, τ = 60 s; one 40 × 5-min run), true dh applied,
+    16 seeds. With precise GPS the error of the integrated BT displacement is dominated by the
+    random walk of the BT velocity noise (method notes §4.3, eq. 4.7: ≈ 0.008° here), which the
+    GPS-residual (AR(1)) SE leaves out: its z-std is 2-4. The default noise-model SE must give
+    z-stds in [0.6, 1.45] (the sampling sd of a z-std from 16 values is 0.18; ±2.5 sd) and
+    |mean z| < 0.75 (A carries the simulator's metric-factor bias of ~+0.4 SE, see
+    docs/calibration.md); the AR(1) z-std stays above 1.8, so the test tells them apart."""
+    z, z_ar1 = [], []
+    for seed in range(16):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds, truth = adcpkit.simulate.cruise("modern", seed=seed, duration_days=1.0, dt=5.0)
+            res = bottomtrack_calibration(rotate(ds, dh=truth["dh"]), btplot=False,
+                                          subperiods=None)
+        for row in res.fits:
+            f = row.fit
+            e = (f.phase_deg - truth.attrs["phase_deg"], f.amplitude - truth.attrs["amplitude_bt"])
+            z.append((e[0] / f.phase_se_deg, e[1] / f.amplitude_se))
+            z_ar1.append((e[0] / f.phase_se_deg_ar1, e[1] / f.amplitude_se_ar1))
+    z, z_ar1 = np.array(z), np.array(z_ar1)
+    assert z.shape == (16, 2)
+    for k in range(2):
+        assert 0.6 <= z[:, k].std(ddof=1) <= 1.45, (k, z[:, k].std(ddof=1))
+        assert abs(z[:, k].mean()) < 0.75, (k, z[:, k].mean())
+        assert z_ar1[:, k].std(ddof=1) > 1.8, (k, z_ar1[:, k].std(ddof=1))

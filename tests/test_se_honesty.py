@@ -17,10 +17,16 @@ sd of the mean: catches a pitfall-sized bias such as an uncorrected clock offset
 bands: without its Schuler correction it was biased by +1.13 SE (the Schuler transient after
 each acceleration, which every event samples); with it +0.24 (``watertrack`` module docstring,
 "Gyro-only cruises"), and the test checks that switching the correction off fails the mean
-test. One band is wider:
-the gyro-only bottom-track phase has z-std 1.152 on seeds 0-31 (1.08 on seeds 32-63): the gyro
-error varies inside a segment (Schuler transient of the 40° course change, harmonics) and the
-fit weights it differently from the segment mean that is the truth; asserted ≤ 1.2.
+test. The gyro-only
+bottom-track truth is φ plus the gyro error weighted as the fit weights it
+(``DisplacementFit.heading_weights``, not the plain segment mean), and the BT noise level is
+estimated with a smooth heading drift projected out of the residuals when an AR(1)-scaled F
+test finds one (``bottomtrack.HEADING_DRIFT_TERMS``, ``HEADING_DRIFT_ALPHA``); with the plain
+mean as truth and the raw residuals the gyro-only BT φ z-std was 1.152 (outside the band). The BT
+SE is the default noise-model one (AR(1) GPS variance + the integrated-BT random walk with β
+from the BT velocity scatter, small-sample inflation below 16 effective dof); with the
+inflation at every dof the gyro-only BT z-stds were 0.84 (conservative). The modern-GPS case,
+where the walk dominates, is checked in tests/test_bottomtrack.py (quick, 16 seeds).
 """
 
 from __future__ import annotations
@@ -57,8 +63,7 @@ def test_z_std_in_band(zscores, name):
     for key, z in zscores[name].items():
         assert z.size == (N_SEEDS if key.startswith("WT") else 2 * N_SEEDS), (name, key)
         assert np.all(np.isfinite(z)), (name, key)
-        hi = 1.2 if (name, key) == ("gyro", "BT phi") else 1.15
-        assert 0.85 <= z.std(ddof=1) <= hi, (name, key, z.std(ddof=1))
+        assert 0.85 <= z.std(ddof=1) <= 1.15, (name, key, z.std(ddof=1))
         assert abs(z.mean()) < 0.75, (name, key, z.mean())
 
 
