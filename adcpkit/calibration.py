@@ -299,7 +299,8 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
     alpha : float, keyword-only
         Significance of the chi-square consistency test.
     amplitude_from : {"watertrack", "bottomtrack"}, keyword-only
-        Source of the amplitude (default water track; bottom track when WT is missing).
+        Source of the amplitude (default water track; bottom track when WT is missing or its
+        amplitude has no SE, e.g. from too few points, and a BT fit has one; a note says so).
     """
     if amplitude_from not in ("watertrack", "bottomtrack"):
         raise ValueError(f"amplitude_from must be 'watertrack' or 'bottomtrack'; found {amplitude_from!r}")
@@ -334,6 +335,9 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
         raise InsufficientDataError("neither bottom track nor water track gives a usable phase"
                                     + (": " + "; ".join(notes) if notes else ""))
     comb = combine_phases(estimates, alpha=alpha, warn=False)
+    # the sources are the estimates combined: one left out (no SE) is named in the notes instead
+    sources = [src for e, src in zip(estimates, sources)
+               if np.isfinite(e.phase_deg) and np.isfinite(e.se_deg)]
     for n in comb.left_out:
         _note(notes, f"left out of the phase combination: {n}")
     if comb.exact_labels:
@@ -342,10 +346,19 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
                      "limit, not a measured uncertainty")
     if not comb.consistent:
         _note(notes, inconsistency_note(comb))
-    if amplitude_from == "watertrack" and wt_record is not None:
+    wt_amp_ok = wt_record is not None and bool(np.isfinite(wt_record["amplitude_se"]))
+    bt_amp_ok = any(np.isfinite(r["amplitude_se"]) for r in rows)
+    if amplitude_from == "watertrack" and wt_record is not None and (wt_amp_ok or not bt_amp_ok):
         amplitude, amplitude_se = wt_record["amplitude"], wt_record["amplitude_se"]
         amp_src = f"water track {wt_record['selection']}"
+        if not wt_amp_ok:
+            _note(notes, f"amplitude from water track {wt_record['selection']} without a standard error "
+                         "(the water track withheld it) and no bottom-track amplitude with one")
     else:
+        if amplitude_from == "watertrack" and wt_record is not None:
+            _note(notes, f"amplitude from bottom track: the water-track amplitude "
+                         f"({wt_record['amplitude']:.4f}, {wt_record['n_used']} point(s)) has no "
+                         "standard error; BT and WT scale factors can differ by ~0.5 %")
         if not rows:
             raise InsufficientDataError("no amplitude: water track is not usable and neither is bottom track")
         try:
@@ -361,7 +374,7 @@ def final_values(wt_record: dict | None, bt_records: list[dict], *, bt_rows: str
             _note(notes, "bottom-track amplitude with zero standard error (zero scatter): taken as "
                          "exact; its SE of 0 is a lower limit")
         amp_src = "bottom track (inverse-variance mean of the fits used for the phase)"
-        if amplitude_from == "watertrack":
+        if amplitude_from == "watertrack" and wt_record is None:
             _note(notes, "amplitude from bottom track (no water track); BT and WT scale factors can "
                          "differ by ~0.5 %")
     return FinalValues(amplitude=float(amplitude), amplitude_se=float(amplitude_se),

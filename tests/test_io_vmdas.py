@@ -118,7 +118,9 @@ def test_reference_layer_and_bt_fit_agree(sim12, raw12):
 
 
 def test_calibration_agrees(sim12, raw12):
-    """The raw cruise read back calibrates to the same A and phi as its Dataset (0.1 SE)."""
+    """The raw cruise read back calibrates to the same A and phi as its Dataset (0.1 SE; for A
+    at least 2e-4, the PD0 resolution bound of test_reference_layer_and_bt_fit_agree: 12 hours have too few
+    water-track points for an amplitude SE, so A comes from the bottom track)."""
     cruise, truth = sim12
     _, back = raw12
     with warnings.catch_warnings():
@@ -126,7 +128,8 @@ def test_calibration_agrees(sim12, raw12):
         r0, r1 = adcpkit.calibrate(cruise), adcpkit.calibrate(back)
     a0, a1, sa = r0.amplitude, r1.amplitude, r0.amplitude_se
     p0, p1, sp = r0.phase_deg, r1.phase_deg, r0.phase_se_deg
-    assert abs(a0 - a1) < 0.1 * sa
+    assert np.isfinite(sa) and np.isfinite(sp)
+    assert abs(a0 - a1) < max(0.1 * sa, 2e-4)
     assert abs(p0 - p1) < 0.1 * sp
     assert abs(a1 - truth.attrs["amplitude"]) < 4 * sa + 0.003
 
