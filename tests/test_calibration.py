@@ -227,3 +227,20 @@ def test_no_clock_offset_applied_without_one(result):
     c = result.bt_clock_offset
     assert not c["applied"] and c["fix_time_offset_s"] == 0.0 and c["n_points"] > 100
     assert np.isfinite(c["dt_se_s"])
+
+
+def test_water_track_without_se_leaves_amplitude_and_phase_to_bottom_track():
+    """12 hours of the modern preset have 2 water-track points: the water track withholds its
+    SEs (too few points), so the combination leaves its phase out and A comes from the bottom
+    track, each with a note; the phase sources name only what was combined."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, truth = adcpkit.simulate.cruise("modern", seed=0, duration_days=0.5)
+        r = adcpkit.calibrate(ds)
+    assert r.watertrack is not None and r.watertrack.n_used < 5
+    assert np.isnan(r.watertrack.amplitude_se)
+    assert r.amplitude_source.startswith("bottom track") and np.isfinite(r.amplitude_se)
+    assert all(not s.startswith("water track") for s in r.phase_sources)
+    assert any("amplitude from bottom track: the water-track amplitude" in n for n in r.notes)
+    assert any("left out of the phase combination" in n for n in r.notes)
+    assert abs(r.amplitude - truth.attrs["amplitude_bt"]) < 4 * r.amplitude_se
