@@ -225,7 +225,12 @@ NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
     },
     "02_bottom_track": {
         **_COMMON,
-        "se": Param("ar1", frozenset({"white", "ar1", "bootstrap"}), "standard-error model of the fits"),
+        "se": Param("model", frozenset({"model", "white", "ar1", "bootstrap"}),
+                    "standard-error model of the fits (model: GPS AR(1) + the integrated-BT random walk)"),
+        "clock_offset": Param("watertrack", AnyOf((frozenset({"watertrack"}), Range(float, -600.0, 600.0),
+                                                   type(None))),
+                              "GPS clock offset for the BT fixes, s: 'watertrack' (its median dt when "
+                              "significant), a number, or null: none"),
         "min_speed": Param(2.0, Range(float, 0.0, 10.0), "least ship speed of a segment, m/s"),
         "min_ensembles": Param(10, Range(int, 2, 10000), "least ensembles per segment"),
         "subperiods": Param("attitude", frozenset({"attitude", None}),

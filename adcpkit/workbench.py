@@ -361,26 +361,45 @@ def _stage_inputs(run: RunFolder):
 
 
 @_recorded("02_bottom_track")
-def stage_bottom_track(run_dir: str | Path, **bt_params) -> StageOutput:
+def stage_bottom_track(run_dir: str | Path, *, clock_offset="watertrack", **bt_params) -> StageOutput:
     """Stage 2: bottom-track calibration with and without heading correction (Table 3).
 
     Writes ``data/bottomtrack.nc``, ``tables/table3.*``, ``codas/btcaluv.out``,
-    ``codas/btcal_edited.txt`` and ``bottomtrack.json`` (the fits as records, for stage 4).
+    ``codas/btcal_edited.txt`` and ``bottomtrack.json`` (the fits as records, for stage 4, and
+    the GPS clock offset used, ``clock_offset``).
 
     Parameters
     ----------
     run_dir : str or path-like
         Run folder written by stage 1.
+    clock_offset : "watertrack", float or None, keyword-only
+        GPS clock offset for the bottom-track fixes, s ("fix − PC", pitfall 5), as
+        ``bt_clock_offset`` of :func:`adcpkit.calibrate`: "watertrack" (default) runs the water
+        track with its defaults on the corrected cruise and applies its median dt when it is
+        significant (stage 3 has not run yet); a number: that offset; None: none.
+        ``fix_time_offset_s`` in `bt_params` wins.
     **bt_params
         Parameters of :func:`adcpkit.bottomtrack.bottomtrack_calibration`.
     """
+    from .calibration import _bt_clock_offset
+
     run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
     info, corrected, raw = _stage_inputs(run)
     notes: list = []
     bt = None
+    clock = None
     if "bt_u" not in corrected:
         notes.append("the cruise has no bottom-track variables")
     else:
+        wt_dt = None
+        if clock_offset == "watertrack" and "fix_time_offset_s" not in bt_params:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", CalibrationQualityWarning)
+                wt_dt, _ = _catch_notes(lambda: watertrack_calibration(corrected), [])
+        with warnings.catch_warnings():  # its note is a stage note (notes), not a warning too
+            warnings.simplefilter("ignore", CalibrationQualityWarning)
+            clock = _bt_clock_offset(clock_offset, bt_params, wt_dt, notes)
+        bt_params = {**bt_params, "fix_time_offset_s": clock["fix_time_offset_s"]}
         # quality warnings (e.g. a given period dropped) become notes of the stage
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", CalibrationQualityWarning)
@@ -398,7 +417,7 @@ def stage_bottom_track(run_dir: str | Path, **bt_params) -> StageOutput:
                     run.save_text("btcaluv.out", bt.btcaluv_text()),
                     run.save_text("btcal_edited.txt", bt.edited_text())]
     written.append(run.save_json("bottomtrack", {
-        "parameters": bt_params, "notes": notes,
+        "parameters": bt_params, "notes": notes, "clock_offset": clock,
         "estimates": bt_estimate_records(bt) if bt is not None else []}))
     return StageOutput(run, {"bottomtrack": bt, "cruise": corrected,
                              "table3": table3_report(bt) if bt is not None else None}, notes, written)

@@ -118,7 +118,7 @@ def test_notebook_check_names_the_notebook():
     with pytest.raises(ConfigError) as info:
         check_notebook_parameters("02_bottom_track", values)
     assert str(info.value) == ("notebook 02_bottom_track: parameter 'se': expected one of 'ar1', 'bootstrap', "
-                               "'white', found 'robust' (string); parameter 'min_ensembles': expected an "
+                               "'model', 'white', found 'robust' (string); parameter 'min_ensembles': expected an "
                                "integer in [2, 10000], found 2.5 (number)")
 
 

@@ -74,3 +74,4 @@ def test_a_run_in_progress_keeps_its_manifest(tmp_path):
     before = (run_dir / "manifest.json").read_text()
     assert manifest.record_stage(run_dir, "02_bottom_track") is None
     assert (run_dir / "manifest.json").read_text() == before
+
