@@ -8,7 +8,6 @@ zero and only GPS and BT noise remain.
 from __future__ import annotations
 
 import io
-import time
 import warnings
 
 import numpy as np
@@ -286,16 +285,12 @@ def test_honest_standard_errors_over_seeds():
     assert np.std(z_white_1min, ddof=1) > 1.6
 
 
-def test_one_minute_month_is_fast():
-    """The whole BT stage on a 30-day cruise of 1-min ensembles (~43,000) takes well under the
-    1-s budget (measured ~0.15 s; asserted < 2 s so a loaded machine does not fail it)."""
+def test_one_minute_month_segments():
+    """The whole BT stage on a 30-day cruise of 1-min ensembles (~43,000) finds the P10 Table 3
+    segments (the speed budget, < 1 s, is shown by ``python benchmarks/bench_chain.py --stages``)."""
     ds, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0)
     assert ds.sizes["time"] > 43_000
-    rot = rotate(ds, dh=truth["dh"])
-    t0 = time.perf_counter()
-    res = bottomtrack_calibration(rot)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 2.0
+    res = bottomtrack_calibration(rotate(ds, dh=truth["dh"]))
     assert list(res.segments["n_ensembles"]) == list(P10_COUNTS)
 
 
