@@ -75,10 +75,16 @@ class NMEAChecksumError(AdcpkitError):
 FAMILIES = ("GGA", "RMC", "VTG", "ZDA", "HDT", "HDG", "ATT", "PAT", "POSMV", "PSXN20",
             "PSXN23", "PADCP")
 _TAG = len(FAMILIES)  # $UNIXD tag lines
+_FAST = True  # the fast path of _split_chunk; False runs the reference path (tests compare them)
 _NONE = -1
 _CHUNK = 1 << 25
 _MIN_FIELDS = {"GGA": 7, "RMC": 10, "VTG": 6, "ZDA": 5, "HDT": 2, "HDG": 2, "ATT": 9,
                "PAT": 13, "POSMV": 10, "PSXN20": 6, "PSXN23": 6, "PADCP": 5}
+# the field columns each family's decoder reads (the fast path converts only these)
+_USED = {"GGA": (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13), "RMC": tuple(range(1, 10)), "VTG": (1, 3, 5),
+         "ZDA": tuple(range(1, 7)), "HDT": (1,), "HDG": tuple(range(1, 6)), "ATT": tuple(range(2, 9)),
+         "PAT": tuple(range(0, 15)), "POSMV": (1, 2) + tuple(range(4, 12)), "PSXN20": (2, 3, 4, 5),
+         "PSXN23": (2, 3, 4, 5), "PADCP": (1, 2, 3, 4), "UNIXD": (1,)}
 _HEX = np.full(256, -1, np.int16)
 for _i, _c in enumerate(b"0123456789ABCDEF"):
     _HEX[_c] = _i
@@ -141,6 +147,20 @@ def _gather(b: np.ndarray, start: np.ndarray, end: np.ndarray) -> bytes:
     return out.tobytes()
 
 
+def _gather32(b: np.ndarray, start: np.ndarray, end: np.ndarray) -> bytes:
+    """:func:`_gather` with 32-bit byte indices (half the memory traffic; chunks are < 2 GiB)."""
+    length = end - start + 1
+    total = int(length.sum())
+    if total == 0:
+        return b""
+    outpos = np.cumsum(length) - length
+    idx = np.repeat((start - outpos).astype(np.int32), length)
+    idx += np.arange(total, dtype=np.int32)
+    out = b[idx]
+    out[outpos + length - 1] = 10
+    return out.tobytes()
+
+
 class _Frame:
     """The fields of one family's lines: column number -> numpy array (float for numeric
     columns, else object strings with NaN for empty fields), as pandas' CSV parser gives them."""
@@ -174,19 +194,22 @@ def _column(values: list[str]) -> np.ndarray:
         return np.array([v if v != "" else np.nan for v in values], dtype=object)
 
 
-def _csv(text: bytes, nfields: int) -> _Frame:
+def _csv(text: bytes, nfields: int, usecols: tuple | None = None, nrows: int | None = None) -> _Frame:
     """Split newline-terminated field text into `nfields` columns.
 
     Many lines go through pandas' C CSV parser in one call; a few lines are split in Python,
     with Python's correctly rounded float() (the same values as the C parser's precise
-    converter for NMEA numbers: at most 17 significant digits).
+    converter for NMEA numbers: at most 17 significant digits). `usecols` (fast path): only
+    these columns are converted by pandas (the others are tokenised and skipped); `nrows`:
+    the number of lines of `text` when known.
     """
-    if text.count(b"\n") < _SMALL:
+    if (text.count(b"\n") if nrows is None else nrows) < _SMALL:
         rows = text.decode("latin-1").split("\n")[:-1]
         fields = [r.split(",") for r in rows]
         cols = {k: _column([f[k] if k < len(f) else "" for f in fields]) for k in range(nfields)}
         return _Frame(cols, len(rows))
-    df = pd.read_csv(io.BytesIO(text), header=None, names=list(range(nfields)), sep=",",
+    use = None if usecols is None else [c for c in usecols if c < nfields] or None
+    df = pd.read_csv(io.BytesIO(text), header=None, names=list(range(nfields)), usecols=use, sep=",",
                      engine="c", lineterminator="\n", quoting=csv.QUOTE_NONE,
                      encoding="latin-1", skip_blank_lines=False, low_memory=False,
                      na_filter=True, keep_default_na=False, na_values=[""])
@@ -241,7 +264,24 @@ def _deg(x: np.ndarray, hemi: np.ndarray, neg: str) -> np.ndarray:
     return np.where(hemi == neg, -v, v)
 
 
-def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
+def _lone_cr(data: bytes) -> bool:
+    """True when `data` holds a CR that is not the first byte of a CR LF pair."""
+    a = np.frombuffer(data, np.uint8)
+    cr = np.flatnonzero(a == 13)
+    if not cr.size:
+        return False
+    return bool(cr[-1] + 1 >= a.size or (a[cr + 1] != 10).any())
+
+
+def _split_chunk(b: np.ndarray, line0: int, policy: str, piece: bytes | None = None) -> _Chunk:
+    """Lines, families, checksums and field columns of one chunk of whole lines.
+
+    `piece` (the chunk's bytes, `b` their array) selects the fast path: field text gathered with
+    32-bit indices, the sentence ID window read through a strided view, line ends left out of
+    the bad-byte search, only the columns the family decoders use converted by pandas. Without it the reference path (per-byte index arrays, every column)
+    runs; both give the same result (tests/test_io_nmea.py checks it).
+    """
+    fast = piece is not None
     n = b.size
     nl = np.flatnonzero(b == 10)
     starts = np.concatenate([[0], nl + 1])
@@ -262,9 +302,21 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
     nodollar_lines = lines[~has & (ends > starts)]
     starts, ends, lines, dpos = starts[sel], ends[sel], lines[sel], dpos[sel]
     # family
-    win_idx = np.minimum(dpos[:, None] + np.arange(1, 11), n - 1)
-    win = b[win_idx]
-    win[dpos[:, None] + np.arange(1, 11) >= ends[:, None]] = 0
+    if fast:
+        # the 10 bytes after each '$' through a strided view (rows of the view overlap)
+        room = dpos + 11 <= n
+        win = np.zeros((dpos.size, 10), np.uint8)
+        if n >= 10:
+            view = np.lib.stride_tricks.as_strided(b, shape=(n - 9, 10), strides=(1, 1), writeable=False)
+            win[room] = view[dpos[room] + 1]
+        edge = np.flatnonzero(~room)
+        if edge.size:
+            win[edge] = b[np.minimum(dpos[edge, None] + np.arange(1, 11), n - 1)]
+        win[np.arange(10) >= (ends - dpos - 1)[:, None]] = 0
+    else:
+        win_idx = np.minimum(dpos[:, None] + np.arange(1, 11), n - 1)
+        win = b[win_idx]
+        win[dpos[:, None] + np.arange(1, 11) >= ends[:, None]] = 0
     code = _classify(win)
     # checksum: last '*' of the line, two hex digits after it
     stars = np.flatnonzero(b == ord("*"))
@@ -290,6 +342,8 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
         ok[st] = valid_hex & nonempty & (x == stored)
     # control or non-ASCII bytes inside the field text make the line unparseable
     badb = np.flatnonzero((b < 32) | (b > 126))
+    if fast:  # a line's field text never holds its own line end: leave LF (and CR) out
+        badb = badb[(b[badb] != 10) & (b[badb] != 13)]
     nbad = np.searchsorted(badb, seg_end) - np.searchsorted(badb, dpos)
     clean = nbad == 0
     commas = np.flatnonzero(b == ord(","))
@@ -324,8 +378,12 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str) -> _Chunk:
             m = m[nf[m] >= _MIN_FIELDS[name]]
             if not m.size:
                 continue
-        text = _gather(b, dpos[m] + 1, seg_end[m])
-        df = _csv(text, int(nf[m].max()))
+        if fast:
+            text = _gather32(b, dpos[m] + 1, seg_end[m])
+            df = _csv(text, int(nf[m].max()), _USED[name], m.size)
+        else:
+            text = _gather(b, dpos[m] + 1, seg_end[m])
+            df = _csv(text, int(nf[m].max()))
         if len(df) != m.size:  # cannot happen for sanitised lines; guard row alignment
             raise AssertionError(f"NMEA parser row mismatch for {name}: {len(df)} != {m.size}")
         if k == _TAG:
@@ -578,7 +636,9 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
             else:
                 hold = b""
             # CR LF, LF and a lone CR all end a line (mixed and CR-only logs)
-            data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+            if not _FAST or _lone_cr(data):
+                data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+            # else (fast path) only CR LF pairs: the CR before each LF is stripped per line
             if not block:
                 if not data:
                     break
@@ -589,11 +649,13 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
                     rest = data + hold
                     continue
             piece, rest = data[:cut], data[cut:] + hold
-            n_lines += piece.count(b"\n") + (0 if piece.endswith(b"\n") else 1)
+            n_here = piece.count(b"\n")
+            n_lines += n_here + (0 if piece.endswith(b"\n") else 1)
             if not piece.endswith(b"\n"):  # the last line of a file without a final newline
                 piece += b"\n"
+                n_here += 1
             b = np.frombuffer(piece, np.uint8)
-            ch = _split_chunk(b, n_lines - piece.count(b"\n"), checksum)
+            ch = _split_chunk(b, n_lines - n_here, checksum, piece if _FAST else None)
             bad = ~ch.ok
             if checksum == "raise" and bad.any():
                 first = int(ch.lines[np.flatnonzero(bad)[0]]) + 1
