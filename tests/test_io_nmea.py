@@ -281,3 +281,102 @@ def test_small_and_large_logs_parse_the_same(tmp_path):
                 np.testing.assert_array_equal(x, y, err_msg=f"{name}.{v}")
             else:
                 np.testing.assert_array_equal(np.asarray(x, float), np.asarray(y, float), err_msg=f"{name}.{v}")
+
+
+# --- the fast path of the reader against its reference path ------------------------------------
+
+def _both_paths(path: Path, monkeypatch, **kw) -> tuple:
+    """read_nmea(path) through the fast path and the reference path (nmea._FAST False): the
+    result, or the exception type and message."""
+    import adcpkit.io.nmea as nmea
+    got = []
+    for fast in (True, False):
+        monkeypatch.setattr(nmea, "_FAST", fast)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                got.append(read_nmea(path, **kw))
+        except Exception as exc:  # compared below: both paths must fail alike
+            got.append((type(exc), str(exc)))
+    monkeypatch.setattr(nmea, "_FAST", True)
+    return got[0], got[1]
+
+
+def _assert_same(fast, ref, label: str) -> None:
+    """Exactly equal: the same families, variables, dtypes, values (NaN, NaT and the sign of
+    zero included), coordinates and attributes (counts, dropped and unrecognised line numbers)."""
+    if isinstance(ref, tuple) or isinstance(fast, tuple):
+        assert fast == ref, label
+        return
+    assert sorted(fast) == sorted(ref), label
+    for name in ref:
+        a, b = fast[name], ref[name]
+        assert sorted(a.variables) == sorted(b.variables), f"{label} {name}"
+        for v in b.variables:
+            x, y = a[v].values, b[v].values
+            assert x.dtype == y.dtype and x.shape == y.shape, f"{label} {name}.{v}"
+            if x.dtype.kind == "f":
+                assert np.array_equal(x, y, equal_nan=True), f"{label} {name}.{v}"
+                assert np.array_equal(np.signbit(x), np.signbit(y)), f"{label} {name}.{v} sign"
+            elif x.dtype.kind in "mM":  # NaT included
+                assert np.array_equal(x.view(np.int64), y.view(np.int64)), f"{label} {name}.{v}"
+            else:
+                assert np.array_equal(x, y), f"{label} {name}.{v}"
+            assert a[v].attrs == b[v].attrs, f"{label} {name}.{v} attrs"
+        assert sorted(a.attrs) == sorted(b.attrs), f"{label} {name}"
+        for k, val in b.attrs.items():
+            assert np.array_equal(a.attrs[k], val), f"{label} {name} attr {k}"
+
+
+def _real_sentences() -> list[str]:
+    """The NMEA sentences of real instruments: WinRiver II raw NMEA text blocks scraped from
+    winriver01.PD0 (its 34 GGA fixes, as received, without checksums)."""
+    import re
+    blob = shared("winriver01.PD0").read_bytes()
+    found = [m.decode("ascii") for m in re.findall(rb"\$[A-Z]{5},[ -~]*", blob)]
+    assert len(found) >= 30
+    return found
+
+
+def test_fast_path_equals_reference_on_real_logs(tmp_path, monkeypatch):
+    """Real sentences (winriver01.PD0's raw NMEA, an N2R of vmdas01_wh.ENX's navigation), as
+    they are and repeated past the pandas threshold: the fast and reference paths agree
+    exactly, under every checksum policy."""
+    import adcpkit.io.nmea as nmea
+    real = _real_sentences()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ds = read_pd0(shared("vmdas01_wh.ENX"))
+    n2r = write_n2r(tmp_path / "x.N2R", ds.ensemble_number.values, ds.rtc_time.values,
+                    ds.nav_pc_clock_offset.values, ds.nav_time_last.values,
+                    ds.nav_lon_last.values, ds.nav_lat_last.values, heading=ds.heading.values)
+    logs = [write_lines(tmp_path / "wr.nmea", real),
+            write_lines(tmp_path / "wr_many.nmea", real * (nmea._SMALL // 10 + 1), eol="\n"), n2r]
+    for path in logs:
+        for policy in ("drop", "keep", "raise"):
+            fast, ref = _both_paths(path, monkeypatch, checksum=policy)
+            _assert_same(fast, ref, f"{path.name} {policy}")
+    assert "GGA" in fast and fast["GGA"].sizes["record"] > nmea._SMALL
+
+
+def test_fast_path_equals_reference_on_damaged_logs(tmp_path, monkeypatch):
+    """Damaged synthetic logs, large enough that every family takes the pandas path (seeded
+    random mixes of the real sentence kinds of tests/_damage.py, random line endings, then 40
+    damage operations: byte flips, cuts, inserted tokens and junk, deletions, duplications),
+    plus small damaged logs (the Python split): both paths agree exactly, counts and line
+    numbers of dropped and unrecognised lines included."""
+    rng = np.random.default_rng(9)
+    path = tmp_path / "damaged.nmea"
+    for case in range(60):
+        big = case % 3 != 2
+        n = int(rng.integers(2500, 4000)) if big else int(rng.integers(1, 30))
+        idx = rng.integers(0, len(SENTENCES), n)
+        p_crlf = (0.9, 0.999, 1.0)[case // 3 % 3]  # CR LF only: the fast path keeps the CRs
+        eols = np.where(rng.random(n) < p_crlf, 0, rng.integers(1, 3, n))
+        ops = [(KINDS[int(rng.integers(len(KINDS)))], float(rng.random()), int(rng.integers(256)))
+               for _ in range(int(rng.integers(0, 40)))]
+        ops = [op for op in ops if op[0] != "cut"] + [op for op in ops if op[0] == "cut"][:1]
+        path.write_bytes(damage_bytes(idx.tolist(), eols.tolist(), ops))
+        for policy in ("drop", "keep"):
+            fast, ref = _both_paths(path, monkeypatch, checksum=policy)
+            _assert_same(fast, ref, f"case {case} {policy}")
