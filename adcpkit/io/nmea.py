@@ -194,6 +194,34 @@ def _column(values: list[str]) -> np.ndarray:
         return np.array([v if v != "" else np.nan for v in values], dtype=object)
 
 
+try:  # pandas' C tokenizer without read_csv's per-call Python overhead (the fast path)
+    from pandas._libs.parsers import TextReader as _TextReader
+except ImportError:  # pragma: no cover - another pandas layout: read_csv is used
+    _TextReader = None
+
+
+def _text_reader(text: bytes, nfields: int, use: list) -> dict | None:
+    """The columns `use` of `text` from pandas' TextReader, configured as :func:`_csv`'s
+    read_csv call configures it (the same tokenizer and converters, so the same values: float
+    or int columns, object str with NaN where empty); None when this pandas' TextReader does
+    not take that configuration (read_csv is used then)."""
+    try:
+        reader = _TextReader(
+            io.BytesIO(text), delimiter=",", escapechar=None, quotechar='"', quoting=csv.QUOTE_NONE,
+            doublequote=True, skipinitialspace=False, lineterminator="\n", header=None,
+            index_col=None, names=list(range(nfields)), skiprows=set(), na_values={""},
+            keep_default_na=False, true_values=None, false_values=None, converters={}, dtype=None,
+            thousands=None, comment=None, decimal=".", usecols=set(use), skip_blank_lines=False,
+            encoding_errors="strict", on_bad_lines=0, dtype_backend="numpy", na_filter=True,
+            float_precision=None, na_fvalues=set(), allow_leading_cols=True)
+        got = reader.read()
+    except TypeError:  # pragma: no cover - a TextReader with another signature
+        return None
+    if sorted(got) != sorted(use):  # pragma: no cover - another column keying
+        return None
+    return {k: np.asarray(got[k]) for k in use}
+
+
 def _csv(text: bytes, nfields: int, usecols: tuple | None = None, nrows: int | None = None) -> _Frame:
     """Split newline-terminated field text into `nfields` columns.
 
@@ -209,6 +237,10 @@ def _csv(text: bytes, nfields: int, usecols: tuple | None = None, nrows: int | N
         cols = {k: _column([f[k] if k < len(f) else "" for f in fields]) for k in range(nfields)}
         return _Frame(cols, len(rows))
     use = None if usecols is None else [c for c in usecols if c < nfields] or None
+    if use is not None and _TextReader is not None:
+        cols = _text_reader(text, nfields, use)
+        if cols is not None:
+            return _Frame(cols, nrows if nrows is not None else text.count(b"\n"))
     df = pd.read_csv(io.BytesIO(text), header=None, names=list(range(nfields)), usecols=use, sep=",",
                      engine="c", lineterminator="\n", quoting=csv.QUOTE_NONE,
                      encoding="latin-1", skip_blank_lines=False, low_memory=False,
