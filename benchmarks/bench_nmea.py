@@ -5,7 +5,9 @@ Usage::
     python benchmarks/bench_nmea.py [--lines 1000000] [--fuzz 10000] [--readers 1000] [--seed 0]
 
 - throughput: :func:`adcpkit.io.read_nmea` on a log of `--lines` lines of four families (GGA,
-  HDT, PASHR ATT, ZDA), lines per second (target: 1e7 lines in about 20 s);
+  HDT, PASHR ATT, ZDA), lines per second and MB/s (target: 1e7 lines in about 20 s); then on
+  12 VmDas-style N1R/N2R logs of ~1.5 MB each (the logs average_pings reads), MB/s of CPU time,
+  through the reader's fast path and its reference path (``adcpkit.io.nmea._FAST``);
 - ``--fuzz N``: N damaged logs (real sentence mixes from tests/_damage.py with random
   truncation, insertion, byte flips, line-ending changes) through read_nmea; prints the count
   of each outcome. The target is zero undocumented exceptions: with ``checksum="drop"`` no
@@ -42,6 +44,22 @@ from adcpkit.io.nmea_write import format_sentence as F  # noqa: E402
 SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA", HERE.parents[1] / "shared" / "data"))
 
 
+def _read_all(paths: list[Path], reference: bool) -> tuple[int, float]:
+    """Sentences read from `paths` and the best CPU time of 3 passes (the page cache is warm);
+    `reference` runs the reader's reference path instead of its fast path."""
+    import adcpkit.io.nmea as nmea
+    nmea._FAST = not reference
+    try:
+        best, n = float("inf"), 0
+        for _ in range(3):
+            t0 = time.process_time()
+            n = sum(ds.sizes["record"] for p in paths for ds in read_nmea(p).values())
+            best = min(best, time.process_time() - t0)
+    finally:
+        nmea._FAST = True
+    return n, best
+
+
 def throughput(n_lines: int, directory: Path) -> None:
     block = [F("GPGGA,120000.00,4804.7124,N,12302.6751,W,2,9,0.9,12.3,M,-18.0,M,3.0,0133"),
              F("HEHDT,123.45,T"), F("PASHR,ATT,345600.5,123.4,-1.2,0.5,0.0012,0.0345,0"),
@@ -53,8 +71,27 @@ def throughput(n_lines: int, directory: Path) -> None:
     out = read_nmea(path)
     dt = time.perf_counter() - t0
     n = sum(ds.sizes["record"] for ds in out.values())
-    print(f"read_nmea: {n} sentences from {path.stat().st_size / 1e6:.1f} MB in {dt:.2f} s = "
-          f"{n / dt:,.0f} lines/s (1e7 lines would take {1e7 / (n / dt):.1f} s)")
+    mb = path.stat().st_size / 1e6
+    print(f"read_nmea: {n} sentences from {mb:.1f} MB in {dt:.2f} s = "
+          f"{n / dt:,.0f} lines/s, {mb / dt:.1f} MB/s (1e7 lines would take {1e7 / (n / dt):.1f} s)")
+    # VmDas-style logs as average_pings reads them: files of ~1.5 MB, N1R (GGA each second,
+    # $PADCP each 2 s ping) and N2R (POS MV $PASHR and HDT each second, $PADCP)
+    n1r = [F("GPGGA,000001.00,2100.006101,N,15759.999656,W,2,10,0.9,12.0,M,-18.0,M,,"),
+           "$PADCP,1,20240530,000004.50,2.50", F("GPGGA,000002.00,2100.009073,N,15759.999168,W,2,10,0.9,12.0,M,-18.0,M,,")]
+    n2r = [F("PASHR,000001.000,13.410,T,0.000,0.000,0.00,0.010,0.010,0.01410,2,1"), F("HEHDT,14.83,T"),
+           "$PADCP,1,20240530,000004.50,2.50",
+           F("PASHR,000002.000,13.375,T,0.000,0.000,0.00,0.010,0.010,0.01007,2,1"), F("HEHDT,14.82,T")]
+    logs = []
+    for k in range(6):
+        for ext, block in (("N1R", n1r), ("N2R", n2r)):
+            q = directory / f"log{k}.{ext}"
+            q.write_text("\r\n".join(block * (21600 // len(block))) + "\r\n", encoding="ascii")
+            logs.append(q)
+    mb = sum(q.stat().st_size for q in logs) / 1e6
+    for label, ref in (("fast path", False), ("reference path", True)):
+        n, dt = _read_all(logs, ref)
+        print(f"read_nmea, {len(logs)} N1R/N2R-style logs ({mb:.1f} MB), {label}: {n} sentences in "
+              f"{dt:.3f} s CPU = {mb / dt:.1f} MB/s")
 
 
 def _outcome(counts: collections.Counter, first: dict, label: str, call) -> None:
