@@ -379,4 +379,5 @@ def test_fast_path_equals_reference_on_damaged_logs(tmp_path, monkeypatch):
         path.write_bytes(damage_bytes(idx.tolist(), eols.tolist(), ops))
         for policy in ("drop", "keep"):
             fast, ref = _both_paths(path, monkeypatch, checksum=policy)
+            assert not isinstance(fast, tuple), f"case {case} {policy}: {fast}"  # never raises
             _assert_same(fast, ref, f"case {case} {policy}")
