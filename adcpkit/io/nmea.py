@@ -47,7 +47,14 @@ argument (``ValueError``) or ``checksum="raise"`` (:class:`NMEAChecksumError`) d
 
 The reader is vectorised: the file is read in chunks of bytes, lines and fields are located
 with numpy, checksums are XOR-reduced with ``np.bitwise_xor.reduceat``, and each family's
-field text is handed to pandas' C CSV parser in one call per chunk.
+field text is handed to pandas' C CSV parser in one call per chunk. Its fast path (the
+default) keeps CR LF line ends in place when the chunk has no lone CR, reads the sentence ID
+window through a strided view, gathers field text with 32-bit indices and has pandas'
+``TextReader`` convert only the columns the family decoders use; the reference path
+(``_FAST = False``, what the reader did before) rewrites line ends, gathers with 64-bit
+indices and converts every column through ``pandas.read_csv``. The two give identical results
+(values, dtypes, counts, line numbers; tests/test_io_nmea.py checks it on real and damaged
+logs); benchmarks/bench_nmea.py times both.
 """
 
 from __future__ import annotations
