@@ -77,7 +77,8 @@ def throughput(n_lines: int, directory: Path) -> None:
     # VmDas-style logs as average_pings reads them: files of ~1.5 MB, N1R (GGA each second,
     # $PADCP each 2 s ping) and N2R (POS MV $PASHR and HDT each second, $PADCP)
     n1r = [F("GPGGA,000001.00,2100.006101,N,15759.999656,W,2,10,0.9,12.0,M,-18.0,M,,"),
-           "$PADCP,1,20240530,000004.50,2.50", F("GPGGA,000002.00,2100.009073,N,15759.999168,W,2,10,0.9,12.0,M,-18.0,M,,")]
+           "$PADCP,1,20240530,000004.50,2.50",
+           F("GPGGA,000002.00,2100.009073,N,15759.999168,W,2,10,0.9,12.0,M,-18.0,M,,")]
     n2r = [F("PASHR,000001.000,13.410,T,0.000,0.000,0.00,0.010,0.010,0.01410,2,1"), F("HEHDT,14.83,T"),
            "$PADCP,1,20240530,000004.50,2.50",
            F("PASHR,000002.000,13.375,T,0.000,0.000,0.00,0.010,0.010,0.01007,2,1"), F("HEHDT,14.82,T")]

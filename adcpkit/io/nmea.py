@@ -312,15 +312,14 @@ def _lone_cr(data: bytes) -> bool:
     return bool(cr[-1] + 1 >= a.size or (a[cr + 1] != 10).any())
 
 
-def _split_chunk(b: np.ndarray, line0: int, policy: str, piece: bytes | None = None) -> _Chunk:
+def _split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> _Chunk:
     """Lines, families, checksums and field columns of one chunk of whole lines.
 
-    `piece` (the chunk's bytes, `b` their array) selects the fast path: field text gathered with
-    32-bit indices, the sentence ID window read through a strided view, line ends left out of
-    the bad-byte search, only the columns the family decoders use converted by pandas. Without it the reference path (per-byte index arrays, every column)
-    runs; both give the same result (tests/test_io_nmea.py checks it).
+    `fast`: field text gathered with 32-bit indices, the sentence ID window read through a
+    strided view, line ends left out of the bad-byte search, only the columns the family
+    decoders use converted (pandas' TextReader). Else the reference path (64-bit index arrays,
+    every column through read_csv). Both give the same result (tests/test_io_nmea.py checks it).
     """
-    fast = piece is not None
     n = b.size
     nl = np.flatnonzero(b == 10)
     starts = np.concatenate([[0], nl + 1])
@@ -694,7 +693,7 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
                 piece += b"\n"
                 n_here += 1
             b = np.frombuffer(piece, np.uint8)
-            ch = _split_chunk(b, n_lines - n_here, checksum, piece if _FAST else None)
+            ch = _split_chunk(b, n_lines - n_here, checksum, _FAST)
             bad = ~ch.ok
             if checksum == "raise" and bad.any():
                 first = int(ch.lines[np.flatnonzero(bad)[0]]) + 1
