@@ -303,6 +303,22 @@ def _deg(x: np.ndarray, hemi: np.ndarray, neg: str) -> np.ndarray:
     return np.where(hemi == neg, -v, v)
 
 
+def _fields_used(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, commas: np.ndarray,
+                 ci: np.ndarray, nf: np.ndarray, used: tuple) -> _Frame:
+    """The columns `used` of lines (fast path): only the text from the first used field to the
+    last is gathered and tokenised (e.g. "14.83" of "$HEHDT,14.83,T*21"), when every line has
+    the first used field; column numbers are those of the whole sentence."""
+    lo, hi = used[0], used[-1]
+    if lo == 0 or not (nf > lo).all():
+        return _csv(_gather32(b, dpos + 1, seg_end), int(nf.max()), used, dpos.size)
+    start = commas[ci + lo - 1] + 1
+    last = np.minimum(nf - 1, hi)  # the last field kept, per line
+    end = np.where(last < nf - 1, commas[ci + np.minimum(last, nf - 2)], seg_end)
+    width = min(int(nf.max()), hi + 1) - lo
+    sub = _csv(_gather32(b, start, end), width, tuple(c - lo for c in used if c - lo < width), dpos.size)
+    return _Frame({k + lo: v for k, v in sub.cols.items()}, sub.n)
+
+
 def _lone_cr(data: bytes) -> bool:
     """True when `data` holds a CR that is not the first byte of a CR LF pair."""
     a = np.frombuffer(data, np.uint8)
@@ -417,8 +433,7 @@ def _split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> 
             if not m.size:
                 continue
         if fast:
-            text = _gather32(b, dpos[m] + 1, seg_end[m])
-            df = _csv(text, int(nf[m].max()), _USED[name], m.size)
+            df = _fields_used(b, dpos[m], seg_end[m], commas, ci[m], nf[m], _USED[name])
         else:
             text = _gather(b, dpos[m] + 1, seg_end[m])
             df = _csv(text, int(nf[m].max()))
