@@ -184,13 +184,9 @@ def test_clock_offset_from_the_water_track_goes_to_the_bottom_track():
     fixes lag by 180 m, is more than 2.5 SE off in φ (2.96 with the default noise-model SE,
     whose small-sample inflation grows with the misfit's correlation; 3.2 with the AR(1) one). On the p10 sample (no offset) nothing is
     applied."""
-    import importlib.util
-    from pathlib import Path
+    from _benchmarks import load_benchmark
 
-    spec = importlib.util.spec_from_file_location(
-        "mc_se_honesty", Path(__file__).resolve().parents[1] / "benchmarks" / "mc_se_honesty.py")
-    mc = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mc)
+    mc = load_benchmark("mc_se_honesty")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds, truth = adcpkit.simulate.cruise("p10", seed=3, **{**mc.BASE, "clock_offset_s": 30.0})

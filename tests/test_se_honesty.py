@@ -31,16 +31,12 @@ where the walk dominates, is checked in tests/test_bottomtrack.py (quick, 16 see
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "mc_se_honesty.py"
-_spec = importlib.util.spec_from_file_location("mc_se_honesty", _PATH)
-mc = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(mc)
+from _benchmarks import load_benchmark
+
+mc = load_benchmark("mc_se_honesty")
 
 N_SEEDS = 32
 

@@ -14,19 +14,15 @@ def test_notebook_chain_bottom_track_gets_the_clock_offset(tmp_path):
     ``clock_offset_s``, pitfall 5; the cruise of test_calibration's clock-offset test) give a
     median dt within 3 SE of −30 s, applied to the BT fixes and recorded in bottomtrack.json;
     ``clock_offset=None`` applies none."""
-    import importlib.util
     import warnings
-    from pathlib import Path
 
     import numpy as np
+    from _benchmarks import load_benchmark
 
     import adcpkit
     from adcpkit.io import save_cruise
 
-    spec = importlib.util.spec_from_file_location(
-        "mc_se_honesty", Path(__file__).resolve().parents[1] / "benchmarks" / "mc_se_honesty.py")
-    mc = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mc)
+    mc = load_benchmark("mc_se_honesty")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds, _ = adcpkit.simulate.cruise("p10", seed=3, **{**mc.BASE, "clock_offset_s": 30.0})
