@@ -19,10 +19,13 @@ average after each step. ``--repeat N`` runs each step N times.
 Targets: >= 50 MB/s end to end; peak RSS <= 2 GB, independent of the input size.
 
 Monte Carlo (``--mc [--seeds 8]``): a turn-rich one-day ``modern`` cruise per seed (a sharp turn on
-every leg, stronger heading-dependent gyro error and Schuler gain, so that dh changes within the
-ensembles of a turn) averaged both ways (``heading="attitude"``: each ping rotated by its own
-accurate heading; ``heading="gyro"``: the chain's ensemble-level correction) and calibrated; prints
-both RMSEs of φ about the truth.
+every leg, six 90° turns inside the bottom-track run, stronger heading-dependent gyro error and
+Schuler gain, so that dh changes within the ensembles of a turn; ``MC_OVERRIDES``) averaged both
+ways (``heading="attitude"``: each ping rotated by its own accurate heading; ``heading="gyro"``: the
+chain's ensemble-level correction) and calibrated. Per estimate (the combined φ, the water track,
+the bottom-track segment and attitude-only fits, the reference-layer error of the turn ensembles)
+it prints both RMSEs, the paired difference of the squared errors with its SE over seeds, the
+paired difference of the estimates and both biases (``monte_carlo``). About 6 s per seed.
 """
 
 from __future__ import annotations
@@ -265,44 +268,126 @@ def _turn_error(ds, res, truth, min_turn_deg: float = 30.0) -> tuple[float, int]
     return float(np.sqrt(np.mean(np.abs(Um.values[sel] - Ut.values[sel]) ** 2))), int(sel.sum())
 
 
+def _paired(sq_p, sq_e) -> tuple[float, float, int]:
+    """Mean and standard error over seeds of the paired difference of squared errors,
+    ping level minus ensemble level (seeds without the estimate at both levels dropped)."""
+    d = np.array([p - e for p, e in zip(sq_p, sq_e) if np.isfinite(p) and np.isfinite(e)])
+    if d.size < 2:
+        return float("nan"), float("nan"), int(d.size)
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size)), int(d.size)
+
+
+def _se_of_mean(x) -> float:
+    """Standard error of the mean of the finite values of `x` (same unit as `x`)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.std(ddof=1) / np.sqrt(x.size)) if x.size > 1 else float("nan")
+
+
+#: The turn-rich cruise of the Monte Carlo: SimConfig overrides of the ``modern`` preset.
+MC_OVERRIDES = dict(
+    duration_days=1.0, n_bins=30,
+    # a sharp turn (1 deg/s) on every leg, outside the BT run
+    turn_probability=1.0, turn_rate_deg_s=1.0,
+    # strong heading-dependent gyro error and Schuler gain: dh changes within a turn's ensemble
+    gyro_harmonics_deg=(1.5, -1.0, 0.5, 0.25), schuler_gain=3.0,
+    # inside the BT run (dday 150.05, 40 ensembles of 300 s): six 90-degree lawnmower turns at
+    # 1 deg/s instead of the gentle 40-degree course change, so the BT segment fits hold turns
+    bt_course_change_deg=0.0, survey_patterns=((150.06, 3.0, 6),))
+
+
 def monte_carlo(args) -> None:
+    """Ping-level (``heading="attitude"``) against ensemble-level (``heading="gyro"``) heading
+    correction on a turn-rich cruise, seed by seed, through ``average_pings`` → ``calibrate``.
+
+    Per estimate, the errors about the truth at both levels: the combined φ of ``calibrate``,
+    the water track's φ and A (its windows skip the turn ensembles), the bottom-track fits
+    (``res.bottomtrack.fits`` of kind "segment" and "attitude": their ensembles hold the turns;
+    truth φ + β = ``truth.attrs["phase_deg"]`` and ``amplitude_bt``, as
+    benchmarks/mc_se_honesty.py for a heading-corrected cruise), and the reference-layer
+    velocity error of the turn ensembles (true A, φ). Prints each estimate's RMSE both ways and
+    the paired difference of the squared errors (ping − ensemble) with its standard error over
+    seeds (per seed: the mean over that seed's fits of the kind, fits paired by segment, kind and
+    ensemble range); a negative difference favours the ping level, |t| > 2 makes it significant.
+    Then the paired difference of the estimates (ping − ensemble: the part of the ensemble-level
+    error that is systematic shows as a mean much larger than its SE) and each level's mean error
+    (bias) with the SE of a mean over the seeds.
+    """
     import tempfile
 
     import adcpkit
     from adcpkit.pings import average_pings
     from adcpkit.simulate.raw import write_raw_pings
 
-    overrides = dict(duration_days=1.0, n_bins=30, turn_probability=1.0, turn_rate_deg_s=1.0,
-                     gyro_harmonics_deg=(1.5, -1.0, 0.5, 0.25), schuler_gain=3.0)
-    err = {"attitude": [], "gyro": []}
-    terr = {"attitude": [], "gyro": []}
-    print(f"turn-rich modern cruise, {overrides}")
-    print(f"{'seed':>4} {'phi truth':>9} {'phi ping':>9} {'phi ens':>9} {'SE':>6}   "
-          f"turn-ensemble ref-layer rms error, m/s: ping / ens (n)")
+    modes = ("attitude", "gyro")
+    keys = ("combined phi", "WT phi", "WT A", "BT segment phi", "BT segment A",
+            "BT attitude phi", "BT attitude A", "turn-ens ref-layer")
+    units = {"A": "", "phi": "deg", "ref-layer": "m/s"}
+    sq = {k: {m: [] for m in modes} for k in keys}  # per seed: mean squared error (nan if none)
+    err = {k: {m: [] for m in modes} for k in keys}  # per seed: mean error (nan if none)
+    print(f"turn-rich modern cruise, {MC_OVERRIDES}")
+    print(f"{'seed':>4} {'phi truth':>9} {'comb ping':>9} {'comb ens':>9} {'SE':>6} {'WT ping':>8} {'WT ens':>8} "
+          f"{'WT SE':>6}  BT fits (kind first-last: ping / ens, SE)   turn-ens rms m/s ping / ens (n)")
+    t_start = time.perf_counter()
     for seed in range(args.seeds):
         with tempfile.TemporaryDirectory(prefix="mc_pings_") as tmp:
-            files, truth = write_raw_pings(tmp, "modern", 100 + seed, pings_per_file=20000, **overrides)
+            files, truth = write_raw_pings(tmp, "modern", 100 + seed, pings_per_file=20000, **MC_OVERRIDES)
             paths = files["enr"] + files["n1r"] + files["n2r"]
-            row, trow = [], []
+            phi, amp_bt, amp = (truth.attrs[k] for k in ("phase_deg", "amplitude_bt", "amplitude"))
+            out = {}
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                for mode in ("attitude", "gyro"):
+                for mode in modes:
                     ds = average_pings(*paths, heading=mode, progress=False)
                     res = adcpkit.calibrate(ds)
-                    err[mode].append(res.phase_deg - truth.attrs["phase_deg"])
-                    row.append(res.phase_deg)
-                    e, nsel = _turn_error(ds, res, truth)
-                    terr[mode].append(e)
-                    trow.append(e)
-        print(f"{seed:>4} {truth.attrs['phase_deg']:>9.3f} {row[0]:>9.3f} {row[1]:>9.3f} "
-              f"{res.phase_se_deg:>6.3f}   {trow[0]:.4f} / {trow[1]:.4f} ({nsel})", flush=True)
-    rp = float(np.sqrt(np.mean(np.square(err["attitude"]))))
-    re_ = float(np.sqrt(np.mean(np.square(err["gyro"]))))
-    print(f"RMSE of phi over {args.seeds} seeds: ping-level {rp:.4f} deg, ensemble-level {re_:.4f} deg; "
-          f"mean error {np.mean(err['attitude']):+.4f} / {np.mean(err['gyro']):+.4f} deg")
-    print(f"turn ensembles, reference-layer velocity error (true A, phi): ping-level "
-          f"{np.sqrt(np.mean(np.square(terr['attitude']))):.4f} m/s, ensemble-level "
-          f"{np.sqrt(np.mean(np.square(terr['gyro']))):.4f} m/s")
+                    wt = res.watertrack
+                    bt = {(f.segment, f.kind, f.first, f.last): f.fit
+                          for f in (res.bottomtrack.fits if res.bottomtrack is not None else ())}
+                    out[mode] = dict(res=res, wt=wt, bt=bt, turn=_turn_error(ds, res, truth))
+        for mode in modes:
+            o = out[mode]
+            vals = {"combined phi": [o["res"].phase_deg - phi],
+                    "WT phi": [o["wt"].phase_deg - phi] if o["wt"] is not None else [],
+                    "WT A": [o["wt"].amplitude - amp] if o["wt"] is not None else [],
+                    "turn-ens ref-layer": [o["turn"][0]]}
+            other = out[modes[1] if mode == modes[0] else modes[0]]["bt"]
+            for kind in ("segment", "attitude"):
+                fits = [f for key, f in o["bt"].items() if key[1] == kind and key in other]
+                vals[f"BT {kind} phi"] = [f.phase_deg - phi for f in fits]
+                vals[f"BT {kind} A"] = [f.amplitude - amp_bt for f in fits]
+            for k, v in vals.items():
+                sq[k][mode].append(float(np.mean(np.square(v))) if len(v) else float("nan"))
+                err[k][mode].append(float(np.mean(v)) if len(v) else float("nan"))
+        p, e = out["attitude"], out["gyro"]
+        fits = "; ".join(f"{key[1][:3]} {key[2]}-{key[3]}: {p['bt'][key].phase_deg:.3f} / "
+                         f"{e['bt'][key].phase_deg:.3f}, {p['bt'][key].phase_se_deg:.3f}"
+                         for key in p["bt"] if key in e["bt"]) or "none"
+        wtp = p["wt"].phase_deg if p["wt"] is not None else float("nan")
+        wte = e["wt"].phase_deg if e["wt"] is not None else float("nan")
+        wts = p["wt"].phase_se_deg if p["wt"] is not None else float("nan")
+        print(f"{seed:>4} {phi:>9.3f} {p['res'].phase_deg:>9.3f} {e['res'].phase_deg:>9.3f} "
+              f"{p['res'].phase_se_deg:>6.3f} {wtp:>8.3f} {wte:>8.3f} {wts:>6.3f}  {fits}   "
+              f"{p['turn'][0]:.4f} / {e['turn'][0]:.4f} ({p['turn'][1]})", flush=True)
+    print(f"{args.seeds} seeds in {time.perf_counter() - t_start:.0f} s")
+    print(f"{'estimate':>20} {'unit':>4} {'RMSE ping':>10} {'RMSE ens':>10} "
+          f"{'mean d(err^2) ping-ens':>23} {'SE':>9} {'t':>6} {'seeds':>5}   "
+          f"{'mean(ping-ens)':>14} {'SE':>8} {'std':>8}   {'bias ping ± SE':>18} {'bias ens ± SE':>18}")
+    for k in keys:
+        unit = units[k.split()[-1]]
+        rms = [float(np.sqrt(np.nanmean(sq[k][m]))) if np.isfinite(sq[k][m]).any() else float("nan")
+               for m in modes]
+        mean, se, n = _paired(sq[k]["attitude"], sq[k]["gyro"])
+        # the paired difference of the estimates themselves (the error at the ensemble level
+        # the ping level removes, if systematic; the turn row: of the rms errors)
+        diff = np.array(err[k]["attitude"]) - np.array(err[k]["gyro"])
+        diff = diff[np.isfinite(diff)]
+        dse = diff.std(ddof=1) / np.sqrt(diff.size) if diff.size > 1 else float("nan")
+        print(f"{k:>20} {unit:>4} {rms[0]:>10.5f} {rms[1]:>10.5f} {mean:>+23.3e} {se:>9.2e} "
+              f"{mean / se if se > 0 else float('nan'):>+6.2f} {n:>5}   "
+              f"{diff.mean() if diff.size else float('nan'):>+14.5f} {dse:>8.5f} "
+              f"{diff.std(ddof=1) if diff.size > 1 else float('nan'):>8.5f}   "
+              + ("" if k.startswith("turn") else " ".join(
+                  f"{np.nanmean(err[k][m]):>+9.5f}±{_se_of_mean(err[k][m]):.5f}" for m in modes)))
 
 
 def main() -> None:
@@ -314,7 +399,7 @@ def main() -> None:
                     help="average_pings(log_workers=...): a number, or auto (the default of average_pings)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each step per size")
     ap.add_argument("--mc", action="store_true", help="run the Monte Carlo instead")
-    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--seeds", type=int, default=8, help="Monte Carlo seeds (100, 101, ...)")
     args = ap.parse_args()
     monte_carlo(args) if args.mc else throughput(args)
 
