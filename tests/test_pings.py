@@ -116,7 +116,8 @@ def test_editing_counts(raw_day):
 def test_ping_level_not_worse_than_ensemble_level(raw_day):
     """The light version of the Monte Carlo in benchmarks/bench_pings.py (--mc): on this cruise
     the ping-level phase error is not larger than the ensemble-level one by more than 0.5 SE
-    (one seed cannot show the improvement; the benchmark quotes the RMSEs over 8 seeds)."""
+    (one seed cannot show the improvement; the benchmark quotes the RMSEs of each estimate over
+    32 seeds, with BT turns inside the ensembles: docs/calibration.md)."""
     _, truth, ping, ens = raw_day
     rp, re_ = _calibrate(ping), _calibrate(ens)
     phi = truth.attrs["phase_deg"]
