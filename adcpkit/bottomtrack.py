@@ -550,6 +550,7 @@ class DisplacementFit:
     bt_walk_m2_s: float = np.nan
     effective_dof: float = np.nan
     dof_inflation: float = np.nan
+    gps_tau_s: float = np.nan
 
     @property
     def z(self) -> complex:
@@ -733,10 +734,12 @@ def _heading_influence(lam, tf, edges, X):
 
 
 def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fixes, t0,
-              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan)):
+              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan), gps_tau_s=np.nan):
     """The fit on arrays: fix times `tf` (s), positions `P` (complex m), ensemble edges (s),
     BT velocities `X` (complex m/s, one per ensemble between consecutive edges), `bt_walk`
-    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``."""
+    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``, `gps_tau_s` the
+    cruise's pooled GPS noise correlation time (s; NaN: the segment's own ρ), displacement
+    form only."""
     Dcum = np.concatenate([[0.0 + 0.0j], np.cumsum(X * np.diff(edges))])
     D = np.interp(tf, edges, Dcum.real) + 1j * np.interp(tf, edges, Dcum.imag)
     if method == "velocity":
@@ -808,6 +811,9 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         rho = _rho(r_noise)
         se_A = s / np.sqrt(Sdd)
         rho_c = _rho_corrected(r_noise)
+        if np.isfinite(gps_tau_s):  # the cruise's GPS correlation at this fix interval
+            rho_c = float(np.clip(np.exp(-float(np.median(np.diff(tf[used]))) / gps_tau_s)
+                                  if gps_tau_s > 0 else 0.0, 0.0, 0.99))
         Rg = float(np.sqrt(Sdd / M))
     infl = float(np.sqrt((1 + rho_c) / (1 - rho_c)))  # pitfall 19
     se_A_white = float(se_A)
@@ -899,6 +905,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
                 amplitude_se_ar1=se_A_white * infl_se, phase_se_deg_ar1=se_phi_white * infl_se,
                 se_note=se_note,
                 rho=float(rho), rho_used=rho_c, ar1_inflation=infl, s=s,
+                gps_tau_s=float(gps_tau_s) if method == "displacement" else np.nan,
                 rms_2d_m=float(np.sqrt(np.mean(np.abs(r) ** 2))), intercept_m=complex(c),
                 n_used=M, n_total=int(n_total), n_ensembles=int(n_ensembles),
                 reject_sigma=None if reject_sigma is None else float(reject_sigma),
@@ -907,7 +914,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
 
 
 def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
-               n_boot, random_state, min_fixes, positions="auto") -> DisplacementFit:
+               n_boot, random_state, min_fixes, positions="auto", gps_tau_s=np.nan) -> DisplacementFit:
     sl = slice(first, last + 1)
     Xs = X[sl]
     if not np.isfinite(Xs).all():
@@ -938,9 +945,39 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
                     n_ensembles=last - first + 1, lat_ref=lat_ref,
-                    bt_walk=prep.bt_walk(X) if se == "model" else (np.nan, np.nan))
+                    bt_walk=prep.bt_walk(X) if se == "model" else (np.nan, np.nan),
+                    gps_tau_s=gps_tau_s)
     return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last],
                            positions=positions, **out)
+
+
+def _pooled_gps_tau(fits) -> float:
+    """The GPS noise correlation time, s, pooled over a cruise's displacement fits (module
+    docstring, "GPS correlation pooled over the cruise"): τ minimising
+    ``Σ_i w_i (ρ_i − e^{−Δt_i/τ})² / (1 − e^{−2Δt_i/τ})`` with ρ_i the segment's bias-corrected
+    lag-1 autocorrelation (not floored), Δt_i its median fix interval and ``w_i = M_i − 4``
+    (``Var ρ̂ ≈ (1 − ρ²)/M``); 0 when uncorrelated noise fits best. NaN with fewer than two
+    usable fits (each segment then keeps its own ρ)."""
+    rho, dt, w = [], [], []
+    for f in fits:
+        if f.method != "displacement" or f.n_used <= 6:
+            continue
+        t = f.residuals["fix_time"].values[f.residuals["used"].values]
+        d = np.diff(t.astype("datetime64[ns]").astype("int64")) / 1e9
+        if d.size == 0 or not np.all(d > 0):
+            continue
+        M = f.n_used
+        rho.append(float(np.clip((M * f.rho + 2.0) / (M - 4.0), -0.99, 0.99)))
+        dt.append(float(np.median(d)))
+        w.append(M - 4.0)
+    if len(rho) < 2:
+        return np.nan
+    rho, dt, w = map(np.asarray, (rho, dt, w))
+    taus = np.concatenate([[0.0], np.logspace(0.0, 5.0, 1001)])
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        r = np.where(taus[:, None] > 0, np.exp(-dt[None, :] / np.where(taus > 0, taus, 1.0)[:, None]), 0.0)
+    cost = np.sum(w * (rho - r) ** 2 / (1.0 - r ** 2 + 1e-3), axis=1)
+    return float(taus[int(np.argmin(cost))])
 
 
 #: ``positions="auto"`` compares at the ensemble edges when the median fix interval is at most
@@ -1673,6 +1710,7 @@ def bottomtrack_calibration(
     random_state: int | None = 0,
     positions: Literal["auto", "edges", "fixes"] = "auto",
     fix_time_offset_s: float = 0.0,
+    gps_correlation: Literal["cruise", "segment"] = "cruise",
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
 
@@ -1730,6 +1768,10 @@ def bottomtrack_calibration(
         Evaluate the fix positions at the ensemble times plus this, s (default 0): the
         water-track ``dt`` ("fix − PC", :attr:`~adcpkit.watertrack.WaterTrackResult.dt_median_s`)
         when the GPS clock is off (pitfall 5; fixes stamped 30 s early give dt ≈ −30 s).
+    gps_correlation : {"cruise", "segment"}, keyword-only
+        The lag-1 GPS noise correlation of the AR(1) factor (displacement form): from the
+        correlation time pooled over the cruise's segments (default "cruise", module
+        docstring) or from each segment's own residuals ("segment", the earlier behaviour).
 
     Returns
     -------
@@ -1805,8 +1847,21 @@ def bottomtrack_calibration(
         unrot_desc = "none (the cruise records no heading correction)"
 
     _check_positions_option(positions)
+    if gps_correlation not in ("cruise", "segment"):
+        raise ValueError(f"gps_correlation must be 'cruise' or 'segment'; found {gps_correlation!r}")
     fit_kw = dict(method=method, se=se, reject_sigma=reject_sigma, n_boot=n_boot,
                   random_state=random_state, min_fixes=min_fixes, positions=positions)
+    gps_tau = np.nan
+    if gps_correlation == "cruise" and method == "displacement" and se != "white" and len(segs) > 1:
+        first_pass = []
+        for _, row in segs.iterrows():
+            try:
+                first_pass.append(_fit_range(prep, int(row["first"]), int(row["last"]), prep.X,
+                                             **{**fit_kw, "se": "white"}))
+            except InsufficientDataError:
+                continue
+        gps_tau = _pooled_gps_tau(first_pass)
+    fit_kw["gps_tau_s"] = gps_tau
     bp_kw = dict(step=btplot_step, min_speed=min_speed, max_sig=btplot_max_sig,
                  max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt, min_depth=lo, max_depth=hi)
     out: list[SegmentFit] = []
@@ -1875,6 +1930,7 @@ def bottomtrack_calibration(
         "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
         "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
         "positions": positions, "fix_time_offset_s": float(fix_time_offset_s),
+        "gps_correlation": gps_correlation, "gps_tau_s": float(gps_tau),
         "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }

@@ -18,7 +18,14 @@ compares with the integrated BT): the ``modern`` preset (1-s fixes, σ 3 m, τ 6
 100 × 1-min runs, a 40° course change in each), true dh applied; z = (estimate − truth)/SE
 with the default (noise-model) SE.
 
+``--runs 10x60,20x60,30x60,6x300``: instead, cruises with these BT runs (ensembles x seconds,
+0.15 day apart from dday 283.9, ``min_ensembles=6``), true dh applied; z-scores of the LS
+displacement fit per run with the GPS correlation pooled over the cruise's segments (the
+default, ``gps_correlation="cruise"``) and with each segment's own (``"segment"``, before).
+``--with-long`` adds the 21 x 5-min and 163 x 1-min runs of the default comparison first.
+
 Usage: python benchmarks/mc_bottomtrack.py [--seeds N] [--first-seed S] [--positions]
+[--runs NxS,...] [--with-long]
 """
 
 from __future__ import annotations
@@ -74,13 +81,63 @@ def positions_mc(seeds) -> None:
                   flush=True)
 
 
+def runs_mc(seeds, runs, with_long=False) -> None:
+    import warnings
+
+    spec = [(283.9 + 0.15 * k, n, s) for k, (n, s) in enumerate(runs)]
+    if with_long:
+        spec = [(283.3, 21, 300.0), (283.5, 163, 60.0)] + spec
+    print(f"{len(seeds)} seeds ({seeds[0]}..{seeds[-1]}), true dh applied, runs {spec}")
+    rows: dict[tuple[str, str], list] = {}
+    taus = []
+    for seed in seeds:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds, truth = adcpkit.simulate.cruise("p10", seed=seed, duration_days=2.0,
+                                                bt_runs=tuple(spec))
+            rot = rotate(ds, dh=truth["dh"])
+            for mode in ("cruise", "segment"):
+                res = bottomtrack_calibration(rot, btplot=False, min_ensembles=6,
+                                              gps_correlation=mode)
+                if mode == "cruise":
+                    taus.append(res.thresholds["gps_tau_s"])
+                for f in res.fits:
+                    if f.kind != "segment":
+                        continue
+                    run = f"{f.n_ensembles} x {f.ensemble_seconds / 60:.0f} min"
+                    rows.setdefault((run, mode), []).append(
+                        (f.fit.phase_deg - truth.attrs["phase_deg"],
+                         f.fit.amplitude - truth.attrs["amplitude_bt"],
+                         f.fit.phase_se_deg, f.fit.amplitude_se, f.fit.rho_used))
+    print(f"pooled GPS correlation time: median {np.median(taus):.0f} s, "
+          f"quartiles {np.percentile(taus, 25):.0f}-{np.percentile(taus, 75):.0f} s")
+    head = (f"{'run':14s} {'rho from':8s} {'n':>4s} {'z phi mean/std':>15s} {'z A mean/std':>13s} "
+            f"{'mean rho':>8s} {'RMSE phi':>9s} {'mean SE':>8s} {'RMSE A':>8s} {'mean SE':>8s}")
+    print(head)
+    print("-" * len(head))
+    for (run, mode), v in sorted(rows.items()):
+        e = np.array(v)
+        zp, za = e[:, 0] / e[:, 2], e[:, 1] / e[:, 3]
+        print(f"{run:14s} {mode:8s} {len(e):4d} {zp.mean():+6.2f} / {zp.std(ddof=1):5.2f}  "
+              f"{za.mean():+5.2f} / {za.std(ddof=1):5.2f} {np.mean(e[:, 4]):8.2f} "
+              f"{np.sqrt(np.mean(e[:, 0] ** 2)):9.4f} {np.mean(e[:, 2]):8.4f} "
+              f"{np.sqrt(np.mean(e[:, 1] ** 2)):8.5f} {np.mean(e[:, 3]):8.5f}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=32)
     parser.add_argument("--first-seed", type=int, default=1000)
     parser.add_argument("--positions", action="store_true",
                         help="compare positions='edges'/'fixes'/'auto' on cruises with high-rate fixes")
+    parser.add_argument("--runs", default=None, help="BT runs NxSECONDS,... (see the docstring)")
+    parser.add_argument("--with-long", action="store_true",
+                        help="with --runs: add the 21 x 5-min and 163 x 1-min runs")
     args = parser.parse_args()
+    if args.runs:
+        runs = [(int(a), float(b)) for a, b in (r.split("x") for r in args.runs.split(","))]
+        runs_mc(list(range(args.first_seed, args.first_seed + args.seeds)), runs, args.with_long)
+        return
     if args.positions:
         positions_mc(list(range(args.first_seed, args.first_seed + args.seeds)))
         return
