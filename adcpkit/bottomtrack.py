@@ -113,6 +113,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 import xarray as xr
+from scipy import linalg as _linalg
 from scipy import stats as _stats
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
@@ -551,6 +552,7 @@ class DisplacementFit:
     effective_dof: float = np.nan
     dof_inflation: float = np.nan
     gps_tau_s: float = np.nan
+    _gps_noise: object = field(default=None, repr=False, compare=False)
 
     @property
     def z(self) -> complex:
@@ -650,6 +652,151 @@ MIN_EFFECTIVE_DOF = 3.0
 INFLATE_BELOW_DOF = 16.0
 
 
+#: Correlation times (s) searched for the GPS noise, τ = 0 (white) first.
+GPS_TAU_GRID_S = np.concatenate([[0.0], np.logspace(0.0, 5.0, 61)])
+
+#: Largest number of positions for the exact small-sample GPS noise moments (an M×M
+#: covariance); longer fits keep the asymptotic AR(1) factor, exact enough there.
+GPS_EXACT_MAX_POINTS = 1000
+
+
+class _GpsNoise:
+    """Exact moments of exponentially correlated GPS noise, ``Cov(e_j, e_k) = σ²·e^{−|t_j − t_k|/τ}``
+    per component, seen through the fit's residual projection R = I − Q Qᵀ (real-stacked
+    [east; north], Q an orthonormal basis of the fitted columns). For a given τ:
+    ``E Σ|r|² = σ²·tr(RΣ)``, the residuals' expected lag-1 products, the Satterthwaite dof of
+    σ̂² = Σ|r|²/tr(RΣ), and ``Var_component(Σ λ_j e_j) = σ²·Re(λᴴΣλ)``. No asymptotics: a short
+    fit absorbs most of strongly correlated noise (its residuals look whiter and smaller than
+    the noise), which these moments account for exactly."""
+
+    def __init__(self, t, B, r):
+        self.t = np.asarray(t, float)
+        self.M = self.t.size
+        Q, _ = np.linalg.qr(np.vstack([B.real, B.imag]))
+        self.Qx, self.Qy = Q[:self.M], Q[self.M:]
+        self.p = Q.shape[1]
+        self.r = np.asarray(r)
+        self.rss = float(np.sum(np.abs(r) ** 2))
+        self.lag_obs = float(np.real(np.sum(np.conj(r[:-1]) * r[1:])))
+        self.dt = np.abs(self.t[:, None] - self.t[None, :])
+        self._expected = None
+        self._reml = None
+
+    def reml_grid(self) -> np.ndarray:
+        """Per τ of :data:`GPS_TAU_GRID_S`: (c(τ), q(τ)) of the restricted likelihood
+        ``−2 ln L = (2M − p) ln σ² + c(τ) + q(τ)/σ²`` (c = ln det V + ln det(BᵀV⁻¹B),
+        q = rᵀPr, V = Σ_τ per component, B the fitted columns, r the residuals)."""
+        if self._reml is None:
+            out = np.empty((GPS_TAU_GRID_S.size, 2))
+            for i, tau in enumerate(GPS_TAU_GRID_S):
+                try:
+                    L = np.linalg.cholesky(self.sigma(tau) + 1e-9 * np.eye(self.M))
+                except np.linalg.LinAlgError:
+                    out[i] = np.inf
+                    continue
+                Bw = np.vstack([_solve_tri(L, self.Qx), _solve_tri(L, self.Qy)])
+                yw = np.concatenate([_solve_tri(L, self.r.real), _solve_tri(L, self.r.imag)])
+                G = Bw.T @ Bw
+                sign, logdet_g = np.linalg.slogdet(G)
+                coef = np.linalg.solve(G, Bw.T @ yw)
+                q = float(yw @ yw - (Bw.T @ yw) @ coef)
+                out[i] = (4.0 * float(np.sum(np.log(np.diag(L)))) + logdet_g, max(q, 0.0))
+            self._reml = out
+        return self._reml
+
+    def sigma(self, tau):
+        if tau <= 0:
+            return np.eye(self.M)
+        return np.exp(-self.dt / tau)
+
+    def moments(self, tau):
+        """(tr RΣ, expected lag-1 sum / σ², Σ the noise correlation) at τ (s)."""
+        S = self.sigma(tau)
+        SQx, SQy = S @ self.Qx, S @ self.Qy
+        G = self.Qx.T @ SQx + self.Qy.T @ SQy  # QᵀΣ₂Q
+        tr = 2.0 * self.M - float(np.trace(G))
+        lag = 2.0 * float(np.sum(np.diag(S, 1)))
+        for Qc, SQc in ((self.Qx, SQx), (self.Qy, SQy)):
+            # (RΣ₂R)[j, j+1] of a block = Σ − QQᵀΣ − ΣQQᵀ + Q G Qᵀ
+            lag -= float(np.sum(Qc[:-1] * SQc[1:]) + np.sum(SQc[:-1] * Qc[1:]))
+            lag += float(np.sum((Qc[:-1] @ G) * Qc[1:]))
+        return tr, lag, S, (SQx, SQy, G)
+
+    def expected_rho(self, tau) -> float:
+        tr, lag, _, _ = self.moments(tau)
+        return lag / tr if tr > 0 else 0.0
+
+    @property
+    def rho_obs(self) -> float:
+        return self.lag_obs / self.rss if self.rss > 0 else 0.0
+
+    def expected_grid(self) -> np.ndarray:
+        """The expected residual lag-1 ratio at every τ of :data:`GPS_TAU_GRID_S`."""
+        if self._expected is None:
+            self._expected = np.array([self.expected_rho(tau) for tau in GPS_TAU_GRID_S])
+        return self._expected
+
+    def tau_own(self) -> float:
+        """τ whose expected residual lag-1 ratio matches this fit's (the grid point nearest)."""
+        e = self.expected_grid()
+        return float(GPS_TAU_GRID_S[int(np.argmin(np.abs(e - self.rho_obs)))])
+
+    def variance(self, tau, lam, *, sigma2=np.nan, dof=0.0) -> tuple[float, float]:
+        """(per-component variance of ``Σ λ_j e_j``, the dof of its σ²): with the given σ²
+        (m², pooled, `dof` dof) or else σ̂² = Σ|r|²/tr(RΣ) and its Satterthwaite dof."""
+        if np.isfinite(sigma2) and sigma2 > 0:
+            return sigma2 * float(np.real(np.conj(lam) @ (self.sigma(tau) @ lam))), float(dof)
+        tr, _, S, (SQx, SQy, G) = self.moments(tau)
+        if tr <= 0:
+            return np.nan, 0.0
+        s2 = self.rss / tr
+        v = s2 * float(np.real(np.conj(lam) @ (S @ lam)))
+        # tr((RΣ₂)²) = tr(Σ₂²) − 2 tr(QᵀΣ₂²Q) + tr(G²)
+        tr2 = 2.0 * float(np.sum(S * S)) - 2.0 * float(np.sum(SQx * SQx) + np.sum(SQy * SQy)) \
+            + float(np.sum(G * G))
+        return v, (tr * tr / tr2 if tr2 > 0 else np.inf)
+
+
+def _solve_tri(L, b):
+    return _linalg.solve_triangular(L, b, lower=True, check_finite=False)
+
+
+def _reml_gps_tau(noises) -> float:
+    """The GPS noise correlation time, s, by restricted maximum likelihood over fits that
+    share one exponentially correlated GPS noise process (one σ and τ: the receiver's, not the
+    segment's; module docstring): the grid τ maximising the summed restricted likelihood with
+    σ² profiled out, ``σ̂² = Σ_i q_i/Σ_i (2M_i − p_i)``. Returns (τ s, σ̂² m², its dof
+    ``Σ (2M_i − p_i)``); NaN without a usable fit."""
+    noises = [n for n in noises if n is not None and 2 * n.M > n.p]
+    if not noises:
+        return np.nan, np.nan, 0.0
+    dof = sum(2 * n.M - n.p for n in noises)
+    c = sum(n.reml_grid()[:, 0] for n in noises)
+    q = sum(n.reml_grid()[:, 1] for n in noises)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m2l = dof * np.log(q / dof) + c
+    m2l[~np.isfinite(m2l)] = np.inf
+    if not np.isfinite(m2l).any():
+        return np.nan, np.nan, 0.0
+    i = int(np.argmin(m2l))
+    return float(GPS_TAU_GRID_S[i]), float(q[i] / dof), float(dof)
+
+
+def _pooled_gps_tau(noises) -> float:
+    """The GPS noise correlation time, s, pooled over a cruise's fits (module docstring): the
+    grid τ minimising ``Σ_i M_i (ρ̂_i − E_τ ρ̂_i)²``, ρ̂_i a fit's residual lag-1 ratio and
+    E_τ its expectation under noise of correlation time τ through that fit's projection
+    (:class:`_GpsNoise`). NaN with fewer than two fits."""
+    noises = [n for n in noises if n is not None]
+    if len(noises) < 2:
+        return np.nan
+    cost = np.zeros(GPS_TAU_GRID_S.size)
+    for n in noises:
+        e = n.expected_grid()
+        cost += n.M * (n.rho_obs - e) ** 2
+    return float(GPS_TAU_GRID_S[int(np.argmin(cost))])
+
+
 def _walk_weights(lam, tf, edges) -> np.ndarray:
     """``w_k = Σ_j λ_j a_jk`` without the M×K matrix (as in :func:`_heading_influence`)."""
     K = edges.size - 1
@@ -734,12 +881,12 @@ def _heading_influence(lam, tf, edges, X):
 
 
 def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fixes, t0,
-              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan), gps_tau_s=np.nan):
+              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan), gps_pool=(np.nan, np.nan, 0.0)):
     """The fit on arrays: fix times `tf` (s), positions `P` (complex m), ensemble edges (s),
     BT velocities `X` (complex m/s, one per ensemble between consecutive edges), `bt_walk`
-    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``, `gps_tau_s` the
-    cruise's pooled GPS noise correlation time (s; NaN: the segment's own ρ), displacement
-    form only."""
+    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``, `gps_pool` the
+    cruise's GPS noise (τ s, σ² m², dof) of :func:`_reml_gps_tau` (NaN: the segment's own),
+    displacement form only."""
     Dcum = np.concatenate([[0.0 + 0.0j], np.cumsum(X * np.diff(edges))])
     D = np.interp(tf, edges, Dcum.real) + 1j * np.interp(tf, edges, Dcum.imag)
     if method == "velocity":
@@ -811,9 +958,6 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         rho = _rho(r_noise)
         se_A = s / np.sqrt(Sdd)
         rho_c = _rho_corrected(r_noise)
-        if np.isfinite(gps_tau_s):  # the cruise's GPS correlation at this fix interval
-            rho_c = float(np.clip(np.exp(-float(np.median(np.diff(tf[used]))) / gps_tau_s)
-                                  if gps_tau_s > 0 else 0.0, 0.0, 0.99))
         Rg = float(np.sqrt(Sdd / M))
     infl = float(np.sqrt((1 + rho_c) / (1 - rho_c)))  # pitfall 19
     se_A_white = float(se_A)
@@ -855,6 +999,13 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     nu = 2.0 * M - 2.0 if method == "velocity" else 2.0 * M - 4.0 - n_drift
     model = dict(amplitude_se_model=np.nan, phase_se_deg_model=np.nan, bt_walk_m2_s=np.nan,
                  effective_dof=np.nan, dof_inflation=np.nan)
+    noise, tau_used = None, np.nan
+    if method == "displacement" and 2 <= M <= GPS_EXACT_MAX_POINTS and se == "model":
+        Du = D[used]
+        cols = [np.ones(M), 1j * np.ones(M), Du, 1j * Du]
+        if n_drift:
+            cols += _drift_columns(tf[used], edges, X, z, n_drift)
+        noise = _GpsNoise(tf[used], np.array(cols).T, r_noise)
     if se == "model" and nu >= MIN_SE_DOF:
         u = used if method == "displacement" else np.zeros(P.size, bool)
         if method == "velocity":  # the λ of the velocity form live on the interval ends
@@ -862,9 +1013,15 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         beta, var_ln_beta = bt_walk
         walk = float(np.sum(np.diff(edges) * np.abs(_walk_weights(lam[u], tf[u], edges)) ** 2))
         v_gps = (se_A_white * infl) ** 2
-        v = v_gps + beta * walk if np.isfinite(beta) else np.nan
         r_c = max(rho_c, 0.0)
         nu_gps = 2.0 * M * (1.0 - r_c) / (1.0 + r_c) - (2.0 if method == "velocity" else 4.0 + n_drift)
+        if noise is not None:  # exact small-sample moments of the GPS noise (module docstring)
+            pool = gps_pool if np.isfinite(gps_pool[0]) else _reml_gps_tau([noise])
+            tau_used = pool[0]
+            v_exact, nu_exact = noise.variance(tau_used, lam[used], sigma2=pool[1], dof=pool[2])
+            if np.isfinite(v_exact) and nu_exact > 0:
+                v_gps, nu_gps = v_exact, nu_exact
+        v = v_gps + beta * walk if np.isfinite(beta) else np.nan
         f_walk = beta * walk / v if v > 0 else 0.0
         den = ((1.0 - f_walk) ** 2 / nu_gps if nu_gps > 0 else np.inf) + f_walk ** 2 * var_ln_beta / 2.0
         nu_eff = 1.0 / den if den > 0 else np.inf
@@ -905,7 +1062,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
                 amplitude_se_ar1=se_A_white * infl_se, phase_se_deg_ar1=se_phi_white * infl_se,
                 se_note=se_note,
                 rho=float(rho), rho_used=rho_c, ar1_inflation=infl, s=s,
-                gps_tau_s=float(gps_tau_s) if method == "displacement" else np.nan,
+                gps_tau_s=float(tau_used), _gps_noise=noise,
                 rms_2d_m=float(np.sqrt(np.mean(np.abs(r) ** 2))), intercept_m=complex(c),
                 n_used=M, n_total=int(n_total), n_ensembles=int(n_ensembles),
                 reject_sigma=None if reject_sigma is None else float(reject_sigma),
@@ -914,7 +1071,8 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
 
 
 def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
-               n_boot, random_state, min_fixes, positions="auto", gps_tau_s=np.nan) -> DisplacementFit:
+               n_boot, random_state, min_fixes, positions="auto",
+               gps_pool=(np.nan, np.nan, 0.0)) -> DisplacementFit:
     sl = slice(first, last + 1)
     Xs = X[sl]
     if not np.isfinite(Xs).all():
@@ -946,38 +1104,9 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
                     n_ensembles=last - first + 1, lat_ref=lat_ref,
                     bt_walk=prep.bt_walk(X) if se == "model" else (np.nan, np.nan),
-                    gps_tau_s=gps_tau_s)
+                    gps_pool=gps_pool)
     return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last],
                            positions=positions, **out)
-
-
-def _pooled_gps_tau(fits) -> float:
-    """The GPS noise correlation time, s, pooled over a cruise's displacement fits (module
-    docstring, "GPS correlation pooled over the cruise"): τ minimising
-    ``Σ_i w_i (ρ_i − e^{−Δt_i/τ})² / (1 − e^{−2Δt_i/τ})`` with ρ_i the segment's bias-corrected
-    lag-1 autocorrelation (not floored), Δt_i its median fix interval and ``w_i = M_i − 4``
-    (``Var ρ̂ ≈ (1 − ρ²)/M``); 0 when uncorrelated noise fits best. NaN with fewer than two
-    usable fits (each segment then keeps its own ρ)."""
-    rho, dt, w = [], [], []
-    for f in fits:
-        if f.method != "displacement" or f.n_used <= 6:
-            continue
-        t = f.residuals["fix_time"].values[f.residuals["used"].values]
-        d = np.diff(t.astype("datetime64[ns]").astype("int64")) / 1e9
-        if d.size == 0 or not np.all(d > 0):
-            continue
-        M = f.n_used
-        rho.append(float(np.clip((M * f.rho + 2.0) / (M - 4.0), -0.99, 0.99)))
-        dt.append(float(np.median(d)))
-        w.append(M - 4.0)
-    if len(rho) < 2:
-        return np.nan
-    rho, dt, w = map(np.asarray, (rho, dt, w))
-    taus = np.concatenate([[0.0], np.logspace(0.0, 5.0, 1001)])
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        r = np.where(taus[:, None] > 0, np.exp(-dt[None, :] / np.where(taus > 0, taus, 1.0)[:, None]), 0.0)
-    cost = np.sum(w * (rho - r) ** 2 / (1.0 - r ** 2 + 1e-3), axis=1)
-    return float(taus[int(np.argmin(cost))])
 
 
 #: ``positions="auto"`` compares at the ensemble edges when the median fix interval is at most
@@ -1851,17 +1980,17 @@ def bottomtrack_calibration(
         raise ValueError(f"gps_correlation must be 'cruise' or 'segment'; found {gps_correlation!r}")
     fit_kw = dict(method=method, se=se, reject_sigma=reject_sigma, n_boot=n_boot,
                   random_state=random_state, min_fixes=min_fixes, positions=positions)
-    gps_tau = np.nan
-    if gps_correlation == "cruise" and method == "displacement" and se != "white" and len(segs) > 1:
+    gps_pool = (np.nan, np.nan, 0.0)
+    if gps_correlation == "cruise" and method == "displacement" and se == "model" and len(segs) > 1:
         first_pass = []
         for _, row in segs.iterrows():
             try:
                 first_pass.append(_fit_range(prep, int(row["first"]), int(row["last"]), prep.X,
-                                             **{**fit_kw, "se": "white"}))
+                                             **{**fit_kw, "se": "model"})._gps_noise)
             except InsufficientDataError:
                 continue
-        gps_tau = _pooled_gps_tau(first_pass)
-    fit_kw["gps_tau_s"] = gps_tau
+        gps_pool = _reml_gps_tau(first_pass)
+    fit_kw["gps_pool"] = gps_pool
     bp_kw = dict(step=btplot_step, min_speed=min_speed, max_sig=btplot_max_sig,
                  max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt, min_depth=lo, max_depth=hi)
     out: list[SegmentFit] = []
@@ -1930,7 +2059,7 @@ def bottomtrack_calibration(
         "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
         "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
         "positions": positions, "fix_time_offset_s": float(fix_time_offset_s),
-        "gps_correlation": gps_correlation, "gps_tau_s": float(gps_tau),
+        "gps_correlation": gps_correlation, "gps_tau_s": float(gps_pool[0]), "gps_sigma_m": float(np.sqrt(gps_pool[1])),
         "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }
