@@ -653,7 +653,7 @@ INFLATE_BELOW_DOF = 16.0
 
 
 #: Correlation times (s) searched for the GPS noise, τ = 0 (white) first.
-GPS_TAU_GRID_S = np.concatenate([[0.0], np.logspace(0.0, 5.0, 61)])
+GPS_TAU_GRID_S = np.concatenate([[0.0], np.logspace(0.0, 5.0, 41)])
 
 #: Largest number of positions for the exact small-sample GPS noise moments (an M×M
 #: covariance); longer fits keep the asymptotic AR(1) factor, exact enough there.
@@ -661,13 +661,13 @@ GPS_EXACT_MAX_POINTS = 1000
 
 
 class _GpsNoise:
-    """Exact moments of exponentially correlated GPS noise, ``Cov(e_j, e_k) = σ²·e^{−|t_j − t_k|/τ}``
-    per component, seen through the fit's residual projection R = I − Q Qᵀ (real-stacked
-    [east; north], Q an orthonormal basis of the fitted columns). For a given τ:
-    ``E Σ|r|² = σ²·tr(RΣ)``, the residuals' expected lag-1 products, the Satterthwaite dof of
-    σ̂² = Σ|r|²/tr(RΣ), and ``Var_component(Σ λ_j e_j) = σ²·Re(λᴴΣλ)``. No asymptotics: a short
-    fit absorbs most of strongly correlated noise (its residuals look whiter and smaller than
-    the noise), which these moments account for exactly."""
+    """One displacement fit seen by exponentially correlated GPS noise,
+    ``Cov(e_j, e_k) = σ²·e^{−|t_j − t_k|/τ}`` per component: its fix times `t` (s), the fitted
+    columns `B` (complex, M × p/2: start position, z, the projected drift terms) and the
+    residuals `r` (complex m). Gives the fit's restricted likelihood on the τ grid (for the
+    cruise's pooled τ and σ, :func:`_reml_gps_tau`) and the estimate's GPS variance
+    ``σ²·Re(λᴴΣλ)`` for its exact position weights λ (no asymptotic AR(1) factor: a short fit
+    absorbs most of strongly correlated noise, which the restricted likelihood accounts for)."""
 
     def __init__(self, t, B, r):
         self.t = np.asarray(t, float)
@@ -676,16 +676,20 @@ class _GpsNoise:
         self.Qx, self.Qy = Q[:self.M], Q[self.M:]
         self.p = Q.shape[1]
         self.r = np.asarray(r)
-        self.rss = float(np.sum(np.abs(r) ** 2))
-        self.lag_obs = float(np.real(np.sum(np.conj(r[:-1]) * r[1:])))
         self.dt = np.abs(self.t[:, None] - self.t[None, :])
-        self._expected = None
         self._reml = None
+
+    def sigma(self, tau):
+        """The noise correlation matrix at τ (s; 0: white)."""
+        if tau <= 0:
+            return np.eye(self.M)
+        return np.exp(-self.dt / tau)
 
     def reml_grid(self) -> np.ndarray:
         """Per τ of :data:`GPS_TAU_GRID_S`: (c(τ), q(τ)) of the restricted likelihood
-        ``−2 ln L = (2M − p) ln σ² + c(τ) + q(τ)/σ²`` (c = ln det V + ln det(BᵀV⁻¹B),
-        q = rᵀPr, V = Σ_τ per component, B the fitted columns, r the residuals)."""
+        ``−2 ln L = (2M − p) ln σ² + c(τ) + q(τ)/σ²`` (c = ln det V + ln det(QᵀV⁻¹Q) up to a
+        constant, q = rᵀPr; V = Σ_τ per component, Q an orthonormal basis of the fitted columns,
+        r the residuals)."""
         if self._reml is None:
             out = np.empty((GPS_TAU_GRID_S.size, 2))
             for i, tau in enumerate(GPS_TAU_GRID_S):
@@ -697,71 +701,42 @@ class _GpsNoise:
                 Bw = np.vstack([_solve_tri(L, self.Qx), _solve_tri(L, self.Qy)])
                 yw = np.concatenate([_solve_tri(L, self.r.real), _solve_tri(L, self.r.imag)])
                 G = Bw.T @ Bw
-                sign, logdet_g = np.linalg.slogdet(G)
+                _, logdet_g = np.linalg.slogdet(G)
                 coef = np.linalg.solve(G, Bw.T @ yw)
                 q = float(yw @ yw - (Bw.T @ yw) @ coef)
                 out[i] = (4.0 * float(np.sum(np.log(np.diag(L)))) + logdet_g, max(q, 0.0))
             self._reml = out
         return self._reml
 
-    def sigma(self, tau):
-        if tau <= 0:
-            return np.eye(self.M)
-        return np.exp(-self.dt / tau)
-
-    def moments(self, tau):
-        """(tr RΣ, expected lag-1 sum / σ², Σ the noise correlation) at τ (s)."""
+    def variance(self, tau, lam) -> tuple[float, float]:
+        """(per-component variance of ``Σ λ_j e_j``, dof) for noise of correlation time τ (s)
+        and this fit's own level ``σ̂² = Σ|r|²/tr(RΣ)`` (unbiased at that τ; R = I − QQᵀ
+        the residual projection), with its Satterthwaite dof ``tr(RΣ)²/tr((RΣ)²)``."""
         S = self.sigma(tau)
         SQx, SQy = S @ self.Qx, S @ self.Qy
-        G = self.Qx.T @ SQx + self.Qy.T @ SQy  # QᵀΣ₂Q
+        G = self.Qx.T @ SQx + self.Qy.T @ SQy  # QᵀΣ₂Q, Σ₂ = Σ per component
         tr = 2.0 * self.M - float(np.trace(G))
-        lag = 2.0 * float(np.sum(np.diag(S, 1)))
-        for Qc, SQc in ((self.Qx, SQx), (self.Qy, SQy)):
-            # (RΣ₂R)[j, j+1] of a block = Σ − QQᵀΣ − ΣQQᵀ + Q G Qᵀ
-            lag -= float(np.sum(Qc[:-1] * SQc[1:]) + np.sum(SQc[:-1] * Qc[1:]))
-            lag += float(np.sum((Qc[:-1] @ G) * Qc[1:]))
-        return tr, lag, S, (SQx, SQy, G)
-
-    def expected_rho(self, tau) -> float:
-        tr, lag, _, _ = self.moments(tau)
-        return lag / tr if tr > 0 else 0.0
-
-    @property
-    def rho_obs(self) -> float:
-        return self.lag_obs / self.rss if self.rss > 0 else 0.0
-
-    def expected_grid(self) -> np.ndarray:
-        """The expected residual lag-1 ratio at every τ of :data:`GPS_TAU_GRID_S`."""
-        if self._expected is None:
-            self._expected = np.array([self.expected_rho(tau) for tau in GPS_TAU_GRID_S])
-        return self._expected
-
-    def tau_own(self) -> float:
-        """τ whose expected residual lag-1 ratio matches this fit's (the grid point nearest)."""
-        e = self.expected_grid()
-        return float(GPS_TAU_GRID_S[int(np.argmin(np.abs(e - self.rho_obs)))])
-
-    def variance(self, tau, lam, *, sigma2=np.nan, dof=0.0) -> tuple[float, float]:
-        """(per-component variance of ``Σ λ_j e_j``, the dof of its σ²): with the given σ²
-        (m², pooled, `dof` dof) or else σ̂² = Σ|r|²/tr(RΣ) and its Satterthwaite dof."""
-        if np.isfinite(sigma2) and sigma2 > 0:
-            return sigma2 * float(np.real(np.conj(lam) @ (self.sigma(tau) @ lam))), float(dof)
-        tr, _, S, (SQx, SQy, G) = self.moments(tau)
-        if tr <= 0:
-            return np.nan, 0.0
-        s2 = self.rss / tr
-        v = s2 * float(np.real(np.conj(lam) @ (S @ lam)))
         # tr((RΣ₂)²) = tr(Σ₂²) − 2 tr(QᵀΣ₂²Q) + tr(G²)
-        tr2 = 2.0 * float(np.sum(S * S)) - 2.0 * float(np.sum(SQx * SQx) + np.sum(SQy * SQy)) \
-            + float(np.sum(G * G))
-        return v, (tr * tr / tr2 if tr2 > 0 else np.inf)
+        tr2 = (2.0 * float(np.sum(S * S)) - 2.0 * float(np.sum(SQx * SQx) + np.sum(SQy * SQy))
+               + float(np.sum(G * G)))
+        if tr <= 0 or tr2 <= 0:
+            return np.nan, 0.0
+        s2 = float(np.sum(np.abs(self.r) ** 2)) / tr
+        return s2 * float(np.real(np.conj(lam) @ (S @ lam))), tr * tr / tr2
+
+
+def _gps_dof(M, n_drift, t, tau) -> float:
+    """Residual dof ``2M(1 − ρ)/(1 + ρ) − 4 − d`` of a displacement fit of M positions at
+    times `t` (s) for GPS noise of correlation time `tau` (s), ρ at the median interval."""
+    rho = float(np.exp(-np.median(np.diff(t)) / tau)) if tau > 0 and len(t) > 1 else 0.0
+    return 2.0 * M * (1.0 - rho) / (1.0 + rho) - 4.0 - n_drift
 
 
 def _solve_tri(L, b):
     return _linalg.solve_triangular(L, b, lower=True, check_finite=False)
 
 
-def _reml_gps_tau(noises) -> float:
+def _reml_gps_tau(noises) -> tuple[float, float, float]:
     """The GPS noise correlation time, s, by restricted maximum likelihood over fits that
     share one exponentially correlated GPS noise process (one σ and τ: the receiver's, not the
     segment's; module docstring): the grid τ maximising the summed restricted likelihood with
@@ -780,21 +755,6 @@ def _reml_gps_tau(noises) -> float:
         return np.nan, np.nan, 0.0
     i = int(np.argmin(m2l))
     return float(GPS_TAU_GRID_S[i]), float(q[i] / dof), float(dof)
-
-
-def _pooled_gps_tau(noises) -> float:
-    """The GPS noise correlation time, s, pooled over a cruise's fits (module docstring): the
-    grid τ minimising ``Σ_i M_i (ρ̂_i − E_τ ρ̂_i)²``, ρ̂_i a fit's residual lag-1 ratio and
-    E_τ its expectation under noise of correlation time τ through that fit's projection
-    (:class:`_GpsNoise`). NaN with fewer than two fits."""
-    noises = [n for n in noises if n is not None]
-    if len(noises) < 2:
-        return np.nan
-    cost = np.zeros(GPS_TAU_GRID_S.size)
-    for n in noises:
-        e = n.expected_grid()
-        cost += n.M * (n.rho_obs - e) ** 2
-    return float(GPS_TAU_GRID_S[int(np.argmin(cost))])
 
 
 def _walk_weights(lam, tf, edges) -> np.ndarray:
@@ -1015,10 +975,11 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         v_gps = (se_A_white * infl) ** 2
         r_c = max(rho_c, 0.0)
         nu_gps = 2.0 * M * (1.0 - r_c) / (1.0 + r_c) - (2.0 if method == "velocity" else 4.0 + n_drift)
-        if noise is not None:  # exact small-sample moments of the GPS noise (module docstring)
-            pool = gps_pool if np.isfinite(gps_pool[0]) else _reml_gps_tau([noise])
-            tau_used = pool[0]
-            v_exact, nu_exact = noise.variance(tau_used, lam[used], sigma2=pool[1], dof=pool[2])
+        if noise is not None and np.isfinite(gps_pool[0]) and \
+                _gps_dof(M, n_drift, tf[used], gps_pool[0]) < INFLATE_BELOW_DOF:
+            # a short fit: the cruise's GPS correlation time, exact moments (module docstring)
+            tau_used = gps_pool[0]
+            v_exact, nu_exact = noise.variance(tau_used, lam[used])
             if np.isfinite(v_exact) and nu_exact > 0:
                 v_gps, nu_gps = v_exact, nu_exact
         v = v_gps + beta * walk if np.isfinite(beta) else np.nan
@@ -2059,7 +2020,7 @@ def bottomtrack_calibration(
         "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
         "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
         "positions": positions, "fix_time_offset_s": float(fix_time_offset_s),
-        "gps_correlation": gps_correlation, "gps_tau_s": float(gps_pool[0]), "gps_sigma_m": float(np.sqrt(gps_pool[1])),
+        "gps_correlation": gps_correlation, "gps_tau_s": float(gps_pool[0]),
         "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }
