@@ -754,7 +754,17 @@ def _reml_gps_tau(noises) -> tuple[float, float, float]:
     if not np.isfinite(m2l).any():
         return np.nan, np.nan, 0.0
     i = int(np.argmin(m2l))
-    return float(GPS_TAU_GRID_S[i]), float(q[i] / dof), float(dof)
+    tau, q_i = float(GPS_TAU_GRID_S[i]), float(q[i])
+    if 2 <= i < GPS_TAU_GRID_S.size - 1 and np.isfinite(m2l[i - 1:i + 2]).all():
+        # a parabola in ln τ through the grid minimum and its neighbours (equal spacing h)
+        y0, y1, y2 = m2l[i - 1:i + 2]
+        den = y0 - 2.0 * y1 + y2
+        if den > 0:
+            x = float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+            h = np.log(GPS_TAU_GRID_S[i + 1] / GPS_TAU_GRID_S[i])
+            tau *= float(np.exp(x * h))
+            q_i = float(np.interp(x, [-1.0, 0.0, 1.0], q[i - 1:i + 2]))
+    return tau, q_i / dof, float(dof)
 
 
 def _walk_weights(lam, tf, edges) -> np.ndarray:

@@ -206,9 +206,14 @@ def test_p10_perfect_heading_correction_recovers_truth(p10):
         assert abs(f.phase_deg - phi) < 3 * f.phase_se_deg_ar1, (row.segment, row.kind)
         assert abs(f.amplitude - amp) < 3 * f.amplitude_se_ar1, (row.segment, row.kind)
         assert 30.0 <= f.rms_2d_m <= 70.0
-        # the default SE is the noise model's: the AR(1) GPS variance plus the BT walk
-        assert f.se_method.startswith("model") and f.phase_se_deg >= f.phase_se_deg_ar1
-        assert f.amplitude_se >= f.amplitude_se_ar1 and f.bt_walk_m2_s > 0
+        # the default SE is the noise model's: the AR(1) GPS variance plus the BT walk (a
+        # short fit with the cruise's pooled GPS correlation time has its exact GPS variance
+        # instead, which can be below the asymptotic AR(1) one)
+        assert f.se_method.startswith("model") and f.bt_walk_m2_s > 0
+        if np.isnan(f.gps_tau_s):
+            assert f.phase_se_deg >= f.phase_se_deg_ar1 and f.amplitude_se >= f.amplitude_se_ar1
+        else:
+            assert 0 < f.phase_se_deg < np.inf and 0 < f.amplitude_se < np.inf
     seg4 = res.fits[4]
     assert seg4.segment == 4 and seg4.kind == "segment"
     assert 0.01 < seg4.fit.phase_se_deg_ar1 < 0.04  # §10.2 worked example: 0.021 deg
@@ -697,3 +702,60 @@ def test_modern_gps_bt_se_includes_the_bt_random_walk():
         assert 0.6 <= z[:, k].std(ddof=1) <= 1.45, (k, z[:, k].std(ddof=1))
         assert abs(z[:, k].mean()) < 0.75, (k, z[:, k].mean())
         assert z_ar1[:, k].std(ddof=1) > 1.8, (k, z_ar1[:, k].std(ddof=1))
+
+
+def test_pooled_gps_correlation_time_by_reml():
+    """The cruise's GPS correlation time by REML pooled over short fits: 40 straight 20-fix
+    runs at 1-min fixes with exponentially correlated noise (σ 30 m, τ 180 s: ρ = 0.72 at lag
+    1) recover τ within 40 % and σ within 20 % (800 positions; over 16 such sets τ̂ had mean
+    192 s and sd 30 s, σ̂ 30.7 ± 1.9 m: the bands are ≥ 2.5 sd), where the plain lag-1
+    autocorrelation of one run's residuals is biased low (the fit absorbs the noise's slow
+    part: mean ρ̂ < 0.5 here)."""
+    from adcpkit.bottomtrack import _GpsNoise, _ls_intercept, _reml_gps_tau, _rho
+
+    rng = np.random.default_rng(7)
+    tau, dt, M = 180.0, 60.0, 20
+    t = dt * np.arange(M)
+    C = np.exp(-np.abs(t[:, None] - t[None, :]) / tau)
+    L = np.linalg.cholesky(C)
+    noises, rhos = [], []
+    for _ in range(40):
+        D = (5.0 + 0.5j) * t  # integrated BT of a straight run, m
+        e = 30.0 * (L @ rng.standard_normal(M) + 1j * (L @ rng.standard_normal(M)))
+        P = 100.0 + 1.01 * np.exp(0.02j) * D + e
+        z, c, _ = _ls_intercept(D, P)
+        r = P - c - z * D
+        noises.append(_GpsNoise(t, np.array([np.ones(M), 1j * np.ones(M), D, 1j * D]).T, r))
+        rhos.append(_rho(r))
+    tau_hat, sigma2, dof = _reml_gps_tau(noises)
+    assert 0.6 * tau < tau_hat < 1.4 * tau, tau_hat
+    assert 0.8 * 30.0 < np.sqrt(sigma2) < 1.2 * 30.0 and dof == 40 * (2 * M - 4)
+    assert np.mean(rhos) < 0.5
+
+
+def test_gps_correlation_pooled_only_for_short_fits():
+    """``gps_correlation="cruise"`` (default) pools τ over the segments and uses it only in
+    fits too short for their own ρ (dof < INFLATE_BELOW_DOF at the pooled ρ); the estimates
+    are those of ``"segment"`` (the earlier SEs) and a long run keeps its own SE exactly."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, truth = adcpkit.simulate.cruise("p10", seed=3, duration_days=2.0,
+                                            bt_runs=((283.6, 60, 60.0), (283.9, 12, 60.0),
+                                                     (284.2, 20, 60.0)))
+        rot = rotate(ds, dh=truth["dh"])
+        pooled = bottomtrack_calibration(rot, btplot=False)
+        own = bottomtrack_calibration(rot, btplot=False, gps_correlation="segment")
+    assert np.isfinite(pooled.thresholds["gps_tau_s"]) and np.isnan(own.thresholds["gps_tau_s"])
+    assert 60.0 < pooled.thresholds["gps_tau_s"] < 600.0
+    by_n = {f.n_ensembles: (f.fit, g.fit) for f, g in zip(pooled.fits, own.fits)}
+    assert sorted(by_n) == [12, 20, 60]
+    for n, (fp, fo) in by_n.items():
+        assert fp.phase_deg == fo.phase_deg and fp.amplitude == fo.amplitude
+        assert np.isnan(fo.gps_tau_s)
+    long_p, long_o = by_n[60]
+    assert np.isnan(long_p.gps_tau_s) and long_p.phase_se_deg == long_o.phase_se_deg
+    short_p, short_o = by_n[12]
+    assert short_p.gps_tau_s == pooled.thresholds["gps_tau_s"]
+    assert short_p.phase_se_deg != short_o.phase_se_deg
+    with pytest.raises(ValueError, match="gps_correlation"):
+        bottomtrack_calibration(rot, btplot=False, gps_correlation="fixes")
