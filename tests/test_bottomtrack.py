@@ -740,7 +740,7 @@ def test_gps_correlation_pooled_only_for_short_fits():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds, truth = adcpkit.simulate.cruise("p10", seed=3, duration_days=2.0,
-                                            bt_runs=((283.6, 60, 60.0), (283.9, 12, 60.0),
+                                            bt_runs=((283.6, 150, 60.0), (283.9, 12, 60.0),
                                                      (284.2, 20, 60.0)))
         rot = rotate(ds, dh=truth["dh"])
         pooled = bottomtrack_calibration(rot, btplot=False)
@@ -748,11 +748,11 @@ def test_gps_correlation_pooled_only_for_short_fits():
     assert np.isfinite(pooled.thresholds["gps_tau_s"]) and np.isnan(own.thresholds["gps_tau_s"])
     assert 60.0 < pooled.thresholds["gps_tau_s"] < 600.0
     by_n = {f.n_ensembles: (f.fit, g.fit) for f, g in zip(pooled.fits, own.fits)}
-    assert sorted(by_n) == [12, 20, 60]
+    assert sorted(by_n) == [12, 20, 150]
     for n, (fp, fo) in by_n.items():
         assert fp.phase_deg == fo.phase_deg and fp.amplitude == fo.amplitude
         assert np.isnan(fo.gps_tau_s)
-    long_p, long_o = by_n[60]
+    long_p, long_o = by_n[150]
     assert np.isnan(long_p.gps_tau_s) and long_p.phase_se_deg == long_o.phase_se_deg
     short_p, short_o = by_n[12]
     assert short_p.gps_tau_s == pooled.thresholds["gps_tau_s"]
