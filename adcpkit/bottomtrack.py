@@ -79,6 +79,15 @@ Design choices
   (σ_p, τ, β) from the positions was tried: β is poorly determined from one segment's
   positions (a handful of low-frequency modes carry it; 0 in 5 of 24 modern runs), and with β
   from the BT scatter it gave the same z-stds as this simpler sum.
+- [DERIVED] GPS correlation pooled over the cruise (``gps_correlation="cruise"``, default): the
+  GPS error process is the receiver's and the era's, not a segment's, so its correlation time
+  τ is estimated once, by restricted maximum likelihood of ``σ²e^{−|Δt|/τ}`` noise over every
+  segment's residuals (each through its own fit's projection; :func:`_reml_gps_tau`). A fit
+  too short for its own ρ (dof ``2M(1−ρ)/(1+ρ) − 4 − d`` < :data:`INFLATE_BELOW_DOF` at the
+  pooled ρ) gets its GPS variance ``σ̂²·Re(λᴴΣ_τλ)`` from τ with its exact position weights and
+  its own σ̂² = Σ|r|²/tr(RΣ_τ) (dof ``tr(RΣ)²/tr((RΣ)²)``); longer fits and one-segment cruises
+  keep their own ρ. σ is not pooled: a heading drift one segment's F test misses would be
+  spread over the others (docs/calibration.md, "Bottom-track SEs").
 - [ASSUMPTION] Bootstrap SE: moving-block bootstrap of the residuals (rescaled by
   ``√(2M/(2M−4))`` for the 4 fitted parameters), block length ``3/(−ln ρ)`` fixes, 500 draws.
 - Segments end at a BT gap, a time gap between ensembles longer than ``max_gap_s`` (default 6 s
@@ -515,6 +524,10 @@ class DisplacementFit:
         ``√(ν/(ν − 2))`` with ν = max(`effective_dof`, :data:`MIN_EFFECTIVE_DOF`) when ν <
         :data:`INFLATE_BELOW_DOF`, else 1: the factor that gives a t-distributed z a unit
         standard deviation (dimensionless).
+    gps_tau_s : float
+        The cruise's pooled GPS correlation time, s, when this fit's GPS variance used it (a
+        short fit of :func:`bottomtrack_calibration`, module docstring); NaN when the fit kept
+        its own ρ (the AR(1) factor).
     """
 
     method: str
@@ -676,14 +689,13 @@ class _GpsNoise:
         self.Qx, self.Qy = Q[:self.M], Q[self.M:]
         self.p = Q.shape[1]
         self.r = np.asarray(r)
-        self.dt = np.abs(self.t[:, None] - self.t[None, :])
         self._reml = None
 
     def sigma(self, tau):
         """The noise correlation matrix at τ (s; 0: white)."""
         if tau <= 0:
             return np.eye(self.M)
-        return np.exp(-self.dt / tau)
+        return np.exp(-np.abs(self.t[:, None] - self.t[None, :]) / tau)
 
     def reml_grid(self) -> np.ndarray:
         """Per τ of :data:`GPS_TAU_GRID_S`: (c(τ), q(τ)) of the restricted likelihood
@@ -1242,7 +1254,9 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     DisplacementFit
         Its ``phase_se_deg`` includes the period's ``heading_correction_se`` (averaged with the
         fit's heading weights) in quadrature when the cruise records one, as the segment rows of
-        :func:`bottomtrack_calibration` do.
+        :func:`bottomtrack_calibration` do. Its GPS correlation is the period's own: the
+        cruise-pooled correlation time of :func:`bottomtrack_calibration`'s short rows
+        (``gps_correlation="cruise"``) is not used here, so a short row's SE can differ.
 
     Raises
     ------
@@ -1948,7 +1962,8 @@ def bottomtrack_calibration(
 
     _check_positions_option(positions)
     if gps_correlation not in ("cruise", "segment"):
-        raise ValueError(f"gps_correlation must be 'cruise' or 'segment'; found {gps_correlation!r}")
+        raise ValueError("gps_correlation must be 'cruise' or 'segment'; "
+                         f"found {gps_correlation!r}")
     fit_kw = dict(method=method, se=se, reject_sigma=reject_sigma, n_boot=n_boot,
                   random_state=random_state, min_fixes=min_fixes, positions=positions)
     gps_pool = (np.nan, np.nan, 0.0)
