@@ -79,6 +79,15 @@ Design choices
   (σ_p, τ, β) from the positions was tried: β is poorly determined from one segment's
   positions (a handful of low-frequency modes carry it; 0 in 5 of 24 modern runs), and with β
   from the BT scatter it gave the same z-stds as this simpler sum.
+- [DERIVED] GPS correlation pooled over the cruise (``gps_correlation="cruise"``, default): the
+  GPS error process is the receiver's and the era's, not a segment's, so its correlation time
+  τ is estimated once, by restricted maximum likelihood of ``σ²e^{−|Δt|/τ}`` noise over every
+  segment's residuals (each through its own fit's projection; :func:`_reml_gps_tau`). A fit
+  too short for its own ρ (dof ``2M(1−ρ)/(1+ρ) − 4 − d`` < :data:`INFLATE_BELOW_DOF` at the
+  pooled ρ) gets its GPS variance ``σ̂²·Re(λᴴΣ_τλ)`` from τ with its exact position weights and
+  its own σ̂² = Σ|r|²/tr(RΣ_τ) (dof ``tr(RΣ)²/tr((RΣ)²)``); longer fits and one-segment cruises
+  keep their own ρ. σ is not pooled: a heading drift one segment's F test misses would be
+  spread over the others (docs/calibration.md, "Bottom-track SEs").
 - [ASSUMPTION] Bootstrap SE: moving-block bootstrap of the residuals (rescaled by
   ``√(2M/(2M−4))`` for the 4 fitted parameters), block length ``3/(−ln ρ)`` fixes, 500 draws.
 - Segments end at a BT gap, a time gap between ensembles longer than ``max_gap_s`` (default 6 s
@@ -113,6 +122,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 import xarray as xr
+from scipy import linalg as _linalg
 from scipy import stats as _stats
 
 from .exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
@@ -514,6 +524,10 @@ class DisplacementFit:
         ``√(ν/(ν − 2))`` with ν = max(`effective_dof`, :data:`MIN_EFFECTIVE_DOF`) when ν <
         :data:`INFLATE_BELOW_DOF`, else 1: the factor that gives a t-distributed z a unit
         standard deviation (dimensionless).
+    gps_tau_s : float
+        The cruise's pooled GPS correlation time, s, when this fit's GPS variance used it (a
+        short fit of :func:`bottomtrack_calibration`, module docstring); NaN when the fit kept
+        its own ρ (the AR(1) factor).
     """
 
     method: str
@@ -550,6 +564,8 @@ class DisplacementFit:
     bt_walk_m2_s: float = np.nan
     effective_dof: float = np.nan
     dof_inflation: float = np.nan
+    gps_tau_s: float = np.nan
+    _gps_noise: object = field(default=None, repr=False, compare=False)
 
     @property
     def z(self) -> complex:
@@ -649,6 +665,120 @@ MIN_EFFECTIVE_DOF = 3.0
 INFLATE_BELOW_DOF = 16.0
 
 
+#: Correlation times (s) searched for the GPS noise, τ = 0 (white) first.
+GPS_TAU_GRID_S = np.concatenate([[0.0], np.logspace(0.0, 5.0, 41)])
+
+#: Largest number of positions for the exact small-sample GPS noise moments (an M×M
+#: covariance); longer fits keep the asymptotic AR(1) factor, exact enough there.
+GPS_EXACT_MAX_POINTS = 1000
+
+
+class _GpsNoise:
+    """One displacement fit seen by exponentially correlated GPS noise,
+    ``Cov(e_j, e_k) = σ²·e^{−|t_j − t_k|/τ}`` per component: its fix times `t` (s), the fitted
+    columns `B` (complex, M × p/2: start position, z, the projected drift terms) and the
+    residuals `r` (complex m). Gives the fit's restricted likelihood on the τ grid (for the
+    cruise's pooled τ and σ, :func:`_reml_gps_tau`) and the estimate's GPS variance
+    ``σ²·Re(λᴴΣλ)`` for its exact position weights λ (no asymptotic AR(1) factor: a short fit
+    absorbs most of strongly correlated noise, which the restricted likelihood accounts for)."""
+
+    def __init__(self, t, B, r):
+        self.t = np.asarray(t, float)
+        self.M = self.t.size
+        Q, _ = np.linalg.qr(np.vstack([B.real, B.imag]))
+        self.Qx, self.Qy = Q[:self.M], Q[self.M:]
+        self.p = Q.shape[1]
+        self.r = np.asarray(r)
+        self._reml = None
+
+    def sigma(self, tau):
+        """The noise correlation matrix at τ (s; 0: white)."""
+        if tau <= 0:
+            return np.eye(self.M)
+        return np.exp(-np.abs(self.t[:, None] - self.t[None, :]) / tau)
+
+    def reml_grid(self) -> np.ndarray:
+        """Per τ of :data:`GPS_TAU_GRID_S`: (c(τ), q(τ)) of the restricted likelihood
+        ``−2 ln L = (2M − p) ln σ² + c(τ) + q(τ)/σ²`` (c = ln det V + ln det(QᵀV⁻¹Q) up to a
+        constant, q = rᵀPr; V = Σ_τ per component, Q an orthonormal basis of the fitted columns,
+        r the residuals)."""
+        if self._reml is None:
+            out = np.empty((GPS_TAU_GRID_S.size, 2))
+            for i, tau in enumerate(GPS_TAU_GRID_S):
+                try:
+                    L = np.linalg.cholesky(self.sigma(tau) + 1e-9 * np.eye(self.M))
+                except np.linalg.LinAlgError:
+                    out[i] = np.inf
+                    continue
+                Bw = np.vstack([_solve_tri(L, self.Qx), _solve_tri(L, self.Qy)])
+                yw = np.concatenate([_solve_tri(L, self.r.real), _solve_tri(L, self.r.imag)])
+                G = Bw.T @ Bw
+                _, logdet_g = np.linalg.slogdet(G)
+                coef = np.linalg.solve(G, Bw.T @ yw)
+                q = float(yw @ yw - (Bw.T @ yw) @ coef)
+                out[i] = (4.0 * float(np.sum(np.log(np.diag(L)))) + logdet_g, max(q, 0.0))
+            self._reml = out
+        return self._reml
+
+    def variance(self, tau, lam) -> tuple[float, float]:
+        """(per-component variance of ``Σ λ_j e_j``, dof) for noise of correlation time τ (s)
+        and this fit's own level ``σ̂² = Σ|r|²/tr(RΣ)`` (unbiased at that τ; R = I − QQᵀ
+        the residual projection), with its Satterthwaite dof ``tr(RΣ)²/tr((RΣ)²)``."""
+        S = self.sigma(tau)
+        SQx, SQy = S @ self.Qx, S @ self.Qy
+        G = self.Qx.T @ SQx + self.Qy.T @ SQy  # QᵀΣ₂Q, Σ₂ = Σ per component
+        tr = 2.0 * self.M - float(np.trace(G))
+        # tr((RΣ₂)²) = tr(Σ₂²) − 2 tr(QᵀΣ₂²Q) + tr(G²)
+        tr2 = (2.0 * float(np.sum(S * S)) - 2.0 * float(np.sum(SQx * SQx) + np.sum(SQy * SQy))
+               + float(np.sum(G * G)))
+        if tr <= 0 or tr2 <= 0:
+            return np.nan, 0.0
+        s2 = float(np.sum(np.abs(self.r) ** 2)) / tr
+        return s2 * float(np.real(np.conj(lam) @ (S @ lam))), tr * tr / tr2
+
+
+def _gps_dof(M, n_drift, t, tau) -> float:
+    """Residual dof ``2M(1 − ρ)/(1 + ρ) − 4 − d`` of a displacement fit of M positions at
+    times `t` (s) for GPS noise of correlation time `tau` (s), ρ at the median interval."""
+    rho = float(np.exp(-np.median(np.diff(t)) / tau)) if tau > 0 and len(t) > 1 else 0.0
+    return 2.0 * M * (1.0 - rho) / (1.0 + rho) - 4.0 - n_drift
+
+
+def _solve_tri(L, b):
+    return _linalg.solve_triangular(L, b, lower=True, check_finite=False)
+
+
+def _reml_gps_tau(noises) -> tuple[float, float, float]:
+    """The GPS noise correlation time, s, by restricted maximum likelihood over fits that
+    share one exponentially correlated GPS noise process (one σ and τ: the receiver's, not the
+    segment's; module docstring): the grid τ maximising the summed restricted likelihood with
+    σ² profiled out, ``σ̂² = Σ_i q_i/Σ_i (2M_i − p_i)``. Returns (τ s, σ̂² m², its dof
+    ``Σ (2M_i − p_i)``); NaN without a usable fit."""
+    noises = [n for n in noises if n is not None and 2 * n.M > n.p]
+    if not noises:
+        return np.nan, np.nan, 0.0
+    dof = sum(2 * n.M - n.p for n in noises)
+    c = sum(n.reml_grid()[:, 0] for n in noises)
+    q = sum(n.reml_grid()[:, 1] for n in noises)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m2l = dof * np.log(q / dof) + c
+    m2l[~np.isfinite(m2l)] = np.inf
+    if not np.isfinite(m2l).any():
+        return np.nan, np.nan, 0.0
+    i = int(np.argmin(m2l))
+    tau, q_i = float(GPS_TAU_GRID_S[i]), float(q[i])
+    if 2 <= i < GPS_TAU_GRID_S.size - 1 and np.isfinite(m2l[i - 1:i + 2]).all():
+        # a parabola in ln τ through the grid minimum and its neighbours (equal spacing h)
+        y0, y1, y2 = m2l[i - 1:i + 2]
+        den = y0 - 2.0 * y1 + y2
+        if den > 0:
+            x = float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+            h = np.log(GPS_TAU_GRID_S[i + 1] / GPS_TAU_GRID_S[i])
+            tau *= float(np.exp(x * h))
+            q_i = float(np.interp(x, [-1.0, 0.0, 1.0], q[i - 1:i + 2]))
+    return tau, q_i / dof, float(dof)
+
+
 def _walk_weights(lam, tf, edges) -> np.ndarray:
     """``w_k = Σ_j λ_j a_jk`` without the M×K matrix (as in :func:`_heading_influence`)."""
     K = edges.size - 1
@@ -733,10 +863,12 @@ def _heading_influence(lam, tf, edges, X):
 
 
 def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fixes, t0,
-              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan)):
+              n_ensembles, lat_ref, bt_walk=(np.nan, np.nan), gps_pool=(np.nan, np.nan, 0.0)):
     """The fit on arrays: fix times `tf` (s), positions `P` (complex m), ensemble edges (s),
     BT velocities `X` (complex m/s, one per ensemble between consecutive edges), `bt_walk`
-    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``."""
+    = (β m² s⁻¹, Var(ln β)) of :func:`_bt_walk_rate` for ``se="model"``, `gps_pool` the
+    cruise's GPS noise (τ s, σ² m², dof) of :func:`_reml_gps_tau` (NaN: the segment's own),
+    displacement form only."""
     Dcum = np.concatenate([[0.0 + 0.0j], np.cumsum(X * np.diff(edges))])
     D = np.interp(tf, edges, Dcum.real) + 1j * np.interp(tf, edges, Dcum.imag)
     if method == "velocity":
@@ -849,6 +981,13 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
     nu = 2.0 * M - 2.0 if method == "velocity" else 2.0 * M - 4.0 - n_drift
     model = dict(amplitude_se_model=np.nan, phase_se_deg_model=np.nan, bt_walk_m2_s=np.nan,
                  effective_dof=np.nan, dof_inflation=np.nan)
+    noise, tau_used = None, np.nan
+    if method == "displacement" and 2 <= M <= GPS_EXACT_MAX_POINTS and se == "model":
+        Du = D[used]
+        cols = [np.ones(M), 1j * np.ones(M), Du, 1j * Du]
+        if n_drift:
+            cols += _drift_columns(tf[used], edges, X, z, n_drift)
+        noise = _GpsNoise(tf[used], np.array(cols).T, r_noise)
     if se == "model" and nu >= MIN_SE_DOF:
         u = used if method == "displacement" else np.zeros(P.size, bool)
         if method == "velocity":  # the λ of the velocity form live on the interval ends
@@ -856,9 +995,16 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
         beta, var_ln_beta = bt_walk
         walk = float(np.sum(np.diff(edges) * np.abs(_walk_weights(lam[u], tf[u], edges)) ** 2))
         v_gps = (se_A_white * infl) ** 2
-        v = v_gps + beta * walk if np.isfinite(beta) else np.nan
         r_c = max(rho_c, 0.0)
         nu_gps = 2.0 * M * (1.0 - r_c) / (1.0 + r_c) - (2.0 if method == "velocity" else 4.0 + n_drift)
+        if noise is not None and np.isfinite(gps_pool[0]) and \
+                _gps_dof(M, n_drift, tf[used], gps_pool[0]) < INFLATE_BELOW_DOF:
+            # a short fit: the cruise's GPS correlation time, exact moments (module docstring)
+            tau_used = gps_pool[0]
+            v_exact, nu_exact = noise.variance(tau_used, lam[used])
+            if np.isfinite(v_exact) and nu_exact > 0:
+                v_gps, nu_gps = v_exact, nu_exact
+        v = v_gps + beta * walk if np.isfinite(beta) else np.nan
         f_walk = beta * walk / v if v > 0 else 0.0
         den = ((1.0 - f_walk) ** 2 / nu_gps if nu_gps > 0 else np.inf) + f_walk ** 2 * var_ln_beta / 2.0
         nu_eff = 1.0 / den if den > 0 else np.inf
@@ -899,6 +1045,7 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
                 amplitude_se_ar1=se_A_white * infl_se, phase_se_deg_ar1=se_phi_white * infl_se,
                 se_note=se_note,
                 rho=float(rho), rho_used=rho_c, ar1_inflation=infl, s=s,
+                gps_tau_s=float(tau_used), _gps_noise=noise,
                 rms_2d_m=float(np.sqrt(np.mean(np.abs(r) ** 2))), intercept_m=complex(c),
                 n_used=M, n_total=int(n_total), n_ensembles=int(n_ensembles),
                 reject_sigma=None if reject_sigma is None else float(reject_sigma),
@@ -907,7 +1054,8 @@ def _fit_core(tf, P, edges, X, *, method, se, reject_sigma, n_boot, rng, min_fix
 
 
 def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method, se, reject_sigma,
-               n_boot, random_state, min_fixes, positions="auto") -> DisplacementFit:
+               n_boot, random_state, min_fixes, positions="auto",
+               gps_pool=(np.nan, np.nan, 0.0)) -> DisplacementFit:
     sl = slice(first, last + 1)
     Xs = X[sl]
     if not np.isfinite(Xs).all():
@@ -938,7 +1086,8 @@ def _fit_range(prep: _Prepared, first: int, last: int, X: np.ndarray, *, method,
     out = _fit_core(tf, x + 1j * y, edges, Xs, method=method, se=se, reject_sigma=reject_sigma,
                     n_boot=n_boot, rng=rng, min_fixes=min_fixes, t0=prep.t0,
                     n_ensembles=last - first + 1, lat_ref=lat_ref,
-                    bt_walk=prep.bt_walk(X) if se == "model" else (np.nan, np.nan))
+                    bt_walk=prep.bt_walk(X) if se == "model" else (np.nan, np.nan),
+                    gps_pool=gps_pool)
     return DisplacementFit(start_time=prep.time_start[first], end_time=prep.time[last],
                            positions=positions, **out)
 
@@ -1105,7 +1254,9 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     DisplacementFit
         Its ``phase_se_deg`` includes the period's ``heading_correction_se`` (averaged with the
         fit's heading weights) in quadrature when the cruise records one, as the segment rows of
-        :func:`bottomtrack_calibration` do.
+        :func:`bottomtrack_calibration` do. Its GPS correlation is the period's own: the
+        cruise-pooled correlation time of :func:`bottomtrack_calibration`'s short rows
+        (``gps_correlation="cruise"``) is not used here, so a short row's SE can differ.
 
     Raises
     ------
@@ -1673,6 +1824,7 @@ def bottomtrack_calibration(
     random_state: int | None = 0,
     positions: Literal["auto", "edges", "fixes"] = "auto",
     fix_time_offset_s: float = 0.0,
+    gps_correlation: Literal["cruise", "segment"] = "cruise",
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
 
@@ -1730,6 +1882,10 @@ def bottomtrack_calibration(
         Evaluate the fix positions at the ensemble times plus this, s (default 0): the
         water-track ``dt`` ("fix − PC", :attr:`~adcpkit.watertrack.WaterTrackResult.dt_median_s`)
         when the GPS clock is off (pitfall 5; fixes stamped 30 s early give dt ≈ −30 s).
+    gps_correlation : {"cruise", "segment"}, keyword-only
+        The lag-1 GPS noise correlation of the AR(1) factor (displacement form): from the
+        correlation time pooled over the cruise's segments (default "cruise", module
+        docstring) or from each segment's own residuals ("segment", the earlier behaviour).
 
     Returns
     -------
@@ -1805,8 +1961,22 @@ def bottomtrack_calibration(
         unrot_desc = "none (the cruise records no heading correction)"
 
     _check_positions_option(positions)
+    if gps_correlation not in ("cruise", "segment"):
+        raise ValueError("gps_correlation must be 'cruise' or 'segment'; "
+                         f"found {gps_correlation!r}")
     fit_kw = dict(method=method, se=se, reject_sigma=reject_sigma, n_boot=n_boot,
                   random_state=random_state, min_fixes=min_fixes, positions=positions)
+    gps_pool = (np.nan, np.nan, 0.0)
+    if gps_correlation == "cruise" and method == "displacement" and se == "model" and len(segs) > 1:
+        first_pass = []
+        for _, row in segs.iterrows():
+            try:
+                first_pass.append(_fit_range(prep, int(row["first"]), int(row["last"]), prep.X,
+                                             **{**fit_kw, "se": "model"})._gps_noise)
+            except InsufficientDataError:
+                continue
+        gps_pool = _reml_gps_tau(first_pass)
+    fit_kw["gps_pool"] = gps_pool
     bp_kw = dict(step=btplot_step, min_speed=min_speed, max_sig=btplot_max_sig,
                  max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt, min_depth=lo, max_depth=hi)
     out: list[SegmentFit] = []
@@ -1875,6 +2045,7 @@ def bottomtrack_calibration(
         "max_fix_gap_s": float(max_fix_gap_s), "method": method, "se": se,
         "reject_sigma": reject_sigma, "subperiods": subperiods, "unrotated": unrot_desc,
         "positions": positions, "fix_time_offset_s": float(fix_time_offset_s),
+        "gps_correlation": gps_correlation, "gps_tau_s": float(gps_pool[0]),
         "btplot_step": int(btplot_step), "btplot_max_sig": float(btplot_max_sig),
         "btplot_max_gap_min": float(btplot_max_gap_min), "btplot_tol_dt": float(btplot_tol_dt),
     }
