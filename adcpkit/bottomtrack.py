@@ -1199,7 +1199,8 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      reject_sigma: float | None = None, min_fixes: int = 5,
                      max_fix_gap_s: float = 360.0, n_boot: int = 500,
                      random_state: int | None = 0,
-                     positions: Literal["auto", "edges", "fixes"] = "auto") -> DisplacementFit:
+                     positions: Literal["auto", "edges", "fixes"] = "auto",
+                     gps_tau_s: float | None = None) -> DisplacementFit:
     """Complex least-squares fit ``navigation = A·e^{iφ}·BT`` over one bottom-track period.
 
     Displacement form ([P10], adcpkit default; method notes §4.3): ``P_j = c + z·D_j + e_j``
@@ -1248,15 +1249,21 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         (not at the edges, e.g. after a clock-offset shift) "edges" would average adjacent
         fixes' noise and make the SE conservative, so "auto" keeps the fixes
         (docs/calibration.md, "Remaining accuracy limits").
+    gps_tau_s : float or None, keyword-only
+        The cruise's pooled GPS correlation time, s (``thresholds["gps_tau_s"]`` of
+        :func:`bottomtrack_calibration`), used when the period is short (see Returns); None
+        (default) or NaN: the period's own correlation.
 
     Returns
     -------
     DisplacementFit
         Its ``phase_se_deg`` includes the period's ``heading_correction_se`` (averaged with the
         fit's heading weights) in quadrature when the cruise records one, as the segment rows of
-        :func:`bottomtrack_calibration` do. Its GPS correlation is the period's own: the
-        cruise-pooled correlation time of :func:`bottomtrack_calibration`'s short rows
-        (``gps_correlation="cruise"``) is not used here, so a short row's SE can differ.
+        :func:`bottomtrack_calibration` do. Its GPS correlation is the period's own unless
+        `gps_tau_s` gives the cruise-pooled correlation time of
+        :func:`bottomtrack_calibration` (``thresholds["gps_tau_s"]``): then a short period
+        (dof < :data:`INFLATE_BELOW_DOF` at that τ) uses it as the short rows of Table 3 do, so
+        that the refit of a Table 3 row reproduces its SE (the editor passes it).
 
     Raises
     ------
@@ -1270,9 +1277,11 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     _check_positions_option(positions)
     prep = _Prepared(cruise, max_fix_gap_s=max_fix_gap_s)
     first, last = _resolve_period(prep, cruise, segment)
+    pool = (float(gps_tau_s), np.nan, 0.0) if gps_tau_s is not None and np.isfinite(gps_tau_s) \
+        and method == "displacement" and se == "model" else (np.nan, np.nan, 0.0)
     fit = _fit_range(prep, first, last, prep.X, method=method, se=se, reject_sigma=reject_sigma,
                      n_boot=n_boot, random_state=random_state, min_fixes=min_fixes,
-                     positions=positions)
+                     positions=positions, gps_pool=pool)
     _check_fit(fit, f"dday {prep.dday_start[first]:.4f}")
     # the same phase SE as the segment rows of bottomtrack_calibration (heading term included)
     return _with_heading_se(fit, prep, first, last)
