@@ -152,6 +152,15 @@ def _read_yaml(source: Path):
                        f"'key: value' lines (see {_DOCS})") from None
 
 
+def _read_config(path_or_dict):
+    """(raw mapping, source path or None, base folder of its relative paths) of a configuration
+    given as a dict (base: the working folder) or a YAML file (base: the file's folder)."""
+    if isinstance(path_or_dict, dict):
+        return dict(path_or_dict), None, Path.cwd()
+    source = Path(path_or_dict)
+    return _read_yaml(source), source, source.resolve().parent
+
+
 def load_config(path_or_dict, **overrides) -> RunConfig:
     """Read and validate a run configuration as a whole, before anything runs.
 
@@ -168,14 +177,7 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
         One line naming every problem: unknown keys, the key, expected type and value found of
         each bad value, missing files, unknown notebooks and parameters, bad parameter values.
     """
-    base = Path.cwd()
-    source = None
-    if isinstance(path_or_dict, dict):
-        raw = dict(path_or_dict)
-    else:
-        source = Path(path_or_dict)
-        raw = _read_yaml(source)
-        base = source.resolve().parent
+    raw, source, base = _read_config(path_or_dict)
     if isinstance(raw, dict):
         raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
     try:
@@ -769,16 +771,9 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
 
     if isinstance(config, RunConfig):
         return config
-    base = Path.cwd()
-    source = None
-    if isinstance(config, dict):
-        raw = dict(config)
-    else:
-        source = Path(config)
-        raw = _read_yaml(source)  # the same one-line errors as load_config
-        if not isinstance(raw, dict):
-            return config  # load_config reports it
-        base = source.resolve().parent
+    raw, source, base = _read_config(config)  # the same one-line errors as load_config
+    if not isinstance(raw, dict):
+        return config  # load_config reports it
     if "raw_files" not in raw and "raw_parameters" not in raw:
         return config
     where = f"{source}: " if source else ""
