@@ -103,7 +103,8 @@ from ._version import __version__
 from .exceptions import AdcpkitError, CruiseQualityWarning, InsufficientDataError
 from .io.pd0 import PD0ProfileError, read_pd0_profiles
 from .io.transform import beam_matrix, rotation_matrix
-from .io.vmdas import classify_files, instrument_name, nmea_streams, open_nmea, unwrap_lon
+from .io.vmdas import (classify_files, instrument_name, navigation_clock_offset, nmea_streams, open_nmea,
+                       unwrap_lon)
 from .schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 
 __all__ = ["average_pings", "raw_files", "EDIT_DEFAULTS", "EDIT_TESTS", "PingAverageError",
@@ -1119,13 +1120,9 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
             # UTC of each ping
             pc = (ds["rtc_time"] if "rtc_time" in ds else ds["time"]).values.astype("datetime64[ns]").astype(np.int64)
             en = ds["ensemble_number"].values.astype(np.int64) if "ensemble_number" in ds else np.zeros(n, np.int64)
-            offset = np.full(n, np.nan)
-            if "nav_pc_clock_offset" in ds:
-                o = ds["nav_pc_clock_offset"].values.astype(float)
-                valid = ds["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in ds else np.isfinite(o)
-                offset = np.where(valid, o, np.nan)
-                if np.isfinite(offset).any():
-                    clock_notes.add("navigation block")
+            offset = navigation_clock_offset(ds)
+            if np.isfinite(offset).any():
+                clock_notes.add("navigation block")
             if np.isnan(offset).any() and n:
                 good_pc = pc[pc != _NAT]
                 win.ensure_ens(int(en.min()), int(en.max()), int(good_pc.min()) if good_pc.size else -_WIDE,

@@ -79,6 +79,7 @@ from .pd0 import PD0ProfileError, read_pd0_profiles
 from .transform import earth_from_beam, earth_from_instrument
 
 __all__ = ["VmDasError", "read_vmdas", "instrument_name", "classify_files", "open_nmea",
+           "navigation_clock_offset",
            "nmea_streams", "unwrap_lon"]
 
 _PD0_EXT = {".sta", ".lta", ".enx", ".ens", ".enr", ".pd0", ".000"}
@@ -132,6 +133,16 @@ def _interp_positions(tq_ns: np.ndarray, t_ns: np.ndarray, lon: np.ndarray, lat:
     lo[bad] = np.nan
     la[bad] = np.nan
     return lo, la
+
+
+def navigation_clock_offset(raw: xr.Dataset) -> np.ndarray:
+    """Per-ensemble "UTC − PC clock" offset from the VmDas navigation block, s; NaN where the
+    block is absent or flags it invalid (``nav_pc_clock_offset``, ``nav_clock_offset_valid``)."""
+    if "nav_pc_clock_offset" not in raw:
+        return np.full(raw.sizes.get("time", 0), np.nan)
+    off = raw["nav_pc_clock_offset"].values.astype(float)
+    valid = raw["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in raw else np.isfinite(off)
+    return np.where(valid, off, np.nan)
 
 
 def unwrap_lon(lon: np.ndarray) -> np.ndarray:
@@ -836,14 +847,10 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         pc = raw["rtc_time"].values.astype("datetime64[ns]")
     else:
         pc = raw["time"].values.astype("datetime64[ns]")
-    offset = np.full(n, np.nan)
+    offset = navigation_clock_offset(raw)
     how_offset = []
-    if "nav_pc_clock_offset" in raw:
-        off = raw["nav_pc_clock_offset"].values.astype(float)
-        valid = raw["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in raw else np.isfinite(off)
-        offset = np.where(valid, off, np.nan)
-        if np.isfinite(offset).any():
-            how_offset.append("navigation block")
+    if np.isfinite(offset).any():
+        how_offset.append("navigation block")
     if np.isnan(offset).any() and "padcp" in streams:
         ens_no, poff = streams["padcp"]
         good = np.isfinite(poff)
