@@ -102,6 +102,19 @@ def _utc(dday: float, yearbase: int | None):
     return pd.Timestamp(time_from_dday(float(dday), int(yearbase)))
 
 
+def _codas_row(p: Path, block: str, n: int, yearbase: int | None, methods: str) -> dict:
+    """A history row from the last block of a CODAS calibration file: its time range and the
+    amplitude and phase statistics of its `n` edited points (SE = std/√n)."""
+    m = re.search(rf"Time range\s+{_NUM}\s+to\s+{_NUM}", block)
+    d0, d1 = (float(m.group(1)), float(m.group(2))) if m else (np.nan, np.nan)
+    _, a_mean, a_std = _stats_line(block, "amplitude")
+    _, p_mean, p_std = _stats_line(block, "phase")
+    root = math.sqrt(n) if n > 1 else float("nan")
+    return {**_path_meta(p), "platform": "", "start_utc": _utc(d0, yearbase), "end_utc": _utc(d1, yearbase),
+            "amplitude": a_mean, "amplitude_se": a_std / root, "phase_deg": p_mean,
+            "phase_se_deg": p_std / root, "methods": methods, "check": "", "source": str(p)}
+
+
 def read_adcpcal_out(path, *, yearbase: int | None = None) -> dict:
     """The last block of a CODAS ``adcpcal.out`` as a history row (module docstring).
 
@@ -114,19 +127,11 @@ def read_adcpcal_out(path, *, yearbase: int | None = None) -> dict:
     """
     p = Path(path)
     block = _last_block(p.read_text(), "ADCP watertrack calibration")
-    m = re.search(rf"Time range\s+{_NUM}\s+to\s+{_NUM}", block)
-    d0, d1 = (float(m.group(1)), float(m.group(2))) if m else (np.nan, np.nan)
     m = re.search(r"Number of edited points:\s*(\d+)\s+out of\s+(\d+)", block)
     if not m:
         raise InsufficientDataError(f"{p}: no 'Number of edited points' line in the last block")
     n, n_tot = int(m.group(1)), int(m.group(2))
-    _, a_mean, a_std = _stats_line(block, "amplitude")
-    _, p_mean, p_std = _stats_line(block, "phase")
-    root = math.sqrt(n) if n > 1 else float("nan")
-    return {**_path_meta(p), "platform": "", "start_utc": _utc(d0, yearbase), "end_utc": _utc(d1, yearbase),
-            "amplitude": a_mean, "amplitude_se": a_std / root, "phase_deg": p_mean,
-            "phase_se_deg": p_std / root, "methods": f"water track (CODAS adcpcal, {n} of {n_tot} points)",
-            "check": "", "source": str(p)}
+    return _codas_row(p, block, n, yearbase, f"water track (CODAS adcpcal, {n} of {n_tot} points)")
 
 
 def read_btcaluv_out(path, *, yearbase: int | None = None) -> dict:
@@ -141,19 +146,11 @@ def read_btcaluv_out(path, *, yearbase: int | None = None) -> dict:
     """
     p = Path(path)
     block = _last_block(p.read_text(), "bottomtrack calibration")
-    m = re.search(rf"Time range\s+{_NUM}\s+to\s+{_NUM}", block)
-    d0, d1 = (float(m.group(1)), float(m.group(2))) if m else (np.nan, np.nan)
     m = re.search(r"edited:\s*(\d+)\s+points", block)
     if not m:
         raise InsufficientDataError(f"{p}: no 'edited:' line in the last block")
     n = int(m.group(1))
-    _, a_mean, a_std = _stats_line(block, "amplitude")
-    _, p_mean, p_std = _stats_line(block, "phase")
-    root = math.sqrt(n) if n > 1 else float("nan")
-    return {**_path_meta(p), "platform": "", "start_utc": _utc(d0, yearbase), "end_utc": _utc(d1, yearbase),
-            "amplitude": a_mean, "amplitude_se": a_std / root, "phase_deg": p_mean,
-            "phase_se_deg": p_std / root, "methods": f"bottom track (CODAS Btplot, {n} points)",
-            "check": "", "source": str(p)}
+    return _codas_row(p, block, n, yearbase, f"bottom track (CODAS Btplot, {n} points)")
 
 
 def _check_text(s: dict) -> str:
