@@ -454,7 +454,7 @@ def _window_center(values: np.ndarray, valid: np.ndarray) -> float:
     return float(np.median(values[valid])) if valid.sum() >= 2 else np.nan
 
 
-def _points_panel(ax, t, y, keep, center, clip, *, mean, se, fmt, units):
+def _points_panel(ax, t, y, keep, center, clip, *, mean, se, fmt, units, mean_label="edited mean"):
     ok = np.isfinite(y)
     if np.isfinite(center):
         ax.axhspan(center - clip, center + clip, color=WINDOW_COLOR, lw=0, zorder=0,
@@ -466,7 +466,7 @@ def _points_panel(ax, t, y, keep, center, clip, *, mean, se, fmt, units):
             label=f"edited (n = {int(keep.sum())})", zorder=3)
     if np.isfinite(mean):
         ax.axhline(mean, color=EDITED_COLOR, lw=1.0,
-                   label=f"edited mean {mean:{fmt}} ± {se:{fmt}}{units}")
+                   label=f"{mean_label} {mean:{fmt}} ± {se:{fmt}}{units}")
     _style(ax)
 
 
@@ -535,8 +535,14 @@ def watertrack_points(wt, *, unrotated=None, selection: str | None = "auto",
         _points_panel(ax_a, t, amp, keep, _window_center(amp, valid), res.clip_amp,
                       mean=res.amplitude, se=res.amplitude_se, fmt=".4f", units="")
         ax_a.set_ylabel(f"amplitude A [{ev['amp'].attrs.get('units', '1')}]", fontsize=FONT["label"])
+        # a gyro-only result's mean is of the Schuler-corrected phases (watertrack module
+        # docstring); the points and the edit window are the CODAS phases it edits on
+        schuler = bool(getattr(res, "schuler_corrected", False))
         _points_panel(ax_p, t, ph, keep, _window_center(ph, valid), res.clip_ph,
-                      mean=res.phase_deg, se=res.phase_se_deg, fmt=".3f", units="°")
+                      mean=res.phase_deg, se=res.phase_se_deg, fmt=".3f", units="°",
+                      mean_label=(f"edited mean after the predicted Schuler\ndeflection (K = "
+                                  f"{res.schuler_gain:.2f} ± {res.schuler_gain_se:.2f})"
+                                  if schuler else "edited mean"))
         ax_p.set_ylabel(f"phase φ [{ev['ph'].attrs.get('units', 'degree')}]", fontsize=FONT["label"])
         ax_a.set_title(_wt_title(res, name), fontsize=FONT["title"], loc="left", pad=3)
         for ax in (ax_a, ax_p):
