@@ -20,7 +20,7 @@ import tracemalloc
 import warnings
 
 import adcpkit
-from adcpkit.calibration import calibrate
+from adcpkit.chain.calibration import calibrate
 
 BT_RUNS_1MIN = ((284.556308, 105, 60.0), (284.865752, 48, 60.0), (312.11056, 71, 60.0),
                 (312.196563, 163, 60.0))
@@ -59,11 +59,11 @@ def main() -> None:
 
 def stages(cruise, truth, repeat: int) -> None:
     """Best-of-`repeat` wall time of each stage alone, printed against its budget."""
-    from adcpkit.averaging import average_ensembles
-    from adcpkit.bottomtrack import bottomtrack_calibration
-    from adcpkit.heading import heading_correction
-    from adcpkit.rotation import rotate
-    from adcpkit.watertrack import watertrack_calibration
+    from adcpkit.core.averaging import average_ensembles
+    from adcpkit.core.rotation import rotate
+    from adcpkit.stages.bottomtrack import bottomtrack_calibration
+    from adcpkit.stages.heading import heading_correction
+    from adcpkit.stages.watertrack import watertrack_calibration
 
     rot = rotate(cruise, dh=truth["dh"])
     avg = average_ensembles(rot, 300)

@@ -153,7 +153,7 @@ if what == "read_pd0":
         n += read_pd0(f).sizes["time"]
     extra = f"pings {n}"
 else:
-    from adcpkit.pings import average_pings
+    from adcpkit.stages.pings import average_pings
     logs = sorted(glob.glob(folder + "/*.N1R")) + sorted(glob.glob(folder + "/*.N2R"))
     ds = average_pings(*files, *logs, ensemble_seconds=300.0, progress=False, log_workers=workers)
     extra = f"ensembles {ds.sizes['time']}, pings {ds.attrs['n_pings_used']}"
@@ -256,7 +256,7 @@ def _turn_error(ds, res, truth, min_turn_deg: float = 30.0) -> tuple[float, int]
     φ + β (so only the heading correction differs between the two levels)."""
     import adcpkit
 
-    rot = adcpkit.rotation.rotate(ds, amplitude=truth.attrs["amplitude"],
+    rot = adcpkit.core.rotation.rotate(ds, amplitude=truth.attrs["amplitude"],
                                   phase_deg=truth.attrs["phase_deg"], dh=res.heading)
     Um = (rot["u"].isel(depth_cell=slice(4, 20)).mean("depth_cell")
           + 1j * rot["v"].isel(depth_cell=slice(4, 20)).mean("depth_cell"))
@@ -316,8 +316,8 @@ def monte_carlo(args) -> None:
     import tempfile
 
     import adcpkit
-    from adcpkit.pings import average_pings
     from adcpkit.simulate.raw import write_raw_pings
+    from adcpkit.stages.pings import average_pings
 
     modes = ("attitude", "gyro")
     keys = ("combined phi", "WT phi", "WT A", "BT segment phi", "BT segment A",

@@ -19,8 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from test_geodesy import _cruise, _grid, _square  # noqa: E402
 
-from adcpkit.bottomtrack import fit_displacement  # noqa: E402
-from adcpkit.watertrack import watertrack_calibration  # noqa: E402
+from adcpkit.stages.bottomtrack import fit_displacement  # noqa: E402
+from adcpkit.stages.watertrack import watertrack_calibration  # noqa: E402
 
 LATS = (("equator", 150.0, 0.0), ("26S", 30.0, -26.0), ("26N", -40.0, 26.0),
         ("62S", 150.0, -62.0), ("62N", -20.0, 62.0), ("80N", 10.0, 80.0))

@@ -36,8 +36,8 @@ import time
 import numpy as np
 
 import adcpkit
-from adcpkit.bottomtrack import bottomtrack_calibration
-from adcpkit.rotation import rotate
+from adcpkit.core.rotation import rotate
+from adcpkit.stages.bottomtrack import bottomtrack_calibration
 
 RUNS = ((284.6, 21, 300.0), (284.8, 163, 60.0))
 

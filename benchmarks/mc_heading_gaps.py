@@ -8,7 +8,7 @@ the default one: Schuler gain K, damping e-folding time and wander time scale ar
 ``--gyro`` (default ``K=2, damping 2.5 h, wander 24 h``). ``--slew 180`` lets the ship head
 anywhere on station (preset ±90° about the line), so that every heading of the survey has been
 seen with attitude: heading harmonics are identifiable only there. The heading correction runs with its
-defaults (:func:`adcpkit.heading.heading_correction`); the fill error is ``dh − dh_true`` on
+defaults (:func:`adcpkit.stages.heading.heading_correction`); the fill error is ``dh − dh_true`` on
 the model-filled ensembles inside the forced gap, pooled over seeds: rms and mean, degrees, and
 the ratio of that rms to the mean reported per-ensemble uncertainty ``dh_se`` of the same
 ensembles (honest: ≈ 1), and the share of ensembles whose |error| exceeds 2·dh_se (honest:
@@ -34,8 +34,14 @@ import warnings
 import numpy as np
 
 import adcpkit
-from adcpkit.heading import (SOURCE_MODEL, heading_correction, schuler_regressor_deg,
-                             ship_velocity_from_positions, steaming_error_deg, wrap_deg)
+from adcpkit.stages.heading import (
+    SOURCE_MODEL,
+    heading_correction,
+    schuler_regressor_deg,
+    ship_velocity_from_positions,
+    steaming_error_deg,
+    wrap_deg,
+)
 
 START_DDAY = 283.0
 GAP_START_DAY = 1.2

@@ -1,4 +1,4 @@
-"""Monte Carlo of the transducer-offset estimators (adcpkit.offset), behind the default choice.
+"""Monte Carlo of the transducer-offset estimators (adcpkit.stages.offset), behind the default choice.
 
 For each seed a modern-preset cruise (1-s GPS, sigma 3 m) of 5 days with a sharp turn on every
 leg and the transducer at (8, -35) m (starboard, forward) from the antenna is simulated; the
@@ -20,7 +20,7 @@ import warnings
 import numpy as np
 
 import adcpkit
-from adcpkit import heading, offset
+from adcpkit.stages import heading, offset
 
 TRUE = (8.0, -35.0)
 SCENARIOS = {

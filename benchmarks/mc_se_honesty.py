@@ -12,7 +12,7 @@ proportion to the ship's speed; weighted by ensemble length, because counting en
 weigh the 1-min bottom-track ensembles five times (a difference of −0.27 ± 0.22 SE on seeds
 0-11). The
 water track recovers it after removing each event's predicted Schuler deflection
-(``adcpkit.watertrack``, "Gyro-only cruises"). The bottom-track truth is φ plus the mean gyro
+(``adcpkit.stages.watertrack``, "Gyro-only cruises"). The bottom-track truth is φ plus the mean gyro
 error over the segment weighted as the fit weights it (``heading_weights``: the
 displacement fit with intercept weights a straight run's middle most), and its A the truth
 changed by the gyro error's variation along the track (``amplitude_heading_weights``). An honest
@@ -35,10 +35,10 @@ import warnings
 import numpy as np
 
 import adcpkit
-from adcpkit.bottomtrack import bottomtrack_calibration
-from adcpkit.heading import heading_correction
-from adcpkit.rotation import rotate
-from adcpkit.watertrack import watertrack_calibration
+from adcpkit.core.rotation import rotate
+from adcpkit.stages.bottomtrack import bottomtrack_calibration
+from adcpkit.stages.heading import heading_correction
+from adcpkit.stages.watertrack import watertrack_calibration
 
 SCENARIOS = ("corrected", "gyro", "model", "clock")
 BASE = dict(duration_days=2.0, dt=5.0, initial_transit_days=0.05, attitude_online_dday=None,

@@ -32,8 +32,8 @@ import time
 import numpy as np
 
 import adcpkit
-from adcpkit.rotation import rotate
-from adcpkit.watertrack import watertrack_calibration
+from adcpkit.core.rotation import rotate
+from adcpkit.stages.watertrack import watertrack_calibration
 
 
 class _HC:

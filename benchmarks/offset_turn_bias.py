@@ -20,11 +20,11 @@ import warnings
 import numpy as np
 
 import adcpkit
-from adcpkit.averaging import average_ensembles
-from adcpkit.heading import heading_correction
-from adcpkit.offset import apply_transducer_offset
-from adcpkit.rotation import rotate
-from adcpkit.watertrack import watertrack_calibration
+from adcpkit.core.averaging import average_ensembles
+from adcpkit.core.rotation import rotate
+from adcpkit.stages.heading import heading_correction
+from adcpkit.stages.offset import apply_transducer_offset
+from adcpkit.stages.watertrack import watertrack_calibration
 
 
 def main() -> None:

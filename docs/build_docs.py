@@ -22,13 +22,13 @@ from pathlib import Path
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))
-from adcpkit.config import NOTEBOOKS  # noqa: E402  (the default chain, 01-05: one list)
+from adcpkit.chain.config import NOTEBOOKS  # noqa: E402  (the default chain, 01-05: one list)
 
 
 def executed_notebooks(sample: str, tmp: Path) -> Path:
     """Run the chain on a sample with figures inline in the notebooks; return its notebooks/."""
     sys.path.insert(0, str(ROOT))
-    from adcpkit.runner import run_chain
+    from adcpkit.chain.runner import run_chain
 
     saved = os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend keeps the figures
     try:

@@ -39,8 +39,8 @@ def modern_run(tmp_path_factory):
     import hashlib
     from pathlib import Path
 
-    from adcpkit.runner import run_chain
-    from adcpkit.sample import sample_path
+    from adcpkit.chain.runner import run_chain
+    from adcpkit.io.sample import sample_path
 
     before = hashlib.sha256(sample_path("modern").read_bytes()).hexdigest()
     saved = os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend keeps the figures

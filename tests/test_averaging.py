@@ -7,7 +7,7 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.averaging import average_ensembles, ensemble_groups
+from adcpkit.core.averaging import average_ensembles, ensemble_groups
 
 
 def _tiny_cruise(lengths, *, headings=None, gap_after=None):
@@ -99,7 +99,7 @@ def test_input_not_mutated_and_long_ensembles_untouched():
     assert out.sizes["time"] < ds.sizes["time"]
     assert out.sizes["attitude_time"] == ds.sizes["attitude_time"]
     np.testing.assert_allclose(out["dday"].values,
-                               adcpkit.schema.with_dday(out)["dday"].values)
+                               adcpkit.core.schema.with_dday(out)["dday"].values)
 
 
 def test_one_minute_average_equals_five_minute_means():

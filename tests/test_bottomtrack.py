@@ -16,13 +16,19 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.bottomtrack import (BT_DEPTH_RANGE, BottomTrackResult, bottomtrack_calibration,
-                                 bt_depth_range, bt_segments, fit_btplot, fit_displacement)
-from adcpkit.exceptions import (CalibrationQualityWarning, InsufficientDataError,
-                                MissingVariableError)
-from adcpkit.geodesy import lonlat_from_path_metres
-from adcpkit.navigation import lonlat_from_local_metres
-from adcpkit.rotation import rotate
+from adcpkit.core.geodesy import lonlat_from_path_metres
+from adcpkit.core.navigation import lonlat_from_local_metres
+from adcpkit.core.rotation import rotate
+from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
+from adcpkit.stages.bottomtrack import (
+    BT_DEPTH_RANGE,
+    BottomTrackResult,
+    bottomtrack_calibration,
+    bt_depth_range,
+    bt_segments,
+    fit_btplot,
+    fit_displacement,
+)
 
 P10_STARTS = (284.556308, 284.865752, 312.11056, 312.196563)  # [P10] Table 3
 P10_COUNTS = (21, 48, 71, 163)
@@ -553,16 +559,16 @@ def test_an_empty_given_period_drops_only_itself(tmp_path):
     keep their numbers), a warning names the dropped ones; the workbench stage turns it into a
     note and still writes Table 3 (added with issue 11)."""
     import adcpkit
-    from adcpkit import workbench
+    from adcpkit.chain import workbench
     from adcpkit.exceptions import CalibrationQualityWarning
 
     cruise = adcpkit.open_sample("modern")
-    good = adcpkit.bottomtrack.bt_segments(cruise)
+    good = adcpkit.stages.bottomtrack.bt_segments(cruise)
     periods = [[float(r.start_dday), float(r.end_dday)] for _, r in good.iterrows()]
     t = periods[0][0]
     given = [periods[0], [t, t], [t, t + 1e-3]] + periods[1:]
     with pytest.warns(CalibrationQualityWarning, match=r"2 bottom-track period\(s\) of segments= dropped"):
-        bt = adcpkit.bottomtrack.bottomtrack_calibration(cruise, segments=given, subperiods=None)
+        bt = adcpkit.stages.bottomtrack.bottomtrack_calibration(cruise, segments=given, subperiods=None)
     numbers = sorted({f.segment for f in bt.fits})
     assert numbers == [1] + list(range(4, len(given) + 1))
     run = tmp_path / "run"
@@ -649,7 +655,7 @@ def test_too_few_fixes_give_nan_se_with_a_note():
     assert np.isnan(res.table3()["SE phase (deg)"].iloc[0])
     assert len(res.notes) == 1 and "no standard error" in res.notes[0]
     assert "no standard error" in res.summary()
-    from adcpkit.calibration import bt_estimate_records, final_values
+    from adcpkit.chain.calibration import bt_estimate_records, final_values
 
     with pytest.raises(InsufficientDataError, match="left out"):
         final_values(None, bt_estimate_records(res))
@@ -659,7 +665,7 @@ def test_bt_walk_rate_from_the_bt_velocity_scatter():
     """β of white BT noise (per-component variance β/T_k, 5-min and 1-min ensembles) on a run
     with a 40° turn and a speed ramp is recovered from the second differences within
     4·√Var(ln β̂) + 0.03 (the stated sampling variance, plus the −2.7 % truncation bias)."""
-    from adcpkit.bottomtrack import _bt_walk_rate
+    from adcpkit.stages.bottomtrack import _bt_walk_rate
 
     rng = np.random.default_rng(5)
     T = np.r_[np.full(150, 300.0), np.full(450, 60.0)]
@@ -711,7 +717,7 @@ def test_pooled_gps_correlation_time_by_reml():
     192 s and sd 30 s, σ̂ 30.7 ± 1.9 m: the bands are ≥ 2.5 sd), where the plain lag-1
     autocorrelation of one run's residuals is biased low (the fit absorbs the noise's slow
     part: mean ρ̂ < 0.5 here)."""
-    from adcpkit.bottomtrack import _GpsNoise, _ls_intercept, _reml_gps_tau, _rho
+    from adcpkit.stages.bottomtrack import _GpsNoise, _ls_intercept, _reml_gps_tau, _rho
 
     rng = np.random.default_rng(7)
     tau, dt, M = 180.0, 60.0, 20

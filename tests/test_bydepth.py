@@ -1,4 +1,4 @@
-"""Water-track calibration by depth (adcpkit.bydepth).
+"""Water-track calibration by depth (adcpkit.stages.bydepth).
 
 Truth: the simulator's ``amplitude_slope_per_100m`` (A(z) = A·(1 + s·(z − z_ref)/100 m)). The
 slope's SE is the sandwich SE of a robust mean of independent per-event slopes, so a 3-SE
@@ -15,10 +15,10 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.bydepth import calibrate_by_depth, default_layers, huber_location
+from adcpkit.core.rotation import rotate
 from adcpkit.exceptions import CalibrationQualityWarning
-from adcpkit.heading import heading_correction
-from adcpkit.rotation import rotate
+from adcpkit.stages.bydepth import calibrate_by_depth, default_layers, huber_location
+from adcpkit.stages.heading import heading_correction
 
 
 def _by_depth(slope):
@@ -86,7 +86,7 @@ def test_default_layers(modern_sim):
 
 
 def test_figure(constant):
-    from adcpkit import plot
+    from adcpkit.report import plot
 
     r, _ = constant
     fig = plot.calibration_by_depth(r)
@@ -101,7 +101,7 @@ def test_batch_path_with_notebook_05(tmp_path):
     [05_offset_and_depth]``; in the default chain it follows 04, see tests/test_notebooks.py):
     on a fresh run folder it runs stage 1 itself, calls workbench.stage_offset_and_depth, and
     its figures and files land in the run folder (a run never reuses a finished run's folder)."""
-    from adcpkit.runner import run_chain
+    from adcpkit.chain.runner import run_chain
 
     run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path), "cell_timeout_s": 600,
                "notebooks": ["05_offset_and_depth"]})

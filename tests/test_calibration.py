@@ -9,7 +9,7 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.calibration import calibrate
+from adcpkit.chain.calibration import calibrate
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 
 
@@ -68,7 +68,7 @@ def test_rotated_cruise_records_what_was_applied(result, p10):
     assert rot.attrs["rotation_amplitude"] == pytest.approx(result.amplitude)
     assert rot.attrs["rotation_phase_deg"] == pytest.approx(result.phase_deg)
     np.testing.assert_allclose(rot["heading_correction"], result.heading.dh)
-    back = adcpkit.rotation.unrotate(rot)
+    back = adcpkit.core.rotation.unrotate(rot)
     np.testing.assert_allclose(back["u"].values, ds["u"].values, atol=1e-5, equal_nan=True)
     assert "calibrate" in rot.attrs["history"]
     assert "rotation_amplitude" not in ds.attrs  # input untouched
@@ -89,7 +89,7 @@ def test_parameter_routing(p10):
     assert r.params["bottomtrack"] == {"se": "white"}
     with pytest.raises(TypeError, match="no calibration stage"):
         calibrate(ds, clip_vra=0.07)
-    from adcpkit.calibration import _route_params
+    from adcpkit.chain.calibration import _route_params
 
     with pytest.raises(TypeError, match="ambiguous"):
         _route_params({"min_speed": 2.0}, {"bottomtrack": {"min_speed"}, "watertrack": {"min_speed"}})
@@ -162,8 +162,8 @@ def test_rotation_closed_form_on_water_track(p10):
     lowers its phase by 0.25 deg (pycurrents HLY regression, method notes §6.4). The per-event
     ratios scale exactly; the edited set is re-chosen about the new medians, so the means agree
     to far better than their SEs (0.0008, 0.047 deg) rather than exactly."""
-    from adcpkit.rotation import rotate
-    from adcpkit.watertrack import watertrack_calibration
+    from adcpkit.core.rotation import rotate
+    from adcpkit.stages.watertrack import watertrack_calibration
 
     ds, _ = p10
     before = watertrack_calibration(ds)

@@ -19,11 +19,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import adcpkit
-from adcpkit.calibration import calibrate, final_values
-from adcpkit.combine import combine_phases
-from adcpkit.geodesy import lonlat_from_path_metres
-from adcpkit.exceptions import (AdcpkitError, CalibrationQualityWarning, CruiseFormatError,
-                                InsufficientDataError)
+from adcpkit.chain.calibration import calibrate, final_values
+from adcpkit.core.geodesy import lonlat_from_path_metres
+from adcpkit.exceptions import AdcpkitError, CalibrationQualityWarning, CruiseFormatError, InsufficientDataError
+from adcpkit.stages.combine import combine_phases
 
 T0 = np.datetime64("2022-05-01T00:00:00", "ns")
 N_BINS = 25

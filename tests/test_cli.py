@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import adcpkit
-from adcpkit.__main__ import main
+from adcpkit.ui.cli import main
 
 
 def test_verify_sample_modern(capsys):
@@ -42,7 +42,7 @@ from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
 
-from adcpkit.__main__ import SUBCOMMANDS, build_parser  # noqa: E402
+from adcpkit.ui.cli import SUBCOMMANDS, build_parser  # noqa: E402
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 LTA = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw" / "modern_raw.LTA"
@@ -120,7 +120,7 @@ def _actions(parser):
 def test_help_is_clean():
     """Every option of every subcommand has a help line; no reST markup in any help text; the
     run help lists every configuration key and links docs/configuration.md."""
-    from adcpkit.config import RUN_KEYS
+    from adcpkit.chain.config import RUN_KEYS
 
     parser = build_parser()
     for name, action in _actions(parser):
@@ -150,7 +150,7 @@ def test_simulate_gives_each_preset_and_seed_its_cruise_id(tmp_path, capsys):
 
 
 def test_numbers_rounded_by_their_se():
-    from adcpkit.summary import format_estimate
+    from adcpkit.report.summary import format_estimate
 
     assert format_estimate(1.0063841061437184, 0.0007563581236316898) == "1.00638 +/- 0.00076"
     assert format_estimate(2.507767248378211, 0.04310608405830773) == "2.508 +/- 0.043"
@@ -158,7 +158,7 @@ def test_numbers_rounded_by_their_se():
 
 
 def test_acquisition_text_never_subtracts_a_negative():
-    from adcpkit.combine import acquisition_settings
+    from adcpkit.stages.combine import acquisition_settings
 
     text = acquisition_settings(-1.7, 1.002)["text"]
     assert "add 1.70 deg to the current alignment" in text and "-1.70" not in text
@@ -170,7 +170,7 @@ def test_acquisition_text_never_subtracts_a_negative():
 def test_offset_line_of_the_printout():
     """The transducer-offset line of ``adcpkit demo``/``run`` from summary.json: what was applied
     (given or estimated) and the estimate of notebook 05 with its SEs, or "weak signal"."""
-    from adcpkit.__main__ import _offset_line
+    from adcpkit.ui.cli import _offset_line
 
     est = {"source": "estimated", "starboard_m": 7.93, "starboard_se_m": 0.41, "forward_m": -35.2,
            "forward_se_m": 0.52, "strength": "strong", "n_turns": 44}

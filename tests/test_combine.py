@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from adcpkit.combine import PhaseEstimate, acquisition_settings, combine_phases
 from adcpkit.exceptions import InsufficientDataError
+from adcpkit.stages.combine import PhaseEstimate, acquisition_settings, combine_phases
 
 
 def test_p10_plain_mean():
@@ -61,9 +61,9 @@ def test_note_says_what_was_compared():
     kinds it says BT and WT are inconsistent; the chi-square and labels are in the text."""
     import warnings
 
-    from adcpkit.calibration import final_values
-    from adcpkit.combine import inconsistency_note
+    from adcpkit.chain.calibration import final_values
     from adcpkit.exceptions import CalibrationQualityWarning
+    from adcpkit.stages.combine import inconsistency_note
     bt = [{"label": f"segment {k}", "segment": k, "kind": "segment", "heading_source": "attitude",
            "phase_deg": ph, "phase_se_deg": 0.02, "amplitude": 1.0, "amplitude_se": 0.001,
            "start_dday": float(k)} for k, ph in ((1, 1.0), (2, 2.0))]
@@ -103,8 +103,8 @@ def test_estimate_without_se_is_left_out_with_a_note_and_a_warning():
 def test_combine_amplitudes_inverse_variance_exact_and_left_out():
     """Inverse-variance mean of amplitudes: (1.002, 0.001) and (1.004, 0.002) give weights
     0.8/0.2, 1.0024 ± 0.000894; a NaN-SE fit is left out with a note; zero SEs are exact."""
-    from adcpkit.combine import combine_amplitudes
     from adcpkit.exceptions import CalibrationQualityWarning
+    from adcpkit.stages.combine import combine_amplitudes
 
     with pytest.warns(CalibrationQualityWarning, match="amplitude combination: left out 'BT 3'"):
         c = combine_amplitudes([("BT 1", 1.002, 0.001), ("BT 2", 1.004, 0.002), ("BT 3", 1.01, np.nan)])
@@ -123,7 +123,7 @@ def test_final_values_say_what_was_left_out():
     fit without an amplitude SE is left out of the amplitude, said in the notes."""
     import warnings
 
-    from adcpkit.calibration import final_values
+    from adcpkit.chain.calibration import final_values
     from adcpkit.exceptions import CalibrationQualityWarning
 
     wt = {"selection": "all points", "amplitude": 1.0, "amplitude_se": np.nan, "phase_deg": 2.9,

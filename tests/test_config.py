@@ -1,4 +1,4 @@
-"""The configuration schema (adcpkit.config): every bad configuration is one line naming the key,
+"""The configuration schema (adcpkit.chain.config): every bad configuration is one line naming the key,
 the type expected and the value found, all checked before anything runs; the notebooks'
 parameters cells hold the defaults of the one parameter spec."""
 
@@ -10,10 +10,15 @@ from pathlib import Path
 import pytest
 import yaml
 
-from adcpkit.__main__ import main
-from adcpkit.config import (NOTEBOOK_PARAMETERS, ConfigError, check_notebook_parameters, notebook_defaults,
-                            validate_config)
-from adcpkit.runner import NOTEBOOKS, RunError, declared_parameters, load_config, notebook_dir
+from adcpkit.chain.config import (
+    NOTEBOOK_PARAMETERS,
+    ConfigError,
+    check_notebook_parameters,
+    notebook_defaults,
+    validate_config,
+)
+from adcpkit.chain.runner import NOTEBOOKS, RunError, declared_parameters, load_config, notebook_dir
+from adcpkit.ui.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,7 +88,7 @@ def test_integers_accepted_for_numbers_and_resolved_parameters_complete():
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
 def test_parameters_cells_hold_the_spec_defaults(name):
-    """The one spec (adcpkit.config.NOTEBOOK_PARAMETERS) and each notebook's parameters cell have
+    """The one spec (adcpkit.chain.config.NOTEBOOK_PARAMETERS) and each notebook's parameters cell have
     the same names, order and defaults; the notebook checks itself with the spec."""
     path = notebook_dir() / f"{name}.ipynb"
     declared = declared_parameters(path)
@@ -123,7 +128,7 @@ def test_notebook_check_names_the_notebook():
 
 
 def test_configuration_doc_lists_every_key():
-    from adcpkit.config import RUN_KEYS
+    from adcpkit.chain.config import RUN_KEYS
 
     text = (ROOT / "docs" / "configuration.md").read_text()
     for key in RUN_KEYS:

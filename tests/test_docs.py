@@ -24,7 +24,7 @@ def test_docs_build_with_warnings_as_errors(modern_run, tmp_path):
     for page in ("calibration", "configuration", "data-model", "api/index",
                  *(f"notebooks/{name}" for name in _build_docs().NOTEBOOKS)):
         assert f'href="{page}.html"' in index, page  # every notebook of the default chain
-    api = (out / "api" / "adcpkit.watertrack.html").read_text()
+    api = (out / "api" / "adcpkit.stages.watertrack.html").read_text()
     assert "watertrack_calibration" in api and "Parameters" in api
     nb = (out / "notebooks" / "02_bottom_track.html").read_text()
     assert "<img" in nb  # the figures of the executed run

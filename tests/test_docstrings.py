@@ -5,8 +5,8 @@ import importlib
 
 import pytest
 
-MODULES = ["adcpkit.timeutil", "adcpkit.combine", "adcpkit.watertrack", "adcpkit.heading",
-           "adcpkit.bottomtrack", "adcpkit.navigation", "adcpkit.rotation", "adcpkit.schema", "adcpkit.summary"]
+MODULES = ["adcpkit.core.timeutil", "adcpkit.stages.combine", "adcpkit.stages.watertrack", "adcpkit.stages.heading",
+           "adcpkit.stages.bottomtrack", "adcpkit.core.navigation", "adcpkit.core.rotation", "adcpkit.core.schema", "adcpkit.report.summary"]
 
 
 @pytest.mark.parametrize("name", MODULES)
@@ -17,5 +17,5 @@ def test_docstring_examples(name):
 
 def test_examples_exist():
     """At least the decimal-day and combination examples are there to run."""
-    n = sum(doctest.testmod(importlib.import_module(m)).attempted for m in ("adcpkit.timeutil", "adcpkit.combine"))
+    n = sum(doctest.testmod(importlib.import_module(m)).attempted for m in ("adcpkit.core.timeutil", "adcpkit.stages.combine"))
     assert n >= 3

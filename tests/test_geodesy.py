@@ -1,4 +1,4 @@
-"""Exact local metres on WGS84 (adcpkit.geodesy; issue 13 part 1).
+"""Exact local metres on WGS84 (adcpkit.core.geodesy; issue 13 part 1).
 
 The property tests build noise-free cruises whose positions are integrated on the WGS84
 ellipsoid by a track integrator written here, independent of adcpkit: RK4 on
@@ -21,13 +21,17 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from adcpkit.bottomtrack import bottomtrack_calibration, fit_displacement
+from adcpkit.core.geodesy import (
+    lonlat_from_path_metres,
+    metres_per_degree_wgs84,
+    offset_lonlat,
+    path_metres_from_lonlat,
+    radii_of_curvature,
+)
+from adcpkit.core.navigation import displacement_m, ship_velocity_from_fixes, translate_fixes
 from adcpkit.exceptions import CalibrationQualityWarning
-from adcpkit.geodesy import (lonlat_from_path_metres,
-                             metres_per_degree_wgs84, offset_lonlat, path_metres_from_lonlat,
-                             radii_of_curvature)
-from adcpkit.navigation import displacement_m, ship_velocity_from_fixes, translate_fixes
-from adcpkit.watertrack import watertrack_calibration
+from adcpkit.stages.bottomtrack import bottomtrack_calibration, fit_displacement
+from adcpkit.stages.watertrack import watertrack_calibration
 
 A_TOL = 2e-5
 PHI_TOL_DEG = 0.002
@@ -39,7 +43,7 @@ _E2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
 
 
 def _radii(lat_rad):
-    """WGS84 M and N (written again here so the test does not lean on adcpkit.geodesy)."""
+    """WGS84 M and N (written again here so the test does not lean on adcpkit.core.geodesy)."""
     w = 1.0 - _E2 * np.sin(lat_rad) ** 2
     return _A * (1 - _E2) / w ** 1.5, _A / np.sqrt(w)
 
@@ -314,12 +318,12 @@ def test_lever_arm_translation_is_exact_at_high_latitude():
 
 
 def test_docstring_examples():
-    """The examples in adcpkit.geodesy run (tests/test_docstrings.py practice)."""
+    """The examples in adcpkit.core.geodesy run (tests/test_docstrings.py practice)."""
     import doctest
 
-    import adcpkit.geodesy
+    import adcpkit.core.geodesy
 
-    result = doctest.testmod(adcpkit.geodesy, optionflags=doctest.ELLIPSIS)
+    result = doctest.testmod(adcpkit.core.geodesy, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 2 and result.failed == 0
 
 

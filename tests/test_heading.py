@@ -1,4 +1,4 @@
-"""Tests of adcpkit.heading (method notes §3; pitfalls 3, 7, 12, 13).
+"""Tests of adcpkit.stages.heading (method notes §3; pitfalls 3, 7, 12, 13).
 
 Noise model used for the tolerances (method notes §9.3-9.4, simulator ``adcpkit.simulate``):
 per-sample attitude noise σ_a (0.05° p10, 0.02° modern), white gyro noise 0.02° per 1-s grid
@@ -21,8 +21,7 @@ import xarray as xr
 
 import adcpkit
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
-from adcpkit.heading import (MODEL_SETS, HeadingCorrection, heading_correction, segment_label,
-                             wrap_deg)
+from adcpkit.stages.heading import MODEL_SETS, HeadingCorrection, heading_correction, segment_label, wrap_deg
 
 SIGMA_P10 = float(np.hypot(0.05, 0.02))  # degrees per sample, see the module docstring
 SIGMA_MODERN = 0.02
@@ -296,7 +295,7 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     CV with the physics preference (``PHYSICS_PREFERENCE``): its CV rms is within that factor
     of the best other set's.
     """
-    from adcpkit.heading import PHYSICS_PREFERENCE
+    from adcpkit.stages.heading import PHYSICS_PREFERENCE
 
     m = p10_hc.model
     assert "schuler" in m.regressors
@@ -353,7 +352,7 @@ def _pick_samples(cruise, dday0=290.0, hours=2.0):
     step = np.median(np.diff(t))
     expected = np.timedelta64(int(hours * 3600), "s") / step
     for k in range(200):
-        start = adcpkit.timeutil.time_from_dday(dday0 + 0.1 * k, int(cruise.attrs["yearbase"]))
+        start = adcpkit.core.timeutil.time_from_dday(dday0 + 0.1 * k, int(cruise.attrs["yearbase"]))
         win = (t > start) & (t < start + np.timedelta64(int(hours * 3600), "s"))
         if win.sum() >= expected - 1:
             return win & (np.arange(t.size) % 3 == 0)
@@ -629,10 +628,10 @@ def test_dh_uncertainty_is_not_too_small(survey_gap):
     assert mid > s[0] and mid > s[-1]  # largest far from the gap edges
     assert mid > 5 * np.median(se[att])
     assert "dh_se" in hc.to_xarray()
-    rot = adcpkit.rotation.rotate(ds, dh=hc)
+    rot = adcpkit.core.rotation.rotate(ds, dh=hc)
     assert np.allclose(rot["heading_correction_se"].values, se)
     assert rot["heading_correction_se"].attrs["units"] == "degree"
-    twice = adcpkit.rotation.rotate(rot, dh=hc)
+    twice = adcpkit.core.rotation.rotate(rot, dh=hc)
     assert np.allclose(twice["heading_correction_se"].values, np.hypot(se, se))
 
 
@@ -686,7 +685,7 @@ def test_schuler_regressor_starts_in_equilibrium():
     """A ship steaming north at a steady 6 m/s from the first ensemble has no Schuler error:
     the regressor starts in equilibrium with the first forcing value (starting at rest would
     inject a step of the whole north speed, a 0.74° peak for K = 1)."""
-    from adcpkit.heading import schuler_regressor_deg
+    from adcpkit.stages.heading import schuler_regressor_deg
 
     t = np.datetime64("2024-01-01T00:00:00") + np.arange(0, 6 * 3600, 300).astype("timedelta64[s]")
     lat = 6.0 * np.arange(t.size) * 300.0 / 110574.0  # metres per degree of latitude at the equator
@@ -700,7 +699,7 @@ def test_north_path_places_a_stop_at_its_centroid():
     """A stop inside a 5-min interval is put back as a step at its centroid; the distance
     travelled at every position time is kept (positions from a 6 m/s → 0 stop at 130 s into
     the third interval, on the equator)."""
-    from adcpkit.heading import _north_path
+    from adcpkit.stages.heading import _north_path
 
     te = np.arange(7) * 300.0
     stop = 2 * 300.0 + 130.0

@@ -1,4 +1,4 @@
-"""Calibration history across cruises (adcpkit.history) and the ``history`` CLI.
+"""Calibration history across cruises (adcpkit.stages.history) and the ``history`` CLI.
 
 Eight short simulated cruises of one ship (modern preset, 1 day each, 30 days apart), each
 calibrated by the real ``calibrate()``; the transducer is turned by 1° after the fourth cruise.
@@ -18,10 +18,10 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.__main__ import main
 from adcpkit.exceptions import CalibrationQualityWarning
-from adcpkit.history import calibration_history, change_points, read_adcpcal_out, summary_from_result
-from adcpkit.watertrack import watertrack_calibration
+from adcpkit.stages.history import calibration_history, change_points, read_adcpcal_out, summary_from_result
+from adcpkit.stages.watertrack import watertrack_calibration
+from adcpkit.ui.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +110,7 @@ def test_notebook_05_calibration_history(runs, tmp_path):
     """The history notebook runs headless (papermill) with the folders as its parameter."""
     import papermill as pm
 
-    from adcpkit.runner import notebook_dir
+    from adcpkit.chain.runner import notebook_dir
 
     root, dirs = runs
     out = tmp_path / "nb_out"
@@ -124,8 +124,8 @@ def test_notebook_05_calibration_history(runs, tmp_path):
 
 def test_btcaluv_file_from_our_writer(tmp_path, modern_sim):
     """A btcaluv.out block written by BottomTrackResult.btcaluv_text() joins the history."""
-    from adcpkit.bottomtrack import bottomtrack_calibration
-    from adcpkit.history import read_btcaluv_out
+    from adcpkit.stages.bottomtrack import bottomtrack_calibration
+    from adcpkit.stages.history import read_btcaluv_out
 
     ds, _ = modern_sim
     with warnings.catch_warnings():
@@ -149,7 +149,7 @@ def test_committed_notebooks_are_clean(name):
     literals first among the code cells, no function or class definitions."""
     import nbformat
 
-    from adcpkit.runner import notebook_dir
+    from adcpkit.chain.runner import notebook_dir
 
     nb = nbformat.read(str(notebook_dir() / f"{name}.ipynb"), 4)
     code = [c for c in nb.cells if c.cell_type == "code"]

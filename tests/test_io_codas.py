@@ -12,11 +12,17 @@ import pytest
 import xarray as xr
 
 import adcpkit
-import adcpkit.navigation
-import adcpkit.timeutil
+import adcpkit.core.navigation
+import adcpkit.core.timeutil
 from adcpkit.exceptions import CruiseQualityWarning
-from adcpkit.io.codas import (CodasFormatError, read_codas_btm, read_codas_nav, read_codas_shortform,
-                              read_ens_hcorr, read_fix_file)
+from adcpkit.io.codas import (
+    CodasFormatError,
+    read_codas_btm,
+    read_codas_nav,
+    read_codas_shortform,
+    read_ens_hcorr,
+    read_fix_file,
+)
 
 
 def test_nav_file_percent_comments(tmp_path):
@@ -111,13 +117,13 @@ def small_sim():
 
 def _short_form(path, cruise, *, with_yearbase_attr=True):
     """A CODAS short-form file from a cruise: absolute u = relative u + ship velocity."""
-    ship = adcpkit.navigation.ship_velocity_from_fixes(cruise)
+    ship = adcpkit.core.navigation.ship_velocity_from_fixes(cruise)
     us, vs = ship["u_ship"].values, ship["v_ship"].values
     n, nc = cruise.sizes["time"], cruise.sizes["depth_cell"]
     fill = 1e38
     u_abs = cruise["u"].values.astype(float) + us[:, None]
     v_abs = cruise["v"].values.astype(float) + vs[:, None]
-    dday = adcpkit.timeutil.dday_from_time(cruise["time"].values, 2024)
+    dday = adcpkit.core.timeutil.dday_from_time(cruise["time"].values, 2024)
     ds = xr.Dataset(
         {
             "lon": ("time", cruise["lon"].values),

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _damage import KINDS, SENTENCES, damage_bytes
+from _shared_data import shared
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -18,9 +20,6 @@ from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.nmea import FAMILIES, NMEAChecksumError, read_nmea
 from adcpkit.io.nmea_write import format_sentence, nmea_checksum, write_n2r
 from adcpkit.io.pd0 import read_pd0
-from _damage import KINDS, SENTENCES, damage_bytes
-from _shared_data import shared
-
 
 F = format_sentence
 

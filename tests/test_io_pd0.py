@@ -13,14 +13,13 @@ import warnings
 import numpy as np
 import pytest
 import xarray as xr
+from _shared_data import shared
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from adcpkit.exceptions import CruiseQualityWarning
-from adcpkit.io.pd0 import (PD0FormatError, PD0ProfileError, PD0Report, read_pd0,
-                            read_pd0_profiles, scan_pd0)
+from adcpkit.io.pd0 import PD0FormatError, PD0ProfileError, PD0Report, read_pd0, read_pd0_profiles, scan_pd0
 from adcpkit.io.pd0_write import PD0EncodeError, encode_pd0, encode_pd0_ensembles, write_pd0
-from _shared_data import shared
 
 
 def make_ensembles(n: int = 12, nc: int = 6, *, seed: int = 0, nav: bool = True,
@@ -571,6 +570,7 @@ def test_vmdas02_os_enr_one_series_and_earth_velocities():
     on velocities stored to 1 mm/s). The file's own heading, pitch and roll are 0 (VmDas takes
     the heading from NMEA), so the rotation is also checked with a varying heading and tilts."""
     from _rdi_reference import earth_from_beam_rdi
+
     from adcpkit.io.transform import earth_from_beam
     ds, rep = read_quiet(shared("vmdas02_os.ENR"), return_report=True)
     assert rep.clean and rep.n_profiles == 1

@@ -11,9 +11,17 @@ import xarray as xr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from adcpkit.io.transform import (TransformError, beam_from_instrument, beam_matrix,
-                                  earth_from_beam, earth_from_instrument, instrument_from_beam,
-                                  instrument_from_earth, rotation_matrix, ship_from_instrument)
+from adcpkit.io.transform import (
+    TransformError,
+    beam_from_instrument,
+    beam_matrix,
+    earth_from_beam,
+    earth_from_instrument,
+    instrument_from_beam,
+    instrument_from_earth,
+    rotation_matrix,
+    ship_from_instrument,
+)
 
 angles = st.floats(-360, 720, allow_nan=False)
 tilts = st.floats(-30, 30, allow_nan=False)

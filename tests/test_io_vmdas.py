@@ -16,17 +16,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from _damage import BINARY_KINDS, KINDS, damage_binary, damage_text
+from _shared_data import shared
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import adcpkit
+from adcpkit.core.navigation import ship_velocity_from_fixes
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.nmea_write import format_sentence
 from adcpkit.io.raw_sample import RawSampleError, write_raw_cruise
 from adcpkit.io.vmdas import VmDasError, instrument_name, read_vmdas
-from adcpkit.navigation import ship_velocity_from_fixes
-from _damage import BINARY_KINDS, KINDS, damage_binary, damage_text
-from _shared_data import shared
 
 SAMPLE_RAW = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw"
 
@@ -100,8 +100,8 @@ def test_round_trip_streams(sim12, raw12):
 
 
 def test_reference_layer_and_bt_fit_agree(sim12, raw12):
-    from adcpkit.bottomtrack import fit_displacement
-    from adcpkit.reflayer import reference_layer
+    from adcpkit.core.reflayer import reference_layer
+    from adcpkit.stages.bottomtrack import fit_displacement
 
     cruise, _ = sim12
     _, back = raw12
@@ -297,6 +297,7 @@ def test_real_os_enr_without_logs_is_a_cruise_without_positions():
     with the TRDI formulas (tests/_rdi_reference.py; heading 0 as recorded), a warning that
     there are no positions, and NaN positions."""
     from _rdi_reference import earth_from_beam_rdi
+
     from adcpkit.io.pd0 import read_pd0
     path = shared("vmdas02_os.ENR")
     with pytest.warns(CruiseQualityWarning) as rec:
@@ -323,6 +324,7 @@ def test_real_os_enr_with_n1r_n2r_logs(tmp_path):
     positions come from the fixes, the PC clock offset from the $PADCP tags, and the rotation
     uses the gyro heading (checked against the TRDI formulas with that heading)."""
     from _rdi_reference import earth_from_beam_rdi
+
     from adcpkit.io.nmea_write import write_n2r
     from adcpkit.io.pd0 import read_pd0
     path = shared("vmdas02_os.ENR")
@@ -357,6 +359,7 @@ def test_os_nb_bb_interleave_defaults_to_broadband(tmp_path):
     """Alternating narrowband (mode 10) and broadband (mode 1) Ocean Surveyor pings are two
     ping types: ping= chooses, the default is broadband with a warning."""
     from test_io_pd0 import make_ensembles
+
     from adcpkit.io.pd0_write import encode_pd0_ensembles
     parts = []
     for mode, cell, first in ((10, 8.0, 1), (1, 4.0, 1001)):

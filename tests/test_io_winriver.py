@@ -9,23 +9,21 @@ rotation. Tests needing the real file skip with a reason when it is absent.
 from __future__ import annotations
 
 import json
-
 import warnings
 
 import numpy as np
 import pytest
 import xarray as xr
+from _damage import BINARY_KINDS, damage_binary
+from _shared_data import shared
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import adcpkit
-from adcpkit.exceptions import CruiseQualityWarning
+from adcpkit.core.navigation import displacement_m
+from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.pd0_write import write_pd0
 from adcpkit.io.winriver import WinRiverError, read_winriver
-from adcpkit.navigation import displacement_m
-from adcpkit.exceptions import AdcpkitError
-from _damage import BINARY_KINDS, damage_binary
-from _shared_data import shared
 
 
 @pytest.fixture(scope="module")
@@ -117,8 +115,8 @@ def test_ship_coordinates_rotate_with_heading(tmp_path):
     text = " ".join(str(w.message) for w in rec)
     assert "clock" in text and "no positions" in text
     assert np.isnan(cruise["lon"].values).all() and cruise.attrs["position_source"] == "none"
-    from adcpkit.io.vmdas import _horizontal
     from adcpkit.io.pd0 import read_pd0
+    from adcpkit.io.vmdas import _horizontal
 
     raw = read_pd0(path)
     earth, how = _horizontal(raw, raw["heading"].values, None, True)

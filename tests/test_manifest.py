@@ -1,5 +1,5 @@
 """Run-folder provenance written stage by stage (a run in JupyterLab, not by ``adcpkit run``):
-every stage of :mod:`adcpkit.workbench` records itself in ``manifest.json``; ``adcpkit verify``
+every stage of :mod:`adcpkit.chain.workbench` records itself in ``manifest.json``; ``adcpkit verify``
 checks such a folder's checksums, and a finished run changed by hand says so. The runner's own
 manifest is tested in test_runner.py."""
 
@@ -8,10 +8,10 @@ from __future__ import annotations
 import hashlib
 import json
 
-from adcpkit import manifest
-from adcpkit.__main__ import main
-from adcpkit.sample import sample_path
-from adcpkit.workbench import stage_bottom_track, stage_load_and_heading
+from adcpkit.chain import manifest
+from adcpkit.chain.workbench import stage_bottom_track, stage_load_and_heading
+from adcpkit.io.sample import sample_path
+from adcpkit.ui.cli import main
 
 
 def _sha(p):

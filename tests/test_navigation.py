@@ -7,10 +7,16 @@ import pytest
 import xarray as xr
 
 import adcpkit
+from adcpkit.core.navigation import (
+    fixes_from_cruise,
+    local_metres_from_lonlat,
+    lonlat_from_local_metres,
+    metres_per_degree,
+    positions_at,
+    ship_velocity_from_fixes,
+    translate_fixes,
+)
 from adcpkit.exceptions import InsufficientDataError
-from adcpkit.navigation import (fixes_from_cruise, local_metres_from_lonlat, lonlat_from_local_metres,
-                                metres_per_degree, positions_at, ship_velocity_from_fixes,
-                                translate_fixes)
 
 
 def test_metric_factors():

@@ -17,8 +17,8 @@ import pytest
 import yaml
 
 import adcpkit
-from adcpkit.__main__ import main
-from adcpkit.runner import NOTEBOOKS, SUMMARY_KEYS, load_config, run_chain
+from adcpkit.chain.runner import NOTEBOOKS, SUMMARY_KEYS, load_config
+from adcpkit.ui.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 NB_DIR = ROOT / "notebooks"
@@ -69,8 +69,8 @@ def test_provenance_of_the_chain(modern_run):
     history names the run; the executed notebooks show their figures."""
     import hashlib
 
-    from adcpkit.config import NOTEBOOK_PARAMETERS
-    from adcpkit.sample import sample_path
+    from adcpkit.chain.config import NOTEBOOK_PARAMETERS
+    from adcpkit.io.sample import sample_path
 
     summary, run, before = modern_run
     after = hashlib.sha256(sample_path("modern").read_bytes()).hexdigest()
@@ -95,7 +95,7 @@ def test_run_with_a_given_transducer_offset(tmp_path, capsys):
     moved (attrs), stages 2-4 use them, and summary.json, the acquisition numbers, the stage-4
     result and the printout record the offset used. The calibration stays within 3 SE of the
     truth (1 day: the SE of phi is ~0.08 deg) and the rotated cruise's check within 3 SE of (1, 0)."""
-    from adcpkit.workbench import stage_final_rotation
+    from adcpkit.chain.workbench import stage_final_rotation
 
     ds, truth = adcpkit.simulate.cruise("modern", seed=5, lever_arm_m=(8.0, -35.0), duration_days=1.0)
     adcpkit.save_cruise(ds, tmp_path / "lever.nc")
@@ -191,7 +191,7 @@ def test_bad_parameter_value_is_a_clear_failure(tmp_path, capsys):
 
 
 def test_unknown_parameter_name(tmp_path):
-    with pytest.raises(adcpkit.runner.RunError, match="clip_ampp"):
+    with pytest.raises(adcpkit.chain.runner.RunError, match="clip_ampp"):
         load_config({"cruise": "sample:modern", "runs_dir": str(tmp_path),
                      "notebook_parameters": {"03_water_track": {"clip_ampp": 0.04}}})
 

@@ -1,4 +1,4 @@
-"""Transducer offset relative to the GPS antenna (adcpkit.offset; method notes §7, pitfall 17).
+"""Transducer offset relative to the GPS antenna (adcpkit.stages.offset; method notes §7, pitfall 17).
 
 The simulator puts the GPS antenna at ``−lever_arm`` from the transducer (truth attrs
 ``transducer_offset_starboard_m``, ``transducer_offset_forward_m``), so the estimate must
@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 import adcpkit
-from adcpkit.averaging import average_ensembles
+from adcpkit.core.averaging import average_ensembles
+from adcpkit.core.rotation import rotate
 from adcpkit.exceptions import CalibrationQualityWarning
-from adcpkit.heading import heading_correction
-from adcpkit.offset import TransducerOffset, apply_transducer_offset, heading_at, transducer_offset
-from adcpkit.rotation import rotate
-from adcpkit.watertrack import watertrack_events
+from adcpkit.stages.heading import heading_correction
+from adcpkit.stages.offset import TransducerOffset, apply_transducer_offset, heading_at, transducer_offset
+from adcpkit.stages.watertrack import watertrack_events
 
 TRUE = (8.0, -35.0)
 
@@ -165,7 +165,7 @@ def test_calibrate_applies_and_records_the_offset(offset_sim, short_sim):
     assert "transducer offset applied (estimated)" in est.summary()
     assert est.to_xarray().attrs["transducer_offset_source"] == "estimated"
     assert abs(est.phase_deg - truth.attrs["phase_deg"]) < 3 * est.phase_se_deg + 0.05
-    from adcpkit.history import summary_from_result
+    from adcpkit.stages.history import summary_from_result
 
     s = summary_from_result(given, short)
     assert (s["acquisition"]["xducer_dx"], s["acquisition"]["xducer_dy"]) == (8.0, -35.0)
@@ -175,7 +175,7 @@ def test_calibrate_applies_and_records_the_offset(offset_sim, short_sim):
 
 
 def test_figure(joint_fit):
-    from adcpkit import plot
+    from adcpkit.report import plot
 
     fig = plot.transducer_offset(joint_fit)
     ax, zoom = fig.axes
@@ -188,7 +188,7 @@ def test_figure(joint_fit):
 
 def test_stage_apply_transducer_offset(tmp_path):
     """The run-folder stage rewrites cruise.nc and cruise_corrected.nc with translated fixes."""
-    from adcpkit import workbench
+    from adcpkit.chain import workbench
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationQualityWarning)

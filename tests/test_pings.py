@@ -1,4 +1,4 @@
-"""adcpkit.pings.average_pings: raw ENR pings with N1R/N2R logs → ensembles → calibrate.
+"""adcpkit.stages.pings.average_pings: raw ENR pings with N1R/N2R logs → ensembles → calibrate.
 
 The raw cruise comes from the simulator's raw mode (adcpkit.simulate.raw): one day of the
 ``modern`` preset (OS75, 40 bins of 16 m, POS MV attitude with gaps, a bottom-track run,
@@ -9,18 +9,17 @@ the first ping of each file duplicating the last of the previous one.
 from __future__ import annotations
 
 import hashlib
-from pathlib import Path
-import warnings
-
 import json
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import adcpkit
 from adcpkit.exceptions import CruiseQualityWarning
-from adcpkit.pings import EDIT_TESTS, PingAverageError, average_pings
 from adcpkit.simulate.raw import write_raw_pings
+from adcpkit.stages.pings import EDIT_TESTS, PingAverageError, average_pings
 
 
 @pytest.fixture(scope="module")
@@ -67,8 +66,8 @@ def test_heading_correction_applied_once(raw_day):
     assert ping.attrs["heading_correction_level"] == "ping"
     assert ens.attrs["heading_correction_level"] == "ensemble"
     # where every ping has the ensemble's dh (straight steaming, full attitude) the two levels agree
-    rot = adcpkit.rotation.rotate(ping, dh=res.heading)
-    rot_e = adcpkit.rotation.rotate(ens, dh=res.heading)
+    rot = adcpkit.core.rotation.rotate(ping, dh=res.heading)
+    rot_e = adcpkit.core.rotation.rotate(ens, dh=res.heading)
     steady = (ping["heading_attitude_fraction"].values == 1.0)
     dU = np.abs(rot["u"].values - rot_e["u"].values)[steady]
     assert np.nanmedian(dU) < 0.01
@@ -201,7 +200,7 @@ def test_errors():
 
 
 def test_cli_average(raw_short, tmp_path, capsys):
-    from adcpkit.__main__ import main
+    from adcpkit.ui.cli import main
 
     files, _ = raw_short
     out = tmp_path / "cruise.nc"
@@ -223,7 +222,7 @@ def test_notebook_00_and_raw_file_run_configuration(tmp_path):
     notebook is clean with a parameters cell of literals."""
     import nbformat
 
-    from adcpkit.runner import RAW_NOTEBOOK, load_config, notebook_dir, run_chain
+    from adcpkit.chain.runner import RAW_NOTEBOOK, load_config, notebook_dir, run_chain
 
     nb = nbformat.read(str(notebook_dir() / f"{RAW_NOTEBOOK}.ipynb"), 4)
     code = [c for c in nb.cells if c.cell_type == "code"]
@@ -239,14 +238,14 @@ def test_notebook_00_and_raw_file_run_configuration(tmp_path):
     assert (tmp_path / "rawsample.pings" / "notebooks" / f"{RAW_NOTEBOOK}.ipynb").exists()
     manifest = json.loads((tmp_path / "rawsample" / "manifest.json").read_text())
     assert str(out) in json.dumps(manifest["inputs"])
-    with pytest.raises(adcpkit.runner.RunError, match="exists; give --overwrite"):  # before any raw read
+    with pytest.raises(adcpkit.chain.runner.RunError, match="exists; give --overwrite"):  # before any raw read
         run_chain({"raw_files": "sample:raw", "cruise_id": "rawsample", "runs_dir": str(tmp_path),
                    "notebooks": []})
     ds = adcpkit.open_cruise(out)
     assert ds.sizes["time"] == 72 and ds.attrs["heading_correction_level"] == "ping"
     cfg = load_config({"cruise": str(out), "runs_dir": str(tmp_path)})
     assert cfg.cruise == str(out)
-    with pytest.raises(adcpkit.runner.RunError, match="give either cruise"):
+    with pytest.raises(adcpkit.chain.runner.RunError, match="give either cruise"):
         run_chain({"raw_files": "sample:raw", "cruise": str(out), "runs_dir": str(tmp_path)})
 
 
@@ -274,7 +273,7 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
 
     Synthetic streams (1 Hz attitude with spikes, 1 Hz HDT) split into 8 "logs" of 10 min; a
     small despike window (41 samples) so the context crosses log boundaries."""
-    from adcpkit import pings as P
+    from adcpkit.stages import pings as P
 
     rng = np.random.default_rng(3)
     t0 = np.datetime64("2024-05-30T00:00:00", "ns").astype(np.int64)
@@ -303,11 +302,11 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
     whole = P._merge_streams([logs[s.path][0] for s in spans])
     at = whole["attitude"]
     g = P._circ_interp(at["t"], whole["hdt"][0], whole["hdt"][1], 5.0)
-    d = adcpkit.heading.wrap_deg(g - at["heading"])
+    d = adcpkit.stages.heading.wrap_deg(g - at["heading"])
     ok = at["valid"] & np.isfinite(d)
     spike, ref = P.despike_dh(at["t"][ok], d[ok], 41, 1.0)
     assert spike.sum() >= 40 and spike[np.searchsorted(at["t"][ok], t[2150])]
-    t_all, d_all = at["t"][ok][~spike], adcpkit.heading.wrap_deg(d[ok][~spike] - ref)
+    t_all, d_all = at["t"][ok][~spike], adcpkit.stages.heading.wrap_deg(d[ok][~spike] - ref)
     for lo_i, hi_i in ((0, 300), (590, 1250), (2140, 2200), (2300, 3700), (4500, 4799), (1000, 4000)):
         win = P._LogWindow(spans)
         lo, hi = int(t[lo_i]), int(t[hi_i])
@@ -315,7 +314,7 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
         tw, dw, rw, _ = win.despiked(lo, hi, (lo, hi), 41, 1.0, 5.0)
         sel = (t_all >= lo - 5 * P._NS) & (t_all <= hi + 5 * P._NS)
         np.testing.assert_array_equal(tw, t_all[sel])
-        np.testing.assert_array_equal(adcpkit.heading.wrap_deg(dw + rw - ref), d_all[sel])
+        np.testing.assert_array_equal(adcpkit.stages.heading.wrap_deg(dw + rw - ref), d_all[sel])
 
 
 def test_chunks_on_dask_equal_serial_and_logs_read_once(raw_short):

@@ -1,4 +1,4 @@
-"""Cruise-report figures (adcpkit.plot), tested by inspecting what was drawn: axes, line and
+"""Cruise-report figures (adcpkit.report.plot), tested by inspecting what was drawn: axes, line and
 patch data against the result's values, units in the labels, legends. One calibration of the
 p10 sample (≈1 s) serves the module."""
 
@@ -11,14 +11,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-
 from matplotlib.patches import Rectangle
 from numpy.testing import assert_allclose
 
 import adcpkit
-from adcpkit import plot
-from adcpkit.rotation import rotate
-from adcpkit.timeutil import dday_from_time
+from adcpkit.core.rotation import rotate
+from adcpkit.core.timeutil import dday_from_time
+from adcpkit.report import plot
 
 
 @pytest.fixture(scope="module")
@@ -339,7 +338,7 @@ def test_calibration_check_total_se_for_every_estimate(p10):
 def test_calibration_check_from_the_workbench_stage(tmp_path):
     """Stage 4's result has no WT/BT objects: the amplitude panel shows the recorded WT and BT
     estimates with their SEs (no empty 0-1 axis)."""
-    from adcpkit import workbench
+    from adcpkit.chain import workbench
 
     run = tmp_path / "run"
     workbench.stage_load_and_heading("sample:modern", run)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from adcpkit.core.reflayer import reference_layer
 from adcpkit.exceptions import InsufficientDataError
-from adcpkit.reflayer import reference_layer
 
 
 def test_reference_layer_is_minus_layer_mean(p10_sim):

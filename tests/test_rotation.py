@@ -7,7 +7,7 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.rotation import rotate, rotation_applied, unrotate
+from adcpkit.core.rotation import rotate, rotation_applied, unrotate
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_rotations_compose_and_undo(cruise):
     np.testing.assert_allclose(_U(back, bt=True), _U(cruise, bt=True), atol=1e-12, equal_nan=True)
     assert "rotation_amplitude" not in back.attrs and "heading_correction" not in back
     assert back.attrs["history"].count("rotation.rotate(") == 3
-    assert back.attrs["history"].endswith("adcpkit.rotation.unrotate()")
+    assert back.attrs["history"].endswith("adcpkit.core.rotation.unrotate()")
 
 
 def test_hly_closed_form(cruise):

@@ -9,8 +9,8 @@ import nbformat
 import pytest
 import yaml
 
-from adcpkit.__main__ import main
-from adcpkit.runner import SUMMARY_KEYS, RunError, load_config, run_batch, run_chain
+from adcpkit.chain.runner import SUMMARY_KEYS, RunError, load_config, run_batch, run_chain
+from adcpkit.ui.cli import main
 
 
 def _notebook(path, params_src, body_src):
@@ -147,7 +147,7 @@ def test_manifest_and_verify(tmp_path, chain, capsys):
     UTC, every output with its sha256; ``adcpkit verify`` rechecks the checksums and reruns."""
     import hashlib
 
-    from adcpkit.sample import sample_path
+    from adcpkit.io.sample import sample_path
 
     path = _config(tmp_path, chain, notebook_parameters={"first": {"scale": 2.0}})
     summary = run_chain(path)

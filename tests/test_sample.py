@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import adcpkit
-from adcpkit.sample import sample_path
+from adcpkit.io.sample import sample_path
 
 SAMPLE_DIR = Path(__file__).resolve().parents[1] / "data" / "sample"
 
@@ -75,7 +75,7 @@ def test_installed_layout_finds_samples_and_notebooks(tmp_path):
     for name in ("modern.nc", "modern_truth.nc"):
         os.symlink(SAMPLE_DIR / name, site / "adcpkit" / "_sample" / name)
     shutil.copytree(root / "notebooks", site / "adcpkit" / "_notebooks")
-    code = ("import adcpkit, adcpkit.runner as r; ds = adcpkit.open_sample('modern'); "
+    code = ("import adcpkit, adcpkit.chain.runner as r; ds = adcpkit.open_sample('modern'); "
             "print(adcpkit.__file__); print(ds.sizes['time']); print(r.notebook_dir())")
     env = dict(os.environ, PYTHONPATH=str(site), ADCPKIT_SAMPLE_DIR="", ADCPKIT_NOTEBOOK_DIR="")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True,

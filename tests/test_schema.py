@@ -11,9 +11,15 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.exceptions import (CruiseFormatError, CruiseQualityWarning, MissingVariableError,
-                                PositionError, TimeOrderError, UnitsError)
-from adcpkit.schema import REQUIRED_VARIABLES, VARIABLES, with_cf_attrs
+from adcpkit.core.schema import REQUIRED_VARIABLES, VARIABLES, with_cf_attrs
+from adcpkit.exceptions import (
+    CruiseFormatError,
+    CruiseQualityWarning,
+    MissingVariableError,
+    PositionError,
+    TimeOrderError,
+    UnitsError,
+)
 
 
 @pytest.fixture(scope="module")

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from _benchmarks import load_benchmark
 
 mc = load_benchmark("mc_se_honesty")

@@ -83,7 +83,7 @@ def test_events_visible_in_ship_velocity(p10_sim):
             k += 1
             continue
         b, a = U[k : k + 3].mean(), U[k + 5 : k + 8].mean()
-        turn = abs((np.angle(a / b, deg=True))) > 60 if min(abs(a), abs(b)) >= 2 else False
+        turn = abs(np.angle(a / b, deg=True)) > 60 if min(abs(a), abs(b)) >= 2 else False
         if abs(abs(a) - abs(b)) > 3 or turn:
             found += 1
             k += 9
@@ -106,7 +106,7 @@ def test_bt_runs_match_table3(p10_sim):
     for (i0, i1), (d0, n, ens) in zip(runs, expected):
         assert i1 - i0 == n
         np.testing.assert_allclose(length[i0:i1], ens)
-        start = adcpkit.timeutil.dday_from_time(tstart[i0], 1993)
+        start = adcpkit.core.timeutil.dday_from_time(tstart[i0], 1993)
         assert start == pytest.approx(d0, abs=1.0 / 86400)
     # the ship is underway (>= 2 m/s) during bottom tracking
     speed = np.hypot(truth["u_ship"], truth["v_ship"]).values

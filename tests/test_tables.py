@@ -1,4 +1,4 @@
-"""Report tables (adcpkit.tables): precision from the SE, compact and full Table 3, no 30-day
+"""Report tables (adcpkit.report.tables): precision from the SE, compact and full Table 3, no 30-day
 trend for short cruises, CSV without the index column, LaTeX that pdflatex compiles."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 
 import adcpkit
-from adcpkit import tables
-from adcpkit.workbench import RunFolder
+from adcpkit.chain.workbench import RunFolder
+from adcpkit.report import tables
 
 
 @pytest.fixture(scope="module")

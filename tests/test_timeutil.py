@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from adcpkit.timeutil import dday_from_time, time_from_dday
+from adcpkit.core.timeutil import dday_from_time, time_from_dday
 
 
 @pytest.mark.parametrize(

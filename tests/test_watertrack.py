@@ -1,6 +1,6 @@
 """Water-track calibration (method notes §5, §8.1, §8.4, §10.1, §10.3).
 
-Heading-corrected data in these tests never use ``adcpkit.heading``: the p10 data are corrected
+Heading-corrected data in these tests never use ``adcpkit.stages.heading``: the p10 data are corrected
 with the ensemble-level attitude ``dh = wrap(heading − heading_attitude)`` where it exists
 (source 0) and the simulator's true dh elsewhere (source 2), or with the true dh throughout.
 """
@@ -15,13 +15,23 @@ import pytest
 import xarray as xr
 
 import adcpkit
-from adcpkit.averaging import average_ensembles
+from adcpkit.core.averaging import average_ensembles
+from adcpkit.core.geodesy import metres_per_degree_wgs84
+from adcpkit.core.rotation import rotate
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
-from adcpkit.geodesy import metres_per_degree_wgs84
-from adcpkit.rotation import rotate
-from adcpkit.watertrack import (CAL_COLUMNS, TABLE4_COLUMNS, WTPLOT_DTYPE, WaterTrackResult,
-                                edit_points, events_from_cal, markdown_table, table4,
-                                watertrack_calibration, watertrack_events, watertrack_statistics)
+from adcpkit.stages.watertrack import (
+    CAL_COLUMNS,
+    TABLE4_COLUMNS,
+    WTPLOT_DTYPE,
+    WaterTrackResult,
+    edit_points,
+    events_from_cal,
+    markdown_table,
+    table4,
+    watertrack_calibration,
+    watertrack_events,
+    watertrack_statistics,
+)
 
 T_ENS = 300.0
 
@@ -88,14 +98,14 @@ def synthetic_cruise(amplitude=0.98, phase_deg=2.0, clock_offset_s=30.0, current
                 "fix_time": to_t(stamps)},
         attrs={"yearbase": 2001, "cruise_id": "synthetic", "ensemble_seconds": T_ENS},
     )
-    return adcpkit.schema.with_dday(ds)
+    return adcpkit.core.schema.with_dday(ds)
 
 
 def attitude_corrected(ds, truth):
     """Heading correction from the ensemble attitude where it exists (source 0), the true dh
     elsewhere (source 2); returns the rotated cruise."""
 
-    class _HC:  # duck-typed like adcpkit.heading.HeadingCorrection (dh, source)
+    class _HC:  # duck-typed like adcpkit.stages.heading.HeadingCorrection (dh, source)
         pass
 
     dh_att = ((ds["heading"] - ds["heading_attitude"] + 180.0) % 360.0 - 180.0).values
@@ -558,7 +568,7 @@ def test_heading_uncertainty_enters_the_phase_se_correlated_by_gap():
     ``SE² = s²/N + (Σ_gaps (Σ h)² + Σ_others h²)/N²`` (closed form on the [P10]-like points:
     4 events of gap 0 at 0.3°, 3 of gap 1 at 0.2°, the rest attitude at 0.01°); the amplitude
     SE is unchanged, and without the columns the SE is s/√N exactly."""
-    from adcpkit.watertrack import watertrack_statistics
+    from adcpkit.stages.watertrack import watertrack_statistics
 
     ev = p10_events_like()
     n = ev.sizes["event"]
@@ -631,7 +641,7 @@ def test_predicted_schuler_deflection_matches_the_simulated_gyro(gyro_k3):
     predicted response is driven by 5-min positions with 30-m GPS noise, the simulated one by
     the 5-s track). The events' mean deflection (+0.33°) is the bias a gyro-only calibration
     would carry."""
-    from adcpkit.reflayer import reference_layer
+    from adcpkit.core.reflayer import reference_layer
 
     ds, truth = gyro_k3
     r = watertrack_calibration(ds)
@@ -714,12 +724,12 @@ def test_heading_corrected_cruise_is_not_schuler_corrected(gyro_k3):
 def test_few_points_give_no_standard_errors():
     """Fewer than MIN_POINTS_FOR_SE (5) edited points: the estimates are given, every SE is
     NaN and the notes (result, summary, Table 4 attrs and markdown) say why; 5 points give SEs."""
-    from adcpkit.watertrack import MIN_POINTS_FOR_SE
+    from adcpkit.stages.watertrack import MIN_POINTS_FOR_SE
 
     rng = np.random.default_rng(3)
     ev = p10_events_like(n=4)
     ev["ph"] = ev["ph"] + 0.01 * rng.standard_normal(4)
-    from adcpkit.watertrack import watertrack_statistics
+    from adcpkit.stages.watertrack import watertrack_statistics
 
     r = watertrack_statistics(ev)
     assert r.n_used == 4 < MIN_POINTS_FOR_SE
@@ -734,7 +744,7 @@ def test_few_points_give_no_standard_errors():
     assert np.isnan(t4.loc["all points", "SE φ"])
     assert "only 4 edited" in t4.attrs["notes"]["all points"]
     assert "- all points: only 4 edited" in markdown_table(t4)
-    from adcpkit.tables import table4_report
+    from adcpkit.report.tables import table4_report
 
     rep = table4_report(t4)
     assert rep.loc[0, "φ (deg)"].endswith("(no SE)") and "± nan" not in rep.to_string()
@@ -746,7 +756,7 @@ def test_few_points_give_no_standard_errors():
 def test_short_or_sparse_trend_gives_no_trend_se():
     """A trend over < MIN_POINTS_FOR_TREND points or < MIN_DAYS_FOR_TREND day has NaN SEs with
     a note (residuals correlate over about a day); the slope itself is still given."""
-    from adcpkit.watertrack import watertrack_statistics
+    from adcpkit.stages.watertrack import watertrack_statistics
 
     short = watertrack_statistics(p10_events_like(n=40, span_days=0.5))
     assert np.isfinite(short.phase_se_deg) and np.isfinite(short.phase_slope_per_day)

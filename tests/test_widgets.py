@@ -1,21 +1,20 @@
-"""Interactive editors (adcpkit.widgets), driven headless by setting ``.value`` on the controls:
+"""Interactive editors (adcpkit.ui.widgets), driven headless by setting ``.value`` on the controls:
 ``.parameters`` and ``.statistics`` must follow what ``edit_points`` / ``subset`` /
 ``fit_displacement`` give for the same choices, and the inputs must stay untouched."""
 
 from __future__ import annotations
 
+import ipywidgets  # the notebook extra, installed by ./adcpkit.sh
 import numpy as np
 import pytest
 import yaml
 from numpy.testing import assert_allclose
 
-import ipywidgets  # the notebook extra, installed by ./adcpkit.sh
-
 import adcpkit
-from adcpkit import widgets
-from adcpkit.bottomtrack import fit_displacement
-from adcpkit.rotation import rotate
-from adcpkit.watertrack import edit_points
+from adcpkit.core.rotation import rotate
+from adcpkit.stages.bottomtrack import fit_displacement
+from adcpkit.stages.watertrack import edit_points
+from adcpkit.ui import widgets
 
 
 @pytest.fixture(scope="module")

@@ -1,11 +1,11 @@
-"""The notebook stages of :mod:`adcpkit.workbench` beyond what the notebook chain tests
+"""The notebook stages of :mod:`adcpkit.chain.workbench` beyond what the notebook chain tests
 (test_notebooks.py) show: the GPS clock offset that stage 2 takes from the water track."""
 
 from __future__ import annotations
 
 import json
 
-from adcpkit.workbench import stage_bottom_track, stage_load_and_heading
+from adcpkit.chain.workbench import stage_bottom_track, stage_load_and_heading
 
 
 def test_notebook_chain_bottom_track_gets_the_clock_offset(tmp_path):

@@ -10,13 +10,13 @@
   :func:`read_codas_shortform`: an existing CODAS/UHDAS processing directory.
 """
 
-from .codas import read_codas_btm, read_codas_nav, read_codas_shortform, read_ens_hcorr, read_fix_file
-from .netcdf import open_cruise, save_cruise
-from .nmea import read_nmea
-from .pd0 import PD0FormatError, PD0Report, read_pd0, read_pd0_profiles, scan_pd0
-from .transform import earth_from_beam
-from .vmdas import read_vmdas
-from .winriver import read_winriver
+from adcpkit.io.codas import read_codas_btm, read_codas_nav, read_codas_shortform, read_ens_hcorr, read_fix_file
+from adcpkit.io.netcdf import open_cruise, save_cruise
+from adcpkit.io.nmea import read_nmea
+from adcpkit.io.pd0 import PD0FormatError, PD0Report, read_pd0, read_pd0_profiles, scan_pd0
+from adcpkit.io.transform import earth_from_beam
+from adcpkit.io.vmdas import read_vmdas
+from adcpkit.io.winriver import read_winriver
 
 __all__ = ["open_cruise", "save_cruise", "read_pd0", "read_pd0_profiles", "scan_pd0", "PD0Report",
            "PD0FormatError", "read_nmea", "earth_from_beam", "read_vmdas", "read_winriver",

@@ -7,7 +7,7 @@ Formats (method notes §1, §8.1, §8.5)
 -------------------------------------
 - ``.nav`` (``adcpsect`` "navigation" output, ``cal/watertrk``): ``dday u v``, the **ship
   velocity relative to the reference layer**, m/s (``U_R = −S``, pitfall 4). Read into
-  ``u_ship_water``, ``v_ship_water``, the names :func:`adcpkit.reflayer.reference_layer` uses.
+  ``u_ship_water``, ``v_ship_water``, the names :func:`adcpkit.core.reflayer.reference_layer` uses.
 - ``.btm`` (``lst_btrk``, ``cal/botmtrk``): ``dday u v depth``, the **ship velocity over the
   ground** from bottom track, m/s, and the bottom depth, m; a line holding only ``%`` marks a gap
   (a new segment). Read into the data model's ``bt_u``, ``bt_v``, ``bt_depth`` plus ``segment``.
@@ -50,10 +50,11 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .._version import __version__
-from ..exceptions import AdcpkitError, CruiseQualityWarning
-from ..schema import CONVENTIONS, append_history, cf_attrs as _attrs, check_cruise, with_cf_attrs, with_dday
-from ..timeutil import time_from_dday
+from adcpkit._version import __version__
+from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
+from adcpkit.core.schema import cf_attrs as _attrs
+from adcpkit.core.timeutil import time_from_dday
+from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 
 __all__ = ["CodasFormatError", "read_codas_nav", "read_codas_btm", "read_fix_file",
            "read_ens_hcorr", "read_codas_shortform"]

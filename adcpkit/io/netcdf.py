@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..schema import append_history, check_cruise, with_cf_attrs, with_dday
-from ._files import check_writable, write_atomically
+from adcpkit.core.schema import append_history, check_cruise, with_cf_attrs, with_dday
+from adcpkit.io._files import check_writable, write_atomically
 
 __all__ = ["open_cruise", "save_cruise"]
 
@@ -25,7 +25,7 @@ def open_cruise(path: str | os.PathLike, *, check: bool = True) -> xr.Dataset:
     path : str or path-like
         netCDF file.
     check : bool, keyword-only
-        Run :func:`~adcpkit.schema.check_cruise` on the result (default True).
+        Run :func:`~adcpkit.core.schema.check_cruise` on the result (default True).
     """
     path = Path(path)
     if not path.exists():

@@ -70,7 +70,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from ..exceptions import AdcpkitError
+from adcpkit.exceptions import AdcpkitError
 
 __all__ = ["FAMILIES", "NMEAChecksumError", "read_nmea"]
 

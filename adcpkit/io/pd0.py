@@ -72,14 +72,15 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Literal, overload
+from typing import Literal, overload
 
 import numpy as np
 import xarray as xr
 
-from ..exceptions import AdcpkitError, CruiseQualityWarning
+from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 
 __all__ = [
     "PD0FormatError",

@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..exceptions import AdcpkitError, MissingVariableError
-from ._files import check_writable, write_atomically
+from adcpkit.exceptions import AdcpkitError, MissingVariableError
+from adcpkit.io._files import check_writable, write_atomically
 
 __all__ = ["PD0EncodeError", "encode_pd0", "encode_pd0_ensembles", "write_pd0"]
 

@@ -49,10 +49,10 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
-from ..exceptions import AdcpkitError, MissingVariableError
-from ..navigation import displacement_m
-from ._files import check_writable, write_atomically
-from .pd0_write import encode_pd0
+from adcpkit.core.navigation import displacement_m
+from adcpkit.exceptions import AdcpkitError, MissingVariableError
+from adcpkit.io._files import check_writable, write_atomically
+from adcpkit.io.pd0_write import encode_pd0
 
 __all__ = ["RawSampleError", "write_raw_cruise"]
 
@@ -220,7 +220,6 @@ def _nmea_lines(cruise: xr.Dataset, stamp: str, pc_off: float) -> list[str]:
     end = cruise["time"].values.astype("datetime64[ns]").astype(np.int64)
     start = cruise["time_start"].values.astype("datetime64[ns]").astype(np.int64)
     stamp_ns = end if stamp == "end" else start
-    n = end.size
     t_parts, o_parts, lines = [], [], []
 
     def add(t, order, texts):

@@ -30,7 +30,7 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
-from ..exceptions import AdcpkitError
+from adcpkit.exceptions import AdcpkitError
 
 __all__ = [
     "TransformError",

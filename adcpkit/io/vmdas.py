@@ -64,19 +64,21 @@ import os
 import shutil
 import tempfile
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 import xarray as xr
 
-from .._version import __version__
-from ..exceptions import AdcpkitError, CruiseQualityWarning
-from ..schema import CONVENTIONS, append_history, cf_attrs as _attrs, check_cruise, with_cf_attrs, with_dday
-from ..navigation import interpolation_gaps
-from .nmea import read_nmea
-from .pd0 import PD0ProfileError, read_pd0_profiles
-from .transform import earth_from_beam, earth_from_instrument
+from adcpkit._version import __version__
+from adcpkit.core.navigation import interpolation_gaps
+from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
+from adcpkit.core.schema import cf_attrs as _attrs
+from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
+from adcpkit.io.nmea import read_nmea
+from adcpkit.io.pd0 import PD0ProfileError, read_pd0_profiles
+from adcpkit.io.transform import earth_from_beam, earth_from_instrument
 
 __all__ = ["VmDasError", "read_vmdas", "instrument_name", "classify_files", "open_nmea",
            "navigation_clock_offset",

@@ -54,12 +54,23 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
-from .._version import __version__
-from ..exceptions import AdcpkitError, CruiseQualityWarning
-from ..schema import CONVENTIONS
-from .pd0 import read_pd0
-from .vmdas import (_attrs, _circ_interp, _depth, _finish, _horizontal, _interp_positions, _ns,
-                    _profile_variables, _sorted_unique, _unwrap_lon, instrument_name)
+from adcpkit._version import __version__
+from adcpkit.core.schema import CONVENTIONS
+from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
+from adcpkit.io.pd0 import read_pd0
+from adcpkit.io.vmdas import (
+    _attrs,
+    _circ_interp,
+    _depth,
+    _finish,
+    _horizontal,
+    _interp_positions,
+    _ns,
+    _profile_variables,
+    _sorted_unique,
+    _unwrap_lon,
+    instrument_name,
+)
 
 __all__ = ["WinRiverError", "read_winriver"]
 

@@ -18,15 +18,22 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .._version import __version__
-from ..schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
-from ..timeutil import time_from_dday
-from .config import PRESETS, SimConfig, config_from_preset
-from .gyro import gyro_error
-from .ocean import ocean_along_track
-from .sensors import (adcp_profiles, attitude_stream, bin_depths, bottom_track,
-                      ensembles_from_edges, gps_fixes, gyro_ensemble_heading)
-from .track import ensemble_edges, kinematics
+from adcpkit._version import __version__
+from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
+from adcpkit.core.timeutil import time_from_dday
+from adcpkit.simulate.config import PRESETS, SimConfig, config_from_preset
+from adcpkit.simulate.gyro import gyro_error
+from adcpkit.simulate.ocean import ocean_along_track
+from adcpkit.simulate.sensors import (
+    adcp_profiles,
+    attitude_stream,
+    bin_depths,
+    bottom_track,
+    ensembles_from_edges,
+    gps_fixes,
+    gyro_ensemble_heading,
+)
+from adcpkit.simulate.track import ensemble_edges, kinematics
 
 __all__ = ["cruise", "SimConfig", "PRESETS", "config_from_preset", "write_sample"]
 
@@ -172,7 +179,7 @@ def _with_attitude_stream(ds, cfg, att, to_time):
 
 
 def _truth(cfg, preset, seed, kin, gy, oc, ens, att, time, to_time) -> xr.Dataset:
-    from ._noise import block_mean, circular_mean_deg
+    from adcpkit.simulate._noise import block_mean, circular_mean_deg
 
     def ens_mean(x):
         return block_mean(x, ens.start, ens.count)
@@ -277,7 +284,7 @@ def write_sample(preset: str, seed: int, directory: str | Path, *, name: str | N
     **overrides
         Simulator parameters.
     """
-    from ..io import save_cruise
+    from adcpkit.io import save_cruise
 
     ds, truth = cruise(preset, seed, **overrides)
     for var in ("u", "v", "bt_u", "bt_v"):

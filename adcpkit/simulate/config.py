@@ -162,7 +162,7 @@ class SimConfig:
     small_scale_tau_s: float = 1800.0
     shear_sigma: float = 1e-3  # 1/s, random per leg
 
-    def replace(self, **changes) -> "SimConfig":
+    def replace(self, **changes) -> SimConfig:
         """Return a copy with `changes` applied; unknown names raise ``TypeError``."""
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:

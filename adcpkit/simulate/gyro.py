@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import cont2discrete, lfilter
 
-from ._noise import ou_process
-from .config import OMEGA_R, SimConfig
+from adcpkit.simulate._noise import ou_process
+from adcpkit.simulate.config import OMEGA_R, SimConfig
 
 __all__ = ["GyroError", "gyro_error", "steaming_error_deg", "schuler_response_deg"]
 

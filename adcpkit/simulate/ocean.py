@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._noise import ou_process
-from .config import OMEGA_EARTH, SimConfig
-from .track import metres_per_degree
+from adcpkit.simulate._noise import ou_process
+from adcpkit.simulate.config import OMEGA_EARTH, SimConfig
+from adcpkit.simulate.track import metres_per_degree
 
 __all__ = ["Ocean", "ocean_along_track"]
 

@@ -42,22 +42,22 @@ from __future__ import annotations
 
 import gzip
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import xarray as xr
 
-from ..io._files import check_writable
-from ..io.nmea_write import format_sentence
-from ..io.pd0_write import encode_pd0
-from ..io.transform import beam_from_instrument, instrument_from_earth
-from ..timeutil import time_from_dday
-from .config import config_from_preset
-from .gyro import gyro_error
-from .ocean import ocean_along_track
-from .sensors import attitude_stream, bin_depths, ensembles_from_edges, gps_fixes
-from .track import ensemble_edges, kinematics
+from adcpkit.core.timeutil import time_from_dday
+from adcpkit.io._files import check_writable
+from adcpkit.io.nmea_write import format_sentence
+from adcpkit.io.pd0_write import encode_pd0
+from adcpkit.io.transform import beam_from_instrument, instrument_from_earth
+from adcpkit.simulate.config import config_from_preset
+from adcpkit.simulate.gyro import gyro_error
+from adcpkit.simulate.ocean import ocean_along_track
+from adcpkit.simulate.sensors import attitude_stream, bin_depths, ensembles_from_edges, gps_fixes
+from adcpkit.simulate.track import ensemble_edges, kinematics
 
 __all__ = ["write_raw_pings", "RAW_FAMILY"]
 
@@ -150,7 +150,7 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
         :func:`adcpkit.simulate.cruise` with the same arguments plus the attributes
         ``ping_interval_s``, ``alignment_deg``, ``n_pings``, ``n_bad_pings``, ``n_weak_pings``.
     """
-    from . import cruise as simulate_cruise
+    from adcpkit.simulate import cruise as simulate_cruise
 
     cfg = config_from_preset(preset, **overrides)
     if not 0.2 <= ping_interval_s <= 30.0:
@@ -184,7 +184,7 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
             return np.interp(tp, kin.t, x.real) + 1j * np.interp(tp, kin.t, x.imag)
         return np.interp(tp, kin.t, x)
 
-    h_true, eps, u_ship = at(kin.heading), at(gy.total), at(kin.u_ship)
+    h_true, _eps, u_ship = at(kin.heading), at(gy.total), at(kin.u_ship)
     depth_b = at(kin.bottom_depth)
     pitch = pitch_deg * (0.7 * np.sin(2 * np.pi * tp / 7.3) + 0.3 * np.sin(2 * np.pi * tp / 19.7 + 1.0))
     roll = roll_deg * (0.8 * np.sin(2 * np.pi * tp / 11.1 + 0.5) + 0.2 * np.sin(2 * np.pi * tp / 5.3))

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._noise import block_mean, circular_mean_deg, ou_process
-from .config import SimConfig
-from .track import Kinematics, metres_per_degree
+from adcpkit.simulate._noise import block_mean, circular_mean_deg, ou_process
+from adcpkit.simulate.config import SimConfig
+from adcpkit.simulate.track import Kinematics, metres_per_degree
 
 __all__ = ["Ensembles", "ensembles_from_edges", "adcp_profiles", "bottom_track", "gps_fixes",
            "attitude_stream", "bin_depths"]

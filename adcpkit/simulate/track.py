@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..navigation import metres_per_degree
-from ._noise import ou_process
-from .config import SimConfig
+from adcpkit.core.navigation import metres_per_degree
+from adcpkit.simulate._noise import ou_process
+from adcpkit.simulate.config import SimConfig
 
 __all__ = ["Kinematics", "ensemble_edges", "kinematics", "metres_per_degree"]
 

@@ -1,0 +1,16 @@
+"""The calibration chain as one sequence of steps, and the run folder it writes.
+
+- :mod:`~adcpkit.chain.calibration`: :func:`calibrate`, the whole chain in memory;
+- :mod:`~adcpkit.chain.workbench`: the notebook stages and the run folder;
+- :mod:`~adcpkit.chain.config`: the one schema of run configurations and notebook parameters;
+- :mod:`~adcpkit.chain.runner`: batch runs of the notebook chain;
+- :mod:`~adcpkit.chain.manifest`: run provenance.
+"""
+
+from adcpkit._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "calibrate": "calibration", "CalibrationResult": "calibration",
+    "run_chain": "runner", "run_batch": "runner", "verify_run": "runner", "load_config": "runner",
+    "validate_config": "config", "ConfigError": "config",
+}, submodules=("calibration", "workbench", "config", "runner", "manifest"))

@@ -1,0 +1,278 @@
+"""Provenance of a run folder: ``manifest.json``, the incomplete marker, checksums.
+
+A run (:func:`adcpkit.chain.runner.run_chain`) writes ``manifest.json`` into its run folder when it
+starts (``status: "incomplete"``, with an ``INCOMPLETE`` marker file beside it) and completes it
+when the chain has finished (``status: "complete"``, the marker removed). The manifest holds:
+
+- ``run_id`` (``<cruise_id>-<UTC start, yyyymmddThhmmssZ>``), ``status``, ``started_utc``,
+  ``ended_utc``;
+- ``versions``: Python, adcpkit and its dependencies;
+- ``inputs``: the cruise file, the configuration file and the notebooks, each with its size
+  and sha256;
+- ``config`` and ``parameters``: the full resolved configuration and every notebook's
+  parameters (defaults included);
+- ``outputs``: every file the run wrote (relative path, size, sha256).
+
+A folder written from JupyterLab, a stage at a time (:func:`record_stage`, called by every
+stage of :mod:`adcpkit.chain.workbench`), gets a manifest too: ``mode: "interactive"``, ``status:
+"interactive"``, and a ``stages`` list (stage, UTC time, parameters, the notebook when
+JupyterLab names it) beside the same ``inputs``, ``versions`` and ``outputs``. A stage rerun by
+hand in a folder of a finished :func:`~adcpkit.chain.runner.run_chain` run is recorded the same way
+and turns its status to ``"modified"``: its numbers are no longer those of the recorded
+configuration.
+
+:func:`check_manifest` rechecks the checksums (``adcpkit verify RUN_DIR`` also reruns the
+chain and compares the numbers). Standard library only.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import platform
+import shutil
+import sys
+from importlib import metadata
+from pathlib import Path
+
+__all__ = ["MANIFEST", "INCOMPLETE", "sha256", "file_record", "versions", "utc_now", "run_id_for",
+           "prepare_run_dir", "start_manifest", "finish_manifest", "read_manifest", "check_manifest",
+           "output_records", "run_id_of", "record_stage"]
+
+MANIFEST = "manifest.json"
+INCOMPLETE = "INCOMPLETE"
+_PACKAGES = ("numpy", "scipy", "pandas", "xarray", "netCDF4", "matplotlib", "PyYAML", "nbclient",
+             "nbformat", "ipykernel", "jupyter_client", "papermill")
+
+
+class RunFolderError(ValueError):
+    """A run folder cannot be used as asked (exists, is not a run folder, ...)."""
+
+
+def sha256(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_record(path: str | Path, *, relative_to: Path | None = None, role: str | None = None) -> dict:
+    """``{"path", "size", "sha256"}`` of a file (`role`: what it is, e.g. ``"cruise"``)."""
+    p = Path(path)
+    rec = {"path": str(p.relative_to(relative_to)) if relative_to else str(p.resolve()),
+           "size": p.stat().st_size, "sha256": sha256(p)}
+    if role:
+        rec = {"role": role, **rec}
+    return rec
+
+
+def versions() -> dict:
+    """Python, platform, adcpkit and dependency versions (None: not installed)."""
+    from adcpkit._version import __version__
+
+    out = {"python": sys.version.split()[0], "platform": platform.platform(), "adcpkit": __version__}
+    for name in _PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def utc_now() -> _dt.datetime:
+    return _dt.datetime.now(_dt.UTC)
+
+
+def _iso(t: _dt.datetime) -> str:
+    return t.strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def run_id_for(cruise_id: str, started: _dt.datetime) -> str:
+    """``<cruise_id>-<yyyymmddThhmmssZ>``."""
+    return f"{cruise_id}-{started.strftime('%Y%m%dT%H%M%SZ')}"
+
+
+def prepare_run_dir(run_dir: Path, *, overwrite: bool) -> Path | None:
+    """Make `run_dir` ready for a new run; return where previous outputs went (or None).
+
+    An empty or missing folder is used as it is. An existing one is refused unless `overwrite`;
+    with it, everything in the folder except ``previous/`` moves to
+    ``previous/<UTC time>/``, so new outputs never sit beside an older run's.
+    """
+    run_dir = Path(run_dir)
+    for p in (run_dir, *run_dir.parents):
+        if p.exists() and not p.is_dir():
+            raise RunFolderError(f"run folder {run_dir}: {p} exists and is not a folder")
+    entries = [p for p in run_dir.iterdir() if p.name != "previous"] if run_dir.exists() else []
+    if not entries:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        return None
+    if not overwrite:
+        state = ""
+        if (run_dir / INCOMPLETE).exists():
+            state = " (an incomplete run)"
+        elif (run_dir / "summary.json").exists():
+            state = " (a finished run)"
+        raise RunFolderError(f"run folder {run_dir} already holds outputs{state}; give --overwrite "
+                             f"(overwrite: true in the configuration) to move them to "
+                             f"{run_dir / 'previous'}/<UTC time>/, or choose another runs_dir or cruise_id")
+    dest = run_dir / "previous" / utc_now().strftime("%Y%m%dT%H%M%S.%fZ")
+    dest.mkdir(parents=True)
+    for p in entries:
+        shutil.move(str(p), str(dest / p.name))
+    return dest
+
+
+def start_manifest(run_dir: Path, *, run_id: str, started: _dt.datetime, inputs: list[dict],
+                   config: dict, parameters: dict, previous: Path | None = None) -> dict:
+    """Write the ``INCOMPLETE`` marker and ``manifest.json`` with ``status: "incomplete"``."""
+    run_dir = Path(run_dir)
+    (run_dir / INCOMPLETE).write_text(
+        f"run {run_id} started {_iso(started)} and has not completed: the outputs here are partial "
+        "and claim no result (see manifest.json)\n")
+    man = {"run_id": run_id, "status": "incomplete", "started_utc": _iso(started), "ended_utc": None,
+           "versions": versions(), "inputs": inputs, "config": config, "parameters": parameters,
+           "previous_outputs": str(previous) if previous else None, "outputs": []}
+    _write(run_dir, man)
+    return man
+
+
+def output_records(run_dir: Path) -> list[dict]:
+    """Records of every file in the run folder except the manifest, the marker and previous/."""
+    run_dir = Path(run_dir)
+    files = sorted(p for p in run_dir.rglob("*") if p.is_file()
+                   and p.relative_to(run_dir).parts[0] not in ("previous", MANIFEST, INCOMPLETE))
+    return [file_record(p, relative_to=run_dir) for p in files]
+
+
+def finish_manifest(run_dir: Path, man: dict, *, status: str, error: str | None = None,
+                    timings: dict | None = None) -> dict:
+    """Complete the manifest: end time, status, outputs with their sha256; remove the marker on
+    success. A failed run keeps the marker and loses ``summary.json`` (it would claim a result)."""
+    run_dir = Path(run_dir)
+    if status != "complete":
+        summary = run_dir / "summary.json"
+        if summary.exists():
+            summary.unlink()
+    man = dict(man, status=status, ended_utc=_iso(utc_now()), error=error, notebook_time_s=timings or {},
+               outputs=output_records(run_dir))
+    _write(run_dir, man)
+    if status == "complete":
+        (run_dir / INCOMPLETE).unlink(missing_ok=True)
+    else:
+        (run_dir / INCOMPLETE).write_text(f"run {man['run_id']} {status}: {error}\n")
+    return man
+
+
+def _write(run_dir: Path, man: dict) -> None:
+    tmp = run_dir / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(man, indent=1, default=str))
+    tmp.replace(run_dir / MANIFEST)
+
+
+def read_manifest(run_dir: str | Path) -> dict:
+    """The manifest of a run folder; :class:`RunFolderError` when there is none."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise RunFolderError(f"{run_dir} is not a folder (give a run folder such as runs/p10sim)")
+    path = run_dir / MANIFEST
+    if not path.is_file():
+        raise RunFolderError(f"{run_dir} has no {MANIFEST}: not a run folder written by adcpkit run")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise RunFolderError(f"{path} is not valid JSON ({err})") from None
+
+
+def run_id_of(run_dir: str | Path) -> str | None:
+    """The run id recorded in a run folder's manifest, or None."""
+    try:
+        return json.loads((Path(run_dir) / MANIFEST).read_text()).get("run_id")
+    except (OSError, ValueError):
+        return None
+
+
+def check_manifest(run_dir: str | Path, man: dict | None = None) -> list[str]:
+    """Recheck the sha256 of every output and input; return the problems (empty: all match)."""
+    run_dir = Path(run_dir)
+    man = man or read_manifest(run_dir)
+    problems = []
+    if man.get("status") == "modified":
+        done = ", ".join(sorted({r["stage"] for r in man.get("stages", [])}))
+        problems.append(f"the run was modified by hand after it finished (stages rerun: {done}); "
+                        "its outputs are not those of its configuration")
+    elif man.get("status") not in ("complete", "interactive"):
+        problems.append(f"the run is marked {man.get('status')!r}, not complete")
+    for rec in man.get("outputs", []):
+        p = run_dir / rec["path"]
+        if not p.is_file():
+            problems.append(f"output {rec['path']} is missing")
+        elif sha256(p) != rec["sha256"]:
+            problems.append(f"output {rec['path']} changed since the run (sha256 differs)")
+    for rec in man.get("inputs", []):
+        p = Path(rec["path"])
+        if not p.is_file():
+            problems.append(f"input {rec['path']} is missing")
+        elif sha256(p) != rec["sha256"]:
+            problems.append(f"input {rec['path']} changed since the run (sha256 differs)")
+    return problems
+
+
+def record_stage(run_dir: str | Path, stage: str, *, parameters: dict | None = None,
+                 inputs: list[dict] | None = None, cruise_id: str | None = None) -> dict | None:
+    """Record a stage run outside :func:`adcpkit.chain.runner.run_chain` in ``manifest.json``.
+
+    Without a manifest, one is started (``mode: "interactive"``, run id
+    ``<cruise_id>-<UTC>-interactive``); an interactive one gains the stage; a finished run's
+    becomes ``status: "modified"``. The outputs are rechecksummed every time, so
+    ``adcpkit verify --no-rerun`` checks the folder as it now is. While a run of
+    :func:`~adcpkit.chain.runner.run_chain` is in progress (``status: "incomplete"``) the runner owns
+    the manifest and nothing is written. Returns the manifest written, or None.
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        The run folder.
+    stage : str
+        Stage (notebook) name, e.g. ``"03_water_track"``.
+    parameters : dict, keyword-only
+        The stage's parameters as given.
+    inputs : list of dict, keyword-only
+        :func:`file_record` of the stage's input files (e.g. the cruise of stage 1).
+    cruise_id : str, keyword-only
+        For the run id of a new manifest (default: the folder name).
+    """
+    import os
+
+    run_dir = Path(run_dir)
+    path = run_dir / MANIFEST
+    now = utc_now()
+    if path.is_file():
+        try:
+            man = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            man = None  # a damaged manifest is replaced, not trusted
+        if man is not None and man.get("status") == "incomplete":
+            return None
+    else:
+        man = None
+    if man is None:
+        man = {"run_id": f"{cruise_id or run_dir.name}-{now.strftime('%Y%m%dT%H%M%SZ')}-interactive",
+               "mode": "interactive", "status": "interactive", "started_utc": _iso(now),
+               "ended_utc": None, "versions": versions(), "inputs": [], "stages": [], "outputs": []}
+    elif man.get("mode") != "interactive":
+        man["status"] = "modified"
+    rec = {"stage": stage, "utc": _iso(now), "parameters": parameters or {}}
+    notebook = os.environ.get("JPY_SESSION_NAME")  # set by jupyter-server for a notebook's kernel
+    if notebook:
+        rec["notebook"] = notebook
+    man.setdefault("stages", []).append(rec)
+    known = {r["path"] for r in man.get("inputs", [])}
+    man["inputs"] = man.get("inputs", []) + [r for r in inputs or [] if r["path"] not in known]
+    man["ended_utc"] = _iso(now)
+    man["outputs"] = output_records(run_dir)
+    _write(run_dir, man)
+    return man

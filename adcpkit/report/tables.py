@@ -1,0 +1,277 @@
+"""Rendering of report tables (Table 3, Table 4, cross-cruise summaries).
+
+Tables are pandas DataFrames; they render to CSV and LaTeX with pandas itself and to Markdown
+with :func:`markdown_table`, which needs no ``tabulate``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["markdown_table", "format_value_se", "se_decimals", "table3_report", "table4_report",
+           "latex_text", "latex_table", "latex_document", "summary_table", "MIN_TREND_DAYS"]
+
+
+def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *,
+                   index: bool = True, default_format: str = "{:g}",
+                   align: Mapping[str, str] | None = None) -> str:
+    """Render a DataFrame as a GitHub-flavoured Markdown pipe table.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Table to render.
+    formats : mapping of column name to format string, optional
+        e.g. ``{"mean A": "{:.4f}"}``; other float columns use `default_format`; NaN prints
+        as "nan".
+    index : bool, keyword-only
+        Include the index as the first column (default True).
+    default_format : str, keyword-only
+        Format of float cells without an entry in `formats`.
+    align : mapping of column name to "left" or "right", keyword-only
+        Column alignment (default: none given).
+    """
+    fmts = dict(formats or {})
+    align = dict(align or {})
+
+    def cell(col, v):
+        if isinstance(v, (float, np.floating)):
+            if not np.isfinite(v):
+                return "nan"
+            return fmts.get(col, default_format).format(v)
+        if col in fmts and isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+            return fmts[col].format(v)
+        return str(v).replace("|", "\\|")
+
+    head = ([str(df.index.name or "")] if index else []) + [str(c) for c in df.columns]
+    rules = ([""] if index else []) + [{"left": ":---", "right": "---:"}.get(align.get(c, ""), "---")
+                                        for c in df.columns]
+    rules = ["---" if r == "" else r for r in rules]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(rules) + "|"]
+    for key, row in df.iterrows():
+        cells = ([str(key)] if index else []) + [cell(c, row[c]) for c in df.columns]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# report tables: precision follows the SE, LaTeX that compiles with pdflatex + booktabs
+# --------------------------------------------------------------------------------------------
+
+MIN_TREND_DAYS = 10.0
+"""Shortest cruise (days) for which Table 4 shows the 30-day trends."""
+
+
+def se_decimals(se: float, *, digits: int = 2) -> int:
+    """Decimals that show `digits` significant digits of `se` (>= 0; 4 when `se` is not a
+    positive finite number)."""
+    if not (np.isfinite(se) and se > 0):
+        return 4
+    return max(0, digits - 1 - int(np.floor(np.log10(abs(float(se))))))
+
+
+def format_value_se(value: float, se: float, *, digits: int = 2) -> tuple[str, str]:
+    """A value and its SE as text: two significant digits of the SE, the value to the same
+    decimal; an SE is never printed as zero (0.00071, not 0.0007 or 0.0000).
+
+    Parameters
+    ----------
+    value : float
+        Estimate, in its units.
+    se : float
+        Its standard error, same units; NaN prints as "nan", exactly 0 as "0".
+    digits : int, keyword-only
+        Significant digits of the SE (default 2).
+
+    Examples
+    --------
+    >>> format_value_se(0.991463, 0.000709)
+    ('0.99146', '0.00071')
+    >>> format_value_se(2.4939, 0.04396)
+    ('2.494', '0.044')
+    >>> format_value_se(37.69, 12.3)
+    ('38', '12')
+    """
+    if not np.isfinite(value):
+        return "nan", ("nan" if not np.isfinite(se) else f"{se:.{se_decimals(se, digits=digits)}f}")
+    if not np.isfinite(se):
+        return f"{value:.4f}", "nan"
+    if se == 0:
+        return f"{value:.4f}", "0"
+    nd = se_decimals(se, digits=digits)
+    # rounding can carry the SE to one more digit (0.0996 -> 0.10): keep two significant digits
+    s = f"{se:.{nd}f}"
+    if nd > 0 and len(s.replace(".", "").lstrip("0")) > digits:
+        nd -= 1
+        s = f"{se:.{nd}f}"
+    return f"{value:.{nd}f}", s
+
+
+def _pm(value, se) -> str:
+    v, s = format_value_se(float(value), float(se))
+    return f"{v} ± {s}"
+
+
+
+def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
+    """Table 3 for a report: estimates as "value ± SE" with the precision of their SE.
+
+    Parameters
+    ----------
+    bt : BottomTrackResult
+        From :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`.
+    full : bool, keyword-only
+        All columns (white-noise SEs and the residual without heading correction as well);
+        default False: the compact table that fits a page (segment, period, ensembles, heading
+        source, A, φ with their SEs, rms, and φ without heading correction).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Text cells (already formatted), a default RangeIndex (not part of the table). A is
+        dimensionless, φ in degrees counter-clockwise, rms the 2-D residual in m.
+    """
+    rows = []
+    for f in bt.fits:
+        att = f.kind == "attitude"
+        row = {"segment": f"{f.segment} (attitude part)" if att else str(f.segment),
+               "start dday": f"{f.start_dday:.3f}", "end dday": f"{f.end_dday:.3f}",
+               "n ens.": str(f.n_ensembles), "dh source": f.heading_source,
+               "A": _pm(f.fit.amplitude, f.fit.amplitude_se),
+               "φ (deg)": _pm(f.fit.phase_deg, f.fit.phase_se_deg),
+               "rms (m)": f"{f.fit.rms_2d_m:.1f}",
+               "φ unrotated (deg)": _pm(f.fit_unrotated.phase_deg, f.fit_unrotated.phase_se_deg)}
+        if full:
+            row.update({
+                "ensemble length": _ensemble_label(f.ensemble_seconds),
+                "SE A (white)": format_value_se(f.fit.amplitude, f.fit.amplitude_se_white)[1],
+                "SE φ (white, deg)": format_value_se(f.fit.phase_deg, f.fit.phase_se_deg_white)[1],
+                "A unrotated": _pm(f.fit_unrotated.amplitude, f.fit_unrotated.amplitude_se),
+                "rms unrotated (m)": f"{f.fit_unrotated.rms_2d_m:.1f}"})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _ensemble_label(seconds: float) -> str:
+    return f"{seconds / 60:.0f} min" if seconds >= 60 else f"{seconds:.0f} s"
+
+
+def table4_report(t4: pd.DataFrame, *, duration_days: float | None = None) -> pd.DataFrame:
+    """Table 4 for a report: "value ± SE" with the precision of the SE; the 30-day trends only
+    for a cruise of at least :data:`MIN_TREND_DAYS` days.
+
+    Parameters
+    ----------
+    t4 : pandas.DataFrame
+        :meth:`adcpkit.stages.watertrack.WaterTrackResult.table4` (index: row description).
+    duration_days : float, keyword-only
+        Length of the cruise, days (default: the trends are shown).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Text cells with the description as the first column; A dimensionless, φ in degrees
+        counter-clockwise. An SE the water track withheld reads "(no SE)"; why is in
+        ``attrs["notes"]`` (row → text, from `t4`).
+    """
+    show_trend = duration_days is None or duration_days >= MIN_TREND_DAYS
+
+    def pm(value, se):  # a withheld SE (NaN, the water track's notes say why) is said, not "± nan"
+        return _pm(value, se) if not (np.isfinite(value) and np.isnan(se)) else f"{value:.4f} (no SE)"
+
+    rows = []
+    for desc, r in t4.iterrows():
+        row = {"selection": str(desc), "n of N": f"{int(r['n'])} of {int(r['N'])}",
+               "A": pm(r["mean A"], r["SE A"]), "φ (deg)": pm(r["mean φ"], r["SE φ"]),
+               "std A": f"{r['std A']:.{se_decimals(r['SE A'])}f}",
+               "std φ (deg)": f"{r['std φ']:.{se_decimals(r['SE φ'])}f}"}
+        if show_trend:
+            row["A trend (30 d)"] = pm(r["slope A (30 d)"], r["SE slope A (30 d)"])
+            row["φ trend (30 d, deg)"] = pm(r["slope φ (30 d)"], r["SE slope φ (30 d)"])
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    out.attrs["notes"] = dict(t4.attrs.get("notes") or {})
+    return out
+
+
+_LATEX_TEXT = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+               "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}"}
+_LATEX_SYMBOLS = {"φ": r"$\varphi$", "±": r"$\pm$", "–": "--", "−": "$-$", "°": r"$^\circ$",
+                  "≤": r"$\le$", "≥": r"$\ge$", "²": r"$^2$", "·": r"$\cdot$"}
+
+
+def latex_text(text: str) -> str:
+    """Plain text as pdflatex-safe LaTeX: special characters escaped, φ as ``$\\varphi$``,
+    ± as ``$\\pm$`` (no Unicode left that pdflatex cannot typeset)."""
+    out = "".join(_LATEX_TEXT.get(ch, ch) for ch in str(text))
+    for sym, tex in _LATEX_SYMBOLS.items():
+        out = out.replace(sym, tex)
+    return out.replace("$$", "")  # adjacent math (e.g. "$\pm$$-$") joins into one
+
+
+def latex_table(df: pd.DataFrame, *, caption: str | None = None, label: str | None = None,
+                align: Mapping[str, str] | None = None) -> str:
+    """A DataFrame of (formatted) cells as a booktabs ``tabular`` (no index column, no
+    index-name row); needs ``\\usepackage{booktabs}``.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Table to render; cells are printed as text (format numbers first, e.g. with
+        :func:`table3_report`).
+    caption, label : str, keyword-only
+        When given, the tabular is wrapped in a ``table`` float with them.
+    align : mapping of column name to "l", "r" or "c", keyword-only
+        Column alignment (default: "l" for the first column, "r" for the others).
+    """
+    align = dict(align or {})
+    spec = "".join(align.get(c, "l" if i == 0 else "r") for i, c in enumerate(df.columns))
+    lines = [rf"\begin{{tabular}}{{{spec}}}", r"\toprule",
+             " & ".join(latex_text(c) for c in df.columns) + r" \\", r"\midrule"]
+    for _, row in df.iterrows():
+        lines.append(" & ".join(latex_text("" if _isnan(v) else v) for v in row) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    body = "\n".join(lines) + "\n"
+    if caption is None and label is None:
+        return body
+    head = [r"\begin{table}[htbp]", r"\centering", r"\small"]
+    if caption is not None:
+        head.append(rf"\caption{{{latex_text(caption)}}}")
+    if label is not None:
+        head.append(rf"\label{{{label}}}")
+    return "\n".join(head) + "\n" + body + r"\end{table}" + "\n"
+
+
+def _isnan(v) -> bool:
+    return isinstance(v, (float, np.floating)) and not np.isfinite(v)
+
+
+def latex_document(*tables: str) -> str:
+    """A minimal pdflatex document around LaTeX tables (for checking that they compile)."""
+    return ("\\documentclass{article}\n\\usepackage[T1]{fontenc}\n\\usepackage{booktabs}\n"
+            "\\usepackage[margin=2cm,landscape]{geometry}\n\\begin{document}\n"
+            + "\n\\bigskip\n".join(tables) + "\\end{document}\n")
+
+
+def summary_table(summary: Mapping) -> pd.DataFrame:
+    """The final values of a run (``summary.json``) as a small table for the notebook: the
+    calibration, the check on the rotated cruise and the combination test.
+
+    Parameters
+    ----------
+    summary : mapping
+        ``stage_final_rotation(...)["summary"]`` (A dimensionless, φ in degrees).
+    """
+    s = summary
+    rows = [("calibration (applied)", _pm(s["amplitude"], s["amplitude_se"]),
+             _pm(s["phase_deg"], s["phase_se_deg"]),
+             f"A from {s.get('amplitude_source', '?')}; φ from {', '.join(s.get('phase_sources', []))}"),
+            ("check: rotated cruise", _pm(s["check_amplitude"], s["check_amplitude_se"]),
+             _pm(s["check_phase_deg"], s["check_phase_se_deg"]), "expected 1 and 0"),
+            ("water-track points", f"{s.get('n_wt_used', 0)} of {s.get('n_wt_total', 0)}", "",
+             "BT/WT phases consistent" if s.get("combination_consistent")
+             else f"BT/WT phases inconsistent (p = {s.get('combination_p_value', float('nan')):.2g})")]
+    return pd.DataFrame(rows, columns=["", "A", "φ (deg)", "note"])
