@@ -22,6 +22,7 @@ dependencies:
   - pytest>=7.4
   - nbval>=0.10
   - hypothesis>=6.80
+  - ruff>=0.5
   - playwright>=1.40  # drives Debian's chromium (apt-get install chromium), not its own download
   # docs extra
   - sphinx>=7.2
