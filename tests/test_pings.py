@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import adcpkit
+from adcpkit.core.interp import interp_circular_deg
 from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.simulate.raw import write_raw_pings
 from adcpkit.stages.pings import EDIT_TESTS, PingAverageError, average_pings
@@ -301,7 +302,7 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
     # the whole stream
     whole = P._merge_streams([logs[s.path][0] for s in spans])
     at = whole["attitude"]
-    g = P._circ_interp(at["t"], whole["hdt"][0], whole["hdt"][1], 5.0)
+    g = interp_circular_deg(at["t"], whole["hdt"][0], whole["hdt"][1], max_gap_s=5.0)
     d = adcpkit.stages.heading.wrap_deg(g - at["heading"])
     ok = at["valid"] & np.isfinite(d)
     spike, ref = P.despike_dh(at["t"][ok], d[ok], 41, 1.0)

@@ -38,6 +38,7 @@ from functools import partial
 from pathlib import Path
 
 from adcpkit.chain.config import NOTEBOOKS, ConfigError, check_chain_parameters, validate_config
+from adcpkit.io.sniff import is_netcdf
 
 __all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
            "notebook_dir", "SUMMARY_KEYS", "declared_parameters", "quick_notebook_imports"]
@@ -193,7 +194,7 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
             raise RunError(f"{where}cruise: file {cruise} not found")
         if Path(cruise).is_dir():
             raise RunError(f"{where}cruise: {cruise} is a folder, not a cruise netCDF file")
-        if not _is_netcdf(Path(cruise)):
+        if not is_netcdf(Path(cruise)):
             raise RunError(f"{where}cruise: {cruise} is not a netCDF cruise file (convert instrument "
                            f"files first, see {_DOCS})")
     else:
@@ -233,18 +234,6 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
                      notebook_dir=nb_dir, source=source, overwrite=conf["overwrite"],
                      figure_formats=tuple(conf["figure_formats"]), engine=conf["engine"],
                      resolved=resolved)
-
-
-_NETCDF_MAGIC = (b"CDF\x01", b"CDF\x02", b"CDF\x05", b"\x89HDF\r\n\x1a\n")
-
-
-def _is_netcdf(path: Path) -> bool:
-    try:
-        with open(path, "rb") as f:
-            head = f.read(8)
-    except OSError:
-        return False
-    return any(head.startswith(m) for m in _NETCDF_MAGIC)
 
 
 def _cruise_id_of(cruise: str) -> str:

@@ -31,16 +31,13 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.core.schema import append_history, with_dday
+from adcpkit.core.timeutil import ns_from_time
 
 __all__ = ["average_ensembles", "ensemble_groups"]
 
 _CIRCULAR = ("heading", "heading_attitude")
 _START_VARS = ("time_start", "lon_start", "lat_start")
 _END_VARS = ("lon", "lat")
-
-
-def _ns(values) -> np.ndarray:
-    return np.asarray(values).astype("datetime64[ns]").astype("int64")
 
 
 def ensemble_groups(cruise: xr.Dataset, seconds: float = 300.0, *,
@@ -63,8 +60,8 @@ def ensemble_groups(cruise: xr.Dataset, seconds: float = 300.0, *,
     """
     if not np.isfinite(seconds) or seconds <= 0:
         raise ValueError(f"seconds must be a positive number of seconds; found {seconds!r}")
-    t_end = _ns(cruise["time"].values)
-    t_start = _ns(cruise["time_start"].values)
+    t_end = ns_from_time(cruise["time"].values)
+    t_start = ns_from_time(cruise["time_start"].values)
     n = t_end.size
     if n == 0:
         return np.zeros(0, np.int64)
@@ -117,7 +114,7 @@ def average_ensembles(cruise: xr.Dataset, seconds: float = 300.0, *, tolerance_s
     last = np.r_[first[1:] - 1, n - 1]
     size = last - first + 1
     single = size == 1
-    length = (_ns(cruise["time"].values) - _ns(cruise["time_start"].values)) / 1e9
+    length = (ns_from_time(cruise["time"].values) - ns_from_time(cruise["time_start"].values)) / 1e9
 
     out = cruise.isel(time=last)
     for name, var in cruise.data_vars.items():

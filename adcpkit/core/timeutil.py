@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["dday_from_time", "time_from_dday", "yearbase_origin", "NS_PER_DAY"]
+__all__ = ["dday_from_time", "time_from_dday", "yearbase_origin", "ns_from_time", "NS_PER_DAY"]
 
 NS_PER_DAY = 86_400 * 10**9
 
@@ -70,3 +70,19 @@ def time_from_dday(dday, yearbase: int) -> np.ndarray:
     d = np.asarray(dday, dtype=float)
     ns = np.rint(d * NS_PER_DAY).astype("int64")
     return yearbase_origin(yearbase) + ns.astype("timedelta64[ns]")
+
+
+def ns_from_time(values) -> np.ndarray:
+    """Datetime64 values (or anything numpy casts to them) as int64 nanoseconds since 1970.
+
+    Parameters
+    ----------
+    values : array-like of datetime64
+        Times, UTC.
+
+    Returns
+    -------
+    numpy.ndarray of int64
+        ns since 1970-01-01 00:00 UTC (NaT becomes the int64 minimum).
+    """
+    return np.asarray(values).astype("datetime64[ns]").astype(np.int64)

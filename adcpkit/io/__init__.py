@@ -10,14 +10,14 @@
   :func:`read_codas_shortform`: an existing CODAS/UHDAS processing directory.
 """
 
-from adcpkit.io.codas import read_codas_btm, read_codas_nav, read_codas_shortform, read_ens_hcorr, read_fix_file
-from adcpkit.io.netcdf import open_cruise, save_cruise
-from adcpkit.io.nmea import read_nmea
-from adcpkit.io.pd0 import PD0FormatError, PD0Report, read_pd0, read_pd0_profiles, scan_pd0
-from adcpkit.io.transform import earth_from_beam
-from adcpkit.io.vmdas import read_vmdas
-from adcpkit.io.winriver import read_winriver
+from adcpkit._lazy import attach
 
-__all__ = ["open_cruise", "save_cruise", "read_pd0", "read_pd0_profiles", "scan_pd0", "PD0Report",
-           "PD0FormatError", "read_nmea", "earth_from_beam", "read_vmdas", "read_winriver",
-           "read_codas_nav", "read_codas_btm", "read_fix_file", "read_ens_hcorr", "read_codas_shortform"]
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "open_cruise": "netcdf", "save_cruise": "netcdf",
+    "read_pd0": "pd0", "read_pd0_profiles": "pd0", "scan_pd0": "pd0", "PD0Report": "pd0", "PD0FormatError": "pd0",
+    "read_nmea": "nmea", "earth_from_beam": "transform", "read_vmdas": "vmdas", "read_winriver": "winriver",
+    "read_codas_nav": "codas", "read_codas_btm": "codas", "read_fix_file": "codas", "read_ens_hcorr": "codas",
+    "read_codas_shortform": "codas",
+    "open_sample": "sample", "sample_path": "sample", "is_netcdf": "sniff",
+}, submodules=("netcdf", "pd0", "nmea", "transform", "vmdas", "winriver", "codas", "sample", "sniff",
+               "nmea_write", "pd0_write", "raw_sample"))

@@ -15,7 +15,7 @@ __all__ = ["open_sample", "sample_path", "SAMPLES"]
 SAMPLES = ("p10", "modern")
 
 
-def _sample_dir() -> Path:
+def sample_dir() -> Path:
     env = os.environ.get("ADCPKIT_SAMPLE_DIR")
     if env:
         return Path(env)
@@ -46,7 +46,7 @@ def sample_path(name: str, *, truth: bool = False) -> Path:
     """
     if name not in SAMPLES:
         raise ValueError(f"unknown sample {name!r}; choose one of {SAMPLES}")
-    path = _sample_dir() / (f"{name}_truth.nc" if truth else f"{name}.nc")
+    path = sample_dir() / (f"{name}_truth.nc" if truth else f"{name}.nc")
     if not path.exists():
         raise FileNotFoundError(
             f"sample file {path} is missing; regenerate it with the command in "

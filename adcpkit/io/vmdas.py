@@ -72,9 +72,10 @@ import numpy as np
 import xarray as xr
 
 from adcpkit._version import __version__
-from adcpkit.core.navigation import interpolation_gaps
+from adcpkit.core.interp import interp_circular_deg, interp_linear
 from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
 from adcpkit.core.schema import cf_attrs as _attrs
+from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.nmea import read_nmea
 from adcpkit.io.pd0 import PD0ProfileError, read_pd0_profiles
@@ -98,43 +99,6 @@ class VmDasError(AdcpkitError):
 # small helpers shared with adcpkit.io.winriver
 
 
-
-
-def _ns(t) -> np.ndarray:
-    return np.asarray(t).astype("datetime64[ns]").astype(np.int64)
-
-
-def _circ_interp(tq_ns: np.ndarray, t_ns: np.ndarray, deg: np.ndarray, max_gap_s: float) -> np.ndarray:
-    """Heading (degrees) interpolated circularly to `tq_ns`; NaN across gaps > `max_gap_s`."""
-    ok = np.isfinite(deg)
-    t_ns, deg = t_ns[ok], deg[ok]
-    out = np.full(tq_ns.size, np.nan)
-    if t_ns.size == 0:
-        return out
-    r = np.deg2rad(deg)
-    tq, tf = tq_ns / 1e9, t_ns / 1e9
-    c = np.interp(tq, tf, np.cos(r))
-    s = np.interp(tq, tf, np.sin(r))
-    out = np.rad2deg(np.arctan2(s, c)) % 360.0
-    out[interpolation_gaps(tq_ns, t_ns, max_gap_s, outside_s=max_gap_s)] = np.nan
-    return out
-
-
-def _interp_positions(tq_ns: np.ndarray, t_ns: np.ndarray, lon: np.ndarray, lat: np.ndarray,
-                      max_gap_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Linear interpolation of (unwrapped) fixes to `tq_ns`; NaN across gaps and outside the
-    fixes by more than `max_gap_s`."""
-    ok = np.isfinite(lon) & np.isfinite(lat)
-    t_ns, lon, lat = t_ns[ok], lon[ok], lat[ok]
-    if t_ns.size == 0:
-        return np.full(tq_ns.size, np.nan), np.full(tq_ns.size, np.nan)
-    tq, tf = tq_ns / 1e9, t_ns / 1e9
-    lo = np.interp(tq, tf, lon)
-    la = np.interp(tq, tf, lat)
-    bad = interpolation_gaps(tq_ns, t_ns, max_gap_s, outside_s=max_gap_s)
-    lo[bad] = np.nan
-    la[bad] = np.nan
-    return lo, la
 
 
 def navigation_clock_offset(raw: xr.Dataset) -> np.ndarray:
@@ -324,7 +288,7 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
             fams.setdefault(k, []).append(v)
     if "GGA" in fams:
         g = _cat(fams["GGA"])
-        t = _ns(g["time"].values)
+        t = ns_from_time(g["time"].values)
         lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
         q = g["quality"].values.astype(float)
         hd = g["hdop"].values.astype(float)
@@ -334,7 +298,7 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
             out["fix"] = (t, unwrap_lon(lon), lat, q, hd)
     elif "RMC" in fams:
         g = _cat(fams["RMC"])
-        t = _ns(g["time"].values)
+        t = ns_from_time(g["time"].values)
         lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
         ok = np.isfinite(lon) & np.isfinite(lat) & g["status_valid"].values & ~np.isnat(g["time"].values)
         t, (lon, lat) = _sorted_unique(t[ok], lon[ok], lat[ok])
@@ -354,7 +318,7 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
     att = None
     if "POSMV" in fams:
         a = _cat(fams["POSMV"])
-        t = _ns(a["time"].values)
+        t = ns_from_time(a["time"].values)
         t, (hh, acc, gams) = _sorted_unique(
             np.where(np.isnat(a["time"].values), np.iinfo(np.int64).min, t),
             a["heading"].values.astype(float), a["heading_accuracy"].values.astype(float),
@@ -367,7 +331,7 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
         if "PAT" in fams:
             a = _cat(fams["PAT"])
             parts_t.append(np.where(np.isnat(a["time"].values), np.iinfo(np.int64).min,
-                                    _ns(a["time"].values)))
+                                    ns_from_time(a["time"].values)))
             for k in parts:
                 parts[k].append(a[k].values.astype(float))
         if "ATT" in fams:
@@ -404,7 +368,7 @@ def _time_from_neighbours(files: list[dict[str, xr.Dataset]], family: str) -> np
                 tt = f[name]["time"].values
                 good = ~np.isnat(tt)
                 ref_l.append(f[name]["line"].values[good])
-                ref_t.append(_ns(tt[good]))
+                ref_t.append(ns_from_time(tt[good]))
         if not ref_l or not sum(r.size for r in ref_l):
             out.append(np.full(lines.size, nat, np.int64))
             continue
@@ -448,7 +412,7 @@ def _att_time(files, att: xr.Dataset) -> np.ndarray:
     week_start = np.floor(ref_gps / 604800.0) * 604800.0
     tg = week_start + sow[ok]
     tg = np.where(tg - ref_gps > 302400, tg - 604800, np.where(tg - ref_gps < -302400, tg + 604800, tg))
-    out[ok] = _ns(gps_epoch) + np.rint((tg - leap) * 1e9).astype(np.int64)
+    out[ok] = ns_from_time(gps_epoch) + np.rint((tg - leap) * 1e9).astype(np.int64)
     return out
 
 
@@ -493,7 +457,7 @@ def _stream_variables(streams: dict, start_ns, end_ns, min_fraction: float) -> t
             "degree", "GPS-attitude heading sample, clockwise from true north", "platform_orientation"))
         if "hdt" in streams:
             th, hv = streams["hdt"]
-            data["attitude_gyro_heading"] = ("attitude_time", _circ_interp(t, th, hv, 5.0), _attrs(
+            data["attitude_gyro_heading"] = ("attitude_time", interp_circular_deg(t, th, hv, max_gap_s=5.0, outside_s=5.0), _attrs(
                 "degree", "gyro heading (NMEA HDT) at the attitude sample time, clockwise from true north",
                 "platform_orientation"))
         names = {"attitude_acc_heading": ("degree", "POSMV heading accuracy"),
@@ -876,7 +840,7 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
                           "clock is taken as UTC", CruiseQualityWarning, stacklevel=2)
             offset = np.zeros(n)
             how_offset.append("none known: PC clock taken as UTC")
-    utc = _ns(pc) - np.rint(offset * 1e9).astype(np.int64)
+    utc = ns_from_time(pc) - np.rint(offset * 1e9).astype(np.int64)
     bad_t = np.isnat(pc)
     if bad_t.any():
         warnings.warn(f"{int(bad_t.sum())} ensembles without a valid PC clock time dropped",
@@ -901,8 +865,8 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         if "nav_datetime_valid" in raw:
             okf &= raw["nav_datetime_valid"].values
         nat = np.iinfo(np.int64).min
-        nav_first = np.where(okf, _ns(tf), nat)
-        nav_last = np.where(okf, _ns(tl), nat)
+        nav_first = np.where(okf, ns_from_time(tf), nat)
+        nav_last = np.where(okf, ns_from_time(tl), nat)
         if not okf.any():
             nav_first = nav_last = None
 
@@ -940,7 +904,7 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         if "hdt" not in streams:
             raise VmDasError("heading_source='hdt' but no HDT sentences in the NMEA logs given")
         th, hv = streams["hdt"]
-        hdg = _circ_interp(utc, th, hv, 5.0)
+        hdg = interp_circular_deg(utc, th, hv, max_gap_s=5.0, outside_s=5.0)
         miss = ~np.isfinite(hdg)
         if miss.any():
             warnings.warn(f"{int(miss.sum())} records have no HDT heading within 5 s; the variable "
@@ -988,8 +952,8 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
                     "each ensemble")
     elif "fix" in streams:
         t, lon, lat, _, _ = streams["fix"]
-        lo, la = _interp_positions(end_ns, t, lon, lat, max_fix_gap_s)
-        los, las = _interp_positions(start_ns, t, lon, lat, max_fix_gap_s)
+        lo, la = interp_linear(end_ns, t, lon, lat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
+        los, las = interp_linear(start_ns, t, lon, lat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
         pos = {"lon": lo, "lat": la, "lon_start": los, "lat_start": las}
         pos_desc = "NMEA GGA fixes interpolated to time and time_start"
     else:

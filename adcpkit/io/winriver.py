@@ -55,17 +55,16 @@ import numpy as np
 import xarray as xr
 
 from adcpkit._version import __version__
+from adcpkit.core.interp import interp_circular_deg, interp_linear
 from adcpkit.core.schema import CONVENTIONS
+from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.pd0 import read_pd0
 from adcpkit.io.vmdas import (
     _attrs,
-    _circ_interp,
     _depth,
     _finish,
     _horizontal,
-    _interp_positions,
-    _ns,
     _profile_variables,
     _sorted_unique,
     _unwrap_lon,
@@ -187,13 +186,13 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     path = Path(os.fspath(path))
     raw = _with_raw_nmea(read_pd0(path))
     n = raw.sizes["time"]
-    clock = _ns(raw["time"].values)
+    clock = ns_from_time(raw["time"].values)
     has_gga = "gga_time" in raw and (~np.isnat(raw["gga_time"].values)).any()
     if clock_offset == "auto":
         if has_gga:
             gt = raw["gga_time"].values
             ok = ~np.isnat(gt)
-            d = (_ns(gt[ok]) - clock[ok]) / 1e9
+            d = (ns_from_time(gt[ok]) - clock[ok]) / 1e9
             d = (d + 43200.0) % 86400.0 - 43200.0
             offset = float(np.median(d))
             how = f"median GGA time - ADCP clock over {int(ok.sum())} GGA sentences"
@@ -229,7 +228,7 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     if heading_source == "leader":
         hdg, desc = lead, "variable leader heading" + (f" + declination {declination:g}" if declination else "")
     elif np.isfinite(hdt).any():
-        hdg = _circ_interp(utc, utc[np.isfinite(hdt)], hdt[np.isfinite(hdt)], 5.0)
+        hdg = interp_circular_deg(utc, utc[np.isfinite(hdt)], hdt[np.isfinite(hdt)], max_gap_s=5.0, outside_s=5.0)
         miss = ~np.isfinite(hdg)
         hdg[miss] = lead[miss]
         desc = "NMEA-block HDT heading (variable leader where none within 5 s)"
@@ -260,7 +259,7 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         q = raw["gga_quality"].values.astype(float)
         ok = ~np.isnat(gt) & np.isfinite(raw["gga_lat"].values) & (np.nan_to_num(q, nan=1.0) > 0)
         # the GGA date is the ADCP clock's date: move each fix to within 12 h of its ensemble
-        ft = _ns(gt)
+        ft = ns_from_time(gt)
         shift = np.rint((ft - utc) / (86400e9)).astype(np.int64) * 86_400 * 10**9
         ft = ft - shift
         t, (flon, flat, fq, fh) = _sorted_unique(
@@ -272,8 +271,8 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         data["fix_lat"] = ("fix_time", flat, _attrs("degrees_north", "latitude of GPS fix", "latitude"))
         data["fix_quality"] = ("fix_time", fq, _attrs("1", "GPS fix quality indicator (GGA convention)"))
         data["fix_hdop"] = ("fix_time", fh, _attrs("1", "horizontal dilution of precision"))
-        lon, lat = _interp_positions(utc, t, flon, flat, max_fix_gap_s)
-        lon_s, lat_s = _interp_positions(start, t, flon, flat, max_fix_gap_s)
+        lon, lat = interp_linear(utc, t, flon, flat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
+        lon_s, lat_s = interp_linear(start, t, flon, flat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
     pos_desc = "GGA fixes of the WinRiver NMEA blocks, interpolated linearly in time"
     if not (np.isfinite(lon) & np.isfinite(lat)).any():
         pos_desc = "none"

@@ -70,6 +70,7 @@ from adcpkit.core.averaging import average_ensembles
 from adcpkit.core.navigation import interpolation_gaps, ship_velocity_from_fixes, translated_positions
 from adcpkit.core.reflayer import reference_layer
 from adcpkit.core.schema import CONVENTIONS, append_history
+from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 
 __all__ = ["TransducerOffset", "transducer_offset", "apply_transducer_offset", "heading_at",
@@ -77,10 +78,6 @@ __all__ = ["TransducerOffset", "transducer_offset", "apply_transducer_offset", "
 
 #: SE limits (m) of the strength classes: ≤ 1 "strong", ≤ 3 "probably worth using", else "weak".
 STRENGTH_SE_M = (1.0, 3.0)
-
-
-def _ns(values) -> np.ndarray:
-    return np.asarray(values).astype("datetime64[ns]").astype("int64")
 
 
 def _dh_values(cruise: xr.Dataset, heading_correction) -> np.ndarray:
@@ -118,15 +115,15 @@ def heading_at(cruise: xr.Dataset, times, *, heading_correction=None,
     max_stream_gap_s : float, keyword-only
         Longest interval between stream samples to interpolate across, s (default 60).
     """
-    tq = _ns(times)
-    t_end = _ns(cruise["time"].values)
-    t_mid = (t_end + _ns(cruise["time_start"].values)) // 2
+    tq = ns_from_time(times)
+    t_end = ns_from_time(cruise["time"].values)
+    t_mid = (t_end + ns_from_time(cruise["time_start"].values)) // 2
     dh = _dh_values(cruise, heading_correction)
     z_ens = np.exp(1j * np.deg2rad(cruise["heading"].values.astype(float)))
     ok = np.isfinite(z_ens)
     z = np.interp(tq, t_mid[ok], z_ens[ok].real) + 1j * np.interp(tq, t_mid[ok], z_ens[ok].imag)
     if "attitude_gyro_heading" in cruise and cruise.sizes.get("attitude_time", 0) >= 2:
-        ta = _ns(cruise["attitude_time"].values)
+        ta = ns_from_time(cruise["attitude_time"].values)
         za = np.exp(1j * np.deg2rad(cruise["attitude_gyro_heading"].values.astype(float)))
         good = np.isfinite(za)
         ta, za = ta[good], za[good]
@@ -385,7 +382,7 @@ def transducer_offset(
     t_end, t_start = ens["time"].values, ens["time_start"].values
     h_end = np.deg2rad(heading_at(ens, t_end))
     h_start = np.deg2rad(heading_at(ens, t_start))
-    T = (_ns(t_end) - _ns(t_start)) / 1e9
+    T = (ns_from_time(t_end) - ns_from_time(t_start)) / 1e9
     g = (np.exp(-1j * h_end) - np.exp(-1j * h_start)) / T
     dturn = np.rad2deg(np.angle(np.exp(1j * (h_end - h_start))))  # heading change per ensemble
 
@@ -395,8 +392,8 @@ def transducer_offset(
     X[:, 1, :] = np.c_[UR.imag, UR.real, -g.imag, -g.real]
     y = np.c_[Vc.real, Vc.imag]
     ok = np.isfinite(y).all(axis=1) & np.isfinite(X).all(axis=(1, 2))
-    contiguous = np.r_[True, (_ns(t_start[1:]) - _ns(t_end[:-1])) / 1e9 <= 1.0] & \
-        np.r_[True, np.diff(_ns(t_end)) / 1e9 <= dtmax]
+    contiguous = np.r_[True, (ns_from_time(t_start[1:]) - ns_from_time(t_end[:-1])) / 1e9 <= 1.0] & \
+        np.r_[True, np.diff(ns_from_time(t_end)) / 1e9 <= dtmax]
     # a difference across a gap is invalid: differenced sample j spans ensembles j..j+ndiff,
     # which must follow each other without a gap
     Xd, okx = _diff(np.where(ok[:, None, None], X, 0.0), ok, ndiff)

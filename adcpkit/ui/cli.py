@@ -75,7 +75,7 @@ def subcommand(name: str, help: str, *args: _Arg, description: str | None = None
 # Input checks shared by every subcommand
 # ---------------------------------------------------------------------------------------------
 
-from adcpkit.chain.runner import _NETCDF_MAGIC  # noqa: E402 - one list of netCDF signatures
+from adcpkit.io.sniff import NETCDF_MAGIC  # noqa: E402 - one list of netCDF signatures
 
 
 def check_input_file(path: str | os.PathLike, kind: str) -> Path:
@@ -97,7 +97,7 @@ def check_netcdf_file(path: str | os.PathLike) -> Path:
     p = check_input_file(path, "a netCDF cruise file")
     with open(p, "rb") as f:
         head = f.read(8)
-    if not any(head.startswith(m) for m in _NETCDF_MAGIC):
+    if not any(head.startswith(m) for m in NETCDF_MAGIC):
         raise UsageError(f"{p}: not a netCDF cruise file (give a file written by adcpkit.save_cruise "
                          "or adcpkit simulate; convert instrument files with adcpkit.read_vmdas, "
                          "read_winriver or read_pd0)")

@@ -127,7 +127,7 @@ from scipy import stats as _stats
 
 from adcpkit.core.geodesy import path_metres_from_lonlat
 from adcpkit.core.navigation import displacement_m, fixes_from_cruise, positions_at
-from adcpkit.core.timeutil import dday_from_time
+from adcpkit.core.timeutil import dday_from_time, ns_from_time
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
 from adcpkit.report.tables import markdown_table
 
@@ -202,10 +202,6 @@ def bt_depth_range(instrument: str | None) -> tuple[float, float, str]:
     return (*DEFAULT_BT_DEPTH_RANGE, "[P10] default")
 
 
-def _ns(t) -> np.ndarray:
-    return np.asarray(t).astype("datetime64[ns]").astype("int64")
-
-
 def _source_label(flags) -> str:
     f = np.asarray(flags)
     if f.size and np.all(f == 0):
@@ -248,9 +244,9 @@ class _Prepared:
         self.yearbase = int(cruise.attrs.get("yearbase", 1970))
         self.time = cruise["time"].values.astype("datetime64[ns]")
         self.time_start = cruise["time_start"].values.astype("datetime64[ns]")
-        self.t0 = int(_ns(self.time_start[:1])[0])
-        self.ts = (_ns(self.time_start) - self.t0) / 1e9
-        self.te = (_ns(self.time) - self.t0) / 1e9
+        self.t0 = int(ns_from_time(self.time_start[:1])[0])
+        self.ts = (ns_from_time(self.time_start) - self.t0) / 1e9
+        self.te = (ns_from_time(self.time) - self.t0) / 1e9
         self.T = self.te - self.ts
         self.X = cruise["bt_u"].values.astype(float) + 1j * cruise["bt_v"].values.astype(float)
         self.depth = cruise["bt_depth"].values.astype(float) if "bt_depth" in cruise else None
@@ -258,7 +254,7 @@ class _Prepared:
         if fix_time_offset_s:
             shift = np.timedelta64(int(round(float(fix_time_offset_s) * 1e9)), "ns")
             self.fixes = self.fixes.assign_coords(fix_time=self.fixes["fix_time"].values - shift)
-        self.tf = (_ns(self.fixes["fix_time"].values) - self.t0) / 1e9
+        self.tf = (ns_from_time(self.fixes["fix_time"].values) - self.t0) / 1e9
         self.flon = self.fixes["lon"].values
         self.flat = self.fixes["lat"].values
         lon_e, lat_e = positions_at(self.fixes, self.time, max_gap_s=max_fix_gap_s)
@@ -1177,7 +1173,7 @@ def _resolve_period(prep: _Prepared, cruise, segment) -> tuple[int, int]:
         segment = segs.loc[int(segment)]
     if isinstance(segment, (pd.Series, dict)) and "first" in segment:
         first, last = int(segment["first"]), int(segment["last"])
-        if "start_time" in segment and _ns(segment["start_time"]) != _ns(prep.time_start[first]):
+        if "start_time" in segment and ns_from_time(segment["start_time"]) != ns_from_time(prep.time_start[first]):
             raise ValueError("the segment row does not belong to this cruise (start_time differs "
                              "from time_start of its first ensemble)")
         return first, last
@@ -1185,8 +1181,8 @@ def _resolve_period(prep: _Prepared, cruise, segment) -> tuple[int, int]:
     if isinstance(start, (float, int, np.floating, np.integer)):
         inside = (prep.dday_start >= start - 1e-5) & (prep.dday_end <= end + 1e-5)
     else:
-        s_ns, e_ns = _ns(start), _ns(end)
-        inside = (_ns(prep.time_start) >= s_ns - _NS // 2) & (_ns(prep.time) <= e_ns + _NS // 2)
+        s_ns, e_ns = ns_from_time(start), ns_from_time(end)
+        inside = (ns_from_time(prep.time_start) >= s_ns - _NS // 2) & (ns_from_time(prep.time) <= e_ns + _NS // 2)
     idx = np.flatnonzero(inside & finite)
     if idx.size == 0:
         raise InsufficientDataError(f"no bottom track between {start} and {end}")

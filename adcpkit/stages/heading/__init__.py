@@ -113,7 +113,7 @@ __all__ = [
     "wrap_deg",
     "steaming_error_deg",
     "ship_velocity_from_positions",
-    "schuler_regressor_deg",
+    "schuler_regressor_deg", "schuler_forcing", "schuler_filtered",
     "MODEL_SETS",
     "PHYSICS_SET",
     "PHYSICS_PREFERENCE",
@@ -337,13 +337,13 @@ def schuler_regressor_deg(cruise: xr.Dataset, *, period_s: float = 5063.0,
         Schuler error for K = 1 at each ensemble, degrees (positive: gyro reads clockwise of
         true); zeros if positions are unusable.
     """
-    forcing = _schuler_forcing(cruise, grid_s)
+    forcing = schuler_forcing(cruise, grid_s)
     if forcing is None:
         return np.zeros(cruise.sizes["time"])
-    return _schuler_filtered(forcing, period_s, damping_hours)
+    return schuler_filtered(forcing, period_s, damping_hours)
 
 
-def _schuler_forcing(cruise: xr.Dataset, grid_s: float):
+def schuler_forcing(cruise: xr.Dataset, grid_s: float):
     """(grid step s, forcing ω-free γ·v_N / ω on the grid, grid mid times, ensemble mid times)."""
     te = cruise["time"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
     ts = cruise["time_start"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
@@ -393,7 +393,7 @@ def _north_path(te, lat, *, steps=True, min_change=1.0):
     return kt[order], ky[order]
 
 
-def _schuler_filtered(forcing, period_s, damping_hours, samples=None):
+def schuler_filtered(forcing, period_s, damping_hours, samples=None):
     """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), per ensemble.
 
     The filter starts in equilibrium with the first forcing value (a ship steaming steadily at
@@ -1612,9 +1612,9 @@ def heading_correction(
             s_sch = (samp_t[keep], kk[keep], t_start / 1e9, t_end / 1e9)
         else:
             s_harm = s_sch = None
-        forcing = _schuler_forcing(cruise, 60.0)
+        forcing = schuler_forcing(cruise, 60.0)
         sch = (np.zeros(n_ens) if forcing is None else
-               _schuler_filtered(forcing, schuler_period_s, schuler_damping_hours, s_sch))
+               schuler_filtered(forcing, schuler_period_s, schuler_damping_hours, s_sch))
         X = _design(cruise, heading, tmid, lat, lat0, t_mid0, t_half, sch,
                     _harmonic_means(heading, s_harm))
         w_all = np.maximum((t_end - t_start) / 1e9, 1e-3)
@@ -1639,7 +1639,7 @@ def heading_correction(
             prior = (HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan)
             for d in schuler_damping_grid_hours:
                 sch_d = (np.zeros(n_ens) if forcing is None else
-                         _schuler_filtered(forcing, schuler_period_s, float(d), s_sch))
+                         schuler_filtered(forcing, schuler_period_s, float(d), s_sch))
                 Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
                 fp = _fit_physics(Xp[ok], rel[ok], w, tmid[ok], fold, max_step,
                                   prior_deg=prior, with_cov=False)

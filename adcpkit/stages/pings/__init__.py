@@ -99,6 +99,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit._version import __version__
+from adcpkit.core.interp import interp_circular_deg, interp_linear, stream_window
 from adcpkit.core.schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning, InsufficientDataError
 from adcpkit.io.pd0 import PD0ProfileError, read_pd0_profiles
@@ -164,7 +165,7 @@ def raw_files(source) -> list[Path]:
     list of pathlib.Path
         Sorted by name (:func:`average_pings` sorts the pings by time anyway).
     """
-    from adcpkit.io.sample import _sample_dir
+    from adcpkit.io.sample import sample_dir
 
     if isinstance(source, (list, tuple)):
         return sorted({p for s in source for p in raw_files(s)})
@@ -172,7 +173,7 @@ def raw_files(source) -> list[Path]:
     if Path(text).is_file():
         return [Path(text)]
     if text == "sample:raw":
-        folder, pattern = _sample_dir() / "raw", f"{RAW_SAMPLE}_*"
+        folder, pattern = sample_dir() / "raw", f"{RAW_SAMPLE}_*"
     elif Path(text).is_dir():
         folder, pattern = Path(text), "*"
     else:
@@ -540,7 +541,7 @@ class _LogWindow:
             self._merged = _merge_streams([self.loaded[i] for i in sorted(self.loaded)] + list(self.fixed))
             att, hdt = self._merged.get("attitude"), self._merged.get("hdt")
             if att is not None:  # the gyro at each attitude sample, once per window
-                att["gyro"] = (_circ_interp(att["t"], hdt[0], hdt[1], 5.0) if hdt is not None
+                att["gyro"] = (interp_circular_deg(att["t"], hdt[0], hdt[1], max_gap_s=5.0) if hdt is not None
                                else np.full(att["t"].size, np.nan))
         return self._merged
 
@@ -630,56 +631,10 @@ class _LogWindow:
         return tu[~spike], d[~spike], ref, counts
 
 
-def _bracket_ok(tq: np.ndarray, ts: np.ndarray, max_gap_s: float) -> np.ndarray:
-    """True where `tq` lies between samples `ts` (sorted, ns) at most `max_gap_s` apart."""
-    if ts.size < 2:
-        return np.zeros(tq.size, bool)
-    i = np.clip(np.searchsorted(ts, tq), 1, ts.size - 1)
-    return ((ts[i] - ts[i - 1]) <= max_gap_s * _NS) & (tq >= ts[0]) & (tq <= ts[-1])
-
-
-def _window(ts: np.ndarray, tq: np.ndarray, pad_s: float) -> slice:
-    """The part of the sorted stream `ts` that interpolation to the sorted `tq` can touch (so
-    that a batch costs its own length, not the cruise's)."""
-    if tq.size == 0 or ts.size == 0:
-        return slice(0, 0)
-    pad = int(pad_s * _NS)
-    i0 = max(int(np.searchsorted(ts, tq[0] - pad)) - 1, 0)
-    i1 = min(int(np.searchsorted(ts, tq[-1] + pad)) + 1, ts.size)
-    return slice(i0, i1)
-
-
-def _circ_interp(tq: np.ndarray, ts: np.ndarray, deg: np.ndarray, max_gap_s: float) -> np.ndarray:
-    """Headings (degrees) interpolated circularly to `tq` (sorted); NaN across gaps > `max_gap_s`."""
-    w = _window(ts, tq, max_gap_s)
-    ts, deg = ts[w], deg[w]
-    ok = np.isfinite(deg)
-    ts, deg = ts[ok], deg[ok]
-    out = np.full(tq.size, np.nan)
-    good = _bracket_ok(tq, ts, max_gap_s)
-    if good.any():
-        r = np.deg2rad(deg)
-        x, xp = tq[good] / 1e9, ts / 1e9
-        out[good] = np.rad2deg(np.arctan2(np.interp(x, xp, np.sin(r)), np.interp(x, xp, np.cos(r)))) % 360.0
-    return out
-
-
-def _interp_positions(tq, ts, lon, lat, max_gap_s):
-    """Fixes (unwrapped lon, lat) interpolated linearly to `tq`; NaN across gaps > max_gap_s."""
-    ok = np.isfinite(lon) & np.isfinite(lat)
-    ts, lon, lat = ts[ok], lon[ok], lat[ok]
-    lo, la = np.full(tq.size, np.nan), np.full(tq.size, np.nan)
-    good = _bracket_ok(tq, ts, max_gap_s)
-    if good.any():
-        lo[good] = np.interp(tq[good] / 1e9, ts / 1e9, lon)
-        la[good] = np.interp(tq[good] / 1e9, ts / 1e9, lat)
-    return lo, la
-
-
 def _dh_at(tq: np.ndarray, ts: np.ndarray, dh_rel: np.ndarray, ref: float, max_gap_s: float):
     """dh (degrees) interpolated to `tq` (sorted) where the bracketing samples are ≤ max_gap_s
     apart."""
-    w = _window(ts, tq, max_gap_s)
+    w = stream_window(ts, tq, max_gap_s)
     ts, dh_rel = ts[w], dh_rel[w]
     out = np.full(tq.size, np.nan)
     if ts.size < 2:
@@ -949,8 +904,8 @@ class _Accumulator:
         # positions at the last ping, and one ping interval before the first (the start of an
         # ensemble that does not follow its predecessor)
         if fix is not None:
-            lo, la = _interp_positions(t_last, fix[0], fix[1], fix[2], self.max_fix_gap_s)
-            lo1, la1 = _interp_positions(t_first - self.ping_dt, fix[0], fix[1], fix[2], self.max_fix_gap_s)
+            lo, la = interp_linear(t_last, fix[0], fix[1], fix[2], max_gap_s=self.max_fix_gap_s)
+            lo1, la1 = interp_linear(t_first - self.ping_dt, fix[0], fix[1], fix[2], max_gap_s=self.max_fix_gap_s)
         else:
             lo = la = lo1 = la1 = np.full(ne, np.nan)
         R["lon"].append(lo)
@@ -1244,7 +1199,7 @@ def _average_chunk(files: list[_PD0Span], own_files: list[bool], logs: list[_Log
                 last_utc = int(t[-1])
                 hl = hdg_leader[idx]
                 if use_hdt:
-                    g = _circ_interp(t, st["hdt"][0], st["hdt"][1], 5.0)
+                    g = interp_circular_deg(t, st["hdt"][0], st["hdt"][1], max_gap_s=5.0)
                     miss = ~np.isfinite(g)
                     stats["n_leader_heading_pings"] += int(miss.sum())
                     g = np.where(miss, hl, g) % 360.0

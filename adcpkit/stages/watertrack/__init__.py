@@ -742,14 +742,14 @@ def _schuler_phase(cruise, UR, length, ur_ok, K, sets, dU_R, underway_speed, dam
     # in steady state at the first north velocity: a record that begins underway has no step at
     # its start (from rest, the filter would see one; on 2-day cruises starting at 6 m/s north
     # that put the mean underway 9 % high)
-    from adcpkit.stages.heading import _schuler_filtered, _schuler_forcing, ship_velocity_from_positions
+    from adcpkit.stages.heading import schuler_filtered, schuler_forcing, ship_velocity_from_positions
 
     l0, l1, r0, r1 = sets
-    forcing = _schuler_forcing(cruise, 60.0)
+    forcing = schuler_forcing(cruise, 60.0)
     if forcing is None:
         return np.zeros(K.size)
     grid_s, u1, gm, tm = forcing
-    eps = _schuler_filtered((grid_s, u1 - u1[0], gm, tm), SCHULER_PERIOD_S, damping_hours)
+    eps = schuler_filtered((grid_s, u1 - u1[0], gm, tm), SCHULER_PERIOD_S, damping_hours)
     eps = np.where(np.isfinite(eps), eps, 0.0)
     ve, vn = ship_velocity_from_positions(cruise)
     under = np.hypot(ve, vn) >= underway_speed
