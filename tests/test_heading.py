@@ -699,17 +699,17 @@ def test_north_path_places_a_stop_at_its_centroid():
     """A stop inside a 5-min interval is put back as a step at its centroid; the distance
     travelled at every position time is kept (positions from a 6 m/s → 0 stop at 130 s into
     the third interval, on the equator)."""
-    from adcpkit.stages.heading import _north_path
+    from adcpkit.stages.heading.motion_errors import north_path
 
     te = np.arange(7) * 300.0
     stop = 2 * 300.0 + 130.0
     y = 6.0 * np.minimum(te, stop)
     lat = y / 110574.0
-    kt, ky = _north_path(te, lat, min_change=1.0)
+    kt, ky = north_path(te, lat, min_change=1.0)
     scale = ky[-1] / y[-1]  # the metric factor used inside
     assert np.allclose(np.interp(te, kt, ky) / scale, y, atol=1e-6)
     inner = kt[(kt > te[2]) & (kt < te[3])]
     assert inner.size == 1 and abs(inner[0] - stop) < 1.0
     # steady steaming: no step is invented
-    kt2, _ = _north_path(te, 6.0 * te / 110574.0)
+    kt2, _ = north_path(te, 6.0 * te / 110574.0)
     assert np.array_equal(kt2, te)

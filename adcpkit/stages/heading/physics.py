@@ -1,0 +1,339 @@
+"""The "physics" gap model (issue 13): gyro errors fitted on first differences of dh.
+
+The heading harmonics, the steaming error and the Schuler response are fitted on first
+differences of consecutive covered ensembles (:func:`fit_physics`), the Schuler damping over a
+grid (:func:`fit_physics_damping`), with evidence-chosen Gaussian priors on the harmonic pairs
+(:func:`_evidence_prior`); the constant and the slow wander are the residual, anchored at the
+gap edges. See the design choices of :mod:`adcpkit.stages.heading`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from adcpkit.stages.heading._fitting import _cv_residuals, _fold_runs, _lag1_autocorrelation, _solve, _weighted_rms
+from adcpkit.stages.heading.motion_errors import schuler_filtered
+
+__all__ = [
+    "PHYSICS_SET",
+    "HARMONIC_PRIOR_DEG",
+    "HARMONIC_PRIOR_GRID_DEG",
+    "HARMONIC_PRIOR_DECAY",
+    "PHYSICS_COV_INFLATION",
+    "SCHULER_DAMPING_GRID_HOURS",
+    "PhysicsFit",
+    "fit_physics",
+    "fit_physics_damping",
+]
+
+#: Regressors of the "physics" model (:func:`heading_correction`, ``model="physics"``): the
+#: heading harmonics, the steaming error from the GPS velocity and latitude, and the Schuler
+#: response to the GPS north acceleration with its damping fitted; the constant and the slow
+#: wander are the residual, anchored at the gap edges. Fitted on first differences of dh.
+PHYSICS_SET: tuple[str, ...] = ("1", "sin_h", "cos_h", "sin_2h", "cos_2h", "steaming", "schuler")
+
+#: [ASSUMPTION] Prior sd of each heading-harmonic coefficient of the physics model, degrees:
+#: heading-dependent gyro errors of 1.4-3.4° peak have been reported on poor gyros (method
+#: notes §9.3); 1° per coefficient bounds the extrapolation to headings never steamed with
+#: attitude and does not bias well-covered fits.
+HARMONIC_PRIOR_DEG = 1.0
+
+#: [ASSUMPTION, Monte Carlo] Variance factor on the physics model's coefficient covariance.
+#: The robust covariance still treats the differenced rows as independent, but the regressor
+#: errors of the few rows that identify the coefficients share a sign (every stop, every
+#: start), so the fill error that the coefficients cause is about 1.4× the formal one
+#: (``benchmarks/mc_heading_gaps.py``, 16 seeds, 10-h gaps with turns); 2 (1.41× in sd).
+PHYSICS_COV_INFLATION = 2.0
+
+#: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
+SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
+                                                  6.0)
+
+#: Prior sd values tried for each heading-harmonic pair of the physics model (type-II
+#: maximum likelihood, :func:`_evidence_prior`), degrees; capped at :data:`HARMONIC_PRIOR_DEG`.
+HARMONIC_PRIOR_GRID_DEG = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
+
+#: [ASSUMPTION] The prior sd of the second heading harmonic is at most this fraction of the
+#: first's: a heading-dependent gyro error is a smooth function of heading (a Sobolev-type
+#: prior, coefficient sd falling as 1/m). Over the half circle of headings a ±90° station slew
+#: pattern sees, cos h and cos 2h differ only in curvature and the evidence alone cannot tell
+#: them apart: without this order the 10-h/four-turn Monte Carlo gap is 0.151° rms instead of
+#: 0.136° (0.34° instead of 0.21° on its worst-covered seed). A gyro whose second harmonic is
+#: larger than its first is fitted with a prior that is too tight for it (docs/calibration.md).
+HARMONIC_PRIOR_DECAY = 0.5
+
+
+@dataclass(frozen=True)
+class PhysicsFit:
+    """The "physics" model fitted on the covered rows (:func:`fit_physics`).
+
+    Attributes
+    ----------
+    cv : float
+        Blocked CV rms of the anchored prediction, degrees (NaN: too few rows to fit).
+    coef : numpy.ndarray or None
+        Coefficients of the :data:`PHYSICS_SET` columns (the constant first), degrees per unit.
+    cov : numpy.ndarray or None
+        Their covariance (NaN except the constant's with ``with_cov=False``), degrees² per unit².
+    se : numpy.ndarray or None
+        Their standard errors, degrees per unit.
+    rho : float
+        Lag-1 autocorrelation of the fit residuals of the covered rows.
+    fit_rms : float
+        Weighted rms of those residuals about their mean, degrees.
+    rss : float
+        Gaussian −2 log-likelihood of the differenced rows (compares damping times).
+    damping_hours : float
+        Damping time of the ``schuler`` column, hours (:func:`fit_physics_damping`; NaN before).
+    design : numpy.ndarray or None
+        The :data:`PHYSICS_SET` regressors at every ensemble (:func:`fit_physics_damping`).
+    """
+
+    cv: float
+    coef: np.ndarray | None = None
+    cov: np.ndarray | None = None
+    se: np.ndarray | None = None
+    rho: float = float("nan")
+    fit_rms: float = float("nan")
+    rss: float = float("nan")
+    damping_hours: float = float("nan")
+    design: np.ndarray | None = None
+
+
+def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, steaming_col=4) -> PhysicsFit:
+    """The "physics" model on the covered rows: coefficients from first differences, blocked CV.
+
+    X (covered rows, time-ordered) holds the :data:`PHYSICS_SET` columns, the constant first.
+    The constant and the slow wander cancel in the differences of consecutive covered rows (at
+    most `max_step_s` apart), so the heading, steaming and Schuler coefficients are fitted on
+    what changes fast (turns, accelerations, slews) and are not biased by the wander; the
+    constant is the weighted mean residual. The CV prediction of a blanked fold is the model
+    plus the training residuals at the two bracketing rows interpolated linearly in time (the
+    anchoring), as for the anchored variant of the other sets.
+
+    `prior_deg` (one value per non-constant column, NaN: none) caps the sd of a zero-mean
+    Gaussian prior on the coefficient; for the four harmonics the sds are chosen below it by
+    the evidence (:func:`_evidence_prior`). The rows are weighted by their inverse variance
+    (:func:`_difference_weights`), so the prior enters as ``1/prior²``: the heading harmonics
+    are identified only at the headings steamed with attitude, and the prior keeps their
+    extrapolation to unseen headings within what the data support. `with_cov=False` skips the
+    coefficient covariance (NaN), for the damping grid search. `steaming_col` (index among the
+    non-constant columns, None: off) is the regressor corrected for its measurement noise.
+    """
+    m, p = X.shape
+    Xd = X[:, 1:]
+    ia = np.flatnonzero(np.diff(t) <= max_step_s)  # consecutive rows (ia, ia + 1)
+    ib = ia + 1
+    D = Xd[ib] - Xd[ia]
+    dy = y[ib] - y[ia]
+    if ib.size < p + 2:
+        return PhysicsFit(cv=float("nan"))
+    wd = _difference_weights(D, dy)
+    Dw = D * wd[:, None]
+    A = Dw.T @ D
+    b = Dw.T @ dy
+    if steaming_col is not None:
+        # [DERIVED] errors in variables: the steaming regressor comes from GPS velocities whose
+        # noise (SA: ~0.13 m/s per 5-min ensemble, 0.016° of S) is in every difference row,
+        # while its signal is in the few rows where the north speed changes; least squares is
+        # then diluted by var(signal)/(var(signal) + var(noise)) (0.85–0.9, the factor fitted
+        # 0.22–0.28 for 0.3). Corrected least squares (Fuller 1987, §1.2) removes the noise
+        # variance, estimated robustly from all rows (most are quiet), from the normal matrix.
+        g = D[:, steaming_col] ** 2
+        noise_var = float(np.median(g)) / 0.4549
+        A[steaming_col, steaming_col] -= min(float(np.sum(wd)) * noise_var,
+                                             0.5 * A[steaming_col, steaming_col])
+    prior_prec = np.zeros(p - 1)
+    if prior_deg is not None:
+        # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
+        pr = np.asarray(prior_deg, float)
+        pr = _evidence_prior(A, b, wd, D, dy, pr)
+        prior_prec = np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0)
+        A = A + np.diag(prior_prec)
+    cv = _differenced_cv(Xd, y, w, t, fold, D, Dw, dy, A, b, ib)
+    beta = _solve(A, b)
+    rd = dy - D @ beta
+    rho_c = min(max(_lag1_autocorrelation(rd), 0.0), 0.999)
+    if with_cov:
+        cov_d = _sandwich_covariance(D, wd, rd, A, beta, prior_prec, rho_c)
+    else:
+        cov_d = np.full((p - 1, p - 1), np.nan)
+    resid = y - Xd @ beta
+    c0 = float(np.sum(w * resid) / np.sum(w))
+    r_all = resid - c0
+    fit_rms = _weighted_rms(r_all, w)
+    rho_r = _lag1_autocorrelation(r_all)
+    rc = min(max(rho_r, 0.0), 0.999)
+    n_eff = max(m * (1 - rc) / (1 + rc), 1.0)
+    cov = np.zeros((p, p))
+    cov[0, 0] = float(np.sum(w * r_all**2) / np.sum(w)) / n_eff
+    cov[1:, 1:] = cov_d
+    return PhysicsFit(cv=cv, coef=np.r_[c0, beta], cov=cov, se=np.sqrt(np.clip(np.diag(cov), 0, None)),
+                      rho=rho_r, fit_rms=fit_rms,
+                      # Gaussian −2 log-likelihood of the differenced rows (their variance is
+                      # estimated for each damping, so the plain sum of squares would not compare)
+                      rss=float(np.sum(wd * rd**2) - np.sum(np.log(wd))))
+
+
+def _differenced_cv(Xd, y, w, t, fold, D, Dw, dy, A, b, ib):
+    """Blocked CV rms of the anchored physics prediction, degrees (NaN with fewer than 2 folds).
+
+    Each fold's coefficients come from the normal equations `A`, `b` of the differenced rows
+    less the rows of that fold: a difference row is left out with the fold of either of its two
+    ends (`ib` − 1 and `ib`).
+    """
+    p1 = Xd.shape[1]
+    f_hi, f_lo = fold[ib], fold[ib - 1]
+    n_folds = int(fold.max()) + 1
+    A_f = np.zeros((n_folds, p1, p1))
+    b_f = np.zeros((n_folds, p1))
+    bounds = np.searchsorted(f_hi, np.arange(n_folds + 1))  # f_hi is non-decreasing
+    for f in np.flatnonzero(np.diff(bounds) > 0):
+        sl = slice(bounds[f], bounds[f + 1])
+        A_f[f] = Dw[sl].T @ D[sl]
+        b_f[f] = Dw[sl].T @ dy[sl]
+    for r in np.flatnonzero(f_lo != f_hi):
+        A_f[f_lo[r]] += np.outer(Dw[r], D[r])
+        b_f[f_lo[r]] += Dw[r] * dy[r]
+    starts, ends, run_of_row = _fold_runs(fold)
+    if starts.size < 2:
+        return float("nan")
+    present = fold[starts]
+    coef_f = _solve(A[None] - A_f[present], b[None] - b_f[present])  # (folds, p-1)
+    _, ra = _cv_residuals(Xd, y, t, coef_f, starts, ends, run_of_row)
+    return _weighted_rms(ra, w)
+
+
+def _sandwich_covariance(D, wd, rd, A, beta, prior_prec, rho_c):
+    """Robust covariance of the non-constant physics coefficients, degrees² per unit².
+
+    [DERIVED] Robust to the unequal errors of the rows: the few rows that identify the
+    coefficients (slews, turns, speed changes) are also where the dynamic regressors err most,
+    so the textbook (DᵀWD)⁻¹σ² is too small (Monte Carlo: 2× on the fill). Sandwich
+    ``A⁻¹(Σ w²ẽ²DᵢDᵢᵀ + P)A⁻¹`` with leverage-corrected residuals ``ẽ = e/(1 − hᵢᵢ)`` (HC3)
+    and the shrinkage bias ``A⁻¹Pβ`` of the prior precision P, its second moment taken as
+    ``P(P⁻¹ + β̂β̂ᵀ)P`` (with correct weights, Gaussian errors and β drawn from the prior the
+    first part alone gives the posterior covariance A⁻¹; the evidence-chosen prior can be
+    tighter than the harmonic the data hold, hence β̂β̂ᵀ), inflated for lag-1 autocorrelation
+    `rho_c` of the differenced residuals `rd` and by :data:`PHYSICS_COV_INFLATION`.
+    """
+    A_inv = np.linalg.pinv(A)
+    lev = np.clip(wd * np.sum((D @ A_inv) * D, axis=1), 0.0, 0.99)
+    et = wd * rd / (1.0 - lev)
+    P = np.diag(prior_prec)
+    Pb = P @ beta
+    meat = (D * et[:, None] ** 2).T @ D + P + np.outer(Pb, Pb)
+    return A_inv @ meat @ A_inv * (1 + rho_c) / (1 - rho_c) * PHYSICS_COV_INFLATION
+
+
+def fit_physics_damping(X, ok, y, w, t, fold, max_step_s, forcing, samples, *, period_s,
+                        damping_grid_hours) -> tuple[PhysicsFit | None, dict[float, float]]:
+    """The physics model for each Schuler damping time of a grid; the least-squares best one.
+
+    Parameters
+    ----------
+    X : numpy.ndarray (n_ens, 10)
+        Regressors of :data:`~adcpkit.stages.heading.MODEL_SETS` ``"full+schuler"`` at every
+        ensemble; the first six (constant, harmonics, steaming) are used.
+    ok : numpy.ndarray of bool
+        The covered ensembles (the fit rows).
+    y, w, t, fold : numpy.ndarray
+        On the covered rows: dh relative to the cruise mean (degrees), weights, mid times (s)
+        and CV folds.
+    max_step_s : float
+        Largest time between consecutive covered rows that are differenced, s.
+    forcing : tuple or None
+        :func:`~adcpkit.stages.heading.schuler_forcing` of the cruise (None: zero response).
+    samples : tuple or None
+        Accepted samples to average the Schuler response over (:func:`schuler_filtered`).
+    period_s : float, keyword-only
+        Schuler period, s.
+    damping_grid_hours : tuple of float, keyword-only
+        Damping e-folding times tried, hours.
+
+    Returns
+    -------
+    (fit, cv_by_damping) : tuple
+        The fit (with its covariance, `damping_hours` and `design` set) of the damping with the
+        best differenced likelihood among those with a finite CV rms (None if none), and the
+        CV rms of every damping tried, degrees.
+    """
+    n_ens = ok.size
+    cv_phys: dict[float, float] = {}
+    best = None
+    prior = (HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan)
+    for d in damping_grid_hours:
+        sch_d = (np.zeros(n_ens) if forcing is None else
+                 schuler_filtered(forcing, period_s, float(d), samples))
+        Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
+        fp = fit_physics(Xp[ok], y, w, t, fold, max_step_s, prior_deg=prior, with_cov=False)
+        cv_phys[float(d)] = fp.cv
+        # the damping is a fitted parameter: least squares of the differenced fit
+        if np.isfinite(fp.cv) and (best is None or fp.rss < best.rss):
+            best = dataclasses.replace(fp, damping_hours=float(d), design=Xp)
+    if best is None:
+        return None, cv_phys
+    # the covariance of the chosen damping only
+    fit = fit_physics(best.design[ok], y, w, t, fold, max_step_s, prior_deg=prior)
+    return dataclasses.replace(fit, damping_hours=best.damping_hours, design=best.design), cv_phys
+
+def _evidence_prior(A, b, wd, D, dy, prior_max):
+    """Prior sd of the first and of the second heading harmonics by type-II maximum likelihood.
+
+    [DERIVED] ``log p(dy | τ₁, τ₂)`` of the weighted differenced regression with zero-mean
+    Gaussian priors of sd τ₁ on (a₁, b₁) and τ₂ on (a₂, b₂) and flat priors on the rest:
+    ``−½(rᵀWr + βᵀPβ) − ½ log|A + P| + ½ log|P|``, maximised over
+    :data:`HARMONIC_PRIOR_GRID_DEG` (capped at `prior_max`) with ``τ₂ ≤``
+    :data:`HARMONIC_PRIOR_DECAY` ``·τ₁``. Over a half circle of headings
+    cos h and cos 2h differ only in curvature, so the data leave one combination of (b₁, b₂)
+    nearly free; a fixed loose prior lets noise set it, and with it the reciprocal heading
+    (``f(h + 180°) − f(h) = −2(a₁ sin h + b₁ cos h)``). The evidence lets the data say how
+    large each harmonic pair is.
+    """
+    pr = np.asarray(prior_max, float)
+    has = np.isfinite(pr)
+    if has.sum() != 4:
+        return pr
+    idx = np.flatnonzero(has)
+    best, out = -np.inf, pr
+    cap = float(np.nanmax(pr))
+    grid = [g for g in HARMONIC_PRIOR_GRID_DEG if g <= cap + 1e-12] or [cap]
+    yy = float(np.sum(wd * dy**2))
+    pairs = [(t1, t2) for t1 in grid for t2 in grid if t2 <= HARMONIC_PRIOR_DECAY * t1 + 1e-12]
+    for t1, t2 in pairs or [(cap, cap)]:
+        sd = pr.copy()
+        sd[idx[:2]], sd[idx[2:]] = t1, t2
+        P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)
+        Ap = A + np.diag(P)
+        sign, logdet = np.linalg.slogdet(Ap)
+        if sign <= 0:
+            continue
+        beta = np.linalg.solve(Ap, b)
+        # rᵀWr from the normal equations (A is DᵀWD, with the errors-in-variables correction;
+        # b is DᵀW dy)
+        quad = yy - 2.0 * float(beta @ b) + float(beta @ A @ beta) + float(np.sum(P * beta**2))
+        ev = -0.5 * quad - 0.5 * logdet + 0.5 * float(np.sum(np.log(P[has])))
+        if ev > best:
+            best, out = ev, sd
+    return out
+
+
+def _difference_weights(D, dy):
+    """Inverse-variance weights of the differenced rows of the physics fit, deg⁻².
+
+    One variance for every row: the robust (median-based) variance of the residuals of an
+    unweighted least-squares fit, so that a Gaussian prior in degrees enters the normal
+    equations on the same scale (``1/prior²``) and large transients do not inflate it.
+    [ASSUMPTION] Rows are not weighted by how much the ship accelerated: the rows where the
+    speed changes are the ones that identify the steaming and Schuler coefficients
+    (down-weighting them biased the steaming factor low by ~30 % in the Monte Carlo).
+    """
+    m = dy.size
+    beta = _solve(D.T @ D, D.T @ dy)
+    e2 = (dy - D @ beta) ** 2
+    s0 = max(float(np.median(e2)) / 0.4549 if m else 1.0, 1e-8)
+    return np.full(m, 1.0 / s0)
+

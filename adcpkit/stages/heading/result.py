@@ -1,0 +1,371 @@
+"""The result of the heading correction: source flags, the gap-filling model, per-ensemble dh.
+
+Source flag per ensemble (method notes §3.5): 0 = attitude, 1 = interpolated in time, 2 = gyro-
+error model; −1 = no value (only with ``model="none"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+
+from adcpkit.core.schema import CONVENTIONS
+from adcpkit.stages.heading.angles import wrap_deg
+
+__all__ = [
+    "HeadingCorrection",
+    "GyroErrorModel",
+    "segment_label",
+    "SOURCE_ATTITUDE",
+    "SOURCE_INTERPOLATED",
+    "SOURCE_MODEL",
+    "SOURCE_NONE",
+    "FLAG_VALUES",
+    "FLAG_MEANINGS",
+]
+
+SOURCE_ATTITUDE = 0
+SOURCE_INTERPOLATED = 1
+SOURCE_MODEL = 2
+SOURCE_NONE = -1
+#: CF ``flag_values`` and ``flag_meanings`` of the ``dh_source`` variable.
+FLAG_VALUES = np.array([SOURCE_NONE, SOURCE_ATTITUDE, SOURCE_INTERPOLATED, SOURCE_MODEL], np.int8)
+FLAG_MEANINGS = "none attitude interpolated model"
+
+
+def segment_label(source_flags) -> Literal["attitude", "mix", "model"]:
+    """Label a set of ensembles by the source of their heading correction (method notes §3.5).
+
+    Parameters
+    ----------
+    source_flags : array-like of int
+        Per-ensemble source flags (0 attitude, 1 interpolated, 2 model, −1 none), dimensionless.
+
+    Returns
+    -------
+    {"attitude", "mix", "model"}
+        "attitude" if every flag is 0, "model" if every flag is 2, "mix" otherwise. Reports in
+        the [P10] style print "attitude" as "Ashtech".
+
+    Raises
+    ------
+    ValueError
+        If `source_flags` is empty.
+    """
+    f = np.asarray(source_flags).ravel()
+    if f.size == 0:
+        raise ValueError("segment_label needs at least one source flag; found an empty array")
+    if np.all(f == SOURCE_ATTITUDE):
+        return "attitude"
+    if np.all(f == SOURCE_MODEL):
+        return "model"
+    return "mix"
+
+
+@dataclass(frozen=True)
+class GyroErrorModel:
+    """The gyro-error regression model used to fill long gaps (method notes §3.4, option 2).
+
+    ``dh(t) ≈ Σ_j coef[j]·x_j(t)`` fitted by weighted least squares on the attitude-covered
+    ensembles.
+
+    Attributes
+    ----------
+    name : str
+        Name of the chosen regressor set (a key of :data:`MODEL_SETS`).
+    regressors : tuple of str
+        Regressor names, in the order of `coef` (see :data:`MODEL_SETS` for their units).
+    coef : numpy.ndarray
+        Coefficients, degrees per unit of each regressor (``steaming``: dimensionless; ``lat``:
+        degrees per degree of latitude; ``tau``, ``tau2``: degrees).
+    coef_se : numpy.ndarray
+        Standard errors of `coef`, same units, inflated for residual autocorrelation.
+    cv_rms : dict of str to float
+        Blocked cross-validation rms error of every candidate set, degrees (NaN: not fitted).
+    cv_rms_anchored : dict of str to float
+        The same for the anchored variant: the model plus the fit residuals at the two covered
+        ensembles bracketing the blanked block, interpolated linearly in time (held at the
+        cruise ends), degrees.
+    anchored : bool
+        Whether long gaps are filled with the anchored variant (model + linearly interpolated
+        residual) rather than the model alone.
+    fit_rms : float
+        Weighted rms residual of the chosen fit on the covered ensembles, degrees.
+    n_fit : int
+        Number of covered ensembles used in the fit.
+    cv_blocks : int
+        Number of cross-validation blocks (folds) holding covered ensembles.
+    cv_block_hours : float
+        Length of a cross-validation block, hours.
+    autocorrelation : float
+        Lag-1 autocorrelation of the fit residuals between consecutive covered ensembles.
+    chosen_by : str
+        "cross-validation" (``model="auto"``) or "user".
+    schuler_damping_hours : float
+        Damping e-folding time of the ``schuler`` regressor, hours: fitted (the grid value
+        with the lowest blocked CV rms) for the "physics" model, the ``schuler_damping_hours``
+        keyword otherwise (NaN without a Schuler regressor).
+    cv_rms_physics : dict of float to float
+        Blocked CV rms of the "physics" model for each damping time tried, degrees (empty if
+        it was not a candidate).
+    """
+
+    name: str
+    regressors: tuple[str, ...]
+    coef: np.ndarray
+    coef_se: np.ndarray
+    cv_rms: dict[str, float]
+    cv_rms_anchored: dict[str, float]
+    anchored: bool
+    fit_rms: float
+    n_fit: int
+    cv_blocks: int
+    cv_block_hours: float
+    autocorrelation: float
+    chosen_by: str
+    schuler_damping_hours: float = float("nan")
+    cv_rms_physics: dict = field(default_factory=dict)
+
+    def coefficients(self) -> dict[str, tuple[float, float]]:
+        """Return ``{regressor: (coefficient, standard error)}``, units as in `coef`."""
+        return {r: (float(c), float(s)) for r, c, s in zip(self.regressors, self.coef, self.coef_se)}
+
+
+@dataclass(frozen=True)
+class HeadingCorrection:
+    """Per-ensemble heading correction of a cruise (result of :func:`heading_correction`).
+
+    Every per-ensemble field is an :class:`xarray.DataArray` on the cruise ``time`` dimension
+    (with the ``dday`` coordinate) carrying CF attributes.
+
+    Attributes
+    ----------
+    dh : xarray.DataArray
+        Heading correction, degrees: gyro minus accurate heading, applied as the
+        counter-clockwise rotation ``e^{+i·dh}`` (heading used = gyro − dh). Filled in gaps as
+        `source` says; NaN only where `source` is −1.
+    source : xarray.DataArray of int8
+        Source of `dh`: 0 attitude, 1 interpolated in time, 2 gyro-error model, −1 none
+        (``flag_values``/``flag_meanings`` attributes).
+    dh_std : xarray.DataArray
+        Standard deviation (ddof 0) of the accepted per-sample dh in the ensemble, degrees; NaN
+        where the ensemble has no accepted samples or the input is ensemble-level.
+    n_samples : xarray.DataArray of int32
+        Accepted attitude samples in the ensemble (0 where none, or unknown for the
+        ensemble-level input).
+    dh_measured : xarray.DataArray
+        The ensemble's own attitude dh before acceptance and gap filling, degrees (NaN where no
+        valid sample); useful to see what was rejected.
+    dh_model : xarray.DataArray
+        Gyro-error model prediction at every ensemble, degrees (NaN if no model was fitted).
+    heading_mean : xarray.DataArray
+        Gyro heading, ensemble circular mean (the cruise ``heading``), degrees clockwise from
+        north.
+    heading_last : xarray.DataArray
+        Last gyro heading sample of the ensemble from the attitude stream (the mean where there
+        is none), degrees clockwise from north.
+    model : GyroErrorModel or None
+        The gap-filling model (None with ``model="none"``).
+    input : {"stream", "ensemble"}
+        Whether dh came from the raw attitude stream or from ensemble-level
+        ``heading_attitude``.
+    qc : {"ashtech", "posmv", "none"}
+        The attitude QC applied.
+    thresholds : dict
+        Every threshold and option used (names as the keywords of :func:`heading_correction`,
+        units as documented there).
+    n_attitude, n_interpolated, n_model, n_none : int
+        Ensembles by source.
+    qc_counts : dict of str to int
+        Sample and ensemble bookkeeping: samples in ensembles, rejected by QC fields,
+        acquisition zeros, despiked; ensembles with samples, rejected by count, by std, by the
+        ensemble despike.
+    yearbase : int
+        Year base of ``dday``.
+    dh_se : xarray.DataArray or None
+        Standard uncertainty of `dh` per ensemble, degrees (:func:`dh_uncertainty`): the
+        sampling error of the ensemble mean for attitude ensembles; for interpolated and
+        model-filled ones the expected error of the fill, from the empirical variogram of the
+        model residual (the wander left after the model) across the gap and the coefficient
+        covariance of the model. NaN where `dh` is NaN.
+    """
+
+    dh: xr.DataArray
+    source: xr.DataArray
+    dh_std: xr.DataArray
+    n_samples: xr.DataArray
+    dh_measured: xr.DataArray
+    dh_model: xr.DataArray
+    heading_mean: xr.DataArray
+    heading_last: xr.DataArray
+    model: GyroErrorModel | None
+    input: str
+    qc: str
+    thresholds: dict = field(default_factory=dict)
+    n_attitude: int = 0
+    n_interpolated: int = 0
+    n_model: int = 0
+    n_none: int = 0
+    qc_counts: dict = field(default_factory=dict)
+    yearbase: int = 1970
+    dh_se: xr.DataArray | None = None
+
+    # ----------------------------------------------------------------------------------------
+    def to_xarray(self) -> xr.Dataset:
+        """Return a Dataset with every per-ensemble variable and the parameters in attrs.
+
+        Variables: ``dh``, ``dh_source``, ``dh_std``, ``dh_n``, ``dh_measured``, ``dh_model``,
+        ``heading``, ``heading_last``, ``dh_se`` (units and meanings in their attributes). Attributes:
+        ``hcorr_<threshold>`` for every threshold, ``hcorr_input``, ``hcorr_qc``, counts, and the
+        model (``hcorr_model``, ``hcorr_model_coef_<regressor>``,
+        ``hcorr_model_coef_se_<regressor>``, ``hcorr_model_cv_rms_<set>``).
+        """
+        ds = xr.Dataset({
+            "dh": self.dh,
+            "dh_source": self.source,
+            "dh_std": self.dh_std,
+            "dh_n": self.n_samples,
+            "dh_measured": self.dh_measured,
+            "dh_model": self.dh_model,
+            "heading": self.heading_mean,
+            "heading_last": self.heading_last,
+        })
+        if self.dh_se is not None:
+            ds["dh_se"] = self.dh_se
+        attrs = {
+            "title": "adcpkit heading correction (gyro minus accurate heading)",
+            "Conventions": CONVENTIONS,
+            "yearbase": int(self.yearbase),
+            "hcorr_input": self.input,
+            "hcorr_qc": self.qc,
+            "hcorr_n_attitude": int(self.n_attitude),
+            "hcorr_n_interpolated": int(self.n_interpolated),
+            "hcorr_n_model": int(self.n_model),
+            "hcorr_n_none": int(self.n_none),
+        }
+        for k, v in self.thresholds.items():
+            attrs[f"hcorr_{k}"] = v if not isinstance(v, bool) else int(v)
+        for k, v in self.qc_counts.items():
+            attrs[f"hcorr_count_{k}"] = int(v)
+        if self.model is not None:
+            m = self.model
+            attrs["hcorr_model"] = m.name
+            attrs["hcorr_model_chosen_by"] = m.chosen_by
+            attrs["hcorr_model_regressors"] = " ".join(m.regressors)
+            for r, c, s in zip(m.regressors, m.coef, m.coef_se):
+                attrs[f"hcorr_model_coef_{r}"] = float(c)
+                attrs[f"hcorr_model_coef_se_{r}"] = float(s)
+            for k, v in m.cv_rms.items():
+                attrs[f"hcorr_model_cv_rms_{k}"] = float(v)
+            for k, v in m.cv_rms_anchored.items():
+                attrs[f"hcorr_model_cv_rms_anchored_{k}"] = float(v)
+            attrs["hcorr_model_anchored"] = int(m.anchored)
+            attrs["hcorr_model_fit_rms"] = float(m.fit_rms)
+            attrs["hcorr_model_n_fit"] = int(m.n_fit)
+            attrs["hcorr_model_cv_blocks"] = int(m.cv_blocks)
+            attrs["hcorr_model_cv_block_hours"] = float(m.cv_block_hours)
+            attrs["hcorr_model_schuler_damping_hours"] = float(m.schuler_damping_hours)
+            if m.cv_rms_physics:
+                attrs["hcorr_model_cv_rms_physics"] = float(np.nanmin(list(m.cv_rms_physics.values())))
+            for k, v in m.cv_rms_physics.items():
+                attrs[f"hcorr_model_cv_rms_physics_damping_{k:g}h"] = float(v)
+        else:
+            attrs["hcorr_model"] = "none"
+        ds.attrs = attrs
+        return ds
+
+    def rms_by_source(self, reference) -> dict[str, float]:
+        """Rms of ``dh − reference`` by source (e.g. against simulator truth), degrees.
+
+        Parameters
+        ----------
+        reference : array-like or xarray.DataArray
+            Reference dh per ensemble, degrees (gyro minus accurate).
+        """
+        ref = np.asarray(reference, float)
+        d = wrap_deg(self.dh.values - ref)
+        s = self.source.values
+        out = {}
+        for name, flag in (("attitude", 0), ("interpolated", 1), ("model", 2)):
+            sel = (s == flag) & np.isfinite(d)
+            out[name] = float(np.sqrt(np.mean(d[sel] ** 2))) if sel.any() else float("nan")
+        return out
+
+    def summary(self) -> str:
+        """Text summary: input, QC, counts by source, and the gap-filling model."""
+        n = self.dh.size
+        th = self.thresholds
+        lines = [
+            "Heading correction dh = gyro - accurate heading (applied as CCW rotation e^{+i dh})",
+            f"  input: {self.input} (QC {self.qc}); {n} ensembles",
+            f"  attitude     {self.n_attitude:7d} ({100 * self.n_attitude / max(n, 1):5.1f} %)",
+            f"  interpolated {self.n_interpolated:7d} ({100 * self.n_interpolated / max(n, 1):5.1f} %)"
+            f"  gaps <= {th.get('interp_max_hours', float('nan')):g} h",
+            f"  model        {self.n_model:7d} ({100 * self.n_model / max(n, 1):5.1f} %)",
+        ]
+        if self.n_none:
+            lines.append(f"  none         {self.n_none:7d} ({100 * self.n_none / max(n, 1):5.1f} %)")
+        if self.qc_counts:
+            c = self.qc_counts
+            lines.append("  samples: " + ", ".join(f"{k.replace('samples_', '')} {v}" for k, v in c.items()
+                                                   if k.startswith("samples")))
+            lines.append("  ensembles: " + ", ".join(f"{k.replace('ensembles_', '')} {v}" for k, v in c.items()
+                                                     if k.startswith("ensembles")))
+        sel = self.source.values == SOURCE_ATTITUDE
+        if sel.any():
+            d = self.dh.values[sel]
+            line = f"  attitude dh: mean {d.mean():.3f} deg, std {d.std():.3f} deg"
+            sd = self.dh_std.values[sel]
+            if np.isfinite(sd).any():
+                line += f", median ensemble std {np.nanmedian(sd):.3f} deg"
+            lines.append(line)
+        m = self.model
+        if m is not None:
+            lines.append(f"  model '{m.name}' ({m.chosen_by}; {m.n_fit} ensembles, fit rms "
+                         f"{m.fit_rms:.3f} deg, lag-1 autocorrelation {m.autocorrelation:.2f})")
+            for r, c, s in zip(m.regressors, m.coef, m.coef_se):
+                lines.append(f"    {r:10s} {c:9.4f} +/- {s:.4f}")
+            lines.append(f"  long gaps: model {'+ residual anchored at the gap edges' if m.anchored else 'alone'}")
+            lines.append(f"  blocked CV rms, deg ({m.cv_blocks} blocks of {m.cv_block_hours:.3g} h):"
+                         "   plain  anchored")
+            for k, v in m.cv_rms.items():
+                va = m.cv_rms_anchored.get(k, float("nan"))
+                mark = ("  <- chosen (anchored)" if m.anchored else "  <- chosen") if k == m.name else ""
+                lines.append(f"    {k:26s} {v:7.4f} {va:8.4f}{mark}")
+        else:
+            lines.append("  model: none (long gaps left without correction)")
+        return "\n".join(lines)
+
+    def ens_hcorr_text(self) -> str:
+        """CODAS ``cal/rotate/ens_hcorr.asc`` text (method notes §8.5), plus the source flag.
+
+        ``#`` header lines, then one line per ensemble: ``dday mean_hdg last_hdg mean_dh std_dh
+        num badflag source`` (decimal day of the ensemble end, days; gyro headings, degrees
+        clockwise from north; dh and its std, degrees; accepted samples; badflag 1 where the
+        ensemble's own attitude value was not used; source flag 0/1/2), in the UHDAS format
+        ``'%10.7f  %7.2f  %7.2f  %5.2f  %3.2f  %5d %5d'`` followed by ``' %2d'``.
+        """
+        dday = self.dh["dday"].values
+        badflag = (self.source.values != SOURCE_ATTITUDE).astype(int)
+        head = [
+            "# adcpkit heading correction: dh = gyro - accurate heading (degrees)",
+            f"# yearbase {self.yearbase}; input {self.input}; qc {self.qc}; "
+            f"model {self.model.name if self.model else 'none'}",
+            "# source flag: 0 attitude, 1 interpolated, 2 model, -1 none",
+            "# dday mean_hdg last_hdg mean_dh std_dh num badflag source",
+        ]
+        rows = np.column_stack([dday, self.heading_mean.values, self.heading_last.values,
+                                self.dh.values, self.dh_std.values])
+        fmt = "%10.7f  %7.2f  %7.2f  %5.2f  %3.2f  %5d %5d %2d"
+        body = [fmt % (r[0], r[1], r[2], r[3], r[4], n, b, s) for r, n, b, s in
+                zip(rows, self.n_samples.values, badflag, self.source.values)]
+        return "\n".join(head + body) + "\n"
+
+    def ang_text(self) -> str:
+        """CODAS ``cal/rotate/ens_hcorr.ang`` text: ``'%11.7f %7.2f'`` = dday (days), dh (degrees)."""
+        dday = self.dh["dday"].values
+        return "".join("%11.7f %7.2f\n" % (d, h) for d, h in zip(dday, self.dh.values))
+
