@@ -713,3 +713,19 @@ def test_north_path_places_a_stop_at_its_centroid():
     # steady steaming: no step is invented
     kt2, _ = north_path(te, 6.0 * te / 110574.0)
     assert np.array_equal(kt2, te)
+
+
+def test_option_objects_keep_the_keyword_defaults():
+    """The option objects that heading_correction passes inside carry its keyword defaults
+    (one set of CODAS defaults: a drift between the two would be a silent second default)."""
+    import dataclasses
+    import inspect
+
+    from adcpkit.stages.heading.attitude import AttitudeQCOptions
+    from adcpkit.stages.heading.ensembles import AcceptanceOptions
+    from adcpkit.stages.heading.gyro_model import GapModelOptions
+
+    params = inspect.signature(heading_correction).parameters
+    for cls in (AttitudeQCOptions, AcceptanceOptions, GapModelOptions):
+        for f in dataclasses.fields(cls):
+            assert f.default == params[f.name].default, (cls.__name__, f.name)

@@ -122,6 +122,23 @@ def ensemble_dh(cruise: xr.Dataset, source: str, qc: AttitudeQCOptions,
     With ``source="auto"`` a stream of which no ensemble is accepted falls back to the
     ensemble means when the cruise has them (keeping the stream's sample counts).
 
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        Cruise with ``time``, ``time_start``, ``heading`` (degrees clockwise from north) and the
+        attitude stream and/or ``heading_attitude``.
+    source : {"auto", "stream", "ensemble"}
+        The input to use.
+    qc : AttitudeQCOptions
+        Sample QC and despike (stream input).
+    acceptance : AcceptanceOptions
+        Ensemble acceptance (``ens_max_turn_deg`` for the ensemble-level input).
+
+    Returns
+    -------
+    EnsembleDh
+        Before the ensemble despike (:func:`despike_ensembles`).
+
     Raises
     ------
     adcpkit.exceptions.InsufficientDataError

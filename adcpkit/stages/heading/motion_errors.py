@@ -130,7 +130,23 @@ def schuler_regressor_deg(cruise: xr.Dataset, *, period_s: float = 5063.0,
 
 
 def schuler_forcing(cruise: xr.Dataset, grid_s: float):
-    """(grid step s, forcing ω-free γ·v_N / ω on the grid, grid mid times, ensemble mid times)."""
+    """Forcing of the Schuler filter: the north velocity over ``ΩR cos(lat)`` on a regular grid.
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        Cruise Dataset with ``time``, ``time_start`` and ``lat`` (degrees north).
+    grid_s : float
+        Step of the regular grid, s.
+
+    Returns
+    -------
+    tuple or None
+        ``(grid_s, u, grid_mid_s, ensemble_mid_s)``: the grid step (s), the forcing ω-free
+        ``γ·v_N/ω = v_N/(ΩR cos lat)`` on the grid intervals (rad), their mid times and the
+        ensemble mid times (s since 1970), for :func:`schuler_filtered`; None with fewer than
+        three finite latitudes or a cruise shorter than two grid steps.
+    """
     te = cruise["time"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
     ts = cruise["time_start"].values.astype("datetime64[ns]").astype(np.int64) / 1e9
     tm = 0.5 * (te + ts)
