@@ -274,11 +274,14 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
 
     Synthetic streams (1 Hz attitude with spikes, 1 Hz HDT) split into 8 "logs" of 10 min; a
     small despike window (41 samples) so the context crosses log boundaries."""
-    from adcpkit.stages import pings as P
+    from adcpkit.stages.pings import despike_dh
+    from adcpkit.stages.pings import logs as pings_logs
+    from adcpkit.stages.pings.plan import LogSpan
 
+    NS = 1_000_000_000
     rng = np.random.default_rng(3)
     t0 = np.datetime64("2024-05-30T00:00:00", "ns").astype(np.int64)
-    t = t0 + np.arange(4800, dtype=np.int64) * P._NS
+    t = t0 + np.arange(4800, dtype=np.int64) * NS
     gyro = (40.0 + 30.0 * np.sin(np.arange(t.size) / 900.0)) % 360.0
     dh = 1.2 + 0.6 * np.sin(np.arange(t.size) / 300.0) + rng.normal(0, 0.05, t.size)
     spikes = rng.choice(t.size, 60, replace=False)
@@ -297,23 +300,24 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
         name = Path(f"log{i}.N2R")
         logs[name] = ({"hdt": (t[s], gyro[s]),
                        "attitude": {"kind": "posmv", "t": t[s][a], "heading": acc[s][a], "valid": valid[s][a]}}, 0)
-        spans.append(P._LogSpan(name, int(t[s][0]), int(t[s][-1]), None, None))
-    monkeypatch.setattr(P, "_log_streams", lambda path: logs[path])
+        spans.append(LogSpan(name, int(t[s][0]), int(t[s][-1]), None, None))
+    # LogWindow reads each log through logs.log_streams: the synthetic streams instead
+    monkeypatch.setattr(pings_logs, "log_streams", lambda path: logs[path])
     # the whole stream
-    whole = P._merge_streams([logs[s.path][0] for s in spans])
+    whole = pings_logs.merge_streams([logs[s.path][0] for s in spans])
     at = whole["attitude"]
     g = interp_circular_deg(at["t"], whole["hdt"][0], whole["hdt"][1], max_gap_s=5.0)
     d = adcpkit.stages.heading.wrap_deg(g - at["heading"])
     ok = at["valid"] & np.isfinite(d)
-    spike, ref = P.despike_dh(at["t"][ok], d[ok], 41, 1.0)
+    spike, ref = despike_dh(at["t"][ok], d[ok], 41, 1.0)
     assert spike.sum() >= 40 and spike[np.searchsorted(at["t"][ok], t[2150])]
     t_all, d_all = at["t"][ok][~spike], adcpkit.stages.heading.wrap_deg(d[ok][~spike] - ref)
     for lo_i, hi_i in ((0, 300), (590, 1250), (2140, 2200), (2300, 3700), (4500, 4799), (1000, 4000)):
-        win = P._LogWindow(spans)
+        win = pings_logs.LogWindow(spans)
         lo, hi = int(t[lo_i]), int(t[hi_i])
-        win.ensure_time(lo - 60 * P._NS, hi + 60 * P._NS)
+        win.ensure_time(lo - 60 * NS, hi + 60 * NS)
         tw, dw, rw, _ = win.despiked(lo, hi, (lo, hi), 41, 1.0, 5.0)
-        sel = (t_all >= lo - 5 * P._NS) & (t_all <= hi + 5 * P._NS)
+        sel = (t_all >= lo - 5 * NS) & (t_all <= hi + 5 * NS)
         np.testing.assert_array_equal(tw, t_all[sel])
         np.testing.assert_array_equal(adcpkit.stages.heading.wrap_deg(dw + rw - ref), d_all[sel])
 

@@ -1,0 +1,333 @@
+"""One chunk of the cruise: the pings of a UTC range from its ENR files (read one at a time in
+clock order, in batches of ``chunk_pings``), with the logs of that window read as the pings
+advance, to per-ensemble rows.
+
+The pings of the last, incomplete ensemble of a batch are carried into the next (across file
+boundaries); pings at or before the last ping already processed (duplicated across file
+boundaries) are dropped and counted; time gaps between pings are noted. Memory is one file, one
+batch and one log window plus the per-ensemble results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from adcpkit.stages.pings._helpers import NAT, NS, WIDE, PingAverageError, check_configuration, gap_warn_ns
+from adcpkit.stages.pings.accumulate import EnsembleAccumulator, GrowingArray, decimated_fixes
+from adcpkit.stages.pings.attitude import GYRO_MAX_GAP_S, dh_at_pings, gyro_at_pings
+from adcpkit.stages.pings.batch import PingBatch, process_pings
+from adcpkit.stages.pings.clock import utc_from_pc_clock
+from adcpkit.stages.pings.editing import PingEditOptions
+from adcpkit.stages.pings.logs import ATTITUDE_COUNTS, LogWindow, log_reader_pool, merge_fixes
+from adcpkit.stages.pings.options import AverageOptions
+from adcpkit.stages.pings.plan import LogSpan, PD0Span
+from adcpkit.stages.pings.reading import FilePings, PingArrays, read_file_pings
+
+__all__ = ["ChunkResult", "average_chunk"]
+
+
+@dataclass
+class ChunkResult:
+    """What a chunk hands to the whole-cruise step (:func:`~adcpkit.stages.pings.output.cruise_from_chunks`)."""
+
+    rows: dict | None  # per-ensemble rows (EnsembleAccumulator.result), None without pings
+    ref_attrs: dict | None  # fixed-leader attributes of the chunk's first file
+    edit: PingEditOptions | None  # the editing thresholds, family defaults resolved
+    dist: np.ndarray | None  # distance of the bin centres from the transducer, m
+    align: float  # transducer alignment EA used, degrees
+    nc: int | None  # bins
+    stats: dict  # counts of pings read, used, dropped (per kind), with the leader's heading
+    att_counts: dict  # counts of attitude samples (ATTITUDE_COUNTS)
+    gaps: list  # (last ping before, first ping after) of each gap, ns
+    first_utc: int  # first ping used, ns (NaT: none)
+    last_utc: int  # last ping used, ns (NaT: none)
+    clock_notes: set  # sources of the PC-clock offsets
+    pos_notes: set  # sources of the positions
+    td_values: list  # median transducer depth of each file counted, m
+    has_bt: bool
+    used_hdt: bool  # the gyro heading came from HDT
+    bad_logs: dict  # damaged lines per log
+    fixes: tuple | None  # the kept (decimated) fixes: time ns, lon, lat
+    n_log_reads: int
+
+
+def _log_pad_ns(opts: AverageOptions) -> int:
+    """How far the logs must reach beyond the pings, ns: fix interpolation, the ensemble start
+    one ping interval before its first ping, the HDT and attitude brackets."""
+    return int((max(float(opts.max_fix_gap_s), opts.heading.attitude_max_gap_s, GYRO_MAX_GAP_S) + 60.0) * NS) \
+        + 2 * int(opts.ping_dt)
+
+
+@dataclass
+class _Attitude:
+    """The despiked attitude samples that can reach the pings of a file: times (ns), dh relative
+    to the reference and the reference (degrees)."""
+
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    dh: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ref: float = 0.0
+
+
+class _ChunkAverager:
+    """The state of one chunk's pass over its files (see the module docstring)."""
+
+    def __init__(self, files: list[PD0Span], logs: list[LogSpan], lo: int, hi: int, opts: AverageOptions,
+                 pool=None, bar=None):
+        self.files, self.lo, self.hi, self.opts, self.bar = files, lo, hi, opts, bar
+        self.win = LogWindow(logs, pool)
+        self.ens_ns = opts.ensemble_ns
+        self.pad = _log_pad_ns(opts)
+        self.thr = int(gap_warn_ns(opts.gap_warn_s, int(opts.ping_dt)))
+        # planned sizes of the cruise-length results (allocated once)
+        span_ns = min(max((max(f.pc1 for f in files) - min(f.pc0 for f in files)) if files else 0, 0),
+                      400 * 86400 * NS)
+        self.n_ens_planned = int(span_ns // self.ens_ns) + 2 * len(files) + 8
+        step_ns = opts.stream_ns if opts.stream_ns > 0 else max(int(opts.ping_dt), NS)
+        self.n_stream_planned = int(span_ns // step_ns) + self.n_ens_planned
+        self.fixes_out = [GrowingArray(self.n_stream_planned) for _ in range(3)]
+        self.ref_attrs = self.edit = self.acc = self.dist = None
+        self.align = 0.0
+        self.carry: list[PingBatch] = []
+        self.carry_k: list[np.ndarray] = []
+        self.last_utc = lo - 1 if lo > -WIDE else NAT
+        self.first_utc = NAT
+        self.stats = dict(n_pings_read=0, n_duplicate_pings=0, n_no_clock_pings=0, n_damaged_pings=0,
+                          n_leader_heading_pings=0, n_pings_used=0)
+        self.att_counts = dict.fromkeys(ATTITUDE_COUNTS, 0)
+        self.gaps: list[tuple[int, int]] = []
+        self.clock_notes: set[str] = set()
+        self.pos_notes: set[str] = set()
+        self.td_values: list[float] = []
+        self.nav_buf: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.has_bt = self.used_hdt = False
+        self.own_lo = lo
+        self.cur_fix = None
+
+    # ------------------------------------------------------------------ the pass
+
+    def run(self, own_files: list[bool]) -> None:
+        """Average the pings of every file; `own_files` marks the files whose counts are this
+        chunk's."""
+        for j, (span, mine) in enumerate(zip(self.files, own_files)):
+            self._file(span, mine, self.files[j + 1] if j + 1 < len(self.files) else None)
+        self._flush(final=True)
+        # the attitude samples after the last ping, up to the end of the chunk
+        for key, v in self.win.counts(self.own_lo, self.hi).items():
+            self.att_counts[key] += v
+        self._keep_fixes(self.hi)
+
+    def _file(self, span: PD0Span, mine: bool, nxt: PD0Span | None) -> None:
+        """The pings of one file, and the logs they need."""
+        fp = read_file_pings(span.path, self.opts.ping)
+        if mine:
+            self.stats["n_damaged_pings"] += fp.n_bad
+        self._configure(fp)
+        n = fp.n
+        if mine:
+            self.stats["n_pings_read"] += n
+            if fp.transducer_depth is not None:
+                self.td_values.append(fp.transducer_depth)
+        utc, offset, notes = utc_from_pc_clock(fp.pc, fp.ensemble_number, fp.nav_offset, self.win,
+                                               self.opts.pc_clock_offset)
+        self.clock_notes |= notes
+        if mine:
+            self.stats["n_no_clock_pings"] += int((utc == NAT).sum())
+        inside = (utc != NAT) & (utc >= self.lo) & (utc < self.hi)
+        t_in = utc[inside]
+        if t_in.size:
+            self.win.ensure_time(int(t_in.min()) - self.pad, int(t_in.max()) + self.pad)
+        if nxt is not None:
+            o_est = int(float(np.nanmedian(offset)) * NS) if n else 0
+            self.win.prefetch(nxt.pc0 - o_est - self.pad, nxt.pc1 - o_est + self.pad, nxt.e0, nxt.e1)
+        if fp.nav_fixes is not None:
+            self.nav_buf.append(fp.nav_fixes)
+        self.has_bt = self.has_bt or fp.has_bt
+        pings, attrs = fp.arrays, fp.attrs
+        del fp
+        # the streams of the window
+        st = self.win.streams()
+        if self.opts.heading.gyro == "hdt" and "hdt" not in st and t_in.size:
+            raise PingAverageError(f"gyro='hdt' but the NMEA logs given have no HDT sentences "
+                                   f"for the pings of {span.path}")
+        use_hdt = "hdt" in st and self.opts.heading.gyro in ("auto", "hdt")
+        self.used_hdt |= use_hdt and bool(t_in.size)
+        self.cur_fix = self._fix_source(st)
+        own_hi = max(int(t_in.max()) + 1, self.own_lo) if t_in.size else self.own_lo
+        att = self._attitude(t_in, own_hi)
+        self._keep_fixes(own_hi)
+        self.own_lo = own_hi
+        step = int(self.opts.chunk_pings)
+        for a in range(0, n, step):
+            s = slice(a, min(n, a + step))
+            self._batch(pings, attrs, utc, inside, s, st["hdt"] if use_hdt else None, att)
+        del pings
+        self._release()
+        if self.bar is not None:
+            self.bar.update(span.path.stat().st_size)
+
+    def _configure(self, fp: FilePings) -> None:
+        """The first file sets the configuration (editing thresholds, bins, alignment); the
+        others must have the same."""
+        if self.ref_attrs is not None:
+            check_configuration(fp.attrs, self.ref_attrs, fp.path)
+            return
+        opts = self.opts
+        self.ref_attrs = dict(fp.attrs)
+        self.edit = opts.edit.resolved(self.ref_attrs)
+        self.dist = fp.cell_distance
+        self.align = (float(self.ref_attrs.get("heading_alignment", 0.0)) if opts.alignment is None
+                      else float(opts.alignment))
+        self.acc = EnsembleAccumulator(fp.n_cells, opts, self.edit, self.n_ens_planned, self.n_stream_planned)
+
+    def _fix_source(self, st: dict):
+        """The fixes for the positions: the logs' GGA, else the navigation blocks' last fixes."""
+        if "fix" in st:
+            self.pos_notes.add("NMEA GGA fixes interpolated to time and time_start")
+            return st["fix"]
+        if self.nav_buf:
+            self.pos_notes.add("navigation-block last fixes interpolated to time and time_start")
+            return merge_fixes(self.nav_buf)
+        return None
+
+    def _attitude(self, t_in: np.ndarray, own_hi: int) -> _Attitude:
+        """The despiked dh of the window for the pings `t_in`; counts of the owned samples."""
+        if not t_in.size:
+            return _Attitude()
+        h = self.opts.heading
+        t, dh, ref, cnt = self.win.despiked(int(t_in.min()), int(t_in.max()), (self.own_lo, own_hi),
+                                            h.despike_window, h.despike_tol_deg, h.attitude_max_gap_s)
+        for key, v in cnt.items():
+            self.att_counts[key] += v
+        return _Attitude(t, dh, ref)
+
+    def _keep_fixes(self, own_hi: int) -> None:
+        """Keep the (decimated) fixes of the owned range up to `own_hi` (ns)."""
+        if self.cur_fix is not None:
+            for g, x in zip(self.fixes_out, decimated_fixes(self.cur_fix, (self.own_lo, own_hi), self.opts.stream_ns)):
+                g.append(x)
+
+    # ------------------------------------------------------------------ batches of pings
+
+    def _select(self, utc: np.ndarray, inside: np.ndarray, s: slice) -> tuple[np.ndarray, np.ndarray]:
+        """The pings of slice `s` of the file to use, in time order: inside the chunk, after
+        the last ping used, not duplicated (the others counted). Returns their indices in the
+        file and times."""
+        n = utc.size
+        t = utc[s]
+        o = np.argsort(t, kind="stable")
+        t = t[o]
+        keep = inside[s][o]
+        newer = t > self.last_utc
+        dup = np.zeros(t.size, bool)
+        dup[1:] = t[1:] == t[:-1]
+        self.stats["n_duplicate_pings"] += int((keep & (~newer | dup)).sum())
+        keep &= newer & ~dup
+        return np.arange(n)[s][o][keep], t[keep]
+
+    def _note_gaps(self, t: np.ndarray) -> None:
+        """Note the gaps longer than the warning threshold before and between the pings `t`."""
+        if self.last_utc != NAT and self.last_utc >= self.lo:
+            steps = np.diff(np.r_[self.last_utc, t])
+            big = np.flatnonzero(steps > self.thr)
+            prev = np.r_[self.last_utc, t[:-1]]
+            self.gaps.extend((int(prev[i]), int(t[i])) for i in big)
+        else:
+            steps = np.diff(t)
+            big = np.flatnonzero(steps > self.thr)
+            self.gaps.extend((int(t[i]), int(t[i + 1])) for i in big)
+
+    def _batch(self, pings: PingArrays, attrs: dict, utc: np.ndarray, inside: np.ndarray, s: slice,
+               hdt: tuple | None, att: _Attitude) -> None:
+        """Process the pings of slice `s` of the file and hand the complete ensembles on."""
+        idx, t = self._select(utc, inside, s)
+        if t.size == 0:
+            return
+        if self.first_utc == NAT:
+            self.first_utc = int(t[0])
+        self._note_gaps(t)
+        self.last_utc = int(t[-1])
+        sel = pings.take(idx)
+        g, n_leader = gyro_at_pings(t, sel.heading, hdt)
+        self.stats["n_leader_heading_pings"] += n_leader
+        dh = dh_at_pings(t, att.t, att.dh, att.ref, self.opts.heading.attitude_max_gap_s)
+        b = process_pings(sel, t, g, dh, attrs=attrs, cell_distance=self.dist, alignment=self.align,
+                          use_tilts=bool(self.opts.use_tilts), edit=self.edit)
+        self.stats["n_pings_used"] += int(t.size)
+        self.carry.append(b)
+        self.carry_k.append(t // self.ens_ns)
+        self._flush(final=False)
+
+    def _flush(self, final: bool) -> None:
+        """Hand the complete ensembles of the carried pings (all of them when `final`) to the
+        accumulator; keep the last, incomplete one."""
+        if not self.carry:
+            return
+        b = PingBatch.cat(self.carry)
+        k = np.concatenate(self.carry_k)
+        self.carry, self.carry_k = [], []
+        if final:
+            self.acc.add(b, k, self.cur_fix)
+            return
+        done = k < k[-1]
+        if done.any():
+            self.acc.add(b.take(done), k[done], self.cur_fix)
+        rest = ~done
+        self.carry, self.carry_k = [b.take(rest)], [k[rest]]
+
+    def _release(self) -> None:
+        """Drop what the pings have passed: keep what the carried ensemble and the next file's
+        first pings can still reach."""
+        keep_from = (int(self.carry[0].utc[0]) if self.carry
+                     else (self.last_utc if self.last_utc != NAT else self.lo)) - self.pad
+        self.win.release(keep_from)
+        if self.nav_buf:
+            self.nav_buf = [(f[0][f[0] >= keep_from], f[1][f[0] >= keep_from], f[2][f[0] >= keep_from])
+                            for f in self.nav_buf]
+
+    def result(self) -> ChunkResult:
+        """The chunk's rows and counts."""
+        fixes = (tuple(g.get(dt) for g, dt in zip(self.fixes_out, (np.int64, float, float)))
+                 if self.fixes_out[0].n else None)
+        return ChunkResult(
+            rows=self.acc.result() if self.acc is not None else None, ref_attrs=self.ref_attrs, edit=self.edit,
+            dist=self.dist, align=self.align, nc=None if self.acc is None else self.acc.nc, stats=self.stats,
+            att_counts=self.att_counts, gaps=self.gaps, first_utc=self.first_utc,
+            last_utc=self.last_utc if self.last_utc >= self.lo else NAT, clock_notes=self.clock_notes,
+            pos_notes=self.pos_notes, td_values=self.td_values, has_bt=self.has_bt, used_hdt=self.used_hdt,
+            bad_logs=dict(self.win.bad), fixes=fixes, n_log_reads=self.win.n_reads)
+
+
+def average_chunk(files: list[PD0Span], own_files: list[bool], logs: list[LogSpan], lo: int, hi: int,
+                  opts: AverageOptions, bar=None) -> ChunkResult:
+    """Average the pings with UTC in [lo, hi) (ns) of `files` (sorted by clock), reading the
+    logs of that window as the pings advance.
+
+    Parameters
+    ----------
+    files : list of PD0Span
+        The ENR files that may hold pings of the range, sorted by PC clock.
+    own_files : list of bool
+        The files whose counts this chunk reports (a file read by two chunks is counted once).
+    logs : list of LogSpan
+        All the logs of the cruise.
+    lo, hi : int
+        The UTC range, ns (ensemble boundaries).
+    opts : AverageOptions
+        The options of the run.
+    bar : tqdm progress bar, optional
+        Advanced by the size of each file read.
+
+    Returns
+    -------
+    ChunkResult
+    """
+    pool = log_reader_pool(opts.log_workers)
+    averager = _ChunkAverager(files, logs, lo, hi, opts, pool, bar)
+    try:
+        averager.run(own_files)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+    return averager.result()

@@ -1,0 +1,61 @@
+"""Beam → instrument → earth for single pings, with each ping's own heading, pitch and roll."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from adcpkit.io.transform import beam_matrix, rotation_matrix
+from adcpkit.stages.pings._helpers import PingAverageError
+
+__all__ = ["earth_velocity"]
+
+
+def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignment: float,
+                   use_tilts: bool) -> np.ndarray:
+    """Velocities of single pings in earth coordinates (east, north, up, error).
+
+    Parameters
+    ----------
+    v : numpy.ndarray
+        Velocities (n, [nc,] 4) in the file's coordinates (``attrs["coordinate_system"]``:
+        beam, instrument or earth), m/s.
+    attrs : dict
+        Fixed-leader attributes of the file (coordinate system, beam angle and pattern,
+        orientation, source file).
+    heading : numpy.ndarray
+        Gyro heading of each ping, degrees clockwise from true north.
+    pitch, roll : numpy.ndarray
+        Tilts of each ping, degrees (unused without `use_tilts`).
+    alignment : float, keyword-only
+        Transducer alignment EA, degrees clockwise from the bow to beam 3.
+    use_tilts : bool, keyword-only
+        Rotate by the ping's pitch and roll (gimbal pitch) as well.
+
+    Returns
+    -------
+    numpy.ndarray of float32
+        The same shape as `v`, m/s; earth-coordinate files as recorded (rotated by the
+        acquisition system's heading).
+    """
+    cs = attrs["coordinate_system"]
+    v = np.asarray(v, np.float32)
+    if cs == "earth":
+        return v
+    if cs not in ("beam", "instrument"):
+        raise PingAverageError(f"average_pings reads beam, instrument or earth coordinates; "
+                               f"{attrs.get('source_file')} has {cs!r}")
+    bm = (beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
+          if cs == "beam" else np.eye(4))
+    m = rotation_matrix(np.asarray(heading, float) + alignment, pitch if use_tilts else 0.0,
+                        roll if use_tilts else 0.0, orientation=attrs.get("orientation", "down"),
+                        gimbal_pitch=use_tilts)
+    # beam → instrument → earth in one product per ping: (R_p · B[:3]) applied to the 4 beams;
+    # the error velocity is B[3] of the beams (unrotated)
+    M = np.matmul(m, bm[:3]).astype(np.float32)  # (n, 3, 4)
+    out = np.empty(v.shape, np.float32)
+    if v.ndim == 2:
+        out[:, :3] = np.matmul(M, v[:, :, None])[..., 0]
+    else:
+        out[..., :3] = np.matmul(v, np.swapaxes(M, -1, -2))
+    out[..., 3] = v @ bm[3].astype(np.float32)
+    return out
