@@ -263,6 +263,38 @@ def test_vmdas02_without_logs_warns_missing_navigation():
     assert ds.attrs["n_pings_used"] >= 600 and np.isfinite(ds["u"].values).any()
 
 
+
+def test_option_objects_carry_the_keyword_defaults():
+    """The option objects the internals pass instead of loose keywords (PingEditOptions,
+    HeadingOptions, AverageOptions) default to the defaults of average_pings' keywords, and the
+    editing thresholds resolve by instrument family as edit_defaults does."""
+    import inspect
+
+    from adcpkit.stages.pings import EDIT_DEFAULTS, edit_defaults
+    from adcpkit.stages.pings.attitude import HeadingOptions
+    from adcpkit.stages.pings.editing import PingEditOptions
+    from adcpkit.stages.pings.options import AverageOptions
+
+    kw = {k: p.default for k, p in inspect.signature(average_pings).parameters.items() if p.kind is p.KEYWORD_ONLY}
+    edit = PingEditOptions()
+    assert {name: getattr(edit, name) for name in EDIT_DEFAULTS} == {name: kw[name] for name in EDIT_DEFAULTS}
+    h = HeadingOptions()
+    assert (h.mode, h.gyro, h.attitude_max_gap_s, h.despike_window, h.despike_tol_deg, h.attitude_min_fraction,
+            h.heading_params) == (kw["heading"], kw["gyro"], kw["attitude_max_gap_s"], kw["attitude_despike_window"],
+                                  kw["attitude_despike_tol_deg"], kw["attitude_min_fraction"], kw["heading_params"])
+    opts = AverageOptions()
+    for name in ("ensemble_seconds", "stream_seconds", "ping", "alignment", "use_tilts", "pc_clock_offset",
+                 "max_fix_gap_s", "gap_warn_s", "chunk_pings", "transducer_depth", "cruise_id", "instrument"):
+        assert getattr(opts, name) == kw[name], name
+    for fw, freq in (("23.10", 75), ("16.30", 300), ("5.55", 150)):  # Ocean Surveyor, Workhorse, BroadBand
+        attrs = {"firmware_version": fw, "frequency": freq}
+        family = edit_defaults(attrs)
+        got = edit.resolved(attrs)
+        assert (got.correlation_min, got.error_velocity_max) == (family["correlation_min"], family["error_velocity_max"])
+        mine = PingEditOptions(correlation_min=50, error_velocity_max="0.3").resolved(attrs)
+        assert (mine.correlation_min, mine.error_velocity_max) == (50.0, 0.3)
+    assert got.to_attrs()["ping_edit_reference_bins"] == [2, 20] and got.to_attrs()["ping_edit_sidelobe"] == 1
+
 # ---------------------------------------------------------------------------------------------
 # bounded memory: logs read alongside the pings, decimated streams, chunks over dask workers
 

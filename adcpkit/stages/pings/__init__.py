@@ -66,15 +66,16 @@ A plan from each file's first and last 64 kB: the PC clock and ensemble numbers 
 file, the UTC span and ``$PADCP`` range of every log. ENR files are read one at a time in clock
 order (:func:`adcpkit.io.read_pd0`); for each, the logs holding its ``$PADCP`` tags and the logs
 covering its pings (plus a pad for the fix, gyro and attitude interpolation) are read as compact
-streams (:class:`~adcpkit.stages.pings.logs.LogWindow`) and dropped once the pings have passed them. The attitude despike
-runs on each window, widened until the samples used have half a despike window of samples on
-both sides (or the window reaches the cruise's ends): identical to the despike of the whole
-stream (:func:`~adcpkit.stages.pings.attitude.despike_dh`). Within a file pings are processed in batches of `chunk_pings`, and
-the pings of the last, incomplete ensemble are carried into the next batch (across file
-boundaries). The per-ensemble results go into buffers sized once from the plan. Memory is one
-file, one batch and one log window plus the per-ensemble results, not the cruise. Pings at or
-before the last ping already processed (duplicated across file boundaries) are dropped and
-counted; a time gap longer than `gap_warn_s` between pings (a missing file) gives a
+streams (:class:`~adcpkit.stages.pings.logs.LogWindow`) and dropped once the pings have passed
+them. The attitude despike runs on each window, widened until the samples used have half a
+despike window of samples on both sides (or the window reaches the cruise's ends): identical to
+the despike of the whole stream (:func:`~adcpkit.stages.pings.attitude.despike_dh`). Within a
+file pings are processed in batches of `chunk_pings`, and the pings of the last, incomplete
+ensemble are carried into the next batch (across file boundaries). The per-ensemble results go
+into buffers sized once from the plan. Memory is one file, one batch and one log window plus the
+per-ensemble results, not the cruise. Pings at or before the last ping already processed
+(duplicated across file boundaries) are dropped and counted; a time gap longer than
+`gap_warn_s` between pings (a missing file) gives a
 :class:`~adcpkit.exceptions.CruiseQualityWarning` naming it. A progress bar (tqdm) runs when
 `progress` is True, or by default in a terminal or notebook.
 

@@ -35,9 +35,9 @@ class ChunkResult:
     rows: dict | None  # per-ensemble rows (EnsembleAccumulator.result), None without pings
     ref_attrs: dict | None  # fixed-leader attributes of the chunk's first file
     edit: PingEditOptions | None  # the editing thresholds, family defaults resolved
-    dist: np.ndarray | None  # distance of the bin centres from the transducer, m
-    align: float  # transducer alignment EA used, degrees
-    nc: int | None  # bins
+    cell_distance: np.ndarray | None  # distance of the bin centres from the transducer, m
+    alignment: float  # transducer alignment EA used, degrees clockwise from the bow to beam 3
+    n_cells: int | None  # bins
     stats: dict  # counts of pings read, used, dropped (per kind), with the leader's heading
     att_counts: dict  # counts of attitude samples (ATTITUDE_COUNTS)
     gaps: list  # (last ping before, first ping after) of each gap, ns
@@ -87,8 +87,8 @@ class _ChunkAverager:
         step_ns = opts.stream_ns if opts.stream_ns > 0 else max(int(opts.ping_dt), NS)
         self.n_stream_planned = int(span_ns // step_ns) + self.n_ens_planned
         self.fixes_out = [GrowingArray(self.n_stream_planned) for _ in range(3)]
-        self.ref_attrs = self.edit = self.acc = self.dist = None
-        self.align = 0.0
+        self.ref_attrs = self.edit = self.acc = self.cell_distance = None
+        self.alignment = 0.0
         self.carry: list[PingBatch] = []
         self.carry_k: list[np.ndarray] = []
         self.last_utc = lo - 1 if lo > -WIDE else NAT
@@ -176,8 +176,8 @@ class _ChunkAverager:
         opts = self.opts
         self.ref_attrs = dict(fp.attrs)
         self.edit = opts.edit.resolved(self.ref_attrs)
-        self.dist = fp.cell_distance
-        self.align = (float(self.ref_attrs.get("heading_alignment", 0.0)) if opts.alignment is None
+        self.cell_distance = fp.cell_distance
+        self.alignment = (float(self.ref_attrs.get("heading_alignment", 0.0)) if opts.alignment is None
                       else float(opts.alignment))
         self.acc = EnsembleAccumulator(fp.n_cells, opts, self.edit, self.n_ens_planned, self.n_stream_planned)
 
@@ -252,7 +252,7 @@ class _ChunkAverager:
         g, n_leader = gyro_at_pings(t, sel.heading, hdt)
         self.stats["n_leader_heading_pings"] += n_leader
         dh = dh_at_pings(t, att.t, att.dh, att.ref, self.opts.heading.attitude_max_gap_s)
-        b = process_pings(sel, t, g, dh, attrs=attrs, cell_distance=self.dist, alignment=self.align,
+        b = process_pings(sel, t, g, dh, attrs=attrs, cell_distance=self.cell_distance, alignment=self.alignment,
                           use_tilts=bool(self.opts.use_tilts), edit=self.edit)
         self.stats["n_pings_used"] += int(t.size)
         self.carry.append(b)
@@ -292,7 +292,8 @@ class _ChunkAverager:
                  if self.fixes_out[0].n else None)
         return ChunkResult(
             rows=self.acc.result() if self.acc is not None else None, ref_attrs=self.ref_attrs, edit=self.edit,
-            dist=self.dist, align=self.align, nc=None if self.acc is None else self.acc.nc, stats=self.stats,
+            cell_distance=self.cell_distance, alignment=self.alignment,
+            n_cells=None if self.acc is None else self.acc.nc, stats=self.stats,
             att_counts=self.att_counts, gaps=self.gaps, first_utc=self.first_utc,
             last_utc=self.last_utc if self.last_utc >= self.lo else NAT, clock_notes=self.clock_notes,
             pos_notes=self.pos_notes, td_values=self.td_values, has_bt=self.has_bt, used_hdt=self.used_hdt,

@@ -71,7 +71,8 @@ def join_chunks(parts: list[ChunkResult], opts: AverageOptions) -> ChunkResult:
     fx = [q.fixes for q in parts if q.fixes is not None and q.fixes[0].size]
     first = got[0]
     return ChunkResult(
-        rows=R, ref_attrs=ref_attrs, edit=first.edit, dist=first.dist, align=first.align, nc=first.nc,
+        rows=R, ref_attrs=ref_attrs, edit=first.edit, cell_distance=first.cell_distance, alignment=first.alignment,
+        n_cells=first.n_cells,
         stats={key: sum(q.stats[key] for q in parts) for key in parts[0].stats},
         att_counts={key: sum(q.att_counts[key] for q in parts) for key in parts[0].att_counts},
         gaps=gaps, first_utc=next((q.first_utc for q in parts if q.first_utc != NAT), NAT), last_utc=prev_last,
@@ -133,7 +134,8 @@ def _ensemble_variables(R: dict, t_start: np.ndarray, min_fraction: float) -> di
             "platform_orientation", comment=f"circular mean over the pings with an accurate heading; "
                                             f"NaN where fewer than {min_fraction:.0%} have one")),
         "heading_attitude_fraction": ("time", frac, cf_attrs("1", "fraction of pings with an accurate heading")),
-        "ping_dh": ("time", ping_dh, cf_attrs("degree", "mean per-ping heading correction dh = gyro - accurate heading over the pings that have one")),
+        "ping_dh": ("time", ping_dh, cf_attrs(
+            "degree", "mean per-ping heading correction dh = gyro - accurate heading over the pings that have one")),
         "n_pings": ("time", n_p.astype(np.int32), cf_attrs("1", "pings in the ensemble")),
         "n_bt_pings": ("time", R["nbt"].astype(np.int32), cf_attrs("1", "accepted bottom-track pings in the ensemble")),
         "n_accepted": ("time", R["codes"][:, 0].astype(np.int32), cf_attrs("1", "accepted ping-bins in the ensemble")),
@@ -179,7 +181,8 @@ def _stream_variables(R: dict, fix, stream_seconds: float) -> tuple[dict, dict]:
     if fix is not None:
         coords["fix_time"] = ("fix_time", fix[0].astype("datetime64[ns]"), cf_attrs(
             None, "time of GPS fix (UTC)", "time", comment=fix_note))
-        data["fix_lon"] = ("fix_time", fix[1], cf_attrs("degrees_east", "longitude of GPS fix (unwrapped)", "longitude"))
+        data["fix_lon"] = ("fix_time", fix[1], cf_attrs("degrees_east", "longitude of GPS fix (unwrapped)",
+                                                         "longitude"))
         data["fix_lat"] = ("fix_time", fix[2], cf_attrs("degrees_north", "latitude of GPS fix", "latitude"))
     at_t = R["att_t"]
     if at_t.size:
@@ -187,7 +190,8 @@ def _stream_variables(R: dict, fix, stream_seconds: float) -> tuple[dict, dict]:
         level = ("at each ping with a valid dh" if stream_seconds <= 0 else
                  f"mean over blocks of {stream_seconds:g} s of the pings of an ensemble, where at least "
                  "half the block's pings have a valid dh (stream_seconds)")
-        coords["attitude_time"] = ("attitude_time", at_t.astype("datetime64[ns]"), cf_attrs(None, "time of heading sample (UTC)", "time"))
+        coords["attitude_time"] = ("attitude_time", at_t.astype("datetime64[ns]"),
+                                   cf_attrs(None, "time of heading sample (UTC)", "time"))
         data["attitude_heading"] = ("attitude_time", (at_g - at_dh) % 360.0, cf_attrs(
             "degree", "GPS-attitude heading at the ping, clockwise from true north", "platform_orientation",
             comment="QC-passing, despiked attitude dh interpolated to the ping time, subtracted from "
@@ -217,7 +221,7 @@ def _attributes(c: ChunkResult, opts: AverageOptions, *, order: list[Path], nmea
         "position_source": pos_desc,
         "pc_clock_offset_source": "; ".join(sorted(c.clock_notes)),
         "instrument_coordinate_system": str(c.ref_attrs.get("coordinate_system")),
-        "heading_alignment_ea": c.align,
+        "heading_alignment_ea": c.alignment,
         "ping_interval_s": float(opts.ping_dt / 1e9),
         "n_gaps": len(c.gaps),
         "n_bad_log_lines": int(sum(c.bad_logs.values())),
@@ -294,7 +298,8 @@ def _velocity_variables(R: dict, dh_k: np.ndarray, mode: str, has_bt: bool) -> d
                   cf_attrs("percent", "percent good pings", comment="accepted pings / pings in the ensemble"))
     if has_bt:
         data["bt_u"] = ("time", bt_mean.real, cf_attrs("m s-1", "eastward ship velocity over ground from bottom track"))
-        data["bt_v"] = ("time", bt_mean.imag, cf_attrs("m s-1", "northward ship velocity over ground from bottom track"))
+        data["bt_v"] = ("time", bt_mean.imag, cf_attrs("m s-1",
+                                                       "northward ship velocity over ground from bottom track"))
         data["bt_depth"] = ("time", np.where(R["nbt"] > 0, R["btd"], np.nan), cf_attrs(
             "m", "water depth from bottom track, below transducer", "sea_floor_depth_below_sea_surface"))
     return data
@@ -334,9 +339,11 @@ def cruise_from_chunks(parts: list[ChunkResult], opts: AverageOptions, *, order:
         float(np.median(c.td_values)) if c.td_values else 0.0)
     coords = {
         "time": ("time", t_end.astype("datetime64[ns]"), cf_attrs(None, "end time of ensemble (UTC)", "time")),
-        "depth_cell": ("depth_cell", np.arange(1, c.nc + 1, dtype=np.int32), cf_attrs("1", "depth cell (bin) number, 1-based")),
+        "depth_cell": ("depth_cell", np.arange(1, c.n_cells + 1, dtype=np.int32),
+                       cf_attrs("1", "depth cell (bin) number, 1-based")),
     }
-    data["depth"] = ("depth_cell", depth_td + c.dist, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
+    data["depth"] = ("depth_cell", depth_td + c.cell_distance,
+                     cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
     pos = _positions(R, contiguous)
     for name, long in (("lon", "longitude at ensemble end (unwrapped)"), ("lat", "latitude at ensemble end"),
                        ("lon_start", "longitude at ensemble start (unwrapped)"),
