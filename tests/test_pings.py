@@ -263,6 +263,38 @@ def test_vmdas02_without_logs_warns_missing_navigation():
     assert ds.attrs["n_pings_used"] >= 600 and np.isfinite(ds["u"].values).any()
 
 
+
+def test_option_objects_carry_the_keyword_defaults():
+    """The option objects the internals pass instead of loose keywords (PingEditOptions,
+    HeadingOptions, AverageOptions) default to the defaults of average_pings' keywords, and the
+    editing thresholds resolve by instrument family as edit_defaults does."""
+    import inspect
+
+    from adcpkit.stages.pings import EDIT_DEFAULTS, edit_defaults
+    from adcpkit.stages.pings.attitude import HeadingOptions
+    from adcpkit.stages.pings.editing import PingEditOptions
+    from adcpkit.stages.pings.options import AverageOptions
+
+    kw = {k: p.default for k, p in inspect.signature(average_pings).parameters.items() if p.kind is p.KEYWORD_ONLY}
+    edit = PingEditOptions()
+    assert {name: getattr(edit, name) for name in EDIT_DEFAULTS} == {name: kw[name] for name in EDIT_DEFAULTS}
+    h = HeadingOptions()
+    assert (h.mode, h.gyro, h.attitude_max_gap_s, h.despike_window, h.despike_tol_deg, h.attitude_min_fraction,
+            h.heading_params) == (kw["heading"], kw["gyro"], kw["attitude_max_gap_s"], kw["attitude_despike_window"],
+                                  kw["attitude_despike_tol_deg"], kw["attitude_min_fraction"], kw["heading_params"])
+    opts = AverageOptions()
+    for name in ("ensemble_seconds", "stream_seconds", "ping", "alignment", "use_tilts", "pc_clock_offset",
+                 "max_fix_gap_s", "gap_warn_s", "chunk_pings", "transducer_depth", "cruise_id", "instrument"):
+        assert getattr(opts, name) == kw[name], name
+    for fw, freq in (("23.10", 75), ("16.30", 300), ("5.55", 150)):  # Ocean Surveyor, Workhorse, BroadBand
+        attrs = {"firmware_version": fw, "frequency": freq}
+        family = edit_defaults(attrs)
+        got = edit.resolved(attrs)
+        assert (got.correlation_min, got.error_velocity_max) == (family["correlation_min"], family["error_velocity_max"])
+        mine = PingEditOptions(correlation_min=50, error_velocity_max="0.3").resolved(attrs)
+        assert (mine.correlation_min, mine.error_velocity_max) == (50.0, 0.3)
+    assert got.to_attrs()["ping_edit_reference_bins"] == [2, 20] and got.to_attrs()["ping_edit_sidelobe"] == 1
+
 # ---------------------------------------------------------------------------------------------
 # bounded memory: logs read alongside the pings, decimated streams, chunks over dask workers
 
@@ -274,11 +306,14 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
 
     Synthetic streams (1 Hz attitude with spikes, 1 Hz HDT) split into 8 "logs" of 10 min; a
     small despike window (41 samples) so the context crosses log boundaries."""
-    from adcpkit.stages import pings as P
+    from adcpkit.stages.pings import despike_dh
+    from adcpkit.stages.pings import logs as pings_logs
+    from adcpkit.stages.pings.plan import LogSpan
 
+    NS = 1_000_000_000
     rng = np.random.default_rng(3)
     t0 = np.datetime64("2024-05-30T00:00:00", "ns").astype(np.int64)
-    t = t0 + np.arange(4800, dtype=np.int64) * P._NS
+    t = t0 + np.arange(4800, dtype=np.int64) * NS
     gyro = (40.0 + 30.0 * np.sin(np.arange(t.size) / 900.0)) % 360.0
     dh = 1.2 + 0.6 * np.sin(np.arange(t.size) / 300.0) + rng.normal(0, 0.05, t.size)
     spikes = rng.choice(t.size, 60, replace=False)
@@ -297,23 +332,24 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
         name = Path(f"log{i}.N2R")
         logs[name] = ({"hdt": (t[s], gyro[s]),
                        "attitude": {"kind": "posmv", "t": t[s][a], "heading": acc[s][a], "valid": valid[s][a]}}, 0)
-        spans.append(P._LogSpan(name, int(t[s][0]), int(t[s][-1]), None, None))
-    monkeypatch.setattr(P, "_log_streams", lambda path: logs[path])
+        spans.append(LogSpan(name, int(t[s][0]), int(t[s][-1]), None, None))
+    # LogWindow reads each log through logs.log_streams: the synthetic streams instead
+    monkeypatch.setattr(pings_logs, "log_streams", lambda path: logs[path])
     # the whole stream
-    whole = P._merge_streams([logs[s.path][0] for s in spans])
+    whole = pings_logs.merge_streams([logs[s.path][0] for s in spans])
     at = whole["attitude"]
     g = interp_circular_deg(at["t"], whole["hdt"][0], whole["hdt"][1], max_gap_s=5.0)
     d = adcpkit.stages.heading.wrap_deg(g - at["heading"])
     ok = at["valid"] & np.isfinite(d)
-    spike, ref = P.despike_dh(at["t"][ok], d[ok], 41, 1.0)
+    spike, ref = despike_dh(at["t"][ok], d[ok], 41, 1.0)
     assert spike.sum() >= 40 and spike[np.searchsorted(at["t"][ok], t[2150])]
     t_all, d_all = at["t"][ok][~spike], adcpkit.stages.heading.wrap_deg(d[ok][~spike] - ref)
     for lo_i, hi_i in ((0, 300), (590, 1250), (2140, 2200), (2300, 3700), (4500, 4799), (1000, 4000)):
-        win = P._LogWindow(spans)
+        win = pings_logs.LogWindow(spans)
         lo, hi = int(t[lo_i]), int(t[hi_i])
-        win.ensure_time(lo - 60 * P._NS, hi + 60 * P._NS)
+        win.ensure_time(lo - 60 * NS, hi + 60 * NS)
         tw, dw, rw, _ = win.despiked(lo, hi, (lo, hi), 41, 1.0, 5.0)
-        sel = (t_all >= lo - 5 * P._NS) & (t_all <= hi + 5 * P._NS)
+        sel = (t_all >= lo - 5 * NS) & (t_all <= hi + 5 * NS)
         np.testing.assert_array_equal(tw, t_all[sel])
         np.testing.assert_array_equal(adcpkit.stages.heading.wrap_deg(dw + rw - ref), d_all[sel])
 
