@@ -7,6 +7,8 @@ with the ensemble-level attitude ``dh = wrap(heading − heading_attitude)`` whe
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import io
 import warnings
 
@@ -32,6 +34,9 @@ from adcpkit.stages.watertrack import (
     watertrack_events,
     watertrack_statistics,
 )
+from adcpkit.stages.watertrack.editing import edit_mask
+from adcpkit.stages.watertrack.events import find_events
+from adcpkit.stages.watertrack.options import EditOptions, EventOptions
 
 T_ENS = 300.0
 
@@ -263,6 +268,45 @@ def test_window_rejects_gaps_and_bad_parameters(synthetic):
     ev7 = watertrack_events(synthetic, n_refs=7, i_ref=(1, 2, 5, 6))
     assert ev7.sizes["event"] == 30
     np.testing.assert_allclose(ev7["amp"].values, 0.98, atol=1e-4)
+
+
+def test_public_signatures_are_the_option_objects():
+    """The keyword signatures (which adcpkit.chain.calibration routes parameters by) list the
+    fields of EventOptions and EditOptions in order with their defaults; watertrack_calibration
+    has every event option but max_fix_gap_s."""
+    def keywords(func):
+        return [(p.name, p.default) for p in inspect.signature(func).parameters.values()
+                if p.kind is p.KEYWORD_ONLY]
+
+    event = [(f.name, f.default) for f in dataclasses.fields(EventOptions)]
+    edit = [(f.name, f.default) for f in dataclasses.fields(EditOptions)]
+    assert keywords(watertrack_events) == event
+    assert keywords(edit_points) == edit
+    assert keywords(watertrack_statistics) == edit + [("selection", "all points")]
+    cal = keywords(watertrack_calibration)
+    assert [p for p in cal if p[0] in dict(event)] == [p for p in event if p[0] != "max_fix_gap_s"]
+    assert [p for p in cal if p[0] in dict(edit)] == edit
+    assert {p[0] for p in cal} - set(dict(event)) - set(dict(edit)) == {"average_seconds", "source_max", "time_range"}
+
+
+def test_option_objects_check_and_resolve(synthetic):
+    """EventOptions checks its values when made (the errors of watertrack_events) and resolves
+    the defaults that depend on others; EditOptions keeps its bounds as tuples; both frozen."""
+    opts = EventOptions(n_refs=7, i_ref=[1, 2, 5, 6])
+    assert opts.sets == (1, 2, 5, 6) and opts.fixes_needed == 7 and opts.fix_gap_s == 360.0
+    assert EventOptions(dtmax=400.0, min_n_fixes=5).fix_gap_s == 400.0
+    for bad, match in [({"n_refs": 8}, "odd"), ({"i_ref": (0, 3, 6, 8)}, "i_ref"),
+                       ({"use_shifted_times": "maybe"}, "use_shifted_times"), ({"shift_step_s": 0.0}, "shift grid"),
+                       ({"schuler_correction": "yes"}, "schuler_correction"),
+                       ({"schuler_damping_hours": 0.0}, "schuler_damping_hours")]:
+        with pytest.raises(ValueError, match=match):
+            EventOptions(**bad)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        opts.n_refs = 9
+    assert EditOptions(clip_u=[-5.0, 5.0]).clip_u == (-5.0, 5.0)
+    ev = watertrack_events(synthetic, n_refs=7, i_ref=(1, 2, 5, 6))
+    xr.testing.assert_identical(find_events(synthetic, opts), ev)
+    np.testing.assert_array_equal(edit_mask(ev, EditOptions(clip_var=0.01)), edit_points(ev, clip_var=0.01))
 
 
 def test_steady_threshold_rejects_ramps_spilling_into_the_sets():

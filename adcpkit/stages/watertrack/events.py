@@ -93,14 +93,14 @@ def watertrack_events(
         Prior phase, degrees counter-clockwise (e.g. the previous cruise's value): phases are
         kept within ±180° of it, then of their median (pitfall 9). Default 0.
     var_scale : {"median", "none"} or complex, keyword-only
-        Factor z_v applied to ``U_R`` in the window variance (module docstring): "median"
+        Factor z_v applied to ``U_R`` in the window variance (package docstring): "median"
         (default, adcpkit) the median ratio of the events; "none" the timslip definition
         ``Q = V + S``; or a given complex factor ``A·e^{iφ}``.
     max_fix_gap_s : float, keyword-only
         Longest fix interval to interpolate positions across, s (default `dtmax`).
     schuler_correction : "auto" or bool, keyword-only
         Predict each event's Schuler deflection of the gyro-only phase (``ph_schuler``, unit
-        gain, module docstring "Gyro-only cruises"): "auto" (default) when the cruise carries
+        gain, package docstring "Gyro-only cruises"): "auto" (default) when the cruise carries
         no ``heading_correction`` (gyro only), True always, False never (CODAS).
     schuler_damping_hours : float, keyword-only
         e-folding time of the predicted Schuler oscillation, hours (default 1.5, method notes

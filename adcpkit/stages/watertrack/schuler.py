@@ -14,7 +14,7 @@ __all__ = ["SCHULER_GAIN_PRIOR", "SCHULER_PERIOD_S", "SCHULER_DAMPING_HOURS", "s
 
 #: Prior of the gyro's Schuler gain K for the gyro-only correction (method notes §9.3: K = 1 is a
 #: compass whose transient peak equals the steady-state change of steaming error; badly tuned
-#: gyros reach K ≈ 2.5-3), [ASSUMPTION] mean and sd: weak, so that the data decide (module
+#: gyros reach K ≈ 2.5-3), [ASSUMPTION] mean and sd: weak, so that the data decide (package
 #: docstring "Gyro-only cruises").
 SCHULER_GAIN_PRIOR = (1.0, 2.0)
 #: Schuler period (s) and damping e-folding time (h) of the predicted deflection (method notes
