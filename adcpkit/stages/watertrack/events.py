@@ -17,11 +17,11 @@ from adcpkit.core.timeutil import dday_from_time
 from adcpkit.exceptions import CalibrationQualityWarning
 from adcpkit.stages.heading import wrap_deg
 from adcpkit.stages.watertrack.cal_table import EVENT_ATTRS, empty_events
-from adcpkit.stages.watertrack.gps import FixPositions, set_velocity
+from adcpkit.stages.watertrack.gps import FixPositions, ground_velocity_of_set
 from adcpkit.stages.watertrack.options import EventOptions, options_from
 from adcpkit.stages.watertrack.schuler import SCHULER_GAIN_PRIOR, SCHULER_PERIOD_S, schuler_phase
 from adcpkit.stages.watertrack.timeshift import best_time_shift, variance_scale, window_variance
-from adcpkit.stages.watertrack.windows import SetMeans, non_overlapping, search_windows
+from adcpkit.stages.watertrack.windows import SetMeans, search_windows, select_non_overlapping
 
 __all__ = ["watertrack_events", "find_events", "MIN_HDG_SE_ENSEMBLES"]
 
@@ -135,7 +135,7 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
     n = int(options.n_refs)
     do_schuler = (("heading_correction" not in cruise) if options.schuler_correction == "auto"
                   else bool(options.schuler_correction))
-    attrs = event_attrs(cruise, options, do_schuler)
+    attrs = attrs_from_options(cruise, options, do_schuler)
 
     ref = reference_layer(cruise, bins=tuple(options.reference_bins), pg_min=options.pg_min)
     UR = ref["u_ship_water"].values + 1j * ref["v_ship_water"].values
@@ -155,13 +155,13 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
     lon_e, lat_e = positions(t)
     fix_ok = np.isfinite(lon_e) & np.isfinite(lat_e)
     windows = search_windows(t, UR, length, fix_ok, SetMeans(UR, length, np.isfinite(UR)), options)
-    K = non_overlapping(windows.candidate, n)
+    K = select_non_overlapping(windows.candidate, n)
     if K.size == 0:
         return empty_events(attrs)
 
     idx = K[:, None] + np.arange(n)                     # (n_ev, n)
     dU_R = windows.after[K] - windows.before[K]
-    estimates, z_var = event_estimates(positions, t[idx], UR[idx], dU_R, options)
+    estimates, z_var = estimate_events(positions, t[idx], UR[idx], dU_R, options)
     attrs["var_scale_amplitude"] = float(abs(z_var))
     attrs["var_scale_phase_deg"] = float(np.rad2deg(np.angle(z_var)))
     heading = heading_columns(cruise, idx)
@@ -201,7 +201,7 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
     return ev
 
 
-def event_attrs(cruise: xr.Dataset, options: EventOptions, do_schuler: bool) -> dict:
+def attrs_from_options(cruise: xr.Dataset, options: EventOptions, do_schuler: bool) -> dict:
     """The attrs of an events Dataset: the cruise's id and yearbase and the options."""
     o = options
     attrs = {
@@ -225,7 +225,7 @@ def event_attrs(cruise: xr.Dataset, options: EventOptions, do_schuler: bool) -> 
     return attrs
 
 
-def event_estimates(positions: FixPositions, tw: np.ndarray, UR_w: np.ndarray, dU_R: np.ndarray,
+def estimate_events(positions: FixPositions, tw: np.ndarray, UR_w: np.ndarray, dU_R: np.ndarray,
                     options: EventOptions) -> tuple[dict, complex]:
     """The time shift, variances, GPS jump, amplitude and phase of every event (§5.5, §5.6).
 
@@ -264,7 +264,7 @@ def event_estimates(positions: FixPositions, tw: np.ndarray, UR_w: np.ndarray, d
         d_est = dt_best
     else:
         d_est = np.full(tw.shape[0], float(use))
-    dU_G = set_velocity(positions, tw, r0, r1, d_est) - set_velocity(positions, tw, l0, l1, d_est)
+    dU_G = ground_velocity_of_set(positions, tw, r0, r1, d_est) - ground_velocity_of_set(positions, tw, l0, l1, d_est)
     with np.errstate(invalid="ignore", divide="ignore"):
         z = dU_G / dU_R
     ph = prior + wrap_deg(np.rad2deg(np.angle(z)) - prior)

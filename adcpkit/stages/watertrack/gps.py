@@ -9,7 +9,7 @@ import xarray as xr
 
 from adcpkit.core.navigation import displacement_m
 
-__all__ = ["FixPositions", "velocity_between", "set_velocity"]
+__all__ = ["FixPositions", "velocity_between", "ground_velocity_of_set"]
 
 
 class FixPositions:
@@ -59,7 +59,7 @@ def velocity_between(lon1, lat1, lon2, lat2, dt_s):
     return (dx + 1j * dy) / dt_s
 
 
-def set_velocity(positions: FixPositions, tw: np.ndarray, a: int, b: int, shift_s) -> np.ndarray:
+def ground_velocity_of_set(positions: FixPositions, tw: np.ndarray, a: int, b: int, shift_s) -> np.ndarray:
     """Mean ship velocity over ground of the set ``a..b`` of each window, m/s (complex).
 
     From the end position of ensemble ``a − 1`` (the start of ensemble ``a``) to the end of

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adcpkit.stages.watertrack.gps import FixPositions, set_velocity, velocity_between
+from adcpkit.stages.watertrack.gps import FixPositions, ground_velocity_of_set, velocity_between
 
 __all__ = ["variance_scale", "window_variance", "best_time_shift"]
 
@@ -41,7 +41,9 @@ def variance_scale(var_scale, positions: FixPositions, tw: np.ndarray, sets: tup
             return 1.0 + 0j
         if var_scale == "median":
             with np.errstate(invalid="ignore", divide="ignore"):
-                z0 = (set_velocity(positions, tw, r0, r1, 0.0) - set_velocity(positions, tw, l0, l1, 0.0)) / dU_R
+                dU_G0 = (ground_velocity_of_set(positions, tw, r0, r1, 0.0)
+                         - ground_velocity_of_set(positions, tw, l0, l1, 0.0))
+                z0 = dU_G0 / dU_R
             z0 = z0[np.isfinite(z0)]
             if z0.size:
                 arg0 = np.deg2rad(phase_prior_deg) + np.angle(z0 * np.exp(-1j * np.deg2rad(phase_prior_deg)))

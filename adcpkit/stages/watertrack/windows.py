@@ -16,7 +16,7 @@ from adcpkit.stages.heading import wrap_deg
 if TYPE_CHECKING:
     from adcpkit.stages.watertrack.options import EventOptions
 
-__all__ = ["window_indices", "check_window", "SetMeans", "WindowSearch", "search_windows", "non_overlapping"]
+__all__ = ["window_indices", "check_window", "SetMeans", "WindowSearch", "search_windows", "select_non_overlapping"]
 
 
 def _is_window_length(n_refs) -> bool:
@@ -195,7 +195,7 @@ def search_windows(t, UR, length, fix_ok, means: SetMeans, options: EventOptions
                         speed_after=sa, course_change=dcourse, candidate=candidate)
 
 
-def non_overlapping(candidate: np.ndarray, n_refs: int) -> np.ndarray:
+def select_non_overlapping(candidate: np.ndarray, n_refs: int) -> np.ndarray:
     """Start indices of the accepted events: greedy in time, the search jumps ahead `n_refs`
     ensembles after each (no overlapping events; the only loop of the event search)."""
     accepted = []
