@@ -149,7 +149,7 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
         warnings.warn(f"median ensemble length {np.nanmedian(length):.0f} s is short for the water-track "
                       f"window (dtmax {options.dtmax:g} s assumes 5-min ensembles); average first with "
                       "adcpkit.core.averaging.average_ensembles(cruise, 300) (pitfall 15)",
-                      CalibrationQualityWarning, stacklevel=3)
+                      CalibrationQualityWarning, stacklevel=3)  # the caller of the public function
 
     positions = FixPositions(fixes_from_cruise(cruise), t0_ns, options.fix_gap_s)
     lon_e, lat_e = positions(t)
