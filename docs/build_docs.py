@@ -24,6 +24,9 @@ ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))
 from adcpkit.chain.config import NOTEBOOKS  # noqa: E402  (the default chain, 01-05: one list)
 
+sys.path.insert(0, str(DOCS))
+from api_pages import write_pages  # noqa: E402  (one API page per subpackage, from the package tree)
+
 
 def executed_notebooks(sample: str, tmp: Path) -> Path:
     """Run the chain on a sample with figures inline in the notebooks; return its notebooks/."""
@@ -46,6 +49,7 @@ def build(out: Path, *, sample: str = "modern", run_dir: Path | None = None, qui
         tmp = Path(tmp)
         src = tmp / "src"
         shutil.copytree(DOCS, src, ignore=shutil.ignore_patterns("_build", "__pycache__"))
+        write_pages(src / "api")
         nbs = (Path(run_dir) / "notebooks") if run_dir else executed_notebooks(sample, tmp)
         (src / "notebooks").mkdir(exist_ok=True)
         for name in NOTEBOOKS:

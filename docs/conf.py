@@ -23,7 +23,7 @@ extensions = [
 ]
 
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "build_docs.py", "**.ipynb_checkpoints"]
+exclude_patterns = ["_build", "build_docs.py", "api_pages.py", "**.ipynb_checkpoints"]
 master_doc = "index"
 
 # notebooks are rendered from an executed run (build_docs.py copies them into notebooks/);
@@ -53,7 +53,7 @@ def _module_headings_to_paragraphs(app, what, name, obj, options, lines):
     i = 0
     while i < len(lines) - 1:
         title, rule = lines[i].strip(), lines[i + 1].strip()
-        if title and rule and set(rule) <= set("-=~^") and len(rule) >= len(title):
+        if title and len(rule) >= 3 and set(rule) <= set("-=~^") and len(rule) >= len(title) // 2:
             lines[i:i + 2] = [f"**{title}**", ""]
         i += 1
 

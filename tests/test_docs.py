@@ -17,6 +17,32 @@ def _build_docs():
     return module
 
 
+def _api_pages():
+    spec = importlib.util.spec_from_file_location("api_pages", ROOT / "docs" / "api_pages.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_api_pages_cover_every_subpackage(tmp_path):
+    """Every public package of adcpkit has an API page, listed in the index, and every public
+    module is on its package's page (the pages are generated from the package tree)."""
+    api = _api_pages()
+    pages = api.write_pages(tmp_path)
+    index = pages[0].read_text()
+    packages = api.subpackages()
+    assert {"adcpkit.core", "adcpkit.io", "adcpkit.stages", "adcpkit.chain", "adcpkit.report", "adcpkit.ui",
+            "adcpkit.simulate", "adcpkit.stages.heading", "adcpkit.stages.pings"} <= set(packages)
+    for package in packages:
+        assert f"\n{package}\n" in index, package
+        text = (tmp_path / f"{package}.md").read_text()
+        for module in api.modules_of(package):
+            assert f".. automodule:: {module}" in text, module
+    assert "adcpkit.core.geodesy" in (tmp_path / "adcpkit.core.md").read_text()
+    assert "adcpkit.stages.offset" in (tmp_path / "adcpkit.stages.md").read_text()
+    assert ".. automodule:: adcpkit.exceptions" in (tmp_path / "adcpkit.md").read_text()
+
+
 def test_docs_build_with_warnings_as_errors(modern_run, tmp_path):
     _, run_dir, _ = modern_run
     out = _build_docs().build(tmp_path / "html", run_dir=run_dir, quiet=True)
@@ -24,6 +50,11 @@ def test_docs_build_with_warnings_as_errors(modern_run, tmp_path):
     for page in ("calibration", "configuration", "data-model", "api/index",
                  *(f"notebooks/{name}" for name in _build_docs().NOTEBOOKS)):
         assert f'href="{page}.html"' in index, page  # every notebook of the default chain
+    api_pages = _api_pages()
+    for package in api_pages.subpackages():  # one page per subpackage, every public module on it
+        page = (out / "api" / f"{package}.html").read_text()
+        for module in api_pages.modules_of(package):
+            assert module in page, (package, module)
     api = (out / "api" / "adcpkit.stages.watertrack.html").read_text()
     assert "watertrack_calibration" in api and "Parameters" in api
     nb = (out / "notebooks" / "02_bottom_track.html").read_text()
