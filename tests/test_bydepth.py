@@ -86,10 +86,10 @@ def test_default_layers(modern_sim):
 
 
 def test_figure(constant):
-    from adcpkit.report import plot
+    from adcpkit.report import figures
 
     r, _ = constant
-    fig = plot.calibration_by_depth(r)
+    fig = figures.calibration_by_depth_figure(r)
     ax_a, ax_p = fig.axes[:2]
     assert ax_a.get_ylim()[0] > ax_a.get_ylim()[1]  # depth down
     assert "amplitude" in ax_a.get_xlabel() and "phase" in ax_p.get_xlabel()

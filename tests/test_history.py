@@ -1,4 +1,5 @@
-"""Calibration history across cruises (adcpkit.stages.history) and the ``history`` CLI.
+"""Calibration history across cruises (adcpkit.stages.history), its files (adcpkit.report.history)
+and the ``history`` CLI.
 
 Eight short simulated cruises of one ship (modern preset, 1 day each, 30 days apart), each
 calibrated by the real ``calibrate()``; the transducer is turned by 1° after the fourth cruise.
@@ -19,6 +20,8 @@ import xarray as xr
 
 import adcpkit
 from adcpkit.exceptions import CalibrationQualityWarning
+from adcpkit.report.codas import adcpcal_text, btcaluv_text
+from adcpkit.report.history import history_markdown, write_history
 from adcpkit.stages.history import calibration_history, change_points, read_adcpcal_out, summary_from_result
 from adcpkit.stages.watertrack import watertrack_calibration
 from adcpkit.ui.cli import main
@@ -75,8 +78,33 @@ def test_outputs_and_cli(runs, tmp_path, capsys):
     assert main(["history", str(tmp_path / "nothing"), "--out", str(out)]) == 2
 
 
+def test_write_history_and_markdown(runs, tmp_path):
+    """write_history: the three tables and a PNG and PDF per instrument, the paths returned; the
+    Markdown has one row per cruise, the jump marked on the first cruise after it."""
+    _, dirs = runs
+    hist = calibration_history(dirs)
+    written = write_history(hist, tmp_path / "new" / "hist")
+    names = [p.name for p in written]
+    assert names == ["calibration_history.csv", "calibration_history.md", "calibration_history.nc",
+                     "calibration_history_R_V_Simulated_os75nb.png", "calibration_history_R_V_Simulated_os75nb.pdf"]
+    assert all(p.exists() for p in written)
+    md = history_markdown(hist)
+    assert (tmp_path / "new" / "hist" / "calibration_history.md").read_text() == md
+    lines = md.splitlines()
+    assert lines[0] == ("| cruise | platform | instrument | start UTC | end UTC | A | SE(A) | φ (°) | SE(φ) | methods "
+                        "| check | jump |")
+    assert lines[1] == "|" + "---|" * 12
+    rows = lines[2:10]
+    assert [r.split(" | ")[0] for r in rows] == [f"| ship{k:02d}" for k in range(8)]
+    assert rows[4].endswith(" | φ |") and all(r.endswith(" |  |") for i, r in enumerate(rows) if i != 4)
+    t = hist.table
+    assert f" | {t['amplitude'].iloc[0]:.4f} | {t['amplitude_se'].iloc[0]:.4f} | {t['phase_deg'].iloc[0]:.3f} | " in rows[0]
+    assert lines[-1] == ("Jumps: change-point test per instrument, false-alarm rate 0.01 per test; systematic floors "
+                         "0.1° and 0.001.")
+
+
 def test_codas_file_from_our_writer(tmp_path, modern_sim):
-    """An adcpcal.out block written by WaterTrackResult.adcpcal_text() joins the history."""
+    """An adcpcal.out block written by adcpkit.report.codas.adcpcal_text() joins the history."""
     ds, _ = modern_sim
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationQualityWarning)
@@ -84,7 +112,7 @@ def test_codas_file_from_our_writer(tmp_path, modern_sim):
     f = tmp_path / "KM2401" / "proc" / "os75nb" / "cal" / "watertrk" / "adcpcal.out"
     f.parent.mkdir(parents=True)
     f.write_text("old block\n ADCP watertrack calibration\nNumber of edited points:   1 out of   1\n"
-                 + wt.adcpcal_text())
+                 + adcpcal_text(wt))
     row = read_adcpcal_out(f, yearbase=2024)
     assert row["cruise_id"] == "KM2401" and row["instrument"] == "os75nb"
     assert row["amplitude"] == pytest.approx(wt.amplitude, abs=1e-4)
@@ -123,7 +151,7 @@ def test_notebook_05_calibration_history(runs, tmp_path):
 
 
 def test_btcaluv_file_from_our_writer(tmp_path, modern_sim):
-    """A btcaluv.out block written by BottomTrackResult.btcaluv_text() joins the history."""
+    """A btcaluv.out block written by adcpkit.report.codas.btcaluv_text() joins the history."""
     from adcpkit.stages.bottomtrack import bottomtrack_calibration
     from adcpkit.stages.history import read_btcaluv_out
 
@@ -134,7 +162,7 @@ def test_btcaluv_file_from_our_writer(tmp_path, modern_sim):
     b = bt.btplot
     f = tmp_path / "HLY18" / "proc" / "os75nb" / "cal" / "botmtrk" / "btcaluv.out"
     f.parent.mkdir(parents=True)
-    f.write_text(bt.btcaluv_text(asctime="Mon Jan  1 00:00:00 2024") * 2)
+    f.write_text(btcaluv_text(bt, asctime="Mon Jan  1 00:00:00 2024") * 2)
     row = read_btcaluv_out(f, yearbase=2024)
     assert (row["cruise_id"], row["instrument"]) == ("HLY18", "os75nb")
     assert row["amplitude"] == pytest.approx(b.amplitude_mean, abs=1e-4)

@@ -175,9 +175,9 @@ def test_calibrate_applies_and_records_the_offset(offset_sim, short_sim):
 
 
 def test_figure(joint_fit):
-    from adcpkit.report import plot
+    from adcpkit.report import figures
 
-    fig = plot.transducer_offset(joint_fit)
+    fig = figures.transducer_offset_figure(joint_fit)
     ax, zoom = fig.axes
     assert ax.get_xlabel() == "starboard [m]" and ax.get_ylabel() == "forward [m]"
     assert len(ax.lines) == 2 and len(zoom.lines) == 3  # antenna, estimate; estimate, two ellipses

@@ -1,4 +1,4 @@
-"""Cruise-report figures (adcpkit.report.plot), tested by inspecting what was drawn: axes, line and
+"""Cruise-report figures (adcpkit.report.figures), tested by inspecting what was drawn: axes, line and
 patch data against the result's values, units in the labels, legends. One calibration of the
 p10 sample (≈1 s) serves the module."""
 
@@ -17,7 +17,9 @@ from numpy.testing import assert_allclose
 import adcpkit
 from adcpkit.core.rotation import rotate
 from adcpkit.core.timeutil import dday_from_time
-from adcpkit.report import plot
+from adcpkit.report import figures
+from adcpkit.report.figures.axes import MidnightLocator, date_formatter
+from adcpkit.report.figures.heading import MAX_POINTS
 
 
 @pytest.fixture(scope="module")
@@ -68,29 +70,29 @@ def _span_x(ax):
 # --------------------------------------------------------------------------------------------
 
 def test_midnight_locator_and_formatter():
-    loc = plot._MidnightLocator(6)
+    loc = MidnightLocator(6)
     long = loc.tick_values(283.3, 313.0)
     assert np.all(long == np.round(long)) and long.size >= 3  # midnights
     short = loc.tick_values(312.11, 312.16)
     assert short.size >= 2 and np.all((short >= 312.11) & (short <= 312.16))
     assert_allclose(short * 1440, np.round(short * 1440), atol=1e-6)  # round minutes
-    fmt = plot._date_formatter(1993)
+    fmt = date_formatter(1993)
     assert fmt(284.0) == "10-12"  # 1993-10-12 00:00 UTC
     assert fmt(284.5) == "12:00"
 
 
 def test_heading_correction_figure(p10):
     ds, r = p10
-    fig = plot.heading_correction(r.heading)
+    fig = figures.heading_correction_figure(r.heading)
     ax, ax2 = fig.axes
     hc = r.heading.to_xarray()
     att = hc["dh_source"].values == 0
     (ln,) = [ln for ln in ax.lines if ln.get_label().startswith("dh: attitude")]
     # thousands of points are thinned (every k-th, said in the label)
-    k = int(np.ceil(att.sum() / plot.MAX_POINTS))
-    assert att.sum() > plot.MAX_POINTS and f"1 in {k} of {att.sum()} shown" in ln.get_label()
+    k = int(np.ceil(att.sum() / MAX_POINTS))
+    assert att.sum() > MAX_POINTS and f"1 in {k} of {att.sum()} shown" in ln.get_label()
     assert_allclose(ln.get_ydata(), hc["dh"].values[att][::k])
-    assert all(line.get_xdata().size <= plot.MAX_POINTS for line in ax.lines)
+    assert all(line.get_xdata().size <= MAX_POINTS for line in ax.lines)
     # the legend: off the data (a figure legend above the axes), only series that are drawn
     assert ax.get_legend() is None and fig.legends
     texts = [t.get_text() for t in fig.legends[0].get_texts()]
@@ -114,7 +116,7 @@ def test_bottomtrack_residuals_data_and_labels(p10):
     _, r = p10
     bt = r.bottomtrack
     numbers = sorted({f.segment for f in bt.fits})
-    fig = plot.bottomtrack_residuals(bt)
+    fig = figures.bottomtrack_residuals_figure(bt)
     assert isinstance(fig, matplotlib.figure.Figure)
     n = len(numbers)
     assert len(fig.axes) == 2 * n
@@ -164,7 +166,7 @@ def test_bottomtrack_residuals_data_and_labels(p10):
 def test_bottomtrack_residuals_subset_track_and_errors(p10):
     ds, r = p10
     bt = r.bottomtrack
-    fig = plot.bottomtrack_residuals(bt, segments=[4], cruise=rotate(ds, dh=r.heading))
+    fig = figures.bottomtrack_residuals_figure(bt, segments=[4], cruise=rotate(ds, dh=r.heading))
     assert len(fig.axes) == 3
     track = fig.axes[2]
     assert "[km]" in track.get_xlabel() and "[km]" in track.get_ylabel()
@@ -172,14 +174,14 @@ def test_bottomtrack_residuals_subset_track_and_errors(p10):
     assert ln.get_xdata()[0] == 0 and ln.get_ydata()[0] == 0
     fig.canvas.draw()
     with pytest.raises(ValueError, match="no bottom-track fit"):
-        plot.bottomtrack_residuals(bt, segments=[99])
+        figures.bottomtrack_residuals_figure(bt, segments=[99])
 
 
 def test_fit_residuals_into_given_axes(p10):
     _, r = p10
     fit = r.bottomtrack.fits[0].fit
     fig, ax = plt.subplots()
-    out = plot.fit_residuals(fit, yearbase=1993, ax=ax, label="x")
+    out = figures.fit_residuals_figure(fit, yearbase=1993, ax=ax, label="x")
     assert out is fig
     assert [ln.get_label() for ln in ax.lines][:2] == ["x east", "x north"]
 
@@ -191,7 +193,7 @@ def test_fit_residuals_into_given_axes(p10):
 def test_watertrack_points_data(p10):
     _, r = p10
     wt, wtu = r.watertrack, r.watertrack_unrotated
-    fig = plot.watertrack_points(wt, unrotated=wtu, selection=None)
+    fig = figures.watertrack_points_figure(wt, unrotated=wtu, selection=None)
     assert len(fig.axes) == 4
     for (ax_a, ax_p), res in ((fig.axes[:2], wt), (fig.axes[2:], wtu)):
         ev = res.events
@@ -221,7 +223,7 @@ def test_watertrack_points_single_result_does_not_mutate(p10):
     _, r = p10
     wt = r.watertrack.subset(source_max=1)
     before = wt.events.copy(deep=True)
-    fig = plot.watertrack_points(wt)
+    fig = figures.watertrack_points_figure(wt)
     assert len(fig.axes) == 2
     assert wt.events.identical(before)
 
@@ -229,7 +231,7 @@ def test_watertrack_points_single_result_does_not_mutate(p10):
 def test_watertrack_histograms(p10):
     _, r = p10
     wt = r.watertrack
-    fig = plot.watertrack_histograms(wt, selection=None)
+    fig = figures.watertrack_histograms_figure(wt, selection=None)
     ax_p, ax_a, ax_d, ax_t = fig.axes[:4]
     kept = wt.edited
     for ax in (ax_p, ax_a, ax_d):
@@ -257,7 +259,7 @@ def test_watertrack_figures_show_the_selection_the_result_uses(p10):
     _, r = p10
     wt, wtu = r.watertrack, r.watertrack_unrotated
     used = wt.subset(source_max=1, warn=False)
-    fig = plot.watertrack_points(wt, unrotated=wtu)
+    fig = figures.watertrack_points_figure(wt, unrotated=wtu)
     title = fig.axes[0].get_title(loc="left")
     assert "no attitude gaps" in title and f"{used.n_used} of {used.n_total}" in title
     assert _lines(fig.axes[0], f"edited (n = {used.n_used})")
@@ -265,14 +267,14 @@ def test_watertrack_figures_show_the_selection_the_result_uses(p10):
     fig.canvas.draw()
     for ax in fig.axes:
         assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1
-    fig = plot.watertrack_histograms(wt)
+    fig = figures.watertrack_histograms_figure(wt)
     assert "no attitude gaps" in fig._suptitle.get_text()
     fig.canvas.draw()
     for ax in fig.axes[:4]:
         assert sum(p.get_height() for p in ax.patches) in (0, used.n_used)
         assert ax.get_legend().get_window_extent().y0 >= ax.get_window_extent().y1 - 1
     with pytest.raises(ValueError, match="selection"):
-        plot.watertrack_points(wt, selection="gaps")
+        figures.watertrack_points_figure(wt, selection="gaps")
 
 
 # --------------------------------------------------------------------------------------------
@@ -281,7 +283,7 @@ def test_watertrack_figures_show_the_selection_the_result_uses(p10):
 
 def test_calibration_check(p10, tmp_path):
     _, r = p10
-    fig = plot.calibration_check(r)
+    fig = figures.calibration_check_figure(r)
     ax_p, ax_a, ax_c = fig.axes[:3]
     comb = r.combination
     labels = [t.get_text() for t in ax_p.get_yticklabels()]
@@ -328,7 +330,7 @@ def test_calibration_check_total_se_for_every_estimate(p10):
     """A thin capped total-SE whisker for every phase and amplitude estimate (equal to the
     statistical SE when there is no systematic floor)."""
     _, r = p10
-    fig = plot.calibration_check(r)
+    fig = figures.calibration_check_figure(r)
     ax_p, ax_a = fig.axes[:2]
     for ax, n in ((ax_p, len(r.combination.estimates)), (ax_a, 2 + len(r.bottomtrack.fits))):
         capped = [c for c in ax.containers if c.lines[1]]  # errorbars drawn with caps
@@ -348,7 +350,7 @@ def test_calibration_check_from_the_workbench_stage(tmp_path):
     cal = st["calibration"]
     assert cal.watertrack is None and cal.bottomtrack is None
     est = cal.params["amplitude_estimates"]
-    fig = plot.calibration_check(cal)
+    fig = figures.calibration_check_figure(cal)
     ax_a = fig.axes[1]
     a_pts = [ln for ln in ax_a.lines if ln.get_marker() == "o"]
     assert_allclose([ln.get_xdata()[0] for ln in a_pts], [e["amplitude"] for e in est])
@@ -357,14 +359,14 @@ def test_calibration_check_from_the_workbench_stage(tmp_path):
     lo, hi = ax_a.get_xlim()
     assert lo > 0.5 and hi - lo < 0.1
     # nothing to show: still no 0-1 axis
-    fig = plot.calibration_check(cal, amplitude_estimates=[])
+    fig = figures.calibration_check_figure(cal, amplitude_estimates=[])
     lo, hi = fig.axes[1].get_xlim()
     assert abs(0.5 * (lo + hi) - cal.amplitude) < 1e-9 and hi - lo < 0.1
 
 
 def test_calibration_check_modern(modern_result):
     r = modern_result
-    fig = plot.calibration_check(r)
+    fig = figures.calibration_check_figure(r)
     assert len(fig.axes) >= 3
     fig.canvas.draw()
 
@@ -376,6 +378,6 @@ def modern_result():
 
 def test_figures_are_report_width(p10):
     _, r = p10
-    for fig in (plot.watertrack_points(r.watertrack), plot.watertrack_histograms(r.watertrack),
-                plot.calibration_check(r), plot.bottomtrack_residuals(r.bottomtrack)):
-        assert fig.get_figwidth() == pytest.approx(plot.REPORT_WIDTH_IN)
+    for fig in (figures.watertrack_points_figure(r.watertrack), figures.watertrack_histograms_figure(r.watertrack),
+                figures.calibration_check_figure(r), figures.bottomtrack_residuals_figure(r.bottomtrack)):
+        assert fig.get_figwidth() == pytest.approx(figures.REPORT_WIDTH_IN)

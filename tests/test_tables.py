@@ -1,11 +1,18 @@
-"""Report tables (adcpkit.report.tables): precision from the SE, compact and full Table 3, no 30-day
-trend for short cruises, CSV without the index column, LaTeX that pdflatex compiles."""
+"""Report tables (adcpkit.report.tables): Tables 3 and 4 from the results, one Markdown renderer,
+precision from the SE, compact and full Table 3, no 30-day trend for short cruises, CSV without
+the index column, LaTeX that pdflatex compiles.
+
+The tests marked "the same as the result methods" compare with the methods these functions
+replace (``BottomTrackResult.table3``, ``WaterTrackResult.table4``, ``watertrack.markdown_table``,
+...) on the p10 and modern samples; they go when the methods do."""
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 import subprocess
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -19,6 +26,13 @@ from adcpkit.report import tables
 @pytest.fixture(scope="module")
 def p10():
     return adcpkit.calibrate(adcpkit.open_sample("p10"))
+
+
+@pytest.fixture(scope="module")
+def modern():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return adcpkit.calibrate(adcpkit.open_sample("modern"))
 
 
 @pytest.mark.parametrize("value, se, expected", [
@@ -55,7 +69,7 @@ def test_table3_compact_and_full(p10):
 
 
 def test_table4_trend_only_for_cruises_of_ten_days(p10):
-    t4 = p10.watertrack.table4(unrotated=p10.watertrack_unrotated)
+    t4 = tables.table4(p10.watertrack, p10.watertrack_unrotated)
     long = tables.table4_report(t4, duration_days=28.0)
     short = tables.table4_report(t4, duration_days=3.0)
     assert "A trend (30 d)" in long.columns and "φ trend (30 d, deg)" in long.columns
@@ -65,13 +79,13 @@ def test_table4_trend_only_for_cruises_of_ten_days(p10):
 
 def test_csv_has_no_index_column(tmp_path, p10):
     run = RunFolder(tmp_path)
-    t4 = p10.watertrack.table4()
+    t4 = tables.table4(p10.watertrack)
     run.save_table("table4", t4)
     back = pd.read_csv(tmp_path / "tables" / "table4.csv")
     assert list(back.columns) == ["description"] + list(t4.columns)
-    run.save_table("table3", p10.bottomtrack.table3())
+    run.save_table("table3", tables.table3(p10.bottomtrack))
     back = pd.read_csv(tmp_path / "tables" / "table3.csv")
-    assert list(back.columns) == list(p10.bottomtrack.table3().columns)  # no "Unnamed: 0"
+    assert list(back.columns) == list(tables.table3(p10.bottomtrack).columns)  # no "Unnamed: 0"
 
 
 def test_latex_text_has_no_unicode_left():
@@ -83,7 +97,7 @@ def test_latex_text_has_no_unicode_left():
 def test_latex_tables_compile_with_pdflatex(tmp_path, p10):
     """Table 3 (compact and full) and Table 4 as booktabs tabulars in one pdflatex document.
     Skipped without pdflatex, except under ADCPKIT_REQUIRE_LATEX=1 (.ci/run), where it fails."""
-    t4 = p10.watertrack.table4(unrotated=p10.watertrack_unrotated)
+    t4 = tables.table4(p10.watertrack, p10.watertrack_unrotated)
     parts = [tables.latex_table(tables.table3_report(p10.bottomtrack), caption="Table 3", label="t3"),
              tables.latex_table(tables.table3_report(p10.bottomtrack, full=True)),
              tables.latex_table(tables.table4_report(t4, duration_days=3.0), caption="Table 4")]
@@ -114,3 +128,120 @@ def test_phase_sources_name_attitude_rows_once(p10):
     bt_sources = [s for s in p10.phase_sources if s.startswith("bottom track")]
     assert bt_sources and all(s.count("attitude") == 1 for s in bt_sources), bt_sources
     assert "(attitude part) (attitude)" not in p10.summary()
+
+
+# --------------------------------------------------------------------------------------------
+# Tables 3 and 4 from the results: the same as the result methods (dropped with the methods)
+# --------------------------------------------------------------------------------------------
+
+@pytest.fixture(params=["p10", "modern"])
+def result(request, p10, modern):
+    return {"p10": p10, "modern": modern}[request.param]
+
+
+def test_table3_equals_the_methods(result):
+    bt = result.bottomtrack
+    for label in ("attitude", "Ashtech"):
+        df = tables.table3(bt, attitude_label=label)
+        old = bt.table3(attitude_label=label)
+        pd.testing.assert_frame_equal(df, old)
+        assert df.attrs == old.attrs and df.to_csv(index=False) == bt.to_csv(attitude_label=label)
+        assert tables.table3_markdown(bt, attitude_label=label) == bt.table3_markdown(attitude_label=label)
+        assert tables.table3_latex(bt, attitude_label=label) == bt.to_latex(attitude_label=label)
+
+
+def test_table4_equals_the_methods(result):
+    from adcpkit.stages import watertrack
+
+    wt, wtu = result.watertrack, result.watertrack_unrotated
+    for args, old in (((wt,), wt.table4()), ((wt, wtu), wt.table4(unrotated=wtu)),
+                      ((wt, wtu), watertrack.table4(wt, wtu))):
+        df = tables.table4(*args)
+        pd.testing.assert_frame_equal(df, old)
+        assert df.attrs == old.attrs and df.to_csv() == old.to_csv()
+        assert tables.table4_markdown(df) == watertrack.markdown_table(old)
+        assert tables.table4_markdown(df, index=False) == watertrack.markdown_table(old, index=False)
+        assert tables.table4_markdown(df, {"mean A": "{:.6f}"}) == watertrack.markdown_table(old, {"mean A": "{:.6f}"})
+    assert tuple(df.columns) == watertrack.TABLE4_COLUMNS == tables.TABLE4_COLUMNS
+    sub = wt.subset(source_max=0, label="attitude only", warn=False)
+    pd.testing.assert_frame_equal(tables.table4(sub, source_max=0), watertrack.table4(sub, source_max=0))
+
+
+def test_table4_notes_under_the_markdown(p10):
+    """A withheld SE: the reason is in attrs["notes"]; table4_markdown lists it under the table,
+    markdown_table only when asked (notes=True)."""
+    from adcpkit.stages import watertrack
+
+    few = p10.watertrack.subset(time_range=(284.0, 285.5), warn=False)  # 8 points within a day
+    t4 = tables.table4(few)
+    assert np.isnan(t4.loc["all points", "SE slope φ (30 d)"]) and "all points" in t4.attrs["notes"]
+    md = tables.table4_markdown(t4)
+    assert md == watertrack.markdown_table(watertrack.table4(few))
+    assert f"\n- all points: {t4.attrs['notes']['all points']}\n" in md
+    plain = tables.markdown_table(t4, tables.TABLE4_FORMATS)
+    assert md.startswith(plain) and "- all points" not in plain
+    assert tables.markdown_table(t4, tables.TABLE4_FORMATS, notes=True) == md
+
+
+# --------------------------------------------------------------------------------------------
+# Tables 3 and 4 on their own
+# --------------------------------------------------------------------------------------------
+
+def test_table3_columns_and_values(p10):
+    bt = p10.bottomtrack
+    t3 = tables.table3(bt, attitude_label="Ashtech")
+    assert list(t3.columns) == ["segment", "start dday", "n ensembles", "ensemble length", "amplitude",
+                                "phase (deg)", "SE amplitude", "SE phase (deg)", "SE amplitude (white)",
+                                "SE phase (white, deg)", "residual (m)", "heading correction",
+                                "amplitude (unrotated)", "phase (unrotated, deg)", "residual (unrotated, m)"]
+    assert list(t3["segment"]) == [1, 2, 3, 3, 4, 4]
+    assert t3.attrs == {"se": bt.thresholds["se"], "method": bt.thresholds["method"]}
+    assert (t3["heading correction"] == "Ashtech").sum() == sum(f.heading_source == "attitude" for f in bt.fits)
+    assert t3.loc[0, "phase (deg)"] == bt.fits[0].fit.phase_deg
+    assert t3.loc[0, "start dday"] == pytest.approx(284.556308, abs=5e-7)
+    md = tables.table3_markdown(bt, attitude_label="Ashtech").strip().split("\n")
+    assert len(md) == 2 + 6 and md[0].startswith("| segment | start dday | n ensembles | ensemble length |")
+    assert md[1].startswith("|---:|---:|---:|:---|")  # numbers right, labels left
+    assert "| 284.556308 |" in md[2] and "Ashtech" in md[5]
+    tex = tables.table3_latex(bt)
+    assert "\\begin{tabular}" in tex and "284.556308" in tex
+    back = pd.read_csv(io.StringIO(t3.to_csv(index=False)))
+    np.testing.assert_allclose(back["phase (deg)"], t3["phase (deg)"])
+
+
+def test_ensemble_length_labels_of_table3():
+    bt = type("BT", (), {})()
+    fit = type("Fit", (), dict(amplitude=1.0, phase_deg=0.0, amplitude_se=0.1, phase_se_deg=0.1,
+                               amplitude_se_white=0.1, phase_se_deg_white=0.1, rms_2d_m=1.0))()
+    row = dict(segment=1, start_dday=1.0, n_ensembles=3, heading_source="model", fit=fit, fit_unrotated=fit)
+    bt.fits = [type("Row", (), {**row, "ensemble_seconds": s})() for s in (300.0, 301.0, 150.0, 59.6, 60.0)]
+    bt.thresholds = {}
+    assert list(tables.table3(bt)["ensemble length"]) == ["5 min", "5 min", "150 s", "60 s", "1 min"]
+
+
+def test_table4_rows_columns_and_values(p10):
+    wt, wtu = p10.watertrack, p10.watertrack_unrotated
+    t4 = tables.table4(wt, wtu)
+    assert list(t4.index) == ["all points", "no attitude gaps", "all, no rotation"] and t4.index.name == "description"
+    assert tuple(t4.columns) == tables.TABLE4_COLUMNS
+    nog = wt.subset(source_max=1, warn=False)
+    assert t4.loc["all points", "n of N"] == "242 of 251" == f"{wt.n_used} of {wt.n_total}"
+    assert (t4.loc["no attitude gaps", "n"], t4.loc["no attitude gaps", "N"]) == (nog.n_used, nog.n_total)
+    assert t4.loc["all, no rotation", "mean φ"] == wtu.phase_deg
+    assert t4.loc["all points", "slope A (30 d)"] == pytest.approx(30 * wt.amplitude_slope_per_day)
+    assert set(t4.attrs["units"]) == {"A", "φ", "slope"}
+    assert tables.table4(wt).shape[0] == 2
+    md = tables.table4_markdown(t4).strip().splitlines()
+    assert len(md) == 5 and md[0].startswith("| description | n | N | n of N | mean A | SE A |")
+    assert all(ln.count("|") == len(tables.TABLE4_COLUMNS) + 2 for ln in md)
+    assert f"| {wt.amplitude:.4f} | {wt.amplitude_se:.5f} | {wt.phase_deg:.3f} |" in md[2]
+
+
+def test_markdown_table_cells():
+    df = pd.DataFrame({"x": [1.23456, np.nan], "n": [3, 4], "s": ["a|b", "c"]}, index=pd.Index(["r1", "r2"], name="row"))
+    df.attrs["notes"] = {"r2": "why"}
+    assert tables.markdown_table(df, {"x": "{:.2f}"}) == (
+        "| row | x | n | s |\n|---|---|---|---|\n| r1 | 1.23 | 3 | a\\|b |\n| r2 | nan | 4 | c |\n")
+    assert tables.markdown_table(df, {"n": "{:03d}"}, index=False, align={"x": "right", "s": "left"}) == (
+        "| x | n | s |\n|---:|---|:---|\n| 1.23456 | 003 | a\\|b |\n| nan | 004 | c |\n")
+    assert tables.markdown_table(df, notes=True).endswith("| r2 | nan | 4 | c |\n\n- r2: why\n")

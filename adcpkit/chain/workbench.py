@@ -631,7 +631,7 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
         Options of :func:`adcpkit.stages.offset.transducer_offset` and
         :func:`adcpkit.stages.bydepth.calibrate_by_depth`.
     """
-    from adcpkit.report import plot
+    from adcpkit.report import figures
     from adcpkit.stages.bydepth import calibrate_by_depth
     from adcpkit.stages.offset import transducer_offset
 
@@ -649,7 +649,7 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
             results["transducer_offset"] = off
             written += [run.save_dataset("transducer_offset", off.to_xarray()),
                         run.save_text("guess_xducerxy.out", off.summary() + "\n"),
-                        *run.save_figure("transducer_offset", plot.transducer_offset(off))]
+                        *run.save_figure("transducer_offset", figures.transducer_offset_figure(off))]
             extra["transducer_offset"] = {"source": "estimated", **off.scalars()}
             if applied is not None:
                 extra["transducer_offset"].update(
@@ -667,7 +667,7 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
             df = bd[["amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_points"]].to_dataframe()
             written += [run.save_dataset("calibration_by_depth", bd),
                         *run.save_table("calibration_by_depth", df),
-                        *run.save_figure("calibration_by_depth", plot.calibration_by_depth(bd))]
+                        *run.save_figure("calibration_by_depth", figures.calibration_by_depth_figure(bd))]
             extra["by_depth"] = {k: bd.attrs[k] for k in (
                 "amplitude_slope_per_100m", "amplitude_slope_per_100m_se", "phase_slope_deg_per_100m",
                 "phase_slope_deg_per_100m_se", "chi2_amplitude", "chi2_phase", "chi2_dof", "p_amplitude",

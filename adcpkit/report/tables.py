@@ -1,7 +1,16 @@
-"""Rendering of report tables (Table 3, Table 4, cross-cruise summaries).
+"""Report tables: [P10] Table 3 (bottom track) and Table 4 (water track), and the summary table.
 
-Tables are pandas DataFrames; they render to CSV and LaTeX with pandas itself and to Markdown
-with :func:`markdown_table`, which needs no ``tabulate``.
+Tables are pandas DataFrames built from the result objects; they render to CSV with pandas, to
+Markdown with :func:`markdown_table` (no ``tabulate`` needed) and to pdflatex-safe LaTeX with
+:func:`latex_table`.
+
+- :func:`table3`, :func:`table3_markdown`, :func:`table3_latex`: Table 3 at full precision
+  from a :class:`~adcpkit.stages.bottomtrack.BottomTrackResult`; :func:`table3_report`: the
+  same as "value ± SE" text for a report.
+- :func:`table4`: Table 4 from the water-track results (heading-corrected, unrotated);
+  :func:`table4_markdown` renders it with :data:`TABLE4_FORMATS` and its notes;
+  :func:`table4_report`: "value ± SE" text for a report.
+- :func:`summary_table`: the final values of a run (``summary.json``).
 """
 
 from __future__ import annotations
@@ -11,13 +20,15 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-__all__ = ["markdown_table", "format_value_se", "se_decimals", "table3_report", "table4_report",
-           "latex_text", "latex_table", "latex_document", "summary_table", "MIN_TREND_DAYS"]
+__all__ = ["markdown_table", "format_value_se", "se_decimals", "table3", "table3_markdown", "table3_latex",
+           "table3_report", "table4", "table4_markdown", "table4_report", "latex_text", "latex_table",
+           "latex_document", "summary_table", "MIN_TREND_DAYS", "TABLE3_FORMATS", "TABLE4_COLUMNS",
+           "TABLE4_FORMATS"]
 
 
 def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *,
                    index: bool = True, default_format: str = "{:g}",
-                   align: Mapping[str, str] | None = None) -> str:
+                   align: Mapping[str, str] | None = None, notes: bool = False) -> str:
     """Render a DataFrame as a GitHub-flavoured Markdown pipe table.
 
     Parameters
@@ -33,6 +44,9 @@ def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *
         Format of float cells without an entry in `formats`.
     align : mapping of column name to "left" or "right", keyword-only
         Column alignment (default: none given).
+    notes : bool, keyword-only
+        Print ``df.attrs["notes"]`` (row → text: why an SE is withheld, as :func:`table4`
+        records) as a list under the table (default False).
     """
     fmts = dict(formats or {})
     align = dict(align or {})
@@ -54,11 +68,15 @@ def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *
     for key, row in df.iterrows():
         cells = ([str(key)] if index else []) + [cell(c, row[c]) for c in df.columns]
         lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    row_notes = (df.attrs.get("notes") or {}) if notes else {}
+    if row_notes:
+        text += "\n" + "".join(f"- {row}: {note}\n" for row, note in row_notes.items())
+    return text
 
 
 # --------------------------------------------------------------------------------------------
-# report tables: precision follows the SE, LaTeX that compiles with pdflatex + booktabs
+# numbers as text: the precision follows the SE
 # --------------------------------------------------------------------------------------------
 
 MIN_TREND_DAYS = 10.0
@@ -116,6 +134,175 @@ def _pm(value, se) -> str:
 
 
 
+# --------------------------------------------------------------------------------------------
+# Table 3 (bottom track) and Table 4 (water track) at full precision
+# --------------------------------------------------------------------------------------------
+
+TABLE3_FORMATS = {
+    "start dday": "{:.6f}", "amplitude": "{:.4f}", "phase (deg)": "{:.3f}",
+    "SE amplitude": "{:.4f}", "SE phase (deg)": "{:.3f}", "SE amplitude (white)": "{:.4f}",
+    "SE phase (white, deg)": "{:.3f}", "residual (m)": "{:.1f}", "amplitude (unrotated)": "{:.4f}",
+    "phase (unrotated, deg)": "{:.3f}", "residual (unrotated, m)": "{:.1f}",
+}
+"""Number formats of the :func:`table3` columns in Markdown and LaTeX."""
+
+TABLE4_COLUMNS = ("n", "N", "n of N", "mean A", "SE A", "mean φ", "SE φ", "std A", "std φ",
+                  "slope A (30 d)", "SE slope A (30 d)", "slope φ (30 d)", "SE slope φ (30 d)")
+"""Columns of :func:`table4`."""
+
+TABLE4_FORMATS = {"mean A": "{:.4f}", "SE A": "{:.5f}", "mean φ": "{:.3f}", "SE φ": "{:.3f}",
+                  "std A": "{:.4f}", "std φ": "{:.3f}", "slope A (30 d)": "{:.4f}",
+                  "SE slope A (30 d)": "{:.4f}", "slope φ (30 d)": "{:.3f}",
+                  "SE slope φ (30 d)": "{:.3f}"}
+"""Number formats of the :func:`table4` columns in Markdown."""
+
+
+def _ensemble_length_label(seconds: float) -> str:
+    """"5 min" for a whole number of minutes (within 2 %), else "90 s" (Table 3)."""
+    if np.isfinite(seconds) and abs(seconds / 60 - round(seconds / 60)) < 0.02 and seconds >= 60:
+        return f"{round(seconds / 60):d} min"
+    return f"{seconds:.0f} s"
+
+
+def table3(bt, *, attitude_label: str = "attitude") -> pd.DataFrame:
+    """The [P10] Table 3: one row per segment and attitude-only sub-period.
+
+    Parameters
+    ----------
+    bt : BottomTrackResult
+        From :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`.
+    attitude_label : str, keyword-only
+        Label printed for attitude-only rows ([P10] prints "Ashtech").
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``segment``, ``start dday`` (days), ``n ensembles``, ``ensemble length``
+        ("5 min"), ``amplitude``, ``phase (deg)`` (CCW), ``SE amplitude``, ``SE phase (deg)``
+        (by ``thresholds["se"]``, default AR(1)-inflated), ``SE amplitude (white)``,
+        ``SE phase (white, deg)``, ``residual (m)`` (2-D rms), ``heading correction``,
+        ``amplitude (unrotated)``, ``phase (unrotated, deg)``, ``residual (unrotated, m)``;
+        ``attrs`` ``se`` and ``method`` (of the fits).
+    """
+    rows = []
+    for f in bt.fits:
+        src = attitude_label if f.heading_source == "attitude" else f.heading_source
+        rows.append({
+            "segment": f.segment, "start dday": f.start_dday, "n ensembles": f.n_ensembles,
+            "ensemble length": _ensemble_length_label(f.ensemble_seconds),
+            "amplitude": f.fit.amplitude, "phase (deg)": f.fit.phase_deg,
+            "SE amplitude": f.fit.amplitude_se, "SE phase (deg)": f.fit.phase_se_deg,
+            "SE amplitude (white)": f.fit.amplitude_se_white,
+            "SE phase (white, deg)": f.fit.phase_se_deg_white,
+            "residual (m)": f.fit.rms_2d_m, "heading correction": src,
+            "amplitude (unrotated)": f.fit_unrotated.amplitude,
+            "phase (unrotated, deg)": f.fit_unrotated.phase_deg,
+            "residual (unrotated, m)": f.fit_unrotated.rms_2d_m,
+        })
+    df = pd.DataFrame(rows)
+    df.attrs["se"] = bt.thresholds.get("se")
+    df.attrs["method"] = bt.thresholds.get("method")
+    return df
+
+
+def table3_markdown(bt, *, attitude_label: str = "attitude") -> str:
+    """:func:`table3` as a GitHub-flavoured Markdown pipe table (:data:`TABLE3_FORMATS`).
+
+    Parameters
+    ----------
+    bt : BottomTrackResult
+        From :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`.
+    attitude_label : str, keyword-only
+        Label printed for attitude-only rows.
+    """
+    df = table3(bt, attitude_label=attitude_label)
+    align = {c: "left" if c in ("ensemble length", "heading correction") else "right" for c in df.columns}
+    return markdown_table(df, TABLE3_FORMATS, index=False, default_format="{}", align=align)
+
+
+def table3_latex(bt, *, attitude_label: str = "attitude") -> str:
+    """:func:`table3` as a LaTeX ``tabular`` (pandas ``DataFrame.to_latex``, needs jinja2;
+    :data:`TABLE3_FORMATS`). For a booktabs table that pdflatex compiles, use
+    ``latex_table(table3_report(bt))``.
+
+    Parameters
+    ----------
+    bt : BottomTrackResult
+        From :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`.
+    attitude_label : str, keyword-only
+        Label printed for attitude-only rows.
+    """
+    df = table3(bt, attitude_label=attitude_label)
+    fmt = {c: (lambda f: (lambda v: f.format(v)))(f) for c, f in TABLE3_FORMATS.items()}
+    return df.to_latex(index=False, formatters=fmt)
+
+
+def _table4_row(r) -> dict:
+    return {"n": r.n_used, "N": r.n_total, "n of N": f"{r.n_used} of {r.n_total}",
+            "mean A": r.amplitude, "SE A": r.amplitude_se, "mean φ": r.phase_deg,
+            "SE φ": r.phase_se_deg, "std A": r.amplitude_std, "std φ": r.phase_std_deg,
+            "slope A (30 d)": r.amplitude_slope_30d, "SE slope A (30 d)": r.amplitude_slope_30d_se,
+            "slope φ (30 d)": r.phase_slope_30d_deg, "SE slope φ (30 d)": r.phase_slope_30d_se_deg}
+
+
+def table4(rotated, unrotated=None, *, source_max: int = 1) -> pd.DataFrame:
+    """[P10] Table 4 as a DataFrame (method notes §5.8).
+
+    Rows: "all points" (`rotated`), "no attitude gaps" (`rotated` restricted to events whose
+    window has no ensemble with a heading-correction source above `source_max`, then edited
+    afresh, as [P10]: 155 of 172), "all, no rotation" (`unrotated`, when given). Columns
+    :data:`TABLE4_COLUMNS`: counts, means and their SE, std (N − 1), 30-day slopes (30 × the
+    per-day ``np.polyfit`` slope) and their SE; A dimensionless, φ degrees counter-clockwise.
+    Render with ``to_csv``, :func:`table4_markdown` or :func:`table4_report`. An SE that cannot
+    be honest is NaN; ``attrs["notes"]`` (row → text) says why, and :func:`table4_markdown`
+    prints those notes under the table.
+
+    Parameters
+    ----------
+    rotated : WaterTrackResult
+        Result on the heading-corrected cruise (all points), from
+        :func:`adcpkit.stages.watertrack.watertrack_calibration`.
+    unrotated : WaterTrackResult, optional
+        Result on the cruise without heading correction.
+    source_max : int, keyword-only
+        Worst source flag allowed in the "no attitude gaps" row (default 1: attitude or
+        interpolated).
+    """
+    nog = rotated.subset(source_max=source_max, label="no attitude gaps")
+    rows = {"all points": _table4_row(rotated), "no attitude gaps": _table4_row(nog)}
+    notes = {"all points": rotated.notes, "no attitude gaps": nog.notes}
+    if unrotated is not None:
+        rows["all, no rotation"] = _table4_row(unrotated)
+        notes["all, no rotation"] = unrotated.notes
+    df = pd.DataFrame.from_dict(rows, orient="index")[list(TABLE4_COLUMNS)]
+    df.index.name = "description"
+    df.attrs["notes"] = {k: "; ".join(v) for k, v in notes.items() if v}
+    df.attrs["units"] = {"A": "1 (multiplies the measured velocity)",
+                         "φ": "degrees counter-clockwise, gyro to transducer",
+                         "slope": "change over 30 days (30 x per-day linear trend)"}
+    return df
+
+
+def table4_markdown(t4: pd.DataFrame, formats: Mapping[str, str] | None = None, *, index: bool = True) -> str:
+    """:func:`table4` as a Markdown pipe table with :data:`TABLE4_FORMATS`, its notes (why an
+    SE is withheld) listed under it.
+
+    Parameters
+    ----------
+    t4 : pandas.DataFrame
+        From :func:`table4`.
+    formats : mapping of column name to format string, optional
+        Overrides of :data:`TABLE4_FORMATS`.
+    index : bool, keyword-only
+        Include the index (the row description) as the first column (default True).
+    """
+    return markdown_table(t4, {**TABLE4_FORMATS, **(formats or {})}, index=index, notes=True)
+
+
+# --------------------------------------------------------------------------------------------
+# report tables: "value ± SE" text, precision following the SE
+# --------------------------------------------------------------------------------------------
+
 def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
     """Table 3 for a report: estimates as "value ± SE" with the precision of their SE.
 
@@ -156,6 +343,8 @@ def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
 
 
 def _ensemble_label(seconds: float) -> str:
+    # not _ensemble_length_label: this one rounds any length of a minute or more to whole
+    # minutes (150 s reads "2 min"), as table3_report always has
     return f"{seconds / 60:.0f} min" if seconds >= 60 else f"{seconds:.0f} s"
 
 
@@ -166,7 +355,7 @@ def table4_report(t4: pd.DataFrame, *, duration_days: float | None = None) -> pd
     Parameters
     ----------
     t4 : pandas.DataFrame
-        :meth:`adcpkit.stages.watertrack.WaterTrackResult.table4` (index: row description).
+        :func:`table4` (index: row description).
     duration_days : float, keyword-only
         Length of the cruise, days (default: the trends are shown).
 
@@ -196,6 +385,10 @@ def table4_report(t4: pd.DataFrame, *, duration_days: float | None = None) -> pd
     out.attrs["notes"] = dict(t4.attrs.get("notes") or {})
     return out
 
+
+# --------------------------------------------------------------------------------------------
+# LaTeX that compiles with pdflatex + booktabs
+# --------------------------------------------------------------------------------------------
 
 _LATEX_TEXT = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
                "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}"}

@@ -8,8 +8,9 @@ Entry points
 - :func:`calibration_history`: run folders (``summary.json``), ``summary.json`` files and CODAS
   ``adcpcal.out`` / ``btcaluv.out`` files → :class:`CalibrationHistory` (one row per cruise:
   cruise id, platform, instrument, start/end UTC, A, φ with SEs, methods, check), with
-  ``.to_csv()``, ``.to_markdown()``, ``.to_xarray()`` (CF netCDF), ``.write(dir)`` and the
-  change points per instrument.
+  ``.to_xarray()`` (CF netCDF) and the change points per instrument. The files (CSV, Markdown,
+  netCDF, a trend figure per instrument) are written by
+  :func:`adcpkit.report.history.write_history`.
 - :func:`change_points`: the jump test on one series.
 - :func:`summary_from_result`: a ``summary.json``-like dict from a
   :class:`~adcpkit.chain.calibration.CalibrationResult` and its cruise (for batch scripts and tests).
@@ -324,26 +325,6 @@ class CalibrationHistory:
         """(platform, instrument) pairs in the table."""
         return list(dict.fromkeys(zip(self.table["platform"], self.table["instrument"])))
 
-    def to_markdown(self) -> str:
-        """The table as Markdown (times as ISO minutes, A to 4 and φ to 3 decimals)."""
-        def fmt(v, nd):
-            return "" if not np.isfinite(v) else f"{v:.{nd}f}"
-        head = ["cruise", "platform", "instrument", "start UTC", "end UTC", "A", "SE(A)", "φ (°)",
-                "SE(φ)", "methods", "check", "jump"]
-        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for _, r in self.table.iterrows():
-            jump = ", ".join(q for q, c in (("φ", "phase_jump"), ("A", "amplitude_jump")) if r[c])
-            t0 = "" if pd.isna(r["start_utc"]) else pd.Timestamp(r["start_utc"]).strftime("%Y-%m-%d %H:%M")
-            t1 = "" if pd.isna(r["end_utc"]) else pd.Timestamp(r["end_utc"]).strftime("%Y-%m-%d %H:%M")
-            cells = [r["cruise_id"], r["platform"], r["instrument"], t0, t1, fmt(r["amplitude"], 4),
-                     fmt(r["amplitude_se"], 4), fmt(r["phase_deg"], 3), fmt(r["phase_se_deg"], 3),
-                     str(r["methods"]).replace("|", "/"), str(r["check"]).replace("|", "/"), jump]
-            lines.append("| " + " | ".join(str(c) for c in cells) + " |")
-        lines.append("")
-        lines.append(f"Jumps: change-point test per instrument, false-alarm rate {self.alpha:g} per test; "
-                     f"systematic floors {self.floor_phase_deg:g}° and {self.floor_amplitude:g}.")
-        return "\n".join(lines) + "\n"
-
     def to_xarray(self) -> xr.Dataset:
         """CF netCDF-ready Dataset on a ``cruise`` dimension."""
         t = self.table
@@ -375,29 +356,6 @@ class CalibrationHistory:
                     "floor_amplitude": self.floor_amplitude,
                     "change_point_test": "max two-sample step statistic, Monte Carlo null, binary segmentation"}
         return ds
-
-    def write(self, directory) -> list[Path]:
-        """Write ``calibration_history.csv``, ``.md``, ``.nc`` and one trend figure per instrument
-        (``calibration_history_<platform>_<instrument>.png``/``.pdf``) into `directory`."""
-        from adcpkit.report import plot
-
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        out = [d / "calibration_history.csv", d / "calibration_history.md", d / "calibration_history.nc"]
-        self.table.to_csv(out[0], index=False)
-        out[1].write_text(self.to_markdown())
-        ds = self.to_xarray()
-        enc = {v: {"dtype": str} for v in ds.data_vars if ds[v].dtype == object}
-        ds.to_netcdf(out[2], encoding=enc)
-        for platform, instrument in self.instruments():
-            fig = plot.calibration_history(self, platform=platform, instrument=instrument)
-            stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"calibration_history_{platform or 'ship'}_{instrument or 'adcp'}")
-            for ext in (".png", ".pdf"):
-                fig.savefig(d / f"{stem}{ext}", dpi=150, bbox_inches="tight")
-                out.append(d / f"{stem}{ext}")
-            import matplotlib.pyplot as plt
-            plt.close(fig)
-        return out
 
     def summary(self) -> str:
         """One line per cruise and the jumps."""

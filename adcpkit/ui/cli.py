@@ -358,6 +358,7 @@ def _batch(args) -> int:
             arg("--alpha", type=float, default=0.01,
                 help="false-alarm rate of the jump test, per test (default 0.01)"))
 def _history(args) -> int:
+    from adcpkit.report.history import write_history
     from adcpkit.stages.history import calibration_history
 
     for path in args.paths:
@@ -365,7 +366,7 @@ def _history(args) -> int:
             raise UsageError(f"{path}: no such run folder or file")
     hist = calibration_history(args.paths, yearbase=args.yearbase, alpha=args.alpha)
     print(hist.summary())
-    for p in hist.write(args.out):
+    for p in write_history(hist, args.out):
         print(p)
     return 0
 

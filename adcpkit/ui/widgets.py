@@ -7,7 +7,7 @@ Entry points
   ``clip_ph``, ``clip_var``, ``clip_dt``), a decimal-day range and event-type and
   heading-source check boxes; re-edits the existing points with
   :func:`adcpkit.stages.watertrack.watertrack_statistics` (no event search is repeated) and redraws
-  :func:`adcpkit.report.plot.watertrack_points`.
+  :func:`adcpkit.report.figures.watertrack_points_figure`.
 - :func:`bottomtrack_editor`: a segment picker and a decimal-day range inside the segment;
   refits with :func:`adcpkit.stages.bottomtrack.fit_displacement` and draws the residuals.
 
@@ -43,7 +43,17 @@ except ImportError as _err:  # pragma: no cover - exercised only without ipywidg
 from matplotlib.figure import Figure
 
 from adcpkit.exceptions import InsufficientDataError
-from adcpkit.report import plot
+from adcpkit.report.figures.axes import (
+    FONT,
+    REPORT_WIDTH_IN,
+    DdayFormatter,
+    MidnightLocator,
+    add_date_axis,
+    dday_label,
+    yearbase_from_fit,
+)
+from adcpkit.report.figures.bottomtrack import fit_residuals_figure
+from adcpkit.report.figures.watertrack import watertrack_points_figure
 from adcpkit.stages.bottomtrack import fit_displacement
 from adcpkit.stages.watertrack import watertrack_statistics
 
@@ -152,7 +162,7 @@ class WaterTrackEditor:
     result_unrotated : WaterTrackResult or None
         The same edit of the unrotated points.
     figure : matplotlib.figure.Figure
-        The current :func:`adcpkit.report.plot.watertrack_points` figure.
+        The current :func:`adcpkit.report.figures.watertrack_points_figure` figure.
     n_updates : int
         Number of re-edits so far (1 after construction).
     """
@@ -168,7 +178,7 @@ class WaterTrackEditor:
         self._render, self._pixel_ratio = render, pixel_ratio
         self.n_updates = 0
         self._warnings: list[str] = []
-        self.figure = Figure(figsize=(plot.REPORT_WIDTH_IN, 6.3 if unrotated is not None else 3.6))
+        self.figure = Figure(figsize=(REPORT_WIDTH_IN, 6.3 if unrotated is not None else 3.6))
         style = {"description_width": "120px"}
         common = dict(continuous_update=False, style=style)
         t = self._events["t"].values
@@ -324,8 +334,8 @@ class WaterTrackEditor:
         self._yaml_html.value = _pre(self.yaml)
         if self._render:
             self.figure.clear()
-            plot.watertrack_points(self.result, unrotated=self.result_unrotated, selection=None,
-                                   fig=self.figure)
+            watertrack_points_figure(self.result, unrotated=self.result_unrotated, selection=None,
+                                     fig=self.figure)
             self._image.value = _png(self.figure, self._pixel_ratio)
 
     def _label(self) -> str:
@@ -451,7 +461,7 @@ class BottomTrackEditor:
                 self._rows[f.segment] = f
         if not self._rows:
             raise InsufficientDataError("the bottom-track result has no segment rows to edit")
-        self._yearbase = plot._fit_yearbase(next(iter(self._rows.values())))
+        self._yearbase = yearbase_from_fit(next(iter(self._rows.values())))
         # chosen period per segment (default: the whole segment) and its fit
         self._periods = {n: (_r(f.start_dday), _r(f.end_dday)) for n, f in self._rows.items()}
         self._fits = {}
@@ -471,7 +481,7 @@ class BottomTrackEditor:
         }
         self.controls["segment"].add_class("adcpkit-bt-segment")
         self.controls["time_range"].add_class("adcpkit-bt-time_range")
-        self.figure = Figure(figsize=(plot.REPORT_WIDTH_IN, 2.8))
+        self.figure = Figure(figsize=(REPORT_WIDTH_IN, 2.8))
         self._image = _image(self.figure, "adcpkit-bt-figure")
         self._stats_html = _box("adcpkit-bt-stats")
         self._refused_html = _box("adcpkit-bt-refused")
@@ -589,17 +599,17 @@ class BottomTrackEditor:
             self.figure.clear()
             if self.fit is not None:
                 ax = self.figure.add_subplot()
-                plot.fit_residuals(self.fit, yearbase=self._yearbase, ax=ax)
-                ax.set_xlabel(plot.dday_label(self._yearbase), fontsize=plot.FONT["label"])
-                ax.set_ylabel("fit residual [m]", fontsize=plot.FONT["label"])
-                ax.legend(fontsize=plot.FONT["legend"], loc="lower left", ncol=4,
+                fit_residuals_figure(self.fit, yearbase=self._yearbase, ax=ax)
+                ax.set_xlabel(dday_label(self._yearbase), fontsize=FONT["label"])
+                ax.set_ylabel("fit residual [m]", fontsize=FONT["label"])
+                ax.legend(fontsize=FONT["legend"], loc="lower left", ncol=4,
                           bbox_to_anchor=(0.0, 1.0), borderaxespad=0.2, frameon=False,
                           title=f"2-D rms {self.fit.rms_2d_m:.1f} m",
-                          title_fontsize=plot.FONT["legend"], alignment="left")
+                          title_fontsize=FONT["legend"], alignment="left")
                 # round UTC clock times, labelled in decimal days (no "+2.848e2" offset)
-                ax.xaxis.set_major_locator(plot._MidnightLocator(5))
-                ax.xaxis.set_major_formatter(plot._DdayFormatter())
-                plot._date_axis(ax, self._yearbase, nbins=5)
+                ax.xaxis.set_major_locator(MidnightLocator(5))
+                ax.xaxis.set_major_formatter(DdayFormatter())
+                add_date_axis(ax, self._yearbase, nbins=5)
                 self.figure.subplots_adjust(left=0.1, right=0.98, top=0.78, bottom=0.17)
             self._image.value = _png(self.figure, self._pixel_ratio)
 
