@@ -21,6 +21,7 @@ import xarray as xr
 
 import adcpkit
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
+from adcpkit.report.codas import ang_text, ens_hcorr_text
 from adcpkit.stages.heading import MODEL_SETS, HeadingCorrection, heading_correction, segment_label, wrap_deg
 
 SIGMA_P10 = float(np.hypot(0.05, 0.02))  # degrees per sample, see the module docstring
@@ -529,7 +530,7 @@ def test_result_object_and_xarray(p10_hc, tmp_path):
 def test_ens_hcorr_and_ang_text(p10_hc):
     """ens_hcorr.asc: '#' header then 7 CODAS columns + source; .ang: '%11.7f %7.2f'."""
     hc = p10_hc
-    text = hc.ens_hcorr_text()
+    text = ens_hcorr_text(hc)
     lines = text.splitlines()
     assert lines[0].startswith("#")
     body = [ln for ln in lines if not ln.startswith("#")]
@@ -541,7 +542,7 @@ def test_ens_hcorr_and_ang_text(p10_hc):
     np.testing.assert_array_equal(arr[:, 7], hc.source.values)
     np.testing.assert_array_equal(arr[:, 6], (hc.source.values != 0).astype(int))
     np.testing.assert_array_equal(arr[:, 5], hc.n_samples.values)
-    ang = hc.ang_text().splitlines()
+    ang = ang_text(hc).splitlines()
     assert len(ang) == hc.dh.size
     assert re.fullmatch(r"[ \d]{2}\d\.\d{7} [ \-\d]{3}\d\.\d{2}", ang[0]), ang[0]
     assert float(ang[5].split()[1]) == pytest.approx(hc.dh.values[5], abs=0.006)

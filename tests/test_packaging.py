@@ -57,3 +57,11 @@ def test_layout():
     for name in ("notebooks", "adcpkit", "tests", "data/sample", "environment.yml", "README.md",
                  "pyproject.toml", "docs/data-model.md", "adcpkit.sh"):
         assert (ROOT / name).exists(), name
+
+
+def test_every_package_is_in_the_wheel():
+    """pyproject lists packages explicitly (the sample and notebook folders are mapped in); every
+    folder of adcpkit/ with an ``__init__.py`` must be among them, or the wheel lacks it."""
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "adcpkit").rglob("__init__.py")}
+    assert found - listed == set(), f"missing from [tool.setuptools] packages: {sorted(found - listed)}"

@@ -46,12 +46,6 @@ def p10():
 # the same text as the result methods (dropped with the methods)
 # --------------------------------------------------------------------------------------------
 
-def test_heading_texts_equal_the_methods(result):
-    _, r = result
-    assert ens_hcorr_text(r.heading) == r.heading.ens_hcorr_text()
-    assert ang_text(r.heading) == r.heading.ang_text()
-
-
 def test_bottomtrack_texts_equal_the_methods(result):
     _, r = result
     bt = r.bottomtrack
@@ -64,16 +58,6 @@ def test_bottomtrack_texts_equal_the_methods(result):
         assert btcal_edited_text(bt, segment=n) == bt.edited_text(segment=n)
     assert btcaluv_text(bt.btplot, asctime=STAMP) == bt.btplot.btcaluv_text(asctime=STAMP)
     assert btcal_edited_text(bt.btplot) == bt.btplot.edited_text()
-
-
-def test_watertrack_texts_equal_the_methods(result):
-    _, r = result
-    for wt in (r.watertrack, r.watertrack_unrotated, r.watertrack.subset(source_max=1, warn=False)):
-        assert cal_text(wt) == wt.cal_text()
-        assert adcpcal_text(wt, when=STAMP) == wt.adcpcal_text(when=STAMP)
-        assert adcpcal_text(wt, " KM2401 watertrack", comment="%", when=STAMP) == wt.adcpcal_text(
-            " KM2401 watertrack", comment="%", when=STAMP)
-        assert wtcal_edited_text(wt) == wt.edited_text()
 
 
 # --------------------------------------------------------------------------------------------

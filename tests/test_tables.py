@@ -150,33 +150,13 @@ def test_table3_equals_the_methods(result):
         assert tables.table3_latex(bt, attitude_label=label) == bt.to_latex(attitude_label=label)
 
 
-def test_table4_equals_the_methods(result):
-    from adcpkit.stages import watertrack
-
-    wt, wtu = result.watertrack, result.watertrack_unrotated
-    for args, old in (((wt,), wt.table4()), ((wt, wtu), wt.table4(unrotated=wtu)),
-                      ((wt, wtu), watertrack.table4(wt, wtu))):
-        df = tables.table4(*args)
-        pd.testing.assert_frame_equal(df, old)
-        assert df.attrs == old.attrs and df.to_csv() == old.to_csv()
-        assert tables.table4_markdown(df) == watertrack.markdown_table(old)
-        assert tables.table4_markdown(df, index=False) == watertrack.markdown_table(old, index=False)
-        assert tables.table4_markdown(df, {"mean A": "{:.6f}"}) == watertrack.markdown_table(old, {"mean A": "{:.6f}"})
-    assert tuple(df.columns) == watertrack.TABLE4_COLUMNS == tables.TABLE4_COLUMNS
-    sub = wt.subset(source_max=0, label="attitude only", warn=False)
-    pd.testing.assert_frame_equal(tables.table4(sub, source_max=0), watertrack.table4(sub, source_max=0))
-
-
 def test_table4_notes_under_the_markdown(p10):
     """A withheld SE: the reason is in attrs["notes"]; table4_markdown lists it under the table,
     markdown_table only when asked (notes=True)."""
-    from adcpkit.stages import watertrack
-
     few = p10.watertrack.subset(time_range=(284.0, 285.5), warn=False)  # 8 points within a day
     t4 = tables.table4(few)
     assert np.isnan(t4.loc["all points", "SE slope φ (30 d)"]) and "all points" in t4.attrs["notes"]
     md = tables.table4_markdown(t4)
-    assert md == watertrack.markdown_table(watertrack.table4(few))
     assert f"\n- all points: {t4.attrs['notes']['all points']}\n" in md
     plain = tables.markdown_table(t4, tables.TABLE4_FORMATS)
     assert md.startswith(plain) and "- all points" not in plain

@@ -21,15 +21,14 @@ from adcpkit.core.averaging import average_ensembles
 from adcpkit.core.geodesy import metres_per_degree_wgs84
 from adcpkit.core.rotation import rotate
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
+from adcpkit.report.codas import adcpcal_text, cal_text, wtcal_edited_text
+from adcpkit.report.tables import TABLE4_COLUMNS, table4, table4_markdown
 from adcpkit.stages.watertrack import (
     CAL_COLUMNS,
-    TABLE4_COLUMNS,
     WTPLOT_DTYPE,
     WaterTrackResult,
     edit_points,
     events_from_cal,
-    markdown_table,
-    table4,
     watertrack_calibration,
     watertrack_events,
     watertrack_statistics,
@@ -380,7 +379,7 @@ def test_p10_table4_rows_and_counts(p10_results):
     """Table 4 rows exist with sensible counts: N(all) > N(no gaps) > n(no gaps); the
     unrotated phase carries the mean gyro error (φ + ε̄, ε₀ = 0.7°): above the rotated one."""
     rotated, unrotated, truth = p10_results
-    df = rotated.table4(unrotated=unrotated)
+    df = table4(rotated, unrotated)
     assert list(df.index) == ["all points", "no attitude gaps", "all, no rotation"]
     assert tuple(df.columns) == TABLE4_COLUMNS
     assert df.loc["all points", "N"] > df.loc["no attitude gaps", "N"] > df.loc["no attitude gaps", "n"]
@@ -388,7 +387,7 @@ def test_p10_table4_rows_and_counts(p10_results):
     assert df.loc["all points", "n of N"] == f"{rotated.n_used} of {rotated.n_total}"
     assert df.loc["all, no rotation", "N"] == df.loc["all points", "N"]
     assert df.loc["all, no rotation", "mean φ"] > df.loc["all points", "mean φ"] + 0.2
-    md = markdown_table(df)
+    md = table4_markdown(df)
     lines = md.strip().splitlines()
     assert len(lines) == 5 and lines[0].startswith("| description | n | N | n of N | mean A")
     assert all(ln.count("|") == len(TABLE4_COLUMNS) + 2 for ln in lines)
@@ -406,7 +405,7 @@ def test_p10_output_formats(p10_results, tmp_path):
     block is 20 lines with amplitude at index 12 and phase at 13 (pycurrents
     test_quick_tools), catwt's split string is present, the edited file holds kept points."""
     rotated, _, _ = p10_results
-    cal = rotated.cal_text()
+    cal = cal_text(rotated)
     rec = np.loadtxt(io.StringIO(cal), dtype=WTPLOT_DTYPE, comments="#", ndmin=1)
     assert rec.size == rotated.n_total and rec.dtype.names == CAL_COLUMNS and len(CAL_COLUMNS) == 11
     assert all(len(ln.split()) == 11 for ln in cal.splitlines() if not ln.startswith("#"))
@@ -415,7 +414,7 @@ def test_p10_output_formats(p10_results, tmp_path):
     back = watertrack_statistics(events_from_cal(cal))
     assert back.n_used == rotated.n_used
     assert back.amplitude == pytest.approx(rotated.amplitude, abs=1e-5)
-    block = rotated.adcpcal_text(when="Mon Jan  1 00:00:00 2024")
+    block = adcpcal_text(rotated, when="Mon Jan  1 00:00:00 2024")
     lines = block.split("\n")[:-1]
     assert len(lines) == 20 and lines[-1] == ""
     assert lines[0] == " ADCP watertrack calibration" and lines[1] == "##"
@@ -427,7 +426,7 @@ def test_p10_output_formats(p10_results, tmp_path):
     assert float(lines[13].split()[2]) == pytest.approx(rotated.phase_deg, abs=1e-4)
     assert [ln.split()[0] for ln in lines[14:19]] == ["nav", "var", "min", "delta-u", "delta-v"]
     assert lines[7] == "   clip_dt =   60,  clip_var = 0.050"
-    kept = rotated.edited_text().splitlines()
+    kept = wtcal_edited_text(rotated).splitlines()
     assert len(kept) == rotated.n_used + 1 and kept[0].startswith("#decimal_day")
     ds = rotated.to_xarray()
     assert ds.attrs["n_used"] == rotated.n_used and ds["edited"].dtype == np.int8
@@ -559,7 +558,7 @@ def test_everything_edited_out_warns_and_returns_n_used_zero(synthetic):
     assert np.isnan(r.amplitude) and np.isnan(r.phase_deg) and np.isnan(r.amplitude_se)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        lines = r.adcpcal_text(when="x").split("\n")[:-1]
+        lines = adcpcal_text(r, when="x").split("\n")[:-1]
     assert len(lines) == 20 and lines[8].endswith("0 out of  30")
 
 
@@ -734,9 +733,9 @@ def test_gyro_only_phase_is_corrected_for_the_schuler_deflection(gyro_k3):
     corrected = r.events["ph"].values[k] - r.schuler_gain * r.events["ph_schuler"].values[k]
     assert r.phase_deg == pytest.approx(corrected.mean())
     np.testing.assert_allclose(r.phases_used(r.edited), corrected)
-    phase_line = [ln for ln in r.adcpcal_text(when="x").splitlines() if ln.startswith("phase ")][0]
+    phase_line = [ln for ln in adcpcal_text(r, when="x").splitlines() if ln.startswith("phase ")][0]
     assert float(phase_line.split()[2]) == pytest.approx(r.phase_deg, abs=1e-4)   # the mean column
-    assert "Schuler-corrected" in r.edited_text()
+    assert "Schuler-corrected" in wtcal_edited_text(r)
     assert r.amplitude == raw.amplitude
     assert "Schuler" in r.summary() and np.isfinite(r.to_xarray().attrs["schuler_gain"])
 
@@ -787,7 +786,7 @@ def test_few_points_give_no_standard_errors():
     t4 = table4(r)
     assert np.isnan(t4.loc["all points", "SE φ"])
     assert "only 4 edited" in t4.attrs["notes"]["all points"]
-    assert "- all points: only 4 edited" in markdown_table(t4)
+    assert "- all points: only 4 edited" in table4_markdown(t4)
     from adcpkit.report.tables import table4_report
 
     rep = table4_report(t4)

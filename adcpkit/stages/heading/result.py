@@ -339,33 +339,3 @@ class HeadingCorrection:
             lines.append("  model: none (long gaps left without correction)")
         return "\n".join(lines)
 
-    def ens_hcorr_text(self) -> str:
-        """CODAS ``cal/rotate/ens_hcorr.asc`` text (method notes §8.5), plus the source flag.
-
-        ``#`` header lines, then one line per ensemble: ``dday mean_hdg last_hdg mean_dh std_dh
-        num badflag source`` (decimal day of the ensemble end, days; gyro headings, degrees
-        clockwise from north; dh and its std, degrees; accepted samples; badflag 1 where the
-        ensemble's own attitude value was not used; source flag 0/1/2), in the UHDAS format
-        ``'%10.7f  %7.2f  %7.2f  %5.2f  %3.2f  %5d %5d'`` followed by ``' %2d'``.
-        """
-        dday = self.dh["dday"].values
-        badflag = (self.source.values != SOURCE_ATTITUDE).astype(int)
-        head = [
-            "# adcpkit heading correction: dh = gyro - accurate heading (degrees)",
-            f"# yearbase {self.yearbase}; input {self.input}; qc {self.qc}; "
-            f"model {self.model.name if self.model else 'none'}",
-            "# source flag: 0 attitude, 1 interpolated, 2 model, -1 none",
-            "# dday mean_hdg last_hdg mean_dh std_dh num badflag source",
-        ]
-        rows = np.column_stack([dday, self.heading_mean.values, self.heading_last.values,
-                                self.dh.values, self.dh_std.values])
-        fmt = "%10.7f  %7.2f  %7.2f  %5.2f  %3.2f  %5d %5d %2d"
-        body = [fmt % (r[0], r[1], r[2], r[3], r[4], n, b, s) for r, n, b, s in
-                zip(rows, self.n_samples.values, badflag, self.source.values)]
-        return "\n".join(head + body) + "\n"
-
-    def ang_text(self) -> str:
-        """CODAS ``cal/rotate/ens_hcorr.ang`` text: ``'%11.7f %7.2f'`` = dday (days), dh (degrees)."""
-        dday = self.dh["dday"].values
-        return "".join("%11.7f %7.2f\n" % (d, h) for d, h in zip(dday, self.dh.values))
-

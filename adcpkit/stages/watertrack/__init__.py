@@ -16,10 +16,9 @@ Entry points
 - :func:`edit_points`: the single-pass, median-based ``adcpcal``/``Wtplot`` editing (§5.7).
 - :func:`watertrack_calibration`: re-averaging to 5-min ensembles (pitfall 15), events,
   editing and statistics (§5.8, §5.9) in one call; returns a :class:`WaterTrackResult` with
-  ``.table4()``, ``.cal_text()``, ``.adcpcal_text()``, ``.edited_text()``, ``.to_xarray()``,
-  ``.summary()`` and ``.subset()``.
-- :func:`table4`, :func:`markdown_table`: the [P10] Table 4 as a pandas DataFrame, and a
-  dependency-free markdown renderer.
+  ``.to_xarray()``, ``.summary()`` and ``.subset()``. Its renderings live in :mod:`adcpkit.report`:
+  Table 4 (:func:`adcpkit.report.tables.table4`) and the CODAS ``.cal``/``adcpcal.out`` text
+  (:mod:`adcpkit.report.codas`).
 
 Conventions, written once
 -------------------------
@@ -156,7 +155,7 @@ fewer than :data:`MIN_HDG_SE_ENSEMBLES` ensembles with a ``heading_correction_se
 ``ph_hdg_se`` and the phase SE of any mean containing it is NaN; a trend over fewer than
 :data:`MIN_POINTS_FOR_TREND` points or a span under :data:`MIN_DAYS_FOR_TREND` day (residuals
 correlate over about a day, §5.9) has NaN SEs. Table 4 carries these notes in
-``attrs["notes"]`` and :func:`markdown_table` prints them under the table.
+``attrs["notes"]`` and :func:`adcpkit.report.tables.table4_markdown` prints them under the table.
 
 Degenerate inputs
 -----------------
@@ -178,8 +177,8 @@ Modules
   :mod:`~adcpkit.stages.watertrack.estimators`: mean/median/std, trend, N_eff, pooled LS, the
   heading SE; :mod:`~adcpkit.stages.watertrack.statistics`: :func:`watertrack_statistics`;
 - :mod:`~adcpkit.stages.watertrack.calibration`: :func:`watertrack_calibration`;
-- :mod:`~adcpkit.stages.watertrack.result`: :class:`WaterTrackResult`, :func:`table4`,
-  :func:`markdown_table`; :mod:`~adcpkit.stages.watertrack.cal_table`: the ``.cal`` columns and
+- :mod:`~adcpkit.stages.watertrack.result`: :class:`WaterTrackResult`;
+  :mod:`~adcpkit.stages.watertrack.cal_table`: the ``.cal`` columns and
   :func:`events_from_cal`; :mod:`~adcpkit.stages.watertrack.options`: the option objects.
 """
 
@@ -188,7 +187,7 @@ from adcpkit.stages.watertrack.calibration import watertrack_calibration
 from adcpkit.stages.watertrack.editing import edit_points
 from adcpkit.stages.watertrack.events import MIN_HDG_SE_ENSEMBLES as MIN_HDG_SE_ENSEMBLES
 from adcpkit.stages.watertrack.events import watertrack_events
-from adcpkit.stages.watertrack.result import TABLE4_COLUMNS, WaterTrackResult, markdown_table, table4
+from adcpkit.stages.watertrack.result import WaterTrackResult
 from adcpkit.stages.watertrack.schuler import SCHULER_DAMPING_HOURS, SCHULER_GAIN_PRIOR
 from adcpkit.stages.watertrack.schuler import SCHULER_PERIOD_S as SCHULER_PERIOD_S
 from adcpkit.stages.watertrack.statistics import (
@@ -202,15 +201,12 @@ from adcpkit.stages.watertrack.windows import window_indices
 __all__ = [
     "CAL_COLUMNS",
     "WTPLOT_DTYPE",
-    "TABLE4_COLUMNS",
     "watertrack_events",
     "edit_points",
     "watertrack_calibration",
     "watertrack_statistics",
     "events_from_cal",
     "WaterTrackResult",
-    "table4",
-    "markdown_table",
     "window_indices",
     "SCHULER_GAIN_PRIOR",
     "SCHULER_DAMPING_HOURS",

@@ -6,7 +6,6 @@ points (:func:`table4`, :func:`markdown_table` and the ``*_text`` methods; they 
 
 from __future__ import annotations
 
-import time as _time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -14,13 +13,11 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from adcpkit.report.tables import markdown_table as _markdown_table
-from adcpkit.stages.watertrack.cal_table import CAL_COLUMNS, EVENT_ATTRS
-from adcpkit.stages.watertrack.estimators import describe
+from adcpkit.stages.watertrack.cal_table import EVENT_ATTRS
 from adcpkit.stages.watertrack.options import EditOptions
 from adcpkit.stages.watertrack.schuler import SCHULER_GAIN_PRIOR
 
-__all__ = ["WaterTrackResult", "table4", "markdown_table", "TABLE4_COLUMNS"]
+__all__ = ["WaterTrackResult"]
 
 
 @dataclass(frozen=True)
@@ -246,91 +243,6 @@ class WaterTrackResult:
         """The editing thresholds as an :class:`~adcpkit.stages.watertrack.options.EditOptions`."""
         return EditOptions(**self.thresholds)
 
-    # ---- views
-    def table4(self, rotated: WaterTrackResult | None = None,
-               unrotated: WaterTrackResult | None = None) -> pd.DataFrame:
-        """[P10] Table 4: rows "all points", "no attitude gaps", "all, no rotation".
-
-        Parameters
-        ----------
-        rotated : WaterTrackResult, optional
-            Result on the heading-corrected cruise (default: this result).
-        unrotated : WaterTrackResult, optional
-            Result on the cruise without heading correction (row omitted when None).
-        """
-        return table4(self if rotated is None else rotated, unrotated)
-
-    def cal_text(self) -> str:
-        """The CODAS ``.cal`` file: a ``#`` header and one line of the 11 columns per point,
-        readable with ``np.loadtxt(..., dtype=WTPLOT_DTYPE, comments="#")`` (pycurrents
-        ``Wtplot.get_data``)."""
-        ev = self.events
-        lines = ["# adcpkit water-track calibration points (timslip .cal columns)",
-                 "# updn t nabs nfix du dv var mvar dt amp ph"]
-        cols = [ev[c].values for c in CAL_COLUMNS]
-        for row in zip(*cols):
-            lines.append(_CAL_FORMAT % row)
-        return "\n".join(lines) + "\n"
-
-    def adcpcal_text(self, title: str = " ADCP watertrack calibration", *, comment: str = "#",
-                     when: str | None = None) -> str:
-        """The 20-line ``adcpcal.out`` block of pycurrents ``Wtplot`` (method notes §8.4).
-
-        Parameters
-        ----------
-        title : str
-            First line, written verbatim (default " ADCP watertrack calibration", with the
-            leading space that parsers expect).
-        comment : str, keyword-only
-            Comment character of the second line (``'#' + comment``; default "#").
-        when : str, keyword-only
-            Text after "Calculation done at" (default ``time.asctime()``).
-
-        Returns
-        -------
-        str
-            Exactly 20 lines (the last empty), amplitude at line index 12, phase at 13.
-        """
-        ev = self.events
-        kept = self.edited
-        t_all = ev["t"].values
-        trange = (t_all[0], t_all[-1]) if t_all.size else (np.nan, np.nan)
-        when = _time.asctime() if when is None else when
-        out = [title,
-               "#" + comment,
-               " Time range %6.2f to %6.2f" % trange,
-               "   Calculation done at %s" % when,
-               "   delta-u min = %6.2f, max = %6.2f" % tuple(self.clip_u),
-               "   delta-v min = %6.2f, max = %6.2f" % tuple(self.clip_v),
-               "   clip_amp = %4.2f,  clip_ph = %4.1f" % (self.clip_amp, self.clip_ph),
-               "   clip_dt = %4.0f,  clip_var = %5.3f" % (self.clip_dt, self.clip_var),
-               "Number of edited points: %3.0f out of %3.0f" % (self.n_used, self.n_total),
-               "   amp   = %6.4f  + %6.4f (t - %5.1f)" % (self.amplitude_intercept,
-                                                          self.amplitude_slope_per_day, self.t_mean),
-               "   phase = %6.2f  + %6.4f (t - %5.1f)" % (self.phase_intercept_deg,
-                                                          self.phase_slope_per_day, self.t_mean),
-               "            median     mean      std"]
-        labels = {"amp": "amplitude", "ph": "phase", "dt": "nav - pc", "var": "var",
-                  "mvar": "min var", "du": "delta-u", "dv": "delta-v"}
-        for name, lab in labels.items():
-            med, mean, std = describe(self.phases_used(kept) if name == "ph" else kept[name].values)
-            out.append("%-10s %7.4f  %7.4f  %7.4f" % (lab, med, mean, std))
-        out.append("")
-        return "\n".join(out) + "\n"
-
-    def edited_text(self) -> str:
-        """The edited (kept) points, ``'%10.4f  %10.3f   %10.3f'`` (t, amp, ph), with a header.
-
-        Unlike pycurrents' ``wtcal_edited.txt`` (which holds all unedited points), this holds
-        only the points kept by the editing; write it as e.g. ``wtcal_kept_points.txt``.
-        """
-        kept = self.edited
-        lines = ["#decimal_day   amplitude     phase   (points kept by the editing"
-                 + ("; phase Schuler-corrected)" if self.schuler_corrected else ")")]
-        for row in zip(kept["t"].values, kept["amp"].values, self.phases_used(kept)):
-            lines.append("%10.4f  %10.3f   %10.3f" % row)
-        return "\n".join(lines) + "\n"
-
     def scalars(self) -> dict:
         """The scalar results as a dict (names as the fields and properties)."""
         names = ["n_used", "n_total", "amplitude", "amplitude_se", "phase_deg", "phase_se_deg",
@@ -391,89 +303,3 @@ class WaterTrackResult:
                          f"adds {s.phase_se_schuler_deg:.3f} deg to the phase SE")
         lines += [f"  note: {n}" for n in s.notes]
         return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------------------------
-# Rendering: the .cal line format and Table 4 (with the *_text methods above, they move to
-# adcpkit.report with the layout of issue 17)
-# --------------------------------------------------------------------------------------------
-
-_CAL_FORMAT = "%3d %12.6f %3d %3d %8.3f %8.3f %10.6f %10.6f %7.1f %9.5f %9.4f"
-
-#: Columns of :func:`table4`.
-TABLE4_COLUMNS = ("n", "N", "n of N", "mean A", "SE A", "mean φ", "SE φ", "std A", "std φ",
-                  "slope A (30 d)", "SE slope A (30 d)", "slope φ (30 d)", "SE slope φ (30 d)")
-_TABLE4_FORMATS = {"mean A": "{:.4f}", "SE A": "{:.5f}", "mean φ": "{:.3f}", "SE φ": "{:.3f}",
-                   "std A": "{:.4f}", "std φ": "{:.3f}", "slope A (30 d)": "{:.4f}",
-                   "SE slope A (30 d)": "{:.4f}", "slope φ (30 d)": "{:.3f}",
-                   "SE slope φ (30 d)": "{:.3f}"}
-
-
-def _table4_row(r: WaterTrackResult) -> dict:
-    return {"n": r.n_used, "N": r.n_total, "n of N": f"{r.n_used} of {r.n_total}",
-            "mean A": r.amplitude, "SE A": r.amplitude_se, "mean φ": r.phase_deg,
-            "SE φ": r.phase_se_deg, "std A": r.amplitude_std, "std φ": r.phase_std_deg,
-            "slope A (30 d)": r.amplitude_slope_30d, "SE slope A (30 d)": r.amplitude_slope_30d_se,
-            "slope φ (30 d)": r.phase_slope_30d_deg, "SE slope φ (30 d)": r.phase_slope_30d_se_deg}
-
-
-def table4(rotated: WaterTrackResult, unrotated: WaterTrackResult | None = None, *,
-           source_max: int = 1) -> pd.DataFrame:
-    """[P10] Table 4 as a DataFrame (method notes §5.8).
-
-    Rows: "all points" (`rotated`), "no attitude gaps" (`rotated` restricted to events whose
-    window has no ensemble with a heading-correction source above `source_max`, then edited
-    afresh, as [P10]: 155 of 172), "all, no rotation" (`unrotated`, when given). Columns
-    :data:`TABLE4_COLUMNS`: counts, means and their SE, std (N − 1), 30-day slopes (30 × the
-    per-day ``np.polyfit`` slope) and their SE; A dimensionless, φ degrees counter-clockwise.
-    Render with ``to_csv``, ``to_latex`` or :func:`markdown_table`. An SE that cannot be
-    honest is NaN; ``attrs["notes"]`` (row → text) says why, and :func:`markdown_table`
-    prints those notes under the table.
-
-    Parameters
-    ----------
-    rotated : WaterTrackResult
-        Result on the heading-corrected cruise (all points).
-    unrotated : WaterTrackResult, optional
-        Result on the cruise without heading correction.
-    source_max : int, keyword-only
-        Worst source flag allowed in the "no attitude gaps" row (default 1: attitude or
-        interpolated).
-    """
-    nog = rotated.subset(source_max=source_max, label="no attitude gaps")
-    rows = {"all points": _table4_row(rotated), "no attitude gaps": _table4_row(nog)}
-    rows_notes = {"no attitude gaps": nog.notes}
-    if unrotated is not None:
-        rows["all, no rotation"] = _table4_row(unrotated)
-    notes = {"all points": rotated.notes, "no attitude gaps": rows_notes.pop("no attitude gaps")}
-    if unrotated is not None:
-        notes["all, no rotation"] = unrotated.notes
-    df = pd.DataFrame.from_dict(rows, orient="index")[list(TABLE4_COLUMNS)]
-    df.index.name = "description"
-    df.attrs["notes"] = {k: "; ".join(v) for k, v in notes.items() if v}
-    df.attrs["units"] = {"A": "1 (multiplies the measured velocity)",
-                         "φ": "degrees counter-clockwise, gyro to transducer",
-                         "slope": "change over 30 days (30 x per-day linear trend)"}
-    return df
-
-
-def markdown_table(df: pd.DataFrame, formats: Mapping[str, str] | None = None, *,
-                   index: bool = True) -> str:
-    """Render a DataFrame (Table 4 by default formats) as a Markdown pipe table.
-
-    :func:`adcpkit.report.tables.markdown_table` with the Table 4 number formats.
-
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        Table to render.
-    formats : mapping of column name to format string, optional
-        Overrides of the Table 4 formats.
-    index : bool, keyword-only
-        Include the index as the first column (default True).
-    """
-    text = _markdown_table(df, {**_TABLE4_FORMATS, **(formats or {})}, index=index)
-    notes = df.attrs.get("notes") or {}
-    if notes:
-        text += "\n" + "".join(f"- {row}: {note}\n" for row, note in notes.items())
-    return text
