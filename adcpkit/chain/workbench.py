@@ -1,66 +1,82 @@
-"""The run folder that the notebooks share: ``runs/<cruise_id>/``.
+"""The notebook stages of the calibration chain, each reading and writing the run folder.
 
-Each notebook stage writes its results here and the next stage reads them back, so any stage
-can be rerun alone. Layout::
+Each stage is a step of :mod:`adcpkit.chain.steps` (the same steps
+:func:`adcpkit.chain.calibration.calibrate` runs in memory) plus the reading of what the previous
+stage wrote into the run folder (:mod:`adcpkit.chain.runfolder`, ``runs/<cruise_id>/``) and the
+writing of its own results, so any stage can be rerun alone:
 
-    runs/<cruise_id>/
-        data/       netCDF: the cruise as loaded, the heading-corrected and rotated cruises,
-                    stage results (heading.nc, bottomtrack.nc, watertrack.nc, ...)
-        tables/     table3.csv/.md/.tex, table4.csv/.md/.tex
-        figures/    *.png (and *.pdf when asked for)
-        codas/      CODAS-compatible text files (ens_hcorr.asc, .cal, adcpcal.out, btcaluv.out)
-        notebooks/  executed notebooks (batch runs)
-        summary.json
+- :func:`stage_load_and_heading` (notebook 01) and :func:`stage_apply_transducer_offset`;
+- :func:`stage_bottom_track` (02), :func:`stage_water_track` (03), :func:`stage_final_rotation`
+  (04), :func:`stage_offset_and_depth` (05);
+- beside the chain: :func:`stage_pings_to_ensembles` (notebook 00, raw pings to a cruise file)
+  and :func:`stage_calibration_history` (notebook 06, the history across cruises).
 
 Also :func:`resolve_cruise` (a path or ``sample:<name>``) and :func:`check_notebook_parameters`,
 which a notebook calls after its parameters cell so that a bad value fails with a clear message
 (the rules are :data:`adcpkit.chain.config.NOTEBOOK_PARAMETERS`, the same the runner checks).
+The run folder's names (:class:`RunFolder`, :class:`StageOutput`, :func:`run_folder_for`, ...)
+import from here too.
 """
 
 from __future__ import annotations
 
-import functools
-import inspect
-import json
-import os
+import contextlib
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import xarray as xr
 
-from adcpkit.chain.calibration import CalibrationResult, bt_estimate_records, final_values, wt_estimate_record
-from adcpkit.core.rotation import rotate
-from adcpkit.core.schema import append_history
-from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
-from adcpkit.io import open_cruise, save_cruise
-from adcpkit.io.sample import open_sample, sample_path
+from adcpkit.chain.calibration import CalibrationResult
+from adcpkit.chain.final import bt_estimate_records, final_values, wt_estimate_record
+from adcpkit.chain.runfolder import (
+    RunFolder,
+    StageOutput,
+    as_run_folder,
+    default_runs_dir,
+    figure_formats,
+    recorded_stage,
+    run_folder,
+    run_folder_for,
+)
+from adcpkit.chain.steps import (
+    NO_BOTTOM_TRACK,
+    attempt,
+    bottomtrack_step,
+    check_step,
+    clock_offset_step,
+    corrected_cruise,
+    has_bottom_track,
+    heading_step,
+    rotation_step,
+    transducer_offset_step,
+    watertrack_step,
+)
+from adcpkit.exceptions import CalibrationQualityWarning
+from adcpkit.io import open_cruise
+from adcpkit.io.inputs import cruise_id_of, resolve_input
 from adcpkit.report.tables import latex_table, markdown_table, table3_report, table4_report
-from adcpkit.stages.bottomtrack import bottomtrack_calibration
 from adcpkit.stages.combine import acquisition_settings
-from adcpkit.stages.heading import heading_correction
-from adcpkit.stages.watertrack import watertrack_calibration, window_indices
+from adcpkit.stages.watertrack import window_indices
 
 __all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "check_notebook_parameters",
            "figure_formats", "run_folder",
-           "default_runs_dir", "run_folder_for", "cruise_id_of", "stage_load_and_heading", "stage_bottom_track", "stage_water_track",
-           "stage_final_rotation", "stage_offset_and_depth", "stage_apply_transducer_offset"]
+           "default_runs_dir", "run_folder_for", "cruise_id_of", "stage_load_and_heading", "stage_bottom_track",
+           "stage_water_track", "stage_final_rotation", "stage_offset_and_depth", "stage_apply_transducer_offset",
+           "stage_pings_to_ensembles", "stage_calibration_history"]
 
 
 def resolve_cruise(cruise: str | Path) -> xr.Dataset:
-    """Open a cruise given as a netCDF path or as ``sample:<name>``.
+    """Open a cruise given as a netCDF path or as ``sample:<name>``
+    (:func:`adcpkit.io.inputs.resolve_input`).
 
     Parameters
     ----------
     cruise : str or path-like
         ``sample:p10``, ``sample:modern`` or the path of a cruise netCDF file.
     """
-    text = str(cruise)
-    if text.startswith("sample:"):
-        return open_sample(text.split(":", 1)[1])
-    return open_cruise(text)
+    return open_cruise(resolve_input(cruise).path)
 
 
 def check_parameters(values: dict, spec: dict) -> dict:
@@ -109,209 +125,12 @@ def check_notebook_parameters(notebook: str, namespace: dict) -> dict:
     return _check(notebook, namespace)
 
 
-def figure_formats() -> tuple[str, ...]:
-    """Figure files :meth:`RunFolder.save_figure` writes: ``$ADCPKIT_FIGURE_FORMATS`` (set by the
-    runner from the configuration's ``figure_formats``, e.g. ``png,pdf``), default PNG only."""
-    env = os.environ.get("ADCPKIT_FIGURE_FORMATS", "")
-    fmts = tuple(f.strip().lower() for f in env.split(",") if f.strip())
-    return fmts or ("png",)
-
-
-class RunFolder:
-    """Files of one cruise's run (see the module docstring).
-
-    Parameters
-    ----------
-    run_dir : str or path-like
-        The folder, created with its subfolders if missing.
-    """
-
-    def __init__(self, run_dir: str | Path):
-        self.path = Path(run_dir)
-        for sub in ("data", "tables", "figures", "codas"):
-            (self.path / sub).mkdir(parents=True, exist_ok=True)
-
-    def __repr__(self) -> str:
-        return f"RunFolder({str(self.path)!r})"
-
-    def dataset_path(self, name: str) -> Path:
-        return self.path / "data" / f"{name}.nc"
-
-    def save_dataset(self, name: str, ds: xr.Dataset) -> Path:
-        """Write ``data/<name>.nc`` (replacing an earlier run's file)."""
-        return save_cruise(ds, self.dataset_path(name), overwrite=True)
-
-    def open_dataset(self, name: str, *, cruise: bool = False) -> xr.Dataset:
-        """Read ``data/<name>.nc``; `cruise=True` checks it against the data model."""
-        path = self.dataset_path(name)
-        if not path.exists():
-            raise FileNotFoundError(f"{path} is missing: run the stage that writes {name!r} first")
-        if cruise:
-            return open_cruise(path)
-        with xr.open_dataset(path) as f:
-            return f.load()
-
-    def save_table(self, name: str, df, *, markdown: str | None = None,
-                   latex: str | None = None) -> list[Path]:
-        """Write ``tables/<name>.csv`` (full precision, no pandas index column: a named index
-        becomes the first column), ``.md`` and ``.tex`` (`markdown`, `latex`: ready renderings;
-        the default LaTeX is a booktabs tabular, see :func:`adcpkit.report.tables.latex_table`)."""
-        base = self.path / "tables" / name
-        (df.reset_index() if df.index.name is not None else df).to_csv(base.with_suffix(".csv"), index=False)
-        base.with_suffix(".md").write_text(markdown if markdown is not None else markdown_table(df, default_format="{:.4f}"))
-        if latex is None:
-            flat = df.reset_index() if df.index.name is not None else df
-            latex = latex_table(flat.map(lambda v: f"{v:.4f}" if isinstance(v, float) else v))
-        base.with_suffix(".tex").write_text(latex)
-        return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
-
-    def save_figure(self, name: str, fig, *, formats: tuple[str, ...] | None = None) -> list[Path]:
-        """Write ``figures/<name>.png`` (200 dpi) and the other `formats` (default:
-        :func:`figure_formats`, PNG only unless the run asks for PDF)."""
-        base = self.path / "figures" / name
-        # the tight bounding box once for every format (bbox_inches="tight" draws the figure
-        # an extra time per file), with savefig's default padding of 0.1 inch
-        bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.1)
-        out = []
-        for fmt in formats or figure_formats():
-            path = base.with_suffix(f".{fmt}")
-            fig.savefig(path, bbox_inches=bbox, **({"dpi": 200} if fmt == "png" else {}))
-            out.append(path)
-        return out
-
-    @property
-    def run_id(self) -> str | None:
-        """The run id of ``manifest.json`` (written by :func:`adcpkit.chain.runner.run_chain`), or None
-        for a folder written interactively."""
-        from adcpkit.chain.manifest import run_id_of
-
-        return run_id_of(self.path)
-
-    def save_text(self, name: str, text: str) -> Path:
-        """Write ``codas/<name>`` (a CODAS-compatible text file)."""
-        p = self.path / "codas" / name
-        p.write_text(text)
-        return p
-
-    def save_json(self, name: str, obj: dict) -> Path:
-        """Write ``<name>.json`` at the top of the run folder."""
-        p = self.path / f"{name}.json"
-        p.write_text(json.dumps(obj, indent=2, sort_keys=True, default=float))
-        return p
-
-    def load_json(self, name: str) -> dict:
-        p = self.path / f"{name}.json"
-        if not p.exists():
-            raise FileNotFoundError(f"{p} is missing: run the stage that writes it first")
-        return json.loads(p.read_text())
-
-
 # ---------------------------------------------------------------------------------------------
-# The four notebook stages. Each reads what the previous stage wrote into the run folder and
+# The notebook stages 01-04. Each reads what the previous stage wrote into the run folder and
 # writes its own results, so any stage can be rerun alone.
 # ---------------------------------------------------------------------------------------------
 
-def default_runs_dir() -> Path:
-    """``$ADCPKIT_RUNS_DIR``, else ``runs/`` of the checkout (when adcpkit runs from one), else
-    ``./runs``."""
-    env = os.environ.get("ADCPKIT_RUNS_DIR")
-    if env:
-        return Path(env)
-    root = Path(__file__).resolve().parents[2]
-    if (root / "pyproject.toml").exists():
-        return root / "runs"
-    return Path.cwd() / "runs"
-
-
-def run_folder(run_dir: str | Path | None, cruise_id: str) -> RunFolder:
-    """The run folder: `run_dir` if given (non-empty), else ``default_runs_dir()/<cruise_id>``."""
-    return RunFolder(Path(run_dir) if run_dir else default_runs_dir() / cruise_id)
-
-
-def cruise_id_of(cruise: str | Path) -> str:
-    """The ``cruise_id`` attribute of a cruise (path or ``sample:<name>``), read without loading
-    the data; the file stem when the attribute is absent."""
-    text = str(cruise)
-    path = sample_path(text.split(":", 1)[1]) if text.startswith("sample:") else Path(text)
-    with xr.open_dataset(path) as f:
-        return str(f.attrs.get("cruise_id", path.stem))
-
-
-def run_folder_for(cruise: str | Path, run_dir: str | Path | None = None) -> RunFolder:
-    """The run folder of a cruise: `run_dir`, or ``default_runs_dir()/<cruise_id>``."""
-    return RunFolder(Path(run_dir)) if run_dir else run_folder(None, cruise_id_of(cruise))
-
-
-@dataclass
-class StageOutput:
-    """What a stage computed (for plotting in the notebook) and where it wrote it."""
-
-    run: RunFolder
-    results: dict
-    notes: list
-    written: list
-
-    def __getitem__(self, key):
-        return self.results[key]
-
-    def report(self) -> str:
-        """Notes and the files written, as text."""
-        lines = [f"note: {n}" for n in self.notes]
-        lines += [f"wrote {p.relative_to(self.run.path)}" for p in self.written]
-        return "\n".join(lines)
-
-
-def _jsonable(v):
-    if isinstance(v, RunFolder):
-        return str(v.path)
-    if isinstance(v, (str, int, float, bool)) or v is None:
-        return v
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    return repr(v)
-
-
-def _recorded(stage: str):
-    """Record each call of a stage in the run folder's ``manifest.json``
-    (:func:`adcpkit.chain.manifest.record_stage`: a folder written interactively gets one too)."""
-    def wrap(func):
-        sig = inspect.signature(func)
-
-        @functools.wraps(func)
-        def inner(*args, **kwargs):
-            out = func(*args, **kwargs)
-            from adcpkit.chain.manifest import file_record, record_stage
-
-            bound = sig.bind(*args, **kwargs)
-            params = {k: v for k, v in bound.arguments.items() if k not in ("run_dir", "cruise")}
-            for k, p in sig.parameters.items():  # **params flattened
-                if p.kind is inspect.Parameter.VAR_KEYWORD and k in params:
-                    params.update(params.pop(k))
-            inputs = []
-            if "cruise" in bound.arguments:
-                text = str(bound.arguments["cruise"])
-                path = sample_path(text.split(":", 1)[1]) if text.startswith("sample:") else Path(text)
-                if path.is_file():
-                    inputs.append(file_record(path, role="cruise"))
-            record_stage(out.run.path, stage, parameters=_jsonable(params), inputs=inputs,
-                         cruise_id=out.run.path.name)
-            return out
-        return inner
-    return wrap
-
-
-def _catch_notes(func, notes: list):
-    """Run func(); return (value or None, error text or None) on InsufficientDataError."""
-    try:
-        return func(), None
-    except InsufficientDataError as err:
-        notes.append(str(err))
-        return None, str(err)
-
-
-@_recorded("01_load_and_heading")
+@recorded_stage("01_load_and_heading")
 def stage_load_and_heading(cruise: str | Path, run_dir: str | Path | None = None,
                            **heading_params) -> StageOutput:
     """Stage 1: load and check the cruise, heading correction, write the corrected cruise.
@@ -333,13 +152,13 @@ def stage_load_and_heading(cruise: str | Path, run_dir: str | Path | None = None
     ds = resolve_cruise(cruise)
     run = run_folder_for(cruise, run_dir)
     notes: list = []
-    hc, err = _catch_notes(lambda: heading_correction(ds, **heading_params), notes)
-    if hc is None:
-        notes[-1] = f"no accurate heading ({err}); later stages use the gyro heading only"
+    hc, err = heading_step(ds, heading_params)
+    if err is not None:
+        notes.append(f"no accurate heading ({err}); later stages use the gyro heading only")
     written = [run.save_dataset("cruise", ds)]
     if (run.path / "transducer_offset.json").exists():  # the new cruise.nc has its fixes at the antenna
         (run.path / "transducer_offset.json").unlink()
-    corrected = rotate(ds, dh=hc) if hc is not None else ds
+    corrected = corrected_cruise(ds, hc)
     written.append(run.save_dataset("cruise_corrected", corrected))
     if hc is not None:
         written += [run.save_dataset("heading", hc.to_xarray()),
@@ -360,7 +179,21 @@ def _stage_inputs(run: RunFolder):
     return info, run.open_dataset("cruise_corrected", cruise=True), run.open_dataset("cruise", cruise=True)
 
 
-@_recorded("02_bottom_track")
+@contextlib.contextmanager
+def _quality_warnings_as_notes(notes: list):
+    """Quality warnings issued inside the block become notes of the stage (after the notes the
+    block adds itself); other warnings are issued as they were."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CalibrationQualityWarning)
+        yield
+    for w in caught:
+        if issubclass(w.category, CalibrationQualityWarning):
+            notes.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
+@recorded_stage("02_bottom_track")
 def stage_bottom_track(run_dir: str | Path, *, clock_offset="watertrack", **bt_params) -> StageOutput:
     """Stage 2: bottom-track calibration with and without heading correction (Table 3).
 
@@ -381,34 +214,21 @@ def stage_bottom_track(run_dir: str | Path, *, clock_offset="watertrack", **bt_p
     **bt_params
         Parameters of :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`.
     """
-    from adcpkit.chain.calibration import _bt_clock_offset
-
-    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    run = as_run_folder(run_dir)
     info, corrected, raw = _stage_inputs(run)
     notes: list = []
     bt = None
     clock = None
-    if "bt_u" not in corrected:
-        notes.append("the cruise has no bottom-track variables")
+    if not has_bottom_track(corrected):
+        notes.append(NO_BOTTOM_TRACK)
     else:
-        wt_dt = None
-        if clock_offset == "watertrack" and "fix_time_offset_s" not in bt_params:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", CalibrationQualityWarning)
-                wt_dt, _ = _catch_notes(lambda: watertrack_calibration(corrected), [])
-        with warnings.catch_warnings():  # its note is a stage note (notes), not a warning too
-            warnings.simplefilter("ignore", CalibrationQualityWarning)
-            clock = _bt_clock_offset(clock_offset, bt_params, wt_dt, notes)
+        # stage 3 has not run yet: the step runs the water track (defaults) for the clock offset
+        clock = clock_offset_step(clock_offset, bt_params, notes, cruise=corrected, warn=False)
         bt_params = {**bt_params, "fix_time_offset_s": clock["fix_time_offset_s"]}
-        # quality warnings (e.g. a given period dropped) become notes of the stage
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", CalibrationQualityWarning)
-            bt, _ = _catch_notes(lambda: bottomtrack_calibration(corrected, unrotated=raw, **bt_params), notes)
-        for w in caught:
-            if issubclass(w.category, CalibrationQualityWarning):
-                notes.append(str(w.message))
-            else:
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        with _quality_warnings_as_notes(notes):  # e.g. a given period dropped
+            bt, err = bottomtrack_step(corrected, raw, bt_params)
+            if err is not None:
+                notes.append(err)
     written = []
     if bt is not None:
         written += [run.save_dataset("bottomtrack", bt.to_xarray()),
@@ -429,7 +249,17 @@ def _days(cruise) -> float:
     return float((t[-1] - t[0]) / np.timedelta64(1, "D")) if t.size else 0.0
 
 
-@_recorded("03_water_track")
+def _watertrack_parameters(params: dict) -> dict:
+    """Water-track parameters of a stage or of ``watertrack.json``: given `n_refs` without
+    `i_ref`, the sets of :func:`adcpkit.stages.watertrack.window_indices`; lists (from JSON) of
+    ``i_ref`` and ``time_range`` as tuples."""
+    if "n_refs" in params and "i_ref" not in params:
+        params = {**params, "i_ref": window_indices(params["n_refs"])}
+    return {k: (tuple(v) if isinstance(v, list) and k in ("i_ref", "time_range") else v)
+            for k, v in params.items()}
+
+
+@recorded_stage("03_water_track")
 def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
     """Stage 3: water-track calibration with and without heading correction (Table 4).
 
@@ -446,23 +276,15 @@ def stage_water_track(run_dir: str | Path, **wt_params) -> StageOutput:
         `i_ref`, the sets follow :func:`adcpkit.stages.watertrack.window_indices`; ``updn`` (event
         types) selects before editing (:meth:`WaterTrackResult.subset`).
     """
-    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
-    if "n_refs" in wt_params and "i_ref" not in wt_params:
-        wt_params = {**wt_params, "i_ref": window_indices(wt_params["n_refs"])}
-    wt_params = {k: (tuple(v) if isinstance(v, list) and k in ("i_ref", "time_range") else v)
-                 for k, v in wt_params.items()}
+    run = as_run_folder(run_dir)
+    wt_params = _watertrack_parameters(wt_params)
     updn = wt_params.pop("updn", None)
     info, corrected, raw = _stage_inputs(run)
     notes: list = []
-
-    def one(cruise):
-        res = watertrack_calibration(cruise, **wt_params)
-        return res.subset(updn=updn, warn=False) if updn is not None else res
-
-    wt, _ = _catch_notes(lambda: one(corrected), notes)
-    wt_raw = None
-    if wt is not None and info["heading_corrected"]:
-        wt_raw, _ = _catch_notes(lambda: one(raw), notes)
+    wt, wt_raw, err = watertrack_step(corrected, raw, wt_params, heading_corrected=info["heading_corrected"],
+                                      updn=updn)
+    if err is not None:
+        notes.append(err)
     written = []
     record = None
     if wt is not None:
@@ -499,12 +321,58 @@ def _amplitude_estimates(wt_info: dict, bt_info: dict) -> list[dict]:
     return out
 
 
-@_recorded("04_final_rotation")
+def _offset_applied_record(run: RunFolder) -> dict | None:
+    """``transducer_offset.json`` of the run (what :func:`stage_apply_transducer_offset` did), or None."""
+    return run.load_json("transducer_offset") if (run.path / "transducer_offset.json").exists() else None
+
+
+def _heading_dh(run: RunFolder, info: dict):
+    """The heading correction of stage 1 (dh and its source from ``data/heading.nc``), or None."""
+    if not info["heading_corrected"]:
+        return None
+    h = run.open_dataset("heading")
+    return SimpleNamespace(dh=h["dh"], source=h["dh_source"])
+
+
+def _acquisition(fv, transducer_angle_deg, scale, offset_used: dict | None) -> dict:
+    """The new acquisition settings (:func:`adcpkit.stages.combine.acquisition_settings`), with
+    the transducer offset applied after stage 1 (m)."""
+    settings = acquisition_settings(fv.phase_deg, fv.amplitude, transducer_angle_deg=transducer_angle_deg,
+                                    scale=scale)
+    if offset_used is not None and offset_used.get("applied", True):
+        settings.update(xducer_dx=offset_used["starboard_m"], xducer_dy=offset_used["forward_m"])
+        settings["text"] += (f"; transducer offset from the GPS antenna ({offset_used['source']}, applied): "
+                             f"starboard {settings['xducer_dx']:.1f} m, forward {settings['xducer_dy']:.1f} m")
+    return settings
+
+
+def _final_summary(info: dict, wt_info: dict, fv, check_sel: dict | None, settings: dict, notes: list,
+                   offset_used: dict | None) -> dict:
+    """``summary.json`` of stage 4 (:data:`adcpkit.chain.runner.SUMMARY_KEYS` and more)."""
+    wt_est = wt_info["estimate"] or {}
+    summary = {
+        "cruise_id": info.get("cruise_id"), "cruise": info.get("cruise"),
+        "amplitude": fv.amplitude, "amplitude_se": fv.amplitude_se, "amplitude_source": fv.amplitude_source,
+        "phase_deg": fv.phase_deg, "phase_se_deg": fv.phase_se_deg, "phase_sources": list(fv.phase_sources),
+        "n_wt_used": wt_est.get("n_used", 0), "n_wt_total": wt_est.get("n_total", 0),
+        "check_amplitude": check_sel["amplitude"] if check_sel else float("nan"),
+        "check_amplitude_se": check_sel["amplitude_se"] if check_sel else float("nan"),
+        "check_phase_deg": check_sel["phase_deg"] if check_sel else float("nan"),
+        "check_phase_se_deg": check_sel["phase_se_deg"] if check_sel else float("nan"),
+        "combination_consistent": bool(fv.combination.consistent), "combination_p_value": fv.combination.p_value,
+        "acquisition": settings, "notes": notes,
+    }
+    if offset_used is not None:
+        summary["transducer_offset_applied"] = offset_used
+    return summary
+
+
+@recorded_stage("04_final_rotation")
 def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | None = None,
                          scale: float = 1.0, **combine_params) -> StageOutput:
     """Stage 4: combine BT and WT, rotate the whole cruise non-destructively, check it.
 
-    Reads the estimates of stages 2 and 3, combines them (:func:`adcpkit.chain.calibration.final_values`),
+    Reads the estimates of stages 2 and 3, combines them (:func:`adcpkit.chain.final.final_values`),
     rotates ``data/cruise.nc`` by ``A·e^{iφ}·e^{i·dh}`` (dh from ``data/heading.nc``), reruns the
     water track on the result (with the stage-3 parameters) and writes ``data/cruise_rotated.nc``,
     ``data/combination.nc``, ``data/check.nc``, ``codas/adcpcal_check.out`` and
@@ -522,64 +390,31 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
     scale : float, keyword-only
         Current acquisition velocity scale factor.
     **combine_params
-        Parameters of :func:`adcpkit.chain.calibration.final_values` (``bt_rows``,
+        Parameters of :func:`adcpkit.chain.final.final_values` (``bt_rows``,
         ``systematic_floor_deg``, ``alpha``, ``amplitude_from``).
     """
-    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
-    info = run.load_json("heading")
-    bt_info = run.load_json("bottomtrack")
-    wt_info = run.load_json("watertrack")
+    run = as_run_folder(run_dir)
+    info, bt_info, wt_info = (run.load_json(name) for name in ("heading", "bottomtrack", "watertrack"))
     notes = list(info["notes"]) + list(bt_info["notes"]) + list(wt_info["notes"])
-    offset_used = run.load_json("transducer_offset") if (run.path / "transducer_offset.json").exists() else None
+    offset_used = _offset_applied_record(run)
     if offset_used is not None:
         notes += [n for n in offset_used.get("notes", []) if n not in notes]
     fv = final_values(wt_info["estimate"], bt_info["estimates"], **combine_params)
     notes += list(fv.notes)
-    cruise = run.open_dataset("cruise", cruise=True)
-    dh = None
-    if info["heading_corrected"]:
-        h = run.open_dataset("heading")
-        dh = SimpleNamespace(dh=h["dh"], source=h["dh_source"])
-    rotated = rotate(cruise, amplitude=fv.amplitude, phase_deg=fv.phase_deg, dh=dh)
     run_name = f"run {run.run_id}" if run.run_id else "interactive run"
-    rotated = append_history(rotated, f"adcpkit stage_final_rotation ({run_name}, run folder "
-                                      f"{run.path.resolve()}): A = {fv.amplitude:.5f}, "
-                                      f"phi = {fv.phase_deg:.4f} deg")
+    rotated = rotation_step(run.open_dataset("cruise", cruise=True), fv, _heading_dh(run, info),
+                            by=f"adcpkit stage_final_rotation ({run_name}, run folder {run.path.resolve()})")
     written = [run.save_dataset("cruise_rotated", rotated), run.save_dataset("combination", fv.combination.to_xarray())]
-    wt_params = {k: (tuple(v) if isinstance(v, list) and k in ("i_ref", "time_range") else v)
-                 for k, v in wt_info["parameters"].items()}
-
-    def run_check():
-        res = watertrack_calibration(rotated, **wt_params)
-        return res.subset(updn=wt_info["updn"], warn=False) if wt_info.get("updn") is not None else res
-
-    check, _ = _catch_notes(run_check, notes)
-    check_sel = wt_estimate_record(check, info["heading_corrected"]) if check is not None else None
-    if check is not None:
+    check_sel, err = check_step(rotated, _watertrack_parameters(wt_info["parameters"]),
+                                heading_corrected=info["heading_corrected"], updn=wt_info.get("updn"))
+    if err is not None:
+        notes.append(err)
+    if check_sel is not None:
         written += [run.save_dataset("check", check_sel["result"].to_xarray()),
                     run.save_text("adcpcal_check.out", check_sel["result"].adcpcal_text(
                         title=" ADCP watertrack calibration (rotated cruise check)"))]
-    settings = acquisition_settings(fv.phase_deg, fv.amplitude, transducer_angle_deg=transducer_angle_deg,
-                                    scale=scale)
-    if offset_used is not None and offset_used.get("applied", True):
-        settings.update(xducer_dx=offset_used["starboard_m"], xducer_dy=offset_used["forward_m"])
-        settings["text"] += (f"; transducer offset from the GPS antenna ({offset_used['source']}, applied): "
-                             f"starboard {settings['xducer_dx']:.1f} m, forward {settings['xducer_dy']:.1f} m")
-    wt_est = wt_info["estimate"] or {}
-    summary = {
-        "cruise_id": info.get("cruise_id"), "cruise": info.get("cruise"),
-        "amplitude": fv.amplitude, "amplitude_se": fv.amplitude_se, "amplitude_source": fv.amplitude_source,
-        "phase_deg": fv.phase_deg, "phase_se_deg": fv.phase_se_deg, "phase_sources": list(fv.phase_sources),
-        "n_wt_used": wt_est.get("n_used", 0), "n_wt_total": wt_est.get("n_total", 0),
-        "check_amplitude": check_sel["amplitude"] if check_sel else float("nan"),
-        "check_amplitude_se": check_sel["amplitude_se"] if check_sel else float("nan"),
-        "check_phase_deg": check_sel["phase_deg"] if check_sel else float("nan"),
-        "check_phase_se_deg": check_sel["phase_se_deg"] if check_sel else float("nan"),
-        "combination_consistent": bool(fv.combination.consistent), "combination_p_value": fv.combination.p_value,
-        "acquisition": settings, "notes": notes,
-    }
-    if offset_used is not None:
-        summary["transducer_offset_applied"] = offset_used
+    settings = _acquisition(fv, transducer_angle_deg, scale, offset_used)
+    summary = _final_summary(info, wt_info, fv, check_sel, settings, notes, offset_used)
     written.append(run.save_json("summary", summary))
     calibration = CalibrationResult(
         amplitude=fv.amplitude, amplitude_se=fv.amplitude_se, phase_deg=fv.phase_deg,
@@ -603,7 +438,7 @@ def stage_final_rotation(run_dir: str | Path, *, transducer_angle_deg: float | N
 # transducer_offset parameter).
 # ---------------------------------------------------------------------------------------------
 
-@_recorded("05_offset_and_depth")
+@recorded_stage("05_offset_and_depth")
 def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth: bool = True,
                            offset_params: dict | None = None, by_depth_params: dict | None = None) -> StageOutput:
     """Transducer offset and calibration by depth of a run; figures, files and summary.json keys.
@@ -631,66 +466,30 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
         Options of :func:`adcpkit.stages.offset.transducer_offset` and
         :func:`adcpkit.stages.bydepth.calibrate_by_depth`.
     """
-    from adcpkit.report import plot
-    from adcpkit.stages.bydepth import calibrate_by_depth
-    from adcpkit.stages.offset import transducer_offset
-
-    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    run = as_run_folder(run_dir)
     corrected = run.open_dataset("cruise_corrected", cruise=True)
-    applied = run.load_json("transducer_offset") if (run.path / "transducer_offset.json").exists() else None
+    applied = _offset_applied_record(run)
     applied = applied if applied is not None and applied.get("applied", True) else None
     notes: list = []
     written: list = []
     results: dict = {}
     extra: dict = {}
     if offset:
-        off, _ = _catch_notes(lambda: transducer_offset(corrected, **(offset_params or {})), notes)
+        off, files, extra_offset = _offset_estimate(run, corrected, applied, offset_params, notes)
         if off is not None:
-            results["transducer_offset"] = off
-            written += [run.save_dataset("transducer_offset", off.to_xarray()),
-                        run.save_text("guess_xducerxy.out", off.summary() + "\n"),
-                        *run.save_figure("transducer_offset", plot.transducer_offset(off))]
-            extra["transducer_offset"] = {"source": "estimated", **off.scalars()}
-            if applied is not None:
-                extra["transducer_offset"].update(
-                    relative_to="applied", total_starboard_m=applied["starboard_m"] + off.starboard_m,
-                    total_forward_m=applied["forward_m"] + off.forward_m)
+            results["transducer_offset"], extra["transducer_offset"] = off, extra_offset
+            written += files
     if by_depth:
-        params = {}
-        if (run.path / "watertrack.json").exists():  # the same events and editing as stage 3
-            params = {k: (tuple(v) if isinstance(v, list) else v)
-                      for k, v in run.load_json("watertrack")["parameters"].items()}
-        params.update(by_depth_params or {})
-        bd, _ = _catch_notes(lambda: calibrate_by_depth(corrected, **params), notes)
+        bd, files, extra_depth = _depth_calibration(run, corrected, by_depth_params, notes)
         if bd is not None:
-            results["by_depth"] = bd
-            df = bd[["amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_points"]].to_dataframe()
-            written += [run.save_dataset("calibration_by_depth", bd),
-                        *run.save_table("calibration_by_depth", df),
-                        *run.save_figure("calibration_by_depth", plot.calibration_by_depth(bd))]
-            extra["by_depth"] = {k: bd.attrs[k] for k in (
-                "amplitude_slope_per_100m", "amplitude_slope_per_100m_se", "phase_slope_deg_per_100m",
-                "phase_slope_deg_per_100m_se", "chi2_amplitude", "chi2_phase", "chi2_dof", "p_amplitude",
-                "p_phase", "n_events_test")}
-    summary_path = run.path / "summary.json"
-    if summary_path.exists():
+            results["by_depth"], extra["by_depth"] = bd, extra_depth
+            written += files
+    if (run.path / "summary.json").exists():
         summary = run.load_json("summary")
         summary.update(extra)
         if "transducer_offset" in extra and extra["transducer_offset"]["strength"] != "weak":
-            est = extra["transducer_offset"]
-            acq = dict(summary.get("acquisition") or {})
-            parts = [p for p in acq.get("text", "").split("; ") if p and not (
-                p.startswith("transducer offset from the GPS antenna: ") or p.startswith("residual transducer offset"))]
-            if applied is None:
-                acq.update(xducer_dx=est["starboard_m"], xducer_dy=est["forward_m"])
-                parts.append(f"transducer offset from the GPS antenna: starboard {acq['xducer_dx']:.1f} m, "
-                             f"forward {acq['xducer_dy']:.1f} m")
-            else:
-                parts.append(f"residual transducer offset after the applied one: starboard "
-                             f"{est['starboard_m']:.1f} +/- {est['starboard_se_m']:.1f} m, forward "
-                             f"{est['forward_m']:.1f} +/- {est['forward_se_m']:.1f} m")
-            acq["text"] = "; ".join(parts)
-            summary["acquisition"] = acq
+            summary["acquisition"] = _acquisition_with_offset(summary.get("acquisition") or {},
+                                                              extra["transducer_offset"], applied)
         if (run.path / "transducer_offset.json").exists():
             summary["transducer_offset_applied"] = run.load_json("transducer_offset")
         summary["notes"] = list(summary.get("notes", [])) + notes
@@ -699,7 +498,73 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     return StageOutput(run, results, notes, written)
 
 
-@_recorded("01_load_and_heading:transducer_offset")
+def _offset_estimate(run: RunFolder, corrected: xr.Dataset, applied: dict | None, offset_params: dict | None,
+                     notes: list):
+    """(TransducerOffset or None, files written, its summary.json entry) of stage 5; relative to
+    the offset `applied` after stage 1 when there is one."""
+    from adcpkit.report import plot
+    from adcpkit.stages.offset import transducer_offset
+
+    off, err = attempt(lambda: transducer_offset(corrected, **(offset_params or {})))
+    if off is None:
+        notes.append(err)
+        return None, [], None
+    written = [run.save_dataset("transducer_offset", off.to_xarray()),
+               run.save_text("guess_xducerxy.out", off.summary() + "\n"),
+               *run.save_figure("transducer_offset", plot.transducer_offset(off))]
+    entry = {"source": "estimated", **off.scalars()}
+    if applied is not None:
+        entry.update(
+            relative_to="applied", total_starboard_m=applied["starboard_m"] + off.starboard_m,
+            total_forward_m=applied["forward_m"] + off.forward_m)
+    return off, written, entry
+
+
+def _depth_calibration(run: RunFolder, corrected: xr.Dataset, by_depth_params: dict | None, notes: list):
+    """(calibration by depth or None, files written, its summary.json entry) of stage 5, with
+    the events and editing of stage 3 (``watertrack.json``) when it ran."""
+    from adcpkit.report import plot
+    from adcpkit.stages.bydepth import calibrate_by_depth
+
+    params = {}
+    if (run.path / "watertrack.json").exists():  # the same events and editing as stage 3
+        params = {k: (tuple(v) if isinstance(v, list) else v)
+                  for k, v in run.load_json("watertrack")["parameters"].items()}
+    params.update(by_depth_params or {})
+    bd, err = attempt(lambda: calibrate_by_depth(corrected, **params))
+    if bd is None:
+        notes.append(err)
+        return None, [], None
+    df = bd[["amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_points"]].to_dataframe()
+    written = [run.save_dataset("calibration_by_depth", bd),
+               *run.save_table("calibration_by_depth", df),
+               *run.save_figure("calibration_by_depth", plot.calibration_by_depth(bd))]
+    entry = {k: bd.attrs[k] for k in (
+        "amplitude_slope_per_100m", "amplitude_slope_per_100m_se", "phase_slope_deg_per_100m",
+        "phase_slope_deg_per_100m_se", "chi2_amplitude", "chi2_phase", "chi2_dof", "p_amplitude",
+        "p_phase", "n_events_test")}
+    return bd, written, entry
+
+
+def _acquisition_with_offset(acquisition: dict, est: dict, applied: dict | None) -> dict:
+    """The acquisition numbers of summary.json with a (non-weak) offset estimate of stage 5: its
+    ``xducer_dx``/``xducer_dy`` when no offset was applied, else the residual named in the text."""
+    acq = dict(acquisition)
+    parts = [p for p in acq.get("text", "").split("; ") if p and not (
+        p.startswith("transducer offset from the GPS antenna: ") or p.startswith("residual transducer offset"))]
+    if applied is None:
+        acq.update(xducer_dx=est["starboard_m"], xducer_dy=est["forward_m"])
+        parts.append(f"transducer offset from the GPS antenna: starboard {acq['xducer_dx']:.1f} m, "
+                     f"forward {acq['xducer_dy']:.1f} m")
+    else:
+        parts.append(f"residual transducer offset after the applied one: starboard "
+                     f"{est['starboard_m']:.1f} +/- {est['starboard_se_m']:.1f} m, forward "
+                     f"{est['forward_m']:.1f} +/- {est['forward_se_m']:.1f} m")
+    acq["text"] = "; ".join(parts)
+    return acq
+
+
+@recorded_stage("01_load_and_heading:transducer_offset")
 def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0.0), *,
                                   offset_params: dict | None = None) -> StageOutput:
     """Move the fixes of a run's cruise from the GPS antenna to the transducer (after stage 1,
@@ -727,28 +592,105 @@ def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0
     from adcpkit.stages.offset import apply_transducer_offset
     from adcpkit.stages.offset import transducer_offset as estimate_offset
 
-    run = run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+    run = as_run_folder(run_dir)
     cruise = run.open_dataset("cruise", cruise=True)
     corrected = run.open_dataset("cruise_corrected", cruise=True)
     notes: list = []
-    if isinstance(transducer_offset, str):
-        if transducer_offset != "estimate":
-            raise ValueError(f"transducer_offset must be (starboard_m, forward_m) or 'estimate'; found {transducer_offset!r}")
-        est = estimate_offset(corrected, **(offset_params or {}))
-        record = {"source": "estimated", **est.scalars()}
-        dx, dy = est.starboard_m, est.forward_m
-        if not est.usable or est.strength == "weak":
-            notes.append(f"transducer offset not applied: weak signal ({est.n_turns} turns)")
-            dx = dy = float("nan")
-    else:
-        dx, dy = (float(v) for v in transducer_offset)
-        record = {"source": "given", "starboard_m": dx, "forward_m": dy}
+
+    def estimate(options):
+        return estimate_offset(corrected, **{**(offset_params or {}), **options})
+
+    move, record = transducer_offset_step(transducer_offset, estimate)
+    if move is None:
+        notes.append(f"transducer offset not applied: weak signal ({record['n_turns']} turns)")
     written = []
-    record["applied"] = bool(np.isfinite(dx) and np.isfinite(dy))
+    record["applied"] = move is not None and bool(np.isfinite(move[0]) and np.isfinite(move[1]))
     if record["applied"]:
         dh = corrected["heading_correction"] if "heading_correction" in corrected else None
-        written += [run.save_dataset("cruise", apply_transducer_offset(cruise, dx, dy, heading_correction=dh)),
-                    run.save_dataset("cruise_corrected", apply_transducer_offset(corrected, dx, dy))]
+        written += [run.save_dataset("cruise", apply_transducer_offset(cruise, *move, heading_correction=dh)),
+                    run.save_dataset("cruise_corrected", apply_transducer_offset(corrected, *move))]
     record["notes"] = notes
     written.append(run.save_json("transducer_offset", record))
     return StageOutput(run, {"transducer_offset": record}, notes, written)
+
+
+# ---------------------------------------------------------------------------------------------
+# Beside the chain: raw pings to a cruise file (notebook 00) and the calibration history across
+# cruises (notebook 06). Neither writes into a run folder.
+# ---------------------------------------------------------------------------------------------
+
+def stage_pings_to_ensembles(raw="sample:raw", out: str | Path = "", *, overwrite: bool = True,
+                             quick_calibration: bool = False, **average_params) -> StageOutput:
+    """Stage 0: average raw single pings to ensembles and write the cruise file.
+
+    Averages the raw files (:func:`adcpkit.io.inputs.resolve_input`, ``kind="raw"``) with
+    :func:`adcpkit.stages.pings.average_pings` and writes the cruise netCDF, the input of
+    stage 1; optionally a quick :func:`adcpkit.calibrate` of the result.
+
+    Parameters
+    ----------
+    raw : str, path-like or list of them
+        ``sample:raw`` (the raw sample ``data/sample/raw/modern_pings_*``), a folder, a glob
+        pattern or a list of ENR/N1R/N2R files.
+    out : str or path-like
+        The cruise netCDF to write; empty: ``<runs>/<cruise_id>/data/cruise_pings.nc``
+        (:func:`default_runs_dir`, the cruise_id of the averaged cruise).
+    overwrite : bool, keyword-only
+        Replace an existing `out`.
+    quick_calibration : bool, keyword-only
+        Also run :func:`adcpkit.calibrate` on the averaged cruise (result ``"calibration"``).
+    **average_params
+        Parameters of :func:`adcpkit.stages.pings.average_pings` (``ensemble_seconds``,
+        ``heading``, ``progress``, ``workers``, the editing thresholds, ...).
+
+    Returns
+    -------
+    StageOutput
+        Results ``files`` (the raw files), ``cruise``, ``path`` (the file written) and
+        ``calibration`` (None unless `quick_calibration`); no run folder (``run`` is None).
+    """
+    from adcpkit.chain.calibration import calibrate
+    from adcpkit.io import save_cruise
+    from adcpkit.stages.pings import average_pings
+
+    files = list(resolve_input(raw, kind="raw").files)
+    cruise = average_pings(*files, **average_params)
+    path = Path(out or default_runs_dir() / cruise.attrs["cruise_id"] / "data" / "cruise_pings.nc")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path = save_cruise(cruise, path, overwrite=overwrite)
+    result = calibrate(cruise) if quick_calibration else None
+    return StageOutput(None, {"files": files, "cruise": cruise, "path": path, "calibration": result}, [],
+                       [path])
+
+
+def stage_calibration_history(folders=(), out_dir: str | Path = "", *, yearbase: int | None = None,
+                              alpha: float = 0.01) -> StageOutput:
+    """The calibration history across cruises (notebook 06): the table, the jump test and the
+    trend figures (:func:`adcpkit.stages.history.calibration_history`), written into `out_dir`.
+
+    Parameters
+    ----------
+    folders : sequence of str or path-like
+        Run folders (their ``summary.json``), ``summary.json`` files, CODAS
+        ``adcpcal.out``/``btcaluv.out`` files, or folders searched for them; empty: every run
+        under :func:`default_runs_dir`.
+    out_dir : str or path-like
+        Output folder; empty: ``<runs>/history``.
+    yearbase : int, keyword-only
+        Year base of the CODAS files' decimal days (None: their times are NaT).
+    alpha : float, keyword-only
+        False-alarm rate of the jump test, per test.
+
+    Returns
+    -------
+    StageOutput
+        Results ``history`` (:class:`adcpkit.stages.history.CalibrationHistory`) and ``out_dir``;
+        the files written (``calibration_history.csv``, ``.md``, ``.nc`` and the trend figures);
+        no run folder (``run`` is None).
+    """
+    from adcpkit.stages.history import calibration_history
+
+    paths = list(folders) or [default_runs_dir()]
+    out = Path(out_dir) if out_dir else default_runs_dir() / "history"
+    hist = calibration_history(paths, yearbase=yearbase, alpha=alpha)
+    return StageOutput(None, {"history": hist, "out_dir": out}, [], hist.write(out))

@@ -1,0 +1,225 @@
+"""The run folder that the notebooks share: ``runs/<cruise_id>/``.
+
+Each notebook stage (:mod:`adcpkit.chain.workbench`) writes its results here and the next stage
+reads them back, so any stage can be rerun alone. Layout::
+
+    runs/<cruise_id>/
+        data/       netCDF: the cruise as loaded, the heading-corrected and rotated cruises,
+                    stage results (heading.nc, bottomtrack.nc, watertrack.nc, ...)
+        tables/     table3.csv/.md/.tex, table4.csv/.md/.tex
+        figures/    *.png (and *.pdf when asked for)
+        codas/      CODAS-compatible text files (ens_hcorr.asc, .cal, adcpcal.out, btcaluv.out)
+        notebooks/  executed notebooks (batch runs)
+        summary.json
+
+Every stage records its call in the folder's ``manifest.json`` (:func:`recorded_stage`,
+:mod:`adcpkit.chain.manifest`).
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import xarray as xr
+
+from adcpkit.io import open_cruise, save_cruise
+from adcpkit.io.inputs import cruise_id_of, resolve_input
+from adcpkit.report.tables import latex_table, markdown_table
+
+__all__ = ["RunFolder", "StageOutput", "figure_formats", "default_runs_dir", "run_folder", "run_folder_for",
+           "as_run_folder", "recorded_stage"]
+
+
+def figure_formats() -> tuple[str, ...]:
+    """Figure files :meth:`RunFolder.save_figure` writes: ``$ADCPKIT_FIGURE_FORMATS`` (set by the
+    runner from the configuration's ``figure_formats``, e.g. ``png,pdf``), default PNG only."""
+    env = os.environ.get("ADCPKIT_FIGURE_FORMATS", "")
+    fmts = tuple(f.strip().lower() for f in env.split(",") if f.strip())
+    return fmts or ("png",)
+
+
+class RunFolder:
+    """Files of one cruise's run (see the module docstring).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        The folder, created with its subfolders if missing.
+    """
+
+    def __init__(self, run_dir: str | Path):
+        self.path = Path(run_dir)
+        for sub in ("data", "tables", "figures", "codas"):
+            (self.path / sub).mkdir(parents=True, exist_ok=True)
+
+    def __repr__(self) -> str:
+        return f"RunFolder({str(self.path)!r})"
+
+    def dataset_path(self, name: str) -> Path:
+        return self.path / "data" / f"{name}.nc"
+
+    def save_dataset(self, name: str, ds: xr.Dataset) -> Path:
+        """Write ``data/<name>.nc`` (replacing an earlier run's file)."""
+        return save_cruise(ds, self.dataset_path(name), overwrite=True)
+
+    def open_dataset(self, name: str, *, cruise: bool = False) -> xr.Dataset:
+        """Read ``data/<name>.nc``; `cruise=True` checks it against the data model."""
+        path = self.dataset_path(name)
+        if not path.exists():
+            raise FileNotFoundError(f"{path} is missing: run the stage that writes {name!r} first")
+        if cruise:
+            return open_cruise(path)
+        with xr.open_dataset(path) as f:
+            return f.load()
+
+    def save_table(self, name: str, df, *, markdown: str | None = None,
+                   latex: str | None = None) -> list[Path]:
+        """Write ``tables/<name>.csv`` (full precision, no pandas index column: a named index
+        becomes the first column), ``.md`` and ``.tex`` (`markdown`, `latex`: ready renderings;
+        the default LaTeX is a booktabs tabular, see :func:`adcpkit.report.tables.latex_table`)."""
+        base = self.path / "tables" / name
+        (df.reset_index() if df.index.name is not None else df).to_csv(base.with_suffix(".csv"), index=False)
+        base.with_suffix(".md").write_text(markdown if markdown is not None else markdown_table(df, default_format="{:.4f}"))
+        if latex is None:
+            flat = df.reset_index() if df.index.name is not None else df
+            latex = latex_table(flat.map(lambda v: f"{v:.4f}" if isinstance(v, float) else v))
+        base.with_suffix(".tex").write_text(latex)
+        return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
+
+    def save_figure(self, name: str, fig, *, formats: tuple[str, ...] | None = None) -> list[Path]:
+        """Write ``figures/<name>.png`` (200 dpi) and the other `formats` (default:
+        :func:`figure_formats`, PNG only unless the run asks for PDF)."""
+        base = self.path / "figures" / name
+        # the tight bounding box once for every format (bbox_inches="tight" draws the figure
+        # an extra time per file), with savefig's default padding of 0.1 inch
+        bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.1)
+        out = []
+        for fmt in formats or figure_formats():
+            path = base.with_suffix(f".{fmt}")
+            fig.savefig(path, bbox_inches=bbox, **({"dpi": 200} if fmt == "png" else {}))
+            out.append(path)
+        return out
+
+    @property
+    def run_id(self) -> str | None:
+        """The run id of ``manifest.json`` (written by :func:`adcpkit.chain.runner.run_chain`), or None
+        for a folder written interactively."""
+        from adcpkit.chain.manifest import run_id_of
+
+        return run_id_of(self.path)
+
+    def save_text(self, name: str, text: str) -> Path:
+        """Write ``codas/<name>`` (a CODAS-compatible text file)."""
+        p = self.path / "codas" / name
+        p.write_text(text)
+        return p
+
+    def save_json(self, name: str, obj: dict) -> Path:
+        """Write ``<name>.json`` at the top of the run folder."""
+        p = self.path / f"{name}.json"
+        p.write_text(json.dumps(obj, indent=2, sort_keys=True, default=float))
+        return p
+
+    def load_json(self, name: str) -> dict:
+        p = self.path / f"{name}.json"
+        if not p.exists():
+            raise FileNotFoundError(f"{p} is missing: run the stage that writes it first")
+        return json.loads(p.read_text())
+
+
+
+def as_run_folder(run_dir: str | Path | RunFolder) -> RunFolder:
+    """`run_dir` as a :class:`RunFolder` (a RunFolder is returned as it is)."""
+    return run_dir if isinstance(run_dir, RunFolder) else RunFolder(run_dir)
+
+
+def default_runs_dir() -> Path:
+    """``$ADCPKIT_RUNS_DIR``, else ``runs/`` of the checkout (when adcpkit runs from one), else
+    ``./runs``."""
+    env = os.environ.get("ADCPKIT_RUNS_DIR")
+    if env:
+        return Path(env)
+    root = Path(__file__).resolve().parents[2]
+    if (root / "pyproject.toml").exists():
+        return root / "runs"
+    return Path.cwd() / "runs"
+
+
+def run_folder(run_dir: str | Path | None, cruise_id: str) -> RunFolder:
+    """The run folder: `run_dir` if given (non-empty), else ``default_runs_dir()/<cruise_id>``."""
+    return RunFolder(Path(run_dir) if run_dir else default_runs_dir() / cruise_id)
+
+
+def run_folder_for(cruise: str | Path, run_dir: str | Path | None = None) -> RunFolder:
+    """The run folder of a cruise (path or ``sample:<name>``): `run_dir`, or
+    ``default_runs_dir()/<cruise_id>`` (:func:`adcpkit.io.inputs.cruise_id_of`)."""
+    return RunFolder(Path(run_dir)) if run_dir else run_folder(None, cruise_id_of(cruise))
+
+
+@dataclass
+class StageOutput:
+    """What a stage computed (for plotting in the notebook) and where it wrote it.
+
+    ``run`` is None for a stage that writes outside a run folder (the raw pings of notebook 00,
+    the calibration history); its files are then reported by their paths.
+    """
+
+    run: RunFolder | None
+    results: dict
+    notes: list
+    written: list
+
+    def __getitem__(self, key):
+        return self.results[key]
+
+    def report(self) -> str:
+        """Notes and the files written, as text."""
+        lines = [f"note: {n}" for n in self.notes]
+        lines += [f"wrote {p.relative_to(self.run.path) if self.run is not None else p}" for p in self.written]
+        return "\n".join(lines)
+
+
+def _jsonable(v):
+    if isinstance(v, RunFolder):
+        return str(v.path)
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return v
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return repr(v)
+
+
+def recorded_stage(stage: str):
+    """Decorator: record each call of a stage in the run folder's ``manifest.json``
+    (:func:`adcpkit.chain.manifest.record_stage`: a folder written interactively gets one too),
+    with the stage's parameters and its cruise file (an argument ``cruise``) with its sha256."""
+    def wrap(func):
+        sig = inspect.signature(func)
+
+        @functools.wraps(func)
+        def inner(*args, **kwargs):
+            out = func(*args, **kwargs)
+            from adcpkit.chain.manifest import file_record, record_stage
+
+            bound = sig.bind(*args, **kwargs)
+            params = {k: v for k, v in bound.arguments.items() if k not in ("run_dir", "cruise")}
+            for k, p in sig.parameters.items():  # **params flattened
+                if p.kind is inspect.Parameter.VAR_KEYWORD and k in params:
+                    params.update(params.pop(k))
+            inputs = []
+            if "cruise" in bound.arguments:
+                path = resolve_input(bound.arguments["cruise"]).path
+                if path.is_file():
+                    inputs.append(file_record(path, role="cruise"))
+            record_stage(out.run.path, stage, parameters=_jsonable(params), inputs=inputs,
+                         cruise_id=out.run.path.name)
+            return out
+        return inner
+    return wrap
