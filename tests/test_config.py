@@ -79,6 +79,15 @@ def test_every_problem_reported_at_once():
         load_config({"cruise": "sample:modern", "x": 1, "cell_timeout_s": "soon"})
 
 
+def test_the_chain_is_01_to_05():
+    """The default chain is 01-05; notebooks 00 (raw pings, run first for raw_files) and 06 (the
+    history) have parameter specs too but are not in it."""
+    assert NOTEBOOKS == ("01_load_and_heading", "02_bottom_track", "03_water_track", "04_final_rotation",
+                         "05_offset_and_depth")
+    assert list(NOTEBOOK_PARAMETERS) == ["00_pings_to_ensembles", *NOTEBOOKS, "06_calibration_history"]
+    assert sorted(p.stem for p in notebook_dir().glob("*.ipynb")) == list(NOTEBOOK_PARAMETERS)
+
+
 def test_integers_accepted_for_numbers_and_resolved_parameters_complete():
     cfg = load_config({"cruise": "sample:modern", "notebook_parameters": {"03_water_track": {"clip_var": 1}}})
     assert cfg.resolved["03_water_track"]["clip_var"] == 1
@@ -86,10 +95,11 @@ def test_integers_accepted_for_numbers_and_resolved_parameters_complete():
         assert set(cfg.resolved[name]) == set(NOTEBOOK_PARAMETERS[name]) - {"cruise", "run_dir"}
 
 
-@pytest.mark.parametrize("name", NOTEBOOKS)
+@pytest.mark.parametrize("name", list(NOTEBOOK_PARAMETERS))
 def test_parameters_cells_hold_the_spec_defaults(name):
     """The one spec (adcpkit.chain.config.NOTEBOOK_PARAMETERS) and each notebook's parameters cell have
-    the same names, order and defaults; the notebook checks itself with the spec."""
+    the same names, order and defaults; the notebook checks itself with the spec (the chain 01-05,
+    and 00 in front of it and 06 beside it)."""
     path = notebook_dir() / f"{name}.ipynb"
     declared = declared_parameters(path)
     assert list(declared) == list(NOTEBOOK_PARAMETERS[name])

@@ -106,7 +106,7 @@ def test_change_points_false_alarm_rate():
     assert [s["after_index"] for s in steps] == [4]
 
 
-def test_notebook_05_calibration_history(runs, tmp_path):
+def test_notebook_06_calibration_history(runs, tmp_path):
     """The history notebook runs headless (papermill) with the folders as its parameter."""
     import papermill as pm
 
@@ -114,7 +114,7 @@ def test_notebook_05_calibration_history(runs, tmp_path):
 
     root, dirs = runs
     out = tmp_path / "nb_out"
-    pm.execute_notebook(str(notebook_dir() / "05_calibration_history.ipynb"), str(tmp_path / "hist.ipynb"),
+    pm.execute_notebook(str(notebook_dir() / "06_calibration_history.ipynb"), str(tmp_path / "hist.ipynb"),
                         parameters={"folders": [str(d) for d in dirs], "out_dir": str(out)},
                         kernel_name="python3", progress_bar=False, cwd=str(tmp_path))
     assert (out / "calibration_history.csv").exists()
@@ -143,7 +143,7 @@ def test_btcaluv_file_from_our_writer(tmp_path, modern_sim):
     assert "bottom track" in row["methods"]
 
 
-@pytest.mark.parametrize("name", ["05_calibration_history", "05_offset_and_depth"])
+@pytest.mark.parametrize("name", ["06_calibration_history", "05_offset_and_depth"])
 def test_committed_notebooks_are_clean(name):
     """As tests/test_notebooks.py asks of 01-04: no outputs, a tagged parameters cell of
     literals first among the code cells, no function or class definitions."""

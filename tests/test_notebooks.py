@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 import adcpkit
+from adcpkit.chain.config import NOTEBOOK_PARAMETERS
 from adcpkit.chain.runner import NOTEBOOKS, SUMMARY_KEYS, load_config
 from adcpkit.ui.cli import main
 
@@ -24,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 NB_DIR = ROOT / "notebooks"
 
 
-@pytest.mark.parametrize("name", NOTEBOOKS)
+@pytest.mark.parametrize("name", list(NOTEBOOK_PARAMETERS))
 def test_committed_notebooks_are_clean(name):
     """No outputs, no execution counts, a tagged parameters cell of literals first among code
     cells, no function definitions (notebooks only call the package)."""
@@ -69,7 +70,6 @@ def test_provenance_of_the_chain(modern_run):
     history names the run; the executed notebooks show their figures."""
     import hashlib
 
-    from adcpkit.chain.config import NOTEBOOK_PARAMETERS
     from adcpkit.io.sample import sample_path
 
     summary, run, before = modern_run

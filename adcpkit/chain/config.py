@@ -23,7 +23,7 @@ from typing import Any
 
 __all__ = ["ConfigError", "Param", "ConfigKey", "Range", "NumberList", "AnyOf", "RUN_KEYS", "NOTEBOOK_PARAMETERS", "NOTEBOOKS",
            "check_value", "check_parameters", "check_notebook_parameters", "notebook_defaults",
-           "validate_config", "describe_rule", "RAW_CONFIG_KEYS"]
+           "validate_config", "describe_rule", "RAW_CONFIG_KEYS", "RAW_NOTEBOOK", "HISTORY_NOTEBOOK"]
 
 
 class ConfigError(ValueError):
@@ -205,8 +205,28 @@ _COMMON = {
     "run_dir": Param("", str, "run folder; empty: runs/<cruise_id>/ (set by the runner)"),
 }
 
-#: Parameters of each notebook of the chain, in parameters-cell order.
+#: The notebook in front of the chain for raw pings (a configuration with ``raw_files``).
+RAW_NOTEBOOK = "00_pings_to_ensembles"
+#: The notebook beside the chain: the calibration history across cruises.
+HISTORY_NOTEBOOK = "06_calibration_history"
+
+#: Parameters of each notebook (the chain 01-05, notebook 00 in front of it and 06 beside it), in
+#: parameters-cell order.
 NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
+    RAW_NOTEBOOK: {
+        "raw": Param("sample:raw", (str, list), "raw single pings with their logs: a folder, a glob, a list of "
+                                                "ENR/N1R/N2R paths, or sample:raw (set by the runner from raw_files)"),
+        "ensemble_seconds": Param(300.0, Range(float, 10.0, 7200.0), "ensemble length, s"),
+        "heading": Param("attitude", frozenset({"attitude", "gyro"}),
+                         "per-ping accurate heading (attitude) or gyro only (ensemble-level correction)"),
+        "out": Param("", str, "the averaged cruise netCDF; empty: runs/<cruise_id>/data/cruise_pings.nc "
+                              "(set by the runner)"),
+        "overwrite": Param(True, bool, "replace an existing output file"),
+        "progress": Param(True, bool, "show a progress bar"),
+        "workers": Param(1, Range(int, 1, 64), "dask workers over the files (1: serial)"),
+        "quick_calibration": Param(True, bool, "also run adcpkit.calibrate on the averaged cruise "
+                                               "(the runner sets false)"),
+    },
     "01_load_and_heading": {
         **_COMMON,
         "source": Param("auto", frozenset({"auto", "stream", "ensemble"}),
@@ -268,10 +288,18 @@ NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
                                "transducer-offset fit: joint A, phi and lever arm (robust), or the CODAS regression"),
         "bins_per_layer": Param(4, Range(int, 1, 20), "bins averaged per depth layer of the by-depth calibration"),
     },
+    HISTORY_NOTEBOOK: {
+        "folders": Param([], list, "run folders (summary.json), summary.json files or CODAS "
+                                   "adcpcal.out/btcaluv.out files; empty: every run under runs/"),
+        "out_dir": Param("", str, "output folder; empty: runs/history/"),
+        "yearbase": Param(None, (int, type(None)), "year base of the CODAS files' decimal days; "
+                                                   "null: their times are unknown"),
+        "alpha": Param(0.01, Range(float, 0.0, 0.5), "false-alarm rate of the jump test, per test"),
+    },
 }
 
-#: The chain, in order.
-NOTEBOOKS = tuple(NOTEBOOK_PARAMETERS)
+#: The chain, in order (the notebooks 01-05; not 00 or 06).
+NOTEBOOKS = tuple(n for n in NOTEBOOK_PARAMETERS if n not in (RAW_NOTEBOOK, HISTORY_NOTEBOOK))
 
 
 def notebook_defaults(notebook: str) -> dict:
@@ -352,7 +380,7 @@ _FIGURE_FORMATS = frozenset({"png", "pdf", "svg"})
 RAW_CONFIG_KEYS: dict[str, ConfigKey] = {
     "raw_files": ConfigKey((str, list), None, "raw single pings with their logs instead of cruise: a "
                                               "folder, a glob, a list of ENR/N1R/N2R paths, or sample:raw"),
-    "raw_parameters": ConfigKey(dict, {}, "parameters of notebooks/00_pings_to_ensembles"),
+    "raw_parameters": ConfigKey(dict, {}, f"parameters of notebooks/{RAW_NOTEBOOK}"),
 }
 
 

@@ -37,7 +37,15 @@ from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
-from adcpkit.chain.config import NOTEBOOKS, ConfigError, check_chain_parameters, validate_config
+from adcpkit.chain.config import (
+    NOTEBOOKS,
+    RAW_CONFIG_KEYS,
+    RAW_NOTEBOOK,
+    ConfigError,
+    check_chain_parameters,
+    validate_config,
+)
+from adcpkit.io.inputs import cruise_id_of, resolve_input
 from adcpkit.io.sniff import is_netcdf
 
 __all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
@@ -91,11 +99,7 @@ class RunConfig:
 
     def cruise_path(self) -> Path:
         """The cruise file (the sample's file for ``sample:<name>``)."""
-        if self.cruise.startswith("sample:"):
-            from adcpkit.io.sample import sample_path
-
-            return sample_path(self.cruise.split(":", 1)[1])
-        return Path(self.cruise)
+        return resolve_input(self.cruise).path
 
     def to_dict(self) -> dict:
         """The resolved configuration, as plain JSON-able values."""
@@ -186,37 +190,19 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
     except ConfigError as err:
         raise RunError(str(err)) from None
     where = f"{source}: " if source else ""
-    cruise = conf["cruise"]
-    if not cruise.startswith("sample:"):
-        p = Path(cruise).expanduser()
-        cruise = str(p if p.is_absolute() else (base / p).resolve())
-        if not Path(cruise).exists():
-            raise RunError(f"{where}cruise: file {cruise} not found")
-        if Path(cruise).is_dir():
-            raise RunError(f"{where}cruise: {cruise} is a folder, not a cruise netCDF file")
-        if not is_netcdf(Path(cruise)):
-            raise RunError(f"{where}cruise: {cruise} is not a netCDF cruise file (convert instrument "
-                           f"files first, see {_DOCS})")
-    else:
-        from adcpkit.io.sample import SAMPLES
-
-        if cruise.split(":", 1)[1] not in SAMPLES:
-            raise RunError(f"{where}cruise: unknown sample {cruise!r}; samples: "
-                           + ", ".join(f"sample:{s}" for s in SAMPLES))
+    cruise = _checked_cruise(conf["cruise"], base, where)
     if conf.get("cruise_id"):
         cruise_id = conf["cruise_id"]
     else:
         try:
-            cruise_id = _cruise_id_of(cruise)
+            cruise_id = cruise_id_of(cruise)
         except (OSError, ValueError) as err:
             raise RunError(f"{where}cruise: cannot read {cruise} as a netCDF cruise file "
                            f"({' '.join(str(err).split())})") from None
     if "/" in cruise_id or cruise_id in (".", ".."):
         raise RunError(f"{where}cruise_id: expected a folder name, found {cruise_id!r}")
-    runs_dir = Path(conf["runs_dir"]).expanduser()
-    runs_dir = runs_dir if runs_dir.is_absolute() else (base / runs_dir)
-    nb_dir = Path(conf["notebook_dir"]).expanduser() if "notebook_dir" in conf else notebook_dir()
-    nb_dir = nb_dir if nb_dir.is_absolute() else (base / nb_dir)
+    runs_dir = _path_in(base, conf["runs_dir"])
+    nb_dir = _path_in(base, conf["notebook_dir"] if "notebook_dir" in conf else notebook_dir())
     notebooks = tuple(conf["notebooks"])
     missing = [n for n in notebooks if not (nb_dir / f"{n}.ipynb").is_file()]
     if missing:
@@ -236,19 +222,32 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
                      resolved=resolved)
 
 
-def _cruise_id_of(cruise: str) -> str:
-    """The ``cruise_id`` attribute of a cruise file (the file stem when absent), read with
-    netCDF4 alone (no xarray import in the runner's process)."""
-    import netCDF4
+def _path_in(base: Path, value) -> Path:
+    """A folder of the configuration: ``~`` expanded, relative to `base` unless absolute."""
+    path = Path(value).expanduser()
+    return path if path.is_absolute() else base / path
 
-    if cruise.startswith("sample:"):
-        from adcpkit.io.sample import sample_path
 
-        path = sample_path(cruise.split(":", 1)[1])
-    else:
-        path = Path(cruise)
-    with netCDF4.Dataset(str(path)) as f:
-        return str(f.getncattr("cruise_id")) if "cruise_id" in f.ncattrs() else path.stem
+def _checked_cruise(cruise: str, base: Path, where: str) -> str:
+    """The configuration's cruise as the run records it (:func:`adcpkit.io.inputs.resolve_input`):
+    ``sample:<name>`` of a known sample, or the absolute path of an existing netCDF file."""
+    try:
+        found = resolve_input(cruise, base=base)
+    except ValueError as err:  # an unknown sample
+        raise RunError(f"{where}cruise: {err}") from None
+    except OSError as err:  # a sample file missing from the installation
+        raise RunError(f"{where}cruise: cannot read {cruise} as a netCDF cruise file "
+                       f"({' '.join(str(err).split())})") from None
+    if found.sample is None:
+        path = found.path
+        if not path.exists():
+            raise RunError(f"{where}cruise: file {path} not found")
+        if path.is_dir():
+            raise RunError(f"{where}cruise: {path} is a folder, not a cruise netCDF file")
+        if not is_netcdf(path):
+            raise RunError(f"{where}cruise: {path} is not a netCDF cruise file (convert instrument "
+                           f"files first, see {_DOCS})")
+    return found.source
 
 
 def _parameters_for(cfg: RunConfig, name: str) -> dict:
@@ -716,9 +715,7 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
 # configuration (all other keys) is validated and run as usual.
 
 #: Configuration keys of the raw-file stage.
-RAW_KEYS = ("raw_files", "raw_parameters")
-#: The notebook of the raw-file stage.
-RAW_NOTEBOOK = "00_pings_to_ensembles"
+RAW_KEYS = tuple(RAW_CONFIG_KEYS)
 
 
 def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None = None):
@@ -753,10 +750,6 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
         Both ``cruise`` and ``raw_files``; a bad configuration; an existing run folder without
         ``overwrite``; raw files not found; the notebook failed.
     """
-    import papermill as pm
-
-    from adcpkit.chain.config import ConfigError, validate_config
-
     if isinstance(config, RunConfig):
         return config
     raw, source, base = _read_config(config)  # the same one-line errors as load_config
@@ -765,8 +758,6 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     if "raw_files" not in raw and "raw_parameters" not in raw:
         return config
     where = f"{source}: " if source else ""
-    from adcpkit.stages.pings import raw_files
-
     if overwrite is not None:
         raw["overwrite"] = bool(overwrite)
     try:  # the whole configuration (raw keys included) before any raw file is read
@@ -775,27 +766,30 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
         raise RunError(str(err)) from None
     raw.pop("raw_files")
     raw.pop("raw_parameters", None)
-    spec, params = conf["raw_files"], conf["raw_parameters"]
-
-    def absolute(s):
-        s = str(s)
-        return s if s.startswith("sample:") or Path(s).is_absolute() else str(base / s)
-
-    spec = [absolute(s) for s in spec] if isinstance(spec, (list, tuple)) else absolute(spec)
     try:
-        files = raw_files(spec)
+        files = list(resolve_input(conf["raw_files"], kind="raw", base=base).files)
     except FileNotFoundError as err:
         raise RunError(f"{where}raw_files: {err}") from None
     cruise_id = str(raw.get("cruise_id") or files[0].stem.split("_")[0])
-    runs_dir = Path(conf["runs_dir"]).expanduser()
-    runs_dir = runs_dir if runs_dir.is_absolute() else (base / runs_dir)
-    nb_dir = Path(raw["notebook_dir"]) if "notebook_dir" in raw else notebook_dir()
-    nb_dir = nb_dir if nb_dir.is_absolute() else (base / nb_dir)
+    runs_dir = _path_in(base, conf["runs_dir"])
+    nb_dir = _path_in(base, raw["notebook_dir"] if "notebook_dir" in raw else notebook_dir())
     run_dir = runs_dir / cruise_id
     if run_dir.exists() and any(run_dir.iterdir()) and not conf.get("overwrite"):
         raise RunError(f"run folder {run_dir} exists; give --overwrite (overwrite: true) to move its "
                        "contents to previous/ and run again")
-    stage_dir = runs_dir / f"{cruise_id}.pings"
+    out = _run_raw_notebook(files, conf["raw_parameters"], runs_dir / f"{cruise_id}.pings", nb_dir,
+                            timeout=float(conf.get("cell_timeout_s", 900.0)), progress=progress, where=where,
+                            cruise_id=cruise_id)
+    raw.update(cruise=str(out), cruise_id=cruise_id, runs_dir=str(runs_dir), notebook_dir=str(nb_dir))
+    return raw
+
+
+def _run_raw_notebook(files: list[Path], params: dict, stage_dir: Path, nb_dir: Path, *, timeout: float,
+                      progress: bool, where: str, cruise_id: str) -> Path:
+    """Execute notebook 00 (papermill) on the raw `files` into `stage_dir`; return the averaged
+    cruise file ``<stage_dir>/data/cruise_pings.nc``."""
+    import papermill as pm
+
     (stage_dir / "notebooks").mkdir(parents=True, exist_ok=True)
     (stage_dir / "data").mkdir(parents=True, exist_ok=True)
     out = stage_dir / "data" / "cruise_pings.nc"
@@ -810,11 +804,10 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     dst = stage_dir / "notebooks" / f"{RAW_NOTEBOOK}.ipynb"
     try:
         pm.execute_notebook(str(nb_dir / f"{RAW_NOTEBOOK}.ipynb"), str(dst), parameters=params,
-                            execution_timeout=float(conf.get("cell_timeout_s", 900.0)),
-                            progress_bar=progress, cwd=str(stage_dir), kernel_name="python3")
+                            execution_timeout=timeout, progress_bar=progress, cwd=str(stage_dir),
+                            kernel_name="python3")
     except pm.PapermillExecutionError as err:
         reason = f"{err.ename}: {str(err.evalue).splitlines()[0] if err.evalue else ''}".strip()
         raise RunError(f"{cruise_id}: notebook {RAW_NOTEBOOK} failed in cell {err.exec_count} "
                        f"({reason}); executed notebook kept at {dst}") from None
-    raw.update(cruise=str(out), cruise_id=cruise_id, runs_dir=str(runs_dir), notebook_dir=str(nb_dir))
-    return raw
+    return out

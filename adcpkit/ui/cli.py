@@ -75,7 +75,9 @@ def subcommand(name: str, help: str, *args: _Arg, description: str | None = None
 # Input checks shared by every subcommand
 # ---------------------------------------------------------------------------------------------
 
-from adcpkit.io.sniff import NETCDF_MAGIC  # noqa: E402 - one list of netCDF signatures
+from adcpkit.io.inputs import sample_source  # noqa: E402 - the input forms, read in one place
+from adcpkit.io.sample import SAMPLES  # noqa: E402
+from adcpkit.io.sniff import is_netcdf  # noqa: E402 - one list of netCDF signatures
 
 
 def check_input_file(path: str | os.PathLike, kind: str) -> Path:
@@ -95,9 +97,7 @@ def check_input_file(path: str | os.PathLike, kind: str) -> Path:
 def check_netcdf_file(path: str | os.PathLike) -> Path:
     """Raise :class:`UsageError` unless `path` is a readable file that starts like netCDF."""
     p = check_input_file(path, "a netCDF cruise file")
-    with open(p, "rb") as f:
-        head = f.read(8)
-    if not any(head.startswith(m) for m in NETCDF_MAGIC):
+    if not is_netcdf(p):
         raise UsageError(f"{p}: not a netCDF cruise file (give a file written by adcpkit.save_cruise "
                          "or adcpkit simulate; convert instrument files with adcpkit.read_vmdas, "
                          "read_winriver or read_pd0)")
@@ -241,7 +241,7 @@ def _offset_line(summary: dict) -> str | None:
 # ---------------------------------------------------------------------------------------------
 
 @subcommand("demo", "the main job: the notebook chain on a sample cruise",
-            arg("--sample", default="p10", choices=("p10", "modern"), help="sample cruise (default p10)"),
+            arg("--sample", default="p10", choices=SAMPLES, help="sample cruise (default p10)"),
             arg("--runs-dir", default=None, help="parent of the run folder (default: runs/)"),
             arg("--pdf", action="store_true", help="also write the figures as PDF"),
             arg("--no-progress", action="store_true", help="do not print each notebook's time"),
@@ -254,7 +254,7 @@ def _demo(args) -> int:
     runs = args.runs_dir or str(default_runs_dir())
     if Path(runs).exists() and not Path(runs).is_dir():
         raise UsageError(f"--runs-dir {runs} is not a folder")
-    config = {"cruise": f"sample:{args.sample}", "runs_dir": runs, "cell_timeout_s": 1800,
+    config = {"cruise": sample_source(args.sample), "runs_dir": runs, "cell_timeout_s": 1800,
               "overwrite": True, "figure_formats": ["png", "pdf"] if args.pdf else ["png"]}
     summary = run_chain(config, progress=not args.no_progress)
     run_dir = summary["run_dir"]
@@ -272,7 +272,7 @@ def _demo(args) -> int:
 
 
 @subcommand("verify-sample", "validate a sample cruise against the simulator",
-            arg("--sample", default="p10", choices=("p10", "modern"), help="sample cruise (default p10)"))
+            arg("--sample", default="p10", choices=SAMPLES, help="sample cruise (default p10)"))
 def _verify_sample(args) -> int:
     import time
 
@@ -354,7 +354,8 @@ def _batch(args) -> int:
                 help="run folders (summary.json), summary.json files, CODAS adcpcal.out/btcaluv.out"),
             arg("--out", required=True, help="output folder"),
             arg("--yearbase", type=int, default=None,
-                help="year base of the CODAS files' decimal days (default: from the files)"),
+                help="year base of the CODAS files' decimal days (default: none, their times are then "
+                     "unknown)"),
             arg("--alpha", type=float, default=0.01,
                 help="false-alarm rate of the jump test, per test (default 0.01)"))
 def _history(args) -> int:
