@@ -665,7 +665,7 @@ def test_bt_walk_rate_from_the_bt_velocity_scatter():
     """β of white BT noise (per-component variance β/T_k, 5-min and 1-min ensembles) on a run
     with a 40° turn and a speed ramp is recovered from the second differences within
     4·√Var(ln β̂) + 0.03 (the stated sampling variance, plus the −2.7 % truncation bias)."""
-    from adcpkit.stages.bottomtrack import _bt_walk_rate
+    from adcpkit.stages.bottomtrack.noise import bt_walk_rate
 
     rng = np.random.default_rng(5)
     T = np.r_[np.full(150, 300.0), np.full(450, 60.0)]
@@ -676,10 +676,10 @@ def test_bt_walk_rate_from_the_bt_velocity_scatter():
                                                            + 1j * rng.standard_normal(T.size))
     contiguous = np.ones(T.size - 1, bool)
     contiguous[200] = False
-    b, var_ln = _bt_walk_rate(X, T, contiguous)
+    b, var_ln = bt_walk_rate(X, T, contiguous)
     assert abs(np.log(b / beta)) < 4 * np.sqrt(var_ln) + 0.03, (b, var_ln)
     assert 1.94 / T.size < var_ln < 1.94 / (T.size - 20)
-    assert np.isnan(_bt_walk_rate(X[:4], T[:4], contiguous[:3])[0])
+    assert np.isnan(bt_walk_rate(X[:4], T[:4], contiguous[:3])[0])
 
 
 def test_modern_gps_bt_se_includes_the_bt_random_walk():
@@ -717,7 +717,8 @@ def test_pooled_gps_correlation_time_by_reml():
     192 s and sd 30 s, σ̂ 30.7 ± 1.9 m: the bands are ≥ 2.5 sd), where the plain lag-1
     autocorrelation of one run's residuals is biased low (the fit absorbs the noise's slow
     part: mean ρ̂ < 0.5 here)."""
-    from adcpkit.stages.bottomtrack import _GpsNoise, _ls_intercept, _reml_gps_tau, _rho
+    from adcpkit.stages.bottomtrack.displacement import least_squares_with_intercept
+    from adcpkit.stages.bottomtrack.noise import GpsNoise, lag1_autocorrelation, reml_gps_tau
 
     rng = np.random.default_rng(7)
     tau, dt, M = 180.0, 60.0, 20
@@ -729,11 +730,11 @@ def test_pooled_gps_correlation_time_by_reml():
         D = (5.0 + 0.5j) * t  # integrated BT of a straight run, m
         e = 30.0 * (L @ rng.standard_normal(M) + 1j * (L @ rng.standard_normal(M)))
         P = 100.0 + 1.01 * np.exp(0.02j) * D + e
-        z, c, _ = _ls_intercept(D, P)
+        z, c, _ = least_squares_with_intercept(D, P)
         r = P - c - z * D
-        noises.append(_GpsNoise(t, np.array([np.ones(M), 1j * np.ones(M), D, 1j * D]).T, r))
-        rhos.append(_rho(r))
-    tau_hat, sigma2, dof = _reml_gps_tau(noises)
+        noises.append(GpsNoise(t, np.array([np.ones(M), 1j * np.ones(M), D, 1j * D]).T, r))
+        rhos.append(lag1_autocorrelation(r))
+    tau_hat, sigma2, dof = reml_gps_tau(noises)
     assert 0.6 * tau < tau_hat < 1.4 * tau, tau_hat
     assert 0.8 * 30.0 < np.sqrt(sigma2) < 1.2 * 30.0 and dof == 40 * (2 * M - 4)
     assert np.mean(rhos) < 0.5
