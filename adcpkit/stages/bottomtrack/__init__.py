@@ -44,18 +44,44 @@ Each module's docstring holds its design choices ([DERIVED], [ASSUMPTION]).
 
 from __future__ import annotations
 
+from adcpkit.stages.bottomtrack import displacement, heading_drift, noise, segments
 from adcpkit.stages.bottomtrack.btplot import BtplotResult, fit_btplot
 from adcpkit.stages.bottomtrack.calibration import bottomtrack_calibration
-from adcpkit.stages.bottomtrack.displacement import (
-    DENSE_FIX_FRACTION,
-    MIN_SE_DOF,
-    TURN_WARNING_DEG,
-    fit_displacement,
-)
-from adcpkit.stages.bottomtrack.heading_drift import HEADING_DRIFT_ALPHA, HEADING_DRIFT_TERMS
-from adcpkit.stages.bottomtrack.noise import INFLATE_BELOW_DOF, MIN_EFFECTIVE_DOF
+from adcpkit.stages.bottomtrack.displacement import fit_displacement
 from adcpkit.stages.bottomtrack.result import BottomTrackResult, DisplacementFit, SegmentFit
-from adcpkit.stages.bottomtrack.segments import BT_DEPTH_RANGE, DEFAULT_BT_DEPTH_RANGE, bt_depth_range, bt_segments
+from adcpkit.stages.bottomtrack.segments import bt_depth_range, bt_segments
+
+# The constants are defined and documented in their modules; bound here (the same objects) with
+# a one-line summary so that this package's API page lists them as it did.
+
+#: UHDAS per-sonar BT depth limits (min, max), m
+#: (:data:`~adcpkit.stages.bottomtrack.segments.BT_DEPTH_RANGE`).
+BT_DEPTH_RANGE = segments.BT_DEPTH_RANGE
+#: The [P10] 40–450 m band, the fallback for unknown sonars, m
+#: (:data:`~adcpkit.stages.bottomtrack.segments.DEFAULT_BT_DEPTH_RANGE`).
+DEFAULT_BT_DEPTH_RANGE = segments.DEFAULT_BT_DEPTH_RANGE
+#: Fewest residual degrees of freedom for an SE, ``2M − 4 − d``
+#: (:data:`~adcpkit.stages.bottomtrack.displacement.MIN_SE_DOF`).
+MIN_SE_DOF = displacement.MIN_SE_DOF
+#: ``positions="auto"`` compares at the ensemble edges when the median fix interval is at most
+#: this fraction of the median ensemble length
+#: (:data:`~adcpkit.stages.bottomtrack.displacement.DENSE_FIX_FRACTION`).
+DENSE_FIX_FRACTION = displacement.DENSE_FIX_FRACTION
+#: Course change between consecutive BT ensembles, degrees, above which ``positions="fixes"``
+#: warns of the turn bias (:data:`~adcpkit.stages.bottomtrack.displacement.TURN_WARNING_DEG`).
+TURN_WARNING_DEG = displacement.TURN_WARNING_DEG
+#: Smooth heading-drift terms projected out of the displacement residuals before the noise
+#: level (:data:`~adcpkit.stages.bottomtrack.heading_drift.HEADING_DRIFT_TERMS`).
+HEADING_DRIFT_TERMS = heading_drift.HEADING_DRIFT_TERMS
+#: Significance level of the test that keeps the heading-drift projection
+#: (:data:`~adcpkit.stages.bottomtrack.heading_drift.HEADING_DRIFT_ALPHA`).
+HEADING_DRIFT_ALPHA = heading_drift.HEADING_DRIFT_ALPHA
+#: Fewest effective degrees of freedom credited to a model SE
+#: (:data:`~adcpkit.stages.bottomtrack.noise.MIN_EFFECTIVE_DOF`).
+MIN_EFFECTIVE_DOF = noise.MIN_EFFECTIVE_DOF
+#: The small-sample inflation of a model SE is applied below this effective dof
+#: (:data:`~adcpkit.stages.bottomtrack.noise.INFLATE_BELOW_DOF`).
+INFLATE_BELOW_DOF = noise.INFLATE_BELOW_DOF
 
 __all__ = [
     "BT_DEPTH_RANGE",
