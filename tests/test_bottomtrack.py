@@ -20,6 +20,8 @@ from adcpkit.core.geodesy import lonlat_from_path_metres
 from adcpkit.core.navigation import lonlat_from_local_metres
 from adcpkit.core.rotation import rotate
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError, MissingVariableError
+from adcpkit.report.codas import btcal_edited_text, btcaluv_text
+from adcpkit.report.tables import table3, table3_latex, table3_markdown
 from adcpkit.stages.bottomtrack import (
     BT_DEPTH_RANGE,
     BottomTrackResult,
@@ -191,13 +193,13 @@ def test_p10_table3_segments_and_labels(p10):
     assert list(segs.index) == [1, 2, 3, 4]
     np.testing.assert_allclose(segs["start_dday"], P10_STARTS, atol=ONE_MINUTE_DAYS)
     assert list(segs["n_ensembles"]) == list(P10_COUNTS)
-    t3 = res.table3()
+    t3 = table3(res)
     assert list(t3["segment"]) == [1, 2, 3, 3, 4, 4]
     assert list(t3["heading correction"]) == ["model", "model", "mix", "attitude", "mix", "attitude"]
     assert list(t3["ensemble length"]) == ["5 min", "1 min", "1 min", "1 min", "1 min", "1 min"]
     np.testing.assert_allclose(t3["start dday"].iloc[[3, 5]], [312.133, 312.264], atol=ONE_MINUTE_DAYS)
     assert abs(t3["n ensembles"].iloc[3] - 38) <= 2 and abs(t3["n ensembles"].iloc[5] - 65) <= 2
-    assert list(res.table3(attitude_label="Ashtech")["heading correction"])[3] == "Ashtech"
+    assert list(table3(res, attitude_label="Ashtech")["heading correction"])[3] == "Ashtech"
 
 
 def test_p10_perfect_heading_correction_recovers_truth(p10):
@@ -352,7 +354,7 @@ def test_btcaluv_block_parses_with_catbt_rule(p10):
     'ADCP bottomtrack calibration' (scripts/catbt.py) and the 5 lines from 'unedited' of the
     last chunk carry the counts and the median/mean/std of the result."""
     _, _, _, res = p10
-    block = res.btcaluv_text(asctime="Mon Nov 15 12:00:00 1993")
+    block = btcaluv_text(res, asctime="Mon Nov 15 12:00:00 1993")
     lines = block.split("\n")
     assert lines[0] == "ADCP bottomtrack calibration" and lines[1] == ""
     assert lines[2].startswith("Time range ")
@@ -363,7 +365,7 @@ def test_btcaluv_block_parses_with_catbt_rule(p10):
     assert lines[7] == "    max_gap:  0.10 minutes   tol_dt: 0.02 (fraction)"
     assert lines[10] == "            median     mean      std"
     assert block.endswith("\n\n") and len(lines) == 15
-    seg4 = res.btcaluv_text(segment=4, asctime="x")
+    seg4 = btcaluv_text(res, segment=4, asctime="x")
     text = block + seg4  # btcaluv.out is appended per run
     chunk = text.split("ADCP bottomtrack calibration")[-1].split("\n")
     k = next(i for i, line in enumerate(chunk) if "unedited" in line)
@@ -398,7 +400,7 @@ def test_edited_text_format(p10):
     the masked ones."""
     _, _, _, res = p10
     b = res.fits[4].btplot
-    text = res.edited_text(segment=4)
+    text = btcal_edited_text(res, segment=4)
     lines = text.splitlines()
     assert lines[0] == "#decimal_day   amplitude     phase"
     assert len(lines) == 1 + b.n_unedited
@@ -411,19 +413,19 @@ def test_table3_renderings(p10):
     """Table 3 as DataFrame (seed columns), markdown (no tabulate), LaTeX (jinja2), CSV, netCDF
     Dataset and the CODAS-like summary."""
     _, _, _, res = p10
-    t3 = res.table3()
+    t3 = table3(res)
     for col in ("segment", "start dday", "n ensembles", "ensemble length", "amplitude",
                 "phase (deg)", "SE amplitude", "SE phase (deg)", "SE amplitude (white)",
                 "SE phase (white, deg)", "residual (m)", "heading correction",
                 "amplitude (unrotated)", "phase (unrotated, deg)"):
         assert col in t3.columns
-    md = res.table3_markdown(attitude_label="Ashtech")
+    md = table3_markdown(res, attitude_label="Ashtech")
     rows = md.strip().split("\n")
     assert len(rows) == 2 + 6 and rows[0].startswith("| segment | start dday")
     assert "| 284.556308 |" in rows[2] and "Ashtech" in rows[5]
-    tex = res.to_latex()
+    tex = table3_latex(res)
     assert "\\begin{tabular}" in tex and "284.556308" in tex
-    back = pd.read_csv(io.StringIO(res.to_csv()))
+    back = pd.read_csv(io.StringIO(table3(res).to_csv(index=False)))
     np.testing.assert_allclose(back["phase (deg)"], t3["phase (deg)"])
     ds = res.to_xarray()
     assert ds.sizes["row"] == 6 and ds["phase"].attrs["units"] == "degree"
@@ -652,7 +654,7 @@ def test_too_few_fixes_give_nan_se_with_a_note():
     assert "degrees of freedom" in few.se_note
     res = bottomtrack_calibration(ds, segments=[(ds["time_start"].values[0], ds["time"].values[3])],
                                   min_ensembles=3, btplot=False)
-    assert np.isnan(res.table3()["SE phase (deg)"].iloc[0])
+    assert np.isnan(table3(res)["SE phase (deg)"].iloc[0])
     assert len(res.notes) == 1 and "no standard error" in res.notes[0]
     assert "no standard error" in res.summary()
     from adcpkit.chain.calibration import bt_estimate_records, final_values

@@ -67,7 +67,6 @@ def _package_files():
     return sorted(p for p in PKG.rglob("*.py") if "_sample" not in p.parts and "_notebooks" not in p.parts)
 
 
-@pytest.mark.xfail(strict=True, reason='issue 17: the splits of stages, io, report and chain land next')
 def test_imports_run_one_way():
     """No module imports a layer its own layer may not (a stage never imports report, chain or
     ui; core and io import no stage)."""
@@ -135,7 +134,6 @@ def test_no_import_cycles_between_modules():
             visit(n)
 
 
-@pytest.mark.xfail(strict=True, reason='issue 17: the splits of stages, io, report and chain land next')
 def test_no_private_name_crosses_a_module_wall():
     """``from X import _name`` only inside one subpackage (its ``_helpers`` or siblings), never
     from another module's privates."""
@@ -159,7 +157,6 @@ def test_no_private_name_crosses_a_module_wall():
     assert not wrong, "\n".join(wrong)
 
 
-@pytest.mark.xfail(strict=True, reason='issue 17: the splits of stages, io, report and chain land next')
 def test_no_private_attribute_of_another_module():
     """``plot._axis_helper(...)`` through an imported module counts as crossing the wall too."""
     wrong = []

@@ -43,24 +43,6 @@ def p10():
 
 
 # --------------------------------------------------------------------------------------------
-# the same text as the result methods (dropped with the methods)
-# --------------------------------------------------------------------------------------------
-
-def test_bottomtrack_texts_equal_the_methods(result):
-    _, r = result
-    bt = r.bottomtrack
-    assert btcaluv_text(bt, asctime=STAMP) == bt.btcaluv_text(asctime=STAMP)
-    assert btcaluv_text(bt, "HLY18 bottomtrack calibration", asctime=STAMP) == bt.btcaluv_text(
-        "HLY18 bottomtrack calibration", asctime=STAMP)
-    assert btcal_edited_text(bt) == bt.edited_text()
-    for n in sorted({f.segment for f in bt.fits}):
-        assert btcaluv_text(bt, segment=n, asctime=STAMP) == bt.btcaluv_text(segment=n, asctime=STAMP)
-        assert btcal_edited_text(bt, segment=n) == bt.edited_text(segment=n)
-    assert btcaluv_text(bt.btplot, asctime=STAMP) == bt.btplot.btcaluv_text(asctime=STAMP)
-    assert btcal_edited_text(bt.btplot) == bt.btplot.edited_text()
-
-
-# --------------------------------------------------------------------------------------------
 # the formats on their own
 # --------------------------------------------------------------------------------------------
 

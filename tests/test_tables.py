@@ -130,26 +130,6 @@ def test_phase_sources_name_attitude_rows_once(p10):
     assert "(attitude part) (attitude)" not in p10.summary()
 
 
-# --------------------------------------------------------------------------------------------
-# Tables 3 and 4 from the results: the same as the result methods (dropped with the methods)
-# --------------------------------------------------------------------------------------------
-
-@pytest.fixture(params=["p10", "modern"])
-def result(request, p10, modern):
-    return {"p10": p10, "modern": modern}[request.param]
-
-
-def test_table3_equals_the_methods(result):
-    bt = result.bottomtrack
-    for label in ("attitude", "Ashtech"):
-        df = tables.table3(bt, attitude_label=label)
-        old = bt.table3(attitude_label=label)
-        pd.testing.assert_frame_equal(df, old)
-        assert df.attrs == old.attrs and df.to_csv(index=False) == bt.to_csv(attitude_label=label)
-        assert tables.table3_markdown(bt, attitude_label=label) == bt.table3_markdown(attitude_label=label)
-        assert tables.table3_latex(bt, attitude_label=label) == bt.to_latex(attitude_label=label)
-
-
 def test_table4_notes_under_the_markdown(p10):
     """A withheld SE: the reason is in attrs["notes"]; table4_markdown lists it under the table,
     markdown_table only when asked (notes=True)."""

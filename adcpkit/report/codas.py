@@ -20,7 +20,6 @@ import time as _time
 
 import numpy as np
 
-from adcpkit.exceptions import InsufficientDataError
 from adcpkit.stages.bottomtrack import BtplotResult
 from adcpkit.stages.heading import SOURCE_ATTITUDE
 from adcpkit.stages.watertrack import CAL_COLUMNS
@@ -91,18 +90,7 @@ def _btplot_of(bt, segment):
         if segment is not None:
             raise ValueError("segment= needs a BottomTrackResult; a BtplotResult is one estimate already")
         return bt
-    if segment is None:
-        b = bt.btplot
-    else:
-        rows = [f for f in bt.fits if f.segment == segment and f.kind == "segment"]
-        if not rows:
-            raise ValueError(f"segment {segment} is not in the result "
-                             f"({sorted({f.segment for f in bt.fits})})")
-        b = rows[0].btplot
-    if b is None:
-        raise InsufficientDataError("the Btplot estimate could not be computed for "
-                                    f"{'the cruise' if segment is None else f'segment {segment}'}")
-    return b
+    return bt.btplot_for(segment)
 
 
 def btcaluv_text(bt, title: str | None = None, *, segment: int | None = None,

@@ -11,7 +11,6 @@ therefore also runs it per segment).
 
 from __future__ import annotations
 
-import time as _time
 import warnings
 from dataclasses import dataclass, field
 
@@ -102,47 +101,6 @@ class BtplotResult:
     edited: np.ndarray = field(repr=False)
     speed_nav: np.ndarray = field(repr=False)
     dt: np.ndarray = field(repr=False)
-
-    def btcaluv_text(self, title: str = "ADCP bottomtrack calibration", *,
-                     asctime: str | None = None) -> str:
-        """The block Btplot appends to ``btcaluv.out`` (method notes §8.2), exact strings.
-
-        Parameters
-        ----------
-        title : str
-            Title line (CODAS: "<cruiseid> bottomtrack calibration"; the default keeps the
-            literal ``scripts/catbt.py`` splits on).
-        asctime : str, keyword-only
-            The "Calculation done at" stamp (default ``time.asctime()`` now).
-        """
-        stamp = _time.asctime() if asctime is None else asctime
-        return "".join([
-            "%s\n" % (title,),
-            "\nTime range %6.2f to %6.2f" % tuple(self.ddrange),
-            "\n   Calculation done at %s" % (stamp,),
-            "\n    step: %d" % (self.step,),
-            "\n    min_depth: %3.0f   max_depth: %3.0f" % (self.min_depth, self.max_depth),
-            "\n    min_speed: %4.1f m/s   max_sig: %4.1f std devs" % (self.min_speed, self.max_sig),
-            "\n    max_gap: %5.2f minutes   tol_dt: %4.2f (fraction)" % (self.max_gap, self.tol_dt),
-            "\nunedited: %d points" % (self.n_unedited,),
-            "\nedited:   %d points, %3.1f min speed, %3.1f max dev" % (
-                self.n_edited, self.min_speed, self.max_sig),
-            "\n            median     mean      std",
-            "\namplitude  %7.4f  %7.4f  %7.4f" % (
-                self.amplitude_median, self.amplitude_mean, self.amplitude_std),
-            "\nphase      %7.4f  %7.4f  %7.4f" % (
-                self.phase_median_deg, self.phase_mean_deg, self.phase_std_deg),
-            "\n\n",
-        ])
-
-    def edited_text(self) -> str:
-        """``btcal_edited.txt``: header and ``'%10.4f  %10.3f   %10.3f'`` (dayuv, amplitude,
-        phase) per interval, edited-out intervals as NaN (method notes §8.3)."""
-        a = np.where(self.edited, self.amplitude, np.nan)
-        p = np.where(self.edited, self.phase_deg, np.nan)
-        lines = ["#decimal_day   amplitude     phase\n"]
-        lines += ["%10.4f  %10.3f   %10.3f\n" % tup for tup in zip(self.dayuv, a, p)]
-        return "".join(lines)
 
 
 def btplot_from_rows(day_ref, nav_disp, bt_disp, gap_min, day_bt, depth_bt, options: BtplotOptions, *,

@@ -16,7 +16,6 @@ import pandas as pd
 import xarray as xr
 
 from adcpkit.exceptions import InsufficientDataError
-from adcpkit.report.tables import markdown_table
 from adcpkit.stages.bottomtrack.btplot import BtplotResult
 
 __all__ = ["DisplacementFit", "SegmentFit", "BottomTrackResult"]
@@ -209,14 +208,6 @@ class SegmentFit:
     btplot: BtplotResult | None
 
 
-_T3_FORMATS = {
-    "start dday": "{:.6f}", "amplitude": "{:.4f}", "phase (deg)": "{:.3f}",
-    "SE amplitude": "{:.4f}", "SE phase (deg)": "{:.3f}", "SE amplitude (white)": "{:.4f}",
-    "SE phase (white, deg)": "{:.3f}", "residual (m)": "{:.1f}", "amplitude (unrotated)": "{:.4f}",
-    "phase (unrotated, deg)": "{:.3f}", "residual (unrotated, m)": "{:.1f}",
-}
-
-
 @dataclass(frozen=True, eq=False)
 class BottomTrackResult:
     """Bottom-track calibration of a cruise: one row per segment and attitude-only sub-period.
@@ -247,79 +238,6 @@ class BottomTrackResult:
     thresholds: dict
     cruise_id: str = "ADCP"
     notes: tuple[str, ...] = ()
-
-    def table3(self, *, attitude_label: str = "attitude") -> pd.DataFrame:
-        """The [P10] Table 3: one row per segment and sub-period.
-
-        Parameters
-        ----------
-        attitude_label : str, keyword-only
-            Label printed for attitude-only rows ([P10] prints "Ashtech").
-
-        Returns
-        -------
-        pandas.DataFrame
-            Columns ``segment``, ``start dday`` (days), ``n ensembles``, ``ensemble length``
-            ("5 min"), ``amplitude``, ``phase (deg)`` (CCW), ``SE amplitude``, ``SE phase (deg)``
-            (by ``thresholds["se"]``, default AR(1)-inflated), ``SE amplitude (white)``,
-            ``SE phase (white, deg)``, ``residual (m)`` (2-D rms), ``heading correction``,
-            ``amplitude (unrotated)``, ``phase (unrotated, deg)``, ``residual (unrotated, m)``.
-        """
-        rows = []
-        for f in self.fits:
-            src = attitude_label if f.heading_source == "attitude" else f.heading_source
-            rows.append({
-                "segment": f.segment, "start dday": f.start_dday, "n ensembles": f.n_ensembles,
-                "ensemble length": _ensemble_length_label(f.ensemble_seconds),
-                "amplitude": f.fit.amplitude, "phase (deg)": f.fit.phase_deg,
-                "SE amplitude": f.fit.amplitude_se, "SE phase (deg)": f.fit.phase_se_deg,
-                "SE amplitude (white)": f.fit.amplitude_se_white,
-                "SE phase (white, deg)": f.fit.phase_se_deg_white,
-                "residual (m)": f.fit.rms_2d_m, "heading correction": src,
-                "amplitude (unrotated)": f.fit_unrotated.amplitude,
-                "phase (unrotated, deg)": f.fit_unrotated.phase_deg,
-                "residual (unrotated, m)": f.fit_unrotated.rms_2d_m,
-            })
-        df = pd.DataFrame(rows)
-        df.attrs["se"] = self.thresholds.get("se")
-        df.attrs["method"] = self.thresholds.get("method")
-        return df
-
-    def table3_markdown(self, *, attitude_label: str = "attitude") -> str:
-        """Table 3 as a GitHub-flavoured markdown pipe table (no ``tabulate`` needed).
-
-        Parameters
-        ----------
-        attitude_label : str, keyword-only
-            Label printed for attitude-only rows.
-        """
-        df = self.table3(attitude_label=attitude_label)
-        align = {c: "left" if c in ("ensemble length", "heading correction") else "right" for c in df.columns}
-        return markdown_table(df, _T3_FORMATS, index=False, default_format="{}", align=align)
-
-    def to_latex(self, *, attitude_label: str = "attitude") -> str:
-        """Table 3 as a LaTeX ``tabular`` (pandas ``DataFrame.to_latex``, needs jinja2).
-
-        Parameters
-        ----------
-        attitude_label : str, keyword-only
-            Label printed for attitude-only rows.
-        """
-        df = self.table3(attitude_label=attitude_label)
-        fmt = {c: (lambda f: (lambda v: f.format(v)))(f) for c, f in _T3_FORMATS.items()}
-        return df.to_latex(index=False, formatters=fmt)
-
-    def to_csv(self, path_or_buf=None, *, attitude_label: str = "attitude"):
-        """Table 3 as CSV (full precision); returns the text when `path_or_buf` is None.
-
-        Parameters
-        ----------
-        path_or_buf : str, path or file-like, optional
-            Destination (default: return a string).
-        attitude_label : str, keyword-only
-            Label printed for attitude-only rows.
-        """
-        return self.table3(attitude_label=attitude_label).to_csv(path_or_buf, index=False)
 
     def to_xarray(self) -> xr.Dataset:
         """The table and the residuals as a Dataset (dimension ``row``; residuals on
@@ -410,7 +328,19 @@ class BottomTrackResult:
                          f"{b.phase_median_deg:.4f} mean {b.phase_mean_deg:.4f}")
         return "\n".join(lines) + "\n"
 
-    def _btplot_for(self, segment):
+    def btplot_for(self, segment: int | None = None) -> BtplotResult:
+        """The CODAS Btplot estimate of the whole span, or of one segment.
+
+        Parameters
+        ----------
+        segment : int, optional
+            A segment number (default: the whole span).
+
+        Returns
+        -------
+        BtplotResult
+            Raises InsufficientDataError where it could not be computed.
+        """
         if segment is None:
             b = self.btplot
         else:
@@ -423,30 +353,4 @@ class BottomTrackResult:
             raise InsufficientDataError("the Btplot estimate could not be computed for "
                                         f"{'the cruise' if segment is None else f'segment {segment}'}")
         return b
-
-    def btcaluv_text(self, title: str | None = None, *, segment: int | None = None,
-                     asctime: str | None = None) -> str:
-        """The ``btcaluv.out`` block of the CODAS Btplot estimator (method notes §8.2).
-
-        Parameters
-        ----------
-        title : str, optional
-            Title line (default "ADCP bottomtrack calibration", the literal ``catbt`` splits on).
-        segment : int, keyword-only
-            A segment number for a block over that segment only (default: the whole span).
-        asctime : str, keyword-only
-            The "Calculation done at" stamp (default now).
-        """
-        title = "ADCP bottomtrack calibration" if title is None else title
-        return self._btplot_for(segment).btcaluv_text(title, asctime=asctime)
-
-    def edited_text(self, *, segment: int | None = None) -> str:
-        """``btcal_edited.txt`` lines (``'%10.4f  %10.3f   %10.3f'``; method notes §8.3).
-
-        Parameters
-        ----------
-        segment : int, keyword-only
-            A segment number (default: the whole span).
-        """
-        return self._btplot_for(segment).edited_text()
 

@@ -88,7 +88,7 @@ result.
 Modules
 -------
 - :mod:`~adcpkit.stages.pings.average`: :func:`average_pings`, the driver;
-- :mod:`~adcpkit.stages.pings.files`: :func:`raw_files`, the raw files of a cruise;
+- :func:`raw_files` (from :mod:`adcpkit.io.inputs`): the raw files of a cruise;
 - :mod:`~adcpkit.stages.pings.options`: the options of a run (:class:`~adcpkit.stages.pings.options.AverageOptions`);
 - :mod:`~adcpkit.stages.pings.plan`: where each file and log lies in time; the chunks;
 - :mod:`~adcpkit.stages.pings.chunk`: one chunk's pass over its files, batch by batch;
@@ -104,11 +104,11 @@ Modules
 - :mod:`~adcpkit.stages.pings.parallel`: the chunks on dask workers.
 """
 
+from adcpkit.io.inputs import RAW_SAMPLE, raw_files
 from adcpkit.stages.pings._helpers import PingAverageError
 from adcpkit.stages.pings.attitude import despike_dh as despike_dh
 from adcpkit.stages.pings.average import average_pings
 from adcpkit.stages.pings.editing import EDIT_DEFAULTS, EDIT_TESTS, edit_defaults
-from adcpkit.stages.pings.files import RAW_SAMPLE, raw_files
 
 __all__ = ["average_pings", "raw_files", "EDIT_DEFAULTS", "EDIT_TESTS", "PingAverageError",
            "edit_defaults", "RAW_SAMPLE"]
