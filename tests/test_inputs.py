@@ -63,11 +63,11 @@ def test_raw_sample():
     assert {p.suffix for p in found.files} == {".ENR", ".gz"}
 
 
-def test_raw_sample_is_the_pings_stage_copy():
-    """The same files as the copy in adcpkit.stages.pings (until it uses this one)."""
+def test_the_pings_stage_uses_this_one():
+    """One raw-file resolver: the name the pings stage exports is this function."""
     from adcpkit.stages.pings import raw_files as pings_raw_files
 
-    assert raw_files("sample:raw") == pings_raw_files("sample:raw")
+    assert pings_raw_files is raw_files
 
 
 @pytest.fixture()

@@ -19,5 +19,6 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "read_codas_nav": "codas", "read_codas_btm": "codas", "read_fix_file": "codas", "read_ens_hcorr": "codas",
     "read_codas_shortform": "codas",
     "open_sample": "sample", "sample_path": "sample", "is_netcdf": "sniff",
-}, submodules=("netcdf", "pd0", "nmea", "transform", "vmdas", "winriver", "codas", "sample", "sniff",
+    "resolve_input": "inputs", "raw_files": "inputs",
+}, submodules=("netcdf", "pd0", "nmea", "transform", "vmdas", "winriver", "codas", "sample", "sniff", "inputs",
                "nmea_write", "pd0_write", "raw_sample"))
