@@ -137,7 +137,7 @@ def fuzz_nmea(n: int, seed: int, directory: Path) -> int:
 def fuzz_readers(n: int, seed: int, directory: Path) -> int:
     from test_io_vmdas import _simulated_enr_set
 
-    from adcpkit.io.pd0 import _walk
+    from adcpkit.io.pd0.scan import walk_headers
     from adcpkit.io.vmdas import read_vmdas
     from adcpkit.io.winriver import read_winriver
     rng = np.random.default_rng(seed)
@@ -152,7 +152,7 @@ def fuzz_readers(n: int, seed: int, directory: Path) -> int:
     wr_path = SHARED / "winriver01.PD0"
     if wr_path.is_file():
         data = wr_path.read_bytes()
-        wr = data[:int(_walk(np.frombuffer(data, np.uint8)).starts[40])]
+        wr = data[:int(walk_headers(np.frombuffer(data, np.uint8)).starts[40])]
     else:
         wr = None
         print(f"read_winriver fuzz skipped: {wr_path} not found")

@@ -9,9 +9,10 @@ Usage::
     python benchmarks/bench_pd0.py [--size-mb 30] [--repeat 3] [--fuzz N] [--dolfyn]
                                    [--baseline REV]
 
-``--baseline REV`` also loads ``adcpkit/io/pd0.py`` as it was at git revision REV (for example
-the commit before a change) and times both readers on the same file in the same run,
-alternating, with their peak memory: the before/after comparison of a change.
+``--baseline REV`` also loads the PD0 reader (``adcpkit/io/pd0.py``, or the subpackage
+``adcpkit/io/pd0/``) as it was at git revision REV (for example the commit before a change) and
+times both readers on the same file in the same run, alternating, with their peak memory: the
+before/after comparison of a change.
 
 ``--fuzz N`` runs N random mutations of a small file through the reader (no exception other
 than PD0FormatError allowed). ``--dolfyn`` installs dolfyn (or mhkit) into a throwaway virtual
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -51,7 +53,7 @@ def ensemble_block() -> tuple[bytes, str]:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from test_io_pd0 import make_ensembles  # noqa: E402
 
-    from adcpkit.io.pd0_write import encode_pd0
+    from adcpkit.io.pd0 import encode_pd0
     return encode_pd0(make_ensembles(n=3713, nc=28, seed=0)), "adcpkit writer (shared data absent)"
 
 
@@ -87,18 +89,47 @@ def peak_memory(path: Path, reader=read_pd0) -> int:
 
 
 def baseline_reader(rev: str):
-    """``read_pd0`` of adcpkit/io/pd0.py at git revision `rev`, loaded beside the current one."""
+    """``read_pd0`` of the PD0 reader as it was at git revision `rev`, loaded beside the current
+    one: ``adcpkit/io/pd0.py`` (before the reader became a subpackage) or the subpackage
+    ``adcpkit/io/pd0/`` (its modules are imported under their own names while the current ones
+    are set aside, then the current ones are put back)."""
     import importlib.util
     root = Path(__file__).resolve().parents[1]
-    src = subprocess.run(["git", "-C", str(root), "show", f"{rev}:adcpkit/io/pd0.py"],
-                         capture_output=True, text=True, check=True).stdout
-    name = "adcpkit.io._pd0_baseline"
-    spec = importlib.util.spec_from_loader(name, loader=None)
-    mod = importlib.util.module_from_spec(spec)
-    mod.__package__ = "adcpkit.io"
-    sys.modules[name] = mod
-    exec(compile(src, f"{rev}:adcpkit/io/pd0.py", "exec"), mod.__dict__)
-    return mod.read_pd0
+
+    def show(path: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["git", "-C", str(root), "show", f"{rev}:{path}"], capture_output=True, text=True)
+
+    flat = show("adcpkit/io/pd0.py")
+    if flat.returncode == 0:
+        name = "adcpkit.io._pd0_baseline"
+        spec = importlib.util.spec_from_loader(name, loader=None)
+        mod = importlib.util.module_from_spec(spec)
+        mod.__package__ = "adcpkit.io"
+        sys.modules[name] = mod
+        exec(compile(flat.stdout, f"{rev}:adcpkit/io/pd0.py", "exec"), mod.__dict__)
+        return mod.read_pd0
+    tmp = Path(tempfile.mkdtemp(prefix="adcpkit-pd0-baseline-"))
+    archive = subprocess.run(["git", "-C", str(root), "archive", rev, "adcpkit/io/pd0"], capture_output=True,
+                             check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
+    pkg = "adcpkit.io.pd0"
+    current = {k: v for k, v in sys.modules.items() if k == pkg or k.startswith(pkg + ".")}
+    for k in current:
+        del sys.modules[k]
+    try:
+        where = tmp / "adcpkit" / "io" / "pd0"
+        spec = importlib.util.spec_from_file_location(pkg, where / "__init__.py",
+                                                      submodule_search_locations=[str(where)])
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[pkg] = mod
+        spec.loader.exec_module(mod)
+        reader = mod.read_pd0
+    finally:
+        for k in [k for k in sys.modules if k == pkg or k.startswith(pkg + ".")]:
+            del sys.modules[k]
+        sys.modules.update(current)
+        shutil.rmtree(tmp, ignore_errors=True)
+    return reader
 
 
 def compare(path: Path, rev: str, repeat: int) -> None:

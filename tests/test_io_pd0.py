@@ -1,4 +1,4 @@
-"""Tests of adcpkit.io.pd0 (reader) and adcpkit.io.pd0_write (writer).
+"""Tests of adcpkit.io.pd0 (reader) and adcpkit.io.pd0.write (writer).
 
 Synthetic files come from the writer (round trips, corruption cases, fuzzing); the real files in
 ../shared/data (see its SOURCES.md) check the reader against instruments. Tolerances are the
@@ -18,8 +18,18 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from adcpkit.exceptions import CruiseQualityWarning
-from adcpkit.io.pd0 import PD0FormatError, PD0ProfileError, PD0Report, read_pd0, read_pd0_profiles, scan_pd0
-from adcpkit.io.pd0_write import PD0EncodeError, encode_pd0, encode_pd0_ensembles, write_pd0
+from adcpkit.io.pd0 import (
+    PD0EncodeError,
+    PD0FormatError,
+    PD0ProfileError,
+    PD0Report,
+    encode_pd0,
+    encode_pd0_ensembles,
+    read_pd0,
+    read_pd0_profiles,
+    scan_pd0,
+    write_pd0,
+)
 
 
 def make_ensembles(n: int = 12, nc: int = 6, *, seed: int = 0, nav: bool = True,

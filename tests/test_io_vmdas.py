@@ -360,7 +360,7 @@ def test_os_nb_bb_interleave_defaults_to_broadband(tmp_path):
     ping types: ping= chooses, the default is broadband with a warning."""
     from test_io_pd0 import make_ensembles
 
-    from adcpkit.io.pd0_write import encode_pd0_ensembles
+    from adcpkit.io.pd0 import encode_pd0_ensembles
     parts = []
     for mode, cell, first in ((10, 8.0, 1), (1, 4.0, 1001)):
         ds = make_ensembles(n=6, nc=5, seed=mode, first_ensemble=first)
@@ -386,7 +386,7 @@ def _simulated_enr_set(tmp_path, n=120, nc=20, offset=3.2, ea=45.0, seed=11):
     PC clock `offset` s ahead of UTC, GGA + ZDA in the N1R and HDT in the N2R, each ensemble
     tagged with $PADCP. Returns the paths and the truth (earth velocities, positions)."""
     from adcpkit.io.nmea_write import write_n2r
-    from adcpkit.io.pd0_write import write_pd0
+    from adcpkit.io.pd0 import write_pd0
     from adcpkit.io.transform import beam_from_instrument, instrument_from_earth
     rng = np.random.default_rng(seed)
     utc = np.datetime64("2021-06-01T23:59:00", "ns") + np.arange(n) * np.timedelta64(1, "s")

@@ -2,7 +2,7 @@
 
 The real file winriver01.PD0 (../shared/data, see its SOURCES.md: ship coordinates, bottom track,
 GGA in 34 ensembles, 44.92 N 66.99 W; its userdata.json sidecar belongs to another site) checks
-clock, positions and signs; synthetic PD0 files from adcpkit.io.pd0_write check the ship-to-earth
+clock, positions and signs; synthetic PD0 files from adcpkit.io.pd0.write check the ship-to-earth
 rotation. Tests needing the real file skip with a reason when it is absent.
 """
 
@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 import adcpkit
 from adcpkit.core.navigation import displacement_m
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
-from adcpkit.io.pd0_write import write_pd0
+from adcpkit.io.pd0 import write_pd0
 from adcpkit.io.winriver import WinRiverError, read_winriver
 
 
@@ -149,9 +149,9 @@ def test_file_with_only_raw_nmea_blocks_has_positions(tmp_path, winriver):
     """The same file with its binary 0x2022 blocks renamed to an unknown ID (skipped by the
     reader): the positions come from the raw text blocks and equal those of the original read
     to the text's resolution."""
-    from adcpkit.io.pd0 import _walk
+    from adcpkit.io.pd0.scan import walk_headers
     data = bytearray(shared("winriver01.PD0").read_bytes())
-    w = _walk(np.frombuffer(bytes(data), np.uint8))
+    w = walk_headers(np.frombuffer(bytes(data), np.uint8))
     touched = set()
     for addr, e in zip(w.blk_addr[w.blk_id == 0x2022], w.blk_ens[w.blk_id == 0x2022]):
         data[addr:addr + 2] = (0x2F22).to_bytes(2, "little")
@@ -174,9 +174,9 @@ def test_file_with_only_raw_nmea_blocks_has_positions(tmp_path, winriver):
 @pytest.fixture(scope="module")
 def winriver_head():
     """The first 40 ensembles of winriver01.PD0 (binary and raw NMEA blocks in 6 of them)."""
-    from adcpkit.io.pd0 import _walk
+    from adcpkit.io.pd0.scan import walk_headers
     data = shared("winriver01.PD0").read_bytes()
-    w = _walk(np.frombuffer(data, np.uint8))
+    w = walk_headers(np.frombuffer(data, np.uint8))
     return data[:int(w.starts[40])]
 
 

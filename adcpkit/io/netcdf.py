@@ -9,7 +9,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.core.schema import append_history, check_cruise, with_cf_attrs, with_dday
-from adcpkit.io._files import check_writable, write_atomically
+from adcpkit.io.files import check_writable, write_atomically
 
 __all__ = ["open_cruise", "save_cruise"]
 

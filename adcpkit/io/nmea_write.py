@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adcpkit.io._files import check_writable, write_atomically
+from adcpkit.io.files import check_writable, write_atomically
 
 __all__ = ["format_sentence", "nmea_checksum", "write_n2r"]
 

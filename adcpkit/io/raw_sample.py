@@ -5,7 +5,7 @@ Entry point: :func:`write_raw_cruise`; error :class:`RawSampleError`.
 What is written
 ---------------
 ``<stem>.LTA`` (or ``.STA``): one PD0 ensemble per cruise ensemble, written with
-:func:`adcpkit.io.pd0_write.encode_pd0`, in **earth coordinates** as VmDas writes averages:
+:func:`adcpkit.io.pd0.encode_pd0`, in **earth coordinates** as VmDas writes averages:
 
 - velocity beams 1-4 = east, north, up, error, mm/s: the cruise's ``u``, ``v`` (water relative
   to the ship = relative to the instrument, RDI's sign), up and error 0; missing = −32768;
@@ -51,8 +51,8 @@ import xarray as xr
 
 from adcpkit.core.navigation import displacement_m
 from adcpkit.exceptions import AdcpkitError, MissingVariableError
-from adcpkit.io._files import check_writable, write_atomically
-from adcpkit.io.pd0_write import encode_pd0
+from adcpkit.io.files import check_writable, write_atomically
+from adcpkit.io.pd0 import encode_pd0
 
 __all__ = ["RawSampleError", "write_raw_cruise"]
 

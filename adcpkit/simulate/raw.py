@@ -49,9 +49,9 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.core.timeutil import time_from_dday
-from adcpkit.io._files import check_writable
+from adcpkit.io.files import check_writable
 from adcpkit.io.nmea_write import format_sentence
-from adcpkit.io.pd0_write import encode_pd0
+from adcpkit.io.pd0 import encode_pd0
 from adcpkit.io.transform import beam_from_instrument, instrument_from_earth
 from adcpkit.simulate.config import config_from_preset
 from adcpkit.simulate.gyro import gyro_error
