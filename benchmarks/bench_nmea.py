@@ -7,7 +7,7 @@ Usage::
 - throughput: :func:`adcpkit.io.read_nmea` on a log of `--lines` lines of four families (GGA,
   HDT, PASHR ATT, ZDA), lines per second and MB/s (target: 1e7 lines in about 20 s); then on
   12 VmDas-style N1R/N2R logs of ~1.5 MB each (the logs average_pings reads), MB/s of CPU time,
-  through the reader's fast path and its reference path (``adcpkit.io.nmea._FAST``);
+  through the reader's fast path and its reference path (``adcpkit.io.nmea.read._FAST``);
 - ``--fuzz N``: N damaged logs (real sentence mixes from tests/_damage.py with random
   truncation, insertion, byte flips, line-ending changes) through read_nmea; prints the count
   of each outcome. The target is zero undocumented exceptions: with ``checksum="drop"`` no
@@ -47,8 +47,8 @@ SHARED = Path(os.environ.get("ADCPKIT_SHARED_DATA", HERE.parents[1] / "shared" /
 def _read_all(paths: list[Path], reference: bool) -> tuple[int, float]:
     """Sentences read from `paths` and the best CPU time of 3 passes (the page cache is warm);
     `reference` runs the reader's reference path instead of its fast path."""
-    import adcpkit.io.nmea as nmea
-    nmea._FAST = not reference
+    from adcpkit.io.nmea import read as nmea_read
+    nmea_read._FAST = not reference
     try:
         best, n = float("inf"), 0
         for _ in range(3):
@@ -56,7 +56,7 @@ def _read_all(paths: list[Path], reference: bool) -> tuple[int, float]:
             n = sum(ds.sizes["record"] for p in paths for ds in read_nmea(p).values())
             best = min(best, time.process_time() - t0)
     finally:
-        nmea._FAST = True
+        nmea_read._FAST = True
     return n, best
 
 

@@ -266,14 +266,14 @@ def test_fuzz_damaged_logs_never_raise(tmp_path, data):
 def test_small_and_large_logs_parse_the_same(tmp_path):
     """A family with few lines is split in Python, with many by pandas' C parser: the same
     sentences give the same values either way (exactly, NaN where empty)."""
-    import adcpkit.io.nmea as nmea
+    from adcpkit.io.nmea import fields
     small = write_lines(tmp_path / "small.txt", SENTENCES)
-    big = write_lines(tmp_path / "big.txt", SENTENCES * (nmea._SMALL + 1))
+    big = write_lines(tmp_path / "big.txt", SENTENCES * (fields._SMALL + 1))
     a, b = read_nmea(small), read_nmea(big)
     assert sorted(a) == sorted(b)
     for name, ds in a.items():
         part = b[name].isel(record=slice(0, ds.sizes["record"]))
-        assert b[name].sizes["record"] > nmea._SMALL  # the pandas path
+        assert b[name].sizes["record"] > fields._SMALL  # the pandas path
         for v in ds.data_vars:
             x, y = ds[v].values, part[v].values
             if x.dtype.kind == "M":
@@ -285,19 +285,19 @@ def test_small_and_large_logs_parse_the_same(tmp_path):
 # --- the fast path of the reader against its reference path ------------------------------------
 
 def _both_paths(path: Path, monkeypatch, **kw) -> tuple:
-    """read_nmea(path) through the fast path and the reference path (nmea._FAST False): the
-    result, or the exception type and message."""
-    import adcpkit.io.nmea as nmea
+    """read_nmea(path) through the fast path and the reference path (adcpkit.io.nmea.read._FAST
+    False): the result, or the exception type and message."""
+    from adcpkit.io.nmea import read as nmea_read
     got = []
     for fast in (True, False):
-        monkeypatch.setattr(nmea, "_FAST", fast)
+        monkeypatch.setattr(nmea_read, "_FAST", fast)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error")
                 got.append(read_nmea(path, **kw))
         except Exception as exc:  # compared below: both paths must fail alike
             got.append((type(exc), str(exc)))
-    monkeypatch.setattr(nmea, "_FAST", True)
+    monkeypatch.setattr(nmea_read, "_FAST", True)
     return got[0], got[1]
 
 
@@ -341,7 +341,7 @@ def test_fast_path_equals_reference_on_real_logs(tmp_path, monkeypatch):
     """Real sentences (winriver01.PD0's raw NMEA, an N2R of vmdas01_wh.ENX's navigation), as
     they are and repeated past the pandas threshold: the fast and reference paths agree
     exactly, under every checksum policy."""
-    import adcpkit.io.nmea as nmea
+    from adcpkit.io.nmea import fields
     real = _real_sentences()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CruiseQualityWarning)
@@ -350,12 +350,12 @@ def test_fast_path_equals_reference_on_real_logs(tmp_path, monkeypatch):
                     ds.nav_pc_clock_offset.values, ds.nav_time_last.values,
                     ds.nav_lon_last.values, ds.nav_lat_last.values, heading=ds.heading.values)
     logs = [write_lines(tmp_path / "wr.nmea", real),
-            write_lines(tmp_path / "wr_many.nmea", real * (nmea._SMALL // 10 + 1), eol="\n"), n2r]
+            write_lines(tmp_path / "wr_many.nmea", real * (fields._SMALL // 10 + 1), eol="\n"), n2r]
     for path in logs:
         for policy in ("drop", "keep", "raise"):
             fast, ref = _both_paths(path, monkeypatch, checksum=policy)
             _assert_same(fast, ref, f"{path.name} {policy}")
-    assert "GGA" in fast and fast["GGA"].sizes["record"] > nmea._SMALL
+    assert "GGA" in fast and fast["GGA"].sizes["record"] > fields._SMALL
 
 
 def test_fast_path_equals_reference_on_damaged_logs(tmp_path, monkeypatch):

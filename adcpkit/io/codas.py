@@ -55,6 +55,7 @@ from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_
 from adcpkit.core.schema import cf_attrs as _attrs
 from adcpkit.core.timeutil import time_from_dday
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
+from adcpkit.io.assemble import unwrap_lon
 
 __all__ = ["CodasFormatError", "read_codas_nav", "read_codas_btm", "read_fix_file",
            "read_ens_hcorr", "read_codas_shortform"]
@@ -225,10 +226,7 @@ def read_fix_file(path: str | os.PathLike, *, yearbase: int | None = None) -> xr
     """
     p, lines = _lines(path)
     a, _, header = _table(p, lines, 3, "a fix file (dday lon lat)")
-    lon = a[:, 1].copy()
-    ok = np.isfinite(lon)
-    if ok.sum() > 1:
-        lon[ok] = np.unwrap(lon[ok], period=360.0)
+    lon = unwrap_lon(a[:, 1])
     data = {
         "fix_lon": ("fix_time", lon, _attrs("degrees_east", "longitude of fix (unwrapped)", "longitude")),
         "fix_lat": ("fix_time", a[:, 2], _attrs("degrees_north", "latitude of fix", "latitude")),
@@ -408,13 +406,9 @@ def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = Non
         "v_absolute": (("time", "depth_cell"), v_abs, _attrs("m s-1", "northward absolute water velocity (CODAS v)")),
         "uship": ("time", us, _attrs("m s-1", "eastward ship velocity over ground used by CODAS")),
         "vship": ("time", vs, _attrs("m s-1", "northward ship velocity over ground used by CODAS")),
-        "lon": ("time", arr("lon"), _attrs("degrees_east", "longitude at ensemble end (unwrapped)", "longitude")),
+        "lon": ("time", unwrap_lon(arr("lon")), _attrs("degrees_east", "longitude at ensemble end (unwrapped)", "longitude")),
         "lat": ("time", arr("lat"), _attrs("degrees_north", "latitude at ensemble end", "latitude")),
     }
-    lon = data["lon"][1]
-    ok = np.isfinite(lon)
-    if ok.sum() > 1:
-        lon[ok] = np.unwrap(lon[ok], period=360.0)
     if "heading" in nc:
         data["heading"] = ("time", arr("heading") % 360.0, _attrs(
             "degree", "ship heading (CODAS), clockwise from true north", "platform_orientation"))

@@ -59,27 +59,32 @@ expected at the stream's median rate pass. NMEA files may be gzip-compressed (``
 
 from __future__ import annotations
 
-import gzip
 import os
-import shutil
-import tempfile
 import warnings
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 import xarray as xr
 
-from adcpkit._version import __version__
 from adcpkit.core.interp import interp_circular_deg, interp_linear
-from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
 from adcpkit.core.schema import cf_attrs as _attrs
 from adcpkit.core.timeutil import ns_from_time
-from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
-from adcpkit.io.nmea import read_nmea
+from adcpkit.exceptions import CruiseQualityWarning
+from adcpkit.io.assemble import (
+    VmDasError,
+    cruise_coords,
+    ensemble_variables,
+    finish_cruise,
+    fix_variables,
+    instrument_attrs,
+    instrument_name,
+    position_variables,
+    unwrap_lon,
+    yearbase_of,
+)
+from adcpkit.io.nmea.streams import nmea_streams, open_nmea
 from adcpkit.io.pd0 import PD0ProfileError, read_pd0_profiles
-from adcpkit.io.transform import earth_from_beam, earth_from_instrument
 
 __all__ = ["VmDasError", "read_vmdas", "instrument_name", "classify_files", "open_nmea",
            "navigation_clock_offset",
@@ -89,401 +94,11 @@ _PD0_EXT = {".sta", ".lta", ".enx", ".ens", ".enr", ".pd0", ".000"}
 _NMEA_EXT = {".n1r", ".n2r", ".nmea", ".nms", ".txt", ".log", ".gps"}
 _AVERAGED_MIN_S = 10.0
 _NS = 1_000_000_000
-
-
-class VmDasError(AdcpkitError):
-    """VmDas input that cannot make a cruise (no PD0 file, mixed configurations, no clock)."""
+_NAT = np.iinfo(np.int64).min
 
 
 # ---------------------------------------------------------------------------------------------
-# small helpers shared with adcpkit.io.winriver
-
-
-
-
-def navigation_clock_offset(raw: xr.Dataset) -> np.ndarray:
-    """Per-ensemble "UTC − PC clock" offset from the VmDas navigation block, s; NaN where the
-    block is absent or flags it invalid (``nav_pc_clock_offset``, ``nav_clock_offset_valid``)."""
-    if "nav_pc_clock_offset" not in raw:
-        return np.full(raw.sizes.get("time", 0), np.nan)
-    off = raw["nav_pc_clock_offset"].values.astype(float)
-    valid = raw["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in raw else np.isfinite(off)
-    return np.where(valid, off, np.nan)
-
-
-def unwrap_lon(lon: np.ndarray) -> np.ndarray:
-    """Longitudes unwrapped across the dateline (no jump larger than 180° between the finite
-    values), NaN kept.
-
-    Parameters
-    ----------
-    lon : array-like
-        Longitudes in time order, degrees east.
-
-    Returns
-    -------
-    numpy.ndarray
-        A new float array, degrees east; the first finite value is unchanged.
-    """
-    lon = np.asarray(lon, float).copy()
-    ok = np.isfinite(lon)
-    if ok.sum() > 1:
-        lon[ok] = np.unwrap(lon[ok], period=360.0)
-    return lon
-
-
-def instrument_name(attrs: dict, ping: str | None = None) -> str:
-    """The sonar name as CODAS spells it (``wh300``, ``os75nb``, ``bb150``) from PD0 attributes.
-
-    Parameters
-    ----------
-    attrs : dict
-        Attributes of a :func:`~adcpkit.io.pd0.read_pd0` Dataset (``firmware_version``,
-        ``frequency`` in kHz, ``profiling_mode``).
-    ping : {"nb", "bb"}, optional
-        Ping type of an Ocean Surveyor profile (default: from ``profiling_mode``: 10 is
-        narrowband, 1 or 2 broadband).
-
-    Returns
-    -------
-    str
-        Model prefix (``wh`` Workhorse and Rio Grande, ``os`` Ocean Surveyor/Observer, ``bb``
-        BroadBand, ``sv`` Sentinel V, ``pn`` Pinnacle), frequency in kHz, and for ``os`` the ping
-        type.
-    """
-    fw = int(str(attrs.get("firmware_version", "0.0")).split(".")[0] or 0)
-    freq = int(attrs.get("frequency", 0))
-    if fw in (14, 23, 59):
-        model = "os"
-    elif fw in (47, 66):
-        model = "sv"
-    elif fw == 61:
-        model = "pn"
-    elif fw < 6:
-        model = "bb"
-    else:
-        model = "wh"
-    name = f"{model}{freq}"
-    if model in ("os", "pn"):
-        if ping is None:
-            ping = "nb" if int(attrs.get("profiling_mode", 1)) == 10 else "bb"
-        name += ping
-    return name
-
-
-def _edges(stamp_ns: np.ndarray, kind: str, ens_s: float, nav_first_ns: np.ndarray | None,
-           nav_last_ns: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """(time_start, time) in ns from record stamps at the ensemble `kind` ("start" or "end")."""
-    n = stamp_ns.size
-    step = ens_s * _NS
-    tol = 1.5 * step
-    if kind == "end":
-        end = stamp_ns.copy()
-        start = end - int(round(step))
-        if n > 1:
-            prev = end[:-1]
-            d = end[1:] - prev
-            contiguous = (d > 0) & (d <= tol)
-            start[1:] = np.where(contiguous, prev, start[1:])
-        else:
-            contiguous = np.zeros(0, bool)
-        if nav_first_ns is not None:
-            nf = nav_first_ns
-            usable = (nf > end - tol) & (nf < end)
-            lone = np.ones(n, bool)
-            lone[1:] = ~contiguous
-            start = np.where(lone & usable, nf, start)
-    else:
-        start = stamp_ns.copy()
-        end = start + int(round(step))
-        if n > 1:
-            nxt = start[1:]
-            d = nxt - start[:-1]
-            contiguous = (d > 0) & (d <= tol)
-            end[:-1] = np.where(contiguous, nxt, end[:-1])
-        else:
-            contiguous = np.zeros(0, bool)
-        if nav_last_ns is not None:
-            nl = nav_last_ns
-            usable = (nl < start + tol) & (nl > start)
-            lone = np.ones(n, bool)
-            lone[:-1] = ~contiguous
-            end = np.where(lone & usable, nl, end)
-    return start, end
-
-
-# ---------------------------------------------------------------------------------------------
-# NMEA
-
-
-def open_nmea(paths: Sequence[str | os.PathLike]) -> list[dict[str, xr.Dataset]]:
-    """Read NMEA logs, one dict of sentence families per file (:func:`adcpkit.io.read_nmea`).
-
-    Parameters
-    ----------
-    paths : sequence of str or path-like
-        Plain or gzip-compressed (``.gz``) NMEA logs (VmDas N1R/N2R, UHDAS, plain); gzip logs
-        are decompressed to a temporary file first. The inputs are never modified.
-
-    Returns
-    -------
-    list of dict of str to xarray.Dataset
-        Per file, in the order given, the families found (see :func:`adcpkit.io.read_nmea`).
-    """
-    files = []
-    for p in map(Path, map(os.fspath, paths)):
-        if p.suffix.lower() == ".gz":
-            with tempfile.TemporaryDirectory(prefix="adcpkit_nmea_") as tmp:
-                plain = Path(tmp) / p.with_suffix("").name
-                with gzip.open(p, "rb") as src, open(plain, "wb") as dst:
-                    shutil.copyfileobj(src, dst)
-                got = {k: v.load() for k, v in read_nmea(plain).items()}
-                for v in got.values():
-                    v.attrs["source_file"] = str(p)
-        else:
-            got = read_nmea(p)
-        files.append(got)
-    return files
-
-
-def _cat(parts: list[xr.Dataset]) -> xr.Dataset:
-    if len(parts) == 1:
-        return parts[0]
-    return xr.concat([p.drop_vars("line", errors="ignore") for p in parts], dim="record")
-
-
-def _sorted_unique(t_ns: np.ndarray, *arrays):
-    ok = t_ns > np.iinfo(np.int64).min
-    t_ns = t_ns[ok]
-    arrays = [a[ok] for a in arrays]
-    order = np.argsort(t_ns, kind="stable")
-    t_ns = t_ns[order]
-    keep = np.ones(t_ns.size, bool)
-    keep[1:] = t_ns[1:] != t_ns[:-1]
-    return t_ns[keep], [a[order][keep] for a in arrays]
-
-
-def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
-    """Fixes, gyro (HDT), attitude and ``$PADCP`` streams of NMEA logs, as plain arrays.
-
-    Parameters
-    ----------
-    files : list of dict of str to xarray.Dataset
-        The families of each log (:func:`open_nmea`).
-
-    Returns
-    -------
-    dict
-        Only the streams present, each sorted by time with duplicate times dropped:
-        ``"fix"``: (time ns, unwrapped longitude, latitude (degrees), GGA quality, HDOP) from
-        GGA, else RMC; ``"hdt"``: (time ns, gyro heading degrees), each HDT timed by the nearest
-        preceding timed sentence; ``"attitude"``: dict with ``kind`` ("posmv" or "ashtech"),
-        ``t`` (ns), ``heading`` (degrees), ``valid`` (the UHDAS QC verdict) and the QC fields;
-        ``"padcp"``: (ensemble number, PC clock minus UTC in s).
-    """
-    out: dict = {}
-    fams: dict[str, list[xr.Dataset]] = {}
-    for f in files:
-        for k, v in f.items():
-            fams.setdefault(k, []).append(v)
-    if "GGA" in fams:
-        g = _cat(fams["GGA"])
-        t = ns_from_time(g["time"].values)
-        lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
-        q = g["quality"].values.astype(float)
-        hd = g["hdop"].values.astype(float)
-        ok = np.isfinite(lon) & np.isfinite(lat) & (np.nan_to_num(q, nan=1.0) > 0) & ~np.isnat(g["time"].values)
-        t, (lon, lat, q, hd) = _sorted_unique(t[ok], lon[ok], lat[ok], q[ok], hd[ok])
-        if t.size:
-            out["fix"] = (t, unwrap_lon(lon), lat, q, hd)
-    elif "RMC" in fams:
-        g = _cat(fams["RMC"])
-        t = ns_from_time(g["time"].values)
-        lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
-        ok = np.isfinite(lon) & np.isfinite(lat) & g["status_valid"].values & ~np.isnat(g["time"].values)
-        t, (lon, lat) = _sorted_unique(t[ok], lon[ok], lat[ok])
-        if t.size:
-            out["fix"] = (t, unwrap_lon(lon), lat, np.full(t.size, np.nan), np.full(t.size, np.nan))
-    hdt_time = None
-    if "HDT" in fams:
-        # HDT carries no time: it is given the time of the nearest preceding timed sentence.
-        h = _cat(fams["HDT"])
-        hdt_time = _time_from_neighbours(files, "HDT")
-        ok = hdt_time > np.iinfo(np.int64).min
-        hv = h["heading"].values.astype(float)
-        ok &= np.isfinite(hv)
-        t, (hv,) = _sorted_unique(hdt_time[ok], hv[ok])
-        if t.size:
-            out["hdt"] = (t, hv % 360.0)
-    att = None
-    if "POSMV" in fams:
-        a = _cat(fams["POSMV"])
-        t = ns_from_time(a["time"].values)
-        t, (hh, acc, gams) = _sorted_unique(
-            np.where(np.isnat(a["time"].values), np.iinfo(np.int64).min, t),
-            a["heading"].values.astype(float), a["heading_accuracy"].values.astype(float),
-            a["gams_flag"].values.astype(float))
-        valid = np.isfinite(hh) & (acc <= 0.02) & (gams >= 0.5)
-        att = {"kind": "posmv", "t": t, "heading": hh % 360.0, "valid": valid,
-               "attitude_acc_heading": acc, "attitude_gams": gams}
-    elif "PAT" in fams or "ATT" in fams:
-        parts_t, parts = [], {"heading": [], "mrms": [], "brms": [], "reacquisition": []}
-        if "PAT" in fams:
-            a = _cat(fams["PAT"])
-            parts_t.append(np.where(np.isnat(a["time"].values), np.iinfo(np.int64).min,
-                                    ns_from_time(a["time"].values)))
-            for k in parts:
-                parts[k].append(a[k].values.astype(float))
-        if "ATT" in fams:
-            a = _cat(fams["ATT"])
-            parts_t.append(_att_time(files, a))
-            for k in parts:
-                parts[k].append(a[k].values.astype(float))
-        t, (hh, mrms, brms, reacq) = _sorted_unique(
-            np.concatenate(parts_t), *(np.concatenate(parts[k]) for k in parts))
-        valid = np.isfinite(hh) & (mrms <= 0.015) & (brms <= 0.2) & (np.nan_to_num(reacq) == 0)
-        att = {"kind": "ashtech", "t": t, "heading": hh % 360.0, "valid": valid,
-               "attitude_mrms": mrms, "attitude_brms": brms, "attitude_reacq": reacq}
-    if att is not None and att["t"].size:
-        out["attitude"] = att
-    if "PADCP" in fams:
-        p = _cat(fams["PADCP"])
-        out["padcp"] = (p["ensemble_number"].values.astype(np.int64),
-                        p["pc_clock_offset"].values.astype(float))
-    return out
-
-
-def _time_from_neighbours(files: list[dict[str, xr.Dataset]], family: str) -> np.ndarray:
-    """Time (ns) of the nearest preceding timed sentence in the same file for each sentence of
-    `family` (HDT and ATT carry no UTC time of day); the following one when none precedes."""
-    nat = np.iinfo(np.int64).min
-    out = []
-    for f in files:
-        if family not in f:
-            continue
-        lines = f[family]["line"].values
-        ref_l, ref_t = [], []
-        for name in ("GGA", "RMC", "ZDA", "POSMV", "PAT", "PADCP"):
-            if name in f and "time" in f[name]:
-                tt = f[name]["time"].values
-                good = ~np.isnat(tt)
-                ref_l.append(f[name]["line"].values[good])
-                ref_t.append(ns_from_time(tt[good]))
-        if not ref_l or not sum(r.size for r in ref_l):
-            out.append(np.full(lines.size, nat, np.int64))
-            continue
-        rl = np.concatenate(ref_l)
-        rt = np.concatenate(ref_t)
-        o = np.argsort(rl, kind="stable")
-        rl, rt = rl[o], rt[o]
-        i = np.searchsorted(rl, lines, side="right") - 1
-        out.append(rt[np.maximum(i, 0)])
-    return np.concatenate(out) if out else np.zeros(0, np.int64)
-
-
-_LEAP = [(np.datetime64(d, "ns"), s) for d, s in (
-    ("1981-07-01", 1), ("1982-07-01", 2), ("1983-07-01", 3), ("1985-07-01", 4), ("1988-01-01", 5),
-    ("1990-01-01", 6), ("1991-01-01", 7), ("1992-07-01", 8), ("1993-07-01", 9), ("1994-07-01", 10),
-    ("1996-01-01", 11), ("1997-07-01", 12), ("1999-01-01", 13), ("2006-01-01", 14),
-    ("2009-01-01", 15), ("2012-07-01", 16), ("2015-07-01", 17), ("2017-01-01", 18))]
-
-
-def _gps_minus_utc(t: np.ndarray) -> np.ndarray:
-    out = np.zeros(t.size)
-    for d, s in _LEAP:
-        out[t >= d] = s
-    return out
-
-
-def _att_time(files, att: xr.Dataset) -> np.ndarray:
-    """UTC (ns) of Ashtech ``$PASHR,ATT`` (GPS seconds of week) from neighbouring dated sentences."""
-    ref = _time_from_neighbours(files, "ATT")
-    nat = np.iinfo(np.int64).min
-    ok = ref > nat
-    sow = att["seconds_of_week"].values.astype(float)
-    ok &= np.isfinite(sow)
-    out = np.full(sow.size, nat, np.int64)
-    if not ok.any():
-        return out
-    reft = ref[ok].astype("datetime64[ns]")
-    gps_epoch = np.datetime64("1980-01-06", "ns")
-    leap = _gps_minus_utc(reft)
-    ref_gps = (reft - gps_epoch).astype(np.int64) / 1e9 + leap
-    week_start = np.floor(ref_gps / 604800.0) * 604800.0
-    tg = week_start + sow[ok]
-    tg = np.where(tg - ref_gps > 302400, tg - 604800, np.where(tg - ref_gps < -302400, tg + 604800, tg))
-    out[ok] = ns_from_time(gps_epoch) + np.rint((tg - leap) * 1e9).astype(np.int64)
-    return out
-
-
-def _heading_attitude(att: dict, start_ns: np.ndarray, end_ns: np.ndarray,
-                      min_fraction: float) -> np.ndarray:
-    t = att["t"]
-    n = end_ns.size
-    mean = np.full(n, np.nan)
-    if t.size < 2:
-        return mean
-    dt = np.median(np.diff(t)) / 1e9
-    k = np.searchsorted(end_ns, t, side="left")
-    inside = (k < n) & (t > start_ns[np.minimum(k, n - 1)])
-    sel = att["valid"] & inside
-    z = np.exp(1j * np.deg2rad(att["heading"][sel]))
-    cnt = np.bincount(k[sel], minlength=n)
-    sre = np.bincount(k[sel], weights=z.real, minlength=n)
-    sim = np.bincount(k[sel], weights=z.imag, minlength=n)
-    expected = (end_ns - start_ns) / 1e9 / dt
-    with np.errstate(invalid="ignore"):
-        mean = np.rad2deg(np.arctan2(sim, sre)) % 360.0
-    mean[(cnt == 0) | (cnt < min_fraction * expected)] = np.nan
-    return mean
-
-
-def _stream_variables(streams: dict, start_ns, end_ns, min_fraction: float) -> tuple[dict, dict]:
-    """Data variables and coordinates for fixes and attitude streams."""
-    data, coords = {}, {}
-    if "fix" in streams:
-        t, lon, lat, q, hd = streams["fix"]
-        coords["fix_time"] = ("fix_time", t.astype("datetime64[ns]"), _attrs(None, "time of GPS fix (UTC)", "time"))
-        data["fix_lon"] = ("fix_time", lon, _attrs("degrees_east", "longitude of GPS fix (unwrapped)", "longitude"))
-        data["fix_lat"] = ("fix_time", lat, _attrs("degrees_north", "latitude of GPS fix", "latitude"))
-        data["fix_quality"] = ("fix_time", q, _attrs("1", "GPS fix quality indicator (GGA convention)"))
-        data["fix_hdop"] = ("fix_time", hd, _attrs("1", "horizontal dilution of precision"))
-    att = streams.get("attitude")
-    if att is not None:
-        t = att["t"]
-        coords["attitude_time"] = ("attitude_time", t.astype("datetime64[ns]"),
-                                   _attrs(None, "time of heading sample (UTC)", "time"))
-        data["attitude_heading"] = ("attitude_time", att["heading"], _attrs(
-            "degree", "GPS-attitude heading sample, clockwise from true north", "platform_orientation"))
-        if "hdt" in streams:
-            th, hv = streams["hdt"]
-            data["attitude_gyro_heading"] = ("attitude_time", interp_circular_deg(t, th, hv, max_gap_s=5.0, outside_s=5.0), _attrs(
-                "degree", "gyro heading (NMEA HDT) at the attitude sample time, clockwise from true north",
-                "platform_orientation"))
-        names = {"attitude_acc_heading": ("degree", "POSMV heading accuracy"),
-                 "attitude_gams": ("1", "POSMV GAMS status flag (1 = solution ok)"),
-                 "attitude_mrms": ("m", "Ashtech phase measurement rms error"),
-                 "attitude_brms": ("m", "Ashtech baseline rms error"),
-                 "attitude_reacq": ("1", "Ashtech reacquisition flag (1 = reset)")}
-        for k, (u, ln) in names.items():
-            if k in att:
-                data[k] = ("attitude_time", att[k], _attrs(u, ln))
-        data["heading_attitude"] = ("time", _heading_attitude(att, start_ns, end_ns, min_fraction), _attrs(
-            "degree", "GPS-attitude heading, ensemble circular mean, clockwise from true north",
-            "platform_orientation",
-            comment=f"circular mean of QC-passing {att['kind']} samples in (time_start, time]; "
-                    f"NaN where fewer than {min_fraction:.0%} of the expected samples pass"))
-    elif "hdt" in streams:
-        th, hv = streams["hdt"]
-        coords["attitude_time"] = ("attitude_time", th.astype("datetime64[ns]"),
-                                   _attrs(None, "time of heading sample (UTC)", "time"))
-        data["attitude_gyro_heading"] = ("attitude_time", hv, _attrs(
-            "degree", "gyro heading (NMEA HDT), clockwise from true north", "platform_orientation"))
-    return data, coords
-
-
-# ---------------------------------------------------------------------------------------------
-# PD0 side
+# the PD0 files
 
 
 def classify_files(paths) -> tuple[list[Path], list[Path]]:
@@ -567,6 +182,8 @@ _CONFIG_KEYS = ("n_cells", "cell_size", "n_beams", "coordinate_system", "frequen
 
 
 def _concat_pd0(dss: list[xr.Dataset]) -> xr.Dataset:
+    """The profiles of several files as one, on the variables they all have (error when their
+    configurations differ)."""
     if len(dss) == 1:
         return dss[0]
     ref = dss[0].attrs
@@ -586,119 +203,308 @@ def _concat_pd0(dss: list[xr.Dataset]) -> xr.Dataset:
     return out
 
 
-def _horizontal(ds: xr.Dataset, heading_deg: np.ndarray, alignment: float | None,
-                use_tilts: bool) -> tuple[xr.Dataset, str]:
-    """`ds` with velocity and bt_velocity in earth coordinates; and a description."""
-    cs = ds.attrs.get("coordinate_system")
-    if cs == "earth":
-        return ds, "earth coordinates as recorded"
-    if cs in ("beam", "instrument"):
-        out = earth_from_beam(ds, heading=heading_deg, alignment=alignment, use_tilts=use_tilts)
-        return out, out.attrs["transform_history"]
-    if cs == "ship":
-        align = 0.0 if alignment is None else float(alignment)
-        out = ds.copy()
-        for name in ("velocity", "bt_velocity"):
-            if name not in ds:
-                continue
-            v = ds[name].transpose("time", ..., "beam").values.astype(float)
-            e = earth_from_instrument(v, heading_deg, 0.0, 0.0, alignment=align, gimbal_pitch=False)
-            out[name] = (ds[name].transpose("time", ..., "beam").dims, e.astype(ds[name].dtype),
-                         dict(ds[name].attrs))
-        out.attrs["coordinate_system"] = "earth"
-        return out, f"ship coordinates rotated to earth with heading + {align:g} degrees"
-    raise VmDasError(f"unknown coordinate system {cs!r} in {ds.attrs.get('source_file')}")
+# ---------------------------------------------------------------------------------------------
+# clock and ensemble times
 
 
-def _profile_variables(ds: xr.Dataset, mask_below_bottom: bool = False) -> dict:
-    """u, v, pg, bt_u, bt_v, bt_depth from an earth-coordinate PD0 Dataset.
+def navigation_clock_offset(raw: xr.Dataset) -> np.ndarray:
+    """Per-ensemble "PC clock − UTC" offset from the VmDas navigation block, s; NaN where the
+    block is absent or flags it invalid (``nav_pc_clock_offset``, ``nav_clock_offset_valid``)."""
+    if "nav_pc_clock_offset" not in raw:
+        return np.full(raw.sizes.get("time", 0), np.nan)
+    off = raw["nav_pc_clock_offset"].values.astype(float)
+    valid = raw["nav_clock_offset_valid"].values if "nav_clock_offset_valid" in raw else np.isfinite(off)
+    return np.where(valid, off, np.nan)
 
-    With `mask_below_bottom`, cells reaching deeper than the shallowest beam's bottom range times
-    cos(beam angle) (side-lobe contamination) are masked in u and v.
-    """
-    vel = ds["velocity"].transpose("time", "depth_cell", "beam").values
-    u = vel[..., 0].astype(float)
-    v = vel[..., 1].astype(float)
-    bad = ~np.isfinite(u) | ~np.isfinite(v)
-    if mask_below_bottom and "bt_range" in ds:
-        r = ds["bt_range"].transpose("time", "beam").values.astype(float)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            rmin = np.nanmin(r, axis=1)
-        cut = rmin * np.cos(np.deg2rad(float(ds.attrs.get("beam_angle", 20.0))))
-        reach = ds["cell_distance"].values.astype(float) + 0.5 * float(ds.attrs.get("cell_size", 0.0))
-        bad |= np.isfinite(cut)[:, None] & (reach[None, :] > cut[:, None])
-    u[bad] = np.nan
-    v[bad] = np.nan
-    data = {
-        "u": (("time", "depth_cell"), u, _attrs("m s-1", "eastward water velocity relative to the ship (gyro heading)")),
-        "v": (("time", "depth_cell"), v, _attrs("m s-1", "northward water velocity relative to the ship (gyro heading)")),
-    }
-    if "percent_good" in ds:
-        pgr = ds["percent_good"].transpose("time", "depth_cell", "beam").values.astype(float)
-        if ds.attrs.get("_original_coordinates", ds.attrs.get("coordinate_system")) == "beam":
-            pg = np.nanmin(pgr, axis=-1)
-            how = "minimum over the beams of the beam percent good"
+
+def _utc_offset(raw: xr.Dataset, streams: dict, pc_clock_offset: float | None) -> tuple[np.ndarray, list[str]]:
+    """PC clock − UTC of each record, s: the navigation block, else the ``$PADCP`` tag of the
+    same ensemble, else `pc_clock_offset`, else interpolated between known offsets, else 0 (the
+    PC clock taken as UTC, with a warning); and the sources used."""
+    n = raw.sizes["time"]
+    offset = navigation_clock_offset(raw)
+    how_offset = []
+    if np.isfinite(offset).any():
+        how_offset.append("navigation block")
+    if np.isnan(offset).any() and "padcp" in streams:
+        ens_no, poff = streams["padcp"]
+        good = np.isfinite(poff)
+        lut = dict(zip(ens_no[good].tolist(), poff[good].tolist()))
+        fill = np.array([lut.get(int(e), np.nan) for e in raw["ensemble_number"].values])
+        took = np.isnan(offset) & np.isfinite(fill)
+        if took.any():
+            offset = np.where(took, fill, offset)
+            how_offset.append("$PADCP tags")
+    if np.isnan(offset).any() and pc_clock_offset is not None:
+        offset = np.where(np.isnan(offset), float(pc_clock_offset), offset)
+        how_offset.append("pc_clock_offset argument")
+    if np.isnan(offset).any():
+        known = np.isfinite(offset)
+        if known.any():
+            offset = np.where(known, offset, np.interp(np.arange(n), np.flatnonzero(known), offset[known]))
+            how_offset.append("interpolated between known offsets")
         else:
-            pg = pgr[..., 0] + pgr[..., 3]
-            how = "3-beam plus 4-beam solutions (percent-good fields 1 and 4)"
-        pg = np.clip(np.nan_to_num(pg, nan=0.0), 0, 100).astype(np.int8)
-        data["pg"] = (("time", "depth_cell"), pg, _attrs("percent", "percent good pings", comment=how))
-    if "bt_velocity" in ds:
-        btv = ds["bt_velocity"].transpose("time", "beam").values.astype(float)
-        bu, bv = -btv[:, 0], -btv[:, 1]
-        bad = ~np.isfinite(bu) | ~np.isfinite(bv)
-        bu[bad] = np.nan
-        bv[bad] = np.nan
-        data["bt_u"] = ("time", bu, _attrs("m s-1", "eastward ship velocity over ground from bottom track",
-                                           comment="minus the RDI bottom-track velocity (bottom relative to the instrument)"))
-        data["bt_v"] = ("time", bv, _attrs("m s-1", "northward ship velocity over ground from bottom track",
-                                           comment="minus the RDI bottom-track velocity (bottom relative to the instrument)"))
-        if "bt_range" in ds:
-            r = ds["bt_range"].transpose("time", "beam").values.astype(float)
-            nvalid = np.isfinite(r).sum(axis=1)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                depth = np.nanmean(r, axis=1)
-            depth[nvalid < min(3, r.shape[1])] = np.nan
-            data["bt_depth"] = ("time", depth, _attrs(
-                "m", "water depth from bottom track, below transducer", "sea_floor_depth_below_sea_surface",
-                comment="mean of the vertical beam ranges (at least 3 beams), below the transducer"))
-    return data
+            warnings.warn(f"{raw.attrs.get('source_file')}: no PC clock offset from UTC (no valid "
+                          "navigation-block offset, no $PADCP tags, no pc_clock_offset); the PC "
+                          "clock is taken as UTC", CruiseQualityWarning, stacklevel=3)
+            offset = np.zeros(n)
+            how_offset.append("none known: PC clock taken as UTC")
+    return offset, how_offset
 
 
-def _depth(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np.ndarray, float]:
-    if transducer_depth is None:
-        if "transducer_depth" in ds:
-            td = ds["transducer_depth"].values.astype(float)
-            td = td[np.isfinite(td)]
-            transducer_depth = float(np.median(td)) if td.size else 0.0
+def _in_utc_order(raw: xr.Dataset, offset: np.ndarray) -> tuple[xr.Dataset, np.ndarray, np.ndarray]:
+    """The records sorted by UTC (PC time minus `offset`), those without a PC clock time and
+    repeated times dropped (with warnings); with their UTC times (ns) and offsets."""
+    if "rtc_time" in raw:
+        pc = raw["rtc_time"].values.astype("datetime64[ns]")
+    else:
+        pc = raw["time"].values.astype("datetime64[ns]")
+    utc = ns_from_time(pc) - np.rint(offset * 1e9).astype(np.int64)
+    bad_t = np.isnat(pc)
+    if bad_t.any():
+        warnings.warn(f"{int(bad_t.sum())} ensembles without a valid PC clock time dropped",
+                      CruiseQualityWarning, stacklevel=3)
+    order = np.argsort(np.where(bad_t, np.iinfo(np.int64).max, utc), kind="stable")
+    order = order[~bad_t[order]]
+    dup = np.zeros(order.size, bool)
+    dup[1:] = utc[order][1:] == utc[order][:-1]
+    if dup.any():
+        warnings.warn(f"{int(dup.sum())} ensembles with duplicate times dropped (overlapping files?)",
+                      CruiseQualityWarning, stacklevel=3)
+    order = order[~dup]
+    return raw.isel(time=order), utc[order], offset[order]
+
+
+def _nav_fix_times(raw: xr.Dataset) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """First and last fix times (ns; the int64 minimum where invalid) of the navigation block;
+    None without any valid one."""
+    if "nav_time_last" not in raw:
+        return None, None
+    tl = raw["nav_time_last"].values.astype("datetime64[ns]")
+    tf = raw["nav_time_first"].values.astype("datetime64[ns]")
+    okf = ~np.isnat(tf) & ~np.isnat(tl)
+    if "nav_datetime_valid" in raw:
+        okf &= raw["nav_datetime_valid"].values
+    if not okf.any():
+        return None, None
+    return np.where(okf, ns_from_time(tf), _NAT), np.where(okf, ns_from_time(tl), _NAT)
+
+
+def _stamp_kind(utc: np.ndarray, nav_first: np.ndarray | None, nav_last: np.ndarray | None,
+                stamp: str, averaged: bool, spacing: float) -> tuple[str, str]:
+    """Where the records are stamped ("start" or "end") and the rule that says so."""
+    if stamp != "auto":
+        return stamp, f"given: records stamped at the ensemble {stamp}"
+    if averaged and nav_first is not None:
+        ok = nav_first > _NAT
+        d_first = np.median(np.abs(utc[ok] - nav_first[ok]))
+        d_last = np.median(np.abs(utc[ok] - nav_last[ok]))
+        kind = "start" if d_first < d_last else "end"
+        return kind, (f"auto: averaged records stamped at the ensemble {kind} (median |UTC - first "
+                      f"fix| {d_first / 1e9:.1f} s, |UTC - last fix| {d_last / 1e9:.1f} s)")
+    if averaged:
+        return "end", "auto: averaged records without navigation block; taken as stamped at the end"
+    return "end", f"auto: single-ping records (spacing {spacing:.2f} s) stamped at the ping (end)"
+
+
+def _edges(stamp_ns: np.ndarray, kind: str, ens_s: float, nav_first_ns: np.ndarray | None,
+           nav_last_ns: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(time_start, time) in ns from record stamps at the ensemble `kind` ("start" or "end")."""
+    n = stamp_ns.size
+    step = ens_s * _NS
+    tol = 1.5 * step
+    if kind == "end":
+        end = stamp_ns.copy()
+        start = end - int(round(step))
+        if n > 1:
+            prev = end[:-1]
+            d = end[1:] - prev
+            contiguous = (d > 0) & (d <= tol)
+            start[1:] = np.where(contiguous, prev, start[1:])
         else:
-            transducer_depth = 0.0
-    dist = ds["cell_distance"].values.astype(float)
-    up = (ds["orientation"].values.astype(str) == "up").any() if "orientation" in ds else \
-        ds.attrs.get("orientation", "down") == "up"
-    if up:
-        raise VmDasError("an up-looking instrument is not a shipboard ADCP (the orientation "
-                         "variable says 'up'); depth is undefined here")
-    if any(k in ds and ds.sizes["time"] and np.ptp(ds[k].values) > 0
-           for k in ("n_cells_used", "cell_size")):
-        raise VmDasError(
-            f"{ds.attrs.get('source_file')}: the cell size or count changes from ensemble to "
-            "ensemble (adaptive cells); the cruise Dataset needs fixed depth cells and adcpkit "
-            "does not re-bin silently: use adcpkit.io.read_pd0, whose per-ensemble 'distance' "
-            "(time, depth_cell) says where each cell is")
-    return float(transducer_depth) + dist, float(transducer_depth)
+            contiguous = np.zeros(0, bool)
+        if nav_first_ns is not None:
+            nf = nav_first_ns
+            usable = (nf > end - tol) & (nf < end)
+            lone = np.ones(n, bool)
+            lone[1:] = ~contiguous
+            start = np.where(lone & usable, nf, start)
+    else:
+        start = stamp_ns.copy()
+        end = start + int(round(step))
+        if n > 1:
+            nxt = start[1:]
+            d = nxt - start[:-1]
+            contiguous = (d > 0) & (d <= tol)
+            end[:-1] = np.where(contiguous, nxt, end[:-1])
+        else:
+            contiguous = np.zeros(0, bool)
+        if nav_last_ns is not None:
+            nl = nav_last_ns
+            usable = (nl < start + tol) & (nl > start)
+            lone = np.ones(n, bool)
+            lone[:-1] = ~contiguous
+            end = np.where(lone & usable, nl, end)
+    return start, end
 
 
-def _finish(data: dict, coords: dict, attrs: dict, history: str) -> xr.Dataset:
-    ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
-                    coords={k: xr.Variable(*v) for k, v in coords.items()})
-    ds.attrs = attrs
-    ds = with_cf_attrs(ds)
-    ds = with_dday(ds)
-    ds = append_history(ds, history)
-    return check_cruise(ds)
+def _ensemble_edges(raw: xr.Dataset, utc: np.ndarray, exts: set, stamp: str,
+                    ensemble_seconds: float | None) -> tuple[np.ndarray, np.ndarray, str]:
+    """(time_start, time) of each record in ns UTC, and the ``time_stamp_rule`` text."""
+    n = raw.sizes["time"]
+    nav_first, nav_last = _nav_fix_times(raw)
+    spacing = float(np.median(np.diff(utc)) / 1e9) if n > 1 else float(ensemble_seconds or 1.0)
+    ens_s = float(ensemble_seconds) if ensemble_seconds is not None else spacing
+    averaged = spacing >= _AVERAGED_MIN_S or bool(exts & {".STA", ".LTA"})
+    kind, rule = _stamp_kind(utc, nav_first, nav_last, stamp, averaged, spacing)
+    nf = None if nav_first is None else np.where(nav_first > _NAT, nav_first, 0)
+    nl = None if nav_last is None else np.where(nav_last > _NAT, nav_last, 0)
+    start_ns, end_ns = _edges(utc, kind, ens_s, nf, nl)
+    rule += (f"; other end from the neighbouring record when contiguous (spacing <= 1.5 x "
+             f"{ens_s:g} s), else the navigation block fix time, else {ens_s:g} s away")
+    return start_ns, end_ns, rule
+
+
+# ---------------------------------------------------------------------------------------------
+# heading and positions
+
+
+def _vmdas_heading(raw: xr.Dataset, streams: dict, utc: np.ndarray, heading_source: str) -> tuple[np.ndarray, str]:
+    """The heading of the records (the variable leader, or the HDT gyro interpolated to the
+    records; see `heading_source` of :func:`read_vmdas`) and its description."""
+    cs = raw.attrs.get("coordinate_system")
+    n = raw.sizes["time"]
+    hdg_leader = raw["heading"].values.astype(float)
+    use_hdt = heading_source == "hdt" or (heading_source == "auto" and cs != "earth" and "hdt" in streams)
+    if use_hdt:
+        if "hdt" not in streams:
+            raise VmDasError("heading_source='hdt' but no HDT sentences in the NMEA logs given")
+        th, hv = streams["hdt"]
+        hdg = interp_circular_deg(utc, th, hv, max_gap_s=5.0, outside_s=5.0)
+        miss = ~np.isfinite(hdg)
+        if miss.any():
+            warnings.warn(f"{int(miss.sum())} records have no HDT heading within 5 s; the variable "
+                          "leader heading is used there", CruiseQualityWarning, stacklevel=3)
+            hdg[miss] = hdg_leader[miss]
+        return hdg, "NMEA HDT gyro interpolated to the record times"
+    if cs != "earth" and n and np.all(hdg_leader == 0):
+        warnings.warn(f"{raw.attrs.get('source_file')}: the variable-leader heading is 0 in "
+                      "every ensemble (no heading input to the ADCP) and no HDT sentences were "
+                      "given; the beam velocities are rotated to earth with heading 0: give "
+                      "the .N1R/.N2R logs", CruiseQualityWarning, stacklevel=3)
+    return hdg_leader, "variable leader heading (the heading VmDas recorded)"
+
+
+def _navigation_positions(raw: xr.Dataset) -> dict:
+    """Last fix (lon, lat) and first fix (lon_start, lat_start) of the navigation block, NaN
+    where the block says the position is not valid or it is (0, 0); longitudes unwrapped."""
+    n = raw.sizes["time"]
+    okp = np.ones(n, bool)
+    if "nav_position_valid" in raw:
+        okp &= raw["nav_position_valid"].values
+    pos = {}
+    for name, src in (("lon", "nav_lon_last"), ("lat", "nav_lat_last"),
+                      ("lon_start", "nav_lon_first"), ("lat_start", "nav_lat_first")):
+        pos[name] = np.where(okp, raw[src].values.astype(float), np.nan)
+    zero = (pos["lon"] == 0) & (pos["lat"] == 0)
+    pos["lon"][zero] = pos["lat"][zero] = np.nan
+    zero = (pos["lon_start"] == 0) & (pos["lat_start"] == 0)
+    pos["lon_start"][zero] = pos["lat_start"][zero] = np.nan
+    both = np.concatenate([pos["lon_start"][:, None], pos["lon"][:, None]], axis=1).ravel()
+    both = unwrap_lon(both).reshape(n, 2)
+    pos["lon_start"], pos["lon"] = both[:, 0], both[:, 1]
+    return pos
+
+
+def _vmdas_positions(raw: xr.Dataset, streams: dict, start_ns: np.ndarray, end_ns: np.ndarray,
+                     max_fix_gap_s: float, pd0_paths: list[Path]) -> tuple[dict, str]:
+    """Positions at the ensemble ends and starts (the navigation block, else the GGA fixes of
+    the logs interpolated, else NaN with a warning) and their description."""
+    n = raw.sizes["time"]
+    if "nav_lat_last" in raw and np.isfinite(raw["nav_lat_last"].values).any():
+        return _navigation_positions(raw), ("navigation block: last fix (lon, lat) and first fix "
+                                            "(lon_start, lat_start) of each ensemble")
+    if "fix" in streams:
+        t, lon, lat, _, _ = streams["fix"]
+        lo, la = interp_linear(end_ns, t, lon, lat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
+        los, las = interp_linear(start_ns, t, lon, lat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
+        return {"lon": lo, "lat": la, "lon_start": los, "lat_start": las}, \
+            "NMEA GGA fixes interpolated to time and time_start"
+    warnings.warn(f"{', '.join(str(p) for p in pd0_paths)}: no navigation block and no GGA/RMC "
+                  "fixes in the NMEA logs given (an ENR needs its .N1R/.N2R logs); the cruise "
+                  "has no positions (lon, lat are NaN)", CruiseQualityWarning, stacklevel=3)
+    return {k: np.full(n, np.nan) for k in ("lon", "lat", "lon_start", "lat_start")}, "none"
+
+
+# ---------------------------------------------------------------------------------------------
+# the NMEA streams as variables
+
+
+def _heading_attitude(att: dict, start_ns: np.ndarray, end_ns: np.ndarray,
+                      min_fraction: float) -> np.ndarray:
+    """Circular mean of the QC-passing attitude headings in each ensemble (start, end]; NaN
+    where fewer than `min_fraction` of the samples expected at the stream's median rate pass."""
+    t = att["t"]
+    n = end_ns.size
+    mean = np.full(n, np.nan)
+    if t.size < 2:
+        return mean
+    dt = np.median(np.diff(t)) / 1e9
+    k = np.searchsorted(end_ns, t, side="left")
+    inside = (k < n) & (t > start_ns[np.minimum(k, n - 1)])
+    sel = att["valid"] & inside
+    z = np.exp(1j * np.deg2rad(att["heading"][sel]))
+    cnt = np.bincount(k[sel], minlength=n)
+    sre = np.bincount(k[sel], weights=z.real, minlength=n)
+    sim = np.bincount(k[sel], weights=z.imag, minlength=n)
+    expected = (end_ns - start_ns) / 1e9 / dt
+    with np.errstate(invalid="ignore"):
+        mean = np.rad2deg(np.arctan2(sim, sre)) % 360.0
+    mean[(cnt == 0) | (cnt < min_fraction * expected)] = np.nan
+    return mean
+
+
+def _stream_variables(streams: dict, start_ns, end_ns, min_fraction: float) -> tuple[dict, dict]:
+    """Data variables and coordinates for fixes and attitude streams."""
+    data, coords = {}, {}
+    if "fix" in streams:
+        data, coords = fix_variables(*streams["fix"])
+    att = streams.get("attitude")
+    if att is not None:
+        t = att["t"]
+        coords["attitude_time"] = ("attitude_time", t.astype("datetime64[ns]"),
+                                   _attrs(None, "time of heading sample (UTC)", "time"))
+        data["attitude_heading"] = ("attitude_time", att["heading"], _attrs(
+            "degree", "GPS-attitude heading sample, clockwise from true north", "platform_orientation"))
+        if "hdt" in streams:
+            th, hv = streams["hdt"]
+            data["attitude_gyro_heading"] = ("attitude_time", interp_circular_deg(t, th, hv, max_gap_s=5.0, outside_s=5.0), _attrs(
+                "degree", "gyro heading (NMEA HDT) at the attitude sample time, clockwise from true north",
+                "platform_orientation"))
+        names = {"attitude_acc_heading": ("degree", "POSMV heading accuracy"),
+                 "attitude_gams": ("1", "POSMV GAMS status flag (1 = solution ok)"),
+                 "attitude_mrms": ("m", "Ashtech phase measurement rms error"),
+                 "attitude_brms": ("m", "Ashtech baseline rms error"),
+                 "attitude_reacq": ("1", "Ashtech reacquisition flag (1 = reset)")}
+        for k, (u, ln) in names.items():
+            if k in att:
+                data[k] = ("attitude_time", att[k], _attrs(u, ln))
+        data["heading_attitude"] = ("time", _heading_attitude(att, start_ns, end_ns, min_fraction), _attrs(
+            "degree", "GPS-attitude heading, ensemble circular mean, clockwise from true north",
+            "platform_orientation",
+            comment=f"circular mean of QC-passing {att['kind']} samples in (time_start, time]; "
+                    f"NaN where fewer than {min_fraction:.0%} of the expected samples pass"))
+    elif "hdt" in streams:
+        th, hv = streams["hdt"]
+        coords["attitude_time"] = ("attitude_time", th.astype("datetime64[ns]"),
+                                   _attrs(None, "time of heading sample (UTC)", "time"))
+        data["attitude_gyro_heading"] = ("attitude_time", hv, _attrs(
+            "degree", "gyro heading (NMEA HDT), clockwise from true north", "platform_orientation"))
+    return data, coords
+
+
+# ---------------------------------------------------------------------------------------------
+# the reader
 
 
 def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = None,
@@ -806,186 +612,29 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     dss = [_select_profile(p, ping) for p in pd0_paths]
     raw = _concat_pd0(dss)
     streams = nmea_streams(open_nmea(nmea_paths)) if nmea_paths else {}
-    n = raw.sizes["time"]
+    offset, how_offset = _utc_offset(raw, streams, pc_clock_offset)
+    raw, utc, offset = _in_utc_order(raw, offset)
+    start_ns, end_ns, rule = _ensemble_edges(raw, utc, exts, stamp, ensemble_seconds)
 
-    # --- clock: PC time minus the PC - UTC offset
-    if "rtc_time" in raw:
-        pc = raw["rtc_time"].values.astype("datetime64[ns]")
-    else:
-        pc = raw["time"].values.astype("datetime64[ns]")
-    offset = navigation_clock_offset(raw)
-    how_offset = []
-    if np.isfinite(offset).any():
-        how_offset.append("navigation block")
-    if np.isnan(offset).any() and "padcp" in streams:
-        ens_no, poff = streams["padcp"]
-        good = np.isfinite(poff)
-        lut = dict(zip(ens_no[good].tolist(), poff[good].tolist()))
-        fill = np.array([lut.get(int(e), np.nan) for e in raw["ensemble_number"].values])
-        took = np.isnan(offset) & np.isfinite(fill)
-        if took.any():
-            offset = np.where(took, fill, offset)
-            how_offset.append("$PADCP tags")
-    if np.isnan(offset).any() and pc_clock_offset is not None:
-        offset = np.where(np.isnan(offset), float(pc_clock_offset), offset)
-        how_offset.append("pc_clock_offset argument")
-    if np.isnan(offset).any():
-        known = np.isfinite(offset)
-        if known.any():
-            offset = np.where(known, offset, np.interp(np.arange(n), np.flatnonzero(known), offset[known]))
-            how_offset.append("interpolated between known offsets")
-        else:
-            warnings.warn(f"{raw.attrs.get('source_file')}: no PC clock offset from UTC (no valid "
-                          "navigation-block offset, no $PADCP tags, no pc_clock_offset); the PC "
-                          "clock is taken as UTC", CruiseQualityWarning, stacklevel=2)
-            offset = np.zeros(n)
-            how_offset.append("none known: PC clock taken as UTC")
-    utc = ns_from_time(pc) - np.rint(offset * 1e9).astype(np.int64)
-    bad_t = np.isnat(pc)
-    if bad_t.any():
-        warnings.warn(f"{int(bad_t.sum())} ensembles without a valid PC clock time dropped",
-                      CruiseQualityWarning, stacklevel=2)
-    order = np.argsort(np.where(bad_t, np.iinfo(np.int64).max, utc), kind="stable")
-    order = order[~bad_t[order]]
-    dup = np.zeros(order.size, bool)
-    dup[1:] = utc[order][1:] == utc[order][:-1]
-    if dup.any():
-        warnings.warn(f"{int(dup.sum())} ensembles with duplicate times dropped (overlapping files?)",
-                      CruiseQualityWarning, stacklevel=2)
-    order = order[~dup]
-    raw = raw.isel(time=order)
-    utc, offset = utc[order], offset[order]
-    n = raw.sizes["time"]
-
-    nav_first = nav_last = None
-    if "nav_time_last" in raw:
-        tl = raw["nav_time_last"].values.astype("datetime64[ns]")
-        tf = raw["nav_time_first"].values.astype("datetime64[ns]")
-        okf = ~np.isnat(tf) & ~np.isnat(tl)
-        if "nav_datetime_valid" in raw:
-            okf &= raw["nav_datetime_valid"].values
-        nat = np.iinfo(np.int64).min
-        nav_first = np.where(okf, ns_from_time(tf), nat)
-        nav_last = np.where(okf, ns_from_time(tl), nat)
-        if not okf.any():
-            nav_first = nav_last = None
-
-    spacing = float(np.median(np.diff(utc)) / 1e9) if n > 1 else float(ensemble_seconds or 1.0)
-    ens_s = float(ensemble_seconds) if ensemble_seconds is not None else spacing
-    averaged = spacing >= _AVERAGED_MIN_S or bool(exts & {".STA", ".LTA"})
-    if stamp == "auto":
-        if averaged and nav_first is not None:
-            ok = nav_first > np.iinfo(np.int64).min
-            d_first = np.median(np.abs(utc[ok] - nav_first[ok]))
-            d_last = np.median(np.abs(utc[ok] - nav_last[ok]))
-            kind = "start" if d_first < d_last else "end"
-            rule = (f"auto: averaged records stamped at the ensemble {kind} (median |UTC - first "
-                    f"fix| {d_first / 1e9:.1f} s, |UTC - last fix| {d_last / 1e9:.1f} s)")
-        elif averaged:
-            kind = "end"
-            rule = "auto: averaged records without navigation block; taken as stamped at the end"
-        else:
-            kind = "end"
-            rule = f"auto: single-ping records (spacing {spacing:.2f} s) stamped at the ping (end)"
-    else:
-        kind = stamp
-        rule = f"given: records stamped at the ensemble {kind}"
-    nf = None if nav_first is None else np.where(nav_first > np.iinfo(np.int64).min, nav_first, 0)
-    nl = None if nav_last is None else np.where(nav_last > np.iinfo(np.int64).min, nav_last, 0)
-    start_ns, end_ns = _edges(utc, kind, ens_s, nf, nl)
-    rule += (f"; other end from the neighbouring record when contiguous (spacing <= 1.5 x "
-             f"{ens_s:g} s), else the navigation block fix time, else {ens_s:g} s away")
-
-    # --- heading and coordinates
-    cs = raw.attrs.get("coordinate_system")
-    hdg_leader = raw["heading"].values.astype(float)
-    use_hdt = heading_source == "hdt" or (heading_source == "auto" and cs != "earth" and "hdt" in streams)
-    if use_hdt:
-        if "hdt" not in streams:
-            raise VmDasError("heading_source='hdt' but no HDT sentences in the NMEA logs given")
-        th, hv = streams["hdt"]
-        hdg = interp_circular_deg(utc, th, hv, max_gap_s=5.0, outside_s=5.0)
-        miss = ~np.isfinite(hdg)
-        if miss.any():
-            warnings.warn(f"{int(miss.sum())} records have no HDT heading within 5 s; the variable "
-                          "leader heading is used there", CruiseQualityWarning, stacklevel=2)
-            hdg[miss] = hdg_leader[miss]
-        heading_desc = "NMEA HDT gyro interpolated to the record times"
-    else:
-        hdg = hdg_leader
-        heading_desc = "variable leader heading (the heading VmDas recorded)"
-        if cs != "earth" and n and np.all(hdg_leader == 0):
-            warnings.warn(f"{raw.attrs.get('source_file')}: the variable-leader heading is 0 in "
-                          "every ensemble (no heading input to the ADCP) and no HDT sentences were "
-                          "given; the beam velocities are rotated to earth with heading 0: give "
-                          "the .N1R/.N2R logs", CruiseQualityWarning, stacklevel=2)
-    raw2 = raw.copy()
-    raw2.attrs = dict(raw.attrs)
-    raw2.attrs["_original_coordinates"] = cs
-    earth, transform = _horizontal(raw2, hdg, alignment, use_tilts)
-    data = _profile_variables(earth)
-    depth, td = _depth(raw, transducer_depth)
-
-    data["time_start"] = ("time", start_ns.astype("datetime64[ns]"), _attrs(None, "start time of ensemble (UTC)"))
-    data["depth"] = ("depth_cell", depth, _attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
+    hdg, heading_desc = _vmdas_heading(raw, streams, utc, heading_source)
+    data, transform, td = ensemble_variables(raw, hdg, start_ns, alignment=alignment, use_tilts=use_tilts,
+                                             transducer_depth=transducer_depth)
     data["heading"] = ("time", hdg % 360.0, _attrs(
         "degree", "gyro heading, ensemble circular mean, clockwise from true north",
         "platform_orientation", comment=heading_desc))
-
-    # --- positions
-    if "nav_lat_last" in raw and np.isfinite(raw["nav_lat_last"].values).any():
-        okp = np.ones(n, bool)
-        if "nav_position_valid" in raw:
-            okp &= raw["nav_position_valid"].values
-        pos = {}
-        for name, src in (("lon", "nav_lon_last"), ("lat", "nav_lat_last"),
-                          ("lon_start", "nav_lon_first"), ("lat_start", "nav_lat_first")):
-            pos[name] = np.where(okp, raw[src].values.astype(float), np.nan)
-        zero = (pos["lon"] == 0) & (pos["lat"] == 0)
-        pos["lon"][zero] = pos["lat"][zero] = np.nan
-        zero = (pos["lon_start"] == 0) & (pos["lat_start"] == 0)
-        pos["lon_start"][zero] = pos["lat_start"][zero] = np.nan
-        both = np.concatenate([pos["lon_start"][:, None], pos["lon"][:, None]], axis=1).ravel()
-        both = unwrap_lon(both).reshape(n, 2)
-        pos["lon_start"], pos["lon"] = both[:, 0], both[:, 1]
-        pos_desc = ("navigation block: last fix (lon, lat) and first fix (lon_start, lat_start) of "
-                    "each ensemble")
-    elif "fix" in streams:
-        t, lon, lat, _, _ = streams["fix"]
-        lo, la = interp_linear(end_ns, t, lon, lat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
-        los, las = interp_linear(start_ns, t, lon, lat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
-        pos = {"lon": lo, "lat": la, "lon_start": los, "lat_start": las}
-        pos_desc = "NMEA GGA fixes interpolated to time and time_start"
-    else:
-        pos = {k: np.full(n, np.nan) for k in ("lon", "lat", "lon_start", "lat_start")}
-        pos_desc = "none"
-        warnings.warn(f"{', '.join(str(p) for p in pd0_paths)}: no navigation block and no GGA/RMC "
-                      "fixes in the NMEA logs given (an ENR needs its .N1R/.N2R logs); the cruise "
-                      "has no positions (lon, lat are NaN)", CruiseQualityWarning, stacklevel=2)
-    for name, long in (("lon", "longitude at ensemble end (unwrapped)"),
-                       ("lat", "latitude at ensemble end"),
-                       ("lon_start", "longitude at ensemble start (unwrapped)"),
-                       ("lat_start", "latitude at ensemble start")):
-        unit = "degrees_east" if name.startswith("lon") else "degrees_north"
-        std = "longitude" if name.startswith("lon") else "latitude"
-        data[name] = ("time", pos[name], _attrs(unit, long, std))
+    pos, pos_desc = _vmdas_positions(raw, streams, start_ns, end_ns, max_fix_gap_s, pd0_paths)
+    data.update(position_variables(pos["lon"], pos["lat"], pos["lon_start"], pos["lat_start"]))
 
     sdata, scoords = _stream_variables(streams, start_ns, end_ns, attitude_min_fraction)
     data.update(sdata)
-    coords = {
-        "time": ("time", end_ns.astype("datetime64[ns]"), _attrs(None, "end time of ensemble (UTC)", "time")),
-        "depth_cell": ("depth_cell", np.arange(1, raw.sizes["depth_cell"] + 1, dtype=np.int32),
-                       _attrs("1", "depth cell (bin) number, 1-based")),
-    }
+    coords = cruise_coords(end_ns, raw.sizes["depth_cell"])
     coords.update(scoords)
-    first_year = int(end_ns[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
-    name = instrument or instrument_name(raw.attrs, ping)
     sources = [str(p) for p in pd0_paths + nmea_paths]
     attrs = {
         "title": f"VmDas cruise {cruise_id or pd0_paths[0].stem}",
         "cruise_id": cruise_id or pd0_paths[0].stem,
-        "instrument": name,
-        "yearbase": first_year,
+        "instrument": instrument or instrument_name(raw.attrs, ping),
+        "yearbase": yearbase_of(end_ns),
         "ensemble_seconds": float(np.median((end_ns - start_ns) / 1e9)),
         "transducer_depth_m": td,
         "source": ", ".join(sources),
@@ -996,17 +645,12 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         "heading_source": heading_desc,
         "position_source": pos_desc,
         "transform": transform,
-        "instrument_coordinate_system": str(cs),
-        "heading_alignment_ea": float(raw.attrs.get("heading_alignment", 0.0)),
-        "heading_bias_eb": float(raw.attrs.get("heading_bias", 0.0)),
-        "firmware_version": str(raw.attrs.get("firmware_version", "")),
+        **instrument_attrs(raw),
         "n_bad_ensembles": int(sum(d.attrs.get("n_bad_ensembles", 0) for d in dss)),
         "n_skipped_ensembles": int(sum(d.attrs.get("n_skipped_ensembles", 0) for d in dss)),
-        "Conventions": CONVENTIONS,
-        "adcpkit_version": __version__,
     }
     history = f"adcpkit.io.vmdas.read_vmdas({', '.join(repr(Path(s).name) for s in sources)})"
-    return _finish(data, coords, attrs, history)
+    return finish_cruise(data, coords, attrs, history)
 
 
 # the names pings.py and older code used (kept working)

@@ -54,22 +54,23 @@ from typing import Literal
 import numpy as np
 import xarray as xr
 
-from adcpkit._version import __version__
 from adcpkit.core.interp import interp_circular_deg, interp_linear
-from adcpkit.core.schema import CONVENTIONS
+from adcpkit.core.schema import cf_attrs
 from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
-from adcpkit.io.pd0 import read_pd0
-from adcpkit.io.vmdas import (
-    _attrs,
-    _depth,
-    _finish,
-    _horizontal,
-    _profile_variables,
-    _sorted_unique,
-    _unwrap_lon,
+from adcpkit.io.assemble import (
+    cruise_coords,
+    ensemble_variables,
+    finish_cruise,
+    fix_variables,
+    instrument_attrs,
     instrument_name,
+    position_variables,
+    sorted_unique,
+    unwrap_lon,
+    yearbase_of,
 )
+from adcpkit.io.pd0 import read_pd0
 
 __all__ = ["WinRiverError", "read_winriver"]
 
@@ -110,6 +111,86 @@ def _with_raw_nmea(raw: xr.Dataset) -> xr.Dataset:
     elif "gga_lat" in raw or "hdt_heading" in raw:
         out.attrs["nmea_source"] = "binary 0x2022 blocks"
     return out
+
+
+def _clock_offset(raw: xr.Dataset, clock_offset: float | str, path: Path) -> tuple[float, str]:
+    """UTC − ADCP clock, s, and how it was found: the median GGA time − ADCP time (wrapped to
+    ±12 h) with ``"auto"``, else the number given; 0 with a warning without GGA."""
+    if clock_offset != "auto":
+        return float(clock_offset), "given"
+    clock = ns_from_time(raw["time"].values)
+    if "gga_time" in raw and (~np.isnat(raw["gga_time"].values)).any():
+        gt = raw["gga_time"].values
+        ok = ~np.isnat(gt)
+        d = (ns_from_time(gt[ok]) - clock[ok]) / 1e9
+        d = (d + 43200.0) % 86400.0 - 43200.0
+        return float(np.median(d)), f"median GGA time - ADCP clock over {int(ok.sum())} GGA sentences"
+    warnings.warn(f"{path}: no GGA sentences to set the clock; the ADCP clock is taken as "
+                  "UTC", CruiseQualityWarning, stacklevel=3)
+    return 0.0, "none: ADCP clock taken as UTC"
+
+
+def _in_utc_order(raw: xr.Dataset, offset: float, path: Path) -> tuple[xr.Dataset, np.ndarray]:
+    """The ensembles sorted by UTC (ADCP clock + `offset`), repeated times dropped with a
+    warning; and their UTC times, ns."""
+    utc = ns_from_time(raw["time"].values) + int(round(offset * 1e9))
+    order = np.argsort(utc, kind="stable")
+    keep = np.ones(raw.sizes["time"], bool)
+    keep[1:] = np.diff(utc[order]) > 0
+    if not keep.all():
+        warnings.warn(f"{path}: {int((~keep).sum())} ensembles with duplicate times dropped",
+                      CruiseQualityWarning, stacklevel=3)
+    order = order[keep]
+    return raw.isel(time=order), utc[order]
+
+
+def _ensemble_starts(utc: np.ndarray) -> np.ndarray:
+    """Start of each ensemble, ns: the previous ensemble's end when contiguous (spacing up to
+    1.5 times the median), else one median spacing earlier."""
+    n = utc.size
+    spacing = float(np.median(np.diff(utc)) / 1e9) if n > 1 else 1.0
+    start = utc - int(round(spacing * 1e9))
+    if n > 1:
+        d = np.diff(utc)
+        start[1:] = np.where(d <= 1.5 * spacing * 1e9, utc[:-1], start[1:])
+    return start
+
+
+def _winriver_heading(raw: xr.Dataset, utc: np.ndarray, heading_source: str, declination: float,
+                      path: Path) -> tuple[np.ndarray, str]:
+    """The heading of the rotation to earth (see `heading_source` of :func:`read_winriver`)
+    and its description."""
+    lead = (raw["heading"].values.astype(float) + float(declination)) % 360.0
+    hdt = raw["hdt_heading"].values.astype(float) if "hdt_heading" in raw else np.full(utc.size, np.nan)
+    if heading_source == "hdt" and not np.isfinite(hdt).any():
+        raise WinRiverError(f"{path} has no HDT sentences in its NMEA blocks; use "
+                            "heading_source='leader'")
+    if heading_source == "leader":
+        return lead, "variable leader heading" + (f" + declination {declination:g}" if declination else "")
+    if np.isfinite(hdt).any():
+        hdg = interp_circular_deg(utc, utc[np.isfinite(hdt)], hdt[np.isfinite(hdt)], max_gap_s=5.0, outside_s=5.0)
+        miss = ~np.isfinite(hdg)
+        hdg[miss] = lead[miss]
+        return hdg, "NMEA-block HDT heading (variable leader where none within 5 s)"
+    return lead, "variable leader heading (no HDT blocks)" + (
+        f" + declination {declination:g}" if declination else "")
+
+
+def _gga_fixes(raw: xr.Dataset, utc: np.ndarray) -> tuple:
+    """(time ns, unwrapped longitude, latitude, quality, HDOP) of the GGA fixes with quality >
+    0, each moved by whole days to within 12 h of its ensemble (the GGA date is the ADCP
+    clock's date)."""
+    gt = raw["gga_time"].values
+    q = raw["gga_quality"].values.astype(float)
+    ok = ~np.isnat(gt) & np.isfinite(raw["gga_lat"].values) & (np.nan_to_num(q, nan=1.0) > 0)
+    # the GGA date is the ADCP clock's date: move each fix to within 12 h of its ensemble
+    ft = ns_from_time(gt)
+    shift = np.rint((ft - utc) / (86400e9)).astype(np.int64) * 86_400 * 10**9
+    ft = ft - shift
+    t, (flon, flat, fq, fh) = sorted_unique(
+        ft[ok], raw["gga_lon"].values[ok].astype(float), raw["gga_lat"].values[ok].astype(float),
+        q[ok], raw["gga_hdop"].values[ok].astype(float))
+    return t, unwrap_lon(flon), flat, fq, fh
 
 
 def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "leader", "hdt"] = "auto",
@@ -185,92 +266,26 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         raise ValueError(f"heading_source must be 'auto', 'leader' or 'hdt'; found {heading_source!r}")
     path = Path(os.fspath(path))
     raw = _with_raw_nmea(read_pd0(path))
-    n = raw.sizes["time"]
-    clock = ns_from_time(raw["time"].values)
     has_gga = "gga_time" in raw and (~np.isnat(raw["gga_time"].values)).any()
-    if clock_offset == "auto":
-        if has_gga:
-            gt = raw["gga_time"].values
-            ok = ~np.isnat(gt)
-            d = (ns_from_time(gt[ok]) - clock[ok]) / 1e9
-            d = (d + 43200.0) % 86400.0 - 43200.0
-            offset = float(np.median(d))
-            how = f"median GGA time - ADCP clock over {int(ok.sum())} GGA sentences"
-        else:
-            warnings.warn(f"{path}: no GGA sentences to set the clock; the ADCP clock is taken as "
-                          "UTC", CruiseQualityWarning, stacklevel=2)
-            offset, how = 0.0, "none: ADCP clock taken as UTC"
-    else:
-        offset, how = float(clock_offset), "given"
-    utc = clock + int(round(offset * 1e9))
-    order = np.argsort(utc, kind="stable")
-    keep = np.ones(n, bool)
-    keep[1:] = np.diff(utc[order]) > 0
-    if not keep.all():
-        warnings.warn(f"{path}: {int((~keep).sum())} ensembles with duplicate times dropped",
-                      CruiseQualityWarning, stacklevel=2)
-    order = order[keep]
-    raw = raw.isel(time=order)
-    utc = utc[order]
+    offset, how = _clock_offset(raw, clock_offset, path)
+    raw, utc = _in_utc_order(raw, offset, path)
     n = utc.size
-    spacing = float(np.median(np.diff(utc)) / 1e9) if n > 1 else 1.0
-    start = utc - int(round(spacing * 1e9))
-    if n > 1:
-        d = np.diff(utc)
-        start[1:] = np.where(d <= 1.5 * spacing * 1e9, utc[:-1], start[1:])
-
-    # heading
-    lead = (raw["heading"].values.astype(float) + float(declination)) % 360.0
-    hdt = raw["hdt_heading"].values.astype(float) if "hdt_heading" in raw else np.full(n, np.nan)
-    if heading_source == "hdt" and not np.isfinite(hdt).any():
-        raise WinRiverError(f"{path} has no HDT sentences in its NMEA blocks; use "
-                            "heading_source='leader'")
-    if heading_source == "leader":
-        hdg, desc = lead, "variable leader heading" + (f" + declination {declination:g}" if declination else "")
-    elif np.isfinite(hdt).any():
-        hdg = interp_circular_deg(utc, utc[np.isfinite(hdt)], hdt[np.isfinite(hdt)], max_gap_s=5.0, outside_s=5.0)
-        miss = ~np.isfinite(hdg)
-        hdg[miss] = lead[miss]
-        desc = "NMEA-block HDT heading (variable leader where none within 5 s)"
-    else:
-        hdg, desc = lead, "variable leader heading (no HDT blocks)" + (
-            f" + declination {declination:g}" if declination else "")
-    raw2 = raw.copy()
-    raw2.attrs = dict(raw.attrs)
-    raw2.attrs["_original_coordinates"] = raw.attrs.get("coordinate_system")
-    earth, transform = _horizontal(raw2, hdg, alignment, use_tilts)
-    data = _profile_variables(earth, mask_below_bottom)
-    depth, td = _depth(raw, transducer_depth)
-    data["time_start"] = ("time", start.astype("datetime64[ns]"), _attrs(None, "start time of ensemble (UTC)"))
-    data["depth"] = ("depth_cell", depth, _attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
-    data["heading"] = ("time", hdg % 360.0, _attrs(
+    start = _ensemble_starts(utc)
+    hdg, desc = _winriver_heading(raw, utc, heading_source, declination, path)
+    data, transform, td = ensemble_variables(raw, hdg, start, alignment=alignment, use_tilts=use_tilts,
+                                             transducer_depth=transducer_depth,
+                                             mask_below_bottom=mask_below_bottom)
+    data["heading"] = ("time", hdg % 360.0, cf_attrs(
         "degree", "heading used for the rotation to earth, clockwise from north",
         "platform_orientation", comment=desc))
-
-    coords = {
-        "time": ("time", utc.astype("datetime64[ns]"), _attrs(None, "end time of ensemble (UTC)", "time")),
-        "depth_cell": ("depth_cell", np.arange(1, raw.sizes["depth_cell"] + 1, dtype=np.int32),
-                       _attrs("1", "depth cell (bin) number, 1-based")),
-    }
+    coords = cruise_coords(utc, raw.sizes["depth_cell"])
     # fixes and positions
     lon = lat = lon_s = lat_s = np.full(n, np.nan)
     if has_gga:
-        gt = raw["gga_time"].values
-        q = raw["gga_quality"].values.astype(float)
-        ok = ~np.isnat(gt) & np.isfinite(raw["gga_lat"].values) & (np.nan_to_num(q, nan=1.0) > 0)
-        # the GGA date is the ADCP clock's date: move each fix to within 12 h of its ensemble
-        ft = ns_from_time(gt)
-        shift = np.rint((ft - utc) / (86400e9)).astype(np.int64) * 86_400 * 10**9
-        ft = ft - shift
-        t, (flon, flat, fq, fh) = _sorted_unique(
-            ft[ok], raw["gga_lon"].values[ok].astype(float), raw["gga_lat"].values[ok].astype(float),
-            q[ok], raw["gga_hdop"].values[ok].astype(float))
-        flon = _unwrap_lon(flon)
-        coords["fix_time"] = ("fix_time", t.astype("datetime64[ns]"), _attrs(None, "time of GPS fix (UTC)", "time"))
-        data["fix_lon"] = ("fix_time", flon, _attrs("degrees_east", "longitude of GPS fix (unwrapped)", "longitude"))
-        data["fix_lat"] = ("fix_time", flat, _attrs("degrees_north", "latitude of GPS fix", "latitude"))
-        data["fix_quality"] = ("fix_time", fq, _attrs("1", "GPS fix quality indicator (GGA convention)"))
-        data["fix_hdop"] = ("fix_time", fh, _attrs("1", "horizontal dilution of precision"))
+        t, flon, flat, fq, fh = _gga_fixes(raw, utc)
+        fdata, fcoords = fix_variables(t, flon, flat, fq, fh)
+        coords.update(fcoords)
+        data.update(fdata)
         lon, lat = interp_linear(utc, t, flon, flat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
         lon_s, lat_s = interp_linear(start, t, flon, flat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
     pos_desc = "GGA fixes of the WinRiver NMEA blocks, interpolated linearly in time"
@@ -279,19 +294,12 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         warnings.warn(f"{path}: no GGA fixes in the NMEA blocks (0x2022 or raw 0x2101-0x2104); "
                       "the survey has no positions (lon, lat are NaN)", CruiseQualityWarning,
                       stacklevel=2)
-    for name, vals, long in (("lon", lon, "longitude at ensemble end (unwrapped)"),
-                             ("lat", lat, "latitude at ensemble end"),
-                             ("lon_start", lon_s, "longitude at ensemble start (unwrapped)"),
-                             ("lat_start", lat_s, "latitude at ensemble start")):
-        unit = "degrees_east" if name.startswith("lon") else "degrees_north"
-        data[name] = ("time", vals, _attrs(unit, long, "longitude" if name.startswith("lon") else "latitude",
-                                           comment=pos_desc))
-    year = int(utc[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
+    data.update(position_variables(lon, lat, lon_s, lat_s, comment=pos_desc))
     attrs = {
         "title": f"WinRiver survey {cruise_id or path.stem}",
         "cruise_id": cruise_id or path.stem,
         "instrument": instrument or instrument_name(raw.attrs),
-        "yearbase": year,
+        "yearbase": yearbase_of(utc),
         "ensemble_seconds": float(np.median((utc - start) / 1e9)),
         "transducer_depth_m": td,
         "source": str(path),
@@ -304,12 +312,7 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         "nmea_source": raw.attrs.get("nmea_source", "none"),
         "transform": transform,
         "masked_below_bottom": int(bool(mask_below_bottom)),
-        "instrument_coordinate_system": str(raw.attrs.get("coordinate_system")),
-        "heading_alignment_ea": float(raw.attrs.get("heading_alignment", 0.0)),
-        "heading_bias_eb": float(raw.attrs.get("heading_bias", 0.0)),
-        "firmware_version": str(raw.attrs.get("firmware_version", "")),
+        **instrument_attrs(raw),
         "n_bad_ensembles": int(raw.attrs.get("n_bad_ensembles", 0)),
-        "Conventions": CONVENTIONS,
-        "adcpkit_version": __version__,
     }
-    return _finish(data, coords, attrs, f"adcpkit.io.winriver.read_winriver({path.name!r})")
+    return finish_cruise(data, coords, attrs, f"adcpkit.io.winriver.read_winriver({path.name!r})")

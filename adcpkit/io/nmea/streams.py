@@ -1,0 +1,245 @@
+"""The navigation streams of a cruise's NMEA logs as plain arrays: GPS fixes, the gyro (HDT),
+the GPS-attitude heading (POS MV or Ashtech) with its QC verdict, and VmDas ``$PADCP`` tags.
+
+:func:`open_nmea` reads the logs (gzip allowed) with :func:`adcpkit.io.read_nmea`;
+:func:`nmea_streams` merges the files and gives each stream sorted by time, duplicate times
+dropped. Sentences without a UTC time (HDT; Ashtech ``ATT`` has GPS seconds of week only) take
+the time of the nearest preceding timed sentence of their file.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from adcpkit.core.timeutil import ns_from_time
+from adcpkit.io.assemble import sorted_unique, unwrap_lon
+from adcpkit.io.nmea.read import read_nmea
+
+__all__ = ["nmea_streams", "open_nmea"]
+
+_NAT = np.iinfo(np.int64).min
+
+
+def open_nmea(paths: Sequence[str | os.PathLike]) -> list[dict[str, xr.Dataset]]:
+    """Read NMEA logs, one dict of sentence families per file (:func:`adcpkit.io.read_nmea`).
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+        Plain or gzip-compressed (``.gz``) NMEA logs (VmDas N1R/N2R, UHDAS, plain); gzip logs
+        are decompressed to a temporary file first. The inputs are never modified.
+
+    Returns
+    -------
+    list of dict of str to xarray.Dataset
+        Per file, in the order given, the families found (see :func:`adcpkit.io.read_nmea`).
+    """
+    files = []
+    for p in map(Path, map(os.fspath, paths)):
+        if p.suffix.lower() == ".gz":
+            with tempfile.TemporaryDirectory(prefix="adcpkit_nmea_") as tmp:
+                plain = Path(tmp) / p.with_suffix("").name
+                with gzip.open(p, "rb") as src, open(plain, "wb") as dst:
+                    shutil.copyfileobj(src, dst)
+                got = {k: v.load() for k, v in read_nmea(plain).items()}
+                for v in got.values():
+                    v.attrs["source_file"] = str(p)
+        else:
+            got = read_nmea(p)
+        files.append(got)
+    return files
+
+
+def _cat(parts: list[xr.Dataset]) -> xr.Dataset:
+    """One family's Datasets of several files as one (on ``record``, without ``line``)."""
+    if len(parts) == 1:
+        return parts[0]
+    return xr.concat([p.drop_vars("line", errors="ignore") for p in parts], dim="record")
+
+
+def _families(files: list[dict[str, xr.Dataset]]) -> dict[str, list[xr.Dataset]]:
+    """Family -> its Datasets of all the files, in file order."""
+    fams: dict[str, list[xr.Dataset]] = {}
+    for f in files:
+        for k, v in f.items():
+            fams.setdefault(k, []).append(v)
+    return fams
+
+
+def _fix_stream(fams: dict) -> tuple | None:
+    """(time ns, unwrapped longitude, latitude, quality, HDOP) of the GGA fixes with quality >
+    0, else of the valid RMC fixes (quality and HDOP NaN); None without fixes."""
+    if "GGA" in fams:
+        g = _cat(fams["GGA"])
+        t = ns_from_time(g["time"].values)
+        lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
+        q = g["quality"].values.astype(float)
+        hd = g["hdop"].values.astype(float)
+        ok = np.isfinite(lon) & np.isfinite(lat) & (np.nan_to_num(q, nan=1.0) > 0) & ~np.isnat(g["time"].values)
+        t, (lon, lat, q, hd) = sorted_unique(t[ok], lon[ok], lat[ok], q[ok], hd[ok])
+        if t.size:
+            return t, unwrap_lon(lon), lat, q, hd
+    elif "RMC" in fams:
+        g = _cat(fams["RMC"])
+        t = ns_from_time(g["time"].values)
+        lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
+        ok = np.isfinite(lon) & np.isfinite(lat) & g["status_valid"].values & ~np.isnat(g["time"].values)
+        t, (lon, lat) = sorted_unique(t[ok], lon[ok], lat[ok])
+        if t.size:
+            return t, unwrap_lon(lon), lat, np.full(t.size, np.nan), np.full(t.size, np.nan)
+    return None
+
+
+def _hdt_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> tuple | None:
+    """(time ns, gyro heading degrees) of the HDT sentences; None without any."""
+    if "HDT" not in fams:
+        return None
+    # HDT carries no time: it is given the time of the nearest preceding timed sentence.
+    h = _cat(fams["HDT"])
+    hdt_time = _time_from_neighbours(files, "HDT")
+    ok = hdt_time > _NAT
+    hv = h["heading"].values.astype(float)
+    ok &= np.isfinite(hv)
+    t, (hv,) = sorted_unique(hdt_time[ok], hv[ok])
+    return (t, hv % 360.0) if t.size else None
+
+
+def _attitude_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | None:
+    """The GPS-attitude stream: POS MV (QC: heading accuracy <= 0.02 degree, GAMS >= 0.5), else
+    Ashtech PAT and ATT (QC: mrms <= 0.015 m, brms <= 0.2 m, no reacquisition)."""
+    att = None
+    if "POSMV" in fams:
+        a = _cat(fams["POSMV"])
+        t = ns_from_time(a["time"].values)
+        t, (hh, acc, gams) = sorted_unique(
+            np.where(np.isnat(a["time"].values), _NAT, t),
+            a["heading"].values.astype(float), a["heading_accuracy"].values.astype(float),
+            a["gams_flag"].values.astype(float))
+        valid = np.isfinite(hh) & (acc <= 0.02) & (gams >= 0.5)
+        att = {"kind": "posmv", "t": t, "heading": hh % 360.0, "valid": valid,
+               "attitude_acc_heading": acc, "attitude_gams": gams}
+    elif "PAT" in fams or "ATT" in fams:
+        parts_t, parts = [], {"heading": [], "mrms": [], "brms": [], "reacquisition": []}
+        if "PAT" in fams:
+            a = _cat(fams["PAT"])
+            parts_t.append(np.where(np.isnat(a["time"].values), _NAT, ns_from_time(a["time"].values)))
+            for k in parts:
+                parts[k].append(a[k].values.astype(float))
+        if "ATT" in fams:
+            a = _cat(fams["ATT"])
+            parts_t.append(_att_time(files, a))
+            for k in parts:
+                parts[k].append(a[k].values.astype(float))
+        t, (hh, mrms, brms, reacq) = sorted_unique(
+            np.concatenate(parts_t), *(np.concatenate(parts[k]) for k in parts))
+        valid = np.isfinite(hh) & (mrms <= 0.015) & (brms <= 0.2) & (np.nan_to_num(reacq) == 0)
+        att = {"kind": "ashtech", "t": t, "heading": hh % 360.0, "valid": valid,
+               "attitude_mrms": mrms, "attitude_brms": brms, "attitude_reacq": reacq}
+    return att if att is not None and att["t"].size else None
+
+
+def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
+    """Fixes, gyro (HDT), attitude and ``$PADCP`` streams of NMEA logs, as plain arrays.
+
+    Parameters
+    ----------
+    files : list of dict of str to xarray.Dataset
+        The families of each log (:func:`open_nmea`).
+
+    Returns
+    -------
+    dict
+        Only the streams present, each sorted by time with duplicate times dropped:
+        ``"fix"``: (time ns, unwrapped longitude, latitude (degrees), GGA quality, HDOP) from
+        GGA, else RMC; ``"hdt"``: (time ns, gyro heading degrees), each HDT timed by the nearest
+        preceding timed sentence; ``"attitude"``: dict with ``kind`` ("posmv" or "ashtech"),
+        ``t`` (ns), ``heading`` (degrees), ``valid`` (the UHDAS QC verdict) and the QC fields;
+        ``"padcp"``: (ensemble number, PC clock minus UTC in s).
+    """
+    fams = _families(files)
+    out: dict = {}
+    fix = _fix_stream(fams)
+    if fix is not None:
+        out["fix"] = fix
+    hdt = _hdt_stream(files, fams)
+    if hdt is not None:
+        out["hdt"] = hdt
+    att = _attitude_stream(files, fams)
+    if att is not None:
+        out["attitude"] = att
+    if "PADCP" in fams:
+        p = _cat(fams["PADCP"])
+        out["padcp"] = (p["ensemble_number"].values.astype(np.int64),
+                        p["pc_clock_offset"].values.astype(float))
+    return out
+
+
+def _time_from_neighbours(files: list[dict[str, xr.Dataset]], family: str) -> np.ndarray:
+    """Time (ns) of the nearest preceding timed sentence in the same file for each sentence of
+    `family` (HDT and ATT carry no UTC time of day); the following one when none precedes."""
+    nat = _NAT
+    out = []
+    for f in files:
+        if family not in f:
+            continue
+        lines = f[family]["line"].values
+        ref_l, ref_t = [], []
+        for name in ("GGA", "RMC", "ZDA", "POSMV", "PAT", "PADCP"):
+            if name in f and "time" in f[name]:
+                tt = f[name]["time"].values
+                good = ~np.isnat(tt)
+                ref_l.append(f[name]["line"].values[good])
+                ref_t.append(ns_from_time(tt[good]))
+        if not ref_l or not sum(r.size for r in ref_l):
+            out.append(np.full(lines.size, nat, np.int64))
+            continue
+        rl = np.concatenate(ref_l)
+        rt = np.concatenate(ref_t)
+        o = np.argsort(rl, kind="stable")
+        rl, rt = rl[o], rt[o]
+        i = np.searchsorted(rl, lines, side="right") - 1
+        out.append(rt[np.maximum(i, 0)])
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+_LEAP = [(np.datetime64(d, "ns"), s) for d, s in (
+    ("1981-07-01", 1), ("1982-07-01", 2), ("1983-07-01", 3), ("1985-07-01", 4), ("1988-01-01", 5),
+    ("1990-01-01", 6), ("1991-01-01", 7), ("1992-07-01", 8), ("1993-07-01", 9), ("1994-07-01", 10),
+    ("1996-01-01", 11), ("1997-07-01", 12), ("1999-01-01", 13), ("2006-01-01", 14),
+    ("2009-01-01", 15), ("2012-07-01", 16), ("2015-07-01", 17), ("2017-01-01", 18))]
+
+
+def _gps_minus_utc(t: np.ndarray) -> np.ndarray:
+    out = np.zeros(t.size)
+    for d, s in _LEAP:
+        out[t >= d] = s
+    return out
+
+
+def _att_time(files, att: xr.Dataset) -> np.ndarray:
+    """UTC (ns) of Ashtech ``$PASHR,ATT`` (GPS seconds of week) from neighbouring dated sentences."""
+    ref = _time_from_neighbours(files, "ATT")
+    nat = _NAT
+    ok = ref > nat
+    sow = att["seconds_of_week"].values.astype(float)
+    ok &= np.isfinite(sow)
+    out = np.full(sow.size, nat, np.int64)
+    if not ok.any():
+        return out
+    reft = ref[ok].astype("datetime64[ns]")
+    gps_epoch = np.datetime64("1980-01-06", "ns")
+    leap = _gps_minus_utc(reft)
+    ref_gps = (reft - gps_epoch).astype(np.int64) / 1e9 + leap
+    week_start = np.floor(ref_gps / 604800.0) * 604800.0
+    tg = week_start + sow[ok]
+    tg = np.where(tg - ref_gps > 302400, tg - 604800, np.where(tg - ref_gps < -302400, tg + 604800, tg))
+    out[ok] = ns_from_time(gps_epoch) + np.rint((tg - leap) * 1e9).astype(np.int64)
+    return out
