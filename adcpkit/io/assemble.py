@@ -375,7 +375,8 @@ def fix_variables(t_ns: np.ndarray, lon, lat, quality, hdop) -> tuple[dict, dict
 
 
 def cruise_coords(end_ns: np.ndarray, n_cells: int) -> dict:
-    """The ``time`` (ensemble end, UTC; from int64 ns) and ``depth_cell`` (1-based) coordinates."""
+    """The ``time`` (ensemble end, UTC; from int64 ns or datetime64) and ``depth_cell``
+    (1-based, `n_cells` of them) coordinates."""
     return {
         "time": ("time", end_ns.astype("datetime64[ns]"), cf_attrs(None, "end time of ensemble (UTC)", "time")),
         "depth_cell": ("depth_cell", np.arange(1, n_cells + 1, dtype=np.int32),

@@ -51,11 +51,11 @@ import numpy as np
 import xarray as xr
 
 from adcpkit._version import __version__
-from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
+from adcpkit.core.schema import CONVENTIONS
 from adcpkit.core.schema import cf_attrs as _attrs
 from adcpkit.core.timeutil import time_from_dday
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
-from adcpkit.io.assemble import unwrap_lon
+from adcpkit.io.assemble import cruise_coords, finish_cruise, unwrap_lon
 
 __all__ = ["CodasFormatError", "read_codas_nav", "read_codas_btm", "read_fix_file",
            "read_ens_hcorr", "read_codas_shortform"]
@@ -297,6 +297,56 @@ def _yearbase_from_units(units: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
+def _ensemble_seconds(nc: xr.Dataset, dday: np.ndarray) -> np.ndarray:
+    """Averaging interval of each ensemble, s: the file's ``ensemble_seconds`` (per
+    configuration with ``index_config_start``), else the median spacing (300 s for one)."""
+    n = dday.size
+    ens_s = None
+    if "ensemble_seconds" in nc:
+        es = nc["ensemble_seconds"].values.astype(float).ravel()
+        if "index_config_start" in nc and es.size > 1:
+            idx = nc["index_config_start"].values.astype(int)
+            per = np.empty(n)
+            for k, i0 in enumerate(idx):
+                per[i0:] = es[k]
+            ens_s = per
+        elif es.size:
+            ens_s = np.full(n, es[0])
+    if ens_s is None or not np.all(np.isfinite(ens_s)):
+        step = float(np.median(np.diff(dday)) * 86400.0) if n > 1 else 300.0
+        ens_s = np.full(n, step)
+    return ens_s
+
+
+def _start_times(time: np.ndarray, ens_s: np.ndarray) -> np.ndarray:
+    """``time_start``: the previous ensemble's end when contiguous, else `ens_s` earlier."""
+    # ensembles averaged back to back: start at the previous end when the spacing is at most
+    # 1.5 averaging intervals (shorter ensembles, e.g. in bottom-track runs, stay short)
+    t_ns = time.astype("datetime64[ns]").astype(np.int64)
+    start_ns = t_ns - np.rint(ens_s * 1e9).astype(np.int64)
+    if t_ns.size > 1:
+        d = np.diff(t_ns)
+        contiguous = (d > 0) & (d <= 1.5 * ens_s[1:] * 1e9)
+        start_ns[1:] = np.where(contiguous, t_ns[:-1], start_ns[1:])
+    return start_ns.astype("datetime64[ns]")
+
+
+def _bin_depths(depth2: np.ndarray, p: Path) -> np.ndarray:
+    """One depth per bin: the median over time of (time, bin) depths, with a warning when they
+    vary by more than 1 m."""
+    if depth2.ndim != 2:
+        return depth2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        depth = np.nanmedian(depth2, axis=0)
+        spread = np.nanmax(depth2, axis=0) - np.nanmin(depth2, axis=0)
+    if np.nanmax(spread) > 1.0:
+        warnings.warn(f"{p}: bin depths vary along the cruise by up to {np.nanmax(spread):.1f} m "
+                      "(configuration changes?); the median depth of each bin is used",
+                      CruiseQualityWarning, stacklevel=3)
+    return depth
+
+
 def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = None,
                          instrument: str | None = None) -> xr.Dataset:
     """Read a UHDAS/CODAS short-form netCDF (``adcp_nc.py``) into a cruise Dataset.
@@ -355,42 +405,9 @@ def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = Non
         raise CodasFormatError(f"{p}: no yearbase attribute and no 'days since YYYY-...' time units")
     dday = nc["time"].values.astype(float)
     time = time_from_dday(dday, yb)
-    n = dday.size
-    ens_s = None
-    if "ensemble_seconds" in nc:
-        es = nc["ensemble_seconds"].values.astype(float).ravel()
-        if "index_config_start" in nc and es.size > 1:
-            idx = nc["index_config_start"].values.astype(int)
-            per = np.empty(n)
-            for k, i0 in enumerate(idx):
-                per[i0:] = es[k]
-            ens_s = per
-        elif es.size:
-            ens_s = np.full(n, es[0])
-    if ens_s is None or not np.all(np.isfinite(ens_s)):
-        step = float(np.median(np.diff(dday)) * 86400.0) if n > 1 else 300.0
-        ens_s = np.full(n, step)
-    # ensembles averaged back to back: start at the previous end when the spacing is at most
-    # 1.5 averaging intervals (shorter ensembles, e.g. in bottom-track runs, stay short)
-    t_ns = time.astype("datetime64[ns]").astype(np.int64)
-    start_ns = t_ns - np.rint(ens_s * 1e9).astype(np.int64)
-    if n > 1:
-        d = np.diff(t_ns)
-        contiguous = (d > 0) & (d <= 1.5 * ens_s[1:] * 1e9)
-        start_ns[1:] = np.where(contiguous, t_ns[:-1], start_ns[1:])
-    time_start = start_ns.astype("datetime64[ns]")
-    depth2 = arr("depth")
-    if depth2.ndim == 2:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            depth = np.nanmedian(depth2, axis=0)
-            spread = np.nanmax(depth2, axis=0) - np.nanmin(depth2, axis=0)
-        if np.nanmax(spread) > 1.0:
-            warnings.warn(f"{p}: bin depths vary along the cruise by up to {np.nanmax(spread):.1f} m "
-                          "(configuration changes?); the median depth of each bin is used",
-                          CruiseQualityWarning, stacklevel=2)
-    else:
-        depth = depth2
+    ens_s = _ensemble_seconds(nc, dday)
+    time_start = _start_times(time, ens_s)
+    depth = _bin_depths(arr("depth"), p)
     u_abs, v_abs = arr("u"), arr("v")
     us, vs = arr("uship"), arr("vship")
     u = u_abs - us[:, None]
@@ -422,12 +439,7 @@ def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = Non
                          _attrs("1", "CODAS editing flags (0 good)"))
     if "num_pings" in nc:
         data["num_pings"] = ("time", arr("num_pings"), _attrs("1", "pings averaged per ensemble"))
-    coords = {"time": ("time", time, _attrs(None, "end time of ensemble (UTC)", "time")),
-              "depth_cell": ("depth_cell", np.arange(1, depth.size + 1, dtype=np.int32),
-                             _attrs("1", "depth cell (bin) number, 1-based"))}
-    ds = xr.Dataset({k: xr.Variable(*v_) for k, v_ in data.items()},
-                    coords={k: xr.Variable(*v_) for k, v_ in coords.items()})
-    ds.attrs = {
+    attrs = {
         "title": f"CODAS short-form cruise {cruise_id or nc.attrs.get('cruise_id', p.stem)}",
         "cruise_id": str(cruise_id or nc.attrs.get("cruise_id", p.stem)),
         "instrument": str(instrument or nc.attrs.get("sonar", "")),
@@ -437,9 +449,6 @@ def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = Non
         "source": str(p),
         "source_program": "CODAS short form (adcp_nc.py)",
         "velocity_conversion": "u, v = absolute u, v minus uship, vship (water relative to the ship)",
-        "Conventions": CONVENTIONS,
-        "adcpkit_version": __version__,
     }
-    ds = with_dday(with_cf_attrs(ds))
-    ds = append_history(ds, f"adcpkit.io.codas.read_codas_shortform({p.name!r})")
-    return check_cruise(ds)
+    return finish_cruise(data, cruise_coords(time, depth.size), attrs,
+                         f"adcpkit.io.codas.read_codas_shortform({p.name!r})")
