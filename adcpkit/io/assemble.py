@@ -7,7 +7,7 @@
 - :func:`profile_variables`: ``u``, ``v`` (water relative to the ship), ``pg``, and from bottom
   track ``bt_u``, ``bt_v`` (ship over ground: minus the RDI bottom-track velocity) and
   ``bt_depth``; :func:`cell_depth`: ``depth`` of the cells; :func:`ensemble_variables` all of
-  them at once, with ``time_start``;
+  them at once, with ``time_start``, as the :class:`ProfileOptions` say;
 - :func:`position_variables`, :func:`fix_variables`, :func:`cruise_coords`: positions, GPS
   fixes and the ``time``/``depth_cell`` coordinates;
 - :func:`instrument_attrs`, :func:`instrument_name`, :func:`yearbase_of`: attributes;
@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
@@ -27,7 +28,7 @@ from adcpkit.core.schema import CONVENTIONS, append_history, cf_attrs, check_cru
 from adcpkit.exceptions import AdcpkitError
 from adcpkit.io.transform import earth_from_beam, earth_from_instrument
 
-__all__ = ["VmDasError", "cell_depth", "cruise_coords", "earth_velocities", "ensemble_variables",
+__all__ = ["ProfileOptions", "VmDasError", "cell_depth", "cruise_coords", "earth_velocities", "ensemble_variables",
            "finish_cruise", "fix_variables", "instrument_attrs", "instrument_name", "position_variables",
            "profile_variables", "sorted_unique", "unwrap_lon", "yearbase_of"]
 
@@ -279,9 +280,36 @@ def cell_depth(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np.ndarr
     return float(transducer_depth) + dist, float(transducer_depth)
 
 
-def ensemble_variables(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.ndarray, *,
-                       alignment: float | None, use_tilts: bool, transducer_depth: float | None,
-                       mask_below_bottom: bool = False) -> tuple[dict, str, float]:
+@dataclass(frozen=True, slots=True)
+class ProfileOptions:
+    """How the profiles of a PD0 file become the cruise's profile variables (the keywords of
+    :func:`~adcpkit.io.vmdas.read_vmdas` and :func:`~adcpkit.io.winriver.read_winriver` that
+    travel together to :func:`ensemble_variables`).
+
+    Attributes
+    ----------
+    alignment : float or None
+        Transducer alignment, degrees clockwise, used when rotating beam or instrument
+        coordinates (None: the file's EA) or ship coordinates (None: 0) to earth; ignored for
+        earth coordinates.
+    use_tilts : bool
+        Use pitch and roll in the rotation of beam or instrument coordinates (default True).
+    transducer_depth : float or None
+        Transducer depth below the surface, m, added to the cell distances (None: the median of
+        the variable leader's).
+    mask_below_bottom : bool
+        Mask (NaN) in u and v the cells reaching deeper than the shallowest beam's bottom-track
+        range times cos(beam angle) (default False; read_winriver's default is True).
+    """
+
+    alignment: float | None = None
+    use_tilts: bool = True
+    transducer_depth: float | None = None
+    mask_below_bottom: bool = False
+
+
+def ensemble_variables(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.ndarray,
+                       options: ProfileOptions) -> tuple[dict, str, float]:
     """The profile variables of a PD0 cruise in earth coordinates, ``time_start`` and ``depth``.
 
     Parameters
@@ -292,25 +320,22 @@ def ensemble_variables(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.nd
         Heading of the rotation to earth, degrees clockwise from north.
     start_ns : numpy.ndarray
         Start time of each ensemble, int64 ns UTC.
-    alignment, use_tilts :
-        See :func:`earth_velocities`.
-    transducer_depth : float or None
-        See :func:`cell_depth`.
-    mask_below_bottom : bool, keyword-only
-        See :func:`profile_variables`.
+    options : ProfileOptions
+        Alignment, tilts, transducer depth, masking below the bottom.
 
     Returns
     -------
     (dict, str, float)
         ``name -> (dims, values, attrs)`` (:func:`profile_variables`, then ``time_start`` and
-        ``depth``), the description of the rotation, and the transducer depth, m.
+        ``depth``), the description of the rotation (:func:`earth_velocities`), and the
+        transducer depth, m (:func:`cell_depth`).
     """
     raw2 = raw.copy()
     raw2.attrs = dict(raw.attrs)
     raw2.attrs["_original_coordinates"] = raw.attrs.get("coordinate_system")
-    earth, transform = earth_velocities(raw2, heading_deg, alignment, use_tilts)
-    data = profile_variables(earth, mask_below_bottom)
-    depth, td = cell_depth(raw, transducer_depth)
+    earth, transform = earth_velocities(raw2, heading_deg, options.alignment, options.use_tilts)
+    data = profile_variables(earth, options.mask_below_bottom)
+    depth, td = cell_depth(raw, options.transducer_depth)
     data["time_start"] = ("time", start_ns.astype("datetime64[ns]"), cf_attrs(None, "start time of ensemble (UTC)"))
     data["depth"] = ("depth_cell", depth, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
     return data, transform, td

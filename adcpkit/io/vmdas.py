@@ -72,6 +72,7 @@ from adcpkit.core.schema import cf_attrs as _attrs
 from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.assemble import (
+    ProfileOptions,
     VmDasError,
     cruise_coords,
     ensemble_variables,
@@ -617,8 +618,8 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     start_ns, end_ns, rule = _ensemble_edges(raw, utc, exts, stamp, ensemble_seconds)
 
     hdg, heading_desc = _vmdas_heading(raw, streams, utc, heading_source)
-    data, transform, td = ensemble_variables(raw, hdg, start_ns, alignment=alignment, use_tilts=use_tilts,
-                                             transducer_depth=transducer_depth)
+    data, transform, td = ensemble_variables(
+        raw, hdg, start_ns, ProfileOptions(alignment, use_tilts, transducer_depth))
     data["heading"] = ("time", hdg % 360.0, _attrs(
         "degree", "gyro heading, ensemble circular mean, clockwise from true north",
         "platform_orientation", comment=heading_desc))

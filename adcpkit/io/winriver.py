@@ -59,6 +59,7 @@ from adcpkit.core.schema import cf_attrs
 from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.assemble import (
+    ProfileOptions,
     cruise_coords,
     ensemble_variables,
     finish_cruise,
@@ -272,9 +273,8 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     n = utc.size
     start = _ensemble_starts(utc)
     hdg, desc = _winriver_heading(raw, utc, heading_source, declination, path)
-    data, transform, td = ensemble_variables(raw, hdg, start, alignment=alignment, use_tilts=use_tilts,
-                                             transducer_depth=transducer_depth,
-                                             mask_below_bottom=mask_below_bottom)
+    data, transform, td = ensemble_variables(
+        raw, hdg, start, ProfileOptions(alignment, use_tilts, transducer_depth, mask_below_bottom))
     data["heading"] = ("time", hdg % 360.0, cf_attrs(
         "degree", "heading used for the rotation to earth, clockwise from north",
         "platform_orientation", comment=desc))
