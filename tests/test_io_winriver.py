@@ -115,17 +115,17 @@ def test_ship_coordinates_rotate_with_heading(tmp_path):
     text = " ".join(str(w.message) for w in rec)
     assert "clock" in text and "no positions" in text
     assert np.isnan(cruise["lon"].values).all() and cruise.attrs["position_source"] == "none"
-    from adcpkit.io.assemble import earth_velocities
+    from adcpkit.io.assemble import rotate_to_earth
     from adcpkit.io.pd0 import read_pd0
 
     raw = read_pd0(path)
-    earth, how = earth_velocities(raw, raw["heading"].values, None, True)
+    earth, how = rotate_to_earth(raw, raw["heading"].values, None, True)
     v = earth["velocity"].values
     np.testing.assert_allclose(v[..., 0], 1.0, atol=1e-9)  # forward = east at heading 90
     np.testing.assert_allclose(v[..., 1], 0.0, atol=1e-9)
     np.testing.assert_allclose(earth["bt_velocity"].values[:, 0], -2.0, atol=1e-9)
     assert "heading + 0" in how
-    earth2, _ = earth_velocities(raw, raw["heading"].values, 90.0, True)
+    earth2, _ = rotate_to_earth(raw, raw["heading"].values, 90.0, True)
     np.testing.assert_allclose(earth2["velocity"].values[..., 1], -1.0, atol=1e-9)  # heading 180
 
 

@@ -1,18 +1,18 @@
 """The cruise Dataset from PD0 profiles: the steps :func:`adcpkit.io.vmdas.read_vmdas` and
 :func:`adcpkit.io.winriver.read_winriver` share.
 
-- :func:`earth_velocities`: velocity and bottom-track velocity in earth coordinates (beam and
+- :func:`rotate_to_earth`: velocity and bottom-track velocity in earth coordinates (beam and
   instrument coordinates through :func:`adcpkit.io.transform.earth_from_beam`, ship coordinates
   by the heading alone, earth coordinates as recorded);
-- :func:`profile_variables`: ``u``, ``v`` (water relative to the ship), ``pg``, and from bottom
-  track ``bt_u``, ``bt_v`` (ship over ground: minus the RDI bottom-track velocity) and
-  ``bt_depth``; :func:`cell_depth`: ``depth`` of the cells; :func:`ensemble_variables` all of
-  them at once, with ``time_start``, as the :class:`ProfileOptions` say;
-- :func:`position_variables`, :func:`fix_variables`, :func:`cruise_coords`: positions, GPS
-  fixes and the ``time``/``depth_cell`` coordinates;
-- :func:`instrument_attrs`, :func:`instrument_name`, :func:`yearbase_of`: attributes;
+- :func:`variables_from_profile`: ``u``, ``v`` (water relative to the ship), ``pg``, and from
+  bottom track ``bt_u``, ``bt_v`` (ship over ground: minus the RDI bottom-track velocity) and
+  ``bt_depth``; :func:`depth_from_cells`: ``depth`` of the cells; :func:`assemble_profile` all
+  of them at once, with ``time_start``, as the :class:`ProfileOptions` say;
+- :func:`variables_from_positions`, :func:`variables_from_fixes`, :func:`coords_from_times`:
+  positions, GPS fixes and the ``time``/``depth_cell`` coordinates;
+- :func:`attrs_from_instrument`, :func:`instrument_name`, :func:`yearbase_from_times`: attributes;
 - :func:`finish_cruise`: the checked cruise Dataset (CF attributes, ``dday``, history);
-- :func:`unwrap_lon`, :func:`sorted_unique`: small array steps of both readers.
+- :func:`unwrap_lon`, :func:`sort_unique`: small array steps of both readers.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from adcpkit.core.schema import CONVENTIONS, append_history, cf_attrs, check_cru
 from adcpkit.exceptions import AdcpkitError
 from adcpkit.io.transform import earth_from_beam, earth_from_instrument
 
-__all__ = ["ProfileOptions", "VmDasError", "cell_depth", "cruise_coords", "earth_velocities", "ensemble_variables",
-           "finish_cruise", "fix_variables", "instrument_attrs", "instrument_name", "position_variables",
-           "profile_variables", "sorted_unique", "unwrap_lon", "yearbase_of"]
+__all__ = ["ProfileOptions", "VmDasError", "assemble_profile", "attrs_from_instrument", "coords_from_times",
+           "depth_from_cells", "finish_cruise", "instrument_name", "rotate_to_earth", "sort_unique", "unwrap_lon",
+           "variables_from_fixes", "variables_from_positions", "variables_from_profile", "yearbase_from_times"]
 
 
 class VmDasError(AdcpkitError):
@@ -66,7 +66,7 @@ def unwrap_lon(lon: np.ndarray) -> np.ndarray:
     return lon
 
 
-def sorted_unique(t_ns: np.ndarray, *arrays):
+def sort_unique(t_ns: np.ndarray, *arrays):
     """Samples sorted by time with the invalid times and the repeated times dropped.
 
     Parameters
@@ -91,7 +91,7 @@ def sorted_unique(t_ns: np.ndarray, *arrays):
     return t_ns[keep], [a[order][keep] for a in arrays]
 
 
-def yearbase_of(t_ns: np.ndarray) -> int:
+def yearbase_from_times(t_ns: np.ndarray) -> int:
     """The year of the first time `t_ns` (int64 ns), the cruise's ``yearbase``."""
     return int(t_ns[0].astype("datetime64[ns]").astype("datetime64[Y]").astype(int) + 1970)
 
@@ -100,7 +100,7 @@ def yearbase_of(t_ns: np.ndarray) -> int:
 # velocities and cells
 
 
-def earth_velocities(ds: xr.Dataset, heading_deg: np.ndarray, alignment: float | None,
+def rotate_to_earth(ds: xr.Dataset, heading_deg: np.ndarray, alignment: float | None,
                      use_tilts: bool) -> tuple[xr.Dataset, str]:
     """`ds` with ``velocity`` and ``bt_velocity`` in earth coordinates, and how.
 
@@ -181,10 +181,11 @@ def _bottom_track(ds: xr.Dataset) -> dict:
     bad = ~np.isfinite(bu) | ~np.isfinite(bv)
     bu[bad] = np.nan
     bv[bad] = np.nan
+    comment = "minus the RDI bottom-track velocity (bottom relative to the instrument)"
     data["bt_u"] = ("time", bu, cf_attrs("m s-1", "eastward ship velocity over ground from bottom track",
-                                         comment="minus the RDI bottom-track velocity (bottom relative to the instrument)"))
+                                         comment=comment))
     data["bt_v"] = ("time", bv, cf_attrs("m s-1", "northward ship velocity over ground from bottom track",
-                                         comment="minus the RDI bottom-track velocity (bottom relative to the instrument)"))
+                                         comment=comment))
     if "bt_range" in ds:
         r = ds["bt_range"].transpose("time", "beam").values.astype(float)
         nvalid = np.isfinite(r).sum(axis=1)
@@ -198,13 +199,13 @@ def _bottom_track(ds: xr.Dataset) -> dict:
     return data
 
 
-def profile_variables(ds: xr.Dataset, mask_below_bottom: bool = False) -> dict:
+def variables_from_profile(ds: xr.Dataset, mask_below_bottom: bool = False) -> dict:
     """u, v, pg, bt_u, bt_v, bt_depth from an earth-coordinate PD0 Dataset.
 
     Parameters
     ----------
     ds : xarray.Dataset
-        The Dataset of :func:`earth_velocities` (attribute ``_original_coordinates``: the
+        The Dataset of :func:`rotate_to_earth` (attribute ``_original_coordinates``: the
         coordinate system recorded, which decides how ``pg`` is formed).
     mask_below_bottom : bool
         Mask in u and v the cells reaching deeper than the shallowest beam's bottom range times
@@ -226,8 +227,10 @@ def profile_variables(ds: xr.Dataset, mask_below_bottom: bool = False) -> dict:
     u[bad] = np.nan
     v[bad] = np.nan
     data = {
-        "u": (("time", "depth_cell"), u, cf_attrs("m s-1", "eastward water velocity relative to the ship (gyro heading)")),
-        "v": (("time", "depth_cell"), v, cf_attrs("m s-1", "northward water velocity relative to the ship (gyro heading)")),
+        "u": (("time", "depth_cell"), u,
+              cf_attrs("m s-1", "eastward water velocity relative to the ship (gyro heading)")),
+        "v": (("time", "depth_cell"), v,
+              cf_attrs("m s-1", "northward water velocity relative to the ship (gyro heading)")),
     }
     if "percent_good" in ds:
         data["pg"] = _percent_good(ds)
@@ -236,7 +239,7 @@ def profile_variables(ds: xr.Dataset, mask_below_bottom: bool = False) -> dict:
     return data
 
 
-def cell_depth(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np.ndarray, float]:
+def depth_from_cells(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np.ndarray, float]:
     """Depth of the cell centres below the surface, m, and the transducer depth used.
 
     Parameters
@@ -284,7 +287,7 @@ def cell_depth(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np.ndarr
 class ProfileOptions:
     """How the profiles of a PD0 file become the cruise's profile variables (the keywords of
     :func:`~adcpkit.io.vmdas.read_vmdas` and :func:`~adcpkit.io.winriver.read_winriver` that
-    travel together to :func:`ensemble_variables`).
+    travel together to :func:`assemble_profile`).
 
     Attributes
     ----------
@@ -308,7 +311,7 @@ class ProfileOptions:
     mask_below_bottom: bool = False
 
 
-def ensemble_variables(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.ndarray,
+def assemble_profile(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.ndarray,
                        options: ProfileOptions) -> tuple[dict, str, float]:
     """The profile variables of a PD0 cruise in earth coordinates, ``time_start`` and ``depth``.
 
@@ -326,16 +329,16 @@ def ensemble_variables(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.nd
     Returns
     -------
     (dict, str, float)
-        ``name -> (dims, values, attrs)`` (:func:`profile_variables`, then ``time_start`` and
-        ``depth``), the description of the rotation (:func:`earth_velocities`), and the
-        transducer depth, m (:func:`cell_depth`).
+        ``name -> (dims, values, attrs)`` (:func:`variables_from_profile`, then ``time_start`` and
+        ``depth``), the description of the rotation (:func:`rotate_to_earth`), and the
+        transducer depth, m (:func:`depth_from_cells`).
     """
     raw2 = raw.copy()
     raw2.attrs = dict(raw.attrs)
     raw2.attrs["_original_coordinates"] = raw.attrs.get("coordinate_system")
-    earth, transform = earth_velocities(raw2, heading_deg, options.alignment, options.use_tilts)
-    data = profile_variables(earth, options.mask_below_bottom)
-    depth, td = cell_depth(raw, options.transducer_depth)
+    earth, transform = rotate_to_earth(raw2, heading_deg, options.alignment, options.use_tilts)
+    data = variables_from_profile(earth, options.mask_below_bottom)
+    depth, td = depth_from_cells(raw, options.transducer_depth)
     data["time_start"] = ("time", start_ns.astype("datetime64[ns]"), cf_attrs(None, "start time of ensemble (UTC)"))
     data["depth"] = ("depth_cell", depth, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
     return data, transform, td
@@ -345,7 +348,7 @@ def ensemble_variables(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.nd
 # positions and coordinates
 
 
-def position_variables(lon, lat, lon_start, lat_start, comment: str | None = None) -> dict:
+def variables_from_positions(lon, lat, lon_start, lat_start, comment: str | None = None) -> dict:
     """``lon``, ``lat`` (ensemble end) and ``lon_start``, ``lat_start`` on ``time``.
 
     Parameters
@@ -372,7 +375,7 @@ def position_variables(lon, lat, lon_start, lat_start, comment: str | None = Non
     return data
 
 
-def fix_variables(t_ns: np.ndarray, lon, lat, quality, hdop) -> tuple[dict, dict]:
+def variables_from_fixes(t_ns: np.ndarray, lon, lat, quality, hdop) -> tuple[dict, dict]:
     """The GPS fixes on ``fix_time``: (data variables, coordinates).
 
     Parameters
@@ -399,7 +402,7 @@ def fix_variables(t_ns: np.ndarray, lon, lat, quality, hdop) -> tuple[dict, dict
     return data, coords
 
 
-def cruise_coords(end_ns: np.ndarray, n_cells: int) -> dict:
+def coords_from_times(end_ns: np.ndarray, n_cells: int) -> dict:
     """The ``time`` (ensemble end, UTC; from int64 ns or datetime64) and ``depth_cell``
     (1-based, `n_cells` of them) coordinates."""
     return {
@@ -452,7 +455,7 @@ def instrument_name(attrs: dict, ping: str | None = None) -> str:
     return name
 
 
-def instrument_attrs(raw: xr.Dataset) -> dict:
+def attrs_from_instrument(raw: xr.Dataset) -> dict:
     """``instrument_coordinate_system``, ``heading_alignment_ea``, ``heading_bias_eb`` (degrees)
     and ``firmware_version`` of a :func:`~adcpkit.io.pd0.read_pd0` Dataset."""
     return {

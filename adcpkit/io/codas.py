@@ -55,7 +55,7 @@ from adcpkit.core.schema import CONVENTIONS
 from adcpkit.core.schema import cf_attrs as _attrs
 from adcpkit.core.timeutil import time_from_dday
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
-from adcpkit.io.assemble import cruise_coords, finish_cruise, unwrap_lon
+from adcpkit.io.assemble import coords_from_times, finish_cruise, unwrap_lon
 
 __all__ = ["CodasFormatError", "read_codas_nav", "read_codas_btm", "read_fix_file",
            "read_ens_hcorr", "read_codas_shortform"]
@@ -450,5 +450,5 @@ def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = Non
         "source_program": "CODAS short form (adcp_nc.py)",
         "velocity_conversion": "u, v = absolute u, v minus uship, vship (water relative to the ship)",
     }
-    return finish_cruise(data, cruise_coords(time, depth.size), attrs,
+    return finish_cruise(data, coords_from_times(time, depth.size), attrs,
                          f"adcpkit.io.codas.read_codas_shortform({p.name!r})")

@@ -74,15 +74,15 @@ from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.assemble import (
     ProfileOptions,
     VmDasError,
-    cruise_coords,
-    ensemble_variables,
+    assemble_profile,
+    attrs_from_instrument,
+    coords_from_times,
     finish_cruise,
-    fix_variables,
-    instrument_attrs,
     instrument_name,
-    position_variables,
     unwrap_lon,
-    yearbase_of,
+    variables_from_fixes,
+    variables_from_positions,
+    yearbase_from_times,
 )
 from adcpkit.io.nmea.streams import nmea_streams, open_nmea
 from adcpkit.io.pd0 import PD0ProfileError, read_pd0_profiles
@@ -469,7 +469,7 @@ def _stream_variables(streams: dict, start_ns, end_ns, min_fraction: float) -> t
     """Data variables and coordinates for fixes and attitude streams."""
     data, coords = {}, {}
     if "fix" in streams:
-        data, coords = fix_variables(*streams["fix"])
+        data, coords = variables_from_fixes(*streams["fix"])
     att = streams.get("attitude")
     if att is not None:
         t = att["t"]
@@ -479,7 +479,8 @@ def _stream_variables(streams: dict, start_ns, end_ns, min_fraction: float) -> t
             "degree", "GPS-attitude heading sample, clockwise from true north", "platform_orientation"))
         if "hdt" in streams:
             th, hv = streams["hdt"]
-            data["attitude_gyro_heading"] = ("attitude_time", interp_circular_deg(t, th, hv, max_gap_s=5.0, outside_s=5.0), _attrs(
+            gyro = interp_circular_deg(t, th, hv, max_gap_s=5.0, outside_s=5.0)
+            data["attitude_gyro_heading"] = ("attitude_time", gyro, _attrs(
                 "degree", "gyro heading (NMEA HDT) at the attitude sample time, clockwise from true north",
                 "platform_orientation"))
         names = {"attitude_acc_heading": ("degree", "POSMV heading accuracy"),
@@ -618,24 +619,24 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     start_ns, end_ns, rule = _ensemble_edges(raw, utc, exts, stamp, ensemble_seconds)
 
     hdg, heading_desc = _vmdas_heading(raw, streams, utc, heading_source)
-    data, transform, td = ensemble_variables(
+    data, transform, td = assemble_profile(
         raw, hdg, start_ns, ProfileOptions(alignment, use_tilts, transducer_depth))
     data["heading"] = ("time", hdg % 360.0, _attrs(
         "degree", "gyro heading, ensemble circular mean, clockwise from true north",
         "platform_orientation", comment=heading_desc))
     pos, pos_desc = _vmdas_positions(raw, streams, start_ns, end_ns, max_fix_gap_s, pd0_paths)
-    data.update(position_variables(pos["lon"], pos["lat"], pos["lon_start"], pos["lat_start"]))
+    data.update(variables_from_positions(pos["lon"], pos["lat"], pos["lon_start"], pos["lat_start"]))
 
     sdata, scoords = _stream_variables(streams, start_ns, end_ns, attitude_min_fraction)
     data.update(sdata)
-    coords = cruise_coords(end_ns, raw.sizes["depth_cell"])
+    coords = coords_from_times(end_ns, raw.sizes["depth_cell"])
     coords.update(scoords)
     sources = [str(p) for p in pd0_paths + nmea_paths]
     attrs = {
         "title": f"VmDas cruise {cruise_id or pd0_paths[0].stem}",
         "cruise_id": cruise_id or pd0_paths[0].stem,
         "instrument": instrument or instrument_name(raw.attrs, ping),
-        "yearbase": yearbase_of(end_ns),
+        "yearbase": yearbase_from_times(end_ns),
         "ensemble_seconds": float(np.median((end_ns - start_ns) / 1e9)),
         "transducer_depth_m": td,
         "source": ", ".join(sources),
@@ -646,7 +647,7 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         "heading_source": heading_desc,
         "position_source": pos_desc,
         "transform": transform,
-        **instrument_attrs(raw),
+        **attrs_from_instrument(raw),
         "n_bad_ensembles": int(sum(d.attrs.get("n_bad_ensembles", 0) for d in dss)),
         "n_skipped_ensembles": int(sum(d.attrs.get("n_skipped_ensembles", 0) for d in dss)),
     }

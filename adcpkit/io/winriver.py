@@ -60,16 +60,16 @@ from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.assemble import (
     ProfileOptions,
-    cruise_coords,
-    ensemble_variables,
+    assemble_profile,
+    attrs_from_instrument,
+    coords_from_times,
     finish_cruise,
-    fix_variables,
-    instrument_attrs,
     instrument_name,
-    position_variables,
-    sorted_unique,
+    sort_unique,
     unwrap_lon,
-    yearbase_of,
+    variables_from_fixes,
+    variables_from_positions,
+    yearbase_from_times,
 )
 from adcpkit.io.pd0 import read_pd0
 
@@ -188,7 +188,7 @@ def _gga_fixes(raw: xr.Dataset, utc: np.ndarray) -> tuple:
     ft = ns_from_time(gt)
     shift = np.rint((ft - utc) / (86400e9)).astype(np.int64) * 86_400 * 10**9
     ft = ft - shift
-    t, (flon, flat, fq, fh) = sorted_unique(
+    t, (flon, flat, fq, fh) = sort_unique(
         ft[ok], raw["gga_lon"].values[ok].astype(float), raw["gga_lat"].values[ok].astype(float),
         q[ok], raw["gga_hdop"].values[ok].astype(float))
     return t, unwrap_lon(flon), flat, fq, fh
@@ -273,17 +273,17 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     n = utc.size
     start = _ensemble_starts(utc)
     hdg, desc = _winriver_heading(raw, utc, heading_source, declination, path)
-    data, transform, td = ensemble_variables(
+    data, transform, td = assemble_profile(
         raw, hdg, start, ProfileOptions(alignment, use_tilts, transducer_depth, mask_below_bottom))
     data["heading"] = ("time", hdg % 360.0, cf_attrs(
         "degree", "heading used for the rotation to earth, clockwise from north",
         "platform_orientation", comment=desc))
-    coords = cruise_coords(utc, raw.sizes["depth_cell"])
+    coords = coords_from_times(utc, raw.sizes["depth_cell"])
     # fixes and positions
     lon = lat = lon_s = lat_s = np.full(n, np.nan)
     if has_gga:
         t, flon, flat, fq, fh = _gga_fixes(raw, utc)
-        fdata, fcoords = fix_variables(t, flon, flat, fq, fh)
+        fdata, fcoords = variables_from_fixes(t, flon, flat, fq, fh)
         coords.update(fcoords)
         data.update(fdata)
         lon, lat = interp_linear(utc, t, flon, flat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
@@ -294,12 +294,12 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         warnings.warn(f"{path}: no GGA fixes in the NMEA blocks (0x2022 or raw 0x2101-0x2104); "
                       "the survey has no positions (lon, lat are NaN)", CruiseQualityWarning,
                       stacklevel=2)
-    data.update(position_variables(lon, lat, lon_s, lat_s, comment=pos_desc))
+    data.update(variables_from_positions(lon, lat, lon_s, lat_s, comment=pos_desc))
     attrs = {
         "title": f"WinRiver survey {cruise_id or path.stem}",
         "cruise_id": cruise_id or path.stem,
         "instrument": instrument or instrument_name(raw.attrs),
-        "yearbase": yearbase_of(utc),
+        "yearbase": yearbase_from_times(utc),
         "ensemble_seconds": float(np.median((utc - start) / 1e9)),
         "transducer_depth_m": td,
         "source": str(path),
@@ -312,7 +312,7 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         "nmea_source": raw.attrs.get("nmea_source", "none"),
         "transform": transform,
         "masked_below_bottom": int(bool(mask_below_bottom)),
-        **instrument_attrs(raw),
+        **attrs_from_instrument(raw),
         "n_bad_ensembles": int(raw.attrs.get("n_bad_ensembles", 0)),
     }
     return finish_cruise(data, coords, attrs, f"adcpkit.io.winriver.read_winriver({path.name!r})")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from adcpkit.io.nmea.fields import fields_used, gather_lines, numbers, split_fields
+from adcpkit.io.nmea.fields import floats_from_column, gather_lines, split_fields, split_used_fields
 from adcpkit.io.nmea.sentences import FAMILIES, MIN_FIELDS, USED_FIELDS
 
 __all__ = ["TAG", "Chunk", "classify_ids", "has_lone_cr", "split_chunk"]
@@ -271,14 +271,14 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
             if not m.size:
                 continue
         if fast:
-            df = fields_used(b, dpos[m], seg_end[m], commas, ci[m], nf[m], USED_FIELDS[name])
+            df = split_used_fields(b, dpos[m], seg_end[m], commas, ci[m], nf[m], USED_FIELDS[name])
         else:
             text = gather_lines(b, dpos[m] + 1, seg_end[m])
             df = split_fields(text, int(nf[m].max()))
         if len(df) != m.size:  # cannot happen for sanitised lines; guard row alignment
             raise AssertionError(f"NMEA parser row mismatch for {name}: {len(df)} != {m.size}")
         if k == TAG:
-            v = numbers(df, 1)
+            v = floats_from_column(df, 1)
             good = np.isfinite(v)
             tag_lines.append(lines[m][good])
             tag_vals.append(v[good])

@@ -3,7 +3,7 @@
 The field text of one family's lines is gathered from the chunk with numpy index arithmetic
 (:func:`gather_lines`; 32-bit indices on the fast path) and handed to pandas' C CSV parser in one
 call (:func:`split_fields`); a few lines are split in Python instead. The fast path converts only
-the columns the family decoders use, through pandas' ``TextReader`` (:func:`fields_used`).
+the columns the family decoders use, through pandas' ``TextReader`` (:func:`split_used_fields`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import io
 import numpy as np
 import pandas as pd
 
-__all__ = ["FieldColumns", "fields_used", "gather_lines", "numbers", "split_fields", "texts"]
+__all__ = ["FieldColumns", "floats_from_column", "gather_lines", "split_fields", "split_used_fields",
+           "strings_from_column"]
 
 
 def gather_lines(b: np.ndarray, start: np.ndarray, end: np.ndarray) -> bytes:
@@ -131,7 +132,7 @@ def split_fields(text: bytes, nfields: int, usecols: tuple | None = None, nrows:
     return FieldColumns({k: df[k].to_numpy() for k in df.columns}, len(df))
 
 
-def numbers(df: FieldColumns, k: int) -> np.ndarray:
+def floats_from_column(df: FieldColumns, k: int) -> np.ndarray:
     """Column `k` as float (NaN where empty, not a number, or the line has no such field)."""
     if k not in df.columns:
         return np.full(len(df), np.nan)
@@ -141,7 +142,7 @@ def numbers(df: FieldColumns, k: int) -> np.ndarray:
     return np.asarray(pd.to_numeric(col, errors="coerce"), dtype=float)
 
 
-def texts(df: FieldColumns, k: int) -> np.ndarray:
+def strings_from_column(df: FieldColumns, k: int) -> np.ndarray:
     """Column `k` as object strings ("" where the column is numeric or absent)."""
     if k not in df.columns:
         return np.full(len(df), "", dtype=object)
@@ -151,7 +152,7 @@ def texts(df: FieldColumns, k: int) -> np.ndarray:
     return col.astype(object)
 
 
-def fields_used(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, commas: np.ndarray,
+def split_used_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, commas: np.ndarray,
                  ci: np.ndarray, nf: np.ndarray, used: tuple) -> FieldColumns:
     """The columns `used` of lines (fast path): only the text from the first used field to the
     last is gathered and tokenised (e.g. "14.83" of "$HEHDT,14.83,T*21"), when every line has

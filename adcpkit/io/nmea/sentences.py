@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from adcpkit.io.nmea._helpers import _attrs, _dates, _seconds
-from adcpkit.io.nmea.fields import FieldColumns, numbers, texts
+from adcpkit.io.nmea.fields import FieldColumns, floats_from_column, strings_from_column
 
 __all__ = ["FAMILIES", "KNOT", "MIN_FIELDS", "USED_FIELDS", "decode_family", "degrees_from_ddmm",
-           "seconds_of_day"]
+           "seconds_from_hhmmss"]
 
 #: The sentence families (keys of :func:`adcpkit.io.read_nmea`'s result).
 FAMILIES = ("GGA", "RMC", "VTG", "ZDA", "HDT", "HDG", "ATT", "PAT", "POSMV", "PSXN20",
@@ -31,7 +31,7 @@ USED_FIELDS = {"GGA": (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13), "RMC": tuple(range(1,
 KNOT = 1852.0 / 3600.0
 
 
-def seconds_of_day(x: np.ndarray) -> np.ndarray:
+def seconds_from_hhmmss(x: np.ndarray) -> np.ndarray:
     """hhmmss.sss as a float to seconds of day (NaN when invalid)."""
     h = np.floor(x / 10000.0)
     m = np.floor(x / 100.0) % 100
@@ -54,29 +54,34 @@ def degrees_from_ddmm(x: np.ndarray, hemi: np.ndarray, neg: str) -> np.ndarray:
 def _gga(df: FieldColumns) -> dict:
     """GGA: fix: time of day, position, quality, satellites, HDOP, altitude, geoid separation, age."""
     v: dict = {}
-    v["_tod"] = seconds_of_day(numbers(df, 1))
-    v["lat"] = (degrees_from_ddmm(numbers(df, 2), texts(df, 3), "S"), _attrs("degrees_north", "latitude", "latitude"))
-    v["lon"] = (degrees_from_ddmm(numbers(df, 4), texts(df, 5), "W"), _attrs("degrees_east", "longitude", "longitude"))
-    v["quality"] = (numbers(df, 6), _attrs("1", "GPS fix quality indicator (0 invalid, 1 GPS, 2 DGPS, 4 RTK, ...)"))
-    v["n_satellites"] = (numbers(df, 7), _attrs("1", "satellites in use"))
-    v["hdop"] = (numbers(df, 8), _attrs("1", "horizontal dilution of precision"))
-    v["altitude"] = (numbers(df, 9), _attrs("m", "antenna altitude above the geoid"))
-    v["geoid_separation"] = (numbers(df, 11), _attrs("m", "geoid separation"))
-    v["dgps_age"] = (numbers(df, 13), _attrs("s", "age of differential corrections"))
+    v["_tod"] = seconds_from_hhmmss(floats_from_column(df, 1))
+    v["lat"] = (degrees_from_ddmm(floats_from_column(df, 2), strings_from_column(df, 3), "S"),
+                _attrs("degrees_north", "latitude", "latitude"))
+    v["lon"] = (degrees_from_ddmm(floats_from_column(df, 4), strings_from_column(df, 5), "W"),
+                _attrs("degrees_east", "longitude", "longitude"))
+    v["quality"] = (floats_from_column(df, 6),
+                    _attrs("1", "GPS fix quality indicator (0 invalid, 1 GPS, 2 DGPS, 4 RTK, ...)"))
+    v["n_satellites"] = (floats_from_column(df, 7), _attrs("1", "satellites in use"))
+    v["hdop"] = (floats_from_column(df, 8), _attrs("1", "horizontal dilution of precision"))
+    v["altitude"] = (floats_from_column(df, 9), _attrs("m", "antenna altitude above the geoid"))
+    v["geoid_separation"] = (floats_from_column(df, 11), _attrs("m", "geoid separation"))
+    v["dgps_age"] = (floats_from_column(df, 13), _attrs("s", "age of differential corrections"))
     return v
 
 
 def _rmc(df: FieldColumns) -> dict:
     """RMC: fix: time of day and date, status, position, speed and course over ground."""
     v: dict = {}
-    v["_tod"] = seconds_of_day(numbers(df, 1))
-    dd = numbers(df, 9)
+    v["_tod"] = seconds_from_hhmmss(floats_from_column(df, 1))
+    dd = floats_from_column(df, 9)
     v["_date"] = dd
-    v["status_valid"] = (texts(df, 2) == "A", _attrs("1", "RMC status A (valid)"))
-    v["lat"] = (degrees_from_ddmm(numbers(df, 3), texts(df, 4), "S"), _attrs("degrees_north", "latitude", "latitude"))
-    v["lon"] = (degrees_from_ddmm(numbers(df, 5), texts(df, 6), "W"), _attrs("degrees_east", "longitude", "longitude"))
-    v["speed_over_ground"] = (numbers(df, 7) * KNOT, _attrs("m s-1", "speed over ground"))
-    v["course_over_ground"] = (numbers(df, 8), _attrs(
+    v["status_valid"] = (strings_from_column(df, 2) == "A", _attrs("1", "RMC status A (valid)"))
+    v["lat"] = (degrees_from_ddmm(floats_from_column(df, 3), strings_from_column(df, 4), "S"),
+                _attrs("degrees_north", "latitude", "latitude"))
+    v["lon"] = (degrees_from_ddmm(floats_from_column(df, 5), strings_from_column(df, 6), "W"),
+                _attrs("degrees_east", "longitude", "longitude"))
+    v["speed_over_ground"] = (floats_from_column(df, 7) * KNOT, _attrs("m s-1", "speed over ground"))
+    v["course_over_ground"] = (floats_from_column(df, 8), _attrs(
         "degree", "course over ground, clockwise from true north"))
     return v
 
@@ -84,28 +89,29 @@ def _rmc(df: FieldColumns) -> dict:
 def _vtg(df: FieldColumns) -> dict:
     """VTG: course (true, magnetic) and speed over ground."""
     v: dict = {}
-    v["course_true"] = (numbers(df, 1), _attrs("degree", "course over ground, clockwise from true north"))
-    v["course_magnetic"] = (numbers(df, 3), _attrs("degree", "course over ground, clockwise from magnetic north"))
-    v["speed_over_ground"] = (numbers(df, 5) * KNOT, _attrs("m s-1", "speed over ground"))
+    v["course_true"] = (floats_from_column(df, 1), _attrs("degree", "course over ground, clockwise from true north"))
+    v["course_magnetic"] = (floats_from_column(df, 3),
+                            _attrs("degree", "course over ground, clockwise from magnetic north"))
+    v["speed_over_ground"] = (floats_from_column(df, 5) * KNOT, _attrs("m s-1", "speed over ground"))
     return v
 
 
 def _zda(df: FieldColumns) -> dict:
     """ZDA: time of day with date, local zone."""
     v: dict = {}
-    v["_tod"] = seconds_of_day(numbers(df, 1))
-    day, mon, yr = numbers(df, 2), numbers(df, 3), numbers(df, 4)
+    v["_tod"] = seconds_from_hhmmss(floats_from_column(df, 1))
+    day, mon, yr = floats_from_column(df, 2), floats_from_column(df, 3), floats_from_column(df, 4)
     v["_date"] = np.where(np.isfinite(day + mon + yr), day * 10000 + mon * 100 + (yr % 100), np.nan)
     v["_year"] = yr
-    v["zone_hours"] = (numbers(df, 5), _attrs("h", "local zone hours"))
-    v["zone_minutes"] = (numbers(df, 6), _attrs("min", "local zone minutes"))
+    v["zone_hours"] = (floats_from_column(df, 5), _attrs("h", "local zone hours"))
+    v["zone_minutes"] = (floats_from_column(df, 6), _attrs("min", "local zone minutes"))
     return v
 
 
 def _hdt(df: FieldColumns) -> dict:
     """HDT: true heading (gyro)."""
     v: dict = {}
-    v["heading"] = (numbers(df, 1), _attrs("degree", "true heading, clockwise from true north",
+    v["heading"] = (floats_from_column(df, 1), _attrs("degree", "true heading, clockwise from true north",
                                            "platform_orientation"))
     return v
 
@@ -113,25 +119,29 @@ def _hdt(df: FieldColumns) -> dict:
 def _hdg(df: FieldColumns) -> dict:
     """HDG: magnetic-sensor heading, deviation, variation."""
     v: dict = {}
-    v["heading"] = (numbers(df, 1), _attrs("degree", "magnetic sensor heading, clockwise from magnetic north"))
-    dev = numbers(df, 2)
-    var = numbers(df, 4)
-    v["deviation"] = (np.where(texts(df, 3) == "W", -dev, dev), _attrs("degree", "magnetic deviation, east positive"))
-    v["variation"] = (np.where(texts(df, 5) == "W", -var, var), _attrs("degree", "magnetic variation, east positive"))
+    v["heading"] = (floats_from_column(df, 1),
+                    _attrs("degree", "magnetic sensor heading, clockwise from magnetic north"))
+    dev = floats_from_column(df, 2)
+    var = floats_from_column(df, 4)
+    v["deviation"] = (np.where(strings_from_column(df, 3) == "W", -dev, dev),
+                      _attrs("degree", "magnetic deviation, east positive"))
+    v["variation"] = (np.where(strings_from_column(df, 5) == "W", -var, var),
+                      _attrs("degree", "magnetic variation, east positive"))
     return v
 
 
 def _att(df: FieldColumns) -> dict:
     """ATT: Ashtech ``$PASHR,ATT``: GPS seconds of week, heading, pitch, roll, mrms, brms, reset."""
     v: dict = {}
-    v["seconds_of_week"] = (numbers(df, 2), _attrs("s", "GPS time of week"))
-    v["heading"] = (numbers(df, 3), _attrs("degree", "GPS-attitude heading, clockwise from true north",
+    v["seconds_of_week"] = (floats_from_column(df, 2), _attrs("s", "GPS time of week"))
+    v["heading"] = (floats_from_column(df, 3), _attrs("degree", "GPS-attitude heading, clockwise from true north",
                                            "platform_orientation"))
-    v["pitch"] = (numbers(df, 4), _attrs("degree", "pitch", "platform_pitch"))
-    v["roll"] = (numbers(df, 5), _attrs("degree", "roll", "platform_roll"))
-    v["mrms"] = (numbers(df, 6), _attrs("m", "phase measurement rms error"))
-    v["brms"] = (numbers(df, 7), _attrs("m", "baseline rms error"))
-    v["reacquisition"] = (numbers(df, 8), _attrs("1", "attitude reset / reacquisition flag (0 good, 1 reset)"))
+    v["pitch"] = (floats_from_column(df, 4), _attrs("degree", "pitch", "platform_pitch"))
+    v["roll"] = (floats_from_column(df, 5), _attrs("degree", "roll", "platform_roll"))
+    v["mrms"] = (floats_from_column(df, 6), _attrs("m", "phase measurement rms error"))
+    v["brms"] = (floats_from_column(df, 7), _attrs("m", "baseline rms error"))
+    v["reacquisition"] = (floats_from_column(df, 8),
+                          _attrs("1", "attitude reset / reacquisition flag (0 good, 1 reset)"))
     return v
 
 
@@ -139,15 +149,15 @@ def _pat(df: FieldColumns) -> dict:
     """PAT: Ashtech ``$PASHR,PAT`` / ``$GPPAT``: time, position, heading, pitch, roll, mrms, brms, reacquisition."""
     v: dict = {}
     # $PASHR,PAT,time,... has one more leading field than $GPPAT,time,...
-    sh = np.where(texts(df, 0) == "PASHR", 1, 0)
+    sh = np.where(strings_from_column(df, 0) == "PASHR", 1, 0)
     out = {}
     for kk in range(1, 14):
-        a = numbers(df, kk)
-        b = numbers(df, kk + 1)
+        a = floats_from_column(df, kk)
+        b = floats_from_column(df, kk + 1)
         out[kk] = np.where(sh == 1, b, a)
-    ns = np.where(sh == 1, texts(df, 4), texts(df, 3))
-    ew = np.where(sh == 1, texts(df, 6), texts(df, 5))
-    v["_tod"] = seconds_of_day(out[1])
+    ns = np.where(sh == 1, strings_from_column(df, 4), strings_from_column(df, 3))
+    ew = np.where(sh == 1, strings_from_column(df, 6), strings_from_column(df, 5))
+    v["_tod"] = seconds_from_hhmmss(out[1])
     v["lat"] = (degrees_from_ddmm(out[2], ns, "S"), _attrs("degrees_north", "latitude", "latitude"))
     v["lon"] = (degrees_from_ddmm(out[4], ew, "W"), _attrs("degrees_east", "longitude", "longitude"))
     v["altitude"] = (out[6], _attrs("m", "antenna altitude"))
@@ -164,55 +174,55 @@ def _pat(df: FieldColumns) -> dict:
 def _posmv(df: FieldColumns) -> dict:
     """POSMV: POS MV ``$PASHR,hhmmss.sss,...``: heading, roll, pitch, heave, accuracies, flags."""
     v: dict = {}
-    v["_tod"] = seconds_of_day(numbers(df, 1))
-    v["heading"] = (numbers(df, 2), _attrs("degree", "true heading, clockwise from true north",
+    v["_tod"] = seconds_from_hhmmss(floats_from_column(df, 1))
+    v["heading"] = (floats_from_column(df, 2), _attrs("degree", "true heading, clockwise from true north",
                                            "platform_orientation"))
-    v["roll"] = (numbers(df, 4), _attrs("degree", "roll", "platform_roll"))
-    v["pitch"] = (numbers(df, 5), _attrs("degree", "pitch", "platform_pitch"))
-    v["heave"] = (numbers(df, 6), _attrs("m", "heave"))
-    v["roll_accuracy"] = (numbers(df, 7), _attrs("degree", "roll accuracy"))
-    v["pitch_accuracy"] = (numbers(df, 8), _attrs("degree", "pitch accuracy"))
-    v["heading_accuracy"] = (numbers(df, 9), _attrs("degree", "heading accuracy"))
-    v["aiding_flag"] = (numbers(df, 10), _attrs("1", "GPS aiding quality flag"))
-    v["gams_flag"] = (numbers(df, 11), _attrs("1", "IMU / GAMS heading-aiding status flag"))
+    v["roll"] = (floats_from_column(df, 4), _attrs("degree", "roll", "platform_roll"))
+    v["pitch"] = (floats_from_column(df, 5), _attrs("degree", "pitch", "platform_pitch"))
+    v["heave"] = (floats_from_column(df, 6), _attrs("m", "heave"))
+    v["roll_accuracy"] = (floats_from_column(df, 7), _attrs("degree", "roll accuracy"))
+    v["pitch_accuracy"] = (floats_from_column(df, 8), _attrs("degree", "pitch accuracy"))
+    v["heading_accuracy"] = (floats_from_column(df, 9), _attrs("degree", "heading accuracy"))
+    v["aiding_flag"] = (floats_from_column(df, 10), _attrs("1", "GPS aiding quality flag"))
+    v["gams_flag"] = (floats_from_column(df, 11), _attrs("1", "IMU / GAMS heading-aiding status flag"))
     return v
 
 
 def _psxn20(df: FieldColumns) -> dict:
     """PSXN20: Seapath ``$PSXN,20``: quality flags."""
     v: dict = {}
-    v["position_quality"] = (numbers(df, 2), _attrs("1", "horizontal position quality (0 normal)"))
-    v["height_quality"] = (numbers(df, 3), _attrs("1", "height quality (0 normal)"))
-    v["heading_quality"] = (numbers(df, 4), _attrs("1", "heading quality (0 normal)"))
-    v["attitude_quality"] = (numbers(df, 5), _attrs("1", "roll and pitch quality (0 normal)"))
+    v["position_quality"] = (floats_from_column(df, 2), _attrs("1", "horizontal position quality (0 normal)"))
+    v["height_quality"] = (floats_from_column(df, 3), _attrs("1", "height quality (0 normal)"))
+    v["heading_quality"] = (floats_from_column(df, 4), _attrs("1", "heading quality (0 normal)"))
+    v["attitude_quality"] = (floats_from_column(df, 5), _attrs("1", "roll and pitch quality (0 normal)"))
     return v
 
 
 def _psxn23(df: FieldColumns) -> dict:
     """PSXN23: Seapath ``$PSXN,23``: roll, pitch, heading, heave."""
     v: dict = {}
-    v["roll"] = (numbers(df, 2), _attrs("degree", "roll", "platform_roll"))
-    v["pitch"] = (numbers(df, 3), _attrs("degree", "pitch", "platform_pitch"))
-    v["heading"] = (numbers(df, 4), _attrs("degree", "true heading, clockwise from true north",
+    v["roll"] = (floats_from_column(df, 2), _attrs("degree", "roll", "platform_roll"))
+    v["pitch"] = (floats_from_column(df, 3), _attrs("degree", "pitch", "platform_pitch"))
+    v["heading"] = (floats_from_column(df, 4), _attrs("degree", "true heading, clockwise from true north",
                                            "platform_orientation"))
-    v["heave"] = (numbers(df, 5), _attrs("m", "heave"))
+    v["heave"] = (floats_from_column(df, 5), _attrs("m", "heave"))
     return v
 
 
 def _padcp(df: FieldColumns) -> dict:
     """PADCP: VmDas ``$PADCP`` ensemble tags: ensemble number, PC time, PC clock offset, UTC."""
     v: dict = {}
-    ens = numbers(df, 1)
+    ens = floats_from_column(df, 1)
     v["ensemble_number"] = (np.where(np.isfinite(ens), ens, -1).astype(np.int64),
                             _attrs("1", "ADCP ensemble number"))
-    ymd = numbers(df, 2)
-    tod = seconds_of_day(numbers(df, 3))
+    ymd = floats_from_column(df, 2)
+    tod = seconds_from_hhmmss(floats_from_column(df, 3))
     ok = np.isfinite(ymd) & np.isfinite(tod)
     y = np.where(ok, ymd // 10000, 1970).astype(np.int64)
     mo = np.where(ok, ymd // 100 % 100, 1).astype(np.int64)
     d = np.where(ok, ymd % 100, 1).astype(np.int64)
     pc = _dates(y, mo, d, ok) + _seconds(np.where(ok, tod, 0.0))
-    off = numbers(df, 4)
+    off = floats_from_column(df, 4)
     v["pc_time"] = (pc, _attrs("", "PC clock time of the ensemble (not UTC)"))
     v["pc_clock_offset"] = (off, _attrs("s", "PC clock offset from UTC (PC minus UTC)"))
     utc = pc - _seconds(np.where(np.isfinite(off), off, 0.0))

@@ -20,7 +20,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.core.timeutil import ns_from_time
-from adcpkit.io.assemble import sorted_unique, unwrap_lon
+from adcpkit.io.assemble import sort_unique, unwrap_lon
 from adcpkit.io.nmea.read import read_nmea
 
 __all__ = ["nmea_streams", "open_nmea"]
@@ -84,7 +84,7 @@ def _fix_stream(fams: dict) -> tuple | None:
         q = g["quality"].values.astype(float)
         hd = g["hdop"].values.astype(float)
         ok = np.isfinite(lon) & np.isfinite(lat) & (np.nan_to_num(q, nan=1.0) > 0) & ~np.isnat(g["time"].values)
-        t, (lon, lat, q, hd) = sorted_unique(t[ok], lon[ok], lat[ok], q[ok], hd[ok])
+        t, (lon, lat, q, hd) = sort_unique(t[ok], lon[ok], lat[ok], q[ok], hd[ok])
         if t.size:
             return t, unwrap_lon(lon), lat, q, hd
     elif "RMC" in fams:
@@ -92,7 +92,7 @@ def _fix_stream(fams: dict) -> tuple | None:
         t = ns_from_time(g["time"].values)
         lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
         ok = np.isfinite(lon) & np.isfinite(lat) & g["status_valid"].values & ~np.isnat(g["time"].values)
-        t, (lon, lat) = sorted_unique(t[ok], lon[ok], lat[ok])
+        t, (lon, lat) = sort_unique(t[ok], lon[ok], lat[ok])
         if t.size:
             return t, unwrap_lon(lon), lat, np.full(t.size, np.nan), np.full(t.size, np.nan)
     return None
@@ -108,7 +108,7 @@ def _hdt_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> tuple | None:
     ok = hdt_time > _NAT
     hv = h["heading"].values.astype(float)
     ok &= np.isfinite(hv)
-    t, (hv,) = sorted_unique(hdt_time[ok], hv[ok])
+    t, (hv,) = sort_unique(hdt_time[ok], hv[ok])
     return (t, hv % 360.0) if t.size else None
 
 
@@ -119,7 +119,7 @@ def _attitude_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | N
     if "POSMV" in fams:
         a = _cat(fams["POSMV"])
         t = ns_from_time(a["time"].values)
-        t, (hh, acc, gams) = sorted_unique(
+        t, (hh, acc, gams) = sort_unique(
             np.where(np.isnat(a["time"].values), _NAT, t),
             a["heading"].values.astype(float), a["heading_accuracy"].values.astype(float),
             a["gams_flag"].values.astype(float))
@@ -138,7 +138,7 @@ def _attitude_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | N
             parts_t.append(_att_time(files, a))
             for k in parts:
                 parts[k].append(a[k].values.astype(float))
-        t, (hh, mrms, brms, reacq) = sorted_unique(
+        t, (hh, mrms, brms, reacq) = sort_unique(
             np.concatenate(parts_t), *(np.concatenate(parts[k]) for k in parts))
         valid = np.isfinite(hh) & (mrms <= 0.015) & (brms <= 0.2) & (np.nan_to_num(reacq) == 0)
         att = {"kind": "ashtech", "t": t, "heading": hh % 360.0, "valid": valid,

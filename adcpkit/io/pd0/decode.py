@@ -25,13 +25,13 @@ from adcpkit.io.pd0.layouts import (
     UP_BIT,
     VELOCITY,
     VL_FIELDS,
-    fixed_leader_attrs,
-    record_dtype,
+    attrs_from_fixed_leader,
+    dtype_from_fields,
 )
 from adcpkit.io.pd0.scan import HeaderWalk
 
-__all__ = ["BlockDecoder", "CellGeometry", "VariableLeader", "bottom_track_variables", "cell_block",
-           "cell_geometry", "geometry_variables", "profile_block_variables", "variable_leader"]
+__all__ = ["BlockDecoder", "CellGeometry", "VariableLeader", "decode_bottom_track", "decode_cell_block",
+           "decode_cell_geometry", "variables_from_geometry", "decode_profile_blocks", "decode_variable_leader"]
 
 _PIECE = 8192  # records per piece in the block decoders (bounds temporaries)
 
@@ -147,7 +147,7 @@ class CellGeometry:
     Attributes
     ----------
     cfg : dict
-        Configuration attributes (:func:`~adcpkit.io.pd0.layouts.fixed_leader_attrs`) of the
+        Configuration attributes (:func:`~adcpkit.io.pd0.layouts.attrs_from_fixed_leader`) of the
         reference ensemble; ``orientation`` is "mixed" when the beam facing varies.
     n_beams : int
         Beams (or velocity components), from the first ensemble.
@@ -180,13 +180,13 @@ class CellGeometry:
         return int(self.n_cells.max())
 
 
-def cell_geometry(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, id_add: int) -> CellGeometry:
+def decode_cell_geometry(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, id_add: int) -> CellGeometry:
     """The configuration and per-ensemble fixed-leader fields of ensembles `ens` (fixed leaders
     at `fl_addr`, block-ID set `id_add`)."""
     b = dec.b
     fl_len = int(dec.first_block(FIXED_LEADER + id_add)[1][ens[0]])
     fl0 = bytes(b[fl_addr[0]:fl_addr[0] + min(fl_len, 59)])
-    cfg = fixed_leader_attrs(fl0)
+    cfg = attrs_from_fixed_leader(fl0)
     nb = int(cfg["n_beams"])
     # per-ensemble fixed-leader fields that drift without a change of configuration
     ncs = b[fl_addr + 9].astype(np.int64)
@@ -198,7 +198,7 @@ def cell_geometry(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, id_ad
                                     ("blank", blank), ("orientation", up)) if np.any(x != x[0])]
     if "n_cells" in varying:  # describe the profile by its largest cell count
         k0 = int(np.argmax(ncs))
-        cfg = fixed_leader_attrs(bytes(b[fl_addr[k0]:fl_addr[k0] + min(fl_len, 59)]))
+        cfg = attrs_from_fixed_leader(bytes(b[fl_addr[k0]:fl_addr[k0] + min(fl_len, 59)]))
     else:
         k0 = 0
     if "orientation" in varying:
@@ -206,7 +206,7 @@ def cell_geometry(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, id_ad
     return CellGeometry(cfg, nb, ncs, cell, bin1, blank, up, varying, k0)
 
 
-def geometry_variables(geom: CellGeometry) -> dict:
+def variables_from_geometry(geom: CellGeometry) -> dict:
     """``orientation``, ``cell_size``, ``bin1_distance`` on ``time``, and with varying cells
     ``blank``, ``n_cells_used`` and the per-ensemble cell-centre ``distance``."""
     data: dict = {}
@@ -279,11 +279,11 @@ def _leader_clocks(vl: np.ndarray, names) -> tuple[np.ndarray, np.ndarray, str]:
     return time, rtc_time, clock
 
 
-def variable_leader(dec: BlockDecoder, vl_addr: np.ndarray, vl_len: np.ndarray) -> VariableLeader:
+def decode_variable_leader(dec: BlockDecoder, vl_addr: np.ndarray, vl_len: np.ndarray) -> VariableLeader:
     """Decode the variable leaders at `vl_addr` (lengths `vl_len`, bytes)."""
     n = vl_addr.size
     size = int(min(vl_len.min(), 65))
-    vdt = record_dtype(VL_FIELDS, max(size, 34))
+    vdt = dtype_from_fields(VL_FIELDS, max(size, 34))
     vl = np.zeros(n, vdt)
     for rows, rec in dec.records(vl_addr, vdt):
         vl[rows] = rec
@@ -330,7 +330,7 @@ def variable_leader(dec: BlockDecoder, vl_addr: np.ndarray, vl_len: np.ndarray) 
 # cells x beams blocks
 
 
-def cell_block(dec: BlockDecoder, ens: np.ndarray, bid: int, ncs: np.ndarray, nb: int, kind: str):
+def decode_cell_block(dec: BlockDecoder, ens: np.ndarray, bid: int, ncs: np.ndarray, nb: int, kind: str):
     """Decode a cells x beams block (velocity int16, or uint8 kinds) for ensembles `ens`.
 
     `ncs` is the cell count of each ensemble. With one count for all ensembles the block is
@@ -344,7 +344,7 @@ def cell_block(dec: BlockDecoder, ens: np.ndarray, bid: int, ncs: np.ndarray, nb
         found = False
         for k in np.unique(ncs).tolist():
             sel = np.flatnonzero(ncs == k)
-            part = cell_block(dec, ens[sel], bid, ncs[sel], nb, kind)
+            part = decode_cell_block(dec, ens[sel], bid, ncs[sel], nb, kind)
             if part is not None:
                 out[sel, :k] = part
                 found = True
@@ -378,13 +378,13 @@ def cell_block(dec: BlockDecoder, ens: np.ndarray, bid: int, ncs: np.ndarray, nb
     return out
 
 
-def profile_block_variables(dec: BlockDecoder, ens: np.ndarray, id_add: int, geom: CellGeometry) -> dict:
+def decode_profile_blocks(dec: BlockDecoder, ens: np.ndarray, id_add: int, geom: CellGeometry) -> dict:
     """``velocity``, ``correlation``, ``echo_intensity``, ``percent_good`` (those present) of
     ensembles `ens` on (time, depth_cell, beam)."""
     data: dict = {}
     for bid, (name, units, long_name) in PROFILE_BLOCKS.items():
         kind = "velocity" if bid == VELOCITY else "u1"
-        arr = cell_block(dec, ens, bid + id_add, geom.n_cells, geom.n_beams, kind)
+        arr = decode_cell_block(dec, ens, bid + id_add, geom.n_cells, geom.n_beams, kind)
         if arr is not None:
             data[name] = (("time", "depth_cell", "beam"), arr, _attrs(units, long_name))
     return data
@@ -394,14 +394,14 @@ def profile_block_variables(dec: BlockDecoder, ens: np.ndarray, id_add: int, geo
 # bottom track
 
 
-def bottom_track_variables(dec: BlockDecoder, ens: np.ndarray, nb: int) -> dict:
+def decode_bottom_track(dec: BlockDecoder, ens: np.ndarray, nb: int) -> dict:
     """``bt_velocity``, ``bt_range``, ``bt_correlation``, ``bt_amplitude``,
     ``bt_percent_good`` on (time, beam) of ensembles `ens` (empty without bottom track)."""
     n = ens.size
     bt_addr, bt_size = dec.block(ens, BOTTOM_TRACK, 44, cap=81)
     if not (bt_addr >= 0).any():
         return {}
-    bdt = record_dtype(BT_FIELDS, bt_size)
+    bdt = dtype_from_fields(BT_FIELDS, bt_size)
     btv = np.full((n, 4), np.nan)
     btr = np.full((n, 4), np.nan)
     btc = np.full((n, 4), np.nan)

@@ -15,7 +15,7 @@ __all__ = [
     "ECHO_INTENSITY", "FIXED_LEADER", "FREQ_KHZ", "INSTRUMENT_FAMILIES", "NAVIGATION", "NAV_FIELDS",
     "NAV_FLAG_BITS", "NAV_LEN", "PERCENT_GOOD", "RAW_NMEA_IDS", "UP_BIT", "VARIABLE_LEADER", "VELOCITY",
     "VL_FIELDS", "WINRIVER_NMEA", "WRITE_BOTTOM_TRACK", "WRITE_FIXED_LEADER", "WRITE_NAVIGATION",
-    "WRITE_VARIABLE_LEADER", "fixed_leader_attrs", "record_dtype",
+    "WRITE_VARIABLE_LEADER", "attrs_from_fixed_leader", "dtype_from_fields",
 ]
 
 # ---------------------------------------------------------------------------------------------
@@ -55,7 +55,7 @@ COORDS = ("beam", "instrument", "ship", "earth")
 UP_BIT = 0x80
 
 
-def fixed_leader_attrs(fl: bytes) -> dict:
+def attrs_from_fixed_leader(fl: bytes) -> dict:
     """Configuration attributes from one fixed leader.
 
     Parameters
@@ -126,10 +126,10 @@ def fixed_leader_attrs(fl: bytes) -> dict:
 
 # ---------------------------------------------------------------------------------------------
 # structured dtypes of the blocks, as read: (name, format, offset[, count]); the fields that do
-# not fit a shorter block are left out (record_dtype)
+# not fit a shorter block are left out (dtype_from_fields)
 
 
-def record_dtype(fields: list[tuple[str, str, int]], itemsize: int) -> np.dtype:
+def dtype_from_fields(fields: list[tuple[str, str, int]], itemsize: int) -> np.dtype:
     """Structured dtype of a block of `itemsize` bytes with the `fields` that fit in it."""
     fields = [f for f in fields if f[2] + np.dtype(f[1]).itemsize <= itemsize]
     return np.dtype({"names": [f[0] for f in fields], "formats": [f[1] for f in fields],

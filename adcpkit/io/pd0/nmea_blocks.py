@@ -22,10 +22,10 @@ from adcpkit.io.pd0.layouts import (
     NAVIGATION,
     RAW_NMEA_IDS,
     WINRIVER_NMEA,
-    record_dtype,
+    dtype_from_fields,
 )
 
-__all__ = ["navigation_variables", "raw_nmea_variables", "winriver_nmea_variables"]
+__all__ = ["decode_navigation", "decode_raw_nmea", "decode_winriver_nmea"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -100,14 +100,14 @@ def _nav_motion_variables(nav: np.ndarray, present: np.ndarray) -> dict:
     }
 
 
-def navigation_variables(dec: BlockDecoder, ens: np.ndarray, rtc_time: np.ndarray) -> dict:
+def decode_navigation(dec: BlockDecoder, ens: np.ndarray, rtc_time: np.ndarray) -> dict:
     """The VmDas navigation block (``0x2000``) of ensembles `ens`: ``time_utc`` (`rtc_time`,
     the PC clock, minus the PC clock offset), fix times and positions, speeds and directions,
     attitude, ``nav_flags`` with one boolean per documented bit, ``nav_ensemble_number``."""
     nav_addr, _ = dec.block(ens, NAVIGATION, NAV_LEN)
     if not (nav_addr >= 0).any():
         return {}
-    ndt = record_dtype(NAV_FIELDS, NAV_LEN)
+    ndt = dtype_from_fields(NAV_FIELDS, NAV_LEN)
     nav = np.zeros(ens.size, ndt)
     present = nav_addr >= 0
     for rows, rec in dec.records(nav_addr, ndt):
@@ -253,7 +253,7 @@ def _hdt_2022(s: _SentenceBlocks) -> dict:
         "degree", "HDT heading, clockwise from true north", "platform_orientation"))}
 
 
-def winriver_nmea_variables(dec: BlockDecoder, ens: np.ndarray, day0: np.ndarray) -> dict:
+def decode_winriver_nmea(dec: BlockDecoder, ens: np.ndarray, day0: np.ndarray) -> dict:
     """WinRiver II NMEA blocks (``0x2022``) attached to the ensembles they came with: ``gga_*``,
     ``vtg_*``, ``dbt_depth``, ``hdt_heading``; the GGA times on the dates `day0` (the instrument
     clock's midnight of each ensemble)."""
@@ -354,7 +354,7 @@ def _raw_sentence_values(dec: BlockDecoder, ens: np.ndarray, sel: np.ndarray) ->
     return vals, found
 
 
-def raw_nmea_variables(dec: BlockDecoder, ens: np.ndarray, day0: np.ndarray) -> dict:
+def decode_raw_nmea(dec: BlockDecoder, ens: np.ndarray, day0: np.ndarray) -> dict:
     """WinRiver II raw NMEA text blocks (0x2101-0x2104: the GGA, VTG, DBT and HDT sentences as
     received, after a 2-byte ID and a 2-byte text length) attached to their ensembles. A damaged
     sentence is skipped; the last sentence of each kind in an ensemble wins."""

@@ -16,16 +16,16 @@ from adcpkit.io.pd0._helpers import _attrs, _u16
 from adcpkit.io.pd0.decode import (
     BlockDecoder,
     CellGeometry,
-    bottom_track_variables,
-    cell_geometry,
-    geometry_variables,
-    profile_block_variables,
-    variable_leader,
+    decode_bottom_track,
+    decode_cell_geometry,
+    decode_profile_blocks,
+    decode_variable_leader,
+    variables_from_geometry,
 )
-from adcpkit.io.pd0.layouts import INSTRUMENT_FAMILIES, UP_BIT, fixed_leader_attrs
-from adcpkit.io.pd0.nmea_blocks import navigation_variables, raw_nmea_variables, winriver_nmea_variables
+from adcpkit.io.pd0.layouts import INSTRUMENT_FAMILIES, UP_BIT, attrs_from_fixed_leader
+from adcpkit.io.pd0.nmea_blocks import decode_navigation, decode_raw_nmea, decode_winriver_nmea
 
-__all__ = ["SPLIT_FIELDS", "decode_profile", "describe_profiles", "profile_numbers"]
+__all__ = ["SPLIT_FIELDS", "decode_profile", "describe_profiles", "number_profiles"]
 
 # What splits a file into profiles (a real second ping type or a reconfiguration): the system
 # configuration word without its beam-facing bit (frequency, beam pattern, sensor configuration,
@@ -63,7 +63,7 @@ def _group_ids(keys: np.ndarray) -> np.ndarray:
 
 def _split_fields(fl: bytes) -> dict:
     """The configuration fields that define a profile, from one fixed leader."""
-    a = fixed_leader_attrs(fl)
+    a = attrs_from_fixed_leader(fl)
     out = {k: a[k] for k in SPLIT_FIELDS if k in a}
     out["sensor_configuration"] = f"0x{a['system_configuration'] & 0xFC70:04X}"
     out["coordinate_transform"] = f"0x{a['coordinate_transform']:02X}"
@@ -127,7 +127,7 @@ def _change_texts(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.ndar
     return text
 
 
-def profile_numbers(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.ndarray, fll: np.ndarray,
+def number_profiles(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.ndarray, fll: np.ndarray,
                     vla: np.ndarray, id_add: int) -> tuple[np.ndarray, list[str]]:
     """Profile number (by first appearance) of each ensemble of one block-ID set, and the text
     naming what changes where ("cell_size 4.0 m -> 8.0 m at ensemble 1987, byte 1 908 000").
@@ -208,24 +208,24 @@ def decode_profile(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, vl_a
     path : str
         The file (``source_file`` attribute).
     """
-    geom = cell_geometry(dec, ens, fl_addr, id_add)
-    leader = variable_leader(dec, vl_addr, vl_len)
+    geom = decode_cell_geometry(dec, ens, fl_addr, id_add)
+    leader = decode_variable_leader(dec, vl_addr, vl_len)
     data = dict(leader.variables)
-    data.update(profile_block_variables(dec, ens, id_add, geom))
-    data.update(bottom_track_variables(dec, ens, geom.n_beams))
+    data.update(decode_profile_blocks(dec, ens, id_add, geom))
+    data.update(decode_bottom_track(dec, ens, geom.n_beams))
     source = "unknown"
-    nav = navigation_variables(dec, ens, leader.rtc_time)
+    nav = decode_navigation(dec, ens, leader.rtc_time)
     if nav:
         source = "VmDas"
         data.update(nav)
     if id_add == 0:
         day0 = leader.time.astype("datetime64[D]").astype("datetime64[ns]")
-        nmea = winriver_nmea_variables(dec, ens, day0)
-        nmea.update(raw_nmea_variables(dec, ens, day0))
+        nmea = decode_winriver_nmea(dec, ens, day0)
+        nmea.update(decode_raw_nmea(dec, ens, day0))
         if nmea:
             source = "WinRiver II"
             data.update(nmea)
-    data.update(geometry_variables(geom))
+    data.update(variables_from_geometry(geom))
     coords = _profile_coords(geom, leader.time, leader.clock)
     ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
                     coords={k: xr.Variable(*v) for k, v in coords.items()})

@@ -21,7 +21,7 @@ from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.pd0._helpers import _read_bytes
 from adcpkit.io.pd0.decode import BlockDecoder
 from adcpkit.io.pd0.layouts import FIXED_LEADER, VARIABLE_LEADER
-from adcpkit.io.pd0.profiles import decode_profile, describe_profiles, profile_numbers
+from adcpkit.io.pd0.profiles import decode_profile, describe_profiles, number_profiles
 from adcpkit.io.pd0.scan import HeaderWalk, PD0Report, walk_headers
 
 __all__ = ["PD0FormatError", "PD0ProfileError", "read_pd0", "read_pd0_profiles"]
@@ -69,7 +69,7 @@ def _profile_groups(dec: BlockDecoder, items: list[tuple]) -> tuple[list[tuple],
     changes: list[str] = []
     for id_add, e, fla, vla, vll in items:
         fll = dec.first_block(FIXED_LEADER + id_add)[1][e]
-        gid, text = profile_numbers(dec.b, dec.w.starts, e, fla, fll, vla, id_add)
+        gid, text = number_profiles(dec.b, dec.w.starts, e, fla, fll, vla, id_add)
         changes += text
         for g in range(int(gid.max()) + 1):
             sel = np.flatnonzero(gid == g)
@@ -211,8 +211,8 @@ def read_pd0(path: str | os.PathLike, *, profile: int | None = None,
         WinRiver II files the GGA/VTG/HDT/DBT values of the ensemble's NMEA blocks (NaN where
         absent). Per-ensemble fixed-leader fields on ``time``: ``orientation``, ``cell_size``,
         ``bin1_distance`` and, for varying cells, ``blank``, ``n_cells_used`` and ``distance``
-        (time, depth_cell) (see the module docstring). ``time`` is the instrument clock (Y2K RTC when present; see the module
-        docstring), not necessarily UTC. Attributes give the configuration (``instrument_family``,
+        (time, depth_cell) (see the module docstring). ``time`` is the instrument clock (Y2K RTC
+        when present; see the module docstring), not necessarily UTC. Attributes give the configuration (``instrument_family``,
         ``firmware_version``, ``frequency`` kHz, ``beam_angle`` degrees, ``beam_pattern``,
         ``orientation``, ``cell_size``/``blank``/``bin1_distance`` m, ``n_cells``,
         ``heading_alignment`` EA degrees, ...) and the report counts (``n_bad_ensembles``,
