@@ -297,7 +297,7 @@ def _yearbase_from_units(units: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def _ensemble_seconds(nc: xr.Dataset, dday: np.ndarray) -> np.ndarray:
+def _find_ensemble_seconds(nc: xr.Dataset, dday: np.ndarray) -> np.ndarray:
     """Averaging interval of each ensemble, s: the file's ``ensemble_seconds`` (per
     configuration with ``index_config_start``), else the median spacing (300 s for one)."""
     n = dday.size
@@ -318,7 +318,7 @@ def _ensemble_seconds(nc: xr.Dataset, dday: np.ndarray) -> np.ndarray:
     return ens_s
 
 
-def _start_times(time: np.ndarray, ens_s: np.ndarray) -> np.ndarray:
+def _find_start_times(time: np.ndarray, ens_s: np.ndarray) -> np.ndarray:
     """``time_start``: the previous ensemble's end when contiguous, else `ens_s` earlier."""
     # ensembles averaged back to back: start at the previous end when the spacing is at most
     # 1.5 averaging intervals (shorter ensembles, e.g. in bottom-track runs, stay short)
@@ -331,7 +331,7 @@ def _start_times(time: np.ndarray, ens_s: np.ndarray) -> np.ndarray:
     return start_ns.astype("datetime64[ns]")
 
 
-def _bin_depths(depth2: np.ndarray, p: Path) -> np.ndarray:
+def _median_bin_depths(depth2: np.ndarray, p: Path) -> np.ndarray:
     """One depth per bin: the median over time of (time, bin) depths, with a warning when they
     vary by more than 1 m."""
     if depth2.ndim != 2:
@@ -405,9 +405,9 @@ def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = Non
         raise CodasFormatError(f"{p}: no yearbase attribute and no 'days since YYYY-...' time units")
     dday = nc["time"].values.astype(float)
     time = time_from_dday(dday, yb)
-    ens_s = _ensemble_seconds(nc, dday)
-    time_start = _start_times(time, ens_s)
-    depth = _bin_depths(arr("depth"), p)
+    ens_s = _find_ensemble_seconds(nc, dday)
+    time_start = _find_start_times(time, ens_s)
+    depth = _median_bin_depths(arr("depth"), p)
     u_abs, v_abs = arr("u"), arr("v")
     us, vs = arr("uship"), arr("vship")
     u = u_abs - us[:, None]

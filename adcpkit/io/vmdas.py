@@ -218,7 +218,7 @@ def navigation_clock_offset(raw: xr.Dataset) -> np.ndarray:
     return np.where(valid, off, np.nan)
 
 
-def _utc_offset(raw: xr.Dataset, streams: dict, pc_clock_offset: float | None) -> tuple[np.ndarray, list[str]]:
+def _find_utc_offset(raw: xr.Dataset, streams: dict, pc_clock_offset: float | None) -> tuple[np.ndarray, list[str]]:
     """PC clock − UTC of each record, s: the navigation block, else the ``$PADCP`` tag of the
     same ensemble, else `pc_clock_offset`, else interpolated between known offsets, else 0 (the
     PC clock taken as UTC, with a warning); and the sources used."""
@@ -253,7 +253,7 @@ def _utc_offset(raw: xr.Dataset, streams: dict, pc_clock_offset: float | None) -
     return offset, how_offset
 
 
-def _in_utc_order(raw: xr.Dataset, offset: np.ndarray) -> tuple[xr.Dataset, np.ndarray, np.ndarray]:
+def _sort_by_utc(raw: xr.Dataset, offset: np.ndarray) -> tuple[xr.Dataset, np.ndarray, np.ndarray]:
     """The records sorted by UTC (PC time minus `offset`), those without a PC clock time and
     repeated times dropped (with warnings); with their UTC times (ns) and offsets."""
     if "rtc_time" in raw:
@@ -276,7 +276,7 @@ def _in_utc_order(raw: xr.Dataset, offset: np.ndarray) -> tuple[xr.Dataset, np.n
     return raw.isel(time=order), utc[order], offset[order]
 
 
-def _nav_fix_times(raw: xr.Dataset) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _fix_times_from_navigation(raw: xr.Dataset) -> tuple[np.ndarray | None, np.ndarray | None]:
     """First and last fix times (ns; the int64 minimum where invalid) of the navigation block;
     None without any valid one."""
     if "nav_time_last" not in raw:
@@ -291,7 +291,7 @@ def _nav_fix_times(raw: xr.Dataset) -> tuple[np.ndarray | None, np.ndarray | Non
     return np.where(okf, ns_from_time(tf), _NAT), np.where(okf, ns_from_time(tl), _NAT)
 
 
-def _stamp_kind(utc: np.ndarray, nav_first: np.ndarray | None, nav_last: np.ndarray | None,
+def _decide_stamp(utc: np.ndarray, nav_first: np.ndarray | None, nav_last: np.ndarray | None,
                 stamp: str, averaged: bool, spacing: float) -> tuple[str, str]:
     """Where the records are stamped ("start" or "end") and the rule that says so."""
     if stamp != "auto":
@@ -349,15 +349,15 @@ def _edges(stamp_ns: np.ndarray, kind: str, ens_s: float, nav_first_ns: np.ndarr
     return start, end
 
 
-def _ensemble_edges(raw: xr.Dataset, utc: np.ndarray, exts: set, stamp: str,
+def _find_ensemble_edges(raw: xr.Dataset, utc: np.ndarray, exts: set, stamp: str,
                     ensemble_seconds: float | None) -> tuple[np.ndarray, np.ndarray, str]:
     """(time_start, time) of each record in ns UTC, and the ``time_stamp_rule`` text."""
     n = raw.sizes["time"]
-    nav_first, nav_last = _nav_fix_times(raw)
+    nav_first, nav_last = _fix_times_from_navigation(raw)
     spacing = float(np.median(np.diff(utc)) / 1e9) if n > 1 else float(ensemble_seconds or 1.0)
     ens_s = float(ensemble_seconds) if ensemble_seconds is not None else spacing
     averaged = spacing >= _AVERAGED_MIN_S or bool(exts & {".STA", ".LTA"})
-    kind, rule = _stamp_kind(utc, nav_first, nav_last, stamp, averaged, spacing)
+    kind, rule = _decide_stamp(utc, nav_first, nav_last, stamp, averaged, spacing)
     nf = None if nav_first is None else np.where(nav_first > _NAT, nav_first, 0)
     nl = None if nav_last is None else np.where(nav_last > _NAT, nav_last, 0)
     start_ns, end_ns = _edges(utc, kind, ens_s, nf, nl)
@@ -370,7 +370,7 @@ def _ensemble_edges(raw: xr.Dataset, utc: np.ndarray, exts: set, stamp: str,
 # heading and positions
 
 
-def _vmdas_heading(raw: xr.Dataset, streams: dict, utc: np.ndarray, heading_source: str) -> tuple[np.ndarray, str]:
+def _choose_heading(raw: xr.Dataset, streams: dict, utc: np.ndarray, heading_source: str) -> tuple[np.ndarray, str]:
     """The heading of the records (the variable leader, or the HDT gyro interpolated to the
     records; see `heading_source` of :func:`read_vmdas`) and its description."""
     cs = raw.attrs.get("coordinate_system")
@@ -396,7 +396,7 @@ def _vmdas_heading(raw: xr.Dataset, streams: dict, utc: np.ndarray, heading_sour
     return hdg_leader, "variable leader heading (the heading VmDas recorded)"
 
 
-def _navigation_positions(raw: xr.Dataset) -> dict:
+def _positions_from_navigation(raw: xr.Dataset) -> dict:
     """Last fix (lon, lat) and first fix (lon_start, lat_start) of the navigation block, NaN
     where the block says the position is not valid or it is (0, 0); longitudes unwrapped."""
     n = raw.sizes["time"]
@@ -417,13 +417,13 @@ def _navigation_positions(raw: xr.Dataset) -> dict:
     return pos
 
 
-def _vmdas_positions(raw: xr.Dataset, streams: dict, start_ns: np.ndarray, end_ns: np.ndarray,
+def _find_positions(raw: xr.Dataset, streams: dict, start_ns: np.ndarray, end_ns: np.ndarray,
                      max_fix_gap_s: float, pd0_paths: list[Path]) -> tuple[dict, str]:
     """Positions at the ensemble ends and starts (the navigation block, else the GGA fixes of
     the logs interpolated, else NaN with a warning) and their description."""
     n = raw.sizes["time"]
     if "nav_lat_last" in raw and np.isfinite(raw["nav_lat_last"].values).any():
-        return _navigation_positions(raw), ("navigation block: last fix (lon, lat) and first fix "
+        return _positions_from_navigation(raw), ("navigation block: last fix (lon, lat) and first fix "
                                             "(lon_start, lat_start) of each ensemble")
     if "fix" in streams:
         t, lon, lat, _, _ = streams["fix"]
@@ -465,7 +465,7 @@ def _heading_attitude(att: dict, start_ns: np.ndarray, end_ns: np.ndarray,
     return mean
 
 
-def _stream_variables(streams: dict, start_ns, end_ns, min_fraction: float) -> tuple[dict, dict]:
+def _variables_from_streams(streams: dict, start_ns, end_ns, min_fraction: float) -> tuple[dict, dict]:
     """Data variables and coordinates for fixes and attitude streams."""
     data, coords = {}, {}
     if "fix" in streams:
@@ -614,20 +614,20 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     dss = [_select_profile(p, ping) for p in pd0_paths]
     raw = _concat_pd0(dss)
     streams = nmea_streams(open_nmea(nmea_paths)) if nmea_paths else {}
-    offset, how_offset = _utc_offset(raw, streams, pc_clock_offset)
-    raw, utc, offset = _in_utc_order(raw, offset)
-    start_ns, end_ns, rule = _ensemble_edges(raw, utc, exts, stamp, ensemble_seconds)
+    offset, how_offset = _find_utc_offset(raw, streams, pc_clock_offset)
+    raw, utc, offset = _sort_by_utc(raw, offset)
+    start_ns, end_ns, rule = _find_ensemble_edges(raw, utc, exts, stamp, ensemble_seconds)
 
-    hdg, heading_desc = _vmdas_heading(raw, streams, utc, heading_source)
+    hdg, heading_desc = _choose_heading(raw, streams, utc, heading_source)
     data, transform, td = assemble_profile(
         raw, hdg, start_ns, ProfileOptions(alignment, use_tilts, transducer_depth))
     data["heading"] = ("time", hdg % 360.0, _attrs(
         "degree", "gyro heading, ensemble circular mean, clockwise from true north",
         "platform_orientation", comment=heading_desc))
-    pos, pos_desc = _vmdas_positions(raw, streams, start_ns, end_ns, max_fix_gap_s, pd0_paths)
+    pos, pos_desc = _find_positions(raw, streams, start_ns, end_ns, max_fix_gap_s, pd0_paths)
     data.update(variables_from_positions(pos["lon"], pos["lat"], pos["lon_start"], pos["lat_start"]))
 
-    sdata, scoords = _stream_variables(streams, start_ns, end_ns, attitude_min_fraction)
+    sdata, scoords = _variables_from_streams(streams, start_ns, end_ns, attitude_min_fraction)
     data.update(sdata)
     coords = coords_from_times(end_ns, raw.sizes["depth_cell"])
     coords.update(scoords)

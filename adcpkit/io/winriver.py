@@ -114,7 +114,7 @@ def _with_raw_nmea(raw: xr.Dataset) -> xr.Dataset:
     return out
 
 
-def _clock_offset(raw: xr.Dataset, clock_offset: float | str, path: Path) -> tuple[float, str]:
+def _find_clock_offset(raw: xr.Dataset, clock_offset: float | str, path: Path) -> tuple[float, str]:
     """UTC − ADCP clock, s, and how it was found: the median GGA time − ADCP time (wrapped to
     ±12 h) with ``"auto"``, else the number given; 0 with a warning without GGA."""
     if clock_offset != "auto":
@@ -131,7 +131,7 @@ def _clock_offset(raw: xr.Dataset, clock_offset: float | str, path: Path) -> tup
     return 0.0, "none: ADCP clock taken as UTC"
 
 
-def _in_utc_order(raw: xr.Dataset, offset: float, path: Path) -> tuple[xr.Dataset, np.ndarray]:
+def _sort_by_utc(raw: xr.Dataset, offset: float, path: Path) -> tuple[xr.Dataset, np.ndarray]:
     """The ensembles sorted by UTC (ADCP clock + `offset`), repeated times dropped with a
     warning; and their UTC times, ns."""
     utc = ns_from_time(raw["time"].values) + int(round(offset * 1e9))
@@ -145,7 +145,7 @@ def _in_utc_order(raw: xr.Dataset, offset: float, path: Path) -> tuple[xr.Datase
     return raw.isel(time=order), utc[order]
 
 
-def _ensemble_starts(utc: np.ndarray) -> np.ndarray:
+def _find_ensemble_starts(utc: np.ndarray) -> np.ndarray:
     """Start of each ensemble, ns: the previous ensemble's end when contiguous (spacing up to
     1.5 times the median), else one median spacing earlier."""
     n = utc.size
@@ -157,7 +157,7 @@ def _ensemble_starts(utc: np.ndarray) -> np.ndarray:
     return start
 
 
-def _winriver_heading(raw: xr.Dataset, utc: np.ndarray, heading_source: str, declination: float,
+def _choose_heading(raw: xr.Dataset, utc: np.ndarray, heading_source: str, declination: float,
                       path: Path) -> tuple[np.ndarray, str]:
     """The heading of the rotation to earth (see `heading_source` of :func:`read_winriver`)
     and its description."""
@@ -177,7 +177,7 @@ def _winriver_heading(raw: xr.Dataset, utc: np.ndarray, heading_source: str, dec
         f" + declination {declination:g}" if declination else "")
 
 
-def _gga_fixes(raw: xr.Dataset, utc: np.ndarray) -> tuple:
+def _fixes_from_gga(raw: xr.Dataset, utc: np.ndarray) -> tuple:
     """(time ns, unwrapped longitude, latitude, quality, HDOP) of the GGA fixes with quality >
     0, each moved by whole days to within 12 h of its ensemble (the GGA date is the ADCP
     clock's date)."""
@@ -268,11 +268,11 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     path = Path(os.fspath(path))
     raw = _with_raw_nmea(read_pd0(path))
     has_gga = "gga_time" in raw and (~np.isnat(raw["gga_time"].values)).any()
-    offset, how = _clock_offset(raw, clock_offset, path)
-    raw, utc = _in_utc_order(raw, offset, path)
+    offset, how = _find_clock_offset(raw, clock_offset, path)
+    raw, utc = _sort_by_utc(raw, offset, path)
     n = utc.size
-    start = _ensemble_starts(utc)
-    hdg, desc = _winriver_heading(raw, utc, heading_source, declination, path)
+    start = _find_ensemble_starts(utc)
+    hdg, desc = _choose_heading(raw, utc, heading_source, declination, path)
     data, transform, td = assemble_profile(
         raw, hdg, start, ProfileOptions(alignment, use_tilts, transducer_depth, mask_below_bottom))
     data["heading"] = ("time", hdg % 360.0, cf_attrs(
@@ -282,7 +282,7 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     # fixes and positions
     lon = lat = lon_s = lat_s = np.full(n, np.nan)
     if has_gga:
-        t, flon, flat, fq, fh = _gga_fixes(raw, utc)
+        t, flon, flat, fq, fh = _fixes_from_gga(raw, utc)
         fdata, fcoords = variables_from_fixes(t, flon, flat, fq, fh)
         coords.update(fcoords)
         data.update(fdata)

@@ -126,7 +126,7 @@ class _Lines:
     nodollar_lines: np.ndarray
 
 
-def _sentence_lines(b: np.ndarray, line0: int) -> _Lines:
+def _find_sentence_lines(b: np.ndarray, line0: int) -> _Lines:
     """Line bounds (a trailing CR stripped), global line numbers and '$' of each line."""
     n = b.size
     nl = np.flatnonzero(b == 10)
@@ -149,7 +149,7 @@ def _sentence_lines(b: np.ndarray, line0: int) -> _Lines:
     return _Lines(starts[sel], ends[sel], lines[sel], dpos[sel], n_nodollar, nodollar_lines)
 
 
-def _id_window(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray, fast: bool) -> np.ndarray:
+def _read_id_window(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray, fast: bool) -> np.ndarray:
     """The 10 bytes after each '$', zero beyond the line end."""
     n = b.size
     if fast:
@@ -170,7 +170,7 @@ def _id_window(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray, fast: bool) ->
     return win
 
 
-def _checksums(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _verify_checksums(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(checksum valid or absent, exclusive end of the field text) of each line: the last '*'
     of the line, then exactly two hex digits (either case), then the end or white space."""
     n = b.size
@@ -198,7 +198,7 @@ def _checksums(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray) -> tuple[np.nd
     return ok, seg_end
 
 
-def _field_layout(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, fast: bool):
+def _find_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, fast: bool):
     """(clean, commas, index of each line's first comma, fields per line): a line is clean when
     its field text holds no control or non-ASCII byte and not only empty fields."""
     # control or non-ASCII bytes inside the field text make the line unparseable
@@ -217,7 +217,7 @@ def _field_layout(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, fast: bo
     return clean, commas, ci, nf
 
 
-def _prefix_tags(b: np.ndarray, ln: _Lines, clean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _read_prefix_tags(b: np.ndarray, ln: _Lines, clean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lines and values of the numeric time tags before the '$' ("<t> $GPGGA,...")."""
     pre = np.flatnonzero(clean & (ln.dpos > ln.starts))
     if not pre.size:
@@ -248,16 +248,16 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
     fast : bool
         The fast path.
     """
-    ln = _sentence_lines(b, line0)
+    ln = _find_sentence_lines(b, line0)
     lines, dpos = ln.lines, ln.dpos
-    code = classify_ids(_id_window(b, dpos, ln.ends, fast))
-    ok, seg_end = _checksums(b, dpos, ln.ends)
-    clean, commas, ci, nf = _field_layout(b, dpos, seg_end, fast)
+    code = classify_ids(_read_id_window(b, dpos, ln.ends, fast))
+    ok, seg_end = _verify_checksums(b, dpos, ln.ends)
+    clean, commas, ci, nf = _find_fields(b, dpos, seg_end, fast)
     n_unrec = int(np.sum(code == _NONE)) + ln.n_nodollar
     unrec_lines = np.sort(np.concatenate([lines[code == _NONE], ln.nodollar_lines]))
     chunk = Chunk(lines, code, ok, {}, {}, {}, np.zeros(0, np.int64), np.zeros(0), n_unrec,
                   unrec_lines)
-    pre_lines, pre_vals = _prefix_tags(b, ln, clean)
+    pre_lines, pre_vals = _read_prefix_tags(b, ln, clean)
     tag_lines = [np.zeros(0, np.int64), pre_lines]
     tag_vals = [np.zeros(0), pre_vals]
     use = clean & ((ok) | (policy == "keep"))

@@ -65,7 +65,7 @@ def _date_tod(tod: np.ndarray, ref: np.ndarray) -> np.ndarray:
 # the chunked read
 
 
-def _pieces(fh, fast: bool) -> Iterator[bytes]:
+def _read_pieces(fh, fast: bool) -> Iterator[bytes]:
     """The file in pieces of whole lines, each ending with a newline (one is added after the
     last line of a file without a final newline). CR LF, LF and a lone CR all end a line: the
     reference path (and the fast path when a piece has a lone CR) rewrites them to LF; else the
@@ -165,7 +165,7 @@ def _tally_file(p: Path, checksum: str) -> _Tally:
     fast = _FAST
     tally = _Tally()
     with open(p, "rb") as fh:
-        for piece in _pieces(fh, fast):
+        for piece in _read_pieces(fh, fast):
             n_here = piece.count(b"\n")
             tally.n_lines += n_here
             ch = split_chunk(np.frombuffer(piece, np.uint8), tally.n_lines - n_here, checksum, fast)
@@ -221,7 +221,7 @@ class _Tags:
                              _attrs("days", "time tag of the sentence, decimal day (no yearbase given)"))}
 
 
-def _date_references(merged: dict, tags: _Tags) -> tuple[np.ndarray, np.ndarray]:
+def _find_date_references(merged: dict, tags: _Tags) -> tuple[np.ndarray, np.ndarray]:
     """Lines and times of the sentences that date the others, sorted by line: ZDA / RMC full
     times (set as their ``time`` in `merged`), else unix tags, else PADCP UTC."""
     ref_l, ref_t = [], []
@@ -275,7 +275,7 @@ class _Context:
     tally: _Tally
 
 
-def _time_variables(name: str, vals: dict, lines: np.ndarray, ctx: _Context) -> dict:
+def _date_sentences(name: str, vals: dict, lines: np.ndarray, ctx: _Context) -> dict:
     """``time`` (and ``time_of_day``) of one family's sentences."""
     data = {}
     if "_tod" in vals and name not in ("ZDA", "RMC"):
@@ -290,10 +290,10 @@ def _time_variables(name: str, vals: dict, lines: np.ndarray, ctx: _Context) -> 
     return data
 
 
-def _family_dataset(name: str, vals: dict, attrs: dict, lines: np.ndarray, okf: np.ndarray,
+def _dataset_from_family(name: str, vals: dict, attrs: dict, lines: np.ndarray, okf: np.ndarray,
                     ctx: _Context) -> xr.Dataset:
     """The Dataset of one family (dim ``record``, coordinate ``line``)."""
-    data = _time_variables(name, vals, lines, ctx)
+    data = _date_sentences(name, vals, lines, ctx)
     for k, arr in vals.items():
         if not k.startswith("_") and k not in data:
             data[k] = (("record",), arr, attrs[k])
@@ -372,8 +372,8 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
     tally = _tally_file(p, checksum)
     tags = _Tags.of(tally, yearbase)
     merged = tally.merged()
-    rl, rt = _date_references(merged, tags)
+    rl, rt = _find_date_references(merged, tags)
     fallback = None if date is None else np.datetime64(date, "D").astype("datetime64[ns]")
     ctx = _Context(p, checksum, yearbase, rl, rt, fallback, tags, merged.get("PADCP"), tally)
-    return {name: _family_dataset(name, vals, attrs, lines, okf, ctx)
+    return {name: _dataset_from_family(name, vals, attrs, lines, okf, ctx)
             for name, (vals, attrs, lines, okf) in merged.items()}

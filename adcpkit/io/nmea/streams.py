@@ -65,7 +65,7 @@ def _cat(parts: list[xr.Dataset]) -> xr.Dataset:
     return xr.concat([p.drop_vars("line", errors="ignore") for p in parts], dim="record")
 
 
-def _families(files: list[dict[str, xr.Dataset]]) -> dict[str, list[xr.Dataset]]:
+def _group_families(files: list[dict[str, xr.Dataset]]) -> dict[str, list[xr.Dataset]]:
     """Family -> its Datasets of all the files, in file order."""
     fams: dict[str, list[xr.Dataset]] = {}
     for f in files:
@@ -74,7 +74,7 @@ def _families(files: list[dict[str, xr.Dataset]]) -> dict[str, list[xr.Dataset]]
     return fams
 
 
-def _fix_stream(fams: dict) -> tuple | None:
+def _stream_fixes(fams: dict) -> tuple | None:
     """(time ns, unwrapped longitude, latitude, quality, HDOP) of the GGA fixes with quality >
     0, else of the valid RMC fixes (quality and HDOP NaN); None without fixes."""
     if "GGA" in fams:
@@ -98,7 +98,7 @@ def _fix_stream(fams: dict) -> tuple | None:
     return None
 
 
-def _hdt_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> tuple | None:
+def _stream_hdt(files: list[dict[str, xr.Dataset]], fams: dict) -> tuple | None:
     """(time ns, gyro heading degrees) of the HDT sentences; None without any."""
     if "HDT" not in fams:
         return None
@@ -112,7 +112,7 @@ def _hdt_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> tuple | None:
     return (t, hv % 360.0) if t.size else None
 
 
-def _attitude_stream(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | None:
+def _stream_attitude(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | None:
     """The GPS-attitude stream: POS MV (QC: heading accuracy <= 0.02 degree, GAMS >= 0.5), else
     Ashtech PAT and ATT (QC: mrms <= 0.015 m, brms <= 0.2 m, no reacquisition)."""
     att = None
@@ -164,15 +164,15 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
         ``t`` (ns), ``heading`` (degrees), ``valid`` (the UHDAS QC verdict) and the QC fields;
         ``"padcp"``: (ensemble number, PC clock minus UTC in s).
     """
-    fams = _families(files)
+    fams = _group_families(files)
     out: dict = {}
-    fix = _fix_stream(fams)
+    fix = _stream_fixes(fams)
     if fix is not None:
         out["fix"] = fix
-    hdt = _hdt_stream(files, fams)
+    hdt = _stream_hdt(files, fams)
     if hdt is not None:
         out["hdt"] = hdt
-    att = _attitude_stream(files, fams)
+    att = _stream_attitude(files, fams)
     if att is not None:
         out["attitude"] = att
     if "PADCP" in fams:

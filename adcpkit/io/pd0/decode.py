@@ -30,8 +30,9 @@ from adcpkit.io.pd0.layouts import (
 )
 from adcpkit.io.pd0.scan import HeaderWalk
 
-__all__ = ["BlockDecoder", "CellGeometry", "VariableLeader", "decode_bottom_track", "decode_cell_block",
-           "decode_cell_geometry", "variables_from_geometry", "decode_profile_blocks", "decode_variable_leader"]
+__all__ = ["PROFILE_BLOCKS", "BlockDecoder", "CellGeometry", "VariableLeader", "decode_bottom_track",
+           "decode_cell_block", "decode_cell_geometry", "decode_profile_blocks", "decode_variable_leader",
+           "variables_from_geometry"]
 
 _PIECE = 8192  # records per piece in the block decoders (bounds temporaries)
 
@@ -261,7 +262,7 @@ class VariableLeader:
     clock: str
 
 
-def _leader_clocks(vl: np.ndarray, names) -> tuple[np.ndarray, np.ndarray, str]:
+def _clocks_from_leader(vl: np.ndarray, names) -> tuple[np.ndarray, np.ndarray, str]:
     """(time, rtc_time, clock description) of decoded variable-leader records."""
     rtc = vl["rtc"]
     yy = rtc["f0"].astype(np.int64)
@@ -287,7 +288,7 @@ def decode_variable_leader(dec: BlockDecoder, vl_addr: np.ndarray, vl_len: np.nd
     vl = np.zeros(n, vdt)
     for rows, rec in dec.records(vl_addr, vdt):
         vl[rows] = rec
-    time, rtc_time, clock = _leader_clocks(vl, vdt.names)
+    time, rtc_time, clock = _clocks_from_leader(vl, vdt.names)
     data: dict = {}
 
     def put(name, values, attrs):

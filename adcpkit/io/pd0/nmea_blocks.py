@@ -32,7 +32,7 @@ __all__ = ["decode_navigation", "decode_raw_nmea", "decode_winriver_nmea"]
 # VmDas navigation block
 
 
-def _nav_clock_variables(nav: np.ndarray, present: np.ndarray, rtc_time: np.ndarray) -> dict:
+def _clock_variables_from_navigation(nav: np.ndarray, present: np.ndarray, rtc_time: np.ndarray) -> dict:
     """``time_utc``, ``nav_time_first``, ``nav_time_last``, ``nav_pc_time`` and
     ``nav_pc_clock_offset`` from the navigation records `nav`."""
     day = _datetime64(nav["year"], nav["month"], nav["day"], 0, 0, 0, 0)
@@ -67,7 +67,7 @@ def _nav_clock_variables(nav: np.ndarray, present: np.ndarray, rtc_time: np.ndar
     }
 
 
-def _nav_motion_variables(nav: np.ndarray, present: np.ndarray) -> dict:
+def _motion_variables_from_navigation(nav: np.ndarray, present: np.ndarray) -> dict:
     """Fix positions, speeds, directions and attitude of the navigation records `nav`."""
     def nanp(x):
         return np.where(present, x, np.nan)
@@ -112,8 +112,8 @@ def decode_navigation(dec: BlockDecoder, ens: np.ndarray, rtc_time: np.ndarray) 
     present = nav_addr >= 0
     for rows, rec in dec.records(nav_addr, ndt):
         nav[rows] = rec
-    data = _nav_clock_variables(nav, present, rtc_time)
-    data.update(_nav_motion_variables(nav, present))
+    data = _clock_variables_from_navigation(nav, present, rtc_time)
+    data.update(_motion_variables_from_navigation(nav, present))
     flags = np.where(present, nav["flags"], 0).astype(np.uint16)
     data["nav_flags"] = (("time",), flags, _attrs(
         "1", "VmDas navigation flags bit field (0 where no navigation block)",
@@ -186,7 +186,7 @@ _DBT_2022 = np.dtype({"names": ["m"], "formats": ["<f4"], "offsets": [12], "item
 _HDT_2022 = np.dtype({"names": ["h"], "formats": ["<f8"], "offsets": [7], "itemsize": 16})
 
 
-def _gga_2022(s: _SentenceBlocks, day0: np.ndarray) -> dict:
+def _decode_gga(s: _SentenceBlocks, day0: np.ndarray) -> dict:
     """``gga_*`` of the GGA sentences (IDs 4, 104; 57-byte payload)."""
     rr, a = s.last_per_row((4, 104), 57)
     if not rr.size:
@@ -216,7 +216,7 @@ def _gga_2022(s: _SentenceBlocks, day0: np.ndarray) -> dict:
     return out
 
 
-def _vtg_2022(s: _SentenceBlocks) -> dict:
+def _decode_vtg(s: _SentenceBlocks) -> dict:
     """``vtg_course``, ``vtg_speed`` of the VTG sentences (IDs 5, 105)."""
     rr, a = s.last_per_row((5, 105), 28)
     if not rr.size:
@@ -233,7 +233,7 @@ def _vtg_2022(s: _SentenceBlocks) -> dict:
     return out
 
 
-def _dbt_2022(s: _SentenceBlocks) -> dict:
+def _decode_dbt(s: _SentenceBlocks) -> dict:
     """``dbt_depth`` of the DBT sentences (IDs 6, 106)."""
     rr, a = s.last_per_row((6, 106), 22)
     if not rr.size:
@@ -243,7 +243,7 @@ def _dbt_2022(s: _SentenceBlocks) -> dict:
                           _attrs("m", "DBT depth below transducer (echo sounder)"))}
 
 
-def _hdt_2022(s: _SentenceBlocks) -> dict:
+def _decode_hdt(s: _SentenceBlocks) -> dict:
     """``hdt_heading`` of the HDT sentences (IDs 7, 107)."""
     rr, a = s.last_per_row((7, 107), 16)
     if not rr.size:
@@ -261,10 +261,10 @@ def decode_winriver_nmea(dec: BlockDecoder, ens: np.ndarray, day0: np.ndarray) -
     if not sel.size:
         return {}
     s = _SentenceBlocks(dec, ens, sel)
-    out = _gga_2022(s, day0)
-    out.update(_vtg_2022(s))
-    out.update(_dbt_2022(s))
-    out.update(_hdt_2022(s))
+    out = _decode_gga(s, day0)
+    out.update(_decode_vtg(s))
+    out.update(_decode_dbt(s))
+    out.update(_decode_hdt(s))
     return out
 
 
@@ -298,7 +298,7 @@ def _nmea_float(fields: list[str], k: int) -> float:
         return np.nan
 
 
-def _put_sentence(vals: dict, row: int, f: list[str]) -> str | None:
+def _store_sentence(vals: dict, row: int, f: list[str]) -> str | None:
     """Store the values of the sentence with fields `f` at `row` of `vals`; its kind (None when
     it is no GGA, VTG, DBT or HDT with enough fields)."""
     kind = f[0][-3:]
@@ -329,7 +329,7 @@ def _put_sentence(vals: dict, row: int, f: list[str]) -> str | None:
     return None
 
 
-def _raw_sentence_values(dec: BlockDecoder, ens: np.ndarray, sel: np.ndarray) -> tuple[dict, set]:
+def _values_from_raw_sentences(dec: BlockDecoder, ens: np.ndarray, sel: np.ndarray) -> tuple[dict, set]:
     """Per-ensemble values of the raw text blocks `sel`, and the kinds of sentence found."""
     w, b = dec.w, dec.b
     pos_of = np.full(w.starts.size, -1, np.int64)
@@ -348,7 +348,7 @@ def _raw_sentence_values(dec: BlockDecoder, ens: np.ndarray, sel: np.ndarray) ->
         f = _nmea_text_fields(bytes(b[a + 4:a + 4 + text_len]))
         if not f or len(f[0]) < 5:
             continue
-        kind = _put_sentence(vals, row, f)
+        kind = _store_sentence(vals, row, f)
         if kind is not None:
             found.add(kind)
     return vals, found
@@ -361,7 +361,7 @@ def decode_raw_nmea(dec: BlockDecoder, ens: np.ndarray, day0: np.ndarray) -> dic
     sel = np.flatnonzero(np.isin(dec.w.blk_id, RAW_NMEA_IDS))
     if not sel.size:
         return {}
-    vals, found = _raw_sentence_values(dec, ens, sel)
+    vals, found = _values_from_raw_sentences(dec, ens, sel)
     out: dict = {}
     src = " (WinRiver II raw NMEA block 0x2101-0x2104)"
     if "GGA" in found:

@@ -74,7 +74,7 @@ def _fmt_bytes(x: int) -> str:
     return f"{int(x):,}".replace(",", " ")
 
 
-def _profile_keys(b: np.ndarray, fla: np.ndarray, fll: np.ndarray) -> tuple[np.ndarray, int]:
+def _keys_from_fixed_leaders(b: np.ndarray, fla: np.ndarray, fll: np.ndarray) -> tuple[np.ndarray, int]:
     """The fixed-leader fields that split profiles, one row per ensemble (the cell geometry in
     the last columns), and the number of geometry columns."""
     hard = b[fla[:, None] + _HARD_BYTES].astype(np.int32)
@@ -102,7 +102,7 @@ def _ignore_adaptive_geometry(keys: np.ndarray, ngeom: int, family: str) -> None
             keys[sel, -ngeom:] = -1  # adaptive cells: per-ensemble variables
 
 
-def _change_texts(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.ndarray, fll: np.ndarray,
+def _describe_changes(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.ndarray, fll: np.ndarray,
                   vla: np.ndarray, id_add: int, gid: np.ndarray) -> list[str]:
     """What changes where, for the first four distinct changes of profile, then a count."""
     at = np.flatnonzero(gid[1:] != gid[:-1]) + 1
@@ -144,13 +144,13 @@ def number_profiles(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.nd
     fla, fll, vla : numpy.ndarray
         Their fixed-leader addresses and lengths and variable-leader addresses.
     """
-    keys, ngeom = _profile_keys(b, fla, fll)
+    keys, ngeom = _keys_from_fixed_leaders(b, fla, fll)
     if np.all(keys == keys[0]):  # the common case: one configuration
         return np.zeros(e.size, np.int64), []
     family = INSTRUMENT_FAMILIES.get(int(b[fla[0] + 2]), "")
     _ignore_adaptive_geometry(keys, ngeom, family)
     gid = _group_ids(keys)
-    return gid, _change_texts(b, starts, e, fla, fll, vla, id_add, gid)
+    return gid, _describe_changes(b, starts, e, fla, fll, vla, id_add, gid)
 
 
 def describe_profiles(decoded: list[xr.Dataset], changes: list[str]) -> str:
@@ -175,7 +175,7 @@ def describe_profiles(decoded: list[xr.Dataset], changes: list[str]) -> str:
 # the Dataset of one profile
 
 
-def _profile_coords(geom: CellGeometry, time: np.ndarray, clock: str) -> dict:
+def _coords_from_geometry(geom: CellGeometry, time: np.ndarray, clock: str) -> dict:
     """``time``, ``depth_cell``, ``beam`` and ``cell_distance`` (of the reference ensemble)."""
     nc, k0 = geom.max_cells, geom.k0
     dist = geom.bin1_distance[k0] + geom.cell_size[k0] * np.arange(nc)
@@ -226,7 +226,7 @@ def decode_profile(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, vl_a
             source = "WinRiver II"
             data.update(nmea)
     data.update(variables_from_geometry(geom))
-    coords = _profile_coords(geom, leader.time, leader.clock)
+    coords = _coords_from_geometry(geom, leader.time, leader.clock)
     ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
                     coords={k: xr.Variable(*v) for k, v in coords.items()})
     attrs = dict(geom.cfg)

@@ -35,7 +35,7 @@ class PD0ProfileError(AdcpkitError):
     """A profile was requested that the file does not hold, or a choice among several is needed."""
 
 
-def _leader_sets(dec: BlockDecoder, anomalies: list) -> list[tuple]:
+def _find_leader_sets(dec: BlockDecoder, anomalies: list) -> list[tuple]:
     """Per block-ID set (0, and 1 for the second ping type of interleaved Ocean Surveyor
     ensembles): ``(id_add, ensembles, fixed-leader addresses, variable-leader addresses and
     lengths)`` of the ensembles that have both leaders; ``no_leader`` anomalies for the rest."""
@@ -61,7 +61,7 @@ def _leader_sets(dec: BlockDecoder, anomalies: list) -> list[tuple]:
     return items
 
 
-def _profile_groups(dec: BlockDecoder, items: list[tuple]) -> tuple[list[tuple], list[str]]:
+def _group_profiles(dec: BlockDecoder, items: list[tuple]) -> tuple[list[tuple], list[str]]:
     """The ensembles of each profile, ``(first ensemble, id_add, ensembles, fixed-leader
     addresses, variable-leader addresses and lengths)`` in order of first appearance, and the
     texts naming what changes where."""
@@ -78,7 +78,7 @@ def _profile_groups(dec: BlockDecoder, items: list[tuple]) -> tuple[list[tuple],
     return groups, changes
 
 
-def _junk_bytes(anomalies: list, walk: HeaderWalk, size: int) -> int:
+def _count_junk_bytes(anomalies: list, walk: HeaderWalk, size: int) -> int:
     """Total length of the junk regions: each ends at the next anomaly or valid record."""
     junk_bytes = 0
     if "junk" in (k for _, k in anomalies):
@@ -90,14 +90,14 @@ def _junk_bytes(anomalies: list, walk: HeaderWalk, size: int) -> int:
     return junk_bytes
 
 
-def _report(name: str, size: int, walk: HeaderWalk, anomalies: list, n_dec: int, n_profiles: int) -> PD0Report:
+def _make_report(name: str, size: int, walk: HeaderWalk, anomalies: list, n_dec: int, n_profiles: int) -> PD0Report:
     """The :class:`PD0Report` of a decoded file (`anomalies` sorted)."""
     kinds = [k for _, k in anomalies]
     return PD0Report(
         path=name, file_size=size, n_ensembles=int(n_dec), n_profiles=n_profiles,
         n_bad_checksum=kinds.count("bad_checksum"), n_truncated=kinds.count("truncated"),
         n_bad_header=kinds.count("bad_header"), n_skipped=kinds.count("no_leader"),
-        n_junk_regions=kinds.count("junk"), n_junk_bytes=_junk_bytes(anomalies, walk, size),
+        n_junk_regions=kinds.count("junk"), n_junk_bytes=_count_junk_bytes(anomalies, walk, size),
         n_short_blocks=kinds.count("short_block"), n_7f79_records=walk.n_7f79,
         anomalies=tuple(anomalies))
 
@@ -110,13 +110,13 @@ def _profiles(path) -> tuple[list[xr.Dataset], PD0Report]:
     walk = walk_headers(b)
     anomalies = list(walk.anomalies)
     dec = BlockDecoder(raw, b, walk, anomalies)
-    groups, changes = _profile_groups(dec, _leader_sets(dec, anomalies))
+    groups, changes = _group_profiles(dec, _find_leader_sets(dec, anomalies))
     n_dec = sum(g[2].size for g in groups)
     # decode (short blocks are added to the anomaly list while decoding)
     decoded = [decode_profile(dec, e, fla, vla, vll, id_add, name)
                for _, id_add, e, fla, vla, vll in groups]
     anomalies.sort()
-    report = _report(name, b.size, walk, anomalies, n_dec, len(decoded))
+    report = _make_report(name, b.size, walk, anomalies, n_dec, len(decoded))
     if not decoded:
         raise PD0FormatError(
             f"{name}: no valid PD0 ensemble with fixed and variable leaders found in {b.size} "

@@ -201,7 +201,7 @@ def _block_table(b: np.ndarray, starts: np.ndarray, nbytes: np.ndarray):
     return ens, j, off, nxt - off, ndt
 
 
-def _checksums_match(b: np.ndarray, tc: np.ndarray, tnb: np.ndarray) -> np.ndarray:
+def _match_checksums(b: np.ndarray, tc: np.ndarray, tnb: np.ndarray) -> np.ndarray:
     """Whether the checksum stored after each candidate record (at `tc`, `tnb` bytes) matches."""
     if not tc.size:
         return np.zeros(0, bool)
@@ -211,7 +211,7 @@ def _checksums_match(b: np.ndarray, tc: np.ndarray, tnb: np.ndarray) -> np.ndarr
     return got == stored
 
 
-def _record_kinds(b: np.ndarray, vc: np.ndarray, vnb: np.ndarray, v7f: np.ndarray) -> np.ndarray:
+def _classify_records(b: np.ndarray, vc: np.ndarray, vnb: np.ndarray, v7f: np.ndarray) -> np.ndarray:
     """Kind of each checksum-valid record: 0 ensemble, 1 bad header (inconsistent data-type
     offsets), 2 ``0x7F79`` record."""
     kind = np.where(v7f, 0, 2)
@@ -226,7 +226,7 @@ def _record_kinds(b: np.ndarray, vc: np.ndarray, vnb: np.ndarray, v7f: np.ndarra
     return kind
 
 
-def _first_of_overlaps(vc: np.ndarray, ends: np.ndarray) -> np.ndarray:
+def _resolve_overlaps(vc: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Which records to keep when they overlap: in file order, a record starting inside the
     previous kept one loses (spurious in-data candidates lose to the enclosing record)."""
     keep = np.ones(vc.size, bool)
@@ -240,7 +240,7 @@ def _first_of_overlaps(vc: np.ndarray, ends: np.ndarray) -> np.ndarray:
     return keep
 
 
-def _gap_anomalies(n: int, vc: np.ndarray, ends: np.ndarray, hdr: np.ndarray,
+def _classify_gaps(n: int, vc: np.ndarray, ends: np.ndarray, hdr: np.ndarray,
                    hdr_nb: np.ndarray) -> list[tuple[int, str]]:
     """``junk``, ``bad_checksum`` and ``truncated`` anomalies in the bytes between the kept
     records, from the plausible ensemble headers `hdr` (byte counts `hdr_nb`) found there."""
@@ -295,11 +295,11 @@ def walk_headers(b: np.ndarray) -> HeaderWalk:
     fits = cand + nb + 2 <= n
     test = plausible & fits
     tc, tnb = cand[test], nb[test]
-    good = _checksums_match(b, tc, tnb)
+    good = _match_checksums(b, tc, tnb)
     vc, vnb, v7f = tc[good], tnb[good], is7f[test][good]
-    kind = _record_kinds(b, vc, vnb, v7f)
+    kind = _classify_records(b, vc, vnb, v7f)
     ends = vc + vnb + 2
-    keep = _first_of_overlaps(vc, ends)
+    keep = _resolve_overlaps(vc, ends)
     vc, vnb, kind, ends = vc[keep], vnb[keep], kind[keep], ends[keep]
     anomalies: list[tuple[int, str]] = [(int(p), "bad_header") for p in vc[kind == 1]]
     hdr = cand[is7f & plausible]
@@ -309,7 +309,7 @@ def walk_headers(b: np.ndarray) -> HeaderWalk:
         hdr_nb = np.concatenate([hdr_nb, [n]])
         order = np.argsort(hdr, kind="stable")
         hdr, hdr_nb = hdr[order], hdr_nb[order]
-    anomalies += _gap_anomalies(n, vc, ends, hdr, hdr_nb)
+    anomalies += _classify_gaps(n, vc, ends, hdr, hdr_nb)
     anomalies.sort()
     ens_sel = kind == 0
     starts, nbytes = vc[ens_sel], vnb[ens_sel]
