@@ -36,13 +36,18 @@ What is simulated (method notes §9, per ping instead of per ensemble)
 - **Files**: `pings_per_file` pings per ENR file (``<stem>_000_000000.ENR``, ...); with
   `duplicate_boundary_pings` the first ping of each file repeats the last of the previous one;
   `drop_files` leaves files out (a missing file: a time gap).
+- **Echo intensity** (`echo`, off by default): :mod:`adcpkit.simulate.echo` (the bottom echo,
+  interference, a wire on station), from a random stream of its own.
+- **Other layouts**: with `sink`, the simulated pings (:class:`SimulatedPings`) are handed to it
+  instead of being written as VmDas files (:func:`adcpkit.simulate.uhdas.write_uhdas_cruise`).
 """
 
 from __future__ import annotations
 
 import gzip
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +64,7 @@ from adcpkit.simulate.ocean import ocean_along_track
 from adcpkit.simulate.sensors import attitude_stream, bin_depths, ensembles_from_edges, gps_fixes
 from adcpkit.simulate.track import ensemble_edges, kinematics
 
-__all__ = ["write_raw_pings", "RAW_FAMILY"]
+__all__ = ["write_raw_pings", "RAW_FAMILY", "SimulatedPings"]
 
 _STREAMS = ("track", "gyro", "ocean", "adcp", "bt", "gps", "attitude")
 
@@ -88,6 +93,55 @@ def _ddmm(value: np.ndarray, width: int) -> list[str]:
     return [f"{dd:0{width}d}{mm:09.6f}" for dd, mm in zip(d, m)]
 
 
+@dataclass
+class SimulatedPings:
+    """The pings of :func:`write_raw_pings` before they are written, for the writers of other
+    layouts (``sink``). Times are UTC, int64 ns; arrays are per ping unless said.
+
+    Attributes
+    ----------
+    cfg
+        The :class:`~adcpkit.simulate.SimConfig`.
+    utc : numpy.ndarray
+        Ping times.
+    ensemble_number, velocity, correlation, percent_good, echo_intensity, heading, pitch, roll,
+    bt_velocity, bt_range, transducer_depth
+        The PD0 variables of :func:`adcpkit.io.pd0.encode_pd0` (``echo_intensity`` None without
+        `echo`; ``heading`` is the gyro heading of the ping, degrees).
+    cell_distance : numpy.ndarray
+        Bin-centre distance below the transducer, m.
+    attrs : dict
+        Fixed-leader attributes.
+    fix_time, fix_lon, fix_lat : numpy.ndarray
+        The GPS fixes (ns, degrees).
+    attitude : dict
+        :func:`adcpkit.simulate.sensors.attitude_stream` output with ``time_ns``.
+    options : dict
+        The keyword arguments of the call (``pings_per_file``, ``compress_logs``, ...).
+    """
+
+    cfg: object
+    utc: np.ndarray
+    ensemble_number: np.ndarray
+    velocity: np.ndarray
+    correlation: np.ndarray
+    percent_good: np.ndarray
+    echo_intensity: np.ndarray | None
+    heading: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    bt_velocity: np.ndarray
+    bt_range: np.ndarray
+    transducer_depth: float
+    cell_distance: np.ndarray
+    attrs: dict
+    fix_time: np.ndarray
+    fix_lon: np.ndarray
+    fix_lat: np.ndarray
+    attitude: dict
+    options: dict
+
+
 def _frequency(instrument: str) -> int:
     digits = "".join(c for c in instrument if c.isdigit())
     return int(digits) if digits else 75
@@ -100,7 +154,9 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
                     bad_ping_fraction: float = 0.01, weak_ping_fraction: float = 0.005,
                     pc_clock_offset_s: float = 2.5, fix_interval_s: float = 1.0,
                     duplicate_boundary_pings: bool = False, drop_files: Sequence[int] = (),
-                    compress_logs: bool = False, overwrite: bool = False, **overrides) -> tuple[dict[str, list[Path]], xr.Dataset]:
+                    compress_logs: bool = False, overwrite: bool = False, echo: bool = False,
+                    sink: Callable[[SimulatedPings], dict] | None = None,
+                    **overrides) -> tuple[dict[str, list[Path]], xr.Dataset]:
     """Simulate a cruise as raw VmDas files: ENR pings (beam coordinates) with N1R/N2R logs.
 
     Parameters
@@ -140,6 +196,12 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
         the gzip header), default False.
     overwrite : bool, keyword-only
         Replace existing files (default False: ``FileExistsError``).
+    echo : bool, keyword-only
+        Write echo intensity, with the bottom echo, interference and a wire on station
+        (:mod:`adcpkit.simulate.echo`), default False.
+    sink : callable, optional, keyword-only
+        Hand the simulated pings (:class:`SimulatedPings`) to ``sink`` instead of writing VmDas
+        files; its return value (a dict of file lists) is returned as `files`.
     **overrides
         :class:`~adcpkit.simulate.SimConfig` fields (e.g. ``duration_days=1``, ``n_bins=40``).
 
@@ -225,6 +287,12 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
     weak = (rng.uniform(size=n) < weak_ping_fraction) & ~bad
     corr[weak] = rng.uniform(20.0, 60.0, corr[weak].shape)
     pg = np.where(np.isfinite(beam), 100, 0).astype(np.uint8)
+    amp, echo_counts = None, {}
+    if echo:  # its own random stream: the rest of the simulation is the same without it
+        from adcpkit.simulate.echo import echo_intensity
+        erng = np.random.default_rng(np.random.SeedSequence([int(seed), 11]).generate_state(1)[0])
+        amp, beam, echo_counts = echo_intensity(erng, beam, rng_m, float(cfg.bin_m), dz, far, np.abs(u_ship),
+                                                fam["beam_angle"])
 
     # bottom track: bottom relative to the instrument, beam coordinates
     Ub = -u_ship / (cfg.amplitude * cfg.amplitude_bt_ratio)
@@ -243,10 +311,10 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
     gyro_p = np.mod(np.round(np.mod(at(h_gyro), 360.0), 2), 360.0)  # 0.01 degree, as the leader
     ens_no = np.arange(1, n + 1)
 
-    out_dir = Path(directory)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    n_files = int(np.ceil(n / pings_per_file))
-    files: dict[str, list[Path]] = {"enr": [], "n1r": [], "n2r": []}
+    truth = truth.copy()
+    truth.attrs.update(ping_interval_s=float(ping_interval_s), alignment_deg=float(alignment_deg),
+                       n_pings=int(n), n_bad_pings=nb_bad, n_weak_pings=int(weak.sum()),
+                       raw_pitch_deg=float(pitch_deg), raw_roll_deg=float(roll_deg), **echo_counts)
     dist = z - cfg.transducer_depth_m
     attrs = dict(fam, frequency=_frequency(cfg.instrument), coordinate_system="beam",
                  beam_pattern="convex", orientation="down", cell_size=float(cfg.bin_m),
@@ -254,6 +322,19 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
                  transmit_pulse_length=float(cfg.bin_m), heading_alignment=float(alignment_deg),
                  pings_per_ensemble=1, time_between_pings=float(ping_interval_s),
                  coordinate_transform=0x07)
+    if sink is not None:
+        att_ns = dict(att, time_ns=t0 + np.rint(att["time"] * 1e9).astype(np.int64))
+        sim = SimulatedPings(cfg, utc, ens_no, beam, corr.astype(np.uint8), pg, amp, gyro_p, pitch, roll, bbt,
+                             brange, float(cfg.transducer_depth_m), dist, attrs,
+                             t0 + np.rint(fix_t * 1e9).astype(np.int64), fix_lon, fix_lat, att_ns,
+                             dict(directory=directory, preset=preset, seed=seed, stem=stem,
+                                  ping_interval_s=ping_interval_s, pings_per_file=pings_per_file,
+                                  compress_logs=compress_logs, overwrite=overwrite, drop_files=tuple(drop_files)))
+        return sink(sim), truth
+    out_dir = Path(directory)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n_files = int(np.ceil(n / pings_per_file))
+    files: dict[str, list[Path]] = {"enr": [], "n1r": [], "n2r": []}
     ts_att = t0 + np.rint(att["time"] * 1e9).astype(np.int64)
     ts_fix = t0 + np.rint(fix_t * 1e9).astype(np.int64)
     for k in range(n_files):
@@ -277,6 +358,7 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
                 "rtc_time": ("time", pc[sl].astype("datetime64[ns]")),
                 "bt_velocity": (("time", "beam"), bbt[sl]),
                 "bt_range": (("time", "beam"), brange[sl]),
+                **({} if amp is None else {"echo_intensity": (("time", "depth_cell", "beam"), amp[sl])}),
             },
             coords={"time": inst_clock[sl].astype("datetime64[ns]"),
                     "cell_distance": ("depth_cell", dist)})
@@ -341,8 +423,4 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
                 path.write_bytes(text)
         for key, p in zip(("enr", "n1r", "n2r"), paths):
             files[key].append(p)
-    truth = truth.copy()
-    truth.attrs.update(ping_interval_s=float(ping_interval_s), alignment_deg=float(alignment_deg),
-                       n_pings=int(n), n_bad_pings=nb_bad, n_weak_pings=int(weak.sum()),
-                       raw_pitch_deg=float(pitch_deg), raw_roll_deg=float(roll_deg))
     return files, truth

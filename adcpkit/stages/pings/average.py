@@ -9,6 +9,7 @@ from typing import Literal
 
 import xarray as xr
 
+from adcpkit.io.uhdas import is_uhdas_dir
 from adcpkit.io.vmdas import classify_files
 from adcpkit.stages.pings._helpers import NS, PingAverageError
 from adcpkit.stages.pings.attitude import HeadingOptions
@@ -18,6 +19,7 @@ from adcpkit.stages.pings.options import AverageOptions
 from adcpkit.stages.pings.output import cruise_from_chunks
 from adcpkit.stages.pings.parallel import run_on_dask
 from adcpkit.stages.pings.plan import log_span, pd0_span, plan_chunks
+from adcpkit.stages.pings.uhdas import uhdas_inputs
 
 __all__ = ["average_pings"]
 
@@ -50,15 +52,20 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   stream_seconds: float = 10.0, log_workers: int | None = None, workers: int = 1,
                   scheduler: str | None = None, n_chunks: int | None = None,
                   clock_margin_s: float = 600.0, progress: bool | None = None,
-                  cruise_id: str | None = None, instrument: str | None = None) -> xr.Dataset:
-    """Average raw pings (VmDas ENR and its N1R/N2R logs) to a cruise Dataset of ensembles.
+                  cruise_id: str | None = None, instrument: str | None = None,
+                  devices: dict | None = None) -> xr.Dataset:
+    """Average raw pings (VmDas ENR and its N1R/N2R logs, or a UHDAS cruise directory) to a
+    cruise Dataset of ensembles.
 
     Parameters
     ----------
     *paths : str or path-like
         ENR (or other single-ping PD0) files, any number, any order, and NMEA logs (``.N1R``,
-        ``.N2R``, plain NMEA, ``.gz``); kind by extension, else by the first bytes. Never
-        modified.
+        ``.N2R``, plain NMEA, ``.gz``); kind by extension, else by the first bytes. Or one UHDAS
+        cruise directory (a folder with ``raw/<instrument>/*.raw``; docs/uhdas.md): its
+        ``.raw`` files with their ping index, and the position, gyro and attitude devices'
+        ``rbin`` files (else their text logs), with UTC from UHDAS's monotonic-clock fit
+        (:mod:`adcpkit.stages.pings.uhdas`). Never modified.
     ensemble_seconds : float, keyword-only
         Ensemble length, s (300; boundaries at multiples of it since 00:00 UTC of the first day).
     heading : {"attitude", "gyro"}, keyword-only
@@ -152,7 +159,14 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     cruise_id : str, optional, keyword-only
         Cruise name (default: the first ENR file's stem).
     instrument : str, optional, keyword-only
-        Sonar name as CODAS spells it (default from the fixed leader, e.g. ``os75nb``).
+        Sonar name as CODAS spells it (default from the fixed leader, e.g. ``os75nb``); for a
+        UHDAS cruise directory the ADCP's ``raw/`` folder (``os75``; default: the only one), the
+        name in the Dataset then coming from the fixed leader.
+    devices : dict, optional, keyword-only
+        UHDAS only: the device of each role, ``{"position": "gpsnav", "heading": "gyro",
+        "attitude": "posmv"}`` (``"device:message"`` picks a message, ``"ashtech:adu"``; None or
+        ``"none"``: no such device); roles not given are found from what is present
+        (:func:`adcpkit.io.uhdas.scan_uhdas`). Named in the attributes ``uhdas_*_device``.
 
     Returns
     -------
@@ -172,7 +186,10 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     PingAverageError
         No PD0 file, files of different configurations, no pings left.
     FileNotFoundError
-        A path is not a file.
+        A path is not a file (nor a UHDAS cruise directory).
+    adcpkit.io.uhdas.UhdasError
+        A UHDAS cruise directory without GPS positions, with several instruments and no
+        `instrument`, or a `devices` choice it cannot meet.
 
     Warns
     -----
@@ -196,14 +213,22 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         raise ValueError(f"workers and n_chunks must be at least 1; found {workers!r} and {n_chunks!r}")
     if not paths:
         raise PingAverageError("average_pings needs at least one ENR file (and its N1R/N2R logs)")
-    pd0_paths, nmea_paths = classify_files(paths)
+    source_attrs: tuple = ()
+    if len(paths) == 1 and is_uhdas_dir(paths[0]):  # a UHDAS cruise directory
+        uh = uhdas_inputs(paths[0], instrument, devices)
+        pd0_paths, nmea_paths, logs = uh.files, uh.logs, uh.spans
+        source_attrs, instrument, cruise_id = uh.attrs, None, cruise_id or uh.cruise_id
+    else:
+        if devices is not None:
+            raise ValueError("devices= is for a UHDAS cruise directory; VmDas files name their logs")
+        pd0_paths, nmea_paths = classify_files(paths)
+        logs = [log_span(p) for p in nmea_paths]
     if not pd0_paths:
         raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
 
     # the plan: where each file lies, the ping interval, the chunks
     spans = sorted((pd0_span(p) for p in pd0_paths), key=lambda s: (s.pc0, str(s.path)))
     order = [s.path for s in spans]
-    logs = [log_span(p) for p in nmea_paths]
     ens_ns = int(round(float(ensemble_seconds) * NS))
     dts = [s.dt for s in spans if s.dt > 0]
     use_dask = int(workers) > 1 or scheduler is not None
@@ -226,7 +251,8 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         ping=ping, alignment=None if alignment is None else float(alignment), use_tilts=bool(use_tilts),
         pc_clock_offset=pc_clock_offset, max_fix_gap_s=float(max_fix_gap_s), gap_warn_s=gap_warn_s,
         chunk_pings=int(chunk_pings), ping_dt=int(dts[0]) if dts else ens_ns, log_workers=1 if use_dask else lw,
-        transducer_depth=transducer_depth, cruise_id=cruise_id, instrument=instrument)
+        transducer_depth=transducer_depth, cruise_id=cruise_id, instrument=instrument,
+        source_attrs=source_attrs)
 
     # the chunks, in this process or on dask workers, then the whole-cruise Dataset
     if not use_dask:

@@ -130,7 +130,7 @@ class _ChunkAverager:
             if fp.transducer_depth is not None:
                 self.td_values.append(fp.transducer_depth)
         utc, offset, notes = utc_from_pc_clock(fp.pc, fp.ensemble_number, fp.nav_offset, self.win,
-                                               self.opts.pc_clock_offset)
+                                               self.opts.pc_clock_offset, offset_source=fp.offset_source)
         self.clock_notes |= notes
         if mine:
             self.stats["n_no_clock_pings"] += int((utc == NAT).sum())

@@ -13,7 +13,8 @@ __all__ = ["utc_from_pc_clock"]
 
 
 def utc_from_pc_clock(pc: np.ndarray, en: np.ndarray, nav_offset: np.ndarray, window: LogWindow,
-                      pc_clock_offset: float | None) -> tuple[np.ndarray, np.ndarray, set[str]]:
+                      pc_clock_offset: float | None, *,
+                      offset_source: str = "navigation block") -> tuple[np.ndarray, np.ndarray, set[str]]:
     """UTC of the pings of one file.
 
     Parameters
@@ -28,6 +29,8 @@ def utc_from_pc_clock(pc: np.ndarray, en: np.ndarray, nav_offset: np.ndarray, wi
         The logs; those with the ``$PADCP`` tags of these ensembles are loaded if needed.
     pc_clock_offset : float or None
         PC clock minus UTC, s, for the pings that have neither.
+    offset_source : str, keyword-only
+        Where `nav_offset` comes from, as noted ("navigation block"; UHDAS: its clock fit).
 
     Returns
     -------
@@ -39,7 +42,7 @@ def utc_from_pc_clock(pc: np.ndarray, en: np.ndarray, nav_offset: np.ndarray, wi
     offset = nav_offset
     n = pc.size
     if np.isfinite(offset).any():
-        notes.add("navigation block")
+        notes.add(offset_source)
     if np.isnan(offset).any() and n:
         good_pc = pc[pc != NAT]
         window.ensure_ens(int(en.min()), int(en.max()), int(good_pc.min()) if good_pc.size else -WIDE,

@@ -27,6 +27,8 @@ ATTITUDE_COUNTS = ("attitude_samples", "attitude_qc_rejected", "attitude_zero", 
 def log_streams(path) -> tuple[dict, int]:
     """Compact streams of one log (fixes, HDT gyro, attitude with its QC verdict, $PADCP tags)
     and its count of damaged lines; the reader's Datasets are dropped at once."""
+    if hasattr(path, "read_streams"):  # the logs of another acquisition system (a UHDAS base)
+        return path.read_streams()
     fams = open_nmea([path])[0]
     bad = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
               for f in fams.values())

@@ -51,6 +51,9 @@ class AverageOptions:
         Cruise name (None: the first ENR file's stem).
     instrument : str or None
         Sonar name as CODAS spells it (None: from the fixed leader).
+    source_attrs : tuple of (str, object)
+        Attributes of the input's acquisition system put on the Dataset (UHDAS: the devices,
+        the clock fit; they override the VmDas defaults such as ``source_program``).
     """
 
     ensemble_seconds: float = 300.0
@@ -69,6 +72,7 @@ class AverageOptions:
     transducer_depth: float | None = None
     cruise_id: str | None = None
     instrument: str | None = None
+    source_attrs: tuple = ()
 
     @property
     def ensemble_ns(self) -> int:

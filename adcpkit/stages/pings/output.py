@@ -238,6 +238,7 @@ def _attributes(c: ChunkResult, opts: AverageOptions, *, order: list[Path], nmea
     attrs.update(ping_edit_attitude_max_gap_s=float(h.attitude_max_gap_s),
                  ping_edit_attitude_despike_window=int(h.despike_window),
                  ping_edit_attitude_despike_tol_deg=float(h.despike_tol_deg))
+    attrs.update(dict(opts.source_attrs))
     return attrs
 
 

@@ -91,6 +91,8 @@ def _scan_clocks(b: np.ndarray, from_end: bool, want: int) -> list:
 def pd0_span(path: Path) -> PD0Span:
     """Where an ENR file lies, from its first and last 64 kB (the whole file when those hold
     no valid ensemble)."""
+    if hasattr(path, "span"):  # a file of another acquisition system knows its own span
+        return path.span()
     size = path.stat().st_size
     with open(path, "rb") as fh:
         head = np.frombuffer(fh.read(_SCAN_BYTES), np.uint8)

@@ -29,6 +29,7 @@ class PingArrays:
     heading: np.ndarray  # variable leader heading, degrees
     pitch: np.ndarray  # degrees
     roll: np.ndarray  # degrees
+    amplitude: np.ndarray | None = None  # (n, nc, 4) echo intensity, counts
 
     def take(self, idx) -> PingArrays:
         """The pings `idx` (an index array or mask on the ping axis)."""
@@ -51,6 +52,7 @@ class FilePings:
     transducer_depth: float | None  # median of the leaders', m
     n_bad: int  # damaged ensembles dropped by the reader
     has_bt: bool
+    offset_source: str = "navigation block"  # where nav_offset (PC minus UTC) comes from
 
     @property
     def n(self) -> int:
@@ -98,6 +100,8 @@ def read_file_pings(path: Path, ping: str | None) -> FilePings:
     -------
     FilePings
     """
+    if hasattr(path, "read_pings"):  # a file of another acquisition system (a UHDAS .raw)
+        return path.read_pings(ping)
     ds = _profile(path, ping)
     n = ds.sizes["time"]
     td_median = None
@@ -123,7 +127,8 @@ def read_file_pings(path: Path, ping: str | None) -> FilePings:
         bt_velocity=beams_last("bt_velocity", ("time", "beam")), bt_range=beams_last("bt_range", ("time", "beam")),
         heading=ds["heading"].values.astype(float),
         pitch=ds["pitch"].values.astype(float) if "pitch" in ds else np.zeros(n),
-        roll=ds["roll"].values.astype(float) if "roll" in ds else np.zeros(n))
+        roll=ds["roll"].values.astype(float) if "roll" in ds else np.zeros(n),
+        amplitude=beams_last("echo_intensity"))
     pc, en = clock_of_pings(ds)
     return FilePings(
         path=path, attrs=dict(ds.attrs), arrays=arrays, pc=pc, ensemble_number=en,
