@@ -124,7 +124,7 @@ def clock_segments(first_m: np.ndarray, last_m: np.ndarray, *, jump_s: float = S
     ----------
     first_m, last_m : numpy.ndarray
         First and last monotonic time of each file, in file order, days (NaN: unknown; such a
-        file joins the segment before it).
+        file joins the segment before it, and the next file starts a new one).
     jump_s : keyword-only
         Jump that starts a new segment, s (10).
     max_files : keyword-only

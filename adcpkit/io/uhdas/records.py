@@ -303,8 +303,8 @@ def records_from_text(path: str | os.PathLike, messages, *, yearbase_hint: int) 
     -------
     (dict of str to Records, int)
         The records of each message asked for (empty where none), and the damaged lines of
-        the log that belong to no message asked for (bad time tags, and bad lines of other
-        families), so that every damaged line is counted once.
+        the log's other families. A damaged time tag is counted through the sentence it leaves
+        without a tag, so that every lost record is counted once.
     """
     p = Path(os.fspath(path))
     if not p.is_file():
@@ -320,4 +320,4 @@ def records_from_text(path: str | os.PathLike, messages, *, yearbase_hint: int) 
     used = {MESSAGE_FAMILIES[m] for m in messages}
     other = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
                 for k, f in fams.items() if k not in used)
-    return out, other + tags.n_bad
+    return out, other

@@ -45,6 +45,10 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   reference_bins: tuple[int, int] = EDIT_DEFAULTS["reference_bins"],
                   spike_max: float = EDIT_DEFAULTS["spike_max"],
                   bt_error_velocity_max: float = EDIT_DEFAULTS["bt_error_velocity_max"],
+                  weak_profile_method: Literal["reference", "uhdas"] = EDIT_DEFAULTS["weak_profile_method"],
+                  amplitude_spike_max: float = EDIT_DEFAULTS["amplitude_spike_max"],
+                  bottom_bump_min: float = EDIT_DEFAULTS["bottom_bump_min"],
+                  wire_error_velocity_max: float = EDIT_DEFAULTS["wire_error_velocity_max"],
                   attitude_max_gap_s: float = 5.0, attitude_despike_window: int = 301,
                   attitude_despike_tol_deg: float = 1.0, attitude_min_fraction: float = 0.5,
                   heading_params: dict | None = None, max_fix_gap_s: float = 360.0,
@@ -109,6 +113,21 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         ``refavg_valcutoff``).
     bt_error_velocity_max : float, keyword-only
         Largest absolute BT error velocity, m/s (0.5).
+    weak_profile_method : {"reference", "uhdas"}, keyword-only
+        The weak-profile test: per ping on the reference layer (default), or UHDAS's per
+        ensemble, down to the bottom found in the amplitude
+        (:mod:`adcpkit.stages.pings.amplitude`).
+    amplitude_spike_max : float, keyword-only
+        UHDAS ``ampfilt``: reject bins whose echo amplitude exceeds the neighbouring pings' mean
+        by more than this (with the bins above and below), counts (40; 0 disables; files
+        without echo intensity are not tested).
+    bottom_bump_min : float, keyword-only
+        UHDAS ``bigtarget_ampthresh``: find the bottom in the echo amplitude (a bump of at least
+        this) and reject the bins below its side-lobe depth, counts (55; 0 disables).
+    wire_error_velocity_max : float, keyword-only
+        CODAS ``wire_ecutoff``: on station, reject bins 1-20 of an ensemble whose mean error
+        velocity reaches this (a wire in a beam), m/s (0: disabled, as CODAS starts it; its
+        value is 0.12).
     attitude_max_gap_s : float, keyword-only
         Longest interval between valid attitude samples across which dh is interpolated to a
         ping, s (5).
@@ -247,7 +266,9 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         edit=PingEditOptions(correlation_min=correlation_min, pg_min=pg_min, error_velocity_max=error_velocity_max,
                              sidelobe=sidelobe, top_bins=top_bins, weak_profile_percent=weak_profile_percent,
                              reference_bins=reference_bins, spike_max=spike_max,
-                             bt_error_velocity_max=bt_error_velocity_max),
+                             bt_error_velocity_max=bt_error_velocity_max, weak_profile_method=weak_profile_method,
+                             amplitude_spike_max=amplitude_spike_max, bottom_bump_min=bottom_bump_min,
+                             wire_error_velocity_max=wire_error_velocity_max),
         ping=ping, alignment=None if alignment is None else float(alignment), use_tilts=bool(use_tilts),
         pc_clock_offset=pc_clock_offset, max_fix_gap_s=float(max_fix_gap_s), gap_warn_s=gap_warn_s,
         chunk_pings=int(chunk_pings), ping_dt=int(dts[0]) if dts else ens_ns, log_workers=1 if use_dask else lw,

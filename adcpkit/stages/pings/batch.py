@@ -4,7 +4,7 @@ codes of every ping-bin, the accepted bottom track."""
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -26,6 +26,8 @@ class PingBatch:
     code: np.ndarray  # int8 (n, nc): 0 accepted, k = 1 + index in EDIT_TESTS of the first failure
     bt: np.ndarray  # complex128 (n,): ship over ground, gyro heading; NaN where rejected
     bt_depth: np.ndarray  # m
+    error: np.ndarray  # float32 (n, nc): error velocity, m/s
+    amp: np.ndarray  # uint8 (n, nc, beams) echo intensity, counts; (n, 0, 0) when the file has none
 
     def take(self, sel) -> PingBatch:
         """The pings `sel` (an index array or mask)."""
@@ -36,6 +38,8 @@ class PingBatch:
         """The batches `parts` one after the other."""
         if len(parts) == 1:
             return parts[0]
+        if len({p.amp.shape[1:] for p in parts}) > 1:  # some without echo intensity: none for all
+            parts = [replace(p, amp=np.zeros((p.utc.size, 0, 0), np.uint8)) for p in parts]
         return PingBatch(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(PingBatch)))
 
 
@@ -90,6 +94,8 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
         rmin, btd = _bt_ranges(pings.bt_range)
     code = edit_codes(vel, e, pings.correlation, pings.percent_good, rmin, attrs, cell_distance, edit)
     U = (e[..., 0] + 1j * e[..., 1]).astype(np.complex64)
+    amp = (np.asarray(pings.amplitude, np.uint8) if pings.amplitude is not None
+           else np.zeros((n, 0, 0), np.uint8))
     if pings.bt_velocity is not None:
         bv = pings.bt_velocity.astype(float)
         if bv.shape[1] == 4:
@@ -98,4 +104,5 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
             with np.errstate(invalid="ignore"):
                 ok &= ~(np.abs(be[:, 3]) > edit.bt_error_velocity_max)
             bt = np.where(ok, -(be[:, 0] + 1j * be[:, 1]), np.nan + 1j * np.nan)
-    return PingBatch(utc=utc, gyro=gyro, dh=dh, U=U, code=code, bt=bt, bt_depth=btd)
+    return PingBatch(utc=utc, gyro=gyro, dh=dh, U=U, code=code, bt=bt, bt_depth=btd,
+                     error=np.asarray(e[..., 3], np.float32), amp=amp)

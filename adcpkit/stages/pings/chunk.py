@@ -16,6 +16,7 @@ import numpy as np
 
 from adcpkit.stages.pings._helpers import NAT, NS, WIDE, PingAverageError, check_configuration, gap_warn_ns
 from adcpkit.stages.pings.accumulate import EnsembleAccumulator, GrowingArray, decimated_fixes
+from adcpkit.stages.pings.amplitude import BeamGeometry, ensemble_edits
 from adcpkit.stages.pings.attitude import GYRO_MAX_GAP_S, dh_at_pings, gyro_at_pings
 from adcpkit.stages.pings.batch import PingBatch, process_pings
 from adcpkit.stages.pings.clock import utc_from_pc_clock
@@ -87,7 +88,7 @@ class _ChunkAverager:
         step_ns = opts.stream_ns if opts.stream_ns > 0 else max(int(opts.ping_dt), NS)
         self.n_stream_planned = int(span_ns // step_ns) + self.n_ens_planned
         self.fixes_out = [GrowingArray(self.n_stream_planned) for _ in range(3)]
-        self.ref_attrs = self.edit = self.acc = self.cell_distance = None
+        self.ref_attrs = self.edit = self.acc = self.cell_distance = self.geom = None
         self.alignment = 0.0
         self.carry: list[PingBatch] = []
         self.carry_k: list[np.ndarray] = []
@@ -177,6 +178,7 @@ class _ChunkAverager:
         self.ref_attrs = dict(fp.attrs)
         self.edit = opts.edit.resolved(self.ref_attrs)
         self.cell_distance = fp.cell_distance
+        self.geom = BeamGeometry.from_attrs(self.ref_attrs, fp.cell_distance)
         self.alignment = (float(self.ref_attrs.get("heading_alignment", 0.0)) if opts.alignment is None
                       else float(opts.alignment))
         self.acc = EnsembleAccumulator(fp.n_cells, opts, self.edit, self.n_ens_planned, self.n_stream_planned)
@@ -268,11 +270,12 @@ class _ChunkAverager:
         k = np.concatenate(self.carry_k)
         self.carry, self.carry_k = [], []
         if final:
-            self.acc.add(b, k, self.cur_fix)
+            self.acc.add(ensemble_edits(b, k, self.edit, self.geom, self.cur_fix), k, self.cur_fix)
             return
         done = k < k[-1]
         if done.any():
-            self.acc.add(b.take(done), k[done], self.cur_fix)
+            self.acc.add(ensemble_edits(b.take(done), k[done], self.edit, self.geom, self.cur_fix), k[done],
+                         self.cur_fix)
         rest = ~done
         self.carry, self.carry_k = [b.take(rest)], [k[rest]]
 

@@ -1,8 +1,11 @@
 """Single-ping editing: the tests, their CODAS/UHDAS defaults and the per-ping, per-bin flags.
 
 Every ping-bin gets a code: 0 accepted, else 1 + the index in :data:`EDIT_TESTS` of the first
-test it fails. The tests of one ping are here (:func:`edit_codes`); the spike test needs the
-ensemble's pings and runs in :func:`adcpkit.stages.pings.accumulate.flag_spikes`.
+test it fails. The tests of one ping are here (:func:`edit_codes`); the tests that need the
+ensemble's pings run on each complete ensemble: the amplitude tests (UHDAS ``ampfilt``, the
+bottom found in the echo amplitude, the UHDAS weak-profile test, the CODAS wire test) in
+:mod:`adcpkit.stages.pings.amplitude`, then the spike test in
+:func:`adcpkit.stages.pings.accumulate.flag_spikes`.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ __all__ = ["EDIT_TESTS", "EDIT_DEFAULTS", "edit_defaults", "PingEditOptions", "e
 #: Names of the ping-editing tests, in the order they are applied; a rejected value is counted
 #: under the first test it fails.
 EDIT_TESTS = ("bad_value", "correlation", "percent_good", "error_velocity", "sidelobe",
-              "top_bins", "weak_profile", "spike")
+              "top_bins", "weak_profile", "amplitude", "bottom", "wire", "spike")
 
 #: CODAS/UHDAS-style single-ping editing defaults (units in :func:`average_pings`).
 #: ``correlation_min`` and ``error_velocity_max`` depend on the instrument family as in UHDAS
@@ -35,6 +38,13 @@ EDIT_DEFAULTS = {
     "reference_bins": (2, 20),
     "spike_max": 1.0,
     "bt_error_velocity_max": 0.5,
+    "weak_profile_method": "reference",
+    "amplitude_spike_max": 40.0,
+    "bottom_bump_min": 55.0,
+    "bottom_median_pings": 11,
+    "wire_error_velocity_max": 0.0,
+    "wire_bins": 20,
+    "wire_speed_max": 1.0,
 }
 
 
@@ -94,6 +104,34 @@ class PingEditOptions:
         median of that deviation, m/s (1.0).
     bt_error_velocity_max : float
         Largest absolute bottom-track error velocity, m/s (0.5).
+    weak_profile_method : {"reference", "uhdas"}
+        "reference" (default): the weak-profile test of each ping on the reference layer (above);
+        "uhdas": UHDAS's test per ensemble (pycurrents ``pingavg.weak_profile_edit``): a ping is
+        weak with fewer good bins than `weak_profile_percent` of the bins down to the median last
+        good bin above the bottom found in the amplitude, else down to the 90th percentile of
+        the pings' good-bin counts (good: not failing bad value, correlation, percent good,
+        error velocity or amplitude).
+    amplitude_spike_max : float
+        UHDAS ``ampfilt``: reject a bin (and the bins above and below it) where the echo
+        amplitude of a beam exceeds the mean of the neighbouring pings' by more than this,
+        counts (40; 0 disables).
+    bottom_bump_min : float
+        UHDAS ``bigtarget_ampthresh``: the bottom is the largest amplitude (spreading-loss
+        compensated) among the bins whose bump coefficient (regression on a Blackman window
+        widening with range) reaches this, counts (55; 0 disables); bins beyond
+        ``cos(beam angle)`` times its range, less a quarter of a cell plus pulse, are rejected.
+    bottom_median_pings : int
+        UHDAS ``bigtarget_mab_window``: running-median window over the ensemble's pings of each
+        beam's bottom bin, pings (11).
+    wire_error_velocity_max : float
+        CODAS ``wire_ecutoff``: on station, reject the bins (and their neighbours above and
+        below) of an ensemble whose mean error velocity reaches this in bins 1 to `wire_bins`
+        (a CTD wire in a beam), m/s (0: disabled, as CODAS starts it; its value is 0.12).
+    wire_bins : int
+        CODAS ``wire_lastbin``: the bins tested for the wire, bins (20).
+    wire_speed_max : float
+        Ship speed over ground below which an ensemble is on station for the wire test, m/s
+        (1.0).
     """
 
     correlation_min: float | None = None
@@ -105,16 +143,27 @@ class PingEditOptions:
     reference_bins: tuple[int, int] = EDIT_DEFAULTS["reference_bins"]
     spike_max: float = EDIT_DEFAULTS["spike_max"]
     bt_error_velocity_max: float = EDIT_DEFAULTS["bt_error_velocity_max"]
+    weak_profile_method: str = EDIT_DEFAULTS["weak_profile_method"]
+    amplitude_spike_max: float = EDIT_DEFAULTS["amplitude_spike_max"]
+    bottom_bump_min: float = EDIT_DEFAULTS["bottom_bump_min"]
+    bottom_median_pings: int = EDIT_DEFAULTS["bottom_median_pings"]
+    wire_error_velocity_max: float = EDIT_DEFAULTS["wire_error_velocity_max"]
+    wire_bins: int = EDIT_DEFAULTS["wire_bins"]
+    wire_speed_max: float = EDIT_DEFAULTS["wire_speed_max"]
 
     def __post_init__(self):
         # each threshold in its type (None: the family default of the two that have one)
         for name, typ in (("correlation_min", float), ("pg_min", float), ("error_velocity_max", float),
                           ("sidelobe", bool), ("top_bins", int), ("weak_profile_percent", float),
-                          ("spike_max", float), ("bt_error_velocity_max", float)):
+                          ("spike_max", float), ("bt_error_velocity_max", float),
+                          ("amplitude_spike_max", float), ("bottom_bump_min", float), ("bottom_median_pings", int),
+                          ("wire_error_velocity_max", float), ("wire_bins", int), ("wire_speed_max", float)):
             v = getattr(self, name)
             if v is not None or name not in ("correlation_min", "error_velocity_max"):
                 object.__setattr__(self, name, typ(v))
         object.__setattr__(self, "reference_bins", tuple(int(x) for x in self.reference_bins))
+        if self.weak_profile_method not in ("reference", "uhdas"):
+            raise ValueError(f"weak_profile_method must be 'reference' or 'uhdas'; found {self.weak_profile_method!r}")
 
     def resolved(self, attrs: dict) -> PingEditOptions:
         """These options with the family defaults (:func:`edit_defaults`) of the instrument of
@@ -152,8 +201,8 @@ def beam_min(x: np.ndarray) -> np.ndarray:
 
 def edit_codes(vel: np.ndarray, earth: np.ndarray, correlation, percent_good, bt_range_min, attrs: dict,
                cell_distance: np.ndarray, edit: PingEditOptions) -> np.ndarray:
-    """The edit code of every ping-bin from the tests of single pings (all of :data:`EDIT_TESTS`
-    but the spike test).
+    """The edit code of every ping-bin from the tests of single pings (:data:`EDIT_TESTS` up to
+    ``weak_profile``; the others need the ensemble's pings).
 
     Parameters
     ----------
@@ -202,6 +251,8 @@ def edit_codes(vel: np.ndarray, earth: np.ndarray, correlation, percent_good, bt
         top = np.zeros(nc, bool)
         top[:int(edit.top_bins)] = True
         flag(np.broadcast_to(top, (n, nc)), "top_bins")
+    if edit.weak_profile_method != "reference":
+        return code  # the UHDAS weak-profile test runs per ensemble (adcpkit.stages.pings.amplitude)
     # weak profile: too few good bins in the reference layer
     r0, r1 = edit.reference_bins
     ref = slice(r0 - 1, min(r1, nc))

@@ -121,8 +121,8 @@ class UhdasPingFile:
         jj = j[keep]
         u, p = utc[jj], pc[jj]
         p = np.where(u == NAT, NAT, p)  # no fit: no time (dropped as pings without a clock)
-        with np.errstate(invalid="ignore"):
-            offset = np.where((u != NAT) & (p != NAT), (p - u) / 1e9, np.nan)
+        # the offset is recorded, not used; pings without a time (NaT) need none
+        offset = np.where((u != NAT) & (p != NAT), (p - u) / 1e9, 0.0)
         return replace(fp, path=self.path, arrays=fp.arrays.take(keep), pc=p,
                        ensemble_number=fp.ensemble_number[keep], nav_offset=offset, nav_fixes=None,
                        n_bad=fp.n_bad + int((~keep).sum()), offset_source=_OFFSET_SOURCE)
