@@ -420,3 +420,284 @@ def test_vmdas_reader_helpers_are_public_and_old_names_work(raw_short):
     st = vmdas.nmea_streams(vmdas.open_nmea(logs))
     assert {"hdt", "attitude", "padcp"} <= set(st) and np.all(np.diff(st["hdt"][0]) > 0)
     np.testing.assert_allclose(vmdas.unwrap_lon([179.5, -179.5, np.nan, -178.0]), [179.5, 180.5, np.nan, 182.0])
+
+# ---------------------------------------------------------------------------------------------
+# UHDAS cruise directories (issue 22): average_pings on a cruise directory, its CLI, run
+# configuration and notebook 00; the amplitude edits of both raw paths
+
+
+@pytest.fixture(scope="module")
+def uhdas_day(tmp_path_factory):
+    """One day of the ``modern`` preset (seed 2, the cruise of ``raw_day``) as a UHDAS cruise
+    directory with the default clock faults of adcpkit.simulate.uhdas (PC clock 1 s fast,
+    100 ppm drift, NTP steps every 6 h, +25 s at 9 h; monotonic clock 40 ppm fast), echo
+    intensity with interference and a wire on station, averaged with the default editing."""
+    from adcpkit.simulate.uhdas import write_uhdas_cruise
+
+    root = tmp_path_factory.mktemp("uhdasday") / "sm2024"
+    files, truth = write_uhdas_cruise(root, "modern", 2, duration_days=1.0, n_bins=40)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ping = average_pings(root, instrument="os75", progress=False)
+    return root, truth, ping
+
+
+def test_uhdas_directory_average_then_calibrate_recovers_truth(uhdas_day):
+    """A UHDAS directory through average_pings and calibrate: A and φ (+β) within 3 SE of the
+    truth (the SEs are the chain's own, as in the VmDas test above), the ping times from UHDAS's
+    clock fit (the PC clock was up to 28 s off UTC), the devices named."""
+    _, truth, ping = uhdas_day
+    res = _calibrate(ping)
+    assert abs(res.amplitude - truth.attrs["amplitude"]) < 3 * res.amplitude_se
+    assert abs(res.phase_deg - truth.attrs["phase_deg"]) < 3 * res.phase_se_deg
+    assert res.phase_se_deg < 0.3
+    a = ping.attrs
+    assert a["source_program"] == "UHDAS (single pings)" and a["instrument"].startswith("os75")
+    assert (a["uhdas_position_device"], a["uhdas_heading_device"], a["uhdas_attitude_device"]) == (
+        "gpsnav:gps", "gyro:hdg", "posmv:pmv")
+    assert a["uhdas_pc_minus_utc_max_s"] > 20 and a["pc_clock_offset_source"].startswith("UHDAS clock")
+    assert a["gyro_source"] == "NMEA HDT interpolated to the pings" and a["n_pings_used"] == truth.sizes["ping"]
+    # every ensemble ends on a true ping time (to the fit's ~0.1 s)
+    tt = truth["ping_time"].values
+    i = np.clip(np.searchsorted(tt, ping["time"].values), 1, tt.size - 1)
+    near = np.minimum(np.abs(tt[i] - ping["time"].values), np.abs(tt[i - 1] - ping["time"].values))
+    assert near.max() < np.timedelta64(200, "ms")
+
+
+def test_uhdas_amplitude_edits_fire_where_the_faults_are(uhdas_day):
+    """With echo intensity the amplitude spike test catches the simulated interference (about as
+    many ping-bins as the simulator corrupted, with their neighbours), the bottom test agrees with
+    bottom track's side-lobe test (it finds few bins the BT test left), and nothing is counted
+    twice."""
+    _, truth, ping = uhdas_day
+    nc = ping.sizes["depth_cell"]
+    total = ping["n_accepted"] + sum(ping[f"n_rejected_{t}"] for t in EDIT_TESTS)
+    np.testing.assert_array_equal(total.values, ping["n_pings"].values * nc)
+    n_amp = int(ping["n_rejected_amplitude"].sum())
+    n_int = truth.attrs["n_interference_pings"]
+    assert n_int > 50 and 2 * n_int < n_amp < 12 * n_int  # 2-5 bins each, slid one bin up and down
+    assert int(ping["n_rejected_bottom"].sum()) < 0.2 * int(ping["n_rejected_sidelobe"].sum())
+    assert ping.attrs["ping_edit_amplitude_spike_max"] == 40.0 and ping.attrs["ping_edit_bottom_bump_min"] == 55.0
+
+
+def test_uhdas_wire_test_on_station(uhdas_day):
+    """The CODAS wire test (off by default, as CODAS starts it): on station the simulated wire in
+    beam 1's upper bins biases the error velocity; with wire_error_velocity_max=0.12 the bins are
+    rejected on station only, and the on-station reference-layer velocity moves towards the
+    truth."""
+    root, truth, ping = uhdas_day
+    assert int(ping["n_rejected_wire"].sum()) == 0 and truth.attrs["n_wire_pings"] > 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        wired = average_pings(root, progress=False, wire_error_velocity_max=0.12)
+    n = wired["n_rejected_wire"].values
+    assert n.sum() > 0
+    speed = np.hypot(np.diff(wired["lon"].values) * 111e3 * np.cos(np.deg2rad(wired["lat"].values[1:])),
+                     np.diff(wired["lat"].values) * 111e3) / 300.0
+    assert (speed[n[1:] > 0] < 1.5).all()
+
+
+def _batch(n, nc, amp, k_ens=None, error=None):
+    from adcpkit.stages.pings.batch import PingBatch
+
+    return PingBatch(utc=np.arange(n, dtype=np.int64) * 2 * 10**9, gyro=np.zeros(n), dh=np.full(n, np.nan),
+                     U=np.zeros((n, nc), np.complex64), code=np.zeros((n, nc), np.int8),
+                     bt=np.full(n, np.nan + 0j), bt_depth=np.full(n, np.nan),
+                     error=np.zeros((n, nc), np.float32) if error is None else error.astype(np.float32),
+                     amp=amp.astype(np.uint8))
+
+
+def test_amplitude_spike_test_unbiased_on_pure_noise():
+    """On pure noise (amplitude noise of 4 counts, no spikes) the 40-count test rejects nothing,
+    so it cannot bias the velocity mean; injected spikes of 45-90 counts are all found, with their
+    depth neighbours, and nothing else."""
+    from adcpkit.stages.pings.amplitude import amplitude_spikes
+
+    rng = np.random.default_rng(0)
+    n, nc = 600, 40
+    amp = np.clip(150 - 2 * np.arange(nc)[None, :, None] + rng.normal(0, 4, (n, nc, 4)), 0, 255).astype(np.uint8)
+    k = np.arange(n) // 150
+    mask, _ = amplitude_spikes(amp, k, 40.0)
+    assert not mask.any()
+    hits = [(rng.integers(n), rng.integers(1, nc - 1), rng.integers(4)) for _ in range(30)]
+    spiky = amp.astype(int)
+    for i, j, b in hits:
+        spiky[i, j, b] += rng.uniform(50, 90)
+    mask, clean = amplitude_spikes(np.clip(spiky, 0, 255).astype(np.uint8), k, 40.0)
+    want = np.zeros((n, nc), bool)
+    for i, j, _ in hits:
+        want[i, max(j - 1, 0):j + 2] = True
+    np.testing.assert_array_equal(mask, want)
+    assert np.abs(clean.astype(int) - amp.astype(int)).max() < 20  # spikes replaced by the neighbours
+
+
+def _bump_reference(ampq, d, beam_angle):
+    """The bump coefficient from its definition, loop by loop (a second implementation)."""
+    n, nc, nb = ampq.shape
+    out = np.zeros(ampq.shape)
+    hw = [max(1, int(round((1 - np.cos(np.deg2rad(beam_angle))) * x + 1))) for x in d]
+    for j in range(hw[0], nc):
+        h = hw[j]
+        if j - h < 0:
+            continue
+        x = np.linspace(-1, 1, 2 * h + 1) * np.pi
+        w_full = 0.42 + 0.5 * np.cos(x) + 0.08 * np.cos(2 * x)
+        for i in range(n):
+            for b in range(nb):
+                ys, ws = [], []
+                for jj in range(j - h, min(j + h + 1, nc)):
+                    ys.append(ampq[i, jj, b])
+                    ws.append(w_full[jj - (j - h)])
+                ys, ws = np.array(ys), np.array(ws)
+                if len(ys) > 1:  # covariance over variance of the window
+                    out[i, j, b] = np.mean((ws - ws.mean()) * (ys - ys.mean())) / np.mean((ws - ws.mean()) ** 2)
+    return out
+
+
+def test_bump_coefficient_two_implementations():
+    from adcpkit.stages.pings.amplitude import bump_coefficient
+
+    rng = np.random.default_rng(1)
+    ampq = rng.normal(100, 10, (3, 30, 4))
+    d = 2.7 + np.arange(30)
+    for angle in (20.0, 30.0):
+        np.testing.assert_allclose(bump_coefficient(ampq, d, angle), _bump_reference(ampq, d, angle), atol=1e-9)
+
+
+@pytest.mark.parametrize("beam_angle,bin_m,bin1", [(30.0, 16.0, 20.0), (20.0, 8.0, 12.0), (30.0, 5.0, 13.7)])
+def test_bottom_from_amplitude_against_the_side_lobe_limit(beam_angle, bin_m, bin1):
+    """The bottom found in the amplitude, for an echo of another form than the simulator's
+    Blackman bump: the side-lobe return rising linearly by 40 counts from depth·cos θ to the
+    bottom, a Gaussian main return of 80 counts (σ 0.6 bin) at the bottom, over an exponentially
+    decaying water column, noise of 3 counts; 40 depths across the profile, 40 pings each. Found in
+    at least 90 % of the pings at every depth (worst 92.5 %, 5-m bins), and the last good bin is
+    within -2..+1 bins of the strict side-lobe limit (the deepest bin whose lower edge is above
+    depth·cos θ): UHDAS's margin of a quarter cell plus pulse keeps at most one bin more than the
+    strict limit. (A bottom echo without the side-lobe rise, a bare narrow peak, is missed at long
+    range: the detector's window widens with range as the side-lobe rise does.)"""
+    from adcpkit.stages.pings.amplitude import BeamGeometry, bottom_last_good_bin
+
+    rng = np.random.default_rng(2)
+    nc, n = 60, 40
+    dist = bin1 + bin_m * np.arange(nc)
+    geom = BeamGeometry(beam_angle, bin1 / bin_m, 0.5)
+    cosb = np.cos(np.deg2rad(beam_angle))
+    for depth in np.linspace(dist[10], dist[-3], 40):
+        water = 170 - 44.4 * np.log10(dist / bin_m) - 25 * (1 - np.exp(-dist / 400.0))
+        ramp = 40 * np.clip((dist - depth * cosb) / (depth * (1 - cosb)), 0, 1)
+        bottom = ramp + 80 * np.exp(-0.5 * ((dist - depth) / (0.6 * bin_m)) ** 2)
+        amp = np.where(dist[:, None] > depth + bin_m, 60.0, water[:, None] + bottom[:, None])
+        amp = np.clip(amp[None] + rng.normal(0, 3, (n, nc, 4)), 0, 255).astype(np.uint8)
+        lgb = bottom_last_good_bin(amp, np.zeros(n, np.int64), geom, 55.0)
+        true_lgb = int(np.flatnonzero(dist + 0.5 * bin_m <= depth * cosb).max())
+        found = lgb >= 0
+        assert found.mean() >= 0.9, (depth, found.mean())
+        assert (lgb[found] - true_lgb).min() >= -2 and (lgb[found] - true_lgb).max() <= 1, depth
+
+
+def test_bottom_from_amplitude_on_the_real_ocean_surveyor_file():
+    """The real OS75 ENR (../shared/data/vmdas02_os.ENR) has bottom track and echo intensity: the
+    last good bin from the amplitude agrees with the one from the bottom-track range (range·cos θ
+    less half a cell) to -2..+4 bins, median +1 (the amplitude's bottom is its strongest bin, a
+    little deeper than the first return bottom track ranges to); found in 88 % of the pings."""
+    from _shared_data import shared
+
+    from adcpkit.io.pd0 import read_pd0
+    from adcpkit.stages.pings.amplitude import BeamGeometry, amplitude_spikes, bottom_last_good_bin
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        ds = read_pd0(shared("vmdas02_os.ENR"))
+    amp = ds["echo_intensity"].transpose("time", "depth_cell", "beam").values
+    geom = BeamGeometry.from_attrs(ds.attrs, ds["cell_distance"].values)
+    assert geom.ocean_surveyor and geom.beam_angle == 30.0
+    k = ds["time"].values.astype("datetime64[ns]").astype(np.int64) // (300 * 10**9)
+    _, clean = amplitude_spikes(amp, k, 40.0)
+    lgb = bottom_last_good_bin(clean, k, geom, 55.0)
+    rmin = np.nanmin(ds["bt_range"].values, axis=1)
+    d0, cell = ds["cell_distance"].values, ds.attrs["cell_size"]
+    bt = np.array([np.flatnonzero(d0 + 0.5 * cell <= r * np.cos(np.deg2rad(30.0))).max() for r in rmin])
+    ok = lgb >= 0
+    assert ok.mean() > 0.85
+    diff = lgb[ok] - bt[ok]
+    assert np.median(diff) <= 1 and diff.min() >= -3 and diff.max() <= 4
+
+
+def test_uhdas_weak_profile_method():
+    """UHDAS's weak-profile test: a ping with fewer good bins than 30 % of the bins down to the
+    ensemble's typical profile depth is weak; the others are not."""
+    from dataclasses import replace
+
+    from adcpkit.stages.pings.amplitude import ensemble_edits
+    from adcpkit.stages.pings.editing import PingEditOptions, edit_code
+
+    n, nc = 50, 30
+    b = _batch(n, nc, np.zeros((n, 0, 0)))
+    code = b.code.copy()
+    code[:, 20:] = edit_code("bad_value")  # the profile reaches bin 20
+    code[7, 4:] = edit_code("correlation")  # a weak ping: 4 good bins of 20
+    b = replace(b, code=code)
+    out = ensemble_edits(b, np.zeros(n, np.int64), PingEditOptions(weak_profile_method="uhdas"), None)
+    weak = (out.code == edit_code("weak_profile")).any(axis=1)
+    assert list(np.flatnonzero(weak)) == [7]
+    ref = ensemble_edits(b, np.zeros(n, np.int64), PingEditOptions(), None)
+    assert not (ref.code == edit_code("weak_profile")).any()  # the reference method runs per ping
+
+
+def test_wire_test_units():
+    """The wire test: an on-station ensemble (fixes at one place) with a mean error velocity of
+    0.2 m/s in bins 3-5 loses bins 2-6; the same ensemble underway (2 m/s) loses nothing."""
+    from adcpkit.stages.pings.amplitude import ensemble_edits
+    from adcpkit.stages.pings.editing import PingEditOptions, edit_code
+
+    n, nc = 100, 30
+    err = np.zeros((n, nc))
+    err[:, 2:5] = 0.2
+    b = _batch(n, nc, np.zeros((n, 0, 0)), error=err)
+    opts = PingEditOptions(wire_error_velocity_max=0.12, amplitude_spike_max=0, bottom_bump_min=0)
+    t = np.arange(-10, 300, 1, dtype=np.int64) * 10**9
+    still = (t, np.full(t.size, -150.0), np.full(t.size, 20.0))
+    moving = (t, -150.0 + 2.0 * (t / 1e9) / 104600.0, np.full(t.size, 20.0))
+    k = np.zeros(n, np.int64)
+    on = ensemble_edits(b, k, opts, None, still)
+    assert ((on.code == edit_code("wire")).all(axis=0) == np.isin(np.arange(nc), [1, 2, 3, 4, 5])).all()
+    off = ensemble_edits(b, k, opts, None, moving)
+    assert not (off.code == edit_code("wire")).any()
+
+
+def test_cli_average_uhdas_directory(tmp_path, capsys):
+    """`adcpkit average CRUISE_DIR --instrument os75` on the shipped UHDAS sample; a folder that
+    is not a cruise directory, or --device for VmDas files, is a one-line usage error."""
+    from adcpkit.io.inputs import raw_files
+    from adcpkit.ui.cli import main
+
+    (cruise_dir,) = raw_files("sample:uhdas")
+    out = tmp_path / "uhdas.nc"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        assert main(["average", str(cruise_dir), "--instrument", "os75", "--device", "attitude=posmv",
+                     "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "UHDAS os75: positions gpsnav:gps, gyro gyro:hdg, attitude posmv:pmv" in text
+    ds = adcpkit.open_cruise(out)
+    assert ds.sizes["time"] == 36 and ds.attrs["uhdas_log_source"] == "rbin"
+    assert main(["average", str(tmp_path), "--out", str(tmp_path / "x.nc")]) == 2
+    assert "not a UHDAS cruise directory" in capsys.readouterr().err
+    assert main(["average", str(cruise_dir), "--instrument", "wh300", "--out", str(tmp_path / "y.nc")]) == 2
+    assert "no raw/wh300" in capsys.readouterr().err
+
+
+def test_run_configuration_and_notebook_00_on_a_uhdas_directory(tmp_path):
+    """A run configuration with raw_files: CRUISE_DIR and raw_parameters: {instrument: os75} runs
+    notebook 00 on the UHDAS sample and hands the averaged cruise to the chain."""
+    from adcpkit.chain.runner import RAW_NOTEBOOK, run_chain
+    from adcpkit.io.inputs import raw_files
+
+    (cruise_dir,) = raw_files("sample:uhdas")
+    summary = run_chain({"raw_files": str(cruise_dir), "cruise_id": "uhdassample", "runs_dir": str(tmp_path),
+                         "notebooks": [], "raw_parameters": {"instrument": "os75", "devices": {"heading": "gyro"}}})
+    out = tmp_path / "uhdassample.pings" / "data" / "cruise_pings.nc"
+    assert summary["run_dir"] == str(tmp_path / "uhdassample") and out.exists()
+    assert (tmp_path / "uhdassample.pings" / "notebooks" / f"{RAW_NOTEBOOK}.ipynb").exists()
+    ds = adcpkit.open_cruise(out)
+    assert ds.sizes["time"] == 36 and ds.attrs["uhdas_instrument"] == "os75"

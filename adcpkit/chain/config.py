@@ -215,7 +215,12 @@ HISTORY_NOTEBOOK = "06_calibration_history"
 NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
     RAW_NOTEBOOK: {
         "raw": Param("sample:raw", (str, list), "raw single pings with their logs: a folder, a glob, a list of "
-                                                "ENR/N1R/N2R paths, or sample:raw (set by the runner from raw_files)"),
+                                                "ENR/N1R/N2R paths, a UHDAS cruise directory, sample:raw or "
+                                                "sample:uhdas (set by the runner from raw_files)"),
+        "instrument": Param("", str, "UHDAS: the ADCP's folder under raw/ (e.g. os75); VmDas: the sonar name; "
+                                     "empty: from the files"),
+        "devices": Param({}, dict, "UHDAS: the device of each role, e.g. {attitude: posmv, heading: gyro}; "
+                                   "empty: found from what is present"),
         "ensemble_seconds": Param(300.0, Range(float, 10.0, 7200.0), "ensemble length, s"),
         "heading": Param("attitude", frozenset({"attitude", "gyro"}),
                          "per-ping accurate heading (attitude) or gyro only (ensemble-level correction)"),
@@ -379,7 +384,8 @@ _FIGURE_FORMATS = frozenset({"png", "pdf", "svg"})
 #: :func:`adcpkit.chain.runner.prepare_raw_config`, which runs notebook 00 and sets ``cruise``).
 RAW_CONFIG_KEYS: dict[str, ConfigKey] = {
     "raw_files": ConfigKey((str, list), None, "raw single pings with their logs instead of cruise: a "
-                                              "folder, a glob, a list of ENR/N1R/N2R paths, or sample:raw"),
+                                              "folder, a glob, a list of ENR/N1R/N2R paths, a UHDAS cruise "
+                                              "directory, sample:raw or sample:uhdas"),
     "raw_parameters": ConfigKey(dict, {}, f"parameters of notebooks/{RAW_NOTEBOOK}"),
 }
 

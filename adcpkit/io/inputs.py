@@ -2,8 +2,10 @@
 
 A cruise is the path of a cruise netCDF file or ``sample:<name>`` (a sample cruise shipped
 with adcpkit, :data:`adcpkit.io.sample.SAMPLES`). Raw single pings with their logs are
-``sample:raw`` (the raw sample set in ``data/sample/raw``), a folder (its ENR/ENS/ENX and
-N1R/N2R/NMEA files, ``.gz`` allowed), a glob pattern, a file, or a list of any of these.
+``sample:raw`` (the raw sample set in ``data/sample/raw``), ``sample:uhdas`` (the UHDAS sample
+cruise directory there), a UHDAS cruise directory (a folder with ``raw/<instrument>/*.raw``: the
+directory itself), a folder (its ENR/ENS/ENX and N1R/N2R/NMEA files, ``.gz`` allowed), a glob
+pattern, a file, or a list of any of these.
 :func:`resolve_input` turns either into the files it names; the run configuration, the notebook
 stages, the command line and the run folder's provenance all read their input with it.
 
@@ -19,12 +21,14 @@ from pathlib import Path
 from adcpkit.io.sample import SAMPLES, sample_dir, sample_path
 
 __all__ = ["resolve_input", "InputFiles", "raw_files", "sample_name", "sample_source", "cruise_id_of",
-           "SAMPLE_PREFIX", "RAW_SAMPLE", "RAW_EXTENSIONS"]
+           "SAMPLE_PREFIX", "RAW_SAMPLE", "UHDAS_SAMPLE", "RAW_EXTENSIONS", "looks_like_uhdas_dir"]
 
 #: Prefix of a sample input: ``sample:p10``, ``sample:modern``, ``sample:raw``.
 SAMPLE_PREFIX = "sample:"
 #: Stem of the raw-ping sample set in ``data/sample/raw`` (``raw_files("sample:raw")``).
 RAW_SAMPLE = "modern_pings"
+#: Folder of the UHDAS sample cruise directory in ``data/sample/raw`` (``sample:uhdas``).
+UHDAS_SAMPLE = "uhdas_modern"
 #: File endings of raw pings and their logs (compared lower-case).
 RAW_EXTENSIONS = (".enr", ".ens", ".enx", ".n1r", ".n2r", ".n1r.gz", ".n2r.gz", ".nmea", ".nmea.gz")
 
@@ -105,7 +109,8 @@ def resolve_input(source, *, kind: str = "cruise", base: str | os.PathLike | Non
         raise ValueError(f"kind must be 'cruise' or 'raw'; found {kind!r}")
     if kind == "raw":
         files = raw_files(_absolute(source, base))
-        return InputFiles("raw", tuple(files), "raw" if sample_name(source) == "raw" else None)
+        name = sample_name(source)
+        return InputFiles("raw", tuple(files), name if name in ("raw", "uhdas") else None)
     if isinstance(source, (list, tuple)):
         raise ValueError(f"a cruise is one netCDF path or sample:<name>; found a list {source!r}")
     name = sample_name(source)
@@ -131,15 +136,27 @@ def _absolute(source, base):
     return str((Path(base) / path).resolve())
 
 
+def looks_like_uhdas_dir(path) -> bool:
+    """True for a folder with ``raw/<instrument>/*.raw`` (or ``.raw.gz``): a UHDAS cruise
+    directory (standard library only)."""
+    raw = Path(os.fspath(path)) / "raw"
+    if not raw.is_dir():
+        return False
+    return any(d.is_dir() and any(f.name.lower().endswith((".raw", ".raw.gz")) for f in d.iterdir())
+               for d in raw.iterdir())
+
+
 def raw_files(source) -> list[Path]:
     """The raw files of a cruise: ``"sample:raw"`` (the sample set shipped in ``data/sample/raw``),
-    a folder (its ENR/ENS/ENX and N1R/N2R/NMEA files, ``.gz`` allowed), a glob pattern, or a list
-    of any of these.
+    ``"sample:uhdas"`` or a UHDAS cruise directory (the directory itself, one entry), a folder
+    (its ENR/ENS/ENX and N1R/N2R/NMEA files, ``.gz`` allowed), a glob pattern, or a list of any
+    of these.
 
     Parameters
     ----------
     source : str, path-like or list of them
-        ``"sample:raw"``, a folder, a glob pattern or a file.
+        ``"sample:raw"``, ``"sample:uhdas"``, a UHDAS cruise directory, a folder, a glob pattern
+        or a file.
 
     Returns
     -------
@@ -150,6 +167,12 @@ def raw_files(source) -> list[Path]:
         return sorted({p for s in source for p in raw_files(s)})
     text = os.fspath(source)
     if Path(text).is_file():
+        return [Path(text)]
+    if text == sample_source("uhdas"):
+        text = str(sample_dir() / "raw" / UHDAS_SAMPLE)
+        if not looks_like_uhdas_dir(text):
+            raise FileNotFoundError(f"the UHDAS sample {text} is missing (a partial checkout?)")
+    if Path(text).is_dir() and looks_like_uhdas_dir(text):
         return [Path(text)]
     if text == sample_source("raw"):
         folder, pattern = sample_dir() / "raw", f"{RAW_SAMPLE}_*"

@@ -207,10 +207,19 @@ class _Writer:
         self.out: dict[str, list[Path]] = {}
 
     def _path(self, key: str, rel: str) -> Path:
-        p = check_writable(self.root / rel, self.overwrite)
+        p = check_writable(self.root / (rel + (".gz" if self.compress else "")), self.overwrite)
         p.parent.mkdir(parents=True, exist_ok=True)
         self.out.setdefault(key, []).append(p)
         return p
+
+    def write(self, p: Path, blob: bytes) -> None:
+        """Write `blob` to `p` (gzip-compressed, reproducibly, for ``.gz``)."""
+        if p.suffix == ".gz":
+            with open(p, "wb") as raw_fh, gzip.GzipFile(filename=p.with_suffix("").name, mode="wb",
+                                                          fileobj=raw_fh, mtime=0, compresslevel=9) as gz:
+                gz.write(blob)
+        else:
+            p.write_bytes(blob)
 
     def stamps(self, t_rx: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u_dday, m_dday) of records received at `t_rx` in files `k`, rounded as ``%.7f``."""
@@ -233,14 +242,7 @@ class _Writer:
             sel = np.flatnonzero(keep & (k == f))
             groups[int(f)] = sel
             lines = "".join(f"$UNIXD,{u[i]:.7f},{m[i]:.7f}\n{sentences[i]}\n" for i in sel).encode("ascii")
-            name = f"raw/{device}/{self.files.bases[f]}.{ext}" + (".gz" if self.compress else "")
-            p = self._path(device, name)
-            if self.compress:
-                with open(p, "wb") as raw_fh, gzip.GzipFile(filename=p.with_suffix("").name, mode="wb",
-                                                              fileobj=raw_fh, mtime=0, compresslevel=9) as gz:
-                    gz.write(lines)
-            else:
-                p.write_bytes(lines)
+            self.write(self._path(device, f"raw/{device}/{self.files.bases[f]}.{ext}"), lines)
         return groups, u, m
 
     def rbin_file(self, device: str, msg: str, groups: dict, cols: dict) -> None:
@@ -288,7 +290,7 @@ def _write_pings(w: _Writer, sim: SimulatedPings, latency_s: float) -> dict:
         nb = np.array([len(b) for b in blobs], float)
         off = np.r_[0.0, np.cumsum(nb)[:-1]]
         base = w.files.bases[f]
-        w._path("raw", f"raw/{w.instrument}/{base}.raw").write_bytes(b"".join(blobs))
+        w.write(w._path("raw", f"raw/{w.instrument}/{base}.raw"), b"".join(blobs))
         inst_dday = _dday(inst_clock[sel], w.files.years[f])
         rec = np.column_stack([_dday(w.clock.pc_ns(t_rx[sel]), w.files.years[f]), off, nb,
                                sim.ensemble_number[sel].astype(float), inst_dday,
@@ -297,7 +299,7 @@ def _write_pings(w: _Writer, sim: SimulatedPings, latency_s: float) -> dict:
                       name="ser_bin_log", dtype_line="little")
         if w.text_index:
             text = "".join(f"{r[0]:.7f} {int(r[1])} {int(r[2])} {int(r[3])} {r[4]:.7f} {r[5]:.7f}\n" for r in rec)
-            w._path("raw_log", f"raw/{w.instrument}/{base}.raw.log").write_text(text)
+            w.write(w._path("raw_log", f"raw/{w.instrument}/{base}.raw.log"), text.encode("ascii"))
     return {"ping_time": sim.utc[keep], "ping_pc_time": w.clock.pc_ns(t_rx)[keep],
             "ping_ensemble_number": sim.ensemble_number[keep]}
 
@@ -374,7 +376,7 @@ def write_uhdas_cruise(directory: str | os.PathLike, preset: str = "modern", see
                        monotonic_rate_ppm: float = 40.0, monotonic_wander_s: float = 0.02,
                        reboot_hours: float | None = None, reboot_gap_s: float = 300.0,
                        ping_latency_s: float = 0.15, gps_latency_s: float = 0.1, rbin: bool = True,
-                       text_index: bool = True, compress_logs: bool = False, echo: bool = True,
+                       text_index: bool = True, compress: bool = False, echo: bool = True,
                        overwrite: bool = False, **raw_options) -> tuple[dict[str, list[Path]], xr.Dataset]:
     """Simulate a cruise as a UHDAS cruise directory (module docstring).
 
@@ -409,8 +411,9 @@ def write_uhdas_cruise(directory: str | os.PathLike, preset: str = "modern", see
         Write ``rbin/`` (default True; False: text logs only).
     text_index : bool, keyword-only
         Write the text ``.raw.log`` beside ``.raw.log.bin`` (default True).
-    compress_logs : bool, keyword-only
-        Write the text logs gzip-compressed (``.gps.gz``; reproducible), default False.
+    compress : bool, keyword-only
+        Write every file gzip-compressed (``.raw.gz``, ``.gps.gz``, ``.rbin.gz``, ...; as an
+        archive may keep them, and the reader takes them; reproducible), default False.
     echo : bool, keyword-only
         Echo intensity with the bottom, interference and a wire on station (default True).
     overwrite : bool, keyword-only
@@ -441,7 +444,7 @@ def write_uhdas_cruise(directory: str | os.PathLike, preset: str = "modern", see
                         monotonic_rate_ppm, monotonic_wander_s, reboot)
         files = _plan_files(clock, int(sim.utc[-1]) + 5 * _NS, prefix, file_hours)
         w = _Writer(sim, root, clock, files, instrument=instrument, rbin=rbin, text_index=text_index,
-                    compress=compress_logs, overwrite=overwrite)
+                    compress=compress, overwrite=overwrite)
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 23]).generate_state(1)[0])
         state["truth"] = _write_pings(w, sim, ping_latency_s)
         _write_gps(w, sim, rng, gps_latency_s)

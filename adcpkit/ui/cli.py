@@ -372,9 +372,42 @@ def _history(args) -> int:
     return 0
 
 
-@subcommand("average", "average raw pings (VmDas ENR with N1R/N2R logs) to a cruise netCDF of ensembles",
-            arg("paths", nargs="+", type=input_path("an ENR file or an NMEA log"),
-                help="ENR files and their .N1R/.N2R (or plain NMEA) logs, any order"),
+def _raw_input(text: str) -> Path:
+    """An argparse ``type`` for ``average``: a UHDAS cruise directory, or an ENR file or log."""
+    from adcpkit.io.inputs import looks_like_uhdas_dir
+
+    if Path(text).is_dir():
+        if looks_like_uhdas_dir(text):
+            return Path(text)
+        raise argparse.ArgumentTypeError(f"{text} is a folder but not a UHDAS cruise directory (no "
+                                         "raw/<instrument>/*.raw); give ENR files and their logs instead")
+    return input_path("an ENR file, an NMEA log or a UHDAS cruise directory")(text)
+
+
+def _devices(items: list[str] | None) -> dict | None:
+    """``--device role=name`` items as the ``devices`` mapping of :func:`average_pings`."""
+    if not items:
+        return None
+    out = {}
+    for item in items:
+        role, sep, name = item.partition("=")
+        if not sep or not role or not name:
+            raise UsageError(f"--device expects role=device (e.g. attitude=posmv); found {item!r}")
+        out[role] = name
+    return out
+
+
+@subcommand("average", "average raw pings (VmDas ENR with N1R/N2R logs, or a UHDAS cruise directory) to a "
+            "cruise netCDF of ensembles",
+            arg("paths", nargs="+", type=_raw_input,
+                help="ENR files and their .N1R/.N2R (or plain NMEA) logs, any order; or one UHDAS cruise "
+                     "directory (raw/<instrument>/*.raw with its rbin/ or text logs)"),
+            arg("--instrument", default=None,
+                help="UHDAS: the ADCP's folder under raw/ (e.g. os75; default: the only one); VmDas: the "
+                     "sonar name (default from the files)"),
+            arg("--device", action="append", metavar="ROLE=DEVICE",
+                help="UHDAS: the device of a role (position, heading, attitude), e.g. --device "
+                     "attitude=posmv or --device heading=gyro2; repeatable; 'none' for none"),
             arg("--ensemble-seconds", type=float, default=300.0, help="ensemble length, s (default 300)"),
             arg("--heading", default="attitude", choices=("attitude", "gyro"),
                 help="per-ping accurate heading (default attitude) or gyro only (ensemble-level correction)"),
@@ -408,15 +441,25 @@ def _average(args) -> int:
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise UsageError(f"{out} exists; give --overwrite to replace it")
+    devices = _devices(args.device)
+    if devices is not None and not (len(args.paths) == 1 and args.paths[0].is_dir()):
+        raise UsageError("--device is for a UHDAS cruise directory; VmDas files name their logs")
     ds = average_pings(*args.paths, ensemble_seconds=args.ensemble_seconds, heading=args.heading,
                        progress=False if args.no_progress else None, cruise_id=args.cruise_id,
                        stream_seconds=args.stream_seconds, log_workers=args.log_workers,
-                       workers=args.workers, scheduler=args.scheduler, n_chunks=args.n_chunks)
+                       workers=args.workers, scheduler=args.scheduler, n_chunks=args.n_chunks,
+                       instrument=args.instrument, devices=devices)
     path = save_cruise(ds, out, overwrite=args.overwrite)
     print(f"{ds.sizes['time']} ensembles of {args.ensemble_seconds:g} s from {ds.attrs['n_pings_used']} "
           f"pings ({ds.attrs['n_duplicate_pings']} duplicated, {ds.attrs['n_damaged_pings']} damaged "
           f"dropped; {ds.attrs['n_gaps']} time gap(s)); heading correction at the "
           f"{ds.attrs['heading_correction_level']} level -> {path}")
+    if "uhdas_instrument" in ds.attrs:
+        print(f"UHDAS {ds.attrs['uhdas_instrument']}: positions {ds.attrs['uhdas_position_device']}, gyro "
+              f"{ds.attrs['uhdas_heading_device']}, attitude {ds.attrs['uhdas_attitude_device']} "
+              f"({ds.attrs['uhdas_log_source']}); ping UTC from the clock fit of "
+              f"{ds.attrs['uhdas_clock_segments']} segment(s), PC - UTC "
+              f"{ds.attrs['uhdas_pc_minus_utc_min_s']:.1f} to {ds.attrs['uhdas_pc_minus_utc_max_s']:.1f} s")
     return 0
 
 

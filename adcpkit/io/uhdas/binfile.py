@@ -13,11 +13,13 @@ The second number is ``ncolumns + 2`` (the first line, the column lines and the 
 ``little`` or ``big`` (float64 in that byte order: what the logger writes for ``.raw.log.bin``)
 or a numpy type string such as ``<f8`` (what ``asc2bin`` writes for ``.rbin``). The records
 follow, row by row. A file cut in the middle of a record (a logger stopped mid-write) holds only
-its complete records; the partial one is counted, never read.
+its complete records; the partial one is counted, never read. A gzip-compressed binfile
+(``.gz``, as an archive may keep them) is read the same way.
 """
 
 from __future__ import annotations
 
+import gzip
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,6 +109,18 @@ def _open_header(path: Path) -> tuple[str, tuple[str, ...], np.dtype, int, int]:
     return name, cols, dtype, hdr, size
 
 
+def _from_bytes(path: Path, raw: bytes) -> Binfile:
+    name, cols, dtype, hdr = _parse_header(raw[:_MAX_HEADER], path)
+    rec = 8 * len(cols)
+    n = (len(raw) - hdr) // rec
+    data = np.frombuffer(raw[hdr:hdr + n * rec], dtype).reshape(n, len(cols)).astype(np.float64)
+    return Binfile(path, name, cols, data, int((len(raw) - hdr) % rec > 0))
+
+
+def _is_gz(path: Path) -> bool:
+    return path.suffix.lower() == ".gz"
+
+
 def read_binfile(path: str | os.PathLike) -> Binfile:
     """Read a whole UHDAS binfile (``.rbin``, ``.raw.log.bin``, ``.gbin``).
 
@@ -127,6 +141,11 @@ def read_binfile(path: str | os.PathLike) -> Binfile:
         No readable binfile header.
     """
     path = Path(os.fspath(path))
+    if _is_gz(path):
+        if not path.is_file():
+            raise FileNotFoundError(f"no binfile at {path}")
+        with gzip.open(path, "rb") as fh:
+            return _from_bytes(path, fh.read())
     name, cols, dtype, hdr, size = _open_header(path)
     rec = 8 * len(cols)
     n = (size - hdr) // rec
@@ -138,8 +157,12 @@ def read_binfile(path: str | os.PathLike) -> Binfile:
 
 def read_binfile_ends(path: str | os.PathLike, n: int = 1) -> Binfile:
     """The first and last `n` complete records of a binfile (all of them when it has fewer than
-    ``2 n``), without reading the rest: rows ``[first n, last n]``."""
+    ``2 n``), without reading the rest (a gzip file is read whole): rows ``[first n, last n]``."""
     path = Path(os.fspath(path))
+    if _is_gz(path):
+        bf = read_binfile(path)
+        rows = np.r_[0:min(n, bf.data.shape[0]), max(bf.data.shape[0] - n, n):bf.data.shape[0]]
+        return Binfile(path, bf.name, bf.columns, bf.data[rows], bf.n_partial)
     name, cols, dtype, hdr, size = _open_header(path)
     rec = 8 * len(cols)
     total = (size - hdr) // rec
@@ -162,7 +185,7 @@ def write_binfile(path: str | os.PathLike, columns, data, *, name: str, dtype_li
     Parameters
     ----------
     path : str or path-like
-        Output file (replaced if it exists: callers check first).
+        Output file (replaced if it exists: callers check first); ``.gz``: gzip-compressed.
     columns : sequence of str
         Column names.
     data : array-like
@@ -182,7 +205,10 @@ def write_binfile(path: str | os.PathLike, columns, data, *, name: str, dtype_li
     order = _ORDER.get(dtype_line, dtype_line[0])
     header = f"{len(cols)} {len(cols) + 2} {name}\n" + "".join(c + "\n" for c in cols) + dtype_line + "\n"
     path = Path(os.fspath(path))
-    with open(path, "wb") as fh:
-        fh.write(header.encode("ascii"))
-        fh.write(arr.astype(np.dtype(order + "f8")).tobytes())
+    blob = header.encode("ascii") + arr.astype(np.dtype(order + "f8")).tobytes()
+    if _is_gz(path):  # reproducible: no name or time in the gzip header
+        with open(path, "wb") as raw_fh, gzip.GzipFile(filename="", mode="wb", fileobj=raw_fh, mtime=0) as gz:
+            gz.write(blob)
+    else:
+        path.write_bytes(blob)
     return path

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from adcpkit.exceptions import AdcpkitError
+from adcpkit.io.inputs import looks_like_uhdas_dir
 from adcpkit.io.uhdas.records import MESSAGE_COLUMNS, messages_in_text
 
 __all__ = ["UhdasError", "UhdasName", "parse_uhdas_name", "is_uhdas_dir", "uhdas_instruments", "UhdasLayout",
@@ -46,7 +47,8 @@ _PREFERRED = {"position": ("gpsnav", "gps", "posmv", "seapath", "ashtech"),
 _ATTITUDE_DEVICES = ("posmv", "seapath", "ashtech", "adu", "ashpaq", "csi", "mahrs", "phins", "hydrins")
 _NAME_RE = re.compile(r"^(?P<prefix>.*?)(?P<year>\d{4})_(?P<yday>\d{3})_(?P<sec>\d{5})(?P<ext>\..*)?$")
 _PD0_EXT = (".raw", ".raw.gz")
-_NOT_TEXT = (".raw", ".raw.gz", ".raw.log", ".raw.log.bin", ".err", ".tmp")
+_NOT_TEXT = (".raw", ".raw.gz", ".raw.log", ".raw.log.bin", ".raw.log.gz", ".raw.log.bin.gz", ".err", ".tmp")
+_INDEX_EXT = (".raw.log.bin", ".raw.log.bin.gz", ".raw.log", ".raw.log.gz")
 _HEAD = 1 << 16
 
 
@@ -105,7 +107,7 @@ def is_uhdas_dir(path) -> bool:
         p = Path(os.fspath(path))
     except TypeError:
         return False
-    return p.is_dir() and bool(uhdas_instruments(p))
+    return p.is_dir() and looks_like_uhdas_dir(p)
 
 
 @dataclass
@@ -123,8 +125,8 @@ class UhdasLayout:
     raw : dict of str to pathlib.Path
         The ``.raw`` file of each base.
     index : dict of str to pathlib.Path
-        The per-ping index of each base: ``.raw.log.bin``, else ``.raw.log`` (bases without
-        either are left out of `bases`, with a note).
+        The per-ping index of each base: ``.raw.log.bin``, else ``.raw.log`` (``.gz`` too; bases
+        without either are left out of `bases`, with a note).
     names : dict of str to UhdasName
         The parsed name of each base.
     devices : dict of str to (str, str) or None
@@ -149,9 +151,10 @@ class UhdasLayout:
     def sources(self, device: str, message: str, base: str) -> list[tuple[str, Path]]:
         """The files holding `message` of `device` for `base`: ``[("rbin", path)]`` when the
         rbin exists, else ``[("text", path), ...]`` (every text log of that base), else []."""
-        rb = self.root / "rbin" / device / f"{base}.{message}.rbin"
-        if rb.is_file():
-            return [("rbin", rb)]
+        for rb in (self.root / "rbin" / device / f"{base}.{message}.rbin",
+                   self.root / "rbin" / device / f"{base}.{message}.rbin.gz"):
+            if rb.is_file():
+                return [("rbin", rb)]
         d = self.root / "raw" / device
         if not d.is_dir():
             return []
@@ -166,7 +169,9 @@ def _device_messages(root: Path, instruments: list[str]) -> dict[str, set[str]]:
     if rbin.is_dir():
         for d in rbin.iterdir():
             if d.is_dir():
-                msgs = {p.name.split(".")[-2] for p in d.glob("*.rbin") if p.name.count(".") >= 2}
+                names = [p.name[:-3] if p.name.endswith(".gz") else p.name
+                         for p in list(d.glob("*.rbin")) + list(d.glob("*.rbin.gz"))]
+                msgs = {nm.split(".")[-2] for nm in names if nm.count(".") >= 2}
                 out.setdefault(d.name, set()).update(m for m in msgs if m in MESSAGE_COLUMNS or m == "pat")
     for d in (root / "raw").iterdir():
         if not d.is_dir() or d.name in instruments:
@@ -281,8 +286,7 @@ def scan_uhdas(root: str | os.PathLike, instrument: str | None = None, devices: 
     for p in _pd0_files(folder):
         nm = parse_uhdas_name(p.name)
         b = nm.base
-        idx = next((q for q in (folder / f"{p.name}.log.bin", folder / f"{b}.raw.log.bin",
-                                folder / f"{b}.raw.log") if q.is_file()), None)
+        idx = next((q for q in (folder / f"{b}{ext}" for ext in _INDEX_EXT) if q.is_file()), None)
         if idx is None:
             notes.append(f"{p.name}: no .raw.log.bin or .raw.log beside it (no ping times); left out")
             continue

@@ -21,6 +21,7 @@ ensembles without a record, are dropped and counted.
 
 from __future__ import annotations
 
+import gzip
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,11 +99,13 @@ def read_ping_index(path: str | os.PathLike) -> PingIndex:
     PingIndex
     """
     path = Path(os.fspath(path))
-    if path.name.lower().endswith(".bin"):
+    if path.name.lower().endswith((".bin", ".bin.gz")):
         bf = read_binfile(path)
         cols = {c: bf.column(c).copy() for c in PING_COLUMNS}
         return PingIndex(cols, bf.n_partial)
-    text = path.read_bytes().decode("ascii", errors="replace").replace("\r", "\n")
+    opener = gzip.open if path.suffix.lower() == ".gz" else open
+    with opener(path, "rb") as fh:
+        text = fh.read().decode("ascii", errors="replace").replace("\r", "\n")
     lines = text.split("\n")
     cut = int(bool(lines[-1].strip()))  # a last line without its newline: cut by the logger
     rows = [ln.split() for ln in lines[:len(lines) - 1] if ln.strip()]
@@ -112,11 +115,15 @@ def read_ping_index(path: str | os.PathLike) -> PingIndex:
 
 def read_ping_index_ends(path: str | os.PathLike) -> PingIndex:
     """The first and last records of a ping index, without reading the rest (text indexes:
-    from their first and last 4 kB)."""
+    from their first and last 4 kB; gzip indexes are read whole)."""
     path = Path(os.fspath(path))
-    if path.name.lower().endswith(".bin"):
+    if path.name.lower().endswith((".bin", ".bin.gz")):
         bf = read_binfile_ends(path, 1)
         return PingIndex({c: bf.column(c).copy() for c in PING_COLUMNS})
+    if path.suffix.lower() == ".gz":
+        full = read_ping_index(path).columns
+        n = full["offset"].size
+        return PingIndex({c: v[[0, n - 1]] if n else v for c, v in full.items()})
     size = path.stat().st_size
     with open(path, "rb") as fh:
         head = fh.read(4096)

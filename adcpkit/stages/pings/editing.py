@@ -41,10 +41,7 @@ EDIT_DEFAULTS = {
     "weak_profile_method": "reference",
     "amplitude_spike_max": 40.0,
     "bottom_bump_min": 55.0,
-    "bottom_median_pings": 11,
     "wire_error_velocity_max": 0.0,
-    "wire_bins": 20,
-    "wire_speed_max": 1.0,
 }
 
 
@@ -146,10 +143,10 @@ class PingEditOptions:
     weak_profile_method: str = EDIT_DEFAULTS["weak_profile_method"]
     amplitude_spike_max: float = EDIT_DEFAULTS["amplitude_spike_max"]
     bottom_bump_min: float = EDIT_DEFAULTS["bottom_bump_min"]
-    bottom_median_pings: int = EDIT_DEFAULTS["bottom_median_pings"]
+    bottom_median_pings: int = 11
     wire_error_velocity_max: float = EDIT_DEFAULTS["wire_error_velocity_max"]
-    wire_bins: int = EDIT_DEFAULTS["wire_bins"]
-    wire_speed_max: float = EDIT_DEFAULTS["wire_speed_max"]
+    wire_bins: int = 20
+    wire_speed_max: float = 1.0
 
     def __post_init__(self):
         # each threshold in its type (None: the family default of the two that have one)
