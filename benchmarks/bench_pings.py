@@ -18,6 +18,20 @@ main process (the throughput with a free core per process: the machine is shared
 average after each step. ``--repeat N`` runs each step N times.
 Targets: >= 50 MB/s end to end; peak RSS <= 2 GB, independent of the input size.
 
+UHDAS (issue 22; ``--uhdas``, default on): the same simulated day written as a UHDAS cruise
+directory (``adcpkit.simulate.uhdas``: 2-h ``.raw`` files with ``.raw.log.bin``, ``rbin/`` and the
+``$UNIXD``-tagged text logs of ``gpsnav``, ``gyro``, ``posmv``; no echo intensity, as the VmDas
+set) and repeated with the same number of copies (clocks, ensemble numbers, time tags, rbin
+columns and file names advanced by one day per copy), then ``average_pings(cruise_dir)`` timed
+twice in fresh processes: with ``rbin/`` and with ``rbin/`` moved aside (the text logs read).
+MB/s are of ``.raw`` bytes; the rows stand beside the VmDas rows of the same run.
+
+UHDAS ping times (``--clock [--seeds 2]``): 12-h UHDAS directories of the ``modern`` preset under
+clocks of several kinds (``CLOCK_CASES``: the defaults of ``adcpkit.simulate.uhdas`` with a reboot,
+a fast and wandering monotonic clock, slow serial lines, sparse fixes, short files, a late ping
+stamp), and per case the worst and mean error of the fitted ping UTC against the simulated truth,
+and the worst error of the PC clock taken as UTC (``clock_study``).
+
 Monte Carlo (``--mc [--seeds 8]``): a turn-rich one-day ``modern`` cruise per seed (a sharp turn on
 every leg, six 90° turns inside the bottom-track run, stronger heading-dependent gyro error and
 Schuler gain, so that dh changes within the ensembles of a turn; ``MC_OVERRIDES``) averaged both
@@ -146,7 +160,11 @@ warnings.simplefilter("ignore")
 folder, what, workers = sys.argv[1], sys.argv[2], (None if sys.argv[3] == "auto" else int(sys.argv[3]))
 files = sorted(glob.glob(folder + "/*.ENR"))
 t0 = time.perf_counter()
-if what == "read_pd0":
+if what.startswith("uhdas"):
+    from adcpkit.stages.pings import average_pings
+    ds = average_pings(folder, ensemble_seconds=300.0, progress=False, log_workers=workers)
+    extra = f"ensembles {ds.sizes['time']}, pings {ds.attrs['n_pings_used']}, logs {ds.attrs['uhdas_log_source']}"
+elif what == "read_pd0":
     from adcpkit.io.pd0 import read_pd0
     n = 0
     for f in files:
@@ -166,6 +184,113 @@ cpu_kids = kids.ru_utime + kids.ru_stime
 hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
 print(f"{dt:.2f} {int(hwm) / 1024:.0f} {cpu:.2f} {cpu_kids:.2f} {extra}")
 """
+
+
+def _uhdas_base_day(work: Path) -> tuple[Path, int]:
+    from adcpkit.simulate.uhdas import write_uhdas_cruise
+
+    base = work / "uhdas_base" / "bench"
+    if not (base.parent / "done.json").exists():
+        shutil.rmtree(base.parent, ignore_errors=True)
+        _, truth = write_uhdas_cruise(base, "modern", 0, duration_days=1.0, echo=False, text_index=False)
+        (base.parent / "done.json").write_text(json.dumps({"n_pings": int(truth.sizes["ping"])}))
+    return base, json.loads((base.parent / "done.json").read_text())["n_pings"]
+
+
+def _shift_uhdas_file(src: Path, dst: Path, days: int, ens_add: int) -> int:
+    """Copy one file of the UHDAS base day `days` days later (returns the .raw bytes written)."""
+    from adcpkit.io.uhdas import read_binfile, write_binfile
+
+    name = src.name
+    if name.endswith(".raw"):
+        blob = _shift_enr(src.read_bytes(), days, ens_add)
+        dst.write_bytes(blob)
+        return len(blob)
+    if name.endswith((".bin", ".rbin")):  # .rbin and .raw.log.bin: the day columns and the ensemble numbers
+        bf = read_binfile(src)
+        data = bf.data.copy()
+        for j, c in enumerate(bf.columns):
+            if c in ("u_dday", "dday", "m_dday", "unix_dday", "instrument_dday", "monotonic_dday"):
+                data[:, j] += days
+            elif c == "pingnum":
+                data[:, j] += ens_add
+        write_binfile(dst, bf.columns, data, name=bf.name, dtype_line="little" if bf.name == "ser_bin_log" else "<f8")
+        return 0
+    out = []
+    for line in src.read_text().split("\n"):  # the $UNIXD tags; the sentences keep their time of day
+        if line.startswith("$UNIXD,"):
+            _, u, m = line.split(",")
+            line = f"$UNIXD,{float(u) + days:.7f},{float(m) + days:.7f}"
+        out.append(line)
+    dst.write_text("\n".join(out))
+    return 0
+
+
+def build_uhdas_set(work: Path, copies: int) -> tuple[Path, int]:
+    """The UHDAS base day repeated `copies` times, one day apart, as one cruise directory."""
+    from adcpkit.io.uhdas import parse_uhdas_name
+
+    base, n_day = _uhdas_base_day(work)
+    out = work / f"uhdas_set_{copies}" / "bench"
+    if (out.parent / "done.json").exists():
+        return out, int(json.loads((out.parent / "done.json").read_text())["bytes"])
+    shutil.rmtree(out.parent, ignore_errors=True)
+    total = 0
+    for c in range(copies):
+        for src in sorted(p for p in base.rglob("*") if p.is_file()):
+            nm = parse_uhdas_name(src.name)
+            rel = src.relative_to(base).parent
+            new = f"{nm.prefix}{nm.year:04d}_{nm.yday + c:03d}_{nm.second:05d}{nm.ext}"
+            (out / rel).mkdir(parents=True, exist_ok=True)
+            total += _shift_uhdas_file(src, out / rel / new, c, c * n_day)
+    (out.parent / "done.json").write_text(json.dumps({"bytes": total, "copies": copies}))
+    return out, total
+
+
+#: The clock cases of ``--clock``: name -> write_uhdas_cruise options.
+CLOCK_CASES = {
+    "defaults + reboot at 7.3 h": dict(reboot_hours=7.3),
+    "monotonic 200 ppm fast, wander 0.2 s": dict(monotonic_rate_ppm=200.0, monotonic_wander_s=0.2),
+    "PC drift 500 ppm, no NTP, +60 s step": dict(pc_drift_ppm=500.0, pc_ntp_hours=0.0, pc_jumps=((3.0, 60.0),)),
+    "fix latency mean 0.5 s": dict(gps_latency_s=0.5),
+    "fixes every 5 s": dict(fix_interval_s=5.0),
+    "30-min files, 10-min reboot at 2.1 h": dict(file_hours=0.5, reboot_hours=2.1, reboot_gap_s=600.0),
+    "ping stamp 0.4 s late": dict(ping_latency_s=0.4),
+}
+
+
+def clock_study(args) -> None:
+    """Worst and mean ping-time errors of the UHDAS clock fit over CLOCK_CASES (module docstring)."""
+    from adcpkit.io.uhdas import open_uhdas
+    from adcpkit.simulate.uhdas import write_uhdas_cruise
+
+    work = Path(args.workdir) / "clock"
+    print(f"{'case':<40} {'seed':>4} {'pings':>6} {'worst s':>8} {'mean s':>8} {'PC worst s':>10} "
+          f"{'segments':>8} {'pieces':>6}")
+    t0 = time.perf_counter()
+    for name, opts in CLOCK_CASES.items():
+        for seed in range(args.seeds):
+            root = work / f"c{seed}"
+            shutil.rmtree(root, ignore_errors=True)
+            kw = dict(duration_days=0.5, n_bins=30, echo=False, text_index=False)
+            kw.update(opts)
+            _, truth = write_uhdas_cruise(root, "modern", seed, **kw)
+            cruise = open_uhdas(root)
+            te = truth["ping_ensemble_number"].values
+            tt = truth["ping_time"].values.astype("datetime64[ns]").astype(np.int64)
+            err, pc = [], []
+            for b in cruise.bases:
+                pt = cruise.ping_times(b)
+                i = np.searchsorted(te, pt["pingnum"].astype(np.int64))
+                err.append((pt["utc"] - tt[i]) / 1e9)
+                pc.append((pt["pc"] - tt[i]) / 1e9)
+            e, p = np.concatenate(err), np.concatenate(pc)
+            pieces = len({id(c.fit) for c in cruise.clocks.values()})
+            segs = len({c.segment for c in cruise.clocks.values()})
+            print(f"{name:<40} {seed:>4} {e.size:>6} {np.abs(e).max():>8.3f} {e.mean():>8.3f} "
+                  f"{np.abs(p).max():>10.2f} {segs:>8} {pieces:>6}", flush=True)
+            shutil.rmtree(root, ignore_errors=True)
+    print(f"({time.perf_counter() - t0:.0f} s)")
 
 
 def _descendants(pid: int) -> dict[int, float]:
@@ -246,6 +371,29 @@ def throughput(args) -> None:
                       + (f" (+ {logs / 1e6:.0f} MB of N1R/N2R logs)" if what == "average_pings" else "")
                       + f" [load {_load()}]", flush=True)
         print(f"{'':>8} (set built in {build:.0f} s)", flush=True)
+        if args.uhdas:
+            copies = int(json.loads((folder / "done.json").read_text())["copies"])
+            t0 = time.perf_counter()
+            ufolder, ubytes = build_uhdas_set(work, copies)
+            ubuild = time.perf_counter() - t0
+            umb = ubytes / 1e6
+            ulogs = sum(p.stat().st_size for p in ufolder.rglob("*") if p.is_file() and ".raw" not in p.name)
+            for rep in range(args.repeat):
+                for what in ("uhdas rbin", "uhdas text"):
+                    off = ufolder / "rbin_aside"
+                    if what == "uhdas text":
+                        (ufolder / "rbin").rename(off)
+                    try:
+                        dt, rss, cpu, cpu_kids, rss_kids, extra = run_child(ufolder, what, args.log_workers)
+                    finally:
+                        if off.exists():
+                            off.rename(ufolder / "rbin")
+                    print(f"{size:>7g}G {umb:>8.0f} {what:>14} {dt:>8.1f} {umb / dt:>7.1f} {cpu + cpu_kids:>7.1f} "
+                          f"{umb / max(cpu, 1e-9):>8.1f} {rss:>12.0f} {rss_kids:>10.0f}  {extra} "
+                          f"(+ {ulogs / 1e6:.0f} MB of rbin and text logs) [load {_load()}]", flush=True)
+            print(f"{'':>8} (UHDAS set of {copies} day(s) built in {ubuild:.0f} s)", flush=True)
+            if not args.keep:
+                shutil.rmtree(ufolder.parent)
         if not args.keep:
             shutil.rmtree(folder)
 
@@ -399,9 +547,15 @@ def main() -> None:
                     help="average_pings(log_workers=...): a number, or auto (the default of average_pings)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each step per size")
     ap.add_argument("--mc", action="store_true", help="run the Monte Carlo instead")
-    ap.add_argument("--seeds", type=int, default=8, help="Monte Carlo seeds (100, 101, ...)")
+    ap.add_argument("--clock", action="store_true", help="the UHDAS ping-time study instead")
+    ap.add_argument("--no-uhdas", dest="uhdas", action="store_false",
+                    help="leave out the UHDAS rows (the same pings as a UHDAS cruise directory)")
+    ap.add_argument("--seeds", type=int, default=8, help="Monte Carlo seeds (100, 101, ...); --clock: seeds 0, 1, ...")
     args = ap.parse_args()
-    monte_carlo(args) if args.mc else throughput(args)
+    if args.clock:
+        clock_study(args)
+    else:
+        monte_carlo(args) if args.mc else throughput(args)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
 """From raw pings to ensembles: per-ping heading correction, ping editing and averaging, streamed.
 
-Entry point: :func:`average_pings` (ENR files and their N1R/N2R or plain NMEA logs → a cruise
-Dataset of ensembles that :func:`adcpkit.calibrate` accepts directly). Defaults:
-:data:`EDIT_DEFAULTS`. The method and where it differs from UHDAS are in
-``docs/calibration.md`` ("The ping-level path").
+Entry point: :func:`average_pings` (ENR files and their N1R/N2R or plain NMEA logs, or a UHDAS
+cruise directory → a cruise Dataset of ensembles that :func:`adcpkit.calibrate` accepts
+directly). Defaults: :data:`EDIT_DEFAULTS`. The method and where it differs from UHDAS are in
+``docs/calibration.md`` ("The ping-level path"); the UHDAS input in ``docs/uhdas.md``: its
+``.raw`` files and sensor logs stand in for ENR files and N1R/N2R logs
+(:mod:`~adcpkit.stages.pings.uhdas`), with UTC from UHDAS's monotonic-clock fit.
 
 Per ping
 --------
@@ -25,10 +27,12 @@ Per ping
 5. **Editing** (:data:`EDIT_DEFAULTS`, each a keyword): bad values (any beam missing), low
    correlation, low percent good, error velocity, the side-lobe layer above the bottom from the
    ping's own BT range (``range·cos θ``), bins near the transducer, weak profiles (too few good
-   bins in the reference layer), and, per ensemble, a spike test of each bin's deviation from
-   the ping's reference-layer mean against the ensemble median of that deviation (robust to the
-   ship's own acceleration and turning within the ensemble). Bottom-track pings need four beams
-   and a small BT error velocity.
+   bins in the reference layer), per ensemble the tests of files with echo intensity (UHDAS
+   ``ampfilt``, the bottom found in the amplitude; optionally UHDAS's weak-profile test and the
+   CODAS wire test: :mod:`~adcpkit.stages.pings.amplitude`) and a spike test of each bin's
+   deviation from the ping's reference-layer mean against the ensemble median of that deviation
+   (robust to the ship's own acceleration and turning within the ensemble). Bottom-track pings
+   need four beams and a small BT error velocity.
 
 Per ensemble (``ensemble_seconds``, boundaries at multiples of it since 00:00 UTC)
 ---------------------------------------------------------------------------------
@@ -98,6 +102,8 @@ Modules
 - :mod:`~adcpkit.stages.pings.attitude`: gyro heading and dh per ping, the attitude despike;
 - :mod:`~adcpkit.stages.pings.transform`: beam → earth with each ping's heading and tilts;
 - :mod:`~adcpkit.stages.pings.editing`: the editing tests and thresholds (:data:`EDIT_DEFAULTS`);
+- :mod:`~adcpkit.stages.pings.amplitude`: the tests that need an ensemble's pings (amplitude, bottom, wire);
+- :mod:`~adcpkit.stages.pings.uhdas`: a UHDAS cruise directory as the plan's files and logs;
 - :mod:`~adcpkit.stages.pings.batch`: a batch of pings processed (earth velocities, edit codes, BT);
 - :mod:`~adcpkit.stages.pings.accumulate`: pings to per-ensemble sums, the spike test, kept streams;
 - :mod:`~adcpkit.stages.pings.output`: the cruise Dataset from the chunks' rows;

@@ -32,6 +32,51 @@ def _use_progress(progress: bool | None) -> bool:
     return bool(getattr(sys.stderr, "isatty", lambda: False)())
 
 
+def _check_arguments(heading, gyro, ensemble_seconds, chunk_pings, stream_seconds, workers, n_chunks) -> None:
+    if heading not in ("attitude", "gyro"):
+        raise ValueError(f"heading must be 'attitude' or 'gyro'; found {heading!r}")
+    if gyro not in ("auto", "hdt", "leader"):
+        raise ValueError(f"gyro must be 'auto', 'hdt' or 'leader'; found {gyro!r}")
+    if not ensemble_seconds > 0:
+        raise ValueError(f"ensemble_seconds must be positive; found {ensemble_seconds!r}")
+    if int(chunk_pings) < 100:
+        raise ValueError(f"chunk_pings must be at least 100; found {chunk_pings!r}")
+    if not float(stream_seconds) >= 0:
+        raise ValueError(f"stream_seconds must be 0 or positive; found {stream_seconds!r}")
+    if int(workers) < 1 or (n_chunks is not None and int(n_chunks) < 1):
+        raise ValueError(f"workers and n_chunks must be at least 1; found {workers!r} and {n_chunks!r}")
+
+
+def _serial(jobs, logs, opts, order, progress) -> list:
+    """The chunks in this process, with a progress bar over the PD0 bytes."""
+    bar = None
+    if _use_progress(progress):
+        from tqdm.auto import tqdm
+        bar = tqdm(total=sum(p.stat().st_size for p in order), unit="B", unit_scale=True, desc="average_pings")
+    try:
+        return [average_chunk(f, own, logs, lo, hi, opts, bar) for f, own, lo, hi in jobs]
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _inputs(paths, instrument, devices, cruise_id):
+    """The PD0 files, the logs, their spans, the input's attributes, the instrument name and the
+    cruise id: of a UHDAS cruise directory (:mod:`~adcpkit.stages.pings.uhdas`) or of ENR files
+    and their logs."""
+    if not paths:
+        raise PingAverageError("average_pings needs at least one ENR file (and its N1R/N2R logs)")
+    if len(paths) == 1 and is_uhdas_dir(paths[0]):  # a UHDAS cruise directory
+        uh = uhdas_inputs(paths[0], instrument, devices)
+        return uh.files, uh.logs, uh.spans, uh.attrs, None, cruise_id or uh.cruise_id
+    if devices is not None:
+        raise ValueError("devices= is for a UHDAS cruise directory; VmDas files name their logs")
+    pd0_paths, nmea_paths = classify_files(paths)
+    if not pd0_paths:
+        raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
+    return pd0_paths, nmea_paths, [log_span(p) for p in nmea_paths], (), instrument, cruise_id
+
+
 def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   heading: Literal["attitude", "gyro"] = "attitude",
                   gyro: Literal["auto", "hdt", "leader"] = "auto",
@@ -114,20 +159,15 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     bt_error_velocity_max : float, keyword-only
         Largest absolute BT error velocity, m/s (0.5).
     weak_profile_method : {"reference", "uhdas"}, keyword-only
-        The weak-profile test: per ping on the reference layer (default), or UHDAS's per
-        ensemble, down to the bottom found in the amplitude
-        (:mod:`adcpkit.stages.pings.amplitude`).
+        Weak profiles per ping on the reference layer (default) or UHDAS's test per ensemble.
     amplitude_spike_max : float, keyword-only
-        UHDAS ``ampfilt``: reject bins whose echo amplitude exceeds the neighbouring pings' mean
-        by more than this (with the bins above and below), counts (40; 0 disables; files
-        without echo intensity are not tested).
+        UHDAS ``ampfilt`` against the neighbouring pings, counts (40; 0 disables).
     bottom_bump_min : float, keyword-only
-        UHDAS ``bigtarget_ampthresh``: find the bottom in the echo amplitude (a bump of at least
-        this) and reject the bins below its side-lobe depth, counts (55; 0 disables).
+        UHDAS's bottom in the echo amplitude (``bigtarget_ampthresh``), counts (55; 0 disables).
     wire_error_velocity_max : float, keyword-only
-        CODAS ``wire_ecutoff``: on station, reject bins 1-20 of an ensemble whose mean error
-        velocity reaches this (a wire in a beam), m/s (0: disabled, as CODAS starts it; its
-        value is 0.12).
+        CODAS wire test on station, m/s (0: disabled, as CODAS starts it; CODAS: 0.12). These
+        four: :mod:`adcpkit.stages.pings.amplitude` (files without echo intensity skip the
+        amplitude ones).
     attitude_max_gap_s : float, keyword-only
         Longest interval between valid attitude samples across which dh is interpolated to a
         ping, s (5).
@@ -218,32 +258,9 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         (a missing file), damaged pings (from the PD0 reader) and damaged log lines (bad
         checksum or malformed, from the NMEA reader), all dropped and counted in the attributes.
     """
-    if heading not in ("attitude", "gyro"):
-        raise ValueError(f"heading must be 'attitude' or 'gyro'; found {heading!r}")
-    if gyro not in ("auto", "hdt", "leader"):
-        raise ValueError(f"gyro must be 'auto', 'hdt' or 'leader'; found {gyro!r}")
-    if not ensemble_seconds > 0:
-        raise ValueError(f"ensemble_seconds must be positive; found {ensemble_seconds!r}")
-    if int(chunk_pings) < 100:
-        raise ValueError(f"chunk_pings must be at least 100; found {chunk_pings!r}")
-    if not float(stream_seconds) >= 0:
-        raise ValueError(f"stream_seconds must be 0 or positive; found {stream_seconds!r}")
-    if int(workers) < 1 or (n_chunks is not None and int(n_chunks) < 1):
-        raise ValueError(f"workers and n_chunks must be at least 1; found {workers!r} and {n_chunks!r}")
-    if not paths:
-        raise PingAverageError("average_pings needs at least one ENR file (and its N1R/N2R logs)")
-    source_attrs: tuple = ()
-    if len(paths) == 1 and is_uhdas_dir(paths[0]):  # a UHDAS cruise directory
-        uh = uhdas_inputs(paths[0], instrument, devices)
-        pd0_paths, nmea_paths, logs = uh.files, uh.logs, uh.spans
-        source_attrs, instrument, cruise_id = uh.attrs, None, cruise_id or uh.cruise_id
-    else:
-        if devices is not None:
-            raise ValueError("devices= is for a UHDAS cruise directory; VmDas files name their logs")
-        pd0_paths, nmea_paths = classify_files(paths)
-        logs = [log_span(p) for p in nmea_paths]
-    if not pd0_paths:
-        raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
+    _check_arguments(heading, gyro, ensemble_seconds, chunk_pings, stream_seconds, workers, n_chunks)
+    pd0_paths, nmea_paths, logs, source_attrs, instrument, cruise_id = _inputs(paths, instrument, devices,
+                                                                               cruise_id)
 
     # the plan: where each file lies, the ping interval, the chunks
     spans = sorted((pd0_span(p) for p in pd0_paths), key=lambda s: (s.pc0, str(s.path)))
@@ -277,16 +294,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
 
     # the chunks, in this process or on dask workers, then the whole-cruise Dataset
     if not use_dask:
-        bar = None
-        if _use_progress(progress):
-            from tqdm.auto import tqdm
-            bar = tqdm(total=sum(p.stat().st_size for p in order), unit="B", unit_scale=True,
-                       desc="average_pings")
-        try:
-            parts = [average_chunk(f, own, logs, lo, hi, opts, bar) for f, own, lo, hi in jobs]
-        finally:
-            if bar is not None:
-                bar.close()
+        parts = _serial(jobs, logs, opts, order, progress)
     else:
         parts = run_on_dask(jobs, logs, opts, int(workers), scheduler, _use_progress(progress))
     return cruise_from_chunks(parts, opts, order=order, nmea_paths=nmea_paths, n_chunks=len(jobs))
