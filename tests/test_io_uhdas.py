@@ -324,3 +324,18 @@ def test_gps_outage_segment_has_no_times(uhdas_dir, tmp_path):
         ds = average_pings(d, progress=False)
     assert ds.attrs["n_no_clock_pings"] > 0
     assert ds["time"].values.max() < np.datetime64("2024-05-30T07:20")
+
+
+def test_resolve_input_recognises_a_uhdas_directory(uhdas_dir, tmp_path):
+    """A UHDAS cruise directory is one raw input, the directory itself (not its files), as given,
+    in a list, or as sample:uhdas (the shipped sample); a plain folder without ENR files still
+    says what it looked for."""
+    from adcpkit.io.inputs import raw_files, resolve_input
+
+    root, _, _ = uhdas_dir
+    assert raw_files(root) == [root] and raw_files([str(root)]) == [root]
+    got = resolve_input("sample:uhdas", kind="raw")
+    assert got.sample == "uhdas" and len(got.files) == 1 and is_uhdas_dir(got.files[0])
+    assert scan_uhdas(got.files[0]).instrument == "os75"
+    with pytest.raises(FileNotFoundError, match="no raw ENR/N1R/N2R files"):
+        raw_files(tmp_path)

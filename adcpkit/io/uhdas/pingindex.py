@@ -160,8 +160,14 @@ def ensemble_numbers_at(raw: np.ndarray, offsets: np.ndarray, n_bytes: np.ndarra
         return out
     ok &= (at(o) == 0x7F) & (at(o + 1) == 0x7F) & ((at(o + 2) | at(o + 3) << 8) == n - 2)
     cs = at(o + n - 2) | at(o + n - 1) << 8
-    for i in np.flatnonzero(ok):  # one checksum per ensemble (a few microseconds each)
-        ok[i] = int(np.sum(raw[o[i]:o[i] + n[i] - 2], dtype=np.int64)) % 65536 == cs[i]
+    cand = np.flatnonzero(ok)
+    for length in np.unique(n[cand]):  # the checksums, by ensemble length, in blocks of rows
+        rows = cand[n[cand] == length]
+        cols = np.arange(int(length) - 2)
+        for a in range(0, rows.size, 2048):
+            r = rows[a:a + 2048]
+            sums = raw[o[r][:, None] + cols].sum(axis=1, dtype=np.int64)
+            ok[r] = (sums % 65536) == cs[r]
     vl = at(o + 8) | at(o + 9) << 8  # offset of the second data type (the variable leader)
     ok &= (vl > 0) & (vl + 12 <= n)
     ens = at(o + vl + 2) | at(o + vl + 3) << 8 | at(o + vl + 11) << 16

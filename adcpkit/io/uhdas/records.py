@@ -58,7 +58,6 @@ MESSAGE_COLUMNS = {
 MESSAGE_FAMILIES = {"gps": "GGA", "hdg": "HDT", "pmv": "POSMV", "paq": "PAT", "pat": "PAT", "adu": "ATT",
                     "sea": "PSXN23"}
 
-_TAG_RE = re.compile(rb"^\$(UNIXD|PYRTM),([^\n]*)$", re.M)
 _SENTENCE_RE = {  # what a log's first bytes must hold for the message to be there
     "gps": re.compile(rb"\$..GGA,"), "hdg": re.compile(rb"\$..HDT,"),
     "pmv": re.compile(rb"\$PASHR,\d{6}"), "paq": re.compile(rb"\$(GPPAT|PASHR,PAT),"),
@@ -132,32 +131,68 @@ class _Tags:
     n_complete: int  # lines ending with a newline (a cut last line is not read)
 
 
+def _tag_values(body: list[bytes], n_fields: int) -> np.ndarray:
+    """The numbers of tag lines (the text after ``$UNIXD,`` or ``$PYRTM,``), (n, n_fields); NaN
+    rows for lines that are not `n_fields` numbers."""
+    out = np.full((len(body), n_fields), np.nan)
+    if not body:
+        return out
+    try:  # all well formed: one parse (the usual case)
+        vals = np.array(b",".join(body).split(b","), dtype=float)
+        if vals.size == len(body) * n_fields:
+            return vals.reshape(-1, n_fields)
+    except ValueError:
+        pass
+    for i, ln in enumerate(body):  # some damaged: line by line
+        f = ln.split(b",")
+        try:
+            if len(f) == n_fields:
+                out[i] = [float(x) for x in f]
+        except ValueError:
+            pass
+    return out
+
+
 def _scan_tags(data: bytes) -> _Tags:
     """The time tags of the text `data` (line ends normalised to LF; a last line without its
     newline, cut by a logger that stopped, is not read)."""
-    nl = np.flatnonzero(np.frombuffer(data, np.uint8) == 10)
-    starts = np.r_[0, nl + 1]
-    complete = data[:int(nl[-1]) + 1] if nl.size else b""
+    arr = np.frombuffer(data, np.uint8)
+    nl = np.flatnonzero(arr == 10)
+    if not nl.size:
+        z = np.zeros(0)
+        return _Tags(np.zeros(0, np.int64), z, z, np.zeros(0, np.int64), 0, 0)
+    starts = np.r_[0, nl[:-1] + 1]
+    long = np.flatnonzero(nl - starts >= 8)
+    pre = arr[starts[long][:, None] + np.arange(7)]
     lines, us, ms, ys = [], [], [], []
     bad = 0
-    for mt in _TAG_RE.finditer(complete):
-        f = mt.group(2).split(b",")
-        try:
-            if mt.group(1) == b"UNIXD":
-                u, m, y = float(f[0]), float(f[-1]), 0
-            else:
-                y, u, m = int(f[0]), float(f[1]), float(f[2])
-        except (ValueError, IndexError):
-            bad += 1
+    for prefix, n_fields in ((b"$UNIXD,", 2), (b"$PYRTM,", 3)):
+        hit = long[(pre == np.frombuffer(prefix, np.uint8)).all(axis=1)]
+        if not hit.size:
             continue
-        if not (np.isfinite(u) and np.isfinite(m)):
-            bad += 1
-            continue
-        lines.append(int(np.searchsorted(starts, mt.start(), "right")) - 1)
-        us.append(u)
-        ms.append(m)
-        ys.append(y)
-    return _Tags(np.array(lines, np.int64), np.array(us), np.array(ms), np.array(ys, np.int64), bad, int(nl.size))
+        body = [data[s + 7:e] for s, e in zip(starts[hit], nl[hit])]
+        if prefix == b"$UNIXD,":  # the first and last fields (msg.py): an old one-field tag has
+            # the PC clock for both
+            body = [b if b.count(b",") == 1 else (b + b"," + b if b"," not in b
+                                                   else b[:b.index(b",")] + b[b.rindex(b","):]) for b in body]
+        v = _tag_values(body, n_fields)
+        if n_fields == 2:
+            u, m, y = v[:, 0], v[:, 1], np.zeros(hit.size, np.int64)
+        else:
+            y, u, m = np.nan_to_num(v[:, 0]).astype(np.int64), v[:, 1], v[:, 2]
+        ok = np.isfinite(u) & np.isfinite(m)
+        bad += int((~ok).sum())
+        lines.append(hit[ok])
+        us.append(u[ok])
+        ms.append(m[ok])
+        ys.append(y[ok])
+    if not lines:
+        z = np.zeros(0)
+        return _Tags(np.zeros(0, np.int64), z, z, np.zeros(0, np.int64), bad, int(nl.size))
+    line = np.concatenate(lines)
+    o = np.argsort(line, kind="stable")
+    return _Tags(line[o].astype(np.int64), np.concatenate(us)[o], np.concatenate(ms)[o],
+                 np.concatenate(ys)[o], bad, int(nl.size))
 
 
 def _normalised(path: Path) -> bytes:
