@@ -701,3 +701,40 @@ def test_run_configuration_and_notebook_00_on_a_uhdas_directory(tmp_path):
     assert (tmp_path / "uhdassample.pings" / "notebooks" / f"{RAW_NOTEBOOK}.ipynb").exists()
     ds = adcpkit.open_cruise(out)
     assert ds.sizes["time"] == 36 and ds.attrs["uhdas_instrument"] == "os75"
+
+
+def test_uhdas_sample_on_dask_equals_serial():
+    """The UHDAS sample over two dask chunks (processes) gives the serial result: the UHDAS
+    files and logs travel to the workers like ENR files and logs."""
+    from adcpkit.io.inputs import raw_files
+
+    (cruise_dir,) = raw_files("sample:uhdas")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        a = average_pings(cruise_dir, progress=False)
+        b = average_pings(cruise_dir, progress=False, workers=2, scheduler="processes", n_chunks=2)
+    assert b.attrs["n_chunks"] == 2 and a.attrs["n_pings_used"] == b.attrs["n_pings_used"] == 5399
+    for name in a.variables:
+        x, y = a[name].values, b[name].values
+        if x.dtype.kind == "f":
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-12, equal_nan=True, err_msg=name)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+
+
+def test_vmdas_enr_with_echo_intensity_gets_the_amplitude_edits(tmp_path):
+    """The amplitude edits run on the VmDas path too: ENR files with echo intensity
+    (write_raw_pings(echo=True)) get the amplitude and bottom tests, counted; the same files
+    with the tests switched off have those bins accepted or counted elsewhere, and the total is
+    the same."""
+    files, truth = write_raw_pings(tmp_path, "modern", 3, duration_days=0.2, n_bins=30, pings_per_file=4000,
+                                   echo=True)
+    paths = files["enr"] + files["n1r"] + files["n2r"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        on = average_pings(*paths, progress=False)
+        off = average_pings(*paths, progress=False, amplitude_spike_max=0, bottom_bump_min=0)
+    assert int(on["n_rejected_amplitude"].sum()) > 2 * truth.attrs["n_interference_pings"] > 0
+    assert int(off["n_rejected_amplitude"].sum()) == int(off["n_rejected_bottom"].sum()) == 0
+    np.testing.assert_array_equal(on["n_pings"].values, off["n_pings"].values)
+    assert int(on["n_accepted"].sum()) < int(off["n_accepted"].sum())
