@@ -193,12 +193,15 @@ def _uhdas_base_day(work: Path) -> tuple[Path, int]:
     if not (base.parent / "done.json").exists():
         shutil.rmtree(base.parent, ignore_errors=True)
         _, truth = write_uhdas_cruise(base, "modern", 0, duration_days=1.0, echo=False, text_index=False)
-        (base.parent / "done.json").write_text(json.dumps({"n_pings": int(truth.sizes["ping"])}))
-    return base, json.loads((base.parent / "done.json").read_text())["n_pings"]
+        (base.parent / "done.json").write_text(json.dumps({"n_pings": int(truth.sizes["ping"]),
+                                                           "rate_ppm": truth.attrs["monotonic_rate_ppm"]}))
+    info = json.loads((base.parent / "done.json").read_text())
+    return base, info["n_pings"], info["rate_ppm"]
 
 
-def _shift_uhdas_file(src: Path, dst: Path, days: int, ens_add: int) -> int:
-    """Copy one file of the UHDAS base day `days` days later (returns the .raw bytes written)."""
+def _shift_uhdas_file(src: Path, dst: Path, days: int, ens_add: int, m_days: float) -> int:
+    """Copy one file of the UHDAS base day `days` days later, its monotonic clock `m_days` days
+    later (a day of the PC's fast monotonic clock), and return the .raw bytes written."""
     from adcpkit.io.uhdas import read_binfile, write_binfile
 
     name = src.name
@@ -210,8 +213,10 @@ def _shift_uhdas_file(src: Path, dst: Path, days: int, ens_add: int) -> int:
         bf = read_binfile(src)
         data = bf.data.copy()
         for j, c in enumerate(bf.columns):
-            if c in ("u_dday", "dday", "m_dday", "unix_dday", "instrument_dday", "monotonic_dday"):
+            if c in ("u_dday", "dday", "unix_dday", "instrument_dday"):
                 data[:, j] += days
+            elif c in ("m_dday", "monotonic_dday"):
+                data[:, j] += m_days
             elif c == "pingnum":
                 data[:, j] += ens_add
         write_binfile(dst, bf.columns, data, name=bf.name, dtype_line="little" if bf.name == "ser_bin_log" else "<f8")
@@ -220,7 +225,7 @@ def _shift_uhdas_file(src: Path, dst: Path, days: int, ens_add: int) -> int:
     for line in src.read_text().split("\n"):  # the $UNIXD tags; the sentences keep their time of day
         if line.startswith("$UNIXD,"):
             _, u, m = line.split(",")
-            line = f"$UNIXD,{float(u) + days:.7f},{float(m) + days:.7f}"
+            line = f"$UNIXD,{float(u) + days:.7f},{float(m) + m_days:.7f}"
         out.append(line)
     dst.write_text("\n".join(out))
     return 0
@@ -230,19 +235,24 @@ def build_uhdas_set(work: Path, copies: int) -> tuple[Path, int]:
     """The UHDAS base day repeated `copies` times, one day apart, as one cruise directory."""
     from adcpkit.io.uhdas import parse_uhdas_name
 
-    base, n_day = _uhdas_base_day(work)
+    base, n_day, rate_ppm = _uhdas_base_day(work)
     out = work / f"uhdas_set_{copies}" / "bench"
     if (out.parent / "done.json").exists():
         return out, int(json.loads((out.parent / "done.json").read_text())["bytes"])
     shutil.rmtree(out.parent, ignore_errors=True)
     total = 0
+    srcs = sorted(p for p in base.rglob("*") if p.is_file())
+    day0 = min(parse_uhdas_name(p.name).yday for p in srcs)
+    # the base day's last ping or two fall in a file of the next day (the PC clock runs ahead), whose
+    # name the next copy's first file takes: left out (one ping a day fewer than the VmDas set)
+    srcs = [p for p in srcs if parse_uhdas_name(p.name).yday == day0]
     for c in range(copies):
-        for src in sorted(p for p in base.rglob("*") if p.is_file()):
+        for src in srcs:
             nm = parse_uhdas_name(src.name)
             rel = src.relative_to(base).parent
             new = f"{nm.prefix}{nm.year:04d}_{nm.yday + c:03d}_{nm.second:05d}{nm.ext}"
             (out / rel).mkdir(parents=True, exist_ok=True)
-            total += _shift_uhdas_file(src, out / rel / new, c, c * n_day)
+            total += _shift_uhdas_file(src, out / rel / new, c, c * n_day, c * (1 + rate_ppm * 1e-6))
     (out.parent / "done.json").write_text(json.dumps({"bytes": total, "copies": copies}))
     return out, total
 

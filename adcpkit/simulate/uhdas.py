@@ -420,8 +420,8 @@ def write_uhdas_cruise(directory: str | os.PathLike, preset: str = "modern", see
         Replace existing files (default False: ``FileExistsError``).
     **raw_options
         :func:`adcpkit.simulate.raw.write_raw_pings` options (``ping_interval_s``,
-        ``fix_interval_s``, ``alignment_deg``, ...) and :class:`~adcpkit.simulate.SimConfig`
-        fields (``duration_days``, ``n_bins``, ...).
+        ``fix_interval_s``, ``alignment_deg``, ``pitch_deg``, ...; not its file options) and
+        :class:`~adcpkit.simulate.SimConfig` fields (``duration_days``, ``n_bins``, ...).
 
     Returns
     -------
@@ -452,9 +452,12 @@ def write_uhdas_cruise(directory: str | os.PathLike, preset: str = "modern", see
         state["clock"] = clock
         return w.out
 
-    for key in ("sink", "directory"):
+    for key in ("sink", "directory", "stem", "compress_logs"):
         if key in raw_options:
-            raise TypeError(f"write_uhdas_cruise sets {key!r} itself")
+            raise TypeError(f"write_uhdas_cruise sets {key!r} itself (UHDAS names and compresses its own files)")
+    for key in ("drop_files", "duplicate_boundary_pings"):
+        if raw_options.get(key):
+            raise TypeError(f"{key} is a VmDas-file option; a UHDAS directory has reboot_hours for a gap")
     raw_options.setdefault("pings_per_file", 10**9)
     files, truth = write_raw_pings(root, preset, seed, sink=sink, echo=echo, **raw_options)
     tr = state["truth"]
