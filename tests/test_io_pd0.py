@@ -498,6 +498,70 @@ def test_fuzz_local_damage_loses_only_touched_ensembles(tmp_path, k, start, leng
 
 
 # ---------------------------------------------------------------------------------------------
+# the fast path of a regular file (one layout, back to back) against the general walk
+
+
+def _assert_same_walk(a, b) -> None:
+    for name in ("starts", "nbytes", "blk_ens", "blk_addr", "blk_id", "blk_len", "record_starts"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and np.array_equal(x, y), name
+    assert a.anomalies == b.anomalies and a.n_7f79 == b.n_7f79
+
+
+def _tails():
+    other = encode_pd0_ensembles(make_ensembles(n=2, nc=7, seed=5, nav=False))
+    aux = b"\x7f\x79" + (8).to_bytes(2, "little") + bytes(4)
+    aux += (sum(aux) % 65536).to_bytes(2, "little")
+    return [b"", _BASE[0][:37], _BASE[0][:5], b"\x7f", b"\x7f\x7f", bytes(50), other[0], other[0] + other[1][:-3],
+            aux + other[1], b"junk" + other[0], _BASE[1]]
+
+
+@settings(max_examples=150, deadline=None)
+@given(tail=st.sampled_from(_tails()), extra=st.binary(max_size=40), reps=st.integers(1, 4),
+       damage=st.one_of(st.none(), mutated()))
+def test_regular_walk_equals_general_walk(tail, extra, reps, damage):
+    """The regular-file fast path of walk_headers gives exactly the general walk: on regular
+    runs followed by any tail (truncated ensembles, junk, 0x7F79 records, another
+    configuration) and on damaged files (where it must fall back)."""
+    from adcpkit.io.pd0.scan import walk_headers
+    data = damage if damage is not None else _FILE * reps + tail + extra
+    b = np.frombuffer(data, np.uint8)
+    fast = walk_headers(b)
+    if damage is None:  # the fast path is taken, over at least the regular part
+        assert fast.n_regular >= 5 * reps
+    _assert_same_walk(fast, walk_headers(b, regular=False))
+
+
+@pytest.mark.parametrize("name", ["vmdas01_wh.ENX", "vmdas02_os.ENR", "winriver01.PD0", "RDI_7f79.000",
+                                  "RDI_test01.000", "repeated"])
+def test_regular_fast_path_reads_identically(tmp_path, monkeypatch, name):
+    """read_pd0_profiles is identical (values, dtypes, attributes, report) with and without the
+    regular-file fast path, on the real files and a regular file of the real ENX's ensembles
+    repeated (the bench's file, smaller)."""
+    import functools
+
+    import adcpkit.io.pd0.read as pd0_read
+    from adcpkit.io.pd0.scan import walk_headers
+    if name == "repeated":
+        src = shared("vmdas01_wh.ENX")
+        raw = src.read_bytes()
+        path = tmp_path / "repeated.ENX"
+        path.write_bytes(raw[:scan_pd0(src).anomalies[0][0]] * 3)
+    else:
+        path = shared(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        fast, rep_fast = read_pd0_profiles(path, return_report=True)
+        monkeypatch.setattr(pd0_read, "walk_headers", functools.partial(walk_headers, regular=False))
+        slow, rep_slow = read_pd0_profiles(path, return_report=True)
+    assert rep_fast == rep_slow and fast.keys() == slow.keys()
+    for k in fast:
+        xr.testing.assert_identical(fast[k], slow[k])
+        for v in fast[k].variables:
+            assert fast[k][v].dtype == slow[k][v].dtype, v
+
+
+# ---------------------------------------------------------------------------------------------
 # the real files
 
 

@@ -22,8 +22,15 @@ def _u16(b: np.ndarray, pos: np.ndarray) -> np.ndarray:
     return b[pos].astype(np.int64) | (b[pos + 1].astype(np.int64) << 8)
 
 
+_MONTH_DAYS = np.array([0, 31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31], np.int64)
+
+
 def _datetime64(year, month, day, hour, minute, second, hundredth) -> np.ndarray:
-    """Vectorised calendar fields to ``datetime64[ns]``; invalid fields give NaT."""
+    """Vectorised calendar fields to ``datetime64[ns]``; invalid fields give NaT.
+
+    Integer arithmetic only: days since 1970-01-01 from the proleptic Gregorian calendar
+    (H. Hinnant's ``days_from_civil``), a day beyond its month's length (31 June, 29 February
+    of a common year) invalid."""
     year = np.asarray(year, np.int64)
     month = np.asarray(month, np.int64)
     day = np.asarray(day, np.int64)
@@ -34,14 +41,16 @@ def _datetime64(year, month, day, hour, minute, second, hundredth) -> np.ndarray
     ok = ((year >= 1970) & (year <= 2200) & (month >= 1) & (month <= 12) & (day >= 1)
           & (day <= 31) & (hour <= 23) & (minute <= 59) & (second <= 60) & (hundredth <= 99)
           & (hour >= 0) & (minute >= 0) & (second >= 0) & (hundredth >= 0))
-    months = np.where(ok, (year - 1970) * 12 + month - 1, 0)
-    first = months.astype("datetime64[M]").astype("datetime64[D]")
-    days = first + np.where(ok, day - 1, 0).astype("timedelta64[D]")
-    ok &= days.astype("datetime64[M]") == first.astype("datetime64[M]")  # e.g. 31 June
-    ns = (((hour * 60 + minute) * 60 + second) * 100 + hundredth) * 10_000_000
-    t = days.astype("datetime64[ns]") + np.where(ok, ns, 0).astype("timedelta64[ns]")
-    t[~ok] = np.datetime64("NaT")
-    return t
+    mo = np.where(ok, month, 1)
+    leap = (year % 4 == 0) & ((year % 100 != 0) | (year % 400 == 0))
+    ok &= day <= _MONTH_DAYS[mo] + ((mo == 2) & leap)
+    y = year - (mo <= 2)  # the year of a March-based calendar (year >= 1969: no negative eras)
+    era = y // 400
+    yoe = y - era * 400
+    doy = (153 * (mo + np.where(mo > 2, -3, 9)) + 2) // 5 + day - 1
+    days = era * 146097 + yoe * 365 + yoe // 4 - yoe // 100 + doy - 719468
+    ns = days * 86_400_000_000_000 + (((hour * 60 + minute) * 60 + second) * 100 + hundredth) * 10_000_000
+    return np.where(ok, ns, np.iinfo(np.int64).min).view("datetime64[ns]")
 
 
 def _attrs(units: str, long_name: str, standard_name: str | None = None, **extra) -> dict:

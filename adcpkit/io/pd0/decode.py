@@ -102,17 +102,37 @@ class BlockDecoder:
 
     def __init__(self, raw: bytes, b: np.ndarray, walk: HeaderWalk, anomalies: list):
         self.raw, self.b, self.w, self.anomalies = raw, b, walk, anomalies
+        self._first: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def first_block(self, bid: int) -> tuple[np.ndarray, np.ndarray]:
-        """Address and length of the first block `bid` of every ensemble (-1 / 0 where absent)."""
+        """Address and length of the first block `bid` of every ensemble (-1 / 0 where absent).
+
+        Computed once per ID (the arrays are shared: do not modify them); from the one layout
+        of a regular file (:class:`~adcpkit.io.pd0.scan.BlockLayout`) without a search of the
+        block table."""
+        got = self._first.get(bid)
+        if got is not None:
+            return got
         n = self.w.starts.size
-        sel = np.flatnonzero(self.w.blk_id == bid)
-        addr = np.full(n, -1, np.int64)
-        length = np.zeros(n, np.int64)
-        e = self.w.blk_ens[sel]  # sorted: the block table is in file order
-        first = np.flatnonzero(np.concatenate([[True], e[1:] != e[:-1]])) if e.size else e
-        addr[e[first]] = self.w.blk_addr[sel[first]]
-        length[e[first]] = self.w.blk_len[sel[first]]
+        lay = self.w.layout
+        if lay is not None:
+            j = np.flatnonzero(lay.ids == bid)
+            if j.size:
+                addr = self.w.starts + lay.offsets[j[0]]
+                length = np.full(n, lay.lengths[j[0]], np.int64)
+            else:
+                addr, length = np.full(n, -1, np.int64), np.zeros(n, np.int64)
+        else:
+            sel = np.flatnonzero(self.w.blk_id == bid)
+            addr = np.full(n, -1, np.int64)
+            length = np.zeros(n, np.int64)
+            e = self.w.blk_ens[sel]  # sorted: the block table is in file order
+            first = np.flatnonzero(np.concatenate([[True], e[1:] != e[:-1]])) if e.size else e
+            addr[e[first]] = self.w.blk_addr[sel[first]]
+            length[e[first]] = self.w.blk_len[sel[first]]
+        addr.flags.writeable = False
+        length.flags.writeable = False
+        self._first[bid] = (addr, length)
         return addr, length
 
     def records(self, addr: np.ndarray, dtype: np.dtype):
@@ -121,6 +141,20 @@ class BlockDecoder:
         full = pres.size == addr.size
         for i0, i1, rec in _record_views(self.raw, self.b, addr[pres], dtype):
             yield (slice(i0, i1) if full else pres[i0:i1]), rec
+
+    def gather(self, addr: np.ndarray, dtype: np.dtype) -> np.ndarray:
+        """The records at `addr` as one structured array (zeros where absent, addr < 0): a
+        read-only strided view of the buffer when every entry is present and evenly spaced
+        (a regular file), else a copy."""
+        n = addr.size
+        if n and addr[0] >= 0:
+            step = int(addr[1] - addr[0]) if n > 1 else dtype.itemsize
+            if step > 0 and (n == 1 or bool((np.diff(addr) == step).all())):
+                return np.ndarray((n,), dtype=dtype, buffer=self.raw, offset=int(addr[0]), strides=(step,))
+        out = np.zeros(n, dtype)
+        for rows, rec in self.records(addr, dtype):
+            out[rows] = rec
+        return out
 
     def block(self, ens: np.ndarray, bid: int, need: int, cap: int | None = None):
         """Addresses (-1 absent) and common record size of block `bid` for ensembles `ens`."""
@@ -285,9 +319,7 @@ def decode_variable_leader(dec: BlockDecoder, vl_addr: np.ndarray, vl_len: np.nd
     n = vl_addr.size
     size = int(min(vl_len.min(), 65))
     vdt = dtype_from_fields(VL_FIELDS, max(size, 34))
-    vl = np.zeros(n, vdt)
-    for rows, rec in dec.records(vl_addr, vdt):
-        vl[rows] = rec
+    vl = dec.gather(vl_addr, vdt)
     time, rtc_time, clock = _clocks_from_leader(vl, vdt.names)
     data: dict = {}
 
@@ -367,16 +399,32 @@ def decode_cell_block(dec: BlockDecoder, ens: np.ndarray, bid: int, ncs: np.ndar
         v = rec["v"]
         if kind == "velocity":
             if isinstance(rows, slice):  # write in place
-                o = out[rows]
-                np.multiply(v, np.float32(1e-3), out=o, dtype=np.float32)
-                o[v == -32768] = np.nan
+                _velocity_into(out[rows], v)
             else:
-                tmp = np.multiply(v, np.float32(1e-3), dtype=np.float32)
-                tmp[v == -32768] = np.nan
+                tmp = np.empty(v.shape, np.float32)
+                _velocity_into(tmp, v)
                 out[rows] = tmp
         else:
             out[rows] = v
     return out
+
+
+_VELOCITY_PIECE = 1024  # records per cache-sized piece of the velocity conversion
+
+
+def _velocity_into(out: np.ndarray, v: np.ndarray) -> None:
+    """``out = v / 1000`` (float32, m/s) with NaN where `v` is -32768 (no data), `v` the int16
+    (mm/s) velocities of a strided view of the file: copied piece by piece into a small
+    contiguous buffer first, so the conversion and the mask read it from the cache."""
+    n = v.shape[0]
+    tmp = np.empty((min(n, _VELOCITY_PIECE),) + v.shape[1:], np.int16)
+    for p0 in range(0, n, _VELOCITY_PIECE):
+        p1 = min(n, p0 + _VELOCITY_PIECE)
+        t = tmp[:p1 - p0]
+        t[...] = v[p0:p1]
+        o = out[p0:p1]
+        np.multiply(t, np.float32(1e-3), out=o, dtype=np.float32)
+        np.copyto(o, np.float32(np.nan), where=t == -32768)
 
 
 def decode_profile_blocks(dec: BlockDecoder, ens: np.ndarray, id_add: int, geom: CellGeometry) -> dict:

@@ -108,10 +108,8 @@ def decode_navigation(dec: BlockDecoder, ens: np.ndarray, rtc_time: np.ndarray) 
     if not (nav_addr >= 0).any():
         return {}
     ndt = dtype_from_fields(NAV_FIELDS, NAV_LEN)
-    nav = np.zeros(ens.size, ndt)
+    nav = dec.gather(nav_addr, ndt)
     present = nav_addr >= 0
-    for rows, rec in dec.records(nav_addr, ndt):
-        nav[rows] = rec
     data = _clock_variables_from_navigation(nav, present, rtc_time)
     data.update(_motion_variables_from_navigation(nav, present))
     flags = np.where(present, nav["flags"], 0).astype(np.uint16)

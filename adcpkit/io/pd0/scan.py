@@ -20,7 +20,7 @@ import numpy as np
 
 from adcpkit.io.pd0._helpers import _read_bytes, _u16
 
-__all__ = ["ANOMALY_KINDS", "HeaderWalk", "PD0Report", "scan_pd0", "walk_headers"]
+__all__ = ["ANOMALY_KINDS", "BlockLayout", "HeaderWalk", "PD0Report", "scan_pd0", "walk_headers"]
 
 #: Kinds of anomaly reported by the header walk and the decoder.
 ANOMALY_KINDS = ("bad_checksum", "truncated", "bad_header", "junk", "no_leader", "short_block")
@@ -119,6 +119,25 @@ class PD0Report:
 
 
 @dataclass(frozen=True, slots=True)
+class BlockLayout:
+    """The block table shared by every ensemble of a regular file.
+
+    Attributes
+    ----------
+    offsets : numpy.ndarray
+        Offset of each data block from the start of its ensemble, bytes (int64).
+    lengths : numpy.ndarray
+        Length of each block up to the next one or the checksum, bytes (int64).
+    ids : numpy.ndarray
+        Data-type ID of each block (int64).
+    """
+
+    offsets: np.ndarray
+    lengths: np.ndarray
+    ids: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
 class HeaderWalk:
     """The valid ensembles of a file and the table of their data blocks.
 
@@ -137,6 +156,12 @@ class HeaderWalk:
         Valid ``0x7F79`` records (skipped).
     record_starts : numpy.ndarray
         Byte offset of every accepted record (ensembles, bad headers, ``0x7F79``).
+    layout : BlockLayout or None
+        The one block table of every ensemble when the file is a regular run of ensembles of
+        one layout (see :func:`walk_headers`), else None.
+    n_regular : int
+        Ensembles found by the fast path of a regular file (the run from the start of the
+        file; 0 when the general walk did all).
     """
 
     starts: np.ndarray
@@ -148,6 +173,8 @@ class HeaderWalk:
     anomalies: list
     n_7f79: int
     record_starts: np.ndarray
+    layout: BlockLayout | None = None
+    n_regular: int = 0
 
 
 def _find_candidates(b: np.ndarray) -> np.ndarray:
@@ -269,13 +296,55 @@ def _classify_gaps(n: int, vc: np.ndarray, ends: np.ndarray, hdr: np.ndarray,
     return anomalies
 
 
-def walk_headers(b: np.ndarray) -> HeaderWalk:
+def _regular_run(b: np.ndarray) -> tuple[int, int, BlockLayout] | None:
+    """``(ensembles, record size, layout)`` of the regular run of ensembles at the start of `b`,
+    or None: the file starts with a valid ``0x7F7F`` ensemble and ensembles of its byte count
+    follow it back to back with the same header (byte count, data-type count and offsets),
+    consistent offsets, the same data-type IDs at the same offsets and valid checksums. The
+    run ends at the first record that departs (a damaged ensemble, another configuration,
+    junk, the end of the file)."""
+    n = b.size
+    if n < 10 or b[0] != 0x7F or b[1] != 0x7F:
+        return None
+    nb = int(b[2]) | int(b[3]) << 8
+    ndt = int(b[5])
+    if not (nb >= 8 and ndt >= 1 and 6 + 2 * ndt + 2 <= nb):
+        return None
+    size = nb + 2
+    m = n // size
+    if m < 1:
+        return None
+    rec = b[:m * size].reshape(m, size)
+    hdr = rec[:, :6 + 2 * ndt]
+    off = hdr[0, 6::2].astype(np.int64) | (hdr[0, 7::2].astype(np.int64) << 8)
+    length = np.diff(np.r_[off, nb])
+    if (length < 2).any() or off[0] < 6 + 2 * ndt:
+        return None
+    ids = rec[:, off].astype(np.int64) | (rec[:, off + 1].astype(np.int64) << 8)
+    stored = rec[:, nb].astype(np.uint16) | (rec[:, nb + 1].astype(np.uint16) << 8)
+    good = (hdr == hdr[0]).all(axis=1) & (ids == ids[0]).all(axis=1)
+    good &= rec[:, :nb].sum(axis=1, dtype=np.uint16) == stored
+    m = int(np.argmin(good)) if not good.all() else m
+    if m < 1:
+        return None
+    return m, size, BlockLayout(off, length, ids[0].copy())
+
+
+def walk_headers(b: np.ndarray, *, regular: bool = True) -> HeaderWalk:
     """Find the valid ensembles of the file bytes `b` (uint8) and the blocks they hold.
 
     Parameters
     ----------
     b : numpy.ndarray
         The whole file as uint8.
+    regular : bool, keyword-only
+        Take the fast path for a file that is a regular run of ensembles of one layout (the
+        common case: every ensemble of one configuration, back to back, all valid): the run
+        of such ensembles from the start of the file is checked with one view of the records
+        (equal headers and data-type IDs, the checksums as one row sum), its block table is
+        the one layout repeated, and only the bytes after it (a truncated tail, or everything
+        from the first damaged or different record on) go through the general walk. Default True; False runs the general walk
+        on the whole file. Both give the same result (tests/test_io_pd0.py checks it).
 
     Returns
     -------
@@ -283,6 +352,33 @@ def walk_headers(b: np.ndarray) -> HeaderWalk:
         Valid ensembles, their block table and the anomalies of the walk (see the module
         docstring).
     """
+    run = _regular_run(b) if regular else None
+    if run is None:
+        return _walk_general(b)
+    m, size, lay = run
+    starts = np.arange(m, dtype=np.int64) * size
+    nbytes = np.full(m, size - 2, np.int64)
+    ndt = lay.offsets.size
+    ens = np.repeat(np.arange(m, dtype=np.int32), ndt)
+    addr = (starts[:, None] + lay.offsets[None, :]).ravel()
+    bid = np.tile(lay.ids.astype(np.int32), m)
+    length = np.tile(lay.lengths.astype(np.int32), m)
+    cut = m * size
+    if cut == b.size:
+        return HeaderWalk(starts, nbytes, ens, addr, bid, length, [], 0, starts, lay, m)
+    # the bytes after the run: the general walk, shifted (records starting inside the run
+    # lose to it, so the result is that of the whole file)
+    t = _walk_general(b[cut:])
+    return HeaderWalk(
+        np.concatenate([starts, t.starts + cut]), np.concatenate([nbytes, t.nbytes]),
+        np.concatenate([ens, t.blk_ens.astype(np.int32) + m]), np.concatenate([addr, t.blk_addr + cut]),
+        np.concatenate([bid, t.blk_id.astype(np.int32)]), np.concatenate([length, t.blk_len.astype(np.int32)]),
+        [(o + cut, k) for o, k in t.anomalies], t.n_7f79, np.concatenate([starts, t.record_starts + cut]),
+        lay if t.starts.size == 0 else None, m)
+
+
+def _walk_general(b: np.ndarray) -> HeaderWalk:
+    """:func:`walk_headers` of any bytes: every candidate header, checksums, overlaps, gaps."""
     n = b.size
     cand = _find_candidates(b)
     # a 0x7F7F too close to the end of the file to hold its header is a truncated ensemble
