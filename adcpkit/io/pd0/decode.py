@@ -316,7 +316,6 @@ def _clocks_from_leader(vl: np.ndarray, names) -> tuple[np.ndarray, np.ndarray, 
 
 def decode_variable_leader(dec: BlockDecoder, vl_addr: np.ndarray, vl_len: np.ndarray) -> VariableLeader:
     """Decode the variable leaders at `vl_addr` (lengths `vl_len`, bytes)."""
-    n = vl_addr.size
     size = int(min(vl_len.min(), 65))
     vdt = dtype_from_fields(VL_FIELDS, max(size, 34))
     vl = dec.gather(vl_addr, vdt)
