@@ -52,7 +52,6 @@ import warnings
 
 import numpy as np
 import xarray as xr
-from scipy import stats as _stats
 
 from adcpkit.core.averaging import average_ensembles
 from adcpkit.core.reflayer import reference_layer
@@ -150,7 +149,9 @@ def _hotelling(dev: np.ndarray):
     m = d.mean(axis=0)
     C = np.cov(d, rowvar=False).reshape(k, k) / n
     t2 = float(m @ np.linalg.pinv(C) @ m)
-    return t2, k, float(_stats.f.sf(t2 * (n - k) / (k * (n - 1)), k, n - k))
+    from scipy.special import fdtrc  # scipy.stats.f.sf's own function: no scipy.stats import
+
+    return t2, k, float(fdtrc(k, n - k, t2 * (n - k) / (k * (n - 1))))
 
 
 def calibrate_by_depth(cruise: xr.Dataset, *, layers: list[tuple[int, int]] | None = None,

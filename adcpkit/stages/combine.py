@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
-from scipy import stats
 
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 
@@ -42,6 +41,15 @@ __all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "AmplitudeComb
 #: Largest disagreement between zero-SE (exact) estimates still called consistent, degrees
 #: (float round-off of a phase, ~1e-12 deg, with margin).
 EXACT_TOLERANCE_DEG = 1e-9
+
+
+def _chi2_sf(x: float, dof: int) -> float:
+    """The chi-square survival function (the p-value of `x` on `dof` degrees of freedom):
+    ``scipy.stats.chi2.sf``, computed by the special function it calls (``scipy.special.chdtrc``,
+    the same numbers) so that calibrating does not import ``scipy.stats`` (about 0.7 s)."""
+    from scipy.special import chdtrc
+
+    return float(chdtrc(dof, x))
 
 
 @dataclass(frozen=True, slots=True)
@@ -235,7 +243,7 @@ def combine_phases(estimates, *, alpha: float = 0.01, warn: bool = True) -> Phas
         chi2 = float(np.sum(w * (phi - mean) ** 2))
         w_norm = w / w.sum()
     dof = len(est) - 1
-    p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan")
+    p = _chi2_sf(chi2, dof) if dof > 0 else float("nan")
     return PhaseCombination(
         phase_deg=mean, phase_se_deg=se, plain_mean_deg=float(np.mean(phi)), chi2=chi2, dof=dof,
         p_value=p, consistent=bool(dof == 0 or p >= alpha), alpha=alpha,

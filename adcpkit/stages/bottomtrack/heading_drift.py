@@ -10,7 +10,6 @@ of the residuals before s and ρ when an F test scaled for AR(1) noise finds the
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats as _stats
 
 from adcpkit.stages.bottomtrack.integration import integrated_displacement
 
@@ -42,7 +41,9 @@ def drift_is_significant(r, r_d, M, p, rho_c) -> bool:
     if nu < 1.0 or rss1 <= 0.0:
         return False
     F = ((rss0 - rss1) / p) / (rss1 / (2 * M - 4 - p)) / k
-    return bool(F > _stats.f.ppf(1.0 - HEADING_DRIFT_ALPHA, p, nu))
+    from scipy.special import fdtri  # scipy.stats.f.ppf's own function: no scipy.stats import
+
+    return bool(F > fdtri(p, nu, 1.0 - HEADING_DRIFT_ALPHA))
 
 
 def without_heading_drift(r, tf, edges, X, z, D, n_terms):

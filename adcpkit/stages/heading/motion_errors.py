@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 import xarray as xr
-from scipy.signal import lfilter, lfilter_zi
 
 from adcpkit.core.navigation import metres_per_degree
 
@@ -230,6 +229,8 @@ def schuler_filtered(forcing, period_s, damping_hours, samples=None):
     num = np.array([k, 0.0, -k]) / a0
     den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
     x = omega * u1
+    from scipy.signal import lfilter, lfilter_zi  # on first use: scipy.signal imports scipy.stats
+
     y, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
     y = np.rad2deg(y)
     if samples is None:
