@@ -380,3 +380,47 @@ def test_fast_path_equals_reference_on_damaged_logs(tmp_path, monkeypatch):
             fast, ref = _both_paths(path, monkeypatch, checksum=policy)
             assert not isinstance(fast, tuple), f"case {case} {policy}: {fast}"  # never raises
             _assert_same(fast, ref, f"case {case} {policy}")
+
+
+def _assert_same_streams(a, b, where: str) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for k in a:
+            _assert_same_streams(a[k], b[k], f"{where}/{k}")
+    elif isinstance(a, tuple):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same_streams(x, y, f"{where}[{i}]")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"), where
+    else:
+        assert a == b, where
+
+
+def test_streams_from_columns_equal_streams_from_datasets(tmp_path):
+    """nmea_streams gives exactly the same streams from the families as plain arrays
+    (open_nmea(columns=True), the ping path) as from the Datasets of read_nmea, on damaged
+    synthetic logs of every sentence kind, one and two files at a time; and read_nmea's Datasets
+    are read_nmea_columns' families as Datasets."""
+    import xarray as xr
+
+    from adcpkit.io.nmea.read import read_nmea_columns
+    from adcpkit.io.nmea.streams import nmea_streams, open_nmea
+    rng = np.random.default_rng(19)
+    paths = []
+    for case in range(8):
+        n = int(rng.integers(300, 3000))
+        idx = rng.integers(0, len(SENTENCES), n)
+        eols = np.where(rng.random(n) < 0.95, 0, rng.integers(1, 3, n))
+        ops = [(KINDS[int(rng.integers(len(KINDS)))], float(rng.random()), int(rng.integers(256)))
+               for _ in range(int(rng.integers(0, 20)))]
+        ops = [op for op in ops if op[0] != "cut"]
+        p = tmp_path / f"log{case}.nmea"
+        p.write_bytes(damage_bytes(idx.tolist(), eols.tolist(), ops))
+        paths.append(p)
+        cols = read_nmea_columns(p)
+        for k, ds in read_nmea(p).items():
+            xr.testing.assert_identical(ds, cols[k].to_dataset())
+    for group in [paths[:1], paths[1:3], paths[3:5], paths[5:]]:
+        _assert_same_streams(nmea_streams(open_nmea(group)), nmea_streams(open_nmea(group, columns=True)),
+                             ",".join(p.name for p in group))

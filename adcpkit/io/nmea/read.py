@@ -23,7 +23,7 @@ from adcpkit.io.nmea._helpers import _attrs, _dates, _seconds
 from adcpkit.io.nmea.chunks import Chunk, has_lone_cr, split_chunk
 from adcpkit.io.nmea.sentences import FAMILIES, decode_family
 
-__all__ = ["NMEAChecksumError", "read_nmea"]
+__all__ = ["FamilyColumns", "NMEAChecksumError", "read_nmea", "read_nmea_columns"]
 
 _FAST = True  # the fast path of split_chunk; False runs the reference path (tests compare them)
 _CHUNK = 1 << 25
@@ -290,9 +290,45 @@ def _date_sentences(name: str, vals: dict, lines: np.ndarray, ctx: _Context) -> 
     return data
 
 
-def _dataset_from_family(name: str, vals: dict, attrs: dict, lines: np.ndarray, okf: np.ndarray,
-                    ctx: _Context) -> xr.Dataset:
-    """The Dataset of one family (dim ``record``, coordinate ``line``)."""
+@dataclass(frozen=True, slots=True)
+class FamilyColumns:
+    """One family's sentences of a log as plain arrays: exactly what :func:`read_nmea`'s Dataset
+    of the family holds, without building it (the ping path reads hundreds of logs and keeps
+    only a few streams of them).
+
+    Attributes
+    ----------
+    variables : dict
+        ``name -> (values, attrs)``, every variable on the ``record`` dimension, in the order
+        of the Dataset.
+    line : numpy.ndarray
+        1-based line number of each record (the Dataset's ``line`` coordinate).
+    attrs : dict
+        The Dataset's attributes.
+    """
+
+    variables: dict
+    line: np.ndarray
+    attrs: dict
+
+    def __contains__(self, name: str) -> bool:
+        return name == "line" or name in self.variables
+
+    def values(self, name: str) -> np.ndarray:
+        """The values of variable `name` (or of ``line``)."""
+        return self.line if name == "line" else self.variables[name][0]
+
+    def to_dataset(self) -> xr.Dataset:
+        """The family's Dataset (dim ``record``, coordinate ``line``)."""
+        ds = xr.Dataset({k: xr.Variable(("record",), v, a) for k, (v, a) in self.variables.items()},
+                        coords={"line": ("record", self.line, _attrs("1", "line number in the file, 1-based"))})
+        ds.attrs = dict(self.attrs)
+        return ds
+
+
+def _columns_of_family(name: str, vals: dict, attrs: dict, lines: np.ndarray, okf: np.ndarray,
+                       ctx: _Context) -> FamilyColumns:
+    """The variables, line numbers and attributes of one family."""
     data = _date_sentences(name, vals, lines, ctx)
     for k, arr in vals.items():
         if not k.startswith("_") and k not in data:
@@ -306,10 +342,8 @@ def _dataset_from_family(name: str, vals: dict, attrs: dict, lines: np.ndarray, 
             "1", "ensemble number of the preceding $PADCP tag (-1: none)"))
     if ctx.checksum == "keep":
         data["checksum_ok"] = (("record",), okf, _attrs("1", "checksum valid or absent"))
-    ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
-                    coords={"line": ("record", lines + 1, _attrs("1", "line number in the file, 1-based"))})
     tally = ctx.tally
-    ds.attrs = {
+    return FamilyColumns({k: (v[1], v[2]) for k, v in data.items()}, lines + 1, {
         "family": name,
         "source_file": str(ctx.path),
         "n_lines": tally.n_lines,
@@ -320,8 +354,28 @@ def _dataset_from_family(name: str, vals: dict, attrs: dict, lines: np.ndarray, 
         "dropped_lines": _listed(tally.dropped[name]),
         "unrecognised_lines": _listed(tally.unrec_lines),
         "checksum_policy": ctx.checksum,
-    }
-    return ds
+    })
+
+
+def read_nmea_columns(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "raise"] = "drop",
+                      date: str | np.datetime64 | None = None,
+                      yearbase: int | None = None) -> dict[str, FamilyColumns]:
+    """:func:`read_nmea` without the Datasets: one :class:`FamilyColumns` per family (the same
+    arguments, values, attributes and errors; ``read_nmea(p)[k]`` is
+    ``read_nmea_columns(p)[k].to_dataset()``)."""
+    if checksum not in ("drop", "keep", "raise"):
+        raise ValueError(f"checksum must be 'drop', 'keep' or 'raise'; found {checksum!r}")
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise FileNotFoundError(f"no NMEA file at {p}")
+    tally = _tally_file(p, checksum)
+    tags = _Tags.of(tally, yearbase)
+    merged = tally.merged()
+    rl, rt = _find_date_references(merged, tags)
+    fallback = None if date is None else np.datetime64(date, "D").astype("datetime64[ns]")
+    ctx = _Context(p, checksum, yearbase, rl, rt, fallback, tags, merged.get("PADCP"), tally)
+    return {name: _columns_of_family(name, vals, attrs, lines, okf, ctx)
+            for name, (vals, attrs, lines, okf) in merged.items()}
 
 
 def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "raise"] = "drop",
@@ -364,16 +418,5 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
         An unknown `checksum` policy. No file content raises: damaged lines are dropped and
         counted.
     """
-    if checksum not in ("drop", "keep", "raise"):
-        raise ValueError(f"checksum must be 'drop', 'keep' or 'raise'; found {checksum!r}")
-    p = Path(os.fspath(path))
-    if not p.is_file():
-        raise FileNotFoundError(f"no NMEA file at {p}")
-    tally = _tally_file(p, checksum)
-    tags = _Tags.of(tally, yearbase)
-    merged = tally.merged()
-    rl, rt = _find_date_references(merged, tags)
-    fallback = None if date is None else np.datetime64(date, "D").astype("datetime64[ns]")
-    ctx = _Context(p, checksum, yearbase, rl, rt, fallback, tags, merged.get("PADCP"), tally)
-    return {name: _dataset_from_family(name, vals, attrs, lines, okf, ctx)
-            for name, (vals, attrs, lines, okf) in merged.items()}
+    return {name: fam.to_dataset()
+            for name, fam in read_nmea_columns(path, checksum=checksum, date=date, yearbase=yearbase).items()}

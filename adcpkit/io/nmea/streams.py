@@ -21,14 +21,14 @@ import xarray as xr
 
 from adcpkit.core.timeutil import ns_from_time
 from adcpkit.io.assemble import sort_unique, unwrap_lon
-from adcpkit.io.nmea.read import read_nmea
+from adcpkit.io.nmea.read import FamilyColumns, read_nmea, read_nmea_columns
 
 __all__ = ["nmea_streams", "open_nmea"]
 
 _NAT = np.iinfo(np.int64).min
 
 
-def open_nmea(paths: Sequence[str | os.PathLike]) -> list[dict[str, xr.Dataset]]:
+def open_nmea(paths: Sequence[str | os.PathLike], *, columns: bool = False) -> list[dict]:
     """Read NMEA logs, one dict of sentence families per file (:func:`adcpkit.io.read_nmea`).
 
     Parameters
@@ -36,12 +36,16 @@ def open_nmea(paths: Sequence[str | os.PathLike]) -> list[dict[str, xr.Dataset]]
     paths : sequence of str or path-like
         Plain or gzip-compressed (``.gz``) NMEA logs (VmDas N1R/N2R, UHDAS, plain); gzip logs
         are decompressed to a temporary file first. The inputs are never modified.
+    columns : bool, keyword-only
+        Give each family as :class:`~adcpkit.io.nmea.read.FamilyColumns` (plain arrays, no
+        Dataset built: what :func:`nmea_streams` needs, faster) instead of a Dataset.
 
     Returns
     -------
-    list of dict of str to xarray.Dataset
+    list of dict of str to xarray.Dataset (or FamilyColumns)
         Per file, in the order given, the families found (see :func:`adcpkit.io.read_nmea`).
     """
+    reader = read_nmea_columns if columns else read_nmea
     files = []
     for p in map(Path, map(os.fspath, paths)):
         if p.suffix.lower() == ".gz":
@@ -49,19 +53,29 @@ def open_nmea(paths: Sequence[str | os.PathLike]) -> list[dict[str, xr.Dataset]]
                 plain = Path(tmp) / p.with_suffix("").name
                 with gzip.open(p, "rb") as src, open(plain, "wb") as dst:
                     shutil.copyfileobj(src, dst)
-                got = {k: v.load() for k, v in read_nmea(plain).items()}
+                got = {k: v if columns else v.load() for k, v in reader(plain).items()}
                 for v in got.values():
                     v.attrs["source_file"] = str(p)
         else:
-            got = read_nmea(p)
+            got = reader(p)
         files.append(got)
     return files
 
 
-def _cat(parts: list[xr.Dataset]) -> xr.Dataset:
-    """One family's Datasets of several files as one (on ``record``, without ``line``)."""
+def _col(fam, name: str) -> np.ndarray:
+    """The values of variable (or coordinate) `name` of a family's Dataset or FamilyColumns."""
+    return fam.values(name) if isinstance(fam, FamilyColumns) else fam[name].values
+
+
+def _cat(parts: list):
+    """One family's Datasets (or FamilyColumns) of several files as one (on ``record``, without
+    ``line``)."""
     if len(parts) == 1:
         return parts[0]
+    if isinstance(parts[0], FamilyColumns):
+        names = [k for k in parts[0].variables if all(k in p.variables for p in parts)]
+        return FamilyColumns({k: (np.concatenate([p.variables[k][0] for p in parts]), parts[0].variables[k][1])
+                              for k in names}, np.zeros(0, np.int64), dict(parts[0].attrs))
     return xr.concat([p.drop_vars("line", errors="ignore") for p in parts], dim="record")
 
 
@@ -79,19 +93,19 @@ def _stream_fixes(fams: dict) -> tuple | None:
     0, else of the valid RMC fixes (quality and HDOP NaN); None without fixes."""
     if "GGA" in fams:
         g = _cat(fams["GGA"])
-        t = ns_from_time(g["time"].values)
-        lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
-        q = g["quality"].values.astype(float)
-        hd = g["hdop"].values.astype(float)
-        ok = np.isfinite(lon) & np.isfinite(lat) & (np.nan_to_num(q, nan=1.0) > 0) & ~np.isnat(g["time"].values)
+        t = ns_from_time(_col(g, "time"))
+        lon, lat = _col(g, "lon").astype(float), _col(g, "lat").astype(float)
+        q = _col(g, "quality").astype(float)
+        hd = _col(g, "hdop").astype(float)
+        ok = np.isfinite(lon) & np.isfinite(lat) & (np.nan_to_num(q, nan=1.0) > 0) & ~np.isnat(_col(g, "time"))
         t, (lon, lat, q, hd) = sort_unique(t[ok], lon[ok], lat[ok], q[ok], hd[ok])
         if t.size:
             return t, unwrap_lon(lon), lat, q, hd
     elif "RMC" in fams:
         g = _cat(fams["RMC"])
-        t = ns_from_time(g["time"].values)
-        lon, lat = g["lon"].values.astype(float), g["lat"].values.astype(float)
-        ok = np.isfinite(lon) & np.isfinite(lat) & g["status_valid"].values & ~np.isnat(g["time"].values)
+        t = ns_from_time(_col(g, "time"))
+        lon, lat = _col(g, "lon").astype(float), _col(g, "lat").astype(float)
+        ok = np.isfinite(lon) & np.isfinite(lat) & _col(g, "status_valid") & ~np.isnat(_col(g, "time"))
         t, (lon, lat) = sort_unique(t[ok], lon[ok], lat[ok])
         if t.size:
             return t, unwrap_lon(lon), lat, np.full(t.size, np.nan), np.full(t.size, np.nan)
@@ -106,7 +120,7 @@ def _stream_hdt(files: list[dict[str, xr.Dataset]], fams: dict) -> tuple | None:
     h = _cat(fams["HDT"])
     hdt_time = _time_from_neighbours(files, "HDT")
     ok = hdt_time > _NAT
-    hv = h["heading"].values.astype(float)
+    hv = _col(h, "heading").astype(float)
     ok &= np.isfinite(hv)
     t, (hv,) = sort_unique(hdt_time[ok], hv[ok])
     return (t, hv % 360.0) if t.size else None
@@ -118,11 +132,11 @@ def _stream_attitude(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | N
     att = None
     if "POSMV" in fams:
         a = _cat(fams["POSMV"])
-        t = ns_from_time(a["time"].values)
+        t = ns_from_time(_col(a, "time"))
         t, (hh, acc, gams) = sort_unique(
-            np.where(np.isnat(a["time"].values), _NAT, t),
-            a["heading"].values.astype(float), a["heading_accuracy"].values.astype(float),
-            a["gams_flag"].values.astype(float))
+            np.where(np.isnat(_col(a, "time")), _NAT, t),
+            _col(a, "heading").astype(float), _col(a, "heading_accuracy").astype(float),
+            _col(a, "gams_flag").astype(float))
         valid = np.isfinite(hh) & (acc <= 0.02) & (gams >= 0.5)
         att = {"kind": "posmv", "t": t, "heading": hh % 360.0, "valid": valid,
                "attitude_acc_heading": acc, "attitude_gams": gams}
@@ -130,14 +144,14 @@ def _stream_attitude(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | N
         parts_t, parts = [], {"heading": [], "mrms": [], "brms": [], "reacquisition": []}
         if "PAT" in fams:
             a = _cat(fams["PAT"])
-            parts_t.append(np.where(np.isnat(a["time"].values), _NAT, ns_from_time(a["time"].values)))
+            parts_t.append(np.where(np.isnat(_col(a, "time")), _NAT, ns_from_time(_col(a, "time"))))
             for k in parts:
-                parts[k].append(a[k].values.astype(float))
+                parts[k].append(_col(a, k).astype(float))
         if "ATT" in fams:
             a = _cat(fams["ATT"])
             parts_t.append(_att_time(files, a))
             for k in parts:
-                parts[k].append(a[k].values.astype(float))
+                parts[k].append(_col(a, k).astype(float))
         t, (hh, mrms, brms, reacq) = sort_unique(
             np.concatenate(parts_t), *(np.concatenate(parts[k]) for k in parts))
         valid = np.isfinite(hh) & (mrms <= 0.015) & (brms <= 0.2) & (np.nan_to_num(reacq) == 0)
@@ -151,8 +165,9 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
 
     Parameters
     ----------
-    files : list of dict of str to xarray.Dataset
-        The families of each log (:func:`open_nmea`).
+    files : list of dict of str to xarray.Dataset (or FamilyColumns)
+        The families of each log (:func:`open_nmea`, with or without ``columns``: the same
+        streams).
 
     Returns
     -------
@@ -177,8 +192,8 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
         out["attitude"] = att
     if "PADCP" in fams:
         p = _cat(fams["PADCP"])
-        out["padcp"] = (p["ensemble_number"].values.astype(np.int64),
-                        p["pc_clock_offset"].values.astype(float))
+        out["padcp"] = (_col(p, "ensemble_number").astype(np.int64),
+                        _col(p, "pc_clock_offset").astype(float))
     return out
 
 
@@ -190,13 +205,13 @@ def _time_from_neighbours(files: list[dict[str, xr.Dataset]], family: str) -> np
     for f in files:
         if family not in f:
             continue
-        lines = f[family]["line"].values
+        lines = _col(f[family], "line")
         ref_l, ref_t = [], []
         for name in ("GGA", "RMC", "ZDA", "POSMV", "PAT", "PADCP"):
             if name in f and "time" in f[name]:
-                tt = f[name]["time"].values
+                tt = _col(f[name], "time")
                 good = ~np.isnat(tt)
-                ref_l.append(f[name]["line"].values[good])
+                ref_l.append(_col(f[name], "line")[good])
                 ref_t.append(ns_from_time(tt[good]))
         if not ref_l or not sum(r.size for r in ref_l):
             out.append(np.full(lines.size, nat, np.int64))
@@ -229,7 +244,7 @@ def _att_time(files, att: xr.Dataset) -> np.ndarray:
     ref = _time_from_neighbours(files, "ATT")
     nat = _NAT
     ok = ref > nat
-    sow = att["seconds_of_week"].values.astype(float)
+    sow = _col(att, "seconds_of_week").astype(float)
     ok &= np.isfinite(sow)
     out = np.full(sow.size, nat, np.int64)
     if not ok.any():

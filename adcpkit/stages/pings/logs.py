@@ -27,7 +27,7 @@ ATTITUDE_COUNTS = ("attitude_samples", "attitude_qc_rejected", "attitude_zero", 
 def log_streams(path) -> tuple[dict, int]:
     """Compact streams of one log (fixes, HDT gyro, attitude with its QC verdict, $PADCP tags)
     and its count of damaged lines; the reader's Datasets are dropped at once."""
-    fams = open_nmea([path])[0]
+    fams = open_nmea([path], columns=True)[0]  # plain arrays: no Dataset per family
     bad = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
               for f in fams.values())
     st = nmea_streams([fams])
