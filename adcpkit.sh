@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # adcpkit quick start: ./adcpkit.sh demo | ./adcpkit.sh test
 # Sets up a virtual environment in .venv (Python >= 3.11, pip from PyPI), installs adcpkit with
-# its notebook, test and dask extras, then runs the main job (demo) or the whole test suite (test).
+# its notebook, test and dask extras, then runs the main job (demo) or the whole test suite (test,
+# over all the machine's cores with pytest-xdist).
 # For `test`, when run as root on Debian/Ubuntu it also installs (once) the system packages of the
 # browser and LaTeX tests: chromium (tests/test_browser.py drives it with Playwright) and the
 # smallest TeX Live with booktabs (pdflatex compiles the LaTeX tables). Without them those tests
@@ -60,7 +61,9 @@ case "${1:-}" in
         setup
         system_packages
         shift
-        exec "$VENV/bin/python" -m pytest "$@"
+        # over the machine's cores (pytest-xdist; ADCPKIT_TEST_WORKERS=0 runs in one process);
+        # a file's tests stay on one worker, so its module fixtures are built once
+        exec "$VENV/bin/python" -m pytest -n "${ADCPKIT_TEST_WORKERS:-auto}" --dist loadfile "$@"
         ;;
     *)
         echo "usage: $0 demo|test [extra arguments]" >&2

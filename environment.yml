@@ -20,6 +20,7 @@ dependencies:
   - ipykernel>=6.0
   # test extra
   - pytest>=7.4
+  - pytest-xdist>=3.5
   - nbval>=0.10
   - hypothesis>=6.80
   - ruff>=0.5

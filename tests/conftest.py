@@ -1,8 +1,11 @@
-"""Shared fixtures: simulated cruises are expensive, so each is made once per session."""
+"""Shared fixtures: simulated cruises are expensive, so each is made once per session (per
+pytest-xdist worker; the notebook chain run once for all the workers)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -31,23 +34,57 @@ def _close_figures():
     plt.close("all")
 
 
+def _shared_dir(tmp_path_factory) -> Path:
+    """A folder shared by the pytest-xdist workers of this run (the run's own base folder
+    without xdist)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextlib.contextmanager
+def _file_lock(path: Path):
+    """An exclusive lock on `path` across the xdist workers (fcntl; without it, no lock: each
+    worker then builds its own copy)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield False
+        return
+    with open(path, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield True
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 @pytest.fixture(scope="session")
 def modern_run(tmp_path_factory):
     """The notebook chain run once on the modern sample (one kernel, PNG and PDF figures, the
     figures inline in the executed notebooks for the docs): (summary, run folder, input sha256
-    before the run)."""
+    before the run). Under pytest-xdist the first worker that needs it runs it, under a file
+    lock, and the others read the same run folder (tests only read it)."""
     import hashlib
-    from pathlib import Path
+    import json
 
     from adcpkit.chain.runner import run_chain
     from adcpkit.io.sample import sample_path
 
-    before = hashlib.sha256(sample_path("modern").read_bytes()).hexdigest()
-    saved = os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend keeps the figures
-    try:
-        summary = run_chain({"cruise": "sample:modern", "runs_dir": str(tmp_path_factory.mktemp("runs")),
-                             "cell_timeout_s": 600, "figure_formats": ["png", "pdf"]})
-    finally:
-        if saved is not None:
-            os.environ["MPLBACKEND"] = saved
+    shared = _shared_dir(tmp_path_factory)
+    with _file_lock(shared / "modern_run.lock") as locked:
+        done = shared / "modern_run" / "done.json"
+        if locked and done.exists():
+            got = json.loads(done.read_text())
+            return got["summary"], Path(got["run_dir"]), got["before"]
+        before = hashlib.sha256(sample_path("modern").read_bytes()).hexdigest()
+        runs = shared / "modern_run" / "runs" if locked else tmp_path_factory.mktemp("runs")
+        saved = os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend keeps the figures
+        try:
+            summary = run_chain({"cruise": "sample:modern", "runs_dir": str(runs),
+                                 "cell_timeout_s": 600, "figure_formats": ["png", "pdf"]})
+        finally:
+            if saved is not None:
+                os.environ["MPLBACKEND"] = saved
+        if locked:
+            done.write_text(json.dumps({"summary": summary, "run_dir": summary["run_dir"], "before": before}))
     return summary, Path(summary["run_dir"]), before
