@@ -240,3 +240,19 @@ def test_water_track_without_se_leaves_amplitude_and_phase_to_bottom_track():
     assert any("amplitude from bottom track: the water-track amplitude" in n for n in r.notes)
     assert any("left out of the phase combination" in n for n in r.notes)
     assert abs(r.amplitude - truth.attrs["amplitude_bt"]) < 4 * r.amplitude_se
+
+
+def test_import_and_first_calibrate_need_no_scipy_stats():
+    """Importing the calibration module and the first calibrate (modern sample, every stage)
+    import neither scipy.stats nor scipy.signal (seconds of import: the p-values use the
+    scipy.special functions scipy.stats calls, the Schuler filter a banded solve), in a fresh
+    interpreter."""
+    import subprocess
+    import sys
+
+    code = ("import sys, warnings\nwarnings.simplefilter('ignore')\nimport adcpkit.chain.calibration as c\n"
+            "at_import = [m for m in ('scipy.stats', 'scipy.signal') if m in sys.modules]\n"
+            "import adcpkit\nc.calibrate(adcpkit.open_sample('modern'))\n"
+            "print(at_import, [m for m in ('scipy.stats', 'scipy.signal') if m in sys.modules])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[] []", out.stdout + out.stderr

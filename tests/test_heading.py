@@ -730,3 +730,28 @@ def test_option_objects_keep_the_keyword_defaults():
     for cls in (AttitudeQCOptions, AcceptanceOptions, GapModelOptions):
         for f in dataclasses.fields(cls):
             assert f.default == params[f.name].default, (cls.__name__, f.name)
+
+
+def test_schuler_filter_equals_lfilter():
+    """The Schuler band-pass of the gyro model (a banded triangular solve started in equilibrium,
+    motion_errors._biquad_from_rest) equals the reference implementation, scipy.signal.lfilter
+    from lfilter_zi's steady state, to 1e-11 of the signal's scale (rounding only: the two
+    evaluate the same recursion in a different order; the worst seen is 2e-13) for the damping
+    times the fit tries (0.5-200 h), a low-pass with a non-zero steady state, and lengths 1 to
+    43 200 (30 days on the 60-s grid)."""
+    from scipy.signal import lfilter, lfilter_zi
+
+    from adcpkit.stages.heading.motion_errors import _biquad_from_rest
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 10, 5000, 43200):
+        for hours in (0.5, 2.0, 24.0, 200.0):
+            omega, k = 2 * np.pi / 5063.0, 2 / 60.0
+            zeta = 1 / (omega * hours * 3600)
+            a0 = k**2 + 2 * zeta * omega * k + omega**2
+            band = (np.array([k, 0.0, -k]) / a0,
+                    np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0]))
+            x = omega * np.cumsum(rng.normal(0, 1e-3, n)) + 0.3
+            for num, den in (band, (np.array([0.2, 0.3, 0.1]), np.array([1.0, -1.2, 0.5]))):
+                ref, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
+                scale = max(np.abs(ref).max(), np.abs(num[0] * x).max())
+                assert np.abs(_biquad_from_rest(num, den, x) - ref).max() <= 1e-11 * scale, (n, hours)

@@ -229,13 +229,40 @@ def schuler_filtered(forcing, period_s, damping_hours, samples=None):
     num = np.array([k, 0.0, -k]) / a0
     den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
     x = omega * u1
-    from scipy.signal import lfilter, lfilter_zi  # on first use: scipy.signal imports scipy.stats
-
-    y, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
-    y = np.rad2deg(y)
+    y = np.rad2deg(_biquad_from_rest(num, den, x))
     if samples is None:
         return np.interp(tm, gm, y)
     return _sample_means(gm, y, samples)
+
+
+def _biquad_from_rest(num: np.ndarray, den: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The second-order filter ``num/den`` (``den[0]`` = 1) of `x`, started in equilibrium with
+    ``x[0]``: ``scipy.signal.lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])``, computed as
+    the banded lower-triangular system ``y[n] + a1 y[n-1] + a2 y[n-2] = b0 x[n] + b1 x[n-1] +
+    b2 x[n-2]`` with ``x[-1] = x[-2] = x[0]`` and ``y[-1] = y[-2]`` = the steady state
+    ``x[0]·H(1)`` (LAPACK ``dtbtrs``, O(n)). The same numbers as lfilter to rounding (1e-13
+    relative; tests/test_heading.py), without importing ``scipy.signal`` (which imports
+    ``scipy.stats``: seconds at the first calibrate)."""
+    from scipy.linalg import lapack
+
+    x = np.asarray(x, float)
+    n = x.size
+    if n == 0:
+        return np.zeros(0)
+    b0, b1, b2 = (float(c) for c in num)
+    a1, a2 = float(den[1]), float(den[2])
+    y_ss = x[0] * (b0 + b1 + b2) / (1.0 + a1 + a2)
+    xe = np.r_[x[0], x[0], x]
+    rhs = b0 * xe[2:] + b1 * xe[1:-1] + b2 * xe[:-2]
+    rhs[0] -= a1 * y_ss + a2 * y_ss
+    if n > 1:
+        rhs[1] -= a2 * y_ss
+    ab = np.empty((3, n))
+    ab[0], ab[1], ab[2] = 1.0, a1, a2
+    y, info = lapack.dtbtrs(ab, rhs[:, None], uplo="L")
+    if info != 0:  # pragma: no cover - a unit diagonal is never singular
+        raise np.linalg.LinAlgError(f"dtbtrs failed (info {info})")
+    return y[:, 0]
 
 
 def _sample_means(t_grid, y, samples):
