@@ -4,7 +4,7 @@ the Monte Carlo of ping-level against ensemble-level heading correction.
 Throughput (default)::
 
     python benchmarks/bench_pings.py [--sizes-gb 0.5 2] [--workdir /tmp/bench_pings] [--keep]
-                                     [--log-workers 1]
+                                     [--log-workers 1] [--workers 1 2] [--baseline REV]
 
 builds an ENR set of each size from one simulated day of OS75 pings (``modern`` preset, 70 bins,
 2 s, files of 7200 pings with their N1R/N2R logs) repeated with the clocks, ensemble numbers,
@@ -16,7 +16,12 @@ process (VmHWM), the peak of the summed RSS of its descendants (the log workers 
 process, so the sum overstates them), the CPU seconds of the process and its workers, the MB per CPU second of the
 main process (the throughput with a free core per process: the machine is shared) and the load
 average after each step. ``--repeat N`` runs each step N times.
-Targets: >= 50 MB/s end to end; peak RSS <= 2 GB, independent of the input size.
+``--workers 1 2`` also runs ``average_pings(workers=2)`` (dask processes) and prints its speed-up;
+``--baseline REV`` runs every step with the adcpkit of git revision REV too (its tree extracted
+and imported by path), in the same run. Each size ends with the ratio of average_pings' throughput
+to read_pd0's (wall and CPU).
+Targets: >= 50 MB/s end to end; peak RSS <= 2 GB, independent of the input size; average_pings
+>= 0.6 x read_pd0's throughput (issue 19); workers=N >= 0.7 N x with N free cores.
 
 Monte Carlo (``--mc [--seeds 8]``): a turn-rich one-day ``modern`` cruise per seed (a sharp turn on
 every leg, six 90° turns inside the bottom-track run, stronger heading-dependent gyro error and
@@ -144,6 +149,7 @@ import sys, time, warnings, glob
 warnings.simplefilter("ignore")
 
 folder, what, workers = sys.argv[1], sys.argv[2], (None if sys.argv[3] == "auto" else int(sys.argv[3]))
+dask_workers = int(sys.argv[4]) if len(sys.argv) > 4 else 1
 files = sorted(glob.glob(folder + "/*.ENR"))
 t0 = time.perf_counter()
 if what == "read_pd0":
@@ -153,9 +159,13 @@ if what == "read_pd0":
         n += read_pd0(f).sizes["time"]
     extra = f"pings {n}"
 else:
-    from adcpkit.stages.pings import average_pings
+    try:
+        from adcpkit.stages.pings import average_pings
+    except ImportError:  # a tree from before issue 17 (the baseline)
+        from adcpkit.pings import average_pings
     logs = sorted(glob.glob(folder + "/*.N1R")) + sorted(glob.glob(folder + "/*.N2R"))
-    ds = average_pings(*files, *logs, ensemble_seconds=300.0, progress=False, log_workers=workers)
+    kw = dict(workers=dask_workers, scheduler="processes") if dask_workers > 1 else {}
+    ds = average_pings(*files, *logs, ensemble_seconds=300.0, progress=False, log_workers=workers, **kw)
     extra = f"ensembles {ds.sizes['time']}, pings {ds.attrs['n_pings_used']}"
 dt = time.perf_counter() - t0
 import resource
@@ -198,14 +208,16 @@ def _rss_kb(pid: int) -> int:
         return 0
 
 
-def run_child(folder: Path, what: str, workers="auto") -> tuple[float, float, float, float, float, str]:
-    """Run one step in a fresh process; sample its descendants (the log workers, which may be
-    forkserver processes and so not its children) every 0.2 s for their summed RSS and CPU."""
+def run_child(folder: Path, what: str, workers="auto", dask_workers: int = 1,
+              tree: Path = ROOT) -> tuple[float, float, float, float, float, str]:
+    """Run one step in a fresh process (the adcpkit of `tree`); sample its descendants (the log
+    or dask workers, which may be forkserver processes and so not its children) every 0.2 s for
+    their summed RSS and CPU."""
     import os
 
-    proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(folder), what, str(workers)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(ROOT),
-                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(folder), what, str(workers), str(dask_workers)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(tree),
+                            env={**os.environ, "PYTHONPATH": str(tree)})
     peak, cpu_seen = 0, {}
     while proc.poll() is None:
         kids = _descendants(proc.pid)
@@ -224,30 +236,67 @@ def _load() -> str:
     return " ".join(open("/proc/loadavg").read().split()[:3])
 
 
+def _extract(rev: str) -> Path:
+    """The tree of git revision `rev` in a temporary folder (the caller removes it)."""
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="adcpkit-pings-baseline-"))
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
+    return tmp
+
+
 def throughput(args) -> None:
     work = Path(args.workdir)
     work.mkdir(parents=True, exist_ok=True)
-    print(f"{__import__('os').cpu_count()} CPUs; load average before: {_load()}; --log-workers {args.log_workers}")
-    print(f"{'set':>8} {'ENR MB':>8} {'step':>14} {'time s':>8} {'MB/s':>7} {'CPU s':>7} {'MB/CPU s':>8} "
+    trees = {"": ROOT}
+    if args.baseline:
+        trees = {"before ": _extract(args.baseline), "": ROOT}
+    print(f"{__import__('os').cpu_count()} CPUs; load average before: {_load()}; --log-workers {args.log_workers}"
+          + (f"; 'before' rows: {args.baseline}, the others the working tree" if args.baseline else ""))
+    print(f"{'set':>8} {'ENR MB':>8} {'step':>22} {'time s':>8} {'MB/s':>7} {'CPU s':>7} {'MB/CPU s':>8} "
           f"{'peak RSS MB':>12} {'+ workers':>10}  detail")
-    for size in args.sizes_gb:
-        t0 = time.perf_counter()
-        folder, nbytes = build_set(work, size)
-        build = time.perf_counter() - t0
-        logs = sum(p.stat().st_size for p in folder.glob("*.N?R"))
-        mb = nbytes / 1e6
-        for rep in range(args.repeat):
-            for what in ("read_pd0", "average_pings"):
-                dt, rss, cpu, cpu_kids, rss_kids, extra = run_child(folder, what, args.log_workers)
-                # CPU s: this process and its log workers; MB/CPU s is what a machine with a free
-                # core per process would give
-                print(f"{size:>7g}G {mb:>8.0f} {what:>14} {dt:>8.1f} {mb / dt:>7.1f} {cpu + cpu_kids:>7.1f} "
-                      f"{mb / max(cpu, 1e-9):>8.1f} {rss:>12.0f} {rss_kids:>10.0f}  {extra}"
-                      + (f" (+ {logs / 1e6:.0f} MB of N1R/N2R logs)" if what == "average_pings" else "")
-                      + f" [load {_load()}]", flush=True)
-        print(f"{'':>8} (set built in {build:.0f} s)", flush=True)
-        if not args.keep:
-            shutil.rmtree(folder)
+    try:
+        for size in args.sizes_gb:
+            t0 = time.perf_counter()
+            folder, nbytes = build_set(work, size)
+            build = time.perf_counter() - t0
+            logs = sum(p.stat().st_size for p in folder.glob("*.N?R"))
+            mb = nbytes / 1e6
+            steps = [(label, tree, "read_pd0", 1) for label, tree in trees.items()]
+            steps += [(label, tree, "average_pings", k) for k in args.workers for label, tree in trees.items()]
+            best: dict = {}
+            for _rep in range(args.repeat):
+                for label, tree, what, k in steps:
+                    dt, rss, cpu, cpu_kids, rss_kids, extra = run_child(folder, what, args.log_workers, k, tree)
+                    name = label + what + (f" w={k}" if what == "average_pings" else "")
+                    best[name] = min(best.get(name, (np.inf,)), (dt, cpu + cpu_kids))
+                    # CPU s: this process and its log workers; MB/CPU s is what a machine with a free
+                    # core per process would give
+                    print(f"{size:>7g}G {mb:>8.0f} {name:>22} {dt:>8.1f} {mb / dt:>7.1f} {cpu + cpu_kids:>7.1f} "
+                          f"{mb / max(cpu, 1e-9):>8.1f} {rss:>12.0f} {rss_kids:>10.0f}  {extra}"
+                          + (f" (+ {logs / 1e6:.0f} MB of N1R/N2R logs)" if what == "average_pings" else "")
+                          + f" [load {_load()}]", flush=True)
+            for label in trees:
+                rd = best[label + "read_pd0"]
+                for k in args.workers:
+                    av = best[f"{label}average_pings w={k}"]
+                    print(f"{'':>8} {label or 'after '}average_pings w={k} / read_pd0 throughput: {rd[0] / av[0]:.2f} "
+                          f"wall, {rd[1] / av[1]:.2f} CPU (target >= 0.6)")
+                if len(args.workers) > 1:
+                    w1 = best[f"{label}average_pings w={args.workers[0]}"][0]
+                    for k in args.workers[1:]:
+                        sp = w1 / best[f"{label}average_pings w={k}"][0]
+                        print(f"{'':>8} {label or 'after '}workers={k}: {sp:.2f}x the wall speed of workers="
+                              f"{args.workers[0]} ({sp / k * args.workers[0]:.2f} of linear; target >= 0.7 "
+                              f"with a free core per worker)")
+            print(f"{'':>8} (set built in {build:.0f} s)", flush=True)
+            if not args.keep:
+                shutil.rmtree(folder)
+    finally:
+        for label, tree in trees.items():
+            if tree != ROOT:
+                shutil.rmtree(tree, ignore_errors=True)
 
 
 def _turn_error(ds, res, truth, min_turn_deg: float = 30.0) -> tuple[float, int]:
@@ -398,6 +447,9 @@ def main() -> None:
     ap.add_argument("--log-workers", default="auto",
                     help="average_pings(log_workers=...): a number, or auto (the default of average_pings)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each step per size")
+    ap.add_argument("--workers", type=int, nargs="+", default=[1],
+                    help="average_pings(workers=k) for each k (dask processes; 1: serial)")
+    ap.add_argument("--baseline", default=None, help="git revision to compare against (its tree by path)")
     ap.add_argument("--mc", action="store_true", help="run the Monte Carlo instead")
     ap.add_argument("--seeds", type=int, default=8, help="Monte Carlo seeds (100, 101, ...)")
     args = ap.parse_args()
