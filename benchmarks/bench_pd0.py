@@ -11,8 +11,8 @@ Usage::
 
 ``--baseline REV`` also loads the PD0 reader (``adcpkit/io/pd0.py``, or the subpackage
 ``adcpkit/io/pd0/``) as it was at git revision REV (for example the commit before a change) and
-times both readers on the same file in the same run, alternating, with their peak memory: the
-before/after comparison of a change.
+times both readers on the same file in the same run, alternating, with their peak memory and
+CPU time: the before/after comparison of a change (issue 19: >= 1.6x the speed of 4df5e66).
 
 ``--fuzz N`` runs N random mutations of a small file through the reader (no exception other
 than PD0FormatError allowed). ``--dolfyn`` installs dolfyn (or mhkit) into a throwaway virtual
@@ -133,21 +133,27 @@ def baseline_reader(rev: str):
 
 
 def compare(path: Path, rev: str, repeat: int) -> None:
-    """Time the reader at `rev` and the current one alternately on the same file."""
+    """Time the reader at `rev` and the current one alternately on the same file (wall and CPU
+    time of this process: on a shared machine the CPU time is the steadier of the two)."""
     old = baseline_reader(rev)
     size = path.stat().st_size
     best = {"before": np.inf, "after": np.inf}
+    cpu = {"before": np.inf, "after": np.inf}
     for _ in range(repeat):
         for label, reader in (("before", old), ("after", read_pd0)):
+            c0 = time.process_time()
             t, _ = time_read(path, 1, reader)
+            cpu[label] = min(cpu[label], time.process_time() - c0)
             best[label] = min(best[label], t)
     peaks = {"before": peak_memory(path, old), "after": peak_memory(path, read_pd0)}
     for label in ("before", "after"):
         print(f"{label:6s} ({rev if label == 'before' else 'working tree'}): best of {repeat} "
-              f"{best[label]:.3f} s = {size / 1e6 / best[label]:.0f} MB/s, peak "
-              f"{peaks[label] / 1e6:.1f} MB = {peaks[label] / size:.2f} x file size")
+              f"{best[label]:.3f} s = {size / 1e6 / best[label]:.0f} MB/s ({cpu[label]:.3f} CPU s = "
+              f"{size / 1e6 / cpu[label]:.0f} MB per CPU s), peak {peaks[label] / 1e6:.1f} MB = "
+              f"{peaks[label] / size:.2f} x file size")
     print(f"cost of the change: {100 * (best['after'] / best['before'] - 1):+.1f} % time, "
-          f"{100 * (peaks['after'] / peaks['before'] - 1):+.1f} % peak memory")
+          f"{100 * (peaks['after'] / peaks['before'] - 1):+.1f} % peak memory; speed after / before: "
+          f"{best['before'] / best['after']:.2f}x wall, {cpu['before'] / cpu['after']:.2f}x CPU (target >= 1.6)")
 
 
 def fuzz(n: int, seed: int = 0) -> None:
