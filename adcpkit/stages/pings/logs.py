@@ -29,7 +29,7 @@ def log_streams(path) -> tuple[dict, int]:
     and its count of damaged lines; the reader's Datasets are dropped at once."""
     if hasattr(path, "read_streams"):  # the logs of another acquisition system (a UHDAS base)
         return path.read_streams()
-    fams = open_nmea([path])[0]
+    fams = open_nmea([path], columns=True)[0]  # plain arrays: no Dataset per family
     bad = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
               for f in fams.values())
     st = nmea_streams([fams])
