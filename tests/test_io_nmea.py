@@ -92,20 +92,27 @@ def test_checksum_policies(tmp_path):
     bad = good[:-2] + ("00" if good[-2:] != "00" else "11")
     path = write_lines(tmp_path / "cs.txt", [good, bad, F("HEHDT,11.00,T"), "$HEHDT,12.00,T"])
     drop = read_nmea(path)["HDT"]
-    assert drop.heading.values.tolist() == [10.0, 11.0, 12.0]  # no checksum: accepted
-    assert drop.attrs["n_bad_checksum"] == 1 and drop.line.values.tolist() == [1, 3, 4]
+    # the log's HDT lines carry checksums: the one without (line 4) has been damaged (issue 20)
+    assert drop.heading.values.tolist() == [10.0, 11.0]
+    assert drop.attrs["n_bad_checksum"] == 2 and drop.attrs["n_missing_checksum"] == 1
+    assert drop.line.values.tolist() == [1, 3] and drop.attrs["dropped_lines"].tolist() == [2, 4]
     keep = read_nmea(path, checksum="keep")["HDT"]
-    assert keep.sizes["record"] == 4 and keep.checksum_ok.values.tolist() == [True, False, True, True]
+    assert keep.sizes["record"] == 4 and keep.checksum_ok.values.tolist() == [True, False, True, False]
     with pytest.raises(NMEAChecksumError, match="line 2"):
         read_nmea(path, checksum="raise")
+    with pytest.raises(NMEAChecksumError, match="line 2 has no NMEA checksum although"):
+        read_nmea(write_lines(tmp_path / "cs2.txt", [good, "$HEHDT,12.00,T"]), checksum="raise")
+    # a log whose lines of a family carry no checksum (VmDas $PADCP; NMEA makes it optional)
+    plain = read_nmea(write_lines(tmp_path / "plain.txt", ["$HEHDT,12.00,T", "$HEHDT,13.00,T", good]))["HDT"]
+    assert plain.heading.values.tolist() == [12.0, 13.0, 10.0] and plain.attrs["n_bad_checksum"] == 0
 
 
 def test_malformed_lines_are_dropped_and_counted(tmp_path):
     lines = [F("HEHDT,10.00,T"), "$HEHDT,\x01\x02garbage", F("GPGGA,1200"), "$GPGGA", "",
              F("HEHDT,abc,T")]
     out = read_nmea(write_lines(tmp_path / "bad.txt", lines))
-    assert out["HDT"].heading.values[0] == 10.0 and np.isnan(out["HDT"].heading.values[1])
-    assert out["HDT"].attrs["n_malformed"] == 1  # the control bytes
+    assert out["HDT"].heading.values.tolist() == [10.0]
+    assert out["HDT"].attrs["n_malformed"] == 2  # the control bytes; text in the heading field
     assert "GGA" not in out  # too few fields / no field separator: nothing to return
     assert out["HDT"].attrs["n_unrecognised"] == 1  # "$GPGGA" without a comma
 

@@ -43,9 +43,16 @@ smaller is a CODAS decimal day (needs `yearbase`). Every family then gets ``tag_
 
 Checksums (``*hh``: exactly two hex digits, either case) are verified; lines with a bad
 checksum are dropped and counted (``checksum="drop"``), kept with ``checksum_ok`` False
-(``"keep"``), or raise :class:`NMEAChecksumError` (``"raise"``). Lines without a checksum are
-accepted. Lines that cannot be parsed (control, NUL or non-ASCII bytes, too few fields for their
-family, a line cut after its sentence ID) are dropped and counted; empty fields are NaN. The
+(``"keep"``), or raise :class:`NMEAChecksumError` (``"raise"``). NMEA 0183 makes the checksum
+optional, so the rule for lines without one is per log and family: where most of a family's
+lines in the log carry a checksum (VmDas and UHDAS logs always do), a line without one has been
+cut or joined to the next, and counts as a bad checksum (``n_missing_checksum`` of them); where
+they do not (VmDas ``$PADCP`` tags), lines without one are accepted. Lines that cannot be parsed
+(control, NUL or non-ASCII bytes, fewer than their family's standard number of fields, a line
+cut after its sentence ID) and sentences that fail their field checks (a fixed text field
+without its text, such as the ``T`` of HDT; text in a numeric field; a time, date, position,
+heading, pitch, roll or flag out of range: see :mod:`~adcpkit.io.nmea.sentences`) are dropped and
+counted as malformed; empty fields are NaN. The
 dropped lines' numbers are listed (the first 1000) in the ``dropped_lines`` attribute of their
 family, lines of no known family in ``unrecognised_lines``. CR LF, LF and a lone CR all end a
 line. No content makes the reader raise: only a missing file (``FileNotFoundError``), a bad

@@ -9,7 +9,7 @@ the field columns of each family (:mod:`adcpkit.io.nmea.fields`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -51,6 +51,8 @@ class Chunk:
         Non-empty lines of no known family (including lines without ``$``).
     unrecognised_lines : numpy.ndarray
         Their global line numbers, sorted.
+    frame_checksum : dict
+        Family -> whether each frame row's line carries a ``*hh`` checksum.
     """
 
     lines: np.ndarray
@@ -63,6 +65,7 @@ class Chunk:
     tag_values: np.ndarray
     n_unrecognised: int
     unrecognised_lines: np.ndarray
+    frame_checksum: dict = field(default_factory=dict)
 
 
 def _key(text: bytes, start: int = 0) -> tuple[np.uint64, np.uint64]:
@@ -286,6 +289,7 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
             chunk.frames[name] = df
             chunk.frame_lines[name] = lines[m]
             chunk.frame_ok[name] = ok[m]
+            chunk.frame_checksum[name] = seg_end[m] < ln.ends[m]
     chunk.tag_lines = np.concatenate(tag_lines)
     chunk.tag_values = np.concatenate(tag_vals)
     return chunk

@@ -38,7 +38,7 @@ def _listed(parts: list) -> np.ndarray:
     """1-based line numbers (at most the first _MAX_LISTED) as an int64 array attribute."""
     if not parts:
         return np.zeros(0, np.int64)
-    return (np.concatenate(parts)[:_MAX_LISTED] + 1).astype(np.int64)
+    return (np.sort(np.concatenate(parts))[:_MAX_LISTED] + 1).astype(np.int64)
 
 
 def _nearest_ref(lines: np.ndarray, ref_lines: np.ndarray, ref_time: np.ndarray) -> np.ndarray:
@@ -113,6 +113,9 @@ class _Tally:
         self.unrec_lines: list = []
         self.tag_l: list = []
         self.tag_v: list = []
+        self.fcs: dict[str, list] = {f: [] for f in FAMILIES}
+        self.n_missing_cs = {f: 0 for f in FAMILIES}
+        self.first_missing: tuple[int, str] | None = None
         self.n_lines = 0
         self.n_unrec = 0
         self.n_bad_total = 0
@@ -141,22 +144,58 @@ class _Tally:
                 self.frames[name].append(decode_family(name, ch.frames[name]))
                 self.flines[name].append(got)
                 self.fok[name].append(ch.frame_ok[name])
+                self.fcs[name].append(ch.frame_checksum[name])
         self.tag_l.append(ch.tag_lines)
         self.tag_v.append(ch.tag_values)
 
-    def merged(self) -> dict:
-        """Family -> (values, attrs, lines, checksum verdicts) over all chunks."""
+    def merged(self, checksum: str) -> dict:
+        """Family -> (values, attrs, lines, checksum verdicts) over all chunks, the sentences
+        that fail the checksum rule or their field checks (:meth:`_screen`) dropped and
+        counted."""
         merged = {}
         for name in FAMILIES:
             if not self.frames[name]:
                 continue
             parts = self.frames[name]
-            merged[name] = ({k: np.concatenate([pt[k][0] if isinstance(pt[k], tuple) else pt[k]
-                                                for pt in parts])
-                             for k in parts[0]},
-                            {k: parts[0][k][1] for k in parts[0] if isinstance(parts[0][k], tuple)},
-                            np.concatenate(self.flines[name]), np.concatenate(self.fok[name]))
+            vals = {k: np.concatenate([pt[k][0] if isinstance(pt[k], tuple) else pt[k] for pt in parts])
+                    for k in parts[0]}
+            attrs = {k: parts[0][k][1] for k in parts[0] if isinstance(parts[0][k], tuple)}
+            lines, okf = np.concatenate(self.flines[name]), np.concatenate(self.fok[name])
+            keep = self._screen(name, vals.pop("_valid"), np.concatenate(self.fcs[name]), lines, okf, checksum)
+            if not keep.all():
+                vals = {k: v[keep] for k, v in vals.items()}
+                lines, okf = lines[keep], okf[keep]
+            if lines.size:
+                merged[name] = (vals, attrs, lines, okf)
         return merged
+
+    def _screen(self, name: str, valid: np.ndarray, has_cs: np.ndarray, lines: np.ndarray, okf: np.ndarray,
+                checksum: str) -> np.ndarray:
+        """Which of one family's decoded sentences to keep. The checksum rule is per log and
+        family: when most of the family's lines carry a checksum, a line without one has been
+        damaged (cut, or joined to the next) and fails its checksum ("drop": dropped and counted
+        with the bad checksums; "keep": kept with ``checksum_ok`` False; "raise": noted for the
+        error). Sentences failing their field checks are dropped and counted as malformed.
+        `okf` is updated in place."""
+        missing = ~has_cs if 0 < 2 * int(has_cs.sum()) >= has_cs.size else np.zeros(has_cs.size, bool)
+        drop = np.zeros(valid.size, bool)
+        if missing.any():
+            self.n_missing_cs[name] += int(missing.sum())
+            if checksum == "keep":
+                okf[missing] = False
+            else:
+                drop |= missing
+                self.n_bad[name] += int(missing.sum())
+                self.n_bad_total += int(missing.sum())
+                first = int(lines[np.flatnonzero(missing)[0]])
+                if self.first_missing is None or first < self.first_missing[0]:
+                    self.first_missing = (first, name)
+        bad = ~valid & ~drop
+        self.n_malformed[name] += int(bad.sum())
+        drop |= bad
+        if drop.any() and sum(x.size for x in self.dropped[name]) < _MAX_LISTED:
+            self.dropped[name].append(lines[drop])
+        return ~drop
 
 
 def _tally_file(p: Path, checksum: str) -> _Tally:
@@ -314,6 +353,7 @@ def _dataset_from_family(name: str, vals: dict, attrs: dict, lines: np.ndarray, 
         "source_file": str(ctx.path),
         "n_lines": tally.n_lines,
         "n_bad_checksum": tally.n_bad[name],
+        "n_missing_checksum": tally.n_missing_cs[name],
         "n_malformed": tally.n_malformed[name],
         "n_bad_checksum_total": tally.n_bad_total if ctx.checksum == "drop" else 0,
         "n_unrecognised": tally.n_unrec,
@@ -349,7 +389,9 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
     dict of str to xarray.Dataset
         Keyed by family (:data:`FAMILIES`), only families present. Each Dataset has dim
         ``record`` and coordinate ``line``; attributes ``n_lines`` (all lines of the file),
-        ``n_bad_checksum`` and ``n_malformed`` (dropped lines of this family),
+        ``n_bad_checksum`` (lines of this family dropped for a wrong checksum, or for none where
+        the log's other lines of the family carry one: ``n_missing_checksum`` of them) and
+        ``n_malformed`` (dropped for their fields: too few, or text or numbers out of range),
         ``dropped_lines`` (their 1-based line numbers, the first 1000),
         ``n_bad_checksum_total``, ``n_unrecognised`` (non-empty lines of no known family),
         ``unrecognised_lines`` and ``source_file``.
@@ -359,7 +401,7 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
     FileNotFoundError
         `path` is not a file.
     NMEAChecksumError
-        A bad checksum with ``checksum="raise"`` (the message gives the line number).
+        A bad or missing checksum with ``checksum="raise"`` (the message gives the line number).
     ValueError
         An unknown `checksum` policy. No file content raises: damaged lines are dropped and
         counted.
@@ -371,7 +413,12 @@ def read_nmea(path: str | os.PathLike, *, checksum: Literal["drop", "keep", "rai
         raise FileNotFoundError(f"no NMEA file at {p}")
     tally = _tally_file(p, checksum)
     tags = _Tags.of(tally, yearbase)
-    merged = tally.merged()
+    merged = tally.merged(checksum)
+    if checksum == "raise" and tally.first_missing is not None:
+        line, name = tally.first_missing
+        raise NMEAChecksumError(f"{p}: line {line + 1} has no NMEA checksum although the log's other {name} "
+                                "lines carry one (a cut or joined line); use checksum='drop' or 'keep' to "
+                                "read past it")
     rl, rt = _find_date_references(merged, tags)
     fallback = None if date is None else np.datetime64(date, "D").astype("datetime64[ns]")
     ctx = _Context(p, checksum, yearbase, rl, rt, fallback, tags, merged.get("PADCP"), tally)

@@ -3,12 +3,24 @@
 :data:`FAMILIES` are the families the reader knows (see :mod:`adcpkit.io.nmea`);
 :func:`decode_family` turns the field columns of one family's sentences into
 ``name -> (values, attrs)``, with the time of day (``_tod``) and date fields (``_date``,
-``_year``) left for the reader to date.
+``_year``) left for the reader to date, and ``_valid``: the sentence passes its field checks.
+
+Field checks (a sentence failing one is dropped and counted as malformed by the reader): it has
+the standard number of fields of its family (:data:`MIN_FIELDS`), its fixed text fields hold
+what they must (``T`` after an HDT or POS MV heading, ``N``/``S`` and ``E``/``W`` after a
+position), every numeric field is empty or a number, and the numbers are in range (time of
+day, date, latitude within 90 degrees and longitude within 180 with minutes below 60,
+headings within 0-360 degrees, pitch and roll within 90, counts and flags whole numbers,
+accuracies and dilutions not negative). A line cut short loses at least its last field (too
+few fields) or the text of its last field (``$HEHDT,14.74,`` has no ``T``); a cut that keeps
+every field can change only the last one, which the families whose last field is used hold to
+a fixed text or a flag.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
 from adcpkit.io.nmea._helpers import _attrs, _dates, _seconds
 from adcpkit.io.nmea.fields import FieldColumns, floats_from_column, strings_from_column
@@ -19,13 +31,15 @@ __all__ = ["FAMILIES", "KNOT", "MIN_FIELDS", "USED_FIELDS", "decode_family", "de
 #: The sentence families (keys of :func:`adcpkit.io.read_nmea`'s result).
 FAMILIES = ("GGA", "RMC", "VTG", "ZDA", "HDT", "HDG", "ATT", "PAT", "POSMV", "PSXN20",
             "PSXN23", "PADCP")
-#: Fewest fields a sentence of each family must have (shorter lines are dropped as malformed).
-MIN_FIELDS = {"GGA": 7, "RMC": 10, "VTG": 6, "ZDA": 5, "HDT": 2, "HDG": 2, "ATT": 9,
-              "PAT": 13, "POSMV": 10, "PSXN20": 6, "PSXN23": 6, "PADCP": 5}
-#: The field columns each family's decoder reads (the fast path converts only these).
-USED_FIELDS = {"GGA": (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13), "RMC": tuple(range(1, 10)), "VTG": (1, 3, 5),
-               "ZDA": tuple(range(1, 7)), "HDT": (1,), "HDG": tuple(range(1, 6)), "ATT": tuple(range(2, 9)),
-               "PAT": tuple(range(0, 15)), "POSMV": (1, 2) + tuple(range(4, 12)), "PSXN20": (2, 3, 4, 5),
+#: Fields (the sentence ID included) a sentence of each family must have: the standard count
+#: (NMEA 0183 2.0 for RMC and VTG; later versions add fields after these). Shorter lines have
+#: been cut and are dropped as malformed.
+MIN_FIELDS = {"GGA": 15, "RMC": 12, "VTG": 9, "ZDA": 7, "HDT": 3, "HDG": 6, "ATT": 9,
+              "PAT": 13, "POSMV": 12, "PSXN20": 6, "PSXN23": 6, "PADCP": 5}
+#: The field columns each family's decoder and checks read (the fast path converts only these).
+USED_FIELDS = {"GGA": (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13), "RMC": tuple(range(1, 10)), "VTG": (1, 2, 3, 4, 5),
+               "ZDA": tuple(range(1, 7)), "HDT": (1, 2), "HDG": tuple(range(1, 6)), "ATT": tuple(range(2, 9)),
+               "PAT": tuple(range(0, 15)), "POSMV": tuple(range(1, 12)), "PSXN20": (2, 3, 4, 5),
                "PSXN23": (2, 3, 4, 5), "PADCP": (1, 2, 3, 4), "UNIXD": (1,)}
 #: Metres per second in one knot.
 KNOT = 1852.0 / 3600.0
@@ -48,6 +62,63 @@ def degrees_from_ddmm(x: np.ndarray, hemi: np.ndarray, neg: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
+# the field checks
+
+
+def _numbers(df: FieldColumns, *ks: int) -> np.ndarray:
+    """Fields `ks` each empty (or absent) or a number: not text such as ``1\x2e5`` or ``12a``."""
+    ok = np.ones(len(df), bool)
+    for k in ks:
+        if k in df.columns and df[k].dtype.kind not in "fiub":
+            col = pd.Series(df[k])
+            ok &= (col.isna() | pd.to_numeric(col, errors="coerce").notna()).to_numpy()
+    return ok
+
+
+def _within(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """`x` NaN (empty) or within [lo, hi]."""
+    with np.errstate(invalid="ignore"):
+        return np.isnan(x) | ((x >= lo) & (x <= hi))
+
+
+def _whole(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """`x` NaN (empty) or a whole number within [lo, hi]."""
+    with np.errstate(invalid="ignore"):
+        return np.isnan(x) | ((x >= lo) & (x <= hi) & (x == np.floor(x)))
+
+
+def _text(df: FieldColumns, k: int, allowed: tuple[str, ...], *, empty: bool) -> np.ndarray:
+    """Field `k` one of `allowed` (or empty, when `empty`)."""
+    s = strings_from_column(df, k)
+    blank = pd.isna(s) | (s == "")
+    return (blank & empty) | np.isin(np.where(blank, "", s).astype(str), allowed)
+
+
+def _time_ok(x: np.ndarray, tod: np.ndarray) -> np.ndarray:
+    """A time-of-day field `x` (hhmmss.ss as a float) empty or valid (`tod` its seconds)."""
+    return np.isnan(x) | np.isfinite(tod)
+
+
+def _position_ok(df: FieldColumns, k: int, max_deg: float, letters: tuple[str, str]) -> np.ndarray:
+    """(d)ddmm.mmmm field `k` empty or below `max_deg` degrees with minutes below 60, and
+    field k + 1 one of `letters` where the position is given."""
+    x = floats_from_column(df, k)
+    with np.errstate(invalid="ignore"):
+        deg = np.floor(x / 100.0)
+        ok = np.isnan(x) | ((x >= 0) & (x - 100.0 * deg < 60.0) & (deg + (x - 100.0 * deg) / 60.0 <= max_deg))
+    return ok & (np.isnan(x) | _text(df, k + 1, letters, empty=False))
+
+
+def _attitude_ok(v: dict) -> np.ndarray:
+    """Heading (if any) within 0-360 degrees, pitch and roll (if any) within 90."""
+    ok = _within(v["heading"][0], 0, 360) if "heading" in v else np.ones(len(v["roll"][0]), bool)
+    for k in ("pitch", "roll"):
+        if k in v:
+            ok &= _within(v[k][0], -90, 90)
+    return ok
+
+
+# ---------------------------------------------------------------------------------------------
 # one decoder per family
 
 
@@ -66,6 +137,10 @@ def _gga(df: FieldColumns) -> dict:
     v["altitude"] = (floats_from_column(df, 9), _attrs("m", "antenna altitude above the geoid"))
     v["geoid_separation"] = (floats_from_column(df, 11), _attrs("m", "geoid separation"))
     v["dgps_age"] = (floats_from_column(df, 13), _attrs("s", "age of differential corrections"))
+    v["_valid"] = (_numbers(df, 1, 2, 4, 6, 7, 8, 9, 11, 13) & _time_ok(floats_from_column(df, 1), v["_tod"])
+                   & _position_ok(df, 2, 90.0, ("N", "S")) & _position_ok(df, 4, 180.0, ("E", "W"))
+                   & _whole(v["quality"][0], 0, 9) & _whole(v["n_satellites"][0], 0, 99)
+                   & _within(v["hdop"][0], 0, 1e4) & _within(v["dgps_age"][0], 0, 1e6))
     return v
 
 
@@ -83,6 +158,13 @@ def _rmc(df: FieldColumns) -> dict:
     v["speed_over_ground"] = (floats_from_column(df, 7) * KNOT, _attrs("m s-1", "speed over ground"))
     v["course_over_ground"] = (floats_from_column(df, 8), _attrs(
         "degree", "course over ground, clockwise from true north"))
+    with np.errstate(invalid="ignore"):
+        day, mon = np.floor(dd / 10000.0), np.floor(dd / 100.0) % 100
+    v["_valid"] = (_numbers(df, 1, 3, 5, 7, 8, 9) & _time_ok(floats_from_column(df, 1), v["_tod"])
+                   & _text(df, 2, ("A", "V"), empty=False)
+                   & _position_ok(df, 3, 90.0, ("N", "S")) & _position_ok(df, 5, 180.0, ("E", "W"))
+                   & _within(v["speed_over_ground"][0], 0, 1e3) & _within(v["course_over_ground"][0], 0, 360)
+                   & (np.isnan(dd) | (_whole(dd, 10100, 311299) & _within(day, 1, 31) & _within(mon, 1, 12))))
     return v
 
 
@@ -93,6 +175,9 @@ def _vtg(df: FieldColumns) -> dict:
     v["course_magnetic"] = (floats_from_column(df, 3),
                             _attrs("degree", "course over ground, clockwise from magnetic north"))
     v["speed_over_ground"] = (floats_from_column(df, 5) * KNOT, _attrs("m s-1", "speed over ground"))
+    v["_valid"] = (_numbers(df, 1, 3, 5) & _within(v["course_true"][0], 0, 360)
+                   & _within(v["course_magnetic"][0], 0, 360) & _within(v["speed_over_ground"][0], 0, 1e3)
+                   & _text(df, 2, ("T",), empty=True) & _text(df, 4, ("M",), empty=True))
     return v
 
 
@@ -105,6 +190,9 @@ def _zda(df: FieldColumns) -> dict:
     v["_year"] = yr
     v["zone_hours"] = (floats_from_column(df, 5), _attrs("h", "local zone hours"))
     v["zone_minutes"] = (floats_from_column(df, 6), _attrs("min", "local zone minutes"))
+    v["_valid"] = (_numbers(df, 1, 2, 3, 4, 5, 6) & _time_ok(floats_from_column(df, 1), v["_tod"])
+                   & _whole(day, 1, 31) & _whole(mon, 1, 12) & _whole(yr, 1980, 2200)
+                   & _whole(v["zone_hours"][0], -13, 13) & _whole(v["zone_minutes"][0], 0, 59))
     return v
 
 
@@ -113,6 +201,7 @@ def _hdt(df: FieldColumns) -> dict:
     v: dict = {}
     v["heading"] = (floats_from_column(df, 1), _attrs("degree", "true heading, clockwise from true north",
                                            "platform_orientation"))
+    v["_valid"] = _numbers(df, 1) & _within(v["heading"][0], 0, 360) & _text(df, 2, ("T",), empty=False)
     return v
 
 
@@ -127,6 +216,8 @@ def _hdg(df: FieldColumns) -> dict:
                       _attrs("degree", "magnetic deviation, east positive"))
     v["variation"] = (np.where(strings_from_column(df, 5) == "W", -var, var),
                       _attrs("degree", "magnetic variation, east positive"))
+    v["_valid"] = (_numbers(df, 1, 2, 4) & _within(v["heading"][0], 0, 360) & _within(dev, 0, 180)
+                   & _within(var, 0, 180) & _text(df, 3, ("E", "W"), empty=True) & _text(df, 5, ("E", "W"), empty=True))
     return v
 
 
@@ -142,6 +233,8 @@ def _att(df: FieldColumns) -> dict:
     v["brms"] = (floats_from_column(df, 7), _attrs("m", "baseline rms error"))
     v["reacquisition"] = (floats_from_column(df, 8),
                           _attrs("1", "attitude reset / reacquisition flag (0 good, 1 reset)"))
+    v["_valid"] = (_numbers(df, *range(2, 9)) & _within(v["seconds_of_week"][0], 0, 604800)
+                   & _attitude_ok(v) & _whole(v["reacquisition"][0], 0, 9))
     return v
 
 
@@ -168,6 +261,12 @@ def _pat(df: FieldColumns) -> dict:
     v["mrms"] = (out[10], _attrs("m", "phase measurement rms error"))
     v["brms"] = (out[11], _attrs("m", "baseline rms error"))
     v["reacquisition"] = (out[12], _attrs("1", "attitude reset / reacquisition flag (0 good, 1 reset)"))
+    pos_ok = np.where(sh == 1, _position_ok(df, 3, 90.0, ("N", "S")) & _position_ok(df, 5, 180.0, ("E", "W")),
+                      _position_ok(df, 2, 90.0, ("N", "S")) & _position_ok(df, 4, 180.0, ("E", "W")))
+    # the last field (the reacquisition flag) must be there: a cut line may have lost it
+    nums = np.where(sh == 1, _numbers(df, 2, 3, 5, *range(7, 15)), _numbers(df, 1, 2, 4, *range(6, 14)))
+    v["_valid"] = (nums & _time_ok(out[1], v["_tod"]) & pos_ok & _attitude_ok(v)
+                   & np.isfinite(out[12]) & _whole(out[12], 0, 9))
     return v
 
 
@@ -185,6 +284,11 @@ def _posmv(df: FieldColumns) -> dict:
     v["heading_accuracy"] = (floats_from_column(df, 9), _attrs("degree", "heading accuracy"))
     v["aiding_flag"] = (floats_from_column(df, 10), _attrs("1", "GPS aiding quality flag"))
     v["gams_flag"] = (floats_from_column(df, 11), _attrs("1", "IMU / GAMS heading-aiding status flag"))
+    v["_valid"] = (_numbers(df, 1, 2, *range(4, 12)) & _time_ok(floats_from_column(df, 1), v["_tod"])
+                   & _text(df, 3, ("T",), empty=False) & _attitude_ok(v)
+                   & _within(v["roll_accuracy"][0], 0, 1e3) & _within(v["pitch_accuracy"][0], 0, 1e3)
+                   & _within(v["heading_accuracy"][0], 0, 1e3)
+                   & _whole(v["aiding_flag"][0], 0, 99) & _whole(v["gams_flag"][0], 0, 99))
     return v
 
 
@@ -195,6 +299,8 @@ def _psxn20(df: FieldColumns) -> dict:
     v["height_quality"] = (floats_from_column(df, 3), _attrs("1", "height quality (0 normal)"))
     v["heading_quality"] = (floats_from_column(df, 4), _attrs("1", "heading quality (0 normal)"))
     v["attitude_quality"] = (floats_from_column(df, 5), _attrs("1", "roll and pitch quality (0 normal)"))
+    v["_valid"] = _numbers(df, 2, 3, 4, 5) & np.logical_and.reduce(
+        [_whole(v[k][0], 0, 99) for k in ("position_quality", "height_quality", "heading_quality", "attitude_quality")])
     return v
 
 
@@ -206,6 +312,7 @@ def _psxn23(df: FieldColumns) -> dict:
     v["heading"] = (floats_from_column(df, 4), _attrs("degree", "true heading, clockwise from true north",
                                            "platform_orientation"))
     v["heave"] = (floats_from_column(df, 5), _attrs("m", "heave"))
+    v["_valid"] = _numbers(df, 2, 3, 4, 5) & _attitude_ok(v)
     return v
 
 
@@ -228,6 +335,9 @@ def _padcp(df: FieldColumns) -> dict:
     utc = pc - _seconds(np.where(np.isfinite(off), off, 0.0))
     utc[~np.isfinite(off)] = np.datetime64("NaT")
     v["time"] = (utc, _attrs("", "UTC time of the ensemble: pc_time minus pc_clock_offset", "time"))
+    # every field is needed: a tag without its date, time or offset (a cut line) says nothing
+    v["_valid"] = (_numbers(df, 1, 2, 3, 4) & np.isfinite(ens) & _whole(ens, 0, 2.0 ** 32)
+                   & ~np.isnat(pc) & np.isfinite(off) & _whole(ymd, 19800101, 22001231))
     return v
 
 
@@ -248,7 +358,9 @@ _DECODERS = {
 
 
 def decode_family(name: str, df: FieldColumns) -> dict:
-    """Decoded variables of one family: name -> (values, attrs); '_tod' and '_date' private.
+    """Decoded variables of one family: name -> (values, attrs); '_tod', '_date' and '_year'
+    (the fields the reader dates the sentences with) and '_valid' (the field checks passed)
+    private.
 
     Parameters
     ----------

@@ -5,6 +5,16 @@ the GPS-attitude heading (POS MV or Ashtech) with its QC verdict, and VmDas ``$P
 :func:`nmea_streams` merges the files and gives each stream sorted by time, duplicate times
 dropped. Sentences without a UTC time (HDT; Ashtech ``ATT`` has GPS seconds of week only) take
 the time of the nearest preceding timed sentence of their file.
+
+**Logs without dates.** GGA, PAT and POS MV sentences carry a time of day only. A log with no
+date of its own (no ZDA, RMC, unix time tags or ``$PADCP`` lines: an N1R with GGA alone) cannot
+date them, and the reader leaves their ``time`` NaT. :func:`nmea_streams` then dates them from the
+set: from the first dated sentence of another log of the same recording (the same name but its
+extension, :func:`log_stem`: the N2R of an N1R), else from the `date_references` it is given
+(the ENR file of the same recording, or the middle of a set shorter than 12 h). The first
+sentence is put within 12 h of the reference and the others follow it in file order, a day
+added at each midnight (a time of day falling by more than 12 h). Sentences that stay undated
+are counted in ``"undated"`` (per log and family), never used, and the callers warn about them.
 """
 
 from __future__ import annotations
@@ -23,9 +33,93 @@ from adcpkit.core.timeutil import ns_from_time
 from adcpkit.io.assemble import sort_unique, unwrap_lon
 from adcpkit.io.nmea.read import read_nmea
 
-__all__ = ["nmea_streams", "open_nmea"]
+__all__ = ["nmea_streams", "open_nmea", "log_stem", "times_from_time_of_day", "DATED_BY_TIME_OF_DAY"]
 
 _NAT = np.iinfo(np.int64).min
+_DAY_NS = 86_400 * 1_000_000_000
+_HALF_DAY_S = 43_200.0
+#: The families whose sentences carry a time of day but no date.
+DATED_BY_TIME_OF_DAY = ("GGA", "PAT", "POSMV")
+
+
+def log_stem(path) -> str:
+    """The name of a VmDas file without its extensions: ``a_000_000000.N1R.gz`` and
+    ``a_000_000000.ENR`` are both ``a_000_000000`` (VmDas names the files of one recording
+    alike)."""
+    name = Path(os.fspath(path)).name
+    if name.lower().endswith(".gz"):
+        name = name[:-3]
+    return name.rsplit(".", 1)[0] if "." in name else name
+
+
+def _undated(ds: xr.Dataset) -> np.ndarray:
+    """Sentences of a time-of-day family with a time of day but no time (no date to give it)."""
+    if "time_of_day" not in ds or "time" not in ds:
+        return np.zeros(ds.sizes.get("record", 0), bool)
+    return np.isnat(ds["time"].values) & np.isfinite(ds["time_of_day"].values)
+
+
+def _first_dated(f: dict[str, xr.Dataset]) -> int | None:
+    """The earliest UTC time (ns) of the dated sentences of one log, or None."""
+    best = None
+    for ds in f.values():
+        if "time" in ds and np.issubdtype(ds["time"].dtype, np.datetime64):
+            tt = ds["time"].values
+            tt = tt[~np.isnat(tt)]
+            if tt.size:
+                t0 = int(ns_from_time(tt).min())
+                best = t0 if best is None else min(best, t0)
+    return best
+
+
+def times_from_time_of_day(tod: np.ndarray, reference_ns: int) -> np.ndarray:
+    """UTC times (int64 ns; the int64 minimum where `tod` is NaN) of sentences in file order
+    with times of day `tod` (s): the first within 12 h of `reference_ns`, then a day added at
+    each midnight crossing (a fall of more than 12 h; a rise of more than 12 h takes one off)."""
+    out = np.full(tod.size, _NAT, np.int64)
+    ok = np.isfinite(tod)
+    if not ok.any():
+        return out
+    x = tod[ok]
+    step = np.diff(x)
+    days = np.concatenate([[0], np.cumsum(np.where(step < -_HALF_DAY_S, 1, np.where(step > _HALF_DAY_S, -1, 0)))])
+    first = (int(reference_ns) // _DAY_NS) * _DAY_NS + int(round(x[0] * 1e9))
+    shift = round((int(reference_ns) - first) / _DAY_NS)  # the day within 12 h of the reference
+    base = (int(reference_ns) // _DAY_NS + shift) * _DAY_NS
+    out[ok] = base + days.astype(np.int64) * _DAY_NS + np.rint(x * 1e9).astype(np.int64)
+    return out
+
+
+def _date_the_undated(files: list[dict[str, xr.Dataset]],
+                      references: Sequence[int | None] | None) -> tuple[list[dict], dict]:
+    """The logs with their undated time-of-day sentences dated (module docstring), and the
+    counts of those left undated, per log and family."""
+    refs = list(references) if references is not None else [None] * len(files)
+    if len(refs) != len(files):
+        raise ValueError(f"date_references has {len(refs)} entries for {len(files)} logs")
+    stems = [log_stem(next(iter(f.values())).attrs.get("source_file", "")) if f else "" for f in files]
+    firsts = [_first_dated(f) for f in files]
+    out, left = [], {}
+    for j, f in enumerate(files):
+        todo = [k for k in DATED_BY_TIME_OF_DAY if k in f and _undated(f[k]).any()]
+        if not todo:
+            out.append(f)
+            continue
+        sibling = [firsts[i] for i in range(len(files)) if i != j and stems[i] == stems[j] and firsts[i] is not None]
+        ref = min(sibling) if sibling else refs[j]
+        g = dict(f)
+        for k in todo:
+            miss = _undated(f[k])
+            if ref is None:
+                left.setdefault(f[k].attrs.get("source_file", f"log {j}"), {})[k] = int(miss.sum())
+                continue
+            t = ns_from_time(f[k]["time"].values).copy()
+            t[miss] = times_from_time_of_day(f[k]["time_of_day"].values[miss], ref)
+            g[k] = f[k].assign(time=(f[k]["time"].dims, t.astype("datetime64[ns]"), f[k]["time"].attrs))
+            g[k].attrs["dated_from"] = ("the first dated sentence of the log of the same recording"
+                                        if sibling else "the date reference given (the ENR clock)")
+        out.append(g)
+    return out, left
 
 
 def open_nmea(paths: Sequence[str | os.PathLike]) -> list[dict[str, xr.Dataset]]:
@@ -146,13 +240,18 @@ def _stream_attitude(files: list[dict[str, xr.Dataset]], fams: dict) -> dict | N
     return att if att is not None and att["t"].size else None
 
 
-def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
+def nmea_streams(files: list[dict[str, xr.Dataset]], *,
+                 date_references: Sequence[int | None] | None = None) -> dict:
     """Fixes, gyro (HDT), attitude and ``$PADCP`` streams of NMEA logs, as plain arrays.
 
     Parameters
     ----------
     files : list of dict of str to xarray.Dataset
         The families of each log (:func:`open_nmea`).
+    date_references : sequence of int or None, keyword-only
+        Per log, a UTC time (int64 ns since 1970) near its start, or None: dates the time-of-day
+        sentences of a log that has no date of its own and no dated log of the same recording
+        in `files` (module docstring).
 
     Returns
     -------
@@ -162,8 +261,10 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
         GGA, else RMC; ``"hdt"``: (time ns, gyro heading degrees), each HDT timed by the nearest
         preceding timed sentence; ``"attitude"``: dict with ``kind`` ("posmv" or "ashtech"),
         ``t`` (ns), ``heading`` (degrees), ``valid`` (the UHDAS QC verdict) and the QC fields;
-        ``"padcp"``: (ensemble number, PC clock minus UTC in s).
+        ``"padcp"``: (ensemble number, PC clock minus UTC in s); ``"undated"``: {log: {family:
+        count}} of the time-of-day sentences that nothing could date (not used).
     """
+    files, undated = _date_the_undated(files, date_references)
     fams = _group_families(files)
     out: dict = {}
     fix = _stream_fixes(fams)
@@ -179,6 +280,8 @@ def nmea_streams(files: list[dict[str, xr.Dataset]]) -> dict:
         p = _cat(fams["PADCP"])
         out["padcp"] = (p["ensemble_number"].values.astype(np.int64),
                         p["pc_clock_offset"].values.astype(float))
+    if undated:
+        out["undated"] = undated
     return out
 
 
