@@ -55,6 +55,10 @@ stream is present ``heading_attitude`` is the circular mean of the QC-passing sa
 ensemble (POS MV: heading accuracy <= 0.02 degree and GAMS >= 0.5; Ashtech: mrms <= 0.015 m,
 brms <= 0.2 m, no reacquisition), NaN where fewer than `attitude_min_fraction` of the samples
 expected at the stream's median rate pass. NMEA files may be gzip-compressed (``.gz``).
+A log without dates of its own (an N1R with GGA but no ZDA or ``$PADCP``) is dated from its
+partner log of the same recording, else from the PD0 file of the same name (its UTC, or PC
+clock), else from the middle of a set shorter than 12 h; what nothing dates is dropped with a
+warning naming the log and the count (:mod:`adcpkit.io.nmea.streams`).
 """
 
 from __future__ import annotations
@@ -84,11 +88,11 @@ from adcpkit.io.assemble import (
     variables_from_positions,
     yearbase_from_times,
 )
-from adcpkit.io.nmea.streams import nmea_streams, open_nmea
+from adcpkit.io.nmea.streams import log_stem, nmea_streams, open_nmea
 from adcpkit.io.pd0 import PD0ProfileError, read_pd0_profiles
 
 __all__ = ["VmDasError", "read_vmdas", "instrument_name", "classify_files", "open_nmea",
-           "navigation_clock_offset",
+           "navigation_clock_offset", "undated_message", "log_stem",
            "nmea_streams", "unwrap_lon"]
 
 _PD0_EXT = {".sta", ".lta", ".enx", ".ens", ".enr", ".pd0", ".000"}
@@ -367,6 +371,51 @@ def _find_ensemble_edges(raw: xr.Dataset, utc: np.ndarray, exts: set, stamp: str
 
 
 # ---------------------------------------------------------------------------------------------
+# logs without dates
+
+
+def _log_date_references(nmea_paths: list[Path], dss: list[xr.Dataset]) -> list[int | None]:
+    """A UTC reference (ns) near the start of each log, for a log that cannot date its own
+    time-of-day sentences (:func:`adcpkit.io.nmea.streams.nmea_streams`): the first record of
+    the PD0 file of the same recording (its PC clock minus the navigation block's PC − UTC
+    offset where it has one), else the middle of the PD0 records when they span less than 12 h,
+    else None."""
+    firsts = {}
+    allt = []
+    for ds in dss:
+        pc = (ds["rtc_time"] if "rtc_time" in ds else ds["time"]).values.astype("datetime64[ns]")
+        off = navigation_clock_offset(ds)
+        ok = ~np.isnat(pc)
+        if not ok.any():
+            continue
+        t = ns_from_time(pc[ok]) - np.rint(np.nan_to_num(off[ok]) * 1e9).astype(np.int64)
+        allt.append(t)
+        firsts[log_stem(ds.attrs.get("source_file", ""))] = int(np.median(t[:16]))
+    mid = None
+    if allt:
+        t = np.concatenate(allt)
+        lo, hi = np.percentile(t, [1, 99])  # a few damaged clocks do not widen the span
+        if hi - lo < 12 * 3600 * _NS:
+            mid = int((lo + hi) // 2)
+    return [firsts.get(log_stem(p), mid) for p in nmea_paths]
+
+
+def undated_message(undated: dict) -> str:
+    """The warning text for the time-of-day sentences that no date could be found for
+    (``nmea_streams(...)["undated"]``)."""
+    parts = [f"{Path(log).name}: {n} {fam}" for log, fams in undated.items() for fam, n in fams.items()]
+    return (f"{'; '.join(parts)} sentence(s) have a time of day but no date: the log has no ZDA, "
+            "RMC or $PADCP line, no dated log of the same recording (its .N1R/.N2R partner) was "
+            "given, and no PD0 file of the same name dates it; they are not used (give the "
+            "partner log, or the date with read_nmea(date=...))")
+
+
+def _warn_undated(streams: dict) -> None:
+    if streams.get("undated"):
+        warnings.warn(undated_message(streams["undated"]), CruiseQualityWarning, stacklevel=4)
+
+
+# ---------------------------------------------------------------------------------------------
 # heading and positions
 
 
@@ -431,8 +480,10 @@ def _find_positions(raw: xr.Dataset, streams: dict, start_ns: np.ndarray, end_ns
         los, las = interp_linear(start_ns, t, lon, lat, max_gap_s=max_fix_gap_s, outside_s=max_fix_gap_s)
         return {"lon": lo, "lat": la, "lon_start": los, "lat_start": las}, \
             "NMEA GGA fixes interpolated to time and time_start"
-    warnings.warn(f"{', '.join(str(p) for p in pd0_paths)}: no navigation block and no GGA/RMC "
-                  "fixes in the NMEA logs given (an ENR needs its .N1R/.N2R logs); the cruise "
+    n_undated = sum(f.get("GGA", 0) for f in streams.get("undated", {}).values())
+    why = (f"the NMEA logs' {n_undated} GGA fixes have no date (see the warning naming them)" if n_undated
+           else "no GGA/RMC fixes in the NMEA logs given (an ENR needs its .N1R/.N2R logs)")
+    warnings.warn(f"{', '.join(str(p) for p in pd0_paths)}: no navigation block and {why}; the cruise "
                   "has no positions (lon, lat are NaN)", CruiseQualityWarning, stacklevel=3)
     return {k: np.full(n, np.nan) for k in ("lon", "lat", "lon_start", "lat_start")}, "none"
 
@@ -597,6 +648,7 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     -----
     CruiseQualityWarning
         Damaged ensembles (from the PD0 reader), a PC clock without a known UTC offset,
+        time-of-day sentences (GGA, PAT, POS MV) of a log that nothing could date,
         duplicate ensemble times (dropped), no positions at all (an ENR without its NMEA logs),
         NB/BB or reconfigured files read as one profile.
     """
@@ -613,7 +665,10 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     exts = {p.suffix.upper() for p in pd0_paths}
     dss = [_select_profile(p, ping) for p in pd0_paths]
     raw = _concat_pd0(dss)
-    streams = nmea_streams(open_nmea(nmea_paths)) if nmea_paths else {}
+    streams = {}
+    if nmea_paths:
+        streams = nmea_streams(open_nmea(nmea_paths), date_references=_log_date_references(nmea_paths, dss))
+        _warn_undated(streams)
     offset, how_offset = _find_utc_offset(raw, streams, pc_clock_offset)
     raw, utc, offset = _sort_by_utc(raw, offset)
     start_ns, end_ns, rule = _find_ensemble_edges(raw, utc, exts, stamp, ensemble_seconds)
