@@ -15,12 +15,14 @@ __all__ = [
     "CruiseFormatError",
     "MissingVariableError",
     "TimeOrderError",
+    "TimeSpanError",
     "UnitsError",
     "PositionError",
     "InsufficientDataError",
     "AdcpkitWarning",
     "CruiseQualityWarning",
     "CalibrationQualityWarning",
+    "RunFolderWarning",
 ]
 
 
@@ -42,6 +44,10 @@ class MissingVariableError(CruiseFormatError):
 
 class TimeOrderError(CruiseFormatError):
     """Times are not strictly increasing (duplicates, reversals) or not datetime64."""
+
+
+class TimeSpanError(TimeOrderError):
+    """Times whose span or gaps are implausible for one cruise (a damaged clock, two cruises)."""
 
 
 class UnitsError(CruiseFormatError):
@@ -66,3 +72,7 @@ class CruiseQualityWarning(AdcpkitWarning):
 
 class CalibrationQualityWarning(AdcpkitWarning):
     """A calibration result that can be computed but deserves a second look."""
+
+
+class RunFolderWarning(AdcpkitWarning):
+    """Something about a run folder worth a look (a stale lock of a run that died, broken)."""

@@ -31,6 +31,7 @@ from adcpkit.exceptions import (
     MissingVariableError,
     PositionError,
     TimeOrderError,
+    TimeSpanError,
     UnitsError,
 )
 
@@ -41,6 +42,8 @@ __all__ = [
     "REQUIRED_ATTRS",
     "CONVENTIONS",
     "check_cruise",
+    "MAX_SPAN_DAYS",
+    "MAX_GAP_DAYS",
     "with_cf_attrs",
     "cf_attrs",
     "with_dday",
@@ -48,6 +51,11 @@ __all__ = [
 ]
 
 CONVENTIONS = "CF-1.8"
+#: Longest time span of one cruise that :func:`check_cruise` accepts by default, days.
+MAX_SPAN_DAYS = 366.0
+#: Longest gap between two ensembles of one cruise that :func:`check_cruise` accepts by default,
+#: days.
+MAX_GAP_DAYS = 31.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,21 +229,30 @@ def append_history(ds: xr.Dataset, entry: str) -> xr.Dataset:
 # check_cruise
 # --------------------------------------------------------------------------------------------
 
-def check_cruise(ds: xr.Dataset) -> xr.Dataset:
+def check_cruise(ds: xr.Dataset, *, max_span_days: float | None = None,
+                 max_gap_days: float | None = None) -> xr.Dataset:
     """Check that `ds` follows the cruise data model; return it unchanged.
 
     Raises a :class:`~adcpkit.exceptions.CruiseFormatError` subclass (a ``ValueError``) that
     names the variable and what was found, for: a missing required variable or attribute,
-    wrong dimensions, non-datetime, non-monotonic or duplicate times, velocities that look
-    like cm/s or mm/s, headings that look like radians, longitudes not unwrapped across the
-    dateline, and positions out of range. Suspicious but legal input (large time gaps,
-    implausible speeds, a ``yearbase`` that does not match the times) gives a
-    :class:`~adcpkit.exceptions.CruiseQualityWarning`.
+    wrong dimensions, non-datetime, non-monotonic or duplicate times, times whose span or gaps
+    are implausible for one cruise (:class:`~adcpkit.exceptions.TimeSpanError`: a clock stamped
+    in another year, two cruises in one file), velocities that look like cm/s or mm/s, headings
+    that look like radians, longitudes not unwrapped across the dateline, and positions out of
+    range. Suspicious but legal input (time gaps over a day, implausible speeds, a ``yearbase``
+    that does not match the times) gives a :class:`~adcpkit.exceptions.CruiseQualityWarning`.
 
     Parameters
     ----------
     ds : xarray.Dataset
         A cruise Dataset (docs/data-model.md).
+    max_span_days : float, optional, keyword-only
+        Longest span of ``time`` accepted, days. Default: the Dataset's ``max_span_days``
+        attribute when it has one (so that a data set known to be longer says so once and every
+        stage accepts it), else :data:`MAX_SPAN_DAYS` (366).
+    max_gap_days : float, optional, keyword-only
+        Longest gap between consecutive ensembles accepted, days. Default: the
+        ``max_gap_days`` attribute, else :data:`MAX_GAP_DAYS` (31).
 
     Returns
     -------
@@ -246,6 +263,7 @@ def check_cruise(ds: xr.Dataset) -> xr.Dataset:
         raise CruiseFormatError(f"expected an xarray.Dataset; found {type(ds).__name__}")
     _check_presence(ds)
     _check_times(ds)
+    _check_span(ds, max_span_days, max_gap_days)
     _check_depth(ds)
     for pair in _VELOCITY_PAIRS:
         if pair[0] in ds and pair[1] in ds:
@@ -330,6 +348,41 @@ def _check_times(ds: xr.Dataset) -> None:
             warnings.warn(
                 f"ensemble {i} starts {-overlap[i - 1]:.1f} s before the previous one ends; "
                 "overlapping ensembles", CruiseQualityWarning, stacklevel=3)
+
+
+def _limit(ds: xr.Dataset, given: float | None, name: str, default: float) -> float:
+    if given is not None:
+        return float(given)
+    try:
+        return float(ds.attrs.get(name, default))
+    except (TypeError, ValueError):
+        raise CruiseFormatError(f"attribute {name!r} must be a number of days; found {ds.attrs[name]!r}",
+                                name) from None
+
+
+def _check_span(ds: xr.Dataset, max_span_days: float | None, max_gap_days: float | None) -> None:
+    """Refuse a span or a gap of ``time`` longer than one cruise plausibly has."""
+    t = ds["time"].values.astype("datetime64[ns]")
+    if t.size < 2:
+        return
+    day = 86400e9
+    span_max = _limit(ds, max_span_days, "max_span_days", MAX_SPAN_DAYS)
+    gap_max = _limit(ds, max_gap_days, "max_gap_days", MAX_GAP_DAYS)
+    span = (t[-1] - t[0]).astype("int64") / day
+    if span > span_max:
+        raise TimeSpanError(
+            f"'time' spans {span:.2f} days ({t[0].astype('datetime64[s]')} to {t[-1].astype('datetime64[s]')}), "
+            f"longer than one cruise plausibly lasts ({span_max:g} days): a clock stamped in another year, or "
+            "two cruises together? Drop the bad records or split the cruise; if it is one data set, pass "
+            "max_span_days or set the attribute 'max_span_days'", "time")
+    gaps = np.diff(t).astype("int64") / day
+    i = int(np.argmax(gaps))
+    if gaps[i] > gap_max:
+        raise TimeSpanError(
+            f"'time' has a gap of {gaps[i]:.2f} days after {t[i].astype('datetime64[s]')} (index {i}), longer "
+            f"than one cruise plausibly has ({gap_max:g} days): a damaged clock, or two cruises together? Drop "
+            "the bad records or split the cruise; if it is one data set, pass max_gap_days or set the "
+            "attribute 'max_gap_days'", "time")
 
 
 def _check_depth(ds: xr.Dataset) -> None:
