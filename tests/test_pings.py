@@ -334,7 +334,8 @@ def test_windowed_despike_equals_whole_stream(monkeypatch):
                        "attitude": {"kind": "posmv", "t": t[s][a], "heading": acc[s][a], "valid": valid[s][a]}}, 0)
         spans.append(LogSpan(name, int(t[s][0]), int(t[s][-1]), None, None))
     # LogWindow reads each log through logs.log_streams: the synthetic streams instead
-    monkeypatch.setattr(pings_logs, "log_streams", lambda path: logs[path])
+    monkeypatch.setattr(pings_logs, "log_streams",
+                        lambda path, ref=None: (logs[path][0], pings_logs.LogNote(str(path), 0, {}, {})))
     # the whole stream
     whole = pings_logs.merge_streams([logs[s.path][0] for s in spans])
     at = whole["attitude"]

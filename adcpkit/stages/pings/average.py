@@ -17,7 +17,7 @@ from adcpkit.stages.pings.editing import EDIT_DEFAULTS, PingEditOptions
 from adcpkit.stages.pings.options import AverageOptions
 from adcpkit.stages.pings.output import cruise_from_chunks
 from adcpkit.stages.pings.parallel import run_on_dask
-from adcpkit.stages.pings.plan import log_span, pd0_span, plan_chunks
+from adcpkit.stages.pings.plan import log_spans, pd0_span, plan_chunks
 
 __all__ = ["average_pings"]
 
@@ -203,7 +203,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     # the plan: where each file lies, the ping interval, the chunks
     spans = sorted((pd0_span(p) for p in pd0_paths), key=lambda s: (s.pc0, str(s.path)))
     order = [s.path for s in spans]
-    logs = [log_span(p) for p in nmea_paths]
+    logs = log_spans(nmea_paths, spans)
     ens_ns = int(round(float(ensemble_seconds) * NS))
     dts = [s.dt for s in spans if s.dt > 0]
     use_dask = int(workers) > 1 or scheduler is not None

@@ -4,7 +4,9 @@ advance, to per-ensemble rows.
 
 The pings of the last, incomplete ensemble of a batch are carried into the next (across file
 boundaries); pings at or before the last ping already processed (duplicated across file
-boundaries) are dropped and counted; time gaps between pings are noted. Memory is one file, one
+boundaries) are dropped and counted, and so are the pings whose clock disagrees with their
+ensemble-number neighbours (:func:`~adcpkit.stages.pings.clock.clock_outliers`); time gaps between
+pings are noted. Memory is one file, one
 batch and one log window plus the per-ensemble results.
 """
 
@@ -18,7 +20,7 @@ from adcpkit.stages.pings._helpers import NAT, NS, WIDE, PingAverageError, check
 from adcpkit.stages.pings.accumulate import EnsembleAccumulator, GrowingArray, decimated_fixes
 from adcpkit.stages.pings.attitude import GYRO_MAX_GAP_S, dh_at_pings, gyro_at_pings
 from adcpkit.stages.pings.batch import PingBatch, process_pings
-from adcpkit.stages.pings.clock import utc_from_pc_clock
+from adcpkit.stages.pings.clock import clock_outliers, utc_from_pc_clock
 from adcpkit.stages.pings.editing import PingEditOptions
 from adcpkit.stages.pings.logs import ATTITUDE_COUNTS, LogWindow, log_reader_pool, merge_fixes
 from adcpkit.stages.pings.options import AverageOptions
@@ -51,6 +53,7 @@ class ChunkResult:
     bad_logs: dict  # damaged lines per log
     fixes: tuple | None  # the kept (decimated) fixes: time ns, lon, lat
     n_log_reads: int
+    log_notes: dict = field(default_factory=dict)  # what reading each log found (logs.LogNote)
 
 
 def _log_pad_ns(opts: AverageOptions) -> int:
@@ -93,8 +96,8 @@ class _ChunkAverager:
         self.carry_k: list[np.ndarray] = []
         self.last_utc = lo - 1 if lo > -WIDE else NAT
         self.first_utc = NAT
-        self.stats = dict(n_pings_read=0, n_duplicate_pings=0, n_no_clock_pings=0, n_damaged_pings=0,
-                          n_leader_heading_pings=0, n_pings_used=0)
+        self.stats = dict(n_pings_read=0, n_duplicate_pings=0, n_no_clock_pings=0, n_clock_outlier_pings=0,
+                          n_bad_tag_pings=0, n_damaged_pings=0, n_leader_heading_pings=0, n_pings_used=0)
         self.att_counts = dict.fromkeys(ATTITUDE_COUNTS, 0)
         self.gaps: list[tuple[int, int]] = []
         self.clock_notes: set[str] = set()
@@ -129,11 +132,15 @@ class _ChunkAverager:
             self.stats["n_pings_read"] += n
             if fp.transducer_depth is not None:
                 self.td_values.append(fp.transducer_depth)
-        utc, offset, notes = utc_from_pc_clock(fp.pc, fp.ensemble_number, fp.nav_offset, self.win,
-                                               self.opts.pc_clock_offset)
+        utc, offset, notes, n_bad_tags = utc_from_pc_clock(fp.pc, fp.ensemble_number, fp.nav_offset, self.win,
+                                                           self.opts.pc_clock_offset)
         self.clock_notes |= notes
+        outlier = clock_outliers(utc, fp.ensemble_number)
         if mine:
             self.stats["n_no_clock_pings"] += int((utc == NAT).sum())
+            self.stats["n_clock_outlier_pings"] += int(outlier.sum())
+            self.stats["n_bad_tag_pings"] += n_bad_tags
+        utc = np.where(outlier, NAT, utc)
         inside = (utc != NAT) & (utc >= self.lo) & (utc < self.hi)
         t_in = utc[inside]
         if t_in.size:
@@ -297,7 +304,7 @@ class _ChunkAverager:
             att_counts=self.att_counts, gaps=self.gaps, first_utc=self.first_utc,
             last_utc=self.last_utc if self.last_utc >= self.lo else NAT, clock_notes=self.clock_notes,
             pos_notes=self.pos_notes, td_values=self.td_values, has_bt=self.has_bt, used_hdt=self.used_hdt,
-            bad_logs=dict(self.win.bad), fixes=fixes, n_log_reads=self.win.n_reads)
+            bad_logs=dict(self.win.bad), fixes=fixes, n_log_reads=self.win.n_reads, log_notes=dict(self.win.notes))
 
 
 def average_chunk(files: list[PD0Span], own_files: list[bool], logs: list[LogSpan], lo: int, hi: int,

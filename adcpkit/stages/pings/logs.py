@@ -5,6 +5,7 @@ they have passed; the attitude despike of a window, identical to that of the who
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -15,7 +16,7 @@ from adcpkit.stages.pings._helpers import NS
 from adcpkit.stages.pings.attitude import GYRO_MAX_GAP_S, despike_dh, wrap_reference
 from adcpkit.stages.pings.plan import LogSpan
 
-__all__ = ["ATTITUDE_COUNTS", "log_streams", "sort_unique", "merge_fixes", "merge_streams", "log_reader_pool",
+__all__ = ["ATTITUDE_COUNTS", "LogNote", "log_streams", "sort_unique", "merge_fixes", "merge_streams", "log_reader_pool",
            "LogWindow"]
 
 #: Counts of the attitude samples a window reports (all, failing QC, exact zeros, despiked,
@@ -24,19 +25,43 @@ ATTITUDE_COUNTS = ("attitude_samples", "attitude_qc_rejected", "attitude_zero", 
                    "attitude_no_gyro")
 
 
-def log_streams(path) -> tuple[dict, int]:
+@dataclass(frozen=True)
+class LogNote:
+    """What reading one log found besides its streams: its damaged lines (bad or missing
+    checksum, malformed), its time-of-day sentences that nothing could date (per family), and
+    for each of its streams (``fix``, ``hdt``, ``attitude``) the UTC span (first and last sample,
+    ns), the number of samples and the number of gaps (intervals longer than 1.5 times the
+    median interval: dropouts, lost lines)."""
+
+    path: str
+    n_bad: int
+    undated: dict
+    spans: dict
+
+
+def log_streams(path, date_reference: int | None = None) -> tuple[dict, LogNote]:
     """Compact streams of one log (fixes, HDT gyro, attitude with its QC verdict, $PADCP tags)
-    and its count of damaged lines; the reader's Datasets are dropped at once."""
+    and what the reading found (:class:`LogNote`); the reader's Datasets are dropped at once.
+    `date_reference` (UTC ns): dates the log's time-of-day sentences when it has no date of its
+    own (:func:`adcpkit.io.nmea.streams.nmea_streams`)."""
     fams = open_nmea([path])[0]
     bad = sum(int(f.attrs.get("n_bad_checksum", 0)) + int(f.attrs.get("n_malformed", 0))
               for f in fams.values())
-    st = nmea_streams([fams])
+    st = nmea_streams([fams], date_references=[date_reference])
+    undated = {fam: n for fams_ in st.pop("undated", {}).values() for fam, n in fams_.items()}
     if "fix" in st:
         st["fix"] = st["fix"][:3]  # time, longitude, latitude (quality and HDOP unused)
     if "attitude" in st:
         a = st["attitude"]
         st["attitude"] = {"kind": a["kind"], "t": a["t"], "heading": a["heading"], "valid": a["valid"]}
-    return st, bad
+    spans = {}
+    for key, t in (("fix", st.get("fix", (None,))[0]), ("hdt", st.get("hdt", (None,))[0]),
+                   ("attitude", st["attitude"]["t"] if "attitude" in st else None)):
+        if t is not None and t.size:
+            step = np.diff(t)
+            n_gaps = int((step > 1.5 * np.median(step)).sum()) if step.size else 0
+            spans[key] = (int(t[0]), int(t[-1]), int(t.size), n_gaps)
+    return st, LogNote(str(path), int(bad), undated, spans)
 
 
 def sort_unique(t: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -79,8 +104,16 @@ def merge_streams(parts: list[dict]) -> dict:
         en = np.concatenate([g[0] for g in tags])
         off = np.concatenate([g[1] for g in tags])
         ok = np.isfinite(off)
-        en, first = np.unique(en[ok], return_index=True)  # the same tag is in N1R and N2R
-        out["padcp"] = (en, off[ok][first])
+        en, off = en[ok], off[ok]
+        o = np.lexsort((off, en))
+        en, off = en[o], off[o]
+        # the same tag is in the N1R and the N2R: copies that disagree are damaged (VmDas tags
+        # carry no checksum), and that ensemble's offset is left unknown (NaN)
+        u, first, count = np.unique(en, return_index=True, return_counts=True)
+        last = first + count - 1
+        differ = off[first] != off[last]
+        out["padcp"] = (u, np.where(differ, np.nan, off[first]))
+        out["padcp_conflicts"] = u[differ]
     return out
 
 
@@ -109,14 +142,16 @@ class LogWindow:
         self.loaded: dict[int, dict] = {}
         self.fixed: list[dict] | None = None
         self.bad: dict[str, int] = {}
+        self.notes: dict[str, LogNote] = {}
         self.pool = pool
         self.pending: dict[int, object] = {}
         self._merged = None
         self.n_reads = 0
 
     def _read(self, span: LogSpan, fut=None) -> dict:
-        st, bad = fut.result() if fut is not None else log_streams(span.path)
-        self.bad[str(span.path)] = int(bad)
+        st, note = fut.result() if fut is not None else log_streams(span.path, span.date_ref)
+        self.bad[str(span.path)] = note.n_bad
+        self.notes[str(span.path)] = note
         self.n_reads += 1
         return st
 
@@ -125,7 +160,7 @@ class LogWindow:
         if self.pool is not None:
             for i in new:
                 if i not in self.pending:
-                    self.pending[i] = self.pool.submit(log_streams, self.timed[i].path)
+                    self.pending[i] = self.pool.submit(log_streams, self.timed[i].path, self.timed[i].date_ref)
         for i in new:
             self.loaded[i] = self._read(self.timed[i], self.pending.pop(i, None))
         if new:
@@ -161,7 +196,7 @@ class LogWindow:
                                                  and s.t1 >= lo - day and s.t0 <= hi + day}
         for i in sorted(want):
             if i not in self.loaded and i not in self.pending:
-                self.pending[i] = self.pool.submit(log_streams, self.timed[i].path)
+                self.pending[i] = self.pool.submit(log_streams, self.timed[i].path, self.timed[i].date_ref)
 
     def release(self, before: int) -> None:
         """Drop the logs that end before `before` (ns)."""

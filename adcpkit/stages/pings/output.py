@@ -13,15 +13,16 @@ import xarray as xr
 from adcpkit._version import __version__
 from adcpkit.core.schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 from adcpkit.exceptions import CruiseQualityWarning, InsufficientDataError
-from adcpkit.io.vmdas import instrument_name, unwrap_lon
+from adcpkit.io.vmdas import instrument_name, undated_message, unwrap_lon
 from adcpkit.stages.heading import SOURCE_NONE, heading_correction
 from adcpkit.stages.pings._helpers import NAT, PingAverageError, check_configuration, gap_warn_ns
 from adcpkit.stages.pings.chunk import ChunkResult
+from adcpkit.stages.pings.clock import CLOCK_OUTLIER_PINGS, CLOCK_OUTLIER_S, TAG_OFFSET_TOL_S
 from adcpkit.stages.pings.editing import EDIT_TESTS
 from adcpkit.stages.pings.logs import merge_fixes
 from adcpkit.stages.pings.options import AverageOptions
 
-__all__ = ["join_chunks", "cruise_from_chunks"]
+__all__ = ["join_chunks", "cruise_from_chunks", "log_coverage_message"]
 
 
 def join_chunks(parts: list[ChunkResult], opts: AverageOptions) -> ChunkResult:
@@ -53,8 +54,10 @@ def join_chunks(parts: list[ChunkResult], opts: AverageOptions) -> ChunkResult:
     for q in parts:
         q.rows = None
     bad_logs: dict[str, int] = {}
+    log_notes: dict = {}
     for q in parts:
         bad_logs.update(q.bad_logs)
+        log_notes.update(q.log_notes)
     thr = gap_warn_ns(opts.gap_warn_s, opts.ping_dt)
     gaps = []
     prev_last = NAT
@@ -80,7 +83,7 @@ def join_chunks(parts: list[ChunkResult], opts: AverageOptions) -> ChunkResult:
         pos_notes=set().union(*(q.pos_notes for q in parts)),
         td_values=[v for q in parts for v in q.td_values], has_bt=any(q.has_bt for q in parts),
         used_hdt=any(q.used_hdt for q in parts), bad_logs=bad_logs, fixes=merge_fixes(fx) if fx else None,
-        n_log_reads=int(sum(q.n_log_reads for q in parts)))
+        n_log_reads=int(sum(q.n_log_reads for q in parts)), log_notes=log_notes)
 
 
 def _warn_about_input(c: ChunkResult) -> None:
@@ -99,6 +102,20 @@ def _warn_about_input(c: ChunkResult) -> None:
     if stats["n_no_clock_pings"]:
         warnings.warn(f"{stats['n_no_clock_pings']} pings without a valid PC clock dropped",
                       CruiseQualityWarning, stacklevel=4)
+    if stats["n_clock_outlier_pings"]:
+        warnings.warn(f"{stats['n_clock_outlier_pings']} ping(s) whose clock disagrees with their ensemble-number "
+                      f"neighbours by more than max({CLOCK_OUTLIER_S:g} s, {CLOCK_OUTLIER_PINGS} ping intervals) "
+                      "dropped (a damaged clock: see adcpkit.stages.pings.clock)", CruiseQualityWarning, stacklevel=4)
+    if stats["n_bad_tag_pings"]:
+        warnings.warn(f"{stats['n_bad_tag_pings']} ping(s) with a damaged $PADCP tag (the N1R and N2R copies "
+                      f"disagree, or the PC-UTC offset is more than {TAG_OFFSET_TOL_S:g} s off its neighbours'): "
+                      "their offset was taken from the neighbouring tags", CruiseQualityWarning, stacklevel=4)
+    undated = {note.path: note.undated for note in c.log_notes.values() if note.undated}
+    if undated:
+        warnings.warn(undated_message(undated), CruiseQualityWarning, stacklevel=4)
+    coverage = log_coverage_message(c)
+    if coverage:
+        warnings.warn(coverage, CruiseQualityWarning, stacklevel=4)
     if "none known: PC clock taken as UTC" in c.clock_notes:
         warnings.warn("no PC clock offset from UTC for some pings (no navigation block, no $PADCP "
                       "tag, no pc_clock_offset): the PC clock is taken as UTC there",
@@ -111,6 +128,67 @@ def _warn_about_input(c: ChunkResult) -> None:
         more = f" and {len(gaps) - 5} more" if len(gaps) > 5 else ""
         warnings.warn(f"{len(gaps)} time gap(s) between pings (a missing ENR file?): {desc}{more}",
                       CruiseQualityWarning, stacklevel=4)
+
+
+_STREAM_NAMES = {"hdt": "HDT gyro", "attitude": "attitude", "fix": "GGA fixes"}
+
+
+def _clock(t: int) -> str:
+    return str(np.datetime64(int(t), "ns").astype("datetime64[s]")).replace("T", " ")
+
+
+def log_coverage_message(c: ChunkResult, tol_s: float = 60.0) -> str | None:
+    """The warning text when the logs do not cover the pings: a stream (HDT gyro, attitude,
+    GGA fixes) that some log has but that starts more than `tol_s` after the first ping, ends
+    more than `tol_s` before the last, or has a hole longer than `tol_s` between its logs where
+    there are pings (not within a gap of the pings); with the time span of each stream of each
+    log and what the pings used instead. None when every stream covers the pings."""
+    if c.first_utc == NAT or not c.log_notes:
+        return None
+    lo, hi, tol = c.first_utc, c.last_utc, int(tol_s * 1e9)
+    short = []
+    for key, label in _STREAM_NAMES.items():
+        spans = sorted(n.spans[key][:2] for n in c.log_notes.values() if key in n.spans)
+        if not spans:
+            continue
+        holes, reach = [], lo
+        for a, b in spans:  # the stream's union over the logs, against the pings' span
+            if a > reach + tol and a > lo + tol and reach < hi - tol:
+                holes.append((reach, min(a, hi)))
+            reach = max(reach, b)
+        if reach < hi - tol:
+            holes.append((reach, hi))
+        # a hole where there are no pings either (a missing ENR file with its logs) is the
+        # ping gap's business, warned about on its own
+        holes = [(a, b) for a, b in holes
+                 if (b - a) - sum(max(0, min(b, g1) - max(a, g0)) for g0, g1 in c.gaps) > tol]
+        if holes:
+            short.append(f"{label} missing " + ", ".join(f"{_clock(a)} to {_clock(b)}" for a, b in holes[:3])
+                         + (f" and {len(holes) - 3} more" if len(holes) > 3 else ""))
+    if not short:
+        return None
+    stats = c.stats
+    n = max(int(stats["n_pings_used"]), 1)
+    per_log = "; ".join(
+        f"{Path(n_.path).name}: " + ", ".join(f"{_STREAM_NAMES[k]} {_clock(v[0])} to {_clock(v[1])}"
+                                              for k, v in n_.spans.items())
+        for n_ in sorted(c.log_notes.values(), key=lambda x: x.path) if n_.spans)
+    return (f"the NMEA logs do not cover the pings ({_clock(lo)} to {_clock(hi)} UTC): {'; '.join(short)}. "
+            f"{stats['n_leader_heading_pings']} of {n} pings ({stats['n_leader_heading_pings'] / n:.1%}) took the "
+            f"variable-leader heading (see gyro_source) and those without an accurate heading have none "
+            f"(heading_attitude_fraction). The logs cover: {per_log}")
+
+
+def _gyro_source(c: ChunkResult) -> str:
+    """``gyro_source``: what the pings' gyro heading came from, with the fractions."""
+    n = int(c.stats["n_pings_used"])
+    leader = int(c.stats["n_leader_heading_pings"])
+    if not c.used_hdt or n == 0:
+        return "variable leader heading (no HDT in the logs for these pings)" if n else "variable leader heading"
+    if leader == 0:
+        return f"NMEA HDT interpolated to the pings: all {n} pings"
+    return (f"NMEA HDT interpolated to the pings: {n - leader} of {n} pings ({(n - leader) / n:.1%}); "
+            f"variable leader heading where no HDT was within 5 s: {leader} ({leader / n:.1%})")
 
 
 def _ensemble_variables(R: dict, t_start: np.ndarray, min_fraction: float) -> dict:
@@ -217,7 +295,7 @@ def _attributes(c: ChunkResult, opts: AverageOptions, *, order: list[Path], nmea
         "source": ", ".join(sources),
         "source_program": "VmDas (single pings)",
         "heading_correction_level": "ping" if opts.heading.mode == "attitude" else "ensemble",
-        "gyro_source": "NMEA HDT interpolated to the pings" if c.used_hdt else "variable leader heading",
+        "gyro_source": _gyro_source(c),
         "position_source": pos_desc,
         "pc_clock_offset_source": "; ".join(sorted(c.clock_notes)),
         "instrument_coordinate_system": str(c.ref_attrs.get("coordinate_system")),
@@ -225,6 +303,9 @@ def _attributes(c: ChunkResult, opts: AverageOptions, *, order: list[Path], nmea
         "ping_interval_s": float(opts.ping_dt / 1e9),
         "n_gaps": len(c.gaps),
         "n_bad_log_lines": int(sum(c.bad_logs.values())),
+        "n_undated_log_lines": int(sum(sum(n.undated.values()) for n in c.log_notes.values())),
+        **{f"n_{key}_gaps": int(sum(n.spans[key][3] for n in c.log_notes.values() if key in n.spans))
+           for key in ("fix", "hdt", "attitude")},
         "stream_seconds": float(opts.stream_seconds),
         "n_chunks": int(n_chunks),
         "n_log_reads": c.n_log_reads,
@@ -373,9 +454,11 @@ def cruise_from_chunks(parts: list[ChunkResult], opts: AverageOptions, *, order:
                             f"heading={opts.heading.mode!r}, stream_seconds={float(opts.stream_seconds)!r}, "
                             f"chunks={int(n_chunks)})")
     if not np.isfinite(lon).any():
-        warnings.warn("no navigation: no GGA fixes in the logs and no navigation block in the PD0 "
-                      "files, so lon/lat are NaN; water track and bottom track need positions "
-                      "(give the .N1R logs); the Dataset does not pass check_cruise until then",
-                      CruiseQualityWarning, stacklevel=3)
+        n_undated = sum(n.undated.get("GGA", 0) for n in c.log_notes.values())
+        why = (f"the logs' {n_undated} GGA fixes have no date (see the warning naming them)" if n_undated
+               else "no GGA fixes in the logs")
+        warnings.warn(f"no navigation: {why} and no navigation block in the PD0 files, so lon/lat are NaN; "
+                      "water track and bottom track need positions (give the .N1R logs); the Dataset does "
+                      "not pass check_cruise until then", CruiseQualityWarning, stacklevel=3)
         return ds
     return check_cruise(ds)

@@ -1,5 +1,12 @@
 """The plan of a cruise: where each ENR file and each log lies in time, from its head and tail
-only, and the split of the files into chunks at ensemble boundaries."""
+only, and the split of the files into chunks at ensemble boundaries.
+
+A file's span is taken from the clocks of its first 64 and last 16 valid pings with the clock
+outliers among them left out (:func:`~adcpkit.stages.pings.clock.clock_outliers`), so that one
+ping stamped 1999 does not stretch the plan over 25 years. A log with no dated sentence in its
+head and tail (and every gzip log) has no span: it is read once up front, with a date reference
+for its time-of-day sentences in case it has no date of its own (:func:`log_spans`).
+"""
 
 from __future__ import annotations
 
@@ -11,11 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from adcpkit.exceptions import CruiseQualityWarning
+from adcpkit.io.nmea.streams import log_stem
 from adcpkit.io.pd0 import read_pd0_profiles
 from adcpkit.stages.pings._helpers import NAT, NS, WIDE
+from adcpkit.stages.pings.clock import clock_outliers
 from adcpkit.stages.pings.reading import clock_of_pings
 
-__all__ = ["LogSpan", "PD0Span", "pd0_span", "log_span", "plan_chunks"]
+__all__ = ["LogSpan", "PD0Span", "pd0_span", "log_span", "log_spans", "plan_chunks"]
 
 _SCAN_BYTES = 1 << 16
 _SPAN_PAD_NS = 120 * NS  # a log's span from its head and tail is widened by this
@@ -24,13 +33,16 @@ _SPAN_PAD_NS = 120 * NS  # a log's span from its head and tail is widened by thi
 @dataclass(frozen=True)
 class LogSpan:
     """A log file and where it lies: UTC span (ns, None if its head and tail hold no dated
-    sentence) and the range of ``$PADCP`` ensemble numbers (None without tags)."""
+    sentence) and the range of ``$PADCP`` ensemble numbers (None without tags); `date_ref`: a
+    UTC time (ns) near its start that dates its time-of-day sentences if the log has no date of
+    its own (None: none known)."""
 
     path: Path
     t0: int | None
     t1: int | None
     e0: int | None
     e1: int | None
+    date_ref: int | None = None
 
 
 @dataclass(frozen=True)
@@ -88,6 +100,16 @@ def _scan_clocks(b: np.ndarray, from_end: bool, want: int) -> list:
     return out[::-1] if from_end else out
 
 
+def _inliers(clocks: list) -> list:
+    """The (PC clock, ensemble number) pairs that are not clock outliers."""
+    if len(clocks) < 3:
+        return clocks
+    pc = np.array([c for c, _ in clocks], np.int64)
+    en = np.array([e for _, e in clocks], np.int64)
+    bad = clock_outliers(pc, en)
+    return [c for c, b in zip(clocks, bad) if not b]
+
+
 def pd0_span(path: Path) -> PD0Span:
     """Where an ENR file lies, from its first and last 64 kB (the whole file when those hold
     no valid ensemble)."""
@@ -96,8 +118,8 @@ def pd0_span(path: Path) -> PD0Span:
         head = np.frombuffer(fh.read(_SCAN_BYTES), np.uint8)
         fh.seek(max(size - _SCAN_BYTES, 0))
         tail = np.frombuffer(fh.read(_SCAN_BYTES), np.uint8)
-    first = _scan_clocks(head, False, 64)
-    last = _scan_clocks(tail, True, 1)
+    first = _inliers(_scan_clocks(head, False, 64))
+    last = _inliers(_scan_clocks(tail, True, 16))
     if first and last:
         pcs = np.array([c for c, _ in first], np.int64)
         dt = int(np.median(np.diff(pcs))) if pcs.size > 1 else 0
@@ -106,7 +128,7 @@ def pd0_span(path: Path) -> PD0Span:
         warnings.simplefilter("ignore", CruiseQualityWarning)
         ds = read_pd0_profiles(path)[0]
     pc, en = clock_of_pings(ds)
-    good = pc != NAT
+    good = (pc != NAT) & ~clock_outliers(pc, en)
     if not good.any():
         return PD0Span(path, WIDE, WIDE, 0, 0, 0)
     pc, en = pc[good], en[good]
@@ -168,6 +190,33 @@ def log_span(path: Path) -> LogSpan:
     e = eh + et
     return LogSpan(path, min(th + tt) - _SPAN_PAD_NS, max(th + tt) + _SPAN_PAD_NS,
                    min(e) if e else None, max(e) if e else None)
+
+
+def log_spans(paths: list[Path], files: list[PD0Span]) -> list[LogSpan]:
+    """Where each log lies (:func:`log_span`), each log without a span given a date reference:
+    the start of a dated log of the same recording (the same name but its extension: the N2R
+    of an N1R), else the first clock of the ENR file of the same recording (its PC clock: UTC
+    within the PC clock offset, which must be below 12 h), else the middle of the ENR files'
+    clocks when they span less than 12 h."""
+    spans = [log_span(p) for p in paths]
+    dated = {}
+    for sp in spans:
+        if sp.t0 is not None:
+            stem = log_stem(sp.path)
+            dated[stem] = min(dated.get(stem, sp.t0 + _SPAN_PAD_NS), sp.t0 + _SPAN_PAD_NS)
+    enr = {log_stem(f.path): f.pc0 for f in files if f.pc0 != WIDE}
+    clocks = [c for f in files if f.pc0 != WIDE for c in (f.pc0, f.pc1)]
+    mid = None
+    if clocks and max(clocks) - min(clocks) < 12 * 3600 * NS:
+        mid = (max(clocks) + min(clocks)) // 2
+    out = []
+    for sp in spans:
+        if sp.t0 is None:
+            stem = log_stem(sp.path)
+            ref = dated.get(stem, enr.get(stem, mid))
+            sp = LogSpan(sp.path, sp.t0, sp.t1, sp.e0, sp.e1, ref)
+        out.append(sp)
+    return out
 
 
 def plan_chunks(spans: list[PD0Span], n_chunks: int, ens_ns: int, margin_ns: int):
