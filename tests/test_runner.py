@@ -250,3 +250,193 @@ def test_batch_workers_reuse_their_kernel(tmp_path):
     assert table["ok"].all(), table["error"].tolist()
     pids = {json.loads((tmp_path / "runs" / f"k{i}" / "summary.json").read_text())["kernel_pid"] for i in range(3)}
     assert len(pids) < 3
+
+
+# ---------------------------------------------------------------------------------------------
+# one writer per run folder; failures that name what failed (issue 20)
+
+
+def _slow_chain(tmp_path, seconds=6.0):
+    """A chain of one notebook that holds its run for `seconds`, then writes the summary with
+    its `scale` as the amplitude."""
+    d = tmp_path / "slow"
+    d.mkdir(exist_ok=True)
+    keys = ", ".join(f"'{k}': 1.0" for k in SUMMARY_KEYS)
+    _notebook(d / "slow.ipynb", 'run_dir = ""\nscale = 1.0',
+              f"import json, pathlib, time\ntime.sleep({seconds})\ns = {{{keys}}}\ns['amplitude'] = scale\n"
+              "pathlib.Path(run_dir, 'summary.json').write_text(json.dumps(s))")
+    return d
+
+
+def test_two_runs_on_one_folder_one_refused(tmp_path):
+    """Two ``adcpkit run --overwrite`` on one run folder, started 0.3 s apart with different
+    parameters: the second is refused with one line naming the first (its PID and start time);
+    the first finishes with its own result, its manifest complete in the folder (not in
+    previous/)."""
+    import os
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    d = _slow_chain(tmp_path)
+    a = _config(tmp_path, d, name="c1", notebooks=["slow"], notebook_parameters={"slow": {"scale": 2.0}})
+    b = tmp_path / "b.yaml"
+    b.write_text(a.read_text().replace("scale: 2.0", "scale: 3.0"))
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    cmd = [sys.executable, "-m", "adcpkit", "run", "--overwrite", "--no-progress"]
+    first = subprocess.Popen(cmd + [str(a)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lock = tmp_path / "runs" / "c1" / "LOCK"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    second = subprocess.run(cmd + [str(b)], env=env, capture_output=True, text=True, timeout=300)
+    out, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert second.returncode == 2
+    line = second.stderr.strip()
+    assert len(line.splitlines()) == 1, line
+    assert f"is in use by another run: PID {first.pid} on" in line and "started 20" in line, line
+    run_dir = tmp_path / "runs" / "c1"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert summary["amplitude"] == 2.0 and man["status"] == "complete" and man["run_id"] == summary["run_id"]
+    assert not (run_dir / "previous").exists() and not lock.exists()
+    assert "LOCK" not in {r["path"] for r in man["outputs"]}
+
+
+def test_lock_refuses_a_second_writer_and_a_stage_from_elsewhere(tmp_path):
+    """The lock in one process: a second lock is refused naming the holder; a notebook stage
+    writing into the folder from another process is refused too; released, the folder is free."""
+    import os
+    import subprocess
+    import sys
+
+    from adcpkit.chain.manifest import RunFolderBusyError, lock_run_dir
+
+    run_dir = tmp_path / "runs" / "x"
+    lock = lock_run_dir(run_dir, run_id="x-1")
+    with pytest.raises(RunFolderBusyError, match=f"in use by another run: PID {os.getpid()} on .* \\(run x-1\\)"):
+        lock_run_dir(run_dir)
+    stage = ("import sys\nfrom adcpkit.chain.runfolder import RunFolder\n"
+             "try:\n    RunFolder(sys.argv[1])\nexcept ValueError as e:\n    print(e)\n    sys.exit(3)\n")
+    # a process that is not the holder nor its child (a JupyterLab kernel, another shell)
+    code = (f"import subprocess, sys\nsys.exit(subprocess.run([sys.executable, '-c', {stage!r}, sys.argv[1]])"
+            ".returncode)")
+    proc = subprocess.run([sys.executable, "-c", code, str(run_dir)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 3 and "is being written by another run: PID" in proc.stdout, proc.stdout + proc.stderr
+    lock.release()
+    assert not (run_dir / "LOCK").exists()
+    proc = subprocess.run([sys.executable, "-c", code, str(run_dir)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    with lock_run_dir(run_dir):
+        pass
+
+
+def test_stale_lock_of_a_killed_run_is_broken_with_a_note(tmp_path, chain):
+    """A run killed while holding the lock (SIGKILL: no clean-up) leaves LOCK behind; the next
+    run breaks it, says so (RunFolderWarning) and records the note in its manifest."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from adcpkit.exceptions import RunFolderWarning
+
+    path = _config(tmp_path, chain)
+    run_dir = tmp_path / "runs" / "c1"
+    code = ("import sys, time\nfrom adcpkit.chain.manifest import lock_run_dir\n"
+            "lock_run_dir(sys.argv[1], run_id='c1-dead')\nprint('locked', flush=True)\ntime.sleep(120)\n")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(run_dir)], stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "locked"
+    with pytest.raises(RunError, match=f"PID {holder.pid}"):
+        run_chain(path)
+    os.kill(holder.pid, signal.SIGKILL)
+    holder.wait(timeout=60)
+    assert (run_dir / "LOCK").exists()
+    with pytest.warns(RunFolderWarning, match=f"broke the stale lock .*PID {holder.pid}.*run c1-dead"):
+        run_chain(path)
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert man["status"] == "complete" and "broke the stale lock" in man["notes"][0]
+    assert not (run_dir / "LOCK").exists()
+
+
+def test_killed_kernel_points_to_a_kernel_log_that_exists(tmp_path):
+    """A kernel that dies (SIGKILL) mid-chain: the run fails with one line naming the notebook
+    and a kernel log in the run folder that exists, alone and in a batch (whose workers' kernels
+    log to their own temporary folders)."""
+    import re
+
+    d = tmp_path / "nbs"
+    d.mkdir()
+    _notebook(d / "die.ipynb", 'run_dir = ""', "import os, signal\nos.kill(os.getpid(), signal.SIGKILL)")
+    path = _config(tmp_path, d, name="k1", notebooks=["die"])
+    with pytest.raises(RunError, match="notebook die did not complete") as info:
+        run_chain(path)
+    log = re.search(r"kernel log (\S+)$", str(info.value)).group(1)
+    assert log == str(tmp_path / "runs" / "k1" / "notebooks" / "kernel.log")
+    from pathlib import Path
+    assert Path(log).is_file()
+    table = run_batch([_config(tmp_path, d, name="k2", notebooks=["die"])], workers=1)
+    error = table["error"][0]
+    log = re.search(r"kernel log (\S+)$", error).group(1)
+    assert log == str(tmp_path / "runs" / "k2" / "notebooks" / "kernel.log") and Path(log).is_file(), error
+
+
+def test_full_disk_names_the_file_and_the_notebook(tmp_path, chain, monkeypatch):
+    """"No space left on device" (a real ENOSPC, from /dev/full): written by the runner, the
+    error line names the file; written by a notebook through RunFolder, it names the notebook
+    and the file. Nothing claims a result."""
+    import os
+    import tempfile as _tempfile
+
+    from adcpkit.chain import manifest
+
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full on this system")
+    real = _tempfile.mkstemp
+
+    def full_summary(*args, prefix="", **kw):
+        fd, name = real(*args, prefix=prefix, **kw)
+        if prefix.startswith("summary.json"):
+            os.close(fd)
+            fd = os.open("/dev/full", os.O_WRONLY)
+        return fd, name
+
+    monkeypatch.setattr(manifest.tempfile, "mkstemp", full_summary)
+    path = _config(tmp_path, chain)
+    with pytest.raises(RunError) as info:
+        run_chain(path)
+    msg = str(info.value)
+    assert "No space left on device (writing " in msg and "summary.json" in msg and "\n" not in msg, msg
+    run_dir = tmp_path / "runs" / "c1"
+    assert (run_dir / "INCOMPLETE").exists() and not (run_dir / "summary.json").exists()
+    monkeypatch.undo()
+    d = tmp_path / "nbs2"
+    d.mkdir()
+    _notebook(d / "full.ipynb", 'run_dir = ""',
+              "import os\nfrom adcpkit.chain.runfolder import RunFolder\nrf = RunFolder(run_dir)\n"
+              "os.symlink('/dev/full', os.path.join(run_dir, 'codas', 'x.txt'))\nrf.save_text('x.txt', 'abc' * 10000)")
+    path = _config(tmp_path, d, name="c2", notebooks=["full"])
+    with pytest.raises(RunError, match=r"notebook full failed in cell \d+ \(OSError: \[Errno 28\] No space left on "
+                                       r"device: '.*codas/x.txt'\)"):
+        run_chain(path)
+
+
+def test_truncated_cruise_refused_before_anything_is_written(tmp_path, chain):
+    """A truncated cruise netCDF (its first bytes intact) with cruise_id given: refused with one
+    line before the run folder exists."""
+    from adcpkit.io.sample import sample_path
+
+    data = sample_path("modern").read_bytes()
+    cut = tmp_path / "cut.nc"
+    cut.write_bytes(data[:len(data) // 2])
+    path = _config(tmp_path, chain, cruise=str(cut), cruise_id="cut")
+    with pytest.raises(RunError, match="cannot be read to its end") as info:
+        run_chain(path)
+    assert "\n" not in str(info.value) and "Nothing was written" in str(info.value)
+    assert not (tmp_path / "runs").exists()
+    with pytest.raises(RunError, match="cannot be read to its end"):
+        run_batch([path], workers=1)
+    assert not (tmp_path / "runs").exists()

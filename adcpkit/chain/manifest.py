@@ -13,6 +13,17 @@ when the chain has finished (``status: "complete"``, the marker removed). The ma
   parameters (defaults included);
 - ``outputs``: every file the run wrote (relative path, size, sha256).
 
+**One writer.** A run holds a lock on its run folder from before it touches the folder until it
+has finished (:func:`lock_run_dir`): the file ``LOCK`` in the folder, locked with ``flock`` and
+holding the holder's PID, host, start time and run id. A second run on the same folder is
+refused with one line naming the holder (:class:`RunFolderBusyError`); so is a notebook stage
+writing into the folder from another process (:func:`check_run_folder_free`), while the run's
+own kernels (children of the run's process) write freely. A lock left by a run whose process
+died (killed, a crash of the machine) holds no ``flock``: the next run breaks it and says so
+(a :class:`~adcpkit.exceptions.RunFolderWarning` and the manifest's ``notes``). ``manifest.json``
+and ``summary.json`` are written to a temporary file beside them and renamed
+(:func:`write_text_atomically`): a reader sees the old file or the new one, never half of one.
+
 A folder written from JupyterLab, a stage at a time (:func:`record_stage`, called by every
 stage of :mod:`adcpkit.chain.workbench`), gets a manifest too: ``mode: "interactive"``, ``status:
 "interactive"``, and a ``stages`` list (stage, UTC time, parameters, the notebook when
@@ -30,24 +41,196 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import os
 import platform
 import shutil
+import socket
 import sys
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["MANIFEST", "INCOMPLETE", "sha256", "file_record", "versions", "utc_now", "run_id_for",
+try:  # POSIX; elsewhere the lock is the file alone, its holder checked by PID
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None
+
+__all__ = ["MANIFEST", "INCOMPLETE", "LOCK", "RunFolderError", "RunFolderBusyError", "RunLock", "lock_run_dir",
+           "check_run_folder_free", "write_text_atomically", "sha256", "file_record", "versions", "utc_now", "run_id_for",
            "prepare_run_dir", "start_manifest", "finish_manifest", "read_manifest", "check_manifest",
            "output_records", "run_id_of", "record_stage"]
 
 MANIFEST = "manifest.json"
 INCOMPLETE = "INCOMPLETE"
+LOCK = "LOCK"
 _PACKAGES = ("numpy", "scipy", "pandas", "xarray", "netCDF4", "matplotlib", "PyYAML", "nbclient",
              "nbformat", "ipykernel", "jupyter_client", "papermill")
 
 
 class RunFolderError(ValueError):
     """A run folder cannot be used as asked (exists, is not a run folder, ...)."""
+
+
+class RunFolderBusyError(RunFolderError):
+    """Another run (or another process) is writing the run folder."""
+
+
+def write_text_atomically(path: str | Path, text: str) -> Path:
+    """Write `text` to a temporary file beside `path` and rename it to `path`: a reader sees the
+    old content or the new, never part of it, and two writers never mix their bytes. The
+    temporary file is removed if the write fails (a full disk: the OSError names `path`)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except OSError as err:
+        raise OSError(err.errno, err.strerror or str(err), str(path)) from err
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# the lock of a run folder
+
+
+def _holder_text(info: dict) -> str:
+    """``PID 1234 on host x, started 2025-01-01T10:00:00Z (run c1-20250101T100000Z)``."""
+    run = f" (run {info['run_id']})" if info.get("run_id") else ""
+    return (f"PID {info.get('pid', '?')} on {info.get('host', '?')}, started {info.get('started_utc', '?')}"
+            f"{run}")
+
+
+def _read_holder(path: Path, *, wait_s: float = 0.0) -> dict:
+    """The holder recorded in a lock file ({} when empty or unreadable); waits up to `wait_s`
+    for a holder that has locked the file but not yet written it."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            info = json.loads(path.read_text() or "{}")
+            if not isinstance(info, dict):
+                info = {}
+        except (OSError, ValueError):
+            info = {}
+        if info or time.monotonic() >= deadline:
+            return info
+        time.sleep(0.05)
+
+
+def _pid_alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (OSError, ValueError, TypeError):
+        return False
+    return True
+
+
+@dataclass
+class RunLock:
+    """A held lock on a run folder (:func:`lock_run_dir`); `note`: the stale lock it broke, if
+    any. Release it with :meth:`release` (or use it as a context manager)."""
+
+    path: Path
+    fd: int | None
+    info: dict
+    note: str | None = None
+
+    def release(self) -> None:
+        """Remove the lock file and let go of it (idempotent)."""
+        if self.fd is None:
+            return
+        try:
+            if _read_holder(self.path).get("token") == self.info["token"]:
+                self.path.unlink(missing_ok=True)
+        finally:
+            os.close(self.fd)
+            self.fd = None
+
+    def __enter__(self) -> RunLock:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def lock_run_dir(run_dir: str | Path, *, run_id: str | None = None, started: str | None = None) -> RunLock:
+    """Take the lock of `run_dir` (created if missing) for a run; return it.
+
+    Raises
+    ------
+    RunFolderBusyError
+        Another live process holds it: one line naming the holder (PID, host, start time, run
+        id) and what to do.
+
+    Warns
+    -----
+    RunFolderWarning
+        A lock left by a run whose process is gone was broken (the note is also in
+        ``RunLock.note``).
+    """
+    from adcpkit.exceptions import RunFolderWarning
+
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    path = run_dir / LOCK
+    info = {"pid": os.getpid(), "host": socket.gethostname(), "started_utc": started or _iso(utc_now()),
+            "run_id": run_id, "token": f"{os.getpid()}-{time.time_ns()}"}
+    for _ in range(100):
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            if fcntl is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            else:  # pragma: no cover - Windows: the holder's PID says whether it lives
+                old = _read_holder(path)
+                if old and _pid_alive(old.get("pid")) and old.get("pid") != os.getpid():
+                    raise BlockingIOError
+        except BlockingIOError:
+            os.close(fd)
+            holder = _read_holder(path, wait_s=2.0)
+            raise RunFolderBusyError(
+                f"run folder {run_dir} is in use by another run: {_holder_text(holder) if holder else 'a process'} "
+                f"holds {path}; wait for it to finish, or give this run another cruise_id or runs_dir") from None
+        try:  # the lock is on this inode: is it still the folder's lock file?
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:  # released and removed by its holder meanwhile: take the new one
+            os.close(fd)
+            continue
+        old = _read_holder(path)
+        note = None
+        if old:
+            note = (f"broke the stale lock of {run_dir}: {_holder_text(old)} did not finish and its "
+                    "process is gone (killed?); its outputs are incomplete")
+            warnings.warn(note, RunFolderWarning, stacklevel=2)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(info).encode(), 0)
+        os.fsync(fd)
+        return RunLock(path, fd, info, note)
+    raise RunFolderBusyError(f"could not take the lock of run folder {run_dir} (it keeps changing hands)")
+
+
+def check_run_folder_free(run_dir: str | Path) -> None:
+    """Refuse (:class:`RunFolderBusyError`) to write into a run folder that a live run of
+    another process holds; the run's own process and its kernels (its children) may."""
+    path = Path(run_dir) / LOCK
+    if not path.is_file():
+        return
+    holder = _read_holder(path)
+    pid = holder.get("pid")
+    if not holder or pid in (os.getpid(), os.getppid()):
+        return
+    if holder.get("host") == socket.gethostname() and not _pid_alive(pid):
+        return  # stale: the next run breaks it
+    raise RunFolderBusyError(f"run folder {Path(run_dir)} is being written by another run: {_holder_text(holder)}; "
+                             "wait for it to finish, or write this stage into another run folder")
 
 
 def sha256(path: str | Path) -> str:
@@ -99,14 +282,14 @@ def prepare_run_dir(run_dir: Path, *, overwrite: bool) -> Path | None:
     """Make `run_dir` ready for a new run; return where previous outputs went (or None).
 
     An empty or missing folder is used as it is. An existing one is refused unless `overwrite`;
-    with it, everything in the folder except ``previous/`` moves to
+    with it, everything in the folder except ``previous/`` (and the run's own ``LOCK``) moves to
     ``previous/<UTC time>/``, so new outputs never sit beside an older run's.
     """
     run_dir = Path(run_dir)
     for p in (run_dir, *run_dir.parents):
         if p.exists() and not p.is_dir():
             raise RunFolderError(f"run folder {run_dir}: {p} exists and is not a folder")
-    entries = [p for p in run_dir.iterdir() if p.name != "previous"] if run_dir.exists() else []
+    entries = [p for p in run_dir.iterdir() if p.name not in ("previous", LOCK)] if run_dir.exists() else []
     if not entries:
         run_dir.mkdir(parents=True, exist_ok=True)
         return None
@@ -127,15 +310,17 @@ def prepare_run_dir(run_dir: Path, *, overwrite: bool) -> Path | None:
 
 
 def start_manifest(run_dir: Path, *, run_id: str, started: _dt.datetime, inputs: list[dict],
-                   config: dict, parameters: dict, previous: Path | None = None) -> dict:
-    """Write the ``INCOMPLETE`` marker and ``manifest.json`` with ``status: "incomplete"``."""
+                   config: dict, parameters: dict, previous: Path | None = None,
+                   notes: list[str] | None = None) -> dict:
+    """Write the ``INCOMPLETE`` marker and ``manifest.json`` with ``status: "incomplete"``
+    (`notes`: what the run found on the way, e.g. a stale lock it broke)."""
     run_dir = Path(run_dir)
-    (run_dir / INCOMPLETE).write_text(
-        f"run {run_id} started {_iso(started)} and has not completed: the outputs here are partial "
-        "and claim no result (see manifest.json)\n")
+    write_text_atomically(run_dir / INCOMPLETE,
+                          f"run {run_id} started {_iso(started)} and has not completed: the outputs here are "
+                          "partial and claim no result (see manifest.json)\n")
     man = {"run_id": run_id, "status": "incomplete", "started_utc": _iso(started), "ended_utc": None,
            "versions": versions(), "inputs": inputs, "config": config, "parameters": parameters,
-           "previous_outputs": str(previous) if previous else None, "outputs": []}
+           "previous_outputs": str(previous) if previous else None, "notes": list(notes or []), "outputs": []}
     _write(run_dir, man)
     return man
 
@@ -144,7 +329,8 @@ def output_records(run_dir: Path) -> list[dict]:
     """Records of every file in the run folder except the manifest, the marker and previous/."""
     run_dir = Path(run_dir)
     files = sorted(p for p in run_dir.rglob("*") if p.is_file()
-                   and p.relative_to(run_dir).parts[0] not in ("previous", MANIFEST, INCOMPLETE))
+                   and p.relative_to(run_dir).parts[0] not in ("previous", MANIFEST, INCOMPLETE, LOCK)
+                   and not p.name.endswith(".part"))
     return [file_record(p, relative_to=run_dir) for p in files]
 
 
@@ -163,14 +349,12 @@ def finish_manifest(run_dir: Path, man: dict, *, status: str, error: str | None 
     if status == "complete":
         (run_dir / INCOMPLETE).unlink(missing_ok=True)
     else:
-        (run_dir / INCOMPLETE).write_text(f"run {man['run_id']} {status}: {error}\n")
+        write_text_atomically(run_dir / INCOMPLETE, f"run {man['run_id']} {status}: {error}\n")
     return man
 
 
 def _write(run_dir: Path, man: dict) -> None:
-    tmp = run_dir / (MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(man, indent=1, default=str))
-    tmp.replace(run_dir / MANIFEST)
+    write_text_atomically(run_dir / MANIFEST, json.dumps(man, indent=1, default=str))
 
 
 def read_manifest(run_dir: str | Path) -> dict:

@@ -14,6 +14,11 @@ reads them back, so any stage can be rerun alone. Layout::
 
 Every stage records its call in the folder's ``manifest.json`` (:func:`recorded_stage`,
 :mod:`adcpkit.chain.manifest`).
+
+A folder that a run of another process holds (``adcpkit run`` or ``batch`` on it: its ``LOCK``
+file) is refused with one line naming that run; the run's own notebooks write freely. JSON
+files (``summary.json``) are written whole or not at all (a temporary file renamed), and a
+write that fails (a full disk) raises an ``OSError`` that names the file.
 """
 
 from __future__ import annotations
@@ -53,9 +58,13 @@ class RunFolder:
     """
 
     def __init__(self, run_dir: str | Path):
+        from adcpkit.chain.manifest import check_run_folder_free
+
         self.path = Path(run_dir)
-        for sub in ("data", "tables", "figures", "codas"):
-            (self.path / sub).mkdir(parents=True, exist_ok=True)
+        check_run_folder_free(self.path)
+        with _naming(self.path):
+            for sub in ("data", "tables", "figures", "codas"):
+                (self.path / sub).mkdir(parents=True, exist_ok=True)
 
     def __repr__(self) -> str:
         return f"RunFolder({str(self.path)!r})"
@@ -65,7 +74,9 @@ class RunFolder:
 
     def save_dataset(self, name: str, ds: xr.Dataset) -> Path:
         """Write ``data/<name>.nc`` (replacing an earlier run's file)."""
-        return save_cruise(ds, self.dataset_path(name), overwrite=True)
+        path = self.dataset_path(name)
+        with _naming(path):
+            return save_cruise(ds, path, overwrite=True)
 
     def open_dataset(self, name: str, *, cruise: bool = False) -> xr.Dataset:
         """Read ``data/<name>.nc``; `cruise=True` checks it against the data model."""
@@ -83,12 +94,16 @@ class RunFolder:
         becomes the first column), ``.md`` and ``.tex`` (`markdown`, `latex`: ready renderings;
         the default LaTeX is a booktabs tabular, see :func:`adcpkit.report.tables.latex_table`)."""
         base = self.path / "tables" / name
-        (df.reset_index() if df.index.name is not None else df).to_csv(base.with_suffix(".csv"), index=False)
-        base.with_suffix(".md").write_text(markdown if markdown is not None else markdown_table(df, default_format="{:.4f}"))
+        with _naming(base.with_suffix(".csv")):
+            (df.reset_index() if df.index.name is not None else df).to_csv(base.with_suffix(".csv"), index=False)
+        with _naming(base.with_suffix(".md")):
+            base.with_suffix(".md").write_text(markdown if markdown is not None
+                                               else markdown_table(df, default_format="{:.4f}"))
         if latex is None:
             flat = df.reset_index() if df.index.name is not None else df
             latex = latex_table(flat.map(lambda v: f"{v:.4f}" if isinstance(v, float) else v))
-        base.with_suffix(".tex").write_text(latex)
+        with _naming(base.with_suffix(".tex")):
+            base.with_suffix(".tex").write_text(latex)
         return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
 
     def save_figure(self, name: str, fig, *, formats: tuple[str, ...] | None = None) -> list[Path]:
@@ -101,7 +116,8 @@ class RunFolder:
         out = []
         for fmt in formats or figure_formats():
             path = base.with_suffix(f".{fmt}")
-            fig.savefig(path, bbox_inches=bbox, **({"dpi": 200} if fmt == "png" else {}))
+            with _naming(path):
+                fig.savefig(path, bbox_inches=bbox, **({"dpi": 200} if fmt == "png" else {}))
             out.append(path)
         return out
 
@@ -116,14 +132,17 @@ class RunFolder:
     def save_text(self, name: str, text: str) -> Path:
         """Write ``codas/<name>`` (a CODAS-compatible text file)."""
         p = self.path / "codas" / name
-        p.write_text(text)
+        with _naming(p):
+            p.write_text(text)
         return p
 
     def save_json(self, name: str, obj: dict) -> Path:
-        """Write ``<name>.json`` at the top of the run folder."""
+        """Write ``<name>.json`` at the top of the run folder, whole or not at all (a temporary
+        file renamed: ``summary.json`` is never half-written)."""
+        from adcpkit.chain.manifest import write_text_atomically
+
         p = self.path / f"{name}.json"
-        p.write_text(json.dumps(obj, indent=2, sort_keys=True, default=float))
-        return p
+        return write_text_atomically(p, json.dumps(obj, indent=2, sort_keys=True, default=float))
 
     def load_json(self, name: str) -> dict:
         p = self.path / f"{name}.json"
@@ -131,6 +150,22 @@ class RunFolder:
             raise FileNotFoundError(f"{p} is missing: run the stage that writes it first")
         return json.loads(p.read_text())
 
+
+
+class _naming:
+    """Re-raise an OSError without a file name (a full disk: "No space left on device") with
+    the name of the file being written."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, err, tb):
+        if kind is not None and issubclass(kind, OSError) and not err.filename:
+            raise OSError(err.errno, err.strerror or str(err), str(self.path)) from err
+        return False
 
 
 def as_run_folder(run_dir: str | Path | RunFolder) -> RunFolder:

@@ -16,9 +16,16 @@ notebooks, which saves a kernel start and the imports per notebook (and a batch 
 kernel for all its cruises); ``engine: papermill`` runs one papermill kernel per notebook.
 
 The run folder never mixes runs: an existing one is refused unless ``overwrite`` is set, and
-then its contents move to ``previous/<UTC time>/``. While a run is going, the folder holds an
-``INCOMPLETE`` marker and ``manifest.json`` says ``"status": "incomplete"``; a failed run keeps
-the marker and has no ``summary.json`` (see :mod:`adcpkit.chain.manifest`).
+then its contents move to ``previous/<UTC time>/``. A run holds the folder's lock from before it
+touches the folder to its end, so a second run on the same folder is refused with one line
+naming the holder (:func:`adcpkit.chain.manifest.lock_run_dir`). While a run is going, the folder
+holds an ``INCOMPLETE`` marker and ``manifest.json`` says ``"status": "incomplete"``; a failed run
+keeps the marker and has no ``summary.json`` (see :mod:`adcpkit.chain.manifest`).
+
+Nothing is written before the cruise file has been read whole (a truncated netCDF file is
+refused with one line, :func:`check_cruise_readable`). A write that fails (a full disk, a
+read-only folder) ends the run with one line naming the file and the notebook; a kernel that
+died points to its log, ``<run_dir>/notebooks/kernel.log``, which exists.
 
 A raw-file configuration (``raw_files`` instead of ``cruise``, optional ``raw_parameters``)
 starts the chain from raw pings: :func:`prepare_raw_config` first runs the notebook
@@ -45,10 +52,12 @@ from adcpkit.chain.config import (
     check_chain_parameters,
     validate_config,
 )
+from adcpkit.chain.manifest import write_text_atomically
 from adcpkit.io.inputs import cruise_id_of, resolve_input
 from adcpkit.io.sniff import is_netcdf
 
-__all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
+__all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "check_cruise_readable",
+           "NOTEBOOKS",
            "notebook_dir", "SUMMARY_KEYS", "declared_parameters", "quick_notebook_imports"]
 
 SUMMARY_KEYS = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
@@ -312,6 +321,8 @@ class _Kernel:
 
     def __init__(self, log_path: Path, env: dict):
         self.log_path, self.env = Path(log_path), env
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self.log_path.touch()  # the log an error line points to exists from the start
         self.first = None
         self.cwd, self.timeout, self.formats = Path.cwd(), 900.0, "png"
 
@@ -388,7 +399,8 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
     ok = False
     try:
         for name in cfg.notebooks:
-            _note_current(run_dir, name)
+            with _writing(cfg, f"notebook {name} (its start)"):
+                _note_current(run_dir, name)
             dst = run_dir / "notebooks" / f"{name}.ipynb"
             nb = _inject(nbformat.read(str(cfg.notebook_dir / f"{name}.ipynb"), as_version=4),
                          _parameters_for(cfg, name))
@@ -401,17 +413,18 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
                 count = nb.cells[idx].get("execution_count") if idx is not None else "?"
                 if idx is not None:
                     _mark_failure(nb, idx)
-                nbformat.write(nb, str(dst))
+                kept = _keep_notebook(nb, dst)
                 first = str(err.evalue).strip().splitlines()[0] if err.evalue else ""
                 raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {count} "
-                               f"({err.ename}: {first}); executed notebook kept at {dst}") from None
+                               f"({err.ename}: {first}); {kept}") from None
             except (CellTimeoutError, DeadKernelError, RuntimeError, TimeoutError) as err:
-                nbformat.write(nb, str(dst))
+                kept = _keep_notebook(nb, dst)
                 first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                 raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
-                               f"({type(err).__name__}: {first}); executed notebook kept at {dst}, "
-                               f"kernel log {kernel.log_path}") from None
-            nbformat.write(nb, str(dst))
+                               f"({type(err).__name__}: {first}); {kept}, "
+                               f"kernel log {_kernel_log_in(run_dir, kernel)}") from None
+            with _writing(cfg, f"notebook {name} (saving the executed notebook)", dst):
+                nbformat.write(nb, str(dst))
             timings[name] = round(time.perf_counter() - t1, 2)
             if progress:
                 print(f"  {name}: {timings[name]:.1f} s", flush=True)
@@ -420,6 +433,32 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
         if not shared or not ok:  # a failed run never hands its kernel to the next cruise
             kernel.close()
     return timings
+
+
+def _keep_notebook(nb, dst: Path) -> str:
+    """Save a failed notebook; the words for the error line (also when it cannot be saved)."""
+    import nbformat
+
+    try:
+        nbformat.write(nb, str(dst))
+    except OSError as err:
+        return f"the executed notebook could not be kept at {dst} ({err.strerror or err})"
+    return f"executed notebook kept at {dst}"
+
+
+def _kernel_log_in(run_dir: Path, kernel: _Kernel) -> Path:
+    """The kernel's log as a file of the run folder (``notebooks/kernel.log``): a batch worker's
+    kernel logs to its own temporary folder, which is copied here so that the path in the error
+    line exists beside the run's outputs."""
+    dst = run_dir / "notebooks" / "kernel.log"
+    if kernel.log_path == dst:
+        return dst
+    try:
+        text = kernel.log_path.read_bytes() if kernel.log_path.is_file() else b"(the kernel wrote no log)\n"
+        dst.write_bytes(text)
+    except OSError:
+        return kernel.log_path if kernel.log_path.is_file() else dst
+    return dst
 
 
 def _execute_papermill(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
@@ -441,7 +480,8 @@ def _papermill_chain(cfg: RunConfig, run_dir: Path, progress: bool, timings: dic
     import papermill as pm
 
     for name in cfg.notebooks:
-        _note_current(run_dir, name)
+        with _writing(cfg, f"notebook {name} (its start)"):
+            _note_current(run_dir, name)
         src = cfg.notebook_dir / f"{name}.ipynb"
         dst = run_dir / "notebooks" / f"{name}.ipynb"
         t1 = time.perf_counter()
@@ -453,6 +493,9 @@ def _papermill_chain(cfg: RunConfig, run_dir: Path, progress: bool, timings: dic
             reason = f"{err.ename}: {str(err.evalue).splitlines()[0] if err.evalue else ''}".strip()
             raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {err.exec_count} "
                            f"({reason}); executed notebook kept at {dst}") from None
+        except OSError as err:  # papermill writing the executed notebook: a full disk
+            raise RunError(f"{cfg.cruise_id}: {_os_reason(err)} in notebook {name}; the run stopped (free "
+                           "space or fix the folder's permissions, then run again with --overwrite)") from None
         except Exception as err:  # timeouts, dead kernels
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete ({type(err).__name__}: "
@@ -465,7 +508,7 @@ def _note_current(run_dir: Path, name: str) -> None:
     marker = run_dir / "INCOMPLETE"
     if marker.exists():
         text = marker.read_text().split("\nrunning notebook ")[0].rstrip("\n")
-        marker.write_text(f"{text}\nrunning notebook {name}\n")
+        write_text_atomically(marker, f"{text}\nrunning notebook {name}\n")
 
 
 def _inputs(cfg: RunConfig) -> list[dict]:
@@ -504,28 +547,61 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
     """
     from dataclasses import replace
 
+    lock = None
+    try:
+        plan = _plan_raw_stage(config, overwrite=overwrite)  # raw_files configurations
+        if plan is not None:  # the run folder is locked before the raw stage writes beside it
+            lock = _lock(plan.run_dir)
+            config = _run_raw_stage(plan, progress=progress)
+        cfg = config if isinstance(config, RunConfig) else load_config(config)
+        if overwrite is not None:
+            cfg = replace(cfg, overwrite=overwrite)
+        if engine is not None:
+            cfg = replace(cfg, engine=engine)
+        check_cruise_readable(cfg)
+        if lock is not None and lock.path.parent != cfg.run_dir:  # pragma: no cover - the raw stage names it
+            lock.release()
+            lock = None
+        if lock is None:
+            lock = _lock(cfg.run_dir)
+        return _run_locked(cfg, lock, progress, _kernel)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _lock(run_dir: Path):
+    from adcpkit.chain.manifest import RunFolderError, lock_run_dir
+
+    try:
+        return lock_run_dir(run_dir)
+    except RunFolderError as err:
+        raise RunError(str(err)) from None
+    except OSError as err:
+        raise RunError(f"cannot lock the run folder {run_dir}: {err.strerror or err}") from None
+
+
+def _run_locked(cfg: RunConfig, lock, progress: bool, kernel) -> dict:
+    """The run proper, with the run folder's lock held."""
     from adcpkit.chain.manifest import finish_manifest, prepare_run_dir, run_id_for, start_manifest, utc_now
 
-    config = prepare_raw_config(config, progress=progress, overwrite=overwrite)  # raw_files configs
-    cfg = config if isinstance(config, RunConfig) else load_config(config)
-    if overwrite is not None:
-        cfg = replace(cfg, overwrite=overwrite)
-    if engine is not None:
-        cfg = replace(cfg, engine=engine)
     run_dir = cfg.run_dir
     try:
         previous = prepare_run_dir(run_dir, overwrite=cfg.overwrite)
     except ValueError as err:
         raise RunError(str(err)) from None
+    except OSError as err:
+        raise RunError(f"{cfg.cruise_id}: cannot prepare the run folder {run_dir}: {_os_reason(err)}") from None
     started = utc_now()
     run_id = run_id_for(cfg.cruise_id, started)
-    (run_dir / "notebooks").mkdir(parents=True, exist_ok=True)
-    man = start_manifest(run_dir, run_id=run_id, started=started, inputs=_inputs(cfg),
-                         config=cfg.to_dict(), parameters=cfg.resolved, previous=previous)
+    with _writing(cfg, "the run folder"):
+        (run_dir / "notebooks").mkdir(parents=True, exist_ok=True)
+        man = start_manifest(run_dir, run_id=run_id, started=started, inputs=_inputs(cfg), config=cfg.to_dict(),
+                             parameters=cfg.resolved, previous=previous, notes=[lock.note] if lock.note else [])
     t0 = time.perf_counter()
     try:
         if cfg.engine == "kernel":
-            timings = _execute_kernel(cfg, run_dir, progress, _kernel)
+            timings = _execute_kernel(cfg, run_dir, progress, kernel)
         else:
             timings = _execute_papermill(cfg, run_dir, progress)
         summary_path = run_dir / "summary.json"
@@ -533,16 +609,71 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
         missing = [k for k in SUMMARY_KEYS if k not in summary] if cfg.notebooks == NOTEBOOKS else []
         if missing:
             raise RunError(f"{cfg.cruise_id}: the chain finished but summary.json lacks {missing}")
+        summary.update(cruise_id=cfg.cruise_id, run_dir=str(run_dir), run_id=run_id,
+                       wall_time_s=round(time.perf_counter() - t0, 2), notebook_time_s=timings)
+        with _writing(cfg, "the end of the chain"):
+            write_text_atomically(summary_path, json.dumps(summary, indent=2, sort_keys=True))
+            finish_manifest(run_dir, man, status="complete", timings=timings)
     except BaseException as err:
         msg = str(err) if isinstance(err, RunError) else f"{type(err).__name__}: {err}"
-        finish_manifest(run_dir, man, status="interrupted" if isinstance(err, KeyboardInterrupt) else "failed",
-                        error=msg)
+        try:
+            finish_manifest(run_dir, man, status="interrupted" if isinstance(err, KeyboardInterrupt) else "failed",
+                            error=msg)
+        except OSError as err2:  # a full disk: the first error is the one to report
+            if isinstance(err, RunError):
+                raise RunError(f"{msg} (and the manifest could not be completed: {_os_reason(err2)})") from None
         raise
-    summary.update(cruise_id=cfg.cruise_id, run_dir=str(run_dir), run_id=run_id,
-                   wall_time_s=round(time.perf_counter() - t0, 2), notebook_time_s=timings)
-    summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
-    finish_manifest(run_dir, man, status="complete", timings=timings)
     return summary
+
+
+def _os_reason(err: OSError) -> str:
+    """``No space left on device (writing /path/file)`` from an OSError."""
+    what = err.strerror or str(err)
+    return f"{what} (writing {err.filename})" if err.filename else what
+
+
+class _writing:
+    """Turn an OSError of the runner's own writes (a full disk, a read-only folder) into a
+    one-line :class:`RunError` naming the file and the notebook (or step) the run was at."""
+
+    def __init__(self, cfg: RunConfig, where: str, path: Path | None = None):
+        self.cfg, self.where, self.path = cfg, where, path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, err, tb):
+        if kind is not None and issubclass(kind, OSError):
+            if err.filename is None and self.path is not None:
+                err.filename = str(self.path)
+            raise RunError(f"{self.cfg.cruise_id}: {_os_reason(err)} at {self.where}; the run stopped "
+                           "(free space or fix the folder's permissions, then run again with --overwrite)") from None
+        return False
+
+
+def check_cruise_readable(cfg: RunConfig) -> None:
+    """Read the run's cruise file whole before anything is written: a truncated or damaged
+    netCDF file (whose first bytes look right) is refused with one line.
+
+    Raises
+    ------
+    RunError
+        The file cannot be read to its end.
+    """
+    import xarray as xr
+
+    try:
+        path = cfg.cruise_path()
+    except (OSError, ValueError) as err:
+        raise RunError(f"{cfg.cruise_id}: cruise {cfg.cruise}: {' '.join(str(err).split())}") from None
+    try:
+        with xr.open_dataset(path) as ds:
+            ds.load()
+    except Exception as err:  # noqa: BLE001 - netCDF4/HDF5 raise OSError, RuntimeError, KeyError, ...
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise RunError(f"{cfg.cruise_id}: cruise {path} cannot be read to its end ({type(err).__name__}: "
+                       f"{reason}): a truncated or damaged netCDF file? Nothing was written; give an intact "
+                       "copy") from None
 
 
 def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: bool = False) -> dict:
@@ -677,10 +808,12 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
         raise RunError(f"duplicate cruise_id(s) in the batch: {dup} (set cruise_id in the configurations)")
     # refuse before any cruise runs, rather than cruise by cruise
     used = [c.run_dir for c in cfgs if not c.overwrite and c.run_dir.is_dir() and any(
-        p.name != "previous" for p in c.run_dir.iterdir())]
+        p.name not in ("previous", "LOCK") for p in c.run_dir.iterdir())]
     if used:
         raise RunError(f"run folder(s) {', '.join(map(str, used))} already hold outputs; give "
                        "--overwrite to move them to previous/<UTC time>/")
+    for c in cfgs:  # every cruise file read whole before any run folder is touched
+        check_cruise_readable(c)
     if scheduler:
         try:
             from distributed import Client
@@ -750,13 +883,39 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
         Both ``cruise`` and ``raw_files``; a bad configuration; an existing run folder without
         ``overwrite``; raw files not found; the notebook failed.
     """
-    if isinstance(config, RunConfig):
+    plan = _plan_raw_stage(config, overwrite=overwrite)
+    if plan is None:
         return config
+    return _run_raw_stage(plan, progress=progress)
+
+
+@dataclass(frozen=True)
+class _RawStage:
+    """A validated raw-file stage: the ordinary configuration it becomes, its files and folders."""
+
+    raw: dict
+    conf: dict
+    files: list
+    runs_dir: Path
+    nb_dir: Path
+    cruise_id: str
+    where: str
+
+    @property
+    def run_dir(self) -> Path:
+        return self.runs_dir / self.cruise_id
+
+
+def _plan_raw_stage(config, *, overwrite: bool | None = None) -> _RawStage | None:
+    """The raw-file stage of a configuration with ``raw_files``, validated (None for other
+    configurations): see :func:`prepare_raw_config`."""
+    if isinstance(config, RunConfig):
+        return None
     raw, source, base = _read_config(config)  # the same one-line errors as load_config
     if not isinstance(raw, dict):
-        return config  # load_config reports it
+        return None  # load_config reports it
     if "raw_files" not in raw and "raw_parameters" not in raw:
-        return config
+        return None
     where = f"{source}: " if source else ""
     if overwrite is not None:
         raw["overwrite"] = bool(overwrite)
@@ -774,13 +933,19 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     runs_dir = _path_in(base, conf["runs_dir"])
     nb_dir = _path_in(base, raw["notebook_dir"] if "notebook_dir" in raw else notebook_dir())
     run_dir = runs_dir / cruise_id
-    if run_dir.exists() and any(run_dir.iterdir()) and not conf.get("overwrite"):
+    if run_dir.exists() and any(p.name != "LOCK" for p in run_dir.iterdir()) and not conf.get("overwrite"):
         raise RunError(f"run folder {run_dir} exists; give --overwrite (overwrite: true) to move its "
                        "contents to previous/ and run again")
-    out = _run_raw_notebook(files, conf["raw_parameters"], runs_dir / f"{cruise_id}.pings", nb_dir,
-                            timeout=float(conf.get("cell_timeout_s", 900.0)), progress=progress, where=where,
-                            cruise_id=cruise_id)
-    raw.update(cruise=str(out), cruise_id=cruise_id, runs_dir=str(runs_dir), notebook_dir=str(nb_dir))
+    return _RawStage(raw, conf, files, runs_dir, nb_dir, cruise_id, where)
+
+
+def _run_raw_stage(plan: _RawStage, *, progress: bool = False) -> dict:
+    """Run notebook 00 of a planned raw stage; return the ordinary configuration."""
+    conf, raw = plan.conf, dict(plan.raw)
+    out = _run_raw_notebook(plan.files, conf["raw_parameters"], plan.runs_dir / f"{plan.cruise_id}.pings",
+                            plan.nb_dir, timeout=float(conf.get("cell_timeout_s", 900.0)), progress=progress,
+                            where=plan.where, cruise_id=plan.cruise_id)
+    raw.update(cruise=str(out), cruise_id=plan.cruise_id, runs_dir=str(plan.runs_dir), notebook_dir=str(plan.nb_dir))
     return raw
 
 
