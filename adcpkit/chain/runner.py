@@ -52,6 +52,14 @@ from adcpkit.chain.config import (
     check_chain_parameters,
     validate_config,
 )
+from adcpkit.chain.guards import (
+    Writing,
+    check_cruise_readable,
+    keep_notebook,
+    kernel_log_in,
+    lock_for_run,
+    os_reason,
+)
 from adcpkit.chain.manifest import write_text_atomically
 from adcpkit.io.inputs import cruise_id_of, resolve_input
 from adcpkit.io.sniff import is_netcdf
@@ -399,7 +407,7 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
     ok = False
     try:
         for name in cfg.notebooks:
-            with _writing(cfg, f"notebook {name} (its start)"):
+            with Writing(cfg, f"notebook {name} (its start)"):
                 _note_current(run_dir, name)
             dst = run_dir / "notebooks" / f"{name}.ipynb"
             nb = _inject(nbformat.read(str(cfg.notebook_dir / f"{name}.ipynb"), as_version=4),
@@ -413,17 +421,17 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
                 count = nb.cells[idx].get("execution_count") if idx is not None else "?"
                 if idx is not None:
                     _mark_failure(nb, idx)
-                kept = _keep_notebook(nb, dst)
+                kept = keep_notebook(nb, dst)
                 first = str(err.evalue).strip().splitlines()[0] if err.evalue else ""
                 raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {count} "
                                f"({err.ename}: {first}); {kept}") from None
             except (CellTimeoutError, DeadKernelError, RuntimeError, TimeoutError) as err:
-                kept = _keep_notebook(nb, dst)
+                kept = keep_notebook(nb, dst)
                 first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                 raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
                                f"({type(err).__name__}: {first}); {kept}, "
-                               f"kernel log {_kernel_log_in(run_dir, kernel)}") from None
-            with _writing(cfg, f"notebook {name} (saving the executed notebook)", dst):
+                               f"kernel log {kernel_log_in(run_dir, kernel.log_path)}") from None
+            with Writing(cfg, f"notebook {name} (saving the executed notebook)", dst):
                 nbformat.write(nb, str(dst))
             timings[name] = round(time.perf_counter() - t1, 2)
             if progress:
@@ -433,32 +441,6 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
         if not shared or not ok:  # a failed run never hands its kernel to the next cruise
             kernel.close()
     return timings
-
-
-def _keep_notebook(nb, dst: Path) -> str:
-    """Save a failed notebook; the words for the error line (also when it cannot be saved)."""
-    import nbformat
-
-    try:
-        nbformat.write(nb, str(dst))
-    except OSError as err:
-        return f"the executed notebook could not be kept at {dst} ({err.strerror or err})"
-    return f"executed notebook kept at {dst}"
-
-
-def _kernel_log_in(run_dir: Path, kernel: _Kernel) -> Path:
-    """The kernel's log as a file of the run folder (``notebooks/kernel.log``): a batch worker's
-    kernel logs to its own temporary folder, which is copied here so that the path in the error
-    line exists beside the run's outputs."""
-    dst = run_dir / "notebooks" / "kernel.log"
-    if kernel.log_path == dst:
-        return dst
-    try:
-        text = kernel.log_path.read_bytes() if kernel.log_path.is_file() else b"(the kernel wrote no log)\n"
-        dst.write_bytes(text)
-    except OSError:
-        return kernel.log_path if kernel.log_path.is_file() else dst
-    return dst
 
 
 def _execute_papermill(cfg: RunConfig, run_dir: Path, progress: bool) -> dict:
@@ -480,7 +462,7 @@ def _papermill_chain(cfg: RunConfig, run_dir: Path, progress: bool, timings: dic
     import papermill as pm
 
     for name in cfg.notebooks:
-        with _writing(cfg, f"notebook {name} (its start)"):
+        with Writing(cfg, f"notebook {name} (its start)"):
             _note_current(run_dir, name)
         src = cfg.notebook_dir / f"{name}.ipynb"
         dst = run_dir / "notebooks" / f"{name}.ipynb"
@@ -494,7 +476,7 @@ def _papermill_chain(cfg: RunConfig, run_dir: Path, progress: bool, timings: dic
             raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {err.exec_count} "
                            f"({reason}); executed notebook kept at {dst}") from None
         except OSError as err:  # papermill writing the executed notebook: a full disk
-            raise RunError(f"{cfg.cruise_id}: {_os_reason(err)} in notebook {name}; the run stopped (free "
+            raise RunError(f"{cfg.cruise_id}: {os_reason(err)} in notebook {name}; the run stopped (free "
                            "space or fix the folder's permissions, then run again with --overwrite)") from None
         except Exception as err:  # timeouts, dead kernels
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
@@ -551,7 +533,7 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
     try:
         plan = _plan_raw_stage(config, overwrite=overwrite)  # raw_files configurations
         if plan is not None:  # the run folder is locked before the raw stage writes beside it
-            lock = _lock(plan.run_dir)
+            lock = lock_for_run(plan.run_dir)
             config = _run_raw_stage(plan, progress=progress)
         cfg = config if isinstance(config, RunConfig) else load_config(config)
         if overwrite is not None:
@@ -563,22 +545,11 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
             lock.release()
             lock = None
         if lock is None:
-            lock = _lock(cfg.run_dir)
+            lock = lock_for_run(cfg.run_dir)
         return _run_locked(cfg, lock, progress, _kernel)
     finally:
         if lock is not None:
             lock.release()
-
-
-def _lock(run_dir: Path):
-    from adcpkit.chain.manifest import RunFolderError, lock_run_dir
-
-    try:
-        return lock_run_dir(run_dir)
-    except RunFolderError as err:
-        raise RunError(str(err)) from None
-    except OSError as err:
-        raise RunError(f"cannot lock the run folder {run_dir}: {err.strerror or err}") from None
 
 
 def _run_locked(cfg: RunConfig, lock, progress: bool, kernel) -> dict:
@@ -591,10 +562,10 @@ def _run_locked(cfg: RunConfig, lock, progress: bool, kernel) -> dict:
     except ValueError as err:
         raise RunError(str(err)) from None
     except OSError as err:
-        raise RunError(f"{cfg.cruise_id}: cannot prepare the run folder {run_dir}: {_os_reason(err)}") from None
+        raise RunError(f"{cfg.cruise_id}: cannot prepare the run folder {run_dir}: {os_reason(err)}") from None
     started = utc_now()
     run_id = run_id_for(cfg.cruise_id, started)
-    with _writing(cfg, "the run folder"):
+    with Writing(cfg, "the run folder"):
         (run_dir / "notebooks").mkdir(parents=True, exist_ok=True)
         man = start_manifest(run_dir, run_id=run_id, started=started, inputs=_inputs(cfg), config=cfg.to_dict(),
                              parameters=cfg.resolved, previous=previous, notes=[lock.note] if lock.note else [])
@@ -611,7 +582,7 @@ def _run_locked(cfg: RunConfig, lock, progress: bool, kernel) -> dict:
             raise RunError(f"{cfg.cruise_id}: the chain finished but summary.json lacks {missing}")
         summary.update(cruise_id=cfg.cruise_id, run_dir=str(run_dir), run_id=run_id,
                        wall_time_s=round(time.perf_counter() - t0, 2), notebook_time_s=timings)
-        with _writing(cfg, "the end of the chain"):
+        with Writing(cfg, "the end of the chain"):
             write_text_atomically(summary_path, json.dumps(summary, indent=2, sort_keys=True))
             finish_manifest(run_dir, man, status="complete", timings=timings)
     except BaseException as err:
@@ -621,59 +592,9 @@ def _run_locked(cfg: RunConfig, lock, progress: bool, kernel) -> dict:
                             error=msg)
         except OSError as err2:  # a full disk: the first error is the one to report
             if isinstance(err, RunError):
-                raise RunError(f"{msg} (and the manifest could not be completed: {_os_reason(err2)})") from None
+                raise RunError(f"{msg} (and the manifest could not be completed: {os_reason(err2)})") from None
         raise
     return summary
-
-
-def _os_reason(err: OSError) -> str:
-    """``No space left on device (writing /path/file)`` from an OSError."""
-    what = err.strerror or str(err)
-    return f"{what} (writing {err.filename})" if err.filename else what
-
-
-class _writing:
-    """Turn an OSError of the runner's own writes (a full disk, a read-only folder) into a
-    one-line :class:`RunError` naming the file and the notebook (or step) the run was at."""
-
-    def __init__(self, cfg: RunConfig, where: str, path: Path | None = None):
-        self.cfg, self.where, self.path = cfg, where, path
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, err, tb):
-        if kind is not None and issubclass(kind, OSError):
-            if err.filename is None and self.path is not None:
-                err.filename = str(self.path)
-            raise RunError(f"{self.cfg.cruise_id}: {_os_reason(err)} at {self.where}; the run stopped "
-                           "(free space or fix the folder's permissions, then run again with --overwrite)") from None
-        return False
-
-
-def check_cruise_readable(cfg: RunConfig) -> None:
-    """Read the run's cruise file whole before anything is written: a truncated or damaged
-    netCDF file (whose first bytes look right) is refused with one line.
-
-    Raises
-    ------
-    RunError
-        The file cannot be read to its end.
-    """
-    import xarray as xr
-
-    try:
-        path = cfg.cruise_path()
-    except (OSError, ValueError) as err:
-        raise RunError(f"{cfg.cruise_id}: cruise {cfg.cruise}: {' '.join(str(err).split())}") from None
-    try:
-        with xr.open_dataset(path) as ds:
-            ds.load()
-    except Exception as err:  # noqa: BLE001 - netCDF4/HDF5 raise OSError, RuntimeError, KeyError, ...
-        reason = " ".join(str(err).split()) or type(err).__name__
-        raise RunError(f"{cfg.cruise_id}: cruise {path} cannot be read to its end ({type(err).__name__}: "
-                       f"{reason}): a truncated or damaged netCDF file? Nothing was written; give an intact "
-                       "copy") from None
 
 
 def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: bool = False) -> dict:
