@@ -136,7 +136,8 @@ OUTCOMES = ("identical", "counted", "warned", "refused", "silent", "crash")
 def copy_raw_set(files, dest: Path) -> dict[str, list[Path]]:
     """Copy a raw set (ENR files and their logs) into `dest`, the logs decompressed (the reader
     takes plain and gzip logs alike; plain text is what the mutations edit). Returns
-    ``{"enr": [...], "n1r": [...], "n2r": [...]}``, each sorted by name."""
+    ``{"enr": [...], "n1r": [...], "n2r": [...]}`` (and any other extension, lower case), each
+    sorted by name."""
     dest.mkdir(parents=True, exist_ok=True)
     out: dict[str, list[Path]] = {"enr": [], "n1r": [], "n2r": []}
     for p in map(Path, files):
@@ -147,7 +148,7 @@ def copy_raw_set(files, dest: Path) -> dict[str, list[Path]]:
                 shutil.copyfileobj(src, dst)
         else:
             shutil.copyfile(p, q)
-        out[q.suffix.lower().lstrip(".")].append(q)
+        out.setdefault(q.suffix.lower().lstrip("."), []).append(q)
     return {k: sorted(v) for k, v in out.items()}
 
 
@@ -306,24 +307,18 @@ def _ensemble_number(files, rng):
     set_ensemble_number(files["enr"][0], 1000, 901000)
 
 
-def _tag_digit(files, rng):
-    # one $PADCP offset digit changed in the N1R (the N2R copy is intact): 2.50 -> 2.80
-    def edit(lines):
-        k = [i for i, ln in enumerate(lines) if ln.startswith("$PADCP")][777]
-        lines[k] = lines[k][:-2] + "80"
-        return lines
-    edit_lines(files["n1r"][0], edit)
-
-
-def _tag_digit_alone(files, rng):
-    # the same damage with the N1R the only log of that recording holding the tag: the offset
-    # is 3 s off its neighbours'
-    def edit(lines):
-        k = [i for i, ln in enumerate(lines) if ln.startswith("$PADCP")][777]
-        lines[k] = lines[k][:-4] + "5.50"
-        return lines
-    edit_lines(files["n1r"][0], edit)
-    edit_lines(files["n2r"][0], _drop(lambda ln: ln.startswith("$PADCP")))
+def _tag_offset(new_offset: str, *, n2r_tags: bool):
+    """Change the PC-UTC offset of the 778th $PADCP tag of the first N1R (the tags carry no
+    checksum) to `new_offset`; without `n2r_tags` the N2R's copies of the tags are removed."""
+    def apply(files, rng):
+        def edit(lines):
+            k = [i for i, ln in enumerate(lines) if ln.startswith("$PADCP")][777]
+            lines[k] = lines[k].rsplit(",", 1)[0] + "," + new_offset
+            return lines
+        edit_lines(files["n1r"][0], edit)
+        if not n2r_tags:
+            edit_lines(files["n2r"][0], _drop(lambda ln: ln.startswith("$PADCP")))
+    return apply
 
 
 def _duplicate_file(files, rng):
@@ -341,24 +336,17 @@ def _swap_log_names(files, rng):
     tmp.rename(b)
 
 
-def _split_file(files, rng):
-    p = files["enr"][1]
-    data = p.read_bytes()
-    cut = pd0_ensembles(data)[1500]  # at an ensemble boundary
-    q = p.with_name(p.stem + "b.ENR")
-    p.write_bytes(data[:cut])
-    q.write_bytes(data[cut:])
-    files["enr"].append(q)
-
-
-def _split_mid_ensemble(files, rng):
-    p = files["enr"][1]
-    data = p.read_bytes()
-    cut = pd0_ensembles(data)[1500] + 333
-    q = p.with_name(p.stem + "b.ENR")
-    p.write_bytes(data[:cut])
-    q.write_bytes(data[cut:])
-    files["enr"].append(q)
+def _split_enr(inside: int):
+    """Split the middle ENR file in two, `inside` bytes into its 1501st ensemble (0: at its start)."""
+    def apply(files, rng):
+        p = files["enr"][1]
+        data = p.read_bytes()
+        cut = pd0_ensembles(data)[1500] + inside
+        q = p.with_name(p.stem + "b.ENR")
+        p.write_bytes(data[:cut])
+        q.write_bytes(data[cut:])
+        files["enr"].append(q)
+    return apply
 
 
 def _missing_enr(files, rng):
@@ -443,19 +431,19 @@ def named_mutations() -> list[Mutation]:
         Mutation("ensemble_number_damaged", _ensemble_number,
                  Expect("count", {"n_clock_outlier_pings": 1}, "clock disagrees"),
                  "one ping's ensemble number (checksum-valid) far off its neighbours'"),
-        Mutation("padcp_digit", _tag_digit, Expect("count", {"n_bad_tag_pings": 1}, "damaged \\$PADCP tag"),
-                 "one $PADCP offset digit changed in the N1R (no checksum): its N2R copy disagrees"),
-        Mutation("padcp_digit_one_log", _tag_digit_alone,
+        Mutation("padcp_digit", _tag_offset("2.80", n2r_tags=True), Expect("count", {"n_bad_tag_pings": 1}, "damaged \\$PADCP tag"),
+                 "one $PADCP offset digit changed in the N1R (2.50 -> 2.80; no checksum): its N2R copy disagrees"),
+        Mutation("padcp_digit_one_log", _tag_offset("5.50", n2r_tags=False),
                  Expect("count", {"n_bad_tag_pings": 1}, "damaged \\$PADCP tag"),
-                 "the same with the N2R's tags removed: the offset is off its neighbours'"),
+                 "an offset 3 s off its neighbours' ($PADCP 2.50 -> 5.50) with the N2R's tags removed"),
         Mutation("duplicate_enr_file", _duplicate_file,
                  Expect("count", {"n_duplicate_pings": 3600}, "duplicated across file boundaries"),
                  "an ENR file given twice"),
         Mutation("swapped_log_names", _swap_log_names, Expect("identical"),
                  "two N1R files with each other's names"),
-        Mutation("split_enr_at_ensemble", _split_file, Expect("identical"),
+        Mutation("split_enr_at_ensemble", _split_enr(0), Expect("identical"),
                  "an ENR file split in two at an ensemble boundary"),
-        Mutation("split_enr_mid_ensemble", _split_mid_ensemble,
+        Mutation("split_enr_mid_ensemble", _split_enr(333),
                  Expect("count", {"n_damaged_pings": 1}, "damaged pings"),
                  "an ENR file split in two inside an ensemble"),
         Mutation("missing_enr_file", _missing_enr, Expect("count", {"n_gaps": 1}, "time gap"),
