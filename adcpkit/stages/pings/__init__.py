@@ -10,7 +10,10 @@ Per ping
 1. **Time.** UTC = PC clock (the RTC field VmDas writes) − PC−UTC offset: from the navigation
    block where the file has one (``time_utc`` of :func:`adcpkit.io.read_pd0`), else from the
    ``$PADCP`` tag with the ping's ensemble number in the logs, else `pc_clock_offset`, else
-   interpolated between known offsets, else the PC clock is taken as UTC (with a warning).
+   interpolated between known offsets, else the PC clock is taken as UTC (with a warning). A
+   ``$PADCP`` tag whose N1R and N2R copies disagree is not used; a ping whose clock disagrees
+   with its ensemble-number neighbours (:mod:`~adcpkit.stages.pings.clock`) is dropped and
+   counted.
 2. **Gyro heading**: the N2R ``HDT`` gyro interpolated (circularly, gaps ≤ 5 s) to the ping,
    else the heading of the variable leader (`gyro` chooses).
 3. **Accurate heading**: the attitude samples of the logs after the heading stage's QC

@@ -164,13 +164,20 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         ``ping_dh_source`` (the heading stage's dh_k and source used), and
         ``n_rejected_<test>`` for each test of :data:`EDIT_TESTS` (ping-bins, counted under the
         first failing test) and ``n_accepted`` (ping-bins). Attributes record every threshold
-        (``ping_edit_*``), the counts of duplicated, damaged and clock-less pings, the gaps and
-        ``heading_correction_level`` ("ping" or "ensemble").
+        (``ping_edit_*``), the counts of duplicated, damaged, clock-less and clock-outlier pings
+        (``n_clock_outlier_pings``), of pings with a damaged ``$PADCP`` tag (``n_bad_tag_pings``),
+        of damaged and undated log lines (``n_bad_log_lines``, ``n_undated_log_lines``), the gaps
+        (``n_gaps`` between pings; ``n_fix_gaps``, ``n_hdt_gaps``, ``n_attitude_gaps`` within
+        the logs), ``gyro_source`` (with the fractions of pings on HDT and on the leader's
+        heading) and ``heading_correction_level`` ("ping" or "ensemble").
 
     Raises
     ------
     PingAverageError
         No PD0 file, files of different configurations, no pings left.
+    TimeSpanError
+        The ensembles span more than a cruise plausibly does (:func:`adcpkit.check_cruise`:
+        a file whose every ping is stamped in another year).
     FileNotFoundError
         A path is not a file.
 
@@ -179,8 +186,10 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     CruiseQualityWarning
         No navigation (positions NaN: the Dataset then does not pass ``check_cruise``), no
         accurate heading, no UTC offset for the PC clock, duplicated pings dropped, time gaps
-        (a missing file), damaged pings (from the PD0 reader) and damaged log lines (bad
-        checksum or malformed, from the NMEA reader), all dropped and counted in the attributes.
+        (a missing file), damaged pings (from the PD0 reader), damaged log lines (bad or missing
+        checksum, malformed, from the NMEA reader), clock outliers, damaged ``$PADCP`` tags, log
+        lines nothing could date, logs that do not cover the pings (with each log's time span),
+        all dropped and counted in the attributes (``docs/calibration.md``, "Damaged input").
     """
     if heading not in ("attitude", "gyro"):
         raise ValueError(f"heading must be 'attitude' or 'gyro'; found {heading!r}")
