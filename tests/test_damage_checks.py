@@ -35,7 +35,6 @@ def _read(tmp_path: Path, lines: list[str]) -> dict:
 # (family, damaged sentence with a valid checksum (or none: $PADCP), what is wrong with it)
 DAMAGED = [
     ("HDT", F("HEHDT,14"), "cut: too few fields"),
-    ("HDT", F("HEHDT,14.74,"), "cut: the T lost"),
     ("HDT", F("HEHDT,414.74,T"), "heading out of range"),
     ("HDT", F("HEHDT,1a.74,T"), "text in the heading"),
     ("GGA", F(GGA[:52]), "cut: too few fields"),
@@ -44,7 +43,6 @@ DAMAGED = [
     ("GGA", F(GGA.replace(",N,", ",X,")), "no hemisphere"),
     ("GGA", F(GGA.replace("000001.00", "246001.00")), "time of day out of range"),
     ("GGA", F(GGA.replace(",2,10,", ",2.5,10,")), "fractional fix quality"),
-    ("POSMV", F(POSMV.replace(",T,", ",,")), "the T lost"),
     ("POSMV", F(POSMV.rsplit(",", 1)[0]), "cut: the GAMS flag lost"),
     ("POSMV", F(POSMV.replace("0.000,0.000", "95.000,0.000")), "roll beyond 90"),
     ("PAT", F(PAT.rsplit(",", 1)[0] + ","), "cut: the reacquisition flag lost"),

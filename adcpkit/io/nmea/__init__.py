@@ -49,10 +49,10 @@ lines in the log carry a checksum (VmDas and UHDAS logs always do), a line witho
 cut or joined to the next, and counts as a bad checksum (``n_missing_checksum`` of them); where
 they do not (VmDas ``$PADCP`` tags), lines without one are accepted. Lines that cannot be parsed
 (control, NUL or non-ASCII bytes, fewer than their family's standard number of fields, a line
-cut after its sentence ID) and sentences that fail their field checks (a fixed text field
-without its text, such as the ``T`` of HDT; text in a numeric field; a time, date, position,
-heading, pitch, roll or flag out of range: see :mod:`~adcpkit.io.nmea.sentences`) are dropped and
-counted as malformed; empty fields are NaN. The
+cut after its sentence ID) and sentences that fail their field checks (a position without its
+hemisphere; text in a numeric field; a time, date, position, heading, pitch, roll or flag out
+of range: see :mod:`~adcpkit.io.nmea.sentences`) are dropped and counted as malformed; empty
+fields are NaN. The
 dropped lines' numbers are listed (the first 1000) in the ``dropped_lines`` attribute of their
 family, lines of no known family in ``unrecognised_lines``. CR LF, LF and a lone CR all end a
 line. No content makes the reader raise: only a missing file (``FileNotFoundError``), a bad

@@ -6,15 +6,14 @@
 ``_year``) left for the reader to date, and ``_valid``: the sentence passes its field checks.
 
 Field checks (a sentence failing one is dropped and counted as malformed by the reader): it has
-the standard number of fields of its family (:data:`MIN_FIELDS`), its fixed text fields hold
-what they must (``T`` after an HDT or POS MV heading, ``N``/``S`` and ``E``/``W`` after a
-position), every numeric field is empty or a number, and the numbers are in range (time of
-day, date, latitude within 90 degrees and longitude within 180 with minutes below 60,
-headings within 0-360 degrees, pitch and roll within 90, counts and flags whole numbers,
-accuracies and dilutions not negative). A line cut short loses at least its last field (too
-few fields) or the text of its last field (``$HEHDT,14.74,`` has no ``T``); a cut that keeps
-every field can change only the last one, which the families whose last field is used hold to
-a fixed text or a flag.
+the standard number of fields of its family (:data:`MIN_FIELDS`), its position hemispheres are
+``N``/``S`` and ``E``/``W``, every numeric field is empty or a number, and the numbers are in
+range (time of day, date, latitude within 90 degrees and longitude within 180 with minutes below
+60, headings within 0-360 degrees, pitch and roll within 90, counts and flags whole numbers,
+accuracies and dilutions not negative). A line cut short loses at least its last field (too few
+fields: ``$HEHDT,14`` of ``$HEHDT,140.52,T``); a cut that keeps every field can shorten only the
+last one, which is a fixed text (HDT's ``T``: the heading before it is whole), a flag (POS MV,
+Ashtech: an empty flag fails the QC) or a field the streams do not use.
 """
 
 from __future__ import annotations
@@ -38,8 +37,8 @@ MIN_FIELDS = {"GGA": 15, "RMC": 12, "VTG": 9, "ZDA": 7, "HDT": 3, "HDG": 6, "ATT
               "PAT": 13, "POSMV": 12, "PSXN20": 6, "PSXN23": 6, "PADCP": 5}
 #: The field columns each family's decoder and checks read (the fast path converts only these).
 USED_FIELDS = {"GGA": (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13), "RMC": tuple(range(1, 10)), "VTG": (1, 2, 3, 4, 5),
-               "ZDA": tuple(range(1, 7)), "HDT": (1, 2), "HDG": tuple(range(1, 6)), "ATT": tuple(range(2, 9)),
-               "PAT": tuple(range(0, 15)), "POSMV": tuple(range(1, 12)), "PSXN20": (2, 3, 4, 5),
+               "ZDA": tuple(range(1, 7)), "HDT": (1,), "HDG": tuple(range(1, 6)), "ATT": tuple(range(2, 9)),
+               "PAT": tuple(range(0, 15)), "POSMV": (1, 2) + tuple(range(4, 12)), "PSXN20": (2, 3, 4, 5),
                "PSXN23": (2, 3, 4, 5), "PADCP": (1, 2, 3, 4), "UNIXD": (1,)}
 #: Metres per second in one knot.
 KNOT = 1852.0 / 3600.0
@@ -90,8 +89,12 @@ def _whole(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
 def _text(df: FieldColumns, k: int, allowed: tuple[str, ...], *, empty: bool) -> np.ndarray:
     """Field `k` one of `allowed` (or empty, when `empty`)."""
     s = strings_from_column(df, k)
-    blank = pd.isna(s) | (s == "")
-    return (blank & empty) | np.isin(np.where(blank, "", s).astype(str), allowed)
+    ok = np.zeros(len(s), bool)
+    for a in allowed:  # object comparison, element by element in C (no string conversion)
+        ok |= s == a
+    if empty:
+        ok |= pd.isna(s) | (s == "")
+    return ok
 
 
 def _time_ok(x: np.ndarray, tod: np.ndarray) -> np.ndarray:
@@ -201,7 +204,7 @@ def _hdt(df: FieldColumns) -> dict:
     v: dict = {}
     v["heading"] = (floats_from_column(df, 1), _attrs("degree", "true heading, clockwise from true north",
                                            "platform_orientation"))
-    v["_valid"] = _numbers(df, 1) & _within(v["heading"][0], 0, 360) & _text(df, 2, ("T",), empty=False)
+    v["_valid"] = _numbers(df, 1) & _within(v["heading"][0], 0, 360)
     return v
 
 
@@ -285,7 +288,7 @@ def _posmv(df: FieldColumns) -> dict:
     v["aiding_flag"] = (floats_from_column(df, 10), _attrs("1", "GPS aiding quality flag"))
     v["gams_flag"] = (floats_from_column(df, 11), _attrs("1", "IMU / GAMS heading-aiding status flag"))
     v["_valid"] = (_numbers(df, 1, 2, *range(4, 12)) & _time_ok(floats_from_column(df, 1), v["_tod"])
-                   & _text(df, 3, ("T",), empty=False) & _attitude_ok(v)
+                   & _attitude_ok(v)
                    & _within(v["roll_accuracy"][0], 0, 1e3) & _within(v["pitch_accuracy"][0], 0, 1e3)
                    & _within(v["heading_accuracy"][0], 0, 1e3)
                    & _whole(v["aiding_flag"][0], 0, 99) & _whole(v["gams_flag"][0], 0, 99))
