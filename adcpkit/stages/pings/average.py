@@ -18,7 +18,7 @@ from adcpkit.stages.pings.editing import EDIT_DEFAULTS, PingEditOptions
 from adcpkit.stages.pings.options import AverageOptions
 from adcpkit.stages.pings.output import cruise_from_chunks
 from adcpkit.stages.pings.parallel import run_on_dask
-from adcpkit.stages.pings.plan import log_span, pd0_span, plan_chunks
+from adcpkit.stages.pings.plan import log_spans, pd0_span, plan_chunks
 from adcpkit.stages.pings.uhdas import uhdas_inputs
 
 __all__ = ["average_pings"]
@@ -63,7 +63,8 @@ def _serial(jobs, logs, opts, order, progress) -> list:
 def _inputs(paths, instrument, devices, cruise_id):
     """The PD0 files, the logs, their spans, the input's attributes, the instrument name and the
     cruise id: of a UHDAS cruise directory (:mod:`~adcpkit.stages.pings.uhdas`) or of ENR files
-    and their logs."""
+    and their logs (spans None: :func:`~adcpkit.stages.pings.plan.log_spans` needs the PD0
+    files' spans)."""
     if not paths:
         raise PingAverageError("average_pings needs at least one ENR file (and its N1R/N2R logs)")
     if len(paths) == 1 and is_uhdas_dir(paths[0]):  # a UHDAS cruise directory
@@ -74,7 +75,7 @@ def _inputs(paths, instrument, devices, cruise_id):
     pd0_paths, nmea_paths = classify_files(paths)
     if not pd0_paths:
         raise PingAverageError(f"no PD0 (ENR) file among {[str(p) for p in paths]}")
-    return pd0_paths, nmea_paths, [log_span(p) for p in nmea_paths], (), instrument, cruise_id
+    return pd0_paths, nmea_paths, None, (), instrument, cruise_id
 
 
 def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
@@ -237,13 +238,20 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         ``ping_dh_source`` (the heading stage's dh_k and source used), and
         ``n_rejected_<test>`` for each test of :data:`EDIT_TESTS` (ping-bins, counted under the
         first failing test) and ``n_accepted`` (ping-bins). Attributes record every threshold
-        (``ping_edit_*``), the counts of duplicated, damaged and clock-less pings, the gaps and
-        ``heading_correction_level`` ("ping" or "ensemble").
+        (``ping_edit_*``), the counts of duplicated, damaged, clock-less and clock-outlier pings
+        (``n_clock_outlier_pings``), of pings with a damaged ``$PADCP`` tag (``n_bad_tag_pings``),
+        of damaged and undated log lines (``n_bad_log_lines``, ``n_undated_log_lines``), the gaps
+        (``n_gaps`` between pings; ``n_fix_gaps``, ``n_hdt_gaps``, ``n_attitude_gaps`` within
+        the logs), ``gyro_source`` (with the fractions of pings on HDT and on the leader's
+        heading) and ``heading_correction_level`` ("ping" or "ensemble").
 
     Raises
     ------
     PingAverageError
         No PD0 file, files of different configurations, no pings left.
+    TimeSpanError
+        The ensembles span more than a cruise plausibly does (:func:`adcpkit.check_cruise`:
+        a file whose every ping is stamped in another year).
     FileNotFoundError
         A path is not a file (nor a UHDAS cruise directory).
     adcpkit.io.uhdas.UhdasError
@@ -255,8 +263,10 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     CruiseQualityWarning
         No navigation (positions NaN: the Dataset then does not pass ``check_cruise``), no
         accurate heading, no UTC offset for the PC clock, duplicated pings dropped, time gaps
-        (a missing file), damaged pings (from the PD0 reader) and damaged log lines (bad
-        checksum or malformed, from the NMEA reader), all dropped and counted in the attributes.
+        (a missing file), damaged pings (from the PD0 reader), damaged log lines (bad or missing
+        checksum, malformed, from the NMEA reader), clock outliers, damaged ``$PADCP`` tags, log
+        lines nothing could date, logs that do not cover the pings (with each log's time span),
+        all dropped and counted in the attributes (``docs/calibration.md``, "Damaged input").
     """
     _check_arguments(heading, gyro, ensemble_seconds, chunk_pings, stream_seconds, workers, n_chunks)
     pd0_paths, nmea_paths, logs, source_attrs, instrument, cruise_id = _inputs(paths, instrument, devices,
@@ -265,6 +275,8 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     # the plan: where each file lies, the ping interval, the chunks
     spans = sorted((pd0_span(p) for p in pd0_paths), key=lambda s: (s.pc0, str(s.path)))
     order = [s.path for s in spans]
+    if logs is None:  # VmDas logs: their spans, and date references from the PD0 files
+        logs = log_spans(nmea_paths, spans)
     ens_ns = int(round(float(ensemble_seconds) * NS))
     dts = [s.dt for s in spans if s.dt > 0]
     use_dask = int(workers) > 1 or scheduler is not None
