@@ -16,6 +16,7 @@ library, so that the command line answers fast.
 
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
 from dataclasses import dataclass
@@ -23,16 +24,33 @@ from typing import Any
 
 __all__ = ["ConfigError", "Param", "ConfigKey", "Range", "NumberList", "AnyOf", "RUN_KEYS", "NOTEBOOK_PARAMETERS", "NOTEBOOKS",
            "check_value", "check_parameters", "check_notebook_parameters", "notebook_defaults",
-           "validate_config", "describe_rule", "RAW_CONFIG_KEYS", "RAW_NOTEBOOK", "HISTORY_NOTEBOOK"]
+           "validate_config", "describe_rule", "RAW_CONFIG_KEYS", "RAW_NOTEBOOK", "HISTORY_NOTEBOOK",
+           "config_problems", "check_chain_parameters", "chain_parameter_problems", "NOTEBOOK_NEEDS",
+           "notebook_order_problems", "suggest", "RAW_RUNNER_SET", "PING_EDIT_PARAMETERS",
+           "raw_parameter_problems", "join_problems", "ALL_KEYS"]
 
 
 class ConfigError(ValueError):
-    """A run configuration or a notebook parameter is invalid; ``str(err)`` is one line."""
+    """A run configuration or a notebook parameter is invalid; ``str(err)`` is one line listing
+    every problem (``problems``)."""
 
     def __init__(self, problems: list[str] | str, source: str | None = None):
         self.problems = [problems] if isinstance(problems, str) else list(problems)
-        where = f"{source}: " if source else ""
-        super().__init__(where + "; ".join(self.problems))
+        self.source = source
+        super().__init__(join_problems(self.problems, source))
+
+
+def join_problems(problems: list[str], source: str | None = None) -> str:
+    """Problems on one line: ``"<source>: <n> problems: a; b; c"`` (no count for one)."""
+    where = f"{source}: " if source else ""
+    count = f"{len(problems)} problems: " if len(problems) > 1 else ""
+    return where + count + "; ".join(problems)
+
+
+def suggest(name, choices) -> str:
+    """``" (did you mean 'x'?)"`` for the closest of `choices` to a mistyped `name`, or ``""``."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -105,7 +123,7 @@ def describe_rule(rule) -> str:
     if isinstance(rule, (set, frozenset, list)):
         if len(rule) == 1:
             return repr(next(iter(rule)))
-        return "one of " + ", ".join(sorted(repr(v) for v in rule))
+        return "one of " + ", ".join(repr(v) for v in sorted(rule, key=_value_order))
     if rule is type(None):
         return "null"
     if isinstance(rule, tuple):
@@ -116,6 +134,13 @@ def describe_rule(rule) -> str:
     if n == "boolean":
         return "true or false"
     return ("an " if n[0] in "aeiou" else "a ") + n
+
+
+def _value_order(v):
+    """Allowed values in order: numbers by value (5, 7, 9, 11, 13), then the others by text."""
+    if isinstance(v, numbers.Real) and not isinstance(v, bool):
+        return (0, float(v), "")
+    return (1, 0.0, repr(v))
 
 
 def _is_number(v, kind) -> bool:
@@ -210,6 +235,29 @@ RAW_NOTEBOOK = "00_pings_to_ensembles"
 #: The notebook beside the chain: the calibration history across cruises.
 HISTORY_NOTEBOOK = "06_calibration_history"
 
+#: The ping-editing thresholds of :func:`adcpkit.stages.pings.average_pings` (its keyword names
+#: and defaults, :data:`adcpkit.stages.pings.EDIT_DEFAULTS`; None: the instrument family's
+#: default), parameters of notebook 00 and so ``raw_parameters`` of a run configuration.
+PING_EDIT_PARAMETERS: dict[str, Param] = {
+    "correlation_min": Param(None, AnyOf((type(None), Range(float, 0.0, 255.0))),
+                             "lowest correlation of any beam, counts (null: 120 Ocean Surveyor, 70 "
+                             "Workhorse/BroadBand, none narrowband; 0 disables)"),
+    "pg_min": Param(30.0, Range(float, 0.0, 100.0), "lowest percent good of any beam, percent (0 disables)"),
+    "error_velocity_max": Param(None, AnyOf((type(None), Range(float, 0.0, 20.0))),
+                                "largest absolute error velocity, m/s (null: 0.8 Ocean Surveyor/BroadBand, "
+                                "0.5 Workhorse/narrowband)"),
+    "sidelobe": Param(True, bool, "reject the side-lobe layer above the bottom (from the BT range)"),
+    "top_bins": Param(1, Range(int, 0, 100), "bins next to the transducer rejected, bins"),
+    "weak_profile_percent": Param(30.0, Range(float, 0.0, 100.0),
+                                  "reject a ping with fewer good reference-layer bins than this, percent"),
+    "spike_max": Param(1.0, Range(float, 0.0, 20.0),
+                       "spike test: largest deviation from the ensemble median, m/s"),
+    "bt_error_velocity_max": Param(0.5, Range(float, 0.0, 20.0), "largest absolute BT error velocity, m/s"),
+}
+
+#: Parameters of notebook 00 that the runner sets itself (not ``raw_parameters``).
+RAW_RUNNER_SET = ("raw", "out", "overwrite", "progress")
+
 #: Parameters of each notebook (the chain 01-05, notebook 00 in front of it and 06 beside it), in
 #: parameters-cell order.
 NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
@@ -226,6 +274,7 @@ NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
         "workers": Param(1, Range(int, 1, 64), "dask workers over the files (1: serial)"),
         "quick_calibration": Param(True, bool, "also run adcpkit.calibrate on the averaged cruise "
                                                "(the runner sets false)"),
+        **PING_EDIT_PARAMETERS,
     },
     "01_load_and_heading": {
         **_COMMON,
@@ -292,14 +341,58 @@ NOTEBOOK_PARAMETERS: dict[str, dict[str, Param]] = {
         "folders": Param([], list, "run folders (summary.json), summary.json files or CODAS "
                                    "adcpcal.out/btcaluv.out files; empty: every run under runs/"),
         "out_dir": Param("", str, "output folder; empty: runs/history/"),
-        "yearbase": Param(None, (int, type(None)), "year base of the CODAS files' decimal days; "
-                                                   "null: their times are unknown"),
+        "yearbase": Param(None, AnyOf((type(None), Range(int, 1950, 2100), list)), "year base of the CODAS files' decimal days "
+                                                         "(the year of the cruise's first day; a list: one "
+                                                         "per CODAS file); needed for CODAS files outside "
+                                                         "run folders"),
         "alpha": Param(0.01, Range(float, 0.0, 0.5), "false-alarm rate of the jump test, per test"),
     },
 }
 
 #: The chain, in order (the notebooks 01-05; not 00 or 06).
 NOTEBOOKS = tuple(n for n in NOTEBOOK_PARAMETERS if n not in (RAW_NOTEBOOK, HISTORY_NOTEBOOK))
+
+#: What each notebook of the chain reads from the run folder: notebook name to the notebooks
+#: whose outputs it needs, each with the file it reads (the runner refuses a list that leaves
+#: one out or puts it later, before any notebook runs).
+NOTEBOOK_NEEDS: dict[str, dict[str, str]] = {
+    "01_load_and_heading": {},
+    "02_bottom_track": {"01_load_and_heading": "heading.json, data/cruise_corrected.nc"},
+    "03_water_track": {"01_load_and_heading": "heading.json, data/cruise_corrected.nc"},
+    "04_final_rotation": {"01_load_and_heading": "heading.json", "02_bottom_track": "bottomtrack.json",
+                          "03_water_track": "watertrack.json"},
+    "05_offset_and_depth": {"01_load_and_heading": "data/cruise_corrected.nc"},
+}
+
+
+def notebook_order_problems(notebooks) -> list[str]:
+    """Problems of a chain's order: a notebook listed twice, or one whose inputs
+    (:data:`NOTEBOOK_NEEDS`) come from a notebook left out of the list or put after it.
+
+    Parameters
+    ----------
+    notebooks : sequence of str
+        The chain, in order (notebooks outside :data:`NOTEBOOK_NEEDS` are not checked).
+
+    Returns
+    -------
+    list of str
+        One line per problem, naming the notebook, what it needs and the fix.
+    """
+    problems = []
+    seen: list[str] = []
+    for nb in notebooks:
+        if nb in seen:
+            problems.append(f"notebooks: {nb} is listed twice")
+            continue
+        for need, files in NOTEBOOK_NEEDS.get(nb, {}).items():
+            if need in seen:
+                continue
+            where = "runs after it" if need in notebooks else "is not in the list"
+            problems.append(f"notebooks: {nb} reads {files} of {need}, which {where}; put {need} "
+                            f"before {nb} (the chain is {', '.join(NOTEBOOKS)})")
+        seen.append(nb)
+    return problems
 
 
 def notebook_defaults(notebook: str) -> dict:
@@ -380,12 +473,38 @@ _FIGURE_FORMATS = frozenset({"png", "pdf", "svg"})
 RAW_CONFIG_KEYS: dict[str, ConfigKey] = {
     "raw_files": ConfigKey((str, list), None, "raw single pings with their logs instead of cruise: a "
                                               "folder, a glob, a list of ENR/N1R/N2R paths, or sample:raw"),
-    "raw_parameters": ConfigKey(dict, {}, f"parameters of notebooks/{RAW_NOTEBOOK}"),
+    "raw_parameters": ConfigKey(dict, {}, f"parameters of notebooks/{RAW_NOTEBOOK}: ensemble_seconds, "
+                                          "heading, workers, quick_calibration and the ping-editing "
+                                          f"thresholds {', '.join(PING_EDIT_PARAMETERS)}"),
 }
 
+#: Every key a configuration file may hold: :data:`RUN_KEYS`, then :data:`RAW_CONFIG_KEYS`.
+ALL_KEYS = (*RUN_KEYS, *RAW_CONFIG_KEYS)
 
-def _validate_raw_config(raw: dict, source: str | None) -> dict:
-    """:func:`validate_config` for a configuration with ``raw_files`` (instead of ``cruise``)."""
+
+def raw_parameter_problems(params: dict) -> list[str]:
+    """Problems of a configuration's ``raw_parameters``: names notebook 00 does not take (with
+    a "did you mean"), names the runner sets itself, and bad values (the rules of
+    :data:`NOTEBOOK_PARAMETERS` ``[RAW_NOTEBOOK]``)."""
+    spec = NOTEBOOK_PARAMETERS[RAW_NOTEBOOK]
+    allowed = [k for k in spec if k not in RAW_RUNNER_SET]
+    problems = []
+    for k, v in params.items():
+        if k in RAW_RUNNER_SET:
+            problems.append(f"raw_parameters.{k}: set by the runner (from raw_files and the run folder); "
+                            "leave it out")
+        elif k not in spec:
+            problems.append(f"raw_parameters: no parameter {k!r}{suggest(k, allowed)}; it takes "
+                            f"{', '.join(allowed)}")
+        else:
+            msg = check_value(f"raw_parameters.{k}", v, spec[k].rule)
+            if msg:
+                problems.append(msg)
+    return problems
+
+
+def _raw_config_problems(raw: dict) -> tuple[dict, list[str]]:
+    """:func:`config_problems` for a configuration with ``raw_files`` (instead of ``cruise``)."""
     problems = []
     spec = raw.get("raw_files")
     if "raw_files" not in raw:
@@ -398,31 +517,102 @@ def _validate_raw_config(raw: dict, source: str | None) -> dict:
     if params is not None and not isinstance(params, dict):
         problems.append(f"raw_parameters: expected a mapping of parameter names to values, found "
                         f"{_found(params)}")
+    elif params:
+        problems += raw_parameter_problems(params)
     rest = {k: v for k, v in raw.items() if k not in RAW_CONFIG_KEYS}
     if "cruise" in rest:
         problems.append("cruise: give either cruise (a cruise netCDF) or raw_files (ENR + N1R/N2R), "
                         "not both")
     rest["cruise"] = "sample:p10"  # a stand-in: the raw stage sets the real one
-    try:
-        out = validate_config(rest)
-    except ConfigError as err:
-        problems += err.problems
-        out = {}
-    if problems:
-        raise ConfigError(problems, source=source)
-    out.pop("cruise")
+    out, more = config_problems(rest)
+    out.pop("cruise", None)
     out["raw_files"] = spec
-    out["raw_parameters"] = dict(params or {})
-    return out
+    out["raw_parameters"] = dict(params) if isinstance(params, dict) else {}
+    return out, problems + more
+
+
+def config_problems(raw) -> tuple[dict, list[str]]:
+    """Check a whole run configuration against :data:`RUN_KEYS` (and :data:`RAW_CONFIG_KEYS`);
+    return it with defaults filled, and every problem found (empty: valid).
+
+    A key with a bad value is left out of the returned mapping (or takes its default), so that
+    the caller can go on checking what depends on the good ones (the notebooks and their
+    parameters) and report everything at once.
+
+    Parameters
+    ----------
+    raw : dict
+        The configuration as read from YAML.
+
+    Returns
+    -------
+    conf : dict
+        The valid keys, defaults filled.
+    problems : list of str
+        One line per problem: unknown keys (with a "did you mean" and the allowed list),
+        missing required keys, each value of the wrong type (naming the key, the type
+        expected and the value found), notebook names and the types of parameter mappings.
+    """
+    if not isinstance(raw, dict):
+        return {}, [f"expected a mapping of settings (key: value lines), found {_found(raw)}"]
+    if "raw_files" in raw or "raw_parameters" in raw:
+        return _raw_config_problems(raw)
+    problems = []
+    unknown = [k for k in raw if k not in RUN_KEYS]
+    if unknown:
+        named = ", ".join(f"{str(k)!r}{suggest(k, ALL_KEYS)}" for k in unknown)
+        problems.append(f"unknown configuration key(s) {named}; allowed: {', '.join(ALL_KEYS)}")
+    out = {}
+    for key, spec in RUN_KEYS.items():
+        if key not in raw or raw[key] is None and not spec.required:
+            if spec.required:
+                problems.append(f"{key}: missing; the configuration needs {key!r} ({spec.help})")
+            elif spec.default is not None:
+                out[key] = spec.default
+            continue
+        msg = check_value(key, raw[key], spec.rule)
+        if msg:
+            expected, found = msg.split(", found ", 1)
+            problems.append(f"{expected} ({spec.help}), found {found}")
+            if spec.default is not None:
+                out[key] = spec.default
+            continue
+        out[key] = raw[key]
+    if isinstance(raw.get("notebooks"), list):
+        for i, nb in enumerate(raw["notebooks"]):
+            if isinstance(nb, bool) or not isinstance(nb, (str, int)) or nb == "":
+                problems.append(f"notebooks[{i}]: expected a notebook name (a string) or number, found "
+                                f"{_found(nb)}")
+                out.pop("notebooks", None)
+    if isinstance(raw.get("figure_formats"), list):
+        for i, f in enumerate(raw["figure_formats"]):
+            if f not in _FIGURE_FORMATS:
+                problems.append(f"figure_formats[{i}]: expected one of 'pdf', 'png', 'svg', found {_found(f)}"
+                                f"{suggest(f, sorted(_FIGURE_FORMATS))}")
+                out["figure_formats"] = RUN_KEYS["figure_formats"].default
+    if isinstance(raw.get("parameters"), dict):
+        for k in raw["parameters"]:
+            if not isinstance(k, str):
+                problems.append(f"parameters: expected parameter names (strings), found {_found(k)}")
+        out["parameters"] = {k: v for k, v in raw["parameters"].items() if isinstance(k, str)}
+    if isinstance(raw.get("notebook_parameters"), dict):
+        good = {}
+        for nb, params in raw["notebook_parameters"].items():
+            if not isinstance(params, dict):
+                problems.append(f"notebook_parameters.{nb}: expected a mapping of parameter names to "
+                                f"values, found {_found(params)}")
+            else:
+                good[nb] = params
+        out["notebook_parameters"] = good
+    return out, problems
 
 
 def validate_config(raw, *, source: str | None = None) -> dict:
     """Check a whole run configuration against :data:`RUN_KEYS`; return it with defaults filled.
 
-    Every problem is reported at once (one line, problems separated by ``;``): unknown keys,
-    missing required keys, each value of the wrong type (naming the key, the type expected and
-    the value found), notebook names and the types of parameter mappings. Parameter values
-    themselves are checked by :func:`check_chain_parameters`.
+    Every problem is reported at once (:func:`config_problems`; one line, problems separated
+    by ``;``). Parameter values themselves are checked by :func:`check_chain_parameters`
+    (:func:`adcpkit.chain.runner.load_config` checks both, and the cruise file, together).
 
     Parameters
     ----------
@@ -436,54 +626,15 @@ def validate_config(raw, *, source: str | None = None) -> dict:
     ConfigError
         Listing every problem found.
     """
-    if not isinstance(raw, dict):
-        raise ConfigError(f"expected a mapping of settings (key: value lines), found {_found(raw)}",
-                          source=source)
-    if "raw_files" in raw or "raw_parameters" in raw:
-        return _validate_raw_config(raw, source)
-    problems = []
-    unknown = [k for k in raw if k not in RUN_KEYS]
-    if unknown:
-        problems.append(f"unknown configuration key(s) {', '.join(map(repr, map(str, unknown)))}; allowed: "
-                        f"{', '.join(RUN_KEYS)}")
-    out = {}
-    for key, spec in RUN_KEYS.items():
-        if key not in raw or raw[key] is None and not spec.required:
-            if spec.required:
-                problems.append(f"{key}: missing; the configuration needs {key!r} ({spec.help})")
-            elif spec.default is not None:
-                out[key] = spec.default
-            continue
-        msg = check_value(key, raw[key], spec.rule)
-        if msg:
-            expected, found = msg.split(", found ", 1)
-            problems.append(f"{expected} ({spec.help}), found {found}")
-            continue
-        out[key] = raw[key]
-    for i, nb in enumerate(out.get("notebooks", []) if isinstance(raw.get("notebooks"), list) else []):
-        if not isinstance(nb, str) or not nb:
-            problems.append(f"notebooks[{i}]: expected a notebook name (a string), found {_found(nb)}")
-    if isinstance(raw.get("figure_formats"), list):
-        for i, f in enumerate(raw["figure_formats"]):
-            if f not in _FIGURE_FORMATS:
-                problems.append(f"figure_formats[{i}]: expected one of 'pdf', 'png', 'svg', found {_found(f)}")
-    if isinstance(raw.get("parameters"), dict):
-        for k in raw["parameters"]:
-            if not isinstance(k, str):
-                problems.append(f"parameters: expected parameter names (strings), found {_found(k)}")
-    if isinstance(raw.get("notebook_parameters"), dict):
-        for nb, params in raw["notebook_parameters"].items():
-            if not isinstance(params, dict):
-                problems.append(f"notebook_parameters.{nb}: expected a mapping of parameter names to "
-                                f"values, found {_found(params)}")
+    out, problems = config_problems(raw)
     if problems:
         raise ConfigError(problems, source=source)
     return out
 
 
-def check_chain_parameters(notebooks, parameters: dict, notebook_parameters: dict,
-                           declared: dict) -> dict:
-    """Resolve and check the parameters of every notebook before the first one runs.
+def chain_parameter_problems(notebooks, parameters: dict, notebook_parameters: dict,
+                             declared: dict) -> tuple[dict, list[str]]:
+    """Resolve and check the parameters of every notebook; return them and every problem.
 
     Parameters
     ----------
@@ -499,29 +650,28 @@ def check_chain_parameters(notebooks, parameters: dict, notebook_parameters: dic
 
     Returns
     -------
-    dict
+    resolved : dict
         Notebook name to its full resolved parameters (defaults, then `parameters`, then its
         own), without ``cruise`` and ``run_dir`` (the runner sets those).
-
-    Raises
-    ------
-    ConfigError
-        Listing every unknown name and every bad value, naming the notebook.
+    problems : list of str
+        Every unknown name (with a "did you mean") and every bad value, naming the notebook.
     """
     problems = []
     for nb in notebook_parameters:
         if nb not in notebooks:
-            problems.append(f"notebook_parameters.{nb}: not a notebook of the chain ({', '.join(notebooks)})")
+            problems.append(f"notebook_parameters.{nb}: not a notebook of the chain{suggest(nb, notebooks)} "
+                            f"({', '.join(notebooks)})")
     declared_any = set()
     resolved = {}
     for nb in notebooks:
         names = declared[nb]
         declared_any |= set(names)
         own = notebook_parameters.get(nb, {})
-        extra = [k for k in own if k not in names]
-        if extra:
-            problems.append(f"notebook_parameters.{nb}: no parameter(s) {', '.join(map(repr, extra))}; "
-                            f"it has {', '.join(k for k in names if k not in ('cruise', 'run_dir'))}")
+        settable = [k for k in names if k not in ("cruise", "run_dir")]
+        for k in own:
+            if k not in names:
+                problems.append(f"notebook_parameters.{nb}: no parameter {k!r}{suggest(k, settable)}; "
+                                f"it has {', '.join(settable)}")
         values = dict(names)
         values.update({k: v for k, v in parameters.items() if k in names})
         values.update({k: v for k, v in own.items() if k in names})
@@ -536,9 +686,18 @@ def check_chain_parameters(notebooks, parameters: dict, notebook_parameters: dic
                 if msg:
                     problems.append(msg)
         resolved[nb] = values
-    extra = [k for k in parameters if k not in declared_any]
-    if extra:
-        problems.append(f"parameters: no notebook in the chain has parameter(s) {', '.join(map(repr, extra))}")
+    for k in parameters:
+        if k not in declared_any:
+            problems.append(f"parameters: no notebook in the chain has parameter {k!r}"
+                            f"{suggest(k, sorted(declared_any - {'cruise', 'run_dir'}))}")
+    return resolved, problems
+
+
+def check_chain_parameters(notebooks, parameters: dict, notebook_parameters: dict,
+                           declared: dict) -> dict:
+    """:func:`chain_parameter_problems` that raises :class:`ConfigError` listing every problem;
+    returns the resolved parameters (notebook name to its full parameters)."""
+    resolved, problems = chain_parameter_problems(notebooks, parameters, notebook_parameters, declared)
     if problems:
         raise ConfigError(problems)
     return resolved
