@@ -128,9 +128,10 @@ def test_run_folder_never_mixes_runs(tmp_path, chain, capsys):
     assert json.loads((run_dir / "manifest.json").read_text())["run_id"] == second["run_id"]
 
 
-def test_failed_run_is_marked_incomplete_without_summary(tmp_path, chain):
+def test_failed_run_is_marked_incomplete_without_summary(tmp_path, chain, capsys):
     """second writes summary.json, then broken fails: the folder keeps the INCOMPLETE marker,
-    the manifest says failed, and no summary.json claims a result."""
+    the manifest says failed, and no summary.json claims a result. The failed run is the user's
+    to rerun: the same command, without --overwrite, moves its outputs to previous/ and runs."""
     path = _config(tmp_path, chain, notebooks=["first", "second", "broken"])
     with pytest.raises(RunError):
         run_chain(path)
@@ -138,8 +139,20 @@ def test_failed_run_is_marked_incomplete_without_summary(tmp_path, chain):
     assert (run_dir / "INCOMPLETE").exists() and not (run_dir / "summary.json").exists()
     man = json.loads((run_dir / "manifest.json").read_text())
     assert man["status"] == "failed" and "stage exploded" in man["error"]
-    with pytest.raises(RunError, match="an incomplete run"):
-        run_chain(path)
+    fixed = _config(tmp_path, chain, notebooks=["first", "second"])
+    assert main(["run", str(fixed)]) == 0  # no --overwrite needed
+    assert "earlier outputs moved to" in capsys.readouterr().out
+    (previous,) = (run_dir / "previous").iterdir()
+    assert json.loads((previous / "manifest.json").read_text())["status"] == "failed"
+    assert (run_dir / "summary.json").exists() and not (run_dir / "INCOMPLETE").exists()
+    # a finished run is not rerun without --overwrite, and neither is one that has not ended
+    with pytest.raises(RunError, match=r"already holds outputs \(a finished run\); give --overwrite"):
+        run_chain(fixed)
+    (run_dir / "INCOMPLETE").write_text("running")
+    man = json.loads((run_dir / "manifest.json").read_text())
+    (run_dir / "manifest.json").write_text(json.dumps({**man, "status": "incomplete"}))
+    with pytest.raises(RunError, match="a run that has not finished: if it is still going, wait for it"):
+        run_chain(fixed)
 
 
 def test_manifest_and_verify(tmp_path, chain, capsys):
@@ -158,7 +171,8 @@ def test_manifest_and_verify(tmp_path, chain, capsys):
     assert man["versions"]["adcpkit"] and man["versions"]["numpy"] and man["versions"]["nbclient"]
     roles = {r["role"]: r for r in man["inputs"]}
     cruise = sample_path("modern")
-    assert roles["cruise"]["path"] == str(cruise)
+    assert (run_dir / roles["cruise"]["path"]).resolve() == cruise.resolve()
+    assert roles["cruise"]["source"] == "sample:modern"
     assert roles["cruise"]["size"] == cruise.stat().st_size
     assert roles["cruise"]["sha256"] == hashlib.sha256(cruise.read_bytes()).hexdigest()
     assert roles["configuration"]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
@@ -250,3 +264,78 @@ def test_batch_workers_reuse_their_kernel(tmp_path):
     assert table["ok"].all(), table["error"].tolist()
     pids = {json.loads((tmp_path / "runs" / f"k{i}" / "summary.json").read_text())["kernel_pid"] for i in range(3)}
     assert len(pids) < 3
+
+
+def test_no_absolute_path_and_a_moved_run_folder_still_verifies(tmp_path, chain, capsys):
+    """manifest.json and summary.json hold no absolute path: the inputs are relative to the run
+    folder (the sample also by its source), so that the project moved as a whole verifies and
+    reruns; the run folder moved alone still finds the sample, and names the notebooks it no
+    longer finds, relative to the run folder."""
+    import shutil
+
+    proj = tmp_path / "proj"
+    proj.mkdir()
+    shutil.copytree(chain, proj / "nbs")
+    path = _config(proj, proj / "nbs", notebook_parameters={"first": {"scale": 2.0}})
+    summary = run_chain(path)
+    run_dir = proj / "runs" / "c1"
+    assert summary["run_dir"] == str(run_dir)  # the returned summary says where the folder is
+    for name in ("manifest.json", "summary.json"):
+        text = (run_dir / name).read_text()
+        assert str(tmp_path) not in text, name
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert man["config"]["notebook_dir"] == "../../nbs" and man["config"]["source"] == "../../c1.yaml"
+
+    shutil.move(str(proj), str(tmp_path / "moved"))
+    assert main(["verify", str(tmp_path / "moved" / "runs" / "c1"), "--no-progress"]) == 0
+    assert "OK, checksums match and the rerun gives the same numbers" in capsys.readouterr().out
+
+    alone = tmp_path / "elsewhere" / "deeper" / "c1"
+    shutil.copytree(tmp_path / "moved" / "runs" / "c1", alone)
+    assert main(["verify", str(alone), "--no-rerun"]) == 1
+    err = capsys.readouterr().err
+    assert "input ../../nbs/first.ipynb (relative to the run folder) is missing" in err
+    assert "cruise" not in err and "modern" not in err  # the sample is found by its source
+
+
+@pytest.mark.parametrize("engine", ["kernel", "papermill"])
+def test_ctrl_c_says_interrupted(tmp_path, chain, engine):
+    """Ctrl-C at the terminal (SIGINT to the whole process group, the kernel included) during a
+    notebook: one line saying "interrupted", where, and that the folder reruns without
+    --overwrite (not "did not complete (DeadKernelError: Kernel died)"); exit 130; the manifest
+    says interrupted; the next run needs no --overwrite."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    _notebook(chain / "slow.ipynb", 'run_dir = ""',
+              "import pathlib, time\npathlib.Path(run_dir, 'started').write_text('1')\ntime.sleep(120)")
+    path = _config(tmp_path, chain, notebooks=["first", "slow"], engine=engine)
+    run_dir = tmp_path / "runs" / "c1"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.Popen([sys.executable, "-m", "adcpkit", "run", str(path), "--no-progress"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        while not (run_dir / "started").exists():
+            assert proc.poll() is None and time.monotonic() - t0 < 240, proc.communicate()
+            time.sleep(0.2)
+        time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGINT)  # what the terminal does on Ctrl-C
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, (out, err)
+    lines = err.strip().splitlines()
+    # the papermill engine's kernel writes its own stderr to the terminal (the kernel engine
+    # sends it to notebooks/kernel.log): the runner's line is the last
+    assert len(lines) == 1 or engine == "papermill", err
+    assert lines[-1].startswith("adcpkit run: interrupted during notebook slow (Ctrl-C)"), err
+    assert "DeadKernelError" not in err and "run the same command again" in lines[-1]
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert man["status"] == "interrupted" and (run_dir / "INCOMPLETE").exists()
+    run_chain(_config(tmp_path, chain, notebooks=["first"]))  # no overwrite needed

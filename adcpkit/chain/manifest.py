@@ -7,8 +7,9 @@ when the chain has finished (``status: "complete"``, the marker removed). The ma
 - ``run_id`` (``<cruise_id>-<UTC start, yyyymmddThhmmssZ>``), ``status``, ``started_utc``,
   ``ended_utc``;
 - ``versions``: Python, adcpkit and its dependencies;
-- ``inputs``: the cruise file, the configuration file and the notebooks, each with its size
-  and sha256;
+- ``inputs``: the cruise file, the configuration file and the notebooks, each with its path
+  relative to the run folder, size and sha256 (and a ``source`` such as ``sample:modern`` for
+  files of the package, found again wherever the folder is moved);
 - ``config`` and ``parameters``: the full resolved configuration and every notebook's
   parameters (defaults included);
 - ``outputs``: every file the run wrote (relative path, size, sha256).
@@ -30,6 +31,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import os
 import platform
 import shutil
 import sys
@@ -38,7 +40,7 @@ from pathlib import Path
 
 __all__ = ["MANIFEST", "INCOMPLETE", "sha256", "file_record", "versions", "utc_now", "run_id_for",
            "prepare_run_dir", "start_manifest", "finish_manifest", "read_manifest", "check_manifest",
-           "output_records", "run_id_of", "record_stage"]
+           "output_records", "run_id_of", "record_stage", "can_rerun", "relative_path", "input_file"]
 
 MANIFEST = "manifest.json"
 INCOMPLETE = "INCOMPLETE"
@@ -59,13 +61,40 @@ def sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def file_record(path: str | Path, *, relative_to: Path | None = None, role: str | None = None) -> dict:
-    """``{"path", "size", "sha256"}`` of a file (`role`: what it is, e.g. ``"cruise"``)."""
+def relative_path(path: str | Path, run_dir: str | Path) -> str:
+    """`path` relative to the run folder `run_dir` (``../../cruises/km1001.nc``), so that a run
+    folder moved with what it read still finds it; a path on another drive stays absolute."""
+    try:
+        return os.path.relpath(os.path.abspath(path), os.path.abspath(run_dir))
+    except ValueError:  # Windows: another drive
+        return os.path.abspath(path)
+
+
+def file_record(path: str | Path, *, relative_to: Path | None = None, role: str | None = None,
+                source: str | None = None) -> dict:
+    """``{"path", "size", "sha256"}`` of a file (`role`: what it is, e.g. ``"cruise"``).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+    relative_to : path-like, keyword-only
+        The run folder: ``path`` is recorded relative to it (with ``..`` for a file outside
+        it); default: the absolute path.
+    role : str, keyword-only
+        What the file is ("cruise", "configuration", "notebook").
+    source : str, keyword-only
+        How to find the file again wherever the run folder is (``sample:modern``,
+        ``notebook:01_load_and_heading`` for the package's notebooks); :func:`check_manifest`
+        uses it when the path does not lead to the file.
+    """
     p = Path(path)
-    rec = {"path": str(p.relative_to(relative_to)) if relative_to else str(p.resolve()),
+    rec = {"path": relative_path(p, relative_to) if relative_to else str(p.resolve()),
            "size": p.stat().st_size, "sha256": sha256(p)}
     if role:
         rec = {"role": role, **rec}
+    if source:
+        rec["source"] = source
     return rec
 
 
@@ -95,11 +124,27 @@ def run_id_for(cruise_id: str, started: _dt.datetime) -> str:
     return f"{cruise_id}-{started.strftime('%Y%m%dT%H%M%SZ')}"
 
 
+def _unfinished_status(run_dir: Path) -> str | None:
+    """The status of an unfinished run in `run_dir` (it has the ``INCOMPLETE`` marker):
+    "failed" or "interrupted" (the run ended), "incomplete" (still running, or killed without
+    a word), or None for a folder without the marker."""
+    if not (run_dir / INCOMPLETE).exists():
+        return None
+    try:
+        status = json.loads((run_dir / MANIFEST).read_text()).get("status")
+    except (OSError, ValueError, AttributeError):
+        status = None
+    return status if status in ("failed", "interrupted") else "incomplete"
+
+
 def prepare_run_dir(run_dir: Path, *, overwrite: bool) -> Path | None:
     """Make `run_dir` ready for a new run; return where previous outputs went (or None).
 
-    An empty or missing folder is used as it is. An existing one is refused unless `overwrite`;
-    with it, everything in the folder except ``previous/`` moves to
+    An empty or missing folder is used as it is. A folder holding a run that failed or was
+    interrupted (the ``INCOMPLETE`` marker, manifest status "failed" or "interrupted") is the
+    user's to rerun: its contents move to ``previous/<UTC time>/`` without `overwrite`. Any
+    other folder with outputs (a finished run, a run still going or killed, other files) is
+    refused unless `overwrite`; with it, everything except ``previous/`` moves to
     ``previous/<UTC time>/``, so new outputs never sit beside an older run's.
     """
     run_dir = Path(run_dir)
@@ -110,12 +155,15 @@ def prepare_run_dir(run_dir: Path, *, overwrite: bool) -> Path | None:
     if not entries:
         run_dir.mkdir(parents=True, exist_ok=True)
         return None
-    if not overwrite:
-        state = ""
-        if (run_dir / INCOMPLETE).exists():
-            state = " (an incomplete run)"
+    unfinished = _unfinished_status(run_dir)
+    if not overwrite and unfinished not in ("failed", "interrupted"):
+        if unfinished == "incomplete":
+            state = (" (a run that has not finished: if it is still going, wait for it; if it was "
+                     "killed, give --overwrite)")
         elif (run_dir / "summary.json").exists():
             state = " (a finished run)"
+        else:
+            state = ""
         raise RunFolderError(f"run folder {run_dir} already holds outputs{state}; give --overwrite "
                              f"(overwrite: true in the configuration) to move them to "
                              f"{run_dir / 'previous'}/<UTC time>/, or choose another runs_dir or cruise_id")
@@ -124,6 +172,15 @@ def prepare_run_dir(run_dir: Path, *, overwrite: bool) -> Path | None:
     for p in entries:
         shutil.move(str(p), str(dest / p.name))
     return dest
+
+
+def can_rerun(run_dir: str | Path) -> bool:
+    """True when a new run may use `run_dir` without ``overwrite``: missing, empty (but for
+    ``previous/``), or holding a failed or interrupted run (:func:`prepare_run_dir`)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir() or not any(p.name != "previous" for p in run_dir.iterdir()):
+        return True
+    return _unfinished_status(run_dir) in ("failed", "interrupted")
 
 
 def start_manifest(run_dir: Path, *, run_id: str, started: _dt.datetime, inputs: list[dict],
@@ -135,7 +192,7 @@ def start_manifest(run_dir: Path, *, run_id: str, started: _dt.datetime, inputs:
         "and claim no result (see manifest.json)\n")
     man = {"run_id": run_id, "status": "incomplete", "started_utc": _iso(started), "ended_utc": None,
            "versions": versions(), "inputs": inputs, "config": config, "parameters": parameters,
-           "previous_outputs": str(previous) if previous else None, "outputs": []}
+           "previous_outputs": relative_path(previous, run_dir) if previous else None, "outputs": []}
     _write(run_dir, man)
     return man
 
@@ -195,8 +252,45 @@ def run_id_of(run_dir: str | Path) -> str | None:
         return None
 
 
-def check_manifest(run_dir: str | Path, man: dict | None = None) -> list[str]:
-    """Recheck the sha256 of every output and input; return the problems (empty: all match)."""
+def _sample_source(source: str) -> Path | None:
+    """The file of a ``sample:<name>`` source in this installation (None: not a sample)."""
+    if not str(source).startswith("sample:"):
+        return None
+    from adcpkit.io.inputs import resolve_input
+
+    try:
+        return resolve_input(source).path
+    except (OSError, ValueError):
+        return None
+
+
+def input_file(run_dir: str | Path, rec: dict, *, locate=None) -> Path:
+    """Where an input of the manifest is now: its ``path`` (relative to the run folder, or an
+    absolute one of an older manifest); when that is not a file, where its ``source`` leads
+    (`locate(source)`, then a ``sample:`` of this installation)."""
+    p = Path(run_dir) / rec["path"]
+    if p.is_file() or not rec.get("source"):
+        return p
+    for find in (locate, _sample_source):
+        found = find(rec["source"]) if find is not None else None
+        if found is not None and Path(found).is_file():
+            return Path(found)
+    return p
+
+
+def check_manifest(run_dir: str | Path, man: dict | None = None, *, locate=None) -> list[str]:
+    """Recheck the sha256 of every output and input; return the problems (empty: all match).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        The run folder.
+    man : dict, optional
+        Its manifest (default: read from the folder).
+    locate : callable, keyword-only
+        ``locate(source) -> path or None`` for the ``source`` of an input whose path does not
+        lead to it (:func:`input_file`; the runner finds the package's notebooks with it).
+    """
     run_dir = Path(run_dir)
     man = man or read_manifest(run_dir)
     problems = []
@@ -213,12 +307,31 @@ def check_manifest(run_dir: str | Path, man: dict | None = None) -> list[str]:
         elif sha256(p) != rec["sha256"]:
             problems.append(f"output {rec['path']} changed since the run (sha256 differs)")
     for rec in man.get("inputs", []):
-        p = Path(rec["path"])
+        p = input_file(run_dir, rec, locate=locate)
+        where = "" if Path(rec["path"]).is_absolute() else " (relative to the run folder)"
         if not p.is_file():
-            problems.append(f"input {rec['path']} is missing")
+            problems.append(f"input {rec['path']}{where} is missing")
         elif sha256(p) != rec["sha256"]:
-            problems.append(f"input {rec['path']} changed since the run (sha256 differs)")
+            problems.append(f"input {rec['path']}{where} changed since the run (sha256 differs)")
     return problems
+
+
+def _relative_record(rec: dict, run_dir: Path) -> dict:
+    """An input record with its path relative to the run folder, and the ``sample:`` source of
+    a sample cruise (found again wherever the folder is)."""
+    if not Path(rec["path"]).is_absolute():
+        return rec
+    out = dict(rec, path=relative_path(rec["path"], run_dir))
+    if "source" not in out:
+        from adcpkit.io.sample import SAMPLES, sample_path
+
+        for name in SAMPLES:
+            try:
+                if Path(sample_path(name)).resolve() == Path(rec["path"]).resolve():
+                    out["source"] = f"sample:{name}"
+            except OSError:
+                continue
+    return out
 
 
 def record_stage(run_dir: str | Path, stage: str, *, parameters: dict | None = None,
@@ -271,7 +384,8 @@ def record_stage(run_dir: str | Path, stage: str, *, parameters: dict | None = N
         rec["notebook"] = notebook
     man.setdefault("stages", []).append(rec)
     known = {r["path"] for r in man.get("inputs", [])}
-    man["inputs"] = man.get("inputs", []) + [r for r in inputs or [] if r["path"] not in known]
+    new = [_relative_record(r, run_dir) for r in inputs or []]
+    man["inputs"] = man.get("inputs", []) + [r for r in new if r["path"] not in known]
     man["ended_utc"] = _iso(now)
     man["outputs"] = output_records(run_dir)
     _write(run_dir, man)

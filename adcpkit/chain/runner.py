@@ -41,14 +41,18 @@ from adcpkit.chain.config import (
     NOTEBOOKS,
     RAW_CONFIG_KEYS,
     RAW_NOTEBOOK,
-    ConfigError,
-    check_chain_parameters,
-    validate_config,
+    RAW_RUNNER_SET,
+    chain_parameter_problems,
+    config_problems,
+    join_problems,
+    notebook_order_problems,
+    suggest,
 )
-from adcpkit.io.inputs import cruise_id_of, resolve_input
-from adcpkit.io.sniff import is_netcdf
+from adcpkit.chain.manifest import can_rerun
+from adcpkit.io.inputs import resolve_input
+from adcpkit.io.sniff import is_netcdf, not_netcdf_reason
 
-__all__ = ["RunConfig", "RunError", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
+__all__ = ["RunConfig", "RunError", "RunInterrupted", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
            "notebook_dir", "SUMMARY_KEYS", "declared_parameters", "quick_notebook_imports"]
 
 SUMMARY_KEYS = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
@@ -59,6 +63,76 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "N
 
 class RunError(RuntimeError):
     """A run could not complete; ``str(err)`` is a one-line reason."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C (SIGINT); ``str(err)`` says where, and that the folder reruns
+    without ``--overwrite``."""
+
+
+class _SigintSeen:
+    """Within the block, note a Ctrl-C (SIGINT), so that the runner names the interruption.
+
+    A Ctrl-C does not reach the runner as a KeyboardInterrupt while a notebook runs: nbclient
+    (and papermill through it) puts its own SIGINT handler on the asyncio loop, which shuts the
+    kernel down (the kernel runs in a session of its own), and the runner then sees a dead
+    kernel. So the loop's SIGINT callbacks are wrapped to note the signal first (asyncio's
+    ``add_signal_handler`` for the duration of the block), and the Python-level handler notes
+    it between notebooks. Only in the main thread (signal handlers live there); a no-op
+    elsewhere.
+    """
+
+    seen = False
+
+    def __enter__(self):
+        import asyncio
+        import signal
+        import threading
+
+        type(self).seen = False
+        self.previous = self.loop_cls = None
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        self.previous = signal.getsignal(signal.SIGINT)
+
+        def note(signum, frame):
+            type(self).seen = True
+            if callable(self.previous):
+                self.previous(signum, frame)
+            else:
+                raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, note)
+        loop_cls = getattr(asyncio, "SelectorEventLoop", None)
+        if loop_cls is not None and hasattr(loop_cls, "add_signal_handler"):
+            self.loop_cls, self.add = loop_cls, loop_cls.add_signal_handler
+            add = self.add
+
+            def add_noting(loop, sig, callback, *args):
+                if sig == signal.SIGINT:
+                    def noted(*a):
+                        type(self).seen = True
+                        return callback(*a)
+                    return add(loop, sig, noted, *args)
+                return add(loop, sig, callback, *args)
+
+            loop_cls.add_signal_handler = add_noting
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.loop_cls is not None:
+            self.loop_cls.add_signal_handler = self.add
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+        return False
+
+
+def _interrupted(cfg, name: str, dst: Path) -> RunInterrupted:
+    return RunInterrupted(f"during notebook {name} (Ctrl-C); executed notebook kept at {dst}; the run "
+                          f"folder {cfg.run_dir} is marked INCOMPLETE: run the same command again to "
+                          "start over (no --overwrite needed)")
 
 
 def notebook_dir() -> Path:
@@ -101,14 +175,29 @@ class RunConfig:
         """The cruise file (the sample's file for ``sample:<name>``)."""
         return resolve_input(self.cruise).path
 
-    def to_dict(self) -> dict:
-        """The resolved configuration, as plain JSON-able values."""
-        return {"cruise": self.cruise, "cruise_id": self.cruise_id, "runs_dir": str(self.runs_dir),
+    def to_dict(self, *, relative: bool = False) -> dict:
+        """The resolved configuration, as plain JSON-able values.
+
+        Parameters
+        ----------
+        relative : bool, keyword-only
+            Paths relative to the run folder, as ``manifest.json`` records them (so that the
+            folder can move): ``cruise`` (unless a sample), ``runs_dir``, ``notebook_dir``
+            (None for the package's notebooks) and ``source``; default False: absolute.
+        """
+        from adcpkit.chain.manifest import relative_path
+
+        def path(p):
+            return relative_path(p, self.run_dir) if relative else str(p)
+
+        cruise = self.cruise if self.cruise.startswith("sample:") else path(self.cruise)
+        nb_dir = None if relative and _same_folder(self.notebook_dir, notebook_dir()) else path(self.notebook_dir)
+        return {"cruise": cruise, "cruise_id": self.cruise_id, "runs_dir": path(self.runs_dir),
                 "cell_timeout_s": self.cell_timeout_s, "notebooks": list(self.notebooks),
                 "parameters": self.parameters, "notebook_parameters": self.notebook_parameters,
-                "notebook_dir": str(self.notebook_dir), "overwrite": self.overwrite,
+                "notebook_dir": nb_dir, "overwrite": self.overwrite,
                 "figure_formats": list(self.figure_formats), "engine": self.engine,
-                "source": str(self.source) if self.source else None}
+                "source": path(self.source) if self.source else None}
 
 
 def declared_parameters(nb_path: Path) -> dict:
@@ -169,6 +258,12 @@ def _read_config(path_or_dict):
 def load_config(path_or_dict, **overrides) -> RunConfig:
     """Read and validate a run configuration as a whole, before anything runs.
 
+    Every problem is collected before the one error is raised: the keys and their values, the
+    cruise file (opened and checked against the data model, :func:`adcpkit.check_cruise`: a
+    truncated file, a truth file or a PD0 file is refused here, not in a notebook), the
+    notebooks (found, in an order where each one's inputs come first) and the parameters of
+    every notebook.
+
     Parameters
     ----------
     path_or_dict : str, path-like or dict
@@ -179,42 +274,31 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
     Raises
     ------
     RunError
-        One line naming every problem: unknown keys, the key, expected type and value found of
-        each bad value, missing files, unknown notebooks and parameters, bad parameter values.
+        One line naming every problem: unknown keys (with a "did you mean"), the key, expected
+        type and value found of each bad value, the cruise file, unknown or missing notebooks,
+        unknown parameters and bad parameter values.
     """
     raw, source, base = _read_config(path_or_dict)
     if isinstance(raw, dict):
         raw = {**raw, **{k: v for k, v in overrides.items() if v is not None}}
-    try:
-        conf = validate_config(raw, source=str(source) if source else None)
-    except ConfigError as err:
-        raise RunError(str(err)) from None
-    where = f"{source}: " if source else ""
-    cruise = _checked_cruise(conf["cruise"], base, where)
-    if conf.get("cruise_id"):
-        cruise_id = conf["cruise_id"]
-    else:
-        try:
-            cruise_id = cruise_id_of(cruise)
-        except (OSError, ValueError) as err:
-            raise RunError(f"{where}cruise: cannot read {cruise} as a netCDF cruise file "
-                           f"({' '.join(str(err).split())})") from None
-    if "/" in cruise_id or cruise_id in (".", ".."):
-        raise RunError(f"{where}cruise_id: expected a folder name, found {cruise_id!r}")
-    runs_dir = _path_in(base, conf["runs_dir"])
-    nb_dir = _path_in(base, conf["notebook_dir"] if "notebook_dir" in conf else notebook_dir())
-    notebooks = tuple(conf["notebooks"])
-    missing = [n for n in notebooks if not (nb_dir / f"{n}.ipynb").is_file()]
-    if missing:
-        raise RunError(f"{where}notebooks: {', '.join(map(repr, missing))} not found in {nb_dir} "
-                       f"(it has {', '.join(sorted(p.stem for p in nb_dir.glob('*.ipynb')))})")
-    declared = {n: declared_parameters(nb_dir / f"{n}.ipynb") for n in notebooks}
-    try:
-        resolved = check_chain_parameters(notebooks, conf["parameters"], conf["notebook_parameters"],
-                                          declared)
-    except ConfigError as err:
-        raise RunError(f"{where}{err}") from None
-    return RunConfig(cruise=cruise, cruise_id=cruise_id, runs_dir=runs_dir,
+    where = str(source) if source else None
+    conf, problems = config_problems(raw)
+    if "raw_files" in conf:
+        raise RunError(join_problems(problems + [
+            "raw_files: a raw-file configuration runs with run_chain or adcpkit run (the pings are "
+            "averaged first, prepare_raw_config)"], where))
+    cruise = file_id = None
+    if "cruise" in conf:
+        cruise, file_id, more = _cruise_problems(conf["cruise"], base)
+        problems += more
+    cruise_id = conf.get("cruise_id") or file_id
+    if cruise_id is not None and ("/" in cruise_id or cruise_id in (".", "..")):
+        problems.append(f"cruise_id: expected a folder name, found {cruise_id!r}")
+    nb_dir, notebooks, resolved, more = _chain_problems(conf, raw if isinstance(raw, dict) else {}, base)
+    problems += more
+    if problems:
+        raise RunError(join_problems(problems, where))
+    return RunConfig(cruise=cruise, cruise_id=cruise_id, runs_dir=_path_in(base, conf["runs_dir"]),
                      cell_timeout_s=float(conf["cell_timeout_s"]), notebooks=notebooks,
                      parameters=dict(conf["parameters"]), notebook_parameters=dict(conf["notebook_parameters"]),
                      notebook_dir=nb_dir, source=source, overwrite=conf["overwrite"],
@@ -222,32 +306,106 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
                      resolved=resolved)
 
 
+def _notebook_names(given, nb_dir: Path) -> tuple[tuple[str, ...], list[str]]:
+    """The chain's notebook names, each found in `nb_dir` (a number or a unique prefix such as
+    ``3`` or ``"03"`` names the notebook that starts with it), and the problems."""
+    have = sorted(p.stem for p in nb_dir.glob("*.ipynb"))
+    names, problems = [], []
+    for nb in given:
+        text = f"{nb:02d}" if isinstance(nb, int) else str(nb)
+        if text in have:
+            names.append(text)
+            continue
+        matches = [h for h in have if h.startswith(text + "_") or (not isinstance(nb, int) and h.startswith(text))]
+        if len(matches) == 1:
+            names.append(matches[0])
+            continue
+        why = (f"matches {', '.join(matches)}" if matches else f"not found in {nb_dir}{suggest(text, have)}")
+        problems.append(f"notebooks: {nb!r} {why} (it has {', '.join(have) or 'no notebooks'})")
+    return tuple(names), problems
+
+
+def _chain_problems(conf: dict, raw: dict, base: Path):
+    """(notebook folder, notebooks, resolved parameters, problems) of a configuration: the
+    notebooks found and in order (:func:`adcpkit.chain.config.notebook_order_problems`), and
+    every notebook's parameters checked (:func:`adcpkit.chain.config.chain_parameter_problems`)."""
+    nb_dir = _path_in(base, conf["notebook_dir"] if "notebook_dir" in conf else notebook_dir())
+    if "notebook_dir" in conf and not nb_dir.is_dir():
+        return nb_dir, (), {}, [f"notebook_dir: {nb_dir} is not a folder"]
+    if "notebooks" not in conf:  # a bad list: its problems are already named
+        return nb_dir, (), {}, []
+    notebooks, problems = _notebook_names(conf["notebooks"], nb_dir)
+    if problems:
+        return nb_dir, notebooks, {}, problems
+    problems += notebook_order_problems(notebooks)
+    declared = {n: declared_parameters(nb_dir / f"{n}.ipynb") for n in notebooks}
+    params = conf.get("parameters", {}) if isinstance(raw.get("parameters", {}), dict) else {}
+    resolved, more = chain_parameter_problems(notebooks, params, conf.get("notebook_parameters", {}), declared)
+    return nb_dir, notebooks, resolved, problems + more
+
+
 def _path_in(base: Path, value) -> Path:
-    """A folder of the configuration: ``~`` expanded, relative to `base` unless absolute."""
+    """A folder of the configuration: ``~`` expanded, relative to `base` unless absolute, and
+    normalised (no ``..``: ``cfg/../runs`` is ``runs``)."""
     path = Path(value).expanduser()
-    return path if path.is_absolute() else base / path
+    return Path(os.path.normpath(path if path.is_absolute() else base / path))
 
 
-def _checked_cruise(cruise: str, base: Path, where: str) -> str:
-    """The configuration's cruise as the run records it (:func:`adcpkit.io.inputs.resolve_input`):
-    ``sample:<name>`` of a known sample, or the absolute path of an existing netCDF file."""
+def _cruise_problems(cruise: str, base: Path) -> tuple[str | None, str | None, list[str]]:
+    """The configuration's cruise as the run records it (:func:`adcpkit.io.inputs.resolve_input`:
+    ``sample:<name>`` of a known sample, or the absolute path of an existing netCDF file), its
+    ``cruise_id`` attribute, and the problems: the file opened in full and checked against the
+    data model before any notebook starts."""
     try:
         found = resolve_input(cruise, base=base)
     except ValueError as err:  # an unknown sample
-        raise RunError(f"{where}cruise: {err}") from None
+        return None, None, [f"cruise: {err}"]
     except OSError as err:  # a sample file missing from the installation
-        raise RunError(f"{where}cruise: cannot read {cruise} as a netCDF cruise file "
-                       f"({' '.join(str(err).split())})") from None
+        return None, None, [f"cruise: cannot read {cruise} as a netCDF cruise file ({' '.join(str(err).split())})"]
+    path = Path(os.path.normpath(found.path))
     if found.sample is None:
-        path = found.path
         if not path.exists():
-            raise RunError(f"{where}cruise: file {path} not found")
+            return None, None, [f"cruise: file {path} not found"]
         if path.is_dir():
-            raise RunError(f"{where}cruise: {path} is a folder, not a cruise netCDF file")
+            return None, None, [f"cruise: {path} is a folder, not a cruise netCDF file"]
         if not is_netcdf(path):
-            raise RunError(f"{where}cruise: {path} is not a netCDF cruise file (convert instrument "
-                           f"files first, see {_DOCS})")
-    return found.source
+            return None, None, [f"cruise: {path} {not_netcdf_reason(path)} (see {_DOCS})"]
+    source = found.source if found.sample is not None else str(path)
+    ds, problem = _opened_cruise(path)
+    if problem:
+        return None, None, [f"cruise: {problem}"]
+    return source, str(ds.attrs.get("cruise_id") or path.stem), []
+
+
+def _opened_cruise(path: Path):
+    """(the cruise Dataset, None) or (None, the problem in words): `path` read in full (a
+    truncated file fails here) and checked against the data model; the checker's warnings are
+    left to notebook 01, which reports them."""
+    import warnings
+
+    from adcpkit.core.schema import check_cruise
+    from adcpkit.exceptions import CruiseFormatError
+    from adcpkit.io.netcdf import open_cruise
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ds = open_cruise(path, check=False)
+        except (OSError, RuntimeError, ValueError) as err:
+            text = " ".join(str(err).split()) or type(err).__name__
+            return None, (f"cannot read {path} ({text}): the file is damaged or was not written in "
+                          f"full (a copy cut short?); check it with adcpkit check {path}")
+        title = str(ds.attrs.get("title", ""))
+        try:
+            check_cruise(ds)
+        except CruiseFormatError as err:
+            if title.startswith("truth of"):
+                twin = path.with_name(path.name.replace("_truth", "")) if "_truth" in path.name else None
+                return None, (f"{path} is the simulator's truth file ({title}), not a cruise"
+                              + (f"; give {twin}" if twin is not None else ""))
+            return None, (f"{path} does not follow the cruise data model ({' '.join(str(err).split())}; "
+                          f"see docs/data-model.md and adcpkit check {path})")
+    return ds, None
 
 
 def _parameters_for(cfg: RunConfig, name: str) -> dict:
@@ -395,7 +553,13 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
             t1 = time.perf_counter()
             try:
                 kernel.run(nb, reset=True)
+            except KeyboardInterrupt:
+                nbformat.write(nb, str(dst))
+                raise _interrupted(cfg, name, dst) from None
             except CellExecutionError as err:
+                if err.ename == "KeyboardInterrupt" or _SigintSeen.seen:
+                    nbformat.write(nb, str(dst))
+                    raise _interrupted(cfg, name, dst) from None
                 idx = next((j for j, c in enumerate(nb.cells) if c.cell_type == "code" and any(
                     o.get("output_type") == "error" for o in c.get("outputs", []))), None)
                 count = nb.cells[idx].get("execution_count") if idx is not None else "?"
@@ -407,6 +571,8 @@ def _execute_kernel(cfg: RunConfig, run_dir: Path, progress: bool, kernel: _Kern
                                f"({err.ename}: {first}); executed notebook kept at {dst}") from None
             except (CellTimeoutError, DeadKernelError, RuntimeError, TimeoutError) as err:
                 nbformat.write(nb, str(dst))
+                if _SigintSeen.seen:  # the Ctrl-C reached the kernel first and it died
+                    raise _interrupted(cfg, name, dst) from None
                 first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                 raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
                                f"({type(err).__name__}: {first}); executed notebook kept at {dst}, "
@@ -449,11 +615,17 @@ def _papermill_chain(cfg: RunConfig, run_dir: Path, progress: bool, timings: dic
             pm.execute_notebook(str(src), str(dst), parameters=_parameters_for(cfg, name),
                                 execution_timeout=cfg.cell_timeout_s, progress_bar=progress,
                                 cwd=str(run_dir), kernel_name="python3")
+        except KeyboardInterrupt:
+            raise _interrupted(cfg, name, dst) from None
         except pm.PapermillExecutionError as err:
+            if err.ename == "KeyboardInterrupt" or _SigintSeen.seen:
+                raise _interrupted(cfg, name, dst) from None
             reason = f"{err.ename}: {str(err.evalue).splitlines()[0] if err.evalue else ''}".strip()
             raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {err.exec_count} "
                            f"({reason}); executed notebook kept at {dst}") from None
         except Exception as err:  # timeouts, dead kernels
+            if _SigintSeen.seen:
+                raise _interrupted(cfg, name, dst) from None
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete ({type(err).__name__}: "
                            f"{first}); executed notebook kept at {dst}") from None
@@ -469,13 +641,39 @@ def _note_current(run_dir: Path, name: str) -> None:
 
 
 def _inputs(cfg: RunConfig) -> list[dict]:
+    """The run's inputs for the manifest, paths relative to the run folder; the samples and the
+    package's notebooks with a ``source`` that finds them wherever the folder goes."""
     from adcpkit.chain.manifest import file_record
 
-    recs = [file_record(cfg.cruise_path(), role="cruise")]
+    here = cfg.run_dir
+    sample = cfg.cruise if cfg.cruise.startswith("sample:") else None
+    recs = [file_record(cfg.cruise_path(), relative_to=here, role="cruise", source=sample)]
     if cfg.source is not None:
-        recs.append(file_record(cfg.source, role="configuration"))
-    recs += [file_record(cfg.notebook_dir / f"{n}.ipynb", role="notebook") for n in cfg.notebooks]
+        recs.append(file_record(cfg.source, relative_to=here, role="configuration"))
+    packaged = _same_folder(cfg.notebook_dir, notebook_dir())
+    recs += [file_record(cfg.notebook_dir / f"{n}.ipynb", relative_to=here, role="notebook",
+                         source=f"notebook:{n}" if packaged else None) for n in cfg.notebooks]
     return recs
+
+
+def _same_folder(a: Path, b: Path) -> bool:
+    try:
+        return Path(a).resolve() == Path(b).resolve()
+    except OSError:
+        return False
+
+
+def _locate_input(source: str) -> Path | None:
+    """The file of an input ``source`` in this installation: a package notebook
+    (``notebook:<name>``) or a sample (``sample:<name>``)."""
+    if source.startswith("notebook:"):
+        return notebook_dir() / f"{source.split(':', 1)[1]}.ipynb"
+    if source.startswith("sample:"):
+        try:
+            return resolve_input(source).path
+        except (OSError, ValueError):
+            return None
+    return None
 
 
 def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
@@ -521,13 +719,16 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
     run_id = run_id_for(cfg.cruise_id, started)
     (run_dir / "notebooks").mkdir(parents=True, exist_ok=True)
     man = start_manifest(run_dir, run_id=run_id, started=started, inputs=_inputs(cfg),
-                         config=cfg.to_dict(), parameters=cfg.resolved, previous=previous)
+                         config=cfg.to_dict(relative=True), parameters=cfg.resolved, previous=previous)
+    if previous is not None and progress:
+        print(f"  the folder's earlier outputs moved to {os.path.relpath(previous)}", flush=True)
     t0 = time.perf_counter()
     try:
-        if cfg.engine == "kernel":
-            timings = _execute_kernel(cfg, run_dir, progress, _kernel)
-        else:
-            timings = _execute_papermill(cfg, run_dir, progress)
+        with _SigintSeen():
+            if cfg.engine == "kernel":
+                timings = _execute_kernel(cfg, run_dir, progress, _kernel)
+            else:
+                timings = _execute_papermill(cfg, run_dir, progress)
         summary_path = run_dir / "summary.json"
         summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
         missing = [k for k in SUMMARY_KEYS if k not in summary] if cfg.notebooks == NOTEBOOKS else []
@@ -538,11 +739,16 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
         finish_manifest(run_dir, man, status="interrupted" if isinstance(err, KeyboardInterrupt) else "failed",
                         error=msg)
         raise
-    summary.update(cruise_id=cfg.cruise_id, run_dir=str(run_dir), run_id=run_id,
+    summary.update(cruise_id=cfg.cruise_id, run_id=run_id,
                    wall_time_s=round(time.perf_counter() - t0, 2), notebook_time_s=timings)
+    summary.pop("run_dir", None)  # the file holds no absolute path: the folder can move
+    if isinstance(summary.get("cruise"), str) and not summary["cruise"].startswith("sample:"):
+        from adcpkit.chain.manifest import relative_path
+
+        summary["cruise"] = relative_path(summary["cruise"], run_dir)
     summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
     finish_manifest(run_dir, man, status="complete", timings=timings)
-    return summary
+    return {**summary, "run_dir": str(run_dir)}
 
 
 def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: bool = False) -> dict:
@@ -577,14 +783,12 @@ def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: boo
         man = read_manifest(run_dir)
     except ValueError as err:
         raise RunError(str(err)) from None
-    problems = check_manifest(run_dir, man)
+    problems = check_manifest(run_dir, man, locate=_locate_input)
     compared = {}
     interactive = man.get("mode") == "interactive"
     if rerun and not problems and not interactive:
         recorded = json.loads((run_dir / "summary.json").read_text())
-        conf = dict(man["config"])
-        for k in ("source", "overwrite"):
-            conf.pop(k, None)
+        conf = _recorded_config(run_dir, man)
         with tempfile.TemporaryDirectory(prefix="adcpkit-verify-") as tmp:
             conf["runs_dir"] = tmp
             again = run_chain(load_config(conf), progress=progress)
@@ -599,6 +803,27 @@ def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: boo
                     problems.append(f"{k}: recorded {a!r}, rerun {b!r}")
     return {"ok": not problems, "problems": problems, "compared": compared, "run_id": man.get("run_id"),
             "rerun": bool(rerun and not problems and not interactive), "interactive": interactive}
+
+
+def _recorded_config(run_dir: Path, man: dict) -> dict:
+    """The configuration of a manifest, its paths made absolute again: relative ones are
+    relative to the run folder, the cruise is found by the cruise input's record
+    (:func:`adcpkit.chain.manifest.input_file`: where the run folder now is), and a null
+    ``notebook_dir`` is the package's notebooks."""
+    from adcpkit.chain.manifest import input_file
+
+    conf = dict(man["config"])
+    for k in ("source", "overwrite", "runs_dir"):
+        conf.pop(k, None)
+    cruise_rec = next((r for r in man.get("inputs", []) if r.get("role") == "cruise"), None)
+    if not str(conf["cruise"]).startswith("sample:"):
+        conf["cruise"] = str(input_file(run_dir, cruise_rec, locate=_locate_input) if cruise_rec
+                             else run_dir / conf["cruise"])
+    if conf.get("notebook_dir") is None:
+        conf.pop("notebook_dir", None)
+    else:
+        conf["notebook_dir"] = str(run_dir / conf["notebook_dir"])
+    return conf
 
 
 def quick_notebook_imports() -> None:
@@ -676,8 +901,7 @@ def run_batch(configs, *, workers: int | None = None, scheduler: str | None = No
         dup = sorted({Path(i).name for i in ids if ids.count(i) > 1})
         raise RunError(f"duplicate cruise_id(s) in the batch: {dup} (set cruise_id in the configurations)")
     # refuse before any cruise runs, rather than cruise by cruise
-    used = [c.run_dir for c in cfgs if not c.overwrite and c.run_dir.is_dir() and any(
-        p.name != "previous" for p in c.run_dir.iterdir())]
+    used = [c.run_dir for c in cfgs if not c.overwrite and not can_rerun(c.run_dir)]
     if used:
         raise RunError(f"run folder(s) {', '.join(map(str, used))} already hold outputs; give "
                        "--overwrite to move them to previous/<UTC time>/")
@@ -760,10 +984,12 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     where = f"{source}: " if source else ""
     if overwrite is not None:
         raw["overwrite"] = bool(overwrite)
-    try:  # the whole configuration (raw keys included) before any raw file is read
-        conf = validate_config(raw, source=str(source) if source else None)
-    except ConfigError as err:
-        raise RunError(str(err)) from None
+    # the whole configuration (raw keys, the chain's notebooks and their parameters) before any
+    # raw file is read
+    conf, problems = config_problems(raw)
+    problems += _chain_problems(conf, raw, base)[3]
+    if problems:
+        raise RunError(join_problems(problems, str(source) if source else None))
     raw.pop("raw_files")
     raw.pop("raw_parameters", None)
     try:
@@ -774,9 +1000,9 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     runs_dir = _path_in(base, conf["runs_dir"])
     nb_dir = _path_in(base, raw["notebook_dir"] if "notebook_dir" in raw else notebook_dir())
     run_dir = runs_dir / cruise_id
-    if run_dir.exists() and any(run_dir.iterdir()) and not conf.get("overwrite"):
-        raise RunError(f"run folder {run_dir} exists; give --overwrite (overwrite: true) to move its "
-                       "contents to previous/ and run again")
+    if not conf.get("overwrite") and not can_rerun(run_dir):
+        raise RunError(f"run folder {run_dir} already holds outputs; give --overwrite (overwrite: true) "
+                       "to move them to previous/<UTC time>/ and run again")
     out = _run_raw_notebook(files, conf["raw_parameters"], runs_dir / f"{cruise_id}.pings", nb_dir,
                             timeout=float(conf.get("cell_timeout_s", 900.0)), progress=progress, where=where,
                             cruise_id=cruise_id)
@@ -794,10 +1020,11 @@ def _run_raw_notebook(files: list[Path], params: dict, stage_dir: Path, nb_dir: 
     (stage_dir / "data").mkdir(parents=True, exist_ok=True)
     out = stage_dir / "data" / "cruise_pings.nc"
     declared = set(declared_parameters(nb_dir / f"{RAW_NOTEBOOK}.ipynb"))
-    extra = set(params) - declared
-    if extra:
-        raise RunError(f"{where}raw_parameters has unknown name(s) {sorted(extra)}; notebook "
-                       f"{RAW_NOTEBOOK} declares {sorted(declared)}")
+    extra = sorted(set(params) - declared)
+    if extra:  # a notebook folder of the user's own, whose notebook 00 takes other parameters
+        takes = [k for k in declared if k not in RAW_RUNNER_SET]
+        raise RunError(f"{where}raw_parameters: {nb_dir / RAW_NOTEBOOK}.ipynb has no parameter(s) "
+                       f"{', '.join(f'{k!r}{suggest(k, takes)}' for k in extra)}; it takes {', '.join(takes)}")
     params = dict(params)
     params.update(raw=[str(p) for p in files], out=str(out), overwrite=True, progress=False)
     params.setdefault("quick_calibration", False)
