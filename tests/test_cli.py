@@ -46,6 +46,7 @@ from adcpkit.ui.cli import SUBCOMMANDS, build_parser  # noqa: E402
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 LTA = Path(__file__).resolve().parents[1] / "data" / "sample" / "raw" / "modern_raw.LTA"
+ENR = sorted((Path(__file__).resolve().parents[1] / "data" / "sample" / "raw").glob("*.ENR"))[0]
 
 
 @pytest.fixture()
@@ -72,8 +73,11 @@ def _one_line_error(capsys, argv, code, *fragments):
 
 
 @pytest.mark.parametrize("argv, fragments", [
-    (["check", str(README)], ["adcpkit check:", "README.md: not a netCDF cruise file"]),
-    (["check", str(LTA)], ["modern_raw.LTA: not a netCDF cruise file"]),
+    (["check", str(README)], ["adcpkit check:", "README.md is not a netCDF cruise file"]),
+    (["check", str(LTA)], ["modern_raw.LTA is a PD0 (RDI binary) file, not a netCDF cruise file: VmDas long-term "
+                           "averages (LTA): read them with adcpkit.read_vmdas('modern_raw.LTA'"]),
+    (["check", str(ENR)], ["is a PD0 (RDI binary) file, not a netCDF cruise file: raw single pings (VmDas ENR): "
+                           "average them with their logs, `adcpkit average"]),
     (["check", "{d}/missing.nc"], ["missing.nc: no such file"]),
     (["check", "{d}/empty.nc"], ["empty.nc is empty"]),
     (["check", "{d}/folder"], ["folder is a folder, not a netCDF cruise file"]),
@@ -92,7 +96,8 @@ def _one_line_error(capsys, argv, code, *fragments):
     (["verify", "{d}/folder"], ["folder has no manifest.json: not a run folder"]),
     (["verify", "{d}/manifest_run"], ["manifest.json is not valid JSON"]),
     (["simulate", "--out", str(README)], ["adcpkit simulate: --out", "is a file, not a folder"]),
-    (["simulate", "--seed", "one"], ["--seed: invalid int value: 'one'"]),
+    (["simulate", "--seed", "one"], ["argument --seed: expected a whole number >= 0, found 'one'"]),
+    (["simulate", "--seed", "-1"], ["argument --seed: expected a whole number >= 0, found '-1'"]),
     (["demo", "--runs-dir", str(README)], ["adcpkit demo:", "is not a folder"]),
     (["verify-sample", "--sample", "p11"], ["invalid choice: 'p11'"]),
     (["frobnicate"], ["invalid choice: 'frobnicate'"]),
@@ -132,7 +137,7 @@ def test_help_is_clean():
             assert markup not in text, (markup, text)
     run_help = build_parser()._subparsers._group_actions[0].choices["run"].format_help()
     assert "docs/configuration.md" in run_help
-    for key in RUN_KEYS:
+    for key in (*RUN_KEYS, "raw_files", "raw_parameters"):
         assert f"  {key}" in run_help, key
     words = {w.strip(".,;:()") for t in texts for w in t.split()}
     assert not any(w.endswith("-") and len(w) > 1 and w != "--" for w in words)  # no word broken at a hyphen
@@ -169,17 +174,25 @@ def test_acquisition_text_never_subtracts_a_negative():
 
 def test_offset_line_of_the_printout():
     """The transducer-offset line of ``adcpkit demo``/``run`` from summary.json: what was applied
-    (given or estimated) and the estimate of notebook 05 with its SEs, or "weak signal"."""
+    (given or estimated) and the estimate of notebook 05 with its SEs and the joint test of "no
+    offset" (significant or not), or "weak signal". A simulated cruise without an offset gave
+    "starboard 1.5 +/- 1.6 m, forward 2.6 +/- 1.4 m (probably worth using)": now it says it is
+    not significant, and the hint to apply it is left out."""
     from adcpkit.ui.cli import _offset_line
 
     est = {"source": "estimated", "starboard_m": 7.93, "starboard_se_m": 0.41, "forward_m": -35.2,
-           "forward_se_m": 0.52, "strength": "strong", "n_turns": 44}
+           "forward_se_m": 0.52, "strength": "significant", "p_value": 1e-30, "n_turns": 44}
+    none = {"source": "estimated", "starboard_m": 1.5, "starboard_se_m": 1.6, "forward_m": 2.6,
+            "forward_se_m": 1.4, "strength": "not significant", "p_value": 0.115, "n_turns": 12}
     weak = {"source": "estimated", "starboard_m": float("nan"), "starboard_se_m": float("nan"),
             "forward_m": float("nan"), "forward_se_m": float("nan"), "strength": "weak", "n_turns": 0}
     assert _offset_line({}) is None
     assert _offset_line({"transducer_offset": est}) == (
         "transducer offset (estimated, not applied): starboard 7.93 +/- 0.41 m, forward -35.20 +/- 0.52 m "
-        "(strong) (notebook 01 parameter transducer_offset applies it)")
+        "(significant, joint test p < 0.001) (notebook 01 parameter transducer_offset applies it)")
+    assert _offset_line({"transducer_offset": none}) == (
+        "transducer offset (estimated, not applied): starboard 1.5 +/- 1.6 m, forward 2.6 +/- 1.4 m: not "
+        "significant (joint test p = 0.12), no offset needed")
     assert _offset_line({"transducer_offset": weak}) == "transducer offset (estimated, not applied): weak signal (0 turns)"
     given = {"source": "given", "starboard_m": 8.0, "forward_m": -35.0, "applied": True}
     assert _offset_line({"transducer_offset_applied": given, "transducer_offset": {**weak, "n_turns": 7}}) == (
@@ -189,3 +202,30 @@ def test_offset_line_of_the_printout():
         "transducer offset applied (estimated): starboard 7.93 +/- 0.41 m")
     assert _offset_line({"transducer_offset_applied": {**weak, "applied": False}}) == (
         "transducer offset not applied: weak signal (0 turns)")
+
+
+def test_acquisition_numbers_hold_only_a_significant_offset():
+    """acquisition_with_offset: a significant estimate gives xducer_dx/dy; one that is not
+    significant, or weak, leaves them out and says to keep the current setting; an applied
+    offset stays the number, a significant residual named in the text."""
+    from adcpkit.stages.combine import acquisition_settings, acquisition_with_offset
+
+    base = acquisition_settings(2.5, 1.004)
+    sig = {"starboard_m": 7.93, "starboard_se_m": 0.41, "forward_m": -35.2, "forward_se_m": 0.52,
+           "strength": "significant", "p_value": 1e-30, "n_turns": 44}
+    ns = {**sig, "starboard_m": 1.5, "starboard_se_m": 1.6, "forward_m": 2.6, "forward_se_m": 1.4,
+          "strength": "not significant", "p_value": 0.115}
+    a = acquisition_with_offset(base, sig)
+    assert (a["xducer_dx"], a["xducer_dy"]) == (7.93, -35.2)
+    assert a["text"].endswith("transducer offset from the GPS antenna: starboard 7.9 +/- 0.4 m, forward -35.2 "
+                              "+/- 0.5 m (significant, p < 0.001)")
+    b = acquisition_with_offset(a, ns)  # replaces the earlier offset part, keeps A and phi
+    assert "xducer_dx" not in b and "1.5" not in b["text"] and "2.6" not in b["text"]
+    assert b["text"] == (base["text"] + "; transducer offset: keep the current setting (the estimate is not "
+                         "significant, p = 0.12)")
+    assert "too few turns" in acquisition_with_offset(base, {"strength": "weak", "n_turns": 1})["text"]
+    given = {"source": "given", "starboard_m": 8.0, "forward_m": -35.0, "applied": True}
+    c = acquisition_with_offset(base, ns, given)
+    assert (c["xducer_dx"], c["xducer_dy"]) == (8.0, -35.0) and "residual after it is not significant" in c["text"]
+    d = acquisition_with_offset(base, sig, given)
+    assert (d["xducer_dx"], d["xducer_dy"]) == (8.0, -35.0) and "check the applied offset" in d["text"]

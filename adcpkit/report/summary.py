@@ -5,11 +5,46 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-__all__ = ["cruise_summary", "truth_summary", "format_estimate"]
+__all__ = ["cruise_summary", "truth_summary", "format_estimate", "latitude_text", "longitude_text"]
 
 
 def _fraction(mask) -> str:
     return f"{100.0 * float(np.mean(mask)):.1f} %"
+
+
+def latitude_text(lat: float, *, decimals: int = 3) -> str:
+    """A latitude with its hemisphere: ``21.300°N``, ``12.500°S``.
+
+    Parameters
+    ----------
+    lat : float
+        Latitude, degrees north.
+    decimals : int, keyword-only
+        Decimals of the degrees (default 3).
+    """
+    if not np.isfinite(lat):
+        return "nan"
+    return f"{abs(lat):.{decimals}f}°{'S' if lat < 0 else 'N'}"
+
+
+def longitude_text(lon: float, *, decimals: int = 3) -> str:
+    """A longitude with its hemisphere, wrapped to [-180, 180): ``157.998°W``, ``3.250°E``
+    (an unwrapped 190.0 east reads ``170.000°W``).
+
+    Parameters
+    ----------
+    lon : float
+        Longitude, degrees east (any multiple of 360 off).
+    decimals : int, keyword-only
+        Decimals of the degrees (default 3).
+    """
+    if not np.isfinite(lon):
+        return "nan"
+    wrapped = (lon + 180.0) % 360.0 - 180.0
+    rounded = round(wrapped, decimals)
+    if rounded == -180.0:
+        return f"{180:.{decimals}f}°W"
+    return f"{abs(rounded):.{decimals}f}°{'W' if rounded < 0 else 'E'}"
 
 
 def cruise_summary(ds: xr.Dataset) -> str:
@@ -32,8 +67,8 @@ def cruise_summary(ds: xr.Dataset) -> str:
         f"  ensembles {ds.sizes['time']} ({common}{', ...' if lens.size > 3 else ''})",
         f"  bins      {ds.sizes['depth_cell']}, centres {float(ds['depth'][0]):.1f} to "
         f"{float(ds['depth'][-1]):.1f} m; good velocities {_fraction(np.isfinite(u))}",
-        f"  position  lat {float(ds['lat'].min()):.3f} to {float(ds['lat'].max()):.3f} N, "
-        f"lon {float(ds['lon'].min()):.3f} to {float(ds['lon'].max()):.3f} E",
+        f"  position  lat {latitude_text(float(ds['lat'].min()))} to {latitude_text(float(ds['lat'].max()))}, "
+        f"lon {longitude_text(float(ds['lon'].min()))} to {longitude_text(float(ds['lon'].max()))}",
     ]
     if "bt_u" in ds:
         lines.append(f"  bottom track in {int(np.isfinite(ds['bt_u']).sum())} ensembles "

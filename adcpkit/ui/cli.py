@@ -77,7 +77,7 @@ def subcommand(name: str, help: str, *args: _Arg, description: str | None = None
 
 from adcpkit.io.inputs import sample_source  # noqa: E402 - the input forms, read in one place
 from adcpkit.io.sample import SAMPLES  # noqa: E402
-from adcpkit.io.sniff import is_netcdf  # noqa: E402 - one list of netCDF signatures
+from adcpkit.io.sniff import is_netcdf, not_netcdf_reason  # noqa: E402 - one list of file signatures
 
 
 def check_input_file(path: str | os.PathLike, kind: str) -> Path:
@@ -98,9 +98,7 @@ def check_netcdf_file(path: str | os.PathLike) -> Path:
     """Raise :class:`UsageError` unless `path` is a readable file that starts like netCDF."""
     p = check_input_file(path, "a netCDF cruise file")
     if not is_netcdf(p):
-        raise UsageError(f"{p}: not a netCDF cruise file (give a file written by adcpkit.save_cruise "
-                         "or adcpkit simulate; convert instrument files with adcpkit.read_vmdas, "
-                         "read_winriver or read_pd0)")
+        raise UsageError(f"{p} {not_netcdf_reason(p)}")
     return p
 
 
@@ -117,13 +115,33 @@ def input_path(kind: str):
 
 
 def positive_int(text: str) -> int:
+    """An argparse ``type``: a whole number >= 1 (argparse names the option in the message)."""
+    return _whole_number(text, 1, "a positive whole number")
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse ``type``: a whole number >= 0 (argparse names the option in the message)."""
+    return _whole_number(text, 0, "a whole number >= 0")
+
+
+def _whole_number(text: str, least: int, what: str) -> int:
     try:
         n = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive whole number, found {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive whole number, found {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {what}, found {text!r}") from None
+    if n < least:
+        raise argparse.ArgumentTypeError(f"expected {what}, found {text!r}")
     return n
+
+
+def shown_path(path) -> str:
+    """A path as the command line prints it: normalised (no ``..``), relative to the working
+    folder when it is inside it, else absolute."""
+    p = Path(os.path.normpath(os.path.abspath(path)))
+    try:
+        return str(p.relative_to(Path.cwd())) or "."
+    except ValueError:
+        return str(p)
 
 
 def _round_se(value, se) -> str:
@@ -133,11 +151,11 @@ def _round_se(value, se) -> str:
 
 
 def _run_config_epilog() -> str:
-    from adcpkit.chain.config import RUN_KEYS
+    from adcpkit.chain.config import RAW_CONFIG_KEYS, RUN_KEYS
 
     lines = ["configuration keys (YAML; full description and examples in "
              f"{DOCS_CONFIG}):"]
-    for key, spec in RUN_KEYS.items():
+    for key, spec in {**RUN_KEYS, **RAW_CONFIG_KEYS}.items():
         default = "" if spec.default is None or spec.default in ({}, []) else f" (default: {_yaml(spec.default)})"
         text = f"{key}{' (required)' if spec.required else ''}: {spec.help}{default}"
         lines += textwrap.wrap(text, width=88, initial_indent="  ", subsequent_indent="      ",
@@ -200,7 +218,8 @@ def _print_calibration(summary: dict, *, title: str) -> None:
 
 
 def _offset_text(o: dict, *, residual: bool = False) -> str:
-    """An estimated offset of summary.json in words: the numbers with SEs, or "weak signal"."""
+    """An estimated offset of summary.json in words: the numbers with SEs and whether the joint
+    test of "no offset" finds one (significant or not), or "weak signal"."""
     import math
 
     ses = [o.get("starboard_se_m", float("nan")), o.get("forward_se_m", float("nan"))]
@@ -210,8 +229,16 @@ def _offset_text(o: dict, *, residual: bool = False) -> str:
         return (f"weak signal ({o.get('n_turns', 0)} turns" + (f", SE {se:.1f} m" if se is not None else "")
                 + ")")
     what = "residual " if residual else ""
-    return (f"{what}starboard {_round_se(o['starboard_m'], ses[0])} m, forward {_round_se(o['forward_m'], ses[1])} m "
-            f"({o.get('strength', '')})")
+    numbers = (f"{what}starboard {_round_se(o['starboard_m'], ses[0])} m, forward "
+               f"{_round_se(o['forward_m'], ses[1])} m")
+    p = o.get("p_value")
+    test = ("joint test p < 0.001" if isinstance(p, (int, float)) and p < 0.001
+            else f"joint test p = {p:.2g}" if isinstance(p, (int, float)) and math.isfinite(p) else "")
+    if o.get("strength") == "significant":
+        return f"{numbers} (significant{', ' + test if test else ''})"
+    if o.get("strength") == "not significant":
+        return f"{numbers}: not significant{' (' + test + ')' if test else ''}, no offset needed"
+    return f"{numbers} ({o.get('strength', '')})"
 
 
 def _offset_line(summary: dict) -> str | None:
@@ -231,7 +258,8 @@ def _offset_line(summary: dict) -> str | None:
         return f"transducer offset not applied: {_offset_text(applied)}"
     if isinstance(est, dict):
         text = _offset_text(est)
-        hint = "" if text.startswith("weak") else " (notebook 01 parameter transducer_offset applies it)"
+        hint = (" (notebook 01 parameter transducer_offset applies it)" if est.get("strength") == "significant"
+                else "")
         return f"transducer offset (estimated, not applied): {text}{hint}"
     return None
 
@@ -257,7 +285,7 @@ def _demo(args) -> int:
     config = {"cruise": sample_source(args.sample), "runs_dir": runs, "cell_timeout_s": 1800,
               "overwrite": True, "figure_formats": ["png", "pdf"] if args.pdf else ["png"]}
     summary = run_chain(config, progress=not args.no_progress)
-    run_dir = summary["run_dir"]
+    run_dir = shown_path(summary["run_dir"])
     _print_calibration(summary, title=f"calibration of sample {args.sample!r} ({summary['cruise_id']}):")
     ext = ".png, .pdf" if args.pdf else ".png"
     print(f"report outputs in {run_dir}/:")
@@ -317,7 +345,7 @@ def _run(args) -> int:
                         engine=args.engine)
     if "amplitude_se" in summary:
         _print_calibration(summary, title=f"{summary['cruise_id']} (run {summary['run_id']}):")
-    print(f"run folder {summary['run_dir']} (summary.json, manifest.json, tables, figures); "
+    print(f"run folder {shown_path(summary['run_dir'])} (summary.json, manifest.json, tables, figures); "
           f"wall time {summary['wall_time_s']:.1f} s")
     return 0
 
@@ -353,22 +381,28 @@ def _batch(args) -> int:
             arg("paths", nargs="+", metavar="RUN_DIR_OR_FILE",
                 help="run folders (summary.json), summary.json files, CODAS adcpcal.out/btcaluv.out"),
             arg("--out", required=True, help="output folder"),
-            arg("--yearbase", type=int, default=None,
-                help="year base of the CODAS files' decimal days (default: none, their times are then "
-                     "unknown)"),
+            arg("--yearbase", type=int, nargs="+", default=None, metavar="YEAR",
+                help="year base of the CODAS files' decimal days, the year of the cruise's first day: one "
+                     "for all, or one per CODAS file outside a run folder, in order (needed for those)"),
             arg("--alpha", type=float, default=0.01,
                 help="false-alarm rate of the jump test, per test (default 0.01)"))
 def _history(args) -> int:
     from adcpkit.report.history import write_history
-    from adcpkit.stages.history import calibration_history
+    from adcpkit.stages.history import YearbaseError, calibration_history
 
     for path in args.paths:
         if not Path(path).exists():
             raise UsageError(f"{path}: no such run folder or file")
-    hist = calibration_history(args.paths, yearbase=args.yearbase, alpha=args.alpha)
+    if not 0 < args.alpha < 1:
+        raise UsageError(f"--alpha must be between 0 and 1; found {args.alpha:g}")
+    try:
+        hist = calibration_history(args.paths, yearbase=args.yearbase, alpha=args.alpha)
+    except YearbaseError as err:  # the library names the keyword; name the flag
+        raise UsageError(str(err).replace("(yearbase=YYYY; adcpkit history --yearbase YYYY)",
+                                          "with --yearbase YYYY")) from None
     print(hist.summary())
     for p in write_history(hist, args.out):
-        print(p)
+        print(shown_path(p))
     return 0
 
 
@@ -412,6 +446,7 @@ def _average(args) -> int:
                        progress=False if args.no_progress else None, cruise_id=args.cruise_id,
                        stream_seconds=args.stream_seconds, log_workers=args.log_workers,
                        workers=args.workers, scheduler=args.scheduler, n_chunks=args.n_chunks)
+    _check_averaged(ds, args.paths)
     path = save_cruise(ds, out, overwrite=args.overwrite)
     print(f"{ds.sizes['time']} ensembles of {args.ensemble_seconds:g} s from {ds.attrs['n_pings_used']} "
           f"pings ({ds.attrs['n_duplicate_pings']} duplicated, {ds.attrs['n_damaged_pings']} damaged "
@@ -420,9 +455,33 @@ def _average(args) -> int:
     return 0
 
 
+def _check_averaged(ds, paths) -> None:
+    """Refuse to write averaged ensembles that are no cruise for the chain: without positions
+    (ENR pings without their NMEA logs) or failing :func:`adcpkit.check_cruise`; nothing is
+    written, the exit status is 2."""
+    import numpy as np
+
+    from adcpkit.core.schema import check_cruise
+    from adcpkit.exceptions import CruiseFormatError
+    from adcpkit.io.sniff import file_kind
+
+    logs = [p for p in paths if file_kind(p) in ("nmea", "gzip", "text")]
+    if ds.attrs.get("position_source") == "none" or not np.isfinite(ds["lon"].values).any():
+        given = (f"the logs given ({', '.join(Path(p).name for p in logs)}) hold no GGA fixes"
+                 if logs else "no NMEA log was given")
+        raise UsageError(f"the averaged ensembles have no positions: {given} and the PD0 files have no "
+                         "navigation block; give the ENR files with their .N1R (fixes) and .N2R (headings) "
+                         "logs; nothing was written")
+    try:
+        check_cruise(ds)
+    except CruiseFormatError as err:
+        raise UsageError(f"the averaged ensembles are not a valid cruise ({_one_line(err)}); nothing was "
+                         "written") from None
+
+
 @subcommand("simulate", "simulate a cruise and write <name>.nc and <name>_truth.nc",
             arg("--preset", default="p10", choices=("p10", "modern"), help="simulator preset (default p10)"),
-            arg("--seed", type=int, default=0, help="random seed (default 0)"),
+            arg("--seed", type=non_negative_int, default=0, help="random seed, a whole number >= 0 (default 0)"),
             arg("--out", default=".", help="output folder (default: the current folder)"),
             arg("--name", default=None, help="file stem (default: <preset>_seed<seed>)"),
             arg("--cruise-id", default=None, help="cruise_id attribute (default: <preset>sim_seed<seed>; "
@@ -444,7 +503,7 @@ def _simulate(args) -> int:
         path = str(err).split(" exists", 1)[0]
         raise UsageError(f"{path} exists; give --overwrite to replace it") from None
     for p in paths:
-        print(p)
+        print(shown_path(p))
     return 0
 
 
@@ -548,8 +607,9 @@ def main(argv: list[str] | None = None) -> int:
         warnings.showwarning = _show_warning(args.command)
         try:
             return args.func(args)
-        except KeyboardInterrupt:
-            print(f"{prefix}: interrupted", file=sys.stderr)
+        except KeyboardInterrupt as err:  # the runner's RunInterrupted says where, and what to do
+            detail = _one_line(err) if str(err).strip() else ""
+            print(f"{prefix}: interrupted" + (f" {detail}" if detail else ""), file=sys.stderr)
             return 130
         except (AdcpkitError, UsageError, ValueError, OSError, RuntimeError) as err:
             if os.environ.get("ADCPKIT_TRACEBACK"):
