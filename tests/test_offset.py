@@ -64,7 +64,8 @@ def test_recovers_the_offset_within_3_se(offset_sim, joint_fit):
     assert r.starboard_se_m <= 2.0 and r.forward_se_m <= 2.0
     assert abs(r.starboard_m - truth.attrs["transducer_offset_starboard_m"]) < 3 * r.starboard_se_m
     assert abs(r.forward_m - truth.attrs["transducer_offset_forward_m"]) < 3 * r.forward_se_m
-    assert r.strength in ("strong", "probably worth using")
+    assert r.strength == "significant" and r.significant and r.p_value < 1e-6
+    assert abs(r.z_forward) > 10
     # the joint fit also gives the water-track calibration: A and phi close to the truth
     assert r.amplitude == pytest.approx(truth.attrs["amplitude"], abs=0.005)
     assert r.phase_deg == pytest.approx(truth.attrs["phase_deg"], abs=0.2)
@@ -205,6 +206,49 @@ def test_stage_apply_transducer_offset(tmp_path):
     assert run.load_json("transducer_offset")["source"] == "given"
     with pytest.raises(ValueError, match="estimate"):
         workbench.stage_apply_transducer_offset(tmp_path, "guess")
+
+
+def test_offset_significance_is_the_joint_wald_test():
+    """χ² = r·C⁻¹·r on 2 dof, p = exp(−χ²/2): checked against the two-variable formula with
+    correlation, and the issue's case (1.5 ± 1.6, 2.6 ± 1.4 m) is not significant."""
+    from adcpkit.stages.offset import offset_significance
+
+    chi2, p = offset_significance(1.5, 2.6, 1.6, 1.4, 0.0)
+    assert chi2 == pytest.approx((1.5 / 1.6) ** 2 + (2.6 / 1.4) ** 2) and p == pytest.approx(np.exp(-chi2 / 2))
+    assert p > 0.05
+    rho = 0.6
+    z1, z2 = 1.5 / 1.6, 2.6 / 1.4
+    chi2, _ = offset_significance(1.5, 2.6, 1.6, 1.4, rho)
+    assert chi2 == pytest.approx((z1 ** 2 - 2 * rho * z1 * z2 + z2 ** 2) / (1 - rho ** 2))
+    assert np.isnan(offset_significance(np.nan, 1.0, 1.0, 1.0, 0.0)[0])
+    assert np.isnan(offset_significance(1.0, 1.0, 0.0, 1.0, 0.0)[1])
+
+
+def test_no_offset_is_not_significant_and_stays_out(short_sim):
+    """A cruise simulated without an offset (the modern preset's default, lever arm 0; 1 day):
+    the estimate is a number with SEs but "not significant"; calibrate(transducer_offset=
+    "estimate") does not apply it, and its acquisition numbers hold no offset.
+
+    The joint test's false-alarm rate is alpha = 0.01 if the SEs are honest (conservative SEs
+    make it lower; ``benchmarks/mc_offset_significance.py`` measures it), so this seed fails
+    by chance with probability about 0.01.
+    """
+    ds, _ = adcpkit.simulate.cruise("modern", seed=5, duration_days=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        hc = heading_correction(ds)
+        r = transducer_offset(ds, heading_correction=hc)
+        res = adcpkit.calibrate(ds, transducer_offset="estimate")
+    assert r.usable and r.strength == "not significant" and not r.significant and r.p_value >= r.alpha
+    assert "not significant (no offset needed)" in r.summary()
+    assert r.scalars()["significant"] is False and r.to_xarray().attrs["significant"] == 0
+    rec = res.transducer_offset
+    assert rec["applied"] is False and rec["strength"] == "not significant"
+    assert any("not applied: not significant" in n for n in res.notes)
+    from adcpkit.stages.history import summary_from_result
+
+    acq = summary_from_result(res, ds)["acquisition"]
+    assert "xducer_dx" not in acq and "keep the current setting" in acq["text"]
 
 
 def test_calibrate_does_not_apply_a_weak_estimate():

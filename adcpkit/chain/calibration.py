@@ -173,7 +173,8 @@ class CalibrationResult:
             o = self.transducer_offset
             se = (f" +/- {o['starboard_se_m']:.2f}" if "starboard_se_m" in o else "",
                   f" +/- {o['forward_se_m']:.2f}" if "forward_se_m" in o else "")
-            verb = "applied" if o.get("applied", True) else "NOT applied (weak signal)"
+            verb = ("applied" if o.get("applied", True) else "NOT applied (not significant)"
+                    if o.get("strength") == "not significant" else "NOT applied (weak signal)")
             lines.append(f"  transducer offset {verb} ({o['source']}): starboard {o['starboard_m']:.2f}{se[0]} m, "
                          f"forward {o['forward_m']:.2f}{se[1]} m")
         c = self.bt_clock_offset
@@ -256,9 +257,9 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, bt_clock_offset="wa
         water-track fits (:func:`adcpkit.stages.offset.apply_transducer_offset`): ``(starboard_m,
         forward_m)`` in metres, or ``"estimate"`` to estimate it first with
         :func:`adcpkit.stages.offset.transducer_offset` (heading-corrected; a dict gives that
-        function's options and means "estimate"). A "weak" estimate (NaN without turns, or an
-        SE above 3 m) is not applied (a note says so; ``applied`` in the record). Default None:
-        fixes used as they are.
+        function's options and means "estimate"). An estimate that is "not significant" (the
+        joint test of no offset) or "weak" (NaN, too few turns) is not applied (a note says so;
+        ``applied`` in the record). Default None: fixes used as they are.
     bt_clock_offset : "watertrack", float or None, keyword-only
         GPS clock offset for the bottom track (``fix_time_offset_s`` of
         :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`, s, "fix − PC"; pitfall 5).
@@ -326,7 +327,8 @@ def calibrate(cruise: xr.Dataset, *, transducer_offset=None, bt_clock_offset="wa
 
 def _apply_offset(cruise: xr.Dataset, spec, hc, notes: list):
     """The cruise with its fixes moved to the transducer, and the record of what was applied
-    (an estimate on the cruise with the heading correction `hc`; a weak one is not applied)."""
+    (an estimate on the cruise with the heading correction `hc`; one that is not significant, or
+    weak, is not applied)."""
     from adcpkit.stages import offset
 
     def estimate(options):
@@ -334,6 +336,11 @@ def _apply_offset(cruise: xr.Dataset, spec, hc, notes: list):
 
     move, record = transducer_offset_step(spec, estimate)
     if move is None:
+        if record.get("strength") == "not significant":
+            add_note(notes, f"transducer offset not applied: not significant (joint test of no offset, p = "
+                            f"{record['p_value']:.2g}); an offset that is known can be given as (starboard_m, "
+                            "forward_m)")
+            return cruise, record
         se = max(record["starboard_se_m"], record["forward_se_m"])
         add_note(notes, f"transducer offset not applied: weak signal ({record['n_turns']} turns"
                         + (f", SE {se:.1f} m" if np.isfinite(se) else "") + "); give it as (starboard_m, forward_m)")

@@ -91,8 +91,8 @@ def transducer_offset_step(spec, estimate):
     Returns
     -------
     offset : (float, float) or None
-        Starboard and forward offset to apply, m; None when the estimate is "weak" (NaN
-        without turns, or an SE above 3 m) and is not applied.
+        Starboard and forward offset to apply, m; None when the estimate is "not significant"
+        (the joint test of no offset) or "weak" (NaN, too few turns) and is not applied.
     record : dict
         What was decided: ``source`` ("given" or "estimated"), ``starboard_m``, ``forward_m``,
         and for an estimate its numbers (:meth:`TransducerOffset.scalars`) and ``applied``.
@@ -103,7 +103,7 @@ def transducer_offset_step(spec, estimate):
                              f"options; found {spec!r}")
         est = estimate(spec if isinstance(spec, dict) else {})
         record = {"source": "estimated", **est.scalars()}
-        record["applied"] = bool(est.usable and est.strength != "weak")
+        record["applied"] = bool(est.usable and est.strength not in ("weak", "not significant"))
         return ((est.starboard_m, est.forward_m) if record["applied"] else None), record
     try:
         dx, dy = (float(v) for v in spec)

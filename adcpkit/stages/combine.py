@@ -21,7 +21,9 @@ so: ``left_out`` names each estimate and why, ``summary()`` prints it, and a
 caller reports the notes itself). When no estimate has a usable SE the combination raises
 :class:`~adcpkit.exceptions.InsufficientDataError` naming them, rather than give an SE.
 
-Entry points: :func:`combine_phases`, :func:`combine_amplitudes`, :func:`acquisition_settings`.
+Entry points: :func:`combine_phases`, :func:`combine_amplitudes`, :func:`acquisition_settings`
+and :func:`acquisition_with_offset` (the numbers for the acquisition system: only a significant
+transducer offset enters them).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from scipy import stats
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 
 __all__ = ["PhaseEstimate", "PhaseCombination", "combine_phases", "AmplitudeCombination",
-           "combine_amplitudes", "acquisition_settings", "EXACT_TOLERANCE_DEG",
+           "combine_amplitudes", "acquisition_settings", "acquisition_with_offset", "EXACT_TOLERANCE_DEG",
            "inconsistency_note"]
 
 #: Largest disagreement between zero-SE (exact) estimates still called consistent, degrees
@@ -376,6 +378,78 @@ def acquisition_settings(phase_deg: float, amplitude: float, *, transducer_angle
     text = (f"transducer angle {transducer_angle_deg:.2f} {sign} {abs(phase_deg):.2f} = {new_angle:.2f} deg; "
             f"scale {scale:.4f} x {amplitude:.4f} = {new_scale:.4f}")
     return {"transducer_angle_deg": new_angle, "scale": new_scale, "text": text}
+
+
+_OFFSET_PARTS = ("transducer offset", "residual transducer offset")
+
+
+def _p_text(p) -> str:
+    if not isinstance(p, (int, float)) or not np.isfinite(p):
+        return "p = nan"
+    return "p < 0.001" if p < 0.001 else f"p = {p:.2g}"
+
+
+def _offset_numbers(o: dict, *, se: bool = True) -> str:
+    def one(name, key):
+        v, s = o.get(f"{key}_m"), o.get(f"{key}_se_m")
+        text = f"{name} {float(v):.1f}"
+        if se and isinstance(s, (int, float)) and np.isfinite(s):
+            text += f" +/- {float(s):.1f}"
+        return text + " m"
+    return f"{one('starboard', 'starboard')}, {one('forward', 'forward')}"
+
+
+def acquisition_with_offset(acquisition: dict, estimate: dict | None = None,
+                            applied: dict | None = None) -> dict:
+    """The acquisition numbers with the transducer offset (the ``xducer_dx``/``xducer_dy`` of
+    UHDAS, m): only an offset that was applied to the fixes or is significant enters them.
+
+    Parameters
+    ----------
+    acquisition : dict
+        From :func:`acquisition_settings` (its ``text`` loses any earlier offset part).
+    estimate : dict, optional
+        :meth:`adcpkit.stages.offset.TransducerOffset.scalars` of the estimate (``strength``
+        "significant", "not significant" or "weak", ``p_value``, the offsets and SEs in m);
+        with `applied`, the residual offset after it.
+    applied : dict, optional
+        The offset applied to the fixes before the calibration (``source`` "given" or
+        "estimated", ``starboard_m``, ``forward_m``, ``applied``); not applied when
+        ``applied`` is False.
+
+    Returns
+    -------
+    dict
+        A new `acquisition`: ``xducer_dx``, ``xducer_dy`` (m) = the applied offset, else a
+        significant estimate, else absent (keep the current setting); ``text`` says which,
+        and why an estimate is left out (not significant, with its p-value, or too few turns).
+    """
+    acq = {k: v for k, v in acquisition.items() if k not in ("xducer_dx", "xducer_dy")}
+    parts = [t for t in str(acquisition.get("text", "")).split("; ") if t and not t.startswith(_OFFSET_PARTS)]
+    applied = applied if isinstance(applied, dict) and applied.get("applied", True) else None
+    strength = estimate.get("strength") if isinstance(estimate, dict) else None
+    if applied is not None:
+        acq.update(xducer_dx=float(applied["starboard_m"]), xducer_dy=float(applied["forward_m"]))
+        text = (f"transducer offset from the GPS antenna ({applied.get('source', 'given')}, applied): "
+                f"{_offset_numbers(applied, se=False)}")
+        if strength == "significant":
+            text += (f"; residual transducer offset after the applied one: {_offset_numbers(estimate)} "
+                     f"(significant, {_p_text(estimate.get('p_value'))}): check the applied offset")
+        elif strength == "not significant":
+            text += f" (the residual after it is not significant, {_p_text(estimate.get('p_value'))})"
+        parts.append(text)
+    elif strength == "significant":
+        acq.update(xducer_dx=float(estimate["starboard_m"]), xducer_dy=float(estimate["forward_m"]))
+        parts.append(f"transducer offset from the GPS antenna: {_offset_numbers(estimate)} "
+                     f"(significant, {_p_text(estimate.get('p_value'))})")
+    elif strength == "not significant":
+        parts.append(f"transducer offset: keep the current setting (the estimate is not significant, "
+                     f"{_p_text(estimate.get('p_value'))})")
+    elif strength == "weak":
+        parts.append(f"transducer offset: keep the current setting (too few turns to estimate it: "
+                     f"{estimate.get('n_turns', 0)})")
+    acq["text"] = "; ".join(parts)
+    return acq
 
 
 def inconsistency_note(combination: PhaseCombination) -> str:

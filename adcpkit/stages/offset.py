@@ -42,15 +42,29 @@ weights, ``ndiff + 2`` lags): differencing makes the residuals MA(ndiff) even fo
 ``benchmarks/mc_offset.py`` is the Monte Carlo behind the default (bias, scatter and z-scores
 of both methods and of ``ndiff`` 1 and 2).
 
-Signal and strength
--------------------
+Signal, significance and strength
+---------------------------------
 ``signal`` is the CODAS number ``Σ|D(g)|²·median(T)²`` (dimensionless; it grows with the number
 and size of heading changes). CODAS's thresholds (< 1000 weak, > 4000 strong) belong to its
-own time grid and are not reused. ``strength`` here is judged on the result: "weak" when fewer
-than ``min_turns`` turns are in the data used (then the offsets are NaN, not a number) or when
-the larger SE exceeds 3 m; "probably worth using" for SE in (1, 3] m; "strong" for SE ≤ 1 m.
+own time grid and are not reused, and neither is a judgement on the SE alone: an offset of
+1.5 ± 1.6 m is not evidence of an offset, however small its SE. The estimate is judged by its
+significance: each component's ``z = offset/SE``, and the joint Wald test of "no offset",
+``χ² = r·C⁻¹·r`` (r the two offsets, C their HAC covariance). The information on r comes
+from the turns alone (the lever regressor is zero on a straight course), so C is estimated
+from about ``n_turns`` independent pieces, and with a handful of turns χ² has a much heavier
+tail than χ²₂ (a 1-day cruise with 3-8 turns and no offset gave 12 % "significant" at
+alpha = 0.01 against χ²₂). The test therefore takes Hotelling's small-sample form with
+``m = n_turns``: ``F = χ²·(m − 1)/(2m)`` on (2, m − 1) degrees of freedom, the p-value
+``F.sf``; it tends to χ²₂ (``p = exp(−χ²/2)``) with many turns. ``strength`` is
+
+- "significant": the joint test rejects "no offset" at ``alpha`` (default 0.01);
+- "not significant": it does not; the numbers are kept in the result but belong to no
+  acquisition setting (:func:`adcpkit.stages.combine.acquisition_with_offset`);
+- "weak": fewer than ``min_turns`` turns in the data used; the offsets are NaN, not a number.
+
 A turn is a run of consecutive used ensembles whose heading changes by more than 5° each and
-by more than ``turn_min_deg`` in all.
+by more than ``turn_min_deg`` in all. ``benchmarks/mc_offset_significance.py`` measures the
+test's false-alarm rate on cruises without an offset and its power with one.
 
 Limits: the offset is horizontal and constant; heave, pitch and roll lever effects are not
 modelled. Without an attitude stream the heading at the ensemble ends is interpolated between
@@ -74,10 +88,62 @@ from adcpkit.core.timeutil import ns_from_time
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 
 __all__ = ["TransducerOffset", "transducer_offset", "apply_transducer_offset", "heading_at",
-           "STRENGTH_SE_M"]
+           "OFFSET_ALPHA", "STRENGTHS", "offset_significance"]
 
-#: SE limits (m) of the strength classes: ≤ 1 "strong", ≤ 3 "probably worth using", else "weak".
-STRENGTH_SE_M = (1.0, 3.0)
+#: Default significance of the joint test of "no offset" (module docstring).
+OFFSET_ALPHA = 0.01
+#: The strength classes of an estimate (module docstring).
+STRENGTHS = ("significant", "not significant", "weak")
+
+
+def offset_significance(starboard_m: float, forward_m: float, starboard_se_m: float,
+                        forward_se_m: float, correlation: float, n_turns: int | None = None) -> tuple[float, float]:
+    """The joint Wald test of "no offset": ``(χ², p)``.
+
+    Parameters
+    ----------
+    starboard_m, forward_m : float
+        The offsets, m.
+    starboard_se_m, forward_se_m : float
+        Their standard errors, m.
+    correlation : float
+        The correlation of the two estimates (NaN taken as 0).
+    n_turns : int, optional
+        Turns the estimate rests on: the covariance is known from about that many independent
+        pieces, and the p-value is Hotelling's ``F.sf(χ²·(m − 1)/(2m), 2, m − 1)`` with
+        ``m = n_turns`` (module docstring); None: χ²₂, ``exp(−χ²/2)`` (the limit of many turns).
+
+    Returns
+    -------
+    chi2 : float
+        ``r·C⁻¹·r`` (dimensionless); NaN when an input is not finite or an SE is not positive.
+    p_value : float
+        The probability of a χ² at least as large without an offset; NaN with fewer than 2
+        turns.
+
+    Examples
+    --------
+    >>> chi2, p = offset_significance(1.5, 2.6, 1.6, 1.4, 0.0)
+    >>> round(chi2, 2), round(p, 3)
+    (4.33, 0.115)
+    >>> round(offset_significance(1.5, 2.6, 1.6, 1.4, 0.0, n_turns=5)[1], 3)
+    0.287
+    """
+    r = np.array([starboard_m, forward_m], float)
+    se = np.array([starboard_se_m, forward_se_m], float)
+    rho = float(correlation) if np.isfinite(correlation) else 0.0
+    if not (np.isfinite(r).all() and np.isfinite(se).all() and (se > 0).all() and abs(rho) < 1):
+        return float("nan"), float("nan")
+    cov = np.array([[se[0] ** 2, rho * se[0] * se[1]], [rho * se[0] * se[1], se[1] ** 2]])
+    chi2 = float(r @ np.linalg.solve(cov, r))
+    if n_turns is None:
+        return chi2, float(np.exp(-0.5 * chi2))
+    m = int(n_turns)
+    if m < 2:
+        return chi2, float("nan")
+    from scipy import stats
+
+    return chi2, float(stats.f.sf(chi2 * (m - 1) / (2.0 * m), 2, m - 1))
 
 
 def _dh_values(cruise: xr.Dataset, heading_correction) -> np.ndarray:
@@ -197,14 +263,19 @@ class TransducerOffset:
         (``method="joint"``; 1 and 0 for ``"codas"``).
     signal : float
         CODAS ``Σ|D(g)|²·median(T)²`` (dimensionless).
-    strength : {"strong", "probably worth using", "weak"}
-        Module docstring.
+    strength : {"significant", "not significant", "weak"}
+        By the joint test of "no offset" (module docstring).
     n_turns : int
         Turns in the data used.
     n_used, n_total : int
         Differenced samples in the fit, and ensembles (after averaging).
     method : str
         "joint" or "codas".
+    chi2, p_value : float
+        The joint Wald test of "no offset" and its small-sample p-value for ``n_turns`` turns
+        (:func:`offset_significance`); NaN when weak.
+    alpha : float
+        Its significance level.
     thresholds : dict
         Every option used.
     residuals : xarray.Dataset
@@ -224,6 +295,9 @@ class TransducerOffset:
     n_used: int
     n_total: int
     method: str
+    chi2: float = float("nan")
+    p_value: float = float("nan")
+    alpha: float = OFFSET_ALPHA
     thresholds: dict = field(default_factory=dict)
     residuals: xr.Dataset | None = field(default=None, repr=False)
 
@@ -232,6 +306,21 @@ class TransducerOffset:
         """True when the offsets are numbers (not a weak-signal NaN)."""
         return bool(np.isfinite(self.starboard_m) and np.isfinite(self.forward_m))
 
+    @property
+    def significant(self) -> bool:
+        """True when the joint test rejects "no offset" (strength "significant")."""
+        return self.strength == "significant"
+
+    @property
+    def z_starboard(self) -> float:
+        """Starboard offset in units of its SE."""
+        return float(self.starboard_m / self.starboard_se_m) if self.starboard_se_m > 0 else float("nan")
+
+    @property
+    def z_forward(self) -> float:
+        """Forward offset in units of its SE."""
+        return float(self.forward_m / self.forward_se_m) if self.forward_se_m > 0 else float("nan")
+
     def summary(self) -> str:
         """Text summary (the CODAS ``guess_xducerxy.out`` numbers plus SEs and strength)."""
         lines = [
@@ -239,7 +328,9 @@ class TransducerOffset:
             f"reference bins {self.thresholds.get('reference_bins')}, ndiff {self.thresholds.get('ndiff')})",
             f"  starboard dx = {self.starboard_m:8.2f} +/- {self.starboard_se_m:.2f} m",
             f"  forward   dy = {self.forward_m:8.2f} +/- {self.forward_se_m:.2f} m   (corr {self.correlation:+.2f})",
-            f"  signal = {self.signal:.1f} ({self.strength}); {self.n_turns} turns; "
+            f"  joint test of no offset: chi2 = {self.chi2:.2f}, p = {self.p_value:.3g} ({self.n_turns} turns): "
+            f"{self.strength}" + ("" if self.strength != "not significant" else " (no offset needed)"),
+            f"  signal = {self.signal:.1f}; {self.n_turns} turns; "
             f"{self.n_used} differenced samples of {self.n_total} ensembles",
         ]
         if self.method == "joint":
@@ -253,14 +344,16 @@ class TransducerOffset:
         return {"starboard_m": self.starboard_m, "forward_m": self.forward_m,
                 "starboard_se_m": self.starboard_se_m, "forward_se_m": self.forward_se_m,
                 "correlation": self.correlation, "signal": self.signal, "strength": self.strength,
-                "n_turns": self.n_turns, "n_used": self.n_used, "n_total": self.n_total,
+                "chi2": self.chi2, "p_value": self.p_value, "alpha": self.alpha,
+                "significant": self.significant, "n_turns": self.n_turns, "n_used": self.n_used, "n_total": self.n_total,
                 "method": self.method, "amplitude_joint": self.amplitude,
                 "phase_deg_joint": self.phase_deg}
 
     def to_xarray(self) -> xr.Dataset:
         """Residuals as variables, the estimates and options in attrs (CF)."""
         ds = self.residuals.copy() if self.residuals is not None else xr.Dataset()
-        attrs = {k: (v if not isinstance(v, (tuple, list)) else str(v)) for k, v in self.scalars().items()}
+        attrs = {k: (int(v) if isinstance(v, bool) else v if not isinstance(v, (tuple, list)) else str(v))
+                 for k, v in self.scalars().items()}
         attrs.update({f"option_{k}": (v if isinstance(v, (int, float, str)) else str(v))
                       for k, v in self.thresholds.items()})
         ds.attrs = {"title": "transducer offset relative to the GPS antenna (adcpkit.stages.offset)",
@@ -319,6 +412,7 @@ def transducer_offset(
     huber_k: float = 2.0,
     min_turns: int = 2,
     turn_min_deg: float = 30.0,
+    alpha: float = OFFSET_ALPHA,
 ) -> TransducerOffset:
     """Estimate the transducer position relative to the GPS antenna from the turns (§7).
 
@@ -353,6 +447,9 @@ def transducer_offset(
         Fewer turns than this gives NaN offsets and strength "weak" (default 2).
     turn_min_deg : float, keyword-only
         Heading change that counts as a turn, degrees (default 30).
+    alpha : float, keyword-only
+        Significance of the joint test of "no offset" that makes the strength "significant"
+        (default 0.01; module docstring).
 
     Returns
     -------
@@ -427,7 +524,7 @@ def transducer_offset(
                       f"data used, need {min_turns}); returning NaN", CalibrationQualityWarning, stacklevel=2)
         nan = float("nan")
         return TransducerOffset(nan, nan, nan, nan, nan, nan, nan, signal, "weak", n_turns, 0, int(T.size),
-                                method, thresholds, None)
+                                method, alpha=float(alpha), thresholds=thresholds)
     w = np.ones(yu.shape[0])
     A2 = Xu.reshape(-1, p)
     reweight = robust and method == "joint"
@@ -456,9 +553,8 @@ def transducer_offset(
         amp, ph = float(abs(zc)), float(np.rad2deg(np.angle(zc)))
     else:
         amp, ph = 1.0, 0.0
-    worst = float(max(se[ix], se[iy]))
-    strength = ("strong" if worst <= STRENGTH_SE_M[0] else
-                "probably worth using" if worst <= STRENGTH_SE_M[1] else "weak")
+    chi2, p_value = offset_significance(beta[ix], beta[iy], se[ix], se[iy], corr, n_turns)
+    strength = "significant" if p_value < alpha else "not significant"
     times = t_end[ndiff:][okd]
     res = xr.Dataset(
         {"residual_u": ("sample", e[:, 0], {"units": "m s-1", "long_name": "eastward residual of the differenced fit"}),
@@ -471,4 +567,4 @@ def transducer_offset(
         starboard_m=float(beta[ix]), forward_m=float(beta[iy]), starboard_se_m=float(se[ix]),
         forward_se_m=float(se[iy]), correlation=corr, amplitude=amp, phase_deg=ph, signal=signal,
         strength=strength, n_turns=n_turns, n_used=int(yu.shape[0]), n_total=int(T.size), method=method,
-        thresholds=thresholds, residuals=res)
+        chi2=chi2, p_value=p_value, alpha=float(alpha), thresholds=thresholds, residuals=res)

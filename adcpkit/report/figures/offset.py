@@ -37,12 +37,16 @@ def transducer_offset_figure(offset, *, fig=None) -> matplotlib.figure.Figure:
         for a in (ax, ax_z):
             a.plot([offset.starboard_m], [offset.forward_m], "o", color=EDITED_COLOR, ms=4,
                    label=lab if a is ax else None)
+        if not offset.significant:  # where "no offset" sits against the ellipses
+            ax_z.plot([0], [0], marker="^", color="k", ls="none", label="no offset")
         for k, ls in ((1, "-"), (2, "--")):
             e = vecs @ (k * np.sqrt(np.maximum(vals, 0))[:, None] * circle)
             ax_z.plot(offset.starboard_m + e[0], offset.forward_m + e[1], ls=ls, lw=0.8, color=EDITED_COLOR,
                       label=f"{k} SE")
         span = max(abs(offset.starboard_m), abs(offset.forward_m)) * 1.2 + 5
         zs = 3 * max(sx, sy)
+        if not offset.significant:  # the zoom shows the origin too
+            zs = max(zs, 1.15 * max(abs(offset.starboard_m), abs(offset.forward_m)))
         ax_z.set_xlim(offset.starboard_m - zs, offset.starboard_m + zs)
         ax_z.set_ylim(offset.forward_m - zs, offset.forward_m + zs)
         ax_z.legend(fontsize=FONT["legend"], loc="upper right", framealpha=0.8)
@@ -58,7 +62,11 @@ def transducer_offset_figure(offset, *, fig=None) -> matplotlib.figure.Figure:
         style_axes(a)
     ax.set_ylabel("forward [m]", fontsize=FONT["label"])
     ax.legend(fontsize=FONT["legend"], loc="upper left", framealpha=0.8)
-    ax.set_title(f"{offset.method} fit: {offset.n_turns} turns, {offset.strength}", fontsize=FONT["title"],
+    test = ""
+    if offset.usable and np.isfinite(offset.p_value):
+        p = "p < 0.001" if offset.p_value < 0.001 else f"p = {offset.p_value:.2g}"
+        test = f"\n(joint test of no offset: {p})"
+    ax.set_title(f"{offset.method} fit, {offset.n_turns} turns: {offset.strength}{test}", fontsize=FONT["title"],
                  loc="left", pad=3)
     ax_z.set_title("zoom on the estimate", fontsize=FONT["title"], loc="left", pad=3)
     return fig
