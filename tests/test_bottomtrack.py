@@ -417,7 +417,7 @@ def test_table3_renderings(p10):
     for col in ("segment", "start dday", "n ensembles", "ensemble length", "amplitude",
                 "phase (deg)", "SE amplitude", "SE phase (deg)", "SE amplitude (white)",
                 "SE phase (white, deg)", "residual (m)", "heading correction",
-                "amplitude (unrotated)", "phase (unrotated, deg)"):
+                "amplitude (gyro only)", "phase (gyro only, deg)"):
         assert col in t3.columns
     md = table3_markdown(res, attitude_label="Ashtech")
     rows = md.strip().split("\n")

@@ -58,7 +58,7 @@ def test_tables(result):
     assert list(t3["segment"]) == [1, 2, 3, 3, 4, 4]
     assert list(t3["heading correction"])[:3] == ["model", "model", "mix"]
     t4 = result.table4()
-    assert list(t4.index) == ["all points", "no attitude gaps", "all, no rotation"]
+    assert list(t4.index) == ["all points", "no attitude gaps", "all, no heading correction (gyro only)"]
     assert (t4["n"] <= t4["N"]).all()
 
 

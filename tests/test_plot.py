@@ -143,12 +143,18 @@ def test_bottomtrack_residuals_data_and_labels(p10):
                 np.allclose(s, (a.start_dday, a.end_dday)) for s in _span_x(top))
         assert f"segment {number}" in top.get_title()
     assert "[m]" in fig.axes[0].get_ylabel() and "heading-corrected" in fig.axes[0].get_ylabel()
-    assert "unrotated" in fig.axes[1].get_ylabel()
-    # rotated and unrotated rows share the y scale
+    assert "no heading correction\n(gyro only)" in fig.axes[1].get_ylabel()
+    assert not any("unrotated" in ax.get_ylabel() for ax in fig.axes)
+    # both rows share the y scale, fitted to the residuals: 5 % below, 22 % above for the rms
+    # text (not +200 m for residuals under 130 m)
     assert fig.axes[0].get_ylim() == fig.axes[1].get_ylim()
+    ys = np.concatenate([np.asarray(ln.get_ydata(), float) for ax in fig.axes for ln in ax.lines])
+    lo, hi = np.nanmin(ys), np.nanmax(ys)
+    assert_allclose(fig.axes[0].get_ylim(), (lo - 0.05 * (hi - lo), hi + 0.22 * (hi - lo)))
     texts = [t.get_text() for t in fig.texts]
     assert any("days since 1993-01-01" in t for t in texts)
-    assert any("unrotated: the same fits on the cruise without heading correction" in t for t in texts)
+    assert any("no heading correction (gyro only): the same fits on the cruise with the gyro heading" in t
+               for t in texts)
     assert fig.legends, "no figure legend"
     # regular UTC ticks: whole 10 minutes of the clock, the same on the top and bottom axes
     fig.canvas.draw()
@@ -190,7 +196,16 @@ def test_fit_residuals_into_given_axes(p10):
 # water track
 # --------------------------------------------------------------------------------------------
 
+def _hlines(ax, label):
+    return [ln.get_ydata()[0] for ln in ax.lines if ln.get_label() == label]
+
+
 def test_watertrack_points_data(p10):
+    """Points, window limits, median and mean drawn from the result; the numbers in each
+    panel's title; one legend for the figure (not one per panel); the y axis fits the points
+    (no grey band over the whole panel); plain words for the gyro-only phase mean."""
+    from adcpkit.report.figures.watertrack import GYRO_SWING_NOTE, WINDOW_LABEL
+
     _, r = p10
     wt, wtu = r.watertrack, r.watertrack_unrotated
     fig = figures.watertrack_points_figure(wt, unrotated=wtu, selection=None)
@@ -198,25 +213,39 @@ def test_watertrack_points_data(p10):
     for (ax_a, ax_p), res in ((fig.axes[:2], wt), (fig.axes[2:], wtu)):
         ev = res.events
         keep = ev["edited"].values
-        for ax, var, clip, mean in ((ax_a, "amp", res.clip_amp, res.amplitude),
-                                    (ax_p, "ph", res.clip_ph, res.phase_deg)):
+        for ax, var, clip, mean, se, fmt in ((ax_a, "amp", res.clip_amp, res.amplitude, res.amplitude_se, ".4f"),
+                                             (ax_p, "ph", res.clip_ph, res.phase_deg, res.phase_se_deg, ".3f")):
             (edited,) = _lines(ax, f"edited (n = {res.n_used})")
             assert_allclose(edited.get_xdata(), ev["t"].values[keep])
             assert_allclose(edited.get_ydata(), ev[var].values[keep])
             (all_,) = [ln for ln in ax.lines if ln.get_label().startswith("all points")]
-            assert all_.get_ydata().size == np.isfinite(ev[var].values).sum()
+            y = ev[var].values[np.isfinite(ev[var].values)]
+            assert all_.get_ydata().size == y.size
             assert all_.get_markerfacecolor() == "none"  # open symbols
-            med = np.median(ev[var].values[np.isfinite(ev[var].values)])
-            (y0, y1), = _span_y(ax)
-            assert_allclose((y0, y1), (med - clip, med + clip))
-            (mean_line,) = [ln for ln in ax.lines if ln.get_label().startswith("edited mean")]
-            assert_allclose(mean_line.get_ydata(), [mean, mean])
-            assert len(_legend_texts(ax)) >= 4
+            med = np.median(y)
+            assert_allclose(sorted(_hlines(ax, WINDOW_LABEL)), (med - clip, med + clip))
+            assert_allclose(_hlines(ax, "median"), [med])
+            assert_allclose(_hlines(ax, "edited mean"), [mean])
+            assert not ax.patches  # no band over the panel
+            lo, hi = ax.get_ylim()  # the view holds every point and at most 1.5 x their range
+            assert lo < y.min() and hi > y.max() and hi - lo <= 1.5 * 1.16 * (y.max() - y.min()) + 1e-12
+            assert ax.get_legend() is None
+            assert f"edited mean {mean:{fmt}} ± {se:{fmt}}" in ax.get_title(loc="left")
+            assert f"edit window ± {clip:g}" in ax.get_title(loc="left")
         assert "[1]" in ax_a.get_ylabel() and "[degree]" in ax_p.get_ylabel()
         assert f"{res.n_used} of {res.n_total}" in ax_a.get_title(loc="left")
-    assert "unrotated" in fig.axes[2].get_title(loc="left")
+    assert fig.axes[2].get_title(loc="left").startswith("no heading correction (gyro only), ")
+    assert GYRO_SWING_NOTE in fig.axes[3].get_title(loc="left") and "Schuler" not in fig.axes[3].get_title(loc="left")
     assert "days since 1993-01-01" in fig.axes[-1].get_xlabel()
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["all points", "kept by the editing", WINDOW_LABEL,
+                                                          "median", "edited mean"]
     fig.canvas.draw()
+    assert legend.get_window_extent().y1 <= fig.axes[-1].get_window_extent().y0  # below the panels
+    for ax in fig.axes:  # nothing written over another axes' title
+        assert ax.title.get_window_extent().x1 <= fig.bbox.x1 + 1
+    top = fig.axes[0]
+    assert top._left_title.get_window_extent().y0 >= top.child_axes[0].get_tightbbox().y1 - 1
 
 
 def test_watertrack_points_single_result_does_not_mutate(p10):
@@ -246,6 +275,12 @@ def test_watertrack_histograms(p10):
     assert "[degree]" in ax_p.get_xlabel() and "[s]" in ax_d.get_xlabel()
     (mean_line,) = [ln for ln in ax_a.lines if ln.get_label().startswith("mean")]
     assert_allclose(mean_line.get_xdata(), [100 * (wt.amplitude - 1)] * 2)
+    # every mean with its standard error: dt's is std/sqrt(n) of the edited points
+    dt = kept["dt"].values
+    se_dt = np.std(dt, ddof=1) / np.sqrt(dt.size)
+    (dt_label,) = [t for t in _legend_texts(ax_d) if t.startswith("mean")]
+    assert dt_label == f"mean {wt.stats.loc['dt', 'mean']:.1f} ± {se_dt:.1f} s"
+    assert all(" ± " in t for ax in (ax_p, ax_a) for t in _legend_texts(ax) if t.startswith("mean"))
     (edited,) = _lines(ax_t, f"edited (n = {wt.n_used})")
     assert_allclose(edited.get_xdata(), kept["t"].values)
     assert_allclose(edited.get_ydata(), kept["dt"].values)
@@ -263,10 +298,11 @@ def test_watertrack_figures_show_the_selection_the_result_uses(p10):
     title = fig.axes[0].get_title(loc="left")
     assert "no attitude gaps" in title and f"{used.n_used} of {used.n_total}" in title
     assert _lines(fig.axes[0], f"edited (n = {used.n_used})")
-    assert "all points" in fig.axes[2].get_title(loc="left")  # unrotated: no heading sources
+    assert "all points" in fig.axes[2].get_title(loc="left")  # gyro only: no heading sources
     fig.canvas.draw()
+    (legend,) = fig.legends  # one legend, off the data
     for ax in fig.axes:
-        assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1
+        assert not legend.get_window_extent().overlaps(ax.get_window_extent())
     fig = figures.watertrack_histograms_figure(wt)
     assert "no attitude gaps" in fig._suptitle.get_text()
     fig.canvas.draw()
@@ -302,12 +338,16 @@ def test_calibration_check(p10, tmp_path):
             assert np.any(np.isclose(widths, e.total_se_deg))
     (band,) = _span_x(ax_p)
     assert_allclose(band, (r.phase_deg - r.phase_se_deg, r.phase_deg + r.phase_se_deg))
-    (plain,) = [ln for ln in ax_p.lines if ln.get_label().startswith("plain mean")]
+    (plain,) = [ln for ln in ax_p.lines if ln.get_label().startswith("unweighted mean")]
     assert_allclose(plain.get_xdata(), [comb.plain_mean_deg] * 2)
+    assert plain.get_label().endswith("(for comparison)")
+    # where the final A comes from, said in the amplitude panel's title
+    assert ax_a.get_title(loc="left").startswith("amplitude: final A from the water track\n(bottom track shown "
+                                                 "for comparison, not used)")
     assert "[degree]" in ax_p.get_xlabel()
     texts = _legend_texts(ax_p)
-    assert any("combined" in t for t in texts) and "statistical SE" in texts
-    # amplitudes: WT all, WT unrotated, every BT row
+    assert any("combined φ (weighted)" in t for t in texts) and "statistical SE" in texts
+    # amplitudes: WT all, WT gyro only, every BT row
     a_labels = [t.get_text() for t in ax_a.get_yticklabels()]
     assert len(a_labels) == 2 + len(r.bottomtrack.fits)
     a_pts = [ln for ln in ax_a.lines if ln.get_marker() == "o"]

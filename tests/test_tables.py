@@ -153,9 +153,11 @@ def test_table3_columns_and_values(p10):
     assert list(t3.columns) == ["segment", "start dday", "n ensembles", "ensemble length", "amplitude",
                                 "phase (deg)", "SE amplitude", "SE phase (deg)", "SE amplitude (white)",
                                 "SE phase (white, deg)", "residual (m)", "heading correction",
-                                "amplitude (unrotated)", "phase (unrotated, deg)", "residual (unrotated, m)"]
+                                "amplitude (gyro only)", "phase (gyro only, deg)", "residual (gyro only, m)"]
     assert list(t3["segment"]) == [1, 2, 3, 3, 4, 4]
-    assert t3.attrs == {"se": bt.thresholds["se"], "method": bt.thresholds["method"]}
+    assert t3.attrs == {"se": bt.thresholds["se"], "method": bt.thresholds["method"],
+                        "caption": tables.TABLE3_CAPTION}
+    assert "(gyro only) columns: the same fits with no heading correction (gyro only)" in tables.TABLE3_CAPTION
     assert (t3["heading correction"] == "Ashtech").sum() == sum(f.heading_source == "attitude" for f in bt.fits)
     assert t3.loc[0, "phase (deg)"] == bt.fits[0].fit.phase_deg
     assert t3.loc[0, "start dday"] == pytest.approx(284.556308, abs=5e-7)
@@ -164,7 +166,7 @@ def test_table3_columns_and_values(p10):
     assert md[1].startswith("|---:|---:|---:|:---|")  # numbers right, labels left
     assert "| 284.556308 |" in md[2] and "Ashtech" in md[5]
     tex = tables.table3_latex(bt)
-    assert "\\begin{tabular}" in tex and "284.556308" in tex
+    assert "\\begin{tabular}" in tex and "284.556308" in tex and "\\toprule" in tex
     back = pd.read_csv(io.StringIO(t3.to_csv(index=False)))
     np.testing.assert_allclose(back["phase (deg)"], t3["phase (deg)"])
 
@@ -182,12 +184,14 @@ def test_ensemble_length_labels_of_table3():
 def test_table4_rows_columns_and_values(p10):
     wt, wtu = p10.watertrack, p10.watertrack_unrotated
     t4 = tables.table4(wt, wtu)
-    assert list(t4.index) == ["all points", "no attitude gaps", "all, no rotation"] and t4.index.name == "description"
+    assert list(t4.index) == ["all points", "no attitude gaps", "all, no heading correction (gyro only)"]
+    assert t4.index.name == "description" and tables.GYRO_ONLY_ROW == "all, no heading correction (gyro only)"
+    assert t4.attrs["caption"] == tables.TABLE4_CAPTION and "no heading correction (gyro only)" in tables.TABLE4_CAPTION
     assert tuple(t4.columns) == tables.TABLE4_COLUMNS
     nog = wt.subset(source_max=1, warn=False)
     assert t4.loc["all points", "n of N"] == "242 of 251" == f"{wt.n_used} of {wt.n_total}"
     assert (t4.loc["no attitude gaps", "n"], t4.loc["no attitude gaps", "N"]) == (nog.n_used, nog.n_total)
-    assert t4.loc["all, no rotation", "mean φ"] == wtu.phase_deg
+    assert t4.loc[tables.GYRO_ONLY_ROW, "mean φ"] == wtu.phase_deg
     assert t4.loc["all points", "slope A (30 d)"] == pytest.approx(30 * wt.amplitude_slope_per_day)
     assert set(t4.attrs["units"]) == {"A", "φ", "slope"}
     assert tables.table4(wt).shape[0] == 2
@@ -205,3 +209,46 @@ def test_markdown_table_cells():
     assert tables.markdown_table(df, {"n": "{:03d}"}, index=False, align={"x": "right", "s": "left"}) == (
         "| x | n | s |\n|---:|---|:---|\n| 1.23456 | 003 | a\\|b |\n| nan | 004 | c |\n")
     assert tables.markdown_table(df, notes=True).endswith("| r2 | nan | 4 | c |\n\n- r2: why\n")
+
+
+def test_table3_csv_markdown_and_latex_have_the_same_columns(tmp_path, p10):
+    """tables/table3.csv, .md and .tex as stage 2 writes them: one set of columns, in one order
+    (the Markdown used to be the compact report table); no "unrotated" anywhere."""
+    from adcpkit.chain.workbench import stage_bottom_track, stage_load_and_heading
+
+    run = tmp_path / "run"
+    stage_load_and_heading("sample:p10", run)
+    stage_bottom_track(run)
+    csv = pd.read_csv(run / "tables" / "table3.csv")
+    md = (run / "tables" / "table3.md").read_text().splitlines()
+    tex = (run / "tables" / "table3.tex").read_text()
+    head_md = [c.strip() for c in md[0].strip("|").split("|")]
+    assert head_md == list(csv.columns)
+    head_tex = tex.split("\\toprule\n", 1)[1].split(" \\\\", 1)[0].split(" & ")
+    assert head_tex == [tables.latex_text(c) for c in csv.columns]
+    assert len(md) == 2 + len(csv) and tex.count("\\\\") == 1 + len(csv)
+    for text in (md[0], tex, ",".join(csv.columns)):
+        assert "unrotated" not in text
+    assert "gyro only" in md[0]
+
+
+def test_latex_minus_signs(tmp_path):
+    """Numbers print with a proper minus ($-$), not a hyphen; hyphens between digits (dates,
+    ranges) and in words stay; the result compiles."""
+    tex = tables.latex_text("-0.0016 ± 0.0005, (-2.5), −1.0; 1993-10-12, bins 5-20, dh-source, e-mail")
+    assert tex.startswith("$-$0.0016 $\\pm$ 0.0005, ($-$2.5), $-$1.0;")
+    assert "1993-10-12" in tex and "5-20" in tex and "dh-source" in tex and "e-mail" in tex
+    assert "-0" not in tex.replace("$-$0", "")
+    df = pd.DataFrame({"A": ["-0.0016 ± 0.0005"], "φ (deg)": ["-1.35 ± 0.04"]})
+    body = tables.latex_table(df)
+    assert "$-$0.0016 $\\pm$ 0.0005" in body and "$-$1.35" in body
+    pdflatex = shutil.which("pdflatex")
+    if pdflatex is None:
+        if os.environ.get("ADCPKIT_REQUIRE_LATEX") == "1":
+            pytest.fail("pdflatex is missing but ADCPKIT_REQUIRE_LATEX=1")
+        pytest.skip("pdflatex not installed")
+    (tmp_path / "m.tex").write_text(tables.latex_document(body))
+    proc = subprocess.run([pdflatex, "-interaction=nonstopmode", "-halt-on-error", "m.tex"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-2000:]
+    assert (tmp_path / "m.pdf").stat().st_size > 1000

@@ -380,13 +380,13 @@ def test_p10_table4_rows_and_counts(p10_results):
     unrotated phase carries the mean gyro error (φ + ε̄, ε₀ = 0.7°): above the rotated one."""
     rotated, unrotated, truth = p10_results
     df = table4(rotated, unrotated)
-    assert list(df.index) == ["all points", "no attitude gaps", "all, no rotation"]
+    assert list(df.index) == ["all points", "no attitude gaps", "all, no heading correction (gyro only)"]
     assert tuple(df.columns) == TABLE4_COLUMNS
     assert df.loc["all points", "N"] > df.loc["no attitude gaps", "N"] > df.loc["no attitude gaps", "n"]
     assert df.loc["all points", "n"] > df.loc["no attitude gaps", "n"]
     assert df.loc["all points", "n of N"] == f"{rotated.n_used} of {rotated.n_total}"
-    assert df.loc["all, no rotation", "N"] == df.loc["all points", "N"]
-    assert df.loc["all, no rotation", "mean φ"] > df.loc["all points", "mean φ"] + 0.2
+    assert df.loc["all, no heading correction (gyro only)", "N"] == df.loc["all points", "N"]
+    assert df.loc["all, no heading correction (gyro only)", "mean φ"] > df.loc["all points", "mean φ"] + 0.2
     md = table4_markdown(df)
     lines = md.strip().splitlines()
     assert len(lines) == 5 and lines[0].startswith("| description | n | N | n of N | mean A")

@@ -65,8 +65,17 @@ from adcpkit.report.codas import (
     ens_hcorr_text,
     wtcal_edited_text,
 )
-from adcpkit.report.tables import latex_table, markdown_table, table3, table3_report, table4, table4_report
-from adcpkit.stages.combine import acquisition_settings
+from adcpkit.report.tables import (
+    latex_table,
+    markdown_table,
+    table3,
+    table3_latex,
+    table3_markdown,
+    table3_report,
+    table4,
+    table4_report,
+)
+from adcpkit.stages.combine import acquisition_settings, acquisition_with_offset
 from adcpkit.stages.watertrack import window_indices
 
 __all__ = ["RunFolder", "StageOutput", "resolve_cruise", "check_parameters", "check_notebook_parameters",
@@ -241,8 +250,7 @@ def stage_bottom_track(run_dir: str | Path, *, clock_offset="watertrack", **bt_p
     written = []
     if bt is not None:
         written += [run.save_dataset("bottomtrack", bt.to_xarray()),
-                    *run.save_table("table3", table3(bt), markdown=markdown_table(t3 := table3_report(bt), index=False),
-                                    latex=latex_table(t3)),
+                    *run.save_table("table3", table3(bt), markdown=table3_markdown(bt), latex=table3_latex(bt)),
                     run.save_text("btcaluv.out", btcaluv_text(bt)),
                     run.save_text("btcal_edited.txt", btcal_edited_text(bt))]
     written.append(run.save_json("bottomtrack", {
@@ -345,14 +353,10 @@ def _heading_dh(run: RunFolder, info: dict):
 
 def _acquisition(fv, transducer_angle_deg, scale, offset_used: dict | None) -> dict:
     """The new acquisition settings (:func:`adcpkit.stages.combine.acquisition_settings`), with
-    the transducer offset applied after stage 1 (m)."""
+    the transducer offset applied after stage 1 (m; :func:`~adcpkit.stages.combine.acquisition_with_offset`)."""
     settings = acquisition_settings(fv.phase_deg, fv.amplitude, transducer_angle_deg=transducer_angle_deg,
                                     scale=scale)
-    if offset_used is not None and offset_used.get("applied", True):
-        settings.update(xducer_dx=offset_used["starboard_m"], xducer_dy=offset_used["forward_m"])
-        settings["text"] += (f"; transducer offset from the GPS antenna ({offset_used['source']}, applied): "
-                             f"starboard {settings['xducer_dx']:.1f} m, forward {settings['xducer_dy']:.1f} m")
-    return settings
+    return acquisition_with_offset(settings, None, offset_used)
 
 
 def _final_summary(info: dict, wt_info: dict, fv, check_sel: dict | None, settings: dict, notes: list,
@@ -459,11 +463,12 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     ``data/calibration_by_depth.nc``, ``tables/calibration_by_depth.*``,
     ``figures/calibration_by_depth.*``; and adds ``transducer_offset`` (numbers, SEs, strength)
     and ``by_depth`` (slope test) to ``summary.json``, with ``acquisition.xducer_dx``/``xducer_dy``
-    unless the estimate is "weak" (the values to give the acquisition/processing, metres).
+    when the estimate is significant (the values to give the acquisition/processing, metres;
+    :func:`adcpkit.stages.combine.acquisition_with_offset`).
     When an offset was applied after stage 1 (``transducer_offset.json``), the fixes are at the
     transducer already: the estimate is the residual offset (``relative_to: "applied"``, with
     ``total_starboard_m``/``total_forward_m`` = applied + residual), and the acquisition numbers
-    stay the applied offset (stage 4), a non-weak residual added to their text.
+    stay the applied offset (stage 4), a significant residual named in their text.
 
     Parameters
     ----------
@@ -496,9 +501,9 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     if (run.path / "summary.json").exists():
         summary = run.load_json("summary")
         summary.update(extra)
-        if "transducer_offset" in extra and extra["transducer_offset"]["strength"] != "weak":
-            summary["acquisition"] = _acquisition_with_offset(summary.get("acquisition") or {},
-                                                              extra["transducer_offset"], applied)
+        if "transducer_offset" in extra:  # only a significant estimate enters the numbers
+            summary["acquisition"] = acquisition_with_offset(summary.get("acquisition") or {},
+                                                             extra["transducer_offset"], applied)
         if (run.path / "transducer_offset.json").exists():
             summary["transducer_offset_applied"] = run.load_json("transducer_offset")
         summary["notes"] = list(summary.get("notes", [])) + notes
@@ -555,24 +560,6 @@ def _depth_calibration(run: RunFolder, corrected: xr.Dataset, by_depth_params: d
     return bd, written, entry
 
 
-def _acquisition_with_offset(acquisition: dict, est: dict, applied: dict | None) -> dict:
-    """The acquisition numbers of summary.json with a (non-weak) offset estimate of stage 5: its
-    ``xducer_dx``/``xducer_dy`` when no offset was applied, else the residual named in the text."""
-    acq = dict(acquisition)
-    parts = [p for p in acq.get("text", "").split("; ") if p and not (
-        p.startswith("transducer offset from the GPS antenna: ") or p.startswith("residual transducer offset"))]
-    if applied is None:
-        acq.update(xducer_dx=est["starboard_m"], xducer_dy=est["forward_m"])
-        parts.append(f"transducer offset from the GPS antenna: starboard {acq['xducer_dx']:.1f} m, "
-                     f"forward {acq['xducer_dy']:.1f} m")
-    else:
-        parts.append(f"residual transducer offset after the applied one: starboard "
-                     f"{est['starboard_m']:.1f} +/- {est['starboard_se_m']:.1f} m, forward "
-                     f"{est['forward_m']:.1f} +/- {est['forward_se_m']:.1f} m")
-    acq["text"] = "; ".join(parts)
-    return acq
-
-
 @recorded_stage("01_load_and_heading:transducer_offset")
 def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0.0), *,
                                   offset_params: dict | None = None) -> StageOutput:
@@ -611,7 +598,9 @@ def stage_apply_transducer_offset(run_dir: str | Path, transducer_offset=(0.0, 0
 
     move, record = transducer_offset_step(transducer_offset, estimate)
     if move is None:
-        notes.append(f"transducer offset not applied: weak signal ({record['n_turns']} turns)")
+        notes.append("transducer offset not applied: " + (
+            f"not significant (joint test p = {record['p_value']:.2g})" if record.get("strength") == "not significant"
+            else f"weak signal ({record['n_turns']} turns)"))
     written = []
     record["applied"] = move is not None and bool(np.isfinite(move[0]) and np.isfinite(move[1]))
     if record["applied"]:

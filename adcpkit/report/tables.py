@@ -5,9 +5,11 @@ Markdown with :func:`markdown_table` (no ``tabulate`` needed) and to pdflatex-sa
 :func:`latex_table`.
 
 - :func:`table3`, :func:`table3_markdown`, :func:`table3_latex`: Table 3 at full precision
-  from a :class:`~adcpkit.stages.bottomtrack.BottomTrackResult`; :func:`table3_report`: the
-  same as "value ± SE" text for a report.
-- :func:`table4`: Table 4 from the water-track results (heading-corrected, unrotated);
+  from a :class:`~adcpkit.stages.bottomtrack.BottomTrackResult` (the CSV, Markdown and LaTeX of
+  ``tables/table3.*`` have the same columns, :func:`table3_text`); :func:`table3_report`: a
+  compact "value ± SE" version for a report page.
+- :func:`table4`: Table 4 from the water-track results (heading-corrected, and with no heading
+  correction: gyro only);
   :func:`table4_markdown` renders it with :data:`TABLE4_FORMATS` and its notes;
   :func:`table4_report`: "value ± SE" text for a report.
 - :func:`summary_table`: the final values of a run (``summary.json``).
@@ -15,12 +17,14 @@ Markdown with :func:`markdown_table` (no ``tabulate`` needed) and to pdflatex-sa
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["markdown_table", "format_value_se", "se_decimals", "table3", "table3_markdown", "table3_latex",
+__all__ = ["markdown_table", "format_value_se", "se_decimals", "table3", "table3_text", "table3_markdown",
+           "table3_latex", "TABLE3_CAPTION", "TABLE4_CAPTION", "GYRO_ONLY", "GYRO_ONLY_ROW",
            "table3_report", "table4", "table4_markdown", "table4_report", "latex_text", "latex_table",
            "latex_document", "summary_table", "MIN_TREND_DAYS", "TABLE3_FORMATS", "TABLE4_COLUMNS",
            "TABLE4_FORMATS"]
@@ -138,13 +142,33 @@ def _pm(value, se) -> str:
 # Table 3 (bottom track) and Table 4 (water track) at full precision
 # --------------------------------------------------------------------------------------------
 
+GYRO_ONLY = "no heading correction (gyro only)"
+"""What the "gyro only" columns and rows hold: the same fit on the cruise without the heading
+correction (the data-acquisition system's gyro heading), [P10]'s bracketed numbers. Not to be
+confused with the final rotation by A·e^{iφ}, which no table value has had."""
+
+GYRO_ONLY_ROW = f"all, {GYRO_ONLY}"
+"""The third row of :func:`table4` ([P10]: "all, no rotat.")."""
+
+TABLE3_CAPTION = ("Table 3. Bottom-track calibration per segment and attitude-only sub-period: scale factor "
+                  "A (multiplies the measured velocity) and misalignment φ (degrees counter-clockwise, gyro "
+                  "to transducer) with their standard errors, and the 2-D rms of the fit residuals. The "
+                  f"(gyro only) columns: the same fits with {GYRO_ONLY}.")
+"""Caption of Table 3 for a report."""
+
+TABLE4_CAPTION = ("Table 4. Water-track calibration: mean A (multiplies the measured velocity) and φ (degrees "
+                  "counter-clockwise) of the edited points with their standard errors, the scatter (std) and "
+                  "the trends over 30 days; n of N: points kept by the editing of all found. Rows: all "
+                  f"points; points without attitude gaps; all points with {GYRO_ONLY}.")
+"""Caption of Table 4 for a report."""
+
 TABLE3_FORMATS = {
     "start dday": "{:.6f}", "amplitude": "{:.4f}", "phase (deg)": "{:.3f}",
     "SE amplitude": "{:.4f}", "SE phase (deg)": "{:.3f}", "SE amplitude (white)": "{:.4f}",
-    "SE phase (white, deg)": "{:.3f}", "residual (m)": "{:.1f}", "amplitude (unrotated)": "{:.4f}",
-    "phase (unrotated, deg)": "{:.3f}", "residual (unrotated, m)": "{:.1f}",
+    "SE phase (white, deg)": "{:.3f}", "residual (m)": "{:.1f}", "amplitude (gyro only)": "{:.4f}",
+    "phase (gyro only, deg)": "{:.3f}", "residual (gyro only, m)": "{:.1f}",
 }
-"""Number formats of the :func:`table3` columns in Markdown and LaTeX."""
+"""Number formats of the :func:`table3` columns in Markdown and LaTeX (:func:`table3_text`)."""
 
 TABLE4_COLUMNS = ("n", "N", "n of N", "mean A", "SE A", "mean φ", "SE φ", "std A", "std φ",
                   "slope A (30 d)", "SE slope A (30 d)", "slope φ (30 d)", "SE slope φ (30 d)")
@@ -181,8 +205,9 @@ def table3(bt, *, attitude_label: str = "attitude") -> pd.DataFrame:
         ("5 min"), ``amplitude``, ``phase (deg)`` (CCW), ``SE amplitude``, ``SE phase (deg)``
         (by ``thresholds["se"]``, default AR(1)-inflated), ``SE amplitude (white)``,
         ``SE phase (white, deg)``, ``residual (m)`` (2-D rms), ``heading correction``,
-        ``amplitude (unrotated)``, ``phase (unrotated, deg)``, ``residual (unrotated, m)``;
-        ``attrs`` ``se`` and ``method`` (of the fits).
+        ``amplitude (gyro only)``, ``phase (gyro only, deg)``, ``residual (gyro only, m)`` (the
+        same fit with no heading correction, :data:`GYRO_ONLY`); ``attrs`` ``se`` and ``method``
+        (of the fits) and ``caption`` (:data:`TABLE3_CAPTION`).
     """
     rows = []
     for f in bt.fits:
@@ -195,14 +220,38 @@ def table3(bt, *, attitude_label: str = "attitude") -> pd.DataFrame:
             "SE amplitude (white)": f.fit.amplitude_se_white,
             "SE phase (white, deg)": f.fit.phase_se_deg_white,
             "residual (m)": f.fit.rms_2d_m, "heading correction": src,
-            "amplitude (unrotated)": f.fit_unrotated.amplitude,
-            "phase (unrotated, deg)": f.fit_unrotated.phase_deg,
-            "residual (unrotated, m)": f.fit_unrotated.rms_2d_m,
+            "amplitude (gyro only)": f.fit_unrotated.amplitude,
+            "phase (gyro only, deg)": f.fit_unrotated.phase_deg,
+            "residual (gyro only, m)": f.fit_unrotated.rms_2d_m,
         })
     df = pd.DataFrame(rows)
     df.attrs["se"] = bt.thresholds.get("se")
     df.attrs["method"] = bt.thresholds.get("method")
+    df.attrs["caption"] = TABLE3_CAPTION
     return df
+
+
+def table3_text(bt, *, attitude_label: str = "attitude") -> pd.DataFrame:
+    """:func:`table3` with its numbers as text (:data:`TABLE3_FORMATS`): the same columns as the
+    CSV, for the Markdown and LaTeX files of ``tables/table3.*``.
+
+    Parameters
+    ----------
+    bt : BottomTrackResult
+        From :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`.
+    attitude_label : str, keyword-only
+        Label printed for attitude-only rows.
+    """
+    df = table3(bt, attitude_label=attitude_label)
+    out = df.astype(object).copy()
+    for c in df.columns:
+        fmt = TABLE3_FORMATS.get(c)
+        if fmt is not None:
+            out[c] = [("nan" if not np.isfinite(v) else fmt.format(v)) for v in df[c].astype(float)]
+        else:
+            out[c] = df[c].astype(str)
+    out.attrs = dict(df.attrs)
+    return out
 
 
 def table3_markdown(bt, *, attitude_label: str = "attitude") -> str:
@@ -215,14 +264,14 @@ def table3_markdown(bt, *, attitude_label: str = "attitude") -> str:
     attitude_label : str, keyword-only
         Label printed for attitude-only rows.
     """
-    df = table3(bt, attitude_label=attitude_label)
+    df = table3_text(bt, attitude_label=attitude_label)
     align = {c: "left" if c in ("ensemble length", "heading correction") else "right" for c in df.columns}
-    return markdown_table(df, TABLE3_FORMATS, index=False, default_format="{}", align=align)
+    return markdown_table(df, index=False, default_format="{}", align=align)
 
 
-def table3_latex(bt, *, attitude_label: str = "attitude") -> str:
-    """:func:`table3` as a LaTeX ``tabular`` (pandas ``DataFrame.to_latex``, needs jinja2;
-    :data:`TABLE3_FORMATS`). For a booktabs table that pdflatex compiles, use
+def table3_latex(bt, *, attitude_label: str = "attitude", caption: str | None = None) -> str:
+    """:func:`table3` as a booktabs LaTeX ``tabular`` that pdflatex compiles (the columns of the
+    CSV, :func:`table3_text`; a proper minus sign). For a page-wide report table use
     ``latex_table(table3_report(bt))``.
 
     Parameters
@@ -231,10 +280,12 @@ def table3_latex(bt, *, attitude_label: str = "attitude") -> str:
         From :func:`adcpkit.stages.bottomtrack.bottomtrack_calibration`.
     attitude_label : str, keyword-only
         Label printed for attitude-only rows.
+    caption : str, keyword-only
+        Wrap it in a ``table`` float with this caption (e.g. :data:`TABLE3_CAPTION`).
     """
-    df = table3(bt, attitude_label=attitude_label)
-    fmt = {c: (lambda f: (lambda v: f.format(v)))(f) for c, f in TABLE3_FORMATS.items()}
-    return df.to_latex(index=False, formatters=fmt)
+    df = table3_text(bt, attitude_label=attitude_label)
+    align = {c: "l" if c in ("ensemble length", "heading correction") else "r" for c in df.columns}
+    return latex_table(df, caption=caption, align=align)
 
 
 def _table4_row(r) -> dict:
@@ -250,7 +301,8 @@ def table4(rotated, unrotated=None, *, source_max: int = 1) -> pd.DataFrame:
 
     Rows: "all points" (`rotated`), "no attitude gaps" (`rotated` restricted to events whose
     window has no ensemble with a heading-correction source above `source_max`, then edited
-    afresh, as [P10]: 155 of 172), "all, no rotation" (`unrotated`, when given). Columns
+    afresh, as [P10]: 155 of 172), :data:`GYRO_ONLY_ROW` (`unrotated`, when given: the cruise
+    with no heading correction, [P10]'s "all, no rotat."). Columns
     :data:`TABLE4_COLUMNS`: counts, means and their SE, std (N − 1), 30-day slopes (30 × the
     per-day ``np.polyfit`` slope) and their SE; A dimensionless, φ degrees counter-clockwise.
     Render with ``to_csv``, :func:`table4_markdown` or :func:`table4_report`. An SE that cannot
@@ -263,7 +315,7 @@ def table4(rotated, unrotated=None, *, source_max: int = 1) -> pd.DataFrame:
         Result on the heading-corrected cruise (all points), from
         :func:`adcpkit.stages.watertrack.watertrack_calibration`.
     unrotated : WaterTrackResult, optional
-        Result on the cruise without heading correction.
+        Result on the cruise with no heading correction (gyro only).
     source_max : int, keyword-only
         Worst source flag allowed in the "no attitude gaps" row (default 1: attitude or
         interpolated).
@@ -272,14 +324,15 @@ def table4(rotated, unrotated=None, *, source_max: int = 1) -> pd.DataFrame:
     rows = {"all points": _table4_row(rotated), "no attitude gaps": _table4_row(nog)}
     notes = {"all points": rotated.notes, "no attitude gaps": nog.notes}
     if unrotated is not None:
-        rows["all, no rotation"] = _table4_row(unrotated)
-        notes["all, no rotation"] = unrotated.notes
+        rows[GYRO_ONLY_ROW] = _table4_row(unrotated)
+        notes[GYRO_ONLY_ROW] = unrotated.notes
     df = pd.DataFrame.from_dict(rows, orient="index")[list(TABLE4_COLUMNS)]
     df.index.name = "description"
     df.attrs["notes"] = {k: "; ".join(v) for k, v in notes.items() if v}
     df.attrs["units"] = {"A": "1 (multiplies the measured velocity)",
                          "φ": "degrees counter-clockwise, gyro to transducer",
                          "slope": "change over 30 days (30 x per-day linear trend)"}
+    df.attrs["caption"] = TABLE4_CAPTION
     return df
 
 
@@ -313,7 +366,7 @@ def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
     full : bool, keyword-only
         All columns (white-noise SEs and the residual without heading correction as well);
         default False: the compact table that fits a page (segment, period, ensembles, heading
-        source, A, φ with their SEs, rms, and φ without heading correction).
+        source, A, φ with their SEs, rms, and φ with no heading correction, gyro only).
 
     Returns
     -------
@@ -330,16 +383,18 @@ def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
                "A": _pm(f.fit.amplitude, f.fit.amplitude_se),
                "φ (deg)": _pm(f.fit.phase_deg, f.fit.phase_se_deg),
                "rms (m)": f"{f.fit.rms_2d_m:.1f}",
-               "φ unrotated (deg)": _pm(f.fit_unrotated.phase_deg, f.fit_unrotated.phase_se_deg)}
+               "φ (gyro only, deg)": _pm(f.fit_unrotated.phase_deg, f.fit_unrotated.phase_se_deg)}
         if full:
             row.update({
                 "ensemble length": _ensemble_label(f.ensemble_seconds),
                 "SE A (white)": format_value_se(f.fit.amplitude, f.fit.amplitude_se_white)[1],
                 "SE φ (white, deg)": format_value_se(f.fit.phase_deg, f.fit.phase_se_deg_white)[1],
-                "A unrotated": _pm(f.fit_unrotated.amplitude, f.fit_unrotated.amplitude_se),
-                "rms unrotated (m)": f"{f.fit_unrotated.rms_2d_m:.1f}"})
+                "A (gyro only)": _pm(f.fit_unrotated.amplitude, f.fit_unrotated.amplitude_se),
+                "rms (gyro only, m)": f"{f.fit_unrotated.rms_2d_m:.1f}"})
         rows.append(row)
-    return pd.DataFrame(rows)
+    out = pd.DataFrame(rows)
+    out.attrs["caption"] = TABLE3_CAPTION
+    return out
 
 
 def _ensemble_label(seconds: float) -> str:
@@ -396,10 +451,16 @@ _LATEX_SYMBOLS = {"φ": r"$\varphi$", "±": r"$\pm$", "–": "--", "−": "$-$",
                   "≤": r"$\le$", "≥": r"$\ge$", "²": r"$^2$", "·": r"$\cdot$"}
 
 
+_SIGN = re.compile(r"(?<![\w.)\]])-(?=\.?\d)")
+
+
 def latex_text(text: str) -> str:
     """Plain text as pdflatex-safe LaTeX: special characters escaped, φ as ``$\\varphi$``,
-    ± as ``$\\pm$`` (no Unicode left that pdflatex cannot typeset)."""
-    out = "".join(_LATEX_TEXT.get(ch, ch) for ch in str(text))
+    ± as ``$\\pm$``, the minus sign of a number (``-0.0016``, ``−0.0016``) as ``$-$`` (a
+    hyphen elsewhere: ``2024-01-01``, ``5-20``, ``dh-source`` stay as they are); no Unicode left
+    that pdflatex cannot typeset."""
+    out = _SIGN.sub("−", str(text))
+    out = "".join(_LATEX_TEXT.get(ch, ch) for ch in out)
     for sym, tex in _LATEX_SYMBOLS.items():
         out = out.replace(sym, tex)
     return out.replace("$$", "")  # adjacent math (e.g. "$\pm$$-$") joins into one

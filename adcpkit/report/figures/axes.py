@@ -19,6 +19,7 @@ from adcpkit.core.timeutil import NS_PER_DAY, time_from_dday
 
 __all__ = ["REPORT_WIDTH_IN", "FONT", "EDITED_COLOR", "ALL_COLOR", "WINDOW_COLOR", "label_from_attrs",
            "dday_label", "MidnightLocator", "InnerLocator", "date_formatter", "DdayFormatter",
+           "StepFormatter", "even_ticks",
            "add_date_axis", "style_axes", "new_figure", "yearbase_from_fit"]
 
 REPORT_WIDTH_IN = 6.5
@@ -135,6 +136,55 @@ def date_formatter(yearbase: int) -> mticker.FuncFormatter:
         return s[11:16]  # HH:MM
 
     return mticker.FuncFormatter(fmt)
+
+
+class StepFormatter(mticker.Formatter):
+    """Tick labels with as many decimals as the tick spacing needs, the same for every tick
+    (0.990, 0.992, 0.994; never 0.9912, 0.9925, 0.9938 from a fixed format).
+
+    Parameters
+    ----------
+    max_decimals : int
+        Most decimals printed.
+    """
+
+    _ticks = ()
+
+    def __init__(self, max_decimals: int = 6):
+        self.max_decimals = max_decimals
+
+    def set_locs(self, locs):
+        self._ticks = tuple(locs)
+
+    def decimals(self) -> int:
+        locs = np.asarray(self._ticks, float)
+        step = np.min(np.diff(np.sort(locs))) if locs.size > 1 else 1.0
+        if not np.isfinite(step) or step <= 0:
+            return 0
+        # the decimals of the step itself: 0.002 -> 3, 0.0025 -> 4, 0.5 -> 1, 2 -> 0
+        for nd in range(self.max_decimals + 1):
+            if abs(round(step, nd) - step) <= 1e-9 * max(1.0, abs(step)):
+                return nd
+        return self.max_decimals
+
+    def __call__(self, x, pos=None):
+        text = f"{x:.{self.decimals()}f}"
+        return "0" + text[2:] if text.startswith("-0") and float(text) == 0 else text
+
+
+def even_ticks(axis, *, nbins: int = 5) -> None:
+    """Ticks at round, evenly spaced values (steps of 1, 2 or 5 times a power of ten) labelled
+    with the decimals the spacing needs (:class:`StepFormatter`).
+
+    Parameters
+    ----------
+    axis : matplotlib.axis.Axis
+        ``ax.xaxis`` or ``ax.yaxis``.
+    nbins : int, keyword-only
+        Most intervals wanted.
+    """
+    axis.set_major_locator(mticker.MaxNLocator(nbins, steps=[1, 2, 5, 10]))
+    axis.set_major_formatter(StepFormatter())
 
 
 class DdayFormatter(mticker.Formatter):

@@ -1,5 +1,6 @@
 """Bottom-track figures (notebook 02): the east/north residuals of the displacement fits per
-segment and attitude-only sub-period, heading-corrected and unrotated, [P10] Fig. 11."""
+segment and attitude-only sub-period, heading-corrected and with no heading correction (gyro
+only), [P10] Fig. 11."""
 
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ from adcpkit.report.figures.axes import (
 
 __all__ = ["fit_residuals_figure", "bottomtrack_residuals_figure"]
 
-_ROWS = (("fit", "heading-corrected"), ("fit_unrotated", "unrotated (gyro only)"))
+_ROWS = (("fit", "heading-corrected"), ("fit_unrotated", "no heading correction\n(gyro only)"))
 
 
 def fit_residuals_figure(fit, *, yearbase: int, ax=None, style: str = "-", east_color: str = "tab:blue",
@@ -76,13 +77,14 @@ def fit_residuals_figure(fit, *, yearbase: int, ax=None, style: str = "-", east_
 
 def bottomtrack_residuals_figure(bt, *, segments=None, cruise: xr.Dataset | None = None,
                                  fig=None) -> matplotlib.figure.Figure:
-    """Bottom-track fit residuals per segment: heading-corrected (top row) and unrotated
-    (bottom row), [P10] Fig. 11.
+    """Bottom-track fit residuals per segment: heading-corrected (top row) and with no heading
+    correction, gyro only (bottom row), [P10] Fig. 11.
 
     One column per segment. Each panel shows the east (blue) and north (orange) residuals of
     the fit ``navigation = A·e^{iφ}·BT`` over the whole segment (solid) and over its
     attitude-only sub-period (dashed, on a grey band), with the 2-D rms of each fit in the
-    legend. Rotated and unrotated rows share the y scale so the residual sizes compare directly.
+    legend. Both rows share the y scale so the residual sizes compare directly; it fits the
+    residuals (with room for the rms text at the top), not a round number beyond them.
 
     Parameters
     ----------
@@ -180,10 +182,21 @@ def _residual_panel(ax, seg, att, which: str, yearbase: int) -> None:
     style_axes(ax)
 
 
+def _residual_limits(axes) -> None:
+    """The shared y limits: the residuals drawn (every line of every panel) padded by 5 %
+    below and by 22 % above, where the rms text sits (two lines of the legend font)."""
+    ys = [np.asarray(ln.get_ydata(), float) for ax in axes.ravel() for ln in ax.lines]
+    ys = np.concatenate([y[np.isfinite(y)] for y in ys if y.size]) if ys else np.array([])
+    if not ys.size:
+        return
+    lo, hi = float(ys.min()), float(ys.max())
+    span = hi - lo if hi > lo else 1.0
+    axes[0, 0].set_ylim(lo - 0.05 * span, hi + 0.22 * span)
+
+
 def _residual_legend(fig, axes, yearbase: int, *, with_att: bool, with_track: bool) -> None:
     """The shared decimal-day label, the figure legend and its footnote below the residuals."""
-    lo, hi = axes[1, 0].get_ylim()
-    axes[1, 0].set_ylim(lo, hi + 0.25 * (hi - lo))  # room for the legends
+    _residual_limits(axes)
     y0 = axes[1, 0].get_position().y0
     fig.text(0.55, y0 - 0.33 / fig.get_figheight(), dday_label(yearbase),
              ha="center", va="top", fontsize=FONT["label"])
@@ -198,8 +211,8 @@ def _residual_legend(fig, axes, yearbase: int, *, with_att: bool, with_track: bo
     fig.legend(handles=keys, loc="lower center", ncol=5,
                fontsize=FONT["legend"], frameon=False, handlelength=1.6, columnspacing=0.8,
                bbox_to_anchor=(0.55, y_leg), borderaxespad=0.2)
-    fig.text(0.55, y_leg, "unrotated: the same fits on the cruise without heading correction "
-             "(gyro heading); rms: 2-D rms of the fit residuals", ha="center", va="top",
+    fig.text(0.55, y_leg, "no heading correction (gyro only): the same fits on the cruise with the gyro "
+             "heading alone; rms: 2-D rms of the fit residuals", ha="center", va="top",
              fontsize=FONT["legend"], color="0.3")
 
 

@@ -25,11 +25,14 @@ def calibration_check_figure(result, *, amplitude_estimates=None, fig=None) -> m
 
     Panels: (top) each phase estimate that entered the combination with its statistical SE
     (thick bar) and total SE including the systematic floor (thin bar with caps), the combined
-    value ± SE as a band and the plain mean as a dotted line; (bottom left) amplitude
-    estimates like the phases (statistical SE bar, total-SE whisker): water track
-    (heading-corrected, unrotated) and every bottom-track row, with the final amplitude ± SE as
-    a band; (bottom right) the water-track check on the rotated cruise, amplitude vs phase with
-    their SEs, against the target (φ, A) = (0°, 1).
+    (inverse-variance weighted) value ± SE as a band and, for comparison, the unweighted mean
+    of the estimates ([P10]'s choice) as a dotted line; (bottom left) amplitude estimates like
+    the phases (statistical SE bar, total-SE whisker): water track (heading-corrected, and
+    with no heading correction: gyro only) and every bottom-track row, with the final
+    amplitude ± SE as a band, its source named in the title (the water track by default:
+    bottom-track scale factors differ from the water track's by ~0.3-1 %, so they are shown,
+    not combined); (bottom right) the water-track check on the rotated cruise, amplitude vs
+    phase with their SEs, against the target (φ, A) = (0°, 1).
 
     Parameters
     ----------
@@ -79,11 +82,11 @@ def _phase_panel(ax, result, labels, values, ses, totals) -> None:
     colors = ["tab:blue" if lab.startswith("WT") else "tab:red" for lab in labels]
     ax.axvspan(result.phase_deg - result.phase_se_deg, result.phase_deg + result.phase_se_deg,
                color="tab:green", alpha=0.2, lw=0,
-               label=f"combined φ = {result.phase_deg:.3f} ± {result.phase_se_deg:.3f}°")
+               label=f"combined φ (weighted) = {result.phase_deg:.3f} ± {result.phase_se_deg:.3f}°")
     ax.axvline(result.phase_deg, color="tab:green", lw=1)
-    if comb is not None:
+    if comb is not None and len(comb.estimates) > 1:
         ax.axvline(comb.plain_mean_deg, color="k", ls=":", lw=1,
-                   label=f"plain mean {comb.plain_mean_deg:.3f}°")
+                   label=f"unweighted mean {comb.plain_mean_deg:.3f}° (for comparison)")
     _errorbar_rows(ax, values, ses, totals, labels, colors, extra_rows=1.3)
     handles, _ = ax.get_legend_handles_labels()
     handles += [Line2D([], [], color="0.3", lw=2.2, label="statistical SE"),
@@ -99,8 +102,19 @@ def _phase_panel(ax, result, labels, values, ses, totals) -> None:
     style_axes(ax)
 
 
+def _amplitude_source(result) -> str:
+    """Where the final A comes from, in words, for the amplitude panel's title."""
+    src = str(getattr(result, "amplitude_source", "") or "")
+    if src.startswith("water track"):
+        return "the water track\n(bottom track shown for comparison, not used)"
+    if src:
+        return src
+    return "the water track"
+
+
 def _amplitude_panel(ax, result, rows) -> None:
-    """The amplitude estimates `rows` ((label, A, SE, colour)) and the final A ± SE band."""
+    """The amplitude estimates `rows` ((label, A, SE, colour)) and the final A ± SE band; the
+    title says where the final A comes from."""
     ax.axvspan(result.amplitude - result.amplitude_se, result.amplitude + result.amplitude_se,
                color="tab:green", alpha=0.2, lw=0,
                label=f"final A = {result.amplitude:.4f} ± {result.amplitude_se:.4f}")
@@ -116,7 +130,8 @@ def _amplitude_panel(ax, result, rows) -> None:
         ax.set_xlim(result.amplitude - half, result.amplitude + half)
         ax.set_ylim(-0.6, 1.2)
     ax.set_xlabel("amplitude A [1]", fontsize=FONT["label"])
-    ax.set_title("amplitude estimates", fontsize=FONT["title"], loc="left", pad=3)
+    ax.set_title(f"amplitude: final A from {_amplitude_source(result)}", fontsize=FONT["title"],
+                 loc="left", pad=3)
     ax.legend(fontsize=FONT["legend"], loc="upper center", borderaxespad=0.3, framealpha=0.85)
     ax.xaxis.set_major_locator(mticker.MaxNLocator(4))
     style_axes(ax)
@@ -190,7 +205,7 @@ def _amplitude_rows(result, amplitude_estimates):
         rows.append(("WT " + name, wt.amplitude, wt.amplitude_se, "tab:blue"))
     if result.watertrack_unrotated is not None:
         u = result.watertrack_unrotated
-        rows.append(("WT " + u.selection + ", unrotated", u.amplitude, u.amplitude_se, "tab:cyan"))
+        rows.append(("WT " + u.selection + ", gyro only", u.amplitude, u.amplitude_se, "tab:cyan"))
     if result.bottomtrack is not None:
         for f in result.bottomtrack.fits:
             name = (f"BT segment {f.segment} (attitude part)" if f.kind == "attitude"

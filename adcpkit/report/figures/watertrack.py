@@ -8,19 +8,21 @@ from __future__ import annotations
 
 import matplotlib
 import numpy as np
+from matplotlib.lines import Line2D
 
 from adcpkit.report.figures.axes import (
     ALL_COLOR,
     EDITED_COLOR,
     FONT,
-    WINDOW_COLOR,
     add_date_axis,
     dday_label,
     new_figure,
     style_axes,
 )
+from adcpkit.report.tables import GYRO_ONLY
 
-__all__ = ["watertrack_points_figure", "watertrack_histograms_figure", "select_for_figure"]
+__all__ = ["watertrack_points_figure", "watertrack_histograms_figure", "select_for_figure", "WINDOW_LABEL",
+           "GYRO_SWING_NOTE"]
 
 
 def _window_center(values: np.ndarray, valid: np.ndarray) -> float:
@@ -28,24 +30,64 @@ def _window_center(values: np.ndarray, valid: np.ndarray) -> float:
     return float(np.median(values[valid])) if valid.sum() >= 2 else np.nan
 
 
-def _points_panel(ax, t, y, keep, center, clip, *, mean, se, fmt, units, mean_label="edited mean"):
+def _view(y: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
+    """y limits of a points panel: the finite points padded by 8 %, widened to the edit window
+    (`lo`, `hi`) when that adds less than half the points' range (else the window lines sit
+    outside the view and the title gives the window)."""
+    ok = y[np.isfinite(y)]
+    if not ok.size:
+        return (lo, hi) if np.isfinite(lo) and np.isfinite(hi) else (0.0, 1.0)
+    a, b = float(ok.min()), float(ok.max())
+    span = b - a if b > a else max(abs(a) * 1e-3, 1e-6)
+    if np.isfinite(lo) and np.isfinite(hi) and (max(b, hi) - min(a, lo)) <= 1.5 * span:
+        a, b = min(a, lo), max(b, hi)
+        span = b - a
+    return a - 0.08 * span, b + 0.08 * span
+
+
+def _points_panel(ax, t, y, keep, center, clip, *, mean, se, fmt, units, mean_note=""):
+    """All points (open), the points kept (filled), the edit window's limits (dashed), the
+    median (dotted) and the edited mean (solid); the numbers in the title (returned)."""
     ok = np.isfinite(y)
     if np.isfinite(center):
-        ax.axhspan(center - clip, center + clip, color=WINDOW_COLOR, lw=0, zorder=0,
-                   label=f"edit window: median ± {clip:g}{units}")
-        ax.axhline(center, color="0.35", lw=0.8, ls="--", label=f"median {center:{fmt}}{units}")
+        for edge in (center - clip, center + clip):
+            ax.axhline(edge, color=WINDOW_EDGE_COLOR, lw=0.9, ls="--", zorder=1, label=WINDOW_LABEL)
+        ax.axhline(center, color="0.35", lw=0.8, ls=":", zorder=1, label="median")
     ax.plot(t[ok], y[ok], "o", ms=3.2, mfc="none", mec=ALL_COLOR, mew=0.6, ls="none",
             label=f"all points (N = {int(ok.sum())})", zorder=2)
     ax.plot(t[keep], y[keep], "o", ms=2.6, color=EDITED_COLOR, mec="none", ls="none",
             label=f"edited (n = {int(keep.sum())})", zorder=3)
     if np.isfinite(mean):
-        ax.axhline(mean, color=EDITED_COLOR, lw=1.0,
-                   label=f"{mean_label} {mean:{fmt}} ± {se:{fmt}}{units}")
+        ax.axhline(mean, color=EDITED_COLOR, lw=1.0, label="edited mean", zorder=4)
+    ax.set_ylim(*_view(y, center - clip, center + clip))
     style_axes(ax)
+    text = f"edited mean {mean:{fmt}} ± {se:{fmt}}{units}" if np.isfinite(mean) else "no edited mean"
+    if np.isfinite(center):
+        text += f"; median {center:{fmt}}{units}, edit window ± {clip:g}{units}"
+    return text + (f"\n{mean_note}" if mean_note and np.isfinite(mean) else "")
+
+
+#: Label of the edit window's limits (median ± the clip limit) in the figure legend.
+WINDOW_LABEL = "edit window (median ± limit)"
+#: Colour of the edit window's limits.
+WINDOW_EDGE_COLOR = "0.45"
+#: Plain words for the gyro-only phase mean, which is corrected for the predicted Schuler
+#: deflection of the gyro compass (the watertrack module docstring).
+GYRO_SWING_NOTE = "(the mean is corrected for the gyro compass's swing after speed changes)"
 
 
 def _wt_title(wt, name):
     return f"{name}{wt.selection}: {wt.n_used} of {wt.n_total} points kept"
+
+
+def _legend_keys():
+    """The keys of the water-track points figure, drawn once for all panels."""
+    return [Line2D([], [], marker="o", ms=3.2, mfc="none", mec=ALL_COLOR, mew=0.6, ls="none", label="all points"),
+            Line2D([], [], marker="o", ms=2.6, color=EDITED_COLOR, mec="none", ls="none",
+                   label="kept by the editing"),
+            Line2D([], [], color=WINDOW_EDGE_COLOR, lw=0.9, ls="--", label=WINDOW_LABEL),
+            Line2D([], [], color="0.35", lw=0.8, ls=":", label="median"),
+            Line2D([], [], color=EDITED_COLOR, lw=1.0, label="edited mean")]
 
 
 def select_for_figure(wt, selection: str | None):
@@ -80,9 +122,12 @@ def watertrack_points_figure(wt, *, unrotated=None, selection: str | None = "aut
     """Water-track amplitude and phase vs time, all and edited points, [P10] Fig. 12.
 
     Each panel shows all points (open grey circles), the points kept by the editing (filled
-    blue), the edit window (median ± clip, grey band, dashed median) and the edited mean (blue
-    line, legend with its SE). With `unrotated`, a second pair of panels below shows the same
-    for the cruise without heading correction.
+    blue), the limits of the edit window (median ± clip, dashed), the median (dotted) and the
+    edited mean (blue line); its title gives the numbers (the mean with its SE, the median,
+    the window). One legend below the panels serves them all. The y axis fits the points (and
+    the window where it adds little). With `unrotated`, a second pair of panels below shows
+    the same for the cruise with no heading correction (gyro only); its phase mean is
+    corrected for the gyro compass's predicted swing after speed changes (Schuler).
 
     Parameters
     ----------
@@ -101,14 +146,14 @@ def watertrack_points_figure(wt, *, unrotated=None, selection: str | None = "aut
     Returns
     -------
     matplotlib.figure.Figure
-        Axes in order amplitude, phase (, amplitude unrotated, phase unrotated), sharing x;
-        the legends sit right of the axes, off the data.
+        Axes in order amplitude, phase (, amplitude and phase gyro only), sharing x; one figure
+        legend below them, off the data.
     """
     wt, unrotated = select_for_figure(wt, selection), select_for_figure(unrotated, selection)
     results = [(wt, "heading-corrected, " if unrotated is not None else "")]
     if unrotated is not None:
-        results.append((unrotated, "unrotated, "))
-    fig = new_figure(fig, 2.9 * len(results) + 0.5)
+        results.append((unrotated, f"{GYRO_ONLY}, "))
+    fig = new_figure(fig, 3.1 * len(results) + 0.7)
     axes = fig.subplots(2 * len(results), 1, sharex=True)
     yearbase = int(wt.events.attrs.get("yearbase", 1970))
     for i, (res, name) in enumerate(results):
@@ -119,36 +164,44 @@ def watertrack_points_figure(wt, *, unrotated=None, selection: str | None = "aut
         valid = (np.isfinite(ev["du"].values) & np.isfinite(ev["dv"].values)
                  & np.isfinite(amp) & np.isfinite(ph))
         ax_a, ax_p = axes[2 * i], axes[2 * i + 1]
-        _points_panel(ax_a, t, amp, keep, _window_center(amp, valid), res.clip_amp,
-                      mean=res.amplitude, se=res.amplitude_se, fmt=".4f", units="")
+        text_a = _points_panel(ax_a, t, amp, keep, _window_center(amp, valid), res.clip_amp,
+                               mean=res.amplitude, se=res.amplitude_se, fmt=".4f", units="")
         ax_a.set_ylabel(f"amplitude A [{ev['amp'].attrs.get('units', '1')}]", fontsize=FONT["label"])
         # a gyro-only result's mean is of the Schuler-corrected phases (watertrack module
         # docstring); the points and the edit window are the CODAS phases it edits on
         schuler = bool(getattr(res, "schuler_corrected", False))
-        _points_panel(ax_p, t, ph, keep, _window_center(ph, valid), res.clip_ph,
-                      mean=res.phase_deg, se=res.phase_se_deg, fmt=".3f", units="°",
-                      mean_label=(f"edited mean after the predicted Schuler\ndeflection (K = "
-                                  f"{res.schuler_gain:.2f} ± {res.schuler_gain_se:.2f})"
-                                  if schuler else "edited mean"))
+        text_p = _points_panel(ax_p, t, ph, keep, _window_center(ph, valid), res.clip_ph,
+                               mean=res.phase_deg, se=res.phase_se_deg, fmt=".3f", units="°",
+                               mean_note=GYRO_SWING_NOTE if schuler else "")
         ax_p.set_ylabel(f"phase φ [{ev['ph'].attrs.get('units', 'degree')}]", fontsize=FONT["label"])
-        ax_a.set_title(_wt_title(res, name), fontsize=FONT["title"], loc="left", pad=3)
-        for ax in (ax_a, ax_p):
-            ax.legend(fontsize=FONT["legend"], loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                      markerscale=1.2, handlelength=1.5, borderaxespad=0.0, frameon=False,
-                      labelspacing=0.35)
+        # the first panel's title clears the UTC date axis along its top
+        ax_a.set_title(f"{_wt_title(res, name)}\nA: {text_a}", fontsize=FONT["title"], loc="left",
+                       pad=24 if i == 0 else 3)
+        ax_p.set_title(f"φ: {text_p}", fontsize=FONT["title"], loc="left", pad=3)
     axes[-1].set_xlabel(dday_label(yearbase), fontsize=FONT["label"])
     add_date_axis(axes[0], yearbase)
     fig.align_ylabels()
-    fig.subplots_adjust(left=0.1, right=0.7, top=0.86 if unrotated is None else 0.91,
-                        bottom=0.12 if unrotated is None else 0.07, hspace=0.3)
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.1, right=0.97, top=1 - 0.8 / height, bottom=0.72 / height,
+                        hspace=0.55 if unrotated is None else 0.7)
+    fig.legend(handles=_legend_keys(), loc="lower center", ncol=5, fontsize=FONT["legend"], frameon=False,
+               handlelength=1.8, columnspacing=1.2, bbox_to_anchor=(0.53, 0.0))
     return fig
+
+
+def _mean_se(x: np.ndarray) -> float:
+    """Standard error of the mean of the finite values of `x` (std with N − 1, over √N); NaN
+    for fewer than two."""
+    x = x[np.isfinite(x)]
+    return float(np.std(x, ddof=1) / np.sqrt(x.size)) if x.size >= 2 else float("nan")
 
 
 def watertrack_histograms_figure(wt, *, selection: str | None = "auto", fig=None) -> matplotlib.figure.Figure:
     """Histograms of the edited water-track points and dt vs time (CODAS ``wtcal2``).
 
     Panels: edited phase (degrees), scale factor ``100·(A − 1)`` (percent), time shift dt
-    (s, fix − PC) of the edited points, each with its mean marked; and dt vs decimal day for
+    (s, fix − PC) of the edited points, each with its mean and that mean's standard error in
+    the legend (the water track's SEs for φ and A; std/√n for dt); and dt vs decimal day for
     all (open grey) and edited (filled) points.
 
     Parameters
@@ -179,7 +232,7 @@ def watertrack_histograms_figure(wt, *, selection: str | None = "auto", fig=None
         (ax_a, 100.0 * (amp[keep] - 1.0), "scale factor 100·(A − 1) [%]",
          100.0 * (wt.amplitude - 1.0), 100.0 * wt.amplitude_se, "{:.2f}", " %"),
         (ax_d, dt[keep], f"time shift dt, fix − PC [{ev['dt'].attrs.get('units', 's')}]",
-         float(wt.stats.loc["dt", "mean"]), None, "{:.1f}", " s"),
+         float(wt.stats.loc["dt", "mean"]), _mean_se(dt[keep]), "{:.1f}", " s"),
     )
     for ax, x, xlabel, mean, se, fmt, units in specs:
         x = x[np.isfinite(x)]
@@ -187,7 +240,7 @@ def watertrack_histograms_figure(wt, *, selection: str | None = "auto", fig=None
             ax.hist(x, bins="auto", color=EDITED_COLOR, alpha=0.8, edgecolor="white", lw=0.4,
                     label=f"edited (n = {x.size})")
         if np.isfinite(mean):
-            text = fmt.format(mean) + (" ± " + fmt.format(se) if se is not None else "") + units
+            text = fmt.format(mean) + (" ± " + fmt.format(se) if np.isfinite(se) else "") + units
             ax.axvline(mean, color="k", lw=0.9, label=f"mean {text}")
         ax.set_xlabel(xlabel, fontsize=FONT["label"])
         ax.set_ylabel("number of points", fontsize=FONT["label"])
