@@ -205,3 +205,148 @@ def test_stage4_summary_takes_metadata_from_the_run_cruise(tmp_path):
     assert row["start_utc"] == pd.Timestamp(ds["time_start"].values[0])
     assert row["end_utc"] == pd.Timestamp(ds["time"].values[-1])
     assert row["check"].endswith("; ok")
+
+
+# ---------------------------------------------------------------------------------------------
+# Issue 21 §2: history on CODAS files
+# ---------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def codas_runs(tmp_path_factory, modern_sim):
+    """Two adcpkit run folders (summary.json, data/cruise.nc, codas/adcpcal.out) of different
+    cruises, as adcpkit run writes them; their adcpcal.out blocks from our writer."""
+    root = tmp_path_factory.mktemp("codas_runs")
+    out = []
+    for k, seed in enumerate((21, 22)):
+        ds, _ = adcpkit.simulate.cruise("modern", seed=seed, duration_days=0.5, start_dday=40.0 + 60 * k,
+                                        cruise_id=f"km24{k:02d}", bt_runs=())
+        ds.attrs["platform"] = "R/V Kilo Moana"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", CalibrationQualityWarning)
+            wt = watertrack_calibration(ds)
+        run = root / f"km24{k:02d}"
+        (run / "data").mkdir(parents=True)
+        (run / "codas").mkdir()
+        adcpkit.save_cruise(ds, run / "data" / "cruise.nc")
+        (run / "summary.json").write_text(json.dumps({"cruise_id": f"km24{k:02d}"}))
+        (run / "codas" / "adcpcal.out").write_text(adcpcal_text(wt))
+        out.append((run, ds, wt))
+    return root, out
+
+
+def test_codas_files_of_run_folders_take_their_run(codas_runs, capsys):
+    """adcpcal.out of two run folders: the cruises are named after their runs (not "codas"), with
+    the instrument, platform and times of the run's cruise (its year base; none asked for); two
+    cruises are too few for the jump test, and the summary says so rather than "0 jumps"."""
+    _, out = codas_runs
+    files = [run / "codas" / "adcpcal.out" for run, _, _ in out]
+    hist = calibration_history(files)
+    t = hist.table
+    assert list(t["cruise_id"]) == ["km2400", "km2401"]
+    assert (t["instrument"] == "os75nb").all() and (t["platform"] == "R/V Kilo Moana").all()
+    for (_, ds, wt), (_, row) in zip(out, t.iterrows()):
+        # the block's "Time range" is that of its calibration points, inside the cruise
+        assert pd.Timestamp(ds["time_start"].values[0]) <= row["start_utc"] < row["end_utc"] <= pd.Timestamp(
+            ds["time"].values[-1])
+        assert row["phase_deg"] == pytest.approx(wt.phase_deg, abs=1e-3)
+    text = hist.summary()
+    assert "too few cruises to test for jumps" in text and "0 jump(s)" not in text
+    assert "codas" not in text
+    assert main(["history", *map(str, files), "--out", str(files[0].parents[2] / "hist")]) == 0
+    printed = capsys.readouterr().out
+    assert "R/V Kilo Moana os75nb: 2 cruise(s): too few cruises to test for jumps (the test needs 3)" in printed
+    md = (files[0].parents[2] / "hist" / "calibration_history.md").read_text()
+    assert md.rstrip().endswith("Too few cruises to test for jumps: R/V Kilo Moana os75nb.")
+
+
+def test_codas_files_outside_runs_need_the_year_base(tmp_path, codas_runs, capsys):
+    """A CODAS file outside a run folder counts decimal days without a year: the year base is
+    asked for (library: YearbaseError naming yearbase=; CLI: --yearbase), one for all or one
+    per file."""
+    from adcpkit.stages.history import YearbaseError
+
+    _, out = codas_runs
+    files = []
+    for k, (_, _, wt) in enumerate(out):
+        f = tmp_path / f"HLY{k}" / "proc" / "os75nb" / "cal" / "watertrk" / "adcpcal.out"
+        f.parent.mkdir(parents=True)
+        f.write_text(adcpcal_text(wt))
+        files.append(f)
+    with pytest.raises(YearbaseError, match=r"count time in decimal days without a year: give the year base.*"
+                                            r"\(yearbase=YYYY; adcpkit history --yearbase YYYY\)"):
+        calibration_history(files)
+    assert main(["history", *map(str, files), "--out", str(tmp_path / "h")]) == 2
+    err = capsys.readouterr().err
+    assert "give the year base, the year of the cruise's first day with --yearbase YYYY" in err
+    assert not (tmp_path / "h").exists()
+    t = calibration_history(files, yearbase=[2023, 2024]).table
+    assert sorted(t["start_utc"].dt.year) == [2023, 2024]
+    assert list(t["cruise_id"]) == ["HLY0", "HLY1"] or set(t["cruise_id"]) == {"HLY0", "HLY1"}
+    with pytest.raises(YearbaseError, match="3 year bases given for 2 CODAS file"):
+        calibration_history(files, yearbase=[2023, 2024, 2025])
+    assert main(["history", *map(str, files), "--yearbase", "2024", "--out", str(tmp_path / "h")]) == 0
+
+
+def test_the_same_calibration_twice_is_used_once(codas_runs, tmp_path):
+    """The same file twice, or a copy of it, is used once with a warning naming both."""
+    import shutil
+
+    _, out = codas_runs
+    f = out[0][0] / "codas" / "adcpcal.out"
+    with pytest.warns(CalibrationQualityWarning, match=r"the same calibration twice, used once: .*given twice"):
+        hist = calibration_history([f, f])
+    assert len(hist.table) == 1
+    copy = tmp_path / "copy" / "proc" / "os75nb" / "adcpcal.out"
+    copy.parent.mkdir(parents=True)
+    shutil.copy(f, copy)
+    with pytest.warns(CalibrationQualityWarning, match="the same content as"):
+        assert len(calibration_history([f, copy], yearbase=2024).table) == 1
+
+
+def test_a_folder_of_runs_is_searched_once_per_cruise(runs, codas_runs, tmp_path):
+    """A folder of run folders: each run's summary.json once; the CODAS files inside those run
+    folders and the outputs of earlier runs (previous/) are not counted again."""
+    import shutil
+
+    root, dirs = runs
+    folder = tmp_path / "all"
+    for d in dirs[:3]:
+        shutil.copytree(d, folder / d.name)
+    run0 = folder / dirs[0].name
+    (run0 / "codas").mkdir()
+    shutil.copy(codas_runs[1][0][0] / "codas" / "adcpcal.out", run0 / "codas" / "adcpcal.out")
+    (run0 / "previous" / "20240101T000000Z").mkdir(parents=True)
+    shutil.copy(run0 / "summary.json", run0 / "previous" / "20240101T000000Z" / "summary.json")
+    hist = calibration_history([folder])
+    assert sorted(hist.table["cruise_id"]) == [d.name for d in dirs[:3]]
+
+
+def test_history_figure_axes(codas_runs, runs):
+    """No placeholder platform in the title; one date on a span of weeks, not years; round,
+    evenly spaced amplitude and phase ticks."""
+    from adcpkit.report import figures
+
+    _, out = codas_runs
+    one = calibration_history([out[0][0] / "codas" / "adcpcal.out"])
+    hist = calibration_history([run / "codas" / "adcpcal.out" for run, _, _ in out])
+    for h in (one, hist):
+        fig = figures.calibration_history_figure(h)
+        ax_p, ax_a = fig.axes
+        title = ax_p.get_title(loc="left")
+        assert title.startswith("R/V Kilo Moana os75nb: ") and "ship" not in title
+        assert "too few cruises to test for jumps" in title
+        lo, hi = ax_a.get_xlim()
+        assert 59 <= hi - lo <= 120  # days (matplotlib dates)
+        fig.canvas.draw()
+        for ax in (ax_p, ax_a):
+            ticks = np.asarray(ax.get_yticks())
+            steps = np.diff(ticks)
+            assert_steps = np.allclose(steps, steps[0], rtol=1e-6)
+            assert assert_steps, ticks
+            mantissa = steps[0] / 10 ** np.floor(np.log10(steps[0]))
+            assert min(abs(mantissa - m) for m in (1, 2, 5, 10)) < 1e-6, steps[0]
+            labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+            assert len({len(x.split(".")[-1]) for x in labels if "." in x}) <= 1, labels  # one decimals count
+    _, dirs = runs
+    fig = figures.calibration_history_figure(calibration_history(dirs))
+    assert "dashed = jump" in fig.axes[0].get_title(loc="left")

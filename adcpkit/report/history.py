@@ -38,12 +38,17 @@ def history_markdown(history) -> str:
     lines.append("")
     lines.append(f"Jumps: change-point test per instrument, false-alarm rate {history.alpha:g} per test; "
                  f"systematic floors {history.floor_phase_deg:g}° and {history.floor_amplitude:g}.")
+    untested = [" ".join(x for x in pair if x) or "the ADCP" for pair in history.instruments()
+                if not history.tested(*pair)]
+    if untested:
+        lines.append(f"Too few cruises to test for jumps: {', '.join(untested)}.")
     return "\n".join(lines) + "\n"
 
 
 def write_history(history, directory) -> list[Path]:
     """Write ``calibration_history.csv``, ``.md``, ``.nc`` and one trend figure per instrument
-    (``calibration_history_<platform>_<instrument>.png``/``.pdf``) into `directory`.
+    (``calibration_history_<platform>_<instrument>.png``/``.pdf``, without the parts that are
+    not known) into `directory`.
 
     Parameters
     ----------
@@ -71,7 +76,8 @@ def write_history(history, directory) -> list[Path]:
     ds.to_netcdf(out[2], encoding=enc)
     for platform, instrument in history.instruments():
         fig = calibration_history_figure(history, platform=platform, instrument=instrument)
-        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"calibration_history_{platform or 'ship'}_{instrument or 'adcp'}")
+        name = "_".join(x for x in (platform, instrument) if x) or "adcp"
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"calibration_history_{name}")
         for ext in (".png", ".pdf"):
             fig.savefig(d / f"{stem}{ext}", dpi=150, bbox_inches="tight")
             out.append(d / f"{stem}{ext}")

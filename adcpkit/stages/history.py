@@ -21,9 +21,18 @@ The **last** block of the file is read (CODAS appends one per run; method notes 
 ``adcpcal.out``: "Time range", "Number of edited points: N out of M", the amplitude and phase
 lines (median mean std) → A and φ = the means, SEs ``std/√N``. ``btcaluv.out``: "Time range",
 "edited: N points", the amplitude and phase lines. Decimal days need a year base, which the
-files do not hold: pass ``yearbase`` (else the times are NaT). The instrument is taken from the
-path (a component like ``os75nb``, ``nb150``, ``wh300``), the cruise id from the folder above
-``proc`` (else the file's folder); ``metadata`` overrides either.
+files do not hold: a CODAS file inside an adcpkit run folder (``<run>/codas/adcpcal.out``)
+takes the year base, cruise id, platform and instrument of its run (``data/cruise.nc``);
+any other needs ``yearbase`` (the year of the cruise's first day, one for all files or one per
+file), and its absence is an error (:class:`YearbaseError`), not a row without times. The
+instrument is taken from the path (a component like ``os75nb``, ``nb150``, ``wh300``), the
+cruise id from the folder above ``proc`` (else the nearest folder that is not a CODAS
+processing folder such as ``cal``, ``watertrk`` or ``codas``); ``metadata`` overrides either.
+
+The same calibration twice (a file given twice, a copy, a run folder found twice) is used once,
+with a :class:`~adcpkit.exceptions.CalibrationQualityWarning`; a folder searched for files
+skips the CODAS files of the adcpkit run folders whose ``summary.json`` it finds, and the
+``previous/`` outputs of earlier runs.
 
 Change-point test
 -----------------
@@ -36,7 +45,8 @@ the two sides); ``T = max_k T_k``. Its null distribution (no step, Gaussian erro
 variances) is computed by Monte Carlo (``n_mc`` draws, fixed seed), and a step is flagged when
 T exceeds the ``1 − alpha`` quantile: a **false-alarm rate alpha per series** (default 0.01).
 After a flagged step both sides are tested again in the same way (binary segmentation), each at
-alpha. Series shorter than 3 cruises are not tested.
+alpha. Series shorter than 3 cruises are not tested, and the summary says so ("too few
+cruises to test") rather than count no jump.
 """
 
 from __future__ import annotations
@@ -44,6 +54,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,16 +64,25 @@ import xarray as xr
 
 from adcpkit.core.schema import CONVENTIONS
 from adcpkit.core.timeutil import time_from_dday
-from adcpkit.exceptions import InsufficientDataError
+from adcpkit.exceptions import AdcpkitError, CalibrationQualityWarning, InsufficientDataError
 
 __all__ = ["CalibrationHistory", "calibration_history", "change_points", "summary_from_result",
-           "read_adcpcal_out", "read_btcaluv_out", "HISTORY_COLUMNS"]
+           "read_adcpcal_out", "read_btcaluv_out", "HISTORY_COLUMNS", "MIN_CRUISES", "YearbaseError"]
+
+#: Fewest cruises of one instrument that the jump test is run on.
+MIN_CRUISES = 3
+
+
+class YearbaseError(AdcpkitError):
+    """CODAS calibration files whose decimal days have no year base to turn them into times."""
 
 #: Columns of the history table, in order.
 HISTORY_COLUMNS = ("cruise_id", "platform", "instrument", "start_utc", "end_utc", "amplitude",
                    "amplitude_se", "phase_deg", "phase_se_deg", "methods", "check", "source")
 
 _SONAR = re.compile(r"^(nb|bb|os|wh|ec|pn|sv)\d{2,3}[a-z]*$", re.IGNORECASE)
+# folders of a CODAS processing tree (and adcpkit's codas/), never a cruise name
+_PROCESSING = {"cal", "calib", "watertrk", "botmtrk", "rotate", "codas", "proc", "adcp", "sadcp"}
 _NUM = r"([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|nan)"
 
 
@@ -86,10 +106,44 @@ def _stats_line(block: str, label: str) -> tuple[float, float, float]:
     return tuple(float(g) for g in m.groups())
 
 
+def _run_folder_of(path: Path) -> Path | None:
+    """The adcpkit run folder a CODAS file sits in (``<run>/codas/<file>``), or None."""
+    for d in list(path.resolve().parents)[:2]:
+        if (d / "manifest.json").is_file() or (d / "summary.json").is_file():
+            return d
+    return None
+
+
+def _run_meta(run: Path) -> dict:
+    """cruise_id, platform, instrument and year base of an adcpkit run folder (its summary.json
+    and data/cruise.nc); only the keys found."""
+    meta = {}
+    try:
+        s = json.loads((run / "summary.json").read_text())
+        meta["cruise_id"] = s.get("cruise_id") or None
+    except (OSError, ValueError):
+        pass
+    meta.setdefault("cruise_id", None)
+    meta["cruise_id"] = meta["cruise_id"] or run.name
+    cruise_nc = run / "data" / "cruise.nc"
+    if cruise_nc.exists():
+        with xr.open_dataset(cruise_nc) as c:
+            for key, names in (("instrument", ("instrument",)), ("platform", ("platform", "ship"))):
+                value = next((str(c.attrs[n]) for n in names if c.attrs.get(n)), "")
+                if value:
+                    meta[key] = value
+            if "yearbase" in c.attrs:
+                meta["yearbase"] = int(c.attrs["yearbase"])
+    return meta
+
+
 def _path_meta(path: Path) -> dict:
+    """cruise_id and instrument of a CODAS file from its path (module docstring)."""
     parts = path.resolve().parts
     instrument = next((p for p in reversed(parts[:-1]) if _SONAR.match(p)), "")
-    cruise = path.parent.name
+    folders = parts[:-1]
+    cruise = next((p for p in reversed(folders) if p.lower() not in _PROCESSING and not _SONAR.match(p)),
+                  path.parent.name)
     if "proc" in parts:
         i = len(parts) - 1 - parts[::-1].index("proc")
         if i > 0:
@@ -105,13 +159,20 @@ def _utc(dday: float, yearbase: int | None):
 
 def _codas_row(p: Path, block: str, n: int, yearbase: int | None, methods: str) -> dict:
     """A history row from the last block of a CODAS calibration file: its time range and the
-    amplitude and phase statistics of its `n` edited points (SE = std/√n)."""
+    amplitude and phase statistics of its `n` edited points (SE = std/√n); cruise id,
+    platform, instrument and year base of its adcpkit run folder when it sits in one."""
     m = re.search(rf"Time range\s+{_NUM}\s+to\s+{_NUM}", block)
     d0, d1 = (float(m.group(1)), float(m.group(2))) if m else (np.nan, np.nan)
     _, a_mean, a_std = _stats_line(block, "amplitude")
     _, p_mean, p_std = _stats_line(block, "phase")
     root = math.sqrt(n) if n > 1 else float("nan")
-    return {**_path_meta(p), "platform": "", "start_utc": _utc(d0, yearbase), "end_utc": _utc(d1, yearbase),
+    meta = {**_path_meta(p), "platform": ""}
+    run = _run_folder_of(p)
+    if run is not None:
+        found = _run_meta(run)
+        yearbase = found.pop("yearbase", yearbase)
+        meta.update(found)
+    return {**meta, "start_utc": _utc(d0, yearbase), "end_utc": _utc(d1, yearbase),
             "amplitude": a_mean, "amplitude_se": a_std / root, "phase_deg": p_mean,
             "phase_se_deg": p_std / root, "methods": methods, "check": "", "source": str(p)}
 
@@ -216,14 +277,14 @@ def summary_from_result(result, cruise: xr.Dataset) -> dict:
            "check_phase_deg": chk.phase_deg if chk is not None else float("nan"),
            "check_phase_se_deg": chk.phase_se_deg if chk is not None else float("nan"),
            "notes": list(result.notes)}
-    from adcpkit.stages.combine import acquisition_settings
+    from adcpkit.stages.combine import acquisition_settings, acquisition_with_offset
 
     out["acquisition"] = acquisition_settings(result.phase_deg, result.amplitude)
     off = getattr(result, "transducer_offset", None)
     if off is not None:
         out["transducer_offset"] = dict(off)
-        if off.get("applied", True):
-            out["acquisition"].update(xducer_dx=off["starboard_m"], xducer_dy=off["forward_m"])
+        applied = off if off.get("applied", True) else None
+        out["acquisition"] = acquisition_with_offset(out["acquisition"], None if applied else off, applied)
     return out
 
 
@@ -357,16 +418,49 @@ class CalibrationHistory:
                     "change_point_test": "max two-sample step statistic, Monte Carlo null, binary segmentation"}
         return ds
 
+    def tested(self, platform: str, instrument: str) -> bool:
+        """True when the series of (`platform`, `instrument`) has enough cruises with A and φ
+        for the jump test (:data:`MIN_CRUISES`)."""
+        t = self.table
+        g = t[(t["platform"] == platform) & (t["instrument"] == instrument)]
+        n = int((np.isfinite(g["phase_deg"].astype(float)) & np.isfinite(g["phase_se_deg"].astype(float))).sum())
+        return n >= MIN_CRUISES
+
     def summary(self) -> str:
-        """One line per cruise and the jumps."""
-        lines = [f"calibration history: {len(self.table)} cruise(s), {len(self.jumps)} jump(s) flagged "
-                 f"(false-alarm rate {self.alpha:g} per test)"]
+        """One line per cruise, then per instrument the jump test's outcome: the jumps flagged,
+        none, or "too few cruises to test"."""
+        lines = [f"calibration history: {len(self.table)} cruise(s) of {len(self.instruments())} instrument(s)"]
         for _, r in self.table.iterrows():
-            lines.append(f"  {r['cruise_id']:<16s} {r['instrument']:<8s} A = {r['amplitude']:.4f} +/- "
+            when = "" if pd.isna(r["start_utc"]) else f" {pd.Timestamp(r['start_utc']):%Y-%m-%d}"
+            lines.append(f"  {r['cruise_id']:<16s} {r['instrument'] or '?':<8s}{when} A = {r['amplitude']:.4f} +/- "
                          f"{r['amplitude_se']:.4f}, phi = {r['phase_deg']:.3f} +/- {r['phase_se_deg']:.3f} deg")
-        for _, j in self.jumps.iterrows():
-            lines.append(f"  jump in {j['quantity']} of {j['step']:+.4g} between {j['before']} and {j['after']}")
+        for platform, instrument in self.instruments():
+            name = " ".join(x for x in (platform, instrument) if x) or "the ADCP"
+            n = int(((self.table["platform"] == platform) & (self.table["instrument"] == instrument)).sum())
+            if not self.tested(platform, instrument):
+                lines.append(f"  {name}: {n} cruise(s): too few cruises to test for jumps (the test needs "
+                             f"{MIN_CRUISES})")
+                continue
+            j = self.jumps[(self.jumps["platform"] == platform) & (self.jumps["instrument"] == instrument)]
+            lines.append(f"  {name}: {n} cruises: {len(j)} jump(s) flagged (false-alarm rate {self.alpha:g} per test)")
+            for _, row in j.iterrows():
+                lines.append(f"    jump in {row['quantity']} of {row['step']:+.4g} between {row['before']} and "
+                             f"{row['after']}")
         return "\n".join(lines)
+
+
+def _search(folder: Path) -> list[Path]:
+    """The calibration files under `folder`: every run folder's summary.json (not those of
+    ``previous/``), and the CODAS files that are not in one of those run folders."""
+    def kept(f: Path) -> bool:
+        rel = f.relative_to(folder).parts
+        return "previous" not in rel[:-1]
+
+    summaries = [f for f in sorted(folder.rglob("summary.json")) if kept(f)]
+    runs = {f.parent.resolve() for f in summaries}
+    codas = [f for name in ("adcpcal.out", "btcaluv.out") for f in sorted(folder.rglob(name))
+             if kept(f) and not any(d in runs for d in list(f.resolve().parents)[:2])]
+    return summaries + codas
 
 
 def _expand(paths) -> list[Path]:
@@ -377,7 +471,7 @@ def _expand(paths) -> list[Path]:
             if (p / "summary.json").exists():
                 files.append(p / "summary.json")
             else:
-                found = sorted(p.rglob("summary.json")) + sorted(p.rglob("adcpcal.out")) + sorted(p.rglob("btcaluv.out"))
+                found = _search(p)
                 if not found:
                     raise FileNotFoundError(f"{p}: no summary.json, adcpcal.out or btcaluv.out in it")
                 files += found
@@ -385,7 +479,66 @@ def _expand(paths) -> list[Path]:
             files.append(p)
         else:
             raise FileNotFoundError(f"{p} does not exist")
-    return files
+    return _unique(files)
+
+
+def _unique(files: list[Path]) -> list[Path]:
+    """`files` with each calibration once: a path given twice (or found twice) and a file with
+    the same bytes as one before it are left out, with a warning naming both."""
+    import hashlib
+
+    out, seen_path, seen_bytes, dropped = [], {}, {}, []
+    for f in files:
+        key = f.resolve()
+        if key in seen_path:
+            dropped.append(f"{f} (given twice)")
+            continue
+        digest = hashlib.sha256(f.read_bytes()).hexdigest()
+        if digest in seen_bytes:
+            dropped.append(f"{f} (the same content as {seen_bytes[digest]})")
+            continue
+        seen_path[key] = f
+        seen_bytes[digest] = f
+        out.append(f)
+    if dropped:
+        warnings.warn("calibration history: the same calibration twice, used once: " + "; ".join(dropped),
+                      CalibrationQualityWarning, stacklevel=3)
+    return out
+
+
+def _needs_yearbase(f: Path) -> bool:
+    """A CODAS file whose run folder (if any) gives no year base."""
+    if f.name.endswith(".json"):
+        return False
+    run = _run_folder_of(f)
+    return run is None or "yearbase" not in _run_meta(run)
+
+
+def _yearbases(files: list[Path], yearbase, meta: dict) -> dict:
+    """Year base of each CODAS file outside a run folder: `metadata`'s ``yearbase``, else
+    `yearbase` (one for all, or one per such file in order); :class:`YearbaseError` for any
+    left without one."""
+    need = [f for f in files if _needs_yearbase(f) and "yearbase" not in meta.get(str(f.resolve()), {})]
+    if isinstance(yearbase, (list, tuple)):
+        if len(yearbase) == 1:
+            yearbase = yearbase[0]
+        elif len(yearbase) != len(need):
+            raise YearbaseError(f"{len(yearbase)} year bases given for {len(need)} CODAS file(s) outside run "
+                                f"folders ({', '.join(map(str, need))}): give one for all, or one per file in "
+                                "that order")
+    if yearbase is None and need:
+        raise YearbaseError(f"the CODAS file(s) {', '.join(map(str, need))} count time in decimal days without "
+                            "a year: give the year base, the year of the cruise's first day (yearbase=YYYY; "
+                            "adcpkit history --yearbase YYYY)")
+    out = {f: (yearbase[i] if isinstance(yearbase, (list, tuple)) else yearbase) for i, f in enumerate(need)}
+    for f in files:
+        m = meta.get(str(f.resolve()), {})
+        if "yearbase" in m:
+            out[f] = m["yearbase"]
+    for f, y in out.items():
+        if isinstance(y, bool) or not isinstance(y, (int, np.integer)) or not 1950 <= int(y) <= 2100:
+            raise YearbaseError(f"{f}: year base {y!r}: expected a year such as 2024")
+    return {f: int(y) for f, y in out.items()}
 
 
 def calibration_history(paths, *, yearbase: int | None = None, metadata: dict | None = None,
@@ -398,11 +551,13 @@ def calibration_history(paths, *, yearbase: int | None = None, metadata: dict | 
     paths : path-like or list of them
         Run folders (holding ``summary.json``), ``summary.json`` files, CODAS ``adcpcal.out`` /
         ``btcaluv.out`` files, or folders searched for them.
-    yearbase : int, keyword-only
-        Year base of the CODAS files' decimal days (None: their times are NaT).
+    yearbase : int or sequence of int, keyword-only
+        Year base of the CODAS files' decimal days (the year of each cruise's first day): one
+        for all, or one per CODAS file outside a run folder, in order. Needed for every such
+        file (:class:`YearbaseError` otherwise); files in run folders take their run's.
     metadata : dict, keyword-only
         Overrides per source file: ``{path: {"cruise_id": ..., "platform": ..., "instrument":
-        ...}}`` (keys are compared as resolved paths).
+        ..., "yearbase": ...}}`` (keys are compared as resolved paths).
     alpha : float, keyword-only
         False-alarm rate of the change-point test, per test (default 0.01).
     floor_phase_deg, floor_amplitude : float, keyword-only
@@ -413,19 +568,32 @@ def calibration_history(paths, *, yearbase: int | None = None, metadata: dict | 
     Returns
     -------
     CalibrationHistory
+
+    Raises
+    ------
+    YearbaseError
+        A CODAS file outside a run folder without a year base.
+
+    Warns
+    -----
+    CalibrationQualityWarning
+        The same calibration given twice (used once).
     """
     meta = {str(Path(k).resolve()): v for k, v in (metadata or {}).items()}
+    files = _expand(paths)
+    for f in files:
+        if not (f.name.endswith(".json") or "btcaluv" in f.name or "adcpcal" in f.name):
+            raise ValueError(f"{f}: not a summary.json, adcpcal.out or btcaluv.out file")
+    years = _yearbases(files, yearbase, meta)
     rows = []
-    for f in _expand(paths):
+    for f in files:
         if f.name.endswith(".json"):
             row = _from_summary(f, meta)
         elif "btcaluv" in f.name:
-            row = read_btcaluv_out(f, yearbase=yearbase)
-        elif "adcpcal" in f.name:
-            row = read_adcpcal_out(f, yearbase=yearbase)
+            row = read_btcaluv_out(f, yearbase=years.get(f))
         else:
-            raise ValueError(f"{f}: not a summary.json, adcpcal.out or btcaluv.out file")
-        row.update(meta.get(str(f.resolve()), {}))
+            row = read_adcpcal_out(f, yearbase=years.get(f))
+        row.update({k: v for k, v in meta.get(str(f.resolve()), {}).items() if k != "yearbase"})
         rows.append(row)
     if not rows:
         raise InsufficientDataError("no calibrations found in the given paths")
@@ -442,7 +610,8 @@ def calibration_history(paths, *, yearbase: int | None = None, metadata: dict | 
         ix = g.index.to_numpy()
         for quantity, col, se, floor, flag in (("phase_deg", "phase_deg", "phase_se_deg", floor_phase_deg, "phase_jump"),
                                                ("amplitude", "amplitude", "amplitude_se", floor_amplitude, "amplitude_jump")):
-            for cp in change_points(g[col].values, g[se].values, floor=floor, alpha=alpha, n_mc=n_mc):
+            for cp in change_points(g[col].values, g[se].values, floor=floor, alpha=alpha, n_mc=n_mc,
+                                    min_size=MIN_CRUISES):
                 k = int(cp["after_index"])
                 t.loc[ix[k + 1], flag] = True
                 jumps.append({"platform": platform, "instrument": instrument, "quantity": quantity,
