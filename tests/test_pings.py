@@ -238,8 +238,8 @@ def test_notebook_00_and_raw_file_run_configuration(tmp_path):
     assert summary["run_dir"] == str(tmp_path / "rawsample") and out.exists()
     assert (tmp_path / "rawsample.pings" / "notebooks" / f"{RAW_NOTEBOOK}.ipynb").exists()
     manifest = json.loads((tmp_path / "rawsample" / "manifest.json").read_text())
-    assert str(out) in json.dumps(manifest["inputs"])
-    with pytest.raises(adcpkit.chain.runner.RunError, match="exists; give --overwrite"):  # before any raw read
+    assert "../rawsample.pings/data/cruise_pings.nc" in json.dumps(manifest["inputs"])  # relative to the run
+    with pytest.raises(adcpkit.chain.runner.RunError, match="already holds outputs; give --overwrite"):  # before any raw read
         run_chain({"raw_files": "sample:raw", "cruise_id": "rawsample", "runs_dir": str(tmp_path),
                    "notebooks": []})
     ds = adcpkit.open_cruise(out)

@@ -661,7 +661,7 @@ def stage_pings_to_ensembles(raw="sample:raw", out: str | Path = "", *, overwrit
                        [path])
 
 
-def stage_calibration_history(folders=(), out_dir: str | Path = "", *, yearbase: int | None = None,
+def stage_calibration_history(folders=(), out_dir: str | Path = "", *, yearbase=None,
                               alpha: float = 0.01) -> StageOutput:
     """The calibration history across cruises (notebook 06): the table, the jump test and the
     trend figures (:func:`adcpkit.stages.history.calibration_history`), written into `out_dir`.
@@ -674,8 +674,10 @@ def stage_calibration_history(folders=(), out_dir: str | Path = "", *, yearbase:
         under :func:`default_runs_dir`.
     out_dir : str or path-like
         Output folder; empty: ``<runs>/history``.
-    yearbase : int, keyword-only
-        Year base of the CODAS files' decimal days (None: their times are NaT).
+    yearbase : int or sequence of int, keyword-only
+        Year base of the CODAS files' decimal days (the year of the cruise's first day; one per
+        CODAS file outside a run folder, or one for all); needed for those files
+        (:class:`adcpkit.stages.history.YearbaseError` otherwise).
     alpha : float, keyword-only
         False-alarm rate of the jump test, per test.
 
