@@ -167,9 +167,13 @@ def test_report_run_on_p10(tmp_path, capsys):
     assert main(["run", str(cfg), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "p10sim" in out and "run folder" in out
-    assert "transducer offset (estimated, not applied): weak signal (" in out  # p10: SE > 3 m
+    # p10 has no offset: the estimate is not significant and stays out of the acquisition numbers
+    assert "transducer offset (estimated, not applied): starboard " in out
+    assert ": not significant (joint test p = " in out and "no offset needed" in out
     run = tmp_path / "runs" / "p10sim"
     summary = json.loads((run / "summary.json").read_text())
+    assert summary["transducer_offset"]["strength"] == "not significant"
+    assert "xducer_dx" not in summary["acquisition"] and "keep the current setting" in summary["acquisition"]["text"]
     t3 = (run / "tables" / "table3.md").read_text()
     assert t3.count("\n") >= 8 and "mix" in t3
     assert "no attitude gaps" in (run / "tables" / "table4.md").read_text()

@@ -7,6 +7,8 @@
 - :mod:`~adcpkit.chain.workbench`: the notebook stages;
 - :mod:`~adcpkit.chain.runfolder`: the run folder the stages share;
 - :mod:`~adcpkit.chain.config`: the one schema of run configurations and notebook parameters;
+- :mod:`~adcpkit.chain.checks`: the checks beyond the schema (notebooks, their order and
+  parameters, the cruise file), all before anything runs;
 - :mod:`~adcpkit.chain.runner`: batch runs of the notebook chain;
 - :mod:`~adcpkit.chain.manifest`: run provenance.
 """
@@ -17,4 +19,5 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "calibrate": "calibration", "CalibrationResult": "calibration",
     "run_chain": "runner", "run_batch": "runner", "verify_run": "runner", "load_config": "runner",
     "validate_config": "config", "ConfigError": "config",
-}, submodules=("calibration", "workbench", "config", "runner", "manifest", "steps", "final", "runfolder"))
+}, submodules=("calibration", "workbench", "config", "checks", "runner", "manifest", "steps", "final",
+               "runfolder"))

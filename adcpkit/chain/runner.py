@@ -28,7 +28,6 @@ starts the chain from raw pings: :func:`prepare_raw_config` first runs the noteb
 
 from __future__ import annotations
 
-import ast
 import json
 import os
 import time
@@ -37,27 +36,32 @@ from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
+from adcpkit.chain.checks import (
+    DOCS,
+    chain_problems,
+    cruise_problems,
+    declared_parameters,
+    notebook_dir,
+    path_in,
+)
 from adcpkit.chain.config import (
     NOTEBOOKS,
     RAW_CONFIG_KEYS,
     RAW_NOTEBOOK,
     RAW_RUNNER_SET,
-    chain_parameter_problems,
     config_problems,
     join_problems,
-    notebook_order_problems,
     suggest,
 )
 from adcpkit.chain.manifest import can_rerun
 from adcpkit.io.inputs import resolve_input
-from adcpkit.io.sniff import is_netcdf, not_netcdf_reason
 
 __all__ = ["RunConfig", "RunError", "RunInterrupted", "load_config", "run_chain", "run_batch", "verify_run", "NOTEBOOKS",
            "notebook_dir", "SUMMARY_KEYS", "declared_parameters", "quick_notebook_imports"]
 
 SUMMARY_KEYS = ("amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_wt_used", "n_wt_total",
                 "check_amplitude", "check_phase_deg")
-_DOCS = "docs/configuration.md"
+_DOCS = DOCS
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 
@@ -135,20 +139,6 @@ def _interrupted(cfg, name: str, dst: Path) -> RunInterrupted:
                           "start over (no --overwrite needed)")
 
 
-def notebook_dir() -> Path:
-    """Folder of the notebooks: ``$ADCPKIT_NOTEBOOK_DIR``, the checkout's ``notebooks/``, or the
-    copy installed with the package."""
-    env = os.environ.get("ADCPKIT_NOTEBOOK_DIR")
-    if env:
-        return Path(env)
-    checkout = Path(__file__).resolve().parents[2] / "notebooks"
-    if checkout.is_dir():
-        return checkout
-    from adcpkit.io.sample import installed_data_dir
-
-    return installed_data_dir("adcpkit._notebooks")
-
-
 @dataclass(frozen=True)
 class RunConfig:
     """A validated run configuration (keys: :data:`adcpkit.chain.config.RUN_KEYS`)."""
@@ -198,24 +188,6 @@ class RunConfig:
                 "notebook_dir": nb_dir, "overwrite": self.overwrite,
                 "figure_formats": list(self.figure_formats), "engine": self.engine,
                 "source": path(self.source) if self.source else None}
-
-
-def declared_parameters(nb_path: Path) -> dict:
-    """Parameter names and default values of a notebook's ``parameters`` cell (its literal
-    assignments), read without a kernel."""
-    nb = json.loads(Path(nb_path).read_text())
-    for cell in nb.get("cells", []):
-        if cell.get("cell_type") == "code" and "parameters" in cell.get("metadata", {}).get("tags", []):
-            src = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
-            out = {}
-            for node in ast.parse(src).body:
-                if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
-                    try:
-                        out[node.targets[0].id] = ast.literal_eval(node.value)
-                    except ValueError:
-                        out[node.targets[0].id] = None
-            return out
-    return {}
 
 
 def _read_yaml(source: Path):
@@ -289,123 +261,21 @@ def load_config(path_or_dict, **overrides) -> RunConfig:
             "averaged first, prepare_raw_config)"], where))
     cruise = file_id = None
     if "cruise" in conf:
-        cruise, file_id, more = _cruise_problems(conf["cruise"], base)
+        cruise, file_id, more = cruise_problems(conf["cruise"], base)
         problems += more
     cruise_id = conf.get("cruise_id") or file_id
     if cruise_id is not None and ("/" in cruise_id or cruise_id in (".", "..")):
         problems.append(f"cruise_id: expected a folder name, found {cruise_id!r}")
-    nb_dir, notebooks, resolved, more = _chain_problems(conf, raw if isinstance(raw, dict) else {}, base)
+    nb_dir, notebooks, resolved, more = chain_problems(conf, raw if isinstance(raw, dict) else {}, base)
     problems += more
     if problems:
         raise RunError(join_problems(problems, where))
-    return RunConfig(cruise=cruise, cruise_id=cruise_id, runs_dir=_path_in(base, conf["runs_dir"]),
+    return RunConfig(cruise=cruise, cruise_id=cruise_id, runs_dir=path_in(base, conf["runs_dir"]),
                      cell_timeout_s=float(conf["cell_timeout_s"]), notebooks=notebooks,
                      parameters=dict(conf["parameters"]), notebook_parameters=dict(conf["notebook_parameters"]),
                      notebook_dir=nb_dir, source=source, overwrite=conf["overwrite"],
                      figure_formats=tuple(conf["figure_formats"]), engine=conf["engine"],
                      resolved=resolved)
-
-
-def _notebook_names(given, nb_dir: Path) -> tuple[tuple[str, ...], list[str]]:
-    """The chain's notebook names, each found in `nb_dir` (a number or a unique prefix such as
-    ``3`` or ``"03"`` names the notebook that starts with it), and the problems."""
-    have = sorted(p.stem for p in nb_dir.glob("*.ipynb"))
-    names, problems = [], []
-    for nb in given:
-        text = f"{nb:02d}" if isinstance(nb, int) else str(nb)
-        if text in have:
-            names.append(text)
-            continue
-        matches = [h for h in have if h.startswith(text + "_") or (not isinstance(nb, int) and h.startswith(text))]
-        if len(matches) == 1:
-            names.append(matches[0])
-            continue
-        why = (f"matches {', '.join(matches)}" if matches else f"not found in {nb_dir}{suggest(text, have)}")
-        problems.append(f"notebooks: {nb!r} {why} (it has {', '.join(have) or 'no notebooks'})")
-    return tuple(names), problems
-
-
-def _chain_problems(conf: dict, raw: dict, base: Path):
-    """(notebook folder, notebooks, resolved parameters, problems) of a configuration: the
-    notebooks found and in order (:func:`adcpkit.chain.config.notebook_order_problems`), and
-    every notebook's parameters checked (:func:`adcpkit.chain.config.chain_parameter_problems`)."""
-    nb_dir = _path_in(base, conf["notebook_dir"] if "notebook_dir" in conf else notebook_dir())
-    if "notebook_dir" in conf and not nb_dir.is_dir():
-        return nb_dir, (), {}, [f"notebook_dir: {nb_dir} is not a folder"]
-    if "notebooks" not in conf:  # a bad list: its problems are already named
-        return nb_dir, (), {}, []
-    notebooks, problems = _notebook_names(conf["notebooks"], nb_dir)
-    if problems:
-        return nb_dir, notebooks, {}, problems
-    problems += notebook_order_problems(notebooks)
-    declared = {n: declared_parameters(nb_dir / f"{n}.ipynb") for n in notebooks}
-    params = conf.get("parameters", {}) if isinstance(raw.get("parameters", {}), dict) else {}
-    resolved, more = chain_parameter_problems(notebooks, params, conf.get("notebook_parameters", {}), declared)
-    return nb_dir, notebooks, resolved, problems + more
-
-
-def _path_in(base: Path, value) -> Path:
-    """A folder of the configuration: ``~`` expanded, relative to `base` unless absolute, and
-    normalised (no ``..``: ``cfg/../runs`` is ``runs``)."""
-    path = Path(value).expanduser()
-    return Path(os.path.normpath(path if path.is_absolute() else base / path))
-
-
-def _cruise_problems(cruise: str, base: Path) -> tuple[str | None, str | None, list[str]]:
-    """The configuration's cruise as the run records it (:func:`adcpkit.io.inputs.resolve_input`:
-    ``sample:<name>`` of a known sample, or the absolute path of an existing netCDF file), its
-    ``cruise_id`` attribute, and the problems: the file opened in full and checked against the
-    data model before any notebook starts."""
-    try:
-        found = resolve_input(cruise, base=base)
-    except ValueError as err:  # an unknown sample
-        return None, None, [f"cruise: {err}"]
-    except OSError as err:  # a sample file missing from the installation
-        return None, None, [f"cruise: cannot read {cruise} as a netCDF cruise file ({' '.join(str(err).split())})"]
-    path = Path(os.path.normpath(found.path))
-    if found.sample is None:
-        if not path.exists():
-            return None, None, [f"cruise: file {path} not found"]
-        if path.is_dir():
-            return None, None, [f"cruise: {path} is a folder, not a cruise netCDF file"]
-        if not is_netcdf(path):
-            return None, None, [f"cruise: {path} {not_netcdf_reason(path)} (see {_DOCS})"]
-    source = found.source if found.sample is not None else str(path)
-    ds, problem = _opened_cruise(path)
-    if problem:
-        return None, None, [f"cruise: {problem}"]
-    return source, str(ds.attrs.get("cruise_id") or path.stem), []
-
-
-def _opened_cruise(path: Path):
-    """(the cruise Dataset, None) or (None, the problem in words): `path` read in full (a
-    truncated file fails here) and checked against the data model; the checker's warnings are
-    left to notebook 01, which reports them."""
-    import warnings
-
-    from adcpkit.core.schema import check_cruise
-    from adcpkit.exceptions import CruiseFormatError
-    from adcpkit.io.netcdf import open_cruise
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            ds = open_cruise(path, check=False)
-        except (OSError, RuntimeError, ValueError) as err:
-            text = " ".join(str(err).split()) or type(err).__name__
-            return None, (f"cannot read {path} ({text}): the file is damaged or was not written in "
-                          f"full (a copy cut short?); check it with adcpkit check {path}")
-        title = str(ds.attrs.get("title", ""))
-        try:
-            check_cruise(ds)
-        except CruiseFormatError as err:
-            if title.startswith("truth of"):
-                twin = path.with_name(path.name.replace("_truth", "")) if "_truth" in path.name else None
-                return None, (f"{path} is the simulator's truth file ({title}), not a cruise"
-                              + (f"; give {twin}" if twin is not None else ""))
-            return None, (f"{path} does not follow the cruise data model ({' '.join(str(err).split())}; "
-                          f"see docs/data-model.md and adcpkit check {path})")
-    return ds, None
 
 
 def _parameters_for(cfg: RunConfig, name: str) -> dict:
@@ -987,7 +857,7 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     # the whole configuration (raw keys, the chain's notebooks and their parameters) before any
     # raw file is read
     conf, problems = config_problems(raw)
-    problems += _chain_problems(conf, raw, base)[3]
+    problems += chain_problems(conf, raw, base)[3]
     if problems:
         raise RunError(join_problems(problems, str(source) if source else None))
     raw.pop("raw_files")
@@ -997,8 +867,8 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     except FileNotFoundError as err:
         raise RunError(f"{where}raw_files: {err}") from None
     cruise_id = str(raw.get("cruise_id") or files[0].stem.split("_")[0])
-    runs_dir = _path_in(base, conf["runs_dir"])
-    nb_dir = _path_in(base, raw["notebook_dir"] if "notebook_dir" in raw else notebook_dir())
+    runs_dir = path_in(base, conf["runs_dir"])
+    nb_dir = path_in(base, raw["notebook_dir"] if "notebook_dir" in raw else notebook_dir())
     run_dir = runs_dir / cruise_id
     if not conf.get("overwrite") and not can_rerun(run_dir):
         raise RunError(f"run folder {run_dir} already holds outputs; give --overwrite (overwrite: true) "
