@@ -229,3 +229,54 @@ def test_acquisition_numbers_hold_only_a_significant_offset():
     assert (c["xducer_dx"], c["xducer_dy"]) == (8.0, -35.0) and "residual after it is not significant" in c["text"]
     d = acquisition_with_offset(base, sig, given)
     assert (d["xducer_dx"], d["xducer_dy"]) == (8.0, -35.0) and "check the applied offset" in d["text"]
+
+
+def test_check_prints_hemispheres(tmp_path, capsys):
+    """``check`` prints positions with their hemisphere (it printed ``lon -157.998 to -157.303
+    E``): west longitudes as °W, an unwrapped longitude east of 180 as °W too, south as °S."""
+    from adcpkit.report.summary import latitude_text, longitude_text
+
+    assert longitude_text(-157.998) == "157.998°W" and longitude_text(3.25) == "3.250°E"
+    assert longitude_text(190.0) == "170.000°W" and longitude_text(-180.0) == "180.000°W"
+    assert longitude_text(179.9996) == "180.000°E" and longitude_text(float("nan")) == "nan"
+    assert latitude_text(-12.5) == "12.500°S" and latitude_text(21.3) == "21.300°N"
+    ds, _ = adcpkit.simulate.cruise("p10", seed=1, duration_days=0.5)
+    adcpkit.save_cruise(ds, tmp_path / "c.nc")
+    assert main(["check", str(tmp_path / "c.nc")]) == 0
+    line = next(t for t in capsys.readouterr().out.splitlines() if "position" in t)
+    west = float(ds["lon"].min()) < 0
+    assert ("°W to " if west else "°E to ") in line and " -" not in line.split("lon", 1)[1], line
+
+
+def test_average_refuses_pings_without_positions(tmp_path, capsys):
+    """``average`` with an ENR file and no logs exited 0 and wrote a cruise that fails
+    check_cruise (NaN positions). Now: the warnings, then exit 2 with one line naming the
+    missing .N1R logs, and nothing written."""
+    out = tmp_path / "x.nc"
+    import warnings
+
+    from adcpkit.exceptions import CruiseQualityWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", CruiseQualityWarning)  # expected: the cli prints them
+        assert main(["average", str(ENR), "--out", str(out), "--no-progress"]) == 2
+    *warned, err = capsys.readouterr().err.strip().splitlines()
+    assert any("CruiseQualityWarning: no navigation" in w for w in warned)
+    assert err.startswith("adcpkit average: the averaged ensembles have no positions: no NMEA log was given")
+    assert ".N1R" in err and "nothing was written" in err
+    assert not out.exists()
+
+
+def test_printed_paths_are_normalised(tmp_path, capsys, monkeypatch):
+    """Paths the command line prints carry no ``..`` (``cfg/../runs/modern3`` was printed as
+    given): relative to the working folder inside it, absolute outside."""
+    from adcpkit.ui.cli import shown_path
+
+    (tmp_path / "cfg").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert shown_path("cfg/../runs/modern3") == str(Path("runs") / "modern3")
+    assert shown_path(tmp_path) == "."
+    assert shown_path(tmp_path.parent / "elsewhere" / ".." / "y.nc") == str(tmp_path.parent / "y.nc")
+    assert main(["simulate", "--preset", "modern", "--seed", "4", "--out", "cfg/../sims", "--name", "s"]) == 0
+    printed = capsys.readouterr().out.split()
+    assert printed == [str(Path("sims") / "s.nc"), str(Path("sims") / "s_truth.nc")]
