@@ -342,8 +342,8 @@ def test_calibration_check(p10, tmp_path):
     assert_allclose(plain.get_xdata(), [comb.plain_mean_deg] * 2)
     assert plain.get_label().endswith("(for comparison)")
     # where the final A comes from, said in the amplitude panel's title
-    assert ax_a.get_title(loc="left").startswith("amplitude: final A from the water track\n(bottom track shown "
-                                                 "for comparison, not used)")
+    assert ax_a.get_title(loc="left").startswith("amplitude: final A from the water track\n(bottom track for "
+                                                 "comparison only)")
     assert "[degree]" in ax_p.get_xlabel()
     texts = _legend_texts(ax_p)
     assert any("combined φ (weighted)" in t for t in texts) and "statistical SE" in texts
@@ -364,6 +364,8 @@ def test_calibration_check(p10, tmp_path):
     assert "[degree]" in ax_c.get_xlabel() and "[1]" in ax_c.get_ylabel()
     fig.savefig(tmp_path / "check.png", dpi=60)
     assert (tmp_path / "check.png").stat().st_size > 1000
+    # the amplitude panel's two-line title stays clear of the check panel's
+    assert ax_a._left_title.get_window_extent().x1 < ax_c._left_title.get_window_extent().x0
 
 
 def test_calibration_check_total_se_for_every_estimate(p10):

@@ -106,7 +106,7 @@ def _amplitude_source(result) -> str:
     """Where the final A comes from, in words, for the amplitude panel's title."""
     src = str(getattr(result, "amplitude_source", "") or "")
     if src.startswith("water track"):
-        return "the water track\n(bottom track shown for comparison, not used)"
+        return "the water track\n(bottom track for comparison only)"
     if src:
         return src
     return "the water track"
