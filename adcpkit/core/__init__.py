@@ -6,7 +6,8 @@
 - :mod:`~adcpkit.core.navigation`: fixes, positions at ensemble times, ship velocity over ground;
 - :mod:`~adcpkit.core.reflayer`: the reference-layer velocity;
 - :mod:`~adcpkit.core.rotation`: the non-destructive A·e^{iφ} rotation;
-- :mod:`~adcpkit.core.averaging`: ensembles averaged to a longer ensemble.
+- :mod:`~adcpkit.core.averaging`: ensembles averaged to a longer ensemble;
+- :mod:`~adcpkit.core.missing`: missing complex velocities (NaN in both parts) and their means.
 
 Nothing here imports a stage, the chain, the reports or the user interface.
 """
@@ -23,4 +24,6 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "reference_layer": "reflayer",
     "rotate": "rotation", "unrotate": "rotation", "rotation_applied": "rotation",
     "average_ensembles": "averaging",
-}, submodules=("schema", "timeutil", "geodesy", "navigation", "reflayer", "rotation", "averaging"))
+    "COMPLEX_NAN": "missing", "complex_valid": "missing", "complex_missing": "missing",
+    "complex_from_uv": "missing", "uv_missing": "missing", "complex_nanmean": "missing",
+}, submodules=("schema", "timeutil", "geodesy", "navigation", "reflayer", "rotation", "averaging", "missing"))

@@ -16,7 +16,8 @@ Rules (written once)
   ([ASSUMPTION]: kept as a short ensemble rather than merged into its neighbour, so that no
   ensemble grows beyond ``seconds``).
 - Velocities (``u``, ``v`` per bin, ``bt_u``, ``bt_v``) and other float variables on ``time``:
-  NaN-aware means weighted by ensemble length. Percent good: length-weighted mean.
+  NaN-aware means weighted by ensemble length; a velocity with one component missing is missing
+  in both (:func:`adcpkit.core.missing.uv_missing`), so u and v average the same ensembles. Percent good: length-weighted mean.
   ``heading``: length-weighted circular mean. ``heading_attitude``: NaN-aware circular mean,
   NaN unless at least ``min_valid_fraction`` of the block's length has a value.
   Integer flags (e.g. ``heading_correction_source``): the maximum (worst source).
@@ -30,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from adcpkit.core.missing import uv_missing
 from adcpkit.core.schema import append_history, with_dday
 from adcpkit.core.timeutil import ns_from_time
 
@@ -38,6 +40,7 @@ __all__ = ["average_ensembles", "ensemble_groups"]
 _CIRCULAR = ("heading", "heading_attitude")
 _START_VARS = ("time_start", "lon_start", "lat_start")
 _END_VARS = ("lon", "lat")
+_VELOCITY_PAIRS = (("u", "v"), ("bt_u", "bt_v"))
 
 
 def ensemble_groups(cruise: xr.Dataset, seconds: float = 300.0, *,
@@ -117,11 +120,12 @@ def average_ensembles(cruise: xr.Dataset, seconds: float = 300.0, *, tolerance_s
     length = (ns_from_time(cruise["time"].values) - ns_from_time(cruise["time_start"].values)) / 1e9
 
     out = cruise.isel(time=last)
+    values = _velocities_missing_in_both(cruise)
     for name, var in cruise.data_vars.items():
         if "time" not in var.dims or name in _END_VARS:
             continue  # positions at the ensemble end: the last member, already selected
         axis = var.dims.index("time")
-        x = np.moveaxis(var.values, axis, 0)
+        x = np.moveaxis(values.get(name, var.values), axis, 0)
         if name in _START_VARS:
             data = x[first]
         elif not np.issubdtype(var.dtype, np.number) and var.dtype != bool:
@@ -150,6 +154,16 @@ def average_ensembles(cruise: xr.Dataset, seconds: float = 300.0, *, tolerance_s
     n_merged = int((~single).sum())
     return append_history(out, f"adcpkit.core.averaging.average_ensembles(seconds={seconds!r}): "
                                f"{n} -> {first.size} ensembles ({n_merged} averaged blocks)")
+
+
+def _velocities_missing_in_both(cruise: xr.Dataset) -> dict[str, np.ndarray]:
+    """The values of the velocity pairs (``u``/``v``, ``bt_u``/``bt_v``) with NaN in both parts
+    where either is missing, so that the east and north means average the same ensembles."""
+    out = {}
+    for un, vn in _VELOCITY_PAIRS:
+        if un in cruise and vn in cruise and cruise[un].dims == cruise[vn].dims:
+            out[un], out[vn] = uv_missing(cruise[un].values, cruise[vn].values)
+    return out
 
 
 def _weighted_mean(x: np.ndarray, length: np.ndarray, first: np.ndarray) -> np.ndarray:

@@ -14,13 +14,81 @@ import warnings
 import numpy as np
 import xarray as xr
 
+from adcpkit.core.missing import COMPLEX_NAN, complex_from_uv, complex_missing, complex_nanmean, complex_valid
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 
-__all__ = ["reference_layer"]
+__all__ = ["reference_layer", "nominal_depth", "layer_mask"]
+
+
+def nominal_depth(cruise: xr.Dataset) -> np.ndarray:
+    """Depth of each bin centre, m: ``depth`` itself on a fixed grid; with per-ensemble cells
+    (``depth`` on (time, depth_cell), docs/data-model.md) the median over the ensembles that have
+    the bin (NaN for a bin no ensemble has).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset.
+
+    Returns
+    -------
+    numpy.ndarray
+        (depth_cell,) metres, positive down.
+    """
+    depth = cruise["depth"].values.astype(float)
+    if depth.ndim == 1:
+        return depth
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(depth, axis=0)
+
+
+def layer_mask(cruise: xr.Dataset, bins: tuple[int, int] | None = None,
+               depth_range: tuple[float, float] | None = None) -> tuple[np.ndarray, float, float]:
+    """Which bins of each ensemble form a layer: bins `bins` (1-based, inclusive) on a fixed
+    grid, or the cells whose centres lie within `depth_range` (m) in each ensemble.
+
+    With per-ensemble cells and only `bins` given, the layer is the depth range between the
+    :func:`nominal_depth` of its first and last bin, so that it keeps its depth when the cells
+    change size or count.
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset.
+    bins : (int, int), optional
+        First and last bin, 1-based, inclusive.
+    depth_range : (float, float), optional
+        Top and bottom of the layer, m (positive down); overrides `bins`.
+
+    Returns
+    -------
+    (mask, top, bottom)
+        (time, depth_cell) bool and the layer's top and bottom, m (bin-centre depths).
+    """
+    depth = cruise["depth"].values.astype(float)
+    n_time, n_cells = cruise.sizes["time"], cruise.sizes["depth_cell"]
+    if depth_range is None and depth.ndim == 1:
+        first, last = bins
+        mask = np.zeros((n_time, n_cells), bool)
+        mask[:, first - 1:last] = True
+        return mask, float(depth[first - 1]), float(depth[last - 1])
+    if depth_range is None:
+        nominal = nominal_depth(cruise)
+        top, bottom = float(nominal[bins[0] - 1]), float(nominal[bins[1] - 1])
+    else:
+        top, bottom = (float(x) for x in depth_range)
+    if not (np.isfinite(top) and np.isfinite(bottom) and top <= bottom):
+        raise ValueError(f"the layer's depth range ({top}, {bottom}) m is not a range; give "
+                         "(top, bottom), metres positive down, top <= bottom")
+    d2 = np.broadcast_to(depth, (n_time, n_cells))
+    with np.errstate(invalid="ignore"):
+        mask = (d2 >= top - 1e-6) & (d2 <= bottom + 1e-6)
+    return mask, top, bottom
 
 
 def reference_layer(cruise: xr.Dataset, *, bins: tuple[int, int] = (5, 20), pg_min: float = 30.0,
-                    min_bins: int = 3) -> xr.Dataset:
+                    min_bins: int = 3, depth_range: tuple[float, float] | None = None) -> xr.Dataset:
     """Ship velocity relative to the water per ensemble, from a reference layer of bins.
 
     Parameters
@@ -28,12 +96,17 @@ def reference_layer(cruise: xr.Dataset, *, bins: tuple[int, int] = (5, 20), pg_m
     cruise : xarray.Dataset
         A cruise Dataset (docs/data-model.md); ``u``, ``v`` as recorded or already rotated.
     bins : (int, int), keyword-only
-        First and last bin of the layer, 1-based, inclusive (default 5–20 as [P10]).
+        First and last bin of the layer, 1-based, inclusive (default 5–20 as [P10]). With
+        per-ensemble cells (``depth`` on (time, depth_cell)) the layer is the depth range of
+        these bins in the cruise's :func:`nominal_depth` (:func:`layer_mask`).
     pg_min : float, keyword-only
         Bins with percent good below this are excluded, percent (default 30; ignored when the
         cruise has no ``pg``).
     min_bins : int, keyword-only
         Fewer valid bins than this gives NaN for the ensemble (default 3).
+    depth_range : (float, float), optional, keyword-only
+        The layer as the cells whose centres lie within (top, bottom), m positive down, in
+        each ensemble; overrides `bins`.
 
     Returns
     -------
@@ -41,44 +114,42 @@ def reference_layer(cruise: xr.Dataset, *, bins: tuple[int, int] = (5, 20), pg_m
         On ``time``: ``u_ship_water``, ``v_ship_water`` (m/s, ship velocity relative to the
         reference layer, ``U_R = −S``), ``ref_n_bins`` (valid bins), ``ref_var``
         ((m/s)², mean squared deviation of the bins from the layer mean, u and v summed) and
-        the layer's ``depth_top``/``depth_bottom`` in attrs with the parameters.
+        the layer's ``depth_top``/``depth_bottom`` in attrs with the parameters. A bin is valid
+        when both u and v are (:mod:`adcpkit.core.missing`).
     """
     first, last = bins
     n_cells = cruise.sizes["depth_cell"]
-    if not (1 <= first <= last <= n_cells):
+    if depth_range is None and not (1 <= first <= last <= n_cells):
         if 1 <= first <= last:  # a legal layer the profile is too short for (e.g. 5-20 in 16 bins)
             raise InsufficientDataError(
                 f"reference bins {tuple(bins)} do not fit the {n_cells} bins of the cruise; give "
                 f"a reference layer inside 1-{n_cells} (reference_bins, 1-based, first <= last)")
         raise ValueError(f"reference bins {bins} do not fit the {n_cells} bins of the cruise; "
                          "give (first, last), 1-based, first <= last")
-    sel = slice(first - 1, last)
-    u = cruise["u"].values[:, sel].astype(float)
-    v = cruise["v"].values[:, sel].astype(float)
-    good = np.isfinite(u) & np.isfinite(v)
+    in_layer, top, bottom = layer_mask(cruise, bins, depth_range)
+    U = complex_from_uv(cruise["u"].values, cruise["v"].values)
+    good = in_layer & complex_valid(U)
     if "pg" in cruise:
-        good &= cruise["pg"].values[:, sel] >= pg_min
-    n = good.sum(axis=1)
-    u = np.where(good, u, 0.0)
-    v = np.where(good, v, 0.0)
+        good &= cruise["pg"].values >= pg_min
+    S, n = complex_nanmean(complex_missing(U, good), axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        su = u.sum(axis=1) / n
-        sv = v.sum(axis=1) / n
-        var = (np.where(good, (u - su[:, None]) ** 2 + (v - sv[:, None]) ** 2, 0.0).sum(axis=1) / n)
+        var = np.where(good, np.abs(U - S[:, None]) ** 2, 0.0).sum(axis=1) / n
+    n = n.astype(np.int64)
     bad = n < min_bins
-    su[bad] = sv[bad] = var[bad] = np.nan
+    S[bad] = COMPLEX_NAN
+    var[bad] = np.nan
+    desc = f"bins {first}-{last}" if depth_range is None else f"depths {top:g}-{bottom:g} m"
     if bad.all():
         raise InsufficientDataError(
-            f"the reference layer (bins {first}-{last}, pg >= {pg_min}) has fewer than {min_bins} "
+            f"the reference layer ({desc}, pg >= {pg_min}) has fewer than {min_bins} "
             "valid bins in every ensemble; choose other bins or lower pg_min")
     if bad.mean() > 0.5:
-        warnings.warn(f"the reference layer (bins {first}-{last}) is missing in {bad.mean():.0%} "
+        warnings.warn(f"the reference layer ({desc}) is missing in {bad.mean():.0%} "
                       "of ensembles", CalibrationQualityWarning, stacklevel=2)
-    depth = cruise["depth"].values
     out = xr.Dataset(
         {
-            "u_ship_water": ("time", -su, {"units": "m s-1", "long_name": "eastward ship velocity relative to the reference layer"}),
-            "v_ship_water": ("time", -sv, {"units": "m s-1", "long_name": "northward ship velocity relative to the reference layer"}),
+            "u_ship_water": ("time", -S.real, {"units": "m s-1", "long_name": "eastward ship velocity relative to the reference layer"}),
+            "v_ship_water": ("time", -S.imag, {"units": "m s-1", "long_name": "northward ship velocity relative to the reference layer"}),
             "ref_n_bins": ("time", n.astype(np.int16), {"units": "1", "long_name": "valid bins in the reference layer"}),
             "ref_var": ("time", var, {"units": "m2 s-2", "long_name": "variance of the bins about the reference-layer mean (u and v summed)"}),
         },
@@ -86,5 +157,7 @@ def reference_layer(cruise: xr.Dataset, *, bins: tuple[int, int] = (5, 20), pg_m
     )
     out.attrs = {"reference_bins": f"{first}-{last}", "first_bin": first, "last_bin": last,
                  "pg_min": float(pg_min), "min_bins": int(min_bins),
-                 "depth_top": float(depth[first - 1]), "depth_bottom": float(depth[last - 1])}
+                 "depth_top": top, "depth_bottom": bottom}
+    if cruise["depth"].ndim == 2 or depth_range is not None:
+        out.attrs["reference_depths"] = f"{top:g}-{bottom:g} m (cells whose centres lie within, per ensemble)"
     return out

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from adcpkit.core.missing import complex_from_uv
 from adcpkit.core.schema import append_history
 
 __all__ = ["rotate", "unrotate", "rotation_applied"]
@@ -112,7 +113,7 @@ def rotate(cruise: xr.Dataset, *, amplitude: float = 1.0, phase_deg: float = 0.0
     out = cruise.copy()
     pairs = ([("u", "v")] if water else []) + ([("bt_u", "bt_v")] if bottom and "bt_u" in cruise else [])
     for un, vn in pairs:
-        U = cruise[un].values.astype(float) + 1j * cruise[vn].values.astype(float)
+        U = complex_from_uv(cruise[un].values, cruise[vn].values)
         f = factor.reshape((-1,) + (1,) * (U.ndim - 1))
         W = f * U
         out[un] = cruise[un].copy(data=W.real.astype(cruise[un].dtype))

@@ -51,6 +51,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit._version import __version__
+from adcpkit.core.missing import uv_missing
 from adcpkit.core.schema import CONVENTIONS
 from adcpkit.core.schema import cf_attrs as _attrs
 from adcpkit.core.timeutil import time_from_dday
@@ -410,8 +411,7 @@ def read_codas_shortform(path: str | os.PathLike, *, cruise_id: str | None = Non
     depth = _median_bin_depths(arr("depth"), p)
     u_abs, v_abs = arr("u"), arr("v")
     us, vs = arr("uship"), arr("vship")
-    u = u_abs - us[:, None]
-    v = v_abs - vs[:, None]
+    u, v = uv_missing(u_abs - us[:, None], v_abs - vs[:, None])
     comment = ("water velocity relative to the ship = CODAS absolute velocity minus uship/vship; "
                "as CODAS processed it (edited, heading-corrected, calibration applied)")
     data = {

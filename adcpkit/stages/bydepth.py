@@ -55,6 +55,7 @@ import xarray as xr
 from scipy import stats as _stats
 
 from adcpkit.core.averaging import average_ensembles
+from adcpkit.core.missing import complex_from_uv, complex_valid
 from adcpkit.core.reflayer import reference_layer
 from adcpkit.core.schema import CONVENTIONS
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
@@ -80,7 +81,7 @@ def default_layers(cruise: xr.Dataset, *, bins_per_layer: int = 4, pg_min: float
     min_fraction : float, keyword-only
         Share of ensembles a bin must be good in (default 0.5).
     """
-    good = np.isfinite(cruise["u"].values)
+    good = complex_valid(complex_from_uv(cruise["u"].values, cruise["v"].values))
     if "pg" in cruise:
         good &= cruise["pg"].values >= pg_min
     frac = good.mean(axis=0)

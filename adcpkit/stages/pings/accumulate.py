@@ -9,6 +9,7 @@ import warnings
 import numpy as np
 
 from adcpkit.core.interp import interp_linear
+from adcpkit.core.missing import complex_missing, complex_nanmean
 from adcpkit.stages.pings.batch import PingBatch
 from adcpkit.stages.pings.editing import EDIT_TESTS, PingEditOptions, edit_code
 from adcpkit.stages.pings.options import AverageOptions
@@ -69,13 +70,12 @@ def flag_spikes(U: np.ndarray, code: np.ndarray, g: np.ndarray, pos: np.ndarray,
     acc = code == 0
     r0, r1 = edit.reference_bins
     ref = slice(r0 - 1, min(r1, nc))
-    # KNOWN BUG, kept for now (its fix changes numbers and comes separately): U is complex64 and
-    # np.where(acc, U, np.nan) gives nan+0j at the rejected bins, not nan+nan·j, so their north
-    # part is 0 in the reference-layer mean and the ensemble median of the deviations below.
-    Ua = np.where(acc, U, np.nan)
+    # rejected bins are missing in both parts (np.where(acc, U, np.nan) would give nan+0j: a
+    # north part of 0 in the reference-layer mean and in the ensemble median below, issue 18)
+    Ua = complex_missing(U, acc)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        uref = np.nanmean(Ua[:, ref].real, axis=1) + 1j * np.nanmean(Ua[:, ref].imag, axis=1)
+        uref, _ = complex_nanmean(Ua[:, ref], axis=1)
         dev = Ua - uref[:, None]
         med_r = group_median(dev.real, g, pos, ne, m)
         med_i = group_median(dev.imag, g, pos, ne, m)

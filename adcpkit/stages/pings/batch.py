@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from adcpkit.core.missing import COMPLEX_NAN, complex_from_uv, complex_missing
 from adcpkit.stages.pings.editing import PingEditOptions, edit_codes
 from adcpkit.stages.pings.reading import PingArrays
 from adcpkit.stages.pings.transform import earth_velocity
@@ -83,13 +84,13 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
     vel = np.asarray(pings.velocity, np.float32)
     n = vel.shape[0]
     e = earth_velocity(vel, attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts)
-    bt = np.full(n, np.nan + 1j * np.nan)
+    bt = np.full(n, COMPLEX_NAN)
     btd = np.full(n, np.nan)
     rmin = None
     if pings.bt_range is not None:
         rmin, btd = _bt_ranges(pings.bt_range)
     code = edit_codes(vel, e, pings.correlation, pings.percent_good, rmin, attrs, cell_distance, edit)
-    U = (e[..., 0] + 1j * e[..., 1]).astype(np.complex64)
+    U = complex_from_uv(e[..., 0], e[..., 1], np.complex64)
     if pings.bt_velocity is not None:
         bv = pings.bt_velocity.astype(float)
         if bv.shape[1] == 4:
@@ -97,5 +98,5 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
             ok = np.isfinite(bv).all(axis=1) & np.isfinite(be[:, :2]).all(axis=1)
             with np.errstate(invalid="ignore"):
                 ok &= ~(np.abs(be[:, 3]) > edit.bt_error_velocity_max)
-            bt = np.where(ok, -(be[:, 0] + 1j * be[:, 1]), np.nan + 1j * np.nan)
+            bt = complex_missing(-(be[:, 0] + 1j * be[:, 1]), ok)
     return PingBatch(utc=utc, gyro=gyro, dh=dh, U=U, code=code, bt=bt, bt_depth=btd)

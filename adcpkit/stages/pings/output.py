@@ -11,6 +11,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit._version import __version__
+from adcpkit.core.missing import complex_missing
 from adcpkit.core.schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 from adcpkit.exceptions import CruiseQualityWarning, InsufficientDataError
 from adcpkit.io.vmdas import instrument_name, unwrap_lon
@@ -282,10 +283,10 @@ def _velocity_variables(R: dict, dh_k: np.ndarray, mode: str, has_bt: bool) -> d
         for a in range(0, ne, 2048):
             s = slice(a, min(ne, a + 2048))
             W = rot_k[s, None] * R["S1"][s].astype(complex) + R["S0"][s]
-            W = np.where(ngood[s] > 0, W / ngood[s], np.nan + 1j * np.nan)
+            W = complex_missing(W / ngood[s], ngood[s] > 0)
             u[s], v[s] = W.real, W.imag
         Wb = rot_k * R["bt1"] + R["bt0"]
-        bt_mean = np.where(R["nbt"] > 0, Wb / R["nbt"], np.nan + 1j * np.nan)
+        bt_mean = complex_missing(Wb / R["nbt"], R["nbt"] > 0)
     del R["S1"], R["S0"]
     data = {}
     data["u"] = (("time", "depth_cell"), u, cf_attrs(
