@@ -420,3 +420,70 @@ def test_vmdas_reader_helpers_are_public_and_old_names_work(raw_short):
     st = vmdas.nmea_streams(vmdas.open_nmea(logs))
     assert {"hdt", "attitude", "padcp"} <= set(st) and np.all(np.diff(st["hdt"][0]) > 0)
     np.testing.assert_allclose(vmdas.unwrap_lon([179.5, -179.5, np.nan, -178.0]), [179.5, 180.5, np.nan, 182.0])
+
+
+# ---------------------------------------------------------------------------------------------
+# editing and averaging unbiased on pure noise (issue 18 §1: no truth needed)
+
+def _noise_ensembles(U0: complex, seed: int, *, n_ens: int = 100, m: int = 60, nc: int = 24,
+                     sigma: float = 0.45):
+    """Ensemble means (ne, nc) from the package's spike test and ping accumulator, of pings that
+    are `U0` plus isotropic noise `sigma` per component, with ping-bins dropped at random: at a
+    rate that varies from ping to ping (0-5 %, and 5-40 % in 30 % of the pings) and, in the last
+    six bins, in a share of the pings growing to 70 % (a range tail); some dropped bins have one
+    part NaN, as a bad beam gives."""
+    from adcpkit.core.missing import COMPLEX_NAN
+    from adcpkit.stages.pings.accumulate import EnsembleAccumulator
+    from adcpkit.stages.pings.batch import PingBatch
+    from adcpkit.stages.pings.editing import PingEditOptions, edit_code
+    from adcpkit.stages.pings.options import AverageOptions
+
+    rng = np.random.default_rng(seed)
+    n = n_ens * m
+    U = (U0 + sigma * (rng.standard_normal((n, nc)) + 1j * rng.standard_normal((n, nc)))).astype(np.complex64)
+    rate = np.where(rng.uniform(size=n) < 0.3, rng.uniform(0.05, 0.4, n), rng.uniform(0.0, 0.05, n))
+    tail = 0.7 * np.clip((np.arange(nc) - (nc - 7)) / 6.0, 0.0, 1.0)
+    drop = rng.uniform(size=(n, nc)) < np.maximum(rate[:, None], tail[None, :])
+    code = np.where(drop, edit_code("correlation"), 0).astype(np.int8)
+    half = drop & (rng.uniform(size=(n, nc)) < 0.3)
+    U[half] = U[half].real + 1j * np.float32(np.nan)
+    opts = AverageOptions(ensemble_seconds=300.0, stream_seconds=0.0, ping_dt=5 * 10**9)
+    t = np.arange(n, dtype=np.int64) * (300 // m) * 10**9 + 10**9
+    batch = PingBatch(utc=t, gyro=np.zeros(n), dh=np.full(n, np.nan), U=U, code=code,
+                      bt=np.full(n, COMPLEX_NAN), bt_depth=np.full(n, np.nan))
+    acc = EnsembleAccumulator(nc, opts, PingEditOptions(reference_bins=(2, 20)).resolved({}))
+    acc.add(batch, t // opts.ensemble_ns, None)
+    R = acc.result()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return R["S0"] / R["ngood"], R
+
+
+@pytest.mark.parametrize("speed, direction", [(0.0, 0.0), (1.5, 90.0), (6.0, 0.0), (6.0, 90.0), (6.0, 45.0),
+                                              (6.0, 200.0), (4.0, 290.0), (8.0, 135.0)])
+def test_editing_and_averaging_unbiased_on_noise(speed, direction):
+    """Pings of a uniform flow U0 (any speed and direction; the water relative to a steaming ship
+    is 4-8 m/s) plus isotropic noise, with ping-bins dropped at random in a share that varies from
+    ping to ping and bin to bin: the spike test and the ensemble averaging leave the mean of the
+    ensemble means unbiased in u and in v.
+
+    Nothing here needs a truth beyond U0 itself: the noise is symmetric, so any bias is the
+    editing's. Tolerance: 4 standard errors of the mean of the ensemble means, the SE from their
+    own scatter (std / √N over the ~2400 ensemble-bins; the bins and ensembles are independent),
+    0.002-0.003 m/s here; the pre-fix fill (rejected bins nan + 0j) biased v by 0.023-0.066 m/s
+    (12-20 SE) wherever the flow had a north part, and never u.
+    """
+    U0 = speed * np.exp(1j * np.deg2rad(90.0 - direction))  # direction clockwise from north
+    mean, R = _noise_ensembles(U0, seed=int(10 * speed + direction))
+    ok = np.isfinite(mean)
+    m = mean[ok]
+    se_u, se_v = m.real.std(ddof=1) / np.sqrt(m.size), m.imag.std(ddof=1) / np.sqrt(m.size)
+    bias = m.mean() - U0
+    assert abs(bias.real) < 4 * se_u, (bias, se_u)
+    assert abs(bias.imag) < 4 * se_v, (bias, se_v)
+    assert R["codes"][:, 8].sum() > 0  # the spike test fired
+    assert ok.mean() > 0.99  # and left a mean in (nearly) every ensemble-bin, the tail bins included
+    # and bin by bin in the range tail (the bins dropped in most pings), with their own SEs
+    for j in range(mean.shape[1] - 3, mean.shape[1]):
+        col = mean[:, j][np.isfinite(mean[:, j])]
+        se = np.hypot(col.real.std(ddof=1), col.imag.std(ddof=1)) / np.sqrt(col.size)
+        assert abs(col.mean() - U0) < 4 * se, (j, col.mean() - U0, se)

@@ -24,6 +24,9 @@ Rules (written once)
 - ``time``/``lon``/``lat`` of the new ensemble are those of its last member (the end),
   ``time_start``/``lon_start``/``lat_start`` those of its first member (the start).
 - Variables without a ``time`` dimension (fixes, attitude stream, depth) are kept unchanged.
+- Per-ensemble cells (``depth`` on (time, depth_cell), adaptive river files): a run also ends
+  where the cells change, so that bin k of a block is one cell at one depth; ``depth`` is the
+  block's (its last member's).
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ __all__ = ["average_ensembles", "ensemble_groups"]
 
 _CIRCULAR = ("heading", "heading_attitude")
 _START_VARS = ("time_start", "lon_start", "lat_start")
-_END_VARS = ("lon", "lat")
+_END_VARS = ("lon", "lat", "depth")  # depth on time: the cells, the same throughout a block
 _VELOCITY_PAIRS = (("u", "v"), ("bt_u", "bt_v"))
 
 
@@ -73,7 +76,7 @@ def ensemble_groups(cruise: xr.Dataset, seconds: float = 300.0, *,
     contiguous = np.zeros(n, bool)
     contiguous[1:] = np.abs(t_start[1:] - t_end[:-1]) <= tolerance_s * 1e9
     prev_short = np.r_[False, short[:-1]]
-    new_run = ~(short & prev_short & contiguous)
+    new_run = ~(short & prev_short & contiguous & _same_cells_as_previous(cruise))
     run = np.cumsum(new_run) - 1
     before = np.cumsum(length) - length            # summed length of all ensembles before k
     offset = before - before[np.flatnonzero(new_run)][run]
@@ -81,6 +84,17 @@ def ensemble_groups(cruise: xr.Dataset, seconds: float = 300.0, *,
     new_group = new_run.copy()
     new_group[1:] |= block[1:] != block[:-1]
     return np.cumsum(new_group) - 1
+
+
+def _same_cells_as_previous(cruise: xr.Dataset) -> np.ndarray:
+    """True where an ensemble has the cells of the one before (always, on a fixed grid)."""
+    depth = cruise["depth"].values
+    n = cruise.sizes["time"]
+    if depth.ndim == 1:
+        return np.ones(n, bool)
+    d = depth.astype(float)
+    same = np.all((d[1:] == d[:-1]) | (np.isnan(d[1:]) & np.isnan(d[:-1])), axis=1)
+    return np.r_[False, same]
 
 
 def average_ensembles(cruise: xr.Dataset, seconds: float = 300.0, *, tolerance_s: float = 1.0,

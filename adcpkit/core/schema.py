@@ -13,6 +13,8 @@ Conventions, written once:
 - headings are degrees **clockwise from true north**;
 - ``time`` is the **end** of each ensemble (UTC), ``time_start`` its start;
 - ``depth`` is metres, positive down, at bin centres; ``depth_cell`` is the 1-based bin number;
+  ``depth`` is on ``depth_cell`` (fixed cells) or on (``time``, ``depth_cell``) (cells that
+  change from ensemble to ensemble, NaN beyond each ensemble's last cell);
 - longitude is degrees east and **continuous** along the cruise (unwrapped across the dateline).
 """
 
@@ -66,6 +68,9 @@ class VarSpec:
         CF standard name, where one exists.
     required : bool
         Whether :func:`check_cruise` requires the variable.
+    alt_dims : tuple of tuple of str
+        Other dimensions the variable may have (``depth`` on (time, depth_cell): cells that
+        change from ensemble to ensemble).
     """
 
     dims: tuple[str, ...]
@@ -73,6 +78,7 @@ class VarSpec:
     long_name: str
     standard_name: str | None = None
     required: bool = False
+    alt_dims: tuple[tuple[str, ...], ...] = ()
 
 
 VARIABLES: dict[str, VarSpec] = {
@@ -84,7 +90,8 @@ VARIABLES: dict[str, VarSpec] = {
     "attitude_time": VarSpec(("attitude_time",), "", "time of heading sample (UTC)", "time"),
     # ensembles
     "time_start": VarSpec(("time",), "", "start time of ensemble (UTC)", None, True),
-    "depth": VarSpec(("depth_cell",), "m", "depth of bin centre, positive down", "depth", True),
+    "depth": VarSpec(("depth_cell",), "m", "depth of bin centre, positive down", "depth", True,
+                     (("time", "depth_cell"),)),
     "u": VarSpec(("time", "depth_cell"), "m s-1",
                  "eastward water velocity relative to the ship (gyro heading)", None, True),
     "v": VarSpec(("time", "depth_cell"), "m s-1",
@@ -276,9 +283,10 @@ def _check_presence(ds: xr.Dataset) -> None:
     for name, spec in VARIABLES.items():
         if name in ds.variables and name not in ("dday",):
             dims = ds[name].dims
-            if dims != spec.dims:
+            if dims != spec.dims and dims not in spec.alt_dims:
+                want = " or ".join(str(d) for d in (spec.dims,) + spec.alt_dims)
                 raise CruiseFormatError(
-                    f"variable {name!r} has dimensions {dims}; the data model wants {spec.dims}", name)
+                    f"variable {name!r} has dimensions {dims}; the data model wants {want}", name)
     yb = ds.attrs["yearbase"]
     try:
         ok = int(yb) == float(yb)
@@ -338,10 +346,40 @@ def _check_depth(ds: xr.Dataset) -> None:
         raise CruiseFormatError(
             f"'depth_cell' must be the 1-based bin number 1, 2, ...; found {cell[:3]}...", "depth_cell")
     depth = ds["depth"].values
-    if depth.size > 1 and not np.all(np.diff(depth) > 0):
+    if depth.ndim == 1:
+        if depth.size > 1 and not np.all(np.diff(depth) > 0):
+            raise CruiseFormatError(
+                "'depth' must increase with depth_cell (metres, positive down); found "
+                f"{depth[:3]}...; is it height (positive up)?", "depth")
+        return
+    _check_cells_per_ensemble(ds, depth.astype(float))
+
+
+def _check_cells_per_ensemble(ds: xr.Dataset, depth: np.ndarray) -> None:
+    """``depth`` on (time, depth_cell): in each ensemble the cells it has (finite depths, first
+    in line), increasing; NaN beyond them, where u and v must be NaN too."""
+    have = np.isfinite(depth)
+    n_have = have.sum(axis=1)
+    if np.any(have & (np.arange(depth.shape[1])[None, :] >= n_have[:, None])):
+        i = int(np.flatnonzero(np.any(have & (np.arange(depth.shape[1]) >= n_have[:, None]), axis=1))[0])
         raise CruiseFormatError(
-            "'depth' must increase with depth_cell (metres, positive down); found "
-            f"{depth[:3]}...; is it height (positive up)?", "depth")
+            f"'depth' (time, depth_cell) has a missing cell between valid ones in ensemble {i}; "
+            "an ensemble's cells are 1..n with NaN only beyond its last cell", "depth")
+    with np.errstate(invalid="ignore"):
+        bad = have[:, 1:] & ~(np.diff(depth, axis=1) > 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise CruiseFormatError(
+            "'depth' must increase with depth_cell in every ensemble (metres, positive down); "
+            f"ensemble {i} has {depth[i, :3]}...; is it height (positive up)?", "depth")
+    for name in ("u", "v"):
+        vals = np.asarray(ds[name].transpose("time", "depth_cell").values, float)
+        extra = ~have & np.isfinite(vals)
+        if extra.any():
+            i = int(np.flatnonzero(extra.any(axis=1))[0])
+            raise CruiseFormatError(
+                f"{name!r} has values in cells without a depth (ensemble {i}); with per-ensemble "
+                "cells every velocity needs its cell's depth", name)
 
 
 def _check_velocity(ds: xr.Dataset, names: tuple[str, str]) -> None:

@@ -6,7 +6,9 @@
   by the heading alone, earth coordinates as recorded);
 - :func:`variables_from_profile`: ``u``, ``v`` (water relative to the ship), ``pg``, and from
   bottom track ``bt_u``, ``bt_v`` (ship over ground: minus the RDI bottom-track velocity) and
-  ``bt_depth``; :func:`depth_from_cells`: ``depth`` of the cells; :func:`assemble_profile` all
+  ``bt_depth``; :func:`depth_from_cells`: ``depth`` of the cells (on (time, depth_cell) when the
+  cells adapt, :func:`cells_adapt`; :func:`cell_reach` for the side-lobe cut);
+  :func:`assemble_profile` all
   of them at once, with ``time_start``, as the :class:`ProfileOptions` say;
 - :func:`variables_from_positions`, :func:`variables_from_fixes`, :func:`coords_from_times`:
   positions, GPS fixes and the ``time``/``depth_cell`` coordinates;
@@ -28,16 +30,16 @@ from adcpkit.core.schema import CONVENTIONS, append_history, cf_attrs, check_cru
 from adcpkit.exceptions import AdcpkitError
 from adcpkit.io.transform import earth_from_beam, earth_from_instrument
 
-__all__ = ["ProfileOptions", "VmDasError", "assemble_profile", "attrs_from_instrument", "coords_from_times",
-           "depth_from_cells", "finish_cruise", "instrument_name", "rotate_to_earth", "sort_unique", "unwrap_lon",
+__all__ = ["ProfileOptions", "VmDasError", "assemble_profile", "attrs_from_instrument", "cell_geometry", "cell_reach", "cells_adapt",
+           "coords_from_times", "depth_from_cells", "finish_cruise", "instrument_name", "rotate_to_earth", "sort_unique", "unwrap_lon",
            "variables_from_fixes", "variables_from_positions", "variables_from_profile", "yearbase_from_times"]
 
 
 class VmDasError(AdcpkitError):
     """VmDas input that cannot make a cruise (no PD0 file, mixed configurations, no clock).
 
-    The assembly steps raise it for WinRiver files too (an up-looking instrument, adaptive
-    cells); it is importable from :mod:`adcpkit.io.vmdas`.
+    The assembly steps raise it for WinRiver files too (an up-looking instrument); it is
+    importable from :mod:`adcpkit.io.vmdas`.
     """
 
 
@@ -147,16 +149,36 @@ def rotate_to_earth(ds: xr.Dataset, heading_deg: np.ndarray, alignment: float | 
     raise VmDasError(f"unknown coordinate system {cs!r} in {ds.attrs.get('source_file')}")
 
 
+def cell_reach(ds: xr.Dataset) -> np.ndarray:
+    """(time, depth_cell) distance from the transducer to the far edge of each cell, m: the
+    cell-centre distance plus half a cell, per ensemble where the cells change (``distance``,
+    ``cell_size`` on ``time``), else the same for every ensemble; NaN beyond an ensemble's cells.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A :func:`~adcpkit.io.pd0.read_pd0` Dataset.
+    """
+    n = ds.sizes["time"]
+    if "distance" in ds:
+        dist = ds["distance"].transpose("time", "depth_cell").values.astype(float)
+    else:
+        dist = np.broadcast_to(ds["cell_distance"].values.astype(float), (n, ds.sizes["depth_cell"]))
+    size = (ds["cell_size"].values.astype(float) if "cell_size" in ds and ds["cell_size"].dims == ("time",)
+            else np.full(n, float(ds.attrs.get("cell_size", 0.0))))
+    return dist + 0.5 * size[:, None]
+
+
 def _below_bottom(ds: xr.Dataset) -> np.ndarray:
     """(time, depth_cell) True for the cells reaching deeper than the shallowest beam's bottom
-    range times cos(beam angle) (side-lobe contamination)."""
+    range times cos(beam angle) (side-lobe contamination), with each ensemble's own cells."""
     r = ds["bt_range"].transpose("time", "beam").values.astype(float)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         rmin = np.nanmin(r, axis=1)
     cut = rmin * np.cos(np.deg2rad(float(ds.attrs.get("beam_angle", 20.0))))
-    reach = ds["cell_distance"].values.astype(float) + 0.5 * float(ds.attrs.get("cell_size", 0.0))
-    return np.isfinite(cut)[:, None] & (reach[None, :] > cut[:, None])
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(cut)[:, None] & (cell_reach(ds) > cut[:, None])
 
 
 def _percent_good(ds: xr.Dataset) -> tuple:
@@ -239,6 +261,26 @@ def variables_from_profile(ds: xr.Dataset, mask_below_bottom: bool = False) -> d
     return data
 
 
+def cells_adapt(ds: xr.Dataset) -> bool:
+    """True when the cell count or size of a :func:`~adcpkit.io.pd0.read_pd0` Dataset changes
+    from ensemble to ensemble (adaptive cells of river instruments)."""
+    return any(k in ds and ds[k].dims == ("time",) and ds.sizes["time"] and np.ptp(ds[k].values) > 0
+               for k in ("n_cells_used", "cell_size"))
+
+
+def cell_geometry(ds: xr.Dataset) -> str:
+    """How the cells of a :func:`~adcpkit.io.pd0.read_pd0` Dataset are laid out, for the
+    cruise's ``cell_geometry`` attribute: "fixed", or "per ensemble (adaptive: N cell sizes
+    a-b m, M cell counts c-d)"."""
+    if not cells_adapt(ds):
+        return "fixed"
+    size = np.unique(ds["cell_size"].values.astype(float))
+    count = (np.unique(ds["n_cells_used"].values) if "n_cells_used" in ds
+             else np.array([ds.sizes["depth_cell"]]))
+    return (f"per ensemble (adaptive: {size.size} cell sizes {size.min():g}-{size.max():g} m, "
+            f"{count.size} cell counts {int(count.min())}-{int(count.max())})")
+
+
 def depth_from_cells(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np.ndarray, float]:
     """Depth of the cell centres below the surface, m, and the transducer depth used.
 
@@ -252,13 +294,15 @@ def depth_from_cells(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np
     Returns
     -------
     (numpy.ndarray, float)
-        ``transducer_depth + cell_distance`` and the transducer depth.
+        ``transducer_depth + cell_distance`` (depth_cell,), or with adaptive cells
+        (:func:`cells_adapt`) ``transducer_depth + distance`` (time, depth_cell), NaN beyond each
+        ensemble's cells (the data model's per-ensemble cells, never re-binned); and the
+        transducer depth.
 
     Raises
     ------
     VmDasError
-        An up-looking instrument, or cells that change from ensemble to ensemble (adaptive
-        cells: the cruise Dataset needs fixed depth cells).
+        An up-looking instrument.
     """
     if transducer_depth is None:
         if "transducer_depth" in ds:
@@ -273,13 +317,9 @@ def depth_from_cells(ds: xr.Dataset, transducer_depth: float | None) -> tuple[np
     if up:
         raise VmDasError("an up-looking instrument is not a shipboard ADCP (the orientation "
                          "variable says 'up'); depth is undefined here")
-    if any(k in ds and ds.sizes["time"] and np.ptp(ds[k].values) > 0
-           for k in ("n_cells_used", "cell_size")):
-        raise VmDasError(
-            f"{ds.attrs.get('source_file')}: the cell size or count changes from ensemble to "
-            "ensemble (adaptive cells); the cruise Dataset needs fixed depth cells and adcpkit "
-            "does not re-bin silently: use adcpkit.io.read_pd0, whose per-ensemble 'distance' "
-            "(time, depth_cell) says where each cell is")
+    if cells_adapt(ds):
+        d2 = ds["distance"].transpose("time", "depth_cell").values.astype(float)
+        return float(transducer_depth) + d2, float(transducer_depth)
     return float(transducer_depth) + dist, float(transducer_depth)
 
 
@@ -340,7 +380,13 @@ def assemble_profile(raw: xr.Dataset, heading_deg: np.ndarray, start_ns: np.ndar
     data = variables_from_profile(earth, options.mask_below_bottom)
     depth, td = depth_from_cells(raw, options.transducer_depth)
     data["time_start"] = ("time", start_ns.astype("datetime64[ns]"), cf_attrs(None, "start time of ensemble (UTC)"))
-    data["depth"] = ("depth_cell", depth, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down"))
+    dims = ("depth_cell",) if depth.ndim == 1 else ("time", "depth_cell")
+    comment = {} if depth.ndim == 1 else {"comment": "cells of each ensemble (adaptive cells), NaN beyond its last cell"}
+    data["depth"] = (dims, depth, cf_attrs("m", "depth of bin centre, positive down", "depth", positive="down",
+                                           **comment))
+    if depth.ndim == 2:  # a cell beyond an ensemble's own cells has no velocity
+        for name in ("u", "v"):
+            data[name][1][~np.isfinite(depth)] = np.nan
     return data, transform, td
 
 
@@ -416,6 +462,11 @@ def coords_from_times(end_ns: np.ndarray, n_cells: int) -> dict:
 # attributes and the checked Dataset
 
 
+#: Model prefixes of instruments CODAS has no name for, by firmware version (fixed-leader byte 2):
+#: StreamPro 31, Explorer DVL 34, RiverRay 44, RiverPro 56.
+_MODEL_BY_FIRMWARE = {31: "sp", 34: "ex", 44: "rr", 56: "rp"}
+
+
 def instrument_name(attrs: dict, ping: str | None = None) -> str:
     """The sonar name as CODAS spells it (``wh300``, ``os75nb``, ``bb150``) from PD0 attributes.
 
@@ -432,8 +483,9 @@ def instrument_name(attrs: dict, ping: str | None = None) -> str:
     -------
     str
         Model prefix (``wh`` Workhorse and Rio Grande, ``os`` Ocean Surveyor/Observer, ``bb``
-        BroadBand, ``sv`` Sentinel V, ``pn`` Pinnacle), frequency in kHz, and for ``os`` the ping
-        type.
+        BroadBand, ``sv`` Sentinel V, ``pn`` Pinnacle, and the river and DVL instruments CODAS has
+        no name for: ``sp`` StreamPro, ``rr`` RiverRay, ``rp`` RiverPro, ``ex`` Explorer),
+        frequency in kHz, and for ``os`` the ping type.
     """
     fw = int(str(attrs.get("firmware_version", "0.0")).split(".")[0] or 0)
     freq = int(attrs.get("frequency", 0))
@@ -443,6 +495,8 @@ def instrument_name(attrs: dict, ping: str | None = None) -> str:
         model = "sv"
     elif fw == 61:
         model = "pn"
+    elif fw in _MODEL_BY_FIRMWARE:
+        model = _MODEL_BY_FIRMWARE[fw]
     elif fw < 6:
         model = "bb"
     else:

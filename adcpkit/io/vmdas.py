@@ -76,6 +76,7 @@ from adcpkit.io.assemble import (
     VmDasError,
     assemble_profile,
     attrs_from_instrument,
+    cell_geometry,
     coords_from_times,
     finish_cruise,
     instrument_name,
@@ -188,8 +189,9 @@ def _concat_pd0(dss: list[xr.Dataset]) -> xr.Dataset:
     if len(dss) == 1:
         return dss[0]
     ref = dss[0].attrs
+    adaptive = any("distance" in d for d in dss)  # cell size per ensemble: not a configuration
     for ds in dss[1:]:
-        diff = [k for k in _CONFIG_KEYS if ds.attrs.get(k) != ref.get(k)]
+        diff = [k for k in _CONFIG_KEYS if ds.attrs.get(k) != ref.get(k) and not (adaptive and k == "cell_size")]
         if diff:
             raise VmDasError(
                 f"{ds.attrs.get('source_file')} differs from {ref.get('source_file')} in "
@@ -569,7 +571,8 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         ``v`` (m/s, water relative to the ship, earth coordinates), ``pg`` (percent),
         ``heading`` (degrees), ``bt_u``, ``bt_v`` (m/s, ship over ground) and ``bt_depth`` (m)
         when the files have bottom track, ``time`` (ensemble end, UTC), ``time_start``,
-        ``lon``, ``lat``, ``lon_start``, ``lat_start`` (degrees), ``depth`` (m), and from NMEA
+        ``lon``, ``lat``, ``lon_start``, ``lat_start`` (degrees), ``depth`` (m; on (time,
+        depth_cell) when the cells adapt from ensemble to ensemble), and from NMEA
         logs the fixes on ``fix_time`` and the attitude streams on ``attitude_time`` with
         ``heading_attitude``. Attributes ``yearbase``, ``instrument``, ``ensemble_seconds`` (s),
         ``cruise_id``, ``source``, ``history``, ``time_stamp_rule``, ``pc_clock_offset_s``,
@@ -578,7 +581,8 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
     Raises
     ------
     VmDasError
-        No PD0 file, files of different configurations, up-looking instrument, adaptive cells.
+        No PD0 file, files of different configurations (several files with adaptive cells
+        must share their largest cell count), up-looking instrument.
     PD0ProfileError
         `ping` names a ping type the file does not hold.
     PD0FormatError
@@ -647,6 +651,7 @@ def read_vmdas(*paths: str | os.PathLike, ping: Literal["nb", "bb"] | None = Non
         "heading_source": heading_desc,
         "position_source": pos_desc,
         "transform": transform,
+        "cell_geometry": cell_geometry(raw),
         **attrs_from_instrument(raw),
         "n_bad_ensembles": int(sum(d.attrs.get("n_bad_ensembles", 0) for d in dss)),
         "n_skipped_ensembles": int(sum(d.attrs.get("n_skipped_ensembles", 0) for d in dss)),

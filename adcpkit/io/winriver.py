@@ -28,6 +28,12 @@ local EDT plus a 25-s clock error). The GGA sentence precedes the ensemble by it
 without GGA and without a number the ADCP clock is taken as UTC with a
 :class:`~adcpkit.exceptions.CruiseQualityWarning`.
 
+**Cells.** River instruments (Rio Grande, StreamPro, RiverRay, RiverPro) adapt the cell size
+and count to the depth on every ensemble. The cells are kept as recorded: ``depth`` is then on
+(``time``, ``depth_cell``), each ensemble's cell centres, NaN beyond its last cell (the data
+model's per-ensemble cells, docs/data-model.md), and the side-lobe cut uses each ensemble's own
+cells. Nothing is re-binned; the stages that use layers of bins work from depth.
+
 **Times.** Each ensemble is stamped at its end (the data model's convention; WinRiver records
 the ensemble when it is complete); ``time_start`` is the previous ensemble's end when the
 ensembles are contiguous (spacing up to 1.5 times the median), else one median spacing earlier.
@@ -62,6 +68,7 @@ from adcpkit.io.assemble import (
     ProfileOptions,
     assemble_profile,
     attrs_from_instrument,
+    cell_geometry,
     coords_from_times,
     finish_cruise,
     instrument_name,
@@ -238,7 +245,8 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         A cruise Dataset (docs/data-model.md, passes :func:`adcpkit.check_cruise`): ``u``,
         ``v`` (m/s), ``pg`` (percent), ``heading`` (degrees), ``bt_u``, ``bt_v`` (m/s), ``bt_depth``
         (m), ``time``/``time_start`` (UTC), ``lon``/``lat`` and ``lon_start``/``lat_start``
-        (degrees), ``depth`` (m), fixes on ``fix_time``; attributes ``yearbase``,
+        (degrees), ``depth`` (m; on (time, depth_cell) when the cells adapt), fixes on
+        ``fix_time``; attributes ``yearbase``,
         ``instrument``, ``ensemble_seconds`` (s), ``clock_offset_s``, ``heading_source``,
         ``transform``, ``source``, ``history``.
 
@@ -249,7 +257,7 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
     PD0FormatError
         The file holds no valid PD0 ensemble.
     VmDasError
-        Adaptive cells (the cruise Dataset needs fixed depth cells) or an up-looking instrument.
+        An up-looking instrument.
     CruiseFormatError
         (its subclasses) The ensembles make no valid survey (:func:`adcpkit.check_cruise`).
     FileNotFoundError
@@ -312,6 +320,7 @@ def read_winriver(path: str | os.PathLike, *, heading_source: Literal["auto", "l
         "nmea_source": raw.attrs.get("nmea_source", "none"),
         "transform": transform,
         "masked_below_bottom": int(bool(mask_below_bottom)),
+        "cell_geometry": cell_geometry(raw),
         **attrs_from_instrument(raw),
         "n_bad_ensembles": int(raw.attrs.get("n_bad_ensembles", 0)),
     }

@@ -30,8 +30,8 @@ def cruise_summary(ds: xr.Dataset) -> str:
         f"  time      {str(ds['time'].values[0])[:19]} to {str(ds['time'].values[-1])[:19]} UTC "
         f"(dday {float(ds['dday'][0]):.4f} to {float(ds['dday'][-1]):.4f})",
         f"  ensembles {ds.sizes['time']} ({common}{', ...' if lens.size > 3 else ''})",
-        f"  bins      {ds.sizes['depth_cell']}, centres {float(ds['depth'][0]):.1f} to "
-        f"{float(ds['depth'][-1]):.1f} m; good velocities {_fraction(np.isfinite(u))}",
+        f"  bins      {ds.sizes['depth_cell']}, centres {float(np.nanmin(ds['depth'].values)):.1f} to "
+        f"{float(np.nanmax(ds['depth'].values)):.1f} m; good velocities {_fraction(np.isfinite(u))}",
         f"  position  lat {float(ds['lat'].min()):.3f} to {float(ds['lat'].max()):.3f} N, "
         f"lon {float(ds['lon'].min()):.3f} to {float(ds['lon'].max()):.3f} E",
     ]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -34,13 +35,21 @@ from adcpkit.simulate.sensors import (
     gyro_ensemble_heading,
 )
 from adcpkit.simulate.track import ensemble_edges, kinematics
+from adcpkit.simulate.world import (
+    WorldTransform,
+    attitude_stream_transformed,
+    gps_fixes_transformed,
+    noise_transformed,
+    transformed_world,
+)
 
-__all__ = ["cruise", "SimConfig", "PRESETS", "config_from_preset", "write_sample"]
+__all__ = ["cruise", "SimConfig", "PRESETS", "config_from_preset", "write_sample", "WorldTransform"]
 
 _STREAMS = ("track", "gyro", "ocean", "adcp", "bt", "gps", "attitude")
 
 
-def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset, xr.Dataset]:
+def cruise(preset: str = "p10", seed: int = 0, *, world: WorldTransform | None = None,
+           **overrides) -> tuple[xr.Dataset, xr.Dataset]:
     """Simulate a cruise with known truth.
 
     Parameters
@@ -49,6 +58,10 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
         Named set of defaults (see :data:`PRESETS`).
     seed : int
         Seed of the random generator; the same preset, seed and overrides give the same values.
+    world : WorldTransform, optional, keyword-only
+        Rotate or mirror the simulated world (track, currents, headings, gyro error, φ, β, lever
+        arm and every sensor's noise; :mod:`adcpkit.simulate.world`); None (default): as
+        simulated.
     **overrides
         Any :class:`SimConfig` field, e.g. ``duration_days=3``, ``gps_sigma_m=10``.
 
@@ -64,27 +77,33 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
     edges = ensemble_edges(cfg)
     ens = ensembles_from_edges(edges, cfg.dt)
     gy = gyro_error(cfg, kin.t, kin.heading, kin.u_ship, kin.lat, rngs["gyro"])
-    h_gyro = kin.heading + gy.total
     oc = ocean_along_track(cfg, kin.t, kin.lon, kin.lat, kin.leg, rngs["ocean"])
-    U, pg, depth_mean = adcp_profiles(cfg, kin, oc, gy.total, ens, rngs["adcp"])
-    U_bt, bt_depth = bottom_track(cfg, kin, gy.total, ens, depth_mean, rngs["bt"])
+    if world is not None:
+        cfg, kin, gy, oc = transformed_world(world, cfg, kin, gy, oc)
+    h_gyro = kin.heading + gy.total
+    U, pg, depth_mean = _measured(world, lambda c, r: adcp_profiles(c, kin, oc, gy.total, ens, r), cfg,
+                                  rngs["adcp"], ping_noise=0.0)
+    U_bt, bt_depth = _measured(world, lambda c, r: bottom_track(c, kin, gy.total, ens, depth_mean, r), cfg,
+                               rngs["bt"], bt_ping_noise=0.0)
     heading = gyro_ensemble_heading(h_gyro, ens)
+    fixes_at = gps_fixes if world is None else partial(gps_fixes_transformed, world)
 
     if cfg.fix_interval_s is None:
         stamps = edges
-        fix_lon, fix_lat = gps_fixes(cfg, kin, stamps, rngs["gps"])
+        fix_lon, fix_lat = fixes_at(cfg, kin, stamps, rngs["gps"])
         lon_start, lat_start, lon, lat = fix_lon[:-1], fix_lat[:-1], fix_lon[1:], fix_lat[1:]
         fixes = None
     else:
         grid = np.arange(0.0, kin.t[-1] + 0.5 * cfg.dt, cfg.fix_interval_s)
         stamps = np.unique(np.concatenate([grid, edges]))
-        all_lon, all_lat = gps_fixes(cfg, kin, stamps, rngs["gps"])
+        all_lon, all_lat = fixes_at(cfg, kin, stamps, rngs["gps"])
         at = np.searchsorted(stamps, edges)
         lon_start, lat_start = all_lon[at[:-1]], all_lat[at[:-1]]
         lon, lat = all_lon[at[1:]], all_lat[at[1:]]
         on_grid = np.isin(stamps, grid)
         fixes = (stamps[on_grid], all_lon[on_grid], all_lat[on_grid])
-    att = attitude_stream(cfg, kin, h_gyro, ens, rngs["attitude"])
+    att = (attitude_stream(cfg, kin, h_gyro, ens, rngs["attitude"]) if world is None else
+           attitude_stream_transformed(world, cfg, kin, h_gyro, ens, rngs["attitude"]))
 
     t0 = time_from_dday(cfg.start_dday, cfg.yearbase)
     def to_time(s):
@@ -132,15 +151,26 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
         "adcpkit_version": __version__,
     }
     call = f"adcpkit.simulate.cruise(preset={preset!r}, seed={int(seed)}" + "".join(
-        f", {k}={v!r}" for k, v in sorted(overrides.items())) + ")"
+        f", {k}={v!r}" for k, v in sorted(overrides.items())) + ("" if world is None else f", world={world!r}") + ")"
     ds = append_history(with_cf_attrs(with_dday(ds)), call)
     ds["heading_attitude"].attrs["comment"] = (
         f"circular mean of QC-passing samples; NaN where fewer than "
         f"{cfg.attitude_valid_fraction:.0%} of the expected samples are valid")
     check_cruise(ds)
     truth = _truth(cfg, preset, seed, kin, gy, oc, ens, att, time, to_time)
+    if world is not None:
+        truth.attrs.update(world.attrs())
     truth = append_history(truth, call)
     return ds, truth
+
+
+def _measured(world, measure, cfg, rng, **noise_free):
+    """``measure(cfg, rng)``; in a transformed world with its vector noise transformed
+    (:func:`adcpkit.simulate.world.noise_transformed`, the noise-free call with `noise_free`)."""
+    if world is None:
+        return measure(cfg, rng)
+    clean = cfg.replace(**noise_free)
+    return noise_transformed(world, lambda r: measure(cfg, r), lambda r: measure(clean, r), rng)
 
 
 # options added after the shipped samples were made: recorded only when not at their default, so

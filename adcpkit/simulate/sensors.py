@@ -18,7 +18,7 @@ from adcpkit.simulate.config import SimConfig
 from adcpkit.simulate.track import Kinematics, metres_per_degree
 
 __all__ = ["Ensembles", "ensembles_from_edges", "adcp_profiles", "bottom_track", "gps_fixes",
-           "attitude_stream", "bin_depths"]
+           "attitude_stream", "attitude_ensemble_means", "bin_depths"]
 
 
 @dataclass(frozen=True)
@@ -229,11 +229,19 @@ def attitude_stream(cfg: SimConfig, kin: Kinematics, h_gyro: np.ndarray, ens: En
     valid &= present
     out["present"] = present
     out["valid"] = valid
-    # ensemble means of the valid samples (what an acquisition system records per ensemble)
+    out["ensemble_mean"], out["ensemble_count"] = attitude_ensemble_means(cfg, ts, out["heading"], valid, ens)
+    return out
+
+
+def attitude_ensemble_means(cfg: SimConfig, ts: np.ndarray, heading: np.ndarray, valid: np.ndarray,
+                            ens: Ensembles) -> tuple[np.ndarray, np.ndarray]:
+    """Ensemble circular means of the valid attitude samples (what an acquisition system records
+    per ensemble), degrees, NaN where fewer than ``attitude_valid_fraction`` of the expected
+    samples are valid; and the counts."""
     k = np.searchsorted(ens.t_end, ts, side="left")
     inside = (k < ens.t_end.size) & (ts > ens.t_start[np.minimum(k, ens.t_end.size - 1)])
     sel = valid & inside
-    zs = np.exp(1j * np.deg2rad(out["heading"][sel]))
+    zs = np.exp(1j * np.deg2rad(heading[sel]))
     n_ens = ens.t_end.size
     cnt = np.bincount(k[sel], minlength=n_ens)
     sre = np.bincount(k[sel], weights=zs.real, minlength=n_ens)
@@ -241,9 +249,7 @@ def attitude_stream(cfg: SimConfig, kin: Kinematics, h_gyro: np.ndarray, ens: En
     expected = ens.length * cfg.attitude_rate_hz
     mean = np.rad2deg(np.arctan2(sim, sre)) % 360.0
     mean[cnt < cfg.attitude_valid_fraction * expected] = np.nan
-    out["ensemble_mean"] = mean
-    out["ensemble_count"] = cnt
-    return out
+    return mean, cnt
 
 
 def gyro_ensemble_heading(h_gyro: np.ndarray, ens: Ensembles) -> np.ndarray:

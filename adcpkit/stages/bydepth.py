@@ -40,6 +40,11 @@ than layers, and it is not robust: shear-change events count fully.
 The slopes are per 100 m: ``amplitude_slope_per_100m`` is relative (0.003 = 0.3 % per 100 m,
 the simulator's ``amplitude_slope_per_100m`` truth), ``phase_slope_deg_per_100m`` in degrees.
 
+Per-ensemble cells (``depth`` on (time, depth_cell), adaptive river files): a layer of bins is
+the depth range of those bins in the cruise's nominal cells
+(:func:`adcpkit.core.reflayer.nominal_depth`), and each ensemble contributes the cells whose
+centres lie in it (:func:`adcpkit.core.reflayer.layer_mask`).
+
 Limits: vertical shear that changes between the before and after sets of an event (a front, a
 new station) enters deep layers as a velocity jump the GPS does not see; it adds scatter, not
 bias, when such changes are random. Layers near the end of the range have fewer pings (larger
@@ -56,7 +61,7 @@ from scipy import stats as _stats
 
 from adcpkit.core.averaging import average_ensembles
 from adcpkit.core.missing import complex_from_uv, complex_valid
-from adcpkit.core.reflayer import reference_layer
+from adcpkit.core.reflayer import nominal_depth, reference_layer
 from adcpkit.core.schema import CONVENTIONS
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.stages.watertrack import watertrack_calibration
@@ -218,7 +223,7 @@ def calibrate_by_depth(cruise: xr.Dataset, *, layers: list[tuple[int, int]] | No
     length = (t_ns - ens["time_start"].values.astype("datetime64[ns]").astype("int64")) / 1e9
     dU_G = ev["du_gps"].values + 1j * ev["dv_gps"].values
     prior = float(wt.parameters.get("phase_prior_deg", 0.0))
-    depth = ens["depth"].values
+    depth = nominal_depth(ens)  # per-ensemble cells: each layer is the depth range of its bins
     L, E = len(layers), ev.sizes["event"]
     amp = np.full((E, L), np.nan)
     ph = np.full((E, L), np.nan)

@@ -42,7 +42,7 @@ RAW_NMEA_IDS = (0x2101, 0x2102, 0x2103, 0x2104)
 INSTRUMENT_FAMILIES = {
     8: "Workhorse", 9: "Workhorse", 16: "Workhorse", 50: "Workhorse", 51: "Workhorse",
     52: "Workhorse", 10: "Rio Grande", 11: "H-ADCP", 14: "Ocean Surveyor", 23: "Ocean Surveyor",
-    31: "StreamPro", 44: "RiverRay", 56: "RiverPro", 47: "Sentinel V", 66: "Sentinel V",
+    31: "StreamPro", 34: "Explorer", 44: "RiverRay", 56: "RiverPro", 47: "Sentinel V", 66: "Sentinel V",
 }
 #: System frequency, kHz, by the code in bits 0-2 of the system configuration word.
 FREQ_KHZ = (75, 150, 300, 600, 1200, 2400, 38)

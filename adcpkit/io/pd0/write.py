@@ -6,8 +6,8 @@ Entry points: :func:`write_pd0`, :func:`encode_pd0`, :func:`encode_pd0_ensembles
 Each ensemble holds a header, fixed leader (``0x0000``, 59 bytes, Workhorse layout), variable
 leader (``0x0080``, 65 bytes with the Y2K clock), velocity (``0x0100``), and, when the Dataset
 has them, correlation (``0x0200``), echo intensity (``0x0300``), percent good (``0x0400``),
-bottom track (``0x0600``, 85 bytes with the range MSB) and the VmDas navigation block
-(``0x2000``, 78 bytes), then the checksum. The input is a Dataset in the layout that
+bottom track (``0x0600``, 85 bytes with the range MSB), the VmDas navigation block
+(``0x2000``, 78 bytes) and a WinRiver II raw NMEA text block (``0x2101``), then the checksum. The input is a Dataset in the layout that
 :func:`~adcpkit.io.pd0.read_pd0` returns (same variable names, units and attributes), so that
 ``read_pd0(write_pd0(path, ds))`` gives back ``ds`` to the resolution of the format
 (1 mm/s, 0.01 degree, 0.01 s, 1 cm; positions to 180/2**31 degree). The encoding is vectorised:
@@ -37,6 +37,7 @@ from adcpkit.io.pd0.layouts import (
     FREQ_KHZ,
     NAVIGATION,
     PERCENT_GOOD,
+    RAW_NMEA_IDS,
     VARIABLE_LEADER,
     VELOCITY,
     WRITE_BOTTOM_TRACK,
@@ -257,6 +258,18 @@ def _navigation(ds: xr.Dataset, n: int, ensn: np.ndarray, rtc: np.ndarray) -> np
     return nav
 
 
+def _raw_nmea(text: np.ndarray) -> np.ndarray:
+    """WinRiver II raw NMEA text blocks (``0x2101``: ID, 2-byte text length, the sentence), one
+    per ensemble, padded with NUL to the longest (an empty text: a block without sentence)."""
+    raw = [str(t).encode("ascii") if isinstance(t, str) else b"" for t in text]
+    out = np.zeros((len(raw), 4 + max([len(r) for r in raw] + [1])), np.uint8)
+    out[:, 0], out[:, 1] = RAW_NMEA_IDS[0] & 0xFF, RAW_NMEA_IDS[0] >> 8
+    for i, r in enumerate(raw):
+        out[i, 2], out[i, 3] = len(r) & 0xFF, len(r) >> 8
+        out[i, 4:4 + len(r)] = np.frombuffer(r, np.uint8)
+    return out
+
+
 def _ensembles(blocks: list[np.ndarray]) -> list[bytes]:
     """Whole ensembles (header, the blocks in order, checksum) from per-ensemble byte rows."""
     n = blocks[0].shape[0]
@@ -308,7 +321,9 @@ def encode_pd0_ensembles(ds: xr.Dataset) -> list[bytes]:
         velocities beyond it dropped), ``bt_velocity`` (m/s) and ``bt_range``
         (m) per beam (writes a bottom-track block), ``nav_lat_last`` with the other ``nav_*``
         variables of :func:`~adcpkit.io.pd0.read_pd0` (writes a VmDas navigation block;
-        ``nav_pc_clock_offset`` in s, PC - UTC). Configuration from attributes with Workhorse
+        ``nav_pc_clock_offset`` in s, PC - UTC), ``nmea_text`` (str per ensemble: a NMEA
+        sentence written as a WinRiver II raw NMEA text block ``0x2101``; "" for none).
+        Configuration from attributes with Workhorse
         defaults: ``frequency`` (kHz, 300), ``beam_angle`` (degrees, 20), ``beam_pattern``
         ("convex"), ``orientation`` ("down"), ``cell_size`` (m, from ``cell_distance`` or 1),
         ``blank`` (m, 1), ``bin1_distance`` (m), ``coordinate_system`` ("earth"),
@@ -351,6 +366,8 @@ def encode_pd0_ensembles(ds: xr.Dataset) -> list[bytes]:
         blocks.append(_bottom_track(ds, n).view(np.uint8).reshape(n, -1))
     if "nav_lat_last" in ds:
         blocks.append(_navigation(ds, n, ensn, rtc).view(np.uint8).reshape(n, -1))
+    if "nmea_text" in ds:
+        blocks.append(_raw_nmea(ds["nmea_text"].values))
     return _ensembles(blocks)
 
 

@@ -43,6 +43,10 @@ BT_DEPTH_RANGE: dict[str, tuple[float, float]] = {
     "os75": (40.0, 1000.0), "wh75": (40.0, 1000.0), "bb75": (40.0, 1000.0), "ec75": (40.0, 1000.0),
     "os38": (80.0, 1800.0), "pn45": (80.0, 1800.0), "ec38": (80.0, 1800.0),
     "sv300": (10.0, 120.0), "sv500": (5.0, 60.0), "sv1000": (2.0, 25.0),
+    # river instruments (not in UHDAS; adcpkit.io.instrument_name): [ASSUMPTION] near TRDI's
+    # stated bottom-tracking ranges, StreamPro (2 MHz, written 2000 or 2400) to about 10 m,
+    # RiverPro 1200 kHz to about 30 m, RiverRay 600 kHz to about 100 m
+    "sp2000": (0.2, 10.0), "sp2400": (0.2, 10.0), "rp1200": (0.3, 30.0), "rr600": (0.4, 100.0),
 }
 #: [P10] "about 40 to 450 meters" for a 150 kHz transducer: the fallback for unknown sonars, m.
 DEFAULT_BT_DEPTH_RANGE: tuple[float, float] = (40.0, 450.0)
