@@ -107,11 +107,12 @@ def write_river_survey(path, *, family: str = "riverpro", flavor: str = "winrive
     y = np.clip(np.cumsum(U_boat.imag) * ensemble_seconds, 0.0, W)
     depth = 0.6 + (fam["depth_max"] - 0.6) * np.sqrt(np.clip(1.0 - (2.0 * y / W - 1.0) ** 2, 0.0, 1.0))
     depth = depth * (1.0 + 0.03 * np.sin(2 * np.pi * t / 47.0))
-    # adaptive cells: the size by depth, the count down to the side-lobe depth
+    # adaptive cells: the size by depth, the count down to the bottom (the side-lobe cells
+    # included, as the instrument records them)
     size = np.array([next(c for d, c in fam["cells"] if dd <= d) for dd in depth])
     blank = 0.5 * size
     bin1 = blank + 0.5 * size
-    count = np.maximum(1, np.floor((0.94 * (depth - td) - bin1) / size).astype(int))
+    count = np.maximum(1, np.floor((depth - td - bin1) / size).astype(int))
     nc = int(count.max())
     j = np.arange(nc)
     dist = bin1[:, None] + size[:, None] * j[None, :]

@@ -129,3 +129,36 @@ def test_one_minute_average_equals_five_minute_means():
 def test_bad_target_length():
     with pytest.raises(ValueError, match="seconds"):
         average_ensembles(_tiny_cruise([60, 60]), 0)
+
+
+def test_cells_per_ensemble_never_mixed():
+    """With ``depth`` on (time, depth_cell), ensembles whose cells differ are never averaged
+    together (bin k of a block is one cell at one depth), and the block keeps its cells."""
+    ds = _tiny_cruise([60.0] * 10)
+    depth = np.tile([10.0, 20.0, 30.0], (10, 1))
+    depth[5:] = [12.0, 24.0, np.nan]  # the instrument changed its cells after 5 minutes
+    u = ds["u"].values.copy()
+    u[5:, 2] = np.nan
+    ds = ds.assign(depth=(("time", "depth_cell"), depth), u=(ds["u"].dims, u))
+    out = average_ensembles(ds, 300.0)
+    assert out.sizes["time"] == 2
+    np.testing.assert_array_equal(out["depth"].values, depth[[4, 9]])
+    np.testing.assert_allclose(out["u"].values[0], ds["u"].values[:5].mean(axis=0))
+    # the same lengths with the change in the middle of a 5-min block: split there
+    depth2 = np.tile([10.0, 20.0, 30.0], (10, 1))
+    depth2[7:] = [12.0, 24.0, 36.0]
+    out2 = average_ensembles(_tiny_cruise([60.0] * 10).assign(depth=(("time", "depth_cell"), depth2)), 300.0)
+    assert out2.sizes["time"] == 3
+    np.testing.assert_array_equal(out2["depth"].values, depth2[[4, 6, 9]])
+
+
+def test_velocity_missing_in_one_part_is_missing_in_both():
+    """An ensemble whose u is NaN but whose v is not (a half-missing velocity) is left out of
+    both the u and the v mean of its block: the two components average the same ensembles."""
+    ds = _tiny_cruise([60.0] * 5)
+    u = ds["u"].values.copy()
+    u[2, 1] = np.nan
+    out = average_ensembles(ds.assign(u=(ds["u"].dims, u)), 300.0)
+    keep = [0, 1, 3, 4]
+    np.testing.assert_allclose(out["u"].values[0, 1], ds["u"].values[keep, 1].mean())
+    np.testing.assert_allclose(out["v"].values[0, 1], ds["v"].values[keep, 1].mean())

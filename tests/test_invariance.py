@@ -36,7 +36,7 @@ import numpy as np
 import pytest
 
 import adcpkit
-from adcpkit.simulate import cruise
+from adcpkit.simulate import config_from_preset, cruise
 from adcpkit.simulate.raw import write_raw_pings
 from adcpkit.simulate.world import WorldTransform
 from adcpkit.stages.pings import average_pings
@@ -97,15 +97,19 @@ def test_transform_algebra():
 
 
 def test_identity_transform_keeps_every_draw():
-    """The identity transform goes through the transform path (positions integrated with the
-    WGS84 factors) and changes nothing but the positions, by far less than a fix error: every
-    velocity, heading and attitude sample is the untransformed simulator's, bit for bit."""
+    """The identity transform goes through the transform path and changes nothing but the
+    positions: every velocity, heading and attitude sample is the untransformed simulator's,
+    bit for bit; the positions, integrated with the WGS84 metric factors instead of the
+    simulator's CODAS ones, differ by the factors' relative difference (< 10⁻⁴ of the distance
+    run; 8 m in 180 km here)."""
     a, _ = cruise("modern", 3, duration_days=0.5)
     b, truth = cruise("modern", 3, duration_days=0.5, world=WorldTransform())
     for name in ("u", "v", "bt_u", "bt_v", "heading", "heading_attitude", "attitude_heading", "pg"):
         np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    start = config_from_preset("modern").start_lat  # the track starts there (at t = 0)
     for name in ("lat", "fix_lat"):
-        assert np.nanmax(np.abs(a[name].values - b[name].values)) * 111e3 < 3.0
+        run = np.abs(a[name].values - start)
+        assert np.nanmax(np.abs(a[name].values - b[name].values) - 1e-4 * run) < 1e-9, name
     assert truth.attrs["world_rotation_deg"] == 0.0 and truth.attrs["world_mirror"] == 0
 
 

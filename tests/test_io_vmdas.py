@@ -482,3 +482,41 @@ def test_fuzz_damaged_enr_set(tmp_path, small_enr_set, pd0_ops, log_ops):
             return
         adcpkit.check_cruise(ds)
     assert ds.sizes["time"] <= 20
+
+
+def test_adaptive_cells_in_vmdas_file(tmp_path):
+    """A VmDas ENX of an instrument that adapts its cells (synthetic RiverPro, tests/_river.py,
+    with a VmDas navigation block): read_vmdas keeps the cells per ensemble (``depth`` on
+    (time, depth_cell)), the cruise checks, and calibrate(ds, bottomtrack=dict(min_speed=0.3,
+    min_ensembles=10)) gives Table 3 with A and φ within 3 of their SEs of the truth."""
+    from _river import write_river_survey
+
+    from adcpkit.report.tables import table3
+
+    truth = write_river_survey(tmp_path / "river.ENX", family="riverpro", flavor="vmdas", n_crossings=3,
+                               ensemble_seconds=2.0, seed=2)
+    ds = read_vmdas(truth["path"])
+    assert ds["depth"].dims == ("time", "depth_cell") and ds.attrs["cell_geometry"].startswith("per ensemble")
+    assert ds.attrs["instrument"] == "rp1200" and ds.attrs["pc_clock_offset_s"] == pytest.approx(2.0)
+    adcpkit.check_cruise(ds)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", adcpkit.exceptions.AdcpkitWarning)
+        res = adcpkit.calibrate(ds, bottomtrack=dict(min_speed=0.3, min_ensembles=10))
+    assert len(table3(res.bottomtrack)) >= 2
+    assert abs(res.amplitude - truth["amplitude_bt"]) < 3 * res.amplitude_se
+    assert abs(res.phase_deg - truth["phase_deg"]) < 3 * res.phase_se_deg
+
+
+def test_instrument_names_of_river_and_dvl_families():
+    """River instruments and the Explorer DVL get their own model prefix (CODAS has none), and
+    the fixed leader names the Explorer family (firmware 34)."""
+    from adcpkit.io.pd0.layouts import attrs_from_fixed_leader
+
+    for fw, freq, name in (("31.12", 2400, "sp2400"), ("56.02", 1200, "rp1200"), ("44.15", 600, "rr600"),
+                           ("34.17", 600, "ex600"), ("10.16", 1200, "wh1200")):
+        assert instrument_name({"firmware_version": fw, "frequency": freq}) == name
+    fl = bytearray(59)
+    fl[2], fl[3] = 34, 17
+    assert attrs_from_fixed_leader(bytes(fl))["instrument_family"] == "Explorer"
+    fl[2] = 99
+    assert attrs_from_fixed_leader(bytes(fl))["instrument_family"] == "unknown (firmware 99.17)"

@@ -198,3 +198,117 @@ def test_fuzz_damaged_winriver_file(tmp_path, winriver_head, ops):
             return
         adcpkit.check_cruise(ds)
     assert ds.sizes["time"] <= 40
+
+
+# ---------------------------------------------------------------------------------------------
+# adaptive cells (issue 18 §4): synthetic RiverPro and StreamPro surveys, tests/_river.py
+
+
+@pytest.fixture(scope="module", params=[("riverpro", 3, 2.0), ("streampro", 5, 1.0)], ids=["riverpro", "streampro"])
+def river(request, tmp_path_factory):
+    """A synthetic adaptive-cell survey written with adcpkit's PD0 writer, read back."""
+    from _river import write_river_survey
+
+    family, crossings, seconds = request.param
+    path = tmp_path_factory.mktemp("river") / f"{family}.PD0"
+    truth = write_river_survey(path, family=family, n_crossings=crossings, ensemble_seconds=seconds, seed=1)
+    return truth, read_winriver(path)
+
+
+def test_adaptive_cells_read_as_recorded(river):
+    """The cells change from ensemble to ensemble (several sizes and counts): ``depth`` is each
+    ensemble's cell centres on (time, depth_cell), NaN beyond its last cell, exactly the
+    transducer depth plus the fixed leader's bin-1 distance and cell size (nothing re-binned),
+    and the velocities are NaN where there is no cell."""
+    from adcpkit.io.pd0 import read_pd0
+
+    truth, ds = river
+    raw = read_pd0(truth["path"])
+    assert len(truth["cell_sizes"]) >= 2 and len(truth["cell_counts"]) >= 3
+    assert ds["depth"].dims == ("time", "depth_cell")
+    assert ds.attrs["cell_geometry"].startswith("per ensemble (adaptive")
+    td = ds.attrs["transducer_depth_m"]
+    n = raw["n_cells_used"].values
+    j = np.arange(ds.sizes["depth_cell"])
+    expect = td + raw["bin1_distance"].values[:, None] + raw["cell_size"].values[:, None] * j[None, :]
+    expect[j[None, :] >= n[:, None]] = np.nan
+    np.testing.assert_allclose(ds["depth"].values, expect, atol=1e-9, equal_nan=True)
+    assert np.isnan(ds["u"].values[~np.isfinite(expect)]).all()
+    assert np.isfinite(ds["u"].values).sum() > 0.5 * np.isfinite(expect).sum()
+    adcpkit.check_cruise(ds)
+
+
+def test_adaptive_side_lobe_cut_uses_each_ensembles_cells(river):
+    """mask_below_bottom cuts, in each ensemble, the cells whose far edge reaches below the
+    shallowest beam's range times cos(beam angle), from that ensemble's own cells."""
+    from adcpkit.io.pd0 import read_pd0
+
+    truth, ds = river
+    raw = read_pd0(truth["path"])
+    cut = raw["bt_range"].min("beam").values * np.cos(np.deg2rad(raw.attrs["beam_angle"]))
+    reach = raw["distance"].values + 0.5 * raw["cell_size"].values[:, None]
+    below = reach > cut[:, None]
+    assert below.any() and (~below & np.isfinite(reach)).any()
+    assert np.isnan(ds["u"].values[below]).all()
+    unmasked = read_winriver(truth["path"], mask_below_bottom=False)
+    assert np.isfinite(unmasked["u"].values[below]).any()
+
+
+def test_adaptive_river_file_calibrates(river):
+    """read_winriver → calibrate(ds, bottomtrack=dict(min_speed=0.3, min_ensembles=10)) gives
+    Table 3 and recovers the survey's bottom-track A and φ: within 3 of the fit's SEs (white GPS
+    noise of 0.1 m per fix, so the fit's SEs are honest; 3 SE fail in 0.3 % of seeds). The
+    instrument name carries the river family, whose BT depth range admits the river's depths."""
+    from adcpkit.report.tables import table3
+
+    truth, ds = river
+    assert ds.attrs["instrument"] in ("rp1200", "sp2400")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", adcpkit.exceptions.AdcpkitWarning)
+        res = adcpkit.calibrate(ds, bottomtrack=dict(min_speed=0.3, min_ensembles=10))
+    t3 = table3(res.bottomtrack)
+    assert len(t3) >= 2 and np.isfinite(t3.iloc[:, 4:8].to_numpy(float)).all()
+    assert abs(res.amplitude - truth["amplitude_bt"]) < 3 * res.amplitude_se
+    assert abs(res.phase_deg - truth["phase_deg"]) < 3 * res.phase_se_deg
+    assert res.phase_se_deg < 0.5 and res.amplitude_se < 0.01
+    assert res.watertrack is None  # no water-track events in a river crossing: said in a note
+    assert any("water track" in note for note in res.notes)
+
+
+REAL_PD0 = ("winriver01.PD0", "vmdas01_wh.ENX", "vmdas02_os.ENR", "RDI_7f79.000", "RDI_test01.000")
+
+
+@pytest.mark.parametrize("name", REAL_PD0)
+def test_every_real_file_reads_or_refuses_clearly(name):
+    """Every real instrument file of ../shared/data through read_winriver and read_vmdas, then
+    calibrate(ds, bottomtrack=dict(min_speed=0.3, min_ensembles=10)): a cruise and a Table 3
+    where the file has bottom track and positions (winriver01.PD0), otherwise one of adcpkit's
+    documented errors naming why (moored up-looking instruments are no shipboard ADCP; no
+    positions, no bottom track, no water-track event) — never another exception."""
+    from adcpkit.io.vmdas import read_vmdas
+    from adcpkit.report.tables import table3
+
+    path = shared(name)
+    outcomes = {}
+    for reader in (read_winriver, read_vmdas):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", adcpkit.exceptions.AdcpkitWarning)
+            try:
+                ds = reader(path)
+            except AdcpkitError as err:
+                outcomes[reader.__name__] = f"refused: {err}"
+                continue
+            adcpkit.check_cruise(ds)
+            try:
+                res = adcpkit.calibrate(ds, bottomtrack=dict(min_speed=0.3, min_ensembles=10))
+            except AdcpkitError as err:
+                outcomes[reader.__name__] = f"no calibration: {err}"
+                continue
+        t3 = table3(res.bottomtrack) if res.bottomtrack is not None else None
+        outcomes[reader.__name__] = f"Table 3 with {0 if t3 is None else len(t3)} rows"
+    if name == "winriver01.PD0":
+        assert outcomes["read_winriver"].startswith("Table 3") and "0 rows" not in outcomes["read_winriver"]
+    if name.startswith("RDI_"):  # moored, up-looking
+        assert all("up-looking" in v for v in outcomes.values()), outcomes
+    for v in outcomes.values():
+        assert v.startswith("Table 3") or (v.startswith(("refused", "no calibration")) and len(v) > 40), outcomes

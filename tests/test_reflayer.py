@@ -45,3 +45,40 @@ def test_bad_bins_and_empty_layer(p10_sim):
     empty = ds.assign(u=ds["u"] * np.nan)
     with pytest.raises(InsufficientDataError, match="reference layer"):
         reference_layer(empty)
+
+
+def test_layer_from_depth_with_cells_per_ensemble(p10_sim):
+    """With ``depth`` on (time, depth_cell) the layer is a depth range: two implementations
+    agree. (1) Every ensemble with the same cells as the fixed grid gives the fixed-grid result
+    exactly. (2) A cruise whose cells are shifted down by one bin in half the ensembles (bin k
+    then sits where bin k+1 was) gives, in those ensembles, the fixed-grid layer of the same
+    depths, not of the same bin numbers."""
+    from adcpkit.core.reflayer import layer_mask, nominal_depth
+
+    ds, _ = p10_sim
+    ds = ds.isel(time=slice(0, 400))
+    ref = reference_layer(ds)
+    same = ds.assign(depth=(("time", "depth_cell"), np.tile(ds["depth"].values, (ds.sizes["time"], 1))))
+    got = reference_layer(same)
+    np.testing.assert_allclose(got["u_ship_water"], ref["u_ship_water"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(got["ref_n_bins"], ref["ref_n_bins"])
+    assert got.attrs["depth_top"] == ref.attrs["depth_top"] and "reference_depths" in got.attrs
+    # shift the cells of the odd ensembles down by one bin: bin k holds what was bin k+1
+    z = ds["depth"].values
+    depth = np.tile(z, (ds.sizes["time"], 1))
+    u, v = ds["u"].values.copy(), ds["v"].values.copy()
+    odd = np.arange(ds.sizes["time"]) % 2 == 1
+    depth[odd, :-1] = z[1:]
+    depth[odd, -1] = np.nan
+    for x in (u, v):
+        x[odd, :-1] = ds[("u" if x is u else "v")].values[odd, 1:]
+        x[odd, -1] = np.nan
+    shifted = ds.assign(depth=(("time", "depth_cell"), depth), u=(ds["u"].dims, u), v=(ds["v"].dims, v),
+                        pg=(ds["pg"].dims, np.roll(ds["pg"].values, -1, axis=1)))
+    np.testing.assert_allclose(nominal_depth(shifted)[:-1], z[:-1] + 0.5 * np.diff(z))  # median of two
+    lay = reference_layer(shifted, depth_range=(z[4], z[19]))
+    fixed = reference_layer(ds, bins=(5, 20))
+    np.testing.assert_allclose(lay["u_ship_water"].values[odd], fixed["u_ship_water"].values[odd], atol=1e-12)
+    np.testing.assert_allclose(lay["v_ship_water"].values[~odd], fixed["v_ship_water"].values[~odd], atol=1e-12)
+    mask, top, bottom = layer_mask(shifted, depth_range=(z[4], z[19]))
+    assert (mask[odd].sum(axis=1) == 16).all() and (top, bottom) == (z[4], z[19])

@@ -234,3 +234,44 @@ def test_every_variable_documented():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "data-model.md").read_text()
     for name in VARIABLES:
         assert f"`{name}`" in doc, f"{name} is not documented in docs/data-model.md"
+
+
+def _with_cells_per_ensemble(ds):
+    """`ds` with ``depth`` on (time, depth_cell): every other ensemble 2 m deeper with its last
+    three cells missing (velocities NaN there)."""
+    depth = np.tile(ds["depth"].values, (ds.sizes["time"], 1)).astype(float)
+    depth[::2] += 2.0
+    depth[::2, -3:] = np.nan
+    u, v = ds["u"].values.copy(), ds["v"].values.copy()
+    u[::2, -3:] = np.nan
+    v[::2, -3:] = np.nan
+    return ds.assign(depth=(("time", "depth_cell"), depth, dict(ds["depth"].attrs)),
+                     u=(ds["u"].dims, u, dict(ds["u"].attrs)), v=(ds["v"].dims, v, dict(ds["v"].attrs)))
+
+
+def test_cells_per_ensemble_pass(cruise):
+    """``depth`` on (time, depth_cell) (adaptive cells) is part of the data model."""
+    ds = _with_cells_per_ensemble(cruise)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert adcpkit.check_cruise(ds) is ds
+
+
+def test_cells_per_ensemble_errors(cruise):
+    """Per-ensemble cells must increase in depth, have no hole before an ensemble's last cell,
+    and every velocity needs its cell's depth."""
+    ds = _with_cells_per_ensemble(cruise)
+    d = ds["depth"].values.copy()
+    d[3, 5] = d[3, 4] - 1.0
+    with pytest.raises(CruiseFormatError, match="increase with depth_cell in every ensemble"):
+        adcpkit.check_cruise(ds.assign(depth=(ds["depth"].dims, d)))
+    d = ds["depth"].values.copy()
+    d[5, 2] = np.nan
+    with pytest.raises(CruiseFormatError, match="missing cell between valid ones"):
+        adcpkit.check_cruise(ds.assign(depth=(ds["depth"].dims, d)))
+    u = ds["u"].values.copy()
+    u[0, -1] = 0.1
+    with pytest.raises(CruiseFormatError, match="cells without a depth"):
+        adcpkit.check_cruise(ds.assign(u=(ds["u"].dims, u, dict(ds["u"].attrs))))
+    with pytest.raises(CruiseFormatError, match=r"wants \('depth_cell',\) or \('time', 'depth_cell'\)"):
+        adcpkit.check_cruise(ds.assign(depth=(("depth_cell", "time"), ds["depth"].values.T)))

@@ -16,12 +16,11 @@ noise model of :mod:`adcpkit.simulate.sensors`.
 The transform ``z → e^{iθ}·z`` (rotation by θ counter-clockwise) or ``z → e^{iθ}·(−z̄)``
 (mirror east ↔ west, then rotate) acts on horizontal vectors ``z = east + i·north``:
 
-| quantity | rotation by θ | mirror (then θ) |
-|---|---|---|
-| velocities, position errors | ``e^{iθ}·z`` | ``e^{iθ}·(−z̄)`` |
-| compass headings h (clockwise from north) | ``h − θ`` | ``−h − θ`` |
-| angles counter-clockwise and heading differences (φ, β, ε, dh) | unchanged | negated |
-| lever arm (starboard, forward), transducer alignment EA, roll | unchanged | starboard, EA and roll negated; beams 1 ↔ 2 |
+- velocities and position errors: ``e^{iθ}·z``; mirrored ``e^{iθ}·(−z̄)``;
+- compass headings h (clockwise from north): ``h − θ``; mirrored ``−h − θ``;
+- angles counter-clockwise and heading differences (φ, β, ε, dh): unchanged; mirrored negated;
+- lever arm (starboard, forward), transducer alignment EA, roll: unchanged; mirrored the
+  starboard arm, EA and the roll negated, and beams 1 and 2 swapped.
 
 A calibration that is right is therefore **invariant** under a rotation (A and φ unchanged)
 and under a mirror A is unchanged and φ changes sign (the mirrored ship's transducer is turned
