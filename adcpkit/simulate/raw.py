@@ -348,6 +348,75 @@ def _write_log(path: Path, lines: list, compress: bool) -> None:
         path.write_bytes(text)
 
 
+def _write_files(out_dir: Path, stem: str, cfg: SimConfig, fam: dict, p: _Pings, arrays: tuple, att: dict,
+                 fixes: tuple, ea: float, *, ping_interval_s: float, pings_per_file: int,
+                 pc_clock_offset_s: float, duplicate_boundary_pings: bool, drop_files: Sequence[int],
+                 compress_logs: bool, overwrite: bool) -> dict[str, list[Path]]:
+    """The ENR files of the pings (`arrays`: beam velocity, correlation, percent good, bottom
+    track, its ranges) with their N1R/N2R logs; the paths written, in time order."""
+    beam, corr, pg, bbt, brange = arrays
+    fix_t, fix_lon, fix_lat = fixes
+    n = p.t.size
+    t0 = p.t0
+    pc = p.utc + int(round(pc_clock_offset_s * 1e9))
+    inst_clock = p.utc + 70 * 10**9
+    ens_no = np.arange(1, n + 1)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files: dict[str, list[Path]] = {"enr": [], "n1r": [], "n2r": []}
+    dist = bin_depths(cfg) - cfg.transducer_depth_m
+    attrs = dict(fam, frequency=_frequency(cfg.instrument), coordinate_system="beam",
+                 beam_pattern="convex", orientation="down", cell_size=float(cfg.bin_m),
+                 bin1_distance=float(dist[0]), blank=float(cfg.blank_m),
+                 transmit_pulse_length=float(cfg.bin_m), heading_alignment=ea,
+                 pings_per_ensemble=1, time_between_pings=float(ping_interval_s),
+                 coordinate_transform=0x07)
+    ts_att = t0 + np.rint(att["time"] * 1e9).astype(np.int64)
+    ts_fix = t0 + np.rint(fix_t * 1e9).astype(np.int64)
+    for k in range(int(np.ceil(n / pings_per_file))):
+        a = k * pings_per_file
+        b = min(n, a + pings_per_file)
+        if duplicate_boundary_pings and k > 0:
+            a -= 1
+        if k in set(drop_files):
+            continue
+        sl = slice(a, b)
+        ds = xr.Dataset(
+            {
+                "velocity": (("time", "depth_cell", "beam"), beam[sl]),
+                "correlation": (("time", "depth_cell", "beam"), corr[sl].astype(np.uint8)),
+                "percent_good": (("time", "depth_cell", "beam"), pg[sl]),
+                "heading": ("time", p.gyro[sl]),
+                "pitch": ("time", p.pitch[sl]),
+                "roll": ("time", p.roll[sl]),
+                "transducer_depth": ("time", np.full(b - a, cfg.transducer_depth_m)),
+                "ensemble_number": ("time", ens_no[sl]),
+                "rtc_time": ("time", pc[sl].astype("datetime64[ns]")),
+                "bt_velocity": (("time", "beam"), bbt[sl]),
+                "bt_range": (("time", "beam"), brange[sl]),
+            },
+            coords={"time": inst_clock[sl].astype("datetime64[ns]"),
+                    "cell_distance": ("depth_cell", dist)})
+        ds.attrs = attrs
+        gz = ".gz" if compress_logs else ""
+        paths = [out_dir / f"{stem}_{k:03d}_000000.{ext}" for ext in ("ENR", f"N1R{gz}", f"N2R{gz}")]
+        for path in paths:
+            check_writable(path, overwrite)
+        paths[0].write_bytes(encode_pd0(ds))
+        # the logs cover the file's time span
+        lo_ns, hi_ns = p.utc[a] - int(ping_interval_s * 1e9), p.utc[b - 1]
+        pday, ptod = _tod(pc[sl])
+        tags = [(p.utc[i], 0, f"$PADCP,{ens_no[i]},{d.replace('-', '')},{h},{pc_clock_offset_s:.2f}")
+                for i, d, h in zip(range(a, b), pday, ptod)]
+        sel = (ts_fix > lo_ns) & (ts_fix <= hi_ns)
+        _write_log(paths[1], _n1r_lines(tags, ts_fix[sel], fix_lon[sel], fix_lat[sel], t0), compress_logs)
+        sa = (ts_att > lo_ns) & (ts_att <= hi_ns)
+        _write_log(paths[2], _n2r_lines(tags, att, sa, ts_att[sa], cfg.attitude_kind, (ts_fix, fix_lon, fix_lat), t0),
+                   compress_logs)
+        for key, path in zip(("enr", "n1r", "n2r"), paths):
+            files[key].append(path)
+    return files
+
+
 def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: int = 0, *,
                     stem: str = "rawsim", ping_interval_s: float = 2.0,
                     pings_per_file: int = 3600, alignment_deg: float = 45.0,
@@ -437,65 +506,12 @@ def write_raw_pings(directory: str | os.PathLike, preset: str = "modern", seed: 
     pg = np.where(np.isfinite(beam), 100, 0).astype(np.uint8)
     bbt, brange = _bottom_beams(cfg, fam, p, rng, w.beams)
 
+    files = _write_files(Path(directory), stem, cfg, fam, p, (beam, corr, pg, bbt, brange), att,
+                         (fix_t, fix_lon, fix_lat), ea, ping_interval_s=ping_interval_s,
+                         pings_per_file=pings_per_file, pc_clock_offset_s=pc_clock_offset_s,
+                         duplicate_boundary_pings=duplicate_boundary_pings, drop_files=drop_files,
+                         compress_logs=compress_logs, overwrite=overwrite)
     n = p.t.size
-    t0 = p.t0
-    pc = p.utc + int(round(pc_clock_offset_s * 1e9))
-    inst_clock = p.utc + 70 * 10**9
-    ens_no = np.arange(1, n + 1)
-    out_dir = Path(directory)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files: dict[str, list[Path]] = {"enr": [], "n1r": [], "n2r": []}
-    dist = bin_depths(cfg) - cfg.transducer_depth_m
-    attrs = dict(fam, frequency=_frequency(cfg.instrument), coordinate_system="beam",
-                 beam_pattern="convex", orientation="down", cell_size=float(cfg.bin_m),
-                 bin1_distance=float(dist[0]), blank=float(cfg.blank_m),
-                 transmit_pulse_length=float(cfg.bin_m), heading_alignment=ea,
-                 pings_per_ensemble=1, time_between_pings=float(ping_interval_s),
-                 coordinate_transform=0x07)
-    ts_att = t0 + np.rint(att["time"] * 1e9).astype(np.int64)
-    ts_fix = t0 + np.rint(fix_t * 1e9).astype(np.int64)
-    for k in range(int(np.ceil(n / pings_per_file))):
-        a = k * pings_per_file
-        b = min(n, a + pings_per_file)
-        if duplicate_boundary_pings and k > 0:
-            a -= 1
-        if k in set(drop_files):
-            continue
-        sl = slice(a, b)
-        ds = xr.Dataset(
-            {
-                "velocity": (("time", "depth_cell", "beam"), beam[sl]),
-                "correlation": (("time", "depth_cell", "beam"), corr[sl].astype(np.uint8)),
-                "percent_good": (("time", "depth_cell", "beam"), pg[sl]),
-                "heading": ("time", p.gyro[sl]),
-                "pitch": ("time", p.pitch[sl]),
-                "roll": ("time", p.roll[sl]),
-                "transducer_depth": ("time", np.full(b - a, cfg.transducer_depth_m)),
-                "ensemble_number": ("time", ens_no[sl]),
-                "rtc_time": ("time", pc[sl].astype("datetime64[ns]")),
-                "bt_velocity": (("time", "beam"), bbt[sl]),
-                "bt_range": (("time", "beam"), brange[sl]),
-            },
-            coords={"time": inst_clock[sl].astype("datetime64[ns]"),
-                    "cell_distance": ("depth_cell", dist)})
-        ds.attrs = attrs
-        gz = ".gz" if compress_logs else ""
-        paths = [out_dir / f"{stem}_{k:03d}_000000.{ext}" for ext in ("ENR", f"N1R{gz}", f"N2R{gz}")]
-        for path in paths:
-            check_writable(path, overwrite)
-        paths[0].write_bytes(encode_pd0(ds))
-        # the logs cover the file's time span
-        lo_ns, hi_ns = p.utc[a] - int(ping_interval_s * 1e9), p.utc[b - 1]
-        pday, ptod = _tod(pc[sl])
-        tags = [(p.utc[i], 0, f"$PADCP,{ens_no[i]},{d.replace('-', '')},{h},{pc_clock_offset_s:.2f}")
-                for i, d, h in zip(range(a, b), pday, ptod)]
-        sel = (ts_fix > lo_ns) & (ts_fix <= hi_ns)
-        _write_log(paths[1], _n1r_lines(tags, ts_fix[sel], fix_lon[sel], fix_lat[sel], t0), compress_logs)
-        sa = (ts_att > lo_ns) & (ts_att <= hi_ns)
-        _write_log(paths[2], _n2r_lines(tags, att, sa, ts_att[sa], cfg.attitude_kind, (ts_fix, fix_lon, fix_lat), t0),
-                   compress_logs)
-        for key, path in zip(("enr", "n1r", "n2r"), paths):
-            files[key].append(path)
     truth = truth.copy()
     truth.attrs.update(ping_interval_s=float(ping_interval_s), alignment_deg=ea, n_pings=int(n),
                        raw_pitch_deg=float(pitch_deg), raw_roll_deg=float(roll_deg), **counts)
