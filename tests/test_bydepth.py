@@ -112,3 +112,21 @@ def test_batch_path_with_notebook_05(tmp_path):
         assert (run / rel).exists(), rel
     bd = xr.open_dataset(run / "data" / "calibration_by_depth.nc")
     assert bd.attrs["n_events_test"] > 0 and bd.sizes["depth"] >= 3
+
+
+def test_cells_per_ensemble_give_the_fixed_grid_result():
+    """Two implementations of one layer agree: the cruise with ``depth`` on (time, depth_cell)
+    (every ensemble with the fixed grid's cells, so the layers are depth ranges found per
+    ensemble) gives the fixed-grid calibration by depth to rounding."""
+    ds, _ = adcpkit.simulate.cruise("modern", seed=4, duration_days=1.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        rot = rotate(ds, dh=heading_correction(ds))
+        fixed = calibrate_by_depth(rot)
+        d2 = rot.assign(depth=(("time", "depth_cell"), np.tile(rot["depth"].values, (rot.sizes["time"], 1)),
+                               dict(rot["depth"].attrs)))
+        per_ensemble = calibrate_by_depth(d2)
+    for name in ("amplitude", "phase_deg", "n_points", "depth_top", "depth_bottom"):
+        np.testing.assert_allclose(per_ensemble[name].values, fixed[name].values, rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(per_ensemble["depth"].values, fixed["depth"].values)
+    assert per_ensemble.attrs["reference_depth_top"] == fixed.attrs["reference_depth_top"]
