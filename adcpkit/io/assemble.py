@@ -26,6 +26,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit._version import __version__
+from adcpkit.core.missing import uv_missing
 from adcpkit.core.schema import CONVENTIONS, append_history, cf_attrs, check_cruise, with_cf_attrs, with_dday
 from adcpkit.exceptions import AdcpkitError
 from adcpkit.io.transform import earth_from_beam, earth_from_instrument
@@ -199,10 +200,7 @@ def _bottom_track(ds: xr.Dataset) -> dict:
     """``bt_u``, ``bt_v`` (minus the RDI bottom-track velocity) and ``bt_depth``."""
     data = {}
     btv = ds["bt_velocity"].transpose("time", "beam").values.astype(float)
-    bu, bv = -btv[:, 0], -btv[:, 1]
-    bad = ~np.isfinite(bu) | ~np.isfinite(bv)
-    bu[bad] = np.nan
-    bv[bad] = np.nan
+    bu, bv = uv_missing(-btv[:, 0], -btv[:, 1])
     comment = "minus the RDI bottom-track velocity (bottom relative to the instrument)"
     data["bt_u"] = ("time", bu, cf_attrs("m s-1", "eastward ship velocity over ground from bottom track",
                                          comment=comment))
@@ -241,13 +239,11 @@ def variables_from_profile(ds: xr.Dataset, mask_below_bottom: bool = False) -> d
         ground) and ``bt_depth`` (m below the transducer) when it has bottom track.
     """
     vel = ds["velocity"].transpose("time", "depth_cell", "beam").values
-    u = vel[..., 0].astype(float)
-    v = vel[..., 1].astype(float)
-    bad = ~np.isfinite(u) | ~np.isfinite(v)
+    u, v = uv_missing(vel[..., 0].astype(float), vel[..., 1].astype(float))
     if mask_below_bottom and "bt_range" in ds:
-        bad |= _below_bottom(ds)
-    u[bad] = np.nan
-    v[bad] = np.nan
+        below = _below_bottom(ds)
+        u[below] = np.nan
+        v[below] = np.nan
     data = {
         "u": (("time", "depth_cell"), u,
               cf_attrs("m s-1", "eastward water velocity relative to the ship (gyro heading)")),
