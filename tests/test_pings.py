@@ -19,7 +19,7 @@ import pytest
 import adcpkit
 from adcpkit.core.interp import interp_circular_deg
 from adcpkit.exceptions import CruiseQualityWarning
-from adcpkit.simulate.raw import write_raw_pings
+from adcpkit.simulate.raw import RawFaults, write_raw_pings
 from adcpkit.stages.pings import EDIT_TESTS, PingAverageError, average_pings
 
 
@@ -99,9 +99,12 @@ def test_editing_counts(raw_day):
     np.testing.assert_array_equal(total.values, ping["n_pings"].values * nc)
     for test in ("bad_value", "correlation", "error_velocity", "sidelobe", "top_bins", "spike"):
         assert int(ping[f"n_rejected_{test}"].sum()) > 0, test
-    # bin 1 of every ping, unless an earlier test (bad value, correlation) already took it
+    # bin 1 of every ping, unless an earlier test (bad value, correlation, error velocity) already
+    # took it: at most the bad, weak and dropout shares plus 40 % of the burst pings' bins
+    f = RawFaults()
+    taken = f.bad_ping_fraction + f.weak_ping_fraction + f.dropout_fraction + 0.4 * f.burst_ping_fraction
     top = ping["n_rejected_top_bins"].values
-    assert (top <= ping["n_pings"].values).all() and top.sum() > 0.95 * ping["n_pings"].values.sum()
+    assert (top <= ping["n_pings"].values).all() and top.sum() > (1 - taken) * ping["n_pings"].values.sum()
     shallow = np.isfinite(ping["bt_depth"].values)
     assert (ping["n_rejected_sidelobe"].values[~shallow] == 0).all()
     assert (ping["n_rejected_sidelobe"].values[shallow] > 0).all()
