@@ -54,7 +54,7 @@ def echo_intensity(rng: np.random.Generator, beam: np.ndarray, distance_m: np.nd
     bottom_m : numpy.ndarray
         Depth of the bottom below the transducer at each ping, m.
     far : numpy.ndarray of bool
-        Bins beyond the profiling range (nc,).
+        Bins beyond the profiling range: per bin (nc,) or per ping-bin (n, nc).
     ship_speed : numpy.ndarray
         Ship speed over ground at each ping, m/s.
     beam_angle_deg : float
@@ -78,7 +78,8 @@ def echo_intensity(rng: np.random.Generator, beam: np.ndarray, distance_m: np.nd
     amp = np.broadcast_to(amp[None, :, None], (n, nc, nb)) + rng.normal(0.0, 2.0, (n, nc, nb))
     floor = 40.0 + rng.normal(0.0, 2.0, (n, nc, nb))
     amp = np.maximum(amp, floor)
-    amp[:, far, :] = floor[:, far, :]
+    far = np.broadcast_to(far, amp.shape[:2])  # per bin (nc,) or per ping-bin (n, nc)
+    amp[far] = floor[far]
     # the bottom
     cosb = np.cos(np.deg2rad(beam_angle_deg))
     kb = (bottom_m - distance_m[0]) / bin_m  # fractional bin index of the bottom
