@@ -191,7 +191,7 @@ def interpolation_gaps(tq_ns: np.ndarray, t_ns: np.ndarray, max_gap_s: float, *,
         return np.abs(tq - tf[0]) > outside_s
     i = np.clip(np.searchsorted(tf, tq), 1, tf.size - 1)
     gap = tf[i] - tf[i - 1]
-    exact = np.isin(tq_ns, t_ns)
+    exact = t_ns[np.minimum(np.searchsorted(t_ns, tq_ns), t_ns.size - 1)] == tq_ns  # sorted: O(m log n)
     return ((gap > max_gap_s) & ~exact) | (tq < tf[0] - outside_s) | (tq > tf[-1] + outside_s)
 
 
