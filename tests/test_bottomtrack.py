@@ -742,6 +742,52 @@ def test_pooled_gps_correlation_time_by_reml():
     assert np.mean(rhos) < 0.5
 
 
+@pytest.mark.parametrize("spacing", ["even", "irregular", "unsorted"])
+@pytest.mark.parametrize("M", [3, 7, 24, 90])
+def test_banded_reml_equals_the_dense_computation(M, spacing):
+    """The O(M) restricted likelihood (tridiagonal precision of the Gauss–Markov GPS noise,
+    ``GpsNoise.reml_grid``) equals the dense one (M × M Cholesky factors of the same covariance,
+    ``reml_grid_dense``) on every τ of the grid, white noise included, to 1e-10 relative (both
+    are exact; what is left is the dense path's rounding, ≤ 2e-12 here): 60-s, irregular
+    (0.5–300 s) and shuffled times, with heading-drift columns in the fit when M allows."""
+    from adcpkit.stages.bottomtrack.noise import GPS_TAU_GRID_S, GpsNoise
+
+    rng = np.random.default_rng(M)
+    t = 60.0 * np.arange(M) if spacing == "even" else np.cumsum(rng.uniform(0.5, 300.0, M))
+    D = (5.0 + 0.5j) * t + 40.0 * rng.standard_normal(M)
+    cols = [np.ones(M), 1j * np.ones(M), D, 1j * D]
+    if M > 8:
+        cols += [1j * D * (t - t.mean()) / np.ptp(t), 1j * D * ((t - t.mean()) / np.ptp(t)) ** 2]
+    B, r = np.array(cols).T, 30.0 * (rng.standard_normal(M) + 1j * rng.standard_normal(M))
+    if spacing == "unsorted":
+        order = rng.permutation(M)
+        t, B, r = t[order], B[order], r[order]
+    noise = GpsNoise(t, B, r)
+    fast, dense = noise.reml_grid(), noise.reml_grid_dense()
+    assert fast.shape == dense.shape == (GPS_TAU_GRID_S.size, 2)
+    assert np.isfinite(fast).all() and np.isfinite(dense).all()
+    np.testing.assert_allclose(fast, dense, rtol=1e-10, atol=1e-10 * np.abs(dense).max())
+
+
+def test_ou_gram_handles_coincident_times():
+    """Two positions at one time (a singular Σ; the white floor ε keeps C = Σ + εI regular):
+    the O(M) terms stay finite and close to the dense ones' log-determinant (``d = ε`` for
+    C's own ``≈ 2ε``: ln(3/2) per coincident pair), never NaN."""
+    from adcpkit.stages.bottomtrack.noise import GPS_WHITE_FLOOR, ou_gram
+
+    t = np.array([0.0, 60.0, 60.0, 120.0, 180.0])
+    Z = np.random.default_rng(0).standard_normal((5, 3))
+    for tau in (0.0, 30.0, 600.0, 1e5):
+        logdet, H = ou_gram(t, Z, tau)
+        C = (np.eye(5) if tau == 0 else np.exp(-np.abs(t[:, None] - t[None, :]) / tau)) + GPS_WHITE_FLOOR * np.eye(5)
+        assert np.isfinite(logdet) and np.isfinite(H).all()
+        assert abs(logdet - np.linalg.slogdet(C)[1]) < 0.41 + 1e-6
+    logdet, H = ou_gram(t[[0, 1, 3, 4]], Z[[0, 1, 3, 4]], 600.0)
+    C = np.exp(-np.abs(t[[0, 1, 3, 4], None] - t[None, [0, 1, 3, 4]]) / 600.0) + GPS_WHITE_FLOOR * np.eye(4)
+    np.testing.assert_allclose(H, Z[[0, 1, 3, 4]].T @ np.linalg.solve(C, Z[[0, 1, 3, 4]]), rtol=1e-10)
+    assert logdet == pytest.approx(np.linalg.slogdet(C)[1], rel=1e-10)
+
+
 def test_gps_correlation_pooled_only_for_short_fits():
     """``gps_correlation="cruise"`` (default) pools τ over the segments and uses it only in
     fits too short for their own ρ (dof < INFLATE_BELOW_DOF at the pooled ρ); the estimates

@@ -438,7 +438,9 @@ def _period_positions(prep: PreparedCruise, first, last, X, options: FitOptions,
     edges = ensemble_edges(prep.ts[sl], prep.te[sl])
     if np.any(np.diff(edges) <= 0):
         raise InsufficientDataError("ensemble times are not increasing inside the period")
-    sel = (prep.tf >= edges[0] - 0.5) & (prep.tf <= edges[-1] + 0.5)
+    # the fixes within 0.5 s of the period (prep.tf increases: a slice, not a scan of the cruise)
+    sel = slice(int(np.searchsorted(prep.tf, edges[0] - 0.5, side="left")),
+                int(np.searchsorted(prep.tf, edges[-1] + 0.5, side="right")))
     tf = np.clip(prep.tf[sel], edges[0], edges[-1])
     if tf.size < 2:
         raise InsufficientDataError(
@@ -473,7 +475,7 @@ def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
     displacement is exact; edges inside a fix interval longer than `max_fix_gap_s` are dropped
     (``positions="edges"``, docs/calibration.md "Remaining accuracy limits")."""
     i = np.clip(np.searchsorted(tf, edges), 1, tf.size - 1)
-    exact = np.isin(edges, tf)
+    exact = tf[np.minimum(np.searchsorted(tf, edges), tf.size - 1)] == edges  # np.isin, sorted
     ok = exact | ((tf[i] - tf[i - 1]) <= max_fix_gap_s)
     ok &= (edges >= tf[0]) & (edges <= tf[-1])
     e = edges[ok]
@@ -483,7 +485,7 @@ def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
 def _warn_fixes_in_turns(tf, edges, X, dday0, stacklevel: int) -> None:
     """Warn when dense fixes (``positions="fixes"`` chosen although "edges" would be exact)
     sit inside turning ensembles; with about one fix per ensemble there is no better choice."""
-    inner = ~np.isin(tf, edges)
+    inner = edges[np.minimum(np.searchsorted(edges, tf), edges.size - 1)] != tf  # ~np.isin, sorted
     if not inner.any() or X.size < 2 or not _dense_fixes(tf, edges):
         return
     turn = np.abs(np.rad2deg(np.angle(X[1:] / X[:-1])))

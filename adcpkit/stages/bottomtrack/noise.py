@@ -55,6 +55,8 @@ __all__ = [
     "INFLATE_BELOW_DOF",
     "GPS_TAU_GRID_S",
     "GPS_EXACT_MAX_POINTS",
+    "GPS_WHITE_FLOOR",
+    "ou_gram",
     "lag1_autocorrelation",
     "rho_bias_corrected",
     "ResidualNoise",
@@ -87,6 +89,10 @@ GPS_TAU_GRID_S = np.concatenate([[0.0], np.logspace(0.0, 5.0, 41)])
 #: Largest number of positions for the exact small-sample GPS noise moments (an M×M
 #: covariance); longer fits keep the asymptotic AR(1) factor, exact enough there.
 GPS_EXACT_MAX_POINTS = 1000
+
+#: White floor ε added to the GPS noise correlation matrix (a fraction of σ², dimensionless):
+#: keeps it positive definite when τ is long or two positions share a time stamp.
+GPS_WHITE_FLOOR = 1e-9
 
 
 # --------------------------------------------------------------------------------------------
@@ -178,6 +184,57 @@ def ar1_dof(M, rho, n_fitted) -> float:
 # exponentially correlated GPS noise: REML of its correlation time, exact moments of a fit
 # --------------------------------------------------------------------------------------------
 
+def ou_gram(t, Z, tau) -> tuple[float, np.ndarray]:
+    """(ln det C, ZᵀC⁻¹Z) for the exponential correlation ``C = Σ_τ + εI``,
+    ``(Σ_τ)_jk = e^{−|t_j − t_k|/τ}`` (ε = :data:`GPS_WHITE_FLOOR`), in O(M).
+
+    [DERIVED] At increasing times the noise is first-order Gauss–Markov (:class:`GpsNoise`),
+    so ``Σ⁻¹ = WᵀW`` with W lower bidiagonal, ``(Wz)_0 = z_0``,
+    ``(Wz)_j = (z_j − ρ_j z_{j−1})/√d_j``, ``d_j = 1 − ρ_j²``, and ``ln det Σ = Σ ln d_j``.
+    ``C = Σ(I + εΣ⁻¹)`` with factors that commute, so ``C⁻¹ = (I + εΣ⁻¹)⁻¹Σ⁻¹`` and
+    ``ln det C = ln det Σ + ln det(I + εΣ⁻¹)``: one banded Cholesky factorisation of the
+    tridiagonal, well-conditioned ``I + εΣ⁻¹`` and one solve with the columns. Coincident
+    times (``d_j = 0``: Σ singular, C not) take ``d_j = ε``, close to C's own ``≈ 2ε``.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times, s, non-decreasing (M).
+    Z : numpy.ndarray
+        Columns, M × k (any units).
+    tau : float
+        Correlation time, s (≤ 0: white noise, ``C = (1 + ε)I``).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        ``I + εΣ⁻¹`` is not positive definite (not for finite times and columns).
+    """
+    eps = GPS_WHITE_FLOOR
+    M = t.size
+    if tau <= 0:
+        return M * float(np.log1p(eps)), (Z.T @ Z) / (1.0 + eps)
+    rho = np.exp(-np.diff(t) / tau)
+    d = np.maximum(1.0 - rho * rho, eps)
+    s = 1.0 / np.sqrt(d)
+    Y = np.empty_like(Z)  # W Z
+    Y[0] = Z[0]
+    Y[1:] = (Z[1:] - rho[:, None] * Z[:-1]) * s[:, None]
+    TZ = Y.copy()  # Wᵀ(W Z)
+    TZ[1:] *= s[:, None]
+    TZ[:-1] -= (rho * s)[:, None] * Y[1:]
+    band = np.zeros((2, M))  # I + εΣ⁻¹, lower banded storage
+    band[0] = 1.0
+    band[0, 0] += eps  # T_00 = 1 + ρ_1²/d_1, T_jj = 1/d_j + ρ_{j+1}²/d_{j+1}
+    band[0, 1:] += eps / d
+    band[0, :-1] += eps * rho * rho / d
+    band[1, :-1] = -eps * rho / d
+    cb = _linalg.cholesky_banded(band, lower=True, check_finite=False)
+    X = _linalg.cho_solve_banded((cb, True), TZ, check_finite=False)
+    H = Z.T @ X
+    return float(np.sum(np.log(d)) + 2.0 * np.sum(np.log(cb[0]))), 0.5 * (H + H.T)
+
+
 class GpsNoise:
     """One displacement fit seen by exponentially correlated GPS noise,
     ``Cov(e_j, e_k) = σ²·e^{−|t_j − t_k|/τ}`` per component: its fix times `t` (s), the fitted
@@ -185,7 +242,14 @@ class GpsNoise:
     residuals `r` (complex m). Gives the fit's restricted likelihood on the τ grid (for the
     cruise's pooled τ and σ, :func:`reml_gps_tau`) and the estimate's GPS variance
     ``σ²·Re(λᴴΣλ)`` for its exact position weights λ (no asymptotic AR(1) factor: a short fit
-    absorbs most of strongly correlated noise, which the restricted likelihood accounts for)."""
+    absorbs most of strongly correlated noise, which the restricted likelihood accounts for).
+
+    [DERIVED] The restricted likelihood costs O(M) per τ (:meth:`reml_grid`, by
+    :func:`ou_gram`): exponentially correlated noise sampled at increasing times is a
+    first-order Gauss–Markov process, ``e_j = ρ_j e_{j−1} + √(1 − ρ_j²)·w_j`` with
+    ``ρ_j = e^{−(t_j − t_{j−1})/τ}``, so Σ⁻¹ is tridiagonal. :meth:`reml_grid_dense` is the
+    same likelihood by dense Cholesky factors, O(M³), kept as the reference it is tested
+    against."""
 
     def __init__(self, t, B, r):
         self.t = np.asarray(t, float)
@@ -202,28 +266,53 @@ class GpsNoise:
             return np.eye(self.M)
         return np.exp(-np.abs(self.t[:, None] - self.t[None, :]) / tau)
 
+    def _columns(self) -> np.ndarray:
+        """The fitted basis and the residuals of both components side by side, M × (2p + 2)."""
+        return np.column_stack([self.Qx, self.r.real, self.Qy, self.r.imag])
+
+    def _reml_terms(self, logdet_c, H) -> tuple[float, float]:
+        """(c, q) of :meth:`reml_grid` from ln det C and ``H = ZᵀC⁻¹Z`` of :meth:`_columns`
+        (C the per-component noise covariance, V = C ⊕ C)."""
+        k = self.p + 1
+        Hs = H[:k, :k] + H[k:, k:]  # both components: V is block-diagonal
+        G, b, yy = Hs[:self.p, :self.p], Hs[:self.p, self.p], Hs[self.p, self.p]
+        _, logdet_g = np.linalg.slogdet(G)
+        q = float(yy - b @ np.linalg.solve(G, b))
+        return 2.0 * logdet_c + logdet_g, max(q, 0.0)
+
     def reml_grid(self) -> np.ndarray:
         """Per τ of :data:`GPS_TAU_GRID_S`: (c(τ), q(τ)) of the restricted likelihood
         ``−2 ln L = (2M − p) ln σ² + c(τ) + q(τ)/σ²`` (c = ln det V + ln det(QᵀV⁻¹Q) up to a
-        constant, q = rᵀPr; V = Σ_τ per component, Q an orthonormal basis of the fitted columns,
-        r the residuals)."""
+        constant, q = rᵀPr; V = (Σ_τ + εI) per component, ε = :data:`GPS_WHITE_FLOOR`, Q an
+        orthonormal basis of the fitted columns, r the residuals), O(M) per τ
+        (:func:`ou_gram`); inf where the covariance is not positive definite."""
         if self._reml is None:
+            order = np.argsort(self.t, kind="stable")  # the likelihood is order-free; the
+            t, Z = self.t[order], self._columns()[order]  # recursion needs increasing times
             out = np.empty((GPS_TAU_GRID_S.size, 2))
             for i, tau in enumerate(GPS_TAU_GRID_S):
                 try:
-                    L = np.linalg.cholesky(self.sigma(tau) + 1e-9 * np.eye(self.M))
+                    out[i] = self._reml_terms(*ou_gram(t, Z, tau))
                 except np.linalg.LinAlgError:
                     out[i] = np.inf
-                    continue
-                Bw = np.vstack([_solve_tri(L, self.Qx), _solve_tri(L, self.Qy)])
-                yw = np.concatenate([_solve_tri(L, self.r.real), _solve_tri(L, self.r.imag)])
-                G = Bw.T @ Bw
-                _, logdet_g = np.linalg.slogdet(G)
-                coef = np.linalg.solve(G, Bw.T @ yw)
-                q = float(yw @ yw - (Bw.T @ yw) @ coef)
-                out[i] = (4.0 * float(np.sum(np.log(np.diag(L)))) + logdet_g, max(q, 0.0))
             self._reml = out
         return self._reml
+
+    def reml_grid_dense(self) -> np.ndarray:
+        """:meth:`reml_grid` by dense Cholesky factors of the M × M covariance, O(M³) per τ:
+        the reference the O(M) likelihood is tested against (and timed against by
+        ``benchmarks/bench_chain.py``)."""
+        Z = self._columns()
+        out = np.empty((GPS_TAU_GRID_S.size, 2))
+        for i, tau in enumerate(GPS_TAU_GRID_S):
+            try:
+                L = np.linalg.cholesky(self.sigma(tau) + GPS_WHITE_FLOOR * np.eye(self.M))
+            except np.linalg.LinAlgError:
+                out[i] = np.inf
+                continue
+            Zw = _linalg.solve_triangular(L, Z, lower=True, check_finite=False)
+            out[i] = self._reml_terms(float(np.sum(np.log(np.diag(L)))) * 2.0, Zw.T @ Zw)
+        return out
 
     def variance(self, tau, lam) -> tuple[float, float]:
         """(per-component variance of ``Σ λ_j e_j``, dof) for noise of correlation time τ (s)
@@ -247,10 +336,6 @@ def gps_dof(M, n_drift, t, tau) -> float:
     times `t` (s) for GPS noise of correlation time `tau` (s), ρ at the median interval."""
     rho = float(np.exp(-np.median(np.diff(t)) / tau)) if tau > 0 and len(t) > 1 else 0.0
     return ar1_dof(M, rho, 4.0 + n_drift)
-
-
-def _solve_tri(L, b):
-    return _linalg.solve_triangular(L, b, lower=True, check_finite=False)
 
 
 def reml_gps_tau(noises) -> tuple[float, float, float]:

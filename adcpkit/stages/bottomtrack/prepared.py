@@ -81,6 +81,8 @@ class PreparedCruise:
         if fix_time_offset_s:
             shift = np.timedelta64(int(round(float(fix_time_offset_s) * 1e9)), "ns")
             self.fixes = self.fixes.assign_coords(fix_time=self.fixes["fix_time"].values - shift)
+        if np.any(np.diff(self.fixes["fix_time"].values) < np.timedelta64(0, "ns")):
+            self.fixes = self.fixes.sortby("fix_time")  # every step below needs increasing times
         self.tf = (ns_from_time(self.fixes["fix_time"].values) - self.t0) / 1e9
         self.flon = self.fixes["lon"].values
         self.flat = self.fixes["lat"].values
