@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from _benchmarks import load_benchmark
 
 import adcpkit
 from adcpkit.core.geodesy import lonlat_from_path_metres
@@ -665,14 +666,17 @@ def test_too_few_fixes_give_nan_se_with_a_note():
 
 def test_bt_walk_rate_from_the_bt_velocity_scatter():
     """β of white BT noise (per-component variance β/T_k, 5-min and 1-min ensembles) on a run
-    with a 40° turn and a speed ramp is recovered from the second differences within
-    4·√Var(ln β̂) + 0.03 (the stated sampling variance, plus the −2.7 % truncation bias)."""
-    from adcpkit.stages.bottomtrack.noise import bt_walk_rate
+    with a 40° course jump, a speed ramp and a steady turn (0.1°/s, 6° per 1-min ensemble:
+    second differences 2.1 noise sd, third ones 0.2) is recovered from the third differences
+    within 4·√Var(ln β̂) + 0.03 (the stated sampling variance, plus the −2.7 % truncation bias);
+    second differences gave β 1.27-1.58 times too large on seeds 0-4 of this run (checked)."""
+    from adcpkit.stages.bottomtrack.noise import THIRD_DIFFERENCE_OVERLAP, bt_walk_rate
 
     rng = np.random.default_rng(5)
     T = np.r_[np.full(150, 300.0), np.full(450, 60.0)]
-    course = np.deg2rad(np.where(np.arange(T.size) < 300, 30.0, 70.0))
-    speed = np.clip(np.arange(T.size) / 5.0, 0.0, 5.0)  # a ramp from rest
+    k = np.arange(T.size)
+    course = np.deg2rad(np.where(k < 300, 30.0, 70.0) + np.clip(k - 350, 0, 150) * 6.0)
+    speed = np.clip(k / 5.0, 0.0, 5.0)  # a ramp from rest
     beta = 0.007
     X = speed * np.exp(1j * course) + np.sqrt(beta / T) * (rng.standard_normal(T.size)
                                                            + 1j * rng.standard_normal(T.size))
@@ -680,8 +684,14 @@ def test_bt_walk_rate_from_the_bt_velocity_scatter():
     contiguous[200] = False
     b, var_ln = bt_walk_rate(X, T, contiguous)
     assert abs(np.log(b / beta)) < 4 * np.sqrt(var_ln) + 0.03, (b, var_ln)
-    assert 1.94 / T.size < var_ln < 1.94 / (T.size - 20)
-    assert np.isnan(bt_walk_rate(X[:4], T[:4], contiguous[:3])[0])
+    assert THIRD_DIFFERENCE_OVERLAP / T.size < var_ln < THIRD_DIFFERENCE_OVERLAP / (T.size - 30)
+    i = np.arange(1, T.size - 1)  # the second differences, truncated the same way
+    u2 = np.abs(X[i + 1] - 2 * X[i] + X[i - 1]) ** 2 / (1 / T[i + 1] + 4 / T[i] + 1 / T[i - 1])
+    keep = np.ones(u2.size, bool)
+    for _ in range(2):
+        keep = u2 <= 2 * np.median(u2[keep]) / (2 * np.log(2)) * np.log(200)
+    assert np.mean(u2[keep]) / 2 > 1.2 * beta
+    assert np.isnan(bt_walk_rate(X[:5], T[:5], contiguous[:4])[0])
 
 
 def test_modern_gps_bt_se_includes_the_bt_random_walk():
@@ -788,10 +798,11 @@ def test_ou_gram_handles_coincident_times():
     assert logdet == pytest.approx(np.linalg.slogdet(C)[1], rel=1e-10)
 
 
-def test_gps_correlation_pooled_only_for_short_fits():
-    """``gps_correlation="cruise"`` (default) pools τ over the segments and uses it only in
-    fits too short for their own ρ (dof < INFLATE_BELOW_DOF at the pooled ρ); the estimates
-    are those of ``"segment"`` (the earlier SEs) and a long run keeps its own SE exactly."""
+def test_gps_correlation_pooled_over_the_cruise():
+    """``gps_correlation="cruise"`` (default) pools τ (with the BT walk in the likelihood) over
+    the segments and every fit's GPS part uses it with its exact position weights; the
+    estimates are those of ``"segment"`` (each fit's own AR(1) ρ, the earlier SEs), only the
+    SEs differ."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds, truth = adcpkit.simulate.cruise("p10", seed=3, duration_days=2.0,
@@ -806,11 +817,177 @@ def test_gps_correlation_pooled_only_for_short_fits():
     assert sorted(by_n) == [12, 20, 150]
     for n, (fp, fo) in by_n.items():
         assert fp.phase_deg == fo.phase_deg and fp.amplitude == fo.amplitude
-        assert np.isnan(fo.gps_tau_s)
-    long_p, long_o = by_n[150]
-    assert np.isnan(long_p.gps_tau_s) and long_p.phase_se_deg == long_o.phase_se_deg
-    short_p, short_o = by_n[12]
-    assert short_p.gps_tau_s == pooled.thresholds["gps_tau_s"]
-    assert short_p.phase_se_deg != short_o.phase_se_deg
+        assert np.isnan(fo.gps_tau_s) and fp.gps_tau_s == pooled.thresholds["gps_tau_s"]
+        assert fp.phase_se_deg != fo.phase_se_deg
     with pytest.raises(ValueError, match="gps_correlation"):
         bottomtrack_calibration(rot, btplot=False, gps_correlation="fixes")
+
+
+# ---------------------------------------------------------------------------- issue 18 §3
+
+def _lawnmower(*, arm=(1.0, -29.0), A=1.004, phi_deg=1.5, sigma_m=3.0, rotate_deg=0.0, mirror=False,
+               seed=0, ens_s=60.0, n_legs=8, leg_s=900.0, speed=5.0, bt_sigma=0.01):
+    """A lawn-mower survey on bottom track seen from a GPS antenna `arm` (starboard, forward,
+    m) from the transducer: legs of `leg_s` s joined by 90° turns at 0.5°/s (+, +, −, −, ...),
+    1-min ensembles whose BT is the exact ensemble-mean velocity over z = A·e^{iφ} plus white
+    noise `bt_sigma` m/s per component, antenna fixes at the ensemble ends with white noise
+    `sigma_m` m, and the heading stream at 1 s (``attitude_gyro_heading``, the true heading).
+    ``rotate_deg`` turns the whole cruise clockwise (track, headings, noise); ``mirror``
+    reflects it east–west (headings h → −h, so φ → −φ and the starboard offset changes sign: the
+    truth given is that of the cruise before either)."""
+    rng = np.random.default_rng(seed)
+    if mirror:
+        phi_deg, arm = -phi_deg, (-arm[0], arm[1])
+    z = A * np.exp(1j * np.deg2rad(phi_deg))
+    t_knots, h_knots, t, h = [0.0], [30.0], 0.0, 30.0
+    for k in range(n_legs):
+        t += leg_s
+        t_knots.append(t)
+        h_knots.append(h)
+        h += 90.0 if (k // 2) % 2 == 0 else -90.0
+        t += 180.0
+        t_knots.append(t)
+        h_knots.append(h)
+    t_knots.append(t + leg_s)
+    h_knots.append(h)
+    n_ens = int((t + leg_s) // ens_s)
+    ts = np.arange(0.0, n_ens * ens_s + 1.0, 1.0)
+    head = np.interp(ts, t_knots, h_knots)
+    head = (-head if mirror else head) + rotate_deg
+    U = speed * np.exp(1j * np.deg2rad(90.0 - head))  # east + i north, course = heading
+    P = np.concatenate([[0.0], np.cumsum(0.5 * (U[1:] + U[:-1]))])
+    antenna = P - (arm[0] + 1j * arm[1]) * np.exp(-1j * np.deg2rad(head))
+    idx = (np.arange(n_ens + 1) * ens_s).astype(int)
+    turn = np.exp(-1j * np.deg2rad(rotate_deg))  # the noise turns (and mirrors) with the cruise
+    e_fix = sigma_m * (rng.standard_normal(idx.size) + 1j * rng.standard_normal(idx.size))
+    e_bt = bt_sigma * (rng.standard_normal(n_ens) + 1j * rng.standard_normal(n_ens))
+    if mirror:
+        e_fix, e_bt = -np.conj(e_fix), -np.conj(e_bt)
+    fix = antenna[idx] + e_fix * turn
+    X = (np.diff(P[idx]) / ens_s) / z + e_bt * turn
+    hz = np.exp(1j * np.deg2rad(head))
+    h_ens = np.rad2deg(np.angle([hz[idx[k] + 1: idx[k + 1] + 1].mean() for k in range(n_ens)])) % 360.0
+    lon, lat = lonlat_from_path_metres(fix.real, fix.imag, 150.0, 10.0)  # the fit's own metres
+    t0 = np.datetime64("2020-03-01T00:00:00", "ns")
+    stamp = t0 + (idx * 1e9).astype("int64").astype("timedelta64[ns]")
+    ds = xr.Dataset(
+        {"time_start": ("time", stamp[:-1]), "bt_u": ("time", X.real), "bt_v": ("time", X.imag),
+         "bt_depth": ("time", np.full(n_ens, 100.0)), "heading": ("time", h_ens),
+         "lon": ("time", lon[1:]), "lat": ("time", lat[1:]), "lon_start": ("time", lon[:-1]),
+         "lat_start": ("time", lat[:-1]),
+         "attitude_gyro_heading": ("attitude_time", head % 360.0)},
+        coords={"time": stamp[1:], "attitude_time": t0 + (ts * 1e9).astype("int64").astype("timedelta64[ns]")},
+        attrs={"yearbase": 2020, "instrument": "wh300", "cruise_id": "lawnmower"})
+    return ds
+
+
+def _lawnmower_fit(ds, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        res = bottomtrack_calibration(ds, btplot=False, min_speed=1.0, **kw)
+    assert len(res.fits) == 1
+    return res.fits[0].fit
+
+
+def test_lever_arm_is_fitted_in_turns():
+    """A 29-m lever arm on a lawn-mower survey (eight 90° turns, 1-min ensembles, σ_p 3 m):
+    without the term the residuals hold its ~40-m jumps (rms ≥ 20 m, and an SE ≥ 3 times the
+    fitted one); with it (``lever_arm="auto"``, found by the F test) the rms is that of the noise
+    (≤ 7 m: 4.2 m of GPS plus the BT walk), A and φ lie within 3 SE of the truth over six
+    seeds, and the arm within 2.5 m of (1, −29) m (its scatter over the seeds is ~0.6 m
+    starboard, 0.9 m forward)."""
+    for seed in range(6):
+        ds = _lawnmower(seed=seed)
+        f = _lawnmower_fit(ds)
+        plain = _lawnmower_fit(ds, lever_arm=None)
+        assert np.isnan(plain.lever_arm_starboard_m) and plain.rms_2d_m > 20.0
+        assert plain.amplitude_se > 3 * f.amplitude_se
+        assert f.rms_2d_m < 7.0
+        assert abs(f.amplitude - 1.004) < 3 * f.amplitude_se, (seed, f.amplitude, f.amplitude_se)
+        assert abs(f.phase_deg - 1.5) < 3 * f.phase_se_deg, (seed, f.phase_deg, f.phase_se_deg)
+        assert abs(f.lever_arm_starboard_m - 1.0) < 2.5 and abs(f.lever_arm_forward_m + 29.0) < 2.5
+    # a straight run: the arm is not separable from the start position and is never fitted
+    straight = _synthetic(n=60)
+    straight["heading"] = ("time", np.full(60, 55.0))
+    assert np.isnan(_lawnmower_fit(straight, lever_arm="fit").lever_arm_starboard_m)
+    # no arm: "auto" does not fit one (the F test at 1 %)
+    assert np.isnan(_lawnmower_fit(_lawnmower(arm=(0.0, 0.0), seed=1)).lever_arm_starboard_m)
+    with pytest.raises(ValueError, match="lever_arm"):
+        bottomtrack_calibration(ds, btplot=False, lever_arm="yes")
+
+
+@pytest.mark.parametrize("rotate_deg, mirror", [(37.0, False), (-151.0, False), (0.0, True), (64.0, True)])
+def test_lever_arm_fit_is_invariant_under_rotation_and_mirroring(rotate_deg, mirror):
+    """Turning the whole survey (track, headings and noise) by any angle leaves A, φ and the
+    fitted arm (ship coordinates) unchanged; mirroring it east–west keeps A, turns φ into −φ
+    and the starboard offset into its negative. No truth needed (the positions are written in
+    the fit's own path metres, so only rounding is left: 10⁻⁹ in A, 10⁻⁷°, 10⁻⁵ m)."""
+    ref = _lawnmower_fit(_lawnmower(seed=2))
+    f = _lawnmower_fit(_lawnmower(seed=2, rotate_deg=rotate_deg, mirror=mirror))
+    sign = -1.0 if mirror else 1.0
+    assert f.amplitude == pytest.approx(ref.amplitude, abs=1e-9)
+    assert f.phase_deg == pytest.approx(sign * ref.phase_deg, abs=1e-7)
+    assert f.lever_arm_starboard_m == pytest.approx(sign * ref.lever_arm_starboard_m, abs=1e-5)
+    assert f.lever_arm_forward_m == pytest.approx(ref.lever_arm_forward_m, abs=1e-5)
+    assert f.amplitude_se == pytest.approx(ref.amplitude_se, rel=1e-6)
+
+
+def test_pooled_walk_likelihood_equals_the_dense_computation():
+    """The pooled restricted likelihood of GPS noise plus BT walk (``pooled_noise``: all fits in
+    one block-tridiagonal system) equals the dense one (per fit, Cholesky of ``Σ_τ + θK``) to
+    1e-10 on every (τ, θ) tried, with the walk's start variance κ of the dense one chosen
+    differently (123 s): the start position absorbs it, so the likelihood does not depend on it."""
+    from adcpkit.stages.bottomtrack.noise import GpsNoise
+    from adcpkit.stages.bottomtrack.pooled_noise import _PooledSystem
+
+    rng = np.random.default_rng(3)
+    noises = []
+    for M in (9, 15, 30):
+        t = np.cumsum(rng.uniform(30.0, 300.0, M))
+        D = (5.0 + 0.5j) * (t - t[0]) + 40.0 * rng.standard_normal(M)
+        B = np.array([np.ones(M), 1j * np.ones(M), D, 1j * D]).T
+        r = 3.0 * (rng.standard_normal(M) + 1j * rng.standard_normal(M))
+        noises.append(GpsNoise(t, B, r, walk_s=t - t[0]))
+    system = _PooledSystem(noises)
+
+    def dense(tau, theta):
+        c_sum = q_sum = dof = 0.0
+        for n in noises:
+            S = np.exp(-np.abs(n.t[:, None] - n.t[None, :]) / tau) if tau > 0 else np.eye(n.M)
+            L = np.linalg.cholesky(S + theta * (np.minimum(n.walk_s[:, None], n.walk_s[None, :]) + 123.0))
+            Zw = np.linalg.solve(L, np.column_stack([n.Qx, n.r.real, n.Qy, n.r.imag]))
+            H = Zw.T @ Zw
+            k = n.p + 1
+            Hs = H[:k, :k] + H[k:, k:]
+            G, b = Hs[:n.p, :n.p], Hs[:n.p, n.p]
+            c_sum += 4.0 * np.sum(np.log(np.diag(L))) + np.linalg.slogdet(G)[1]
+            q_sum += Hs[n.p, n.p] - b @ np.linalg.solve(G, b)
+            dof += 2 * n.M - n.p
+        return dof * np.log(q_sum / dof) + c_sum, q_sum / dof
+
+    for tau in (0.0, 20.0, 200.0, 5000.0):
+        for theta in (0.0, 1e-6, 1e-3, 1e-1):
+            fast, ref = system.m2l(tau, theta), dense(tau, theta)
+            assert fast[0] == pytest.approx(ref[0], rel=1e-10, abs=1e-9), (tau, theta)
+            assert fast[1] == pytest.approx(ref[1], rel=1e-10), (tau, theta)
+
+
+def test_ship_yaw_leaves_the_walk_rate_to_the_positions():
+    """A ship that yaws (±1.5° rms, 40-150 s: ``benchmarks/mc_bottomtrack.py`` variant "survey,
+    yaw") puts its own velocity changes into the BT scatter, whose β comes out several times
+    the instrument's (0.05² m²/s² × 2.8 s = 0.007 m² s⁻¹; 6.3 and 3.9 times on these seeds, 6-16
+    times with second differences); the positions reject it (likelihood ratio > 5.4) and give
+    β within a factor 1.6 of the truth (their Var(ln β) ≈ 0.2). Without the yaw the
+    scatter's β is kept (the same survey)."""
+    mc = load_benchmark("mc_bottomtrack")
+    for seed in (0, 1):
+        for name, source in (("survey, yaw", "positions"), ("survey", "bt scatter")):
+            rot, truth = mc.variant_cruise(name, seed)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                th = bottomtrack_calibration(rot, btplot=False, subperiods=None).thresholds
+            assert th["bt_walk_source"] == source, (name, seed, th)
+            assert abs(np.log(th["bt_walk_m2_s"] / 0.007)) < np.log(1.6), (name, seed, th["bt_walk_m2_s"])
+            if source == "positions":
+                assert th["bt_walk_scatter_m2_s"] > 2.5 * 0.007 and th["bt_walk_lr"] > 5.4
+                assert 0.0 < th["bt_walk_var_ln"] < 0.5

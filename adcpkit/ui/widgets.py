@@ -453,7 +453,8 @@ class BottomTrackEditor:
         self._fit_kw = dict(method=th.get("method", "displacement"), se=th.get("se", "ar1"),
                             reject_sigma=th.get("reject_sigma"), min_fixes=th.get("min_fixes", 5),
                             max_fix_gap_s=th.get("max_fix_gap_s", 360.0),
-                            gps_tau_s=th.get("gps_tau_s"))  # short rows: the cruise's pooled GPS τ
+                            gps_tau_s=th.get("gps_tau_s"), bt_walk_m2_s=th.get("bt_walk_m2_s"),
+                            bt_walk_var_ln=th.get("bt_walk_var_ln"), lever_arm=th.get("lever_arm", "auto"))
         self._min_ensembles = int(th.get("min_ensembles", 10))
         self._rows = {}
         for f in bt.fits:

@@ -4,7 +4,7 @@ For each segment of :func:`~adcpkit.stages.bottomtrack.segments.bt_segments` (an
 attitude-only sub-period of a "mix" segment): the displacement fit on the cruise as given and
 on the unrotated BT (:func:`~adcpkit.stages.bottomtrack.displacement.fit_period`), the
 heading-correction source label and the CODAS Btplot estimate, with the GPS correlation time
-pooled over the segments (:func:`~adcpkit.stages.bottomtrack.noise.reml_gps_tau`).
+and the BT walk rate pooled over the segments (:func:`~adcpkit.stages.bottomtrack.pooled_noise.pooled_noise`).
 
 - Heading-correction label of a segment from ``heading_correction_source`` (0 attitude,
   1 interpolated, 2 model): all 0 → "attitude", all 2 → "model", else "mix"; "none" when the
@@ -35,7 +35,8 @@ from adcpkit.stages.bottomtrack.displacement import (
     check_positions_option,
     fit_period,
 )
-from adcpkit.stages.bottomtrack.noise import reml_gps_tau
+from adcpkit.stages.bottomtrack.lever_arm import check_lever_arm_option
+from adcpkit.stages.bottomtrack.pooled_noise import CruiseNoise, pooled_noise
 from adcpkit.stages.bottomtrack.prepared import PreparedCruise
 from adcpkit.stages.bottomtrack.result import BottomTrackResult, SegmentFit
 from adcpkit.stages.bottomtrack.segments import SegmentOptions, depth_limits, find_segments, segments_from_periods
@@ -64,7 +65,8 @@ class BottomTrackOptions:
     fix_time_offset_s : float
         The fix positions at the ensemble times plus this, s (default 0).
     gps_correlation : {"cruise", "segment"}
-        GPS correlation pooled over the cruise (default) or each segment's own.
+        GPS correlation time pooled over the cruise for every fit's GPS part (default) or
+        each fit's own AR(1) residual correlation.
     """
 
     segments: SegmentOptions
@@ -76,16 +78,19 @@ class BottomTrackOptions:
     fix_time_offset_s: float = 0.0
     gps_correlation: Literal["cruise", "segment"] = "cruise"
 
-    def thresholds(self, *, unrotated: str, gps_tau_s: float) -> dict:
+    def thresholds(self, *, unrotated: str, noise: CruiseNoise | None, gps_tau_s: float) -> dict:
         """``BottomTrackResult.thresholds``: every threshold and option (units in the key names),
-        `unrotated` the description of the unrotated BT and `gps_tau_s` the pooled τ, s."""
+        `unrotated` the description of the unrotated BT, `noise` the cruise's pooled noise
+        (None: not estimated) and `gps_tau_s` the pooled τ the short fits used, s."""
         s, f, b = self.segments, self.fit, self.btplot_options
         return {
             **s.thresholds(), "min_fixes": int(f.min_fixes),
             "max_fix_gap_s": float(self.max_fix_gap_s), "method": f.method, "se": f.se,
             "reject_sigma": f.reject_sigma, "subperiods": self.subperiods, "unrotated": unrotated,
-            "positions": f.positions, "fix_time_offset_s": float(self.fix_time_offset_s),
-            "gps_correlation": self.gps_correlation, "gps_tau_s": float(gps_tau_s),
+            "positions": f.positions, "lever_arm": f.lever_arm,
+            "fix_time_offset_s": float(self.fix_time_offset_s),
+            "gps_correlation": self.gps_correlation,
+            **(noise.thresholds() if noise is not None else {}), "gps_tau_s": float(gps_tau_s),
             "btplot_step": int(b.step), "btplot_max_sig": float(b.max_sig),
             "btplot_max_gap_min": float(b.max_gap), "btplot_tol_dt": float(b.tol_dt),
         }
@@ -125,9 +130,9 @@ def _unrotated_bt(prep: PreparedCruise, cruise: xr.Dataset,
     return None, "none (the cruise records no heading correction)"
 
 
-def _pooled_gps_tau(prep: PreparedCruise, segs: pd.DataFrame, options: FitOptions) -> float:
-    """The cruise's GPS correlation time, s, by REML over a first pass of the segments' fits
-    (NaN when none gives one)."""
+def _pooled_noise(prep: PreparedCruise, segs: pd.DataFrame, options: FitOptions) -> CruiseNoise:
+    """The cruise's GPS correlation time and BT walk rate by REML over a first pass of the
+    segments' fits (:func:`~adcpkit.stages.bottomtrack.pooled_noise.pooled_noise`)."""
     first_pass = []
     for _, row in segs.iterrows():
         try:
@@ -135,7 +140,7 @@ def _pooled_gps_tau(prep: PreparedCruise, segs: pd.DataFrame, options: FitOption
                                          stacklevel=4)._gps_noise)
         except InsufficientDataError:
             continue
-    return reml_gps_tau(first_pass)[0]
+    return pooled_noise(first_pass, prep.bt_walk(prep.X))
 
 
 def _periods_of_segment(prep: PreparedCruise, seg_no, a0: int, a1: int,
@@ -179,7 +184,7 @@ def _segment_fit(prep: PreparedCruise, seg_no, kind: str, b0: int, b1: int, labe
 
 
 def _fit_rows(prep: PreparedCruise, segs: pd.DataFrame, X_unrot, options: BottomTrackOptions,
-              gps_tau_s: float) -> tuple[list[SegmentFit], list[str], list[str]]:
+              gps_tau_s: float, bt_walk) -> tuple[list[SegmentFit], list[str], list[str]]:
     """Every row of the table; the rows skipped and the rows without an SE (why, each)."""
     out: list[SegmentFit] = []
     skipped: list[str] = []
@@ -192,9 +197,11 @@ def _fit_rows(prep: PreparedCruise, segs: pd.DataFrame, X_unrot, options: Bottom
             where = f"segment {seg_no}" + (" (attitude-only)" if kind == "attitude" else "") + \
                 f" at dday {prep.dday_start[b0]:.4f}"
             try:
-                fit = fit_period(prep, b0, b1, prep.X, options.fit, gps_tau_s=gps_tau_s, stacklevel=4)
+                fit = fit_period(prep, b0, b1, prep.X, options.fit, gps_tau_s=gps_tau_s, bt_walk=bt_walk,
+                                 stacklevel=4)
                 fit_u = fit if X_unrot is None else fit_period(prep, b0, b1, X_unrot, options.fit,
-                                                               gps_tau_s=gps_tau_s, stacklevel=4)
+                                                               gps_tau_s=gps_tau_s, bt_walk=bt_walk,
+                                                               stacklevel=4)
             except InsufficientDataError as err:
                 skipped.append(f"{where}: {err}")
                 continue
@@ -231,6 +238,7 @@ def bottomtrack_calibration(
     positions: Literal["auto", "edges", "fixes"] = "auto",
     fix_time_offset_s: float = 0.0,
     gps_correlation: Literal["cruise", "segment"] = "cruise",
+    lever_arm: Literal["auto", "fit"] | None = "auto",
 ) -> BottomTrackResult:
     """Bottom-track calibration of every segment of a cruise ([P10] §4.4.1, Table 3).
 
@@ -289,10 +297,17 @@ def bottomtrack_calibration(
         water-track ``dt`` ("fix − PC", :attr:`~adcpkit.stages.watertrack.WaterTrackResult.dt_median_s`)
         when the GPS clock is off (pitfall 5; fixes stamped 30 s early give dt ≈ −30 s).
     gps_correlation : {"cruise", "segment"}, keyword-only
-        The lag-1 GPS noise correlation of the AR(1) factor (displacement form): from the
-        correlation time pooled over the cruise's segments (default "cruise",
-        :mod:`~adcpkit.stages.bottomtrack.noise`) or from each segment's own residuals
-        ("segment", the earlier behaviour).
+        The GPS part of the SE (displacement form): from the correlation time pooled over the
+        cruise's segments, with each fit's exact position weights and its own level less the
+        BT walk's share (default "cruise", :mod:`~adcpkit.stages.bottomtrack.noise`), or the
+        AR(1) factor of each fit's own residuals ("segment", the behaviour before issue 18).
+        The BT walk rate is the cruise's either way (the BT scatter's, or the positions' when
+        they reject it: ``thresholds["bt_walk_source"]``).
+    lever_arm : {"auto", "fit"} or None, keyword-only
+        Fit the GPS antenna's lever arm in each displacement fit whose heading turns (default
+        "auto": when an F test finds it; "fit": whenever the heading turns through
+        ``MIN_HEADING_RANGE_DEG``; None: never, for fixes already moved to the transducer;
+        :func:`fit_displacement`, :mod:`~adcpkit.stages.bottomtrack.lever_arm`).
 
     Returns
     -------
@@ -307,13 +322,14 @@ def bottomtrack_calibration(
     if subperiods not in ("attitude", None):
         raise ValueError(f"subperiods must be 'attitude' or None; found {subperiods!r}")
     check_fit_options(method, se)
+    check_lever_arm_option(lever_arm)
     prep = PreparedCruise(cruise, max_fix_gap_s=max_fix_gap_s, fix_time_offset_s=fix_time_offset_s)
     lo, hi, src = depth_limits(cruise, min_depth, max_depth)
     options = BottomTrackOptions(
         segments=SegmentOptions(min_depth=lo, max_depth=hi, depth_source=src, min_speed=min_speed,
                                 max_gap_s=max_gap_s, min_ensembles=min_ensembles),
         fit=FitOptions(method=method, se=se, reject_sigma=reject_sigma, min_fixes=min_fixes, n_boot=n_boot,
-                       random_state=random_state, positions=positions),
+                       random_state=random_state, positions=positions, lever_arm=lever_arm),
         btplot_options=BtplotOptions(step=btplot_step, min_speed=min_speed, max_sig=btplot_max_sig,
                                      max_gap=btplot_max_gap_min, tol_dt=btplot_tol_dt),
         btplot=btplot, subperiods=subperiods, max_fix_gap_s=max_fix_gap_s,
@@ -331,10 +347,14 @@ def bottomtrack_calibration(
     if gps_correlation not in ("cruise", "segment"):
         raise ValueError("gps_correlation must be 'cruise' or 'segment'; "
                          f"found {gps_correlation!r}")
-    gps_tau = np.nan
-    if gps_correlation == "cruise" and method == "displacement" and se == "model" and len(segs) > 1:
-        gps_tau = _pooled_gps_tau(prep, segs, options.fit)
-    out, skipped, no_se = _fit_rows(prep, segs, X_unrot, options, gps_tau)
+    gps_tau, noise, bt_walk = np.nan, None, None
+    if method == "displacement" and se == "model":
+        noise = _pooled_noise(prep, segs, options.fit)
+        if gps_correlation == "cruise":
+            gps_tau = noise.gps_tau_s
+        if noise.bt_walk_source == "positions":  # else each fit its own BT scatter's
+            bt_walk = (noise.bt_walk_m2_s, noise.bt_walk_var_ln)
+    out, skipped, no_se = _fit_rows(prep, segs, X_unrot, options, gps_tau, bt_walk)
     if skipped:
         warnings.warn("bottom-track rows skipped: " + "; ".join(skipped), CalibrationQualityWarning,
                       stacklevel=2)
@@ -351,5 +371,5 @@ def bottomtrack_calibration(
             warnings.warn(f"Btplot over all segments failed: {err}", CalibrationQualityWarning,
                           stacklevel=2)
     return BottomTrackResult(segments=segs, fits=tuple(out), btplot=bp_all,
-                             thresholds=options.thresholds(unrotated=unrot_desc, gps_tau_s=gps_tau),
+                             thresholds=options.thresholds(unrotated=unrot_desc, noise=noise, gps_tau_s=gps_tau),
                              cruise_id=str(cruise.attrs.get("cruise_id", "ADCP")), notes=notes)

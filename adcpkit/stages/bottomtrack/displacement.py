@@ -49,6 +49,15 @@ from adcpkit.core.geodesy import path_metres_from_lonlat
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.stages.bottomtrack.heading_drift import heading_drift_columns
 from adcpkit.stages.bottomtrack.integration import ensemble_edges, heading_influence, integrated_displacement
+from adcpkit.stages.bottomtrack.lever_arm import (
+    LEVER_ARM_TERMS,
+    MIN_HEADING_RANGE_DEG,
+    check_lever_arm_option,
+    heading_range_deg,
+    least_squares_with_lever_arm,
+    lever_arm_column,
+    lever_arm_is_significant,
+)
 from adcpkit.stages.bottomtrack.noise import (
     GPS_EXACT_MAX_POINTS,
     GpsNoise,
@@ -59,6 +68,7 @@ from adcpkit.stages.bottomtrack.noise import (
     gps_variance,
     model_variance,
     velocity_noise,
+    walk_residual_trace,
     walk_variance,
 )
 from adcpkit.stages.bottomtrack.prepared import PreparedCruise
@@ -116,6 +126,9 @@ class FitOptions:
         Bootstrap seed (default 0).
     positions : {"auto", "edges", "fixes"}
         Positions compared with the integrated BT (default "auto", :func:`fit_displacement`).
+    lever_arm : {"auto", "fit"} or None
+        The GPS antenna's lever arm fitted with the displacement (default "auto",
+        :mod:`~adcpkit.stages.bottomtrack.lever_arm`).
     """
 
     method: Literal["displacement", "velocity"] = "displacement"
@@ -125,6 +138,7 @@ class FitOptions:
     n_boot: int = 500
     random_state: int | None = 0
     positions: Literal["auto", "edges", "fixes"] = "auto"
+    lever_arm: Literal["auto", "fit"] | None = "auto"
 
 
 def check_fit_options(method, se) -> None:
@@ -157,7 +171,9 @@ def least_squares_with_intercept(D, P):
 
 class _Solve(NamedTuple):
     """One least-squares solve on the points `used`: z, c, the regressor's sum of squares and
-    the residuals of every point, m (velocity form: also Xv and W − z·Xv at the used points)."""
+    the residuals of every point, m (velocity form: also Xv and W − z·Xv at the used points;
+    displacement form: the position weights λ of ẑ at the used points and the lever arm r, m,
+    when fitted)."""
 
     z: complex
     c: complex
@@ -165,14 +181,18 @@ class _Solve(NamedTuple):
     r_all: np.ndarray
     x: np.ndarray | None = None
     r_fit: np.ndarray | None = None
+    lam: np.ndarray | None = None
+    arm_r: complex | None = None
 
 
 @dataclass(frozen=True, eq=False)
 class _LeastSquares:
-    """The fit after the rejection: z, c, ``s_xx`` (Σ|D − D̄|², or Σ|Xv|² for the velocity form),
-    the residual of every point ``r_all`` (m) at times ``t_res`` (s), the points ``used``, the
-    regressor ``x`` and residual ``r_fit`` at the used points (m, velocity form m/s), and the
-    interval lengths ``dt`` (s, velocity form)."""
+    """The fit after the rejection: z, c, ``s_xx`` (Σ|D − D̄|², or Σ|Xv|² for the velocity form;
+    with the lever arm ``1/Σ|λ|²``), the residual of every point ``r_all`` (m) at times
+    ``t_res`` (s), the points ``used``, the regressor ``x`` and residual ``r_fit`` at the used
+    points (m, velocity form m/s), the interval lengths ``dt`` (s, velocity form); displacement
+    form: the position weights ``lam`` of ẑ at the used points (m⁻¹), and the lever-arm column
+    ``arm`` at the used points with its fitted ``arm_r`` (m) when the fit carries one."""
 
     z: complex
     c: complex
@@ -184,6 +204,9 @@ class _LeastSquares:
     r_fit: np.ndarray
     t_res: np.ndarray
     dt: np.ndarray | None = None
+    lam: np.ndarray | None = None
+    arm: np.ndarray | None = None
+    arm_r: complex | None = None
 
 
 def _check_count(n_total, min_n, method) -> None:
@@ -213,18 +236,41 @@ def _iterate_rejection(solve, n_total, min_n, reject_sigma) -> tuple[_Solve, np.
     return sol, used
 
 
-def _solve_displacement(tf, P, D, options: FitOptions) -> _LeastSquares:
+def _keep_lever_arm(D, P, g, mode) -> bool:
+    """Whether the displacement fit carries the lever-arm term `g` (lever-arm column at every
+    position, or None): never without headings, with ``mode=None`` or a heading range below
+    ``MIN_HEADING_RANGE_DEG``, or when the residual dof would fall below :data:`MIN_SE_DOF`;
+    always with "fit"; with "auto" when its F test finds it
+    (:mod:`~adcpkit.stages.bottomtrack.lever_arm`)."""
+    M = P.size
+    if mode is None or g is None or not np.isfinite(g).all() or 2 * M - 4 - LEVER_ARM_TERMS < MIN_SE_DOF:
+        return False
+    if heading_range_deg(-np.rad2deg(np.angle(-g))) < MIN_HEADING_RANGE_DEG:
+        return False
+    if mode == "fit":
+        return True
+    z0, c0, _ = least_squares_with_intercept(D, P)
+    z1, c1, r1, _, _ = least_squares_with_lever_arm(D, g, P)
+    return lever_arm_is_significant(P - c0 - z0 * D, P - c1 - z1 * D - r1 * g, M)
+
+
+def _solve_displacement(tf, P, D, options: FitOptions, g=None) -> _LeastSquares:
     n_total = P.size
     min_n = max(options.min_fixes, 3)
     _check_count(n_total, min_n, "displacement")
+    arm = g if _keep_lever_arm(D, P, g, options.lever_arm) else None
 
     def solve(used):
-        z, c, Sdd = least_squares_with_intercept(D[used], P[used])
-        return _Solve(z, c, Sdd, P - c - z * D)
+        if arm is None:
+            z, c, Sdd = least_squares_with_intercept(D[used], P[used])
+            return _Solve(z, c, Sdd, P - c - z * D, lam=np.conj(D[used] - D[used].mean()) / Sdd)
+        z, c, r, lam, S = least_squares_with_lever_arm(D[used], arm[used], P[used])
+        return _Solve(z, c, S, P - c - z * D - r * arm, lam=lam, arm_r=r)
 
     sol, used = _iterate_rejection(solve, n_total, min_n, options.reject_sigma)
     return _LeastSquares(z=sol.z, c=sol.c, s_xx=sol.s_xx, r_all=sol.r_all, used=used, n_total=n_total,
-                         x=D[used], r_fit=sol.r_all[used], t_res=tf)
+                         x=D[used], r_fit=sol.r_all[used], t_res=tf, lam=sol.lam,
+                         arm=None if arm is None else arm[used], arm_r=sol.arm_r)
 
 
 def _solve_velocity(tf, P, D, options: FitOptions) -> _LeastSquares:
@@ -262,8 +308,7 @@ def _position_weights(ls: _LeastSquares, tf, n_positions, method) -> tuple[np.nd
         support = np.zeros(n_positions, bool)
         support[okidx] = support[okidx + 1] = True
     else:
-        Du = ls.x
-        lam[ls.used] = np.conj(Du - Du.mean()) / ls.s_xx
+        lam[ls.used] = ls.lam
         support = ls.used
     return lam, support
 
@@ -287,12 +332,9 @@ def _bootstrap_se(ls: _LeastSquares, noise: ResidualNoise, options: FitOptions,
         rb = noise.r[ii] * np.sqrt(2 * M / (2 * M - 2))
         Wb = z * Xv[None, :] + rb
         zb = (Wb @ np.conj(Xv)) / ls.s_xx
-    else:
-        rb = noise.r[ii] * np.sqrt(2 * M / (2 * M - 4 - noise.n_drift))
-        Du = ls.x
-        dD = Du - Du.mean()
-        Pb = ls.c + z * Du[None, :] + rb
-        zb = ((Pb - Pb.mean(axis=1, keepdims=True)) @ np.conj(dD)) / ls.s_xx
+    else:  # the estimator is linear in the positions: ẑ_b = z + Σ λ_j r_b,j
+        rb = noise.r[ii] * np.sqrt(2 * M / (2 * M - 4 - noise.n_extra))
+        zb = z + rb @ ls.lam
     return float(np.std(np.abs(zb), ddof=1)), float(np.rad2deg(np.std(np.angle(zb / z), ddof=1)))
 
 
@@ -313,10 +355,13 @@ def _model_se(ls: _LeastSquares, noise: ResidualNoise, gps: GpsNoise | None, lam
     the pooled GPS correlation time used, s (NaN: the fit's own ρ)."""
     M = int(ls.used.sum())
     walk = walk_variance(lam[support], tf[support], edges)
-    nu_ar1 = ar1_dof(M, max(noise.rho_used, 0.0), 2.0 if method == "velocity" else 4.0 + noise.n_drift)
+    nu_ar1 = ar1_dof(M, max(noise.rho_used, 0.0), 2.0 if method == "velocity" else 4.0 + noise.n_extra)
+    walk_ss = 0.0
+    if gps is not None and np.isfinite(gps_tau_s) and np.isfinite(bt_walk[0]):
+        walk_ss = bt_walk[0] * walk_residual_trace(gps, edges)
     v_gps, nu_gps, tau_used = gps_variance(
         gps, lam[ls.used] if gps is not None else None, v_ar1=(se_white * noise.ar1_inflation) ** 2,
-        nu_ar1=nu_ar1, n_drift=noise.n_drift, gps_tau_s=gps_tau_s)
+        nu_ar1=nu_ar1, gps_tau_s=gps_tau_s, walk_ss=walk_ss)
     v, nu_eff = model_variance(v_gps, nu_gps, walk, bt_walk)
     if not (np.isfinite(v) and v > 0):
         return None, tau_used
@@ -335,8 +380,9 @@ def _residuals_dataset(ls: _LeastSquares, t0, method) -> xr.Dataset:
         },
         coords={"fix_time": res_time},
         attrs={"method": method,
-               "comment": "navigation minus fitted (c + z * integrated BT); velocity form: "
-                          "per-interval displacement misfit (W - z X) dt"},
+               "comment": "navigation minus fitted (c + z * integrated BT, + the lever arm's "
+                          "r * g when fitted); velocity form: per-interval displacement misfit "
+                          "(W - z X) dt"},
     )
 
 
@@ -345,22 +391,32 @@ def _residuals_dataset(ls: _LeastSquares, t0, method) -> xr.Dataset:
 # --------------------------------------------------------------------------------------------
 
 def fit_period(prep: PreparedCruise, first: int, last: int, X: np.ndarray, options: FitOptions, *,
-               gps_tau_s: float = np.nan, stacklevel: int = 3) -> DisplacementFit:
+               gps_tau_s: float = np.nan, bt_walk: tuple[float, float] | None = None,
+               stacklevel: int = 3) -> DisplacementFit:
     """The fit over ensembles `first`..`last` (inclusive) of BT velocities `X` (complex m/s, one
     per ensemble of the cruise: its own or the unrotated ones), without the heading term
     (:func:`add_heading_se`); `gps_tau_s` the cruise's pooled GPS correlation time, s (NaN: the
-    period's own, displacement form with ``se="model"`` only). `stacklevel` of the turn
-    warning, counted as from this function (3: the caller of its caller)."""
+    period's own, displacement form with ``se="model"`` only), `bt_walk` the cruise's (β m² s⁻¹,
+    Var(ln β)) (None: the BT velocity scatter of `X`;
+    :mod:`~adcpkit.stages.bottomtrack.pooled_noise`). `stacklevel` of the turn warning,
+    counted as from this function (3: the caller of its caller)."""
     method, se = options.method, options.se
     tf, P, edges, lat_ref, positions = _period_positions(prep, first, last, X, options, stacklevel + 2)
     Xs = X[first:last + 1]
     rng = np.random.default_rng(options.random_state)
-    bt_walk = prep.bt_walk(X) if se == "model" else (np.nan, np.nan)
+    if se != "model":
+        bt_walk = (np.nan, np.nan)
+    elif bt_walk is None:
+        bt_walk = prep.bt_walk(X)
     D = integrated_displacement(tf, edges, Xs)
     if method == "velocity":
         ls = _solve_velocity(tf, P, D, options)
     else:
-        ls = _solve_displacement(tf, P, D, options)
+        g = None
+        if options.lever_arm is not None:
+            headings = prep.headings_at(first, last, tf)
+            g = None if headings is None else lever_arm_column(headings)
+        ls = _solve_displacement(tf, P, D, options, g)
     A = float(np.abs(ls.z))
     if not np.isfinite(A) or A == 0:
         raise InsufficientDataError("the bottom-track displacement is zero or not finite over "
@@ -370,8 +426,8 @@ def fit_period(prep: PreparedCruise, first: int, last: int, X: np.ndarray, optio
         noise = velocity_noise(ls.r_fit, M)
         Rg = float(np.sqrt(np.mean(np.abs(D - D.mean()) ** 2)))
     else:  # the noise level from the residuals with a smooth heading drift projected out
-        noise = displacement_noise(ls.r_fit, M, tf[ls.used], edges, Xs, ls.z, ls.x)
-        Rg = float(np.sqrt(ls.s_xx / M))
+        noise = displacement_noise(ls.r_fit, M, tf[ls.used], edges, Xs, ls.z, ls.x, ls.arm)
+        Rg = float(np.sqrt(np.mean(np.abs(ls.x - ls.x.mean()) ** 2)))
     infl = noise.ar1_inflation
     se_A = noise.s / np.sqrt(ls.s_xx)
     se_A_white, se_phi_white = float(se_A), float(np.rad2deg(se_A / A))
@@ -386,9 +442,13 @@ def fit_period(prep: PreparedCruise, first: int, last: int, X: np.ndarray, optio
     gps = None
     if method == "displacement" and 2 <= M <= GPS_EXACT_MAX_POINTS and se == "model":
         cols = [np.ones(M), 1j * np.ones(M), ls.x, 1j * ls.x]
+        if ls.arm is not None:
+            cols += [ls.arm, 1j * ls.arm]
         if noise.n_drift:
             cols += heading_drift_columns(tf[ls.used], edges, Xs, ls.z, noise.n_drift)
-        gps = GpsNoise(tf[ls.used], np.array(cols).T, noise.r)
+        t_used = tf[ls.used]
+        at_edges = bool(np.all(edges[np.minimum(np.searchsorted(edges, t_used), edges.size - 1)] == t_used))
+        gps = GpsNoise(t_used, np.array(cols).T, noise.r, walk_s=t_used - edges[0] if at_edges else None)
     model, tau_used = _NO_MODEL_SE, np.nan
     if se == "model" and noise.dof >= MIN_SE_DOF:
         found, tau_used = _model_se(ls, noise, gps, lam, support, tf, edges, amplitude=A,
@@ -419,6 +479,8 @@ def fit_period(prep: PreparedCruise, first: int, last: int, X: np.ndarray, optio
         n_used=M, n_total=int(ls.n_total), n_ensembles=int(last - first + 1),
         reject_sigma=None if options.reject_sigma is None else float(options.reject_sigma),
         radius_of_gyration_m=Rg, lat_ref=float(lat_ref),
+        lever_arm_starboard_m=np.nan if ls.arm_r is None else float(ls.arm_r.real),
+        lever_arm_forward_m=np.nan if ls.arm_r is None else float(ls.arm_r.imag),
         heading_weights=g_phase, amplitude_heading_weights=g_amp,
         residuals=_residuals_dataset(ls, prep.t0, method),
         start_time=prep.time_start[first], end_time=prep.time[last], positions=positions)
@@ -546,7 +608,10 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
                      max_fix_gap_s: float = 360.0, n_boot: int = 500,
                      random_state: int | None = 0,
                      positions: Literal["auto", "edges", "fixes"] = "auto",
-                     gps_tau_s: float | None = None) -> DisplacementFit:
+                     gps_tau_s: float | None = None,
+                     lever_arm: Literal["auto", "fit"] | None = "auto",
+                     bt_walk_m2_s: float | None = None,
+                     bt_walk_var_ln: float | None = None) -> DisplacementFit:
     """Complex least-squares fit ``navigation = A·e^{iφ}·BT`` over one bottom-track period.
 
     Displacement form ([P10], adcpkit default; method notes §4.3): ``P_j = c + z·D_j + e_j``
@@ -598,8 +663,20 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         (docs/calibration.md, "Remaining accuracy limits").
     gps_tau_s : float or None, keyword-only
         The cruise's pooled GPS correlation time, s (``thresholds["gps_tau_s"]`` of
-        :func:`bottomtrack_calibration`), used when the period is short (see Returns); None
-        (default) or NaN: the period's own correlation.
+        :func:`bottomtrack_calibration`) for the GPS part of the SE (see Returns); None
+        (default) or NaN: the AR(1) factor of the period's own residuals.
+    lever_arm : {"auto", "fit"} or None, keyword-only
+        Fit the GPS antenna's lever arm with the displacement (displacement form): "auto"
+        (default) when the heading turns through at least ``MIN_HEADING_RANGE_DEG`` and an F
+        test finds the term (``LEVER_ARM_ALPHA``), "fit" whenever the heading turns that much,
+        None never (fixes already at the transducer);
+        :mod:`~adcpkit.stages.bottomtrack.lever_arm`. The fitted offset is in
+        ``lever_arm_starboard_m``, ``lever_arm_forward_m``.
+    bt_walk_m2_s, bt_walk_var_ln : float or None, keyword-only
+        The cruise's BT walk rate β (m² s⁻¹) and its ``Var(ln β)`` (``thresholds`` of
+        :func:`bottomtrack_calibration`, which takes β from the positions when they reject the
+        BT scatter's, :mod:`~adcpkit.stages.bottomtrack.pooled_noise`); None (default): the
+        BT velocity scatter of this cruise (``se="model"`` only).
 
     Returns
     -------
@@ -608,9 +685,10 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         fit's heading weights) in quadrature when the cruise records one, as the segment rows of
         :func:`bottomtrack_calibration` do. Its GPS correlation is the period's own unless
         `gps_tau_s` gives the cruise-pooled correlation time of
-        :func:`bottomtrack_calibration` (``thresholds["gps_tau_s"]``): then a short period
-        (dof < :data:`INFLATE_BELOW_DOF` at that τ) uses it as the short rows of Table 3 do, so
-        that the refit of a Table 3 row reproduces its SE (the editor passes it).
+        :func:`bottomtrack_calibration` (``thresholds["gps_tau_s"]``), and its BT walk rate the
+        period's BT scatter unless `bt_walk_m2_s` gives the cruise's: with both, as the rows of
+        Table 3 are fitted, so that the refit of a Table 3 row reproduces its SE (the editor
+        passes them).
 
     Raises
     ------
@@ -619,12 +697,17 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
     """
     check_fit_options(method, se)
     check_positions_option(positions)
+    check_lever_arm_option(lever_arm)
     prep = PreparedCruise(cruise, max_fix_gap_s=max_fix_gap_s)
     first, last = resolve_period(prep, cruise, segment)
     pooled = gps_tau_s is not None and np.isfinite(gps_tau_s) and method == "displacement" and se == "model"
     options = FitOptions(method=method, se=se, reject_sigma=reject_sigma, min_fixes=min_fixes, n_boot=n_boot,
-                         random_state=random_state, positions=positions)
-    fit = fit_period(prep, first, last, prep.X, options, gps_tau_s=float(gps_tau_s) if pooled else np.nan)
+                         random_state=random_state, positions=positions, lever_arm=lever_arm)
+    walk = None
+    if bt_walk_m2_s is not None and np.isfinite(bt_walk_m2_s):
+        walk = (float(bt_walk_m2_s), float(bt_walk_var_ln) if bt_walk_var_ln is not None else 0.0)
+    fit = fit_period(prep, first, last, prep.X, options, gps_tau_s=float(gps_tau_s) if pooled else np.nan,
+                     bt_walk=walk)
     check_fit(fit, f"dday {prep.dday_start[first]:.4f}")
     # the same phase SE as the segment rows of bottomtrack_calibration (heading term included)
     return add_heading_se(fit, prep, first, last)

@@ -31,29 +31,33 @@ HEADING_DRIFT_TERMS = 2
 HEADING_DRIFT_ALPHA = 0.01
 
 
-def drift_is_significant(r, r_d, M, p, rho_c) -> bool:
+def drift_is_significant(r, r_d, M, p, rho_c, *, n_base: int = 4, alpha: float = HEADING_DRIFT_ALPHA) -> bool:
     """Is the smooth heading drift real? F test of the drop in the residual sum of squares
     when the p drift terms are projected out, against the noise left, with the AR(1) noise's
     low-frequency power ``(1+ρ)/(1−ρ)`` (smooth regressors take that much per term from
-    correlated noise) and ``2M(1−ρ)/(1+ρ) − 4 − p`` effective degrees of freedom."""
+    correlated noise) and ``2M(1−ρ)/(1+ρ) − n_base − p`` effective degrees of freedom
+    (`n_base` real parameters already fitted: 4 for the start position and z; `alpha` the
+    level, default :data:`HEADING_DRIFT_ALPHA`)."""
     rss0, rss1 = float(np.sum(np.abs(r) ** 2)), float(np.sum(np.abs(r_d) ** 2))
     k = (1.0 + rho_c) / (1.0 - rho_c)
-    nu = 2.0 * M / k - 4.0 - p
+    nu = 2.0 * M / k - n_base - p
     if nu < 1.0 or rss1 <= 0.0:
         return False
-    F = ((rss0 - rss1) / p) / (rss1 / (2 * M - 4 - p)) / k
-    return bool(F > _stats.f.ppf(1.0 - HEADING_DRIFT_ALPHA, p, nu))
+    F = ((rss0 - rss1) / p) / (rss1 / (2 * M - n_base - p)) / k
+    return bool(F > _stats.f.ppf(1.0 - alpha, p, nu))
 
 
-def without_heading_drift(r, tf, edges, X, z, D, n_terms):
+def without_heading_drift(r, tf, edges, X, z, D, n_terms, extra=()):
     """Displacement residuals `r` (at fix times `tf`) less their least-squares fit by a smooth
     heading drift: for each Legendre degree m = 1..n_terms in time over the period, the
     position change ``i·z·∫ L_m(τ)·X dt`` a heading error shaped L_m would make (real
-    coefficients), fitted jointly with the start position and z (which already absorb a
-    constant heading error)."""
-    if n_terms <= 0 or 2 * r.size <= 4 + n_terms:
+    coefficients), fitted jointly with the start position, z and the `extra` columns of the
+    fit (complex, real coefficients each: the lever arm's g and i·g), which already absorb a
+    constant heading error."""
+    n_base = 4 + len(extra)
+    if n_terms <= 0 or 2 * r.size <= n_base + n_terms:
         return r
-    cols = [np.ones(r.size), 1j * np.ones(r.size), D, 1j * D]
+    cols = [np.ones(r.size), 1j * np.ones(r.size), D, 1j * D, *extra]
     cols += heading_drift_columns(tf, edges, X, z, n_terms)
     B = np.array(cols).T
     Br = np.vstack([B.real, B.imag])

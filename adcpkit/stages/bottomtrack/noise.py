@@ -10,30 +10,33 @@
   smooth heading drift projected out first when it is significant
   (:mod:`adcpkit.stages.bottomtrack.heading_drift`).
 - [DERIVED] Noise model (``se="model"``, default): the fit's position misfit is GPS noise
-  (its AR(1) variance: the ``se="ar1"`` SE) plus the random walk that white BT velocity noise
-  integrates to (§4.3 eq. 4.7), which dominates with modern GPS (the GPS-residual SE alone
-  was ~3× too small there). Walk variance of the estimate ``ẑ = Σ λ_j P_j``:
-  ``β·Σ_k T_k·|Σ_j λ_j a_jk|²`` per component (``a_jk`` the part of ensemble k integrated up to
-  position j; :func:`walk_variance`), β from the BT velocity scatter (second differences of
-  the ensemble BT velocities, per-ensemble variance β/T_k ∝ 1/ping count; :func:`bt_walk_rate`).
-  The two are added (the residual SE holds a little of the walk too: conservative by ≤ 4 % with
-  modern GPS). Small samples: Satterthwaite ``1/ν = f_p²/ν_p + f_β²/ν_β`` (shares f,
-  ``ν_p = 2M(1−ρ)/(1+ρ) − 4 − d``, ``ν_β`` of β̂; :func:`model_variance`), and the SE times
-  ``√(ν/(ν − 2))`` when ν < :data:`INFLATE_BELOW_DOF` (ν floored at :data:`MIN_EFFECTIVE_DOF`;
-  :func:`dof_inflation`), so that short, strongly correlated segments get an SE that a
-  t-distributed z needs. A GLS by REML of (σ_p, τ, β) from the positions was tried: β is poorly
-  determined from one segment's positions (a handful of low-frequency modes carry it; 0 in 5 of
-  24 modern runs), and with β from the BT scatter it gave the same z-stds as this simpler sum.
-- [DERIVED] GPS correlation pooled over the cruise (``gps_correlation="cruise"``, default): the
-  GPS error process is the receiver's and the era's, not a segment's, so its correlation time
-  τ is estimated once, by restricted maximum likelihood of ``σ²e^{−|Δt|/τ}`` noise over every
-  segment's residuals (each through its own fit's projection; :func:`reml_gps_tau`). A fit
-  too short for its own ρ (dof ``2M(1−ρ)/(1+ρ) − 4 − d`` < :data:`INFLATE_BELOW_DOF` at the
-  pooled ρ) gets its GPS variance ``σ̂²·Re(λᴴΣ_τλ)`` from τ with its exact position weights and
-  its own σ̂² = Σ|r|²/tr(RΣ_τ) (dof ``tr(RΣ)²/tr((RΣ)²)``; :meth:`GpsNoise.variance`,
-  :func:`gps_variance`); longer fits and one-segment cruises keep their own ρ. σ is not pooled:
-  a heading drift one segment's F test misses would be spread over the others
-  (docs/calibration.md, "Bottom-track SEs").
+  plus the random walk that white BT velocity noise integrates to (§4.3 eq. 4.7), which
+  dominates with modern GPS (the GPS-residual SE alone was ~3× too small there). Walk variance
+  of the estimate ``ẑ = Σ λ_j P_j``: ``β·Σ_k T_k·|Σ_j λ_j a_jk|²`` per component (``a_jk`` the
+  part of ensemble k integrated up to position j; :func:`walk_variance`), β from the BT
+  velocity scatter (third differences of the ensemble BT velocities, per-ensemble variance
+  β/T_k ∝ 1/ping count; :func:`bt_walk_rate`) unless the positions reject it
+  (:mod:`~adcpkit.stages.bottomtrack.pooled_noise`: a yawing ship's own velocity changes made
+  it 4-16 times too large). Small samples: Satterthwaite ``1/ν = f_p²/ν_p + f_β²/ν_β``
+  (shares f, ν_p of the GPS part, ``ν_β = 2/Var(ln β̂)``; :func:`model_variance`), and the SE
+  times ``√(ν/(ν − 2))`` when ν < :data:`INFLATE_BELOW_DOF` (ν floored at
+  :data:`MIN_EFFECTIVE_DOF`; :func:`dof_inflation`), so that short, strongly correlated
+  segments get an SE that a t-distributed z needs.
+- [DERIVED] GPS part, with the correlation pooled over the cruise (``gps_correlation="cruise"``,
+  default): the GPS error process is the receiver's and the era's, not a segment's, so its
+  correlation time τ is estimated once, by restricted maximum likelihood over every segment's
+  residuals (each through its own fit's projection), with the BT walk in the likelihood
+  (:func:`~adcpkit.stages.bottomtrack.pooled_noise.pooled_noise`; the walk-free
+  :func:`reml_gps_tau` took the walk for slow GPS noise: 77-96 s for a true 60 s). Every fit
+  then gets its GPS variance ``σ̂²·Re(λᴴΣ_τλ)`` from τ with its exact position weights and its
+  own level ``σ̂² = (Σ|r|² − β·tr(RK))/tr(RΣ_τ)``: the residuals' sum of squares less what
+  the walk is expected to leave in them (:func:`walk_residual_trace`), so the walk is counted
+  once, not in the residual SE and again as β·W (dof ``tr(RΣ)²/tr((RΣ)²)`` times the GPS share
+  squared; :meth:`GpsNoise.variance`, :func:`gps_variance`). With ``"segment"``, and for fits
+  of more than :data:`GPS_EXACT_MAX_POINTS` positions, the GPS part is the AR(1) SE of the
+  fit's own residuals (which hold the walk too). σ is not pooled: a heading drift one
+  segment's F test misses would be spread over the others (docs/calibration.md,
+  "Bottom-track SEs").
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ __all__ = [
     "gps_variance",
     "bt_walk_rate",
     "walk_variance",
+    "walk_residual_trace",
     "model_variance",
     "dof_inflation",
 ]
@@ -125,8 +129,8 @@ class ResidualNoise:
         The residuals it is estimated from (complex; m for the displacement form, with the
         heading drift projected out when significant; m/s for the velocity form).
     s : float
-        Per-component residual standard deviation, m (displacement form, ``√(Σ|r|²/(2M−4−d))``)
-        or m/s (velocity form, ``√(Σ|r|²/(2M−2))``).
+        Per-component residual standard deviation, m (displacement form,
+        ``√(Σ|r|²/(2M−4−a−d))``) or m/s (velocity form, ``√(Σ|r|²/(2M−2))``).
     rho : float
         Lag-1 autocorrelation of `r` as estimated (dimensionless).
     rho_used : float
@@ -134,7 +138,9 @@ class ResidualNoise:
     n_drift : int
         Heading-drift terms projected out of `r` (0 or :data:`HEADING_DRIFT_TERMS`).
     dof : float
-        Residual degrees of freedom ``2M − 4 − d`` (velocity form ``2M − 2``).
+        Residual degrees of freedom ``2M − 4 − a − d`` (velocity form ``2M − 2``).
+    n_arm : int
+        Real lever-arm parameters of the fit, a (0 or 2, :mod:`~adcpkit.stages.bottomtrack.lever_arm`).
     """
 
     r: np.ndarray = field(repr=False)
@@ -143,26 +149,36 @@ class ResidualNoise:
     rho_used: float
     n_drift: int
     dof: float
+    n_arm: int = 0
 
     @property
     def ar1_inflation(self) -> float:
         """``√((1+ρ)/(1−ρ))`` with ρ = `rho_used` (dimensionless; pitfall 19)."""
         return float(np.sqrt((1 + self.rho_used) / (1 - self.rho_used)))
 
+    @property
+    def n_extra(self) -> int:
+        """Real parameters beyond the start position and z: the lever arm's and the drift's."""
+        return self.n_arm + self.n_drift
 
-def displacement_noise(r, M, tf, edges, X, z, D) -> ResidualNoise:
+
+def displacement_noise(r, M, tf, edges, X, z, D, arm=None) -> ResidualNoise:
     """Noise level of the residuals `r` (complex m, the M used positions at times `tf`, s) of a
-    displacement fit ``P = c + z·D`` (`D` the integrated BT there, `X` the BT velocities
-    between `edges`), with a significant smooth heading drift projected out first."""
+    displacement fit ``P = c + z·D (+ r·g)`` (`D` the integrated BT there, `X` the BT
+    velocities between `edges`, `arm` the lever-arm column g when the fit has one), with a
+    significant smooth heading drift projected out first."""
+    extra = () if arm is None else (arm, 1j * arm)
+    n_base = 4 + len(extra)
     r_noise, n_drift = r, 0
-    if 2 * M - 4 - HEADING_DRIFT_TERMS > 0:  # residual dof remain (3 fixes: none)
-        r_d = without_heading_drift(r, tf, edges, X, z, D, HEADING_DRIFT_TERMS)
-        if drift_is_significant(r, r_d, M, HEADING_DRIFT_TERMS, rho_bias_corrected(r_d, M)):
+    if 2 * M - n_base - HEADING_DRIFT_TERMS > 0:  # residual dof remain (3 fixes: none)
+        r_d = without_heading_drift(r, tf, edges, X, z, D, HEADING_DRIFT_TERMS, extra)
+        if drift_is_significant(r, r_d, M, HEADING_DRIFT_TERMS, rho_bias_corrected(r_d, M), n_base=n_base):
             r_noise, n_drift = r_d, HEADING_DRIFT_TERMS
-    s = float(np.sqrt(np.sum(np.abs(r_noise) ** 2) / (2 * M - 4 - n_drift)))
+    dof = 2.0 * M - n_base - n_drift
+    s = float(np.sqrt(np.sum(np.abs(r_noise) ** 2) / dof)) if dof > 0 else np.nan
     return ResidualNoise(r=r_noise, s=s, rho=lag1_autocorrelation(r_noise),
                          rho_used=rho_bias_corrected(r_noise, M), n_drift=n_drift,
-                         dof=2.0 * M - 4.0 - n_drift)
+                         dof=dof, n_arm=len(extra))
 
 
 def velocity_noise(r_vel, M) -> ResidualNoise:
@@ -249,9 +265,13 @@ class GpsNoise:
     first-order Gauss–Markov process, ``e_j = ρ_j e_{j−1} + √(1 − ρ_j²)·w_j`` with
     ``ρ_j = e^{−(t_j − t_{j−1})/τ}``, so Σ⁻¹ is tridiagonal. :meth:`reml_grid_dense` is the
     same likelihood by dense Cholesky factors, O(M³), kept as the reference it is tested
-    against."""
+    against. `walk_s` (s, optional): the BT time integrated from the period's start at each
+    position, when the positions are the ensemble edges (where the integrated-BT walk is a
+    Brownian motion in it: the pooled likelihood of GPS noise and walk,
+    :mod:`~adcpkit.stages.bottomtrack.pooled_noise`)."""
 
-    def __init__(self, t, B, r):
+    def __init__(self, t, B, r, walk_s=None):
+        self.walk_s = None if walk_s is None else np.asarray(walk_s, float)
         self.t = np.asarray(t, float)
         self.M = self.t.size
         Q, _ = np.linalg.qr(np.vstack([B.real, B.imag]))
@@ -314,10 +334,12 @@ class GpsNoise:
             out[i] = self._reml_terms(float(np.sum(np.log(np.diag(L)))) * 2.0, Zw.T @ Zw)
         return out
 
-    def variance(self, tau, lam) -> tuple[float, float]:
+    def variance(self, tau, lam, walk_ss: float = 0.0) -> tuple[float, float]:
         """(per-component variance of ``Σ λ_j e_j``, dof) for noise of correlation time τ (s)
-        and this fit's own level ``σ̂² = Σ|r|²/tr(RΣ)`` (unbiased at that τ; R = I − QQᵀ
-        the residual projection), with its Satterthwaite dof ``tr(RΣ)²/tr((RΣ)²)``."""
+        and this fit's own level ``σ̂² = (Σ|r|² − walk_ss)/tr(RΣ)`` (unbiased at that τ; R =
+        I − QQᵀ the residual projection; `walk_ss` the residual sum of squares the BT walk is
+        expected to hold, m², :func:`walk_residual_trace`, floored at none of it left for GPS),
+        with its Satterthwaite dof ``tr(RΣ)²/tr((RΣ)²)`` times the GPS share of Σ|r|² squared."""
         S = self.sigma(tau)
         SQx, SQy = S @ self.Qx, S @ self.Qy
         G = self.Qx.T @ SQx + self.Qy.T @ SQy  # QᵀΣ₂Q, Σ₂ = Σ per component
@@ -325,17 +347,19 @@ class GpsNoise:
         # tr((RΣ₂)²) = tr(Σ₂²) − 2 tr(QᵀΣ₂²Q) + tr(G²)
         tr2 = (2.0 * float(np.sum(S * S)) - 2.0 * float(np.sum(SQx * SQx) + np.sum(SQy * SQy))
                + float(np.sum(G * G)))
-        if tr <= 0 or tr2 <= 0:
+        rss = float(np.sum(np.abs(self.r) ** 2))
+        if tr <= 0 or tr2 <= 0 or rss <= 0:
             return np.nan, 0.0
-        s2 = float(np.sum(np.abs(self.r) ** 2)) / tr
-        return s2 * float(np.real(np.conj(lam) @ (S @ lam))), tr * tr / tr2
+        share = max(rss - walk_ss, 0.0) / rss
+        return share * rss / tr * float(np.real(np.conj(lam) @ (S @ lam))), tr * tr / tr2 * max(share, 1e-3) ** 2
 
 
-def gps_dof(M, n_drift, t, tau) -> float:
-    """Residual dof ``2M(1 − ρ)/(1 + ρ) − 4 − d`` of a displacement fit of M positions at
-    times `t` (s) for GPS noise of correlation time `tau` (s), ρ at the median interval."""
+def gps_dof(M, n_extra, t, tau) -> float:
+    """Residual dof ``2M(1 − ρ)/(1 + ρ) − 4 − e`` of a displacement fit of M positions at
+    times `t` (s) with `n_extra` real parameters beyond the start position and z (lever arm,
+    drift terms) for GPS noise of correlation time `tau` (s), ρ at the median interval."""
     rho = float(np.exp(-np.median(np.diff(t)) / tau)) if tau > 0 and len(t) > 1 else 0.0
-    return ar1_dof(M, rho, 4.0 + n_drift)
+    return ar1_dof(M, rho, 4.0 + n_extra)
 
 
 def reml_gps_tau(noises) -> tuple[float, float, float]:
@@ -375,20 +399,20 @@ def reml_gps_tau(noises) -> tuple[float, float, float]:
     return tau, q_i / dof, float(dof)
 
 
-def gps_variance(noise: GpsNoise | None, lam, *, v_ar1: float, nu_ar1: float, n_drift: int,
-                 gps_tau_s: float) -> tuple[float, float, float]:
+def gps_variance(noise: GpsNoise | None, lam, *, v_ar1: float, nu_ar1: float, gps_tau_s: float,
+                 walk_ss: float = 0.0) -> tuple[float, float, float]:
     """GPS part of the model variance of an estimate: (variance, dof, τ used s).
 
-    The AR(1) values `v_ar1` (per component) and `nu_ar1`, unless the fit is short at the
-    cruise's pooled correlation time `gps_tau_s` (s; dof of :func:`gps_dof` below
-    :data:`INFLATE_BELOW_DOF`) and has a `noise` (:class:`GpsNoise`): then the exact moments
-    at that τ for the position weights `lam` of its used positions (kept as the AR(1) values
-    when they cannot be computed; τ used is `gps_tau_s` either way). τ used is NaN otherwise.
+    With the cruise's pooled correlation time `gps_tau_s` (s) and a `noise`
+    (:class:`GpsNoise`): the exact moments at that τ for the position weights `lam` of its used
+    positions, with the fit's own GPS level from its residuals less the `walk_ss` (m²) the BT
+    walk is expected to hold in them (:meth:`GpsNoise.variance`; module docstring, "GPS part";
+    kept as the AR(1) values when they cannot be computed; τ used is `gps_tau_s` either way).
+    Otherwise the AR(1) values `v_ar1` (per component) and `nu_ar1` of the fit's own residual
+    ρ, and τ used NaN.
     """
-    if noise is not None and np.isfinite(gps_tau_s) and \
-            gps_dof(noise.M, n_drift, noise.t, gps_tau_s) < INFLATE_BELOW_DOF:
-        # a short fit: the cruise's GPS correlation time, exact moments (module docstring)
-        v_exact, nu_exact = noise.variance(gps_tau_s, lam)
+    if noise is not None and np.isfinite(gps_tau_s):
+        v_exact, nu_exact = noise.variance(gps_tau_s, lam, walk_ss)
         if np.isfinite(v_exact) and nu_exact > 0:
             return v_exact, nu_exact, gps_tau_s
         return v_ar1, nu_ar1, gps_tau_s
@@ -399,22 +423,33 @@ def gps_variance(noise: GpsNoise | None, lam, *, v_ar1: float, nu_ar1: float, n_
 # the random walk of the integrated BT velocity noise
 # --------------------------------------------------------------------------------------------
 
+#: Variance of the mean of n normalised squared third differences of white noise, times n/mean²
+#: (1 + 2Σ_l ρ_l², ρ = −3/4, 3/10, −1/20 for the overlap of adjacent ones).
+THIRD_DIFFERENCE_OVERLAP = 1.0 + 2.0 * (0.75 ** 2 + 0.3 ** 2 + 0.05 ** 2)
+
+
 def bt_walk_rate(X, T, contiguous) -> tuple[float, float]:
     """Growth rate β (m² s⁻¹) of the integrated-BT random walk from the BT velocity scatter.
 
     [DERIVED] White BT velocity noise of variance β/T_k per component in an ensemble of T_k s
-    (inversely proportional to its ping count) makes the second difference
-    ``X_{k+1} − 2X_k + X_{k−1}`` a complex normal of per-component variance
-    ``β·(1/T_{k+1} + 4/T_k + 1/T_{k−1})``; the ship's smooth velocity changes cancel, so the
-    normalised ``|Δ²X|²`` are exponential with mean 2β. Pooled over every contiguous triple of
-    BT ensembles of the cruise (β is a property of the instrument and its setup; a 6-ensemble
-    segment alone gave β̂ several times too large from its speed ramp). Turns, speed changes
-    and ramps make some of them large: they are dropped (above the exponential's 99.5 % point,
+    (inversely proportional to its ping count) makes the third difference
+    ``X_{k+2} − 3X_{k+1} + 3X_k − X_{k−1}`` a complex normal of per-component variance
+    ``β·(1/T_{k+2} + 9/T_{k+1} + 9/T_k + 1/T_{k−1})``, so the normalised ``|Δ³X|²`` are
+    exponential with mean 2β. The ship's own velocity changes cancel as far as they are
+    smooth: a speed ramp in second differences already, a turn at a constant rate ω only in
+    third ones (the second difference of a turn is ``V(ωT)²``: a 40° course change at
+    0.05°/s, 6° per 2-min ensemble, made second differences 3.5 noise sd large and β 1.5
+    times too large, ``benchmarks/mc_bottomtrack.py --variants``, "modern, 6 runs"; its third
+    difference ``V(ωT)³`` is 0.2 sd). Pooled over every contiguous run of four BT ensembles of
+    the cruise (β is a property of the instrument and its setup). Sharp turns and the ends of
+    ramps make some of them large: they are dropped (above the exponential's 99.5 % point,
     10.6β, with β from the median, twice), and β̂ is half the mean of the rest (truncation
-    bias −2.7 %, ignored). Ship velocity changes within a few ensembles (seas, helm) stay in
-    it, so β̂ errs high (a conservative SE). Returns (β̂, Var(ln β̂)), the latter ``1.94/n``
-    (the 1/n of an exponential mean times 1.94 for the overlap of adjacent second
-    differences); (NaN, NaN) without 3 contiguous triples.
+    bias −2.7 %, ignored). Ship velocity changes within a few ensembles (yaw, seas, helm) stay
+    in it, so β̂ errs high; the positions, which see only the BT noise, correct it when they
+    reject it (:mod:`~adcpkit.stages.bottomtrack.pooled_noise`). Returns (β̂, Var(ln β̂)), the
+    latter ``2.31/n`` (the 1/n of an exponential mean times
+    :data:`THIRD_DIFFERENCE_OVERLAP` for the overlap of adjacent third differences); (NaN,
+    NaN) without 3 contiguous quadruples.
 
     Parameters
     ----------
@@ -425,20 +460,34 @@ def bt_walk_rate(X, T, contiguous) -> tuple[float, float]:
     contiguous : numpy.ndarray
         Bool, one per pair of consecutive ensembles: no time gap between them.
     """
-    ok = (np.isfinite(X[2:]) & np.isfinite(X[1:-1]) & np.isfinite(X[:-2])
-          & contiguous[1:] & contiguous[:-1] & (T[2:] > 0) & (T[1:-1] > 0) & (T[:-2] > 0))
+    good = np.isfinite(X) & (T > 0)
+    ok = good[3:] & good[2:-1] & good[1:-2] & good[:-3] & contiguous[2:] & contiguous[1:-1] & contiguous[:-2]
     if ok.sum() < 3:
         return np.nan, np.nan
-    i = np.flatnonzero(ok) + 1
-    d2 = X[i + 1] - 2.0 * X[i] + X[i - 1]
-    u2 = np.abs(d2) ** 2 / (1.0 / T[i + 1] + 4.0 / T[i] + 1.0 / T[i - 1])
+    i = np.flatnonzero(ok) + 1  # the quadruple i − 1 .. i + 2
+    d3 = X[i + 2] - 3.0 * X[i + 1] + 3.0 * X[i] - X[i - 1]
+    u2 = np.abs(d3) ** 2 / (1.0 / T[i + 2] + 9.0 / T[i + 1] + 9.0 / T[i] + 1.0 / T[i - 1])
     keep = np.ones(u2.size, bool)
     for _ in range(2):
         beta0 = float(np.median(u2[keep])) / (2.0 * np.log(2.0))
         keep = u2 <= 2.0 * beta0 * np.log(200.0)
         if not keep.any():  # a zero scatter (noise-free BT)
-            return beta0, 1.94 / u2.size
-    return float(np.mean(u2[keep])) / 2.0, 1.94 / int(keep.sum())
+            return beta0, THIRD_DIFFERENCE_OVERLAP / u2.size
+    return float(np.mean(u2[keep])) / 2.0, THIRD_DIFFERENCE_OVERLAP / int(keep.sum())
+
+
+def walk_residual_trace(noise: GpsNoise, edges) -> float:
+    """``E[Σ|r|²]/β`` of the integrated-BT walk in a displacement fit's residuals, s:
+    ``tr(R K₂) = 2 tr K − tr(QᵀK₂Q)`` (K the walk's covariance per unit β at the fit's
+    positions ``noise.t``, s, in ensembles between `edges`, s; Q its fitted basis):
+    ``K_jj`` is the BT time integrated up to position j (a fraction f of its own ensemble
+    counts f²), ``qᵀKq = Σ_k T_k·|Σ_j q_j a_jk|²`` (:func:`walk_variance`)."""
+    t, de = noise.t, np.diff(edges)
+    k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, de.size - 1)
+    f = np.clip((t - edges[k]) / de[k], 0.0, 1.0)
+    tr_k = float(np.sum(edges[k] - edges[0] + de[k] * f * f))
+    qkq = sum(walk_variance(q, t, edges) for Q in (noise.Qx, noise.Qy) for q in Q.T)
+    return 2.0 * tr_k - float(qkq)
 
 
 def walk_variance(lam, tf, edges) -> float:

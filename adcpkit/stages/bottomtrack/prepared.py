@@ -15,6 +15,7 @@ from adcpkit.core.navigation import displacement_m, fixes_from_cruise, positions
 from adcpkit.core.timeutil import dday_from_time, ns_from_time
 from adcpkit.exceptions import InsufficientDataError, MissingVariableError
 from adcpkit.stages.bottomtrack.noise import bt_walk_rate
+from adcpkit.stages.offset import heading_at
 
 __all__ = ["PreparedCruise"]
 
@@ -107,6 +108,24 @@ class PreparedCruise:
         self.hdg_se = (cruise["heading_correction_se"].values.astype(float)
                        if "heading_correction_se" in cruise and "bottom" in targets else None)
         self._bt_walk: list[tuple[np.ndarray, tuple[float, float]]] = []
+        self._cruise = cruise  # read only: the headings of the lever-arm term (headings_at)
+        self._attitude_ns = (ns_from_time(cruise["attitude_time"].values)
+                             if "attitude_time" in cruise.dims else None)
+
+    def headings_at(self, first: int, last: int, t: np.ndarray) -> np.ndarray | None:
+        """The heading-corrected heading (degrees clockwise from north) at times `t` (s from
+        the first start) inside ensembles `first`..`last`, from the gyro samples of the
+        attitude stream or the ensemble headings (:func:`adcpkit.stages.offset.heading_at` on
+        the period and its neighbours); None when the cruise has no ``heading``."""
+        if "heading" not in self._cruise:
+            return None
+        sub = self._cruise.isel(time=slice(max(first - 1, 0), last + 2))
+        if self._attitude_ns is not None:
+            lo, hi = self.t0 + 1e9 * (np.min(t) - 120.0), self.t0 + 1e9 * (np.max(t) + 120.0)
+            i0, i1 = np.searchsorted(self._attitude_ns, [lo, hi])
+            sub = sub.isel(attitude_time=slice(int(i0), int(i1)))
+        times = (np.int64(self.t0) + np.round(np.asarray(t) * 1e9).astype("int64")).astype("datetime64[ns]")
+        return heading_at(sub, times)
 
     def bt_walk(self, X: np.ndarray) -> tuple[float, float]:
         """(β, Var(ln β)) of the BT velocities `X` (the cruise's or the unrotated ones) over

@@ -78,6 +78,10 @@ class DisplacementFit:
     lat_ref : float
         Mean latitude of the fixes, degrees north (for reference: the positions are path
         metres on WGS84 with the radii at each fix interval, not one metric factor).
+    lever_arm_starboard_m, lever_arm_forward_m : float
+        The transducer's offset from the GPS antenna fitted with the displacement, m
+        (starboard, forward; :mod:`~adcpkit.stages.bottomtrack.lever_arm`); NaN when the fit
+        carries no lever-arm term.
     se_note : str
         Empty, or why every SE is NaN: too few effective degrees of freedom
         (:data:`MIN_SE_DOF`) for an honest SE; the estimate is kept.
@@ -142,6 +146,8 @@ class DisplacementFit:
     end_time: np.datetime64
     radius_of_gyration_m: float
     lat_ref: float
+    lever_arm_starboard_m: float
+    lever_arm_forward_m: float
     se_note: str
     positions: str
     heading_weights: np.ndarray = field(repr=False)
@@ -263,6 +269,10 @@ class BottomTrackResult:
             "phase_se_ar1": (lambda f: f.fit.phase_se_deg_ar1, "degree", "SE of phase, AR(1)-inflated"),
             "rho": (lambda f: f.fit.rho, "1", "lag-1 autocorrelation of the residuals"),
             "rms_2d": (lambda f: f.fit.rms_2d_m, "m", "2-D rms fit residual"),
+            "lever_arm_starboard": (lambda f: f.fit.lever_arm_starboard_m, "m",
+                                    "fitted transducer offset from the GPS antenna, starboard"),
+            "lever_arm_forward": (lambda f: f.fit.lever_arm_forward_m, "m",
+                                  "fitted transducer offset from the GPS antenna, forward"),
             "n_used": (lambda f: f.fit.n_used, "1", "points used"),
             "n_total": (lambda f: f.fit.n_total, "1", "points available"),
             "amplitude_unrotated": (lambda f: f.fit_unrotated.amplitude, "1",
