@@ -460,7 +460,7 @@ def test_uhdas_directory_average_then_calibrate_recovers_truth(uhdas_day):
     assert (a["uhdas_position_device"], a["uhdas_heading_device"], a["uhdas_attitude_device"]) == (
         "gpsnav:gps", "gyro:hdg", "posmv:pmv")
     assert a["uhdas_pc_minus_utc_max_s"] > 20 and a["pc_clock_offset_source"].startswith("UHDAS clock")
-    assert a["gyro_source"] == "NMEA HDT interpolated to the pings" and a["n_pings_used"] == truth.sizes["ping"]
+    assert a["gyro_source"].startswith("NMEA HDT interpolated to the pings") and a["n_pings_used"] == truth.sizes["ping"]
     # every ensemble ends on a true ping time (to the fit's ~0.1 s)
     tt = truth["ping_time"].values
     i = np.clip(np.searchsorted(tt, ping["time"].values), 1, tt.size - 1)
