@@ -771,7 +771,8 @@ def _noise_ensembles(U0: complex, seed: int, *, n_ens: int = 100, m: int = 60, n
     opts = AverageOptions(ensemble_seconds=300.0, stream_seconds=0.0, ping_dt=5 * 10**9)
     t = np.arange(n, dtype=np.int64) * (300 // m) * 10**9 + 10**9
     batch = PingBatch(utc=t, gyro=np.zeros(n), dh=np.full(n, np.nan), U=U, code=code,
-                      bt=np.full(n, COMPLEX_NAN), bt_depth=np.full(n, np.nan))
+                      bt=np.full(n, COMPLEX_NAN), bt_depth=np.full(n, np.nan),
+                      error=np.zeros((n, nc), np.float32), amp=np.zeros((n, 0, 0), np.uint8))
     acc = EnsembleAccumulator(nc, opts, PingEditOptions(reference_bins=(2, 20)).resolved({}))
     acc.add(batch, t // opts.ensemble_ns, None)
     R = acc.result()
