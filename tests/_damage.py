@@ -252,12 +252,15 @@ class Expect:
 @dataclass(frozen=True)
 class Mutation:
     """A named damage of a raw set: `apply(files, rng)` edits the copied files in place (and
-    returns the files to average, for damage that removes or adds files)."""
+    updates `files` for damage that removes or adds files). A mutation with a `recording` damages
+    one recording (one ENR file and its two logs: :func:`recording_files`), averaged alone and
+    compared with that recording's clean average."""
 
     name: str
     apply: Callable
     expect: Expect
     doc: str = ""
+    recording: int | None = None  # damage of one recording: only its ENR, N1R and N2R are averaged
 
 
 def _every_line(prefix):
@@ -467,12 +470,22 @@ def named_mutations() -> list[Mutation]:
     ]
 
 
-def random_mutation(rng: np.random.Generator) -> Mutation:
-    """A random damage of one file of the set: 1-4 byte-level operations on an ENR file
+def recording_files(files, k: int) -> list[Path]:
+    """The files of recording `k` of a raw set (its k-th ENR file, by name, and the logs of the
+    same stem)."""
+    files = sorted(map(Path, files))
+    enr = [p for p in files if p.suffix.lower() == ".enr"][k]
+    stem = enr.name.rsplit(".", 1)[0]
+    return [p for p in files if p.name.split(".", 1)[0] == stem]
+
+
+def random_mutation(rng: np.random.Generator, n_recordings: int = 3) -> Mutation:
+    """A random damage of one file of one recording: 1-4 byte-level operations on its ENR file
     (:func:`damage_binary`) or on a log (:func:`damage_text`), or 1-40 whole lines of a log
     deleted, duplicated or cut. Expected: identical, or counted/warned (never silent)."""
     kind = ("enr", "n1r", "n2r")[int(rng.integers(0, 3))]
-    which = int(rng.integers(0, 3))
+    which = 0
+    recording = int(rng.integers(0, n_recordings))
     how = ("bytes", "bytes", "lines")[int(rng.integers(0, 3))] if kind != "enr" else "bytes"
     seed = int(rng.integers(0, 2**31))
     if how == "bytes":
@@ -484,7 +497,7 @@ def random_mutation(rng: np.random.Generator) -> Mutation:
             p = files[kind][which]
             data = p.read_bytes()
             p.write_bytes(damage_binary(data, ops) if kind == "enr" else damage_text(data, ops))
-        name = f"{kind}{which}-" + "+".join(o[0] for o in ops)
+        name = f"{kind}{recording}-" + "+".join(o[0] for o in ops)
     else:
         op = ("delete", "duplicate", "cut")[int(rng.integers(0, 3))]
         n = int(rng.integers(1, 41))
@@ -509,8 +522,8 @@ def random_mutation(rng: np.random.Generator) -> Mutation:
                         out.append(ln)
                 return out
             edit_lines(files[kind][which], edit)
-        name = f"{kind}{which}-lines-{op}{n}"
-    return Mutation(name, apply, Expect("any"), "random")
+        name = f"{kind}{recording}-lines-{op}{n}"
+    return Mutation(name, apply, Expect("any"), "random", recording)
 
 
 # ---------------------------------------------------------------------------------------------

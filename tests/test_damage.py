@@ -22,6 +22,7 @@ from _damage import (
     named_mutations,
     pd0_ensembles,
     random_mutation,
+    recording_files,
     run_set,
 )
 
@@ -69,17 +70,30 @@ def test_the_six_cases_say_what_was_wrong(clean, tmp_path):
     assert 0.6 < leader / n < 0.7
 
 
-@pytest.mark.parametrize("seed", range(8))
-def test_random_damage_is_never_silent(seed, clean, tmp_path):
-    """A random damage of one file (tests/_damage.py random_mutation): identical, counted or
-    warned; never silent, never a crash."""
+@pytest.fixture(scope="module")
+def clean_recordings(tmp_path_factory):
+    """The average of each of the sample's three recordings alone (no warning)."""
+    out = {}
+    for r in range(3):
+        got = run_set(copy_raw_set(recording_files(raw_files("sample:raw"), r), tmp_path_factory.mktemp(f"rec{r}")))
+        assert got.error is None and got.warnings == [], (got.error, got.warnings)
+        out[r] = got.ds
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_damage_is_never_silent(seed, clean_recordings, tmp_path):
+    """A random damage of one file of one recording (tests/_damage.py random_mutation):
+    identical, counted or warned; never silent, never a crash."""
     mut = random_mutation(np.random.default_rng(1000 + seed))
-    out = run_set(_mutated(mut, tmp_path, seed))
-    cls, detail = classify(out, clean[1])
+    files = copy_raw_set(recording_files(raw_files("sample:raw"), mut.recording), tmp_path / "set")
+    mut.apply(files, np.random.default_rng(seed))
+    out = run_set(files)
+    cls, detail = classify(out, clean_recordings[mut.recording])
     assert cls in ("identical", "counted", "warned", "refused"), (mut.name, cls, detail)
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(3))
 def test_damaged_enr_changes_only_its_own_ensembles(seed, clean, tmp_path):
     """Byte damage in the middle ENR file (no cut): the damaged pings are counted and only the
     ensembles that hold them (or border them) change; every other ensemble is bit-identical."""

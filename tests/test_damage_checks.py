@@ -245,3 +245,20 @@ def test_save_json_is_whole_or_nothing(tmp_path, monkeypatch):
     assert rf.load_json("summary") == {"amplitude": 1.0}
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["codas", "data", "figures", "summary.json",
                                                                      "tables"]
+
+
+def test_save_dataset_names_the_file_on_a_netcdf_error(tmp_path, monkeypatch):
+    """The netCDF library reports a full disk while writing as ``RuntimeError: NetCDF: HDF
+    error``, naming no file: RunFolder.save_dataset adds the file it was writing."""
+    import xarray as xr
+
+    from adcpkit.chain import runfolder
+    from adcpkit.chain.runfolder import RunFolder
+
+    def hdf_error(ds, path, **kw):
+        raise RuntimeError("NetCDF: HDF error")
+
+    monkeypatch.setattr(runfolder, "save_cruise", hdf_error)
+    rf = RunFolder(tmp_path / "run")
+    with pytest.raises(RuntimeError, match=r"^NetCDF: HDF error \(writing .*data/rotated\.nc\)$"):
+        rf.save_dataset("rotated", xr.Dataset())

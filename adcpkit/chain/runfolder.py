@@ -153,8 +153,9 @@ class RunFolder:
 
 
 class _naming:
-    """Re-raise an OSError without a file name (a full disk: "No space left on device") with
-    the name of the file being written."""
+    """Re-raise an OSError without a file name (a full disk: "No space left on device"), or the
+    netCDF library's RuntimeError ("NetCDF: HDF error"), with the name of the file being
+    written."""
 
     def __init__(self, path: Path):
         self.path = path
@@ -165,6 +166,8 @@ class _naming:
     def __exit__(self, kind, err, tb):
         if kind is not None and issubclass(kind, OSError) and not err.filename:
             raise OSError(err.errno, err.strerror or str(err), str(self.path)) from err
+        if kind is RuntimeError:
+            raise RuntimeError(f"{err} (writing {self.path})") from err
         return False
 
 

@@ -782,7 +782,9 @@ def prepare_raw_config(config, *, progress: bool = False, overwrite: bool | None
     raw stage writes into ``<runs_dir>/<cruise_id>.pings/`` (``data/cruise_pings.nc`` and the
     executed ``notebooks/00_pings_to_ensembles.ipynb``), beside the run folder, never into it:
     the run folder's own rule (refuse or move aside, never mix) applies unchanged, and the
-    averaged cruise enters the run's manifest as its input with its sha256.
+    averaged cruise enters the run's manifest as its input with its sha256. :func:`run_chain`
+    takes the run folder's lock before this stage, so two runs of one raw configuration never
+    write the stage folder together.
 
     Parameters
     ----------
