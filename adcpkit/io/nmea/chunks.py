@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from adcpkit.io.nmea.fields import floats_from_column, gather_lines, split_fields, split_used_fields
-from adcpkit.io.nmea.sentences import FAMILIES, MIN_FIELDS, USED_FIELDS
+from adcpkit.io.nmea.sentences import FAMILIES, MAX_FIELDS, MIN_FIELDS, USED_FIELDS
 
 __all__ = ["TAG", "Chunk", "classify_ids", "has_lone_cr", "split_chunk"]
 
@@ -270,7 +270,7 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
             continue
         name = FAMILIES[k] if k < TAG else "UNIXD"
         if k < TAG:
-            m = m[nf[m] >= MIN_FIELDS[name]]
+            m = m[(nf[m] >= MIN_FIELDS[name]) & (nf[m] <= MAX_FIELDS[name])]
             if not m.size:
                 continue
         if fast:

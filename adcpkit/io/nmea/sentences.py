@@ -6,14 +6,15 @@
 ``_year``) left for the reader to date, and ``_valid``: the sentence passes its field checks.
 
 Field checks (a sentence failing one is dropped and counted as malformed by the reader): it has
-the standard number of fields of its family (:data:`MIN_FIELDS`), its position hemispheres are
-``N``/``S`` and ``E``/``W``, every numeric field is empty or a number, and the numbers are in
-range (time of day, date, latitude within 90 degrees and longitude within 180 with minutes below
-60, headings within 0-360 degrees, pitch and roll within 90, counts and flags whole numbers,
-accuracies and dilutions not negative). A line cut short loses at least its last field (too few
-fields: ``$HEHDT,14`` of ``$HEHDT,140.52,T``); a cut that keeps every field can shorten only the
-last one, which is a fixed text (HDT's ``T``: the heading before it is whole), a flag (POS MV,
-Ashtech: an empty flag fails the QC) or a field the streams do not use.
+the standard number of fields of its family (:data:`MIN_FIELDS` to :data:`MAX_FIELDS`), its
+position hemispheres are ``N``/``S`` and ``E``/``W``, every numeric field is empty or a number,
+and the numbers are in range (time of day, date, latitude within 90 degrees and longitude within
+180 with minutes below 60, headings within 0-360 degrees, pitch and roll within 90, counts and
+flags whole numbers, accuracies and dilutions not negative). A line cut short loses at least its
+last field (too few fields: ``$HEHDT,14`` of ``$HEHDT,140.52,T``); a cut that keeps every field
+can shorten only the last one, which is a fixed text (HDT's ``T``: the heading before it is
+whole), a flag (POS MV, Ashtech: an empty flag fails the QC) or a field the streams do not use.
+Commas inserted in pairs keep the XOR checksum and shift the fields after them: too many fields.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import pandas as pd
 from adcpkit.io.nmea._helpers import _attrs, _dates, _seconds
 from adcpkit.io.nmea.fields import FieldColumns, floats_from_column, strings_from_column
 
-__all__ = ["FAMILIES", "KNOT", "MIN_FIELDS", "USED_FIELDS", "decode_family", "degrees_from_ddmm",
+__all__ = ["FAMILIES", "KNOT", "MAX_FIELDS", "MIN_FIELDS", "USED_FIELDS", "decode_family", "degrees_from_ddmm",
            "seconds_from_hhmmss"]
 
 #: The sentence families (keys of :func:`adcpkit.io.read_nmea`'s result).
@@ -35,6 +36,13 @@ FAMILIES = ("GGA", "RMC", "VTG", "ZDA", "HDT", "HDG", "ATT", "PAT", "POSMV", "PS
 #: been cut and are dropped as malformed.
 MIN_FIELDS = {"GGA": 15, "RMC": 12, "VTG": 9, "ZDA": 7, "HDT": 3, "HDG": 6, "ATT": 9,
               "PAT": 13, "POSMV": 12, "PSXN20": 6, "PSXN23": 6, "PADCP": 5}
+#: Most fields a sentence of each family may have: the standard count of a fixed-format
+#: sentence, the latest version's for RMC (NMEA 4.1) and VTG (2.3), 14 for Ashtech's
+#: ``$PASHR,PAT`` (one more leading field than ``$GPPAT``). More fields than these mean damage
+#: the XOR checksum cannot see (an even run of inserted commas: ``,,,,`` XORs to zero) and the
+#: line is dropped as malformed: the fields after the insertion would be read shifted.
+MAX_FIELDS = {"GGA": 15, "RMC": 14, "VTG": 10, "ZDA": 7, "HDT": 3, "HDG": 6, "ATT": 9,
+              "PAT": 14, "POSMV": 12, "PSXN20": 6, "PSXN23": 6, "PADCP": 5}
 #: The field columns each family's decoder and checks read (the fast path converts only these).
 USED_FIELDS = {"GGA": (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 13), "RMC": tuple(range(1, 10)), "VTG": (1, 2, 3, 4, 5),
                "ZDA": tuple(range(1, 7)), "HDT": (1,), "HDG": tuple(range(1, 6)), "ATT": tuple(range(2, 9)),
