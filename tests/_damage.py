@@ -409,6 +409,18 @@ def _heading_out_of_range(files, rng):
     edit_lines(files["n2r"][0], edit)
 
 
+def _commas_in_pairs(files, rng):
+    # ",,,," before the last field of 25 POS MV lines: the XOR checksum holds (the commas
+    # cancel), the GAMS flag would be read empty and the lines then shifted (found by fuzz_raw)
+    def edit(lines):
+        idx = [i for i, ln in enumerate(lines) if ln.startswith("$PASHR,")]
+        for k in rng.choice(idx, size=25, replace=False):
+            head, tail = lines[k].rsplit(",", 1)
+            lines[k] = head + ",,,," + "," + tail
+        return lines
+    edit_lines(files["n2r"][0], edit)
+
+
 def named_mutations() -> list[Mutation]:
     """The mutations of issue 20's six cases and the others found on the raw sample."""
     return [
@@ -467,6 +479,9 @@ def named_mutations() -> list[Mutation]:
         Mutation("heading_out_of_range", _heading_out_of_range,
                  Expect("count", {"n_bad_log_lines": 1}, "1 damaged NMEA log line"),
                  "an HDT heading of 412.5 degrees with a valid checksum"),
+        Mutation("commas_in_pairs", _commas_in_pairs,
+                 Expect("count", {"n_bad_log_lines": 25}, "25 damaged NMEA log line"),
+                 "',,,,' inserted in 25 POS MV lines (the checksum holds: too many fields)"),
     ]
 
 
