@@ -119,6 +119,10 @@ def _print(rows, total: float, show: int) -> None:
     print(f"\nsilent, crash or not as declared: {len(bad)}")
     for r in bad:
         print(f"  {r[0]}: {r[2]} ({r[3]}) {r[4]}")
+    refused = [r for r in rows if r[1] == "random" and r[2] in ("refused", "warned")]
+    print(f"\nrandom sets refused or warned: {len(refused)}")
+    for r in refused:
+        print(f"  {r[0]:40s} {r[2]:9s} {r[3][:150]}")
     named = [r for r in rows if r[1] == "named"]
     if named:
         print("\nnamed mutations:")
