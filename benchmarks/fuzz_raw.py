@@ -21,7 +21,7 @@ CruiseQualityWarning, no counter), **refused** (one of adcpkit's one-line ValueE
 subclasses), **silent** (numbers changed with neither) and **crash** (any other exception).
 The target is zero silent and zero crash. The table is printed with the largest change of an
 ensemble's ``u`` against the clean set per class, the counters that rose, and the silent and
-crash cases listed one by one.
+crash cases listed one by one, then the random sets refused or warned with their message.
 """
 
 from __future__ import annotations
