@@ -252,12 +252,15 @@ class Expect:
 @dataclass(frozen=True)
 class Mutation:
     """A named damage of a raw set: `apply(files, rng)` edits the copied files in place (and
-    returns the files to average, for damage that removes or adds files)."""
+    updates `files` for damage that removes or adds files). A mutation with a `recording` damages
+    one recording (one ENR file and its two logs: :func:`recording_files`), averaged alone and
+    compared with that recording's clean average."""
 
     name: str
     apply: Callable
     expect: Expect
     doc: str = ""
+    recording: int | None = None  # damage of one recording: only its ENR, N1R and N2R are averaged
 
 
 def _every_line(prefix):
@@ -406,6 +409,18 @@ def _heading_out_of_range(files, rng):
     edit_lines(files["n2r"][0], edit)
 
 
+def _commas_in_pairs(files, rng):
+    # ",,,," before the last field of 25 POS MV lines: the XOR checksum holds (the commas
+    # cancel), the GAMS flag would be read empty and the lines then shifted (found by fuzz_raw)
+    def edit(lines):
+        idx = [i for i, ln in enumerate(lines) if ln.startswith("$PASHR,")]
+        for k in rng.choice(idx, size=25, replace=False):
+            head, tail = lines[k].rsplit(",", 1)
+            lines[k] = head + ",,,," + "," + tail
+        return lines
+    edit_lines(files["n2r"][0], edit)
+
+
 def named_mutations() -> list[Mutation]:
     """The mutations of issue 20's six cases and the others found on the raw sample."""
     return [
@@ -464,15 +479,28 @@ def named_mutations() -> list[Mutation]:
         Mutation("heading_out_of_range", _heading_out_of_range,
                  Expect("count", {"n_bad_log_lines": 1}, "1 damaged NMEA log line"),
                  "an HDT heading of 412.5 degrees with a valid checksum"),
+        Mutation("commas_in_pairs", _commas_in_pairs,
+                 Expect("count", {"n_bad_log_lines": 25}, "25 damaged NMEA log line"),
+                 "',,,,' inserted in 25 POS MV lines (the checksum holds: too many fields)"),
     ]
 
 
-def random_mutation(rng: np.random.Generator) -> Mutation:
-    """A random damage of one file of the set: 1-4 byte-level operations on an ENR file
+def recording_files(files, k: int) -> list[Path]:
+    """The files of recording `k` of a raw set (its k-th ENR file, by name, and the logs of the
+    same stem)."""
+    files = sorted(map(Path, files))
+    enr = [p for p in files if p.suffix.lower() == ".enr"][k]
+    stem = enr.name.rsplit(".", 1)[0]
+    return [p for p in files if p.name.split(".", 1)[0] == stem]
+
+
+def random_mutation(rng: np.random.Generator, n_recordings: int = 3) -> Mutation:
+    """A random damage of one file of one recording: 1-4 byte-level operations on its ENR file
     (:func:`damage_binary`) or on a log (:func:`damage_text`), or 1-40 whole lines of a log
     deleted, duplicated or cut. Expected: identical, or counted/warned (never silent)."""
     kind = ("enr", "n1r", "n2r")[int(rng.integers(0, 3))]
-    which = int(rng.integers(0, 3))
+    which = 0
+    recording = int(rng.integers(0, n_recordings))
     how = ("bytes", "bytes", "lines")[int(rng.integers(0, 3))] if kind != "enr" else "bytes"
     seed = int(rng.integers(0, 2**31))
     if how == "bytes":
@@ -484,7 +512,7 @@ def random_mutation(rng: np.random.Generator) -> Mutation:
             p = files[kind][which]
             data = p.read_bytes()
             p.write_bytes(damage_binary(data, ops) if kind == "enr" else damage_text(data, ops))
-        name = f"{kind}{which}-" + "+".join(o[0] for o in ops)
+        name = f"{kind}{recording}-" + "+".join(o[0] for o in ops)
     else:
         op = ("delete", "duplicate", "cut")[int(rng.integers(0, 3))]
         n = int(rng.integers(1, 41))
@@ -509,8 +537,8 @@ def random_mutation(rng: np.random.Generator) -> Mutation:
                         out.append(ln)
                 return out
             edit_lines(files[kind][which], edit)
-        name = f"{kind}{which}-lines-{op}{n}"
-    return Mutation(name, apply, Expect("any"), "random")
+        name = f"{kind}{recording}-lines-{op}{n}"
+    return Mutation(name, apply, Expect("any"), "random", recording)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -45,6 +45,9 @@ DAMAGED = [
     ("GGA", F(GGA.replace(",2,10,", ",2.5,10,")), "fractional fix quality"),
     ("POSMV", F(POSMV.rsplit(",", 1)[0]), "cut: the GAMS flag lost"),
     ("POSMV", F(POSMV.replace("0.000,0.000", "95.000,0.000")), "roll beyond 90"),
+    ("POSMV", F(POSMV.replace(",2,1", ",2,,,,,1")), "',,,,' inserted (the checksum holds): too many fields"),
+    ("GGA", F(GGA.replace(",M,-18.0", ",,,M,-18.0")), "',,' inserted (the checksum holds): too many fields"),
+    ("HDT", F("HEHDT,,,14.74,T"), "',,' inserted (the checksum holds): too many fields"),
     ("PAT", F(PAT.rsplit(",", 1)[0] + ","), "cut: the reacquisition flag lost"),
     ("ZDA", F("GPZDA,000001.00,32,05,2024,00,00"), "day 32"),
     ("PADCP", "$PADCP,1,20240530,000004.50", "cut: no offset"),
@@ -245,3 +248,20 @@ def test_save_json_is_whole_or_nothing(tmp_path, monkeypatch):
     assert rf.load_json("summary") == {"amplitude": 1.0}
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["codas", "data", "figures", "summary.json",
                                                                      "tables"]
+
+
+def test_save_dataset_names_the_file_on_a_netcdf_error(tmp_path, monkeypatch):
+    """The netCDF library reports a full disk while writing as ``RuntimeError: NetCDF: HDF
+    error``, naming no file: RunFolder.save_dataset adds the file it was writing."""
+    import xarray as xr
+
+    from adcpkit.chain import runfolder
+    from adcpkit.chain.runfolder import RunFolder
+
+    def hdf_error(ds, path, **kw):
+        raise RuntimeError("NetCDF: HDF error")
+
+    monkeypatch.setattr(runfolder, "save_cruise", hdf_error)
+    rf = RunFolder(tmp_path / "run")
+    with pytest.raises(RuntimeError, match=r"^NetCDF: HDF error \(writing .*data/rotated\.nc\)$"):
+        rf.save_dataset("rotated", xr.Dataset())
