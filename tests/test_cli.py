@@ -280,3 +280,20 @@ def test_printed_paths_are_normalised(tmp_path, capsys, monkeypatch):
     assert main(["simulate", "--preset", "modern", "--seed", "4", "--out", "cfg/../sims", "--name", "s"]) == 0
     printed = capsys.readouterr().out.split()
     assert printed == [str(Path("sims") / "s.nc"), str(Path("sims") / "s_truth.nc")]
+
+
+def test_check_names_a_damaged_file_and_the_truth_file(tmp_path, capsys):
+    """``check`` says what ``run`` says of the same file: a netCDF cut short is damaged (it said
+    "not a netCDF cruise file (NetCDF: HDF error)"), and the simulator's truth file is named as
+    such with its cruise beside it (it said "required variable 'depth_cell' is missing")."""
+    paths = adcpkit.simulate.write_sample("modern", 1, tmp_path, name="m", duration_days=0.3)
+    cruise, truth = (p for p in paths if p.suffix == ".nc")
+    cut = tmp_path / "cut.nc"
+    data = cruise.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    err = _one_line_error(capsys, ["check", str(cut)], 2, f"adcpkit check: cannot read {cut} (",
+                          "starts like netCDF but is damaged or was not written in full")
+    assert "not a netCDF" not in err
+    _one_line_error(capsys, ["check", str(truth)], 2,
+                    f"adcpkit check: {truth} is the simulator's truth file (truth of simulated cruise",
+                    f"; give {cruise}")

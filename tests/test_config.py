@@ -177,6 +177,12 @@ def test_raw_file_configuration_is_validated_as_a_whole():
         with pytest.raises(ConfigError, match=fragment.replace("(", r"\(")) as err:
             validate_config(raw)
         assert "\n" not in str(err.value)
+    # raw_parameters beside a cruise: one problem, not also "give either cruise ... not both"
+    with pytest.raises(ConfigError) as err:
+        validate_config({"cruise": "sample:p10", "raw_parameters": {"pg_min": 40}})
+    assert "not both" not in str(err.value)
+    assert ("raw_parameters: given without raw_files (the raw ENR + N1R/N2R files); a cruise netCDF is averaged "
+            "already: leave raw_parameters out") in str(err.value)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from adcpkit.io.inputs import resolve_input
 from adcpkit.io.sniff import is_netcdf, not_netcdf_reason
 
 __all__ = ["notebook_dir", "declared_parameters", "notebook_names", "chain_problems", "path_in",
-           "cruise_problems", "opened_cruise", "DOCS"]
+           "cruise_problems", "opened_cruise", "damaged_text", "truth_file_text", "DOCS"]
 
 #: The page that documents run configurations.
 DOCS = "docs/configuration.md"
@@ -141,17 +141,31 @@ def opened_cruise(path: Path):
         try:
             ds = open_cruise(path, check=False)
         except (OSError, RuntimeError, ValueError) as err:
-            text = " ".join(str(err).split()) or type(err).__name__
-            return None, (f"cannot read {path} ({text}): the file is damaged or was not written in "
-                          f"full (a copy cut short?); check it with adcpkit check {path}")
-        title = str(ds.attrs.get("title", ""))
+            return None, damaged_text(path, err)
         try:
             check_cruise(ds)
         except CruiseFormatError as err:
-            if title.startswith("truth of"):
-                twin = path.with_name(path.name.replace("_truth", "")) if "_truth" in path.name else None
-                return None, (f"{path} is the simulator's truth file ({title}), not a cruise"
-                              + (f"; give {twin}" if twin is not None else ""))
+            truth = truth_file_text(ds, path)
+            if truth:
+                return None, truth
             return None, (f"{path} does not follow the cruise data model ({' '.join(str(err).split())}; "
                           f"see docs/data-model.md and adcpkit check {path})")
     return ds, None
+
+
+def damaged_text(path: Path, err: Exception) -> str:
+    """The problem of a file that starts like netCDF but cannot be read (`err`), in words."""
+    text = " ".join(str(err).split()) or type(err).__name__
+    return (f"cannot read {path} ({text}): the file starts like netCDF but is damaged or was not "
+            "written in full (a copy cut short?); copy it again from its source")
+
+
+def truth_file_text(ds, path: Path) -> str | None:
+    """For the simulator's truth file (`ds`, read from `path`) given as a cruise: the problem in
+    words, naming the cruise file beside it; None for any other file."""
+    title = str(ds.attrs.get("title", ""))
+    if not title.startswith("truth of"):
+        return None
+    twin = path.with_name(path.name.replace("_truth", "")) if "_truth" in path.name else None
+    return (f"{path} is the simulator's truth file ({title}), not a cruise"
+            + (f"; give {twin}" if twin is not None else ""))

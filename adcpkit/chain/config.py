@@ -508,7 +508,9 @@ def _raw_config_problems(raw: dict) -> tuple[dict, list[str]]:
     problems = []
     spec = raw.get("raw_files")
     if "raw_files" not in raw:
-        problems.append("raw_parameters: given without raw_files (the raw ENR + N1R/N2R files)")
+        problems.append("raw_parameters: given without raw_files (the raw ENR + N1R/N2R files)"
+                        + ("; a cruise netCDF is averaged already: leave raw_parameters out" if "cruise" in raw
+                           else ""))
     elif not (isinstance(spec, str) and spec or isinstance(spec, list) and spec
               and all(isinstance(x, str) and x for x in spec)):
         problems.append(f"raw_files: expected a folder, a glob, sample:raw or a list of paths "
@@ -520,7 +522,7 @@ def _raw_config_problems(raw: dict) -> tuple[dict, list[str]]:
     elif params:
         problems += raw_parameter_problems(params)
     rest = {k: v for k, v in raw.items() if k not in RAW_CONFIG_KEYS}
-    if "cruise" in rest:
+    if "cruise" in rest and "raw_files" in raw:
         problems.append("cruise: give either cruise (a cruise netCDF) or raw_files (ENR + N1R/N2R), "
                         "not both")
     rest["cruise"] = "sample:p10"  # a stand-in: the raw stage sets the real one

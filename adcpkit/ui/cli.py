@@ -511,12 +511,22 @@ def _simulate(args) -> int:
             arg("path", type=input_path("netCDF"), help="cruise netCDF file"))
 def _check(args) -> int:
     from adcpkit import open_cruise
+    from adcpkit.chain.checks import damaged_text, truth_file_text
+    from adcpkit.core.schema import check_cruise
+    from adcpkit.exceptions import CruiseFormatError
     from adcpkit.report.summary import cruise_summary
 
     try:
-        ds = open_cruise(args.path)
-    except OSError as err:
-        raise UsageError(f"{args.path}: not a netCDF cruise file ({err.strerror or err})") from None
+        ds = open_cruise(args.path, check=False)
+    except (OSError, RuntimeError) as err:  # it starts like netCDF (input_path): damaged
+        raise UsageError(damaged_text(args.path, err)) from None
+    try:
+        check_cruise(ds)
+    except CruiseFormatError:
+        truth = truth_file_text(ds, args.path)
+        if truth:
+            raise UsageError(truth) from None
+        raise
     print(cruise_summary(ds))
     print("check_cruise: OK")
     return 0
