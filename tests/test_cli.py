@@ -192,7 +192,7 @@ def test_offset_line_of_the_printout():
         "(significant, joint test p < 0.001) (notebook 01 parameter transducer_offset applies it)")
     assert _offset_line({"transducer_offset": none}) == (
         "transducer offset (estimated, not applied): starboard 1.5 +/- 1.6 m, forward 2.6 +/- 1.4 m: not "
-        "significant (joint test p = 0.12), no offset needed")
+        "significant (joint test p = 0.12, 12 turns), no evidence of an offset")
     assert _offset_line({"transducer_offset": weak}) == "transducer offset (estimated, not applied): weak signal (0 turns)"
     given = {"source": "given", "starboard_m": 8.0, "forward_m": -35.0, "applied": True}
     assert _offset_line({"transducer_offset_applied": given, "transducer_offset": {**weak, "n_turns": 7}}) == (

@@ -169,7 +169,7 @@ def test_report_run_on_p10(tmp_path, capsys):
     assert "p10sim" in out and "run folder" in out
     # p10 has no offset: the estimate is not significant and stays out of the acquisition numbers
     assert "transducer offset (estimated, not applied): starboard " in out
-    assert ": not significant (joint test p = " in out and "no offset needed" in out
+    assert ": not significant (joint test p = " in out and "no evidence of an offset" in out
     run = tmp_path / "runs" / "p10sim"
     summary = json.loads((run / "summary.json").read_text())
     assert summary["transducer_offset"]["strength"] == "not significant"

@@ -240,7 +240,7 @@ def test_no_offset_is_not_significant_and_stays_out(short_sim):
         r = transducer_offset(ds, heading_correction=hc)
         res = adcpkit.calibrate(ds, transducer_offset="estimate")
     assert r.usable and r.strength == "not significant" and not r.significant and r.p_value >= r.alpha
-    assert "not significant (no offset needed)" in r.summary()
+    assert "not significant (no evidence of an offset)" in r.summary()
     assert r.scalars()["significant"] is False and r.to_xarray().attrs["significant"] == 0
     rec = res.transducer_offset
     assert rec["applied"] is False and rec["strength"] == "not significant"

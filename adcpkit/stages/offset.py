@@ -329,7 +329,7 @@ class TransducerOffset:
             f"  starboard dx = {self.starboard_m:8.2f} +/- {self.starboard_se_m:.2f} m",
             f"  forward   dy = {self.forward_m:8.2f} +/- {self.forward_se_m:.2f} m   (corr {self.correlation:+.2f})",
             f"  joint test of no offset: chi2 = {self.chi2:.2f}, p = {self.p_value:.3g} ({self.n_turns} turns): "
-            f"{self.strength}" + ("" if self.strength != "not significant" else " (no offset needed)"),
+            f"{self.strength}" + ("" if self.strength != "not significant" else " (no evidence of an offset)"),
             f"  signal = {self.signal:.1f}; {self.n_turns} turns; "
             f"{self.n_used} differenced samples of {self.n_total} ensembles",
         ]

@@ -237,7 +237,9 @@ def _offset_text(o: dict, *, residual: bool = False) -> str:
     if o.get("strength") == "significant":
         return f"{numbers} (significant{', ' + test if test else ''})"
     if o.get("strength") == "not significant":
-        return f"{numbers}: not significant{' (' + test + ')' if test else ''}, no offset needed"
+        turns = f"{o['n_turns']} turns" if isinstance(o.get("n_turns"), int) else ""
+        why = ", ".join(t for t in (test, turns) if t)
+        return f"{numbers}: not significant{' (' + why + ')' if why else ''}, no evidence of an offset"
     return f"{numbers} ({o.get('strength', '')})"
 
 
