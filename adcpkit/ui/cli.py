@@ -237,7 +237,9 @@ def _offset_text(o: dict, *, residual: bool = False) -> str:
     if o.get("strength") == "significant":
         return f"{numbers} (significant{', ' + test if test else ''})"
     if o.get("strength") == "not significant":
-        return f"{numbers}: not significant{' (' + test + ')' if test else ''}, no offset needed"
+        turns = f"{o['n_turns']} turns" if isinstance(o.get("n_turns"), int) else ""
+        why = ", ".join(t for t in (test, turns) if t)
+        return f"{numbers}: not significant{' (' + why + ')' if why else ''}, no evidence of an offset"
     return f"{numbers} ({o.get('strength', '')})"
 
 
@@ -554,12 +556,22 @@ def _simulate(args) -> int:
             arg("path", type=input_path("netCDF"), help="cruise netCDF file"))
 def _check(args) -> int:
     from adcpkit import open_cruise
+    from adcpkit.chain.checks import damaged_text, truth_file_text
+    from adcpkit.core.schema import check_cruise
+    from adcpkit.exceptions import CruiseFormatError
     from adcpkit.report.summary import cruise_summary
 
     try:
-        ds = open_cruise(args.path)
-    except OSError as err:
-        raise UsageError(f"{args.path}: not a netCDF cruise file ({err.strerror or err})") from None
+        ds = open_cruise(args.path, check=False)
+    except (OSError, RuntimeError) as err:  # it starts like netCDF (input_path): damaged
+        raise UsageError(damaged_text(args.path, err)) from None
+    try:
+        check_cruise(ds)
+    except CruiseFormatError:
+        truth = truth_file_text(ds, args.path)
+        if truth:
+            raise UsageError(truth) from None
+        raise
     print(cruise_summary(ds))
     print("check_cruise: OK")
     return 0
