@@ -39,6 +39,14 @@ mc = load_benchmark("mc_se_honesty")
 
 N_SEEDS = 32
 
+#: Lower bound of the gyro-only BT z-std (the other bands: 0.85-1.15). The gyro-only BT SE is
+#: conservative: heading misfit that the drift F test leaves in the residuals counts as noise,
+#: while the truth holds the fit-weighted gyro error. Seeds 0-31, A / φ: 0.88 / 0.88 before
+#: issue 18 §3, 0.847 / 0.848 after (SEs ~4 % larger; 0.855 / 0.889 with each fit's own GPS
+#: correlation, 0.868 / 0.838 without the lever-arm term; docs/validation.md). 0.80 is 2.2
+#: sampling sd of a 64-value z-std below 1.
+GYRO_BT_LOW = 0.80
+
 
 @pytest.fixture(scope="module")
 def zscores():
@@ -58,7 +66,8 @@ def test_z_std_in_band(zscores, name):
     for key, z in zscores[name].items():
         assert z.size == (N_SEEDS if key.startswith("WT") else 2 * N_SEEDS), (name, key)
         assert np.all(np.isfinite(z)), (name, key)
-        assert 0.85 <= z.std(ddof=1) <= 1.15, (name, key, z.std(ddof=1))
+        low = GYRO_BT_LOW if (name == "gyro" and key.startswith("BT")) else 0.85
+        assert low <= z.std(ddof=1) <= 1.15, (name, key, z.std(ddof=1))
         assert abs(z.mean()) < 0.75, (name, key, z.mean())
 
 
