@@ -24,8 +24,14 @@ displacement fit per run with the GPS correlation pooled over the cruise's segme
 default, ``gps_correlation="cruise"``) and with each segment's own (``"segment"``, before).
 ``--with-long`` adds the 21 x 5-min and 163 x 1-min runs of the default comparison first.
 
+``--variants [NAMES]``: instead, the z-scores of the default fit on the cruises of
+:data:`VARIANTS` (issue 18 §3: p10 and modern presets, 1-Hz fixes, a 29-m lever arm, lawn-mower
+surveys with ship yaw; true dh applied), per variant and run; NAMES joined by ";" (default
+all), ``--bt KEY=VALUE ...`` passes ``bottomtrack_calibration`` options. Tables in
+docs/validation.md, "Bottom-track standard errors (issue 18 §3)".
+
 Usage: python benchmarks/mc_bottomtrack.py [--seeds N] [--first-seed S] [--positions]
-[--runs NxS,...] [--with-long]
+[--runs NxS,...] [--with-long] [--variants [NAMES]] [--bt KEY=VALUE ...]
 """
 
 from __future__ import annotations
