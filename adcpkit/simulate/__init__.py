@@ -21,7 +21,7 @@ import xarray as xr
 from adcpkit._version import __version__
 from adcpkit.core.schema import CONVENTIONS, append_history, check_cruise, with_cf_attrs, with_dday
 from adcpkit.core.timeutil import time_from_dday
-from adcpkit.simulate.config import PRESETS, SimConfig, config_from_preset
+from adcpkit.simulate.config import GYRO_FAMILY_FIELDS, PRESETS, SimConfig, config_from_preset
 from adcpkit.simulate.gyro import gyro_error
 from adcpkit.simulate.ocean import ocean_along_track
 from adcpkit.simulate.sensors import (
@@ -146,7 +146,7 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
 # options added after the shipped samples were made: recorded only when not at their default, so
 # that the samples' recorded configuration stays the one a default run gives
 _OPTIONAL_FIELDS = ("survey_patterns", "survey_turn_deg", "amplitude_slope_per_100m",
-                    "truth_gyro_components")
+                    "truth_gyro_components") + GYRO_FAMILY_FIELDS
 
 
 def _config_record(cfg: SimConfig) -> dict:

@@ -10,7 +10,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-__all__ = ["SimConfig", "PRESETS", "config_from_preset", "SCHULER_PERIOD_S", "OMEGA_R"]
+__all__ = ["SimConfig", "PRESETS", "config_from_preset", "SCHULER_PERIOD_S", "OMEGA_R",
+           "GYRO_FAMILY_FIELDS"]
 
 # Standard constants (method notes §9.3): R = 6.371e6 m, g = 9.81 m/s2, Omega = 7.2921e-5 1/s.
 EARTH_RADIUS_M = 6.371e6
@@ -86,6 +87,31 @@ class SimConfig:
     schuler_damping_hours: float = 1.5
     schuler_design_lat: float | None = None  # set (e.g. 40) for T_S(lat) = T_S sqrt(cos lat_d / cos lat)
     gyro_noise_deg: float = 0.02
+    # gyro-error families of other forms (issue 18 §2); the defaults are the §9.3 model above.
+    # Wander: "ou" (gyro_wander_sigma_deg, gyro_wander_tau_hours), "random_walk" (variance
+    # growing linearly from 0 at the start, gyro_wander_walk_deg_per_sqrt_hour) or "sinusoids"
+    # (gyro_wander_n_sinusoids of equal amplitude, total rms gyro_wander_sigma_deg, periods
+    # log-uniform in gyro_wander_sinusoid_hours, random phases).
+    gyro_wander_kind: str = "ou"
+    gyro_wander_walk_deg_per_sqrt_hour: float = 0.1
+    gyro_wander_n_sinusoids: int = 3
+    gyro_wander_sinusoid_hours: tuple[float, float] = (6.0, 48.0)
+    # Motion errors: "schuler" (k_s·S at once + the Schuler oscillation driven by the north
+    # acceleration, gain schuler_gain) or "settling": the spin axis follows the settling
+    # meridian through the damped Schuler dynamics (natural period schuler_period_s, damping
+    # ratio gyro_damping_ratio), deflected at once by gyro_ballistic_gain × the change of
+    # steaming error (1: matched, no transient); the output error is
+    # k_s·S + (b − 1)·(S − L_ζ S) with L_ζ the second-order low-pass (schuler_gain unused).
+    # k_s = 1, b = 0: the whole steaming error reaches the gyro through its dynamics.
+    gyro_motion_kind: str = "schuler"
+    gyro_damping_ratio: float = 0.5
+    gyro_ballistic_gain: float = 1.0
+    # heading-dependent error with lag (first-order, e-folding minutes; 0: at once) and a
+    # hysteresis offset +h after right turns, -h after left turns (held until the next turn)
+    gyro_heading_lag_minutes: float = 0.0
+    gyro_turn_hysteresis_deg: float = 0.0
+    # gyro restarts: (dday, step in degrees) - the error steps by that much at that time
+    gyro_restarts: tuple[tuple[float, float], ...] = ()
     # diagnostics (off by default): also store the ensemble means of the gyro error's wander,
     # heading-harmonic and white-noise parts in the truth (the Schuler and steaming parts are
     # always there), so a gap fill's error can be decomposed by component
@@ -95,6 +121,10 @@ class SimConfig:
     attitude_kind: str = "ashtech"  # "ashtech" (mrms/brms/reacq) or "posmv" (acc_heading/gams)
     antenna_offset_deg: float = 0.30  # beta
     attitude_noise_deg: float = 0.05
+    # multipath: AR(1) attitude heading error on top of the white noise (issue 18 §2), sd
+    # degrees and e-folding time s; 0 (default): none
+    attitude_multipath_deg: float = 0.0
+    attitude_multipath_tau_s: float = 120.0
     attitude_rate_hz: float = 2.0
     attitude_online_dday: float | None = 285.0
     short_gaps_per_day: float = 2.0
@@ -169,6 +199,16 @@ class SimConfig:
             raise TypeError(f"unknown simulator parameter(s) {sorted(unknown)}; "
                             "see adcpkit.simulate.SimConfig for the names")
         return dataclasses.replace(self, **changes)
+
+
+#: The fields of the gyro-error families and of the attitude multipath (issue 18 §2): recorded
+#: in a truth's ``config_json`` only when not at their default, so that a default run records
+#: the configuration the shipped samples record.
+GYRO_FAMILY_FIELDS = ("gyro_wander_kind", "gyro_wander_walk_deg_per_sqrt_hour",
+                      "gyro_wander_n_sinusoids", "gyro_wander_sinusoid_hours", "gyro_motion_kind",
+                      "gyro_damping_ratio", "gyro_ballistic_gain", "gyro_heading_lag_minutes",
+                      "gyro_turn_hysteresis_deg", "gyro_restarts", "attitude_multipath_deg",
+                      "attitude_multipath_tau_s")
 
 
 PRESETS: dict[str, dict] = {

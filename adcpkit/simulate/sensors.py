@@ -184,6 +184,9 @@ def attitude_stream(cfg: SimConfig, kin: Kinematics, h_gyro: np.ndarray, ens: En
                     rng: np.random.Generator) -> dict:
     """GPS-attitude heading samples with QC fields, gaps, outliers and reacquisitions.
 
+    The heading error is white (``attitude_noise_deg``) plus an optional AR(1) multipath
+    (``attitude_multipath_deg``, e-folding ``attitude_multipath_tau_s``).
+
     Returns a dict with the sample times (s), accurate and gyro headings (degrees), the QC
     fields, the validity of each sample by its QC fields, the ensemble circular mean of the
     valid samples (NaN where fewer than ``attitude_valid_fraction`` of the expected samples are
@@ -202,6 +205,9 @@ def attitude_stream(cfg: SimConfig, kin: Kinematics, h_gyro: np.ndarray, ens: En
     h_true = np.interp(ts, kin.t, kin.heading)
     gyro = np.interp(ts, kin.t, h_gyro)
     acc = h_true + cfg.antenna_offset_deg + rng.normal(0.0, cfg.attitude_noise_deg, ts.size)
+    # multipath: AR(1) error at the stream rate (none by default, and then no draw)
+    acc += ou_process(ts.size, 1.0 / cfg.attitude_rate_hz, cfg.attitude_multipath_deg,
+                      cfg.attitude_multipath_tau_s, rng)
     n = ts.size
     outlier = rng.uniform(size=n) < cfg.qc_outlier_fraction
     acc[outlier] += rng.uniform(*cfg.qc_outlier_deg, outlier.sum()) * rng.choice([-1.0, 1.0], outlier.sum())

@@ -213,7 +213,7 @@ def north_path(te, lat, *, steps=True, min_change=1.0):
     return kt[order], ky[order]
 
 
-def schuler_filtered(forcing, period_s, damping_hours, samples=None):
+def schuler_filtered(forcing, period_s, damping_hours, samples=None, *, kind="bandpass"):
     """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), per ensemble.
 
     The filter starts in equilibrium with the first forcing value (a ship steaming steadily at
@@ -221,15 +221,27 @@ def schuler_filtered(forcing, period_s, damping_hours, samples=None):
     whole initial north speed). Without `samples` the response is sampled at the ensemble mid
     times; with `samples` (see :func:`_sample_means`) it is averaged over the same accepted
     attitude samples as the ensemble's dh, and over the ensemble interval where it has none.
+
+    ``kind="settling"`` gives instead the high-pass ``(s² + 2ζωs)/(s² + 2ζωs + ω²)`` of the
+    steaming error, ``S − L_ζ S``: what separates the steaming error from a gyro that follows
+    it through its damped dynamics (with ``S``, the band-pass and this, any second-order
+    gyrocompass response to the steaming error — ballistic gain and damping ratio free — is a
+    linear combination). Degrees either way, for unit coefficients.
     """
     grid_s, u1, gm, tm = forcing
     omega = 2 * np.pi / period_s
     zeta = 1.0 / (omega * damping_hours * 3600.0)
     k = 2.0 / grid_s
     a0 = k**2 + 2 * zeta * omega * k + omega**2
-    num = np.array([k, 0.0, -k]) / a0
+    if kind == "bandpass":
+        num = np.array([k, 0.0, -k]) / a0
+        x = omega * u1
+    elif kind == "settling":
+        num = np.array([k**2 + 2 * zeta * omega * k, -2 * k**2, k**2 - 2 * zeta * omega * k]) / a0
+        x = u1
+    else:
+        raise ValueError(f"kind must be 'bandpass' or 'settling'; found {kind!r}")
     den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
-    x = omega * u1
     y, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
     y = np.rad2deg(y)
     if samples is None:
