@@ -22,7 +22,14 @@ import xarray as xr
 import adcpkit
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.report.codas import ang_text, ens_hcorr_text
-from adcpkit.stages.heading import MODEL_SETS, HeadingCorrection, heading_correction, segment_label, wrap_deg
+from adcpkit.stages.heading import (
+    DYNAMICS_SET,
+    MODEL_SETS,
+    HeadingCorrection,
+    heading_correction,
+    segment_label,
+    wrap_deg,
+)
 
 SIGMA_P10 = float(np.hypot(0.05, 0.02))  # degrees per sample, see the module docstring
 SIGMA_MODERN = 0.02
@@ -222,7 +229,7 @@ def test_p10_interpolated_and_model_rms(p10_sim, p10_hc):
     assert rms["attitude"] < 0.02
     assert rms["interpolated"] < 0.08
     assert rms["model"] < 0.30
-    assert rms["model"] < 0.6 * p10_hc.model.cv_rms["constant"]
+    assert rms["model"] < 0.6 * p10_hc.model.cv_rms_anchored["constant"]
 
 
 def test_p10_flags_match_gap_structure(p10_sim, p10_hc):
@@ -292,11 +299,11 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     "physics" model fits the damping on a grid (steps ~15 %), which trades off against the gain:
     the gain must be within 3 SE or 0.05 of 1 (measured 0.993 ± 0.006, damping 1.5 h), the
     harmonics too (cos h measured −0.203 ± 0.007; −0.175 ± 0.004 before the regressors were
-    averaged over the accepted samples, docs/calibration.md). The choice follows the blocked
-    CV with the physics preference (``PHYSICS_PREFERENCE``): its CV rms is within that factor
-    of the best other set's.
+    averaged over the accepted samples, docs/calibration.md). The choice follows the gap-shaped
+    CV: a model holding the Schuler term (one of :data:`AUTO_MODELS`), whose held-out fill rms
+    beats the straight line between the gap edges ("constant").
     """
-    from adcpkit.stages.heading import PHYSICS_PREFERENCE
+    from adcpkit.stages.heading import AUTO_MODELS
 
     m = p10_hc.model
     assert "schuler" in m.regressors
@@ -306,13 +313,9 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     for name, true in (("sin_h", 0.3), ("cos_h", -0.2)):
         c, se = coef[name]
         assert abs(c - true) < max(3 * se, 0.05), (name, c, se)
-    best_other = min(min(m.cv_rms.values()), min(m.cv_rms_anchored.values()))
-    if m.name == "physics":
-        assert abs(m.schuler_damping_hours - 1.5) <= 0.5
-        assert min(m.cv_rms_physics.values()) <= PHYSICS_PREFERENCE * best_other
-    else:
-        chosen = (m.cv_rms_anchored if m.anchored else m.cv_rms)[m.name]
-        assert chosen == best_other
+    assert m.name in AUTO_MODELS and m.chosen_by == "cross-validation" and m.anchored
+    assert abs(m.schuler_damping_hours - 1.5) <= 0.5
+    assert m.cv_rms_anchored[m.name] < m.cv_rms_anchored["constant"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -332,8 +335,8 @@ def test_model_choice_purely_harmonic(harmonic_sim):
     hc = heading_correction(cruise)
     m = hc.model
     assert {"sin_h", "cos_h", "sin_2h", "cos_2h"} <= set(m.regressors)
-    assert m.cv_rms[m.name] < 0.1 * m.cv_rms["constant"]
-    assert m.cv_rms["harmonic"] < 0.05
+    assert m.cv_rms_anchored[m.name] < 0.1 * m.cv_rms_anchored["constant"]
+    assert m.cv_rms_anchored[m.name] < 0.05
     coef = m.coefficients()
     for name, true in (("sin_h", 0.8), ("cos_h", -0.5), ("sin_2h", 0.3), ("cos_2h", 0.2)):
         assert abs(coef[name][0] - true) < 0.02
@@ -520,11 +523,11 @@ def test_result_object_and_xarray(p10_hc, tmp_path):
         assert v in ds and ds[v].dims == ("time",)
     assert ds.attrs["hcorr_interp_max_hours"] == 1.0
     assert ds.attrs["hcorr_model"] == hc.model.name
-    assert f"hcorr_model_cv_rms_{hc.model.name}" in ds.attrs
+    assert f"hcorr_model_cv_rms_anchored_{hc.model.name}" in ds.attrs
     ds.to_netcdf(tmp_path / "hcorr.nc")
     text = hc.summary()
     assert "attitude" in text and hc.model.name in text
-    assert set(hc.model.regressors) <= set(MODEL_SETS["full+schuler"])
+    assert set(hc.model.regressors) <= set(MODEL_SETS["full+schuler"]) | set(DYNAMICS_SET)
 
 
 def test_ens_hcorr_and_ang_text(p10_hc):
@@ -594,7 +597,7 @@ def test_physics_model_fills_a_survey_gap(survey_gap):
     ds, truth, inside = survey_gap
     hc = heading_correction(ds)
     m = hc.model
-    assert m.name == "physics" and m.anchored and m.chosen_by == "cross-validation"
+    assert "schuler" in m.regressors and m.anchored and m.chosen_by == "cross-validation"
     assert 1.8 <= m.schuler_damping_hours <= 3.5
     assert abs(m.coefficients()["schuler"][0] - 2.0) < 0.3
     src = hc.source.values

@@ -383,3 +383,215 @@ def test_cruise_ending_before_attitude_comes_online():
     ds, truth = adcpkit.simulate.cruise("p10", seed=1, duration_days=0.5)
     assert ds.sizes["time"] == truth.sizes["time"] > 100
     assert not np.isfinite(ds["heading_attitude"].values).any()
+
+
+# ------------------------------------------------------------------------------------------
+# gyro-error families of other forms and attitude multipath (issue 18 §2)
+# ------------------------------------------------------------------------------------------
+
+def _quiet_gyro(dt=5.0, **over):
+    """p10 config on a `dt`-s grid whose gyro error holds only the family under test (no
+    noise, no wander, no harmonics, no constant unless given)."""
+    base = dict(dt=dt, gyro_noise_deg=0.0, gyro_wander_sigma_deg=0.0, gyro_harmonics_deg=(0.0, 0.0, 0.0, 0.0),
+                gyro_offset_deg=0.0, steaming_error_factor=0.0, schuler_gain=0.0)
+    base.update(over)
+    return config_from_preset("p10", **base)
+
+
+def _north_step(hours=8.0, dt=5.0, speed=5.0, at_hours=1.0):
+    """Grid times (s), heading 0 and a ship that starts steaming north at `speed` (m/s)."""
+    t = np.arange(0.0, hours * 3600.0, dt)
+    u = np.where(t >= at_hours * 3600.0, 1j * speed, 0j)
+    return t, np.zeros(t.size), u, np.full(t.size, 30.0)
+
+
+def test_gyro_families_default_is_ou_and_unknown_kind_fails():
+    """The default family is the §9.3 OU wander + Schuler; an unknown kind is a clear error."""
+    from adcpkit.simulate.gyro import gyro_error
+
+    cfg = config_from_preset("p10")
+    assert cfg.gyro_wander_kind == "ou" and cfg.gyro_motion_kind == "schuler"
+    assert cfg.attitude_multipath_deg == 0.0 and cfg.gyro_restarts == ()
+    t, h, u, lat = _north_step(hours=1.0)
+    for bad in (dict(gyro_wander_kind="brownian"), dict(gyro_motion_kind="kalman")):
+        with pytest.raises(ValueError, match="must be one of"):
+            gyro_error(config_from_preset("p10", **bad), t, h, u, lat, np.random.default_rng(0))
+
+
+def test_random_walk_variance_grows_linearly():
+    """Random-walk wander: Var ε_w(t) = σ²·t/1 h from 0 at the start.
+
+    4000 independent paths of 0.1°/√h: the sample variance at 2, 8 and 24 h has a relative SE
+    of √(2/4000) = 2.2 %; bound 4 SE = 9 %. The OU default, by contrast, is stationary.
+    """
+    from adcpkit.simulate.gyro import random_walk
+
+    rng = np.random.default_rng(18)
+    dt, n, paths, s = 60.0, 24 * 60 + 1, 4000, 0.1
+    x = np.array([random_walk(n, dt, s, rng) for _ in range(paths)])
+    assert np.all(x[:, 0] == 0.0)
+    tol = 4 * np.sqrt(2.0 / paths)
+    for hours in (2, 8, 24):
+        var = np.var(x[:, int(hours * 60)])
+        assert abs(var / (s**2 * hours) - 1.0) < tol, (hours, var)
+
+
+def test_random_walk_selected_through_simconfig():
+    """``gyro_wander_kind="random_walk"`` puts a random walk into the gyro error's wander part."""
+    from adcpkit.simulate.gyro import gyro_error
+
+    t, h, u, lat = _north_step(hours=48.0, dt=60.0)
+    cfg = _quiet_gyro(dt=60.0, gyro_wander_kind="random_walk", gyro_wander_walk_deg_per_sqrt_hour=0.2)
+    var = []
+    for seed in range(300):
+        g = gyro_error(cfg, t, h, u, lat, np.random.default_rng(seed))
+        assert np.array_equal(g.total, g.wander)
+        var.append(g.wander[[len(t) // 4, len(t) - 1]])
+    v = np.var(np.array(var), axis=0)
+    # 12 h vs 48 h: a ratio of 4 (OU with τ 12 h would give 1.25); relative SE √(4/300) = 12 %
+    assert 2.8 < v[1] / v[0] < 5.2, v
+
+
+def test_sinusoid_wander_is_a_few_lines_of_the_given_rms():
+    """Sinusoid wander: exactly n sinusoids with periods in the given range and total rms σ.
+
+    Over 40 days (≥ 20 periods of the slowest) the mean square is σ² within the cross terms'
+    leakage (≈ period/span); bound 15 %. Least squares on the drawn periods leaves nothing.
+    """
+    from adcpkit.simulate.gyro import sinusoid_wander
+
+    t = np.arange(0.0, 40 * 86400.0, 300.0)
+    rng = np.random.default_rng(3)
+    x = sinusoid_wander(t, 0.4, 3, (6.0, 48.0), rng)
+    assert abs(np.mean(x**2) / 0.16 - 1.0) < 0.15
+    rng = np.random.default_rng(3)
+    periods = np.exp(rng.uniform(np.log(6.0), np.log(48.0), 3)) * 3600.0
+    X = np.column_stack([f(2 * np.pi * t / p) for p in periods for f in (np.sin, np.cos)])
+    r = x - X @ np.linalg.lstsq(X, x, rcond=None)[0]
+    assert np.abs(r).max() < 1e-9
+
+
+@pytest.mark.parametrize("zeta", [0.3, 0.6, 1.0])
+def test_settling_steaming_error_lags_through_schuler_dynamics(zeta):
+    """With k_s = 1 and ballistic gain 0 the whole steaming error reaches the gyro through its
+    damped Schuler dynamics: nothing at once, the second-order step response after.
+
+    Analytic step response of ``y'' + 2ζωy' + ω²y = ω²S``: overshoot exp(−πζ/√(1−ζ²)) at
+    t = T/(2√(1−ζ²)) (ζ < 1), 1 − (1 + ωt)e^{−ωt} for ζ = 1. Bounds: 1 % of the step (the
+    5-s grid and the zero-order hold).
+    """
+    from adcpkit.simulate.gyro import gyro_error
+
+    t, h, u, lat = _north_step(hours=10.0)
+    cfg = _quiet_gyro(gyro_motion_kind="settling", steaming_error_factor=1.0, gyro_ballistic_gain=0.0,
+                      gyro_damping_ratio=zeta)
+    g = gyro_error(cfg, t, h, u, lat, np.random.default_rng(0))
+    S = steaming_error_deg(u, lat)
+    step = S[-1]
+    after = t >= 3600.0
+    i0 = np.flatnonzero(after)[0]
+    assert abs(g.total[i0]) < 0.01 * abs(step)  # lags: nothing reaches the gyro at once
+    assert abs(g.total[-1] / step - 1.0) < 0.01  # settled on the steaming error
+    w = 2 * np.pi / SCHULER_PERIOD_S
+    y = g.total[after] / step
+    tt = t[after] - 3600.0
+    if zeta < 1:
+        wd = w * np.sqrt(1 - zeta**2)
+        assert abs(y.max() - (1 + np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2)))) < 0.01
+        assert abs(tt[np.argmax(y)] - np.pi / wd) < 0.02 * np.pi / wd
+    else:
+        k = np.searchsorted(tt, SCHULER_PERIOD_S / 4)
+        assert abs(y[k] - (1 - (1 + w * tt[k]) * np.exp(-w * tt[k]))) < 0.01
+        assert y.max() <= 1.0 + 1e-6
+
+
+def test_ballistic_gain_off_the_matched_one():
+    """A ballistic deflection b·ΔS at once: the error jumps by (k_s + b − 1)·ΔS at the speed
+    change and decays to k_s·ΔS; the matched gyro (b = 1) has no transient at all."""
+    from adcpkit.simulate.gyro import gyro_error
+
+    t, h, u, lat = _north_step(hours=12.0)
+    S = steaming_error_deg(u, lat)
+    i0 = np.flatnonzero(t >= 3600.0)[0]
+    for b, ks in ((1.0, 0.3), (0.4, 0.3), (1.8, 0.0)):
+        cfg = _quiet_gyro(gyro_motion_kind="settling", steaming_error_factor=ks, gyro_ballistic_gain=b,
+                          gyro_damping_ratio=0.7)
+        g = gyro_error(cfg, t, h, u, lat, np.random.default_rng(0))
+        assert abs(g.total[i0] - (ks + b - 1.0) * S[i0]) < 0.01 * abs(S[i0]), b
+        assert abs(g.total[-1] - ks * S[-1]) < 0.01 * abs(S[-1]), b
+        if b == 1.0:
+            assert np.allclose(g.total, ks * S, atol=1e-9)
+
+
+def test_heading_lag_and_turn_hysteresis():
+    """Heading-dependent error with a lag: after a 90° turn the harmonic error moves to its new
+    value with the e-folding time; the hysteresis is +h after a right turn, −h after a left one,
+    held while the course is steady."""
+    from adcpkit.simulate.gyro import gyro_error
+
+    dt = 5.0
+    t = np.arange(0.0, 6 * 3600.0, dt)
+    turn = np.clip((t - 3600.0) / 180.0, 0.0, 1.0) * 90.0  # right turn 0 → 90° over 3 min at 1 h
+    back = np.clip((t - 4 * 3600.0) / 180.0, 0.0, 1.0) * 90.0  # left turn back at 4 h
+    h = turn - back
+    u = np.zeros(t.size, complex)
+    lat = np.full(t.size, 30.0)
+    tau_min = 20.0
+    cfg = _quiet_gyro(gyro_harmonics_deg=(0.5, 0.0, 0.0, 0.0), gyro_heading_lag_minutes=tau_min)
+    g = gyro_error(cfg, t, h, u, lat, np.random.default_rng(0))
+    # sin h goes 0 → 1 at 1 h; one e-folding after the end of the turn it is ≈ (1 − e⁻¹)·0.5
+    k = np.searchsorted(t, 3600.0 + 180.0 + tau_min * 60.0)
+    assert 0.5 * (1 - np.exp(-1)) - 0.03 < g.total[k] < 0.5 * (1 - np.exp(-1)) + 0.05
+    assert abs(g.total[np.searchsorted(t, 3.9 * 3600)] - 0.5) < 0.01
+    cfg = _quiet_gyro(gyro_turn_hysteresis_deg=0.2)
+    g = gyro_error(cfg, t, h, u, lat, np.random.default_rng(0))
+    assert np.all(g.total[t < 3600.0] == 0.0)
+    assert abs(g.total[np.searchsorted(t, 3.9 * 3600)] - 0.2) < 0.005  # after the right turn
+    assert abs(g.total[-1] + 0.2) < 0.005  # after the left turn
+
+
+def test_gyro_restart_step():
+    """``gyro_restarts``: the error steps by the given amount at the restart time."""
+    from adcpkit.simulate.gyro import gyro_error
+
+    cfg = _quiet_gyro(gyro_restarts=((283.0 + 2.0 / 24, 0.6), (283.0 + 5.0 / 24, -0.25)))
+    t, h, u, lat = _north_step(hours=8.0, speed=0.0)
+    g = gyro_error(cfg, t, h, u, lat, np.random.default_rng(0))
+    hours = t / 3600.0
+    assert np.all(g.total[hours < 2] == 0.0)
+    assert np.allclose(g.total[(hours >= 2) & (hours < 5)], 0.6)
+    assert np.allclose(g.total[hours >= 5], 0.35)
+
+
+def _attitude_errors(**over):
+    """Per-sample accurate-heading error of the attitude stream (truth and antenna offset
+    removed) on a steady 1-day course with no gaps, outliers or reacquisitions."""
+    from types import SimpleNamespace
+
+    from adcpkit.simulate.sensors import attitude_stream, ensembles_from_edges
+
+    cfg = config_from_preset("p10", attitude_online_dday=None, short_gaps_per_day=0.0, n_long_gaps=0,
+                             qc_outlier_fraction=0.0, **over)
+    t = np.arange(0.0, 86400.0 + 5.0, 5.0)
+    kin = SimpleNamespace(t=t, heading=np.full(t.size, 45.0))
+    ens = ensembles_from_edges(np.arange(0.0, 86400.0 + 1.0, 300.0), 5.0)
+    att = attitude_stream(cfg, kin, np.full(t.size, 45.5), ens, np.random.default_rng(7))
+    return ((att["heading"] - 45.0 - cfg.antenna_offset_deg + 180.0) % 360.0) - 180.0
+
+
+def test_attitude_multipath_is_ar1():
+    """``attitude_multipath_deg``: an AR(1) on top of the white noise, correlation e^{−lag/τ}.
+
+    1 day at 2 Hz with τ = 60 s: ≈ 1440 e-folding times, so the variance has a relative SE of
+    about √(2·2/1440)·... ≈ 5 %; bounds 20 % on the variance and ±0.08 on the correlation at
+    one τ (e⁻¹ = 0.37). Without multipath the errors are white (lag-1 correlation within
+    4/√n of 0).
+    """
+    e = _attitude_errors(attitude_noise_deg=0.02, attitude_multipath_deg=0.1, attitude_multipath_tau_s=60.0)
+    assert abs(np.var(e) / (0.02**2 + 0.1**2) - 1.0) < 0.2
+    lag = 120  # samples at 2 Hz = 60 s
+    r = np.corrcoef(e[:-lag], e[lag:])[0, 1] * (0.02**2 + 0.1**2) / 0.1**2
+    assert abs(r - np.exp(-1.0)) < 0.08
+    w = _attitude_errors(attitude_noise_deg=0.05)
+    assert abs(np.std(w) / 0.05 - 1.0) < 0.02
+    assert abs(np.corrcoef(w[:-1], w[1:])[0, 1]) < 4 / np.sqrt(w.size)

@@ -124,20 +124,23 @@ def heading_correction(
         back, so that what the model explains (Schuler oscillation, heading harmonics) is not
         smeared by the interpolation; with a constant model this is plain linear interpolation.
         False interpolates dh itself (UHDAS ``patch_hcorr``).
-    model : {"auto", "none", "physics", or a key of MODEL_SETS}, keyword-only
-        Gyro-error model for longer gaps and for the ends: "auto" picks, by blocked
-        cross-validation, between the sets of :data:`MODEL_SETS` and the "physics" model
-        (:data:`PHYSICS_SET`: heading harmonics, steaming error, Schuler response with fitted
-        damping, fitted on first differences, wander anchored at the gap edges; preferred
-        unless another set's CV rms is lower by more than :data:`PHYSICS_PREFERENCE`); a name
-        forces it; "none" leaves those ensembles without a correction (dh NaN, source −1).
+    model : {"auto", "none", or one of MODEL_NAMES}, keyword-only
+        Gyro-error model for longer gaps and for the ends: "auto" picks among
+        :data:`AUTO_MODELS` ("constant", "physics", "constant+periodic", "dynamics",
+        "physics+periodic", "dynamics+periodic", all anchored at the gap edges) by holding out
+        blocks of covered ensembles shaped like the gaps being filled (same span, same edges,
+        the most similar turning), filling them as a gap is filled, and keeping the simplest
+        candidate whose held-out mean square is within one standard error of the best
+        (:mod:`~adcpkit.stages.heading.gap_cv`); a name of :data:`MODEL_NAMES` forces it;
+        "none" leaves those ensembles without a correction (dh NaN, source −1).
     anchor : bool or "auto", keyword-only
         Fill long gaps with the model plus the fit residuals at the gap edges interpolated
-        linearly in time (True), with the model alone (False), or whichever has the lower
-        blocked CV rms ("auto"). Source flag 2 either way.
+        linearly in time (True), with the model alone (False: "auto" then chooses among the
+        plain :data:`MODEL_SETS`), or as the held-out blocks choose ("auto"). Source flag 2
+        either way.
     cv_block_hours : float, keyword-only
-        Cross-validation block length, hours (24: whole days); shortened to a fifth of the
-        covered span when that holds fewer than five blocks.
+        Length of the held-out blocks when the cruise has no gap to shape them after, hours
+        (24); shortened to a fifth of the covered span when that holds fewer than five.
     schuler_period_s : float, keyword-only
         Schuler period of the ``schuler`` regressor, s (5063 s = 84.4 min).
     schuler_damping_hours : float, keyword-only
