@@ -733,3 +733,134 @@ def test_option_objects_keep_the_keyword_defaults():
     for cls in (AttitudeQCOptions, AcceptanceOptions, GapModelOptions):
         for f in dataclasses.fields(cls):
             assert f.default == params[f.name].default, (cls.__name__, f.name)
+
+
+# ------------------------------------------------------------------------------------------
+# gap-shaped model choice and correlated attitude noise (issue 18 §2)
+# ------------------------------------------------------------------------------------------
+
+def _walk_cruise(seed, days=3.0, step_s=300.0, sigma_per_sqrt_h=0.1, noise=0.01):
+    """Covered-ensemble times (s), a random-walk dh with white noise (degrees), a 10-h gap."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, days * 86400.0, step_s)
+    y = np.cumsum(rng.standard_normal(t.size)) * sigma_per_sqrt_h * np.sqrt(step_s / 3600.0)
+    y += rng.standard_normal(t.size) * noise
+    ok = np.ones(t.size, bool)
+    gap = (t > 1.2 * 86400.0) & (t <= 1.2 * 86400.0 + 10 * 3600.0)
+    ok[gap] = False
+    return t, y, ok, gap
+
+
+def _overfit_predictor(t, y, degree=12):
+    """A richer model that cannot win on a random walk: a degree-12 polynomial in time."""
+    x = (t - t.mean()) / (t.max() - t.min())
+    X = np.column_stack([x**k for k in range(degree + 1)])
+
+    def predict(train):
+        return X @ np.linalg.lstsq(X[train], y[train], rcond=None)[0]
+
+    return predict
+
+
+def test_gap_shaped_blocks_match_the_gap():
+    """Held-out blocks have the gap's span between covered edges, are disjoint, and hold
+    covered rows only (no truth needed)."""
+    from adcpkit.stages.heading.gap_cv import gap_shapes, heldout_windows
+
+    t, _, ok, gap = _walk_cruise(0)
+    heading = np.zeros(t.size)
+    vn = np.zeros(t.size)
+    shapes = gap_shapes(t, ok, ~ok, heading, vn, 300.0)
+    assert len(shapes) == 1 and shapes[0].left and shapes[0].right
+    assert shapes[0].n_fill == gap.sum()
+    assert shapes[0].span_s == pytest.approx((gap.sum() + 1) * 300.0)
+    win = heldout_windows(t, ok, heading, vn, shapes, 300.0)
+    assert len(win) >= 3
+    tc = t[ok]
+    used = np.zeros(tc.size, int)
+    for w in win:
+        assert abs((tc[w.hi] - tc[w.lo - 1]) - shapes[0].span_s) <= 2 * 300.0
+        used[w.lo - 1 : w.hi + 1] += 1
+    assert used.max() == 1
+    assert sum(w.weight for w in win) == pytest.approx(1.0)
+
+
+def test_model_choice_keeps_the_simpler_model_when_the_richer_cannot_win():
+    """On a random-walk dh the straight line between the gap edges is the best fill (the
+    Brownian bridge); a degree-12 polynomial in time can only fit noise. Over 8 cruises the
+    gap-shaped CV with the one-SE rule must keep the simpler model every time, and its
+    CV-predicted fill rms must be within a factor 2 of the rms of a Brownian bridge across
+    the gap, σ·√(L/6) (the CV has ~5 blocks: a relative SE of its rms of ~1/√(2·5·n_eff)).
+    """
+    from adcpkit.stages.heading.gap_cv import Candidate, gap_cv, gap_shapes, heldout_windows, one_se_choice
+
+    sigma, L_h = 0.1, 10.0 + 5 / 60
+    for seed in range(8):
+        t, y, ok, _ = _walk_cruise(seed, sigma_per_sqrt_h=sigma)
+        tc, yc = t[ok], y[ok]
+        heading = np.zeros(t.size)
+        shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+        win = heldout_windows(t, ok, heading, heading, shapes, 300.0)
+        cands = [Candidate("constant", True, lambda train, n=yc.size: np.zeros(n)),
+                 Candidate("rich", True, _overfit_predictor(tc, yc))]
+        cv = gap_cv(cands, yc, np.ones(yc.size), tc, win, np.full(yc.size, 0.01**2))
+        assert one_se_choice(cv) == 0, (seed, cv.rms())
+        bridge = sigma * np.sqrt(L_h / 6.0)
+        assert 0.5 * bridge < cv.rms()[0] < 2.0 * bridge, (seed, cv.rms()[0], bridge)
+
+
+def test_model_choice_takes_the_richer_model_when_it_wins():
+    """The one-SE rule is not stuck on the simpler model: with a strong periodic term that the
+    richer model holds, the richer one is chosen on every seed."""
+    from adcpkit.stages.heading.gap_cv import Candidate, gap_cv, gap_shapes, heldout_windows, one_se_choice
+
+    for seed in range(4):
+        t, y, ok, _ = _walk_cruise(seed, sigma_per_sqrt_h=0.02)
+        per = 0.5 * np.sin(2 * np.pi * t / (7 * 3600.0))
+        y = y + per
+        tc, yc = t[ok], y[ok]
+        heading = np.zeros(t.size)
+        shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+        win = heldout_windows(t, ok, heading, heading, shapes, 300.0)
+        X = np.column_stack([np.sin(2 * np.pi * tc / (7 * 3600.0)), np.cos(2 * np.pi * tc / (7 * 3600.0))])
+
+        def rich(train, X=X, yc=yc):
+            return X @ np.linalg.lstsq(X[train], yc[train], rcond=None)[0]
+
+        cands = [Candidate("constant", True, lambda train, n=yc.size: np.zeros(n)), Candidate("rich", True, rich)]
+        cv = gap_cv(cands, yc, np.ones(yc.size), tc, win, np.zeros(yc.size))
+        assert one_se_choice(cv) == 1, (seed, cv.rms())
+
+
+def test_attitude_noise_fit_calibrates_ensemble_means():
+    """White + AR(1) (multipath) attitude noise: the fitted model gives the variance of
+    5-min ensemble means, where ``std/√n`` (independent samples) is several times too small.
+
+    Limit (measured, not fixed): the fit works over windows of two ensembles detrended by a
+    cubic, so it sees an AR(1) of e-folding ≲ 30 s; at 60-600 s the correlated part is taken
+    for gyro signal and the ensemble-mean SE stays 1.3-13× too small (docs/validation.md).
+
+    2 days of 2-Hz samples, white 0.05° plus AR(1) 0.03° with e-folding 20 s, on top of a
+    slow random-walk gyro signal. The ratio of the empirical variance of the 576 ensemble means
+    (signal removed by its own cubic per window, as the fit does, i.e. the truth) to the
+    model's has a relative SE √(2/576) ≈ 6 % (more with the AR(1) share of the sampling
+    error); bound 0.8–1.25 on the rms ratio (≈ 4 SE on the variance), as the issue's target.
+    """
+    from adcpkit.simulate._noise import ou_process
+    from adcpkit.stages.heading.attitude_noise import fit_attitude_noise
+
+    tau_s = 20.0
+    rng = np.random.default_rng(20)
+    dt, ens_s = 0.5, 300.0
+    n = int(2 * 86400 / dt)
+    t = np.arange(n) * dt
+    noise = rng.standard_normal(n) * 0.05 + ou_process(n, dt, 0.03, tau_s, rng)
+    signal = np.cumsum(rng.standard_normal(n)) * 0.05 * np.sqrt(dt / 3600.0)
+    fit = fit_attitude_noise(t, noise + signal, window_s=2 * ens_s)
+    assert fit is not None and fit.corr_var > 0
+    m = int(ens_s / dt)
+    means = noise.reshape(-1, m).mean(axis=1)
+    ratio = np.sqrt(np.mean(means**2) / fit.mean_variance(m))
+    assert 0.8 < ratio < 1.25, (ratio, fit)
+    naive = np.sqrt(np.mean(means**2)) / (np.sqrt(0.05**2 + 0.03**2) / np.sqrt(m))
+    assert naive > 2.0  # what the per-ensemble std/√n would miss
