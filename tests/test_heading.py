@@ -737,14 +737,14 @@ def test_option_objects_keep_the_keyword_defaults():
 
 def test_schuler_filter_equals_lfilter():
     """The Schuler band-pass of the gyro model (a banded triangular solve started in equilibrium,
-    motion_errors._biquad_from_rest) equals the reference implementation, scipy.signal.lfilter
+    motion_errors.biquad_from_rest) equals the reference implementation, scipy.signal.lfilter
     from lfilter_zi's steady state, to 1e-11 of the signal's scale (rounding only: the two
     evaluate the same recursion in a different order; the worst seen is 2e-13) for the damping
     times the fit tries (0.5-200 h), a low-pass with a non-zero steady state, and lengths 1 to
     43 200 (30 days on the 60-s grid)."""
     from scipy.signal import lfilter, lfilter_zi
 
-    from adcpkit.stages.heading.motion_errors import _biquad_from_rest
+    from adcpkit.stages.heading.motion_errors import biquad_from_rest
     rng = np.random.default_rng(0)
     for n in (1, 2, 3, 10, 5000, 43200):
         for hours in (0.5, 2.0, 24.0, 200.0):
@@ -757,7 +757,7 @@ def test_schuler_filter_equals_lfilter():
             for num, den in (band, (np.array([0.2, 0.3, 0.1]), np.array([1.0, -1.2, 0.5]))):
                 ref, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
                 scale = max(np.abs(ref).max(), np.abs(num[0] * x).max())
-                assert np.abs(_biquad_from_rest(num, den, x) - ref).max() <= 1e-11 * scale, (n, hours)
+                assert np.abs(biquad_from_rest(num, den, x) - ref).max() <= 1e-11 * scale, (n, hours)
 # ------------------------------------------------------------------------------------------
 # gap-shaped model choice and correlated attitude noise (issue 18 §2)
 # ------------------------------------------------------------------------------------------
@@ -887,3 +887,19 @@ def test_attitude_noise_fit_calibrates_ensemble_means():
     assert 0.8 < ratio < 1.25, (ratio, fit)
     naive = np.sqrt(np.mean(means**2)) / (np.sqrt(0.05**2 + 0.03**2) / np.sqrt(m))
     assert naive > 2.0  # what the per-ensemble std/√n would miss
+
+
+def test_first_order_lag_from_rest_equals_lfilter():
+    """The lag of the "dynamics" model's harmonics (physics.lagged_harmonics: a first-order
+    filter through the banded solve) equals scipy.signal.lfilter started in equilibrium, to
+    rounding, for lags of 1 minute to 1 day on the 60-s grid."""
+    from scipy.signal import lfilter
+
+    from adcpkit.stages.heading.motion_errors import biquad_from_rest
+
+    x = np.sin(np.linspace(0, 40, 5000)) + 0.3
+    for tau in (60.0, 600.0, 86400.0):
+        r = np.exp(-60.0 / tau)
+        ref = lfilter([1.0 - r], [1.0, -r], x, zi=[r * x[0]])[0]
+        got = biquad_from_rest(np.array([1.0 - r, 0.0, 0.0]), np.array([1.0, -r, 0.0]), x)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)

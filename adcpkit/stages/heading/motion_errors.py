@@ -22,6 +22,8 @@ __all__ = [
     "schuler_forcing",
     "schuler_filtered",
     "north_path",
+    "biquad_from_rest",
+    "sample_means",
 ]
 
 OMEGA_R = 464.6  # m/s, Earth's rotation speed at the equator (steaming-error formula, §3.4)
@@ -218,7 +220,7 @@ def schuler_filtered(forcing, period_s, damping_hours, samples=None, *, kind="ba
     The filter starts in equilibrium with the first forcing value (a ship steaming steadily at
     the start has no Schuler error; starting "at rest" would inject a spurious step of the
     whole initial north speed). Without `samples` the response is sampled at the ensemble mid
-    times; with `samples` (see :func:`_sample_means`) it is averaged over the same accepted
+    times; with `samples` (see :func:`sample_means`) it is averaged over the same accepted
     attitude samples as the ensemble's dh, and over the ensemble interval where it has none.
 
     ``kind="settling"`` gives instead the high-pass ``(s² + 2ζωs)/(s² + 2ζωs + ω²)`` of the
@@ -241,13 +243,13 @@ def schuler_filtered(forcing, period_s, damping_hours, samples=None, *, kind="ba
     else:
         raise ValueError(f"kind must be 'bandpass' or 'settling'; found {kind!r}")
     den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
-    y = np.rad2deg(_biquad_from_rest(num, den, x))
+    y = np.rad2deg(biquad_from_rest(num, den, x))
     if samples is None:
         return np.interp(tm, gm, y)
-    return _sample_means(gm, y, samples)
+    return sample_means(gm, y, samples)
 
 
-def _biquad_from_rest(num: np.ndarray, den: np.ndarray, x: np.ndarray) -> np.ndarray:
+def biquad_from_rest(num: np.ndarray, den: np.ndarray, x: np.ndarray) -> np.ndarray:
     """The second-order filter ``num/den`` (``den[0]`` = 1) of `x`, started in equilibrium with
     ``x[0]``: ``scipy.signal.lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])``, computed as
     the banded lower-triangular system ``y[n] + a1 y[n-1] + a2 y[n-2] = b0 x[n] + b1 x[n-1] +
@@ -277,7 +279,7 @@ def _biquad_from_rest(num: np.ndarray, den: np.ndarray, x: np.ndarray) -> np.nda
     return y[:, 0]
 
 
-def _sample_means(t_grid, y, samples):
+def sample_means(t_grid, y, samples):
     """Per-ensemble mean of a gridded series ``y(t_grid)`` over each ensemble's dh samples.
 
     `samples` is ``(t_samples, k_samples, t_start, t_end)`` (s): the accepted attitude samples

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adcpkit.stages.heading._fitting import _cv_residuals, _fold_runs, _lag1_autocorrelation, _solve, _weighted_rms
-from adcpkit.stages.heading.motion_errors import _sample_means, schuler_filtered
+from adcpkit.stages.heading.motion_errors import biquad_from_rest, sample_means, schuler_filtered
 
 __all__ = [
     "PHYSICS_SET",
@@ -296,10 +296,8 @@ def lagged_harmonics(track, forcing, samples, lag_minutes):
     (sin h, cos h, sin 2h, cos 2h) of the gyro heading `track` (:func:`heading_track`)
     interpolated to the forcing grid (:func:`~adcpkit.stages.heading.schuler_forcing`), each
     through ``τ y' + y = x`` (starting in equilibrium), averaged per ensemble as the Schuler
-    regressor (over the accepted samples, :func:`~adcpkit.stages.heading.motion_errors._sample_means`).
+    regressor (over the accepted samples, :func:`~adcpkit.stages.heading.motion_errors.sample_means`).
     """
-    from scipy.signal import lfilter  # here, not at import: scipy.signal imports scipy.stats (seconds)
-
     grid_s, _, gm, tm = forcing
     h = np.deg2rad(np.interp(gm, *track))
     cols = (np.sin(h), np.cos(h), np.sin(2 * h), np.cos(2 * h))
@@ -307,8 +305,9 @@ def lagged_harmonics(track, forcing, samples, lag_minutes):
     r = np.exp(-grid_s / tau) if tau > 0 else 0.0
     out = np.empty((tm.size, 4))
     for j, c in enumerate(cols):
-        y = lfilter([1.0 - r], [1.0, -r], c, zi=[r * c[0]])[0] if tau > 0 else c
-        out[:, j] = np.interp(tm, gm, y) if samples is None else _sample_means(gm, y, samples)
+        # τ y' + y = x from equilibrium, as lfilter([1 - r], [1, -r], c, zi=[r c[0]]) (no scipy.signal)
+        y = biquad_from_rest(np.array([1.0 - r, 0.0, 0.0]), np.array([1.0, -r, 0.0]), c) if tau > 0 else c
+        out[:, j] = np.interp(tm, gm, y) if samples is None else sample_means(gm, y, samples)
     return out
 
 
@@ -326,7 +325,7 @@ def turn_memory(track, forcing, samples, *, min_rate_deg_s=0.05):
     turning = np.abs(rate) > min_rate_deg_s
     idx = np.maximum.accumulate(np.where(turning, np.arange(gm.size), -1))
     y = np.where(idx >= 0, np.sign(rate[np.maximum(idx, 0)]), 0.0)
-    return np.interp(tm, gm, y) if samples is None else _sample_means(gm, y, samples)
+    return np.interp(tm, gm, y) if samples is None else sample_means(gm, y, samples)
 
 
 class DesignCache:
