@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
-from scipy.ndimage import median_filter
 
 from adcpkit.exceptions import InsufficientDataError
 from adcpkit.stages.heading.angles import circular_mean_deg, wrap_deg
@@ -220,6 +219,7 @@ def attitude_samples(cruise: xr.Dataset, t_start, t_end, heading,
     ref = circular_mean_deg(dh_s[sel])
     d = wrap_deg(dh_s[sel] - ref)
     # running-median despike over the QC-passing samples
+    from scipy.ndimage import median_filter  # (imported here: seconds at import, issue 19)
     med = median_filter(d, size=int(options.despike_window), mode="nearest")
     spike = np.abs(d - med) >= options.despike_tol_deg
     counts["samples_despiked"] = int(spike.sum())

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
-from scipy.ndimage import median_filter
 
 from adcpkit.exceptions import InsufficientDataError
 from adcpkit.stages.heading.angles import circular_mean_deg, wrap_deg
@@ -251,6 +250,7 @@ def despike_ensembles(ens: EnsembleDh, acceptance: AcceptanceOptions) -> Ensembl
     if ok.sum() >= 3 and acceptance.ens_despike_window > 1:
         idx_ok = np.flatnonzero(ok)
         m = ens.dh[idx_ok]
+        from scipy.ndimage import median_filter  # (imported here, not at import: issue 19)
         med = median_filter(m, size=int(acceptance.ens_despike_window), mode="nearest")
         spike = np.abs(m - med) > acceptance.ens_despike_tol_deg
         ok[idx_ok[spike]] = False
