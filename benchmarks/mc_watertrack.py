@@ -14,7 +14,9 @@ seeds of
   estimators, showing the selection bias of the mvar edit;
 - CODAS: timslip ratios + adcpcal median-based editing + the **median**, with the [P10]
   settings (window 9, ``clip_var`` 0.07) and the quick_adcp defaults (``wtrk_step`` 7: window
-  7, 1:2, 5:6; Wtplot ``clip_var`` 0.05).
+  7, 1:2, 5:6; Wtplot ``clip_var`` 0.05);
+- the plain reference written from the method notes alone (``benchmarks/wt_reference.py``:
+  native ensembles, timslip variance, edited mean and ``s/√N``).
 
 Run::
 
@@ -27,13 +29,18 @@ of the estimator (when it has one), and the mean number of points kept of the to
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 import adcpkit
 from adcpkit.core.rotation import rotate
 from adcpkit.stages.watertrack import watertrack_calibration
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from wt_reference import reference_calibration  # noqa: E402
 
 
 class _HC:
@@ -78,6 +85,7 @@ def estimators(cruise):
         "timslip var, clip_var 0.05: edited mean": _row(raw05),
         "CODAS [P10] (9, 1:3 6:8, 0.07): median": _row(raw07, "median", codas=True),
         "CODAS quick_adcp (7, 1:2 5:6, 0.05): median": _row(q7, "median", codas=True),
+        "plain reference (wt_reference.py): mean": reference_calibration(cruise),
     }
 
 

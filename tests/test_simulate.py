@@ -383,3 +383,172 @@ def test_cruise_ending_before_attitude_comes_online():
     ds, truth = adcpkit.simulate.cruise("p10", seed=1, duration_days=0.5)
     assert ds.sizes["time"] == truth.sizes["time"] > 100
     assert not np.isfinite(ds["heading_attitude"].values).any()
+
+
+# ------------------------------------------------- error structures of other forms (issue 18)
+
+LAWNMOWER_FAST = dict(dt=5.0, attitude_output_interval_s=None)
+
+
+@pytest.fixture(scope="module")
+def lawnmower_sim():
+    """The lawnmower preset (2 days, one 10-line survey), seed 0, on a 5-s grid."""
+    return adcpkit.simulate.cruise("lawnmower", seed=0, **LAWNMOWER_FAST)
+
+
+def test_lawnmower_survey_geometry(lawnmower_sim):
+    """``lawnmower_surveys=((dday, 10),)``: 10 lines of 28 km at transit speed, joined by pairs
+    of 90° turns the same way (right-right, then left-left) with 6-km crossing legs, turn
+    rates within 0.2-0.45 deg/s, the turn back onto the course after the last line (18 + 1
+    turns in the truth's schedule), no station inside, and 2-min ensembles, a 29-m lever arm
+    and A varying with depth in the preset. Tolerances: the 5-s grid (one step of a turn at
+    0.45 deg/s is 2.25 deg) and the 10-s sampling of the heading below."""
+    ds, truth = lawnmower_sim
+    cfg = config_from_preset("lawnmower")
+    assert cfg.ensemble_seconds == 120.0 and cfg.lever_arm_m == (1.0, -29.0)
+    assert cfg.amplitude_slope_per_100m == 0.003 and truth.attrs["amplitude_slope_per_100m"] == 0.003
+    assert np.median(_seconds(ds["time"].values - ds["time_start"].values)) == 120.0
+    from adcpkit.simulate.track import lawnmower_duration_s
+    t0 = (150.25 - cfg.start_dday) * 86400
+    t1 = t0 + lawnmower_duration_s(cfg, 10)
+    ev_t = _seconds(truth["event_time"].values - np.datetime64("2024-01-01", "ns")) - (cfg.start_dday) * 86400
+    inside = (ev_t > t0) & (ev_t < t1)
+    kinds = truth["event_kind"].values[inside]
+    assert np.all(np.abs(kinds) == 2) and kinds.size == 19
+    np.testing.assert_array_equal(np.sign(kinds[:18]), np.tile([1, 1, -1, -1], 5)[:18])
+    arr = _seconds(truth["station_arrival"].values - np.datetime64("2024-01-01", "ns")) - cfg.start_dday * 86400
+    dep = _seconds(truth["station_departure"].values - np.datetime64("2024-01-01", "ns")) - cfg.start_dday * 86400
+    assert not np.any((arr < t1) & (dep > t0))
+    # speed and heading along the survey: constant speed, courses base and base + 180 on the
+    # lines, base + 90 on the crossings; turn durations give the rates
+    from adcpkit.simulate.track import kinematics
+    rng = np.random.default_rng(np.random.SeedSequence(0).spawn(7)[0])
+    kin = kinematics(cfg.replace(**LAWNMOWER_FAST), rng)
+    w = (kin.t > t0) & (kin.t < t1 - 900)
+    assert np.allclose(np.abs(kin.u_ship[w]), cfg.transit_speed, atol=1e-9)
+    rate = np.abs(np.diff(kin.heading[w])) / 5.0
+    turning = np.r_[False, rate > 1e-6, False]
+    starts = np.flatnonzero(np.diff(turning.astype(int)) == 1)   # first step of each turn
+    ends = np.flatnonzero(np.diff(turning.astype(int)) == -1)    # one past its last step
+    tw = kin.t[w]
+    angle = np.array([kin.heading[w][e] - kin.heading[w][s] for s, e in zip(starts, ends)])
+    dur = tw[ends] - tw[starts]
+    pair_turns = np.abs(np.abs(angle) - 90.0) < 1e-6
+    assert pair_turns.sum() == 18
+    rates = 90.0 / dur[pair_turns]            # the knots fall between grid steps: ±5 s
+    assert np.all(rates <= 90.0 / (90.0 / 0.45 - 10.0)) and np.all(rates >= 90.0 / (90.0 / 0.2 + 10.0))
+    # the crossing legs are 6 km (1000 s at 6 m/s) between the end of one turn and the start of
+    # the next; the lines 28 km (4667 s)
+    gaps = tw[starts[1:]] - tw[ends[:-1]]
+    assert np.sum(np.abs(gaps - 1000.0) <= 10.0) == 9
+    assert np.sum(np.abs(gaps - 28e3 / 6.0) <= 10.0) in (8, 9)
+
+
+def test_lawnmower_slope_moves_the_side_lobe_through_the_reference_layer(lawnmower_sim):
+    """Over the survey the water depth follows the 250-600 m slope (±10 % undulation), so the
+    side-lobe cut (85 % of the depth) removes deep reference bins over the shallow part: the
+    layer's depth changes along the track, which ``watertrack``'s common bins handle."""
+    ds, truth = lawnmower_sim
+    from adcpkit.core.reflayer import reference_layer
+    dday = truth["dday"].values
+    survey = (dday > 150.3) & (dday < 150.9)
+    depth = truth["bottom_depth"].values[survey]
+    assert 0.9 * 250.0 <= depth.min() and depth.max() <= 1.1 * 600.0 and np.ptp(depth) > 250.0
+    n_bins = reference_layer(ds)["ref_n_bins"].values
+    assert np.all(n_bins[~survey & (truth["bottom_depth"].values > 1000)] == 16)
+    assert (n_bins[survey] < 16).mean() > 0.2 and n_bins[survey].min() >= 3
+
+
+def test_new_options_off_by_default_and_not_recorded():
+    """The error-structure options of issue 18 are off by default, and a default run records
+    none of them (the samples' recorded configuration stays what a default run gives)."""
+    import json
+    cfg = config_from_preset("p10")
+    assert (cfg.gps_noise_model, cfg.ocean_model, cfg.lawnmower_surveys) == ("ar1", "modes", ())
+    _, truth = adcpkit.simulate.cruise("modern", seed=1, duration_days=0.2, bt_runs=())
+    rec = json.loads(truth.attrs["config_json"])
+    for name in ("gps_noise_model", "ocean_model", "lawnmower_surveys", "ocean_spectrum_slope"):
+        assert name not in rec
+    same, _ = adcpkit.simulate.cruise("modern", seed=1, duration_days=0.2, bt_runs=(), gps_noise_model="ar1",
+                                      ocean_model="modes")
+    base, _ = adcpkit.simulate.cruise("modern", seed=1, duration_days=0.2, bt_runs=())
+    np.testing.assert_array_equal(same["fix_lon"].values, base["fix_lon"].values)
+    np.testing.assert_array_equal(same["u"].values, base["u"].values)
+    with pytest.raises(ValueError, match="gps_noise_model"):
+        adcpkit.simulate.cruise("modern", seed=1, duration_days=0.1, gps_noise_model="pink")
+    with pytest.raises(ValueError, match="ocean_model"):
+        adcpkit.simulate.cruise("modern", seed=1, duration_days=0.1, ocean_model="eddies")
+
+
+def _log_slope(x, dt, f_lo, f_hi):
+    """Least-squares slope of log(periodogram) against log(frequency) between f_lo and f_hi."""
+    f = np.fft.rfftfreq(x.size, dt)
+    p = np.abs(np.fft.rfft(x - x.mean())) ** 2
+    band = (f >= f_lo) & (f <= f_hi)
+    # average the periodogram in log-spaced bins first (each raw value is chi-square(2))
+    edges = np.geomspace(f_lo, f_hi, 25)
+    k = np.digitize(f[band], edges)
+    fm = np.array([f[band][k == j].mean() for j in np.unique(k)])
+    pm = np.array([p[band][k == j].mean() for j in np.unique(k)])
+    return np.polyfit(np.log(fm), np.log(pm), 1)[0]
+
+
+def test_gps_noise_on_a_one_second_grid():
+    """``gps_noise_model`` "white+ar1": AR(1) (σ, τ) plus white noise per 1-s fix, so the lag-1
+    autocorrelation is ``σ² e^{−1/τ}/(σ² + σ_w²)``; "powerlaw": std σ per component and a
+    periodogram slope of −α between 10 f₀ and 0.1 Hz. Two days of 1-s values: the std to ~2 %
+    (white), the slope to ~0.1 (24 log-spaced bins), the correlation to ~0.01."""
+    from adcpkit.simulate.sensors import gps_error_1s
+    cfg = config_from_preset("modern", gps_noise_model="white+ar1", gps_sigma_m=3.0, gps_tau_s=60.0,
+                             gps_white_sigma_m=1.5)
+    e = gps_error_1s(cfg, 172800, np.random.default_rng(1))
+    assert e.size == 172800
+    for x in (e.real, e.imag):
+        assert np.std(x) == pytest.approx(np.hypot(3.0, 1.5), rel=0.1)
+        r1 = np.corrcoef(x[:-1], x[1:])[0, 1]
+        assert r1 == pytest.approx(9.0 * np.exp(-1 / 60) / (9.0 + 2.25), abs=0.02)
+    for alpha in (1.0, 1.5):
+        cfg = config_from_preset("p10", gps_noise_model="powerlaw", gps_sigma_m=30.0, gps_tau_s=180.0,
+                                 gps_noise_exponent=alpha)
+        e = gps_error_1s(cfg, 172800, np.random.default_rng(2))
+        f0 = 1 / (2 * np.pi * 180.0)
+        for x in (e.real, e.imag):
+            assert _log_slope(x, 1.0, 10 * f0, 0.1) == pytest.approx(-alpha, abs=0.15)
+        # the std over many independent draws is the configured sigma (one draw's long-memory
+        # part makes a single 2-day std uncertain by ~10 %)
+        draws = [gps_error_1s(cfg, 20000, np.random.default_rng(s)) for s in range(20)]
+        assert np.sqrt(np.mean([np.mean(np.abs(d) ** 2) / 2 for d in draws])) == pytest.approx(30.0, rel=0.1)
+
+
+def test_ocean_with_a_spectrum():
+    """``ocean_model="spectrum"``: eddies with a power-law wavenumber spectrum (rms eddy_rms per
+    component) and an internal-wave-like part with an ω⁻² frequency spectrum between f and
+    1/(10 min) (rms small_scale_sigma), instead of 40 plane waves and an OU process. Along a
+    straight line through the frozen eddy field the wavenumber spectrum has the configured slope
+    (the 1-D spectrum of an isotropic power law has the same exponent); the time-varying part
+    has the ω⁻² slope and no power above 1/600 Hz. Tolerances: 6 draws of 2000 km (the rms to
+    ~20 %, the slope to ~0.3), 4 days of 10-s values."""
+    from adcpkit.simulate.ocean import _internal_wave_noise, _spectral_eddies
+    cfg = config_from_preset("p10", ocean_model="spectrum", eddy_rms=0.15, ocean_spectrum_slope=2.5,
+                             eddy_drift_west=0.0)
+    x = np.arange(0.0, 2000e3, 100.0)          # 2000 km east along a line, 100-m steps
+    tc = np.zeros(x.size)
+    rms = []
+    slopes = []
+    for seed in range(6):
+        u = _spectral_eddies(cfg, tc, x, np.zeros(x.size), np.random.default_rng(seed))
+        rms.append(np.mean(u.real ** 2 + u.imag ** 2) / 2)
+        slopes.append(_log_slope(u.imag, 100.0, 1 / 200e3, 1 / 5e3))
+    assert np.sqrt(np.mean(rms)) == pytest.approx(0.15, rel=0.2)
+    assert np.mean(slopes) == pytest.approx(-2.5, abs=0.3)
+    cfg = config_from_preset("p10", ocean_model="spectrum", small_scale_sigma=0.02)
+    t = np.arange(0.0, 4 * 86400.0, 10.0)
+    w = _internal_wave_noise(cfg, t, 30.0, np.random.default_rng(3))
+    assert np.sqrt(np.mean(np.abs(w) ** 2) / 2) == pytest.approx(0.02, rel=0.15)
+    f = np.fft.rfftfreq(t.size, 10.0)
+    p = np.abs(np.fft.rfft(w.real)) ** 2
+    assert p[f > 1 / 500].sum() < 1e-3 * p.sum()     # nothing but the truncation's leakage
+    assert _log_slope(w.real, 10.0, 1 / 20000, 1 / 1200) == pytest.approx(-2.0, abs=0.3)
+    ds, truth = adcpkit.simulate.cruise("p10", seed=3, duration_days=0.5, dt=5.0, ocean_model="spectrum")
+    ref = truth["u_ocean_ref"].values + 1j * truth["v_ocean_ref"].values
+    assert np.all(np.isfinite(ref)) and 0.02 < np.std(ref.real) < 0.5

@@ -494,7 +494,8 @@ def test_standard_errors_are_honest():
 
 def test_table4_standard_errors_and_30_day_slope_closed_form():
     """[P10] 'no Ash. gaps': std A 0.0117, std φ 0.601°, N = 155: SE(φ̄) = 0.601/√155 =
-    0.048°, SE(Ā) = 0.0117/√155 = 0.00094 (§10.1); the 30-day slope is 30 × the per-day
+    0.048°, SE(Ā) = 0.0117/√155 = 0.00094 (§10.1), times the t factor √(154/152) for the
+    amplitude (issue 18: 0.000946, the SE of an SE from 155 points); the 30-day slope is 30 × the per-day
     np.polyfit slope, and its SE ≈ 30·s/(T·√(N/12)) = 30·0.601/(30·√(155/12)) = 0.167° for
     uniform sampling over T = 30 days."""
     ev = p10_events_like()
@@ -503,8 +504,9 @@ def test_table4_standard_errors_and_30_day_slope_closed_form():
     assert r.amplitude_std == pytest.approx(0.0117, rel=1e-9)
     assert r.phase_se_deg == pytest.approx(0.601 / np.sqrt(155), rel=1e-6)
     assert round(r.phase_se_deg, 3) == 0.048
-    assert round(r.amplitude_se, 5) == 0.00094
-    assert r.amplitude_median_se == pytest.approx(1.2533 * 0.0117 / np.sqrt(155))
+    assert r.amplitude_se == pytest.approx(0.0117 / np.sqrt(155) * np.sqrt(154 / 152), rel=1e-9)
+    assert round(r.amplitude_se, 4) == 0.0009
+    assert r.amplitude_median_se == pytest.approx(1.2533 * 0.0117 / np.sqrt(155) * np.sqrt(154 / 152))
     t, ph = ev["t"].values, ev["ph"].values
     per_day = np.polyfit(t - t.mean(), ph, 1)[0]
     assert r.phase_slope_per_day == pytest.approx(per_day)
@@ -718,7 +720,9 @@ def test_gyro_only_phase_is_corrected_for_the_schuler_deflection(gyro_k3):
     ds, truth = gyro_k3
     phi = _time_mean_underway(ds, truth)
     r = watertrack_calibration(ds)
-    raw = watertrack_calibration(ds, schuler_correction=False)
+    # the same lever arm (estimated jointly with K on the corrected result), without the correction
+    arm = (r.parameters["lever_arm_starboard_m"], r.parameters["lever_arm_forward_m"])
+    raw = watertrack_calibration(ds, schuler_correction=False, lever_arm=arm)
     assert r.parameters["schuler_correction"] == 1 and raw.parameters["schuler_correction"] == 0
     assert np.all(raw.events["ph_schuler"].values == 0) and np.isnan(raw.schuler_gain)
     assert abs(r.phase_deg - phi) < abs(raw.phase_deg - phi)
@@ -726,7 +730,7 @@ def test_gyro_only_phase_is_corrected_for_the_schuler_deflection(gyro_k3):
     assert abs(r.schuler_gain - 3.0) < 3 * r.schuler_gain_se
     assert r.phase_se_schuler_deg > 0
     assert r.phase_se_deg == pytest.approx(np.sqrt(r.phase_std_deg ** 2 / r.n_used
-                                                   + r.phase_se_schuler_deg ** 2))
+                                                   + r.phase_se_schuler_deg ** 2 + r.phase_se_lever_deg ** 2))
     # the raw timslip column is untouched; the statistics use ph - K·ph_schuler
     np.testing.assert_array_equal(r.events["ph"].values, raw.events["ph"].values)
     k = r.events["edited"].values
@@ -842,3 +846,195 @@ def test_p10_sample_gyro_only_phase_recovers_the_time_mean_gyro_error(p10_result
     assert (raw.phase_deg - phi) > 1.5 * raw.phase_se_deg
     assert abs(unrotated.schuler_gain - 1.0) < 3 * unrotated.schuler_gain_se
     assert unrotated.phase_std_deg < raw.phase_std_deg - 0.05
+
+
+# --------------------------------------------------------------------------------------------
+# issue 18: the ensemble length, common bins, the depth of A, the lever arm
+# --------------------------------------------------------------------------------------------
+
+def _with_layer(ds, *, shear=0j, slope_per_100m=0.0, drop_bins=(15, 20), amplitude=0.98, phase_deg=2.0):
+    """The noise-free synthetic cruise with an ocean shear (complex, 1/s; the same water in every
+    set) and a depth-dependent scale factor ``A(z) = A·(1 + s·(z − z_ref)/100 m)`` in the
+    measured velocities, z_ref the centre of the reference bins 5-20, and bins `drop_bins`
+    (1-based, inclusive) bad whenever the ship is underway (a range lost at speed)."""
+    z = ds["depth"].values
+    z_ref = z[4:20].mean()
+    U = ds["u"].values + 1j * ds["v"].values
+    U = U + np.exp(-1j * np.deg2rad(phase_deg)) / amplitude * shear * (z - z_ref)[None, :]
+    U = U / (1.0 + slope_per_100m * (z - z_ref)[None, :] / 100.0)
+    speed = np.abs(U[:, 0] - U[0, 0])          # the first ensembles are on station
+    pg = ds["pg"].values.copy()
+    pg[np.ix_(speed > 1.0, np.arange(drop_bins[0] - 1, drop_bins[1]))] = 0
+    return ds.assign(u=ds["u"].copy(data=U.real), v=ds["v"].copy(data=U.imag), pg=ds["pg"].copy(data=pg))
+
+
+def test_common_bins_keep_the_shear_out_of_the_jump():
+    """Noise-free: an ocean shear of 3.6e-3 s⁻¹ and bins 15-20 lost underway. The CODAS layer
+    (each ensemble's own bins) averages 24 m shallower after a start than before it, so the
+    jump gains ``shear × 24 m`` = 0.086 m/s the GPS does not see (1.4 % of 6 m/s); over the bins
+    both sets share the shear cancels and every event gives A and φ to round-off (the fixes are
+    exact; 1e-6 covers the metric of the positions)."""
+    ds = _with_layer(synthetic_cruise(clock_offset_s=0.0), shear=3e-3 + 2e-3j)
+    common = watertrack_calibration(ds, average_seconds=None, lever_arm=None)
+    codas = watertrack_calibration(ds, average_seconds=None, lever_arm=None, common_bins=False)
+    ev = common.events
+    np.testing.assert_allclose(ev["amp"].values, 0.98, atol=1e-6)
+    np.testing.assert_allclose(ev["ph"].values, 2.0, atol=1e-4)
+    starts = np.abs(codas.events["updn"].values) == 1
+    assert np.max(np.abs(codas.events["amp"].values[starts] - 0.98)) > 5e-3
+    # turns keep the same bins in both sets: the CODAS layer is right there too
+    turns = np.abs(codas.events["updn"].values) == 2
+    np.testing.assert_allclose(codas.events["amp"].values[turns], 0.98, atol=1e-6)
+    assert np.all(ev["layer_depth"].values == pytest.approx(10.0 + 8.0 * 8.5))
+    assert common.parameters["common_bins"] == 1 and "common_bins" not in codas.parameters
+
+
+def test_depth_of_a_measured_on_the_bins_and_referred_to_the_layer_centre():
+    """Noise-free, A varying by 1 % per 100 m and bins 15-20 lost underway: every event's
+    common bins (5-14) are 24 m above the nominal centre, so it measures A(z̄) = A·(1 − 0.0024)
+    (first order). The slope from the events' own bins is 0.01 per 100 m to first order in
+    s·Δz/100 m = 0.0024 (relative; tolerance 5e-3), and the amplitudes referred to the centre are A to ~(s·Δz)²
+    = 6e-6 (tolerance 3e-5); with ``depth_correction=False`` they are 0.0024·A low."""
+    ds = _with_layer(synthetic_cruise(clock_offset_s=0.0), slope_per_100m=0.01)
+    r = watertrack_calibration(ds, average_seconds=None, lever_arm=None)
+    raw = watertrack_calibration(ds, average_seconds=None, lever_arm=None, depth_correction=False)
+    assert r.parameters["amplitude_depth_slope_per_100m"] == pytest.approx(0.01, rel=5e-3)
+    assert r.parameters["reference_depth_m"] == pytest.approx(10.0 + 8.0 * 11.5)
+    np.testing.assert_allclose(r.events["amp"].values, 0.98, atol=3e-5)
+    np.testing.assert_allclose(raw.events["amp"].values, 0.98 * (1 - 0.01 * 0.24), atol=3e-5)
+    np.testing.assert_allclose(r.events["depth_factor"].values, 1 + 0.01 * 0.24, rtol=1e-4)
+    np.testing.assert_allclose(r.events["ph"].values, raw.events["ph"].values, atol=1e-9)
+    # noise-free bins: the slope has no uncertainty, so no SE part either
+    assert r.amplitude_se_depth == pytest.approx(0.0, abs=1e-9)
+
+
+def _slewing_cruise(arm=(1.0, -30.0), step_deg=30.0):
+    """The noise-free synthetic cruise (5-min ensembles, 10-s fixes, no clock offset) with the
+    heading slewing on station in 30° steps (+30°, +60° in the 2nd and 3rd ensembles after each
+    arrival: the after set of every stop; to the new course in two steps over the last two
+    before each departure: the before set of every start), the fixes of a GPS antenna the
+    transducer sits `arm` (starboard, forward; m) from, and the gyro heading of each ensemble.
+    The heading is constant within an ensemble and changes at its end, where it is the mean of
+    the two sides (what :func:`adcpkit.stages.watertrack.lever.heading_at_ends` assumes), so the
+    event algebra is exact."""
+    ds = synthetic_cruise(clock_offset_s=0.0, fix_interval_s=10.0)
+    moving = (ds["lon"].values != ds["lon_start"].values) | (ds["lat"].values != ds["lat_start"].values)
+    h = ds["heading"].values.astype(float)         # the course underway, north on station
+    on = np.flatnonzero(np.diff(np.r_[0, (~moving).astype(int), 0]) != 0).reshape(-1, 2)
+    for a, b in on:                                # station ensembles a .. b-1
+        h_arr = h[a - 1] if a > 0 else 0.0
+        h_dep = h[b] if b < h.size else h_arr
+        h[a:b] = h_arr + 2 * step_deg
+        h[a] = h_arr
+        h[a + 1] = h_arr + step_deg
+        h[b - 1] = h_arr + 2 * step_deg + 0.5 * (h_dep - h_arr - 2 * step_deg)
+    t_end = (ds["time"].values - ds["time"].values[0]) / np.timedelta64(1, "s") + T_ENS
+    t0 = ds["time"].values[0] - np.timedelta64(int(T_ENS), "s")
+    h_next = np.r_[h[1:], h[-1]]
+
+    def heading_at(ts):                            # the heading at times ts (s after t0)
+        k = np.clip(np.searchsorted(t_end, ts, side="left"), 0, h.size - 1)
+        at_end = np.isclose(ts, t_end[k])
+        return np.where(at_end, 0.5 * (h[k] + h_next[k]), h[k])
+
+    r = arm[0] + 1j * arm[1]
+    out = ds.copy()
+    for lon_name, lat_name, tname in (("lon", "lat", "time"), ("lon_start", "lat_start", "time_start"),
+                                      ("fix_lon", "fix_lat", "fix_time")):
+        ts = (ds[tname].values - t0) / np.timedelta64(1, "s")
+        off = r * np.exp(-1j * np.deg2rad(heading_at(ts)))     # transducer from antenna, east + i north, m
+        hx, hy = metres_per_degree_wgs84(ds[lat_name].values)
+        out[lon_name] = ds[lon_name] - off.real / hx
+        out[lat_name] = ds[lat_name] - off.imag / hy
+    out["heading"] = ("time", h % 360.0)
+    return out
+
+
+def test_lever_arm_estimated_from_the_slewing_stops():
+    """A 30-m lever arm and 60° slews inside the stop and start sets: the antenna's set velocity
+    is off by ``r·|Δe^{−ih}|/T`` = 30 m / 900 s = 0.033 m/s (0.6 % of the jump) with one sign per
+    kind of event. The lever arm estimated from the events recovers it, and with it A and φ, to
+    round-off (noise-free and exact headings; 1e-6 and 1e-4° cover the metric of the positions);
+    ignored (``lever_arm=None``, CODAS), the stops and starts are off by 1e-3 to 3e-3 in A (the
+    part of the error along the jump)."""
+    ds = _slewing_cruise()
+    r = watertrack_calibration(ds, average_seconds=None)
+    none = watertrack_calibration(ds, average_seconds=None, lever_arm=None)
+    p = r.parameters
+    assert p["lever_arm"].startswith("estimated")
+    assert p["lever_arm_starboard_m"] == pytest.approx(1.0, abs=1e-3)
+    assert p["lever_arm_forward_m"] == pytest.approx(-30.0, abs=1e-3)
+    np.testing.assert_allclose(r.events["amp"].values, 0.98, atol=1e-6)
+    np.testing.assert_allclose(r.events["ph"].values, 2.0, atol=1e-4)
+    stops = np.abs(none.events["updn"].values) == 1
+    assert np.min(np.abs(none.events["amp"].values[stops] - 0.98)) > 1e-3
+    assert r.amplitude_se_lever >= 0 and r.phase_se_lever_deg >= 0
+
+
+def test_given_lever_arm_equals_translated_fixes():
+    """No truth needed: calibrating the antenna fixes with the lever arm given gives what
+    translating the fixes to the transducer first (:func:`adcpkit.core.navigation.
+    translate_fixes`, the same ensemble-mean heading) and ignoring the arm gives: the events
+    agree to 1e-5 in A and 1e-3° in φ (the two interpolate the heading between ensembles a little
+    differently at the fix times)."""
+    from adcpkit.core.navigation import translate_fixes
+    ds = _slewing_cruise()
+    given = watertrack_calibration(ds, average_seconds=None, lever_arm=(1.0, -30.0))
+    moved = watertrack_calibration(translate_fixes(ds, 1.0, -30.0), average_seconds=None, lever_arm=None)
+    assert given.parameters["lever_arm"] == "given"
+    np.testing.assert_allclose(given.events["amp"].values, moved.events["amp"].values, atol=1e-5)
+    np.testing.assert_allclose(given.events["ph"].values, moved.events["ph"].values, atol=1e-3)
+    assert given.amplitude_se_lever == 0.0
+
+
+def test_no_lever_arm_is_left_alone():
+    """A cruise without a lever arm (the plain synthetic one): the estimate is not significant
+    and is not applied (``lever_arm`` says so), so the events are exactly those of
+    ``lever_arm=None``."""
+    ds = synthetic_cruise(clock_offset_s=0.0)
+    r = watertrack_calibration(ds, average_seconds=None)
+    none = watertrack_calibration(ds, average_seconds=None, lever_arm=None)
+    assert "not applied" in r.parameters["lever_arm"] or r.parameters["lever_arm_starboard_m"] == pytest.approx(0, abs=1e-6)
+    np.testing.assert_allclose(r.events["amp"].values, none.events["amp"].values, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def lawnmower_cruise():
+    """The lawnmower preset (2-min ensembles, a 10-line survey with 18 paired turns, a 29-m
+    lever arm, A varying 0.3 %/100 m over a slope), seed 1, heading-corrected with its attitude."""
+    from adcpkit.stages.heading import heading_correction
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, truth = adcpkit.simulate.cruise("lawnmower", seed=1, dt=5.0, attitude_output_interval_s=None)
+        return rotate(ds, dh=heading_correction(ds)), truth
+
+
+def test_auto_ensemble_length_keeps_the_paired_turns(lawnmower_cruise):
+    """``average_seconds="auto"`` on 2-min ensembles tries them as recorded and as 5-min
+    averages and keeps the smaller SEs: here the native ensembles, with more events (the 45-min
+    window of 5-min averages holds both turns of a pair and loses them). The choice and both
+    candidates are recorded. On 5-min ensembles "auto" is the 300-s averaging exactly."""
+    ds, truth = lawnmower_cruise
+    auto = watertrack_calibration(ds)
+    with pytest.warns(CalibrationQualityWarning, match="short for the water-track window"):
+        native = watertrack_calibration(ds, average_seconds=None)   # asked for: pitfall 15 applies
+    avg = watertrack_calibration(ds, average_seconds=300.0)
+    assert np.isnan(auto.events.attrs["average_seconds"])
+    assert "as recorded" in auto.events.attrs["window_choice"]
+    assert native.n_total > avg.n_total + 5
+    def q(r):
+        return (r.amplitude_se / r.amplitude) ** 2 + np.deg2rad(r.phase_se_deg) ** 2
+    assert q(auto) == pytest.approx(q(native)) and q(native) < q(avg)
+    # the survey's lever arm and A(z) are found: within 3 SE of the truth
+    p = auto.parameters
+    cov = np.asarray(p["lever_arm_cov_m2"]).reshape(2, 2)
+    assert abs(p["lever_arm_forward_m"] + 29.0) < 3 * np.sqrt(cov[1, 1]) + 1.0
+    assert abs(p["amplitude_depth_slope_per_100m"] - 0.003) < 3 * p["amplitude_depth_slope_se_per_100m"]
+    s = auto
+    n = s.n_used
+    expected = np.sqrt(s.amplitude_std ** 2 / n * (n - 1) / (n - 3) + s.amplitude_se_depth ** 2
+                       + s.amplitude_se_lever ** 2)
+    assert s.amplitude_se == pytest.approx(expected)
+    five = synthetic_cruise(clock_offset_s=0.0)
+    a, b = watertrack_calibration(five), watertrack_calibration(five, average_seconds=300.0)
+    assert a.amplitude == b.amplitude and a.phase_deg == b.phase_deg and "window_choice" not in a.events.attrs

@@ -5,8 +5,11 @@ follows the data model (docs/data-model.md) and a **separate** truth Dataset (tr
 A_bt, gyro error, true dh, ocean reference-layer velocity, clock offset, lever arm, the schedule
 of events and the attitude gaps). No calibration code can read the truth from the cruise.
 
-Presets: ``p10`` (30-day P10-like NB150 cruise, SA-era GPS) and ``modern`` (2.5-day OS75 cruise
-with 1-s GPS and POSMV-like attitude). Every :class:`SimConfig` field can be overridden.
+Presets: ``p10`` (30-day P10-like NB150 cruise, SA-era GPS), ``modern`` (2.5-day OS75 cruise
+with 1-s GPS and POSMV-like attitude) and ``lawnmower`` (the modern cruise with 2-min ensembles
+and a turn-rich lawnmower survey over a slope, a 29-m lever arm and A varying with depth). Every
+:class:`SimConfig` field can be overridden; error structures of other forms are options:
+``gps_noise_model`` ("white+ar1", "powerlaw" on a 1-s grid), ``ocean_model="spectrum"``.
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
 
     Parameters
     ----------
-    preset : {"p10", "modern"}
+    preset : {"p10", "modern", "lawnmower"}
         Named set of defaults (see :data:`PRESETS`).
     seed : int
         Seed of the random generator; the same preset, seed and overrides give the same values.
@@ -146,7 +149,10 @@ def cruise(preset: str = "p10", seed: int = 0, **overrides) -> tuple[xr.Dataset,
 # options added after the shipped samples were made: recorded only when not at their default, so
 # that the samples' recorded configuration stays the one a default run gives
 _OPTIONAL_FIELDS = ("survey_patterns", "survey_turn_deg", "amplitude_slope_per_100m",
-                    "truth_gyro_components")
+                    "truth_gyro_components", "lawnmower_surveys", "lawnmower_line_km",
+                    "lawnmower_spacing_km", "lawnmower_turn_rate_deg_s", "lawnmower_depth_m",
+                    "gps_noise_model", "gps_white_sigma_m", "gps_noise_exponent", "ocean_model",
+                    "ocean_spectrum_waves", "ocean_spectrum_wavelength_km", "ocean_spectrum_slope")
 
 
 def _config_record(cfg: SimConfig) -> dict:

@@ -53,6 +53,18 @@ class SimConfig:
     # clear. Off by default. Combine with `forced_gaps_dday` to put an attitude gap over one.
     survey_patterns: tuple[tuple[float, float, int], ...] = ()
     survey_turn_deg: float = 90.0
+    # lawnmower surveys (issue 18): (start dday, number of lines) at transit speed; lines of
+    # `lawnmower_line_km` joined by crossing legs of `lawnmower_spacing_km` between pairs of 90°
+    # turns (right, right, left, left, ...; a pair ~20 min apart at 6 m/s) at rates drawn from
+    # `lawnmower_turn_rate_deg_s` (the lines are then spacing + 2 turn radii apart); the ship turns
+    # back onto its course after the last line; stations keep clear. `lawnmower_depth_m`
+    # (shallow, deep) puts the survey over a slope, so the side-lobe cut moves through the
+    # reference layer (None: the deep ocean). Off by default.
+    lawnmower_surveys: tuple[tuple[float, int], ...] = ()
+    lawnmower_line_km: float = 28.0
+    lawnmower_spacing_km: float = 6.0
+    lawnmower_turn_rate_deg_s: tuple[float, float] = (0.2, 0.45)
+    lawnmower_depth_m: tuple[float, float] | None = None
 
     # --- track and schedule (§9.2)
     start_lon: float = 149.0
@@ -115,6 +127,13 @@ class SimConfig:
     gps_tau_s: float = 180.0
     gps_outlier_probability: float = 0.0
     gps_outlier_sigma_m: float = 150.0
+    # form of the fix error (issue 18): "ar1" (default: an AR(1) of gps_sigma_m, gps_tau_s on the
+    # kinematic grid, as above); "white+ar1" (on a 1-s grid: that AR(1) plus white noise of
+    # gps_white_sigma_m per 1-s fix); "powerlaw" (on a 1-s grid: spectrum ∝ (f² + f₀²)^(−α/2),
+    # f₀ = 1/(2π gps_tau_s), α = gps_noise_exponent, std gps_sigma_m per component)
+    gps_noise_model: str = "ar1"
+    gps_white_sigma_m: float = 0.0
+    gps_noise_exponent: float = 1.0
     clock_offset_s: float = 0.0  # fix stamped t was taken at t + clock_offset_s
     clock_jitter_s: float = 0.0
     lever_arm_m: tuple[float, float] = (0.0, 0.0)  # ADCP relative to GPS antenna: starboard, forward
@@ -161,6 +180,16 @@ class SimConfig:
     small_scale_sigma: float = 0.02
     small_scale_tau_s: float = 1800.0
     shear_sigma: float = 1e-3  # 1/s, random per leg
+    # form of the ocean variability (issue 18): "modes" (default: the n_eddy_waves plane waves and
+    # the small-scale OU process above); "spectrum": eddies from ocean_spectrum_waves nondivergent
+    # plane waves with wavelengths log-spaced over ocean_spectrum_wavelength_km and a wavenumber
+    # spectrum E(k) ∝ k^(−ocean_spectrum_slope) (rms eddy_rms per component, drifting west at
+    # eddy_drift_west), and a time-varying part with a frequency spectrum ∝ ω^(−2) from the
+    # inertial frequency (at least 1/day) to 1/(10 min) (internal-wave-like, rms small_scale_sigma)
+    ocean_model: str = "modes"
+    ocean_spectrum_waves: int = 400
+    ocean_spectrum_wavelength_km: tuple[float, float] = (2.0, 500.0)
+    ocean_spectrum_slope: float = 2.5
 
     def replace(self, **changes) -> SimConfig:
         """Return a copy with `changes` applied; unknown names raise ``TypeError``."""
@@ -218,6 +247,20 @@ PRESETS: dict[str, dict] = {
         small_scale_sigma=0.035,
     ),
 }
+# Turn-rich survey cruise (issue 18): the modern cruise with 2-min ensembles and a lawnmower
+# survey of 10 lines (18 turns in pairs 20 min apart at 0.2-0.45 deg/s, and the turn back) over a
+# 250-600 m slope, a 29-m lever arm and A varying by 0.3 % per 100 m.
+PRESETS["lawnmower"] = dict(
+    PRESETS["modern"],
+    cruise_id="lawnmowersim",
+    duration_days=2.0,
+    ensemble_seconds=120.0,
+    bt_runs=(),
+    lawnmower_surveys=((150.25, 10),),
+    lawnmower_depth_m=(250.0, 600.0),
+    lever_arm_m=(1.0, -29.0),
+    amplitude_slope_per_100m=0.003,
+)
 
 
 def config_from_preset(preset: str = "p10", **overrides) -> SimConfig:
@@ -225,7 +268,7 @@ def config_from_preset(preset: str = "p10", **overrides) -> SimConfig:
 
     Parameters
     ----------
-    preset : {"p10", "modern"}
+    preset : {"p10", "modern", "lawnmower"}
         Named preset.
     **overrides
         Any :class:`SimConfig` field.

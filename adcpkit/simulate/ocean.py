@@ -57,9 +57,14 @@ def ocean_along_track(cfg: SimConfig, t: np.ndarray, lon: np.ndarray, lat: np.nd
 
     u = cfg.band_amplitude * np.sin(2 * np.pi * latc / cfg.band_wavelength_deg) + 0j
 
+    spectral = cfg.ocean_model == "spectrum"
+    if cfg.ocean_model not in ("modes", "spectrum"):
+        raise ValueError(f"ocean_model must be 'modes' or 'spectrum'; found {cfg.ocean_model!r}")
     # eddies: nondivergent plane waves, psi = (a/|k|) cos(theta); u = -psi_y, v = psi_x
     n_w = cfg.n_eddy_waves
-    if n_w:
+    if spectral:
+        u += _spectral_eddies(cfg, tc, x, y, rng)
+    elif n_w:
         lam = rng.uniform(*cfg.eddy_wavelength_km, n_w) * 1e3
         direction = rng.uniform(0, 2 * np.pi, n_w)
         kx = 2 * np.pi / lam * np.cos(direction)
@@ -89,9 +94,53 @@ def ocean_along_track(cfg: SimConfig, t: np.ndarray, lon: np.ndarray, lat: np.nd
         taper = np.clip((np.abs(latc) - cfg.inertial_min_lat) / 2.0, 0.0, 1.0)
         u += cfg.inertial_amplitude * taper * np.exp(-1j * (f * tc + rng.uniform(0, 2 * np.pi)))
 
+    if spectral:
+        u += _internal_wave_noise(cfg, tc, float(np.mean(latc)), rng)
     reference = np.interp(t, tc, u.real) + 1j * np.interp(t, tc, u.imag)
-    reference += ou_process(t.size, cfg.dt, cfg.small_scale_sigma, cfg.small_scale_tau_s, rng,
-                            complex_valued=True)
+    if not spectral:
+        reference += ou_process(t.size, cfg.dt, cfg.small_scale_sigma, cfg.small_scale_tau_s, rng,
+                                complex_valued=True)
     n_leg = int(leg.max()) + 1
     shear_leg = cfg.shear_sigma * (rng.standard_normal(n_leg) + 1j * rng.standard_normal(n_leg))
     return Ocean(reference=reference, shear=shear_leg[leg])
+
+
+def _spectral_eddies(cfg: SimConfig, tc, x, y, rng) -> np.ndarray:
+    """Eddy velocity with a power-law wavenumber spectrum (``ocean_model="spectrum"``), m/s.
+
+    ``ocean_spectrum_waves`` nondivergent plane waves with wavenumbers log-spaced (jittered) over
+    ``ocean_spectrum_wavelength_km``, random directions and phases, drifting west at
+    ``eddy_drift_west``; the energy of a wave is ``E(k)·k·Δln k`` with ``E ∝ k^(−slope)``, scaled
+    so that the per-component rms is ``eddy_rms``.
+    """
+    n_w = int(cfg.ocean_spectrum_waves)
+    lam_lo, lam_hi = (w * 1e3 for w in cfg.ocean_spectrum_wavelength_km)
+    lnk = np.linspace(np.log(2 * np.pi / lam_hi), np.log(2 * np.pi / lam_lo), n_w)
+    dlnk = lnk[1] - lnk[0] if n_w > 1 else 1.0
+    kabs = np.exp(lnk + rng.uniform(-0.5, 0.5, n_w) * dlnk)
+    direction = rng.uniform(0, 2 * np.pi, n_w)
+    phase0 = rng.uniform(0, 2 * np.pi, n_w)
+    energy = kabs ** (1.0 - cfg.ocean_spectrum_slope)       # E(k)·k per unit ln k
+    amp = 2.0 * cfg.eddy_rms * np.sqrt(energy / energy.sum())  # per-component rms eddy_rms
+    u = np.zeros(tc.size, complex)
+    for j in range(n_w):
+        kx, ky = kabs[j] * np.cos(direction[j]), kabs[j] * np.sin(direction[j])
+        sj = amp[j] * np.sin(kx * (x + cfg.eddy_drift_west * tc) + ky * y + phase0[j])
+        u += sj * (np.sin(direction[j]) - 1j * np.cos(direction[j]))
+    return u
+
+
+def _internal_wave_noise(cfg: SimConfig, tc, lat_deg: float, rng) -> np.ndarray:
+    """Time-varying velocity with a frequency spectrum ∝ ω^(−2) from the inertial frequency (at
+    least 1/day) to 1/(10 min) and nothing outside (``ocean_model="spectrum"``), rms
+    ``small_scale_sigma`` per component, m/s, on the times `tc` (s, regular)."""
+    if not cfg.small_scale_sigma or tc.size < 2:
+        return np.zeros(tc.size, complex)
+    step = float(tc[1] - tc[0])
+    m = 1 << int(np.ceil(np.log2(2 * tc.size)))
+    f = np.fft.rfftfreq(m, d=step)
+    f_lo = max(abs(2 * OMEGA_EARTH * np.sin(np.deg2rad(lat_deg))) / (2 * np.pi), 1.0 / 86400.0)
+    gain = np.where((f >= f_lo) & (f <= 1.0 / 600.0), 1.0 / np.maximum(f, f_lo), 0.0)
+    var = (gain[0] ** 2 + 2 * np.sum(gain[1:-1] ** 2) + gain[-1] ** 2) / m
+    out = [np.fft.irfft(np.fft.rfft(rng.standard_normal(m)) * gain, m)[:tc.size] for _ in range(2)]
+    return (out[0] + 1j * out[1]) * (cfg.small_scale_sigma / np.sqrt(var))

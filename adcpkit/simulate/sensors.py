@@ -17,7 +17,7 @@ from adcpkit.simulate._noise import block_mean, circular_mean_deg, ou_process
 from adcpkit.simulate.config import SimConfig
 from adcpkit.simulate.track import Kinematics, metres_per_degree
 
-__all__ = ["Ensembles", "ensembles_from_edges", "adcp_profiles", "bottom_track", "gps_fixes",
+__all__ = ["Ensembles", "ensembles_from_edges", "adcp_profiles", "bottom_track", "gps_fixes", "gps_error_1s",
            "attitude_stream", "bin_depths"]
 
 
@@ -142,17 +142,47 @@ def gps_fixes(cfg: SimConfig, kin: Kinematics, stamps: np.ndarray, rng: np.rando
     when = np.clip(when, kin.t[0], kin.t[-1])
     lon = np.interp(when, kin.t, ant_lon)
     lat = np.interp(when, kin.t, ant_lat)
-    # AR(1) error on the grid, sampled at the stamps
-    err = ou_process(kin.t.size, kin.t[1] - kin.t[0], cfg.gps_sigma_m, cfg.gps_tau_s, rng,
-                     complex_valued=True)
-    idx = np.clip(np.round(stamps / (kin.t[1] - kin.t[0])).astype(np.int64), 0, kin.t.size - 1)
-    e = err[idx]
+    if cfg.gps_noise_model == "ar1":
+        # AR(1) error on the grid, sampled at the stamps
+        err = ou_process(kin.t.size, kin.t[1] - kin.t[0], cfg.gps_sigma_m, cfg.gps_tau_s, rng,
+                         complex_valued=True)
+        idx = np.clip(np.round(stamps / (kin.t[1] - kin.t[0])).astype(np.int64), 0, kin.t.size - 1)
+        e = err[idx]
+    else:
+        k = np.clip(np.round(stamps).astype(np.int64), 0, None)
+        e = gps_error_1s(cfg, int(k.max()) + 1, rng)[k]
     if cfg.gps_outlier_probability:
         hit = rng.uniform(size=stamps.size) < cfg.gps_outlier_probability
         e = e + hit * cfg.gps_outlier_sigma_m * (rng.standard_normal(stamps.size)
                                                  + 1j * rng.standard_normal(stamps.size))
     fx, fy = metres_per_degree(lat)
     return lon + e.real / fx, lat + e.imag / fy
+
+
+def gps_error_1s(cfg: SimConfig, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Fix error at the `n` seconds 0, 1, …, n − 1 after the cruise start, complex metres (east +
+    i·north), for the ``gps_noise_model`` forms other than "ar1" (:class:`SimConfig`).
+
+    "white+ar1": an AR(1) of ``gps_sigma_m``, ``gps_tau_s`` plus white noise of
+    ``gps_white_sigma_m`` per fix. "powerlaw": Gaussian noise with the spectrum
+    ``(f² + f₀²)^(−α/2)``, ``f₀ = 1/(2π·gps_tau_s)``, ``α = gps_noise_exponent`` (α = 2 is the
+    AR(1)'s Lorentzian; α = 1 a flicker-like noise whose slow part persists for hours), made by
+    filtering white noise in the frequency domain and scaled to ``gps_sigma_m`` per component.
+    """
+    model = cfg.gps_noise_model
+    if model == "white+ar1":
+        e = ou_process(n, 1.0, cfg.gps_sigma_m, cfg.gps_tau_s, rng, complex_valued=True)
+        return e + cfg.gps_white_sigma_m * (rng.standard_normal(n) + 1j * rng.standard_normal(n))
+    if model == "powerlaw":
+        m = 1 << int(np.ceil(np.log2(2 * n)))           # padded: no wrap-around correlation
+        f = np.fft.rfftfreq(m, d=1.0)
+        f0 = 1.0 / (2 * np.pi * cfg.gps_tau_s)
+        gain = (f ** 2 + f0 ** 2) ** (-cfg.gps_noise_exponent / 4.0)
+        # var of irfft(rfft(w)·g) for unit white w: the two-sided sum of g², over m (Parseval)
+        scale = cfg.gps_sigma_m / np.sqrt((gain[0] ** 2 + 2 * np.sum(gain[1:-1] ** 2) + gain[-1] ** 2) / m)
+        out = [np.fft.irfft(np.fft.rfft(rng.standard_normal(m)) * gain, m)[:n] * scale for _ in range(2)]
+        return out[0] + 1j * out[1]
+    raise ValueError(f"gps_noise_model must be 'ar1', 'white+ar1' or 'powerlaw'; found {model!r}")
 
 
 def _gap_intervals(cfg: SimConfig, total: float, rng: np.random.Generator) -> np.ndarray:

@@ -76,6 +76,61 @@ def _survey_windows(cfg: SimConfig) -> list[tuple[float, float, int]]:
     return out
 
 
+def lawnmower_duration_s(cfg: SimConfig, n_lines: int) -> float:
+    """Length of a lawnmower survey of `n_lines` lines, s, with every turn at the slowest rate of
+    ``lawnmower_turn_rate_deg_s`` (the window that stations keep clear of)."""
+    V = cfg.transit_speed
+    slow = min(cfg.lawnmower_turn_rate_deg_s)
+    n_pairs = max(int(n_lines) - 1, 0)
+    back = 180.0 if n_pairs % 2 else 0.0  # an odd number of U-turns ends on the reverse course
+    return (n_lines * cfg.lawnmower_line_km * 1e3 / V
+            + n_pairs * (cfg.lawnmower_spacing_km * 1e3 / V + 180.0 / slow) + back / slow + 600.0)
+
+
+def _lawnmower_windows(cfg: SimConfig) -> list[tuple[float, float, int]]:
+    """Lawnmower surveys as (start, end, number of lines), s since the cruise start."""
+    out = []
+    for start_dday, n_lines in cfg.lawnmower_surveys:
+        s = round((start_dday - cfg.start_dday) * DAY / cfg.dt) * cfg.dt
+        out.append((s, s + lawnmower_duration_s(cfg, int(n_lines)), int(n_lines)))
+    return out
+
+
+def _lawnmower_knots(cfg: SimConfig, s: float, n_lines: int, base: float, rng) -> tuple[list, list]:
+    """Course knots and turn events of one lawnmower survey starting at `s` on course `base`.
+
+    Lines of ``lawnmower_line_km`` at transit speed; between lines a 90° turn, a crossing leg of
+    ``lawnmower_spacing_km`` and a second 90° turn the same way (a U-turn: right, right, then
+    left, left, ...), each turn at a rate drawn from ``lawnmower_turn_rate_deg_s``; after the last
+    line the ship turns back onto `base` (180° when the survey ends on the reverse course).
+    """
+    V = cfg.transit_speed
+    knots, events = [], []
+    t = s
+    cum = 0.0
+
+    def turn(t0, step):
+        rate = rng.uniform(*cfg.lawnmower_turn_rate_deg_s)
+        d = abs(step) / rate
+        knots.extend([(t0, base + cum), (t0 + d, base + cum + step)])
+        events.append((t0 + d / 2, 2 if step > 0 else -2))
+        return t0 + d
+
+    for j in range(n_lines):
+        t += cfg.lawnmower_line_km * 1e3 / V
+        if j == n_lines - 1:
+            break
+        sign = 1.0 if j % 2 == 0 else -1.0
+        t = turn(t, 90.0 * sign)
+        cum += 90.0 * sign
+        t += cfg.lawnmower_spacing_km * 1e3 / V
+        t = turn(t, 90.0 * sign)
+        cum += 90.0 * sign
+    if cum:
+        turn(t, -cum)
+    return knots, events
+
+
 def _overlaps(a0, a1, intervals) -> float | None:
     """End of the first interval overlapping [a0, a1], or None."""
     for b0, b1 in intervals:
@@ -102,6 +157,8 @@ def kinematics(cfg: SimConfig, rng: np.random.Generator) -> Kinematics:
     blocked = [(s - ramp - 600.0, e + 600.0) for s, e, _ in bt]
     surveys = _survey_windows(cfg)
     blocked += [(s - ramp - 600.0, e + 600.0) for s, e, _ in surveys]
+    mowing = _lawnmower_windows(cfg)
+    blocked += [(s - ramp - 600.0, e + 600.0) for s, e, _ in mowing]
 
     main = cfg.course_deg
     folded = False
@@ -196,6 +253,16 @@ def kinematics(cfg: SimConfig, rng: np.random.Generator) -> Kinematics:
             events.append((t0 + d / 2, 2 if step > 0 else -2))
             cum += step
 
+    # lawnmower surveys (issue 18): 90° turns in pairs, lines `lawnmower_spacing_km` apart
+    for s, e, n_lines in mowing:
+        if e <= 0 or s >= total or n_lines < 1:
+            continue
+        base = float(np.interp(s, *np.array(sorted(crs_k)).T))
+        knots, turns = _lawnmower_knots(cfg, s, n_lines, base, rng)
+        crs_k += knots
+        hdg_k += knots
+        events += turns
+
     n = int(round(total / cfg.dt)) + 1
     t = np.arange(n) * cfg.dt
     spd_k.append((total + 1.0, spd_k[-1][1]))
@@ -221,11 +288,43 @@ def kinematics(cfg: SimConfig, rng: np.random.Generator) -> Kinematics:
     lon = cfg.start_lon + np.concatenate([[0.0], np.cumsum(u_ship.real[1:] * cfg.dt / h_x[1:])])
 
     depth = _bathymetry(cfg, t, bt, rng)
+    if mowing and cfg.lawnmower_depth_m is not None:
+        depth = _survey_bathymetry(cfg, t, lon, lat, u_ship, depth, mowing)
     st = np.array(stations, dtype=float).reshape(-1, 2)
     leg = np.searchsorted(st[:, 0], t) if st.size else np.zeros(n, int)
     ev = np.array(sorted(events), dtype=[("time", "f8"), ("kind", "i1")])
     return Kinematics(t=t, u_ship=u_ship, heading=heading, lon=lon, lat=lat, bottom_depth=depth,
                       leg=leg, events=ev, bt_windows=bt[:, :2], stations=st)
+
+
+def _survey_bathymetry(cfg: SimConfig, t, lon, lat, u_ship, depth, windows) -> np.ndarray:
+    """Water depth over the lawnmower surveys: a slope across the lines, from the first to the
+    second value of ``lawnmower_depth_m`` over the survey's width, plus a 10 % undulation along
+    them (so the side-lobe cut, and the reference layer under it, changes along the track);
+    30-min ramps from the deep ocean before and after."""
+    lo, hi = cfg.lawnmower_depth_m
+    h_x, h_y = metres_per_degree(lat)
+    out = depth.copy()
+    ramp = 1800.0
+    for s, e, n_lines in windows:
+        i0 = int(np.clip(np.searchsorted(t, s), 0, t.size - 1))
+        x = (lon - lon[i0]) * h_x[i0]
+        y = (lat - lat[i0]) * h_y[i0]
+        c0 = np.arctan2(u_ship[i0].real, u_ship[i0].imag)  # course of the first line, clockwise from north
+        along = x * np.sin(c0) + y * np.cos(c0)        # metres along the first line
+        across = -x * np.cos(c0) + y * np.sin(c0)      # metres to the left of it
+        width = max((n_lines - 1) * cfg.lawnmower_spacing_km * 1e3, 1.0)
+        frac = np.clip(np.abs(across) / width, 0.0, 1.0)
+        line = cfg.lawnmower_line_km * 1e3
+        d = (lo + (hi - lo) * frac) * (1.0 + 0.1 * np.sin(2 * np.pi * along / line))
+        inside = (t >= s) & (t <= e)
+        out[inside] = d[inside]
+        for edge, sign in ((s, -1.0), (e, 1.0)):
+            near = (sign * (t - edge) > 0) & (sign * (t - edge) < ramp)
+            w = np.abs(t[near] - edge) / ramp
+            j = int(np.clip(np.searchsorted(t, edge), 0, t.size - 1))
+            out[near] = d[j] + (depth[near] - d[j]) * w
+    return out
 
 
 def _bathymetry(cfg: SimConfig, t: np.ndarray, bt: np.ndarray, rng) -> np.ndarray:

@@ -59,6 +59,7 @@ from adcpkit.core.reflayer import reference_layer
 from adcpkit.core.schema import CONVENTIONS
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.stages.watertrack import watertrack_calibration
+from adcpkit.stages.watertrack.estimators import huber_location
 
 __all__ = ["calibrate_by_depth", "default_layers", "huber_location"]
 
@@ -100,44 +101,6 @@ def _set_mean(UR, length, idx, a, b):
     with np.errstate(invalid="ignore", divide="ignore"):
         m = np.nansum(np.where(np.isfinite(u), u * w, 0), axis=1) / w.sum(axis=1)
     return np.where(full, m, np.nan)
-
-
-def huber_location(x: np.ndarray, k: float = 1.5, *, max_iter: int = 50) -> tuple[float, float]:
-    """Huber M-estimate of the location of `x` (MAD scale) and its sandwich standard error.
-
-    ``SE² = s²·mean(ψ²)/mean(ψ')²/N`` with ``ψ`` the Huber function of the standardised
-    residuals, s the MAD scale (1.4826·MAD). Events with a large error (for example a change of
-    the ocean shear between the before and after sets) get a weight ``k·s/|r|`` instead of 1.
-
-    Parameters
-    ----------
-    x : array
-        Values (NaN ignored).
-    k : float
-        Huber threshold in units of the scale (default 1.5).
-    """
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    n = x.size
-    if n < 3:
-        return float("nan"), float("nan")
-    mu = float(np.median(x))
-    s = 1.4826 * float(np.median(np.abs(x - mu)))
-    if s <= 0:
-        s = float(np.std(x, ddof=1)) or 1e-12
-    for _ in range(max_iter):
-        r = (x - mu) / s
-        w = k / np.maximum(np.abs(r), k)
-        mu_new = float(np.sum(w * x) / np.sum(w))
-        if abs(mu_new - mu) < 1e-10 * (1 + abs(mu)):
-            mu = mu_new
-            break
-        mu = mu_new
-    r = (x - mu) / s
-    psi = np.clip(r, -k, k)
-    dpsi = (np.abs(r) <= k).astype(float)
-    se = s * np.sqrt(np.mean(psi ** 2)) / max(np.mean(dpsi), 1.0 / n) / np.sqrt(n)
-    return mu, float(se * np.sqrt(n / (n - 1)))
 
 
 def _hotelling(dev: np.ndarray):

@@ -14,8 +14,9 @@ Entry points
   :class:`xarray.Dataset` on an ``event`` dimension, plus the event's heading-correction
   source and diagnostics.
 - :func:`edit_points`: the single-pass, median-based ``adcpcal``/``Wtplot`` editing (§5.7).
-- :func:`watertrack_calibration`: re-averaging to 5-min ensembles (pitfall 15), events,
-  editing and statistics (§5.8, §5.9) in one call; returns a :class:`WaterTrackResult` with
+- :func:`watertrack_calibration`: the ensemble length (as recorded or re-averaged to 5 min,
+  chosen from the data; pitfall 15), events, editing and statistics (§5.8, §5.9) in one call;
+  returns a :class:`WaterTrackResult` with
   ``.to_xarray()``, ``.summary()`` and ``.subset()``. Its renderings live in :mod:`adcpkit.report`:
   Table 4 (:func:`adcpkit.report.tables.table4`) and the CODAS ``.cal``/``adcpcal.out`` text
   (:mod:`adcpkit.report.codas`).
@@ -40,7 +41,26 @@ Default ``n_refs = 9``, ``i_ref = (1, 3, 6, 8)``: [P10] "9 ensembles, 1:3, 6:8":
 is ensembles 1–3, the after set 6–8, each separated by one ensemble from the jump between
 ensembles 4 and 5. The quick_adcp default is ``wtrk_step = 7`` with ``(1, 2, 5, 6)``; the UH
 "more points" variant ``n_refs = 5``, ``(1, 1, 4, 4)``. All assume 5-min ensembles (``dtmax``
-360 s).
+360 s). :func:`watertrack_calibration` (``average_seconds="auto"``) runs the window on shorter
+ensembles as recorded too, and keeps whichever gives the smaller SEs
+(:mod:`~adcpkit.stages.watertrack.calibration`): on a lawnmower survey with 2-min ensembles the
+native 18-min window keeps both turns of a pair 20 min apart, the 45-min window of 5-min
+averages loses them.
+
+adcpkit additions to each event (issue 18; each can be switched off)
+--------------------------------------------------------------------
+- **Common bins** (``common_bins=True``): the before and after sets average the reference bins
+  good in every ensemble of both sets, so a layer that loses deep bins (side lobes over a slope)
+  does not turn the ocean shear into a jump (:mod:`~adcpkit.stages.watertrack.layer`).
+- **Depth of A** (``depth_correction=True``): each event's amplitude is referred to the nominal
+  reference-layer centre with the slope of A with depth measured on the events' own bins;
+  ``layer_depth`` and ``depth_factor`` per event, the slope and its SE in attrs.
+- **Lever arm** (``lever_arm="estimate"``): the GPS antenna's offset from the transducer makes a
+  velocity error in every set whose heading turns (station slews, turns spilling into the
+  sets), the same for all events of one kind; it is estimated from the events jointly with A
+  and φ (and with the Schuler gain on gyro-only cruises), applied when significant, and its
+  uncertainty enters the SEs (:mod:`~adcpkit.stages.watertrack.lever`). ``du_gps``, ``dv_gps``,
+  ``amp``, ``ph`` are then those of the transducer.
 
 [INFERRED] choices (the C source of ``timslip`` was not available; method notes §5.4–5.6)
 ------------------------------------------------------------------------------------------
@@ -146,6 +166,21 @@ gyro-only mean is 2.949 ± 0.050° against the truth 2.952° (K = 1.20 ± 0.12);
 (a ``heading_correction`` variable) are left alone: the correction already removes the gyro
 error, including its Schuler part. ``schuler_correction=False`` gives the CODAS phases.
 
+Standard errors of the means (issue 18)
+--------------------------------------
+``SE(A)² = (s_A²/N)·(N − 1)/(N − 3) + SE_depth² + SE_lever²``: the scatter of the N edited points
+with the sd factor of the t distribution (the SE ``s/√N`` is itself estimated from N points, so
+z-scores with it have sd ``√((N − 1)/(N − 3))``, 1.04 at N = 30), and the parts of the
+corrections common to every event (the depth slope, the lever arm), which no scatter shows.
+``SE(φ)² = s_φ²/N + SE_heading² + SE_Schuler² + SE_lever²``: the phase keeps ``s/√N`` because its
+heading part already covers the per-event heading errors a second time (measured z-std
+0.87-1.01 without the factor, ``docs/validation.md``). Not covered, because no statistic of the
+events can see it: an ocean current that changes over the few kilometres between the sets of a
+turn. Its vorticity ζ moves the amplitude of a turn by θ by ``−(ζ·d/2V)·cot(θ/2)`` (d the distance
+of the set centres from the turn) with one sign for every turn the same way through the same
+eddy; a lawnmower survey's right and left turns cancel it only where ζ is the same at both ends
+(``docs/validation.md``, "Water-track standard errors and efficiency").
+
 SEs that cannot be honest
 -------------------------
 With fewer than :data:`MIN_POINTS_FOR_SE` (5) edited points the mean's SE ``s/√N`` is itself
@@ -173,6 +208,8 @@ Modules
   windows; :mod:`~adcpkit.stages.watertrack.gps`: fix positions and GPS set velocities;
   :mod:`~adcpkit.stages.watertrack.timeshift`: the window variance, ``z_v`` and the time shift;
 - :mod:`~adcpkit.stages.watertrack.schuler`: the Schuler deflection and its gain K;
+- :mod:`~adcpkit.stages.watertrack.layer`: the common bins and the depth of A;
+  :mod:`~adcpkit.stages.watertrack.lever`: the lever arm in the events;
 - :mod:`~adcpkit.stages.watertrack.editing`: :func:`edit_points`;
   :mod:`~adcpkit.stages.watertrack.estimators`: mean/median/std, trend, N_eff, pooled LS, the
   heading SE; :mod:`~adcpkit.stages.watertrack.statistics`: :func:`watertrack_statistics`;

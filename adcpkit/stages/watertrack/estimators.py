@@ -10,7 +10,7 @@ import xarray as xr
 
 from adcpkit.stages.heading import wrap_deg
 
-__all__ = ["describe", "trend", "n_eff", "pooled_ls", "heading_se_of_mean"]
+__all__ = ["describe", "trend", "n_eff", "pooled_ls", "heading_se_of_mean", "huber_location"]
 
 
 def describe(x: np.ndarray) -> tuple[float, float, float]:
@@ -109,3 +109,41 @@ def heading_se_of_mean(kept: xr.Dataset) -> float:
     for gid in np.unique(g[g >= 0]):
         var += float(np.sum(h[g == gid])) ** 2
     return float(np.sqrt(var) / h.size)
+
+
+def huber_location(x: np.ndarray, k: float = 1.5, *, max_iter: int = 50) -> tuple[float, float]:
+    """Huber M-estimate of the location of `x` (MAD scale) and its sandwich standard error.
+
+    ``SE² = s²·mean(ψ²)/mean(ψ')²/N`` with ``ψ`` the Huber function of the standardised
+    residuals, s the MAD scale (1.4826·MAD). Events with a large error (for example a change of
+    the ocean shear between the before and after sets) get a weight ``k·s/|r|`` instead of 1.
+
+    Parameters
+    ----------
+    x : array
+        Values (NaN ignored).
+    k : float
+        Huber threshold in units of the scale (default 1.5).
+    """
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    n = x.size
+    if n < 3:
+        return float("nan"), float("nan")
+    mu = float(np.median(x))
+    s = 1.4826 * float(np.median(np.abs(x - mu)))
+    if s <= 0:
+        s = float(np.std(x, ddof=1)) or 1e-12
+    for _ in range(max_iter):
+        r = (x - mu) / s
+        w = k / np.maximum(np.abs(r), k)
+        mu_new = float(np.sum(w * x) / np.sum(w))
+        if abs(mu_new - mu) < 1e-10 * (1 + abs(mu)):
+            mu = mu_new
+            break
+        mu = mu_new
+    r = (x - mu) / s
+    psi = np.clip(r, -k, k)
+    dpsi = (np.abs(r) <= k).astype(float)
+    se = s * np.sqrt(np.mean(psi ** 2)) / max(np.mean(dpsi), 1.0 / n) / np.sqrt(n)
+    return mu, float(se * np.sqrt(n / (n - 1)))

@@ -18,6 +18,8 @@ from adcpkit.exceptions import CalibrationQualityWarning
 from adcpkit.stages.heading import wrap_deg
 from adcpkit.stages.watertrack.cal_table import EVENT_ATTRS, empty_events
 from adcpkit.stages.watertrack.gps import FixPositions, ground_velocity_of_set
+from adcpkit.stages.watertrack.layer import amplitude_depth_slope, common_layer_jumps, layer_bins
+from adcpkit.stages.watertrack.lever import LEVER_ARM_CHI2, fit_lever_arm, heading_at_ends, lever_regressor
 from adcpkit.stages.watertrack.options import EventOptions, options_from
 from adcpkit.stages.watertrack.schuler import SCHULER_GAIN_PRIOR, SCHULER_PERIOD_S, schuler_phase
 from adcpkit.stages.watertrack.timeshift import best_time_shift, variance_scale, window_variance
@@ -51,6 +53,9 @@ def watertrack_events(
     max_fix_gap_s: float | None = EventOptions.max_fix_gap_s,
     schuler_correction: Literal["auto"] | bool = EventOptions.schuler_correction,
     schuler_damping_hours: float = EventOptions.schuler_damping_hours,
+    common_bins: bool = EventOptions.common_bins,
+    depth_correction: bool = EventOptions.depth_correction,
+    lever_arm: Literal["estimate"] | tuple[float, float] | None = EventOptions.lever_arm,
 ) -> xr.Dataset:
     """Find water-track calibration events and estimate A and φ for each (CODAS ``timslip``).
 
@@ -105,6 +110,17 @@ def watertrack_events(
     schuler_damping_hours : float, keyword-only
         e-folding time of the predicted Schuler oscillation, hours (default 1.5, method notes
         §9.3).
+    common_bins : bool, keyword-only
+        Average each event's before and after sets over the bins good in all their ensembles
+        (default True; False: the layer of each ensemble, as CODAS;
+        :mod:`~adcpkit.stages.watertrack.layer`).
+    depth_correction : bool, keyword-only
+        Refer each event's amplitude to the nominal reference-layer centre with the slope of A
+        with depth estimated from the events' bins (default True; needs `common_bins`).
+    lever_arm : "estimate", (float, float) or None, keyword-only
+        Lever arm of the transducer from the GPS antenna (starboard, forward; m) in the events'
+        GPS jumps (:mod:`~adcpkit.stages.watertrack.lever`): "estimate" (default) from the
+        events, a pair when known (fixes not yet translated), None not at all (CODAS).
 
     Returns
     -------
@@ -121,7 +137,7 @@ def watertrack_events(
     return find_events(cruise, options_from(EventOptions, locals()))
 
 
-def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
+def find_events(cruise: xr.Dataset, options: EventOptions, *, warn_short: bool = True) -> xr.Dataset:
     """:func:`watertrack_events` with its options as one object.
 
     Parameters
@@ -130,6 +146,9 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
         A cruise Dataset with ~5-min ensembles. Not modified.
     options : EventOptions
         Event search and estimate options.
+    warn_short : bool, keyword-only
+        Warn when the ensembles are short for the window (pitfall 15; default True; the
+        ``average_seconds="auto"`` choice of :func:`watertrack_calibration` makes the check itself).
     """
     sets = options.sets
     n = int(options.n_refs)
@@ -145,7 +164,7 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
     length = (t_ns - cruise["time_start"].values.astype("datetime64[ns]").astype("int64")) / 1e9
     if t.size - n + 1 <= 0:
         return empty_events(attrs)
-    if np.nanmedian(length) < 0.8 * (options.dtmax - 60.0):
+    if warn_short and np.nanmedian(length) < 0.8 * (options.dtmax - 60.0):
         warnings.warn(f"median ensemble length {np.nanmedian(length):.0f} s is short for the water-track "
                       f"window (dtmax {options.dtmax:g} s assumes 5-min ensembles); average first with "
                       "adcpkit.core.averaging.average_ensembles(cruise, 300) (pitfall 15)",
@@ -160,8 +179,12 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
         return empty_events(attrs)
 
     idx = K[:, None] + np.arange(n)                     # (n_ev, n)
-    dU_R = windows.after[K] - windows.before[K]
+    l0, l1, r0, r1 = sets
+    layer = event_layers(cruise, length, idx[:, l0:l1 + 1], idx[:, r0:r1 + 1], options)
+    dU_R = windows.after[K] - windows.before[K] if layer is None else layer["dU"]
     estimates, z_var = estimate_events(positions, t[idx], UR[idx], dU_R, options)
+    if layer is not None:
+        attrs.update(layer["attrs"])
     attrs["var_scale_amplitude"] = float(abs(z_var))
     attrs["var_scale_phase_deg"] = float(np.rad2deg(np.angle(z_var)))
     heading = heading_columns(cruise, idx)
@@ -169,6 +192,10 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
     if do_schuler:
         ph_schuler = schuler_phase(cruise, UR, length, K, sets, dU_R, underway_speed=options.turn_speed,
                                    damping_hours=options.schuler_damping_hours)
+    g = lever_regressor(heading_at_ends(cruise), t, (K + l0 - 1, K + l1), (K + r0 - 1, K + r1))
+    lever, lever_attrs = lever_correction(estimates, dU_R, g, options, ph_schuler if do_schuler else None)
+    estimates.update(lever)
+    attrs.update(lever_attrs)
 
     mid = idx[:, (n - 1) // 2]
     times = cruise["time"].values
@@ -187,6 +214,10 @@ def find_events(cruise: xr.Dataset, options: EventOptions) -> xr.Dataset:
         "ph_hdg_se": heading["ph_hdg_se"],
         "n_hdg_se": heading["n_hdg_se"],
         "ph_schuler": ph_schuler,
+        "lever_gu": g.real,
+        "lever_gv": g.imag,
+        "layer_depth": np.full(K.size, np.nan) if layer is None else layer["depth"],
+        "depth_factor": np.ones(K.size) if layer is None else layer["factor"],
         "hdg_gap": heading["hdg_gap"].astype(np.int64),
         "i_start": K,
         "time_start_window": times[idx[:, 0]],
@@ -265,14 +296,113 @@ def estimate_events(positions: FixPositions, tw: np.ndarray, UR_w: np.ndarray, d
     else:
         d_est = np.full(tw.shape[0], float(use))
     dU_G = ground_velocity_of_set(positions, tw, r0, r1, d_est) - ground_velocity_of_set(positions, tw, l0, l1, d_est)
+    return {"var": var0, "mvar": vmin, "dt": dt_best, **ratio_columns(dU_G, dU_R, prior)}, z_var
+
+
+def ratio_columns(dU_G: np.ndarray, dU_R: np.ndarray, prior: float) -> dict:
+    """``amp``, ``ph`` (degrees counter-clockwise, within ±180° of `prior`, then of their median)
+    of ``z = ΔU_GPS/ΔU_R`` (5.1), and ``du_gps``, ``dv_gps`` (m/s)."""
     with np.errstate(invalid="ignore", divide="ignore"):
         z = dU_G / dU_R
     ph = prior + wrap_deg(np.rad2deg(np.angle(z)) - prior)
     if np.isfinite(ph).any():
         med = np.nanmedian(ph)
         ph = med + wrap_deg(ph - med)
-    return {"var": var0, "mvar": vmin, "dt": dt_best, "amp": np.abs(z), "ph": ph,
-            "du_gps": dU_G.real, "dv_gps": dU_G.imag}, z_var
+    return {"amp": np.abs(z), "ph": ph, "du_gps": dU_G.real, "dv_gps": dU_G.imag}
+
+
+def event_layers(cruise: xr.Dataset, length: np.ndarray, before: np.ndarray, after: np.ndarray,
+                 options: EventOptions) -> dict | None:
+    """The events' jumps over their common bins, referred to the nominal layer centre
+    (:mod:`~adcpkit.stages.watertrack.layer`); None without ``common_bins`` (the CODAS layer,
+    whose depth is not tracked, so no depth correction either).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        The cruise.
+    length : numpy.ndarray
+        Ensemble lengths, s.
+    before, after : numpy.ndarray of int
+        Ensemble indices of each event's before and after sets (event, set member).
+    options : EventOptions
+        ``reference_bins``, ``pg_min``, ``common_bins``, ``depth_correction``.
+
+    Returns
+    -------
+    dict
+        ``dU`` (complex m/s, divided by the depth factor), ``depth`` (mean depth of the bins
+        used, m), ``factor`` (``1 + ŝ·(z_ref − z̄_i)/100``) and the ``attrs`` to record.
+    """
+    if not options.common_bins:
+        return None
+    Ub, depth = layer_bins(cruise, tuple(options.reference_bins), options.pg_min)
+    dU, dU_bins, common = common_layer_jumps(Ub, length, before, after)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z_bar = np.where(common, depth[None, :], 0.0).sum(axis=1) / common.sum(axis=1)
+    z_ref = float(depth.mean())
+    slope, slope_se = (amplitude_depth_slope(dU_bins, dU, depth, np.isfinite(dU))
+                       if options.depth_correction else (np.nan, np.nan))
+    factor = np.ones(dU.size)
+    if np.isfinite(slope):
+        factor = 1.0 + slope * (z_ref - z_bar) / 100.0
+    attrs = {"reference_depth_m": z_ref, "common_bins": int(bool(options.common_bins)),
+             "depth_correction": int(bool(options.depth_correction)),
+             "amplitude_depth_slope_per_100m": float(slope), "amplitude_depth_slope_se_per_100m": float(slope_se)}
+    return {"dU": dU / factor, "depth": z_bar, "factor": factor, "attrs": attrs}
+
+
+def lever_correction(estimates: dict, dU_R: np.ndarray, g: np.ndarray, options: EventOptions,
+                     schuler_deg: np.ndarray | None = None) -> tuple[dict, dict]:
+    """The events' GPS jumps moved from the antenna to the transducer by the lever arm
+    (:mod:`~adcpkit.stages.watertrack.lever`): the new ``amp``, ``ph``, ``du_gps``, ``dv_gps`` and
+    the attrs recording r (m) and its covariance (m²; zero when given, NaN when not corrected).
+
+    Parameters
+    ----------
+    estimates : dict
+        The event columns of :func:`estimate_events` (antenna jumps).
+    dU_R : numpy.ndarray of complex
+        ADCP jumps, m/s.
+    g : numpy.ndarray of complex
+        The lever regressor of each event, s⁻¹.
+    options : EventOptions
+        ``lever_arm`` ("estimate", (starboard_m, forward_m) or None) and ``phase_prior_deg``.
+    schuler_deg : numpy.ndarray, optional
+        Gyro-only cruises: the events' unit-gain Schuler deflections (degrees), fitted jointly.
+    """
+    spec = options.lever_arm
+    if spec is None:
+        nan = float("nan")
+        return {}, {"lever_arm": "none", "lever_arm_starboard_m": nan, "lever_arm_forward_m": nan,
+                    "lever_arm_cov_m2": np.full(4, nan)}
+    dG = estimates["du_gps"] + 1j * estimates["dv_gps"]
+    if isinstance(spec, str):
+        ok = np.isfinite(dG) & np.isfinite(dU_R) & np.isfinite(g)
+        def fit(sel):
+            return fit_lever_arm(dG[sel], dU_R[sel], g[sel], schuler_prior=SCHULER_GAIN_PRIOR,
+                                 schuler_deg=None if schuler_deg is None else schuler_deg[sel])
+
+        r, cov = fit(ok)
+        # one pass against gross outliers: events off by more than 4 robust sd
+        with np.errstate(invalid="ignore", divide="ignore"):
+            zres = (dG + g * r) / dU_R
+        dev = np.abs(zres - np.nanmedian(zres.real) - 1j * np.nanmedian(zres.imag))
+        mad = 1.4826 * np.nanmedian(dev) if np.isfinite(dev).any() else np.nan
+        if np.isfinite(mad) and mad > 0:
+            ok &= dev < 4 * mad
+            r, cov = fit(ok)
+        chi2 = float(np.array([r.real, r.imag]) @ np.linalg.solve(cov, np.array([r.real, r.imag])))
+        how = f"estimated from the events (chi2 {chi2:.1f})"
+        if not chi2 > LEVER_ARM_CHI2:
+            r, cov = 0j, np.zeros((2, 2))
+            how = f"not significant (chi2 {chi2:.1f} <= {LEVER_ARM_CHI2:g}): not applied"
+    else:
+        r, cov = complex(spec[0], spec[1]), np.zeros((2, 2))
+        how = "given"
+    columns = ratio_columns(dG + np.where(np.isfinite(g), g, 0) * r, dU_R, options.phase_prior_deg)
+    return columns, {"lever_arm": how, "lever_arm_starboard_m": float(r.real),
+                     "lever_arm_forward_m": float(r.imag), "lever_arm_cov_m2": np.asarray(cov, float).ravel()}
 
 
 def heading_columns(cruise: xr.Dataset, idx: np.ndarray) -> dict:

@@ -65,6 +65,13 @@ class EventOptions:
         has no ``heading_correction``, True always, False never (CODAS).
     schuler_damping_hours : float
         e-folding time of the predicted Schuler oscillation, hours (default 1.5).
+    common_bins : bool
+        Each event's sets averaged over the bins good in all their ensembles (default True).
+    depth_correction : bool
+        Amplitudes referred to the nominal reference-layer centre (default True).
+    lever_arm : "estimate", (float, float) or None
+        Transducer lever arm from the GPS antenna in the events' GPS jumps, m (default
+        "estimate").
     """
 
     n_refs: int = 9
@@ -86,6 +93,9 @@ class EventOptions:
     max_fix_gap_s: float | None = None
     schuler_correction: Literal["auto"] | bool = "auto"
     schuler_damping_hours: float = SCHULER_DAMPING_HOURS
+    common_bins: bool = True
+    depth_correction: bool = True
+    lever_arm: Literal["estimate"] | tuple[float, float] | None = "estimate"
 
     def __post_init__(self):
         check_window(self.n_refs, self.i_ref)
@@ -100,6 +110,9 @@ class EventOptions:
                              f"range {self.shift_range_s!r}")
         if self.schuler_correction not in ("auto", True, False):
             raise ValueError(f"schuler_correction must be 'auto', True or False; found {self.schuler_correction!r}")
+        if not (self.lever_arm is None or self.lever_arm == "estimate"
+                or (not isinstance(self.lever_arm, str) and len(self.lever_arm) == 2)):
+            raise ValueError(f"lever_arm must be 'estimate', (starboard_m, forward_m) or None; found {self.lever_arm!r}")
         if not (np.isfinite(self.schuler_damping_hours) and self.schuler_damping_hours > 0):
             raise ValueError(f"schuler_damping_hours must be a positive number of hours; found "
                              f"{self.schuler_damping_hours!r}")

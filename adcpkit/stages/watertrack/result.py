@@ -44,13 +44,17 @@ class WaterTrackResult:
     n_used, n_total : int
         Points kept by the editing, of points in the selection.
     amplitude, amplitude_se : float
-        Mean of the edited amplitudes and its SE ``s/√N`` (default estimate).
+        Mean of the edited amplitudes and its SE (default estimate):
+        ``hypot(s/√N·√((N−1)/(N−3)), amplitude_se_depth, amplitude_se_lever)`` (package docstring,
+        "Standard errors of the means").
     phase_deg, phase_se_deg : float
-        Mean of the edited phases and its SE, degrees: ``hypot(s/√N, phase_se_heading_deg)``.
+        Mean of the edited phases and its SE, degrees: the root sum of squares of ``s/√N``,
+        `phase_se_heading_deg`, `phase_se_schuler_deg` and `phase_se_lever_deg`.
     amplitude_std, phase_std_deg : float
         Standard deviations (N − 1) of the edited points.
     amplitude_median, amplitude_median_se, phase_median_deg, phase_median_se_deg : float
-        Medians and their SE ``1.2533·s/√N`` (Gaussian).
+        Medians and their SE: ``1.2533·s/√N`` (Gaussian) in place of the scatter term of the
+        mean's SE, the other terms as there.
     amplitude_ls, amplitude_ls_se, phase_ls_deg, phase_ls_se_deg : float
         Pooled least squares ``ẑ = Σ conj(ΔU_R)·ΔU_GPS / Σ|ΔU_R|²`` over the edited points and
         SE ``σ_v/√Σ|ΔU_R|²`` (σ_v the per-component residual rms, 2N − 2 degrees of freedom).
@@ -83,6 +87,13 @@ class WaterTrackResult:
     phase_se_schuler_deg : float
         Part of `phase_se_deg` from the uncertainty of K, ``|mean ph_schuler|·sd(K)``, degrees
         (0 when the correction is off).
+    amplitude_se_depth : float
+        Part of `amplitude_se` from the uncertainty of the depth slope of A that refers every
+        event to the nominal reference-layer centre (:mod:`~adcpkit.stages.watertrack.layer`);
+        0 when no correction was made.
+    amplitude_se_lever, phase_se_lever_deg : float
+        Parts of the SEs from the uncertainty of the lever arm estimated from the events
+        (:mod:`~adcpkit.stages.watertrack.lever`), dimensionless and degrees; 0 when none.
     notes : tuple of str
         Why an SE is withheld (NaN): fewer than :data:`MIN_POINTS_FOR_SE` edited points, a
         point without a heading uncertainty, a trend over fewer than
@@ -131,6 +142,9 @@ class WaterTrackResult:
     schuler_gain: float = float("nan")
     schuler_gain_se: float = float("nan")
     phase_se_schuler_deg: float = 0.0
+    amplitude_se_depth: float = 0.0
+    amplitude_se_lever: float = 0.0
+    phase_se_lever_deg: float = 0.0
     notes: tuple[str, ...] = ()
 
     # ---- derived quantities
@@ -254,7 +268,8 @@ class WaterTrackResult:
                  "amplitude_slope_30d_se", "phase_slope_30d_deg", "phase_slope_30d_se_deg",
                  "amplitude_n_eff", "phase_n_eff", "amplitude_se_eff", "phase_se_eff_deg",
                  "dt_median_s", "clip_amp", "clip_ph", "clip_var", "clip_dt", "phase_se_heading_deg",
-                 "schuler_gain", "schuler_gain_se", "phase_se_schuler_deg"]
+                 "schuler_gain", "schuler_gain_se", "phase_se_schuler_deg", "amplitude_se_depth",
+                 "amplitude_se_lever", "phase_se_lever_deg"]
         return {k: getattr(self, k) for k in names}
 
     def to_xarray(self) -> xr.Dataset:

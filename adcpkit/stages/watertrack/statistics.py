@@ -15,6 +15,7 @@ from adcpkit.stages.watertrack.cal_table import CAL_COLUMNS, EVENT_ATTRS
 from adcpkit.stages.watertrack.editing import edit_mask
 from adcpkit.stages.watertrack.estimators import describe, heading_se_of_mean, n_eff, pooled_ls, trend
 from adcpkit.stages.watertrack.events import MIN_HDG_SE_ENSEMBLES
+from adcpkit.stages.watertrack.lever import lever_sensitivities
 from adcpkit.stages.watertrack.options import EditOptions, options_from
 from adcpkit.stages.watertrack.result import WaterTrackResult
 from adcpkit.stages.watertrack.schuler import SCHULER_GAIN_PRIOR, schuler_gain
@@ -97,6 +98,7 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
     p_med, p_mean, p_std = describe(ph)
     root_n = np.sqrt(n_used) if n_used else np.nan
     p_hdg = heading_se_of_mean(kept)
+    a_depth, a_lever, p_lever = shared_correction_se(kept, ev.attrs)
     a0, a1, a1_se, tm = trend(t, amp)
     p0, p1, p1_se, _ = trend(t, ph)
     prior = float(ev.attrs.get("phase_prior_deg", 0.0))
@@ -109,7 +111,10 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
     if short_trend:
         a1_se = p1_se = np.nan
     ph_all = ev["ph"].values - (k_sch * ev["ph_schuler"].values if removed is not None else 0.0)
-    p_stat = np.sqrt(p_std ** 2 / n_used + p_sch ** 2) if n_used > 1 else np.nan
+    p_stat = np.sqrt(p_std ** 2 / n_used + p_sch ** 2 + p_lever ** 2) if n_used > 1 else np.nan
+    a_shared = np.hypot(a_depth, a_lever)
+    # the amplitude SE of the mean is s/√N times the t-distribution's sd factor (module docstring)
+    a_scatter = a_std / root_n * np.sqrt((n_used - 1) / (n_used - 3)) if n_used > 3 else np.nan
     return WaterTrackResult(
         events=ev, parameters=dict(events.attrs), selection=selection,
         clip_amp=float(options.clip_amp), clip_ph=float(options.clip_ph),
@@ -117,12 +122,13 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
         clip_u=tuple(float(x) for x in options.clip_u),
         clip_v=tuple(float(x) for x in options.clip_v),
         n_used=n_used, n_total=n_total,
-        amplitude=a_mean, amplitude_se=a_std / root_n if honest else np.nan,
+        amplitude=a_mean, amplitude_se=np.hypot(a_scatter, a_shared) if honest else np.nan,
         phase_deg=p_mean, phase_se_deg=np.hypot(p_stat, p_hdg) if honest else np.nan,
         amplitude_std=a_std, phase_std_deg=p_std,
-        amplitude_median=a_med, amplitude_median_se=1.2533 * a_std / root_n if honest else np.nan,
+        amplitude_median=a_med,
+        amplitude_median_se=np.hypot(1.2533 * a_scatter, a_shared) if honest else np.nan,
         phase_median_deg=p_med,
-        phase_median_se_deg=np.hypot(1.2533 * p_std / root_n, p_sch) if honest else np.nan,
+        phase_median_se_deg=np.sqrt((1.2533 * p_std / root_n) ** 2 + p_sch ** 2 + p_lever ** 2) if honest else np.nan,
         amplitude_ls=als, amplitude_ls_se=als_se, phase_ls_deg=pls, phase_ls_se_deg=pls_se,
         t_mean=tm, amplitude_intercept=a0, phase_intercept_deg=p0,
         amplitude_slope_per_day=a1, amplitude_slope_per_day_se=a1_se,
@@ -132,8 +138,39 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
         stats=_stats_table(kept, amp, ph), by_type=_by_type_table(ev, keep, ph_all),
         phase_se_heading_deg=p_hdg,
         schuler_gain=float(k_sch), schuler_gain_se=float(k_sch_se), phase_se_schuler_deg=float(p_sch),
+        amplitude_se_depth=float(a_depth), amplitude_se_lever=float(a_lever), phase_se_lever_deg=float(p_lever),
         notes=tuple(notes),
     )
+
+
+def shared_correction_se(kept: xr.Dataset, attrs) -> tuple[float, float, float]:
+    """SE parts of the means from corrections common to every event: the depth slope of A
+    (:mod:`~adcpkit.stages.watertrack.layer`) and the lever arm
+    (:mod:`~adcpkit.stages.watertrack.lever`): ``(amplitude, depth)``, ``(amplitude, lever
+    arm)``, ``(phase, lever arm)`` in degrees; 0 for a correction not made.
+
+    [DERIVED] The mean of ``amp_i·(1 + ŝ·Δz_i/100)`` moves by ``mean(amp_i·Δz_i)/100`` per unit
+    of ŝ; the means of amplitude and phase move by the mean sensitivities ``J`` of
+    :func:`~adcpkit.stages.watertrack.lever.lever_sensitivities` per metre of lever arm, so
+    ``SE² = J·Cov(r)·Jᵀ``.
+    """
+    if kept.sizes["event"] == 0:
+        return 0.0, 0.0, 0.0
+    amp = kept["amp"].values
+    a_depth = 0.0
+    slope_se = float(attrs.get("amplitude_depth_slope_se_per_100m", np.nan))
+    if np.isfinite(slope_se) and "layer_depth" in kept:
+        dz = float(attrs["reference_depth_m"]) - kept["layer_depth"].values
+        a_depth = abs(float(np.nanmean(amp * dz))) / 100.0 * slope_se
+    a_lever = p_lever = 0.0
+    cov = np.asarray(attrs.get("lever_arm_cov_m2", np.full(4, np.nan)), float).reshape(2, 2)
+    if np.all(np.isfinite(cov)) and "lever_gu" in kept:
+        g = kept["lever_gu"].values + 1j * kept["lever_gv"].values
+        dG = kept["du_gps"].values + 1j * kept["dv_gps"].values
+        d_amp, d_ph = lever_sensitivities(dG, np.where(np.isfinite(g), g, 0), amp)
+        ja, jp = np.nanmean(d_amp, axis=0), np.nanmean(d_ph, axis=0)
+        a_lever, p_lever = float(np.sqrt(max(ja @ cov @ ja, 0.0))), float(np.sqrt(max(jp @ cov @ jp, 0.0)))
+    return a_depth, a_lever, p_lever
 
 
 def _schuler_fit(ev: xr.Dataset, kept: xr.Dataset):
