@@ -1030,11 +1030,48 @@ def test_auto_ensemble_length_keeps_the_paired_turns(lawnmower_cruise):
     cov = np.asarray(p["lever_arm_cov_m2"]).reshape(2, 2)
     assert abs(p["lever_arm_forward_m"] + 29.0) < 3 * np.sqrt(cov[1, 1]) + 1.0
     assert abs(p["amplitude_depth_slope_per_100m"] - 0.003) < 3 * p["amplitude_depth_slope_se_per_100m"]
+    # the SE: the turns of a pair (20 min apart) share a cluster; the scatter part from the
+    # cluster totals, written out here
     s = auto
-    n = s.n_used
-    expected = np.sqrt(s.amplitude_std ** 2 / n * (n - 1) / (n - 3) + s.amplitude_se_depth ** 2
-                       + s.amplitude_se_lever ** 2)
+    kept = s.events.isel(event=np.flatnonzero(s.events["edited"].values))
+    t_s = np.sort(kept["t"].values) * 86400.0
+    assert s.n_clusters < s.n_used - 5 and np.sum(np.diff(t_s) < 1800.0) >= 5
+    amp = kept["amp"].values
+    from adcpkit.stages.watertrack.estimators import event_clusters
+    labels = event_clusters(kept["t"].values)
+    g = labels.max() + 1
+    totals = np.array([np.sum(amp[labels == c] - amp.mean()) for c in range(g)])
+    scatter2 = g / (g - 1) * np.sum(totals ** 2) / amp.size ** 2 * (g - 1) / (g - 3)
+    expected = np.sqrt(scatter2 + s.amplitude_se_depth ** 2 + s.amplitude_se_lever ** 2)
     assert s.amplitude_se == pytest.approx(expected)
     five = synthetic_cruise(clock_offset_s=0.0)
     a, b = watertrack_calibration(five), watertrack_calibration(five, average_seconds=300.0)
     assert a.amplitude == b.amplitude and a.phase_deg == b.phase_deg and "window_choice" not in a.events.attrs
+
+
+def test_clustered_se_reduces_to_s_over_root_n_and_is_unbiased_for_correlated_pairs():
+    """No truth needed. (1) With every event its own cluster the cluster-robust SE is ``s/√N``
+    exactly (times the t factor ``√((N−1)/(N−3))`` with ``small_sample``). (2) Events 20 min
+    apart share a cluster, a dense run is cut into clusters of at most 45 min. (3) Pairs of
+    events with correlation 0.8 within a pair (a turn pair seeing the same water): over 4000
+    replicates of 20 pairs, the mean of SE² equals the true variance of the mean, ``(1 + 0.8)/40``,
+    within 4 % (the sampling sd of a mean of 4000 SE² with 19 degrees of freedom is 0.5 %; the
+    plain ``s²/N`` would be 1.8× too small)."""
+    from adcpkit.stages.watertrack.estimators import clustered_se, event_clusters
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal(25)
+    single = np.arange(25)
+    assert clustered_se(x, single, small_sample=False) == pytest.approx(x.std(ddof=1) / 5.0, rel=1e-12)
+    assert clustered_se(x, single, small_sample=True) == pytest.approx(x.std(ddof=1) / 5.0 * np.sqrt(24 / 22),
+                                                                        rel=1e-12)
+    day = 1 / 1440.0
+    assert list(event_clusters(np.array([0.0, 20.0, 100.0, 120.0, 300.0]) * day)) == [0, 0, 1, 1, 2]
+    assert list(event_clusters(np.arange(7) * 18.0 * day)) == [0, 0, 0, 1, 1, 1, 2]
+    rho, n_pairs = 0.8, 20
+    labels = np.repeat(np.arange(n_pairs), 2)
+    se2 = []
+    for _ in range(4000):
+        common = rng.standard_normal(n_pairs)
+        v = np.sqrt(rho) * np.repeat(common, 2) + np.sqrt(1 - rho) * rng.standard_normal(2 * n_pairs)
+        se2.append(clustered_se(v, labels, small_sample=False) ** 2)
+    assert np.mean(se2) == pytest.approx((1 + rho) / (2 * n_pairs), rel=0.04)

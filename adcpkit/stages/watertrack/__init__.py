@@ -168,18 +168,22 @@ error, including its Schuler part. ``schuler_correction=False`` gives the CODAS 
 
 Standard errors of the means (issue 18)
 --------------------------------------
-``SE(A)² = (s_A²/N)·(N − 1)/(N − 3) + SE_depth² + SE_lever²``: the scatter of the N edited points
-with the sd factor of the t distribution (the SE ``s/√N`` is itself estimated from N points, so
-z-scores with it have sd ``√((N − 1)/(N − 3))``, 1.04 at N = 30), and the parts of the
-corrections common to every event (the depth slope, the lever arm), which no scatter shows.
-``SE(φ)² = s_φ²/N + SE_heading² + SE_Schuler² + SE_lever²``: the phase keeps ``s/√N`` because its
-heading part already covers the per-event heading errors a second time (measured z-std
-0.87-1.01 without the factor, ``docs/validation.md``). Not covered, because no statistic of the
-events can see it: an ocean current that changes over the few kilometres between the sets of a
-turn. Its vorticity ζ moves the amplitude of a turn by θ by ``−(ζ·d/2V)·cot(θ/2)`` (d the distance
-of the set centres from the turn) with one sign for every turn the same way through the same
-eddy; a lawnmower survey's right and left turns cancel it only where ζ is the same at both ends
-(``docs/validation.md``, "Water-track standard errors and efficiency").
+``SE(A)² = SE_scatter(A)² + SE_depth² + SE_lever²`` and
+``SE(φ)² = SE_scatter(φ)² + SE_heading² + SE_Schuler² + SE_lever²``. The scatter parts are
+cluster-robust: events within :data:`~adcpkit.stages.watertrack.estimators.EVENT_CLUSTER_GAP_S`
+(45 min) of the first event of a cluster share it (the two turns of a lawnmower pair, 20 min
+apart, see the same water, GPS and lever-arm errors; the stop and start of a short station), and
+``SE_scatter² = G/(G − 1)·Σ_c (Σ_{i∈c} (x_i − x̄))²/N²`` over the G clusters (``s²/N`` when every
+event is its own cluster). The amplitude's is multiplied by ``(G − 1)/(G − 3)``, the t
+distribution's variance factor (the SE is itself estimated from G cluster totals, so z-scores
+with it have sd ``√((G − 1)/(G − 3))``, 1.06 at G = 20); the phase's is not, because its heading
+part already counts the per-event heading errors a second time. ``SE_depth`` and ``SE_lever`` are
+the parts of the corrections common to every event (the depth slope, the lever arm), which no
+scatter shows. Not covered, because no statistic of the events can see it: an ocean current
+that changes over the few kilometres between the sets of a turn, with one sign for every turn
+the same way through the same eddy. Monte Carlo over error structures of other forms:
+``benchmarks/mc_wt_variants.py``, ``docs/validation.md`` ("Water-track standard errors and
+efficiency").
 
 SEs that cannot be honest
 -------------------------

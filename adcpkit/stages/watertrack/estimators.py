@@ -10,7 +10,8 @@ import xarray as xr
 
 from adcpkit.stages.heading import wrap_deg
 
-__all__ = ["describe", "trend", "n_eff", "pooled_ls", "heading_se_of_mean", "huber_location"]
+__all__ = ["describe", "trend", "n_eff", "pooled_ls", "heading_se_of_mean", "huber_location", "EVENT_CLUSTER_GAP_S",
+           "event_clusters", "clustered_se"]
 
 
 def describe(x: np.ndarray) -> tuple[float, float, float]:
@@ -147,3 +148,63 @@ def huber_location(x: np.ndarray, k: float = 1.5, *, max_iter: int = 50) -> tupl
     dpsi = (np.abs(r) <= k).astype(float)
     se = s * np.sqrt(np.mean(psi ** 2)) / max(np.mean(dpsi), 1.0 / n) / np.sqrt(n)
     return mu, float(se * np.sqrt(n / (n - 1)))
+
+
+#: Events within this time (s) of the first event of a cluster share it in the SE of the means
+#: (:func:`clustered_se`): the two turns of a lawnmower pair (20 min apart) or the stop and start
+#: of a short station see the same water and the same GPS and lever-arm errors, so their errors
+#: are not independent ([DERIVED], issue 18; ``docs/validation.md``). Measured from the cluster's
+#: first event, so that a dense run of events is cut into short clusters, not chained into one.
+EVENT_CLUSTER_GAP_S = 2700.0
+
+
+def event_clusters(t_days: np.ndarray, gap_s: float = EVENT_CLUSTER_GAP_S) -> np.ndarray:
+    """Cluster label of each event (0, 1, … in time order): in time order, an event more than
+    `gap_s` seconds after the first event of the current cluster starts a new one.
+
+    Parameters
+    ----------
+    t_days : numpy.ndarray
+        Event times, decimal days.
+    gap_s : float
+        Longest span of a cluster, s.
+    """
+    order = np.argsort(t_days, kind="stable")
+    labels = np.empty(t_days.size, np.int64)
+    label, first = -1, -np.inf
+    for k in order:
+        if (t_days[k] - first) * 86400.0 > gap_s:
+            label, first = label + 1, t_days[k]
+        labels[k] = label
+    return labels
+
+
+def clustered_se(x: np.ndarray, clusters: np.ndarray, *, small_sample: bool) -> float:
+    """SE of the mean of `x` from its scatter with the events of one cluster correlated.
+
+    ``SE² = G/(G − 1) · Σ_c (Σ_{i∈c} (x_i − x̄))² / N²`` (the cluster-robust variance of a mean;
+    with every event its own cluster it is ``s²/N``), times ``(G − 1)/(G − 3)`` when
+    `small_sample` (the sd of a z-score whose SE is estimated from G cluster totals: the t
+    distribution's). NaN with 3 clusters or fewer (with `small_sample`) or fewer than 2.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Values of the edited events.
+    clusters : numpy.ndarray of int
+        :func:`event_clusters` of the same events.
+    small_sample : bool, keyword-only
+        Apply the t-distribution factor.
+    """
+    n = x.size
+    if n == 0:
+        return float("nan")
+    _, c = np.unique(clusters, return_inverse=True)
+    g = int(c.max()) + 1
+    if g < 2 or (small_sample and g <= 3):
+        return float("nan")
+    tot = np.bincount(c, x - x.mean(), minlength=g)
+    var = g / (g - 1) * float(np.sum(tot ** 2)) / n ** 2
+    if small_sample:
+        var *= (g - 1) / (g - 3)
+    return float(np.sqrt(var))

@@ -45,16 +45,18 @@ class WaterTrackResult:
         Points kept by the editing, of points in the selection.
     amplitude, amplitude_se : float
         Mean of the edited amplitudes and its SE (default estimate):
-        ``hypot(s/√N·√((N−1)/(N−3)), amplitude_se_depth, amplitude_se_lever)`` (package docstring,
+        ``hypot(SE_scatter, amplitude_se_depth, amplitude_se_lever)``, the scatter part
+        cluster-robust over `n_clusters` clusters of events with the t factor (package docstring,
         "Standard errors of the means").
     phase_deg, phase_se_deg : float
-        Mean of the edited phases and its SE, degrees: the root sum of squares of ``s/√N``,
+        Mean of the edited phases and its SE, degrees: the root sum of squares of the
+        cluster-robust scatter part (``s/√N`` when every point is its own cluster),
         `phase_se_heading_deg`, `phase_se_schuler_deg` and `phase_se_lever_deg`.
     amplitude_std, phase_std_deg : float
         Standard deviations (N − 1) of the edited points.
     amplitude_median, amplitude_median_se, phase_median_deg, phase_median_se_deg : float
-        Medians and their SE: ``1.2533·s/√N`` (Gaussian) in place of the scatter term of the
-        mean's SE, the other terms as there.
+        Medians and their SE: 1.2533 × the scatter term of the mean's SE (Gaussian), the other
+        terms as there.
     amplitude_ls, amplitude_ls_se, phase_ls_deg, phase_ls_se_deg : float
         Pooled least squares ``ẑ = Σ conj(ΔU_R)·ΔU_GPS / Σ|ΔU_R|²`` over the edited points and
         SE ``σ_v/√Σ|ΔU_R|²`` (σ_v the per-component residual rms, 2N − 2 degrees of freedom).
@@ -94,6 +96,9 @@ class WaterTrackResult:
     amplitude_se_lever, phase_se_lever_deg : float
         Parts of the SEs from the uncertainty of the lever arm estimated from the events
         (:mod:`~adcpkit.stages.watertrack.lever`), dimensionless and degrees; 0 when none.
+    n_clusters : int
+        Clusters of the edited points in the scatter parts of the SEs (events
+        :data:`~adcpkit.stages.watertrack.estimators.EVENT_CLUSTER_GAP_S` apart or less share one).
     notes : tuple of str
         Why an SE is withheld (NaN): fewer than :data:`MIN_POINTS_FOR_SE` edited points, a
         point without a heading uncertainty, a trend over fewer than
@@ -145,6 +150,7 @@ class WaterTrackResult:
     amplitude_se_depth: float = 0.0
     amplitude_se_lever: float = 0.0
     phase_se_lever_deg: float = 0.0
+    n_clusters: int = 0
     notes: tuple[str, ...] = ()
 
     # ---- derived quantities
@@ -269,7 +275,7 @@ class WaterTrackResult:
                  "amplitude_n_eff", "phase_n_eff", "amplitude_se_eff", "phase_se_eff_deg",
                  "dt_median_s", "clip_amp", "clip_ph", "clip_var", "clip_dt", "phase_se_heading_deg",
                  "schuler_gain", "schuler_gain_se", "phase_se_schuler_deg", "amplitude_se_depth",
-                 "amplitude_se_lever", "phase_se_lever_deg"]
+                 "amplitude_se_lever", "phase_se_lever_deg", "n_clusters"]
         return {k: getattr(self, k) for k in names}
 
     def to_xarray(self) -> xr.Dataset:

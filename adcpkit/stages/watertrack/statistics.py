@@ -13,7 +13,16 @@ import xarray as xr
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.stages.watertrack.cal_table import CAL_COLUMNS, EVENT_ATTRS
 from adcpkit.stages.watertrack.editing import edit_mask
-from adcpkit.stages.watertrack.estimators import describe, heading_se_of_mean, n_eff, pooled_ls, trend
+from adcpkit.stages.watertrack.estimators import (
+    EVENT_CLUSTER_GAP_S,
+    clustered_se,
+    describe,
+    event_clusters,
+    heading_se_of_mean,
+    n_eff,
+    pooled_ls,
+    trend,
+)
 from adcpkit.stages.watertrack.events import MIN_HDG_SE_ENSEMBLES
 from adcpkit.stages.watertrack.lever import lever_sensitivities
 from adcpkit.stages.watertrack.options import EditOptions, options_from
@@ -96,7 +105,6 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
     ph = kept["ph"].values - (removed if removed is not None else 0.0)
     a_med, a_mean, a_std = describe(amp)
     p_med, p_mean, p_std = describe(ph)
-    root_n = np.sqrt(n_used) if n_used else np.nan
     p_hdg = heading_se_of_mean(kept)
     a_depth, a_lever, p_lever = shared_correction_se(kept, ev.attrs)
     a0, a1, a1_se, tm = trend(t, amp)
@@ -111,10 +119,17 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
     if short_trend:
         a1_se = p1_se = np.nan
     ph_all = ev["ph"].values - (k_sch * ev["ph_schuler"].values if removed is not None else 0.0)
-    p_stat = np.sqrt(p_std ** 2 / n_used + p_sch ** 2 + p_lever ** 2) if n_used > 1 else np.nan
+    # scatter parts with the events of one turn pair or station correlated (clusters), the
+    # amplitude's with the t-distribution's sd factor (package docstring)
+    clusters = event_clusters(t)
+    n_clusters = int(np.unique(clusters).size)
+    a_scatter = clustered_se(amp, clusters, small_sample=True)
+    p_scatter = clustered_se(ph, clusters, small_sample=False)
+    if honest and not np.isfinite(a_scatter):
+        notes = (*notes, f"{n_clusters} cluster(s) of events ({EVENT_CLUSTER_GAP_S:g} s apart or less): "
+                         "at least 4 are needed for an amplitude SE")
+    p_stat = np.sqrt(p_scatter ** 2 + p_sch ** 2 + p_lever ** 2)
     a_shared = np.hypot(a_depth, a_lever)
-    # the amplitude SE of the mean is s/√N times the t-distribution's sd factor (module docstring)
-    a_scatter = a_std / root_n * np.sqrt((n_used - 1) / (n_used - 3)) if n_used > 3 else np.nan
     return WaterTrackResult(
         events=ev, parameters=dict(events.attrs), selection=selection,
         clip_amp=float(options.clip_amp), clip_ph=float(options.clip_ph),
@@ -128,7 +143,7 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
         amplitude_median=a_med,
         amplitude_median_se=np.hypot(1.2533 * a_scatter, a_shared) if honest else np.nan,
         phase_median_deg=p_med,
-        phase_median_se_deg=np.sqrt((1.2533 * p_std / root_n) ** 2 + p_sch ** 2 + p_lever ** 2) if honest else np.nan,
+        phase_median_se_deg=np.sqrt((1.2533 * p_scatter) ** 2 + p_sch ** 2 + p_lever ** 2) if honest else np.nan,
         amplitude_ls=als, amplitude_ls_se=als_se, phase_ls_deg=pls, phase_ls_se_deg=pls_se,
         t_mean=tm, amplitude_intercept=a0, phase_intercept_deg=p0,
         amplitude_slope_per_day=a1, amplitude_slope_per_day_se=a1_se,
@@ -139,6 +154,7 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
         phase_se_heading_deg=p_hdg,
         schuler_gain=float(k_sch), schuler_gain_se=float(k_sch_se), phase_se_schuler_deg=float(p_sch),
         amplitude_se_depth=float(a_depth), amplitude_se_lever=float(a_lever), phase_se_lever_deg=float(p_lever),
+        n_clusters=n_clusters,
         notes=tuple(notes),
     )
 
