@@ -802,7 +802,9 @@ def test_editing_and_averaging_unbiased_on_noise(speed, direction):
     bias = m.mean() - U0
     assert abs(bias.real) < 4 * se_u, (bias, se_u)
     assert abs(bias.imag) < 4 * se_v, (bias, se_v)
-    assert R["codes"][:, 8].sum() > 0  # the spike test fired
+    from adcpkit.stages.pings.editing import edit_code
+
+    assert R["codes"][:, edit_code("spike")].sum() > 0  # the spike test fired (column = its edit code)
     assert ok.mean() > 0.99  # and left a mean in (nearly) every ensemble-bin, the tail bins included
     # and bin by bin in the range tail (the bins dropped in most pings), with their own SEs
     for j in range(mean.shape[1] - 3, mean.shape[1]):
