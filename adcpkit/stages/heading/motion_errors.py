@@ -219,7 +219,7 @@ def schuler_filtered(forcing, period_s, damping_hours, samples=None, *, kind="ba
     The filter starts in equilibrium with the first forcing value (a ship steaming steadily at
     the start has no Schuler error; starting "at rest" would inject a spurious step of the
     whole initial north speed). Without `samples` the response is sampled at the ensemble mid
-    times; with `samples` (see :func:`_sample_means`) it is averaged over the same accepted
+    times; with `samples` (see :func:`sample_means`) it is averaged over the same accepted
     attitude samples as the ensemble's dh, and over the ensemble interval where it has none.
 
     ``kind="settling"`` gives instead the high-pass ``(s² + 2ζωs)/(s² + 2ζωs + ω²)`` of the
@@ -246,10 +246,10 @@ def schuler_filtered(forcing, period_s, damping_hours, samples=None, *, kind="ba
     y = np.rad2deg(y)
     if samples is None:
         return np.interp(tm, gm, y)
-    return _sample_means(gm, y, samples)
+    return sample_means(gm, y, samples)
 
 
-def _sample_means(t_grid, y, samples):
+def sample_means(t_grid, y, samples):
     """Per-ensemble mean of a gridded series ``y(t_grid)`` over each ensemble's dh samples.
 
     `samples` is ``(t_samples, k_samples, t_start, t_end)`` (s): the accepted attitude samples

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from adcpkit.stages.heading._fitting import _cv_residuals, _fold_runs, _lag1_autocorrelation, _solve, _weighted_rms
-from adcpkit.stages.heading.motion_errors import _sample_means, schuler_filtered
+from adcpkit.stages.heading.motion_errors import sample_means, schuler_filtered
 
 __all__ = [
     "PHYSICS_SET",
@@ -297,7 +297,7 @@ def lagged_harmonics(track, forcing, samples, lag_minutes):
     (sin h, cos h, sin 2h, cos 2h) of the gyro heading `track` (:func:`heading_track`)
     interpolated to the forcing grid (:func:`~adcpkit.stages.heading.schuler_forcing`), each
     through ``τ y' + y = x`` (starting in equilibrium), averaged per ensemble as the Schuler
-    regressor (over the accepted samples, :func:`~adcpkit.stages.heading.motion_errors._sample_means`).
+    regressor (over the accepted samples, :func:`~adcpkit.stages.heading.motion_errors.sample_means`).
     """
     grid_s, _, gm, tm = forcing
     h = np.deg2rad(np.interp(gm, *track))
@@ -307,7 +307,7 @@ def lagged_harmonics(track, forcing, samples, lag_minutes):
     out = np.empty((tm.size, 4))
     for j, c in enumerate(cols):
         y = lfilter([1.0 - r], [1.0, -r], c, zi=[r * c[0]])[0] if tau > 0 else c
-        out[:, j] = np.interp(tm, gm, y) if samples is None else _sample_means(gm, y, samples)
+        out[:, j] = np.interp(tm, gm, y) if samples is None else sample_means(gm, y, samples)
     return out
 
 
@@ -325,7 +325,7 @@ def turn_memory(track, forcing, samples, *, min_rate_deg_s=0.05):
     turning = np.abs(rate) > min_rate_deg_s
     idx = np.maximum.accumulate(np.where(turning, np.arange(gm.size), -1))
     y = np.where(idx >= 0, np.sign(rate[np.maximum(idx, 0)]), 0.0)
-    return np.interp(tm, gm, y) if samples is None else _sample_means(gm, y, samples)
+    return np.interp(tm, gm, y) if samples is None else sample_means(gm, y, samples)
 
 
 class DesignCache:
