@@ -415,3 +415,44 @@ def test_04_runs_clean(notebooks, browser, lab):
     nb.check(nb.page.locator(".jp-OutputArea-output img").count() >= 1, "no calibration_check figure")
     summary = json.loads((Path(lab[1]) / "runs" / "p10sim" / "summary.json").read_text())
     nb.check(abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"], "check phase not ~0")
+
+
+# ---------------------------------------------------------------------------------------------
+# the cruise-report section (adcpkit report) opened in chromium as a reader opens it: a file
+# ---------------------------------------------------------------------------------------------
+
+def _page_problems(page) -> list[str]:
+    """Collect console errors, page errors and failed requests of `page` (filled as it loads)."""
+    problems: list[str] = []
+    page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url} ({r.failure})"))
+    return problems
+
+
+def test_report_html_opens_offline(browser, modern_run, tmp_path):
+    """report/calibration.html of a run, opened from disk with every network request refused:
+    no console error, no failed request, every figure decoded (naturalWidth > 0) and as many as
+    the run folder has, Tables 3 and 4 rendered. A full-page screenshot is kept in tmp_path."""
+    from adcpkit.report.section_text import FIGURES
+
+    _, run_dir, _ = modern_run
+    html = run_dir / "report" / "calibration.html"
+    context = browser.new_context(viewport={"width": 1000, "height": 900}, offline=True)
+    page = context.new_page()
+    problems = _page_problems(page)
+    requests: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(html.as_uri())
+    page.wait_for_load_state("load")
+    images = page.evaluate("() => [...document.images].map(i => [i.complete, i.naturalWidth, i.alt])")
+    shot = tmp_path / "report.png"
+    page.screenshot(path=str(shot), full_page=True)
+    n_figures = sum((run_dir / "figures" / f"{e.stem}.png").exists() for e in FIGURES)
+    assert not problems, f"{problems} (screenshot {shot})"
+    assert [u for u in requests if not u.startswith(("file:", "data:"))] == []
+    assert len(images) == n_figures and all(done and width > 0 for done, width, _ in images), images
+    captions = page.locator("caption").all_inner_texts()
+    assert [c.split(".")[0] for c in captions] == ["Table 3", "Table 4"]
+    assert page.locator("tbody tr").count() >= 2
+    context.close()

@@ -542,7 +542,23 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
                    wall_time_s=round(time.perf_counter() - t0, 2), notebook_time_s=timings)
     summary_path.write_text(json.dumps(summary, indent=2, sort_keys=True))
     finish_manifest(run_dir, man, status="complete", timings=timings)
+    if not [k for k in SUMMARY_KEYS if k not in summary]:
+        _write_report(run_dir)
     return summary
+
+
+def _write_report(run_dir: Path) -> None:
+    """The calibration section (``report/``) of a finished run: a rendering of its outputs,
+    written after the manifest (so not among its checksummed outputs; ``adcpkit report`` rewrites
+    it). A failure is a warning: the run's results stand."""
+    import warnings
+
+    from adcpkit.report.section import ReportWarning, write_report
+
+    try:
+        write_report(run_dir)
+    except (ValueError, RuntimeError, OSError) as err:
+        warnings.warn(f"the run completed but its report was not written: {err}", ReportWarning, stacklevel=3)
 
 
 def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: bool = False) -> dict:

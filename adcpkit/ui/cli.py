@@ -268,6 +268,33 @@ def _demo(args) -> int:
     print("  codas/    ens_hcorr.asc/.ang, btcaluv.out, *.cal, adcpcal.out")
     print(f"  notebooks/ the executed notebooks; summary.json and manifest.json (run {summary['run_id']}, "
           f"wall time {summary['wall_time_s']:.1f} s)")
+    _print_report_paths(Path(run_dir))
+    return 0
+
+
+def _print_report_paths(run_dir: Path) -> None:
+    """The calibration section written at the end of a run (``report/``), if it was."""
+    html = run_dir / "report" / "calibration.html"
+    if html.exists():
+        pdf = html.with_suffix(".pdf")
+        print(f"cruise-report section: {html}" + (f" and {pdf.name}" if pdf.exists() else "")
+              + " (rewrite it with adcpkit report RUN_DIR)")
+
+
+@subcommand("report", "write the calibration section of a cruise report from a run folder",
+            arg("run_dir", help="run folder written by adcpkit run or demo (runs/<cruise_id>/)"),
+            arg("--no-pdf", action="store_true", help="write the HTML and LaTeX only (no pdflatex)"),
+            description="Write RUN_DIR/report/: calibration.html (one self-contained page, readable "
+                        "offline), calibration.tex and calibration.pdf (pdflatex): the text from the run's "
+                        "numbers, Tables 3 and 4 and the figures with captions. The run's other files are "
+                        "only read. adcpkit run and demo write it at their end.")
+def _report(args) -> int:
+    from adcpkit.report.section import write_report
+
+    files = write_report(args.run_dir, pdf=not args.no_pdf)
+    for path in (files.html, files.tex, files.pdf):
+        if path is not None:
+            print(path)
     return 0
 
 
@@ -319,6 +346,7 @@ def _run(args) -> int:
         _print_calibration(summary, title=f"{summary['cruise_id']} (run {summary['run_id']}):")
     print(f"run folder {summary['run_dir']} (summary.json, manifest.json, tables, figures); "
           f"wall time {summary['wall_time_s']:.1f} s")
+    _print_report_paths(Path(summary["run_dir"]))
     return 0
 
 
