@@ -16,10 +16,11 @@ from adcpkit.report.section_text import TABLES, Paragraph, RunRecord
 __all__ = ["html_page", "markdown_table_html"]
 
 _CSS = """
-body { font-family: Georgia, 'DejaVu Serif', serif; max-width: 46em; margin: 2em auto; padding: 0 1em;
+body { font-family: Georgia, 'DejaVu Serif', serif; max-width: 52em; margin: 2em auto; padding: 0 1em;
        line-height: 1.45; color: #111; }
 h1 { font-size: 1.5em; } h2 { font-size: 1.15em; margin-top: 1.6em; }
-table { border-collapse: collapse; margin: 0.6em auto; font-size: 0.85em; }
+table { border-collapse: collapse; margin: 0.6em auto; font-size: 0.8em; }
+.table-wrap { overflow-x: auto; margin: 1em 0; }
 thead th { border-top: 2px solid #000; border-bottom: 1px solid #000; padding: 0.25em 0.6em; }
 tbody td { padding: 0.2em 0.6em; text-align: right; white-space: nowrap; }
 tbody td:first-child { text-align: left; }
@@ -51,14 +52,14 @@ def markdown_table_html(text: str, caption: str | None = None) -> str:
                 rows.append(cells)
         elif s:
             notes.append(s)
-    out = ["<table>"]
+    out = ["<div class=\"table-wrap\"><table>"]
     if caption:
         out.append(f"<caption>{html.escape(caption)}</caption>")
     if rows:
         out.append("<thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in rows[0]) + "</tr></thead>")
         out.append("<tbody>" + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
                                        for r in rows[1:]) + "</tbody>")
-    out.append("</table>")
+    out.append("</table></div>")
     if notes:
         out.append("<div class=\"notes\">" + "".join(f"<p>{html.escape(n)}</p>" for n in notes) + "</div>")
     return "\n".join(out)

@@ -295,8 +295,9 @@ def _bottomtrack(rec: RunRecord) -> str:
             f"long enough for a fit (at least {p.get('min_ensembles', '?')} ensembles at a speed of at "
             f"least {p.get('min_speed', '?')} m/s): {src}{_tab(rec, 'table3')}.")
     if parts:
-        text += (f" {len(parts)} segment{'s' if len(parts) != 1 else ''} also had a part with a complete "
-                 "attitude record, fitted again on that part alone.")
+        which = ", ".join(str(e.get("segment")) for e in parts)
+        text += (f" Segment{'s' if len(parts) != 1 else ''} {which} also had a part with a complete attitude "
+                 "record, fitted again on that part alone.")
     if len(segs) > 1:
         text += (f" Over the segments, φ ranges from {min(phs):.2f}° to {max(phs):.2f}° and A from "
                  f"{min(amps):.4f} to {max(amps):.4f}.".replace("-", "−"))
