@@ -29,5 +29,6 @@ dependencies:
   - myst-parser>=2.0
   - myst-nb>=1.0
   - numpydoc>=1.6
+  - jupyter-server-mathjax>=0.2.6  # MathJax served from the docs build (the site reads offline)
   - pip
   - pip: ["-e .[notebook,test,docs]"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -43,6 +44,47 @@ html_theme = "alabaster"
 html_title = f"adcpkit {release}"
 html_static_path: list[str] = []
 
+# ---- the site reads offline (a ship's network often is): MathJax from the build, no CDN ----
+# MathJax 2.7 comes from the PyPI package jupyter-server-mathjax (the docs extra); its tree is
+# copied into _static/mathjax at the end of the build. Relative to _static:
+mathjax_path = "mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
+# HTML-CSS output with the browser's own Unicode fonts: a page opened from disk (file://) may
+# not load web fonts (CORS), and the package has no image fonts
+mathjax2_config = {"tex2jax": {"inlineMath": [["\\(", "\\)"]], "displayMath": [["\\[", "\\]"]],
+                               "processEscapes": True,
+                               "processClass": "tex2jax_process|mathjax_process|math|output_area"},
+                   "HTML-CSS": {"availableFonts": [], "preferredFont": None, "webFont": None, "imageFont": None},
+                   "showMathMenu": False, "messageStyle": "none"}
+myst_update_mathjax = False  # the configuration above is MathJax 2's; myst's is for MathJax 3
+nb_ipywidgets_js = {}  # no require.js / widget manager from a CDN: the notebooks hold no widget state
+
+
+def mathjax_static_dir() -> Path:
+    """The MathJax 2 tree of the jupyter-server-mathjax package (``MathJax.js``, ``config/``, ...)."""
+    try:
+        import jupyter_server_mathjax
+    except ImportError:
+        raise RuntimeError("the docs need the jupyter-server-mathjax package (a local MathJax): "
+                           "pip install -e '.[docs]'") from None
+    return Path(jupyter_server_mathjax.__file__).parent / "static"
+
+
+def _copy_mathjax(app, exception):
+    if exception is None and app.builder.format == "html":
+        import shutil
+
+        shutil.copytree(mathjax_static_dir(), Path(app.outdir) / "_static" / "mathjax", dirs_exist_ok=True)
+
+
+_DEV_TAGS = re.compile(r"(?<=\S) \(issues? \d+[^)]*\)|\(issues? \d+[^)]*\) ?|(?<=\S) \[(DERIVED|INFERRED)[^\]]*\]"
+                       r"|\[(DERIVED|INFERRED)[^\]]*\] ?|;\s*issues? \d+(?: part \d+| §\d+)?(?=\))")
+
+
+def _without_development_tags(app, what, name, obj, options, lines):
+    """Docstrings carry the project's issue numbers ("(issue 13 part 4)") and the method notes'
+    "[DERIVED]" marks for developers; the API pages are for users: drop them."""
+    lines[:] = [_DEV_TAGS.sub("", line) for line in lines]
+
 
 def _module_headings_to_paragraphs(app, what, name, obj, options, lines):
     """Module docstrings use underlined headings ("Entry points" / "-----") as plain-text
@@ -60,3 +102,5 @@ def _module_headings_to_paragraphs(app, what, name, obj, options, lines):
 
 def setup(app):
     app.connect("autodoc-process-docstring", _module_headings_to_paragraphs, priority=100)
+    app.connect("autodoc-process-docstring", _without_development_tags, priority=90)
+    app.connect("build-finished", _copy_mathjax)

@@ -10,6 +10,11 @@ collapsed period, which must be refused), a slider, an event-type box and a sour
 The stats text, the figure and the YAML must change as they should. Screenshots go to the
 test's temp dir and are named in every failure message.
 
+Two more readers' views, from the session's modern run: the cruise-report section
+(``report/calibration.html``) and three pages of the documentation site, each opened from disk
+with the network off (no console error, no failed request, the figures decoded, the math
+typeset).
+
 Skips (one line) where Playwright or chromium is missing; ``.ci/run`` (CI=true) installs them
 and fails if this module was skipped. Playwright's own browser download is never used.
 """
@@ -455,4 +460,46 @@ def test_report_html_opens_offline(browser, modern_run, tmp_path):
     captions = page.locator("caption").all_inner_texts()
     assert [c.split(".")[0] for c in captions] == ["Table 3", "Table 4"]
     assert page.locator("tbody tr").count() >= 2
+    context.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# the documentation site opened offline: MathJax from the build, no CDN, no injected cell
+# ---------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def docs_site(modern_run, tmp_path_factory):
+    """The HTML docs built from the session's modern run (docs/build_docs.py)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("build_docs", ROOT / "docs" / "build_docs.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    _, run_dir, _ = modern_run
+    return module.build(tmp_path_factory.mktemp("docs") / "html", run_dir=run_dir, quiet=True)
+
+
+@pytest.mark.parametrize("page", ["index.html", "api/adcpkit.core.html", "notebooks/03_water_track.html"])
+def test_docs_page_reads_offline(browser, docs_site, page, tmp_path):
+    """A page of the site opened from disk with the network off: no console error and no
+    failed request (MathJax is served from _static, no require.js or widget manager from a
+    CDN); on the notebook page the TeX is typeset (MathJax elements, no raw ``\\(`` left) and
+    papermill's injected parameters cell (the build machine's temporary run folder) is not
+    shown; no development tags ("issue 13 part 4") on the API page."""
+    context = browser.new_context(viewport={"width": 1100, "height": 900}, offline=True)
+    pg = context.new_page()
+    problems = _page_problems(pg)
+    pg.goto((docs_site / page).as_uri())
+    pg.wait_for_load_state("load")
+    pg.wait_for_function("() => !window.MathJax || !MathJax.Hub || MathJax.Hub.queue.pending === 0 "
+                         "&& MathJax.Hub.queue.running === 0", timeout=60_000, polling=250)
+    text = pg.evaluate("() => document.body.innerText")
+    shot = tmp_path / (page.replace("/", "_") + ".png")
+    pg.screenshot(path=str(shot))
+    assert not problems, f"{problems} (screenshot {shot})"
+    assert "\\(" not in text and "\\varphi" not in text, shot
+    assert not re.search(r"issue \d+ part \d+", text), shot
+    if page.startswith("notebooks/"):
+        assert pg.locator(".MathJax, .MathJax_SVG").count() > 0, shot
+        assert "adcpkit-docs-" not in text and "# Parameters" not in text, shot
     context.close()

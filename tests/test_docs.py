@@ -61,3 +61,36 @@ def test_docs_build_with_warnings_as_errors(modern_run, tmp_path):
     assert "<img" in nb  # the figures of the executed run
     nb = (out / "notebooks" / "05_offset_and_depth.html").read_text()
     assert "<img" in nb and "offset" in nb.lower()
+
+
+def test_docs_site_reads_offline(modern_run, tmp_path):
+    """The site needs no network: MathJax is copied into _static from the docs extra's
+    jupyter-server-mathjax and every script of every page is local (no CDN, no require.js or
+    widget manager); the notebook pages do not show papermill's injected parameters cell (the
+    build's temporary run folder); the API pages carry no development tags ("issue 13 part 4",
+    "[DERIVED]"); Sphinx prints nothing but the warnings (none here) in quiet mode."""
+    import re
+    import subprocess
+    import sys
+
+    _, run_dir, _ = modern_run
+    out = tmp_path / "html"
+    proc = subprocess.run([sys.executable, str(ROOT / "docs" / "build_docs.py"), "--out", str(out),
+                           "--run-dir", str(run_dir)], capture_output=True, text=True, check=True, cwd=str(ROOT))
+    assert proc.stdout.strip() == f"docs built: {out / 'index.html'}" and proc.stderr.strip() == ""
+    assert (out / "_static" / "mathjax" / "MathJax.js").is_file()
+    pages = sorted(out.rglob("*.html"))
+    assert len(pages) > 20 and (out / "notebooks" / "03_water_track.html") in pages
+    gallery = (out / "gallery.html").read_text(encoding="utf-8")  # the run's figures, with captions
+    assert gallery.count("<img") >= 5 and "No error bars" in gallery
+    for page in pages:
+        html = page.read_text(encoding="utf-8")
+        remote = re.findall(r"<(?:script|link)[^>]+(?:src|href)=\"((?:https?:)?//[^\"]+)\"", html)
+        assert not remote, (page.name, remote)
+        if page.parent.name == "notebooks":
+            assert "injected-parameters" not in html and "adcpkit-docs-" not in html, page.name
+            if page.stem == "03_water_track":  # a page with math: MathJax from the build
+                assert "_static/mathjax/MathJax.js" in html
+        if page.parent.name == "api":
+            text = re.sub(r"<[^>]+>", "", html)
+            assert not re.search(r"issue \d+ part \d+|\[DERIVED\]", text), page.name

@@ -175,3 +175,14 @@ def test_markdown_table_html():
     out = markdown_table_html(md, caption="Table 4. c")
     assert out.count("<th>") == 2 and out.count("<td>") == 4
     assert "&lt;2&gt;" in out and "note: x &amp; y" in out and "<caption>Table 4. c</caption>" in out
+
+
+def test_run_and_demo_print_the_report_path(modern_run, capsys):
+    """``adcpkit run`` and ``demo`` end with the path of the report they wrote (the same helper
+    prints it for both)."""
+    from adcpkit.ui.cli import _print_report_paths
+
+    _, run_dir, _ = modern_run
+    _print_report_paths(run_dir)
+    out = capsys.readouterr().out
+    assert out.startswith(f"cruise-report section: {run_dir / 'report' / 'calibration.html'} and calibration.pdf")

@@ -74,10 +74,8 @@ def latex_source(rec: RunRecord, paragraphs: list[Paragraph], *, title: str, met
 
     Parameters
     ----------
-    rec : RunRecord
-        The run folder's contents (:func:`adcpkit.report.section_text.read_run_folder`).
-    paragraphs : list of Paragraph
-        The text (:func:`adcpkit.report.section_text.section_paragraphs`).
+    rec, paragraphs : RunRecord, list of Paragraph
+        What to render, as for :func:`adcpkit.report.section_html.html_page`.
     title, meta : str
         Title and a line under it (run id, software version).
     figure_dir : str, keyword-only
