@@ -30,5 +30,6 @@ dependencies:
   - myst-nb>=1.0
   - numpydoc>=1.6
   - jupyter-server-mathjax>=0.2.6  # MathJax served from the docs build (the site reads offline)
+  - pydata-sphinx-theme>=0.15
   - pip
   - pip: ["-e .[notebook,test,docs]"]

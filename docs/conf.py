@@ -40,7 +40,10 @@ numpydoc_show_class_members = False
 numpydoc_xref_param_type = False
 numpydoc_validation_checks = set()
 
-html_theme = "alabaster"
+html_theme = "pydata_sphinx_theme"  # the theme of xarray's and MetPy's docs
+html_theme_options = {"navigation_with_keys": False, "show_toc_level": 2, "navbar_align": "left",
+                      "footer_start": ["copyright"], "footer_end": ["sphinx-version"]}
+html_context = {"default_mode": "light"}  # a set mode: the theme's script has nothing to reset
 html_title = f"adcpkit {release}"
 html_static_path: list[str] = []
 
