@@ -12,6 +12,9 @@ Entry points
 - :mod:`adcpkit.simulate`: ``simulate.cruise(preset, seed, **overrides) -> (cruise, truth)``.
 - :func:`calibrate`: the whole calibration chain (heading correction, bottom track, water
   track, combination, rotation, check) -> :class:`~adcpkit.chain.calibration.CalibrationResult`.
+- ``adcpkit.report(run_dir)``: the calibration section of a cruise report (HTML, LaTeX, PDF)
+  from a run folder, as ``adcpkit report RUN_DIR`` writes it (:mod:`adcpkit.report.section`;
+  the :mod:`adcpkit.report` package is callable and keeps its rendering modules).
 - Beyond CODAS: :func:`transducer_offset` (transducer position relative to the GPS antenna,
   with SEs), :func:`calibrate_by_depth` (A and φ per depth layer, constant-with-depth test),
   :func:`calibration_history` (one row per cruise, jumps between cruises).

@@ -80,7 +80,8 @@ def test_text_numbers_are_the_runs(modern_run):
     assert estimate_text(summary["check_amplitude"], summary["check_amplitude_se"]) in check
     wt = _text(paras, "Water tracking")
     assert f"{summary['n_wt_used']} of them" in wt and f"found {summary['n_wt_total']}" in wt
-    assert summary["acquisition"]["text"].rstrip(".") in _text(paras, "Values for the acquisition system")
+    acquisition = summary["acquisition"]["text"].rstrip(".")
+    assert re.sub(r"(?<![\w.])-(?=\d)", "−", acquisition) in _text(paras, "Values for the acquisition system")
     headings = [p.heading for p in paras]
     assert headings[:7] == ["Method", "Heading correction", "Bottom tracking", "Water tracking",
                             "Final calibration", "Check after rotation", "Values for the acquisition system"]
@@ -97,12 +98,15 @@ def test_words_follow_the_numbers(modern_run):
              phase_sources=["water track no attitude gaps (19 of 19 points)", "bottom track segment 1"],
              check_phase_deg=5 * rec.summary["check_phase_se_deg"], n_wt_used=3, n_wt_total=19,
              notes=["a note from the final rotation"])
+    s["by_depth"] = dict(rec.summary["by_depth"], p_amplitude=0.001, p_phase=0.5)
     heading = dict(rec.heading, counts={"attitude": 10, "interpolated": 0, "model": 90, "none": 0})
     bad = replace(rec, summary=s, heading=heading)
     paras = section_paragraphs(bad)
     warn = _text(paras, "Warnings")
     assert "inconsistent (p = 0.001)" in warn and "5.0 SE from" in warn
     assert "only 10 %" in warn and "only 3 of 19" in warn and "a note from the final rotation" in warn
+    assert "changes with depth (p = 0.001)" in warn
+    assert "not consistent with a calibration constant with depth" in _text(paras, "Further checks")
     assert "do not agree" in _text(paras, "Final calibration")
     assert "did not remove" in _text(paras, "Check after rotation")
     assert "model of the gyro error fitted to the attitude data for 90 (90 %)" in _text(paras, "Heading correction")

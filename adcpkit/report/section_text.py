@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +34,10 @@ ATTITUDE_COVERAGE_WARN = 0.5
 
 WT_KEPT_WARN = 0.5
 """Below this fraction of water-track points kept by the editing, a warning."""
+
+BY_DEPTH_ALPHA = 0.01
+"""Level of the constant-with-depth tests below which the text says "not constant" and warns
+(the level of the phase-combination test)."""
 
 
 class ReportInputError(ValueError):
@@ -390,7 +395,7 @@ def _acquisition(rec: RunRecord) -> str:
     acq = rec.summary.get("acquisition")
     if not isinstance(acq, dict) or not acq.get("text"):
         return "The run gives no values for the acquisition system."
-    text = acq["text"].rstrip(".")
+    text = re.sub(r"(?<![\w.])-(?=\d)", "−", acq["text"].rstrip("."))  # a minus, not a hyphen
     return ("For the next cruise, the acquisition system's settings can be changed so that the data are "
             f"recorded calibrated: {text}. The data of this cruise are corrected in processing; the original "
             "files are unchanged.")
@@ -401,10 +406,11 @@ def _further(rec: RunRecord) -> str | None:
     out = []
     bd = s.get("by_depth")
     if isinstance(bd, dict) and _finite(bd.get("p_amplitude"), bd.get("p_phase")):
-        verdict = ("consistent with a calibration constant with depth" if min(bd["p_amplitude"], bd["p_phase"]) >= 0.05
+        verdict = ("consistent with a calibration constant with depth" if _depth_constant(bd)
                    else "not consistent with a calibration constant with depth")
         out.append(f"A and φ computed layer by layer over {bd.get('n_events_test', '?')} events are {verdict} "
-                   f"(χ² test: p = {bd['p_amplitude']:.2g} for A, p = {bd['p_phase']:.2g} for φ)"
+                   f"at the {100 * BY_DEPTH_ALPHA:g} % level (p = {bd['p_amplitude']:.2g} for A, "
+                   f"p = {bd['p_phase']:.2g} for φ)"
                    f"{_fig(rec, 'calibration_by_depth')}.")
     off = s.get("transducer_offset")
     if isinstance(off, dict) and _finite(off.get("starboard_m"), off.get("forward_m")):
@@ -413,6 +419,10 @@ def _further(rec: RunRecord) -> str | None:
                    f"{estimate_text(off['forward_m'], off.get('forward_se_m'), ' m')} forward"
                    f" ({off.get('strength', 'no strength given')}){_fig(rec, 'transducer_offset')}.")
     return " ".join(out) or None
+
+
+def _depth_constant(bd: dict) -> bool:
+    return min(bd["p_amplitude"], bd["p_phase"]) >= BY_DEPTH_ALPHA
 
 
 def _warnings(rec: RunRecord) -> list[str]:
@@ -437,6 +447,10 @@ def _warnings(rec: RunRecord) -> list[str]:
         out.append(f"the check on the rotated cruise is {off:.1f} SE from (A = 1, φ = 0)")
     if not rec.bottomtrack.get("estimates"):
         out.append("no bottom-track estimate: φ rests on the water track alone")
+    bd = s.get("by_depth")
+    if isinstance(bd, dict) and _finite(bd.get("p_amplitude"), bd.get("p_phase")) and not _depth_constant(bd):
+        out.append(f"A or φ changes with depth (p = {min(bd['p_amplitude'], bd['p_phase']):.2g}); the calibration "
+                   "holds for the reference layer")
     return out
 
 
