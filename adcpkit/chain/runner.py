@@ -668,7 +668,23 @@ def _run_locked(cfg: RunConfig, lock, progress: bool, kernel) -> dict:
             if isinstance(err, RunError):
                 raise RunError(f"{msg} (and the manifest could not be completed: {os_reason(err2)})") from None
         raise
+    if not [k for k in SUMMARY_KEYS if k not in summary]:
+        _write_report(run_dir)
     return {**summary, "run_dir": str(run_dir)}
+
+
+def _write_report(run_dir: Path) -> None:
+    """The calibration section (``report/``) of a finished run: a rendering of its outputs,
+    written after the manifest (so not among its checksummed outputs; ``adcpkit report`` rewrites
+    it). A failure is a warning: the run's results stand."""
+    import warnings
+
+    from adcpkit.report.section import ReportWarning, write_report
+
+    try:
+        write_report(run_dir)
+    except (ValueError, RuntimeError, OSError) as err:
+        warnings.warn(f"the run completed but its report was not written: {err}", ReportWarning, stacklevel=3)
 
 
 def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: bool = False) -> dict:
