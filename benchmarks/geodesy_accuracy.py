@@ -4,7 +4,7 @@ The tracks, the independent RK4 integrator and the cruise builder are those of
 ``tests/test_geodesy.py`` (A = 1, φ = 0, BT = exact ensemble-mean ground velocity, ocean at
 rest). Prints A − 1 and φ of the bottom-track displacement fit and of the water track for
 loops and survey grids at several latitudes, and the effect of fixes inside turning BT
-ensembles (docs/calibration.md, "Remaining accuracy limits").
+ensembles (docs/validation.md, "Remaining accuracy limits").
 
 Usage: python benchmarks/geodesy_accuracy.py
 """

@@ -94,7 +94,7 @@ __all__ = [
 #: are NaN with a note: the SE is itself estimated from ν dof, so z = error/SE is t-like with
 #: std √(ν/(ν − 2)), above 1.15 for ν < 8 (the displacement fit needs at least 7 fixes).
 #: Correlated GPS noise leaves fewer effective dof, ``2M(1 − ρ)/(1 + ρ) − 4 − d``; that count
-#: is not used (docs/calibration.md, BT limits: short 1-min segments).
+#: is not used (docs/validation.md, "Bottom-track SEs": short 1-min segments).
 MIN_SE_DOF = 8.0
 
 #: ``positions="auto"`` compares at the ensemble edges when the median fix interval is at most
@@ -535,7 +535,7 @@ def _dense_fixes(tf, edges) -> bool:
 def _positions_at_edges(tf, x, y, edges, max_fix_gap_s):
     """Path metres interpolated (in time) to the ensemble edges, where the integrated BT
     displacement is exact; edges inside a fix interval longer than `max_fix_gap_s` are dropped
-    (``positions="edges"``, docs/calibration.md "Remaining accuracy limits")."""
+    (``positions="edges"``, docs/validation.md "Remaining accuracy limits")."""
     i = np.clip(np.searchsorted(tf, edges), 1, tf.size - 1)
     exact = tf[np.minimum(np.searchsorted(tf, edges), tf.size - 1)] == edges  # np.isin, sorted
     ok = exact | ((tf[i] - tf[i - 1]) <= max_fix_gap_s)
@@ -660,7 +660,7 @@ def fit_displacement(cruise: xr.Dataset, segment=None, *,
         :data:`TURN_WARNING_DEG` between consecutive ensembles. With about one fix per ensemble
         (not at the edges, e.g. after a clock-offset shift) "edges" would average adjacent
         fixes' noise and make the SE conservative, so "auto" keeps the fixes
-        (docs/calibration.md, "Remaining accuracy limits").
+        (docs/validation.md, "Remaining accuracy limits").
     gps_tau_s : float or None, keyword-only
         The cruise's pooled GPS correlation time, s (``thresholds["gps_tau_s"]`` of
         :func:`bottomtrack_calibration`) for the GPS part of the SE (see Returns); None

@@ -35,7 +35,7 @@
   squared; :meth:`GpsNoise.variance`, :func:`gps_variance`). With ``"segment"``, and for fits
   of more than :data:`GPS_EXACT_MAX_POINTS` positions, the GPS part is the AR(1) SE of the
   fit's own residuals (which hold the walk too). σ is not pooled: a heading drift one
-  segment's F test misses would be spread over the others (docs/calibration.md,
+  segment's F test misses would be spread over the others (docs/validation.md,
   "Bottom-track SEs").
 """
 
@@ -83,7 +83,7 @@ MIN_EFFECTIVE_DOF = 3.0
 
 #: The small-sample inflation is applied below this effective dof (above it, < 7 %, and the
 #: p10 Monte Carlo showed the uninflated SE of long runs already slightly conservative:
-#: z-std 0.84-0.88 with it, 0.90-0.97 without; docs/calibration.md, "Bottom-track SEs").
+#: z-std 0.84-0.88 with it, 0.90-0.97 without; docs/validation.md, "Bottom-track SEs").
 INFLATE_BELOW_DOF = 16.0
 
 

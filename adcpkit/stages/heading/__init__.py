@@ -106,7 +106,7 @@ Uncertainty (``uncertainty``):
   semivariogram, plus the coefficient covariance of the part of the model the anchoring does
   not cancel (for the physics model a robust sandwich covariance with the prior's shrinkage
   bias, times :data:`PHYSICS_COV_INFLATION`). Monte Carlo: rms error 0.72–1.08 × rms dh_se
-  (docs/calibration.md).
+  (docs/validation.md, "Heading through long gaps").
 """
 
 from __future__ import annotations

@@ -96,7 +96,7 @@ HARMONIC_PRIOR_GRID_DEG = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
 #: pattern sees, cos h and cos 2h differ only in curvature and the evidence alone cannot tell
 #: them apart: without this order the 10-h/four-turn Monte Carlo gap is 0.151° rms instead of
 #: 0.136° (0.34° instead of 0.21° on its worst-covered seed). A gyro whose second harmonic is
-#: larger than its first is fitted with a prior that is too tight for it (docs/calibration.md).
+#: larger than its first is fitted with a prior that is too tight for it (docs/validation.md, "Heading through long gaps").
 HARMONIC_PRIOR_DECAY = 0.5
 
 

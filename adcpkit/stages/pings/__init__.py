@@ -3,7 +3,7 @@
 Entry point: :func:`average_pings` (ENR files and their N1R/N2R or plain NMEA logs, or a UHDAS
 cruise directory → a cruise Dataset of ensembles that :func:`adcpkit.calibrate` accepts
 directly). Defaults: :data:`EDIT_DEFAULTS`. The method and where it differs from UHDAS are in
-``docs/calibration.md`` ("The ping-level path"); the UHDAS input in ``docs/uhdas.md``: its
+``docs/calibration.md`` ("The ping-level path"; its study in ``docs/validation.md``); the UHDAS input in ``docs/uhdas.md``: its
 ``.raw`` files and sensor logs stand in for ENR files and N1R/N2R logs
 (:mod:`~adcpkit.stages.pings.uhdas`), with UTC from UHDAS's monotonic-clock fit.
 
