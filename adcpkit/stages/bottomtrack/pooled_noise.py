@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg as _linalg
-from scipy import optimize as _optimize
 from scipy import special as _special
 
 from adcpkit.stages.bottomtrack.noise import GPS_WHITE_FLOOR, GpsNoise, reml_gps_tau
@@ -177,6 +176,8 @@ class _PooledSystem:
 
 
 def _minimise(f, x0, bounds):
+    from scipy import optimize as _optimize  # here: scipy.optimize costs ~0.5 s of import
+
     res = _optimize.minimize(f, x0, method="Nelder-Mead", bounds=bounds,
                              options={"xatol": 1e-3, "fatol": 1e-4, "maxfev": 400})
     return res.x, float(res.fun)
@@ -218,6 +219,8 @@ def pooled_noise(noises, bt_walk) -> CruiseNoise:
         return _from_positions(system, f, x_hat, beta_pos, beta_bt, np.nan)
     # the scatter's β against the positions: profile τ at θ = β_bt/σ̂²
     x_bt = float(np.clip(np.log(beta_bt / (beta_pos / np.exp(x_hat[1]))), lo_q, hi_q))
+    from scipy import optimize as _optimize
+
     prof = _optimize.minimize_scalar(lambda xt: f([xt, x_bt]), bounds=(lo_t, hi_t), method="bounded",
                                      options={"xatol": 1e-3})
     lr = max(float(prof.fun) - f_hat, 0.0)

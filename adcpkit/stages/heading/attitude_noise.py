@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import nnls
 
 __all__ = ["AttitudeNoise", "fit_attitude_noise", "RHO_GRID"]
 
@@ -152,6 +151,8 @@ def fit_attitude_noise(time_s, dh, *, window_s, max_window=64, trim=4.0,
             continue
         beta = _lag_means(P @ (rho**lags) @ P, K)
         A = np.column_stack([alpha, beta, walk])
+        from scipy.optimize import nnls  # here: scipy.optimize costs ~0.5 s of import
+
         coef, _ = nnls(A, emp)
         err = float(np.sum((A @ coef - emp) ** 2))
         if best is None or err < best[0]:
