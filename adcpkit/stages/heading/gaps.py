@@ -14,7 +14,6 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.stages.heading.ensembles import EnsembleDh
-from adcpkit.stages.heading.gap_cv import CVResult
 from adcpkit.stages.heading.gyro_model import GapModelOptions, fit_gyro_error_model
 from adcpkit.stages.heading.result import (
     SOURCE_ATTITUDE,
@@ -50,13 +49,6 @@ class GapFill:
         ``dh − model`` on the covered ensembles (``dh − mean dh`` without a model), degrees.
     anchored : bool
         Whether model fills add the edge residuals (True without a model).
-    cv : CVResult or None
-        The held-out blocks of the model choice and every candidate's errors there.
-    chosen : int
-        Index of the chosen candidate in `cv` (−1: none).
-    calibrated_source : int
-        The source flag whose fills the held-out blocks were shaped after (2 model, 1
-        interpolated).
     """
 
     dh: np.ndarray
@@ -67,9 +59,6 @@ class GapFill:
     cov: np.ndarray | None
     residual: np.ndarray
     anchored: bool
-    cv: CVResult | None = None
-    chosen: int = -1
-    calibrated_source: int = SOURCE_MODEL
 
 
 def short_gaps(ok, t_start, t_end, interp_max_hours):
@@ -88,7 +77,7 @@ def short_gaps(ok, t_start, t_end, interp_max_hours):
 
 
 def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOptions, *,
-              interp_max_hours: float, interp_residual: bool, noise_var=None) -> GapFill:
+              interp_max_hours: float, interp_residual: bool) -> GapFill:
     """Fill the ensembles of `ens` that have no accepted dh (module docstring).
 
     Parameters
@@ -103,8 +92,6 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
         Longest gap filled by interpolation in time, hours.
     interp_residual : bool, keyword-only
         Interpolate ``dh − model`` and add the model back (True) or interpolate dh itself.
-    noise_var : numpy.ndarray or None, keyword-only
-        Attitude noise variance of each covered ensemble's dh, degrees² (for the model choice).
 
     Returns
     -------
@@ -121,13 +108,7 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
             src[interp] = SOURCE_INTERPOLATED
         return GapFill(dh=rel, source=src, model=None, prediction=np.full(ok.size, np.nan), design=None,
                        cov=None, residual=rel[ok] - np.mean(rel[ok]), anchored=True)
-    # the model is chosen for the gaps it fills: the long ones, else the short ones it bridges
-    model_rows = ~ok & ~interp
-    calibrated = SOURCE_MODEL
-    if not model_rows.any() and interp_residual and interp.any():
-        model_rows, calibrated = interp, SOURCE_INTERPOLATED
-    fit = fit_gyro_error_model(cruise, ens, model_options, fill=model_rows if model_rows.any() else None,
-                               noise_var=noise_var)
+    fit = fit_gyro_error_model(cruise, ens, model_options)
     pred_rel = fit.prediction
     resid_interp = np.interp(tmid, tmid[ok], rel[ok] - pred_rel[ok])  # held at the ends
     if interp.any():
@@ -139,5 +120,4 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
     rel[rest] = fill[rest]
     src[rest] = SOURCE_MODEL
     return GapFill(dh=rel, source=src, model=fit.model, prediction=pred_rel, design=fit.design,
-                   cov=fit.cov, residual=rel[ok] - pred_rel[ok], anchored=fit.model.anchored,
-                   cv=fit.cv, chosen=fit.chosen, calibrated_source=calibrated)
+                   cov=fit.cov, residual=rel[ok] - pred_rel[ok], anchored=fit.model.anchored)
