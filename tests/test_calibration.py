@@ -181,8 +181,10 @@ def test_clock_offset_from_the_water_track_goes_to_the_bottom_track():
     (≈ −30 s, many SEs from 0), evaluates the BT fixes at the corrected times and records it;
     every BT row's A and φ are then within 3 SE of truth (SE: AR(1) GPS/BT ⊕ heading term).
     Without it (``bt_clock_offset=None``) the 1-min run, which turns 40° mid-run while the
-    fixes lag by 180 m, is more than 2.5 SE off in φ (2.96 with the default noise-model SE,
-    whose small-sample inflation grows with the misfit's correlation; 3.2 with the AR(1) one). On the p10 sample (no offset) nothing is
+    fixes lag by 180 m, is more than 2.5 SE off in φ (3.06 with the default noise-model SE). In
+    those turns the lag looks like a lever arm (the fixes move along the ship's velocity, which
+    turns with the heading): fitted, it would be a 130-280 m arm, so ``lever_arm="auto"`` leaves
+    it out with a warning naming the clock offset. On the p10 sample (no offset) nothing is
     applied."""
     from _benchmarks import load_benchmark
 
@@ -205,9 +207,11 @@ def test_clock_offset_from_the_water_track_goes_to_the_bottom_track():
     for f in r.bottomtrack.fits:
         assert abs(f.fit.phase_deg - phi) < 3 * f.fit.phase_se_deg, (f.segment, f.kind)
         assert abs(f.fit.amplitude - amp) < 3 * f.fit.amplitude_se, (f.segment, f.kind)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         r0 = calibrate(ds, bt_clock_offset=None)
+    assert any("longer than any ship's" in str(w.message) and "GPS clock offset" in str(w.message)
+               for w in caught)
     assert not r0.bt_clock_offset["applied"] and r0.bottomtrack.thresholds["fix_time_offset_s"] == 0.0
     z = [abs(f.fit.phase_deg - phi) / f.fit.phase_se_deg for f in r0.bottomtrack.fits]
     assert max(z) > 2.5

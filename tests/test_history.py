@@ -117,7 +117,9 @@ def test_codas_file_from_our_writer(tmp_path, modern_sim):
     assert row["cruise_id"] == "KM2401" and row["instrument"] == "os75nb"
     assert row["amplitude"] == pytest.approx(wt.amplitude, abs=1e-4)
     assert row["phase_deg"] == pytest.approx(wt.phase_deg, abs=1e-4)
-    assert row["amplitude_se"] == pytest.approx(wt.amplitude_se, rel=0.02)  # std printed to 4 decimals
+    # the file holds CODAS's statistics (std of the edited points, to 4 decimals): the history
+    # takes std/√n as the SE, not the package's cluster-robust SE
+    assert row["amplitude_se"] == pytest.approx(wt.amplitude_std / np.sqrt(wt.n_used), rel=0.02)
     assert row["start_utc"].year == 2024
     hist = calibration_history([tmp_path], yearbase=2024)
     assert len(hist.table) == 1 and hist.jumps.empty

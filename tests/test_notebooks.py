@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import nbformat
@@ -156,7 +157,14 @@ def test_interrupted_run_claims_no_result(tmp_path):
     assert json.loads((run / "manifest.json").read_text())["status"] == "incomplete"
     assert not (run / "summary.json").exists()
     assert (run / "notebooks" / "02_bottom_track.ipynb").exists()
-    assert main(["run", str(cfg), "--no-progress"]) == 2
+    from adcpkit.exceptions import RunFolderWarning
+
+    # the killed run's lock, if it was left, is stale: broken with a warning; the folder is
+    # refused either way
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["run", str(cfg), "--no-progress"]) == 2
+    assert all("broke the stale lock" in str(w.message) for w in caught if issubclass(w.category, RunFolderWarning))
 
 
 def test_report_run_on_p10(tmp_path, capsys):

@@ -447,11 +447,12 @@ def test_truncated_cruise_refused_before_anything_is_written(tmp_path, chain):
     cut = tmp_path / "cut.nc"
     cut.write_bytes(data[:len(data) // 2])
     path = _config(tmp_path, chain, cruise=str(cut), cruise_id="cut")
-    with pytest.raises(RunError, match="cannot be read to its end") as info:
+    # refused by the configuration check (chain/checks.py), which reads the cruise whole
+    with pytest.raises(RunError, match="damaged or was not written in full") as info:
         run_chain(path)
-    assert "\n" not in str(info.value) and "Nothing was written" in str(info.value)
+    assert "\n" not in str(info.value) and "cut.nc" in str(info.value)
     assert not (tmp_path / "runs").exists()
-    with pytest.raises(RunError, match="cannot be read to its end"):
+    with pytest.raises(RunError, match="damaged or was not written in full"):
         run_batch([path], workers=1)
     assert not (tmp_path / "runs").exists()
 

@@ -366,7 +366,7 @@ NOTEBOOK_NEEDS: dict[str, dict[str, str]] = {
     "03_water_track": {"01_load_and_heading": "heading.json, data/cruise_corrected.nc"},
     "04_final_rotation": {"01_load_and_heading": "heading.json", "02_bottom_track": "bottomtrack.json",
                           "03_water_track": "watertrack.json"},
-    "05_offset_and_depth": {"01_load_and_heading": "data/cruise_corrected.nc"},
+    "05_offset_and_depth": {},  # runs stage 1 itself when data/cruise_corrected.nc is missing
 }
 
 

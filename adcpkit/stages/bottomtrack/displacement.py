@@ -50,6 +50,7 @@ from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.stages.bottomtrack.heading_drift import heading_drift_columns
 from adcpkit.stages.bottomtrack.integration import ensemble_edges, heading_influence, integrated_displacement
 from adcpkit.stages.bottomtrack.lever_arm import (
+    LEVER_ARM_MAX_M,
     LEVER_ARM_TERMS,
     MIN_HEADING_RANGE_DEG,
     check_lever_arm_option,
@@ -240,8 +241,9 @@ def _keep_lever_arm(D, P, g, mode) -> bool:
     """Whether the displacement fit carries the lever-arm term `g` (lever-arm column at every
     position, or None): never without headings, with ``mode=None`` or a heading range below
     ``MIN_HEADING_RANGE_DEG``, or when the residual dof would fall below :data:`MIN_SE_DOF`;
-    always with "fit"; with "auto" when its F test finds it
-    (:mod:`~adcpkit.stages.bottomtrack.lever_arm`)."""
+    always with "fit"; with "auto" when its F test finds it and the arm is no longer than
+    :data:`~adcpkit.stages.bottomtrack.lever_arm.LEVER_ARM_MAX_M` (a warning otherwise;
+    :mod:`~adcpkit.stages.bottomtrack.lever_arm`)."""
     M = P.size
     if mode is None or g is None or not np.isfinite(g).all() or 2 * M - 4 - LEVER_ARM_TERMS < MIN_SE_DOF:
         return False
@@ -251,7 +253,16 @@ def _keep_lever_arm(D, P, g, mode) -> bool:
         return True
     z0, c0, _ = least_squares_with_intercept(D, P)
     z1, c1, r1, _, _ = least_squares_with_lever_arm(D, g, P)
-    return lever_arm_is_significant(P - c0 - z0 * D, P - c1 - z1 * D - r1 * g, M)
+    if not lever_arm_is_significant(P - c0 - z0 * D, P - c1 - z1 * D - r1 * g, M):
+        return False
+    if abs(r1) > LEVER_ARM_MAX_M:
+        warnings.warn(f"bottom track: the fixes move against the integrated BT in turns as a lever arm of "
+                      f"{abs(r1):.0f} m would ({r1.real:.0f} m starboard, {r1.imag:.0f} m forward), longer "
+                      f"than any ship's ({LEVER_ARM_MAX_M:.0f} m); not fitted. A GPS clock offset (fixes "
+                      "lagging) or a heading error in the turns does this: check the water track's dt "
+                      "(bt_clock_offset) and the heading correction", CalibrationQualityWarning, stacklevel=5)
+        return False
+    return True
 
 
 def _solve_displacement(tf, P, D, options: FitOptions, g=None) -> _LeastSquares:

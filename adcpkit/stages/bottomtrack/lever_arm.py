@@ -18,7 +18,8 @@ more complex coefficient (two real parameters), solved jointly
 (:func:`least_squares_with_lever_arm`). ``lever_arm="auto"`` (default) keeps the term when it is
 identifiable (a heading range of at least :data:`MIN_HEADING_RANGE_DEG` over the period) and an
 F test scaled for AR(1) noise finds it at :data:`LEVER_ARM_ALPHA` (:func:`lever_arm_is_significant`,
-the test of the heading drift); "fit" whenever identifiable; None never (fixes already moved to
+the test of the heading drift) and the arm is no longer than :data:`LEVER_ARM_MAX_M` (else it
+warns and leaves it out); "fit" whenever identifiable; None never (fixes already moved to
 the transducer, e.g. with ``calibrate(..., transducer_offset=...)``). The estimate's position
 weights λ then come from the joint fit, so the noise model, the heading weights and the SEs
 include what fitting the arm costs.
@@ -35,6 +36,7 @@ __all__ = [
     "LEVER_ARM_ALPHA",
     "MIN_HEADING_RANGE_DEG",
     "LEVER_ARM_TERMS",
+    "LEVER_ARM_MAX_M",
     "check_lever_arm_option",
     "lever_arm_column",
     "heading_range_deg",
@@ -51,6 +53,13 @@ MIN_HEADING_RANGE_DEG = 10.0
 
 #: Real parameters of the lever-arm term (starboard and forward offsets).
 LEVER_ARM_TERMS = 2
+
+#: Longest lever arm ``lever_arm="auto"`` keeps, m: longer than any survey ship's antenna-to-
+#: transducer distance. A longer fitted arm is something else that rotates with the heading in
+#: turns: fixes lagging by a GPS clock offset move by ``u·dt`` along the ship's velocity (a 30-s
+#: lag fitted as a 130-280 m arm on the p10 scenario of tests/test_calibration.py), or a heading
+#: error in the turns.
+LEVER_ARM_MAX_M = 100.0
 
 
 def check_lever_arm_option(lever_arm) -> None:

@@ -31,6 +31,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from adcpkit.core.missing import complex_from_uv, complex_missing, complex_valid
+from adcpkit.core.reflayer import nominal_depth
 from adcpkit.stages.watertrack.estimators import huber_location
 
 __all__ = ["layer_bins", "common_layer_jumps", "amplitude_depth_slope"]
@@ -38,7 +40,8 @@ __all__ = ["layer_bins", "common_layer_jumps", "amplitude_depth_slope"]
 
 def layer_bins(cruise: xr.Dataset, bins: tuple[int, int], pg_min: float) -> tuple[np.ndarray, np.ndarray]:
     """The measured velocity of the reference bins, complex m/s (time, bin), NaN where a bin is
-    not good (not finite, or percent good below `pg_min`), and the bins' depths (m).
+    not good (not finite in both parts, or percent good below `pg_min`), and the bins' depths
+    (m; with per-ensemble cells, each bin's median depth, :func:`adcpkit.core.reflayer.nominal_depth`).
 
     Parameters
     ----------
@@ -50,11 +53,12 @@ def layer_bins(cruise: xr.Dataset, bins: tuple[int, int], pg_min: float) -> tupl
         Percent-good threshold, percent.
     """
     sel = slice(bins[0] - 1, bins[1])
-    U = cruise["u"].values[:, sel].astype(float) + 1j * cruise["v"].values[:, sel].astype(float)
-    good = np.isfinite(U)
+    U = complex_from_uv(cruise["u"].values[:, sel].astype(float), cruise["v"].values[:, sel].astype(float))
+    good = complex_valid(U)
     if "pg" in cruise:
         good &= cruise["pg"].values[:, sel] >= pg_min
-    return np.where(good, U, np.nan + 0j), cruise["depth"].values[sel].astype(float)
+    # per-ensemble cells (depth on time × cell): each bin at its median depth over the ensembles
+    return complex_missing(U, good), nominal_depth(cruise)[sel]
 
 
 def common_layer_jumps(Ub: np.ndarray, length: np.ndarray, before: np.ndarray, after: np.ndarray,
@@ -91,7 +95,7 @@ def common_layer_jumps(Ub: np.ndarray, length: np.ndarray, before: np.ndarray, a
     n = common.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         dU = np.where(common, dU_bins, 0).sum(axis=1) / n
-    return np.where(n >= min_bins, dU, np.nan + 0j), dU_bins, common
+    return complex_missing(dU, n >= min_bins), dU_bins, common
 
 
 def amplitude_depth_slope(dU_bins: np.ndarray, dU: np.ndarray, depth: np.ndarray,
