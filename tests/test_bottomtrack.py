@@ -542,7 +542,8 @@ def test_fix_time_offset_corrects_a_gps_clock_offset():
     """GPS stamps 30 s early (simulator ``clock_offset_s = 30``; water-track dt ≈ −30 s):
     with ``fix_time_offset_s = −30`` the two BT runs of a 2-day cruise (true dh applied) agree
     with the truth within 3 SE, without it the 1-min run's phase is off by more than 3 SE (the
-    track turns 40° mid-run while the fixes lag by 180 m)."""
+    track turns 40° mid-run while the fixes lag by 180 m) and the lag, which looks like a lever
+    arm in the turn, is not fitted as one (too long for a ship; a warning)."""
     ds, truth = adcpkit.simulate.cruise("p10", seed=2, duration_days=2.0, dt=5.0,
                                         bt_runs=((284.6, 21, 300.0), (284.8, 100, 60.0)),
                                         clock_offset_s=30.0)
@@ -552,7 +553,9 @@ def test_fix_time_offset_corrects_a_gps_clock_offset():
     for f in fixed.fits:
         assert abs(f.fit.phase_deg - phi) < 3 * f.fit.phase_se_deg
         assert abs(f.fit.amplitude - truth.attrs["amplitude_bt"]) < 3 * f.fit.amplitude_se
-    off = bottomtrack_calibration(rot, btplot=False)
+    # uncorrected, the lag in the turn fits as a lever arm of ~160 m: left out, with a warning
+    with pytest.warns(CalibrationQualityWarning, match="longer than any ship's.*GPS clock offset"):
+        off = bottomtrack_calibration(rot, btplot=False)
     z = [abs(f.fit.phase_deg - phi) / f.fit.phase_se_deg for f in off.fits]
     assert max(z) > 3
 
