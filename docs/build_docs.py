@@ -1,6 +1,7 @@
 """Build the HTML documentation: run the notebook chain on a sample, then Sphinx.
 
-Usage: python docs/build_docs.py [--out docs/_build/html] [--sample modern] [--run-dir RUN_DIR] [--verbose]
+Usage: python docs/build_docs.py [--out docs/_build/html] [--sample modern] [--run-dir RUN_DIR]
+[--versions 0.1.0 0.2.0 ...] [--verbose]
 
 The notebooks are rendered from an executed run, so their figures and tables show (and the
 figure gallery, ``gallery.md``, is written from its ``figures/``): the chain
@@ -8,7 +9,9 @@ runs on the sample (``modern`` by default, the short cruise) into a temporary fo
 ``--run-dir`` names a finished run folder whose ``notebooks/`` to use. Sphinx runs with ``-W``
 (warnings are errors: a broken docstring or cross-reference fails the build) and prints only
 the warnings and the path of the site (``--verbose``: Sphinx's progress). Needs the
-``docs`` extra: ``pip install -e '.[docs]'``.
+``docs`` extra: ``pip install -e '.[docs]'``. ``--versions`` lists the versions whose sites are
+published side by side, each in a sibling folder named after it, for the navbar's version
+switcher (a static list: it works offline; default: this version only).
 """
 
 from __future__ import annotations
@@ -79,8 +82,10 @@ def copy_notebook(src: Path, dst: Path) -> None:
     dst.write_text(json.dumps(nb, indent=1), encoding="utf-8")
 
 
-def build(out: Path, *, sample: str = "modern", run_dir: Path | None = None, quiet: bool = False) -> Path:
-    """Build the HTML docs into `out`; return `out`. Raises CalledProcessError on a warning."""
+def build(out: Path, *, sample: str = "modern", run_dir: Path | None = None, quiet: bool = False,
+          versions: list[str] | None = None) -> Path:
+    """Build the HTML docs into `out`; return `out`. Raises CalledProcessError on a warning.
+    `versions`: the versions of the switcher (sibling folders), None for this one only."""
     with tempfile.TemporaryDirectory(prefix="adcpkit-docs-") as tmp:
         tmp = Path(tmp)
         src = tmp / "src"
@@ -94,6 +99,8 @@ def build(out: Path, *, sample: str = "modern", run_dir: Path | None = None, qui
             copy_notebook(nbs / f"{name}.ipynb", src / "notebooks" / f"{name}.ipynb")
         cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-b", "html", "-d", str(tmp / "doctrees"),
                str(src), str(out)] + (["-q"] if quiet else [])
+        if versions:
+            cmd += ["-A", "adcpkit_versions=" + ",".join(versions)]
         subprocess.run(cmd, check=True, cwd=str(ROOT), env=dict(os.environ, PYTHONPATH=str(ROOT)))
     return out
 
@@ -103,10 +110,12 @@ def main() -> None:
     parser.add_argument("--out", default=str(DOCS / "_build" / "html"), help="output folder")
     parser.add_argument("--sample", default="modern", choices=("modern", "p10"), help="sample cruise run")
     parser.add_argument("--run-dir", default=None, help="use this finished run folder's notebooks")
+    parser.add_argument("--versions", nargs="+", default=None,
+                        help="versions of the version switcher, each published in a sibling folder named after it")
     parser.add_argument("--verbose", action="store_true", help="show Sphinx's progress (default: warnings only)")
     args = parser.parse_args()
     out = build(Path(args.out), sample=args.sample, run_dir=Path(args.run_dir) if args.run_dir else None,
-                quiet=not args.verbose)
+                quiet=not args.verbose, versions=args.versions)
     print(f"docs built: {out / 'index.html'}")
 
 

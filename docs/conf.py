@@ -24,7 +24,7 @@ extensions = [
 ]
 
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "build_docs.py", "api_pages.py", "**.ipynb_checkpoints"]
+exclude_patterns = ["_build", "_templates", "build_docs.py", "api_pages.py", "**.ipynb_checkpoints"]
 master_doc = "index"
 
 # notebooks are rendered from an executed run (build_docs.py copies them into notebooks/);
@@ -41,9 +41,14 @@ numpydoc_xref_param_type = False
 numpydoc_validation_checks = set()
 
 html_theme = "pydata_sphinx_theme"  # the theme of xarray's and MetPy's docs
+# the version switcher is a static list (_templates/version-switcher-static.html): the theme's
+# own fetches switcher.json, which fails from file://; build_docs.py --versions sets the list
+templates_path = ["_templates"]
 html_theme_options = {"navigation_with_keys": False, "show_toc_level": 2, "navbar_align": "left",
+                      "navbar_end": ["version-switcher-static", "theme-switcher", "navbar-icon-links"],
                       "footer_start": ["copyright"], "footer_end": ["sphinx-version"]}
-html_context = {"default_mode": "light"}  # a set mode: the theme's script has nothing to reset
+html_context = {"default_mode": "light",  # a set mode: the theme's script has nothing to reset
+                "adcpkit_versions": release}  # -A adcpkit_versions=0.1.0,0.2.0 (build_docs.py --versions)
 html_title = f"adcpkit {release}"
 html_static_path: list[str] = []
 

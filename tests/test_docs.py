@@ -7,6 +7,8 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import adcpkit
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -68,7 +70,8 @@ def test_docs_site_reads_offline(modern_run, tmp_path):
     jupyter-server-mathjax and every script of every page is local (no CDN, no require.js or
     widget manager); the notebook pages do not show papermill's injected parameters cell (the
     build's temporary run folder); the API pages carry no development tags ("issue 13 part 4",
-    "[DERIVED]"); Sphinx prints nothing but the warnings (none here) in quiet mode."""
+    "[DERIVED]"); the version switcher lists the versions given, by relative links; Sphinx
+    prints nothing but the warnings (none here) in quiet mode."""
     import re
     import subprocess
     import sys
@@ -76,8 +79,16 @@ def test_docs_site_reads_offline(modern_run, tmp_path):
     _, run_dir, _ = modern_run
     out = tmp_path / "html"
     proc = subprocess.run([sys.executable, str(ROOT / "docs" / "build_docs.py"), "--out", str(out),
-                           "--run-dir", str(run_dir)], capture_output=True, text=True, check=True, cwd=str(ROOT))
+                           "--run-dir", str(run_dir), "--versions", "0.0.9", adcpkit.__version__],
+                          capture_output=True, text=True, check=True, cwd=str(ROOT))
     assert proc.stdout.strip() == f"docs built: {out / 'index.html'}" and proc.stderr.strip() == ""
+    # the version switcher: a static list (no switcher.json to fetch), the other version in its
+    # sibling folder by a relative link from every depth, this version to its own index
+    index = (out / "index.html").read_text(encoding="utf-8")
+    assert re.search(r'href="(\./)?\.\./0\.0\.9/index\.html"', index), "version link on the index"
+    assert f"{adcpkit.__version__} (this version)" in index
+    api = next((out / "api").glob("*.html")).read_text(encoding="utf-8")
+    assert re.search(r'href="\.\./\.\./0\.0\.9/index\.html"', api) and "switcher.json" not in index + api
     assert (out / "_static" / "mathjax" / "MathJax.js").is_file()
     pages = sorted(out.rglob("*.html"))
     assert len(pages) > 20 and (out / "notebooks" / "03_water_track.html") in pages
