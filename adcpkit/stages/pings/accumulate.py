@@ -14,7 +14,12 @@ from adcpkit.stages.pings.batch import PingBatch
 from adcpkit.stages.pings.editing import EDIT_TESTS, PingEditOptions, edit_code
 from adcpkit.stages.pings.options import AverageOptions
 
-__all__ = ["group_median", "flag_spikes", "GrowingArray", "EnsembleAccumulator", "decimated_fixes"]
+__all__ = ["group_median", "flag_spikes", "ensemble_bin_sums", "GrowingArray", "EnsembleAccumulator", "decimated_fixes"]
+
+
+#: Ping-bins of the spike test and of the per-bin sums worked on at once (whole ensembles: the
+#: temporaries stay in the cache instead of being mapped afresh for every batch), ping-bins.
+BLOCK_PING_BINS = 1 << 17
 
 
 def group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int) -> np.ndarray:
@@ -23,7 +28,7 @@ def group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int)
     Parameters
     ----------
     x : numpy.ndarray
-        Values (n pings, nc bins).
+        Values (n pings, nc bins); rounded to float32.
     g, pos : numpy.ndarray of int
         Ensemble of each ping (0 … ne − 1) and the ping's position within it.
     ne, m : int
@@ -34,14 +39,35 @@ def group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int)
     numpy.ndarray of float32
         (ne, nc); NaN where an ensemble has no value in a bin.
     """
-    P = np.full((ne, x.shape[1], m), np.inf, np.float32)  # pings last: the sort runs along memory
-    P[g, :, pos] = np.where(np.isnan(x), np.inf, x)
+    Q = np.full((ne, m, x.shape[1]), np.inf, np.float32)
+    Q[g, pos] = x  # a row per ping (a scatter of whole rows)
+    P = Q.transpose(0, 2, 1).copy()  # pings last: the sort runs along memory
+    np.fmin(P, np.inf, out=P)  # NaN → inf: sorted last and not counted
     P.sort(axis=-1)
     cnt = np.isfinite(P).sum(axis=-1)
     lo = np.take_along_axis(P, np.maximum((cnt - 1) // 2, 0)[..., None], axis=-1)[..., 0]
     hi = np.take_along_axis(P, np.maximum(cnt // 2, 0)[..., None], axis=-1)[..., 0]
     hi = np.where(cnt % 2 == 1, lo, hi)
     return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _spikes_of_block(U: np.ndarray, acc: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int,
+                     edit: PingEditOptions) -> np.ndarray:
+    """The accepted ping-bins of whole ensembles that fail the spike test (:func:`flag_spikes`;
+    `g` counts the block's ensembles from 0)."""
+    nc = U.shape[1]
+    r0, r1 = edit.reference_bins
+    ref = slice(r0 - 1, min(r1, nc))
+    # rejected bins are missing in both parts (np.where(acc, U, np.nan) would give nan+0j: a
+    # north part of 0 in the reference-layer mean and in the ensemble median below, issue 18)
+    Ua = complex_missing(U, acc)
+    uref, _ = complex_nanmean(Ua[:, ref], axis=1)
+    dev = Ua - uref[:, None]
+    # the medians of both parts in one sort
+    med = group_median(np.concatenate([dev.real, dev.imag], axis=1), g, pos, ne, int(pos.max()) + 1)
+    medc = med[:, :nc] + 1j * med[:, nc:]
+    d = np.abs(dev - medc[g])
+    return acc & (d > edit.spike_max)
 
 
 def flag_spikes(U: np.ndarray, code: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int,
@@ -57,7 +83,8 @@ def flag_spikes(U: np.ndarray, code: np.ndarray, g: np.ndarray, pos: np.ndarray,
     code : numpy.ndarray of int8
         Their edit codes from the single-ping tests (n, nc).
     g, pos, ne, m
-        The ensembles, as :func:`group_median`.
+        The ensembles, as :func:`group_median`; pings in ensemble order (`g` non-decreasing)
+        are worked on in blocks of whole ensembles (:data:`BLOCK_PING_BINS`), others at once.
     edit : PingEditOptions
         ``reference_bins`` and ``spike_max`` (m/s).
 
@@ -66,24 +93,75 @@ def flag_spikes(U: np.ndarray, code: np.ndarray, g: np.ndarray, pos: np.ndarray,
     numpy.ndarray of int8
         A new array: `code` with the accepted bins that fail the spike test flagged.
     """
-    nc = U.shape[1]
-    acc = code == 0
-    r0, r1 = edit.reference_bins
-    ref = slice(r0 - 1, min(r1, nc))
-    # rejected bins are missing in both parts (np.where(acc, U, np.nan) would give nan+0j: a
-    # north part of 0 in the reference-layer mean and in the ensemble median below, issue 18)
-    Ua = complex_missing(U, acc)
+    n, nc = U.shape
+    out = code.copy()
+    if n == 0:
+        return out
+    if np.any(g[1:] < g[:-1]):
+        edges = [0, ne]
+    else:
+        edges = list(range(0, ne, max(1, BLOCK_PING_BINS // max(nc * m, 1)))) + [ne]
+    at = np.searchsorted(g, edges) if len(edges) > 2 else [0, n]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        uref, _ = complex_nanmean(Ua[:, ref], axis=1)
-        dev = Ua - uref[:, None]
-        med_r = group_median(dev.real, g, pos, ne, m)
-        med_i = group_median(dev.imag, g, pos, ne, m)
-    d = np.abs(dev - (med_r[g] + 1j * med_i[g]))
-    spike = acc & (d > edit.spike_max)
-    code = code.copy()
-    code[spike] = edit_code("spike")
-    return code
+        for e0, e1, a, b in zip(edges[:-1], edges[1:], at[:-1], at[1:]):
+            s = slice(a, b)
+            spike = _spikes_of_block(U[s], code[s] == 0, g[s] - e0, pos[s], e1 - e0, edit)
+            out[s][spike] = edit_code("spike")
+    return out
+
+
+def ensemble_bin_sums(U: np.ndarray, code: np.ndarray, rotated: np.ndarray, rot: np.ndarray, starts: np.ndarray,
+                      n_codes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-ensemble, per-bin sums of the accepted velocities and the counts of the edit codes,
+    in blocks of whole ensembles (:data:`BLOCK_PING_BINS`).
+
+    Parameters
+    ----------
+    U : numpy.ndarray of complex64
+        Earth velocities east + i north of the pings (n, nc), m/s.
+    code : numpy.ndarray of int8
+        Their edit codes (n, nc), 0 … `n_codes` − 1; 0 accepted.
+    rotated : numpy.ndarray of bool
+        The pings whose velocities are rotated by `rot` (n,).
+    rot : numpy.ndarray of complex
+        The rotation of each ping (n,), applied in complex64.
+    starts : numpy.ndarray of int
+        First ping of each ensemble (increasing, the first 0).
+    n_codes : int
+        Number of edit codes.
+
+    Returns
+    -------
+    (S1, S0, ngood, codes) : numpy.ndarray
+        (ne, nc) complex64 sums of the accepted velocities of the rotated pings (rotated) and of
+        the others, m/s; (ne, nc) int32 accepted counts; (ne, n_codes) int64 ping-bins per code.
+    """
+    n, nc = U.shape
+    ne = starts.size
+    ends = np.r_[starts[1:], n]
+    S1 = np.empty((ne, nc), np.complex64)
+    S0 = np.empty((ne, nc), np.complex64)
+    ngood = np.empty((ne, nc), np.int32)
+    codes = np.empty((ne, n_codes), np.int64)
+    step = max(1, BLOCK_PING_BINS // max(nc * int(np.max(ends - starts, initial=1)), 1))
+    r32 = rot.astype(np.complex64)
+    zero = np.complex64(0)
+    for e0 in range(0, ne, step):
+        e1 = min(ne, e0 + step)
+        a, b = int(starts[e0]), int(ends[e1 - 1])
+        st = starts[e0:e1] - a
+        c = code[a:b]
+        acc = c == 0
+        U0 = np.where(acc, U[a:b], zero)
+        w1 = rotated[a:b, None] & acc
+        S1[e0:e1] = np.add.reduceat(np.where(w1, U0 * r32[a:b, None], zero), st, axis=0)
+        S0[e0:e1] = np.add.reduceat(np.where(w1, zero, U0), st, axis=0)
+        ngood[e0:e1] = np.add.reduceat(acc.astype(np.int32), st, axis=0)
+        gl = np.repeat(np.arange(e1 - e0), np.diff(np.r_[st, b - a]))
+        codes[e0:e1] = np.bincount((gl[:, None] * n_codes + c).ravel(),
+                                   minlength=(e1 - e0) * n_codes).reshape(e1 - e0, n_codes)
+    return S1, S0, ngood, codes
 
 
 class GrowingArray:
@@ -181,7 +259,6 @@ class EnsembleAccumulator:
                   counts: np.ndarray) -> None:
         """The sums over each ensemble's pings: velocities rotated by their dh (attitude mode)
         and the rest, counts, bottom track, headings, dh and the edit codes."""
-        acc = code == 0
         hasdh = np.isfinite(b.dh)
         if self.mode == "attitude":
             rot = np.where(hasdh, np.exp(1j * np.deg2rad(np.nan_to_num(b.dh))), 1.0)
@@ -191,8 +268,7 @@ class EnsembleAccumulator:
         def per_ens(x):
             return np.add.reduceat(x, starts, axis=0)
 
-        U0 = np.where(acc, b.U, np.complex64(0))
-        w1 = hasdh[:, None] & acc
+        S1, S0, ngood, codes = ensemble_bin_sums(b.U, code, hasdh, rot, starts, len(EDIT_TESTS) + 1)
         btok = np.isfinite(b.bt)
         rb = np.where(btok, b.bt, 0)
         bd = np.isfinite(b.bt_depth) & btok
@@ -204,9 +280,9 @@ class EnsembleAccumulator:
         R["t_first"].append(b.utc[starts])
         R["t_last"].append(b.utc[starts + counts - 1])
         R["n"].append(counts)
-        R["S1"].append(per_ens(np.where(w1, U0 * rot.astype(np.complex64)[:, None], np.complex64(0))))
-        R["S0"].append(per_ens(np.where(w1, np.complex64(0), U0)))
-        R["ngood"].append(per_ens(acc.astype(np.int32)))
+        R["S1"].append(S1)
+        R["S0"].append(S0)
+        R["ngood"].append(ngood)
         R["bt1"].append(per_ens(np.where(hasdh, rb * rot, 0)))
         R["bt0"].append(per_ens(np.where(hasdh, 0, rb)))
         R["nbt"].append(per_ens(btok.astype(float)))
@@ -218,7 +294,7 @@ class EnsembleAccumulator:
         R["acos"].append(per_ens(np.where(hasdh, np.cos(ha), 0.0)))
         R["natt"].append(per_ens(hasdh.astype(float)))
         R["dhsum"].append(per_ens(np.where(hasdh, b.dh, 0.0)))
-        R["codes"].append(np.stack([per_ens((code == j).sum(axis=1)) for j in range(len(EDIT_TESTS) + 1)], axis=1))
+        R["codes"].append(codes)
 
     def _add_positions(self, t_first: np.ndarray, t_last: np.ndarray, fix) -> None:
         """Positions at the last ping of each ensemble, and one ping interval before its first
