@@ -80,11 +80,14 @@ def complex_from_uv(u, v, dtype=complex) -> np.ndarray:
     -------
     numpy.ndarray
     """
-    u = np.asarray(u, float)
-    v = np.asarray(v, float)
+    u = np.asarray(u)
+    v = np.asarray(v)
+    if u.dtype.kind not in "fiub" or v.dtype.kind not in "fiub":
+        u, v = np.asarray(u, float), np.asarray(v, float)
     z = np.empty(np.broadcast_shapes(u.shape, v.shape), dtype)
-    z.real, z.imag = u, v
-    return complex_missing(z)
+    z.real, z.imag = u, v  # cast straight into the parts (no float64 copies)
+    np.copyto(z, z.dtype.type(COMPLEX_NAN), where=~complex_valid(z))
+    return z
 
 
 def uv_missing(u, v) -> tuple[np.ndarray, np.ndarray]:
