@@ -228,7 +228,7 @@ def edit_codes(vel: np.ndarray, earth: np.ndarray, correlation, percent_good, bt
     code = np.zeros((n, nc), np.int8)
 
     def flag(mask, name):
-        code[(code == 0) & mask] = edit_code(name)
+        np.copyto(code, np.int8(edit_code(name)), where=(code == 0) & mask)
 
     flag(~np.isfinite(vel[..., 0] + vel[..., 1] + vel[..., 2] + vel[..., 3] + earth[..., 0] + earth[..., 1]),
          "bad_value")
