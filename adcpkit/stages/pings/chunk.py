@@ -280,11 +280,12 @@ class _ChunkAverager:
         if final:
             self.acc.add(ensemble_edits(b, k, self.edit, self.geom, self.cur_fix), k, self.cur_fix)
             return
-        done = k < k[-1]
-        if done.any():
-            self.acc.add(ensemble_edits(b.take(done), k[done], self.edit, self.geom, self.cur_fix), k[done],
+        # the pings are in time order: the complete ensembles are the first nd (a view, not a copy)
+        nd = int(np.searchsorted(k, k[-1]))
+        if nd:
+            self.acc.add(ensemble_edits(b.take(slice(0, nd)), k[:nd], self.edit, self.geom, self.cur_fix), k[:nd],
                          self.cur_fix)
-        rest = ~done
+        rest = np.arange(nd, k.size)  # a copy: the carried pings do not hold the batch
         self.carry, self.carry_k = [b.take(rest)], [k[rest]]
 
     def _release(self) -> None:

@@ -45,6 +45,33 @@ TAG_OFFSET_TOL_S = 1.0
 _HALF = 10  # half-width of the running median, pings
 
 
+def running_median(x: np.ndarray) -> np.ndarray:
+    """The running median of the 2·_HALF + 1 values around each of `x` (fewer at the ends).
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Finite values (n,), in file order.
+
+    Returns
+    -------
+    numpy.ndarray of float
+        (n,): the median of ``x[i − _HALF : i + _HALF + 1]`` (the part inside `x`); the windows
+        inside by a plain median (no NaN to skip), the ends by the NaN-aware one.
+    """
+    n = x.size
+    if n == 0:
+        return np.zeros(0)
+    pad = np.concatenate([np.full(_HALF, np.nan), np.asarray(x, float), np.full(_HALF, np.nan)])
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * _HALF + 1)
+    i = np.arange(n)
+    ends = (i < _HALF) | (i >= n - _HALF)
+    med = np.empty(n)
+    med[~ends] = np.median(win[~ends], axis=1)
+    med[ends] = np.nanmedian(win[ends], axis=1)
+    return med
+
+
 def clock_outliers(t: np.ndarray, en: np.ndarray) -> np.ndarray:
     """The pings whose clock disagrees with their ensemble-number neighbours (module docstring).
 
@@ -71,9 +98,7 @@ def clock_outliers(t: np.ndarray, en: np.ndarray) -> np.ndarray:
         return out
     tau = float(np.median(dt[step] / de[step]))  # ns per ensemble number
     r = (tt - tt[0]).astype(float) - tau * (ee - ee[0]).astype(float)
-    pad = np.concatenate([np.full(_HALF, np.nan), r, np.full(_HALF, np.nan)])
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * _HALF + 1)
-    med = np.nanmedian(win, axis=1)
+    med = running_median(r)
     tol = max(CLOCK_OUTLIER_S * 1e9, CLOCK_OUTLIER_PINGS * abs(tau))
     out[idx[np.abs(r - med) > tol]] = True
     return out
@@ -89,8 +114,7 @@ def tag_offset_outliers(offset: np.ndarray) -> np.ndarray:
     if idx.size < 3:
         return out
     x = offset[idx]
-    pad = np.concatenate([np.full(_HALF, np.nan), x, np.full(_HALF, np.nan)])
-    med = np.nanmedian(np.lib.stride_tricks.sliding_window_view(pad, 2 * _HALF + 1), axis=1)
+    med = running_median(x)
     out[idx[np.abs(x - med) > TAG_OFFSET_TOL_S]] = True
     return out
 
