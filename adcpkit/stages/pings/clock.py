@@ -56,8 +56,8 @@ def running_median(x: np.ndarray) -> np.ndarray:
     Returns
     -------
     numpy.ndarray of float
-        (n,): the median of ``x[i − _HALF : i + _HALF + 1]`` (the part inside `x`); the windows
-        inside by a plain median (no NaN to skip), the ends by the NaN-aware one.
+        (n,): the median of ``x[i − _HALF : i + _HALF + 1]`` (the part inside `x`), as
+        ``np.nanmedian`` of the NaN-padded windows gives it (without its masked-array cost).
     """
     n = x.size
     if n == 0:
@@ -68,7 +68,9 @@ def running_median(x: np.ndarray) -> np.ndarray:
     ends = (i < _HALF) | (i >= n - _HALF)
     med = np.empty(n)
     med[~ends] = np.median(win[~ends], axis=1)
-    med[ends] = np.nanmedian(win[ends], axis=1)
+    for j in np.flatnonzero(ends):  # the values of each end window inside `x` (np.nanmedian's)
+        w = win[j]
+        med[j] = np.median(w[np.isfinite(w)])
     return med
 
 

@@ -55,7 +55,8 @@ def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignmen
     out = np.empty(v.shape, np.float32)
     if v.ndim == 2:
         out[:, :3] = np.matmul(M, v[:, :, None])[..., 0]
-    else:  # straight into the output's columns (no temporary)
-        np.matmul(v, np.swapaxes(M, -1, -2), out=out[..., :3])
+    else:  # straight into the output's columns (no temporary); the transposed matrices made
+        # contiguous first (half the time of the product with the strided view, the same numbers)
+        np.matmul(v, np.ascontiguousarray(np.swapaxes(M, -1, -2)), out=out[..., :3])
     np.matmul(v, bm[3].astype(np.float32), out=out[..., 3])
     return out
