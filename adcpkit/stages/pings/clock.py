@@ -68,9 +68,12 @@ def running_median(x: np.ndarray) -> np.ndarray:
     ends = (i < _HALF) | (i >= n - _HALF)
     med = np.empty(n)
     med[~ends] = np.median(win[~ends], axis=1)
-    for j in np.flatnonzero(ends):  # the values of each end window inside `x` (np.nanmedian's)
-        w = win[j]
-        med[j] = np.median(w[np.isfinite(w)])
+    # the end windows: the middle of their sorted values inside `x` (NaN sorts last)
+    w = np.sort(win[ends], axis=1)
+    c = np.isfinite(w).sum(axis=1)
+    r = np.arange(w.shape[0])
+    lo, hi = w[r, (c - 1) // 2], w[r, c // 2]
+    med[ends] = np.where(c % 2 == 1, lo, (lo + hi) / 2.0)
     return med
 
 

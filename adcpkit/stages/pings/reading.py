@@ -119,10 +119,14 @@ def read_file_pings(path: Path, ping: str | None) -> FilePings:
         nav_fixes = (tl[okn], no[okn], nl[okn])
 
     def beams_last(name, dims=("time", "depth_cell", "beam")):
-        return ds[name].transpose(*dims).values if name in ds else None
+        # numpy's transpose of the variable's array (a view; xarray's costs a new DataArray)
+        if name not in ds:
+            return None
+        var = ds.variables[name]
+        return np.transpose(var.values, [var.dims.index(d) for d in dims])
 
     arrays = PingArrays(
-        velocity=ds["velocity"].transpose("time", "depth_cell", "beam").values,
+        velocity=beams_last("velocity"),
         correlation=beams_last("correlation"), percent_good=beams_last("percent_good"),
         bt_velocity=beams_last("bt_velocity", ("time", "beam")), bt_range=beams_last("bt_range", ("time", "beam")),
         heading=ds["heading"].values.astype(float),
