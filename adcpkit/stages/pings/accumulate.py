@@ -39,16 +39,23 @@ def group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int)
     numpy.ndarray of float32
         (ne, nc); NaN where an ensemble has no value in a bin.
     """
-    Q = np.full((ne, m, x.shape[1]), np.inf, np.float32)
+    nc = x.shape[1]
+    Q = np.full((ne, m, nc), np.inf, np.float32)
     Q[g, pos] = x  # a row per ping (a scatter of whole rows)
-    P = Q.transpose(0, 2, 1).copy()  # pings last: the sort runs along memory
+    P = Q.transpose(0, 2, 1).reshape(ne * nc, m)  # a copy with the pings last: sorts run along memory
     np.fmin(P, np.inf, out=P)  # NaN → inf: sorted last and not counted
-    P.sort(axis=-1)
     cnt = np.isfinite(P).sum(axis=-1)
-    lo = np.take_along_axis(P, np.maximum((cnt - 1) // 2, 0)[..., None], axis=-1)[..., 0]
-    hi = np.take_along_axis(P, np.maximum(cnt // 2, 0)[..., None], axis=-1)[..., 0]
-    hi = np.where(cnt % 2 == 1, lo, hi)
-    return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
+    out = np.full(ne * nc, np.nan, np.float32)
+    live = np.flatnonzero(cnt > 0)  # only the ensemble-bins with a value are sorted
+    if live.size:
+        S = P[live]
+        S.sort(axis=-1)
+        c = cnt[live]
+        r = np.arange(live.size)
+        lo, hi = S[r, (c - 1) // 2], S[r, c // 2]
+        hi = np.where(c % 2 == 1, lo, hi)
+        out[live] = 0.5 * (lo + hi)
+    return out.reshape(ne, nc)
 
 
 def _spikes_of_block(U: np.ndarray, acc: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int,
