@@ -163,7 +163,10 @@ def ensemble_bin_sums(U: np.ndarray, code: np.ndarray, rotated: np.ndarray, rot:
         U0 = np.where(acc, U[a:b], zero)
         w1 = rotated[a:b, None] & acc
         S1[e0:e1] = np.add.reduceat(np.where(w1, U0 * r32[a:b, None], zero), st, axis=0)
-        S0[e0:e1] = np.add.reduceat(np.where(w1, zero, U0), st, axis=0)
+        if rotated[a:b].all():  # nothing left unrotated: sums of +0 (as the reduction gives them)
+            S0[e0:e1] = zero
+        else:
+            S0[e0:e1] = np.add.reduceat(np.where(w1, zero, U0), st, axis=0)
         ngood[e0:e1] = np.add.reduceat(acc.astype(np.int32), st, axis=0)
         gl = np.repeat(np.arange(e1 - e0), np.diff(np.r_[st, b - a]))
         codes[e0:e1] = np.bincount((gl[:, None] * n_codes + c).ravel(),

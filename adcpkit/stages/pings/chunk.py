@@ -258,7 +258,9 @@ class _ChunkAverager:
             self.first_utc = int(t[0])
         self._note_gaps(t)
         self.last_utc = int(t[-1])
-        sel = pings.take(idx)
+        # a run of consecutive pings (the usual case) as views, else a copy
+        run = bool((np.diff(idx) == 1).all())
+        sel = pings.take(slice(int(idx[0]), int(idx[-1]) + 1) if run else idx)
         g, n_leader = gyro_at_pings(t, sel.heading, hdt)
         self.stats["n_leader_heading_pings"] += n_leader
         dh = dh_at_pings(t, att.t, att.dh, att.ref, self.opts.heading.attitude_max_gap_s)
