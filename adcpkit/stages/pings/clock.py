@@ -163,8 +163,7 @@ def utc_from_pc_clock(pc: np.ndarray, en: np.ndarray, nav_offset: np.ndarray, wi
         good_pc = pc[pc != NAT]
         window.ensure_ens(int(en.min()), int(en.max()), int(good_pc.min()) if good_pc.size else -WIDE,
                           int(good_pc.max()) if good_pc.size else WIDE)
-        st = window.streams()
-        padcp = st.get("padcp")
+        padcp = window.padcp()
         if padcp is not None and padcp[0].size:
             i = np.clip(np.searchsorted(padcp[0], en), 0, padcp[0].size - 1)
             hit = padcp[0][i] == en

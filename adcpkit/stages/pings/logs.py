@@ -223,6 +223,17 @@ class LogWindow:
                                if hdt is not None else np.full(att["t"].size, np.nan))
         return self._merged
 
+    def padcp(self) -> tuple | None:
+        """The ``$PADCP`` tags of the loaded logs, as ``streams()["padcp"]`` (ensemble numbers,
+        PC − UTC offsets s; None without any), merged alone when the other streams are not
+        merged yet (the clock needs the tags before the window is complete)."""
+        if self._merged is not None:
+            return self._merged.get("padcp")
+        if self.fixed is None:
+            self._load([])
+        parts = [self.loaded[i] for i in sorted(self.loaded)] + list(self.fixed)
+        return merge_streams([{"padcp": p["padcp"]} for p in parts if "padcp" in p]).get("padcp")
+
     def _covers(self, end: bool) -> bool:
         if not self.timed:
             return True
