@@ -131,3 +131,23 @@ def test_running_median_matches_the_nan_aware_window(n):
     pad = np.concatenate([np.full(10, np.nan), x, np.full(10, np.nan)])
     want = np.nanmedian(np.lib.stride_tricks.sliding_window_view(pad, 21), axis=1)
     np.testing.assert_array_equal(running_median(x), want)
+
+
+@pytest.mark.parametrize("nc", [1, 2, 30])
+@pytest.mark.parametrize("cs", ["beam", "instrument"])
+def test_earth_velocity_matches_the_float64_transform(nc, cs):
+    from adcpkit.io.transform import beam_matrix, rotation_matrix
+    from adcpkit.stages.pings.transform import earth_velocity
+
+    rng = np.random.default_rng(nc)
+    n = 40
+    v = rng.normal(0, 0.5, (n, nc, 4)).astype(np.float32)
+    h, p, r = rng.uniform(0, 360, n), rng.normal(0, 2, n), rng.normal(0, 2, n)
+    attrs = {"coordinate_system": cs, "beam_angle": 30.0, "beam_pattern": "convex", "orientation": "down"}
+    got = earth_velocity(v, attrs, h, p, r, alignment=1.5, use_tilts=True)
+    bm = beam_matrix(30.0, "convex") if cs == "beam" else np.eye(4)
+    m = rotation_matrix(h + 1.5, p, r, orientation="down", gimbal_pitch=True)
+    inst = np.einsum("ij,ncj->nci", bm, v.astype(float))
+    want = np.concatenate([np.einsum("nij,ncj->nci", m, inst[..., :3]), inst[..., 3:]], axis=-1)
+    assert got.dtype == np.float32 and got.shape == v.shape
+    np.testing.assert_allclose(got, want, rtol=0, atol=5e-6)

@@ -55,8 +55,15 @@ def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignmen
     out = np.empty(v.shape, np.float32)
     if v.ndim == 2:
         out[:, :3] = np.matmul(M, v[:, :, None])[..., 0]
-    else:  # straight into the output's columns (no temporary); the transposed matrices made
-        # contiguous first (half the time of the product with the strided view, the same numbers)
+    elif v.shape[1] < 2:  # one bin: a vector-matrix product per ping
         np.matmul(v, np.ascontiguousarray(np.swapaxes(M, -1, -2)), out=out[..., :3])
+    else:  # one product per ping straight into the whole (contiguous) output: the transposed
+        # matrices with a 4th column (its products then overwritten below), which BLAS runs in
+        # half the time of a product into the strided first 3 columns (the same numbers)
+        MT = np.empty((M.shape[0], 4, 4), np.float32)
+        MT[:, :, :3] = np.swapaxes(M, -1, -2)
+        MT[:, :, 3] = 0.0
+        np.matmul(v, MT, out=out)
+    # the error velocity on its own (a matrix-vector product: not the numbers of the column above)
     np.matmul(v, bm[3].astype(np.float32), out=out[..., 3])
     return out
