@@ -151,3 +151,15 @@ def test_earth_velocity_matches_the_float64_transform(nc, cs):
     want = np.concatenate([np.einsum("nij,ncj->nci", m, inst[..., :3]), inst[..., 3:]], axis=-1)
     assert got.dtype == np.float32 and got.shape == v.shape
     np.testing.assert_allclose(got, want, rtol=0, atol=5e-6)
+
+
+def test_group_median_of_full_ensembles_in_any_order():
+    rng = np.random.default_rng(11)
+    g = np.repeat(np.arange(4), 6)
+    pos = np.tile(np.arange(6), 4)
+    x = rng.normal(size=(24, 3))
+    x[rng.random(x.shape) < 0.2] = np.nan
+    want = _median_reference(x, g, 4)
+    np.testing.assert_array_equal(group_median(x, g, pos, 4, 6), want)  # in order: the copy
+    o = rng.permutation(24)
+    np.testing.assert_array_equal(group_median(x[o], g[o], pos[o], 4, 6), want)  # shuffled: the scatter

@@ -40,9 +40,16 @@ def group_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int)
         (ne, nc); NaN where an ensemble has no value in a bin.
     """
     nc = x.shape[1]
-    Q = np.full((ne, m, nc), np.inf, np.float32)
-    Q[g, pos] = x  # a row per ping (a scatter of whole rows)
-    P = Q.transpose(0, 2, 1).reshape(ne * nc, m)  # a copy with the pings last: sorts run along memory
+    # the values with the pings last (the sorts run along memory), in float32
+    n = x.shape[0]
+    if n == ne * m and np.array_equal(g * m + pos, np.arange(n)):  # every ensemble full, in order
+        P = np.empty((ne, nc, m), np.float32)
+        P[...] = x.reshape(ne, m, nc).transpose(0, 2, 1)
+        P = P.reshape(ne * nc, m)
+    else:  # a row per ping (a scatter of whole rows), padded, then the transposing copy
+        Q = np.full((ne, m, nc), np.inf, np.float32)
+        Q[g, pos] = x
+        P = Q.transpose(0, 2, 1).reshape(ne * nc, m)
     np.fmin(P, np.inf, out=P)  # NaN → inf: sorted last and not counted
     cnt = np.isfinite(P).sum(axis=-1)
     out = np.full(ne * nc, np.nan, np.float32)
@@ -70,11 +77,11 @@ def _spikes_of_block(U: np.ndarray, acc: np.ndarray, g: np.ndarray, pos: np.ndar
     Ua = complex_missing(U, acc)
     uref, _ = complex_nanmean(Ua[:, ref], axis=1)
     dev = Ua - uref[:, None]
-    # the medians of both parts in one sort
-    med = group_median(np.concatenate([dev.real, dev.imag], axis=1), g, pos, ne, int(pos.max()) + 1)
-    medc = med[:, :nc] + 1j * med[:, nc:]
-    d = np.abs(dev - medc[g])
-    return acc & (d > edit.spike_max)
+    # the medians of both parts in one sort: the parts side by side (east, north of each bin)
+    med = group_median(dev.view(np.float64), g, pos, ne, int(pos.max()) + 1)
+    medc = med[:, 0::2] + 1j * med[:, 1::2]
+    dev -= medc[g]
+    return acc & (np.abs(dev) > edit.spike_max)
 
 
 def flag_spikes(U: np.ndarray, code: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: int,
