@@ -253,6 +253,19 @@ def test_zeroed_header_loses_one_ensemble(tmp_path, ensembles):
     assert ds.sizes["time"] == 9
     assert ds.ensemble_number.values.tolist() == [1, 2, 3, 4, 5, 7, 8, 9, 10]
     assert rep.n_junk_regions == 1 and rep.n_junk_bytes == len(ensembles[5])
+    scan = scan_pd0(path)  # the header walk alone counts the same junk (it said 0 before)
+    assert (scan.n_junk_regions, scan.n_junk_bytes) == (1, len(ensembles[5]))
+
+
+def test_scan_counts_the_junk_bytes_read_counts(tmp_path, ensembles):
+    """scan_pd0 (headers only) and read_pd0 (decoded) agree on the junk: 771 bytes between
+    ensembles 4 and 5."""
+    junk = bytes(range(256)) * 3 + b"\x7f\x7f\x10"
+    path = tmp_path / "junk.ENX"
+    path.write_bytes(b"".join(ensembles[:4]) + junk + b"".join(ensembles[4:]))
+    _, rep = _read_damaged(path)
+    scan = scan_pd0(path)
+    assert scan.n_junk_bytes == rep.n_junk_bytes and 0 < scan.n_junk_bytes <= len(junk)
 
 
 def test_7f79_records_are_skipped(tmp_path, ensembles):

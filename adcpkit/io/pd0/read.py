@@ -22,7 +22,7 @@ from adcpkit.io.pd0._helpers import _read_bytes
 from adcpkit.io.pd0.decode import BlockDecoder
 from adcpkit.io.pd0.layouts import FIXED_LEADER, VARIABLE_LEADER
 from adcpkit.io.pd0.profiles import decode_profile, describe_profiles, number_profiles
-from adcpkit.io.pd0.scan import HeaderWalk, PD0Report, walk_headers
+from adcpkit.io.pd0.scan import HeaderWalk, PD0Report, count_junk_bytes, walk_headers
 
 __all__ = ["PD0FormatError", "PD0ProfileError", "read_pd0", "read_pd0_profiles"]
 
@@ -78,18 +78,6 @@ def _group_profiles(dec: BlockDecoder, items: list[tuple]) -> tuple[list[tuple],
     return groups, changes
 
 
-def _count_junk_bytes(anomalies: list, walk: HeaderWalk, size: int) -> int:
-    """Total length of the junk regions: each ends at the next anomaly or valid record."""
-    junk_bytes = 0
-    if "junk" in (k for _, k in anomalies):
-        marks = np.array(sorted({o for o, _ in anomalies} | set(walk.record_starts.tolist())
-                                | {size}))
-        for o, k in anomalies:
-            if k == "junk":
-                junk_bytes += int(marks[np.searchsorted(marks, o, side="right")] - o)
-    return junk_bytes
-
-
 def _make_report(name: str, size: int, walk: HeaderWalk, anomalies: list, n_dec: int, n_profiles: int) -> PD0Report:
     """The :class:`PD0Report` of a decoded file (`anomalies` sorted)."""
     kinds = [k for _, k in anomalies]
@@ -97,7 +85,7 @@ def _make_report(name: str, size: int, walk: HeaderWalk, anomalies: list, n_dec:
         path=name, file_size=size, n_ensembles=int(n_dec), n_profiles=n_profiles,
         n_bad_checksum=kinds.count("bad_checksum"), n_truncated=kinds.count("truncated"),
         n_bad_header=kinds.count("bad_header"), n_skipped=kinds.count("no_leader"),
-        n_junk_regions=kinds.count("junk"), n_junk_bytes=_count_junk_bytes(anomalies, walk, size),
+        n_junk_regions=kinds.count("junk"), n_junk_bytes=count_junk_bytes(anomalies, walk, size),
         n_short_blocks=kinds.count("short_block"), n_7f79_records=walk.n_7f79,
         anomalies=tuple(anomalies))
 

@@ -420,6 +420,19 @@ def _walk_general(b: np.ndarray) -> HeaderWalk:
     return HeaderWalk(starts, nbytes, ens, addr, bid, length, anomalies, int(np.sum(kind == 2)), vc)
 
 
+def count_junk_bytes(anomalies: list, walk: HeaderWalk, size: int) -> int:
+    """Total length of the junk regions of a header walk, in bytes: each region ends at the
+    next anomaly or valid record (`size`: the file's length in bytes)."""
+    junk_bytes = 0
+    if "junk" in (k for _, k in anomalies):
+        marks = np.array(sorted({o for o, _ in anomalies} | set(walk.record_starts.tolist())
+                                | {size}))
+        for o, k in anomalies:
+            if k == "junk":
+                junk_bytes += int(marks[np.searchsorted(marks, o, side="right")] - o)
+    return junk_bytes
+
+
 def scan_pd0(path: str | os.PathLike) -> PD0Report:
     """Walk the headers of a PD0 file and report what is there, without decoding the blocks.
 
@@ -443,5 +456,6 @@ def scan_pd0(path: str | os.PathLike) -> PD0Report:
         path=name, file_size=b.size, n_ensembles=int(walk.starts.size), n_profiles=0,
         n_bad_checksum=kinds.count("bad_checksum"), n_truncated=kinds.count("truncated"),
         n_bad_header=kinds.count("bad_header"), n_skipped=0, n_junk_regions=kinds.count("junk"),
-        n_junk_bytes=0, n_short_blocks=0, n_7f79_records=walk.n_7f79,
+        n_junk_bytes=count_junk_bytes(walk.anomalies, walk, b.size), n_short_blocks=0,
+        n_7f79_records=walk.n_7f79,
         anomalies=tuple(walk.anomalies))

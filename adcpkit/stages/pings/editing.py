@@ -27,7 +27,8 @@ EDIT_TESTS = ("bad_value", "correlation", "percent_good", "error_velocity", "sid
 #: CODAS/UHDAS-style single-ping editing defaults (units in :func:`average_pings`).
 #: ``correlation_min`` and ``error_velocity_max`` depend on the instrument family as in UHDAS
 #: (pycurrents ``adcp_specs.ping_editparams``): Ocean Surveyor 120 counts and 0.8 m/s,
-#: Workhorse/BroadBand 70 counts and 0.5 m/s, narrowband 0.5 m/s with no correlation test.
+#: BroadBand 70 counts and 0.8 m/s, Workhorse 70 counts and 0.5 m/s, narrowband 0.5 m/s with
+#: no correlation test (its pings carry no correlation).
 EDIT_DEFAULTS = {
     "correlation_min": {"os": 120.0, "wh": 70.0, "bb": 70.0, "nb": 0.0},
     "pg_min": 30.0,
