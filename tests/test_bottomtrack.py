@@ -994,3 +994,25 @@ def test_ship_yaw_leaves_the_walk_rate_to_the_positions():
             if source == "positions":
                 assert th["bt_walk_scatter_m2_s"] > 2.5 * 0.007 and th["bt_walk_lr"] > 5.4
                 assert 0.0 < th["bt_walk_var_ln"] < 0.5
+
+
+def test_rejection_that_never_settles_is_warned():
+    """A rejection whose point set keeps changing (here: residuals that move the largest
+    point in and out on every solve) stops after MAX_REJECTION_SOLVES solves with a warning
+    naming the count, not silently."""
+    from types import SimpleNamespace
+
+    from adcpkit.exceptions import CalibrationQualityWarning
+    from adcpkit.stages.bottomtrack import displacement
+
+    calls = []
+
+    def solve(used):
+        calls.append(used.copy())
+        r = np.ones(10, complex)
+        r[0] = 10.0 if used[0] else 1.0  # rejected when in, back in when out
+        return SimpleNamespace(r_all=r)
+
+    with pytest.warns(CalibrationQualityWarning, match=r"still changed its points after 20 solves"):
+        _, used = displacement._iterate_rejection(solve, 10, 3, 2.5)
+    assert len(calls) == displacement.MAX_REJECTION_SOLVES and used.sum() in (9, 10)

@@ -217,11 +217,17 @@ def _check_count(n_total, min_n, method) -> None:
             f"the {method} fit needs at least {min_n}")
 
 
+#: Most solves of the outlier rejection of one displacement or velocity fit.
+MAX_REJECTION_SOLVES = 20
+
+
 def _iterate_rejection(solve, n_total, min_n, reject_sigma) -> tuple[_Solve, np.ndarray]:
     """Solve on every point, then (with `reject_sigma`) refit without the points whose residual
-    exceeds `reject_sigma` times the 2-D rms until nothing changes (at most 20 solves)."""
+    exceeds `reject_sigma` times the 2-D rms until nothing changes (at most
+    :data:`MAX_REJECTION_SOLVES` solves; a rejection still changing then, e.g. cycling between
+    two point sets, is warned of and its last fit kept)."""
     used = np.ones(n_total, bool)
-    for _ in range(20):
+    for _ in range(MAX_REJECTION_SOLVES):
         sol = solve(used)
         if reject_sigma is None:
             break
@@ -234,6 +240,11 @@ def _iterate_rejection(solve, n_total, min_n, reject_sigma) -> tuple[_Solve, np.
                 f"the {reject_sigma:g}-sigma rejection left {int(new.sum())} point(s); "
                 f"at least {min_n} are needed")
         used = new
+    else:
+        warnings.warn(f"bottom track: the {reject_sigma:g}-sigma rejection still changed its points after "
+                      f"{MAX_REJECTION_SOLVES} solves ({int(used.sum())} of {n_total} kept by the last); "
+                      "that fit is used. Points near the threshold flip in and out: look at the segment's "
+                      "residuals, or set reject_sigma=None", CalibrationQualityWarning, stacklevel=5)
     return sol, used
 
 
