@@ -1016,3 +1016,14 @@ def test_rejection_that_never_settles_is_warned():
     with pytest.warns(CalibrationQualityWarning, match=r"still changed its points after 20 solves"):
         _, used = displacement._iterate_rejection(solve, 10, 3, 2.5)
     assert len(calls) == displacement.MAX_REJECTION_SOLVES and used.sum() in (9, 10)
+
+
+def test_turn_warning_said_once_per_period():
+    """positions="fixes" on 1-Hz fixes in turns warns once for the period, not once for the
+    pooled-noise first pass and again for the final fit (it was said twice)."""
+    ds, _ = adcpkit.simulate.cruise("modern", seed=0, duration_days=2.0)
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        res = bottomtrack_calibration(ds, btplot=False, positions="fixes")
+    turn = [w for w in got if "positions='fixes'" in str(w.message)]
+    assert len(res.fits) == 1 and len(turn) == 1

@@ -132,14 +132,18 @@ def _unrotated_bt(prep: PreparedCruise, cruise: xr.Dataset,
 
 def _pooled_noise(prep: PreparedCruise, segs: pd.DataFrame, options: FitOptions) -> CruiseNoise:
     """The cruise's GPS correlation time and BT walk rate by REML over a first pass of the
-    segments' fits (:func:`~adcpkit.stages.bottomtrack.pooled_noise.pooled_noise`)."""
+    segments' fits (:func:`~adcpkit.stages.bottomtrack.pooled_noise.pooled_noise`). The first
+    pass keeps its quality warnings to itself: the final fits solve the same points with the
+    same options and say them once."""
     first_pass = []
-    for _, row in segs.iterrows():
-        try:
-            first_pass.append(fit_period(prep, int(row["first"]), int(row["last"]), prep.X, options,
-                                         stacklevel=4)._gps_noise)
-        except InsufficientDataError:
-            continue
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationQualityWarning)
+        for _, row in segs.iterrows():
+            try:
+                first_pass.append(fit_period(prep, int(row["first"]), int(row["last"]), prep.X, options,
+                                             stacklevel=4)._gps_noise)
+            except InsufficientDataError:
+                continue
     return pooled_noise(first_pass, prep.bt_walk(prep.X))
 
 
