@@ -179,6 +179,10 @@ def test_ensemble_length_labels_of_table3():
     bt.fits = [type("Row", (), {**row, "ensemble_seconds": s})() for s in (300.0, 301.0, 150.0, 59.6, 60.0)]
     bt.thresholds = {}
     assert list(tables.table3(bt)["ensemble length"]) == ["5 min", "5 min", "150 s", "60 s", "1 min"]
+    for r in bt.fits:
+        r.kind, r.end_dday = "segment", 2.0
+    got = tables.table3_report(bt, full=True)  # the report's table says the same ("2 min" for 150 s before)
+    assert list(got["ensemble length"]) == ["5 min", "5 min", "150 s", "60 s", "1 min"]
 
 
 def test_table4_rows_columns_and_values(p10):

@@ -386,7 +386,7 @@ def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
                "φ (gyro only, deg)": _pm(f.fit_unrotated.phase_deg, f.fit_unrotated.phase_se_deg)}
         if full:
             row.update({
-                "ensemble length": _ensemble_label(f.ensemble_seconds),
+                "ensemble length": _ensemble_length_label(f.ensemble_seconds),
                 "SE A (white)": format_value_se(f.fit.amplitude, f.fit.amplitude_se_white)[1],
                 "SE φ (white, deg)": format_value_se(f.fit.phase_deg, f.fit.phase_se_deg_white)[1],
                 "A (gyro only)": _pm(f.fit_unrotated.amplitude, f.fit_unrotated.amplitude_se),
@@ -395,12 +395,6 @@ def table3_report(bt, *, full: bool = False) -> pd.DataFrame:
     out = pd.DataFrame(rows)
     out.attrs["caption"] = TABLE3_CAPTION
     return out
-
-
-def _ensemble_label(seconds: float) -> str:
-    # not _ensemble_length_label: this one rounds any length of a minute or more to whole
-    # minutes (150 s reads "2 min"), as table3_report always has
-    return f"{seconds / 60:.0f} min" if seconds >= 60 else f"{seconds:.0f} s"
 
 
 def table4_report(t4: pd.DataFrame, *, duration_days: float | None = None) -> pd.DataFrame:
