@@ -231,6 +231,27 @@ def test_acquisition_numbers_hold_only_a_significant_offset():
     assert (d["xducer_dx"], d["xducer_dy"]) == (8.0, -35.0) and "check the applied offset" in d["text"]
 
 
+def test_longitude_bounds_over_the_dateline():
+    """The longitude range is the shortest arc holding the track: over the dateline it reads
+    179.500°E to 179.500°W (it read 179.500°W to 179.500°E, the whole globe the other way);
+    the same in any wrapping, and a plain track is its minimum and maximum."""
+    import numpy as np
+
+    from adcpkit.report.summary import cruise_summary, longitude_bounds
+
+    assert longitude_bounds([179.5, 179.9, -179.8, -179.5]) == (179.5, -179.5)
+    assert longitude_bounds([179.5, 180.1, 180.5]) == pytest.approx((179.5, -179.5))
+    assert longitude_bounds([-158.0, -157.3, -157.5]) == (-158.0, -157.3)
+    assert longitude_bounds([10.0]) == (10.0, 10.0) and np.isnan(longitude_bounds([np.nan])[0])
+    ds, _ = adcpkit.simulate.cruise("p10", seed=1, duration_days=0.5)
+    lon = ds["lon"].values
+    over = ds.assign(lon=("time", ((lon - lon.mean() + 360.0) % 360.0) - 180.0))  # centred on 180°
+    text = cruise_summary(over)
+    west, east = longitude_bounds(over["lon"].values)
+    line = next(t for t in text.splitlines() if "position" in t)
+    assert west > 0 > east and line.split("lon ")[1].endswith("°W") and "°E to " in line, line
+
+
 def test_check_prints_hemispheres(tmp_path, capsys):
     """``check`` prints positions with their hemisphere (it printed ``lon -157.998 to -157.303
     E``): west longitudes as °W, an unwrapped longitude east of 180 as °W too, south as °S."""

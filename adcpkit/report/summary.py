@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-__all__ = ["cruise_summary", "truth_summary", "format_estimate", "latitude_text", "longitude_text"]
+__all__ = ["cruise_summary", "truth_summary", "format_estimate", "latitude_text", "longitude_bounds", "longitude_text"]
 
 
 def _fraction(mask) -> str:
@@ -47,6 +47,30 @@ def longitude_text(lon: float, *, decimals: int = 3) -> str:
     return f"{abs(rounded):.{decimals}f}°{'W' if rounded < 0 else 'E'}"
 
 
+def longitude_bounds(lon) -> tuple[float, float]:
+    """The western and eastern ends of the shortest arc of longitude holding every value:
+    a track over the dateline (179.9°E to 179.9°W) gives (179.9, -179.9), not the whole
+    globe that its minimum and maximum would say.
+
+    Parameters
+    ----------
+    lon : array_like
+        Longitudes, degrees east (any wrapping; NaN ignored).
+
+    Returns
+    -------
+    (float, float)
+        West end, east end, degrees east in [-180, 180) (NaN, NaN without a finite value).
+    """
+    x = np.asarray(lon, float)
+    x = np.sort((x[np.isfinite(x)] + 180.0) % 360.0 - 180.0)
+    if x.size == 0:
+        return np.nan, np.nan
+    gaps = np.diff(np.concatenate([x, [x[0] + 360.0]]))  # the last one: across the dateline
+    k = int(np.argmax(gaps))  # the arc left out is the widest gap between neighbours
+    return float(x[(k + 1) % x.size]), float(x[k])
+
+
 def cruise_summary(ds: xr.Dataset) -> str:
     """Text summary of a cruise Dataset: span, ensembles, bins, BT, attitude and fix coverage.
 
@@ -68,7 +92,8 @@ def cruise_summary(ds: xr.Dataset) -> str:
         f"  bins      {ds.sizes['depth_cell']}, centres {float(np.nanmin(ds['depth'].values)):.1f} to "
         f"{float(np.nanmax(ds['depth'].values)):.1f} m; good velocities {_fraction(np.isfinite(u))}",
         f"  position  lat {latitude_text(float(ds['lat'].min()))} to {latitude_text(float(ds['lat'].max()))}, "
-        f"lon {longitude_text(float(ds['lon'].min()))} to {longitude_text(float(ds['lon'].max()))}",
+        f"lon {longitude_text(longitude_bounds(ds['lon'].values)[0])} to "
+        f"{longitude_text(longitude_bounds(ds['lon'].values)[1])}",
     ]
     if "bt_u" in ds:
         lines.append(f"  bottom track in {int(np.isfinite(ds['bt_u']).sum())} ensembles "
