@@ -184,23 +184,26 @@ def _fix_checksum(b: bytearray, i: int) -> None:
     b[i + nbytes], b[i + nbytes + 1] = cs & 0xFF, cs >> 8
 
 
-def shift_ping_clock(path: Path, index: int, *, seconds: float | None = None, year: int | None = None) -> None:
-    """Move the RTC (the PC clock VmDas writes) of ensemble `index` of a PD0 file by `seconds`,
-    or set its year, and recompute the ensemble checksum: a damaged clock the checksum cannot
-    see."""
+def shift_ping_clock(path: Path, index: int | slice, *, seconds: float | None = None,
+                     year: int | None = None) -> None:
+    """Move the RTC (the PC clock VmDas writes) of ensemble `index` of a PD0 file (an index or
+    a slice of them) by `seconds`, or set its year, and recompute each ensemble checksum: a
+    damaged clock the checksum cannot see. The file is scanned once, whatever the count."""
     import datetime as dt
 
     b = bytearray(path.read_bytes())
-    i = pd0_ensembles(bytes(b))[index]
-    v = _variable_leader(b, i)
-    yy, mo, dd, hh, mi, ss, cc = b[v + 4:v + 11]
-    t = dt.datetime(2000 + yy if yy < 80 else 1900 + yy, mo, dd, hh, mi, ss, cc * 10_000)
-    if seconds is not None:
-        t += dt.timedelta(seconds=seconds)
-    if year is not None:
-        t = t.replace(year=year)
-    b[v + 4:v + 11] = bytes([t.year % 100, t.month, t.day, t.hour, t.minute, t.second, t.microsecond // 10_000])
-    _fix_checksum(b, i)
+    starts = pd0_ensembles(bytes(b))
+    for i in (starts[index] if isinstance(index, slice) else [starts[index]]):
+        v = _variable_leader(b, i)
+        yy, mo, dd, hh, mi, ss, cc = b[v + 4:v + 11]
+        t = dt.datetime(2000 + yy if yy < 80 else 1900 + yy, mo, dd, hh, mi, ss, cc * 10_000)
+        if seconds is not None:
+            t += dt.timedelta(seconds=seconds)
+        if year is not None:
+            t = t.replace(year=year)
+        b[v + 4:v + 11] = bytes([t.year % 100, t.month, t.day, t.hour, t.minute, t.second,
+                                 t.microsecond // 10_000])
+        _fix_checksum(b, i)
     path.write_bytes(bytes(b))
 
 
@@ -301,9 +304,7 @@ def _ping_hour_early(files, rng):
 
 
 def _file_1999(files, rng):
-    p = files["enr"][-1]
-    for k in range(len(pd0_ensembles(p.read_bytes()))):
-        shift_ping_clock(p, k, year=1999)
+    shift_ping_clock(files["enr"][-1], slice(None), year=1999)
 
 
 def _ensemble_number(files, rng):
