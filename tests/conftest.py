@@ -88,3 +88,35 @@ def modern_run(tmp_path_factory):
         if locked:
             done.write_text(json.dumps({"summary": summary, "run_dir": summary["run_dir"], "before": before}))
     return summary, Path(summary["run_dir"]), before
+
+
+@pytest.fixture(scope="session")
+def docs_site(modern_run, tmp_path_factory):
+    """The HTML docs built once for the whole run, from the session's modern run, by the
+    command line a user types (``docs/build_docs.py --versions 0.0.9 <this version>``; Sphinx
+    with ``-W``): (site folder, the command's stdout, its stderr). Under pytest-xdist the first
+    worker that needs it builds it under a file lock and the others read the same folder
+    (tests only read it): one build instead of one per test module (~100 CPU s each)."""
+    import json
+    import subprocess
+    import sys
+
+    import adcpkit
+
+    root = Path(__file__).resolve().parents[1]
+    _, run_dir, _ = modern_run
+    shared = _shared_dir(tmp_path_factory)
+    with _file_lock(shared / "docs_site.lock") as locked:
+        done = shared / "docs_site" / "done.json"
+        if locked and done.exists():
+            got = json.loads(done.read_text())
+            return Path(got["out"]), got["stdout"], got["stderr"]
+        out = (shared / "docs_site" if locked else tmp_path_factory.mktemp("docs")) / "html"
+        proc = subprocess.run([sys.executable, str(root / "docs" / "build_docs.py"), "--out", str(out),
+                               "--run-dir", str(run_dir), "--versions", "0.0.9", adcpkit.__version__],
+                              capture_output=True, text=True, cwd=str(root))
+        if proc.returncode:
+            raise AssertionError(f"docs/build_docs.py failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
+        if locked:
+            done.write_text(json.dumps({"out": str(out), "stdout": proc.stdout, "stderr": proc.stderr}))
+    return out, proc.stdout, proc.stderr

@@ -467,18 +467,6 @@ def test_report_html_opens_offline(browser, modern_run, tmp_path):
 # the documentation site opened offline: MathJax from the build, no CDN, no injected cell
 # ---------------------------------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def docs_site(modern_run, tmp_path_factory):
-    """The HTML docs built from the session's modern run (docs/build_docs.py)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("build_docs", ROOT / "docs" / "build_docs.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    _, run_dir, _ = modern_run
-    return module.build(tmp_path_factory.mktemp("docs") / "html", run_dir=run_dir, quiet=True)
-
-
 @pytest.mark.parametrize("page", ["index.html", "api/adcpkit.core.html", "notebooks/03_water_track.html"])
 def test_docs_page_reads_offline(browser, docs_site, page, tmp_path):
     """A page of the site opened from disk with the network off: no console error and no
@@ -486,10 +474,11 @@ def test_docs_page_reads_offline(browser, docs_site, page, tmp_path):
     CDN); on the notebook page the TeX is typeset (MathJax elements, no raw ``\\(`` left) and
     papermill's injected parameters cell (the build machine's temporary run folder) is not
     shown; no development tags ("issue 13 part 4") on the API page."""
+    site = docs_site[0]
     context = browser.new_context(viewport={"width": 1100, "height": 900}, offline=True)
     pg = context.new_page()
     problems = _page_problems(pg)
-    pg.goto((docs_site / page).as_uri())
+    pg.goto((site / page).as_uri())
     pg.wait_for_load_state("load")
     pg.wait_for_function("() => !window.MathJax || !MathJax.Hub || MathJax.Hub.queue.pending === 0 "
                          "&& MathJax.Hub.queue.running === 0", timeout=60_000, polling=250)

@@ -45,9 +45,10 @@ def test_api_pages_cover_every_subpackage(tmp_path):
     assert ".. automodule:: adcpkit.exceptions" in (tmp_path / "adcpkit.md").read_text()
 
 
-def test_docs_build_with_warnings_as_errors(modern_run, tmp_path):
-    _, run_dir, _ = modern_run
-    out = _build_docs().build(tmp_path / "html", run_dir=run_dir, quiet=True)
+def test_docs_build_with_warnings_as_errors(docs_site):
+    """The site (built once per run with Sphinx ``-W``: any warning fails the build) links
+    every page and notebook of the default chain, and the API pages every public module."""
+    out, _, _ = docs_site
     index = (out / "index.html").read_text()
     for page in ("calibration", "configuration", "data-model", "api/index",
                  *(f"notebooks/{name}" for name in _build_docs().NOTEBOOKS)):
@@ -65,7 +66,7 @@ def test_docs_build_with_warnings_as_errors(modern_run, tmp_path):
     assert "<img" in nb and "offset" in nb.lower()
 
 
-def test_docs_site_reads_offline(modern_run, tmp_path):
+def test_docs_site_reads_offline(docs_site):
     """The site needs no network: MathJax is copied into _static from the docs extra's
     jupyter-server-mathjax and every script of every page is local (no CDN, no require.js or
     widget manager); the notebook pages do not show papermill's injected parameters cell (the
@@ -73,15 +74,9 @@ def test_docs_site_reads_offline(modern_run, tmp_path):
     "[DERIVED]"); the version switcher lists the versions given, by relative links; Sphinx
     prints nothing but the warnings (none here) in quiet mode."""
     import re
-    import subprocess
-    import sys
 
-    _, run_dir, _ = modern_run
-    out = tmp_path / "html"
-    proc = subprocess.run([sys.executable, str(ROOT / "docs" / "build_docs.py"), "--out", str(out),
-                           "--run-dir", str(run_dir), "--versions", "0.0.9", adcpkit.__version__],
-                          capture_output=True, text=True, check=True, cwd=str(ROOT))
-    assert proc.stdout.strip() == f"docs built: {out / 'index.html'}" and proc.stderr.strip() == ""
+    out, stdout, stderr = docs_site
+    assert stdout.strip() == f"docs built: {out / 'index.html'}" and stderr.strip() == ""
     # the version switcher: a static list (no switcher.json to fetch), the other version in its
     # sibling folder by a relative link from every depth, this version to its own index
     index = (out / "index.html").read_text(encoding="utf-8")
