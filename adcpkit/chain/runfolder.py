@@ -40,6 +40,19 @@ __all__ = ["RunFolder", "StageOutput", "figure_formats", "default_runs_dir", "ru
            "as_run_folder", "recorded_stage"]
 
 
+#: Resolution of the PNG figures of a run folder, dots per inch.
+FIGURE_DPI = 200
+
+
+def _inline_backend() -> bool:
+    """True when matplotlib's backend is IPython's inline one (figures drawn as PNG at the end
+    of each cell), without importing matplotlib if nothing has."""
+    import sys
+
+    mpl = sys.modules.get("matplotlib")
+    return mpl is not None and "inline" in mpl.get_backend()
+
+
 def figure_formats() -> tuple[str, ...]:
     """Figure files :meth:`RunFolder.save_figure` writes: ``$ADCPKIT_FIGURE_FORMATS`` (set by the
     runner from the configuration's ``figure_formats``, e.g. ``png,pdf``), default PNG only."""
@@ -106,9 +119,28 @@ class RunFolder:
             base.with_suffix(".tex").write_text(latex)
         return [base.with_suffix(s) for s in (".csv", ".md", ".tex")]
 
-    def save_figure(self, name: str, fig, *, formats: tuple[str, ...] | None = None) -> list[Path]:
+    def save_figure(self, name: str, fig, *, formats: tuple[str, ...] | None = None,
+                    show: bool | None = None) -> list[Path]:
         """Write ``figures/<name>.png`` (200 dpi) and the other `formats` (default:
-        :func:`figure_formats`, PNG only unless the run asks for PDF)."""
+        :func:`figure_formats`, PNG only unless the run asks for PDF).
+
+        Under the inline backend (a notebook, headless or not), the figure is drawn once: the
+        PNG written is shown as the cell's image (:meth:`show_figure`, at the size the inline
+        backend would show it) and the figure is closed, instead of being drawn again at the
+        end of the cell for the notebook (twice: pyplot's redraw, then the inline PNG).
+
+        Parameters
+        ----------
+        name : str
+            File name without suffix.
+        fig : matplotlib.figure.Figure
+            The figure.
+        formats : tuple of str, keyword-only
+            File formats (``"png"``, ``"pdf"``, ...).
+        show : bool, keyword-only
+            Show the PNG written and close the figure (default: under the inline backend, when
+            a PNG is written); False: only write the files (the figure stays open, as it is).
+        """
         base = self.path / "figures" / name
         # the tight bounding box once for every format (bbox_inches="tight" draws the figure
         # an extra time per file), with savefig's default padding of 0.1 inch
@@ -117,9 +149,41 @@ class RunFolder:
         for fmt in formats or figure_formats():
             path = base.with_suffix(f".{fmt}")
             with _naming(path):
-                fig.savefig(path, bbox_inches=bbox, **({"dpi": 200} if fmt == "png" else {}))
+                fig.savefig(path, bbox_inches=bbox, **({"dpi": FIGURE_DPI} if fmt == "png" else {}))
             out.append(path)
+        png = base.with_suffix(".png")
+        if show is None:
+            show = png in out and _inline_backend()
+        if show and png in out:
+            import matplotlib.pyplot as plt
+            from IPython.display import display
+
+            display(self.show_figure(name, dpi=fig.dpi))
+            plt.close(fig)
         return out
+
+    def show_figure(self, name: str, *, dpi: float | None = None):
+        """``figures/<name>.png`` as a notebook image (:class:`IPython.display.Image`), shown at
+        `dpi` displayed pixels per figure inch.
+
+        Parameters
+        ----------
+        name : str
+            File name without suffix (as given to :meth:`save_figure`).
+        dpi : float, keyword-only
+            Displayed pixels per inch (default: ``figure.dpi`` of matplotlib's rc, the size the
+            inline backend shows a figure at); the file's 200 dpi keep it sharp on HiDPI
+            screens, as the inline backend's "retina" format does.
+        """
+        import matplotlib
+        from IPython.display import Image
+
+        path = self.path / "figures" / f"{name}.png"
+        with _naming(path):
+            data = path.read_bytes()
+        width, height = (int.from_bytes(data[k:k + 4], "big") for k in (16, 20))  # the IHDR chunk
+        scale = (dpi or matplotlib.rcParams["figure.dpi"]) / FIGURE_DPI
+        return Image(data=data, format="png", width=round(width * scale), height=round(height * scale))
 
     @property
     def run_id(self) -> str | None:

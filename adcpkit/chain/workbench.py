@@ -512,6 +512,18 @@ def stage_offset_and_depth(run_dir: str | Path, *, offset: bool = True, by_depth
     return StageOutput(run, results, notes, written)
 
 
+def _save_closed(run: RunFolder, name: str, fig) -> list[Path]:
+    """Save a figure a stage drew (:meth:`RunFolder.save_figure`), not shown, then close it: the
+    notebook shows the file (:meth:`RunFolder.show_figure`) where it explains it, and the
+    figure is not drawn again at the end of the stage's cell."""
+    import matplotlib.pyplot as plt
+
+    try:
+        return run.save_figure(name, fig, show=False)
+    finally:
+        plt.close(fig)
+
+
 def _offset_estimate(run: RunFolder, corrected: xr.Dataset, applied: dict | None, offset_params: dict | None,
                      notes: list):
     """(TransducerOffset or None, files written, its summary.json entry) of stage 5; relative to
@@ -525,7 +537,7 @@ def _offset_estimate(run: RunFolder, corrected: xr.Dataset, applied: dict | None
         return None, [], None
     written = [run.save_dataset("transducer_offset", off.to_xarray()),
                run.save_text("guess_xducerxy.out", off.summary() + "\n"),
-               *run.save_figure("transducer_offset", figures.transducer_offset_figure(off))]
+               *_save_closed(run, "transducer_offset", figures.transducer_offset_figure(off))]
     entry = {"source": "estimated", **off.scalars()}
     if applied is not None:
         entry.update(
@@ -552,7 +564,7 @@ def _depth_calibration(run: RunFolder, corrected: xr.Dataset, by_depth_params: d
     df = bd[["amplitude", "amplitude_se", "phase_deg", "phase_se_deg", "n_points"]].to_dataframe()
     written = [run.save_dataset("calibration_by_depth", bd),
                *run.save_table("calibration_by_depth", df),
-               *run.save_figure("calibration_by_depth", figures.calibration_by_depth_figure(bd))]
+               *_save_closed(run, "calibration_by_depth", figures.calibration_by_depth_figure(bd))]
     entry = {k: bd.attrs[k] for k in (
         "amplitude_slope_per_100m", "amplitude_slope_per_100m_se", "phase_slope_deg_per_100m",
         "phase_slope_deg_per_100m_se", "chi2_amplitude", "chi2_phase", "chi2_dof", "p_amplitude",
