@@ -20,7 +20,7 @@ __all__ = ["lock_for_run", "check_cruise_readable", "Writing", "os_reason", "kee
 
 
 def _run_error(message: str):
-    from adcpkit.chain.runner import RunError  # the runner's error; it imports this module
+    from adcpkit.chain.engines import RunError  # the engines import this module
 
     return RunError(message)
 

@@ -1,0 +1,344 @@
+"""The engines that execute a chain's notebooks: one kernel for the chain, or papermill.
+
+:func:`execute_kernel` (``engine: kernel``, the default) runs every notebook of the chain in one
+kernel (:class:`ChainKernel`, nbclient), with the user namespace reset between notebooks (``%reset
+-f``, pyplot figures closed, the working folder and figure formats set again), which saves a
+kernel start and the imports of numpy, xarray, matplotlib and adcpkit per notebook; a batch
+worker keeps its kernel for all its cruises (:func:`worker_kernel`). :func:`execute_papermill`
+(``engine: papermill``) runs one papermill kernel per notebook.
+
+Both keep papermill's semantics: the parameters cell of each notebook is followed by an injected
+cell with the run's values (:func:`inject_parameters`), the executed notebook is saved in
+``<run_dir>/notebooks/``, a failing one is kept there with papermill's markers
+(:func:`mark_failure`) and the run stops with :class:`RunError`; a Ctrl-C stops it with
+:class:`RunInterrupted` (:class:`SigintSeen`). The configuration ``cfg`` is a
+:class:`adcpkit.chain.runner.RunConfig`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from adcpkit.chain.checks import declared_parameters
+from adcpkit.chain.guards import Writing, keep_notebook, kernel_log_in, os_reason
+from adcpkit.chain.manifest import write_text_atomically
+
+__all__ = ["RunError", "RunInterrupted", "SigintSeen", "interrupted_error", "parameters_for", "inject_parameters",
+           "mark_failure", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
+           "note_current"]
+
+
+class RunError(RuntimeError):
+    """A run could not complete; ``str(err)`` is a one-line reason."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C (SIGINT); ``str(err)`` says where, and that the folder reruns
+    without ``--overwrite``."""
+
+
+class SigintSeen:
+    """Within the block, note a Ctrl-C (SIGINT), so that the runner names the interruption.
+
+    A Ctrl-C does not reach the runner as a KeyboardInterrupt while a notebook runs: nbclient
+    (and papermill through it) puts its own SIGINT handler on the asyncio loop, which shuts the
+    kernel down (the kernel runs in a session of its own), and the runner then sees a dead
+    kernel. So the loop's SIGINT callbacks are wrapped to note the signal first (asyncio's
+    ``add_signal_handler`` for the duration of the block), and the Python-level handler notes
+    it between notebooks. Only in the main thread (signal handlers live there); a no-op
+    elsewhere.
+    """
+
+    seen = False
+
+    def __enter__(self):
+        import asyncio
+        import signal
+        import threading
+
+        type(self).seen = False
+        self.previous = self.loop_cls = None
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        self.previous = signal.getsignal(signal.SIGINT)
+
+        def note(signum, frame):
+            type(self).seen = True
+            if callable(self.previous):
+                self.previous(signum, frame)
+            else:
+                raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, note)
+        loop_cls = getattr(asyncio, "SelectorEventLoop", None)
+        if loop_cls is not None and hasattr(loop_cls, "add_signal_handler"):
+            self.loop_cls, self.add = loop_cls, loop_cls.add_signal_handler
+            add = self.add
+
+            def add_noting(loop, sig, callback, *args):
+                if sig == signal.SIGINT:
+                    def noted(*a):
+                        type(self).seen = True
+                        return callback(*a)
+                    return add(loop, sig, noted, *args)
+                return add(loop, sig, callback, *args)
+
+            loop_cls.add_signal_handler = add_noting
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.loop_cls is not None:
+            self.loop_cls.add_signal_handler = self.add
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+        return False
+
+
+def interrupted_error(cfg, name: str, dst: Path) -> RunInterrupted:
+    return RunInterrupted(f"during notebook {name} (Ctrl-C); executed notebook kept at {dst}; the run "
+                          f"folder {cfg.run_dir} is marked INCOMPLETE: run the same command again to "
+                          "start over (no --overwrite needed)")
+
+
+def parameters_for(cfg, name: str) -> dict:
+    """The values injected into a notebook: what the configuration sets, plus cruise and run_dir."""
+    declared = declared_parameters(cfg.notebook_dir / f"{name}.ipynb")
+    params = {k: v for k, v in cfg.parameters.items() if k in declared}
+    params.update(cfg.notebook_parameters.get(name, {}))
+    if "cruise" in declared:
+        params["cruise"] = cfg.cruise
+    if "run_dir" in declared:
+        params["run_dir"] = str(cfg.run_dir)
+    return params
+
+
+def inject_parameters(nb, params: dict):
+    """Papermill's parameter injection: a cell tagged ``injected-parameters`` after the
+    ``parameters`` cell (replacing an earlier injected cell)."""
+    import nbformat
+
+    lines = ["# Parameters"] + [f"{k} = {v!r}" for k, v in params.items()]
+    cell = nbformat.v4.new_code_cell("\n".join(lines) + "\n")
+    cell.metadata["tags"] = ["injected-parameters"]
+    cells = [c for c in nb.cells if "injected-parameters" not in c.metadata.get("tags", [])]
+    idx = next((i + 1 for i, c in enumerate(cells) if "parameters" in c.metadata.get("tags", [])), 0)
+    nb.cells = cells[:idx] + [cell] + cells[idx:]
+    nb.metadata["papermill"] = {"parameters": params, "engine": "adcpkit-kernel"}
+    return nb
+
+
+def mark_failure(nb, cell_index: int):
+    """Papermill's markers: a note at the top and just before the cell that failed."""
+    import nbformat
+
+    top = nbformat.v4.new_markdown_cell(
+        '<span style="color:red; font-family:Helvetica Neue, Helvetica, Arial, sans-serif; font-size:2em;">'
+        "An Exception was encountered at '<a href=\"#papermill-error-cell\">In [%s]</a>'.</span>"
+        % (nb.cells[cell_index].get("execution_count") or ""))
+    here = nbformat.v4.new_markdown_cell(
+        '<span id="papermill-error-cell" style="color:red; font-family:Helvetica Neue, Helvetica, '
+        'Arial, sans-serif; font-size:2em;">Execution using papermill encountered an exception here '
+        "and stopped:</span>")
+    top.metadata["tags"] = here.metadata["tags"] = ["papermill-error-cell-tag"]
+    nb.cells = [top] + nb.cells[:cell_index] + [here] + nb.cells[cell_index:]
+    return nb
+
+
+_RESET = ("get_ipython().run_line_magic('reset', '-f')\n"
+          "import os as _os, matplotlib.pyplot as _plt\n"
+          "_plt.close('all'); _os.chdir({cwd!r}); _os.environ['ADCPKIT_FIGURE_FORMATS'] = {formats!r}\n"
+          "del _os, _plt\n")
+
+
+class ChainKernel:
+    """One kernel (nbclient) for a whole chain, or for every chain of a batch worker; the user
+    namespace is reset before each notebook but the first. The kernel's own stderr (e.g.
+    jupyter_client's "running over TCP without encryption" warning) goes to a log file, not to
+    the terminal."""
+
+    def __init__(self, log_path: Path, env: dict):
+        self.log_path, self.env = Path(log_path), env
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self.log_path.touch()  # the log an error line points to exists from the start
+        self.first = None
+        self.cwd, self.timeout, self.formats = Path.cwd(), 900.0, "png"
+
+    def start_run(self, cwd: Path, timeout: float, formats: str) -> None:
+        """Set the run folder (the kernel's working folder), cell timeout and figure formats."""
+        self.cwd, self.timeout, self.formats = Path(cwd), timeout, formats
+        self.env = dict(self.env, ADCPKIT_FIGURE_FORMATS=formats)
+
+    def run(self, nb, *, reset: bool):
+        import nbformat
+
+        if self.first is not None and reset:
+            code = _RESET.format(cwd=str(self.cwd), formats=self.formats)
+            self._run(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(code)]))
+        return self._run(nb)
+
+    def _run(self, nb):
+        from nbclient import NotebookClient
+
+        if self.first is None:
+            client = NotebookClient(nb, timeout=self.timeout, kernel_name="python3",
+                                    resources={"metadata": {"path": str(self.cwd)}})
+            self.first = client
+            with open(self.log_path, "ab") as log:
+                client.execute(cleanup_kc=False, env=self.env, stdout=log, stderr=log)
+            return client.nb
+        client = NotebookClient(nb, km=self.first.km, timeout=self.timeout, kernel_name="python3",
+                                resources={"metadata": {"path": str(self.cwd)}})
+        client.kc = self.first.kc
+        client.execute(cleanup_kc=False)
+        return client.nb
+
+    def close(self):
+        """Stop the kernel at once (its state is the run's no more: the executed notebooks are
+        saved): a graceful shutdown waits a second or more for a kernel that holds a chain's
+        imports and data to exit."""
+        if self.first is not None and self.first.km is not None:
+            try:
+                self.first.shutdown_kernel = "immediate"
+                self.first._cleanup_kernel()
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+        self.first = None
+
+
+_WORKER_KERNEL: ChainKernel | None = None
+
+
+def worker_kernel() -> ChainKernel:
+    """The kernel a batch worker process keeps for all its cruises (shut down when the worker
+    exits), with its log in the worker's temporary folder."""
+    global _WORKER_KERNEL
+    if _WORKER_KERNEL is None:
+        import tempfile
+        from multiprocessing import util
+
+        log = Path(tempfile.mkdtemp(prefix="adcpkit-kernel-")) / "kernel.log"
+        _WORKER_KERNEL = ChainKernel(log, base_kernel_env())
+        util.Finalize(_WORKER_KERNEL, _WORKER_KERNEL.close, exitpriority=10)
+    return _WORKER_KERNEL
+
+
+def base_kernel_env() -> dict:
+    env = dict(os.environ)
+    env.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    return env
+
+
+def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | None = None) -> dict:
+    import nbformat
+    from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
+
+    timings = {}
+    shared = kernel is not None
+    if not shared:
+        kernel = ChainKernel(run_dir / "notebooks" / "kernel.log", base_kernel_env())
+    kernel.start_run(run_dir, cfg.cell_timeout_s, ",".join(cfg.figure_formats))
+    ok = False
+    try:
+        for name in cfg.notebooks:
+            with Writing(cfg, f"notebook {name} (its start)"):
+                note_current(run_dir, name)
+            dst = run_dir / "notebooks" / f"{name}.ipynb"
+            nb = inject_parameters(nbformat.read(str(cfg.notebook_dir / f"{name}.ipynb"), as_version=4),
+                         parameters_for(cfg, name))
+            t1 = time.perf_counter()
+            try:
+                kernel.run(nb, reset=True)
+            except KeyboardInterrupt:
+                nbformat.write(nb, str(dst))
+                raise interrupted_error(cfg, name, dst) from None
+            except CellExecutionError as err:
+                if err.ename == "KeyboardInterrupt" or SigintSeen.seen:
+                    nbformat.write(nb, str(dst))
+                    raise interrupted_error(cfg, name, dst) from None
+                idx = next((j for j, c in enumerate(nb.cells) if c.cell_type == "code" and any(
+                    o.get("output_type") == "error" for o in c.get("outputs", []))), None)
+                count = nb.cells[idx].get("execution_count") if idx is not None else "?"
+                if idx is not None:
+                    mark_failure(nb, idx)
+                kept = keep_notebook(nb, dst)
+                first = str(err.evalue).strip().splitlines()[0] if err.evalue else ""
+                raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {count} "
+                               f"({err.ename}: {first}); {kept}") from None
+            except (CellTimeoutError, DeadKernelError, RuntimeError, TimeoutError) as err:
+                kept = keep_notebook(nb, dst)
+                if SigintSeen.seen:  # the Ctrl-C reached the kernel first and it died
+                    raise interrupted_error(cfg, name, dst) from None
+                first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+                raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
+                               f"({type(err).__name__}: {first}); {kept}, "
+                               f"kernel log {kernel_log_in(run_dir, kernel.log_path)}") from None
+            with Writing(cfg, f"notebook {name} (saving the executed notebook)", dst):
+                nbformat.write(nb, str(dst))
+            timings[name] = round(time.perf_counter() - t1, 2)
+            if progress:
+                print(f"  {name}: {timings[name]:.1f} s", flush=True)
+        ok = True
+    finally:
+        if not shared or not ok:  # a failed run never hands its kernel to the next cruise
+            kernel.close()
+    return timings
+
+
+def execute_papermill(cfg, run_dir: Path, progress: bool) -> dict:
+
+    timings = {}
+    before = os.environ.get("ADCPKIT_FIGURE_FORMATS")
+    os.environ["ADCPKIT_FIGURE_FORMATS"] = ",".join(cfg.figure_formats)
+    try:
+        _papermill_chain(cfg, run_dir, progress, timings)
+    finally:
+        if before is None:
+            os.environ.pop("ADCPKIT_FIGURE_FORMATS", None)
+        else:
+            os.environ["ADCPKIT_FIGURE_FORMATS"] = before
+    return timings
+
+
+def _papermill_chain(cfg, run_dir: Path, progress: bool, timings: dict) -> None:
+    import papermill as pm
+
+    for name in cfg.notebooks:
+        with Writing(cfg, f"notebook {name} (its start)"):
+            note_current(run_dir, name)
+        src = cfg.notebook_dir / f"{name}.ipynb"
+        dst = run_dir / "notebooks" / f"{name}.ipynb"
+        t1 = time.perf_counter()
+        try:
+            pm.execute_notebook(str(src), str(dst), parameters=parameters_for(cfg, name),
+                                execution_timeout=cfg.cell_timeout_s, progress_bar=progress,
+                                cwd=str(run_dir), kernel_name="python3")
+        except KeyboardInterrupt:
+            raise interrupted_error(cfg, name, dst) from None
+        except pm.PapermillExecutionError as err:
+            if err.ename == "KeyboardInterrupt" or SigintSeen.seen:
+                raise interrupted_error(cfg, name, dst) from None
+            reason = f"{err.ename}: {str(err.evalue).splitlines()[0] if err.evalue else ''}".strip()
+            raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {err.exec_count} "
+                           f"({reason}); executed notebook kept at {dst}") from None
+        except OSError as err:  # papermill writing the executed notebook: a full disk
+            raise RunError(f"{cfg.cruise_id}: {os_reason(err)} in notebook {name}; the run stopped (free "
+                           "space or fix the folder's permissions, then run again with --overwrite)") from None
+        except Exception as err:  # timeouts, dead kernels
+            if SigintSeen.seen:
+                raise interrupted_error(cfg, name, dst) from None
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete ({type(err).__name__}: "
+                           f"{first}); executed notebook kept at {dst}") from None
+        timings[name] = round(time.perf_counter() - t1, 2)
+
+
+def note_current(run_dir: Path, name: str) -> None:
+    """Record the notebook being run in the incomplete marker (what an interrupted run reached)."""
+    marker = run_dir / "INCOMPLETE"
+    if marker.exists():
+        text = marker.read_text().split("\nrunning notebook ")[0].rstrip("\n")
+        write_text_atomically(marker, f"{text}\nrunning notebook {name}\n")
