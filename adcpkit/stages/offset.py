@@ -141,9 +141,9 @@ def offset_significance(starboard_m: float, forward_m: float, starboard_se_m: fl
     m = int(n_turns)
     if m < 2:
         return chi2, float("nan")
-    from scipy import stats
+    from scipy.special import fdtrc  # scipy.stats.f.sf's own function: no scipy.stats import (~1 s)
 
-    return chi2, float(stats.f.sf(chi2 * (m - 1) / (2.0 * m), 2, m - 1))
+    return chi2, float(fdtrc(2, m - 1, chi2 * (m - 1) / (2.0 * m)))
 
 
 def _dh_values(cruise: xr.Dataset, heading_correction) -> np.ndarray:
