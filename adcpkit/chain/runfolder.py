@@ -42,6 +42,10 @@ __all__ = ["RunFolder", "StageOutput", "figure_formats", "default_runs_dir", "ru
 
 #: Resolution of the PNG figures of a run folder, dots per inch.
 FIGURE_DPI = 200
+#: Datasets read by :meth:`RunFolder.open_dataset` in this process, by (path, size, mtime, inode,
+#: checked), the least recently used first; at most ``_READ_CACHE_SIZE``.
+_READ_CACHE: dict = {}
+_READ_CACHE_SIZE = 4
 
 
 def _inline_backend() -> bool:
@@ -92,14 +96,30 @@ class RunFolder:
             return save_cruise(ds, path, overwrite=True)
 
     def open_dataset(self, name: str, *, cruise: bool = False) -> xr.Dataset:
-        """Read ``data/<name>.nc``; `cruise=True` checks it against the data model."""
+        """Read ``data/<name>.nc``; `cruise=True` checks it against the data model.
+
+        A file read before in this process and unchanged since (the same size, modification
+        time and inode: a rewrite renames a new file into place) is not read again: a copy of
+        what was read is returned (:data:`_READ_CACHE`; the chain's stages read the cruise
+        files of stage 1 three times each in one kernel).
+        """
         path = self.dataset_path(name)
         if not path.exists():
             raise FileNotFoundError(f"{path} is missing: run the stage that writes {name!r} first")
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, cruise)
+        if key in _READ_CACHE:
+            _READ_CACHE[key] = _READ_CACHE.pop(key)  # the most recently used last
+            return _READ_CACHE[key].copy(deep=True)
         if cruise:
-            return open_cruise(path)
-        with xr.open_dataset(path) as f:
-            return f.load()
+            ds = open_cruise(path)
+        else:
+            with xr.open_dataset(path) as f:
+                ds = f.load()
+        _READ_CACHE[key] = ds.copy(deep=True)
+        while len(_READ_CACHE) > _READ_CACHE_SIZE:
+            _READ_CACHE.pop(next(iter(_READ_CACHE)))
+        return ds
 
     def save_table(self, name: str, df, *, markdown: str | None = None,
                    latex: str | None = None) -> list[Path]:
