@@ -26,7 +26,7 @@ from adcpkit.chain.guards import Writing, keep_notebook, kernel_log_in, os_reaso
 from adcpkit.chain.manifest import write_text_atomically
 
 __all__ = ["RunError", "RunInterrupted", "SigintSeen", "interrupted_error", "parameters_for", "inject_parameters",
-           "mark_failure", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
+           "mark_failure", "WARM_UP", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
            "note_current"]
 
 
@@ -154,17 +154,38 @@ _RESET = ("get_ipython().run_line_magic('reset', '-f')\n"
           "del _os, _plt\n")
 
 
+#: What a chain kernel imports as soon as it starts (:meth:`ChainKernel.start`), while the
+#: runner checks the configuration and prepares the run folder: the notebooks' own imports.
+WARM_UP = ("import adcpkit.chain.workbench, adcpkit.report.figures, adcpkit.report.tables, "
+           "adcpkit.report.summary\n"
+           "try:\n    import adcpkit.ui.widgets\nexcept ImportError:\n    pass\n")
+
+
 class ChainKernel:
     """One kernel (nbclient) for a whole chain, or for every chain of a batch worker; the user
-    namespace is reset before each notebook but the first. The kernel's own stderr (e.g.
-    jupyter_client's "running over TCP without encryption" warning) goes to a log file, not to
-    the terminal."""
+    namespace is reset before each notebook. The kernel's own stderr (e.g. jupyter_client's
+    "running over TCP without encryption" warning) goes to a log file, not to the terminal.
 
-    def __init__(self, log_path: Path, env: dict):
+    Parameters
+    ----------
+    log_path : path-like or None
+        The kernel's log; None: a file of a temporary folder (removed by :meth:`close`), for a
+        kernel started before its run folder is prepared (:func:`copy_log` copies it there).
+    env : dict
+        The kernel's environment variables.
+    """
+
+    def __init__(self, log_path: Path | None, env: dict):
+        self.temporary = log_path is None
+        if self.temporary:
+            import tempfile
+
+            log_path = Path(tempfile.mkdtemp(prefix="adcpkit-kernel-")) / "kernel.log"
         self.log_path, self.env = Path(log_path), env
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self.log_path.touch()  # the log an error line points to exists from the start
         self.first = None
+        self.warm_up = None
         self.cwd, self.timeout, self.formats = Path.cwd(), 900.0, "png"
 
     def start_run(self, cwd: Path, timeout: float, formats: str) -> None:
@@ -172,10 +193,38 @@ class ChainKernel:
         self.cwd, self.timeout, self.formats = Path(cwd), timeout, formats
         self.env = dict(self.env, ADCPKIT_FIGURE_FORMATS=formats)
 
-    def run(self, nb, *, reset: bool):
+    def start(self) -> None:
+        """Start the kernel and send it :data:`WARM_UP`, without waiting for either: the kernel
+        starts and imports on a CPU of its own while the runner goes on (:meth:`run` waits for
+        the warm-up to end before the first notebook). A no-op once started."""
+        if self.first is not None:
+            return
+        import nbformat
+        from nbclient import NotebookClient
+
+        client = NotebookClient(nbformat.v4.new_notebook(), timeout=self.timeout, kernel_name="python3",
+                                resources={"metadata": {"path": str(self.cwd)}})
+        client.km = client.create_kernel_manager()
+        with open(self.log_path, "ab") as log:
+            client.start_new_kernel(env=self.env, stdout=log, stderr=log)
+        client.kc = client.km.client()
+        client.kc.start_channels()
+        client.kc.allow_stdin = False
+        self.first = client
+        self.warm_up = client.kc.execute(WARM_UP, silent=True, store_history=False)
+
+    def run(self, nb, *, reset: bool = True):
+        """Execute `nb` (in place; also returned), after the namespace reset (`reset`: the user
+        namespace emptied, pyplot's figures closed, the working folder and figure formats of
+        :meth:`start_run` set)."""
         import nbformat
 
-        if self.first is not None and reset:
+        self.start()
+        if self.warm_up is not None:  # its failure (an import error) is the first notebook's to show
+            msg_id, self.warm_up = self.warm_up, None
+            self.first.timeout = self.timeout
+            self.first.wait_for_reply(msg_id)
+        if reset:
             code = _RESET.format(cwd=str(self.cwd), formats=self.formats)
             self._run(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(code)]))
         return self._run(nb)
@@ -183,13 +232,6 @@ class ChainKernel:
     def _run(self, nb):
         from nbclient import NotebookClient
 
-        if self.first is None:
-            client = NotebookClient(nb, timeout=self.timeout, kernel_name="python3",
-                                    resources={"metadata": {"path": str(self.cwd)}})
-            self.first = client
-            with open(self.log_path, "ab") as log:
-                client.execute(cleanup_kc=False, env=self.env, stdout=log, stderr=log)
-            return client.nb
         client = NotebookClient(nb, km=self.first.km, timeout=self.timeout, kernel_name="python3",
                                 resources={"metadata": {"path": str(self.cwd)}})
         client.kc = self.first.kc
@@ -199,14 +241,18 @@ class ChainKernel:
     def close(self):
         """Stop the kernel at once (its state is the run's no more: the executed notebooks are
         saved): a graceful shutdown waits a second or more for a kernel that holds a chain's
-        imports and data to exit."""
+        imports and data to exit. A temporary log goes with it."""
         if self.first is not None and self.first.km is not None:
             try:
                 self.first.shutdown_kernel = "immediate"
                 self.first._cleanup_kernel()
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
-        self.first = None
+        self.first = self.warm_up = None
+        if self.temporary:
+            import shutil
+
+            shutil.rmtree(self.log_path.parent, ignore_errors=True)
 
 
 _WORKER_KERNEL: ChainKernel | None = None
@@ -232,13 +278,38 @@ def base_kernel_env() -> dict:
     return env
 
 
-def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | None = None) -> dict:
+def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | None = None, *,
+                   shared: bool | None = None) -> dict:
+    """Run the chain's notebooks in one kernel; return each notebook's wall time, s.
+
+    Parameters
+    ----------
+    cfg : RunConfig
+        The run's configuration.
+    run_dir : pathlib.Path
+        The run folder (prepared: ``notebooks/`` exists).
+    progress : bool
+        Print each notebook's time.
+    kernel : ChainKernel, optional
+        A kernel to use (started or not); default: a new one logging to
+        ``notebooks/kernel.log``.
+    shared : bool, keyword-only
+        Keep `kernel` running after a good run, for the next cruise (default: when a kernel is
+        given); a kernel not shared is closed, its log copied into the run folder.
+
+    Raises
+    ------
+    RunError
+        A notebook failed or did not complete (one line; the notebook kept).
+    RunInterrupted
+        A Ctrl-C.
+    """
     import nbformat
     from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
 
     timings = {}
-    shared = kernel is not None
-    if not shared:
+    shared = kernel is not None if shared is None else shared
+    if kernel is None:
         kernel = ChainKernel(run_dir / "notebooks" / "kernel.log", base_kernel_env())
     kernel.start_run(run_dir, cfg.cell_timeout_s, ",".join(cfg.figure_formats))
     ok = False
@@ -284,6 +355,8 @@ def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | Non
         ok = True
     finally:
         if not shared or not ok:  # a failed run never hands its kernel to the next cruise
+            if kernel.temporary and not shared:
+                kernel_log_in(run_dir, kernel.log_path)
             kernel.close()
     return timings
 

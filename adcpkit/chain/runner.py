@@ -66,6 +66,7 @@ from adcpkit.chain.engines import (
     RunError,
     RunInterrupted,
     SigintSeen,
+    base_kernel_env,
     execute_kernel,
     execute_papermill,
     worker_kernel,
@@ -293,12 +294,17 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
     """
     from dataclasses import replace
 
-    lock = None
+    lock = early = None
     try:
         plan = _plan_raw_stage(config, overwrite=overwrite)  # raw_files configurations
         if plan is not None:  # the run folder is locked before the raw stage writes beside it
             lock = lock_for_run(plan.run_dir)
             config = _run_raw_stage(plan, progress=progress)
+        if _kernel is None and _engine_of(config, engine) == "kernel":
+            # the kernel starts and imports the notebooks' modules (on another CPU) while the
+            # configuration and the cruise are checked and the run folder is prepared
+            early = ChainKernel(None, base_kernel_env())
+            early.start()
         cfg = config if isinstance(config, RunConfig) else load_config(config)
         if overwrite is not None:
             cfg = replace(cfg, overwrite=overwrite)
@@ -310,13 +316,32 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
             lock = None
         if lock is None:
             lock = lock_for_run(cfg.run_dir)
-        return _run_locked(cfg, lock, progress, _kernel, report=report)
+        if early is not None and cfg.engine != "kernel":  # pragma: no cover - _engine_of read it
+            early.close()
+            early = None
+        return _run_locked(cfg, lock, progress, _kernel or early, report=report, shared=_kernel is not None)
     finally:
+        if early is not None:  # closed by the chain already, unless it failed before
+            early.close()
         if lock is not None:
             lock.release()
 
 
-def _run_locked(cfg: RunConfig, lock, progress: bool, kernel, *, report: bool = True) -> dict:
+def _engine_of(config, engine: str | None) -> str | None:
+    """The engine a configuration asks for (``engine`` given, the configuration's, else the
+    default "kernel"); None when the configuration cannot be read (:func:`load_config` says why)."""
+    if engine is not None:
+        return engine
+    if isinstance(config, RunConfig):
+        return config.engine
+    try:
+        raw = _read_config(config)[0]
+    except RunError:
+        return None
+    return raw.get("engine", "kernel") if isinstance(raw, dict) else None
+
+
+def _run_locked(cfg: RunConfig, lock, progress: bool, kernel, *, report: bool = True, shared: bool = False) -> dict:
     """The run proper, with the run folder's lock held."""
     from adcpkit.chain.manifest import finish_manifest, prepare_run_dir, run_id_for, start_manifest, utc_now
 
@@ -340,7 +365,7 @@ def _run_locked(cfg: RunConfig, lock, progress: bool, kernel, *, report: bool = 
     try:
         with SigintSeen():
             if cfg.engine == "kernel":
-                timings = execute_kernel(cfg, run_dir, progress, kernel)
+                timings = execute_kernel(cfg, run_dir, progress, kernel, shared=shared)
             else:
                 timings = execute_papermill(cfg, run_dir, progress)
         summary_path = run_dir / "summary.json"
