@@ -10,6 +10,7 @@
 - :mod:`~adcpkit.chain.checks`: the checks beyond the schema (notebooks, their order and
   parameters, the cruise file), all before anything runs;
 - :mod:`~adcpkit.chain.runner`: batch runs of the notebook chain;
+- :mod:`~adcpkit.chain.engines`: the engines that execute its notebooks (one kernel, papermill);
 - :mod:`~adcpkit.chain.manifest`: run provenance.
 """
 
@@ -19,5 +20,5 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "calibrate": "calibration", "CalibrationResult": "calibration",
     "run_chain": "runner", "run_batch": "runner", "verify_run": "runner", "load_config": "runner",
     "validate_config": "config", "ConfigError": "config",
-}, submodules=("calibration", "workbench", "config", "checks", "runner", "manifest", "steps", "final",
-               "runfolder"))
+}, submodules=("calibration", "workbench", "config", "checks", "runner", "engines", "manifest", "steps",
+               "final", "runfolder"))

@@ -100,7 +100,7 @@ class RunFolder:
 
         A file read before in this process and unchanged since (the same size, modification
         time and inode: a rewrite renames a new file into place) is not read again: a copy of
-        what was read is returned (:data:`_READ_CACHE`; the chain's stages read the cruise
+        what was read is returned (``_READ_CACHE``; the chain's stages read the cruise
         files of stage 1 three times each in one kernel).
         """
         path = self.dataset_path(name)
