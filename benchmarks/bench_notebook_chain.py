@@ -12,12 +12,17 @@ for the working tree ("after") and, with ``--baseline REV``, for the tree of git
 point at it, so its own notebooks and sample run). Optionally (``--batch N``) ``adcpkit batch`` of
 N cruises (the p10 sample under N cruise ids) at ``--workers`` workers, after only.
 
+The kernels draw their figures with the backend a new user's kernel has (``MPLBACKEND`` unset:
+the inline backend, figures shown in the executed notebooks); ``--backend agg`` sets
+``MPLBACKEND=Agg`` for the commands and their kernels (no figure in the executed notebooks, as
+this benchmark measured before its ``--backend`` option).
+
 CPU time is user + system of the command and its children (kernels, workers): on a loaded machine
 the wall time grows with the load, the CPU time much less, so both are printed with the load
 average. Targets (issue 19): p10 chain <= 8 s; verify <= 1.5 x the chain.
 
 Usage: python benchmarks/bench_notebook_chain.py [--baseline 4df5e66] [--repeat 2] [--batch 0]
-                                                 [--workers 2]
+                                                 [--workers 2] [--backend inline|agg]
 """
 
 from __future__ import annotations
@@ -65,20 +70,30 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=2, help="runs of each tree")
     parser.add_argument("--batch", type=int, default=0, help="cruises in the batch (0: no batch)")
     parser.add_argument("--workers", type=int, default=2, help="batch workers")
+    parser.add_argument("--backend", choices=("inline", "agg"), default="inline",
+                        help="the kernels' matplotlib backend: inline (MPLBACKEND unset, a new user's) or agg")
     args = parser.parse_args()
+
+    def env_for(tree: Path) -> dict:
+        env = dict(os.environ, PYTHONPATH=str(tree))
+        env.pop("MPLBACKEND", None)
+        if args.backend == "agg":
+            env["MPLBACKEND"] = "Agg"
+        return env
+
     trees = {"after": ROOT}
     if args.baseline:
         trees = {"before": _extract(args.baseline), "after": ROOT}
     load = " ".join(open("/proc/loadavg").read().split()[:3])
     print(f"machine: {os.cpu_count()} CPUs, load average at start {load}; "
-          f"before = {args.baseline or '-'}, after = working tree")
+          f"before = {args.baseline or '-'}, after = working tree; kernels' backend: {args.backend}")
     rows: dict = {k: [] for k in trees}
     try:
         with tempfile.TemporaryDirectory(prefix="bench-chain-") as tmp:
             tmp = Path(tmp)
             for i in range(args.repeat):
                 for label, tree in trees.items():
-                    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(tree))
+                    env = env_for(tree)
                     py = [sys.executable, "-m", "adcpkit"]
                     cfg = tmp / f"{label}_{i}.yaml"
                     cfg.write_text(yaml.safe_dump({"cruise": "sample:p10", "cruise_id": cfg.stem,
@@ -102,7 +117,7 @@ def main() -> None:
                       f"{min(r[0][1] for r in b) / min(r[0][1] for r in a):.2f}x CPU; of verify: "
                       f"{min(r[1][0] for r in b) / min(r[1][0] for r in a):.2f}x wall")
             if args.batch:
-                env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(ROOT))
+                env = env_for(ROOT)
                 d = tmp / "batch"
                 d.mkdir()
                 paths = []
