@@ -156,9 +156,13 @@ _RESET = ("get_ipython().run_line_magic('reset', '-f')\n"
 
 #: What a chain kernel imports as soon as it starts (:meth:`ChainKernel.start`), while the
 #: runner checks the configuration and prepares the run folder: the notebooks' own imports.
+#: Then the objects of the imports are frozen (:func:`gc.freeze`: never collected, which they
+#: would not be anyway), so that the two full collections of each namespace reset (``%reset
+#: -f``) and Python's own do not walk them again (~1 s of CPU over a chain).
 WARM_UP = ("import adcpkit.chain.workbench, adcpkit.report.figures, adcpkit.report.tables, "
            "adcpkit.report.summary\n"
-           "try:\n    import adcpkit.ui.widgets\nexcept ImportError:\n    pass\n")
+           "try:\n    import adcpkit.ui.widgets\nexcept ImportError:\n    pass\n"
+           "import gc\ngc.collect()\ngc.freeze()\n")
 
 
 class ChainKernel:
