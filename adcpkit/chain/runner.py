@@ -449,7 +449,8 @@ def verify_run(run_dir, *, rerun: bool = True, rtol: float = 1e-9, progress: boo
         conf = _recorded_config(run_dir, man)
         with tempfile.TemporaryDirectory(prefix="adcpkit-verify-") as tmp:
             conf["runs_dir"] = tmp
-            again = run_chain(load_config(conf), progress=progress, report=False)
+            # the dict, not load_config(conf): run_chain starts the kernel before it checks it
+            again = run_chain(conf, progress=progress, report=False)
             for k in (*SUMMARY_KEYS, "check_amplitude_se", "check_phase_se_deg", "combination_p_value"):
                 a, b = recorded.get(k), again.get(k)
                 compared[k] = (a, b)
