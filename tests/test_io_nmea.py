@@ -431,3 +431,36 @@ def test_streams_from_columns_equal_streams_from_datasets(tmp_path):
     for group in [paths[:1], paths[1:3], paths[3:5], paths[5:]]:
         _assert_same_streams(nmea_streams(open_nmea(group)), nmea_streams(open_nmea(group, columns=True)),
                              ",".join(p.name for p in group))
+
+
+def test_field_texts_carry_and_read_back(tmp_path):
+    """The writers' time and position fields round first and then carry: 23:59:59.996 is
+    00:00:00.00 of the next day (not 235960.00), 59.9999996 minutes are the next degree (not
+    60.000000); and read_nmea reads every written value back to the field's resolution, over
+    random times and positions (two implementations: the writer and the reader)."""
+    from adcpkit.io.nmea_write import ddmm_text, format_sentence, time_text
+
+    days, tods, sod = time_text(np.array(["2020-01-01T23:59:59.996", "2020-01-01T00:00:00.004"],
+                                         dtype="datetime64[ns]"))
+    assert days == ["2020-01-02", "2020-01-01"] and tods == ["000000.00", "000000.00"]
+    assert list(sod) == [0.0, 0.0]
+    assert time_text(np.array(["2020-01-01T10:20:30.1234"], dtype="datetime64[ns]"), 3)[1] == ["102030.123"]
+    assert ddmm_text([12.9999999999], 2)[0] == ["1300.000000"] and ddmm_text([-0.5], 3)[0] == ["00030.000000"]
+    rng = np.random.default_rng(7)
+    t = np.datetime64("2020-03-01", "ns") + rng.integers(0, 86400 * 10**9, 500).astype("timedelta64[ns]")
+    lat, lon = rng.uniform(-89.9, 89.9, 500), rng.uniform(-179.9, 179.9, 500)
+    _, tt, said = time_text(t)
+    la, lat_said = ddmm_text(lat, 2)
+    lo, lon_said = ddmm_text(lon, 3)
+    assert all(len(x) == 9 and x[6] == "." and int(x[2:4]) < 60 and float(x[4:]) < 60 for x in tt)
+    assert all(float(x[2:]) < 60 for x in la) and all(float(x[3:]) < 60 for x in lo)
+    lines = [format_sentence(f"GPGGA,{a},{b},{'N' if y >= 0 else 'S'},{c},{'E' if x >= 0 else 'W'},2,9,0.9,10.0,M,-18.0,M,,")
+             for a, b, c, y, x in zip(tt, la, lo, lat, lon)]
+    path = tmp_path / "gga.txt"
+    path.write_text("\r\n".join(lines) + "\r\n")
+    gga = read_nmea(path)["GGA"]
+    np.testing.assert_allclose(gga["lat"].values, np.sign(lat) * lat_said, atol=1e-9)
+    np.testing.assert_allclose(gga["lon"].values, np.sign(lon) * lon_said, atol=1e-9)
+    np.testing.assert_allclose(np.abs(lat - np.sign(lat) * lat_said), 0, atol=1e-6 / 60 * 0.5 + 1e-12)
+    exact = (t - t.astype("datetime64[D]")).astype(np.int64) / 1e9
+    assert np.all(np.abs(((exact - said + 43200) % 86400) - 43200) <= 0.005 + 1e-9)

@@ -1,6 +1,7 @@
 """Write NMEA sentences and VmDas N2R-style logs (for tests and simulated raw cruises).
 
-Entry points: :func:`nmea_checksum`, :func:`format_sentence`, :func:`write_n2r`.
+Entry points: :func:`nmea_checksum`, :func:`format_sentence`, :func:`write_n2r`; the field
+texts :func:`time_text` and :func:`ddmm_text`, shared by the simulator's log writers.
 
 An N2R-style log is, per ADCP ensemble, a ``$PADCP,ens,yyyymmdd,hhmmss.ss,offset`` tag (PC
 clock time of the ensemble and the PC clock offset from UTC, s, PC - UTC; no checksum, as
@@ -20,7 +21,7 @@ import numpy as np
 
 from adcpkit.io.files import check_writable, write_atomically
 
-__all__ = ["format_sentence", "nmea_checksum", "write_n2r"]
+__all__ = ["ddmm_text", "format_sentence", "nmea_checksum", "time_text", "write_n2r"]
 
 
 def nmea_checksum(body: str) -> int:
@@ -50,23 +51,60 @@ def format_sentence(body: str) -> str:
     return f"${body}*{nmea_checksum(body):02X}"
 
 
-def _ddmm(value: float, width: int) -> str:
-    a = abs(value)
-    d = int(a)
-    m = (a - d) * 60.0
-    if round(m, 6) >= 60.0:
-        d, m = d + 1, 0.0
-    return f"{d:0{width}d}{m:09.6f}"
+def ddmm_text(value, width: int) -> tuple[list[str], np.ndarray]:
+    """NMEA ``dddmm.mmmmmm`` text of the magnitudes of `value`, and the degrees it says.
+
+    The minutes are rounded to 6 decimals first, so a value that rounds to 60 minutes carries
+    into the degrees (``0.99999999`` → ``0100.000000``, never ``0060.000000``).
+
+    Parameters
+    ----------
+    value : array_like
+        Latitudes or longitudes, degrees (the sign goes in the hemisphere field, not here).
+    width : int
+        Digits of the degrees: 2 for latitude, 3 for longitude.
+
+    Returns
+    -------
+    (list of str, numpy.ndarray)
+        The texts and the degrees they say (float64).
+    """
+    a = np.abs(np.atleast_1d(np.asarray(value, float)))
+    d = np.floor(a).astype(np.int64)
+    m = np.round((a - d) * 60.0, 6)
+    carry = m >= 60.0
+    d, m = np.where(carry, d + 1, d), np.where(carry, 0.0, m)
+    return [f"{x:0{width}d}{y:09.6f}" for x, y in zip(d, m)], d + m / 60.0
 
 
-def _hms(t: np.datetime64) -> tuple[str, str]:
-    t = np.datetime64(t, "ns")
-    day = t.astype("datetime64[D]")
-    cs = int(round((t - day.astype("datetime64[ns]")).astype(np.int64) / 1e7))
-    if cs >= 8_640_000:  # rounds up to midnight
-        day, cs = day + np.timedelta64(1, "D"), cs - 8_640_000
-    s = cs // 100
-    return str(day), f"{s // 3600:02d}{s // 60 % 60:02d}{s % 60:02d}.{cs % 100:02d}"
+def time_text(t_ns, decimals: int = 2) -> tuple[list[str], list[str], np.ndarray]:
+    """The dates and NMEA ``hhmmss.ss`` texts of UTC times, rounded to `decimals` of a second
+    first, so that 23:59:59.996 reads ``000000.00`` of the next day (never ``235960.00``).
+
+    Parameters
+    ----------
+    t_ns : array_like of int64 or datetime64
+        Times, ns since 1970 (UTC, or the PC clock for ``$PADCP`` tags).
+    decimals : int
+        Decimals of the seconds (VmDas writes 2, some UHDAS feeds 3).
+
+    Returns
+    -------
+    (list of str, list of str, numpy.ndarray)
+        ``yyyy-mm-dd`` of each time, ``hhmmss.ss`` of each time, and the seconds of day said
+        (float64, s).
+    """
+    t = np.atleast_1d(np.asarray(t_ns)).astype("datetime64[ns]").astype(np.int64)
+    q = 10 ** (9 - decimals)  # ns per last digit
+    r = (t + q // 2) // q  # the time in units of the last digit, rounded half up
+    per_day = 86400 * 10 ** decimals
+    day, tod = np.divmod(r, per_day)
+    sec, frac = np.divmod(tod, 10 ** decimals)
+    days = (day.astype("datetime64[D]")).astype(str).tolist()
+    w = 3 + decimals if decimals else 2
+    texts = [f"{s // 3600:02d}{s // 60 % 60:02d}{(s % 60) + f / 10 ** decimals:0{w}.{decimals}f}"
+             for s, f in zip(sec.tolist(), frac.tolist())]
+    return days, texts, tod / 10 ** decimals
 
 
 def write_n2r(path: str | os.PathLike, ensemble_number, pc_time, pc_clock_offset, fix_time,
@@ -115,16 +153,19 @@ def write_n2r(path: str | os.PathLike, ensemble_number, pc_time, pc_clock_offset
     lon = np.asarray(lon, float)
     lat = np.asarray(lat, float)
     hdg = None if heading is None else np.asarray(heading, float)
+    pdays, ptods, _ = time_text(pc)
+    fdays, ftods, _ = time_text(ft)
+    lons = ((lon + 180.0) % 360.0) - 180.0
+    lat_text, lon_text = ddmm_text(lat, 2)[0], ddmm_text(lons, 3)[0]
     out = []
     for i in range(n):
-        pday, ptod = _hms(pc[i])
+        pday, ptod, fday, ftod = pdays[i], ptods[i], fdays[i], ftods[i]
         out.append(f"$PADCP,{int(ens[i])},{pday.replace('-', '')},{ptod},{off[i]:.2f}")
-        fday, ftod = _hms(ft[i])
-        lo = ((lon[i] + 180.0) % 360.0) - 180.0
+        lo = lons[i]
         if "GGA" in sentences:
             out.append(format_sentence(
-                f"GPGGA,{ftod},{_ddmm(lat[i], 2)},{'N' if lat[i] >= 0 else 'S'},"
-                f"{_ddmm(lo, 3)},{'E' if lo >= 0 else 'W'},{quality},9,0.9,10.0,M,-18.0,M,,"))
+                f"GPGGA,{ftod},{lat_text[i]},{'N' if lat[i] >= 0 else 'S'},"
+                f"{lon_text[i]},{'E' if lo >= 0 else 'W'},{quality},9,0.9,10.0,M,-18.0,M,,"))
         y, m, d = fday.split("-")
         if "ZDA" in sentences:
             out.append(format_sentence(f"GPZDA,{ftod},{d},{m},{y},00,00"))

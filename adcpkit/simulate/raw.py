@@ -70,7 +70,7 @@ import xarray as xr
 
 from adcpkit.core.timeutil import time_from_dday
 from adcpkit.io.files import check_writable
-from adcpkit.io.nmea_write import format_sentence
+from adcpkit.io.nmea_write import ddmm_text, format_sentence, time_text
 from adcpkit.io.pd0 import encode_pd0
 from adcpkit.io.transform import beam_from_instrument, instrument_from_earth
 from adcpkit.simulate.config import SimConfig, config_from_preset
@@ -136,24 +136,6 @@ class _Pings:
     roll: np.ndarray
     u_ship: np.ndarray
     depth: np.ndarray
-
-
-def _tod(t_ns: np.ndarray) -> tuple[list[str], list[str]]:
-    t = t_ns.astype("datetime64[ns]")
-    day = t.astype("datetime64[D]")
-    s = (t - day).astype(np.int64) / 1e9
-    hh = (s // 3600).astype(int)
-    mm = ((s % 3600) // 60).astype(int)
-    ss = s % 60
-    tods = [f"{h:02d}{m:02d}{x:05.2f}" for h, m, x in zip(hh, mm, np.round(ss, 2))]
-    return [str(d) for d in day], tods
-
-
-def _ddmm(value: np.ndarray, width: int) -> list[str]:
-    a = np.abs(value)
-    d = np.floor(a).astype(int)
-    m = (a - d) * 60.0
-    return [f"{dd:0{width}d}{mm:09.6f}" for dd, mm in zip(d, m)]
 
 
 @dataclass
@@ -349,14 +331,14 @@ def _bottom_beams(cfg: SimConfig, fam: dict, p: _Pings, rng, perm: np.ndarray) -
 
 def _n1r_lines(tags: list, ft, flon, flat, t0: int) -> list:
     """The N1R log of one file: the tags, a GGA per fix, a ZDA per minute (time ns, order, text)."""
-    _, gtod = _tod(ft)
-    la, lo_ = _ddmm(flat, 2), _ddmm((flon + 180.0) % 360.0 - 180.0, 3)
+    _, gtod, _ = time_text(ft)
+    la, lo_ = ddmm_text(flat, 2)[0], ddmm_text((flon + 180.0) % 360.0 - 180.0, 3)[0]
     lines = list(tags)
     lines += [(t, 2, format_sentence(
         f"GPGGA,{h},{x},{'N' if y_ >= 0 else 'S'},{w},{'E' if e_ >= 0 else 'W'},2,10,0.9,12.0,M,-18.0,M,,"))
         for t, h, x, y_, w, e_ in zip(ft, gtod, la, flat, lo_, (flon + 180.0) % 360.0 - 180.0)]
     zsel = ft[(ft - t0) % (60 * 10**9) == 0]
-    zd, zt = _tod(zsel)
+    zd, zt, _ = time_text(zsel)
     lines += [(t, 1, format_sentence(f"GPZDA,{h},{d[8:10]},{d[5:7]},{d[0:4]},00,00"))
               for t, d, h in zip(zsel, zd, zt)]
     return lines
@@ -365,7 +347,7 @@ def _n1r_lines(tags: list, ft, flon, flat, t0: int) -> list:
 def _n2r_lines(tags: list, att: dict, sa: np.ndarray, at_t: np.ndarray, kind: str, fixes_ns, t0: int) -> list:
     """The N2R log of one file: the tags, per attitude sample the attitude sentence (none in an
     outage) and the HDT, a ZDA per minute and wherever no attitude sentence times the HDT."""
-    ad, atod = _tod(at_t)
+    ad, atod, _ = time_text(at_t)
     pres = att["present"][sa]
     lines = list(tags)
     zda = ((at_t - t0) % (60 * 10**9) == 0) | ~pres
@@ -383,7 +365,7 @@ def _n2r_lines(tags: list, att: dict, sa: np.ndarray, at_t: np.ndarray, kind: st
         mr, br, rq = att["mrms"][sa], att["brms"][sa], att["reacq"][sa]
         plat = np.interp(at_t, ts_fix, fix_lat)
         plon = (np.interp(at_t, ts_fix, fix_lon) + 180.0) % 360.0 - 180.0
-        pla, plo = _ddmm(plat, 2), _ddmm(plon, 3)
+        pla, plo = ddmm_text(plat, 2)[0], ddmm_text(plon, 3)[0]
         lines += [(t, 3, format_sentence(
             f"GPPAT,{h},{y_},{'N' if yy >= 0 else 'S'},{w},{'E' if ww >= 0 else 'W'},12.00,"
             f"{x % 360.0:.3f},0.00,0.00,{m:.4f},{bb:.4f},{int(r)}"))
@@ -466,7 +448,7 @@ def _write_files(out_dir: Path, stem: str, cfg: SimConfig, fam: dict, p: _Pings,
         paths[0].write_bytes(encode_pd0(ds))
         # the logs cover the file's time span
         lo_ns, hi_ns = p.utc[a] - int(ping_interval_s * 1e9), p.utc[b - 1]
-        pday, ptod = _tod(pc[sl])
+        pday, ptod, _ = time_text(pc[sl])
         tags = [(p.utc[i], 0, f"$PADCP,{ens_no[i]},{d.replace('-', '')},{h},{pc_clock_offset_s:.2f}")
                 for i, d, h in zip(range(a, b), pday, ptod)]
         sel = (ts_fix > lo_ns) & (ts_fix <= hi_ns)

@@ -50,7 +50,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.io.files import check_writable
-from adcpkit.io.nmea_write import format_sentence
+from adcpkit.io.nmea_write import ddmm_text, format_sentence, time_text
 from adcpkit.io.pd0.write import encode_pd0_ensembles
 from adcpkit.io.uhdas.binfile import write_binfile
 from adcpkit.io.uhdas.pingindex import PING_COLUMNS
@@ -174,28 +174,6 @@ def _plan_files(clock: PcClock, t_end: int, prefix: str, file_hours: float) -> _
     return _Files(np.array(starts, np.int64), bases, years)
 
 
-def _tod(t_ns: np.ndarray, decimals: int) -> tuple[list[str], np.ndarray]:
-    """hhmmss.ss (or .sss) of UTC times, and the seconds of day it says."""
-    t = np.asarray(t_ns, np.int64)
-    sod = np.round(((t % _DAY_NS) / 1e9), decimals)
-    sod = np.where(sod >= 86400.0, sod - 86400.0, sod)
-    h = (sod // 3600).astype(int)
-    m = ((sod % 3600) // 60).astype(int)
-    s = sod - 3600 * h - 60 * m
-    w = 3 + decimals
-    return [f"{a:02d}{b:02d}{c:0{w}.{decimals}f}" for a, b, c in zip(h, m, s)], sod
-
-
-def _ddmm(value: np.ndarray, width: int) -> tuple[list[str], np.ndarray]:
-    """dddmm.mmmmmm of |value| and the degrees it says (the minutes' 6 decimals)."""
-    a = np.abs(np.asarray(value, float))
-    d = np.floor(a).astype(int)
-    m = np.round((a - d) * 60.0, 6)
-    carry = m >= 60.0
-    d, m = np.where(carry, d + 1, d), np.where(carry, 0.0, m)
-    return [f"{x:0{width}d}{y:09.6f}" for x, y in zip(d, m)], d + m / 60.0
-
-
 class _Writer:
     """One cruise directory being written."""
 
@@ -310,9 +288,9 @@ def _write_gps(w: _Writer, sim: SimulatedPings, rng: np.random.Generator, latenc
     i = np.searchsorted(sim.fix_time, tf)
     lon = (sim.fix_lon[i] + 180.0) % 360.0 - 180.0
     lat = sim.fix_lat[i]
-    tods, sod = _tod(tf, 2)
-    la, lad = _ddmm(lat, 2)
-    lo, lod = _ddmm(lon, 3)
+    _, tods, sod = time_text(tf, 2)
+    la, lad = ddmm_text(lat, 2)
+    lo, lod = ddmm_text(lon, 3)
     sent = [format_sentence(f"GPGGA,{h},{a},{'N' if y >= 0 else 'S'},{b},{'E' if x >= 0 else 'W'},2,10,0.9,12.0,M,"
                             "-18.0,M,,") for h, a, y, b, x in zip(tods, la, lat, lo, lon)]
     lat_s = np.where(lat >= 0, lad, -lad)
@@ -340,7 +318,7 @@ def _write_attitude(w: _Writer, sim: SimulatedPings) -> None:
     if w.sim.cfg.attitude_kind == "posmv":
         acc = np.round(att["acc_heading"][sel][pres], 5)
         gams = np.where(att["gams"][sel][pres] > 0, 2.0, 0.0)
-        tods, sod = _tod(ta, 3)
+        _, tods, sod = time_text(ta, 3)
         sent = [format_sentence(f"PASHR,{t},{x:.3f},T,0.000,0.000,0.00,0.010,0.010,{c:.5f},{int(g)},0")
                 for t, x, c, g in zip(tods, h, acc, gams)]
         groups, u, m = w.text_log("posmv", "pmv", ta + 50_000_000, sent)
@@ -355,9 +333,9 @@ def _write_attitude(w: _Writer, sim: SimulatedPings) -> None:
         reacq = att["reacq"][sel][pres].astype(float)
         i = np.clip(np.searchsorted(sim.fix_time, ta), 0, sim.fix_time.size - 1)
         lat, lon = sim.fix_lat[i], (sim.fix_lon[i] + 180.0) % 360.0 - 180.0
-        tods, sod = _tod(ta, 2)
-        la, lad = _ddmm(lat, 2)
-        lo, lod = _ddmm(lon, 3)
+        _, tods, sod = time_text(ta, 2)
+        la, lad = ddmm_text(lat, 2)
+        lo, lod = ddmm_text(lon, 3)
         sent = [format_sentence(f"GPPAT,{t},{a},{'N' if y >= 0 else 'S'},{b},{'E' if x >= 0 else 'W'},12.00,"
                                 f"{hh:.3f},0.00,0.00,{mr:.4f},{br:.4f},{int(r)}")
                 for t, a, y, b, x, hh, mr, br, r in zip(tods, la, lat, lo, lon, h, mrms, brms, reacq)]
