@@ -672,6 +672,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _release_interrupted(err: BaseException) -> None:
+    """Free what an interrupted notebook left behind before the last line is printed: the
+    notebook client's cancelled tasks, held by the interrupt's traceback and context, say
+    "Task exception was never retrieved" on stderr when they are collected, which came after
+    the one line the user should read last."""
+    import gc
+
+    err.__context__ = err.__cause__ = None
+    err.__traceback__ = None
+    gc.collect()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit code (0 ok, 1 a check or a batch cruise failed,
     2 a user error, 3 an unexpected error, 130 interrupted)."""
@@ -692,6 +704,7 @@ def main(argv: list[str] | None = None) -> int:
             return args.func(args)
         except KeyboardInterrupt as err:  # the runner's RunInterrupted says where, and what to do
             detail = _one_line(err) if str(err).strip() else ""
+            _release_interrupted(err)
             print(f"{prefix}: interrupted" + (f" {detail}" if detail else ""), file=sys.stderr)
             return 130
         except (AdcpkitError, UsageError, ValueError, OSError, RuntimeError) as err:
