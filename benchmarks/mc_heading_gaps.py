@@ -1,28 +1,32 @@
-"""Monte Carlo of the heading-correction gap fill: error against gap length and turn count.
+"""Monte Carlo of the heading-correction gap fill over gyro-error families of other forms.
 
-Per seed: a 3-day p10-preset cruise (5-s grid, attitude from the start, no random long gaps,
-short gaps as the preset), with one forced attitude gap of ``L`` hours starting at relative
-day 1.2, placed over a survey pattern of ``n`` 90° turns at transit speed (lawnmower:
-+90, +90, −90, −90, ...; ``n = 0``: a straight course, stations kept clear). The gyro is not
-the default one: Schuler gain K, damping e-folding time and wander time scale are set by
-``--gyro`` (default ``K=2, damping 2.5 h, wander 24 h``). ``--slew 180`` lets the ship head
-anywhere on station (preset ±90° about the line), so that every heading of the survey has been
-seen with attitude: heading harmonics are identifiable only there. The heading correction runs with its
-defaults (:func:`adcpkit.stages.heading.heading_correction`); the fill error is ``dh − dh_true`` on
-the model-filled ensembles inside the forced gap, pooled over seeds: rms and mean, degrees, and
-the ratio of that rms to the mean reported per-ensemble uncertainty ``dh_se`` of the same
-ensembles (honest: ≈ 1), and the share of ensembles whose |error| exceeds 2·dh_se (honest:
-≈ 5 %).
+Per family, case and seed: a 3-day p10-preset cruise (5-s grid, attitude from the start, no
+random long gaps, short gaps as the preset, attitude multipath AR(1) of 0.03° with an
+e-folding time drawn per seed from 30–600 s), with one forced attitude gap of ``L`` hours at
+relative day 1.2 over a survey of ``n`` 90° turns at transit speed (lawnmower +90, +90, −90,
+−90, ...; ``n = 0``: a straight course, stations kept clear). The gyro error is one of
+:data:`FAMILIES` (``adcpkit.simulate`` options; per-seed parameters drawn from the seed).
 
-``--decompose`` also splits the fill error by the simulator's gyro-error parts (truth option
-``truth_gyro_components``): for each part, its error is what the fill makes of it minus what it
-is, both relative to the straight line between the gap edges (the anchoring), ``(m − L[m]) −
-(q − L[q])``; the wander and the white noise are not modelled (m = 0), the model's harmonic and
-dynamic (steaming + Schuler) parts are rebuilt from its coefficients (harmonics of the
-ensemble-mean heading, so the split is approximate; "total" is exact).
+For each cruise :func:`~adcpkit.stages.heading.heading_correction` runs with its defaults
+("auto") and once per fixed candidate model; the fill error ``dh − dh_true`` on the
+model-filled ensembles of the forced gap is pooled over seeds. Printed per family and case:
 
-Usage: python benchmarks/mc_heading_gaps.py [--seeds 16] [--gyro K,damping_h,wander_h]
-       [--slew 90] [--cases 10:4,...] [--decompose]
+- ``auto``: rms of the default's fill error, degrees, and its mean;
+- ``best fixed``: the lowest pooled rms of any one fixed model over the seeds, and which;
+- ``oracle``: the generating form fitted by least squares to the same attitude-covered
+  ensembles (:func:`oracle_fill`), then filled and anchored as the package fills a gap;
+- ``auto/best``, ``auto/oracle``: the targets (≤ 1.1 and ≤ 1.25);
+- ``e/se``: rms(error)/rms(dh_se) and ``z``: rms(error/dh_se) on the filled ensembles
+  (target 0.8–1.2 for both);
+- ``att z``: rms(error/dh_se) on the attitude-covered ensembles;
+- ``cv``: the CV-predicted fill rms of the chosen model (rms over seeds) against its actual
+  fill rms, and the chosen models.
+
+``--models`` prints, per family and case, the CV-predicted against the actual fill rms of
+every candidate model.
+
+Usage: python benchmarks/mc_heading_gaps.py [--seeds 16] [--families a,b,...]
+       [--cases 2:0,5:2,10:0,10:4,16:4] [--models]
 """
 
 from __future__ import annotations
@@ -34,110 +38,217 @@ import warnings
 import numpy as np
 
 import adcpkit
-from adcpkit.stages.heading import (
-    SOURCE_MODEL,
-    heading_correction,
-    schuler_regressor_deg,
-    ship_velocity_from_positions,
+from adcpkit.simulate import config_from_preset
+from adcpkit.simulate._noise import block_mean
+from adcpkit.simulate.gyro import (
+    first_order_lag,
+    schuler_response_deg,
+    settling_lowpass_deg,
     steaming_error_deg,
-    wrap_deg,
+    turn_memory,
 )
+from adcpkit.simulate.sensors import ensembles_from_edges
+from adcpkit.simulate.track import ensemble_edges, kinematics
+from adcpkit.stages.heading import MODEL_NAMES, SOURCE_ATTITUDE, SOURCE_MODEL, heading_correction, wrap_deg
 
 START_DDAY = 283.0
 GAP_START_DAY = 1.2
+_STREAMS = ("track", "gyro", "ocean", "adcp", "bt", "gps", "attitude")  # as adcpkit.simulate.cruise
 
 
-def one(seed: int, hours: float, turns: int, gyro: tuple[float, float, float], slew: float = 90.0,
-        decompose: bool = False):
-    """Fill errors and reported dh_se on the model-filled ensembles of the forced gap (and the
-    error split by gyro-error part, or None)."""
+def _family(name: str, seed: int, d0: float, d1: float) -> dict:
+    """Simulator overrides of gyro family `name` for `seed` (per-seed parameters from the seed)."""
+    r = np.random.default_rng([seed, sum(map(ord, name))])
+    if name == "default":  # method notes §9.3: OU wander σ 0.3° τ 12 h, K = 1, damping 1.5 h
+        return {}
+    if name == "schuler_k2":  # the issue-13 Monte Carlo gyro: K = 2, damping 2.5 h, τ 24 h
+        return dict(schuler_gain=2.0, schuler_damping_hours=2.5, gyro_wander_tau_hours=24.0)
+    if name == "random_walk":
+        return dict(gyro_wander_kind="random_walk", gyro_wander_walk_deg_per_sqrt_hour=0.1)
+    if name == "ou_fast":
+        return dict(gyro_wander_sigma_deg=0.2, gyro_wander_tau_hours=3.0)
+    if name == "ou_slow":
+        return dict(gyro_wander_sigma_deg=0.6, gyro_wander_tau_hours=72.0)
+    if name == "sinusoids":
+        return dict(gyro_wander_kind="sinusoids", gyro_wander_n_sinusoids=3,
+                    gyro_wander_sinusoid_hours=(6.0, 48.0))
+    if name == "settling":  # the whole steaming error through the damped dynamics
+        return dict(gyro_motion_kind="settling", steaming_error_factor=1.0, gyro_ballistic_gain=0.0,
+                    gyro_damping_ratio=float(r.uniform(0.3, 1.0)))
+    if name == "ballistic":  # ballistic gain off the matched one, either way
+        b = 1.0 + float(r.choice([-1.0, 1.0]) * r.uniform(0.5, 1.5))
+        return dict(gyro_motion_kind="settling", gyro_ballistic_gain=b,
+                    gyro_damping_ratio=float(r.uniform(0.3, 1.0)))
+    if name == "heading_lag":
+        return dict(gyro_heading_lag_minutes=float(r.uniform(10.0, 40.0)), gyro_turn_hysteresis_deg=0.15)
+    if name == "harmonic2":  # second heading harmonic larger than the first
+        return dict(gyro_harmonics_deg=(0.1, -0.05, 0.3, -0.25))
+    if name == "restart":  # a restart inside the gap: a step of 0.3-0.8° either way
+        t_r = d0 + (d1 - d0) * float(r.uniform(0.2, 0.8))
+        return dict(gyro_restarts=((t_r, float(r.choice([-1.0, 1.0]) * r.uniform(0.3, 0.8))),))
+    raise ValueError(f"unknown family {name!r}")
+
+
+FAMILIES = ("default", "schuler_k2", "random_walk", "ou_fast", "ou_slow", "sinusoids", "settling",
+            "ballistic", "heading_lag", "harmonic2", "restart")
+
+
+def simulate(family: str, seed: int, hours: float, turns: int):
+    """(cruise, truth, overrides, gap bounds in dday) of one Monte Carlo cruise."""
     d0 = START_DDAY + GAP_START_DAY
     d1 = d0 + hours / 24.0
-    K, damp, wander = gyro
+    r = np.random.default_rng([seed, 7])
+    over = dict(duration_days=3.0, dt=5.0, attitude_online_dday=None, initial_transit_days=0.1, bt_runs=(),
+                n_long_gaps=0, forced_gaps_dday=((d0, d1),), survey_patterns=((d0, hours, turns),),
+                attitude_multipath_deg=0.03, attitude_multipath_tau_s=float(np.exp(r.uniform(np.log(30), np.log(600)))))
+    over.update(_family(family, seed, d0, d1))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ds, truth = adcpkit.simulate.cruise(
-            "p10", seed=seed, duration_days=3.0, dt=5.0, attitude_online_dday=None,
-            initial_transit_days=0.1, bt_runs=(), n_long_gaps=0,
-            forced_gaps_dday=((d0, d1),), survey_patterns=((d0, hours, turns),),
-            schuler_gain=K, schuler_damping_hours=damp, gyro_wander_tau_hours=wander,
-            station_heading_slew_deg=slew, truth_gyro_components=decompose)
+        ds, truth = adcpkit.simulate.cruise("p10", seed=seed, **over)
+    return ds, truth, over, (d0, d1)
+
+
+def _oracle_regressors(over: dict, seed: int) -> np.ndarray:
+    """The generating form's regressors (unit coefficients) per ensemble, from the true motion.
+
+    Harmonics of the true heading (through the true lag), the turn memory (hysteresis), the
+    steaming error, the true motion dynamics (Schuler band-pass with the true damping, or the
+    settling transient ``S − L_ζ S`` with the true ζ), the sinusoid wander at its true periods.
+    """
+    cfg = config_from_preset("p10", **over)
+    rngs = dict(zip(_STREAMS, (np.random.default_rng(s)
+                               for s in np.random.SeedSequence(int(seed)).spawn(len(_STREAMS)))))
+    kin = kinematics(cfg, rngs["track"])
+    ens = ensembles_from_edges(ensemble_edges(cfg), cfg.dt)
+    h = np.deg2rad(kin.heading)
+    cols = [np.sin(h), np.cos(h), np.sin(2 * h), np.cos(2 * h)]
+    if cfg.gyro_heading_lag_minutes > 0:
+        cols = [first_order_lag(c, cfg.dt, cfg.gyro_heading_lag_minutes * 60.0) for c in cols]
+    if cfg.gyro_turn_hysteresis_deg:
+        cols.append(turn_memory(kin.heading, cfg.dt))
+    S = steaming_error_deg(kin.u_ship, kin.lat)
+    cols.append(S)
+    if cfg.gyro_motion_kind == "schuler":
+        cols.append(schuler_response_deg(np.gradient(kin.u_ship.imag, cfg.dt), kin.lat, cfg.dt, gain=1.0,
+                                         period_s=cfg.schuler_period_s, damping_hours=cfg.schuler_damping_hours))
+    else:
+        cols.append(S - settling_lowpass_deg(S, cfg.dt, period_s=cfg.schuler_period_s,
+                                             damping_ratio=cfg.gyro_damping_ratio))
+    if cfg.gyro_wander_kind == "sinusoids":
+        # the periods are the gyro stream's first draws (adcpkit.simulate.gyro.sinusoid_wander)
+        g = rngs["gyro"]
+        lo, hi = np.log(cfg.gyro_wander_sinusoid_hours[0]), np.log(cfg.gyro_wander_sinusoid_hours[1])
+        periods = np.exp(g.uniform(lo, hi, cfg.gyro_wander_n_sinusoids)) * 3600.0
+        for p in periods:
+            cols += [np.sin(2 * np.pi * kin.t / p), np.cos(2 * np.pi * kin.t / p)]
+    X = np.column_stack(cols)
+    return block_mean(X, ens.start, ens.count)
+
+
+def oracle_fill(hc, over: dict, seed: int) -> np.ndarray:
+    """dh of the oracle at every ensemble, degrees.
+
+    The generating form (:func:`_oracle_regressors`) fitted by least squares to the attitude-
+    covered dh: coefficients on first differences of consecutive covered ensembles (at most
+    15 min apart; least squares of increments is the GLS of a random-walk wander), the
+    constant the mean residual; every uncovered ensemble filled as the package fills a gap,
+    the model plus the residuals at the two covered edges interpolated linearly in time. The
+    wander (OU, random walk) and a restart step have no deterministic form: they are left to
+    that anchoring (for a step at an unknown time inside a gap, the straight line between the
+    edges is the least-squares fill under a uniform prior on the time).
+    """
+    X = _oracle_regressors(over, seed)
+    ok = hc.source.values == SOURCE_ATTITUDE
+    y = hc.dh.values
+    t = hc.dh["dday"].values * 86400.0
+    i = np.flatnonzero(ok)
+    a, b = i[:-1], i[1:]
+    keep = (t[b] - t[a]) <= 900.0
+    D = X[b[keep]] - X[a[keep]]
+    dy = wrap_deg(y[b[keep]] - y[a[keep]])
+    coef = np.linalg.lstsq(D, dy, rcond=None)[0]
+    pred = X @ coef
+    res = wrap_deg(y[ok] - pred[ok])
+    res = res - 0.0  # constant and wander: anchored
+    return pred + np.interp(t, t[ok], res)
+
+
+def one(family: str, seed: int, hours: float, turns: int, fixed: tuple[str, ...]):
+    """Fill errors of auto, of each fixed model and of the oracle on the gap's model-filled
+    ensembles; dh_se there; attitude-ensemble errors and dh_se; the chosen model and its CV."""
+    ds, truth, over, (d0, d1) = simulate(family, seed, hours, turns)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         hc = heading_correction(ds)
+        forced = {m: heading_correction(ds, model=m, anchor=True) for m in fixed}
     dday = ds["dday"].values
-    inside = (dday > d0) & (dday <= d1) & (hc.source.values == SOURCE_MODEL)
-    err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
-    se = hc.dh_se.values[inside] if hasattr(hc, "dh_se") else np.full(err.size, np.nan)
-    parts = _decompose(ds, truth, hc, inside) if decompose else None
-    return err, se, hc.model.name, hc.model.anchored, parts
-
-
-def _decompose(ds, truth, hc, inside):
-    """Fill error by gyro-error part on the `inside` ensembles, degrees (see the module doc)."""
+    src = hc.source.values
+    inside = (dday > d0) & (dday <= d1) & (src == SOURCE_MODEL)
+    true = truth["dh"].values
+    out = {"auto": wrap_deg(hc.dh.values - true)[inside], "se": hc.dh_se.values[inside]}
+    for m, f in forced.items():
+        out[m] = wrap_deg(f.dh.values - true)[inside]
+    out["oracle"] = wrap_deg(oracle_fill(hc, over, seed) - true)[inside]
+    att = src == SOURCE_ATTITUDE
+    out["att_err"] = wrap_deg(hc.dh.values - true)[att]
+    out["att_se"] = hc.dh_se.values[att]
     m = hc.model
-    ok = hc.source.values == 0
-    t = ds["dday"].values
-    coef = dict(zip(m.regressors, m.coef))
-    h = np.deg2rad(ds["heading"].values)
-    harm = sum(coef.get(k, 0.0) * f for k, f in (("sin_h", np.sin(h)), ("cos_h", np.cos(h)),
-                                                 ("sin_2h", np.sin(2 * h)), ("cos_2h", np.cos(2 * h))))
-    ve, vn = ship_velocity_from_positions(ds)
-    dyn = coef.get("steaming", 0.0) * steaming_error_deg(ve, vn, ds["lat"].values)
-    if "schuler" in coef:
-        damp = m.schuler_damping_hours if np.isfinite(m.schuler_damping_hours) else 1.5
-        dyn = dyn + coef["schuler"] * schuler_regressor_deg(ds, damping_hours=damp)
+    name = m.name + ("" if m.anchored else " (plain)")
+    cv = (m.cv_rms_anchored if m.anchored else m.cv_rms).get(m.name, np.nan)
+    cv_all = {k: f.model.cv_rms_anchored.get(k, np.nan) for k, f in forced.items()}
+    return out, name, float(cv), cv_all
 
-    def bridge(x):
-        return x - np.interp(t, t[ok], x[ok])
 
-    q_dyn = truth["steaming_error"].values + truth["schuler_error"].values
-    out = {"harmonic": bridge(harm) - bridge(truth["harmonic_error"].values),
-           "dynamic": bridge(dyn) - bridge(q_dyn),
-           "wander": -bridge(truth["wander_error"].values),
-           "noise": -bridge(truth["gyro_noise"].values)}
-    return {k: v[inside] for k, v in out.items()}
+def _rms(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--first-seed", type=int, default=500)
-    parser.add_argument("--gyro", default="2,2.5,24", help="K,damping_hours,wander_tau_hours")
-    parser.add_argument("--slew", type=float, default=90.0,
-                        help="station heading slew range, degrees (preset 90; 180: every heading is "
-                             "steamed with attitude somewhere)")
-    parser.add_argument("--cases", default="2:0,2:2,5:0,5:2,10:0,10:2,10:4,10:6,16:4")
-    parser.add_argument("--decompose", action="store_true",
-                        help="also print the fill error's rms by gyro-error part")
+    parser.add_argument("--families", default=",".join(FAMILIES))
+    parser.add_argument("--cases", default="2:0,5:2,10:0,10:4,16:4")
+    parser.add_argument("--models", action="store_true",
+                        help="print the CV-predicted against the actual fill rms of every model")
     args = parser.parse_args()
-    gyro = tuple(float(x) for x in args.gyro.split(","))
+    families = args.families.split(",")
     cases = [(float(a), int(b)) for a, b in (c.split(":") for c in args.cases.split(","))]
-    print(f"gyro: Schuler gain K = {gyro[0]:g}, damping {gyro[1]:g} h, wander tau {gyro[2]:g} h; "
-          f"{args.seeds} seeds from {args.first_seed}; station slews ±{args.slew:g}°")
-    print(f"{'gap h':>6} {'turns':>5} {'n':>6} {'rms':>7} {'mean':>7} {'p95|e|':>7} "
-          f"{'rms/se':>7} {'>2se':>6}  models")
+    fixed = MODEL_NAMES
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    print(f"{args.seeds} seeds from {args.first_seed}; attitude multipath 0.03°, τ 30–600 s")
+    print(f"{'family':12s} {'gap h':>5} {'turns':>5} {'n':>5} {'auto':>6} {'mean':>7} {'best fixed':>27} "
+          f"{'oracle':>6} {'a/best':>6} {'a/orc':>6} {'e/se':>5} {'z':>5} {'att z':>5} {'cv':>6}  chosen")
     t0 = time.perf_counter()
-    for hours, turns in cases:
-        errs, ses, names, parts = [], [], {}, {}
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
-            e, s, name, anch, split = one(seed, hours, turns, gyro, args.slew, args.decompose)
-            for k, v in (split or {}).items():
-                parts.setdefault(k, []).append(v)
-            errs.append(e)
-            ses.append(s)
-            key = name + ("+anchor" if anch else "")
-            names[key] = names.get(key, 0) + 1
-        e = np.concatenate(errs)
-        s = np.concatenate(ses)
-        rms = float(np.sqrt(np.mean(e**2)))
-        ratio = rms / float(np.sqrt(np.mean(s**2))) if np.isfinite(s).all() else np.nan
-        out = float(np.mean(np.abs(e) > 2 * s)) if np.isfinite(s).all() else np.nan
-        top = ", ".join(f"{k} {v}" for k, v in sorted(names.items(), key=lambda kv: -kv[1])[:3])
-        print(f"{hours:6.1f} {turns:5d} {e.size:6d} {rms:7.3f} {e.mean():+7.3f} "
-              f"{np.percentile(np.abs(e), 95):7.3f} {ratio:7.2f} {100 * out:5.1f}%  {top}", flush=True)
-        if parts:
-            print("       by part, rms (mean): " + ", ".join(
-                f"{k} {np.sqrt(np.mean(np.concatenate(v) ** 2)):.3f} ({np.mean(np.concatenate(v)):+.3f})"
-                for k, v in parts.items()), flush=True)
+    for fam in families:
+        for hours, turns in cases:
+            pool: dict[str, list] = {}
+            names: dict[str, int] = {}
+            cvs, cv_models = [], {}
+            for seed in seeds:
+                out, name, cv, cv_all = one(fam, seed, hours, turns, fixed)
+                for k, v in out.items():
+                    pool.setdefault(k, []).append(v)
+                names[name] = names.get(name, 0) + 1
+                cvs.append(cv)
+                for k, v in cv_all.items():
+                    cv_models.setdefault(k, []).append(v)
+            e = {k: np.concatenate(v) for k, v in pool.items()}
+            auto = _rms(e["auto"])
+            fixed_rms = {m: _rms(e[m]) for m in fixed}
+            best = min(fixed_rms, key=fixed_rms.get)
+            orc = _rms(e["oracle"])
+            se = e["se"]
+            z = _rms(e["auto"] / se)
+            att_z = _rms(e["att_err"] / e["att_se"])
+            top = ", ".join(f"{k} {v}" for k, v in sorted(names.items(), key=lambda kv: -kv[1])[:3])
+            print(f"{fam:12s} {hours:5.0f} {turns:5d} {e['auto'].size:5d} {auto:6.3f} {e['auto'].mean():+7.3f} "
+                  f"{best:>20s} {fixed_rms[best]:6.3f} {orc:6.3f} {auto / fixed_rms[best]:6.2f} {auto / orc:6.2f} "
+                  f"{auto / _rms(se):5.2f} {z:5.2f} {att_z:5.2f} {_rms(cvs):6.3f}  {top}", flush=True)
+            if args.models:
+                print("      CV-predicted / actual fill rms: " + ", ".join(
+                    f"{m} {_rms(cv_models[m]):.3f}/{fixed_rms[m]:.3f}" for m in fixed), flush=True)
     print(f"elapsed {time.perf_counter() - t0:.0f} s")
 
 

@@ -22,7 +22,14 @@ import xarray as xr
 import adcpkit
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.report.codas import ang_text, ens_hcorr_text
-from adcpkit.stages.heading import MODEL_SETS, HeadingCorrection, heading_correction, segment_label, wrap_deg
+from adcpkit.stages.heading import (
+    DYNAMICS_SET,
+    MODEL_SETS,
+    HeadingCorrection,
+    heading_correction,
+    segment_label,
+    wrap_deg,
+)
 
 SIGMA_P10 = float(np.hypot(0.05, 0.02))  # degrees per sample, see the module docstring
 SIGMA_MODERN = 0.02
@@ -222,7 +229,7 @@ def test_p10_interpolated_and_model_rms(p10_sim, p10_hc):
     assert rms["attitude"] < 0.02
     assert rms["interpolated"] < 0.08
     assert rms["model"] < 0.30
-    assert rms["model"] < 0.6 * p10_hc.model.cv_rms["constant"]
+    assert rms["model"] < 0.6 * p10_hc.model.cv_rms_anchored["constant"]
 
 
 def test_p10_flags_match_gap_structure(p10_sim, p10_hc):
@@ -292,11 +299,11 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     "physics" model fits the damping on a grid (steps ~15 %), which trades off against the gain:
     the gain must be within 3 SE or 0.05 of 1 (measured 0.993 ± 0.006, damping 1.5 h), the
     harmonics too (cos h measured −0.203 ± 0.007; −0.175 ± 0.004 before the regressors were
-    averaged over the accepted samples, docs/calibration.md). The choice follows the blocked
-    CV with the physics preference (``PHYSICS_PREFERENCE``): its CV rms is within that factor
-    of the best other set's.
+    averaged over the accepted samples, docs/calibration.md). The choice follows the gap-shaped
+    CV: a model holding the Schuler term (one of :data:`AUTO_MODELS`), whose held-out fill rms
+    beats the straight line between the gap edges ("constant").
     """
-    from adcpkit.stages.heading import PHYSICS_PREFERENCE
+    from adcpkit.stages.heading import AUTO_MODELS
 
     m = p10_hc.model
     assert "schuler" in m.regressors
@@ -306,13 +313,9 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     for name, true in (("sin_h", 0.3), ("cos_h", -0.2)):
         c, se = coef[name]
         assert abs(c - true) < max(3 * se, 0.05), (name, c, se)
-    best_other = min(min(m.cv_rms.values()), min(m.cv_rms_anchored.values()))
-    if m.name == "physics":
-        assert abs(m.schuler_damping_hours - 1.5) <= 0.5
-        assert min(m.cv_rms_physics.values()) <= PHYSICS_PREFERENCE * best_other
-    else:
-        chosen = (m.cv_rms_anchored if m.anchored else m.cv_rms)[m.name]
-        assert chosen == best_other
+    assert m.name in AUTO_MODELS and m.chosen_by == "cross-validation" and m.anchored
+    assert abs(m.schuler_damping_hours - 1.5) <= 0.5
+    assert m.cv_rms_anchored[m.name] < m.cv_rms_anchored["constant"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -332,8 +335,8 @@ def test_model_choice_purely_harmonic(harmonic_sim):
     hc = heading_correction(cruise)
     m = hc.model
     assert {"sin_h", "cos_h", "sin_2h", "cos_2h"} <= set(m.regressors)
-    assert m.cv_rms[m.name] < 0.1 * m.cv_rms["constant"]
-    assert m.cv_rms["harmonic"] < 0.05
+    assert m.cv_rms_anchored[m.name] < 0.1 * m.cv_rms_anchored["constant"]
+    assert m.cv_rms_anchored[m.name] < 0.05
     coef = m.coefficients()
     for name, true in (("sin_h", 0.8), ("cos_h", -0.5), ("sin_2h", 0.3), ("cos_2h", 0.2)):
         assert abs(coef[name][0] - true) < 0.02
@@ -520,11 +523,11 @@ def test_result_object_and_xarray(p10_hc, tmp_path):
         assert v in ds and ds[v].dims == ("time",)
     assert ds.attrs["hcorr_interp_max_hours"] == 1.0
     assert ds.attrs["hcorr_model"] == hc.model.name
-    assert f"hcorr_model_cv_rms_{hc.model.name}" in ds.attrs
+    assert f"hcorr_model_cv_rms_anchored_{hc.model.name}" in ds.attrs
     ds.to_netcdf(tmp_path / "hcorr.nc")
     text = hc.summary()
     assert "attitude" in text and hc.model.name in text
-    assert set(hc.model.regressors) <= set(MODEL_SETS["full+schuler"])
+    assert set(hc.model.regressors) <= set(MODEL_SETS["full+schuler"]) | set(DYNAMICS_SET)
 
 
 def test_ens_hcorr_and_ang_text(p10_hc):
@@ -594,7 +597,7 @@ def test_physics_model_fills_a_survey_gap(survey_gap):
     ds, truth, inside = survey_gap
     hc = heading_correction(ds)
     m = hc.model
-    assert m.name == "physics" and m.anchored and m.chosen_by == "cross-validation"
+    assert "schuler" in m.regressors and m.anchored and m.chosen_by == "cross-validation"
     assert 1.8 <= m.schuler_damping_hours <= 3.5
     assert abs(m.coefficients()["schuler"][0] - 2.0) < 0.3
     src = hc.source.values
@@ -734,14 +737,14 @@ def test_option_objects_keep_the_keyword_defaults():
 
 def test_schuler_filter_equals_lfilter():
     """The Schuler band-pass of the gyro model (a banded triangular solve started in equilibrium,
-    motion_errors._biquad_from_rest) equals the reference implementation, scipy.signal.lfilter
+    motion_errors.biquad_from_rest) equals the reference implementation, scipy.signal.lfilter
     from lfilter_zi's steady state, to 1e-11 of the signal's scale (rounding only: the two
     evaluate the same recursion in a different order; the worst seen is 2e-13) for the damping
     times the fit tries (0.5-200 h), a low-pass with a non-zero steady state, and lengths 1 to
     43 200 (30 days on the 60-s grid)."""
     from scipy.signal import lfilter, lfilter_zi
 
-    from adcpkit.stages.heading.motion_errors import _biquad_from_rest
+    from adcpkit.stages.heading.motion_errors import biquad_from_rest
     rng = np.random.default_rng(0)
     for n in (1, 2, 3, 10, 5000, 43200):
         for hours in (0.5, 2.0, 24.0, 200.0):
@@ -754,4 +757,149 @@ def test_schuler_filter_equals_lfilter():
             for num, den in (band, (np.array([0.2, 0.3, 0.1]), np.array([1.0, -1.2, 0.5]))):
                 ref, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
                 scale = max(np.abs(ref).max(), np.abs(num[0] * x).max())
-                assert np.abs(_biquad_from_rest(num, den, x) - ref).max() <= 1e-11 * scale, (n, hours)
+                assert np.abs(biquad_from_rest(num, den, x) - ref).max() <= 1e-11 * scale, (n, hours)
+# ------------------------------------------------------------------------------------------
+# gap-shaped model choice and correlated attitude noise (issue 18 §2)
+# ------------------------------------------------------------------------------------------
+
+def _walk_cruise(seed, days=3.0, step_s=300.0, sigma_per_sqrt_h=0.1, noise=0.01):
+    """Covered-ensemble times (s), a random-walk dh with white noise (degrees), a 10-h gap."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, days * 86400.0, step_s)
+    y = np.cumsum(rng.standard_normal(t.size)) * sigma_per_sqrt_h * np.sqrt(step_s / 3600.0)
+    y += rng.standard_normal(t.size) * noise
+    ok = np.ones(t.size, bool)
+    gap = (t > 1.2 * 86400.0) & (t <= 1.2 * 86400.0 + 10 * 3600.0)
+    ok[gap] = False
+    return t, y, ok, gap
+
+
+def _overfit_predictor(t, y, degree=12):
+    """A richer model that cannot win on a random walk: a degree-12 polynomial in time."""
+    x = (t - t.mean()) / (t.max() - t.min())
+    X = np.column_stack([x**k for k in range(degree + 1)])
+
+    def predict(train):
+        return X @ np.linalg.lstsq(X[train], y[train], rcond=None)[0]
+
+    return predict
+
+
+def test_gap_shaped_blocks_match_the_gap():
+    """Held-out blocks have the gap's span between covered edges, are disjoint, and hold
+    covered rows only (no truth needed)."""
+    from adcpkit.stages.heading.gap_cv import gap_shapes, heldout_windows
+
+    t, _, ok, gap = _walk_cruise(0)
+    heading = np.zeros(t.size)
+    vn = np.zeros(t.size)
+    shapes = gap_shapes(t, ok, ~ok, heading, vn, 300.0)
+    assert len(shapes) == 1 and shapes[0].left and shapes[0].right
+    assert shapes[0].n_fill == gap.sum()
+    assert shapes[0].span_s == pytest.approx((gap.sum() + 1) * 300.0)
+    win = heldout_windows(t, ok, heading, vn, shapes, 300.0)
+    assert len(win) >= 3
+    tc = t[ok]
+    used = np.zeros(tc.size, int)
+    for w in win:
+        assert abs((tc[w.hi] - tc[w.lo - 1]) - shapes[0].span_s) <= 2 * 300.0
+        used[w.lo - 1 : w.hi + 1] += 1
+    assert used.max() == 1
+    assert sum(w.weight for w in win) == pytest.approx(1.0)
+
+
+def test_model_choice_keeps_the_simpler_model_when_the_richer_cannot_win():
+    """On a random-walk dh the straight line between the gap edges is the best fill (the
+    Brownian bridge); a degree-12 polynomial in time can only fit noise. Over 8 cruises the
+    gap-shaped CV with the one-SE rule must keep the simpler model every time, and its
+    CV-predicted fill rms must be within a factor 2 of the rms of a Brownian bridge across
+    the gap, σ·√(L/6) (the CV has ~5 blocks: a relative SE of its rms of ~1/√(2·5·n_eff)).
+    """
+    from adcpkit.stages.heading.gap_cv import Candidate, gap_cv, gap_shapes, heldout_windows, one_se_choice
+
+    sigma, L_h = 0.1, 10.0 + 5 / 60
+    for seed in range(8):
+        t, y, ok, _ = _walk_cruise(seed, sigma_per_sqrt_h=sigma)
+        tc, yc = t[ok], y[ok]
+        heading = np.zeros(t.size)
+        shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+        win = heldout_windows(t, ok, heading, heading, shapes, 300.0)
+        cands = [Candidate("constant", True, lambda train, n=yc.size: np.zeros(n)),
+                 Candidate("rich", True, _overfit_predictor(tc, yc))]
+        cv = gap_cv(cands, yc, np.ones(yc.size), tc, win, np.full(yc.size, 0.01**2))
+        assert one_se_choice(cv) == 0, (seed, cv.rms())
+        bridge = sigma * np.sqrt(L_h / 6.0)
+        assert 0.5 * bridge < cv.rms()[0] < 2.0 * bridge, (seed, cv.rms()[0], bridge)
+
+
+def test_model_choice_takes_the_richer_model_when_it_wins():
+    """The one-SE rule is not stuck on the simpler model: with a strong periodic term that the
+    richer model holds, the richer one is chosen on every seed."""
+    from adcpkit.stages.heading.gap_cv import Candidate, gap_cv, gap_shapes, heldout_windows, one_se_choice
+
+    for seed in range(4):
+        t, y, ok, _ = _walk_cruise(seed, sigma_per_sqrt_h=0.02)
+        per = 0.5 * np.sin(2 * np.pi * t / (7 * 3600.0))
+        y = y + per
+        tc, yc = t[ok], y[ok]
+        heading = np.zeros(t.size)
+        shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+        win = heldout_windows(t, ok, heading, heading, shapes, 300.0)
+        X = np.column_stack([np.sin(2 * np.pi * tc / (7 * 3600.0)), np.cos(2 * np.pi * tc / (7 * 3600.0))])
+
+        def rich(train, X=X, yc=yc):
+            return X @ np.linalg.lstsq(X[train], yc[train], rcond=None)[0]
+
+        cands = [Candidate("constant", True, lambda train, n=yc.size: np.zeros(n)), Candidate("rich", True, rich)]
+        cv = gap_cv(cands, yc, np.ones(yc.size), tc, win, np.zeros(yc.size))
+        assert one_se_choice(cv) == 1, (seed, cv.rms())
+
+
+def test_attitude_noise_fit_calibrates_ensemble_means():
+    """White + AR(1) (multipath) attitude noise: the fitted model gives the variance of
+    5-min ensemble means, where ``std/√n`` (independent samples) is several times too small.
+
+    Limit (measured, not fixed): the fit works over windows of two ensembles detrended by a
+    cubic, so it sees an AR(1) of e-folding ≲ 30 s; at 60-600 s the correlated part is taken
+    for gyro signal and the ensemble-mean SE stays 1.3-13× too small (docs/validation.md).
+
+    2 days of 2-Hz samples, white 0.05° plus AR(1) 0.03° with e-folding 20 s, on top of a
+    slow random-walk gyro signal. The ratio of the empirical variance of the 576 ensemble means
+    (signal removed by its own cubic per window, as the fit does, i.e. the truth) to the
+    model's has a relative SE √(2/576) ≈ 6 % (more with the AR(1) share of the sampling
+    error); bound 0.8–1.25 on the rms ratio (≈ 4 SE on the variance), as the issue's target.
+    """
+    from adcpkit.simulate._noise import ou_process
+    from adcpkit.stages.heading.attitude_noise import fit_attitude_noise
+
+    tau_s = 20.0
+    rng = np.random.default_rng(20)
+    dt, ens_s = 0.5, 300.0
+    n = int(2 * 86400 / dt)
+    t = np.arange(n) * dt
+    noise = rng.standard_normal(n) * 0.05 + ou_process(n, dt, 0.03, tau_s, rng)
+    signal = np.cumsum(rng.standard_normal(n)) * 0.05 * np.sqrt(dt / 3600.0)
+    fit = fit_attitude_noise(t, noise + signal, window_s=2 * ens_s)
+    assert fit is not None and fit.corr_var > 0
+    m = int(ens_s / dt)
+    means = noise.reshape(-1, m).mean(axis=1)
+    ratio = np.sqrt(np.mean(means**2) / fit.mean_variance(m))
+    assert 0.8 < ratio < 1.25, (ratio, fit)
+    naive = np.sqrt(np.mean(means**2)) / (np.sqrt(0.05**2 + 0.03**2) / np.sqrt(m))
+    assert naive > 2.0  # what the per-ensemble std/√n would miss
+
+
+def test_first_order_lag_from_rest_equals_lfilter():
+    """The lag of the "dynamics" model's harmonics (physics.lagged_harmonics: a first-order
+    filter through the banded solve) equals scipy.signal.lfilter started in equilibrium, to
+    rounding, for lags of 1 minute to 1 day on the 60-s grid."""
+    from scipy.signal import lfilter
+
+    from adcpkit.stages.heading.motion_errors import biquad_from_rest
+
+    x = np.sin(np.linspace(0, 40, 5000)) + 0.3
+    for tau in (60.0, 600.0, 86400.0):
+        r = np.exp(-60.0 / tau)
+        ref = lfilter([1.0 - r], [1.0, -r], x, zi=[r * x[0]])[0]
+        got = biquad_from_rest(np.array([1.0 - r, 0.0, 0.0]), np.array([1.0, -r, 0.0]), x)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)

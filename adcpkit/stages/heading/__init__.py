@@ -106,14 +106,14 @@ Uncertainty (``uncertainty``):
   semivariogram, plus the coefficient covariance of the part of the model the anchoring does
   not cancel (for the physics model a robust sandwich covariance with the prior's shrinkage
   bias, times :data:`PHYSICS_COV_INFLATION`). Monte Carlo: rms error 0.72–1.08 × rms dh_se
-  (docs/calibration.md).
+  (docs/validation.md, "Heading through long gaps").
 """
 
 from __future__ import annotations
 
 from adcpkit.stages.heading.angles import wrap_deg
 from adcpkit.stages.heading.correction import heading_correction
-from adcpkit.stages.heading.gyro_model import MODEL_SETS, PHYSICS_PREFERENCE
+from adcpkit.stages.heading.gyro_model import AUTO_MODELS, MODEL_NAMES, MODEL_SETS
 from adcpkit.stages.heading.motion_errors import (
     schuler_filtered,
     schuler_forcing,
@@ -122,6 +122,7 @@ from adcpkit.stages.heading.motion_errors import (
     steaming_error_deg,
 )
 from adcpkit.stages.heading.physics import (
+    DYNAMICS_SET,
     HARMONIC_PRIOR_DECAY,
     HARMONIC_PRIOR_DEG,
     HARMONIC_PRIOR_GRID_DEG,
@@ -150,8 +151,10 @@ __all__ = [
     "ship_velocity_from_positions",
     "schuler_regressor_deg", "schuler_forcing", "schuler_filtered",
     "MODEL_SETS",
+    "MODEL_NAMES",
+    "AUTO_MODELS",
     "PHYSICS_SET",
-    "PHYSICS_PREFERENCE",
+    "DYNAMICS_SET",
     "HARMONIC_PRIOR_DEG",
     "HARMONIC_PRIOR_GRID_DEG",
     "HARMONIC_PRIOR_DECAY",

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from typing import Literal
 
@@ -22,7 +23,7 @@ from adcpkit.stages.heading.angles import wrap_deg
 from adcpkit.stages.heading.attitude import AttitudeQCOptions
 from adcpkit.stages.heading.ensembles import AcceptanceOptions, EnsembleDh, despike_ensembles, ensemble_dh
 from adcpkit.stages.heading.gaps import GapFill, fill_gaps
-from adcpkit.stages.heading.gyro_model import MODEL_SETS, GapModelOptions
+from adcpkit.stages.heading.gyro_model import MODEL_NAMES, GapModelOptions
 from adcpkit.stages.heading.physics import SCHULER_DAMPING_GRID_HOURS
 from adcpkit.stages.heading.result import (
     FLAG_MEANINGS,
@@ -33,7 +34,7 @@ from adcpkit.stages.heading.result import (
     SOURCE_NONE,
     HeadingCorrection,
 )
-from adcpkit.stages.heading.uncertainty import attitude_se, dh_uncertainty
+from adcpkit.stages.heading.uncertainty import attitude_se, dh_uncertainty, heldout_scale
 
 __all__ = ["heading_correction"]
 
@@ -57,7 +58,7 @@ def heading_correction(
     interp_max_hours: float = 1.0,
     interp_residual: bool = True,
     model: Literal["auto", "none", "constant", "harmonic", "harmonic+steaming", "full",
-                   "harmonic+steaming+schuler", "full+schuler", "physics"] = "auto",
+                   "harmonic+steaming+schuler", "full+schuler", "physics", "dynamics"] = "auto",
     anchor: bool | Literal["auto"] = "auto",
     cv_block_hours: float = 24.0,
     schuler_period_s: float = 5063.0,
@@ -123,20 +124,23 @@ def heading_correction(
         back, so that what the model explains (Schuler oscillation, heading harmonics) is not
         smeared by the interpolation; with a constant model this is plain linear interpolation.
         False interpolates dh itself (UHDAS ``patch_hcorr``).
-    model : {"auto", "none", "physics", or a key of MODEL_SETS}, keyword-only
-        Gyro-error model for longer gaps and for the ends: "auto" picks, by blocked
-        cross-validation, between the sets of :data:`MODEL_SETS` and the "physics" model
-        (:data:`PHYSICS_SET`: heading harmonics, steaming error, Schuler response with fitted
-        damping, fitted on first differences, wander anchored at the gap edges; preferred
-        unless another set's CV rms is lower by more than :data:`PHYSICS_PREFERENCE`); a name
-        forces it; "none" leaves those ensembles without a correction (dh NaN, source −1).
+    model : {"auto", "none", or one of MODEL_NAMES}, keyword-only
+        Gyro-error model for longer gaps and for the ends: "auto" picks among
+        :data:`AUTO_MODELS` ("constant", "physics", "constant+periodic", "dynamics",
+        "physics+periodic", "dynamics+periodic", all anchored at the gap edges) by holding out
+        blocks of covered ensembles shaped like the gaps being filled (same span, same edges,
+        the most similar turning), filling them as a gap is filled, and keeping the simplest
+        candidate whose held-out mean square is within one standard error of the best
+        (:mod:`~adcpkit.stages.heading.gap_cv`); a name of :data:`MODEL_NAMES` forces it;
+        "none" leaves those ensembles without a correction (dh NaN, source −1).
     anchor : bool or "auto", keyword-only
         Fill long gaps with the model plus the fit residuals at the gap edges interpolated
-        linearly in time (True), with the model alone (False), or whichever has the lower
-        blocked CV rms ("auto"). Source flag 2 either way.
+        linearly in time (True), with the model alone (False: "auto" then chooses among the
+        plain :data:`MODEL_SETS`), or as the held-out blocks choose ("auto"). Source flag 2
+        either way.
     cv_block_hours : float, keyword-only
-        Cross-validation block length, hours (24: whole days); shortened to a fifth of the
-        covered span when that holds fewer than five blocks.
+        Length of the held-out blocks when the cruise has no gap to shape them after, hours
+        (24); shortened to a fifth of the covered span when that holds fewer than five.
     schuler_period_s : float, keyword-only
         Schuler period of the ``schuler`` regressor, s (5063 s = 84.4 min).
     schuler_damping_hours : float, keyword-only
@@ -185,11 +189,18 @@ def heading_correction(
 
     ens = despike_ensembles(ensemble_dh(cruise, source, attitude_qc, acceptance), acceptance)
     _check_coverage(ens, min_attitude_fraction)
+    att_se = attitude_se(ens.dh, ens.ok, ens.std, ens.n_samples, from_stream=ens.input == "stream",
+                         samples=ens.samples, ensemble_s=float(np.median(ens.length_s[ens.ok])))
     filled = fill_gaps(cruise, ens, gap_model, interp_max_hours=interp_max_hours,
-                       interp_residual=interp_residual)
-    att_se = attitude_se(ens.dh, ens.ok, ens.std, ens.n_samples, from_stream=ens.input == "stream")
+                       interp_residual=interp_residual, noise_var=att_se**2)
+    step_s = float(np.median(ens.length_s[ens.ok]))
+    scale = heldout_scale(filled.cv, filled.chosen, ens.mid_time_s, ens.ok, filled.residual, filled.design,
+                          filled.cov, filled.anchored, step_s=step_s)
+    if filled.model is not None:
+        filled = dataclasses.replace(filled, model=dataclasses.replace(filled.model, dh_se_scale=scale))
     dh_se = dh_uncertainty(ens.mid_time_s, filled.source, ens.ok, filled.residual, filled.design, filled.cov,
-                           filled.anchored, att_se, step_s=float(np.median(ens.length_s[ens.ok])))
+                           filled.anchored, att_se, step_s=step_s, fill_scale=scale,
+                           scaled_source=filled.calibrated_source)
     return _result(cruise, ens, filled, dh_se, thresholds)
 
 
@@ -197,8 +208,8 @@ def _check_options(source, model, anchor, min_valid_fraction, despike_window, en
     """ValueError for an invalid option of :func:`heading_correction`."""
     if source not in ("auto", "stream", "ensemble"):
         raise ValueError(f"source must be 'auto', 'stream' or 'ensemble'; found {source!r}")
-    if model not in ("auto", "none", "physics", *MODEL_SETS):
-        raise ValueError(f"model must be 'auto', 'none' or one of {list(MODEL_SETS)}; found {model!r}")
+    if model not in ("auto", "none", *MODEL_NAMES):
+        raise ValueError(f"model must be 'auto', 'none' or one of {list(MODEL_NAMES)}; found {model!r}")
     if anchor not in ("auto", True, False):
         raise ValueError(f"anchor must be True, False or 'auto'; found {anchor!r}")
     if not 0.0 <= min_valid_fraction <= 1.0:

@@ -14,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.stages.heading.ensembles import EnsembleDh
+from adcpkit.stages.heading.gap_cv import CVResult
 from adcpkit.stages.heading.gyro_model import GapModelOptions, fit_gyro_error_model
 from adcpkit.stages.heading.result import (
     SOURCE_ATTITUDE,
@@ -49,6 +50,13 @@ class GapFill:
         ``dh − model`` on the covered ensembles (``dh − mean dh`` without a model), degrees.
     anchored : bool
         Whether model fills add the edge residuals (True without a model).
+    cv : CVResult or None
+        The held-out blocks of the model choice and every candidate's errors there.
+    chosen : int
+        Index of the chosen candidate in `cv` (−1: none).
+    calibrated_source : int
+        The source flag whose fills the held-out blocks were shaped after (2 model, 1
+        interpolated).
     """
 
     dh: np.ndarray
@@ -59,6 +67,9 @@ class GapFill:
     cov: np.ndarray | None
     residual: np.ndarray
     anchored: bool
+    cv: CVResult | None = None
+    chosen: int = -1
+    calibrated_source: int = SOURCE_MODEL
 
 
 def short_gaps(ok, t_start, t_end, interp_max_hours):
@@ -77,7 +88,7 @@ def short_gaps(ok, t_start, t_end, interp_max_hours):
 
 
 def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOptions, *,
-              interp_max_hours: float, interp_residual: bool) -> GapFill:
+              interp_max_hours: float, interp_residual: bool, noise_var=None) -> GapFill:
     """Fill the ensembles of `ens` that have no accepted dh (module docstring).
 
     Parameters
@@ -92,6 +103,8 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
         Longest gap filled by interpolation in time, hours.
     interp_residual : bool, keyword-only
         Interpolate ``dh − model`` and add the model back (True) or interpolate dh itself.
+    noise_var : numpy.ndarray or None, keyword-only
+        Attitude noise variance of each covered ensemble's dh, degrees² (for the model choice).
 
     Returns
     -------
@@ -108,7 +121,13 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
             src[interp] = SOURCE_INTERPOLATED
         return GapFill(dh=rel, source=src, model=None, prediction=np.full(ok.size, np.nan), design=None,
                        cov=None, residual=rel[ok] - np.mean(rel[ok]), anchored=True)
-    fit = fit_gyro_error_model(cruise, ens, model_options)
+    # the model is chosen for the gaps it fills: the long ones, else the short ones it bridges
+    model_rows = ~ok & ~interp
+    calibrated = SOURCE_MODEL
+    if not model_rows.any() and interp_residual and interp.any():
+        model_rows, calibrated = interp, SOURCE_INTERPOLATED
+    fit = fit_gyro_error_model(cruise, ens, model_options, fill=model_rows if model_rows.any() else None,
+                               noise_var=noise_var)
     pred_rel = fit.prediction
     resid_interp = np.interp(tmid, tmid[ok], rel[ok] - pred_rel[ok])  # held at the ends
     if interp.any():
@@ -120,4 +139,5 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
     rel[rest] = fill[rest]
     src[rest] = SOURCE_MODEL
     return GapFill(dh=rel, source=src, model=fit.model, prediction=pred_rel, design=fit.design,
-                   cov=fit.cov, residual=rel[ok] - pred_rel[ok], anchored=fit.model.anchored)
+                   cov=fit.cov, residual=rel[ok] - pred_rel[ok], anchored=fit.model.anchored,
+                   cv=fit.cv, chosen=fit.chosen, calibrated_source=calibrated)

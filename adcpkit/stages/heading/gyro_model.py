@@ -1,34 +1,53 @@
-"""The statistical gyro-error model: regressors, nested sets, blocked-CV choice, fit.
+"""The gyro-error gap models: regressors, candidates, choice by gap-shaped CV, final fit.
 
-Weighted least squares of the regressor sets :data:`MODEL_SETS` on the covered ensembles, the
-set (and whether to anchor it at the gap edges) chosen by blocked cross-validation, standard
-errors inflated for residual autocorrelation; the "physics" model
-(:mod:`~adcpkit.stages.heading.physics`) competes in the same CV
-(:func:`fit_gyro_error_model`). The assumptions are in the design choices of
+Weighted least squares of the regressor sets :data:`MODEL_SETS` on the covered ensembles
+(plain, or anchored at the gap edges), the "physics" and "dynamics" models
+(:mod:`~adcpkit.stages.heading.physics`, fitted on first differences), all offered to one
+choice: blocks of covered ensembles shaped like the gaps being filled are held out, filled as a
+gap is, and the simplest candidate within one standard error of the best is kept
+(:mod:`~adcpkit.stages.heading.gap_cv`, :func:`fit_gyro_error_model`). Standard errors of the
+sets are inflated for residual autocorrelation. The assumptions are in the design choices of
 :mod:`adcpkit.stages.heading`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
 
-from adcpkit.stages.heading._fitting import _cv_residuals, _fold_runs, _lag1_autocorrelation, _solve, _weighted_rms
+from adcpkit.stages.heading._fitting import _lag1_autocorrelation, _solve, _weighted_rms
 from adcpkit.stages.heading.angles import wrap_deg
 from adcpkit.stages.heading.ensembles import EnsembleDh
+from adcpkit.stages.heading.gap_cv import (
+    Candidate,
+    CVResult,
+    GapShape,
+    gap_cv,
+    gap_shapes,
+    heldout_windows,
+    one_se_choice,
+)
 from adcpkit.stages.heading.motion_errors import (
     schuler_filtered,
     schuler_forcing,
     ship_velocity_from_positions,
     steaming_error_deg,
 )
-from adcpkit.stages.heading.physics import PHYSICS_SET, SCHULER_DAMPING_GRID_HOURS, fit_physics_damping
+from adcpkit.stages.heading.physics import (
+    DYNAMICS_SET,
+    HEADING_LAG_GRID_MINUTES,
+    PHYSICS_SET,
+    SCHULER_DAMPING_GRID_HOURS,
+    DesignCache,
+    fit_physics_grid,
+    heading_track,
+)
 from adcpkit.stages.heading.result import GyroErrorModel
+from adcpkit.stages.heading.wander import fit_periodic
 
-__all__ = ["MODEL_SETS", "PHYSICS_PREFERENCE", "GapModelOptions", "ModelFit", "fit_gyro_error_model",
+__all__ = ["MODEL_SETS", "MODEL_NAMES", "AUTO_MODELS", "GapModelOptions", "ModelFit", "fit_gyro_error_model",
            "design_matrix"]
 
 #: Regressor sets of the gyro-error model, nested, in order of complexity. Regressors:
@@ -49,10 +68,22 @@ MODEL_SETS: dict[str, tuple[str, ...]] = {
 }
 _ALL_REGRESSORS = MODEL_SETS["full+schuler"]
 
-#: [ASSUMPTION] "auto" takes the physics model unless another set's blocked CV rms is lower by
-#: more than this factor: with ~5 CV blocks the CV rms is noisy (Monte Carlo: the physics model
-#: filled 10-h survey gaps better on seeds where a statistical set won the CV by up to 20 %).
-PHYSICS_PREFERENCE = 1.25
+#: The gap models that ``model="auto"`` chooses among, in order of complexity (every one
+#: anchored at the gap edges): "constant" (the straight line between the gap edges), "physics"
+#: (:data:`~adcpkit.stages.heading.PHYSICS_SET` fitted on first differences, damping fitted),
+#: "constant+periodic" (the straight line after
+#: :data:`~adcpkit.stages.heading.wander.PERIODIC_COMPONENTS` slow sinusoids of the wander),
+#: "dynamics" (:data:`~adcpkit.stages.heading.DYNAMICS_SET`, damping and heading lag fitted),
+#: then "physics+periodic" and "dynamics+periodic". The regressor sets fitted on levels
+#: (:data:`MODEL_SETS` other than "constant") are not among them: they absorb the wander into
+#: the heading and steaming coefficients, and their held-out error does not predict their fill
+#: error when a gap holds headings the covered ensembles do not (Monte Carlo,
+#: docs/validation.md). They can be forced by name, and ``anchor=False`` chooses among them.
+AUTO_MODELS: tuple[str, ...] = ("constant", "physics", "constant+periodic", "dynamics", "physics+periodic",
+                                "dynamics+periodic")
+
+#: Every gap model that ``model=`` accepts by name.
+MODEL_NAMES: tuple[str, ...] = tuple(MODEL_SETS) + tuple(m for m in AUTO_MODELS if m not in MODEL_SETS)
 
 
 @dataclass(frozen=True)
@@ -61,20 +92,23 @@ class GapModelOptions:
 
     Attributes
     ----------
-    model : {"auto", "none", "physics", or a key of MODEL_SETS}
-        "auto" picks by blocked CV among :data:`MODEL_SETS` and the "physics" model; a name
-        forces it; "none" fits no model.
+    model : {"auto", "none", or one of MODEL_NAMES}
+        "auto" picks by gap-shaped CV among :data:`MODEL_NAMES`; a name forces it; "none" fits
+        no model.
     anchor : bool or "auto"
         Fill long gaps with the model plus the edge residuals interpolated in time (True), the
-        model alone (False), or whichever has the lower blocked CV rms ("auto").
+        model alone (False), or as the CV chooses ("auto"; anchored unless plain wins by more
+        than the CV noise).
     cv_block_hours : float
-        Cross-validation block length, hours (24).
+        Length of the held-out blocks when the cruise has no gap to shape them after, hours
+        (24).
     schuler_period_s : float
         Schuler period of the ``schuler`` regressor, s (5063 s = 84.4 min).
     schuler_damping_hours : float
         e-folding damping time of the ``schuler`` regressor of the :data:`MODEL_SETS`, hours (1.5).
     schuler_damping_grid_hours : tuple of float
-        Damping times tried for the "physics" model, hours (:data:`SCHULER_DAMPING_GRID_HOURS`).
+        Damping times tried for the "physics" and "dynamics" models, hours
+        (:data:`SCHULER_DAMPING_GRID_HOURS`).
     """
 
     model: str = "auto"
@@ -100,29 +134,19 @@ class ModelFit:
         Its regressors at every ensemble, units of the regressors.
     cov : numpy.ndarray (p, p)
         Covariance of its coefficients, degrees² per unit².
+    cv : CVResult or None
+        The held-out blocks and every candidate's errors there (None if none could be held
+        out).
+    chosen : int
+        Index of the chosen candidate in `cv` (−1 without CV).
     """
 
     model: GyroErrorModel
     prediction: np.ndarray
     design: np.ndarray
     cov: np.ndarray
-
-
-@dataclass(frozen=True)
-class _SetsFit:
-    """The chosen regressor set fitted on the covered rows, with the CV rms of every set."""
-
-    name: str
-    chosen_by: str
-    coef: np.ndarray
-    se: np.ndarray
-    cov: np.ndarray
-    cv: dict
-    cv_anch: dict
-    fit_rms: float
-    rho: float
-    cols: list
-    anchored: bool
+    cv: CVResult | None = None
+    chosen: int = -1
 
 
 def _harmonic_means(heading_deg, samples):
@@ -198,93 +222,122 @@ def design_matrix(cruise: xr.Dataset, heading_deg, tmid_s, ok, schuler, harmonic
     return np.nan_to_num(np.column_stack([cols[r] for r in _ALL_REGRESSORS]), nan=0.0)
 
 
-def _choose_set(cv, cv_anch, force, anchor):
-    """(set name, anchored, chosen_by): the lowest CV rms, or the forced set."""
-    if force is None:
-        options = [(v, k, False) for k, v in cv.items() if np.isfinite(v) and anchor is not True]
-        options += [(v, k, True) for k, v in cv_anch.items() if np.isfinite(v) and anchor is not False]
-        if options:
-            _, name, anchored = min(options)
-        else:
-            name, anchored = "constant", bool(anchor is True)
-        return name, anchored, "cross-validation"
-    if anchor == "auto":
-        a_, p_ = cv_anch.get(force, np.nan), cv.get(force, np.nan)
-        anchored = bool(np.isfinite(a_) and (not np.isfinite(p_) or a_ < p_))
-    else:
-        anchored = bool(anchor)
-    return force, anchored, "user"
+def _set_predictor(Xc, y, w, cols):
+    """``predict(train)`` of a regressor set: weighted LS on the training rows, at every row."""
+    Xs = Xc[:, cols]
+    Xw = Xs * w[:, None]
+    A = Xw.T @ Xs
+    b = Xw.T @ y
+    p = len(cols)
+
+    def predict(train):
+        out = ~train
+        if train.sum() < p + 2:
+            return None
+        return Xs @ _solve(A - Xw[out].T @ Xs[out], b - Xw[out].T @ y[out])
+
+    return predict
 
 
-def _fit_sets(X, y, w, t, fold, candidates, force, anchor) -> _SetsFit:
-    """Blocked CV of each candidate set (plain and anchored); fit of the chosen one.
+def _physics_predictor(cache, ok, y, w, t, max_step_s, grid, dynamics):
+    """``predict(train)`` of the physics (or dynamics) model, its damping and lag refitted."""
+    idx = np.flatnonzero(ok)
 
-    X, y, w, t (s), fold are on the covered (attitude) rows, time-ordered. A fold is a
-    contiguous run of rows; its "anchored" prediction adds the training residuals at the two
-    rows bracketing the fold, interpolated linearly in time (held at the cruise ends).
+    def predict(train):
+        ok_t = np.zeros(ok.size, bool)
+        ok_t[idx[train]] = True
+        fit = fit_physics_grid(cache, ok_t, y[train], w[train], t[train], None, max_step_s,
+                               damping_grid_hours=grid, dynamics=dynamics,
+                               lag_grid_minutes=HEADING_LAG_GRID_MINUTES, with_cov=False)
+        return None if fit is None or fit.coef is None else fit.design[idx] @ fit.coef
+
+    return predict
+
+
+def _periodic_predictor(base, t, w, y):
+    """``predict(train)`` of a base model plus the periodic wander of its training residuals."""
+
+    def predict(train):
+        p = base(train)
+        if p is None:
+            return None
+        per = fit_periodic(t[train], (y - p)[train], w[train])
+        return p + per(t)
+
+    return predict
+
+
+def _candidates(X, ok, y, w, t, cache, options, max_step_s) -> list[Candidate]:
+    """The candidates the options allow, in order of complexity.
+
+    ``model="auto"``: :data:`AUTO_MODELS` (anchored), or with ``anchor=False`` the plain
+    :data:`MODEL_SETS`; a forced name: that model (a regressor set anchored and plain with
+    ``anchor="auto"``; the others are always anchored).
     """
     idx = {r: i for i, r in enumerate(_ALL_REGRESSORS)}
-    starts, ends, run_of_row = _fold_runs(fold)
-    Xw = X * w[:, None]
-    outer = Xw[:, :, None] * X[:, None, :]
-    A_f = np.add.reduceat(outer, starts, axis=0)
-    b_f = np.add.reduceat(Xw * y[:, None], starts, axis=0)
-    A = A_f.sum(0)
-    b = b_f.sum(0)
-    n_folds = starts.size
-    cv, cv_anch = {}, {}
-    for name in candidates:
-        cols = [idx[r] for r in MODEL_SETS[name]]
-        p = len(cols)
-        if y.size < p + 2 or n_folds < 2:
-            cv[name] = cv_anch[name] = float("nan")
-            continue
-        Ac = A[np.ix_(cols, cols)]
-        bc = b[cols]
-        Ak = Ac[None] - A_f[:, cols][:, :, cols]
-        bk = bc[None] - b_f[:, cols]
-        coef = _solve(Ak, bk)  # (n_folds, p)
-        r, ra = _cv_residuals(X, y, t, coef, starts, ends, run_of_row, cols)
-        cv[name] = _weighted_rms(r, w)
-        cv_anch[name] = _weighted_rms(ra, w)
-    name, anchored, chosen_by = _choose_set(cv, cv_anch, force, anchor)
-    cols = [idx[r] for r in MODEL_SETS[name]]
-    p = len(cols)
-    Ac = A[np.ix_(cols, cols)]
-    coef = _solve(Ac, b[cols])
-    r = y - X[:, cols] @ coef
+    Xc = X[ok]
+    grid = tuple(options.schuler_damping_grid_hours)
+
+    def base(name):
+        if name in MODEL_SETS:
+            return _set_predictor(Xc, y, w, [idx[r] for r in MODEL_SETS[name]])
+        return _physics_predictor(cache, ok, y, w, t, max_step_s, grid, name == "dynamics")
+
+    def predictor(name):
+        if name.endswith("+periodic"):
+            return _periodic_predictor(base(name[: -len("+periodic")]), t, w, y)
+        return base(name)
+
+    model, anchor = options.model, options.anchor
+    if model == "auto":
+        if anchor is False:
+            return [Candidate(n, False, predictor(n)) for n in MODEL_SETS]
+        return [Candidate(n, True, predictor(n)) for n in AUTO_MODELS]
+    if model in MODEL_SETS and anchor == "auto":
+        pred = predictor(model)
+        return [Candidate(model, True, pred), Candidate(model, False, pred)]
+    return [Candidate(model, model not in MODEL_SETS or bool(anchor), predictor(model))]
+
+
+def _windows(ens, ok, fill, heading, vn, cv_block_hours):
+    """Held-out blocks shaped like the gaps `fill` marks (or plain blocks if it marks none)."""
+    tmid = ens.mid_time_s
+    step = float(np.median(ens.length_s[ok]))
+    shapes = gap_shapes(tmid, ok, fill, heading, vn, step) if fill is not None else []
+    if not shapes:
+        span_h = (tmid[ok][-1] - tmid[ok][0]) / 3600.0
+        block = min(float(cv_block_hours), max(span_h / 5.0, 2 * step / 3600.0))
+        shapes = [GapShape(span_s=block * 3600.0, n_fill=1, left=True, right=True, turn_deg=0.0, dvn=0.0)]
+    windows = heldout_windows(tmid, ok, heading, vn, shapes, step)
+    span_h = float(np.average([sh.span_s for sh in shapes], weights=[sh.n_fill for sh in shapes])) / 3600.0
+    return windows, span_h
+
+
+def _fit_set(X, y, w, cols):
+    """Final weighted LS of a set: (coef, cov inflated for lag-1 autocorrelation, se, rms, ρ)."""
+    Xs = X[:, cols]
+    Ac = (Xs * w[:, None]).T @ Xs
+    coef = _solve(Ac, (Xs * w[:, None]).T @ y)
+    r = y - Xs @ coef
     wn = w / w.mean()
-    dof = max(y.size - p, 1)
-    sigma2 = float(np.sum(wn * r**2) / dof)
+    sigma2 = float(np.sum(wn * r**2) / max(y.size - len(cols), 1))
     rho = _lag1_autocorrelation(r)
     rho_c = min(max(rho, 0.0), 0.999)
-    infl = (1 + rho_c) / (1 - rho_c)
-    cov = np.linalg.pinv(Ac / w.mean()) * sigma2 * infl
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
-    return _SetsFit(name=name, chosen_by=chosen_by, coef=coef, se=se, cov=cov, cv=cv, cv_anch=cv_anch,
-                    fit_rms=_weighted_rms(r, w), rho=rho, cols=cols, anchored=anchored)
+    cov = np.linalg.pinv(Ac / w.mean()) * sigma2 * (1 + rho_c) / (1 - rho_c)
+    return coef, cov, np.sqrt(np.clip(np.diag(cov), 0, None)), _weighted_rms(r, w), rho
 
 
-def _cv_folds(length_s, tmid_s, ok, cv_block_hours):
-    """Weights (mean 1), CV fold of each covered row and the block length (hours) used."""
-    w_all = np.maximum(length_s, 1e-3)
-    span_h = (tmid_s[ok][-1] - tmid_s[ok][0]) / 3600.0
-    block_h = float(cv_block_hours)
-    if span_h < 5 * block_h:
-        block_h = max(span_h / 5.0, 1e-3)
-    fold = np.floor((tmid_s[ok] - tmid_s[ok][0]) / (block_h * 3600.0)).astype(np.int64)
-    return w_all[ok] / np.mean(w_all[ok]), fold, block_h
-
-
-def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelOptions) -> ModelFit:
+def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelOptions, *,
+                         fill=None, noise_var=None) -> ModelFit:
     """Fit the gyro-error model on the accepted ensembles of `ens` (``options.model`` not "none").
 
-    Regressors are averaged over the same accepted samples as each covered ensemble's dh (the
-    ensemble interval elsewhere). With ``model="auto"`` (unless ``anchor=False``) or
-    ``model="physics"`` the physics model, its Schuler damping fitted over
-    ``schuler_damping_grid_hours``, competes with the CV choice among :data:`MODEL_SETS` and
-    wins unless that set's CV rms is lower by more than :data:`PHYSICS_PREFERENCE` (always for
-    "physics", when it can be fitted).
+    Regressors are averaged over the same accepted samples as each covered ensembles's dh (the
+    ensemble interval elsewhere). Every candidate of :data:`MODEL_NAMES` is refitted without
+    each held-out block shaped like the gaps that `fill` marks and fills it as a gap is
+    (:mod:`~adcpkit.stages.heading.gap_cv`); with ``model="auto"`` the simplest candidate within
+    one standard error of the best is chosen, a forced name is fitted as given (its anchoring
+    still chosen so with ``anchor="auto"``). `noise_var` (degrees², per ensemble) is the
+    attitude noise variance of each covered ensemble, subtracted from the held-out errors.
     """
     ok, tmid = ens.ok, ens.mid_time_s
     n_ens = ok.size
@@ -299,35 +352,61 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
            schuler_filtered(forcing, options.schuler_period_s, options.schuler_damping_hours, s_sch))
     X = design_matrix(cruise, ens.heading, tmid, ok, sch, _harmonic_means(ens.heading, s_harm))
     y = ens.dh[ok]
-    w, fold, block_h = _cv_folds(ens.length_s, tmid, ok, options.cv_block_hours)
-    model, anchor = options.model, options.anchor
-    force = None if model in ("auto", "physics") else model
-    fit = _fit_sets(X[ok], y, w, tmid[ok], fold, list(MODEL_SETS), force, anchor)
-    X_used = X[:, fit.cols]
-    names = MODEL_SETS[fit.name]
-    damping_used = float(options.schuler_damping_hours) if "schuler" in names else float("nan")
-    cv_phys: dict[float, float] = {}
-    if model == "physics" or (model == "auto" and anchor is not False):
-        max_step = max(900.0, 3.0 * float(np.median(ens.length_s[ok])))
-        phys, cv_phys = fit_physics_damping(X, ok, y, w, tmid[ok], fold, max_step, forcing, s_sch,
-                                            period_s=options.schuler_period_s,
-                                            damping_grid_hours=options.schuler_damping_grid_hours)
-        chosen_cv = (fit.cv_anch if fit.anchored else fit.cv).get(fit.name, np.inf)
-        if phys is not None and (model == "physics" or phys.cv < PHYSICS_PREFERENCE * chosen_cv):
-            damping_used = phys.damping_hours
-            fit = dataclasses.replace(fit, name="physics", coef=phys.coef, se=phys.se, cov=phys.cov,
-                                      anchored=True, fit_rms=phys.fit_rms, rho=phys.rho,
-                                      chosen_by="user" if model == "physics" else "cross-validation")
-            X_used = phys.design
-            names = PHYSICS_SET
-    pred_rel = X_used @ fit.coef
-    coef_abs = np.asarray(fit.coef, float).copy()
+    w_all = np.maximum(ens.length_s, 1e-3)
+    w = w_all[ok] / np.mean(w_all[ok])
+    t = tmid[ok]
+    max_step = max(900.0, 3.0 * float(np.median(ens.length_s[ok])))
+    cache = DesignCache(X[:, :6], forcing, s_sch, heading_track(tmid, ens.heading, s_harm),
+                        options.schuler_period_s)
+    cands = _candidates(X, ok, y, w, t, cache, options, max_step)
+    _, vn = ship_velocity_from_positions(cruise)
+    windows, span_h = _windows(ens, ok, fill, ens.heading, vn, options.cv_block_hours)
+    nv = np.zeros(y.size) if noise_var is None else np.nan_to_num(np.asarray(noise_var)[ok])
+    cv = gap_cv(cands, y, w, t, windows, nv) if windows else None
+    chosen = one_se_choice(cv) if cv is not None else -1
+    cand = cands[max(chosen, 0)]  # nothing could be held out: the simplest candidate
+    return _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h)
+
+
+def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h) -> ModelFit:
+    """Fit the chosen candidate on every covered row (with its covariance) and describe it."""
+    name = cand.name
+    base = name[: -len("+periodic")] if name.endswith("+periodic") else name
+    damping = lag = float("nan")
+    if base in MODEL_SETS:
+        cols = [i for i, r in enumerate(_ALL_REGRESSORS) if r in MODEL_SETS[base]]
+        coef, cov, se, fit_rms, rho = _fit_set(X[ok], y, w, cols)
+        design = X[:, cols]
+        names = MODEL_SETS[base]
+        if "schuler" in names:
+            damping = float(options.schuler_damping_hours)
+    else:
+        fit = fit_physics_grid(cache, ok, y, w, t, None, max_step,
+                               damping_grid_hours=tuple(options.schuler_damping_grid_hours),
+                               dynamics=base == "dynamics", lag_grid_minutes=HEADING_LAG_GRID_MINUTES)
+        if fit is None or fit.coef is None:  # too few rows for the physics model: the constant
+            const = Candidate("constant", True, cands[0].predict)
+            return _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, const, cv, -1, span_h)
+        coef, cov, se, fit_rms, rho = fit.coef, fit.cov, fit.se, fit.fit_rms, fit.rho
+        design = fit.design
+        names = DYNAMICS_SET if base == "dynamics" else PHYSICS_SET
+        damping, lag = fit.damping_hours, (fit.lag_minutes if base == "dynamics" else float("nan"))
+    pred_rel = design @ coef
+    periods = ()
+    if name.endswith("+periodic"):
+        per = fit_periodic(t, y - pred_rel[ok], w)
+        pred_rel = pred_rel + per(ens.mid_time_s)
+        fit_rms = _weighted_rms(y - pred_rel[ok], w)
+        periods = tuple(float(p) / 3600.0 for p in per.periods_s)
+    coef_abs = np.asarray(coef, float).copy()
     coef_abs[0] = wrap_deg(coef_abs[0] + ens.ref)  # the constant is fitted relative to ref
-    out = GyroErrorModel(
-        name=fit.name, regressors=names, coef=coef_abs,
-        coef_se=np.asarray(fit.se, float), cv_rms=fit.cv,
-        cv_rms_anchored=fit.cv_anch, anchored=fit.anchored, fit_rms=fit.fit_rms,
-        n_fit=int(ok.sum()), cv_blocks=int(np.unique(fold).size), cv_block_hours=block_h,
-        autocorrelation=fit.rho, chosen_by=fit.chosen_by,
-        schuler_damping_hours=damping_used, cv_rms_physics=cv_phys)
-    return ModelFit(model=out, prediction=pred_rel, design=X_used, cov=fit.cov)
+    rms = cv.rms() if cv is not None else np.full(len(cands), np.nan)
+    cv_plain = {c.name: float(r) for c, r in zip(cands, rms) if not c.anchored}
+    cv_anch = {c.name: float(r) for c, r in zip(cands, rms) if c.anchored}
+    model = GyroErrorModel(
+        name=name, regressors=names, coef=coef_abs, coef_se=np.asarray(se, float), cv_rms=cv_plain,
+        cv_rms_anchored=cv_anch, anchored=cand.anchored, fit_rms=float(fit_rms), n_fit=int(ok.sum()),
+        cv_blocks=len(cv.windows) if cv is not None else 0, cv_block_hours=span_h,
+        autocorrelation=float(rho), chosen_by="cross-validation" if options.model == "auto" else "user",
+        schuler_damping_hours=damping, heading_lag_minutes=lag, wander_periods_hours=periods)
+    return ModelFit(model=model, prediction=pred_rel, design=design, cov=cov, cv=cv, chosen=chosen)

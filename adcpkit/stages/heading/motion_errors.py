@@ -22,6 +22,8 @@ __all__ = [
     "schuler_forcing",
     "schuler_filtered",
     "north_path",
+    "biquad_from_rest",
+    "sample_means",
 ]
 
 OMEGA_R = 464.6  # m/s, Earth's rotation speed at the equator (steaming-error formula, §3.4)
@@ -212,30 +214,42 @@ def north_path(te, lat, *, steps=True, min_change=1.0):
     return kt[order], ky[order]
 
 
-def schuler_filtered(forcing, period_s, damping_hours, samples=None):
+def schuler_filtered(forcing, period_s, damping_hours, samples=None, *, kind="bandpass"):
     """Band-pass ``ω·s/(s² + 2ζωs + ω²)`` of the forcing (bilinear), per ensemble.
 
     The filter starts in equilibrium with the first forcing value (a ship steaming steadily at
     the start has no Schuler error; starting "at rest" would inject a spurious step of the
     whole initial north speed). Without `samples` the response is sampled at the ensemble mid
-    times; with `samples` (see :func:`_sample_means`) it is averaged over the same accepted
+    times; with `samples` (see :func:`sample_means`) it is averaged over the same accepted
     attitude samples as the ensemble's dh, and over the ensemble interval where it has none.
+
+    ``kind="settling"`` gives instead the high-pass ``(s² + 2ζωs)/(s² + 2ζωs + ω²)`` of the
+    steaming error, ``S − L_ζ S``: what separates the steaming error from a gyro that follows
+    it through its damped dynamics (with ``S``, the band-pass and this, any second-order
+    gyrocompass response to the steaming error — ballistic gain and damping ratio free — is a
+    linear combination). Degrees either way, for unit coefficients.
     """
     grid_s, u1, gm, tm = forcing
     omega = 2 * np.pi / period_s
     zeta = 1.0 / (omega * damping_hours * 3600.0)
     k = 2.0 / grid_s
     a0 = k**2 + 2 * zeta * omega * k + omega**2
-    num = np.array([k, 0.0, -k]) / a0
+    if kind == "bandpass":
+        num = np.array([k, 0.0, -k]) / a0
+        x = omega * u1
+    elif kind == "settling":
+        num = np.array([k**2 + 2 * zeta * omega * k, -2 * k**2, k**2 - 2 * zeta * omega * k]) / a0
+        x = u1
+    else:
+        raise ValueError(f"kind must be 'bandpass' or 'settling'; found {kind!r}")
     den = np.array([1.0, (2 * omega**2 - 2 * k**2) / a0, (k**2 - 2 * zeta * omega * k + omega**2) / a0])
-    x = omega * u1
-    y = np.rad2deg(_biquad_from_rest(num, den, x))
+    y = np.rad2deg(biquad_from_rest(num, den, x))
     if samples is None:
         return np.interp(tm, gm, y)
-    return _sample_means(gm, y, samples)
+    return sample_means(gm, y, samples)
 
 
-def _biquad_from_rest(num: np.ndarray, den: np.ndarray, x: np.ndarray) -> np.ndarray:
+def biquad_from_rest(num: np.ndarray, den: np.ndarray, x: np.ndarray) -> np.ndarray:
     """The second-order filter ``num/den`` (``den[0]`` = 1) of `x`, started in equilibrium with
     ``x[0]``: ``scipy.signal.lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])``, computed as
     the banded lower-triangular system ``y[n] + a1 y[n-1] + a2 y[n-2] = b0 x[n] + b1 x[n-1] +
@@ -265,7 +279,7 @@ def _biquad_from_rest(num: np.ndarray, den: np.ndarray, x: np.ndarray) -> np.nda
     return y[:, 0]
 
 
-def _sample_means(t_grid, y, samples):
+def sample_means(t_grid, y, samples):
     """Per-ensemble mean of a gridded series ``y(t_grid)`` over each ensemble's dh samples.
 
     `samples` is ``(t_samples, k_samples, t_start, t_end)`` (s): the accepted attitude samples

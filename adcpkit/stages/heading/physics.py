@@ -1,10 +1,16 @@
-"""The "physics" gap model (issue 13): gyro errors fitted on first differences of dh.
+"""The "physics" gap models: gyro errors fitted on first differences of dh.
 
-The heading harmonics, the steaming error and the Schuler response are fitted on first
-differences of consecutive covered ensembles (:func:`fit_physics`), the Schuler damping over a
-grid (:func:`fit_physics_damping`), with evidence-chosen Gaussian priors on the harmonic pairs
-(:func:`_evidence_prior`); the constant and the slow wander are the residual, anchored at the
-gap edges. See the design choices of :mod:`adcpkit.stages.heading`.
+"physics" (issue 13): the heading harmonics, the steaming error and the Schuler response are
+fitted on first differences of consecutive covered ensembles (:func:`fit_physics`), the
+Schuler damping over a grid (:func:`fit_physics_grid`), with evidence-chosen Gaussian priors on
+the harmonic pairs (:func:`_evidence_prior`); the constant and the slow wander are the
+residual, anchored at the gap edges.
+
+"dynamics" (issue 18): the general second-order gyrocompass response to the steaming error
+(the "settling" regressor ``S − L_ζ S`` beside S and the band-pass, so that the ballistic gain
+and the damping ratio are free), heading harmonics passed through a first-order lag fitted on
+a grid, and a hysteresis after turns (the sign of the last turn, :func:`turn_memory`). See the
+design choices of :mod:`adcpkit.stages.heading`.
 """
 
 from __future__ import annotations
@@ -15,10 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from adcpkit.stages.heading._fitting import _cv_residuals, _fold_runs, _lag1_autocorrelation, _solve, _weighted_rms
-from adcpkit.stages.heading.motion_errors import schuler_filtered
+from adcpkit.stages.heading.motion_errors import biquad_from_rest, sample_means, schuler_filtered
 
 __all__ = [
     "PHYSICS_SET",
+    "DYNAMICS_SET",
+    "HEADING_LAG_GRID_MINUTES",
+    "SETTLING_PRIOR",
+    "TURN_PRIOR_DEG",
     "HARMONIC_PRIOR_DEG",
     "HARMONIC_PRIOR_GRID_DEG",
     "HARMONIC_PRIOR_DECAY",
@@ -26,7 +36,10 @@ __all__ = [
     "SCHULER_DAMPING_GRID_HOURS",
     "PhysicsFit",
     "fit_physics",
-    "fit_physics_damping",
+    "fit_physics_grid",
+    "heading_track",
+    "lagged_harmonics",
+    "turn_memory",
 ]
 
 #: Regressors of the "physics" model (:func:`heading_correction`, ``model="physics"``): the
@@ -34,6 +47,25 @@ __all__ = [
 #: response to the GPS north acceleration with its damping fitted; the constant and the slow
 #: wander are the residual, anchored at the gap edges. Fitted on first differences of dh.
 PHYSICS_SET: tuple[str, ...] = ("1", "sin_h", "cos_h", "sin_2h", "cos_2h", "steaming", "schuler")
+
+#: Regressors of the "dynamics" model (``model="dynamics"``): those of :data:`PHYSICS_SET`
+#: with the harmonics passed through a first-order lag (e-folding time from
+#: :data:`HEADING_LAG_GRID_MINUTES`, 0: none), plus ``settling`` = ``S − L_ζ S`` (degrees for a
+#: unit coefficient, :func:`~adcpkit.stages.heading.schuler_filtered` ``kind="settling"``; with
+#: S and the band-pass it spans every second-order gyrocompass response to the steaming
+#: error, whatever its ballistic gain) and ``turn`` = the direction of the last turn (+1 right,
+#: −1 left, dimensionless; a hysteresis after turns, :func:`turn_memory`).
+DYNAMICS_SET: tuple[str, ...] = PHYSICS_SET + ("settling", "turn")
+
+#: e-folding times of the heading-harmonic lag tried by the "dynamics" model, minutes.
+HEADING_LAG_GRID_MINUTES: tuple[float, ...] = (0.0, 10.0, 20.0, 40.0)
+
+#: [ASSUMPTION] Prior sd of the ``settling`` coefficient (a ballistic gain off the matched one
+#: by b − 1; gyrocompass designs match it within about ±1), dimensionless.
+SETTLING_PRIOR = 1.0
+
+#: [ASSUMPTION] Prior sd of the ``turn`` (hysteresis) coefficient, degrees.
+TURN_PRIOR_DEG = 0.3
 
 #: [ASSUMPTION] Prior sd of each heading-harmonic coefficient of the physics model, degrees:
 #: heading-dependent gyro errors of 1.4-3.4° peak have been reported on poor gyros (method
@@ -48,9 +80,11 @@ HARMONIC_PRIOR_DEG = 1.0
 #: (``benchmarks/mc_heading_gaps.py``, 16 seeds, 10-h gaps with turns); 2 (1.41× in sd).
 PHYSICS_COV_INFLATION = 2.0
 
-#: Damping e-folding times tried for the Schuler regressor of the "physics" model, hours.
-SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.75, 1.0, 1.25, 1.5, 1.8, 2.1, 2.5, 3.0, 4.0,
-                                                  6.0)
+#: Damping e-folding times tried for the Schuler regressor of the "physics" and "dynamics"
+#: models, hours: ζ = 1/(ω τ) from 1 (0.224 h, critically damped) through 0.3 (0.75 h, a gyro
+#: whose swing falls to a third per half period) to 0.037 (6 h).
+SCHULER_DAMPING_GRID_HOURS: tuple[float, ...] = (0.224, 0.3, 0.4, 0.55, 0.75, 1.0, 1.25, 1.5, 1.8,
+                                                  2.1, 2.5, 3.0, 4.0, 6.0)
 
 #: Prior sd values tried for each heading-harmonic pair of the physics model (type-II
 #: maximum likelihood, :func:`_evidence_prior`), degrees; capped at :data:`HARMONIC_PRIOR_DEG`.
@@ -62,7 +96,7 @@ HARMONIC_PRIOR_GRID_DEG = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
 #: pattern sees, cos h and cos 2h differ only in curvature and the evidence alone cannot tell
 #: them apart: without this order the 10-h/four-turn Monte Carlo gap is 0.151° rms instead of
 #: 0.136° (0.34° instead of 0.21° on its worst-covered seed). A gyro whose second harmonic is
-#: larger than its first is fitted with a prior that is too tight for it (docs/calibration.md).
+#: larger than its first is fitted with a prior that is too tight for it (docs/validation.md, "Heading through long gaps").
 HARMONIC_PRIOR_DECAY = 0.5
 
 
@@ -85,11 +119,14 @@ class PhysicsFit:
     fit_rms : float
         Weighted rms of those residuals about their mean, degrees.
     rss : float
-        Gaussian −2 log-likelihood of the differenced rows (compares damping times).
+        Residual sum of squares of the differenced rows, degrees² (compares damping times and
+        lags).
     damping_hours : float
-        Damping time of the ``schuler`` column, hours (:func:`fit_physics_damping`; NaN before).
+        Damping time of the ``schuler`` column, hours (:func:`fit_physics_grid`; NaN before).
     design : numpy.ndarray or None
-        The :data:`PHYSICS_SET` regressors at every ensemble (:func:`fit_physics_damping`).
+        The regressors at every ensemble (:func:`fit_physics_grid`).
+    lag_minutes : float
+        e-folding time of the harmonics' lag, minutes (0: none; NaN before the grid search).
     """
 
     cv: float
@@ -101,6 +138,7 @@ class PhysicsFit:
     rss: float = float("nan")
     damping_hours: float = float("nan")
     design: np.ndarray | None = None
+    lag_minutes: float = float("nan")
 
 
 def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, steaming_col=4) -> PhysicsFit:
@@ -122,6 +160,7 @@ def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, ste
     extrapolation to unseen headings within what the data support. `with_cov=False` skips the
     coefficient covariance (NaN), for the damping grid search. `steaming_col` (index among the
     non-constant columns, None: off) is the regressor corrected for its measurement noise.
+    `fold` None skips the blocked CV (cv NaN).
     """
     m, p = X.shape
     Xd = X[:, 1:]
@@ -130,7 +169,7 @@ def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, ste
     D = Xd[ib] - Xd[ia]
     dy = y[ib] - y[ia]
     if ib.size < p + 2:
-        return PhysicsFit(cv=float("nan"))
+        return PhysicsFit(cv=float("nan"), rss=float("inf"))
     wd = _difference_weights(D, dy)
     Dw = D * wd[:, None]
     A = Dw.T @ D
@@ -153,7 +192,7 @@ def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, ste
         pr = _evidence_prior(A, b, wd, D, dy, pr)
         prior_prec = np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0)
         A = A + np.diag(prior_prec)
-    cv = _differenced_cv(Xd, y, w, t, fold, D, Dw, dy, A, b, ib)
+    cv = float("nan") if fold is None else _differenced_cv(Xd, y, w, t, fold, D, Dw, dy, A, b, ib)
     beta = _solve(A, b)
     rd = dy - D @ beta
     rho_c = min(max(_lag1_autocorrelation(rd), 0.0), 0.999)
@@ -173,9 +212,10 @@ def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, ste
     cov[1:, 1:] = cov_d
     return PhysicsFit(cv=cv, coef=np.r_[c0, beta], cov=cov, se=np.sqrt(np.clip(np.diag(cov), 0, None)),
                       rho=rho_r, fit_rms=fit_rms,
-                      # Gaussian −2 log-likelihood of the differenced rows (their variance is
-                      # estimated for each damping, so the plain sum of squares would not compare)
-                      rss=float(np.sum(wd * rd**2) - np.sum(np.log(wd))))
+                      # sum of squares of the differenced rows: the same rows and data for every
+                      # damping and lag (the robust row variance behind `wd` is set by the quiet
+                      # rows and would not see the turns and stops that tell the forms apart)
+                      rss=float(np.sum(rd**2)))
 
 
 def _differenced_cv(Xd, y, w, t, fold, D, Dw, dy, A, b, ib):
@@ -229,64 +269,187 @@ def _sandwich_covariance(D, wd, rd, A, beta, prior_prec, rho_c):
     return A_inv @ meat @ A_inv * (1 + rho_c) / (1 - rho_c) * PHYSICS_COV_INFLATION
 
 
-def fit_physics_damping(X, ok, y, w, t, fold, max_step_s, forcing, samples, *, period_s,
-                        damping_grid_hours) -> tuple[PhysicsFit | None, dict[float, float]]:
-    """The physics model for each Schuler damping time of a grid; the least-squares best one.
+def heading_track(tmid_s, heading_deg, samples=None):
+    """The gyro heading as one unwrapped time series: (times s, degrees clockwise from north).
+
+    The ensemble means at the ensemble mid times, and the gyro headings of the accepted
+    attitude samples where there are any (`samples` = ``(t_s, k, gyro_heading_deg, n_ens)``,
+    as for the harmonics), so that a turn is placed to within a sample interval where the
+    stream exists and to within an ensemble elsewhere.
+    """
+    t = np.asarray(tmid_s, float)
+    h = np.nan_to_num(np.asarray(heading_deg, float), nan=0.0)
+    if samples is not None and samples[0].size:
+        ts, ks, hs, _ = samples
+        has = np.zeros(t.size, bool)
+        has[ks] = True
+        t = np.r_[t[~has], ts]
+        h = np.r_[h[~has], hs]
+        order = np.argsort(t, kind="stable")
+        t, h = t[order], h[order]
+    return t, np.rad2deg(np.unwrap(np.deg2rad(h)))
+
+
+def lagged_harmonics(track, forcing, samples, lag_minutes):
+    """Heading harmonics passed through a first-order lag, per ensemble (n_ens, 4).
+
+    (sin h, cos h, sin 2h, cos 2h) of the gyro heading `track` (:func:`heading_track`)
+    interpolated to the forcing grid (:func:`~adcpkit.stages.heading.schuler_forcing`), each
+    through ``τ y' + y = x`` (starting in equilibrium), averaged per ensemble as the Schuler
+    regressor (over the accepted samples, :func:`~adcpkit.stages.heading.motion_errors.sample_means`).
+    """
+    grid_s, _, gm, tm = forcing
+    h = np.deg2rad(np.interp(gm, *track))
+    cols = (np.sin(h), np.cos(h), np.sin(2 * h), np.cos(2 * h))
+    tau = float(lag_minutes) * 60.0
+    r = np.exp(-grid_s / tau) if tau > 0 else 0.0
+    out = np.empty((tm.size, 4))
+    for j, c in enumerate(cols):
+        # τ y' + y = x from equilibrium, as lfilter([1 - r], [1, -r], c, zi=[r c[0]]) (no scipy.signal)
+        y = biquad_from_rest(np.array([1.0 - r, 0.0, 0.0]), np.array([1.0, -r, 0.0]), c) if tau > 0 else c
+        out[:, j] = np.interp(tm, gm, y) if samples is None else sample_means(gm, y, samples)
+    return out
+
+
+def turn_memory(track, forcing, samples, *, min_rate_deg_s=0.05):
+    """Direction of the last turn per ensemble: +1 after a right turn, −1 after a left, 0 before.
+
+    From the gyro heading `track` (:func:`heading_track`) on the forcing grid: the sign of the
+    heading rate where it exceeds `min_rate_deg_s` (degrees per second), held in between;
+    averaged per ensemble as the Schuler regressor (an ensemble holding a turn gets a value in
+    between).
+    """
+    _, _, gm, tm = forcing
+    h = np.interp(gm, *track)
+    rate = np.gradient(h, gm) if gm.size > 1 else np.zeros(gm.size)
+    turning = np.abs(rate) > min_rate_deg_s
+    idx = np.maximum.accumulate(np.where(turning, np.arange(gm.size), -1))
+    y = np.where(idx >= 0, np.sign(rate[np.maximum(idx, 0)]), 0.0)
+    return np.interp(tm, gm, y) if samples is None else sample_means(gm, y, samples)
+
+
+class DesignCache:
+    """The regressors of the physics and dynamics models for each damping and lag, computed once.
 
     Parameters
     ----------
-    X : numpy.ndarray (n_ens, 10)
-        Regressors of :data:`~adcpkit.stages.heading.MODEL_SETS` ``"full+schuler"`` at every
-        ensemble; the first six (constant, harmonics, steaming) are used.
-    ok : numpy.ndarray of bool
-        The covered ensembles (the fit rows).
-    y, w, t, fold : numpy.ndarray
-        On the covered rows: dh relative to the cruise mean (degrees), weights, mid times (s)
-        and CV folds.
-    max_step_s : float
-        Largest time between consecutive covered rows that are differenced, s.
+    X6 : numpy.ndarray (n_ens, 6)
+        Constant, the four harmonics (of the accepted samples' gyro headings) and the steaming
+        error at every ensemble.
     forcing : tuple or None
-        :func:`~adcpkit.stages.heading.schuler_forcing` of the cruise (None: zero response).
+        :func:`~adcpkit.stages.heading.schuler_forcing` of the cruise (None: zero responses).
     samples : tuple or None
-        Accepted samples to average the Schuler response over (:func:`schuler_filtered`).
-    period_s : float, keyword-only
+        Accepted samples to average over (:func:`~adcpkit.stages.heading.schuler_filtered`).
+    track : tuple of numpy.ndarray
+        The gyro heading as a time series (:func:`heading_track`; lag and turn regressors).
+    period_s : float
         Schuler period, s.
+    """
+
+    def __init__(self, X6, forcing, samples, track, period_s):
+        self.X6 = X6
+        self.forcing = forcing
+        self.samples = samples
+        self.track = track
+        self.period_s = period_s
+        self._cols: dict = {}
+
+    def _col(self, key):
+        if key not in self._cols:
+            kind, value = key
+            if kind == "lag":
+                out = (self.X6[:, 1:5] if value == 0 or self.forcing is None
+                       else lagged_harmonics(self.track, self.forcing, self.samples, value))
+            elif self.forcing is None:
+                out = np.zeros(self.X6.shape[0])
+            elif kind == "turn":
+                out = turn_memory(self.track, self.forcing, self.samples)
+            else:
+                out = schuler_filtered(self.forcing, self.period_s, float(value), self.samples, kind=kind)
+            self._cols[key] = np.nan_to_num(out, nan=0.0)
+        return self._cols[key]
+
+    def design(self, damping_hours, *, dynamics=False, lag_minutes=0.0):
+        """The :data:`PHYSICS_SET` (or :data:`DYNAMICS_SET`) regressors at every ensemble."""
+        cols = [self.X6[:, :1], self._col(("lag", float(lag_minutes))), self.X6[:, 5:6],
+                self._col(("bandpass", float(damping_hours)))[:, None]]
+        if dynamics:
+            cols += [self._col(("settling", float(damping_hours)))[:, None], self._col(("turn", 0.0))[:, None]]
+        return np.column_stack(cols)
+
+
+def _prior(dynamics: bool):
+    harm = (HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan)
+    return harm + (SETTLING_PRIOR, TURN_PRIOR_DEG) if dynamics else harm
+
+
+def fit_physics_grid(cache: DesignCache, ok, y, w, t, fold, max_step_s, *, damping_grid_hours,
+                     dynamics=False, lag_grid_minutes=(0.0,), with_cov=True) -> PhysicsFit | None:
+    """The physics (or dynamics) model with its damping (and lag) chosen by the differenced likelihood.
+
+    Parameters
+    ----------
+    cache : DesignCache
+        The regressors for every damping and lag.
+    ok : numpy.ndarray of bool
+        The rows (ensembles) fitted.
+    y, w, t : numpy.ndarray
+        On the `ok` rows: dh relative to the cruise mean (degrees), weights, mid times (s).
+    fold : numpy.ndarray or None
+        Blocked-CV fold of each `ok` row (None: no blocked CV).
+    max_step_s : float
+        Largest time between consecutive rows that are differenced, s.
     damping_grid_hours : tuple of float, keyword-only
         Damping e-folding times tried, hours.
+    dynamics : bool, keyword-only
+        Fit :data:`DYNAMICS_SET` (True) or :data:`PHYSICS_SET`.
+    lag_grid_minutes : tuple of float, keyword-only
+        Harmonic lags tried (dynamics), minutes; searched after the damping, at the best one.
+    with_cov : bool, keyword-only
+        Compute the coefficient covariance of the chosen damping and lag.
 
     Returns
     -------
-    (fit, cv_by_damping) : tuple
-        The fit (with its covariance, `damping_hours` and `design` set) of the damping with the
-        best differenced likelihood among those with a finite CV rms (None if none), and the
-        CV rms of every damping tried, degrees.
+    PhysicsFit or None
+        The fit (`damping_hours`, `lag_minutes`, `design` set) of the grid point with the best
+        differenced Gaussian likelihood (None if none could be fitted).
     """
-    n_ens = ok.size
-    cv_phys: dict[float, float] = {}
+    prior = _prior(dynamics)
     best = None
-    prior = (HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan)
+
+    def trial(d, lag):
+        Xp = cache.design(d, dynamics=dynamics, lag_minutes=lag)
+        fp = fit_physics(Xp[ok], y, w, t, None, max_step_s, prior_deg=prior, with_cov=False)
+        return dataclasses.replace(fp, damping_hours=float(d), lag_minutes=float(lag), design=Xp)
+
     for d in damping_grid_hours:
-        sch_d = (np.zeros(n_ens) if forcing is None else
-                 schuler_filtered(forcing, period_s, float(d), samples))
-        Xp = np.column_stack([X[:, :6], np.nan_to_num(sch_d, nan=0.0)])
-        fp = fit_physics(Xp[ok], y, w, t, fold, max_step_s, prior_deg=prior, with_cov=False)
-        cv_phys[float(d)] = fp.cv
-        # the damping is a fitted parameter: least squares of the differenced fit
-        if np.isfinite(fp.cv) and (best is None or fp.rss < best.rss):
-            best = dataclasses.replace(fp, damping_hours=float(d), design=Xp)
+        fp = trial(d, 0.0)
+        if np.isfinite(fp.rss) and (best is None or fp.rss < best.rss):
+            best = fp
     if best is None:
-        return None, cv_phys
-    # the covariance of the chosen damping only
-    fit = fit_physics(best.design[ok], y, w, t, fold, max_step_s, prior_deg=prior)
-    return dataclasses.replace(fit, damping_hours=best.damping_hours, design=best.design), cv_phys
+        return None
+    if dynamics:
+        for lag in lag_grid_minutes:
+            if lag == best.lag_minutes:
+                continue
+            fp = trial(best.damping_hours, lag)
+            if np.isfinite(fp.rss) and fp.rss < best.rss:
+                best = fp
+    if not (with_cov or fold is not None):
+        return best
+    fit = fit_physics(best.design[ok], y, w, t, fold, max_step_s, prior_deg=prior, with_cov=with_cov)
+    return dataclasses.replace(fit, damping_hours=best.damping_hours, lag_minutes=best.lag_minutes,
+                               design=best.design)
+
 
 def _evidence_prior(A, b, wd, D, dy, prior_max):
     """Prior sd of the first and of the second heading harmonics by type-II maximum likelihood.
 
     [DERIVED] ``log p(dy | τ₁, τ₂)`` of the weighted differenced regression with zero-mean
-    Gaussian priors of sd τ₁ on (a₁, b₁) and τ₂ on (a₂, b₂) and flat priors on the rest:
+    Gaussian priors of sd τ₁ on (a₁, b₁) and τ₂ on (a₂, b₂) (the first four columns) and the
+    other columns' priors as given (NaN: flat):
     ``−½(rᵀWr + βᵀPβ) − ½ log|A + P| + ½ log|P|``, maximised over
-    :data:`HARMONIC_PRIOR_GRID_DEG` (capped at `prior_max`) with ``τ₂ ≤``
+    :data:`HARMONIC_PRIOR_GRID_DEG` (capped at the harmonics' `prior_max`) with ``τ₂ ≤``
     :data:`HARMONIC_PRIOR_DECAY` ``·τ₁``. Over a half circle of headings
     cos h and cos 2h differ only in curvature, so the data leave one combination of (b₁, b₂)
     nearly free; a fixed loose prior lets noise set it, and with it the reciprocal heading
@@ -295,30 +458,27 @@ def _evidence_prior(A, b, wd, D, dy, prior_max):
     """
     pr = np.asarray(prior_max, float)
     has = np.isfinite(pr)
-    if has.sum() != 4:
+    if pr.size < 4 or not has[:4].all():
         return pr
-    idx = np.flatnonzero(has)
-    best, out = -np.inf, pr
-    cap = float(np.nanmax(pr))
+    cap = float(np.max(pr[:4]))
     grid = [g for g in HARMONIC_PRIOR_GRID_DEG if g <= cap + 1e-12] or [cap]
+    pairs = [(t1, t2) for t1 in grid for t2 in grid if t2 <= HARMONIC_PRIOR_DECAY * t1 + 1e-12] or [(cap, cap)]
+    sd = np.repeat(pr[None, :], len(pairs), axis=0)
+    sd[:, :2] = np.array([p[0] for p in pairs])[:, None]
+    sd[:, 2:4] = np.array([p[1] for p in pairs])[:, None]
+    P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)  # (pairs, p)
+    Ap = A[None] + P[:, :, None] * np.eye(pr.size)[None]
+    sign, logdet = np.linalg.slogdet(Ap)
+    beta = np.linalg.solve(Ap, np.broadcast_to(b, P.shape)[..., None])[..., 0]
+    # rᵀWr from the normal equations (A is DᵀWD, with the errors-in-variables correction;
+    # b is DᵀW dy)
     yy = float(np.sum(wd * dy**2))
-    pairs = [(t1, t2) for t1 in grid for t2 in grid if t2 <= HARMONIC_PRIOR_DECAY * t1 + 1e-12]
-    for t1, t2 in pairs or [(cap, cap)]:
-        sd = pr.copy()
-        sd[idx[:2]], sd[idx[2:]] = t1, t2
-        P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)
-        Ap = A + np.diag(P)
-        sign, logdet = np.linalg.slogdet(Ap)
-        if sign <= 0:
-            continue
-        beta = np.linalg.solve(Ap, b)
-        # rᵀWr from the normal equations (A is DᵀWD, with the errors-in-variables correction;
-        # b is DᵀW dy)
-        quad = yy - 2.0 * float(beta @ b) + float(beta @ A @ beta) + float(np.sum(P * beta**2))
-        ev = -0.5 * quad - 0.5 * logdet + 0.5 * float(np.sum(np.log(P[has])))
-        if ev > best:
-            best, out = ev, sd
-    return out
+    quad = yy - 2.0 * beta @ b + np.einsum("ki,ij,kj->k", beta, A, beta) + np.sum(P * beta**2, axis=1)
+    ev = -0.5 * quad - 0.5 * logdet + 0.5 * np.sum(np.log(np.where(has, P, 1.0)), axis=1)
+    ev = np.where(sign > 0, ev, -np.inf)
+    if not np.isfinite(ev).any():
+        return pr
+    return sd[int(np.argmax(ev))]
 
 
 def _difference_weights(D, dy):

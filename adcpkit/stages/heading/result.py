@@ -84,11 +84,15 @@ class GyroErrorModel:
     coef_se : numpy.ndarray
         Standard errors of `coef`, same units, inflated for residual autocorrelation.
     cv_rms : dict of str to float
-        Blocked cross-validation rms error of every candidate set, degrees (NaN: not fitted).
+        Held-out fill rms of every candidate set filled with the model alone, degrees (NaN: not
+        fitted): blocks of covered ensembles shaped like the gaps being filled are held out,
+        the model refitted without them, and the blocks filled as gaps are; the mean square
+        is weighted by the share of filled ensembles each gap holds, and the attitude noise of
+        the held-out ensembles is subtracted. It predicts the rms fill error.
     cv_rms_anchored : dict of str to float
-        The same for the anchored variant: the model plus the fit residuals at the two covered
-        ensembles bracketing the blanked block, interpolated linearly in time (held at the
-        cruise ends), degrees.
+        The same for the anchored fills (the model plus the fit residuals at the block's
+        covered edges interpolated linearly in time, held where one edge is missing), and for
+        "physics" and "dynamics" (always anchored), degrees.
     anchored : bool
         Whether long gaps are filled with the anchored variant (model + linearly interpolated
         residual) rather than the model alone.
@@ -97,20 +101,30 @@ class GyroErrorModel:
     n_fit : int
         Number of covered ensembles used in the fit.
     cv_blocks : int
-        Number of cross-validation blocks (folds) holding covered ensembles.
+        Number of held-out blocks.
     cv_block_hours : float
-        Length of a cross-validation block, hours.
+        Span of the gaps the blocks are shaped after (mean weighted by their filled
+        ensembles), hours.
     autocorrelation : float
         Lag-1 autocorrelation of the fit residuals between consecutive covered ensembles.
     chosen_by : str
-        "cross-validation" (``model="auto"``) or "user".
+        "cross-validation" (``model="auto"``: the simplest candidate, in the order of
+        :data:`~adcpkit.stages.heading.MODEL_NAMES`, whose held-out mean square is within one
+        standard error of the best's) or "user".
     schuler_damping_hours : float
-        Damping e-folding time of the ``schuler`` regressor, hours: fitted (the grid value
-        with the lowest blocked CV rms) for the "physics" model, the ``schuler_damping_hours``
-        keyword otherwise (NaN without a Schuler regressor).
-    cv_rms_physics : dict of float to float
-        Blocked CV rms of the "physics" model for each damping time tried, degrees (empty if
-        it was not a candidate).
+        Damping e-folding time of the ``schuler`` (and ``settling``) regressor, hours: fitted
+        (the grid value with the best differenced likelihood) for the "physics" and
+        "dynamics" models, the ``schuler_damping_hours`` keyword otherwise (NaN without a
+        Schuler regressor).
+    heading_lag_minutes : float
+        e-folding time of the lag of the heading harmonics of the "dynamics" model, minutes
+        (fitted on a grid; NaN for the other models).
+    wander_periods_hours : tuple of float
+        Periods of the sinusoids of the periodic wander ("+periodic" models), hours (empty
+        otherwise).
+    dh_se_scale : float
+        Factor on the fill variance of `dh_se` that makes the predicted variance of the
+        held-out blocks match their fill errors (1: not calibrated), dimensionless.
     """
 
     name: str
@@ -127,7 +141,9 @@ class GyroErrorModel:
     autocorrelation: float
     chosen_by: str
     schuler_damping_hours: float = float("nan")
-    cv_rms_physics: dict = field(default_factory=dict)
+    heading_lag_minutes: float = float("nan")
+    wander_periods_hours: tuple = ()
+    dh_se_scale: float = 1.0
 
     def coefficients(self) -> dict[str, tuple[float, float]]:
         """Return ``{regressor: (coefficient, standard error)}``, units as in `coef`."""
@@ -268,10 +284,9 @@ class HeadingCorrection:
             attrs["hcorr_model_cv_blocks"] = int(m.cv_blocks)
             attrs["hcorr_model_cv_block_hours"] = float(m.cv_block_hours)
             attrs["hcorr_model_schuler_damping_hours"] = float(m.schuler_damping_hours)
-            if m.cv_rms_physics:
-                attrs["hcorr_model_cv_rms_physics"] = float(np.nanmin(list(m.cv_rms_physics.values())))
-            for k, v in m.cv_rms_physics.items():
-                attrs[f"hcorr_model_cv_rms_physics_damping_{k:g}h"] = float(v)
+            attrs["hcorr_model_heading_lag_minutes"] = float(m.heading_lag_minutes)
+            attrs["hcorr_model_dh_se_scale"] = float(m.dh_se_scale)
+            attrs["hcorr_model_wander_periods_hours"] = " ".join(f"{p:.4g}" for p in m.wander_periods_hours)
         else:
             attrs["hcorr_model"] = "none"
         ds.attrs = attrs
@@ -329,10 +344,10 @@ class HeadingCorrection:
             for r, c, s in zip(m.regressors, m.coef, m.coef_se):
                 lines.append(f"    {r:10s} {c:9.4f} +/- {s:.4f}")
             lines.append(f"  long gaps: model {'+ residual anchored at the gap edges' if m.anchored else 'alone'}")
-            lines.append(f"  blocked CV rms, deg ({m.cv_blocks} blocks of {m.cv_block_hours:.3g} h):"
-                         "   plain  anchored")
-            for k, v in m.cv_rms.items():
-                va = m.cv_rms_anchored.get(k, float("nan"))
+            lines.append(f"  held-out fill rms, deg ({m.cv_blocks} blocks shaped like gaps of "
+                         f"{m.cv_block_hours:.3g} h):   plain  anchored")
+            for k, va in m.cv_rms_anchored.items():
+                v = m.cv_rms.get(k, float("nan"))
                 mark = ("  <- chosen (anchored)" if m.anchored else "  <- chosen") if k == m.name else ""
                 lines.append(f"    {k:26s} {v:7.4f} {va:8.4f}{mark}")
         else:

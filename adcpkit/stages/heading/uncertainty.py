@@ -10,12 +10,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from adcpkit.stages.heading.attitude_noise import fit_attitude_noise
 from adcpkit.stages.heading.result import SOURCE_INTERPOLATED, SOURCE_MODEL
 
-__all__ = ["dh_uncertainty", "attitude_se"]
+#: [ASSUMPTION] J₀ of :func:`heldout_scale`: the variogram-and-covariance variance counts as
+#: this many held-out blocks of evidence.
+HELDOUT_SCALE_PRIOR_BLOCKS = 2.0
+
+__all__ = ["dh_uncertainty", "attitude_se", "heldout_scale"]
 
 
-def attitude_se(dh, ok, std, n_samples, *, from_stream: bool) -> np.ndarray:
+def attitude_se(dh, ok, std, n_samples, *, from_stream: bool, samples=None,
+                ensemble_s: float = 300.0) -> np.ndarray:
     """Uncertainty of the attitude ensembles' own dh, degrees (for :func:`dh_uncertainty`).
 
     Parameters
@@ -27,8 +33,15 @@ def attitude_se(dh, ok, std, n_samples, *, from_stream: bool) -> np.ndarray:
     std, n_samples : numpy.ndarray
         Std of the accepted per-sample dh (degrees) and their count, per ensemble.
     from_stream : bool, keyword-only
-        True: ``std/√n`` from the samples; False (ensemble-level input): one value for all, the
-        robust sd of the differences of consecutive accepted dh over √2.
+        True: from the samples; False (ensemble-level input): one value for all, the robust sd
+        of the differences of consecutive accepted dh over √2.
+    samples : AttitudeSamples or None, keyword-only
+        The accepted stream samples. [DERIVED] When given, the samples' noise is fitted as
+        white plus AR(1) (:func:`~adcpkit.stages.heading.attitude_noise.fit_attitude_noise`,
+        multipath) and each ensemble gets the variance of the mean of its n samples under that
+        model; ``std/√n`` (independent samples) where the fit is not possible.
+    ensemble_s : float, keyword-only
+        Typical ensemble length, s (the noise is fitted over windows of two).
 
     Returns
     -------
@@ -37,8 +50,13 @@ def attitude_se(dh, ok, std, n_samples, *, from_stream: bool) -> np.ndarray:
         ensembles.
     """
     if from_stream:
+        noise = (fit_attitude_noise(samples.time_s, samples.dh, window_s=2.0 * ensemble_s)
+                 if samples is not None and samples.dh is not None else None)
         with np.errstate(invalid="ignore", divide="ignore"):
-            att_se = np.where(n_samples > 1, std / np.sqrt(np.maximum(n_samples, 1)), np.nan)
+            if noise is not None:
+                att_se = np.where(n_samples > 0, np.sqrt(noise.mean_variance(n_samples)), np.nan)
+            else:
+                att_se = np.where(n_samples > 1, std / np.sqrt(np.maximum(n_samples, 1)), np.nan)
     else:
         dd = np.diff(dh[ok]) if ok.sum() > 2 else np.zeros(1)
         att_se = np.full(ok.size, 1.4826 * float(np.median(np.abs(dd))) / np.sqrt(2.0))
@@ -90,7 +108,7 @@ def _fill_variance(t, tl, tr, x, xl, xr, g, cov, anch, plain_var):
 
 
 def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se, *,
-                   step_s):
+                   step_s, fill_scale=1.0, scaled_source=SOURCE_MODEL):
     """Standard uncertainty of a heading correction per ensemble, degrees.
 
     Parameters
@@ -114,6 +132,11 @@ def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se
         Uncertainty of the attitude ensembles' own value, degrees (NaN where unknown).
     step_s : float, keyword-only
         Grid step for the semivariogram (the typical ensemble length), s.
+    fill_scale : float, keyword-only
+        Factor on the fill variance of the `scaled_source` ensembles (:func:`heldout_scale`),
+        dimensionless.
+    scaled_source : int, keyword-only
+        The source flag `fill_scale` applies to (2 model, 1 interpolated).
 
     Returns
     -------
@@ -146,6 +169,76 @@ def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se
     xl = X_rows[cov_idx[li]] if X_rows is not None else None
     xr_ = X_rows[cov_idx[ri]] if X_rows is not None else None
     var = _fill_variance(tmid_s, tl, tr, X_rows, xl, xr_, g, cov, anch, float(np.mean(resid**2)))
+    var = np.where(source == scaled_source, var * float(fill_scale), var)
     out = np.where(fill, np.sqrt(np.clip(var, 0, None)), out)
     return out
+
+
+def heldout_scale(cv, chosen, tmid_s, ok, resid, X_rows, cov, anchored, *, step_s,
+                  prior_blocks=HELDOUT_SCALE_PRIOR_BLOCKS):
+    """Factor on the fill variance that makes it match the held-out fill errors of the model choice.
+
+    [DERIVED] Each held-out block of the gap-shaped CV (:mod:`~adcpkit.stages.heading.gap_cv`)
+    is a gap whose error is known: its predicted error variance (the formula of
+    :func:`dh_uncertainty`, with the block's covered edges) is compared with the chosen
+    model's held-out mean square there (attitude noise removed). The ratio of the
+    block-weighted sums, ``c² = Σ v_j MS_j / Σ v_j V_j``, carries into the real gaps whatever
+    the variogram and the coefficient covariance miss (a wander that is not stationary,
+    regressors whose errors share a sign, a model whose form is wrong). With J blocks it is
+    shrunk towards 1 as ``(J c² + J₀)/(J + J₀)``, J₀ = `prior_blocks`.
+
+    Parameters
+    ----------
+    cv : CVResult or None
+        The held-out blocks and the candidates' errors.
+    chosen : int
+        Index of the chosen candidate in `cv`.
+    tmid_s, ok, resid, X_rows, cov, anchored
+        As :func:`dh_uncertainty` (the chosen model's final fit).
+    step_s : float, keyword-only
+        Grid step for the semivariogram, s.
+    prior_blocks : float, keyword-only
+        J₀, blocks.
+
+    Returns
+    -------
+    float
+        c², dimensionless (1 without held-out blocks).
+    """
+    if cv is None or chosen < 0 or not cv.windows or not ok.any():
+        return 1.0
+    tc = tmid_s[ok]
+    lag_s, gam = _semivariogram(tc, resid, step_s)
+
+    def g(d):
+        return np.interp(d, np.r_[0.0, lag_s], np.r_[gam[0], gam])
+
+    xc = X_rows[ok] if X_rows is not None else None
+    num = den = wsum = 0.0
+    m = tc.size
+    for j, win in enumerate(cv.windows):
+        ms = cv.ms[chosen, j]
+        if not np.isfinite(ms):
+            continue
+        rows = slice(win.lo, win.hi)
+        has_l, has_r = win.left and win.lo >= 1, win.right and win.hi < m
+        nrow = win.hi - win.lo
+        tl = np.full(nrow, tc[win.lo - 1] if has_l else np.nan)
+        tr = np.full(nrow, tc[win.hi] if has_r else np.nan)
+        if xc is not None:
+            xl = np.repeat(xc[win.lo - 1 : win.lo] if has_l else xc[win.lo : win.lo + 1], nrow, 0)
+            xr = np.repeat(xc[win.hi : win.hi + 1] if has_r else xc[win.hi - 1 : win.hi], nrow, 0)
+            x = xc[rows]
+        else:
+            x = xl = xr = None
+        var = _fill_variance(tc[rows], tl, tr, x, xl, xr, g, cov, np.full(nrow, bool(anchored)),
+                             float(np.mean(resid**2)))
+        num += win.weight * ms
+        den += win.weight * float(np.mean(var))
+        wsum += win.weight
+    if den <= 0 or wsum <= 0:
+        return 1.0
+    J = len(cv.windows)
+    c2 = max(num, 0.0) / den
+    return float((J * c2 + prior_blocks) / (J + prior_blocks))
 
