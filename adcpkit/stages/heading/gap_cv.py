@@ -238,13 +238,18 @@ def heldout_windows(tmid_s, ok, heading_deg, v_north, shapes, step_s, *, max_win
         dist = (np.abs(np.log1p(ft / 90.0) - np.log1p(shape.turn_deg / 90.0))
                 + np.abs(np.log1p(fv / 3.0) - np.log1p(shape.dvn / 3.0)))
         chosen = []
-        for r in np.argsort(dist, kind="stable"):  # disjoint, edges included
-            if taken[a0[r] : b0[r] + 1].any():
-                continue
+        order = np.argsort(dist, kind="stable")
+        a0, b0, lo, hi = a0[order], b0[order], lo[order], hi[order]
+        cs = np.r_[0, np.cumsum(taken)]
+        free = cs[b0 + 1] - cs[a0] == 0  # disjoint from the blocks of the shapes before, edges included
+        while len(chosen) < cap:
+            left_ = np.flatnonzero(free)
+            if left_.size == 0:
+                break
+            r = left_[0]
             taken[a0[r] : b0[r] + 1] = True
             chosen.append((int(lo[r]), int(hi[r])))
-            if len(chosen) >= cap:
-                break
+            free &= (b0 < a0[r]) | (a0 > b0[r])
         for a, b in sorted(chosen):
             out.append(Window(lo=a, hi=b, left=shape.left, right=shape.right, weight=share / len(chosen)))
     return out

@@ -12,6 +12,7 @@ sets are inflated for residual autocorrelation. The assumptions are in the desig
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,11 +42,20 @@ from adcpkit.stages.heading.physics import (
     PHYSICS_SET,
     SCHULER_DAMPING_GRID_HOURS,
     DesignCache,
+    differenced_system,
+    fit_physics,
     fit_physics_grid,
     heading_track,
+    prior_sd,
 )
 from adcpkit.stages.heading.result import GyroErrorModel
-from adcpkit.stages.heading.wander import fit_periodic
+from adcpkit.stages.heading.wander import (
+    PERIODIC_SEARCH_BIN_S,
+    PeriodicWander,
+    fit_periodic,
+    fit_periodic_coef,
+    periodic_basis,
+)
 
 __all__ = ["MODEL_SETS", "MODEL_NAMES", "AUTO_MODELS", "GapModelOptions", "ModelFit", "fit_gyro_error_model",
            "design_matrix"]
@@ -239,54 +249,93 @@ def _set_predictor(Xc, y, w, cols):
     return predict
 
 
-def _physics_predictor(cache, ok, y, w, t, max_step_s, grid, dynamics):
-    """``predict(train)`` of the physics (or dynamics) model, its damping and lag refitted."""
+def _memo_last(predict):
+    """`predict` remembering its last call (the "+periodic" candidates refit on their base's
+    held-out prediction: one base fit per block, not two)."""
+    last: list = [None, None]
+
+    def wrapped(train):
+        if last[0] is not train:
+            last[0], last[1] = train, predict(train)
+        return last[1]
+
+    return wrapped
+
+
+def _physics_predictor(grid_fit, ok, y, w, t, max_step_s, dynamics):
+    """``predict(train)`` of the physics (or dynamics) model, refitted without the held-out rows.
+
+    [ASSUMPTION] The damping and heading lag, the row weights, the errors-in-variables
+    correction and the evidence prior are those of the fit on every covered row (`grid_fit`,
+    :func:`fit_physics_grid`); only the linear coefficients are refitted, by removing the
+    held-out differenced rows from the normal equations (a held-out block is a small part of
+    the rows that set the others, and refitting the grids per block cost 36 × 31 fits).
+    """
+    if grid_fit is None or grid_fit.coef is None:
+        return lambda train: None
     idx = np.flatnonzero(ok)
+    Xp = grid_fit.design[idx]
+    system = differenced_system(Xp, y, t, max_step_s, prior_deg=prior_sd(dynamics))
+    if system is None:
+        return lambda train: None
 
     def predict(train):
-        ok_t = np.zeros(ok.size, bool)
-        ok_t[idx[train]] = True
-        fit = fit_physics_grid(cache, ok_t, y[train], w[train], t[train], None, max_step_s,
-                               damping_grid_hours=grid, dynamics=dynamics,
-                               lag_grid_minutes=HEADING_LAG_GRID_MINUTES, with_cov=False)
-        return None if fit is None or fit.coef is None else fit.design[idx] @ fit.coef
+        beta = system.coef_without(train)
+        pred = system.Xd @ beta
+        c0 = float(np.sum((w * (y - pred))[train]) / np.sum(w[train]))
+        return pred + c0
 
-    return predict
+    return _memo_last(predict)
 
 
-def _periodic_predictor(base, t, w, y):
-    """``predict(train)`` of a base model plus the periodic wander of its training residuals."""
+def _periodic_predictor(base, wander, t, w, y):
+    """``predict(train)`` of a base model plus sinusoids of its training residuals.
+
+    [ASSUMPTION] The periods are those found on the whole covered series (`wander`,
+    :func:`~adcpkit.stages.heading.wander.fit_periodic` of the base's full-fit residual); only
+    their amplitudes and phases are refitted without the held-out rows.
+    """
+    B = periodic_basis(t, wander.periods_s)
+    Bw = B * w[:, None]
+    G = Bw.T @ B
 
     def predict(train):
         p = base(train)
         if p is None:
             return None
-        per = fit_periodic(t[train], (y - p)[train], w[train])
-        return p + per(t)
+        r = y - p
+        out = ~train
+        coef = _solve(G - Bw[out].T @ B[out], Bw[train].T @ r[train])
+        return p + B @ coef
 
     return predict
 
 
-def _candidates(X, ok, y, w, t, cache, options, max_step_s) -> list[Candidate]:
+def _candidates(X, ok, y, w, t, cache, options, max_step_s, fits) -> list[Candidate]:
     """The candidates the options allow, in order of complexity.
 
     ``model="auto"``: :data:`AUTO_MODELS` (anchored), or with ``anchor=False`` the plain
     :data:`MODEL_SETS`; a forced name: that model (a regressor set anchored and plain with
-    ``anchor="auto"``; the others are always anchored).
+    ``anchor="auto"``; the others are always anchored). `fits` (:class:`_FullFits`) holds the
+    fits on every covered row that the held-out refits start from.
     """
     idx = {r: i for i, r in enumerate(_ALL_REGRESSORS)}
     Xc = X[ok]
-    grid = tuple(options.schuler_damping_grid_hours)
 
     def base(name):
         if name in MODEL_SETS:
-            return _set_predictor(Xc, y, w, [idx[r] for r in MODEL_SETS[name]])
-        return _physics_predictor(cache, ok, y, w, t, max_step_s, grid, name == "dynamics")
+            return _memo_last(_set_predictor(Xc, y, w, [idx[r] for r in MODEL_SETS[name]]))
+        return _physics_predictor(fits.grid(name == "dynamics"), ok, y, w, t, max_step_s, name == "dynamics")
+
+    bases: dict = {}
 
     def predictor(name):
+        b = name[: -len("+periodic")] if name.endswith("+periodic") else name
+        if b not in bases:
+            bases[b] = base(b)
         if name.endswith("+periodic"):
-            return _periodic_predictor(base(name[: -len("+periodic")]), t, w, y)
-        return base(name)
+            return _periodic_predictor(bases[b], fits.wander(b), t, w, y)
+        return bases[b]
 
     model, anchor = options.model, options.anchor
     if model == "auto":
@@ -297,6 +346,45 @@ def _candidates(X, ok, y, w, t, cache, options, max_step_s) -> list[Candidate]:
         pred = predictor(model)
         return [Candidate(model, True, pred), Candidate(model, False, pred)]
     return [Candidate(model, model not in MODEL_SETS or bool(anchor), predictor(model))]
+
+
+class _FullFits:
+    """The fits on every covered row, made once and shared by the held-out refits and the final fit."""
+
+    def __init__(self, X, ok, y, w, t, cache, options, max_step_s):
+        self.X, self.ok, self.y, self.w, self.t = X, ok, y, w, t
+        self.cache, self.options, self.max_step_s = cache, options, max_step_s
+        self._grid: dict = {}
+        self._wander: dict = {}
+
+    def grid(self, dynamics: bool):
+        """:func:`fit_physics_grid` of the physics (False) or dynamics (True) model, no covariance."""
+        if dynamics not in self._grid:
+            self._grid[dynamics] = fit_physics_grid(
+                self.cache, self.ok, self.y, self.w, self.t, None, self.max_step_s,
+                damping_grid_hours=tuple(self.options.schuler_damping_grid_hours), dynamics=dynamics,
+                lag_grid_minutes=HEADING_LAG_GRID_MINUTES, with_cov=False)
+        return self._grid[dynamics]
+
+    def base_prediction(self, name):
+        """The base model `name` fitted on every covered row, at the covered rows (None: no fit)."""
+        if name in MODEL_SETS:
+            cols = [i for i, r in enumerate(_ALL_REGRESSORS) if r in MODEL_SETS[name]]
+            Xs = self.X[self.ok][:, cols]
+            Xw = Xs * self.w[:, None]
+            return Xs @ _solve(Xw.T @ Xs, Xw.T @ self.y)
+        fit = self.grid(name == "dynamics")
+        if fit is None or fit.coef is None:
+            return None
+        return fit.design[self.ok] @ fit.coef
+
+    def wander(self, name) -> PeriodicWander:
+        """The periodic wander of base `name`'s full-fit residual (periods searched on hourly means)."""
+        if name not in self._wander:
+            p = self.base_prediction(name)
+            r = self.y - (0.0 if p is None else p)
+            self._wander[name] = fit_periodic(self.t, r, self.w, search_bin_s=PERIODIC_SEARCH_BIN_S)
+        return self._wander[name]
 
 
 def _windows(ens, ok, fill, heading, vn, cv_block_hours):
@@ -358,17 +446,18 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
     max_step = max(900.0, 3.0 * float(np.median(ens.length_s[ok])))
     cache = DesignCache(X[:, :6], forcing, s_sch, heading_track(tmid, ens.heading, s_harm),
                         options.schuler_period_s)
-    cands = _candidates(X, ok, y, w, t, cache, options, max_step)
+    fits = _FullFits(X, ok, y, w, t, cache, options, max_step)
+    cands = _candidates(X, ok, y, w, t, cache, options, max_step, fits)
     _, vn = ship_velocity_from_positions(cruise)
     windows, span_h = _windows(ens, ok, fill, ens.heading, vn, options.cv_block_hours)
     nv = np.zeros(y.size) if noise_var is None else np.nan_to_num(np.asarray(noise_var)[ok])
     cv = gap_cv(cands, y, w, t, windows, nv) if windows else None
     chosen = one_se_choice(cv) if cv is not None else -1
     cand = cands[max(chosen, 0)]  # nothing could be held out: the simplest candidate
-    return _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h)
+    return _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits)
 
 
-def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h) -> ModelFit:
+def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits) -> ModelFit:
     """Fit the chosen candidate on every covered row (with its covariance) and describe it."""
     name = cand.name
     base = name[: -len("+periodic")] if name.endswith("+periodic") else name
@@ -381,12 +470,15 @@ def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, c
         if "schuler" in names:
             damping = float(options.schuler_damping_hours)
     else:
-        fit = fit_physics_grid(cache, ok, y, w, t, None, max_step,
-                               damping_grid_hours=tuple(options.schuler_damping_grid_hours),
-                               dynamics=base == "dynamics", lag_grid_minutes=HEADING_LAG_GRID_MINUTES)
+        grid = fits.grid(base == "dynamics")
+        fit = None
+        if grid is not None and grid.coef is not None:  # the grid's choice, with its covariance
+            fit = fit_physics(grid.design[ok], y, w, t, None, max_step, prior_deg=prior_sd(base == "dynamics"))
+            fit = dataclasses.replace(fit, damping_hours=grid.damping_hours, lag_minutes=grid.lag_minutes,
+                                      design=grid.design)
         if fit is None or fit.coef is None:  # too few rows for the physics model: the constant
             const = Candidate("constant", True, cands[0].predict)
-            return _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, const, cv, -1, span_h)
+            return _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, const, cv, -1, span_h, fits)
         coef, cov, se, fit_rms, rho = fit.coef, fit.cov, fit.se, fit.fit_rms, fit.rho
         design = fit.design
         names = DYNAMICS_SET if base == "dynamics" else PHYSICS_SET
@@ -394,7 +486,8 @@ def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, c
     pred_rel = design @ coef
     periods = ()
     if name.endswith("+periodic"):
-        per = fit_periodic(t, y - pred_rel[ok], w)
+        per = fits.wander(base)
+        per = PeriodicWander(periods_s=per.periods_s, coef=fit_periodic_coef(t, y - pred_rel[ok], w, per.periods_s))
         pred_rel = pred_rel + per(ens.mid_time_s)
         fit_rms = _weighted_rms(y - pred_rel[ok], w)
         periods = tuple(float(p) / 3600.0 for p in per.periods_s)

@@ -288,8 +288,12 @@ def sample_means(t_grid, y, samples):
     """
     ts, ks, t0, t1 = samples
     n = t0.size
-    cnt = np.bincount(ks, minlength=n)
-    tot = np.bincount(ks, weights=np.interp(ts, t_grid, y), minlength=n)
+    if t_grid.size < 2:
+        cnt = np.bincount(ks, minlength=n)
+        tot = np.bincount(ks, weights=np.interp(ts, t_grid, y), minlength=n)
+    else:
+        k_u, j_u, w0, w1, cnt = _interp_weights(t_grid, ts, ks, n)
+        tot = np.bincount(k_u, weights=w0 * y[j_u] + w1 * y[j_u + 1], minlength=n)
     # interval means from the running integral of the interpolant
     ci = np.r_[0.0, np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t_grid))]
 
@@ -312,3 +316,24 @@ def sample_means(t_grid, y, samples):
                               np.interp(t1[e], t_grid, y))
     return out
 
+_INTERP_CACHE: list = []
+
+
+def _interp_weights(t_grid, ts, ks, n):
+    """The linear interpolation of a series on `t_grid` to the samples `ts`, summed per
+    (ensemble `ks`, grid interval): ``Σ_samples interp(ts, t_grid, y)`` of ensemble k is
+    ``Σ w0·y[j] + w1·y[j+1]`` over its pairs. Computed once per (grid, samples) and reused for
+    every regressor averaged over the same samples (tens of regressors per cruise); with the
+    sample count of each of the `n` ensembles."""
+    for key_grid, key_ts, key_ks, out in _INTERP_CACHE:
+        if key_grid is t_grid and key_ts is ts and key_ks is ks and out[4].size == n:
+            return out
+    j = np.clip(np.searchsorted(t_grid, ts, side="right") - 1, 0, t_grid.size - 2)
+    f = np.clip((ts - t_grid[j]) / (t_grid[j + 1] - t_grid[j]), 0.0, 1.0)
+    pair = ks.astype(np.int64) * t_grid.size + j
+    u, inv = np.unique(pair, return_inverse=True)
+    w1 = np.bincount(inv, weights=f, minlength=u.size)
+    w0 = np.bincount(inv, minlength=u.size) - w1
+    out = (u // t_grid.size, u % t_grid.size, w0, w1, np.bincount(ks, minlength=n))
+    _INTERP_CACHE[:] = [(t_grid, ts, ks, out)]  # one entry: the cruise being fitted
+    return out

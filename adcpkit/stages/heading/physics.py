@@ -35,6 +35,9 @@ __all__ = [
     "PHYSICS_COV_INFLATION",
     "SCHULER_DAMPING_GRID_HOURS",
     "PhysicsFit",
+    "DifferencedSystem",
+    "differenced_system",
+    "prior_sd",
     "fit_physics",
     "fit_physics_grid",
     "heading_track",
@@ -163,35 +166,10 @@ def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, ste
     `fold` None skips the blocked CV (cv NaN).
     """
     m, p = X.shape
-    Xd = X[:, 1:]
-    ia = np.flatnonzero(np.diff(t) <= max_step_s)  # consecutive rows (ia, ia + 1)
-    ib = ia + 1
-    D = Xd[ib] - Xd[ia]
-    dy = y[ib] - y[ia]
-    if ib.size < p + 2:
+    ns = differenced_system(X, y, t, max_step_s, prior_deg=prior_deg, steaming_col=steaming_col)
+    if ns is None:
         return PhysicsFit(cv=float("nan"), rss=float("inf"))
-    wd = _difference_weights(D, dy)
-    Dw = D * wd[:, None]
-    A = Dw.T @ D
-    b = Dw.T @ dy
-    if steaming_col is not None:
-        # [DERIVED] errors in variables: the steaming regressor comes from GPS velocities whose
-        # noise (SA: ~0.13 m/s per 5-min ensemble, 0.016° of S) is in every difference row,
-        # while its signal is in the few rows where the north speed changes; least squares is
-        # then diluted by var(signal)/(var(signal) + var(noise)) (0.85–0.9, the factor fitted
-        # 0.22–0.28 for 0.3). Corrected least squares (Fuller 1987, §1.2) removes the noise
-        # variance, estimated robustly from all rows (most are quiet), from the normal matrix.
-        g = D[:, steaming_col] ** 2
-        noise_var = float(np.median(g)) / 0.4549
-        A[steaming_col, steaming_col] -= min(float(np.sum(wd)) * noise_var,
-                                             0.5 * A[steaming_col, steaming_col])
-    prior_prec = np.zeros(p - 1)
-    if prior_deg is not None:
-        # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
-        pr = np.asarray(prior_deg, float)
-        pr = _evidence_prior(A, b, wd, D, dy, pr)
-        prior_prec = np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0)
-        A = A + np.diag(prior_prec)
+    Xd, ib, D, dy, wd, Dw, A, b, prior_prec = ns.Xd, ns.ib, ns.D, ns.dy, ns.wd, ns.Dw, ns.A, ns.b, ns.prior_prec
     cv = float("nan") if fold is None else _differenced_cv(Xd, y, w, t, fold, D, Dw, dy, A, b, ib)
     beta = _solve(A, b)
     rd = dy - D @ beta
@@ -216,6 +194,90 @@ def fit_physics(X, y, w, t, fold, max_step_s, prior_deg=None, with_cov=True, ste
                       # damping and lag (the robust row variance behind `wd` is set by the quiet
                       # rows and would not see the turns and stops that tell the forms apart)
                       rss=float(np.sum(rd**2)))
+
+
+@dataclass(frozen=True)
+class DifferencedSystem:
+    """The weighted normal equations of the physics model on first differences (:func:`fit_physics`).
+
+    Attributes
+    ----------
+    Xd : numpy.ndarray (m, p − 1)
+        The non-constant columns at the covered rows, units of the regressors.
+    ib : numpy.ndarray of int
+        Second row of each differenced pair (the first is ``ib − 1``).
+    D : numpy.ndarray (k, p − 1)
+        Differenced regressors, units of the regressors.
+    dy : numpy.ndarray (k,)
+        Differenced dh, degrees.
+    wd : numpy.ndarray (k,)
+        Inverse-variance weights of the differenced rows, degrees⁻².
+    Dw : numpy.ndarray (k, p − 1)
+        ``D · wd``.
+    A : numpy.ndarray (p − 1, p − 1)
+        Normal matrix: errors-in-variables corrected and with the prior precision added.
+    b : numpy.ndarray (p − 1,)
+        Right-hand side ``Dwᵀ dy``, degrees · units · degrees⁻².
+    prior_prec : numpy.ndarray (p − 1,)
+        Prior precision of each coefficient on the diagonal of `A` (0: none), per unit².
+    """
+
+    Xd: np.ndarray
+    ib: np.ndarray
+    D: np.ndarray
+    dy: np.ndarray
+    wd: np.ndarray
+    Dw: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    prior_prec: np.ndarray
+
+    def coef_without(self, train) -> np.ndarray:
+        """Coefficients (non-constant columns) refitted without the rows where `train` is False.
+
+        A differenced pair is left out when either of its rows is; the weights, the
+        errors-in-variables correction and the prior stay those of the whole fit (a held-out
+        block is a small part of the rows that set them).
+        """
+        out = ~(train[self.ib] & train[self.ib - 1])
+        A = self.A - self.Dw[out].T @ self.D[out]
+        b = self.b - self.Dw[out].T @ self.dy[out]
+        return _solve(A, b)
+
+
+def differenced_system(X, y, t, max_step_s, *, prior_deg=None, steaming_col=4) -> DifferencedSystem | None:
+    """The normal equations of :func:`fit_physics` (same arguments; None with too few pairs)."""
+    p = X.shape[1]
+    Xd = X[:, 1:]
+    ia = np.flatnonzero(np.diff(t) <= max_step_s)  # consecutive rows (ia, ia + 1)
+    ib = ia + 1
+    D = Xd[ib] - Xd[ia]
+    dy = y[ib] - y[ia]
+    if ib.size < p + 2:
+        return None
+    wd = _difference_weights(D, dy)
+    Dw = D * wd[:, None]
+    A = Dw.T @ D
+    b = Dw.T @ dy
+    if steaming_col is not None:
+        # [DERIVED] errors in variables: the steaming regressor comes from GPS velocities whose
+        # noise (SA: ~0.13 m/s per 5-min ensemble, 0.016° of S) is in every difference row,
+        # while its signal is in the few rows where the north speed changes; least squares is
+        # then diluted by var(signal)/(var(signal) + var(noise)) (0.85–0.9, the factor fitted
+        # 0.22–0.28 for 0.3). Corrected least squares (Fuller 1987, §1.2) removes the noise
+        # variance, estimated robustly from all rows (most are quiet), from the normal matrix.
+        g = D[:, steaming_col] ** 2
+        noise_var = float(np.median(g)) / 0.4549
+        A[steaming_col, steaming_col] -= min(float(np.sum(wd)) * noise_var,
+                                             0.5 * A[steaming_col, steaming_col])
+    prior_prec = np.zeros(p - 1)
+    if prior_deg is not None:
+        # weights are 1/variance (deg^-2), so the prior enters as 1/prior²
+        pr = np.asarray(prior_deg, float)
+        pr = _evidence_prior(A, b, wd, D, dy, pr)
+        prior_prec = np.where(np.isfinite(pr), 1.0 / np.where(np.isfinite(pr), pr, 1.0) ** 2, 0.0)
+        A = A + np.diag(prior_prec)
+    return DifferencedSystem(Xd=Xd, ib=ib, D=D, dy=dy, wd=wd, Dw=Dw, A=A, b=b, prior_prec=prior_prec)
 
 
 def _differenced_cv(Xd, y, w, t, fold, D, Dw, dy, A, b, ib):
@@ -378,7 +440,8 @@ class DesignCache:
         return np.column_stack(cols)
 
 
-def _prior(dynamics: bool):
+def prior_sd(dynamics: bool) -> tuple:
+    """Prior sd of each non-constant coefficient of the physics (or dynamics) model, degrees per unit (NaN: flat)."""
     harm = (HARMONIC_PRIOR_DEG,) * 4 + (np.nan, np.nan)
     return harm + (SETTLING_PRIOR, TURN_PRIOR_DEG) if dynamics else harm
 
@@ -414,7 +477,7 @@ def fit_physics_grid(cache: DesignCache, ok, y, w, t, fold, max_step_s, *, dampi
         The fit (`damping_hours`, `lag_minutes`, `design` set) of the grid point with the best
         differenced Gaussian likelihood (None if none could be fitted).
     """
-    prior = _prior(dynamics)
+    prior = prior_sd(dynamics)
     best = None
 
     def trial(d, lag):

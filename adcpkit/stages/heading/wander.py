@@ -17,7 +17,8 @@ import numpy as np
 
 from adcpkit.stages.heading._fitting import _solve
 
-__all__ = ["PERIODIC_COMPONENTS", "PERIODIC_MIN_PERIOD_HOURS", "PeriodicWander", "fit_periodic"]
+__all__ = ["PERIODIC_COMPONENTS", "PERIODIC_MIN_PERIOD_HOURS", "PERIODIC_SEARCH_BIN_S", "PeriodicWander",
+           "fit_periodic", "fit_periodic_coef", "periodic_basis"]
 
 #: Sinusoids of the periodic wander model.
 PERIODIC_COMPONENTS = 3
@@ -28,6 +29,11 @@ N_STARTS = 4
 #: Shortest period of the periodic wander model, hours (the Schuler and heading terms are
 #: faster; a wander is slow).
 PERIODIC_MIN_PERIOD_HOURS = 4.0
+
+#: Bin length of the means the period search of the gap models runs on, s (a tenth of the
+#: shortest period keeps 90 % of its amplitude in hourly means; the periods are then refined
+#: and the coefficients fitted on every value).
+PERIODIC_SEARCH_BIN_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -47,18 +53,37 @@ class PeriodicWander:
 
     def __call__(self, t_s) -> np.ndarray:
         """The wander at times `t_s` (s), degrees."""
-        return _basis(np.asarray(t_s, float), self.periods_s) @ self.coef
+        return periodic_basis(np.asarray(t_s, float), self.periods_s) @ self.coef
 
 
-def _basis(t, periods):
+def periodic_basis(t, periods) -> np.ndarray:
+    """The columns of :class:`PeriodicWander`: 1, then sin and cos of each period (t and periods in s)."""
     cols = [np.ones(t.size)]
     for p in periods:
         cols += [np.sin(2 * np.pi * t / p), np.cos(2 * np.pi * t / p)]
     return np.column_stack(cols)
 
 
+def fit_periodic_coef(t_s, r, w, periods_s) -> np.ndarray:
+    """Weighted least-squares coefficients of :func:`periodic_basis` at fixed periods, degrees."""
+    X = periodic_basis(np.asarray(t_s, float), np.asarray(periods_s, float))
+    Xw = X * np.asarray(w, float)[:, None]
+    return _solve(Xw.T @ X, Xw.T @ r)
+
+
+def _bin_means(t, r, w, bin_s):
+    """Weighted means of (t, r) in bins of `bin_s` seconds, and the bins' summed weights."""
+    k = np.floor((t - t.min()) / bin_s).astype(int)
+    wt = np.bincount(k, weights=w)
+    has = wt > 0
+    tb = np.bincount(k, weights=w * t)[has] / wt[has]
+    rb = np.bincount(k, weights=w * r)[has] / wt[has]
+    return tb, rb, wt[has]
+
+
 def fit_periodic(t_s, r, w, *, n_components=PERIODIC_COMPONENTS,
-                 min_period_s=PERIODIC_MIN_PERIOD_HOURS * 3600.0, n_grid=48) -> PeriodicWander:
+                 min_period_s=PERIODIC_MIN_PERIOD_HOURS * 3600.0, n_grid=48,
+                 search_bin_s=None) -> PeriodicWander:
     """Greedy weighted least-squares sinusoids of a residual series.
 
     Periods are tried on a log-spaced grid from `min_period_s` to 1.5 × the span of `t_s`;
@@ -79,6 +104,9 @@ def fit_periodic(t_s, r, w, *, n_components=PERIODIC_COMPONENTS,
         Shortest period tried, s.
     n_grid : int, keyword-only
         Periods in the grid.
+    search_bin_s : float or None, keyword-only
+        Search the periods on weighted means of bins this long, s (None: on every value); the
+        coefficients are then fitted on every value at those periods.
 
     Returns
     -------
@@ -89,12 +117,19 @@ def fit_periodic(t_s, r, w, *, n_components=PERIODIC_COMPONENTS,
     if t.size < 4 * n_components + 4 or span <= min_period_s:
         return PeriodicWander(periods_s=np.zeros(0), coef=np.array([float(np.average(r, weights=w))
                                                                     if r.size else 0.0]))
+    if search_bin_s is not None:
+        tb, rb, wb = _bin_means(t, np.asarray(r, float), np.asarray(w, float), float(search_bin_s))
+        if tb.size >= 4 * n_components + 4:
+            found = fit_periodic(tb, rb, wb, n_components=n_components, min_period_s=min_period_s,
+                                 n_grid=n_grid)
+            return PeriodicWander(periods_s=found.periods_s,
+                                  coef=fit_periodic_coef(t, r, w, found.periods_s))
     grid = np.geomspace(min_period_s, 1.5 * span, n_grid)
     arg = 2 * np.pi * t[:, None] / grid[None, :]
     S, C = np.sin(arg), np.cos(arg)  # (m, P)
     step = float(grid[1] / grid[0])
-    # greedy from each of the strongest first periods (local peaks of the first gain), then
-    # refined; the least residual wins (a greedy start can lock two sinusoids onto one beat)
+    # greedy from each of the strongest first periods (local peaks of the first gain); the least
+    # residual wins (a greedy start can lock two sinusoids onto one beat) and is refined
     first = _gains(t, r, w, S, C, np.ones((t.size, 1)), [])
     peaks = [k for k in range(first.size) if np.isfinite(first[k])
              and (k == 0 or first[k] >= first[k - 1]) and (k == first.size - 1 or first[k] >= first[k + 1])]
@@ -110,11 +145,11 @@ def fit_periodic(t_s, r, w, *, n_components=PERIODIC_COMPONENTS,
                 break
             chosen.append(k)
             B = np.column_stack([B, S[:, k], C[:, k]])
-        periods = _refine(t, r, w, grid[chosen], step=step)
-        v = _rss(t, r, w, periods)
+        v = _rss(t, r, w, grid[chosen])
         if v < best_rss:
-            best, best_rss = periods, v
-    X = _basis(t, best)
+            best, best_rss = grid[chosen], v
+    best = _refine(t, r, w, best, step=step)  # the best greedy start only
+    X = periodic_basis(t, best)
     Xw = X * w[:, None]
     coef = _solve(Xw.T @ X, Xw.T @ r)
     return PeriodicWander(periods_s=best, coef=coef)
@@ -141,7 +176,7 @@ def _gains(t, r, w, S, C, B, chosen):
 
 
 def _rss(t, r, w, periods):
-    X = _basis(t, periods)
+    X = periodic_basis(t, periods)
     Xw = X * w[:, None]
     coef = _solve(Xw.T @ X, Xw.T @ r)
     e = r - X @ coef
