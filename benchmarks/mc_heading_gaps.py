@@ -26,7 +26,7 @@ model-filled ensembles of the forced gap is pooled over seeds. Printed per famil
 every candidate model.
 
 Usage: python benchmarks/mc_heading_gaps.py [--seeds 16] [--families a,b,...]
-       [--cases 2:0,5:2,10:0,10:4,16:4] [--models]
+       [--cases 2:0,5:2,10:0,10:4,16:4] [--fixed auto|all|a,b,...] [--models]
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from adcpkit.simulate.gyro import (
 )
 from adcpkit.simulate.sensors import ensembles_from_edges
 from adcpkit.simulate.track import ensemble_edges, kinematics
-from adcpkit.stages.heading import MODEL_NAMES, SOURCE_ATTITUDE, SOURCE_MODEL, heading_correction, wrap_deg
+from adcpkit.stages.heading import AUTO_MODELS, MODEL_NAMES, SOURCE_ATTITUDE, SOURCE_MODEL, heading_correction, wrap_deg
 
 START_DDAY = 283.0
 GAP_START_DAY = 1.2
@@ -210,12 +210,15 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=500)
     parser.add_argument("--families", default=",".join(FAMILIES))
     parser.add_argument("--cases", default="2:0,5:2,10:0,10:4,16:4")
+    parser.add_argument("--fixed", default="auto",
+                        help="fixed models to compare: 'auto' (AUTO_MODELS), 'all' (MODEL_NAMES) or a comma list")
     parser.add_argument("--models", action="store_true",
                         help="print the CV-predicted against the actual fill rms of every model")
     args = parser.parse_args()
     families = args.families.split(",")
     cases = [(float(a), int(b)) for a, b in (c.split(":") for c in args.cases.split(","))]
-    fixed = MODEL_NAMES
+    fixed = (AUTO_MODELS if args.fixed == "auto" else MODEL_NAMES if args.fixed == "all"
+             else tuple(args.fixed.split(",")))
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"{args.seeds} seeds from {args.first_seed}; attitude multipath 0.03°, τ 30–600 s")
     print(f"{'family':12s} {'gap h':>5} {'turns':>5} {'n':>5} {'auto':>6} {'mean':>7} {'best fixed':>27} "

@@ -1,163 +1,336 @@
-"""The noise of the attitude dh samples: white plus AR(1) (multipath), fitted within ensembles.
+"""The error of the attitude ensembles' dh: white plus AR(1) (multipath) across ensembles.
 
 The accurate heading of a GPS attitude array errs by white noise and by multipath, which
-changes with the satellite geometry and the ship's motion over minutes: samples of one ensemble
-are then correlated and ``std/√n`` understates the error of their mean. The noise is modelled
-as ``C(k) = σ_w²·[k = 0] + σ_c²·φ^|k|`` at lag k sample intervals and fitted to the pooled
-autocovariance of windows of consecutive samples after removing each window's own cubic
-(which holds the slow gyro signal): the expectation of that detrended autocovariance under the
-model is computed exactly, ``mean_i (P C P)_{i,i+k}`` with P the projection off the cubic,
-so the fit is not biased by the detrending (:func:`fit_attitude_noise`). The variance of an
-ensemble mean of n samples follows (:meth:`AttitudeNoise.mean_variance`).
+changes with the satellite geometry and the ship's motion over minutes (e-folding times of
+tens of seconds to ten minutes): the samples of one ensemble are then correlated, and
+``std/√n`` understates the error of their mean by a factor of up to ten. Within one ensemble
+a multipath slower than the ensemble looks like a constant and cannot be seen at all (its
+share is missing from ``std``); across neighbouring ensembles it can: the ensemble means of an
+AR(1) process are correlated with a lag-1 coefficient ``e^{−T/τ}`` between consecutive
+ensembles, while the gyro errors the model leaves (wander, misfit) change smoothly over hours.
+
+So the error of the ensemble means is fitted from the semivariogram of the gyro-error model's
+residuals over neighbouring ensembles (:func:`fit_ensemble_noise`): for lags of k = 1 … K
+ensembles, ``γ(k) = ½ E[(r_{i+k} − r_i)²]`` (robustly, from the median) is modelled as
+
+    γ(k) = a + b (1 − ρᵏ) + s k + c k²,      a, b, s, c ≥ 0,
+
+the first two terms the ensemble-mean error (white and AR(1), variance ``a + b``), the last two
+the wander the fill anchors away (locally a random walk) and a smooth misfit. The effective
+number of independent samples of an ensemble is then ``n_eff = std²/var`` (per ensemble, as
+:meth:`EnsembleNoise.ensemble_variance`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import product
 
 import numpy as np
 
-__all__ = ["AttitudeNoise", "fit_attitude_noise", "RHO_GRID"]
+__all__ = ["EnsembleNoise", "SampleNoise", "fit_ensemble_noise", "fit_sample_noise", "attitude_noise_from_residuals", "RHO_GRID", "MAX_LAG",
+           "TAU_GRID_S", "SAMPLE_LAGS_S"]
 
-#: Lag-1 correlations tried for the AR(1) part, per sample interval.
-RHO_GRID = tuple(float(x) for x in 1.0 - np.geomspace(1e-3, 0.95, 40))
+#: Lag-1 correlations between consecutive ensembles tried for the AR(1) part (up to an
+#: e-folding time of 4.5 ensembles, 22 min for 5-min ensembles).
+RHO_GRID = tuple(float(x) for x in np.r_[0.0, np.linspace(0.05, 0.8, 16)])
+
+#: Longest lag of the semivariogram fit, ensembles.
+MAX_LAG = 12
+
+#: e-folding times tried for the AR(1) part of the per-sample fit, s.
+TAU_GRID_S = tuple(float(x) for x in np.geomspace(3.0, 1500.0, 36))
+
+#: Lags of the per-sample semivariogram, s (log-spaced up to 30 min: past the knee of a 600-s
+#: multipath, short of the Schuler period where the model misfit stops being a parabola).
+SAMPLE_LAGS_S = (1.0, 2.0, 4.0, 7.0, 12.0, 20.0, 30.0, 45.0, 70.0, 100.0, 150.0, 220.0, 330.0, 500.0,
+                 750.0, 1100.0, 1500.0, 1800.0, 2400.0, 3000.0, 3600.0)
 
 
 @dataclass(frozen=True)
-class AttitudeNoise:
-    """White plus AR(1) noise of the per-sample dh.
+class EnsembleNoise:
+    """White plus AR(1) error of the attitude ensemble means (:func:`fit_ensemble_noise`).
+
+    Attributes
+    ----------
+    white_var : float
+        Variance of the part uncorrelated between ensembles, degrees².
+    corr_var : float
+        Variance of the AR(1) part, degrees².
+    rho : float
+        Lag-1 correlation of the AR(1) part between consecutive ensembles, dimensionless.
+    within_var : float
+        Median ``std²/n`` of the covered ensembles (what independent samples would give),
+        degrees² (NaN for ensemble-level input).
+    n_pairs : int
+        Pairs of consecutive covered ensembles the fit used.
+    """
+
+    white_var: float
+    corr_var: float
+    rho: float
+    within_var: float
+    n_pairs: int
+
+    @property
+    def total_var(self) -> float:
+        """Variance of an ensemble mean's error, degrees²."""
+        return self.white_var + self.corr_var
+
+    def ensemble_variance(self, within_var, n_samples=None) -> np.ndarray:
+        """Error variance of each ensemble mean, degrees².
+
+        `within_var` is ``std²/n`` of each ensemble (degrees², NaN where unknown): the
+        ensemble's own white part, plus the part the samples of one ensemble do not show (the
+        fitted total less the typical ``std²/n``, at least 0), common to all. Where
+        `within_var` is NaN the fitted total. `n_samples` is not used (the signature of
+        :meth:`SampleNoise.ensemble_variance`).
+        """
+        wv = np.asarray(within_var, float)
+        extra = max(self.total_var - (self.within_var if np.isfinite(self.within_var) else 0.0), 0.0)
+        return np.where(np.isfinite(wv), wv + extra, self.total_var)
+
+
+def _nnls_small(A, y):
+    """Non-negative least squares of a few columns by trying every active set (exact)."""
+    p = A.shape[1]
+    best, best_err = np.zeros(p), float(np.sum(y**2))
+    for mask in product((False, True), repeat=p):
+        cols = np.flatnonzero(mask)
+        if cols.size == 0:
+            continue
+        coef = np.linalg.lstsq(A[:, cols], y, rcond=None)[0]
+        if np.any(coef < 0):
+            continue
+        err = float(np.sum((A[:, cols] @ coef - y) ** 2))
+        if err < best_err:
+            best = np.zeros(p)
+            best[cols] = coef
+            best_err = err
+    return best, best_err
+
+
+def fit_ensemble_noise(t_s, resid, step_s, *, within_var=None, max_lag=MAX_LAG,
+                       min_pairs=50) -> EnsembleNoise | None:
+    """Fit white + AR(1) error of the ensemble means from the residuals over neighbouring ensembles.
+
+    Parameters
+    ----------
+    t_s : numpy.ndarray
+        Mid times of the covered ensembles, s, increasing.
+    resid : numpy.ndarray
+        Their gyro-error model residuals ``dh − model``, degrees.
+    step_s : float
+        Ensemble length, s (lags are counted in it; pairs whose time difference is not within a
+        quarter step of k steps are not used).
+    within_var : numpy.ndarray or None, keyword-only
+        ``std²/n`` of the covered ensembles, degrees² (stored as its median; None: unknown).
+    max_lag : int, keyword-only
+        K, the longest lag fitted, ensembles.
+    min_pairs : int, keyword-only
+        Fewest pairs at lag 1 for a fit.
+
+    Returns
+    -------
+    EnsembleNoise or None
+        None with fewer than `min_pairs` pairs of consecutive covered ensembles.
+
+    Notes
+    -----
+    [DERIVED] For an AR(1) (exponential covariance, e-folding τ) averaged over ensembles of
+    length T, the covariance of the means at lags k ≥ 1 is ``A ρᵏ`` with ρ = e^{−T/τ} and a
+    variance V ≥ A at lag 0: exactly ``a + b(1 − ρᵏ)`` in γ, with a + b = V. Each γ(k) is
+    ``median(d²)/0.4549/2`` of the lag-k differences d (robust to the turns where the model
+    misfits); the fit weights γ(k) by ``1/γ(k)`` (its relative error is about constant), for
+    each ρ of :data:`RHO_GRID`, by exact non-negative least squares; the least misfit wins.
+    [ASSUMPTION] Everything in the residuals that is uncorrelated from one ensemble to the
+    next is attitude error (a gyro's own white noise is in the truth too, and is counted).
+    """
+    t = np.asarray(t_s, float)
+    r = np.asarray(resid, float)
+    wv = float(np.nanmedian(within_var)) if within_var is not None and np.isfinite(within_var).any() else np.nan
+    if t.size < 3 or not np.isfinite(step_s) or step_s <= 0:
+        return None
+    g = np.rint((t - t[0]) / step_s).astype(np.int64)
+    on_grid = np.abs(t - t[0] - g * step_s) <= 0.25 * step_s
+    dense = np.full(int(g[-1]) + 1, np.nan)
+    dense[g[on_grid]] = r[on_grid]
+    gam, lags, counts = [], [], []
+    for k in range(1, max_lag + 1):
+        d = dense[k:] - dense[:-k]
+        d = d[np.isfinite(d)]
+        if d.size < min_pairs:
+            break
+        gam.append(0.5 * float(np.median(d**2)) / 0.4549)
+        lags.append(k)
+        counts.append(d.size)
+    if len(gam) < 4:
+        return None
+    gam, lags = np.array(gam), np.array(lags, float)
+    wt = 1.0 / np.maximum(gam, 1e-12)
+    best = None
+    for rho in RHO_GRID:
+        A = np.column_stack([np.ones_like(lags), 1.0 - rho**lags, lags, lags**2]) * wt[:, None]
+        coef, err = _nnls_small(A, gam * wt)
+        if best is None or err < best[0] - 1e-15:
+            best = (err, coef, rho)
+    _, coef, rho = best
+    return EnsembleNoise(white_var=float(coef[0]), corr_var=float(coef[1]), rho=float(rho), within_var=wv,
+                         n_pairs=int(counts[0]))
+
+
+@dataclass(frozen=True)
+class SampleNoise:
+    """White plus AR(1) error of the per-sample attitude dh (:func:`fit_sample_noise`).
 
     Attributes
     ----------
     white_var : float
         σ_w², degrees².
     corr_var : float
-        σ_c², degrees² (0: white noise only).
-    rho : float
-        Lag-1 correlation of the AR(1) part per sample interval, dimensionless.
+        σ_c², degrees².
+    tau_s : float
+        e-folding time of the AR(1) part, s.
     interval_s : float
         Sample interval, s.
-    n_ensembles : int
-        Windows the fit used (0: not fitted).
+    n_pairs : int
+        Sample pairs per lag of the fit.
     """
 
     white_var: float
     corr_var: float
-    rho: float
+    tau_s: float
     interval_s: float
-    n_ensembles: int
+    n_pairs: int
 
-    def mean_variance(self, n) -> np.ndarray:
-        """Variance of the mean of n consecutive samples, degrees² (array-like n ≥ 1)."""
-        n = np.maximum(np.asarray(n, float), 1.0)
-        r = self.rho
-        if self.corr_var <= 0 or r <= 0:
-            s = n
+    def ensemble_variance(self, within_var, n_samples) -> np.ndarray:
+        """Error variance of the mean of each ensemble's n consecutive samples, degrees².
+
+        ``(σ_w² n + σ_c² Σ_{i,j} ρ^|i−j|)/n²`` with ρ = e^{−Δt/τ}: the effective number of
+        independent samples of an ensemble is ``n_eff = n·(σ_w² + σ_c²)/(n·var)``, far below n
+        for a multipath slower than the ensemble. `within_var` is not used (the signature of
+        :meth:`EnsembleNoise.ensemble_variance`); NaN where n < 1.
+        """
+        n = np.asarray(n_samples, float)
+        nn = np.maximum(n, 1.0)
+        r = float(np.exp(-self.interval_s / self.tau_s)) if self.tau_s > 0 else 0.0
+        if r <= 0 or r >= 1:
+            s = nn if r <= 0 else nn**2
         else:
-            # Σ_{i,j} r^|i−j| = n + 2 Σ_{k=1}^{n−1} (n − k) r^k = n(1+r)/(1−r) − 2r(1 − r^n)/(1−r)²
-            s = n * (1 + r) / (1 - r) - 2 * r * (1 - r**n) / (1 - r) ** 2
-        return (self.white_var * n + self.corr_var * s) / n**2
+            # Σ_{i,j} r^|i−j| = n(1+r)/(1−r) − 2r(1 − r^n)/(1−r)²
+            s = nn * (1 + r) / (1 - r) - 2 * r * (1 - r**nn) / (1 - r) ** 2
+        return np.where(n >= 1, (self.white_var * nn + self.corr_var * s) / nn**2, np.nan)
 
 
-def _projection(n, degree=3):
-    """I − H for the polynomial of `degree` in the sample index over n points."""
-    i = (np.arange(n) - (n - 1) / 2.0) / max(n - 1, 1)
-    X = np.column_stack([i**d for d in range(degree + 1)])
-    return np.eye(n) - X @ np.linalg.solve(X.T @ X, X.T)
-
-
-def _lag_means(M, K):
-    """Mean of the k-th superdiagonal of M, k = 0..K."""
-    return np.array([np.mean(np.diagonal(M, k)) for k in range(K + 1)])
-
-
-def fit_attitude_noise(time_s, dh, *, window_s, max_window=64, trim=4.0,
-                       min_windows=10) -> AttitudeNoise | None:
-    """Fit white + AR(1) noise to the accepted attitude samples.
+def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> SampleNoise | None:
+    """Fit white + AR(1) noise to per-sample residuals from their semivariogram, 1 s to 30 min.
 
     Parameters
     ----------
-    time_s, dh : numpy.ndarray
-        Times (s) and dh (degrees) of the accepted samples, in time order.
-    window_s : float, keyword-only
-        Length of the windows the autocovariance is pooled over, s (the AR(1) is identifiable
-        up to e-folding times of about half of it).
-    max_window : int, keyword-only
-        Most samples per window; denser streams are thinned by an integer stride (an AR(1)
-        thinned is an AR(1), white noise stays white).
-    trim : float, keyword-only
-        Windows whose detrended variance exceeds this multiple of the median (a turn, a slew:
-        the gyro signal is not a cubic there) are not used.
-    min_windows : int, keyword-only
-        Fewest usable windows for a fit.
+    t_s : numpy.ndarray
+        Times of the accepted samples, s, increasing.
+    resid : numpy.ndarray or callable
+        Their dh less the gyro-error model (interpolated between ensemble mid times), degrees;
+        or ``resid(idx)`` giving it at the sample indices `idx` (NaN for a sample not to use):
+        only the pairs' samples are then computed.
+    lags_s : tuple of float, keyword-only
+        Lags of the semivariogram, s (rounded to whole sample intervals).
+    max_starts : int, keyword-only
+        Most first samples of the pairs per lag (an even stride through the samples).
 
     Returns
     -------
-    AttitudeNoise or None
-        None when fewer than `min_windows` windows of consecutive regular samples exist. Its
-        `rho` and `interval_s` are for the stream's own sample interval.
+    SampleNoise or None
+        None with fewer than 200 pairs at six lags.
 
     Notes
     -----
-    The stream is cut into non-overlapping windows of W consecutive samples at the median
-    interval (thinned), each detrended by its own cubic (the slow gyro signal). σ_w², σ_c² and
-    the increment variance q of a random walk are non-negative least squares of the pooled
-    detrended autocovariance at lags 0..W/2 against its exact expectation, for each ρ of
-    :data:`RHO_GRID` whose e-folding time is at most W/2 samples; the ρ with the least squared
-    misfit is kept. The random walk is the gyro's own error (an Ornstein-Uhlenbeck wander is
-    one at short lags): it is in the samples and in the truth alike, so it is fitted to keep
-    it out of σ_c² and then left out of the error. An AR(1) much slower
-    than the window looks like part of the cubic (or of the random walk) and is not seen: its share of the
-    ensemble-mean error is then missing.
+    [DERIVED] ``γ(L) = ½ E[(r(t + L) − r(t))²]`` of white + AR(1) noise is
+    ``σ_w² + σ_c²(1 − e^{−L/τ})`` for L > 0; the gyro error the model leaves adds ``s L``
+    (the wander, locally a random walk) and ``q L²`` (a smooth misfit). Each γ(L) is
+    ``median(d²)/0.4549/2`` of the lag-L differences (pairs whose time difference is within half
+    an interval of L; robust to the turns, where the ensemble-interpolated model misfits), the
+    four non-negative coefficients are fitted by exact non-negative least squares weighted by
+    ``1/γ`` for each τ of :data:`TAU_GRID_S`, and the least misfit wins. Unlike windows
+    detrended within an ensemble or two, the lags reach past the e-folding time of a multipath
+    of ten minutes, so its share of the ensemble-mean error is seen.
     """
-    if dh is None or dh.size < 4 * min_windows:
-        return None
-    dt = np.diff(time_s)
-    interval = float(np.median(dt))
-    if not np.isfinite(interval) or interval <= 0:
-        return None
-    per_window = max(int(round(window_s / interval)), 8)
-    stride = max(1, int(np.ceil(per_window / max_window)))
-    W = per_window // stride
-    if W < 8:
-        return None
-    # runs of consecutive regular samples
-    brk = np.flatnonzero(np.abs(dt - interval) > 0.5 * interval)
-    starts = np.r_[0, brk + 1]
-    ends = np.r_[brk + 1, dh.size]
-    rows = []
-    for a, b in zip(starts, ends):
-        idx = np.arange(a, b, stride)
-        for j in range(idx.size // W):
-            rows.append(idx[j * W : (j + 1) * W])
-    if len(rows) < min_windows:
-        return None
-    P = _projection(W)
-    R = dh[np.array(rows)] @ P
-    v = np.mean(R**2, axis=1)
-    R = R[v <= trim * np.median(v)]
-    if R.shape[0] < min_windows:
-        return None
-    K = W // 2
-    emp = np.array([np.mean(R[:, : W - k] * R[:, k:]) for k in range(K + 1)])
-    alpha = _lag_means(P, K)
-    i = np.arange(W)
-    lags = np.abs(np.subtract.outer(i, i))
-    walk = _lag_means(P @ np.minimum.outer(i, i).astype(float) @ P, K)  # the gyro's own roughness
-    best = None
-    rho_max = np.exp(-1.0 / K)
-    for rho in RHO_GRID:
-        if rho > rho_max:
-            continue
-        beta = _lag_means(P @ (rho**lags) @ P, K)
-        A = np.column_stack([alpha, beta, walk])
-        from scipy.optimize import nnls  # here: scipy.optimize costs ~0.5 s of import
+    t = np.asarray(t_s, float)
+    if callable(resid):
+        r_at = resid
+    else:
+        r_all = np.asarray(resid, float)
 
-        coef, _ = nnls(A, emp)
-        err = float(np.sum((A @ coef - emp) ** 2))
-        if best is None or err < best[0]:
-            best = (err, coef, rho)
-    _, coef, rho = best
-    a, b = coef[0], coef[1]
-    return AttitudeNoise(white_var=float(a), corr_var=float(b), rho=float(rho ** (1.0 / stride)),
-                         interval_s=interval, n_ensembles=int(R.shape[0]))
+        def r_at(idx):
+            return r_all[idx]
+    if t.size < 1000:
+        return None
+    dt = float(np.median(np.diff(t[:200001])))  # the stream interval (a contiguous stretch)
+    if not np.isfinite(dt) or dt <= 0:
+        return None
+    starts = np.arange(0, t.size, max(1, t.size // max_starts))
+    r0 = r_at(starts)
+    gam, lag_used, n_pairs = [], [], []
+    for L in sorted({max(1, int(round(x / dt))) for x in lags_s}):
+        target = t[starts] + L * dt
+        j = np.minimum(np.searchsorted(t, target - 0.5 * dt), t.size - 1)
+        good = np.abs(t[j] - target) < 0.5 * dt
+        d = r_at(j[good]) - r0[good]
+        d = d[np.isfinite(d)]
+        if d.size < 200:
+            continue
+        gam.append(0.5 * float(np.median(d**2)) / 0.4549)
+        lag_used.append(L * dt)
+        n_pairs.append(d.size)
+    if len(gam) < 6:
+        return None
+    gam, lag = np.array(gam), np.array(lag_used)
+    wt = 1.0 / np.maximum(gam, 1e-12)
+    x = lag / lag.max()
+    best = None
+    for tau in TAU_GRID_S:
+        A = np.column_stack([np.ones_like(lag), 1.0 - np.exp(-lag / tau), x, x**2]) * wt[:, None]
+        coef, err = _nnls_small(A, gam * wt)
+        if best is None or err < best[0] - 1e-15:
+            best = (err, coef, tau)
+    _, coef, tau = best
+    return SampleNoise(white_var=float(coef[0]), corr_var=float(coef[1]), tau_s=float(tau), interval_s=dt,
+                       n_pairs=int(np.median(n_pairs)))
+
+
+def attitude_noise_from_residuals(ens, resid) -> SampleNoise | EnsembleNoise | None:
+    """The error of the attitude ensemble means of `ens` from the gyro-error model's residuals.
+
+    Parameters
+    ----------
+    ens : EnsembleDh
+        The ensembles (with their accepted samples for stream input).
+    resid : numpy.ndarray
+        ``dh − model`` at the covered ensembles (``ens.ok``), degrees.
+
+    Returns
+    -------
+    SampleNoise or EnsembleNoise or None
+        Stream input: :func:`fit_sample_noise` of the samples of the covered ensembles less
+        the model interpolated linearly between their mid times; otherwise (or when that fit
+        is not possible) :func:`fit_ensemble_noise`; None when neither is.
+    """
+    ok = ens.ok
+    tm = ens.mid_time_s[ok]
+    if ens.input == "stream" and ens.samples is not None and ens.samples.dh is not None:
+        s = ens.samples
+        model = ens.dh[ok] - resid  # the model at the covered ensembles, relative to ref
+
+        def r_at(idx):
+            r = (s.dh[idx] - np.interp(s.time_s[idx], tm, model) + 180.0) % 360.0 - 180.0
+            return np.where(ok[s.ensemble[idx]], r, np.nan)
+
+        fit = fit_sample_noise(s.time_s, r_at)
+        if fit is not None:
+            return fit
+    within = None
+    if ens.input == "stream":
+        with np.errstate(invalid="ignore", divide="ignore"):
+            within = np.where(ens.n_samples > 1, ens.std**2 / np.maximum(ens.n_samples, 1), np.nan)[ok]
+    step = float(np.median(ens.length_s[ok])) if ok.any() else float("nan")
+    return fit_ensemble_noise(tm, resid, step, within_var=within)

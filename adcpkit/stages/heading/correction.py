@@ -189,10 +189,10 @@ def heading_correction(
 
     ens = despike_ensembles(ensemble_dh(cruise, source, attitude_qc, acceptance), acceptance)
     _check_coverage(ens, min_attitude_fraction)
-    att_se = attitude_se(ens.dh, ens.ok, ens.std, ens.n_samples, from_stream=ens.input == "stream",
-                         samples=ens.samples, ensemble_s=float(np.median(ens.length_s[ens.ok])))
     filled = fill_gaps(cruise, ens, gap_model, interp_max_hours=interp_max_hours,
-                       interp_residual=interp_residual, noise_var=att_se**2)
+                       interp_residual=interp_residual)
+    att_se = attitude_se(ens.dh, ens.ok, ens.std, ens.n_samples, from_stream=ens.input == "stream",
+                         noise=filled.attitude_noise)
     step_s = float(np.median(ens.length_s[ens.ok]))
     scale = heldout_scale(filled.cv, filled.chosen, ens.mid_time_s, ens.ok, filled.residual, filled.design,
                           filled.cov, filled.anchored, step_s=step_s)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from adcpkit.stages.heading.attitude_noise import EnsembleNoise, SampleNoise, attitude_noise_from_residuals
 from adcpkit.stages.heading.ensembles import EnsembleDh
 from adcpkit.stages.heading.gap_cv import CVResult
 from adcpkit.stages.heading.gyro_model import GapModelOptions, fit_gyro_error_model
@@ -57,6 +58,9 @@ class GapFill:
     calibrated_source : int
         The source flag whose fills the held-out blocks were shaped after (2 model, 1
         interpolated).
+    attitude_noise : SampleNoise or EnsembleNoise or None
+        The error of the attitude ensemble means (:func:`attitude_noise_from_residuals`, of the
+        model residuals; of dh less its mean without a model).
     """
 
     dh: np.ndarray
@@ -70,6 +74,7 @@ class GapFill:
     cv: CVResult | None = None
     chosen: int = -1
     calibrated_source: int = SOURCE_MODEL
+    attitude_noise: SampleNoise | EnsembleNoise | None = None
 
 
 def short_gaps(ok, t_start, t_end, interp_max_hours):
@@ -104,7 +109,8 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
     interp_residual : bool, keyword-only
         Interpolate ``dh − model`` and add the model back (True) or interpolate dh itself.
     noise_var : numpy.ndarray or None, keyword-only
-        Attitude noise variance of each covered ensemble's dh, degrees² (for the model choice).
+        Attitude noise variance of each covered ensemble's dh, degrees² (for the model choice;
+        None: from the error fitted over neighbouring ensembles, :class:`EnsembleNoise`).
 
     Returns
     -------
@@ -119,8 +125,10 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
         if interp.any():
             rel[interp] = np.interp(tmid[interp], tmid[ok], rel[ok])
             src[interp] = SOURCE_INTERPOLATED
+        resid = rel[ok] - np.mean(rel[ok])
+        noise = attitude_noise_from_residuals(ens, resid)
         return GapFill(dh=rel, source=src, model=None, prediction=np.full(ok.size, np.nan), design=None,
-                       cov=None, residual=rel[ok] - np.mean(rel[ok]), anchored=True)
+                       cov=None, residual=resid, anchored=True, attitude_noise=noise)
     # the model is chosen for the gaps it fills: the long ones, else the short ones it bridges
     model_rows = ~ok & ~interp
     calibrated = SOURCE_MODEL
@@ -140,4 +148,4 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
     src[rest] = SOURCE_MODEL
     return GapFill(dh=rel, source=src, model=fit.model, prediction=pred_rel, design=fit.design,
                    cov=fit.cov, residual=rel[ok] - pred_rel[ok], anchored=fit.model.anchored,
-                   cv=fit.cv, chosen=fit.chosen, calibrated_source=calibrated)
+                   cv=fit.cv, chosen=fit.chosen, calibrated_source=calibrated, attitude_noise=fit.attitude_noise)

@@ -20,6 +20,7 @@ import xarray as xr
 
 from adcpkit.stages.heading._fitting import _lag1_autocorrelation, _solve, _weighted_rms
 from adcpkit.stages.heading.angles import wrap_deg
+from adcpkit.stages.heading.attitude_noise import EnsembleNoise, SampleNoise, attitude_noise_from_residuals
 from adcpkit.stages.heading.ensembles import EnsembleDh
 from adcpkit.stages.heading.gap_cv import (
     Candidate,
@@ -49,6 +50,7 @@ from adcpkit.stages.heading.physics import (
     prior_sd,
 )
 from adcpkit.stages.heading.result import GyroErrorModel
+from adcpkit.stages.heading.uncertainty import within_variance
 from adcpkit.stages.heading.wander import (
     PERIODIC_SEARCH_BIN_S,
     PeriodicWander,
@@ -149,6 +151,10 @@ class ModelFit:
         out).
     chosen : int
         Index of the chosen candidate in `cv` (−1 without CV).
+    attitude_noise : SampleNoise or EnsembleNoise or None
+        The error of the attitude ensemble means, fitted on the model residuals
+        (:func:`~adcpkit.stages.heading.attitude_noise.attitude_noise_from_residuals`; None:
+        too few samples and consecutive covered ensembles).
     """
 
     model: GyroErrorModel
@@ -157,6 +163,7 @@ class ModelFit:
     cov: np.ndarray
     cv: CVResult | None = None
     chosen: int = -1
+    attitude_noise: SampleNoise | EnsembleNoise | None = None
 
 
 def _harmonic_means(heading_deg, samples):
@@ -450,11 +457,33 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
     cands = _candidates(X, ok, y, w, t, cache, options, max_step, fits)
     _, vn = ship_velocity_from_positions(cruise)
     windows, span_h = _windows(ens, ok, fill, ens.heading, vn, options.cv_block_hours)
-    nv = np.zeros(y.size) if noise_var is None else np.nan_to_num(np.asarray(noise_var)[ok])
+    noise = _attitude_noise(ens, y, fits, options)
+    if noise_var is not None:
+        nv = np.nan_to_num(np.asarray(noise_var)[ok])
+    elif noise is not None:
+        nv = np.nan_to_num(noise.ensemble_variance(_within(ens), ens.n_samples)[ok])
+    else:
+        nv = np.zeros(y.size)
     cv = gap_cv(cands, y, w, t, windows, nv) if windows else None
     chosen = one_se_choice(cv) if cv is not None else -1
     cand = cands[max(chosen, 0)]  # nothing could be held out: the simplest candidate
-    return _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits)
+    fit = _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits)
+    return dataclasses.replace(fit, attitude_noise=noise)
+
+
+def _within(ens):
+    """``std²/n`` of each ensemble (stream input), NaN for ensemble-level input, degrees²."""
+    if ens.input != "stream":
+        return np.full(ens.ok.size, np.nan)
+    return within_variance(ens.std, ens.n_samples)
+
+
+def _attitude_noise(ens, y, fits, options):
+    """The attitude ensemble-mean error fitted on the residuals of the forced regressor set, else
+    of the physics model (the constant where that cannot be fitted)."""
+    base = options.model if options.model in MODEL_SETS else "physics"
+    p = fits.base_prediction(base)
+    return attitude_noise_from_residuals(ens, y - (np.mean(y) if p is None else p))
 
 
 def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits) -> ModelFit:

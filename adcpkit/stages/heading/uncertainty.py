@@ -10,18 +10,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from adcpkit.stages.heading.attitude_noise import fit_attitude_noise
+from adcpkit.stages.heading.attitude_noise import EnsembleNoise, SampleNoise
 from adcpkit.stages.heading.result import SOURCE_INTERPOLATED, SOURCE_MODEL
 
 #: [ASSUMPTION] J₀ of :func:`heldout_scale`: the variogram-and-covariance variance counts as
 #: this many held-out blocks of evidence.
 HELDOUT_SCALE_PRIOR_BLOCKS = 2.0
 
-__all__ = ["dh_uncertainty", "attitude_se", "heldout_scale"]
+__all__ = ["dh_uncertainty", "attitude_se", "heldout_scale", "within_variance"]
 
 
-def attitude_se(dh, ok, std, n_samples, *, from_stream: bool, samples=None,
-                ensemble_s: float = 300.0) -> np.ndarray:
+def attitude_se(dh, ok, std, n_samples, *, from_stream: bool,
+                noise: SampleNoise | EnsembleNoise | None = None) -> np.ndarray:
     """Uncertainty of the attitude ensembles' own dh, degrees (for :func:`dh_uncertainty`).
 
     Parameters
@@ -33,15 +33,16 @@ def attitude_se(dh, ok, std, n_samples, *, from_stream: bool, samples=None,
     std, n_samples : numpy.ndarray
         Std of the accepted per-sample dh (degrees) and their count, per ensemble.
     from_stream : bool, keyword-only
-        True: from the samples; False (ensemble-level input): one value for all, the robust sd
-        of the differences of consecutive accepted dh over √2.
-    samples : AttitudeSamples or None, keyword-only
-        The accepted stream samples. [DERIVED] When given, the samples' noise is fitted as
-        white plus AR(1) (:func:`~adcpkit.stages.heading.attitude_noise.fit_attitude_noise`,
-        multipath) and each ensemble gets the variance of the mean of its n samples under that
-        model; ``std/√n`` (independent samples) where the fit is not possible.
-    ensemble_s : float, keyword-only
-        Typical ensemble length, s (the noise is fitted over windows of two).
+        True: from the samples; False (ensemble-level input): one value for all.
+    noise : SampleNoise or EnsembleNoise or None, keyword-only
+        [DERIVED] The white + AR(1) attitude error fitted on the model residuals
+        (:func:`~adcpkit.stages.heading.attitude_noise.attitude_noise_from_residuals`, a
+        multipath slower than an ensemble included): per sample, each ensemble gets the
+        variance of the mean of its n correlated samples (:meth:`SampleNoise.ensemble_variance`);
+        over neighbouring ensembles, its own ``std²/n`` plus the part its samples do not show
+        (:meth:`EnsembleNoise.ensemble_variance`). None: ``std/√n``
+        (independent samples), and for ensemble-level input the robust sd of the differences
+        of consecutive accepted dh over √2.
 
     Returns
     -------
@@ -49,19 +50,23 @@ def attitude_se(dh, ok, std, n_samples, *, from_stream: bool, samples=None,
         Per-ensemble uncertainty, degrees; where it is unknown, the median over the accepted
         ensembles.
     """
-    if from_stream:
-        noise = (fit_attitude_noise(samples.time_s, samples.dh, window_s=2.0 * ensemble_s)
-                 if samples is not None and samples.dh is not None else None)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            if noise is not None:
-                att_se = np.where(n_samples > 0, np.sqrt(noise.mean_variance(n_samples)), np.nan)
-            else:
-                att_se = np.where(n_samples > 1, std / np.sqrt(np.maximum(n_samples, 1)), np.nan)
+    within = within_variance(std, n_samples) if from_stream else None
+    if noise is not None:
+        wv = within if within is not None else np.full(ok.size, np.nan)
+        att_se = np.sqrt(noise.ensemble_variance(wv, n_samples))
+    elif from_stream:
+        att_se = np.sqrt(within)
     else:
         dd = np.diff(dh[ok]) if ok.sum() > 2 else np.zeros(1)
         att_se = np.full(ok.size, 1.4826 * float(np.median(np.abs(dd))) / np.sqrt(2.0))
     fin = np.isfinite(att_se) & ok
     return np.where(np.isfinite(att_se), att_se, float(np.median(att_se[fin])) if fin.any() else np.nan)
+
+
+def within_variance(std, n_samples) -> np.ndarray:
+    """``std²/n`` of each ensemble, degrees² (NaN with fewer than two samples)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n_samples > 1, std**2 / np.maximum(n_samples, 1), np.nan)
 
 
 def _semivariogram(t, r, step_s):
