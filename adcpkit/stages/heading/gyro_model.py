@@ -295,36 +295,47 @@ def _physics_predictor(grid_fit, ok, y, w, t, max_step_s, dynamics):
     return _memo_last(predict)
 
 
-def _periodic_predictor(base, wander, t, w, y):
+def _periodic_predictor(base, fits, name, t, w, y, groups):
     """``predict(train)`` of a base model plus sinusoids of its training residuals.
 
-    [ASSUMPTION] The periods are those found on the whole covered series (`wander`,
-    :func:`~adcpkit.stages.heading.wander.fit_periodic` of the base's full-fit residual); only
-    their amplitudes and phases are refitted without the held-out rows.
+    The periods are searched once per group of held-out blocks (`groups`: two masks over the
+    covered rows, the blocks alternating in time), with that group's rows left out, and used
+    for the blocks of that group: no block's periods saw the block
+    (:func:`~adcpkit.stages.heading.wander.fit_periodic` of the base's full-fit residual, on
+    hourly means). Only the amplitudes and phases are refitted for each block.
     """
-    B = periodic_basis(t, wander.periods_s)
-    Bw = B * w[:, None]
-    G = Bw.T @ B
+    bases = {}
+
+    def basis(g):
+        if g not in bases:
+            per = fits.wander(name, exclude=groups[g] if groups is not None else None)
+            B = periodic_basis(t, per.periods_s)
+            Bw = B * w[:, None]
+            bases[g] = (B, Bw, Bw.T @ B)
+        return bases[g]
 
     def predict(train):
         p = base(train)
         if p is None:
             return None
-        r = y - p
         out = ~train
+        g = 0 if groups is None or (out & groups[0]).any() else 1
+        B, Bw, G = basis(g)
+        r = y - p
         coef = _solve(G - Bw[out].T @ B[out], Bw[train].T @ r[train])
         return p + B @ coef
 
     return predict
 
 
-def _candidates(X, ok, y, w, t, cache, options, max_step_s, fits) -> list[Candidate]:
+def _candidates(X, ok, y, w, t, cache, options, max_step_s, fits, groups=None) -> list[Candidate]:
     """The candidates the options allow, in order of complexity.
 
     ``model="auto"``: :data:`AUTO_MODELS` (anchored), or with ``anchor=False`` the plain
     :data:`MODEL_SETS`; a forced name: that model (a regressor set anchored and plain with
     ``anchor="auto"``; the others are always anchored). `fits` (:class:`_FullFits`) holds the
-    fits on every covered row that the held-out refits start from.
+    fits on every covered row that the held-out refits start from; `groups` the two groups of
+    held-out rows whose "+periodic" periods are searched apart (:func:`_periodic_predictor`).
     """
     idx = {r: i for i, r in enumerate(_ALL_REGRESSORS)}
     Xc = X[ok]
@@ -341,7 +352,7 @@ def _candidates(X, ok, y, w, t, cache, options, max_step_s, fits) -> list[Candid
         if b not in bases:
             bases[b] = base(b)
         if name.endswith("+periodic"):
-            return _periodic_predictor(bases[b], fits.wander(b), t, w, y)
+            return _periodic_predictor(bases[b], fits, b, t, w, y, groups)
         return bases[b]
 
     model, anchor = options.model, options.anchor
@@ -385,13 +396,17 @@ class _FullFits:
             return None
         return fit.design[self.ok] @ fit.coef
 
-    def wander(self, name) -> PeriodicWander:
-        """The periodic wander of base `name`'s full-fit residual (periods searched on hourly means)."""
-        if name not in self._wander:
+    def wander(self, name, exclude=None) -> PeriodicWander:
+        """The periodic wander of base `name`'s full-fit residual (periods searched on hourly
+        means), without the covered rows `exclude` marks (None: every row)."""
+        key = (name, None if exclude is None else exclude.tobytes())
+        if key not in self._wander:
             p = self.base_prediction(name)
             r = self.y - (0.0 if p is None else p)
-            self._wander[name] = fit_periodic(self.t, r, self.w, search_bin_s=PERIODIC_SEARCH_BIN_S)
-        return self._wander[name]
+            keep = np.ones(self.y.size, bool) if exclude is None else ~exclude
+            self._wander[key] = fit_periodic(self.t[keep], r[keep], self.w[keep],
+                                             search_bin_s=PERIODIC_SEARCH_BIN_S)
+        return self._wander[key]
 
 
 def _windows(ens, ok, fill, heading, vn, cv_block_hours):
@@ -454,9 +469,9 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
     cache = DesignCache(X[:, :6], forcing, s_sch, heading_track(tmid, ens.heading, s_harm),
                         options.schuler_period_s)
     fits = _FullFits(X, ok, y, w, t, cache, options, max_step)
-    cands = _candidates(X, ok, y, w, t, cache, options, max_step, fits)
     _, vn = ship_velocity_from_positions(cruise)
     windows, span_h = _windows(ens, ok, fill, ens.heading, vn, options.cv_block_hours)
+    cands = _candidates(X, ok, y, w, t, cache, options, max_step, fits, _window_groups(windows, y.size))
     noise = _attitude_noise(ens, y, fits, options)
     if noise_var is not None:
         nv = np.nan_to_num(np.asarray(noise_var)[ok])
@@ -469,6 +484,17 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
     cand = cands[max(chosen, 0)]  # nothing could be held out: the simplest candidate
     fit = _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits)
     return dataclasses.replace(fit, attitude_noise=noise)
+
+
+def _window_groups(windows, m):
+    """Two masks over the m covered rows: the held-out blocks alternating in time (None: fewer
+    than two blocks)."""
+    if len(windows) < 2:
+        return None
+    groups = (np.zeros(m, bool), np.zeros(m, bool))
+    for j, win in enumerate(sorted(windows, key=lambda v: v.lo)):
+        groups[j % 2][win.lo : win.hi] = True
+    return groups
 
 
 def _within(ens):
