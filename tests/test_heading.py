@@ -612,8 +612,12 @@ def test_physics_model_fills_a_survey_gap(survey_gap):
 
 
 def test_dh_uncertainty_is_not_too_small(survey_gap):
-    """``dh_se``: attitude ensembles carry the sampling error of their mean (0.054°/√n, the
-    module docstring); filled ones an uncertainty that grows into the gap and that the fill
+    """``dh_se``: attitude ensembles carry the error of their mean, here white noise only
+    (0.054°/√n, the module docstring). The white + AR(1) fit of the per-sample residuals
+    (``attitude_noise.py``) takes part of the gyro error the ensemble-mean model does not
+    follow within minutes (0.015° rms) for a 150-s AR(1): se·√n is 1.55× the white value on
+    this cruise (conservative); bound 0.9-1.7× (was 0.7-1.3× with ``std/√n``, which misses a
+    multipath slower than the samples). Filled ones an uncertainty that grows into the gap and that the fill
     error does not exceed: rms(error)/rms(dh_se) ≤ 1.1 (Monte Carlo 0.89-0.91 in 10-h gaps) and
     at most 5 % of the gap ensembles off by more than 2·dh_se. ``rotate`` records it."""
     ds, truth, inside = survey_gap
@@ -623,7 +627,7 @@ def test_dh_uncertainty_is_not_too_small(survey_gap):
     assert np.all(np.isfinite(se)) and np.all(se >= 0)
     att = src == 0
     n = hc.n_samples.values[att]
-    assert np.allclose(np.median(se[att] * np.sqrt(n)), SIGMA_P10, rtol=0.3)
+    assert 0.9 * SIGMA_P10 < np.median(se[att] * np.sqrt(n)) < 1.7 * SIGMA_P10
     err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
     s = se[inside]
     assert np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(s**2)) <= 1.1
@@ -855,38 +859,141 @@ def test_model_choice_takes_the_richer_model_when_it_wins():
         assert one_se_choice(cv) == 1, (seed, cv.rms())
 
 
-def test_attitude_noise_fit_calibrates_ensemble_means():
-    """White + AR(1) (multipath) attitude noise: the fitted model gives the variance of
-    5-min ensemble means, where ``std/√n`` (independent samples) is several times too small.
+@pytest.mark.parametrize("tau_s", [20.0, 120.0])
+def test_attitude_noise_fit_calibrates_ensemble_means(tau_s):
+    """White + AR(1) (multipath) attitude noise: the per-sample semivariogram fit gives the
+    variance of 5-min ensemble means, where ``std/√n`` (independent samples) is 3-7× too small.
 
-    Limit (measured, not fixed): the fit works over windows of two ensembles detrended by a
-    cubic, so it sees an AR(1) of e-folding ≲ 30 s; at 60-600 s the correlated part is taken
-    for gyro signal and the ensemble-mean SE stays 1.3-13× too small (docs/validation.md).
-
-    2 days of 2-Hz samples, white 0.05° plus AR(1) 0.03° with e-folding 20 s, on top of a
-    slow random-walk gyro signal. The ratio of the empirical variance of the 576 ensemble means
-    (signal removed by its own cubic per window, as the fit does, i.e. the truth) to the
-    model's has a relative SE √(2/576) ≈ 6 % (more with the AR(1) share of the sampling
-    error); bound 0.8–1.25 on the rms ratio (≈ 4 SE on the variance), as the issue's target.
+    3 days of 1-Hz samples, white 0.05° plus AR(1) 0.03° with e-folding 20 s or 120 s, on top
+    of a random-walk gyro signal of 0.1°/√h (what the model leaves). The 864 ensemble means are
+    the truth: the rms of mean/se has a relative SE of about √(1/(2·864))·√((1+ρ)/(1−ρ)) ≈ 3-4 %
+    (ρ the lag-1 correlation of the means, ≤ 0.1 here) plus the fit's own error; bound
+    0.8-1.25, the issue's target. (At τ = 300-600 s on 3 days the fit is conservative: the
+    rms ratio is 0.6-0.9, the AR(1) and the walk trade off at lags of an hour;
+    docs/validation.md.)
     """
     from adcpkit.simulate._noise import ou_process
-    from adcpkit.stages.heading.attitude_noise import fit_attitude_noise
+    from adcpkit.stages.heading.attitude_noise import fit_sample_noise
 
-    tau_s = 20.0
-    rng = np.random.default_rng(20)
-    dt, ens_s = 0.5, 300.0
-    n = int(2 * 86400 / dt)
+    rng = np.random.default_rng(int(tau_s))
+    dt, ens_s = 1.0, 300.0
+    n = int(3 * 86400 / dt)
     t = np.arange(n) * dt
     noise = rng.standard_normal(n) * 0.05 + ou_process(n, dt, 0.03, tau_s, rng)
-    signal = np.cumsum(rng.standard_normal(n)) * 0.05 * np.sqrt(dt / 3600.0)
-    fit = fit_attitude_noise(t, noise + signal, window_s=2 * ens_s)
+    signal = np.cumsum(rng.standard_normal(n)) * 0.1 * np.sqrt(dt / 3600.0)
+    fit = fit_sample_noise(t, noise + signal)
     assert fit is not None and fit.corr_var > 0
     m = int(ens_s / dt)
     means = noise.reshape(-1, m).mean(axis=1)
-    ratio = np.sqrt(np.mean(means**2) / fit.mean_variance(m))
-    assert 0.8 < ratio < 1.25, (ratio, fit)
+    var = fit.ensemble_variance(None, np.full(means.size, m))
+    z = np.sqrt(np.mean(means**2 / var))
+    assert 0.8 < z < 1.25, (z, fit)
+    assert abs(np.sqrt(fit.white_var) - 0.05) < 0.005  # 1-s lags: ~40 000 pairs, 1 % each
     naive = np.sqrt(np.mean(means**2)) / (np.sqrt(0.05**2 + 0.03**2) / np.sqrt(m))
-    assert naive > 2.0  # what the per-ensemble std/√n would miss
+    assert naive > 3.0  # what the per-ensemble std/√n would miss
+
+
+def test_ensemble_noise_fit_over_neighbouring_ensembles():
+    """Ensemble-level input: white + AR(1) of the ensemble means from the residuals' variogram
+    over 1-12 ensembles, a random-walk signal beside it. 2000 means, white 0.02° plus AR(1)
+    0.03° with ρ = 0.5 between ensembles. The fitted total variance against the realised
+    variance of the errors: γ(k) comes from ~2000 pairs each (3 % relative error), but the
+    walk and the AR(1) trade off over 12 lags, which biases the fit up (measured 1.2×,
+    conservative): bound 0.85-1.4."""
+    from adcpkit.stages.heading.attitude_noise import fit_ensemble_noise
+
+    rng = np.random.default_rng(3)
+    n = 2000
+    ar = np.zeros(n)
+    for i in range(1, n):
+        ar[i] = 0.5 * ar[i - 1] + rng.standard_normal() * 0.03 * np.sqrt(1 - 0.25)
+    e = rng.standard_normal(n) * 0.02 + ar
+    walk = np.cumsum(rng.standard_normal(n)) * 0.01
+    t = np.arange(n) * 300.0
+    fit = fit_ensemble_noise(t, e + walk, 300.0)
+    assert fit is not None
+    assert 0.85 < fit.total_var / np.mean(e**2) < 1.4, (fit, np.mean(e**2))
+
+
+@pytest.fixture(scope="module")
+def heldout_cruise():
+    """The `survey_gap` cruise without its forced gap (attitude everywhere), and the same with
+    its 10-h survey stretch blanked by hand: a gap whose attitude dh is known."""
+    d0 = 284.2
+    ds, _ = adcpkit.simulate.cruise(
+        "p10", seed=501, duration_days=3.0, dt=5.0, attitude_online_dday=None,
+        initial_transit_days=0.1, bt_runs=(), n_long_gaps=0, survey_patterns=((d0, 10.0, 4),),
+        schuler_gain=2.0, schuler_damping_hours=2.5, gyro_wander_tau_hours=24.0,
+        station_heading_slew_deg=180.0)
+    d1 = d0 + 10 / 24
+    dday = ds["dday"].values
+    inside = (dday > d0 + 300 / 86400) & (dday <= d1)
+    ta = ds["attitude_dday"].values if "attitude_dday" in ds else None
+    if ta is None:
+        t_att = (ds["attitude_time"].values - np.datetime64("1970-01-01")) / np.timedelta64(1, "s")
+        t_ens = (ds["time"].values - np.datetime64("1970-01-01")) / np.timedelta64(1, "s")
+        ta = np.interp(t_att, t_ens, dday)
+    blank = _drop_samples(ds, (ta > d0) & (ta <= d1))
+    blank["heading_attitude"] = blank["heading_attitude"].where(~((dday > d0) & (dday <= d1 + 300 / 86400)))
+    return ds, blank, inside
+
+
+def test_cv_predicts_the_fill_error_of_a_gap_without_truth(heldout_cruise):
+    """No truth: the 10-h gap blanked by hand is filled, and its fill error against the
+    attitude dh measured there (less that dh's own error variance, from its dh_se) is compared
+    with the CV-predicted fill rms of the chosen model. One gap's fill error is about one
+    draw of the wander across it (its mean square has a relative SD near 1, the Monte Carlo's
+    CV-predicted/actual ratio per seed spans 0.5-2): bound a factor 3 either way; and
+    dh_se in the gap within a factor 3 of the actual error."""
+    full, blank, inside = heldout_cruise
+    ref = heading_correction(full)
+    hc = heading_correction(blank)
+    assert np.all(hc.source.values[inside] == 2) and np.all(ref.source.values[inside] == 0)
+    e = wrap_deg(hc.dh.values - ref.dh.values)[inside]
+    ms = np.mean(e**2) - np.mean(ref.dh_se.values[inside] ** 2)
+    actual = np.sqrt(max(ms, 0.0))
+    m = hc.model
+    pred = (m.cv_rms_anchored if m.anchored else m.cv_rms)[m.name]
+    assert actual / 3 < pred < 3 * actual, (m.name, pred, actual)
+    se = np.sqrt(np.mean(hc.dh_se.values[inside] ** 2))
+    assert actual / 3 < se < 3 * actual, (se, actual)
+
+
+def test_fill_is_invariant_under_a_constant_heading_rotation(heldout_cruise):
+    """No truth: rotating every heading of the cruise (gyro and attitude, stream and ensemble)
+    by 37° leaves dh, dh_se and the model choice unchanged: the harmonic pairs span the same
+    space at rotated headings and their priors are isotropic within a pair, and nothing else
+    depends on the absolute heading. 1e-6° (rounding through the solves)."""
+    _, blank, _ = heldout_cruise
+    rot = blank.copy(deep=True)
+    for v in ("heading", "heading_attitude", "attitude_heading", "attitude_gyro_heading"):
+        if v in rot:
+            rot[v] = (rot[v].astype(np.float64) + 37.0) % 360.0  # float64: no float32 rounding
+    h1 = heading_correction(blank)
+    h2 = heading_correction(rot)
+    assert h1.model.name == h2.model.name
+    np.testing.assert_array_equal(h1.source.values, h2.source.values)
+    np.testing.assert_allclose(wrap_deg(h2.dh.values - h1.dh.values), 0.0, atol=1e-6)
+    np.testing.assert_allclose(h2.dh_se.values, h1.dh_se.values, rtol=1e-5, atol=1e-7)
+
+
+def test_auto_is_cheap_on_the_p10_sample():
+    """``model="auto"`` on the p10 sample (30 days, 36 held-out blocks, six candidates) takes
+    a small multiple of the physics model alone: the held-out refits downdate the normal
+    equations instead of refitting the grids (182 s before). Bound 4× the CPU time of
+    ``model="physics"`` plus 0.3 s (a shared machine)."""
+    import time
+
+    ds = adcpkit.open_sample("p10")
+    heading_correction(ds, model="physics")
+    t0 = time.process_time()
+    heading_correction(ds, model="physics")
+    phys = time.process_time() - t0
+    t0 = time.process_time()
+    hc = heading_correction(ds)
+    auto = time.process_time() - t0
+    assert hc.model.cv_blocks > 10
+    assert auto < 4 * phys + 0.3, (auto, phys)
 
 
 def test_first_order_lag_from_rest_equals_lfilter():

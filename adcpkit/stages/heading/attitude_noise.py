@@ -24,11 +24,11 @@ number of independent samples of an ensemble is then ``n_eff = std²/var`` (per 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import product
 
 import numpy as np
 
-__all__ = ["EnsembleNoise", "SampleNoise", "fit_ensemble_noise", "fit_sample_noise", "attitude_noise_from_residuals", "RHO_GRID", "MAX_LAG",
+__all__ = ["EnsembleNoise", "SampleNoise", "fit_ensemble_noise", "fit_sample_noise", "attitude_noise_from_residuals",
+           "quiet_ensembles", "RHO_GRID", "MAX_LAG",
            "TAU_GRID_S", "SAMPLE_LAGS_S"]
 
 #: Lag-1 correlations between consecutive ensembles tried for the AR(1) part (up to an
@@ -39,7 +39,10 @@ RHO_GRID = tuple(float(x) for x in np.r_[0.0, np.linspace(0.05, 0.8, 16)])
 MAX_LAG = 12
 
 #: e-folding times tried for the AR(1) part of the per-sample fit, s.
-TAU_GRID_S = tuple(float(x) for x in np.geomspace(3.0, 1500.0, 36))
+TAU_GRID_S = tuple(float(x) for x in np.geomspace(3.0, 1500.0, 28))
+
+#: Schuler period of the misfit term of the per-sample semivariogram, s.
+SCHULER_PERIOD_S = 5063.0
 
 #: Lags of the per-sample semivariogram, s (log-spaced up to 30 min: past the knee of a 600-s
 #: multipath, short of the Schuler period where the model misfit stops being a parabola).
@@ -92,22 +95,11 @@ class EnsembleNoise:
 
 
 def _nnls_small(A, y):
-    """Non-negative least squares of a few columns by trying every active set (exact)."""
-    p = A.shape[1]
-    best, best_err = np.zeros(p), float(np.sum(y**2))
-    for mask in product((False, True), repeat=p):
-        cols = np.flatnonzero(mask)
-        if cols.size == 0:
-            continue
-        coef = np.linalg.lstsq(A[:, cols], y, rcond=None)[0]
-        if np.any(coef < 0):
-            continue
-        err = float(np.sum((A[:, cols] @ coef - y) ** 2))
-        if err < best_err:
-            best = np.zeros(p)
-            best[cols] = coef
-            best_err = err
-    return best, best_err
+    """Non-negative least squares: (coefficients, squared misfit)."""
+    from scipy.optimize import nnls  # here: scipy.optimize costs ~0.5 s of import
+
+    coef, norm = nnls(A, y)
+    return coef, float(norm**2)
 
 
 def fit_ensemble_noise(t_s, resid, step_s, *, within_var=None, max_lag=MAX_LAG,
@@ -247,10 +239,11 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
     -----
     [DERIVED] ``γ(L) = ½ E[(r(t + L) − r(t))²]`` of white + AR(1) noise is
     ``σ_w² + σ_c²(1 − e^{−L/τ})`` for L > 0; the gyro error the model leaves adds ``s L``
-    (the wander, locally a random walk) and ``q L²`` (a smooth misfit). Each γ(L) is
+    (the wander, locally a random walk), ``q L²`` (a smooth misfit) and
+    ``u (1 − cos(2πL/T_S))`` (a Schuler oscillation the model left, T_S = 84.4 min). Each γ(L) is
     ``median(d²)/0.4549/2`` of the lag-L differences (pairs whose time difference is within half
     an interval of L; robust to the turns, where the ensemble-interpolated model misfits), the
-    four non-negative coefficients are fitted by exact non-negative least squares weighted by
+    five non-negative coefficients are fitted by exact non-negative least squares weighted by
     ``1/γ`` for each τ of :data:`TAU_GRID_S`, and the least misfit wins. Unlike windows
     detrended within an ensemble or two, the lags reach past the e-folding time of a multipath
     of ten minutes, so its share of the ensemble-mean error is seen.
@@ -287,9 +280,10 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
     gam, lag = np.array(gam), np.array(lag_used)
     wt = 1.0 / np.maximum(gam, 1e-12)
     x = lag / lag.max()
+    schuler = 1.0 - np.cos(2.0 * np.pi * lag / SCHULER_PERIOD_S)
     best = None
     for tau in TAU_GRID_S:
-        A = np.column_stack([np.ones_like(lag), 1.0 - np.exp(-lag / tau), x, x**2]) * wt[:, None]
+        A = np.column_stack([np.ones_like(lag), 1.0 - np.exp(-lag / tau), x, x**2, schuler]) * wt[:, None]
         coef, err = _nnls_small(A, gam * wt)
         if best is None or err < best[0] - 1e-15:
             best = (err, coef, tau)
@@ -298,7 +292,23 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
                        n_pairs=int(np.median(n_pairs)))
 
 
-def attitude_noise_from_residuals(ens, resid) -> SampleNoise | EnsembleNoise | None:
+def quiet_ensembles(heading_deg, v_north, *, max_turn_deg=2.0, max_dv=0.5, reach=2) -> np.ndarray:
+    """Ensembles far from a manoeuvre: heading and north speed change by less than
+    `max_turn_deg` (degrees) and `max_dv` (m/s) between consecutive ensembles over `reach`
+    ensembles either side (the gyro error changes within an ensemble in a turn or a speed
+    change, which the ensemble-mean model does not follow sample by sample)."""
+    h = np.nan_to_num(np.asarray(heading_deg, float))
+    v = np.nan_to_num(np.asarray(v_north, float))
+    step = (np.abs((np.diff(h) + 180.0) % 360.0 - 180.0) > max_turn_deg) | (np.abs(np.diff(v)) > max_dv)
+    busy = np.r_[step, False] | np.r_[False, step]
+    out = busy.copy()
+    for k in range(1, reach + 1):
+        out[k:] |= busy[:-k]
+        out[:-k] |= busy[k:]
+    return ~out
+
+
+def attitude_noise_from_residuals(ens, resid, quiet=None) -> SampleNoise | EnsembleNoise | None:
     """The error of the attitude ensemble means of `ens` from the gyro-error model's residuals.
 
     Parameters
@@ -307,6 +317,9 @@ def attitude_noise_from_residuals(ens, resid) -> SampleNoise | EnsembleNoise | N
         The ensembles (with their accepted samples for stream input).
     resid : numpy.ndarray
         ``dh − model`` at the covered ensembles (``ens.ok``), degrees.
+    quiet : numpy.ndarray of bool or None
+        Ensembles whose samples the per-sample fit may use (:func:`quiet_ensembles`; None:
+        every covered one).
 
     Returns
     -------
@@ -321,9 +334,11 @@ def attitude_noise_from_residuals(ens, resid) -> SampleNoise | EnsembleNoise | N
         s = ens.samples
         model = ens.dh[ok] - resid  # the model at the covered ensembles, relative to ref
 
+        use = ok if quiet is None else ok & quiet
+
         def r_at(idx):
             r = (s.dh[idx] - np.interp(s.time_s[idx], tm, model) + 180.0) % 360.0 - 180.0
-            return np.where(ok[s.ensemble[idx]], r, np.nan)
+            return np.where(use[s.ensemble[idx]], r, np.nan)
 
         fit = fit_sample_noise(s.time_s, r_at)
         if fit is not None:

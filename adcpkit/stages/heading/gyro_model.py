@@ -20,7 +20,12 @@ import xarray as xr
 
 from adcpkit.stages.heading._fitting import _lag1_autocorrelation, _solve, _weighted_rms
 from adcpkit.stages.heading.angles import wrap_deg
-from adcpkit.stages.heading.attitude_noise import EnsembleNoise, SampleNoise, attitude_noise_from_residuals
+from adcpkit.stages.heading.attitude_noise import (
+    EnsembleNoise,
+    SampleNoise,
+    attitude_noise_from_residuals,
+    quiet_ensembles,
+)
 from adcpkit.stages.heading.ensembles import EnsembleDh
 from adcpkit.stages.heading.gap_cv import (
     Candidate,
@@ -248,12 +253,23 @@ def _set_predictor(Xc, y, w, cols):
     p = len(cols)
 
     def predict(train):
-        out = ~train
-        if train.sum() < p + 2:
+        out = _held_rows(train)
+        if train.size - out.size < p + 2:
             return None
         return Xs @ _solve(A - Xw[out].T @ Xs[out], b - Xw[out].T @ y[out])
 
     return predict
+
+
+_HELD: list = [None, None]
+
+
+def _held_rows(train):
+    """Indices of the held-out rows (``~train``), remembered for the last mask (every candidate
+    of a block asks)."""
+    if _HELD[0] is not train:
+        _HELD[0], _HELD[1] = train, np.flatnonzero(~train)
+    return _HELD[1]
 
 
 def _memo_last(predict):
@@ -289,7 +305,9 @@ def _physics_predictor(grid_fit, ok, y, w, t, max_step_s, dynamics):
     def predict(train):
         beta = system.coef_without(train)
         pred = system.Xd @ beta
-        c0 = float(np.sum((w * (y - pred))[train]) / np.sum(w[train]))
+        out = _held_rows(train)
+        wr = w * (y - pred)
+        c0 = float((np.sum(wr) - np.sum(wr[out])) / (np.sum(w) - np.sum(w[out])))
         return pred + c0
 
     return _memo_last(predict)
@@ -301,8 +319,9 @@ def _periodic_predictor(base, fits, name, t, w, y, groups):
     The periods are searched once per group of held-out blocks (`groups`: two masks over the
     covered rows, the blocks alternating in time), with that group's rows left out, and used
     for the blocks of that group: no block's periods saw the block
-    (:func:`~adcpkit.stages.heading.wander.fit_periodic` of the base's full-fit residual, on
-    hourly means). Only the amplitudes and phases are refitted for each block.
+    (:func:`~adcpkit.stages.heading.wander.fit_periodic` of the physics model's full-fit
+    residual, on hourly means, shared by the bases). Only the amplitudes and phases are
+    refitted for each block.
     """
     bases = {}
 
@@ -318,11 +337,11 @@ def _periodic_predictor(base, fits, name, t, w, y, groups):
         p = base(train)
         if p is None:
             return None
-        out = ~train
-        g = 0 if groups is None or (out & groups[0]).any() else 1
+        out = _held_rows(train)
+        g = 0 if groups is None or groups[0][out].any() else 1
         B, Bw, G = basis(g)
         r = y - p
-        coef = _solve(G - Bw[out].T @ B[out], Bw[train].T @ r[train])
+        coef = _solve(G - Bw[out].T @ B[out], Bw.T @ r - Bw[out].T @ r[out])
         return p + B @ coef
 
     return predict
@@ -397,8 +416,13 @@ class _FullFits:
         return fit.design[self.ok] @ fit.coef
 
     def wander(self, name, exclude=None) -> PeriodicWander:
-        """The periodic wander of base `name`'s full-fit residual (periods searched on hourly
-        means), without the covered rows `exclude` marks (None: every row)."""
+        """The periodic wander of the physics model's full-fit residual (periods searched on
+        hourly means; `name`, the base asking, shares them), without the covered rows
+        `exclude` marks (None: every row)."""
+        # the periods of the slow wander are searched once, on the physics residual (the fast
+        # terms the bases differ by are faster than the shortest period), and shared by every
+        # base; each refits their amplitudes
+        name = "physics" if self.base_prediction("physics") is not None else "constant"
         key = (name, None if exclude is None else exclude.tobytes())
         if key not in self._wander:
             p = self.base_prediction(name)
@@ -472,7 +496,7 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
     _, vn = ship_velocity_from_positions(cruise)
     windows, span_h = _windows(ens, ok, fill, ens.heading, vn, options.cv_block_hours)
     cands = _candidates(X, ok, y, w, t, cache, options, max_step, fits, _window_groups(windows, y.size))
-    noise = _attitude_noise(ens, y, fits, options)
+    noise = _attitude_noise(ens, y, fits, options, quiet_ensembles(ens.heading, vn))
     if noise_var is not None:
         nv = np.nan_to_num(np.asarray(noise_var)[ok])
     elif noise is not None:
@@ -504,12 +528,12 @@ def _within(ens):
     return within_variance(ens.std, ens.n_samples)
 
 
-def _attitude_noise(ens, y, fits, options):
+def _attitude_noise(ens, y, fits, options, quiet):
     """The attitude ensemble-mean error fitted on the residuals of the forced regressor set, else
     of the physics model (the constant where that cannot be fitted)."""
     base = options.model if options.model in MODEL_SETS else "physics"
     p = fits.base_prediction(base)
-    return attitude_noise_from_residuals(ens, y - (np.mean(y) if p is None else p))
+    return attitude_noise_from_residuals(ens, y - (np.mean(y) if p is None else p), quiet)
 
 
 def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits) -> ModelFit:

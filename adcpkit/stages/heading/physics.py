@@ -485,12 +485,24 @@ def fit_physics_grid(cache: DesignCache, ok, y, w, t, fold, max_step_s, *, dampi
         fp = fit_physics(Xp[ok], y, w, t, None, max_step_s, prior_deg=prior, with_cov=False)
         return dataclasses.replace(fp, damping_hours=float(d), lag_minutes=float(lag), design=Xp)
 
-    for d in damping_grid_hours:
+    grid = list(damping_grid_hours)
+    # the dynamics model: every other damping, then the neighbours of the best (its rss is
+    # smooth in the damping; 9 of 14 fits)
+    first = grid[::2] if dynamics and len(grid) > 4 else grid
+    for d in first:
         fp = trial(d, 0.0)
         if np.isfinite(fp.rss) and (best is None or fp.rss < best.rss):
             best = fp
     if best is None:
         return None
+    if len(first) < len(grid):
+        k = grid.index(best.damping_hours)
+        for d in grid[max(k - 1, 0) : k + 2]:
+            if d in first:
+                continue
+            fp = trial(d, 0.0)
+            if np.isfinite(fp.rss) and fp.rss < best.rss:
+                best = fp
     if dynamics:
         for lag in lag_grid_minutes:
             if lag == best.lag_minutes:

@@ -91,7 +91,12 @@ def _semivariogram(t, r, step_s):
     if not lag_s:
         return np.array([0.0, step_s]), np.array([sill, sill])
     gam = np.maximum.accumulate(np.asarray(gam))  # non-decreasing: never less error further away
-    return np.asarray(lag_s), gam
+    lag_s = np.asarray(lag_s)
+    # [DERIVED] at most linear growth (γ(L)/L non-increasing): the anchored fill variance
+    # 2(1−f)γ(f D) + 2fγ((1−f)D) − 2f(1−f)γ(D) is 0 for γ ∝ L² and negative beyond (a residual
+    # that holds a trend or a periodic term over the gap's span), which gave fills dh_se = 0
+    gam = np.minimum.accumulate(gam / lag_s) * lag_s
+    return lag_s, gam
 
 
 def _fill_variance(t, tl, tr, x, xl, xr, g, cov, anch, plain_var):

@@ -24,7 +24,7 @@ __all__ = ["PERIODIC_COMPONENTS", "PERIODIC_MIN_PERIOD_HOURS", "PERIODIC_SEARCH_
 PERIODIC_COMPONENTS = 3
 
 #: Starting periods of the greedy search of :func:`fit_periodic` (the strongest peaks).
-N_STARTS = 4
+N_STARTS = 2
 
 #: Shortest period of the periodic wander model, hours (the Schuler and heading terms are
 #: faster; a wander is slow).
@@ -183,7 +183,7 @@ def _rss(t, r, w, periods):
     return float(np.sum(w * e**2))
 
 
-def _refine(t, r, w, periods, *, step, rounds=2, n_try=9):
+def _refine(t, r, w, periods, *, step, rounds=1, n_try=9):
     """Each period refined in turn on a fine grid within one step of the coarse grid (ratio
     `step`), the others held, for `rounds` rounds: a period wrong by a few per cent drifts by
     a tenth of a cycle over a few periods."""
