@@ -90,6 +90,15 @@ Gap filling (``gaps``, ``gyro_model``, ``physics``, ``motion_errors``):
   the evidence (``physics._evidence_prior``, at most :data:`HARMONIC_PRIOR_DEG`, the second
   pair's at most :data:`HARMONIC_PRIOR_DECAY` of the first's), bound their extrapolation to
   headings never steamed with attitude. Offered to the blocked CV with the other sets.
+- [DERIVED] ``model="auto"`` (issue 18 §2, :mod:`~adcpkit.stages.heading.gap_cv`): the
+  candidates :data:`AUTO_MODELS` (constant, physics, dynamics, each also "+periodic") are
+  refitted without blocks of covered ensembles **shaped like the gaps being filled** (same span
+  between covered edges, one-sided where the gap is, the most similar turning first) and fill
+  them as a gap is filled; the simplest within one standard error of the paired held-out
+  difference of the best is kept. [ASSUMPTION] For speed the held-out refits keep the full
+  fit's damping, heading lag, row weights and prior and only downdate the linear normal
+  equations; the "+periodic" periods are searched on hourly means, once per group of
+  alternating blocks with that group left out.
 - [DERIVED] Regressors per ensemble are what its dh averages: means over the ensemble's
   accepted attitude samples (the harmonics of their gyro headings, the Schuler response at
   their times), over the ensemble interval where it has none. The Schuler response starts in
@@ -105,8 +114,14 @@ Uncertainty (``uncertainty``):
   the linear interpolation of the model residual across the gap, from its robust empirical
   semivariogram, plus the coefficient covariance of the part of the model the anchoring does
   not cancel (for the physics model a robust sandwich covariance with the prior's shrinkage
-  bias, times :data:`PHYSICS_COV_INFLATION`). Monte Carlo: rms error 0.72–1.08 × rms dh_se
-  (docs/validation.md, "Heading through long gaps").
+  bias, times :data:`PHYSICS_COV_INFLATION`), times ``dh_se_scale`` fitted on the held-out
+  blocks of the model choice (:func:`~adcpkit.stages.heading.uncertainty.heldout_scale`).
+  The semivariogram grows at most linearly with the lag.
+- [DERIVED] Attitude ensembles: white + AR(1) (multipath) noise fitted to the semivariogram of
+  the per-sample model residuals at lags of 1 s to 1 h on quiet ensembles
+  (:func:`~adcpkit.stages.heading.attitude_noise.fit_sample_noise`), each ensemble the variance
+  of the mean of its n correlated samples (n_eff from the AR(1)); over neighbouring ensembles
+  for ensemble-level input. Monte Carlo in docs/validation.md (issue 18 §2).
 """
 
 from __future__ import annotations

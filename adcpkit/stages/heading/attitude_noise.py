@@ -39,7 +39,13 @@ RHO_GRID = tuple(float(x) for x in np.r_[0.0, np.linspace(0.05, 0.8, 16)])
 MAX_LAG = 12
 
 #: e-folding times tried for the AR(1) part of the per-sample fit, s.
-TAU_GRID_S = tuple(float(x) for x in np.geomspace(3.0, 1500.0, 28))
+TAU_GRID_S = tuple(float(x) for x in np.geomspace(3.0, 600.0, 24))
+
+#: [ASSUMPTION] Least drop of the weighted squared misfit (χ², the weights from the lags'
+#: independent pairs) for which the per-sample fit keeps an AR(1) part: an AR(1) much slower
+#: than the shortest lags trades off against the wander, and is kept only when the variogram
+#: shows its knee beyond its noise (≈ 3σ).
+AR_MIN_CHI2 = 9.0
 
 #: Schuler period of the misfit term of the per-sample semivariogram, s.
 SCHULER_PERIOD_S = 5063.0
@@ -243,8 +249,10 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
     ``u (1 − cos(2πL/T_S))`` (a Schuler oscillation the model left, T_S = 84.4 min). Each γ(L) is
     ``median(d²)/0.4549/2`` of the lag-L differences (pairs whose time difference is within half
     an interval of L; robust to the turns, where the ensemble-interpolated model misfits), the
-    five non-negative coefficients are fitted by exact non-negative least squares weighted by
-    ``1/γ`` for each τ of :data:`TAU_GRID_S`, and the least misfit wins. Unlike windows
+    five non-negative coefficients are fitted by non-negative least squares weighted by
+    ``√(n_eff/2)/γ`` (n_eff: the pairs independent at that lag, at most span/L) for each τ of
+    :data:`TAU_GRID_S`; the least misfit wins, and is kept only if it beats the fit without the
+    AR(1) by :data:`AR_MIN_CHI2`. Unlike windows
     detrended within an ensemble or two, the lags reach past the e-folding time of a multipath
     of ten minutes, so its share of the ensemble-mean error is seen.
     """
@@ -278,16 +286,23 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
     if len(gam) < 6:
         return None
     gam, lag = np.array(gam), np.array(lag_used)
-    wt = 1.0 / np.maximum(gam, 1e-12)
+    # relative SE of γ(L) ≈ √(2/n_eff), n_eff the pairs that are independent at that lag
+    n_eff = np.minimum(np.array(n_pairs, float), (t[-1] - t[0]) / lag)
+    wt = np.sqrt(0.5 * n_eff) / np.maximum(gam, 1e-12)
     x = lag / lag.max()
     schuler = 1.0 - np.cos(2.0 * np.pi * lag / SCHULER_PERIOD_S)
+    base = np.column_stack([np.ones_like(lag), x, x**2, schuler])
+    coef0, err0 = _nnls_small(base * wt[:, None], gam * wt)
     best = None
     for tau in TAU_GRID_S:
-        A = np.column_stack([np.ones_like(lag), 1.0 - np.exp(-lag / tau), x, x**2, schuler]) * wt[:, None]
+        A = np.column_stack([base, 1.0 - np.exp(-lag / tau)]) * wt[:, None]
         coef, err = _nnls_small(A, gam * wt)
         if best is None or err < best[0] - 1e-15:
             best = (err, coef, tau)
-    _, coef, tau = best
+    err, coef, tau = best
+    if err0 - err < AR_MIN_CHI2:  # no AR(1) beyond the noise of the variogram: white only
+        coef, tau = np.r_[coef0, 0.0], 0.0
+    coef = np.r_[coef[0], coef[4]]
     return SampleNoise(white_var=float(coef[0]), corr_var=float(coef[1]), tau_s=float(tau), interval_s=dt,
                        n_pairs=int(np.median(n_pairs)))
 
