@@ -23,10 +23,18 @@ from adcpkit.stages.heading._fitting import _anchored
 from adcpkit.stages.heading.angles import wrap_deg
 
 __all__ = ["GapShape", "Window", "Candidate", "CVResult", "gap_shapes", "heldout_windows", "gap_cv",
-           "one_se_choice", "MAX_WINDOWS"]
+           "one_se_choice", "MAX_WINDOWS", "MIN_TRAIN_FRACTION"]
 
 #: Most held-out blocks per cruise (the most similar to the gaps first), to bound the cost.
 MAX_WINDOWS = 24
+
+#: [ASSUMPTION] Least fraction of the covered rows a held-out block leaves to its refit. The
+#: real fill's model sees every covered row; a block that holds out most of them (a gap longer
+#: than the coverage, as an attitude that comes online late) measures a fit on a few rows
+#: extrapolated much farther, not the real fill (on the mc_se_honesty "model" cruises the one
+#: block left a single row and its error set the model choice and inflated dh_se 1.1-4.4 times
+#: in variance).
+MIN_TRAIN_FRACTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -102,11 +110,16 @@ class CVResult:
         The blocks.
     errors : list of list of numpy.ndarray
         ``errors[c][j]``: the fill errors of candidate c at the rows of block j, degrees.
+    gap_shaped : bool
+        Whether the blocks are shaped like the gaps being filled (False: plain two-sided
+        blocks, used when no gap's shape could be held out; their errors then choose the model
+        but do not calibrate the fill variance of the gaps).
     """
 
     ms: np.ndarray
     windows: list
     errors: list
+    gap_shaped: bool = True
 
     def mean_ms(self) -> np.ndarray:
         """CV mean square of each candidate (window-weighted), degrees²."""
@@ -173,14 +186,17 @@ def gap_shapes(tmid_s, ok, fill, heading_deg, v_north, step_s) -> list[GapShape]
     return out
 
 
-def heldout_windows(tmid_s, ok, heading_deg, v_north, shapes, step_s, *, max_windows=MAX_WINDOWS) -> list[Window]:
+def heldout_windows(tmid_s, ok, heading_deg, v_north, shapes, step_s, *, max_windows=MAX_WINDOWS,
+                    min_train_fraction=MIN_TRAIN_FRACTION) -> list[Window]:
     """Disjoint blocks of covered rows shaped like `shapes`, the most similar turn content first.
 
     For each gap shape, every covered row is tried as the block's first edge; the block ends
     at the first covered row at least `span_s` later (two-sided gaps: that row is the other
     edge; one-sided: the block is anchored on the gap's covered side only). Blocks whose edges
     are farther apart than the span by more than two ensembles or a tenth (a hole in the
-    coverage), or that hold fewer than 60 % of the rows a full block would, are dropped. The
+    coverage), that hold fewer than 60 % of the rows a full block would, or that leave fewer
+    than `min_train_fraction` of the covered rows to the refit (:data:`MIN_TRAIN_FRACTION`),
+    are dropped. The
     rest are ranked by the distance of their turn content (total heading change, total change
     of north speed, compared on log scales) from the gap's, and taken greedily while disjoint.
     A shape gets at most its share of `max_windows` (by its filled ensembles, at least 3); each
@@ -226,6 +242,7 @@ def heldout_windows(tmid_s, ok, heading_deg, v_north, shapes, step_s, *, max_win
             keep &= hi < m
         if shape.left:
             keep &= lo >= 1
+        keep &= (m - (hi - lo)) >= min_train_fraction * m
         lo, hi = lo[keep], hi[keep]
         if lo.size == 0:
             continue
@@ -255,7 +272,7 @@ def heldout_windows(tmid_s, ok, heading_deg, v_north, shapes, step_s, *, max_win
     return out
 
 
-def gap_cv(candidates, y, w, t, windows, noise_var) -> CVResult:
+def gap_cv(candidates, y, w, t, windows, noise_var, *, gap_shaped=True) -> CVResult:
     """Fill every held-out block with every candidate refitted without it.
 
     Parameters
@@ -269,6 +286,8 @@ def gap_cv(candidates, y, w, t, windows, noise_var) -> CVResult:
     noise_var : numpy.ndarray
         Variance of each covered row's own attitude error, degrees² (subtracted: the held-out
         value is not the truth).
+    gap_shaped : bool, keyword-only
+        Whether `windows` are shaped like the gaps (:attr:`CVResult.gap_shaped`).
 
     Returns
     -------
@@ -296,7 +315,7 @@ def gap_cv(candidates, y, w, t, windows, noise_var) -> CVResult:
             errors[c][j] = e
             ww = w[rows]
             ms[c, j] = float(np.sum(ww * e**2) / np.sum(ww)) - float(np.mean(noise_var[rows]))
-    return CVResult(ms=ms, windows=windows, errors=errors)
+    return CVResult(ms=ms, windows=windows, errors=errors, gap_shaped=bool(gap_shaped))
 
 
 def one_se_choice(cv: CVResult, allowed=None) -> int:

@@ -434,17 +434,24 @@ class _FullFits:
 
 
 def _windows(ens, ok, fill, heading, vn, cv_block_hours):
-    """Held-out blocks shaped like the gaps `fill` marks (or plain blocks if it marks none)."""
+    """Held-out blocks shaped like the gaps `fill` marks: (windows, mean span h, gap-shaped).
+
+    Plain two-sided blocks (not gap-shaped) if `fill` marks no gap or no gap's shape can be held
+    out (a gap longer than the coverage leaves too few rows to refit on,
+    :data:`~adcpkit.stages.heading.gap_cv.MIN_TRAIN_FRACTION`).
+    """
     tmid = ens.mid_time_s
     step = float(np.median(ens.length_s[ok]))
     shapes = gap_shapes(tmid, ok, fill, heading, vn, step) if fill is not None else []
-    if not shapes:
+    windows = heldout_windows(tmid, ok, heading, vn, shapes, step) if shapes else []
+    shaped = bool(windows)
+    if not shaped:
         span_h = (tmid[ok][-1] - tmid[ok][0]) / 3600.0
         block = min(float(cv_block_hours), max(span_h / 5.0, 2 * step / 3600.0))
         shapes = [GapShape(span_s=block * 3600.0, n_fill=1, left=True, right=True, turn_deg=0.0, dvn=0.0)]
-    windows = heldout_windows(tmid, ok, heading, vn, shapes, step)
+        windows = heldout_windows(tmid, ok, heading, vn, shapes, step)
     span_h = float(np.average([sh.span_s for sh in shapes], weights=[sh.n_fill for sh in shapes])) / 3600.0
-    return windows, span_h
+    return windows, span_h, shaped
 
 
 def _fit_set(X, y, w, cols):
@@ -494,7 +501,7 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
                         options.schuler_period_s)
     fits = _FullFits(X, ok, y, w, t, cache, options, max_step)
     _, vn = ship_velocity_from_positions(cruise)
-    windows, span_h = _windows(ens, ok, fill, ens.heading, vn, options.cv_block_hours)
+    windows, span_h, shaped = _windows(ens, ok, fill, ens.heading, vn, options.cv_block_hours)
     cands = _candidates(X, ok, y, w, t, cache, options, max_step, fits, _window_groups(windows, y.size))
     noise = _attitude_noise(ens, y, fits, options, quiet_ensembles(ens.heading, vn))
     if noise_var is not None:
@@ -503,7 +510,7 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
         nv = np.nan_to_num(noise.ensemble_variance(_within(ens), ens.n_samples)[ok])
     else:
         nv = np.zeros(y.size)
-    cv = gap_cv(cands, y, w, t, windows, nv) if windows else None
+    cv = gap_cv(cands, y, w, t, windows, nv, gap_shaped=shaped) if windows else None
     chosen = one_se_choice(cv) if cv is not None else -1
     cand = cands[max(chosen, 0)]  # nothing could be held out: the simplest candidate
     fit = _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits)

@@ -70,9 +70,14 @@ def within_variance(std, n_samples) -> np.ndarray:
 
 
 def _semivariogram(t, r, step_s):
-    """Empirical semivariogram of residuals `r` at times `t` (s): (lags s, γ deg²)."""
+    """Empirical semivariogram of residuals `r` at times `t` (s): (lags s, γ₂ deg², γ₁ deg²).
+
+    γ₁ is non-decreasing in the lag (for fills held at one covered edge); γ₂ grows at most
+    linearly as well (for fills between two covered edges, see below).
+    """
     if r.size < 3 or not np.isfinite(step_s) or step_s <= 0:
-        return np.array([0.0, 1.0]), np.zeros(2) + (np.var(r) if r.size else 0.0)
+        g0 = np.zeros(2) + (np.var(r) if r.size else 0.0)
+        return np.array([0.0, 1.0]), g0, g0
     k = np.floor((t - t[0]) / step_s).astype(np.int64)
     nb = int(k[-1]) + 1
     cnt = np.bincount(k, minlength=nb)
@@ -89,18 +94,35 @@ def _semivariogram(t, r, step_s):
             gam.append(0.5 * float(np.median(d**2)) / 0.4549)
     sill = float(np.mean((r - r.mean()) ** 2))
     if not lag_s:
-        return np.array([0.0, step_s]), np.array([sill, sill])
+        return np.array([0.0, step_s]), np.array([sill, sill]), np.array([sill, sill])
     gam = np.maximum.accumulate(np.asarray(gam))  # non-decreasing: never less error further away
     lag_s = np.asarray(lag_s)
     # [DERIVED] at most linear growth (γ(L)/L non-increasing): the anchored fill variance
     # 2(1−f)γ(f D) + 2fγ((1−f)D) − 2f(1−f)γ(D) is 0 for γ ∝ L² and negative beyond (a residual
-    # that holds a trend or a periodic term over the gap's span), which gave fills dh_se = 0
-    gam = np.minimum.accumulate(gam / lag_s) * lag_s
-    return lag_s, gam
+    # that holds a trend or a periodic term over the gap's span), which gave fills dh_se = 0.
+    # Held at one edge the variance 2γ(d) has no such cancellation: there the faster growth is
+    # the extrapolation error it measures (capped, the "model" cruises of mc_se_honesty, filled
+    # 29 h backwards from the attitude's start, had a bottom-track φ z-std of 1.24)
+    return lag_s, np.minimum.accumulate(gam / lag_s) * lag_s, gam
 
 
-def _fill_variance(t, tl, tr, x, xl, xr, g, cov, anch, plain_var):
-    """Error variance of fills at times `t` between covered edges `tl`, `tr` (NaN: none), deg²."""
+def _variogram_functions(t, r, step_s):
+    """γ₂(d) and γ₁(d) of :func:`_semivariogram` as functions of the lag d (s), deg²."""
+    lag_s, gam2, gam1 = _semivariogram(t, r, step_s)
+    x = np.r_[0.0, lag_s]
+
+    def g(d):
+        return np.interp(d, x, np.r_[gam2[0], gam2])
+
+    def g1(d):
+        return np.interp(d, x, np.r_[gam1[0], gam1])
+
+    return g, g1
+
+
+def _fill_variance(t, tl, tr, x, xl, xr, g, g1, cov, anch, plain_var):
+    """Error variance of fills at times `t` between covered edges `tl`, `tr` (NaN: none), deg²;
+    `g`, `g1` the semivariograms (deg² at lags s) for two covered edges and for one."""
     has_l, has_r = np.isfinite(tl), np.isfinite(tr)
     dl = np.where(has_l, t - tl, 0.0)
     dr = np.where(has_r, tr - t, 0.0)
@@ -108,7 +130,7 @@ def _fill_variance(t, tl, tr, x, xl, xr, g, cov, anch, plain_var):
     with np.errstate(invalid="ignore", divide="ignore"):
         f = np.where(both, dl / np.where(both, dl + dr, 1.0), np.where(has_l, 0.0, 1.0))
     var = np.where(both, 2 * (1 - f) * g(dl) + 2 * f * g(dr) - 2 * f * (1 - f) * g(dl + dr),
-                   2 * g(np.where(has_l, dl, dr)))
+                   2 * g1(np.where(has_l, dl, dr)))
     var = np.where(anch, var, plain_var)
     if x is not None and cov is not None:
         dx = x - ((1 - f)[:, None] * np.nan_to_num(xl) + f[:, None] * np.nan_to_num(xr))
@@ -164,10 +186,7 @@ def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se
     if not fill.any() or not ok.any():
         return out
     tc = tmid_s[ok]
-    lag_s, gam = _semivariogram(tc, resid, step_s)
-
-    def g(d):
-        return np.interp(d, np.r_[0.0, lag_s], np.r_[gam[0], gam])
+    g, g1 = _variogram_functions(tc, resid, step_s)
 
     cov_idx = np.flatnonzero(ok)
     pos = np.searchsorted(tc, tmid_s)  # first covered row at or after each ensemble
@@ -178,7 +197,7 @@ def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se
     anch = (source == SOURCE_INTERPOLATED) | ((source == SOURCE_MODEL) & bool(anchored))
     xl = X_rows[cov_idx[li]] if X_rows is not None else None
     xr_ = X_rows[cov_idx[ri]] if X_rows is not None else None
-    var = _fill_variance(tmid_s, tl, tr, X_rows, xl, xr_, g, cov, anch, float(np.mean(resid**2)))
+    var = _fill_variance(tmid_s, tl, tr, X_rows, xl, xr_, g, g1, cov, anch, float(np.mean(resid**2)))
     var = np.where(source == scaled_source, var * float(fill_scale), var)
     out = np.where(fill, np.sqrt(np.clip(var, 0, None)), out)
     return out
@@ -213,15 +232,14 @@ def heldout_scale(cv, chosen, tmid_s, ok, resid, X_rows, cov, anchored, *, step_
     Returns
     -------
     float
-        c², dimensionless (1 without held-out blocks).
+        c², dimensionless (1 without held-out blocks, or when they are not shaped like the
+        gaps, :attr:`~adcpkit.stages.heading.gap_cv.CVResult.gap_shaped`: the model's own
+        variance then stands).
     """
-    if cv is None or chosen < 0 or not cv.windows or not ok.any():
+    if cv is None or chosen < 0 or not cv.windows or not cv.gap_shaped or not ok.any():
         return 1.0
     tc = tmid_s[ok]
-    lag_s, gam = _semivariogram(tc, resid, step_s)
-
-    def g(d):
-        return np.interp(d, np.r_[0.0, lag_s], np.r_[gam[0], gam])
+    g, g1 = _variogram_functions(tc, resid, step_s)
 
     xc = X_rows[ok] if X_rows is not None else None
     num = den = wsum = 0.0
@@ -241,7 +259,7 @@ def heldout_scale(cv, chosen, tmid_s, ok, resid, X_rows, cov, anchored, *, step_
             x = xc[rows]
         else:
             x = xl = xr = None
-        var = _fill_variance(tc[rows], tl, tr, x, xl, xr, g, cov, np.full(nrow, bool(anchored)),
+        var = _fill_variance(tc[rows], tl, tr, x, xl, xr, g, g1, cov, np.full(nrow, bool(anchored)),
                              float(np.mean(resid**2)))
         num += win.weight * ms
         den += win.weight * float(np.mean(var))
