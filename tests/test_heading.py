@@ -812,6 +812,33 @@ def test_gap_shaped_blocks_match_the_gap():
     assert sum(w.weight for w in win) == pytest.approx(1.0)
 
 
+def test_no_gap_shaped_block_of_a_gap_longer_than_the_coverage():
+    """An attitude that comes online late leaves a one-sided gap longer than the coverage: a
+    block of its shape would leave almost no covered row to refit on (the mc_se_honesty
+    "model" cruises: one row), so none is held out (``MIN_TRAIN_FRACTION``), and the fill
+    uncertainty is then not rescaled (``heldout_scale`` = 1 for plain blocks)."""
+    from adcpkit.stages.heading.gap_cv import MIN_TRAIN_FRACTION, CVResult, gap_shapes, heldout_windows
+    from adcpkit.stages.heading.uncertainty import heldout_scale
+
+    t = np.arange(500) * 300.0
+    ok = t >= 0.6 * t[-1]
+    heading = np.zeros(t.size)
+    shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+    assert len(shapes) == 1 and shapes[0].right and not shapes[0].left
+    assert heldout_windows(t, ok, heading, heading, shapes, 300.0) == []
+    # a gap of a tenth of the coverage, at the same (start) edge: blocks leaving ≥ half the rows
+    ok2 = t >= 0.1 * t[-1]
+    shapes2 = gap_shapes(t, ok2, ~ok2, heading, heading, 300.0)
+    win = heldout_windows(t, ok2, heading, heading, shapes2, 300.0)
+    m = int(ok2.sum())
+    assert win and all(m - (w.hi - w.lo) >= MIN_TRAIN_FRACTION * m and w.right and not w.left for w in win)
+    cv = CVResult(ms=np.full((1, len(win)), 10.0), windows=win, errors=[], gap_shaped=False)
+    resid = np.random.default_rng(0).normal(0, 0.01, m)
+    assert heldout_scale(cv, 0, t, ok2, resid, None, None, True, step_s=300.0) == 1.0
+    shaped = CVResult(ms=cv.ms, windows=win, errors=[], gap_shaped=True)
+    assert heldout_scale(shaped, 0, t, ok2, resid, None, None, True, step_s=300.0) > 1.0
+
+
 def test_model_choice_keeps_the_simpler_model_when_the_richer_cannot_win():
     """On a random-walk dh the straight line between the gap edges is the best fill (the
     Brownian bridge); a degree-12 polynomial in time can only fit noise. Over 8 cruises the
