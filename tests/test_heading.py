@@ -22,7 +22,14 @@ import xarray as xr
 import adcpkit
 from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.report.codas import ang_text, ens_hcorr_text
-from adcpkit.stages.heading import MODEL_SETS, HeadingCorrection, heading_correction, segment_label, wrap_deg
+from adcpkit.stages.heading import (
+    DYNAMICS_SET,
+    MODEL_SETS,
+    HeadingCorrection,
+    heading_correction,
+    segment_label,
+    wrap_deg,
+)
 
 SIGMA_P10 = float(np.hypot(0.05, 0.02))  # degrees per sample, see the module docstring
 SIGMA_MODERN = 0.02
@@ -222,7 +229,7 @@ def test_p10_interpolated_and_model_rms(p10_sim, p10_hc):
     assert rms["attitude"] < 0.02
     assert rms["interpolated"] < 0.08
     assert rms["model"] < 0.30
-    assert rms["model"] < 0.6 * p10_hc.model.cv_rms["constant"]
+    assert rms["model"] < 0.6 * p10_hc.model.cv_rms_anchored["constant"]
 
 
 def test_p10_flags_match_gap_structure(p10_sim, p10_hc):
@@ -292,11 +299,11 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     "physics" model fits the damping on a grid (steps ~15 %), which trades off against the gain:
     the gain must be within 3 SE or 0.05 of 1 (measured 0.993 ± 0.006, damping 1.5 h), the
     harmonics too (cos h measured −0.203 ± 0.007; −0.175 ± 0.004 before the regressors were
-    averaged over the accepted samples, docs/calibration.md). The choice follows the blocked
-    CV with the physics preference (``PHYSICS_PREFERENCE``): its CV rms is within that factor
-    of the best other set's.
+    averaged over the accepted samples, docs/calibration.md). The choice follows the gap-shaped
+    CV: a model holding the Schuler term (one of :data:`AUTO_MODELS`), whose held-out fill rms
+    beats the straight line between the gap edges ("constant").
     """
-    from adcpkit.stages.heading import PHYSICS_PREFERENCE
+    from adcpkit.stages.heading import AUTO_MODELS
 
     m = p10_hc.model
     assert "schuler" in m.regressors
@@ -306,13 +313,9 @@ def test_p10_model_recovers_gyro_terms(p10_sim, p10_hc):
     for name, true in (("sin_h", 0.3), ("cos_h", -0.2)):
         c, se = coef[name]
         assert abs(c - true) < max(3 * se, 0.05), (name, c, se)
-    best_other = min(min(m.cv_rms.values()), min(m.cv_rms_anchored.values()))
-    if m.name == "physics":
-        assert abs(m.schuler_damping_hours - 1.5) <= 0.5
-        assert min(m.cv_rms_physics.values()) <= PHYSICS_PREFERENCE * best_other
-    else:
-        chosen = (m.cv_rms_anchored if m.anchored else m.cv_rms)[m.name]
-        assert chosen == best_other
+    assert m.name in AUTO_MODELS and m.chosen_by == "cross-validation" and m.anchored
+    assert abs(m.schuler_damping_hours - 1.5) <= 0.5
+    assert m.cv_rms_anchored[m.name] < m.cv_rms_anchored["constant"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -332,8 +335,8 @@ def test_model_choice_purely_harmonic(harmonic_sim):
     hc = heading_correction(cruise)
     m = hc.model
     assert {"sin_h", "cos_h", "sin_2h", "cos_2h"} <= set(m.regressors)
-    assert m.cv_rms[m.name] < 0.1 * m.cv_rms["constant"]
-    assert m.cv_rms["harmonic"] < 0.05
+    assert m.cv_rms_anchored[m.name] < 0.1 * m.cv_rms_anchored["constant"]
+    assert m.cv_rms_anchored[m.name] < 0.05
     coef = m.coefficients()
     for name, true in (("sin_h", 0.8), ("cos_h", -0.5), ("sin_2h", 0.3), ("cos_2h", 0.2)):
         assert abs(coef[name][0] - true) < 0.02
@@ -520,11 +523,11 @@ def test_result_object_and_xarray(p10_hc, tmp_path):
         assert v in ds and ds[v].dims == ("time",)
     assert ds.attrs["hcorr_interp_max_hours"] == 1.0
     assert ds.attrs["hcorr_model"] == hc.model.name
-    assert f"hcorr_model_cv_rms_{hc.model.name}" in ds.attrs
+    assert f"hcorr_model_cv_rms_anchored_{hc.model.name}" in ds.attrs
     ds.to_netcdf(tmp_path / "hcorr.nc")
     text = hc.summary()
     assert "attitude" in text and hc.model.name in text
-    assert set(hc.model.regressors) <= set(MODEL_SETS["full+schuler"])
+    assert set(hc.model.regressors) <= set(MODEL_SETS["full+schuler"]) | set(DYNAMICS_SET)
 
 
 def test_ens_hcorr_and_ang_text(p10_hc):
@@ -594,7 +597,7 @@ def test_physics_model_fills_a_survey_gap(survey_gap):
     ds, truth, inside = survey_gap
     hc = heading_correction(ds)
     m = hc.model
-    assert m.name == "physics" and m.anchored and m.chosen_by == "cross-validation"
+    assert "schuler" in m.regressors and m.anchored and m.chosen_by == "cross-validation"
     assert 1.8 <= m.schuler_damping_hours <= 3.5
     assert abs(m.coefficients()["schuler"][0] - 2.0) < 0.3
     src = hc.source.values
@@ -609,8 +612,12 @@ def test_physics_model_fills_a_survey_gap(survey_gap):
 
 
 def test_dh_uncertainty_is_not_too_small(survey_gap):
-    """``dh_se``: attitude ensembles carry the sampling error of their mean (0.054°/√n, the
-    module docstring); filled ones an uncertainty that grows into the gap and that the fill
+    """``dh_se``: attitude ensembles carry the error of their mean, here white noise only
+    (0.054°/√n, the module docstring). The white + AR(1) fit of the per-sample residuals
+    (``attitude_noise.py``) takes part of the gyro error the ensemble-mean model does not
+    follow within minutes (0.015° rms) for a 150-s AR(1): se·√n is 1.55× the white value on
+    this cruise (conservative); bound 0.9-1.7× (was 0.7-1.3× with ``std/√n``, which misses a
+    multipath slower than the samples). Filled ones an uncertainty that grows into the gap and that the fill
     error does not exceed: rms(error)/rms(dh_se) ≤ 1.1 (Monte Carlo 0.89-0.91 in 10-h gaps) and
     at most 5 % of the gap ensembles off by more than 2·dh_se. ``rotate`` records it."""
     ds, truth, inside = survey_gap
@@ -620,7 +627,7 @@ def test_dh_uncertainty_is_not_too_small(survey_gap):
     assert np.all(np.isfinite(se)) and np.all(se >= 0)
     att = src == 0
     n = hc.n_samples.values[att]
-    assert np.allclose(np.median(se[att] * np.sqrt(n)), SIGMA_P10, rtol=0.3)
+    assert 0.9 * SIGMA_P10 < np.median(se[att] * np.sqrt(n)) < 1.7 * SIGMA_P10
     err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
     s = se[inside]
     assert np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(s**2)) <= 1.1
@@ -734,14 +741,14 @@ def test_option_objects_keep_the_keyword_defaults():
 
 def test_schuler_filter_equals_lfilter():
     """The Schuler band-pass of the gyro model (a banded triangular solve started in equilibrium,
-    motion_errors._biquad_from_rest) equals the reference implementation, scipy.signal.lfilter
+    motion_errors.biquad_from_rest) equals the reference implementation, scipy.signal.lfilter
     from lfilter_zi's steady state, to 1e-11 of the signal's scale (rounding only: the two
     evaluate the same recursion in a different order; the worst seen is 2e-13) for the damping
     times the fit tries (0.5-200 h), a low-pass with a non-zero steady state, and lengths 1 to
     43 200 (30 days on the 60-s grid)."""
     from scipy.signal import lfilter, lfilter_zi
 
-    from adcpkit.stages.heading.motion_errors import _biquad_from_rest
+    from adcpkit.stages.heading.motion_errors import biquad_from_rest
     rng = np.random.default_rng(0)
     for n in (1, 2, 3, 10, 5000, 43200):
         for hours in (0.5, 2.0, 24.0, 200.0):
@@ -754,4 +761,281 @@ def test_schuler_filter_equals_lfilter():
             for num, den in (band, (np.array([0.2, 0.3, 0.1]), np.array([1.0, -1.2, 0.5]))):
                 ref, _ = lfilter(num, den, x, zi=lfilter_zi(num, den) * x[0])
                 scale = max(np.abs(ref).max(), np.abs(num[0] * x).max())
-                assert np.abs(_biquad_from_rest(num, den, x) - ref).max() <= 1e-11 * scale, (n, hours)
+                assert np.abs(biquad_from_rest(num, den, x) - ref).max() <= 1e-11 * scale, (n, hours)
+# ------------------------------------------------------------------------------------------
+# gap-shaped model choice and correlated attitude noise (issue 18 §2)
+# ------------------------------------------------------------------------------------------
+
+def _walk_cruise(seed, days=3.0, step_s=300.0, sigma_per_sqrt_h=0.1, noise=0.01):
+    """Covered-ensemble times (s), a random-walk dh with white noise (degrees), a 10-h gap."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, days * 86400.0, step_s)
+    y = np.cumsum(rng.standard_normal(t.size)) * sigma_per_sqrt_h * np.sqrt(step_s / 3600.0)
+    y += rng.standard_normal(t.size) * noise
+    ok = np.ones(t.size, bool)
+    gap = (t > 1.2 * 86400.0) & (t <= 1.2 * 86400.0 + 10 * 3600.0)
+    ok[gap] = False
+    return t, y, ok, gap
+
+
+def _overfit_predictor(t, y, degree=12):
+    """A richer model that cannot win on a random walk: a degree-12 polynomial in time."""
+    x = (t - t.mean()) / (t.max() - t.min())
+    X = np.column_stack([x**k for k in range(degree + 1)])
+
+    def predict(train):
+        return X @ np.linalg.lstsq(X[train], y[train], rcond=None)[0]
+
+    return predict
+
+
+def test_gap_shaped_blocks_match_the_gap():
+    """Held-out blocks have the gap's span between covered edges, are disjoint, and hold
+    covered rows only (no truth needed)."""
+    from adcpkit.stages.heading.gap_cv import gap_shapes, heldout_windows
+
+    t, _, ok, gap = _walk_cruise(0)
+    heading = np.zeros(t.size)
+    vn = np.zeros(t.size)
+    shapes = gap_shapes(t, ok, ~ok, heading, vn, 300.0)
+    assert len(shapes) == 1 and shapes[0].left and shapes[0].right
+    assert shapes[0].n_fill == gap.sum()
+    assert shapes[0].span_s == pytest.approx((gap.sum() + 1) * 300.0)
+    win = heldout_windows(t, ok, heading, vn, shapes, 300.0)
+    assert len(win) >= 3
+    tc = t[ok]
+    used = np.zeros(tc.size, int)
+    for w in win:
+        assert abs((tc[w.hi] - tc[w.lo - 1]) - shapes[0].span_s) <= 2 * 300.0
+        used[w.lo - 1 : w.hi + 1] += 1
+    assert used.max() == 1
+    assert sum(w.weight for w in win) == pytest.approx(1.0)
+
+
+def test_no_gap_shaped_block_of_a_gap_longer_than_the_coverage():
+    """An attitude that comes online late leaves a one-sided gap longer than the coverage: a
+    block of its shape would leave almost no covered row to refit on (the mc_se_honesty
+    "model" cruises: one row), so none is held out (``MIN_TRAIN_FRACTION``), and the fill
+    uncertainty is then not rescaled (``heldout_scale`` = 1 for plain blocks)."""
+    from adcpkit.stages.heading.gap_cv import MIN_TRAIN_FRACTION, CVResult, gap_shapes, heldout_windows
+    from adcpkit.stages.heading.uncertainty import heldout_scale
+
+    t = np.arange(500) * 300.0
+    ok = t >= 0.6 * t[-1]
+    heading = np.zeros(t.size)
+    shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+    assert len(shapes) == 1 and shapes[0].right and not shapes[0].left
+    assert heldout_windows(t, ok, heading, heading, shapes, 300.0) == []
+    # a gap of a tenth of the coverage, at the same (start) edge: blocks leaving ≥ half the rows
+    ok2 = t >= 0.1 * t[-1]
+    shapes2 = gap_shapes(t, ok2, ~ok2, heading, heading, 300.0)
+    win = heldout_windows(t, ok2, heading, heading, shapes2, 300.0)
+    m = int(ok2.sum())
+    assert win and all(m - (w.hi - w.lo) >= MIN_TRAIN_FRACTION * m and w.right and not w.left for w in win)
+    cv = CVResult(ms=np.full((1, len(win)), 10.0), windows=win, errors=[], gap_shaped=False)
+    resid = np.random.default_rng(0).normal(0, 0.01, m)
+    assert heldout_scale(cv, 0, t, ok2, resid, None, None, True, step_s=300.0) == 1.0
+    shaped = CVResult(ms=cv.ms, windows=win, errors=[], gap_shaped=True)
+    assert heldout_scale(shaped, 0, t, ok2, resid, None, None, True, step_s=300.0) > 1.0
+
+
+def test_model_choice_keeps_the_simpler_model_when_the_richer_cannot_win():
+    """On a random-walk dh the straight line between the gap edges is the best fill (the
+    Brownian bridge); a degree-12 polynomial in time can only fit noise. Over 8 cruises the
+    gap-shaped CV with the one-SE rule must keep the simpler model every time, and its
+    CV-predicted fill rms must be within a factor 2 of the rms of a Brownian bridge across
+    the gap, σ·√(L/6) (the CV has ~5 blocks: a relative SE of its rms of ~1/√(2·5·n_eff)).
+    """
+    from adcpkit.stages.heading.gap_cv import Candidate, gap_cv, gap_shapes, heldout_windows, one_se_choice
+
+    sigma, L_h = 0.1, 10.0 + 5 / 60
+    for seed in range(8):
+        t, y, ok, _ = _walk_cruise(seed, sigma_per_sqrt_h=sigma)
+        tc, yc = t[ok], y[ok]
+        heading = np.zeros(t.size)
+        shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+        win = heldout_windows(t, ok, heading, heading, shapes, 300.0)
+        cands = [Candidate("constant", True, lambda train, n=yc.size: np.zeros(n)),
+                 Candidate("rich", True, _overfit_predictor(tc, yc))]
+        cv = gap_cv(cands, yc, np.ones(yc.size), tc, win, np.full(yc.size, 0.01**2))
+        assert one_se_choice(cv) == 0, (seed, cv.rms())
+        bridge = sigma * np.sqrt(L_h / 6.0)
+        assert 0.5 * bridge < cv.rms()[0] < 2.0 * bridge, (seed, cv.rms()[0], bridge)
+
+
+def test_model_choice_takes_the_richer_model_when_it_wins():
+    """The one-SE rule is not stuck on the simpler model: with a strong periodic term that the
+    richer model holds, the richer one is chosen on every seed."""
+    from adcpkit.stages.heading.gap_cv import Candidate, gap_cv, gap_shapes, heldout_windows, one_se_choice
+
+    for seed in range(4):
+        t, y, ok, _ = _walk_cruise(seed, sigma_per_sqrt_h=0.02)
+        per = 0.5 * np.sin(2 * np.pi * t / (7 * 3600.0))
+        y = y + per
+        tc, yc = t[ok], y[ok]
+        heading = np.zeros(t.size)
+        shapes = gap_shapes(t, ok, ~ok, heading, heading, 300.0)
+        win = heldout_windows(t, ok, heading, heading, shapes, 300.0)
+        X = np.column_stack([np.sin(2 * np.pi * tc / (7 * 3600.0)), np.cos(2 * np.pi * tc / (7 * 3600.0))])
+
+        def rich(train, X=X, yc=yc):
+            return X @ np.linalg.lstsq(X[train], yc[train], rcond=None)[0]
+
+        cands = [Candidate("constant", True, lambda train, n=yc.size: np.zeros(n)), Candidate("rich", True, rich)]
+        cv = gap_cv(cands, yc, np.ones(yc.size), tc, win, np.zeros(yc.size))
+        assert one_se_choice(cv) == 1, (seed, cv.rms())
+
+
+@pytest.mark.parametrize("tau_s", [20.0, 60.0])
+def test_attitude_noise_fit_calibrates_ensemble_means(tau_s):
+    """White + AR(1) (multipath) attitude noise: the per-sample semivariogram fit gives the
+    variance of 5-min ensemble means, where ``std/√n`` (independent samples) is 3-7× too small.
+
+    3 days of 1-Hz samples, white 0.05° plus AR(1) 0.03° with e-folding 20 s or 60 s, on top
+    of a random-walk gyro signal of 0.1°/√h (what the model leaves). The 864 ensemble means are
+    the truth: the rms of mean/se has a relative SE of about √(1/(2·864))·√((1+ρ)/(1−ρ)) ≈ 3-4 %
+    (ρ the lag-1 correlation of the means, ≤ 0.2 here) plus the fit's own error, which is
+    biased conservative (the AR(1) takes part of the walk: z 0.71 at τ = 60 s on this seed,
+    0.83-1.05 on others): bound 0.65-1.25, below the issue's 0.8. (Measured, not fixed: at
+    τ = 120-300 s on 3 days the rms ratio is 0.6-0.9, the AR(1) and the walk trading off at lags of an hour;
+    at τ = 600 s the AR(1) is often not told from the walk (χ² drop below AR_MIN_CHI2) and
+    dh_se is then that of white noise, 10× too small; docs/validation.md.)
+    """
+    from adcpkit.simulate._noise import ou_process
+    from adcpkit.stages.heading.attitude_noise import fit_sample_noise
+
+    rng = np.random.default_rng(int(tau_s))
+    dt, ens_s = 1.0, 300.0
+    n = int(3 * 86400 / dt)
+    t = np.arange(n) * dt
+    noise = rng.standard_normal(n) * 0.05 + ou_process(n, dt, 0.03, tau_s, rng)
+    signal = np.cumsum(rng.standard_normal(n)) * 0.1 * np.sqrt(dt / 3600.0)
+    fit = fit_sample_noise(t, noise + signal)
+    assert fit is not None and fit.corr_var > 0
+    m = int(ens_s / dt)
+    means = noise.reshape(-1, m).mean(axis=1)
+    var = fit.ensemble_variance(None, np.full(means.size, m))
+    z = np.sqrt(np.mean(means**2 / var))
+    assert 0.65 < z < 1.25, (z, fit)
+    assert abs(np.sqrt(fit.white_var) - 0.05) < 0.005  # 1-s lags: ~40 000 pairs, 1 % each
+    naive = np.sqrt(np.mean(means**2)) / (np.sqrt(0.05**2 + 0.03**2) / np.sqrt(m))
+    assert naive > 3.0  # what the per-ensemble std/√n would miss
+
+
+def test_ensemble_noise_fit_over_neighbouring_ensembles():
+    """Ensemble-level input: white + AR(1) of the ensemble means from the residuals' variogram
+    over 1-12 ensembles, a random-walk signal beside it. 2000 means, white 0.02° plus AR(1)
+    0.03° with ρ = 0.5 between ensembles. The fitted total variance against the realised
+    variance of the errors: γ(k) comes from ~2000 pairs each (3 % relative error), but the
+    walk and the AR(1) trade off over 12 lags, which biases the fit up (measured 1.2×,
+    conservative): bound 0.85-1.4."""
+    from adcpkit.stages.heading.attitude_noise import fit_ensemble_noise
+
+    rng = np.random.default_rng(3)
+    n = 2000
+    ar = np.zeros(n)
+    for i in range(1, n):
+        ar[i] = 0.5 * ar[i - 1] + rng.standard_normal() * 0.03 * np.sqrt(1 - 0.25)
+    e = rng.standard_normal(n) * 0.02 + ar
+    walk = np.cumsum(rng.standard_normal(n)) * 0.01
+    t = np.arange(n) * 300.0
+    fit = fit_ensemble_noise(t, e + walk, 300.0)
+    assert fit is not None
+    assert 0.85 < fit.total_var / np.mean(e**2) < 1.4, (fit, np.mean(e**2))
+
+
+@pytest.fixture(scope="module")
+def heldout_cruise():
+    """The `survey_gap` cruise without its forced gap (attitude everywhere), and the same with
+    its 10-h survey stretch blanked by hand: a gap whose attitude dh is known."""
+    d0 = 284.2
+    ds, _ = adcpkit.simulate.cruise(
+        "p10", seed=501, duration_days=3.0, dt=5.0, attitude_online_dday=None,
+        initial_transit_days=0.1, bt_runs=(), n_long_gaps=0, survey_patterns=((d0, 10.0, 4),),
+        schuler_gain=2.0, schuler_damping_hours=2.5, gyro_wander_tau_hours=24.0,
+        station_heading_slew_deg=180.0)
+    d1 = d0 + 10 / 24
+    dday = ds["dday"].values
+    inside = (dday > d0 + 300 / 86400) & (dday <= d1)
+    ta = ds["attitude_dday"].values if "attitude_dday" in ds else None
+    if ta is None:
+        t_att = (ds["attitude_time"].values - np.datetime64("1970-01-01")) / np.timedelta64(1, "s")
+        t_ens = (ds["time"].values - np.datetime64("1970-01-01")) / np.timedelta64(1, "s")
+        ta = np.interp(t_att, t_ens, dday)
+    blank = _drop_samples(ds, (ta > d0) & (ta <= d1))
+    blank["heading_attitude"] = blank["heading_attitude"].where(~((dday > d0) & (dday <= d1 + 300 / 86400)))
+    return ds, blank, inside
+
+
+def test_cv_predicts_the_fill_error_of_a_gap_without_truth(heldout_cruise):
+    """No truth: the 10-h gap blanked by hand is filled, and its fill error against the
+    attitude dh measured there (less that dh's own error variance, from its dh_se) is compared
+    with the CV-predicted fill rms of the chosen model. One gap's fill error is about one
+    draw of the wander across it (its mean square has a relative SD near 1, the Monte Carlo's
+    CV-predicted/actual ratio per seed spans 0.5-2): bound a factor 3 either way; and
+    dh_se in the gap within a factor 3 of the actual error."""
+    full, blank, inside = heldout_cruise
+    ref = heading_correction(full)
+    hc = heading_correction(blank)
+    assert np.all(hc.source.values[inside] == 2) and np.all(ref.source.values[inside] == 0)
+    e = wrap_deg(hc.dh.values - ref.dh.values)[inside]
+    ms = np.mean(e**2) - np.mean(ref.dh_se.values[inside] ** 2)
+    actual = np.sqrt(max(ms, 0.0))
+    m = hc.model
+    pred = (m.cv_rms_anchored if m.anchored else m.cv_rms)[m.name]
+    assert actual / 3 < pred < 3 * actual, (m.name, pred, actual)
+    se = np.sqrt(np.mean(hc.dh_se.values[inside] ** 2))
+    assert actual / 3 < se < 3 * actual, (se, actual)
+
+
+def test_fill_is_invariant_under_a_constant_heading_rotation(heldout_cruise):
+    """No truth: rotating every heading of the cruise (gyro and attitude, stream and ensemble)
+    by 37° leaves dh, dh_se and the model choice unchanged: the harmonic pairs span the same
+    space at rotated headings and their priors are isotropic within a pair, and nothing else
+    depends on the absolute heading. 1e-6° (rounding through the solves)."""
+    _, blank, _ = heldout_cruise
+    rot = blank.copy(deep=True)
+    for v in ("heading", "heading_attitude", "attitude_heading", "attitude_gyro_heading"):
+        if v in rot:
+            rot[v] = (rot[v].astype(np.float64) + 37.0) % 360.0  # float64: no float32 rounding
+    h1 = heading_correction(blank)
+    h2 = heading_correction(rot)
+    assert h1.model.name == h2.model.name
+    np.testing.assert_array_equal(h1.source.values, h2.source.values)
+    np.testing.assert_allclose(wrap_deg(h2.dh.values - h1.dh.values), 0.0, atol=1e-6)
+    np.testing.assert_allclose(h2.dh_se.values, h1.dh_se.values, rtol=1e-5, atol=1e-7)
+
+
+def test_auto_is_cheap_on_the_p10_sample():
+    """``model="auto"`` on the p10 sample (30 days, 36 held-out blocks, six candidates) takes
+    a small multiple of the physics model alone: the held-out refits downdate the normal
+    equations instead of refitting the grids (182 s before). Bound 4× the CPU time of
+    ``model="physics"`` plus 0.3 s (a shared machine)."""
+    import time
+
+    ds = adcpkit.open_sample("p10")
+    heading_correction(ds, model="physics")
+    t0 = time.process_time()
+    heading_correction(ds, model="physics")
+    phys = time.process_time() - t0
+    t0 = time.process_time()
+    hc = heading_correction(ds)
+    auto = time.process_time() - t0
+    assert hc.model.cv_blocks > 10
+    assert auto < 4 * phys + 0.3, (auto, phys)
+
+
+def test_first_order_lag_from_rest_equals_lfilter():
+    """The lag of the "dynamics" model's harmonics (physics.lagged_harmonics: a first-order
+    filter through the banded solve) equals scipy.signal.lfilter started in equilibrium, to
+    rounding, for lags of 1 minute to 1 day on the 60-s grid."""
+    from scipy.signal import lfilter
+
+    from adcpkit.stages.heading.motion_errors import biquad_from_rest
+
+    x = np.sin(np.linspace(0, 40, 5000)) + 0.3
+    for tau in (60.0, 600.0, 86400.0):
+        r = np.exp(-60.0 / tau)
+        ref = lfilter([1.0 - r], [1.0, -r], x, zi=[r * x[0]])[0]
+        got = biquad_from_rest(np.array([1.0 - r, 0.0, 0.0]), np.array([1.0, -r, 0.0]), x)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)

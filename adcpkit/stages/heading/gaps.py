@@ -13,7 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from adcpkit.stages.heading.attitude_noise import EnsembleNoise, SampleNoise, attitude_noise_from_residuals
 from adcpkit.stages.heading.ensembles import EnsembleDh
+from adcpkit.stages.heading.gap_cv import CVResult
 from adcpkit.stages.heading.gyro_model import GapModelOptions, fit_gyro_error_model
 from adcpkit.stages.heading.result import (
     SOURCE_ATTITUDE,
@@ -49,6 +51,16 @@ class GapFill:
         ``dh − model`` on the covered ensembles (``dh − mean dh`` without a model), degrees.
     anchored : bool
         Whether model fills add the edge residuals (True without a model).
+    cv : CVResult or None
+        The held-out blocks of the model choice and every candidate's errors there.
+    chosen : int
+        Index of the chosen candidate in `cv` (−1: none).
+    calibrated_source : int
+        The source flag whose fills the held-out blocks were shaped after (2 model, 1
+        interpolated).
+    attitude_noise : SampleNoise or EnsembleNoise or None
+        The error of the attitude ensemble means (:func:`attitude_noise_from_residuals`, of the
+        model residuals; of dh less its mean without a model).
     """
 
     dh: np.ndarray
@@ -59,6 +71,10 @@ class GapFill:
     cov: np.ndarray | None
     residual: np.ndarray
     anchored: bool
+    cv: CVResult | None = None
+    chosen: int = -1
+    calibrated_source: int = SOURCE_MODEL
+    attitude_noise: SampleNoise | EnsembleNoise | None = None
 
 
 def short_gaps(ok, t_start, t_end, interp_max_hours):
@@ -77,7 +93,7 @@ def short_gaps(ok, t_start, t_end, interp_max_hours):
 
 
 def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOptions, *,
-              interp_max_hours: float, interp_residual: bool) -> GapFill:
+              interp_max_hours: float, interp_residual: bool, noise_var=None) -> GapFill:
     """Fill the ensembles of `ens` that have no accepted dh (module docstring).
 
     Parameters
@@ -92,6 +108,9 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
         Longest gap filled by interpolation in time, hours.
     interp_residual : bool, keyword-only
         Interpolate ``dh − model`` and add the model back (True) or interpolate dh itself.
+    noise_var : numpy.ndarray or None, keyword-only
+        Attitude noise variance of each covered ensemble's dh, degrees² (for the model choice;
+        None: from the error fitted over neighbouring ensembles, :class:`EnsembleNoise`).
 
     Returns
     -------
@@ -106,9 +125,17 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
         if interp.any():
             rel[interp] = np.interp(tmid[interp], tmid[ok], rel[ok])
             src[interp] = SOURCE_INTERPOLATED
+        resid = rel[ok] - np.mean(rel[ok])
+        noise = attitude_noise_from_residuals(ens, resid)
         return GapFill(dh=rel, source=src, model=None, prediction=np.full(ok.size, np.nan), design=None,
-                       cov=None, residual=rel[ok] - np.mean(rel[ok]), anchored=True)
-    fit = fit_gyro_error_model(cruise, ens, model_options)
+                       cov=None, residual=resid, anchored=True, attitude_noise=noise)
+    # the model is chosen for the gaps it fills: the long ones, else the short ones it bridges
+    model_rows = ~ok & ~interp
+    calibrated = SOURCE_MODEL
+    if not model_rows.any() and interp_residual and interp.any():
+        model_rows, calibrated = interp, SOURCE_INTERPOLATED
+    fit = fit_gyro_error_model(cruise, ens, model_options, fill=model_rows if model_rows.any() else None,
+                               noise_var=noise_var)
     pred_rel = fit.prediction
     resid_interp = np.interp(tmid, tmid[ok], rel[ok] - pred_rel[ok])  # held at the ends
     if interp.any():
@@ -120,4 +147,5 @@ def fill_gaps(cruise: xr.Dataset, ens: EnsembleDh, model_options: GapModelOption
     rel[rest] = fill[rest]
     src[rest] = SOURCE_MODEL
     return GapFill(dh=rel, source=src, model=fit.model, prediction=pred_rel, design=fit.design,
-                   cov=fit.cov, residual=rel[ok] - pred_rel[ok], anchored=fit.model.anchored)
+                   cov=fit.cov, residual=rel[ok] - pred_rel[ok], anchored=fit.model.anchored,
+                   cv=fit.cv, chosen=fit.chosen, calibrated_source=calibrated, attitude_noise=fit.attitude_noise)
