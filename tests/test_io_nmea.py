@@ -431,3 +431,81 @@ def test_streams_from_columns_equal_streams_from_datasets(tmp_path):
     for group in [paths[:1], paths[1:3], paths[3:5], paths[5:]]:
         _assert_same_streams(nmea_streams(open_nmea(group)), nmea_streams(open_nmea(group, columns=True)),
                              ",".join(p.name for p in group))
+
+
+_ODD_FIELDS = ["-0", "-0.00", "+1.5", "1e5", "1E5", "inf", "Inf", "nan", "NaN", "infinity", ".50", "5.", "-.5",
+               "1.5.2", "12a", " 12", "12 ", "--1", "1-2", "1234567890123456", "12345678901234567890",
+               "0.1234567890123456", "-123456789012345", "123456789012345", "T", "TRUE", "True", "False", "ab",
+               "N", "S", "E", "W", "", "-", ".", "0x1A", "1_0", "0000000000000001.5"]
+
+
+def _layout_log(rng, family: str, n: int, n_layouts: int, p_odd: float) -> list[str]:
+    """`n` sentences of `family` in `n_layouts` layouts (fixed field widths, signs and decimals
+    per layout; the kind of each field mostly the same in all), some fields replaced by odd text (signs, exponents, words, long numbers)."""
+    heads = {"GGA": ("GPGGA", 14), "HDT": ("HEHDT", 2), "PADCP": ("PADCP", 4), "POSMV": ("PASHR", 11),
+             "PSXN23": ("PSXN,23", 4), "RMC": ("GPRMC", 11), "ZDA": ("GPZDA", 6), "ATT": ("PASHR,ATT", 7)}
+    head, nfields = heads[family]
+    kinds = rng.choice(["num", "num", "num", "int", "letter", "empty"], nfields)
+    layouts = []
+    for _ in range(n_layouts):  # the same kind of field, of other widths (and now and then another kind)
+        spec = []
+        for kind in kinds:
+            kind = rng.choice(["num", "int", "letter", "empty"]) if rng.random() < 0.05 else kind
+            spec.append((kind, int(rng.integers(1, 8)), int(rng.integers(0, 7)), bool(rng.random() < 0.3)))
+        layouts.append(spec)
+    out = []
+    for _ in range(n):
+        spec = layouts[int(rng.integers(n_layouts))]
+        fields = []
+        for kind, a, d, neg in spec:
+            if rng.random() < p_odd:
+                fields.append(_ODD_FIELDS[int(rng.integers(len(_ODD_FIELDS)))])
+            elif kind == "empty":
+                fields.append("")
+            elif kind == "letter":
+                fields.append("NSEWTAVM"[int(rng.integers(8))])
+            else:
+                digits = "".join(str(x) for x in rng.integers(0, 10, a))
+                dec = "" if kind == "int" or d == 0 else "." + "".join(str(x) for x in rng.integers(0, 10, d))
+                fields.append(("-" if neg else "") + digits + dec)
+        text = head + "," + ",".join(fields)
+        out.append(F(text) if rng.random() < 0.95 else "$" + text)
+    return out
+
+
+def test_layouts_equal_tokenizer_and_reference(tmp_path, monkeypatch):
+    """Lines of a few fixed layouts, with odd field text here and there (signs, exponents, words,
+    -0, numbers of more than 15 digits, a field that is text on some lines): the fast path read
+    at fixed positions (adcpkit.io.nmea.layouts), the fast path through pandas' tokenizer
+    (fields._LAYOUTS False) and the reference path give exactly the same families."""
+    from adcpkit.io.nmea import fields, layouts
+    rng = np.random.default_rng(20)
+    path = tmp_path / "layouts.nmea"
+    taken = 0
+    calls = []
+    original = layouts.columns_from_layouts
+
+    def counted(*args):
+        got = original(*args)
+        calls.append(got is not None)
+        return got
+
+    monkeypatch.setattr(fields, "columns_from_layouts", counted)
+    for case in range(48):
+        family = ["GGA", "HDT", "PADCP", "POSMV", "PSXN23", "RMC", "ZDA", "ATT"][case % 8]
+        p_odd = (0.0, 0.0005, 0.01)[case // 8 % 3]
+        lines = _layout_log(rng, family, int(rng.integers(250, 1500)), int(rng.integers(1, 5)), p_odd)
+        if case % 2:  # with real sentences of other families between them
+            lines = [x for pair in zip(lines, [SENTENCES[int(i)] for i in rng.integers(0, len(SENTENCES), len(lines))])
+                     for x in pair]
+        write_lines(path, lines)
+        for policy in ("drop", "keep"):
+            calls.clear()
+            fast, ref = _both_paths(path, monkeypatch, checksum=policy)
+            taken += sum(calls)
+            monkeypatch.setattr(fields, "_LAYOUTS", False)
+            tokenized, _ = _both_paths(path, monkeypatch, checksum=policy)
+            monkeypatch.setattr(fields, "_LAYOUTS", True)
+            _assert_same(fast, ref, f"case {case} {policy}")
+            _assert_same(fast, tokenized, f"case {case} {policy} tokenizer")
+    assert taken >= 24  # the layouts were read at fixed positions, not all left to the tokenizer

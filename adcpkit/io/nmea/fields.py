@@ -14,6 +14,8 @@ import io
 import numpy as np
 import pandas as pd
 
+from adcpkit.io.nmea.layouts import columns_from_layouts
+
 __all__ = ["FieldColumns", "floats_from_column", "gather_lines", "split_fields", "split_used_fields",
            "strings_from_column"]
 
@@ -65,6 +67,7 @@ class FieldColumns:
         return self.n
 
 
+_LAYOUTS = True  # the fast path reads lines of shared layouts at fixed positions (tests switch it off)
 _SMALL = 200  # lines below which a family's fields are split in Python (pandas' fixed cost is higher)
 
 
@@ -156,7 +159,12 @@ def split_used_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, comm
                  ci: np.ndarray, nf: np.ndarray, used: tuple) -> FieldColumns:
     """The columns `used` of lines (fast path): only the text from the first used field to the
     last is gathered and tokenised (e.g. "14.83" of "$HEHDT,14.83,T*21"), when every line has
-    the first used field; column numbers are those of the whole sentence."""
+    the first used field; column numbers are those of the whole sentence. Lines that share their
+    layouts are read at fixed byte positions instead
+    (:func:`~adcpkit.io.nmea.layouts.columns_from_layouts`; the same columns)."""
+    cols = columns_from_layouts(b, dpos, seg_end, commas, ci, nf, used) if _LAYOUTS else None
+    if cols is not None:
+        return FieldColumns(cols, dpos.size)
     lo, hi = used[0], used[-1]
     if lo == 0 or not (nf > lo).all():
         return split_fields(_gather32(b, dpos + 1, seg_end), int(nf.max()), used, dpos.size)
