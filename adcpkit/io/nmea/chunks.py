@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from adcpkit.io.nmea.fields import floats_from_column, gather_lines, split_fields, split_used_fields
+from adcpkit.io.nmea.layouts import classes_from_bytes
 from adcpkit.io.nmea.sentences import FAMILIES, MAX_FIELDS, MIN_FIELDS, USED_FIELDS
 
 __all__ = ["TAG", "Chunk", "classify_ids", "has_lone_cr", "split_chunk"]
@@ -22,6 +23,7 @@ __all__ = ["TAG", "Chunk", "classify_ids", "has_lone_cr", "split_chunk"]
 #: Family code of ``$UNIXD`` time-tag lines (the codes of :data:`FAMILIES` come first).
 TAG = len(FAMILIES)
 _NONE = -1  # family code of lines of no known family
+_PRINTABLE_OR_EOL = bytes(range(32, 127)) + b"\n\r"  # the bytes a clean chunk holds
 _HEX = np.full(256, -1, np.int16)
 for _i, _c in enumerate(b"0123456789ABCDEF"):
     _HEX[_c] = _i
@@ -110,11 +112,7 @@ def classify_ids(win: np.ndarray) -> np.ndarray:
 
 def has_lone_cr(data: bytes) -> bool:
     """True when `data` holds a CR that is not the first byte of a CR LF pair."""
-    a = np.frombuffer(data, np.uint8)
-    cr = np.flatnonzero(a == 13)
-    if not cr.size:
-        return False
-    return bool(cr[-1] + 1 >= a.size or (a[cr + 1] != 10).any())
+    return data.count(b"\r") != data.count(b"\r\n")
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,11 +139,15 @@ def _find_sentence_lines(b: np.ndarray, line0: int) -> _Lines:
     # strip a trailing carriage return
     cr = b[np.maximum(ends - 1, 0)] == 13
     ends = np.where(cr & (ends > starts), ends - 1, ends)
-    dollars = np.flatnonzero(b == ord("$"))
-    di = np.searchsorted(dollars, starts)
-    has = di < dollars.size
-    dpos = np.where(has, dollars[np.minimum(di, max(dollars.size - 1, 0))] if dollars.size else 0, n)
-    has &= dpos < ends
+    at_start = b[np.minimum(starts, n - 1)] == 36 if n else np.zeros(0, bool)  # '$' first: its first '$'
+    if at_start.all():
+        dpos, has = starts, ends > starts
+    else:
+        dollars = np.flatnonzero(b == ord("$"))
+        di = np.searchsorted(dollars, starts)
+        has = di < dollars.size
+        dpos = np.where(has, dollars[np.minimum(di, max(dollars.size - 1, 0))] if dollars.size else 0, n)
+        has &= dpos < ends
     sel = np.flatnonzero(has)
     n_nodollar = int(np.sum(~has & (ends > starts)))
     nodollar_lines = lines[~has & (ends > starts)]
@@ -158,14 +160,18 @@ def _read_id_window(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray, fast: boo
     if fast:
         # the 10 bytes after each '$' through a strided view (rows of the view overlap)
         room = dpos + 11 <= n
-        win = np.zeros((dpos.size, 10), np.uint8)
         if n >= 10:
             view = np.lib.stride_tricks.as_strided(b, shape=(n - 9, 10), strides=(1, 1), writeable=False)
-            win[room] = view[dpos[room] + 1]
-        edge = np.flatnonzero(~room)
-        if edge.size:
-            win[edge] = b[np.minimum(dpos[edge, None] + np.arange(1, 11), n - 1)]
-        win[np.arange(10) >= (ends - dpos - 1)[:, None]] = 0
+        if n >= 10 and room.all():
+            win = view[dpos + 1]
+        else:
+            win = np.zeros((dpos.size, 10), np.uint8)
+            if n >= 10:
+                win[room] = view[dpos[room] + 1]
+            edge = np.flatnonzero(~room)
+            if edge.size:
+                win[edge] = b[np.minimum(dpos[edge, None] + np.arange(1, 11), n - 1)]
+        win *= np.arange(10) < (ends - dpos - 1)[:, None]  # zero beyond the line end
     else:
         win_idx = np.minimum(dpos[:, None] + np.arange(1, 11), n - 1)
         win = b[win_idx]
@@ -177,10 +183,20 @@ def _verify_checksums(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray) -> tupl
     """(checksum valid or absent, exclusive end of the field text) of each line: the last '*'
     of the line, then exactly two hex digits (either case), then the end or white space."""
     n = b.size
-    stars = np.flatnonzero(b == ord("*"))
-    si = np.searchsorted(stars, ends) - 1
-    spos = stars[np.maximum(si, 0)] if stars.size else np.zeros_like(ends)
-    has_star = (si >= 0) & (spos > dpos) if stars.size else np.zeros(ends.size, bool)
+    # most lines end "*hh": that '*' is their last unless one of the two bytes after it is one
+    cand = ends - 3
+    last = (cand > dpos) & (b[np.maximum(cand, 0)] == 42) & (b[np.maximum(cand + 1, 0)] != 42) \
+        & (b[np.maximum(cand + 2, 0)] != 42)
+    spos = np.where(last, cand, 0)
+    has_star = last.copy()
+    rest = np.flatnonzero(~last)
+    if rest.size:  # the others: their last '*', if any, after their '$'
+        stars = np.flatnonzero(b == ord("*"))
+        if stars.size:
+            si = np.searchsorted(stars, ends[rest]) - 1
+            sp = stars[np.maximum(si, 0)]
+            spos[rest] = sp
+            has_star[rest] = (si >= 0) & (sp > dpos[rest])
     seg_end = np.where(has_star, spos, ends)  # exclusive end of the field text
     ok = np.ones(ends.size, bool)
     st = np.flatnonzero(has_star)
@@ -205,11 +221,18 @@ def _find_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, fast: boo
     """(clean, commas, index of each line's first comma, fields per line): a line is clean when
     its field text holds no control or non-ASCII byte and not only empty fields."""
     # control or non-ASCII bytes inside the field text make the line unparseable
-    badb = np.flatnonzero((b < 32) | (b > 126))
     if fast:  # a line's field text never holds its own line end: leave LF (and CR) out
-        badb = badb[(b[badb] != 10) & (b[badb] != 13)]
-    nbad = np.searchsorted(badb, seg_end) - np.searchsorted(badb, dpos)
-    clean = nbad == 0
+        if b.tobytes().translate(None, _PRINTABLE_OR_EOL):  # some byte is neither
+            badb = np.flatnonzero(((b < 32) | (b > 126)) & (b != 10) & (b != 13))
+        else:
+            badb = np.zeros(0, np.int64)
+    else:
+        badb = np.flatnonzero((b < 32) | (b > 126))
+    if badb.size:
+        nbad = np.searchsorted(badb, seg_end) - np.searchsorted(badb, dpos)
+        clean = nbad == 0
+    else:
+        clean = np.ones(dpos.size, bool)
     commas = np.flatnonzero(b == ord(","))
     ci = np.searchsorted(commas, dpos)
     nf = np.searchsorted(commas, seg_end) - ci + 1
@@ -264,6 +287,7 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
     tag_lines = [np.zeros(0, np.int64), pre_lines]
     tag_vals = [np.zeros(0), pre_vals]
     use = clean & ((ok) | (policy == "keep"))
+    classes = classes_from_bytes(b) if fast else None
     for k in range(len(FAMILIES) + 1):
         m = np.flatnonzero((code == k) & use)
         if not m.size:
@@ -274,7 +298,7 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
             if not m.size:
                 continue
         if fast:
-            df = split_used_fields(b, dpos[m], seg_end[m], commas, ci[m], nf[m], USED_FIELDS[name])
+            df = split_used_fields(b, dpos[m], seg_end[m], commas, ci[m], nf[m], USED_FIELDS[name], classes)
         else:
             text = gather_lines(b, dpos[m] + 1, seg_end[m])
             df = split_fields(text, int(nf[m].max()))

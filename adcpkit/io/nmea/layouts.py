@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["columns_from_layouts"]
+__all__ = ["classes_from_bytes", "columns_from_layouts"]
 
 _MIN_ROWS = 200  # fewer lines are split in Python (fields.split_fields)
 _MAX_DIGITS = 15  # 10**15 < 2**53: the mantissa is an exact float64
 _POW10 = 10.0 ** np.arange(_MAX_DIGITS + 1)
+_CLASS_TABLE = bytes(48 if 48 <= i < 58 else 65 if 65 <= i < 91 or 97 <= i < 123 else i for i in range(256))
 _CHR = np.array([chr(i) for i in range(256)], dtype=object)  # byte -> one-character str
 
 
@@ -62,35 +63,40 @@ def _block(b: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
     return view[start]
 
 
-def _same_classes(block: np.ndarray) -> np.ndarray:
-    """Rows of `block` with a digit where row 0 has a digit, a letter where it has a letter and
-    row 0's byte elsewhere."""
-    row0 = block[0]
-    dig, let = _is_digit(row0), _is_letter(row0)
-    other = ~dig & ~let
-    ok = (block[:, other] == row0[other]).all(axis=1)
-    if dig.any():
-        ok &= _is_digit(block[:, dig]).all(axis=1)
-    if let.any():
-        ok &= _is_letter(block[:, let]).all(axis=1)
-    return ok
+def classes_from_bytes(b: np.ndarray) -> np.ndarray:
+    """The class of each byte of `b` (uint8): ``0`` for a digit, ``A`` for a letter, the byte
+    itself otherwise (one pass of :meth:`bytes.translate`)."""
+    return np.frombuffer(b.tobytes().translate(_CLASS_TABLE), np.uint8)
 
 
-def _number_from_field(block: np.ndarray, s: int, e: int) -> np.ndarray | None:
+def _same_classes(classes: np.ndarray) -> np.ndarray:
+    """Rows of the class block `classes` (lines, bytes) equal to row 0: a digit where the first
+    line has a digit, a letter where it has a letter and its very byte elsewhere."""
+    eq = classes == classes[0]
+    if eq.all():
+        return np.ones(classes.shape[0], bool)
+    return eq.all(axis=1)
+
+
+def _number_from_field(block: np.ndarray, values: np.ndarray, s: int, e: int) -> np.ndarray | None:
     """Field text block[:, s:e] (the same digit, sign and point positions on every row) as
-    float64, or None when it is not ``[-]digits[.digits]`` of at most 15 digits."""
+    float64, or None when it is not ``[-]digits[.digits]`` of at most 15 digits. `values`:
+    `block` as float64 (its columns times their powers of ten, one matrix-vector product)."""
     row0 = block[0, s:e]
     neg = row0[0] == 45
     body = row0[1:] if neg else row0
     dig = _is_digit(body)
+    nd = int(dig.sum())
     point = np.flatnonzero(body == 46)
-    if not body.size or point.size > 1 or dig.sum() + point.size != body.size or dig.sum() > _MAX_DIGITS:
+    if not body.size or point.size > 1 or nd + point.size != body.size or nd > _MAX_DIGITS:
         return None
     if point.size and (point[0] == 0 or point[0] == body.size - 1):
         return None  # ".5" and "5.": left to the general parser
-    cols = s + int(neg) + np.flatnonzero(dig)
-    nd = cols.size
-    mant = (block[:, cols].astype(np.float64) - 48.0) @ _POW10[nd - 1::-1]
+    # the weight of each byte: its power of ten among the digits, 0 for the sign and the point
+    weights = np.zeros(e - s)
+    weights[int(neg) + np.flatnonzero(dig)] = _POW10[nd - 1::-1]
+    # exact: the digit bytes (48 + digit) times their powers sum below 58 * 10**15 / 9 < 2**53
+    mant = values[:, s:e] @ weights - 48.0 * weights.sum()
     decimals = int(body.size - 1 - point[0]) if point.size else 0
     val = mant / _POW10[decimals] if decimals else mant
     if neg:
@@ -109,7 +115,7 @@ def _strings_from_field(block: np.ndarray, s: int, e: int) -> np.ndarray:
 
 
 def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, commas: np.ndarray,
-                         ci: np.ndarray, nf: np.ndarray, used: tuple) -> dict | None:
+                         ci: np.ndarray, nf: np.ndarray, used: tuple, classes: np.ndarray | None = None) -> dict | None:
     """The columns `used` of one family's lines, by the fixed field positions of each layout.
 
     Parameters
@@ -126,6 +132,8 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
         sentence ID included).
     used : tuple of int
         Field numbers to convert (0: the sentence ID).
+    classes : numpy.ndarray, optional
+        :func:`classes_from_bytes` of `b` (computed when not given; the chunk's families share it).
 
     Returns
     -------
@@ -140,6 +148,8 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
     if n < _MIN_ROWS:
         return None
     order, bounds = _group_by_length(dpos, seg_end, nf)
+    if classes is None:
+        classes = classes_from_bytes(b)
     if bounds.size - 1 > max(16, n // 64):
         return None  # many layouts (free-width fields): the tokenizer is cheaper
     width = int(nf.max())
@@ -156,12 +166,13 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
             return None
         length = int(seg_end[rows[0]] - dpos[rows[0]]) - 1  # field text after the '$'
         block = _block(b, dpos[rows] + 1, length)
-        same = _same_classes(block)  # the same commas, points and signs as the first line
+        same = _same_classes(_block(classes, dpos[rows] + 1, length))  # commas, points, signs as line 0
         if not same.all():
             todo.append(rows[~same])
             rows, block = rows[same], block[same]
         ends = np.append(np.flatnonzero(block[0] == 44), length)  # field ends in the block
         k = ends.size
+        values = None
         begins = np.concatenate([[0], ends[:-1] + 1])
         for c in cols:
             if c >= k or begins[c] == ends[c]:
@@ -176,7 +187,9 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
                 continue
             if c in text:
                 return None
-            v = _number_from_field(block, s, e)
+            if values is None:
+                values = block.astype(np.float64)
+            v = _number_from_field(block, values, s, e)
             if v is None:
                 return None
             numeric.add(c)

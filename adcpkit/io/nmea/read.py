@@ -136,8 +136,12 @@ class _Tally:
             got = ch.frame_lines.get(name)
             considered = is_k & (ch.ok | (checksum == "keep"))
             self.n_malformed[name] += int(considered.sum()) - (0 if got is None else got.size)
-            lost = np.setdiff1d(ch.lines[is_k], np.zeros(0, np.int64) if got is None else got,
-                                assume_unique=True)
+            n_k = int(is_k.sum())
+            if got is not None and got.size == n_k:  # every line kept (the frame lines are some of them)
+                lost = got[:0]
+            else:
+                lost = np.setdiff1d(ch.lines[is_k], np.zeros(0, np.int64) if got is None else got,
+                                    assume_unique=True)
             if lost.size and sum(x.size for x in self.dropped[name]) < _MAX_LISTED:
                 self.dropped[name].append(lost)
             if got is not None:
