@@ -23,7 +23,6 @@ __all__ = ["TAG", "Chunk", "classify_ids", "has_lone_cr", "split_chunk"]
 #: Family code of ``$UNIXD`` time-tag lines (the codes of :data:`FAMILIES` come first).
 TAG = len(FAMILIES)
 _NONE = -1  # family code of lines of no known family
-_PRINTABLE_OR_EOL = bytes(range(32, 127)) + b"\n\r"  # the bytes a clean chunk holds
 _HEX = np.full(256, -1, np.int16)
 for _i, _c in enumerate(b"0123456789ABCDEF"):
     _HEX[_c] = _i
@@ -112,7 +111,13 @@ def classify_ids(win: np.ndarray) -> np.ndarray:
 
 def has_lone_cr(data: bytes) -> bool:
     """True when `data` holds a CR that is not the first byte of a CR LF pair."""
-    return data.count(b"\r") != data.count(b"\r\n")
+    a = np.frombuffer(data, np.uint8)
+    if not a.size or not (a == 13).any():
+        return False
+    if a[-1] == 13:
+        return True
+    cr = a[:-1] == 13
+    return bool(np.count_nonzero(cr) != np.count_nonzero(cr & (a[1:] == 10)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -222,7 +227,8 @@ def _find_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, fast: boo
     its field text holds no control or non-ASCII byte and not only empty fields."""
     # control or non-ASCII bytes inside the field text make the line unparseable
     if fast:  # a line's field text never holds its own line end: leave LF (and CR) out
-        if b.tobytes().translate(None, _PRINTABLE_OR_EOL):  # some byte is neither
+        n_eol = np.count_nonzero(b == 10) + np.count_nonzero(b == 13)
+        if np.count_nonzero((b - np.uint8(32)) > 94) > n_eol:  # below 32 or above 126 (uint8 wrap-around)
             badb = np.flatnonzero(((b < 32) | (b > 126)) & (b != 10) & (b != 13))
         else:
             badb = np.zeros(0, np.int64)

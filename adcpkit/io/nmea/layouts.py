@@ -19,6 +19,8 @@ tokenizer (:func:`adcpkit.io.nmea.fields.split_fields`), which gives the same co
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 __all__ = ["classes_from_bytes", "columns_from_layouts"]
@@ -78,30 +80,39 @@ def _same_classes(classes: np.ndarray) -> np.ndarray:
     return eq.all(axis=1)
 
 
-def _number_from_field(block: np.ndarray, values: np.ndarray, s: int, e: int) -> np.ndarray | None:
-    """Field text block[:, s:e] (the same digit, sign and point positions on every row) as
-    float64, or None when it is not ``[-]digits[.digits]`` of at most 15 digits. `values`:
-    `block` as float64 (its columns times their powers of ten, one matrix-vector product)."""
-    row0 = block[0, s:e]
-    neg = row0[0] == 45
-    body = row0[1:] if neg else row0
-    dig = _is_digit(body)
-    nd = int(dig.sum())
-    point = np.flatnonzero(body == 46)
-    if not body.size or point.size > 1 or nd + point.size != body.size or nd > _MAX_DIGITS:
+@functools.lru_cache(maxsize=4096)
+def _kind_of_field(pattern: bytes) -> tuple | None:
+    """What a field of byte classes `pattern` (:func:`classes_from_bytes`: ``b"-00.000"``) is:
+    ``("text",)`` for letters, ``("number", weights, offset, decimals, negative)`` for
+    ``[-]digits[.digits]`` of at most 15 digits (`weights`: each byte's power of ten among the
+    digits, 0 for the sign and the point; `offset`: 48 times their sum), else None."""
+    if pattern and pattern.isalpha():
+        return ("text",)
+    neg = pattern[:1] == b"-"
+    body = pattern[1:] if neg else pattern
+    whole, point, frac = body.partition(b".")
+    if not whole or (point and not frac) or whole.strip(b"0") or frac.strip(b"0"):
+        return None  # empty, "5.", ".5", a second point, another byte: left to the general parser
+    nd = len(whole) + len(frac)
+    if nd > _MAX_DIGITS:
         return None
-    if point.size and (point[0] == 0 or point[0] == body.size - 1):
-        return None  # ".5" and "5.": left to the general parser
-    # the weight of each byte: its power of ten among the digits, 0 for the sign and the point
-    weights = np.zeros(e - s)
-    weights[int(neg) + np.flatnonzero(dig)] = _POW10[nd - 1::-1]
+    weights = np.zeros(len(pattern))
+    digit = [i for i, c in enumerate(pattern) if c == 48]
+    weights[digit] = _POW10[nd - 1::-1]
+    return ("number", weights, 48.0 * weights.sum(), len(frac), neg)
+
+
+def _number_from_field(values: np.ndarray, s: int, e: int, kind: tuple) -> np.ndarray | None:
+    """The numbers of field text block[:, s:e] (`values`: the block as float64), of the
+    :func:`_kind_of_field` `kind`; None for a ``-0`` without a point (pandas reads an integer
+    column: 0; a float column: -0.0)."""
+    _, weights, offset, decimals, neg = kind
     # exact: the digit bytes (48 + digit) times their powers sum below 58 * 10**15 / 9 < 2**53
-    mant = values[:, s:e] @ weights - 48.0 * weights.sum()
-    decimals = int(body.size - 1 - point[0]) if point.size else 0
+    mant = values[:, s:e] @ weights - offset
     val = mant / _POW10[decimals] if decimals else mant
     if neg:
-        if not point.size and (mant == 0).any():
-            return None  # "-0": pandas reads an integer column (0), a float column (-0.0)
+        if not decimals and (mant == 0).any():
+            return None
         val = -val
     return val
 
@@ -170,28 +181,36 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
         if not same.all():
             todo.append(rows[~same])
             rows, block = rows[same], block[same]
-        ends = np.append(np.flatnonzero(block[0] == 44), length)  # field ends in the block
-        k = ends.size
+        pattern = classes[dpos[rows[0]] + 1:dpos[rows[0]] + 1 + length].tobytes()
+        whole = rows.size == n  # one layout: rows is every line, in order
         values = None
-        begins = np.concatenate([[0], ends[:-1] + 1])
-        for c in cols:
-            if c >= k or begins[c] == ends[c]:
-                continue  # absent or empty: NaN
-            s, e = int(begins[c]), int(ends[c])
-            if _is_letter(block[0, s:e]).all():
+        begin = 0
+        for c, field in enumerate(pattern.split(b",")):
+            s, e, begin = begin, begin + len(field), begin + len(field) + 1
+            if c not in num or s == e:
+                continue  # not used, or empty: NaN
+            kind = _kind_of_field(field)
+            if kind is None:
+                return None
+            if kind[0] == "text":
                 if c in numeric or (e - s > 1 and c != 0):
                     return None
-                if c not in text:
-                    text[c] = np.full(n, np.nan, dtype=object)
-                text[c][rows] = _strings_from_field(block, s, e)
+                got = _strings_from_field(block, s, e)
+                if whole:
+                    text[c] = got
+                else:
+                    text.setdefault(c, np.full(n, np.nan, dtype=object))[rows] = got
                 continue
             if c in text:
                 return None
             if values is None:
                 values = block.astype(np.float64)
-            v = _number_from_field(block, values, s, e)
+            v = _number_from_field(values, s, e, kind)
             if v is None:
                 return None
             numeric.add(c)
-            num[c][rows] = v
+            if whole:
+                num[c] = v
+            else:
+                num[c][rows] = v
     return {c: text[c] if c in text else num[c] for c in cols}

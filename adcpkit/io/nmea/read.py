@@ -209,7 +209,7 @@ def _tally_file(p: Path, checksum: str) -> _Tally:
     tally = _Tally()
     with open(p, "rb") as fh:
         for piece in _read_pieces(fh, fast):
-            n_here = piece.count(b"\n")
+            n_here = int(np.count_nonzero(np.frombuffer(piece, np.uint8) == 10))
             tally.n_lines += n_here
             ch = split_chunk(np.frombuffer(piece, np.uint8), tally.n_lines - n_here, checksum, fast)
             bad = ~ch.ok
