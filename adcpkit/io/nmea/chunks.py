@@ -195,7 +195,7 @@ def _verify_checksums(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray) -> tupl
     spos = np.where(last, cand, 0)
     has_star = last.copy()
     rest = np.flatnonzero(~last)
-    if rest.size:  # the others: their last '*', if any, after their '$'
+    if rest.size and np.count_nonzero(b == 42) > np.count_nonzero(last):  # the others: their last '*', if any
         stars = np.flatnonzero(b == ord("*"))
         if stars.size:
             si = np.searchsorted(stars, ends[rest]) - 1
