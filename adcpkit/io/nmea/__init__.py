@@ -4,7 +4,8 @@ Entry points: :func:`read_nmea`, :data:`FAMILIES`, and the error :class:`NMEAChe
 
 Modules: :mod:`~adcpkit.io.nmea.read` (the reader: chunks, counts, dating, the Datasets),
 :mod:`~adcpkit.io.nmea.chunks` (one chunk, vectorised: lines, families, checksums),
-:mod:`~adcpkit.io.nmea.fields` (field text to columns), :mod:`~adcpkit.io.nmea.sentences` (the
+:mod:`~adcpkit.io.nmea.fields` (field text to columns), :mod:`~adcpkit.io.nmea.layouts` (the
+columns of lines that share a layout, at fixed byte positions), :mod:`~adcpkit.io.nmea.sentences` (the
 families and their decoders) and :mod:`~adcpkit.io.nmea.streams` (fixes, gyro, attitude and
 ``$PADCP`` streams of the logs of a cruise, as plain arrays).
 
@@ -62,8 +63,11 @@ The reader is vectorised: the file is read in chunks of bytes, lines and fields 
 with numpy, checksums are XOR-reduced with ``np.bitwise_xor.reduceat``, and each family's
 field text is handed to pandas' C CSV parser in one call per chunk. Its fast path (the
 default) keeps CR LF line ends in place when the chunk has no lone CR, reads the sentence ID
-window through a strided view, gathers field text with 32-bit indices and has pandas'
-``TextReader`` convert only the columns the family decoders use; the reference path
+window through a strided view, reads the fields of the lines that share a layout (length and
+comma, point and sign positions: what a logger writes) at fixed byte positions, digits to
+numbers by one exact product and one division per field (:mod:`~adcpkit.io.nmea.layouts`), and
+hands any other lines' field text, gathered with 32-bit indices, to pandas' ``TextReader`` for
+only the columns the family decoders use; the reference path
 (``adcpkit.io.nmea.read._FAST = False``, what the reader did before) rewrites line ends, gathers with 64-bit
 indices and converts every column through ``pandas.read_csv``. The two give identical results
 (values, dtypes, counts, line numbers; tests/test_io_nmea.py checks it on real and damaged

@@ -3,7 +3,8 @@
 The field text of one family's lines is gathered from the chunk with numpy index arithmetic
 (:func:`gather_lines`; 32-bit indices on the fast path) and handed to pandas' C CSV parser in one
 call (:func:`split_fields`); a few lines are split in Python instead. The fast path converts only
-the columns the family decoders use, through pandas' ``TextReader`` (:func:`split_used_fields`).
+the columns the family decoders use (:func:`split_used_fields`): at fixed byte positions where the
+lines share their layouts (:mod:`adcpkit.io.nmea.layouts`), else through pandas' ``TextReader``.
 """
 
 from __future__ import annotations
