@@ -27,6 +27,7 @@ __all__ = ["classes_from_bytes", "columns_from_layouts"]
 
 _MIN_ROWS = 200  # fewer lines are split in Python (fields.split_fields)
 _MAX_DIGITS = 15  # 10**15 < 2**53: the mantissa is an exact float64
+_SLAB = 2048  # lines converted to float64 at a time (a slab of a layout block stays in cache)
 _POW10 = 10.0 ** np.arange(_MAX_DIGITS + 1)
 _CLASS_TABLE = bytes(48 if 48 <= i < 58 else 65 if 65 <= i < 91 or 97 <= i < 123 else i for i in range(256))
 _CHR = np.array([chr(i) for i in range(256)], dtype=object)  # byte -> one-character str
@@ -102,13 +103,24 @@ def _kind_of_field(pattern: bytes) -> tuple | None:
     return ("number", weights, 48.0 * weights.sum(), len(frac), neg)
 
 
-def _number_from_field(values: np.ndarray, s: int, e: int, kind: tuple) -> np.ndarray | None:
-    """The numbers of field text block[:, s:e] (`values`: the block as float64), of the
-    :func:`_kind_of_field` `kind`; None for a ``-0`` without a point (pandas reads an integer
-    column: 0; a float column: -0.0)."""
-    _, weights, offset, decimals, neg = kind
-    # exact: the digit bytes (48 + digit) times their powers sum below 58 * 10**15 / 9 < 2**53
-    mant = values[:, s:e] @ weights - offset
+def _mantissas_from_fields(block: np.ndarray, fields: list) -> list:
+    """The integer mantissas (float64, exact) of the numeric `fields` ``(s, e, kind)`` of
+    `block` (lines, bytes): each field's bytes times their :func:`_kind_of_field` weights, less
+    its offset, over slabs of lines that the float64 copy of the block keeps in cache."""
+    out = [np.empty(block.shape[0]) for _ in fields]
+    for i in range(0, block.shape[0], _SLAB):
+        values = block[i:i + _SLAB].astype(np.float64)
+        for (s, e, kind), m in zip(fields, out):
+            # exact: the digit bytes (48 + digit) times their powers sum below 58 * 10**15 / 9 < 2**53
+            np.subtract(values[:, s:e] @ kind[1], kind[2], out=m[i:i + _SLAB])
+    return out
+
+
+def _number_from_mantissa(mant: np.ndarray, kind: tuple) -> np.ndarray | None:
+    """The numbers of a field of :func:`_kind_of_field` `kind` from their mantissas `mant`
+    (divided by the power of ten of the decimals: correctly rounded); None for a ``-0``
+    without a point (pandas reads an integer column: 0; a float column: -0.0)."""
+    _, _, _, decimals, neg = kind
     val = mant / _POW10[decimals] if decimals else mant
     if neg:
         if not decimals and (mant == 0).any():
@@ -183,7 +195,7 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
             rows, block = rows[same], block[same]
         pattern = classes[dpos[rows[0]] + 1:dpos[rows[0]] + 1 + length].tobytes()
         whole = rows.size == n  # one layout: rows is every line, in order
-        values = None
+        numbers = []
         begin = 0
         for c, field in enumerate(pattern.split(b",")):
             s, e, begin = begin, begin + len(field), begin + len(field) + 1
@@ -203,12 +215,13 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
                 continue
             if c in text:
                 return None
-            if values is None:
-                values = block.astype(np.float64)
-            v = _number_from_field(values, s, e, kind)
+            numeric.add(c)
+            numbers.append((c, s, e, kind))
+        mants = _mantissas_from_fields(block, [f[1:] for f in numbers]) if numbers else []
+        for (c, _, _, kind), mant in zip(numbers, mants):
+            v = _number_from_mantissa(mant, kind)
             if v is None:
                 return None
-            numeric.add(c)
             if whole:
                 num[c] = v
             else:
