@@ -15,7 +15,6 @@ import numpy as np
 import pandas as pd
 
 from adcpkit.io.nmea.fields import floats_from_column, gather_lines, split_fields, split_used_fields
-from adcpkit.io.nmea.layouts import classes_from_bytes
 from adcpkit.io.nmea.sentences import FAMILIES, MAX_FIELDS, MIN_FIELDS, USED_FIELDS
 
 __all__ = ["TAG", "Chunk", "classify_ids", "has_lone_cr", "split_chunk"]
@@ -293,7 +292,6 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
     tag_lines = [np.zeros(0, np.int64), pre_lines]
     tag_vals = [np.zeros(0), pre_vals]
     use = clean & ((ok) | (policy == "keep"))
-    classes = classes_from_bytes(b) if fast else None
     for k in range(len(FAMILIES) + 1):
         m = np.flatnonzero((code == k) & use)
         if not m.size:
@@ -304,7 +302,7 @@ def split_chunk(b: np.ndarray, line0: int, policy: str, fast: bool = False) -> C
             if not m.size:
                 continue
         if fast:
-            df = split_used_fields(b, dpos[m], seg_end[m], commas, ci[m], nf[m], USED_FIELDS[name], classes)
+            df = split_used_fields(b, dpos[m], seg_end[m], commas, ci[m], nf[m], USED_FIELDS[name])
         else:
             text = gather_lines(b, dpos[m] + 1, seg_end[m])
             df = split_fields(text, int(nf[m].max()))

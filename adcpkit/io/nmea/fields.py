@@ -157,14 +157,13 @@ def strings_from_column(df: FieldColumns, k: int) -> np.ndarray:
 
 
 def split_used_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, commas: np.ndarray,
-                      ci: np.ndarray, nf: np.ndarray, used: tuple, classes: np.ndarray | None = None) -> FieldColumns:
+                      ci: np.ndarray, nf: np.ndarray, used: tuple) -> FieldColumns:
     """The columns `used` of lines (fast path): only the text from the first used field to the
     last is gathered and tokenised (e.g. "14.83" of "$HEHDT,14.83,T*21"), when every line has
     the first used field; column numbers are those of the whole sentence. Lines that share their
     layouts are read at fixed byte positions instead
-    (:func:`~adcpkit.io.nmea.layouts.columns_from_layouts`, with the chunk's byte `classes`
-    when given; the same columns)."""
-    cols = columns_from_layouts(b, dpos, seg_end, commas, ci, nf, used, classes) if _LAYOUTS else None
+    (:func:`~adcpkit.io.nmea.layouts.columns_from_layouts`; the same columns)."""
+    cols = columns_from_layouts(b, dpos, seg_end, nf, used) if _LAYOUTS else None
     if cols is not None:
         return FieldColumns(cols, dpos.size)
     lo, hi = used[0], used[-1]

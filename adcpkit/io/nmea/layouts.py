@@ -5,9 +5,9 @@ have the same length and their commas at the same places: one *layout*. :func:`c
 groups a family's lines by length and field count, takes each group's field text as one 2-D
 block of bytes (rows: lines) through a strided view, checks that every line of the group has a
 digit, a letter or the very same byte (comma, point, sign) where the group's first line has one
-(the lines that do not are grouped again, after their own first line), and converts each used field at its fixed columns: digits to an integer mantissa by one
-matrix-vector product (exact: at most 15 digits, below 2**53), divided by the power of ten of the
-decimals (one correctly rounded division, as pandas' precise converter and Python's float() give
+(the lines that do not are grouped again, after their own first line), and converts each used
+field at its fixed columns: digits to an integer mantissa by one matrix-vector product (exact:
+at most 15 digits, below 2**53; over slabs of lines), divided by the power of ten of the decimals (one correctly rounded division, as pandas' precise converter and Python's float() give
 it). Single letters (hemispheres, status, units) and the sentence ID become object strings.
 
 Anything else (a sign that is not leading, a number of more than 15 digits, ``-0`` without a
@@ -23,13 +23,14 @@ import functools
 
 import numpy as np
 
-__all__ = ["classes_from_bytes", "columns_from_layouts"]
+__all__ = ["columns_from_layouts"]
 
 _MIN_ROWS = 200  # fewer lines are split in Python (fields.split_fields)
 _MAX_DIGITS = 15  # 10**15 < 2**53: the mantissa is an exact float64
 _SLAB = 2048  # lines converted to float64 at a time (a slab of a layout block stays in cache)
 _POW10 = 10.0 ** np.arange(_MAX_DIGITS + 1)
-_CLASS_TABLE = bytes(48 if 48 <= i < 58 else 65 if 65 <= i < 91 or 97 <= i < 123 else i for i in range(256))
+_CLASS_TABLE = bytes(  # byte -> its class: "0" for a digit, "A" for a letter, else itself
+    48 if 48 <= i < 58 else 65 if 65 <= i < 91 or 97 <= i < 123 else i for i in range(256))
 _CHR = np.array([chr(i) for i in range(256)], dtype=object)  # byte -> one-character str
 
 
@@ -66,24 +67,22 @@ def _block(b: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
     return view[start]
 
 
-def classes_from_bytes(b: np.ndarray) -> np.ndarray:
-    """The class of each byte of `b` (uint8): ``0`` for a digit, ``A`` for a letter, the byte
-    itself otherwise (one pass of :meth:`bytes.translate`)."""
-    return np.frombuffer(b.tobytes().translate(_CLASS_TABLE), np.uint8)
-
-
-def _same_classes(classes: np.ndarray) -> np.ndarray:
-    """Rows of the class block `classes` (lines, bytes) equal to row 0: a digit where the first
-    line has a digit, a letter where it has a letter and its very byte elsewhere."""
-    eq = classes == classes[0]
-    if eq.all():
-        return np.ones(classes.shape[0], bool)
-    return eq.all(axis=1)
+def _same_classes(block: np.ndarray) -> np.ndarray:
+    """Rows of `block` (lines, bytes) with a digit where row 0 has a digit, a letter where it
+    has a letter and row 0's very byte elsewhere (commas, points, signs)."""
+    row0 = block[0]
+    dig, let = _is_digit(row0), _is_letter(row0)
+    other = ~dig & ~let
+    same_digits = _is_digit(block) == dig
+    if same_digits.all() and (block[:, other] == row0[other]).all() and _is_letter(block[:, let]).all():
+        return np.ones(block.shape[0], bool)
+    return (same_digits.all(axis=1) & (block[:, other] == row0[other]).all(axis=1)
+            & _is_letter(block[:, let]).all(axis=1))
 
 
 @functools.lru_cache(maxsize=4096)
 def _kind_of_field(pattern: bytes) -> tuple | None:
-    """What a field of byte classes `pattern` (:func:`classes_from_bytes`: ``b"-00.000"``) is:
+    """What a field of byte classes `pattern` (``_CLASS_TABLE``: ``b"-00.000"``) is:
     ``("text",)`` for letters, ``("number", weights, offset, decimals, negative)`` for
     ``[-]digits[.digits]`` of at most 15 digits (`weights`: each byte's power of ten among the
     digits, 0 for the sign and the point; `offset`: 48 times their sum), else None."""
@@ -137,8 +136,8 @@ def _strings_from_field(block: np.ndarray, s: int, e: int) -> np.ndarray:
     return raw.astype(f"U{e - s}").astype(object)
 
 
-def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, commas: np.ndarray,
-                         ci: np.ndarray, nf: np.ndarray, used: tuple, classes: np.ndarray | None = None) -> dict | None:
+def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, nf: np.ndarray,
+                         used: tuple) -> dict | None:
     """The columns `used` of one family's lines, by the fixed field positions of each layout.
 
     Parameters
@@ -148,15 +147,10 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
     dpos, seg_end : numpy.ndarray
         Per line, the byte position of its '$' and the exclusive end of its field text (the
         '*' of the checksum or the line end).
-    commas : numpy.ndarray
-        Byte positions of the chunk's commas, sorted.
-    ci, nf : numpy.ndarray
-        Per line, the index in `commas` of its first comma and its number of fields (the
-        sentence ID included).
+    nf : numpy.ndarray
+        Per line, its number of fields (the sentence ID included).
     used : tuple of int
         Field numbers to convert (0: the sentence ID).
-    classes : numpy.ndarray, optional
-        :func:`classes_from_bytes` of `b` (computed when not given; the chunk's families share it).
 
     Returns
     -------
@@ -171,8 +165,6 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
     if n < _MIN_ROWS:
         return None
     order, bounds = _group_by_length(dpos, seg_end, nf)
-    if classes is None:
-        classes = classes_from_bytes(b)
     if bounds.size - 1 > max(16, n // 64):
         return None  # many layouts (free-width fields): the tokenizer is cheaper
     width = int(nf.max())
@@ -189,11 +181,11 @@ def columns_from_layouts(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, c
             return None
         length = int(seg_end[rows[0]] - dpos[rows[0]]) - 1  # field text after the '$'
         block = _block(b, dpos[rows] + 1, length)
-        same = _same_classes(_block(classes, dpos[rows] + 1, length))  # commas, points, signs as line 0
+        same = _same_classes(block)  # the commas, points and signs of line 0
         if not same.all():
             todo.append(rows[~same])
             rows, block = rows[same], block[same]
-        pattern = classes[dpos[rows[0]] + 1:dpos[rows[0]] + 1 + length].tobytes()
+        pattern = block[0].tobytes().translate(_CLASS_TABLE)  # b"GPGGA,000000.00,..." -> b"AAAAA,000000.00,..."
         whole = rows.size == n  # one layout: rows is every line, in order
         numbers = []
         begin = 0
