@@ -111,10 +111,12 @@ def classify_ids(win: np.ndarray) -> np.ndarray:
 def has_lone_cr(data: bytes) -> bool:
     """True when `data` holds a CR that is not the first byte of a CR LF pair."""
     a = np.frombuffer(data, np.uint8)
-    cr = np.flatnonzero(a == 13)
-    if not cr.size:
+    if not a.size or not (a == 13).any():
         return False
-    return bool(cr[-1] + 1 >= a.size or (a[cr + 1] != 10).any())
+    if a[-1] == 13:
+        return True
+    cr = a[:-1] == 13
+    return bool(np.count_nonzero(cr) != np.count_nonzero(cr & (a[1:] == 10)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,11 +143,15 @@ def _find_sentence_lines(b: np.ndarray, line0: int) -> _Lines:
     # strip a trailing carriage return
     cr = b[np.maximum(ends - 1, 0)] == 13
     ends = np.where(cr & (ends > starts), ends - 1, ends)
-    dollars = np.flatnonzero(b == ord("$"))
-    di = np.searchsorted(dollars, starts)
-    has = di < dollars.size
-    dpos = np.where(has, dollars[np.minimum(di, max(dollars.size - 1, 0))] if dollars.size else 0, n)
-    has &= dpos < ends
+    at_start = b[np.minimum(starts, n - 1)] == 36 if n else np.zeros(0, bool)  # '$' first: its first '$'
+    if at_start.all():
+        dpos, has = starts, ends > starts
+    else:
+        dollars = np.flatnonzero(b == ord("$"))
+        di = np.searchsorted(dollars, starts)
+        has = di < dollars.size
+        dpos = np.where(has, dollars[np.minimum(di, max(dollars.size - 1, 0))] if dollars.size else 0, n)
+        has &= dpos < ends
     sel = np.flatnonzero(has)
     n_nodollar = int(np.sum(~has & (ends > starts)))
     nodollar_lines = lines[~has & (ends > starts)]
@@ -158,14 +164,18 @@ def _read_id_window(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray, fast: boo
     if fast:
         # the 10 bytes after each '$' through a strided view (rows of the view overlap)
         room = dpos + 11 <= n
-        win = np.zeros((dpos.size, 10), np.uint8)
         if n >= 10:
             view = np.lib.stride_tricks.as_strided(b, shape=(n - 9, 10), strides=(1, 1), writeable=False)
-            win[room] = view[dpos[room] + 1]
-        edge = np.flatnonzero(~room)
-        if edge.size:
-            win[edge] = b[np.minimum(dpos[edge, None] + np.arange(1, 11), n - 1)]
-        win[np.arange(10) >= (ends - dpos - 1)[:, None]] = 0
+        if n >= 10 and room.all():
+            win = view[dpos + 1]
+        else:
+            win = np.zeros((dpos.size, 10), np.uint8)
+            if n >= 10:
+                win[room] = view[dpos[room] + 1]
+            edge = np.flatnonzero(~room)
+            if edge.size:
+                win[edge] = b[np.minimum(dpos[edge, None] + np.arange(1, 11), n - 1)]
+        win *= np.arange(10) < (ends - dpos - 1)[:, None]  # zero beyond the line end
     else:
         win_idx = np.minimum(dpos[:, None] + np.arange(1, 11), n - 1)
         win = b[win_idx]
@@ -177,10 +187,20 @@ def _verify_checksums(b: np.ndarray, dpos: np.ndarray, ends: np.ndarray) -> tupl
     """(checksum valid or absent, exclusive end of the field text) of each line: the last '*'
     of the line, then exactly two hex digits (either case), then the end or white space."""
     n = b.size
-    stars = np.flatnonzero(b == ord("*"))
-    si = np.searchsorted(stars, ends) - 1
-    spos = stars[np.maximum(si, 0)] if stars.size else np.zeros_like(ends)
-    has_star = (si >= 0) & (spos > dpos) if stars.size else np.zeros(ends.size, bool)
+    # most lines end "*hh": that '*' is their last unless one of the two bytes after it is one
+    cand = ends - 3
+    last = (cand > dpos) & (b[np.maximum(cand, 0)] == 42) & (b[np.maximum(cand + 1, 0)] != 42) \
+        & (b[np.maximum(cand + 2, 0)] != 42)
+    spos = np.where(last, cand, 0)
+    has_star = last.copy()
+    rest = np.flatnonzero(~last)
+    if rest.size and np.count_nonzero(b == 42) > np.count_nonzero(last):  # the others: their last '*', if any
+        stars = np.flatnonzero(b == ord("*"))
+        if stars.size:
+            si = np.searchsorted(stars, ends[rest]) - 1
+            sp = stars[np.maximum(si, 0)]
+            spos[rest] = sp
+            has_star[rest] = (si >= 0) & (sp > dpos[rest])
     seg_end = np.where(has_star, spos, ends)  # exclusive end of the field text
     ok = np.ones(ends.size, bool)
     st = np.flatnonzero(has_star)
@@ -205,11 +225,19 @@ def _find_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, fast: boo
     """(clean, commas, index of each line's first comma, fields per line): a line is clean when
     its field text holds no control or non-ASCII byte and not only empty fields."""
     # control or non-ASCII bytes inside the field text make the line unparseable
-    badb = np.flatnonzero((b < 32) | (b > 126))
     if fast:  # a line's field text never holds its own line end: leave LF (and CR) out
-        badb = badb[(b[badb] != 10) & (b[badb] != 13)]
-    nbad = np.searchsorted(badb, seg_end) - np.searchsorted(badb, dpos)
-    clean = nbad == 0
+        n_eol = np.count_nonzero(b == 10) + np.count_nonzero(b == 13)
+        if np.count_nonzero((b - np.uint8(32)) > 94) > n_eol:  # below 32 or above 126 (uint8 wrap-around)
+            badb = np.flatnonzero(((b < 32) | (b > 126)) & (b != 10) & (b != 13))
+        else:
+            badb = np.zeros(0, np.int64)
+    else:
+        badb = np.flatnonzero((b < 32) | (b > 126))
+    if badb.size:
+        nbad = np.searchsorted(badb, seg_end) - np.searchsorted(badb, dpos)
+        clean = nbad == 0
+    else:
+        clean = np.ones(dpos.size, bool)
     commas = np.flatnonzero(b == ord(","))
     ci = np.searchsorted(commas, dpos)
     nf = np.searchsorted(commas, seg_end) - ci + 1

@@ -3,7 +3,8 @@
 The field text of one family's lines is gathered from the chunk with numpy index arithmetic
 (:func:`gather_lines`; 32-bit indices on the fast path) and handed to pandas' C CSV parser in one
 call (:func:`split_fields`); a few lines are split in Python instead. The fast path converts only
-the columns the family decoders use, through pandas' ``TextReader`` (:func:`split_used_fields`).
+the columns the family decoders use (:func:`split_used_fields`): at fixed byte positions where the
+lines share their layouts (:mod:`adcpkit.io.nmea.layouts`), else through pandas' ``TextReader``.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import io
 
 import numpy as np
 import pandas as pd
+
+from adcpkit.io.nmea.layouts import columns_from_layouts
 
 __all__ = ["FieldColumns", "floats_from_column", "gather_lines", "split_fields", "split_used_fields",
            "strings_from_column"]
@@ -65,6 +68,7 @@ class FieldColumns:
         return self.n
 
 
+_LAYOUTS = True  # the fast path reads lines of shared layouts at fixed positions (tests switch it off)
 _SMALL = 200  # lines below which a family's fields are split in Python (pandas' fixed cost is higher)
 
 
@@ -153,10 +157,15 @@ def strings_from_column(df: FieldColumns, k: int) -> np.ndarray:
 
 
 def split_used_fields(b: np.ndarray, dpos: np.ndarray, seg_end: np.ndarray, commas: np.ndarray,
-                 ci: np.ndarray, nf: np.ndarray, used: tuple) -> FieldColumns:
+                      ci: np.ndarray, nf: np.ndarray, used: tuple) -> FieldColumns:
     """The columns `used` of lines (fast path): only the text from the first used field to the
     last is gathered and tokenised (e.g. "14.83" of "$HEHDT,14.83,T*21"), when every line has
-    the first used field; column numbers are those of the whole sentence."""
+    the first used field; column numbers are those of the whole sentence. Lines that share their
+    layouts are read at fixed byte positions instead
+    (:func:`~adcpkit.io.nmea.layouts.columns_from_layouts`; the same columns)."""
+    cols = columns_from_layouts(b, dpos, seg_end, nf, used) if _LAYOUTS else None
+    if cols is not None:
+        return FieldColumns(cols, dpos.size)
     lo, hi = used[0], used[-1]
     if lo == 0 or not (nf > lo).all():
         return split_fields(_gather32(b, dpos + 1, seg_end), int(nf.max()), used, dpos.size)

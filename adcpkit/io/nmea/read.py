@@ -136,8 +136,12 @@ class _Tally:
             got = ch.frame_lines.get(name)
             considered = is_k & (ch.ok | (checksum == "keep"))
             self.n_malformed[name] += int(considered.sum()) - (0 if got is None else got.size)
-            lost = np.setdiff1d(ch.lines[is_k], np.zeros(0, np.int64) if got is None else got,
-                                assume_unique=True)
+            n_k = int(is_k.sum())
+            if got is not None and got.size == n_k:  # every line kept (the frame lines are some of them)
+                lost = got[:0]
+            else:
+                lost = np.setdiff1d(ch.lines[is_k], np.zeros(0, np.int64) if got is None else got,
+                                    assume_unique=True)
             if lost.size and sum(x.size for x in self.dropped[name]) < _MAX_LISTED:
                 self.dropped[name].append(lost)
             if got is not None:
@@ -205,7 +209,7 @@ def _tally_file(p: Path, checksum: str) -> _Tally:
     tally = _Tally()
     with open(p, "rb") as fh:
         for piece in _read_pieces(fh, fast):
-            n_here = piece.count(b"\n")
+            n_here = int(np.count_nonzero(np.frombuffer(piece, np.uint8) == 10))
             tally.n_lines += n_here
             ch = split_chunk(np.frombuffer(piece, np.uint8), tally.n_lines - n_here, checksum, fast)
             bad = ~ch.ok
