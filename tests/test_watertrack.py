@@ -494,16 +494,16 @@ def test_standard_errors_are_honest():
 
 def test_table4_standard_errors_and_30_day_slope_closed_form():
     """[P10] 'no Ash. gaps': std A 0.0117, std φ 0.601°, N = 155: SE(φ̄) = 0.601/√155 =
-    0.048°, SE(Ā) = 0.0117/√155 = 0.00094 (§10.1), times the t factor √(154/152) for the
-    amplitude (issue 18: 0.000946, the SE of an SE from 155 points); the 30-day slope is 30 × the per-day
+    0.048°, SE(Ā) = 0.0117/√155 = 0.00094 (§10.1), each times the t factor √(154/152)
+    (issue 18: 0.0486° and 0.000946, the SE of an SE from 155 points); the 30-day slope is 30 × the per-day
     np.polyfit slope, and its SE ≈ 30·s/(T·√(N/12)) = 30·0.601/(30·√(155/12)) = 0.167° for
     uniform sampling over T = 30 days."""
     ev = p10_events_like()
     r = watertrack_statistics(ev)
     assert r.n_used == r.n_total == 155
     assert r.amplitude_std == pytest.approx(0.0117, rel=1e-9)
-    assert r.phase_se_deg == pytest.approx(0.601 / np.sqrt(155), rel=1e-6)
-    assert round(r.phase_se_deg, 3) == 0.048
+    assert r.phase_se_deg == pytest.approx(0.601 / np.sqrt(155) * np.sqrt(154 / 152), rel=1e-6)
+    assert round(r.phase_se_deg, 4) == 0.0486
     assert r.amplitude_se == pytest.approx(0.0117 / np.sqrt(155) * np.sqrt(154 / 152), rel=1e-9)
     assert round(r.amplitude_se, 4) == 0.0009
     assert r.amplitude_median_se == pytest.approx(1.2533 * 0.0117 / np.sqrt(155) * np.sqrt(154 / 152))
@@ -513,7 +513,7 @@ def test_table4_standard_errors_and_30_day_slope_closed_form():
     assert r.phase_slope_30d_deg == pytest.approx(30 * per_day)
     assert r.phase_slope_30d_se_deg == pytest.approx(30 * 0.601 / (30 * np.sqrt(155 / 12)), rel=0.05)
     df = table4(r)
-    assert df.loc["all points", "SE φ"] == pytest.approx(0.048, abs=5e-4)
+    assert df.loc["all points", "SE φ"] == pytest.approx(0.0486, abs=5e-4)
     assert df.loc["all points", "slope φ (30 d)"] == pytest.approx(30 * per_day)
     assert df.loc["no attitude gaps", "n of N"] == "155 of 155"  # no source flags: all kept
 
@@ -610,15 +610,17 @@ def test_subsets_by_source_type_and_time(synthetic):
 def test_heading_uncertainty_enters_the_phase_se_correlated_by_gap():
     """Per-event heading uncertainty ``ph_hdg_se`` (from ``heading_correction_se``) adds to the
     SE of the mean phase with the events of one filled run fully correlated:
-    ``SE² = s²/N + (Σ_gaps (Σ h)² + Σ_others h²)/N²`` (closed form on the [P10]-like points:
+    ``SE² = t·s²/N + (Σ_gaps (Σ h)² + Σ_others h²)/N²`` with the t factor ``t = (N−1)/(N−3)``
+    (closed form on the [P10]-like points:
     4 events of gap 0 at 0.3°, 3 of gap 1 at 0.2°, the rest attitude at 0.01°); the amplitude
-    SE is unchanged, and without the columns the SE is s/√N exactly."""
+    SE is unchanged, and without the columns the SE is √t·s/√N exactly."""
     from adcpkit.stages.watertrack import watertrack_statistics
 
     ev = p10_events_like()
     n = ev.sizes["event"]
     plain = watertrack_statistics(ev)
-    assert plain.phase_se_deg == pytest.approx(plain.phase_std_deg / np.sqrt(n))
+    tf = np.sqrt((n - 1) / (n - 3))
+    assert plain.phase_se_deg == pytest.approx(tf * plain.phase_std_deg / np.sqrt(n))
     h = np.full(n, 0.01)
     g = np.full(n, -1)
     h[:4], g[:4] = 0.3, 0
@@ -626,7 +628,7 @@ def test_heading_uncertainty_enters_the_phase_se_correlated_by_gap():
     r = watertrack_statistics(ev.assign(ph_hdg_se=("event", h), hdg_gap=("event", g)))
     hdg = np.sqrt((4 * 0.3) ** 2 + (3 * 0.2) ** 2 + (n - 7) * 0.01**2) / n
     assert r.phase_se_heading_deg == pytest.approx(hdg)
-    assert r.phase_se_deg == pytest.approx(np.hypot(plain.phase_std_deg / np.sqrt(n), hdg))
+    assert r.phase_se_deg == pytest.approx(np.hypot(tf * plain.phase_std_deg / np.sqrt(n), hdg))
     assert r.amplitude_se == pytest.approx(plain.amplitude_se)
 
 
@@ -729,7 +731,8 @@ def test_gyro_only_phase_is_corrected_for_the_schuler_deflection(gyro_k3):
     assert abs(r.phase_deg - phi) < 3 * r.phase_se_deg
     assert abs(r.schuler_gain - 3.0) < 3 * r.schuler_gain_se
     assert r.phase_se_schuler_deg > 0
-    assert r.phase_se_deg == pytest.approx(np.sqrt(r.phase_std_deg ** 2 / r.n_used
+    g = r.n_clusters  # the scatter part with the t factor (every event its own cluster here)
+    assert r.phase_se_deg == pytest.approx(np.sqrt(r.phase_std_deg ** 2 / r.n_used * (g - 1) / (g - 3)
                                                    + r.phase_se_schuler_deg ** 2 + r.phase_se_lever_deg ** 2))
     # the raw timslip column is untouched; the statistics use ph - K·ph_schuler
     np.testing.assert_array_equal(r.events["ph"].values, raw.events["ph"].values)

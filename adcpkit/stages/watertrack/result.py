@@ -50,7 +50,8 @@ class WaterTrackResult:
         "Standard errors of the means").
     phase_deg, phase_se_deg : float
         Mean of the edited phases and its SE, degrees: the root sum of squares of the
-        cluster-robust scatter part (``s/√N`` when every point is its own cluster),
+        cluster-robust scatter part with the t factor (``s/√N`` times ``√((N − 1)/(N − 3))``
+        when every point is its own cluster),
         `phase_se_heading_deg`, `phase_se_schuler_deg` and `phase_se_lever_deg`.
     amplitude_std, phase_std_deg : float
         Standard deviations (N − 1) of the edited points.

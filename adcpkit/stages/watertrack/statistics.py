@@ -119,15 +119,15 @@ def summarise(events: xr.Dataset, options: EditOptions, selection: str, *,
     if short_trend:
         a1_se = p1_se = np.nan
     ph_all = ev["ph"].values - (k_sch * ev["ph_schuler"].values if removed is not None else 0.0)
-    # scatter parts with the events of one turn pair or station correlated (clusters), the
-    # amplitude's with the t-distribution's sd factor (package docstring)
+    # scatter parts with the events of one turn pair or station correlated (clusters), both
+    # with the t-distribution's sd factor: each is estimated from G cluster totals (package docstring)
     clusters = event_clusters(t)
     n_clusters = int(np.unique(clusters).size)
     a_scatter = clustered_se(amp, clusters, small_sample=True)
-    p_scatter = clustered_se(ph, clusters, small_sample=False)
+    p_scatter = clustered_se(ph, clusters, small_sample=True)
     if honest and not np.isfinite(a_scatter):
         notes = (*notes, f"{n_clusters} cluster(s) of events ({EVENT_CLUSTER_GAP_S:g} s apart or less): "
-                         "at least 4 are needed for an amplitude SE")
+                         "at least 4 are needed for the amplitude and phase SEs")
     p_stat = np.sqrt(p_scatter ** 2 + p_sch ** 2 + p_lever ** 2)
     a_shared = np.hypot(a_depth, a_lever)
     return WaterTrackResult(
