@@ -178,17 +178,17 @@ event is its own cluster). Both scatter parts are multiplied by ``(G − 1)/(G �
 distribution's variance factor (each SE is itself estimated from G cluster totals, so z-scores
 with it have sd ``√((G − 1)/(G − 3))``, 1.06 at G = 20), and are NaN with 3 clusters or fewer.
 The phase's heading part counts the per-event heading errors a second time, but it is small
-(mean 0.0007° against a scatter part of 0.046° on the lawnmower, 0.0008° against 0.10° on
-modern; ``docs/validation.md``), so it does not stand in for the t factor. ``SE_depth`` and ``SE_lever`` are
-the parts of the corrections common to every event (the depth slope, the lever arm), which no
-scatter shows. Not covered, because no statistic of the events can see it: an ocean current
+(mean 0.0007° against a scatter part of 0.049° on the lawnmower, 0.0008° against 0.11° on
+modern; ``docs/validation.md``), so it does not stand in for the t factor. ``SE_depth`` and
+``SE_lever`` are the parts of the corrections common to every event (the depth slope, the lever
+arm), which no scatter shows. Not covered, because no statistic of the events can see it: an ocean current
 that changes over the few kilometres between the sets of a turn, with one sign for every turn
 the same way through the same eddy. Over-counted (a conservative phase SE): the stop and the
 start of a station longer than the cluster span are two clusters, although a smooth ocean
 current (its gradient along the track, its tidal change over the station) enters them with
 opposite signs (ΔU_R changes sign) and cancels in their mean; on the ``modern`` simulation their
-phase errors correlate at −0.34 and the mean's variance is 0.4 of what the scatter says.
-Monte Carlo over error structures of other forms:
+phase errors correlate at −0.27 to −0.34 and the mean's squared error is 0.4–0.5 of what
+the scatter says (``docs/validation.md``). Monte Carlo over error structures of other forms:
 ``benchmarks/mc_wt_variants.py``, ``docs/validation.md`` ("Water-track standard errors and
 efficiency").
 
