@@ -107,7 +107,7 @@ def test_cal_text_reads_back(p10):
     assert lines[:2] == ["# adcpkit water-track calibration points (timslip .cal columns)",
                          "# updn t nabs nfix du dv var mvar dt amp ph"]
     assert len(lines) == 2 + wt.n_total == 2 + 251
-    assert lines[2] == " -1   284.638889   9   9    0.266   -6.052   0.026447   0.021951   -14.4   0.98285    1.7561"
+    assert lines[2] == " -1   284.638889   9   9    0.264   -6.052   0.026399   0.021924   -14.3   0.98285    1.7756"
     rec = np.loadtxt(io.StringIO(text), dtype=WTPLOT_DTYPE, comments="#")
     np.testing.assert_allclose(rec["amp"], wt.events["amp"].values, atol=5e-6)
     back = events_from_cal(text)
@@ -129,7 +129,7 @@ def test_adcpcal_block(result):
     assert mean_p == pytest.approx(wt.phase_deg, abs=5e-5)
     if name == "p10":
         assert lines[8] == "Number of edited points: 242 out of 251"
-        assert lines[13] == "phase       2.5350   2.4967   0.6799"
+        assert lines[13] == "phase       2.5350   2.4967   0.6798"
 
 
 def test_wtcal_edited_kept_points_and_schuler_header(p10):

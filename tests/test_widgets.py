@@ -63,8 +63,19 @@ def test_watertrack_editor_thresholds_follow_edit_points(p10, wt_editor):
     assert_allclose(s["amplitude"], wt.events["amp"].values[keep].mean())
     assert_allclose(s["phase_deg"], wt.events["ph"].values[keep].mean())
     # the SE of the mean: the scatter term, with the heading-correction term of the stage
-    # (watertrack: hypot(s/sqrt(N), phase_se_heading_deg)) for the points the editor keeps
-    se_scatter = wt.events["ph"].values[keep].std(ddof=1) / np.sqrt(keep.sum())
+    # (watertrack: hypot(scatter, phase_se_heading_deg)) for the points the editor keeps. The
+    # scatter term written out here: events within 45 min of a cluster's first event share it,
+    # SE² = G/(G−1)·Σ_c(Σ_c(x − x̄))²/N² times the t factor (G−1)/(G−3) (s²/N·(N−1)/(N−3)
+    # when every event is its own cluster)
+    x, t = wt.events["ph"].values[keep], wt.events["t"].values[keep]
+    first, cluster = t[0], np.zeros(t.size, int)
+    for i in range(1, t.size):
+        new = (t[i] - first) * 86400.0 > 2700.0
+        cluster[i] = cluster[i - 1] + new
+        first = t[i] if new else first
+    G, N = cluster[-1] + 1, x.size
+    totals = np.bincount(cluster, weights=x - x.mean())
+    se_scatter = np.sqrt(G / (G - 1) * np.sum(totals ** 2) / N ** 2 * (G - 1) / (G - 3))
     assert_allclose(s["phase_se_deg"], np.hypot(se_scatter, ed.result.phase_se_heading_deg))
     assert ed.parameters["clip_var"] == 0.03 and ed.parameters["clip_amp"] == 0.02
     assert yaml.safe_load(ed.yaml)["notebook_parameters"]["03_water_track"]["clip_var"] == 0.03
