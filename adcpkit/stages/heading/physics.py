@@ -544,16 +544,19 @@ def _evidence_prior(A, b, wd, D, dy, prior_max):
     P = np.where(has, 1.0 / np.where(has, sd, 1.0) ** 2, 0.0)  # (pairs, p)
     Ap = A[None] + P[:, :, None] * np.eye(pr.size)[None]
     sign, logdet = np.linalg.slogdet(Ap)
-    beta = np.linalg.solve(Ap, np.broadcast_to(b, P.shape)[..., None])[..., 0]
+    pos = sign > 0  # a singular or indefinite system (e.g. a zero steaming column without fixes) has no evidence
+    if not pos.any():
+        return pr
+    beta = np.linalg.solve(Ap[pos], np.broadcast_to(b, P[pos].shape)[..., None])[..., 0]
     # rᵀWr from the normal equations (A is DᵀWD, with the errors-in-variables correction;
     # b is DᵀW dy)
     yy = float(np.sum(wd * dy**2))
-    quad = yy - 2.0 * beta @ b + np.einsum("ki,ij,kj->k", beta, A, beta) + np.sum(P * beta**2, axis=1)
-    ev = -0.5 * quad - 0.5 * logdet + 0.5 * np.sum(np.log(np.where(has, P, 1.0)), axis=1)
-    ev = np.where(sign > 0, ev, -np.inf)
+    Pp = P[pos]
+    quad = yy - 2.0 * beta @ b + np.einsum("ki,ij,kj->k", beta, A, beta) + np.sum(Pp * beta**2, axis=1)
+    ev = -0.5 * quad - 0.5 * logdet[pos] + 0.5 * np.sum(np.log(np.where(has, Pp, 1.0)), axis=1)
     if not np.isfinite(ev).any():
         return pr
-    return sd[int(np.argmax(ev))]
+    return sd[pos][int(np.argmax(ev))]
 
 
 def _difference_weights(D, dy):
