@@ -58,6 +58,26 @@ def _file_lock(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def _built_once(tmp_path_factory, name: str, build) -> dict:
+    """What `build(folder)` returns (a JSON-able dict), built once for the whole run: under
+    pytest-xdist the first worker that needs it builds it into a shared folder under a file
+    lock and the others read the recorded result (tests only read what it wrote); without a
+    lock each caller builds into a folder of its own."""
+    import json
+
+    shared = _shared_dir(tmp_path_factory)
+    with _file_lock(shared / f"{name}.lock") as locked:
+        done = shared / name / "done.json"
+        if locked and done.exists():
+            return json.loads(done.read_text())
+        folder = shared / name if locked else tmp_path_factory.mktemp(name)
+        folder.mkdir(parents=True, exist_ok=True)
+        got = build(folder)
+        if locked:
+            done.write_text(json.dumps(got))
+    return got
+
+
 @pytest.fixture(scope="session")
 def modern_run(tmp_path_factory):
     """The notebook chain run once on the modern sample (one kernel, PNG and PDF figures, the
@@ -65,39 +85,31 @@ def modern_run(tmp_path_factory):
     before the run). Under pytest-xdist the first worker that needs it runs it, under a file
     lock, and the others read the same run folder (tests only read it)."""
     import hashlib
-    import json
 
     from adcpkit.chain.runner import run_chain
     from adcpkit.io.sample import sample_path
 
-    shared = _shared_dir(tmp_path_factory)
-    with _file_lock(shared / "modern_run.lock") as locked:
-        done = shared / "modern_run" / "done.json"
-        if locked and done.exists():
-            got = json.loads(done.read_text())
-            return got["summary"], Path(got["run_dir"]), got["before"]
+    def build(folder: Path) -> dict:
         before = hashlib.sha256(sample_path("modern").read_bytes()).hexdigest()
-        runs = shared / "modern_run" / "runs" if locked else tmp_path_factory.mktemp("runs")
         saved = os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend keeps the figures
         try:
-            summary = run_chain({"cruise": "sample:modern", "runs_dir": str(runs),
+            summary = run_chain({"cruise": "sample:modern", "runs_dir": str(folder / "runs"),
                                  "cell_timeout_s": 600, "figure_formats": ["png", "pdf"]})
         finally:
             if saved is not None:
                 os.environ["MPLBACKEND"] = saved
-        if locked:
-            done.write_text(json.dumps({"summary": summary, "run_dir": summary["run_dir"], "before": before}))
-    return summary, Path(summary["run_dir"]), before
+        return {"summary": summary, "run_dir": summary["run_dir"], "before": before}
+
+    got = _built_once(tmp_path_factory, "modern_run", build)
+    return got["summary"], Path(got["run_dir"]), got["before"]
 
 
 @pytest.fixture(scope="session")
 def docs_site(modern_run, tmp_path_factory):
     """The HTML docs built once for the whole run, from the session's modern run, by the
     command line a user types (``docs/build_docs.py --versions 0.0.9 <this version>``; Sphinx
-    with ``-W``): (site folder, the command's stdout, its stderr). Under pytest-xdist the first
-    worker that needs it builds it under a file lock and the others read the same folder
-    (tests only read it): one build instead of one per test module (~100 CPU s each)."""
-    import json
+    with ``-W``): (site folder, the command's stdout, its stderr). Built once for all the
+    workers (:func:`_built_once`): one build instead of one per test module (~100 CPU s each)."""
     import subprocess
     import sys
 
@@ -105,18 +117,15 @@ def docs_site(modern_run, tmp_path_factory):
 
     root = Path(__file__).resolve().parents[1]
     _, run_dir, _ = modern_run
-    shared = _shared_dir(tmp_path_factory)
-    with _file_lock(shared / "docs_site.lock") as locked:
-        done = shared / "docs_site" / "done.json"
-        if locked and done.exists():
-            got = json.loads(done.read_text())
-            return Path(got["out"]), got["stdout"], got["stderr"]
-        out = (shared / "docs_site" if locked else tmp_path_factory.mktemp("docs")) / "html"
+
+    def build(folder: Path) -> dict:
+        out = folder / "html"
         proc = subprocess.run([sys.executable, str(root / "docs" / "build_docs.py"), "--out", str(out),
                                "--run-dir", str(run_dir), "--versions", "0.0.9", adcpkit.__version__],
                               capture_output=True, text=True, cwd=str(root))
         if proc.returncode:
             raise AssertionError(f"docs/build_docs.py failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
-        if locked:
-            done.write_text(json.dumps({"out": str(out), "stdout": proc.stdout, "stderr": proc.stderr}))
-    return out, proc.stdout, proc.stderr
+        return {"out": str(out), "stdout": proc.stdout, "stderr": proc.stderr}
+
+    got = _built_once(tmp_path_factory, "docs_site", build)
+    return Path(got["out"]), got["stdout"], got["stderr"]
