@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _compare import assert_variables_close
 
 from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.uhdas import (
@@ -201,12 +202,7 @@ def test_rbin_and_text_logs_give_the_same_numbers(uhdas_dir, tmp_path):
     b = _quiet_average(text_only)
     assert a.attrs["uhdas_log_source"] == "rbin" and b.attrs["uhdas_log_source"] == "text"
     assert list(a.data_vars) == list(b.data_vars)
-    for name in a.variables:
-        x, y = a[name].values, b[name].values
-        if x.dtype.kind == "f":
-            np.testing.assert_allclose(x, y, rtol=0, atol=1e-9, equal_nan=True, err_msg=name)
-        else:
-            np.testing.assert_array_equal(x, y, err_msg=name)
+    assert_variables_close(a, b, atol=1e-9)
     # and record by record, per message
     cruise = open_uhdas(root)
     base = cruise.bases[0]

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _compare import assert_variables_close
 
 import adcpkit
 from adcpkit.core.interp import interp_circular_deg
@@ -376,12 +377,7 @@ def test_chunks_on_dask_equal_serial_and_logs_read_once(raw_short):
     assert n_logs < b.attrs["n_log_reads"] < 3 * n_logs
     for other in (b, c):
         assert set(other.variables) == set(a.variables)
-        for name in a.variables:
-            x, y = a[name].values, other[name].values
-            if x.dtype.kind in "fc":
-                np.testing.assert_allclose(y, x, rtol=0, atol=1e-12, equal_nan=True, err_msg=name)
-            else:
-                np.testing.assert_array_equal(y, x, err_msg=name)
+        assert_variables_close(a, other, atol=1e-12)
         for key in ("n_pings_read", "n_pings_used", "n_duplicate_pings", "n_gaps", "attitude_samples",
                     "attitude_despiked", "attitude_qc_rejected", "n_bad_log_lines"):
             assert other.attrs[key] == a.attrs[key], key
@@ -718,12 +714,7 @@ def test_uhdas_sample_on_dask_equals_serial():
         a = average_pings(cruise_dir, progress=False)
         b = average_pings(cruise_dir, progress=False, workers=2, scheduler="processes", n_chunks=2)
     assert b.attrs["n_chunks"] == 2 and a.attrs["n_pings_used"] == b.attrs["n_pings_used"] == 5399
-    for name in a.variables:
-        x, y = a[name].values, b[name].values
-        if x.dtype.kind == "f":
-            np.testing.assert_allclose(x, y, rtol=0, atol=1e-12, equal_nan=True, err_msg=name)
-        else:
-            np.testing.assert_array_equal(x, y, err_msg=name)
+    assert_variables_close(a, b, atol=1e-12)
 
 
 def test_vmdas_enr_with_echo_intensity_gets_the_amplitude_edits(tmp_path):
