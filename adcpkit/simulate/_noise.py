@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import lfilter
 
-__all__ = ["ou_process", "block_mean", "circular_mean_deg"]
+__all__ = ["ou_process", "random_walk", "block_mean", "circular_mean_deg"]
 
 
 def ou_process(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator,
@@ -37,6 +37,27 @@ def ou_process(n: int, dt: float, sigma: float, tau: float, rng: np.random.Gener
     for j in range(m):
         out[j] = lfilter([1.0], [1.0, -rho], e[j], zi=[rho * x0[j]])[0]
     return out[0] + 1j * out[1] if complex_valued else out[0]
+
+
+def random_walk(n: int, dt: float, sigma_per_sqrt_hour: float, rng: np.random.Generator) -> np.ndarray:
+    """Random walk from 0 on a regular grid: variance ``σ²·t/1 h`` at time t.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    dt : float
+        Grid step, s.
+    sigma_per_sqrt_hour : float
+        Standard deviation after one hour, units of the result per √h.
+    rng : numpy.random.Generator
+        Source of randomness.
+    """
+    if sigma_per_sqrt_hour == 0 or n == 0:
+        return np.zeros(n)
+    steps = rng.standard_normal(n) * sigma_per_sqrt_hour * np.sqrt(dt / 3600.0)
+    steps[0] = 0.0
+    return np.cumsum(steps)
 
 
 def block_mean(values: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ Families that differ in form, not only in parameters (issue 18 §2), each select
 to one made before they existed):
 
 - wander (``gyro_wander_kind``): an Ornstein-Uhlenbeck process on any time scale, a random
-  walk (:func:`random_walk`, variance growing linearly from zero at the start), or a few slow
+  walk (:func:`~adcpkit.simulate._noise.random_walk`, variance growing linearly from zero at the start), or a few slow
   sinusoids (:func:`sinusoid_wander`);
 - motion errors (``gyro_motion_kind="settling"``): the spin axis follows the settling
   meridian — offset by the full steaming error S — through its damped Schuler dynamics
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import cont2discrete, lfilter, lfilter_zi
 
-from adcpkit.simulate._noise import ou_process
+from adcpkit.simulate._noise import ou_process, random_walk
 from adcpkit.simulate.config import OMEGA_R, SimConfig
 
 __all__ = ["GyroError", "gyro_error", "steaming_error_deg", "schuler_response_deg", "random_walk",
@@ -127,27 +127,6 @@ def schuler_response_deg(a_north: np.ndarray, lat_deg: np.ndarray, dt: float, *,
         e[k] = x
     tc = np.arange(f.size) * h
     return np.rad2deg(np.interp(np.arange(a_north.size) * dt, tc, e))
-
-
-def random_walk(n: int, dt: float, sigma_per_sqrt_hour: float, rng: np.random.Generator) -> np.ndarray:
-    """Random walk from 0 on a regular grid: variance ``σ²·t/1 h`` at time t.
-
-    Parameters
-    ----------
-    n : int
-        Number of samples.
-    dt : float
-        Grid step, s.
-    sigma_per_sqrt_hour : float
-        Standard deviation after one hour, units of the result per √h.
-    rng : numpy.random.Generator
-        Source of randomness.
-    """
-    if sigma_per_sqrt_hour == 0 or n == 0:
-        return np.zeros(n)
-    steps = rng.standard_normal(n) * sigma_per_sqrt_hour * np.sqrt(dt / 3600.0)
-    steps[0] = 0.0
-    return np.cumsum(steps)
 
 
 def sinusoid_wander(t: np.ndarray, sigma: float, n_waves: int, period_hours: tuple[float, float],
