@@ -603,15 +603,17 @@ class BottomTrackEditor:
                 fit_residuals_figure(self.fit, yearbase=self._yearbase, ax=ax)
                 ax.set_xlabel(dday_label(self._yearbase), fontsize=FONT["label"])
                 ax.set_ylabel("fit residual [m]", fontsize=FONT["label"])
-                ax.legend(fontsize=FONT["legend"], loc="lower left", ncol=4,
-                          bbox_to_anchor=(0.0, 1.0), borderaxespad=0.2, frameon=False,
+                # above the UTC clock labels of the top axis (just above the frame it covered
+                # the first of them), at the right, clear of the centred date
+                ax.legend(fontsize=FONT["legend"], loc="lower right", ncol=4,
+                          bbox_to_anchor=(1.0, 1.11), borderaxespad=0.2, frameon=False,
                           title=f"2-D rms {self.fit.rms_2d_m:.1f} m",
-                          title_fontsize=FONT["legend"], alignment="left")
+                          title_fontsize=FONT["legend"], alignment="right")
                 # round UTC clock times, labelled in decimal days (no "+2.848e2" offset)
                 ax.xaxis.set_major_locator(MidnightLocator(5))
                 ax.xaxis.set_major_formatter(DdayFormatter())
                 add_date_axis(ax, self._yearbase, nbins=5)
-                self.figure.subplots_adjust(left=0.1, right=0.98, top=0.78, bottom=0.17)
+                self.figure.subplots_adjust(left=0.1, right=0.98, top=0.72, bottom=0.17)
             self._image.value = _png(self.figure, self._pixel_ratio)
 
     def _show(self) -> None:
