@@ -423,3 +423,33 @@ def test_figures_are_report_width(p10):
     for fig in (figures.watertrack_points_figure(r.watertrack), figures.watertrack_histograms_figure(r.watertrack),
                 figures.calibration_check_figure(r), figures.bottomtrack_residuals_figure(r.bottomtrack)):
         assert fig.get_figwidth() == pytest.approx(figures.REPORT_WIDTH_IN)
+
+
+def test_write_png_rgb_same_pixels_as_matplotlib(tmp_path):
+    """The report's PNG writer gives an RGB file of the pixels matplotlib's own RGBA PNG holds
+    (an opaque figure), with its size, resolution and Software entry; a transparent figure is
+    composited over white, as on a page."""
+    from PIL import Image
+
+    from adcpkit.report.figures.files import write_png
+
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.plot([0, 1, 2], [1, 0, 2], "r-", lw=2)
+    ax.set_title("α, φ [deg]")
+    fig.savefig(tmp_path / "ref.png", dpi=120, bbox_inches="tight")
+    out = write_png(fig, tmp_path / "ours.png", dpi=120, bbox_inches="tight")
+    ref, ours = Image.open(tmp_path / "ref.png"), Image.open(out)
+    assert (ref.mode, ours.mode) == ("RGBA", "RGB")
+    assert ours.size == ref.size
+    ref_px = np.asarray(ref)
+    assert (ref_px[..., 3] == 255).all()
+    np.testing.assert_array_equal(np.asarray(ours), ref_px[..., :3])
+    assert ours.info["Software"] == ref.info["Software"]
+    assert_allclose(ours.info["dpi"], ref.info["dpi"])
+
+    fig.patch.set_alpha(0.0)
+    ax.patch.set_alpha(0.0)
+    clear = np.asarray(Image.open(write_png(fig, tmp_path / "clear.png", dpi=120)))
+    assert clear.shape[2] == 3
+    assert (clear[0, 0] == 255).all()  # the transparent corner is white on the page
+    plt.close(fig)

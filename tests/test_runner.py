@@ -248,10 +248,15 @@ def test_cli_run_terminal_is_clean(tmp_path, chain):
     assert (tmp_path / "runs" / "c1" / "notebooks" / "kernel.log").exists()
 
 
-def test_batch_workers_reuse_their_kernel(tmp_path):
+def test_batch_workers_reuse_their_kernel(tmp_path, monkeypatch):
     """A process-pool worker keeps one kernel for all its cruises: 3 cruises on 2 workers run
     in at most 2 kernels, each cruise in its own run folder (the kernel's working folder) with a
-    clean namespace."""
+    clean namespace. The kernels' temporary log folders go when the workers exit."""
+    import tempfile
+
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))  # the forked workers' mkdtemp too
     d = tmp_path / "nbs"
     d.mkdir()
     _notebook(d / "a.ipynb", 'run_dir = ""',
@@ -264,6 +269,7 @@ def test_batch_workers_reuse_their_kernel(tmp_path):
     assert table["ok"].all(), table["error"].tolist()
     pids = {json.loads((tmp_path / "runs" / f"k{i}" / "summary.json").read_text())["kernel_pid"] for i in range(3)}
     assert len(pids) < 3
+    assert list(scratch.glob("adcpkit-kernel-*")) == []
 
 
 # ---------------------------------------------------------------------------------------------

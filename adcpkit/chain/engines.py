@@ -264,14 +264,13 @@ _WORKER_KERNEL: ChainKernel | None = None
 
 def worker_kernel() -> ChainKernel:
     """The kernel a batch worker process keeps for all its cruises (shut down when the worker
-    exits), with its log in the worker's temporary folder."""
+    exits), with its log in a temporary folder removed then (a failed cruise's run folder has a
+    copy)."""
     global _WORKER_KERNEL
     if _WORKER_KERNEL is None:
-        import tempfile
         from multiprocessing import util
 
-        log = Path(tempfile.mkdtemp(prefix="adcpkit-kernel-")) / "kernel.log"
-        _WORKER_KERNEL = ChainKernel(log, base_kernel_env())
+        _WORKER_KERNEL = ChainKernel(None, base_kernel_env())
         util.Finalize(_WORKER_KERNEL, _WORKER_KERNEL.close, exitpriority=10)
     return _WORKER_KERNEL
 

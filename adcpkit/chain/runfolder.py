@@ -161,6 +161,8 @@ class RunFolder:
             Show the PNG written and close the figure (default: under the inline backend, when
             a PNG is written); False: only write the files (the figure stays open, as it is).
         """
+        from adcpkit.report.figures.files import write_png
+
         base = self.path / "figures" / name
         # the tight bounding box once for every format (bbox_inches="tight" draws the figure
         # an extra time per file), with savefig's default padding of 0.1 inch
@@ -169,7 +171,10 @@ class RunFolder:
         for fmt in formats or figure_formats():
             path = base.with_suffix(f".{fmt}")
             with _naming(path):
-                fig.savefig(path, bbox_inches=bbox, **({"dpi": FIGURE_DPI} if fmt == "png" else {}))
+                if fmt == "png":  # RGB: pdflatex copies it into the report as it is
+                    write_png(fig, path, dpi=FIGURE_DPI, bbox_inches=bbox)
+                else:
+                    fig.savefig(path, bbox_inches=bbox)
             out.append(path)
         png = base.with_suffix(".png")
         if show is None:

@@ -64,6 +64,7 @@ def write_history(history, directory) -> list[Path]:
     """
     import matplotlib.pyplot as plt
 
+    from adcpkit.report.figures.files import write_png
     from adcpkit.report.figures.history import calibration_history_figure
 
     d = Path(directory)
@@ -78,8 +79,8 @@ def write_history(history, directory) -> list[Path]:
         fig = calibration_history_figure(history, platform=platform, instrument=instrument)
         name = "_".join(x for x in (platform, instrument) if x) or "adcp"
         stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"calibration_history_{name}")
-        for ext in (".png", ".pdf"):
-            fig.savefig(d / f"{stem}{ext}", dpi=150, bbox_inches="tight")
-            out.append(d / f"{stem}{ext}")
+        write_png(fig, d / f"{stem}.png", dpi=150, bbox_inches="tight")
+        fig.savefig(d / f"{stem}.pdf", bbox_inches="tight")
+        out += [d / f"{stem}.png", d / f"{stem}.pdf"]
         plt.close(fig)
     return out
