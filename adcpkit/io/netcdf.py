@@ -45,7 +45,7 @@ def open_cruise(path: str | os.PathLike, *, check: bool = True) -> xr.Dataset:
 
 
 def save_cruise(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = False,
-                complevel: int = 4) -> Path:
+                complevel: int = 1) -> Path:
     """Write a cruise (or truth, or result) Dataset to a compressed netCDF4 file.
 
     The file is written to a temporary name beside `path` and renamed only when complete, so an
@@ -61,7 +61,8 @@ def save_cruise(ds: xr.Dataset, path: str | os.PathLike, *, overwrite: bool = Fa
     overwrite : bool, keyword-only
         Replace an existing file (default False: raise ``FileExistsError``).
     complevel : int, keyword-only
-        zlib compression level, 1-9 (default 4).
+        zlib compression level, 1-9 (default 1: with the byte shuffle the files of a p10 run
+        are 0.1 % larger than at level 4, and written in 0.9 CPU s instead of 1.2).
 
     Returns
     -------
