@@ -436,16 +436,19 @@ def test_write_png_rgb_same_pixels_as_matplotlib(tmp_path):
     fig, ax = plt.subplots(figsize=(3, 2))
     ax.plot([0, 1, 2], [1, 0, 2], "r-", lw=2)
     ax.set_title("α, φ [deg]")
-    fig.savefig(tmp_path / "ref.png", dpi=120, bbox_inches="tight")
-    out = write_png(fig, tmp_path / "ours.png", dpi=120, bbox_inches="tight")
-    ref, ours = Image.open(tmp_path / "ref.png"), Image.open(out)
-    assert (ref.mode, ours.mode) == ("RGBA", "RGB")
-    assert ours.size == ref.size
-    ref_px = np.asarray(ref)
-    assert (ref_px[..., 3] == 255).all()
-    np.testing.assert_array_equal(np.asarray(ours), ref_px[..., :3])
-    assert ours.info["Software"] == ref.info["Software"]
-    assert_allclose(ours.info["dpi"], ref.info["dpi"])
+    box = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.1)
+    # a box (raw pixels), "tight" (a PNG decoded), the whole figure
+    for bbox in (box, "tight", None):
+        fig.savefig(tmp_path / "ref.png", dpi=120, bbox_inches=bbox)
+        out = write_png(fig, tmp_path / "ours.png", dpi=120, bbox_inches=bbox)
+        ref, ours = Image.open(tmp_path / "ref.png"), Image.open(out)
+        assert (ref.mode, ours.mode) == ("RGBA", "RGB")
+        assert ours.size == ref.size
+        ref_px = np.asarray(ref)
+        assert (ref_px[..., 3] == 255).all()
+        np.testing.assert_array_equal(np.asarray(ours), ref_px[..., :3])
+        assert ours.info["Software"] == ref.info["Software"]
+        assert_allclose(ours.info["dpi"], ref.info["dpi"])
 
     fig.patch.set_alpha(0.0)
     ax.patch.set_alpha(0.0)
