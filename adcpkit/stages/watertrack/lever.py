@@ -14,14 +14,33 @@ themselves, by complex least squares of ``ΔU_GPS,i + g_i·r = z·ΔU_R,i`` in (
 ``r ~ 0 ± LEVER_ARM_PRIOR_M`` on each component (so that a cruise whose sets never turn leaves r
 at 0 and its uncertainty out of the SE), corrects every event, and adds the uncertainty of r to
 the SEs of the means through their first-order sensitivities (the correction is common to all
-events). The estimate is applied only when it is significant (:data:`LEVER_ARM_CHI2`). The heading at an ensemble end is the circular mean of the headings of the two
-ensembles on either side (the gyro heading minus any heading correction applied).
+events). The estimate is applied only when it is significant (:data:`LEVER_ARM_CHI2`).
+
+The heading at the set ends
+---------------------------
+``g_i`` needs the **instantaneous** heading at the ensemble ends that bound the sets, and those
+ends sit where a turn starts or stops: on a lawnmower survey (90° turns of 200-450 s, 2-min
+ensembles, sets of ensembles 1-3 and 6-8) the turn spills into ensembles 3 and 6. The mean of
+the two ensemble-mean headings on either side of an end is the heading there only when the
+heading changes at a constant rate through both ensembles (or, as the synthetic tests build it,
+steps at the end); where a turn begins or ends inside one of them it is off by up to half that
+ensemble's heading change (10-25° here), and ``g_i·r`` with it by ``r·δh/T`` — 29 m × 0.3 rad /
+360 s = 0.02 m/s, 3·10⁻³ of an 8-m/s turn. The error has one sign for every turn of a ship
+whose arm lies along the keel (a mirror of the turn mirrors it, so left and right turns do not
+cancel it in A), and it biased the lawnmower's A by +3·10⁻⁴ (+0.33 SE over 192 seeds;
+``docs/validation.md``). [DERIVED] So :func:`heading_at_ends` reads the heading from the
+high-rate gyro stream (``attitude_gyro_heading`` on ``attitude_time``) at the ensemble ends,
+where the stream has samples at most 60 s apart, minus the heading correction
+(:func:`adcpkit.stages.offset.heading_at`, the heading the fix translation uses); only without a
+stream (or in its gaps) is it the mean of the two ensembles on either side.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import xarray as xr
+
+from adcpkit.stages.offset import heading_at
 
 __all__ = ["LEVER_ARM_PRIOR_M", "LEVER_ARM_CHI2", "heading_at_ends", "lever_regressor", "fit_lever_arm",
            "lever_sensitivities"]
@@ -37,14 +56,32 @@ LEVER_ARM_CHI2 = 13.8
 
 
 def heading_at_ends(cruise: xr.Dataset) -> np.ndarray:
-    """Unwrapped heading at each ensemble end, radians clockwise from north: the circular mean of
-    the headings of the ensemble and of the next (the last: its own), corrected by
-    ``heading_correction`` when the cruise carries one."""
+    """Unwrapped heading at each ensemble end, radians clockwise from north, corrected by
+    ``heading_correction`` when the cruise carries one (module docstring, "The heading at the
+    set ends").
+
+    From the gyro stream ``attitude_gyro_heading`` interpolated (circularly) to the ends where its
+    samples are at most 60 s apart (:func:`adcpkit.stages.offset.heading_at`); elsewhere, and
+    for a cruise without the stream, the circular mean of the headings of the ensemble and of the
+    next (the last: its own).
+
+    Parameters
+    ----------
+    cruise : xarray.Dataset
+        A cruise Dataset (``heading``, ``time``, ``time_start``; optionally the attitude streams
+        and ``heading_correction``).
+    """
     h = cruise["heading"].values.astype(float)
     if "heading_correction" in cruise:
         h = h - cruise["heading_correction"].values.astype(float)
     h = np.unwrap(np.deg2rad(h))
-    return np.r_[0.5 * (h[:-1] + h[1:]), h[-1:]] if h.size else h
+    ends = np.r_[0.5 * (h[:-1] + h[1:]), h[-1:]] if h.size else h
+    if h.size and "attitude_gyro_heading" in cruise and cruise.sizes.get("attitude_time", 0) >= 2:
+        stream = np.deg2rad(heading_at(cruise, cruise["time"].values))
+        # the stream's heading taken to within ±π of the ensemble-mean one, so that the unwrapped
+        # branch (and every difference across a set) is kept
+        ends = ends + np.angle(np.exp(1j * (stream - ends)))
+    return ends
 
 
 def lever_regressor(h_end: np.ndarray, t: np.ndarray, before: tuple[np.ndarray, np.ndarray],
