@@ -990,6 +990,34 @@ def test_given_lever_arm_equals_translated_fixes():
     assert given.amplitude_se_lever == 0.0
 
 
+def test_given_lever_arm_equals_translated_fixes_through_turns():
+    """No truth needed: on the lawnmower survey (90° turns of 200-450 s that start and stop
+    inside the ensembles beside the sets, 2-min ensembles, a 1-s gyro stream), calibrating the
+    antenna fixes with a lever arm given must give what translating every fix to the transducer
+    first with its own instantaneous heading (:func:`adcpkit.stages.offset.apply_transducer_offset`)
+    and ignoring the arm gives. The two differ only by the interpolation of the heading and the
+    heading correction between 1-s samples: per event 1e-5 in A (about 3·10⁻³ of the events'
+    amplitude scatter) and 1e-3° in φ cover it. The arm's value is any; no A or φ is compared
+    with a truth. With the heading at the set ends from the two ensemble means beside each end
+    (before issue 18 §3), the events differed by up to 7·10⁻⁴ in A and 0.17° in φ: the lever
+    term of a turn that starts inside an ensemble, one-signed in A for an arm along the keel."""
+    from adcpkit.stages.heading import heading_correction
+    from adcpkit.stages.offset import apply_transducer_offset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, _ = adcpkit.simulate.cruise("lawnmower", seed=1, dt=5.0)
+        ds = rotate(ds, dh=heading_correction(ds))
+        given = watertrack_calibration(ds, average_seconds=None, lever_arm=(1.0, -29.0))
+        moved = watertrack_calibration(apply_transducer_offset(ds, 1.0, -29.0), average_seconds=None,
+                                       lever_arm=None)
+    assert ds.sizes["attitude_time"] > 100_000 and given.n_total >= 20
+    turns = np.abs(given.events["updn"].values) == 2
+    assert turns.sum() >= 15
+    np.testing.assert_array_equal(given.events["i_start"].values, moved.events["i_start"].values)
+    np.testing.assert_allclose(given.events["amp"].values, moved.events["amp"].values, atol=1e-5)
+    np.testing.assert_allclose(given.events["ph"].values, moved.events["ph"].values, atol=1e-3)
+
+
 def test_no_lever_arm_is_left_alone():
     """A cruise without a lever arm (the plain synthetic one): the estimate is not significant
     and is not applied (``lever_arm`` says so), so the events are exactly those of
