@@ -65,7 +65,16 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     "lawnmower ocean-spectrum": ("lawnmower", {**MOW, **OCEAN}),
 }
 
-#: Diagnostic variants (one ocean component each; not run by default; ``--variants`` names them).
+#: The ocean switched off (eddies, tides, inertial, band, small scales, shear, station jitter).
+OCEAN_OFF = dict(n_eddy_waves=0, tide_m2_internal=0.0, tide_m2_barotropic=0.0, tide_k1_barotropic=0.0,
+                 inertial_amplitude=0.0, band_amplitude=0.0, small_scale_sigma=0.0, shear_sigma=0.0,
+                 dp_jitter_sigma=0.0)
+#: The sensor noise switched off (pings, GPS, attitude, gyro, attitude outliers).
+SENSOR_OFF = dict(ping_noise=0.0, gps_sigma_m=0.0, attitude_noise_deg=0.0, gyro_noise_deg=0.0,
+                  qc_outlier_fraction=0.0)
+
+#: Diagnostic variants (one ocean component each, or error sources split; not run by default;
+#: ``--variants`` names them).
 DIAGNOSTIC_VARIANTS: dict[str, tuple[str, dict]] = {
     "lawnmower OU ocean only": ("lawnmower", {**MOW, "lever_arm_m": (0.0, 0.0), "amplitude_slope_per_100m": 0.0,
                                               "n_eddy_waves": 0, "tide_m2_internal": 0.0, "tide_m2_barotropic": 0.0,
@@ -77,6 +86,13 @@ DIAGNOSTIC_VARIANTS: dict[str, tuple[str, dict]] = {
                                             "inertial_amplitude": 0.0, "band_amplitude": 0.0}),
     # no heading correction: the turns' amplitudes see the change of the gyro error with heading
     "lawnmower gyro only": ("lawnmower", MOW),
+    # the lever arm without A(z); and the error sources split (issue 18 §3, the lawnmower A):
+    # no ocean (sensor noise only), no sensor noise (ocean only), neither (the estimator's
+    # deterministic part: every event exact but for the metric factors, 2e-5)
+    "lawnmower no A(z)": ("lawnmower", {**MOW, "amplitude_slope_per_100m": 0.0}),
+    "lawnmower sensor noise only": ("lawnmower", {**MOW, **OCEAN_OFF}),
+    "lawnmower ocean only": ("lawnmower", {**MOW, **SENSOR_OFF}),
+    "lawnmower noise-free": ("lawnmower", {**MOW, **OCEAN_OFF, **SENSOR_OFF}),
 }
 ALL_VARIANTS = {**VARIANTS, **DIAGNOSTIC_VARIANTS}
 
