@@ -59,7 +59,10 @@ adcpkit additions to each event (issue 18; each can be switched off)
   velocity error in every set whose heading turns (station slews, turns spilling into the
   sets), the same for all events of one kind; it is estimated from the events jointly with A
   and φ (and with the Schuler gain on gyro-only cruises), applied when significant, and its
-  uncertainty enters the SEs (:mod:`~adcpkit.stages.watertrack.lever`). ``du_gps``, ``dv_gps``,
+  uncertainty enters the SEs (:mod:`~adcpkit.stages.watertrack.lever`). The heading at the set
+  ends comes from the gyro stream when the cruise has one (a turn starting inside an ensemble
+  beside a set made the ensemble-mean heading there wrong by 10–25°, and A biased by +0.1 SE on
+  the lawnmower). ``du_gps``, ``dv_gps``,
   ``amp``, ``ph`` are then those of the transducer.
 
 [INFERRED] choices (the C source of ``timslip`` was not available; method notes §5.4–5.6)
