@@ -27,9 +27,9 @@ steps at the end); where a turn begins or ends inside one of them it is off by u
 ensemble's heading change (10-25° here), and ``g_i·r`` with it by ``r·δh/T`` — 29 m × 0.3 rad /
 360 s = 0.02 m/s, 3·10⁻³ of an 8-m/s turn. The error has one sign for every turn of a ship
 whose arm lies along the keel (a mirror of the turn mirrors it, so left and right turns do not
-cancel it in A), and it biased the lawnmower's A by +3·10⁻⁴ (+0.33 SE over 192 seeds;
-``docs/validation.md``). [DERIVED] So :func:`heading_at_ends` reads the heading from the
-high-rate gyro stream (``attitude_gyro_heading`` on ``attitude_time``) at the ensemble ends,
+cancel it in A), and it biased the lawnmower's A by +1.1·10⁻⁴ (0.12 SE over 256 seeds) and
+its phase by ±0.06° by turn direction (``docs/validation.md``). [DERIVED] So
+:func:`heading_at_ends` reads the heading from the high-rate gyro stream (``attitude_gyro_heading`` on ``attitude_time``) at the ensemble ends,
 where the stream has samples at most 60 s apart, minus the heading correction
 (:func:`adcpkit.stages.offset.heading_at`, the heading the fix translation uses); only without a
 stream (or in its gaps) is it the mean of the two ensembles on either side.
