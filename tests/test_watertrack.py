@@ -1106,3 +1106,39 @@ def test_clustered_se_reduces_to_s_over_root_n_and_is_unbiased_for_correlated_pa
         v = np.sqrt(rho) * np.repeat(common, 2) + np.sqrt(1 - rho) * rng.standard_normal(2 * n_pairs)
         se2.append(clustered_se(v, labels, small_sample=False) ** 2)
     assert np.mean(se2) == pytest.approx((1 + rho) / (2 * n_pairs), rel=0.04)
+
+
+def test_edited_mean_amplitude_unbiased_on_pure_noise():
+    """No truth beyond the construction (A = 1, φ = 2°, nothing but noise): the ratio (5.1),
+    the editing and the statistics do not bias A (issue 18 §3, the lawnmower A). 400 cruises of
+    28 events: jumps of 8 m/s in random directions, isotropic noise of 0.04 m/s per component on
+    both ΔU_R (the denominator) and ΔU_GPS, and 1 event in 10 with 15 times that, which the
+    ±0.04 amplitude and ±3° phase clips remove from either side. The ratio of noisy jumps is
+    biased only at second order, ``E|z| − A ≈ A·E|ε|²/4`` with ε the relative complex error of
+    z: 2.5·10⁻⁵ for the core events, a third of the SE of the mean of the 400 edited means
+    (about 7·10⁻⁵, from their own scatter), so that mean must be within 4 SE of A, and the
+    phase's within 4 SE of φ; the edit keeps about 91 % (the outliers and a few core events)."""
+    from adcpkit.stages.watertrack.events import ratio_columns
+    rng = np.random.default_rng(11)
+    n_cruise, n_ev, sigma = 400, 28, 0.04
+    z_true = np.exp(1j * np.deg2rad(2.0))
+    amps, phs, kept = [], [], []
+    for _ in range(n_cruise):
+        dR_true = 8.0 * np.exp(2j * np.pi * rng.random(n_ev))
+        scale = np.where(rng.random(n_ev) < 0.1, 15.0, 1.0)
+        noise = [sigma * scale * (rng.standard_normal(n_ev) + 1j * rng.standard_normal(n_ev)) for _ in range(2)]
+        dR, dG = dR_true + noise[0], z_true * dR_true + noise[1]
+        zeros = np.zeros(n_ev)
+        ev = xr.Dataset({"updn": ("event", np.full(n_ev, 2, np.int8)), "t": ("event", np.arange(n_ev) * 0.1),
+                         "nabs": ("event", np.full(n_ev, 9)), "nfix": ("event", np.full(n_ev, 9)),
+                         "du": ("event", dR.real), "dv": ("event", dR.imag), "var": ("event", zeros),
+                         "mvar": ("event", zeros), "dt": ("event", zeros),
+                         **{k: ("event", v) for k, v in ratio_columns(dG, dR, 0.0).items()}})
+        r = watertrack_statistics(ev)
+        amps.append(r.amplitude)
+        phs.append(r.phase_deg)
+        kept.append(r.n_used / r.n_total)
+    amps, phs = np.array(amps), np.array(phs)
+    assert abs(amps.mean() - 1.0) < 4 * amps.std(ddof=1) / np.sqrt(n_cruise)
+    assert abs(phs.mean() - 2.0) < 4 * phs.std(ddof=1) / np.sqrt(n_cruise)
+    assert 0.87 < np.mean(kept) < 0.95
