@@ -990,6 +990,34 @@ def test_given_lever_arm_equals_translated_fixes():
     assert given.amplitude_se_lever == 0.0
 
 
+def test_given_lever_arm_equals_translated_fixes_through_turns():
+    """No truth needed: on the lawnmower survey (90° turns of 200-450 s that start and stop
+    inside the ensembles beside the sets, 2-min ensembles, a 1-s gyro stream), calibrating the
+    antenna fixes with a lever arm given must give what translating every fix to the transducer
+    first with its own instantaneous heading (:func:`adcpkit.stages.offset.apply_transducer_offset`)
+    and ignoring the arm gives. The two differ only by the interpolation of the heading and the
+    heading correction between 1-s samples: per event 1e-5 in A (about 3·10⁻³ of the events'
+    amplitude scatter) and 1e-3° in φ cover it. The arm's value is any; no A or φ is compared
+    with a truth. With the heading at the set ends from the two ensemble means beside each end
+    (before issue 18 §3), the events differed by up to 7·10⁻⁴ in A and 0.17° in φ: the lever
+    term of a turn that starts inside an ensemble, one-signed in A for an arm along the keel."""
+    from adcpkit.stages.heading import heading_correction
+    from adcpkit.stages.offset import apply_transducer_offset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, _ = adcpkit.simulate.cruise("lawnmower", seed=1, dt=5.0)
+        ds = rotate(ds, dh=heading_correction(ds))
+        given = watertrack_calibration(ds, average_seconds=None, lever_arm=(1.0, -29.0))
+        moved = watertrack_calibration(apply_transducer_offset(ds, 1.0, -29.0), average_seconds=None,
+                                       lever_arm=None)
+    assert ds.sizes["attitude_time"] > 100_000 and given.n_total >= 20
+    turns = np.abs(given.events["updn"].values) == 2
+    assert turns.sum() >= 15
+    np.testing.assert_array_equal(given.events["i_start"].values, moved.events["i_start"].values)
+    np.testing.assert_allclose(given.events["amp"].values, moved.events["amp"].values, atol=1e-5)
+    np.testing.assert_allclose(given.events["ph"].values, moved.events["ph"].values, atol=1e-3)
+
+
 def test_no_lever_arm_is_left_alone():
     """A cruise without a lever arm (the plain synthetic one): the estimate is not significant
     and is not applied (``lever_arm`` says so), so the events are exactly those of
@@ -1078,3 +1106,39 @@ def test_clustered_se_reduces_to_s_over_root_n_and_is_unbiased_for_correlated_pa
         v = np.sqrt(rho) * np.repeat(common, 2) + np.sqrt(1 - rho) * rng.standard_normal(2 * n_pairs)
         se2.append(clustered_se(v, labels, small_sample=False) ** 2)
     assert np.mean(se2) == pytest.approx((1 + rho) / (2 * n_pairs), rel=0.04)
+
+
+def test_edited_mean_amplitude_unbiased_on_pure_noise():
+    """No truth beyond the construction (A = 1, φ = 2°, nothing but noise): the ratio (5.1),
+    the editing and the statistics do not bias A (issue 18 §3, the lawnmower A). 400 cruises of
+    28 events: jumps of 8 m/s in random directions, isotropic noise of 0.04 m/s per component on
+    both ΔU_R (the denominator) and ΔU_GPS, and 1 event in 10 with 15 times that, which the
+    ±0.04 amplitude and ±3° phase clips remove from either side. The ratio of noisy jumps is
+    biased only at second order, ``E|z| − A ≈ A·E|ε|²/4`` with ε the relative complex error of
+    z: 2.5·10⁻⁵ for the core events, a third of the SE of the mean of the 400 edited means
+    (about 7·10⁻⁵, from their own scatter), so that mean must be within 4 SE of A, and the
+    phase's within 4 SE of φ; the edit keeps about 91 % (the outliers and a few core events)."""
+    from adcpkit.stages.watertrack.events import ratio_columns
+    rng = np.random.default_rng(11)
+    n_cruise, n_ev, sigma = 400, 28, 0.04
+    z_true = np.exp(1j * np.deg2rad(2.0))
+    amps, phs, kept = [], [], []
+    for _ in range(n_cruise):
+        dR_true = 8.0 * np.exp(2j * np.pi * rng.random(n_ev))
+        scale = np.where(rng.random(n_ev) < 0.1, 15.0, 1.0)
+        noise = [sigma * scale * (rng.standard_normal(n_ev) + 1j * rng.standard_normal(n_ev)) for _ in range(2)]
+        dR, dG = dR_true + noise[0], z_true * dR_true + noise[1]
+        zeros = np.zeros(n_ev)
+        ev = xr.Dataset({"updn": ("event", np.full(n_ev, 2, np.int8)), "t": ("event", np.arange(n_ev) * 0.1),
+                         "nabs": ("event", np.full(n_ev, 9)), "nfix": ("event", np.full(n_ev, 9)),
+                         "du": ("event", dR.real), "dv": ("event", dR.imag), "var": ("event", zeros),
+                         "mvar": ("event", zeros), "dt": ("event", zeros),
+                         **{k: ("event", v) for k, v in ratio_columns(dG, dR, 0.0).items()}})
+        r = watertrack_statistics(ev)
+        amps.append(r.amplitude)
+        phs.append(r.phase_deg)
+        kept.append(r.n_used / r.n_total)
+    amps, phs = np.array(amps), np.array(phs)
+    assert abs(amps.mean() - 1.0) < 4 * amps.std(ddof=1) / np.sqrt(n_cruise)
+    assert abs(phs.mean() - 2.0) < 4 * phs.std(ddof=1) / np.sqrt(n_cruise)
+    assert 0.87 < np.mean(kept) < 0.95
