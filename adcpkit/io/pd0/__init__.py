@@ -77,7 +77,7 @@ coordinate is that of the first ensemble (with adaptive cells, of the first ense
 largest count); ``per_ensemble_fields`` lists the fields that vary.
 """
 
-from adcpkit.io.pd0.read import PD0FormatError, PD0ProfileError, read_pd0, read_pd0_profiles
+from adcpkit.io.pd0.read import PD0FormatError, PD0ProfileError, read_pd0, read_pd0_arrays, read_pd0_profiles
 from adcpkit.io.pd0.scan import ANOMALY_KINDS as ANOMALY_KINDS  # noqa: F401 - public constant, not in __all__
 from adcpkit.io.pd0.scan import PD0Report, scan_pd0
 from adcpkit.io.pd0.write import PD0EncodeError, encode_pd0, encode_pd0_ensembles, write_pd0
@@ -90,6 +90,7 @@ __all__ = [
     "encode_pd0",
     "encode_pd0_ensembles",
     "read_pd0",
+    "read_pd0_arrays",
     "read_pd0_profiles",
     "scan_pd0",
     "write_pd0",

@@ -13,6 +13,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.io.pd0._helpers import _attrs, _u16
+from adcpkit.io.pd0.arrays import ProfileArrays
 from adcpkit.io.pd0.decode import (
     BlockDecoder,
     CellGeometry,
@@ -25,7 +26,8 @@ from adcpkit.io.pd0.decode import (
 from adcpkit.io.pd0.layouts import INSTRUMENT_FAMILIES, UP_BIT, attrs_from_fixed_leader
 from adcpkit.io.pd0.nmea_blocks import decode_navigation, decode_raw_nmea, decode_winriver_nmea
 
-__all__ = ["SPLIT_FIELDS", "decode_profile", "describe_profiles", "number_profiles"]
+__all__ = ["SPLIT_FIELDS", "dataset_from_arrays", "decode_profile", "decode_profile_arrays", "describe_profiles",
+           "number_profiles"]
 
 # What splits a file into profiles (a real second ping type or a reconfiguration): the system
 # configuration word without its beam-facing bit (frequency, beam pattern, sensor configuration,
@@ -153,7 +155,7 @@ def number_profiles(b: np.ndarray, starts: np.ndarray, e: np.ndarray, fla: np.nd
     return gid, _describe_changes(b, starts, e, fla, fll, vla, id_add, gid)
 
 
-def describe_profiles(decoded: list[xr.Dataset], changes: list[str]) -> str:
+def describe_profiles(decoded: list, changes: list[str]) -> str:
     """Which fields tell the profiles apart, with their values, and where the file changes."""
     fields = [k for k in SPLIT_FIELDS if k != "sensor_configuration"
               and len({str(ds.attrs.get(k)) for ds in decoded}) > 1]
@@ -191,9 +193,10 @@ def _coords_from_geometry(geom: CellGeometry, time: np.ndarray, clock: str) -> d
     }
 
 
-def decode_profile(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr: np.ndarray,
-                   vl_len: np.ndarray, id_add: int, path: str) -> xr.Dataset:
-    """The Dataset of one profile (see :func:`adcpkit.io.pd0.read_pd0` for its layout).
+def decode_profile_arrays(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr: np.ndarray,
+                          vl_len: np.ndarray, id_add: int, path: str) -> ProfileArrays:
+    """The variables, coordinates and attributes of one profile as plain arrays (those of
+    :func:`decode_profile`'s Dataset).
 
     Parameters
     ----------
@@ -227,8 +230,6 @@ def decode_profile(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, vl_a
             data.update(nmea)
     data.update(variables_from_geometry(geom))
     coords = _coords_from_geometry(geom, leader.time, leader.clock)
-    ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
-                    coords={k: xr.Variable(*v) for k, v in coords.items()})
     attrs = dict(geom.cfg)
     attrs.update({
         "source_file": path,
@@ -238,5 +239,19 @@ def decode_profile(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, vl_a
         "n_ensembles": ens.size,
         "per_ensemble_fields": ", ".join(geom.varying) if geom.varying else "none",
     })
-    ds.attrs = attrs
+    return ProfileArrays(data, coords, attrs)
+
+
+def dataset_from_arrays(arrays: ProfileArrays) -> xr.Dataset:
+    """The Dataset of a decoded profile (the arrays shared, not copied)."""
+    ds = xr.Dataset({k: xr.Variable(*v) for k, v in arrays.variables.items()},
+                    coords={k: xr.Variable(*v) for k, v in arrays.coords.items()})
+    ds.attrs = arrays.attrs
     return ds
+
+
+def decode_profile(dec: BlockDecoder, ens: np.ndarray, fl_addr: np.ndarray, vl_addr: np.ndarray,
+                   vl_len: np.ndarray, id_add: int, path: str) -> xr.Dataset:
+    """The Dataset of one profile (see :func:`adcpkit.io.pd0.read_pd0` for its layout; the
+    parameters are those of :func:`decode_profile_arrays`)."""
+    return dataset_from_arrays(decode_profile_arrays(dec, ens, fl_addr, vl_addr, vl_len, id_add, path))

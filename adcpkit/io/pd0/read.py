@@ -19,12 +19,13 @@ import xarray as xr
 
 from adcpkit.exceptions import AdcpkitError, CruiseQualityWarning
 from adcpkit.io.pd0._helpers import _read_bytes
+from adcpkit.io.pd0.arrays import ProfileArrays
 from adcpkit.io.pd0.decode import BlockDecoder
 from adcpkit.io.pd0.layouts import FIXED_LEADER, VARIABLE_LEADER
-from adcpkit.io.pd0.profiles import decode_profile, describe_profiles, number_profiles
+from adcpkit.io.pd0.profiles import decode_profile, decode_profile_arrays, describe_profiles, number_profiles
 from adcpkit.io.pd0.scan import HeaderWalk, PD0Report, count_junk_bytes, walk_headers
 
-__all__ = ["PD0FormatError", "PD0ProfileError", "read_pd0", "read_pd0_profiles"]
+__all__ = ["PD0FormatError", "PD0ProfileError", "read_pd0", "read_pd0_arrays", "read_pd0_profiles"]
 
 
 class PD0FormatError(AdcpkitError):
@@ -90,9 +91,10 @@ def _make_report(name: str, size: int, walk: HeaderWalk, anomalies: list, n_dec:
         anomalies=tuple(anomalies))
 
 
-def _profiles(path) -> tuple[list[xr.Dataset], PD0Report]:
-    """Every profile of the file at `path` as a Dataset, and the report (warns when anything
-    was skipped or damaged)."""
+def _profiles(path, decode=decode_profile) -> tuple[list, PD0Report]:
+    """Every profile of the file at `path` as a Dataset (as :class:`ProfileArrays` with
+    ``decode=decode_profile_arrays``), and the report (warns when anything was skipped or
+    damaged)."""
     name, raw = _read_bytes(path)
     b = np.frombuffer(raw, np.uint8)
     walk = walk_headers(b)
@@ -101,7 +103,7 @@ def _profiles(path) -> tuple[list[xr.Dataset], PD0Report]:
     groups, changes = _group_profiles(dec, _find_leader_sets(dec, anomalies))
     n_dec = sum(g[2].size for g in groups)
     # decode (short blocks are added to the anomaly list while decoding)
-    decoded = [decode_profile(dec, e, fla, vla, vll, id_add, name)
+    decoded = [decode(dec, e, fla, vla, vll, id_add, name)
                for _, id_add, e, fla, vla, vll in groups]
     anomalies.sort()
     report = _make_report(name, b.size, walk, anomalies, n_dec, len(decoded))
@@ -162,6 +164,37 @@ def read_pd0_profiles(path: str | os.PathLike, *, return_report: bool = False):
     decoded, report = _profiles(path)
     profiles = dict(enumerate(decoded))
     return (profiles, report) if return_report else profiles
+
+
+def read_pd0_arrays(path: str | os.PathLike) -> dict[int, ProfileArrays]:
+    """Read every profile of a PD0 file as plain arrays: :func:`read_pd0_profiles` without the
+    xarray Datasets (the same values, dims and attributes; for readers that take a few arrays of
+    each of many files).
+
+    Parameters
+    ----------
+    path : str or path-like
+        PD0 file (never modified).
+
+    Returns
+    -------
+    dict of int to ProfileArrays
+        One per profile, keyed as :func:`read_pd0_profiles`.
+
+    Raises
+    ------
+    FileNotFoundError
+        `path` is not a file.
+    PD0FormatError
+        No valid ensemble at all.
+
+    Warns
+    -----
+    CruiseQualityWarning
+        As :func:`read_pd0_profiles`.
+    """
+    decoded, _ = _profiles(path, decode_profile_arrays)
+    return dict(enumerate(decoded))
 
 
 def read_pd0(path: str | os.PathLike, *, profile: int | None = None,

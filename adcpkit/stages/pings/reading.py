@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from adcpkit.exceptions import CruiseQualityWarning
-from adcpkit.io.pd0 import PD0ProfileError, read_pd0_profiles
-from adcpkit.io.vmdas import instrument_name, navigation_clock_offset
+from adcpkit.io.pd0 import PD0ProfileError, read_pd0_arrays
+from adcpkit.io.pd0.arrays import ProfileArrays
+from adcpkit.io.vmdas import instrument_name
 from adcpkit.stages.pings._helpers import NAT
 
 __all__ = ["PingArrays", "FilePings", "read_file_pings", "clock_of_pings"]
@@ -69,12 +70,29 @@ def clock_of_pings(ds) -> tuple[np.ndarray, np.ndarray]:
     return pc, en
 
 
-def _profile(path: Path, ping: str | None):
-    """The Dataset of the ENR file `path`, profile `ping` of a dual-profile file; the reader's
+def _clock_of_arrays(ds: ProfileArrays) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clock_of_pings` of a profile's arrays."""
+    pc = ds.values("rtc_time" if "rtc_time" in ds else "time").astype("datetime64[ns]").astype(np.int64)
+    en = (ds.values("ensemble_number").astype(np.int64) if "ensemble_number" in ds
+          else np.zeros(ds.sizes["time"], np.int64))
+    return pc, en
+
+
+def _navigation_clock_offset(ds: ProfileArrays) -> np.ndarray:
+    """:func:`adcpkit.io.vmdas.navigation_clock_offset` of a profile's arrays, s (NaN: none)."""
+    if "nav_pc_clock_offset" not in ds:
+        return np.full(ds.sizes.get("time", 0), np.nan)
+    off = ds.values("nav_pc_clock_offset").astype(float)
+    valid = ds.values("nav_clock_offset_valid") if "nav_clock_offset_valid" in ds else np.isfinite(off)
+    return np.where(valid, off, np.nan)
+
+
+def _profile(path: Path, ping: str | None) -> ProfileArrays:
+    """The arrays of the ENR file `path`, profile `ping` of a dual-profile file; the reader's
     quality warnings are dropped (its counts are in the attributes), others passed on."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CruiseQualityWarning)
-        profiles = read_pd0_profiles(path)
+        profiles = read_pd0_arrays(path)
     for w in caught:
         if not issubclass(w.category, CruiseQualityWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -106,36 +124,36 @@ def read_file_pings(path: Path, ping: str | None) -> FilePings:
     n = ds.sizes["time"]
     td_median = None
     if "transducer_depth" in ds:
-        td = ds["transducer_depth"].values.astype(float)
+        td = ds.values("transducer_depth").astype(float)
         td = td[np.isfinite(td)]
         if td.size:
             td_median = float(np.median(td))
     nav_fixes = None
     if "nav_lat_last" in ds:
-        nl = ds["nav_lat_last"].values.astype(float)
-        no = ds["nav_lon_last"].values.astype(float)
-        tl = ds["nav_time_last"].values.astype("datetime64[ns]").astype(np.int64)
+        nl = ds.values("nav_lat_last").astype(float)
+        no = ds.values("nav_lon_last").astype(float)
+        tl = ds.values("nav_time_last").astype("datetime64[ns]").astype(np.int64)
         okn = np.isfinite(nl) & np.isfinite(no) & (tl != NAT) & ~((nl == 0) & (no == 0))
         nav_fixes = (tl[okn], no[okn], nl[okn])
 
     def beams_last(name, dims=("time", "depth_cell", "beam")):
-        # numpy's transpose of the variable's array (a view; xarray's costs a new DataArray)
+        # numpy's transpose of the variable's array (a view)
         if name not in ds:
             return None
-        var = ds.variables[name]
-        return np.transpose(var.values, [var.dims.index(d) for d in dims])
+        have = ds.dims(name)
+        return np.transpose(ds.values(name), [have.index(d) for d in dims])
 
     arrays = PingArrays(
         velocity=beams_last("velocity"),
         correlation=beams_last("correlation"), percent_good=beams_last("percent_good"),
         bt_velocity=beams_last("bt_velocity", ("time", "beam")), bt_range=beams_last("bt_range", ("time", "beam")),
-        heading=ds["heading"].values.astype(float),
-        pitch=ds["pitch"].values.astype(float) if "pitch" in ds else np.zeros(n),
-        roll=ds["roll"].values.astype(float) if "roll" in ds else np.zeros(n),
+        heading=ds.values("heading").astype(float),
+        pitch=ds.values("pitch").astype(float) if "pitch" in ds else np.zeros(n),
+        roll=ds.values("roll").astype(float) if "roll" in ds else np.zeros(n),
         amplitude=beams_last("echo_intensity"))
-    pc, en = clock_of_pings(ds)
+    pc, en = _clock_of_arrays(ds)
     return FilePings(
         path=path, attrs=dict(ds.attrs), arrays=arrays, pc=pc, ensemble_number=en,
-        nav_offset=navigation_clock_offset(ds), nav_fixes=nav_fixes, n_cells=int(ds.sizes["depth_cell"]),
-        cell_distance=ds["cell_distance"].values.astype(float), transducer_depth=td_median,
+        nav_offset=_navigation_clock_offset(ds), nav_fixes=nav_fixes, n_cells=int(ds.sizes["depth_cell"]),
+        cell_distance=ds.values("cell_distance").astype(float), transducer_depth=td_median,
         n_bad=int(ds.attrs.get("n_bad_ensembles", 0)), has_bt="bt_velocity" in ds)
