@@ -4,8 +4,6 @@ and fix streams kept for the heading stage; in arrays sized once for the cruise.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from adcpkit.core.interp import interp_linear
@@ -116,8 +114,8 @@ def flag_spikes(U: np.ndarray, code: np.ndarray, g: np.ndarray, pos: np.ndarray,
     else:
         edges = list(range(0, ne, max(1, BLOCK_PING_BINS // max(nc * m, 1)))) + [ne]
     at = np.searchsorted(g, edges) if len(edges) > 2 else [0, n]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
+    # floating-point errors ignored per thread (np.errstate; a warnings filter would be global)
+    with np.errstate(all="ignore"):
         for e0, e1, a, b in zip(edges[:-1], edges[1:], at[:-1], at[1:]):
             s = slice(a, b)
             spike = _spikes_of_block(U[s], code[s] == 0, g[s] - e0, pos[s], e1 - e0, edit)

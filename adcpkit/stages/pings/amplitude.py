@@ -41,7 +41,6 @@ UHDAS applies them, each on the ping-bins the earlier tests accepted, counted un
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -189,9 +188,12 @@ def _running_median(x: np.ndarray, g: np.ndarray, pos: np.ndarray, ne: int, m: i
     from numpy.lib.stride_tricks import sliding_window_view
     W = sliding_window_view(P, window, axis=1)  # (ne, m, beams, window)
     cnt = np.isfinite(W).sum(axis=-1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        med = np.nanmedian(W, axis=-1)
+    # the windows with a value only (each window's median is its own: the same numbers), so
+    # that no all-NaN slice warns (no warnings filter: this runs beside the main thread)
+    med = np.full(cnt.shape, np.nan)
+    live = cnt > 0
+    if live.any():
+        med[live] = np.nanmedian(W[live], axis=-1)
     med = np.where(cnt >= min_count, med, np.nan)
     return med[g, pos]
 
@@ -234,9 +236,7 @@ def bottom_last_good_bin(amp: np.ndarray, k: np.ndarray, geom: BeamGeometry, thr
         keep = np.abs(mab - med) <= np.maximum(2.0, np.floor(mab / 25.0))
     filt = np.where(keep, mab, np.nan)
     ngood = np.isfinite(filt).sum(axis=1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        mabmin = np.nanmin(np.where(np.isfinite(filt), filt, np.inf), axis=1)
+    mabmin = np.fmin.reduce(np.where(np.isfinite(filt), filt, np.inf), axis=1)  # nanmin's numbers, no NaN
     ok = (ngood >= 2) & np.isfinite(mabmin)
     cosb = np.cos(np.deg2rad(geom.beam_angle))
     lgb = np.where(ok, cosb * (np.where(ok, mabmin, 0.0) + geom.bin0) - geom.bin0 - geom.margin, -1.0)

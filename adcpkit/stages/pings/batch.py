@@ -3,7 +3,6 @@ codes of every ping-bin, the accepted bottom track."""
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -48,10 +47,13 @@ def _bt_ranges(bt_range: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(shallowest beam range, mean range where at least 3 beams have one) of each ping, m."""
     r = bt_range.astype(float)
     nvalid = np.isfinite(r).sum(axis=1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        rmin = np.nanmin(r, axis=1)
-        depth = np.where(nvalid >= min(3, r.shape[1]), np.nanmean(r, axis=1), np.nan)
+    # numpy's nanmin and nanmean (the same numbers) without their all-NaN warnings: no warnings
+    # filter, which is global and this runs beside the main thread
+    rmin = np.fmin.reduce(r, axis=1)
+    nan = np.isnan(r)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(nan, 0.0, r).sum(axis=1) / (~nan).sum(axis=1, dtype=np.intp)
+    depth = np.where(nvalid >= min(3, r.shape[1]), mean, np.nan)
     return rmin, depth
 
 

@@ -8,10 +8,17 @@ boundaries) are dropped and counted, and so are the pings whose clock disagrees 
 ensemble-number neighbours (:func:`~adcpkit.stages.pings.clock.clock_outliers`); time gaps between
 pings are noted. Memory is one file, one
 batch and one log window plus the per-ensemble results.
+
+The batches run in a pipeline: while one batch is processed in a thread (headings, earth
+velocities, edits, the accumulator: numpy and BLAS kernels that release the GIL), this thread
+reads the next file, its clock and its logs. One batch is in the pipeline at a time (memory:
+one more batch), and the thread's code sets no warnings filter (``np.errstate`` is per thread,
+a warnings filter is global). The numbers are those of one thread.
 """
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,8 +85,10 @@ class _ChunkAverager:
     """The state of one chunk's pass over its files (see the module docstring)."""
 
     def __init__(self, files: list[PD0Span], logs: list[LogSpan], lo: int, hi: int, opts: AverageOptions,
-                 pool=None, bar=None):
+                 pool=None, bar=None, pipeline=None):
         self.files, self.lo, self.hi, self.opts, self.bar = files, lo, hi, opts, bar
+        self.pipeline = pipeline  # a one-thread executor for the batches (None: in this thread)
+        self.pending = None  # the batch in the pipeline
         self.win = LogWindow(logs, pool)
         self.ens_ns = opts.ensemble_ns
         self.pad = _log_pad_ns(opts)
@@ -95,6 +104,7 @@ class _ChunkAverager:
         self.alignment = 0.0
         self.carry: list[PingBatch] = []
         self.carry_k: list[np.ndarray] = []
+        self.carry_t: list[np.ndarray] = []  # the times of the carried pings, kept by this thread
         self.last_utc = lo - 1 if lo > -WIDE else NAT
         self.first_utc = NAT
         self.stats = dict(n_pings_read=0, n_duplicate_pings=0, n_no_clock_pings=0, n_clock_outlier_pings=0,
@@ -116,7 +126,8 @@ class _ChunkAverager:
         chunk's."""
         for j, (span, mine) in enumerate(zip(self.files, own_files)):
             self._file(span, mine, self.files[j + 1] if j + 1 < len(self.files) else None)
-        self._flush(final=True)
+        self._wait()
+        self._flush(final=True, fix=self.cur_fix)
         # the attitude samples after the last ping, up to the end of the chunk
         for key, v in self.win.counts(self.own_lo, self.hi).items():
             self.att_counts[key] += v
@@ -261,39 +272,69 @@ class _ChunkAverager:
         # a run of consecutive pings (the usual case) as views, else a copy
         run = bool((np.diff(idx) == 1).all())
         sel = pings.take(slice(int(idx[0]), int(idx[-1]) + 1) if run else idx)
+        self.stats["n_pings_used"] += int(t.size)
+        self._carry_times(t)
+        job = (sel, t, attrs, hdt, att, self.cur_fix)
+        if self.pipeline is None:
+            self._process(*job)
+            return
+        self._wait()  # one batch in the pipeline at a time: the memory of one more batch
+        self.pending = self.pipeline.submit(self._process, *job)
+
+    def _wait(self) -> None:
+        """Wait for the batch in the pipeline (its exception raised here)."""
+        fut, self.pending = self.pending, None
+        if fut is not None:
+            fut.result()
+
+    def raise_pending(self) -> None:
+        """Raise the exception of the batch in the pipeline, if it failed."""
+        fut, self.pending = self.pending, None
+        if fut is not None and fut.exception() is not None:
+            raise fut.exception()
+
+    def _carry_times(self, t: np.ndarray) -> None:
+        """Follow in this thread which pings :meth:`_flush` will carry after the pings `t`."""
+        tt = np.concatenate(self.carry_t + [t]) if self.carry_t else t
+        k = tt // self.ens_ns
+        self.carry_t = [tt[int(np.searchsorted(k, k[-1])):]]
+
+    def _process(self, sel: PingArrays, t: np.ndarray, attrs: dict, hdt: tuple | None, att: _Attitude,
+                 fix) -> None:
+        """Process a batch of pings (the pipeline's thread): headings, earth velocities, edits,
+        and the complete ensembles to the accumulator. It reads only what the batch was handed
+        and writes only the carried pings, the accumulator and its own count."""
         g, n_leader = gyro_at_pings(t, sel.heading, hdt)
         self.stats["n_leader_heading_pings"] += n_leader
         dh = dh_at_pings(t, att.t, att.dh, att.ref, self.opts.heading.attitude_max_gap_s)
         b = process_pings(sel, t, g, dh, attrs=attrs, cell_distance=self.cell_distance, alignment=self.alignment,
                           use_tilts=bool(self.opts.use_tilts), edit=self.edit)
-        self.stats["n_pings_used"] += int(t.size)
         self.carry.append(b)
         self.carry_k.append(t // self.ens_ns)
-        self._flush(final=False)
+        self._flush(final=False, fix=fix)
 
-    def _flush(self, final: bool) -> None:
+    def _flush(self, final: bool, fix) -> None:
         """Hand the complete ensembles of the carried pings (all of them when `final`) to the
-        accumulator; keep the last, incomplete one."""
+        accumulator, with the fixes `fix` of their file; keep the last, incomplete one."""
         if not self.carry:
             return
         b = PingBatch.cat(self.carry)
         k = np.concatenate(self.carry_k)
         self.carry, self.carry_k = [], []
         if final:
-            self.acc.add(ensemble_edits(b, k, self.edit, self.geom, self.cur_fix), k, self.cur_fix)
+            self.acc.add(ensemble_edits(b, k, self.edit, self.geom, fix), k, fix)
             return
         # the pings are in time order: the complete ensembles are the first nd (a view, not a copy)
         nd = int(np.searchsorted(k, k[-1]))
         if nd:
-            self.acc.add(ensemble_edits(b.take(slice(0, nd)), k[:nd], self.edit, self.geom, self.cur_fix), k[:nd],
-                         self.cur_fix)
+            self.acc.add(ensemble_edits(b.take(slice(0, nd)), k[:nd], self.edit, self.geom, fix), k[:nd], fix)
         rest = np.arange(nd, k.size)  # a copy: the carried pings do not hold the batch
         self.carry, self.carry_k = [b.take(rest)], [k[rest]]
 
     def _release(self) -> None:
         """Drop what the pings have passed: keep what the carried ensemble and the next file's
         first pings can still reach."""
-        keep_from = (int(self.carry[0].utc[0]) if self.carry
+        keep_from = (int(self.carry_t[0][0]) if self.carry_t
                      else (self.last_utc if self.last_utc != NAT else self.lo)) - self.pad
         self.win.release(keep_from)
         if self.nav_buf:
@@ -339,10 +380,17 @@ def average_chunk(files: list[PD0Span], own_files: list[bool], logs: list[LogSpa
     ChunkResult
     """
     pool = log_reader_pool(opts.log_workers)
-    averager = _ChunkAverager(files, logs, lo, hi, opts, pool, bar)
+    # the batches of one file are processed in a thread while this one reads the next file and
+    # its logs (numpy and BLAS release the GIL in the kernels)
+    pipeline = ThreadPoolExecutor(max_workers=1, thread_name_prefix="adcpkit-pings")
+    averager = _ChunkAverager(files, logs, lo, hi, opts, pool, bar, pipeline)
     try:
         averager.run(own_files)
+    except BaseException:
+        averager.raise_pending()  # an error of the batch before comes first, as in one thread
+        raise
     finally:
+        pipeline.shutdown(wait=True, cancel_futures=True)
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
     return averager.result()
