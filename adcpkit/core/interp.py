@@ -44,14 +44,21 @@ def stream_window(t_ns: np.ndarray, tq_ns: np.ndarray, pad_s: float) -> slice:
     return slice(i0, i1)
 
 
-def _prepare(tq_ns, t_ns, values, max_gap_s, outside_s):
+def _window(tq_ns: np.ndarray, t_ns: np.ndarray, max_gap_s: float, outside_s: float) -> slice:
+    """The part of the stream interpolation to `tq_ns` can touch (all of it unless `outside_s`
+    is 0 and `tq_ns` is sorted: a window is only safe with no tolerance outside the span, as a
+    missing sample at its edge must not turn "across a gap" into "just after the last sample")."""
+    if outside_s == 0 and tq_ns.size and t_ns.size and np.all(tq_ns[1:] >= tq_ns[:-1]):
+        return stream_window(t_ns, tq_ns, max_gap_s)
+    return slice(None)
+
+
+def _prepare(tq_ns, t_ns, values, max_gap_s, outside_s, windowed: bool = False):
     tq_ns = np.asarray(tq_ns, np.int64)
     t_ns = np.asarray(t_ns, np.int64)
     values = [np.asarray(v, float) for v in values]
-    # a window is only safe with no tolerance outside the span: a missing sample at its edge
-    # must not turn "across a gap" into "just after the last sample"
-    if outside_s == 0 and tq_ns.size and t_ns.size and np.all(tq_ns[1:] >= tq_ns[:-1]):
-        w = stream_window(t_ns, tq_ns, max_gap_s)
+    if not windowed:
+        w = _window(tq_ns, t_ns, max_gap_s, outside_s)
         t_ns, values = t_ns[w], [v[w] for v in values]
     ok = np.logical_and.reduce([np.isfinite(v) for v in values]) if values else np.ones(t_ns.size, bool)
     t_ns, values = t_ns[ok], [v[ok] for v in values]
@@ -80,13 +87,19 @@ def interp_linear(tq_ns, t_ns, *values, max_gap_s: float, outside_s: float = 0.0
     tuple of numpy.ndarray
         One float array per quantity, on `tq_ns`.
     """
-    tq_ns, t_ns, values, bad = _prepare(tq_ns, t_ns, values, max_gap_s, outside_s)
+    return _interp_prepared(*_prepare(tq_ns, t_ns, values, max_gap_s, outside_s))
+
+
+def _interp_prepared(tq_ns, t_ns, values, bad) -> tuple:
+    """The interpolation of :func:`interp_linear` on its prepared samples (the times in seconds
+    computed once for all the quantities)."""
+    if not t_ns.size:
+        return tuple(np.full(tq_ns.size, np.nan) for _ in values)
+    tq_s, t_s = tq_ns / 1e9, t_ns / 1e9
     out = []
     for v in values:
-        o = np.full(tq_ns.size, np.nan)
-        if t_ns.size:
-            o = np.interp(tq_ns / 1e9, t_ns / 1e9, v)
-            o[bad] = np.nan
+        o = np.interp(tq_s, t_s, v)
+        o[bad] = np.nan
         out.append(o)
     return tuple(out)
 
@@ -112,6 +125,9 @@ def interp_circular_deg(tq_ns, t_ns, deg, *, max_gap_s: float, outside_s: float 
     numpy.ndarray
         Headings in [0, 360) degrees, NaN across gaps.
     """
-    r = np.deg2rad(np.asarray(deg, float))
-    s, c = interp_linear(tq_ns, t_ns, np.sin(r), np.cos(r), max_gap_s=max_gap_s, outside_s=outside_s)
+    tq_ns = np.asarray(tq_ns, np.int64)
+    t_ns = np.asarray(t_ns, np.int64)
+    w = _window(tq_ns, t_ns, max_gap_s, outside_s)  # the sines and cosines of the window only
+    r = np.deg2rad(np.asarray(deg, float)[w])
+    s, c = _interp_prepared(*_prepare(tq_ns, t_ns[w], (np.sin(r), np.cos(r)), max_gap_s, outside_s, windowed=True))
     return np.rad2deg(np.arctan2(s, c)) % 360.0
