@@ -163,3 +163,32 @@ def test_group_median_of_full_ensembles_in_any_order():
     np.testing.assert_array_equal(group_median(x, g, pos, 4, 6), want)  # in order: the copy
     o = rng.permutation(24)
     np.testing.assert_array_equal(group_median(x[o], g[o], pos[o], 4, 6), want)  # shuffled: the scatter
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gyro_reuse_matches_interpolating_each_window(seed):
+    """GyroAtSamples over sliding windows (logs added and dropped, gaps, NaN headings, shared
+    and interleaved sample times) equals interp_circular_deg of each whole window, bit for bit."""
+    from adcpkit.core.interp import interp_circular_deg
+    from adcpkit.stages.pings.gyro_reuse import GyroAtSamples
+
+    rng = np.random.default_rng(seed)
+    ns = 10**9
+    n = 6000
+    th = np.cumsum(rng.choice([ns, ns, ns, 7 * ns, ns // 3], n)).astype(np.int64)
+    hh = (rng.normal(0, 40, n).cumsum() % 360.0)
+    hh[rng.random(n) < 0.02] = np.nan
+    ta = np.unique(np.r_[th[rng.random(n) < 0.5], th[0] + rng.integers(0, int(th[-1] - th[0]), n)])
+    cache = GyroAtSamples(5.0)
+    reused = 0
+    for k in range(12):
+        a, b = int(k * n / 16), int(min(n, (k + 5) * n / 16))
+        wt, wh = th[a:b].copy(), hh[a:b].copy()
+        if k % 4 == 3:  # a log overlapping the window: another sample among the others
+            wh[len(wh) // 2] += 1.0
+        q = ta[(ta >= wt[0] - 3 * ns) & (ta <= wt[-1] + 3 * ns)]
+        reused += cache._reuse(q, wt, wh) is not None
+        got = cache.gyro(q, wt, wh)
+        want = interp_circular_deg(q, wt, wh, max_gap_s=5.0)
+        assert got.tobytes() == want.tobytes(), k
+    assert reused >= 6  # most windows after the first reuse values

@@ -9,11 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adcpkit.core.interp import interp_circular_deg
 from adcpkit.io.vmdas import nmea_streams, open_nmea, unwrap_lon
 from adcpkit.stages.heading import wrap_deg
 from adcpkit.stages.pings._helpers import NS
 from adcpkit.stages.pings.attitude import GYRO_MAX_GAP_S, despike_dh, wrap_reference
+from adcpkit.stages.pings.gyro_reuse import GyroAtSamples
 from adcpkit.stages.pings.plan import LogSpan
 
 __all__ = ["ATTITUDE_COUNTS", "LogNote", "log_streams", "sort_unique", "merge_fixes", "merge_streams", "log_reader_pool",
@@ -151,6 +151,7 @@ class LogWindow:
         self.pending: dict[int, object] = {}
         self._merged = None
         self.n_reads = 0
+        self.gyro = GyroAtSamples(GYRO_MAX_GAP_S)
 
     def _read(self, span: LogSpan, fut=None) -> dict:
         st, note = fut.result() if fut is not None else log_streams(span.path, span.date_ref)
@@ -219,7 +220,7 @@ class LogWindow:
             self._merged = merge_streams([self.loaded[i] for i in sorted(self.loaded)] + list(self.fixed))
             att, hdt = self._merged.get("attitude"), self._merged.get("hdt")
             if att is not None:  # the gyro at each attitude sample, once per window
-                att["gyro"] = (interp_circular_deg(att["t"], hdt[0], hdt[1], max_gap_s=GYRO_MAX_GAP_S)
+                att["gyro"] = (self.gyro.gyro(att["t"], hdt[0], hdt[1])
                                if hdt is not None else np.full(att["t"].size, np.nan))
         return self._merged
 
