@@ -272,9 +272,12 @@ class _ChunkAverager:
         # a run of consecutive pings (the usual case) as views, else a copy
         run = bool((np.diff(idx) == 1).all())
         sel = pings.take(slice(int(idx[0]), int(idx[-1]) + 1) if run else idx)
+        g, n_leader = gyro_at_pings(t, sel.heading, hdt)
+        self.stats["n_leader_heading_pings"] += n_leader
+        dh = dh_at_pings(t, att.t, att.dh, att.ref, self.opts.heading.attitude_max_gap_s)
         self.stats["n_pings_used"] += int(t.size)
         self._carry_times(t)
-        job = (sel, t, attrs, hdt, att, self.cur_fix)
+        job = (sel, t, g, dh, attrs, self.cur_fix)
         if self.pipeline is None:
             self._process(*job)
             return
@@ -299,14 +302,10 @@ class _ChunkAverager:
         k = tt // self.ens_ns
         self.carry_t = [tt[int(np.searchsorted(k, k[-1])):]]
 
-    def _process(self, sel: PingArrays, t: np.ndarray, attrs: dict, hdt: tuple | None, att: _Attitude,
-                 fix) -> None:
-        """Process a batch of pings (the pipeline's thread): headings, earth velocities, edits,
-        and the complete ensembles to the accumulator. It reads only what the batch was handed
-        and writes only the carried pings, the accumulator and its own count."""
-        g, n_leader = gyro_at_pings(t, sel.heading, hdt)
-        self.stats["n_leader_heading_pings"] += n_leader
-        dh = dh_at_pings(t, att.t, att.dh, att.ref, self.opts.heading.attitude_max_gap_s)
+    def _process(self, sel: PingArrays, t: np.ndarray, g: np.ndarray, dh: np.ndarray, attrs: dict, fix) -> None:
+        """Process a batch of pings (the pipeline's thread): earth velocities with the gyro
+        headings `g`, edits, and the complete ensembles to the accumulator. It reads only what
+        the batch was handed and writes only the carried pings and the accumulator."""
         b = process_pings(sel, t, g, dh, attrs=attrs, cell_distance=self.cell_distance, alignment=self.alignment,
                           use_tilts=bool(self.opts.use_tilts), edit=self.edit)
         self.carry.append(b)
@@ -317,6 +316,8 @@ class _ChunkAverager:
         """Hand the complete ensembles of the carried pings (all of them when `final`) to the
         accumulator, with the fixes `fix` of their file; keep the last, incomplete one."""
         if not self.carry:
+            return
+        if not final and self._flush_beside_carry(fix):
             return
         b = PingBatch.cat(self.carry)
         k = np.concatenate(self.carry_k)
@@ -330,6 +331,30 @@ class _ChunkAverager:
             self.acc.add(ensemble_edits(b.take(slice(0, nd)), k[:nd], self.edit, self.geom, fix), k[:nd], fix)
         rest = np.arange(nd, k.size)  # a copy: the carried pings do not hold the batch
         self.carry, self.carry_k = [b.take(rest)], [k[rest]]
+
+    def _add(self, b: PingBatch, k: np.ndarray, fix) -> None:
+        """Complete ensembles `k` of the pings `b` to the accumulator, with their ensemble edits."""
+        self.acc.add(ensemble_edits(b, k, self.edit, self.geom, fix), k, fix)
+
+    def _flush_beside_carry(self, fix) -> bool:
+        """:meth:`_flush` of a carried ensemble and a new batch without joining them: the carried
+        ensemble with the batch's first pings of it, then the batch's other complete ensembles
+        (views), each ensemble whole in one call as before (the accumulator's numbers are per
+        ensemble). False (nothing done) unless that is the case at hand."""
+        if len(self.carry) != 2 or self.carry[0].amp.shape[1:] != self.carry[1].amp.shape[1:]:
+            return False  # (echo intensity in some parts only: the joined batch has none)
+        (c, b), (kc, kb) = self.carry, self.carry_k
+        if kb[-1] == kc[-1]:  # the carried ensemble is still incomplete
+            return False
+        h = int(np.searchsorted(kb, kc[-1], "right"))  # the batch's pings of the carried ensemble
+        nd = int(np.searchsorted(kb, kb[-1]))  # its complete ensembles end here
+        self.carry, self.carry_k = [], []
+        self._add(PingBatch.cat([c, b.take(slice(0, h))]), np.concatenate([kc, kb[:h]]), fix)
+        if nd > h:
+            self._add(b.take(slice(h, nd)), kb[h:nd], fix)
+        rest = np.arange(nd, kb.size)  # a copy: the carried pings do not hold the batch
+        self.carry, self.carry_k = [b.take(rest)], [kb[rest]]
+        return True
 
     def _release(self) -> None:
         """Drop what the pings have passed: keep what the carried ensemble and the next file's
