@@ -9,9 +9,9 @@ ensemble-number neighbours (:func:`~adcpkit.stages.pings.clock.clock_outliers`);
 pings are noted. Memory is one file, one
 batch and one log window plus the per-ensemble results.
 
-The batches run in a pipeline: while one batch is processed in a thread (headings, earth
-velocities, edits, the accumulator: numpy and BLAS kernels that release the GIL), this thread
-reads the next file, its clock and its logs. One batch is in the pipeline at a time (memory:
+The batches run in a pipeline: while one batch is processed in a thread (earth velocities,
+edits, the accumulator: numpy and BLAS kernels that release the GIL), this thread reads the
+next file, its clock, its logs and the headings at its pings. One batch is in the pipeline at a time (memory:
 one more batch), and the thread's code sets no warnings filter (``np.errstate`` is per thread,
 a warnings filter is global). The numbers are those of one thread.
 """
@@ -323,12 +323,12 @@ class _ChunkAverager:
         k = np.concatenate(self.carry_k)
         self.carry, self.carry_k = [], []
         if final:
-            self.acc.add(ensemble_edits(b, k, self.edit, self.geom, fix), k, fix)
+            self._add(b, k, fix)
             return
         # the pings are in time order: the complete ensembles are the first nd (a view, not a copy)
         nd = int(np.searchsorted(k, k[-1]))
         if nd:
-            self.acc.add(ensemble_edits(b.take(slice(0, nd)), k[:nd], self.edit, self.geom, fix), k[:nd], fix)
+            self._add(b.take(slice(0, nd)), k[:nd], fix)
         rest = np.arange(nd, k.size)  # a copy: the carried pings do not hold the batch
         self.carry, self.carry_k = [b.take(rest)], [k[rest]]
 
