@@ -26,6 +26,7 @@ from adcpkit.io.pd0 import (
     encode_pd0,
     encode_pd0_ensembles,
     read_pd0,
+    read_pd0_arrays,
     read_pd0_profiles,
     scan_pd0,
     write_pd0,
@@ -326,6 +327,32 @@ def test_dual_profile_split(tmp_path):
     assert_same(bds, read_quiet(path, profile=1))
     with pytest.raises(PD0ProfileError):
         read_pd0(path, profile=2)
+
+
+def test_arrays_are_the_datasets_without_xarray(tmp_path):
+    """read_pd0_arrays holds the variables, coordinates and attributes of read_pd0_profiles'
+    Datasets: the same dims, dtypes, values (bit for bit) and attributes, for each profile."""
+    a = encode_pd0_ensembles(make_ensembles(n=6, nc=5, seed=1))
+    b = encode_pd0_ensembles(make_ensembles(n=7, nc=9, seed=2, first_ensemble=101))
+    path = tmp_path / "dual.ENR"
+    path.write_bytes(b"".join(x + y for x, y in zip(a, b)) + b[-1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CruiseQualityWarning)
+        profiles = read_pd0_profiles(path)
+        arrays = read_pd0_arrays(path)
+    assert sorted(arrays) == sorted(profiles) == [0, 1]
+    for k, ds in profiles.items():
+        got = arrays[k]
+        assert got.attrs == ds.attrs
+        assert set(got.variables) | set(got.coords) == set(ds.variables)
+        assert got.sizes == dict(ds.sizes)
+        for name in ds.variables:
+            var = ds.variables[name]
+            x = got.values(name)
+            assert got.dims(name) == var.dims, name
+            assert x.dtype == var.dtype and x.shape == var.shape, name
+            assert np.ascontiguousarray(x).tobytes() == np.ascontiguousarray(var.values).tobytes(), name
+            assert (got.variables.get(name) or got.coords[name])[2] == var.attrs, name
 
 
 def _runs(*parts: xr.Dataset) -> bytes:
