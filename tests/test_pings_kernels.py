@@ -192,3 +192,39 @@ def test_gyro_reuse_matches_interpolating_each_window(seed):
         want = interp_circular_deg(q, wt, wh, max_gap_s=5.0)
         assert got.tobytes() == want.tobytes(), k
     assert reused >= 6  # most windows after the first reuse values
+
+
+@pytest.mark.parametrize("cs", ["beam", "earth"])
+def test_edit_codes_give_the_first_failing_test(cs):
+    """edit_codes (the masks applied last to first) equals marking each ping-bin with the
+    first failing test, test by test in order."""
+    from adcpkit.stages.pings.editing import beam_min, edit_codes
+
+    rng = np.random.default_rng(7)
+    n, nc = 300, 30
+    vel = rng.normal(0, 0.5, (n, nc, 4)).astype(np.float32)
+    vel[rng.random(vel.shape) < 0.05] = np.nan
+    earth = rng.normal(0, 0.5, (n, nc, 4)).astype(np.float32)
+    earth[rng.random(earth.shape) < 0.05] = np.nan
+    corr = rng.integers(0, 256, (n, nc, 4)).astype(np.uint8)
+    pg = rng.integers(0, 101, (n, nc, 4)).astype(np.uint8)
+    rmin = rng.uniform(1, 60, n)
+    rmin[rng.random(n) < 0.3] = np.nan
+    attrs = {"coordinate_system": cs, "beam_angle": 30.0, "cell_size": 2.0}
+    dist = 2 + 2.0 * np.arange(nc)
+    edit = PingEditOptions(correlation_min=120, pg_min=30, error_velocity_max=0.8, top_bins=2,
+                           weak_profile_percent=60).resolved(attrs)
+    pgv = beam_min(pg) if cs == "beam" else pg[..., 0].astype(np.int16) + pg[..., 3]
+    with np.errstate(invalid="ignore"):
+        tests = [("bad_value", ~np.isfinite(vel.sum(axis=-1) + earth[..., 0] + earth[..., 1])),
+                 ("correlation", beam_min(corr) < edit.correlation_min),
+                 ("percent_good", pgv < edit.pg_min),
+                 ("error_velocity", np.abs(earth[..., 3]) > edit.error_velocity_max),
+                 ("sidelobe", (dist + 1.0)[None, :] > (rmin * np.cos(np.deg2rad(30.0)))[:, None]),
+                 ("top_bins", np.broadcast_to(np.arange(nc) < 2, (n, nc)))]
+    want = np.zeros((n, nc), np.int8)
+    for name, mask in tests:
+        want[(want == 0) & mask] = edit_code(name)
+    weak = 100.0 * (want[:, 1:20] == 0).sum(axis=1) / 19 < 60
+    want[(want == 0) & weak[:, None]] = edit_code("weak_profile")
+    np.testing.assert_array_equal(edit_codes(vel, earth, corr, pg, rmin, attrs, dist, edit), want)

@@ -231,24 +231,29 @@ def edit_codes(vel: np.ndarray, earth: np.ndarray, correlation, percent_good, bt
     def flag(mask, name):
         np.copyto(code, np.int8(edit_code(name)), where=(code == 0) & mask)
 
-    flag(~np.isfinite(vel[..., 0] + vel[..., 1] + vel[..., 2] + vel[..., 3] + earth[..., 0] + earth[..., 1]),
-         "bad_value")
+    # the tests in order; the first failing one gives the code, so the masks are applied from
+    # the last to the first, each overwriting the later ones (no "not failed yet" mask per test)
+    tests = [(~np.isfinite(vel[..., 0] + vel[..., 1] + vel[..., 2] + vel[..., 3] + earth[..., 0] + earth[..., 1]),
+              "bad_value")]
     if correlation is not None and edit.correlation_min > 0:
-        flag(beam_min(correlation) < edit.correlation_min, "correlation")
+        tests.append((beam_min(correlation) < edit.correlation_min, "correlation"))
     if percent_good is not None and edit.pg_min > 0:
         pgv = (beam_min(percent_good) if cs == "beam"
                else percent_good[..., 0].astype(np.int16) + percent_good[..., 3])
-        flag(pgv < edit.pg_min, "percent_good")
+        tests.append((pgv < edit.pg_min, "percent_good"))
     with np.errstate(invalid="ignore"):
-        flag(np.abs(earth[..., 3]) > edit.error_velocity_max, "error_velocity")
+        tests.append((np.abs(earth[..., 3]) > edit.error_velocity_max, "error_velocity"))
     if bt_range_min is not None and edit.sidelobe:
         cut = bt_range_min * np.cos(np.deg2rad(float(attrs.get("beam_angle", 20.0))))
         reach = cell_distance + 0.5 * float(attrs.get("cell_size", 0.0))
-        flag(np.isfinite(cut)[:, None] & (reach[None, :] > cut[:, None]), "sidelobe")
+        tests.append((np.isfinite(cut)[:, None] & (reach[None, :] > cut[:, None]), "sidelobe"))
     if edit.top_bins > 0:
         top = np.zeros(nc, bool)
         top[:int(edit.top_bins)] = True
-        flag(np.broadcast_to(top, (n, nc)), "top_bins")
+        tests.append((np.broadcast_to(top, (n, nc)), "top_bins"))
+    for mask, name in reversed(tests):
+        np.copyto(code, np.int8(edit_code(name)), where=mask)
+    del tests
     if edit.weak_profile_method != "reference":
         return code  # the UHDAS weak-profile test runs per ensemble (adcpkit.stages.pings.amplitude)
     # weak profile: too few good bins in the reference layer
