@@ -163,3 +163,68 @@ def test_group_median_of_full_ensembles_in_any_order():
     np.testing.assert_array_equal(group_median(x, g, pos, 4, 6), want)  # in order: the copy
     o = rng.permutation(24)
     np.testing.assert_array_equal(group_median(x[o], g[o], pos[o], 4, 6), want)  # shuffled: the scatter
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gyro_reuse_matches_interpolating_each_window(seed):
+    """GyroAtSamples over sliding windows (logs added and dropped, gaps, NaN headings, shared
+    and interleaved sample times) equals interp_circular_deg of each whole window, bit for bit."""
+    from adcpkit.core.interp import interp_circular_deg
+    from adcpkit.stages.pings.gyro_reuse import GyroAtSamples
+
+    rng = np.random.default_rng(seed)
+    ns = 10**9
+    n = 6000
+    th = np.cumsum(rng.choice([ns, ns, ns, 7 * ns, ns // 3], n)).astype(np.int64)
+    hh = (rng.normal(0, 40, n).cumsum() % 360.0)
+    hh[rng.random(n) < 0.02] = np.nan
+    ta = np.unique(np.r_[th[rng.random(n) < 0.5], th[0] + rng.integers(0, int(th[-1] - th[0]), n)])
+    cache = GyroAtSamples(5.0)
+    reused = 0
+    for k in range(12):
+        a, b = int(k * n / 16), int(min(n, (k + 5) * n / 16))
+        wt, wh = th[a:b].copy(), hh[a:b].copy()
+        if k % 4 == 3:  # a log overlapping the window: another sample among the others
+            wh[len(wh) // 2] += 1.0
+        q = ta[(ta >= wt[0] - 3 * ns) & (ta <= wt[-1] + 3 * ns)]
+        reused += cache._reuse(q, wt, wh) is not None
+        got = cache.gyro(q, wt, wh)
+        want = interp_circular_deg(q, wt, wh, max_gap_s=5.0)
+        assert got.tobytes() == want.tobytes(), k
+    assert reused >= 6  # most windows after the first reuse values
+
+
+@pytest.mark.parametrize("cs", ["beam", "earth"])
+def test_edit_codes_give_the_first_failing_test(cs):
+    """edit_codes (the masks applied last to first) equals marking each ping-bin with the
+    first failing test, test by test in order."""
+    from adcpkit.stages.pings.editing import beam_min, edit_codes
+
+    rng = np.random.default_rng(7)
+    n, nc = 300, 30
+    vel = rng.normal(0, 0.5, (n, nc, 4)).astype(np.float32)
+    vel[rng.random(vel.shape) < 0.05] = np.nan
+    earth = rng.normal(0, 0.5, (n, nc, 4)).astype(np.float32)
+    earth[rng.random(earth.shape) < 0.05] = np.nan
+    corr = rng.integers(0, 256, (n, nc, 4)).astype(np.uint8)
+    pg = rng.integers(0, 101, (n, nc, 4)).astype(np.uint8)
+    rmin = rng.uniform(1, 60, n)
+    rmin[rng.random(n) < 0.3] = np.nan
+    attrs = {"coordinate_system": cs, "beam_angle": 30.0, "cell_size": 2.0}
+    dist = 2 + 2.0 * np.arange(nc)
+    edit = PingEditOptions(correlation_min=120, pg_min=30, error_velocity_max=0.8, top_bins=2,
+                           weak_profile_percent=60).resolved(attrs)
+    pgv = beam_min(pg) if cs == "beam" else pg[..., 0].astype(np.int16) + pg[..., 3]
+    with np.errstate(invalid="ignore"):
+        tests = [("bad_value", ~np.isfinite(vel.sum(axis=-1) + earth[..., 0] + earth[..., 1])),
+                 ("correlation", beam_min(corr) < edit.correlation_min),
+                 ("percent_good", pgv < edit.pg_min),
+                 ("error_velocity", np.abs(earth[..., 3]) > edit.error_velocity_max),
+                 ("sidelobe", (dist + 1.0)[None, :] > (rmin * np.cos(np.deg2rad(30.0)))[:, None]),
+                 ("top_bins", np.broadcast_to(np.arange(nc) < 2, (n, nc)))]
+    want = np.zeros((n, nc), np.int8)
+    for name, mask in tests:
+        want[(want == 0) & mask] = edit_code(name)
+    weak = 100.0 * (want[:, 1:20] == 0).sum(axis=1) / 19 < 60
+    want[(want == 0) & weak[:, None]] = edit_code("weak_profile")
+    np.testing.assert_array_equal(edit_codes(vel, earth, corr, pg, rmin, attrs, dist, edit), want)
