@@ -294,9 +294,15 @@ def test_option_objects_carry_the_keyword_defaults():
         attrs = {"firmware_version": fw, "frequency": freq}
         family = edit_defaults(attrs)
         got = edit.resolved(attrs)
-        assert (got.correlation_min, got.error_velocity_max) == (family["correlation_min"], family["error_velocity_max"])
-        mine = PingEditOptions(correlation_min=50, error_velocity_max="0.3").resolved(attrs)
-        assert (mine.correlation_min, mine.error_velocity_max) == (50.0, 0.3)
+        names = ("correlation_min", "error_velocity_max", "weak_profile_percent")
+        assert tuple(getattr(got, n) for n in names) == tuple(family[n] for n in names)
+        mine = PingEditOptions(correlation_min=50, error_velocity_max="0.3", weak_profile_percent=40).resolved(attrs)
+        assert (mine.correlation_min, mine.error_velocity_max, mine.weak_profile_percent) == (50.0, 0.3, 40.0)
+    # UHDAS's ping_editparams: a Workhorse 70 counts, 0.5 m/s and 50 %; an Ocean Surveyor 120, 0.8, 30
+    wh = edit.resolved({"firmware_version": "16.30", "frequency": 300})
+    os_ = edit.resolved({"firmware_version": "23.10", "frequency": 75})
+    assert tuple(getattr(wh, n) for n in names) == (70.0, 0.5, 50.0)
+    assert tuple(getattr(os_, n) for n in names) == (120.0, 0.8, 30.0)
     assert got.to_attrs()["ping_edit_reference_bins"] == [2, 20] and got.to_attrs()["ping_edit_sidelobe"] == 1
 
 # ---------------------------------------------------------------------------------------------
@@ -637,7 +643,7 @@ def test_uhdas_weak_profile_method():
     code[:, 20:] = edit_code("bad_value")  # the profile reaches bin 20
     code[7, 4:] = edit_code("correlation")  # a weak ping: 4 good bins of 20
     b = replace(b, code=code)
-    out = ensemble_edits(b, np.zeros(n, np.int64), PingEditOptions(weak_profile_method="uhdas"), None)
+    out = ensemble_edits(b, np.zeros(n, np.int64), PingEditOptions(weak_profile_method="uhdas", weak_profile_percent=30.0), None)
     weak = (out.code == edit_code("weak_profile")).any(axis=1)
     assert list(np.flatnonzero(weak)) == [7]
     ref = ensemble_edits(b, np.zeros(n, np.int64), PingEditOptions(), None)

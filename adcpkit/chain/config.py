@@ -248,8 +248,9 @@ PING_EDIT_PARAMETERS: dict[str, Param] = {
                                 "0.5 Workhorse/narrowband)"),
     "sidelobe": Param(True, bool, "reject the side-lobe layer above the bottom (from the BT range)"),
     "top_bins": Param(1, Range(int, 0, 100), "bins next to the transducer rejected, bins"),
-    "weak_profile_percent": Param(30.0, Range(float, 0.0, 100.0),
-                                  "reject a ping with fewer good reference-layer bins than this, percent"),
+    "weak_profile_percent": Param(None, AnyOf((type(None), Range(float, 0.0, 100.0))),
+                                  "reject a ping with fewer good reference-layer bins than this, percent "
+                                  "(null: 50 Workhorse, 30 the others)"),
     "spike_max": Param(1.0, Range(float, 0.0, 20.0),
                        "spike test: largest deviation from the ensemble median, m/s"),
     "bt_error_velocity_max": Param(0.5, Range(float, 0.0, 20.0), "largest absolute BT error velocity, m/s"),

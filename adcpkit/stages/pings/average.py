@@ -87,7 +87,7 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
                   correlation_min: float | None = None, pg_min: float = EDIT_DEFAULTS["pg_min"],
                   error_velocity_max: float | None = None,
                   sidelobe: bool = EDIT_DEFAULTS["sidelobe"], top_bins: int = EDIT_DEFAULTS["top_bins"],
-                  weak_profile_percent: float = EDIT_DEFAULTS["weak_profile_percent"],
+                  weak_profile_percent: float | None = None,
                   reference_bins: tuple[int, int] = EDIT_DEFAULTS["reference_bins"],
                   spike_max: float = EDIT_DEFAULTS["spike_max"],
                   bt_error_velocity_max: float = EDIT_DEFAULTS["bt_error_velocity_max"],
@@ -147,9 +147,10 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         (the side-lobe layer above the bottom), default True.
     top_bins : int, keyword-only
         Bins next to the transducer rejected (ringing), bins (1).
-    weak_profile_percent : float, keyword-only
-        Reject a whole ping with fewer good bins than this in the reference layer, percent (30;
-        UHDAS ``weakprof_percent``).
+    weak_profile_percent : float or None, keyword-only
+        Reject a whole ping with fewer good bins than this in the reference layer, percent
+        (UHDAS ``weakprof_percent``; None: by instrument family, 50 for a Workhorse, 30 for the
+        others, :data:`EDIT_DEFAULTS`).
     reference_bins : (int, int), keyword-only
         1-based first and last bin of the reference layer for the weak-profile and spike tests
         (2, 20: UHDAS ``rl_startbin``, ``rl_endbin``).

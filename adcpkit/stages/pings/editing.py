@@ -25,9 +25,10 @@ EDIT_TESTS = ("bad_value", "correlation", "percent_good", "error_velocity", "sid
               "top_bins", "weak_profile", "amplitude", "bottom", "wire", "spike")
 
 #: CODAS/UHDAS-style single-ping editing defaults (units in :func:`average_pings`).
-#: ``correlation_min`` and ``error_velocity_max`` depend on the instrument family as in UHDAS
-#: (pycurrents ``adcp_specs.ping_editparams``): Ocean Surveyor 120 counts and 0.8 m/s,
-#: BroadBand 70 counts and 0.8 m/s, Workhorse 70 counts and 0.5 m/s, narrowband 0.5 m/s with
+#: ``correlation_min``, ``error_velocity_max`` and ``weak_profile_percent`` depend on the
+#: instrument family as in UHDAS (pycurrents ``adcp_specs.ping_editparams``): Ocean Surveyor
+#: 120 counts, 0.8 m/s and 30 %; BroadBand 70 counts, 0.8 m/s and 30 %; Workhorse (and any
+#: other family, as a Sentinel V) 70 counts, 0.5 m/s and 50 %; narrowband 0.5 m/s and 30 % with
 #: no correlation test (its pings carry no correlation).
 EDIT_DEFAULTS = {
     "correlation_min": {"os": 120.0, "wh": 70.0, "bb": 70.0, "nb": 0.0},
@@ -35,7 +36,7 @@ EDIT_DEFAULTS = {
     "error_velocity_max": {"os": 0.8, "wh": 0.5, "bb": 0.8, "nb": 0.5},
     "sidelobe": True,
     "top_bins": 1,
-    "weak_profile_percent": 30.0,
+    "weak_profile_percent": {"os": 30.0, "wh": 50.0, "bb": 30.0, "nb": 30.0},
     "reference_bins": (2, 20),
     "spike_max": 1.0,
     "bt_error_velocity_max": 0.5,
@@ -44,6 +45,10 @@ EDIT_DEFAULTS = {
     "bottom_bump_min": 55.0,
     "wire_error_velocity_max": 0.0,
 }
+
+
+#: The thresholds whose default depends on the instrument family (None until resolved).
+_FAMILY_DEFAULTS = ("correlation_min", "error_velocity_max", "weak_profile_percent")
 
 
 def _family(attrs: dict) -> str:
@@ -71,6 +76,7 @@ def edit_defaults(attrs: dict) -> dict:
     out = dict(EDIT_DEFAULTS)
     out["correlation_min"] = EDIT_DEFAULTS["correlation_min"][fam]
     out["error_velocity_max"] = EDIT_DEFAULTS["error_velocity_max"][fam]
+    out["weak_profile_percent"] = EDIT_DEFAULTS["weak_profile_percent"][fam]
     return out
 
 
@@ -92,8 +98,9 @@ class PingEditOptions:
         (True).
     top_bins : int
         Bins next to the transducer rejected (ringing), bins (1).
-    weak_profile_percent : float
-        Reject a whole ping with fewer good bins than this in the reference layer, percent (30).
+    weak_profile_percent : float or None
+        Reject a whole ping with fewer good bins than this in the reference layer, percent
+        (None: by instrument family, 30 or 50 for a Workhorse).
     reference_bins : (int, int)
         1-based first and last bin of the reference layer of the weak-profile and spike tests,
         bins (2, 20).
@@ -137,7 +144,7 @@ class PingEditOptions:
     error_velocity_max: float | None = None
     sidelobe: bool = EDIT_DEFAULTS["sidelobe"]
     top_bins: int = EDIT_DEFAULTS["top_bins"]
-    weak_profile_percent: float = EDIT_DEFAULTS["weak_profile_percent"]
+    weak_profile_percent: float | None = None
     reference_bins: tuple[int, int] = EDIT_DEFAULTS["reference_bins"]
     spike_max: float = EDIT_DEFAULTS["spike_max"]
     bt_error_velocity_max: float = EDIT_DEFAULTS["bt_error_velocity_max"]
@@ -150,14 +157,14 @@ class PingEditOptions:
     wire_speed_max: float = 1.0
 
     def __post_init__(self):
-        # each threshold in its type (None: the family default of the two that have one)
+        # each threshold in its type (None: the family default of the three that have one)
         for name, typ in (("correlation_min", float), ("pg_min", float), ("error_velocity_max", float),
                           ("sidelobe", bool), ("top_bins", int), ("weak_profile_percent", float),
                           ("spike_max", float), ("bt_error_velocity_max", float),
                           ("amplitude_spike_max", float), ("bottom_bump_min", float), ("bottom_median_pings", int),
                           ("wire_error_velocity_max", float), ("wire_bins", int), ("wire_speed_max", float)):
             v = getattr(self, name)
-            if v is not None or name not in ("correlation_min", "error_velocity_max"):
+            if v is not None or name not in _FAMILY_DEFAULTS:
                 object.__setattr__(self, name, typ(v))
         object.__setattr__(self, "reference_bins", tuple(int(x) for x in self.reference_bins))
         if self.weak_profile_method not in ("reference", "uhdas"):
@@ -167,11 +174,7 @@ class PingEditOptions:
         """These options with the family defaults (:func:`edit_defaults`) of the instrument of
         fixed-leader `attrs` where a threshold is None."""
         family = edit_defaults(attrs)
-        return replace(self,
-                       correlation_min=(family["correlation_min"] if self.correlation_min is None
-                                        else self.correlation_min),
-                       error_velocity_max=(family["error_velocity_max"] if self.error_velocity_max is None
-                                           else self.error_velocity_max))
+        return replace(self, **{name: family[name] for name in _FAMILY_DEFAULTS if getattr(self, name) is None})
 
     def to_attrs(self) -> dict:
         """The thresholds as netCDF attributes ``ping_edit_<name>`` (tuples as lists, booleans as
