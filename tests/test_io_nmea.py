@@ -291,21 +291,24 @@ def test_small_and_large_logs_parse_the_same(tmp_path):
 
 # --- the fast path of the reader against its reference path ------------------------------------
 
-def _both_paths(path: Path, monkeypatch, **kw) -> tuple:
-    """read_nmea(path) through the fast path and the reference path (adcpkit.io.nmea.read._FAST
-    False): the result, or the exception type and message."""
+def _read_path(path: Path, monkeypatch, fast: bool, **kw):
+    """read_nmea(path) through the fast path, or the reference path (adcpkit.io.nmea.read._FAST
+    False): the result, or the exception type and message (compared: both paths must fail alike)."""
     from adcpkit.io.nmea import read as nmea_read
-    got = []
-    for fast in (True, False):
-        monkeypatch.setattr(nmea_read, "_FAST", fast)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("error")
-                got.append(read_nmea(path, **kw))
-        except Exception as exc:  # compared below: both paths must fail alike
-            got.append((type(exc), str(exc)))
-    monkeypatch.setattr(nmea_read, "_FAST", True)
-    return got[0], got[1]
+    monkeypatch.setattr(nmea_read, "_FAST", fast)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            return read_nmea(path, **kw)
+    except Exception as exc:
+        return type(exc), str(exc)
+    finally:
+        monkeypatch.setattr(nmea_read, "_FAST", True)
+
+
+def _both_paths(path: Path, monkeypatch, **kw) -> tuple:
+    """read_nmea(path) through the fast path and the reference path (:func:`_read_path`)."""
+    return _read_path(path, monkeypatch, True, **kw), _read_path(path, monkeypatch, False, **kw)
 
 
 def _assert_same(fast, ref, label: str) -> None:
@@ -537,7 +540,7 @@ def test_layouts_equal_tokenizer_and_reference(tmp_path, monkeypatch):
             fast, ref = _both_paths(path, monkeypatch, checksum=policy)
             taken += sum(calls)
             monkeypatch.setattr(fields, "_LAYOUTS", False)
-            tokenized, _ = _both_paths(path, monkeypatch, checksum=policy)
+            tokenized = _read_path(path, monkeypatch, True, checksum=policy)  # the reference read once, above
             monkeypatch.setattr(fields, "_LAYOUTS", True)
             _assert_same(fast, ref, f"case {case} {policy}")
             _assert_same(fast, tokenized, f"case {case} {policy} tokenizer")
