@@ -48,27 +48,41 @@ BASE = dict(duration_days=2.0, dt=5.0, initial_transit_days=0.05, attitude_onlin
 WT_OPTIONS: dict = {}
 
 
-def scenario(name: str, seed: int) -> dict[str, list[float]]:
-    """z-scores of one cruise: keys "WT A", "WT phi", "BT A", "BT phi" (BT: one per run)."""
+def sim_options(name: str) -> dict:
+    """The simulator options of scenario `name` (``corrected`` and ``gyro`` share one cruise)."""
     over = dict(BASE)
     if name == "model":
         over["attitude_online_dday"] = 283.0 + 1.2
     if name == "clock":
         over["clock_offset_s"] = 30.0
+    return over
+
+
+def simulate_cruise(name: str, seed: int):
+    """The p10-preset cruise of scenario `name` and `seed`: (cruise, truth)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ds, truth = adcpkit.simulate.cruise("p10", seed=seed, **over)
+        return adcpkit.simulate.cruise("p10", seed=seed, **sim_options(name))
+
+
+def zscores(name: str, ds, truth, *, wt_options: dict | None = None,
+            bottom_track: bool = True) -> dict[str, list[float]]:
+    """z-scores of scenario `name` on its cruise `ds` and `truth` (:func:`simulate_cruise`; they
+    are only read): keys "WT A", "WT phi", "BT A", "BT phi" (BT: one per run; empty without
+    `bottom_track`). `wt_options` are water-track options over :data:`WT_OPTIONS`."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         if name == "gyro":
             cor = ds
         else:
             cor = rotate(ds, dh=heading_correction(ds))
-        wt = watertrack_calibration(cor, **WT_OPTIONS)
+        wt = watertrack_calibration(cor, **{**WT_OPTIONS, **(wt_options or {})})
         # pitfall 5: the water track estimates the GPS clock offset (its median dt); the bottom
         # track then evaluates the fixes at the corrected times. The water track itself stays
         # unshifted: with fixes only at the ensemble ends a shift interpolates positions across
         # the speed ramps and biases A low (z mean −2.1 over 8 seeds, against −0.2 unshifted).
         dt = wt.dt_median_s if name == "clock" else 0.0
-        bt = bottomtrack_calibration(cor, btplot=False, fix_time_offset_s=dt)
+        bt = bottomtrack_calibration(cor, btplot=False, fix_time_offset_s=dt) if bottom_track else None
     phi = truth.attrs["phase_deg"]  # φ + β
     eps = truth["gyro_error"].values
     if name == "gyro":  # WT: the time-mean gyro error of the ship underway (module docstring)
@@ -80,7 +94,7 @@ def scenario(name: str, seed: int) -> dict[str, list[float]]:
         phi_wt = phi
     out = {"WT A": [(wt.amplitude - truth.attrs["amplitude"]) / wt.amplitude_se],
            "WT phi": [(wt.phase_deg - phi_wt) / wt.phase_se_deg], "BT A": [], "BT phi": []}
-    for f in bt.fits:
+    for f in bt.fits if bt is not None else ():
         if f.kind != "segment":
             continue
         truth_amp = truth.attrs["amplitude_bt"]
@@ -96,6 +110,11 @@ def scenario(name: str, seed: int) -> dict[str, list[float]]:
         out["BT A"].append((f.fit.amplitude - truth_amp) / f.fit.amplitude_se)
         out["BT phi"].append((f.fit.phase_deg - truth_phi) / f.fit.phase_se_deg)
     return out
+
+
+def scenario(name: str, seed: int) -> dict[str, list[float]]:
+    """z-scores of one cruise: keys "WT A", "WT phi", "BT A", "BT phi" (BT: one per run)."""
+    return zscores(name, *simulate_cruise(name, seed))
 
 
 def main() -> None:

@@ -48,21 +48,38 @@ N_SEEDS = 32
 GYRO_BT_LOW = 0.80
 
 
+#: Seeds of the gyro-only water-track phase without the Schuler correction.
+N_SCHULER_SEEDS = 16
+
+
 @pytest.fixture(scope="module")
-def zscores():
-    out = {}
-    for name in mc.SCENARIOS:
-        z: dict[str, list[float]] = {}
-        for seed in range(N_SEEDS):
-            for k, v in mc.scenario(name, seed).items():
-                z.setdefault(k, []).extend(v)
-        out[name] = {k: np.asarray(v) for k, v in z.items()}
-    return out
+def scores():
+    """The z-scores of each scenario over seeds 0-31, and the gyro-only water-track phase z
+    without the Schuler correction over seeds 0-15. Each seed's cruise is simulated once per
+    set of simulator options (``mc.sim_options``): ``corrected`` and ``gyro`` share one (the
+    scores only read it; :func:`test_shared_cruise_gives_the_scores_of_a_fresh_one`), and the
+    no-Schuler phase is the water track alone on the gyro cruise already simulated."""
+    out = {name: {} for name in mc.SCENARIOS}
+    no_schuler = []
+    for seed in range(N_SEEDS):
+        cruises = {}
+        for name in mc.SCENARIOS:
+            key = repr(sorted(mc.sim_options(name).items()))
+            if key not in cruises:
+                cruises[key] = mc.simulate_cruise(name, seed)
+            ds, truth = cruises[key]
+            for k, v in mc.zscores(name, ds, truth).items():
+                out[name].setdefault(k, []).extend(v)
+            if name == "gyro" and seed < N_SCHULER_SEEDS:
+                z = mc.zscores(name, ds, truth, wt_options={"schuler_correction": False}, bottom_track=False)
+                no_schuler.append(z["WT phi"][0])
+    return {name: {k: np.asarray(v) for k, v in z.items()} for name, z in out.items()}, np.asarray(no_schuler)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", mc.SCENARIOS)
-def test_z_std_in_band(zscores, name):
+def test_z_std_in_band(scores, name):
+    zscores, _ = scores
     for key, z in zscores[name].items():
         assert z.size == (N_SEEDS if key.startswith("WT") else 2 * N_SEEDS), (name, key)
         assert np.all(np.isfinite(z)), (name, key)
@@ -72,13 +89,21 @@ def test_z_std_in_band(zscores, name):
 
 
 @pytest.mark.slow
-def test_gyro_only_phase_needs_the_schuler_correction(monkeypatch):
+def test_gyro_only_phase_needs_the_schuler_correction(scores):
     """Without the Schuler correction the gyro-only water-track phase fails the mean test
     (+1.13 SE over seeds 0-31; 16 seeds here, sampling sd of the mean 0.25): the check that
     the correction, not the truth definition, removed the bias."""
-    import functools
-
-    monkeypatch.setattr(mc, "watertrack_calibration",
-                        functools.partial(mc.watertrack_calibration, schuler_correction=False))
-    z = np.array([mc.scenario("gyro", seed)["WT phi"][0] for seed in range(16)])
+    _, z = scores
+    assert z.size == N_SCHULER_SEEDS
     assert z.mean() > 0.75, z.mean()
+
+
+@pytest.mark.slow
+def test_shared_cruise_gives_the_scores_of_a_fresh_one(scores):
+    """The gyro scores of seed 0 from the cruise the fixture shared with ``corrected`` (scored
+    after it) equal those of a freshly simulated cruise (``mc.scenario``), exactly: scoring
+    does not change the cruise it reads."""
+    zscores, _ = scores
+    fresh = mc.scenario("gyro", 0)
+    assert zscores["gyro"]["WT A"][0] == fresh["WT A"][0] and zscores["gyro"]["WT phi"][0] == fresh["WT phi"][0]
+    assert list(zscores["gyro"]["BT A"][:2]) == fresh["BT A"] and list(zscores["gyro"]["BT phi"][:2]) == fresh["BT phi"]
