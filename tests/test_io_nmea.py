@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.nmea import FAMILIES, NMEAChecksumError, read_nmea
-from adcpkit.io.nmea_write import format_sentence, nmea_checksum, write_n2r
+from adcpkit.io.nmea_write import format_sentence, format_sentences, nmea_checksum, write_n2r
 from adcpkit.io.pd0 import read_pd0
 
 F = format_sentence
@@ -34,6 +34,20 @@ def test_checksum_known_value():
     assert F("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,") == \
         "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47"
     assert nmea_checksum("") == 0
+
+
+def test_format_sentences_equals_format_sentence():
+    """The checksums computed together (format_sentences) equal format_sentence's one by one,
+    empty bodies (first, last, side by side) and non-ASCII (an error) included."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        bodies = ["".join(chr(c) for c in rng.integers(32, 127, int(rng.choice([0, 1, 2, 7, 66, 90]))))
+                  for _ in range(int(rng.integers(0, 30)))]
+        assert format_sentences(bodies) == [F(b) for b in bodies], bodies
+    assert format_sentences(["", "HEHDT,1.00,T", "", ""]) == ["$*00", F("HEHDT,1.00,T"), "$*00", "$*00"]
+    assert format_sentences([]) == []
+    with pytest.raises(UnicodeEncodeError):
+        format_sentences(["HEHDT,1.00,T", "GPGGA,\xe9"])
 
 
 def test_every_family(tmp_path):

@@ -1,6 +1,7 @@
 """Write NMEA sentences and VmDas N2R-style logs (for tests and simulated raw cruises).
 
-Entry points: :func:`nmea_checksum`, :func:`format_sentence`, :func:`write_n2r`; the field
+Entry points: :func:`nmea_checksum`, :func:`format_sentence` (:func:`format_sentences` for many
+at once), :func:`write_n2r`; the field
 texts :func:`time_text` and :func:`ddmm_text`, shared by the simulator's log writers.
 
 An N2R-style log is, per ADCP ensemble, a ``$PADCP,ens,yyyymmdd,hhmmss.ss,offset`` tag (PC
@@ -21,7 +22,7 @@ import numpy as np
 
 from adcpkit.io.files import check_writable, write_atomically
 
-__all__ = ["ddmm_text", "format_sentence", "nmea_checksum", "time_text", "write_n2r"]
+__all__ = ["ddmm_text", "format_sentence", "format_sentences", "nmea_checksum", "time_text", "write_n2r"]
 
 
 def nmea_checksum(body: str) -> int:
@@ -49,6 +50,32 @@ def format_sentence(body: str) -> str:
         Sentence without ``$`` and ``*hh``.
     """
     return f"${body}*{nmea_checksum(body):02X}"
+
+
+def format_sentences(bodies) -> list[str]:
+    """:func:`format_sentence` of each body, the checksums computed together (one XOR
+    reduction over the joined bytes: a simulated raw cruise writes ~10⁵ sentences per day).
+
+    Parameters
+    ----------
+    bodies : iterable of str
+        Sentences without ``$`` and ``*hh`` (ASCII, as for :func:`nmea_checksum`).
+
+    Returns
+    -------
+    list of str
+        ``$`` + body + ``*hh`` for each body, in order.
+    """
+    bodies = list(bodies)
+    if not bodies:
+        return []
+    lengths = np.fromiter(map(len, bodies), np.int64, len(bodies))
+    # one zero byte at the end: the XOR identity, so that a trailing empty body has a start
+    data = np.frombuffer("".join(bodies).encode("ascii") + b"\0", np.uint8)
+    starts = np.concatenate(([0], np.cumsum(lengths)[:-1]))
+    sums = np.bitwise_xor.reduceat(data, starts)
+    sums[lengths == 0] = 0
+    return [f"${b}*{c:02X}" for b, c in zip(bodies, sums.tolist())]
 
 
 def ddmm_text(value, width: int) -> tuple[list[str], np.ndarray]:

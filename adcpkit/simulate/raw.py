@@ -70,7 +70,7 @@ import xarray as xr
 
 from adcpkit.core.timeutil import time_from_dday
 from adcpkit.io.files import check_writable
-from adcpkit.io.nmea_write import ddmm_text, format_sentence, time_text
+from adcpkit.io.nmea_write import ddmm_text, format_sentences, time_text
 from adcpkit.io.pd0 import encode_pd0
 from adcpkit.io.transform import beam_from_instrument, instrument_from_earth
 from adcpkit.simulate.config import SimConfig, config_from_preset
@@ -329,18 +329,25 @@ def _bottom_beams(cfg: SimConfig, fam: dict, p: _Pings, rng, perm: np.ndarray) -
     return bbt, brange
 
 
+def _timed_sentences(order: int, timed) -> list:
+    """Log lines ``(time ns, order, sentence)`` of ``(time ns, body)`` pairs, the checksums
+    computed together (:func:`~adcpkit.io.nmea_write.format_sentences`)."""
+    timed = list(timed)
+    return [(t, order, s) for (t, _), s in zip(timed, format_sentences(b for _, b in timed))]
+
+
 def _n1r_lines(tags: list, ft, flon, flat, t0: int) -> list:
     """The N1R log of one file: the tags, a GGA per fix, a ZDA per minute (time ns, order, text)."""
     _, gtod, _ = time_text(ft)
     la, lo_ = ddmm_text(flat, 2)[0], ddmm_text((flon + 180.0) % 360.0 - 180.0, 3)[0]
     lines = list(tags)
-    lines += [(t, 2, format_sentence(
-        f"GPGGA,{h},{x},{'N' if y_ >= 0 else 'S'},{w},{'E' if e_ >= 0 else 'W'},2,10,0.9,12.0,M,-18.0,M,,"))
-        for t, h, x, y_, w, e_ in zip(ft, gtod, la, flat, lo_, (flon + 180.0) % 360.0 - 180.0)]
+    lines += _timed_sentences(2, (
+        (t, f"GPGGA,{h},{x},{'N' if y_ >= 0 else 'S'},{w},{'E' if e_ >= 0 else 'W'},2,10,0.9,12.0,M,-18.0,M,,")
+        for t, h, x, y_, w, e_ in zip(ft, gtod, la, flat, lo_, (flon + 180.0) % 360.0 - 180.0)))
     zsel = ft[(ft - t0) % (60 * 10**9) == 0]
     zd, zt, _ = time_text(zsel)
-    lines += [(t, 1, format_sentence(f"GPZDA,{h},{d[8:10]},{d[5:7]},{d[0:4]},00,00"))
-              for t, d, h in zip(zsel, zd, zt)]
+    lines += _timed_sentences(1, ((t, f"GPZDA,{h},{d[8:10]},{d[5:7]},{d[0:4]},00,00")
+                                  for t, d, h in zip(zsel, zd, zt)))
     return lines
 
 
@@ -351,25 +358,25 @@ def _n2r_lines(tags: list, att: dict, sa: np.ndarray, at_t: np.ndarray, kind: st
     pres = att["present"][sa]
     lines = list(tags)
     zda = ((at_t - t0) % (60 * 10**9) == 0) | ~pres
-    lines += [(t, 1, format_sentence(f"GPZDA,{h},{d[8:10]},{d[5:7]},{d[0:4]},00,00"))
-              for t, d, h, z in zip(at_t, ad, atod, zda) if z]
-    lines += [(t, 4, format_sentence(f"HEHDT,{g % 360.0:.2f},T")) for t, g in zip(at_t, att["gyro_heading"][sa])]
+    lines += _timed_sentences(1, ((t, f"GPZDA,{h},{d[8:10]},{d[5:7]},{d[0:4]},00,00")
+                                  for t, d, h, z in zip(at_t, ad, atod, zda) if z))
+    lines += _timed_sentences(4, ((t, f"HEHDT,{g % 360.0:.2f},T") for t, g in zip(at_t, att["gyro_heading"][sa])))
     ah = att["heading"][sa]
     if kind == "posmv":
         acc, gams = att["acc_heading"][sa], att["gams"][sa]
-        lines += [(t, 3, format_sentence(
-            f"PASHR,{h}0,{x % 360.0:.3f},T,0.000,0.000,0.00,0.010,0.010,{c:.5f},2,{int(g)}"))
-            for t, h, x, c, g, p in zip(at_t, atod, ah, acc, gams, pres) if p]
+        lines += _timed_sentences(3, (
+            (t, f"PASHR,{h}0,{x % 360.0:.3f},T,0.000,0.000,0.00,0.010,0.010,{c:.5f},2,{int(g)}")
+            for t, h, x, c, g, p in zip(at_t, atod, ah, acc, gams, pres) if p))
     else:
         ts_fix, fix_lon, fix_lat = fixes_ns
         mr, br, rq = att["mrms"][sa], att["brms"][sa], att["reacq"][sa]
         plat = np.interp(at_t, ts_fix, fix_lat)
         plon = (np.interp(at_t, ts_fix, fix_lon) + 180.0) % 360.0 - 180.0
         pla, plo = ddmm_text(plat, 2)[0], ddmm_text(plon, 3)[0]
-        lines += [(t, 3, format_sentence(
-            f"GPPAT,{h},{y_},{'N' if yy >= 0 else 'S'},{w},{'E' if ww >= 0 else 'W'},12.00,"
-            f"{x % 360.0:.3f},0.00,0.00,{m:.4f},{bb:.4f},{int(r)}"))
-            for t, h, y_, yy, w, ww, x, m, bb, r, p in zip(at_t, atod, pla, plat, plo, plon, ah, mr, br, rq, pres) if p]
+        lines += _timed_sentences(3, (
+            (t, f"GPPAT,{h},{y_},{'N' if yy >= 0 else 'S'},{w},{'E' if ww >= 0 else 'W'},12.00,"
+                f"{x % 360.0:.3f},0.00,0.00,{m:.4f},{bb:.4f},{int(r)}")
+            for t, h, y_, yy, w, ww, x, m, bb, r, p in zip(at_t, atod, pla, plat, plo, plon, ah, mr, br, rq, pres) if p))
     return lines
 
 

@@ -50,7 +50,7 @@ import numpy as np
 import xarray as xr
 
 from adcpkit.io.files import check_writable
-from adcpkit.io.nmea_write import ddmm_text, format_sentence, time_text
+from adcpkit.io.nmea_write import ddmm_text, format_sentences, time_text
 from adcpkit.io.pd0.write import encode_pd0_ensembles
 from adcpkit.io.uhdas.binfile import write_binfile
 from adcpkit.io.uhdas.pingindex import PING_COLUMNS
@@ -291,8 +291,8 @@ def _write_gps(w: _Writer, sim: SimulatedPings, rng: np.random.Generator, latenc
     _, tods, sod = time_text(tf, 2)
     la, lad = ddmm_text(lat, 2)
     lo, lod = ddmm_text(lon, 3)
-    sent = [format_sentence(f"GPGGA,{h},{a},{'N' if y >= 0 else 'S'},{b},{'E' if x >= 0 else 'W'},2,10,0.9,12.0,M,"
-                            "-18.0,M,,") for h, a, y, b, x in zip(tods, la, lat, lo, lon)]
+    sent = format_sentences(f"GPGGA,{h},{a},{'N' if y >= 0 else 'S'},{b},{'E' if x >= 0 else 'W'},2,10,0.9,12.0,M,"
+                            "-18.0,M,," for h, a, y, b, x in zip(tods, la, lat, lo, lon))
     lat_s = np.where(lat >= 0, lad, -lad)
     lon_s = np.where(lon >= 0, lod, -lod)
     t_rx = tf + np.rint((0.05 + np.minimum(rng.exponential(latency_s, tf.size), 0.75)) * 1e9).astype(np.int64)
@@ -309,7 +309,7 @@ def _write_attitude(w: _Writer, sim: SimulatedPings) -> None:
     sel = (ta >= w.clock.t0) & (ta <= sim.utc[-1])
     ta = ta[sel]
     gyro = np.round(att["gyro_heading"][sel] % 360.0, 2) % 360.0
-    sent = [format_sentence(f"HEHDT,{g:.2f},T") for g in gyro]
+    sent = format_sentences(f"HEHDT,{g:.2f},T" for g in gyro)
     groups, u, m = w.text_log("gyro", "hdg", ta + 20_000_000, sent)
     w.rbin_file("gyro", "hdg", groups, {"u_dday": u, "heading": gyro, "m_dday": m})
     pres = att["present"][sel]
@@ -319,8 +319,8 @@ def _write_attitude(w: _Writer, sim: SimulatedPings) -> None:
         acc = np.round(att["acc_heading"][sel][pres], 5)
         gams = np.where(att["gams"][sel][pres] > 0, 2.0, 0.0)
         _, tods, sod = time_text(ta, 3)
-        sent = [format_sentence(f"PASHR,{t},{x:.3f},T,0.000,0.000,0.00,0.010,0.010,{c:.5f},{int(g)},0")
-                for t, x, c, g in zip(tods, h, acc, gams)]
+        sent = format_sentences(f"PASHR,{t},{x:.3f},T,0.000,0.000,0.00,0.010,0.010,{c:.5f},{int(g)},0"
+                                for t, x, c, g in zip(tods, h, acc, gams))
         groups, u, m = w.text_log("posmv", "pmv", ta + 50_000_000, sent)
         z = np.zeros(ta.size)
         w.rbin_file("posmv", "pmv", groups, {
@@ -336,9 +336,9 @@ def _write_attitude(w: _Writer, sim: SimulatedPings) -> None:
         _, tods, sod = time_text(ta, 2)
         la, lad = ddmm_text(lat, 2)
         lo, lod = ddmm_text(lon, 3)
-        sent = [format_sentence(f"GPPAT,{t},{a},{'N' if y >= 0 else 'S'},{b},{'E' if x >= 0 else 'W'},12.00,"
-                                f"{hh:.3f},0.00,0.00,{mr:.4f},{br:.4f},{int(r)}")
-                for t, a, y, b, x, hh, mr, br, r in zip(tods, la, lat, lo, lon, h, mrms, brms, reacq)]
+        sent = format_sentences(f"GPPAT,{t},{a},{'N' if y >= 0 else 'S'},{b},{'E' if x >= 0 else 'W'},12.00,"
+                                f"{hh:.3f},0.00,0.00,{mr:.4f},{br:.4f},{int(r)}"
+                                for t, a, y, b, x, hh, mr, br, r in zip(tods, la, lat, lo, lon, h, mrms, brms, reacq))
         groups, u, m = w.text_log("ashtech", "adu", ta + 50_000_000, sent)
         z = np.zeros(ta.size)
         w.rbin_file("ashtech", "paq", groups, {
