@@ -108,7 +108,43 @@ def _module_headings_to_paragraphs(app, what, name, obj, options, lines):
         i += 1
 
 
+def _numpydoc_with_one_template() -> None:
+    """numpydoc (1.11) compiles its docstring template anew for every docstring (a new jinja2
+    environment in each ``get_doc_object`` call, twice per documented object: ~1900 compiles,
+    ~5 CPU s of the build). Give it the template compiled once per loader (the builder's, or the
+    plain one of its signature pass): the same template, the same pages. Left alone if numpydoc's
+    internals differ."""
+    import os
+
+    import numpydoc.docscrape_sphinx as ds
+    import numpydoc.numpydoc as nd
+
+    needed = ("get_doc_object_orig", "BuiltinTemplateLoader", "FileSystemLoader", "SandboxedEnvironment",
+              "SphinxClassDoc", "SphinxFunctionDoc", "SphinxObjDoc")
+    if nd.get_doc_object is not ds.get_doc_object or not all(hasattr(ds, n) for n in needed):
+        return
+    templates = {}
+
+    def get_doc_object(obj, what=None, doc=None, config=None, builder=None):
+        config = {} if config is None else config
+        key = id(builder)
+        if key not in templates:
+            dirs = [os.path.join(os.path.dirname(ds.__file__), "templates")]
+            if builder is not None:
+                loader = ds.BuiltinTemplateLoader()
+                loader.init(builder, dirs=dirs)
+            else:
+                loader = ds.FileSystemLoader(dirs)
+            templates[key] = (builder, ds.SandboxedEnvironment(loader=loader).get_template("numpydoc_docstring.rst"))
+        config["template"] = templates[key][1]
+        return ds.get_doc_object_orig(obj, what=what, doc=doc, config=config, class_doc=ds.SphinxClassDoc,
+                                      func_doc=ds.SphinxFunctionDoc, obj_doc=ds.SphinxObjDoc)
+
+    nd.get_doc_object = get_doc_object
+
+
 def setup(app):
+    _numpydoc_with_one_template()
     app.connect("autodoc-process-docstring", _module_headings_to_paragraphs, priority=100)
     app.connect("autodoc-process-docstring", _without_development_tags, priority=90)
     app.connect("build-finished", _copy_mathjax)
