@@ -1,5 +1,5 @@
-"""Shared fixtures: simulated cruises are expensive, so each is made once per session (per
-pytest-xdist worker; the notebook chain run once for all the workers)."""
+"""Shared fixtures: simulated cruises are expensive, so each is made once per session (the
+sample presets' cruises and the notebook chain once for all the pytest-xdist workers)."""
 
 from __future__ import annotations
 
@@ -15,15 +15,33 @@ import adcpkit
 
 
 @pytest.fixture(scope="session")
-def p10_sim():
-    """The p10 preset, seed 0 (the same cruise as the p10 sample): (cruise, truth)."""
-    return adcpkit.simulate.cruise("p10", seed=0)
+def p10_sim(tmp_path_factory):
+    """The p10 preset, seed 0 (the same cruise as the p10 sample): (cruise, truth). Simulated
+    once for all the workers (:func:`_simulated_once`: ~4.6 CPU s)."""
+    return _simulated_once(tmp_path_factory, "p10")
 
 
 @pytest.fixture(scope="session")
-def modern_sim():
-    """The modern preset, seed 0 (the same cruise as the modern sample): (cruise, truth)."""
-    return adcpkit.simulate.cruise("modern", seed=0)
+def modern_sim(tmp_path_factory):
+    """The modern preset, seed 0 (the same cruise as the modern sample): (cruise, truth).
+    Simulated once for all the workers (:func:`_simulated_once`)."""
+    return _simulated_once(tmp_path_factory, "modern")
+
+
+def _simulated_once(tmp_path_factory, preset: str):
+    """``adcpkit.simulate.cruise(preset, seed=0)`` simulated once for the whole run and pickled
+    into the workers' shared folder (:func:`_built_once`); each caller, the builder included,
+    unpickles its own copy (a pickled Dataset is identical to the simulated one: values, dtypes,
+    coordinates and attributes)."""
+    import pickle
+
+    def build(folder: Path) -> dict:
+        path = folder / f"{preset}_seed0.pickle"
+        path.write_bytes(pickle.dumps(adcpkit.simulate.cruise(preset, seed=0), protocol=pickle.HIGHEST_PROTOCOL))
+        return {"path": str(path)}
+
+    got = _built_once(tmp_path_factory, f"{preset}_sim", build)
+    return pickle.loads(Path(got["path"]).read_bytes())
 
 
 @pytest.fixture(autouse=True)
