@@ -27,6 +27,10 @@ SE is the default noise-model one (AR(1) GPS variance + the integrated-BT random
 from the BT velocity scatter, small-sample inflation below 16 effective dof); with the
 inflation at every dof the gyro-only BT z-stds were 0.84 (conservative). The modern-GPS case,
 where the walk dominates, is checked in tests/test_bottomtrack.py (quick, 16 seeds).
+
+The seeds, scenarios and assertions are those above; each seed's cruise is simulated once per
+set of simulator options (``corrected`` and ``gyro`` share one, as the benchmark's options say),
+which gives the same z-scores as simulating it per scenario (checked for seed 0 below).
 """
 
 from __future__ import annotations
