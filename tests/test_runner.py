@@ -270,14 +270,17 @@ def test_batch_workers_reuse_their_kernel(tmp_path):
 # one writer per run folder; failures that name what failed (issue 20)
 
 
-def _slow_chain(tmp_path, seconds=6.0):
-    """A chain of one notebook that holds its run for `seconds`, then writes the summary with
-    its `scale` as the amplitude."""
+def _slow_chain(tmp_path, release):
+    """A chain of one notebook that holds its run until the file `release` exists (at most
+    300 s), then writes the summary with its `scale` as the amplitude."""
     d = tmp_path / "slow"
     d.mkdir(exist_ok=True)
     keys = ", ".join(f"'{k}': 1.0" for k in SUMMARY_KEYS)
     _notebook(d / "slow.ipynb", 'run_dir = ""\nscale = 1.0',
-              f"import json, pathlib, time\ntime.sleep({seconds})\ns = {{{keys}}}\ns['amplitude'] = scale\n"
+              f"import json, pathlib, time\nt0 = time.monotonic()\n"
+              f"while not pathlib.Path({str(release)!r}).exists() and time.monotonic() - t0 < 300:\n"
+              "    time.sleep(0.1)\n"
+              f"s = {{{keys}}}\ns['amplitude'] = scale\n"
               "pathlib.Path(run_dir, 'summary.json').write_text(json.dumps(s))")
     return d
 
@@ -286,14 +289,16 @@ def test_two_runs_on_one_folder_one_refused(tmp_path):
     """Two ``adcpkit run --overwrite`` on one run folder, started 0.3 s apart with different
     parameters: the second is refused with one line naming the first (its PID and start time);
     the first finishes with its own result, its manifest complete in the folder (not in
-    previous/)."""
+    previous/). The first holds its run until the second has been refused (a release file, not
+    a fixed sleep that a loaded machine's slow start of the second could outlast)."""
     import os
     import subprocess
     import sys
     import time
     from pathlib import Path
 
-    d = _slow_chain(tmp_path)
+    release = tmp_path / "release"
+    d = _slow_chain(tmp_path, release)
     a = _config(tmp_path, d, name="c1", notebooks=["slow"], notebook_parameters={"slow": {"scale": 2.0}})
     b = tmp_path / "b.yaml"
     b.write_text(a.read_text().replace("scale: 2.0", "scale: 3.0"))
@@ -306,6 +311,7 @@ def test_two_runs_on_one_folder_one_refused(tmp_path):
         time.sleep(0.05)
     time.sleep(0.3)
     second = subprocess.run(cmd + [str(b)], env=env, capture_output=True, text=True, timeout=300)
+    release.write_text("1")
     out, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
     assert second.returncode == 2
