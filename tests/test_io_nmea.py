@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from adcpkit.exceptions import CruiseQualityWarning
 from adcpkit.io.nmea import FAMILIES, NMEAChecksumError, read_nmea
-from adcpkit.io.nmea_write import format_sentence, nmea_checksum, write_n2r
+from adcpkit.io.nmea_write import format_sentence, format_sentences, nmea_checksum, write_n2r
 from adcpkit.io.pd0 import read_pd0
 
 F = format_sentence
@@ -34,6 +34,20 @@ def test_checksum_known_value():
     assert F("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,") == \
         "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47"
     assert nmea_checksum("") == 0
+
+
+def test_format_sentences_equals_format_sentence():
+    """The checksums computed together (format_sentences) equal format_sentence's one by one,
+    empty bodies (first, last, side by side) and non-ASCII (an error) included."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        bodies = ["".join(chr(c) for c in rng.integers(32, 127, int(rng.choice([0, 1, 2, 7, 66, 90]))))
+                  for _ in range(int(rng.integers(0, 30)))]
+        assert format_sentences(bodies) == [F(b) for b in bodies], bodies
+    assert format_sentences(["", "HEHDT,1.00,T", "", ""]) == ["$*00", F("HEHDT,1.00,T"), "$*00", "$*00"]
+    assert format_sentences([]) == []
+    with pytest.raises(UnicodeEncodeError):
+        format_sentences(["HEHDT,1.00,T", "GPGGA,\xe9"])
 
 
 def test_every_family(tmp_path):
@@ -291,21 +305,24 @@ def test_small_and_large_logs_parse_the_same(tmp_path):
 
 # --- the fast path of the reader against its reference path ------------------------------------
 
-def _both_paths(path: Path, monkeypatch, **kw) -> tuple:
-    """read_nmea(path) through the fast path and the reference path (adcpkit.io.nmea.read._FAST
-    False): the result, or the exception type and message."""
+def _read_path(path: Path, monkeypatch, fast: bool, **kw):
+    """read_nmea(path) through the fast path, or the reference path (adcpkit.io.nmea.read._FAST
+    False): the result, or the exception type and message (compared: both paths must fail alike)."""
     from adcpkit.io.nmea import read as nmea_read
-    got = []
-    for fast in (True, False):
-        monkeypatch.setattr(nmea_read, "_FAST", fast)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("error")
-                got.append(read_nmea(path, **kw))
-        except Exception as exc:  # compared below: both paths must fail alike
-            got.append((type(exc), str(exc)))
-    monkeypatch.setattr(nmea_read, "_FAST", True)
-    return got[0], got[1]
+    monkeypatch.setattr(nmea_read, "_FAST", fast)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            return read_nmea(path, **kw)
+    except Exception as exc:
+        return type(exc), str(exc)
+    finally:
+        monkeypatch.setattr(nmea_read, "_FAST", True)
+
+
+def _both_paths(path: Path, monkeypatch, **kw) -> tuple:
+    """read_nmea(path) through the fast path and the reference path (:func:`_read_path`)."""
+    return _read_path(path, monkeypatch, True, **kw), _read_path(path, monkeypatch, False, **kw)
 
 
 def _assert_same(fast, ref, label: str) -> None:
@@ -537,7 +554,7 @@ def test_layouts_equal_tokenizer_and_reference(tmp_path, monkeypatch):
             fast, ref = _both_paths(path, monkeypatch, checksum=policy)
             taken += sum(calls)
             monkeypatch.setattr(fields, "_LAYOUTS", False)
-            tokenized, _ = _both_paths(path, monkeypatch, checksum=policy)
+            tokenized = _read_path(path, monkeypatch, True, checksum=policy)  # the reference read once, above
             monkeypatch.setattr(fields, "_LAYOUTS", True)
             _assert_same(fast, ref, f"case {case} {policy}")
             _assert_same(fast, tokenized, f"case {case} {policy} tokenizer")
