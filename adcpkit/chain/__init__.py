@@ -11,6 +11,7 @@
   parameters, the cruise file), all before anything runs;
 - :mod:`~adcpkit.chain.runner`: batch runs of the notebook chain;
 - :mod:`~adcpkit.chain.engines`: the engines that execute its notebooks (one kernel, papermill);
+- :mod:`~adcpkit.chain.warm_up`: what a chain kernel imports as it starts (its notebooks' imports);
 - :mod:`~adcpkit.chain.manifest`: run provenance.
 """
 
@@ -21,4 +22,4 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "run_chain": "runner", "run_batch": "runner", "verify_run": "runner", "load_config": "runner",
     "validate_config": "config", "ConfigError": "config",
 }, submodules=("calibration", "workbench", "config", "checks", "runner", "engines", "manifest", "steps",
-               "final", "runfolder"))
+               "final", "runfolder", "warm_up"))

@@ -26,7 +26,7 @@ from adcpkit.chain.guards import Writing, keep_notebook, kernel_log_in, os_reaso
 from adcpkit.chain.manifest import write_text_atomically
 
 __all__ = ["RunError", "RunInterrupted", "SigintSeen", "interrupted_error", "parameters_for", "inject_parameters",
-           "mark_failure", "WARM_UP", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
+           "mark_failure", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
            "note_current"]
 
 
@@ -154,17 +154,6 @@ _RESET = ("get_ipython().run_line_magic('reset', '-f')\n"
           "del _os, _plt\n")
 
 
-#: What a chain kernel imports as soon as it starts (:meth:`ChainKernel.start`), while the
-#: runner checks the configuration and prepares the run folder: the notebooks' own imports.
-#: Then the objects of the imports are frozen (:func:`gc.freeze`: never collected, which they
-#: would not be anyway), so that the two full collections of each namespace reset (``%reset
-#: -f``) and Python's own do not walk them again (~1 s of CPU over a chain).
-WARM_UP = ("import adcpkit.chain.workbench, adcpkit.report.figures, adcpkit.report.tables, "
-           "adcpkit.report.summary\n"
-           "try:\n    import adcpkit.ui.widgets\nexcept ImportError:\n    pass\n"
-           "import gc\ngc.collect()\ngc.freeze()\n")
-
-
 class ChainKernel:
     """One kernel (nbclient) for a whole chain, or for every chain of a batch worker; the user
     namespace is reset before each notebook. The kernel's own stderr (e.g. jupyter_client's
@@ -177,9 +166,12 @@ class ChainKernel:
         kernel started before its run folder is prepared (:func:`copy_log` copies it there).
     env : dict
         The kernel's environment variables.
+    warm_up : str or None, keyword-only
+        The code the kernel runs as soon as it starts (:mod:`adcpkit.chain.warm_up`: the
+        imports of the notebooks it will run); None: those of the package's chain.
     """
 
-    def __init__(self, log_path: Path | None, env: dict):
+    def __init__(self, log_path: Path | None, env: dict, *, warm_up: str | None = None):
         self.temporary = log_path is None
         if self.temporary:
             import tempfile
@@ -190,6 +182,11 @@ class ChainKernel:
         self.log_path.touch()  # the log an error line points to exists from the start
         self.first = None
         self.warm_up = None
+        if warm_up is None:
+            from adcpkit.chain.warm_up import warm_up_for_config
+
+            warm_up = warm_up_for_config({}, Path.cwd())
+        self.warm_up_code = warm_up
         self.cwd, self.timeout, self.formats = Path.cwd(), 900.0, "png"
 
     def start_run(self, cwd: Path, timeout: float, formats: str) -> None:
@@ -198,7 +195,7 @@ class ChainKernel:
         self.env = dict(self.env, ADCPKIT_FIGURE_FORMATS=formats)
 
     def start(self) -> None:
-        """Start the kernel and send it :data:`WARM_UP`, without waiting for either: the kernel
+        """Start the kernel and send it its warm-up code, without waiting for either: the kernel
         starts and imports on a CPU of its own while the runner goes on (:meth:`run` waits for
         the warm-up to end before the first notebook). A no-op once started."""
         if self.first is not None:
@@ -215,7 +212,7 @@ class ChainKernel:
         client.kc.start_channels()
         client.kc.allow_stdin = False
         self.first = client
-        self.warm_up = client.kc.execute(WARM_UP, silent=True, store_history=False)
+        self.warm_up = client.kc.execute(self.warm_up_code, silent=True, store_history=False)
 
     def run(self, nb, *, reset: bool = True):
         """Execute `nb` (in place; also returned), after the namespace reset (`reset`: the user
@@ -262,15 +259,15 @@ class ChainKernel:
 _WORKER_KERNEL: ChainKernel | None = None
 
 
-def worker_kernel() -> ChainKernel:
+def worker_kernel(warm_up: str | None = None) -> ChainKernel:
     """The kernel a batch worker process keeps for all its cruises (shut down when the worker
     exits), with its log in a temporary folder removed then (a failed cruise's run folder has a
-    copy)."""
+    copy); `warm_up` (:class:`ChainKernel`) is its first cruise's."""
     global _WORKER_KERNEL
     if _WORKER_KERNEL is None:
         from multiprocessing import util
 
-        _WORKER_KERNEL = ChainKernel(None, base_kernel_env())
+        _WORKER_KERNEL = ChainKernel(None, base_kernel_env(), warm_up=warm_up)
         util.Finalize(_WORKER_KERNEL, _WORKER_KERNEL.close, exitpriority=10)
     return _WORKER_KERNEL
 
@@ -313,7 +310,10 @@ def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | Non
     timings = {}
     shared = kernel is not None if shared is None else shared
     if kernel is None:
-        kernel = ChainKernel(run_dir / "notebooks" / "kernel.log", base_kernel_env())
+        from adcpkit.chain.warm_up import warm_up_code
+
+        kernel = ChainKernel(run_dir / "notebooks" / "kernel.log", base_kernel_env(),
+                             warm_up=warm_up_code([cfg.notebook_dir / f"{n}.ipynb" for n in cfg.notebooks]))
     kernel.start_run(run_dir, cfg.cell_timeout_s, ",".join(cfg.figure_formats))
     ok = False
     try:

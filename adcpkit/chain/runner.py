@@ -303,7 +303,7 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
         if _kernel is None and _engine_of(config, engine) == "kernel":
             # the kernel starts and imports the notebooks' modules (on another CPU) while the
             # configuration and the cruise are checked and the run folder is prepared
-            early = ChainKernel(None, base_kernel_env())
+            early = ChainKernel(None, base_kernel_env(), warm_up=_warm_up_of(config))
             early.start()
         cfg = config if isinstance(config, RunConfig) else load_config(config)
         if overwrite is not None:
@@ -325,6 +325,20 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
             early.close()
         if lock is not None:
             lock.release()
+
+
+def _warm_up_of(config) -> str | None:
+    """The warm-up code of a chain kernel for `config` (:mod:`adcpkit.chain.warm_up`: its
+    notebooks' imports); None (the package's chain) when the configuration cannot be read."""
+    from adcpkit.chain.warm_up import warm_up_code, warm_up_for_config
+
+    if isinstance(config, RunConfig):
+        return warm_up_code([config.notebook_dir / f"{n}.ipynb" for n in config.notebooks])
+    try:
+        raw, _, base = _read_config(config)
+    except (RunError, OSError, ValueError):
+        return None
+    return warm_up_for_config(raw, base)
 
 
 def _engine_of(config, engine: str | None) -> str | None:
@@ -515,7 +529,7 @@ def _pin_threads() -> None:
 def _run_one(config, reuse_kernel: bool = False) -> dict:
     _pin_threads()
     try:
-        kernel = worker_kernel() if reuse_kernel else None
+        kernel = worker_kernel(_warm_up_of(config)) if reuse_kernel else None
         return {"ok": True, **run_chain(config, progress=False, _kernel=kernel)}
     except RunError as err:
         cfg_id = config.cruise_id if isinstance(config, RunConfig) else str(config)
