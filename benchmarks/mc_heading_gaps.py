@@ -23,10 +23,14 @@ model-filled ensembles of the forced gap is pooled over seeds. Printed per famil
   fill rms, and the chosen models.
 
 ``--models`` prints, per family and case, the CV-predicted against the actual fill rms of
-every candidate model.
+every candidate model. ``--averages stack,inverse_ms,none`` runs auto once per
+``model_average`` rule on the same cruises and prints a line for each (the first is the
+``auto`` of the columns above; default: the package default only); ``chosen`` is then the
+candidate of the largest weight, and ``cv`` the combination's held-out rms.
 
 Usage: python benchmarks/mc_heading_gaps.py [--seeds 16] [--families a,b,...]
        [--cases 2:0,5:2,10:0,10:4,16:4] [--fixed auto|all|a,b,...] [--models]
+       [--averages stack,inverse_ms,none]
 """
 
 from __future__ import annotations
@@ -173,13 +177,17 @@ def oracle_fill(hc, over: dict, seed: int) -> np.ndarray:
     return pred + np.interp(t, t[ok], res)
 
 
-def one(family: str, seed: int, hours: float, turns: int, fixed: tuple[str, ...]):
+def one(family: str, seed: int, hours: float, turns: int, fixed: tuple[str, ...], averages=(None,)):
     """Fill errors of auto, of each fixed model and of the oracle on the gap's model-filled
-    ensembles; dh_se there; attitude-ensemble errors and dh_se; the chosen model and its CV."""
+    ensembles; dh_se there; attitude-ensemble errors and dh_se; the chosen model and its CV.
+
+    `averages`: the ``model_average`` rules of auto (None: the default); the first is "auto",
+    the others are under keys ``"avg:<rule>"`` (a dict of the same fields)."""
     ds, truth, over, (d0, d1) = simulate(family, seed, hours, turns)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        hc = heading_correction(ds)
+        hcs = [heading_correction(ds) if a is None else heading_correction(ds, model_average=a) for a in averages]
+        hc = hcs[0]
         forced = {m: heading_correction(ds, model=m, anchor=True) for m in fixed}
     dday = ds["dday"].values
     src = hc.source.values
@@ -192,11 +200,24 @@ def one(family: str, seed: int, hours: float, turns: int, fixed: tuple[str, ...]
     att = src == SOURCE_ATTITUDE
     out["att_err"] = wrap_deg(hc.dh.values - true)[att]
     out["att_se"] = hc.dh_se.values[att]
-    m = hc.model
-    name = m.name + ("" if m.anchored else " (plain)")
-    cv = (m.cv_rms_anchored if m.anchored else m.cv_rms).get(m.name, np.nan)
+    name, cv = _chosen(hc.model)
+    for a, h in zip(averages[1:], hcs[1:]):
+        inside_a = (dday > d0) & (dday <= d1) & (h.source.values == SOURCE_MODEL)
+        att_a = h.source.values == SOURCE_ATTITUDE
+        out[f"avg:{a}"] = dict(err=wrap_deg(h.dh.values - true)[inside_a], se=h.dh_se.values[inside_a],
+                               att_err=wrap_deg(h.dh.values - true)[att_a], att_se=h.dh_se.values[att_a],
+                               chosen=_chosen(h.model))
     cv_all = {k: f.model.cv_rms_anchored.get(k, np.nan) for k, f in forced.items()}
     return out, name, float(cv), cv_all
+
+
+def _chosen(m):
+    """(name, CV-predicted fill rms) of a fill: the model (the largest weight's candidate with
+    "~" for a weighted mean) and its held-out rms (the combination's for a weighted mean)."""
+    if len(getattr(m, "weights", {})) > 1:
+        return "~" + m.name, float(m.cv_rms_average)
+    name = m.name + ("" if m.anchored else " (plain)")
+    return name, float((m.cv_rms_anchored if m.anchored else m.cv_rms).get(m.name, np.nan))
 
 
 def _rms(x) -> float:
@@ -214,7 +235,10 @@ def main() -> None:
                         help="fixed models to compare: 'auto' (AUTO_MODELS), 'all' (MODEL_NAMES) or a comma list")
     parser.add_argument("--models", action="store_true",
                         help="print the CV-predicted against the actual fill rms of every model")
+    parser.add_argument("--averages", default="",
+                        help="model_average rules of auto to compare, comma list (first = the auto columns)")
     args = parser.parse_args()
+    averages = tuple(args.averages.split(",")) if args.averages else (None,)
     families = args.families.split(",")
     cases = [(float(a), int(b)) for a, b in (c.split(":") for c in args.cases.split(","))]
     fixed = (AUTO_MODELS if args.fixed == "auto" else MODEL_NAMES if args.fixed == "all"
@@ -229,8 +253,17 @@ def main() -> None:
             pool: dict[str, list] = {}
             names: dict[str, int] = {}
             cvs, cv_models = [], {}
+            alt: dict[str, dict] = {a: {"err": [], "se": [], "att_err": [], "att_se": [], "names": {}, "cv": []}
+                                    for a in averages[1:]}
             for seed in seeds:
-                out, name, cv, cv_all = one(fam, seed, hours, turns, fixed)
+                out, name, cv, cv_all = one(fam, seed, hours, turns, fixed, averages)
+                for a in averages[1:]:
+                    r = out.pop(f"avg:{a}")
+                    for k in ("err", "se", "att_err", "att_se"):
+                        alt[a][k].append(r[k])
+                    nm = r["chosen"][0]
+                    alt[a]["names"][nm] = alt[a]["names"].get(nm, 0) + 1
+                    alt[a]["cv"].append(r["chosen"][1])
                 for k, v in out.items():
                     pool.setdefault(k, []).append(v)
                 names[name] = names.get(name, 0) + 1
@@ -246,9 +279,19 @@ def main() -> None:
             z = _rms(e["auto"] / se)
             att_z = _rms(e["att_err"] / e["att_se"])
             top = ", ".join(f"{k} {v}" for k, v in sorted(names.items(), key=lambda kv: -kv[1])[:3])
-            print(f"{fam:12s} {hours:5.0f} {turns:5d} {e['auto'].size:5d} {auto:6.3f} {e['auto'].mean():+7.3f} "
+            label = f"{fam}" if averages[0] is None else f"{fam}[{averages[0]}]"
+            print(f"{label:12s} {hours:5.0f} {turns:5d} {e['auto'].size:5d} {auto:6.3f} {e['auto'].mean():+7.3f} "
                   f"{best:>20s} {fixed_rms[best]:6.3f} {orc:6.3f} {auto / fixed_rms[best]:6.2f} {auto / orc:6.2f} "
                   f"{auto / _rms(se):5.2f} {z:5.2f} {att_z:5.2f} {_rms(cvs):6.3f}  {top}", flush=True)
+            for a, r in alt.items():
+                ea, sa = np.concatenate(r["err"]), np.concatenate(r["se"])
+                ra = _rms(ea)
+                top = ", ".join(f"{k} {v}" for k, v in sorted(r["names"].items(), key=lambda kv: -kv[1])[:3])
+                print(f"{fam + '[' + a + ']':12s} {hours:5.0f} {turns:5d} {ea.size:5d} {ra:6.3f} {ea.mean():+7.3f} "
+                      f"{best:>20s} {fixed_rms[best]:6.3f} {orc:6.3f} {ra / fixed_rms[best]:6.2f} {ra / orc:6.2f} "
+                      f"{ra / _rms(sa):5.2f} {_rms(ea / sa):5.2f} "
+                      f"{_rms(np.concatenate(r['att_err']) / np.concatenate(r['att_se'])):5.2f} "
+                      f"{_rms(r['cv']):6.3f}  {top}", flush=True)
             if args.models:
                 print("      CV-predicted / actual fill rms: " + ", ".join(
                     f"{m} {_rms(cv_models[m]):.3f}/{fixed_rms[m]:.3f}" for m in fixed), flush=True)

@@ -22,6 +22,7 @@ from adcpkit.exceptions import CalibrationQualityWarning, InsufficientDataError
 from adcpkit.stages.heading.angles import wrap_deg
 from adcpkit.stages.heading.attitude import AttitudeQCOptions
 from adcpkit.stages.heading.ensembles import AcceptanceOptions, EnsembleDh, despike_ensembles, ensemble_dh
+from adcpkit.stages.heading.gap_cv import AVERAGE_RULES
 from adcpkit.stages.heading.gaps import GapFill, fill_gaps
 from adcpkit.stages.heading.gyro_model import MODEL_NAMES, GapModelOptions
 from adcpkit.stages.heading.physics import SCHULER_DAMPING_GRID_HOURS
@@ -60,6 +61,7 @@ def heading_correction(
     model: Literal["auto", "none", "constant", "harmonic", "harmonic+steaming", "full",
                    "harmonic+steaming+schuler", "full+schuler", "physics", "dynamics"] = "auto",
     anchor: bool | Literal["auto"] = "auto",
+    model_average: Literal["stack", "inverse_ms", "none"] = "none",
     cv_block_hours: float = 24.0,
     schuler_period_s: float = 5063.0,
     schuler_damping_hours: float = 1.5,
@@ -138,6 +140,13 @@ def heading_correction(
         linearly in time (True), with the model alone (False: "auto" then chooses among the
         plain :data:`MODEL_SETS`), or as the held-out blocks choose ("auto"). Source flag 2
         either way.
+    model_average : {"stack", "inverse_ms", "none"}, keyword-only
+        ``model="auto"`` only: fill with the weighted mean of the candidates' fills, the
+        weights from the same held-out blocks — "stack": on the simplex, minimising the
+        held-out mean square of the combined fill (stacked generalisation); "inverse_ms":
+        ∝ 1/held-out mean square — or with the one-SE choice alone ("none")
+        (:func:`~adcpkit.stages.heading.gap_cv.average_weights`; the weights are in
+        ``model.weights``; dh_se is the mixture's, calibrated on its held-out errors).
     cv_block_hours : float, keyword-only
         Length of the held-out blocks when the cruise has no gap to shape them after, hours
         (24); shortened to a fifth of the covered span when that holds fewer than five.
@@ -175,6 +184,8 @@ def heading_correction(
         covers less than `min_attitude_fraction` of the ensembles.
     """
     _check_options(source, model, anchor, min_valid_fraction, despike_window, ens_despike_window)
+    if model_average not in AVERAGE_RULES:
+        raise ValueError(f"model_average must be one of {list(AVERAGE_RULES)}; found {model_average!r}")
     attitude_qc = AttitudeQCOptions(qc=qc, mrms_max=mrms_max, brms_max=brms_max, acc_heading_max=acc_heading_max,
                                     despike_window=despike_window, despike_tol_deg=despike_tol_deg)
     acceptance = AcceptanceOptions(
@@ -183,7 +194,8 @@ def heading_correction(
         ens_max_turn_deg=ens_max_turn_deg)
     gap_model = GapModelOptions(
         model=model, anchor=anchor, cv_block_hours=cv_block_hours, schuler_period_s=schuler_period_s,
-        schuler_damping_hours=schuler_damping_hours, schuler_damping_grid_hours=schuler_damping_grid_hours)
+        schuler_damping_hours=schuler_damping_hours, schuler_damping_grid_hours=schuler_damping_grid_hours,
+        average=model_average)
     thresholds = _thresholds(source, attitude_qc, acceptance, gap_model, interp_max_hours, interp_residual,
                              min_attitude_fraction)
 
@@ -230,7 +242,7 @@ def _thresholds(source, qc: AttitudeQCOptions, acc: AcceptanceOptions, gm: GapMo
         ens_despike_window=int(acc.ens_despike_window), ens_despike_tol_deg=float(acc.ens_despike_tol_deg),
         ens_max_turn_deg=float("nan") if acc.ens_max_turn_deg is None else float(acc.ens_max_turn_deg),
         interp_max_hours=float(interp_max_hours), interp_residual=bool(interp_residual),
-        anchor=str(gm.anchor), model=gm.model, cv_block_hours=float(gm.cv_block_hours),
+        anchor=str(gm.anchor), model=gm.model, model_average=gm.average, cv_block_hours=float(gm.cv_block_hours),
         min_attitude_fraction=float(min_attitude_fraction),
         schuler_period_s=float(gm.schuler_period_s), schuler_damping_hours=float(gm.schuler_damping_hours),
         schuler_damping_grid_hours=" ".join(f"{float(d):g}" for d in gm.schuler_damping_grid_hours),

@@ -23,7 +23,8 @@ from adcpkit.stages.heading._fitting import _anchored
 from adcpkit.stages.heading.angles import wrap_deg
 
 __all__ = ["GapShape", "Window", "Candidate", "CVResult", "gap_shapes", "heldout_windows", "gap_cv",
-           "one_se_choice", "MAX_WINDOWS", "MIN_TRAIN_FRACTION"]
+           "one_se_choice", "average_weights", "with_mixture", "AVERAGE_RULES", "MAX_WINDOWS",
+           "MIN_TRAIN_FRACTION", "MIN_MS_DEG2"]
 
 #: Most held-out blocks per cruise (the most similar to the gaps first), to bound the cost.
 MAX_WINDOWS = 24
@@ -344,3 +345,104 @@ def one_se_choice(cv: CVResult, allowed=None) -> int:
         if dbar <= se:
             return int(c)
     return best
+
+
+#: Ways of combining the candidates' fills (``GapModelOptions.average``): "stack" (weights on the
+#: simplex minimising the held-out mean square of the combined fill), "inverse_ms" (weights
+#: ∝ 1/held-out mean square) and "none" (the one-SE choice alone).
+AVERAGE_RULES: tuple[str, ...] = ("stack", "inverse_ms", "none")
+
+#: Least held-out mean square :func:`average_weights` divides by ("inverse_ms"), degrees².
+MIN_MS_DEG2 = 1e-6
+
+
+def _usable(cv: CVResult) -> np.ndarray:
+    """Candidates with a finite held-out error in every block."""
+    return np.all(np.isfinite(cv.ms), axis=1) if cv.ms.size else np.zeros(cv.ms.shape[0], bool)
+
+
+def _stacking_system(cv: CVResult, use, row_w):
+    """A (n_rows, n_use) with ``‖A·w‖²`` the block-weighted held-out mean square of the fill
+    ``Σ w_c fill_c`` (attitude noise included, a constant on the simplex), degrees²."""
+    v = np.array([win.weight for win in cv.windows], float)
+    v = v / v.sum()
+    blocks = []
+    for j, win in enumerate(cv.windows):
+        ww = row_w[win.lo : win.hi]
+        E = np.column_stack([cv.errors[c][j] for c in use])
+        blocks.append(E * np.sqrt(v[j] * ww / ww.sum())[:, None])
+    return np.vstack(blocks)
+
+
+def _simplex_least_squares(A) -> np.ndarray:
+    """w ≥ 0, Σ w = 1 minimising ‖A w‖² (non-negative least squares with the sum as a heavily
+    weighted extra row)."""
+    from scipy.optimize import nnls
+
+    Q = A.T @ A
+    lam, V = np.linalg.eigh(0.5 * (Q + Q.T))
+    R = (V * np.sqrt(np.clip(lam, 0.0, None))).T  # RᵀR = Q, square
+    big = 1e3 * float(np.sqrt(max(np.trace(Q), 1e-300)))
+    k = Q.shape[0]
+    w, _ = nnls(np.vstack([R, np.full((1, k), big)]), np.r_[np.zeros(k), big], maxiter=50 * k)
+    s = w.sum()
+    return w / s if s > 0 else np.full(k, 1.0 / k)
+
+
+def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
+    """Weights of the candidates' fills, from the held-out blocks only (no truth).
+
+    Parameters
+    ----------
+    cv : CVResult
+        The held-out errors of every candidate (all filled the same way, anchored or not).
+    row_w : numpy.ndarray
+        Weights of the covered rows (as in :func:`gap_cv`), dimensionless.
+    rule : {"stack", "inverse_ms"}
+        "stack": the weights on the simplex that minimise the block-weighted held-out mean
+        square of the combined fill ``Σ w_c fill_c`` (stacked generalisation, Breiman 1996; a
+        quadratic programme over the candidates); "inverse_ms": ``w_c ∝ 1/max(MS_c,``
+        :data:`MIN_MS_DEG2` ``)`` with MS_c the candidate's held-out mean square.
+
+    Returns
+    -------
+    numpy.ndarray (n_candidates,)
+        Non-negative, summing to 1, zero for a candidate without a held-out error in every
+        block; all zero if no candidate has one.
+    """
+    use = np.flatnonzero(_usable(cv))
+    out = np.zeros(cv.ms.shape[0])
+    if use.size == 0:
+        return out
+    if use.size == 1:
+        out[use] = 1.0
+        return out
+    if rule == "inverse_ms":
+        ms = cv.mean_ms()[use]
+        w = 1.0 / np.maximum(ms, MIN_MS_DEG2)
+        out[use] = w / w.sum()
+    elif rule == "stack":
+        out[use] = _simplex_least_squares(_stacking_system(cv, use, np.asarray(row_w, float)))
+    else:
+        raise ValueError(f"rule must be one of {AVERAGE_RULES[:2]}; found {rule!r}")
+    return out
+
+
+def with_mixture(cv: CVResult, weights, row_w, noise_var) -> CVResult:
+    """`cv` with one more candidate row: the fill ``Σ w_c fill_c`` of the weighted candidates.
+
+    Its errors are ``Σ w_c errors[c][j]`` (the fills are linear in the candidates' fills: every
+    candidate is anchored, or none is) and its mean squares are weighted by `row_w` less the
+    mean `noise_var` of the block's rows (degrees²), as :func:`gap_cv` does. The weights were
+    chosen on these same blocks, so its mean square is an in-sample (optimistic) figure.
+    """
+    weights = np.asarray(weights, float)
+    use = np.flatnonzero(weights > 0)
+    errs, ms = [], np.full(len(cv.windows), np.nan)
+    for j, win in enumerate(cv.windows):
+        e = sum(weights[c] * cv.errors[c][j] for c in use)
+        errs.append(e)
+        ww = row_w[win.lo : win.hi]
+        ms[j] = float(np.sum(ww * e**2) / np.sum(ww)) - float(np.mean(noise_var[win.lo : win.hi]))
+    return CVResult(ms=np.vstack([cv.ms, ms[None, :]]), windows=cv.windows, errors=[*cv.errors, errs],
+                    gap_shaped=cv.gap_shaped)

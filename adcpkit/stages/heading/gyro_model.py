@@ -31,10 +31,12 @@ from adcpkit.stages.heading.gap_cv import (
     Candidate,
     CVResult,
     GapShape,
+    average_weights,
     gap_cv,
     gap_shapes,
     heldout_windows,
     one_se_choice,
+    with_mixture,
 )
 from adcpkit.stages.heading.motion_errors import (
     schuler_filtered,
@@ -126,6 +128,10 @@ class GapModelOptions:
     schuler_damping_grid_hours : tuple of float
         Damping times tried for the "physics" and "dynamics" models, hours
         (:data:`SCHULER_DAMPING_GRID_HOURS`).
+    average : {"stack", "inverse_ms", "none"}
+        ``model="auto"`` only: fill with the candidates' fills weighted by their held-out
+        errors (:func:`~adcpkit.stages.heading.gap_cv.average_weights`), or with the one-SE
+        choice alone ("none").
     """
 
     model: str = "auto"
@@ -134,6 +140,7 @@ class GapModelOptions:
     schuler_period_s: float = 5063.0
     schuler_damping_hours: float = 1.5
     schuler_damping_grid_hours: tuple[float, ...] = SCHULER_DAMPING_GRID_HOURS
+    average: str = "none"
 
 
 @dataclass(frozen=True)
@@ -512,9 +519,64 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
         nv = np.zeros(y.size)
     cv = gap_cv(cands, y, w, t, windows, nv, gap_shaped=shaped) if windows else None
     chosen = one_se_choice(cv) if cv is not None else -1
+    if (options.model == "auto" and options.average != "none" and cv is not None
+            and len({c.anchored for c in cands}) == 1):
+        weights = average_weights(cv, w, options.average)
+        weights = np.where(weights >= MIN_WEIGHT, weights, 0.0)
+        if weights.sum() > 0:
+            fit = _mixture_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cv, chosen, span_h, fits,
+                               weights / weights.sum(), nv)
+            return dataclasses.replace(fit, attitude_noise=noise)
     cand = cands[max(chosen, 0)]  # nothing could be held out: the simplest candidate
     fit = _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, chosen, span_h, fits)
     return dataclasses.replace(fit, attitude_noise=noise)
+
+
+#: Weights below this are set to 0 (and the rest renormalised) before the candidates are
+#: fitted, dimensionless.
+MIN_WEIGHT = 1e-3
+
+
+def _mixture_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cv, chosen, span_h, fits, weights,
+                 nv) -> ModelFit:
+    """The weighted mean of the candidates' fits (`weights` summing to 1, one per candidate).
+
+    Every candidate of positive weight is fitted on every covered row (:func:`_final_fit`);
+    the prediction is ``p̄ = Σ w_m p_m``, and since every candidate is filled the same way
+    (anchored or not) the fill is the weighted mean of the candidates' fills. [DERIVED] Its
+    error variance is that of a mixture, ``Σ w_m σ_m² + Σ w_m (f_m − f̄)²``, taken as the
+    kriging variance of the combined residual ``y − p̄`` plus the coefficient part of each
+    σ_m² (design ``√w_m X_m``, covariance ``C_m``) plus the spread of the candidates about the
+    mean (the between-model variance, design columns ``√w_m (p_m − p̄)`` with unit variance:
+    anchored, the spread left after the edges are matched). The returned `cv` holds the
+    mixture's held-out errors as its last candidate (`chosen`), which
+    :func:`~adcpkit.stages.heading.uncertainty.heldout_scale` calibrates that variance on.
+    """
+    use = [int(c) for c in np.flatnonzero(weights > 0)]
+    parts = [_final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cands[c], cv, c, span_h, fits)
+             for c in use]
+    names = {cands[c].name: float(weights[c]) for c in use}
+    top = parts[int(np.argmax([weights[c] for c in use]))]
+    base = dict(weights=names, average=options.average, cv_choice=cands[chosen].name if chosen >= 0 else top.model.name)
+    if len(parts) == 1:
+        return dataclasses.replace(top, model=dataclasses.replace(top.model, **base))
+    wu = np.array([weights[c] for c in use])
+    pred = sum(wi * p.prediction for wi, p in zip(wu, parts))
+    spread = np.column_stack([np.sqrt(wi) * (p.prediction - pred) for wi, p in zip(wu, parts)])
+    design = np.hstack([np.sqrt(wi) * p.design for wi, p in zip(wu, parts)] + [spread])
+    blocks = [p.cov for p in parts] + [np.eye(len(parts))]
+    cov = np.zeros((design.shape[1], design.shape[1]))
+    i = 0
+    for b in blocks:
+        k = b.shape[0]
+        cov[i : i + k, i : i + k] = b
+        i += k
+    cv_mix = with_mixture(cv, weights, w, nv)
+    r = y - pred[ok]
+    model = dataclasses.replace(
+        top.model, **base, fit_rms=float(_weighted_rms(r, w)), autocorrelation=float(_lag1_autocorrelation(r)),
+        cv_rms_average=float(np.sqrt(max(float(cv_mix.mean_ms()[-1]), 0.0))))
+    return ModelFit(model=model, prediction=pred, design=design, cov=cov, cv=cv_mix, chosen=len(cands))
 
 
 def _window_groups(windows, m):
@@ -587,5 +649,6 @@ def _final_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cand, cv, c
         cv_rms_anchored=cv_anch, anchored=cand.anchored, fit_rms=float(fit_rms), n_fit=int(ok.sum()),
         cv_blocks=len(cv.windows) if cv is not None else 0, cv_block_hours=span_h,
         autocorrelation=float(rho), chosen_by="cross-validation" if options.model == "auto" else "user",
-        schuler_damping_hours=damping, heading_lag_minutes=lag, wander_periods_hours=periods)
+        schuler_damping_hours=damping, heading_lag_minutes=lag, wander_periods_hours=periods,
+        weights={name: 1.0}, average="none", cv_choice=name)
     return ModelFit(model=model, prediction=pred_rel, design=design, cov=cov, cv=cv, chosen=chosen)

@@ -125,6 +125,22 @@ class GyroErrorModel:
     dh_se_scale : float
         Factor on the fill variance of `dh_se` that makes the predicted variance of the
         held-out blocks match their fill errors (1: not calibrated), dimensionless.
+    weights : dict of str to float
+        The candidates whose fills are combined and their weights (summing to 1), from the
+        held-out blocks (``model="auto"``, :func:`~adcpkit.stages.heading.gap_cv.average_weights`);
+        ``{name: 1.0}`` for a single model. With more than one, the fill and `dh_model` are the
+        weighted mean of the candidates' fills; `name`, `regressors`, `coef`, `coef_se`,
+        `schuler_damping_hours`, `heading_lag_minutes` and `wander_periods_hours` describe the
+        candidate of the largest weight, and `fit_rms`, `autocorrelation` the combination.
+    average : str
+        How the weights were set: "stack", "inverse_ms" (:data:`~adcpkit.stages.heading.gap_cv.AVERAGE_RULES`)
+        or "none" (one model).
+    cv_choice : str
+        The candidate the one-standard-error rule picks (:func:`~adcpkit.stages.heading.gap_cv.one_se_choice`;
+        the fill of ``average="none"``), or `name` without CV.
+    cv_rms_average : float
+        Held-out fill rms of the combination, degrees, with the weights chosen on the same
+        blocks (optimistic; NaN for one model).
     """
 
     name: str
@@ -144,6 +160,10 @@ class GyroErrorModel:
     heading_lag_minutes: float = float("nan")
     wander_periods_hours: tuple = ()
     dh_se_scale: float = 1.0
+    weights: dict[str, float] = field(default_factory=dict)
+    average: str = "none"
+    cv_choice: str = ""
+    cv_rms_average: float = float("nan")
 
     def coefficients(self) -> dict[str, tuple[float, float]]:
         """Return ``{regressor: (coefficient, standard error)}``, units as in `coef`."""
@@ -287,6 +307,11 @@ class HeadingCorrection:
             attrs["hcorr_model_heading_lag_minutes"] = float(m.heading_lag_minutes)
             attrs["hcorr_model_dh_se_scale"] = float(m.dh_se_scale)
             attrs["hcorr_model_wander_periods_hours"] = " ".join(f"{p:.4g}" for p in m.wander_periods_hours)
+            attrs["hcorr_model_average"] = m.average
+            attrs["hcorr_model_cv_choice"] = m.cv_choice
+            for k, v in m.weights.items():
+                attrs[f"hcorr_model_weight_{k}"] = float(v)
+            attrs["hcorr_model_cv_rms_average"] = float(m.cv_rms_average)
         else:
             attrs["hcorr_model"] = "none"
         ds.attrs = attrs
@@ -344,11 +369,19 @@ class HeadingCorrection:
             for r, c, s in zip(m.regressors, m.coef, m.coef_se):
                 lines.append(f"    {r:10s} {c:9.4f} +/- {s:.4f}")
             lines.append(f"  long gaps: model {'+ residual anchored at the gap edges' if m.anchored else 'alone'}")
+            mixed = len(m.weights) > 1
+            if mixed:
+                lines.append(f"  fill: weighted mean of {len(m.weights)} candidates ({m.average}; coefficients above "
+                             f"are of '{m.name}', the largest weight; one-SE choice '{m.cv_choice}'), held-out "
+                             f"rms {m.cv_rms_average:.4f} deg")
             lines.append(f"  held-out fill rms, deg ({m.cv_blocks} blocks shaped like gaps of "
-                         f"{m.cv_block_hours:.3g} h):   plain  anchored")
+                         f"{m.cv_block_hours:.3g} h):   plain  anchored" + ("  weight" if mixed else ""))
             for k, va in m.cv_rms_anchored.items():
                 v = m.cv_rms.get(k, float("nan"))
-                mark = ("  <- chosen (anchored)" if m.anchored else "  <- chosen") if k == m.name else ""
+                if mixed:
+                    mark = f"  {m.weights.get(k, 0.0):6.3f}"
+                else:
+                    mark = ("  <- chosen (anchored)" if m.anchored else "  <- chosen") if k == m.name else ""
                 lines.append(f"    {k:26s} {v:7.4f} {va:8.4f}{mark}")
         else:
             lines.append("  model: none (long gaps left without correction)")
