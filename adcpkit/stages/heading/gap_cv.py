@@ -319,6 +319,23 @@ def gap_cv(candidates, y, w, t, windows, noise_var, *, gap_shaped=True) -> CVRes
     return CVResult(ms=ms, windows=windows, errors=errors, gap_shaped=bool(gap_shaped))
 
 
+def _within_one_se(cv: CVResult, use) -> np.ndarray:
+    """Whether each candidate of `use` is within one SE of the paired difference of the best
+    (as :func:`one_se_choice` tests them; the best is)."""
+    mean = cv.mean_ms()[use]
+    best = use[int(np.argmin(mean))]
+    v = np.array([w.weight for w in cv.windows])
+    v = v / v.sum()
+    J = v.size
+    out = np.zeros(len(use), bool)
+    for i, c in enumerate(use):
+        d = cv.ms[c] - cv.ms[best]
+        dbar = float(v @ d)
+        se = float(np.sqrt(J / (J - 1) * np.sum(v**2 * (d - dbar) ** 2))) if J > 1 else np.inf
+        out[i] = dbar <= se
+    return out
+
+
 def one_se_choice(cv: CVResult, allowed=None) -> int:
     """Index of the simplest candidate within one standard error of the best.
 
@@ -349,8 +366,14 @@ def one_se_choice(cv: CVResult, allowed=None) -> int:
 
 #: Ways of combining the candidates' fills (``GapModelOptions.average``): "stack" (weights on the
 #: simplex minimising the held-out mean square of the combined fill), "inverse_ms" (weights
-#: ∝ 1/held-out mean square) and "none" (the one-SE choice alone).
-AVERAGE_RULES: tuple[str, ...] = ("stack", "inverse_ms", "none")
+#: ∝ 1/held-out mean square), "one_se_set" (the same over the candidates within one standard
+#: error of the best), "bootstrap" (how often each candidate is the best over a Bayesian
+#: bootstrap of the blocks) and "none" (the one-SE choice alone).
+AVERAGE_RULES: tuple[str, ...] = ("stack", "inverse_ms", "one_se_set", "bootstrap", "none")
+
+#: Bayesian-bootstrap draws of the blocks for ``"bootstrap"`` weights (fixed seed: the weights
+#: are a deterministic function of the held-out errors).
+BOOTSTRAP_DRAWS = 2000
 
 #: Least held-out mean square :func:`average_weights` divides by ("inverse_ms"), degrees².
 MIN_MS_DEG2 = 1e-6
@@ -398,11 +421,16 @@ def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
         The held-out errors of every candidate (all filled the same way, anchored or not).
     row_w : numpy.ndarray
         Weights of the covered rows (as in :func:`gap_cv`), dimensionless.
-    rule : {"stack", "inverse_ms"}
+    rule : {"stack", "inverse_ms", "one_se_set", "bootstrap"}
         "stack": the weights on the simplex that minimise the block-weighted held-out mean
         square of the combined fill ``Σ w_c fill_c`` (stacked generalisation, Breiman 1996; a
         quadratic programme over the candidates); "inverse_ms": ``w_c ∝ 1/max(MS_c,``
-        :data:`MIN_MS_DEG2` ``)`` with MS_c the candidate's held-out mean square.
+        :data:`MIN_MS_DEG2` ``)`` with MS_c the candidate's held-out mean square;
+        "one_se_set": the same over the candidates whose paired held-out difference from the
+        best is within its standard error (the set :func:`one_se_choice` takes the simplest of);
+        "bootstrap": the fraction of :data:`BOOTSTRAP_DRAWS` Bayesian-bootstrap reweightings of
+        the blocks (Dirichlet(1) times the block weights) in which the candidate has the least
+        mean square (bagged model choice; candidates tied on every draw share by order).
 
     Returns
     -------
@@ -417,14 +445,21 @@ def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
     if use.size == 1:
         out[use] = 1.0
         return out
-    if rule == "inverse_ms":
+    if rule in ("inverse_ms", "one_se_set"):
         ms = cv.mean_ms()[use]
         w = 1.0 / np.maximum(ms, MIN_MS_DEG2)
+        if rule == "one_se_set":
+            w = np.where(_within_one_se(cv, use), w, 0.0)
         out[use] = w / w.sum()
     elif rule == "stack":
         out[use] = _simplex_least_squares(_stacking_system(cv, use, np.asarray(row_w, float)))
+    elif rule == "bootstrap":
+        v = np.array([win.weight for win in cv.windows], float)
+        g = np.random.default_rng(20250).dirichlet(np.ones(v.size), BOOTSTRAP_DRAWS) * v
+        best = np.argmin(g @ cv.ms[use].T, axis=1)
+        out[use] = np.bincount(best, minlength=use.size) / BOOTSTRAP_DRAWS
     else:
-        raise ValueError(f"rule must be one of {AVERAGE_RULES[:2]}; found {rule!r}")
+        raise ValueError(f"rule must be one of {AVERAGE_RULES[:4]}; found {rule!r}")
     return out
 
 
