@@ -1039,3 +1039,124 @@ def test_first_order_lag_from_rest_equals_lfilter():
         ref = lfilter([1.0 - r], [1.0, -r], x, zi=[r * x[0]])[0]
         got = biquad_from_rest(np.array([1.0 - r, 0.0, 0.0]), np.array([1.0, -r, 0.0]), x)
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------------
+# model averaging of the auto candidates (issue 18 §2)
+# ------------------------------------------------------------------------------------------
+
+def _synthetic_cv(seed=0, n_cand=4, n_blocks=5):
+    """A CVResult of `n_cand` candidates over `n_blocks` blocks of random errors (degrees)."""
+    from adcpkit.stages.heading.gap_cv import CVResult, Window
+
+    rng = np.random.default_rng(seed)
+    wins, errs, lo = [], [[] for _ in range(n_cand)], 0
+    for j in range(n_blocks):
+        n = 6 + j
+        wins.append(Window(lo=lo + 1, hi=lo + 1 + n, left=True, right=True, weight=1.0 / n_blocks))
+        common = rng.normal(0, 0.1, n)
+        for c in range(n_cand):
+            errs[c].append(common * (0.5 + c) + rng.normal(0, 0.05 * (1 + c), n))
+        lo += n + 2
+    row_w = np.ones(lo + 2)
+    ms = np.array([[np.mean(e**2) for e in ec] for ec in errs])
+    return CVResult(ms=ms, windows=wins, errors=errs), row_w
+
+
+@pytest.mark.parametrize("rule", ["stack", "inverse_ms", "one_se_set", "bootstrap"])
+def test_average_weights_are_a_truth_free_simplex_point(rule):
+    """No truth: the weights are non-negative and sum to 1; permuting the candidates permutes
+    them (the combined fill does not depend on the order of the candidates); a candidate
+    without a held-out error in every block gets 0; stacking is no worse on the blocks than
+    the best single candidate or than inverse-MS weights (it minimises that mean square)."""
+    from adcpkit.stages.heading.gap_cv import CVResult, average_weights, with_mixture
+
+    cv, row_w = _synthetic_cv()
+    w = average_weights(cv, row_w, rule)
+    assert np.all(w >= 0) and abs(w.sum() - 1.0) < 1e-12
+    perm = np.array([2, 0, 3, 1])
+    cvp = CVResult(ms=cv.ms[perm], windows=cv.windows, errors=[cv.errors[c] for c in perm])
+    np.testing.assert_allclose(average_weights(cvp, row_w, rule), w[perm], atol=1e-9)
+    nv = np.zeros(row_w.size)
+    mix, mixp = with_mixture(cv, w, row_w, nv), with_mixture(cvp, w[perm], row_w, nv)
+    for a, b in zip(mix.errors[-1], mixp.errors[-1]):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    bad = CVResult(ms=np.vstack([cv.ms, np.full((1, cv.ms.shape[1]), np.nan)]), windows=cv.windows,
+                   errors=[*cv.errors, [np.zeros(0)] * len(cv.windows)])
+    assert average_weights(bad, row_w, rule)[-1] == 0.0
+    if rule == "stack":
+        m_stack = mix.mean_ms()[-1]
+        assert m_stack <= cv.mean_ms().min() + 1e-12
+        assert m_stack <= with_mixture(cv, average_weights(cv, row_w, "inverse_ms"), row_w, nv).mean_ms()[-1] + 1e-12
+
+
+def test_mixture_with_all_the_weight_on_one_candidate_is_that_candidate():
+    """No truth: the mixture's held-out errors with a one-hot weight are that candidate's."""
+    from adcpkit.stages.heading.gap_cv import with_mixture
+
+    cv, row_w = _synthetic_cv(seed=1)
+    w = np.zeros(cv.ms.shape[0])
+    w[2] = 1.0
+    mix = with_mixture(cv, w, row_w, np.zeros(row_w.size))
+    for a, b in zip(mix.errors[-1], cv.errors[2]):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(mix.ms[-1], cv.ms[2], rtol=1e-12)
+
+
+@pytest.mark.parametrize("rule", ["stack", "inverse_ms", "one_se_set", "bootstrap"])
+def test_averaged_fill_is_invariant_to_the_order_of_the_candidates(heldout_cruise, monkeypatch, rule):
+    """No truth: the averaged fill (dh, dh_se) does not depend on the order in which the six
+    candidates are offered, weights sum to 1, and the result says what it did."""
+    from adcpkit.stages.heading import gyro_model
+
+    _, blank, _ = heldout_cruise
+    h1 = heading_correction(blank, model_average=rule)
+    m = h1.model
+    assert abs(sum(m.weights.values()) - 1.0) < 1e-9 and all(v > 0 for v in m.weights.values())
+    assert m.average == rule and m.name == max(m.weights, key=m.weights.get)
+    assert m.cv_choice in gyro_model.AUTO_MODELS
+    ds = h1.to_xarray()
+    assert ds.attrs["hcorr_model_average"] == rule and ds.attrs["hcorr_model_cv_choice"] == m.cv_choice
+    for k, v in m.weights.items():
+        assert ds.attrs[f"hcorr_model_weight_{k}"] == pytest.approx(v)
+    if len(m.weights) > 1:
+        assert "weighted mean of" in h1.summary()
+    monkeypatch.setattr(gyro_model, "AUTO_MODELS", tuple(reversed(gyro_model.AUTO_MODELS)))
+    h2 = heading_correction(blank, model_average=rule)
+    assert h2.model.weights.keys() == m.weights.keys()
+    for k, v in m.weights.items():
+        assert h2.model.weights[k] == pytest.approx(v, abs=1e-6)
+    np.testing.assert_allclose(wrap_deg(h2.dh.values - h1.dh.values), 0.0, atol=1e-6)
+    np.testing.assert_allclose(h2.dh_se.values, h1.dh_se.values, rtol=1e-5, atol=1e-7)
+
+
+def test_averaged_fill_with_one_hot_weights_is_the_single_candidate(heldout_cruise, monkeypatch):
+    """No truth: weights with all the mass on the one-SE choice give exactly the fill and
+    dh_se of ``model_average="none"`` (the mixture code adds nothing of its own)."""
+    from adcpkit.stages.heading import gyro_model
+
+    _, blank, _ = heldout_cruise
+    single = heading_correction(blank, model_average="none")
+    k = gyro_model.AUTO_MODELS.index(single.model.cv_choice)
+
+    def one_hot(cv, row_w, rule="stack"):
+        w = np.zeros(cv.ms.shape[0])
+        w[k] = 1.0
+        return w
+
+    monkeypatch.setattr(gyro_model, "average_weights", one_hot)
+    hc = heading_correction(blank, model_average="stack")
+    assert hc.model.weights == {single.model.name: 1.0} and hc.model.name == single.model.name
+    np.testing.assert_array_equal(hc.dh.values, single.dh.values)
+    np.testing.assert_array_equal(hc.dh_se.values, single.dh_se.values)
+
+
+def test_forced_model_is_unchanged_by_the_averaging_option(heldout_cruise):
+    """A forced model (``model="physics"``) ignores `model_average`: same dh and dh_se, its
+    own weight 1."""
+    _, blank, _ = heldout_cruise
+    a = heading_correction(blank, model="physics", model_average="none")
+    b = heading_correction(blank, model="physics", model_average="stack")
+    assert a.model.weights == b.model.weights == {"physics": 1.0} and b.model.average == "none"
+    np.testing.assert_array_equal(a.dh.values, b.dh.values)
+    np.testing.assert_array_equal(a.dh_se.values, b.dh_se.values)

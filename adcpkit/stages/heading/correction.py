@@ -140,13 +140,16 @@ def heading_correction(
         linearly in time (True), with the model alone (False: "auto" then chooses among the
         plain :data:`MODEL_SETS`), or as the held-out blocks choose ("auto"). Source flag 2
         either way.
-    model_average : {"stack", "inverse_ms", "none"}, keyword-only
-        ``model="auto"`` only: fill with the weighted mean of the candidates' fills, the
-        weights from the same held-out blocks — "stack": on the simplex, minimising the
-        held-out mean square of the combined fill (stacked generalisation); "inverse_ms":
-        ∝ 1/held-out mean square — or with the one-SE choice alone ("none")
-        (:func:`~adcpkit.stages.heading.gap_cv.average_weights`; the weights are in
-        ``model.weights``; dh_se is the mixture's, calibrated on its held-out errors).
+    model_average : {"none", "stack", "inverse_ms", "one_se_set", "bootstrap"}, keyword-only
+        ``model="auto"`` only. "none" (default): fill with the one-SE choice alone. The others
+        fill with the weighted mean of the candidates' fills, the weights from the same
+        held-out blocks (:func:`~adcpkit.stages.heading.gap_cv.average_weights`): "stack" on
+        the simplex minimising the held-out mean square of the combined fill (stacked
+        generalisation); "inverse_ms" ∝ 1/held-out mean square; "one_se_set" the same over
+        the candidates within one SE of the best; "bootstrap" how often each candidate is the
+        best over a Bayesian bootstrap of the blocks. The weights are in ``model.weights``;
+        dh_se is then the mixture's, calibrated on its held-out errors. None of them beat
+        "none" on every cell of the gap Monte Carlo (docs/validation.md, issue 18 §2).
     cv_block_hours : float, keyword-only
         Length of the held-out blocks when the cruise has no gap to shape them after, hours
         (24); shortened to a fifth of the covered span when that holds fewer than five.
@@ -195,7 +198,7 @@ def heading_correction(
     gap_model = GapModelOptions(
         model=model, anchor=anchor, cv_block_hours=cv_block_hours, schuler_period_s=schuler_period_s,
         schuler_damping_hours=schuler_damping_hours, schuler_damping_grid_hours=schuler_damping_grid_hours,
-        average=model_average)
+        model_average=model_average)
     thresholds = _thresholds(source, attitude_qc, acceptance, gap_model, interp_max_hours, interp_residual,
                              min_attitude_fraction)
 
@@ -242,7 +245,7 @@ def _thresholds(source, qc: AttitudeQCOptions, acc: AcceptanceOptions, gm: GapMo
         ens_despike_window=int(acc.ens_despike_window), ens_despike_tol_deg=float(acc.ens_despike_tol_deg),
         ens_max_turn_deg=float("nan") if acc.ens_max_turn_deg is None else float(acc.ens_max_turn_deg),
         interp_max_hours=float(interp_max_hours), interp_residual=bool(interp_residual),
-        anchor=str(gm.anchor), model=gm.model, model_average=gm.average, cv_block_hours=float(gm.cv_block_hours),
+        anchor=str(gm.anchor), model=gm.model, model_average=gm.model_average, cv_block_hours=float(gm.cv_block_hours),
         min_attitude_fraction=float(min_attitude_fraction),
         schuler_period_s=float(gm.schuler_period_s), schuler_damping_hours=float(gm.schuler_damping_hours),
         schuler_damping_grid_hours=" ".join(f"{float(d):g}" for d in gm.schuler_damping_grid_hours),

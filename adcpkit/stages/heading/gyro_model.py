@@ -128,7 +128,7 @@ class GapModelOptions:
     schuler_damping_grid_hours : tuple of float
         Damping times tried for the "physics" and "dynamics" models, hours
         (:data:`SCHULER_DAMPING_GRID_HOURS`).
-    average : {"stack", "inverse_ms", "none"}
+    model_average : {"stack", "inverse_ms", "one_se_set", "bootstrap", "none"}
         ``model="auto"`` only: fill with the candidates' fills weighted by their held-out
         errors (:func:`~adcpkit.stages.heading.gap_cv.average_weights`), or with the one-SE
         choice alone ("none").
@@ -140,7 +140,7 @@ class GapModelOptions:
     schuler_period_s: float = 5063.0
     schuler_damping_hours: float = 1.5
     schuler_damping_grid_hours: tuple[float, ...] = SCHULER_DAMPING_GRID_HOURS
-    average: str = "none"
+    model_average: str = "none"
 
 
 @dataclass(frozen=True)
@@ -519,9 +519,9 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
         nv = np.zeros(y.size)
     cv = gap_cv(cands, y, w, t, windows, nv, gap_shaped=shaped) if windows else None
     chosen = one_se_choice(cv) if cv is not None else -1
-    if (options.model == "auto" and options.average != "none" and cv is not None
+    if (options.model == "auto" and options.model_average != "none" and cv is not None
             and len({c.anchored for c in cands}) == 1):
-        weights = average_weights(cv, w, options.average)
+        weights = average_weights(cv, w, options.model_average)
         weights = np.where(weights >= MIN_WEIGHT, weights, 0.0)
         if weights.sum() > 0:
             fit = _mixture_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cv, chosen, span_h, fits,
@@ -557,7 +557,7 @@ def _mixture_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cv, chose
              for c in use]
     names = {cands[c].name: float(weights[c]) for c in use}
     top = parts[int(np.argmax([weights[c] for c in use]))]
-    base = dict(weights=names, average=options.average, cv_choice=cands[chosen].name if chosen >= 0 else top.model.name)
+    base = dict(weights=names, average=options.model_average, cv_choice=cands[chosen].name if chosen >= 0 else top.model.name)
     if len(parts) == 1:
         return dataclasses.replace(top, model=dataclasses.replace(top.model, **base))
     wu = np.array([weights[c] for c in use])
