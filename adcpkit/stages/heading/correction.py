@@ -61,7 +61,7 @@ def heading_correction(
     model: Literal["auto", "none", "constant", "harmonic", "harmonic+steaming", "full",
                    "harmonic+steaming+schuler", "full+schuler", "physics", "dynamics"] = "auto",
     anchor: bool | Literal["auto"] = "auto",
-    model_average: Literal["stack", "inverse_ms", "one_se_set", "bootstrap", "none"] = "none",
+    model_average: Literal["stack", "inverse_ms", "one_se_set", "bootstrap", "hedge", "none"] = "none",
     cv_block_hours: float = 24.0,
     schuler_period_s: float = 5063.0,
     schuler_damping_hours: float = 1.5,

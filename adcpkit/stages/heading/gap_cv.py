@@ -368,8 +368,13 @@ def one_se_choice(cv: CVResult, allowed=None) -> int:
 #: simplex minimising the held-out mean square of the combined fill), "inverse_ms" (weights
 #: ∝ 1/held-out mean square), "one_se_set" (the same over the candidates within one standard
 #: error of the best), "bootstrap" (how often each candidate is the best over a Bayesian
-#: bootstrap of the blocks) and "none" (the one-SE choice alone).
-AVERAGE_RULES: tuple[str, ...] = ("stack", "inverse_ms", "one_se_set", "bootstrap", "none")
+#: bootstrap of the blocks), "hedge" (the one-SE choice with weight 1 − :data:`HEDGE_FRACTION`
+#: plus :data:`HEDGE_FRACTION` of the "inverse_ms" weights) and "none" (the one-SE choice alone).
+AVERAGE_RULES: tuple[str, ...] = ("stack", "inverse_ms", "one_se_set", "bootstrap", "hedge", "none")
+
+#: [ASSUMPTION] λ of the "hedge" weights: the share of the gap left to the inverse-MS
+#: combination of all candidates (the rest is the one-SE choice's).
+HEDGE_FRACTION = 0.5
 
 #: Bayesian-bootstrap draws of the blocks for ``"bootstrap"`` weights (fixed seed: the weights
 #: are a deterministic function of the held-out errors).
@@ -421,7 +426,7 @@ def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
         The held-out errors of every candidate (all filled the same way, anchored or not).
     row_w : numpy.ndarray
         Weights of the covered rows (as in :func:`gap_cv`), dimensionless.
-    rule : {"stack", "inverse_ms", "one_se_set", "bootstrap"}
+    rule : {"stack", "inverse_ms", "one_se_set", "bootstrap", "hedge"}
         "stack": the weights on the simplex that minimise the block-weighted held-out mean
         square of the combined fill ``Σ w_c fill_c`` (stacked generalisation, Breiman 1996; a
         quadratic programme over the candidates); "inverse_ms": ``w_c ∝ 1/max(MS_c,``
@@ -430,7 +435,9 @@ def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
         best is within its standard error (the set :func:`one_se_choice` takes the simplest of);
         "bootstrap": the fraction of :data:`BOOTSTRAP_DRAWS` Bayesian-bootstrap reweightings of
         the blocks (Dirichlet(1) times the block weights) in which the candidate has the least
-        mean square (bagged model choice; candidates tied on every draw share by order).
+        mean square (bagged model choice; candidates tied on every draw share by order);
+        "hedge": ``(1 − λ)·[c = one-SE choice] + λ·w_inverse_ms``, λ = :data:`HEDGE_FRACTION`
+        (the one-SE choice depends on the order of the candidates, simplest first).
 
     Returns
     -------
@@ -445,12 +452,15 @@ def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
     if use.size == 1:
         out[use] = 1.0
         return out
-    if rule in ("inverse_ms", "one_se_set"):
+    if rule in ("inverse_ms", "one_se_set", "hedge"):
         ms = cv.mean_ms()[use]
         w = 1.0 / np.maximum(ms, MIN_MS_DEG2)
         if rule == "one_se_set":
             w = np.where(_within_one_se(cv, use), w, 0.0)
         out[use] = w / w.sum()
+        if rule == "hedge":
+            out *= HEDGE_FRACTION
+            out[one_se_choice(cv)] += 1.0 - HEDGE_FRACTION
     elif rule == "stack":
         out[use] = _simplex_least_squares(_stacking_system(cv, use, np.asarray(row_w, float)))
     elif rule == "bootstrap":
@@ -459,7 +469,7 @@ def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
         best = np.argmin(g @ cv.ms[use].T, axis=1)
         out[use] = np.bincount(best, minlength=use.size) / BOOTSTRAP_DRAWS
     else:
-        raise ValueError(f"rule must be one of {AVERAGE_RULES[:4]}; found {rule!r}")
+        raise ValueError(f"rule must be one of {AVERAGE_RULES[:5]}; found {rule!r}")
     return out
 
 
