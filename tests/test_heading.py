@@ -1160,3 +1160,16 @@ def test_forced_model_is_unchanged_by_the_averaging_option(heldout_cruise):
     assert a.model.weights == b.model.weights == {"physics": 1.0} and b.model.average == "none"
     np.testing.assert_array_equal(a.dh.values, b.dh.values)
     np.testing.assert_array_equal(a.dh_se.values, b.dh_se.values)
+
+
+def test_hedge_weights_keep_the_one_se_choice():
+    """No truth: "hedge" weights sum to 1, are (1 − λ) on the one-SE choice plus λ times the
+    inverse-MS weights."""
+    from adcpkit.stages.heading.gap_cv import HEDGE_FRACTION, average_weights, one_se_choice
+
+    cv, row_w = _synthetic_cv(seed=2)
+    w = average_weights(cv, row_w, "hedge")
+    expect = HEDGE_FRACTION * average_weights(cv, row_w, "inverse_ms")
+    expect[one_se_choice(cv)] += 1.0 - HEDGE_FRACTION
+    assert np.all(w >= 0) and abs(w.sum() - 1.0) < 1e-12
+    np.testing.assert_allclose(w, expect, atol=1e-12)

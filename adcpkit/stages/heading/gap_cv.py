@@ -24,7 +24,7 @@ from adcpkit.stages.heading.angles import wrap_deg
 
 __all__ = ["GapShape", "Window", "Candidate", "CVResult", "gap_shapes", "heldout_windows", "gap_cv",
            "one_se_choice", "average_weights", "with_mixture", "AVERAGE_RULES", "MAX_WINDOWS",
-           "MIN_TRAIN_FRACTION", "MIN_MS_DEG2"]
+           "MIN_TRAIN_FRACTION", "MIN_MS_DEG2", "HEDGE_FRACTION", "BOOTSTRAP_DRAWS"]
 
 #: Most held-out blocks per cruise (the most similar to the gaps first), to bound the cost.
 MAX_WINDOWS = 24
