@@ -1173,3 +1173,17 @@ def test_hedge_weights_keep_the_one_se_choice():
     expect[one_se_choice(cv)] += 1.0 - HEDGE_FRACTION
     assert np.all(w >= 0) and abs(w.sum() - 1.0) < 1e-12
     np.testing.assert_allclose(w, expect, atol=1e-12)
+
+
+def test_default_auto_fill_is_hedged(heldout_cruise):
+    """No truth: ``model="auto"`` by default fills with the one-SE choice hedged by the other
+    candidates ("hedge"): weights sum to 1 with at least 1 − λ on the one-SE choice, and
+    ``model_average="none"`` is that choice alone."""
+    from adcpkit.stages.heading.gap_cv import HEDGE_FRACTION
+
+    _, blank, _ = heldout_cruise
+    m = heading_correction(blank).model
+    assert m.average == "hedge" and abs(sum(m.weights.values()) - 1.0) < 1e-9
+    assert m.weights[m.cv_choice] >= 1.0 - HEDGE_FRACTION - 1e-12
+    single = heading_correction(blank, model_average="none").model
+    assert single.weights == {m.cv_choice: 1.0} and single.name == m.cv_choice

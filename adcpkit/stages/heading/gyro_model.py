@@ -128,9 +128,10 @@ class GapModelOptions:
     schuler_damping_grid_hours : tuple of float
         Damping times tried for the "physics" and "dynamics" models, hours
         (:data:`SCHULER_DAMPING_GRID_HOURS`).
-    model_average : {"stack", "inverse_ms", "one_se_set", "bootstrap", "none"}
+    model_average : {"hedge", "none", "stack", "inverse_ms", "one_se_set", "bootstrap"}
         ``model="auto"`` only: fill with the candidates' fills weighted by their held-out
-        errors (:func:`~adcpkit.stages.heading.gap_cv.average_weights`), or with the one-SE
+        errors (:func:`~adcpkit.stages.heading.gap_cv.average_weights`; "hedge", the
+        default: half the one-SE choice, half ∝ 1/held-out mean square), or with the one-SE
         choice alone ("none").
     """
 
@@ -140,7 +141,7 @@ class GapModelOptions:
     schuler_period_s: float = 5063.0
     schuler_damping_hours: float = 1.5
     schuler_damping_grid_hours: tuple[float, ...] = SCHULER_DAMPING_GRID_HOURS
-    model_average: str = "none"
+    model_average: str = "hedge"
 
 
 @dataclass(frozen=True)
