@@ -1069,7 +1069,7 @@ def test_average_weights_are_a_truth_free_simplex_point(rule):
     them (the combined fill does not depend on the order of the candidates); a candidate
     without a held-out error in every block gets 0; stacking is no worse on the blocks than
     the best single candidate or than inverse-MS weights (it minimises that mean square)."""
-    from adcpkit.stages.heading.gap_cv import CVResult, average_weights, with_mixture
+    from adcpkit.stages.heading.gap_cv import CVResult, append_mixture, average_weights
 
     cv, row_w = _synthetic_cv()
     w = average_weights(cv, row_w, rule)
@@ -1078,7 +1078,7 @@ def test_average_weights_are_a_truth_free_simplex_point(rule):
     cvp = CVResult(ms=cv.ms[perm], windows=cv.windows, errors=[cv.errors[c] for c in perm])
     np.testing.assert_allclose(average_weights(cvp, row_w, rule), w[perm], atol=1e-9)
     nv = np.zeros(row_w.size)
-    mix, mixp = with_mixture(cv, w, row_w, nv), with_mixture(cvp, w[perm], row_w, nv)
+    mix, mixp = append_mixture(cv, w, row_w, nv), append_mixture(cvp, w[perm], row_w, nv)
     for a, b in zip(mix.errors[-1], mixp.errors[-1]):
         np.testing.assert_allclose(a, b, atol=1e-12)
     bad = CVResult(ms=np.vstack([cv.ms, np.full((1, cv.ms.shape[1]), np.nan)]), windows=cv.windows,
@@ -1087,17 +1087,17 @@ def test_average_weights_are_a_truth_free_simplex_point(rule):
     if rule == "stack":
         m_stack = mix.mean_ms()[-1]
         assert m_stack <= cv.mean_ms().min() + 1e-12
-        assert m_stack <= with_mixture(cv, average_weights(cv, row_w, "inverse_ms"), row_w, nv).mean_ms()[-1] + 1e-12
+        assert m_stack <= append_mixture(cv, average_weights(cv, row_w, "inverse_ms"), row_w, nv).mean_ms()[-1] + 1e-12
 
 
 def test_mixture_with_all_the_weight_on_one_candidate_is_that_candidate():
     """No truth: the mixture's held-out errors with a one-hot weight are that candidate's."""
-    from adcpkit.stages.heading.gap_cv import with_mixture
+    from adcpkit.stages.heading.gap_cv import append_mixture
 
     cv, row_w = _synthetic_cv(seed=1)
     w = np.zeros(cv.ms.shape[0])
     w[2] = 1.0
-    mix = with_mixture(cv, w, row_w, np.zeros(row_w.size))
+    mix = append_mixture(cv, w, row_w, np.zeros(row_w.size))
     for a, b in zip(mix.errors[-1], cv.errors[2]):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(mix.ms[-1], cv.ms[2], rtol=1e-12)

@@ -9,7 +9,10 @@ the training residuals at the block's covered edges interpolated linearly in tim
 (:func:`gap_cv`). The mean square error over the blocks, weighted by the share of the filled
 ensembles each gap holds, predicts the fill error; the simplest candidate whose held-out mean
 square is within one standard error (of the paired difference over the blocks) of the best is
-kept (:func:`one_se_choice`).
+kept (:func:`one_se_choice`). The candidates' fills can instead be combined with weights from
+the same blocks (:func:`average_weights`, :data:`AVERAGE_RULES`; the default "hedge" keeps half
+the weight on the one-SE choice), the combination's held-out errors added as one more
+candidate (:func:`append_mixture`) for the calibration of its dh_se.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from adcpkit.stages.heading._fitting import _anchored
 from adcpkit.stages.heading.angles import wrap_deg
 
 __all__ = ["GapShape", "Window", "Candidate", "CVResult", "gap_shapes", "heldout_windows", "gap_cv",
-           "one_se_choice", "average_weights", "with_mixture", "AVERAGE_RULES", "MAX_WINDOWS",
+           "one_se_choice", "average_weights", "append_mixture", "AVERAGE_RULES", "MAX_WINDOWS",
            "MIN_TRAIN_FRACTION", "MIN_MS_DEG2", "HEDGE_FRACTION", "BOOTSTRAP_DRAWS"]
 
 #: Most held-out blocks per cruise (the most similar to the gaps first), to bound the cost.
@@ -473,7 +476,7 @@ def average_weights(cv: CVResult, row_w, rule: str = "stack") -> np.ndarray:
     return out
 
 
-def with_mixture(cv: CVResult, weights, row_w, noise_var) -> CVResult:
+def append_mixture(cv: CVResult, weights, row_w, noise_var) -> CVResult:
     """`cv` with one more candidate row: the fill ``Σ w_c fill_c`` of the weighted candidates.
 
     Its errors are ``Σ w_c errors[c][j]`` (the fills are linear in the candidates' fills: every

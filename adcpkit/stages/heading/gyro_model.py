@@ -5,7 +5,8 @@ Weighted least squares of the regressor sets :data:`MODEL_SETS` on the covered e
 (:mod:`~adcpkit.stages.heading.physics`, fitted on first differences), all offered to one
 choice: blocks of covered ensembles shaped like the gaps being filled are held out, filled as a
 gap is, and the simplest candidate within one standard error of the best is kept
-(:mod:`~adcpkit.stages.heading.gap_cv`, :func:`fit_gyro_error_model`). Standard errors of the
+(:mod:`~adcpkit.stages.heading.gap_cv`, :func:`fit_gyro_error_model`) — by default hedged by
+the other candidates' fills, weighted by their held-out errors (:func:`_mixture_fit`). Standard errors of the
 sets are inflated for residual autocorrelation. The assumptions are in the design choices of
 :mod:`adcpkit.stages.heading`.
 """
@@ -31,12 +32,12 @@ from adcpkit.stages.heading.gap_cv import (
     Candidate,
     CVResult,
     GapShape,
+    append_mixture,
     average_weights,
     gap_cv,
     gap_shapes,
     heldout_windows,
     one_se_choice,
-    with_mixture,
 )
 from adcpkit.stages.heading.motion_errors import (
     schuler_filtered,
@@ -484,7 +485,9 @@ def fit_gyro_error_model(cruise: xr.Dataset, ens: EnsembleDh, options: GapModelO
     ensemble interval elsewhere). Every candidate of :data:`MODEL_NAMES` is refitted without
     each held-out block shaped like the gaps that `fill` marks and fills it as a gap is
     (:mod:`~adcpkit.stages.heading.gap_cv`); with ``model="auto"`` the simplest candidate within
-    one standard error of the best is chosen, a forced name is fitted as given (its anchoring
+    one standard error of the best is chosen and, unless ``options.model_average`` is "none",
+    the fill is the weighted mean of the candidates' fills (:func:`_mixture_fit`, weights from
+    :func:`~adcpkit.stages.heading.gap_cv.average_weights`); a forced name is fitted as given (its anchoring
     still chosen so with ``anchor="auto"``). `noise_var` (degrees², per ensemble) is the
     attitude noise variance of each covered ensemble, subtracted from the held-out errors.
     """
@@ -572,7 +575,7 @@ def _mixture_fit(ens, options, X, ok, y, w, t, cache, max_step, cands, cv, chose
         k = b.shape[0]
         cov[i : i + k, i : i + k] = b
         i += k
-    cv_mix = with_mixture(cv, weights, w, nv)
+    cv_mix = append_mixture(cv, weights, w, nv)
     r = y - pred[ok]
     model = dataclasses.replace(
         top.model, **base, fit_rms=float(_weighted_rms(r, w)), autocorrelation=float(_lag1_autocorrelation(r)),
