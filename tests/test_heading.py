@@ -1175,15 +1175,16 @@ def test_hedge_weights_keep_the_one_se_choice():
     np.testing.assert_allclose(w, expect, atol=1e-12)
 
 
-def test_default_auto_fill_is_hedged(heldout_cruise):
-    """No truth: ``model="auto"`` by default fills with the one-SE choice hedged by the other
-    candidates ("hedge"): weights sum to 1 with at least 1 − λ on the one-SE choice, and
-    ``model_average="none"`` is that choice alone."""
+def test_hedged_auto_fill_keeps_the_one_se_choice(heldout_cruise):
+    """No truth: ``model_average="hedge"`` fills with the one-SE choice hedged by the other
+    candidates: weights sum to 1 with at least 1 − λ on the one-SE choice, and the default
+    (``"none"``) is that choice alone."""
     from adcpkit.stages.heading.gap_cv import HEDGE_FRACTION
 
     _, blank, _ = heldout_cruise
-    m = heading_correction(blank).model
+    m = heading_correction(blank, model_average="hedge").model
     assert m.average == "hedge" and abs(sum(m.weights.values()) - 1.0) < 1e-9
     assert m.weights[m.cv_choice] >= 1.0 - HEDGE_FRACTION - 1e-12
-    single = heading_correction(blank, model_average="none").model
+    single = heading_correction(blank).model
+    assert single.average == "none"
     assert single.weights == {m.cv_choice: 1.0} and single.name == m.cv_choice

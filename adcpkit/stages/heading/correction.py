@@ -61,7 +61,7 @@ def heading_correction(
     model: Literal["auto", "none", "constant", "harmonic", "harmonic+steaming", "full",
                    "harmonic+steaming+schuler", "full+schuler", "physics", "dynamics"] = "auto",
     anchor: bool | Literal["auto"] = "auto",
-    model_average: Literal["hedge", "none", "stack", "inverse_ms", "one_se_set", "bootstrap"] = "hedge",
+    model_average: Literal["none", "hedge", "stack", "inverse_ms", "one_se_set", "bootstrap"] = "none",
     cv_block_hours: float = 24.0,
     schuler_period_s: float = 5063.0,
     schuler_damping_hours: float = 1.5,
@@ -133,8 +133,8 @@ def heading_correction(
         blocks of covered ensembles shaped like the gaps being filled (same span, same edges,
         the most similar turning), filling them as a gap is filled, and keeping the simplest
         candidate whose held-out mean square is within one standard error of the best
-        (:mod:`~adcpkit.stages.heading.gap_cv`), and by default fills with that candidate's
-        fill hedged by the others' (`model_average`); a name of :data:`MODEL_NAMES` forces it;
+        (:mod:`~adcpkit.stages.heading.gap_cv`), its fill optionally combined with the others'
+        (`model_average`); a name of :data:`MODEL_NAMES` forces it;
         "none" leaves those ensembles without a correction (dh NaN, source −1).
     anchor : bool or "auto", keyword-only
         Fill long gaps with the model plus the fit residuals at the gap edges interpolated
@@ -145,13 +145,14 @@ def heading_correction(
         ``model="auto"`` only: fill with a weighted mean of the candidates' fills, the weights
         from the same held-out blocks (:func:`~adcpkit.stages.heading.gap_cv.average_weights`;
         the weights are in ``model.weights``, dh_se is the mixture's, calibrated on its
-        held-out errors). "hedge" (default): half on the one-SE choice, half spread ∝ 1/held-
-        out mean square over all candidates; "none": the one-SE choice alone; "stack": on the
+        held-out errors). "none" (default): the one-SE choice alone; "hedge": half on the
+        one-SE choice, half spread ∝ 1/held-out mean square over all candidates (the best rule
+        by the worst case of the gap Monte Carlo); "stack": on the
         simplex, minimising the held-out mean square of the combined fill (stacked
         generalisation; overfits a few blocks); "inverse_ms": ∝ 1/held-out mean square;
         "one_se_set": the same over the candidates within one SE of the best; "bootstrap": how
-        often each candidate is the best over a Bayesian bootstrap of the blocks. The gap Monte
-        Carlo of docs/validation.md (issue 18 §2) chose "hedge" by the worst case.
+        often each candidate is the best over a Bayesian bootstrap of the blocks
+        (docs/validation.md, issue 18 §2).
     cv_block_hours : float, keyword-only
         Length of the held-out blocks when the cruise has no gap to shape them after, hours
         (24); shortened to a fifth of the covered span when that holds fewer than five.

@@ -10,8 +10,8 @@ the training residuals at the block's covered edges interpolated linearly in tim
 ensembles each gap holds, predicts the fill error; the simplest candidate whose held-out mean
 square is within one standard error (of the paired difference over the blocks) of the best is
 kept (:func:`one_se_choice`). The candidates' fills can instead be combined with weights from
-the same blocks (:func:`average_weights`, :data:`AVERAGE_RULES`; the default "hedge" keeps half
-the weight on the one-SE choice), the combination's held-out errors added as one more
+the same blocks (:func:`average_weights`, :data:`AVERAGE_RULES`; "hedge" keeps half the weight
+on the one-SE choice), the combination's held-out errors added as one more
 candidate (:func:`append_mixture`) for the calibration of its dh_se.
 """
 

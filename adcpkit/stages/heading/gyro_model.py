@@ -5,8 +5,8 @@ Weighted least squares of the regressor sets :data:`MODEL_SETS` on the covered e
 (:mod:`~adcpkit.stages.heading.physics`, fitted on first differences), all offered to one
 choice: blocks of covered ensembles shaped like the gaps being filled are held out, filled as a
 gap is, and the simplest candidate within one standard error of the best is kept
-(:mod:`~adcpkit.stages.heading.gap_cv`, :func:`fit_gyro_error_model`) — by default hedged by
-the other candidates' fills, weighted by their held-out errors (:func:`_mixture_fit`). Standard errors of the
+(:mod:`~adcpkit.stages.heading.gap_cv`, :func:`fit_gyro_error_model`) — or, with
+``model_average``, the candidates' fills weighted by their held-out errors (:func:`_mixture_fit`). Standard errors of the
 sets are inflated for residual autocorrelation. The assumptions are in the design choices of
 :mod:`adcpkit.stages.heading`.
 """
@@ -131,9 +131,9 @@ class GapModelOptions:
         (:data:`SCHULER_DAMPING_GRID_HOURS`).
     model_average : {"hedge", "none", "stack", "inverse_ms", "one_se_set", "bootstrap"}
         ``model="auto"`` only: fill with the candidates' fills weighted by their held-out
-        errors (:func:`~adcpkit.stages.heading.gap_cv.average_weights`; "hedge", the
-        default: half the one-SE choice, half ∝ 1/held-out mean square), or with the one-SE
-        choice alone ("none").
+        errors (:func:`~adcpkit.stages.heading.gap_cv.average_weights`; "hedge": half the
+        one-SE choice, half ∝ 1/held-out mean square), or with the one-SE choice alone
+        ("none", the default).
     """
 
     model: str = "auto"
@@ -142,7 +142,7 @@ class GapModelOptions:
     schuler_period_s: float = 5063.0
     schuler_damping_hours: float = 1.5
     schuler_damping_grid_hours: tuple[float, ...] = SCHULER_DAMPING_GRID_HOURS
-    model_average: str = "hedge"
+    model_average: str = "none"
 
 
 @dataclass(frozen=True)
