@@ -542,3 +542,38 @@ def test_ctrl_c_says_interrupted(tmp_path, chain, engine):
     man = json.loads((run_dir / "manifest.json").read_text())
     assert man["status"] == "interrupted" and (run_dir / "INCOMPLETE").exists()
     run_chain(_config(tmp_path, chain, notebooks=["first"]))  # no overwrite needed
+
+
+def test_orphaned_kernel_alive_poll_is_not_printed(caplog):
+    """nbclient's kernel-alive poll of a cell interrupted by Ctrl-C fails on its cleaned-up client;
+    asyncio's "Task exception was never retrieved" for it is dropped, and only for it: any other
+    task's unretrieved exception is still logged."""
+    import asyncio
+    import gc
+    import logging
+
+    from adcpkit.chain.engines import quiet_orphan_polls
+
+    class NotebookClient:  # the shape of nbclient's method name
+        async def _async_poll_kernel_alive(self):
+            raise AssertionError
+
+    async def other_task():
+        raise AssertionError("a real failure")
+
+    loop = asyncio.new_event_loop()
+    try:
+        quiet_orphan_polls(loop)
+        quiet_orphan_polls(loop)  # once
+        with caplog.at_level(logging.ERROR, logger="asyncio"):
+            for coro in (NotebookClient()._async_poll_kernel_alive(), other_task()):
+                task = loop.create_task(coro)
+                loop.run_until_complete(asyncio.sleep(0.01))
+                assert task.done()
+                del task
+                gc.collect()
+    finally:
+        loop.close()
+    logged = [r.getMessage() for r in caplog.records if r.name == "asyncio"]
+    assert len(logged) == 1 and "never retrieved" in logged[0]
+    assert "other_task" in "".join(str(r.__dict__) for r in caplog.records)

@@ -26,7 +26,7 @@ from adcpkit.chain.guards import Writing, keep_notebook, kernel_log_in, os_reaso
 from adcpkit.chain.manifest import write_text_atomically
 
 __all__ = ["RunError", "RunInterrupted", "SigintSeen", "interrupted_error", "parameters_for", "inject_parameters",
-           "mark_failure", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
+           "mark_failure", "quiet_orphan_polls", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
            "note_current"]
 
 
@@ -154,6 +154,34 @@ _RESET = ("get_ipython().run_line_magic('reset', '-f')\n"
           "del _os, _plt\n")
 
 
+def quiet_orphan_polls(loop) -> None:
+    """Keep asyncio from printing nbclient's orphaned kernel-alive poll on the terminal.
+
+    On a Ctrl-C, nbclient's own SIGINT handler cleans up the client of the cell being executed
+    (its kernel client set to None) while that cell's ``_async_poll_kernel_alive`` task is still
+    waiting; the task then fails on ``assert self.kc is not None``, and when it is garbage-
+    collected asyncio logs "Task exception was never retrieved" with a traceback, after the
+    runner's one line. That failure, and only that one, is dropped by the handler set on `loop`
+    (once; any handler set before is called for everything else)."""
+    if getattr(loop, "_adcpkit_quiet_polls", False):
+        return
+    before = loop.get_exception_handler()
+
+    def handler(lp, context):
+        task = context.get("task") or context.get("future")
+        coro = task.get_coro() if hasattr(task, "get_coro") else None
+        if (isinstance(context.get("exception"), AssertionError)
+                and getattr(coro, "__qualname__", "").endswith("._async_poll_kernel_alive")):
+            return
+        if before is not None:
+            before(lp, context)
+        else:
+            lp.default_exception_handler(context)
+
+    loop.set_exception_handler(handler)
+    loop._adcpkit_quiet_polls = True
+
+
 class ChainKernel:
     """One kernel (nbclient) for a whole chain, or for every chain of a batch worker; the user
     namespace is reset before each notebook. The kernel's own stderr (e.g. jupyter_client's
@@ -210,6 +238,9 @@ class ChainKernel:
             client.start_new_kernel(env=self.env, stdout=log, stderr=log)
         client.kc = client.km.client()
         client.kc.start_channels()
+        from jupyter_core.utils import ensure_event_loop
+
+        quiet_orphan_polls(ensure_event_loop())  # the loop nbclient runs on in this thread
         client.kc.allow_stdin = False
         self.first = client
         self.warm_up = client.kc.execute(self.warm_up_code, silent=True, store_history=False)
