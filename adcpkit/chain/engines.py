@@ -228,18 +228,21 @@ class ChainKernel:
         the warm-up to end before the first notebook). A no-op once started."""
         if self.first is not None:
             return
+        from jupyter_client.manager import AsyncKernelManager  # nbclient's kernel manager
+        from jupyter_core.utils import ensure_event_loop, run_sync
+
+        # the kernel is launched before nbformat and nbclient are imported: importing nbformat
+        # takes ~1.8 s (jsonschema's format checkers), which now overlaps the kernel's own start
+        km = AsyncKernelManager(kernel_name="python3")
+        with open(self.log_path, "ab") as log:
+            run_sync(km.start_kernel)(extra_arguments=[], env=self.env, stdout=log, stderr=log, cwd=str(self.cwd))
         import nbformat
         from nbclient import NotebookClient
 
-        client = NotebookClient(nbformat.v4.new_notebook(), timeout=self.timeout, kernel_name="python3",
+        client = NotebookClient(nbformat.v4.new_notebook(), km=km, timeout=self.timeout, kernel_name="python3",
                                 resources={"metadata": {"path": str(self.cwd)}})
-        client.km = client.create_kernel_manager()
-        with open(self.log_path, "ab") as log:
-            client.start_new_kernel(env=self.env, stdout=log, stderr=log)
-        client.kc = client.km.client()
+        client.kc = km.client()
         client.kc.start_channels()
-        from jupyter_core.utils import ensure_event_loop
-
         quiet_orphan_polls(ensure_event_loop())  # the loop nbclient runs on in this thread
         client.kc.allow_stdin = False
         self.first = client
