@@ -344,10 +344,9 @@ def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | Non
     timings = {}
     shared = kernel is not None if shared is None else shared
     if kernel is None:
-        from adcpkit.chain.warm_up import warm_up_code
+        from adcpkit.chain.warm_up import warm_up_for_run
 
-        kernel = ChainKernel(run_dir / "notebooks" / "kernel.log", base_kernel_env(),
-                             warm_up=warm_up_code([cfg.notebook_dir / f"{n}.ipynb" for n in cfg.notebooks]))
+        kernel = ChainKernel(run_dir / "notebooks" / "kernel.log", base_kernel_env(), warm_up=warm_up_for_run(cfg))
     kernel.start_run(run_dir, cfg.cell_timeout_s, ",".join(cfg.figure_formats))
     ok = False
     try:

@@ -330,10 +330,10 @@ def run_chain(config, *, progress: bool = False, overwrite: bool | None = None,
 def _warm_up_of(config) -> str | None:
     """The warm-up code of a chain kernel for `config` (:mod:`adcpkit.chain.warm_up`: its
     notebooks' imports); None (the package's chain) when the configuration cannot be read."""
-    from adcpkit.chain.warm_up import warm_up_code, warm_up_for_config
+    from adcpkit.chain.warm_up import warm_up_for_config, warm_up_for_run
 
     if isinstance(config, RunConfig):
-        return warm_up_code([config.notebook_dir / f"{n}.ipynb" for n in config.notebooks])
+        return warm_up_for_run(config)
     try:
         raw, _, base = _read_config(config)
     except (RunError, OSError, ValueError):

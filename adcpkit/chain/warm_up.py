@@ -18,7 +18,7 @@ import ast
 import json
 from pathlib import Path
 
-__all__ = ["notebook_imports", "warm_up_code", "warm_up_for_config"]
+__all__ = ["notebook_imports", "warm_up_code", "warm_up_for_config", "warm_up_for_run"]
 
 _FREEZE = "import gc as _gc\n_gc.collect()\n_gc.freeze()\ndel _gc\n"
 
@@ -81,3 +81,9 @@ def warm_up_for_config(raw: dict | None, base: Path) -> str:
     except (TypeError, ValueError, OSError):
         folder, found = notebook_dir(), NOTEBOOKS
     return warm_up_code([folder / f"{n}.ipynb" for n in found])
+
+
+def warm_up_for_run(cfg) -> str:
+    """:func:`warm_up_code` for the notebooks of a checked configuration
+    (:class:`adcpkit.chain.runner.RunConfig`: ``notebook_dir``, ``notebooks``)."""
+    return warm_up_code([cfg.notebook_dir / f"{n}.ipynb" for n in cfg.notebooks])
