@@ -65,3 +65,29 @@ def test_window_keeps_the_bracketing_samples():
     t = np.arange(0, 100) * NS
     w = stream_window(t, np.array([50 * NS, 60 * NS]), 2.0)
     assert t[w][0] <= 48 * NS and t[w][-1] >= 62 * NS
+
+
+def test_circular_interpolation_turns_with_the_compass_and_mirrors():
+    """No truth needed: adding a constant to every heading adds it to every interpolated heading,
+    and mirroring the headings (h -> -h) mirrors the result, on random headings with gaps; and
+    between samples less than 180 deg apart the result lies on the shorter arc between them."""
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.integers(1, 4, 400)) * NS
+    h = rng.uniform(0, 360, t.size)
+    tq = np.sort(rng.integers(t[0] - 2 * NS, t[-1] + 2 * NS, 1500))
+    base = interp_circular_deg(tq, t, h, max_gap_s=2.5, outside_s=1.0)
+    assert np.isfinite(base).sum() > 500
+    for c in (37.5, 180.0, 301.0):
+        turned = interp_circular_deg(tq, t, (h + c) % 360, max_gap_s=2.5, outside_s=1.0)
+        d = (turned - base - c + 180.0) % 360.0 - 180.0
+        np.testing.assert_array_equal(np.isnan(turned), np.isnan(base))
+        assert np.nanmax(np.abs(d)) < 1e-9
+    mirrored = interp_circular_deg(tq, t, (-h) % 360, max_gap_s=2.5, outside_s=1.0)
+    d = (mirrored + base + 180.0) % 360.0 - 180.0
+    assert np.nanmax(np.abs(d)) < 1e-9
+    j = np.clip(np.searchsorted(t, tq), 1, t.size - 1)
+    arc = (h[j] - h[j - 1] + 180.0) % 360.0 - 180.0  # the shorter arc from sample j-1 to j
+    inside = np.isfinite(base) & (tq > t[j - 1]) & (tq < t[j]) & (np.abs(arc) < 179.0)
+    off = (base[inside] - h[j - 1][inside] + 180.0) % 360.0 - 180.0
+    frac = off / arc[inside]
+    assert (frac > -1e-9).all() and (frac < 1 + 1e-9).all()
