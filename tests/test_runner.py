@@ -577,3 +577,36 @@ def test_orphaned_kernel_alive_poll_is_not_printed(caplog):
     logged = [r.getMessage() for r in caplog.records if r.name == "asyncio"]
     assert len(logged) == 1 and "never retrieved" in logged[0]
     assert "other_task" in "".join(str(r.__dict__) for r in caplog.records)
+
+
+def test_dead_kernel_cell_task_dropped_only_after_ctrl_c(caplog, monkeypatch):
+    """papermill's cell task that a Ctrl-C killed (DeadKernelError) is not printed after the
+    runner's line; the same failure without a Ctrl-C still is."""
+    import asyncio
+    import gc
+    import logging
+
+    from nbclient.exceptions import DeadKernelError
+
+    from adcpkit.chain.engines import SigintSeen, quiet_orphan_polls
+
+    class NotebookClient:
+        async def async_execute_cell(self):
+            raise DeadKernelError("Kernel died")
+
+    logged = []
+    for seen in (True, False):
+        monkeypatch.setattr(SigintSeen, "seen", seen)
+        loop = asyncio.new_event_loop()
+        try:
+            quiet_orphan_polls(loop)
+            caplog.clear()
+            with caplog.at_level(logging.ERROR, logger="asyncio"):
+                task = loop.create_task(NotebookClient().async_execute_cell())
+                loop.run_until_complete(asyncio.sleep(0.01))
+                del task
+                gc.collect()
+            logged.append(sum("never retrieved" in r.getMessage() for r in caplog.records if r.name == "asyncio"))
+        finally:
+            loop.close()
+    assert logged == [0, 1]

@@ -161,8 +161,11 @@ def quiet_orphan_polls(loop) -> None:
     (its kernel client set to None) while that cell's ``_async_poll_kernel_alive`` task is still
     waiting; the task then fails on ``assert self.kc is not None``, and when it is garbage-
     collected asyncio logs "Task exception was never retrieved" with a traceback, after the
-    runner's one line. That failure, and only that one, is dropped by the handler set on `loop`
-    (once; any handler set before is called for everything else)."""
+    runner's one line. Under papermill the same interruption leaves the cell's own
+    ``async_execute_cell`` task failed with ``DeadKernelError`` (its kernel was shut down by the
+    signal). Those two failures, and only after a Ctrl-C (:class:`SigintSeen`) for the second,
+    are dropped by the handler set on `loop` (once; any handler set before is called for
+    everything else)."""
     if getattr(loop, "_adcpkit_quiet_polls", False):
         return
     before = loop.get_exception_handler()
@@ -170,8 +173,10 @@ def quiet_orphan_polls(loop) -> None:
     def handler(lp, context):
         task = context.get("task") or context.get("future")
         coro = task.get_coro() if hasattr(task, "get_coro") else None
-        if (isinstance(context.get("exception"), AssertionError)
-                and getattr(coro, "__qualname__", "").endswith("._async_poll_kernel_alive")):
+        name, exc = getattr(coro, "__qualname__", ""), context.get("exception")
+        if isinstance(exc, AssertionError) and name.endswith("._async_poll_kernel_alive"):
+            return
+        if SigintSeen.seen and type(exc).__name__ == "DeadKernelError" and name.endswith(".async_execute_cell"):
             return
         if before is not None:
             before(lp, context)
@@ -414,6 +419,9 @@ def execute_papermill(cfg, run_dir: Path, progress: bool) -> dict:
 
 def _papermill_chain(cfg, run_dir: Path, progress: bool, timings: dict) -> None:
     import papermill as pm
+    from jupyter_core.utils import ensure_event_loop
+
+    quiet_orphan_polls(ensure_event_loop())  # the loop papermill's nbclient runs on
 
     for name in cfg.notebooks:
         with Writing(cfg, f"notebook {name} (its start)"):
