@@ -135,6 +135,7 @@ def average_ensembles(cruise: xr.Dataset, seconds: float = 300.0, *, tolerance_s
 
     out = cruise.isel(time=last)
     values = _velocities_missing_in_both(cruise)
+    averaged = {}  # one update of `out` at the end: each Dataset.__setitem__ is a merge
     for name, var in cruise.data_vars.items():
         if "time" not in var.dims or name in _END_VARS:
             continue  # positions at the ensemble end: the last member, already selected
@@ -157,8 +158,9 @@ def average_ensembles(cruise: xr.Dataset, seconds: float = 300.0, *, tolerance_s
                 data = np.round(data)
         data = np.asarray(data).astype(var.dtype)
         data[single] = x[last[single]]  # ensembles kept as they are, bit for bit
-        out[name] = var.isel(time=last).copy(data=np.moveaxis(data, 0, axis))
-        out[name].encoding = dict(var.encoding)
+        averaged[name] = xr.Variable(var.dims, np.moveaxis(data, 0, axis), dict(var.attrs),
+                                     encoding=dict(var.encoding))
+    out.update(averaged)
     out.attrs = dict(cruise.attrs)
     nominal = float(cruise.attrs.get("ensemble_seconds", seconds))
     if nominal < seconds:

@@ -110,33 +110,34 @@ def rotate(cruise: xr.Dataset, *, amplitude: float = 1.0, phase_deg: float = 0.0
     if dh is not None and getattr(dh, "dh_se", None) is not None:
         dh_se = np.asarray(dh.dh_se.values if hasattr(dh.dh_se, "values") else dh.dh_se, float)
     factor = amplitude * np.exp(1j * np.deg2rad(phase_deg + dh_vals))
-    out = cruise.copy()
+    new = {}  # one update of the copy at the end: each Dataset.__setitem__ is a merge
     pairs = ([("u", "v")] if water else []) + ([("bt_u", "bt_v")] if bottom and "bt_u" in cruise else [])
     for un, vn in pairs:
         U = complex_from_uv(cruise[un].values, cruise[vn].values)
         f = factor.reshape((-1,) + (1,) * (U.ndim - 1))
         W = f * U
-        out[un] = cruise[un].copy(data=W.real.astype(cruise[un].dtype))
-        out[vn] = cruise[vn].copy(data=W.imag.astype(cruise[vn].dtype))
-        out[un].encoding = {}
-        out[vn].encoding = {}
+        for name, part in ((un, W.real), (vn, W.imag)):
+            var = cruise[name].variable
+            new[name] = xr.Variable(var.dims, part.astype(var.dtype), dict(var.attrs))  # no encoding
     a0, p0, dh0 = rotation_applied(cruise)
-    out.attrs = dict(cruise.attrs)
-    out.attrs["rotation_amplitude"] = a0 * amplitude
-    out.attrs["rotation_phase_deg"] = p0 + phase_deg
-    out.attrs["rotation_targets"] = targets
     if dh is not None or "heading_correction" in cruise:
-        out["heading_correction"] = ("time", dh0 + dh_vals, {
+        new["heading_correction"] = xr.Variable("time", dh0 + dh_vals, {
             "units": "degree",
             "long_name": "accumulated heading correction applied (gyro minus accurate heading), "
                          "counter-clockwise rotation e^{+i dh}"})
     if source is not None:
-        out["heading_correction_source"] = ("time", source.astype(np.int8), dict(_SOURCE_ATTRS))
+        new["heading_correction_source"] = xr.Variable("time", source.astype(np.int8), dict(_SOURCE_ATTRS))
     if dh_se is not None:
         se0 = cruise["heading_correction_se"].values if "heading_correction_se" in cruise else 0.0
-        out["heading_correction_se"] = ("time", np.hypot(se0, dh_se), {
+        new["heading_correction_se"] = xr.Variable("time", np.hypot(se0, dh_se), {
             "units": "degree",
             "long_name": "standard uncertainty of the accumulated heading correction"})
+    out = cruise.copy()
+    out.update(new)
+    out.attrs = dict(cruise.attrs)
+    out.attrs["rotation_amplitude"] = a0 * amplitude
+    out.attrs["rotation_phase_deg"] = p0 + phase_deg
+    out.attrs["rotation_targets"] = targets
     desc = f"amplitude={amplitude!r}, phase_deg={phase_deg!r}"
     if dh is not None:
         desc += f", dh=<{dh_vals.size} values, mean {np.mean(dh_vals):.3f} deg>"
