@@ -12,6 +12,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import pytest
 
 import adcpkit
+from adcpkit.chain.runner import quick_notebook_imports
+
+# jsonschema (nbformat's, imported by the notebook tests at collection) without building the
+# RFC 3987 grammars, as the command line does: ~1.5 CPU s per worker; pytest's nbval plugin,
+# which would import nbformat before this file, is off here (pyproject addopts) and on in the
+# nbval run of tests/test_notebooks.py
+quick_notebook_imports()
 
 
 @pytest.fixture(scope="session")
