@@ -35,19 +35,30 @@ def modern_sim(tmp_path_factory):
     return _simulated_once(tmp_path_factory, "modern")
 
 
-def _simulated_once(tmp_path_factory, preset: str):
-    """``adcpkit.simulate.cruise(preset, seed=0)`` simulated once for the whole run and pickled
-    into the workers' shared folder (:func:`_built_once`); each caller, the builder included,
-    unpickles its own copy (a pickled Dataset is identical to the simulated one: values, dtypes,
-    coordinates and attributes)."""
+@pytest.fixture(scope="session")
+def p10_one_minute_sim(tmp_path_factory):
+    """The p10 preset, seed 0, with 1-min ensembles (30 days, ~43,000 ensembles): (cruise,
+    truth). Simulated once for the workers' heading, bottom- and water-track tests of that size
+    (:func:`_simulated_once`: ~5 CPU s, where each of the three simulated its own)."""
+    return _simulated_once(tmp_path_factory, "p10", ensemble_seconds=60.0)
+
+
+def _simulated_once(tmp_path_factory, preset: str, **options):
+    """``adcpkit.simulate.cruise(preset, seed=0, **options)`` simulated once for the whole run
+    and pickled into the workers' shared folder (:func:`_built_once`); each caller, the builder
+    included, unpickles its own copy (a pickled Dataset is identical to the simulated one:
+    values, dtypes, coordinates and attributes)."""
     import pickle
 
+    name = "_".join([f"{preset}_seed0"] + [f"{k}{v}" for k, v in sorted(options.items())])
+
     def build(folder: Path) -> dict:
-        path = folder / f"{preset}_seed0.pickle"
-        path.write_bytes(pickle.dumps(adcpkit.simulate.cruise(preset, seed=0), protocol=pickle.HIGHEST_PROTOCOL))
+        path = folder / f"{name}.pickle"
+        path.write_bytes(pickle.dumps(adcpkit.simulate.cruise(preset, seed=0, **options),
+                                      protocol=pickle.HIGHEST_PROTOCOL))
         return {"path": str(path)}
 
-    got = _built_once(tmp_path_factory, f"{preset}_sim", build)
+    got = _built_once(tmp_path_factory, f"{name}_sim", build)
     return pickle.loads(Path(got["path"]).read_bytes())
 
 

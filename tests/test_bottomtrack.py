@@ -299,10 +299,10 @@ def test_honest_standard_errors_over_seeds():
     assert np.std(z_white_1min, ddof=1) > 1.6
 
 
-def test_one_minute_month_segments():
+def test_one_minute_month_segments(p10_one_minute_sim):
     """The whole BT stage on a 30-day cruise of 1-min ensembles (~43,000) finds the P10 Table 3
     segments (the speed budget, < 1 s, is shown by ``python benchmarks/bench_chain.py --stages``)."""
-    ds, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0)
+    ds, truth = p10_one_minute_sim
     assert ds.sizes["time"] > 43_000
     res = bottomtrack_calibration(rotate(ds, dh=truth["dh"]))
     assert list(res.segments["n_ensembles"]) == list(P10_COUNTS)

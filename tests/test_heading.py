@@ -556,13 +556,14 @@ def test_ens_hcorr_and_ang_text(p10_hc):
 # ------------------------------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_one_minute_month():
-    """30 days of 1-min ensembles (43,200): every ensemble gets a correction and a source (the
+def test_one_minute_month(p10_one_minute_sim):
+    """30 days of 1-min ensembles (~43,000): every ensemble gets a correction and a source (the
     speed budget, < 1 s, is shown by ``python benchmarks/bench_chain.py --stages``, not here)."""
-    cruise, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0, bt_runs=())
-    assert cruise.sizes["time"] == 43200
+    cruise, truth = p10_one_minute_sim
+    n = cruise.sizes["time"]
+    assert n > 43_000
     hc = heading_correction(cruise)
-    assert hc.dh.size == 43200 and np.isin(hc.source.values, (0, 1, 2, 3)).all()
+    assert hc.dh.size == n and np.isin(hc.source.values, (0, 1, 2, 3)).all()
     ok = np.isfinite(hc.dh.values)
     assert ok.mean() > 0.99
     assert np.sqrt(np.mean(wrap_deg(hc.dh.values - truth["dh"].values)[ok] ** 2)) < 0.2

@@ -437,10 +437,10 @@ def test_p10_output_formats(p10_results, tmp_path):
     assert ds["amp"].attrs["units"] == "1" and ds["ph"].attrs["units"] == "degree"
 
 
-def test_one_minute_cruise_averaged():
+def test_one_minute_cruise_averaged(p10_one_minute_sim):
     """A 30-day cruise of 1-min ensembles averaged to 5 min recovers φ within 3 SE (the speed
     budget, < 1.5 s, is shown by ``python benchmarks/bench_chain.py --stages``)."""
-    ds, truth = adcpkit.simulate.cruise("p10", seed=0, ensemble_seconds=60.0)
+    ds, truth = p10_one_minute_sim
     avg = average_ensembles(rotate(ds, dh=truth["dh"]), 300)
     r = watertrack_calibration(avg, average_seconds=None)
     assert r.n_total > 200
