@@ -10,7 +10,7 @@ import numpy as np
 from adcpkit.core.missing import COMPLEX_NAN, complex_from_uv, complex_missing
 from adcpkit.stages.pings.editing import PingEditOptions, edit_codes
 from adcpkit.stages.pings.reading import PingArrays
-from adcpkit.stages.pings.transform import earth_velocity
+from adcpkit.stages.pings.transform import earth_matrices, earth_velocity
 
 __all__ = ["PingBatch", "process_pings"]
 
@@ -89,7 +89,10 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
     """
     vel = np.asarray(pings.velocity, np.float32)
     n = vel.shape[0]
-    e = earth_velocity(vel, attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts)
+    # the matrices of the pings once, for their profiles and their bottom track
+    mats = earth_matrices(attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts)
+    e = earth_velocity(vel, attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts,
+                       matrices=mats)
     bt = np.full(n, COMPLEX_NAN)
     btd = np.full(n, np.nan)
     rmin = None
@@ -102,7 +105,8 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
     if pings.bt_velocity is not None:
         bv = pings.bt_velocity.astype(float)
         if bv.shape[1] == 4:
-            be = earth_velocity(bv, attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts)
+            be = earth_velocity(bv, attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts,
+                                matrices=mats)
             ok = np.isfinite(bv).all(axis=1) & np.isfinite(be[:, :2]).all(axis=1)
             with np.errstate(invalid="ignore"):
                 ok &= ~(np.abs(be[:, 3]) > edit.bt_error_velocity_max)

@@ -7,11 +7,59 @@ import numpy as np
 from adcpkit.io.transform import beam_matrix, rotation_matrix
 from adcpkit.stages.pings._helpers import PingAverageError
 
-__all__ = ["earth_velocity"]
+__all__ = ["earth_matrices", "earth_velocity"]
+
+
+def earth_matrices(attrs: dict, heading, pitch, roll, *, alignment: float,
+                   use_tilts: bool) -> tuple[np.ndarray, np.ndarray] | None:
+    """The beam (or instrument) → earth matrices of single pings, for :func:`earth_velocity`
+    (computed once for a batch's profiles and its bottom track).
+
+    Parameters
+    ----------
+    attrs : dict
+        Fixed-leader attributes of the file (coordinate system, beam angle and pattern,
+        orientation, source file).
+    heading : numpy.ndarray
+        Gyro heading of each ping, degrees clockwise from true north.
+    pitch, roll : numpy.ndarray
+        Tilts of each ping, degrees (unused without `use_tilts`).
+    alignment : float, keyword-only
+        Transducer alignment EA, degrees clockwise from the bow to beam 3.
+    use_tilts : bool, keyword-only
+        Rotate by the ping's pitch and roll (gimbal pitch) as well.
+
+    Returns
+    -------
+    (M, error_row) or None
+        ``M`` (n, 3, 4) float32: the rotation of each ping times the first three rows of the
+        beam matrix (east, north, up from the 4 beams, or from instrument x, y, z, error);
+        ``error_row`` (4,) float32: the beam matrix's error-velocity row (unrotated). None for
+        an earth-coordinate file (its velocities are used as recorded).
+
+    Raises
+    ------
+    PingAverageError
+        Coordinates other than beam, instrument or earth.
+    """
+    cs = attrs["coordinate_system"]
+    if cs == "earth":
+        return None
+    if cs not in ("beam", "instrument"):
+        raise PingAverageError(f"average_pings reads beam, instrument or earth coordinates; "
+                               f"{attrs.get('source_file')} has {cs!r}")
+    bm = (beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
+          if cs == "beam" else np.eye(4))
+    m = rotation_matrix(np.asarray(heading, float) + alignment, pitch if use_tilts else 0.0,
+                        roll if use_tilts else 0.0, orientation=attrs.get("orientation", "down"),
+                        gimbal_pitch=use_tilts)
+    # beam → instrument → earth in one product per ping: (R_p · B[:3]) applied to the 4 beams;
+    # the error velocity is B[3] of the beams (unrotated)
+    return np.matmul(m, bm[:3]).astype(np.float32), bm[3].astype(np.float32)
 
 
 def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignment: float,
-                   use_tilts: bool) -> np.ndarray:
+                   use_tilts: bool, matrices: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Velocities of single pings in earth coordinates (east, north, up, error).
 
     Parameters
@@ -30,6 +78,9 @@ def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignmen
         Transducer alignment EA, degrees clockwise from the bow to beam 3.
     use_tilts : bool, keyword-only
         Rotate by the ping's pitch and roll (gimbal pitch) as well.
+    matrices : tuple, optional, keyword-only
+        :func:`earth_matrices` of these pings (the same `attrs`, headings, tilts, `alignment`
+        and `use_tilts`), when already computed; else computed here.
 
     Returns
     -------
@@ -37,21 +88,12 @@ def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignmen
         The same shape as `v`, m/s; earth-coordinate files as recorded (rotated by the
         acquisition system's heading).
     """
-    cs = attrs["coordinate_system"]
     v = np.asarray(v, np.float32)
-    if cs == "earth":
+    if matrices is None:
+        matrices = earth_matrices(attrs, heading, pitch, roll, alignment=alignment, use_tilts=use_tilts)
+    if matrices is None:  # earth coordinates
         return v
-    if cs not in ("beam", "instrument"):
-        raise PingAverageError(f"average_pings reads beam, instrument or earth coordinates; "
-                               f"{attrs.get('source_file')} has {cs!r}")
-    bm = (beam_matrix(float(attrs.get("beam_angle", 20.0)), attrs.get("beam_pattern", "convex"))
-          if cs == "beam" else np.eye(4))
-    m = rotation_matrix(np.asarray(heading, float) + alignment, pitch if use_tilts else 0.0,
-                        roll if use_tilts else 0.0, orientation=attrs.get("orientation", "down"),
-                        gimbal_pitch=use_tilts)
-    # beam → instrument → earth in one product per ping: (R_p · B[:3]) applied to the 4 beams;
-    # the error velocity is B[3] of the beams (unrotated)
-    M = np.matmul(m, bm[:3]).astype(np.float32)  # (n, 3, 4)
+    M, error_row = matrices  # (n, 3, 4)
     out = np.empty(v.shape, np.float32)
     if v.ndim == 2:
         out[:, :3] = np.matmul(M, v[:, :, None])[..., 0]
@@ -65,5 +107,5 @@ def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignmen
         MT[:, :, 3] = 0.0
         np.matmul(v, MT, out=out)
     # the error velocity on its own (a matrix-vector product: not the numbers of the column above)
-    np.matmul(v, bm[3].astype(np.float32), out=out[..., 3])
+    np.matmul(v, error_row, out=out[..., 3])
     return out
