@@ -129,8 +129,8 @@ def test_run_with_a_given_transducer_offset(tmp_path, capsys):
 
 def test_interrupted_run_claims_no_result(tmp_path):
     """``adcpkit run`` killed (SIGKILL, no clean-up possible) while notebook 03 runs: the folder
-    keeps the INCOMPLETE marker naming 03, the manifest says incomplete, there is no
-    summary.json; a new run there is refused until --overwrite."""
+    keeps the INCOMPLETE marker naming 03 (and 02 when they run side by side), the manifest says
+    incomplete, there is no summary.json; a new run there is refused until --overwrite."""
     import signal
     import time
 
@@ -153,10 +153,12 @@ def test_interrupted_run_claims_no_result(tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert "running notebook 03_water_track" in (run / "INCOMPLETE").read_text()
+    marker = (run / "INCOMPLETE").read_text()
+    assert "running notebook 03_water_track" in marker
     assert json.loads((run / "manifest.json").read_text())["status"] == "incomplete"
     assert not (run / "summary.json").exists()
-    assert (run / "notebooks" / "02_bottom_track.ipynb").exists()
+    # 02 ran before 03 (saved), or beside it (02 and 03 side by side: the marker names both)
+    assert (run / "notebooks" / "02_bottom_track.ipynb").exists() or "running notebook 02_bottom_track" in marker
     from adcpkit.exceptions import RunFolderWarning
 
     # the killed run's lock, if it was left, is stale: broken with a warning; the folder is

@@ -610,3 +610,63 @@ def test_dead_kernel_cell_task_dropped_only_after_ctrl_c(caplog, monkeypatch):
         finally:
             loop.close()
     assert logged == [0, 1]
+
+
+def _pair_chain(tmp_path):
+    """Notebooks named 01, 02 and 03 of the chain: 03 (which starts first, in the first kernel)
+    waits (up to 60 s) for 02 to start beside it, then fails while 02 still runs."""
+    d = tmp_path / "pair"
+    d.mkdir()
+    _notebook(d / "01_load_and_heading.ipynb", 'run_dir = ""',
+              "import pathlib\npathlib.Path(run_dir, 'one.txt').write_text('1')")
+    _notebook(d / "02_bottom_track.ipynb", 'run_dir = ""',
+              "import json, os, pathlib, time\np = pathlib.Path(run_dir)\nassert (p / 'one.txt').exists()\n"
+              "(p / 'bt.start').write_text(str(os.getpid()))\ntime.sleep(0.5)\n"
+              "(p / 'bt.json').write_text(json.dumps({'pid': os.getpid()}))")
+    _notebook(d / "03_water_track.ipynb", 'run_dir = ""',
+              "import os, pathlib, time\np = pathlib.Path(run_dir)\nt0 = time.time()\n"
+              "while not (p / 'bt.start').exists() and time.time() - t0 < 60:\n    time.sleep(0.05)\n"
+              "(p / 'wt.pid').write_text(str(os.getpid()))\nraise RuntimeError('water track exploded')")
+    return d
+
+
+def test_side_by_side_failure_is_reported_and_the_other_notebook_kept(tmp_path, monkeypatch):
+    """02 and 03 run side by side, each in a kernel of its own (03 sees 02 start); 03 fails:
+    the run fails with 03's one line, its notebook kept with the error, and 02, which ran to its
+    end beside it, keeps its outputs and its executed notebook; the manifest says failed."""
+    from adcpkit.chain import engines
+
+    monkeypatch.setattr(engines, "usable_cpus", lambda: 2)
+    monkeypatch.setattr(engines, "SECOND_KERNEL_NICE", 0)  # a loaded test machine: no CPU to spare
+    d = _pair_chain(tmp_path)
+    path = _config(tmp_path, d, name="p1", notebooks=["01_load_and_heading", "02_bottom_track", "03_water_track"])
+    with pytest.raises(RunError, match=r"p1: notebook 03_water_track failed in cell 3 \(RuntimeError: water "
+                                       r"track exploded\); executed notebook kept at") as info:
+        run_chain(path)
+    assert "02_bottom_track" not in str(info.value)
+    run_dir = tmp_path / "runs" / "p1"
+    bt = json.loads((run_dir / "bt.json").read_text())
+    assert bt["pid"] != int((run_dir / "wt.pid").read_text())
+    kept = nbformat.read(str(run_dir / "notebooks" / "03_water_track.ipynb"), 4)
+    assert any(o.get("evalue") == "water track exploded" for c in kept.cells if c.cell_type == "code"
+               for o in c.get("outputs", []))
+    done = nbformat.read(str(run_dir / "notebooks" / "02_bottom_track.ipynb"), 4)
+    assert all(o.get("output_type") != "error" for c in done.cells if c.cell_type == "code" for o in c.outputs)
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert man["status"] == "failed" and "03_water_track failed" in man["error"]
+    outputs = {r["path"] for r in man["outputs"]}
+    assert {"bt.json", "notebooks/02_bottom_track.ipynb", "notebooks/03_water_track.ipynb"} <= outputs
+    assert (run_dir / "INCOMPLETE").exists() and not (run_dir / "summary.json").exists()
+
+
+def test_side_by_side_steps():
+    """Only a declared pair, one right after the other, runs side by side; a batch worker's
+    shared kernel never does."""
+    from adcpkit.chain.engines import side_by_side_steps
+
+    chain = ["01_load_and_heading", "02_bottom_track", "03_water_track", "04_final_rotation"]
+    assert side_by_side_steps(chain) == [("01_load_and_heading",), ("02_bottom_track", "03_water_track"),
+                                         ("04_final_rotation",)]
+    assert side_by_side_steps(["03_water_track", "02_bottom_track"]) == [("03_water_track",), ("02_bottom_track",)]
+    assert side_by_side_steps(["a", "b", "c"], pairs=[("b", "c")]) == [("a",), ("b", "c")]
+    assert side_by_side_steps(["a", "b", "c"], pairs=[("a", "b"), ("b", "c")]) == [("a", "b"), ("c",)]

@@ -66,3 +66,20 @@ def test_a_configuration_of_other_notebooks_warms_up_theirs(tmp_path):
     _notebook(d / "second.ipynb", "import os\nimport json")
     code = warm_up_for_config({"notebook_dir": "nbs", "notebooks": ["first", "sec"]}, tmp_path)
     assert "['import json', 'import os']" in code and "adcpkit" not in code
+
+
+def test_a_second_kernel_also_imports_what_the_stages_import_on_first_use(tmp_path):
+    """The second kernel of notebooks run side by side (off the critical path) also imports the
+    stages' first-use modules (dask.array and distributed for xarray, netCDF4, scipy.optimize,
+    ...), after the notebooks' imports; not for notebooks that do not import adcpkit."""
+    from types import SimpleNamespace
+
+    from adcpkit.chain.warm_up import STAGE_IMPORTS, warm_up_for_run
+
+    package = SimpleNamespace(notebook_dir=notebook_dir(), notebooks=NOTEBOOKS)
+    plain, second = warm_up_for_run(package), warm_up_for_run(package, stage_imports=True)
+    assert all(s not in plain and s in second for s in STAGE_IMPORTS)
+    assert second.index("import adcpkit") < second.index(STAGE_IMPORTS[0])
+    _notebook(tmp_path / "a.ipynb", "import json")
+    other = SimpleNamespace(notebook_dir=tmp_path, notebooks=("a",))
+    assert warm_up_for_run(other, stage_imports=True) == warm_up_for_run(other)

@@ -22,7 +22,7 @@ import numbers
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ConfigError", "Param", "ConfigKey", "Range", "NumberList", "AnyOf", "RUN_KEYS", "NOTEBOOK_PARAMETERS", "NOTEBOOKS",
+__all__ = ["ConfigError", "Param", "ConfigKey", "Range", "NumberList", "AnyOf", "RUN_KEYS", "NOTEBOOK_PARAMETERS", "NOTEBOOKS", "SIDE_BY_SIDE",
            "check_value", "check_parameters", "check_notebook_parameters", "notebook_defaults",
            "validate_config", "describe_rule", "RAW_CONFIG_KEYS", "RAW_NOTEBOOK", "HISTORY_NOTEBOOK",
            "config_problems", "check_chain_parameters", "chain_parameter_problems", "NOTEBOOK_NEEDS",
@@ -369,6 +369,13 @@ NOTEBOOK_NEEDS: dict[str, dict[str, str]] = {
                           "03_water_track": "watertrack.json"},
     "05_offset_and_depth": {},  # runs stage 1 itself when data/cruise_corrected.nc is missing
 }
+
+#: Notebooks of the chain that may run side by side, each in a kernel of its own
+#: (:func:`adcpkit.chain.engines.execute_kernel`): each reads only the outputs of the notebooks
+#: before both (:data:`NOTEBOOK_NEEDS`) and writes files that the other neither reads nor writes
+#: (02: bottomtrack.*, table3.*, btcal*; 03: watertrack*.*, table4.*, the CODAS .cal, adcpcal.out,
+#: wtcal_edited.txt). 04 and 05 are not such a pair: 05 adds to 04's summary.json.
+SIDE_BY_SIDE: tuple[tuple[str, str], ...] = (("02_bottom_track", "03_water_track"),)
 
 
 def notebook_order_problems(notebooks) -> list[str]:

@@ -27,7 +27,7 @@ from adcpkit.chain.manifest import write_text_atomically
 
 __all__ = ["RunError", "RunInterrupted", "SigintSeen", "interrupted_error", "parameters_for", "inject_parameters",
            "mark_failure", "quiet_orphan_polls", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
-           "note_current"]
+           "note_current", "side_by_side_steps", "run_pair", "usable_cpus"]
 
 
 class RunError(RuntimeError):
@@ -202,9 +202,13 @@ class ChainKernel:
     warm_up : str or None, keyword-only
         The code the kernel runs as soon as it starts (:mod:`adcpkit.chain.warm_up`: the
         imports of the notebooks it will run); None: those of the package's chain.
+    nice : int, keyword-only
+        Niceness the kernel adds to its own as its warm-up begins (:func:`os.nice`; default 0):
+        the second kernel of notebooks run side by side warms up on a CPU to spare, not at the
+        expense of the first kernel's notebook.
     """
 
-    def __init__(self, log_path: Path | None, env: dict, *, warm_up: str | None = None):
+    def __init__(self, log_path: Path | None, env: dict, *, warm_up: str | None = None, nice: int = 0):
         self.temporary = log_path is None
         if self.temporary:
             import tempfile
@@ -219,6 +223,8 @@ class ChainKernel:
             from adcpkit.chain.warm_up import warm_up_for_config
 
             warm_up = warm_up_for_config({}, Path.cwd())
+        if nice:
+            warm_up = f"import os as _os\n_os.nice({int(nice)})\ndel _os\n{warm_up}"
         self.warm_up_code = warm_up
         self.cwd, self.timeout, self.formats = Path.cwd(), 900.0, "png"
 
@@ -270,13 +276,40 @@ class ChainKernel:
         return self._run(nb)
 
     def _run(self, nb):
+        client = self._client(nb)
+        client.execute(cleanup_kc=False)
+        return client.nb
+
+    async def async_warm_up(self) -> None:
+        """Wait for the kernel's warm-up (:meth:`start`) to end, as a coroutine."""
+        self.start()
+        if self.warm_up is not None:
+            self.first.timeout = self.timeout
+            await self.first.async_wait_for_reply(self.warm_up)
+            self.warm_up = None
+
+    async def async_run(self, nb, *, reset: bool = True):
+        """:meth:`run` as a coroutine, on the event loop of the thread that started the kernel
+        (:meth:`start`): two kernels run two notebooks at once on one loop
+        (:func:`run_pair`)."""
+        import nbformat
+
+        await self.async_warm_up()
+        if reset:
+            code = _RESET.format(cwd=str(self.cwd), formats=self.formats)
+            await self._client(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(code)])).async_execute(
+                cleanup_kc=False)
+        client = self._client(nb)
+        await client.async_execute(cleanup_kc=False)
+        return client.nb
+
+    def _client(self, nb):
         from nbclient import NotebookClient
 
         client = NotebookClient(nb, km=self.first.km, timeout=self.timeout, kernel_name="python3",
                                 resources={"metadata": {"path": str(self.cwd)}})
         client.kc = self.first.kc
-        client.execute(cleanup_kc=False)
-        return client.nb
+        return client
 
     def close(self):
         """Stop the kernel at once (its state is the run's no more: the executed notebooks are
@@ -296,6 +329,8 @@ class ChainKernel:
 
 
 _WORKER_KERNEL: ChainKernel | None = None
+#: Niceness of the second kernel of notebooks run side by side (:func:`execute_kernel`).
+SECOND_KERNEL_NICE = 5
 
 
 def worker_kernel(warm_up: str | None = None) -> ChainKernel:
@@ -317,9 +352,244 @@ def base_kernel_env() -> dict:
     return env
 
 
+def side_by_side_steps(notebooks, pairs=None) -> list[tuple[str, ...]]:
+    """The chain as steps: one notebook each, or two that run side by side.
+
+    Parameters
+    ----------
+    notebooks : sequence of str
+        The chain, in order.
+    pairs : sequence of (str, str), optional
+        Notebooks that may run side by side when they come one after the other (default:
+        :data:`adcpkit.chain.config.SIDE_BY_SIDE`).
+
+    Returns
+    -------
+    list of tuple of str
+        The steps in order; every notebook in exactly one.
+    """
+    from adcpkit.chain.config import SIDE_BY_SIDE
+
+    pairs = {tuple(p) for p in (SIDE_BY_SIDE if pairs is None else pairs)}
+    steps: list[tuple[str, ...]] = []
+    for name in notebooks:
+        if steps and len(steps[-1]) == 1 and (steps[-1][0], name) in pairs:
+            steps[-1] = (steps[-1][0], name)
+        else:
+            steps.append((name,))
+    return steps
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity where the system says; else all)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def run_pair(first: ChainKernel, second: ChainKernel, nbs) -> list[tuple[BaseException | None, float, ChainKernel]]:
+    """Execute two notebooks side by side if the second kernel is ready in time, on this
+    thread's event loop; else one after the other in the first kernel.
+
+    ``nbs[0]`` starts at once in `first`. ``nbs[1]`` starts in `second` as soon as that kernel
+    has started and imported (its warm-up), while ``nbs[0]`` runs; when ``nbs[0]`` ends first
+    (a machine with no CPU to spare: the second kernel warms up at a lower priority) ``nbs[1]``
+    runs in `first` after it, unless ``nbs[0]`` failed (as one after the other). A notebook that
+    fails does not stop the other, whose outputs are then complete; after a Ctrl-C
+    (:class:`SigintSeen`, or a KeyboardInterrupt here) those running are cancelled at once.
+
+    Parameters
+    ----------
+    first, second : ChainKernel
+        Kernels started in this thread (:meth:`ChainKernel.start`); `first` warmed up.
+    nbs : sequence of two nbformat.NotebookNode
+        Executed in place, each after the namespace reset.
+
+    Returns
+    -------
+    list of (BaseException or None, float, ChainKernel)
+        For each notebook run, in the order of `nbs` (one item only when ``nbs[0]`` failed and
+        ``nbs[1]`` never ran): what it raised (KeyboardInterrupt for one cancelled after a
+        Ctrl-C; None when it ran to its end), its wall time (s, to its end or the
+        cancellation) and the kernel it ran in.
+    """
+    import asyncio
+
+    from jupyter_core.utils import ensure_event_loop
+
+    loop = ensure_event_loop()
+    started: dict[int, float] = {}
+    ended: dict[int, float] = {}
+    tasks: dict[int, asyncio.Task] = {}
+    kernels = {0: first}
+
+    async def one(i, kernel, nb):
+        started[i] = time.perf_counter()
+        try:
+            await kernel.async_run(nb, reset=True)
+        finally:
+            ended[i] = time.perf_counter()
+
+    async def until(waited, *, any_one: bool):
+        pending = set(waited)
+        while pending:
+            done, pending = await asyncio.wait(pending, timeout=0.2, return_when=asyncio.FIRST_COMPLETED)
+            if SigintSeen.seen:
+                raise KeyboardInterrupt
+            if any_one and done:
+                return
+
+    async def schedule():
+        tasks[0] = loop.create_task(one(0, first, nbs[0]))
+        ready = loop.create_task(second.async_warm_up())
+        await until([tasks[0], ready], any_one=True)
+        if ready.done() and ready.exception() is None:
+            kernels[1] = second
+        else:
+            ready.cancel()
+            await until([tasks[0]], any_one=False)
+            if tasks[0].exception() is not None:
+                return
+            kernels[1] = first
+        tasks[1] = loop.create_task(one(1, kernels[1], nbs[1]))
+        await until(tasks.values(), any_one=False)
+
+    main = loop.create_task(schedule())
+    try:
+        loop.run_until_complete(main)
+    except KeyboardInterrupt:
+        pass
+    if main.done() and not main.cancelled() and main.exception() is None:
+        pass
+    else:
+        for t in tasks.values():
+            t.cancel()
+        if tasks:
+            loop.run_until_complete(asyncio.wait(list(tasks.values())))
+    now = time.perf_counter()
+    return [(KeyboardInterrupt() if t.cancelled() else t.exception(),
+             ended.get(i, now) - started.get(i, now), kernels[i]) for i, t in sorted(tasks.items())]
+
+
+def _notebook_for(cfg, name: str):
+    """The notebook `name` of the chain read, its parameters injected."""
+    import nbformat
+
+    return inject_parameters(nbformat.read(str(cfg.notebook_dir / f"{name}.ipynb"), as_version=4),
+                             parameters_for(cfg, name))
+
+
+def _failure(cfg, run_dir: Path, name: str, nb, dst: Path, err: BaseException, kernel: ChainKernel, *,
+             log_name: str = "kernel.log") -> BaseException | None:
+    """The one-line error of notebook `name` that raised `err` (RunError or RunInterrupted; None:
+    not a notebook's failure, `err` is the caller's to raise), the notebook kept at `dst`."""
+    import nbformat
+    from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
+
+    if isinstance(err, KeyboardInterrupt):
+        nbformat.write(nb, str(dst))
+        return interrupted_error(cfg, name, dst)
+    if isinstance(err, CellExecutionError):
+        if err.ename == "KeyboardInterrupt" or SigintSeen.seen:
+            nbformat.write(nb, str(dst))
+            return interrupted_error(cfg, name, dst)
+        idx = next((j for j, c in enumerate(nb.cells) if c.cell_type == "code" and any(
+            o.get("output_type") == "error" for o in c.get("outputs", []))), None)
+        count = nb.cells[idx].get("execution_count") if idx is not None else "?"
+        if idx is not None:
+            mark_failure(nb, idx)
+        kept = keep_notebook(nb, dst)
+        first = str(err.evalue).strip().splitlines()[0] if err.evalue else ""
+        return RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {count} "
+                        f"({err.ename}: {first}); {kept}")
+    if isinstance(err, (CellTimeoutError, DeadKernelError, RuntimeError, TimeoutError)):
+        kept = keep_notebook(nb, dst)
+        if SigintSeen.seen:  # the Ctrl-C reached the kernel first and it died
+            return interrupted_error(cfg, name, dst)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        return RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
+                        f"({type(err).__name__}: {first}); {kept}, "
+                        f"kernel log {kernel_log_in(run_dir, kernel.log_path, name=log_name)}")
+    return None
+
+
+def _save_executed(cfg, name: str, nb, dst: Path) -> None:
+    import nbformat
+
+    with Writing(cfg, f"notebook {name} (saving the executed notebook)", dst):
+        nbformat.write(nb, str(dst))
+
+
+def _run_step(cfg, run_dir: Path, name: str, kernel: ChainKernel, timings: dict, progress: bool) -> None:
+    """Notebook `name` in `kernel`, saved in ``notebooks/``; its wall time in `timings`, s."""
+    with Writing(cfg, f"notebook {name} (its start)"):
+        note_current(run_dir, name)
+    dst = run_dir / "notebooks" / f"{name}.ipynb"
+    nb = _notebook_for(cfg, name)
+    t1 = time.perf_counter()
+    try:
+        kernel.run(nb, reset=True)
+    except BaseException as err:  # noqa: BLE001 - _failure names it, or it is raised as it is
+        failure = _failure(cfg, run_dir, name, nb, dst, err, kernel)
+        if failure is None:
+            raise
+        raise failure from None
+    _save_executed(cfg, name, nb, dst)
+    timings[name] = round(time.perf_counter() - t1, 2)
+    if progress:
+        print(f"  {name}: {timings[name]:.1f} s", flush=True)
+
+
+def _run_pair(cfg, run_dir: Path, names: tuple[str, str], kernels: tuple[ChainKernel, ChainKernel], timings: dict,
+              progress: bool) -> None:
+    """The pair of notebooks `names` (chain order) side by side (:func:`run_pair`): the second
+    (03, the longer on p10) at once in ``kernels[0]``, warm and with the cruise files of 01 in
+    its read cache; the first (02) in ``kernels[1]`` as soon as it is ready (else after the
+    other in ``kernels[0]``). Each is saved in ``notebooks/`` when both have ended, the one that
+    ran to its end with its outputs whatever the other did; the times go into `timings` in
+    chain order, s. A failure raises the first one's line in chain order (the other's added:
+    "; and ..."), a Ctrl-C :class:`RunInterrupted`."""
+    with Writing(cfg, f"notebooks {' and '.join(names)} (their start)"):
+        note_current(run_dir, *names)
+    order = (1, 0)  # positions in `names` of what kernels[0] starts with and what follows
+    nbs = {i: _notebook_for(cfg, names[i]) for i in order}
+    ran = dict(zip(order, run_pair(kernels[0], kernels[1], [nbs[i] for i in order])))
+    failures = []
+    for i in sorted(ran):
+        (err, seconds, kernel), name = ran[i], names[i]
+        dst = run_dir / "notebooks" / f"{name}.ipynb"
+        if err is None:
+            _save_executed(cfg, name, nbs[i], dst)
+            timings[name] = round(seconds, 2)
+            if progress:
+                how = "beside" if len(ran) == 2 and ran[0][2] is not ran[1][2] else "after"
+                print(f"  {name}: {timings[name]:.1f} s ({how} {names[1 - i]})", flush=True)
+            continue
+        failure = _failure(cfg, run_dir, name, nbs[i], dst, err, kernel,
+                           log_name="kernel.log" if kernel is kernels[0] else "kernel-2.log")
+        failures.append(failure if failure is not None else err)
+    if not failures:
+        return
+    stop = next((f for f in failures if isinstance(f, KeyboardInterrupt)), None)
+    if stop is not None:
+        raise stop from None
+    if len(failures) == 2 and all(isinstance(f, RunError) for f in failures):
+        raise RunError(f"{failures[0]}; and {failures[1]}") from None
+    raise failures[0] from None
+
+
 def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | None = None, *,
-                   shared: bool | None = None) -> dict:
-    """Run the chain's notebooks in one kernel; return each notebook's wall time, s.
+                   shared: bool | None = None, side_by_side: bool | None = None) -> dict:
+    """Run the chain's notebooks in one kernel (two notebooks side by side in two); return
+    each notebook's wall time, s.
+
+    Notebooks that may run side by side (:data:`adcpkit.chain.config.SIDE_BY_SIDE`: 02 and 03)
+    run at once, the second in a kernel of its own, started at the beginning of the chain (it
+    starts and imports while the first kernel runs notebook 01, on the second CPU) and stopped
+    after its notebook: on p10 that saves the time of the shorter of the two. The executed
+    notebooks, the run folder's files and its manifest are those of the notebooks run one
+    after the other.
 
     Parameters
     ----------
@@ -335,6 +605,10 @@ def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | Non
     shared : bool, keyword-only
         Keep `kernel` running after a good run, for the next cruise (default: when a kernel is
         given); a kernel not shared is closed, its log copied into the run folder.
+    side_by_side : bool, keyword-only
+        Run :data:`~adcpkit.chain.config.SIDE_BY_SIDE` notebooks side by side (default: for a
+        kernel not shared, on a machine with two CPUs or more; a batch worker's, shared, runs
+        its notebooks one after the other: the batch has a worker per CPU already).
 
     Raises
     ------
@@ -343,58 +617,39 @@ def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | Non
     RunInterrupted
         A Ctrl-C.
     """
-    import nbformat
-    from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
+    from adcpkit.chain.warm_up import warm_up_for_run
 
     timings = {}
     shared = kernel is not None if shared is None else shared
     if kernel is None:
-        from adcpkit.chain.warm_up import warm_up_for_run
-
         kernel = ChainKernel(run_dir / "notebooks" / "kernel.log", base_kernel_env(), warm_up=warm_up_for_run(cfg))
-    kernel.start_run(run_dir, cfg.cell_timeout_s, ",".join(cfg.figure_formats))
+    formats = ",".join(cfg.figure_formats)
+    kernel.start_run(run_dir, cfg.cell_timeout_s, formats)
+    if side_by_side is None:
+        side_by_side = not shared and usable_cpus() >= 2
+    steps = side_by_side_steps(cfg.notebooks) if side_by_side else [(n,) for n in cfg.notebooks]
+    second = None
     ok = False
     try:
-        for name in cfg.notebooks:
-            with Writing(cfg, f"notebook {name} (its start)"):
-                note_current(run_dir, name)
-            dst = run_dir / "notebooks" / f"{name}.ipynb"
-            nb = inject_parameters(nbformat.read(str(cfg.notebook_dir / f"{name}.ipynb"), as_version=4),
-                         parameters_for(cfg, name))
-            t1 = time.perf_counter()
-            try:
-                kernel.run(nb, reset=True)
-            except KeyboardInterrupt:
-                nbformat.write(nb, str(dst))
-                raise interrupted_error(cfg, name, dst) from None
-            except CellExecutionError as err:
-                if err.ename == "KeyboardInterrupt" or SigintSeen.seen:
-                    nbformat.write(nb, str(dst))
-                    raise interrupted_error(cfg, name, dst) from None
-                idx = next((j for j, c in enumerate(nb.cells) if c.cell_type == "code" and any(
-                    o.get("output_type") == "error" for o in c.get("outputs", []))), None)
-                count = nb.cells[idx].get("execution_count") if idx is not None else "?"
-                if idx is not None:
-                    mark_failure(nb, idx)
-                kept = keep_notebook(nb, dst)
-                first = str(err.evalue).strip().splitlines()[0] if err.evalue else ""
-                raise RunError(f"{cfg.cruise_id}: notebook {name} failed in cell {count} "
-                               f"({err.ename}: {first}); {kept}") from None
-            except (CellTimeoutError, DeadKernelError, RuntimeError, TimeoutError) as err:
-                kept = keep_notebook(nb, dst)
-                if SigintSeen.seen:  # the Ctrl-C reached the kernel first and it died
-                    raise interrupted_error(cfg, name, dst) from None
-                first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-                raise RunError(f"{cfg.cruise_id}: notebook {name} did not complete "
-                               f"({type(err).__name__}: {first}); {kept}, "
-                               f"kernel log {kernel_log_in(run_dir, kernel.log_path)}") from None
-            with Writing(cfg, f"notebook {name} (saving the executed notebook)", dst):
-                nbformat.write(nb, str(dst))
-            timings[name] = round(time.perf_counter() - t1, 2)
-            if progress:
-                print(f"  {name}: {timings[name]:.1f} s", flush=True)
+        if any(len(s) == 2 for s in steps):
+            second = ChainKernel(None, base_kernel_env(), warm_up=warm_up_for_run(cfg, stage_imports=True),
+                                 nice=SECOND_KERNEL_NICE)
+            second.start_run(run_dir, cfg.cell_timeout_s, formats)
+            second.start()
+        for step in steps:
+            if len(step) == 1:
+                _run_step(cfg, run_dir, step[0], kernel, timings, progress)
+            else:
+                try:
+                    _run_pair(cfg, run_dir, step, (kernel, second), timings, progress)
+                finally:
+                    kernel_log_in(run_dir, second.log_path, name="kernel-2.log")
+                    second.close()
+                    second = None
         ok = True
     finally:
+        if second is not None:  # a failure before its notebook ran
+            second.close()
         if not shared or not ok:  # a failed run never hands its kernel to the next cruise
             if kernel.temporary and not shared:
                 kernel_log_in(run_dir, kernel.log_path)
@@ -453,9 +708,11 @@ def _papermill_chain(cfg, run_dir: Path, progress: bool, timings: dict) -> None:
         timings[name] = round(time.perf_counter() - t1, 2)
 
 
-def note_current(run_dir: Path, name: str) -> None:
-    """Record the notebook being run in the incomplete marker (what an interrupted run reached)."""
+def note_current(run_dir: Path, *names: str) -> None:
+    """Record the notebook(s) being run in the incomplete marker (what an interrupted run
+    reached): a line ``running notebook <name>`` each."""
     marker = run_dir / "INCOMPLETE"
     if marker.exists():
         text = marker.read_text().split("\nrunning notebook ")[0].rstrip("\n")
-        write_text_atomically(marker, f"{text}\nrunning notebook {name}\n")
+        running = "".join(f"\nrunning notebook {n}" for n in names)
+        write_text_atomically(marker, f"{text}{running}\n")

@@ -122,11 +122,12 @@ def keep_notebook(nb, dst: Path) -> str:
     return f"executed notebook kept at {dst}"
 
 
-def kernel_log_in(run_dir: Path, log_path: Path) -> Path:
-    """The kernel's log as a file of the run folder (``notebooks/kernel.log``): a batch worker's
-    kernel logs to its own temporary folder, which is copied here so that the path in the error
-    line exists beside the run's outputs (and outlives the worker)."""
-    dst = Path(run_dir) / "notebooks" / "kernel.log"
+def kernel_log_in(run_dir: Path, log_path: Path, *, name: str = "kernel.log") -> Path:
+    """The kernel's log as a file of the run folder (``notebooks/<name>``, default
+    ``kernel.log``; the second kernel of notebooks run side by side: ``kernel-2.log``): a batch
+    worker's kernel logs to its own temporary folder, which is copied here so that the path in
+    the error line exists beside the run's outputs (and outlives the worker)."""
+    dst = Path(run_dir) / "notebooks" / name
     log_path = Path(log_path)
     if log_path == dst:
         return dst

@@ -10,6 +10,10 @@ skipped: its error is the notebook's to show. The objects of the imports are the
 (:func:`gc.freeze`: never collected, which they would not be anyway), so that the two full
 collections of each namespace reset (``%reset -f``) and Python's own do not walk them again
 (~1 s of CPU over a chain).
+
+The second kernel of notebooks run side by side (:func:`adcpkit.chain.engines.execute_kernel`)
+starts while the first runs notebook 01, off the run's critical path, so it also imports what
+the stages import on first use (:data:`STAGE_IMPORTS`), which the first kernel does in 01.
 """
 
 from __future__ import annotations
@@ -18,7 +22,15 @@ import ast
 import json
 from pathlib import Path
 
-__all__ = ["notebook_imports", "warm_up_code", "warm_up_for_config", "warm_up_for_run"]
+__all__ = ["STAGE_IMPORTS", "notebook_imports", "warm_up_code", "warm_up_for_config", "warm_up_for_run"]
+
+#: What the chain's stages import on first use, not at the top of a notebook (1.5 CPU s in the
+#: p10 notebook 01): xarray's check for dask arrays and its netCDF write lock import dask.array
+#: and dask.distributed when dask is installed; netCDF4, scipy.optimize and scipy.ndimage; the
+#: Agg canvas of the figures written; pandas' Styler (the notebooks' tables).
+STAGE_IMPORTS = ("import dask.array", "import distributed", "import netCDF4", "import scipy.optimize",
+                 "import scipy.ndimage", "import matplotlib.backends.backend_agg",
+                 "import pandas.io.formats.style")
 
 _FREEZE = "import gc as _gc\n_gc.collect()\n_gc.freeze()\ndel _gc\n"
 
@@ -52,11 +64,12 @@ def notebook_imports(paths) -> list[str]:
     return list(out)
 
 
-def warm_up_code(paths) -> str:
+def warm_up_code(paths, *, extra=()) -> str:
     """The code a kernel runs first for a chain of the notebooks `paths`: each of their imports
-    (:func:`notebook_imports`) in a namespace of its own (the user namespace stays empty), a
-    failing one skipped, then the collection and :func:`gc.freeze`."""
-    stmts = notebook_imports(paths)
+    (:func:`notebook_imports`), then the statements `extra` (e.g. :data:`STAGE_IMPORTS`), each
+    in a namespace of its own (the user namespace stays empty), a failing one skipped, then the
+    collection and :func:`gc.freeze`."""
+    stmts = list(dict.fromkeys([*notebook_imports(paths), *extra]))
     if not stmts:
         return _FREEZE
     return (f"for _stmt in {stmts!r}:\n"
@@ -83,7 +96,11 @@ def warm_up_for_config(raw: dict | None, base: Path) -> str:
     return warm_up_code([folder / f"{n}.ipynb" for n in found])
 
 
-def warm_up_for_run(cfg) -> str:
+def warm_up_for_run(cfg, *, stage_imports: bool = False) -> str:
     """:func:`warm_up_code` for the notebooks of a checked configuration
-    (:class:`adcpkit.chain.runner.RunConfig`: ``notebook_dir``, ``notebooks``)."""
-    return warm_up_code([cfg.notebook_dir / f"{n}.ipynb" for n in cfg.notebooks])
+    (:class:`adcpkit.chain.runner.RunConfig`: ``notebook_dir``, ``notebooks``); with
+    `stage_imports`, :data:`STAGE_IMPORTS` too when the notebooks import adcpkit (a second
+    kernel's, off the critical path)."""
+    paths = [cfg.notebook_dir / f"{n}.ipynb" for n in cfg.notebooks]
+    stages = stage_imports and any("adcpkit" in stmt for stmt in notebook_imports(paths))
+    return warm_up_code(paths, extra=STAGE_IMPORTS if stages else ())
