@@ -636,7 +636,7 @@ def test_side_by_side_failure_is_reported_and_the_other_notebook_kept(tmp_path, 
     end beside it, keeps its outputs and its executed notebook; the manifest says failed."""
     from adcpkit.chain import engines
 
-    monkeypatch.setattr(engines, "usable_cpus", lambda: 2)
+    monkeypatch.setattr(engines, "cpu_to_spare", lambda: True)
     monkeypatch.setattr(engines, "SECOND_KERNEL_NICE", 0)  # a loaded test machine: no CPU to spare
     d = _pair_chain(tmp_path)
     path = _config(tmp_path, d, name="p1", notebooks=["01_load_and_heading", "02_bottom_track", "03_water_track"])
@@ -670,3 +670,41 @@ def test_side_by_side_steps():
     assert side_by_side_steps(["03_water_track", "02_bottom_track"]) == [("03_water_track",), ("02_bottom_track",)]
     assert side_by_side_steps(["a", "b", "c"], pairs=[("b", "c")]) == [("a",), ("b", "c")]
     assert side_by_side_steps(["a", "b", "c"], pairs=[("a", "b"), ("b", "c")]) == [("a", "b"), ("c",)]
+
+
+def test_ctrl_c_stops_both_notebooks_side_by_side(tmp_path, monkeypatch):
+    """A Ctrl-C (SIGINT) while 02 and 03 run side by side stops both at once: RunInterrupted
+    naming the first in chain order, both notebooks kept, the manifest says interrupted."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from adcpkit.chain import engines
+    from adcpkit.chain.runner import RunInterrupted
+
+    monkeypatch.setattr(engines, "cpu_to_spare", lambda: True)
+    monkeypatch.setattr(engines, "SECOND_KERNEL_NICE", 0)
+    d = tmp_path / "pair"
+    d.mkdir()
+    _notebook(d / "01_load_and_heading.ipynb", 'run_dir = ""', "x = 1")
+    for name, mark in (("02_bottom_track", "bt"), ("03_water_track", "wt")):
+        _notebook(d / f"{name}.ipynb", 'run_dir = ""',
+                  f"import pathlib, time\npathlib.Path(run_dir, '{mark}.start').write_text('1')\ntime.sleep(120)")
+    path = _config(tmp_path, d, name="cc", notebooks=["01_load_and_heading", "02_bottom_track", "03_water_track"])
+    run_dir = tmp_path / "runs" / "cc"
+
+    def interrupt():
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120 and not all((run_dir / f).exists() for f in ("bt.start", "wt.start")):
+            time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt, daemon=True).start()
+    t0 = time.monotonic()
+    with pytest.raises(RunInterrupted, match="during notebook 02_bottom_track \\(Ctrl-C\\)"):
+        run_chain(path)
+    assert time.monotonic() - t0 < 60
+    assert (run_dir / "notebooks" / "02_bottom_track.ipynb").exists()
+    assert (run_dir / "notebooks" / "03_water_track.ipynb").exists()
+    assert json.loads((run_dir / "manifest.json").read_text())["status"] == "interrupted"

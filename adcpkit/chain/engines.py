@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import time
+from functools import partial
 from pathlib import Path
 
 from adcpkit.chain.checks import declared_parameters
@@ -27,7 +28,7 @@ from adcpkit.chain.manifest import write_text_atomically
 
 __all__ = ["RunError", "RunInterrupted", "SigintSeen", "interrupted_error", "parameters_for", "inject_parameters",
            "mark_failure", "quiet_orphan_polls", "ChainKernel", "worker_kernel", "base_kernel_env", "execute_kernel", "execute_papermill",
-           "note_current", "side_by_side_steps", "run_pair", "usable_cpus"]
+           "note_current", "side_by_side_steps", "run_pair", "usable_cpus", "cpu_to_spare"]
 
 
 class RunError(RuntimeError):
@@ -203,9 +204,9 @@ class ChainKernel:
         The code the kernel runs as soon as it starts (:mod:`adcpkit.chain.warm_up`: the
         imports of the notebooks it will run); None: those of the package's chain.
     nice : int, keyword-only
-        Niceness the kernel adds to its own as its warm-up begins (:func:`os.nice`; default 0):
-        the second kernel of notebooks run side by side warms up on a CPU to spare, not at the
-        expense of the first kernel's notebook.
+        Niceness the kernel process adds to the runner's (:func:`os.nice`, at its launch; default
+        0): the second kernel of notebooks run side by side starts and warms up on a CPU to
+        spare, not at the expense of the first kernel's notebook.
     """
 
     def __init__(self, log_path: Path | None, env: dict, *, warm_up: str | None = None, nice: int = 0):
@@ -223,9 +224,7 @@ class ChainKernel:
             from adcpkit.chain.warm_up import warm_up_for_config
 
             warm_up = warm_up_for_config({}, Path.cwd())
-        if nice:
-            warm_up = f"import os as _os\n_os.nice({int(nice)})\ndel _os\n{warm_up}"
-        self.warm_up_code = warm_up
+        self.warm_up_code, self.nice = warm_up, int(nice)
         self.cwd, self.timeout, self.formats = Path.cwd(), 900.0, "png"
 
     def start_run(self, cwd: Path, timeout: float, formats: str) -> None:
@@ -245,8 +244,10 @@ class ChainKernel:
         # the kernel is launched before nbformat and nbclient are imported: importing nbformat
         # takes ~1.8 s (jsonschema's format checkers), which now overlaps the kernel's own start
         km = AsyncKernelManager(kernel_name="python3")
+        launch = {"preexec_fn": partial(os.nice, self.nice)} if self.nice else {}  # Popen's, in the child
         with open(self.log_path, "ab") as log:
-            run_sync(km.start_kernel)(extra_arguments=[], env=self.env, stdout=log, stderr=log, cwd=str(self.cwd))
+            run_sync(km.start_kernel)(extra_arguments=[], env=self.env, stdout=log, stderr=log, cwd=str(self.cwd),
+                                      **launch)
         import nbformat
         from nbclient import NotebookClient
 
@@ -386,6 +387,18 @@ def usable_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def cpu_to_spare() -> bool:
+    """Whether a second kernel would find a CPU of its own: two CPUs or more, and the 1-minute
+    load average (runnable processes) below their number (a shared or busy machine, a test
+    suite on every CPU: no; the notebooks then run one after the other, at no extra CPU)."""
+    cpus = usable_cpus()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        load = 0.0
+    return cpus >= 2 and load < cpus
 
 
 def run_pair(first: ChainKernel, second: ChainKernel, nbs) -> list[tuple[BaseException | None, float, ChainKernel]]:
@@ -607,8 +620,8 @@ def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | Non
         given); a kernel not shared is closed, its log copied into the run folder.
     side_by_side : bool, keyword-only
         Run :data:`~adcpkit.chain.config.SIDE_BY_SIDE` notebooks side by side (default: for a
-        kernel not shared, on a machine with two CPUs or more; a batch worker's, shared, runs
-        its notebooks one after the other: the batch has a worker per CPU already).
+        kernel not shared, with a CPU to spare, :func:`cpu_to_spare`; a batch worker's, shared,
+        runs its notebooks one after the other: the batch has a worker per CPU already).
 
     Raises
     ------
@@ -626,7 +639,7 @@ def execute_kernel(cfg, run_dir: Path, progress: bool, kernel: ChainKernel | Non
     formats = ",".join(cfg.figure_formats)
     kernel.start_run(run_dir, cfg.cell_timeout_s, formats)
     if side_by_side is None:
-        side_by_side = not shared and usable_cpus() >= 2
+        side_by_side = not shared and cpu_to_spare()
     steps = side_by_side_steps(cfg.notebooks) if side_by_side else [(n,) for n in cfg.notebooks]
     second = None
     ok = False
