@@ -471,15 +471,20 @@ def run_pair(first: ChainKernel, second: ChainKernel, nbs) -> list[tuple[BaseExc
     main = loop.create_task(schedule())
     try:
         loop.run_until_complete(main)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # a Ctrl-C (until's, or the signal's own)
         pass
-    if main.done() and not main.cancelled() and main.exception() is None:
-        pass
-    else:
-        for t in tasks.values():
+    if not main.done() or main.cancelled() or main.exception() is not None:  # stop what still runs
+        stop = [main, *tasks.values()]  # the schedule too: it starts no notebook any more
+        for t in stop:
             t.cancel()
-        if tasks:
-            loop.run_until_complete(asyncio.wait(list(tasks.values())))
+        loop.run_until_complete(asyncio.wait(stop))
+        # nbclient's own SIGINT handler shuts its kernel down in a task of its own: let it end
+        # before the kernels are closed (two shutdowns of one kernel at once fail, and asyncio
+        # prints that task's error on the terminal)
+        cleanups = [t for t in asyncio.all_tasks(loop) if not t.done()
+                    and getattr(t.get_coro(), "__qualname__", "").endswith("._async_cleanup_kernel")]
+        if cleanups:
+            loop.run_until_complete(asyncio.wait(cleanups, timeout=10))
     now = time.perf_counter()
     return [(KeyboardInterrupt() if t.cancelled() else t.exception(),
              ended.get(i, now) - started.get(i, now), kernels[i]) for i, t in sorted(tasks.items())]
