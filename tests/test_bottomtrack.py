@@ -517,25 +517,48 @@ def test_bad_options_raise():
 
 def test_heading_uncertainty_adds_to_the_segment_phase_se(p10):
     """A cruise that records ``heading_correction_se`` (from ``rotate(..., dh=hc)``) gets, per
-    segment, ``SE(φ) = hypot(SE_GPS/BT, mean heading_correction_se over the period)`` (§10.2
-    ``⊕ σ_hdg,segment``); SE(A) is unchanged, and the SE method says so."""
+    segment, ``SE(φ) = hypot(SE_GPS/BT, σ_hdg)`` (§10.2 ``⊕ σ_hdg,segment``), σ_hdg the sd of
+    the heading-weighted mean dh error: the filled ensembles' errors one common error, the
+    attitude ensembles' correlated by ``e^{−Δt/600 s}`` (written out here from the formula);
+    SE(A) is unchanged, and the SE method says so. A segment of attitude ensembles only gets
+    less than their mean heading SE (their errors average down over the segment), one of
+    filled ensembles exactly their weighted mean."""
+    from adcpkit.stages.bottomtrack.displacement import ATTITUDE_ERROR_TAU_S
+
     _, _, cruise, _ = p10
     base = bottomtrack_calibration(cruise, btplot=False)
     n = cruise.sizes["time"]
     se = np.where(cruise["dday"].values < 300.0, 0.25, 0.02)
+    src = cruise["heading_correction_source"].values
 
     class _HC:
         dh = np.zeros(n)
-        source = cruise["heading_correction_source"].values
+        source = src
         dh_se = se
 
+    t_mid = 0.5 * (cruise["time"].values.astype("datetime64[ns]").astype(np.int64)
+                   + cruise["time_start"].values.astype("datetime64[ns]").astype(np.int64)) / 1e9
     with_se = bottomtrack_calibration(rotate(cruise, dh=_HC()), btplot=False)
+    kinds = set()
     for a, b in zip(base.fits, with_se.fits):
-        h = se[b.first:b.last + 1].mean()
+        sl = slice(b.first, b.last + 1)
+        g = b.fit.heading_weights
+        w = g * se[sl] / g.sum()
+        att = src[sl] == 0
+        tm = t_mid[sl][att]
+        corr = np.exp(-np.abs(tm[:, None] - tm[None, :]) / ATTITUDE_ERROR_TAU_S)
+        h = np.hypot(abs(w[~att].sum()), np.sqrt(w[att] @ corr @ w[att]))
         assert b.fit.phase_se_deg == pytest.approx(np.hypot(a.fit.phase_se_deg, h))
         assert b.fit.amplitude_se == pytest.approx(a.fit.amplitude_se)
         assert b.fit.phase_deg == pytest.approx(a.fit.phase_deg)
         assert "heading" in b.fit.se_method
+        if att.all():
+            kinds.add("attitude")
+            assert h < 0.99 * np.sum(g * se[sl]) / g.sum()
+        elif not att.any():
+            kinds.add("filled")
+            assert h == pytest.approx(abs(np.sum(g * se[sl]) / g.sum()))
+    assert kinds, "the p10 cruise has no segment of a single source"
 
 
 def test_fix_time_offset_corrects_a_gps_clock_offset():

@@ -615,9 +615,13 @@ def test_dh_uncertainty_is_not_too_small(survey_gap):
     """``dh_se``: attitude ensembles carry the error of their mean, here white noise only
     (0.054°/√n, the module docstring). The white + AR(1) fit of the per-sample residuals
     (``attitude_noise.py``) takes part of the gyro error the ensemble-mean model does not
-    follow within minutes (0.015° rms) for a 150-s AR(1): se·√n is 1.55× the white value on
-    this cruise (conservative); bound 0.9-1.7× (was 0.7-1.3× with ``std/√n``, which misses a
-    multipath slower than the samples). Filled ones an uncertainty that grows into the gap and that the fill
+    follow within minutes (0.015° rms), and on this cruise an AR(1) of 24-600 s fits the
+    semivariogram as well as any other (the slow ones taking the wander's growth, up to 0.034°
+    at 600 s): the weighted mean over τ gives se·√n 1.91× the white value (conservative: with
+    no multipath the slow members are wrong, with a 0.03° multipath of 400 s added to this
+    cruise the same fit gives rms(error/dh_se) 1.13 on its attitude ensembles; one fit chosen
+    by a χ² threshold gave 1.55× here and 3-4× too small an SE on slow multipath); bound
+    0.9-2.1× (was 0.7-1.3× with ``std/√n``, which misses a multipath slower than the samples). Filled ones an uncertainty that grows into the gap and that the fill
     error does not exceed: rms(error)/rms(dh_se) ≤ 1.1 (Monte Carlo 0.89-0.91 in 10-h gaps) and
     at most 5 % of the gap ensembles off by more than 2·dh_se. ``rotate`` records it."""
     ds, truth, inside = survey_gap
@@ -627,7 +631,7 @@ def test_dh_uncertainty_is_not_too_small(survey_gap):
     assert np.all(np.isfinite(se)) and np.all(se >= 0)
     att = src == 0
     n = hc.n_samples.values[att]
-    assert 0.9 * SIGMA_P10 < np.median(se[att] * np.sqrt(n)) < 1.7 * SIGMA_P10
+    assert 0.9 * SIGMA_P10 < np.median(se[att] * np.sqrt(n)) < 2.1 * SIGMA_P10
     err = wrap_deg(hc.dh.values - truth["dh"].values)[inside]
     s = se[inside]
     assert np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(s**2)) <= 1.1
@@ -895,11 +899,9 @@ def test_attitude_noise_fit_calibrates_ensemble_means(tau_s):
     of a random-walk gyro signal of 0.1°/√h (what the model leaves). The 864 ensemble means are
     the truth: the rms of mean/se has a relative SE of about √(1/(2·864))·√((1+ρ)/(1−ρ)) ≈ 3-4 %
     (ρ the lag-1 correlation of the means, ≤ 0.2 here) plus the fit's own error, which is
-    biased conservative (the AR(1) takes part of the walk: z 0.71 at τ = 60 s on this seed,
-    0.83-1.05 on others): bound 0.65-1.25, below the issue's 0.8. (Measured, not fixed: at
-    τ = 120-300 s on 3 days the rms ratio is 0.6-0.9, the AR(1) and the walk trading off at lags of an hour;
-    at τ = 600 s the AR(1) is often not told from the walk (χ² drop below AR_MIN_CHI2) and
-    dh_se is then that of white noise, 10× too small; docs/validation.md.)
+    biased conservative (the AR(1) takes part of the walk): bound 0.65-1.25, below the issue's
+    0.8. Slower multipath, where the AR(1) and the walk trade off, is
+    :func:`test_attitude_noise_se_matches_the_scatter_of_ensemble_means`.
     """
     from adcpkit.simulate._noise import ou_process
     from adcpkit.stages.heading.attitude_noise import fit_sample_noise
@@ -920,6 +922,54 @@ def test_attitude_noise_fit_calibrates_ensemble_means(tau_s):
     assert abs(np.sqrt(fit.white_var) - 0.05) < 0.005  # 1-s lags: ~40 000 pairs, 1 % each
     naive = np.sqrt(np.mean(means**2)) / (np.sqrt(0.05**2 + 0.03**2) / np.sqrt(m))
     assert naive > 3.0  # what the per-ensemble std/√n would miss
+
+
+@pytest.mark.parametrize("tau_s", [60.0, 400.0])
+def test_attitude_noise_se_matches_the_scatter_of_ensemble_means(tau_s):
+    """No simulator truth: on pure white + AR(1) noise of known form (0.05° white, 0.03° AR(1)
+    of e-folding `tau_s`, sampled every 10 s for 3 days, a random walk of 0.1°/√h beside it),
+    the per-ensemble SE of 5-min means, fitted on each realisation, matches the scatter of
+    those means over 8 realisations: rms(mean/SE) pooled over the 6912 means.
+
+    At τ = 400 s the knee of the AR(1) hides under the walk's growth at lags of an hour, and
+    one fit chosen by a χ² threshold fell back to white noise on such realisations (SE 3-4×
+    too small); the weighted mean over τ keeps that ambiguity in the SE. Measured 0.82 (60 s)
+    and 1.10 (400 s) on 12 realisations; the pooled ratio's own relative SE over 8 is ~5 %
+    plus the spread of the fits (per realisation 0.6-1.4): bound 0.7-1.3.
+    """
+    from adcpkit.simulate._noise import ou_process
+    from adcpkit.stages.heading.attitude_noise import fit_sample_noise
+
+    dt, m = 10.0, 30
+    n = int(3 * 86400 / dt)
+    t = np.arange(n) * dt
+    ratios = []
+    for k in range(8):
+        rng = np.random.default_rng([int(tau_s), k])
+        noise = rng.standard_normal(n) * 0.05 + ou_process(n, dt, 0.03, tau_s, rng)
+        walk = np.cumsum(rng.standard_normal(n)) * 0.1 * np.sqrt(dt / 3600.0)
+        fit = fit_sample_noise(t, noise + walk)
+        assert fit is not None and abs(sum(fit.weights) - 1.0) < 1e-12
+        means = noise.reshape(-1, m).mean(axis=1)
+        ratios.append(means**2 / fit.ensemble_variance(None, np.full(means.size, m)))
+    z = np.sqrt(np.mean(np.concatenate(ratios)))
+    assert 0.7 < z < 1.3, z
+
+
+def test_attitude_noise_se_ignores_a_constant_offset():
+    """No truth: a constant added to every residual (an antenna offset the model's constant
+    would take) leaves the fitted noise, and so every ensemble's SE, unchanged: the
+    semivariogram sees differences only."""
+    from adcpkit.simulate._noise import ou_process
+    from adcpkit.stages.heading.attitude_noise import fit_sample_noise
+
+    rng = np.random.default_rng(11)
+    dt, n = 10.0, 20000
+    t = np.arange(n) * dt
+    r = rng.standard_normal(n) * 0.05 + ou_process(n, dt, 0.03, 200.0, rng)
+    a, b = fit_sample_noise(t, r), fit_sample_noise(t, r + 1.7)
+    nn = np.array([1, 12, 30])
+    np.testing.assert_allclose(b.ensemble_variance(None, nn), a.ensemble_variance(None, nn), rtol=1e-9)
 
 
 def test_ensemble_noise_fit_over_neighbouring_ensembles():
@@ -1188,3 +1238,4 @@ def test_hedged_auto_fill_keeps_the_one_se_choice(heldout_cruise):
     single = heading_correction(blank).model
     assert single.average == "none"
     assert single.weights == {m.cv_choice: 1.0} and single.name == m.cv_choice
+

@@ -75,6 +75,7 @@ from adcpkit.stages.bottomtrack.noise import (
 from adcpkit.stages.bottomtrack.prepared import PreparedCruise
 from adcpkit.stages.bottomtrack.result import DisplacementFit
 from adcpkit.stages.bottomtrack.segments import resolve_period
+from adcpkit.stages.heading.attitude_noise import TAU_GRID_S
 
 __all__ = [
     "MIN_SE_DOF",
@@ -87,6 +88,7 @@ __all__ = [
     "fit_period",
     "check_fit",
     "add_heading_se",
+    "ATTITUDE_ERROR_TAU_S",
     "fit_displacement",
 ]
 
@@ -599,15 +601,29 @@ def check_fit(fit: DisplacementFit, where: str, *, stacklevel: int = 3) -> None:
             stacklevel=stacklevel)
 
 
+#: [ASSUMPTION] Longest correlation time of the attitude ensembles' dh error, s: the slowest
+#: AR(1) multipath of the heading correction's noise model (the longest of
+#: :data:`~adcpkit.stages.heading.attitude_noise.TAU_GRID_S`); an upper bound on the correlation of
+#: its white + AR(1) members (:func:`add_heading_se`).
+ATTITUDE_ERROR_TAU_S = float(max(TAU_GRID_S))
+
+
 def add_heading_se(fit: DisplacementFit, prep: PreparedCruise, b0: int, b1: int) -> DisplacementFit:
     """The fit with the heading-correction uncertainty of the period added to its phase SE.
 
-    [DERIVED] The dh error is strongly correlated over a segment (a fill error varies over
-    hours, a segment lasts 1-3 h), so the segment phase carries the per-ensemble
-    ``heading_correction_se`` averaged with the fit's heading weights (the phase moves by
-    ``Σ g_k·δ_k`` for dh errors δ_k, :attr:`DisplacementFit.heading_weights`) as one common
-    error, added in quadrature to the GPS/BT term (method notes §10.2: ``⊕ σ_hdg,segment``).
-    The amplitude is not affected. Unchanged when the cruise records no
+    [DERIVED] A dh error δ_k in ensemble k moves the fitted phase by ``Σ g_k·δ_k``
+    (:attr:`DisplacementFit.heading_weights`, normalised to sum 1), so the heading term is
+    the sd of that sum, added in quadrature to the GPS/BT term (method notes §10.2:
+    ``⊕ σ_hdg,segment``). Filled ensembles (source 1, 2): a fill error varies over hours and a
+    segment lasts 1-3 h, so their errors are one common error, ``|Σ g_k σ_k|``. Attitude
+    ensembles (source 0): their error is white plus an AR(1) multipath of at most
+    :data:`ATTITUDE_ERROR_TAU_S` (the heading correction's noise model,
+    :mod:`adcpkit.stages.heading.attitude_noise`), so errors of ensembles Δt apart are
+    correlated by at most ``e^{−Δt/τ}``: ``Σ_jk g_j σ_j g_k σ_k e^{−|t_j − t_k|/τ}`` (taken as
+    common to the whole segment, as the fills are, the attitude noise of a 100-min segment of
+    1-min ensembles counted ~4× over and gave a BT φ z-std of 0.81 on the mc_se_honesty
+    "corrected" cruises). The two parts are independent. Without source flags every ensemble
+    counts as filled. The amplitude is not affected. Unchanged when the cruise records no
     ``heading_correction_se``.
     """
     if prep.hdg_se is None:
@@ -618,7 +634,17 @@ def add_heading_se(fit: DisplacementFit, prep: PreparedCruise, b0: int, b1: int)
         return fit
     g = fit.heading_weights
     g_sum = float(np.sum(g[ok]))
-    s_h = abs(float(np.sum(g[ok] * h[ok])) / g_sum) if g_sum > 0 else float(np.mean(h[ok]))
+    if g_sum <= 0:
+        return dataclasses.replace(fit, phase_se_deg=float(np.hypot(fit.phase_se_deg, float(np.mean(h[ok])))),
+                                   se_method=f"{fit.se_method} + heading ({float(np.mean(h[ok])):.3f} deg)")
+    a = np.where(ok, g * np.nan_to_num(h), 0.0) / g_sum
+    src = prep.flags[b0:b1 + 1] if prep.flags is not None else None
+    att = (src == 0) if src is not None else np.zeros(h.size, bool)
+    s_fill = abs(float(np.sum(a[~att])))
+    tm = 0.5 * (prep.ts[b0:b1 + 1] + prep.te[b0:b1 + 1])[att]
+    corr = np.exp(-np.abs(tm[:, None] - tm[None, :]) / ATTITUDE_ERROR_TAU_S)
+    s_att = float(np.sqrt(max(float(a[att] @ corr @ a[att]), 0.0)))
+    s_h = float(np.hypot(s_fill, s_att))
     return dataclasses.replace(fit, phase_se_deg=float(np.hypot(fit.phase_se_deg, s_h)),
                                se_method=f"{fit.se_method} + heading ({s_h:.3f} deg)")
 

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["EnsembleNoise", "SampleNoise", "fit_ensemble_noise", "fit_sample_noise", "attitude_noise_from_residuals",
-           "quiet_ensembles", "RHO_GRID", "MAX_LAG",
-           "TAU_GRID_S", "SAMPLE_LAGS_S"]
+           "quiet_ensembles", "tau_weights", "RHO_GRID", "MAX_LAG",
+           "TAU_GRID_S", "SAMPLE_LAGS_S", "MIN_TAU_INTERVALS"]
 
 #: Lag-1 correlations between consecutive ensembles tried for the AR(1) part (up to an
 #: e-folding time of 4.5 ensembles, 22 min for 5-min ensembles).
@@ -41,11 +41,11 @@ MAX_LAG = 12
 #: e-folding times tried for the AR(1) part of the per-sample fit, s.
 TAU_GRID_S = tuple(float(x) for x in np.geomspace(3.0, 600.0, 24))
 
-#: [ASSUMPTION] Least drop of the weighted squared misfit (χ², the weights from the lags'
-#: independent pairs) for which the per-sample fit keeps an AR(1) part: an AR(1) much slower
-#: than the shortest lags trades off against the wander, and is kept only when the variogram
-#: shows its knee beyond its noise (≈ 3σ).
-AR_MIN_CHI2 = 9.0
+#: [ASSUMPTION] Shortest e-folding time of the AR(1) part, in sample intervals: an AR(1) faster
+#: than two intervals is white noise at the sampled lags (the no-AR(1) fit, which is one member
+#: of the average of :func:`fit_sample_noise` already), and the grid's many such τ would count
+#: that one hypothesis many times over.
+MIN_TAU_INTERVALS = 2.0
 
 #: Schuler period of the misfit term of the per-sample semivariogram, s.
 SCHULER_PERIOD_S = 5063.0
@@ -181,18 +181,28 @@ def fit_ensemble_noise(t_s, resid, step_s, *, within_var=None, max_lag=MAX_LAG,
 class SampleNoise:
     """White plus AR(1) error of the per-sample attitude dh (:func:`fit_sample_noise`).
 
+    A weighted mean over the e-folding times τ the semivariogram cannot tell apart: member k
+    (weight ``weights[k]``) is white noise of variance ``white_vars[k]`` plus an AR(1) of
+    variance ``corr_vars[k]`` and e-folding time ``taus_s[k]`` (0: none).
+
     Attributes
     ----------
     white_var : float
-        σ_w², degrees².
+        σ_w² of the best-fitting member, degrees².
     corr_var : float
-        σ_c², degrees².
+        σ_c² of the best-fitting member, degrees².
     tau_s : float
-        e-folding time of the AR(1) part, s.
+        e-folding time of the best-fitting member's AR(1) part, s (0: none).
     interval_s : float
         Sample interval, s.
     n_pairs : int
         Sample pairs per lag of the fit.
+    weights : tuple of float
+        Weight of each member, dimensionless, summing to 1 (:func:`tau_weights`).
+    white_vars, corr_vars : tuple of float
+        σ_w² and σ_c² of each member, degrees².
+    taus_s : tuple of float
+        e-folding time of each member, s (0: no AR(1) part).
     """
 
     white_var: float
@@ -200,28 +210,75 @@ class SampleNoise:
     tau_s: float
     interval_s: float
     n_pairs: int
+    weights: tuple = ()
+    white_vars: tuple = ()
+    corr_vars: tuple = ()
+    taus_s: tuple = ()
 
     def ensemble_variance(self, within_var, n_samples) -> np.ndarray:
         """Error variance of the mean of each ensemble's n consecutive samples, degrees².
 
-        ``(σ_w² n + σ_c² Σ_{i,j} ρ^|i−j|)/n²`` with ρ = e^{−Δt/τ}: the effective number of
-        independent samples of an ensemble is ``n_eff = n·(σ_w² + σ_c²)/(n·var)``, far below n
-        for a multipath slower than the ensemble. `within_var` is not used (the signature of
-        :meth:`EnsembleNoise.ensemble_variance`); NaN where n < 1.
+        Per member ``(σ_w² n + σ_c² Σ_{i,j} ρ^|i−j|)/n²`` with ρ = e^{−Δt/τ} (the effective
+        number of independent samples of an ensemble is ``n_eff = n·(σ_w² + σ_c²)/(n·var)``,
+        far below n for a multipath slower than the ensemble), averaged with the members'
+        weights (only the best member's without them). `within_var` is not used (the signature
+        of :meth:`EnsembleNoise.ensemble_variance`); NaN where n < 1.
         """
         n = np.asarray(n_samples, float)
-        nn = np.maximum(n, 1.0)
-        r = float(np.exp(-self.interval_s / self.tau_s)) if self.tau_s > 0 else 0.0
-        if r <= 0 or r >= 1:
-            s = nn if r <= 0 else nn**2
-        else:
-            # Σ_{i,j} r^|i−j| = n(1+r)/(1−r) − 2r(1 − r^n)/(1−r)²
-            s = nn * (1 + r) / (1 - r) - 2 * r * (1 - r**nn) / (1 - r) ** 2
-        return np.where(n >= 1, (self.white_var * nn + self.corr_var * s) / nn**2, np.nan)
+        members = (zip(self.weights, self.white_vars, self.corr_vars, self.taus_s) if self.weights
+                   else [(1.0, self.white_var, self.corr_var, self.tau_s)])
+        var = sum(w * _mean_variance(wv, cv, tau, self.interval_s, n) for w, wv, cv, tau in members)
+        return np.where(n >= 1, var, np.nan)
+
+
+def _mean_variance(white_var, corr_var, tau_s, interval_s, n) -> np.ndarray:
+    """Variance of the mean of n consecutive samples of white (`white_var`, degrees²) plus AR(1)
+    (`corr_var`, degrees², e-folding `tau_s`, s; 0: none) noise sampled every `interval_s` (s),
+    degrees² (n < 1 counts as 1)."""
+    nn = np.maximum(n, 1.0)
+    r = float(np.exp(-interval_s / tau_s)) if tau_s > 0 else 0.0
+    if r <= 0 or r >= 1:
+        s = nn if r <= 0 else nn**2
+    else:
+        # Σ_{i,j} r^|i−j| = n(1+r)/(1−r) − 2r(1 − r^n)/(1−r)²
+        s = nn * (1 + r) / (1 - r) - 2 * r * (1 - r**nn) / (1 - r) ** 2
+    return (white_var * nn + corr_var * s) / nn**2
+
+
+def tau_weights(misfit, n_lags, n_coef) -> np.ndarray:
+    """Weights of fits that differ in one nonlinear parameter, from their weighted squared misfits.
+
+    Parameters
+    ----------
+    misfit : numpy.ndarray
+        χ² of each fit (weighted squared misfit), dimensionless.
+    n_lags : int
+        Data points (lags) of each fit.
+    n_coef : int
+        Parameters of the largest fit (its linear coefficients and the nonlinear one).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``exp(−(χ² − χ²_min)/(2φ))`` normalised to sum 1, dimensionless, with φ =
+        ``max(χ²_min/(n_lags − n_coef), 1)``.
+
+    Notes
+    -----
+    [DERIVED] With Gaussian errors of the stated weights these are the posterior weights of
+    the fits under equal priors (a profile likelihood over the grid); the dispersion φ
+    (quasi-likelihood) widens them when the best fit misses by more than its weights say (the
+    semivariogram's lags are correlated, which the weights ignore).
+    """
+    chi = np.asarray(misfit, float)
+    dof = max(int(n_lags) - int(n_coef), 1)
+    phi = max(float(chi.min()) / dof, 1.0)
+    w = np.exp(-(chi - chi.min()) / (2.0 * phi))
+    return w / w.sum()
 
 
 def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> SampleNoise | None:
-    """Fit white + AR(1) noise to per-sample residuals from their semivariogram, 1 s to 30 min.
+    """Fit white + AR(1) noise to per-sample residuals from their semivariogram, 1 s to 1 h.
 
     Parameters
     ----------
@@ -251,10 +308,19 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
     an interval of L; robust to the turns, where the ensemble-interpolated model misfits), the
     five non-negative coefficients are fitted by non-negative least squares weighted by
     ``√(n_eff/2)/γ`` (n_eff: the pairs independent at that lag, at most span/L) for each τ of
-    :data:`TAU_GRID_S`; the least misfit wins, and is kept only if it beats the fit without the
-    AR(1) by :data:`AR_MIN_CHI2`. Unlike windows
-    detrended within an ensemble or two, the lags reach past the e-folding time of a multipath
-    of ten minutes, so its share of the ensemble-mean error is seen.
+    :data:`TAU_GRID_S` not shorter than :data:`MIN_TAU_INTERVALS` sample intervals, and once
+    without the AR(1). Unlike windows detrended within an ensemble or two, the lags reach past
+    the e-folding time of a multipath of ten minutes, so its share of the ensemble-mean error
+    can be seen.
+
+    [DERIVED] A multipath much slower than the shortest lags is a knee in γ that the wander's
+    growth over an hour can hide: on a 3-day cruise the misfit of an AR(1) of 300-600 s and of
+    none then differ by a few units of χ² only, and a choice between them (before: keep the
+    AR(1) only for a χ² drop of 9) gives either an ensemble-mean variance of white noise, 10×
+    too small, or one that takes part of the wander. So no one fit is chosen: every member
+    (each τ and the fit without an AR(1)) is kept with its weight from :func:`tau_weights`,
+    and the ensemble-mean variance is their weighted mean (:meth:`SampleNoise.ensemble_variance`)
+    — what the variogram cannot decide stays in the uncertainty.
     """
     t = np.asarray(t_s, float)
     if callable(resid):
@@ -269,6 +335,33 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
     dt = float(np.median(np.diff(t[:200001])))  # the stream interval (a contiguous stretch)
     if not np.isfinite(dt) or dt <= 0:
         return None
+    vario = _sample_semivariogram(t, r_at, dt, lags_s, max_starts)
+    if vario is None:
+        return None
+    gam, lag, n_pairs = vario
+    # relative SE of γ(L) ≈ √(2/n_eff), n_eff the pairs that are independent at that lag
+    n_eff = np.minimum(n_pairs, (t[-1] - t[0]) / lag)
+    wt = np.sqrt(0.5 * n_eff) / np.maximum(gam, 1e-12)
+    x = lag / lag.max()
+    schuler = 1.0 - np.cos(2.0 * np.pi * lag / SCHULER_PERIOD_S)
+    base = np.column_stack([np.ones_like(lag), x, x**2, schuler])
+    coef0, err0 = _nnls_small(base * wt[:, None], gam * wt)
+    members = [(err0, float(coef0[0]), 0.0, 0.0)]
+    for tau in (x for x in TAU_GRID_S if x >= MIN_TAU_INTERVALS * dt):
+        A = np.column_stack([base, 1.0 - np.exp(-lag / tau)]) * wt[:, None]
+        coef, err = _nnls_small(A, gam * wt)
+        members.append((err, float(coef[0]), float(coef[4]), float(tau)))
+    misfit = np.array([m[0] for m in members])
+    weights = tau_weights(misfit, lag.size, base.shape[1] + 2)
+    _, white, corr, tau = members[int(np.argmin(misfit))]
+    return SampleNoise(white_var=white, corr_var=corr, tau_s=tau, interval_s=dt, n_pairs=int(np.median(n_pairs)),
+                       weights=tuple(float(w) for w in weights), white_vars=tuple(m[1] for m in members),
+                       corr_vars=tuple(m[2] for m in members), taus_s=tuple(m[3] for m in members))
+
+
+def _sample_semivariogram(t, r_at, dt, lags_s, max_starts):
+    """Robust semivariogram of per-sample residuals: (γ deg², lags s, pairs) at the lags with at
+    least 200 pairs, or None with fewer than six such lags (:func:`fit_sample_noise`)."""
     starts = np.arange(0, t.size, max(1, t.size // max_starts))
     r0 = r_at(starts)
     gam, lag_used, n_pairs = [], [], []
@@ -285,26 +378,7 @@ def fit_sample_noise(t_s, resid, *, lags_s=SAMPLE_LAGS_S, max_starts=10000) -> S
         n_pairs.append(d.size)
     if len(gam) < 6:
         return None
-    gam, lag = np.array(gam), np.array(lag_used)
-    # relative SE of γ(L) ≈ √(2/n_eff), n_eff the pairs that are independent at that lag
-    n_eff = np.minimum(np.array(n_pairs, float), (t[-1] - t[0]) / lag)
-    wt = np.sqrt(0.5 * n_eff) / np.maximum(gam, 1e-12)
-    x = lag / lag.max()
-    schuler = 1.0 - np.cos(2.0 * np.pi * lag / SCHULER_PERIOD_S)
-    base = np.column_stack([np.ones_like(lag), x, x**2, schuler])
-    coef0, err0 = _nnls_small(base * wt[:, None], gam * wt)
-    best = None
-    for tau in TAU_GRID_S:
-        A = np.column_stack([base, 1.0 - np.exp(-lag / tau)]) * wt[:, None]
-        coef, err = _nnls_small(A, gam * wt)
-        if best is None or err < best[0] - 1e-15:
-            best = (err, coef, tau)
-    err, coef, tau = best
-    if err0 - err < AR_MIN_CHI2:  # no AR(1) beyond the noise of the variogram: white only
-        coef, tau = np.r_[coef0, 0.0], 0.0
-    coef = np.r_[coef[0], coef[4]]
-    return SampleNoise(white_var=float(coef[0]), corr_var=float(coef[1]), tau_s=float(tau), interval_s=dt,
-                       n_pairs=int(np.median(n_pairs)))
+    return np.array(gam), np.array(lag_used), np.array(n_pairs, float)
 
 
 def quiet_ensembles(heading_deg, v_north, *, max_turn_deg=2.0, max_dv=0.5, reach=2) -> np.ndarray:
