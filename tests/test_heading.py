@@ -1239,3 +1239,43 @@ def test_hedged_auto_fill_keeps_the_one_se_choice(heldout_cruise):
     assert single.average == "none"
     assert single.weights == {m.cv_choice: 1.0} and single.name == m.cv_choice
 
+
+def _walk_gaps(step_deg, seed):
+    """Fill errors and dh_se of 39 two-sided 2-h gaps (24 ensembles of 5 min) in a random walk
+    of 0.01° per ensemble plus 0.005° white noise, filled by linear interpolation (no model);
+    a step of ± `step_deg` at the middle of each gap (a gyro restart, never seen in the covered
+    record)."""
+    from adcpkit.stages.heading.uncertainty import dh_uncertainty
+
+    rng = np.random.default_rng(seed)
+    n, T, L = 6000, 300.0, 24
+    t = np.arange(n) * T
+    walk = np.cumsum(rng.standard_normal(n)) * 0.01 + rng.standard_normal(n) * 0.005
+    ok = np.ones(n, bool)
+    for a in range(100, n - 100, 150):
+        ok[a:a + L] = False
+        walk[a + L // 2:] += step_deg * rng.choice([-1, 1])
+    src = np.where(ok, 0, 2).astype(np.int8)
+    se = dh_uncertainty(t, src, ok, walk[ok], None, None, True, np.full(n, 0.005), step_s=T)
+    fill = np.interp(t, t[ok], walk[ok])
+    return (walk - fill)[~ok], se[~ok]
+
+
+def test_fill_se_follows_the_step_across_a_gap():
+    """No simulator: the fill SE of a gap scales with the residual step seen across it
+    (:func:`~adcpkit.stages.heading.uncertainty.edge_scale`). On a stationary random walk the
+    kriging variance is right on average (rms(error)/rms(dh_se) 1.01) and the edge factor only
+    adds scatter (rms(error/dh_se) 1.00 → 1.07, its expected Jensen cost at ν₀ = 2); with a
+    0.3° step inside every gap, which no variogram of the covered rows can see,
+    rms(error/dh_se) is 3.7 without the factor and 1.09 with it. Bounds 0.85-1.15 and 1.2
+    (stationary), 1.35 (steps); 936 gap ensembles in 39 gaps each."""
+    from adcpkit.stages.heading.uncertainty import edge_scale
+
+    e, s = _walk_gaps(0.0, 1)
+    assert 0.85 < np.sqrt(np.mean(e**2) / np.mean(s**2)) < 1.15
+    assert np.sqrt(np.mean((e / s) ** 2)) < 1.2
+    e, s = _walk_gaps(0.3, 1)
+    assert np.sqrt(np.mean((e / s) ** 2)) < 1.35
+    x = np.random.default_rng(0).standard_normal(200000)
+    assert abs(edge_scale(x, np.ones_like(x)).mean() - 1.0) < 0.01  # unbiased in variance
+    assert edge_scale(np.array([np.nan]), np.array([1.0]))[0] == 1.0  # one-sided: no step seen

@@ -112,16 +112,22 @@ Uncertainty (``uncertainty``):
 
 - [DERIVED] Per-ensemble uncertainty ``dh_se`` (:func:`dh_uncertainty`): kriging variance of
   the linear interpolation of the model residual across the gap, from its robust empirical
-  semivariogram, plus the coefficient covariance of the part of the model the anchoring does
-  not cancel (for the physics model a robust sandwich covariance with the prior's shrinkage
-  bias, times :data:`PHYSICS_COV_INFLATION`), times ``dh_se_scale`` fitted on the held-out
-  blocks of the model choice (:func:`~adcpkit.stages.heading.uncertainty.heldout_scale`).
-  The semivariogram grows at most linearly with the lag.
+  semivariogram, scaled by the residual step seen across the gap (two covered edges:
+  ``(ν₀ + Δ²/2γ(D))/(ν₀ + 1)``, ν₀ = :data:`~adcpkit.stages.heading.uncertainty.EDGE_SCALE_PRIOR_DOF`,
+  :func:`~adcpkit.stages.heading.uncertainty.edge_scale`: 1 on average for a stationary
+  residual, the step's own error for a gyro restart inside the gap), plus the coefficient
+  covariance of the part of the model the anchoring does not cancel (for the physics model a
+  robust sandwich covariance with the prior's shrinkage bias, times
+  :data:`PHYSICS_COV_INFLATION`), times ``dh_se_scale`` fitted on the held-out blocks of the
+  model choice (:func:`~adcpkit.stages.heading.uncertainty.heldout_scale`). The semivariogram
+  grows at most linearly with the lag.
 - [DERIVED] Attitude ensembles: white + AR(1) (multipath) noise fitted to the semivariogram of
   the per-sample model residuals at lags of 1 s to 1 h on quiet ensembles
   (:func:`~adcpkit.stages.heading.attitude_noise.fit_sample_noise`), each ensemble the variance
-  of the mean of its n correlated samples (n_eff from the AR(1)); over neighbouring ensembles
-  for ensemble-level input. Monte Carlo in docs/validation.md (issue 18 §2).
+  of the mean of its n correlated samples (n_eff from the AR(1)), averaged over the AR(1)
+  e-folding times with weights from the fits' misfits (a slow multipath and the gyro wander
+  are not told apart on a few days; the ambiguity stays in dh_se); over neighbouring
+  ensembles for ensemble-level input. Monte Carlo in docs/validation.md (issue 18 §2).
 """
 
 from __future__ import annotations

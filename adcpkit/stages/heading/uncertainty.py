@@ -17,7 +17,13 @@ from adcpkit.stages.heading.result import SOURCE_INTERPOLATED, SOURCE_MODEL
 #: this many held-out blocks of evidence.
 HELDOUT_SCALE_PRIOR_BLOCKS = 2.0
 
-__all__ = ["dh_uncertainty", "attitude_se", "heldout_scale", "within_variance"]
+#: [ASSUMPTION] ν₀ of :func:`edge_scale`: the variogram's variance across a gap counts as this
+#: many degrees of freedom of evidence on the gap's own variance scale, against the one of the
+#: residual step observed across it (as :data:`HELDOUT_SCALE_PRIOR_BLOCKS`).
+EDGE_SCALE_PRIOR_DOF = 2.0
+
+__all__ = ["dh_uncertainty", "attitude_se", "heldout_scale", "within_variance", "edge_scale",
+           "EDGE_SCALE_PRIOR_DOF"]
 
 
 def attitude_se(dh, ok, std, n_samples, *, from_stream: bool,
@@ -120,17 +126,53 @@ def _variogram_functions(t, r, step_s):
     return g, g1
 
 
-def _fill_variance(t, tl, tr, x, xl, xr, g, g1, cov, anch, plain_var):
+def edge_scale(step_deg, expected_var, *, prior_dof=EDGE_SCALE_PRIOR_DOF):
+    """Factor on the bridge variance of a gap from the residual step observed across it.
+
+    Parameters
+    ----------
+    step_deg : numpy.ndarray
+        ``r_R − r_L``, the model residuals at the gap's two covered edges, degrees (NaN:
+        one-sided, factor 1).
+    expected_var : numpy.ndarray
+        Its variance under the semivariogram, ``2γ(d_L + d_R)``, degrees².
+    prior_dof : float, keyword-only
+        ν₀, degrees of freedom (:data:`EDGE_SCALE_PRIOR_DOF`).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(ν₀ + Δ²/(2γ))/(ν₀ + 1)``, dimensionless.
+
+    Notes
+    -----
+    [DERIVED] The residual across a gap is a process whose local variance scale c need not be
+    the cruise's (a gyro restart, a burst of wander): with an inverse-gamma prior of ν₀
+    degrees of freedom on c centred on 1, the one step Δ observed across the gap gives the
+    posterior mean ``(ν₀ + Δ²/E[Δ²])/(ν₀ + 1)``; under the stationary Gaussian model its
+    expectation is 1. A step s at a uniformly random time inside the gap leaves the linear
+    bridge an expected squared error ``s² f(1 − f)`` — the bridge variance
+    ``2γ(D) f(1 − f)`` of a linear variogram times ``s²/(2γ(D))``, the factor this tends to
+    (divided by ν₀ + 1) when the step dominates.
+    """
+    x = np.asarray(step_deg, float) ** 2 / np.maximum(np.asarray(expected_var, float), 1e-12)
+    return np.where(np.isfinite(x), (prior_dof + x) / (prior_dof + 1.0), 1.0)
+
+
+def _fill_variance(t, tl, tr, x, xl, xr, g, g1, cov, anch, plain_var, rl=None, rr=None):
     """Error variance of fills at times `t` between covered edges `tl`, `tr` (NaN: none), deg²;
-    `g`, `g1` the semivariograms (deg² at lags s) for two covered edges and for one."""
+    `g`, `g1` the semivariograms (deg² at lags s) for two covered edges and for one; `rl`,
+    `rr` the residuals at the edges (degrees; None: no :func:`edge_scale`)."""
     has_l, has_r = np.isfinite(tl), np.isfinite(tr)
     dl = np.where(has_l, t - tl, 0.0)
     dr = np.where(has_r, tr - t, 0.0)
     both = has_l & has_r
     with np.errstate(invalid="ignore", divide="ignore"):
         f = np.where(both, dl / np.where(both, dl + dr, 1.0), np.where(has_l, 0.0, 1.0))
-    var = np.where(both, 2 * (1 - f) * g(dl) + 2 * f * g(dr) - 2 * f * (1 - f) * g(dl + dr),
-                   2 * g1(np.where(has_l, dl, dr)))
+    bridge = 2 * (1 - f) * g(dl) + 2 * f * g(dr) - 2 * f * (1 - f) * g(dl + dr)
+    if rl is not None and rr is not None:
+        bridge = bridge * np.where(both, edge_scale(np.asarray(rr) - np.asarray(rl), 2 * g(dl + dr)), 1.0)
+    var = np.where(both, bridge, 2 * g1(np.where(has_l, dl, dr)))
     var = np.where(anch, var, plain_var)
     if x is not None and cov is not None:
         dx = x - ((1 - f)[:, None] * np.nan_to_num(xl) + f[:, None] * np.nan_to_num(xr))
@@ -176,7 +218,8 @@ def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se
         Per-ensemble uncertainty, degrees. [DERIVED] For a fill ``model + (1−f)·r_L + f·r_R``
         between covered edges at distances d_L, d_R (f = d_L/(d_L + d_R)) the error variance is
         the kriging variance of linear interpolation ``2(1−f)γ(d_L) + 2fγ(d_R) −
-        2f(1−f)γ(d_L + d_R)`` with γ the empirical semivariogram of the residual, plus
+        2f(1−f)γ(d_L + d_R)`` with γ the empirical semivariogram of the residual, times
+        :func:`edge_scale` of the residual step ``r_R − r_L`` across the gap, plus
         ``Δxᵀ C Δx`` with ``Δx = x − (1−f)x_L − f·x_R`` (the part of the model not cancelled by
         the anchoring); held at one edge (cruise ends) it is ``2γ(d) + Δxᵀ C Δx`` with
         ``Δx = x − x_edge``; without anchoring ``mean(r²) + xᵀ C x``.
@@ -197,7 +240,9 @@ def dh_uncertainty(tmid_s, source, ok, resid, X_rows, cov, anchored, attitude_se
     anch = (source == SOURCE_INTERPOLATED) | ((source == SOURCE_MODEL) & bool(anchored))
     xl = X_rows[cov_idx[li]] if X_rows is not None else None
     xr_ = X_rows[cov_idx[ri]] if X_rows is not None else None
-    var = _fill_variance(tmid_s, tl, tr, X_rows, xl, xr_, g, g1, cov, anch, float(np.mean(resid**2)))
+    rl = np.where(pos - 1 >= 0, resid[li], np.nan)
+    rr = np.where(pos < cov_idx.size, resid[ri], np.nan)
+    var = _fill_variance(tmid_s, tl, tr, X_rows, xl, xr_, g, g1, cov, anch, float(np.mean(resid**2)), rl, rr)
     var = np.where(source == scaled_source, var * float(fill_scale), var)
     out = np.where(fill, np.sqrt(np.clip(var, 0, None)), out)
     return out
@@ -259,8 +304,10 @@ def heldout_scale(cv, chosen, tmid_s, ok, resid, X_rows, cov, anchored, *, step_
             x = xc[rows]
         else:
             x = xl = xr = None
+        rl = np.full(nrow, resid[win.lo - 1] if has_l else np.nan)
+        rr = np.full(nrow, resid[win.hi] if has_r else np.nan)
         var = _fill_variance(tc[rows], tl, tr, x, xl, xr, g, g1, cov, np.full(nrow, bool(anchored)),
-                             float(np.mean(resid**2)))
+                             float(np.mean(resid**2)), rl, rr)
         num += win.weight * ms
         den += win.weight * float(np.mean(var))
         wsum += win.weight
