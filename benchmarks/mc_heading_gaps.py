@@ -19,6 +19,9 @@ model-filled ensembles of the forced gap is pooled over seeds. Printed per famil
 - ``e/se``: rms(error)/rms(dh_se) and ``z``: rms(error/dh_se) on the filled ensembles
   (target 0.8–1.2 for both);
 - ``att z``: rms(error/dh_se) on the attitude-covered ensembles;
+- ``±z``, ``±att``: the standard errors of ``z`` and ``att z`` over the seeds (the sd of
+  their values over 400 bootstrap resamplings of the seeds, :func:`seed_bootstrap_se`): one
+  gap per seed, its ensembles correlated, so ``z`` of 16 seeds is uncertain by 10-25 %;
 - ``cv``: the CV-predicted fill rms of the chosen model (rms over seeds) against its actual
   fill rms, and the chosen models.
 
@@ -220,6 +223,18 @@ def _chosen(m):
     return name, float((m.cv_rms_anchored if m.anchored else m.cv_rms).get(m.name, np.nan))
 
 
+def seed_bootstrap_se(per_seed, n_boot=400, seed=0) -> float:
+    """Standard error of the pooled rms of `per_seed` (a list of arrays, one per seed), from
+    `n_boot` resamplings of the seeds with replacement (NaN with fewer than two seeds)."""
+    if len(per_seed) < 2:
+        return float("nan")
+    ms = np.array([np.sum(np.square(a)) for a in per_seed])
+    cnt = np.array([a.size for a in per_seed], float)
+    k = np.random.default_rng(seed).integers(0, len(per_seed), size=(n_boot, len(per_seed)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return float(np.nanstd(np.sqrt(ms[k].sum(1) / cnt[k].sum(1)), ddof=1))
+
+
 def _rms(x) -> float:
     x = np.asarray(x, float)
     return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
@@ -246,7 +261,8 @@ def main() -> None:
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"{args.seeds} seeds from {args.first_seed}; attitude multipath 0.03°, τ 30–600 s")
     print(f"{'family':12s} {'gap h':>5} {'turns':>5} {'n':>5} {'auto':>6} {'mean':>7} {'best fixed':>27} "
-          f"{'oracle':>6} {'a/best':>6} {'a/orc':>6} {'e/se':>5} {'z':>5} {'att z':>5} {'cv':>6}  chosen")
+          f"{'oracle':>6} {'a/best':>6} {'a/orc':>6} {'e/se':>5} {'z':>5} {'±z':>5} {'att z':>5} {'±att':>5} "
+          f"{'cv':>6}  chosen")
     t0 = time.perf_counter()
     for fam in families:
         for hours, turns in cases:
@@ -278,11 +294,14 @@ def main() -> None:
             se = e["se"]
             z = _rms(e["auto"] / se)
             att_z = _rms(e["att_err"] / e["att_se"])
+            z_se = seed_bootstrap_se([a / b for a, b in zip(pool["auto"], pool["se"])])
+            att_se_z = seed_bootstrap_se([a / b for a, b in zip(pool["att_err"], pool["att_se"])])
             top = ", ".join(f"{k} {v}" for k, v in sorted(names.items(), key=lambda kv: -kv[1])[:3])
             label = f"{fam}" if averages[0] is None else f"{fam}[{averages[0]}]"
             print(f"{label:12s} {hours:5.0f} {turns:5d} {e['auto'].size:5d} {auto:6.3f} {e['auto'].mean():+7.3f} "
                   f"{best:>20s} {fixed_rms[best]:6.3f} {orc:6.3f} {auto / fixed_rms[best]:6.2f} {auto / orc:6.2f} "
-                  f"{auto / _rms(se):5.2f} {z:5.2f} {att_z:5.2f} {_rms(cvs):6.3f}  {top}", flush=True)
+                  f"{auto / _rms(se):5.2f} {z:5.2f} {z_se:5.2f} {att_z:5.2f} {att_se_z:5.2f} {_rms(cvs):6.3f}  {top}",
+                  flush=True)
             for a, r in alt.items():
                 ea, sa = np.concatenate(r["err"]), np.concatenate(r["se"])
                 ra = _rms(ea)
