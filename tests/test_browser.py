@@ -2,7 +2,7 @@
 Playwright).
 
 One JupyterLab server (127.0.0.1, a free port, empty token, temp dirs for the run folder,
-workspaces, settings and Jupyter's config/runtime) serves copies of notebooks 01-04. Each is
+workspaces, settings and Jupyter's config/runtime) serves copies of notebooks 01-06. Each is
 opened in its own workspace and run with Run > Run All Cells; the test waits until every code
 prompt is numbered and the kernel is idle, and fails on any error or stderr output. Then the
 editors are driven with the mouse: the segment dropdown and the range slider of 02 (including a
@@ -33,31 +33,17 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+from _browser_env import BROWSER_NOTEBOOKS, CHROMIUM, browser_skip_reason
 
 ROOT = Path(__file__).resolve().parents[1]
 NB_DIR = ROOT / "notebooks"
-NOTEBOOKS = ("01_load_and_heading", "02_bottom_track", "03_water_track", "04_final_rotation")
-CHROMIUM = os.environ.get("ADCPKIT_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+NOTEBOOKS = BROWSER_NOTEBOOKS
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 RUN_TIMEOUT_S = 240  # one notebook, Run All to idle kernel (p10 sample on a loaded 2-core box)
 
 
-def _skip_reason() -> str | None:
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "playwright is not installed (pip install -e '.[test]')"
-    if not (os.path.isfile(CHROMIUM) and os.access(CHROMIUM, os.X_OK)):
-        return f"no chromium at {CHROMIUM} (apt-get install chromium, or set ADCPKIT_CHROMIUM)"
-    try:
-        import jupyterlab  # noqa: F401
-    except ImportError:
-        return "jupyterlab is not installed (pip install -e '.[notebook]')"
-    return None
-
-
-_REASON = _skip_reason()
+_REASON = browser_skip_reason()
 if _REASON:
     pytest.skip(f"browser test skipped: {_REASON}", allow_module_level=True)
 
@@ -420,6 +406,22 @@ def test_04_runs_clean(notebooks, browser, lab):
     nb.check(nb.page.locator(".jp-OutputArea-output img").count() >= 1, "no calibration_check figure")
     summary = json.loads((Path(lab[1]) / "runs" / "p10sim" / "summary.json").read_text())
     nb.check(abs(summary["check_phase_deg"]) < 3 * summary["check_phase_se_deg"], "check phase not ~0")
+
+
+def test_05_runs_clean(notebooks, browser, lab):
+    """Notebook 05 as committed, on the run folder of 01-04: both figures shown."""
+    nb = _run(notebooks, browser, lab, "05_offset_and_depth")
+    nb.check(nb.page.locator(".jp-OutputArea-output img").count() >= 2, "no offset or by-depth figure shown")
+    notebooks.pop("05_offset_and_depth").close()
+
+
+def test_06_runs_clean(notebooks, browser, lab):
+    """Notebook 06 as committed (every run folder under the runs dir: the p10 run of 01-05):
+    the history table rendered and its figure shown."""
+    nb = _run(notebooks, browser, lab, "06_calibration_history")
+    _assert_rendered_table(nb, "cruise_id")
+    nb.check(nb.page.locator(".jp-OutputArea-output img").count() >= 1, "no calibration-history figure shown")
+    notebooks.pop("06_calibration_history").close()
 
 
 # ---------------------------------------------------------------------------------------------

@@ -212,10 +212,29 @@ def test_unknown_parameter_name(tmp_path):
 
 def test_nbval_over_notebooks(tmp_path):
     """nbval (--nbval-lax: cells must run without error; outputs are not compared) over the
-    notebooks with their default parameters (the p10 sample), writing into a scratch runs dir."""
+    notebooks with their default parameters (the p10 sample), writing into a scratch runs dir.
+
+    Where the browser test runs (tests/test_browser.py: chromium, Playwright and JupyterLab
+    present, as ``.ci/run`` requires), it runs notebooks 01-06 as committed, in JupyterLab,
+    failing on any error or stderr output; nbval then runs the other (00, the raw pings), so
+    that each notebook runs as committed once. Without the browser, nbval runs all of them."""
+    from _browser_env import BROWSER_NOTEBOOKS, browser_skip_reason
+
+    left_to_browser = () if browser_skip_reason() else BROWSER_NOTEBOOKS
+    paths = sorted(NB_DIR.glob("*.ipynb"))
+    assert set(left_to_browser) <= {p.stem for p in paths}
+    ours = [str(p) for p in paths if p.stem not in left_to_browser]
+    assert ours
     env = dict(os.environ, ADCPKIT_RUNS_DIR=str(tmp_path), MPLBACKEND="Agg")
     proc = subprocess.run([sys.executable, "-m", "pytest", "--nbval-lax", "-q", "-p", "no:cacheprovider",
-                           "-o", "addopts=", "-o", "filterwarnings=", str(NB_DIR)],
+                           "-o", "addopts=", "-o", "filterwarnings=", *ours],
                           cwd=str(tmp_path), env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
-    assert (tmp_path / "p10sim" / "summary.json").exists()
+    assert f"{sum(_code_cells(p) for p in ours)} passed" in proc.stdout, proc.stdout[-2000:]
+    assert list(tmp_path.glob("*/data/cruise_pings.nc"))  # 00's averaged raw pings
+    if "04_final_rotation" in {Path(p).stem for p in ours}:
+        assert (tmp_path / "p10sim" / "summary.json").exists()
+
+
+def _code_cells(path: str) -> int:
+    return sum(c.cell_type == "code" for c in nbformat.read(path, 4).cells)
