@@ -204,28 +204,6 @@ def test_errors():
         average_pings("x.ENR", heading="best")
 
 
-def test_log_workers_default_needs_big_logs_and_a_free_core(monkeypatch):
-    """log_workers=None: 2 processes for more than 32 MB of logs on a machine with a core free
-    (1-minute load average at most the CPUs less 1), else 1; without a load average (Windows)
-    a core counts as free."""
-    from adcpkit.stages.pings.average import default_log_workers
-
-    big = 33_000_000
-    assert default_log_workers(big, cpus=2, load=0.4) == 2
-    assert default_log_workers(big, cpus=2, load=1.0) == 2
-    assert default_log_workers(big, cpus=2, load=1.1) == 1  # a busy machine: read in this process
-    assert default_log_workers(big, cpus=8, load=5.0) == 2
-    assert default_log_workers(big, cpus=1, load=0.0) == 1
-    assert default_log_workers(32_000_000, cpus=2, load=0.0) == 1  # too small to pay for the start
-
-    def no_loadavg():
-        raise OSError("no load average")
-
-    monkeypatch.setattr("os.getloadavg", no_loadavg)
-    monkeypatch.setattr("os.cpu_count", lambda: 4)
-    assert default_log_workers(big) == 2
-
-
 def test_cli_average(raw_short, tmp_path, capsys):
     from adcpkit.ui.cli import main
 

@@ -47,37 +47,6 @@ def _check_arguments(heading, gyro, ensemble_seconds, chunk_pings, stream_second
         raise ValueError(f"workers and n_chunks must be at least 1; found {workers!r} and {n_chunks!r}")
 
 
-def default_log_workers(nmea_bytes: int, *, cpus: int | None = None, load: float | None = None) -> int:
-    """Log-reading processes of ``log_workers=None``: 2 when the logs are big enough to pay for
-    the processes' start and a core is free for them, else 1 (read in this process).
-
-    Parameters
-    ----------
-    nmea_bytes : int
-        Size of the NMEA logs, bytes (more than 32 MB: big enough).
-    cpus : int, optional, keyword-only
-        CPUs of the machine, CPUs (default ``os.cpu_count()``).
-    load : float, optional, keyword-only
-        Runnable processes, the 1-minute load average (default ``os.getloadavg()``; 0 where
-        the system has none), processes.
-
-    Returns
-    -------
-    int
-        1 or 2, processes. On a busy machine (load above ``cpus - 1``: no free core) the
-        workers' CPU (their start, sending the streams back: ~0.5 CPU s per 160 MB of logs)
-        buys no wall time, so the logs are read in this process; the result is the same either
-        way.
-    """
-    cpus = (os.cpu_count() or 1) if cpus is None else int(cpus)
-    if load is None:
-        try:
-            load = os.getloadavg()[0]
-        except (AttributeError, OSError):  # no load average (Windows): assume a free core
-            load = 0.0
-    return 2 if nmea_bytes > 32_000_000 and cpus >= 2 and load <= cpus - 1 else 1
-
-
 def _serial(jobs, logs, opts, order, progress) -> list:
     """The chunks in this process, with a progress bar over the PD0 bytes."""
     bar = None
@@ -229,10 +198,8 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
         are interpolated from all fixes either way.
     log_workers : int, optional, keyword-only
         Processes reading the NMEA logs ahead of the pings (1: read in this process when the
-        pings need them), processes. Default: 2 when the machine has at least 2 CPUs, one of
-        them free (1-minute load average at most the CPUs less 1), and the logs hold more than
-        32 MB, else 1 (a short run does not pay for the processes' start, a busy machine has
-        no core for them; ``default_log_workers`` of this module).
+        pings need them), processes. Default: 2 when the machine has at least 2 CPUs and the
+        logs hold more than 32 MB, else 1 (a short run does not pay for the processes' start).
     workers : int, keyword-only
         Spread the files of the cruise over this many dask workers (1: serial, no dask; needs
         the ``dask`` extra). The cruise is split into `n_chunks` runs of consecutive files at
@@ -314,8 +281,11 @@ def average_pings(*paths: str | os.PathLike, ensemble_seconds: float = 300.0,
     ens_ns = int(round(float(ensemble_seconds) * NS))
     dts = [s.dt for s in spans if s.dt > 0]
     use_dask = int(workers) > 1 or scheduler is not None
-    lw = (default_log_workers(sum(p.stat().st_size for p in nmea_paths)) if log_workers is None
-          else max(int(log_workers), 1))
+    if log_workers is None:
+        big = sum(p.stat().st_size for p in nmea_paths) > 32_000_000
+        lw = 2 if big and (os.cpu_count() or 1) >= 2 else 1
+    else:
+        lw = max(int(log_workers), 1)
     nch = int(n_chunks) if n_chunks is not None else (2 * int(workers) if use_dask else 1)
     jobs = plan_chunks(spans, nch, ens_ns, int(float(clock_margin_s) * NS))
     opts = AverageOptions(
