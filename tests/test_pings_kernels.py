@@ -137,14 +137,14 @@ def test_running_median_matches_the_nan_aware_window(n):
 @pytest.mark.parametrize("cs", ["beam", "instrument"])
 def test_earth_velocity_matches_the_float64_transform(nc, cs):
     from adcpkit.io.transform import beam_matrix, rotation_matrix
-    from adcpkit.stages.pings.transform import earth_velocity
+    from adcpkit.stages.pings.transform import earth_matrices, earth_velocity
 
     rng = np.random.default_rng(nc)
     n = 40
     v = rng.normal(0, 0.5, (n, nc, 4)).astype(np.float32)
     h, p, r = rng.uniform(0, 360, n), rng.normal(0, 2, n), rng.normal(0, 2, n)
     attrs = {"coordinate_system": cs, "beam_angle": 30.0, "beam_pattern": "convex", "orientation": "down"}
-    got = earth_velocity(v, attrs, h, p, r, alignment=1.5, use_tilts=True)
+    got = earth_velocity(v, earth_matrices(attrs, h, p, r, alignment=1.5, use_tilts=True))
     bm = beam_matrix(30.0, "convex") if cs == "beam" else np.eye(4)
     m = rotation_matrix(h + 1.5, p, r, orientation="down", gimbal_pitch=True)
     inst = np.einsum("ij,ncj->nci", bm, v.astype(float))

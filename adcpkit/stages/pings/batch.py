@@ -91,8 +91,7 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
     n = vel.shape[0]
     # the matrices of the pings once, for their profiles and their bottom track
     mats = earth_matrices(attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts)
-    e = earth_velocity(vel, attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts,
-                       matrices=mats)
+    e = earth_velocity(vel, mats)
     bt = np.full(n, COMPLEX_NAN)
     btd = np.full(n, np.nan)
     rmin = None
@@ -105,8 +104,7 @@ def process_pings(pings: PingArrays, utc: np.ndarray, gyro: np.ndarray, dh: np.n
     if pings.bt_velocity is not None:
         bv = pings.bt_velocity.astype(float)
         if bv.shape[1] == 4:
-            be = earth_velocity(bv, attrs, gyro, pings.pitch, pings.roll, alignment=alignment, use_tilts=use_tilts,
-                                matrices=mats)
+            be = earth_velocity(bv, mats)
             ok = np.isfinite(bv).all(axis=1) & np.isfinite(be[:, :2]).all(axis=1)
             with np.errstate(invalid="ignore"):
                 ok &= ~(np.abs(be[:, 3]) > edit.bt_error_velocity_max)

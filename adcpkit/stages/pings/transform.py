@@ -58,29 +58,15 @@ def earth_matrices(attrs: dict, heading, pitch, roll, *, alignment: float,
     return np.matmul(m, bm[:3]).astype(np.float32), bm[3].astype(np.float32)
 
 
-def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignment: float,
-                   use_tilts: bool, matrices: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def earth_velocity(v: np.ndarray, matrices: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
     """Velocities of single pings in earth coordinates (east, north, up, error).
 
     Parameters
     ----------
     v : numpy.ndarray
-        Velocities (n, [nc,] 4) in the file's coordinates (``attrs["coordinate_system"]``:
-        beam, instrument or earth), m/s.
-    attrs : dict
-        Fixed-leader attributes of the file (coordinate system, beam angle and pattern,
-        orientation, source file).
-    heading : numpy.ndarray
-        Gyro heading of each ping, degrees clockwise from true north.
-    pitch, roll : numpy.ndarray
-        Tilts of each ping, degrees (unused without `use_tilts`).
-    alignment : float, keyword-only
-        Transducer alignment EA, degrees clockwise from the bow to beam 3.
-    use_tilts : bool, keyword-only
-        Rotate by the ping's pitch and roll (gimbal pitch) as well.
-    matrices : tuple, optional, keyword-only
-        :func:`earth_matrices` of these pings (the same `attrs`, headings, tilts, `alignment`
-        and `use_tilts`), when already computed; else computed here.
+        Velocities (n, [nc,] 4) in the file's coordinates (beam, instrument or earth), m/s.
+    matrices : tuple or None
+        :func:`earth_matrices` of these pings (None: an earth-coordinate file).
 
     Returns
     -------
@@ -89,8 +75,6 @@ def earth_velocity(v: np.ndarray, attrs: dict, heading, pitch, roll, *, alignmen
         acquisition system's heading).
     """
     v = np.asarray(v, np.float32)
-    if matrices is None:
-        matrices = earth_matrices(attrs, heading, pitch, roll, alignment=alignment, use_tilts=use_tilts)
     if matrices is None:  # earth coordinates
         return v
     M, error_row = matrices  # (n, 3, 4)
